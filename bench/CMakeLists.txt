@@ -1,0 +1,9 @@
+find_package(benchmark REQUIRED)
+file(GLOB LEVGP_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_benchmark.cc)
+foreach(source ${LEVGP_BENCH_SOURCES})
+  get_filename_component(name ${source} NAME_WE)
+  add_executable(${name} ${source})
+  target_link_libraries(${name} PRIVATE levgp::levgp benchmark::benchmark)
+  # Benchmarks measure what users get: always optimised, whatever the build type.
+  target_compile_options(${name} PRIVATE -O3 -DNDEBUG)
+endforeach()

@@ -1,0 +1,113 @@
+// Base (positive semi-definite) kernels and the leverage modulation of the paper.
+//
+// The leveraged kernel of sample pair (i, j) is
+//   k(x_i, x_j) = M(g_i, g_j) * k_psd(x_i, x_j)   (+ noise_variance on the diagonal, i == j),
+// with the modulation M of Eq. (2) (smooth, cos(pi/2 (g_i - g_j))) or Eq. (1) (linear, 1 - |g_i - g_j|).
+// Both base kernels here are radial: k_psd = signal_variance * phi(r), r = scaled distance, so every
+// hyperparameter gradient follows from phi and phi'.
+#ifndef LEVGP_KERNELS_KERNEL_H_
+#define LEVGP_KERNELS_KERNEL_H_
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace levgp {
+
+enum class KernelType {
+  kSquaredExponential,  ///< Eq. (3): g2 exp(-0.5 ||x - x'||^2 / l2); dense K.
+  kWendland,            ///< Compactly supported Wendland phi_{l,k}(||x - x'|| / radius); sparse K.
+};
+const char* ToString(KernelType type);
+/// Accepts "se" and "wendland" (the CLI spellings). Returns false on anything else.
+bool FromString(const std::string& text, KernelType* type);
+
+enum class Modulation {
+  kSmooth,  ///< Eq. (2): cos(pi/2 (g_i - g_j)); the default.
+  kLinear,  ///< Eq. (1): 1 - |g_i - g_j|; kept for comparison (kink at g_i = g_j).
+};
+const char* ToString(Modulation modulation);
+/// Accepts "smooth" and "linear".
+bool FromString(const std::string& text, Modulation* modulation);
+
+/// M(a, b) of Eq. (1) or (2).
+double Modulate(Modulation modulation, double a, double b);
+/// dM(a, b)/da. For the linear modulation at a == b (the kink) this returns 0, the centre of the
+/// subdifferential, which is also what makes g = 1 a stationary point there.
+double ModulateDerivative(Modulation modulation, double a, double b);
+
+/// A radial base kernel with its hyperparameters. Hyperparameters are positive and optimised in log
+/// space; the order of LogHyperparameters() is: signal_variance, length_scale2 (SE) or support_radius
+/// (Wendland), then one log scale per input dimension when ARD is on, then noise_variance.
+class Kernel {
+ public:
+  /// Squared exponential, Eq. (3). Defaults give a unit-scale kernel.
+  static Kernel SquaredExponential(double signal_variance, double length_scale2,
+                                   double noise_variance);
+  /// Wendland phi_{l,k} with l = floor(d/2) + k + 1, positive definite in dimension d (the data's).
+  /// smoothness k in 0..3; k = 1 gives (1 - r)^4_+ (4r + 1) for d <= 3.
+  static Kernel Wendland(double signal_variance, double support_radius, double noise_variance,
+                         int smoothness = 1);
+
+  KernelType type() const { return type_; }
+  int smoothness() const { return smoothness_; }
+  double signal_variance() const { return signal_variance_; }
+  double length_scale2() const { return length_scale2_; }
+  double support_radius() const { return support_radius_; }
+  double noise_variance() const { return noise_variance_; }
+  void set_signal_variance(double v) { signal_variance_ = v; }
+  void set_length_scale2(double v) { length_scale2_ = v; }
+  void set_support_radius(double v) { support_radius_ = v; }
+  void set_noise_variance(double v) { noise_variance_ = v; }
+
+  /// Automatic relevance determination: one positive factor per input dimension that divides that
+  /// coordinate before the distance is taken (demonstration states mix metres and radians).
+  /// Empty (the default) means all ones and adds no hyperparameters.
+  const std::vector<double>& input_scales() const { return input_scales_; }
+  void set_input_scales(const std::vector<double>& scales) { input_scales_ = scales; }
+
+  /// Short names in the order of LogHyperparameters(): "g2", "l2" | "radius", ["scale1", ...], "w2".
+  std::vector<std::string> HyperparameterNames() const;
+  int NumHyperparameters() const { return static_cast<int>(HyperparameterNames().size()); }
+  Eigen::VectorXd LogHyperparameters() const;
+  void SetLogHyperparameters(const Eigen::VectorXd& log_hyper);
+  /// Index of the noise variance in LogHyperparameters() (always the last).
+  int NoiseIndex() const { return NumHyperparameters() - 1; }
+
+  /// Checks positivity and finiteness of every hyperparameter, the smoothness range and, when
+  /// input_dim > 0, that ARD scales match it. Names the bad field in *error.
+  bool IsValid(int input_dim, std::string* error) const;
+
+  /// Distance beyond which k_psd is exactly zero (in unscaled input units when ARD is off);
+  /// infinity for the squared exponential.
+  double SupportRadius() const;
+  bool IsCompact() const { return type_ == KernelType::kWendland; }
+
+  /// k_psd(x, y) for points of dimension d.
+  double Evaluate(const double* x, const double* y, int d) const;
+  /// k_psd(x, y) and its derivatives with respect to every log hyperparameter except the noise
+  /// (the noise does not enter k_psd); gradient must hold NumHyperparameters() - 1 values.
+  double EvaluateWithGradient(const double* x, const double* y, int d, double* gradient) const;
+
+  /// Profile phi(r) and dphi/dr of the radial part (signal variance excluded); r is the scaled
+  /// distance. Public so that tests can check them against finite differences.
+  double Profile(double r, int d) const;
+  double ProfileDerivative(double r, int d) const;
+
+ private:
+  Kernel() = default;
+  double ScaledDistance(const double* x, const double* y, int d) const;
+
+  KernelType type_ = KernelType::kSquaredExponential;
+  int smoothness_ = 1;
+  double signal_variance_ = 1.0;
+  double length_scale2_ = 1.0;
+  double support_radius_ = 1.0;
+  double noise_variance_ = 0.01;
+  std::vector<double> input_scales_;
+};
+
+}  // namespace levgp
+
+#endif  // LEVGP_KERNELS_KERNEL_H_

@@ -1,0 +1,18 @@
+// Which pairs of points a compactly supported kernel couples: the sparsity pattern of K.
+#ifndef LEVGP_KERNELS_NEIGHBOR_SEARCH_H_
+#define LEVGP_KERNELS_NEIGHBOR_SEARCH_H_
+
+#include <Eigen/Core>
+
+#include "levgp/kernels/sparse_matrix.h"
+
+namespace levgp {
+
+/// Lower-triangular pattern (diagonal included, values zero) of all pairs (i >= j) of rows of
+/// `points` (n x d) closer than `radius` in Euclidean distance. Built with a k-d tree (nanoflann),
+/// O(n log n + nnz); threads = 0 uses the OpenMP default.
+SparseMatrix NeighborPattern(const Eigen::MatrixXd& points, double radius, int threads = 0);
+
+}  // namespace levgp
+
+#endif  // LEVGP_KERNELS_NEIGHBOR_SEARCH_H_

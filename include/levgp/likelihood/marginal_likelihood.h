@@ -1,0 +1,114 @@
+// The log marginal likelihood of the leveraged GP and its gradients (Eqs. 4 and 8 of the paper).
+//
+// For m outputs sharing one K:  L = sum_o [-1/2 y_o^T K^-1 y_o] - m/2 log|K| - n m/2 log(2 pi).
+// dL/dtheta = 1/2 sum_o alpha_o^T dK alpha_o - m/2 tr(K^-1 dK),  alpha_o = K^-1 y_o.
+// dK/dg_k is non-zero only in row and column k (v_j = dM(g_k, g_j)/dg_k B_kj), so
+//   dL/dg_k = sum_o alpha_ok (v . alpha_o) - m sum_j (K^-1)_kj v_j,        Eq. (8)
+// which needs K^-1 only where B is non-zero: all of it when dense, the sparse inverse subset on the
+// sparse path, or a stochastic estimate from probe vectors.
+#ifndef LEVGP_LIKELIHOOD_MARGINAL_LIKELIHOOD_H_
+#define LEVGP_LIKELIHOOD_MARGINAL_LIKELIHOOD_H_
+
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include <Eigen/Core>
+
+#include "levgp/kernels/kernel.h"
+#include "levgp/kernels/kernel_matrix.h"
+#include "levgp/linalg/factorization.h"
+
+namespace levgp {
+
+enum class GradientMethod {
+  kExact,       ///< Trace terms from K^-1 (dense) or its sparse inverse subset (CHOLMOD).
+  kStochastic,  ///< Trace terms from Rademacher probes (Hutchinson), with a standard error.
+};
+const char* ToString(GradientMethod method);
+/// Accepts "exact" and "stochastic".
+bool FromString(const std::string& text, GradientMethod* method);
+
+struct LikelihoodOptions {
+  /// kAuto: dense for the squared exponential, for n < dense_below, or when the pattern of K holds more
+  /// than a share max_sparse_density of all entries; CHOLMOD otherwise.
+  SolverType solver = SolverType::kAuto;
+  int dense_below = 1500;
+  double max_sparse_density = 0.25;
+  GradientMethod gradient = GradientMethod::kExact;
+  /// Probe vectors per evaluation for kStochastic; the standard error falls as 1/sqrt(probes).
+  int probes = 64;
+  /// Seed of the probes; each evaluation draws fresh probes from (seed, evaluation count).
+  std::uint64_t seed = 1;
+  /// OpenMP threads for assembly and gradient loops; 0 = the OpenMP default.
+  int threads = 0;
+
+  bool IsValid(std::string* error) const;
+};
+
+/// What one evaluation returns. Gradients are empty unless requested.
+struct LikelihoodEvaluation {
+  double log_marginal_likelihood = 0.0;
+  Eigen::VectorXd leverage_gradient;         ///< dL/dg_i, one per sample.
+  Eigen::VectorXd leverage_gradient_stderr;  ///< Standard error per entry (stochastic only).
+  Eigen::VectorXd log_hyper_gradient;        ///< dL/dlog(theta), order of Kernel::HyperparameterNames.
+  Eigen::VectorXd log_hyper_gradient_stderr;
+  double jitter = 0.0;  ///< Diagonal jitter the factorisation needed (0 if none).
+};
+
+class MarginalLikelihood {
+ public:
+  /// inputs n x d, outputs n x m (copied).
+  MarginalLikelihood(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                     const Kernel& kernel, Modulation modulation,
+                     const LikelihoodOptions& options = LikelihoodOptions());
+  ~MarginalLikelihood();
+
+  /// Replaces the hyperparameters. Keeps the symbolic analysis unless the pattern of K changed.
+  void SetKernel(const Kernel& kernel);
+
+  /// Evaluates L at `leverage` (n values), with the requested gradients. Returns false with a message
+  /// when K cannot be factorised even with jitter, or the result is not finite.
+  bool Evaluate(const Eigen::VectorXd& leverage, bool want_leverage_gradient,
+                bool want_hyper_gradient, LikelihoodEvaluation* result, std::string* error);
+
+  /// The factorisation of the last successful Evaluate (solves for prediction).
+  const Factorization& factorization() const { return *factorization_; }
+  /// alpha = K^-1 Y of the last successful Evaluate (n x m).
+  const Eigen::MatrixXd& alpha() const { return alpha_; }
+
+  int num_samples() const { return static_cast<int>(outputs_.rows()); }
+  int num_outputs() const { return static_cast<int>(outputs_.cols()); }
+  const Kernel& kernel() const { return matrix_.kernel(); }
+  Modulation modulation() const { return modulation_; }
+  bool is_sparse() const { return matrix_.storage() == KernelMatrix::Storage::kSparse; }
+  const KernelMatrix& kernel_matrix() const { return matrix_; }
+  const FactorizationStats& factorization_stats() const { return factorization_->stats(); }
+  int evaluations() const { return evaluations_; }
+
+ private:
+  bool FactorizeAt(const Eigen::VectorXd& leverage, double* jitter, std::string* error);
+  void ExactGradients(const Eigen::VectorXd& leverage, bool want_leverage, bool want_hyper,
+                      LikelihoodEvaluation* result) const;
+  void StochasticGradients(const Eigen::VectorXd& leverage, bool want_leverage, bool want_hyper,
+                           LikelihoodEvaluation* result) const;
+
+  Eigen::MatrixXd outputs_;
+  Modulation modulation_;
+  LikelihoodOptions options_;
+  KernelMatrix matrix_;
+  std::unique_ptr<Factorization> factorization_;
+  bool analyzed_ = false;
+  SparseMatrix sparse_K_;
+  Eigen::MatrixXd alpha_;
+  int evaluations_ = 0;
+};
+
+/// Chooses the storage for kAuto (see LikelihoodOptions) without building K: compact kernels are
+/// sparse when n >= dense_below and the expected pattern density (from a sample of points) is low.
+KernelMatrix::Storage ChooseStorage(const Eigen::MatrixXd& inputs, const Kernel& kernel,
+                                    const LikelihoodOptions& options);
+
+}  // namespace levgp
+
+#endif  // LEVGP_LIKELIHOOD_MARGINAL_LIKELIHOOD_H_

@@ -1,0 +1,34 @@
+// Sparse Cholesky by CHOLMOD (supernodal). This header shows no CHOLMOD type: the implementation
+// (src/linalg/cholmod_cholesky.cc) is the only file that includes cholmod.h.
+#ifndef LEVGP_LINALG_CHOLMOD_CHOLESKY_H_
+#define LEVGP_LINALG_CHOLMOD_CHOLESKY_H_
+
+#include <memory>
+
+#include "levgp/linalg/factorization.h"
+
+namespace levgp {
+
+class CholmodCholesky : public Factorization {
+ public:
+  CholmodCholesky();
+  ~CholmodCholesky() override;
+  CholmodCholesky(const CholmodCholesky&) = delete;
+  CholmodCholesky& operator=(const CholmodCholesky&) = delete;
+
+  bool AnalyzePattern(const SparseMatrix& lower, std::string* error) override;
+  bool Factorize(const SparseMatrix& lower, std::string* error) override;
+  Eigen::MatrixXd Solve(const Eigen::MatrixXd& rhs) const override;
+  double LogDeterminant() const override;
+  /// Takahashi recurrences on the factor (see sparse_inverse_subset.h).
+  SparseMatrix SparseInverseSubset() const override;
+  const FactorizationStats& stats() const override;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace levgp
+
+#endif  // LEVGP_LINALG_CHOLMOD_CHOLESKY_H_

@@ -1,0 +1,65 @@
+// The factorisation contract shared by the dense reference and CHOLMOD (the shape of Eigen's sparse
+// solvers): AnalyzePattern once per sparsity pattern, Factorize per numeric value, then Solve,
+// LogDeterminant and SparseInverseSubset.
+#ifndef LEVGP_LINALG_FACTORIZATION_H_
+#define LEVGP_LINALG_FACTORIZATION_H_
+
+#include <memory>
+#include <string>
+
+#include <Eigen/Core>
+
+#include "levgp/kernels/sparse_matrix.h"
+
+namespace levgp {
+
+enum class SolverType {
+  kDense,    ///< Eigen LLT on a dense matrix: the reference, and fastest for small n.
+  kCholmod,  ///< CHOLMOD supernodal Cholesky on the sparse pattern of a compact kernel.
+  kAuto,     ///< Dense for small n or a nearly dense factor, CHOLMOD otherwise.
+};
+const char* ToString(SolverType type);
+/// Accepts "dense", "cholmod", "auto".
+bool FromString(const std::string& text, SolverType* type);
+
+/// What a factorisation did, for Summaries and benchmarks.
+struct FactorizationStats {
+  std::string ordering = "none";  ///< Fill-reducing ordering chosen by the analysis.
+  long long nnz_factor = 0;       ///< Non-zeros of the Cholesky factor L.
+  double flops = 0.0;             ///< Floating-point operations of one numeric factorisation.
+  int analyses = 0;               ///< Symbolic analyses done so far.
+  int factorizations = 0;         ///< Numeric factorisations done so far.
+};
+
+class Factorization {
+ public:
+  virtual ~Factorization() = default;
+
+  /// Symbolic analysis (ordering, elimination tree, supernodes) of the pattern of `lower`.
+  virtual bool AnalyzePattern(const SparseMatrix& lower, std::string* error) = 0;
+  /// Numeric factorisation of `lower`, whose pattern must be the analysed one. On a matrix that is
+  /// not positive definite returns false and names the failing column in *error.
+  virtual bool Factorize(const SparseMatrix& lower, std::string* error) = 0;
+  /// Solves K X = rhs for every column of rhs.
+  virtual Eigen::MatrixXd Solve(const Eigen::MatrixXd& rhs) const = 0;
+  /// log det K from the factor.
+  virtual double LogDeterminant() const = 0;
+  /// K^-1 restricted to the pattern of the analysed lower triangle: same outer/inner index arrays as
+  /// the matrix given to Factorize, values replaced by those of K^-1.
+  virtual SparseMatrix SparseInverseSubset() const = 0;
+  virtual const FactorizationStats& stats() const = 0;
+
+  /// kAuto is resolved by the caller; asking for it here returns the dense reference.
+  static std::unique_ptr<Factorization> Create(SolverType type);
+};
+
+/// Factorises lower; when that fails for lack of positive definiteness, retries with a jitter added to
+/// the diagonal, starting at 1e-10 times the mean diagonal and growing tenfold up to 1e-4 times it
+/// (seven tries). *jitter receives the jitter that succeeded (0 if none was needed). The jitter
+/// keeps the pattern, so the analysis stays valid.
+bool FactorizeWithJitter(Factorization* factorization, const SparseMatrix& lower, double* jitter,
+                         std::string* error);
+
+}  // namespace levgp
+
+#endif  // LEVGP_LINALG_FACTORIZATION_H_

@@ -1,0 +1,121 @@
+// The leveraged GP as users meet it: fit leverages (and optionally hyperparameters), then predict.
+#ifndef LEVGP_MODEL_LEVERAGED_GP_H_
+#define LEVGP_MODEL_LEVERAGED_GP_H_
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "levgp/kernels/kernel.h"
+#include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/optim/hyperparameter_fit.h"
+#include "levgp/optim/leverage_optimizer.h"
+
+namespace levgp {
+
+/// How PLM is started. g = 1 everywhere is a stationary point of the smooth modulation for every
+/// lambda (dM/dg vanishes where all leverages are equal), so every rule breaks that symmetry.
+enum class StartRule {
+  /// Leave-one-out residuals of the plain GP (all g = 1): g_i = 1 where the standardised residual
+  /// |z_i| <= start_threshold, falling as start_threshold / |z_i| beyond. Seeded jitter is added.
+  kResidual,
+  /// g_i uniform in [1 - start_jitter, 1], seeded: the paper's method with a symmetry break.
+  kJitter,
+  /// The leverages given to Fit (clipped to [0, 1]), plus seeded jitter.
+  kGiven,
+};
+const char* ToString(StartRule rule);
+bool FromString(const std::string& text, StartRule* rule);
+
+struct Prediction {
+  Eigen::MatrixXd mean;          ///< n* x m.
+  Eigen::VectorXd variance;      ///< Latent function variance, shared by all outputs (n*).
+  Eigen::VectorXd noisy_variance;  ///< variance + noise variance.
+};
+
+class LeveragedGP {
+ public:
+  struct Options {
+    Modulation modulation = Modulation::kSmooth;
+    LikelihoodOptions likelihood;
+    LeverageOptimizer::Options optimizer;
+    StartRule start = StartRule::kResidual;
+    double start_threshold = 2.0;
+    double start_jitter = 1e-3;
+    std::uint64_t seed = 1;
+    /// Fit hyperparameters too, alternating with PLM (hyperparameters at fixed leverage, then PLM at
+    /// fixed hyperparameters) until the objective stalls or max_alternations.
+    bool fit_hyperparameters = false;
+    HyperparameterFit::Options hyperparameter_fit;
+    int max_alternations = 5;
+    double alternation_tolerance = 1e-4;
+    /// Optional group id per sample: all samples of one group share one leverage.
+    std::vector<int> groups;
+
+    bool IsValid(std::string* error) const;
+  };
+
+  struct Summary {
+    bool success = false;
+    std::string message = "Fit was not called.";
+    std::string solver;  ///< "dense" or "cholmod".
+    StartRule start = StartRule::kResidual;
+    int alternations = 0;
+    double seconds = 0.0;
+    double final_objective = 0.0;
+    double final_log_marginal_likelihood = 0.0;
+    double sparsity = 0.0;
+    double jitter = 0.0;
+    std::vector<LeverageOptimizer::Summary> optimizer;
+    std::vector<HyperparameterFit::Summary> hyperparameters;
+    std::string BriefReport() const;
+    std::string FullReport() const;
+  };
+
+  LeveragedGP(const Kernel& kernel, const Options& options = Options());
+  ~LeveragedGP();
+  LeveragedGP(LeveragedGP&&) noexcept;
+  LeveragedGP& operator=(LeveragedGP&&) noexcept;
+
+  /// Robust fit on inputs (n x d) and outputs (n x m). `initial_leverage` is used by StartRule::kGiven
+  /// (empty otherwise). Returns false (with summary->message) on bad input or numerical failure.
+  bool Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, Summary* summary,
+           const Eigen::VectorXd& initial_leverage = Eigen::VectorXd());
+
+  /// No optimisation: condition on the data with the given leverages (in [-1, 1]; -1 makes a negative
+  /// example) and the current kernel.
+  bool Condition(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                 const Eigen::VectorXd& leverage, std::string* error);
+
+  /// Mean and variances at test inputs (test leverage 1). Requires Fit or Condition.
+  bool Predict(const Eigen::MatrixXd& test_inputs, Prediction* prediction, std::string* error) const;
+
+  const Kernel& kernel() const { return kernel_; }
+  const Options& options() const { return options_; }
+  const Eigen::VectorXd& leverage() const { return leverage_; }
+  const Eigen::MatrixXd& inputs() const { return inputs_; }
+  const Eigen::MatrixXd& outputs() const { return outputs_; }
+  bool is_conditioned() const { return likelihood_ != nullptr; }
+
+ private:
+  bool Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, std::string* error);
+  Eigen::VectorXd StartingLeverage(const Eigen::VectorXd& initial_leverage);
+
+  Kernel kernel_;
+  Options options_;
+  Eigen::MatrixXd inputs_;
+  Eigen::MatrixXd outputs_;
+  Eigen::VectorXd leverage_;
+  std::unique_ptr<MarginalLikelihood> likelihood_;
+};
+
+/// Leave-one-out standardised residuals of a GP with the given leverages: z_i = alpha_i / sqrt(Kinv_ii)
+/// per output (n x m), from one factorisation (Rasmussen & Williams Eq. 5.12).
+bool LeaveOneOutResiduals(MarginalLikelihood* likelihood, const Eigen::VectorXd& leverage,
+                          Eigen::MatrixXd* standardized, std::string* error);
+
+}  // namespace levgp
+
+#endif  // LEVGP_MODEL_LEVERAGED_GP_H_

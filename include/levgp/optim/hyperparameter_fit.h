@@ -1,0 +1,66 @@
+// Kernel hyperparameters by maximum marginal likelihood at fixed leverages: Ceres' GradientProblem
+// with LBFGS on the log hyperparameters (Ceres appears only in the implementation).
+#ifndef LEVGP_OPTIM_HYPERPARAMETER_FIT_H_
+#define LEVGP_OPTIM_HYPERPARAMETER_FIT_H_
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "levgp/likelihood/marginal_likelihood.h"
+
+namespace levgp {
+
+class HyperparameterFit {
+ public:
+  struct Options {
+    /// Short names (see Kernel::HyperparameterNames) held at their current value.
+    std::vector<std::string> fixed;
+    /// Box on each log hyperparameter, imposed by the smooth reparametrisation
+    /// log theta = lo + (hi - lo) sigmoid(u) because GradientProblem takes no bounds. Empty means the
+    /// data-driven defaults of DefaultLogBounds.
+    Eigen::VectorXd lower_log_bounds;
+    Eigen::VectorXd upper_log_bounds;
+    int max_iterations = 100;
+    double function_tolerance = 1e-9;
+    double gradient_tolerance = 1e-8;
+
+    bool IsValid(int num_hyperparameters, std::string* error) const;
+  };
+
+  struct Summary {
+    bool converged = false;
+    std::string message = "Fit was not called.";
+    int iterations = 0;
+    double initial_log_marginal_likelihood = 0.0;
+    double final_log_marginal_likelihood = 0.0;
+    double seconds = 0.0;
+    std::string BriefReport() const;
+  };
+
+  explicit HyperparameterFit(const Options& options = Options()) : options_(options) {}
+
+  /// Maximises L over the free log hyperparameters of likelihood->kernel() at fixed leverage; leaves the
+  /// best kernel in the likelihood and returns it in *kernel. Returns false on numerical failure.
+  bool Fit(MarginalLikelihood* likelihood, const Eigen::VectorXd& leverage, Kernel* kernel,
+           Summary* summary) const;
+
+ private:
+  Options options_;
+};
+
+/// Bounds that keep hyperparameters in a range the data can identify: signal variance within
+/// [1e-4, 1e2] x var(y); length scale (or radius) within [1e-3, 10] x the diameter of the inputs;
+/// noise within [1e-8, 10] x var(y); ARD scales within [1e-3, 1e3].
+void DefaultLogBounds(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                      const Kernel& kernel, Eigen::VectorXd* lower, Eigen::VectorXd* upper);
+
+/// A starting kernel for data nobody tuned: g2 = var(y), noise = var(y)/10, length scale a tenth of
+/// the inputs' diameter (SE: l2 = that squared), Wendland radius chosen so that about 30 neighbours
+/// fall inside it.
+Kernel InitialKernel(KernelType type, const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs);
+
+}  // namespace levgp
+
+#endif  // LEVGP_OPTIM_HYPERPARAMETER_FIT_H_

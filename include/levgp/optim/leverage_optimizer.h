@@ -1,0 +1,142 @@
+// Proximal linearized minimisation (PLM) of the leverages, Eqs. (9)-(11) of the paper:
+//   minimise F(g) = f(g) + R(g) over the box [0, 1]^n,  f = -L (the negative log marginal likelihood),
+//   R = lambda ||g - 1||_1 (l1), lambda/2 ||g - 1||^2 (l2) or 0 (none).
+// Each step: gradient step on f, proximal map of R, clip to the box; the step size comes from
+// backtracking on the sufficient-decrease condition of proximal gradient methods, so there is no
+// hand-tuned step constant. FISTA acceleration with adaptive restart is optional.
+#ifndef LEVGP_OPTIM_LEVERAGE_OPTIMIZER_H_
+#define LEVGP_OPTIM_LEVERAGE_OPTIMIZER_H_
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "levgp/likelihood/marginal_likelihood.h"
+
+namespace levgp {
+
+enum class Regularizer {
+  kL1,    ///< lambda sum(1 - g_i): sparse g - 1, the paper's method.
+  kL2,    ///< lambda/2 sum (1 - g_i)^2: damped, not sparse.
+  kNone,  ///< Only the box constraint.
+};
+const char* ToString(Regularizer regularizer);
+/// Accepts "l1", "l2", "none".
+bool FromString(const std::string& text, Regularizer* regularizer);
+
+/// The smooth part f of the objective, in the leverages (possibly tied, see LikelihoodObjective).
+class LeverageObjective {
+ public:
+  virtual ~LeverageObjective() = default;
+  virtual int NumParameters() const = 0;
+  /// f at `parameters`; the gradient too when `gradient` is not null. *log_marginal_likelihood gets L.
+  virtual bool Evaluate(const Eigen::VectorXd& parameters, double* value, Eigen::VectorXd* gradient,
+                        double* log_marginal_likelihood, std::string* error) = 0;
+};
+
+/// f = -L of a MarginalLikelihood. With groups (one id in 0..G-1 per sample) the parameters are one
+/// leverage per group, shared by its samples (a whole demonstration), and the gradient is summed.
+class LikelihoodObjective : public LeverageObjective {
+ public:
+  explicit LikelihoodObjective(MarginalLikelihood* likelihood, std::vector<int> groups = {});
+  int NumParameters() const override;
+  bool Evaluate(const Eigen::VectorXd& parameters, double* value, Eigen::VectorXd* gradient,
+                double* log_marginal_likelihood, std::string* error) override;
+  /// Per-sample leverages of per-group parameters (identity without groups).
+  Eigen::VectorXd Expand(const Eigen::VectorXd& parameters) const;
+
+ private:
+  MarginalLikelihood* likelihood_;
+  std::vector<int> groups_;
+  int num_groups_ = 0;
+};
+
+/// The proximal map of t R followed by the clip to [0, 1] (Eq. 11), applied in place.
+/// l1: soft-threshold of g - 1 by t lambda, then clip; l2: (u + t lambda) / (1 + t lambda), then clip.
+void ProximalStep(Regularizer regularizer, double lambda, double step, Eigen::VectorXd* u);
+/// R(g).
+double RegularizerValue(Regularizer regularizer, double lambda, const Eigen::VectorXd& g);
+
+class LeverageOptimizer {
+ public:
+  struct Options {
+    Regularizer regularizer = Regularizer::kL1;
+    /// Weight of R. Dimensionless: L is a log density, so lambda is the log-likelihood a sample must
+    /// gain to be allowed to leave leverage 1. Raise it to flag fewer samples.
+    double lambda = 1.0;
+    /// Stop when |F_k - F_{k-1}| <= function_tolerance (1 + |F_k|).
+    double function_tolerance = 1e-9;
+    /// Stop when the projected-gradient (gradient mapping) infinity norm falls below this.
+    double gradient_tolerance = 1e-6;
+    int max_iterations = 500;
+    /// FISTA extrapolation with restart whenever F increases. Off by default: on this nonconvex
+    /// objective it rarely saves evaluations.
+    bool accelerate = false;
+    /// Backtracking: the trial step shrinks by this factor until sufficient decrease holds, and each
+    /// iteration starts from the last accepted step times step_growth.
+    double step_shrink = 0.5;
+    double step_growth = 2.0;
+    int max_backtracks = 50;
+    /// Called after every iteration (progress on stderr in the CLI). May be empty.
+    std::function<void(int iteration, double objective, double log_marginal_likelihood,
+                       double sparsity, double seconds)>
+        progress;
+
+    bool IsValid(std::string* error) const;
+  };
+
+  enum class Termination {
+    kNotRun,
+    kFunctionTolerance,
+    kGradientTolerance,
+    kMaxIterations,
+    kNumericalFailure,
+  };
+
+  struct IterationRecord {
+    int iteration = 0;
+    double objective = 0.0;
+    double log_marginal_likelihood = 0.0;
+    double step = 0.0;
+    double projected_gradient_norm = 0.0;
+    double sparsity = 0.0;
+    double seconds = 0.0;
+  };
+
+  struct Summary {
+    Termination termination = Termination::kNotRun;
+    std::string message = "Minimize was not called.";
+    int iterations = 0;
+    int evaluations = 0;  ///< Objective evaluations, backtracking included.
+    double initial_objective = 0.0;
+    double final_objective = 0.0;
+    double final_log_marginal_likelihood = 0.0;
+    /// Share of parameters below 1 - 1e-6 at the end.
+    double sparsity = 0.0;
+    double seconds = 0.0;
+    std::vector<IterationRecord> trace;
+
+    bool IsSolutionUsable() const;
+    std::string BriefReport() const;
+    std::string FullReport() const;
+  };
+
+  explicit LeverageOptimizer(const Options& options = Options()) : options_(options) {}
+
+  /// Minimises from *parameters (the start, in [0, 1]) and leaves the result there.
+  void Minimize(LeverageObjective* objective, Eigen::VectorXd* parameters, Summary* summary) const;
+
+ private:
+  Options options_;
+};
+
+const char* ToString(LeverageOptimizer::Termination termination);
+
+/// Share of entries below 1 - threshold.
+double SparsityLevel(const Eigen::VectorXd& leverage, double threshold = 1e-6);
+
+}  // namespace levgp
+
+#endif  // LEVGP_OPTIM_LEVERAGE_OPTIMIZER_H_

@@ -1,0 +1,69 @@
+#include "levgp/linalg/factorization.h"
+
+#include <cmath>
+#include <sstream>
+
+#include "levgp/linalg/cholmod_cholesky.h"
+#include "levgp/linalg/dense_cholesky.h"
+
+namespace levgp {
+
+const char* ToString(SolverType type) {
+  switch (type) {
+    case SolverType::kDense:
+      return "dense";
+    case SolverType::kCholmod:
+      return "cholmod";
+    default:
+      return "auto";
+  }
+}
+
+bool FromString(const std::string& text, SolverType* type) {
+  if (text == "dense") {
+    *type = SolverType::kDense;
+  } else if (text == "cholmod") {
+    *type = SolverType::kCholmod;
+  } else if (text == "auto") {
+    *type = SolverType::kAuto;
+  } else {
+    return false;
+  }
+  return true;
+}
+
+std::unique_ptr<Factorization> Factorization::Create(SolverType type) {
+  if (type == SolverType::kCholmod) return std::make_unique<CholmodCholesky>();
+  return std::make_unique<DenseCholesky>();
+}
+
+bool FactorizeWithJitter(Factorization* factorization, const SparseMatrix& lower, double* jitter,
+                         std::string* error) {
+  *jitter = 0.0;
+  std::string first_error;
+  if (factorization->Factorize(lower, &first_error)) return true;
+  const int n = static_cast<int>(lower.rows());
+  double mean_diagonal = 0.0;
+  for (int j = 0; j < n; ++j) mean_diagonal += lower.coeff(j, j);
+  mean_diagonal = n > 0 ? std::abs(mean_diagonal) / n : 1.0;
+  if (!(mean_diagonal > 0.0) || !std::isfinite(mean_diagonal)) mean_diagonal = 1.0;
+  SparseMatrix shifted = lower;
+  for (double scale = 1e-10; scale <= 1.0001e-4; scale *= 10.0) {
+    const double added = scale * mean_diagonal;
+    for (int j = 0; j < n; ++j) shifted.coeffRef(j, j) = lower.coeff(j, j) + added;
+    std::string retry_error;
+    if (factorization->Factorize(shifted, &retry_error)) {
+      *jitter = added;
+      return true;
+    }
+  }
+  if (error) {
+    std::ostringstream s;
+    s << first_error << "; still not positive definite with a diagonal jitter of up to 1e-4 x "
+      << mean_diagonal;
+    *error = s.str();
+  }
+  return false;
+}
+
+}  // namespace levgp
