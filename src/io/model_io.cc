@@ -1,0 +1,393 @@
+#include "levgp/io/model_io.h"
+
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+#include <utility>
+
+#include <nlohmann/json.hpp>
+
+#include "levgp/io/dataset_io.h"
+
+namespace levgp {
+namespace {
+
+using Json = nlohmann::json;
+
+std::vector<std::string> DefaultNames(const char* prefix, int count) {
+  std::vector<std::string> names;
+  for (int i = 0; i < count; ++i) names.push_back(prefix + std::to_string(i + 1));
+  return names;
+}
+
+Json MatrixRows(const Eigen::MatrixXd& matrix) {
+  Json rows = Json::array();
+  for (Eigen::Index r = 0; r < matrix.rows(); ++r) {
+    Json row = Json::array();
+    for (Eigen::Index c = 0; c < matrix.cols(); ++c) row.push_back(matrix(r, c));
+    rows.push_back(std::move(row));
+  }
+  return rows;
+}
+
+// Typed, path-named access to the parsed document: every failure says which field and why, and no
+// nlohmann exception escapes LoadModel.
+class Reader {
+ public:
+  Reader(std::string path, std::string* error) : path_(std::move(path)), error_(error) {}
+
+  bool Fail(const std::string& message) {
+    *error_ = path_ + ": " + message;
+    return false;
+  }
+
+  const Json* Field(const Json& object, const std::string& key, const std::string& where) {
+    const std::string name = where.empty() ? key : where + "." + key;
+    if (!object.is_object()) {
+      Fail("'" + (where.empty() ? std::string("(document)") : where) + "' is not an object");
+      return nullptr;
+    }
+    const auto it = object.find(key);
+    if (it == object.end()) {
+      Fail("missing field '" + name + "'");
+      return nullptr;
+    }
+    return &*it;
+  }
+
+  bool String(const Json& object, const std::string& key, const std::string& where,
+              std::string* out) {
+    const Json* field = Field(object, key, where);
+    if (field == nullptr) return false;
+    if (!field->is_string()) return Fail("field '" + Name(key, where) + "' is not a string");
+    *out = field->get<std::string>();
+    return true;
+  }
+
+  bool Integer(const Json& object, const std::string& key, const std::string& where, int* out) {
+    const Json* field = Field(object, key, where);
+    if (field == nullptr) return false;
+    if (!field->is_number_integer()) {
+      return Fail("field '" + Name(key, where) + "' is not an integer");
+    }
+    *out = field->get<int>();
+    return true;
+  }
+
+  bool Number(const Json& value, const std::string& name, double* out) {
+    if (!value.is_number()) return Fail("field '" + name + "' is not a number");
+    *out = value.get<double>();
+    if (!std::isfinite(*out)) return Fail("field '" + name + "' is not finite");
+    return true;
+  }
+
+  bool Number(const Json& object, const std::string& key, const std::string& where, double* out) {
+    const Json* field = Field(object, key, where);
+    return field != nullptr && Number(*field, Name(key, where), out);
+  }
+
+  bool StringList(const Json& object, const std::string& key, const std::string& where,
+                  std::vector<std::string>* out) {
+    const Json* field = Field(object, key, where);
+    if (field == nullptr) return false;
+    if (!field->is_array()) return Fail("field '" + Name(key, where) + "' is not an array");
+    out->clear();
+    for (const Json& item : *field) {
+      if (!item.is_string()) {
+        return Fail("field '" + Name(key, where) + "' holds a non-string entry");
+      }
+      out->push_back(item.get<std::string>());
+    }
+    return true;
+  }
+
+  bool Vector(const Json& object, const std::string& key, const std::string& where,
+              std::vector<double>* out) {
+    const Json* field = Field(object, key, where);
+    if (field == nullptr) return false;
+    const std::string name = Name(key, where);
+    if (!field->is_array()) return Fail("field '" + name + "' is not an array");
+    out->clear();
+    for (size_t i = 0; i < field->size(); ++i) {
+      double value = 0.0;
+      if (!Number((*field)[i], name + "[" + std::to_string(i) + "]", &value)) return false;
+      out->push_back(value);
+    }
+    return true;
+  }
+
+  // An array of `rows` arrays of `cols` numbers.
+  bool Matrix(const Json& object, const std::string& key, const std::string& where, int rows,
+              int cols, Eigen::MatrixXd* out) {
+    const Json* field = Field(object, key, where);
+    if (field == nullptr) return false;
+    const std::string name = Name(key, where);
+    if (!field->is_array()) return Fail("field '" + name + "' is not an array");
+    if (static_cast<int>(field->size()) != rows) {
+      return Fail("field '" + name + "' has " + std::to_string(field->size()) + " rows, expected " +
+                  std::to_string(rows));
+    }
+    out->resize(rows, cols);
+    for (int r = 0; r < rows; ++r) {
+      const Json& row = (*field)[r];
+      const std::string row_name = name + "[" + std::to_string(r) + "]";
+      if (!row.is_array()) return Fail("field '" + row_name + "' is not an array");
+      if (static_cast<int>(row.size()) != cols) {
+        return Fail("field '" + row_name + "' has " + std::to_string(row.size()) +
+                    " entries, expected " + std::to_string(cols));
+      }
+      for (int c = 0; c < cols; ++c) {
+        if (!Number(row[c], row_name + "[" + std::to_string(c) + "]", &(*out)(r, c))) return false;
+      }
+    }
+    return true;
+  }
+
+ private:
+  static std::string Name(const std::string& key, const std::string& where) {
+    return where.empty() ? key : where + "." + key;
+  }
+
+  std::string path_;
+  std::string* error_;
+};
+
+bool ParseDocument(const std::string& path, Json* document, std::string* error) {
+  std::ifstream stream(path, std::ios::binary);
+  if (!stream) {
+    *error = path + ": cannot open model file: " + std::strerror(errno);
+    return false;
+  }
+  std::ostringstream buffer;
+  buffer << stream.rdbuf();
+  const std::string text = buffer.str();
+  if (text.empty()) {
+    *error = path + ": empty model file";
+    return false;
+  }
+  try {
+    *document = Json::parse(text);
+  } catch (const Json::parse_error& e) {
+    *error = path + ": corrupt or truncated JSON at byte " + std::to_string(e.byte) + " (of " +
+             std::to_string(text.size()) + "): " + e.what();
+    return false;
+  } catch (const std::exception& e) {
+    *error = path + ": cannot parse JSON: " + e.what();
+    return false;
+  }
+  return true;
+}
+
+bool LoadFromDocument(const std::string& path, const Json& document,
+                      std::unique_ptr<LeveragedGP>* model, ModelMetadata* meta,
+                      std::string* error) {
+  Reader reader(path, error);
+  if (!document.is_object()) return reader.Fail("not a levgp model (the document is not an object)");
+
+  std::string format;
+  if (!reader.String(document, "format", "", &format)) return false;
+  if (format != kModelFormat) {
+    return reader.Fail("not a levgp model (format is '" + format + "', expected '" + kModelFormat +
+                       "')");
+  }
+  int version = 0;
+  if (!reader.Integer(document, "format_version", "", &version)) return false;
+  if (version != kModelFormatVersion) {
+    return reader.Fail("format version " + std::to_string(version) +
+                       " is not supported (this levgp reads " +
+                       std::to_string(kModelFormatVersion) + ")");
+  }
+
+  // Kernel.
+  const Json* kernel_json = reader.Field(document, "kernel", "");
+  if (kernel_json == nullptr) return false;
+  std::string type_text;
+  if (!reader.String(*kernel_json, "type", "kernel", &type_text)) return false;
+  KernelType type;
+  if (!FromString(type_text, &type)) {
+    return reader.Fail("field 'kernel.type' is '" + type_text + "', expected 'se' or 'wendland'");
+  }
+  const Json* hyper = reader.Field(*kernel_json, "hyperparameters", "kernel");
+  if (hyper == nullptr) return false;
+  const std::string where = "kernel.hyperparameters";
+  double signal_variance = 0.0, scale = 0.0, noise_variance = 0.0;
+  if (!reader.Number(*hyper, "g2", where, &signal_variance)) return false;
+  if (!reader.Number(*hyper, type == KernelType::kWendland ? "radius" : "l2", where, &scale)) {
+    return false;
+  }
+  if (!reader.Number(*hyper, "w2", where, &noise_variance)) return false;
+  int smoothness = 1;
+  if (!reader.Integer(*kernel_json, "smoothness", "kernel", &smoothness)) return false;
+  std::vector<double> input_scales;
+  if (!reader.Vector(*kernel_json, "input_scales", "kernel", &input_scales)) return false;
+  Kernel kernel = type == KernelType::kWendland
+                      ? Kernel::Wendland(signal_variance, scale, noise_variance, smoothness)
+                      : Kernel::SquaredExponential(signal_variance, scale, noise_variance);
+  kernel.set_input_scales(input_scales);
+
+  // Options that matter for prediction.
+  LeveragedGP::Options options;
+  std::string modulation_text;
+  if (!reader.String(document, "modulation", "", &modulation_text)) return false;
+  if (!FromString(modulation_text, &options.modulation)) {
+    return reader.Fail("field 'modulation' is '" + modulation_text +
+                       "', expected 'smooth' or 'linear'");
+  }
+  const Json* likelihood = reader.Field(document, "likelihood", "");
+  if (likelihood == nullptr) return false;
+  std::string solver_text;
+  if (!reader.String(*likelihood, "solver", "likelihood", &solver_text)) return false;
+  if (!FromString(solver_text, &options.likelihood.solver)) {
+    return reader.Fail("field 'likelihood.solver' is '" + solver_text +
+                       "', expected 'dense', 'cholmod' or 'auto'");
+  }
+  if (!reader.Integer(*likelihood, "dense_below", "likelihood", &options.likelihood.dense_below) ||
+      !reader.Number(*likelihood, "max_sparse_density", "likelihood",
+                     &options.likelihood.max_sparse_density) ||
+      !reader.Integer(*likelihood, "threads", "likelihood", &options.likelihood.threads)) {
+    return false;
+  }
+
+  // Column names and training data.
+  ModelMetadata loaded_meta;
+  if (!reader.StringList(document, "input_columns", "", &loaded_meta.input_columns) ||
+      !reader.StringList(document, "output_columns", "", &loaded_meta.output_columns)) {
+    return false;
+  }
+  const auto description = document.find("description");
+  if (description != document.end() && description->is_string()) {
+    loaded_meta.description = description->get<std::string>();
+  }
+  const int d = static_cast<int>(loaded_meta.input_columns.size());
+  const int m = static_cast<int>(loaded_meta.output_columns.size());
+  if (d == 0) return reader.Fail("field 'input_columns' is empty");
+  if (m == 0) return reader.Fail("field 'output_columns' is empty");
+  if (!input_scales.empty() && static_cast<int>(input_scales.size()) != d) {
+    return reader.Fail("field 'kernel.input_scales' has " + std::to_string(input_scales.size()) +
+                       " entries, expected " + std::to_string(d) + " (one per input column)");
+  }
+  std::string kernel_error;
+  if (!kernel.IsValid(d, &kernel_error)) return reader.Fail("invalid kernel: " + kernel_error);
+
+  const Json* training = reader.Field(document, "training", "");
+  if (training == nullptr) return false;
+  int n = 0;
+  if (!reader.Integer(*training, "n", "training", &n)) return false;
+  if (n <= 0) return reader.Fail("field 'training.n' is " + std::to_string(n) + ", expected > 0");
+  Eigen::MatrixXd inputs, outputs;
+  if (!reader.Matrix(*training, "inputs", "training", n, d, &inputs) ||
+      !reader.Matrix(*training, "outputs", "training", n, m, &outputs)) {
+    return false;
+  }
+  std::vector<double> leverage_values;
+  if (!reader.Vector(*training, "leverage", "training", &leverage_values)) return false;
+  if (static_cast<int>(leverage_values.size()) != n) {
+    return reader.Fail("field 'training.leverage' has " + std::to_string(leverage_values.size()) +
+                       " entries, expected " + std::to_string(n) + " (one per training row)");
+  }
+  const Eigen::VectorXd leverage =
+      Eigen::Map<const Eigen::VectorXd>(leverage_values.data(), n);
+
+  std::string options_error;
+  if (!options.IsValid(&options_error)) return reader.Fail("invalid options: " + options_error);
+
+  auto loaded = std::make_unique<LeveragedGP>(kernel, options);
+  std::string condition_error;
+  if (!loaded->Condition(inputs, outputs, leverage, &condition_error)) {
+    return reader.Fail("cannot condition the model on its training data: " + condition_error);
+  }
+  *model = std::move(loaded);
+  if (meta != nullptr) *meta = std::move(loaded_meta);
+  return true;
+}
+
+}  // namespace
+
+bool SaveModel(const LeveragedGP& model, const ModelMetadata& meta, const std::string& path,
+               std::string* error) {
+  if (!model.is_conditioned()) {
+    *error = path + ": cannot save a model that was neither fitted nor conditioned";
+    return false;
+  }
+  const int d = static_cast<int>(model.inputs().cols());
+  const int m = static_cast<int>(model.outputs().cols());
+  const int n = static_cast<int>(model.inputs().rows());
+  const std::vector<std::string> input_columns =
+      meta.input_columns.empty() ? DefaultNames("x", d) : meta.input_columns;
+  const std::vector<std::string> output_columns =
+      meta.output_columns.empty() ? DefaultNames("y", m) : meta.output_columns;
+  if (static_cast<int>(input_columns.size()) != d) {
+    *error = path + ": " + std::to_string(input_columns.size()) + " input column names for " +
+             std::to_string(d) + " input dimensions";
+    return false;
+  }
+  if (static_cast<int>(output_columns.size()) != m) {
+    *error = path + ": " + std::to_string(output_columns.size()) + " output column names for " +
+             std::to_string(m) + " outputs";
+    return false;
+  }
+  if (model.leverage().size() != n || model.outputs().rows() != n) {
+    *error = path + ": the model's leverages, inputs and outputs disagree in length";
+    return false;
+  }
+
+  std::string content;
+  try {
+    const Kernel& kernel = model.kernel();
+    Json hyper = Json::object();
+    // The stored values, not exp(log(.)), so that they survive bit for bit.
+    hyper["g2"] = kernel.signal_variance();
+    if (kernel.type() == KernelType::kWendland) {
+      hyper["radius"] = kernel.support_radius();
+    } else {
+      hyper["l2"] = kernel.length_scale2();
+    }
+    hyper["w2"] = kernel.noise_variance();
+
+    Json document = Json::object();
+    document["format"] = kModelFormat;
+    document["format_version"] = kModelFormatVersion;
+    document["kernel"] = {{"type", ToString(kernel.type())},
+                          {"hyperparameters", hyper},
+                          {"hyperparameter_names", kernel.HyperparameterNames()},
+                          {"smoothness", kernel.smoothness()},
+                          {"input_scales", kernel.input_scales()}};
+    const LeveragedGP::Options& options = model.options();
+    document["modulation"] = ToString(options.modulation);
+    document["likelihood"] = {{"solver", ToString(options.likelihood.solver)},
+                              {"dense_below", options.likelihood.dense_below},
+                              {"max_sparse_density", options.likelihood.max_sparse_density},
+                              {"threads", options.likelihood.threads}};
+    document["input_columns"] = input_columns;
+    document["output_columns"] = output_columns;
+    Json leverage = Json::array();
+    for (Eigen::Index i = 0; i < model.leverage().size(); ++i) leverage.push_back(model.leverage()[i]);
+    document["training"] = {{"n", n},
+                            {"inputs", MatrixRows(model.inputs())},
+                            {"outputs", MatrixRows(model.outputs())},
+                            {"leverage", leverage}};
+    if (!meta.description.empty()) document["description"] = meta.description;
+    // nlohmann writes doubles in the shortest form that reads back to the same bits.
+    content = document.dump(1) + "\n";
+  } catch (const std::exception& e) {
+    *error = path + ": cannot encode the model as JSON: " + e.what();
+    return false;
+  }
+  return WriteFileAtomically(path, content, error);
+}
+
+bool LoadModel(const std::string& path, std::unique_ptr<LeveragedGP>* model, ModelMetadata* meta,
+               std::string* error) {
+  Json document;
+  if (!ParseDocument(path, &document, error)) return false;
+  try {
+    return LoadFromDocument(path, document, model, meta, error);
+  } catch (const std::exception& e) {
+    *error = path + ": malformed model file: " + e.what();
+    return false;
+  }
+}
+
+}  // namespace levgp
