@@ -11,7 +11,17 @@ namespace levgp {
 
 class CholmodCholesky : public Factorization {
  public:
-  CholmodCholesky();
+  /// Fill-reducing ordering of the symbolic analysis; exactly one is tried, so stats().ordering says
+  /// which one was used. kAmd is also the fallback when the CHOLMOD build lacks METIS.
+  enum class Ordering {
+    kMetis,             ///< METIS nested dissection: the smallest factor on 2-D point clouds.
+    kNestedDissection,  ///< CHOLMOD's own nested dissection (NESDIS, on top of METIS bisection).
+    kAmd,               ///< Approximate minimum degree: fastest analysis, larger factor.
+  };
+  static const char* ToString(Ordering ordering);
+
+  CholmodCholesky();  ///< Uses Ordering::kMetis.
+  explicit CholmodCholesky(Ordering ordering);
   ~CholmodCholesky() override;
   CholmodCholesky(const CholmodCholesky&) = delete;
   CholmodCholesky& operator=(const CholmodCholesky&) = delete;

@@ -1,0 +1,157 @@
+#include "levgp/kernels/neighbor_search.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstddef>
+#include <exception>
+#include <limits>
+#include <stdexcept>
+#include <utility>
+#include <vector>
+
+#include <nanoflann.hpp>
+#include <omp.h>
+
+namespace levgp {
+namespace {
+
+// Rows of an n x d Eigen matrix as nanoflann's dataset.
+class PointCloudAdaptor {
+ public:
+  explicit PointCloudAdaptor(const Eigen::MatrixXd& points) : points_(points) {}
+  size_t kdtree_get_point_count() const { return static_cast<size_t>(points_.rows()); }
+  double kdtree_get_pt(size_t index, size_t dim) const {
+    return points_(static_cast<Eigen::Index>(index), static_cast<Eigen::Index>(dim));
+  }
+  template <class BoundingBox>
+  bool kdtree_get_bbox(BoundingBox& /*bbox*/) const {
+    return false;
+  }
+
+ private:
+  const Eigen::MatrixXd& points_;
+};
+
+using KdTree = nanoflann::KDTreeSingleIndexAdaptor<
+    nanoflann::L2_Simple_Adaptor<double, PointCloudAdaptor>, PointCloudAdaptor, -1, int>;
+
+// Squared distance summed in coordinate order, exactly as Kernel::ScaledDistance does, so that the
+// pattern holds a pair precisely when the compact kernel can be non-zero there.
+double SquaredDistance(const Eigen::MatrixXd& points, int a, int b) {
+  double s2 = 0.0;
+  for (Eigen::Index k = 0; k < points.cols(); ++k) {
+    const double diff = points(a, k) - points(b, k);
+    s2 += diff * diff;
+  }
+  return s2;
+}
+
+// Collects the rows i >= column of one query that lie strictly inside the radius. The tree is
+// pruned with a slightly inflated squared radius (so no rounding in nanoflann's own distance drops a
+// pair), and every candidate is re-tested with the kernel's criterion sqrt(s2) / radius < 1, so a
+// pair at distance exactly `radius` (where the Wendland kernel vanishes) is excluded.
+class LowerRadiusResultSet {
+ public:
+  LowerRadiusResultSet(const Eigen::MatrixXd& points, int column, double radius,
+                       std::vector<int>* rows)
+      : points_(points),
+        column_(column),
+        radius_(radius),
+        pruning_bound_(radius * radius * (1.0 + 1e-12)),
+        rows_(rows) {}
+
+  bool addPoint(double /*nanoflann_distance*/, int index) {
+    if (index >= column_ && std::sqrt(SquaredDistance(points_, index, column_)) / radius_ < 1.0) {
+      rows_->push_back(index);
+    }
+    return true;
+  }
+  double worstDist() const { return pruning_bound_; }
+  size_t size() const { return rows_->size(); }
+  bool full() const { return true; }
+
+ private:
+  const Eigen::MatrixXd& points_;
+  const int column_;
+  const double radius_;
+  const double pruning_bound_;
+  std::vector<int>* rows_;
+};
+
+SparseMatrix DiagonalPattern(int n) {
+  SparseMatrix pattern(n, n);
+  pattern.resizeNonZeros(n);
+  for (int j = 0; j <= n; ++j) pattern.outerIndexPtr()[j] = j;
+  for (int j = 0; j < n; ++j) {
+    pattern.innerIndexPtr()[j] = j;
+    pattern.valuePtr()[j] = 0.0;
+  }
+  return pattern;
+}
+
+}  // namespace
+
+SparseMatrix NeighborPattern(const Eigen::MatrixXd& points, double radius, int threads) {
+  const int n = static_cast<int>(points.rows());
+  const int dim = static_cast<int>(points.cols());
+  // Only the diagonal when no pair can be strictly closer than the radius (or there is no space).
+  if (n == 0 || dim == 0 || !(radius > 0.0)) return DiagonalPattern(n);
+
+  const PointCloudAdaptor adaptor(points);
+  const KdTree tree(dim, adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(/*leaf_max_size=*/16));
+
+  // Contiguous chunks of columns, many more than threads for load balance on clustered points; each
+  // chunk's rows are kept in column order, so the inner array is their concatenation.
+  const int num_threads = threads > 0 ? threads : omp_get_max_threads();
+  const int num_chunks = std::max(1, std::min(n, 16 * num_threads));
+  std::vector<std::vector<int>> chunk_rows(num_chunks);
+  std::vector<int> column_count(n, 0);
+  std::exception_ptr failure;
+  std::atomic<bool> failed(false);
+
+#pragma omp parallel for schedule(dynamic, 1) num_threads(num_threads)
+  for (int chunk = 0; chunk < num_chunks; ++chunk) {
+    // Nothing thrown in here may leave the parallel region: record the first failure and stop.
+    if (failed.load()) continue;
+    try {
+      const int begin = static_cast<int>(static_cast<long long>(chunk) * n / num_chunks);
+      const int end = static_cast<int>(static_cast<long long>(chunk + 1) * n / num_chunks);
+      std::vector<int>& rows = chunk_rows[chunk];
+      std::vector<double> query(dim);
+      const nanoflann::SearchParams params(/*checks_IGNORED_=*/32, /*eps_=*/0.0f,
+                                           /*sorted_=*/false);
+      for (int j = begin; j < end; ++j) {
+        for (int k = 0; k < dim; ++k) query[k] = points(j, k);
+        const size_t first = rows.size();
+        LowerRadiusResultSet result(points, j, radius, &rows);
+        tree.findNeighbors(result, query.data(), params);
+        std::sort(rows.begin() + static_cast<std::ptrdiff_t>(first), rows.end());
+        column_count[j] = static_cast<int>(rows.size() - first);
+      }
+    } catch (...) {
+#pragma omp critical(levgp_neighbor_search_failure)
+      {
+        if (!failed.exchange(true)) failure = std::current_exception();
+      }
+    }
+  }
+  if (failure) std::rethrow_exception(failure);
+
+  SparseMatrix pattern(n, n);
+  long long nnz = 0;
+  for (int j = 0; j < n; ++j) nnz += column_count[j];
+  if (nnz > std::numeric_limits<int>::max()) {
+    throw std::length_error("NeighborPattern: more non-zeros than an int index can hold");
+  }
+  pattern.resizeNonZeros(static_cast<Eigen::Index>(nnz));
+  int* outer = pattern.outerIndexPtr();
+  outer[0] = 0;
+  for (int j = 0; j < n; ++j) outer[j + 1] = outer[j] + column_count[j];
+  int* inner = pattern.innerIndexPtr();
+  for (const std::vector<int>& rows : chunk_rows) inner = std::copy(rows.begin(), rows.end(), inner);
+  std::fill(pattern.valuePtr(), pattern.valuePtr() + nnz, 0.0);
+  return pattern;
+}
+
+}  // namespace levgp
