@@ -49,6 +49,7 @@ target_link_options(levgp PUBLIC ${LEVGP_SANITIZER_FLAGS})
 file(GLOB LEVGP_CLI_SOURCES CONFIGURE_DEPENDS src/cli/*.cc)
 add_executable(levgp_cli ${LEVGP_CLI_SOURCES})
 set_target_properties(levgp_cli PROPERTIES OUTPUT_NAME levgp)
+target_include_directories(levgp_cli PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(levgp_cli PRIVATE levgp::levgp CLI11::CLI11)
 target_compile_options(levgp_cli PRIVATE ${LEVGP_WARNINGS} ${LEVGP_SANITIZER_FLAGS})
 

@@ -77,6 +77,7 @@ class MarginalLikelihood {
   /// alpha = K^-1 Y of the last successful Evaluate (n x m).
   const Eigen::MatrixXd& alpha() const { return alpha_; }
 
+  const Eigen::MatrixXd& outputs() const { return outputs_; }
   int num_samples() const { return static_cast<int>(outputs_.rows()); }
   int num_outputs() const { return static_cast<int>(outputs_.cols()); }
   const Kernel& kernel() const { return matrix_.kernel(); }
@@ -101,6 +102,8 @@ class MarginalLikelihood {
   bool analyzed_ = false;
   SparseMatrix sparse_K_;
   Eigen::MatrixXd alpha_;
+  Eigen::VectorXd factorized_leverage_;  ///< Leverage of the current factorisation (empty: none).
+  double factorized_jitter_ = 0.0;
   int evaluations_ = 0;
 };
 

@@ -74,7 +74,8 @@ class LeveragedGP {
     std::string FullReport() const;
   };
 
-  LeveragedGP(const Kernel& kernel, const Options& options = Options());
+  explicit LeveragedGP(const Kernel& kernel);
+  LeveragedGP(const Kernel& kernel, const Options& options);
   ~LeveragedGP();
   LeveragedGP(LeveragedGP&&) noexcept;
   LeveragedGP& operator=(LeveragedGP&&) noexcept;

@@ -39,7 +39,8 @@ class HyperparameterFit {
     std::string BriefReport() const;
   };
 
-  explicit HyperparameterFit(const Options& options = Options()) : options_(options) {}
+  HyperparameterFit();
+  explicit HyperparameterFit(const Options& options) : options_(options) {}
 
   /// Maximises L over the free log hyperparameters of likelihood->kernel() at fixed leverage; leaves the
   /// best kernel in the likelihood and returns it in *kernel. Returns false on numerical failure.

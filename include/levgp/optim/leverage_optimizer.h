@@ -123,7 +123,8 @@ class LeverageOptimizer {
     std::string FullReport() const;
   };
 
-  explicit LeverageOptimizer(const Options& options = Options()) : options_(options) {}
+  LeverageOptimizer();
+  explicit LeverageOptimizer(const Options& options) : options_(options) {}
 
   /// Minimises from *parameters (the start, in [0, 1]) and leaves the result there.
   void Minimize(LeverageObjective* objective, Eigen::VectorXd* parameters, Summary* summary) const;

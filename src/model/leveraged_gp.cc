@@ -1,0 +1,311 @@
+#include "levgp/model/leveraged_gp.h"
+
+#include <chrono>
+#include <cmath>
+#include <random>
+#include <sstream>
+
+#include "kernels/parallel.h"
+
+namespace levgp {
+namespace {
+
+bool AllFinite(const Eigen::MatrixXd& m) { return m.allFinite(); }
+
+// Diagonal of K^-1 from the current factorisation: the full inverse would be n x n on the sparse
+// path, so the sparse inverse subset (which holds the diagonal) serves both.
+Eigen::VectorXd InverseDiagonal(const Factorization& factorization) {
+  const SparseMatrix subset = factorization.SparseInverseSubset();
+  return subset.diagonal();
+}
+
+}  // namespace
+
+const char* ToString(StartRule rule) {
+  switch (rule) {
+    case StartRule::kJitter:
+      return "jitter";
+    case StartRule::kGiven:
+      return "given";
+    default:
+      return "residual";
+  }
+}
+
+bool FromString(const std::string& text, StartRule* rule) {
+  if (text == "residual") {
+    *rule = StartRule::kResidual;
+  } else if (text == "jitter") {
+    *rule = StartRule::kJitter;
+  } else if (text == "given") {
+    *rule = StartRule::kGiven;
+  } else {
+    return false;
+  }
+  return true;
+}
+
+bool LeveragedGP::Options::IsValid(std::string* error) const {
+  auto fail = [error](const std::string& what) {
+    if (error) *error = what;
+    return false;
+  };
+  if (!likelihood.IsValid(error)) return false;
+  if (!optimizer.IsValid(error)) return false;
+  if (!(start_threshold > 0.0)) return fail("start_threshold must be positive");
+  if (!(start_jitter >= 0.0 && start_jitter < 1.0)) return fail("start_jitter must lie in [0, 1)");
+  if (max_alternations < 1) return fail("max_alternations must be >= 1");
+  for (int id : groups)
+    if (id < 0) return fail("group ids must be non-negative");
+  return true;
+}
+
+std::string LeveragedGP::Summary::BriefReport() const {
+  std::ostringstream s;
+  s << (success ? "Fit succeeded" : "Fit failed") << " (" << message << "): solver " << solver
+    << ", start " << ToString(start) << ", " << alternations << " alternation(s), objective "
+    << final_objective << ", LML " << final_log_marginal_likelihood << ", sparsity " << sparsity
+    << ", " << seconds << " s";
+  if (jitter > 0.0) s << ", jitter " << jitter;
+  return s.str();
+}
+
+std::string LeveragedGP::Summary::FullReport() const {
+  std::ostringstream s;
+  s << BriefReport() << "\n";
+  for (size_t k = 0; k < optimizer.size(); ++k) {
+    if (k < hyperparameters.size()) s << "  " << hyperparameters[k].BriefReport() << "\n";
+    s << "  " << optimizer[k].BriefReport() << "\n";
+  }
+  return s.str();
+}
+
+LeveragedGP::LeveragedGP(const Kernel& kernel) : LeveragedGP(kernel, Options()) {}
+LeveragedGP::LeveragedGP(const Kernel& kernel, const Options& options)
+    : kernel_(kernel), options_(options) {}
+LeveragedGP::~LeveragedGP() = default;
+LeveragedGP::LeveragedGP(LeveragedGP&&) noexcept = default;
+LeveragedGP& LeveragedGP::operator=(LeveragedGP&&) noexcept = default;
+
+bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                          std::string* error) {
+  auto fail = [error](const std::string& what) {
+    if (error) *error = what;
+    return false;
+  };
+  likelihood_.reset();
+  if (inputs.rows() == 0) return fail("no training samples");
+  if (inputs.cols() == 0) return fail("no input columns");
+  if (outputs.cols() == 0) return fail("no output columns");
+  if (inputs.rows() != outputs.rows()) {
+    return fail(std::to_string(inputs.rows()) + " input rows but " +
+                std::to_string(outputs.rows()) + " output rows");
+  }
+  if (!AllFinite(inputs)) return fail("inputs contain a non-finite value");
+  if (!AllFinite(outputs)) return fail("outputs contain a non-finite value");
+  if (!kernel_.IsValid(static_cast<int>(inputs.cols()), error)) return false;
+  if (!options_.IsValid(error)) return false;
+  if (!options_.groups.empty() && options_.groups.size() != static_cast<size_t>(inputs.rows()))
+    return fail("groups need one id per sample");
+  inputs_ = inputs;
+  outputs_ = outputs;
+  likelihood_ = std::make_unique<MarginalLikelihood>(inputs, outputs, kernel_, options_.modulation,
+                                                     options_.likelihood);
+  return true;
+}
+
+bool LeveragedGP::Condition(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                            const Eigen::VectorXd& leverage, std::string* error) {
+  if (!Prepare(inputs, outputs, error)) return false;
+  if (leverage.size() != inputs.rows()) {
+    likelihood_.reset();
+    if (error) *error = "need one leverage per sample";
+    return false;
+  }
+  if (!leverage.allFinite() || leverage.minCoeff() < -1.0 || leverage.maxCoeff() > 1.0) {
+    likelihood_.reset();
+    if (error) *error = "leverages must lie in [-1, 1]";
+    return false;
+  }
+  leverage_ = leverage;
+  LikelihoodEvaluation evaluation;
+  if (!likelihood_->Evaluate(leverage_, false, false, &evaluation, error)) {
+    likelihood_.reset();
+    return false;
+  }
+  return true;
+}
+
+bool LeaveOneOutResiduals(MarginalLikelihood* likelihood, const Eigen::VectorXd& leverage,
+                          Eigen::MatrixXd* standardized, std::string* error) {
+  LikelihoodEvaluation evaluation;
+  if (!likelihood->Evaluate(leverage, false, false, &evaluation, error)) return false;
+  const Eigen::VectorXd diagonal = InverseDiagonal(likelihood->factorization());
+  *standardized = likelihood->alpha().array().colwise() / diagonal.array().sqrt();
+  return true;
+}
+
+Eigen::VectorXd LeveragedGP::StartingLeverage(const Eigen::VectorXd& initial_leverage) {
+  const int n = static_cast<int>(inputs_.rows());
+  std::mt19937_64 engine(options_.seed);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  Eigen::VectorXd start = Eigen::VectorXd::Ones(n);
+  if (options_.start == StartRule::kGiven && initial_leverage.size() == n) {
+    start = initial_leverage.cwiseMax(0.0).cwiseMin(1.0);
+  } else if (options_.start == StartRule::kResidual) {
+    Eigen::MatrixXd z;
+    std::string error;
+    if (LeaveOneOutResiduals(likelihood_.get(), Eigen::VectorXd::Ones(n), &z, &error)) {
+      // One score per sample over all outputs: the root mean square of its standardised residuals.
+      const Eigen::VectorXd score = (z.array().square().rowwise().mean()).sqrt();
+      for (int i = 0; i < n; ++i) {
+        if (score[i] > options_.start_threshold) start[i] = options_.start_threshold / score[i];
+      }
+    }
+  }
+  // Break the symmetry of g = 1 (a stationary point of the smooth modulation), reproducibly.
+  for (int i = 0; i < n; ++i) start[i] = std::max(0.0, start[i] - options_.start_jitter * uniform(engine));
+  return start;
+}
+
+bool LeveragedGP::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                      Summary* summary, const Eigen::VectorXd& initial_leverage) {
+  const auto started = std::chrono::steady_clock::now();
+  *summary = Summary();
+  summary->start = options_.start;
+  std::string error;
+  if (!Prepare(inputs, outputs, &error)) {
+    summary->message = error;
+    return false;
+  }
+  summary->solver = likelihood_->is_sparse() ? "cholmod" : "dense";
+  const int n = static_cast<int>(inputs.rows());
+  LikelihoodObjective objective(likelihood_.get(), options_.groups);
+  const LeverageOptimizer optimizer(options_.optimizer);
+  const HyperparameterFit hyper_fit(options_.hyperparameter_fit);
+
+  if (options_.fit_hyperparameters) {
+    // Hyperparameters of the plain GP first: the residual start needs a sensible kernel.
+    HyperparameterFit::Summary hyper_summary;
+    if (!hyper_fit.Fit(likelihood_.get(), Eigen::VectorXd::Ones(n), &kernel_, &hyper_summary)) {
+      summary->message = hyper_summary.message;
+      likelihood_.reset();
+      return false;
+    }
+    summary->hyperparameters.push_back(hyper_summary);
+  }
+  Eigen::VectorXd parameters;
+  {
+    const Eigen::VectorXd start = StartingLeverage(initial_leverage);
+    if (options_.groups.empty()) {
+      parameters = start;
+    } else {
+      // A group starts at the mean of its samples' starts.
+      parameters = Eigen::VectorXd::Zero(objective.NumParameters());
+      Eigen::VectorXd counts = Eigen::VectorXd::Zero(objective.NumParameters());
+      for (int i = 0; i < n; ++i) {
+        parameters[options_.groups[i]] += start[i];
+        counts[options_.groups[i]] += 1.0;
+      }
+      parameters = parameters.cwiseQuotient(counts.cwiseMax(1.0));
+    }
+  }
+  double previous_objective = std::numeric_limits<double>::infinity();
+  for (int alternation = 0; alternation < options_.max_alternations; ++alternation) {
+    if (alternation > 0) {
+      HyperparameterFit::Summary hyper_summary;
+      if (!hyper_fit.Fit(likelihood_.get(), objective.Expand(parameters), &kernel_,
+                         &hyper_summary)) {
+        summary->message = hyper_summary.message;
+        likelihood_.reset();
+        return false;
+      }
+      summary->hyperparameters.push_back(hyper_summary);
+    }
+    LeverageOptimizer::Summary plm;
+    optimizer.Minimize(&objective, &parameters, &plm);
+    summary->optimizer.push_back(plm);
+    summary->alternations = alternation + 1;
+    if (!plm.IsSolutionUsable()) {
+      summary->message = plm.message;
+      likelihood_.reset();
+      return false;
+    }
+    summary->final_objective = plm.final_objective;
+    if (!options_.fit_hyperparameters) break;
+    if (std::abs(previous_objective - plm.final_objective) <=
+        options_.alternation_tolerance * (1.0 + std::abs(plm.final_objective)))
+      break;
+    previous_objective = plm.final_objective;
+  }
+  leverage_ = objective.Expand(parameters);
+  LikelihoodEvaluation evaluation;
+  if (!likelihood_->Evaluate(leverage_, false, false, &evaluation, &error)) {
+    summary->message = error;
+    likelihood_.reset();
+    return false;
+  }
+  summary->success = true;
+  summary->message = summary->optimizer.back().message;
+  summary->final_log_marginal_likelihood = evaluation.log_marginal_likelihood;
+  summary->sparsity = SparsityLevel(leverage_);
+  summary->jitter = evaluation.jitter;
+  summary->seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  return true;
+}
+
+bool LeveragedGP::Predict(const Eigen::MatrixXd& test_inputs, Prediction* prediction,
+                          std::string* error) const {
+  if (!likelihood_) {
+    if (error) *error = "the model is not fitted (call Fit or Condition first)";
+    return false;
+  }
+  if (test_inputs.cols() != inputs_.cols()) {
+    if (error) {
+      *error = "test inputs have " + std::to_string(test_inputs.cols()) + " columns, the model " +
+               std::to_string(inputs_.cols());
+    }
+    return false;
+  }
+  if (!test_inputs.allFinite()) {
+    if (error) *error = "test inputs contain a non-finite value";
+    return false;
+  }
+  const int n = static_cast<int>(inputs_.rows());
+  const int d = static_cast<int>(inputs_.cols());
+  const int n_test = static_cast<int>(test_inputs.rows());
+  const int m = static_cast<int>(outputs_.cols());
+  const Kernel& kernel = likelihood_->kernel();
+  const Modulation modulation = options_.modulation;
+  prediction->mean.resize(n_test, m);
+  prediction->variance.resize(n_test);
+  const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> train = inputs_;
+  const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> test = test_inputs;
+  const Eigen::VectorXd modulation_to_test = leverage_.unaryExpr(
+      [modulation](double g) { return Modulate(modulation, 1.0, g); });
+  // Test points in blocks, so that the cross-covariance never exceeds n x kBlock.
+  constexpr int kBlock = 256;
+  const int threads = internal::ThreadCount(options_.likelihood.threads);
+  for (int begin = 0; begin < n_test; begin += kBlock) {
+    const int count = std::min(kBlock, n_test - begin);
+    Eigen::MatrixXd cross(n, count);
+#pragma omp parallel for schedule(static) num_threads(threads)
+    for (int c = 0; c < count; ++c) {
+      for (int i = 0; i < n; ++i) {
+        cross(i, c) =
+            modulation_to_test[i] * kernel.Evaluate(train.row(i).data(), test.row(begin + c).data(), d);
+      }
+    }
+    prediction->mean.middleRows(begin, count) = cross.transpose() * likelihood_->alpha();
+    const Eigen::MatrixXd solved = likelihood_->factorization().Solve(cross);
+    for (int c = 0; c < count; ++c) {
+      const double prior = kernel.Evaluate(test.row(begin + c).data(), test.row(begin + c).data(), d);
+      prediction->variance[begin + c] = std::max(0.0, prior - cross.col(c).dot(solved.col(c)));
+    }
+  }
+  prediction->noisy_variance = prediction->variance.array() + kernel.noise_variance();
+  return true;
+}
+
+}  // namespace levgp

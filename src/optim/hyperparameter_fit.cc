@@ -1,0 +1,243 @@
+#include "levgp/optim/hyperparameter_fit.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <sstream>
+
+#include <ceres/gradient_problem.h>
+#include <ceres/gradient_problem_solver.h>
+
+namespace levgp {
+namespace {
+
+double Sigmoid(double u) { return 1.0 / (1.0 + std::exp(-u)); }
+
+double OutputVariance(const Eigen::MatrixXd& outputs) {
+  if (outputs.rows() < 2) return 1.0;
+  const Eigen::RowVectorXd mean = outputs.colwise().mean();
+  const double variance =
+      (outputs.rowwise() - mean).array().square().sum() / ((outputs.rows() - 1.0) * outputs.cols());
+  return variance > 0.0 && std::isfinite(variance) ? variance : 1.0;
+}
+
+double InputDiameter(const Eigen::MatrixXd& inputs) {
+  if (inputs.rows() == 0) return 1.0;
+  const double diameter = (inputs.colwise().maxCoeff() - inputs.colwise().minCoeff()).norm();
+  return diameter > 0.0 && std::isfinite(diameter) ? diameter : 1.0;
+}
+
+// -L over the free log hyperparameters u (sigmoid-reparametrised into their box), for Ceres.
+// Nothing may be thrown through Ceres: failures become `return false`, which Ceres treats as an
+// infeasible point and backs off from.
+class NegativeLogMarginal : public ceres::FirstOrderFunction {
+ public:
+  NegativeLogMarginal(MarginalLikelihood* likelihood, const Eigen::VectorXd& leverage,
+                      const Eigen::VectorXd& start, const std::vector<int>& free,
+                      const Eigen::VectorXd& lower, const Eigen::VectorXd& upper)
+      : likelihood_(likelihood),
+        leverage_(leverage),
+        start_(start),
+        free_(free),
+        lower_(lower),
+        upper_(upper) {}
+
+  int NumParameters() const override { return static_cast<int>(free_.size()); }
+
+  Eigen::VectorXd LogHyper(const double* u) const {
+    Eigen::VectorXd log_hyper = start_;
+    for (size_t k = 0; k < free_.size(); ++k) {
+      const int h = free_[k];
+      log_hyper[h] = lower_[h] + (upper_[h] - lower_[h]) * Sigmoid(u[k]);
+    }
+    return log_hyper;
+  }
+
+  bool Evaluate(const double* u, double* cost, double* gradient) const override {
+    try {
+      Kernel kernel = likelihood_->kernel();
+      kernel.SetLogHyperparameters(LogHyper(u));
+      likelihood_->SetKernel(kernel);
+      LikelihoodEvaluation evaluation;
+      std::string error;
+      if (!likelihood_->Evaluate(leverage_, false, gradient != nullptr, &evaluation, &error))
+        return false;
+      *cost = -evaluation.log_marginal_likelihood;
+      if (gradient) {
+        for (size_t k = 0; k < free_.size(); ++k) {
+          const int h = free_[k];
+          const double s = Sigmoid(u[k]);
+          gradient[k] = -evaluation.log_hyper_gradient[h] * (upper_[h] - lower_[h]) * s * (1.0 - s);
+        }
+      }
+      return std::isfinite(*cost);
+    } catch (...) {
+      return false;
+    }
+  }
+
+ private:
+  MarginalLikelihood* likelihood_;
+  Eigen::VectorXd leverage_;
+  Eigen::VectorXd start_;
+  std::vector<int> free_;
+  Eigen::VectorXd lower_;
+  Eigen::VectorXd upper_;
+};
+
+}  // namespace
+
+bool HyperparameterFit::Options::IsValid(int num_hyperparameters, std::string* error) const {
+  auto fail = [error](const std::string& what) {
+    if (error) *error = what;
+    return false;
+  };
+  if (lower_log_bounds.size() != upper_log_bounds.size())
+    return fail("lower and upper log bounds must have the same size");
+  if (lower_log_bounds.size() != 0 && lower_log_bounds.size() != num_hyperparameters)
+    return fail("log bounds need one entry per hyperparameter");
+  for (Eigen::Index i = 0; i < lower_log_bounds.size(); ++i) {
+    if (!(lower_log_bounds[i] < upper_log_bounds[i]))
+      return fail("log bound " + std::to_string(i) + " is empty (lower >= upper)");
+  }
+  if (max_iterations < 0) return fail("max_iterations must be >= 0");
+  return true;
+}
+
+std::string HyperparameterFit::Summary::BriefReport() const {
+  std::ostringstream s;
+  s << "Hyperparameters: " << (converged ? "converged" : "not converged") << ", " << iterations
+    << " iterations, LML " << initial_log_marginal_likelihood << " -> "
+    << final_log_marginal_likelihood << ", " << seconds << " s (" << message << ")";
+  return s.str();
+}
+
+void DefaultLogBounds(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                      const Kernel& kernel, Eigen::VectorXd* lower, Eigen::VectorXd* upper) {
+  const double variance = OutputVariance(outputs);
+  const double diameter = InputDiameter(inputs);
+  const std::vector<std::string> names = kernel.HyperparameterNames();
+  lower->resize(names.size());
+  upper->resize(names.size());
+  for (size_t h = 0; h < names.size(); ++h) {
+    double lo, hi;
+    if (names[h] == "g2") {
+      lo = 1e-4 * variance;
+      hi = 1e2 * variance;
+    } else if (names[h] == "l2") {
+      lo = std::pow(1e-3 * diameter, 2);
+      hi = std::pow(10.0 * diameter, 2);
+    } else if (names[h] == "radius") {
+      lo = 1e-3 * diameter;
+      hi = 10.0 * diameter;
+    } else if (names[h] == "w2") {
+      lo = 1e-8 * variance;
+      hi = 10.0 * variance;
+    } else {
+      lo = 1e-3;
+      hi = 1e3;
+    }
+    (*lower)[h] = std::log(lo);
+    (*upper)[h] = std::log(hi);
+  }
+}
+
+Kernel InitialKernel(KernelType type, const Eigen::MatrixXd& inputs,
+                     const Eigen::MatrixXd& outputs) {
+  const double variance = OutputVariance(outputs);
+  const double diameter = InputDiameter(inputs);
+  if (type == KernelType::kSquaredExponential)
+    return Kernel::SquaredExponential(variance, std::pow(0.1 * diameter, 2), 0.1 * variance);
+  const double n = std::max<double>(1.0, inputs.rows());
+  const double d = std::max<double>(1.0, inputs.cols());
+  // About 30 neighbours inside the support for points spread over the bounding box.
+  const double radius = diameter * std::min(1.0, std::pow(30.0 / n, 1.0 / d));
+  return Kernel::Wendland(variance, radius, 0.1 * variance);
+}
+
+HyperparameterFit::HyperparameterFit() : options_(Options()) {}
+
+bool HyperparameterFit::Fit(MarginalLikelihood* likelihood, const Eigen::VectorXd& leverage,
+                            Kernel* kernel, Summary* summary) const {
+  const auto started = std::chrono::steady_clock::now();
+  *summary = Summary();
+  const Kernel initial = likelihood->kernel();
+  const int num_hyper = initial.NumHyperparameters();
+  std::string error;
+  if (!options_.IsValid(num_hyper, &error)) {
+    summary->message = "invalid options: " + error;
+    return false;
+  }
+  const std::vector<std::string> names = initial.HyperparameterNames();
+  for (const std::string& name : options_.fixed) {
+    if (std::find(names.begin(), names.end(), name) == names.end()) {
+      summary->message = "cannot hold '" + name + "' fixed: this kernel has no such hyperparameter";
+      return false;
+    }
+  }
+  Eigen::VectorXd lower = options_.lower_log_bounds, upper = options_.upper_log_bounds;
+  if (lower.size() == 0) {
+    DefaultLogBounds(likelihood->kernel_matrix().inputs(), likelihood->outputs(), initial,
+                     &lower, &upper);
+  }
+  const Eigen::VectorXd start = initial.LogHyperparameters();
+  std::vector<int> free;
+  std::vector<double> u;
+  for (int h = 0; h < num_hyper; ++h) {
+    if (std::find(options_.fixed.begin(), options_.fixed.end(), names[h]) != options_.fixed.end())
+      continue;
+    free.push_back(h);
+    // Start inside the box: clamp, then invert the sigmoid.
+    const double span = upper[h] - lower[h];
+    const double s = std::min(1.0 - 1e-6, std::max(1e-6, (start[h] - lower[h]) / span));
+    u.push_back(std::log(s / (1.0 - s)));
+  }
+  LikelihoodEvaluation evaluation;
+  if (!likelihood->Evaluate(leverage, false, false, &evaluation, &error)) {
+    summary->message = "likelihood failed at the start: " + error;
+    return false;
+  }
+  summary->initial_log_marginal_likelihood = evaluation.log_marginal_likelihood;
+  summary->final_log_marginal_likelihood = evaluation.log_marginal_likelihood;
+  *kernel = initial;
+  if (free.empty()) {
+    summary->converged = true;
+    summary->message = "every hyperparameter is fixed";
+    return true;
+  }
+  auto* function = new NegativeLogMarginal(likelihood, leverage, start, free, lower, upper);
+  ceres::GradientProblem problem(function);  // takes ownership
+  ceres::GradientProblemSolver::Options solver_options;
+  solver_options.line_search_direction_type = ceres::LBFGS;
+  solver_options.max_num_iterations = options_.max_iterations;
+  solver_options.function_tolerance = options_.function_tolerance;
+  solver_options.gradient_tolerance = options_.gradient_tolerance;
+  solver_options.logging_type = ceres::SILENT;
+  solver_options.minimizer_progress_to_stdout = false;
+  ceres::GradientProblemSolver::Summary ceres_summary;
+  ceres::Solve(solver_options, problem, u.data(), &ceres_summary);
+  Kernel best = initial;
+  best.SetLogHyperparameters(function->LogHyper(u.data()));
+  likelihood->SetKernel(best);
+  if (!likelihood->Evaluate(leverage, false, false, &evaluation, &error)) {
+    likelihood->SetKernel(initial);
+    summary->message = "likelihood failed at the solution: " + error;
+    return false;
+  }
+  if (evaluation.log_marginal_likelihood < summary->initial_log_marginal_likelihood) {
+    // Never return something worse than the start.
+    best = initial;
+    likelihood->SetKernel(initial);
+    likelihood->Evaluate(leverage, false, false, &evaluation, &error);
+  }
+  *kernel = best;
+  summary->iterations = static_cast<int>(ceres_summary.iterations.size());
+  summary->final_log_marginal_likelihood = evaluation.log_marginal_likelihood;
+  summary->converged = ceres_summary.termination_type == ceres::CONVERGENCE;
+  summary->message = ceres_summary.message;
+  summary->seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  return true;
+}
+
+}  // namespace levgp

@@ -1,0 +1,291 @@
+#include "levgp/optim/leverage_optimizer.h"
+
+#include <chrono>
+#include <cmath>
+#include <iomanip>
+#include <sstream>
+
+namespace levgp {
+
+const char* ToString(Regularizer regularizer) {
+  switch (regularizer) {
+    case Regularizer::kL1:
+      return "l1";
+    case Regularizer::kL2:
+      return "l2";
+    default:
+      return "none";
+  }
+}
+
+bool FromString(const std::string& text, Regularizer* regularizer) {
+  if (text == "l1") {
+    *regularizer = Regularizer::kL1;
+  } else if (text == "l2") {
+    *regularizer = Regularizer::kL2;
+  } else if (text == "none") {
+    *regularizer = Regularizer::kNone;
+  } else {
+    return false;
+  }
+  return true;
+}
+
+const char* ToString(LeverageOptimizer::Termination termination) {
+  switch (termination) {
+    case LeverageOptimizer::Termination::kFunctionTolerance:
+      return "function_tolerance";
+    case LeverageOptimizer::Termination::kGradientTolerance:
+      return "gradient_tolerance";
+    case LeverageOptimizer::Termination::kMaxIterations:
+      return "max_iterations";
+    case LeverageOptimizer::Termination::kNumericalFailure:
+      return "numerical_failure";
+    default:
+      return "not_run";
+  }
+}
+
+double SparsityLevel(const Eigen::VectorXd& leverage, double threshold) {
+  if (leverage.size() == 0) return 0.0;
+  return static_cast<double>((leverage.array() < 1.0 - threshold).count()) / leverage.size();
+}
+
+void ProximalStep(Regularizer regularizer, double lambda, double step, Eigen::VectorXd* u) {
+  const double shrink = step * lambda;
+  for (Eigen::Index i = 0; i < u->size(); ++i) {
+    double& g = (*u)[i];
+    switch (regularizer) {
+      case Regularizer::kL1: {
+        // Soft-threshold g - 1 by t lambda, i.e. move toward 1 by at most t lambda.
+        const double offset = g - 1.0;
+        g = 1.0 + (offset > shrink ? offset - shrink : offset < -shrink ? offset + shrink : 0.0);
+        break;
+      }
+      case Regularizer::kL2:
+        g = (g + shrink) / (1.0 + shrink);
+        break;
+      case Regularizer::kNone:
+        break;
+    }
+    g = std::min(1.0, std::max(0.0, g));
+  }
+}
+
+double RegularizerValue(Regularizer regularizer, double lambda, const Eigen::VectorXd& g) {
+  switch (regularizer) {
+    case Regularizer::kL1:
+      return lambda * (g.array() - 1.0).abs().sum();
+    case Regularizer::kL2:
+      return 0.5 * lambda * (g.array() - 1.0).square().sum();
+    default:
+      return 0.0;
+  }
+}
+
+bool LeverageOptimizer::Options::IsValid(std::string* error) const {
+  auto fail = [error](const std::string& what) {
+    if (error) *error = what;
+    return false;
+  };
+  if (!(lambda >= 0.0) || !std::isfinite(lambda)) return fail("lambda must be finite and >= 0");
+  if (!(function_tolerance >= 0.0)) return fail("function_tolerance must be >= 0");
+  if (!(gradient_tolerance >= 0.0)) return fail("gradient_tolerance must be >= 0");
+  if (max_iterations < 0) return fail("max_iterations must be >= 0");
+  if (!(step_shrink > 0.0 && step_shrink < 1.0)) return fail("step_shrink must lie in (0, 1)");
+  if (!(step_growth >= 1.0)) return fail("step_growth must be >= 1");
+  if (max_backtracks < 1) return fail("max_backtracks must be >= 1");
+  return true;
+}
+
+bool LeverageOptimizer::Summary::IsSolutionUsable() const {
+  return termination == Termination::kFunctionTolerance ||
+         termination == Termination::kGradientTolerance ||
+         termination == Termination::kMaxIterations;
+}
+
+std::string LeverageOptimizer::Summary::BriefReport() const {
+  std::ostringstream s;
+  s << "PLM: " << ToString(termination) << ", " << iterations << " iterations, objective "
+    << std::setprecision(10) << initial_objective << " -> " << final_objective << ", LML "
+    << final_log_marginal_likelihood << ", sparsity " << std::setprecision(3) << sparsity << ", "
+    << seconds << " s";
+  return s.str();
+}
+
+std::string LeverageOptimizer::Summary::FullReport() const {
+  std::ostringstream s;
+  s << BriefReport() << "\n" << message << "\n";
+  s << "iter        objective              LML        step    |proj grad|  sparsity   seconds\n";
+  for (const IterationRecord& r : trace) {
+    s << std::setw(4) << r.iteration << " " << std::setw(16) << std::setprecision(10)
+      << r.objective << " " << std::setw(16) << r.log_marginal_likelihood << " " << std::setw(11)
+      << std::setprecision(3) << r.step << " " << std::setw(12) << r.projected_gradient_norm << " "
+      << std::setw(9) << r.sparsity << " " << std::setw(9) << r.seconds << "\n";
+  }
+  return s.str();
+}
+
+LeverageOptimizer::LeverageOptimizer() : options_(Options()) {}
+
+void LeverageOptimizer::Minimize(LeverageObjective* objective, Eigen::VectorXd* parameters,
+                                 Summary* summary) const {
+  using Clock = std::chrono::steady_clock;
+  const auto started = Clock::now();
+  auto elapsed = [&started]() {
+    return std::chrono::duration<double>(Clock::now() - started).count();
+  };
+  *summary = Summary();
+  std::string error;
+  if (!options_.IsValid(&error)) {
+    summary->termination = Termination::kNumericalFailure;
+    summary->message = "invalid options: " + error;
+    return;
+  }
+  const Regularizer reg = options_.regularizer;
+  const double lambda = options_.lambda;
+  Eigen::VectorXd g = parameters->cwiseMax(0.0).cwiseMin(1.0);
+  double f = 0.0, lml = 0.0;
+  Eigen::VectorXd gradient;
+  ++summary->evaluations;
+  if (!objective->Evaluate(g, &f, &gradient, &lml, &error)) {
+    summary->termination = Termination::kNumericalFailure;
+    summary->message = "objective failed at the start: " + error;
+    return;
+  }
+  double F = f + RegularizerValue(reg, lambda, g);
+  summary->initial_objective = F;
+  // First trial step: a unit move of the largest gradient entry, a scale-free guess.
+  const double gmax = gradient.lpNorm<Eigen::Infinity>();
+  double step = gmax > 0.0 ? 1.0 / gmax : 1.0;
+  // FISTA state: extrapolation point y and momentum t.
+  Eigen::VectorXd previous = g;
+  double momentum = 1.0;
+  summary->termination = Termination::kMaxIterations;
+  summary->message = "reached max_iterations";
+  for (int iteration = 1; iteration <= options_.max_iterations; ++iteration) {
+    // Gradient at the extrapolated point when accelerating (one more evaluation), else at g.
+    Eigen::VectorXd base = g;
+    double f_base = f;
+    Eigen::VectorXd gradient_base = gradient;
+    if (options_.accelerate && iteration > 1) {
+      const double next_momentum = 0.5 * (1.0 + std::sqrt(1.0 + 4.0 * momentum * momentum));
+      base = (g + ((momentum - 1.0) / next_momentum) * (g - previous)).cwiseMax(0.0).cwiseMin(1.0);
+      momentum = next_momentum;
+      double lml_base;
+      ++summary->evaluations;
+      if (!objective->Evaluate(base, &f_base, &gradient_base, &lml_base, &error)) {
+        base = g;
+        f_base = f;
+        gradient_base = gradient;
+        momentum = 1.0;
+      }
+    }
+    // Backtracking on the sufficient-decrease condition of the proximal gradient step.
+    Eigen::VectorXd trial;
+    double f_trial = 0.0, lml_trial = 0.0;
+    bool accepted = false;
+    for (int b = 0; b < options_.max_backtracks; ++b) {
+      trial = base - step * gradient_base;
+      ProximalStep(reg, lambda, step, &trial);
+      const Eigen::VectorXd move = trial - base;
+      ++summary->evaluations;
+      if (objective->Evaluate(trial, &f_trial, nullptr, &lml_trial, &error) &&
+          f_trial <= f_base + gradient_base.dot(move) + move.squaredNorm() / (2.0 * step) +
+                         1e-12 * std::abs(f_base)) {
+        accepted = true;
+        break;
+      }
+      step *= options_.step_shrink;
+    }
+    if (!accepted) {
+      summary->termination = Termination::kNumericalFailure;
+      summary->message = "no step satisfied sufficient decrease" +
+                         (error.empty() ? std::string() : " (last error: " + error + ")");
+      break;
+    }
+    const double projected_gradient_norm = (trial - base).lpNorm<Eigen::Infinity>() / step;
+    const double F_trial = f_trial + RegularizerValue(reg, lambda, trial);
+    if (options_.accelerate && F_trial > F) {
+      // Adaptive restart (O'Donoghue & Candes): momentum made things worse, drop it and retry.
+      momentum = 1.0;
+      previous = g;
+      continue;
+    }
+    previous = g;
+    g = trial;
+    ++summary->evaluations;
+    if (!objective->Evaluate(g, &f, &gradient, &lml, &error)) {
+      summary->termination = Termination::kNumericalFailure;
+      summary->message = "gradient failed: " + error;
+      break;
+    }
+    const double F_previous = F;
+    F = f + RegularizerValue(reg, lambda, g);
+    summary->iterations = iteration;
+    IterationRecord record;
+    record.iteration = iteration;
+    record.objective = F;
+    record.log_marginal_likelihood = lml;
+    record.step = step;
+    record.projected_gradient_norm = projected_gradient_norm;
+    record.sparsity = SparsityLevel(g);
+    record.seconds = elapsed();
+    summary->trace.push_back(record);
+    if (options_.progress) options_.progress(iteration, F, lml, record.sparsity, record.seconds);
+    if (projected_gradient_norm <= options_.gradient_tolerance) {
+      summary->termination = Termination::kGradientTolerance;
+      summary->message = "projected gradient norm below gradient_tolerance";
+      break;
+    }
+    if (std::abs(F_previous - F) <= options_.function_tolerance * (1.0 + std::abs(F))) {
+      summary->termination = Termination::kFunctionTolerance;
+      summary->message = "relative objective change below function_tolerance";
+      break;
+    }
+    step *= options_.step_growth;
+  }
+  *parameters = g;
+  summary->final_objective = F;
+  summary->final_log_marginal_likelihood = lml;
+  summary->sparsity = SparsityLevel(g);
+  summary->seconds = elapsed();
+}
+
+LikelihoodObjective::LikelihoodObjective(MarginalLikelihood* likelihood, std::vector<int> groups)
+    : likelihood_(likelihood), groups_(std::move(groups)) {
+  for (int id : groups_) num_groups_ = std::max(num_groups_, id + 1);
+}
+
+int LikelihoodObjective::NumParameters() const {
+  return groups_.empty() ? likelihood_->num_samples() : num_groups_;
+}
+
+Eigen::VectorXd LikelihoodObjective::Expand(const Eigen::VectorXd& parameters) const {
+  if (groups_.empty()) return parameters;
+  Eigen::VectorXd leverage(groups_.size());
+  for (size_t i = 0; i < groups_.size(); ++i) leverage[i] = parameters[groups_[i]];
+  return leverage;
+}
+
+bool LikelihoodObjective::Evaluate(const Eigen::VectorXd& parameters, double* value,
+                                   Eigen::VectorXd* gradient, double* log_marginal_likelihood,
+                                   std::string* error) {
+  LikelihoodEvaluation evaluation;
+  if (!likelihood_->Evaluate(Expand(parameters), gradient != nullptr, false, &evaluation, error))
+    return false;
+  *value = -evaluation.log_marginal_likelihood;
+  if (log_marginal_likelihood) *log_marginal_likelihood = evaluation.log_marginal_likelihood;
+  if (gradient) {
+    if (groups_.empty()) {
+      *gradient = -evaluation.leverage_gradient;
+    } else {
+      *gradient = Eigen::VectorXd::Zero(num_groups_);
+      for (size_t i = 0; i < groups_.size(); ++i)
+        (*gradient)[groups_[i]] -= evaluation.leverage_gradient[i];
+    }
+  }
+  return true;
+}
+
+}  // namespace levgp

@@ -1,0 +1,166 @@
+// One property battery stamped out for every kernel: symmetry, positive semi-definiteness of the
+// plain and the leveraged matrix, and analytic gradients against finite differences.
+#include "levgp/kernels/kernel.h"
+
+#include <cmath>
+#include <random>
+
+#include <Eigen/Eigenvalues>
+#include <gtest/gtest.h>
+
+#include "levgp/kernels/kernel_matrix.h"
+
+namespace levgp {
+namespace {
+
+struct KernelCase {
+  const char* name;
+  Kernel kernel;
+  int dim;
+};
+
+Kernel WithArd(Kernel k, std::vector<double> scales) {
+  k.set_input_scales(scales);
+  return k;
+}
+
+std::vector<KernelCase> Cases() {
+  return {
+      {"se_1d", Kernel::SquaredExponential(1.3, 0.2, 0.01), 1},
+      {"se_2d", Kernel::SquaredExponential(0.7, 0.05, 0.01), 2},
+      {"se_ard_3d", WithArd(Kernel::SquaredExponential(1.0, 0.3, 0.01), {0.5, 1.5, 2.0}), 3},
+      {"wendland_k0_2d", Kernel::Wendland(1.0, 0.6, 0.01, 0), 2},
+      {"wendland_k1_2d", Kernel::Wendland(2.0, 0.5, 0.01, 1), 2},
+      {"wendland_k2_3d", Kernel::Wendland(1.0, 0.8, 0.01, 2), 3},
+      {"wendland_k3_1d", Kernel::Wendland(1.0, 0.4, 0.01, 3), 1},
+      {"wendland_k1_5d", Kernel::Wendland(1.0, 1.2, 0.01, 1), 5},
+      {"wendland_ard_2d", WithArd(Kernel::Wendland(1.0, 0.7, 0.01, 1), {0.8, 1.3}), 2},
+  };
+}
+
+class KernelProperties : public ::testing::TestWithParam<KernelCase> {};
+
+Eigen::MatrixXd RandomPoints(int n, int d, unsigned seed) {
+  std::mt19937 engine(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  Eigen::MatrixXd x(n, d);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < d; ++j) x(i, j) = u(engine);
+  return x;
+}
+
+TEST_P(KernelProperties, SymmetricAndPositiveSemiDefiniteWithRandomLeverages) {
+  const KernelCase& c = GetParam();
+  const Eigen::MatrixXd x = RandomPoints(60, c.dim, 3);
+  KernelMatrix matrix(x, KernelMatrix::Storage::kDense, 1);
+  Kernel noiseless = c.kernel;
+  noiseless.set_noise_variance(0.0);
+  matrix.SetKernel(noiseless);
+  std::mt19937 engine(5);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (Modulation modulation : {Modulation::kSmooth, Modulation::kLinear}) {
+    Eigen::VectorXd g(60);
+    for (int i = 0; i < 60; ++i) g[i] = u(engine);
+    Eigen::MatrixXd K;
+    matrix.AssembleDense(modulation, g, &K);
+    EXPECT_LT((K - K.transpose()).norm(), 1e-14);
+    const double smallest = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(K).eigenvalues()[0];
+    EXPECT_GT(smallest, -1e-9 * K.norm()) << c.name << " " << ToString(modulation);
+  }
+}
+
+TEST_P(KernelProperties, GradientMatchesFiniteDifferences) {
+  const KernelCase& c = GetParam();
+  const Eigen::MatrixXd x = RandomPoints(8, c.dim, 11) * 0.6;
+  const int hyper = c.kernel.NumHyperparameters() - 1;
+  std::vector<double> gradient(hyper);
+  for (int a = 0; a < 8; ++a) {
+    for (int b = a + 1; b < 8; ++b) {
+      const Eigen::VectorXd xa = x.row(a).transpose(), xb = x.row(b).transpose();
+      c.kernel.EvaluateWithGradient(xa.data(), xb.data(), c.dim, gradient.data());
+      for (int h = 0; h < hyper; ++h) {
+        const double step = 1e-6;
+        Kernel plus = c.kernel, minus = c.kernel;
+        Eigen::VectorXd lp = c.kernel.LogHyperparameters(), lm = lp;
+        lp[h] += step;
+        lm[h] -= step;
+        plus.SetLogHyperparameters(lp);
+        minus.SetLogHyperparameters(lm);
+        const double fd = (plus.Evaluate(xa.data(), xb.data(), c.dim) -
+                           minus.Evaluate(xa.data(), xb.data(), c.dim)) /
+                          (2 * step);
+        EXPECT_NEAR(gradient[h], fd, 1e-6 * (1.0 + std::abs(fd))) << c.name << " hyper " << h;
+      }
+    }
+  }
+}
+
+TEST_P(KernelProperties, ProfileDerivativeMatchesFiniteDifferences) {
+  const KernelCase& c = GetParam();
+  for (double r : {0.05, 0.3, 0.55, 0.9, 1.4}) {
+    const double fd = (c.kernel.Profile(r + 1e-6, c.dim) - c.kernel.Profile(r - 1e-6, c.dim)) / 2e-6;
+    EXPECT_NEAR(c.kernel.ProfileDerivative(r, c.dim), fd, 1e-6) << c.name << " r " << r;
+  }
+  EXPECT_DOUBLE_EQ(c.kernel.Profile(0.0, c.dim), 1.0);
+}
+
+INSTANTIATE_TEST_SUITE_P(AllKernels, KernelProperties, ::testing::ValuesIn(Cases()),
+                         [](const ::testing::TestParamInfo<KernelCase>& info) {
+                           return std::string(info.param.name);
+                         });
+
+TEST(Kernel, WendlandMatchesThePapersClosedFormInTwoDimensions) {
+  const Kernel k = Kernel::Wendland(2.0, 0.5, 0.0, 1);
+  for (double r : {0.0, 0.1, 0.5, 0.99, 1.0, 1.5}) {
+    const double expected = r < 1.0 ? std::pow(1 - r, 4) * (4 * r + 1) : 0.0;
+    EXPECT_NEAR(k.Profile(r, 2), expected, 1e-15);
+    const double x[2] = {0.0, 0.0}, y[2] = {0.5 * r, 0.0};
+    EXPECT_NEAR(k.Evaluate(x, y, 2), 2.0 * expected, 1e-15);
+  }
+}
+
+TEST(Kernel, SquaredExponentialIsEquationThree) {
+  const Kernel k = Kernel::SquaredExponential(1.7, 0.09, 0.0);
+  const double x[2] = {0.1, 0.2}, y[2] = {0.4, -0.1};
+  EXPECT_NEAR(k.Evaluate(x, y, 2), 1.7 * std::exp(-0.5 * 0.18 / 0.09), 1e-15);
+}
+
+TEST(Kernel, ModulationsAreTheirEquations) {
+  EXPECT_NEAR(Modulate(Modulation::kSmooth, 0.2, 0.9), std::cos(M_PI / 2 * -0.7), 1e-15);
+  EXPECT_NEAR(Modulate(Modulation::kLinear, 0.2, 0.9), 0.3, 1e-15);
+  EXPECT_NEAR(Modulate(Modulation::kSmooth, -1.0, 1.0), -1.0, 1e-15);  // a negative example
+  for (double a : {0.1, 0.4, 0.8}) {
+    for (double b : {0.0, 0.5, 1.0}) {
+      for (Modulation m : {Modulation::kSmooth, Modulation::kLinear}) {
+        const double fd = (Modulate(m, a + 1e-7, b) - Modulate(m, a - 1e-7, b)) / 2e-7;
+        EXPECT_NEAR(ModulateDerivative(m, a, b), fd, 1e-6);
+      }
+    }
+  }
+}
+
+TEST(Kernel, IsValidNamesTheBadField) {
+  std::string error;
+  EXPECT_FALSE(Kernel::SquaredExponential(-1.0, 1.0, 0.1).IsValid(2, &error));
+  EXPECT_NE(error.find("g2"), std::string::npos);
+  EXPECT_FALSE(Kernel::Wendland(1.0, 0.0, 0.1).IsValid(2, &error));
+  EXPECT_NE(error.find("radius"), std::string::npos);
+  EXPECT_FALSE(Kernel::Wendland(1.0, 1.0, 0.1, 4).IsValid(2, &error));
+  EXPECT_NE(error.find("smoothness"), std::string::npos);
+  EXPECT_FALSE(WithArd(Kernel::Wendland(1.0, 1.0, 0.1), {1.0}).IsValid(2, &error));
+  EXPECT_NE(error.find("ARD"), std::string::npos);
+  EXPECT_TRUE(Kernel::Wendland(1.0, 1.0, 0.1).IsValid(7, &error));
+}
+
+TEST(Kernel, StringRoundTrips) {
+  KernelType type;
+  Modulation modulation;
+  EXPECT_TRUE(FromString(ToString(KernelType::kWendland), &type));
+  EXPECT_EQ(type, KernelType::kWendland);
+  EXPECT_TRUE(FromString(ToString(Modulation::kLinear), &modulation));
+  EXPECT_EQ(modulation, Modulation::kLinear);
+  EXPECT_FALSE(FromString("gaussian", &type));
+}
+
+}  // namespace
+}  // namespace levgp
