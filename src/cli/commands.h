@@ -1,0 +1,142 @@
+// Private to the levgp command-line tool: the subcommands and the helpers they share. The tool is a
+// thin consumer of the public API (include/levgp/), nothing here is part of the library.
+#ifndef LEVGP_CLI_COMMANDS_H_
+#define LEVGP_CLI_COMMANDS_H_
+
+#include <cstdint>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "levgp/io/dataset_io.h"
+#include "levgp/kernels/kernel.h"
+#include "levgp/likelihood/marginal_likelihood.h"
+
+namespace levgp {
+namespace cli {
+
+/// Exit codes of the tool.
+inline constexpr int kExitSuccess = 0;
+/// A numerical failure (factorisation, non-finite result) or an output that could not be written.
+inline constexpr int kExitFailure = 1;
+/// Bad usage or bad input: flags, CSV, --hyper, invalid options.
+inline constexpr int kExitUsage = 2;
+
+/// Prints "levgp: error: MESSAGE" on stderr and returns `code`.
+int Fail(int code, const std::string& message);
+void Warn(const std::string& message);
+
+/// Flags shared by evaluate and fit.
+struct DataArgs {
+  std::string data;
+  std::string inputs;
+  std::string outputs;
+  std::string kernel = "se";
+  std::string hyper;
+  std::string leverage_column;
+  std::string modulation = "smooth";
+  std::string solver = "auto";
+};
+
+/// The data named by DataArgs, read and checked.
+struct LoadedData {
+  Table table;
+  std::vector<std::string> input_names;
+  std::vector<std::string> output_names;
+  Eigen::MatrixXd inputs;
+  Eigen::MatrixXd outputs;
+  /// From --leverage-column (checked to lie in [-1, 1]), else all ones; has_leverage says which.
+  Eigen::VectorXd leverage;
+  bool has_leverage = false;
+  KernelType kernel_type = KernelType::kSquaredExponential;
+  Modulation modulation = Modulation::kSmooth;
+  SolverType solver = SolverType::kAuto;
+};
+
+/// Reads the CSV, selects the columns and parses the enum flags. On failure prints the error and
+/// returns false; the exit code is then kExitUsage.
+bool LoadData(const DataArgs& args, LoadedData* data);
+
+/// Applies a --hyper spec ("g2=1,l2=0.04,w2=0.01"; Wendland: "g2=..,radius=..,w2=..[,smoothness=k]")
+/// to *kernel, whose type decides the accepted keys. With require_all, g2, the scale and w2 must all be
+/// given. Errors name the bad key or value.
+bool ApplyHyperSpec(const std::string& spec, bool require_all, Kernel* kernel, std::string* error);
+
+/// Fails early (before a long fit) when the directory of an output file does not exist or is not
+/// writable.
+bool CheckWritable(const std::string& path, std::string* error);
+
+/// A JSON object built in insertion order and rendered as text (the tool writes its reports without a
+/// JSON library: it links only the public levgp target). Doubles use 17 significant digits; NaN and
+/// infinities become null.
+class JsonObject {
+ public:
+  JsonObject& Add(const std::string& key, double value);
+  JsonObject& Add(const std::string& key, int value);
+  JsonObject& Add(const std::string& key, long long value);
+  JsonObject& Add(const std::string& key, bool value);
+  JsonObject& Add(const std::string& key, const char* value);
+  JsonObject& Add(const std::string& key, const std::string& value);
+  JsonObject& Add(const std::string& key, const Eigen::VectorXd& values);
+  JsonObject& Add(const std::string& key, const std::vector<int>& values);
+  JsonObject& Add(const std::string& key, const std::vector<std::string>& values);
+  JsonObject& Add(const std::string& key, const JsonObject& object);
+  /// Text with two-space indentation, starting at `indent`.
+  std::string Dump(int indent = 0) const;
+
+ private:
+  struct Entry {
+    std::string key;
+    std::string value;  // Rendered JSON, or empty for a nested object.
+    std::vector<JsonObject> nested;
+  };
+  std::vector<Entry> entries_;
+};
+
+/// The hyperparameters of a kernel as a JSON object keyed by their short names.
+JsonObject HyperObject(const Kernel& kernel);
+
+struct EvaluateArgs {
+  DataArgs data;
+  std::string gradient = "exact";
+  int probes = 64;
+  std::uint64_t seed = 1;
+  std::string report;
+};
+int RunEvaluate(const EvaluateArgs& args);
+
+struct FitArgs {
+  DataArgs data;
+  std::string regularizer = "l1";
+  double lambda = 1.0;
+  bool fit_hyper = false;
+  std::string start;  // Empty: "given" with --leverage-column, else "residual".
+  std::uint64_t seed = 1;
+  int max_iterations = 500;
+  std::string tie_leverage_by;
+  std::string model;
+  std::string report;
+  bool quiet = false;
+};
+int RunFit(const FitArgs& args);
+
+struct PredictArgs {
+  std::string model;
+  std::string data;
+  std::string out;
+};
+int RunPredict(const PredictArgs& args);
+
+struct DemoArgs {
+  std::uint64_t seed = 7;
+  int sensors = 200;
+  double outlier_share = 0.15;
+};
+int RunDemo(const DemoArgs& args);
+
+}  // namespace cli
+}  // namespace levgp
+
+#endif  // LEVGP_CLI_COMMANDS_H_

@@ -1,0 +1,329 @@
+// Helpers shared by the subcommands: data loading, --hyper parsing, JSON reports.
+#include <unistd.h>
+
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <set>
+#include <system_error>
+
+#include "commands.h"  // Same directory: the CLI target sees only the public headers.
+
+namespace levgp {
+namespace cli {
+namespace {
+
+std::string Trimmed(const std::string& text) {
+  const size_t begin = text.find_first_not_of(" \t");
+  if (begin == std::string::npos) return "";
+  const size_t end = text.find_last_not_of(" \t");
+  return text.substr(begin, end - begin + 1);
+}
+
+bool ParseStrictDouble(const std::string& text, double* value) {
+  if (text.empty()) return false;
+  const char* begin = text.data();
+  const char* end = begin + text.size();
+  if (*begin == '+') ++begin;
+  const auto [ptr, ec] = std::from_chars(begin, end, *value);
+  return ec == std::errc() && ptr == end;
+}
+
+bool ParseStrictInt(const std::string& text, int* value) {
+  if (text.empty()) return false;
+  const char* begin = text.data();
+  const char* end = begin + text.size();
+  const auto [ptr, ec] = std::from_chars(begin, end, *value);
+  return ec == std::errc() && ptr == end;
+}
+
+bool ParseColumnList(const std::string& flag, const std::string& text,
+                     std::vector<std::string>* names, std::string* error) {
+  *names = SplitList(text);
+  if (names->empty()) {
+    *error = flag + ": no column names given";
+    return false;
+  }
+  for (const std::string& name : *names) {
+    if (name.empty()) {
+      *error = flag + ": empty column name in '" + text + "'";
+      return false;
+    }
+  }
+  return true;
+}
+
+std::string Quote(const std::string& text) {
+  std::string out = "\"";
+  for (const char c : text) {
+    switch (c) {
+      case '"':
+        out += "\\\"";
+        break;
+      case '\\':
+        out += "\\\\";
+        break;
+      case '\n':
+        out += "\\n";
+        break;
+      case '\r':
+        out += "\\r";
+        break;
+      case '\t':
+        out += "\\t";
+        break;
+      default:
+        if (static_cast<unsigned char>(c) < 0x20) {
+          char buffer[8];
+          std::snprintf(buffer, sizeof(buffer), "\\u%04x", c);
+          out += buffer;
+        } else {
+          out.push_back(c);
+        }
+    }
+  }
+  out.push_back('"');
+  return out;
+}
+
+std::string Number(double value) {
+  if (!std::isfinite(value)) return "null";
+  return FormatDouble(value);
+}
+
+}  // namespace
+
+int Fail(int code, const std::string& message) {
+  std::cerr << "levgp: error: " << message << std::endl;
+  return code;
+}
+
+void Warn(const std::string& message) { std::cerr << "levgp: warning: " << message << std::endl; }
+
+bool LoadData(const DataArgs& args, LoadedData* data) {
+  std::string error;
+  if (!FromString(args.kernel, &data->kernel_type)) {
+    Fail(kExitUsage, "--kernel: unknown kernel '" + args.kernel + "' (expected se or wendland)");
+    return false;
+  }
+  if (!FromString(args.modulation, &data->modulation)) {
+    Fail(kExitUsage,
+         "--modulation: unknown modulation '" + args.modulation + "' (expected smooth or linear)");
+    return false;
+  }
+  if (!FromString(args.solver, &data->solver)) {
+    Fail(kExitUsage,
+         "--solver: unknown solver '" + args.solver + "' (expected dense, cholmod or auto)");
+    return false;
+  }
+  if (!ParseColumnList("--inputs", args.inputs, &data->input_names, &error) ||
+      !ParseColumnList("--outputs", args.outputs, &data->output_names, &error)) {
+    Fail(kExitUsage, error);
+    return false;
+  }
+  if (!ReadCsv(args.data, &data->table, &error) ||
+      !SelectColumns(data->table, data->input_names, &data->inputs, &error) ||
+      !SelectColumns(data->table, data->output_names, &data->outputs, &error)) {
+    Fail(kExitUsage, error);
+    return false;
+  }
+  const int n = data->table.num_rows();
+  data->leverage = Eigen::VectorXd::Ones(n);
+  data->has_leverage = !args.leverage_column.empty();
+  if (data->has_leverage) {
+    const int column = data->table.ColumnIndex(args.leverage_column);
+    if (column < 0) {
+      Eigen::MatrixXd unused;
+      SelectColumns(data->table, {args.leverage_column}, &unused, &error);
+      Fail(kExitUsage, "--leverage-column: " + error);
+      return false;
+    }
+    for (int r = 0; r < n; ++r) {
+      const double g = data->table.values(r, column);
+      if (g < -1.0 || g > 1.0) {
+        Fail(kExitUsage, data->table.path + ":" + std::to_string(r + 2) + ":" +
+                             std::to_string(column + 1) + ": leverage " + FormatDouble(g) +
+                             " in column '" + args.leverage_column + "' is outside [-1, 1]");
+        return false;
+      }
+      data->leverage[r] = g;
+    }
+  }
+  return true;
+}
+
+bool ApplyHyperSpec(const std::string& spec, bool require_all, Kernel* kernel, std::string* error) {
+  const bool wendland = kernel->type() == KernelType::kWendland;
+  const std::string scale_key = wendland ? "radius" : "l2";
+  const std::string expected =
+      wendland ? "g2, radius, w2 and optionally smoothness" : "g2, l2 and w2";
+  std::set<std::string> seen;
+  double signal_variance = kernel->signal_variance();
+  double scale = wendland ? kernel->support_radius() : kernel->length_scale2();
+  double noise_variance = kernel->noise_variance();
+  int smoothness = kernel->smoothness();
+  for (const std::string& item : SplitList(spec)) {
+    if (item.empty()) {
+      *error = "--hyper: empty item in '" + spec + "' (expected KEY=VALUE,...)";
+      return false;
+    }
+    const size_t equals = item.find('=');
+    if (equals == std::string::npos) {
+      *error = "--hyper: '" + item + "' is not KEY=VALUE";
+      return false;
+    }
+    const std::string key = Trimmed(item.substr(0, equals));
+    const std::string text = Trimmed(item.substr(equals + 1));
+    if (!seen.insert(key).second) {
+      *error = "--hyper: key '" + key + "' given twice";
+      return false;
+    }
+    if (key == "smoothness" && wendland) {
+      if (!ParseStrictInt(text, &smoothness) || smoothness < 0 || smoothness > 3) {
+        *error = "--hyper: bad value '" + text + "' for 'smoothness' (expected an integer 0..3)";
+        return false;
+      }
+      continue;
+    }
+    double* target = nullptr;
+    if (key == "g2") {
+      target = &signal_variance;
+    } else if (key == scale_key) {
+      target = &scale;
+    } else if (key == "w2") {
+      target = &noise_variance;
+    } else {
+      *error = "--hyper: unknown key '" + key + "' for the " + ToString(kernel->type()) +
+               " kernel (expected " + expected + ")";
+      return false;
+    }
+    if (!ParseStrictDouble(text, target) || !std::isfinite(*target) || *target <= 0.0) {
+      *error = "--hyper: bad value '" + text + "' for '" + key +
+               "' (expected a positive finite number)";
+      return false;
+    }
+  }
+  if (require_all) {
+    for (const std::string& key : {std::string("g2"), scale_key, std::string("w2")}) {
+      if (seen.count(key) == 0) {
+        *error = "--hyper: missing '" + key + "' (the " + ToString(kernel->type()) +
+                 " kernel needs " + expected + ")";
+        return false;
+      }
+    }
+  }
+  const std::vector<double> input_scales = kernel->input_scales();
+  *kernel = wendland ? Kernel::Wendland(signal_variance, scale, noise_variance, smoothness)
+                     : Kernel::SquaredExponential(signal_variance, scale, noise_variance);
+  kernel->set_input_scales(input_scales);
+  return true;
+}
+
+bool CheckWritable(const std::string& path, std::string* error) {
+  const size_t slash = path.find_last_of('/');
+  const std::string directory = slash == std::string::npos ? "." : path.substr(0, slash + 1);
+  if (::access(directory.c_str(), W_OK | X_OK) != 0) {
+    *error = "cannot write '" + path + "': directory '" + directory +
+             "' does not exist or is not writable";
+    return false;
+  }
+  return true;
+}
+
+JsonObject& JsonObject::Add(const std::string& key, double value) {
+  entries_.push_back({key, Number(value), {}});
+  return *this;
+}
+
+JsonObject& JsonObject::Add(const std::string& key, int value) {
+  entries_.push_back({key, std::to_string(value), {}});
+  return *this;
+}
+
+JsonObject& JsonObject::Add(const std::string& key, long long value) {
+  entries_.push_back({key, std::to_string(value), {}});
+  return *this;
+}
+
+JsonObject& JsonObject::Add(const std::string& key, bool value) {
+  entries_.push_back({key, value ? "true" : "false", {}});
+  return *this;
+}
+
+JsonObject& JsonObject::Add(const std::string& key, const char* value) {
+  entries_.push_back({key, Quote(value), {}});
+  return *this;
+}
+
+JsonObject& JsonObject::Add(const std::string& key, const std::string& value) {
+  entries_.push_back({key, Quote(value), {}});
+  return *this;
+}
+
+JsonObject& JsonObject::Add(const std::string& key, const Eigen::VectorXd& values) {
+  std::string text = "[";
+  for (Eigen::Index i = 0; i < values.size(); ++i) {
+    if (i > 0) text += ", ";
+    text += Number(values[i]);
+  }
+  entries_.push_back({key, text + "]", {}});
+  return *this;
+}
+
+JsonObject& JsonObject::Add(const std::string& key, const std::vector<int>& values) {
+  std::string text = "[";
+  for (size_t i = 0; i < values.size(); ++i) {
+    if (i > 0) text += ", ";
+    text += std::to_string(values[i]);
+  }
+  entries_.push_back({key, text + "]", {}});
+  return *this;
+}
+
+JsonObject& JsonObject::Add(const std::string& key, const std::vector<std::string>& values) {
+  std::string text = "[";
+  for (size_t i = 0; i < values.size(); ++i) {
+    if (i > 0) text += ", ";
+    text += Quote(values[i]);
+  }
+  entries_.push_back({key, text + "]", {}});
+  return *this;
+}
+
+JsonObject& JsonObject::Add(const std::string& key, const JsonObject& object) {
+  entries_.push_back({key, "", {object}});
+  return *this;
+}
+
+std::string JsonObject::Dump(int indent) const {
+  if (entries_.empty()) return "{}";
+  const std::string pad(indent + 2, ' ');
+  std::string text = "{\n";
+  for (size_t i = 0; i < entries_.size(); ++i) {
+    const Entry& entry = entries_[i];
+    text += pad + Quote(entry.key) + ": ";
+    text += entry.nested.empty() ? entry.value : entry.nested.front().Dump(indent + 2);
+    text += i + 1 < entries_.size() ? ",\n" : "\n";
+  }
+  return text + std::string(indent, ' ') + "}";
+}
+
+JsonObject HyperObject(const Kernel& kernel) {
+  JsonObject hyper;
+  hyper.Add("g2", kernel.signal_variance());
+  if (kernel.type() == KernelType::kWendland) {
+    hyper.Add("radius", kernel.support_radius());
+    hyper.Add("smoothness", kernel.smoothness());
+  } else {
+    hyper.Add("l2", kernel.length_scale2());
+  }
+  for (size_t i = 0; i < kernel.input_scales().size(); ++i) {
+    hyper.Add("scale" + std::to_string(i + 1), kernel.input_scales()[i]);
+  }
+  hyper.Add("w2", kernel.noise_variance());
+  return hyper;
+}
+
+}  // namespace cli
+}  // namespace levgp

@@ -1,0 +1,87 @@
+// levgp evaluate: the log marginal likelihood and both gradients at given leverages and hyperparameters.
+#include <chrono>
+
+#include "commands.h"
+#include "levgp/likelihood/marginal_likelihood.h"
+
+namespace levgp {
+namespace cli {
+
+int RunEvaluate(const EvaluateArgs& args) {
+  const auto start = std::chrono::steady_clock::now();
+  std::string error;
+  if (!CheckWritable(args.report, &error)) return Fail(kExitUsage, "--report: " + error);
+  LoadedData data;
+  if (!LoadData(args.data, &data)) return kExitUsage;
+
+  Kernel kernel = data.kernel_type == KernelType::kWendland
+                      ? Kernel::Wendland(1.0, 1.0, 0.01)
+                      : Kernel::SquaredExponential(1.0, 1.0, 0.01);
+  if (!ApplyHyperSpec(args.data.hyper, /*require_all=*/true, &kernel, &error)) {
+    return Fail(kExitUsage, error);
+  }
+  if (!kernel.IsValid(static_cast<int>(data.inputs.cols()), &error)) {
+    return Fail(kExitUsage, "--hyper: " + error);
+  }
+
+  LikelihoodOptions options;
+  options.solver = data.solver;
+  options.probes = args.probes;
+  options.seed = args.seed;
+  if (!FromString(args.gradient, &options.gradient)) {
+    return Fail(kExitUsage,
+                "--gradient: unknown method '" + args.gradient + "' (expected exact or stochastic)");
+  }
+  if (!options.IsValid(&error)) return Fail(kExitUsage, "invalid options: " + error);
+
+  MarginalLikelihood likelihood(data.inputs, data.outputs, kernel, data.modulation, options);
+  LikelihoodEvaluation evaluation;
+  if (!likelihood.Evaluate(data.leverage, /*want_leverage_gradient=*/true,
+                           /*want_hyper_gradient=*/true, &evaluation, &error)) {
+    return Fail(kExitFailure, "evaluation failed: " + error);
+  }
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+
+  const std::vector<std::string> names = kernel.HyperparameterNames();
+  const bool stochastic = options.gradient == GradientMethod::kStochastic;
+  JsonObject log_hyper;
+  JsonObject log_hyper_stderr;
+  for (size_t i = 0; i < names.size(); ++i) {
+    const Eigen::Index k = static_cast<Eigen::Index>(i);
+    if (k < evaluation.log_hyper_gradient.size()) {
+      log_hyper.Add(names[i], evaluation.log_hyper_gradient[k]);
+    }
+    if (k < evaluation.log_hyper_gradient_stderr.size()) {
+      log_hyper_stderr.Add(names[i], evaluation.log_hyper_gradient_stderr[k]);
+    }
+  }
+  JsonObject gradient;
+  gradient.Add("leverage", evaluation.leverage_gradient);
+  gradient.Add("log_hyper", log_hyper);
+  if (stochastic) {
+    gradient.Add("leverage_stderr", evaluation.leverage_gradient_stderr);
+    gradient.Add("log_hyper_stderr", log_hyper_stderr);
+  }
+
+  JsonObject report;
+  report.Add("log_marginal_likelihood", evaluation.log_marginal_likelihood)
+      .Add("gradient", gradient)
+      .Add("n", likelihood.num_samples())
+      .Add("outputs", likelihood.num_outputs())
+      .Add("solver", likelihood.is_sparse() ? "cholmod" : "dense")
+      .Add("gradient_method", ToString(options.gradient))
+      .Add("kernel", ToString(kernel.type()))
+      .Add("modulation", ToString(data.modulation))
+      .Add("hyper", HyperObject(kernel))
+      .Add("jitter", evaluation.jitter)
+      .Add("seconds", seconds);
+  if (stochastic) report.Add("probes", options.probes);
+  if (!WriteFileAtomically(args.report, report.Dump() + "\n", &error)) {
+    return Fail(kExitFailure, error);
+  }
+  return kExitSuccess;
+}
+
+}  // namespace cli
+}  // namespace levgp

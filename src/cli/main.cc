@@ -1,0 +1,130 @@
+// levgp: the command-line front end of the library (evaluate, fit, predict, demo).
+//
+// Exit codes: 0 success; 2 bad usage or bad input (flags, CSV, --hyper, invalid options); 1 numerical
+// failure or an output that could not be written. Errors go to stderr as "levgp: error: ...".
+#include <exception>
+#include <iostream>
+
+#include <CLI/CLI.hpp>
+
+#include "commands.h"
+
+namespace {
+
+using levgp::cli::DataArgs;
+
+void AddDataFlags(CLI::App* command, DataArgs* data, bool hyper_required) {
+  command->add_option("--data", data->data, "CSV file with a header row")->required();
+  command->add_option("--inputs", data->inputs, "Input columns, comma separated (x1,x2)")
+      ->required();
+  command->add_option("--outputs", data->outputs, "Output columns, comma separated (y or y1,y2)")
+      ->required();
+  command->add_option("--kernel", data->kernel, "Base kernel: se | wendland")
+      ->check(CLI::IsMember({"se", "wendland"}))
+      ->capture_default_str();
+  auto* hyper = command->add_option(
+      "--hyper", data->hyper,
+      "Hyperparameters: g2=..,l2=..,w2=.. (se) or g2=..,radius=..,w2=..[,smoothness=k] (wendland)");
+  if (hyper_required) hyper->required();
+  command->add_option("--leverage-column", data->leverage_column,
+                      "Column of leverages in [-1, 1] (default: all ones)");
+  command->add_option("--modulation", data->modulation, "Leverage modulation: smooth | linear")
+      ->check(CLI::IsMember({"smooth", "linear"}))
+      ->capture_default_str();
+  command->add_option("--solver", data->solver, "Factorisation: dense | cholmod | auto")
+      ->check(CLI::IsMember({"dense", "cholmod", "auto"}))
+      ->capture_default_str();
+}
+
+int Run(int argc, char** argv) {
+  CLI::App app{"levgp: leveraged Gaussian processes, robust learning from demonstration"};
+  app.require_subcommand(1);
+
+  levgp::cli::EvaluateArgs evaluate;
+  CLI::App* evaluate_command = app.add_subcommand(
+      "evaluate", "Log marginal likelihood and its gradients at given leverages and hyperparameters");
+  AddDataFlags(evaluate_command, &evaluate.data, /*hyper_required=*/true);
+  evaluate_command->add_option("--gradient", evaluate.gradient, "Trace terms: exact | stochastic")
+      ->check(CLI::IsMember({"exact", "stochastic"}))
+      ->capture_default_str();
+  evaluate_command->add_option("--probes", evaluate.probes, "Probe vectors (stochastic)")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  evaluate_command->add_option("--seed", evaluate.seed, "Seed of the probes")->capture_default_str();
+  evaluate_command->add_option("--report", evaluate.report, "Report JSON file")->required();
+
+  levgp::cli::FitArgs fit;
+  CLI::App* fit_command =
+      app.add_subcommand("fit", "Robust fit of the leverages (and hyperparameters); saves a model");
+  AddDataFlags(fit_command, &fit.data, /*hyper_required=*/false);
+  fit_command->add_option("--regularizer", fit.regularizer, "l1 | l2 | none")
+      ->check(CLI::IsMember({"l1", "l2", "none"}))
+      ->capture_default_str();
+  fit_command->add_option("--lambda", fit.lambda, "Weight of the regulariser")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  fit_command->add_flag("--fit-hyper", fit.fit_hyper,
+                        "Fit the hyperparameters too (always on without --hyper)");
+  fit_command->add_option("--start", fit.start,
+                          "Start rule: residual | jitter | given (default: given with "
+                          "--leverage-column, else residual)")
+      ->check(CLI::IsMember({"residual", "jitter", "given"}));
+  fit_command->add_option("--seed", fit.seed, "Seed of the start jitter")->capture_default_str();
+  fit_command->add_option("--max-iterations", fit.max_iterations, "PLM iterations per alternation")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  fit_command->add_option("--tie-leverage-by", fit.tie_leverage_by,
+                          "Column whose equal values share one leverage (e.g. demonstration id)");
+  fit_command->add_option("--model", fit.model, "Model JSON file to write")->required();
+  fit_command->add_option("--report", fit.report, "Report JSON file");
+  fit_command->add_flag("--quiet", fit.quiet, "No progress lines on stderr");
+
+  levgp::cli::PredictArgs predict;
+  CLI::App* predict_command =
+      app.add_subcommand("predict", "Predictive mean and variances of a saved model");
+  predict_command->add_option("--model", predict.model, "Model JSON file (from levgp fit)")
+      ->required();
+  predict_command->add_option("--data", predict.data, "CSV with the model's input columns")
+      ->required();
+  predict_command->add_option("--out", predict.out,
+                              "CSV to write: NAME_mean, NAME_var, NAME_noisy_var per output")
+      ->required();
+
+  levgp::cli::DemoArgs demo;
+  CLI::App* demo_command =
+      app.add_subcommand("demo", "Self-contained demonstration (negative example; robust 2-D field)");
+  demo_command->add_option("--seed", demo.seed, "Seed of the synthetic field")->capture_default_str();
+  demo_command->add_option("--sensors", demo.sensors, "Sensors in the 2-D field")
+      ->check(CLI::Range(20, 5000))
+      ->capture_default_str();
+  demo_command->add_option("--outlier-share", demo.outlier_share, "Share of outlying sensors")
+      ->check(CLI::Range(0.0, 0.5))
+      ->capture_default_str();
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    if (e.get_exit_code() == static_cast<int>(CLI::ExitCodes::Success)) return app.exit(e);
+    std::cerr << "levgp: error: " << e.what() << "\n"
+              << "Run 'levgp --help' or 'levgp <command> --help' for usage." << std::endl;
+    return levgp::cli::kExitUsage;
+  }
+
+  if (evaluate_command->parsed()) return levgp::cli::RunEvaluate(evaluate);
+  if (fit_command->parsed()) return levgp::cli::RunFit(fit);
+  if (predict_command->parsed()) return levgp::cli::RunPredict(predict);
+  if (demo_command->parsed()) return levgp::cli::RunDemo(demo);
+  return levgp::cli::Fail(levgp::cli::kExitUsage, "no command given");
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  // The library reports failures as bool + message; this is the last firewall for anything else
+  // (std::bad_alloc), so that the tool never ends without saying why.
+  try {
+    return Run(argc, argv);
+  } catch (const std::exception& e) {
+    return levgp::cli::Fail(levgp::cli::kExitFailure, std::string("unexpected failure: ") + e.what());
+  }
+}
