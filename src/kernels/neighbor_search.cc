@@ -1,17 +1,17 @@
 #include "levgp/kernels/neighbor_search.h"
 
+#include <omp.h>
+
 #include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstddef>
 #include <exception>
 #include <limits>
+#include <nanoflann.hpp>
 #include <stdexcept>
 #include <utility>
 #include <vector>
-
-#include <nanoflann.hpp>
-#include <omp.h>
 
 namespace levgp {
 namespace {
@@ -33,8 +33,9 @@ class PointCloudAdaptor {
   const Eigen::MatrixXd& points_;
 };
 
-using KdTree = nanoflann::KDTreeSingleIndexAdaptor<
-    nanoflann::L2_Simple_Adaptor<double, PointCloudAdaptor>, PointCloudAdaptor, -1, int>;
+using KdTree =
+    nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, PointCloudAdaptor>,
+                                        PointCloudAdaptor, -1, int>;
 
 // Squared distance summed in coordinate order, exactly as Kernel::ScaledDistance does, so that the
 // pattern holds a pair precisely when the compact kernel can be non-zero there.
@@ -48,8 +49,8 @@ double SquaredDistance(const Eigen::MatrixXd& points, int a, int b) {
 }
 
 // Collects the rows i >= column of one query that lie strictly inside the radius. The tree is
-// pruned with a slightly inflated squared radius (so no rounding in nanoflann's own distance drops a
-// pair), and every candidate is re-tested with the kernel's criterion sqrt(s2) / radius < 1, so a
+// pruned with a slightly inflated squared radius (so no rounding in nanoflann's own distance drops
+// a pair), and every candidate is re-tested with the kernel's criterion sqrt(s2) / radius < 1, so a
 // pair at distance exactly `radius` (where the Wendland kernel vanishes) is excluded.
 class LowerRadiusResultSet {
  public:
@@ -149,7 +150,8 @@ SparseMatrix NeighborPattern(const Eigen::MatrixXd& points, double radius, int t
   outer[0] = 0;
   for (int j = 0; j < n; ++j) outer[j + 1] = outer[j] + column_count[j];
   int* inner = pattern.innerIndexPtr();
-  for (const std::vector<int>& rows : chunk_rows) inner = std::copy(rows.begin(), rows.end(), inner);
+  for (const std::vector<int>& rows : chunk_rows)
+    inner = std::copy(rows.begin(), rows.end(), inner);
   std::fill(pattern.valuePtr(), pattern.valuePtr() + nnz, 0.0);
   return pattern;
 }

@@ -1,6 +1,8 @@
 // The only file of levgp that includes cholmod.h.
 #include "levgp/linalg/cholmod_cholesky.h"
 
+#include <cholmod.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -9,8 +11,6 @@
 #include <stdexcept>
 #include <string>
 #include <vector>
-
-#include <cholmod.h>
 
 #include "levgp/linalg/sparse_inverse_subset.h"
 
@@ -370,9 +370,8 @@ SparseMatrix CholmodCholesky::SparseInverseSubset() const {
       const int* first = z_inner + z_outer[column];
       const int* last = z_inner + z_outer[column + 1];
       const int* found = std::lower_bound(first, last, row);
-      it.valueRef() = (found != last && *found == row)
-                          ? z_values[found - z_inner]
-                          : std::numeric_limits<double>::quiet_NaN();
+      it.valueRef() = (found != last && *found == row) ? z_values[found - z_inner]
+                                                       : std::numeric_limits<double>::quiet_NaN();
     }
   }
   return subset;

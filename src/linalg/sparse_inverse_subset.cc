@@ -12,7 +12,8 @@ namespace levgp {
 // k > j is already final. Column j is scattered into a position map once, then each k in S_j walks
 // column k of Z and picks out the rows that are also in S_j: every Z_ik (i > k, both in S_j) feeds
 // both z_i (with L_kj) and, by symmetry, z_k (with L_ij). Cost O(sum_j sum_{k in S_j} |S_k|).
-SparseMatrix TakahashiInverseSubset(const SparseMatrix& unit_lower, const Eigen::VectorXd& diagonal) {
+SparseMatrix TakahashiInverseSubset(const SparseMatrix& unit_lower,
+                                    const Eigen::VectorXd& diagonal) {
   if (unit_lower.rows() != unit_lower.cols() || diagonal.size() != unit_lower.cols()) {
     throw std::invalid_argument("TakahashiInverseSubset: L must be square and match the diagonal");
   }

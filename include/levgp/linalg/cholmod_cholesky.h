@@ -11,8 +11,8 @@ namespace levgp {
 
 class CholmodCholesky : public Factorization {
  public:
-  /// Fill-reducing ordering of the symbolic analysis; exactly one is tried, so stats().ordering says
-  /// which one was used. kAmd is also the fallback when the CHOLMOD build lacks METIS.
+  /// Fill-reducing ordering of the symbolic analysis; exactly one is tried, so stats().ordering
+  /// says which one was used. kAmd is also the fallback when the CHOLMOD build lacks METIS.
   enum class Ordering {
     kMetis,             ///< METIS nested dissection: the smallest factor on 2-D point clouds.
     kNestedDissection,  ///< CHOLMOD's own nested dissection (NESDIS, on top of METIS bisection).

@@ -1,0 +1,127 @@
+#include "levgp/kernels/neighbor_search.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <set>
+#include <utility>
+#include <vector>
+
+#include "levgp/kernels/kernel.h"
+
+namespace levgp {
+namespace {
+
+using Pair = std::pair<int, int>;  // (row, column), row >= column
+
+Eigen::MatrixXd RandomPoints(int n, int d, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  Eigen::MatrixXd points(n, d);
+  for (int i = 0; i < n; ++i)
+    for (int k = 0; k < d; ++k) points(i, k) = uniform(rng);
+  return points;
+}
+
+// All pairs i >= j with ||x_i - x_j|| < radius, by brute force.
+std::set<Pair> BruteForcePairs(const Eigen::MatrixXd& points, double radius) {
+  std::set<Pair> pairs;
+  for (int j = 0; j < points.rows(); ++j) {
+    for (int i = j; i < points.rows(); ++i) {
+      if (i == j || (points.row(i) - points.row(j)).norm() < radius) pairs.insert({i, j});
+    }
+  }
+  return pairs;
+}
+
+// Checks the structural contract (compressed, lower, sorted, zero values) and returns the pairs.
+std::set<Pair> PatternPairs(const SparseMatrix& pattern) {
+  EXPECT_TRUE(pattern.isCompressed());
+  EXPECT_EQ(pattern.rows(), pattern.cols());
+  std::set<Pair> pairs;
+  for (int j = 0; j < pattern.outerSize(); ++j) {
+    int previous = -1;
+    for (SparseMatrix::InnerIterator it(pattern, j); it; ++it) {
+      EXPECT_GE(it.row(), j);
+      EXPECT_GT(it.row(), previous) << "rows not strictly increasing in column " << j;
+      EXPECT_EQ(it.value(), 0.0);
+      previous = static_cast<int>(it.row());
+      pairs.insert({static_cast<int>(it.row()), j});
+    }
+  }
+  EXPECT_EQ(static_cast<long long>(pairs.size()), static_cast<long long>(pattern.nonZeros()));
+  return pairs;
+}
+
+struct NeighborCase {
+  int n;
+  int dim;
+  double radius;
+  int duplicates;  // Rows copied over earlier rows.
+  int threads;
+};
+
+class NeighborPatternTest : public ::testing::TestWithParam<NeighborCase> {};
+
+TEST_P(NeighborPatternTest, EqualsBruteForce) {
+  const NeighborCase& c = GetParam();
+  Eigen::MatrixXd points = RandomPoints(c.n, c.dim, 17u + c.n + c.dim);
+  for (int k = 0; k < c.duplicates; ++k) points.row(c.n - 1 - 3 * k) = points.row(2 * k);
+  const SparseMatrix pattern = NeighborPattern(points, c.radius, c.threads);
+  const std::set<Pair> expected = BruteForcePairs(points, c.radius);
+  EXPECT_EQ(PatternPairs(pattern), expected);
+  if (c.duplicates > 0) {
+    EXPECT_TRUE(expected.count({c.n - 1, 0})) << "duplicates must be neighbours";
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Clouds, NeighborPatternTest,
+                         ::testing::Values(NeighborCase{300, 2, 0.08, 0, 1},  // ~6 neighbours
+                                           NeighborCase{300, 2, 0.08, 0, 2},  // same, two threads
+                                           NeighborCase{400, 2, 0.15, 10,
+                                                        0},  // duplicates, default threads
+                                           NeighborCase{250, 3, 0.2, 5, 2},   // 3-D
+                                           NeighborCase{200, 1, 0.01, 3, 2},  // 1-D
+                                           NeighborCase{150, 5, 0.6, 0, 2},   // 5-D
+                                           NeighborCase{120, 2, 1e-9, 0, 2},  // only the diagonal
+                                           NeighborCase{90, 2, 2.0, 4, 2},    // all pairs
+                                           NeighborCase{1, 2, 0.5, 0, 1}));
+
+TEST(NeighborPatternTest, TinyRadiusKeepsOnlyTheDiagonal) {
+  const SparseMatrix pattern = NeighborPattern(RandomPoints(100, 2, 3u), 1e-9, 2);
+  EXPECT_EQ(pattern.nonZeros(), 100);
+  for (int j = 0; j < 100; ++j) EXPECT_EQ(pattern.coeff(j, j), 0.0);
+}
+
+TEST(NeighborPatternTest, HugeRadiusKeepsAllPairs) {
+  const int n = 70;
+  const SparseMatrix pattern = NeighborPattern(RandomPoints(n, 3, 4u), 10.0, 2);
+  EXPECT_EQ(pattern.nonZeros(), n * (n + 1) / 2);
+}
+
+// A 4 x 4 grid of spacing 1/4 (exact in binary): pairs at distance exactly the radius are out,
+// because the Wendland kernel is zero there.
+TEST(NeighborPatternTest, PairsAtExactlyTheRadiusAreExcluded) {
+  Eigen::MatrixXd grid(16, 2);
+  for (int i = 0; i < 16; ++i) grid.row(i) << 0.25 * (i % 4), 0.25 * (i / 4);
+  EXPECT_EQ(NeighborPattern(grid, 0.25, 1).nonZeros(), 16);
+  // Just above: the 24 horizontal and vertical neighbours join.
+  EXPECT_EQ(NeighborPattern(grid, 0.25 * (1.0 + 1e-12), 1).nonZeros(), 16 + 24);
+  const Kernel wendland = Kernel::Wendland(1.0, 0.25, 0.0);
+  const double origin[2] = {0.0, 0.0};
+  const double right[2] = {0.25, 0.0};
+  EXPECT_EQ(wendland.Evaluate(origin, right, 2), 0.0);
+}
+
+TEST(NeighborPatternTest, EmptyAndDegenerateInputs) {
+  EXPECT_EQ(NeighborPattern(Eigen::MatrixXd(0, 2), 1.0).rows(), 0);
+  EXPECT_EQ(NeighborPattern(RandomPoints(10, 2, 5u), 0.0).nonZeros(), 10);
+  EXPECT_EQ(NeighborPattern(RandomPoints(10, 2, 5u), -1.0).nonZeros(), 10);
+  // Ten copies of one point: all pairs, whatever the (positive) radius.
+  const Eigen::MatrixXd same = Eigen::MatrixXd::Constant(10, 2, 0.3);
+  EXPECT_EQ(NeighborPattern(same, 1e-12).nonZeros(), 55);
+}
+
+}  // namespace
+}  // namespace levgp
