@@ -1,0 +1,256 @@
+#include "levgp/likelihood/marginal_likelihood.h"
+
+#include <cmath>
+#include <random>
+
+#include <Eigen/Cholesky>
+#include <gtest/gtest.h>
+
+namespace levgp {
+namespace {
+
+struct Problem {
+  Eigen::MatrixXd x;
+  Eigen::MatrixXd y;
+};
+
+Problem RandomProblem(int n, int d, int m, unsigned seed) {
+  std::mt19937 engine(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  Problem p{Eigen::MatrixXd(n, d), Eigen::MatrixXd(n, m)};
+  for (int i = 0; i < n; ++i) {
+    for (int j = 0; j < d; ++j) p.x(i, j) = u(engine);
+    for (int o = 0; o < m; ++o) p.y(i, o) = std::sin(4.0 * p.x(i, 0) + o) + 0.3 * normal(engine);
+  }
+  return p;
+}
+
+Eigen::VectorXd RandomLeverage(int n, unsigned seed) {
+  std::mt19937 engine(seed);
+  std::uniform_real_distribution<double> u(0.05, 0.95);
+  Eigen::VectorXd g(n);
+  for (int i = 0; i < n; ++i) g[i] = u(engine);
+  return g;
+}
+
+struct GradientCase {
+  const char* name;
+  Kernel kernel;
+  Modulation modulation;
+  SolverType solver;
+  int dim;
+  int outputs;
+};
+
+Kernel Ard(Kernel k, std::vector<double> s) {
+  k.set_input_scales(s);
+  return k;
+}
+
+class GradientCheck : public ::testing::TestWithParam<GradientCase> {};
+
+// Central differences of L in every leverage and every log hyperparameter against the analytic
+// gradient. Leverages are distinct so that the linear modulation's kink is not crossed.
+TEST_P(GradientCheck, MatchesFiniteDifferences) {
+  const GradientCase& c = GetParam();
+  const int n = 25;
+  const Problem p = RandomProblem(n, c.dim, c.outputs, 7);
+  LikelihoodOptions options;
+  options.solver = c.solver;
+  MarginalLikelihood likelihood(p.x, p.y, c.kernel, c.modulation, options);
+  EXPECT_EQ(likelihood.is_sparse(), c.solver == SolverType::kCholmod);
+  const Eigen::VectorXd g = RandomLeverage(n, 3);
+  LikelihoodEvaluation at;
+  std::string error;
+  ASSERT_TRUE(likelihood.Evaluate(g, true, true, &at, &error)) << error;
+  const double h = 1e-6;
+  for (int k = 0; k < n; ++k) {
+    Eigen::VectorXd plus = g, minus = g;
+    plus[k] += h;
+    minus[k] -= h;
+    LikelihoodEvaluation ep, em;
+    ASSERT_TRUE(likelihood.Evaluate(plus, false, false, &ep, &error));
+    ASSERT_TRUE(likelihood.Evaluate(minus, false, false, &em, &error));
+    const double fd = (ep.log_marginal_likelihood - em.log_marginal_likelihood) / (2 * h);
+    EXPECT_NEAR(at.leverage_gradient[k], fd, 1e-5 * (1.0 + std::abs(fd))) << c.name << " g" << k;
+  }
+  const Eigen::VectorXd theta = c.kernel.LogHyperparameters();
+  for (int t = 0; t < theta.size(); ++t) {
+    Kernel kp = c.kernel, km = c.kernel;
+    Eigen::VectorXd tp = theta, tm = theta;
+    tp[t] += h;
+    tm[t] -= h;
+    kp.SetLogHyperparameters(tp);
+    km.SetLogHyperparameters(tm);
+    LikelihoodEvaluation ep, em;
+    likelihood.SetKernel(kp);
+    ASSERT_TRUE(likelihood.Evaluate(g, false, false, &ep, &error));
+    likelihood.SetKernel(km);
+    ASSERT_TRUE(likelihood.Evaluate(g, false, false, &em, &error));
+    const double fd = (ep.log_marginal_likelihood - em.log_marginal_likelihood) / (2 * h);
+    EXPECT_NEAR(at.log_hyper_gradient[t], fd, 1e-5 * (1.0 + std::abs(fd)))
+        << c.name << " " << c.kernel.HyperparameterNames()[t];
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    KernelsModulationsSolvers, GradientCheck,
+    ::testing::Values(
+        GradientCase{"se_smooth", Kernel::SquaredExponential(1.2, 0.08, 0.05), Modulation::kSmooth,
+                     SolverType::kDense, 2, 1},
+        GradientCase{"se_linear", Kernel::SquaredExponential(0.8, 0.05, 0.1), Modulation::kLinear,
+                     SolverType::kDense, 2, 1},
+        GradientCase{"se_smooth_two_outputs", Kernel::SquaredExponential(1.0, 0.1, 0.05),
+                     Modulation::kSmooth, SolverType::kDense, 1, 2},
+        GradientCase{"se_ard", Ard(Kernel::SquaredExponential(1.0, 0.1, 0.05), {0.7, 1.4}),
+                     Modulation::kSmooth, SolverType::kDense, 2, 1},
+        GradientCase{"wendland_smooth_dense", Kernel::Wendland(1.0, 0.5, 0.05),
+                     Modulation::kSmooth, SolverType::kDense, 2, 1},
+        GradientCase{"wendland_linear_dense", Kernel::Wendland(1.5, 0.6, 0.05),
+                     Modulation::kLinear, SolverType::kDense, 3, 1},
+        GradientCase{"wendland_smooth_cholmod", Kernel::Wendland(1.0, 0.45, 0.05),
+                     Modulation::kSmooth, SolverType::kCholmod, 2, 2},
+        GradientCase{"wendland_linear_cholmod", Kernel::Wendland(1.0, 0.5, 0.05, 2),
+                     Modulation::kLinear, SolverType::kCholmod, 2, 1},
+        GradientCase{"wendland_ard_cholmod", Ard(Kernel::Wendland(1.0, 0.5, 0.05), {0.9, 1.2}),
+                     Modulation::kSmooth, SolverType::kCholmod, 2, 1}),
+    [](const ::testing::TestParamInfo<GradientCase>& info) { return std::string(info.param.name); });
+
+TEST(MarginalLikelihood, AllLeveragesOneIsThePlainGaussianProcess) {
+  const Problem p = RandomProblem(30, 2, 1, 1);
+  const Kernel kernel = Kernel::SquaredExponential(1.1, 0.07, 0.04);
+  MarginalLikelihood likelihood(p.x, p.y, kernel, Modulation::kSmooth);
+  LikelihoodEvaluation e;
+  std::string error;
+  ASSERT_TRUE(likelihood.Evaluate(Eigen::VectorXd::Ones(30), false, false, &e, &error));
+  Eigen::MatrixXd K(30, 30);
+  for (int i = 0; i < 30; ++i)
+    for (int j = 0; j < 30; ++j)
+      K(i, j) = 1.1 * std::exp(-0.5 * (p.x.row(i) - p.x.row(j)).squaredNorm() / 0.07) +
+                (i == j ? 0.04 : 0.0);
+  Eigen::LLT<Eigen::MatrixXd> llt(K);
+  const double expected = -0.5 * p.y.col(0).dot(llt.solve(p.y.col(0))) -
+                          llt.matrixLLT().diagonal().array().log().sum() -
+                          15.0 * std::log(2 * M_PI);
+  EXPECT_NEAR(e.log_marginal_likelihood, expected, 1e-10 * std::abs(expected));
+}
+
+// With the smooth modulation, dM/dg vanishes where leverages are equal: g = 1 is stationary.
+TEST(MarginalLikelihood, AllOnesIsStationaryForTheSmoothModulation) {
+  const Problem p = RandomProblem(20, 2, 1, 2);
+  MarginalLikelihood likelihood(p.x, p.y, Kernel::SquaredExponential(1.0, 0.1, 0.05),
+                                Modulation::kSmooth);
+  LikelihoodEvaluation e;
+  std::string error;
+  ASSERT_TRUE(likelihood.Evaluate(Eigen::VectorXd::Ones(20), true, false, &e, &error));
+  EXPECT_LT(e.leverage_gradient.lpNorm<Eigen::Infinity>(), 1e-12);
+}
+
+TEST(MarginalLikelihood, SparseAgreesWithDenseToHighAccuracy) {
+  const int n = 300;
+  const Problem p = RandomProblem(n, 2, 2, 9);
+  const Kernel kernel = Kernel::Wendland(1.3, 0.15, 0.02);
+  LikelihoodOptions dense_options, sparse_options;
+  dense_options.solver = SolverType::kDense;
+  sparse_options.solver = SolverType::kCholmod;
+  MarginalLikelihood dense(p.x, p.y, kernel, Modulation::kSmooth, dense_options);
+  MarginalLikelihood sparse(p.x, p.y, kernel, Modulation::kSmooth, sparse_options);
+  ASSERT_TRUE(sparse.is_sparse());
+  const Eigen::VectorXd g = RandomLeverage(n, 4);
+  LikelihoodEvaluation a, b;
+  std::string error;
+  ASSERT_TRUE(dense.Evaluate(g, true, true, &a, &error)) << error;
+  ASSERT_TRUE(sparse.Evaluate(g, true, true, &b, &error)) << error;
+  EXPECT_NEAR(a.log_marginal_likelihood, b.log_marginal_likelihood,
+              1e-10 * std::abs(a.log_marginal_likelihood));
+  EXPECT_LT((a.leverage_gradient - b.leverage_gradient).norm(),
+            1e-8 * a.leverage_gradient.norm());
+  EXPECT_LT((a.log_hyper_gradient - b.log_hyper_gradient).norm(),
+            1e-8 * a.log_hyper_gradient.norm());
+}
+
+TEST(MarginalLikelihood, KeepsTheAnalysisWhileTheSupportIsUnchanged) {
+  const Problem p = RandomProblem(200, 2, 1, 5);
+  LikelihoodOptions options;
+  options.solver = SolverType::kCholmod;
+  Kernel kernel = Kernel::Wendland(1.0, 0.2, 0.05);
+  MarginalLikelihood likelihood(p.x, p.y, kernel, Modulation::kSmooth, options);
+  LikelihoodEvaluation e;
+  std::string error;
+  for (int k = 0; k < 3; ++k)
+    ASSERT_TRUE(likelihood.Evaluate(RandomLeverage(200, k), true, false, &e, &error));
+  kernel.set_signal_variance(2.0);
+  kernel.set_noise_variance(0.1);
+  likelihood.SetKernel(kernel);
+  ASSERT_TRUE(likelihood.Evaluate(RandomLeverage(200, 9), true, true, &e, &error));
+  EXPECT_EQ(likelihood.factorization_stats().analyses, 1);
+  kernel.set_support_radius(0.3);
+  likelihood.SetKernel(kernel);
+  ASSERT_TRUE(likelihood.Evaluate(RandomLeverage(200, 9), false, false, &e, &error));
+  EXPECT_EQ(likelihood.factorization_stats().analyses, 2);
+}
+
+// The stochastic gradient is unbiased: its mean over many seeds lies within 3 standard errors of
+// the exact value, entry by entry (a few entries may fall outside by chance; we allow 1%).
+TEST(MarginalLikelihood, StochasticGradientIsUnbiased) {
+  const int n = 150;
+  const Problem p = RandomProblem(n, 2, 1, 12);
+  const Kernel kernel = Kernel::Wendland(1.0, 0.2, 0.05);
+  LikelihoodOptions exact_options;
+  exact_options.solver = SolverType::kCholmod;
+  MarginalLikelihood exact(p.x, p.y, kernel, Modulation::kSmooth, exact_options);
+  const Eigen::VectorXd g = RandomLeverage(n, 6);
+  LikelihoodEvaluation reference;
+  std::string error;
+  ASSERT_TRUE(exact.Evaluate(g, true, true, &reference, &error));
+  const int seeds = 40;
+  Eigen::MatrixXd lev(n, seeds), hyp(reference.log_hyper_gradient.size(), seeds);
+  double mean_reported_stderr = 0.0;
+  for (int s = 0; s < seeds; ++s) {
+    LikelihoodOptions options = exact_options;
+    options.gradient = GradientMethod::kStochastic;
+    options.probes = 16;
+    options.seed = 100 + s;
+    MarginalLikelihood stochastic(p.x, p.y, kernel, Modulation::kSmooth, options);
+    LikelihoodEvaluation e;
+    ASSERT_TRUE(stochastic.Evaluate(g, true, true, &e, &error));
+    EXPECT_NEAR(e.log_marginal_likelihood, reference.log_marginal_likelihood, 1e-9);
+    lev.col(s) = e.leverage_gradient;
+    hyp.col(s) = e.log_hyper_gradient;
+    mean_reported_stderr += e.leverage_gradient_stderr.mean() / seeds;
+  }
+  auto outside = [seeds](const Eigen::MatrixXd& samples, const Eigen::VectorXd& truth) {
+    const Eigen::VectorXd mean = samples.rowwise().mean();
+    const Eigen::VectorXd sd =
+        ((samples.colwise() - mean).array().square().rowwise().sum() / (seeds - 1)).sqrt();
+    int count = 0;
+    for (int i = 0; i < truth.size(); ++i)
+      count += std::abs(mean[i] - truth[i]) > 3.0 * sd[i] / std::sqrt(seeds) + 1e-12;
+    return count;
+  };
+  EXPECT_LE(outside(lev, reference.leverage_gradient), 3);
+  EXPECT_EQ(outside(hyp, reference.log_hyper_gradient), 0);
+  // The reported standard error describes the spread between seeds.
+  const Eigen::VectorXd mean = lev.rowwise().mean();
+  const double spread =
+      std::sqrt((lev.colwise() - mean).array().square().sum() / ((seeds - 1.0) * n));
+  EXPECT_NEAR(mean_reported_stderr, spread, 0.35 * spread);
+}
+
+TEST(MarginalLikelihood, DuplicateInputsWorkBecauseNoiseSitsOnTheDiagonal) {
+  Eigen::MatrixXd x(4, 1);
+  x << 0.1, 0.1, 0.1, 0.5;
+  Eigen::MatrixXd y(4, 1);
+  y << 1.0, 1.2, 0.9, -0.3;
+  MarginalLikelihood likelihood(x, y, Kernel::SquaredExponential(1.0, 0.1, 0.01),
+                                Modulation::kSmooth);
+  LikelihoodEvaluation e;
+  std::string error;
+  ASSERT_TRUE(likelihood.Evaluate(Eigen::VectorXd::Ones(4), true, true, &e, &error)) << error;
+  EXPECT_EQ(e.jitter, 0.0);
+  EXPECT_TRUE(std::isfinite(e.log_marginal_likelihood));
+}
+
+}  // namespace
+}  // namespace levgp
