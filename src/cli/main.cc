@@ -4,6 +4,8 @@
 // failure or an output that could not be written. Errors go to stderr as "levgp: error: ...".
 #include <exception>
 #include <iostream>
+#include <string>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 
@@ -105,7 +107,17 @@ int Run(int argc, char** argv) {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     if (e.get_exit_code() == static_cast<int>(CLI::ExitCodes::Success)) return app.exit(e);
-    std::cerr << "levgp: error: " << e.what() << "\n"
+    // CLI11 checks required flags before unknown ones; a misspelt flag is the likelier mistake, so
+    // name it first.
+    std::string message = e.what();
+    const std::vector<std::string> extras = app.remaining(/*recurse=*/true);
+    if (!extras.empty() && dynamic_cast<const CLI::ExtrasError*>(&e) == nullptr) {
+      message = "unknown argument";
+      message += extras.size() > 1 ? "s:" : ":";
+      for (const std::string& extra : extras) message += " " + extra;
+      message += std::string(" (and: ") + e.what() + ")";
+    }
+    std::cerr << "levgp: error: " << message << "\n"
               << "Run 'levgp --help' or 'levgp <command> --help' for usage." << std::endl;
     return levgp::cli::kExitUsage;
   }

@@ -9,6 +9,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -64,7 +65,13 @@ ParseResult ParseNumber(std::string_view field, double* value) {
   const char* end = begin + digits.size();
   const auto [ptr, ec] = std::from_chars(begin, end, *value, std::chars_format::general);
   if (ptr != end) return ParseResult::kNotANumber;
-  if (ec == std::errc::result_out_of_range) return ParseResult::kNonFinite;
+  if (ec == std::errc::result_out_of_range) {
+    // Overflow is a non-finite value; underflow (a subnormal or zero) is an ordinary number, which
+    // strtod rounds correctly.
+    const std::string copy(digits);
+    *value = std::strtod(copy.c_str(), nullptr);
+    return std::isfinite(*value) ? ParseResult::kOk : ParseResult::kNonFinite;
+  }
   if (ec != std::errc()) return ParseResult::kNotANumber;
   if (!std::isfinite(*value)) return ParseResult::kNonFinite;
   return ParseResult::kOk;

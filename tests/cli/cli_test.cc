@@ -1,0 +1,402 @@
+// End-to-end tests of the levgp executable: exit codes, messages, reports and output files.
+#include <dirent.h>
+#include <stdlib.h>
+#include <sys/wait.h>
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "levgp/io/dataset_io.h"
+
+namespace levgp {
+namespace {
+
+using Json = nlohmann::json;
+
+struct RunResult {
+  int code = -1;
+  std::string out;
+  std::string err;
+};
+
+class CliTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    char pattern[] = "/tmp/levgp_cli_XXXXXX";
+    ASSERT_NE(mkdtemp(pattern), nullptr);
+    dir_ = pattern;
+  }
+  void TearDown() override { std::system(("rm -rf '" + dir_ + "'").c_str()); }
+
+  std::string Path(const std::string& name) const { return dir_ + "/" + name; }
+
+  std::string WriteText(const std::string& name, const std::string& text) {
+    const std::string path = Path(name);
+    std::ofstream(path, std::ios::binary) << text;
+    return path;
+  }
+
+  static std::string ReadText(const std::string& path) {
+    std::ifstream stream(path, std::ios::binary);
+    std::stringstream text;
+    text << stream.rdbuf();
+    return text.str();
+  }
+
+  static bool Exists(const std::string& path) { return std::ifstream(path).good(); }
+
+  std::vector<std::string> ListDir(const std::string& directory) const {
+    std::vector<std::string> names;
+    DIR* dir = opendir(directory.c_str());
+    if (dir == nullptr) return names;
+    while (dirent* entry = readdir(dir)) {
+      const std::string name = entry->d_name;
+      if (name != "." && name != "..") names.push_back(name);
+    }
+    closedir(dir);
+    std::sort(names.begin(), names.end());
+    return names;
+  }
+
+  RunResult Run(const std::string& args) {
+    RunResult result;
+    const std::string out = Path("stdout.txt");
+    const std::string err = Path("stderr.txt");
+    const std::string command =
+        std::string("'") + LEVGP_CLI_PATH + "' " + args + " >'" + out + "' 2>'" + err + "'";
+    const int status = std::system(command.c_str());
+    result.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    result.out = ReadText(out);
+    result.err = ReadText(err);
+    std::remove(out.c_str());
+    std::remove(err.c_str());
+    return result;
+  }
+
+  // A smooth 2-input, 2-output data set with a few gross outliers; columns x1, x2, y, y2, g, demo.
+  std::string WriteData(const std::string& name, int n, unsigned seed = 5) {
+    std::mt19937_64 rng(seed);
+    std::uniform_real_distribution<double> unit(0.0, 1.0);
+    std::normal_distribution<double> normal(0.0, 1.0);
+    Eigen::MatrixXd values(n, 6);
+    for (int i = 0; i < n; ++i) {
+      const double x1 = unit(rng), x2 = unit(rng);
+      values(i, 0) = x1;
+      values(i, 1) = x2;
+      values(i, 2) = std::sin(4.0 * x1) * std::cos(3.0 * x2) + 0.05 * normal(rng);
+      values(i, 3) = x1 - x2 + 0.05 * normal(rng);
+      values(i, 4) = 1.0;
+      values(i, 5) = i % 4;
+      if (i % 10 == 3) values(i, 2) += 3.0;
+    }
+    const std::string path = Path(name);
+    std::string error;
+    EXPECT_TRUE(WriteCsv(path, {"x1", "x2", "y", "y2", "g", "demo"}, values, &error)) << error;
+    return path;
+  }
+
+  // Expects exit 2 and an error on stderr that starts with "levgp: error: " and holds `fragment`.
+  void ExpectUsageError(const std::string& args, const std::string& fragment) {
+    const RunResult result = Run(args);
+    EXPECT_EQ(result.code, 2) << args << "\nstderr: " << result.err;
+    EXPECT_EQ(result.err.rfind("levgp: error: ", 0), 0u) << result.err;
+    EXPECT_NE(result.err.find(fragment), std::string::npos)
+        << "stderr: " << result.err << "\nexpected: " << fragment;
+  }
+
+  std::string EvaluateArgs(const std::string& data, const std::string& extra = "") {
+    return "evaluate --data '" + data + "' --inputs x1,x2 --outputs y --kernel se " +
+           "--hyper g2=1,l2=0.1,w2=0.01 --report '" + Path("report.json") + "' " + extra;
+  }
+
+  std::string dir_;
+};
+
+TEST_F(CliTest, UnknownFlagAndMissingCommand) {
+  ExpectUsageError("evaluate --bogus 3", "--bogus");
+  ExpectUsageError("", "subcommand");
+  ExpectUsageError("frobnicate", "frobnicate");
+  ExpectUsageError("evaluate --inputs x1 --outputs y --hyper g2=1,l2=1,w2=1 --report r.json",
+                   "--data");
+  ExpectUsageError("evaluate --data d.csv --inputs x1 --outputs y --kernel matern "
+                   "--hyper g2=1,l2=1,w2=1 --report r.json",
+                   "--kernel");
+}
+
+TEST_F(CliTest, HelpExitsZero) {
+  const RunResult result = Run("--help");
+  EXPECT_EQ(result.code, 0);
+  EXPECT_NE(result.out.find("evaluate"), std::string::npos);
+  EXPECT_EQ(Run("fit --help").code, 0);
+}
+
+TEST_F(CliTest, BadCsvNamesFileLineColumn) {
+  const std::string ragged = WriteText("ragged.csv", "x1,x2,y\n1,2,3\n4,5\n");
+  ExpectUsageError(EvaluateArgs(ragged), ragged + ":3:3: ragged row");
+  const std::string word = WriteText("word.csv", "x1,x2,y\n1,2,3\n4,five,6\n");
+  ExpectUsageError(EvaluateArgs(word), word + ":3:2: not a number: 'five'");
+  const std::string nan = WriteText("nan.csv", "x1,x2,y\n1,2,NaN\n");
+  ExpectUsageError(EvaluateArgs(nan), nan + ":2:3: non-finite value");
+  const std::string inf = WriteText("inf.csv", "x1,x2,y\n1,2,3\n4,5,6\n-inf,1,1\n");
+  ExpectUsageError(EvaluateArgs(inf), inf + ":4:1: non-finite value");
+  const std::string empty = WriteText("empty.csv", "");
+  ExpectUsageError(EvaluateArgs(empty), empty + ":1:1: empty file");
+  const std::string header_only = WriteText("header.csv", "x1,x2,y\n");
+  ExpectUsageError(EvaluateArgs(header_only), header_only + ":2:1: no data rows");
+  const std::string no_header = WriteText("noheader.csv", "1,2,3\n4,5,6\n");
+  ExpectUsageError(EvaluateArgs(no_header), no_header + ":1:1: missing header");
+  const std::string duplicate = WriteText("dup.csv", "x1,x2,x1\n1,2,3\n");
+  ExpectUsageError(EvaluateArgs(duplicate), duplicate + ":1:3: duplicate column name 'x1'");
+  ExpectUsageError(EvaluateArgs(Path("absent.csv")), "absent.csv: cannot open");
+  EXPECT_FALSE(Exists(Path("report.json")));
+}
+
+TEST_F(CliTest, MissingColumn) {
+  const std::string data = WriteText("d.csv", "x1,x2,y\n1,2,3\n");
+  ExpectUsageError("evaluate --data '" + data +
+                       "' --inputs x1,x3 --outputs y --hyper g2=1,l2=1,w2=1 --report '" +
+                       Path("r.json") + "'",
+                   data + ": no column 'x3' (columns: x1, x2, y)");
+  ExpectUsageError("evaluate --data '" + data +
+                       "' --inputs x1,,x2 --outputs y --hyper g2=1,l2=1,w2=1 --report '" +
+                       Path("r.json") + "'",
+                   "--inputs: empty column name");
+}
+
+TEST_F(CliTest, BadHyperSpecNamesKeyOrValue) {
+  const std::string data = WriteData("d.csv", 10);
+  const std::string base = "evaluate --data '" + data + "' --inputs x1,x2 --outputs y --report '" +
+                           Path("r.json") + "' ";
+  ExpectUsageError(base + "--hyper g2=1,l3=0.1,w2=0.01", "unknown key 'l3'");
+  ExpectUsageError(base + "--hyper g2=1,l2=abc,w2=0.01", "bad value 'abc' for 'l2'");
+  ExpectUsageError(base + "--hyper g2=1,l2=-0.1,w2=0.01", "bad value '-0.1' for 'l2'");
+  ExpectUsageError(base + "--hyper g2=1,l2=0.1", "missing 'w2'");
+  ExpectUsageError(base + "--hyper g2=1,l2=0.1,w2", "'w2' is not KEY=VALUE");
+  ExpectUsageError(base + "--kernel wendland --hyper g2=1,l2=0.1,w2=0.01", "unknown key 'l2'");
+  ExpectUsageError(base + "--kernel wendland --hyper g2=1,radius=0.5,w2=0.01,smoothness=7",
+                   "bad value '7' for 'smoothness'");
+}
+
+TEST_F(CliTest, LeverageOutsideRangeNamesPlace) {
+  const std::string data = WriteText("lev.csv", "x,y,g\n0,1,1\n1,2,-0.5\n2,3,1.5\n");
+  ExpectUsageError("evaluate --data '" + data +
+                       "' --inputs x --outputs y --hyper g2=1,l2=1,w2=0.1 --leverage-column g "
+                       "--report '" +
+                       Path("r.json") + "'",
+                   data + ":4:3: leverage 1.5");
+}
+
+TEST_F(CliTest, EvaluateReportHasRequiredKeysAndLengths) {
+  const int n = 30;
+  const std::string data = WriteData("d.csv", n);
+  const RunResult result = Run(EvaluateArgs(data, "--leverage-column g"));
+  ASSERT_EQ(result.code, 0) << result.err;
+  const Json report = Json::parse(ReadText(Path("report.json")));
+  ASSERT_TRUE(report.contains("log_marginal_likelihood"));
+  EXPECT_TRUE(report["log_marginal_likelihood"].is_number());
+  EXPECT_EQ(report["n"], n);
+  EXPECT_EQ(report["solver"], "dense");
+  EXPECT_TRUE(report["seconds"].is_number());
+  ASSERT_EQ(report["gradient"]["leverage"].size(), static_cast<size_t>(n));
+  for (const char* key : {"g2", "l2", "w2"}) {
+    EXPECT_TRUE(report["gradient"]["log_hyper"][key].is_number()) << key;
+  }
+  EXPECT_FALSE(report["gradient"].contains("leverage_stderr"));
+  EXPECT_EQ(ListDir(dir_), (std::vector<std::string>{"d.csv", "report.json"}));
+}
+
+TEST_F(CliTest, StochasticEvaluateReportsStandardErrors) {
+  const int n = 25;
+  const std::string data = WriteData("d.csv", n);
+  const RunResult result = Run(EvaluateArgs(data, "--gradient stochastic --probes 16 --seed 3"));
+  ASSERT_EQ(result.code, 0) << result.err;
+  const Json report = Json::parse(ReadText(Path("report.json")));
+  EXPECT_EQ(report["gradient"]["leverage_stderr"].size(), static_cast<size_t>(n));
+  for (const char* key : {"g2", "l2", "w2"}) {
+    EXPECT_TRUE(report["gradient"]["log_hyper_stderr"][key].is_number()) << key;
+  }
+}
+
+TEST_F(CliTest, WendlandEvaluateKeysRadius) {
+  const std::string data = WriteData("d.csv", 20);
+  const RunResult result =
+      Run("evaluate --data '" + data + "' --inputs x1,x2 --outputs y,y2 --kernel wendland " +
+          "--hyper g2=1,radius=0.6,w2=0.01,smoothness=2 --solver dense --report '" +
+          Path("report.json") + "'");
+  ASSERT_EQ(result.code, 0) << result.err;
+  const Json report = Json::parse(ReadText(Path("report.json")));
+  for (const char* key : {"g2", "radius", "w2"}) {
+    EXPECT_TRUE(report["gradient"]["log_hyper"][key].is_number()) << key;
+  }
+  EXPECT_FALSE(report["gradient"]["log_hyper"].contains("l2"));
+}
+
+TEST_F(CliTest, SingleSampleWorks) {
+  const std::string data = WriteText("one.csv", "x1,x2,y\n0.5,0.25,1.5\n");
+  const RunResult evaluate = Run(EvaluateArgs(data));
+  ASSERT_EQ(evaluate.code, 0) << evaluate.err;
+  const Json report = Json::parse(ReadText(Path("report.json")));
+  EXPECT_EQ(report["n"], 1);
+  EXPECT_EQ(report["gradient"]["leverage"].size(), 1u);
+  // L = -y^2 / (2 (g2 + w2)) - log(2 pi (g2 + w2)) / 2 for one sample.
+  const double variance = 1.0 + 0.01;
+  const double expected =
+      -1.5 * 1.5 / (2.0 * variance) - 0.5 * std::log(2.0 * 3.14159265358979323846 * variance);
+  EXPECT_NEAR(report["log_marginal_likelihood"].get<double>(), expected, 1e-12);
+
+  const RunResult fit = Run("fit --data '" + data +
+                            "' --inputs x1,x2 --outputs y --hyper g2=1,l2=0.1,w2=0.01 --model '" +
+                            Path("m.json") + "' --quiet");
+  ASSERT_EQ(fit.code, 0) << fit.err;
+  const RunResult predict = Run("predict --model '" + Path("m.json") + "' --data '" + data +
+                                "' --out '" + Path("p.csv") + "'");
+  ASSERT_EQ(predict.code, 0) << predict.err;
+}
+
+TEST_F(CliTest, DuplicateInputsWork) {
+  // Repeated rows (the same input twice, different outputs) and a repeated input column.
+  const std::string data =
+      WriteText("dup.csv", "x1,x2,y\n0.1,0.2,1\n0.1,0.2,1.2\n0.5,0.5,0\n0.1,0.2,0.9\n0.9,0.1,-1\n");
+  const RunResult rows = Run(EvaluateArgs(data));
+  ASSERT_EQ(rows.code, 0) << rows.err;
+  const RunResult columns =
+      Run("evaluate --data '" + data + "' --inputs x1,x1,x2 --outputs y " +
+          "--hyper g2=1,l2=0.1,w2=0.01 --report '" + Path("report2.json") + "'");
+  ASSERT_EQ(columns.code, 0) << columns.err;
+  const RunResult fit = Run("fit --data '" + data +
+                            "' --inputs x1,x2 --outputs y --hyper g2=1,l2=0.1,w2=0.01 --model '" +
+                            Path("m.json") + "' --quiet");
+  EXPECT_EQ(fit.code, 0) << fit.err;
+}
+
+TEST_F(CliTest, FitThenPredictRoundTrip) {
+  const int n = 40;
+  const std::string data = WriteData("d.csv", n);
+  const RunResult fit =
+      Run("fit --data '" + data + "' --inputs x1,x2 --outputs y,y2 --kernel se " +
+          "--hyper g2=1,l2=0.1,w2=0.01 --regularizer l1 --lambda 1 --max-iterations 100 " +
+          "--seed 2 --model '" + Path("model.json") + "' --report '" + Path("fit.json") + "'");
+  ASSERT_EQ(fit.code, 0) << fit.err;
+  ASSERT_TRUE(Exists(Path("model.json")));
+  const Json report = Json::parse(ReadText(Path("fit.json")));
+  for (const char* key : {"leverage", "iterations", "objective", "log_marginal_likelihood",
+                          "sparsity", "seconds", "termination", "hyper", "outliers"}) {
+    EXPECT_TRUE(report.contains(key)) << key;
+  }
+  ASSERT_EQ(report["leverage"].size(), static_cast<size_t>(n));
+  for (const Json& index : report["outliers"]) {
+    EXPECT_LT(report["leverage"][index.get<int>()].get<double>(), 0.5);
+  }
+  EXPECT_TRUE(report["hyper"]["l2"].is_number());
+  EXPECT_FALSE(fit.err.empty());  // The brief report.
+
+  const std::string test = WriteText("t.csv", "x2,x1,other\n0.5,0.5,7\n0.1,0.9,8\n0.3,0.3,9\n");
+  const RunResult predict = Run("predict --model '" + Path("model.json") + "' --data '" + test +
+                                "' --out '" + Path("p.csv") + "'");
+  ASSERT_EQ(predict.code, 0) << predict.err;
+  Table table;
+  std::string error;
+  ASSERT_TRUE(ReadCsv(Path("p.csv"), &table, &error)) << error;
+  EXPECT_EQ(table.columns, (std::vector<std::string>{"y_mean", "y_var", "y_noisy_var", "y2_mean",
+                                                     "y2_var", "y2_noisy_var"}));
+  ASSERT_EQ(table.num_rows(), 3);
+  for (int r = 0; r < 3; ++r) {
+    EXPECT_GE(table.values(r, 1), 0.0);
+    EXPECT_GT(table.values(r, 2), table.values(r, 1));
+    EXPECT_EQ(table.values(r, 1), table.values(r, 4));
+  }
+
+  // A test file without the model's input columns is refused by name.
+  const std::string wrong = WriteText("wrong.csv", "a,b\n1,2\n");
+  ExpectUsageError("predict --model '" + Path("model.json") + "' --data '" + wrong + "' --out '" +
+                       Path("p2.csv") + "'",
+                   "no column 'x1'");
+  const std::string corrupt = WriteText("corrupt.json", "{\"format\": \"levgp-model\", ");
+  ExpectUsageError("predict --model '" + corrupt + "' --data '" + test + "' --out '" +
+                       Path("p3.csv") + "'",
+                   "corrupt or truncated JSON at byte");
+  EXPECT_FALSE(Exists(Path("p2.csv")));
+  EXPECT_FALSE(Exists(Path("p3.csv")));
+}
+
+TEST_F(CliTest, FitWithoutHyperStartsFromInitialKernel) {
+  const std::string data = WriteData("d.csv", 30);
+  const RunResult fit = Run("fit --data '" + data +
+                            "' --inputs x1,x2 --outputs y --max-iterations 30 --model '" +
+                            Path("model.json") + "' --report '" + Path("fit.json") + "' --quiet");
+  ASSERT_EQ(fit.code, 0) << fit.err;
+  const Json report = Json::parse(ReadText(Path("fit.json")));
+  EXPECT_EQ(report["fit_hyper"], true);
+}
+
+TEST_F(CliTest, FitTiesLeveragesByColumn) {
+  const std::string data = WriteData("d.csv", 24);
+  const RunResult fit = Run("fit --data '" + data +
+                            "' --inputs x1,x2 --outputs y --hyper g2=1,l2=0.1,w2=0.01 "
+                            "--tie-leverage-by demo --max-iterations 50 --model '" +
+                            Path("model.json") + "' --report '" + Path("fit.json") + "' --quiet");
+  ASSERT_EQ(fit.code, 0) << fit.err;
+  const Json report = Json::parse(ReadText(Path("fit.json")));
+  const Json& leverage = report["leverage"];
+  ASSERT_EQ(leverage.size(), 24u);
+  for (int i = 4; i < 24; ++i) EXPECT_EQ(leverage[i], leverage[i % 4]) << i;
+  ExpectUsageError("fit --data '" + data +
+                       "' --inputs x1,x2 --outputs y --tie-leverage-by nope --model '" +
+                       Path("m2.json") + "'",
+                   "no column 'nope'");
+}
+
+TEST_F(CliTest, FailingWriteLeavesNoFile) {
+  const std::string data = WriteData("d.csv", 10);
+  const std::string missing = Path("no_such_dir") + "/report.json";
+  const RunResult evaluate =
+      Run("evaluate --data '" + data + "' --inputs x1,x2 --outputs y --hyper g2=1,l2=0.1,w2=0.01 "
+          "--report '" + missing + "'");
+  EXPECT_NE(evaluate.code, 0);
+  EXPECT_NE(evaluate.err.find("no_such_dir"), std::string::npos) << evaluate.err;
+  EXPECT_FALSE(Exists(missing));
+  const RunResult fit = Run("fit --data '" + data +
+                            "' --inputs x1,x2 --outputs y --hyper g2=1,l2=0.1,w2=0.01 --model '" +
+                            Path("m.json") + "' --report '" + missing + "' --quiet");
+  EXPECT_NE(fit.code, 0);
+  EXPECT_FALSE(Exists(Path("m.json")));
+  EXPECT_EQ(ListDir(dir_), (std::vector<std::string>{"d.csv"}));
+}
+
+TEST_F(CliTest, OutputOverADirectoryFailsAtomically) {
+  // The directory check passes, the final rename does not: the temporary must be cleaned up.
+  const std::string data = WriteData("d.csv", 10);
+  const std::string target = Path("occupied");
+  ASSERT_EQ(std::system(("mkdir -p '" + target + "/inner'").c_str()), 0);
+  const RunResult evaluate =
+      Run("evaluate --data '" + data + "' --inputs x1,x2 --outputs y --hyper g2=1,l2=0.1,w2=0.01 "
+          "--report '" + target + "'");
+  EXPECT_EQ(evaluate.code, 1) << evaluate.err;
+  EXPECT_EQ(evaluate.err.rfind("levgp: error: ", 0), 0u) << evaluate.err;
+  EXPECT_EQ(ListDir(dir_), (std::vector<std::string>{"d.csv", "occupied"}));
+  for (const std::string& name : ListDir(dir_)) {
+    EXPECT_EQ(name.find(".tmp."), std::string::npos) << name;
+  }
+}
+
+TEST_F(CliTest, InvalidOptionsAreUsageErrors) {
+  const std::string data = WriteData("d.csv", 10);
+  ExpectUsageError("fit --data '" + data +
+                       "' --inputs x1,x2 --outputs y --lambda -1 --model '" + Path("m.json") + "'",
+                   "--lambda");
+  ExpectUsageError("fit --data '" + data + "' --inputs x1,x2 --outputs y --start given --model '" +
+                       Path("m.json") + "'",
+                   "--leverage-column");
+  ExpectUsageError(EvaluateArgs(data, "--probes 0"), "--probes");
+}
+
+}  // namespace
+}  // namespace levgp
