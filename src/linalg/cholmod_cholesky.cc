@@ -3,6 +3,7 @@
 
 #include <cholmod.h>
 
+#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -11,8 +12,6 @@
 #include <stdexcept>
 #include <string>
 #include <vector>
-
-#include "levgp/linalg/sparse_inverse_subset.h"
 
 namespace levgp {
 namespace {
@@ -123,6 +122,112 @@ bool SamePattern(const SparseMatrix& a, const SparseMatrix& b) {
          std::equal(a.innerIndexPtr(), a.innerIndexPtr() + a.nonZeros(), b.innerIndexPtr());
 }
 
+// Index arrays of a numeric supernodal factor. Supernode s holds columns super[s]..super[s+1]-1 as
+// a dense column-major block of rows ls[pi[s]..pi[s+1]) (its own columns first, then the rows
+// below, sorted) at x[px[s]].
+struct SupernodalLayout {
+  explicit SupernodalLayout(const cholmod_factor& L)
+      : nsuper(static_cast<int>(L.nsuper)),
+        super(static_cast<const int*>(L.super)),
+        pi(static_cast<const int*>(L.pi)),
+        px(static_cast<const int*>(L.px)),
+        ls(static_cast<const int*>(L.s)),
+        supernode_of(L.n) {
+    for (int s = 0; s < nsuper; ++s)
+      for (int j = super[s]; j < super[s + 1]; ++j) supernode_of[j] = s;
+  }
+
+  // Address of entry (row, column), row >= column, of a value array in this layout; null if the
+  // entry is not in the pattern.
+  template <typename Values>
+  auto Find(Values& values, int row, int column) const -> decltype(values.data()) {
+    const int s = supernode_of[column];
+    const int* first = ls + pi[s];
+    const int* last = ls + pi[s + 1];
+    const int* found = std::lower_bound(first, last, row);
+    if (found == last || *found != row) return nullptr;
+    const int rows = pi[s + 1] - pi[s];
+    return values.data() + px[s] + static_cast<long long>(column - super[s]) * rows +
+           (found - first);
+  }
+
+  int nsuper;
+  const int* super;
+  const int* pi;
+  const int* px;
+  const int* ls;
+  std::vector<int> supernode_of;
+};
+
+// Takahashi recurrences by supernodes (the blocked form of TakahashiInverseSubset, which is the
+// column-by-column reference). For supernode s with columns C and rows R below them,
+// L = [L_CC; L_RC], Y = L_RC L_CC^-1 is the unit-lower block of the LDL' form and
+//   Z_RC = -Z_RR Y,   Z_CC = (L_CC L_CC^T)^-1 - Y^T Z_RC,
+// where Z_RR lies in later supernodes (the supernodal pattern, relaxed amalgamation included, is
+// closed under the elimination tree). Dense blocks, so the work runs at matrix-product speed.
+// Returns Z on the pattern of L, in L's value layout.
+std::vector<double> SupernodalSelectedInverse(const cholmod_factor& L,
+                                              const SupernodalLayout& layout) {
+  using Eigen::Index;
+  using Eigen::MatrixXd;
+  using ConstBlock = Eigen::Map<const MatrixXd>;
+  using Block = Eigen::Map<MatrixXd>;
+  const double* l_values = static_cast<const double*>(L.x);
+  std::vector<double> z(L.xsize, 0.0);
+  MatrixXd y, z_rr, z_rc, l_cc_inverse;
+  for (int s = layout.nsuper - 1; s >= 0; --s) {
+    const int k1 = layout.super[s];
+    const int columns = layout.super[s + 1] - k1;
+    const int rows = layout.pi[s + 1] - layout.pi[s];
+    const int below = rows - columns;
+    const int* below_rows = layout.ls + layout.pi[s] + columns;
+    const ConstBlock l_block(l_values + layout.px[s], rows, columns);
+    const auto l_cc_block = l_block.topRows(columns);
+    const auto l_cc = l_cc_block.triangularView<Eigen::Lower>();
+    Block z_block(z.data() + layout.px[s], rows, columns);
+
+    l_cc_inverse.setIdentity(columns, columns);
+    l_cc.solveInPlace(l_cc_inverse);
+    if (below == 0) {
+      z_block.topRows(columns).noalias() = l_cc_inverse.transpose() * l_cc_inverse;
+      continue;
+    }
+    y = l_block.bottomRows(below);
+    l_cc.solveInPlace<Eigen::OnTheRight>(y);
+
+    // Gather the lower triangle of Z_RR, a run of rows of R that share a supernode t at a time:
+    // their columns of Z sit side by side in t's block, and R from the run on is a subset of t's
+    // rows, found by one merge.
+    z_rr.resize(below, below);
+    for (int a = 0; a < below;) {
+      const int t = layout.supernode_of[below_rows[a]];
+      int run_end = a + 1;
+      while (run_end < below && below_rows[run_end] < layout.super[t + 1]) ++run_end;
+      const int* t_rows = layout.ls + layout.pi[t];
+      const int t_count = layout.pi[t + 1] - layout.pi[t];
+      const double* t_block = z.data() + layout.px[t];
+      int q = below_rows[a] - layout.super[t];  // Row a of R is column a's own diagonal row in t.
+      for (int b = a; b < below; ++b) {
+        while (q < t_count && t_rows[q] < below_rows[b]) ++q;
+        if (q == t_count || t_rows[q] != below_rows[b]) {
+          throw std::logic_error("supernodal pattern is not closed under the elimination tree");
+        }
+        // Rows b of R against the columns a..run_end-1 (those with column <= row).
+        const int last_column = std::min(b, run_end - 1);
+        for (int c = a; c <= last_column; ++c) {
+          z_rr(b, c) =
+              t_block[static_cast<long long>(below_rows[c] - layout.super[t]) * t_count + q];
+        }
+      }
+      a = run_end;
+    }
+    z_rc.noalias() = -(z_rr.selfadjointView<Eigen::Lower>() * y);
+    z_block.bottomRows(below) = z_rc;
+    z_block.topRows(columns).noalias() = l_cc_inverse.transpose() * l_cc_inverse;
+    z_block.topRows(columns).noalias() -= y.transpose() * z_rc;
+  }
+  return z;
+}
 }  // namespace
 
 struct CholmodCholesky::Impl {
@@ -310,68 +415,29 @@ double CholmodCholesky::LogDeterminant() const {
 
 SparseMatrix CholmodCholesky::SparseInverseSubset() const {
   const Impl& impl = *impl_;
-  SparseMatrix unit_lower;
-  Eigen::VectorXd diagonal;
-  std::vector<int> inverse_permutation;
-  {
-    std::lock_guard<std::mutex> lock(impl.mutex);
-    if (!impl.factorized) {
-      SparseMatrix failed = impl.pattern;
-      std::fill(failed.valuePtr(), failed.valuePtr() + failed.nonZeros(),
-                std::numeric_limits<double>::quiet_NaN());
-      return failed;
-    }
-    ErrorSink sink(&impl.message);
-    cholmod_common* common = &impl.common;
-    // A simplicial LDL' copy (unit L, diagonal D) of the supernodal factor; its pattern is the
-    // supernodal one, zeros of relaxed amalgamation included, which is still closed under the
-    // elimination tree (merged supernodes are a parent and its children).
-    cholmod_factor* ldl = cholmod_copy_factor(impl.factor, common);
-    if (ldl == nullptr ||
-        !cholmod_change_factor(CHOLMOD_REAL, /*to_ll=*/0, /*to_super=*/0, /*to_packed=*/1,
-                               /*to_monotonic=*/1, ldl, common)) {
-      cholmod_free_factor(&ldl, common);
-      throw std::runtime_error("CholmodCholesky::SparseInverseSubset: " + impl.message);
-    }
-    const int n = static_cast<int>(ldl->n);
-    const int* p = static_cast<const int*>(ldl->p);
-    const int* i = static_cast<const int*>(ldl->i);
-    const double* x = static_cast<const double*>(ldl->x);
-    const int nnz = p[n];
-    unit_lower.resize(n, n);
-    unit_lower.resizeNonZeros(nnz);
-    std::copy(p, p + n + 1, unit_lower.outerIndexPtr());
-    std::copy(i, i + nnz, unit_lower.innerIndexPtr());
-    std::copy(x, x + nnz, unit_lower.valuePtr());
-    diagonal.resize(n);
-    for (int j = 0; j < n; ++j) {
-      diagonal[j] = x[p[j]];
-      unit_lower.valuePtr()[p[j]] = 1.0;
-    }
-    const int* perm = static_cast<const int*>(impl.factor->Perm);
-    inverse_permutation.resize(n);
-    for (int k = 0; k < n; ++k) inverse_permutation[perm != nullptr ? perm[k] : k] = k;
-    cholmod_free_factor(&ldl, common);
-  }
-
-  // Z = (P K P^T)^-1 on the pattern of L, then K^-1(r, c) = Z(pinv[r], pinv[c]); the pattern of L
-  // contains the permuted pattern of K, so every lookup hits.
-  const SparseMatrix z = TakahashiInverseSubset(unit_lower, diagonal);
+  std::lock_guard<std::mutex> lock(impl.mutex);
   SparseMatrix subset = impl.pattern;
-  const int* z_outer = z.outerIndexPtr();
-  const int* z_inner = z.innerIndexPtr();
-  const double* z_values = z.valuePtr();
+  if (!impl.factorized) {
+    std::fill(subset.valuePtr(), subset.valuePtr() + subset.nonZeros(),
+              std::numeric_limits<double>::quiet_NaN());
+    return subset;
+  }
+  const cholmod_factor& L = *impl.factor;
+  const SupernodalLayout layout(L);
+  const std::vector<double> z = SupernodalSelectedInverse(L, layout);
+
+  // z holds Z = (P K P^T)^-1 on the pattern of L; K^-1(r, c) = Z(pinv[r], pinv[c]). The pattern of
+  // L contains the permuted pattern of K, so every lookup hits.
+  const int n = static_cast<int>(L.n);
+  const int* perm = static_cast<const int*>(L.Perm);
+  std::vector<int> inverse_permutation(n);
+  for (int k = 0; k < n; ++k) inverse_permutation[perm != nullptr ? perm[k] : k] = k;
   for (int c = 0; c < subset.outerSize(); ++c) {
+    const int b = inverse_permutation[c];
     for (SparseMatrix::InnerIterator it(subset, c); it; ++it) {
       const int a = inverse_permutation[it.row()];
-      const int b = inverse_permutation[c];
-      const int column = std::min(a, b);
-      const int row = std::max(a, b);
-      const int* first = z_inner + z_outer[column];
-      const int* last = z_inner + z_outer[column + 1];
-      const int* found = std::lower_bound(first, last, row);
-      it.valueRef() = (found != last && *found == row) ? z_values[found - z_inner]
-                                                       : std::numeric_limits<double>::quiet_NaN();
+      const double* entry = layout.Find(z, std::max(a, b), std::min(a, b));
+      it.valueRef() = entry ? *entry : std::numeric_limits<double>::quiet_NaN();
     }
   }
   return subset;
