@@ -38,11 +38,12 @@ void KernelMatrix::SetKernel(const Kernel& kernel, bool* pattern_changed) {
   const int d = static_cast<int>(inputs_.cols());
   // Row-major copy so that each point's coordinates are contiguous for Kernel::Evaluate.
   const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> points = inputs_;
-  const int threads = internal::ThreadCount(threads_);
+  const int threads = internal::ThreadCount(
+      threads_, 20.0 * (storage_ == Storage::kDense ? 0.5 * n * n : NonZeros()));
   bool changed = false;
   if (storage_ == Storage::kDense) {
     dense_base_.resize(n, n);
-#pragma omp parallel for schedule(dynamic, 16) num_threads(threads)
+#pragma omp parallel for schedule(dynamic, 16) num_threads(threads) if (threads > 1)
     for (int j = 0; j < n; ++j) {
       for (int i = j; i < n; ++i) {
         const double value = kernel.Evaluate(points.row(i).data(), points.row(j).data(), d);
@@ -65,7 +66,7 @@ void KernelMatrix::SetKernel(const Kernel& kernel, bool* pattern_changed) {
     const int* outer = sparse_base_.outerIndexPtr();
     const int* inner = sparse_base_.innerIndexPtr();
     double* values = sparse_base_.valuePtr();
-#pragma omp parallel for schedule(dynamic, 64) num_threads(threads)
+#pragma omp parallel for schedule(dynamic, 64) num_threads(threads) if (threads > 1)
     for (int j = 0; j < n; ++j) {
       for (int k = outer[j]; k < outer[j + 1]; ++k)
         values[k] = kernel.Evaluate(points.row(inner[k]).data(), points.row(j).data(), d);
@@ -80,8 +81,8 @@ void KernelMatrix::AssembleDense(Modulation modulation, const Eigen::VectorXd& l
                                  Eigen::MatrixXd* K) const {
   const int n = rows();
   K->resize(n, n);
-  const int threads = internal::ThreadCount(threads_);
-#pragma omp parallel for schedule(static) num_threads(threads)
+  const int threads = internal::ThreadCount(threads_, 10.0 * n * n);
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int j = 0; j < n; ++j) {
     for (int i = 0; i < n; ++i)
       (*K)(i, j) = Modulate(modulation, leverage[i], leverage[j]) * dense_base_(i, j);
@@ -97,8 +98,8 @@ void KernelMatrix::AssembleSparse(Modulation modulation, const Eigen::VectorXd& 
   const int* inner = sparse_base_.innerIndexPtr();
   const double* base = sparse_base_.valuePtr();
   double* values = K->valuePtr();
-  const int threads = internal::ThreadCount(threads_);
-#pragma omp parallel for schedule(static) num_threads(threads)
+  const int threads = internal::ThreadCount(threads_, 10.0 * NonZeros());
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int j = 0; j < n; ++j) {
     for (int k = outer[j]; k < outer[j + 1]; ++k) {
       const int i = inner[k];

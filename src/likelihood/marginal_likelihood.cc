@@ -212,7 +212,7 @@ void ForEachEntry(const KernelMatrix& matrix, Modulation modulation, const Eigen
   const int* outer = sparse ? matrix.sparse_base().outerIndexPtr() : nullptr;
   const int* inner = sparse ? matrix.sparse_base().innerIndexPtr() : nullptr;
   const double* base = sparse ? matrix.sparse_base().valuePtr() : nullptr;
-#pragma omp parallel num_threads(threads)
+#pragma omp parallel num_threads(threads) if (threads > 1)
   {
     const int t = omp_get_thread_num();
     std::vector<double> base_gradient(kernel.NumHyperparameters() - 1, 0.0);
@@ -244,7 +244,8 @@ void MarginalLikelihood::ExactGradients(const Eigen::VectorXd& leverage, bool wa
   const int n = num_samples();
   const double m = num_outputs();
   const int num_hyper = kernel().NumHyperparameters();
-  const int threads = internal::ThreadCount(options_.threads);
+  const int threads = internal::ThreadCount(
+      options_.threads, (want_hyper ? 50.0 : 10.0) * matrix_.NonZeros() * num_outputs());
   Eigen::MatrixXd inverse_dense;
   SparseMatrix inverse_subset;
   if (is_sparse()) {
@@ -286,7 +287,8 @@ void MarginalLikelihood::StochasticGradients(const Eigen::VectorXd& leverage, bo
   const int probes = options_.probes;
   const double m = num_outputs();
   const int num_hyper = kernel().NumHyperparameters();
-  const int threads = internal::ThreadCount(options_.threads);
+  const int threads = internal::ThreadCount(
+      options_.threads, (want_hyper ? 50.0 : 10.0) * matrix_.NonZeros() * probes);
   // Probes along rows, so that the probe loop of one entry reads contiguous memory.
   const Eigen::MatrixXd z_columns = RademacherProbes(n, probes, options_.seed, evaluations_);
   const Eigen::MatrixXd u = factorization_->Solve(z_columns).transpose();  // probes x n

@@ -1,6 +1,8 @@
 #include "levgp/model/leveraged_gp.h"
 
+#include <algorithm>
 #include <chrono>
+#include <limits>
 #include <cmath>
 #include <random>
 #include <sstream>
@@ -20,6 +22,21 @@ Eigen::VectorXd InverseDiagonal(const Factorization& factorization) {
 }
 
 }  // namespace
+
+const char* ToString(FitMethod method) {
+  return method == FitMethod::kProximal ? "proximal" : "binary";
+}
+
+bool FromString(const std::string& text, FitMethod* method) {
+  if (text == "binary") {
+    *method = FitMethod::kBinary;
+  } else if (text == "proximal" || text == "plm") {
+    *method = FitMethod::kProximal;
+  } else {
+    return false;
+  }
+  return true;
+}
 
 const char* ToString(StartRule rule) {
   switch (rule) {
@@ -52,6 +69,7 @@ bool LeveragedGP::Options::IsValid(std::string* error) const {
   };
   if (!likelihood.IsValid(error)) return false;
   if (!optimizer.IsValid(error)) return false;
+  if (!binary.IsValid(error)) return false;
   if (!(start_threshold > 0.0)) return fail("start_threshold must be positive");
   if (!(start_jitter >= 0.0 && start_jitter < 1.0)) return fail("start_jitter must lie in [0, 1)");
   if (max_alternations < 1) return fail("max_alternations must be >= 1");
@@ -73,10 +91,9 @@ std::string LeveragedGP::Summary::BriefReport() const {
 std::string LeveragedGP::Summary::FullReport() const {
   std::ostringstream s;
   s << BriefReport() << "\n";
-  for (size_t k = 0; k < optimizer.size(); ++k) {
-    if (k < hyperparameters.size()) s << "  " << hyperparameters[k].BriefReport() << "\n";
-    s << "  " << optimizer[k].BriefReport() << "\n";
-  }
+  for (const HyperparameterFit::Summary& h : hyperparameters) s << "  " << h.BriefReport() << "\n";
+  for (const BinaryLeverageSearch::Summary& b : binary) s << "  " << b.BriefReport() << "\n";
+  for (const LeverageOptimizer::Summary& p : optimizer) s << "  " << p.BriefReport() << "\n";
   return s.str();
 }
 
@@ -109,7 +126,16 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
     return fail("groups need one id per sample");
   inputs_ = inputs;
   outputs_ = outputs;
-  likelihood_ = std::make_unique<MarginalLikelihood>(inputs, outputs, kernel_, options_.modulation,
+  output_offset_ = Eigen::RowVectorXd::Zero(outputs.cols());
+  if (options_.center_outputs) {
+    for (Eigen::Index o = 0; o < outputs.cols(); ++o) {
+      std::vector<double> column(outputs.col(o).data(), outputs.col(o).data() + outputs.rows());
+      std::nth_element(column.begin(), column.begin() + column.size() / 2, column.end());
+      output_offset_[o] = column[column.size() / 2];
+    }
+  }
+  const Eigen::MatrixXd centred = outputs.rowwise() - output_offset_;
+  likelihood_ = std::make_unique<MarginalLikelihood>(inputs, centred, kernel_, options_.modulation,
                                                      options_.likelihood);
   return true;
 }
@@ -178,37 +204,98 @@ bool LeveragedGP::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outp
     summary->message = error;
     return false;
   }
+  if (options_.method == FitMethod::kBinary && !options_.groups.empty()) {
+    summary->message = "tied leverages (groups) need the proximal method";
+    likelihood_.reset();
+    return false;
+  }
   summary->solver = likelihood_->is_sparse() ? "cholmod" : "dense";
   const int n = static_cast<int>(inputs.rows());
-  LikelihoodObjective objective(likelihood_.get(), options_.groups);
-  const LeverageOptimizer optimizer(options_.optimizer);
-  const HyperparameterFit hyper_fit(options_.hyperparameter_fit);
-
   if (options_.fit_hyperparameters) {
-    // Hyperparameters of the plain GP first: the residual start needs a sensible kernel.
+    // Hyperparameters of the plain GP first: every start rule needs a sensible kernel.
     HyperparameterFit::Summary hyper_summary;
-    if (!hyper_fit.Fit(likelihood_.get(), Eigen::VectorXd::Ones(n), &kernel_, &hyper_summary)) {
+    if (!HyperparameterFit(options_.hyperparameter_fit)
+             .Fit(likelihood_.get(), Eigen::VectorXd::Ones(n), &kernel_, &hyper_summary)) {
       summary->message = hyper_summary.message;
       likelihood_.reset();
       return false;
     }
     summary->hyperparameters.push_back(hyper_summary);
   }
-  Eigen::VectorXd parameters;
-  {
-    const Eigen::VectorXd start = StartingLeverage(initial_leverage);
-    if (options_.groups.empty()) {
-      parameters = start;
-    } else {
-      // A group starts at the mean of its samples' starts.
-      parameters = Eigen::VectorXd::Zero(objective.NumParameters());
-      Eigen::VectorXd counts = Eigen::VectorXd::Zero(objective.NumParameters());
-      for (int i = 0; i < n; ++i) {
-        parameters[options_.groups[i]] += start[i];
-        counts[options_.groups[i]] += 1.0;
-      }
-      parameters = parameters.cwiseQuotient(counts.cwiseMax(1.0));
+  const bool fitted = options_.method == FitMethod::kBinary
+                          ? FitBinary(summary, initial_leverage)
+                          : FitProximal(summary, initial_leverage);
+  if (!fitted) {
+    likelihood_.reset();
+    return false;
+  }
+  LikelihoodEvaluation evaluation;
+  if (!likelihood_->Evaluate(leverage_, false, false, &evaluation, &error)) {
+    summary->message = error;
+    likelihood_.reset();
+    return false;
+  }
+  summary->success = true;
+  summary->final_log_marginal_likelihood = evaluation.log_marginal_likelihood;
+  summary->sparsity = SparsityLevel(leverage_);
+  summary->jitter = evaluation.jitter;
+  summary->seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  return true;
+}
+
+bool LeveragedGP::FitBinary(Summary* summary, const Eigen::VectorXd& initial_leverage) {
+  const int n = static_cast<int>(inputs_.rows());
+  Eigen::VectorXd g = options_.start == StartRule::kGiven && initial_leverage.size() == n
+                          ? initial_leverage
+                          : Eigen::VectorXd::Ones(n);
+  BinaryLeverageSearch::Options search_options = options_.binary;
+  const HyperparameterFit hyper_fit(options_.hyperparameter_fit);
+  for (int alternation = 0; alternation < options_.max_alternations; ++alternation) {
+    BinaryLeverageSearch::Summary search_summary;
+    const Eigen::VectorXd before = g;
+    BinaryLeverageSearch(search_options).Search(likelihood_.get(), &g, &search_summary);
+    summary->binary.push_back(search_summary);
+    summary->alternations = alternation + 1;
+    if (!search_summary.success) {
+      summary->message = search_summary.message;
+      return false;
     }
+    summary->final_objective = search_summary.final_objective;
+    summary->message = search_summary.message;
+    if (!options_.fit_hyperparameters || (alternation > 0 && g == before)) break;
+    // Refit the kernel at the new leverages; the next search continues from the old noise.
+    const double old_noise = kernel_.noise_variance();
+    HyperparameterFit::Summary hyper_summary;
+    if (!hyper_fit.Fit(likelihood_.get(), g, &kernel_, &hyper_summary)) {
+      summary->message = hyper_summary.message;
+      return false;
+    }
+    summary->hyperparameters.push_back(hyper_summary);
+    search_options.start_noise = old_noise;
+  }
+  leverage_ = g;
+  return true;
+}
+
+bool LeveragedGP::FitProximal(Summary* summary, const Eigen::VectorXd& initial_leverage) {
+  const int n = static_cast<int>(inputs_.rows());
+  LikelihoodObjective objective(likelihood_.get(), options_.groups);
+  const LeverageOptimizer optimizer(options_.optimizer);
+  const HyperparameterFit hyper_fit(options_.hyperparameter_fit);
+  Eigen::VectorXd parameters;
+  const Eigen::VectorXd start = StartingLeverage(initial_leverage);
+  if (options_.groups.empty()) {
+    parameters = start;
+  } else {
+    // A group starts at the mean of its samples' starts.
+    parameters = Eigen::VectorXd::Zero(objective.NumParameters());
+    Eigen::VectorXd counts = Eigen::VectorXd::Zero(objective.NumParameters());
+    for (int i = 0; i < n; ++i) {
+      parameters[options_.groups[i]] += start[i];
+      counts[options_.groups[i]] += 1.0;
+    }
+    parameters = parameters.cwiseQuotient(counts.cwiseMax(1.0));
   }
   double previous_objective = std::numeric_limits<double>::infinity();
   for (int alternation = 0; alternation < options_.max_alternations; ++alternation) {
@@ -217,7 +304,6 @@ bool LeveragedGP::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outp
       if (!hyper_fit.Fit(likelihood_.get(), objective.Expand(parameters), &kernel_,
                          &hyper_summary)) {
         summary->message = hyper_summary.message;
-        likelihood_.reset();
         return false;
       }
       summary->hyperparameters.push_back(hyper_summary);
@@ -228,10 +314,10 @@ bool LeveragedGP::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outp
     summary->alternations = alternation + 1;
     if (!plm.IsSolutionUsable()) {
       summary->message = plm.message;
-      likelihood_.reset();
       return false;
     }
     summary->final_objective = plm.final_objective;
+    summary->message = plm.message;
     if (!options_.fit_hyperparameters) break;
     if (std::abs(previous_objective - plm.final_objective) <=
         options_.alternation_tolerance * (1.0 + std::abs(plm.final_objective)))
@@ -239,19 +325,6 @@ bool LeveragedGP::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outp
     previous_objective = plm.final_objective;
   }
   leverage_ = objective.Expand(parameters);
-  LikelihoodEvaluation evaluation;
-  if (!likelihood_->Evaluate(leverage_, false, false, &evaluation, &error)) {
-    summary->message = error;
-    likelihood_.reset();
-    return false;
-  }
-  summary->success = true;
-  summary->message = summary->optimizer.back().message;
-  summary->final_log_marginal_likelihood = evaluation.log_marginal_likelihood;
-  summary->sparsity = SparsityLevel(leverage_);
-  summary->jitter = evaluation.jitter;
-  summary->seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   return true;
 }
 
@@ -286,18 +359,20 @@ bool LeveragedGP::Predict(const Eigen::MatrixXd& test_inputs, Prediction* predic
       [modulation](double g) { return Modulate(modulation, 1.0, g); });
   // Test points in blocks, so that the cross-covariance never exceeds n x kBlock.
   constexpr int kBlock = 256;
-  const int threads = internal::ThreadCount(options_.likelihood.threads);
+  const int threads =
+      internal::ThreadCount(options_.likelihood.threads, 20.0 * n * std::min(n_test, kBlock));
   for (int begin = 0; begin < n_test; begin += kBlock) {
     const int count = std::min(kBlock, n_test - begin);
     Eigen::MatrixXd cross(n, count);
-#pragma omp parallel for schedule(static) num_threads(threads)
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
     for (int c = 0; c < count; ++c) {
       for (int i = 0; i < n; ++i) {
         cross(i, c) =
             modulation_to_test[i] * kernel.Evaluate(train.row(i).data(), test.row(begin + c).data(), d);
       }
     }
-    prediction->mean.middleRows(begin, count) = cross.transpose() * likelihood_->alpha();
+    prediction->mean.middleRows(begin, count) =
+        (cross.transpose() * likelihood_->alpha()).rowwise() + output_offset_;
     const Eigen::MatrixXd solved = likelihood_->factorization().Solve(cross);
     for (int c = 0; c < count; ++c) {
       const double prior = kernel.Evaluate(test.row(begin + c).data(), test.row(begin + c).data(), d);

@@ -10,6 +10,7 @@
 
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/optim/binary_leverage_search.h"
 #include "levgp/optim/hyperparameter_fit.h"
 #include "levgp/optim/leverage_optimizer.h"
 
@@ -29,6 +30,18 @@ enum class StartRule {
 const char* ToString(StartRule rule);
 bool FromString(const std::string& text, StartRule* rule);
 
+/// How leverages are optimised.
+enum class FitMethod {
+  /// Binary leverages by exact flip search with a noise continuation (BinaryLeverageSearch): the
+  /// default, because on fields with outliers it beats the continuous PLM by a wide margin
+  /// (docs/robust_fit.md). l1 objective only.
+  kBinary,
+  /// The paper's proximal linearized minimisation over [0, 1]^n, with any regulariser.
+  kProximal,
+};
+const char* ToString(FitMethod method);
+bool FromString(const std::string& text, FitMethod* method);
+
 struct Prediction {
   Eigen::MatrixXd mean;          ///< n* x m.
   Eigen::VectorXd variance;      ///< Latent function variance, shared by all outputs (n*).
@@ -39,8 +52,15 @@ class LeveragedGP {
  public:
   struct Options {
     Modulation modulation = Modulation::kSmooth;
+    FitMethod method = FitMethod::kBinary;
     LikelihoodOptions likelihood;
+    /// kProximal: PLM options (regulariser, lambda, tolerances).
     LeverageOptimizer::Options optimizer;
+    /// kBinary: flip search options (lambda, noise continuation).
+    BinaryLeverageSearch::Options binary;
+    /// Subtract each output's median before fitting and add it back in Predict: the GP prior has
+    /// zero mean, and the median is not moved by outliers. Off gives the plain zero-mean model.
+    bool center_outputs = true;
     StartRule start = StartRule::kResidual;
     double start_threshold = 2.0;
     double start_jitter = 1e-3;
@@ -49,7 +69,7 @@ class LeveragedGP {
     /// fixed hyperparameters) until the objective stalls or max_alternations.
     bool fit_hyperparameters = false;
     HyperparameterFit::Options hyperparameter_fit;
-    int max_alternations = 5;
+    int max_alternations = 8;
     double alternation_tolerance = 1e-4;
     /// Optional group id per sample: all samples of one group share one leverage.
     std::vector<int> groups;
@@ -69,6 +89,7 @@ class LeveragedGP {
     double sparsity = 0.0;
     double jitter = 0.0;
     std::vector<LeverageOptimizer::Summary> optimizer;
+    std::vector<BinaryLeverageSearch::Summary> binary;
     std::vector<HyperparameterFit::Summary> hyperparameters;
     std::string BriefReport() const;
     std::string FullReport() const;
@@ -97,17 +118,23 @@ class LeveragedGP {
   const Options& options() const { return options_; }
   const Eigen::VectorXd& leverage() const { return leverage_; }
   const Eigen::MatrixXd& inputs() const { return inputs_; }
+  /// Training outputs as given (not centred).
   const Eigen::MatrixXd& outputs() const { return outputs_; }
+  /// Per-output offset subtracted before fitting (zeros unless center_outputs).
+  const Eigen::RowVectorXd& output_offset() const { return output_offset_; }
   bool is_conditioned() const { return likelihood_ != nullptr; }
 
  private:
   bool Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, std::string* error);
   Eigen::VectorXd StartingLeverage(const Eigen::VectorXd& initial_leverage);
+  bool FitProximal(Summary* summary, const Eigen::VectorXd& initial_leverage);
+  bool FitBinary(Summary* summary, const Eigen::VectorXd& initial_leverage);
 
   Kernel kernel_;
   Options options_;
   Eigen::MatrixXd inputs_;
   Eigen::MatrixXd outputs_;
+  Eigen::RowVectorXd output_offset_;
   Eigen::VectorXd leverage_;
   std::unique_ptr<MarginalLikelihood> likelihood_;
 };

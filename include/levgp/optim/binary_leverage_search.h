@@ -1,0 +1,89 @@
+// Leverage selection on the vertices of the box: g in {0, 1}^n, minimising
+//   F(g) = -L(g) + lambda #{i : g_i = 0},
+// which is the l1 objective of the paper (Eqs. 9-10) restricted to binary leverages.
+//
+// Why: on the continuous box the objective lets every sample mix the two fields of
+// cos(pi/2 (g_i - g_j)) = c_i c_j + s_i s_j, and a converged PLM reconstructs a field with outliers
+// worse than the plain GP (docs/robust_fit.md has the figures). At binary g the kernel matrix is block
+// diagonal (M(0, 1) = 0): the inliers S (g = 1) and the flagged samples O (g = 0) are two independent
+// GPs with one kernel, and the gain of flipping sample k is exact and cheap:
+//   dL_k = log p(y_k | other block) - log p(y_k | own block without k)
+// (own block: leave-one-out predictive from K^-1; other block: the ordinary predictive).
+// The search flips the best samples in batches of non-interacting ones, verifies every batch on the
+// exact objective, and runs a continuation in the noise variance (from a large value down to the
+// kernel's) so that early decisions are made on a smooth landscape.
+#ifndef LEVGP_OPTIM_BINARY_LEVERAGE_SEARCH_H_
+#define LEVGP_OPTIM_BINARY_LEVERAGE_SEARCH_H_
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "levgp/likelihood/marginal_likelihood.h"
+
+namespace levgp {
+
+class BinaryLeverageSearch {
+ public:
+  struct Options {
+    /// Log-likelihood a sample must gain to be flagged (g = 0). 2 is about the log prior odds of a
+    /// 12% outlier share; larger flags fewer samples. Dimensionless (a log density ratio).
+    double lambda = 2.0;
+    /// Noise continuation: noise_stages geometric stages from max(initial_noise_share var(y), w2)
+    /// down to the kernel's w2. 1 disables the continuation.
+    int noise_stages = 6;
+    double initial_noise_share = 0.5;
+    /// When positive, the continuation starts at this noise variance instead (used when alternating
+    /// with hyperparameters: from the previous noise to the new one).
+    double start_noise = 0.0;
+    /// Samples whose base covariance exceeds this share of the geometric mean of their variances are
+    /// never flipped in the same batch (their flip gains interact).
+    double interaction_threshold = 1e-3;
+    /// Flip rounds per noise stage (each round is one factorisation and one batch of flips).
+    int max_rounds = 1000;
+    /// Called after every round with the stage, round, objective and number of flagged samples.
+    std::function<void(int stage, int round, double objective, int flagged, double seconds)> progress;
+
+    bool IsValid(std::string* error) const;
+  };
+
+  struct Summary {
+    bool success = false;
+    std::string message = "Search was not called.";
+    int rounds = 0;
+    int flips = 0;
+    int rejected_batches = 0;  ///< Batches that did not lower F and fell back to a single flip.
+    double initial_objective = 0.0;
+    double final_objective = 0.0;
+    double final_log_marginal_likelihood = 0.0;
+    int flagged = 0;
+    double seconds = 0.0;
+    std::vector<double> objective_trace;  ///< F after every round.
+    std::string BriefReport() const;
+  };
+
+  BinaryLeverageSearch();
+  explicit BinaryLeverageSearch(const Options& options) : options_(options) {}
+
+  /// Searches from *leverage (rounded to {0, 1}) with the kernel of *likelihood, which is restored at
+  /// the end (the continuation changes only its noise temporarily). Leaves the result in *leverage.
+  void Search(MarginalLikelihood* likelihood, Eigen::VectorXd* leverage, Summary* summary) const;
+
+  /// Exact change of F for flipping each sample of `candidates` at binary `leverage`, given that
+  /// *likelihood was just evaluated there. Public for tests (checked against direct evaluation).
+  /// On the sparse path the other block's predictive variance conditions on the sample's neighbours
+  /// in that block only (an upper bound of the exact variance); the search verifies every batch on
+  /// the exact objective, so this affects the choice of flips, never the objective.
+  static Eigen::VectorXd FlipGains(const MarginalLikelihood& likelihood,
+                                   const Eigen::VectorXd& leverage, double lambda,
+                                   const std::vector<int>& candidates);
+
+ private:
+  Options options_;
+};
+
+}  // namespace levgp
+
+#endif  // LEVGP_OPTIM_BINARY_LEVERAGE_SEARCH_H_

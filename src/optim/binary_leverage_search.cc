@@ -1,0 +1,315 @@
+#include "levgp/optim/binary_leverage_search.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <numeric>
+#include <sstream>
+
+#include <Eigen/Cholesky>
+
+#include "kernels/parallel.h"
+#include "levgp/linalg/dense_cholesky.h"
+
+namespace levgp {
+namespace {
+
+constexpr double kLog2Pi = 1.8378770664093454836;
+
+double LogNormal(double residual, double variance) {
+  return -0.5 * (kLog2Pi + std::log(variance) + residual * residual / variance);
+}
+
+double OutputVariance(const Eigen::MatrixXd& y) {
+  if (y.rows() < 2) return 1.0;
+  const Eigen::RowVectorXd mean = y.colwise().mean();
+  const double v = (y.rowwise() - mean).array().square().sum() / ((y.rows() - 1.0) * y.cols());
+  return v > 0.0 && std::isfinite(v) ? v : 1.0;
+}
+
+using RowMajorMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+// The predictive quantities of one round at binary g (K block diagonal, S = {g = 1}, O = {g = 0}).
+struct RoundState {
+  Eigen::VectorXd inverse_diagonal;  // (K^-1)_kk
+  Eigen::MatrixXd inverse;           // K^-1, dense path only
+  Eigen::MatrixXd other_mean;        // n x m: sum_{j in other block} B_kj alpha_j
+};
+
+bool InS(const Eigen::VectorXd& g, int i) { return g[i] > 0.5; }
+
+RoundState ComputeRoundState(const MarginalLikelihood& likelihood, const Eigen::VectorXd& g) {
+  const KernelMatrix& matrix = likelihood.kernel_matrix();
+  const Eigen::MatrixXd& alpha = likelihood.alpha();
+  const int n = matrix.rows();
+  RoundState state;
+  state.other_mean = Eigen::MatrixXd::Zero(n, alpha.cols());
+  if (!likelihood.is_sparse()) {
+    state.inverse = static_cast<const DenseCholesky&>(likelihood.factorization()).Inverse();
+    state.inverse_diagonal = state.inverse.diagonal();
+    const Eigen::MatrixXd& B = matrix.dense_base();
+    const int threads = internal::ThreadCount(matrix.threads(), 2.0 * n * n * alpha.cols());
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
+    for (int k = 0; k < n; ++k) {
+      for (int j = 0; j < n; ++j) {
+        if (InS(g, j) != InS(g, k)) state.other_mean.row(k) += B(k, j) * alpha.row(j);
+      }
+    }
+    return state;
+  }
+  state.inverse_diagonal = likelihood.factorization().SparseInverseSubset().diagonal();
+  const SparseMatrix& B = matrix.sparse_base();
+  for (int j = 0; j < B.outerSize(); ++j) {
+    for (SparseMatrix::InnerIterator it(B, j); it; ++it) {
+      const int i = it.row();
+      if (i == j || InS(g, i) == InS(g, j)) continue;
+      state.other_mean.row(i) += it.value() * alpha.row(j);
+      state.other_mean.row(j) += it.value() * alpha.row(i);
+    }
+  }
+  return state;
+}
+
+// Predictive variance of y_k from the other block: B_kk + w2 - c^T K_other^-1 c.
+Eigen::VectorXd OtherVariances(const MarginalLikelihood& likelihood, const Eigen::VectorXd& g,
+                               const RoundState& state, const std::vector<int>& candidates) {
+  const KernelMatrix& matrix = likelihood.kernel_matrix();
+  const Kernel& kernel = likelihood.kernel();
+  const int n = matrix.rows();
+  const int d = static_cast<int>(matrix.inputs().cols());
+  const double w2 = kernel.noise_variance();
+  const int c = static_cast<int>(candidates.size());
+  Eigen::VectorXd variance(c);
+  if (!likelihood.is_sparse()) {
+    // K^-1 is block diagonal, so K^-1 times the masked column is K_other^-1 c on the other block.
+    const Eigen::MatrixXd& B = matrix.dense_base();
+    Eigen::MatrixXd masked = Eigen::MatrixXd::Zero(n, c);
+    for (int a = 0; a < c; ++a) {
+      const int k = candidates[a];
+      for (int j = 0; j < n; ++j)
+        if (InS(g, j) != InS(g, k)) masked(j, a) = B(j, k);
+    }
+    const Eigen::MatrixXd solved = state.inverse * masked;
+    for (int a = 0; a < c; ++a) {
+      const int k = candidates[a];
+      variance[a] = B(k, k) + w2 - masked.col(a).dot(solved.col(a));
+    }
+    return variance;
+  }
+  // Sparse path: condition on the neighbours of k inside the other block (Vecchia-like local
+  // predictive; never below the exact variance).
+  const SparseMatrix full = matrix.sparse_base().selfadjointView<Eigen::Lower>();
+  const RowMajorMatrix points = matrix.inputs();
+  const int threads = internal::ThreadCount(matrix.threads(), 2e4 * c);
+#pragma omp parallel for schedule(dynamic, 16) num_threads(threads) if (threads > 1)
+  for (int a = 0; a < c; ++a) {
+    const int k = candidates[a];
+    std::vector<int> neighbours;
+    std::vector<double> cross;
+    double prior = 0.0;
+    for (SparseMatrix::InnerIterator it(full, k); it; ++it) {
+      if (it.row() == k) {
+        prior = it.value();
+      } else if (InS(g, it.row()) != InS(g, k)) {
+        neighbours.push_back(it.row());
+        cross.push_back(it.value());
+      }
+    }
+    const int s = static_cast<int>(neighbours.size());
+    double explained = 0.0;
+    if (s > 0) {
+      Eigen::MatrixXd local(s, s);
+      for (int p = 0; p < s; ++p) {
+        for (int q = 0; q <= p; ++q) {
+          local(p, q) = local(q, p) =
+              kernel.Evaluate(points.row(neighbours[p]).data(), points.row(neighbours[q]).data(), d);
+        }
+        local(p, p) += w2;
+      }
+      const Eigen::Map<const Eigen::VectorXd> cvec(cross.data(), s);
+      explained = cvec.dot(Eigen::LLT<Eigen::MatrixXd>(local).solve(cvec));
+    }
+    variance[a] = prior + w2 - explained;
+  }
+  return variance;
+}
+
+}  // namespace
+
+BinaryLeverageSearch::BinaryLeverageSearch() : options_(Options()) {}
+
+bool BinaryLeverageSearch::Options::IsValid(std::string* error) const {
+  auto fail = [error](const std::string& what) {
+    if (error) *error = what;
+    return false;
+  };
+  if (!(lambda >= 0.0) || !std::isfinite(lambda)) return fail("lambda must be finite and >= 0");
+  if (noise_stages < 1) return fail("noise_stages must be >= 1");
+  if (!(initial_noise_share > 0.0)) return fail("initial_noise_share must be positive");
+  if (!(interaction_threshold >= 0.0)) return fail("interaction_threshold must be >= 0");
+  if (max_rounds < 1) return fail("max_rounds must be >= 1");
+  return true;
+}
+
+std::string BinaryLeverageSearch::Summary::BriefReport() const {
+  std::ostringstream s;
+  s << "Binary search: " << (success ? "converged" : "failed") << " (" << message << "), "
+    << rounds << " rounds, " << flips << " flips, objective " << initial_objective << " -> "
+    << final_objective << ", " << flagged << " flagged, " << seconds << " s";
+  return s.str();
+}
+
+Eigen::VectorXd BinaryLeverageSearch::FlipGains(const MarginalLikelihood& likelihood,
+                                                const Eigen::VectorXd& leverage, double lambda,
+                                                const std::vector<int>& candidates) {
+  const RoundState state = ComputeRoundState(likelihood, leverage);
+  const Eigen::VectorXd other_variance = OtherVariances(likelihood, leverage, state, candidates);
+  const Eigen::MatrixXd& y = likelihood.outputs();
+  const Eigen::MatrixXd& alpha = likelihood.alpha();
+  Eigen::VectorXd gains(candidates.size());
+  for (size_t a = 0; a < candidates.size(); ++a) {
+    const int k = candidates[a];
+    const double own_variance = 1.0 / state.inverse_diagonal[k];
+    double delta_l = 0.0;
+    for (int o = 0; o < y.cols(); ++o) {
+      delta_l += LogNormal(y(k, o) - state.other_mean(k, o), other_variance[a]) -
+                 LogNormal(alpha(k, o) * own_variance, own_variance);
+    }
+    gains[a] = -delta_l + (InS(leverage, k) ? lambda : -lambda);
+  }
+  return gains;
+}
+
+void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorXd* leverage,
+                                  Summary* summary) const {
+  using Clock = std::chrono::steady_clock;
+  const auto started = Clock::now();
+  auto elapsed = [&started]() {
+    return std::chrono::duration<double>(Clock::now() - started).count();
+  };
+  *summary = Summary();
+  std::string error;
+  if (!options_.IsValid(&error)) {
+    summary->message = "invalid options: " + error;
+    return;
+  }
+  const int n = likelihood->num_samples();
+  const int m = likelihood->num_outputs();
+  const Kernel original = likelihood->kernel();
+  const RowMajorMatrix points = likelihood->kernel_matrix().inputs();
+  const int d = static_cast<int>(points.cols());
+  Eigen::VectorXd g = leverage->unaryExpr([](double v) { return v > 0.5 ? 1.0 : 0.0; });
+  const double lambda = options_.lambda;
+  auto objective = [&](const Eigen::VectorXd& at, double* F, double* lml) {
+    LikelihoodEvaluation e;
+    if (!likelihood->Evaluate(at, false, false, &e, &error)) return false;
+    *lml = e.log_marginal_likelihood;
+    *F = -e.log_marginal_likelihood + lambda * static_cast<double>((at.array() < 0.5).count());
+    return true;
+  };
+
+  const double w_final = original.noise_variance();
+  const double w_start =
+      options_.start_noise > 0.0
+          ? options_.start_noise
+          : std::max(options_.initial_noise_share * OutputVariance(likelihood->outputs()), w_final);
+  const int stages = w_start != w_final ? options_.noise_stages : 1;
+  bool ok = true;
+  double F = 0.0, lml = 0.0;
+  for (int stage = 0; stage < stages && ok; ++stage) {
+    Kernel kernel = original;
+    if (stages > 1) {
+      const double t = static_cast<double>(stage) / (stages - 1);
+      kernel.set_noise_variance(std::exp((1.0 - t) * std::log(w_start) + t * std::log(w_final)));
+    }
+    if (stage == stages - 1) kernel = original;  // exactly the kernel's noise at the end
+    likelihood->SetKernel(kernel);
+    if (!objective(g, &F, &lml)) {
+      ok = false;
+      break;
+    }
+    if (stage == 0) summary->initial_objective = F;
+    const double variance_prior = kernel.signal_variance();
+    for (int round = 0; round < options_.max_rounds; ++round) {
+      ++summary->rounds;
+      // Cheap screen: with the exact other-block mean, the best any variance >= w2 can do bounds the
+      // gain from below; only samples whose bound is negative get the exact (costlier) variance.
+      const RoundState state = ComputeRoundState(*likelihood, g);
+      const Eigen::MatrixXd& y = likelihood->outputs();
+      const Eigen::MatrixXd& alpha = likelihood->alpha();
+      std::vector<int> candidates;
+      for (int k = 0; k < n; ++k) {
+        const double own_variance = 1.0 / state.inverse_diagonal[k];
+        double own = 0.0, mean_square = 0.0;
+        for (int o = 0; o < m; ++o) {
+          own += LogNormal(alpha(k, o) * own_variance, own_variance);
+          const double r = y(k, o) - state.other_mean(k, o);
+          mean_square += r * r / m;
+        }
+        const double v = std::min(std::max(mean_square, kernel.noise_variance()),
+                                  variance_prior + kernel.noise_variance());
+        double best_other = 0.0;
+        for (int o = 0; o < m; ++o) best_other += LogNormal(y(k, o) - state.other_mean(k, o), v);
+        const double bound = -(best_other - own) + (InS(g, k) ? lambda : -lambda);
+        if (bound < 0.0) candidates.push_back(k);
+      }
+      if (candidates.empty()) break;
+      const Eigen::VectorXd gains = FlipGains(*likelihood, g, lambda, candidates);
+      std::vector<int> order(candidates.size());
+      std::iota(order.begin(), order.end(), 0);
+      std::sort(order.begin(), order.end(), [&gains](int a, int b) { return gains[a] < gains[b]; });
+      const double tolerance = 1e-9 * (1.0 + std::abs(F));
+      if (!(gains[order[0]] < -tolerance)) break;
+      // A batch of the best flips whose samples do not interact through the base kernel.
+      std::vector<int> batch;
+      for (int a : order) {
+        if (!(gains[a] < -tolerance)) break;
+        const int k = candidates[a];
+        bool independent = true;
+        for (int j : batch) {
+          const double b = std::abs(kernel.Evaluate(points.row(k).data(), points.row(j).data(), d));
+          if (b > options_.interaction_threshold * variance_prior) {
+            independent = false;
+            break;
+          }
+        }
+        if (independent) batch.push_back(k);
+      }
+      Eigen::VectorXd trial = g;
+      for (int k : batch) trial[k] = 1.0 - trial[k];
+      double F_trial, lml_trial;
+      bool accepted = objective(trial, &F_trial, &lml_trial) && F_trial < F - tolerance;
+      if (!accepted && batch.size() > 1) {
+        ++summary->rejected_batches;
+        batch.resize(1);
+        trial = g;
+        trial[batch[0]] = 1.0 - trial[batch[0]];
+        accepted = objective(trial, &F_trial, &lml_trial) && F_trial < F - tolerance;
+      }
+      if (!accepted) {
+        // The best predicted flip does not lower F (possible only with the local variance of the
+        // sparse path): stop here rather than cycle. Re-evaluate so the factorisation matches g.
+        if (!objective(g, &F, &lml)) ok = false;
+        break;
+      }
+      g = trial;
+      F = F_trial;
+      lml = lml_trial;
+      summary->flips += static_cast<int>(batch.size());
+      summary->objective_trace.push_back(F);
+      if (options_.progress)
+        options_.progress(stage, round, F, static_cast<int>((g.array() < 0.5).count()), elapsed());
+    }
+  }
+  likelihood->SetKernel(original);
+  if (ok) ok = objective(g, &F, &lml);
+  *leverage = g;
+  summary->success = ok;
+  summary->message = ok ? "no flip lowers the objective" : error;
+  summary->final_objective = F;
+  summary->final_log_marginal_likelihood = lml;
+  summary->flagged = static_cast<int>((g.array() < 0.5).count());
+  summary->seconds = elapsed();
+}
+
+}  // namespace levgp
