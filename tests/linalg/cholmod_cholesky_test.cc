@@ -168,6 +168,21 @@ TEST(CholmodCholeskyTest, RefactorisationReusesTheAnalysis) {
   EXPECT_EQ(cholmod.stats().factorizations, 2);
 }
 
+// Several far-apart clusters: a block-diagonal K, so the elimination forest has many roots (every
+// root supernode has no rows below it), plus an isolated point (a 1 x 1 block).
+TEST(CholmodCholeskyTest, BlockDiagonalAndTinyMatrices) {
+  Eigen::MatrixXd points = RandomPoints(301, 2, 14u);
+  for (int i = 0; i < 300; ++i) points(i, 0) += 3.0 * (i % 3);
+  points.row(300) << -10.0, -10.0;
+  CholmodCholesky clusters;
+  ExpectCholmodMatchesDense(KernelLower(points, Kernel::Wendland(1.0, 0.2, 0.02)), &clusters);
+
+  CholmodCholesky single;
+  ExpectCholmodMatchesDense(KernelLower(points.topRows(1), Kernel::Wendland(2.0, 0.2, 0.5)),
+                            &single);
+  EXPECT_NEAR(single.LogDeterminant(), std::log(2.5), 1e-15);
+}
+
 TEST(CholmodCholeskyTest, RejectsAPatternOtherThanTheAnalysedOne) {
   const Eigen::MatrixXd points = RandomPoints(200, 2, 12u);
   const SparseMatrix narrow = KernelLower(points, Kernel::Wendland(1.0, 0.05, 0.01));
