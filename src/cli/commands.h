@@ -3,12 +3,11 @@
 #ifndef LEVGP_CLI_COMMANDS_H_
 #define LEVGP_CLI_COMMANDS_H_
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <string>
 #include <utility>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "levgp/io/dataset_io.h"
 #include "levgp/kernels/kernel.h"
@@ -59,18 +58,18 @@ struct LoadedData {
 /// returns false; the exit code is then kExitUsage.
 bool LoadData(const DataArgs& args, LoadedData* data);
 
-/// Applies a --hyper spec ("g2=1,l2=0.04,w2=0.01"; Wendland: "g2=..,radius=..,w2=..[,smoothness=k]")
-/// to *kernel, whose type decides the accepted keys. With require_all, g2, the scale and w2 must all be
-/// given. Errors name the bad key or value.
+/// Applies a --hyper spec ("g2=1,l2=0.04,w2=0.01"; Wendland:
+/// "g2=..,radius=..,w2=..[,smoothness=k]") to *kernel, whose type decides the accepted keys. With
+/// require_all, g2, the scale and w2 must all be given. Errors name the bad key or value.
 bool ApplyHyperSpec(const std::string& spec, bool require_all, Kernel* kernel, std::string* error);
 
 /// Fails early (before a long fit) when the directory of an output file does not exist or is not
 /// writable.
 bool CheckWritable(const std::string& path, std::string* error);
 
-/// A JSON object built in insertion order and rendered as text (the tool writes its reports without a
-/// JSON library: it links only the public levgp target). Doubles use 17 significant digits; NaN and
-/// infinities become null.
+/// A JSON object built in insertion order and rendered as text (the tool writes its reports without
+/// a JSON library: it links only the public levgp target). Doubles use 17 significant digits; NaN
+/// and infinities become null.
 class JsonObject {
  public:
   JsonObject& Add(const std::string& key, double value);
@@ -110,7 +109,10 @@ int RunEvaluate(const EvaluateArgs& args);
 struct FitArgs {
   DataArgs data;
   std::string regularizer = "l1";
-  double lambda = 1.0;
+  /// Empty: binary for the l1 regulariser, proximal otherwise.
+  std::string method;
+  /// Negative: the library default of the chosen method.
+  double lambda = -1.0;
   bool fit_hyper = false;
   std::string start;  // Empty: "given" with --leverage-column, else "residual".
   std::uint64_t seed = 1;

@@ -199,8 +199,8 @@ bool ApplyHyperSpec(const std::string& spec, bool require_all, Kernel* kernel, s
       return false;
     }
     if (!ParseStrictDouble(text, target) || !std::isfinite(*target) || *target <= 0.0) {
-      *error = "--hyper: bad value '" + text + "' for '" + key +
-               "' (expected a positive finite number)";
+      *error =
+          "--hyper: bad value '" + text + "' for '" + key + "' (expected a positive finite number)";
       return false;
     }
   }

@@ -1,10 +1,10 @@
 // levgp demo: two small, seeded demonstrations of what leverages do.
 //  (1) The paper's Fig. 1 in 1-D: a negative example (leverage -1) pushes the fit away from itself.
 //  (2) A smooth 2-D field with outlying sensors: the robust fit against a plain GP.
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <algorithm>
 #include <memory>
 #include <random>
 #include <vector>
@@ -72,7 +72,8 @@ double Rmse(const LeveragedGP& model, const Eigen::MatrixXd& grid, const Eigen::
   Prediction prediction;
   *ok = model.Predict(grid, &prediction, error);
   if (!*ok) return 0.0;
-  return std::sqrt((prediction.mean.col(0) - truth).squaredNorm() / static_cast<double>(truth.size()));
+  return std::sqrt((prediction.mean.col(0) - truth).squaredNorm() /
+                   static_cast<double>(truth.size()));
 }
 
 int NegativeExampleDemo() {
@@ -108,9 +109,10 @@ int NegativeExampleDemo() {
   if (!without.Predict(test, &p_without, &error) || !with.Predict(test, &p_with, &error)) {
     return Fail(kExitFailure, "demo (1): " + error);
   }
-  std::printf("    8 positive samples of sin(2 pi x) (gap 0.3..0.7), negative example at (%.2f, %.2f),\n"
-              "    SE kernel g2=1, l2=0.0225, w2=1e-4\n",
-              negative_x, negative_y);
+  std::printf(
+      "    8 positive samples of sin(2 pi x) (gap 0.3..0.7), negative example at (%.2f, %.2f),\n"
+      "    SE kernel g2=1, l2=0.0225, w2=1e-4\n",
+      negative_x, negative_y);
   std::printf("    %6s  %18s  %18s\n", "x", "mean (positives)", "mean (+ negative)");
   for (int i = 0; i < test.rows(); ++i) {
     std::printf("    %6.2f  %18.4f  %18.4f\n", test(i, 0), p_without.mean(i, 0), p_with.mean(i, 0));
@@ -173,10 +175,11 @@ int OutlierFieldDemo(const DemoArgs& args) {
   }
 
   std::printf("(2) A smooth 2-D field with outlying sensors\n");
-  std::printf("    %d sensors on [0,1]^2, %d outliers (%.0f%%) drawn from an independent field, noise "
-              "sd %.2f, seed %llu\n",
-              n, num_outliers, 100.0 * args.outlier_share, noise,
-              static_cast<unsigned long long>(args.seed));
+  std::printf(
+      "    %d sensors on [0,1]^2, %d outliers (%.0f%%) drawn from an independent field, noise "
+      "sd %.2f, seed %llu\n",
+      n, num_outliers, 100.0 * args.outlier_share, noise,
+      static_cast<unsigned long long>(args.seed));
 
   std::string error;
   std::unique_ptr<LeveragedGP> plain, clean;

@@ -1,4 +1,5 @@
-// levgp evaluate: the log marginal likelihood and both gradients at given leverages and hyperparameters.
+// levgp evaluate: the log marginal likelihood and both gradients at given leverages and
+// hyperparameters.
 #include <chrono>
 
 #include "commands.h"
@@ -29,8 +30,8 @@ int RunEvaluate(const EvaluateArgs& args) {
   options.probes = args.probes;
   options.seed = args.seed;
   if (!FromString(args.gradient, &options.gradient)) {
-    return Fail(kExitUsage,
-                "--gradient: unknown method '" + args.gradient + "' (expected exact or stochastic)");
+    return Fail(kExitUsage, "--gradient: unknown method '" + args.gradient +
+                                "' (expected exact or stochastic)");
   }
   if (!options.IsValid(&error)) return Fail(kExitUsage, "invalid options: " + error);
 

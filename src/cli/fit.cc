@@ -1,4 +1,5 @@
-// levgp fit: robust fit of the leverages (and optionally the hyperparameters), saved as a model file.
+// levgp fit: robust fit of the leverages (and optionally the hyperparameters), saved as a model
+// file.
 #include <chrono>
 #include <cstdio>
 #include <iostream>
@@ -47,11 +48,27 @@ int RunFit(const FitArgs& args) {
   options.modulation = data.modulation;
   options.likelihood.solver = data.solver;
   options.seed = args.seed;
-  options.optimizer.lambda = args.lambda;
   options.optimizer.max_iterations = args.max_iterations;
   if (!FromString(args.regularizer, &options.optimizer.regularizer)) {
+    return Fail(kExitUsage, "--regularizer: unknown regularizer '" + args.regularizer +
+                                "' (expected l1, l2 or none)");
+  }
+  // The binary flip search optimises the l1 objective only; other regularisers need PLM.
+  const bool l1 = options.optimizer.regularizer == Regularizer::kL1;
+  if (args.method.empty()) {
+    // Tied leverages are continuous parameters of PLM; the flip search does not tie.
+    if (!l1 || !args.tie_leverage_by.empty()) options.method = FitMethod::kProximal;
+  } else if (!FromString(args.method, &options.method)) {
     return Fail(kExitUsage,
-                "--regularizer: unknown regularizer '" + args.regularizer + "' (expected l1, l2 or none)");
+                "--method: unknown method '" + args.method + "' (expected binary or proximal)");
+  }
+  if (options.method == FitMethod::kBinary && !l1) {
+    return Fail(kExitUsage,
+                "--method binary needs --regularizer l1 (got " + args.regularizer + ")");
+  }
+  if (args.lambda >= 0.0) {
+    options.optimizer.lambda = args.lambda;
+    options.binary.lambda = args.lambda;
   }
   const std::string start_text =
       args.start.empty() ? (data.has_leverage ? "given" : "residual") : args.start;
@@ -103,6 +120,17 @@ int RunFit(const FitArgs& args) {
                    "%.1f s\n",
                    iteration, objective, log_marginal_likelihood, sparsity, SecondsSince(start));
     };
+    const int n = static_cast<int>(data.inputs.rows());
+    options.binary.progress = [start, last_print, first, n](int stage, int round, double objective,
+                                                            int flagged, double seconds) {
+      const auto now = Clock::now();
+      if (!*first && now - *last_print < std::chrono::seconds(1)) return;
+      *first = false;
+      *last_print = now;
+      std::fprintf(
+          stderr, "levgp: stage %d round %4d  objective %.10g  flagged %d  sparsity %.3f  %.1f s\n",
+          stage, round, objective, flagged, static_cast<double>(flagged) / n, SecondsSince(start));
+    };
   }
   if (!options.IsValid(&error)) return Fail(kExitUsage, "invalid options: " + error);
 
@@ -121,11 +149,16 @@ int RunFit(const FitArgs& args) {
   if (!SaveModel(model, meta, args.model, &error)) return Fail(kExitFailure, error);
 
   if (!args.report.empty()) {
+    // Iterations of the leverage optimiser over all alternations: PLM iterations, or flip rounds.
     int iterations = 0;
     for (const LeverageOptimizer::Summary& s : summary.optimizer) iterations += s.iterations;
-    const char* termination = summary.optimizer.empty()
-                                  ? ToString(LeverageOptimizer::Termination::kNotRun)
-                                  : ToString(summary.optimizer.back().termination);
+    for (const BinaryLeverageSearch::Summary& s : summary.binary) iterations += s.rounds;
+    std::string termination = "not run";
+    if (options.method == FitMethod::kProximal && !summary.optimizer.empty()) {
+      termination = ToString(summary.optimizer.back().termination);
+    } else if (options.method == FitMethod::kBinary && !summary.binary.empty()) {
+      termination = summary.binary.back().success ? "converged" : summary.binary.back().message;
+    }
     std::vector<int> outliers;
     for (Eigen::Index i = 0; i < model.leverage().size(); ++i) {
       if (model.leverage()[i] < 0.5) outliers.push_back(static_cast<int>(i));
@@ -137,8 +170,10 @@ int RunFit(const FitArgs& args) {
         .Add("solver", summary.solver)
         .Add("kernel", ToString(model.kernel().type()))
         .Add("modulation", ToString(options.modulation))
+        .Add("method", ToString(options.method))
         .Add("regularizer", ToString(options.optimizer.regularizer))
-        .Add("lambda", options.optimizer.lambda)
+        .Add("lambda", options.method == FitMethod::kBinary ? options.binary.lambda
+                                                            : options.optimizer.lambda)
         .Add("start", ToString(summary.start))
         .Add("fit_hyper", options.fit_hyperparameters)
         .Add("leverage", model.leverage())

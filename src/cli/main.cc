@@ -1,13 +1,13 @@
 // levgp: the command-line front end of the library (evaluate, fit, predict, demo).
 //
-// Exit codes: 0 success; 2 bad usage or bad input (flags, CSV, --hyper, invalid options); 1 numerical
-// failure or an output that could not be written. Errors go to stderr as "levgp: error: ...".
+// Exit codes: 0 success; 2 bad usage or bad input (flags, CSV, --hyper, invalid options); 1
+// numerical failure or an output that could not be written. Errors go to stderr as "levgp: error:
+// ...".
+#include <CLI/CLI.hpp>
 #include <exception>
 #include <iostream>
 #include <string>
 #include <vector>
-
-#include <CLI/CLI.hpp>
 
 #include "commands.h"
 
@@ -44,7 +44,8 @@ int Run(int argc, char** argv) {
 
   levgp::cli::EvaluateArgs evaluate;
   CLI::App* evaluate_command = app.add_subcommand(
-      "evaluate", "Log marginal likelihood and its gradients at given leverages and hyperparameters");
+      "evaluate",
+      "Log marginal likelihood and its gradients at given leverages and hyperparameters");
   AddDataFlags(evaluate_command, &evaluate.data, /*hyper_required=*/true);
   evaluate_command->add_option("--gradient", evaluate.gradient, "Trace terms: exact | stochastic")
       ->check(CLI::IsMember({"exact", "stochastic"}))
@@ -52,7 +53,8 @@ int Run(int argc, char** argv) {
   evaluate_command->add_option("--probes", evaluate.probes, "Probe vectors (stochastic)")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  evaluate_command->add_option("--seed", evaluate.seed, "Seed of the probes")->capture_default_str();
+  evaluate_command->add_option("--seed", evaluate.seed, "Seed of the probes")
+      ->capture_default_str();
   evaluate_command->add_option("--report", evaluate.report, "Report JSON file")->required();
 
   levgp::cli::FitArgs fit;
@@ -62,14 +64,21 @@ int Run(int argc, char** argv) {
   fit_command->add_option("--regularizer", fit.regularizer, "l1 | l2 | none")
       ->check(CLI::IsMember({"l1", "l2", "none"}))
       ->capture_default_str();
-  fit_command->add_option("--lambda", fit.lambda, "Weight of the regulariser")
-      ->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
+  fit_command
+      ->add_option("--method", fit.method,
+                   "Leverage optimiser: binary (flip search, l1 only) | proximal (PLM); "
+                   "default binary for l1, proximal otherwise")
+      ->check(CLI::IsMember({"binary", "proximal"}));
+  fit_command
+      ->add_option("--lambda", fit.lambda,
+                   "Weight of the regulariser (default: the method's library default)")
+      ->check(CLI::NonNegativeNumber);
   fit_command->add_flag("--fit-hyper", fit.fit_hyper,
                         "Fit the hyperparameters too (always on without --hyper)");
-  fit_command->add_option("--start", fit.start,
-                          "Start rule: residual | jitter | given (default: given with "
-                          "--leverage-column, else residual)")
+  fit_command
+      ->add_option("--start", fit.start,
+                   "Start rule: residual | jitter | given (default: given with "
+                   "--leverage-column, else residual)")
       ->check(CLI::IsMember({"residual", "jitter", "given"}));
   fit_command->add_option("--seed", fit.seed, "Seed of the start jitter")->capture_default_str();
   fit_command->add_option("--max-iterations", fit.max_iterations, "PLM iterations per alternation")
@@ -88,14 +97,16 @@ int Run(int argc, char** argv) {
       ->required();
   predict_command->add_option("--data", predict.data, "CSV with the model's input columns")
       ->required();
-  predict_command->add_option("--out", predict.out,
-                              "CSV to write: NAME_mean, NAME_var, NAME_noisy_var per output")
+  predict_command
+      ->add_option("--out", predict.out,
+                   "CSV to write: NAME_mean, NAME_var, NAME_noisy_var per output")
       ->required();
 
   levgp::cli::DemoArgs demo;
-  CLI::App* demo_command =
-      app.add_subcommand("demo", "Self-contained demonstration (negative example; robust 2-D field)");
-  demo_command->add_option("--seed", demo.seed, "Seed of the synthetic field")->capture_default_str();
+  CLI::App* demo_command = app.add_subcommand(
+      "demo", "Self-contained demonstration (negative example; robust 2-D field)");
+  demo_command->add_option("--seed", demo.seed, "Seed of the synthetic field")
+      ->capture_default_str();
   demo_command->add_option("--sensors", demo.sensors, "Sensors in the 2-D field")
       ->check(CLI::Range(20, 5000))
       ->capture_default_str();
@@ -137,6 +148,7 @@ int main(int argc, char** argv) {
   try {
     return Run(argc, argv);
   } catch (const std::exception& e) {
-    return levgp::cli::Fail(levgp::cli::kExitFailure, std::string("unexpected failure: ") + e.what());
+    return levgp::cli::Fail(levgp::cli::kExitFailure,
+                            std::string("unexpected failure: ") + e.what());
   }
 }

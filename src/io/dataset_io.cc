@@ -33,8 +33,8 @@ std::string_view Trim(std::string_view text) {
 }
 
 // Splits one line at commas that are not inside double quotes (a quoted header name may hold one).
-// Quotes are kept in the fields: header names are unquoted by the caller, and a quoted data field is
-// rejected as a non-number.
+// Quotes are kept in the fields: header names are unquoted by the caller, and a quoted data field
+// is rejected as a non-number.
 void SplitFields(std::string_view line, std::vector<std::string_view>* fields) {
   fields->clear();
   size_t start = 0;
@@ -257,7 +257,8 @@ bool SelectColumns(const Table& table, const std::vector<std::string>& names, Ei
   for (const std::string& name : names) {
     const int index = table.ColumnIndex(name);
     if (index < 0) {
-      *error = table.path + ": no column '" + name + "' (columns: " + JoinNames(table.columns) + ")";
+      *error =
+          table.path + ": no column '" + name + "' (columns: " + JoinNames(table.columns) + ")";
       return false;
     }
     indices.push_back(index);

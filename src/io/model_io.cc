@@ -4,10 +4,9 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <utility>
-
-#include <nlohmann/json.hpp>
 
 #include "levgp/io/dataset_io.h"
 
@@ -184,7 +183,8 @@ bool LoadFromDocument(const std::string& path, const Json& document,
                       std::unique_ptr<LeveragedGP>* model, ModelMetadata* meta,
                       std::string* error) {
   Reader reader(path, error);
-  if (!document.is_object()) return reader.Fail("not a levgp model (the document is not an object)");
+  if (!document.is_object())
+    return reader.Fail("not a levgp model (the document is not an object)");
 
   std::string format;
   if (!reader.String(document, "format", "", &format)) return false;
@@ -235,6 +235,10 @@ bool LoadFromDocument(const std::string& path, const Json& document,
     return reader.Fail("field 'modulation' is '" + modulation_text +
                        "', expected 'smooth' or 'linear'");
   }
+  const Json* center = reader.Field(document, "center_outputs", "");
+  if (center == nullptr) return false;
+  if (!center->is_boolean()) return reader.Fail("field 'center_outputs' is not a boolean");
+  options.center_outputs = center->get<bool>();
   const Json* likelihood = reader.Field(document, "likelihood", "");
   if (likelihood == nullptr) return false;
   std::string solver_text;
@@ -287,8 +291,7 @@ bool LoadFromDocument(const std::string& path, const Json& document,
     return reader.Fail("field 'training.leverage' has " + std::to_string(leverage_values.size()) +
                        " entries, expected " + std::to_string(n) + " (one per training row)");
   }
-  const Eigen::VectorXd leverage =
-      Eigen::Map<const Eigen::VectorXd>(leverage_values.data(), n);
+  const Eigen::VectorXd leverage = Eigen::Map<const Eigen::VectorXd>(leverage_values.data(), n);
 
   std::string options_error;
   if (!options.IsValid(&options_error)) return reader.Fail("invalid options: " + options_error);
@@ -356,6 +359,7 @@ bool SaveModel(const LeveragedGP& model, const ModelMetadata& meta, const std::s
                           {"input_scales", kernel.input_scales()}};
     const LeveragedGP::Options& options = model.options();
     document["modulation"] = ToString(options.modulation);
+    document["center_outputs"] = options.center_outputs;
     document["likelihood"] = {{"solver", ToString(options.likelihood.solver)},
                               {"dense_below", options.likelihood.dense_below},
                               {"max_sparse_density", options.likelihood.max_sparse_density},
@@ -363,7 +367,8 @@ bool SaveModel(const LeveragedGP& model, const ModelMetadata& meta, const std::s
     document["input_columns"] = input_columns;
     document["output_columns"] = output_columns;
     Json leverage = Json::array();
-    for (Eigen::Index i = 0; i < model.leverage().size(); ++i) leverage.push_back(model.leverage()[i]);
+    for (Eigen::Index i = 0; i < model.leverage().size(); ++i)
+      leverage.push_back(model.leverage()[i]);
     document["training"] = {{"n", n},
                             {"inputs", MatrixRows(model.inputs())},
                             {"outputs", MatrixRows(model.outputs())},

@@ -1,18 +1,17 @@
 // End-to-end tests of the levgp executable: exit codes, messages, reports and output files.
 #include <dirent.h>
+#include <gtest/gtest.h>
 #include <stdlib.h>
 #include <sys/wait.h>
 
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <random>
 #include <sstream>
 #include <string>
 #include <vector>
-
-#include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
 
 #include "levgp/io/dataset_io.h"
 
@@ -126,9 +125,10 @@ TEST_F(CliTest, UnknownFlagAndMissingCommand) {
   ExpectUsageError("frobnicate", "frobnicate");
   ExpectUsageError("evaluate --inputs x1 --outputs y --hyper g2=1,l2=1,w2=1 --report r.json",
                    "--data");
-  ExpectUsageError("evaluate --data d.csv --inputs x1 --outputs y --kernel matern "
-                   "--hyper g2=1,l2=1,w2=1 --report r.json",
-                   "--kernel");
+  ExpectUsageError(
+      "evaluate --data d.csv --inputs x1 --outputs y --kernel matern "
+      "--hyper g2=1,l2=1,w2=1 --report r.json",
+      "--kernel");
 }
 
 TEST_F(CliTest, HelpExitsZero) {
@@ -320,18 +320,18 @@ TEST_F(CliTest, FitThenPredictRoundTrip) {
                        Path("p2.csv") + "'",
                    "no column 'x1'");
   const std::string corrupt = WriteText("corrupt.json", "{\"format\": \"levgp-model\", ");
-  ExpectUsageError("predict --model '" + corrupt + "' --data '" + test + "' --out '" +
-                       Path("p3.csv") + "'",
-                   "corrupt or truncated JSON at byte");
+  ExpectUsageError(
+      "predict --model '" + corrupt + "' --data '" + test + "' --out '" + Path("p3.csv") + "'",
+      "corrupt or truncated JSON at byte");
   EXPECT_FALSE(Exists(Path("p2.csv")));
   EXPECT_FALSE(Exists(Path("p3.csv")));
 }
 
 TEST_F(CliTest, FitWithoutHyperStartsFromInitialKernel) {
   const std::string data = WriteData("d.csv", 30);
-  const RunResult fit = Run("fit --data '" + data +
-                            "' --inputs x1,x2 --outputs y --max-iterations 30 --model '" +
-                            Path("model.json") + "' --report '" + Path("fit.json") + "' --quiet");
+  const RunResult fit =
+      Run("fit --data '" + data + "' --inputs x1,x2 --outputs y --max-iterations 30 --model '" +
+          Path("model.json") + "' --report '" + Path("fit.json") + "' --quiet");
   ASSERT_EQ(fit.code, 0) << fit.err;
   const Json report = Json::parse(ReadText(Path("fit.json")));
   EXPECT_EQ(report["fit_hyper"], true);
@@ -357,9 +357,10 @@ TEST_F(CliTest, FitTiesLeveragesByColumn) {
 TEST_F(CliTest, FailingWriteLeavesNoFile) {
   const std::string data = WriteData("d.csv", 10);
   const std::string missing = Path("no_such_dir") + "/report.json";
-  const RunResult evaluate =
-      Run("evaluate --data '" + data + "' --inputs x1,x2 --outputs y --hyper g2=1,l2=0.1,w2=0.01 "
-          "--report '" + missing + "'");
+  const RunResult evaluate = Run("evaluate --data '" + data +
+                                 "' --inputs x1,x2 --outputs y --hyper g2=1,l2=0.1,w2=0.01 "
+                                 "--report '" +
+                                 missing + "'");
   EXPECT_NE(evaluate.code, 0);
   EXPECT_NE(evaluate.err.find("no_such_dir"), std::string::npos) << evaluate.err;
   EXPECT_FALSE(Exists(missing));
@@ -376,9 +377,10 @@ TEST_F(CliTest, OutputOverADirectoryFailsAtomically) {
   const std::string data = WriteData("d.csv", 10);
   const std::string target = Path("occupied");
   ASSERT_EQ(std::system(("mkdir -p '" + target + "/inner'").c_str()), 0);
-  const RunResult evaluate =
-      Run("evaluate --data '" + data + "' --inputs x1,x2 --outputs y --hyper g2=1,l2=0.1,w2=0.01 "
-          "--report '" + target + "'");
+  const RunResult evaluate = Run("evaluate --data '" + data +
+                                 "' --inputs x1,x2 --outputs y --hyper g2=1,l2=0.1,w2=0.01 "
+                                 "--report '" +
+                                 target + "'");
   EXPECT_EQ(evaluate.code, 1) << evaluate.err;
   EXPECT_EQ(evaluate.err.rfind("levgp: error: ", 0), 0u) << evaluate.err;
   EXPECT_EQ(ListDir(dir_), (std::vector<std::string>{"d.csv", "occupied"}));
@@ -389,8 +391,8 @@ TEST_F(CliTest, OutputOverADirectoryFailsAtomically) {
 
 TEST_F(CliTest, InvalidOptionsAreUsageErrors) {
   const std::string data = WriteData("d.csv", 10);
-  ExpectUsageError("fit --data '" + data +
-                       "' --inputs x1,x2 --outputs y --lambda -1 --model '" + Path("m.json") + "'",
+  ExpectUsageError("fit --data '" + data + "' --inputs x1,x2 --outputs y --lambda -1 --model '" +
+                       Path("m.json") + "'",
                    "--lambda");
   ExpectUsageError("fit --data '" + data + "' --inputs x1,x2 --outputs y --start given --model '" +
                        Path("m.json") + "'",

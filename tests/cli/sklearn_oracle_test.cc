@@ -1,17 +1,17 @@
 // `levgp evaluate` (all leverages 1, SE kernel) against scikit-learn's log marginal likelihood, an
-// independent implementation (tests/cli/sklearn_oracle.py is the generator of the reference values).
+// independent implementation (tests/cli/sklearn_oracle.py is the generator of the reference
+// values).
+#include <gtest/gtest.h>
 #include <stdlib.h>
 #include <sys/wait.h>
 
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <random>
 #include <sstream>
 #include <string>
-
-#include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
 
 #include "levgp/io/dataset_io.h"
 
@@ -67,8 +67,8 @@ TEST_F(SklearnOracleTest, LogMarginalLikelihoodMatches) {
     const char* l2;
     const char* w2;
   };
-  for (const Hyper& hyper : {Hyper{"1", "0.25", "0.01"}, Hyper{"2.5", "0.04", "0.001"},
-                             Hyper{"0.3", "1.7", "0.2"}}) {
+  for (const Hyper& hyper :
+       {Hyper{"1", "0.25", "0.01"}, Hyper{"2.5", "0.04", "0.001"}, Hyper{"0.3", "1.7", "0.2"}}) {
     SCOPED_TRACE(std::string("g2=") + hyper.g2 + " l2=" + hyper.l2 + " w2=" + hyper.w2);
     const std::string report = dir_ + "/report.json";
     const std::string evaluate = std::string("'") + LEVGP_CLI_PATH + "' evaluate --data '" + data +

@@ -1,6 +1,7 @@
 #include "levgp/io/dataset_io.h"
 
 #include <dirent.h>
+#include <gtest/gtest.h>
 #include <stdlib.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -14,8 +15,6 @@
 #include <sstream>
 #include <string>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 namespace levgp {
 namespace {
@@ -86,8 +85,7 @@ TEST_F(DatasetIoTest, ReadsHeaderAndNumbers) {
 }
 
 TEST_F(DatasetIoTest, AcceptsQuotedHeaderCrLfBomAndTrailingBlankLines) {
-  const std::string path =
-      Write("r.csv", "\xEF\xBB\xBF\"a\",\"b, c\"\r\n1,2\r\n3,4\r\n\r\n\n  \n");
+  const std::string path = Write("r.csv", "\xEF\xBB\xBF\"a\",\"b, c\"\r\n1,2\r\n3,4\r\n\r\n\n  \n");
   Table table;
   std::string error;
   ASSERT_TRUE(ReadCsv(path, &table, &error)) << error;

@@ -1,5 +1,6 @@
 #include "levgp/io/model_io.h"
 
+#include <gtest/gtest.h>
 #include <stdlib.h>
 #include <unistd.h>
 
@@ -7,12 +8,10 @@
 #include <cstdio>
 #include <fstream>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <random>
 #include <sstream>
 #include <string>
-
-#include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
 
 #include "levgp/io/dataset_io.h"
 #include "levgp/model/leveraged_gp.h"
@@ -137,7 +136,8 @@ TEST_F(ModelIoTest, ConditionedSquaredExponentialRoundTripsBitForBit) {
   EXPECT_EQ(loaded->kernel().length_scale2(), 0.09);
   EXPECT_EQ(loaded->kernel().noise_variance(), 0.02);
   ASSERT_EQ(loaded->leverage().size(), leverage_.size());
-  for (Eigen::Index i = 0; i < leverage_.size(); ++i) EXPECT_EQ(loaded->leverage()[i], leverage_[i]);
+  for (Eigen::Index i = 0; i < leverage_.size(); ++i)
+    EXPECT_EQ(loaded->leverage()[i], leverage_[i]);
   for (Eigen::Index i = 0; i < inputs_.size(); ++i) {
     EXPECT_EQ(loaded->inputs().data()[i], inputs_.data()[i]);
   }
@@ -230,7 +230,7 @@ TEST_F(ModelIoTest, RejectsTruncatedAndCorruptJson) {
   ExpectLoadErrorOfFile(truncated, "at byte");
   const std::string corrupt = Path("corrupt.json");
   std::string bad = text;
-  bad[10] = '}';
+  bad.insert(1, "@");
   WriteText(corrupt, bad);
   ExpectLoadErrorOfFile(corrupt, "corrupt or truncated JSON at byte");
   const std::string empty = Path("empty.json");

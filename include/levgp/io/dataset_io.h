@@ -1,19 +1,18 @@
 // Numeric CSV tables in and out: the data format of the CLI.
 //
-// Reading is strict, because a silently misread column is worse than a refused file: every field must be
-// a complete finite number, every row must have as many fields as the header, and each error names its
-// place as `FILE:LINE:COLUMN: message`, with LINE the 1-based line of the file and COLUMN the 1-based
-// field number within that line (not a character offset).
+// Reading is strict, because a silently misread column is worse than a refused file: every field
+// must be a complete finite number, every row must have as many fields as the header, and each
+// error names its place as `FILE:LINE:COLUMN: message`, with LINE the 1-based line of the file and
+// COLUMN the 1-based field number within that line (not a character offset).
 //
-// Writing is atomic: the content goes to a temporary file in the target's directory, is flushed to disk
-// and renamed over the target, so a reader never sees a half-written file.
+// Writing is atomic: the content goes to a temporary file in the target's directory, is flushed to
+// disk and renamed over the target, so a reader never sees a half-written file.
 #ifndef LEVGP_IO_DATASET_IO_H_
 #define LEVGP_IO_DATASET_IO_H_
 
+#include <Eigen/Core>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 namespace levgp {
 
@@ -23,8 +22,8 @@ struct Table {
   std::string path;
   /// Column names, in file order, unique.
   std::vector<std::string> columns;
-  /// rows x columns.size(). Data row r came from line r + 2 of the file (line 1 is the header; blank
-  /// lines are only accepted at the end of the file, so the mapping is exact).
+  /// rows x columns.size(). Data row r came from line r + 2 of the file (line 1 is the header;
+  /// blank lines are only accepted at the end of the file, so the mapping is exact).
   Eigen::MatrixXd values;
 
   int num_rows() const { return static_cast<int>(values.rows()); }
@@ -34,37 +33,39 @@ struct Table {
 
 /// Reads a comma-separated file with a header row into *table.
 ///
-/// - The first line names the columns; names may be wrapped in double quotes (as R's write.csv does)
-///   and are trimmed of surrounding spaces. Names must be non-empty and unique. A first line made only
-///   of numbers is reported as a missing header.
-/// - Every further line holds one number per column, parsed strictly: the whole field (spaces around it
+/// - The first line names the columns; names may be wrapped in double quotes (as R's write.csv
+/// does)
+///   and are trimmed of surrounding spaces. Names must be non-empty and unique. A first line made
+///   only of numbers is reported as a missing header.
+/// - Every further line holds one number per column, parsed strictly: the whole field (spaces
+/// around it
 ///   aside) must be a decimal number; "NA", "nan", "inf" and friends are rejected.
 /// - Line endings "\n" or "\r\n"; a UTF-8 byte-order mark is skipped; blank lines at the end are
 ///   ignored, blank lines elsewhere are errors.
 ///
 /// Errors (in *error, as `FILE:LINE:COLUMN: message`): unreadable file, empty file, missing header,
-/// empty or duplicate column name, ragged row (wrong number of fields), non-number, non-finite value,
-/// no data rows. On failure *table is left unspecified.
+/// empty or duplicate column name, ragged row (wrong number of fields), non-number, non-finite
+/// value, no data rows. On failure *table is left unspecified.
 bool ReadCsv(const std::string& path, Table* table, std::string* error);
 
-/// Copies the named columns of `table`, in the order given, into *out (rows x names.size()). A name may
-/// appear more than once. Error: "FILE: no column 'x3' (columns: a, b, c)".
+/// Copies the named columns of `table`, in the order given, into *out (rows x names.size()). A name
+/// may appear more than once. Error: "FILE: no column 'x3' (columns: a, b, c)".
 bool SelectColumns(const Table& table, const std::vector<std::string>& names, Eigen::MatrixXd* out,
                    std::string* error);
 
-/// Splits "x1, x2,x3" at commas into {"x1", "x2", "x3"}, trimming spaces. Empty items are kept (as "")
-/// so that the caller can reject "x1,,x2" by name; an empty text gives an empty list.
+/// Splits "x1, x2,x3" at commas into {"x1", "x2", "x3"}, trimming spaces. Empty items are kept (as
+/// "") so that the caller can reject "x1,,x2" by name; an empty text gives an empty list.
 std::vector<std::string> SplitList(const std::string& text);
 
 /// Writes `content` to `path` atomically: a temporary file `path.tmp.<pid>.<counter>` in the same
-/// directory is written, flushed, fsync'ed and renamed over `path`. On any failure the temporary file is
-/// removed, `path` is untouched, and *error says what failed (with the system's reason).
+/// directory is written, flushed, fsync'ed and renamed over `path`. On any failure the temporary
+/// file is removed, `path` is untouched, and *error says what failed (with the system's reason).
 bool WriteFileAtomically(const std::string& path, const std::string& content, std::string* error);
 
-/// Writes a header row and one line per matrix row, numbers with 17 significant digits (so reading the
-/// file back gives the same doubles bit for bit), atomically. Names containing a comma, a quote or
-/// surrounding spaces are written in double quotes. Requires columns.size() == values.cols() and finite
-/// values.
+/// Writes a header row and one line per matrix row, numbers with 17 significant digits (so reading
+/// the file back gives the same doubles bit for bit), atomically. Names containing a comma, a quote
+/// or surrounding spaces are written in double quotes. Requires columns.size() == values.cols() and
+/// finite values.
 bool WriteCsv(const std::string& path, const std::vector<std::string>& columns,
               const Eigen::MatrixXd& values, std::string* error);
 

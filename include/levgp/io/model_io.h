@@ -1,20 +1,21 @@
 // Saving and loading a fitted LeveragedGP as a JSON document.
 //
-// The file holds everything prediction needs: the kernel (type, hyperparameters by their short names,
-// Wendland smoothness, ARD input scales), the modulation, the likelihood options that choose the solver,
-// the training inputs, outputs and leverages, and the names of the input and output columns. Doubles
-// are written so that they read back bit for bit, and loading re-conditions the model on the stored
-// data, so a loaded model predicts exactly what the saved one did.
+// The file holds everything prediction needs: the kernel (type, hyperparameters by their short
+// names, Wendland smoothness, ARD input scales), the modulation, the likelihood options that choose
+// the solver, whether outputs are centred on their median, the training inputs, outputs (as given,
+// uncentred) and leverages, and the names of the input and output columns. Doubles are written so
+// that they read back bit for bit, and loading re-conditions the model on the stored data, so a
+// loaded model predicts exactly what the saved one did.
 //
 // Layout (format_version 1):
 //   { "format": "levgp-model", "format_version": 1,
-//     "kernel": { "type": "se" | "wendland", "hyperparameters": { "g2": .., "l2" | "radius": .., "w2": .. },
+//     "kernel": { "type": "se" | "wendland", "hyperparameters": { "g2": .., "l2" | "radius": ..,
+//     "w2": .. },
 //                 "smoothness": k, "input_scales": [..] },
-//     "modulation": "smooth" | "linear",
-//     "likelihood": { "solver": "auto", "dense_below": .., "max_sparse_density": .., "threads": .. },
-//     "input_columns": [..], "output_columns": [..],
-//     "training": { "n": n, "inputs": [[..] x n], "outputs": [[..] x n], "leverage": [..] },
-//     "description": ".." }
+//     "modulation": "smooth" | "linear", "center_outputs": true | false,
+//     "likelihood": { "solver": "auto", "dense_below": .., "max_sparse_density": .., "threads": ..
+//     }, "input_columns": [..], "output_columns": [..], "training": { "n": n, "inputs": [[..] x n],
+//     "outputs": [[..] x n], "leverage": [..] }, "description": ".." }
 #ifndef LEVGP_IO_MODEL_IO_H_
 #define LEVGP_IO_MODEL_IO_H_
 
@@ -41,18 +42,18 @@ struct ModelMetadata {
 inline constexpr const char* kModelFormat = "levgp-model";
 inline constexpr int kModelFormatVersion = 1;
 
-/// Writes `model` (which must be conditioned: after Fit or Condition) and `meta` to `path`, atomically
-/// (see WriteFileAtomically). Fails if the model is not conditioned or the column names do not match
-/// its dimensions.
+/// Writes `model` (which must be conditioned: after Fit or Condition) and `meta` to `path`,
+/// atomically (see WriteFileAtomically). Fails if the model is not conditioned or the column names
+/// do not match its dimensions.
 bool SaveModel(const LeveragedGP& model, const ModelMetadata& meta, const std::string& path,
                std::string* error);
 
 /// Reads a model file, rebuilds the kernel and options and re-conditions a new model on the stored
-/// training data with the stored leverages (LeveragedGP::Condition). *model receives it on success and
-/// is untouched on failure. Errors name the file: unreadable, corrupt or truncated JSON (with the byte
-/// position of the parser), another format or format version ("FILE: format version 2 is not
-/// supported (this levgp reads 1)"), missing or mistyped fields (named by their JSON path), sizes that
-/// do not agree, invalid hyperparameters, and a failing Condition.
+/// training data with the stored leverages (LeveragedGP::Condition). *model receives it on success
+/// and is untouched on failure. Errors name the file: unreadable, corrupt or truncated JSON (with
+/// the byte position of the parser), another format or format version ("FILE: format version 2 is
+/// not supported (this levgp reads 1)"), missing or mistyped fields (named by their JSON path),
+/// sizes that do not agree, invalid hyperparameters, and a failing Condition.
 bool LoadModel(const std::string& path, std::unique_ptr<LeveragedGP>* model, ModelMetadata* meta,
                std::string* error);
 
