@@ -14,13 +14,6 @@ namespace {
 
 bool AllFinite(const Eigen::MatrixXd& m) { return m.allFinite(); }
 
-// Diagonal of K^-1 from the current factorisation: the full inverse would be n x n on the sparse
-// path, so the sparse inverse subset (which holds the diagonal) serves both.
-Eigen::VectorXd InverseDiagonal(const Factorization& factorization) {
-  const SparseMatrix subset = factorization.SparseInverseSubset();
-  return subset.diagonal();
-}
-
 }  // namespace
 
 const char* ToString(FitMethod method) {
@@ -166,7 +159,7 @@ bool LeaveOneOutResiduals(MarginalLikelihood* likelihood, const Eigen::VectorXd&
                           Eigen::MatrixXd* standardized, std::string* error) {
   LikelihoodEvaluation evaluation;
   if (!likelihood->Evaluate(leverage, false, false, &evaluation, error)) return false;
-  const Eigen::VectorXd diagonal = InverseDiagonal(likelihood->factorization());
+  const Eigen::VectorXd diagonal = likelihood->factorization().InverseDiagonal();
   *standardized = likelihood->alpha().array().colwise() / diagonal.array().sqrt();
   return true;
 }

@@ -57,7 +57,7 @@ RoundState ComputeRoundState(const MarginalLikelihood& likelihood, const Eigen::
     }
     return state;
   }
-  state.inverse_diagonal = likelihood.factorization().SparseInverseSubset().diagonal();
+  state.inverse_diagonal = likelihood.factorization().InverseDiagonal();
   const SparseMatrix& B = matrix.sparse_base();
   for (int j = 0; j < B.outerSize(); ++j) {
     for (SparseMatrix::InnerIterator it(B, j); it; ++it) {

@@ -20,6 +20,7 @@ class DenseCholesky : public Factorization {
   Eigen::MatrixXd Solve(const Eigen::MatrixXd& rhs) const override;
   double LogDeterminant() const override;
   SparseMatrix SparseInverseSubset() const override;
+  Eigen::VectorXd InverseDiagonal() const override { return Inverse().diagonal(); }
   const FactorizationStats& stats() const override { return stats_; }
 
  private:

@@ -47,6 +47,8 @@ class Factorization {
   /// K^-1 restricted to the pattern of the analysed lower triangle: same outer/inner index arrays as
   /// the matrix given to Factorize, values replaced by those of K^-1.
   virtual SparseMatrix SparseInverseSubset() const = 0;
+  /// diag(K^-1) (leave-one-out residuals need it); from the sparse inverse subset by default.
+  virtual Eigen::VectorXd InverseDiagonal() const { return SparseInverseSubset().diagonal(); }
   virtual const FactorizationStats& stats() const = 0;
 
   /// kAuto is resolved by the caller; asking for it here returns the dense reference.
