@@ -1,0 +1,60 @@
+// One interface for every method the experiments compare (the paper's and the baselines), so that
+// each experiment runs all of them the same way.
+#ifndef LEVGP_MODEL_LEARNER_H_
+#define LEVGP_MODEL_LEARNER_H_
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "levgp/kernels/kernel.h"
+
+namespace levgp {
+
+class Learner {
+ public:
+  virtual ~Learner() = default;
+  /// The method's name as the experiments print it ("RLfD-l1", "LfD-GP", ...).
+  virtual std::string name() const = 0;
+  /// Fits on inputs (n x d) and outputs (n x m). groups: empty, or one id per sample (the
+  /// demonstration it belongs to), used by methods that tie leverages per demonstration.
+  virtual bool Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                   const std::vector<int>& groups, std::string* error) = 0;
+  /// Predicted mean (n* x m) at test inputs.
+  virtual bool Predict(const Eigen::MatrixXd& test_inputs, Eigen::MatrixXd* mean,
+                       std::string* error) const = 0;
+  /// Per-sample trust in [0, 1] after Fit: the leverage for leverage methods, the inlier indicator
+  /// for trimming and relevance pursuit, ones for methods without one.
+  virtual Eigen::VectorXd leverage() const = 0;
+};
+
+struct LearnerOptions {
+  KernelType kernel = KernelType::kSquaredExponential;
+  /// Fit kernel hyperparameters by maximum marginal likelihood (from InitialKernel); when false,
+  /// `hyperparameters` is used as given.
+  bool fit_hyperparameters = true;
+  Kernel hyperparameters = Kernel::SquaredExponential(1.0, 0.01, 0.01);
+  /// lambda of the leverage methods; 0 means each method's library default.
+  double lambda = 0.0;
+  /// Largest k tried by LfD-kNN's cross-validation.
+  int knn_max_k = 20;
+  /// Student-t degrees of freedom of LfD-RGP.
+  double student_t_dof = 4.0;
+  /// OpenMP threads inside one learner (experiments parallelise over runs instead).
+  int threads = 1;
+  std::uint64_t seed = 1;
+};
+
+/// Every method name MakeLearner knows, in the order the experiments report them.
+std::vector<std::string> LearnerNames();
+
+/// Creates the named method; nullptr and *error for an unknown name.
+std::unique_ptr<Learner> MakeLearner(const std::string& name, const LearnerOptions& options,
+                                     std::string* error);
+
+}  // namespace levgp
+
+#endif  // LEVGP_MODEL_LEARNER_H_
