@@ -138,6 +138,23 @@ struct DemoArgs {
 };
 int RunDemo(const DemoArgs& args);
 
+struct ExperimentArgs {
+  std::string kind;  ///< "field" or "navigation".
+  int runs = 0;      ///< 0: the experiment's default.
+  int n = 0;         ///< Sensors (field) or trajectories (navigation); 0: the default.
+  std::string outlier_rates;
+  std::string methods;
+  std::string out;
+  int threads = 0;
+  std::uint64_t seed = 1;
+  std::string real;
+  std::string kernel = "auto";
+  std::string datasets_dir = "datasets";
+  std::string export_example;
+  bool quiet = false;
+};
+int RunExperiment(const ExperimentArgs& args);
+
 }  // namespace cli
 }  // namespace levgp
 

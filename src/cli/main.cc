@@ -1,4 +1,4 @@
-// levgp: the command-line front end of the library (evaluate, fit, predict, demo).
+// levgp: the command-line front end of the library (evaluate, fit, predict, demo, experiment).
 //
 // Exit codes: 0 success; 2 bad usage or bad input (flags, CSV, --hyper, invalid options); 1
 // numerical failure or an output that could not be written. Errors go to stderr as "levgp: error:
@@ -114,6 +114,35 @@ int Run(int argc, char** argv) {
       ->check(CLI::Range(0.0, 0.5))
       ->capture_default_str();
 
+  levgp::cli::ExperimentArgs experiment;
+  CLI::App* experiment_command = app.add_subcommand(
+      "experiment", "The paper's experiments: sensory fields (Fig. 4-5) or navigation (Fig. 6-7)");
+  experiment_command->add_option("kind", experiment.kind, "field | navigation")
+      ->check(CLI::IsMember({"field", "navigation"}));
+  experiment_command->add_option("--runs", experiment.runs, "Runs per outlier rate")
+      ->check(CLI::PositiveNumber);
+  experiment_command->add_option("--n", experiment.n, "Sensors (field) or trajectories (navigation)")
+      ->check(CLI::PositiveNumber);
+  experiment_command->add_option("--outlier-rates", experiment.outlier_rates,
+                                 "Comma-separated rates in [0, 1), e.g. 0,0.1,0.2");
+  experiment_command->add_option("--methods", experiment.methods,
+                                 "Comma-separated method names (default: all)");
+  experiment_command->add_option("--out", experiment.out, "Directory for the CSV results");
+  experiment_command->add_option("--threads", experiment.threads, "Threads over runs (0: all cores)")
+      ->check(CLI::NonNegativeNumber);
+  experiment_command->add_option("--seed", experiment.seed, "Experiment seed")->capture_default_str();
+  experiment_command->add_option("--real", experiment.real, "Real field: walker | jura | meuse")
+      ->check(CLI::IsMember({"walker", "jura", "meuse"}));
+  experiment_command->add_option("--kernel", experiment.kernel, "Field kernel: auto | se | wendland")
+      ->check(CLI::IsMember({"auto", "se", "wendland"}))
+      ->capture_default_str();
+  experiment_command->add_option("--datasets-dir", experiment.datasets_dir,
+                                 "Directory of the real data sets")
+      ->capture_default_str();
+  experiment_command->add_option("--export-example", experiment.export_example,
+                                 "Write the bundled example field CSV to this file and exit");
+  experiment_command->add_flag("--quiet", experiment.quiet, "No progress lines on stderr");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -137,6 +166,7 @@ int Run(int argc, char** argv) {
   if (fit_command->parsed()) return levgp::cli::RunFit(fit);
   if (predict_command->parsed()) return levgp::cli::RunPredict(predict);
   if (demo_command->parsed()) return levgp::cli::RunDemo(demo);
+  if (experiment_command->parsed()) return levgp::cli::RunExperiment(experiment);
   return levgp::cli::Fail(levgp::cli::kExitUsage, "no command given");
 }
 
