@@ -6,6 +6,8 @@
 #ifndef LEVGP_EXPERIMENTS_FIELD_H_
 #define LEVGP_EXPERIMENTS_FIELD_H_
 
+#include "levgp/export.h"
+
 #include <cstdint>
 #include <vector>
 
@@ -14,7 +16,7 @@
 namespace levgp {
 
 /// A GP sample path f(x) = sqrt(2 g2 / F) sum_f cos(w_f . x + b_f), w ~ N(0, I / l^2), b ~ U[0, 2 pi).
-class RandomField {
+class LEVGP_EXPORT RandomField {
  public:
   RandomField(int dim, double signal_variance, double length_scale, int features,
               std::uint64_t seed);
@@ -27,7 +29,7 @@ class RandomField {
   double amplitude_;
 };
 
-struct FieldOptions {
+struct LEVGP_EXPORT FieldOptions {
   int sensors = 200;             ///< n, sensor locations uniform on [0, 1]^2.
   double outlier_rate = 0.1;     ///< Share of sensors that read the independent field.
   double signal_variance = 1.0;  ///< g2 of both fields.
@@ -38,7 +40,7 @@ struct FieldOptions {
   std::uint64_t seed = 1;
 };
 
-struct FieldProblem {
+struct LEVGP_EXPORT FieldProblem {
   Eigen::MatrixXd inputs;         ///< n x 2 sensor locations.
   Eigen::MatrixXd outputs;        ///< n x 1 readings.
   std::vector<bool> is_outlier;   ///< Per sensor.
@@ -47,15 +49,16 @@ struct FieldProblem {
 };
 
 /// Deterministic in options (seed included): the same options give the same problem bit for bit.
-FieldProblem MakeFieldProblem(const FieldOptions& options);
+LEVGP_EXPORT FieldProblem MakeFieldProblem(const FieldOptions& options);
 
 /// Root mean square of a - b.
-double Rmse(const Eigen::VectorXd& a, const Eigen::VectorXd& b);
+LEVGP_EXPORT double Rmse(const Eigen::VectorXd& a, const Eigen::VectorXd& b);
 
 /// Recall and precision of flagged (leverage < threshold) against the true outliers. With nothing
 /// flagged precision is 1 by convention (no false alarm); with no outliers recall is 1.
-void DetectionScores(const Eigen::VectorXd& leverage, const std::vector<bool>& is_outlier,
-                     double threshold, double* recall, double* precision);
+LEVGP_EXPORT void DetectionScores(const Eigen::VectorXd& leverage,
+                                  const std::vector<bool>& is_outlier, double threshold,
+                                  double* recall, double* precision);
 
 }  // namespace levgp
 

@@ -10,6 +10,8 @@
 #ifndef LEVGP_IO_DATASET_IO_H_
 #define LEVGP_IO_DATASET_IO_H_
 
+#include "levgp/export.h"
+
 #include <Eigen/Core>
 #include <string>
 #include <vector>
@@ -17,7 +19,7 @@
 namespace levgp {
 
 /// A numeric table with named columns.
-struct Table {
+struct LEVGP_EXPORT Table {
   /// The file the table was read from (used to name it in error messages).
   std::string path;
   /// Column names, in file order, unique.
@@ -46,31 +48,32 @@ struct Table {
 /// Errors (in *error, as `FILE:LINE:COLUMN: message`): unreadable file, empty file, missing header,
 /// empty or duplicate column name, ragged row (wrong number of fields), non-number, non-finite
 /// value, no data rows. On failure *table is left unspecified.
-bool ReadCsv(const std::string& path, Table* table, std::string* error);
+LEVGP_EXPORT bool ReadCsv(const std::string& path, Table* table, std::string* error);
 
 /// Copies the named columns of `table`, in the order given, into *out (rows x names.size()). A name
 /// may appear more than once. Error: "FILE: no column 'x3' (columns: a, b, c)".
-bool SelectColumns(const Table& table, const std::vector<std::string>& names, Eigen::MatrixXd* out,
-                   std::string* error);
+LEVGP_EXPORT bool SelectColumns(const Table& table, const std::vector<std::string>& names,
+                                Eigen::MatrixXd* out, std::string* error);
 
 /// Splits "x1, x2,x3" at commas into {"x1", "x2", "x3"}, trimming spaces. Empty items are kept (as
 /// "") so that the caller can reject "x1,,x2" by name; an empty text gives an empty list.
-std::vector<std::string> SplitList(const std::string& text);
+LEVGP_EXPORT std::vector<std::string> SplitList(const std::string& text);
 
 /// Writes `content` to `path` atomically: a temporary file `path.tmp.<pid>.<counter>` in the same
 /// directory is written, flushed, fsync'ed and renamed over `path`. On any failure the temporary
 /// file is removed, `path` is untouched, and *error says what failed (with the system's reason).
-bool WriteFileAtomically(const std::string& path, const std::string& content, std::string* error);
+LEVGP_EXPORT bool WriteFileAtomically(const std::string& path, const std::string& content,
+                                      std::string* error);
 
 /// Writes a header row and one line per matrix row, numbers with 17 significant digits (so reading
 /// the file back gives the same doubles bit for bit), atomically. Names containing a comma, a quote
 /// or surrounding spaces are written in double quotes. Requires columns.size() == values.cols() and
 /// finite values.
-bool WriteCsv(const std::string& path, const std::vector<std::string>& columns,
+LEVGP_EXPORT bool WriteCsv(const std::string& path, const std::vector<std::string>& columns,
               const Eigen::MatrixXd& values, std::string* error);
 
 /// The text of one number as WriteCsv writes it (17 significant digits, "%.17g").
-std::string FormatDouble(double value);
+LEVGP_EXPORT std::string FormatDouble(double value);
 
 }  // namespace levgp
 

@@ -19,6 +19,8 @@
 #ifndef LEVGP_IO_MODEL_IO_H_
 #define LEVGP_IO_MODEL_IO_H_
 
+#include "levgp/export.h"
+
 #include <memory>
 #include <string>
 #include <vector>
@@ -28,7 +30,7 @@
 namespace levgp {
 
 /// What a model file records beyond the model itself.
-struct ModelMetadata {
+struct LEVGP_EXPORT ModelMetadata {
   /// One name per input dimension, in the order of the model's input columns. Empty on save means
   /// "x1", "x2", ...
   std::vector<std::string> input_columns;
@@ -45,8 +47,8 @@ inline constexpr int kModelFormatVersion = 1;
 /// Writes `model` (which must be conditioned: after Fit or Condition) and `meta` to `path`,
 /// atomically (see WriteFileAtomically). Fails if the model is not conditioned or the column names
 /// do not match its dimensions.
-bool SaveModel(const LeveragedGP& model, const ModelMetadata& meta, const std::string& path,
-               std::string* error);
+LEVGP_EXPORT bool SaveModel(const LeveragedGP& model, const ModelMetadata& meta,
+                            const std::string& path, std::string* error);
 
 /// Reads a model file, rebuilds the kernel and options and re-conditions a new model on the stored
 /// training data with the stored leverages (LeveragedGP::Condition). *model receives it on success
@@ -54,8 +56,8 @@ bool SaveModel(const LeveragedGP& model, const ModelMetadata& meta, const std::s
 /// the byte position of the parser), another format or format version ("FILE: format version 2 is
 /// not supported (this levgp reads 1)"), missing or mistyped fields (named by their JSON path),
 /// sizes that do not agree, invalid hyperparameters, and a failing Condition.
-bool LoadModel(const std::string& path, std::unique_ptr<LeveragedGP>* model, ModelMetadata* meta,
-               std::string* error);
+LEVGP_EXPORT bool LoadModel(const std::string& path, std::unique_ptr<LeveragedGP>* model,
+                            ModelMetadata* meta, std::string* error);
 
 }  // namespace levgp
 

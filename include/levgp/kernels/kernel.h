@@ -8,6 +8,8 @@
 #ifndef LEVGP_KERNELS_KERNEL_H_
 #define LEVGP_KERNELS_KERNEL_H_
 
+#include "levgp/export.h"
+
 #include <string>
 #include <vector>
 
@@ -19,28 +21,28 @@ enum class KernelType {
   kSquaredExponential,  ///< Eq. (3): g2 exp(-0.5 ||x - x'||^2 / l2); dense K.
   kWendland,            ///< Compactly supported Wendland phi_{l,k}(||x - x'|| / radius); sparse K.
 };
-const char* ToString(KernelType type);
+LEVGP_EXPORT const char* ToString(KernelType type);
 /// Accepts "se" and "wendland" (the CLI spellings). Returns false on anything else.
-bool FromString(const std::string& text, KernelType* type);
+LEVGP_EXPORT bool FromString(const std::string& text, KernelType* type);
 
 enum class Modulation {
   kSmooth,  ///< Eq. (2): cos(pi/2 (g_i - g_j)); the default.
   kLinear,  ///< Eq. (1): 1 - |g_i - g_j|; kept for comparison (kink at g_i = g_j).
 };
-const char* ToString(Modulation modulation);
+LEVGP_EXPORT const char* ToString(Modulation modulation);
 /// Accepts "smooth" and "linear".
-bool FromString(const std::string& text, Modulation* modulation);
+LEVGP_EXPORT bool FromString(const std::string& text, Modulation* modulation);
 
 /// M(a, b) of Eq. (1) or (2).
-double Modulate(Modulation modulation, double a, double b);
+LEVGP_EXPORT double Modulate(Modulation modulation, double a, double b);
 /// dM(a, b)/da. For the linear modulation at a == b (the kink) this returns 0, the centre of the
 /// subdifferential, which is also what makes g = 1 a stationary point there.
-double ModulateDerivative(Modulation modulation, double a, double b);
+LEVGP_EXPORT double ModulateDerivative(Modulation modulation, double a, double b);
 
 /// A radial base kernel with its hyperparameters. Hyperparameters are positive and optimised in log
 /// space; the order of LogHyperparameters() is: signal_variance, length_scale2 (SE) or support_radius
 /// (Wendland), then one log scale per input dimension when ARD is on, then noise_variance.
-class Kernel {
+class LEVGP_EXPORT Kernel {
  public:
   /// Squared exponential, Eq. (3). Defaults give a unit-scale kernel.
   static Kernel SquaredExponential(double signal_variance, double length_scale2,

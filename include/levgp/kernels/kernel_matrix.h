@@ -7,6 +7,8 @@
 #ifndef LEVGP_KERNELS_KERNEL_MATRIX_H_
 #define LEVGP_KERNELS_KERNEL_MATRIX_H_
 
+#include "levgp/export.h"
+
 #include <Eigen/Core>
 
 #include "levgp/kernels/kernel.h"
@@ -14,7 +16,7 @@
 
 namespace levgp {
 
-class KernelMatrix {
+class LEVGP_EXPORT KernelMatrix {
  public:
   enum class Storage { kDense, kSparse };
 

@@ -2,6 +2,8 @@
 #ifndef LEVGP_KERNELS_NEIGHBOR_SEARCH_H_
 #define LEVGP_KERNELS_NEIGHBOR_SEARCH_H_
 
+#include "levgp/export.h"
+
 #include <Eigen/Core>
 
 #include "levgp/kernels/sparse_matrix.h"
@@ -11,7 +13,8 @@ namespace levgp {
 /// Lower-triangular pattern (diagonal included, values zero) of all pairs (i >= j) of rows of
 /// `points` (n x d) closer than `radius` in Euclidean distance. Built with a k-d tree (nanoflann),
 /// O(n log n + nnz); threads = 0 uses the OpenMP default.
-SparseMatrix NeighborPattern(const Eigen::MatrixXd& points, double radius, int threads = 0);
+LEVGP_EXPORT SparseMatrix NeighborPattern(const Eigen::MatrixXd& points, double radius,
+                                          int threads = 0);
 
 }  // namespace levgp
 

@@ -9,6 +9,8 @@
 #ifndef LEVGP_LIKELIHOOD_MARGINAL_LIKELIHOOD_H_
 #define LEVGP_LIKELIHOOD_MARGINAL_LIKELIHOOD_H_
 
+#include "levgp/export.h"
+
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -25,11 +27,11 @@ enum class GradientMethod {
   kExact,       ///< Trace terms from K^-1 (dense) or its sparse inverse subset (CHOLMOD).
   kStochastic,  ///< Trace terms from Rademacher probes (Hutchinson), with a standard error.
 };
-const char* ToString(GradientMethod method);
+LEVGP_EXPORT const char* ToString(GradientMethod method);
 /// Accepts "exact" and "stochastic".
-bool FromString(const std::string& text, GradientMethod* method);
+LEVGP_EXPORT bool FromString(const std::string& text, GradientMethod* method);
 
-struct LikelihoodOptions {
+struct LEVGP_EXPORT LikelihoodOptions {
   /// kAuto: dense for the squared exponential, for n < dense_below, or when the pattern of K holds more
   /// than a share max_sparse_density of all entries; CHOLMOD otherwise.
   SolverType solver = SolverType::kAuto;
@@ -47,7 +49,7 @@ struct LikelihoodOptions {
 };
 
 /// What one evaluation returns. Gradients are empty unless requested.
-struct LikelihoodEvaluation {
+struct LEVGP_EXPORT LikelihoodEvaluation {
   double log_marginal_likelihood = 0.0;
   Eigen::VectorXd leverage_gradient;         ///< dL/dg_i, one per sample.
   Eigen::VectorXd leverage_gradient_stderr;  ///< Standard error per entry (stochastic only).
@@ -56,7 +58,7 @@ struct LikelihoodEvaluation {
   double jitter = 0.0;  ///< Diagonal jitter the factorisation needed (0 if none).
 };
 
-class MarginalLikelihood {
+class LEVGP_EXPORT MarginalLikelihood {
  public:
   /// inputs n x d, outputs n x m (copied).
   MarginalLikelihood(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
@@ -109,8 +111,9 @@ class MarginalLikelihood {
 
 /// Chooses the storage for kAuto (see LikelihoodOptions) without building K: compact kernels are
 /// sparse when n >= dense_below and the expected pattern density (from a sample of points) is low.
-KernelMatrix::Storage ChooseStorage(const Eigen::MatrixXd& inputs, const Kernel& kernel,
-                                    const LikelihoodOptions& options);
+LEVGP_EXPORT KernelMatrix::Storage ChooseStorage(const Eigen::MatrixXd& inputs,
+                                                 const Kernel& kernel,
+                                                 const LikelihoodOptions& options);
 
 }  // namespace levgp
 

@@ -3,13 +3,15 @@
 #ifndef LEVGP_LINALG_CHOLMOD_CHOLESKY_H_
 #define LEVGP_LINALG_CHOLMOD_CHOLESKY_H_
 
+#include "levgp/export.h"
+
 #include <memory>
 
 #include "levgp/linalg/factorization.h"
 
 namespace levgp {
 
-class CholmodCholesky : public Factorization {
+class LEVGP_EXPORT CholmodCholesky : public Factorization {
  public:
   /// Fill-reducing ordering of the symbolic analysis; exactly one is tried, so stats().ordering
   /// says which one was used. kAmd is also the fallback when the CHOLMOD build lacks METIS.

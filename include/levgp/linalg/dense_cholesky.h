@@ -2,13 +2,15 @@
 #ifndef LEVGP_LINALG_DENSE_CHOLESKY_H_
 #define LEVGP_LINALG_DENSE_CHOLESKY_H_
 
+#include "levgp/export.h"
+
 #include <Eigen/Cholesky>
 
 #include "levgp/linalg/factorization.h"
 
 namespace levgp {
 
-class DenseCholesky : public Factorization {
+class LEVGP_EXPORT DenseCholesky : public Factorization {
  public:
   /// Direct dense entry: factorises the full symmetric matrix K (only its lower triangle is read).
   bool FactorizeDense(const Eigen::MatrixXd& K, std::string* error);

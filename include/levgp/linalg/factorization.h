@@ -4,6 +4,8 @@
 #ifndef LEVGP_LINALG_FACTORIZATION_H_
 #define LEVGP_LINALG_FACTORIZATION_H_
 
+#include "levgp/export.h"
+
 #include <memory>
 #include <string>
 
@@ -18,12 +20,12 @@ enum class SolverType {
   kCholmod,  ///< CHOLMOD supernodal Cholesky on the sparse pattern of a compact kernel.
   kAuto,     ///< Dense for small n or a nearly dense factor, CHOLMOD otherwise.
 };
-const char* ToString(SolverType type);
+LEVGP_EXPORT const char* ToString(SolverType type);
 /// Accepts "dense", "cholmod", "auto".
-bool FromString(const std::string& text, SolverType* type);
+LEVGP_EXPORT bool FromString(const std::string& text, SolverType* type);
 
 /// What a factorisation did, for Summaries and benchmarks.
-struct FactorizationStats {
+struct LEVGP_EXPORT FactorizationStats {
   std::string ordering = "none";  ///< Fill-reducing ordering chosen by the analysis.
   long long nnz_factor = 0;       ///< Non-zeros of the Cholesky factor L.
   double flops = 0.0;             ///< Floating-point operations of one numeric factorisation.
@@ -31,7 +33,7 @@ struct FactorizationStats {
   int factorizations = 0;         ///< Numeric factorisations done so far.
 };
 
-class Factorization {
+class LEVGP_EXPORT Factorization {
  public:
   virtual ~Factorization() = default;
 
@@ -59,8 +61,8 @@ class Factorization {
 /// the diagonal, starting at 1e-10 times the mean diagonal and growing tenfold up to 1e-4 times it
 /// (seven tries). *jitter receives the jitter that succeeded (0 if none was needed). The jitter
 /// keeps the pattern, so the analysis stays valid.
-bool FactorizeWithJitter(Factorization* factorization, const SparseMatrix& lower, double* jitter,
-                         std::string* error);
+LEVGP_EXPORT bool FactorizeWithJitter(Factorization* factorization, const SparseMatrix& lower,
+                                      double* jitter, std::string* error);
 
 }  // namespace levgp
 

@@ -3,6 +3,8 @@
 #ifndef LEVGP_MODEL_LEARNER_H_
 #define LEVGP_MODEL_LEARNER_H_
 
+#include "levgp/export.h"
+
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -14,7 +16,7 @@
 
 namespace levgp {
 
-class Learner {
+class LEVGP_EXPORT Learner {
  public:
   virtual ~Learner() = default;
   /// The method's name as the experiments print it ("RLfD-l1", "LfD-GP", ...).
@@ -31,7 +33,7 @@ class Learner {
   virtual Eigen::VectorXd leverage() const = 0;
 };
 
-struct LearnerOptions {
+struct LEVGP_EXPORT LearnerOptions {
   KernelType kernel = KernelType::kSquaredExponential;
   /// Fit kernel hyperparameters by maximum marginal likelihood (from InitialKernel); when false,
   /// `hyperparameters` is used as given.
@@ -49,11 +51,12 @@ struct LearnerOptions {
 };
 
 /// Every method name MakeLearner knows, in the order the experiments report them.
-std::vector<std::string> LearnerNames();
+LEVGP_EXPORT std::vector<std::string> LearnerNames();
 
 /// Creates the named method; nullptr and *error for an unknown name.
-std::unique_ptr<Learner> MakeLearner(const std::string& name, const LearnerOptions& options,
-                                     std::string* error);
+LEVGP_EXPORT std::unique_ptr<Learner> MakeLearner(const std::string& name,
+                                                  const LearnerOptions& options,
+                                                  std::string* error);
 
 }  // namespace levgp
 

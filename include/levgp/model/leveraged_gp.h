@@ -2,6 +2,8 @@
 #ifndef LEVGP_MODEL_LEVERAGED_GP_H_
 #define LEVGP_MODEL_LEVERAGED_GP_H_
 
+#include "levgp/export.h"
+
 #include <memory>
 #include <string>
 #include <vector>
@@ -27,8 +29,8 @@ enum class StartRule {
   /// The leverages given to Fit (clipped to [0, 1]), plus seeded jitter.
   kGiven,
 };
-const char* ToString(StartRule rule);
-bool FromString(const std::string& text, StartRule* rule);
+LEVGP_EXPORT const char* ToString(StartRule rule);
+LEVGP_EXPORT bool FromString(const std::string& text, StartRule* rule);
 
 /// How leverages are optimised.
 enum class FitMethod {
@@ -39,18 +41,18 @@ enum class FitMethod {
   /// The paper's proximal linearized minimisation over [0, 1]^n, with any regulariser.
   kProximal,
 };
-const char* ToString(FitMethod method);
-bool FromString(const std::string& text, FitMethod* method);
+LEVGP_EXPORT const char* ToString(FitMethod method);
+LEVGP_EXPORT bool FromString(const std::string& text, FitMethod* method);
 
-struct Prediction {
+struct LEVGP_EXPORT Prediction {
   Eigen::MatrixXd mean;          ///< n* x m.
   Eigen::VectorXd variance;      ///< Latent function variance, shared by all outputs (n*).
   Eigen::VectorXd noisy_variance;  ///< variance + noise variance.
 };
 
-class LeveragedGP {
+class LEVGP_EXPORT LeveragedGP {
  public:
-  struct Options {
+  struct LEVGP_EXPORT Options {
     Modulation modulation = Modulation::kSmooth;
     FitMethod method = FitMethod::kBinary;
     LikelihoodOptions likelihood;
@@ -77,7 +79,7 @@ class LeveragedGP {
     bool IsValid(std::string* error) const;
   };
 
-  struct Summary {
+  struct LEVGP_EXPORT Summary {
     bool success = false;
     std::string message = "Fit was not called.";
     std::string solver;  ///< "dense" or "cholmod".
@@ -141,8 +143,9 @@ class LeveragedGP {
 
 /// Leave-one-out standardised residuals of a GP with the given leverages: z_i = alpha_i / sqrt(Kinv_ii)
 /// per output (n x m), from one factorisation (Rasmussen & Williams Eq. 5.12).
-bool LeaveOneOutResiduals(MarginalLikelihood* likelihood, const Eigen::VectorXd& leverage,
-                          Eigen::MatrixXd* standardized, std::string* error);
+LEVGP_EXPORT bool LeaveOneOutResiduals(MarginalLikelihood* likelihood,
+                                       const Eigen::VectorXd& leverage,
+                                       Eigen::MatrixXd* standardized, std::string* error);
 
 }  // namespace levgp
 

@@ -15,6 +15,8 @@
 #ifndef LEVGP_OPTIM_BINARY_LEVERAGE_SEARCH_H_
 #define LEVGP_OPTIM_BINARY_LEVERAGE_SEARCH_H_
 
+#include "levgp/export.h"
+
 #include <functional>
 #include <string>
 #include <vector>
@@ -25,9 +27,9 @@
 
 namespace levgp {
 
-class BinaryLeverageSearch {
+class LEVGP_EXPORT BinaryLeverageSearch {
  public:
-  struct Options {
+  struct LEVGP_EXPORT Options {
     /// Log-likelihood a sample must gain to be flagged (g = 0). 2 is about the log prior odds of a
     /// 12% outlier share; larger flags fewer samples. Dimensionless (a log density ratio).
     double lambda = 2.0;
@@ -49,7 +51,7 @@ class BinaryLeverageSearch {
     bool IsValid(std::string* error) const;
   };
 
-  struct Summary {
+  struct LEVGP_EXPORT Summary {
     bool success = false;
     std::string message = "Search was not called.";
     int rounds = 0;

@@ -3,6 +3,8 @@
 #ifndef LEVGP_OPTIM_HYPERPARAMETER_FIT_H_
 #define LEVGP_OPTIM_HYPERPARAMETER_FIT_H_
 
+#include "levgp/export.h"
+
 #include <string>
 #include <vector>
 
@@ -12,9 +14,9 @@
 
 namespace levgp {
 
-class HyperparameterFit {
+class LEVGP_EXPORT HyperparameterFit {
  public:
-  struct Options {
+  struct LEVGP_EXPORT Options {
     /// Short names (see Kernel::HyperparameterNames) held at their current value.
     std::vector<std::string> fixed;
     /// Box on each log hyperparameter, imposed by the smooth reparametrisation
@@ -29,7 +31,7 @@ class HyperparameterFit {
     bool IsValid(int num_hyperparameters, std::string* error) const;
   };
 
-  struct Summary {
+  struct LEVGP_EXPORT Summary {
     bool converged = false;
     std::string message = "Fit was not called.";
     int iterations = 0;
@@ -54,13 +56,14 @@ class HyperparameterFit {
 /// Bounds that keep hyperparameters in a range the data can identify: signal variance within
 /// [1e-4, 1e2] x var(y); length scale (or radius) within [1e-3, 10] x the diameter of the inputs;
 /// noise within [1e-8, 10] x var(y); ARD scales within [1e-3, 1e3].
-void DefaultLogBounds(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+LEVGP_EXPORT void DefaultLogBounds(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                       const Kernel& kernel, Eigen::VectorXd* lower, Eigen::VectorXd* upper);
 
 /// A starting kernel for data nobody tuned: g2 = var(y), noise = var(y)/10, length scale a tenth of
 /// the inputs' diameter (SE: l2 = that squared), Wendland radius chosen so that about 30 neighbours
 /// fall inside it.
-Kernel InitialKernel(KernelType type, const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs);
+LEVGP_EXPORT Kernel InitialKernel(KernelType type, const Eigen::MatrixXd& inputs,
+                                  const Eigen::MatrixXd& outputs);
 
 }  // namespace levgp
 

@@ -7,6 +7,8 @@
 #ifndef LEVGP_OPTIM_LEVERAGE_OPTIMIZER_H_
 #define LEVGP_OPTIM_LEVERAGE_OPTIMIZER_H_
 
+#include "levgp/export.h"
+
 #include <functional>
 #include <string>
 #include <vector>
@@ -22,12 +24,12 @@ enum class Regularizer {
   kL2,    ///< lambda/2 sum (1 - g_i)^2: damped, not sparse.
   kNone,  ///< Only the box constraint.
 };
-const char* ToString(Regularizer regularizer);
+LEVGP_EXPORT const char* ToString(Regularizer regularizer);
 /// Accepts "l1", "l2", "none".
-bool FromString(const std::string& text, Regularizer* regularizer);
+LEVGP_EXPORT bool FromString(const std::string& text, Regularizer* regularizer);
 
 /// The smooth part f of the objective, in the leverages (possibly tied, see LikelihoodObjective).
-class LeverageObjective {
+class LEVGP_EXPORT LeverageObjective {
  public:
   virtual ~LeverageObjective() = default;
   virtual int NumParameters() const = 0;
@@ -38,7 +40,7 @@ class LeverageObjective {
 
 /// f = -L of a MarginalLikelihood. With groups (one id in 0..G-1 per sample) the parameters are one
 /// leverage per group, shared by its samples (a whole demonstration), and the gradient is summed.
-class LikelihoodObjective : public LeverageObjective {
+class LEVGP_EXPORT LikelihoodObjective : public LeverageObjective {
  public:
   explicit LikelihoodObjective(MarginalLikelihood* likelihood, std::vector<int> groups = {});
   int NumParameters() const override;
@@ -55,13 +57,15 @@ class LikelihoodObjective : public LeverageObjective {
 
 /// The proximal map of t R followed by the clip to [0, 1] (Eq. 11), applied in place.
 /// l1: soft-threshold of g - 1 by t lambda, then clip; l2: (u + t lambda) / (1 + t lambda), then clip.
-void ProximalStep(Regularizer regularizer, double lambda, double step, Eigen::VectorXd* u);
+LEVGP_EXPORT void ProximalStep(Regularizer regularizer, double lambda, double step,
+                               Eigen::VectorXd* u);
 /// R(g).
-double RegularizerValue(Regularizer regularizer, double lambda, const Eigen::VectorXd& g);
+LEVGP_EXPORT double RegularizerValue(Regularizer regularizer, double lambda,
+                                     const Eigen::VectorXd& g);
 
-class LeverageOptimizer {
+class LEVGP_EXPORT LeverageOptimizer {
  public:
-  struct Options {
+  struct LEVGP_EXPORT Options {
     Regularizer regularizer = Regularizer::kL1;
     /// Weight of R. Dimensionless: L is a log density, so lambda is the log-likelihood a sample must
     /// gain to be allowed to leave leverage 1. Raise it to flag fewer samples.
@@ -95,7 +99,7 @@ class LeverageOptimizer {
     kNumericalFailure,
   };
 
-  struct IterationRecord {
+  struct LEVGP_EXPORT IterationRecord {
     int iteration = 0;
     double objective = 0.0;
     double log_marginal_likelihood = 0.0;
@@ -105,7 +109,7 @@ class LeverageOptimizer {
     double seconds = 0.0;
   };
 
-  struct Summary {
+  struct LEVGP_EXPORT Summary {
     Termination termination = Termination::kNotRun;
     std::string message = "Minimize was not called.";
     int iterations = 0;
@@ -133,10 +137,10 @@ class LeverageOptimizer {
   Options options_;
 };
 
-const char* ToString(LeverageOptimizer::Termination termination);
+LEVGP_EXPORT const char* ToString(LeverageOptimizer::Termination termination);
 
 /// Share of entries below 1 - threshold.
-double SparsityLevel(const Eigen::VectorXd& leverage, double threshold = 1e-6);
+LEVGP_EXPORT double SparsityLevel(const Eigen::VectorXd& leverage, double threshold = 1e-6);
 
 }  // namespace levgp
 

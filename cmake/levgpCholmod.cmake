@@ -1,0 +1,23 @@
+# Finds CHOLMOD (and SuiteSparse_config) and wraps them in the imported target
+# levgp_deps::cholmod. Debian 12's SuiteSparse 5.12 ships no CMake package, so this is done by hand.
+# Used by levgp's own build and, installed next to levgpConfig.cmake, by consumers of the static
+# library (whose link interface names the target).
+if(TARGET levgp_deps::cholmod)
+  return()
+endif()
+find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse)
+find_library(CHOLMOD_LIBRARY cholmod)
+find_library(SUITESPARSECONFIG_LIBRARY suitesparseconfig)
+if(CHOLMOD_INCLUDE_DIR AND CHOLMOD_LIBRARY AND SUITESPARSECONFIG_LIBRARY)
+  add_library(levgp_deps::suitesparseconfig UNKNOWN IMPORTED)
+  set_target_properties(levgp_deps::suitesparseconfig PROPERTIES
+    IMPORTED_LOCATION "${SUITESPARSECONFIG_LIBRARY}")
+  add_library(levgp_deps::cholmod UNKNOWN IMPORTED)
+  set_target_properties(levgp_deps::cholmod PROPERTIES
+    IMPORTED_LOCATION "${CHOLMOD_LIBRARY}"
+    INTERFACE_INCLUDE_DIRECTORIES "${CHOLMOD_INCLUDE_DIR}"
+    INTERFACE_LINK_LIBRARIES levgp_deps::suitesparseconfig)
+  set(levgp_CHOLMOD_FOUND TRUE)
+else()
+  set(levgp_CHOLMOD_FOUND FALSE)
+endif()
