@@ -166,14 +166,18 @@ struct SupernodalLayout {
 // where Z_RR lies in later supernodes (the supernodal pattern, relaxed amalgamation included, is
 // closed under the elimination tree). Dense blocks, so the work runs at matrix-product speed.
 // Returns Z on the pattern of L, in L's value layout.
-std::vector<double> SupernodalSelectedInverse(const cholmod_factor& L,
-                                              const SupernodalLayout& layout) {
+void SupernodalSelectedInverse(const cholmod_factor& L, const SupernodalLayout& layout,
+                               std::vector<double>* z_out) {
   using Eigen::Index;
   using Eigen::MatrixXd;
   using ConstBlock = Eigen::Map<const MatrixXd>;
   using Block = Eigen::Map<MatrixXd>;
   const double* l_values = static_cast<const double*>(L.x);
-  std::vector<double> z(L.xsize, 0.0);
+  // Every entry of z is written below (each supernode's block, top and bottom rows), so a reused
+  // buffer needs no clearing: at n = 100,000 a fresh zeroed buffer cost more in page faults than the
+  // arithmetic.
+  std::vector<double>& z = *z_out;
+  z.resize(L.xsize);
   MatrixXd y, z_rr, z_rc, l_cc_inverse;
   for (int s = layout.nsuper - 1; s >= 0; --s) {
     const int k1 = layout.super[s];
@@ -226,7 +230,6 @@ std::vector<double> SupernodalSelectedInverse(const cholmod_factor& L,
     z_block.topRows(columns).noalias() = l_cc_inverse.transpose() * l_cc_inverse;
     z_block.topRows(columns).noalias() -= y.transpose() * z_rc;
   }
-  return z;
 }
 }  // namespace
 
@@ -255,6 +258,8 @@ struct CholmodCholesky::Impl {
   cholmod_factor* factor = nullptr;  // Symbolic after AnalyzePattern, numeric after Factorize.
   // cholmod_solve2's reusable solution and workspace.
   mutable cholmod_dense* solution = nullptr;
+  // Z on the pattern of L, reused between SparseInverseSubset calls.
+  mutable std::vector<double> inverse_buffer;
   mutable cholmod_dense* workspace_y = nullptr;
   mutable cholmod_dense* workspace_e = nullptr;
   SparseMatrix pattern;     // The analysed lower triangle (its index arrays matter).
@@ -424,7 +429,15 @@ SparseMatrix CholmodCholesky::SparseInverseSubset() const {
   }
   const cholmod_factor& L = *impl.factor;
   const SupernodalLayout layout(L);
-  const std::vector<double> z = SupernodalSelectedInverse(L, layout);
+  // The dense blocks are small: Eigen's own OpenMP split of each product costs more than the product
+  // (4x slower at n = 10,000 in bench/), so the products run on one thread.
+  struct SingleThreadedEigen {
+    const int saved = Eigen::nbThreads();
+    SingleThreadedEigen() { Eigen::setNbThreads(1); }
+    ~SingleThreadedEigen() { Eigen::setNbThreads(saved); }
+  } single_threaded;
+  std::vector<double>& z = impl.inverse_buffer;
+  SupernodalSelectedInverse(L, layout, &z);
 
   // z holds Z = (P K P^T)^-1 on the pattern of L; K^-1(r, c) = Z(pinv[r], pinv[c]). The pattern of
   // L contains the permuted pattern of K, so every lookup hits.
