@@ -3,6 +3,7 @@
 
   scripts/plot_experiments.py field DIR [--title T]       Fig. 5-like curves, Fig. 4-like panels
   scripts/plot_experiments.py navigation DIR [--title T]  Fig. 6-like curves, Fig. 7-like map
+  scripts/plot_experiments.py table DIR --metric M        Markdown table of M (mean +- s.e.)
 
 PNGs are written into DIR.
 """
@@ -175,16 +176,34 @@ def navigation_map(directory, title):
     print("wrote", out)
 
 
+def table(summary, metric):
+    rows = read_rows(summary)
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    rates = list(dict.fromkeys(r["outlier_rate"] for r in rows))
+    print("| method | " + " | ".join("%g %%" % (100 * float(r)) for r in rates) + " |")
+    print("|---" * (len(rates) + 1) + "|")
+    for m in methods:
+        cells = []
+        for rate in rates:
+            r = [x for x in rows if x["method"] == m and x["outlier_rate"] == rate][0]
+            mean, se = number(r[metric + "_mean"]), number(r[metric + "_se"])
+            cells.append("-" if math.isnan(mean) else "%.3f ± %.3f" % (mean, se))
+        print("| %s | %s |" % (m, " | ".join(cells)))
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    parser.add_argument("kind", choices=["field", "navigation"])
+    parser.add_argument("kind", choices=["field", "navigation", "table"])
     parser.add_argument("directory")
     parser.add_argument("--title", default="")
+    parser.add_argument("--metric", default="rmse")
     args = parser.parse_args()
     summary = os.path.join(args.directory, "summary.csv")
     if not os.path.exists(summary):
         sys.exit("no summary.csv in " + args.directory)
-    if args.kind == "field":
+    if args.kind == "table":
+        table(summary, args.metric)
+    elif args.kind == "field":
         curves(summary, ["rmse", "sparsity", "recall", "precision"],
                ["reconstruction RMSE", "sparsity (leverage < 1 - 1e-3)", "recall (leverage < 0.5)",
                 "precision (leverage < 0.5)"],
