@@ -19,6 +19,7 @@
 
 namespace levgp {
 
+/// The penalty R(g) of the leverage objective (Eq. 9: l1).
 enum class Regularizer {
   kL1,    ///< lambda sum(1 - g_i): sparse g - 1, the paper's method.
   kL2,    ///< lambda/2 sum (1 - g_i)^2: damped, not sparse.
@@ -63,6 +64,7 @@ LEVGP_EXPORT void ProximalStep(Regularizer regularizer, double lambda, double st
 LEVGP_EXPORT double RegularizerValue(Regularizer regularizer, double lambda,
                                      const Eigen::VectorXd& g);
 
+/// Proximal linearized minimisation of F = f + R over [0, 1]^n (Eq. 11), with backtracking.
 class LEVGP_EXPORT LeverageOptimizer {
  public:
   struct LEVGP_EXPORT Options {
@@ -70,14 +72,16 @@ class LEVGP_EXPORT LeverageOptimizer {
     /// Weight of R. Dimensionless: L is a log density, so lambda is the log-likelihood a sample must
     /// gain to be allowed to leave leverage 1. Raise it to flag fewer samples.
     double lambda = 1.0;
-    /// Stop when |F_k - F_{k-1}| <= function_tolerance (1 + |F_k|).
-    double function_tolerance = 1e-9;
+    /// Stop when |F_k - F_{k-1}| <= function_tolerance (1 + |F_k|). F grows with n, so this is a
+    /// gain per iteration of 1e-5 of the objective: at n = 5,000 about 0.03 nats, far below the
+    /// lambda a single sample must pay to move. Lower it for a tighter optimum at more iterations.
+    double function_tolerance = 1e-5;
     /// Stop when the projected-gradient (gradient mapping) infinity norm falls below this.
     double gradient_tolerance = 1e-6;
     int max_iterations = 500;
-    /// FISTA extrapolation with restart whenever F increases. Off by default: on this nonconvex
-    /// objective it rarely saves evaluations.
-    bool accelerate = false;
+    /// FISTA extrapolation with adaptive restart whenever F increases. On by default: on field
+    /// problems it reaches a given objective in about half the iterations of plain PLM (bench/).
+    bool accelerate = true;
     /// Backtracking: the trial step shrinks by this factor until sufficient decrease holds, and each
     /// iteration starts from the last accepted step times step_growth.
     double step_shrink = 0.5;

@@ -1,0 +1,206 @@
+#include "levgp/model/leveraged_gp.h"
+
+#include <cmath>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "levgp/experiments/field.h"
+
+namespace levgp {
+namespace {
+
+struct Data {
+  Eigen::MatrixXd x, y;
+};
+
+Data Smooth1d(int n, unsigned seed) {
+  std::mt19937 engine(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::normal_distribution<double> noise(0.0, 0.05);
+  Data d{Eigen::MatrixXd(n, 1), Eigen::MatrixXd(n, 1)};
+  for (int i = 0; i < n; ++i) {
+    d.x(i, 0) = u(engine);
+    d.y(i, 0) = std::sin(2 * M_PI * d.x(i, 0)) + noise(engine);
+  }
+  return d;
+}
+
+LeveragedGP::Options Uncentred() {
+  LeveragedGP::Options options;
+  options.center_outputs = false;
+  return options;
+}
+
+// g = 0 decouples a sample from every g = 1 point, test points included: predictions are those of
+// the data without it.
+TEST(LeveragedGP, ASampleWithLeverageZeroDoesNotChangePredictions) {
+  const Data d = Smooth1d(30, 1);
+  const Kernel kernel = Kernel::SquaredExponential(1.0, 0.02, 0.01);
+  Eigen::MatrixXd x_plus(31, 1), y_plus(31, 1);
+  x_plus << d.x, 0.37;
+  y_plus << d.y, 5.0;
+  Eigen::VectorXd g = Eigen::VectorXd::Ones(31);
+  g[30] = 0.0;
+  for (Modulation modulation : {Modulation::kSmooth, Modulation::kLinear}) {
+    LeveragedGP::Options options = Uncentred();
+    options.modulation = modulation;
+    LeveragedGP with(kernel, options), without(kernel, options);
+    std::string error;
+    ASSERT_TRUE(with.Condition(x_plus, y_plus, g, &error)) << error;
+    ASSERT_TRUE(without.Condition(d.x, d.y, Eigen::VectorXd::Ones(30), &error)) << error;
+    Eigen::MatrixXd test(5, 1);
+    test << 0.1, 0.3, 0.37, 0.5, 0.9;
+    Prediction a, b;
+    ASSERT_TRUE(with.Predict(test, &a, &error));
+    ASSERT_TRUE(without.Predict(test, &b, &error));
+    EXPECT_LT((a.mean - b.mean).lpNorm<Eigen::Infinity>(), 1e-10);
+    EXPECT_LT((a.variance - b.variance).lpNorm<Eigen::Infinity>(), 1e-10);
+  }
+}
+
+// The paper's Fig. 1: a negative example (g = -1) pushes the fit away from its output.
+TEST(LeveragedGP, ANegativeExamplePushesTheFitAway) {
+  const Data d = Smooth1d(20, 2);
+  Eigen::MatrixXd x(21, 1), y(21, 1);
+  x << d.x, 0.5;
+  y << d.y, 0.8;
+  Eigen::VectorXd g = Eigen::VectorXd::Ones(21);
+  const Kernel kernel = Kernel::SquaredExponential(1.0, 0.01, 0.01);
+  LeveragedGP positive(kernel, Uncentred()), negative(kernel, Uncentred());
+  std::string error;
+  ASSERT_TRUE(positive.Condition(x, y, g, &error));
+  g[20] = -1.0;
+  ASSERT_TRUE(negative.Condition(x, y, g, &error));
+  Eigen::MatrixXd at(1, 1);
+  at << 0.5;
+  Prediction p, q;
+  ASSERT_TRUE(positive.Predict(at, &p, &error));
+  ASSERT_TRUE(negative.Predict(at, &q, &error));
+  EXPECT_GT(std::abs(q.mean(0, 0) - 0.8), std::abs(p.mean(0, 0) - 0.8) + 0.5);
+}
+
+TEST(LeveragedGP, ConditionRejectsLeveragesOutsideMinusOneToOne) {
+  const Data d = Smooth1d(5, 3);
+  LeveragedGP gp(Kernel::SquaredExponential(1.0, 0.1, 0.01));
+  std::string error;
+  EXPECT_FALSE(gp.Condition(d.x, d.y, Eigen::VectorXd::Constant(5, 1.5), &error));
+  EXPECT_NE(error.find("[-1, 1]"), std::string::npos);
+}
+
+// Issue 2: a planted outlier among inliers gets leverage < 0.5 under l1-PLM while at least 90% of
+// the inliers stay above 0.9.
+TEST(LeveragedGP, ProximalL1FlagsAPlantedOutlierAndKeepsTheInliers) {
+  Data d = Smooth1d(60, 4);
+  const int planted = 17;
+  d.y(planted, 0) += 3.0;
+  LeveragedGP::Options options;
+  options.method = FitMethod::kProximal;
+  options.optimizer.regularizer = Regularizer::kL1;
+  LeveragedGP gp(Kernel::SquaredExponential(1.0, 0.02, 0.0025), options);
+  LeveragedGP::Summary summary;
+  ASSERT_TRUE(gp.Fit(d.x, d.y, &summary)) << summary.message;
+  EXPECT_LT(gp.leverage()[planted], 0.5) << summary.FullReport();
+  int high = 0;
+  for (int i = 0; i < 60; ++i)
+    if (i != planted) high += gp.leverage()[i] > 0.9;
+  EXPECT_GE(high, 0.9 * 59) << summary.FullReport();
+}
+
+TEST(LeveragedGP, DefaultFitFlagsPlantedOutliersWithFittedHyperparameters) {
+  Data d = Smooth1d(80, 5);
+  for (int k : {5, 25, 60}) d.y(k, 0) -= 2.0;
+  LeveragedGP::Options options;
+  options.fit_hyperparameters = true;
+  LeveragedGP gp(InitialKernel(KernelType::kSquaredExponential, d.x, d.y), options);
+  LeveragedGP::Summary summary;
+  ASSERT_TRUE(gp.Fit(d.x, d.y, &summary)) << summary.message;
+  for (int k : {5, 25, 60}) EXPECT_LT(gp.leverage()[k], 0.5) << summary.FullReport();
+  EXPECT_LE(SparsityLevel(gp.leverage()), 6.0 / 80);
+}
+
+// The default fit on a field with 20% outliers at least halves the plain GP's reconstruction error
+// (the issue's target; the full measurement is in docs/robust_fit.md).
+TEST(LeveragedGP, DefaultFitHalvesThePlainGpErrorOnAFieldWithOutliers) {
+  FieldOptions field;
+  field.outlier_rate = 0.2;
+  field.seed = 11;
+  const FieldProblem p = MakeFieldProblem(field);
+  LeveragedGP::Options options;
+  options.fit_hyperparameters = true;
+  LeveragedGP robust(InitialKernel(KernelType::kSquaredExponential, p.inputs, p.outputs), options);
+  LeveragedGP::Summary summary;
+  ASSERT_TRUE(robust.Fit(p.inputs, p.outputs, &summary)) << summary.message;
+  // The plain GP gets its own maximum-likelihood hyperparameters, on the same centred outputs.
+  const Eigen::MatrixXd centred = p.outputs.rowwise() - robust.output_offset();
+  Kernel plain_kernel = InitialKernel(KernelType::kSquaredExponential, p.inputs, p.outputs);
+  MarginalLikelihood plain_likelihood(p.inputs, centred, plain_kernel, Modulation::kSmooth);
+  HyperparameterFit::Summary hyper_summary;
+  ASSERT_TRUE(HyperparameterFit().Fit(&plain_likelihood, Eigen::VectorXd::Ones(200), &plain_kernel,
+                                      &hyper_summary));
+  LeveragedGP plain(plain_kernel);
+  std::string condition_error;
+  ASSERT_TRUE(plain.Condition(p.inputs, p.outputs, Eigen::VectorXd::Ones(200), &condition_error));
+  Prediction a, b;
+  std::string error;
+  ASSERT_TRUE(plain.Predict(p.grid_inputs, &a, &error));
+  ASSERT_TRUE(robust.Predict(p.grid_inputs, &b, &error));
+  const double plain_rmse = Rmse(a.mean.col(0), p.grid_truth);
+  const double robust_rmse = Rmse(b.mean.col(0), p.grid_truth);
+  EXPECT_LT(robust_rmse, 0.5 * plain_rmse);
+  double recall, precision;
+  DetectionScores(robust.leverage(), p.is_outlier, 0.5, &recall, &precision);
+  EXPECT_GT(recall, 0.5);
+  EXPECT_GT(precision, 0.8);
+}
+
+TEST(LeveragedGP, WorksWithOneSampleAndWithDuplicateInputs) {
+  Eigen::MatrixXd x(1, 2), y(1, 1);
+  x << 0.3, 0.4;
+  y << 2.0;
+  LeveragedGP::Options options;
+  options.fit_hyperparameters = true;
+  LeveragedGP one(InitialKernel(KernelType::kSquaredExponential, x, y), options);
+  LeveragedGP::Summary summary;
+  ASSERT_TRUE(one.Fit(x, y, &summary)) << summary.message;
+  Prediction p;
+  std::string error;
+  ASSERT_TRUE(one.Predict(x, &p, &error));
+  EXPECT_TRUE(p.mean.allFinite());
+  EXPECT_NEAR(p.mean(0, 0), 2.0, 1e-9);  // the median offset of one sample is the sample
+
+  Eigen::MatrixXd xd(6, 1), yd(6, 1);
+  xd << 0.1, 0.1, 0.1, 0.5, 0.5, 0.9;
+  yd << 1.0, 1.1, 0.9, 0.0, 0.1, -1.0;
+  LeveragedGP dup(InitialKernel(KernelType::kSquaredExponential, xd, yd), options);
+  ASSERT_TRUE(dup.Fit(xd, yd, &summary)) << summary.message;
+  ASSERT_TRUE(dup.Predict(xd, &p, &error));
+  EXPECT_TRUE(p.mean.allFinite());
+  EXPECT_TRUE(p.variance.allFinite());
+}
+
+TEST(LeveragedGP, MultipleOutputsShareOneLeverage) {
+  Data d = Smooth1d(50, 6);
+  Eigen::MatrixXd y(50, 2);
+  y.col(0) = d.y.col(0);
+  y.col(1) = -2.0 * d.y.col(0);
+  y(7, 0) += 3.0;
+  y(7, 1) -= 6.0;
+  LeveragedGP gp(Kernel::SquaredExponential(1.0, 0.02, 0.0025));
+  LeveragedGP::Summary summary;
+  ASSERT_TRUE(gp.Fit(d.x, y, &summary)) << summary.message;
+  EXPECT_EQ(gp.leverage().size(), 50);
+  EXPECT_LT(gp.leverage()[7], 0.5);
+  Prediction p;
+  std::string error;
+  ASSERT_TRUE(gp.Predict(d.x, &p, &error));
+  EXPECT_EQ(p.mean.cols(), 2);
+}
+
+TEST(LeveragedGP, DefaultOptionsAreValid) {
+  std::string error;
+  EXPECT_TRUE(LeveragedGP::Options().IsValid(&error)) << error;
+}
+
+}  // namespace
+}  // namespace levgp
