@@ -117,6 +117,8 @@ struct FitArgs {
   std::string start;  // Empty: "given" with --leverage-column, else "residual".
   std::uint64_t seed = 1;
   int max_iterations = 500;
+  std::string gradient = "exact";
+  int probes = 64;
   std::string tie_leverage_by;
   std::string model;
   std::string report;

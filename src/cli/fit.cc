@@ -49,6 +49,9 @@ int RunFit(const FitArgs& args) {
   options.likelihood.solver = data.solver;
   options.seed = args.seed;
   options.optimizer.max_iterations = args.max_iterations;
+  FromString(args.gradient, &options.likelihood.gradient);  // CLI11 has checked the spelling
+  options.likelihood.probes = args.probes;
+  options.likelihood.seed = args.seed;
   if (!FromString(args.regularizer, &options.optimizer.regularizer)) {
     return Fail(kExitUsage, "--regularizer: unknown regularizer '" + args.regularizer +
                                 "' (expected l1, l2 or none)");

@@ -84,6 +84,14 @@ int Run(int argc, char** argv) {
   fit_command->add_option("--max-iterations", fit.max_iterations, "PLM iterations per alternation")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
+  fit_command
+      ->add_option("--gradient", fit.gradient,
+                   "Trace terms of the PLM gradient: exact | stochastic (Rademacher probes)")
+      ->check(CLI::IsMember({"exact", "stochastic"}))
+      ->capture_default_str();
+  fit_command->add_option("--probes", fit.probes, "Probe vectors per gradient (stochastic)")
+      ->check(CLI::Range(2, 1 << 20))
+      ->capture_default_str();
   fit_command->add_option("--tie-leverage-by", fit.tie_leverage_by,
                           "Column whose equal values share one leverage (e.g. demonstration id)");
   fit_command->add_option("--model", fit.model, "Model JSON file to write")->required();
