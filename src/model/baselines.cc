@@ -192,9 +192,11 @@ struct LaplaceMode {
 
 double Psi(const Eigen::VectorXd& y, const Eigen::VectorXd& f, const Eigen::VectorXd& a,
            double dof, double scale2) {
-  double value = -0.5 * a.dot(f);
-  for (Eigen::Index i = 0; i < y.size(); ++i) value += StudentTLogDensity(y[i] - f[i], dof, scale2);
-  return value;
+  // sum_i log t(y_i - f_i) with the normaliser taken out of the loop (lgamma is slow).
+  const double normaliser = StudentTLogDensity(0.0, dof, scale2);
+  const double log_kernel =
+      (-0.5 * (dof + 1.0)) * ((y - f).array().square() / (dof * scale2)).log1p().sum();
+  return normaliser * static_cast<double>(y.size()) + log_kernel - 0.5 * a.dot(f);
 }
 
 // Mode of Psi(f) = log p(y|f) - 1/2 f^T K^-1 f from the start a0 (f0 = K a0), with f = K a. Newton
@@ -203,13 +205,12 @@ double Psi(const Eigen::VectorXd& y, const Eigen::VectorXd& f, const Eigen::Vect
 // makes every accepted step increase it. The linear algebra is R&W Alg. 3.1 with B = I + sW K sW.
 LaplaceMode FindMode(const Eigen::MatrixXd& K, const Eigen::VectorXd& y, double dof, double scale2,
                      const Eigen::VectorXd& a0) {
-  const Eigen::Index n = y.size();
   const double curvature_floor = 1e-8 * (dof + 1.0) / (dof * scale2);
   LaplaceMode mode;
   mode.a = a0;
   mode.f = K * a0;
   mode.psi = Psi(y, mode.f, mode.a, dof, scale2);
-  for (int iteration = 0; iteration < 100; ++iteration) {
+  for (int iteration = 0; iteration < 50; ++iteration) {
     const Eigen::ArrayXd r = (y - mode.f).array();
     const Eigen::ArrayXd denominator = dof * scale2 + r.square();
     const Eigen::ArrayXd gradient = (dof + 1.0) * r / denominator;
@@ -234,16 +235,22 @@ LaplaceMode FindMode(const Eigen::MatrixXd& K, const Eigen::VectorXd& y, double 
         mode.a = trial_a;
         mode.f = trial_f;
         mode.psi = trial_psi;
-        accepted = gain > 1e-10 * (1.0 + std::abs(trial_psi));
+        accepted = gain > 1e-9 * (1.0 + std::abs(trial_psi));
         break;
       }
     }
     if (!accepted) break;
   }
-  // Laplace: log q(y) = Psi(f_hat) - 1/2 log|I + K W| with the true (possibly negative) W. At a
-  // local maximum K^-1 + W is positive definite, so the determinant is positive; a non-positive one
-  // means the search stopped short of a maximum and the point is discarded.
-  const Eigen::ArrayXd r = (y - mode.f).array();
+  return mode;
+}
+
+// Laplace: log q(y) = Psi(f_hat) - 1/2 log|I + K W| with the true (possibly negative) W. At a
+// local maximum K^-1 + W is positive definite, so the determinant is positive; a non-positive one
+// means the search stopped short of a maximum and the point is discarded.
+void LaplaceLogMarginal(const Eigen::MatrixXd& K, const Eigen::VectorXd& y, double dof,
+                        double scale2, LaplaceMode* mode) {
+  const Eigen::Index n = y.size();
+  const Eigen::ArrayXd r = (y - mode->f).array();
   const Eigen::ArrayXd denominator = dof * scale2 + r.square();
   const Eigen::ArrayXd w = (dof + 1.0) * (dof * scale2 - r.square()) / denominator.square();
   Eigen::MatrixXd A = K * w.matrix().asDiagonal();
@@ -257,8 +264,7 @@ LaplaceMode FindMode(const Eigen::MatrixXd& K, const Eigen::VectorXd& y, double 
     if (U(i, i) < 0.0) sign = -sign;
   }
   if (sign > 0.0 && std::isfinite(log_abs_det))
-    mode.log_marginal_likelihood = mode.psi - 0.5 * log_abs_det;
-  return mode;
+    mode->log_marginal_likelihood = mode->psi - 0.5 * log_abs_det;
 }
 
 class StudentTLearner : public Learner {
@@ -289,33 +295,37 @@ class StudentTLearner : public Learner {
     const double dof = options_.student_t_dof;
     const double noise = kernel_.noise_variance();
 
-    // Starts: f = 0 (R&W), and the plain GP posterior mean; the higher Psi wins.
     DenseCholesky cholesky;
     Eigen::MatrixXd noisy = K;
     noisy.diagonal().array() += noise;
     if (!FactorizeDenseWithJitter(noisy, &cholesky, error)) return false;
     const Eigen::MatrixXd gp_alpha = cholesky.Solve(centred);
 
+    // Scales from large (nearly Gaussian, one mode) to small; each scale starts from the plain GP
+    // posterior mean and from the previous scale's mode (f = 0 for the first), the higher Psi wins.
     std::vector<double> grid;
     if (options_.fit_hyperparameters) {
-      for (int k = -8; k <= 1; ++k) grid.push_back(noise * std::pow(2.0, k));
+      for (int k = 1; k >= -8; --k) grid.push_back(noise * std::pow(2.0, k));
     } else {
       grid.push_back(noise);
     }
     double best = -std::numeric_limits<double>::infinity();
+    Eigen::MatrixXd previous_a = Eigen::MatrixXd::Zero(n, centred.cols());
     for (double scale2 : grid) {
       double total = 0.0;
       Eigen::MatrixXd a(n, centred.cols());
       Eigen::MatrixXd residual(n, centred.cols());
       for (Eigen::Index o = 0; o < centred.cols(); ++o) {
         const Eigen::VectorXd y = centred.col(o);
-        LaplaceMode mode = FindMode(K, y, dof, scale2, Eigen::VectorXd::Zero(n));
+        LaplaceMode mode = FindMode(K, y, dof, scale2, previous_a.col(o));
         const LaplaceMode other = FindMode(K, y, dof, scale2, gp_alpha.col(o));
         if (other.psi > mode.psi) mode = other;
+        LaplaceLogMarginal(K, y, dof, scale2, &mode);
         total += mode.log_marginal_likelihood;
         a.col(o) = mode.a;
         residual.col(o) = y - mode.f;
       }
+      previous_a = a;
       if (std::isfinite(total) && total > best) {
         best = total;
         scale2_ = scale2;
@@ -525,20 +535,77 @@ class RelevancePursuitLearner : public Learner {
     offset_ = plain.offset();
     inputs_ = inputs;
     centred_ = outputs.rowwise() - offset_;
-    const int m = static_cast<int>(outputs.cols());
-    Eigen::MatrixXd K0 = BaseMatrix(kernel_, inputs, options_.threads);
-    K0.diagonal().array() += kernel_.noise_variance();
+    Eigen::MatrixXd K0 = KernelWithNoise();
+    Eigen::VectorXd rho;
+    if (!SelectSupport(K0, &rho, error)) return false;
+    // Hyperparameters: refitted on the complement of S (the rho -> infinity limit of "rho fixed":
+    // the library's HyperparameterFit has no per-sample noise), then S is selected again at the new
+    // kernel, until S repeats (at most kMaxRounds refits). One refit alone is not enough with many
+    // outliers: the plain-GP start absorbs them into a large noise and hides most of them.
+    constexpr int kMaxRounds = 3;
+    for (int round = 0; options_.fit_hyperparameters && round < kMaxRounds; ++round) {
+      std::vector<int> inliers;
+      for (int i = 0; i < n; ++i)
+        if (rho[i] == 0.0) inliers.push_back(i);
+      if (static_cast<int>(inliers.size()) == n) break;
+      Kernel refit = kernel_;
+      MarginalLikelihood likelihood(SelectRows(inputs, inliers), SelectRows(centred_, inliers),
+                                    kernel_, Modulation::kSmooth, LikelihoodOptionsFor());
+      HyperparameterFit::Summary summary;
+      if (!HyperparameterFit().Fit(&likelihood, Eigen::VectorXd::Ones(inliers.size()), &refit,
+                                   &summary))
+        return Fail(error, "RRP hyperparameter refit: " + summary.message);
+      kernel_ = refit;
+      K0 = KernelWithNoise();
+      Eigen::VectorXd next;
+      if (!SelectSupport(K0, &next, error)) return false;
+      const bool same = ((next.array() > 0.0) == (rho.array() > 0.0)).all();
+      rho = next;
+      if (same) break;
+    }
+    NoiseState state;
+    if (!state.Reset(K0, centred_, rho, error)) return false;
+    rho_ = rho;
+    alpha_ = state.alpha();
+    log_marginal_likelihood_ = state.LogMarginalLikelihood();
+    fitted_ = true;
+    return true;
+  }
 
-    // Forward greedy path; the support size is chosen afterwards by the penalised likelihood
-    // L(S) - |S| 1/2 log(n m) (BIC: one extra parameter per sample in S).
-    const double penalty = 0.5 * std::log(static_cast<double>(n) * m);
+  bool Predict(const Eigen::MatrixXd& test_inputs, Eigen::MatrixXd* mean,
+               std::string* error) const override {
+    if (!fitted_) return Fail(error, "the model is not fitted (call Fit first)");
+    if (!CheckTestInputs(test_inputs, static_cast<int>(inputs_.cols()), error)) return false;
+    *mean = (CrossCovariance(kernel_, test_inputs, inputs_) * alpha_).rowwise() + offset_;
+    return true;
+  }
+
+  Eigen::VectorXd leverage() const override {
+    return (rho_.array() > 0.0).select(Eigen::VectorXd::Zero(rho_.size()),
+                                       Eigen::VectorXd::Ones(rho_.size()));
+  }
+
+ private:
+  Eigen::MatrixXd KernelWithNoise() const {
+    Eigen::MatrixXd K0 = BaseMatrix(kernel_, inputs_, options_.threads);
+    K0.diagonal().array() += kernel_.noise_variance();
+    return K0;
+  }
+
+  // Forward greedy path at the kernel K0 (noise included): add the sample with the largest exact
+  // gain of its optimal rho, re-optimise rho on S by closed-form coordinate sweeps, and record the
+  // penalised likelihood L(S) - |S| 1/2 log(n m) (BIC: one extra parameter per sample in S). The
+  // path stops kPatience steps after its best point or at |S| = n/2; *rho gets its best point.
+  bool SelectSupport(const Eigen::MatrixXd& K0, Eigen::VectorXd* rho, std::string* error) const {
+    const int n = static_cast<int>(K0.rows());
+    const double penalty = 0.5 * std::log(static_cast<double>(n) * centred_.cols());
     const int cap = n / 2;
     NoiseState state;
     if (!state.Reset(K0, centred_, Eigen::VectorXd::Zero(n), error)) return false;
     std::vector<int> support;
     std::vector<bool> in_support(n, false);
     double best_objective = state.LogMarginalLikelihood();
-    Eigen::VectorXd best_rho = state.rho();
+    *rho = state.rho();
     int since_best = 0;
     constexpr int kPatience = 5;
     while (static_cast<int>(support.size()) < cap && since_best < kPatience) {
@@ -563,58 +630,15 @@ class RelevancePursuitLearner : public Learner {
           state.LogMarginalLikelihood() - penalty * static_cast<double>(support.size());
       if (objective > best_objective) {
         best_objective = objective;
-        best_rho = state.rho();
+        *rho = state.rho();
         since_best = 0;
       } else {
         ++since_best;
       }
     }
-    support.clear();
-    for (int i = 0; i < n; ++i)
-      if (best_rho[i] > 0.0) support.push_back(i);
-
-    if (options_.fit_hyperparameters && !support.empty()) {
-      // Refit once on the complement of S (the rho -> infinity limit of "rho fixed": the library's
-      // HyperparameterFit has no per-sample noise), then re-optimise rho_S at the new kernel.
-      std::vector<int> inliers;
-      for (int i = 0; i < n; ++i)
-        if (best_rho[i] == 0.0) inliers.push_back(i);
-      Kernel refit = kernel_;
-      MarginalLikelihood likelihood(SelectRows(inputs, inliers), SelectRows(centred_, inliers),
-                                    kernel_, Modulation::kSmooth, LikelihoodOptionsFor());
-      HyperparameterFit::Summary summary;
-      if (!HyperparameterFit().Fit(&likelihood, Eigen::VectorXd::Ones(inliers.size()), &refit,
-                                   &summary))
-        return Fail(error, "RRP hyperparameter refit: " + summary.message);
-      kernel_ = refit;
-      K0 = BaseMatrix(kernel_, inputs, options_.threads);
-      K0.diagonal().array() += kernel_.noise_variance();
-      if (!state.Reset(K0, centred_, best_rho, error)) return false;
-      Sweep(support, 20, &state);
-      best_rho = state.rho();
-    }
-    if (!state.Reset(K0, centred_, best_rho, error)) return false;
-    rho_ = best_rho;
-    alpha_ = state.alpha();
-    log_marginal_likelihood_ = state.LogMarginalLikelihood();
-    fitted_ = true;
     return true;
   }
 
-  bool Predict(const Eigen::MatrixXd& test_inputs, Eigen::MatrixXd* mean,
-               std::string* error) const override {
-    if (!fitted_) return Fail(error, "the model is not fitted (call Fit first)");
-    if (!CheckTestInputs(test_inputs, static_cast<int>(inputs_.cols()), error)) return false;
-    *mean = (CrossCovariance(kernel_, test_inputs, inputs_) * alpha_).rowwise() + offset_;
-    return true;
-  }
-
-  Eigen::VectorXd leverage() const override {
-    return (rho_.array() > 0.0).select(Eigen::VectorXd::Zero(rho_.size()),
-                                       Eigen::VectorXd::Ones(rho_.size()));
-  }
-
- private:
   LikelihoodOptions LikelihoodOptionsFor() const {
     LikelihoodOptions likelihood;
     likelihood.threads = options_.threads;
