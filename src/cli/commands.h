@@ -37,6 +37,8 @@ struct DataArgs {
   std::string leverage_column;
   std::string modulation = "smooth";
   std::string solver = "auto";
+  /// One length scale per input dimension (hyperparameters scale1..scaleD in --hyper).
+  bool ard = false;
 };
 
 /// The data named by DataArgs, read and checked.

@@ -163,6 +163,7 @@ bool ApplyHyperSpec(const std::string& spec, bool require_all, Kernel* kernel, s
   double scale = wendland ? kernel->support_radius() : kernel->length_scale2();
   double noise_variance = kernel->noise_variance();
   int smoothness = kernel->smoothness();
+  std::vector<double> input_scales = kernel->input_scales();
   for (const std::string& item : SplitList(spec)) {
     if (item.empty()) {
       *error = "--hyper: empty item in '" + spec + "' (expected KEY=VALUE,...)";
@@ -187,7 +188,11 @@ bool ApplyHyperSpec(const std::string& spec, bool require_all, Kernel* kernel, s
       continue;
     }
     double* target = nullptr;
-    if (key == "g2") {
+    int scale_index = -1;
+    if (key.rfind("scale", 0) == 0 && ParseStrictInt(key.substr(5), &scale_index) &&
+        scale_index >= 1 && scale_index <= static_cast<int>(input_scales.size())) {
+      target = &input_scales[scale_index - 1];
+    } else if (key == "g2") {
       target = &signal_variance;
     } else if (key == scale_key) {
       target = &scale;
@@ -213,7 +218,6 @@ bool ApplyHyperSpec(const std::string& spec, bool require_all, Kernel* kernel, s
       }
     }
   }
-  const std::vector<double> input_scales = kernel->input_scales();
   *kernel = wendland ? Kernel::Wendland(signal_variance, scale, noise_variance, smoothness)
                      : Kernel::SquaredExponential(signal_variance, scale, noise_variance);
   kernel->set_input_scales(input_scales);

@@ -18,6 +18,7 @@ int RunEvaluate(const EvaluateArgs& args) {
   Kernel kernel = data.kernel_type == KernelType::kWendland
                       ? Kernel::Wendland(1.0, 1.0, 0.01)
                       : Kernel::SquaredExponential(1.0, 1.0, 0.01);
+  if (args.data.ard) kernel.set_input_scales(std::vector<double>(data.inputs.cols(), 1.0));
   if (!ApplyHyperSpec(args.data.hyper, /*require_all=*/true, &kernel, &error)) {
     return Fail(kExitUsage, error);
   }

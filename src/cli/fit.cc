@@ -97,6 +97,7 @@ int RunFit(const FitArgs& args) {
 
   // Without --hyper nobody tuned the kernel: start from the data-driven guess and fit it.
   Kernel kernel = InitialKernel(data.kernel_type, data.inputs, data.outputs);
+  if (args.data.ard) kernel.set_input_scales(std::vector<double>(data.inputs.cols(), 1.0));
   if (!args.data.hyper.empty()) {
     if (!ApplyHyperSpec(args.data.hyper, /*require_all=*/false, &kernel, &error)) {
       return Fail(kExitUsage, error);

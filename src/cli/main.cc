@@ -33,6 +33,9 @@ void AddDataFlags(CLI::App* command, DataArgs* data, bool hyper_required) {
   command->add_option("--modulation", data->modulation, "Leverage modulation: smooth | linear")
       ->check(CLI::IsMember({"smooth", "linear"}))
       ->capture_default_str();
+  command->add_flag("--ard", data->ard,
+                    "One scale per input dimension (ARD): --hyper keys scale1..scaleD, all 1 "
+                    "by default, fitted with the other hyperparameters");
   command->add_option("--solver", data->solver, "Factorisation: dense | cholmod | auto")
       ->check(CLI::IsMember({"dense", "cholmod", "auto"}))
       ->capture_default_str();
