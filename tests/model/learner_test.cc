@@ -143,12 +143,13 @@ TEST(LearnerTest, KnnCrossValidationPicksTheHandComputedK) {
   ASSERT_TRUE(knn->Predict(test, &mean, &error)) << error;
   EXPECT_NEAR(mean(0, 0), 2.5, 1e-12);
   EXPECT_NEAR(mean(1, 0), 4.0, 1e-12);
-  // Constant outputs: every k ties, the smallest wins (prediction = the single nearest output).
-  Eigen::MatrixXd flat = Eigen::MatrixXd::Constant(5, 1, 7.0);
-  flat(4, 0) = 7.0;
-  ASSERT_TRUE(knn->Fit(x, flat, {}, &error)) << error;
+  // A tie: outputs 0, 0, 0, 0, 1 give LOO errors 1 (k = 1) and 1 (k = 2, the last sample's two
+  // neighbours are both 0); the smaller k wins, so 12 predicts its single nearest output, 1.
+  Eigen::MatrixXd tie = Eigen::MatrixXd::Zero(5, 1);
+  tie(4, 0) = 1.0;
+  ASSERT_TRUE(knn->Fit(x, tie, {}, &error)) << error;
   ASSERT_TRUE(knn->Predict(test, &mean, &error)) << error;
-  EXPECT_DOUBLE_EQ(mean(1, 0), 7.0);
+  EXPECT_DOUBLE_EQ(mean(1, 0), 1.0);
 }
 
 // The clean-data GP (LfD-Ref) and a robust learner, on 5 of 100 samples shifted by 10 sd.
@@ -337,6 +338,35 @@ TEST(LearnerTest, ProximalVariantsTieLeveragesPerGroup) {
   ASSERT_TRUE(learner->Fit(data.x, data.y, groups, &error)) << error;
   const Eigen::VectorXd g = learner->leverage();
   for (int i = 0; i < 40; ++i) EXPECT_EQ(g[i], g[10 * groups[i]]) << i;
+}
+
+TEST(LearnerTest, EveryLearnerFitsTwoOutputsAndPredictsTheirShape) {
+  const OutlierData data = MakeOutlierData(40, 2, 13);
+  Eigen::MatrixXd y(40, 2);
+  y << data.y, -2.0 * data.y;
+  for (const std::string& name : LearnerNames()) {
+    std::string error;
+    auto learner = MakeLearner(name, LearnerOptions(), &error);
+    ASSERT_TRUE(learner->Fit(data.x, y, {}, &error)) << name << ": " << error;
+    Eigen::MatrixXd mean;
+    ASSERT_TRUE(learner->Predict(Grid(0.0, 10.0, 7), &mean, &error)) << name << ": " << error;
+    EXPECT_EQ(mean.rows(), 7) << name;
+    EXPECT_EQ(mean.cols(), 2) << name;
+    EXPECT_TRUE(mean.allFinite()) << name;
+    EXPECT_EQ(learner->leverage().size(), 40) << name;
+    EXPECT_FALSE(learner->Predict(Eigen::MatrixXd::Zero(3, 2), &mean, &error)) << name;
+  }
+}
+
+TEST(LearnerTest, DenseOnlyBaselinesRefuseLargeProblemsWithAMessage) {
+  const Eigen::MatrixXd x = Eigen::MatrixXd::Random(internal::kMaxDenseBaselineSamples + 1, 1);
+  const Eigen::MatrixXd y = Eigen::MatrixXd::Random(x.rows(), 1);
+  for (const std::string name : {"LfD-RGP", "RRP"}) {
+    std::string error;
+    auto learner = MakeLearner(name, LearnerOptions(), &error);
+    EXPECT_FALSE(learner->Fit(x, y, {}, &error)) << name;
+    EXPECT_NE(error.find("at most 5000"), std::string::npos) << name << ": " << error;
+  }
 }
 
 }  // namespace
