@@ -149,5 +149,6 @@ write_basic_package_version_file(${PROJECT_BINARY_DIR}/levgpConfigVersion.cmake
 install(FILES ${PROJECT_BINARY_DIR}/levgpConfig.cmake ${PROJECT_BINARY_DIR}/levgpConfigVersion.cmake
               cmake/levgpCholmod.cmake
         DESTINATION ${LEVGP_CMAKE_INSTALL_DIR})
+file(RELATIVE_PATH LEVGP_PC_TO_PREFIX /prefix/${CMAKE_INSTALL_LIBDIR}/pkgconfig /prefix)
 configure_file(cmake/levgp.pc.in ${PROJECT_BINARY_DIR}/levgp.pc @ONLY)
 install(FILES ${PROJECT_BINARY_DIR}/levgp.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)

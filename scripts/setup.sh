@@ -10,6 +10,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libnanoflann-dev libcli11-dev nlohmann-json3-dev
   python3-numpy python3-sklearn python3-matplotlib
+  python3-dev pybind11-dev python3-pybind11 python3-pytest doxygen
 )
 missing=()
 for p in "${packages[@]}"; do

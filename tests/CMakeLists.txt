@@ -13,3 +13,35 @@ target_compile_definitions(levgp_tests PRIVATE
   LEVGP_PYTHON="/usr/bin/python3")
 add_dependencies(levgp_tests levgp_cli)
 gtest_discover_tests(levgp_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
+# ---- the library as users meet it (issue 5) -------------------------------------------------------
+# The installed package: scripts/test_install.sh installs this build into a temporary prefix, builds
+# and runs examples/fit_predict and examples/policy against it, checks levgp.pc and imports the
+# installed Python module.
+add_test(NAME install_consumer
+  COMMAND ${PROJECT_SOURCE_DIR}/scripts/test_install.sh ${PROJECT_BINARY_DIR})
+set_tests_properties(install_consumer PROPERTIES TIMEOUT 900 ENVIRONMENT "LEVGP_JOBS=2")
+
+# The Python module, by Debian's pytest (python3-pytest), against the CLI's results.
+if(LEVGP_HAVE_PYTHON)
+  execute_process(COMMAND ${Python_EXECUTABLE} -c "import pytest, numpy"
+    RESULT_VARIABLE LEVGP_NO_PYTEST OUTPUT_QUIET ERROR_QUIET)
+  if(LEVGP_NO_PYTEST EQUAL 0)
+    add_test(NAME python_module
+      COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider
+              ${CMAKE_CURRENT_SOURCE_DIR}/python)
+    set_tests_properties(python_module PROPERTIES TIMEOUT 600 ENVIRONMENT
+      "PYTHONPATH=$<TARGET_FILE_DIR:levgp_python>;LEVGP_CLI=$<TARGET_FILE:levgp_cli>;LEVGP_SOURCE_DIR=${PROJECT_SOURCE_DIR};LEVGP_EXPECTED_VERSION=${PROJECT_VERSION};MPLBACKEND=Agg")
+  else()
+    message(STATUS "levgp: pytest or numpy missing for ${Python_EXECUTABLE}; no python_module test")
+  endif()
+endif()
+
+# The API documentation builds without a single Doxygen warning.
+find_program(LEVGP_DOXYGEN doxygen)
+if(LEVGP_DOXYGEN)
+  add_test(NAME doxygen
+    COMMAND ${CMAKE_COMMAND} -DDOXYGEN=${LEVGP_DOXYGEN} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+            -DOUTPUT_DIR=${PROJECT_BINARY_DIR}/doxygen -P ${PROJECT_SOURCE_DIR}/cmake/levgpDoxygenCheck.cmake)
+  set_tests_properties(doxygen PROPERTIES TIMEOUT 300)
+endif()

@@ -4,6 +4,8 @@
 #define LEVGP_LEVGP_H_
 
 #include "levgp/experiments/field.h"
+#include "levgp/experiments/field_experiment.h"
+#include "levgp/experiments/navigation.h"
 #include "levgp/export.h"
 #include "levgp/io/dataset_io.h"
 #include "levgp/io/model_io.h"

@@ -29,6 +29,7 @@ class LEVGP_EXPORT RandomField {
   double amplitude_;
 };
 
+/// Settings of a synthetic field problem (MakeFieldProblem).
 struct LEVGP_EXPORT FieldOptions {
   int sensors = 200;             ///< n, sensor locations uniform on [0, 1]^2.
   double outlier_rate = 0.1;     ///< Share of sensors that read the independent field.
@@ -40,6 +41,7 @@ struct LEVGP_EXPORT FieldOptions {
   std::uint64_t seed = 1;
 };
 
+/// Sensors, their readings and outlier flags, and the reference field on a lattice.
 struct LEVGP_EXPORT FieldProblem {
   Eigen::MatrixXd inputs;         ///< n x 2 sensor locations.
   Eigen::MatrixXd outputs;        ///< n x 1 readings.

@@ -59,7 +59,7 @@ LEVGP_EXPORT bool SelectColumns(const Table& table, const std::vector<std::strin
 /// "") so that the caller can reject "x1,,x2" by name; an empty text gives an empty list.
 LEVGP_EXPORT std::vector<std::string> SplitList(const std::string& text);
 
-/// Writes `content` to `path` atomically: a temporary file `path.tmp.<pid>.<counter>` in the same
+/// Writes `content` to `path` atomically: a temporary file `path.tmp.PID.COUNTER` in the same
 /// directory is written, flushed, fsync'ed and renamed over `path`. On any failure the temporary
 /// file is removed, `path` is untouched, and *error says what failed (with the system's reason).
 LEVGP_EXPORT bool WriteFileAtomically(const std::string& path, const std::string& content,

@@ -17,6 +17,7 @@
 
 namespace levgp {
 
+/// The base kernel k_psd.
 enum class KernelType {
   kSquaredExponential,  ///< Eq. (3): g2 exp(-0.5 ||x - x'||^2 / l2); dense K.
   kWendland,            ///< Compactly supported Wendland phi_{l,k}(||x - x'|| / radius); sparse K.
@@ -25,6 +26,7 @@ LEVGP_EXPORT const char* ToString(KernelType type);
 /// Accepts "se" and "wendland" (the CLI spellings). Returns false on anything else.
 LEVGP_EXPORT bool FromString(const std::string& text, KernelType* type);
 
+/// The leverage modulation M(g_i, g_j) of the kernel.
 enum class Modulation {
   kSmooth,  ///< Eq. (2): cos(pi/2 (g_i - g_j)); the default.
   kLinear,  ///< Eq. (1): 1 - |g_i - g_j|; kept for comparison (kink at g_i = g_j).

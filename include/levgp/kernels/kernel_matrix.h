@@ -16,6 +16,8 @@
 
 namespace levgp {
 
+/// K_ij = M(g_i, g_j) B_ij + w2 [i == j] (Eqs. 1-2 applied to a base kernel): B once per kernel,
+/// K re-assembled cheaply per leverage vector, on a dense matrix or a fixed sparse pattern.
 class LEVGP_EXPORT KernelMatrix {
  public:
   enum class Storage { kDense, kSparse };

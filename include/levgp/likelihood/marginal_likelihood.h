@@ -23,6 +23,7 @@
 
 namespace levgp {
 
+/// How the trace terms of the gradients (Eq. 8) are computed.
 enum class GradientMethod {
   kExact,       ///< Trace terms from K^-1 (dense) or its sparse inverse subset (CHOLMOD).
   kStochastic,  ///< Trace terms from Rademacher probes (Hutchinson), with a standard error.
@@ -31,6 +32,7 @@ LEVGP_EXPORT const char* ToString(GradientMethod method);
 /// Accepts "exact" and "stochastic".
 LEVGP_EXPORT bool FromString(const std::string& text, GradientMethod* method);
 
+/// Solver, gradient method and threads of a MarginalLikelihood.
 struct LEVGP_EXPORT LikelihoodOptions {
   /// kAuto: dense for the squared exponential, for n < dense_below, or when the pattern of K holds more
   /// than a share max_sparse_density of all entries; CHOLMOD otherwise.
@@ -58,6 +60,9 @@ struct LEVGP_EXPORT LikelihoodEvaluation {
   double jitter = 0.0;  ///< Diagonal jitter the factorisation needed (0 if none).
 };
 
+/// The log marginal likelihood L of Eq. (4) at any leverage, with dL/dg (Eq. 8) and dL/dlog(theta).
+/// Set up once per data set: new leverages re-factorise, new hyperparameters keep the symbolic
+/// analysis unless the sparsity pattern of K changes.
 class LEVGP_EXPORT MarginalLikelihood {
  public:
   /// inputs n x d, outputs n x m (copied).

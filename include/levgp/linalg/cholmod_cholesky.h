@@ -11,6 +11,7 @@
 
 namespace levgp {
 
+/// Factorization by CHOLMOD's supernodal Cholesky, with the sparse inverse subset by Takahashi.
 class LEVGP_EXPORT CholmodCholesky : public Factorization {
  public:
   /// Fill-reducing ordering of the symbolic analysis; exactly one is tried, so stats().ordering

@@ -10,6 +10,7 @@
 
 namespace levgp {
 
+/// Factorization by Eigen's dense LLT: the reference for every sparse result.
 class LEVGP_EXPORT DenseCholesky : public Factorization {
  public:
   /// Direct dense entry: factorises the full symmetric matrix K (only its lower triangle is read).

@@ -15,6 +15,7 @@
 
 namespace levgp {
 
+/// Which factorisation a MarginalLikelihood uses.
 enum class SolverType {
   kDense,    ///< Eigen LLT on a dense matrix: the reference, and fastest for small n.
   kCholmod,  ///< CHOLMOD supernodal Cholesky on the sparse pattern of a compact kernel.
@@ -33,6 +34,7 @@ struct LEVGP_EXPORT FactorizationStats {
   int factorizations = 0;         ///< Numeric factorisations done so far.
 };
 
+/// A Cholesky factorisation of a symmetric positive definite K given by its lower triangle.
 class LEVGP_EXPORT Factorization {
  public:
   virtual ~Factorization() = default;

@@ -16,6 +16,7 @@
 
 namespace levgp {
 
+/// A regression method as the experiments run it: Fit, Predict, and a per-sample trust.
 class LEVGP_EXPORT Learner {
  public:
   virtual ~Learner() = default;
@@ -33,6 +34,7 @@ class LEVGP_EXPORT Learner {
   virtual Eigen::VectorXd leverage() const = 0;
 };
 
+/// Settings shared by every method of MakeLearner.
 struct LEVGP_EXPORT LearnerOptions {
   KernelType kernel = KernelType::kSquaredExponential;
   /// Fit kernel hyperparameters by maximum marginal likelihood (from InitialKernel); when false,

@@ -44,12 +44,16 @@ enum class FitMethod {
 LEVGP_EXPORT const char* ToString(FitMethod method);
 LEVGP_EXPORT bool FromString(const std::string& text, FitMethod* method);
 
+/// The predictive distribution at test inputs (shared leverage 1), Rasmussen & Williams Eq. (2.25).
 struct LEVGP_EXPORT Prediction {
   Eigen::MatrixXd mean;          ///< n* x m.
   Eigen::VectorXd variance;      ///< Latent function variance, shared by all outputs (n*).
   Eigen::VectorXd noisy_variance;  ///< variance + noise variance.
 };
 
+/// The facade of the library: robust fit of the leverages (the l1 objective of Eqs. 9-10, by the flip
+/// search or by PLM, Eq. 11), optionally alternating with the kernel hyperparameters, then
+/// prediction with the GP conditioned on the data at those leverages (test leverage 1).
 class LEVGP_EXPORT LeveragedGP {
  public:
   struct LEVGP_EXPORT Options {

@@ -27,6 +27,7 @@
 
 namespace levgp {
 
+/// Binary leverages g in {0, 1}^n minimising -L(g) + lambda #{g_i = 0} (Eqs. 9-10 on the vertices).
 class LEVGP_EXPORT BinaryLeverageSearch {
  public:
   struct LEVGP_EXPORT Options {

@@ -14,6 +14,7 @@
 
 namespace levgp {
 
+/// Maximum marginal likelihood (Eq. 4) in the log hyperparameters at fixed leverages (Ceres LBFGS).
 class LEVGP_EXPORT HyperparameterFit {
  public:
   struct LEVGP_EXPORT Options {

@@ -1,0 +1,396 @@
+"""Tests of the levgp Python module against the C++ library as the command-line tool exposes it.
+
+Run by ctest (test python_module) as
+    LEVGP_CLI=<build>/levgp LEVGP_SOURCE_DIR=<source> PYTHONPATH=<build>/python \
+        /usr/bin/python3 -m pytest tests/python
+The C++ side of each comparison is the `levgp` CLI on the same CSV file: it links the same library
+code, so values agree to the last bit where the computation is deterministic.
+"""
+import json
+import os
+import subprocess
+import sys
+import threading
+
+import numpy as np
+import pytest
+
+import levgp
+
+SOURCE_DIR = os.environ.get("LEVGP_SOURCE_DIR",
+                            os.path.join(os.path.dirname(__file__), "..", ".."))
+CLI = os.environ.get("LEVGP_CLI")
+
+needs_cli = pytest.mark.skipif(not CLI or not os.path.exists(CLI), reason="LEVGP_CLI not set")
+
+
+def run_cli(*args):
+    """Runs the levgp tool; returns (exit code, stderr)."""
+    proc = subprocess.run([CLI, *args], capture_output=True, text=True)
+    return proc.returncode, proc.stderr
+
+
+def cli_error(stderr):
+    """The message of the tool's 'levgp: error: MESSAGE' line."""
+    for line in stderr.splitlines():
+        if line.startswith("levgp: error: "):
+            return line[len("levgp: error: "):]
+    raise AssertionError("no error line in: " + stderr)
+
+
+@pytest.fixture(scope="module")
+def field_csv(tmp_path_factory):
+    """A field with outliers as a CSV file (x1, x2, y, is_outlier), read by both sides."""
+    p = levgp.make_field_problem(sensors=200, outlier_rate=0.15, seed=5, grid=4)
+    path = str(tmp_path_factory.mktemp("data") / "field.csv")
+    levgp.write_csv(path, ["x1", "x2", "y", "is_outlier"],
+                    np.column_stack([p.inputs, p.outputs, p.is_outlier.astype(float)]))
+    return path
+
+
+@pytest.fixture(scope="module")
+def field(field_csv):
+    columns, values = levgp.read_csv(field_csv)
+    assert columns == ["x1", "x2", "y", "is_outlier"]
+    return values[:, :2], values[:, 2:3], values[:, 3] > 0.5
+
+
+def small_problem(seed=3, sensors=120):
+    return levgp.make_field_problem(sensors=sensors, outlier_rate=0.15, seed=seed, grid=12)
+
+
+# ---- module basics ---------------------------------------------------------------------------
+
+
+def test_version():
+    assert levgp.__version__ == levgp.version()
+    expected = os.environ.get("LEVGP_EXPECTED_VERSION")
+    if expected:
+        assert levgp.__version__ == expected
+    assert levgp.MODEL_FORMAT == "levgp-model" and levgp.MODEL_FORMAT_VERSION == 1
+
+
+def test_kernel_factories_and_hyperparameters():
+    k = levgp.Kernel.se(2.0, 0.04, 0.01)
+    assert k.type == "se"
+    assert k.hyperparameter_names == ["g2", "l2", "w2"]
+    assert k.hyperparameters == pytest.approx({"g2": 2.0, "l2": 0.04, "w2": 0.01}, rel=1e-15)
+    k.log_hyperparameters = np.log([1.0, 0.25, 0.1])
+    assert k.signal_variance == pytest.approx(1.0) and k.noise_variance == pytest.approx(0.1)
+    assert k.evaluate([0.0, 0.0], [0.0, 0.5]) == pytest.approx(np.exp(-0.5 * 0.25 / 0.25))
+    w = levgp.Kernel.wendland(1.0, 0.3, 0.01, smoothness=2)
+    assert w.type == "wendland" and w.smoothness == 2
+    assert w.hyperparameter_names == ["g2", "radius", "w2"]
+    assert w.evaluate([0.0, 0.0], [0.0, 0.31]) == 0.0
+    assert "Kernel.se(" in repr(levgp.Kernel.se())
+
+
+# ---- values equal the C++ results ------------------------------------------------------------
+
+
+@needs_cli
+@pytest.mark.parametrize("kernel", ["se", "wendland"])
+def test_log_marginal_likelihood_equals_cli_evaluate(field, field_csv, tmp_path, kernel):
+    inputs, outputs, _ = field
+    if kernel == "se":
+        k, spec = levgp.Kernel.se(1.0, 0.0144, 0.01), "g2=1,l2=0.0144,w2=0.01"
+    else:
+        k, spec = levgp.Kernel.wendland(1.0, 0.3, 0.01), "g2=1,radius=0.3,w2=0.01"
+    report = tmp_path / "r.json"
+    code, err = run_cli("evaluate", "--data", field_csv, "--inputs", "x1,x2", "--outputs", "y",
+                        "--kernel", kernel, "--hyper", spec, "--report", str(report))
+    assert code == 0, err
+    cpp = json.loads(report.read_text())
+    ml = levgp.MarginalLikelihood(inputs, outputs, k)
+    ev = ml.evaluate()
+    assert ev.log_marginal_likelihood == cpp["log_marginal_likelihood"]
+    # Gradients are OpenMP reductions whose summation order follows the thread schedule: equal to
+    # rounding, not to the bit.
+    np.testing.assert_allclose(ev.leverage_gradient, cpp["gradient"]["leverage"], rtol=1e-10,
+                               atol=1e-10)
+    names = k.hyperparameter_names
+    np.testing.assert_allclose(ev.log_hyper_gradient,
+                               [cpp["gradient"]["log_hyper"][n] for n in names], rtol=1e-10)
+    assert ml.is_sparse == (cpp["solver"] == "cholmod")
+
+
+def test_leverage_gradient_matches_finite_differences():
+    p = small_problem(sensors=40)
+    ml = levgp.MarginalLikelihood(p.inputs, p.outputs, levgp.Kernel.se(1.0, 0.0144, 0.01))
+    g = np.full(40, 0.7)
+    g[::3] = 0.4
+    ev = ml.evaluate(g)
+    h = 1e-6
+    for i in (0, 5, 17):
+        up, down = g.copy(), g.copy()
+        up[i] += h
+        down[i] -= h
+        fd = (ml.evaluate(up, False, False).log_marginal_likelihood -
+              ml.evaluate(down, False, False).log_marginal_likelihood) / (2 * h)
+        assert ev.leverage_gradient[i] == pytest.approx(fd, rel=1e-5, abs=1e-6)
+
+
+@needs_cli
+def test_fit_and_predict_equal_cli(field, field_csv, tmp_path):
+    inputs, outputs, _ = field
+    model_path, pred_path = tmp_path / "m.json", tmp_path / "p.csv"
+    code, err = run_cli("fit", "--data", field_csv, "--inputs", "x1,x2", "--outputs", "y",
+                        "--model", str(model_path), "--quiet")
+    assert code == 0, err
+    # The CLI without --hyper: the data-driven initial kernel, hyperparameters fitted.
+    gp = levgp.LeveragedGP(levgp.Kernel.initial("se", inputs, outputs), fit_hyperparameters=True)
+    summary = gp.fit(inputs, outputs)
+    assert summary.success
+    cli_model, meta = levgp.load_model(str(model_path))
+    assert meta["input_columns"] == ["x1", "x2"] and meta["output_columns"] == ["y"]
+    # The hyperparameter fit follows the (OpenMP-reduced) gradients: equal to rounding.
+    np.testing.assert_array_equal(gp.leverage, cli_model.leverage)
+    for name, value in cli_model.kernel.hyperparameters.items():
+        assert gp.kernel.hyperparameters[name] == pytest.approx(value, rel=1e-9)
+
+    code, err = run_cli("predict", "--model", str(model_path), "--data", field_csv,
+                        "--out", str(pred_path))
+    assert code == 0, err
+    columns, values = levgp.read_csv(str(pred_path))
+    assert columns == ["y_mean", "y_var", "y_noisy_var"]
+    mean, var, noisy = cli_model.predict(inputs)
+    np.testing.assert_array_equal(values[:, 0], mean[:, 0])
+    np.testing.assert_array_equal(values[:, 1], var)
+    np.testing.assert_array_equal(values[:, 2], noisy)
+    live_mean, live_var, _ = gp.predict(inputs)
+    np.testing.assert_allclose(live_mean, mean, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(live_var, var, rtol=1e-6, atol=1e-9)
+
+
+# ---- fit / predict / condition ------------------------------------------------------------------
+
+
+def test_fit_flags_outliers_and_reconstructs():
+    p = small_problem()
+    gp = levgp.LeveragedGP(levgp.Kernel.se(1.0, 0.0144, 0.01))
+    s = gp.fit(p.inputs, p.outputs)
+    assert s.success and s.solver == "dense" and s.start == "residual"
+    assert "Fit succeeded" in s.brief_report() and s.brief_report() in s.full_report()
+    assert len(s.binary) >= 1 and s.binary[0].flagged == int(np.sum(gp.leverage < 0.5))
+    recall, precision = levgp.detection_scores(gp.leverage, p.is_outlier, 0.5)
+    assert recall > 0.5 and precision > 0.8
+    mean, var, noisy = gp.predict(p.grid_inputs)
+    assert mean.shape == (144, 1) and var.shape == (144,) and noisy.shape == (144,)
+    np.testing.assert_allclose(noisy - var, gp.kernel.noise_variance, rtol=1e-12)
+    plain = levgp.LeveragedGP(levgp.Kernel.se(1.0, 0.0144, 0.01))
+    plain.condition(p.inputs, p.outputs, np.ones(len(p.inputs)))
+    assert levgp.rmse(mean[:, 0], p.grid_truth) < levgp.rmse(plain.predict(p.grid_inputs)[0][:, 0],
+                                                              p.grid_truth)
+
+
+def test_options_reach_the_fit():
+    p = small_problem(sensors=60)
+    gp = levgp.LeveragedGP(levgp.Kernel.se(1.0, 0.0144, 0.01), regularizer="l2", lambda_=0.5,
+                           start="jitter", seed=4, max_iterations=30)
+    o = gp.options
+    assert (o.method, o.regularizer, o.lambda_, o.start, o.seed) == ("proximal", "l2", 0.5,
+                                                                     "jitter", 4)
+    s = gp.fit(p.inputs, p.outputs)
+    assert s.success and len(s.proximal) == 1 and s.proximal[0].iterations <= 30
+    assert np.all((gp.leverage >= 0) & (gp.leverage <= 1))
+    # Keyword arguments of fit update the options.
+    s = gp.fit(p.inputs, p.outputs, method="proximal", regularizer="l1", lambda_=1.0)
+    assert gp.options.regularizer == "l1" and s.success
+    # Given start.
+    start = np.ones(60)
+    s = gp.fit(p.inputs, p.outputs, initial_leverage=start, start="given")
+    assert s.start == "given"
+    # Hyperparameters fitted.
+    s = gp.fit(p.inputs, p.outputs, fit_hyperparameters=True, method="binary", start="residual")
+    assert len(s.hyperparameters) >= 1 and s.hyperparameters[0].iterations >= 1
+
+
+def test_grouped_leverages():
+    p = small_problem(sensors=60)
+    groups = list(np.arange(60) // 6)
+    gp = levgp.LeveragedGP(levgp.Kernel.se(1.0, 0.0144, 0.01), groups=groups)
+    assert gp.options.method == "proximal"
+    gp.fit(p.inputs, p.outputs)
+    g = gp.leverage.reshape(10, 6)
+    np.testing.assert_array_equal(g, np.repeat(g[:, :1], 6, axis=1))
+
+
+def test_array_layouts_and_one_dimensional_outputs():
+    p = small_problem(sensors=50)
+    k = levgp.Kernel.se(1.0, 0.0144, 0.01)
+    a, b, c = (levgp.LeveragedGP(k) for _ in range(3))
+    a.fit(p.inputs, p.outputs)
+    b.fit(np.ascontiguousarray(p.inputs), p.outputs[:, 0].copy())
+    c.fit(np.asfortranarray(p.inputs).astype(np.float32).astype(np.float64), p.outputs)
+    np.testing.assert_array_equal(a.leverage, b.leverage)
+    np.testing.assert_array_equal(a.leverage, c.leverage)
+    np.testing.assert_array_equal(a.predict(p.grid_inputs)[0], b.predict(p.grid_inputs)[0])
+
+
+def test_predict_releases_the_gil():
+    p = small_problem(sensors=80)
+    gp = levgp.LeveragedGP(levgp.Kernel.se(1.0, 0.0144, 0.01))
+    gp.fit(p.inputs, p.outputs)
+    expected = gp.predict(p.grid_inputs)[0]
+    results = [None] * 4
+
+    def work(i):
+        results[i] = gp.predict(p.grid_inputs)[0]
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for r in results:
+        np.testing.assert_array_equal(r, expected)
+
+
+# ---- model files ----------------------------------------------------------------------------------
+
+
+def test_save_load_bit_for_bit(tmp_path):
+    p = small_problem()
+    gp = levgp.LeveragedGP(levgp.Kernel.wendland(1.0, 0.35, 0.01), center_outputs=True)
+    gp.fit(p.inputs, p.outputs)
+    path = tmp_path / "model.json"
+    gp.save(str(path), input_columns=["east", "north"], output_columns=["reading"],
+            description="pytest")
+    loaded, meta = levgp.load_model(str(path))
+    assert meta == {"input_columns": ["east", "north"], "output_columns": ["reading"],
+                    "description": "pytest"}
+    for live, back in zip(gp.predict(p.grid_inputs), loaded.predict(p.grid_inputs)):
+        np.testing.assert_array_equal(live, back)
+    np.testing.assert_array_equal(gp.leverage, loaded.leverage)
+    again = levgp.LeveragedGP.load(str(path))
+    np.testing.assert_array_equal(again.predict(p.inputs)[0], gp.predict(p.inputs)[0])
+    assert json.loads(path.read_text())["format_version"] == 1
+
+
+@needs_cli
+def test_model_file_errors_match_cli(tmp_path):
+    p = small_problem(sensors=30)
+    gp = levgp.LeveragedGP(levgp.Kernel.se(1.0, 0.0144, 0.01))
+    gp.fit(p.inputs, p.outputs)
+    good = tmp_path / "good.json"
+    gp.save(str(good))
+    text = good.read_text()
+    doc = json.loads(text)
+    doc["format_version"] = 2
+    cases = {
+        "truncated.json": text[: len(text) // 2],
+        "version.json": json.dumps(doc),
+        "corrupt.json": text.replace('"kernel"', '"kernel" 17', 1),
+    }
+    data = tmp_path / "t.csv"
+    levgp.write_csv(str(data), ["x1", "x2"], p.inputs)
+    for name, content in cases.items():
+        path = tmp_path / name
+        path.write_text(content)
+        with pytest.raises(ValueError) as python_error:
+            levgp.load_model(str(path))
+        code, err = run_cli("predict", "--model", str(path), "--data", str(data),
+                            "--out", str(tmp_path / "out.csv"))
+        assert code == 2
+        assert str(python_error.value) == cli_error(err)
+    assert "format version 2 is not supported" in str(
+        pytest.raises(ValueError, levgp.load_model, str(tmp_path / "version.json")).value)
+
+
+# ---- errors arrive as exceptions with the library's message --------------------------------------
+
+
+def test_bad_hyperparameter_message_is_the_library_message():
+    # Kernel::IsValid's text, unchanged.
+    with pytest.raises(ValueError, match="^signal variance g2 must be positive and finite$"):
+        levgp.Kernel.se(-1.0, 0.0144, 0.01)
+    k = levgp.Kernel.se()
+    k.input_scales = [1.0, 2.0]
+    with pytest.raises(ValueError) as error:
+        k.validate(3)
+    assert "scale" in str(error.value)
+
+
+@needs_cli
+def test_bad_csv_message_equals_cli(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("x1,x2,y\n0.1,0.2,0.3\n0.4,nan,0.5\n")
+    with pytest.raises(ValueError) as python_error:
+        levgp.read_csv(str(bad))
+    code, err = run_cli("fit", "--data", str(bad), "--inputs", "x1,x2", "--outputs", "y",
+                        "--model", str(tmp_path / "m.json"))
+    assert code == 2
+    assert str(python_error.value) == cli_error(err)
+    assert ":3:2:" in str(python_error.value)
+
+
+def test_input_errors_are_value_errors():
+    p = small_problem(sensors=30)
+    gp = levgp.LeveragedGP(levgp.Kernel.se(1.0, 0.0144, 0.01))
+    with pytest.raises(ValueError, match="^30 input rows but 10 output rows$"):
+        gp.fit(p.inputs, p.outputs[:10])
+    with pytest.raises(ValueError, match="not fitted"):
+        gp.predict(p.inputs)
+    with pytest.raises(ValueError, match=r"^leverages must lie in \[-1, 1\]$"):
+        gp.condition(p.inputs, p.outputs, np.full(30, 2.0))
+    with pytest.raises(ValueError, match="^start_jitter must lie in"):
+        levgp.Options(start_jitter=2.0).validate()
+    with pytest.raises(ValueError, match="^start_jitter must lie in"):
+        levgp.LeveragedGP(levgp.Kernel.se(), start_jitter=2.0).fit(p.inputs, p.outputs)
+    with pytest.raises(ValueError, match="^method binary needs regularizer l1"):
+        levgp.LeveragedGP(levgp.Kernel.se(), method="binary", regularizer="none")
+    with pytest.raises(ValueError, match="^unknown regularizer 'l3'"):
+        levgp.Options(regularizer="l3")
+    with pytest.raises(TypeError, match="unknown option 'lambda'"):
+        levgp.Options(**{"lambda": 1.0})
+    gp.fit(p.inputs, p.outputs)
+    with pytest.raises(ValueError, match="^test inputs have 3 columns"):
+        gp.predict(np.zeros((4, 3)))
+    inputs = p.inputs.copy()
+    inputs[0, 0] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        gp.fit(inputs, p.outputs)
+    with pytest.raises(ValueError, match="need one leverage per sample"):
+        levgp.MarginalLikelihood(p.inputs, p.outputs, levgp.Kernel.se()).evaluate(np.ones(3))
+
+
+def test_numerical_failure_is_a_runtime_error():
+    # Coincident inputs, no noise and a signal at the edge of double range: no jitter rescues K.
+    x = np.zeros((20, 1))
+    y = np.arange(20.0)[:, None]
+    k = levgp.Kernel.se(1e308, 1.0, 1e-300)
+    ml = levgp.MarginalLikelihood(x, y, k)
+    with pytest.raises(RuntimeError) as error:
+        ml.evaluate()
+    assert "not positive definite" in str(error.value)
+    gp = levgp.LeveragedGP(k)
+    with pytest.raises(RuntimeError):
+        gp.condition(x, y, np.ones(20))
+
+
+# ---- experiments ------------------------------------------------------------------------------------
+
+
+def test_field_problem_is_deterministic():
+    a = levgp.make_field_problem(sensors=50, outlier_rate=0.2, seed=9, grid=8)
+    b = levgp.make_field_problem(levgp.FieldOptions(sensors=50, outlier_rate=0.2, seed=9, grid=8))
+    assert a.inputs.shape == (50, 2) and a.outputs.shape == (50, 1)
+    assert a.grid_inputs.shape == (64, 2) and a.grid_truth.shape == (64,)
+    assert a.is_outlier.dtype == bool and a.is_outlier.sum() == 10
+    np.testing.assert_array_equal(a.outputs, b.outputs)
+    np.testing.assert_array_equal(a.grid_truth, b.grid_truth)
+    with pytest.raises(TypeError):
+        levgp.make_field_problem(sensor=3)
+
+
+# ---- the notebook-style example ------------------------------------------------------------------
+
+
+def test_quickstart_writes_png(tmp_path):
+    script = os.path.join(SOURCE_DIR, "examples", "python", "quickstart.py")
+    proc = subprocess.run([sys.executable, script, "--out", str(tmp_path / "quickstart.png")],
+                          capture_output=True, text=True, env={**os.environ, "MPLBACKEND": "Agg"})
+    assert proc.returncode == 0, proc.stderr
+    png = (tmp_path / "quickstart.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10000
+    assert "flagged" in proc.stdout
