@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <numeric>
+#include <set>
 #include <sstream>
 
 #include <Eigen/Cholesky>
@@ -134,6 +135,29 @@ Eigen::VectorXd OtherVariances(const MarginalLikelihood& likelihood, const Eigen
   return variance;
 }
 
+// The distinct balls {j : B_ij >= c sqrt(B_ii B_jj)} around every sample i, for correlations c of
+// 0.88 and 0.61 (distance l/2 and l for the squared exponential), with at least two members.
+std::vector<std::vector<int>> Balls(const KernelMatrix& matrix, const Kernel& kernel) {
+  const int n = matrix.rows();
+  const int d = static_cast<int>(matrix.inputs().cols());
+  const RowMajorMatrix points = matrix.inputs();
+  std::vector<std::vector<int>> balls;
+  std::set<std::vector<int>> seen;
+  for (double correlation : {0.88, 0.61}) {
+    for (int i = 0; i < n; ++i) {
+      std::vector<int> ball;
+      const double bii = kernel.Evaluate(points.row(i).data(), points.row(i).data(), d);
+      for (int j = 0; j < n; ++j) {
+        const double bjj = kernel.Evaluate(points.row(j).data(), points.row(j).data(), d);
+        const double bij = kernel.Evaluate(points.row(i).data(), points.row(j).data(), d);
+        if (bij >= correlation * std::sqrt(bii * bjj)) ball.push_back(j);
+      }
+      if (ball.size() >= 2 && seen.insert(ball).second) balls.push_back(std::move(ball));
+    }
+  }
+  return balls;
+}
+
 }  // namespace
 
 BinaryLeverageSearch::BinaryLeverageSearch() : options_(Options()) {}
@@ -214,9 +238,89 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
           ? options_.start_noise
           : std::max(options_.initial_noise_share * OutputVariance(likelihood->outputs()), w_final);
   const int stages = w_start != w_final ? options_.noise_stages : 1;
-  bool ok = true;
   double F = 0.0, lml = 0.0;
-  for (int stage = 0; stage < stages && ok; ++stage) {
+  // Greedy rounds at the likelihood's current kernel, from g, until no flip lowers F.
+  auto flip_rounds = [&](int stage) {
+    const Kernel& kernel = likelihood->kernel();
+  const double variance_prior = kernel.signal_variance();
+  for (int round = 0; round < options_.max_rounds; ++round) {
+    if (options_.should_stop && options_.should_stop()) {
+      summary->cancelled = true;
+      return true;
+    }
+    ++summary->rounds;
+    // Cheap screen: with the exact other-block mean, the best any variance >= w2 can do bounds the
+    // gain from below; only samples whose bound is negative get the exact (costlier) variance.
+    const RoundState state = ComputeRoundState(*likelihood, g);
+    const Eigen::MatrixXd& y = likelihood->outputs();
+    const Eigen::MatrixXd& alpha = likelihood->alpha();
+    std::vector<int> candidates;
+    for (int k = 0; k < n; ++k) {
+      const double own_variance = 1.0 / state.inverse_diagonal[k];
+      double own = 0.0, mean_square = 0.0;
+      for (int o = 0; o < m; ++o) {
+        own += LogNormal(alpha(k, o) * own_variance, own_variance);
+        const double r = y(k, o) - state.other_mean(k, o);
+        mean_square += r * r / m;
+      }
+      const double v = std::min(std::max(mean_square, kernel.noise_variance()),
+                                variance_prior + kernel.noise_variance());
+      double best_other = 0.0;
+      for (int o = 0; o < m; ++o) best_other += LogNormal(y(k, o) - state.other_mean(k, o), v);
+      const double bound = -(best_other - own) + (InS(g, k) ? lambda : -lambda);
+      if (bound < 0.0) candidates.push_back(k);
+    }
+    if (candidates.empty()) break;
+    const Eigen::VectorXd gains = FlipGains(*likelihood, g, lambda, candidates);
+    std::vector<int> order(candidates.size());
+    std::iota(order.begin(), order.end(), 0);
+    std::sort(order.begin(), order.end(), [&gains](int a, int b) { return gains[a] < gains[b]; });
+    const double tolerance = 1e-9 * (1.0 + std::abs(F));
+    if (!(gains[order[0]] < -tolerance)) break;
+    // A batch of the best flips whose samples do not interact through the base kernel.
+    std::vector<int> batch;
+    for (int a : order) {
+      if (!(gains[a] < -tolerance)) break;
+      const int k = candidates[a];
+      bool independent = true;
+      for (int j : batch) {
+        const double b = std::abs(kernel.Evaluate(points.row(k).data(), points.row(j).data(), d));
+        if (b > options_.interaction_threshold * variance_prior) {
+          independent = false;
+          break;
+        }
+      }
+      if (independent) batch.push_back(k);
+    }
+    Eigen::VectorXd trial = g;
+    for (int k : batch) trial[k] = 1.0 - trial[k];
+    double F_trial, lml_trial;
+    bool accepted = objective(trial, &F_trial, &lml_trial) && F_trial < F - tolerance;
+    if (!accepted && batch.size() > 1) {
+      ++summary->rejected_batches;
+      batch.resize(1);
+      trial = g;
+      trial[batch[0]] = 1.0 - trial[batch[0]];
+      accepted = objective(trial, &F_trial, &lml_trial) && F_trial < F - tolerance;
+    }
+    if (!accepted) {
+      // The best predicted flip does not lower F (possible only with the local variance of the
+      // sparse path): stop here rather than cycle. Re-evaluate so the factorisation matches g.
+      return objective(g, &F, &lml);
+    }
+    g = trial;
+    F = F_trial;
+    lml = lml_trial;
+    summary->flips += static_cast<int>(batch.size());
+    summary->objective_trace.push_back(F);
+    if (options_.progress)
+      options_.progress(stage, round, F, static_cast<int>((g.array() < 0.5).count()), elapsed());
+    if (options_.on_round) options_.on_round(g);
+  }
+    return true;
+  };
+  bool ok = true;
+  for (int stage = 0; stage < stages && ok && !summary->cancelled; ++stage) {
     Kernel kernel = original;
     if (stages > 1) {
       const double t = static_cast<double>(stage) / (stages - 1);
@@ -229,83 +333,49 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
       break;
     }
     if (stage == 0) summary->initial_objective = F;
-    const double variance_prior = kernel.signal_variance();
-    for (int round = 0; round < options_.max_rounds; ++round) {
-      ++summary->rounds;
-      // Cheap screen: with the exact other-block mean, the best any variance >= w2 can do bounds the
-      // gain from below; only samples whose bound is negative get the exact (costlier) variance.
-      const RoundState state = ComputeRoundState(*likelihood, g);
-      const Eigen::MatrixXd& y = likelihood->outputs();
-      const Eigen::MatrixXd& alpha = likelihood->alpha();
-      std::vector<int> candidates;
-      for (int k = 0; k < n; ++k) {
-        const double own_variance = 1.0 / state.inverse_diagonal[k];
-        double own = 0.0, mean_square = 0.0;
-        for (int o = 0; o < m; ++o) {
-          own += LogNormal(alpha(k, o) * own_variance, own_variance);
-          const double r = y(k, o) - state.other_mean(k, o);
-          mean_square += r * r / m;
+    ok = flip_rounds(stage);
+  }
+  // Ball inversion: groups of nearby outliers vouch for each other, so no single flip removes any
+  // of them (each would be explained by its neighbours); inverting every label in a small ball
+  // around a sample can. Each candidate costs one factorisation, so this runs for small n only.
+  if (ok && !summary->cancelled && n <= options_.max_ball_samples && options_.max_ball_sweeps > 0) {
+    const std::vector<std::vector<int>> balls = Balls(likelihood->kernel_matrix(), original);
+    for (int sweep = 0; sweep < options_.max_ball_sweeps && ok && !summary->cancelled; ++sweep) {
+      double best = F;
+      int best_ball = -1;
+      Eigen::VectorXd trial;
+      for (size_t b = 0; b < balls.size(); ++b) {
+        if (options_.should_stop && options_.should_stop()) {
+          summary->cancelled = true;
+          break;
         }
-        const double v = std::min(std::max(mean_square, kernel.noise_variance()),
-                                  variance_prior + kernel.noise_variance());
-        double best_other = 0.0;
-        for (int o = 0; o < m; ++o) best_other += LogNormal(y(k, o) - state.other_mean(k, o), v);
-        const double bound = -(best_other - own) + (InS(g, k) ? lambda : -lambda);
-        if (bound < 0.0) candidates.push_back(k);
-      }
-      if (candidates.empty()) break;
-      const Eigen::VectorXd gains = FlipGains(*likelihood, g, lambda, candidates);
-      std::vector<int> order(candidates.size());
-      std::iota(order.begin(), order.end(), 0);
-      std::sort(order.begin(), order.end(), [&gains](int a, int b) { return gains[a] < gains[b]; });
-      const double tolerance = 1e-9 * (1.0 + std::abs(F));
-      if (!(gains[order[0]] < -tolerance)) break;
-      // A batch of the best flips whose samples do not interact through the base kernel.
-      std::vector<int> batch;
-      for (int a : order) {
-        if (!(gains[a] < -tolerance)) break;
-        const int k = candidates[a];
-        bool independent = true;
-        for (int j : batch) {
-          const double b = std::abs(kernel.Evaluate(points.row(k).data(), points.row(j).data(), d));
-          if (b > options_.interaction_threshold * variance_prior) {
-            independent = false;
-            break;
-          }
-        }
-        if (independent) batch.push_back(k);
-      }
-      Eigen::VectorXd trial = g;
-      for (int k : batch) trial[k] = 1.0 - trial[k];
-      double F_trial, lml_trial;
-      bool accepted = objective(trial, &F_trial, &lml_trial) && F_trial < F - tolerance;
-      if (!accepted && batch.size() > 1) {
-        ++summary->rejected_batches;
-        batch.resize(1);
         trial = g;
-        trial[batch[0]] = 1.0 - trial[batch[0]];
-        accepted = objective(trial, &F_trial, &lml_trial) && F_trial < F - tolerance;
+        for (int j : balls[b]) trial[j] = 1.0 - trial[j];
+        double F_trial, lml_trial;
+        if (objective(trial, &F_trial, &lml_trial) && F_trial < best - 1e-9 * (1.0 + std::abs(F))) {
+          best = F_trial;
+          best_ball = static_cast<int>(b);
+        }
       }
-      if (!accepted) {
-        // The best predicted flip does not lower F (possible only with the local variance of the
-        // sparse path): stop here rather than cycle. Re-evaluate so the factorisation matches g.
-        if (!objective(g, &F, &lml)) ok = false;
+      if (best_ball < 0 || summary->cancelled) break;
+      ++summary->ball_moves;
+      for (int j : balls[best_ball]) g[j] = 1.0 - g[j];
+      if (!objective(g, &F, &lml)) {
+        ok = false;
         break;
       }
-      g = trial;
-      F = F_trial;
-      lml = lml_trial;
-      summary->flips += static_cast<int>(batch.size());
       summary->objective_trace.push_back(F);
-      if (options_.progress)
-        options_.progress(stage, round, F, static_cast<int>((g.array() < 0.5).count()), elapsed());
+      ok = flip_rounds(stages);
     }
+    if (ok) ok = objective(g, &F, &lml);
   }
   likelihood->SetKernel(original);
   if (ok) ok = objective(g, &F, &lml);
   *leverage = g;
-  summary->success = ok;
-  summary->message = ok ? "no flip lowers the objective" : error;
+  summary->success = ok && !summary->cancelled;
+  summary->message = summary->cancelled ? "cancelled (should_stop)"
+                     : ok               ? "no flip lowers the objective"
+                                        : error;
   summary->final_objective = F;
   summary->final_log_marginal_likelihood = lml;
   summary->flagged = static_cast<int>((g.array() < 0.5).count());

@@ -44,10 +44,21 @@ class LEVGP_EXPORT BinaryLeverageSearch {
     /// Samples whose base covariance exceeds this share of the geometric mean of their variances are
     /// never flipped in the same batch (their flip gains interact).
     double interaction_threshold = 1e-3;
+    /// Ball inversion after the continuation: invert all labels in a small ball around a sample
+    /// when that lowers F (catches clusters of outliers that vouch for each other), up to
+    /// max_ball_sweeps accepted moves. Each sweep costs about 2n factorisations, so it runs only for
+    /// n <= max_ball_samples.
+    int max_ball_sweeps = 20;
+    int max_ball_samples = 1000;
     /// Flip rounds per noise stage (each round is one factorisation and one batch of flips).
     int max_rounds = 1000;
     /// Called after every round with the stage, round, objective and number of flagged samples.
     std::function<void(int stage, int round, double objective, int flagged, double seconds)> progress;
+    /// Polled before every round; returning true stops the search (Summary::cancelled, success
+    /// false). Must be cheap and must not throw. May be empty.
+    std::function<bool()> should_stop;
+    /// Called after every accepted round with the current binary leverages (for checkpoints).
+    std::function<void(const Eigen::VectorXd& leverage)> on_round;
 
     bool IsValid(std::string* error) const;
   };
@@ -58,10 +69,13 @@ class LEVGP_EXPORT BinaryLeverageSearch {
     int rounds = 0;
     int flips = 0;
     int rejected_batches = 0;  ///< Batches that did not lower F and fell back to a single flip.
+    int ball_moves = 0;        ///< Accepted ball inversions.
     double initial_objective = 0.0;
     double final_objective = 0.0;
     double final_log_marginal_likelihood = 0.0;
     int flagged = 0;
+    /// Stopped by Options::should_stop (then success is false and *leverage is the last round's).
+    bool cancelled = false;
     double seconds = 0.0;
     std::vector<double> objective_trace;  ///< F after every round.
     std::string BriefReport() const;
