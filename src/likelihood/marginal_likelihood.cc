@@ -1,6 +1,11 @@
 #include "levgp/likelihood/marginal_likelihood.h"
 
+#include <unistd.h>
+
 #include <cmath>
+#include <exception>
+#include <limits>
+#include <new>
 #include <random>
 #include <sstream>
 
@@ -11,33 +16,24 @@ namespace levgp {
 namespace {
 
 constexpr double kLog2Pi = 1.8378770664093454836;
+// Fixed work partitions of the gradient loops (see ForEachEntry): results do not depend on the
+// thread count; at most this many threads share a gradient. The stochastic path keeps a
+// probes x n buffer per part, hence fewer parts.
+constexpr int kExactGradientParts = 16;
+constexpr int kStochasticGradientParts = 4;
 
-// Jitter schedule shared with FactorizeWithJitter: 1e-10 .. 1e-4 times the mean diagonal.
+// The jitter policy of FactorizeWithJitter, on the dense matrix (shifted in place).
 bool FactorizeDenseWithJitter(DenseCholesky* cholesky, Eigen::MatrixXd* K, double* jitter,
                               std::string* error) {
-  *jitter = 0.0;
-  std::string first_error;
-  if (cholesky->FactorizeDense(*K, &first_error)) return true;
-  double mean_diagonal = std::abs(K->diagonal().mean());
-  if (!(mean_diagonal > 0.0) || !std::isfinite(mean_diagonal)) mean_diagonal = 1.0;
   double applied = 0.0;
-  for (double scale = 1e-10; scale <= 1.0001e-4; scale *= 10.0) {
-    const double added = scale * mean_diagonal;
-    K->diagonal().array() += added - applied;
-    applied = added;
-    std::string retry_error;
-    if (cholesky->FactorizeDense(*K, &retry_error)) {
-      *jitter = added;
-      return true;
-    }
-  }
-  if (error) {
-    std::ostringstream s;
-    s << first_error << "; still not positive definite with a diagonal jitter of up to 1e-4 x "
-      << mean_diagonal;
-    *error = s.str();
-  }
-  return false;
+  return RetryWithJitter(
+      std::abs(K->diagonal().mean()),
+      [&](double added, std::string* attempt_error) {
+        K->diagonal().array() += added - applied;
+        applied = added;
+        return cholesky->FactorizeDense(*K, attempt_error);
+      },
+      jitter, error);
 }
 
 // Draws the n x p Rademacher probes of one evaluation; serial, so results do not depend on threads.
@@ -87,7 +83,86 @@ bool LikelihoodOptions::IsValid(std::string* error) const {
     return fail("max_sparse_density must lie in (0, 1]");
   if (probes < 2) return fail("probes must be at least 2 (the standard error needs two)");
   if (threads < 0) return fail("threads must be non-negative (0 = OpenMP default)");
+  if (!(max_memory_bytes >= 0.0)) return fail("max_memory_bytes must be >= 0 (0 = default share)");
   return true;
+}
+
+double PhysicalMemoryBytes() {
+  const long pages = ::sysconf(_SC_PHYS_PAGES);
+  const long page_size = ::sysconf(_SC_PAGESIZE);
+  if (pages <= 0 || page_size <= 0) return 0.0;
+  return static_cast<double>(pages) * static_cast<double>(page_size);
+}
+
+std::string FormatBytes(double bytes) {
+  static const char* const kUnits[] = {"B", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"};
+  int unit = 0;
+  while (bytes >= 1024.0 && unit < 6) {
+    bytes /= 1024.0;
+    ++unit;
+  }
+  std::ostringstream s;
+  s.precision(bytes < 10.0 ? 2 : 3);
+  s << bytes << " " << kUnits[unit];
+  return s.str();
+}
+
+double EstimateMemoryBytes(const Eigen::MatrixXd& inputs, int num_outputs, const Kernel& kernel,
+                           const LikelihoodOptions& options, KernelMatrix::Storage* storage) {
+  const double n = static_cast<double>(inputs.rows());
+  const double d = static_cast<double>(inputs.cols());
+  const double m = std::max(1, num_outputs);
+  const KernelMatrix::Storage chosen = ChooseStorage(inputs, kernel, options);
+  if (storage) *storage = chosen;
+  // Per-sample arrays: inputs (two copies, one row-major), outputs and alpha, leverages, gradients.
+  const double per_sample = 8.0 * n * (2.0 * d + 3.0 * m + 8.0);
+  if (chosen == KernelMatrix::Storage::kDense) return per_sample + 4.0 * 8.0 * n * n;
+  // Share of pairs inside the support from up to 200 x 200 sampled pairs (as ChooseStorage).
+  const int rows = static_cast<int>(inputs.rows());
+  const int cols = static_cast<int>(inputs.cols());
+  const int stride = std::max(1, rows / std::min(std::max(rows, 1), 200));
+  double inside = 0.0, total = 0.0;
+  for (int a = 0; a < rows; a += stride) {
+    for (int b = 0; b < rows; b += stride) {
+      Eigen::VectorXd xa = inputs.row(a).transpose(), xb = inputs.row(b).transpose();
+      inside += kernel.Evaluate(xa.data(), xb.data(), cols) != 0.0;
+      total += 1.0;
+    }
+  }
+  const double density = total > 0.0 ? inside / total : 1.0;
+  // Lower triangle with the diagonal; at least the diagonal.
+  const double nnz = std::max(n, 0.5 * density * n * n + 0.5 * n);
+  const double fill = 3.0 + std::log2(std::max(2.0, n));
+  return per_sample + 4.0 * 12.0 * nnz + 12.0 * fill * nnz;
+}
+
+bool CheckMemory(const Eigen::MatrixXd& inputs, int num_outputs, const Kernel& kernel,
+                 const LikelihoodOptions& options, std::string* error) {
+  double limit = options.max_memory_bytes;
+  std::string limit_source = "the limit";
+  if (limit == 0.0) {
+    limit = kDefaultMemoryShare * PhysicalMemoryBytes();
+    limit_source = "the default limit (75% of physical memory)";
+    if (!(limit > 0.0)) return true;  // unknown machine size: no default refusal
+  }
+  if (std::isinf(limit)) return true;
+  KernelMatrix::Storage storage;
+  const double need = EstimateMemoryBytes(inputs, num_outputs, kernel, options, &storage);
+  if (need <= limit) return true;
+  if (error) {
+    std::ostringstream s;
+    s << "refusing a problem of n = " << inputs.rows() << " samples: the "
+      << (storage == KernelMatrix::Storage::kDense ? "dense" : "sparse")
+      << " path needs an estimated " << FormatBytes(need) << ", above " << limit_source << " of "
+      << FormatBytes(limit) << " (raise it with --max-memory or LikelihoodOptions::max_memory_bytes"
+      << (storage == KernelMatrix::Storage::kDense && kernel.IsCompact()
+              ? ", or use the sparse path with a smaller support radius"
+              : (kernel.IsCompact() ? ", or shrink the support radius"
+                                    : ", or use the compact Wendland kernel"))
+      << ")";
+    *error = s.str();
+  }
+  return false;
 }
 
 KernelMatrix::Storage ChooseStorage(const Eigen::MatrixXd& inputs, const Kernel& kernel,
@@ -122,16 +197,33 @@ MarginalLikelihood::MarginalLikelihood(const Eigen::MatrixXd& inputs,
       options_(options),
       matrix_(inputs, ChooseStorage(inputs, kernel, options), options.threads) {
   factorization_ = Factorization::Create(is_sparse() ? SolverType::kCholmod : SolverType::kDense);
-  SetKernel(kernel);
+  SetKernel(kernel, &setup_error_);
 }
 
 MarginalLikelihood::~MarginalLikelihood() = default;
 
-void MarginalLikelihood::SetKernel(const Kernel& kernel) {
-  bool pattern_changed = false;
-  matrix_.SetKernel(kernel, &pattern_changed);
-  if (pattern_changed) analyzed_ = false;
+bool MarginalLikelihood::SetKernel(const Kernel& kernel, std::string* error) {
+  auto fail = [error](const std::string& what) {
+    if (error) *error = what;
+    return false;
+  };
+  std::string invalid;
+  if (!kernel.IsValid(static_cast<int>(matrix_.inputs().cols()), &invalid))
+    return fail("invalid kernel: " + invalid);
+  if (is_sparse() && !kernel.IsCompact())
+    return fail("the sparse path needs a compact (Wendland) kernel");
   factorized_leverage_.resize(0);
+  try {
+    bool pattern_changed = false;
+    matrix_.SetKernel(kernel, &pattern_changed);
+    if (pattern_changed) analyzed_ = false;
+    setup_error_.clear();
+  } catch (const std::bad_alloc&) {
+    return fail("out of memory while building the kernel matrix");
+  } catch (const std::exception& e) {
+    return fail(std::string("cannot build the kernel matrix: ") + e.what());
+  }
+  return true;
 }
 
 bool MarginalLikelihood::FactorizeAt(const Eigen::VectorXd& leverage, double* jitter,
@@ -161,8 +253,33 @@ bool MarginalLikelihood::Evaluate(const Eigen::VectorXd& leverage, bool want_lev
     }
     return false;
   }
+  if (!leverage.allFinite()) {
+    if (error) *error = "leverage contains a non-finite value";
+    return false;
+  }
+  if (!setup_error_.empty()) {
+    if (error) *error = setup_error_;
+    return false;
+  }
   ++evaluations_;
   *result = LikelihoodEvaluation();
+  // Exception firewall: bad_alloc (or anything a factorisation throws) becomes a failed evaluation.
+  try {
+    return EvaluateUnguarded(leverage, want_leverage_gradient, want_hyper_gradient, result, error);
+  } catch (const std::bad_alloc&) {
+    factorized_leverage_.resize(0);
+    if (error) *error = "out of memory while evaluating the likelihood";
+  } catch (const std::exception& e) {
+    factorized_leverage_.resize(0);
+    if (error) *error = std::string("likelihood evaluation failed: ") + e.what();
+  }
+  return false;
+}
+
+bool MarginalLikelihood::EvaluateUnguarded(const Eigen::VectorXd& leverage,
+                                           bool want_leverage_gradient, bool want_hyper_gradient,
+                                           LikelihoodEvaluation* result, std::string* error) {
+  const int n = num_samples();
   // A value-only evaluation followed by a gradient at the same point (as PLM's line search does)
   // reuses the factorisation.
   const bool cached = factorized_leverage_.size() == n && factorized_leverage_ == leverage;
@@ -194,15 +311,19 @@ bool MarginalLikelihood::Evaluate(const Eigen::VectorXd& leverage, bool want_lev
 
 namespace {
 
-// Calls visit(thread, i, j, k, b, dM_i, dM_j, mod, base_gradient) for every stored entry (i >= j) of the
-// lower triangle of K: k is the storage index on the sparse path, b = B_ij, dM_i = dM(g_i, g_j)/dg_i,
+// Calls visit(part, i, j, k, b, dM_i, dM_j, mod, base_gradient) for every stored entry (i >= j) of
+// the lower triangle of K: k is the storage index on the sparse path, b = B_ij, dM_i = dM(g_i, g_j)/dg_i,
 // mod = M(g_i, g_j), base_gradient = dB_ij/dlog(theta) (hyperparameters without the noise; only
 // filled when asked, since it costs a kernel evaluation per entry and storing it would cost one
-// more copy of K per hyperparameter). Columns are spread over threads; visitors accumulate into
-// per-thread storage.
+// more copy of K per hyperparameter).
+//
+// Determinism: the columns are cut into `parts` contiguous ranges of about equal work, and each
+// range is visited in order by one thread; visitors accumulate into per-part storage, which the
+// caller adds up in part order. The cut depends on n and the pattern only, never on the number of
+// threads, so results are bit-identical for any thread count (threads beyond `parts` idle).
 template <typename Visitor>
 void ForEachEntry(const KernelMatrix& matrix, Modulation modulation, const Eigen::VectorXd& leverage,
-                  bool want_base_gradient, int threads, const Visitor& visit) {
+                  bool want_base_gradient, int threads, int parts, const Visitor& visit) {
   const int n = matrix.rows();
   const int d = static_cast<int>(matrix.inputs().cols());
   const Kernel& kernel = matrix.kernel();
@@ -212,12 +333,23 @@ void ForEachEntry(const KernelMatrix& matrix, Modulation modulation, const Eigen
   const int* outer = sparse ? matrix.sparse_base().outerIndexPtr() : nullptr;
   const int* inner = sparse ? matrix.sparse_base().innerIndexPtr() : nullptr;
   const double* base = sparse ? matrix.sparse_base().valuePtr() : nullptr;
-#pragma omp parallel num_threads(threads) if (threads > 1)
+  // Column ranges [cut[p], cut[p + 1]) of about equal entry counts (column j holds n - j entries
+  // when dense, outer[j + 1] - outer[j] when sparse).
+  std::vector<int> cut(parts + 1, n);
+  cut[0] = 0;
   {
-    const int t = omp_get_thread_num();
+    const double total = sparse ? static_cast<double>(outer[n]) : 0.5 * n * (n + 1.0);
+    double done = 0.0;
+    int p = 1;
+    for (int j = 0; j < n && p < parts; ++j) {
+      done += sparse ? outer[j + 1] - outer[j] : n - j;
+      while (p < parts && done >= total * p / parts) cut[p++] = j + 1;
+    }
+  }
+#pragma omp parallel for schedule(static, 1) num_threads(threads) if (threads > 1)
+  for (int p = 0; p < parts; ++p) {
     std::vector<double> base_gradient(kernel.NumHyperparameters() - 1, 0.0);
-#pragma omp for schedule(dynamic, 32)
-    for (int j = 0; j < n; ++j) {
+    for (int j = cut[p]; j < cut[p + 1]; ++j) {
       const int begin = sparse ? outer[j] : j;
       const int end = sparse ? outer[j + 1] : n;
       for (int k = begin; k < end; ++k) {
@@ -226,7 +358,7 @@ void ForEachEntry(const KernelMatrix& matrix, Modulation modulation, const Eigen
         if (want_base_gradient)
           kernel.EvaluateWithGradient(points.row(i).data(), points.row(j).data(), d,
                                       base_gradient.data());
-        visit(t, i, j, k, b, ModulateDerivative(modulation, leverage[i], leverage[j]),
+        visit(p, i, j, k, b, ModulateDerivative(modulation, leverage[i], leverage[j]),
               ModulateDerivative(modulation, leverage[j], leverage[i]),
               Modulate(modulation, leverage[i], leverage[j]), base_gradient.data());
       }
@@ -254,10 +386,11 @@ void MarginalLikelihood::ExactGradients(const Eigen::VectorXd& leverage, bool wa
     inverse_dense = static_cast<const DenseCholesky&>(*factorization_).Inverse();
   }
   const double* inverse_values = is_sparse() ? inverse_subset.valuePtr() : nullptr;
-  Eigen::MatrixXd leverage_parts = Eigen::MatrixXd::Zero(want_leverage ? n : 0, threads);
-  Eigen::MatrixXd hyper_parts = Eigen::MatrixXd::Zero(num_hyper, threads);
+  const int parts = kExactGradientParts;
+  Eigen::MatrixXd leverage_parts = Eigen::MatrixXd::Zero(want_leverage ? n : 0, parts);
+  Eigen::MatrixXd hyper_parts = Eigen::MatrixXd::Zero(num_hyper, parts);
   const double noise = kernel().noise_variance();
-  ForEachEntry(matrix_, modulation_, leverage, want_hyper, threads,
+  ForEachEntry(matrix_, modulation_, leverage, want_hyper, threads, parts,
                [&](int t, int i, int j, int k, double b, double dmi, double dmj, double mod,
                    const double* base_gradient) {
                  const double inverse = inverse_values ? inverse_values[k] : inverse_dense(i, j);
@@ -293,17 +426,18 @@ void MarginalLikelihood::StochasticGradients(const Eigen::VectorXd& leverage, bo
   const Eigen::MatrixXd z_columns = RademacherProbes(n, probes, options_.seed, evaluations_);
   const Eigen::MatrixXd u = factorization_->Solve(z_columns).transpose();  // probes x n
   const Eigen::MatrixXd z = z_columns.transpose();
-  std::vector<Eigen::MatrixXd> trace_parts(threads);  // per thread: probes x n (leverage)
-  std::vector<Eigen::MatrixXd> hyper_trace_parts(threads);  // per thread: probes x num_hyper
-  for (int t = 0; t < threads; ++t) {
+  const int parts = kStochasticGradientParts;
+  std::vector<Eigen::MatrixXd> trace_parts(parts);  // per part: probes x n (leverage)
+  std::vector<Eigen::MatrixXd> hyper_trace_parts(parts);  // per part: probes x num_hyper
+  for (int t = 0; t < parts; ++t) {
     trace_parts[t] = Eigen::MatrixXd::Zero(probes, want_leverage ? n : 0);
     hyper_trace_parts[t] = Eigen::MatrixXd::Zero(probes, num_hyper);
   }
-  Eigen::MatrixXd leverage_data = Eigen::MatrixXd::Zero(want_leverage ? n : 0, threads);
-  Eigen::MatrixXd hyper_data = Eigen::MatrixXd::Zero(num_hyper, threads);
+  Eigen::MatrixXd leverage_data = Eigen::MatrixXd::Zero(want_leverage ? n : 0, parts);
+  Eigen::MatrixXd hyper_data = Eigen::MatrixXd::Zero(num_hyper, parts);
   const double noise = kernel().noise_variance();
   ForEachEntry(
-      matrix_, modulation_, leverage, want_hyper, threads,
+      matrix_, modulation_, leverage, want_hyper, threads, parts,
       [&](int t, int i, int j, int, double b, double dmi, double dmj, double mod,
           const double* base_gradient) {
         const double w = 0.5 * alpha_.row(i).dot(alpha_.row(j));
@@ -333,7 +467,7 @@ void MarginalLikelihood::StochasticGradients(const Eigen::VectorXd& leverage, bo
   auto finish = [&](const Eigen::MatrixXd& data, const std::vector<Eigen::MatrixXd>& parts,
                     Eigen::VectorXd* mean, Eigen::VectorXd* stderr_out) {
     Eigen::MatrixXd samples = parts[0];
-    for (int t = 1; t < threads; ++t) samples += parts[t];
+    for (size_t t = 1; t < parts.size(); ++t) samples += parts[t];
     const Eigen::RowVectorXd trace_mean = samples.colwise().mean();
     const Eigen::MatrixXd centred = samples.rowwise() - trace_mean;
     const Eigen::VectorXd trace_stderr =

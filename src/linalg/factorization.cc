@@ -37,23 +37,17 @@ std::unique_ptr<Factorization> Factorization::Create(SolverType type) {
   return std::make_unique<DenseCholesky>();
 }
 
-bool FactorizeWithJitter(Factorization* factorization, const SparseMatrix& lower, double* jitter,
-                         std::string* error) {
+bool RetryWithJitter(double mean_diagonal,
+                     const std::function<bool(double added, std::string* error)>& factorize,
+                     double* jitter, std::string* error) {
   *jitter = 0.0;
   std::string first_error;
-  if (factorization->Factorize(lower, &first_error)) return true;
-  const int n = static_cast<int>(lower.rows());
-  double mean_diagonal = 0.0;
-  for (int j = 0; j < n; ++j) mean_diagonal += lower.coeff(j, j);
-  mean_diagonal = n > 0 ? std::abs(mean_diagonal) / n : 1.0;
+  if (factorize(0.0, &first_error)) return true;
   if (!(mean_diagonal > 0.0) || !std::isfinite(mean_diagonal)) mean_diagonal = 1.0;
-  SparseMatrix shifted = lower;
   for (double scale = 1e-10; scale <= 1.0001e-4; scale *= 10.0) {
-    const double added = scale * mean_diagonal;
-    for (int j = 0; j < n; ++j) shifted.coeffRef(j, j) = lower.coeff(j, j) + added;
     std::string retry_error;
-    if (factorization->Factorize(shifted, &retry_error)) {
-      *jitter = added;
+    if (factorize(scale * mean_diagonal, &retry_error)) {
+      *jitter = scale * mean_diagonal;
       return true;
     }
   }
@@ -64,6 +58,24 @@ bool FactorizeWithJitter(Factorization* factorization, const SparseMatrix& lower
     *error = s.str();
   }
   return false;
+}
+
+bool FactorizeWithJitter(Factorization* factorization, const SparseMatrix& lower, double* jitter,
+                         std::string* error) {
+  const int n = static_cast<int>(lower.rows());
+  double mean_diagonal = 0.0;
+  for (int j = 0; j < n; ++j) mean_diagonal += lower.coeff(j, j);
+  mean_diagonal = n > 0 ? std::abs(mean_diagonal) / n : 1.0;
+  SparseMatrix shifted;
+  return RetryWithJitter(
+      mean_diagonal,
+      [&](double added, std::string* attempt_error) {
+        if (added == 0.0) return factorization->Factorize(lower, attempt_error);
+        shifted = lower;
+        for (int j = 0; j < n; ++j) shifted.coeffRef(j, j) += added;
+        return factorization->Factorize(shifted, attempt_error);
+      },
+      jitter, error);
 }
 
 }  // namespace levgp

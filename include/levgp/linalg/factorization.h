@@ -6,6 +6,7 @@
 
 #include "levgp/export.h"
 
+#include <functional>
 #include <memory>
 #include <string>
 
@@ -65,6 +66,13 @@ class LEVGP_EXPORT Factorization {
 /// keeps the pattern, so the analysis stays valid.
 LEVGP_EXPORT bool FactorizeWithJitter(Factorization* factorization, const SparseMatrix& lower,
                                       double* jitter, std::string* error);
+
+/// The jitter policy of FactorizeWithJitter for any storage: factorize(added, error) factorises the
+/// matrix with `added` on its diagonal; it is called with 0, then with 1e-10 ... 1e-4 times
+/// mean_diagonal until it succeeds.
+LEVGP_EXPORT bool RetryWithJitter(double mean_diagonal,
+                                  const std::function<bool(double added, std::string* error)>& factorize,
+                                  double* jitter, std::string* error);
 
 }  // namespace levgp
 
