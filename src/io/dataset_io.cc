@@ -144,7 +144,11 @@ bool ReadCsv(const std::string& path, Table* table, std::string* error) {
     *error = path + ": read error";
     return false;
   }
-  const std::string content = buffer.str();
+  return ParseCsv(buffer.str(), path, table, error);
+}
+
+bool ParseCsv(const std::string& content, const std::string& path, Table* table,
+              std::string* error) {
   std::string_view text(content);
   if (text.size() >= 3 && text.substr(0, 3) == "\xEF\xBB\xBF") text.remove_prefix(3);
 

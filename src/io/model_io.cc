@@ -153,15 +153,8 @@ class Reader {
   std::string* error_;
 };
 
-bool ParseDocument(const std::string& path, Json* document, std::string* error) {
-  std::ifstream stream(path, std::ios::binary);
-  if (!stream) {
-    *error = path + ": cannot open model file: " + std::strerror(errno);
-    return false;
-  }
-  std::ostringstream buffer;
-  buffer << stream.rdbuf();
-  const std::string text = buffer.str();
+bool ParseText(const std::string& text, const std::string& path, Json* document,
+               std::string* error) {
   if (text.empty()) {
     *error = path + ": empty model file";
     return false;
@@ -177,6 +170,17 @@ bool ParseDocument(const std::string& path, Json* document, std::string* error) 
     return false;
   }
   return true;
+}
+
+bool ParseDocument(const std::string& path, Json* document, std::string* error) {
+  std::ifstream stream(path, std::ios::binary);
+  if (!stream) {
+    *error = path + ": cannot open model file: " + std::strerror(errno);
+    return false;
+  }
+  std::ostringstream buffer;
+  buffer << stream.rdbuf();
+  return ParseText(buffer.str(), path, document, error);
 }
 
 bool LoadFromDocument(const std::string& path, const Json& document,
@@ -391,6 +395,163 @@ bool LoadModel(const std::string& path, std::unique_ptr<LeveragedGP>* model, Mod
     return LoadFromDocument(path, document, model, meta, error);
   } catch (const std::exception& e) {
     *error = path + ": malformed model file: " + e.what();
+    return false;
+  }
+}
+
+bool ParseModel(const std::string& text, const std::string& path,
+                std::unique_ptr<LeveragedGP>* model, ModelMetadata* meta, std::string* error) {
+  Json document;
+  if (!ParseText(text, path, &document, error)) return false;
+  try {
+    return LoadFromDocument(path, document, model, meta, error);
+  } catch (const std::exception& e) {
+    *error = path + ": malformed model file: " + e.what();
+    return false;
+  }
+}
+
+std::uint64_t DataFingerprint(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs) {
+  // FNV-1a over the shapes and the bytes of every double: any changed value changes it.
+  std::uint64_t hash = 1469598103934665603ULL;
+  auto mix = [&hash](const void* data, size_t size) {
+    const unsigned char* bytes = static_cast<const unsigned char*>(data);
+    for (size_t i = 0; i < size; ++i) {
+      hash ^= bytes[i];
+      hash *= 1099511628211ULL;
+    }
+  };
+  const long long shape[4] = {static_cast<long long>(inputs.rows()),
+                              static_cast<long long>(inputs.cols()),
+                              static_cast<long long>(outputs.rows()),
+                              static_cast<long long>(outputs.cols())};
+  mix(shape, sizeof(shape));
+  mix(inputs.data(), sizeof(double) * static_cast<size_t>(inputs.size()));
+  mix(outputs.data(), sizeof(double) * static_cast<size_t>(outputs.size()));
+  return hash;
+}
+
+bool SaveCheckpoint(const Checkpoint& checkpoint, const std::string& path, std::string* error) {
+  std::string content;
+  try {
+    const Kernel& kernel = checkpoint.kernel;
+    Json hyper = Json::object();
+    hyper["g2"] = kernel.signal_variance();
+    if (kernel.type() == KernelType::kWendland) {
+      hyper["radius"] = kernel.support_radius();
+    } else {
+      hyper["l2"] = kernel.length_scale2();
+    }
+    hyper["w2"] = kernel.noise_variance();
+    Json leverage = Json::array();
+    for (Eigen::Index i = 0; i < checkpoint.leverage.size(); ++i)
+      leverage.push_back(checkpoint.leverage[i]);
+    Json document = Json::object();
+    document["format"] = kCheckpointFormat;
+    document["format_version"] = kCheckpointFormatVersion;
+    // A string: JSON numbers are doubles for many readers, which would round a 64-bit hash.
+    document["data_fingerprint"] = std::to_string(checkpoint.data_fingerprint);
+    document["stage"] = checkpoint.stage;
+    document["kernel"] = {{"type", ToString(kernel.type())},
+                          {"hyperparameters", hyper},
+                          {"smoothness", kernel.smoothness()},
+                          {"input_scales", kernel.input_scales()}};
+    document["n"] = static_cast<long long>(checkpoint.leverage.size());
+    document["leverage"] = leverage;
+    content = document.dump(1) + "\n";
+  } catch (const std::exception& e) {
+    *error = path + ": cannot encode the checkpoint as JSON: " + e.what();
+    return false;
+  }
+  return WriteFileAtomically(path, content, error);
+}
+
+namespace {
+
+bool CheckpointFromDocument(const std::string& path, const Json& document, Checkpoint* checkpoint,
+                            std::string* error) {
+  Reader reader(path, error);
+  if (!document.is_object()) return reader.Fail("not a levgp checkpoint (not a JSON object)");
+  std::string format;
+  if (!reader.String(document, "format", "", &format)) return false;
+  if (format != kCheckpointFormat) {
+    return reader.Fail("not a levgp checkpoint (format is '" + format + "', expected '" +
+                       kCheckpointFormat + "')");
+  }
+  int version = 0;
+  if (!reader.Integer(document, "format_version", "", &version)) return false;
+  if (version != kCheckpointFormatVersion) {
+    return reader.Fail("checkpoint format version " + std::to_string(version) +
+                       " is not supported (this levgp reads " +
+                       std::to_string(kCheckpointFormatVersion) + ")");
+  }
+  std::string fingerprint;
+  if (!reader.String(document, "data_fingerprint", "", &fingerprint)) return false;
+  errno = 0;
+  char* end = nullptr;
+  const unsigned long long value = std::strtoull(fingerprint.c_str(), &end, 10);
+  if (fingerprint.empty() || *end != '\0' || errno != 0 || fingerprint[0] == '-') {
+    return reader.Fail("field 'data_fingerprint' is not an unsigned decimal integer");
+  }
+  int stage = 0;
+  if (!reader.Integer(document, "stage", "", &stage)) return false;
+  const Json* kernel_json = reader.Field(document, "kernel", "");
+  if (kernel_json == nullptr) return false;
+  std::string type_text;
+  if (!reader.String(*kernel_json, "type", "kernel", &type_text)) return false;
+  KernelType type;
+  if (!FromString(type_text, &type)) {
+    return reader.Fail("field 'kernel.type' is '" + type_text + "', expected 'se' or 'wendland'");
+  }
+  const Json* hyper = reader.Field(*kernel_json, "hyperparameters", "kernel");
+  if (hyper == nullptr) return false;
+  const std::string where = "kernel.hyperparameters";
+  double signal_variance = 0.0, scale = 0.0, noise_variance = 0.0;
+  if (!reader.Number(*hyper, "g2", where, &signal_variance) ||
+      !reader.Number(*hyper, type == KernelType::kWendland ? "radius" : "l2", where, &scale) ||
+      !reader.Number(*hyper, "w2", where, &noise_variance)) {
+    return false;
+  }
+  int smoothness = 1;
+  if (!reader.Integer(*kernel_json, "smoothness", "kernel", &smoothness)) return false;
+  std::vector<double> input_scales;
+  if (!reader.Vector(*kernel_json, "input_scales", "kernel", &input_scales)) return false;
+  Kernel kernel = type == KernelType::kWendland
+                      ? Kernel::Wendland(signal_variance, scale, noise_variance, smoothness)
+                      : Kernel::SquaredExponential(signal_variance, scale, noise_variance);
+  kernel.set_input_scales(input_scales);
+  std::string kernel_error;
+  if (!kernel.IsValid(0, &kernel_error)) return reader.Fail("invalid kernel: " + kernel_error);
+  int n = 0;
+  if (!reader.Integer(document, "n", "", &n)) return false;
+  if (n <= 0) return reader.Fail("field 'n' is " + std::to_string(n) + ", expected > 0");
+  std::vector<double> leverage;
+  if (!reader.Vector(document, "leverage", "", &leverage)) return false;
+  if (static_cast<int>(leverage.size()) != n) {
+    return reader.Fail("field 'leverage' has " + std::to_string(leverage.size()) +
+                       " entries, expected " + std::to_string(n));
+  }
+  for (size_t i = 0; i < leverage.size(); ++i) {
+    if (!(leverage[i] >= -1.0 && leverage[i] <= 1.0)) {
+      return reader.Fail("field 'leverage[" + std::to_string(i) + "]' is outside [-1, 1]");
+    }
+  }
+  checkpoint->kernel = kernel;
+  checkpoint->leverage = Eigen::Map<const Eigen::VectorXd>(leverage.data(), n);
+  checkpoint->data_fingerprint = value;
+  checkpoint->stage = stage;
+  return true;
+}
+
+}  // namespace
+
+bool LoadCheckpoint(const std::string& path, Checkpoint* checkpoint, std::string* error) {
+  Json document;
+  if (!ParseDocument(path, &document, error)) return false;
+  try {
+    return CheckpointFromDocument(path, document, checkpoint, error);
+  } catch (const std::exception& e) {
+    *error = path + ": malformed checkpoint: " + e.what();
     return false;
   }
 }

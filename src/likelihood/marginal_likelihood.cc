@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <exception>
+#include <iomanip>
 #include <limits>
 #include <new>
 #include <random>
@@ -102,8 +103,7 @@ std::string FormatBytes(double bytes) {
     ++unit;
   }
   std::ostringstream s;
-  s.precision(bytes < 10.0 ? 2 : 3);
-  s << bytes << " " << kUnits[unit];
+  s << std::fixed << std::setprecision(2) << bytes << " " << kUnits[unit];
   return s.str();
 }
 
@@ -117,21 +117,23 @@ double EstimateMemoryBytes(const Eigen::MatrixXd& inputs, int num_outputs, const
   // Per-sample arrays: inputs (two copies, one row-major), outputs and alpha, leverages, gradients.
   const double per_sample = 8.0 * n * (2.0 * d + 3.0 * m + 8.0);
   if (chosen == KernelMatrix::Storage::kDense) return per_sample + 4.0 * 8.0 * n * n;
-  // Share of pairs inside the support from up to 200 x 200 sampled pairs (as ChooseStorage).
+  // Share of off-diagonal pairs inside the support from up to 200 x 200 sampled pairs; one hit is
+  // added so that a sample without hits does not promise a diagonal K.
   const int rows = static_cast<int>(inputs.rows());
   const int cols = static_cast<int>(inputs.cols());
   const int stride = std::max(1, rows / std::min(std::max(rows, 1), 200));
-  double inside = 0.0, total = 0.0;
+  double inside = 1.0, total = 1.0;
   for (int a = 0; a < rows; a += stride) {
     for (int b = 0; b < rows; b += stride) {
+      if (a == b) continue;
       Eigen::VectorXd xa = inputs.row(a).transpose(), xb = inputs.row(b).transpose();
       inside += kernel.Evaluate(xa.data(), xb.data(), cols) != 0.0;
       total += 1.0;
     }
   }
-  const double density = total > 0.0 ? inside / total : 1.0;
-  // Lower triangle with the diagonal; at least the diagonal.
-  const double nnz = std::max(n, 0.5 * density * n * n + 0.5 * n);
+  const double density = std::min(1.0, inside / total);
+  // Lower triangle with the diagonal.
+  const double nnz = n + 0.5 * density * n * (n - 1.0);
   const double fill = 3.0 + std::log2(std::max(2.0, n));
   return per_sample + 4.0 * 12.0 * nnz + 12.0 * fill * nnz;
 }

@@ -2,8 +2,10 @@
 
 #include <algorithm>
 #include <chrono>
-#include <limits>
 #include <cmath>
+#include <exception>
+#include <limits>
+#include <new>
 #include <random>
 #include <sstream>
 
@@ -77,7 +79,9 @@ std::string LeveragedGP::Summary::BriefReport() const {
     << ", start " << ToString(start) << ", " << alternations << " alternation(s), objective "
     << final_objective << ", LML " << final_log_marginal_likelihood << ", sparsity " << sparsity
     << ", " << seconds << " s";
-  if (jitter > 0.0) s << ", jitter " << jitter;
+  if (jitter > 0.0)
+    s << ", jitter " << jitter << " added to the diagonal of K (not numerically positive definite)";
+  if (cancelled) s << ", cancelled";
   return s.str();
 }
 
@@ -117,6 +121,11 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
   if (!options_.IsValid(error)) return false;
   if (!options_.groups.empty() && options_.groups.size() != static_cast<size_t>(inputs.rows()))
     return fail("groups need one id per sample");
+  if (inputs.rows() > std::numeric_limits<int>::max() / 2)
+    return fail("too many samples (" + std::to_string(inputs.rows()) + ")");
+  // Refuse up front what cannot fit in memory, before any n x n allocation.
+  if (!CheckMemory(inputs, static_cast<int>(outputs.cols()), kernel_, options_.likelihood, error))
+    return false;
   inputs_ = inputs;
   outputs_ = outputs;
   output_offset_ = Eigen::RowVectorXd::Zero(outputs.cols());
@@ -133,8 +142,63 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
   return true;
 }
 
+namespace {
+
+// The facade's exception firewall: everything below reports bool + message, but an allocation can
+// still throw (std::bad_alloc) and a user's callback might; neither may reach the caller.
+template <typename Body>
+bool Guarded(const Body& body, std::string* error) {
+  try {
+    return body();
+  } catch (const std::bad_alloc&) {
+    if (error) *error = "out of memory";
+  } catch (const std::exception& e) {
+    if (error) *error = std::string("unexpected failure: ") + e.what();
+  } catch (...) {
+    if (error) *error = "unexpected failure (unknown exception)";
+  }
+  return false;
+}
+
+}  // namespace
+
+bool LeveragedGP::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                      Summary* summary, const Eigen::VectorXd& initial_leverage) {
+  std::string error;
+  if (Guarded([&] { return FitUnguarded(inputs, outputs, summary, initial_leverage); }, &error))
+    return true;
+  if (!error.empty()) {
+    summary->success = false;
+    summary->message = error;
+    likelihood_.reset();
+  }
+  return false;
+}
+
 bool LeveragedGP::Condition(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                             const Eigen::VectorXd& leverage, std::string* error) {
+  std::string guard_error;
+  if (Guarded([&] { return ConditionUnguarded(inputs, outputs, leverage, error); }, &guard_error))
+    return true;
+  if (!guard_error.empty()) {
+    likelihood_.reset();
+    if (error) *error = guard_error;
+  }
+  return false;
+}
+
+bool LeveragedGP::Predict(const Eigen::MatrixXd& test_inputs, Prediction* prediction,
+                          std::string* error) const {
+  std::string guard_error;
+  if (Guarded([&] { return PredictUnguarded(test_inputs, prediction, error); }, &guard_error))
+    return true;
+  if (!guard_error.empty() && error) *error = guard_error;
+  return false;
+}
+
+bool LeveragedGP::ConditionUnguarded(const Eigen::MatrixXd& inputs,
+                                     const Eigen::MatrixXd& outputs,
+                                     const Eigen::VectorXd& leverage, std::string* error) {
   if (!Prepare(inputs, outputs, error)) return false;
   if (leverage.size() != inputs.rows()) {
     likelihood_.reset();
@@ -187,8 +251,8 @@ Eigen::VectorXd LeveragedGP::StartingLeverage(const Eigen::VectorXd& initial_lev
   return start;
 }
 
-bool LeveragedGP::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
-                      Summary* summary, const Eigen::VectorXd& initial_leverage) {
+bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                               Summary* summary, const Eigen::VectorXd& initial_leverage) {
   const auto started = std::chrono::steady_clock::now();
   *summary = Summary();
   summary->start = options_.start;
@@ -202,23 +266,42 @@ bool LeveragedGP::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outp
     likelihood_.reset();
     return false;
   }
-  summary->solver = likelihood_->is_sparse() ? "cholmod" : "dense";
   const int n = static_cast<int>(inputs.rows());
-  if (options_.fit_hyperparameters) {
-    // Hyperparameters of the plain GP first: every start rule needs a sensible kernel.
-    HyperparameterFit::Summary hyper_summary;
-    if (!HyperparameterFit(options_.hyperparameter_fit)
-             .Fit(likelihood_.get(), Eigen::VectorXd::Ones(n), &kernel_, &hyper_summary)) {
-      summary->message = hyper_summary.message;
+  if (options_.start == StartRule::kGiven && initial_leverage.size() != 0) {
+    if (initial_leverage.size() != n) {
+      summary->message = "initial leverage has " + std::to_string(initial_leverage.size()) +
+                         " entries for " + std::to_string(n) + " samples";
       likelihood_.reset();
       return false;
     }
-    summary->hyperparameters.push_back(hyper_summary);
+    if (!initial_leverage.allFinite()) {
+      summary->message = "initial leverage contains a non-finite value";
+      likelihood_.reset();
+      return false;
+    }
+  }
+  summary->solver = likelihood_->is_sparse() ? "cholmod" : "dense";
+  if (options_.fit_hyperparameters && options_.initial_hyperparameter_fit) {
+    // Hyperparameters of the plain GP first: every start rule needs a sensible kernel.
+    HyperparameterFit::Options hyper_options = options_.hyperparameter_fit;
+    if (options_.should_stop) hyper_options.should_stop = options_.should_stop;
+    HyperparameterFit::Summary hyper_summary;
+    const bool hyper_ok = HyperparameterFit(hyper_options)
+                              .Fit(likelihood_.get(), Eigen::VectorXd::Ones(n), &kernel_,
+                                   &hyper_summary);
+    if (hyper_ok) summary->hyperparameters.push_back(hyper_summary);
+    if (!hyper_ok || hyper_summary.cancelled) {
+      summary->message = hyper_summary.message;
+      summary->cancelled = hyper_summary.cancelled;
+      likelihood_.reset();
+      return false;
+    }
+    if (options_.checkpoint) options_.checkpoint(Eigen::VectorXd::Ones(n), kernel_);
   }
   const bool fitted = options_.method == FitMethod::kBinary
                           ? FitBinary(summary, initial_leverage)
                           : FitProximal(summary, initial_leverage);
-  if (!fitted) {
+  if (!fitted || summary->cancelled) {
     likelihood_.reset();
     return false;
   }
@@ -243,7 +326,15 @@ bool LeveragedGP::FitBinary(Summary* summary, const Eigen::VectorXd& initial_lev
                           ? initial_leverage
                           : Eigen::VectorXd::Ones(n);
   BinaryLeverageSearch::Options search_options = options_.binary;
-  const HyperparameterFit hyper_fit(options_.hyperparameter_fit);
+  if (options_.should_stop) search_options.should_stop = options_.should_stop;
+  if (options_.checkpoint) {
+    search_options.on_round = [this](const Eigen::VectorXd& leverage) {
+      options_.checkpoint(leverage, likelihood_->kernel());
+    };
+  }
+  HyperparameterFit::Options hyper_options = options_.hyperparameter_fit;
+  if (options_.should_stop) hyper_options.should_stop = options_.should_stop;
+  const HyperparameterFit hyper_fit(hyper_options);
   for (int alternation = 0; alternation < options_.max_alternations; ++alternation) {
     BinaryLeverageSearch::Summary search_summary;
     const Eigen::VectorXd before = g;
@@ -252,6 +343,7 @@ bool LeveragedGP::FitBinary(Summary* summary, const Eigen::VectorXd& initial_lev
     summary->alternations = alternation + 1;
     if (!search_summary.success) {
       summary->message = search_summary.message;
+      summary->cancelled = search_summary.cancelled;
       return false;
     }
     summary->final_objective = search_summary.final_objective;
@@ -265,6 +357,12 @@ bool LeveragedGP::FitBinary(Summary* summary, const Eigen::VectorXd& initial_lev
       return false;
     }
     summary->hyperparameters.push_back(hyper_summary);
+    if (hyper_summary.cancelled) {
+      summary->message = hyper_summary.message;
+      summary->cancelled = true;
+      return false;
+    }
+    if (options_.checkpoint) options_.checkpoint(g, kernel_);
     search_options.start_noise = old_noise;
   }
   leverage_ = g;
@@ -274,8 +372,17 @@ bool LeveragedGP::FitBinary(Summary* summary, const Eigen::VectorXd& initial_lev
 bool LeveragedGP::FitProximal(Summary* summary, const Eigen::VectorXd& initial_leverage) {
   const int n = static_cast<int>(inputs_.rows());
   LikelihoodObjective objective(likelihood_.get(), options_.groups);
-  const LeverageOptimizer optimizer(options_.optimizer);
-  const HyperparameterFit hyper_fit(options_.hyperparameter_fit);
+  LeverageOptimizer::Options optimizer_options = options_.optimizer;
+  if (options_.should_stop) optimizer_options.should_stop = options_.should_stop;
+  if (options_.checkpoint) {
+    optimizer_options.on_iterate = [this, &objective](const Eigen::VectorXd& parameters) {
+      options_.checkpoint(objective.Expand(parameters), likelihood_->kernel());
+    };
+  }
+  const LeverageOptimizer optimizer(optimizer_options);
+  HyperparameterFit::Options hyper_options = options_.hyperparameter_fit;
+  if (options_.should_stop) hyper_options.should_stop = options_.should_stop;
+  const HyperparameterFit hyper_fit(hyper_options);
   Eigen::VectorXd parameters;
   const Eigen::VectorXd start = StartingLeverage(initial_leverage);
   if (options_.groups.empty()) {
@@ -300,11 +407,22 @@ bool LeveragedGP::FitProximal(Summary* summary, const Eigen::VectorXd& initial_l
         return false;
       }
       summary->hyperparameters.push_back(hyper_summary);
+      if (hyper_summary.cancelled) {
+        summary->message = hyper_summary.message;
+        summary->cancelled = true;
+        return false;
+      }
+      if (options_.checkpoint) options_.checkpoint(objective.Expand(parameters), kernel_);
     }
     LeverageOptimizer::Summary plm;
     optimizer.Minimize(&objective, &parameters, &plm);
     summary->optimizer.push_back(plm);
     summary->alternations = alternation + 1;
+    if (plm.termination == LeverageOptimizer::Termination::kCancelled) {
+      summary->message = plm.message;
+      summary->cancelled = true;
+      return false;
+    }
     if (!plm.IsSolutionUsable()) {
       summary->message = plm.message;
       return false;
@@ -321,8 +439,8 @@ bool LeveragedGP::FitProximal(Summary* summary, const Eigen::VectorXd& initial_l
   return true;
 }
 
-bool LeveragedGP::Predict(const Eigen::MatrixXd& test_inputs, Prediction* prediction,
-                          std::string* error) const {
+bool LeveragedGP::PredictUnguarded(const Eigen::MatrixXd& test_inputs, Prediction* prediction,
+                                   std::string* error) const {
   if (!likelihood_) {
     if (error) *error = "the model is not fitted (call Fit or Condition first)";
     return false;

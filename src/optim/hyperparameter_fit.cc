@@ -7,6 +7,7 @@
 
 #include <ceres/gradient_problem.h>
 #include <ceres/gradient_problem_solver.h>
+#include <ceres/iteration_callback.h>
 
 namespace levgp {
 namespace {
@@ -57,7 +58,7 @@ class NegativeLogMarginal : public ceres::FirstOrderFunction {
     try {
       Kernel kernel = likelihood_->kernel();
       kernel.SetLogHyperparameters(LogHyper(u));
-      likelihood_->SetKernel(kernel);
+      if (!likelihood_->SetKernel(kernel)) return false;
       LikelihoodEvaluation evaluation;
       std::string error;
       if (!likelihood_->Evaluate(leverage_, false, gradient != nullptr, &evaluation, &error))
@@ -83,6 +84,30 @@ class NegativeLogMarginal : public ceres::FirstOrderFunction {
   std::vector<int> free_;
   Eigen::VectorXd lower_;
   Eigen::VectorXd upper_;
+};
+
+// Ceres calls this after every iteration; it must not throw (a throwing should_stop is treated as a
+// request to stop).
+class StopCallback : public ceres::IterationCallback {
+ public:
+  StopCallback(const std::function<bool()>* should_stop, bool* stopped)
+      : should_stop_(should_stop), stopped_(stopped) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary&) override {
+    bool stop = true;
+    try {
+      stop = (*should_stop_)();
+    } catch (...) {
+    }
+    if (stop) {
+      *stopped_ = true;
+      return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    }
+    return ceres::SOLVER_CONTINUE;
+  }
+
+ private:
+  const std::function<bool()>* should_stop_;
+  bool* stopped_;
 };
 
 }  // namespace
@@ -214,6 +239,9 @@ bool HyperparameterFit::Fit(MarginalLikelihood* likelihood, const Eigen::VectorX
   solver_options.gradient_tolerance = options_.gradient_tolerance;
   solver_options.logging_type = ceres::SILENT;
   solver_options.minimizer_progress_to_stdout = false;
+  bool stopped = false;
+  StopCallback stop_callback(&options_.should_stop, &stopped);
+  if (options_.should_stop) solver_options.callbacks.push_back(&stop_callback);
   ceres::GradientProblemSolver::Summary ceres_summary;
   ceres::Solve(solver_options, problem, u.data(), &ceres_summary);
   Kernel best = initial;
@@ -233,8 +261,9 @@ bool HyperparameterFit::Fit(MarginalLikelihood* likelihood, const Eigen::VectorX
   *kernel = best;
   summary->iterations = static_cast<int>(ceres_summary.iterations.size());
   summary->final_log_marginal_likelihood = evaluation.log_marginal_likelihood;
-  summary->converged = ceres_summary.termination_type == ceres::CONVERGENCE;
-  summary->message = ceres_summary.message;
+  summary->cancelled = stopped;
+  summary->converged = !stopped && ceres_summary.termination_type == ceres::CONVERGENCE;
+  summary->message = stopped ? "cancelled (should_stop)" : ceres_summary.message;
   summary->seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   return true;

@@ -41,6 +41,8 @@ const char* ToString(LeverageOptimizer::Termination termination) {
       return "max_iterations";
     case LeverageOptimizer::Termination::kNumericalFailure:
       return "numerical_failure";
+    case LeverageOptimizer::Termination::kCancelled:
+      return "cancelled";
     default:
       return "not_run";
   }
@@ -164,6 +166,11 @@ void LeverageOptimizer::Minimize(LeverageObjective* objective, Eigen::VectorXd* 
   summary->termination = Termination::kMaxIterations;
   summary->message = "reached max_iterations";
   for (int iteration = 1; iteration <= options_.max_iterations; ++iteration) {
+    if (options_.should_stop && options_.should_stop()) {
+      summary->termination = Termination::kCancelled;
+      summary->message = "cancelled (should_stop) before iteration " + std::to_string(iteration);
+      break;
+    }
     // Gradient at the extrapolated point when accelerating (one more evaluation), else at g.
     Eigen::VectorXd base = g;
     double f_base = f;
@@ -233,6 +240,7 @@ void LeverageOptimizer::Minimize(LeverageObjective* objective, Eigen::VectorXd* 
     record.seconds = elapsed();
     summary->trace.push_back(record);
     if (options_.progress) options_.progress(iteration, F, lml, record.sparsity, record.seconds);
+    if (options_.on_iterate) options_.on_iterate(g);
     if (projected_gradient_norm <= options_.gradient_tolerance) {
       summary->termination = Termination::kGradientTolerance;
       summary->message = "projected gradient norm below gradient_tolerance";

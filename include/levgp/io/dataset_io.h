@@ -50,6 +50,11 @@ struct LEVGP_EXPORT Table {
 /// value, no data rows. On failure *table is left unspecified.
 LEVGP_EXPORT bool ReadCsv(const std::string& path, Table* table, std::string* error);
 
+/// ReadCsv on text already in memory: `content` is the whole file, `path` only names it in error
+/// messages and in table->path. Same rules and errors as ReadCsv (the fuzzing entry point).
+LEVGP_EXPORT bool ParseCsv(const std::string& content, const std::string& path, Table* table,
+                           std::string* error);
+
 /// Copies the named columns of `table`, in the order given, into *out (rows x names.size()). A name
 /// may appear more than once. Error: "FILE: no column 'x3' (columns: a, b, c)".
 LEVGP_EXPORT bool SelectColumns(const Table& table, const std::vector<std::string>& names,

@@ -21,6 +21,7 @@
 
 #include "levgp/export.h"
 
+#include <cstdint>
 #include <memory>
 #include <string>
 #include <vector>
@@ -58,6 +59,37 @@ LEVGP_EXPORT bool SaveModel(const LeveragedGP& model, const ModelMetadata& meta,
 /// sizes that do not agree, invalid hyperparameters, and a failing Condition.
 LEVGP_EXPORT bool LoadModel(const std::string& path, std::unique_ptr<LeveragedGP>* model,
                             ModelMetadata* meta, std::string* error);
+
+/// LoadModel on a document already in memory; `path` only names it in error messages (the fuzzing
+/// entry point). Same checks and errors as LoadModel.
+LEVGP_EXPORT bool ParseModel(const std::string& text, const std::string& path,
+                             std::unique_ptr<LeveragedGP>* model, ModelMetadata* meta,
+                             std::string* error);
+
+/// A fit in progress, as `levgp fit --checkpoint` writes it: the leverages and the kernel of the
+/// latest completed step, and a fingerprint of the data they belong to, so that a resume on other
+/// data is refused. Layout: { "format": "levgp-checkpoint", "format_version": 1,
+/// "data_fingerprint": "DECIMAL", "stage": k, "kernel": {as in a model file}, "n": n,
+/// "leverage": [..] }.
+struct LEVGP_EXPORT Checkpoint {
+  Kernel kernel = Kernel::SquaredExponential(1.0, 1.0, 0.01);
+  Eigen::VectorXd leverage;
+  std::uint64_t data_fingerprint = 0;
+  /// Leverage steps completed when it was written (informational).
+  int stage = 0;
+};
+inline constexpr const char* kCheckpointFormat = "levgp-checkpoint";
+inline constexpr int kCheckpointFormatVersion = 1;
+
+/// FNV-1a hash of the shapes and the bytes of the inputs and outputs.
+LEVGP_EXPORT std::uint64_t DataFingerprint(const Eigen::MatrixXd& inputs,
+                                           const Eigen::MatrixXd& outputs);
+/// Writes *checkpoint atomically (WriteFileAtomically): a reader sees the old or the new one.
+LEVGP_EXPORT bool SaveCheckpoint(const Checkpoint& checkpoint, const std::string& path,
+                                 std::string* error);
+/// Reads a checkpoint; errors name the file and the bad field. *checkpoint is unspecified on failure.
+LEVGP_EXPORT bool LoadCheckpoint(const std::string& path, Checkpoint* checkpoint,
+                                 std::string* error);
 
 }  // namespace levgp
 

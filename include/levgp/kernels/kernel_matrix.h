@@ -27,7 +27,9 @@ class LEVGP_EXPORT KernelMatrix {
 
   /// Recomputes B for a new kernel. On the sparse path the neighbour pattern is rebuilt only when the
   /// support changed, and *pattern_changed (optional) says whether the new pattern differs from the
-  /// old one (a new symbolic analysis is then needed).
+  /// old one (a new symbolic analysis is then needed). Low level: throws std::invalid_argument for a
+  /// non-compact kernel on sparse storage, and std::bad_alloc / std::length_error (more non-zeros
+  /// than an int index holds) from the pattern; MarginalLikelihood::SetKernel checks and catches.
   void SetKernel(const Kernel& kernel, bool* pattern_changed = nullptr);
 
   /// Dense K (full symmetric n x n). Dense storage only.

@@ -44,8 +44,13 @@ struct LEVGP_EXPORT LikelihoodOptions {
   int probes = 64;
   /// Seed of the probes; each evaluation draws fresh probes from (seed, evaluation count).
   std::uint64_t seed = 1;
-  /// OpenMP threads for assembly and gradient loops; 0 = the OpenMP default.
+  /// OpenMP threads for assembly and gradient loops; 0 = the OpenMP default. Results are
+  /// bit-identical for a fixed thread count (static schedules, per-thread partial sums added in
+  /// thread order) and agree to rounding across thread counts.
   int threads = 0;
+  /// Refuse (LeveragedGP::Fit/Condition, CheckMemory) a problem whose EstimateMemoryBytes exceeds
+  /// this many bytes. 0 = kDefaultMemoryShare of the physical memory; infinity disables the check.
+  double max_memory_bytes = 0.0;
 
   bool IsValid(std::string* error) const;
 };
@@ -65,14 +70,19 @@ struct LEVGP_EXPORT LikelihoodEvaluation {
 /// analysis unless the sparsity pattern of K changes.
 class LEVGP_EXPORT MarginalLikelihood {
  public:
-  /// inputs n x d, outputs n x m (copied).
+  /// inputs n x d, outputs n x m (copied). Builds the kernel matrix, so it may throw std::bad_alloc
+  /// or std::length_error on a problem too large for memory; call CheckMemory first (LeveragedGP
+  /// does, and catches).
   MarginalLikelihood(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                      const Kernel& kernel, Modulation modulation,
                      const LikelihoodOptions& options = LikelihoodOptions());
   ~MarginalLikelihood();
 
   /// Replaces the hyperparameters. Keeps the symbolic analysis unless the pattern of K changed.
-  void SetKernel(const Kernel& kernel);
+  /// Returns false (and keeps the previous kernel) when the kernel does not fit the storage chosen
+  /// at construction (a non-compact kernel on the sparse path), is invalid, or building the pattern
+  /// fails (out of memory, more non-zeros than an int index holds). Never throws.
+  bool SetKernel(const Kernel& kernel, std::string* error = nullptr);
 
   /// Evaluates L at `leverage` (n values), with the requested gradients. Returns false with a message
   /// when K cannot be factorised even with jitter, or the result is not finite.
@@ -95,6 +105,9 @@ class LEVGP_EXPORT MarginalLikelihood {
   int evaluations() const { return evaluations_; }
 
  private:
+  bool EvaluateUnguarded(const Eigen::VectorXd& leverage, bool want_leverage_gradient,
+                         bool want_hyper_gradient, LikelihoodEvaluation* result,
+                         std::string* error);
   bool FactorizeAt(const Eigen::VectorXd& leverage, double* jitter, std::string* error);
   void ExactGradients(const Eigen::VectorXd& leverage, bool want_leverage, bool want_hyper,
                       LikelihoodEvaluation* result) const;
@@ -112,6 +125,8 @@ class LEVGP_EXPORT MarginalLikelihood {
   Eigen::VectorXd factorized_leverage_;  ///< Leverage of the current factorisation (empty: none).
   double factorized_jitter_ = 0.0;
   int evaluations_ = 0;
+  /// Why the kernel given to the constructor was refused (Evaluate then fails with it).
+  std::string setup_error_;
 };
 
 /// Chooses the storage for kAuto (see LikelihoodOptions) without building K: compact kernels are
@@ -119,6 +134,30 @@ class LEVGP_EXPORT MarginalLikelihood {
 LEVGP_EXPORT KernelMatrix::Storage ChooseStorage(const Eigen::MatrixXd& inputs,
                                                  const Kernel& kernel,
                                                  const LikelihoodOptions& options);
+
+/// Share of the physical memory that max_memory_bytes = 0 allows.
+inline constexpr double kDefaultMemoryShare = 0.75;
+/// Physical memory of the machine in bytes (sysconf), or 0 when unknown.
+LEVGP_EXPORT double PhysicalMemoryBytes();
+
+/// Peak memory a MarginalLikelihood fit with these inputs, m outputs and kernel needs, in bytes,
+/// estimated without building anything (docs/reliability.md derives it). Dense: 4 n^2 doubles
+/// (base kernel matrix, assembled K, its Cholesky factor, K^-1 for the gradient) plus O(n (d + m)).
+/// Sparse: the pattern's non-zeros estimated from sampled pairs (as ChooseStorage), times
+/// 4 copies (base, K, inverse subset, CHOLMOD's input) of 12 bytes, plus the factor's fill
+/// estimated as nnz(K) times a fill factor of 3 + log2(n) (nested dissection on 2-D-like
+/// patterns), plus the dense per-sample arrays. *storage (optional) receives the storage used.
+LEVGP_EXPORT double EstimateMemoryBytes(const Eigen::MatrixXd& inputs, int num_outputs,
+                                        const Kernel& kernel, const LikelihoodOptions& options,
+                                        KernelMatrix::Storage* storage = nullptr);
+
+/// Refuses a problem whose EstimateMemoryBytes exceeds options.max_memory_bytes (or its default),
+/// with a message naming the estimate, the limit and how to raise it. Fast: no matrix is built.
+LEVGP_EXPORT bool CheckMemory(const Eigen::MatrixXd& inputs, int num_outputs, const Kernel& kernel,
+                              const LikelihoodOptions& options, std::string* error);
+
+/// "1.5 GiB": a byte count for messages.
+LEVGP_EXPORT std::string FormatBytes(double bytes);
 
 }  // namespace levgp
 

@@ -4,6 +4,7 @@
 
 #include "levgp/export.h"
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -79,6 +80,19 @@ class LEVGP_EXPORT LeveragedGP {
     double alternation_tolerance = 1e-4;
     /// Optional group id per sample: all samples of one group share one leverage.
     std::vector<int> groups;
+    /// With fit_hyperparameters: fit the plain GP's hyperparameters (all g = 1) before the first
+    /// leverage step. Turn off when resuming from a checkpoint whose kernel is already fitted.
+    bool initial_hyperparameter_fit = true;
+    /// Cancellation: polled by every optimiser at every iteration (PLM, flip search, LBFGS); when it
+    /// returns true Fit stops, returns false and sets Summary::cancelled. Must be cheap, thread-safe
+    /// to call from the fitting thread (e.g. read a std::atomic<bool> set by a signal handler) and
+    /// must not throw. May be empty.
+    std::function<bool()> should_stop;
+    /// Called after every accepted leverage iteration (PLM iteration or flip round) and after every
+    /// hyperparameter refit, with the per-sample leverages and the current kernel: the state a
+    /// resume (StartRule::kGiven, initial_hyperparameter_fit = false) continues from. The CLI's
+    /// --checkpoint writes it. Must not throw. May be empty.
+    std::function<void(const Eigen::VectorXd& leverage, const Kernel& kernel)> checkpoint;
 
     bool IsValid(std::string* error) const;
   };
@@ -93,7 +107,12 @@ class LEVGP_EXPORT LeveragedGP {
     double final_objective = 0.0;
     double final_log_marginal_likelihood = 0.0;
     double sparsity = 0.0;
+    /// Diagonal jitter added to K for the final factorisation (0 if none): K was not numerically
+    /// positive definite, and the model is that of noise variance w2 + jitter. The schedule is
+    /// 1e-10, 1e-9, ..., 1e-4 times the mean diagonal of K (docs/reliability.md).
     double jitter = 0.0;
+    /// Fit was stopped by Options::should_stop (success is false).
+    bool cancelled = false;
     std::vector<LeverageOptimizer::Summary> optimizer;
     std::vector<BinaryLeverageSearch::Summary> binary;
     std::vector<HyperparameterFit::Summary> hyperparameters;
@@ -108,7 +127,10 @@ class LEVGP_EXPORT LeveragedGP {
   LeveragedGP& operator=(LeveragedGP&&) noexcept;
 
   /// Robust fit on inputs (n x d) and outputs (n x m). `initial_leverage` is used by StartRule::kGiven
-  /// (empty otherwise). Returns false (with summary->message) on bad input or numerical failure.
+  /// (empty otherwise). Returns false (with summary->message) on bad input (empty, mismatched or
+  /// non-finite data, invalid kernel or options), a problem above the memory limit
+  /// (LikelihoodOptions::max_memory_bytes), numerical failure, or cancellation. Never throws:
+  /// Fit, Condition and Predict turn any exception (std::bad_alloc) into false and a message.
   bool Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, Summary* summary,
            const Eigen::VectorXd& initial_leverage = Eigen::VectorXd());
 
@@ -132,6 +154,12 @@ class LEVGP_EXPORT LeveragedGP {
 
  private:
   bool Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, std::string* error);
+  bool FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                    Summary* summary, const Eigen::VectorXd& initial_leverage);
+  bool ConditionUnguarded(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                          const Eigen::VectorXd& leverage, std::string* error);
+  bool PredictUnguarded(const Eigen::MatrixXd& test_inputs, Prediction* prediction,
+                        std::string* error) const;
   Eigen::VectorXd StartingLeverage(const Eigen::VectorXd& initial_leverage);
   bool FitProximal(Summary* summary, const Eigen::VectorXd& initial_leverage);
   bool FitBinary(Summary* summary, const Eigen::VectorXd& initial_leverage);

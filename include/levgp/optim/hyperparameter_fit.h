@@ -5,6 +5,7 @@
 
 #include "levgp/export.h"
 
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -28,6 +29,9 @@ class LEVGP_EXPORT HyperparameterFit {
     int max_iterations = 100;
     double function_tolerance = 1e-9;
     double gradient_tolerance = 1e-8;
+    /// Polled after every LBFGS iteration; returning true stops the fit (Summary::cancelled; the
+    /// best kernel so far is kept, never one worse than the start). Must not throw. May be empty.
+    std::function<bool()> should_stop;
 
     bool IsValid(int num_hyperparameters, std::string* error) const;
   };
@@ -36,6 +40,7 @@ class LEVGP_EXPORT HyperparameterFit {
     bool converged = false;
     std::string message = "Fit was not called.";
     int iterations = 0;
+    bool cancelled = false;  ///< Stopped by Options::should_stop.
     double initial_log_marginal_likelihood = 0.0;
     double final_log_marginal_likelihood = 0.0;
     double seconds = 0.0;

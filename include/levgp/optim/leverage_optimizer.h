@@ -91,6 +91,12 @@ class LEVGP_EXPORT LeverageOptimizer {
     std::function<void(int iteration, double objective, double log_marginal_likelihood,
                        double sparsity, double seconds)>
         progress;
+    /// Polled before every iteration; returning true stops the run with Termination::kCancelled
+    /// (the CLI sets it from SIGINT). Must be cheap and must not throw. May be empty.
+    std::function<bool()> should_stop;
+    /// Called after every accepted iteration with the current parameters (the CLI writes its
+    /// --checkpoint from here, throttled). Must not throw. May be empty.
+    std::function<void(const Eigen::VectorXd& parameters)> on_iterate;
 
     bool IsValid(std::string* error) const;
   };
@@ -101,6 +107,7 @@ class LEVGP_EXPORT LeverageOptimizer {
     kGradientTolerance,
     kMaxIterations,
     kNumericalFailure,
+    kCancelled,  ///< Options::should_stop returned true; the parameters are the last iterate.
   };
 
   struct LEVGP_EXPORT IterationRecord {
