@@ -39,7 +39,14 @@ struct DataArgs {
   std::string solver = "auto";
   /// One length scale per input dimension (hyperparameters scale1..scaleD in --hyper).
   bool ard = false;
+  /// --max-memory: "2G", "512M", "1.5GiB", "unlimited"; empty: the library default.
+  std::string max_memory;
 };
+
+/// Parses a --max-memory value into bytes: a positive number with an optional binary suffix
+/// K, M, G, T (also KB/KiB, ...; powers of 1024) or none (bytes); "unlimited" or "none" gives
+/// infinity. Errors name the flag and the value.
+bool ParseMemoryLimit(const std::string& text, double* bytes, std::string* error);
 
 /// The data named by DataArgs, read and checked.
 struct LoadedData {
@@ -125,8 +132,16 @@ struct FitArgs {
   std::string model;
   std::string report;
   bool quiet = false;
+  /// --checkpoint FILE: written every checkpoint_interval seconds and when interrupted; resumed
+  /// from when it exists. --resume FILE: resume from FILE (and keep checkpointing to --checkpoint).
+  std::string checkpoint;
+  double checkpoint_interval = 10.0;
+  std::string resume;
 };
 int RunFit(const FitArgs& args);
+
+/// Exit code of a fit stopped by SIGINT or SIGTERM (128 + SIGINT, as shells report it).
+inline constexpr int kExitInterrupted = 130;
 
 struct PredictArgs {
   std::string model;

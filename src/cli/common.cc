@@ -1,8 +1,10 @@
 // Helpers shared by the subcommands: data loading, --hyper parsing, JSON reports.
 #include <unistd.h>
 
+#include <cctype>
 #include <charconv>
 #include <cmath>
+#include <limits>
 #include <cstdio>
 #include <iostream>
 #include <set>
@@ -221,6 +223,41 @@ bool ApplyHyperSpec(const std::string& spec, bool require_all, Kernel* kernel, s
   *kernel = wendland ? Kernel::Wendland(signal_variance, scale, noise_variance, smoothness)
                      : Kernel::SquaredExponential(signal_variance, scale, noise_variance);
   kernel->set_input_scales(input_scales);
+  return true;
+}
+
+bool ParseMemoryLimit(const std::string& text_in, double* bytes, std::string* error) {
+  const std::string text = Trimmed(text_in);
+  if (text.empty()) {
+    *bytes = 0.0;  // the library default
+    return true;
+  }
+  if (text == "unlimited" || text == "none") {
+    *bytes = std::numeric_limits<double>::infinity();
+    return true;
+  }
+  size_t split = text.size();
+  while (split > 0 && std::isalpha(static_cast<unsigned char>(text[split - 1]))) --split;
+  std::string suffix = text.substr(split);
+  for (char& c : suffix) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+  double value = 0.0;
+  double scale = 0.0;
+  if (suffix.empty() || suffix == "B") {
+    scale = 1.0;
+  } else {
+    const std::string units = "KMGTP";
+    const size_t power = units.find(suffix[0]);
+    const std::string rest = suffix.substr(1);
+    if (power != std::string::npos && (rest.empty() || rest == "B" || rest == "IB"))
+      scale = std::pow(1024.0, static_cast<double>(power + 1));
+  }
+  if (scale == 0.0 || !ParseStrictDouble(text.substr(0, split), &value) || !std::isfinite(value) ||
+      value <= 0.0) {
+    *error = "--max-memory: bad value '" + text +
+             "' (expected a positive size such as 512M, 2G or 1.5GiB, or 'unlimited')";
+    return false;
+  }
+  *bytes = value * scale;
   return true;
 }
 

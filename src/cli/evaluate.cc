@@ -34,13 +34,21 @@ int RunEvaluate(const EvaluateArgs& args) {
     return Fail(kExitUsage, "--gradient: unknown method '" + args.gradient +
                                 "' (expected exact or stochastic)");
   }
+  if (!ParseMemoryLimit(args.data.max_memory, &options.max_memory_bytes, &error))
+    return Fail(kExitUsage, error);
   if (!options.IsValid(&error)) return Fail(kExitUsage, "invalid options: " + error);
+  if (!CheckMemory(data.inputs, static_cast<int>(data.outputs.cols()), kernel, options, &error))
+    return Fail(kExitFailure, error);
 
   MarginalLikelihood likelihood(data.inputs, data.outputs, kernel, data.modulation, options);
   LikelihoodEvaluation evaluation;
   if (!likelihood.Evaluate(data.leverage, /*want_leverage_gradient=*/true,
                            /*want_hyper_gradient=*/true, &evaluation, &error)) {
     return Fail(kExitFailure, "evaluation failed: " + error);
+  }
+  if (evaluation.jitter > 0.0) {
+    Warn("K was not numerically positive definite: the factorisation added a diagonal jitter of " +
+         FormatDouble(evaluation.jitter) + " (reported as \"jitter\")");
   }
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -1,6 +1,11 @@
 // levgp fit: robust fit of the leverages (and optionally the hyperparameters), saved as a model
 // file.
+#include <signal.h>
+#include <sys/stat.h>
+
+#include <atomic>
 #include <chrono>
+#include <csignal>
 #include <cstdio>
 #include <iostream>
 #include <map>
@@ -32,6 +37,47 @@ std::vector<int> GroupsFromColumn(const Table& table, int column) {
   return groups;
 }
 
+// SIGINT / SIGTERM: the handler only sets this flag (async-signal-safe); the optimisers poll it
+// through LeveragedGP::Options::should_stop and stop at their next iteration. A second signal
+// gets the default action (the user insists), which still leaves no partial output: every file
+// is written to a temporary name and renamed.
+std::atomic<bool> interrupted{false};
+static_assert(std::atomic<bool>::is_always_lock_free, "the signal handler needs a lock-free flag");
+
+extern "C" void OnInterrupt(int signal_number) {
+  if (interrupted.exchange(true)) {
+    ::signal(signal_number, SIG_DFL);
+    ::raise(signal_number);
+  }
+}
+
+// Installs the handler for the lifetime of a fit and restores the previous one after.
+class InterruptScope {
+ public:
+  InterruptScope() {
+    interrupted = false;
+    struct sigaction action {};
+    action.sa_handler = &OnInterrupt;
+    sigemptyset(&action.sa_mask);
+    action.sa_flags = 0;
+    ::sigaction(SIGINT, &action, &old_int_);
+    ::sigaction(SIGTERM, &action, &old_term_);
+  }
+  ~InterruptScope() {
+    ::sigaction(SIGINT, &old_int_, nullptr);
+    ::sigaction(SIGTERM, &old_term_, nullptr);
+  }
+
+ private:
+  struct sigaction old_int_ {};
+  struct sigaction old_term_ {};
+};
+
+bool FileExists(const std::string& path) {
+  struct stat info {};
+  return ::stat(path.c_str(), &info) == 0;
+}
+
 }  // namespace
 
 int RunFit(const FitArgs& args) {
@@ -40,6 +86,9 @@ int RunFit(const FitArgs& args) {
   if (!CheckWritable(args.model, &error)) return Fail(kExitUsage, "--model: " + error);
   if (!args.report.empty() && !CheckWritable(args.report, &error)) {
     return Fail(kExitUsage, "--report: " + error);
+  }
+  if (!args.checkpoint.empty() && !CheckWritable(args.checkpoint, &error)) {
+    return Fail(kExitUsage, "--checkpoint: " + error);
   }
   LoadedData data;
   if (!LoadData(args.data, &data)) return kExitUsage;
@@ -52,6 +101,8 @@ int RunFit(const FitArgs& args) {
   FromString(args.gradient, &options.likelihood.gradient);  // CLI11 has checked the spelling
   options.likelihood.probes = args.probes;
   options.likelihood.seed = args.seed;
+  if (!ParseMemoryLimit(args.data.max_memory, &options.likelihood.max_memory_bytes, &error))
+    return Fail(kExitUsage, error);
   if (!FromString(args.regularizer, &options.optimizer.regularizer)) {
     return Fail(kExitUsage, "--regularizer: unknown regularizer '" + args.regularizer +
                                 "' (expected l1, l2 or none)");
@@ -108,6 +159,77 @@ int RunFit(const FitArgs& args) {
     return Fail(kExitUsage, "--hyper: " + error);
   }
 
+  // Resume: from --resume, or from an existing --checkpoint. The checkpoint must belong to this
+  // data (fingerprint) and kernel type; its kernel and leverages replace the start.
+  const std::uint64_t fingerprint = DataFingerprint(data.inputs, data.outputs);
+  Eigen::VectorXd resumed_leverage;
+  const std::string resume_path =
+      !args.resume.empty() ? args.resume
+                           : (!args.checkpoint.empty() && FileExists(args.checkpoint) ? args.checkpoint
+                                                                                      : "");
+  if (!resume_path.empty()) {
+    Checkpoint checkpoint;
+    if (!LoadCheckpoint(resume_path, &checkpoint, &error)) return Fail(kExitUsage, error);
+    if (checkpoint.leverage.size() != data.inputs.rows() ||
+        checkpoint.data_fingerprint != fingerprint) {
+      return Fail(kExitUsage, resume_path + ": the checkpoint belongs to other data (" +
+                                  std::to_string(checkpoint.leverage.size()) +
+                                  " samples, different values); delete it or choose another file");
+    }
+    if (checkpoint.kernel.type() != kernel.type() ||
+        checkpoint.kernel.input_scales().size() != kernel.input_scales().size()) {
+      return Fail(kExitUsage, resume_path + ": the checkpoint's kernel (" +
+                                  ToString(checkpoint.kernel.type()) +
+                                  ") does not match --kernel/--ard");
+    }
+    if (!checkpoint.kernel.IsValid(static_cast<int>(data.inputs.cols()), &error))
+      return Fail(kExitUsage, resume_path + ": " + error);
+    if (!args.data.hyper.empty()) Warn("--hyper is ignored: resuming from " + resume_path);
+    kernel = checkpoint.kernel;
+    resumed_leverage = checkpoint.leverage.cwiseMax(0.0).cwiseMin(1.0);
+    options.start = StartRule::kGiven;
+    options.initial_hyperparameter_fit = false;
+    if (!args.quiet) {
+      std::fprintf(stderr, "levgp: resuming from %s (%d of %d samples flagged)\n",
+                   resume_path.c_str(), static_cast<int>((resumed_leverage.array() < 0.5).count()),
+                   static_cast<int>(resumed_leverage.size()));
+    }
+  }
+
+  // Checkpoints: the latest state is kept on every iteration, written every checkpoint_interval
+  // seconds, and once more if the fit is interrupted.
+  struct CheckpointState {
+    Checkpoint latest;
+    bool has_state = false;
+    bool write_failed = false;
+    Clock::time_point last_write = Clock::now();
+  };
+  auto checkpoint_state = std::make_shared<CheckpointState>();
+  checkpoint_state->latest.data_fingerprint = fingerprint;
+  checkpoint_state->latest.kernel = kernel;
+  auto write_checkpoint = [checkpoint_state, path = args.checkpoint]() {
+    std::string write_error;
+    if (!SaveCheckpoint(checkpoint_state->latest, path, &write_error)) {
+      if (!checkpoint_state->write_failed) Warn("checkpoint not written: " + write_error);
+      checkpoint_state->write_failed = true;
+      return false;
+    }
+    checkpoint_state->last_write = Clock::now();
+    return true;
+  };
+  if (!args.checkpoint.empty()) {
+    const double interval = args.checkpoint_interval;
+    options.checkpoint = [checkpoint_state, write_checkpoint, interval](
+                             const Eigen::VectorXd& leverage, const Kernel& current) {
+      checkpoint_state->latest.leverage = leverage;
+      checkpoint_state->latest.kernel = current;
+      ++checkpoint_state->latest.stage;
+      checkpoint_state->has_state = true;
+      if (SecondsSince(checkpoint_state->last_write) >= interval) write_checkpoint();
+    };
+  }
+  options.should_stop = [] { return interrupted.load(std::memory_order_relaxed); };
+
   if (!args.quiet) {
     // About one line per second: the callback fires every PLM iteration.
     auto last_print = std::make_shared<Clock::time_point>(Clock::now());
@@ -141,16 +263,38 @@ int RunFit(const FitArgs& args) {
   LeveragedGP model(kernel, options);
   LeveragedGP::Summary summary;
   const Eigen::VectorXd initial =
-      options.start == StartRule::kGiven ? data.leverage : Eigen::VectorXd();
-  const bool fitted = model.Fit(data.inputs, data.outputs, &summary, initial);
+      resumed_leverage.size() > 0
+          ? resumed_leverage
+          : (options.start == StartRule::kGiven ? data.leverage : Eigen::VectorXd());
+  bool fitted = false;
+  {
+    const InterruptScope interrupt_scope;
+    fitted = model.Fit(data.inputs, data.outputs, &summary, initial);
+  }
   std::cerr << summary.BriefReport() << std::endl;
+  if (!fitted && (summary.cancelled || interrupted)) {
+    std::string saved;
+    if (!args.checkpoint.empty() && checkpoint_state->has_state && write_checkpoint())
+      saved = "; the latest state is in " + args.checkpoint + " (rerun to resume)";
+    return Fail(kExitInterrupted, "interrupted: no model or report written" + saved);
+  }
   if (!fitted) return Fail(kExitFailure, "fit failed: " + summary.message);
+  if (summary.jitter > 0.0) {
+    Warn("K was not numerically positive definite: the final factorisation added a diagonal "
+         "jitter of " + FormatDouble(summary.jitter) + " (reported as \"jitter\")");
+  }
 
   ModelMetadata meta;
   meta.input_columns = data.input_names;
   meta.output_columns = data.output_names;
   meta.description = "levgp fit --data " + args.data.data;
   if (!SaveModel(model, meta, args.model, &error)) return Fail(kExitFailure, error);
+  if (!args.checkpoint.empty()) {
+    // The fit is complete: the checkpoint now records the final state.
+    checkpoint_state->latest.leverage = model.leverage();
+    checkpoint_state->latest.kernel = model.kernel();
+    write_checkpoint();
+  }
 
   if (!args.report.empty()) {
     // Iterations of the leverage optimiser over all alternations: PLM iterations, or flip rounds.

@@ -39,6 +39,9 @@ void AddDataFlags(CLI::App* command, DataArgs* data, bool hyper_required) {
   command->add_option("--solver", data->solver, "Factorisation: dense | cholmod | auto")
       ->check(CLI::IsMember({"dense", "cholmod", "auto"}))
       ->capture_default_str();
+  command->add_option("--max-memory", data->max_memory,
+                      "Refuse problems whose estimated memory exceeds this (e.g. 2G, 512M, "
+                      "unlimited; default 75% of physical memory)");
 }
 
 int Run(int argc, char** argv) {
@@ -100,6 +103,16 @@ int Run(int argc, char** argv) {
   fit_command->add_option("--model", fit.model, "Model JSON file to write")->required();
   fit_command->add_option("--report", fit.report, "Report JSON file");
   fit_command->add_flag("--quiet", fit.quiet, "No progress lines on stderr");
+  fit_command->add_option("--checkpoint", fit.checkpoint,
+                          "Write the leverages and hyperparameters to this file periodically "
+                          "(atomically); an existing checkpoint is resumed from");
+  fit_command
+      ->add_option("--checkpoint-interval", fit.checkpoint_interval,
+                   "Seconds between checkpoint writes")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  fit_command->add_option("--resume", fit.resume,
+                          "Resume from this checkpoint (same data; leverages and kernel)");
 
   levgp::cli::PredictArgs predict;
   CLI::App* predict_command =

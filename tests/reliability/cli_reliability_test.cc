@@ -1,0 +1,234 @@
+// The command line under interruption, checkpoints, memory limits and hostile flags (issue 6).
+#include <dirent.h>
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+namespace levgp {
+namespace {
+
+class CliReliability : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    char pattern[] = "/tmp/levgp_reliability_XXXXXX";
+    ASSERT_NE(mkdtemp(pattern), nullptr);
+    dir_ = pattern;
+  }
+  void TearDown() override { std::system(("rm -rf '" + dir_ + "'").c_str()); }
+
+  std::string Path(const std::string& name) const { return dir_ + "/" + name; }
+
+  std::string Field(const std::string& name, int n, unsigned seed = 1) {
+    std::mt19937 engine(seed);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    std::normal_distribution<double> noise(0.0, 0.05), outlier(0.0, 2.0);
+    std::ostringstream text;
+    text.precision(17);
+    text << "x1,x2,y\n";
+    for (int i = 0; i < n; ++i) {
+      const double a = u(engine), b = u(engine);
+      double y = std::sin(6 * a) * std::cos(4 * b) + noise(engine);
+      if (u(engine) < 0.15) y = outlier(engine);
+      text << a << "," << b << "," << y << "\n";
+    }
+    const std::string path = Path(name);
+    std::ofstream(path) << text.str();
+    return path;
+  }
+
+  std::vector<std::string> ListDir() const {
+    std::vector<std::string> names;
+    DIR* dir = opendir(dir_.c_str());
+    while (dirent* entry = readdir(dir)) {
+      const std::string name = entry->d_name;
+      if (name != "." && name != "..") names.push_back(name);
+    }
+    closedir(dir);
+    std::sort(names.begin(), names.end());
+    return names;
+  }
+
+  static std::string ReadText(const std::string& path) {
+    std::ifstream stream(path);
+    std::stringstream text;
+    text << stream.rdbuf();
+    return text.str();
+  }
+
+  // Starts the CLI with stderr to a file; returns the pid.
+  pid_t Start(const std::vector<std::string>& args, const std::string& err_path) {
+    const pid_t pid = fork();
+    if (pid == 0) {
+      const int fd = open(err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      dup2(fd, 2);
+      const int null = open("/dev/null", O_WRONLY);
+      dup2(null, 1);
+      std::vector<char*> argv;
+      argv.push_back(const_cast<char*>(LEVGP_CLI_PATH));
+      for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+      argv.push_back(nullptr);
+      execv(LEVGP_CLI_PATH, argv.data());
+      _exit(127);
+    }
+    return pid;
+  }
+
+  int Wait(pid_t pid) {
+    int status = 0;
+    waitpid(pid, &status, 0);
+    return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  }
+
+  int Run(const std::vector<std::string>& args, std::string* err) {
+    const std::string err_path = dir_ + ".err";  // outside the directory that ListDir checks
+    const int code = Wait(Start(args, err_path));
+    *err = ReadText(err_path);
+    std::remove(err_path.c_str());
+    return code;
+  }
+
+  // Waits until the fit prints its first progress line (it is then inside the optimisers).
+  void WaitForProgress(const std::string& err_path, double timeout_seconds) {
+    const auto start = std::chrono::steady_clock::now();
+    while (ReadText(err_path).find("levgp: stage") == std::string::npos &&
+           std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() <
+               timeout_seconds) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+  }
+
+  std::string dir_;
+};
+
+TEST_F(CliReliability, SigintDuringFitLeavesNoOutputFiles) {
+  const std::string data = Field("data.csv", 700);
+  const std::string err_path = dir_ + ".err";
+  const pid_t pid = Start({"fit", "--data", data, "--inputs", "x1,x2", "--outputs", "y",
+                           "--model", Path("model.json"), "--report", Path("report.json")},
+                          err_path);
+  WaitForProgress(err_path, 30.0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  ASSERT_EQ(kill(pid, SIGINT), 0);
+  const auto sent = std::chrono::steady_clock::now();
+  const int code = Wait(pid);
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - sent).count();
+  const std::string err = ReadText(err_path);
+  std::remove(err_path.c_str());
+  EXPECT_EQ(code, 130) << err;
+  EXPECT_NE(err.find("interrupted: no model or report written"), std::string::npos) << err;
+  EXPECT_LT(seconds, 20.0);  // stops at the next iteration, not at the end of the fit
+  EXPECT_EQ(ListDir(), std::vector<std::string>{"data.csv"});  // no model, report or temp file
+}
+
+TEST_F(CliReliability, InterruptedFitLeavesACheckpointThatResumes) {
+  const std::string data = Field("data.csv", 700);
+  const std::string err_path = dir_ + ".err";
+  const std::vector<std::string> args = {
+      "fit", "--data", data, "--inputs", "x1,x2", "--outputs", "y", "--model",
+      Path("model.json"), "--checkpoint", Path("state.json"), "--checkpoint-interval", "0"};
+  const pid_t pid = Start(args, err_path);
+  WaitForProgress(err_path, 30.0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  ASSERT_EQ(kill(pid, SIGTERM), 0);
+  const int code = Wait(pid);
+  const std::string err = ReadText(err_path);
+  std::remove(err_path.c_str());
+  ASSERT_EQ(code, 130) << err;
+  EXPECT_EQ(ListDir(), (std::vector<std::string>{"data.csv", "state.json"}));
+  const nlohmann::json state = nlohmann::json::parse(ReadText(Path("state.json")));
+  EXPECT_EQ(state["format"], "levgp-checkpoint");
+  EXPECT_EQ(state["n"], 700);
+  EXPECT_EQ(state["leverage"].size(), 700u);
+}
+
+TEST_F(CliReliability, CheckpointOfACompletedFitResumesToTheSameModel) {
+  const std::string data = Field("data.csv", 120);
+  std::vector<std::string> args = {"fit", "--data", data, "--inputs", "x1,x2", "--outputs", "y",
+                                   "--model", Path("model.json"), "--report", Path("report.json"),
+                                   "--checkpoint", Path("state.json"), "--quiet"};
+  std::string err;
+  ASSERT_EQ(Run(args, &err), 0) << err;
+  const nlohmann::json first = nlohmann::json::parse(ReadText(Path("report.json")));
+  ASSERT_EQ(Run(args, &err), 0) << err;  // the checkpoint exists now: resumed from it
+  const nlohmann::json second = nlohmann::json::parse(ReadText(Path("report.json")));
+  EXPECT_EQ(first["leverage"], second["leverage"]);
+  // Resuming on other data is refused, naming the file.
+  const std::string other = Field("other.csv", 120, 2);
+  args[2] = other;
+  EXPECT_EQ(Run(args, &err), 2);
+  EXPECT_NE(err.find("belongs to other data"), std::string::npos) << err;
+  // A corrupt checkpoint is refused with its place.
+  std::ofstream(Path("bad.json")) << "{\"format\": \"levgp-checkpoint\", \"format_version\": 1,";
+  args[2] = data;
+  args.push_back("--resume");
+  args.push_back(Path("bad.json"));
+  EXPECT_EQ(Run(args, &err), 2);
+  EXPECT_NE(err.find("bad.json: corrupt or truncated JSON"), std::string::npos) << err;
+}
+
+TEST_F(CliReliability, MaxMemoryRefusesWithTheEstimate) {
+  const std::string data = Field("data.csv", 300);
+  std::string err;
+  EXPECT_EQ(Run({"fit", "--data", data, "--inputs", "x1,x2", "--outputs", "y", "--model",
+                 Path("model.json"), "--max-memory", "1M"},
+                &err),
+            1);
+  EXPECT_NE(err.find("needs an estimated"), std::string::npos) << err;
+  EXPECT_NE(err.find("1.00 MiB"), std::string::npos) << err;
+  EXPECT_EQ(Run({"evaluate", "--data", data, "--inputs", "x1,x2", "--outputs", "y", "--hyper",
+                 "g2=1,l2=0.01,w2=0.01", "--report", Path("r.json"), "--max-memory", "100K"},
+                &err),
+            1);
+  EXPECT_NE(err.find("needs an estimated"), std::string::npos) << err;
+  for (const char* bad : {"-1G", "2X", "G", "nan", "1e999"}) {
+    EXPECT_EQ(Run({"fit", "--data", data, "--inputs", "x1,x2", "--outputs", "y", "--model",
+                   Path("model.json"), "--max-memory", bad},
+                  &err),
+              2)
+        << bad;
+    EXPECT_NE(err.find("--max-memory: bad value"), std::string::npos) << err;
+  }
+  EXPECT_EQ(Run({"evaluate", "--data", data, "--inputs", "x1,x2", "--outputs", "y", "--hyper",
+                 "g2=1,l2=0.01,w2=0.01", "--report", Path("r.json"), "--max-memory", "unlimited"},
+                &err),
+            0)
+      << err;
+  EXPECT_EQ(ListDir(), (std::vector<std::string>{"data.csv", "r.json"}));
+}
+
+TEST_F(CliReliability, JitterIsReported) {
+  // Every row twice and w2 tiny: K is singular to working precision.
+  std::ostringstream text;
+  text << "x,y\n";
+  for (int i = 0; i < 30; ++i) text << i / 30.0 << "," << std::sin(i / 5.0) << "\n";
+  for (int i = 0; i < 30; ++i) text << i / 30.0 << "," << std::sin(i / 5.0) << "\n";
+  std::ofstream(Path("dup.csv")) << text.str();
+  std::string err;
+  ASSERT_EQ(Run({"evaluate", "--data", Path("dup.csv"), "--inputs", "x", "--outputs", "y",
+                 "--hyper", "g2=1,l2=0.05,w2=1e-300", "--report", Path("r.json")},
+                &err),
+            0)
+      << err;
+  EXPECT_NE(err.find("jitter"), std::string::npos) << err;
+  const nlohmann::json report = nlohmann::json::parse(ReadText(Path("r.json")));
+  EXPECT_GT(report["jitter"].get<double>(), 0.0);
+}
+
+}  // namespace
+}  // namespace levgp
