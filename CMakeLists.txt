@@ -126,6 +126,15 @@ if(LEVGP_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()
 
+# libFuzzer targets (tests/fuzz/, clang only; scripts/fuzz.sh builds and runs them).
+option(LEVGP_BUILD_FUZZERS "Build the libFuzzer targets (needs clang)" OFF)
+if(LEVGP_BUILD_FUZZERS)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "LEVGP_BUILD_FUZZERS needs clang (cmake -DCMAKE_CXX_COMPILER=clang++)")
+  endif()
+  add_subdirectory(tests/fuzz)
+endif()
+
 # Installation: headers, both libraries, the CLI, the CMake package and a pkg-config file.
 install(TARGETS levgp EXPORT levgpTargets
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
