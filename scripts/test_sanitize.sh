@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# Builds the test suite with AddressSanitizer + UndefinedBehaviorSanitizer (LEVGP_SANITIZE=ON;
+# LeakSanitizer is part of ASan on Linux) in build-asan/ and runs it. The slowest tests (the
+# experiments, the installed-package and Python tests, the sklearn oracle and the long robust-fit
+# comparisons) are left out to keep CI short; they exercise no code that the others do not.
+#   scripts/test_sanitize.sh       environment: LEVGP_JOBS, LEVGP_ASAN_DIR, LEVGP_ASAN_EXCLUDE
+set -euo pipefail
+cd "$(dirname "$0")/.."
+jobs="${LEVGP_JOBS:-$(nproc)}"
+build="${LEVGP_ASAN_DIR:-build-asan}"
+exclude="${LEVGP_ASAN_EXCLUDE:-install_consumer|python_module|doxygen|Sklearn|FieldExperiment|Navigation|Experiment|Learner}"
+# -O1: a third of the compile time of -O2 and fast enough under ASan.
+cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=None -DCMAKE_CXX_FLAGS="-O1 -g" -DLEVGP_SANITIZE=ON \
+  -DLEVGP_BUILD_BENCHMARKS=OFF -DLEVGP_BUILD_PYTHON=OFF > /dev/null
+cmake --build "$build" -j "$jobs" --target levgp_tests levgp_cli
+export ASAN_OPTIONS="${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1:strict_string_checks=1}"
+export UBSAN_OPTIONS="${UBSAN_OPTIONS:-halt_on_error=1:print_stacktrace=1}"
+# Known leak-free-but-reported: none. Suppressions would go in tests/sanitizer/lsan.supp.
+export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
+ctest --test-dir "$build" --output-on-failure -j "$jobs" --timeout 900 -E "$exclude"
