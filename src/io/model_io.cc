@@ -153,6 +153,39 @@ class Reader {
   std::string* error_;
 };
 
+// The "kernel" object of a model or checkpoint file: type, hyperparameters by short name,
+// smoothness and ARD input scales.
+bool ReadKernel(const Json& document, Reader* reader_pointer, Kernel* kernel) {
+  Reader& reader = *reader_pointer;
+  const Json* kernel_json = reader.Field(document, "kernel", "");
+  if (kernel_json == nullptr) return false;
+  std::string type_text;
+  if (!reader.String(*kernel_json, "type", "kernel", &type_text)) return false;
+  KernelType type;
+  if (!FromString(type_text, &type)) {
+    return reader.Fail("field 'kernel.type' is '" + type_text + "', expected 'se' or 'wendland'");
+  }
+  const Json* hyper = reader.Field(*kernel_json, "hyperparameters", "kernel");
+  if (hyper == nullptr) return false;
+  const std::string where = "kernel.hyperparameters";
+  double signal_variance = 0.0, scale = 0.0, noise_variance = 0.0;
+  if (!reader.Number(*hyper, "g2", where, &signal_variance) ||
+      !reader.Number(*hyper, type == KernelType::kWendland ? "radius" : "l2", where, &scale) ||
+      !reader.Number(*hyper, "w2", where, &noise_variance)) {
+    return false;
+  }
+  int smoothness = 1;
+  if (!reader.Integer(*kernel_json, "smoothness", "kernel", &smoothness)) return false;
+  std::vector<double> input_scales;
+  if (!reader.Vector(*kernel_json, "input_scales", "kernel", &input_scales)) return false;
+  *kernel = type == KernelType::kWendland
+                ? Kernel::Wendland(signal_variance, scale, noise_variance, smoothness)
+                : Kernel::SquaredExponential(signal_variance, scale, noise_variance);
+  kernel->set_input_scales(input_scales);
+  return true;
+}
+
+
 bool ParseText(const std::string& text, const std::string& path, Json* document,
                std::string* error) {
   if (text.empty()) {
@@ -204,32 +237,8 @@ bool LoadFromDocument(const std::string& path, const Json& document,
                        std::to_string(kModelFormatVersion) + ")");
   }
 
-  // Kernel.
-  const Json* kernel_json = reader.Field(document, "kernel", "");
-  if (kernel_json == nullptr) return false;
-  std::string type_text;
-  if (!reader.String(*kernel_json, "type", "kernel", &type_text)) return false;
-  KernelType type;
-  if (!FromString(type_text, &type)) {
-    return reader.Fail("field 'kernel.type' is '" + type_text + "', expected 'se' or 'wendland'");
-  }
-  const Json* hyper = reader.Field(*kernel_json, "hyperparameters", "kernel");
-  if (hyper == nullptr) return false;
-  const std::string where = "kernel.hyperparameters";
-  double signal_variance = 0.0, scale = 0.0, noise_variance = 0.0;
-  if (!reader.Number(*hyper, "g2", where, &signal_variance)) return false;
-  if (!reader.Number(*hyper, type == KernelType::kWendland ? "radius" : "l2", where, &scale)) {
-    return false;
-  }
-  if (!reader.Number(*hyper, "w2", where, &noise_variance)) return false;
-  int smoothness = 1;
-  if (!reader.Integer(*kernel_json, "smoothness", "kernel", &smoothness)) return false;
-  std::vector<double> input_scales;
-  if (!reader.Vector(*kernel_json, "input_scales", "kernel", &input_scales)) return false;
-  Kernel kernel = type == KernelType::kWendland
-                      ? Kernel::Wendland(signal_variance, scale, noise_variance, smoothness)
-                      : Kernel::SquaredExponential(signal_variance, scale, noise_variance);
-  kernel.set_input_scales(input_scales);
+  Kernel kernel = Kernel::SquaredExponential(1.0, 1.0, 0.0);
+  if (!ReadKernel(document, &reader, &kernel)) return false;
 
   // Options that matter for prediction.
   LeveragedGP::Options options;
@@ -272,6 +281,7 @@ bool LoadFromDocument(const std::string& path, const Json& document,
   const int m = static_cast<int>(loaded_meta.output_columns.size());
   if (d == 0) return reader.Fail("field 'input_columns' is empty");
   if (m == 0) return reader.Fail("field 'output_columns' is empty");
+  const std::vector<double>& input_scales = kernel.input_scales();
   if (!input_scales.empty() && static_cast<int>(input_scales.size()) != d) {
     return reader.Fail("field 'kernel.input_scales' has " + std::to_string(input_scales.size()) +
                        " entries, expected " + std::to_string(d) + " (one per input column)");
@@ -495,31 +505,8 @@ bool CheckpointFromDocument(const std::string& path, const Json& document, Check
   }
   int stage = 0;
   if (!reader.Integer(document, "stage", "", &stage)) return false;
-  const Json* kernel_json = reader.Field(document, "kernel", "");
-  if (kernel_json == nullptr) return false;
-  std::string type_text;
-  if (!reader.String(*kernel_json, "type", "kernel", &type_text)) return false;
-  KernelType type;
-  if (!FromString(type_text, &type)) {
-    return reader.Fail("field 'kernel.type' is '" + type_text + "', expected 'se' or 'wendland'");
-  }
-  const Json* hyper = reader.Field(*kernel_json, "hyperparameters", "kernel");
-  if (hyper == nullptr) return false;
-  const std::string where = "kernel.hyperparameters";
-  double signal_variance = 0.0, scale = 0.0, noise_variance = 0.0;
-  if (!reader.Number(*hyper, "g2", where, &signal_variance) ||
-      !reader.Number(*hyper, type == KernelType::kWendland ? "radius" : "l2", where, &scale) ||
-      !reader.Number(*hyper, "w2", where, &noise_variance)) {
-    return false;
-  }
-  int smoothness = 1;
-  if (!reader.Integer(*kernel_json, "smoothness", "kernel", &smoothness)) return false;
-  std::vector<double> input_scales;
-  if (!reader.Vector(*kernel_json, "input_scales", "kernel", &input_scales)) return false;
-  Kernel kernel = type == KernelType::kWendland
-                      ? Kernel::Wendland(signal_variance, scale, noise_variance, smoothness)
-                      : Kernel::SquaredExponential(signal_variance, scale, noise_variance);
-  kernel.set_input_scales(input_scales);
+  Kernel kernel = Kernel::SquaredExponential(1.0, 1.0, 0.0);
+  if (!ReadKernel(document, &reader, &kernel)) return false;
   std::string kernel_error;
   if (!kernel.IsValid(0, &kernel_error)) return reader.Fail("invalid kernel: " + kernel_error);
   int n = 0;
