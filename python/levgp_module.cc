@@ -733,6 +733,96 @@ void DefineModule(py::module_& m) {
       },
       py::arg("leverage"), py::arg("is_outlier"), py::arg("threshold") = 0.5,
       "(recall, precision) of flagged samples (leverage < threshold) against the true outliers.");
+
+  // The experiments' methods and the field experiment (the navigation one is the CLI's).
+  m.def("learner_names", &LearnerNames, "Every method name make_learner knows.");
+  py::class_<Learner>(m, "Learner", "One of the experiments' methods (see learner_names()).")
+      .def_property_readonly("name", &Learner::name)
+      .def(
+          "fit",
+          [](Learner& learner, const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+             const std::vector<int>& groups) {
+            std::string error;
+            bool ok;
+            {
+              py::gil_scoped_release release;
+              ok = learner.Fit(inputs, outputs, groups, &error);
+            }
+            if (!ok) throw py::value_error(error);
+          },
+          py::arg("inputs"), py::arg("outputs"), py::arg("groups") = std::vector<int>())
+      .def(
+          "predict",
+          [](const Learner& learner, const Eigen::MatrixXd& test_inputs) {
+            Eigen::MatrixXd mean;
+            std::string error;
+            bool ok;
+            {
+              py::gil_scoped_release release;
+              ok = learner.Predict(test_inputs, &mean, &error);
+            }
+            if (!ok) throw py::value_error(error);
+            return mean;
+          },
+          py::arg("test_inputs"))
+      .def_property_readonly("leverage", &Learner::leverage);
+  m.def(
+      "make_learner",
+      [](const std::string& name, bool fit_hyperparameters, double lambda_, std::uint64_t seed) {
+        LearnerOptions options;
+        options.fit_hyperparameters = fit_hyperparameters;
+        options.lambda = lambda_;
+        options.seed = seed;
+        std::string error;
+        std::unique_ptr<Learner> learner = MakeLearner(name, options, &error);
+        if (!learner) throw py::value_error(error);
+        return learner;
+      },
+      py::arg("name"), py::arg("fit_hyperparameters") = true, py::arg("lambda_") = 0.0,
+      py::arg("seed") = 1, "A method of the experiments by name (SE kernel).");
+  m.def(
+      "run_field_experiment",
+      [](int runs, const std::vector<double>& outlier_rates, int sensors,
+         const std::vector<std::string>& methods, std::uint64_t seed, int threads,
+         const std::string& out_dir) {
+        FieldExperimentOptions options;
+        options.runs = runs;
+        options.outlier_rates = outlier_rates;
+        options.sensors = sensors;
+        options.methods = methods;
+        options.seed = seed;
+        options.threads = threads;
+        options.out_dir = out_dir;
+        options.progress = false;
+        FieldExperimentResult result;
+        std::string error;
+        bool ok;
+        {
+          py::gil_scoped_release release;
+          ok = RunFieldExperiment(options, &result, &error);
+        }
+        if (!ok) throw py::value_error(error);
+        // One dict per (method, rate): mean and standard error of each metric.
+        const char* metrics[] = {"rmse", "sparsity", "recall", "precision", "seconds"};
+        py::list rows;
+        for (const SummaryRow& row : result.summary) {
+          py::dict entry;
+          entry["method"] = row.method;
+          entry["outlier_rate"] = row.outlier_rate;
+          entry["runs"] = row.runs;
+          entry["failures"] = row.failures;
+          for (size_t k = 0; k < row.mean.size() && k < 5; ++k) {
+            entry[metrics[k]] = row.mean[k];
+            entry[(std::string(metrics[k]) + "_se").c_str()] = row.standard_error[k];
+          }
+          rows.append(entry);
+        }
+        return rows;
+      },
+      py::arg("runs") = 5, py::arg("outlier_rates") = std::vector<double>{0.0, 0.1, 0.2},
+      py::arg("sensors") = 200, py::arg("methods") = std::vector<std::string>(),
+      py::arg("seed") = 1, py::arg("threads") = 0, py::arg("out_dir") = std::string(),
+      "The sensory-field experiment (docs/experiments.md); returns the summary rows.");
 }
 
 }  // namespace python

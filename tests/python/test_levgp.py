@@ -394,3 +394,32 @@ def test_quickstart_writes_png(tmp_path):
     png = (tmp_path / "quickstart.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10000
     assert "flagged" in proc.stdout
+
+
+def test_field_experiment_equals_the_cli(tmp_path):
+    rows = levgp.run_field_experiment(runs=2, outlier_rates=[0.0, 0.2], sensors=60,
+                                      methods=["LfD-GP", "RLfD-bin"], seed=3, threads=1)
+    code, stderr = run_cli("experiment", "field", "--runs", "2", "--outlier-rates", "0,0.2",
+                           "--n", "60", "--methods", "LfD-GP,RLfD-bin", "--seed", "3",
+                           "--threads", "1", "--out", str(tmp_path), "--quiet")
+    assert code == 0, stderr
+    lines = (tmp_path / "summary.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    cli_rows = [dict(zip(header, line.split(","))) for line in lines[1:]]
+    assert len(rows) == len(cli_rows) == 4
+    for row, cli_row in zip(rows, cli_rows):
+        assert row["method"] == cli_row["method"]
+        assert row["rmse"] == float(cli_row["rmse_mean"])  # same code, same seeds: bit for bit
+        assert row["recall"] == float(cli_row["recall_mean"])
+
+
+def test_learners_by_name():
+    assert "RLfD-bin" in levgp.learner_names() and "LfD-Trim" in levgp.learner_names()
+    problem = levgp.make_field_problem(sensors=80, outlier_rate=0.1, seed=4, grid=6)
+    learner = levgp.make_learner("LfD-Trim")
+    learner.fit(problem.inputs, problem.outputs)
+    mean = learner.predict(problem.grid_inputs)
+    assert mean.shape == (36, 1) and np.all(np.isfinite(mean))
+    assert learner.leverage.shape == (80,)
+    with pytest.raises(ValueError, match="unknown"):
+        levgp.make_learner("LfD-Magic")
