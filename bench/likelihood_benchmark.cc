@@ -102,7 +102,8 @@ BENCHMARK(BM_ObjectiveGradientCholmodStochastic)
     ->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 
 // A whole robust fit at fixed hyperparameters: the paper's PLM with l1 (method 0), or levgp's default
-// binary search (method 1), or PLM with stochastic gradients of `probes` probes (method 2).
+// binary search (method 1), or PLM with stochastic gradients of `probes` probes (method 2), or PLM
+// with FISTA instead of the inertial momentum (method 3).
 void BM_RobustFit(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
   const int method = static_cast<int>(state.range(1));
@@ -110,6 +111,8 @@ void BM_RobustFit(benchmark::State& state) {
   const FieldProblem p = Problem(n);
   levgp::LeveragedGP::Options options;
   options.method = method == 1 ? levgp::FitMethod::kBinary : levgp::FitMethod::kProximal;
+  // Method 3: the paper's PLM with FISTA's extrapolation instead of the default inertial term.
+  if (method == 3) options.optimizer.acceleration = levgp::Acceleration::kFista;
   if (method == 2) {
     options.likelihood.gradient = GradientMethod::kStochastic;
     options.likelihood.probes = probes;
@@ -135,6 +138,17 @@ void BM_RobustFit(benchmark::State& state) {
   state.counters["iterations"] =
       summary.optimizer.empty() ? summary.binary.back().rounds : summary.optimizer.back().iterations;
   state.counters["sparsity"] = summary.sparsity;
+  if (!summary.optimizer.empty()) {
+    int evaluations = 0, gradients = 0, backtracks = 0;
+    for (const auto& s : summary.optimizer) {
+      evaluations += s.evaluations;
+      gradients += s.gradient_evaluations;
+      backtracks += s.backtracks;
+    }
+    state.counters["evaluations"] = evaluations;
+    state.counters["gradient_evaluations"] = gradients;
+    state.counters["backtracks"] = backtracks;
+  }
   state.counters["rmse"] = rmse;
   state.counters["recall"] = recall;
   state.counters["precision"] = precision;
@@ -144,6 +158,7 @@ void BM_RobustFit(benchmark::State& state) {
 BENCHMARK(BM_RobustFit)
     ->ArgNames({"n", "method", "probes"})
     ->Args({10000, 0, 0})->Args({100000, 0, 0})
+    ->Args({10000, 3, 0})->Args({100000, 3, 0})
     ->Args({10000, 1, 0})->Args({100000, 1, 0})
     ->Args({10000, 2, 16})->Args({10000, 2, 64})->Args({10000, 2, 256})
     ->Unit(benchmark::kSecond)->UseRealTime()->Iterations(1);

@@ -85,6 +85,13 @@ double ModulateDerivative(Modulation modulation, double a, double b) {
   return -kHalfPi * std::sin(kHalfPi * (a - b));
 }
 
+ModulationTable::ModulationTable(Modulation modulation, const Eigen::VectorXd& leverage)
+    : smooth_(modulation == Modulation::kSmooth), leverage_(leverage) {
+  if (!smooth_) return;
+  cos_ = (kHalfPi * leverage.array()).cos();
+  sin_ = (kHalfPi * leverage.array()).sin();
+}
+
 Kernel Kernel::SquaredExponential(double signal_variance, double length_scale2,
                                   double noise_variance) {
   Kernel k;

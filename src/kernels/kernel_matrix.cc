@@ -82,10 +82,10 @@ void KernelMatrix::AssembleDense(Modulation modulation, const Eigen::VectorXd& l
   const int n = rows();
   K->resize(n, n);
   const int threads = internal::ThreadCount(threads_, 10.0 * n * n);
+  const ModulationTable table(modulation, leverage);
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int j = 0; j < n; ++j) {
-    for (int i = 0; i < n; ++i)
-      (*K)(i, j) = Modulate(modulation, leverage[i], leverage[j]) * dense_base_(i, j);
+    for (int i = 0; i < n; ++i) (*K)(i, j) = table.Value(i, j) * dense_base_(i, j);
     (*K)(j, j) += kernel_.noise_variance();
   }
 }
@@ -99,11 +99,12 @@ void KernelMatrix::AssembleSparse(Modulation modulation, const Eigen::VectorXd& 
   const double* base = sparse_base_.valuePtr();
   double* values = K->valuePtr();
   const int threads = internal::ThreadCount(threads_, 10.0 * NonZeros());
+  const ModulationTable table(modulation, leverage);
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int j = 0; j < n; ++j) {
     for (int k = outer[j]; k < outer[j + 1]; ++k) {
       const int i = inner[k];
-      values[k] = Modulate(modulation, leverage[i], leverage[j]) * base[k];
+      values[k] = table.Value(i, j) * base[k];
       if (i == j) values[k] += kernel_.noise_variance();
     }
   }

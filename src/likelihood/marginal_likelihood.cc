@@ -335,6 +335,7 @@ void ForEachEntry(const KernelMatrix& matrix, Modulation modulation, const Eigen
   const int* outer = sparse ? matrix.sparse_base().outerIndexPtr() : nullptr;
   const int* inner = sparse ? matrix.sparse_base().innerIndexPtr() : nullptr;
   const double* base = sparse ? matrix.sparse_base().valuePtr() : nullptr;
+  const ModulationTable table(modulation, leverage);
   // Column ranges [cut[p], cut[p + 1]) of about equal entry counts (column j holds n - j entries
   // when dense, outer[j + 1] - outer[j] when sparse).
   std::vector<int> cut(parts + 1, n);
@@ -360,9 +361,8 @@ void ForEachEntry(const KernelMatrix& matrix, Modulation modulation, const Eigen
         if (want_base_gradient)
           kernel.EvaluateWithGradient(points.row(i).data(), points.row(j).data(), d,
                                       base_gradient.data());
-        visit(p, i, j, k, b, ModulateDerivative(modulation, leverage[i], leverage[j]),
-              ModulateDerivative(modulation, leverage[j], leverage[i]),
-              Modulate(modulation, leverage[i], leverage[j]), base_gradient.data());
+        visit(p, i, j, k, b, table.Derivative(i, j), table.Derivative(j, i), table.Value(i, j),
+              base_gradient.data());
       }
     }
   }

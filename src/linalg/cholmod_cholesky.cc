@@ -3,6 +3,8 @@
 
 #include <cholmod.h>
 
+#include "kernels/parallel.h"
+
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
@@ -165,71 +167,171 @@ struct SupernodalLayout {
 //   Z_RC = -Z_RR Y,   Z_CC = (L_CC L_CC^T)^-1 - Y^T Z_RC,
 // where Z_RR lies in later supernodes (the supernodal pattern, relaxed amalgamation included, is
 // closed under the elimination tree). Dense blocks, so the work runs at matrix-product speed.
-// Returns Z on the pattern of L, in L's value layout.
-void SupernodalSelectedInverse(const cholmod_factor& L, const SupernodalLayout& layout,
-                               std::vector<double>* z_out) {
-  using Eigen::Index;
-  using Eigen::MatrixXd;
-  using ConstBlock = Eigen::Map<const MatrixXd>;
-  using Block = Eigen::Map<MatrixXd>;
+// Writes supernode s's block of Z (in L's value layout) from the blocks of its ancestors; returns
+// false if the pattern is not closed (a broken factor).
+struct InversionWorkspace {
+  Eigen::MatrixXd y, z_rr, z_rc, l_cc_inverse;
+};
+
+bool InvertSupernode(const cholmod_factor& L, const SupernodalLayout& layout, int s, double* z,
+                     InversionWorkspace* work) {
+  using ConstBlock = Eigen::Map<const Eigen::MatrixXd>;
+  using Block = Eigen::Map<Eigen::MatrixXd>;
   const double* l_values = static_cast<const double*>(L.x);
+  const int k1 = layout.super[s];
+  const int columns = layout.super[s + 1] - k1;
+  const int rows = layout.pi[s + 1] - layout.pi[s];
+  const int below = rows - columns;
+  const int* below_rows = layout.ls + layout.pi[s] + columns;
+  const ConstBlock l_block(l_values + layout.px[s], rows, columns);
+  const auto l_cc_block = l_block.topRows(columns);
+  const auto l_cc = l_cc_block.triangularView<Eigen::Lower>();
+  Block z_block(z + layout.px[s], rows, columns);
+  Eigen::MatrixXd& y = work->y;
+  Eigen::MatrixXd& z_rr = work->z_rr;
+  Eigen::MatrixXd& z_rc = work->z_rc;
+  Eigen::MatrixXd& l_cc_inverse = work->l_cc_inverse;
+
+  l_cc_inverse.setIdentity(columns, columns);
+  l_cc.solveInPlace(l_cc_inverse);
+  if (below == 0) {
+    z_block.topRows(columns).noalias() = l_cc_inverse.transpose() * l_cc_inverse;
+    return true;
+  }
+  y = l_block.bottomRows(below);
+  l_cc.solveInPlace<Eigen::OnTheRight>(y);
+
+  // Gather the lower triangle of Z_RR, a run of rows of R that share a supernode t at a time: their
+  // columns of Z sit side by side in t's block, and R from the run on is a subset of t's rows,
+  // found by one merge.
+  z_rr.resize(below, below);
+  for (int a = 0; a < below;) {
+    const int t = layout.supernode_of[below_rows[a]];
+    int run_end = a + 1;
+    while (run_end < below && below_rows[run_end] < layout.super[t + 1]) ++run_end;
+    const int* t_rows = layout.ls + layout.pi[t];
+    const int t_count = layout.pi[t + 1] - layout.pi[t];
+    const double* t_block = z + layout.px[t];
+    int q = below_rows[a] - layout.super[t];  // Row a of R is column a's own diagonal row in t.
+    for (int b = a; b < below; ++b) {
+      while (q < t_count && t_rows[q] < below_rows[b]) ++q;
+      if (q == t_count || t_rows[q] != below_rows[b]) return false;
+      // Rows b of R against the columns a..run_end-1 (those with column <= row).
+      const int last_column = std::min(b, run_end - 1);
+      for (int c = a; c <= last_column; ++c) {
+        z_rr(b, c) = t_block[static_cast<long long>(below_rows[c] - layout.super[t]) * t_count + q];
+      }
+    }
+    a = run_end;
+  }
+  z_rc.noalias() = -(z_rr.selfadjointView<Eigen::Lower>() * y);
+  z_block.bottomRows(below) = z_rc;
+  z_block.topRows(columns).noalias() = l_cc_inverse.transpose() * l_cc_inverse;
+  z_block.topRows(columns).noalias() -= y.transpose() * z_rc;
+  return true;
+}
+
+// Supernode s needs only the blocks of its ancestors, so disjoint subtrees of the supernodal
+// elimination tree can be inverted at the same time once everything above them is done. The
+// schedule: split the largest subtree (its root joins the serial top part) until no subtree holds
+// more than a share 1 / (2 threads) of the work, then hand the subtrees, largest first, to the
+// threads. Each block is computed by the same arithmetic in any schedule, so Z is bit-identical for
+// any thread count. CHOLMOD postorders the tree, so a subtree is a contiguous range [first, s];
+// if it were not, the whole inversion runs serially.
+struct InversionSchedule {
+  std::vector<int> top;       // Supernodes to invert first, serially, in this order.
+  std::vector<int> subtrees;  // Roots of disjoint subtrees, largest first.
+  std::vector<int> first;     // Lowest supernode of each subtree (postorder: the range [first, s]).
+};
+
+InversionSchedule ScheduleInversion(const SupernodalLayout& layout, int threads) {
+  const int nsuper = layout.nsuper;
+  InversionSchedule schedule;
+  schedule.first.resize(nsuper);
+  std::vector<int> parent(nsuper, -1), count(nsuper, 1);
+  std::vector<double> work(nsuper);
+  std::vector<std::vector<int>> children(nsuper);
+  std::vector<int> roots;
+  for (int s = 0; s < nsuper; ++s) {
+    const int columns = layout.super[s + 1] - layout.super[s];
+    const int rows = layout.pi[s + 1] - layout.pi[s];
+    work[s] = static_cast<double>(columns) * rows * rows;
+    schedule.first[s] = s;
+  }
+  bool postordered = true;
+  for (int s = 0; s < nsuper; ++s) {
+    const int columns = layout.super[s + 1] - layout.super[s];
+    const int rows = layout.pi[s + 1] - layout.pi[s];
+    if (rows > columns) {
+      const int p = layout.supernode_of[layout.ls[layout.pi[s] + columns]];
+      if (p <= s) postordered = false;
+      parent[s] = p;
+    } else {
+      roots.push_back(s);
+    }
+  }
+  // Children before parents (p > s), so one upward sweep accumulates subtree work and extent.
+  for (int s = 0; s < nsuper && postordered; ++s) {
+    const int p = parent[s];
+    if (p < 0) continue;
+    children[p].push_back(s);
+    work[p] += work[s];
+    count[p] += count[s];
+    schedule.first[p] = std::min(schedule.first[p], schedule.first[s]);
+  }
+  for (int s = 0; s < nsuper && postordered; ++s)
+    if (s - schedule.first[s] + 1 != count[s]) postordered = false;
+  if (!postordered || threads <= 1) {
+    for (int s = nsuper - 1; s >= 0; --s) schedule.top.push_back(s);
+    return schedule;
+  }
+  std::vector<int> frontier = roots;
+  auto by_work = [&work](int a, int b) { return work[a] < work[b]; };
+  for (;;) {
+    double total = 0.0;
+    for (int s : frontier) total += work[s];
+    auto largest = std::max_element(frontier.begin(), frontier.end(), by_work);
+    if (largest == frontier.end() || children[*largest].empty() ||
+        work[*largest] <= total / (2.0 * threads) ||
+        frontier.size() > static_cast<size_t>(64 * threads))
+      break;
+    const int s = *largest;
+    frontier.erase(largest);
+    schedule.top.push_back(s);
+    frontier.insert(frontier.end(), children[s].begin(), children[s].end());
+  }
+  // Split roots are ancestors of what remains, and a parent has a larger index than its children.
+  std::sort(schedule.top.rbegin(), schedule.top.rend());
+  std::sort(frontier.begin(), frontier.end(), [&work](int a, int b) { return work[a] > work[b]; });
+  schedule.subtrees = frontier;
+  return schedule;
+}
+
+// Z on the pattern of L, in L's value layout. Returns the number of subtrees run concurrently.
+int SupernodalSelectedInverse(const cholmod_factor& L, const SupernodalLayout& layout,
+                              int threads, std::vector<double>* z_out) {
   // Every entry of z is written below (each supernode's block, top and bottom rows), so a reused
   // buffer needs no clearing: at n = 100,000 a fresh zeroed buffer cost more in page faults than the
   // arithmetic.
   std::vector<double>& z = *z_out;
   z.resize(L.xsize);
-  MatrixXd y, z_rr, z_rc, l_cc_inverse;
-  for (int s = layout.nsuper - 1; s >= 0; --s) {
-    const int k1 = layout.super[s];
-    const int columns = layout.super[s + 1] - k1;
-    const int rows = layout.pi[s + 1] - layout.pi[s];
-    const int below = rows - columns;
-    const int* below_rows = layout.ls + layout.pi[s] + columns;
-    const ConstBlock l_block(l_values + layout.px[s], rows, columns);
-    const auto l_cc_block = l_block.topRows(columns);
-    const auto l_cc = l_cc_block.triangularView<Eigen::Lower>();
-    Block z_block(z.data() + layout.px[s], rows, columns);
-
-    l_cc_inverse.setIdentity(columns, columns);
-    l_cc.solveInPlace(l_cc_inverse);
-    if (below == 0) {
-      z_block.topRows(columns).noalias() = l_cc_inverse.transpose() * l_cc_inverse;
-      continue;
+  const InversionSchedule schedule = ScheduleInversion(layout, threads);
+  bool closed = true;
+  InversionWorkspace serial;
+  for (int s : schedule.top) closed = InvertSupernode(L, layout, s, z.data(), &serial) && closed;
+  const int count = static_cast<int>(schedule.subtrees.size());
+#pragma omp parallel num_threads(threads) if (threads > 1 && count > 1) reduction(&& : closed)
+  {
+    InversionWorkspace work;
+#pragma omp for schedule(dynamic, 1)
+    for (int k = 0; k < count; ++k) {
+      const int root = schedule.subtrees[k];
+      for (int s = root; s >= schedule.first[root]; --s)
+        closed = InvertSupernode(L, layout, s, z.data(), &work) && closed;
     }
-    y = l_block.bottomRows(below);
-    l_cc.solveInPlace<Eigen::OnTheRight>(y);
-
-    // Gather the lower triangle of Z_RR, a run of rows of R that share a supernode t at a time:
-    // their columns of Z sit side by side in t's block, and R from the run on is a subset of t's
-    // rows, found by one merge.
-    z_rr.resize(below, below);
-    for (int a = 0; a < below;) {
-      const int t = layout.supernode_of[below_rows[a]];
-      int run_end = a + 1;
-      while (run_end < below && below_rows[run_end] < layout.super[t + 1]) ++run_end;
-      const int* t_rows = layout.ls + layout.pi[t];
-      const int t_count = layout.pi[t + 1] - layout.pi[t];
-      const double* t_block = z.data() + layout.px[t];
-      int q = below_rows[a] - layout.super[t];  // Row a of R is column a's own diagonal row in t.
-      for (int b = a; b < below; ++b) {
-        while (q < t_count && t_rows[q] < below_rows[b]) ++q;
-        if (q == t_count || t_rows[q] != below_rows[b]) {
-          throw std::logic_error("supernodal pattern is not closed under the elimination tree");
-        }
-        // Rows b of R against the columns a..run_end-1 (those with column <= row).
-        const int last_column = std::min(b, run_end - 1);
-        for (int c = a; c <= last_column; ++c) {
-          z_rr(b, c) =
-              t_block[static_cast<long long>(below_rows[c] - layout.super[t]) * t_count + q];
-        }
-      }
-      a = run_end;
-    }
-    z_rc.noalias() = -(z_rr.selfadjointView<Eigen::Lower>() * y);
-    z_block.bottomRows(below) = z_rc;
-    z_block.topRows(columns).noalias() = l_cc_inverse.transpose() * l_cc_inverse;
-    z_block.topRows(columns).noalias() -= y.transpose() * z_rc;
   }
+  if (!closed) throw std::logic_error("supernodal pattern is not closed under the elimination tree");
+  return count;
 }
 }  // namespace
 
@@ -264,7 +366,7 @@ struct CholmodCholesky::Impl {
   mutable cholmod_dense* workspace_e = nullptr;
   SparseMatrix pattern;     // The analysed lower triangle (its index arrays matter).
   bool factorized = false;  // The last Factorize succeeded.
-  FactorizationStats stats;
+  mutable FactorizationStats stats;  // Mutable: SparseInverseSubset records its schedule.
   mutable std::string message;  // Filled by RecordCholmodError.
 };
 
@@ -437,7 +539,8 @@ SparseMatrix CholmodCholesky::SparseInverseSubset() const {
     ~SingleThreadedEigen() { Eigen::setNbThreads(saved); }
   } single_threaded;
   std::vector<double>& z = impl.inverse_buffer;
-  SupernodalSelectedInverse(L, layout, &z);
+  const int threads = internal::ThreadCount(0, static_cast<double>(L.xsize) * 20.0);
+  impl.stats.inversion_subtrees = SupernodalSelectedInverse(L, layout, threads, &z);
 
   // z holds Z = (P K P^T)^-1 on the pattern of L; K^-1(r, c) = Z(pinv[r], pinv[c]). The pattern of
   // L contains the permuted pattern of K, so every lookup hits.
@@ -445,6 +548,7 @@ SparseMatrix CholmodCholesky::SparseInverseSubset() const {
   const int* perm = static_cast<const int*>(L.Perm);
   std::vector<int> inverse_permutation(n);
   for (int k = 0; k < n; ++k) inverse_permutation[perm != nullptr ? perm[k] : k] = k;
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int c = 0; c < subset.outerSize(); ++c) {
     const int b = inverse_permutation[c];
     for (SparseMatrix::InnerIterator it(subset, c); it; ++it) {

@@ -94,6 +94,7 @@ bool LeverageOptimizer::Options::IsValid(std::string* error) const {
   if (!(function_tolerance >= 0.0)) return fail("function_tolerance must be >= 0");
   if (!(gradient_tolerance >= 0.0)) return fail("gradient_tolerance must be >= 0");
   if (max_iterations < 0) return fail("max_iterations must be >= 0");
+  if (stall_window < 1) return fail("stall_window must be >= 1");
   if (!(step_shrink > 0.0 && step_shrink < 1.0)) return fail("step_shrink must lie in (0, 1)");
   if (!(step_growth >= 1.0)) return fail("step_growth must be >= 1");
   if (max_backtracks < 1) return fail("max_backtracks must be >= 1");
@@ -148,8 +149,13 @@ void LeverageOptimizer::Minimize(LeverageObjective* objective, Eigen::VectorXd* 
   const double lambda = options_.lambda;
   Eigen::VectorXd g = parameters->cwiseMax(0.0).cwiseMin(1.0);
   double f = 0.0, lml = 0.0;
+  // The gradient at g is computed only when an iteration steps from g itself (no momentum): with
+  // FISTA the step starts from the extrapolated point, and a gradient at g would cost one more
+  // selected inversion per iteration for nothing.
   Eigen::VectorXd gradient;
+  bool have_gradient = true;
   ++summary->evaluations;
+  ++summary->gradient_evaluations;
   if (!objective->Evaluate(g, &f, &gradient, &lml, &error)) {
     summary->termination = Termination::kNumericalFailure;
     summary->message = "objective failed at the start: " + error;
@@ -160,7 +166,7 @@ void LeverageOptimizer::Minimize(LeverageObjective* objective, Eigen::VectorXd* 
   // First trial step: a unit move of the largest gradient entry, a scale-free guess.
   const double gmax = gradient.lpNorm<Eigen::Infinity>();
   double step = gmax > 0.0 ? 1.0 / gmax : 1.0;
-  // FISTA state: extrapolation point y and momentum t.
+  // FISTA state: the previous iterate and the momentum t.
   Eigen::VectorXd previous = g;
   double momentum = 1.0;
   summary->termination = Termination::kMaxIterations;
@@ -171,38 +177,66 @@ void LeverageOptimizer::Minimize(LeverageObjective* objective, Eigen::VectorXd* 
       summary->message = "cancelled (should_stop) before iteration " + std::to_string(iteration);
       break;
     }
-    // Gradient at the extrapolated point when accelerating (one more evaluation), else at g.
-    Eigen::VectorXd base = g;
+    Eigen::VectorXd base;
     double f_base = f;
-    Eigen::VectorXd gradient_base = gradient;
-    if (options_.accelerate && iteration > 1) {
-      const double next_momentum = 0.5 * (1.0 + std::sqrt(1.0 + 4.0 * momentum * momentum));
-      base = (g + ((momentum - 1.0) / next_momentum) * (g - previous)).cwiseMax(0.0).cwiseMin(1.0);
-      momentum = next_momentum;
-      double lml_base;
+    Eigen::VectorXd gradient_base;
+    const double next_momentum = 0.5 * (1.0 + std::sqrt(1.0 + 4.0 * momentum * momentum));
+    const bool fista = options_.acceleration == Acceleration::kFista;
+    const double extrapolation = fista ? (momentum - 1.0) / next_momentum : 0.0;
+    if (fista) momentum = next_momentum;
+    if (extrapolation > 0.0) {
+      base = (g + extrapolation * (g - previous)).cwiseMax(0.0).cwiseMin(1.0);
       ++summary->evaluations;
+      ++summary->gradient_evaluations;
+      double lml_base;
       if (!objective->Evaluate(base, &f_base, &gradient_base, &lml_base, &error)) {
-        base = g;
-        f_base = f;
-        gradient_base = gradient;
+        base.resize(0);  // Fall back to a plain step from g.
         momentum = 1.0;
       }
+    }
+    if (base.size() == 0) {
+      if (!have_gradient) {
+        // Usually g was the last point factorised (the accepted trial), so this costs only the
+        // gradient's trace terms.
+        ++summary->evaluations;
+        ++summary->gradient_evaluations;
+        double lml_g;
+        if (!objective->Evaluate(g, &f, &gradient, &lml_g, &error)) {
+          summary->termination = Termination::kNumericalFailure;
+          summary->message = "gradient failed: " + error;
+          break;
+        }
+        have_gradient = true;
+      }
+      base = g;
+      f_base = f;
+      gradient_base = gradient;
     }
     // Backtracking on the sufficient-decrease condition of the proximal gradient step.
     Eigen::VectorXd trial;
     double f_trial = 0.0, lml_trial = 0.0;
     bool accepted = false;
+    double curvature = 0.0;  // 2 (f(trial) - linear model) / |move|^2: f's curvature along the move.
+    // Inertial (heavy-ball) term of iPiano: the gradient stays at g, so that the accepted trial's
+    // factorisation serves the next gradient.
+    const Eigen::VectorXd inertia =
+        options_.acceleration == Acceleration::kInertial ? (options_.inertia * (g - previous)).eval()
+                                                         : Eigen::VectorXd::Zero(g.size()).eval();
     for (int b = 0; b < options_.max_backtracks; ++b) {
-      trial = base - step * gradient_base;
+      trial = base - step * gradient_base + inertia;
       ProximalStep(reg, lambda, step, &trial);
       const Eigen::VectorXd move = trial - base;
+      const double move_squared = move.squaredNorm();
       ++summary->evaluations;
-      if (objective->Evaluate(trial, &f_trial, nullptr, &lml_trial, &error) &&
-          f_trial <= f_base + gradient_base.dot(move) + move.squaredNorm() / (2.0 * step) +
-                         1e-12 * std::abs(f_base)) {
-        accepted = true;
-        break;
+      if (objective->Evaluate(trial, &f_trial, nullptr, &lml_trial, &error)) {
+        const double excess = f_trial - f_base - gradient_base.dot(move);
+        if (excess <= move_squared / (2.0 * step) + 1e-12 * std::abs(f_base)) {
+          curvature = move_squared > 0.0 ? 2.0 * excess / move_squared : 0.0;
+          accepted = true;
+          break;
+        }
       }
+      ++summary->backtracks;
       step *= options_.step_shrink;
     }
     if (!accepted) {
@@ -213,22 +247,19 @@ void LeverageOptimizer::Minimize(LeverageObjective* objective, Eigen::VectorXd* 
     }
     const double projected_gradient_norm = (trial - base).lpNorm<Eigen::Infinity>() / step;
     const double F_trial = f_trial + RegularizerValue(reg, lambda, trial);
-    if (options_.accelerate && F_trial > F) {
-      // Adaptive restart (O'Donoghue & Candes): momentum made things worse, drop it and retry.
+    if (options_.acceleration != Acceleration::kNone && F_trial > F &&
+        (extrapolation > 0.0 || inertia.any())) {
+      // Adaptive restart (O'Donoghue & Candes): momentum made things worse; drop it and step from g.
       momentum = 1.0;
       previous = g;
       continue;
     }
     previous = g;
     g = trial;
-    ++summary->evaluations;
-    if (!objective->Evaluate(g, &f, &gradient, &lml, &error)) {
-      summary->termination = Termination::kNumericalFailure;
-      summary->message = "gradient failed: " + error;
-      break;
-    }
-    const double F_previous = F;
-    F = f + RegularizerValue(reg, lambda, g);
+    f = f_trial;
+    lml = lml_trial;
+    have_gradient = false;
+    F = F_trial;
     summary->iterations = iteration;
     IterationRecord record;
     record.iteration = iteration;
@@ -246,12 +277,24 @@ void LeverageOptimizer::Minimize(LeverageObjective* objective, Eigen::VectorXd* 
       summary->message = "projected gradient norm below gradient_tolerance";
       break;
     }
-    if (std::abs(F_previous - F) <= options_.function_tolerance * (1.0 + std::abs(F))) {
+    // The gain over the last stall_window iterations, not the last one alone: with momentum a
+    // single iteration can gain almost nothing in the middle of a descent.
+    const int window = options_.stall_window;
+    const size_t count = summary->trace.size();
+    const double F_before = count > static_cast<size_t>(window)
+                                ? summary->trace[count - 1 - window].objective
+                                : count == static_cast<size_t>(window) ? summary->initial_objective
+                                                                       : F + 1e300;
+    if (std::abs(F_before - F) <= window * options_.function_tolerance * (1.0 + std::abs(F))) {
       summary->termination = Termination::kFunctionTolerance;
       summary->message = "relative objective change below function_tolerance";
       break;
     }
+    // Next trial step: step_growth times larger, but not past what the curvature just measured
+    // allows (1/curvature would have passed the test here), so that a growth that is bound to fail
+    // does not cost a factorisation.
     step *= options_.step_growth;
+    if (options_.curvature_step && curvature > 0.0) step = std::min(step, 1.0 / curvature);
   }
   *parameters = g;
   summary->final_objective = F;

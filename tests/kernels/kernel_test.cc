@@ -139,6 +139,21 @@ TEST(Kernel, ModulationsAreTheirEquations) {
   }
 }
 
+TEST(Kernel, ModulationTableAgreesWithTheDirectFormulas) {
+  Eigen::VectorXd g(7);
+  g << 0.0, 1.0, 0.3, 0.3 + 1e-12, 0.999, -1.0, 0.5;
+  for (Modulation m : {Modulation::kSmooth, Modulation::kLinear}) {
+    const ModulationTable table(m, g);
+    for (int i = 0; i < g.size(); ++i) {
+      for (int j = 0; j < g.size(); ++j) {
+        EXPECT_NEAR(table.Value(i, j), Modulate(m, g[i], g[j]), 4e-16) << i << " " << j;
+        EXPECT_NEAR(table.Derivative(i, j), ModulateDerivative(m, g[i], g[j]), 1e-15);
+      }
+      EXPECT_EQ(table.Derivative(i, i), 0.0);  // g = 1 stays stationary, exactly
+    }
+  }
+}
+
 TEST(Kernel, IsValidNamesTheBadField) {
   std::string error;
   EXPECT_FALSE(Kernel::SquaredExponential(-1.0, 1.0, 0.1).IsValid(2, &error));

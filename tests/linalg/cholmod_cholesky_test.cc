@@ -1,6 +1,7 @@
 #include "levgp/linalg/cholmod_cholesky.h"
 
 #include <gtest/gtest.h>
+#include <omp.h>
 
 #include <Eigen/SparseCore>
 #include <algorithm>
@@ -130,6 +131,37 @@ INSTANTIATE_TEST_SUITE_P(Clouds, CholmodWendlandTest,
                          ::testing::Values(CloudCase{200, 2, 15}, CloudCase{500, 2, 30},
                                            CloudCase{800, 2, 30}, CloudCase{300, 3, 20},
                                            CloudCase{700, 3, 40}));
+
+// The selected inversion runs disjoint subtrees of the elimination tree on several threads; the
+// blocks are the same arithmetic in any schedule, so the result must be bit-identical to the
+// serial one (and right).
+TEST(CholmodCholeskyTest, ParallelSelectedInversionIsBitIdenticalToSerial) {
+  const Eigen::MatrixXd points = RandomPoints(3000, 2, 5);
+  const Kernel kernel = Kernel::Wendland(1.0, RadiusFor(3000, 2, 30), 0.01);
+  const SparseMatrix lower = KernelLower(points, kernel);
+  CholmodCholesky cholmod;
+  std::string error;
+  ASSERT_TRUE(cholmod.AnalyzePattern(lower, &error)) << error;
+  ASSERT_TRUE(cholmod.Factorize(lower, &error)) << error;
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(1);
+  const SparseMatrix serial = cholmod.SparseInverseSubset();
+  EXPECT_EQ(cholmod.stats().inversion_subtrees, 0);
+  for (int threads : {2, 3}) {
+    omp_set_num_threads(threads);
+    const SparseMatrix parallel = cholmod.SparseInverseSubset();
+    EXPECT_GT(cholmod.stats().inversion_subtrees, 1) << threads << " threads";
+    ASSERT_EQ(parallel.nonZeros(), serial.nonZeros());
+    EXPECT_TRUE(std::equal(serial.valuePtr(), serial.valuePtr() + serial.nonZeros(),
+                           parallel.valuePtr()))
+        << threads << " threads";
+  }
+  omp_set_num_threads(saved);
+  DenseCholesky dense;
+  ASSERT_TRUE(dense.AnalyzePattern(lower, &error));
+  ASSERT_TRUE(dense.Factorize(lower, &error)) << error;
+  EXPECT_LT(MaxRelativeError(serial, dense.SparseInverseSubset()), 1e-10);
+}
 
 class CholmodOrderingTest : public ::testing::TestWithParam<CholmodCholesky::Ordering> {};
 

@@ -75,11 +75,12 @@ class Quadratic : public LeverageObjective {
 TEST(LeverageOptimizer, SolvesABoxConstrainedL1ProblemExactly) {
   Eigen::VectorXd c(5);
   c << -1.0, 0.2, 0.7, 0.95, 3.0;
-  for (bool accelerate : {false, true}) {
+  for (Acceleration acceleration :
+       {Acceleration::kNone, Acceleration::kFista, Acceleration::kInertial}) {
     Quadratic objective(c);
     LeverageOptimizer::Options options;
     options.lambda = 0.1;
-    options.accelerate = accelerate;
+    options.acceleration = acceleration;
     options.function_tolerance = 0.0;  // stop on the projected gradient, which bounds the error
     options.gradient_tolerance = 1e-9;
     Eigen::VectorXd g = Eigen::VectorXd::Constant(5, 0.5);
@@ -89,9 +90,31 @@ TEST(LeverageOptimizer, SolvesABoxConstrainedL1ProblemExactly) {
     Eigen::VectorXd expected(5);
     expected << 0.0, 0.3, 0.8, 1.0, 1.0;
     EXPECT_LT((g - expected).lpNorm<Eigen::Infinity>(), 1e-6)
-        << "accelerate " << accelerate << ": " << summary.FullReport();
+        << "acceleration " << static_cast<int>(acceleration) << ": " << summary.FullReport();
     EXPECT_NEAR(summary.sparsity, 0.6, 1e-12);
     EXPECT_LE(summary.final_objective, summary.initial_objective);
+  }
+}
+
+// The cost claim of the inertial and plain iterations: the gradient is taken at the iterate, whose
+// factorisation the accepted trial left behind, so one gradient per iteration; FISTA needs one at
+// every extrapolated point on top of the trial evaluations.
+TEST(LeverageOptimizer, InertialAndPlainTakeOneGradientPerIteration) {
+  Eigen::VectorXd c(6);
+  c << -1.0, 0.2, 0.7, 0.95, 3.0, 0.4;
+  for (Acceleration acceleration : {Acceleration::kNone, Acceleration::kInertial}) {
+    Quadratic objective(c);
+    LeverageOptimizer::Options options;
+    options.lambda = 0.1;
+    options.acceleration = acceleration;
+    Eigen::VectorXd g = Eigen::VectorXd::Constant(6, 0.5);
+    LeverageOptimizer::Summary summary;
+    LeverageOptimizer(options).Minimize(&objective, &g, &summary);
+    ASSERT_TRUE(summary.IsSolutionUsable()) << summary.message;
+    ASSERT_GT(summary.iterations, 2);
+    // One per accepted step (restarted iterations step from the same g with the same gradient).
+    EXPECT_EQ(summary.gradient_evaluations, static_cast<int>(summary.trace.size()))
+        << summary.FullReport();
   }
 }
 

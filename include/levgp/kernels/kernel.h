@@ -41,6 +41,30 @@ LEVGP_EXPORT double Modulate(Modulation modulation, double a, double b);
 /// subdifferential, which is also what makes g = 1 a stationary point there.
 LEVGP_EXPORT double ModulateDerivative(Modulation modulation, double a, double b);
 
+/// M and dM of all pairs of one leverage vector. For the smooth modulation it keeps cos and sin of
+/// (pi/2) g_i per sample, since cos(h(a - b)) = cos(ha) cos(hb) + sin(ha) sin(hb): two products per
+/// pair instead of a cos (and two sines for the derivatives), which at n = 100,000 were a tenth of
+/// an objective evaluation. Agrees with Modulate/ModulateDerivative to rounding (absolute 1e-16).
+class LEVGP_EXPORT ModulationTable {
+ public:
+  ModulationTable(Modulation modulation, const Eigen::VectorXd& leverage);
+  /// M(g_i, g_j).
+  double Value(int i, int j) const {
+    return smooth_ ? cos_[i] * cos_[j] + sin_[i] * sin_[j]
+                   : Modulate(Modulation::kLinear, leverage_[i], leverage_[j]);
+  }
+  /// dM(g_i, g_j)/dg_i: -(pi/2) (sin(ha) cos(hb) - cos(ha) sin(hb)) when smooth.
+  double Derivative(int i, int j) const {
+    return smooth_ ? -1.57079632679489661923 * (sin_[i] * cos_[j] - cos_[i] * sin_[j])
+                   : ModulateDerivative(Modulation::kLinear, leverage_[i], leverage_[j]);
+  }
+
+ private:
+  bool smooth_;
+  const Eigen::VectorXd& leverage_;
+  Eigen::VectorXd cos_, sin_;
+};
+
 /// A radial base kernel with its hyperparameters. Hyperparameters are positive and optimised in log
 /// space; the order of LogHyperparameters() is: signal_variance, length_scale2 (SE) or support_radius
 /// (Wendland), then one log scale per input dimension when ARD is on, then noise_variance.

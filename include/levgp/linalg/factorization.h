@@ -33,6 +33,9 @@ struct LEVGP_EXPORT FactorizationStats {
   double flops = 0.0;             ///< Floating-point operations of one numeric factorisation.
   int analyses = 0;               ///< Symbolic analyses done so far.
   int factorizations = 0;         ///< Numeric factorisations done so far.
+  /// Independent subtrees of the elimination tree the last sparse selected inversion spread over
+  /// the threads (0: it ran serially).
+  int inversion_subtrees = 0;
 };
 
 /// A Cholesky factorisation of a symmetric positive definite K given by its lower triangle.

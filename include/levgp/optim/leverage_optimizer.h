@@ -3,7 +3,8 @@
 //   R = lambda ||g - 1||_1 (l1), lambda/2 ||g - 1||^2 (l2) or 0 (none).
 // Each step: gradient step on f, proximal map of R, clip to the box; the step size comes from
 // backtracking on the sufficient-decrease condition of proximal gradient methods, so there is no
-// hand-tuned step constant. FISTA acceleration with adaptive restart is optional.
+// hand-tuned step constant. Momentum (iPiano's inertial term by default, or FISTA) is restarted
+// whenever the objective would increase.
 #ifndef LEVGP_OPTIM_LEVERAGE_OPTIMIZER_H_
 #define LEVGP_OPTIM_LEVERAGE_OPTIMIZER_H_
 
@@ -64,6 +65,14 @@ LEVGP_EXPORT void ProximalStep(Regularizer regularizer, double lambda, double st
 LEVGP_EXPORT double RegularizerValue(Regularizer regularizer, double lambda,
                                      const Eigen::VectorXd& g);
 
+/// Momentum of the proximal gradient iteration.
+enum class Acceleration {
+  kNone,      ///< Plain PLM: gradient at the iterate, one factorisation per accepted step.
+  kFista,     ///< Beck & Teboulle's extrapolation: gradient at an extrapolated point (one more
+              ///< factorisation per iteration), restarted when F increases.
+  kInertial,  ///< iPiano (Ochs et al. 2014): heavy-ball term, gradient at the iterate.
+};
+
 /// Proximal linearized minimisation of F = f + R over [0, 1]^n (Eq. 11), with backtracking.
 class LEVGP_EXPORT LeverageOptimizer {
  public:
@@ -72,20 +81,35 @@ class LEVGP_EXPORT LeverageOptimizer {
     /// Weight of R. Dimensionless: L is a log density, so lambda is the log-likelihood a sample must
     /// gain to be allowed to leave leverage 1. Raise it to flag fewer samples.
     double lambda = 1.0;
-    /// Stop when |F_k - F_{k-1}| <= function_tolerance (1 + |F_k|). F grows with n, so this is a
-    /// gain per iteration of 1e-5 of the objective: at n = 5,000 about 0.03 nats, far below the
-    /// lambda a single sample must pay to move. Lower it for a tighter optimum at more iterations.
+    /// Stop when |F_{k-w} - F_k| <= w function_tolerance (1 + |F_k|), w = stall_window: the mean
+    /// gain per iteration over the last w iterations is below 1e-5 of the objective. F grows with
+    /// n, so at n = 5,000 that is about 0.03 nats per iteration, far below the lambda a single
+    /// sample must pay to move. Lower it for a tighter optimum at more iterations.
     double function_tolerance = 1e-5;
+    /// Iterations the function tolerance averages over: with momentum one iteration can gain
+    /// almost nothing in the middle of a descent (at n = 20,000 a one-iteration test stopped
+    /// 0.6% above the objective reached later).
+    int stall_window = 3;
     /// Stop when the projected-gradient (gradient mapping) infinity norm falls below this.
     double gradient_tolerance = 1e-6;
     int max_iterations = 500;
-    /// FISTA extrapolation with adaptive restart whenever F increases. On by default: on field
-    /// problems it reaches a given objective in about half the iterations of plain PLM (bench/).
-    bool accelerate = true;
+    /// Momentum, restarted whenever F increases; either kind reaches a given objective in about
+    /// half the iterations of plain PLM or less. kInertial by default: on the field benchmark (bench/README.md) it needs about half the
+    /// factorisations of FISTA per iteration, and, the objective being non-convex, FISTA's
+    /// extrapolation settled in a worse point (n = 20,000: 13557 against 13514 after 150 iterations).
+    Acceleration acceleration = Acceleration::kInertial;
+    /// Weight of the previous move in kInertial (iPiano's beta). iPiano's convergence proof asks
+    /// beta < 1/2 with our backtracked step; 0.8 was faster in bench/ (0.4: 74 iterations at
+    /// n = 10,000, 0.8: 44), and the restart on any increase of F keeps the iteration monotone.
+    double inertia = 0.8;
     /// Backtracking: the trial step shrinks by this factor until sufficient decrease holds, and each
     /// iteration starts from the last accepted step times step_growth.
     double step_shrink = 0.5;
     double step_growth = 2.0;
+    /// Cap the grown step by 1 / (the curvature of f measured along the last accepted move): a
+    /// growth the last step already showed to be too large would only cost a rejected trial (one
+    /// factorisation) before backtracking.
+    bool curvature_step = true;
     int max_backtracks = 50;
     /// Called after every iteration (progress on stderr in the CLI). May be empty.
     std::function<void(int iteration, double objective, double log_marginal_likelihood,
@@ -125,6 +149,10 @@ class LEVGP_EXPORT LeverageOptimizer {
     std::string message = "Minimize was not called.";
     int iterations = 0;
     int evaluations = 0;  ///< Objective evaluations, backtracking included.
+    /// Evaluations that also computed the gradient (each costs a selected inversion on the sparse
+    /// path); the others only factorise.
+    int gradient_evaluations = 0;
+    int backtracks = 0;  ///< Rejected trial steps.
     double initial_objective = 0.0;
     double final_objective = 0.0;
     double final_log_marginal_likelihood = 0.0;
