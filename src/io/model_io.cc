@@ -153,6 +153,23 @@ class Reader {
   std::string* error_;
 };
 
+// The "kernel" object of a model or checkpoint file (ReadKernel reads it back). The stored
+// values, not exp(log(.)), so that they survive bit for bit.
+Json KernelJson(const Kernel& kernel) {
+  Json hyper = Json::object();
+  hyper["g2"] = kernel.signal_variance();
+  if (kernel.type() == KernelType::kWendland) {
+    hyper["radius"] = kernel.support_radius();
+  } else {
+    hyper["l2"] = kernel.length_scale2();
+  }
+  hyper["w2"] = kernel.noise_variance();
+  return {{"type", ToString(kernel.type())},
+          {"hyperparameters", hyper},
+          {"smoothness", kernel.smoothness()},
+          {"input_scales", kernel.input_scales()}};
+}
+
 // The "kernel" object of a model or checkpoint file: type, hyperparameters by short name,
 // smoothness and ARD input scales.
 bool ReadKernel(const Json& document, Reader* reader_pointer, Kernel* kernel) {
@@ -353,24 +370,11 @@ bool SaveModel(const LeveragedGP& model, const ModelMetadata& meta, const std::s
   std::string content;
   try {
     const Kernel& kernel = model.kernel();
-    Json hyper = Json::object();
-    // The stored values, not exp(log(.)), so that they survive bit for bit.
-    hyper["g2"] = kernel.signal_variance();
-    if (kernel.type() == KernelType::kWendland) {
-      hyper["radius"] = kernel.support_radius();
-    } else {
-      hyper["l2"] = kernel.length_scale2();
-    }
-    hyper["w2"] = kernel.noise_variance();
-
     Json document = Json::object();
     document["format"] = kModelFormat;
     document["format_version"] = kModelFormatVersion;
-    document["kernel"] = {{"type", ToString(kernel.type())},
-                          {"hyperparameters", hyper},
-                          {"hyperparameter_names", kernel.HyperparameterNames()},
-                          {"smoothness", kernel.smoothness()},
-                          {"input_scales", kernel.input_scales()}};
+    document["kernel"] = KernelJson(kernel);
+    document["kernel"]["hyperparameter_names"] = kernel.HyperparameterNames();
     const LeveragedGP::Options& options = model.options();
     document["modulation"] = ToString(options.modulation);
     document["center_outputs"] = options.center_outputs;
@@ -444,15 +448,6 @@ std::uint64_t DataFingerprint(const Eigen::MatrixXd& inputs, const Eigen::Matrix
 bool SaveCheckpoint(const Checkpoint& checkpoint, const std::string& path, std::string* error) {
   std::string content;
   try {
-    const Kernel& kernel = checkpoint.kernel;
-    Json hyper = Json::object();
-    hyper["g2"] = kernel.signal_variance();
-    if (kernel.type() == KernelType::kWendland) {
-      hyper["radius"] = kernel.support_radius();
-    } else {
-      hyper["l2"] = kernel.length_scale2();
-    }
-    hyper["w2"] = kernel.noise_variance();
     Json leverage = Json::array();
     for (Eigen::Index i = 0; i < checkpoint.leverage.size(); ++i)
       leverage.push_back(checkpoint.leverage[i]);
@@ -462,10 +457,7 @@ bool SaveCheckpoint(const Checkpoint& checkpoint, const std::string& path, std::
     // A string: JSON numbers are doubles for many readers, which would round a 64-bit hash.
     document["data_fingerprint"] = std::to_string(checkpoint.data_fingerprint);
     document["stage"] = checkpoint.stage;
-    document["kernel"] = {{"type", ToString(kernel.type())},
-                          {"hyperparameters", hyper},
-                          {"smoothness", kernel.smoothness()},
-                          {"input_scales", kernel.input_scales()}};
+    document["kernel"] = KernelJson(checkpoint.kernel);
     document["n"] = static_cast<long long>(checkpoint.leverage.size());
     document["leverage"] = leverage;
     content = document.dump(1) + "\n";

@@ -267,6 +267,24 @@ void LaplaceLogMarginal(const Eigen::MatrixXd& K, const Eigen::VectorXd& y, doub
     mode->log_marginal_likelihood = mode->psi - 0.5 * log_abs_det;
 }
 
+// The opening the dense robust baselines share: checked data, at most kMaxDenseBaselineSamples
+// samples, and the kernel and output offset of the plain GP on all of the data.
+bool StartFromPlainGp(const std::string& name, const Eigen::MatrixXd& inputs,
+                      const Eigen::MatrixXd& outputs, const LearnerOptions& options, Kernel* kernel,
+                      Eigen::RowVectorXd* offset, std::string* error) {
+  if (!CheckTrainingData(inputs, outputs, error)) return false;
+  if (inputs.rows() > kMaxDenseBaselineSamples) {
+    return Fail(error, name + " is dense-only and accepts at most " +
+                           std::to_string(kMaxDenseBaselineSamples) + " samples, got " +
+                           std::to_string(inputs.rows()));
+  }
+  PlainGp plain;
+  if (!plain.Fit(inputs, outputs, options, nullptr, error)) return false;
+  *kernel = plain.kernel();
+  *offset = plain.offset();
+  return true;
+}
+
 class StudentTLearner : public Learner {
  public:
   explicit StudentTLearner(const LearnerOptions& options)
@@ -276,19 +294,11 @@ class StudentTLearner : public Learner {
   bool Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
            const std::vector<int>& /*groups*/, std::string* error) override {
     fitted_ = false;
-    if (!CheckTrainingData(inputs, outputs, error)) return false;
     if (!(options_.student_t_dof > 0.0)) return Fail(error, "student_t_dof must be positive");
-    const int n = static_cast<int>(inputs.rows());
-    if (n > kMaxDenseBaselineSamples) {
-      return Fail(error, "LfD-RGP is dense-only and accepts at most " +
-                             std::to_string(kMaxDenseBaselineSamples) + " samples, got " +
-                             std::to_string(n));
-    }
     // Kernel of the plain GP; the Student-t scale is then chosen on its own.
-    PlainGp plain;
-    if (!plain.Fit(inputs, outputs, options_, nullptr, error)) return false;
-    kernel_ = plain.kernel();
-    offset_ = plain.offset();
+    if (!StartFromPlainGp("LfD-RGP", inputs, outputs, options_, &kernel_, &offset_, error))
+      return false;
+    const int n = static_cast<int>(inputs.rows());
     inputs_ = inputs;
     const Eigen::MatrixXd centred = outputs.rowwise() - offset_;
     const Eigen::MatrixXd K = BaseMatrix(kernel_, inputs, options_.threads);
@@ -522,17 +532,9 @@ class RelevancePursuitLearner : public Learner {
   bool Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
            const std::vector<int>& /*groups*/, std::string* error) override {
     fitted_ = false;
-    if (!CheckTrainingData(inputs, outputs, error)) return false;
+    if (!StartFromPlainGp("RRP", inputs, outputs, options_, &kernel_, &offset_, error))
+      return false;
     const int n = static_cast<int>(inputs.rows());
-    if (n > kMaxDenseBaselineSamples) {
-      return Fail(error, "RRP is dense-only and accepts at most " +
-                             std::to_string(kMaxDenseBaselineSamples) + " samples, got " +
-                             std::to_string(n));
-    }
-    PlainGp plain;
-    if (!plain.Fit(inputs, outputs, options_, nullptr, error)) return false;
-    kernel_ = plain.kernel();
-    offset_ = plain.offset();
     inputs_ = inputs;
     centred_ = outputs.rowwise() - offset_;
     Eigen::MatrixXd K0 = KernelWithNoise();
