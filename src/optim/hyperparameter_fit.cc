@@ -173,11 +173,40 @@ Kernel InitialKernel(KernelType type, const Eigen::MatrixXd& inputs,
   const double diameter = InputDiameter(inputs);
   if (type == KernelType::kSquaredExponential)
     return Kernel::SquaredExponential(variance, std::pow(0.1 * diameter, 2), 0.1 * variance);
-  const double n = std::max<double>(1.0, inputs.rows());
-  const double d = std::max<double>(1.0, inputs.cols());
-  // About 30 neighbours inside the support for points spread over the bounding box.
-  const double radius = diameter * std::min(1.0, std::pow(30.0 / n, 1.0 / d));
-  return Kernel::Wendland(variance, radius, 0.1 * variance);
+  Kernel kernel = Kernel::Wendland(variance, diameter, 0.1 * variance);
+  const double radius = RadiusForNeighbours(inputs, kernel, 30.0);
+  if (radius > 0.0 && std::isfinite(radius)) kernel.set_support_radius(radius);
+  return kernel;
+}
+
+double RadiusForNeighbours(const Eigen::MatrixXd& inputs, const Kernel& kernel,
+                           double neighbours) {
+  const int n = static_cast<int>(inputs.rows());
+  const int d = static_cast<int>(inputs.cols());
+  if (n < 2) return InputDiameter(inputs);
+  const std::vector<double>& scales = kernel.input_scales();
+  const int stride = std::max(1, n / 200);
+  std::vector<double> distances;
+  for (int a = 0; a < n; a += stride) {
+    for (int b = 0; b < n; b += stride) {
+      if (a == b) continue;
+      double squared = 0.0;
+      for (int k = 0; k < d; ++k) {
+        const double scale = scales.empty() ? 1.0 : scales[k];
+        const double delta = (inputs(a, k) - inputs(b, k)) / scale;
+        squared += delta * delta;
+      }
+      distances.push_back(std::sqrt(squared));
+    }
+  }
+  // The support is the open ball (k = 0 at the radius), so the quantile's next distance up.
+  const double share = neighbours / (n - 1.0);
+  if (share >= 1.0) return *std::max_element(distances.begin(), distances.end()) * (1.0 + 1e-9);
+  const size_t index = std::min(distances.size() - 1,
+                                static_cast<size_t>(share * static_cast<double>(distances.size())));
+  std::nth_element(distances.begin(), distances.begin() + index, distances.end());
+  const double radius = distances[index];
+  return radius > 0.0 ? radius : InputDiameter(inputs) * 1e-3;
 }
 
 HyperparameterFit::HyperparameterFit() : options_(Options()) {}
@@ -206,6 +235,17 @@ bool HyperparameterFit::Fit(MarginalLikelihood* likelihood, const Eigen::VectorX
                      &lower, &upper);
   }
   const Eigen::VectorXd start = initial.LogHyperparameters();
+  if (options_.lower_log_bounds.size() == 0 && likelihood->is_sparse() &&
+      options_.max_mean_neighbours > 0.0) {
+    const auto radius = std::find(names.begin(), names.end(), "radius");
+    if (radius != names.end()) {
+      const int h = static_cast<int>(radius - names.begin());
+      const double cap = std::log(RadiusForNeighbours(likelihood->kernel_matrix().inputs(),
+                                                      initial, options_.max_mean_neighbours));
+      // Never below the start (a wider given radius may only shrink) nor the lower bound.
+      upper[h] = std::max({std::min(upper[h], cap), start[h] + 1e-3, lower[h] + 1e-3});
+    }
+  }
   std::vector<int> free;
   std::vector<double> u;
   for (int h = 0; h < num_hyper; ++h) {

@@ -50,6 +50,61 @@ TEST(HyperparameterFit, TheOptimumHasAVanishingGradient) {
       << e.log_hyper_gradient.transpose();
 }
 
+TEST(HyperparameterFit, RadiusForNeighboursCountsTheSamples) {
+  const FieldProblem p = CleanField(4000, 8);
+  const Kernel kernel = InitialKernel(KernelType::kWendland, p.inputs, p.outputs);
+  for (double neighbours : {30.0, 150.0}) {
+    const double radius = RadiusForNeighbours(p.inputs, kernel, neighbours);
+    // Count by brute force over every pair.
+    long long inside = 0;
+    for (int a = 0; a < 4000; ++a)
+      for (int b = 0; b < 4000; ++b)
+        inside += a != b && (p.inputs.row(a) - p.inputs.row(b)).norm() < radius;
+    EXPECT_NEAR(inside / 4000.0, neighbours, 0.1 * neighbours) << "radius " << radius;
+  }
+  EXPECT_NEAR(kernel.support_radius(), RadiusForNeighbours(p.inputs, kernel, 30.0), 1e-12);
+  // Halving the ARD scales doubles every distance, so the radius.
+  Kernel scaled = kernel;
+  scaled.set_input_scales({0.5, 0.5});
+  EXPECT_NEAR(RadiusForNeighbours(p.inputs, scaled, 30.0),
+              2.0 * RadiusForNeighbours(p.inputs, kernel, 30.0), 1e-12);
+  // More neighbours than samples: the ball holds them all.
+  const Eigen::MatrixXd few = p.inputs.topRows(10);
+  const double all = RadiusForNeighbours(few, kernel, 50.0);
+  for (int a = 0; a < 10; ++a)
+    for (int b = 0; b < 10; ++b) EXPECT_LT((few.row(a) - few.row(b)).norm(), all);
+}
+
+// A smooth, nearly noise-free field wants a wide support; on the sparse path the radius must stay
+// where the ball holds max_mean_neighbours samples, and is free without the cap.
+TEST(HyperparameterFit, CapsTheRadiusOnTheSparsePath) {
+  FieldOptions field;
+  field.sensors = 600;
+  field.outlier_rate = 0.0;
+  field.length_scale = 0.5;
+  field.noise_sd = 0.01;
+  field.seed = 9;
+  const FieldProblem p = MakeFieldProblem(field);
+  LikelihoodOptions sparse;
+  sparse.solver = SolverType::kCholmod;
+  for (double cap : {40.0, 0.0}) {
+    Kernel kernel = InitialKernel(KernelType::kWendland, p.inputs, p.outputs);
+    MarginalLikelihood likelihood(p.inputs, p.outputs, kernel, Modulation::kSmooth, sparse);
+    HyperparameterFit::Options options;
+    options.max_mean_neighbours = cap;
+    HyperparameterFit::Summary summary;
+    ASSERT_TRUE(HyperparameterFit(options).Fit(&likelihood, Eigen::VectorXd::Ones(600), &kernel,
+                                               &summary))
+        << summary.message;
+    const double capped = RadiusForNeighbours(p.inputs, kernel, 40.0);
+    if (cap > 0.0) {
+      EXPECT_LE(kernel.support_radius(), capped * (1 + 1e-9)) << summary.BriefReport();
+    } else {
+      EXPECT_GT(kernel.support_radius(), 1.5 * capped) << summary.BriefReport();
+    }
+  }
+}
+
 TEST(HyperparameterFit, HoldsFixedHyperparametersAndRefusesUnknownNames) {
   const FieldProblem p = CleanField(100, 5);
   Kernel kernel = Kernel::SquaredExponential(1.0, 0.05, 0.3);

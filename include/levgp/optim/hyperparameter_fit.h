@@ -27,6 +27,12 @@ class LEVGP_EXPORT HyperparameterFit {
     Eigen::VectorXd lower_log_bounds;
     Eigen::VectorXd upper_log_bounds;
     int max_iterations = 100;
+    /// On the sparse path (compact kernel, CHOLMOD), with the default bounds: the support radius
+    /// may not grow past the radius whose ball holds this many samples on average
+    /// (RadiusForNeighbours). Uncapped, the line search of a 5,000-sample field tried radii that
+    /// made K dense (30-50 s per evaluation; the fit had not finished after 5 minutes). The
+    /// likelihood may prefer wider supports: raise it (0: no cap) to trade time for that.
+    double max_mean_neighbours = 150.0;
     double function_tolerance = 1e-9;
     double gradient_tolerance = 1e-8;
     /// Polled after every LBFGS iteration; returning true stops the fit (Summary::cancelled; the
@@ -65,9 +71,16 @@ class LEVGP_EXPORT HyperparameterFit {
 LEVGP_EXPORT void DefaultLogBounds(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                       const Kernel& kernel, Eigen::VectorXd* lower, Eigen::VectorXd* upper);
 
+/// The support radius (in the kernel's ARD-scaled units) whose ball around a sample holds
+/// `neighbours` other samples on average: a quantile of the distances of up to 200 x 200 sampled
+/// pairs, so clustered inputs (trajectories) are measured as they are. When that is every sample,
+/// the largest sampled distance.
+LEVGP_EXPORT double RadiusForNeighbours(const Eigen::MatrixXd& inputs, const Kernel& kernel,
+                                        double neighbours);
+
 /// A starting kernel for data nobody tuned: g2 = var(y), noise = var(y)/10, length scale a tenth of
-/// the inputs' diameter (SE: l2 = that squared), Wendland radius chosen so that about 30 neighbours
-/// fall inside it.
+/// the inputs' diameter (SE: l2 = that squared), Wendland radius with about 30 neighbours inside
+/// (RadiusForNeighbours).
 LEVGP_EXPORT Kernel InitialKernel(KernelType type, const Eigen::MatrixXd& inputs,
                                   const Eigen::MatrixXd& outputs);
 
