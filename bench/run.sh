@@ -14,7 +14,8 @@ bench=build/bench/likelihood_benchmark
   --benchmark_out_format=json
 for filter in 'n:10000/method:0/' 'n:100000/method:0/' 'n:10000/method:3/' 'n:100000/method:3/' \
               'n:10000/method:1/' 'n:100000/method:1/' \
-              'method:2/probes:16/' 'method:2/probes:64/' 'method:2/probes:256/'; do
+              'n:10000/method:2/probes:16/' 'n:10000/method:2/probes:64/' \
+              'n:10000/method:2/probes:256/'; do
   name=$(echo "$filter" | tr -c 'a-z0-9' '_')
   "$bench" --benchmark_filter="BM_RobustFit/$filter" --benchmark_out="$out/robust_fit_$name.json" \
     --benchmark_out_format=json
