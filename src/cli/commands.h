@@ -168,6 +168,7 @@ struct ExperimentArgs {
   std::uint64_t seed = 1;
   std::string real;
   std::string kernel = "auto";
+  bool fixed_hyper = false;
   std::string datasets_dir = "datasets";
   std::string export_example;
   bool quiet = false;

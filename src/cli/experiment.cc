@@ -101,6 +101,7 @@ int RunExperiment(const ExperimentArgs& args) {
     if (!rates.empty()) options.outlier_rates = rates;
     options.methods = methods;
     options.kernel = args.kernel;
+    options.fit_hyperparameters = !args.fixed_hyper;
     options.threads = args.threads;
     options.seed = args.seed;
     options.out_dir = args.out;

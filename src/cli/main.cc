@@ -160,6 +160,9 @@ int Run(int argc, char** argv) {
   experiment_command->add_option("--kernel", experiment.kernel, "Field kernel: auto | se | wendland")
       ->check(CLI::IsMember({"auto", "se", "wendland"}))
       ->capture_default_str();
+  experiment_command->add_flag("--fixed-hyper", experiment.fixed_hyper,
+                               "Field: hold every method's kernel at the data-driven start "
+                               "(InitialKernel) instead of fitting it per run (for large --n)");
   experiment_command->add_option("--datasets-dir", experiment.datasets_dir,
                                  "Directory of the real data sets")
       ->capture_default_str();

@@ -12,6 +12,7 @@
 #include "experiments/experiment_util.h"
 #include "levgp/io/dataset_io.h"
 #include "levgp/model/learner.h"
+#include "levgp/optim/hyperparameter_fit.h"
 
 namespace levgp {
 
@@ -427,6 +428,11 @@ bool RunFieldExperiment(const FieldExperimentOptions& options, FieldExperimentRe
     }
     LearnerOptions run_options = learner_options;
     run_options.seed = seed;
+    if (!options.fit_hyperparameters) {
+      run_options.fit_hyperparameters = false;
+      run_options.hyperparameters =
+          InitialKernel(run_options.kernel, problem.inputs, problem.outputs);
+    }
     RunOutput& out = outputs[t];
     out.records.resize(methods);
     out.predictions.resize(methods);

@@ -151,6 +151,30 @@ TEST(FieldExperiment, ResultsDoNotDependOnTheThreadCount) {
   }
 }
 
+// --fixed-hyper: every learner gets InitialKernel of the run's data and fits no hyperparameters, so
+// the plain GP's error differs from the fitted one and the run is still deterministic.
+TEST(FieldExperiment, FixedHyperparametersAreTheDataDrivenStart) {
+  FieldExperimentOptions options;
+  options.runs = 1;
+  options.sensors = 120;
+  options.outlier_rates = {0.1};
+  options.methods = {"LfD-GP", "RLfD-bin"};
+  options.progress = false;
+  options.threads = 1;
+  FieldExperimentResult fitted, fixed, again;
+  std::string error;
+  ASSERT_TRUE(RunFieldExperiment(options, &fitted, &error)) << error;
+  options.fit_hyperparameters = false;
+  ASSERT_TRUE(RunFieldExperiment(options, &fixed, &error)) << error;
+  ASSERT_TRUE(RunFieldExperiment(options, &again, &error)) << error;
+  ASSERT_EQ(fixed.records.size(), 2u);
+  for (size_t k = 0; k < fixed.records.size(); ++k) {
+    EXPECT_TRUE(fixed.records[k].success) << fixed.records[k].error;
+    EXPECT_NE(fixed.records[k].rmse, fitted.records[k].rmse) << fixed.records[k].method;
+    EXPECT_EQ(fixed.records[k].rmse, again.records[k].rmse);
+  }
+}
+
 // The claim, on a small field run (n = 200, 20% outliers): the robust fit reconstructs the
 // field better than the plain GP on all the data.
 TEST(FieldExperiment, RobustFitBeatsTheNoisyGpAtTwentyPercentOutliers) {

@@ -75,6 +75,10 @@ struct LEVGP_EXPORT FieldExperimentOptions {
   std::vector<std::string> methods;
   /// "auto" (se for sensors <= 2000, else wendland with CHOLMOD), "se" or "wendland".
   std::string kernel = "auto";
+  /// Fit every method's kernel hyperparameters per run (true), or hold them at the data-driven start
+  /// InitialKernel of the run's own data (false): for the scaled runs, where one fit per method and
+  /// run costs minutes at n = 5,000 and far more at 50,000. The same untuned kernel for every method.
+  bool fit_hyperparameters = true;
   /// Threads over runs (0: the machine's cores). Each learner runs single-threaded.
   int threads = 0;
   std::uint64_t seed = 1;
