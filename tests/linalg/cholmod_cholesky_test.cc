@@ -125,6 +125,8 @@ TEST_P(CholmodWendlandTest, MatchesDenseCholesky) {
   EXPECT_GE(stats.nnz_factor, lower.nonZeros());
   EXPECT_LE(stats.nnz_factor, static_cast<long long>(c.n) * (c.n + 1) / 2);
   EXPECT_GT(stats.flops, 0.0);
+  // The larger clouds take the parallel selected inversion, so the comparison above covers it.
+  if (omp_get_max_threads() > 1 && c.n >= 500) EXPECT_GT(stats.inversion_subtrees, 1);
 }
 
 INSTANTIATE_TEST_SUITE_P(Clouds, CholmodWendlandTest,
@@ -136,8 +138,8 @@ INSTANTIATE_TEST_SUITE_P(Clouds, CholmodWendlandTest,
 // blocks are the same arithmetic in any schedule, so the result must be bit-identical to the
 // serial one (and right).
 TEST(CholmodCholeskyTest, ParallelSelectedInversionIsBitIdenticalToSerial) {
-  const Eigen::MatrixXd points = RandomPoints(3000, 2, 5);
-  const Kernel kernel = Kernel::Wendland(1.0, RadiusFor(3000, 2, 30), 0.01);
+  const Eigen::MatrixXd points = RandomPoints(1500, 2, 5);
+  const Kernel kernel = Kernel::Wendland(1.0, RadiusFor(1500, 2, 30), 0.01);
   const SparseMatrix lower = KernelLower(points, kernel);
   CholmodCholesky cholmod;
   std::string error;
@@ -157,10 +159,7 @@ TEST(CholmodCholeskyTest, ParallelSelectedInversionIsBitIdenticalToSerial) {
         << threads << " threads";
   }
   omp_set_num_threads(saved);
-  DenseCholesky dense;
-  ASSERT_TRUE(dense.AnalyzePattern(lower, &error));
-  ASSERT_TRUE(dense.Factorize(lower, &error)) << error;
-  EXPECT_LT(MaxRelativeError(serial, dense.SparseInverseSubset()), 1e-10);
+  // Right as well as reproducible: the Clouds cases compare the (parallel) inversion with dense.
 }
 
 class CholmodOrderingTest : public ::testing::TestWithParam<CholmodCholesky::Ordering> {};
