@@ -32,7 +32,8 @@ struct DataArgs {
   std::string data;
   std::string inputs;
   std::string outputs;
-  std::string kernel = "se";
+  /// "auto": wendland when --hyper names a radius or above kAutoWendlandAbove samples, else se.
+  std::string kernel = "auto";
   std::string hyper;
   std::string leverage_column;
   std::string modulation = "smooth";
@@ -142,6 +143,8 @@ int RunFit(const FitArgs& args);
 
 /// Exit code of a fit stopped by SIGINT or SIGTERM (128 + SIGINT, as shells report it).
 inline constexpr int kExitInterrupted = 130;
+/// Above this many samples `--kernel auto` (the default) takes the compact Wendland kernel.
+inline constexpr int kAutoWendlandAbove = 2000;
 
 struct PredictArgs {
   std::string model;

@@ -105,8 +105,9 @@ void Warn(const std::string& message) { std::cerr << "levgp: warning: " << messa
 
 bool LoadData(const DataArgs& args, LoadedData* data) {
   std::string error;
-  if (!FromString(args.kernel, &data->kernel_type)) {
-    Fail(kExitUsage, "--kernel: unknown kernel '" + args.kernel + "' (expected se or wendland)");
+  if (args.kernel != "auto" && !FromString(args.kernel, &data->kernel_type)) {
+    Fail(kExitUsage,
+         "--kernel: unknown kernel '" + args.kernel + "' (expected auto, se or wendland)");
     return false;
   }
   if (!FromString(args.modulation, &data->modulation)) {
@@ -131,6 +132,14 @@ bool LoadData(const DataArgs& args, LoadedData* data) {
     return false;
   }
   const int n = data->table.num_rows();
+  if (args.kernel == "auto") {
+    // A dense SE fit of 20,000 samples would run for hours where the compact kernel takes minutes.
+    const bool radius = args.hyper.find("radius") != std::string::npos;
+    const bool length = args.hyper.find("l2") != std::string::npos;
+    data->kernel_type = radius || (!length && n > kAutoWendlandAbove)
+                            ? KernelType::kWendland
+                            : KernelType::kSquaredExponential;
+  }
   data->leverage = Eigen::VectorXd::Ones(n);
   data->has_leverage = !args.leverage_column.empty();
   if (data->has_leverage) {

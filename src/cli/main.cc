@@ -21,8 +21,10 @@ void AddDataFlags(CLI::App* command, DataArgs* data, bool hyper_required) {
       ->required();
   command->add_option("--outputs", data->outputs, "Output columns, comma separated (y or y1,y2)")
       ->required();
-  command->add_option("--kernel", data->kernel, "Base kernel: se | wendland")
-      ->check(CLI::IsMember({"se", "wendland"}))
+  command->add_option("--kernel", data->kernel,
+                      "Base kernel: auto (wendland when --hyper has radius= or above 2000 samples, "
+                      "else se) | se | wendland")
+      ->check(CLI::IsMember({"auto", "se", "wendland"}))
       ->capture_default_str();
   auto* hyper = command->add_option(
       "--hyper", data->hyper,

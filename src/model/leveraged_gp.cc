@@ -137,6 +137,7 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
     }
   }
   const Eigen::MatrixXd centred = outputs.rowwise() - output_offset_;
+  hyper_subsample_.clear();
   likelihood_ = std::make_unique<MarginalLikelihood>(inputs, centred, kernel_, options_.modulation,
                                                      options_.likelihood);
   return true;
@@ -286,9 +287,8 @@ bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::Matri
     HyperparameterFit::Options hyper_options = options_.hyperparameter_fit;
     if (options_.should_stop) hyper_options.should_stop = options_.should_stop;
     HyperparameterFit::Summary hyper_summary;
-    const bool hyper_ok = HyperparameterFit(hyper_options)
-                              .Fit(likelihood_.get(), Eigen::VectorXd::Ones(n), &kernel_,
-                                   &hyper_summary);
+    const bool hyper_ok = FitHyperparameters(hyper_options, Eigen::VectorXd::Ones(n),
+                                             &hyper_summary);
     if (hyper_ok) summary->hyperparameters.push_back(hyper_summary);
     if (!hyper_ok || hyper_summary.cancelled) {
       summary->message = hyper_summary.message;
@@ -320,6 +320,53 @@ bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::Matri
   return true;
 }
 
+bool LeveragedGP::FitHyperparameters(HyperparameterFit::Options options,
+                                     const Eigen::VectorXd& leverage,
+                                     HyperparameterFit::Summary* summary) {
+  const int n = likelihood_->num_samples();
+  const int size = options_.hyperparameter_subsample;
+  if (size <= 0 || n <= size) {
+    return HyperparameterFit(options).Fit(likelihood_.get(), leverage, &kernel_, summary);
+  }
+  const Eigen::MatrixXd& inputs = likelihood_->kernel_matrix().inputs();
+  const Eigen::MatrixXd& outputs = likelihood_->outputs();
+  if (static_cast<int>(hyper_subsample_.size()) != size) {
+    // One subsample for the whole fit, so that alternations compare like with like.
+    std::vector<int> order(n);
+    for (int i = 0; i < n; ++i) order[i] = i;
+    std::mt19937_64 rng(options_.seed ^ 0x5bd1e995u);
+    std::shuffle(order.begin(), order.end(), rng);
+    hyper_subsample_.assign(order.begin(), order.begin() + size);
+    std::sort(hyper_subsample_.begin(), hyper_subsample_.end());
+  }
+  Eigen::MatrixXd sub_inputs(size, inputs.cols()), sub_outputs(size, outputs.cols());
+  Eigen::VectorXd sub_leverage(size);
+  for (int k = 0; k < size; ++k) {
+    sub_inputs.row(k) = inputs.row(hyper_subsample_[k]);
+    sub_outputs.row(k) = outputs.row(hyper_subsample_[k]);
+    sub_leverage[k] = leverage[hyper_subsample_[k]];
+  }
+  // The radius a subsample likes holds n / size times more samples on all of the data: cap it by
+  // the neighbours it would have there.
+  if (kernel_.IsCompact() && options.max_support_radius <= 0.0 &&
+      options.max_mean_neighbours > 0.0) {
+    options.max_support_radius =
+        std::max(RadiusForNeighbours(inputs, kernel_, options.max_mean_neighbours),
+                 kernel_.support_radius());
+  }
+  MarginalLikelihood subsample(sub_inputs, sub_outputs, kernel_, options_.modulation,
+                               options_.likelihood);
+  if (!HyperparameterFit(options).Fit(&subsample, sub_leverage, &kernel_, summary)) return false;
+  std::string error;
+  if (!likelihood_->SetKernel(kernel_, &error)) {
+    summary->message = "the kernel fitted on the subsample does not fit all samples: " + error;
+    return false;
+  }
+  summary->message += " (on a subsample of " + std::to_string(size) + " of " +
+                      std::to_string(n) + " samples)";
+  return true;
+}
+
 bool LeveragedGP::FitBinary(Summary* summary, const Eigen::VectorXd& initial_leverage) {
   const int n = static_cast<int>(inputs_.rows());
   Eigen::VectorXd g = options_.start == StartRule::kGiven && initial_leverage.size() == n
@@ -334,7 +381,6 @@ bool LeveragedGP::FitBinary(Summary* summary, const Eigen::VectorXd& initial_lev
   }
   HyperparameterFit::Options hyper_options = options_.hyperparameter_fit;
   if (options_.should_stop) hyper_options.should_stop = options_.should_stop;
-  const HyperparameterFit hyper_fit(hyper_options);
   for (int alternation = 0; alternation < options_.max_alternations; ++alternation) {
     BinaryLeverageSearch::Summary search_summary;
     const Eigen::VectorXd before = g;
@@ -352,7 +398,7 @@ bool LeveragedGP::FitBinary(Summary* summary, const Eigen::VectorXd& initial_lev
     // Refit the kernel at the new leverages; the next search continues from the old noise.
     const double old_noise = kernel_.noise_variance();
     HyperparameterFit::Summary hyper_summary;
-    if (!hyper_fit.Fit(likelihood_.get(), g, &kernel_, &hyper_summary)) {
+    if (!FitHyperparameters(hyper_options, g, &hyper_summary)) {
       summary->message = hyper_summary.message;
       return false;
     }
@@ -382,7 +428,6 @@ bool LeveragedGP::FitProximal(Summary* summary, const Eigen::VectorXd& initial_l
   const LeverageOptimizer optimizer(optimizer_options);
   HyperparameterFit::Options hyper_options = options_.hyperparameter_fit;
   if (options_.should_stop) hyper_options.should_stop = options_.should_stop;
-  const HyperparameterFit hyper_fit(hyper_options);
   Eigen::VectorXd parameters;
   const Eigen::VectorXd start = StartingLeverage(initial_leverage);
   if (options_.groups.empty()) {
@@ -401,8 +446,7 @@ bool LeveragedGP::FitProximal(Summary* summary, const Eigen::VectorXd& initial_l
   for (int alternation = 0; alternation < options_.max_alternations; ++alternation) {
     if (alternation > 0) {
       HyperparameterFit::Summary hyper_summary;
-      if (!hyper_fit.Fit(likelihood_.get(), objective.Expand(parameters), &kernel_,
-                         &hyper_summary)) {
+      if (!FitHyperparameters(hyper_options, objective.Expand(parameters), &hyper_summary)) {
         summary->message = hyper_summary.message;
         return false;
       }

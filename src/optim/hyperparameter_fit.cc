@@ -235,15 +235,19 @@ bool HyperparameterFit::Fit(MarginalLikelihood* likelihood, const Eigen::VectorX
                      &lower, &upper);
   }
   const Eigen::VectorXd start = initial.LogHyperparameters();
-  if (options_.lower_log_bounds.size() == 0 && likelihood->is_sparse() &&
-      options_.max_mean_neighbours > 0.0) {
-    const auto radius = std::find(names.begin(), names.end(), "radius");
-    if (radius != names.end()) {
+  const auto radius = std::find(names.begin(), names.end(), "radius");
+  const bool neighbour_cap = likelihood->is_sparse() && options_.max_mean_neighbours > 0.0;
+  if (options_.lower_log_bounds.size() == 0 && radius != names.end() &&
+      (options_.max_support_radius > 0.0 || neighbour_cap)) {
+    {
       const int h = static_cast<int>(radius - names.begin());
-      const double cap = std::log(RadiusForNeighbours(likelihood->kernel_matrix().inputs(),
-                                                      initial, options_.max_mean_neighbours));
-      // Never below the start (a wider given radius may only shrink) nor the lower bound.
-      upper[h] = std::max({std::min(upper[h], cap), start[h] + 1e-3, lower[h] + 1e-3});
+      const double cap = std::log(options_.max_support_radius > 0.0
+                                      ? options_.max_support_radius
+                                      : RadiusForNeighbours(likelihood->kernel_matrix().inputs(),
+                                                            initial, options_.max_mean_neighbours));
+      // Never below the start (a wider given radius may only shrink; the start at the bound is
+      // clamped just inside it below) nor the lower bound.
+      upper[h] = std::max({std::min(upper[h], cap), start[h], lower[h] + 1e-3});
     }
   }
   std::vector<int> free;

@@ -337,6 +337,23 @@ TEST_F(CliTest, FitWithoutHyperStartsFromInitialKernel) {
   EXPECT_EQ(report["fit_hyper"], true);
 }
 
+// --kernel auto (the default): se for few samples, wendland above kAutoWendlandAbove or when --hyper
+// names a radius. (--hyper w2=.. holds the kernel fixed, which keeps the 2,100-sample fit quick.)
+TEST_F(CliTest, AutoKernelFollowsTheSampleCountAndTheHyperKeys) {
+  const std::string few = WriteData("few.csv", 60);
+  const std::string many = WriteData("many.csv", 2100);
+  auto kernel_of = [this](const std::string& data, const std::string& extra) {
+    const RunResult fit = Run("fit --data '" + data + "' --inputs x1,x2 --outputs y " + extra +
+                              " --model '" + Path("m.json") + "' --report '" + Path("r.json") +
+                              "' --quiet");
+    EXPECT_EQ(fit.code, 0) << fit.err;
+    return Json::parse(ReadText(Path("r.json")))["kernel"].get<std::string>();
+  };
+  EXPECT_EQ(kernel_of(few, "--hyper w2=0.01"), "se");
+  EXPECT_EQ(kernel_of(many, "--hyper w2=0.01"), "wendland");
+  EXPECT_EQ(kernel_of(few, "--hyper g2=1,radius=0.5,w2=0.01"), "wendland");
+}
+
 TEST_F(CliTest, FitTiesLeveragesByColumn) {
   const std::string data = WriteData("d.csv", 24);
   const RunResult fit = Run("fit --data '" + data +

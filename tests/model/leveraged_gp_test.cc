@@ -154,6 +154,36 @@ TEST(LeveragedGP, DefaultFitHalvesThePlainGpErrorOnAFieldWithOutliers) {
   EXPECT_GT(precision, 0.8);
 }
 
+// Above hyperparameter_subsample the hyperparameters are fitted on a subsample, with the radius
+// capped by the neighbours it has among all samples; the leverages still see every sample.
+TEST(LeveragedGP, FitsHyperparametersOnASubsampleAboveItsSize) {
+  FieldOptions field;
+  field.sensors = 600;
+  field.outlier_rate = 0.2;
+  field.seed = 12;
+  const FieldProblem p = MakeFieldProblem(field);
+  LeveragedGP::Options options;
+  options.fit_hyperparameters = true;
+  options.hyperparameter_subsample = 200;
+  options.binary.max_ball_samples = 0;  // ball inversion on the sparse path is slow; not under test
+  options.hyperparameter_fit.max_mean_neighbours = 40.0;  // a cheap support for a unit test
+  options.likelihood.solver = SolverType::kCholmod;
+  const Kernel start = InitialKernel(KernelType::kWendland, p.inputs, p.outputs);
+  LeveragedGP robust(start, options);
+  LeveragedGP::Summary summary;
+  ASSERT_TRUE(robust.Fit(p.inputs, p.outputs, &summary)) << summary.message;
+  ASSERT_FALSE(summary.hyperparameters.empty());
+  for (const HyperparameterFit::Summary& h : summary.hyperparameters)
+    EXPECT_NE(h.message.find("subsample of 200 of 600"), std::string::npos) << h.message;
+  const double cap = RadiusForNeighbours(p.inputs, start, 40.0);
+  EXPECT_LE(robust.kernel().support_radius(), cap * (1 + 1e-9));
+  EXPECT_EQ(robust.leverage().size(), 600);
+  double recall, precision;
+  DetectionScores(robust.leverage(), p.is_outlier, 0.5, &recall, &precision);
+  EXPECT_GT(recall, 0.5);
+  EXPECT_GT(precision, 0.8);
+}
+
 TEST(LeveragedGP, WorksWithOneSampleAndWithDuplicateInputs) {
   Eigen::MatrixXd x(1, 2), y(1, 1);
   x << 0.3, 0.4;

@@ -76,6 +76,12 @@ class LEVGP_EXPORT LeveragedGP {
     /// fixed hyperparameters) until the objective stalls or max_alternations.
     bool fit_hyperparameters = false;
     HyperparameterFit::Options hyperparameter_fit;
+    /// Above this many samples every hyperparameter fit runs on a seeded random subsample of this
+    /// size (its leverages restricted to it), the support radius capped by max_mean_neighbours of
+    /// all of the data; the leverages are always fitted on all samples. On all 5,000 samples of a
+    /// field one RLfD-bin fit took 568 s, most of it in the alternating hyperparameter fits.
+    /// 0: always all samples.
+    int hyperparameter_subsample = 2000;
     int max_alternations = 8;
     double alternation_tolerance = 1e-4;
     /// Optional group id per sample: all samples of one group share one leverage.
@@ -163,6 +169,10 @@ class LEVGP_EXPORT LeveragedGP {
   Eigen::VectorXd StartingLeverage(const Eigen::VectorXd& initial_leverage);
   bool FitProximal(Summary* summary, const Eigen::VectorXd& initial_leverage);
   bool FitBinary(Summary* summary, const Eigen::VectorXd& initial_leverage);
+  /// Fits kernel_ at `leverage` (on the subsample above hyperparameter_subsample) and sets it in
+  /// likelihood_.
+  bool FitHyperparameters(HyperparameterFit::Options options, const Eigen::VectorXd& leverage,
+                          HyperparameterFit::Summary* summary);
 
   Kernel kernel_;
   Options options_;
@@ -171,6 +181,7 @@ class LEVGP_EXPORT LeveragedGP {
   Eigen::RowVectorXd output_offset_;
   Eigen::VectorXd leverage_;
   std::unique_ptr<MarginalLikelihood> likelihood_;
+  std::vector<int> hyper_subsample_;  ///< Samples of the subsampled hyperparameter fits (sorted).
 };
 
 /// Leave-one-out standardised residuals of a GP with the given leverages: z_i = alpha_i / sqrt(Kinv_ii)

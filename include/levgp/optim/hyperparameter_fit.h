@@ -33,6 +33,10 @@ class LEVGP_EXPORT HyperparameterFit {
     /// made K dense (30-50 s per evaluation; the fit had not finished after 5 minutes). The
     /// likelihood may prefer wider supports: raise it (0: no cap) to trade time for that.
     double max_mean_neighbours = 150.0;
+    /// When > 0 (and the bounds are the defaults): the support radius's upper bound, in place of the
+    /// max_mean_neighbours cap of this likelihood's own inputs. LeveragedGP sets it from all of the
+    /// data when it fits the hyperparameters on a subsample.
+    double max_support_radius = 0.0;
     double function_tolerance = 1e-9;
     double gradient_tolerance = 1e-8;
     /// Polled after every LBFGS iteration; returning true stops the fit (Summary::cancelled; the
