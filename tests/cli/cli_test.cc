@@ -1,5 +1,4 @@
 // End-to-end tests of the levgp executable: exit codes, messages, reports and output files.
-#include <dirent.h>
 #include <gtest/gtest.h>
 #include <stdlib.h>
 #include <sys/wait.h>
@@ -14,6 +13,7 @@
 #include <vector>
 
 #include "levgp/io/dataset_io.h"
+#include "support/temp_dir.h"
 
 namespace levgp {
 namespace {
@@ -26,44 +26,11 @@ struct RunResult {
   std::string err;
 };
 
-class CliTest : public ::testing::Test {
+class CliTest : public testing_support::TempDirTest {
  protected:
-  void SetUp() override {
-    char pattern[] = "/tmp/levgp_cli_XXXXXX";
-    ASSERT_NE(mkdtemp(pattern), nullptr);
-    dir_ = pattern;
-  }
-  void TearDown() override { std::system(("rm -rf '" + dir_ + "'").c_str()); }
-
-  std::string Path(const std::string& name) const { return dir_ + "/" + name; }
-
-  std::string WriteText(const std::string& name, const std::string& text) {
-    const std::string path = Path(name);
-    std::ofstream(path, std::ios::binary) << text;
-    return path;
-  }
-
-  static std::string ReadText(const std::string& path) {
-    std::ifstream stream(path, std::ios::binary);
-    std::stringstream text;
-    text << stream.rdbuf();
-    return text.str();
-  }
+  CliTest() : TempDirTest("levgp_cli") {}
 
   static bool Exists(const std::string& path) { return std::ifstream(path).good(); }
-
-  std::vector<std::string> ListDir(const std::string& directory) const {
-    std::vector<std::string> names;
-    DIR* dir = opendir(directory.c_str());
-    if (dir == nullptr) return names;
-    while (dirent* entry = readdir(dir)) {
-      const std::string name = entry->d_name;
-      if (name != "." && name != "..") names.push_back(name);
-    }
-    closedir(dir);
-    std::sort(names.begin(), names.end());
-    return names;
-  }
 
   RunResult Run(const std::string& args) {
     RunResult result;
@@ -115,8 +82,6 @@ class CliTest : public ::testing::Test {
     return "evaluate --data '" + data + "' --inputs x1,x2 --outputs y --kernel se " +
            "--hyper g2=1,l2=0.1,w2=0.01 --report '" + Path("report.json") + "' " + extra;
   }
-
-  std::string dir_;
 };
 
 TEST_F(CliTest, UnknownFlagAndMissingCommand) {

@@ -14,6 +14,7 @@
 #include <string>
 
 #include "levgp/io/dataset_io.h"
+#include "support/temp_dir.h"
 
 namespace levgp {
 namespace {
@@ -23,27 +24,17 @@ int RunCommand(const std::string& command) {
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
-std::string ReadText(const std::string& path) {
-  std::ifstream stream(path, std::ios::binary);
-  std::stringstream text;
-  text << stream.rdbuf();
-  return text.str();
-}
 
-class SklearnOracleTest : public ::testing::Test {
+class SklearnOracleTest : public testing_support::TempDirTest {
  protected:
+  SklearnOracleTest() : TempDirTest("levgp_oracle") {}
+
   void SetUp() override {
     if (RunCommand(std::string(LEVGP_PYTHON) + " -c 'import sklearn' >/dev/null 2>&1") != 0) {
       GTEST_SKIP() << LEVGP_PYTHON << " cannot import sklearn";
     }
-    char pattern[] = "/tmp/levgp_oracle_XXXXXX";
-    ASSERT_NE(mkdtemp(pattern), nullptr);
-    dir_ = pattern;
+    TempDirTest::SetUp();
   }
-  void TearDown() override {
-    if (!dir_.empty()) std::system(("rm -rf '" + dir_ + "'").c_str());
-  }
-  std::string dir_;
 };
 
 TEST_F(SklearnOracleTest, LogMarginalLikelihoodMatches) {

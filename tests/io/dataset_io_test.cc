@@ -1,6 +1,7 @@
 #include "levgp/io/dataset_io.h"
 
-#include <dirent.h>
+#include "support/temp_dir.h"
+
 #include <gtest/gtest.h>
 #include <stdlib.h>
 #include <sys/stat.h>
@@ -19,41 +20,14 @@
 namespace levgp {
 namespace {
 
-class DatasetIoTest : public ::testing::Test {
+class DatasetIoTest : public testing_support::TempDirTest {
  protected:
-  void SetUp() override {
-    char pattern[] = "/tmp/levgp_dataset_io_XXXXXX";
-    ASSERT_NE(mkdtemp(pattern), nullptr);
-    dir_ = pattern;
-  }
-  void TearDown() override {
-    for (const std::string& name : ListDir()) std::remove((dir_ + "/" + name).c_str());
-    rmdir(dir_.c_str());
-  }
-
-  std::string Write(const std::string& name, const std::string& content) {
-    const std::string path = dir_ + "/" + name;
-    std::ofstream(path, std::ios::binary) << content;
-    return path;
-  }
-
-  std::vector<std::string> ListDir() const {
-    std::vector<std::string> names;
-    DIR* dir = opendir(dir_.c_str());
-    if (dir == nullptr) return names;
-    while (dirent* entry = readdir(dir)) {
-      const std::string name = entry->d_name;
-      if (name != "." && name != "..") names.push_back(name);
-    }
-    closedir(dir);
-    std::sort(names.begin(), names.end());
-    return names;
-  }
+  DatasetIoTest() : TempDirTest("levgp_dataset_io") {}
 
   // Reads `content` and expects failure with an error starting with "PATH:LINE:COLUMN: " and
   // containing `fragment`.
   void ExpectError(const std::string& content, int line, int column, const std::string& fragment) {
-    const std::string path = Write("bad.csv", content);
+    const std::string path = WriteText("bad.csv", content);
     Table table;
     std::string error;
     EXPECT_FALSE(ReadCsv(path, &table, &error)) << content;
@@ -62,12 +36,10 @@ class DatasetIoTest : public ::testing::Test {
     EXPECT_EQ(error.rfind(place, 0), 0u) << "error: " << error << "\nexpected place: " << place;
     EXPECT_NE(error.find(fragment), std::string::npos) << "error: " << error;
   }
-
-  std::string dir_;
 };
 
 TEST_F(DatasetIoTest, ReadsHeaderAndNumbers) {
-  const std::string path = Write("ok.csv", "x1,x2,y\n1,2.5,-3\n4e-3, 5 ,+6\n");
+  const std::string path = WriteText("ok.csv", "x1,x2,y\n1,2.5,-3\n4e-3, 5 ,+6\n");
   Table table;
   std::string error;
   ASSERT_TRUE(ReadCsv(path, &table, &error)) << error;
@@ -85,7 +57,7 @@ TEST_F(DatasetIoTest, ReadsHeaderAndNumbers) {
 }
 
 TEST_F(DatasetIoTest, AcceptsQuotedHeaderCrLfBomAndTrailingBlankLines) {
-  const std::string path = Write("r.csv", "\xEF\xBB\xBF\"a\",\"b, c\"\r\n1,2\r\n3,4\r\n\r\n\n  \n");
+  const std::string path = WriteText("r.csv", "\xEF\xBB\xBF\"a\",\"b, c\"\r\n1,2\r\n3,4\r\n\r\n\n  \n");
   Table table;
   std::string error;
   ASSERT_TRUE(ReadCsv(path, &table, &error)) << error;
@@ -95,7 +67,7 @@ TEST_F(DatasetIoTest, AcceptsQuotedHeaderCrLfBomAndTrailingBlankLines) {
 }
 
 TEST_F(DatasetIoTest, NoTrailingNewlineAndSingleRow) {
-  const std::string path = Write("one.csv", "x,y\n0.5,1");
+  const std::string path = WriteText("one.csv", "x,y\n0.5,1");
   Table table;
   std::string error;
   ASSERT_TRUE(ReadCsv(path, &table, &error)) << error;
@@ -150,7 +122,7 @@ TEST_F(DatasetIoTest, UnreadableFile) {
 }
 
 TEST_F(DatasetIoTest, SelectColumnsInOrderWithRepeats) {
-  const std::string path = Write("s.csv", "a,b,c\n1,2,3\n4,5,6\n");
+  const std::string path = WriteText("s.csv", "a,b,c\n1,2,3\n4,5,6\n");
   Table table;
   std::string error;
   ASSERT_TRUE(ReadCsv(path, &table, &error)) << error;
@@ -212,7 +184,7 @@ TEST_F(DatasetIoTest, WriteCsvRejectsBadShapesAndNonFinite) {
 }
 
 TEST_F(DatasetIoTest, AtomicWriteReplacesTarget) {
-  const std::string path = Write("target.txt", "old content that is longer");
+  const std::string path = WriteText("target.txt", "old content that is longer");
   std::string error;
   ASSERT_TRUE(WriteFileAtomically(path, "new", &error)) << error;
   std::ifstream stream(path);

@@ -15,18 +15,19 @@
 
 #include "levgp/io/dataset_io.h"
 #include "levgp/model/leveraged_gp.h"
+#include "support/temp_dir.h"
 
 namespace levgp {
 namespace {
 
 using Json = nlohmann::json;
 
-class ModelIoTest : public ::testing::Test {
+class ModelIoTest : public testing_support::TempDirTest {
  protected:
+  ModelIoTest() : TempDirTest("levgp_model_io") {}
+
   void SetUp() override {
-    char pattern[] = "/tmp/levgp_model_io_XXXXXX";
-    ASSERT_NE(mkdtemp(pattern), nullptr);
-    dir_ = pattern;
+    TempDirTest::SetUp();
     std::mt19937_64 rng(11);
     std::uniform_real_distribution<double> unit(0.0, 1.0);
     std::normal_distribution<double> normal(0.0, 1.0);
@@ -45,10 +46,6 @@ class ModelIoTest : public ::testing::Test {
     leverage_[3] = -1.0;
     test_inputs_ = Eigen::MatrixXd::Random(25, 2);
   }
-
-  void TearDown() override { std::system(("rm -rf '" + dir_ + "'").c_str()); }
-
-  std::string Path(const std::string& name) const { return dir_ + "/" + name; }
 
   static ModelMetadata Meta() {
     ModelMetadata meta;
@@ -72,17 +69,6 @@ class ModelIoTest : public ::testing::Test {
     }
   }
 
-  static std::string ReadText(const std::string& path) {
-    std::ifstream stream(path, std::ios::binary);
-    std::stringstream text;
-    text << stream.rdbuf();
-    return text.str();
-  }
-
-  static void WriteText(const std::string& path, const std::string& text) {
-    std::ofstream(path, std::ios::binary) << text;
-  }
-
   // Saves a conditioned SE model and returns its JSON document.
   Json SavedDocument(const std::string& path) {
     LeveragedGP model(Kernel::SquaredExponential(0.7, 0.09, 0.02), LeveragedGP::Options());
@@ -94,9 +80,7 @@ class ModelIoTest : public ::testing::Test {
 
   // Writes `document` and expects LoadModel to fail with an error containing `fragment`.
   void ExpectLoadError(const Json& document, const std::string& fragment) {
-    const std::string path = Path("broken.json");
-    WriteText(path, document.dump());
-    ExpectLoadErrorOfFile(path, fragment);
+    ExpectLoadErrorOfFile(WriteText("broken.json", document.dump()), fragment);
   }
 
   void ExpectLoadErrorOfFile(const std::string& path, const std::string& fragment) {
@@ -109,7 +93,6 @@ class ModelIoTest : public ::testing::Test {
     EXPECT_NE(error.find(fragment), std::string::npos) << "error: " << error;
   }
 
-  std::string dir_;
   Eigen::MatrixXd inputs_, outputs_, test_inputs_;
   Eigen::VectorXd leverage_;
 };
@@ -213,8 +196,7 @@ TEST_F(ModelIoTest, RejectsOtherFormatAndVersion) {
   ExpectLoadError(other, "not a levgp model");
   Json version = document;
   version["format_version"] = 2;
-  const std::string path = Path("broken.json");
-  WriteText(path, version.dump());
+  const std::string path = WriteText("broken.json", version.dump());
   std::unique_ptr<LeveragedGP> model;
   std::string error;
   EXPECT_FALSE(LoadModel(path, &model, nullptr, &error));
@@ -225,16 +207,13 @@ TEST_F(ModelIoTest, RejectsOtherFormatAndVersion) {
 TEST_F(ModelIoTest, RejectsTruncatedAndCorruptJson) {
   SavedDocument(Path("good.json"));
   const std::string text = ReadText(Path("good.json"));
-  const std::string truncated = Path("truncated.json");
-  WriteText(truncated, text.substr(0, text.size() / 2));
+  const std::string truncated = WriteText("truncated.json", text.substr(0, text.size() / 2));
   ExpectLoadErrorOfFile(truncated, "at byte");
-  const std::string corrupt = Path("corrupt.json");
   std::string bad = text;
   bad.insert(1, "@");
-  WriteText(corrupt, bad);
+  const std::string corrupt = WriteText("corrupt.json", bad);
   ExpectLoadErrorOfFile(corrupt, "corrupt or truncated JSON at byte");
-  const std::string empty = Path("empty.json");
-  WriteText(empty, "");
+  const std::string empty = WriteText("empty.json", "");
   ExpectLoadErrorOfFile(empty, "empty model file");
   ExpectLoadErrorOfFile(Path("does_not_exist.json"), "cannot open");
 }

@@ -1,5 +1,4 @@
 // The command line under interruption, checkpoints, memory limits and hostile flags (issue 6).
-#include <dirent.h>
 #include <fcntl.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -19,19 +18,14 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "support/temp_dir.h"
+
 namespace levgp {
 namespace {
 
-class CliReliability : public ::testing::Test {
+class CliReliability : public testing_support::TempDirTest {
  protected:
-  void SetUp() override {
-    char pattern[] = "/tmp/levgp_reliability_XXXXXX";
-    ASSERT_NE(mkdtemp(pattern), nullptr);
-    dir_ = pattern;
-  }
-  void TearDown() override { std::system(("rm -rf '" + dir_ + "'").c_str()); }
-
-  std::string Path(const std::string& name) const { return dir_ + "/" + name; }
+  CliReliability() : TempDirTest("levgp_reliability") {}
 
   std::string Field(const std::string& name, int n, unsigned seed = 1) {
     std::mt19937 engine(seed);
@@ -49,25 +43,6 @@ class CliReliability : public ::testing::Test {
     const std::string path = Path(name);
     std::ofstream(path) << text.str();
     return path;
-  }
-
-  std::vector<std::string> ListDir() const {
-    std::vector<std::string> names;
-    DIR* dir = opendir(dir_.c_str());
-    while (dirent* entry = readdir(dir)) {
-      const std::string name = entry->d_name;
-      if (name != "." && name != "..") names.push_back(name);
-    }
-    closedir(dir);
-    std::sort(names.begin(), names.end());
-    return names;
-  }
-
-  static std::string ReadText(const std::string& path) {
-    std::ifstream stream(path);
-    std::stringstream text;
-    text << stream.rdbuf();
-    return text.str();
   }
 
   // Starts the CLI with stderr to a file; returns the pid.
@@ -111,8 +86,6 @@ class CliReliability : public ::testing::Test {
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
   }
-
-  std::string dir_;
 };
 
 TEST_F(CliReliability, SigintDuringFitLeavesNoOutputFiles) {

@@ -32,6 +32,14 @@ Data Field(int n, double x_scale, double y_scale, unsigned seed = 3) {
   return d;
 }
 
+// Predicts at `x` into *prediction; the call must succeed and mean and variance be finite.
+void PredictFinite(const LeveragedGP& model, const Eigen::MatrixXd& x, Prediction* prediction) {
+  std::string error;
+  ASSERT_TRUE(model.Predict(x, prediction, &error)) << error;
+  EXPECT_TRUE(prediction->mean.allFinite());
+  EXPECT_TRUE(prediction->variance.allFinite());
+}
+
 // A fit from the data-driven kernel (what the CLI does without --hyper), then a prediction at the
 // training inputs; everything that comes back must be finite.
 void ExpectFitWorks(const Data& d, KernelType type, FitMethod method = FitMethod::kBinary,
@@ -46,10 +54,7 @@ void ExpectFitWorks(const Data& d, KernelType type, FitMethod method = FitMethod
   EXPECT_TRUE(std::isfinite(summary.final_log_marginal_likelihood));
   EXPECT_TRUE(model.leverage().allFinite());
   Prediction prediction;
-  std::string error;
-  ASSERT_TRUE(model.Predict(d.x, &prediction, &error)) << error;
-  EXPECT_TRUE(prediction.mean.allFinite());
-  EXPECT_TRUE(prediction.variance.allFinite());
+  PredictFinite(model, d.x, &prediction);
   EXPECT_TRUE((prediction.variance.array() >= 0.0).all());
   EXPECT_TRUE(prediction.noisy_variance.allFinite());
   if (summary_out) *summary_out = summary;
@@ -126,10 +131,7 @@ TEST(Numerics, ZeroNoiseWorksNegativeNoiseIsRefusedClearly) {
     ASSERT_TRUE(model.Fit(d.x, d.y, &summary)) << summary.message;
     EXPECT_TRUE(std::isfinite(summary.final_log_marginal_likelihood));
     Prediction prediction;
-    std::string error;
-    ASSERT_TRUE(model.Predict(d.x, &prediction, &error)) << error;
-    EXPECT_TRUE(prediction.mean.allFinite());
-    EXPECT_TRUE(prediction.variance.allFinite());
+    PredictFinite(model, d.x, &prediction);
   }
   for (double noise : {-0.01, std::numeric_limits<double>::quiet_NaN(),
                        std::numeric_limits<double>::infinity()}) {
@@ -161,10 +163,7 @@ TEST(Numerics, TinyNoiseOnSingularKUsesJitterAndSaysSo) {
     EXPECT_GT(summary.jitter, 0.0);
     EXPECT_NE(summary.BriefReport().find("jitter"), std::string::npos);
     Prediction prediction;
-    std::string error;
-    ASSERT_TRUE(model.Predict(twice.x, &prediction, &error)) << error;
-    EXPECT_TRUE(prediction.mean.allFinite());
-    EXPECT_TRUE(prediction.variance.allFinite());
+    PredictFinite(model, twice.x, &prediction);
   }
 }
 
@@ -180,10 +179,7 @@ TEST(Numerics, WendlandRadiusFromDiagonalToDense) {
       ASSERT_TRUE(model.Fit(d.x, d.y, &summary)) << summary.message;
       EXPECT_TRUE(std::isfinite(summary.final_log_marginal_likelihood));
       Prediction prediction;
-      std::string error;
-      ASSERT_TRUE(model.Predict(d.x, &prediction, &error)) << error;
-      EXPECT_TRUE(prediction.mean.allFinite());
-      EXPECT_TRUE(prediction.variance.allFinite());
+      PredictFinite(model, d.x, &prediction);
     }
   }
   // Diagonal K: with the radius below every distance the likelihood is that of independent samples.
