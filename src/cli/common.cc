@@ -94,6 +94,13 @@ std::string Number(double value) {
   return FormatDouble(value);
 }
 
+// Whether the --hyper spec names `key` (ApplyHyperSpec checks the spec itself).
+bool HyperSpecNames(const std::string& spec, const std::string& key) {
+  for (const std::string& item : SplitList(spec))
+    if (Trimmed(item.substr(0, item.find('='))) == key) return true;
+  return false;
+}
+
 }  // namespace
 
 int Fail(int code, const std::string& message) {
@@ -134,8 +141,8 @@ bool LoadData(const DataArgs& args, LoadedData* data) {
   const int n = data->table.num_rows();
   if (args.kernel == "auto") {
     // A dense SE fit of 20,000 samples would run for hours where the compact kernel takes minutes.
-    const bool radius = args.hyper.find("radius") != std::string::npos;
-    const bool length = args.hyper.find("l2") != std::string::npos;
+    const bool radius = HyperSpecNames(args.hyper, "radius");
+    const bool length = HyperSpecNames(args.hyper, "l2");
     data->kernel_type = radius || (!length && n > kAutoWendlandAbove)
                             ? KernelType::kWendland
                             : KernelType::kSquaredExponential;

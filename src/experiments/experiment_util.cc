@@ -7,6 +7,24 @@
 namespace levgp {
 namespace internal {
 
+bool CheckRunsAndRates(int runs, const std::vector<double>& outlier_rates, std::string* error) {
+  if (runs < 1) {
+    *error = "runs must be at least 1";
+    return false;
+  }
+  if (outlier_rates.empty()) {
+    *error = "outlier_rates is empty";
+    return false;
+  }
+  for (double rate : outlier_rates) {
+    if (!(rate >= 0.0 && rate < 1.0)) {
+      *error = "outlier_rates must lie in [0, 1), got " + FormatDouble(rate);
+      return false;
+    }
+  }
+  return true;
+}
+
 bool ParallelFor(int count, int threads, const std::function<void(int)>& task, std::string* error) {
   const int team = threads > 0 ? threads : omp_get_num_procs();
   std::mutex mutex;

@@ -76,6 +76,10 @@ class Progress {
 /// exceptions are caught inside and returned as messages (first one wins).
 bool ParallelFor(int count, int threads, const std::function<void(int)>& task, std::string* error);
 
+/// The checks every experiment's options share: runs >= 1 and a non-empty list of outlier rates in
+/// [0, 1). Names the bad field in *error.
+bool CheckRunsAndRates(int runs, const std::vector<double>& outlier_rates, std::string* error);
+
 /// Seconds since `start`.
 inline double SecondsSince(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -192,20 +192,7 @@ FieldProblem MakeRealFieldProblem(const RealFieldData& data, int sensors, double
 }
 
 bool FieldExperimentOptions::IsValid(std::string* error) const {
-  if (runs < 1) {
-    *error = "runs must be at least 1";
-    return false;
-  }
-  if (outlier_rates.empty()) {
-    *error = "outlier_rates is empty";
-    return false;
-  }
-  for (double rate : outlier_rates) {
-    if (!(rate >= 0.0 && rate < 1.0)) {
-      *error = "outlier_rates must lie in [0, 1), got " + FormatDouble(rate);
-      return false;
-    }
-  }
+  if (!internal::CheckRunsAndRates(runs, outlier_rates, error)) return false;
   if (sensors < 10) {
     *error = "sensors must be at least 10";
     return false;

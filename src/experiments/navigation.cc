@@ -223,20 +223,7 @@ Eigen::MatrixXd PolicyFeatures(const Eigen::MatrixXd& states) {
 }
 
 bool NavigationExperimentOptions::IsValid(std::string* error) const {
-  if (runs < 1) {
-    *error = "runs must be at least 1";
-    return false;
-  }
-  if (outlier_rates.empty()) {
-    *error = "outlier_rates is empty";
-    return false;
-  }
-  for (double rate : outlier_rates) {
-    if (!(rate >= 0.0 && rate < 1.0)) {
-      *error = "outlier_rates must lie in [0, 1), got " + FormatDouble(rate);
-      return false;
-    }
-  }
+  if (!internal::CheckRunsAndRates(runs, outlier_rates, error)) return false;
   if (threads < 0) {
     *error = "threads must be non-negative";
     return false;

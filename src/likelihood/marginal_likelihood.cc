@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "kernels/parallel.h"
+#include "kernels/sampled_pairs.h"
 #include "levgp/linalg/dense_cholesky.h"
 
 namespace levgp {
@@ -119,18 +120,14 @@ double EstimateMemoryBytes(const Eigen::MatrixXd& inputs, int num_outputs, const
   if (chosen == KernelMatrix::Storage::kDense) return per_sample + 4.0 * 8.0 * n * n;
   // Share of off-diagonal pairs inside the support from up to 200 x 200 sampled pairs; one hit is
   // added so that a sample without hits does not promise a diagonal K.
-  const int rows = static_cast<int>(inputs.rows());
   const int cols = static_cast<int>(inputs.cols());
-  const int stride = std::max(1, rows / std::min(std::max(rows, 1), 200));
   double inside = 1.0, total = 1.0;
-  for (int a = 0; a < rows; a += stride) {
-    for (int b = 0; b < rows; b += stride) {
-      if (a == b) continue;
-      Eigen::VectorXd xa = inputs.row(a).transpose(), xb = inputs.row(b).transpose();
-      inside += kernel.Evaluate(xa.data(), xb.data(), cols) != 0.0;
-      total += 1.0;
-    }
-  }
+  internal::ForEachSampledPair(static_cast<int>(inputs.rows()), [&](int a, int b) {
+    if (a == b) return;
+    Eigen::VectorXd xa = inputs.row(a).transpose(), xb = inputs.row(b).transpose();
+    inside += kernel.Evaluate(xa.data(), xb.data(), cols) != 0.0;
+    total += 1.0;
+  });
   const double density = std::min(1.0, inside / total);
   // Lower triangle with the diagonal.
   const double nnz = n + 0.5 * density * n * (n - 1.0);
@@ -176,16 +173,12 @@ KernelMatrix::Storage ChooseStorage(const Eigen::MatrixXd& inputs, const Kernel&
   if (n < options.dense_below) return KernelMatrix::Storage::kDense;
   // Estimate the share of pairs inside the support from up to 200 x 200 sampled pairs.
   const int d = static_cast<int>(inputs.cols());
-  const int sample = std::min(n, 200);
-  const int stride = std::max(1, n / sample);
   long long inside = 0, total = 0;
-  for (int a = 0; a < n; a += stride) {
-    for (int b = 0; b < n; b += stride) {
-      Eigen::VectorXd xa = inputs.row(a).transpose(), xb = inputs.row(b).transpose();
-      inside += kernel.Evaluate(xa.data(), xb.data(), d) != 0.0;
-      ++total;
-    }
-  }
+  internal::ForEachSampledPair(n, [&](int a, int b) {
+    Eigen::VectorXd xa = inputs.row(a).transpose(), xb = inputs.row(b).transpose();
+    inside += kernel.Evaluate(xa.data(), xb.data(), d) != 0.0;
+    ++total;
+  });
   const double density = static_cast<double>(inside) / std::max<long long>(total, 1);
   return density > options.max_sparse_density ? KernelMatrix::Storage::kDense
                                                : KernelMatrix::Storage::kSparse;

@@ -167,12 +167,13 @@ struct SupernodalLayout {
 //   Z_RC = -Z_RR Y,   Z_CC = (L_CC L_CC^T)^-1 - Y^T Z_RC,
 // where Z_RR lies in later supernodes (the supernodal pattern, relaxed amalgamation included, is
 // closed under the elimination tree). Dense blocks, so the work runs at matrix-product speed.
-// Writes supernode s's block of Z (in L's value layout) from the blocks of its ancestors; returns
-// false if the pattern is not closed (a broken factor).
+// Dense scratch of InvertSupernode, one per thread, reused from supernode to supernode.
 struct InversionWorkspace {
   Eigen::MatrixXd y, z_rr, z_rc, l_cc_inverse;
 };
 
+// Writes supernode s's block of Z (in L's value layout) from the blocks of its ancestors; returns
+// false if the pattern is not closed (a broken factor).
 bool InvertSupernode(const cholmod_factor& L, const SupernodalLayout& layout, int s, double* z,
                      InversionWorkspace* work) {
   using ConstBlock = Eigen::Map<const Eigen::MatrixXd>;
@@ -252,16 +253,12 @@ InversionSchedule ScheduleInversion(const SupernodalLayout& layout, int threads)
   std::vector<double> work(nsuper);
   std::vector<std::vector<int>> children(nsuper);
   std::vector<int> roots;
+  bool postordered = true;
   for (int s = 0; s < nsuper; ++s) {
     const int columns = layout.super[s + 1] - layout.super[s];
     const int rows = layout.pi[s + 1] - layout.pi[s];
     work[s] = static_cast<double>(columns) * rows * rows;
     schedule.first[s] = s;
-  }
-  bool postordered = true;
-  for (int s = 0; s < nsuper; ++s) {
-    const int columns = layout.super[s + 1] - layout.super[s];
-    const int rows = layout.pi[s + 1] - layout.pi[s];
     if (rows > columns) {
       const int p = layout.supernode_of[layout.ls[layout.pi[s] + columns]];
       if (p <= s) postordered = false;
@@ -307,7 +304,8 @@ InversionSchedule ScheduleInversion(const SupernodalLayout& layout, int threads)
   return schedule;
 }
 
-// Z on the pattern of L, in L's value layout. Returns the number of subtrees run concurrently.
+// Z on the pattern of L, in L's value layout. Returns the number of subtrees run concurrently (0
+// when it ran serially).
 int SupernodalSelectedInverse(const cholmod_factor& L, const SupernodalLayout& layout,
                               int threads, std::vector<double>* z_out) {
   // Every entry of z is written below (each supernode's block, top and bottom rows), so a reused
@@ -331,7 +329,7 @@ int SupernodalSelectedInverse(const cholmod_factor& L, const SupernodalLayout& l
     }
   }
   if (!closed) throw std::logic_error("supernodal pattern is not closed under the elimination tree");
-  return count;
+  return threads > 1 && count > 1 ? count : 0;
 }
 }  // namespace
 

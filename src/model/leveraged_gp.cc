@@ -284,10 +284,8 @@ bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::Matri
   summary->solver = likelihood_->is_sparse() ? "cholmod" : "dense";
   if (options_.fit_hyperparameters && options_.initial_hyperparameter_fit) {
     // Hyperparameters of the plain GP first: every start rule needs a sensible kernel.
-    HyperparameterFit::Options hyper_options = options_.hyperparameter_fit;
-    if (options_.should_stop) hyper_options.should_stop = options_.should_stop;
     HyperparameterFit::Summary hyper_summary;
-    const bool hyper_ok = FitHyperparameters(hyper_options, Eigen::VectorXd::Ones(n),
+    const bool hyper_ok = FitHyperparameters(Eigen::VectorXd::Ones(n),
                                              &hyper_summary);
     if (hyper_ok) summary->hyperparameters.push_back(hyper_summary);
     if (!hyper_ok || hyper_summary.cancelled) {
@@ -320,9 +318,10 @@ bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::Matri
   return true;
 }
 
-bool LeveragedGP::FitHyperparameters(HyperparameterFit::Options options,
-                                     const Eigen::VectorXd& leverage,
+bool LeveragedGP::FitHyperparameters(const Eigen::VectorXd& leverage,
                                      HyperparameterFit::Summary* summary) {
+  HyperparameterFit::Options options = options_.hyperparameter_fit;
+  if (options_.should_stop) options.should_stop = options_.should_stop;
   const int n = likelihood_->num_samples();
   const int size = options_.hyperparameter_subsample;
   if (size <= 0 || n <= size) {
@@ -379,8 +378,6 @@ bool LeveragedGP::FitBinary(Summary* summary, const Eigen::VectorXd& initial_lev
       options_.checkpoint(leverage, likelihood_->kernel());
     };
   }
-  HyperparameterFit::Options hyper_options = options_.hyperparameter_fit;
-  if (options_.should_stop) hyper_options.should_stop = options_.should_stop;
   for (int alternation = 0; alternation < options_.max_alternations; ++alternation) {
     BinaryLeverageSearch::Summary search_summary;
     const Eigen::VectorXd before = g;
@@ -398,7 +395,7 @@ bool LeveragedGP::FitBinary(Summary* summary, const Eigen::VectorXd& initial_lev
     // Refit the kernel at the new leverages; the next search continues from the old noise.
     const double old_noise = kernel_.noise_variance();
     HyperparameterFit::Summary hyper_summary;
-    if (!FitHyperparameters(hyper_options, g, &hyper_summary)) {
+    if (!FitHyperparameters(g, &hyper_summary)) {
       summary->message = hyper_summary.message;
       return false;
     }
@@ -426,8 +423,6 @@ bool LeveragedGP::FitProximal(Summary* summary, const Eigen::VectorXd& initial_l
     };
   }
   const LeverageOptimizer optimizer(optimizer_options);
-  HyperparameterFit::Options hyper_options = options_.hyperparameter_fit;
-  if (options_.should_stop) hyper_options.should_stop = options_.should_stop;
   Eigen::VectorXd parameters;
   const Eigen::VectorXd start = StartingLeverage(initial_leverage);
   if (options_.groups.empty()) {
@@ -446,7 +441,7 @@ bool LeveragedGP::FitProximal(Summary* summary, const Eigen::VectorXd& initial_l
   for (int alternation = 0; alternation < options_.max_alternations; ++alternation) {
     if (alternation > 0) {
       HyperparameterFit::Summary hyper_summary;
-      if (!FitHyperparameters(hyper_options, objective.Expand(parameters), &hyper_summary)) {
+      if (!FitHyperparameters(objective.Expand(parameters), &hyper_summary)) {
         summary->message = hyper_summary.message;
         return false;
       }

@@ -9,6 +9,8 @@
 #include <ceres/gradient_problem_solver.h>
 #include <ceres/iteration_callback.h>
 
+#include "kernels/sampled_pairs.h"
+
 namespace levgp {
 namespace {
 
@@ -185,20 +187,17 @@ double RadiusForNeighbours(const Eigen::MatrixXd& inputs, const Kernel& kernel,
   const int d = static_cast<int>(inputs.cols());
   if (n < 2) return InputDiameter(inputs);
   const std::vector<double>& scales = kernel.input_scales();
-  const int stride = std::max(1, n / 200);
   std::vector<double> distances;
-  for (int a = 0; a < n; a += stride) {
-    for (int b = 0; b < n; b += stride) {
-      if (a == b) continue;
-      double squared = 0.0;
-      for (int k = 0; k < d; ++k) {
-        const double scale = scales.empty() ? 1.0 : scales[k];
-        const double delta = (inputs(a, k) - inputs(b, k)) / scale;
-        squared += delta * delta;
-      }
-      distances.push_back(std::sqrt(squared));
+  internal::ForEachSampledPair(n, [&](int a, int b) {
+    if (a == b) return;
+    double squared = 0.0;
+    for (int k = 0; k < d; ++k) {
+      const double scale = scales.empty() ? 1.0 : scales[k];
+      const double delta = (inputs(a, k) - inputs(b, k)) / scale;
+      squared += delta * delta;
     }
-  }
+    distances.push_back(std::sqrt(squared));
+  });
   // The support is the open ball (k = 0 at the radius), so the quantile's next distance up.
   const double share = neighbours / (n - 1.0);
   if (share >= 1.0) return *std::max_element(distances.begin(), distances.end()) * (1.0 + 1e-9);
@@ -239,16 +238,14 @@ bool HyperparameterFit::Fit(MarginalLikelihood* likelihood, const Eigen::VectorX
   const bool neighbour_cap = likelihood->is_sparse() && options_.max_mean_neighbours > 0.0;
   if (options_.lower_log_bounds.size() == 0 && radius != names.end() &&
       (options_.max_support_radius > 0.0 || neighbour_cap)) {
-    {
-      const int h = static_cast<int>(radius - names.begin());
-      const double cap = std::log(options_.max_support_radius > 0.0
-                                      ? options_.max_support_radius
-                                      : RadiusForNeighbours(likelihood->kernel_matrix().inputs(),
-                                                            initial, options_.max_mean_neighbours));
-      // Never below the start (a wider given radius may only shrink; the start at the bound is
-      // clamped just inside it below) nor the lower bound.
-      upper[h] = std::max({std::min(upper[h], cap), start[h], lower[h] + 1e-3});
-    }
+    const int h = static_cast<int>(radius - names.begin());
+    const double cap = std::log(options_.max_support_radius > 0.0
+                                    ? options_.max_support_radius
+                                    : RadiusForNeighbours(likelihood->kernel_matrix().inputs(),
+                                                          initial, options_.max_mean_neighbours));
+    // Never below the start (a wider given radius may only shrink; the start at the bound is
+    // clamped just inside it below) nor the lower bound.
+    upper[h] = std::max({std::min(upper[h], cap), start[h], lower[h] + 1e-3});
   }
   std::vector<int> free;
   std::vector<double> u;

@@ -149,9 +149,9 @@ void LeverageOptimizer::Minimize(LeverageObjective* objective, Eigen::VectorXd* 
   const double lambda = options_.lambda;
   Eigen::VectorXd g = parameters->cwiseMax(0.0).cwiseMin(1.0);
   double f = 0.0, lml = 0.0;
-  // The gradient at g is computed only when an iteration steps from g itself (no momentum): with
-  // FISTA the step starts from the extrapolated point, and a gradient at g would cost one more
-  // selected inversion per iteration for nothing.
+  // The gradient at g is computed only when an iteration steps from g itself (plain or inertial
+  // steps, and FISTA without extrapolation): FISTA otherwise steps from the extrapolated point,
+  // where a gradient at g would cost one more selected inversion per iteration for nothing.
   Eigen::VectorXd gradient;
   bool have_gradient = true;
   ++summary->evaluations;
@@ -166,7 +166,7 @@ void LeverageOptimizer::Minimize(LeverageObjective* objective, Eigen::VectorXd* 
   // First trial step: a unit move of the largest gradient entry, a scale-free guess.
   const double gmax = gradient.lpNorm<Eigen::Infinity>();
   double step = gmax > 0.0 ? 1.0 / gmax : 1.0;
-  // FISTA state: the previous iterate and the momentum t.
+  // Momentum state: the previous iterate (FISTA and inertial) and FISTA's t.
   Eigen::VectorXd previous = g;
   double momentum = 1.0;
   summary->termination = Termination::kMaxIterations;
@@ -247,8 +247,7 @@ void LeverageOptimizer::Minimize(LeverageObjective* objective, Eigen::VectorXd* 
     }
     const double projected_gradient_norm = (trial - base).lpNorm<Eigen::Infinity>() / step;
     const double F_trial = f_trial + RegularizerValue(reg, lambda, trial);
-    if (options_.acceleration != Acceleration::kNone && F_trial > F &&
-        (extrapolation > 0.0 || inertia.any())) {
+    if (F_trial > F && (extrapolation > 0.0 || inertia.any())) {
       // Adaptive restart (O'Donoghue & Candes): momentum made things worse; drop it and step from g.
       momentum = 1.0;
       previous = g;
@@ -280,15 +279,16 @@ void LeverageOptimizer::Minimize(LeverageObjective* objective, Eigen::VectorXd* 
     // The gain over the last stall_window iterations, not the last one alone: with momentum a
     // single iteration can gain almost nothing in the middle of a descent.
     const int window = options_.stall_window;
-    const size_t count = summary->trace.size();
-    const double F_before = count > static_cast<size_t>(window)
-                                ? summary->trace[count - 1 - window].objective
-                                : count == static_cast<size_t>(window) ? summary->initial_objective
-                                                                       : F + 1e300;
-    if (std::abs(F_before - F) <= window * options_.function_tolerance * (1.0 + std::abs(F))) {
-      summary->termination = Termination::kFunctionTolerance;
-      summary->message = "relative objective change below function_tolerance";
-      break;
+    const int accepted_steps = static_cast<int>(summary->trace.size());
+    if (accepted_steps >= window) {
+      const double F_before = accepted_steps == window
+                                  ? summary->initial_objective
+                                  : summary->trace[accepted_steps - 1 - window].objective;
+      if (std::abs(F_before - F) <= window * options_.function_tolerance * (1.0 + std::abs(F))) {
+        summary->termination = Termination::kFunctionTolerance;
+        summary->message = "relative objective change below function_tolerance";
+        break;
+      }
     }
     // Next trial step: step_growth times larger, but not past what the curvature just measured
     // allows (1/curvature would have passed the test here), so that a growth that is bound to fail

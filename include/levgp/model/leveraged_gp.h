@@ -169,10 +169,9 @@ class LEVGP_EXPORT LeveragedGP {
   Eigen::VectorXd StartingLeverage(const Eigen::VectorXd& initial_leverage);
   bool FitProximal(Summary* summary, const Eigen::VectorXd& initial_leverage);
   bool FitBinary(Summary* summary, const Eigen::VectorXd& initial_leverage);
-  /// Fits kernel_ at `leverage` (on the subsample above hyperparameter_subsample) and sets it in
-  /// likelihood_.
-  bool FitHyperparameters(HyperparameterFit::Options options, const Eigen::VectorXd& leverage,
-                          HyperparameterFit::Summary* summary);
+  /// Fits kernel_ at `leverage` with Options::hyperparameter_fit and should_stop (on the subsample
+  /// above hyperparameter_subsample) and sets it in likelihood_.
+  bool FitHyperparameters(const Eigen::VectorXd& leverage, HyperparameterFit::Summary* summary);
 
   Kernel kernel_;
   Options options_;
