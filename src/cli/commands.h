@@ -161,7 +161,7 @@ struct DemoArgs {
 int RunDemo(const DemoArgs& args);
 
 struct ExperimentArgs {
-  std::string kind;  ///< "field" or "navigation".
+  std::string kind;  ///< "field", "navigation" or "robustness".
   int runs = 0;      ///< 0: the experiment's default.
   int n = 0;         ///< Sensors (field) or trajectories (navigation); 0: the default.
   std::string outlier_rates;
@@ -175,6 +175,10 @@ struct ExperimentArgs {
   std::string datasets_dir = "datasets";
   std::string export_example;
   bool quiet = false;
+  /// robustness: comma-separated data sets, contamination types and rates; empty: the defaults.
+  std::string datasets;
+  std::string types;
+  std::string rates;
 };
 int RunExperiment(const ExperimentArgs& args);
 

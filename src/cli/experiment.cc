@@ -1,4 +1,5 @@
-// levgp experiment field|navigation: the paper's two experiments (docs/experiments.md).
+// levgp experiment field|navigation: the paper's two experiments (docs/experiments.md); robustness:
+// the contamination battery (include/levgp/experiments/robustness.h).
 #include <cstdio>
 #include <filesystem>
 #include <string>
@@ -7,6 +8,7 @@
 #include "commands.h"
 #include "levgp/experiments/field_experiment.h"
 #include "levgp/experiments/navigation.h"
+#include "levgp/experiments/robustness.h"
 #include "levgp/model/learner.h"
 
 namespace levgp {
@@ -76,6 +78,94 @@ bool PrepareOutDir(const std::string& dir, std::string* error) {
   return CheckWritable(dir + "/runs.csv", error);
 }
 
+// --datasets / --types: names from a fixed list, each parsed by FromString.
+template <typename T>
+bool ParseNames(const std::string& flag, const std::string& text, const std::vector<T>& all,
+                std::vector<T>* values, std::string* error) {
+  if (text.empty() || text == "all") {
+    *values = all;
+    return true;
+  }
+  values->clear();
+  for (const std::string& item : SplitList(text)) {
+    T value;
+    if (!FromString(item, &value)) {
+      std::string list;
+      for (T known : all) list += std::string(list.empty() ? "" : ", ") + ToString(known);
+      *error = flag + ": unknown name '" + item + "' (known: " + list + ")";
+      return false;
+    }
+    values->push_back(value);
+  }
+  return true;
+}
+
+bool ParseBatteryRates(const std::string& text, std::vector<double>* rates, std::string* error) {
+  rates->clear();
+  for (const std::string& item : SplitList(text)) {
+    size_t used = 0;
+    double rate = 0.0;
+    try {
+      rate = std::stod(item, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (item.empty() || used != item.size()) {
+      *error = "--rates: '" + item + "' is not a number";
+      return false;
+    }
+    if (!(rate >= 0.0 && rate < 0.5)) {
+      *error = "--rates: " + item + " is not in [0, 0.5)";
+      return false;
+    }
+    rates->push_back(rate);
+  }
+  if (rates->empty()) {
+    *error = "--rates is empty";
+    return false;
+  }
+  return true;
+}
+
+int RunRobustness(const ExperimentArgs& args) {
+  std::string error;
+  RobustnessOptions options;
+  if (!args.real.empty()) return Fail(kExitUsage, "--real: use --datasets for robustness");
+  if (!args.outlier_rates.empty())
+    return Fail(kExitUsage, "--outlier-rates: use --rates for robustness");
+  if (!ParseNames("--datasets", args.datasets, AllBatteryDatasets(), &options.datasets, &error) ||
+      !ParseNames("--types", args.types, AllContaminations(), &options.types, &error) ||
+      (!args.rates.empty() && !ParseBatteryRates(args.rates, &options.rates, &error)) ||
+      !ParseMethods(args.methods, &options.methods, &error))
+    return Fail(kExitUsage, error);
+  if (args.runs > 0) options.runs = args.runs;
+  if (args.n > 0) options.sensors = args.n;
+  options.kernel = args.kernel;
+  options.fit_hyperparameters = !args.fixed_hyper;
+  options.threads = args.threads;
+  options.seed = args.seed;
+  options.out_dir = args.out;
+  options.datasets_dir = args.datasets_dir;
+  options.progress = !args.quiet;
+  if (!options.IsValid(&error)) return Fail(kExitUsage, error);
+  if (!PrepareOutDir(args.out, &error)) return Fail(kExitUsage, error);
+  RobustnessResult result;
+  if (!RunRobustnessExperiment(options, &result, &error)) return Fail(kExitFailure, error);
+  for (const std::string& note : result.notes) Warn(note);
+  // Columns: rmse, ratio_plain, ratio_clean, recall, precision, false_alarm, seconds.
+  std::printf("%-9s %-6s %5s %-9s %4s %15s %7s %7s %6s %6s %6s %7s\n", "dataset", "type", "rate",
+              "method", "runs", "rmse", "/plain", "/clean", "recall", "prec", "false", "seconds");
+  for (const RobustnessSummaryRow& r : result.summary) {
+    std::printf("%-9s %-6s %5.2f %-9s %4d %7.4f±%.4f %7.3f %7.3f %6.3f %6.3f %6.3f %7.3f\n",
+                ToString(r.dataset), ToString(r.type), r.rate, r.method.c_str(), r.runs, r.mean[0],
+                r.standard_error[0], r.mean[1], r.mean[2], r.mean[3], r.mean[4], r.mean[5],
+                r.mean[6]);
+  }
+  std::printf("%zu fits in %.1f s%s%s\n", result.records.size(), result.seconds,
+              args.out.empty() ? "" : ", results in ", args.out.c_str());
+  return kExitSuccess;
+}
+
 }  // namespace
 
 int RunExperiment(const ExperimentArgs& args) {
@@ -85,8 +175,12 @@ int RunExperiment(const ExperimentArgs& args) {
     std::printf("wrote %s\n", args.export_example.c_str());
     return kExitSuccess;
   }
+  if (args.kind == "robustness") return RunRobustness(args);
   if (args.kind != "field" && args.kind != "navigation")
-    return Fail(kExitUsage, "experiment must be 'field' or 'navigation', got '" + args.kind + "'");
+    return Fail(kExitUsage, "experiment must be 'field', 'navigation' or 'robustness', got '" +
+                                args.kind + "'");
+  if (!args.datasets.empty() || !args.types.empty() || !args.rates.empty())
+    return Fail(kExitUsage, "--datasets, --types and --rates apply to robustness only");
   std::vector<double> rates;
   std::vector<std::string> methods;
   if (!args.outlier_rates.empty() && !ParseRates(args.outlier_rates, &rates, &error))

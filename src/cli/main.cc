@@ -143,8 +143,8 @@ int Run(int argc, char** argv) {
   levgp::cli::ExperimentArgs experiment;
   CLI::App* experiment_command = app.add_subcommand(
       "experiment", "The paper's experiments: sensory fields (Fig. 4-5) or navigation (Fig. 6-7)");
-  experiment_command->add_option("kind", experiment.kind, "field | navigation")
-      ->check(CLI::IsMember({"field", "navigation"}));
+  experiment_command->add_option("kind", experiment.kind, "field | navigation | robustness")
+      ->check(CLI::IsMember({"field", "navigation", "robustness"}));
   experiment_command->add_option("--runs", experiment.runs, "Runs per outlier rate")
       ->check(CLI::PositiveNumber);
   experiment_command->add_option("--n", experiment.n, "Sensors (field) or trajectories (navigation)")
@@ -171,6 +171,13 @@ int Run(int argc, char** argv) {
   experiment_command->add_option("--export-example", experiment.export_example,
                                  "Write the bundled example field CSV to this file and exit");
   experiment_command->add_flag("--quiet", experiment.quiet, "No progress lines on stderr");
+  experiment_command->add_option("--datasets", experiment.datasets,
+                                 "Robustness: synthetic,meuse,jura,walker,pm10 (default: all)");
+  experiment_command->add_option("--types", experiment.types,
+                                 "Robustness: none,field,spikes,shift,blobs (default: all)");
+  experiment_command->add_option("--rates", experiment.rates,
+                                 "Robustness: comma-separated rates in [0, 0.5) "
+                                 "(default: 0,0.01,0.05,0.1,0.2,0.3)");
 
   try {
     app.parse(argc, argv);
