@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <map>
 #include <numeric>
 #include <set>
 #include <sstream>
@@ -10,7 +11,7 @@
 #include <Eigen/Cholesky>
 
 #include "kernels/parallel.h"
-#include "levgp/linalg/dense_cholesky.h"
+#include "optim/set_flip_gain.h"
 
 namespace levgp {
 namespace {
@@ -33,7 +34,6 @@ using RowMajorMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eig
 // The predictive quantities of one round at binary g (K block diagonal, S = {g = 1}, O = {g = 0}).
 struct RoundState {
   Eigen::VectorXd inverse_diagonal;  // (K^-1)_kk
-  Eigen::MatrixXd inverse;           // K^-1, dense path only
   Eigen::MatrixXd other_mean;        // n x m: sum_{j in other block} B_kj alpha_j
 };
 
@@ -45,9 +45,10 @@ RoundState ComputeRoundState(const MarginalLikelihood& likelihood, const Eigen::
   const int n = matrix.rows();
   RoundState state;
   state.other_mean = Eigen::MatrixXd::Zero(n, alpha.cols());
+  // Only diag(K^-1) is needed here (the other block's variances are solves, see OtherVariances):
+  // on the dense path that is one triangular inverse instead of the full K^-1 of two.
+  state.inverse_diagonal = likelihood.factorization().InverseDiagonal();
   if (!likelihood.is_sparse()) {
-    state.inverse = static_cast<const DenseCholesky&>(likelihood.factorization()).Inverse();
-    state.inverse_diagonal = state.inverse.diagonal();
     const Eigen::MatrixXd& B = matrix.dense_base();
     const int threads = internal::ThreadCount(matrix.threads(), 2.0 * n * n * alpha.cols());
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
@@ -58,7 +59,6 @@ RoundState ComputeRoundState(const MarginalLikelihood& likelihood, const Eigen::
     }
     return state;
   }
-  state.inverse_diagonal = likelihood.factorization().InverseDiagonal();
   const SparseMatrix& B = matrix.sparse_base();
   for (int j = 0; j < B.outerSize(); ++j) {
     for (SparseMatrix::InnerIterator it(B, j); it; ++it) {
@@ -73,7 +73,7 @@ RoundState ComputeRoundState(const MarginalLikelihood& likelihood, const Eigen::
 
 // Predictive variance of y_k from the other block: B_kk + w2 - c^T K_other^-1 c.
 Eigen::VectorXd OtherVariances(const MarginalLikelihood& likelihood, const Eigen::VectorXd& g,
-                               const RoundState& state, const std::vector<int>& candidates) {
+                               const std::vector<int>& candidates) {
   const KernelMatrix& matrix = likelihood.kernel_matrix();
   const Kernel& kernel = likelihood.kernel();
   const int n = matrix.rows();
@@ -82,7 +82,8 @@ Eigen::VectorXd OtherVariances(const MarginalLikelihood& likelihood, const Eigen
   const int c = static_cast<int>(candidates.size());
   Eigen::VectorXd variance(c);
   if (!likelihood.is_sparse()) {
-    // K^-1 is block diagonal, so K^-1 times the masked column is K_other^-1 c on the other block.
+    // K^-1 is block diagonal, so K^-1 times the masked column is K_other^-1 c on the other block;
+    // solving with the factorisation costs what the product with a formed K^-1 did, without K^-1.
     const Eigen::MatrixXd& B = matrix.dense_base();
     Eigen::MatrixXd masked = Eigen::MatrixXd::Zero(n, c);
     for (int a = 0; a < c; ++a) {
@@ -90,7 +91,7 @@ Eigen::VectorXd OtherVariances(const MarginalLikelihood& likelihood, const Eigen
       for (int j = 0; j < n; ++j)
         if (InS(g, j) != InS(g, k)) masked(j, a) = B(j, k);
     }
-    const Eigen::MatrixXd solved = state.inverse * masked;
+    const Eigen::MatrixXd solved = likelihood.factorization().Solve(masked);
     for (int a = 0; a < c; ++a) {
       const int k = candidates[a];
       variance[a] = B(k, k) + w2 - masked.col(a).dot(solved.col(a));
@@ -135,23 +136,52 @@ Eigen::VectorXd OtherVariances(const MarginalLikelihood& likelihood, const Eigen
   return variance;
 }
 
+// Single-sample gains from a computed round state (FlipGains and the search share it, so a round
+// computes diag(K^-1) once).
+Eigen::VectorXd GainsFromState(const MarginalLikelihood& likelihood, const Eigen::VectorXd& g,
+                               const RoundState& state, double lambda,
+                               const std::vector<int>& candidates) {
+  const Eigen::VectorXd other_variance = OtherVariances(likelihood, g, candidates);
+  const Eigen::MatrixXd& y = likelihood.outputs();
+  const Eigen::MatrixXd& alpha = likelihood.alpha();
+  Eigen::VectorXd gains(candidates.size());
+  for (size_t a = 0; a < candidates.size(); ++a) {
+    const int k = candidates[a];
+    const double own_variance = 1.0 / state.inverse_diagonal[k];
+    double delta_l = 0.0;
+    for (int o = 0; o < y.cols(); ++o) {
+      delta_l += LogNormal(y(k, o) - state.other_mean(k, o), other_variance[a]) -
+                 LogNormal(alpha(k, o) * own_variance, own_variance);
+    }
+    gains[a] = -delta_l + (InS(g, k) ? lambda : -lambda);
+  }
+  return gains;
+}
+
 // The distinct balls {j : B_ij >= c sqrt(B_ii B_jj)} around every sample i, for correlations c of
-// 0.88 and 0.61 (distance l/2 and l for the squared exponential), with at least two members.
-std::vector<std::vector<int>> Balls(const KernelMatrix& matrix, const Kernel& kernel) {
+// 0.88 and 0.61 (distance l/2 and l for the squared exponential), widened to whole units (tied
+// groups move together), with at least two members.
+std::vector<std::vector<int>> Balls(const KernelMatrix& matrix, const Kernel& kernel,
+                                    const std::vector<int>& unit_of,
+                                    const std::vector<std::vector<int>>& units) {
   const int n = matrix.rows();
   const int d = static_cast<int>(matrix.inputs().cols());
   const RowMajorMatrix points = matrix.inputs();
   std::vector<std::vector<int>> balls;
   std::set<std::vector<int>> seen;
+  std::vector<double> diagonal(n);
+  for (int j = 0; j < n; ++j)
+    diagonal[j] = kernel.Evaluate(points.row(j).data(), points.row(j).data(), d);
   for (double correlation : {0.88, 0.61}) {
     for (int i = 0; i < n; ++i) {
-      std::vector<int> ball;
-      const double bii = kernel.Evaluate(points.row(i).data(), points.row(i).data(), d);
+      std::set<int> touched;
       for (int j = 0; j < n; ++j) {
-        const double bjj = kernel.Evaluate(points.row(j).data(), points.row(j).data(), d);
         const double bij = kernel.Evaluate(points.row(i).data(), points.row(j).data(), d);
-        if (bij >= correlation * std::sqrt(bii * bjj)) ball.push_back(j);
+        if (bij >= correlation * std::sqrt(diagonal[i] * diagonal[j])) touched.insert(unit_of[j]);
       }
+      std::vector<int> ball;
+      for (int u : touched) ball.insert(ball.end(), units[u].begin(), units[u].end());
+      std::sort(ball.begin(), ball.end());
       if (ball.size() >= 2 && seen.insert(ball).second) balls.push_back(std::move(ball));
     }
   }
@@ -172,36 +202,36 @@ bool BinaryLeverageSearch::Options::IsValid(std::string* error) const {
   if (!(initial_noise_share > 0.0)) return fail("initial_noise_share must be positive");
   if (!(interaction_threshold >= 0.0)) return fail("interaction_threshold must be >= 0");
   if (max_rounds < 1) return fail("max_rounds must be >= 1");
+  for (size_t i = 0; i < groups.size(); ++i) {
+    if (groups[i] < 0) {
+      return fail("groups[" + std::to_string(i) + "] is " + std::to_string(groups[i]) +
+                  "; group ids must be >= 0");
+    }
+  }
   return true;
 }
 
 std::string BinaryLeverageSearch::Summary::BriefReport() const {
   std::ostringstream s;
   s << "Binary search: " << (success ? "converged" : "failed") << " (" << message << "), "
-    << rounds << " rounds, " << flips << " flips, objective " << initial_objective << " -> "
-    << final_objective << ", " << flagged << " flagged, " << seconds << " s";
+    << rounds << " rounds, " << flips << " flips";
+  if (units > 0) s << " (" << units << " groups)";
+  s << ", objective " << initial_objective << " -> " << final_objective << ", " << flagged
+    << " flagged, " << seconds << " s";
   return s.str();
 }
 
 Eigen::VectorXd BinaryLeverageSearch::FlipGains(const MarginalLikelihood& likelihood,
                                                 const Eigen::VectorXd& leverage, double lambda,
                                                 const std::vector<int>& candidates) {
-  const RoundState state = ComputeRoundState(likelihood, leverage);
-  const Eigen::VectorXd other_variance = OtherVariances(likelihood, leverage, state, candidates);
-  const Eigen::MatrixXd& y = likelihood.outputs();
-  const Eigen::MatrixXd& alpha = likelihood.alpha();
-  Eigen::VectorXd gains(candidates.size());
-  for (size_t a = 0; a < candidates.size(); ++a) {
-    const int k = candidates[a];
-    const double own_variance = 1.0 / state.inverse_diagonal[k];
-    double delta_l = 0.0;
-    for (int o = 0; o < y.cols(); ++o) {
-      delta_l += LogNormal(y(k, o) - state.other_mean(k, o), other_variance[a]) -
-                 LogNormal(alpha(k, o) * own_variance, own_variance);
-    }
-    gains[a] = -delta_l + (InS(leverage, k) ? lambda : -lambda);
-  }
-  return gains;
+  return GainsFromState(likelihood, leverage, ComputeRoundState(likelihood, leverage), lambda,
+                        candidates);
+}
+
+Eigen::VectorXd BinaryLeverageSearch::SetFlipGains(const MarginalLikelihood& likelihood,
+                                                   const Eigen::VectorXd& leverage, double lambda,
+                                                   const std::vector<std::vector<int>>& sets) {
+  return internal::SetFlipGain(likelihood, leverage).ObjectiveChanges(sets, lambda);
 }
 
 void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorXd* leverage,
@@ -219,10 +249,51 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
   }
   const int n = likelihood->num_samples();
   const int m = likelihood->num_outputs();
+  if (!options_.groups.empty() && static_cast<int>(options_.groups.size()) != n) {
+    summary->message = "invalid options: groups has " + std::to_string(options_.groups.size()) +
+                       " ids for " + std::to_string(n) + " samples";
+    return;
+  }
+  if (leverage->size() != n) {
+    summary->message = "leverage has " + std::to_string(leverage->size()) + " entries for " +
+                       std::to_string(n) + " samples";
+    return;
+  }
   const Kernel original = likelihood->kernel();
   const RowMajorMatrix points = likelihood->kernel_matrix().inputs();
   const int d = static_cast<int>(points.cols());
   Eigen::VectorXd g = leverage->unaryExpr([](double v) { return v > 0.5 ? 1.0 : 0.0; });
+
+  // Flip units: single samples, or the groups of Options::groups (ids in increasing order). A
+  // group starts at the rounded mean of its members' rounded leverages.
+  const bool grouped = !options_.groups.empty();
+  std::vector<int> unit_of(n);
+  std::vector<std::vector<int>> units;
+  if (grouped) {
+    std::map<int, int> index;
+    for (int i = 0; i < n; ++i) index.emplace(options_.groups[i], 0);
+    int next = 0;
+    for (auto& entry : index) entry.second = next++;
+    units.resize(index.size());
+    for (int i = 0; i < n; ++i) {
+      unit_of[i] = index[options_.groups[i]];
+      units[unit_of[i]].push_back(i);
+    }
+    for (const std::vector<int>& unit : units) {
+      double ones = 0.0;
+      for (int i : unit) ones += g[i];
+      const double tied = 2.0 * ones >= static_cast<double>(unit.size()) ? 1.0 : 0.0;
+      for (int i : unit) g[i] = tied;
+    }
+    summary->units = static_cast<int>(units.size());
+  } else {
+    units.resize(n);
+    for (int i = 0; i < n; ++i) {
+      unit_of[i] = i;
+      units[i] = {i};
+    }
+  }
+
   const double lambda = options_.lambda;
   auto objective = [&](const Eigen::VectorXd& at, double* F, double* lml) {
     LikelihoodEvaluation e;
@@ -230,6 +301,10 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
     *lml = e.log_marginal_likelihood;
     *F = -e.log_marginal_likelihood + lambda * static_cast<double>((at.array() < 0.5).count());
     return true;
+  };
+  auto flip = [&units](const std::vector<int>& batch, Eigen::VectorXd* at) {
+    for (int u : batch)
+      for (int i : units[u]) (*at)[i] = 1.0 - (*at)[i];
   };
 
   const double w_final = original.noise_variance();
@@ -239,22 +314,23 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
           : std::max(options_.initial_noise_share * OutputVariance(likelihood->outputs()), w_final);
   const int stages = w_start != w_final ? options_.noise_stages : 1;
   double F = 0.0, lml = 0.0;
-  // Greedy rounds at the likelihood's current kernel, from g, until no flip lowers F.
-  auto flip_rounds = [&](int stage) {
-    const Kernel& kernel = likelihood->kernel();
-  const double variance_prior = kernel.signal_variance();
-  for (int round = 0; round < options_.max_rounds; ++round) {
-    if (options_.should_stop && options_.should_stop()) {
-      summary->cancelled = true;
-      return true;
+  // Units `candidates` (flip units) and their gains dF at g for this round. Single samples: a
+  // cheap screen, then the single-sample gains of the survivors. Groups: the exact set gain of
+  // every group.
+  auto round_gains = [&](std::vector<int>* candidates, Eigen::VectorXd* gains) {
+    candidates->clear();
+    if (grouped) {
+      candidates->resize(units.size());
+      std::iota(candidates->begin(), candidates->end(), 0);
+      *gains = internal::SetFlipGain(*likelihood, g).ObjectiveChanges(units, lambda);
+      return;
     }
-    ++summary->rounds;
     // Cheap screen: with the exact other-block mean, the best any variance >= w2 can do bounds the
     // gain from below; only samples whose bound is negative get the exact (costlier) variance.
+    const Kernel& kernel = likelihood->kernel();
     const RoundState state = ComputeRoundState(*likelihood, g);
     const Eigen::MatrixXd& y = likelihood->outputs();
     const Eigen::MatrixXd& alpha = likelihood->alpha();
-    std::vector<int> candidates;
     for (int k = 0; k < n; ++k) {
       const double own_variance = 1.0 / state.inverse_diagonal[k];
       double own = 0.0, mean_square = 0.0;
@@ -264,59 +340,84 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
         mean_square += r * r / m;
       }
       const double v = std::min(std::max(mean_square, kernel.noise_variance()),
-                                variance_prior + kernel.noise_variance());
+                                kernel.signal_variance() + kernel.noise_variance());
       double best_other = 0.0;
       for (int o = 0; o < m; ++o) best_other += LogNormal(y(k, o) - state.other_mean(k, o), v);
       const double bound = -(best_other - own) + (InS(g, k) ? lambda : -lambda);
-      if (bound < 0.0) candidates.push_back(k);
+      if (bound < 0.0) candidates->push_back(k);
     }
-    if (candidates.empty()) break;
-    const Eigen::VectorXd gains = FlipGains(*likelihood, g, lambda, candidates);
-    std::vector<int> order(candidates.size());
-    std::iota(order.begin(), order.end(), 0);
-    std::sort(order.begin(), order.end(), [&gains](int a, int b) { return gains[a] < gains[b]; });
-    const double tolerance = 1e-9 * (1.0 + std::abs(F));
-    if (!(gains[order[0]] < -tolerance)) break;
-    // A batch of the best flips whose samples do not interact through the base kernel.
-    std::vector<int> batch;
-    for (int a : order) {
-      if (!(gains[a] < -tolerance)) break;
-      const int k = candidates[a];
-      bool independent = true;
-      for (int j : batch) {
-        const double b = std::abs(kernel.Evaluate(points.row(k).data(), points.row(j).data(), d));
-        if (b > options_.interaction_threshold * variance_prior) {
-          independent = false;
-          break;
-        }
+    if (!candidates->empty()) *gains = GainsFromState(*likelihood, g, state, lambda, *candidates);
+  };
+  // Units interact when any two of their members covary through the base kernel beyond the
+  // threshold (their flip gains then do not add).
+  auto interact = [&](int a, int b, const Kernel& kernel) {
+    const double limit = options_.interaction_threshold * kernel.signal_variance();
+    for (int i : units[a]) {
+      for (int j : units[b]) {
+        if (std::abs(kernel.Evaluate(points.row(i).data(), points.row(j).data(), d)) > limit)
+          return true;
       }
-      if (independent) batch.push_back(k);
     }
-    Eigen::VectorXd trial = g;
-    for (int k : batch) trial[k] = 1.0 - trial[k];
-    double F_trial, lml_trial;
-    bool accepted = objective(trial, &F_trial, &lml_trial) && F_trial < F - tolerance;
-    if (!accepted && batch.size() > 1) {
-      ++summary->rejected_batches;
-      batch.resize(1);
-      trial = g;
-      trial[batch[0]] = 1.0 - trial[batch[0]];
-      accepted = objective(trial, &F_trial, &lml_trial) && F_trial < F - tolerance;
+    return false;
+  };
+  // Greedy rounds at the likelihood's current kernel, from g, until no flip lowers F.
+  auto flip_rounds = [&](int stage) {
+    const Kernel& kernel = likelihood->kernel();
+    for (int round = 0; round < options_.max_rounds; ++round) {
+      if (options_.should_stop && options_.should_stop()) {
+        summary->cancelled = true;
+        return true;
+      }
+      ++summary->rounds;
+      std::vector<int> candidates;
+      Eigen::VectorXd gains;
+      round_gains(&candidates, &gains);
+      if (candidates.empty()) break;
+      std::vector<int> order(candidates.size());
+      std::iota(order.begin(), order.end(), 0);
+      std::sort(order.begin(), order.end(), [&gains](int a, int b) { return gains[a] < gains[b]; });
+      const double tolerance = 1e-9 * (1.0 + std::abs(F));
+      if (!(gains[order[0]] < -tolerance)) break;
+      // A batch of the best flips whose units do not interact through the base kernel.
+      std::vector<int> batch;
+      for (int a : order) {
+        if (!(gains[a] < -tolerance)) break;
+        const int u = candidates[a];
+        bool independent = true;
+        for (int b : batch) {
+          if (interact(u, b, kernel)) {
+            independent = false;
+            break;
+          }
+        }
+        if (independent) batch.push_back(u);
+      }
+      Eigen::VectorXd trial = g;
+      flip(batch, &trial);
+      double F_trial, lml_trial;
+      bool accepted = objective(trial, &F_trial, &lml_trial) && F_trial < F - tolerance;
+      if (!accepted && batch.size() > 1) {
+        ++summary->rejected_batches;
+        batch.resize(1);
+        trial = g;
+        flip(batch, &trial);
+        accepted = objective(trial, &F_trial, &lml_trial) && F_trial < F - tolerance;
+      }
+      if (!accepted) {
+        // The best predicted flip does not lower F (possible only with the local variance of the
+        // sparse path, or by rounding): stop here rather than cycle. Re-evaluate so the
+        // factorisation matches g.
+        return objective(g, &F, &lml);
+      }
+      g = trial;
+      F = F_trial;
+      lml = lml_trial;
+      for (int u : batch) summary->flips += static_cast<int>(units[u].size());
+      summary->objective_trace.push_back(F);
+      if (options_.progress)
+        options_.progress(stage, round, F, static_cast<int>((g.array() < 0.5).count()), elapsed());
+      if (options_.on_round) options_.on_round(g);
     }
-    if (!accepted) {
-      // The best predicted flip does not lower F (possible only with the local variance of the
-      // sparse path): stop here rather than cycle. Re-evaluate so the factorisation matches g.
-      return objective(g, &F, &lml);
-    }
-    g = trial;
-    F = F_trial;
-    lml = lml_trial;
-    summary->flips += static_cast<int>(batch.size());
-    summary->objective_trace.push_back(F);
-    if (options_.progress)
-      options_.progress(stage, round, F, static_cast<int>((g.array() < 0.5).count()), elapsed());
-    if (options_.on_round) options_.on_round(g);
-  }
     return true;
   };
   bool ok = true;
@@ -337,33 +438,52 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
   }
   // Ball inversion: groups of nearby outliers vouch for each other, so no single flip removes any
   // of them (each would be explained by its neighbours); inverting every label in a small ball
-  // around a sample can. Each candidate costs one factorisation, so this runs for small n only.
+  // around a sample can. Every ball is scored by its exact set gain (SetFlipGain, mixed balls
+  // included) from one factorisation per sweep, and only the chosen ball is evaluated.
   if (ok && !summary->cancelled && n <= options_.max_ball_samples && options_.max_ball_sweeps > 0) {
-    const std::vector<std::vector<int>> balls = Balls(likelihood->kernel_matrix(), original);
+    const std::vector<std::vector<int>> balls =
+        Balls(likelihood->kernel_matrix(), original, unit_of, units);
     for (int sweep = 0; sweep < options_.max_ball_sweeps && ok && !summary->cancelled; ++sweep) {
-      double best = F;
-      int best_ball = -1;
-      Eigen::VectorXd trial;
-      for (size_t b = 0; b < balls.size(); ++b) {
-        if (options_.should_stop && options_.should_stop()) {
-          summary->cancelled = true;
-          break;
-        }
-        trial = g;
-        for (int j : balls[b]) trial[j] = 1.0 - trial[j];
-        double F_trial, lml_trial;
-        if (objective(trial, &F_trial, &lml_trial) && F_trial < best - 1e-9 * (1.0 + std::abs(F))) {
-          best = F_trial;
-          best_ball = static_cast<int>(b);
-        }
+      if (options_.should_stop && options_.should_stop()) {
+        summary->cancelled = true;
+        break;
       }
-      if (best_ball < 0 || summary->cancelled) break;
-      ++summary->ball_moves;
-      for (int j : balls[best_ball]) g[j] = 1.0 - g[j];
+      if (balls.empty()) break;
+      // The factorisation must be the one at g (a rejected trial leaves it elsewhere).
       if (!objective(g, &F, &lml)) {
         ok = false;
         break;
       }
+      const Eigen::VectorXd gains =
+          internal::SetFlipGain(*likelihood, g).ObjectiveChanges(balls, lambda);
+      std::vector<int> order(balls.size());
+      std::iota(order.begin(), order.end(), 0);
+      std::sort(order.begin(), order.end(), [&gains](int a, int b) { return gains[a] < gains[b]; });
+      const double tolerance = 1e-9 * (1.0 + std::abs(F));
+      // The gains are exact, so the best ball nearly always verifies; a few more tries cover
+      // rounding (or jitter) near ties.
+      constexpr int kTries = 3;
+      bool moved = false;
+      for (int t = 0; t < kTries && t < static_cast<int>(order.size()); ++t) {
+        const int b = order[t];
+        if (!(gains[b] < -tolerance)) break;
+        Eigen::VectorXd trial = g;
+        for (int j : balls[b]) trial[j] = 1.0 - trial[j];
+        double F_trial, lml_trial;
+        if (!objective(trial, &F_trial, &lml_trial)) {
+          ok = false;
+          break;
+        }
+        if (F_trial < F - tolerance) {
+          g = trial;
+          F = F_trial;
+          lml = lml_trial;
+          moved = true;
+          break;
+        }
+      }
+      if (!moved || !ok) break;
+      ++summary->ball_moves;
       summary->objective_trace.push_back(F);
       ok = flip_rounds(stages);
     }

@@ -103,6 +103,159 @@ TEST(BinaryLeverageSearch, FindsPlantedOutliersAndLowersTheObjective) {
   EXPECT_DOUBLE_EQ(likelihood.kernel().noise_variance(), 0.01);
 }
 
+// A small problem with tied leverages: 6 groups of 3-5 samples spread over [0, 1] (each like a
+// demonstration), two of which read a shifted curve.
+struct GroupedProblem {
+  Eigen::MatrixXd x, y;
+  std::vector<int> groups;
+  std::vector<std::vector<int>> members;
+};
+
+GroupedProblem Grouped(unsigned seed) {
+  const std::vector<int> sizes = {3, 4, 5, 4, 3, 5};
+  std::mt19937 engine(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::normal_distribution<double> normal(0.0, 0.1);
+  GroupedProblem p;
+  const int n = 24;
+  p.x.resize(n, 1);
+  p.y.resize(n, 1);
+  p.members.resize(sizes.size());
+  int i = 0;
+  for (size_t group = 0; group < sizes.size(); ++group) {
+    for (int k = 0; k < sizes[group]; ++k, ++i) {
+      p.x(i, 0) = u(engine);
+      p.y(i, 0) = std::sin(6.0 * p.x(i, 0)) + normal(engine) + (group == 1 || group == 4 ? 1.2 : 0.0);
+      p.groups.push_back(static_cast<int>(group) * 7 + 3);  // ids need not be contiguous
+      p.members[group].push_back(i);
+    }
+  }
+  return p;
+}
+
+class BinaryGroupsTest : public ::testing::TestWithParam<SolverType> {
+ protected:
+  Kernel TestKernel() const {
+    return GetParam() == SolverType::kDense ? Kernel::SquaredExponential(1.0, 0.02, 0.01)
+                                            : Kernel::Wendland(1.0, 0.4, 0.01);
+  }
+  LikelihoodOptions Options() const {
+    LikelihoodOptions options;
+    options.solver = GetParam();
+    return options;
+  }
+};
+
+// Every group's set gain equals the direct change of F at several labellings, and the search ends
+// at the brute-force optimum of the 2^6 tied labellings.
+TEST_P(BinaryGroupsTest, SetGainsAndSearchMatchBruteForce) {
+  const GroupedProblem p = Grouped(21);
+  MarginalLikelihood likelihood(p.x, p.y, TestKernel(), Modulation::kSmooth, Options());
+  ASSERT_EQ(likelihood.is_sparse(), GetParam() == SolverType::kCholmod);
+  const double lambda = 2.0;
+  auto F = [&](const Eigen::VectorXd& at) {
+    LikelihoodEvaluation e;
+    std::string error;
+    EXPECT_TRUE(likelihood.Evaluate(at, false, false, &e, &error)) << error;
+    return -e.log_marginal_likelihood + lambda * (at.array() < 0.5).count();
+  };
+  const int groups = static_cast<int>(p.members.size());
+  auto labelling = [&](int mask) {
+    Eigen::VectorXd g(p.x.rows());
+    for (int group = 0; group < groups; ++group)
+      for (int i : p.members[group]) g[i] = (mask >> group) & 1 ? 0.0 : 1.0;
+    return g;
+  };
+  double best = 1e300;
+  int best_mask = -1;
+  std::vector<double> all(1 << groups);
+  for (int mask = 0; mask < (1 << groups); ++mask) {
+    all[mask] = F(labelling(mask));
+    if (all[mask] < best) {
+      best = all[mask];
+      best_mask = mask;
+    }
+  }
+  for (int mask : {0, 5, 18, 63, best_mask}) {
+    const Eigen::VectorXd g = labelling(mask);
+    F(g);
+    const Eigen::VectorXd gains =
+        BinaryLeverageSearch::SetFlipGains(likelihood, g, lambda, p.members);
+    for (int group = 0; group < groups; ++group) {
+      const double direct = all[mask ^ (1 << group)] - all[mask];
+      EXPECT_NEAR(gains[group], direct, 1e-8 * (1.0 + std::abs(direct)))
+          << "group " << group << " at labelling " << mask;
+    }
+  }
+  // The planted groups are the optimum here (so the search is expected to find it).
+  ASSERT_EQ(best_mask, (1 << 1) | (1 << 4));
+  BinaryLeverageSearch::Options options;
+  options.lambda = lambda;
+  options.groups = p.groups;
+  BinaryLeverageSearch::Summary summary;
+  Eigen::VectorXd g = Eigen::VectorXd::Ones(p.x.rows());
+  BinaryLeverageSearch(options).Search(&likelihood, &g, &summary);
+  ASSERT_TRUE(summary.success) << summary.message;
+  EXPECT_EQ(summary.units, groups);
+  for (int i = 0; i < g.size(); ++i) EXPECT_EQ(g[i], labelling(best_mask)[i]) << "sample " << i;
+  EXPECT_NEAR(summary.final_objective, best, 1e-9 * (1.0 + std::abs(best)));
+}
+
+INSTANTIATE_TEST_SUITE_P(Solvers, BinaryGroupsTest,
+                         ::testing::Values(SolverType::kDense, SolverType::kCholmod));
+
+// Six noisy copies of one 1-D curve and two of another, each a group: the good ones end at exactly
+// 1 and the foreign ones at exactly 0, every member of a group alike.
+TEST(BinaryLeverageSearch, TiedDemonstrationsKeepTheGoodAndDropTheForeign) {
+  const int demos = 8, points = 25;
+  std::mt19937 engine(5);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::normal_distribution<double> normal(0.0, 0.08);
+  Eigen::MatrixXd x(demos * points, 1), y(demos * points, 1);
+  std::vector<int> groups;
+  for (int demo = 0; demo < demos; ++demo) {
+    const bool foreign = demo == 2 || demo == 6;
+    for (int k = 0; k < points; ++k) {
+      const int i = demo * points + k;
+      x(i, 0) = u(engine);
+      const double t = x(i, 0);
+      y(i, 0) = (foreign ? std::cos(5.0 * t) : std::sin(2.0 * M_PI * t)) + normal(engine);
+      groups.push_back(demo);
+    }
+  }
+  MarginalLikelihood likelihood(x, y, Kernel::SquaredExponential(1.0, 0.01, 0.0064),
+                                Modulation::kSmooth);
+  BinaryLeverageSearch::Options options;
+  options.groups = groups;
+  Eigen::VectorXd g = Eigen::VectorXd::Ones(x.rows());
+  BinaryLeverageSearch::Summary summary;
+  BinaryLeverageSearch(options).Search(&likelihood, &g, &summary);
+  ASSERT_TRUE(summary.success) << summary.message;
+  for (int i = 0; i < g.size(); ++i) {
+    const int demo = i / points;
+    EXPECT_EQ(g[i], demo == 2 || demo == 6 ? 0.0 : 1.0) << "sample " << i << " of demo " << demo;
+  }
+  EXPECT_EQ(summary.flagged, 2 * points);
+}
+
+TEST(BinaryLeverageSearch, RejectsBadGroups) {
+  BinaryLeverageSearch::Options options;
+  options.groups = {0, 1, -2};
+  std::string error;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("groups[2]"), std::string::npos) << error;
+  const Data data = Field(10, 1, 1, 2);
+  MarginalLikelihood likelihood(data.x, data.y, Kernel::SquaredExponential(1.0, 0.05, 0.01),
+                                Modulation::kSmooth);
+  options.groups = {0, 0, 1};
+  Eigen::VectorXd g = Eigen::VectorXd::Ones(10);
+  BinaryLeverageSearch::Summary summary;
+  BinaryLeverageSearch(options).Search(&likelihood, &g, &summary);
+  EXPECT_FALSE(summary.success);
+  EXPECT_NE(summary.message.find("groups has 3 ids for 10 samples"), std::string::npos)
+      << summary.message;
+}
+
 TEST(BinaryLeverageSearch, DefaultOptionsAreValid) {
   std::string error;
   EXPECT_TRUE(BinaryLeverageSearch::Options().IsValid(&error)) << error;

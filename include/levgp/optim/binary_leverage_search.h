@@ -12,6 +12,14 @@
 // The search flips the best samples in batches of non-interacting ones, verifies every batch on the
 // exact objective, and runs a continuation in the noise variance (from a large value down to the
 // kernel's) so that early decisions are made on a smooth landscape.
+//
+// Tied leverages (Options::groups): all samples of a group (e.g. one demonstration) share one binary
+// leverage and flip together. The gain of moving a set T to the other block is exact as well:
+//   dL_T = log p(y_T | other block) - log p(y_T | own block without T)
+// with the block leave-T-out predictive from (K^-1)_TT and the joint |T| x |T| predictive from the
+// other block; SetFlipGains computes it for any set, also one with members in both blocks (then
+// every member's label is inverted), which is how the ball inversion scores all its balls from one
+// factorisation.
 #ifndef LEVGP_OPTIM_BINARY_LEVERAGE_SEARCH_H_
 #define LEVGP_OPTIM_BINARY_LEVERAGE_SEARCH_H_
 
@@ -45,13 +53,22 @@ class LEVGP_EXPORT BinaryLeverageSearch {
     /// never flipped in the same batch (their flip gains interact).
     double interaction_threshold = 1e-3;
     /// Ball inversion after the continuation: invert all labels in a small ball around a sample
-    /// when that lowers F (catches clusters of outliers that vouch for each other), up to
-    /// max_ball_sweeps accepted moves. Each sweep costs about 2n factorisations, so it runs only for
-    /// n <= max_ball_samples.
+    /// (widened to whole groups) when that lowers F (catches clusters of outliers that vouch for
+    /// each other), up to max_ball_sweeps accepted moves. Each sweep scores every ball exactly from
+    /// one factorisation (dense: one K^-1 and O(|ball|^2 n) per ball; sparse: 2 |ball| solves per
+    /// ball) and evaluates only the best; it runs only for n <= max_ball_samples.
     int max_ball_sweeps = 20;
     int max_ball_samples = 1000;
     /// Flip rounds per noise stage (each round is one factorisation and one batch of flips).
     int max_rounds = 1000;
+    /// Tied leverages: empty (the default) makes every sample its own flip unit; otherwise one id
+    /// (>= 0, any values) per sample, and the samples sharing an id share one binary leverage (set
+    /// it for demonstrations that are good or bad as a whole). A group starts at the rounded mean
+    /// of its members' rounded leverages and is flipped as a whole; the penalty stays lambda per
+    /// flagged sample. Group gains are exact on both paths; a round costs one dense K^-1 (dense
+    /// path) or 2 solves per sample (sparse path), against diag(K^-1) plus a few solves for single
+    /// samples. Its size must equal the number of samples (Search fails otherwise).
+    std::vector<int> groups;
     /// Called after every round with the stage, round, objective and number of flagged samples.
     std::function<void(int stage, int round, double objective, int flagged, double seconds)> progress;
     /// Polled before every round; returning true stops the search (Summary::cancelled, success
@@ -70,6 +87,7 @@ class LEVGP_EXPORT BinaryLeverageSearch {
     int flips = 0;
     int rejected_batches = 0;  ///< Batches that did not lower F and fell back to a single flip.
     int ball_moves = 0;        ///< Accepted ball inversions.
+    int units = 0;             ///< Groups searched (Options::groups); 0 for single samples.
     double initial_objective = 0.0;
     double final_objective = 0.0;
     double final_log_marginal_likelihood = 0.0;
@@ -96,6 +114,13 @@ class LEVGP_EXPORT BinaryLeverageSearch {
   static Eigen::VectorXd FlipGains(const MarginalLikelihood& likelihood,
                                    const Eigen::VectorXd& leverage, double lambda,
                                    const std::vector<int>& candidates);
+
+  /// Exact change of F for inverting the labels of every member of each set (g_i -> 1 - g_i; the
+  /// members may lie in either block), given that *likelihood was just evaluated at binary
+  /// `leverage`. Exact on both paths (dense: from one K^-1; sparse: 2 |set| solves per set).
+  static Eigen::VectorXd SetFlipGains(const MarginalLikelihood& likelihood,
+                                      const Eigen::VectorXd& leverage, double lambda,
+                                      const std::vector<std::vector<int>>& sets);
 
  private:
   Options options_;

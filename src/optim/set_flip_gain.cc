@@ -1,0 +1,237 @@
+#include "optim/set_flip_gain.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include <Eigen/Cholesky>
+
+#include "kernels/parallel.h"
+#include "levgp/linalg/dense_cholesky.h"
+
+namespace levgp {
+namespace internal {
+namespace {
+
+constexpr double kLog2Pi = 1.8378770664093454836;
+
+// dL from the pieces of one set T (see the header): A_TT = (K^-1)_TT, v = (K^-1 c^)_T,
+// Q = c^T K^-1 c^, mc = c^T alpha (|T| x m), K_TT (noise included), y_T and alpha_T.
+double ChangeFromPieces(const Eigen::MatrixXd& inverse_tt, const Eigen::MatrixXd& v,
+                        const Eigen::MatrixXd& q, const Eigen::MatrixXd& mc,
+                        const Eigen::MatrixXd& k_tt, const Eigen::MatrixXd& y_t,
+                        const Eigen::MatrixXd& alpha_t) {
+  const int b = static_cast<int>(inverse_tt.rows());
+  const int m = static_cast<int>(y_t.cols());
+  const double minus_infinity = -std::numeric_limits<double>::infinity();
+  const Eigen::LLT<Eigen::MatrixXd> inverse_factor(inverse_tt);
+  if (inverse_factor.info() != Eigen::Success) return minus_infinity;
+  // Old conditional (leave-T-out): covariance C = A_TT^-1, residual C alpha_T, and the quadratic
+  // form r^T C^-1 r = alpha_T^T C alpha_T.
+  const Eigen::MatrixXd leave_out_cov =
+      inverse_factor.solve(Eigen::MatrixXd::Identity(b, b));
+  const Eigen::MatrixXd residual = leave_out_cov * alpha_t;
+  const double log_det_leave_out =
+      -2.0 * inverse_factor.matrixLLT().diagonal().array().log().sum();
+  double old_log_p = 0.0;
+  for (int o = 0; o < m; ++o)
+    old_log_p += -0.5 * (b * kLog2Pi + log_det_leave_out + alpha_t.col(o).dot(residual.col(o)));
+  // New conditional, from R through the downdated K_RR^-1.
+  Eigen::MatrixXd covariance = k_tt - q + v.transpose() * leave_out_cov * v;
+  covariance = 0.5 * (covariance + covariance.transpose()).eval();
+  const Eigen::MatrixXd error = y_t - (mc - v.transpose() * residual);
+  const Eigen::LLT<Eigen::MatrixXd> covariance_factor(covariance);
+  if (covariance_factor.info() != Eigen::Success) return minus_infinity;
+  const double log_det_new = 2.0 * covariance_factor.matrixLLT().diagonal().array().log().sum();
+  const Eigen::MatrixXd whitened = covariance_factor.matrixL().solve(error);
+  double new_log_p = 0.0;
+  for (int o = 0; o < m; ++o)
+    new_log_p += -0.5 * (b * kLog2Pi + log_det_new + whitened.col(o).squaredNorm());
+  const double change = new_log_p - old_log_p;
+  return std::isfinite(change) ? change : minus_infinity;
+}
+
+Eigen::MatrixXd Rows(const Eigen::MatrixXd& matrix, const std::vector<int>& rows) {
+  Eigen::MatrixXd out(rows.size(), matrix.cols());
+  for (size_t p = 0; p < rows.size(); ++p) out.row(p) = matrix.row(rows[p]);
+  return out;
+}
+
+}  // namespace
+
+SetFlipGain::SetFlipGain(const MarginalLikelihood& likelihood, const Eigen::VectorXd& leverage)
+    : likelihood_(likelihood) {
+  const KernelMatrix& matrix = likelihood.kernel_matrix();
+  const Eigen::MatrixXd& alpha = likelihood.alpha();
+  const int n = matrix.rows();
+  in_s_.resize(n);
+  position_.resize(n);
+  for (int i = 0; i < n; ++i) {
+    in_s_[i] = leverage[i] > 0.5;
+    std::vector<int>& block = in_s_[i] ? s_ : o_;
+    position_[i] = static_cast<int>(block.size());
+    block.push_back(i);
+  }
+  other_mean_ = Eigen::MatrixXd::Zero(n, alpha.cols());
+  if (!likelihood.is_sparse()) {
+    const Eigen::MatrixXd& base = matrix.dense_base();
+    const int ns = static_cast<int>(s_.size()), no = static_cast<int>(o_.size());
+    inverse_ = static_cast<const DenseCholesky&>(likelihood.factorization()).Inverse();
+    base_os_.resize(no, ns);
+    for (int c = 0; c < ns; ++c)
+      for (int r = 0; r < no; ++r) base_os_(r, c) = base(o_[r], s_[c]);
+    base_so_ = base_os_.transpose();
+    // K^-1 is block diagonal, so K^-1 times a column masked to the other block is that block's
+    // inverse times it: only (K^-1)_OO and (K^-1)_SS are needed.
+    Eigen::MatrixXd inverse_oo(no, no), inverse_ss(ns, ns);
+    for (int c = 0; c < no; ++c)
+      for (int r = 0; r < no; ++r) inverse_oo(r, c) = inverse_(o_[r], o_[c]);
+    for (int c = 0; c < ns; ++c)
+      for (int r = 0; r < ns; ++r) inverse_ss(r, c) = inverse_(s_[r], s_[c]);
+    w_s_ = inverse_oo * base_os_;
+    w_o_ = inverse_ss * base_so_;
+    const Eigen::MatrixXd alpha_s = Rows(alpha, s_), alpha_o = Rows(alpha, o_);
+    const Eigen::MatrixXd mean_s = base_os_.transpose() * alpha_o;
+    const Eigen::MatrixXd mean_o = base_so_.transpose() * alpha_s;
+    for (int c = 0; c < ns; ++c) other_mean_.row(s_[c]) = mean_s.row(c);
+    for (int c = 0; c < no; ++c) other_mean_.row(o_[c]) = mean_o.row(c);
+    return;
+  }
+  base_full_ = matrix.sparse_base().selfadjointView<Eigen::Lower>();
+  for (int k = 0; k < n; ++k) {
+    for (SparseMatrix::InnerIterator it(base_full_, k); it; ++it) {
+      if (in_s_[it.row()] != in_s_[k]) other_mean_.row(k) += it.value() * alpha.row(it.row());
+    }
+  }
+}
+
+double SetFlipGain::BaseEntry(int i, int j) const {
+  if (!likelihood_.is_sparse()) return likelihood_.kernel_matrix().dense_base()(i, j);
+  return base_full_.coeff(i, j);
+}
+
+double SetFlipGain::Change(const std::vector<int>& set) const {
+  const int b = static_cast<int>(set.size());
+  const double w2 = likelihood_.kernel().noise_variance();
+  Eigen::MatrixXd inverse_tt(b, b), masked(b, b), k_tt(b, b), w_tt(b, b), g_tt(b, b);
+  for (int q = 0; q < b; ++q) {
+    const int l = set[q];
+    for (int p = 0; p < b; ++p) {
+      const int j = set[p];
+      const bool same = in_s_[j] == in_s_[l];
+      const double base = BaseEntry(j, l);
+      inverse_tt(p, q) = inverse_(j, l);
+      masked(p, q) = same ? 0.0 : base;
+      k_tt(p, q) = same ? base : 0.0;
+      // W = K^-1 M: column l lives on the block l is not in.
+      w_tt(p, q) = same ? 0.0 : (in_s_[l] ? w_s_(position_[j], position_[l])
+                                            : w_o_(position_[j], position_[l]));
+      // G = M^T K^-1 M: zero across blocks (disjoint supports of M_j and W_l).
+      g_tt(p, q) = !same ? 0.0
+                   : in_s_[l] ? base_os_.col(position_[j]).dot(w_s_.col(position_[l]))
+                              : base_so_.col(position_[j]).dot(w_o_.col(position_[l]));
+    }
+    k_tt(q, q) += w2;
+  }
+  // The padded columns c^ are the masked ones with the rows of T zeroed (see the header).
+  const Eigen::MatrixXd v = w_tt - inverse_tt * masked;
+  const Eigen::MatrixXd q = g_tt - w_tt.transpose() * masked - masked.transpose() * w_tt +
+                            masked.transpose() * inverse_tt * masked;
+  const Eigen::MatrixXd alpha_t = Rows(likelihood_.alpha(), set);
+  const Eigen::MatrixXd mc = Rows(other_mean_, set) - masked.transpose() * alpha_t;
+  return ChangeFromPieces(inverse_tt, v, q, mc, k_tt, Rows(likelihood_.outputs(), set), alpha_t);
+}
+
+void SetFlipGain::SparseChanges(const std::vector<std::vector<int>>& sets,
+                                Eigen::VectorXd* changes) const {
+  const int n = likelihood_.num_samples();
+  const double w2 = likelihood_.kernel().noise_variance();
+  // Sets are solved in chunks of columns: enough for CHOLMOD's multi-column solve to pay, small
+  // enough that the right-hand sides stay below about 128 MiB.
+  const size_t max_columns = std::max<size_t>(64, (size_t{1} << 24) / std::max(n, 1));
+  std::vector<int> mark(n, -1);
+  size_t first = 0;
+  while (first < sets.size()) {
+    size_t last = first, columns = 0;
+    while (last < sets.size() && (last == first || columns + 2 * sets[last].size() <= max_columns))
+      columns += 2 * sets[last++].size();
+    Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, static_cast<Eigen::Index>(columns));
+    size_t column = 0;
+    for (size_t s = first; s < last; ++s) {
+      const std::vector<int>& set = sets[s];
+      for (int j : set) mark[j] = static_cast<int>(s);
+      for (size_t p = 0; p < set.size(); ++p) {
+        const int k = set[p];
+        for (SparseMatrix::InnerIterator it(base_full_, k); it; ++it) {
+          const int j = it.row();
+          if (in_s_[j] != in_s_[k] && mark[j] != static_cast<int>(s)) rhs(j, column + p) = it.value();
+        }
+        rhs(k, column + set.size() + p) = 1.0;
+      }
+      column += 2 * set.size();
+    }
+    const Eigen::MatrixXd solved = likelihood_.factorization().Solve(rhs);
+    column = 0;
+    for (size_t s = first; s < last; ++s) {
+      const std::vector<int>& set = sets[s];
+      const int b = static_cast<int>(set.size());
+      const auto c_hat = rhs.middleCols(column, b);
+      const auto u = solved.middleCols(column, b);
+      Eigen::MatrixXd inverse_tt(b, b), v(b, b), k_tt(b, b);
+      for (int q = 0; q < b; ++q) {
+        for (int p = 0; p < b; ++p) {
+          inverse_tt(p, q) = solved(set[p], column + b + q);
+          v(p, q) = u(set[p], q);
+          k_tt(p, q) = in_s_[set[p]] == in_s_[set[q]] ? BaseEntry(set[p], set[q]) : 0.0;
+        }
+        k_tt(q, q) += w2;
+      }
+      inverse_tt = 0.5 * (inverse_tt + inverse_tt.transpose()).eval();
+      const Eigen::MatrixXd q = c_hat.transpose() * u;
+      const Eigen::MatrixXd mc = c_hat.transpose() * likelihood_.alpha();
+      (*changes)[s] = ChangeFromPieces(inverse_tt, v, 0.5 * (q + q.transpose()), mc, k_tt,
+                                       Rows(likelihood_.outputs(), set),
+                                       Rows(likelihood_.alpha(), set));
+      column += 2 * b;
+    }
+    first = last;
+  }
+}
+
+Eigen::VectorXd SetFlipGain::LogLikelihoodChanges(const std::vector<std::vector<int>>& sets) const {
+  Eigen::VectorXd changes(sets.size());
+  if (likelihood_.is_sparse()) {
+    SparseChanges(sets, &changes);
+    return changes;
+  }
+  double work = 0.0;
+  for (const std::vector<int>& set : sets)
+    work += static_cast<double>(set.size()) * set.size() * (likelihood_.num_samples() + set.size());
+  const int threads =
+      internal::ThreadCount(likelihood_.kernel_matrix().threads(), work);
+  const int count = static_cast<int>(sets.size());
+  // Exception firewall: an allocation failure inside the region marks the set as unusable.
+#pragma omp parallel for schedule(dynamic, 8) num_threads(threads) if (threads > 1)
+  for (int s = 0; s < count; ++s) {
+    try {
+      changes[s] = Change(sets[s]);
+    } catch (...) {
+      changes[s] = -std::numeric_limits<double>::infinity();
+    }
+  }
+  return changes;
+}
+
+Eigen::VectorXd SetFlipGain::ObjectiveChanges(const std::vector<std::vector<int>>& sets,
+                                              double lambda) const {
+  Eigen::VectorXd changes = -LogLikelihoodChanges(sets);
+  for (size_t s = 0; s < sets.size(); ++s) {
+    int leaving = 0;
+    for (int j : sets[s]) leaving += in_s_[j] ? 1 : -1;
+    changes[s] += lambda * leaving;
+  }
+  return changes;
+}
+
+}  // namespace internal
+}  // namespace levgp
