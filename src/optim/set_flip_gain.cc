@@ -14,6 +14,8 @@ namespace internal {
 namespace {
 
 constexpr double kLog2Pi = 1.8378770664093454836;
+// Largest compact product (K^-1 times the masked base columns) the sparse path forms: 256 MiB.
+constexpr double kMaxCompactDoubles = 32.0 * 1024 * 1024;
 
 // dL from the pieces of one set T (see the header): A_TT = (K^-1)_TT, v = (K^-1 c^)_T,
 // Q = c^T K^-1 c^, mc = c^T alpha (|T| x m), K_TT (noise included), y_T and alpha_T.
@@ -74,10 +76,28 @@ SetFlipGain::SetFlipGain(const MarginalLikelihood& likelihood, const Eigen::Vect
   }
   other_mean_ = Eigen::MatrixXd::Zero(n, alpha.cols());
   if (!likelihood.is_sparse()) {
-    const Eigen::MatrixXd& base = matrix.dense_base();
-    const int ns = static_cast<int>(s_.size()), no = static_cast<int>(o_.size());
     inverse_ = static_cast<const DenseCholesky&>(likelihood.factorization()).Inverse();
-    base_os_.resize(no, ns);
+    PrepareCompact();
+    const Eigen::MatrixXd alpha_s = Rows(alpha, s_), alpha_o = Rows(alpha, o_);
+    const Eigen::MatrixXd mean_s = base_os_.transpose() * alpha_o;
+    const Eigen::MatrixXd mean_o = base_so_.transpose() * alpha_s;
+    for (size_t c = 0; c < s_.size(); ++c) other_mean_.row(s_[c]) = mean_s.row(c);
+    for (size_t c = 0; c < o_.size(); ++c) other_mean_.row(o_[c]) = mean_o.row(c);
+    return;
+  }
+  base_full_ = matrix.sparse_base().selfadjointView<Eigen::Lower>();
+  for (int k = 0; k < n; ++k) {
+    for (SparseMatrix::InnerIterator it(base_full_, k); it; ++it) {
+      if (in_s_[it.row()] != in_s_[k]) other_mean_.row(k) += it.value() * alpha.row(it.row());
+    }
+  }
+}
+
+void SetFlipGain::PrepareCompact() const {
+  const int ns = static_cast<int>(s_.size()), no = static_cast<int>(o_.size());
+  base_os_ = Eigen::MatrixXd::Zero(no, ns);
+  if (!likelihood_.is_sparse()) {
+    const Eigen::MatrixXd& base = likelihood_.kernel_matrix().dense_base();
     for (int c = 0; c < ns; ++c)
       for (int r = 0; r < no; ++r) base_os_(r, c) = base(o_[r], s_[c]);
     base_so_ = base_os_.transpose();
@@ -90,19 +110,42 @@ SetFlipGain::SetFlipGain(const MarginalLikelihood& likelihood, const Eigen::Vect
       for (int r = 0; r < ns; ++r) inverse_ss(r, c) = inverse_(s_[r], s_[c]);
     w_s_ = inverse_oo * base_os_;
     w_o_ = inverse_ss * base_so_;
-    const Eigen::MatrixXd alpha_s = Rows(alpha, s_), alpha_o = Rows(alpha, o_);
-    const Eigen::MatrixXd mean_s = base_os_.transpose() * alpha_o;
-    const Eigen::MatrixXd mean_o = base_so_.transpose() * alpha_s;
-    for (int c = 0; c < ns; ++c) other_mean_.row(s_[c]) = mean_s.row(c);
-    for (int c = 0; c < no; ++c) other_mean_.row(o_[c]) = mean_o.row(c);
+    compact_ = true;
     return;
   }
-  base_full_ = matrix.sparse_base().selfadjointView<Eigen::Lower>();
-  for (int k = 0; k < n; ++k) {
-    for (SparseMatrix::InnerIterator it(base_full_, k); it; ++it) {
-      if (in_s_[it.row()] != in_s_[k]) other_mean_.row(k) += it.value() * alpha.row(it.row());
-    }
+  for (int c = 0; c < ns; ++c) {
+    for (SparseMatrix::InnerIterator it(base_full_, s_[c]); it; ++it)
+      if (!in_s_[it.row()]) base_os_(position_[it.row()], c) = it.value();
   }
+  base_so_ = base_os_.transpose();
+  // n solves with the factorisation (in chunks of columns), kept on the other block only.
+  const int n = likelihood_.num_samples();
+  const int chunk = static_cast<int>(std::max<size_t>(64, (size_t{1} << 24) / std::max(n, 1)));
+  auto solve_block = [&](const std::vector<int>& rows, const Eigen::MatrixXd& masked,
+                         Eigen::MatrixXd* w) {
+    w->resize(masked.rows(), masked.cols());
+    for (int first = 0; first < masked.cols(); first += chunk) {
+      const int count = std::min<int>(chunk, static_cast<int>(masked.cols()) - first);
+      Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, count);
+      for (size_t r = 0; r < rows.size(); ++r) rhs.row(rows[r]) = masked.row(r).segment(first, count);
+      const Eigen::MatrixXd solved = likelihood_.factorization().Solve(rhs);
+      for (size_t r = 0; r < rows.size(); ++r)
+        w->row(r).segment(first, count) = solved.row(rows[r]);
+    }
+  };
+  solve_block(o_, base_os_, &w_s_);
+  solve_block(s_, base_so_, &w_o_);
+  inverse_subset_ = likelihood_.factorization().SparseInverseSubset();
+  compact_ = true;
+}
+
+double SetFlipGain::InverseEntry(int i, int j) const {
+  if (!likelihood_.is_sparse()) return inverse_(i, j);
+  // The subset is the lower triangle of K's pattern; an entry outside it is not known here.
+  const int row = std::max(i, j), column = std::min(i, j);
+  for (SparseMatrix::InnerIterator it(inverse_subset_, column); it; ++it)
+    if (it.row() == row) return it.value();
+  return std::numeric_limits<double>::quiet_NaN();
 }
 
 double SetFlipGain::BaseEntry(int i, int j) const {
@@ -120,7 +163,8 @@ double SetFlipGain::Change(const std::vector<int>& set) const {
       const int j = set[p];
       const bool same = in_s_[j] == in_s_[l];
       const double base = BaseEntry(j, l);
-      inverse_tt(p, q) = inverse_(j, l);
+      inverse_tt(p, q) = InverseEntry(j, l);
+      if (std::isnan(inverse_tt(p, q))) return std::numeric_limits<double>::quiet_NaN();
       masked(p, q) = same ? 0.0 : base;
       k_tt(p, q) = same ? base : 0.0;
       // W = K^-1 M: column l lives on the block l is not in.
@@ -200,9 +244,18 @@ void SetFlipGain::SparseChanges(const std::vector<std::vector<int>>& sets,
 
 Eigen::VectorXd SetFlipGain::LogLikelihoodChanges(const std::vector<std::vector<int>>& sets) const {
   Eigen::VectorXd changes(sets.size());
-  if (likelihood_.is_sparse()) {
-    SparseChanges(sets, &changes);
-    return changes;
+  if (likelihood_.is_sparse() && !compact_) {
+    // The compact products cost n solves and 2 n_S n_O doubles; the per-set route 2 |T| solves per
+    // set. The former wins for many sets (the ball inversion scores about 2n of them).
+    double members = 0.0;
+    for (const std::vector<int>& set : sets) members += static_cast<double>(set.size());
+    const double compact_doubles = 2.0 * static_cast<double>(s_.size()) * o_.size();
+    if (2.0 * members > likelihood_.num_samples() && compact_doubles <= kMaxCompactDoubles) {
+      PrepareCompact();
+    } else {
+      SparseChanges(sets, &changes);
+      return changes;
+    }
   }
   double work = 0.0;
   for (const std::vector<int>& set : sets)
@@ -218,6 +271,21 @@ Eigen::VectorXd SetFlipGain::LogLikelihoodChanges(const std::vector<std::vector<
     } catch (...) {
       changes[s] = -std::numeric_limits<double>::infinity();
     }
+  }
+  // Sparse path: a set with a pair outside K's pattern has no (K^-1)_TT in the inverse subset; it
+  // is solved directly.
+  std::vector<std::vector<int>> missing;
+  std::vector<int> where;
+  for (int s = 0; s < count; ++s) {
+    if (std::isnan(changes[s])) {
+      missing.push_back(sets[s]);
+      where.push_back(s);
+    }
+  }
+  if (!missing.empty()) {
+    Eigen::VectorXd solved(missing.size());
+    SparseChanges(missing, &solved);
+    for (size_t a = 0; a < where.size(); ++a) changes[where[a]] = solved[a];
   }
   return changes;
 }

@@ -33,8 +33,9 @@ class SetFlipGain {
   /// `likelihood` must have just been evaluated at the binary `leverage` (values rounded at 0.5).
   /// Dense path: forms K^-1 (one n^3 inverse) and the products K^-1 c for every sample's masked
   /// base column, restricted by the block structure (2 n_S n_O n flops), so that every set then
-  /// costs O(|T|^2 n + |T|^3). Sparse path: nothing here; every set costs 2 |T| solves with the
-  /// factorisation (no n x n matrix).
+  /// costs O(|T|^2 n + |T|^3). Sparse path: nothing here; a call with many sets (2 sum |T| > n)
+  /// forms the same products by n solves (if 2 n_S n_O doubles fit in 256 MiB) and reads (K^-1)_TT
+  /// from the sparse inverse subset, otherwise every set costs 2 |T| solves (no n x n matrix).
   SetFlipGain(const MarginalLikelihood& likelihood, const Eigen::VectorXd& leverage);
 
   /// dL for inverting the labels of each set (distinct indices in [0, n)). A set whose
@@ -48,20 +49,26 @@ class SetFlipGain {
   double Change(const std::vector<int>& set) const;
   void SparseChanges(const std::vector<std::vector<int>>& sets, Eigen::VectorXd* changes) const;
   double BaseEntry(int i, int j) const;
+  // (K^-1)_ij; NaN on the sparse path when (i, j) is outside K's pattern.
+  double InverseEntry(int i, int j) const;
+  // Fills base_os_, base_so_, w_s_, w_o_ (and the inverse subset on the sparse path).
+  void PrepareCompact() const;
 
   const MarginalLikelihood& likelihood_;
   std::vector<char> in_s_;      // label per sample (1: inlier block S)
   std::vector<int> position_;   // index of a sample within its own block's list
   std::vector<int> s_, o_;      // the members of S and O
   Eigen::MatrixXd other_mean_;  // n x m: (c^T alpha) for each sample's full masked column
-  // Dense path only.
-  Eigen::MatrixXd inverse_;     // K^-1
-  Eigen::MatrixXd base_os_;     // B restricted to rows O, columns S (masked columns of S)
-  Eigen::MatrixXd base_so_;     // B restricted to rows S, columns O
-  Eigen::MatrixXd w_s_;         // (K^-1)_OO base_os_: K^-1 c for the samples of S, on O
-  Eigen::MatrixXd w_o_;         // (K^-1)_SS base_so_: K^-1 c for the samples of O, on S
-  // Sparse path only: the full symmetric base matrix.
+  Eigen::MatrixXd inverse_;  // K^-1, dense path only
+  // The compact products (always on the dense path; on the sparse path for calls with many sets).
+  mutable bool compact_ = false;
+  mutable Eigen::MatrixXd base_os_;  // B restricted to rows O, columns S (masked columns of S)
+  mutable Eigen::MatrixXd base_so_;  // B restricted to rows S, columns O
+  mutable Eigen::MatrixXd w_s_;      // (K^-1)_OO base_os_: K^-1 c for the samples of S, on O
+  mutable Eigen::MatrixXd w_o_;      // (K^-1)_SS base_so_: K^-1 c for the samples of O, on S
+  // Sparse path only: the full symmetric base matrix and K^-1 on the lower pattern of K.
   SparseMatrix base_full_;
+  mutable SparseMatrix inverse_subset_;
 };
 
 }  // namespace internal

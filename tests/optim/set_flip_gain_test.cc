@@ -68,6 +68,11 @@ TEST_P(SetFlipGainTest, EqualsTheDirectChangeOfTheObjective) {
         const double direct = F(flipped) - base;
         EXPECT_NEAR(changes[s], direct, 1e-8 * (1.0 + std::abs(direct)))
             << "set " << s << " of size " << sets[s].size() << ", labelling " << labelling;
+        // Alone, a set takes the sparse path's per-set solves instead of the shared products.
+        F(g);
+        const Eigen::VectorXd alone =
+            BinaryLeverageSearch::SetFlipGains(likelihood, g, lambda, {sets[s]});
+        EXPECT_NEAR(alone[0], direct, 1e-8 * (1.0 + std::abs(direct))) << "set " << s << " alone";
       }
     }
   }
