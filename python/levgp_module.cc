@@ -117,12 +117,11 @@ void ApplyKeywords(T* target, const py::kwargs& kwargs, const char* type_name) {
 }
 
 // Options(**kwargs), with the command line's defaults for an unnamed method: a regulariser other
-// than l1, or tied leverages, need PLM (the flip search optimises the l1 objective of untied
-// leverages).
+// than l1 needs PLM (the flip search optimises the l1 objective; it ties groups itself).
 void ApplyOptionKeywords(Options* options, const py::kwargs& kwargs) {
   ApplyKeywords(options, kwargs, "Options");
   if (!kwargs.contains("method") &&
-      (options->optimizer.regularizer != Regularizer::kL1 || !options->groups.empty())) {
+      options->optimizer.regularizer != Regularizer::kL1) {
     options->method = FitMethod::kProximal;
   }
   if (options->method == FitMethod::kBinary && options->optimizer.regularizer != Regularizer::kL1) {
@@ -453,6 +452,11 @@ void DefineModule(py::module_& m) {
       .def_readwrite("max_alternations", &Options::max_alternations)
       .def_readwrite("alternation_tolerance", &Options::alternation_tolerance)
       .def_readwrite("groups", &Options::groups, "One group id per sample (tied leverages).")
+      .def_readwrite("robust_start", &Options::robust_start,
+                     "Fitted hyperparameters from RobustStart (trimmed maximum likelihood; "
+                     "default) instead of maximum likelihood on all samples.")
+      .def_readwrite("robust_search", &Options::robust_search,
+                     "Refine the robust start's flags by the binary flip search.")
       .def_property(
           "fixed", [](const Options& o) { return o.hyperparameter_fit.fixed; },
           [](Options& o, const std::vector<std::string>& v) { o.hyperparameter_fit.fixed = v; },
@@ -529,6 +533,18 @@ void DefineModule(py::module_& m) {
       .def_readonly("seconds", &HyperparameterFit::Summary::seconds)
       .def("brief_report", &HyperparameterFit::Summary::BriefReport)
       .def("__repr__", &HyperparameterFit::Summary::BriefReport);
+  py::class_<RobustStart::Summary>(m, "RobustStartSummary")
+      .def_readonly("success", &RobustStart::Summary::success)
+      .def_readonly("message", &RobustStart::Summary::message)
+      .def_readonly("steps", &RobustStart::Summary::steps)
+      .def_readonly("samples", &RobustStart::Summary::samples)
+      .def_readonly("flagged", &RobustStart::Summary::flagged)
+      .def_readonly("noise_correction", &RobustStart::Summary::noise_correction)
+      .def_readonly("trimmed_per_step", &RobustStart::Summary::trimmed_per_step)
+      .def_readonly("fits", &RobustStart::Summary::fits)
+      .def_readonly("seconds", &RobustStart::Summary::seconds)
+      .def("brief_report", &RobustStart::Summary::BriefReport)
+      .def("__repr__", &RobustStart::Summary::BriefReport);
   py::class_<Summary>(m, "Summary", "What LeveragedGP.fit did.")
       .def_readonly("success", &Summary::success)
       .def_readonly("message", &Summary::message)
@@ -544,6 +560,7 @@ void DefineModule(py::module_& m) {
       .def_readonly("proximal", &Summary::optimizer)
       .def_readonly("binary", &Summary::binary)
       .def_readonly("hyperparameters", &Summary::hyperparameters)
+      .def_readonly("robust", &Summary::robust)
       .def("brief_report", &Summary::BriefReport)
       .def("full_report", &Summary::FullReport)
       .def("__repr__", &Summary::BriefReport);

@@ -124,6 +124,9 @@ struct FitArgs {
   /// Negative: the library default of the chosen method.
   double lambda = -1.0;
   bool fit_hyper = false;
+  /// How fitted hyperparameters start: "robust" (RobustStart) or "plain" (maximum likelihood on
+  /// all samples, then refits on the unflagged ones).
+  std::string hyper_start = "robust";
   std::string start;  // Empty: "given" with --leverage-column, else "residual".
   std::uint64_t seed = 1;
   int max_iterations = 500;

@@ -110,8 +110,9 @@ int RunFit(const FitArgs& args) {
   // The binary flip search optimises the l1 objective only; other regularisers need PLM.
   const bool l1 = options.optimizer.regularizer == Regularizer::kL1;
   if (args.method.empty()) {
-    // Tied leverages are continuous parameters of PLM; the flip search does not tie.
-    if (!l1 || !args.tie_leverage_by.empty()) options.method = FitMethod::kProximal;
+    // The flip search ties leverages by flipping whole groups (exact group gains); PLM keeps the
+    // other regularisers.
+    if (!l1) options.method = FitMethod::kProximal;
   } else if (!FromString(args.method, &options.method)) {
     return Fail(kExitUsage,
                 "--method: unknown method '" + args.method + "' (expected binary or proximal)");
@@ -155,6 +156,7 @@ int RunFit(const FitArgs& args) {
     }
   }
   options.fit_hyperparameters = args.fit_hyper || args.data.hyper.empty();
+  options.robust_start = args.hyper_start == "robust";
   if (!kernel.IsValid(static_cast<int>(data.inputs.cols()), &error)) {
     return Fail(kExitUsage, "--hyper: " + error);
   }
@@ -258,6 +260,12 @@ int RunFit(const FitArgs& args) {
           stage, round, objective, flagged, static_cast<double>(flagged) / n, SecondsSince(start));
     };
   }
+  if (!args.quiet) {
+    options.robust.progress = [start](int step, int trimmed, double seconds) {
+      std::fprintf(stderr, "levgp: robust step %d  trims %d  %.1f s\n", step, trimmed,
+                   SecondsSince(start));
+    };
+  }
   if (!options.IsValid(&error)) return Fail(kExitUsage, "invalid options: " + error);
 
   LeveragedGP model(kernel, options);
@@ -270,6 +278,11 @@ int RunFit(const FitArgs& args) {
   {
     const InterruptScope interrupt_scope;
     fitted = model.Fit(data.inputs, data.outputs, &summary, initial);
+  }
+  if (!args.quiet && (summary.robust.steps > 0 || summary.robust.success)) {
+    std::cerr << "levgp: " << summary.robust.BriefReport() << std::endl;
+    for (const HyperparameterFit::Summary& fit : summary.robust.fits)
+      std::cerr << "levgp:   " << fit.BriefReport() << std::endl;
   }
   std::cerr << summary.BriefReport() << std::endl;
   if (!fitted && (summary.cancelled || interrupted)) {

@@ -84,6 +84,12 @@ int Run(int argc, char** argv) {
   fit_command->add_flag("--fit-hyper", fit.fit_hyper,
                         "Fit the hyperparameters too (always on without --hyper)");
   fit_command
+      ->add_option("--hyper-start", fit.hyper_start,
+                   "Fitted hyperparameters: robust (trimmed maximum likelihood, outliers cannot "
+                   "move them) | plain (maximum likelihood on all samples, then refits)")
+      ->check(CLI::IsMember({"robust", "plain"}))
+      ->capture_default_str();
+  fit_command
       ->add_option("--start", fit.start,
                    "Start rule: residual | jitter | given (default: given with "
                    "--leverage-column, else residual)")

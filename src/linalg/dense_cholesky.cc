@@ -27,6 +27,13 @@ Eigen::MatrixXd DenseCholesky::Inverse() const {
   return llt_.solve(Eigen::MatrixXd::Identity(llt_.rows(), llt_.cols()));
 }
 
+Eigen::VectorXd DenseCholesky::InverseDiagonal() const {
+  // K^-1 = L^-T L^-1, so (K^-1)_ii is the squared norm of column i of L^-1.
+  const Eigen::MatrixXd inverse_factor = llt_.matrixL().solve(
+      Eigen::MatrixXd::Identity(llt_.rows(), llt_.cols()));
+  return inverse_factor.colwise().squaredNorm().transpose();
+}
+
 bool DenseCholesky::AnalyzePattern(const SparseMatrix& lower, std::string* error) {
   pattern_ = lower;
   ++stats_.analyses;

@@ -18,59 +18,9 @@ bool AllFinite(const Eigen::MatrixXd& m) { return m.allFinite(); }
 
 }  // namespace
 
-const char* ToString(FitMethod method) {
-  return method == FitMethod::kProximal ? "proximal" : "binary";
-}
-
-bool FromString(const std::string& text, FitMethod* method) {
-  if (text == "binary") {
-    *method = FitMethod::kBinary;
-  } else if (text == "proximal" || text == "plm") {
-    *method = FitMethod::kProximal;
-  } else {
-    return false;
-  }
-  return true;
-}
-
-const char* ToString(StartRule rule) {
-  switch (rule) {
-    case StartRule::kJitter:
-      return "jitter";
-    case StartRule::kGiven:
-      return "given";
-    default:
-      return "residual";
-  }
-}
-
-bool FromString(const std::string& text, StartRule* rule) {
-  if (text == "residual") {
-    *rule = StartRule::kResidual;
-  } else if (text == "jitter") {
-    *rule = StartRule::kJitter;
-  } else if (text == "given") {
-    *rule = StartRule::kGiven;
-  } else {
-    return false;
-  }
-  return true;
-}
-
 bool LeveragedGP::Options::IsValid(std::string* error) const {
-  auto fail = [error](const std::string& what) {
-    if (error) *error = what;
-    return false;
-  };
   if (!likelihood.IsValid(error)) return false;
-  if (!optimizer.IsValid(error)) return false;
-  if (!binary.IsValid(error)) return false;
-  if (!(start_threshold > 0.0)) return fail("start_threshold must be positive");
-  if (!(start_jitter >= 0.0 && start_jitter < 1.0)) return fail("start_jitter must lie in [0, 1)");
-  if (max_alternations < 1) return fail("max_alternations must be >= 1");
-  for (int id : groups)
-    if (id < 0) return fail("group ids must be non-negative");
-  return true;
+  return RobustFit::Options::IsValid(error);
 }
 
 std::string LeveragedGP::Summary::BriefReport() const {
@@ -88,6 +38,7 @@ std::string LeveragedGP::Summary::BriefReport() const {
 std::string LeveragedGP::Summary::FullReport() const {
   std::ostringstream s;
   s << BriefReport() << "\n";
+  if (robust.steps > 0 || robust.success) s << "  " << robust.BriefReport() << "\n";
   for (const HyperparameterFit::Summary& h : hyperparameters) s << "  " << h.BriefReport() << "\n";
   for (const BinaryLeverageSearch::Summary& b : binary) s << "  " << b.BriefReport() << "\n";
   for (const LeverageOptimizer::Summary& p : optimizer) s << "  " << p.BriefReport() << "\n";
@@ -137,7 +88,6 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
     }
   }
   const Eigen::MatrixXd centred = outputs.rowwise() - output_offset_;
-  hyper_subsample_.clear();
   likelihood_ = std::make_unique<MarginalLikelihood>(inputs, centred, kernel_, options_.modulation,
                                                      options_.likelihood);
   return true;
@@ -220,38 +170,6 @@ bool LeveragedGP::ConditionUnguarded(const Eigen::MatrixXd& inputs,
   return true;
 }
 
-bool LeaveOneOutResiduals(MarginalLikelihood* likelihood, const Eigen::VectorXd& leverage,
-                          Eigen::MatrixXd* standardized, std::string* error) {
-  LikelihoodEvaluation evaluation;
-  if (!likelihood->Evaluate(leverage, false, false, &evaluation, error)) return false;
-  const Eigen::VectorXd diagonal = likelihood->factorization().InverseDiagonal();
-  *standardized = likelihood->alpha().array().colwise() / diagonal.array().sqrt();
-  return true;
-}
-
-Eigen::VectorXd LeveragedGP::StartingLeverage(const Eigen::VectorXd& initial_leverage) {
-  const int n = static_cast<int>(inputs_.rows());
-  std::mt19937_64 engine(options_.seed);
-  std::uniform_real_distribution<double> uniform(0.0, 1.0);
-  Eigen::VectorXd start = Eigen::VectorXd::Ones(n);
-  if (options_.start == StartRule::kGiven && initial_leverage.size() == n) {
-    start = initial_leverage.cwiseMax(0.0).cwiseMin(1.0);
-  } else if (options_.start == StartRule::kResidual) {
-    Eigen::MatrixXd z;
-    std::string error;
-    if (LeaveOneOutResiduals(likelihood_.get(), Eigen::VectorXd::Ones(n), &z, &error)) {
-      // One score per sample over all outputs: the root mean square of its standardised residuals.
-      const Eigen::VectorXd score = (z.array().square().rowwise().mean()).sqrt();
-      for (int i = 0; i < n; ++i) {
-        if (score[i] > options_.start_threshold) start[i] = options_.start_threshold / score[i];
-      }
-    }
-  }
-  // Break the symmetry of g = 1 (a stationary point of the smooth modulation), reproducibly.
-  for (int i = 0; i < n; ++i) start[i] = std::max(0.0, start[i] - options_.start_jitter * uniform(engine));
-  return start;
-}
-
 bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                                Summary* summary, const Eigen::VectorXd& initial_leverage) {
   const auto started = std::chrono::steady_clock::now();
@@ -260,11 +178,6 @@ bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::Matri
   std::string error;
   if (!Prepare(inputs, outputs, &error)) {
     summary->message = error;
-    return false;
-  }
-  if (options_.method == FitMethod::kBinary && !options_.groups.empty()) {
-    summary->message = "tied leverages (groups) need the proximal method";
-    likelihood_.reset();
     return false;
   }
   const int n = static_cast<int>(inputs.rows());
@@ -282,23 +195,9 @@ bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::Matri
     }
   }
   summary->solver = likelihood_->is_sparse() ? "cholmod" : "dense";
-  if (options_.fit_hyperparameters && options_.initial_hyperparameter_fit) {
-    // Hyperparameters of the plain GP first: every start rule needs a sensible kernel.
-    HyperparameterFit::Summary hyper_summary;
-    const bool hyper_ok = FitHyperparameters(Eigen::VectorXd::Ones(n),
-                                             &hyper_summary);
-    if (hyper_ok) summary->hyperparameters.push_back(hyper_summary);
-    if (!hyper_ok || hyper_summary.cancelled) {
-      summary->message = hyper_summary.message;
-      summary->cancelled = hyper_summary.cancelled;
-      likelihood_.reset();
-      return false;
-    }
-    if (options_.checkpoint) options_.checkpoint(Eigen::VectorXd::Ones(n), kernel_);
-  }
-  const bool fitted = options_.method == FitMethod::kBinary
-                          ? FitBinary(summary, initial_leverage)
-                          : FitProximal(summary, initial_leverage);
+  RobustFit::Summary* fit_summary = summary;
+  const bool fitted = RobustFit(options_).Fit(likelihood_.get(), options_.likelihood,
+                                              initial_leverage, &kernel_, &leverage_, fit_summary);
   if (!fitted || summary->cancelled) {
     likelihood_.reset();
     return false;
@@ -315,166 +214,6 @@ bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::Matri
   summary->jitter = evaluation.jitter;
   summary->seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-  return true;
-}
-
-bool LeveragedGP::FitHyperparameters(const Eigen::VectorXd& leverage,
-                                     HyperparameterFit::Summary* summary) {
-  HyperparameterFit::Options options = options_.hyperparameter_fit;
-  if (options_.should_stop) options.should_stop = options_.should_stop;
-  const int n = likelihood_->num_samples();
-  const int size = options_.hyperparameter_subsample;
-  if (size <= 0 || n <= size) {
-    return HyperparameterFit(options).Fit(likelihood_.get(), leverage, &kernel_, summary);
-  }
-  const Eigen::MatrixXd& inputs = likelihood_->kernel_matrix().inputs();
-  const Eigen::MatrixXd& outputs = likelihood_->outputs();
-  if (static_cast<int>(hyper_subsample_.size()) != size) {
-    // One subsample for the whole fit, so that alternations compare like with like.
-    std::vector<int> order(n);
-    for (int i = 0; i < n; ++i) order[i] = i;
-    std::mt19937_64 rng(options_.seed ^ 0x5bd1e995u);
-    std::shuffle(order.begin(), order.end(), rng);
-    hyper_subsample_.assign(order.begin(), order.begin() + size);
-    std::sort(hyper_subsample_.begin(), hyper_subsample_.end());
-  }
-  Eigen::MatrixXd sub_inputs(size, inputs.cols()), sub_outputs(size, outputs.cols());
-  Eigen::VectorXd sub_leverage(size);
-  for (int k = 0; k < size; ++k) {
-    sub_inputs.row(k) = inputs.row(hyper_subsample_[k]);
-    sub_outputs.row(k) = outputs.row(hyper_subsample_[k]);
-    sub_leverage[k] = leverage[hyper_subsample_[k]];
-  }
-  // The radius a subsample likes holds n / size times more samples on all of the data: cap it by
-  // the neighbours it would have there.
-  if (kernel_.IsCompact() && options.max_support_radius <= 0.0 &&
-      options.max_mean_neighbours > 0.0) {
-    options.max_support_radius =
-        std::max(RadiusForNeighbours(inputs, kernel_, options.max_mean_neighbours),
-                 kernel_.support_radius());
-  }
-  MarginalLikelihood subsample(sub_inputs, sub_outputs, kernel_, options_.modulation,
-                               options_.likelihood);
-  if (!HyperparameterFit(options).Fit(&subsample, sub_leverage, &kernel_, summary)) return false;
-  std::string error;
-  if (!likelihood_->SetKernel(kernel_, &error)) {
-    summary->message = "the kernel fitted on the subsample does not fit all samples: " + error;
-    return false;
-  }
-  summary->message += " (on a subsample of " + std::to_string(size) + " of " +
-                      std::to_string(n) + " samples)";
-  return true;
-}
-
-bool LeveragedGP::FitBinary(Summary* summary, const Eigen::VectorXd& initial_leverage) {
-  const int n = static_cast<int>(inputs_.rows());
-  Eigen::VectorXd g = options_.start == StartRule::kGiven && initial_leverage.size() == n
-                          ? initial_leverage
-                          : Eigen::VectorXd::Ones(n);
-  BinaryLeverageSearch::Options search_options = options_.binary;
-  if (options_.should_stop) search_options.should_stop = options_.should_stop;
-  if (options_.checkpoint) {
-    search_options.on_round = [this](const Eigen::VectorXd& leverage) {
-      options_.checkpoint(leverage, likelihood_->kernel());
-    };
-  }
-  for (int alternation = 0; alternation < options_.max_alternations; ++alternation) {
-    BinaryLeverageSearch::Summary search_summary;
-    const Eigen::VectorXd before = g;
-    BinaryLeverageSearch(search_options).Search(likelihood_.get(), &g, &search_summary);
-    summary->binary.push_back(search_summary);
-    summary->alternations = alternation + 1;
-    if (!search_summary.success) {
-      summary->message = search_summary.message;
-      summary->cancelled = search_summary.cancelled;
-      return false;
-    }
-    summary->final_objective = search_summary.final_objective;
-    summary->message = search_summary.message;
-    if (!options_.fit_hyperparameters || (alternation > 0 && g == before)) break;
-    // Refit the kernel at the new leverages; the next search continues from the old noise.
-    const double old_noise = kernel_.noise_variance();
-    HyperparameterFit::Summary hyper_summary;
-    if (!FitHyperparameters(g, &hyper_summary)) {
-      summary->message = hyper_summary.message;
-      return false;
-    }
-    summary->hyperparameters.push_back(hyper_summary);
-    if (hyper_summary.cancelled) {
-      summary->message = hyper_summary.message;
-      summary->cancelled = true;
-      return false;
-    }
-    if (options_.checkpoint) options_.checkpoint(g, kernel_);
-    search_options.start_noise = old_noise;
-  }
-  leverage_ = g;
-  return true;
-}
-
-bool LeveragedGP::FitProximal(Summary* summary, const Eigen::VectorXd& initial_leverage) {
-  const int n = static_cast<int>(inputs_.rows());
-  LikelihoodObjective objective(likelihood_.get(), options_.groups);
-  LeverageOptimizer::Options optimizer_options = options_.optimizer;
-  if (options_.should_stop) optimizer_options.should_stop = options_.should_stop;
-  if (options_.checkpoint) {
-    optimizer_options.on_iterate = [this, &objective](const Eigen::VectorXd& parameters) {
-      options_.checkpoint(objective.Expand(parameters), likelihood_->kernel());
-    };
-  }
-  const LeverageOptimizer optimizer(optimizer_options);
-  Eigen::VectorXd parameters;
-  const Eigen::VectorXd start = StartingLeverage(initial_leverage);
-  if (options_.groups.empty()) {
-    parameters = start;
-  } else {
-    // A group starts at the mean of its samples' starts.
-    parameters = Eigen::VectorXd::Zero(objective.NumParameters());
-    Eigen::VectorXd counts = Eigen::VectorXd::Zero(objective.NumParameters());
-    for (int i = 0; i < n; ++i) {
-      parameters[options_.groups[i]] += start[i];
-      counts[options_.groups[i]] += 1.0;
-    }
-    parameters = parameters.cwiseQuotient(counts.cwiseMax(1.0));
-  }
-  double previous_objective = std::numeric_limits<double>::infinity();
-  for (int alternation = 0; alternation < options_.max_alternations; ++alternation) {
-    if (alternation > 0) {
-      HyperparameterFit::Summary hyper_summary;
-      if (!FitHyperparameters(objective.Expand(parameters), &hyper_summary)) {
-        summary->message = hyper_summary.message;
-        return false;
-      }
-      summary->hyperparameters.push_back(hyper_summary);
-      if (hyper_summary.cancelled) {
-        summary->message = hyper_summary.message;
-        summary->cancelled = true;
-        return false;
-      }
-      if (options_.checkpoint) options_.checkpoint(objective.Expand(parameters), kernel_);
-    }
-    LeverageOptimizer::Summary plm;
-    optimizer.Minimize(&objective, &parameters, &plm);
-    summary->optimizer.push_back(plm);
-    summary->alternations = alternation + 1;
-    if (plm.termination == LeverageOptimizer::Termination::kCancelled) {
-      summary->message = plm.message;
-      summary->cancelled = true;
-      return false;
-    }
-    if (!plm.IsSolutionUsable()) {
-      summary->message = plm.message;
-      return false;
-    }
-    summary->final_objective = plm.final_objective;
-    summary->message = plm.message;
-    if (!options_.fit_hyperparameters) break;
-    if (std::abs(previous_objective - plm.final_objective) <=
-        options_.alternation_tolerance * (1.0 + std::abs(plm.final_objective)))
-      break;
-    previous_objective = plm.final_objective;
-  }
-  leverage_ = objective.Expand(parameters);
   return true;
 }
 

@@ -202,15 +202,23 @@ def test_options_reach_the_fit():
     assert s.start == "given"
     # Hyperparameters fitted.
     s = gp.fit(p.inputs, p.outputs, fit_hyperparameters=True, method="binary", start="residual")
-    assert len(s.hyperparameters) >= 1 and s.hyperparameters[0].iterations >= 1
+    assert s.robust.steps >= 1 and s.robust.fits[0].iterations >= 1
+    assert s.robust.samples == 60 and 0 <= s.robust.flagged < 60
+    # The plain start alternates refits instead.
+    s = gp.fit(p.inputs, p.outputs, robust_start=False)
+    assert s.robust.steps == 0 and len(s.hyperparameters) >= 1
 
 
 def test_grouped_leverages():
     p = small_problem(sensors=60)
     groups = list(np.arange(60) // 6)
     gp = levgp.LeveragedGP(levgp.Kernel.se(1.0, 0.0144, 0.01), groups=groups)
-    assert gp.options.method == "proximal"
+    assert gp.options.method == "binary"  # the flip search ties groups
     gp.fit(p.inputs, p.outputs)
+    g = gp.leverage.reshape(10, 6)
+    np.testing.assert_array_equal(g, np.repeat(g[:, :1], 6, axis=1))
+    assert set(np.unique(g)) <= {0.0, 1.0}
+    gp.fit(p.inputs, p.outputs, method="proximal")
     g = gp.leverage.reshape(10, 6)
     np.testing.assert_array_equal(g, np.repeat(g[:, :1], 6, axis=1))
 

@@ -80,7 +80,12 @@ class CliReliability : public testing_support::TempDirTest {
   // Waits until the fit prints its first progress line (it is then inside the optimisers).
   void WaitForProgress(const std::string& err_path, double timeout_seconds) {
     const auto start = std::chrono::steady_clock::now();
-    while (ReadText(err_path).find("levgp: stage") == std::string::npos &&
+    auto progressed = [&err_path] {
+      const std::string text = ReadText(err_path);
+      return text.find("levgp: stage") != std::string::npos ||
+             text.find("levgp: robust step") != std::string::npos;
+    };
+    while (!progressed() &&
            std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() <
                timeout_seconds) {
       std::this_thread::sleep_for(std::chrono::milliseconds(20));

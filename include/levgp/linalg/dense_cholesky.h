@@ -23,7 +23,9 @@ class LEVGP_EXPORT DenseCholesky : public Factorization {
   Eigen::MatrixXd Solve(const Eigen::MatrixXd& rhs) const override;
   double LogDeterminant() const override;
   SparseMatrix SparseInverseSubset() const override;
-  Eigen::VectorXd InverseDiagonal() const override { return Inverse().diagonal(); }
+  /// diag(K^-1) as the squared column norms of L^-1: one triangular solve (n^3 flops) instead of
+  /// the two of Inverse().
+  Eigen::VectorXd InverseDiagonal() const override;
   const FactorizationStats& stats() const override { return stats_; }
 
  private:

@@ -1,0 +1,162 @@
+// The robust fit as a strategy of its own: which hyperparameters to start from (RobustStart, or
+// maximum likelihood of the plain GP), which leverage search (the binary flip search or PLM), and
+// how the two alternate. It takes a MarginalLikelihood and knows nothing of the facade
+// (LeveragedGP), which keeps data checks, centring, conditioning and prediction.
+#ifndef LEVGP_OPTIM_ROBUST_FIT_H_
+#define LEVGP_OPTIM_ROBUST_FIT_H_
+
+#include "levgp/export.h"
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "levgp/kernels/kernel.h"
+#include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/optim/binary_leverage_search.h"
+#include "levgp/optim/hyperparameter_fit.h"
+#include "levgp/optim/leverage_optimizer.h"
+#include "levgp/optim/robust_start.h"
+
+namespace levgp {
+
+/// How PLM is started. g = 1 everywhere is a stationary point of the smooth modulation for every
+/// lambda (dM/dg vanishes where all leverages are equal), so every rule breaks that symmetry.
+enum class StartRule {
+  /// Leave-one-out residuals of the plain GP (all g = 1): g_i = 1 where the standardised residual
+  /// |z_i| <= start_threshold, falling as start_threshold / |z_i| beyond. Seeded jitter is added.
+  kResidual,
+  /// g_i uniform in [1 - start_jitter, 1], seeded: the paper's method with a symmetry break.
+  kJitter,
+  /// The leverages given to Fit (clipped to [0, 1]), plus seeded jitter.
+  kGiven,
+};
+LEVGP_EXPORT const char* ToString(StartRule rule);
+LEVGP_EXPORT bool FromString(const std::string& text, StartRule* rule);
+
+/// How leverages are optimised.
+enum class FitMethod {
+  /// Binary leverages by exact flip search (BinaryLeverageSearch): the default, because on fields
+  /// with outliers it beats the continuous PLM by a wide margin (docs/robust_fit.md). l1 objective
+  /// only.
+  kBinary,
+  /// The paper's proximal linearized minimisation over [0, 1]^n, with any regulariser.
+  kProximal,
+};
+LEVGP_EXPORT const char* ToString(FitMethod method);
+LEVGP_EXPORT bool FromString(const std::string& text, FitMethod* method);
+
+/// Leverages (and optionally hyperparameters) of a leveraged GP on the data of a MarginalLikelihood.
+class LEVGP_EXPORT RobustFit {
+ public:
+  struct LEVGP_EXPORT Options {
+    FitMethod method = FitMethod::kBinary;
+    /// kProximal: PLM options (regulariser, lambda, tolerances).
+    LeverageOptimizer::Options optimizer;
+    /// kBinary: flip search options (lambda, noise continuation).
+    BinaryLeverageSearch::Options binary;
+    StartRule start = StartRule::kResidual;
+    double start_threshold = 2.0;
+    double start_jitter = 1e-3;
+    std::uint64_t seed = 1;
+    /// Fit hyperparameters too. With robust_start (the default) they come from RobustStart and stay;
+    /// otherwise they alternate with the leverage search (hyperparameters at fixed leverage, then
+    /// leverages at fixed hyperparameters) until the objective stalls or max_alternations.
+    bool fit_hyperparameters = false;
+    HyperparameterFit::Options hyperparameter_fit;
+    /// Above this many samples every hyperparameter fit runs on a seeded random subsample of this
+    /// size (its leverages restricted to it), the support radius capped by max_mean_neighbours of
+    /// all of the data; the leverages are always fitted on all samples. On all 5,000 samples of a
+    /// field one RLfD-bin fit took 568 s, most of it in the alternating hyperparameter fits.
+    /// 0: always all samples.
+    int hyperparameter_subsample = 2000;
+    int max_alternations = 8;
+    double alternation_tolerance = 1e-4;
+    /// Optional group id per sample: all samples of one group share one leverage.
+    std::vector<int> groups;
+    /// With fit_hyperparameters: fit the hyperparameters before the first leverage step. Turn off
+    /// when resuming from a checkpoint whose kernel is already fitted.
+    bool initial_hyperparameter_fit = true;
+    /// That first fit is RobustStart (trimmed maximum likelihood from robust output scales, the
+    /// noise consistency-corrected; docs/robust_fit.md), and the binary search starts from its
+    /// inliers at its kernel, without further refits: outliers then never choose the
+    /// hyperparameters. False: maximum likelihood of the plain GP on all samples, then the
+    /// alternation of refits (the behaviour before RobustStart, which masks gross errors and
+    /// swamps clean data).
+    bool robust_start = true;
+    /// With robust_start and kBinary: take the robust start's flags as the leverages (false), or
+    /// refine them by the binary flip search (true). Tied leverages (groups) always search. The
+    /// search optimises the paper's objective, which models the flagged samples as a second GP of
+    /// the same kernel; with independent gross errors (spikes, a sensor reading low) that model
+    /// pulls errors back into the inliers: on the synthetic battery at 20 % spikes the search
+    /// erred 7.4 against 0.13 without it (docs/robust_fit.md).
+    bool robust_search = false;
+    /// RobustStart's options (its hyperparameter_fit, subsample, seed and should_stop are taken
+    /// from this struct's own fields).
+    RobustStart::Options robust;
+    /// Cancellation: polled by every optimiser at every iteration (PLM, flip search, LBFGS); when it
+    /// returns true the fit stops, returns false and sets Summary::cancelled. Must be cheap,
+    /// thread-safe to call from the fitting thread (e.g. read a std::atomic<bool> set by a signal
+    /// handler) and must not throw. May be empty.
+    std::function<bool()> should_stop;
+    /// Called after every accepted leverage iteration (PLM iteration or flip round) and after every
+    /// hyperparameter refit, with the per-sample leverages and the current kernel: the state a
+    /// resume (StartRule::kGiven, initial_hyperparameter_fit = false) continues from. The CLI's
+    /// --checkpoint writes it. Must not throw. May be empty.
+    std::function<void(const Eigen::VectorXd& leverage, const Kernel& kernel)> checkpoint;
+
+    bool IsValid(std::string* error) const;
+  };
+
+  struct LEVGP_EXPORT Summary {
+    std::string message = "Fit was not called.";
+    /// Stopped by Options::should_stop.
+    bool cancelled = false;
+    int alternations = 0;
+    double final_objective = 0.0;
+    std::vector<LeverageOptimizer::Summary> optimizer;
+    std::vector<BinaryLeverageSearch::Summary> binary;
+    std::vector<HyperparameterFit::Summary> hyperparameters;
+    /// The robust start, when it ran (robust.steps > 0 or robust.success).
+    RobustStart::Summary robust;
+  };
+
+  explicit RobustFit(const Options& options) : options_(options) {}
+
+  /// Fits on the data of *likelihood from *kernel (its current kernel; left in both on return) and
+  /// `initial_leverage` (used by StartRule::kGiven; empty otherwise). likelihood_options builds the
+  /// likelihoods of subsamples. *leverage receives n leverages. Returns false (summary->message)
+  /// on numerical failure or cancellation.
+  bool Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& likelihood_options,
+           const Eigen::VectorXd& initial_leverage, Kernel* kernel, Eigen::VectorXd* leverage,
+           Summary* summary);
+
+ private:
+  Eigen::VectorXd StartingLeverage(const Eigen::VectorXd& initial_leverage);
+  bool FitBinary(Summary* summary, const Eigen::VectorXd& start, bool robust);
+  bool FitProximal(Summary* summary, const Eigen::VectorXd& initial_leverage);
+  bool FitRobustStart(Summary* summary, Eigen::VectorXd* inliers);
+  /// Fits kernel_ at `leverage` (on the subsample above hyperparameter_subsample) and sets it in
+  /// likelihood_.
+  bool FitHyperparameters(const Eigen::VectorXd& leverage, HyperparameterFit::Summary* summary);
+
+  Options options_;
+  MarginalLikelihood* likelihood_ = nullptr;
+  LikelihoodOptions likelihood_options_;
+  Kernel kernel_ = Kernel::SquaredExponential(1.0, 1.0, 1.0);
+  Eigen::VectorXd leverage_;
+  std::vector<int> hyper_subsample_;  ///< Samples of the subsampled hyperparameter fits (sorted).
+};
+
+/// Leave-one-out standardised residuals of a GP with the given leverages: z_i = alpha_i / sqrt(Kinv_ii)
+/// per output (n x m), from one factorisation (Rasmussen & Williams Eq. 5.12).
+LEVGP_EXPORT bool LeaveOneOutResiduals(MarginalLikelihood* likelihood,
+                                       const Eigen::VectorXd& leverage,
+                                       Eigen::MatrixXd* standardized, std::string* error);
+
+}  // namespace levgp
+
+#endif  // LEVGP_OPTIM_ROBUST_FIT_H_

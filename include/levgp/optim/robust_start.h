@@ -1,0 +1,140 @@
+// Kernel hyperparameters that outliers cannot move, and the first guess of which samples are bad.
+//
+// Maximum likelihood on all samples lets gross errors set the hyperparameters: a few huge values
+// make the signal variance large enough to call them "signal" (masking), and a refit on the samples
+// that survive a trim shrinks the noise, which flags more (swamping). RobustStart replaces both by a
+// trimmed maximum likelihood computed by concentration steps, as least trimmed squares and the
+// minimum covariance determinant are:
+//   1. start from robust scales of the outputs (g2 from the MAD, never var(y));
+//   2. standardise every sample's residual from the current inliers S (leave-one-out inside S, the
+//      ordinary predictive outside), and rescale those by their own robust spread, so that a
+//      wrong kernel cannot hide an outlier (a 50x residual stays 50x its neighbours');
+//   3. S = samples within trim_threshold robust standard deviations; fit the hyperparameters by
+//      maximum likelihood on S alone (flagged samples play no part, not even as a second GP);
+//   4. repeat 2-3 until S stops changing, then divide the noise variance by the variance a
+//      standard normal keeps after trimming at the threshold (the consistency correction).
+#ifndef LEVGP_OPTIM_ROBUST_START_H_
+#define LEVGP_OPTIM_ROBUST_START_H_
+
+#include "levgp/export.h"
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "levgp/kernels/kernel.h"
+#include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/optim/hyperparameter_fit.h"
+
+namespace levgp {
+
+/// 1.4826 x the median absolute deviation from the median: a normal standard deviation that up to
+/// half of the values cannot move. Falls back to the standard deviation when more than half of the
+/// values are equal, and to 1 when that is zero too (or for fewer than two values).
+LEVGP_EXPORT double RobustStandardDeviation(const Eigen::VectorXd& values);
+
+/// E[z^2 | |z| <= c] for a standard normal z: the share of the variance that trimming at c keeps,
+/// 1 - 2 c phi(c) / (2 Phi(c) - 1). The consistency factor of a trimmed variance estimate.
+LEVGP_EXPORT double TrimmedNormalVariance(double threshold);
+
+/// The lambda of BinaryLeverageSearch at which a clean sample is flagged with probability at most
+/// `rate` when the hyperparameters are right: half the (1 - rate) quantile of chi-square with one
+/// degree of freedom. (A flip pays lambda when z^2 exceeds 2 lambda plus the log ratio of the two
+/// blocks' predictive variances, which is never negative for a sample of the inliers, so the
+/// false-alarm rate is at most rate.)
+LEVGP_EXPORT double LambdaForFalseAlarmRate(double rate);
+
+/// Trimmed maximum likelihood by concentration steps (see the top of this file).
+class LEVGP_EXPORT RobustStart {
+ public:
+  struct LEVGP_EXPORT Options {
+    /// Samples beyond this many robust standard deviations are left out of the hyperparameter
+    /// fit. 2.5 keeps 98.8 % of normal residuals (so the estimate loses little efficiency) and
+    /// removes anything gross; the noise is then corrected by TrimmedNormalVariance(2.5) = 0.911.
+    double trim_threshold = 2.5;
+    /// The returned labels (*inlier) flag samples beyond this many robust standard deviations of
+    /// the final kernel's residuals: 3.89 is a false-alarm rate of 1e-4 on normal residuals (real
+    /// fields have heavier tails: 1.6-2.6 % of clean Jura, Meuse and Walker samples are flagged at
+    /// 3.89, 2.3-4.2 % at 3.29; docs/robust_fit.md). Between trim_threshold and this a sample is
+    /// left out of the hyperparameter fit but kept.
+    double flag_threshold = 3.89;
+    /// Concentration steps (each one hyperparameter fit); they usually settle in 2-4.
+    int max_steps = 6;
+    /// The steps stop when a step would change the inliers of at most this share of the samples
+    /// (at least one sample): samples at the threshold otherwise flip in and out at every step
+    /// (808 stations: 25, 24, 28, 25 trimmed in steps 3-6) without moving the kernel.
+    double settled_share = 0.01;
+    /// Never trim more than this share of the samples (the most extreme are trimmed first).
+    double max_trimmed_share = 0.4;
+    /// Divide the fitted noise variance by TrimmedNormalVariance(threshold): without it the trimmed
+    /// noise estimate is biased low, and a lower noise flags more (swamping).
+    bool correct_noise = true;
+    /// Above this many samples the concentration steps run on a seeded random subsample of this
+    /// size; the labels are then computed on all samples at the fitted kernel. 0: all samples.
+    int subsample = 2000;
+    std::uint64_t seed = 1;
+    /// Relative change of -L at which a step's fit stops (Ceres' function_tolerance; the larger of
+    /// this and hyperparameter_fit's is used). Each step only decides which samples to trim, and
+    /// -L is in the thousands: 1e-6 is a few thousandths of a nat, and takes a third of the
+    /// LBFGS iterations of 1e-9.
+    double step_function_tolerance = 1e-6;
+    /// The hyperparameter fits of the steps (bounds, held hyperparameters, radius cap).
+    HyperparameterFit::Options hyperparameter_fit;
+    /// Polled between steps and inside the fits; true stops (Summary::cancelled).
+    std::function<bool()> should_stop;
+    /// Called at the start of every step with the step, the samples it trims and the seconds so
+    /// far. May be empty.
+    std::function<void(int step, int trimmed, double seconds)> progress;
+    /// Called at every step (without a subsample) with the flags at the step's kernel and that
+    /// kernel: a state a resumed fit can take as its result. May be empty.
+    std::function<void(const Eigen::VectorXd& flags, const Kernel& kernel)> checkpoint;
+
+    bool IsValid(std::string* error) const;
+  };
+
+  struct LEVGP_EXPORT Summary {
+    bool success = false;
+    std::string message = "RobustStart was not called.";
+    bool cancelled = false;
+    int steps = 0;
+    int samples = 0;         ///< Samples the steps ran on (the subsample, or all).
+    int flagged = 0;         ///< Samples flagged in *inlier (on all samples).
+    double noise_correction = 1.0;  ///< The factor the noise variance was multiplied by.
+    double seconds = 0.0;
+    std::vector<HyperparameterFit::Summary> fits;
+    std::vector<int> trimmed_per_step;
+    std::string BriefReport() const;
+  };
+
+  RobustStart();
+  explicit RobustStart(const Options& options) : options_(options) {}
+
+  /// Runs on the samples and outputs (already centred) of *likelihood, building its own likelihoods
+  /// of the inlier subsets with `options` (solver, threads) and the likelihood's modulation.
+  /// *kernel: the start on entry (its signal and noise variances, unless held fixed by
+  /// hyperparameter_fit.fixed, are replaced by robust scales of the outputs), the robust kernel on
+  /// return, also set in *likelihood. *inlier: 0 for the samples beyond flag_threshold at the
+  /// robust kernel, 1 for the others (n entries): binary leverages, and the natural start of a
+  /// binary leverage search. Returns false (with
+  /// summary->message) on numerical failure or cancellation; never throws.
+  bool Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& options, Kernel* kernel,
+           Eigen::VectorXd* inlier, Summary* summary) const;
+
+ private:
+  Options options_;
+};
+
+/// Standardised residual of every sample from the inliers S = {leverage > 0.5} of a binary
+/// leverage vector, at which *likelihood has just been evaluated: leave-one-out within S for
+/// i in S, the noisy GP predictive from S for i outside (R&W Eqs. 5.12 and 2.24). n x m. On the
+/// sparse path the predictive variance outside S conditions on the sample's neighbours in S only
+/// (never below the exact variance, so |z| never above the exact one); everything else is exact.
+LEVGP_EXPORT Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
+                                                  const Eigen::VectorXd& leverage);
+
+}  // namespace levgp
+
+#endif  // LEVGP_OPTIM_ROBUST_START_H_

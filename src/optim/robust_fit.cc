@@ -1,0 +1,343 @@
+#include "levgp/optim/robust_fit.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <random>
+
+namespace levgp {
+
+const char* ToString(FitMethod method) {
+  return method == FitMethod::kProximal ? "proximal" : "binary";
+}
+
+bool FromString(const std::string& text, FitMethod* method) {
+  if (text == "binary") {
+    *method = FitMethod::kBinary;
+  } else if (text == "proximal" || text == "plm") {
+    *method = FitMethod::kProximal;
+  } else {
+    return false;
+  }
+  return true;
+}
+
+const char* ToString(StartRule rule) {
+  switch (rule) {
+    case StartRule::kJitter:
+      return "jitter";
+    case StartRule::kGiven:
+      return "given";
+    default:
+      return "residual";
+  }
+}
+
+bool FromString(const std::string& text, StartRule* rule) {
+  if (text == "residual") {
+    *rule = StartRule::kResidual;
+  } else if (text == "jitter") {
+    *rule = StartRule::kJitter;
+  } else if (text == "given") {
+    *rule = StartRule::kGiven;
+  } else {
+    return false;
+  }
+  return true;
+}
+
+bool RobustFit::Options::IsValid(std::string* error) const {
+  auto fail = [error](const std::string& what) {
+    if (error) *error = what;
+    return false;
+  };
+  if (!optimizer.IsValid(error)) return false;
+  if (!binary.IsValid(error)) return false;
+  if (!robust.IsValid(error)) return false;
+  if (!(start_threshold > 0.0)) return fail("start_threshold must be positive");
+  if (!(start_jitter >= 0.0 && start_jitter < 1.0)) return fail("start_jitter must lie in [0, 1)");
+  if (max_alternations < 1) return fail("max_alternations must be >= 1");
+  for (int id : groups)
+    if (id < 0) return fail("group ids must be non-negative");
+  return true;
+}
+
+bool LeaveOneOutResiduals(MarginalLikelihood* likelihood, const Eigen::VectorXd& leverage,
+                          Eigen::MatrixXd* standardized, std::string* error) {
+  LikelihoodEvaluation evaluation;
+  if (!likelihood->Evaluate(leverage, false, false, &evaluation, error)) return false;
+  const Eigen::VectorXd diagonal = likelihood->factorization().InverseDiagonal();
+  *standardized = likelihood->alpha().array().colwise() / diagonal.array().sqrt();
+  return true;
+}
+
+Eigen::VectorXd RobustFit::StartingLeverage(const Eigen::VectorXd& initial_leverage) {
+  const int n = likelihood_->num_samples();
+  std::mt19937_64 engine(options_.seed);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  Eigen::VectorXd start = Eigen::VectorXd::Ones(n);
+  if (options_.start == StartRule::kGiven && initial_leverage.size() == n) {
+    start = initial_leverage.cwiseMax(0.0).cwiseMin(1.0);
+  } else if (options_.start == StartRule::kResidual) {
+    Eigen::MatrixXd z;
+    std::string error;
+    if (LeaveOneOutResiduals(likelihood_, Eigen::VectorXd::Ones(n), &z, &error)) {
+      // One score per sample over all outputs: the root mean square of its standardised residuals.
+      const Eigen::VectorXd score = (z.array().square().rowwise().mean()).sqrt();
+      for (int i = 0; i < n; ++i) {
+        if (score[i] > options_.start_threshold) start[i] = options_.start_threshold / score[i];
+      }
+    }
+  }
+  // Break the symmetry of g = 1 (a stationary point of the smooth modulation), reproducibly.
+  for (int i = 0; i < n; ++i) start[i] = std::max(0.0, start[i] - options_.start_jitter * uniform(engine));
+  return start;
+}
+
+bool RobustFit::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& likelihood_options,
+                    const Eigen::VectorXd& initial_leverage, Kernel* kernel,
+                    Eigen::VectorXd* leverage, Summary* summary) {
+  *summary = Summary();
+  likelihood_ = likelihood;
+  likelihood_options_ = likelihood_options;
+  kernel_ = *kernel;
+  hyper_subsample_.clear();
+  const int n = likelihood->num_samples();
+  std::string error;
+  if (!options_.IsValid(&error)) {
+    summary->message = "invalid options: " + error;
+    return false;
+  }
+  if (!options_.groups.empty() && options_.groups.size() != static_cast<size_t>(n)) {
+    summary->message = "groups need one id per sample";
+    return false;
+  }
+  Eigen::VectorXd robust_inliers;
+  if (options_.fit_hyperparameters && options_.initial_hyperparameter_fit && options_.robust_start) {
+    if (!FitRobustStart(summary, &robust_inliers)) return false;
+    if (options_.checkpoint) options_.checkpoint(robust_inliers, kernel_);
+  } else if (options_.fit_hyperparameters && options_.initial_hyperparameter_fit) {
+    // Hyperparameters of the plain GP first: every start rule needs a sensible kernel.
+    HyperparameterFit::Summary hyper_summary;
+    const bool hyper_ok = FitHyperparameters(Eigen::VectorXd::Ones(n), &hyper_summary);
+    if (hyper_ok) summary->hyperparameters.push_back(hyper_summary);
+    if (!hyper_ok || hyper_summary.cancelled) {
+      summary->message = hyper_summary.message;
+      summary->cancelled = hyper_summary.cancelled;
+      return false;
+    }
+    if (options_.checkpoint) options_.checkpoint(Eigen::VectorXd::Ones(n), kernel_);
+  }
+  bool fitted;
+  if (options_.method == FitMethod::kBinary) {
+    const bool given = options_.start == StartRule::kGiven && initial_leverage.size() == n;
+    // A resumed robust fit (its kernel already robust) takes the checkpoint's flags as they are.
+    const bool resumed_robust = given && options_.fit_hyperparameters &&
+                                !options_.initial_hyperparameter_fit && options_.robust_start;
+    const bool robust = resumed_robust || (!given && robust_inliers.size() == n);
+    fitted = FitBinary(summary,
+                       given ? initial_leverage : robust ? robust_inliers : Eigen::VectorXd::Ones(n),
+                       robust);
+  } else {
+    fitted = FitProximal(summary, initial_leverage);
+  }
+  *kernel = kernel_;
+  if (!fitted || summary->cancelled) return false;
+  *leverage = leverage_;
+  return true;
+}
+
+bool RobustFit::FitHyperparameters(const Eigen::VectorXd& leverage,
+                                     HyperparameterFit::Summary* summary) {
+  HyperparameterFit::Options options = options_.hyperparameter_fit;
+  if (options_.should_stop) options.should_stop = options_.should_stop;
+  const int n = likelihood_->num_samples();
+  const int size = options_.hyperparameter_subsample;
+  if (size <= 0 || n <= size) {
+    return HyperparameterFit(options).Fit(likelihood_, leverage, &kernel_, summary);
+  }
+  const Eigen::MatrixXd& inputs = likelihood_->kernel_matrix().inputs();
+  const Eigen::MatrixXd& outputs = likelihood_->outputs();
+  if (static_cast<int>(hyper_subsample_.size()) != size) {
+    // One subsample for the whole fit, so that alternations compare like with like.
+    std::vector<int> order(n);
+    for (int i = 0; i < n; ++i) order[i] = i;
+    std::mt19937_64 rng(options_.seed ^ 0x5bd1e995u);
+    std::shuffle(order.begin(), order.end(), rng);
+    hyper_subsample_.assign(order.begin(), order.begin() + size);
+    std::sort(hyper_subsample_.begin(), hyper_subsample_.end());
+  }
+  Eigen::MatrixXd sub_inputs(size, inputs.cols()), sub_outputs(size, outputs.cols());
+  Eigen::VectorXd sub_leverage(size);
+  for (int k = 0; k < size; ++k) {
+    sub_inputs.row(k) = inputs.row(hyper_subsample_[k]);
+    sub_outputs.row(k) = outputs.row(hyper_subsample_[k]);
+    sub_leverage[k] = leverage[hyper_subsample_[k]];
+  }
+  // The radius a subsample likes holds n / size times more samples on all of the data: cap it by
+  // the neighbours it would have there.
+  if (kernel_.IsCompact() && options.max_support_radius <= 0.0 &&
+      options.max_mean_neighbours > 0.0) {
+    options.max_support_radius =
+        std::max(RadiusForNeighbours(inputs, kernel_, options.max_mean_neighbours),
+                 kernel_.support_radius());
+  }
+  MarginalLikelihood subsample(sub_inputs, sub_outputs, kernel_, likelihood_->modulation(),
+                               likelihood_options_);
+  if (!HyperparameterFit(options).Fit(&subsample, sub_leverage, &kernel_, summary)) return false;
+  std::string error;
+  if (!likelihood_->SetKernel(kernel_, &error)) {
+    summary->message = "the kernel fitted on the subsample does not fit all samples: " + error;
+    return false;
+  }
+  summary->message += " (on a subsample of " + std::to_string(size) + " of " +
+                      std::to_string(n) + " samples)";
+  return true;
+}
+
+bool RobustFit::FitRobustStart(Summary* summary, Eigen::VectorXd* inliers) {
+  RobustStart::Options robust = options_.robust;
+  robust.hyperparameter_fit = options_.hyperparameter_fit;
+  robust.subsample = options_.hyperparameter_subsample;
+  robust.seed = options_.seed;
+  if (options_.should_stop) robust.should_stop = options_.should_stop;
+  if (options_.checkpoint) robust.checkpoint = options_.checkpoint;
+  const bool ok =
+      RobustStart(robust).Fit(likelihood_, likelihood_options_, &kernel_, inliers,
+                              &summary->robust);
+  if (!ok) {
+    summary->message = summary->robust.message;
+    summary->cancelled = summary->robust.cancelled;
+  }
+  return ok;
+}
+
+bool RobustFit::FitBinary(Summary* summary, const Eigen::VectorXd& start, bool robust) {
+  Eigen::VectorXd g = start;
+  // Tied leverages need the search: the robust start flags single samples.
+  if (robust && !options_.robust_search && options_.groups.empty()) {
+    g = g.unaryExpr([](double v) { return v > 0.5 ? 1.0 : 0.0; });
+    LikelihoodEvaluation evaluation;
+    std::string error;
+    if (!likelihood_->Evaluate(g, false, false, &evaluation, &error)) {
+      summary->message = error;
+      return false;
+    }
+    summary->final_objective = -evaluation.log_marginal_likelihood +
+                               options_.binary.lambda * static_cast<double>((g.array() < 0.5).count());
+    summary->message = "the robust start's flags";
+    leverage_ = g;
+    return true;
+  }
+  BinaryLeverageSearch::Options search_options = options_.binary;
+  if (!options_.groups.empty()) search_options.groups = options_.groups;
+  // From the robust start's inliers at its kernel the search needs no noise continuation: that
+  // smoothed the landscape for a start at g = 1 with hyperparameters the outliers had chosen.
+  if (robust) search_options.noise_stages = 1;
+  if (options_.should_stop) search_options.should_stop = options_.should_stop;
+  if (options_.checkpoint) {
+    search_options.on_round = [this](const Eigen::VectorXd& leverage) {
+      options_.checkpoint(leverage, likelihood_->kernel());
+    };
+  }
+  for (int alternation = 0; alternation < options_.max_alternations; ++alternation) {
+    BinaryLeverageSearch::Summary search_summary;
+    const Eigen::VectorXd before = g;
+    BinaryLeverageSearch(search_options).Search(likelihood_, &g, &search_summary);
+    summary->binary.push_back(search_summary);
+    summary->alternations = alternation + 1;
+    if (!search_summary.success) {
+      summary->message = search_summary.message;
+      summary->cancelled = search_summary.cancelled;
+      return false;
+    }
+    summary->final_objective = search_summary.final_objective;
+    summary->message = search_summary.message;
+    if (!options_.fit_hyperparameters || robust || (alternation > 0 && g == before)) break;
+    // Refit the kernel at the new leverages; the next search continues from the old noise.
+    const double old_noise = kernel_.noise_variance();
+    HyperparameterFit::Summary hyper_summary;
+    if (!FitHyperparameters(g, &hyper_summary)) {
+      summary->message = hyper_summary.message;
+      return false;
+    }
+    summary->hyperparameters.push_back(hyper_summary);
+    if (hyper_summary.cancelled) {
+      summary->message = hyper_summary.message;
+      summary->cancelled = true;
+      return false;
+    }
+    if (options_.checkpoint) options_.checkpoint(g, kernel_);
+    search_options.start_noise = old_noise;
+  }
+  leverage_ = g;
+  return true;
+}
+
+bool RobustFit::FitProximal(Summary* summary, const Eigen::VectorXd& initial_leverage) {
+  const int n = likelihood_->num_samples();
+  LikelihoodObjective objective(likelihood_, options_.groups);
+  LeverageOptimizer::Options optimizer_options = options_.optimizer;
+  if (options_.should_stop) optimizer_options.should_stop = options_.should_stop;
+  if (options_.checkpoint) {
+    optimizer_options.on_iterate = [this, &objective](const Eigen::VectorXd& parameters) {
+      options_.checkpoint(objective.Expand(parameters), likelihood_->kernel());
+    };
+  }
+  const LeverageOptimizer optimizer(optimizer_options);
+  Eigen::VectorXd parameters;
+  const Eigen::VectorXd start = StartingLeverage(initial_leverage);
+  if (options_.groups.empty()) {
+    parameters = start;
+  } else {
+    // A group starts at the mean of its samples' starts.
+    parameters = Eigen::VectorXd::Zero(objective.NumParameters());
+    Eigen::VectorXd counts = Eigen::VectorXd::Zero(objective.NumParameters());
+    for (int i = 0; i < n; ++i) {
+      parameters[options_.groups[i]] += start[i];
+      counts[options_.groups[i]] += 1.0;
+    }
+    parameters = parameters.cwiseQuotient(counts.cwiseMax(1.0));
+  }
+  double previous_objective = std::numeric_limits<double>::infinity();
+  for (int alternation = 0; alternation < options_.max_alternations; ++alternation) {
+    if (alternation > 0) {
+      HyperparameterFit::Summary hyper_summary;
+      if (!FitHyperparameters(objective.Expand(parameters), &hyper_summary)) {
+        summary->message = hyper_summary.message;
+        return false;
+      }
+      summary->hyperparameters.push_back(hyper_summary);
+      if (hyper_summary.cancelled) {
+        summary->message = hyper_summary.message;
+        summary->cancelled = true;
+        return false;
+      }
+      if (options_.checkpoint) options_.checkpoint(objective.Expand(parameters), kernel_);
+    }
+    LeverageOptimizer::Summary plm;
+    optimizer.Minimize(&objective, &parameters, &plm);
+    summary->optimizer.push_back(plm);
+    summary->alternations = alternation + 1;
+    if (plm.termination == LeverageOptimizer::Termination::kCancelled) {
+      summary->message = plm.message;
+      summary->cancelled = true;
+      return false;
+    }
+    if (!plm.IsSolutionUsable()) {
+      summary->message = plm.message;
+      return false;
+    }
+    summary->final_objective = plm.final_objective;
+    summary->message = plm.message;
+    if (!options_.fit_hyperparameters) break;
+    if (std::abs(previous_objective - plm.final_objective) <=
+        options_.alternation_tolerance * (1.0 + std::abs(plm.final_objective)))
+      break;
+    previous_objective = plm.final_objective;
+  }
+  leverage_ = objective.Expand(parameters);
+  return true;
+}
+
+}  // namespace levgp

@@ -1,0 +1,413 @@
+#include "levgp/optim/robust_start.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <numeric>
+#include <random>
+#include <sstream>
+
+#include <Eigen/Cholesky>
+
+namespace levgp {
+namespace {
+
+constexpr double kMadToSd = 1.482602218505602;  // 1 / Phi^-1(3/4)
+
+double Median(std::vector<double> values) {
+  const size_t middle = values.size() / 2;
+  std::nth_element(values.begin(), values.begin() + middle, values.end());
+  double median = values[middle];
+  if (values.size() % 2 == 0) {
+    median = 0.5 * (median + *std::max_element(values.begin(), values.begin() + middle));
+  }
+  return median;
+}
+
+double NormalCdf(double z) { return 0.5 * std::erfc(-z / std::sqrt(2.0)); }
+
+// z with P(|Z| > z) = tail, by bisection on erfc (monotone; 200 halvings reach double precision).
+double TwoSidedNormalQuantile(double tail) {
+  double lo = 0.0, hi = 40.0;
+  for (int i = 0; i < 200; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (std::erfc(mid / std::sqrt(2.0)) > tail ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+// The median of |z| for a standard normal trimmed at |z| <= c, over that of the untrimmed one: the
+// MAD of residuals that survived a trim at c underestimates the standard deviation by this factor.
+double TrimmedMadFactor(double c) {
+  const double kept = 2.0 * NormalCdf(c) - 1.0;
+  return TwoSidedNormalQuantile(1.0 - 0.5 * kept) / TwoSidedNormalQuantile(0.5);
+}
+
+Eigen::MatrixXd SelectRows(const Eigen::MatrixXd& m, const std::vector<int>& rows) {
+  Eigen::MatrixXd out(static_cast<Eigen::Index>(rows.size()), m.cols());
+  for (size_t r = 0; r < rows.size(); ++r) out.row(static_cast<Eigen::Index>(r)) = m.row(rows[r]);
+  return out;
+}
+
+// One score per sample from its standardised residuals over m outputs: the root mean square of
+// z / scale.
+Eigen::VectorXd Scores(const Eigen::MatrixXd& z, double scale) {
+  return ((z.array() / scale).square().rowwise().mean()).sqrt();
+}
+
+// Inliers: score <= threshold, but at most max_trimmed of the samples out (the largest scores go).
+Eigen::VectorXd Trim(const Eigen::VectorXd& score, double threshold, double max_trimmed_share) {
+  const int n = static_cast<int>(score.size());
+  Eigen::VectorXd inlier = (score.array() <= threshold).cast<double>();
+  const int max_out = static_cast<int>(std::floor(max_trimmed_share * n));
+  if (n - inlier.sum() > max_out) {
+    std::vector<int> order(n);
+    std::iota(order.begin(), order.end(), 0);
+    std::stable_sort(order.begin(), order.end(),
+                     [&score](int a, int b) { return score[a] < score[b]; });
+    inlier.setZero();
+    for (int r = 0; r < n - max_out; ++r) inlier[order[r]] = 1.0;
+  }
+  return inlier;
+}
+
+// The spread of the standardised residuals of the current inliers, robustly: their MAD-based
+// standard deviation, corrected for the trim at `threshold` that made them inliers (none at the
+// first step). Under the right kernel it is 1; a kernel that outliers inflated gives less than 1,
+// so their residuals are measured against their neighbours', not against the inflated model.
+double ResidualSpread(const Eigen::MatrixXd& z, const Eigen::VectorXd& inlier, double threshold) {
+  std::vector<double> values;
+  for (Eigen::Index i = 0; i < z.rows(); ++i) {
+    if (inlier[i] < 0.5) continue;
+    for (Eigen::Index o = 0; o < z.cols(); ++o) values.push_back(z(i, o));
+  }
+  if (values.size() < 2) return 1.0;
+  Eigen::Map<const Eigen::VectorXd> map(values.data(), static_cast<Eigen::Index>(values.size()));
+  const bool trimmed = inlier.sum() < inlier.size();
+  const double spread = RobustStandardDeviation(map) / (trimmed ? TrimmedMadFactor(threshold) : 1.0);
+  return spread > 0.0 && std::isfinite(spread) ? spread : 1.0;
+}
+
+bool IsFixed(const HyperparameterFit::Options& options, const std::string& name) {
+  return std::find(options.fixed.begin(), options.fixed.end(), name) != options.fixed.end();
+}
+
+}  // namespace
+
+double RobustStandardDeviation(const Eigen::VectorXd& values) {
+  const Eigen::Index n = values.size();
+  if (n < 2) return 1.0;
+  std::vector<double> v(values.data(), values.data() + n);
+  const double median = Median(v);
+  for (double& x : v) x = std::abs(x - median);
+  const double mad = kMadToSd * Median(v);
+  if (mad > 0.0 && std::isfinite(mad)) return mad;
+  const double mean = values.mean();
+  const double sd = std::sqrt((values.array() - mean).square().sum() / (n - 1.0));
+  return sd > 0.0 && std::isfinite(sd) ? sd : 1.0;
+}
+
+double TrimmedNormalVariance(double threshold) {
+  const double c = threshold;
+  const double density = std::exp(-0.5 * c * c) / std::sqrt(2.0 * M_PI);
+  return 1.0 - 2.0 * c * density / (2.0 * NormalCdf(c) - 1.0);
+}
+
+double LambdaForFalseAlarmRate(double rate) {
+  const double z = TwoSidedNormalQuantile(rate);
+  return 0.5 * z * z;
+}
+
+Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
+                                     const Eigen::VectorXd& leverage) {
+  const KernelMatrix& matrix = likelihood.kernel_matrix();
+  const Eigen::MatrixXd& alpha = likelihood.alpha();
+  const Eigen::MatrixXd& y = likelihood.outputs();
+  const int n = matrix.rows();
+  const double noise = likelihood.kernel().noise_variance();
+  const Eigen::VectorXd inverse_diagonal = likelihood.factorization().InverseDiagonal();
+  // K is block diagonal at binary leverages (M(0, 1) = 0), so inside each block alpha and K^-1 are
+  // those of the block alone: z_i = alpha_i / sqrt((K^-1)_ii) is leave-one-out within it.
+  Eigen::MatrixXd z = alpha.array().colwise() / inverse_diagonal.array().sqrt();
+  std::vector<int> outside;
+  for (int i = 0; i < n; ++i)
+    if (leverage[i] <= 0.5) outside.push_back(i);
+  if (outside.empty()) return z;
+  const double noise_floor = 1e-12;
+  if (likelihood.is_sparse()) {
+    // Outside S on the sparse path: the exact mean B_iS alpha_S, and the variance conditioned on
+    // the neighbours of i inside S only (B_ij = 0 beyond the support). It is never below the exact
+    // variance, and costs a small dense solve per sample instead of a solve with the whole
+    // factor (which at 10^5 samples and thousands of flagged ones would take minutes).
+    const SparseMatrix full = matrix.sparse_base().selfadjointView<Eigen::Lower>();
+    const Kernel& kernel = likelihood.kernel();
+    const int d = static_cast<int>(matrix.inputs().cols());
+    const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> points =
+        matrix.inputs();
+    for (int i : outside) {
+      std::vector<int> neighbours;
+      std::vector<double> cross;
+      double prior = 0.0;
+      for (SparseMatrix::InnerIterator it(full, i); it; ++it) {
+        if (it.row() == i) {
+          prior = it.value();
+        } else if (leverage[it.row()] > 0.5) {
+          neighbours.push_back(static_cast<int>(it.row()));
+          cross.push_back(it.value());
+        }
+      }
+      const int s = static_cast<int>(neighbours.size());
+      double explained = 0.0;
+      Eigen::RowVectorXd mean = Eigen::RowVectorXd::Zero(y.cols());
+      if (s > 0) {
+        Eigen::MatrixXd local(s, s);
+        for (int p = 0; p < s; ++p) {
+          for (int q = 0; q <= p; ++q) {
+            local(p, q) = local(q, p) = kernel.Evaluate(points.row(neighbours[p]).data(),
+                                                        points.row(neighbours[q]).data(), d);
+          }
+          local(p, p) += noise;
+          mean += cross[p] * alpha.row(neighbours[p]);
+        }
+        const Eigen::Map<const Eigen::VectorXd> c(cross.data(), s);
+        explained = c.dot(Eigen::LLT<Eigen::MatrixXd>(local).solve(c));
+      }
+      const double variance =
+          std::max(prior + noise - explained, noise_floor * (prior + noise));
+      z.row(i) = (y.row(i) - mean) / std::sqrt(variance);
+    }
+    return z;
+  }
+  // Outside S on the dense path: mean B_iS alpha_S and variance B_ii + w2 - B_iS K_SS^-1 B_Si,
+  // from solves with the block-diagonal K on columns that are zero outside S, in batches.
+  const Eigen::MatrixXd& base = matrix.dense_base();
+  constexpr int kBatch = 256;
+  for (size_t begin = 0; begin < outside.size(); begin += kBatch) {
+    const int count = static_cast<int>(std::min<size_t>(kBatch, outside.size() - begin));
+    Eigen::MatrixXd cross = Eigen::MatrixXd::Zero(n, count);
+    for (int c = 0; c < count; ++c) {
+      const int i = outside[begin + c];
+      for (int j = 0; j < n; ++j)
+        if (leverage[j] > 0.5) cross(j, c) = base(j, i);
+    }
+    const Eigen::MatrixXd solved = likelihood.factorization().Solve(cross);
+    // alpha is K^-1 Y, and on S it equals K_SS^-1 Y_S, so B_iS alpha_S is the predictive mean.
+    const Eigen::MatrixXd mean = cross.transpose() * alpha;
+    for (int c = 0; c < count; ++c) {
+      const int i = outside[begin + c];
+      const double prior = base(i, i);
+      const double variance = std::max(prior + noise - cross.col(c).dot(solved.col(c)),
+                                       noise_floor * (prior + noise));
+      z.row(i) = (y.row(i) - mean.row(c)) / std::sqrt(variance);
+    }
+  }
+  return z;
+}
+
+RobustStart::RobustStart() : options_(Options()) {}
+
+bool RobustStart::Options::IsValid(std::string* error) const {
+  auto fail = [error](const std::string& what) {
+    if (error) *error = what;
+    return false;
+  };
+  if (!(trim_threshold > 0.5) || !std::isfinite(trim_threshold))
+    return fail("trim_threshold must be finite and > 0.5");
+  if (!(flag_threshold > 0.5) || !std::isfinite(flag_threshold))
+    return fail("flag_threshold must be finite and > 0.5");
+  if (max_steps < 1) return fail("max_steps must be >= 1");
+  if (!(max_trimmed_share >= 0.0 && max_trimmed_share < 0.5))
+    return fail("max_trimmed_share must lie in [0, 0.5)");
+  if (subsample < 0) return fail("subsample must be >= 0");
+  if (!(settled_share >= 0.0 && settled_share < 1.0))
+    return fail("settled_share must lie in [0, 1)");
+  if (!(step_function_tolerance >= 0.0)) return fail("step_function_tolerance must be >= 0");
+  return true;
+}
+
+std::string RobustStart::Summary::BriefReport() const {
+  std::ostringstream s;
+  s << "Robust start: " << (success ? "done" : "failed") << " (" << message << "), " << steps
+    << " concentration step(s) on " << samples << " samples, trimmed per step [";
+  for (size_t k = 0; k < trimmed_per_step.size(); ++k) s << (k ? " " : "") << trimmed_per_step[k];
+  s << "], " << flagged << " flagged, noise x " << noise_correction << ", " << seconds
+    << " s";
+  return s.str();
+}
+
+bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& options,
+                      Kernel* kernel, Eigen::VectorXd* inlier, Summary* summary) const {
+  const auto started = std::chrono::steady_clock::now();
+  *summary = Summary();
+  auto finish = [&](bool ok, const std::string& message) {
+    summary->success = ok && !summary->cancelled;
+    summary->message = summary->cancelled ? "cancelled (should_stop)" : message;
+    summary->seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    return summary->success;
+  };
+  std::string error;
+  if (!options_.IsValid(&error)) return finish(false, "invalid options: " + error);
+  const Eigen::MatrixXd& inputs = likelihood->kernel_matrix().inputs();
+  const Eigen::MatrixXd& outputs = likelihood->outputs();
+  const int n = likelihood->num_samples();
+  const double threshold = options_.trim_threshold;
+  const double correction = options_.correct_noise ? 1.0 / TrimmedNormalVariance(threshold) : 1.0;
+  summary->noise_correction = correction;
+
+  // Robust output scales: the signal variance starts at the MAD variance of the outputs, the noise
+  // at a tenth of it; var(y) would carry the outliers' squares. Every step starts a fit from
+  // these scales of its own inliers (and from the last step's kernel, keeping the better).
+  auto fresh_start = [&](const Eigen::MatrixXd& y) {
+    double scale2 = 0.0;
+    for (Eigen::Index o = 0; o < y.cols(); ++o)
+      scale2 += std::pow(RobustStandardDeviation(y.col(o)), 2) / y.cols();
+    Kernel start = *kernel;
+    if (!IsFixed(options_.hyperparameter_fit, "g2")) start.set_signal_variance(scale2);
+    if (!IsFixed(options_.hyperparameter_fit, "w2")) start.set_noise_variance(0.1 * scale2);
+    return start;
+  };
+  Kernel current = fresh_start(outputs);
+
+  // The concentration steps run on a seeded subsample above options_.subsample samples.
+  std::vector<int> rows(n);
+  std::iota(rows.begin(), rows.end(), 0);
+  const bool subsampled = options_.subsample > 0 && n > options_.subsample;
+  if (subsampled) {
+    std::mt19937_64 rng(options_.seed ^ 0x9e3779b97f4a7c15ULL);
+    std::shuffle(rows.begin(), rows.end(), rng);
+    rows.resize(options_.subsample);
+    std::sort(rows.begin(), rows.end());
+  }
+  const int size = static_cast<int>(rows.size());
+  summary->samples = size;
+  const Eigen::MatrixXd step_inputs = subsampled ? SelectRows(inputs, rows) : inputs;
+  const Eigen::MatrixXd step_outputs = subsampled ? SelectRows(outputs, rows) : outputs;
+  HyperparameterFit::Options fit_options = options_.hyperparameter_fit;
+  if (options_.should_stop) fit_options.should_stop = options_.should_stop;
+  fit_options.function_tolerance =
+      std::max(fit_options.function_tolerance, options_.step_function_tolerance);
+  // A subsample likes a radius that holds size / n fewer neighbours; cap it by all of the data.
+  if (subsampled && current.IsCompact() && fit_options.max_support_radius <= 0.0 &&
+      fit_options.max_mean_neighbours > 0.0) {
+    fit_options.max_support_radius =
+        std::max(RadiusForNeighbours(inputs, current, fit_options.max_mean_neighbours),
+                 current.support_radius());
+  }
+
+  std::unique_ptr<MarginalLikelihood> owned;
+  MarginalLikelihood* steps_likelihood = likelihood;
+  if (subsampled) {
+    owned = std::make_unique<MarginalLikelihood>(step_inputs, step_outputs, current,
+                                                 likelihood->modulation(), options);
+    steps_likelihood = owned.get();
+  }
+  // Residuals of every sample of `target` from the inliers `in`, at `at`.
+  auto residuals = [&](MarginalLikelihood* target, const Kernel& at, const Eigen::VectorXd& in,
+                       Eigen::MatrixXd* z) {
+    if (!target->SetKernel(at, &error)) return false;
+    LikelihoodEvaluation evaluation;
+    if (!target->Evaluate(in, false, false, &evaluation, &error)) return false;
+    *z = ResidualsFromInliers(*target, in);
+    return z->allFinite();
+  };
+  // Inliers of the next step from the residuals z of the current inliers `in`.
+  auto next_inliers = [&](const Eigen::MatrixXd& z, const Eigen::VectorXd& in) {
+    const double spread = ResidualSpread(z, in, threshold);
+    return Trim(Scores(z, spread), threshold, options_.max_trimmed_share);
+  };
+
+  // The flags use flag_threshold, from the same residuals and spread as the trims.
+  auto flags = [&](const Eigen::MatrixXd& z, const Eigen::VectorXd& in) {
+    const double spread = ResidualSpread(z, in, threshold);
+    return Trim(Scores(z, spread), options_.flag_threshold, options_.max_trimmed_share);
+  };
+  Eigen::VectorXd in = Eigen::VectorXd::Ones(size);
+  Eigen::MatrixXd z;
+  bool converged = false;
+  for (int step = 0; step < options_.max_steps; ++step) {
+    if (options_.should_stop && options_.should_stop()) {
+      summary->cancelled = true;
+      return finish(false, "");
+    }
+    if (!residuals(steps_likelihood, current, in, &z)) return finish(false, error);
+    const Eigen::VectorXd next = next_inliers(z, in);
+    if (options_.checkpoint && !subsampled) options_.checkpoint(flags(z, in), current);
+    if (options_.progress) {
+      options_.progress(step, static_cast<int>(size - next.sum()),
+                        std::chrono::duration<double>(std::chrono::steady_clock::now() - started)
+                            .count());
+    }
+    const int changed = static_cast<int>((next - in).cwiseAbs().sum());
+    if (step > 0 && changed <= std::max(1.0, options_.settled_share * size)) {
+      converged = true;
+      break;
+    }
+    in = next;
+    summary->trimmed_per_step.push_back(static_cast<int>(size - in.sum()));
+    std::vector<int> kept;
+    for (int i = 0; i < size; ++i)
+      if (in[i] > 0.5) kept.push_back(i);
+    // Maximum likelihood on the inliers alone: the trimmed samples must not even form a second GP
+    // of the same kernel, or their squares pull the signal variance up again. Two starts: the
+    // last kernel, which outliers may have shaped (a fit from it once stayed at a noise of 12
+    // where the inliers' was 0.01), and the robust scales of the inliers; the better likelihood on
+    // the same samples wins.
+    const Eigen::MatrixXd kept_outputs = SelectRows(step_outputs, kept);
+    MarginalLikelihood inliers(SelectRows(step_inputs, kept), kept_outputs, current,
+                               likelihood->modulation(), options);
+    HyperparameterFit::Summary fit;
+    Kernel fitted = current;
+    bool have = false;
+    std::vector<Kernel> starts = {fresh_start(kept_outputs)};
+    if (step > 0) starts.push_back(current);
+    for (const Kernel& start : starts) {
+      HyperparameterFit::Summary trial;
+      Kernel candidate = start;
+      if (!inliers.SetKernel(start, &error)) return finish(false, error);
+      if (!HyperparameterFit(fit_options).Fit(&inliers, Eigen::VectorXd::Ones(kept.size()),
+                                              &candidate, &trial)) {
+        if (have) continue;
+        return finish(false, trial.message);
+      }
+      if (!have || trial.final_log_marginal_likelihood > fit.final_log_marginal_likelihood) {
+        fit = trial;
+        fitted = candidate;
+      }
+      have = true;
+      if (trial.cancelled) break;
+    }
+    summary->fits.push_back(fit);
+    ++summary->steps;
+    if (fit.cancelled) {
+      summary->cancelled = true;
+      return finish(false, "");
+    }
+    // The trimmed likelihood sees only residuals within the threshold, so its noise is too small
+    // by TrimmedNormalVariance: correct it before it decides the next trim.
+    if (!IsFixed(options_.hyperparameter_fit, "w2"))
+      fitted.set_noise_variance(fitted.noise_variance() * correction);
+    current = fitted;
+  }
+  // The final inliers at the final kernel, on all samples. Without a subsample the converged
+  // loop has just computed them (otherwise one more residual pass does); with one, a pass at g = 1
+  // and one from its inliers, so that a cluster of outliers that hid each other at g = 1 shows in the second.
+  Eigen::VectorXd final_in;
+  if (!subsampled) {
+    if (!converged && !residuals(likelihood, current, in, &z)) return finish(false, error);
+    final_in = flags(z, in);
+  } else {
+    const Eigen::VectorXd all = Eigen::VectorXd::Ones(n);
+    if (!residuals(likelihood, current, all, &z)) return finish(false, error);
+    const Eigen::VectorXd first = next_inliers(z, all);
+    if (!residuals(likelihood, current, first, &z)) return finish(false, error);
+    final_in = flags(z, first);
+  }
+  if (!likelihood->SetKernel(current, &error)) return finish(false, error);
+  *kernel = current;
+  *inlier = final_in;
+  summary->flagged = static_cast<int>(n - final_in.sum());
+  return finish(true, "concentrated");
+}
+
+}  // namespace levgp

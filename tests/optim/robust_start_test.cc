@@ -1,0 +1,161 @@
+#include "levgp/optim/robust_start.h"
+
+#include <cmath>
+#include <random>
+
+#include <Eigen/Cholesky>
+#include <gtest/gtest.h>
+
+#include "levgp/experiments/field.h"
+#include "levgp/model/leveraged_gp.h"
+
+namespace levgp {
+namespace {
+
+TEST(RobustStart, ScalesAndFactorsHaveTheirClosedForms) {
+  std::mt19937 engine(7);
+  std::normal_distribution<double> normal(0.0, 2.0);
+  Eigen::VectorXd values(4000);
+  for (Eigen::Index i = 0; i < values.size(); ++i) values[i] = normal(engine);
+  EXPECT_NEAR(RobustStandardDeviation(values), 2.0, 0.1);
+  // A third of the values replaced by gross errors moves the MAD scale little, var(y) a lot.
+  for (Eigen::Index i = 0; i < values.size(); i += 3) values[i] = 1000.0 + i;
+  EXPECT_LT(RobustStandardDeviation(values), 5.0);
+  // More than half equal: the standard deviation instead of a zero MAD.
+  Eigen::VectorXd tied = Eigen::VectorXd::Zero(10);
+  tied[0] = 1.0;
+  EXPECT_GT(RobustStandardDeviation(tied), 0.0);
+  // E[z^2 | |z| <= c] by quadrature of the normal density.
+  for (double c : {1.0, 2.5, 3.0}) {
+    double mass = 0.0, second = 0.0;
+    const int steps = 200000;
+    for (int k = 0; k < steps; ++k) {
+      const double z = -c + 2.0 * c * (k + 0.5) / steps;
+      const double w = std::exp(-0.5 * z * z);
+      mass += w;
+      second += z * z * w;
+    }
+    EXPECT_NEAR(TrimmedNormalVariance(c), second / mass, 1e-6) << c;
+  }
+  EXPECT_NEAR(LambdaForFalseAlarmRate(0.0455003), 2.0, 1e-4);  // z = 2
+  EXPECT_NEAR(LambdaForFalseAlarmRate(0.01), 0.5 * 2.5758293 * 2.5758293, 1e-5);
+}
+
+// The residual of every sample from the inliers equals the direct computation: leave-one-out
+// within S by a GP on S without the sample, the ordinary predictive from S outside it.
+TEST(RobustStart, ResidualsFromInliersMatchDirectGps) {
+  std::mt19937 engine(3);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const int n = 60;
+  Eigen::MatrixXd x(n, 2), y(n, 2);
+  for (int i = 0; i < n; ++i) {
+    x(i, 0) = u(engine);
+    x(i, 1) = u(engine);
+    y(i, 0) = std::sin(4.0 * x(i, 0)) + 0.1 * u(engine);
+    y(i, 1) = std::cos(3.0 * x(i, 1)) + (i % 7 == 0 ? 3.0 : 0.0);
+  }
+  Eigen::VectorXd g = Eigen::VectorXd::Ones(n);
+  for (int i = 0; i < n; i += 7) g[i] = 0.0;
+  // Kernel::Evaluate reads a point's coordinates contiguously.
+  const Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor> points = x;
+  for (SolverType solver : {SolverType::kDense, SolverType::kCholmod}) {
+    const Kernel kernel = solver == SolverType::kDense
+                              ? Kernel::SquaredExponential(1.0, 0.04, 0.01)
+                              : Kernel::Wendland(1.0, 0.5, 0.01);
+    LikelihoodOptions options;
+    options.solver = solver;
+    MarginalLikelihood likelihood(x, y, kernel, Modulation::kSmooth, options);
+    LikelihoodEvaluation evaluation;
+    ASSERT_TRUE(likelihood.Evaluate(g, false, false, &evaluation, nullptr));
+    ASSERT_EQ(likelihood.is_sparse(), solver == SolverType::kCholmod);
+    const Eigen::MatrixXd z = ResidualsFromInliers(likelihood, g);
+    for (int i = 0; i < n; ++i) {
+      std::vector<int> given;
+      for (int j = 0; j < n; ++j)
+        if (j != i && g[j] > 0.5) given.push_back(j);
+      const int s = static_cast<int>(given.size());
+      Eigen::MatrixXd K(s, s);
+      Eigen::VectorXd c(s);
+      for (int a = 0; a < s; ++a) {
+        c[a] = kernel.Evaluate(points.row(i).data(), points.row(given[a]).data(), 2);
+        for (int b = 0; b < s; ++b)
+          K(a, b) = kernel.Evaluate(points.row(given[a]).data(), points.row(given[b]).data(), 2);
+        K(a, a) += kernel.noise_variance();
+      }
+      const Eigen::LLT<Eigen::MatrixXd> llt(K);
+      const double variance = kernel.Evaluate(points.row(i).data(), points.row(i).data(), 2) +
+                              kernel.noise_variance() - c.dot(llt.solve(c));
+      for (int o = 0; o < 2; ++o) {
+        Eigen::VectorXd yo(s);
+        for (int a = 0; a < s; ++a) yo[a] = y(given[a], o);
+        const double expected = (y(i, o) - c.dot(llt.solve(yo))) / std::sqrt(variance);
+        if (solver == SolverType::kCholmod && g[i] < 0.5) {
+          // The local variance of the sparse path is an upper bound: |z| never above the exact,
+          // and close to it with a support of half the square.
+          EXPECT_LE(std::abs(z(i, o)), std::abs(expected) + 1e-9) << "sample " << i;
+          EXPECT_GE(std::abs(z(i, o)), 0.8 * std::abs(expected)) << "sample " << i;
+        } else {
+          EXPECT_NEAR(z(i, o), expected, 1e-8 * (1.0 + std::abs(expected)))
+              << ToString(solver) << " sample " << i << " output " << o;
+        }
+      }
+    }
+  }
+}
+
+// A smooth field sampled at n sensors with noise sd 0.1 (variance 0.01).
+FieldProblem CleanField(int n, std::uint64_t seed) {
+  FieldOptions options;
+  options.sensors = n;
+  options.outlier_rate = 0.0;
+  options.seed = seed;
+  options.grid = 10;
+  return MakeFieldProblem(options);
+}
+
+LeveragedGP::Options DefaultFit() {
+  LeveragedGP::Options options;
+  options.fit_hyperparameters = true;
+  options.likelihood.threads = 1;
+  return options;
+}
+
+double NaturalSd(const Eigen::MatrixXd& y) { return RobustStandardDeviation(y.col(0)); }
+
+// Masking: a few huge releases (27-70 natural standard deviations) among natural readings must
+// neither set the signal variance nor hide: the default fit flags every one of them. Maximum
+// likelihood on all samples (the behaviour before RobustStart) makes them "signal".
+TEST(RobustStart, HugeSpikesAreFlaggedAndDoNotSetTheSignalVariance) {
+  FieldProblem problem = CleanField(300, 11);
+  const double sd = NaturalSd(problem.outputs);
+  const std::vector<int> spikes = {5, 40, 77, 120, 181, 222, 290};
+  const std::vector<double> size = {27, 35, 41, 48, 55, 62, 70};
+  for (size_t k = 0; k < spikes.size(); ++k) problem.outputs(spikes[k], 0) += size[k] * sd;
+  LeveragedGP gp(Kernel::SquaredExponential(1.0, 0.01, 0.1), DefaultFit());
+  LeveragedGP::Summary summary;
+  ASSERT_TRUE(gp.Fit(problem.inputs, problem.outputs, &summary)) << summary.message;
+  for (int i : spikes) EXPECT_LT(gp.leverage()[i], 0.5) << "spike " << i << " not flagged";
+  const int flagged = static_cast<int>((gp.leverage().array() < 0.5).count());
+  EXPECT_LE(flagged, static_cast<int>(spikes.size()) + 3) << summary.FullReport();
+  // The natural variance is about sd^2; maximum likelihood on everything gives far more.
+  EXPECT_LT(gp.kernel().signal_variance(), 4.0 * sd * sd) << summary.FullReport();
+}
+
+// Swamping: on clean data the default flags almost nothing and the noise is not collapsed.
+TEST(RobustStart, CleanDataKeepsItsNoiseAndFewFlags) {
+  int flagged = 0, samples = 0;
+  for (std::uint64_t seed : {21u, 22u, 23u}) {
+    const FieldProblem problem = CleanField(400, seed);
+    LeveragedGP gp(Kernel::SquaredExponential(1.0, 0.01, 0.1), DefaultFit());
+    LeveragedGP::Summary summary;
+    ASSERT_TRUE(gp.Fit(problem.inputs, problem.outputs, &summary)) << summary.message;
+    flagged += static_cast<int>((gp.leverage().array() < 0.5).count());
+    samples += 400;
+    // True noise variance 0.01.
+    EXPECT_NEAR(gp.kernel().noise_variance() / 0.01, 1.0, 0.3) << summary.FullReport();
+  }
+  EXPECT_LE(flagged, samples / 100);
+}
+
+}  // namespace
+}  // namespace levgp
