@@ -52,5 +52,51 @@ bool ParallelFor(int count, int threads, const std::function<void(int)>& task, s
   return true;
 }
 
+bool FitAndPredictField(const std::string& method, const FieldProblem& problem,
+                        const LearnerOptions& options, Eigen::VectorXd* mean,
+                        Eigen::VectorXd* leverage, double* seconds, std::string* error) {
+  const auto start = std::chrono::steady_clock::now();
+  const int n = static_cast<int>(problem.inputs.rows());
+  const bool reference = method == "LfD-Ref";
+  Eigen::MatrixXd inputs = problem.inputs, outputs = problem.outputs;
+  if (reference) {
+    std::vector<int> keep;
+    for (int i = 0; i < n; ++i)
+      if (!problem.is_outlier[i]) keep.push_back(i);
+    inputs.resize(static_cast<Eigen::Index>(keep.size()), problem.inputs.cols());
+    outputs.resize(static_cast<Eigen::Index>(keep.size()), problem.outputs.cols());
+    for (size_t k = 0; k < keep.size(); ++k) {
+      inputs.row(static_cast<Eigen::Index>(k)) = problem.inputs.row(keep[k]);
+      outputs.row(static_cast<Eigen::Index>(k)) = problem.outputs.row(keep[k]);
+    }
+  }
+  std::unique_ptr<Learner> learner = MakeLearner(method, options, error);
+  Eigen::MatrixXd prediction;
+  const bool ok = learner && learner->Fit(inputs, outputs, {}, error) &&
+                  learner->Predict(problem.grid_inputs, &prediction, error);
+  *seconds = SecondsSince(start);
+  if (!ok) {
+    if (error && error->empty()) *error = "failed without a message";
+    return false;
+  }
+  if (reference) {
+    *leverage = Eigen::VectorXd::Ones(n);
+    for (int i = 0; i < n; ++i)
+      if (problem.is_outlier[i]) (*leverage)[i] = 0.0;
+  } else {
+    *leverage = learner->leverage();
+  }
+  if (prediction.cols() < 1 || !prediction.col(0).allFinite()) {
+    if (error) *error = "non-finite prediction";
+    return false;
+  }
+  if (leverage->size() != n) {
+    if (error) *error = "leverage has wrong size";
+    return false;
+  }
+  *mean = prediction.col(0);
+  return true;
+}
+
 }  // namespace internal
 }  // namespace levgp

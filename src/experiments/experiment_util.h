@@ -12,7 +12,9 @@
 #include <string>
 #include <vector>
 
+#include "levgp/experiments/field.h"
 #include "levgp/io/dataset_io.h"
+#include "levgp/model/learner.h"
 
 namespace levgp {
 namespace internal {
@@ -84,6 +86,15 @@ bool CheckRunsAndRates(int runs, const std::vector<double>& outlier_rates, std::
 inline double SecondsSince(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
+
+/// Fits `method` on a field problem and predicts its grid: the experiments' one way of running a
+/// method. LfD-Ref fits the clean samples only and reports the oracle's leverages (1 on inliers,
+/// 0 on outliers). *mean: the grid prediction of the first output; *leverage: n per-sample trusts.
+/// False (with *error) when the fit or the prediction fails, is not finite, or the leverages have
+/// the wrong size; *seconds is the time of Fit + Predict either way.
+bool FitAndPredictField(const std::string& method, const FieldProblem& problem,
+                        const LearnerOptions& options, Eigen::VectorXd* mean,
+                        Eigen::VectorXd* leverage, double* seconds, std::string* error);
 
 }  // namespace internal
 }  // namespace levgp

@@ -242,43 +242,11 @@ namespace {
 // the oracle's leverages (1 on inliers, 0 on outliers).
 void FitOne(const std::string& method, const FieldProblem& problem, const LearnerOptions& options,
             FieldRunRecord* record, Eigen::VectorXd* prediction, Eigen::VectorXd* leverage) {
-  const auto start = std::chrono::steady_clock::now();
-  const int n = static_cast<int>(problem.inputs.rows());
-  const bool reference = method == "LfD-Ref";
-  Eigen::MatrixXd inputs = problem.inputs, outputs = problem.outputs;
-  if (reference) {
-    std::vector<int> keep;
-    for (int i = 0; i < n; ++i)
-      if (!problem.is_outlier[i]) keep.push_back(i);
-    inputs.resize(keep.size(), 2);
-    outputs.resize(keep.size(), 1);
-    for (size_t k = 0; k < keep.size(); ++k) {
-      inputs.row(k) = problem.inputs.row(keep[k]);
-      outputs.row(k) = problem.outputs.row(keep[k]);
-    }
-  }
   std::string error;
-  std::unique_ptr<Learner> learner = MakeLearner(method, options, &error);
-  Eigen::MatrixXd mean;
-  if (!learner || !learner->Fit(inputs, outputs, {}, &error) ||
-      !learner->Predict(problem.grid_inputs, &mean, &error)) {
+  if (!internal::FitAndPredictField(method, problem, options, prediction, leverage,
+                                    &record->seconds, &error)) {
     record->success = false;
-    record->error = error.empty() ? "failed without a message" : error;
-    record->seconds = internal::SecondsSince(start);
-    return;
-  }
-  record->seconds = internal::SecondsSince(start);
-  if (reference) {
-    *leverage = Eigen::VectorXd::Ones(n);
-    for (int i = 0; i < n; ++i)
-      if (problem.is_outlier[i]) (*leverage)[i] = 0.0;
-  } else {
-    *leverage = learner->leverage();
-  }
-  *prediction = mean.col(0);
-  if (!prediction->allFinite() || leverage->size() != n) {
-    record->success = false;
-    record->error = !prediction->allFinite() ? "non-finite prediction" : "leverage has wrong size";
+    record->error = error;
     return;
   }
   record->success = true;

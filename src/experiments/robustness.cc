@@ -408,47 +408,17 @@ std::vector<Cell> CellsOf(const RobustnessOptions& options) {
 // Fits one method; LfD-Ref fits the clean samples only and reports the oracle's flags.
 void FitOne(const std::string& method, const FieldProblem& problem, const LearnerOptions& options,
             RobustnessRecord* record) {
-  const auto start = std::chrono::steady_clock::now();
   const int n = static_cast<int>(problem.inputs.rows());
-  const bool reference = method == "LfD-Ref";
-  Eigen::MatrixXd inputs = problem.inputs, outputs = problem.outputs;
-  if (reference) {
-    std::vector<int> keep;
-    for (int i = 0; i < n; ++i)
-      if (!problem.is_outlier[i]) keep.push_back(i);
-    inputs.resize(keep.size(), 2);
-    outputs.resize(keep.size(), 1);
-    for (size_t k = 0; k < keep.size(); ++k) {
-      inputs.row(k) = problem.inputs.row(keep[k]);
-      outputs.row(k) = problem.outputs.row(keep[k]);
-    }
-  }
   std::string error;
-  std::unique_ptr<Learner> learner = MakeLearner(method, options, &error);
-  Eigen::MatrixXd mean;
-  if (!learner || !learner->Fit(inputs, outputs, {}, &error) ||
-      !learner->Predict(problem.grid_inputs, &mean, &error)) {
+  Eigen::VectorXd mean, leverage;
+  if (!internal::FitAndPredictField(method, problem, options, &mean, &leverage, &record->seconds,
+                                    &error)) {
     record->success = false;
-    record->error = error.empty() ? "failed without a message" : error;
-    record->seconds = internal::SecondsSince(start);
-    return;
-  }
-  record->seconds = internal::SecondsSince(start);
-  Eigen::VectorXd leverage;
-  if (reference) {
-    leverage = Eigen::VectorXd::Ones(n);
-    for (int i = 0; i < n; ++i)
-      if (problem.is_outlier[i]) leverage[i] = 0.0;
-  } else {
-    leverage = learner->leverage();
-  }
-  if (mean.cols() < 1 || !mean.col(0).allFinite() || leverage.size() != n) {
-    record->success = false;
-    record->error = leverage.size() != n ? "leverage has wrong size" : "non-finite prediction";
+    record->error = error;
     return;
   }
   record->success = true;
-  record->rmse = Rmse(mean.col(0), problem.grid_truth);
+  record->rmse = Rmse(mean, problem.grid_truth);
   DetectionScores(leverage, problem.is_outlier, kFlagBelow, &record->recall, &record->precision);
   int clean = 0, false_alarms = 0;
   for (int i = 0; i < n; ++i) {

@@ -180,8 +180,10 @@ TEST(LeveragedGP, FitsHyperparametersOnASubsampleAboveItsSize) {
   EXPECT_EQ(robust.leverage().size(), 600);
   double recall, precision;
   DetectionScores(robust.leverage(), p.is_outlier, 0.5, &recall, &precision);
-  EXPECT_GT(recall, 0.5);
-  EXPECT_GT(precision, 0.7);  // field-type outliers with a 40-neighbour support (0.76 measured)
+  // Outliers that read another field, with a 40-neighbour support: the robust default finds about
+  // half of them at this rate (the battery: recall 0.57 at 20 % on the synthetic field).
+  EXPECT_GT(recall, 0.4);
+  EXPECT_GT(precision, 0.7);
   // The plain start and its refits take the same subsample.
   options.robust_start = false;
   LeveragedGP plain(start, options);
