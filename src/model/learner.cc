@@ -129,7 +129,8 @@ std::vector<std::string> LearnerNames() {
 std::unique_ptr<Learner> MakeLearner(const std::string& name, const LearnerOptions& options,
                                      std::string* error) {
   if (name == "RLfD-bin") {
-    // The library default (binary flip search); it cannot tie leverages, so groups are ignored.
+    // The library default. Groups are not passed (the flip search ties them since issue 10, but the
+    // navigation experiment's published figures were measured without).
     LeveragedGP::Options gp_options = BaseOptions(options);
     gp_options.method = FitMethod::kBinary;
     if (options.lambda > 0.0) gp_options.binary.lambda = options.lambda;
