@@ -212,6 +212,22 @@ bool RobustFit::FitRobustStart(Summary* summary, Eigen::VectorXd* inliers) {
   return ok;
 }
 
+bool RobustFit::Refit(const Eigen::VectorXd& leverage, Summary* summary) {
+  HyperparameterFit::Summary hyper_summary;
+  if (!FitHyperparameters(leverage, &hyper_summary)) {
+    summary->message = hyper_summary.message;
+    return false;
+  }
+  summary->hyperparameters.push_back(hyper_summary);
+  if (hyper_summary.cancelled) {
+    summary->message = hyper_summary.message;
+    summary->cancelled = true;
+    return false;
+  }
+  if (options_.checkpoint) options_.checkpoint(leverage, kernel_);
+  return true;
+}
+
 bool RobustFit::FitBinary(Summary* summary, const Eigen::VectorXd& start, bool robust) {
   Eigen::VectorXd g = start;
   // Tied leverages need the search: the robust start flags single samples.
@@ -256,18 +272,7 @@ bool RobustFit::FitBinary(Summary* summary, const Eigen::VectorXd& start, bool r
     if (!options_.fit_hyperparameters || robust || (alternation > 0 && g == before)) break;
     // Refit the kernel at the new leverages; the next search continues from the old noise.
     const double old_noise = kernel_.noise_variance();
-    HyperparameterFit::Summary hyper_summary;
-    if (!FitHyperparameters(g, &hyper_summary)) {
-      summary->message = hyper_summary.message;
-      return false;
-    }
-    summary->hyperparameters.push_back(hyper_summary);
-    if (hyper_summary.cancelled) {
-      summary->message = hyper_summary.message;
-      summary->cancelled = true;
-      return false;
-    }
-    if (options_.checkpoint) options_.checkpoint(g, kernel_);
+    if (!Refit(g, summary)) return false;
     search_options.start_noise = old_noise;
   }
   leverage_ = g;
@@ -301,20 +306,7 @@ bool RobustFit::FitProximal(Summary* summary, const Eigen::VectorXd& initial_lev
   }
   double previous_objective = std::numeric_limits<double>::infinity();
   for (int alternation = 0; alternation < options_.max_alternations; ++alternation) {
-    if (alternation > 0) {
-      HyperparameterFit::Summary hyper_summary;
-      if (!FitHyperparameters(objective.Expand(parameters), &hyper_summary)) {
-        summary->message = hyper_summary.message;
-        return false;
-      }
-      summary->hyperparameters.push_back(hyper_summary);
-      if (hyper_summary.cancelled) {
-        summary->message = hyper_summary.message;
-        summary->cancelled = true;
-        return false;
-      }
-      if (options_.checkpoint) options_.checkpoint(objective.Expand(parameters), kernel_);
-    }
+    if (alternation > 0 && !Refit(objective.Expand(parameters), summary)) return false;
     LeverageOptimizer::Summary plm;
     optimizer.Minimize(&objective, &parameters, &plm);
     summary->optimizer.push_back(plm);

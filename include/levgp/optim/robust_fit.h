@@ -142,6 +142,9 @@ class LEVGP_EXPORT RobustFit {
   /// Fits kernel_ at `leverage` (on the subsample above hyperparameter_subsample) and sets it in
   /// likelihood_.
   bool FitHyperparameters(const Eigen::VectorXd& leverage, HyperparameterFit::Summary* summary);
+  /// One refit of an alternation at `leverage`: recorded in *summary, checkpointed; false on
+  /// failure or cancellation.
+  bool Refit(const Eigen::VectorXd& leverage, Summary* summary);
 
   Options options_;
   MarginalLikelihood* likelihood_ = nullptr;
