@@ -120,8 +120,10 @@ bool LoadRealField(RealField field, const std::string& datasets_dir, RealFieldDa
       pool.col(2) = pool.col(2).array().log().matrix();
       break;
   }
+  // Meuse has no fixed reference (an empty matrix, which a comma initializer refuses).
   Eigen::MatrixXd all(pool.rows() + reference.rows(), 3);
-  all << pool, reference;
+  all.topRows(pool.rows()) = pool;
+  if (reference.rows() > 0) all.bottomRows(reference.rows()) = reference;
   const double mean = all.col(2).mean();
   const double sd = std::sqrt((all.col(2).array() - mean).square().mean());
   Eigen::MatrixXd pool_xy = pool.leftCols(2);
