@@ -5,6 +5,8 @@
 #include <limits>
 #include <random>
 
+#include "optim/subsample.h"
+
 namespace levgp {
 
 const char* ToString(FitMethod method) {
@@ -160,28 +162,13 @@ bool RobustFit::FitHyperparameters(const Eigen::VectorXd& leverage,
   const Eigen::MatrixXd& outputs = likelihood_->outputs();
   if (static_cast<int>(hyper_subsample_.size()) != size) {
     // One subsample for the whole fit, so that alternations compare like with like.
-    std::vector<int> order(n);
-    for (int i = 0; i < n; ++i) order[i] = i;
-    std::mt19937_64 rng(options_.seed ^ 0x5bd1e995u);
-    std::shuffle(order.begin(), order.end(), rng);
-    hyper_subsample_.assign(order.begin(), order.begin() + size);
-    std::sort(hyper_subsample_.begin(), hyper_subsample_.end());
+    hyper_subsample_ = internal::SeededSubsample(n, size, options_.seed ^ 0x5bd1e995u);
   }
-  Eigen::MatrixXd sub_inputs(size, inputs.cols()), sub_outputs(size, outputs.cols());
+  const Eigen::MatrixXd sub_inputs = internal::SelectRows(inputs, hyper_subsample_);
+  const Eigen::MatrixXd sub_outputs = internal::SelectRows(outputs, hyper_subsample_);
   Eigen::VectorXd sub_leverage(size);
-  for (int k = 0; k < size; ++k) {
-    sub_inputs.row(k) = inputs.row(hyper_subsample_[k]);
-    sub_outputs.row(k) = outputs.row(hyper_subsample_[k]);
-    sub_leverage[k] = leverage[hyper_subsample_[k]];
-  }
-  // The radius a subsample likes holds n / size times more samples on all of the data: cap it by
-  // the neighbours it would have there.
-  if (kernel_.IsCompact() && options.max_support_radius <= 0.0 &&
-      options.max_mean_neighbours > 0.0) {
-    options.max_support_radius =
-        std::max(RadiusForNeighbours(inputs, kernel_, options.max_mean_neighbours),
-                 kernel_.support_radius());
-  }
+  for (int k = 0; k < size; ++k) sub_leverage[k] = leverage[hyper_subsample_[k]];
+  internal::CapRadiusByAllSamples(inputs, kernel_, &options);
   MarginalLikelihood subsample(sub_inputs, sub_outputs, kernel_, likelihood_->modulation(),
                                likelihood_options_);
   if (!HyperparameterFit(options).Fit(&subsample, sub_leverage, &kernel_, summary)) return false;

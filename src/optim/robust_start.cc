@@ -7,6 +7,8 @@
 #include <random>
 #include <sstream>
 
+#include "optim/subsample.h"
+
 #include <Eigen/Cholesky>
 
 namespace levgp {
@@ -41,12 +43,6 @@ double TwoSidedNormalQuantile(double tail) {
 double TrimmedMadFactor(double c) {
   const double kept = 2.0 * NormalCdf(c) - 1.0;
   return TwoSidedNormalQuantile(1.0 - 0.5 * kept) / TwoSidedNormalQuantile(0.5);
-}
-
-Eigen::MatrixXd SelectRows(const Eigen::MatrixXd& m, const std::vector<int>& rows) {
-  Eigen::MatrixXd out(static_cast<Eigen::Index>(rows.size()), m.cols());
-  for (size_t r = 0; r < rows.size(); ++r) out.row(static_cast<Eigen::Index>(r)) = m.row(rows[r]);
-  return out;
 }
 
 // One score per sample from its standardised residuals over m outputs: the root mean square of
@@ -270,30 +266,20 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   Kernel current = fresh_start(outputs);
 
   // The concentration steps run on a seeded subsample above options_.subsample samples.
-  std::vector<int> rows(n);
-  std::iota(rows.begin(), rows.end(), 0);
   const bool subsampled = options_.subsample > 0 && n > options_.subsample;
-  if (subsampled) {
-    std::mt19937_64 rng(options_.seed ^ 0x9e3779b97f4a7c15ULL);
-    std::shuffle(rows.begin(), rows.end(), rng);
-    rows.resize(options_.subsample);
-    std::sort(rows.begin(), rows.end());
-  }
-  const int size = static_cast<int>(rows.size());
+  const std::vector<int> rows =
+      subsampled ? internal::SeededSubsample(n, options_.subsample,
+                                             options_.seed ^ 0x9e3779b97f4a7c15ULL)
+                 : std::vector<int>();
+  const int size = subsampled ? static_cast<int>(rows.size()) : n;
   summary->samples = size;
-  const Eigen::MatrixXd step_inputs = subsampled ? SelectRows(inputs, rows) : inputs;
-  const Eigen::MatrixXd step_outputs = subsampled ? SelectRows(outputs, rows) : outputs;
+  const Eigen::MatrixXd step_inputs = subsampled ? internal::SelectRows(inputs, rows) : inputs;
+  const Eigen::MatrixXd step_outputs = subsampled ? internal::SelectRows(outputs, rows) : outputs;
   HyperparameterFit::Options fit_options = options_.hyperparameter_fit;
   if (options_.should_stop) fit_options.should_stop = options_.should_stop;
   fit_options.function_tolerance =
       std::max(fit_options.function_tolerance, options_.step_function_tolerance);
-  // A subsample likes a radius that holds size / n fewer neighbours; cap it by all of the data.
-  if (subsampled && current.IsCompact() && fit_options.max_support_radius <= 0.0 &&
-      fit_options.max_mean_neighbours > 0.0) {
-    fit_options.max_support_radius =
-        std::max(RadiusForNeighbours(inputs, current, fit_options.max_mean_neighbours),
-                 current.support_radius());
-  }
+  if (subsampled) internal::CapRadiusByAllSamples(inputs, current, &fit_options);
 
   std::unique_ptr<MarginalLikelihood> owned;
   MarginalLikelihood* steps_likelihood = likelihood;
@@ -311,17 +297,13 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
     *z = ResidualsFromInliers(*target, in);
     return z->allFinite();
   };
-  // Inliers of the next step from the residuals z of the current inliers `in`.
-  auto next_inliers = [&](const Eigen::MatrixXd& z, const Eigen::VectorXd& in) {
+  // Labels from the residuals z of the current inliers `in`: 1 within `cutoff` robust standard
+  // deviations (trim_threshold for the next step's inliers, flag_threshold for the flags).
+  auto labels = [&](const Eigen::MatrixXd& z, const Eigen::VectorXd& in, double cutoff) {
     const double spread = ResidualSpread(z, in, threshold);
-    return Trim(Scores(z, spread), threshold, options_.max_trimmed_share);
+    return Trim(Scores(z, spread), cutoff, options_.max_trimmed_share);
   };
-
-  // The flags use flag_threshold, from the same residuals and spread as the trims.
-  auto flags = [&](const Eigen::MatrixXd& z, const Eigen::VectorXd& in) {
-    const double spread = ResidualSpread(z, in, threshold);
-    return Trim(Scores(z, spread), options_.flag_threshold, options_.max_trimmed_share);
-  };
+  const double flag = options_.flag_threshold;
   Eigen::VectorXd in = Eigen::VectorXd::Ones(size);
   Eigen::MatrixXd z;
   bool converged = false;
@@ -331,8 +313,8 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
       return finish(false, "");
     }
     if (!residuals(steps_likelihood, current, in, &z)) return finish(false, error);
-    const Eigen::VectorXd next = next_inliers(z, in);
-    if (options_.checkpoint && !subsampled) options_.checkpoint(flags(z, in), current);
+    const Eigen::VectorXd next = labels(z, in, threshold);
+    if (options_.checkpoint && !subsampled) options_.checkpoint(labels(z, in, flag), current);
     if (options_.progress) {
       options_.progress(step, static_cast<int>(size - next.sum()),
                         std::chrono::duration<double>(std::chrono::steady_clock::now() - started)
@@ -353,8 +335,8 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
     // last kernel, which outliers may have shaped (a fit from it once stayed at a noise of 12
     // where the inliers' was 0.01), and the robust scales of the inliers; the better likelihood on
     // the same samples wins.
-    const Eigen::MatrixXd kept_outputs = SelectRows(step_outputs, kept);
-    MarginalLikelihood inliers(SelectRows(step_inputs, kept), kept_outputs, current,
+    const Eigen::MatrixXd kept_outputs = internal::SelectRows(step_outputs, kept);
+    MarginalLikelihood inliers(internal::SelectRows(step_inputs, kept), kept_outputs, current,
                                likelihood->modulation(), options);
     HyperparameterFit::Summary fit;
     Kernel fitted = current;
@@ -395,13 +377,13 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   Eigen::VectorXd final_in;
   if (!subsampled) {
     if (!converged && !residuals(likelihood, current, in, &z)) return finish(false, error);
-    final_in = flags(z, in);
+    final_in = labels(z, in, flag);
   } else {
     const Eigen::VectorXd all = Eigen::VectorXd::Ones(n);
     if (!residuals(likelihood, current, all, &z)) return finish(false, error);
-    const Eigen::VectorXd first = next_inliers(z, all);
+    const Eigen::VectorXd first = labels(z, all, threshold);
     if (!residuals(likelihood, current, first, &z)) return finish(false, error);
-    final_in = flags(z, first);
+    final_in = labels(z, first, flag);
   }
   if (!likelihood->SetKernel(current, &error)) return finish(false, error);
   *kernel = current;
