@@ -195,9 +195,8 @@ bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::Matri
     }
   }
   summary->solver = likelihood_->is_sparse() ? "cholmod" : "dense";
-  RobustFit::Summary* fit_summary = summary;
   const bool fitted = RobustFit(options_).Fit(likelihood_.get(), options_.likelihood,
-                                              initial_leverage, &kernel_, &leverage_, fit_summary);
+                                              initial_leverage, &kernel_, &leverage_, summary);
   if (!fitted || summary->cancelled) {
     likelihood_.reset();
     return false;

@@ -11,6 +11,7 @@
 #include <Eigen/Cholesky>
 
 #include "kernels/parallel.h"
+#include "optim/local_predictive.h"
 #include "optim/set_flip_gain.h"
 
 namespace levgp {
@@ -77,7 +78,6 @@ Eigen::VectorXd OtherVariances(const MarginalLikelihood& likelihood, const Eigen
   const KernelMatrix& matrix = likelihood.kernel_matrix();
   const Kernel& kernel = likelihood.kernel();
   const int n = matrix.rows();
-  const int d = static_cast<int>(matrix.inputs().cols());
   const double w2 = kernel.noise_variance();
   const int c = static_cast<int>(candidates.size());
   Eigen::VectorXd variance(c);
@@ -106,32 +106,9 @@ Eigen::VectorXd OtherVariances(const MarginalLikelihood& likelihood, const Eigen
 #pragma omp parallel for schedule(dynamic, 16) num_threads(threads) if (threads > 1)
   for (int a = 0; a < c; ++a) {
     const int k = candidates[a];
-    std::vector<int> neighbours;
-    std::vector<double> cross;
-    double prior = 0.0;
-    for (SparseMatrix::InnerIterator it(full, k); it; ++it) {
-      if (it.row() == k) {
-        prior = it.value();
-      } else if (InS(g, it.row()) != InS(g, k)) {
-        neighbours.push_back(it.row());
-        cross.push_back(it.value());
-      }
-    }
-    const int s = static_cast<int>(neighbours.size());
-    double explained = 0.0;
-    if (s > 0) {
-      Eigen::MatrixXd local(s, s);
-      for (int p = 0; p < s; ++p) {
-        for (int q = 0; q <= p; ++q) {
-          local(p, q) = local(q, p) =
-              kernel.Evaluate(points.row(neighbours[p]).data(), points.row(neighbours[q]).data(), d);
-        }
-        local(p, p) += w2;
-      }
-      const Eigen::Map<const Eigen::VectorXd> cvec(cross.data(), s);
-      explained = cvec.dot(Eigen::LLT<Eigen::MatrixXd>(local).solve(cvec));
-    }
-    variance[a] = prior + w2 - explained;
+    const internal::LocalPredictive local = internal::LocalPredictiveOf(
+        full, points, kernel, w2, k, [&g, k](int j) { return InS(g, j) != InS(g, k); });
+    variance[a] = local.prior + w2 - local.explained;
   }
   return variance;
 }

@@ -7,6 +7,7 @@
 #include <random>
 #include <sstream>
 
+#include "optim/local_predictive.h"
 #include "optim/subsample.h"
 
 #include <Eigen/Cholesky>
@@ -136,40 +137,17 @@ Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
     // variance, and costs a small dense solve per sample instead of a solve with the whole
     // factor (which at 10^5 samples and thousands of flagged ones would take minutes).
     const SparseMatrix full = matrix.sparse_base().selfadjointView<Eigen::Lower>();
-    const Kernel& kernel = likelihood.kernel();
-    const int d = static_cast<int>(matrix.inputs().cols());
     const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> points =
         matrix.inputs();
     for (int i : outside) {
-      std::vector<int> neighbours;
-      std::vector<double> cross;
-      double prior = 0.0;
-      for (SparseMatrix::InnerIterator it(full, i); it; ++it) {
-        if (it.row() == i) {
-          prior = it.value();
-        } else if (leverage[it.row()] > 0.5) {
-          neighbours.push_back(static_cast<int>(it.row()));
-          cross.push_back(it.value());
-        }
-      }
-      const int s = static_cast<int>(neighbours.size());
-      double explained = 0.0;
+      const internal::LocalPredictive local = internal::LocalPredictiveOf(
+          full, points, likelihood.kernel(), noise, i,
+          [&leverage](int j) { return leverage[j] > 0.5; });
       Eigen::RowVectorXd mean = Eigen::RowVectorXd::Zero(y.cols());
-      if (s > 0) {
-        Eigen::MatrixXd local(s, s);
-        for (int p = 0; p < s; ++p) {
-          for (int q = 0; q <= p; ++q) {
-            local(p, q) = local(q, p) = kernel.Evaluate(points.row(neighbours[p]).data(),
-                                                        points.row(neighbours[q]).data(), d);
-          }
-          local(p, p) += noise;
-          mean += cross[p] * alpha.row(neighbours[p]);
-        }
-        const Eigen::Map<const Eigen::VectorXd> c(cross.data(), s);
-        explained = c.dot(Eigen::LLT<Eigen::MatrixXd>(local).solve(c));
-      }
-      const double variance =
-          std::max(prior + noise - explained, noise_floor * (prior + noise));
+      for (size_t p = 0; p < local.neighbours.size(); ++p)
+        mean += local.cross[p] * alpha.row(local.neighbours[p]);
+      const double variance = std::max(local.prior + noise - local.explained,
+                                       noise_floor * (local.prior + noise));
       z.row(i) = (y.row(i) - mean) / std::sqrt(variance);
     }
     return z;
