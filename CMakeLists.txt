@@ -29,7 +29,7 @@ find_package(nlohmann_json 3 REQUIRED)
 # levgp_deps::cholmod (the installed package uses the same file for the static library's consumers).
 include(cmake/levgpCholmod.cmake)
 if(NOT levgp_CHOLMOD_FOUND)
-  message(FATAL_ERROR "CHOLMOD not found (Debian: apt-get install libsuitesparse-dev)")
+  message(FATAL_ERROR "CHOLMOD or LAPACK not found (Debian: apt-get install libsuitesparse-dev liblapack-dev)")
 endif()
 
 set(LEVGP_WARNINGS -Wall -Wextra -Wno-unused-parameter)
@@ -73,7 +73,7 @@ foreach(target levgp_objects levgp levgp_static)
     PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
   target_link_libraries(${target}
     PUBLIC Eigen3::Eigen
-    PRIVATE OpenMP::OpenMP_CXX Ceres::ceres levgp_deps::cholmod
+    PRIVATE OpenMP::OpenMP_CXX Ceres::ceres levgp_deps::cholmod levgp_deps::lapack
             $<BUILD_INTERFACE:nanoflann::nanoflann> $<BUILD_INTERFACE:nlohmann_json::nlohmann_json>)
   target_link_options(${target} PUBLIC $<BUILD_INTERFACE:${LEVGP_SANITIZER_FLAGS}>)
 endforeach()

@@ -540,6 +540,8 @@ void DefineModule(py::module_& m) {
       .def_readonly("samples", &RobustStart::Summary::samples)
       .def_readonly("flagged", &RobustStart::Summary::flagged)
       .def_readonly("noise_correction", &RobustStart::Summary::noise_correction)
+      .def_readonly("scores", &RobustStart::Summary::scores,
+                    "per sample: residual from the final inliers in robust standard deviations")
       .def_readonly("trimmed_per_step", &RobustStart::Summary::trimmed_per_step)
       .def_readonly("fits", &RobustStart::Summary::fits)
       .def_readonly("seconds", &RobustStart::Summary::seconds)

@@ -6,7 +6,7 @@ cd "$(dirname "$0")/.."
 
 packages=(
   build-essential cmake pkg-config
-  libeigen3-dev libsuitesparse-dev libmetis-dev libopenblas-dev libceres-dev
+  libeigen3-dev libsuitesparse-dev libmetis-dev libopenblas-dev liblapack-dev libceres-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libnanoflann-dev libcli11-dev nlohmann-json3-dev
   python3-numpy python3-sklearn python3-matplotlib

@@ -338,6 +338,7 @@ int RunFit(const FitArgs& args) {
         .Add("start", ToString(summary.start))
         .Add("fit_hyper", options.fit_hyperparameters)
         .Add("leverage", model.leverage())
+        .Add("robust_scores", summary.robust.scores)
         .Add("iterations", iterations)
         .Add("alternations", summary.alternations)
         .Add("objective", summary.final_objective)

@@ -222,9 +222,18 @@ double Kernel::Evaluate(const double* x, const double* y, int d) const {
 
 double Kernel::EvaluateWithGradient(const double* x, const double* y, int d,
                                     double* gradient) const {
+  const double value = Evaluate(x, y, d);
+  GradientGivenValue(x, y, d, value, gradient);
+  return value;
+}
+
+void Kernel::GradientGivenValue(const double* x, const double* y, int d, double value,
+                                double* gradient) const {
   const double r = ScaledDistance(x, y, d);
-  const double value = signal_variance_ * Profile(r, d);
-  const double dphi = signal_variance_ * ProfileDerivative(r, d);
+  // d phi / d r: -r phi for the squared exponential, from the value; the Wendland polynomial.
+  const double dphi = type_ == KernelType::kSquaredExponential
+                          ? -r * value
+                          : signal_variance_ * ProfileDerivative(r, d);
   gradient[0] = value;
   // r = D / length: d r / d log(length) = -r; the SE kernel is parametrised by l2 = length^2.
   const double dlength = -dphi * r;
@@ -241,7 +250,6 @@ double Kernel::EvaluateWithGradient(const double* x, const double* y, int d,
       gradient[2 + i] = -dphi * a * a / r;  // d r / d log(scale_i) = -a^2 / r
     }
   }
-  return value;
 }
 
 }  // namespace levgp

@@ -352,8 +352,8 @@ void ForEachEntry(const KernelMatrix& matrix, Modulation modulation, const Eigen
         const int i = sparse ? inner[k] : k;
         const double b = sparse ? base[k] : matrix.dense_base()(i, j);
         if (want_base_gradient)
-          kernel.EvaluateWithGradient(points.row(i).data(), points.row(j).data(), d,
-                                      base_gradient.data());
+          kernel.GradientGivenValue(points.row(i).data(), points.row(j).data(), d, b,
+                                    base_gradient.data());
         visit(p, i, j, k, b, table.Derivative(i, j), table.Derivative(j, i), table.Value(i, j),
               base_gradient.data());
       }

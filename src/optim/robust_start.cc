@@ -277,9 +277,13 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   };
   // Labels from the residuals z of the current inliers `in`: 1 within `cutoff` robust standard
   // deviations (trim_threshold for the next step's inliers, flag_threshold for the flags).
-  auto labels = [&](const Eigen::MatrixXd& z, const Eigen::VectorXd& in, double cutoff) {
+  auto labels = [&](const Eigen::MatrixXd& z, const Eigen::VectorXd& in, double cutoff,
+                    Eigen::VectorXd* scores = nullptr) {
     const double spread = ResidualSpread(z, in, threshold);
-    return Trim(Scores(z, spread), cutoff, options_.max_trimmed_share);
+    Eigen::VectorXd score = Scores(z, spread);
+    Eigen::VectorXd label = Trim(score, cutoff, options_.max_trimmed_share);
+    if (scores) *scores = std::move(score);
+    return label;
   };
   const double flag = options_.flag_threshold;
   Eigen::VectorXd in = Eigen::VectorXd::Ones(size);
@@ -319,6 +323,8 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
     HyperparameterFit::Summary fit;
     Kernel fitted = current;
     bool have = false;
+    // (Only the last kernel from the third step on saves a third of the time at n = 808, but it
+    // moved the noise of clean 200-sample fields by up to 1.5x in either direction.)
     std::vector<Kernel> starts = {fresh_start(kept_outputs)};
     if (step > 0) starts.push_back(current);
     for (const Kernel& start : starts) {
@@ -355,13 +361,13 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   Eigen::VectorXd final_in;
   if (!subsampled) {
     if (!converged && !residuals(likelihood, current, in, &z)) return finish(false, error);
-    final_in = labels(z, in, flag);
+    final_in = labels(z, in, flag, &summary->scores);
   } else {
     const Eigen::VectorXd all = Eigen::VectorXd::Ones(n);
     if (!residuals(likelihood, current, all, &z)) return finish(false, error);
     const Eigen::VectorXd first = labels(z, all, threshold);
     if (!residuals(likelihood, current, first, &z)) return finish(false, error);
-    final_in = labels(z, first, flag);
+    final_in = labels(z, first, flag, &summary->scores);
   }
   if (!likelihood->SetKernel(current, &error)) return finish(false, error);
   *kernel = current;

@@ -117,6 +117,11 @@ class LEVGP_EXPORT Kernel {
   /// k_psd(x, y) and its derivatives with respect to every log hyperparameter except the noise
   /// (the noise does not enter k_psd); gradient must hold NumHyperparameters() - 1 values.
   double EvaluateWithGradient(const double* x, const double* y, int d, double* gradient) const;
+  /// The gradient of EvaluateWithGradient when k_psd(x, y) = value is already known (a kernel
+  /// matrix holds it): the squared-exponential kernel then needs no exponential, which was a
+  /// fifth of a dense hyperparameter gradient.
+  void GradientGivenValue(const double* x, const double* y, int d, double value,
+                          double* gradient) const;
 
   /// Profile phi(r) and dphi/dr of the radial part (signal variance excluded); r is the scaled
   /// distance. Public so that tests can check them against finite differences.

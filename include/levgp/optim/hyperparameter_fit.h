@@ -50,6 +50,7 @@ class LEVGP_EXPORT HyperparameterFit {
     bool converged = false;
     std::string message = "Fit was not called.";
     int iterations = 0;
+    int evaluations = 0;     ///< Likelihood evaluations of the line searches (each one factorisation).
     bool cancelled = false;  ///< Stopped by Options::should_stop.
     double initial_log_marginal_likelihood = 0.0;
     double final_log_marginal_likelihood = 0.0;

@@ -103,6 +103,9 @@ class LEVGP_EXPORT RobustStart {
     int samples = 0;         ///< Samples the steps ran on (the subsample, or all).
     int flagged = 0;         ///< Samples flagged in *inlier (on all samples).
     double noise_correction = 1.0;  ///< The factor the noise variance was multiplied by.
+    /// Per sample (n): its residual from the final inliers in robust standard deviations (root mean
+    /// square over outputs), the score compared with flag_threshold; larger is more suspect.
+    Eigen::VectorXd scores;
     double seconds = 0.0;
     std::vector<HyperparameterFit::Summary> fits;
     std::vector<int> trimmed_per_step;
