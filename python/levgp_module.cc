@@ -458,6 +458,14 @@ void DefineModule(py::module_& m) {
       .def_readwrite("robust_search", &Options::robust_search,
                      "Refine the robust start's flags by the binary flip search.")
       .def_property(
+          "flag_threshold", [](const Options& o) { return o.robust.flag_threshold; },
+          [](Options& o, double v) { o.robust.flag_threshold = v; },
+          "Robust standard deviations beyond which the robust start flags a sample (3.89).")
+      .def_property(
+          "block_neighbours", [](const Options& o) { return o.robust.block_neighbours; },
+          [](Options& o, int v) { o.robust.block_neighbours = v; },
+          "Nearest inliers left out with each sample for its block residual (20; 0: off).")
+      .def_property(
           "fixed", [](const Options& o) { return o.hyperparameter_fit.fixed; },
           [](Options& o, const std::vector<std::string>& v) { o.hyperparameter_fit.fixed = v; },
           "Hyperparameters (short names) held fixed when fit_hyperparameters.")

@@ -7,6 +7,7 @@
 #include <random>
 #include <sstream>
 
+#include "levgp/linalg/dense_cholesky.h"
 #include "optim/local_predictive.h"
 #include "optim/subsample.h"
 
@@ -178,6 +179,149 @@ Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
   return z;
 }
 
+namespace {
+
+// The `count` samples of S nearest to i by the kernel (largest B_ij first, then the lower index),
+// i excluded, from candidates (value, index).
+std::vector<int> Nearest(std::vector<std::pair<double, int>>* candidates, int count) {
+  const size_t k = std::min<size_t>(static_cast<size_t>(count), candidates->size());
+  std::partial_sort(candidates->begin(), candidates->begin() + k, candidates->end(),
+                    [](const std::pair<double, int>& a, const std::pair<double, int>& b) {
+                      return a.first > b.first || (a.first == b.first && a.second < b.second);
+                    });
+  std::vector<int> nearest(k);
+  for (size_t p = 0; p < k; ++p) nearest[p] = (*candidates)[p].second;
+  return nearest;
+}
+
+}  // namespace
+
+Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
+                                          const Eigen::VectorXd& leverage, int neighbours) {
+  const KernelMatrix& matrix = likelihood.kernel_matrix();
+  const Eigen::MatrixXd& y = likelihood.outputs();
+  const int n = matrix.rows();
+  const Eigen::Index m = y.cols();
+  const double noise = likelihood.kernel().noise_variance();
+  const double noise_floor = 1e-12;
+  Eigen::MatrixXd z(n, m);
+  std::vector<std::pair<double, int>> candidates;
+  if (likelihood.is_sparse()) {
+    // The predictive of i from its neighbours in S beyond its `neighbours` nearest (B_ij = 0 past
+    // the support); with no such neighbours, from nothing (the prior).
+    const SparseMatrix full = matrix.sparse_base().selfadjointView<Eigen::Lower>();
+    const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> points =
+        matrix.inputs();
+    const int d = static_cast<int>(points.cols());
+    for (int i = 0; i < n; ++i) {
+      candidates.clear();
+      double prior = 0.0;
+      for (SparseMatrix::InnerIterator it(full, i); it; ++it) {
+        const int j = static_cast<int>(it.row());
+        if (j == i) {
+          prior = it.value();
+        } else if (leverage[j] > 0.5) {
+          candidates.emplace_back(it.value(), j);
+        }
+      }
+      Nearest(&candidates, neighbours);
+      const int s = std::max(0, static_cast<int>(candidates.size()) - neighbours);
+      Eigen::RowVectorXd mean = Eigen::RowVectorXd::Zero(m);
+      double explained = 0.0;
+      if (s > 0) {
+        Eigen::MatrixXd local(s, s);
+        Eigen::VectorXd cross(s);
+        Eigen::MatrixXd values(s, m);
+        for (int p = 0; p < s; ++p) {
+          const int a = candidates[neighbours + p].second;
+          cross[p] = candidates[neighbours + p].first;
+          values.row(p) = y.row(a);
+          for (int q = 0; q <= p; ++q) {
+            const int b = candidates[neighbours + q].second;
+            local(p, q) = local(q, p) = likelihood.kernel().Evaluate(points.row(a).data(),
+                                                                     points.row(b).data(), d);
+          }
+          local(p, p) += noise;
+        }
+        const Eigen::LLT<Eigen::MatrixXd> llt(local);
+        const Eigen::VectorXd weights = llt.solve(cross);
+        mean = weights.transpose() * values;
+        explained = cross.dot(weights);
+      }
+      const double variance = std::max(prior + noise - explained, noise_floor * (prior + noise));
+      z.row(i) = (y.row(i) - mean) / std::sqrt(variance);
+    }
+    return z;
+  }
+  // Dense: P = K^-1 is block diagonal at binary leverages, so P restricted to S is K_SS^-1 and
+  // alpha_S = K_SS^-1 Y_S. For i in S and its block Bk = {i and its nearest in S}, the residuals
+  // of Y_Bk given the rest of S are C alpha_Bk with covariance C = (P_BkBk)^-1. For i outside S, with
+  // Bk its nearest in S and v = P k_Si: the mean given S minus Bk is k_iS alpha - v_Bk^T C alpha_Bk,
+  // the variance B_ii + w2 - k_iS v + v_Bk^T C v_Bk.
+  const Eigen::MatrixXd P = static_cast<const DenseCholesky&>(likelihood.factorization()).Inverse();
+  const Eigen::MatrixXd& alpha = likelihood.alpha();
+  const Eigen::MatrixXd& base = matrix.dense_base();
+  auto block_of = [&](int i) {
+    candidates.clear();
+    for (int j = 0; j < n; ++j)
+      if (j != i && leverage[j] > 0.5) candidates.emplace_back(base(i, j), j);
+    return Nearest(&candidates, neighbours);
+  };
+  auto gather = [](const Eigen::MatrixXd& from, const std::vector<int>& rows) {
+    Eigen::MatrixXd out(static_cast<Eigen::Index>(rows.size()), from.cols());
+    for (size_t r = 0; r < rows.size(); ++r) out.row(static_cast<Eigen::Index>(r)) = from.row(rows[r]);
+    return out;
+  };
+  auto inverse_block = [&](const std::vector<int>& rows) {
+    const Eigen::Index b = static_cast<Eigen::Index>(rows.size());
+    Eigen::MatrixXd block(b, b);
+    for (Eigen::Index p = 0; p < b; ++p)
+      for (Eigen::Index q = 0; q < b; ++q) block(p, q) = P(rows[p], rows[q]);
+    return Eigen::MatrixXd(Eigen::LLT<Eigen::MatrixXd>(block).solve(Eigen::MatrixXd::Identity(b, b)));
+  };
+  std::vector<int> outside;
+  for (int i = 0; i < n; ++i) {
+    if (leverage[i] <= 0.5) {
+      outside.push_back(i);
+      continue;
+    }
+    std::vector<int> rows = block_of(i);
+    rows.insert(rows.begin(), i);
+    const Eigen::MatrixXd C = inverse_block(rows);
+    const Eigen::MatrixXd r = C * gather(alpha, rows);
+    z.row(i) = r.row(0) / std::sqrt(std::max(C(0, 0), noise_floor * noise));
+  }
+  constexpr int kBatch = 256;
+  for (size_t begin = 0; begin < outside.size(); begin += kBatch) {
+    const int count = static_cast<int>(std::min<size_t>(kBatch, outside.size() - begin));
+    Eigen::MatrixXd cross = Eigen::MatrixXd::Zero(n, count);
+    for (int c = 0; c < count; ++c) {
+      const int i = outside[begin + c];
+      for (int j = 0; j < n; ++j)
+        if (leverage[j] > 0.5) cross(j, c) = base(j, i);
+    }
+    const Eigen::MatrixXd v = P * cross;
+    for (int c = 0; c < count; ++c) {
+      const int i = outside[begin + c];
+      const std::vector<int> rows = block_of(i);
+      Eigen::RowVectorXd mean = cross.col(c).transpose() * alpha;
+      double explained = cross.col(c).dot(v.col(c));
+      if (!rows.empty()) {
+        const Eigen::MatrixXd C = inverse_block(rows);
+        Eigen::VectorXd vb(static_cast<Eigen::Index>(rows.size()));
+        for (size_t r = 0; r < rows.size(); ++r) vb[static_cast<Eigen::Index>(r)] = v(rows[r], c);
+        const Eigen::VectorXd w = C * vb;
+        mean -= w.transpose() * gather(alpha, rows);
+        explained -= vb.dot(w);
+      }
+      const double prior = base(i, i);
+      const double variance = std::max(prior + noise - explained, noise_floor * (prior + noise));
+      z.row(i) = (y.row(i) - mean) / std::sqrt(variance);
+    }
+  }
+  return z;
+}
+
 RobustStart::RobustStart() : options_(Options()) {}
 
 bool RobustStart::Options::IsValid(std::string* error) const {
@@ -193,6 +337,7 @@ bool RobustStart::Options::IsValid(std::string* error) const {
   if (!(max_trimmed_share >= 0.0 && max_trimmed_share < 0.5))
     return fail("max_trimmed_share must lie in [0, 0.5)");
   if (subsample < 0) return fail("subsample must be >= 0");
+  if (block_neighbours < 0) return fail("block_neighbours must be >= 0");
   if (!(settled_share >= 0.0 && settled_share < 1.0))
     return fail("settled_share must lie in [0, 1)");
   if (!(step_function_tolerance >= 0.0)) return fail("step_function_tolerance must be >= 0");
@@ -266,28 +411,42 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
                                                  likelihood->modulation(), options);
     steps_likelihood = owned.get();
   }
-  // Residuals of every sample of `target` from the inliers `in`, at `at`.
+  // Residuals of every sample of `target` from the inliers `in`, at `at`: leave one out, and
+  // leave the sample's block of nearest inliers out (a cluster of errors hides from the first).
+  struct Residuals {
+    Eigen::MatrixXd single, block;
+  };
   auto residuals = [&](MarginalLikelihood* target, const Kernel& at, const Eigen::VectorXd& in,
-                       Eigen::MatrixXd* z) {
+                       Residuals* z) {
     if (!target->SetKernel(at, &error)) return false;
     LikelihoodEvaluation evaluation;
     if (!target->Evaluate(in, false, false, &evaluation, &error)) return false;
-    *z = ResidualsFromInliers(*target, in);
-    return z->allFinite();
+    z->single = ResidualsFromInliers(*target, in);
+    if (options_.block_neighbours > 0)
+      z->block = BlockResidualsFromInliers(*target, in, options_.block_neighbours);
+    return z->single.allFinite() && z->block.allFinite();
   };
   // Labels from the residuals z of the current inliers `in`: 1 within `cutoff` robust standard
-  // deviations (trim_threshold for the next step's inliers, flag_threshold for the flags).
-  auto labels = [&](const Eigen::MatrixXd& z, const Eigen::VectorXd& in, double cutoff,
+  // deviations (trim_threshold for the next step's inliers, flag_threshold for the flags) by
+  // both residuals, each measured against its own spread over the inliers. *scores: the larger
+  // of the two scores.
+  const double flag = options_.flag_threshold;
+  auto labels = [&](const Residuals& z, const Eigen::VectorXd& in, double cutoff,
                     Eigen::VectorXd* scores = nullptr) {
-    const double spread = ResidualSpread(z, in, threshold);
-    Eigen::VectorXd score = Scores(z, spread);
+    Eigen::VectorXd score = Scores(z.single, ResidualSpread(z.single, in, threshold));
+    if (z.block.size() > 0) {
+      // The block residual trims only at the flag threshold: trimming at 2.5 by both would leave
+      // out twice the clean samples that TrimmedNormalVariance corrects the noise for, which
+      // flagged more clean ones (10 % outliers from another field: RMSE 0.237 -> 0.27).
+      const double ratio = cutoff / std::max(cutoff, flag);
+      score = score.cwiseMax(ratio * Scores(z.block, ResidualSpread(z.block, in, threshold)));
+    }
     Eigen::VectorXd label = Trim(score, cutoff, options_.max_trimmed_share);
     if (scores) *scores = std::move(score);
     return label;
   };
-  const double flag = options_.flag_threshold;
   Eigen::VectorXd in = Eigen::VectorXd::Ones(size);
-  Eigen::MatrixXd z;
+  Residuals z;
   bool converged = false;
   for (int step = 0; step < options_.max_steps; ++step) {
     if (options_.should_stop && options_.should_stop()) {

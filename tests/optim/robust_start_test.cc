@@ -1,7 +1,10 @@
 #include "levgp/optim/robust_start.h"
 
+#include <algorithm>
 #include <cmath>
 #include <random>
+#include <utility>
+#include <vector>
 
 #include <Eigen/Cholesky>
 #include <gtest/gtest.h>
@@ -103,6 +106,73 @@ TEST(RobustStart, ResidualsFromInliersMatchDirectGps) {
   }
 }
 
+// The block residual equals the direct computation: a GP on S without the sample and its
+// `neighbours` nearest samples of S (by the kernel, ties to the lower index); on the sparse path,
+// a GP on the sample's other neighbours in S within the support.
+TEST(RobustStart, BlockResidualsFromInliersMatchDirectGps) {
+  std::mt19937 engine(5);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const int n = 70, neighbours = 6;
+  Eigen::MatrixXd x(n, 2), y(n, 2);
+  for (int i = 0; i < n; ++i) {
+    x(i, 0) = u(engine);
+    x(i, 1) = u(engine);
+    y(i, 0) = std::sin(4.0 * x(i, 0)) + 0.1 * u(engine);
+    y(i, 1) = std::cos(3.0 * x(i, 1)) + (i % 9 == 0 ? 3.0 : 0.0);
+  }
+  Eigen::VectorXd g = Eigen::VectorXd::Ones(n);
+  for (int i = 0; i < n; i += 9) g[i] = 0.0;
+  const Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor> points = x;
+  for (SolverType solver : {SolverType::kDense, SolverType::kCholmod}) {
+    const Kernel kernel = solver == SolverType::kDense
+                              ? Kernel::SquaredExponential(1.0, 0.04, 0.01)
+                              : Kernel::Wendland(1.0, 0.4, 0.01);
+    LikelihoodOptions options;
+    options.solver = solver;
+    MarginalLikelihood likelihood(x, y, kernel, Modulation::kSmooth, options);
+    LikelihoodEvaluation evaluation;
+    ASSERT_TRUE(likelihood.Evaluate(g, false, false, &evaluation, nullptr));
+    const Eigen::MatrixXd z = BlockResidualsFromInliers(likelihood, g, neighbours);
+    ASSERT_EQ(z.rows(), n);
+    int predicted_from_nothing = 0;
+    for (int i = 0; i < n; ++i) {
+      auto k = [&](int a, int b) { return kernel.Evaluate(points.row(a).data(), points.row(b).data(), 2); };
+      std::vector<std::pair<double, int>> others;
+      for (int j = 0; j < n; ++j)
+        if (j != i && g[j] > 0.5 && (solver == SolverType::kDense || k(i, j) > 0.0))
+          others.emplace_back(k(i, j), j);
+      std::sort(others.begin(), others.end(), [](const auto& a, const auto& b) {
+        return a.first > b.first || (a.first == b.first && a.second < b.second);
+      });
+      std::vector<int> given;
+      for (size_t p = neighbours; p < others.size(); ++p) given.push_back(others[p].second);
+      const int s = static_cast<int>(given.size());
+      if (s == 0) ++predicted_from_nothing;
+      Eigen::MatrixXd K(s, s);
+      Eigen::VectorXd c(s);
+      for (int a = 0; a < s; ++a) {
+        c[a] = k(i, given[a]);
+        for (int b = 0; b < s; ++b) K(a, b) = k(given[a], given[b]);
+        K(a, a) += kernel.noise_variance();
+      }
+      const Eigen::LLT<Eigen::MatrixXd> llt(K);
+      const double variance =
+          k(i, i) + kernel.noise_variance() - (s > 0 ? c.dot(llt.solve(c)) : 0.0);
+      for (int o = 0; o < 2; ++o) {
+        Eigen::VectorXd yo(s);
+        for (int a = 0; a < s; ++a) yo[a] = likelihood.outputs()(given[a], o);
+        const double mean = s > 0 ? c.dot(llt.solve(yo)) : 0.0;
+        const double expected = (likelihood.outputs()(i, o) - mean) / std::sqrt(variance);
+        EXPECT_NEAR(z(i, o), expected, 1e-7 * (1.0 + std::abs(expected)))
+            << ToString(solver) << " sample " << i << " output " << o;
+      }
+    }
+    // The sparse case must exercise both branches: some samples predicted from their outer
+    // neighbours, few (if any) from nothing.
+    if (solver == SolverType::kCholmod) EXPECT_LT(predicted_from_nothing, n / 2);
+  }
+}
+
 // A smooth field sampled at n sensors with noise sd 0.1 (variance 0.01).
 FieldProblem CleanField(int n, std::uint64_t seed) {
   FieldOptions options;
@@ -155,6 +225,39 @@ TEST(RobustStart, CleanDataKeepsItsNoiseAndFewFlags) {
     EXPECT_NEAR(gp.kernel().noise_variance() / 0.01, 1.0, 0.3) << summary.FullReport();
   }
   EXPECT_LE(flagged, samples / 100);
+}
+
+// Clustered errors: the 20 sensors nearest one point read 6 natural standard deviations high.
+// Under leave-one-out they predict each other; with their nearest inliers left out they do not.
+// The default flags most of the cluster and little else; leave-one-out alone
+// (block_neighbours = 0) flags 4 of them (measured; 5 of 20 at other seeds).
+TEST(RobustStart, ClusteredErrorsAreFlaggedTogether) {
+  const int n = 200, size = 20;
+  FieldProblem problem = CleanField(n, 31);
+  const double sd = NaturalSd(problem.outputs);
+  std::vector<std::pair<double, int>> by_distance;
+  for (int i = 0; i < n; ++i)
+    by_distance.emplace_back((problem.inputs.row(i) - problem.inputs.row(17)).squaredNorm(), i);
+  std::sort(by_distance.begin(), by_distance.end());
+  std::vector<int> cluster;
+  for (int k = 0; k < size; ++k) cluster.push_back(by_distance[k].second);
+  for (int i : cluster) problem.outputs(i, 0) += 6.0 * sd;
+  auto found = [&](int block_neighbours, int* flagged) {
+    LeveragedGP::Options options = DefaultFit();
+    options.robust.block_neighbours = block_neighbours;
+    LeveragedGP gp(Kernel::SquaredExponential(1.0, 0.01, 0.1), options);
+    LeveragedGP::Summary summary;
+    EXPECT_TRUE(gp.Fit(problem.inputs, problem.outputs, &summary)) << summary.message;
+    int hits = 0;
+    for (int i : cluster) hits += gp.leverage()[i] < 0.5;
+    *flagged = static_cast<int>((gp.leverage().array() < 0.5).count());
+    return hits;
+  };
+  int flagged = 0;
+  const int hits = found(20, &flagged);
+  EXPECT_GE(hits, 14);
+  EXPECT_LE(flagged, hits + 3);
+  EXPECT_LE(found(0, &flagged), 8);
 }
 
 }  // namespace

@@ -61,6 +61,11 @@ class LEVGP_EXPORT RobustStart {
     /// 3.89, 2.3-4.2 % at 3.29; docs/robust_fit.md). Between trim_threshold and this a sample is
     /// left out of the hyperparameter fit but kept.
     double flag_threshold = 3.89;
+    /// Besides its leave-one-out residual, every sample is scored by its residual with its this
+    /// many nearest inliers left out as well (BlockResidualsFromInliers), and the larger score
+    /// counts: a cluster of errors (a sensor group miscalibrated together) predicts itself under
+    /// leave-one-out. 20 covers clusters of 5-20 samples. 0: leave-one-out only.
+    int block_neighbours = 20;
     /// Concentration steps (each one hyperparameter fit); they usually settle in 2-4.
     int max_steps = 6;
     /// The steps stop when a step would change the inliers of at most this share of the samples
@@ -137,6 +142,15 @@ class LEVGP_EXPORT RobustStart {
 /// (never below the exact variance, so |z| never above the exact one); everything else is exact.
 LEVGP_EXPORT Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
                                                   const Eigen::VectorXd& leverage);
+
+/// Standardised residual of every sample from the inliers S = {leverage > 0.5} with its
+/// `neighbours` nearest samples of S left out too (nearest by the kernel: largest B_ij, ties to the
+/// lower index), at which *likelihood has just been evaluated. n x m. Dense path: exact (the
+/// conditional of the block given the rest of S, from K^-1). Sparse path: the predictive from the
+/// sample's other neighbours in S within the support (from the prior when there are none).
+LEVGP_EXPORT Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
+                                                       const Eigen::VectorXd& leverage,
+                                                       int neighbours);
 
 }  // namespace levgp
 
