@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
 # Builds the test suite with AddressSanitizer + UndefinedBehaviorSanitizer (LEVGP_SANITIZE=ON;
 # LeakSanitizer is part of ASan on Linux) in build-asan/ and runs it. The slowest tests (the
-# experiments, the installed-package and Python tests, the sklearn oracle and the long robust-fit
-# comparisons) are left out to keep CI short; they exercise no code that the others do not.
+# experiments, the installed-package and Python tests, the sklearn oracle, the long robust-fit
+# comparisons, and the whole-fit determinism reruns: 439 of the 911 test-seconds under the
+# sanitizers last measured) are left out to keep CI short; they exercise no code that the others do not.
 #   scripts/test_sanitize.sh       environment: LEVGP_JOBS, LEVGP_ASAN_DIR, LEVGP_ASAN_EXCLUDE
 set -euo pipefail
 cd "$(dirname "$0")/.."
 jobs="${LEVGP_JOBS:-$(nproc)}"
 build="${LEVGP_ASAN_DIR:-build-asan}"
-exclude="${LEVGP_ASAN_EXCLUDE:-install_consumer|python_module|doxygen|Sklearn|FieldExperiment|Navigation|Experiment|Learner}"
+exclude="${LEVGP_ASAN_EXCLUDE:-install_consumer|python_module|doxygen|Sklearn|FieldExperiment|Navigation|Experiment|Learner|Determinism.SameInput|Determinism.OneAndTwo}"
 # -O1: a third of the compile time of -O2 and fast enough under ASan.
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=None -DCMAKE_CXX_FLAGS="-O1 -g" -DLEVGP_SANITIZE=ON \
   -DLEVGP_BUILD_BENCHMARKS=OFF -DLEVGP_BUILD_PYTHON=OFF > /dev/null

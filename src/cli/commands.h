@@ -153,6 +153,7 @@ struct PredictArgs {
   std::string model;
   std::string data;
   std::string out;
+  bool mean_only = false;  ///< NAME_mean columns only: no solve per test point.
 };
 int RunPredict(const PredictArgs& args);
 

@@ -133,6 +133,8 @@ int Run(int argc, char** argv) {
       ->add_option("--out", predict.out,
                    "CSV to write: NAME_mean, NAME_var, NAME_noisy_var per output")
       ->required();
+  predict_command->add_flag("--mean-only", predict.mean_only,
+                            "Write NAME_mean only (skips the variances' solve per test point)");
 
   levgp::cli::DemoArgs demo;
   CLI::App* demo_command = app.add_subcommand(

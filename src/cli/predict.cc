@@ -20,24 +20,27 @@ int RunPredict(const PredictArgs& args) {
     return Fail(kExitUsage, error);
   }
   Prediction prediction;
-  if (!model->Predict(inputs, &prediction, &error)) {
-    return Fail(kExitFailure, "prediction failed: " + error);
-  }
+  const bool ok = args.mean_only ? model->PredictMean(inputs, &prediction.mean, &error)
+                                 : model->Predict(inputs, &prediction, &error);
+  if (!ok) return Fail(kExitFailure, "prediction failed: " + error);
   const Eigen::Index n = inputs.rows();
   const Eigen::Index m = static_cast<Eigen::Index>(meta.output_columns.size());
+  const Eigen::Index variances = args.mean_only ? 0 : n;
   if (prediction.mean.rows() != n || prediction.mean.cols() != m ||
-      prediction.variance.size() != n || prediction.noisy_variance.size() != n) {
+      prediction.variance.size() != variances || prediction.noisy_variance.size() != variances) {
     return Fail(kExitFailure, "prediction has unexpected dimensions");
   }
 
+  const int per_output = args.mean_only ? 1 : 3;
   std::vector<std::string> columns;
-  Eigen::MatrixXd values(n, 3 * m);
+  Eigen::MatrixXd values(n, per_output * m);
   for (Eigen::Index o = 0; o < m; ++o) {
     const std::string& name = meta.output_columns[o];
     columns.push_back(name + "_mean");
+    values.col(per_output * o) = prediction.mean.col(o);
+    if (args.mean_only) continue;
     columns.push_back(name + "_var");
     columns.push_back(name + "_noisy_var");
-    values.col(3 * o) = prediction.mean.col(o);
     values.col(3 * o + 1) = prediction.variance;
     values.col(3 * o + 2) = prediction.noisy_variance;
   }

@@ -442,8 +442,7 @@ class TrimmingLearner : public Learner {
   bool Predict(const Eigen::MatrixXd& test_inputs, Eigen::MatrixXd* mean,
                std::string* error) const override {
     if (!gp_.is_fitted()) return Fail(error, "the model is not fitted (call Fit first)");
-    Eigen::VectorXd variance;
-    return gp_.Predict(test_inputs, mean, &variance, error);
+    return gp_.Predict(test_inputs, mean, nullptr, error);
   }
 
   Eigen::VectorXd leverage() const override {
@@ -727,7 +726,9 @@ bool PlainGp::Predict(const Eigen::MatrixXd& test_inputs, Eigen::MatrixXd* mean,
                       Eigen::VectorXd* noisy_variance, std::string* error) const {
   if (!gp_) return Fail(error, "the model is not fitted (call Fit first)");
   Prediction prediction;
-  if (!gp_->Predict(test_inputs, &prediction, error)) return false;
+  if (noisy_variance ? !gp_->Predict(test_inputs, &prediction, error)
+                     : !gp_->PredictMean(test_inputs, &prediction.mean, error))
+    return false;
   *mean = prediction.mean.rowwise() + offset_;
   if (noisy_variance) *noisy_variance = prediction.noisy_variance;
   return true;

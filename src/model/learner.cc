@@ -53,10 +53,7 @@ class LeveragedLearner : public Learner {
   bool Predict(const Eigen::MatrixXd& test_inputs, Eigen::MatrixXd* mean,
                std::string* error) const override {
     if (!gp_) return Fail(error, "the model is not fitted (call Fit first)");
-    Prediction prediction;
-    if (!gp_->Predict(test_inputs, &prediction, error)) return false;
-    *mean = prediction.mean;
-    return true;
+    return gp_->PredictMean(test_inputs, mean, error);
   }
 
   Eigen::VectorXd leverage() const override {

@@ -141,8 +141,22 @@ bool LeveragedGP::Condition(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd
 bool LeveragedGP::Predict(const Eigen::MatrixXd& test_inputs, Prediction* prediction,
                           std::string* error) const {
   std::string guard_error;
-  if (Guarded([&] { return PredictUnguarded(test_inputs, prediction, error); }, &guard_error))
+  if (Guarded([&] { return PredictUnguarded(test_inputs, true, prediction, error); },
+              &guard_error))
     return true;
+  if (!guard_error.empty() && error) *error = guard_error;
+  return false;
+}
+
+bool LeveragedGP::PredictMean(const Eigen::MatrixXd& test_inputs, Eigen::MatrixXd* mean,
+                              std::string* error) const {
+  std::string guard_error;
+  Prediction prediction;
+  if (Guarded([&] { return PredictUnguarded(test_inputs, false, &prediction, error); },
+              &guard_error)) {
+    *mean = std::move(prediction.mean);
+    return true;
+  }
   if (!guard_error.empty() && error) *error = guard_error;
   return false;
 }
@@ -216,8 +230,8 @@ bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::Matri
   return true;
 }
 
-bool LeveragedGP::PredictUnguarded(const Eigen::MatrixXd& test_inputs, Prediction* prediction,
-                                   std::string* error) const {
+bool LeveragedGP::PredictUnguarded(const Eigen::MatrixXd& test_inputs, bool with_variance,
+                                   Prediction* prediction, std::string* error) const {
   if (!likelihood_) {
     if (error) *error = "the model is not fitted (call Fit or Condition first)";
     return false;
@@ -240,7 +254,7 @@ bool LeveragedGP::PredictUnguarded(const Eigen::MatrixXd& test_inputs, Predictio
   const Kernel& kernel = likelihood_->kernel();
   const Modulation modulation = options_.modulation;
   prediction->mean.resize(n_test, m);
-  prediction->variance.resize(n_test);
+  prediction->variance.resize(with_variance ? n_test : 0);
   const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> train = inputs_;
   const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> test = test_inputs;
   const Eigen::VectorXd modulation_to_test = leverage_.unaryExpr(
@@ -261,13 +275,15 @@ bool LeveragedGP::PredictUnguarded(const Eigen::MatrixXd& test_inputs, Predictio
     }
     prediction->mean.middleRows(begin, count) =
         (cross.transpose() * likelihood_->alpha()).rowwise() + output_offset_;
+    if (!with_variance) continue;
     const Eigen::MatrixXd solved = likelihood_->factorization().Solve(cross);
     for (int c = 0; c < count; ++c) {
       const double prior = kernel.Evaluate(test.row(begin + c).data(), test.row(begin + c).data(), d);
       prediction->variance[begin + c] = std::max(0.0, prior - cross.col(c).dot(solved.col(c)));
     }
   }
-  prediction->noisy_variance = prediction->variance.array() + kernel.noise_variance();
+  if (with_variance)
+    prediction->noisy_variance = prediction->variance.array() + kernel.noise_variance();
   return true;
 }
 

@@ -278,6 +278,18 @@ TEST_F(CliTest, FitThenPredictRoundTrip) {
     EXPECT_GT(table.values(r, 2), table.values(r, 1));
     EXPECT_EQ(table.values(r, 1), table.values(r, 4));
   }
+  // --mean-only: the mean columns alone, the same values.
+  const RunResult mean_only = Run("predict --mean-only --model '" + Path("model.json") +
+                                  "' --data '" + test + "' --out '" + Path("pm.csv") + "'");
+  ASSERT_EQ(mean_only.code, 0) << mean_only.err;
+  Table means;
+  ASSERT_TRUE(ReadCsv(Path("pm.csv"), &means, &error)) << error;
+  EXPECT_EQ(means.columns, (std::vector<std::string>{"y_mean", "y2_mean"}));
+  ASSERT_EQ(means.num_rows(), 3);
+  for (int r = 0; r < 3; ++r) {
+    EXPECT_EQ(means.values(r, 0), table.values(r, 0));
+    EXPECT_EQ(means.values(r, 1), table.values(r, 3));
+  }
 
   // A test file without the model's input columns is refused by name.
   const std::string wrong = WriteText("wrong.csv", "a,b\n1,2\n");

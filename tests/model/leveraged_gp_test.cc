@@ -59,6 +59,29 @@ TEST(LeveragedGP, ASampleWithLeverageZeroDoesNotChangePredictions) {
   }
 }
 
+// PredictMean is Predict without the variances: the same means bit for bit, across blocks of
+// test points (600 > one block of 256), for both solvers; and it refuses an unfitted model.
+TEST(LeveragedGP, PredictMeanEqualsPredictsMean) {
+  const Data d = Smooth1d(80, 4);
+  Eigen::MatrixXd test(600, 1);
+  for (int i = 0; i < 600; ++i) test(i, 0) = i / 599.0;
+  Eigen::VectorXd g = Eigen::VectorXd::Ones(80);
+  g[3] = 0.0;
+  g[40] = 0.5;
+  for (const Kernel& kernel :
+       {Kernel::SquaredExponential(1.0, 0.02, 0.01), Kernel::Wendland(1.0, 0.3, 0.01)}) {
+    LeveragedGP gp(kernel, LeveragedGP::Options());
+    std::string error;
+    Eigen::MatrixXd mean;
+    EXPECT_FALSE(gp.PredictMean(test, &mean, &error));
+    ASSERT_TRUE(gp.Condition(d.x, d.y, g, &error)) << error;
+    Prediction full;
+    ASSERT_TRUE(gp.Predict(test, &full, &error)) << error;
+    ASSERT_TRUE(gp.PredictMean(test, &mean, &error)) << error;
+    EXPECT_TRUE(mean == full.mean);
+  }
+}
+
 // The paper's Fig. 1: a negative example (g = -1) pushes the fit away from its output.
 TEST(LeveragedGP, ANegativeExamplePushesTheFitAway) {
   const Data d = Smooth1d(20, 2);

@@ -79,6 +79,10 @@ class LEVGP_EXPORT LeveragedGP {
 
   /// Mean and variances at test inputs (test leverage 1). Requires Fit or Condition.
   bool Predict(const Eigen::MatrixXd& test_inputs, Prediction* prediction, std::string* error) const;
+  /// The mean alone (n* x m): no solve with the factor, so a fraction of Predict's cost when the
+  /// test set is large (the variances need one solve per test point).
+  bool PredictMean(const Eigen::MatrixXd& test_inputs, Eigen::MatrixXd* mean,
+                   std::string* error) const;
 
   const Kernel& kernel() const { return kernel_; }
   const Options& options() const { return options_; }
@@ -96,8 +100,8 @@ class LEVGP_EXPORT LeveragedGP {
                     Summary* summary, const Eigen::VectorXd& initial_leverage);
   bool ConditionUnguarded(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                           const Eigen::VectorXd& leverage, std::string* error);
-  bool PredictUnguarded(const Eigen::MatrixXd& test_inputs, Prediction* prediction,
-                        std::string* error) const;
+  bool PredictUnguarded(const Eigen::MatrixXd& test_inputs, bool with_variance,
+                        Prediction* prediction, std::string* error) const;
   Kernel kernel_;
   Options options_;
   Eigen::MatrixXd inputs_;
