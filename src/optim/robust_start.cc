@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <numeric>
 #include <random>
 #include <sstream>
@@ -77,7 +78,8 @@ double ResidualSpread(const Eigen::MatrixXd& z, const Eigen::VectorXd& inlier, d
   std::vector<double> values;
   for (Eigen::Index i = 0; i < z.rows(); ++i) {
     if (inlier[i] < 0.5) continue;
-    for (Eigen::Index o = 0; o < z.cols(); ++o) values.push_back(z(i, o));
+    for (Eigen::Index o = 0; o < z.cols(); ++o)
+      if (std::isfinite(z(i, o))) values.push_back(z(i, o));
   }
   if (values.size() < 2) return 1.0;
   Eigen::Map<const Eigen::VectorXd> map(values.data(), static_cast<Eigen::Index>(values.size()));
@@ -224,8 +226,15 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
           candidates.emplace_back(it.value(), j);
         }
       }
+      // Too few inliers in the support to leave a block out and still predict from something:
+      // no evidence beyond leave-one-out (a subsample under a radius capped for all samples
+      // keeps about 15 neighbours per point).
+      if (static_cast<int>(candidates.size()) < 2 * neighbours) {
+        z.row(i).setConstant(std::numeric_limits<double>::quiet_NaN());
+        continue;
+      }
       Nearest(&candidates, neighbours);
-      const int s = std::max(0, static_cast<int>(candidates.size()) - neighbours);
+      const int s = static_cast<int>(candidates.size()) - neighbours;
       Eigen::RowVectorXd mean = Eigen::RowVectorXd::Zero(m);
       double explained = 0.0;
       if (s > 0) {
@@ -424,7 +433,7 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
     z->single = ResidualsFromInliers(*target, in);
     if (options_.block_neighbours > 0)
       z->block = BlockResidualsFromInliers(*target, in, options_.block_neighbours);
-    return z->single.allFinite() && z->block.allFinite();
+    return z->single.allFinite() && !z->block.array().isInf().any();
   };
   // Labels from the residuals z of the current inliers `in`: 1 within `cutoff` robust standard
   // deviations (trim_threshold for the next step's inliers, flag_threshold for the flags) by
@@ -439,7 +448,9 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
       // out twice the clean samples that TrimmedNormalVariance corrects the noise for, which
       // flagged more clean ones (10 % outliers from another field: RMSE 0.237 -> 0.27).
       const double ratio = cutoff / std::max(cutoff, flag);
-      score = score.cwiseMax(ratio * Scores(z.block, ResidualSpread(z.block, in, threshold)));
+      const Eigen::VectorXd block = Scores(z.block, ResidualSpread(z.block, in, threshold));
+      for (Eigen::Index i = 0; i < score.size(); ++i)
+        if (std::isfinite(block[i])) score[i] = std::max(score[i], ratio * block[i]);
     }
     Eigen::VectorXd label = Trim(score, cutoff, options_.max_trimmed_share);
     if (scores) *scores = std::move(score);

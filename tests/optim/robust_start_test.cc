@@ -144,10 +144,15 @@ TEST(RobustStart, BlockResidualsFromInliersMatchDirectGps) {
       std::sort(others.begin(), others.end(), [](const auto& a, const auto& b) {
         return a.first > b.first || (a.first == b.first && a.second < b.second);
       });
+      if (solver == SolverType::kCholmod && static_cast<int>(others.size()) < 2 * neighbours) {
+        // Too few inliers in the support: no block residual.
+        EXPECT_TRUE(std::isnan(z(i, 0)) && std::isnan(z(i, 1))) << "sample " << i;
+        ++predicted_from_nothing;
+        continue;
+      }
       std::vector<int> given;
       for (size_t p = neighbours; p < others.size(); ++p) given.push_back(others[p].second);
       const int s = static_cast<int>(given.size());
-      if (s == 0) ++predicted_from_nothing;
       Eigen::MatrixXd K(s, s);
       Eigen::VectorXd c(s);
       for (int a = 0; a < s; ++a) {
@@ -167,9 +172,12 @@ TEST(RobustStart, BlockResidualsFromInliersMatchDirectGps) {
             << ToString(solver) << " sample " << i << " output " << o;
       }
     }
-    // The sparse case must exercise both branches: some samples predicted from their outer
-    // neighbours, few (if any) from nothing.
-    if (solver == SolverType::kCholmod) EXPECT_LT(predicted_from_nothing, n / 2);
+    // The sparse case must exercise both branches: most samples predicted from their outer
+    // neighbours, some without a block residual.
+    if (solver == SolverType::kCholmod) {
+      EXPECT_LT(predicted_from_nothing, n / 2);
+      EXPECT_GT(predicted_from_nothing, 0);
+    }
   }
 }
 

@@ -147,7 +147,8 @@ LEVGP_EXPORT Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& like
 /// `neighbours` nearest samples of S left out too (nearest by the kernel: largest B_ij, ties to the
 /// lower index), at which *likelihood has just been evaluated. n x m. Dense path: exact (the
 /// conditional of the block given the rest of S, from K^-1). Sparse path: the predictive from the
-/// sample's other neighbours in S within the support (from the prior when there are none).
+/// sample's other neighbours in S within the support; NaN for a sample with fewer than
+/// 2 x neighbours inliers in its support (no evidence beyond leave-one-out).
 LEVGP_EXPORT Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
                                                        const Eigen::VectorXd& leverage,
                                                        int neighbours);
