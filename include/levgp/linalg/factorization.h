@@ -18,7 +18,7 @@ namespace levgp {
 
 /// Which factorisation a MarginalLikelihood uses.
 enum class SolverType {
-  kDense,    ///< Eigen LLT on a dense matrix: the reference, and fastest for small n.
+  kDense,    ///< LAPACK Cholesky on a dense matrix: the reference, and fastest for small n.
   kCholmod,  ///< CHOLMOD supernodal Cholesky on the sparse pattern of a compact kernel.
   kAuto,     ///< Dense for small n or a nearly dense factor, CHOLMOD otherwise.
 };
