@@ -210,7 +210,7 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
   std::vector<std::pair<double, int>> candidates;
   if (likelihood.is_sparse()) {
     // The predictive of i from its neighbours in S beyond its `neighbours` nearest (B_ij = 0 past
-    // the support); with no such neighbours, from nothing (the prior).
+    // the support).
     const SparseMatrix full = matrix.sparse_base().selfadjointView<Eigen::Lower>();
     const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> points =
         matrix.inputs();
@@ -235,28 +235,23 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
       }
       Nearest(&candidates, neighbours);
       const int s = static_cast<int>(candidates.size()) - neighbours;
-      Eigen::RowVectorXd mean = Eigen::RowVectorXd::Zero(m);
-      double explained = 0.0;
-      if (s > 0) {
-        Eigen::MatrixXd local(s, s);
-        Eigen::VectorXd cross(s);
-        Eigen::MatrixXd values(s, m);
-        for (int p = 0; p < s; ++p) {
-          const int a = candidates[neighbours + p].second;
-          cross[p] = candidates[neighbours + p].first;
-          values.row(p) = y.row(a);
-          for (int q = 0; q <= p; ++q) {
-            const int b = candidates[neighbours + q].second;
-            local(p, q) = local(q, p) = likelihood.kernel().Evaluate(points.row(a).data(),
-                                                                     points.row(b).data(), d);
-          }
-          local(p, p) += noise;
+      Eigen::MatrixXd local(s, s);
+      Eigen::VectorXd cross(s);
+      Eigen::MatrixXd values(s, m);
+      for (int p = 0; p < s; ++p) {
+        const int a = candidates[neighbours + p].second;
+        cross[p] = candidates[neighbours + p].first;
+        values.row(p) = y.row(a);
+        for (int q = 0; q <= p; ++q) {
+          const int b = candidates[neighbours + q].second;
+          local(p, q) = local(q, p) = likelihood.kernel().Evaluate(points.row(a).data(),
+                                                                   points.row(b).data(), d);
         }
-        const Eigen::LLT<Eigen::MatrixXd> llt(local);
-        const Eigen::VectorXd weights = llt.solve(cross);
-        mean = weights.transpose() * values;
-        explained = cross.dot(weights);
+        local(p, p) += noise;
       }
+      const Eigen::VectorXd weights = Eigen::LLT<Eigen::MatrixXd>(local).solve(cross);
+      const Eigen::RowVectorXd mean = weights.transpose() * values;
+      const double explained = cross.dot(weights);
       const double variance = std::max(prior + noise - explained, noise_floor * (prior + noise));
       z.row(i) = (y.row(i) - mean) / std::sqrt(variance);
     }
