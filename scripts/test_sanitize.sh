@@ -10,8 +10,10 @@ cd "$(dirname "$0")/.."
 jobs="${LEVGP_JOBS:-$(nproc)}"
 build="${LEVGP_ASAN_DIR:-build-asan}"
 exclude="${LEVGP_ASAN_EXCLUDE:-install_consumer|python_module|doxygen|Sklearn|FieldExperiment|Navigation|Experiment|Learner|Determinism.SameInput|Determinism.OneAndTwo}"
-# -O1: a third of the compile time of -O2 and fast enough under ASan.
-cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=None -DCMAKE_CXX_FLAGS="-O1 -g" -DLEVGP_SANITIZE=ON \
+# -O1: a third of the compile time of -O2 and fast enough under ASan. -g1: line tables only,
+# enough for file:line in every sanitizer report, and a third less compile time than -g
+# (robust_start.cc: 107 -> 71 s).
+cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=None -DCMAKE_CXX_FLAGS="-O1 -g1" -DLEVGP_SANITIZE=ON \
   -DLEVGP_BUILD_BENCHMARKS=OFF -DLEVGP_BUILD_PYTHON=OFF > /dev/null
 cmake --build "$build" -j "$jobs" --target levgp_tests levgp_cli
 export ASAN_OPTIONS="${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1:strict_string_checks=1}"
