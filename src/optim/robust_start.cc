@@ -88,6 +88,20 @@ double ResidualSpread(const Eigen::MatrixXd& z, const Eigen::VectorXd& inlier, d
   return spread > 0.0 && std::isfinite(spread) ? spread : 1.0;
 }
 
+// B_Si for the samples outside[begin, begin + count): column c holds sample outside[begin + c]'s
+// kernel values with the inliers S = {leverage > 0.5}, zero outside S.
+Eigen::MatrixXd CrossToInliers(const Eigen::MatrixXd& base, const Eigen::VectorXd& leverage,
+                               const std::vector<int>& outside, size_t begin, int count) {
+  const Eigen::Index n = base.rows();
+  Eigen::MatrixXd cross = Eigen::MatrixXd::Zero(n, count);
+  for (int c = 0; c < count; ++c) {
+    const int i = outside[begin + c];
+    for (Eigen::Index j = 0; j < n; ++j)
+      if (leverage[j] > 0.5) cross(j, c) = base(j, i);
+  }
+  return cross;
+}
+
 bool IsFixed(const HyperparameterFit::Options& options, const std::string& name) {
   return std::find(options.fixed.begin(), options.fixed.end(), name) != options.fixed.end();
 }
@@ -161,12 +175,7 @@ Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
   constexpr int kBatch = 256;
   for (size_t begin = 0; begin < outside.size(); begin += kBatch) {
     const int count = static_cast<int>(std::min<size_t>(kBatch, outside.size() - begin));
-    Eigen::MatrixXd cross = Eigen::MatrixXd::Zero(n, count);
-    for (int c = 0; c < count; ++c) {
-      const int i = outside[begin + c];
-      for (int j = 0; j < n; ++j)
-        if (leverage[j] > 0.5) cross(j, c) = base(j, i);
-    }
+    const Eigen::MatrixXd cross = CrossToInliers(base, leverage, outside, begin, count);
     const Eigen::MatrixXd solved = likelihood.factorization().Solve(cross);
     // alpha is K^-1 Y, and on S it equals K_SS^-1 Y_S, so B_iS alpha_S is the predictive mean.
     const Eigen::MatrixXd mean = cross.transpose() * alpha;
@@ -271,11 +280,6 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
       if (j != i && leverage[j] > 0.5) candidates.emplace_back(base(i, j), j);
     return Nearest(&candidates, neighbours);
   };
-  auto gather = [](const Eigen::MatrixXd& from, const std::vector<int>& rows) {
-    Eigen::MatrixXd out(static_cast<Eigen::Index>(rows.size()), from.cols());
-    for (size_t r = 0; r < rows.size(); ++r) out.row(static_cast<Eigen::Index>(r)) = from.row(rows[r]);
-    return out;
-  };
   auto inverse_block = [&](const std::vector<int>& rows) {
     const Eigen::Index b = static_cast<Eigen::Index>(rows.size());
     Eigen::MatrixXd block(b, b);
@@ -292,18 +296,13 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
     std::vector<int> rows = block_of(i);
     rows.insert(rows.begin(), i);
     const Eigen::MatrixXd C = inverse_block(rows);
-    const Eigen::MatrixXd r = C * gather(alpha, rows);
+    const Eigen::MatrixXd r = C * internal::SelectRows(alpha, rows);
     z.row(i) = r.row(0) / std::sqrt(std::max(C(0, 0), noise_floor * noise));
   }
   constexpr int kBatch = 256;
   for (size_t begin = 0; begin < outside.size(); begin += kBatch) {
     const int count = static_cast<int>(std::min<size_t>(kBatch, outside.size() - begin));
-    Eigen::MatrixXd cross = Eigen::MatrixXd::Zero(n, count);
-    for (int c = 0; c < count; ++c) {
-      const int i = outside[begin + c];
-      for (int j = 0; j < n; ++j)
-        if (leverage[j] > 0.5) cross(j, c) = base(j, i);
-    }
+    const Eigen::MatrixXd cross = CrossToInliers(base, leverage, outside, begin, count);
     const Eigen::MatrixXd v = P * cross;
     for (int c = 0; c < count; ++c) {
       const int i = outside[begin + c];
@@ -315,7 +314,7 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
         Eigen::VectorXd vb(static_cast<Eigen::Index>(rows.size()));
         for (size_t r = 0; r < rows.size(); ++r) vb[static_cast<Eigen::Index>(r)] = v(rows[r], c);
         const Eigen::VectorXd w = C * vb;
-        mean -= w.transpose() * gather(alpha, rows);
+        mean -= w.transpose() * internal::SelectRows(alpha, rows);
         explained -= vb.dot(w);
       }
       const double prior = base(i, i);
