@@ -1,6 +1,11 @@
 #include "levgp/kernels/kernel_matrix.h"
 
+#include <algorithm>
+#include <cmath>
+#include <random>
 #include <stdexcept>
+
+#include <Eigen/Cholesky>
 
 #include "kernels/parallel.h"
 #include "levgp/kernels/neighbor_search.h"
@@ -22,13 +27,112 @@ bool SamePattern(const SparseMatrix& a, const SparseMatrix& b) {
   return true;
 }
 
+Eigen::MatrixXd ScaledInputs(const Eigen::MatrixXd& inputs, const Kernel& kernel) {
+  Eigen::MatrixXd scaled = inputs;
+  for (size_t c = 0; c < kernel.input_scales().size(); ++c)
+    scaled.col(static_cast<Eigen::Index>(c)) /= kernel.input_scales()[c];
+  return scaled;
+}
+
+// A seeded subset of `count` of n rows, sorted (partial Fisher-Yates on a fixed engine, so it does
+// not depend on the standard library's distributions).
+std::vector<int> SeededRows(int n, int count, std::uint64_t seed) {
+  std::vector<int> rows(n);
+  for (int i = 0; i < n; ++i) rows[i] = i;
+  std::mt19937_64 engine(seed * 0x9E3779B97F4A7C15ULL + 0x51ED270B27ULL);
+  for (int k = 0; k < count; ++k) {
+    const int pick = k + static_cast<int>(engine() % static_cast<std::uint64_t>(n - k));
+    std::swap(rows[k], rows[pick]);
+  }
+  rows.resize(count);
+  std::sort(rows.begin(), rows.end());
+  return rows;
+}
+
+// Radius whose ball holds about `neighbours` points on average: the median over up to 256 seeded
+// points of the distance to their neighbours-th nearest other point (brute force, O(256 n d)).
+double RadiusForMeanNeighbours(const Eigen::MatrixXd& scaled, double neighbours) {
+  const int n = static_cast<int>(scaled.rows());
+  const int k = std::max(1, std::min(n - 1, static_cast<int>(std::lround(neighbours))));
+  const std::vector<int> probes = SeededRows(n, std::min(n, 256), 7);
+  std::vector<double> radii;
+  std::vector<double> distances(n);
+  for (int a : probes) {
+    for (int b = 0; b < n; ++b) distances[b] = (scaled.row(a) - scaled.row(b)).squaredNorm();
+    // Index k counts the point itself at 0.
+    std::nth_element(distances.begin(), distances.begin() + k, distances.end());
+    radii.push_back(std::sqrt(distances[k]));
+  }
+  std::nth_element(radii.begin(), radii.begin() + radii.size() / 2, radii.end());
+  const double radius = radii[radii.size() / 2];
+  // Slightly beyond the k-th distance, so that the k-th neighbour is inside (strict support).
+  return radius > 0.0 ? radius * (1.0 + 1e-9) : 1e-300;
+}
+
 }  // namespace
 
-KernelMatrix::KernelMatrix(const Eigen::MatrixXd& inputs, Storage storage, int threads)
-    : inputs_(inputs), storage_(storage), threads_(threads) {}
+bool FullScaleOptions::IsValid(std::string* error) const {
+  if (inducing_points < 1) {
+    if (error) *error = "full_scale.inducing_points must be at least 1";
+    return false;
+  }
+  if (!(taper_neighbours >= 1.0 && std::isfinite(taper_neighbours))) {
+    if (error) *error = "full_scale.taper_neighbours must be a finite number >= 1";
+    return false;
+  }
+  return true;
+}
+
+KernelMatrix::KernelMatrix(const Eigen::MatrixXd& inputs, Storage storage, int threads,
+                           const FullScaleOptions& full_scale)
+    : inputs_(inputs), points_(inputs), storage_(storage), threads_(threads),
+      full_scale_(full_scale) {}
+
+double KernelMatrix::BaseEntry(int i, int j) const {
+  const int d = static_cast<int>(points_.cols());
+  if (storage_ == Storage::kDense) return dense_base_(i, j);
+  const double b = kernel_.Evaluate(points_.row(i).data(), points_.row(j).data(), d);
+  if (storage_ == Storage::kSparse) return b;
+  const double q = low_rank_.row(i).dot(low_rank_.row(j));
+  const double t = i == j ? 1.0 : taper_.Evaluate(points_.row(i).data(), points_.row(j).data(), d);
+  return q + (b - q) * t;
+}
+
+void KernelMatrix::FullScaleCross(const Eigen::MatrixXd& test, Eigen::MatrixXd* u,
+                                  SparseMatrix* residual) const {
+  if (storage_ != Storage::kFullScale)
+    throw std::invalid_argument("FullScaleCross needs full-scale storage");
+  const int d = static_cast<int>(points_.cols());
+  const int q = static_cast<int>(test.rows());
+  const int m = static_cast<int>(inducing_.size());
+  const RowMajorMatrix test_points = test;
+  const int threads = internal::ThreadCount(threads_, 20.0 * m * q);
+  Eigen::MatrixXd cross(m, q);
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
+  for (int c = 0; c < q; ++c)
+    for (int a = 0; a < m; ++a)
+      cross(a, c) = kernel_.Evaluate(points_.row(inducing_[a]).data(), test_points.row(c).data(), d);
+  inducing_factor_.triangularView<Eigen::Lower>().solveInPlace(cross);
+  *u = std::move(cross);
+  *residual = CrossNeighborPattern(ScaledInputs(inputs_, kernel_), ScaledInputs(test, kernel_),
+                                   taper_.support_radius(), threads_);
+  const int* outer = residual->outerIndexPtr();
+  const int* inner = residual->innerIndexPtr();
+  double* values = residual->valuePtr();
+#pragma omp parallel for schedule(dynamic, 64) num_threads(threads) if (threads > 1)
+  for (int c = 0; c < q; ++c) {
+    for (int k = outer[c]; k < outer[c + 1]; ++k) {
+      const int j = inner[k];
+      const double* x = points_.row(j).data();
+      const double* t = test_points.row(c).data();
+      const double low = low_rank_.row(j).dot(u->col(c));
+      values[k] = (kernel_.Evaluate(x, t, d) - low) * taper_.Evaluate(x, t, d);
+    }
+  }
+}
 
 long long KernelMatrix::NonZeros() const {
-  if (storage_ == Storage::kSparse) return sparse_base_.nonZeros();
+  if (storage_ != Storage::kDense) return sparse_base_.nonZeros();
   const long long n = inputs_.rows();
   return n * (n + 1) / 2;
 }
@@ -52,6 +156,8 @@ void KernelMatrix::SetKernel(const Kernel& kernel, bool* pattern_changed) {
       }
     }
     changed = !has_kernel_;
+  } else if (storage_ == Storage::kFullScale) {
+    changed = SetFullScaleKernel(kernel);
   } else {
     if (!kernel.IsCompact()) throw std::invalid_argument("sparse kernel matrix needs a compact kernel");
     if (!has_kernel_ || !SameSupport(kernel, kernel_)) {
@@ -75,6 +181,74 @@ void KernelMatrix::SetKernel(const Kernel& kernel, bool* pattern_changed) {
   kernel_ = kernel;
   has_kernel_ = true;
   if (pattern_changed) *pattern_changed = changed;
+}
+
+bool KernelMatrix::SetFullScaleKernel(const Kernel& kernel) {
+  if (kernel.IsCompact())
+    throw std::invalid_argument("the full-scale approximation needs a non-compact base kernel");
+  const int n = rows();
+  const int d = static_cast<int>(inputs_.cols());
+  bool changed = false;
+  if (inducing_.empty()) {
+    const int m = std::max(1, std::min(full_scale_.inducing_points, n / 2));
+    inducing_ = SeededRows(n, std::min(m, n), full_scale_.seed);
+  }
+  const int m = static_cast<int>(inducing_.size());
+  // The taper's support follows the data and the ARD scales only, so a new signal variance or length
+  // scale keeps the pattern (and CHOLMOD's analysis).
+  if (!has_taper_ || taper_.input_scales() != kernel.input_scales()) {
+    const Eigen::MatrixXd scaled = ScaledInputs(inputs_, kernel);
+    const double radius = RadiusForMeanNeighbours(scaled, full_scale_.taper_neighbours);
+    taper_ = Kernel::Wendland(1.0, radius, 0.0, 1);
+    taper_.set_input_scales(kernel.input_scales());
+    SparseMatrix pattern = NeighborPattern(scaled, radius, threads_);
+    changed = !has_taper_ || !SamePattern(pattern, sparse_base_);
+    sparse_base_ = std::move(pattern);
+    has_taper_ = true;
+  }
+  // B_mm + jitter = L L^T; the jitter (relative to the signal variance) keeps L well defined when
+  // inducing points nearly coincide at a long length scale.
+  Eigen::MatrixXd inducing_base(m, m);
+  for (int a = 0; a < m; ++a)
+    for (int b = 0; b <= a; ++b)
+      inducing_base(a, b) = inducing_base(b, a) =
+          kernel.Evaluate(points_.row(inducing_[a]).data(), points_.row(inducing_[b]).data(), d);
+  Eigen::LLT<Eigen::MatrixXd> llt;
+  for (double jitter = 1e-8;; jitter *= 10.0) {
+    Eigen::MatrixXd shifted = inducing_base;
+    shifted.diagonal().array() += jitter * kernel.signal_variance();
+    llt.compute(shifted);
+    if (llt.info() == Eigen::Success || jitter > 1e-2) break;
+  }
+  if (llt.info() != Eigen::Success)
+    throw std::runtime_error("the inducing points' kernel matrix is not positive definite");
+  inducing_factor_ = llt.matrixL();
+  const int threads = internal::ThreadCount(threads_, 20.0 * n * m);
+  Eigen::MatrixXd cross(n, m);
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
+  for (int i = 0; i < n; ++i)
+    for (int a = 0; a < m; ++a)
+      cross(i, a) = kernel.Evaluate(points_.row(i).data(), points_.row(inducing_[a]).data(), d);
+  // U = B_nm L^-T, i.e. U L^T = B_nm.
+  inducing_factor_.transpose().triangularView<Eigen::Upper>().solveInPlace<Eigen::OnTheRight>(cross);
+  low_rank_ = cross;
+  cross.resize(0, 0);
+  const int* outer = sparse_base_.outerIndexPtr();
+  const int* inner = sparse_base_.innerIndexPtr();
+  double* values = sparse_base_.valuePtr();
+  const int entry_threads = internal::ThreadCount(threads_, (20.0 + m) * NonZeros());
+#pragma omp parallel for schedule(dynamic, 64) num_threads(entry_threads) if (entry_threads > 1)
+  for (int j = 0; j < n; ++j) {
+    for (int k = outer[j]; k < outer[j + 1]; ++k) {
+      const int i = inner[k];
+      const double* x = points_.row(i).data();
+      const double* y = points_.row(j).data();
+      const double residual = kernel.Evaluate(x, y, d) - low_rank_.row(i).dot(low_rank_.row(j));
+      // The residual's diagonal is >= 0 in exact arithmetic; rounding may not keep it so.
+      values[k] = i == j ? std::max(0.0, residual) : residual * taper_.Evaluate(x, y, d);
+    }
+  }
+  return changed;
 }
 
 void KernelMatrix::AssembleDense(Modulation modulation, const Eigen::VectorXd& leverage,

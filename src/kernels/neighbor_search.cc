@@ -157,3 +157,79 @@ SparseMatrix NeighborPattern(const Eigen::MatrixXd& points, double radius, int t
 }
 
 }  // namespace levgp
+
+namespace levgp {
+namespace {
+
+// The rows of `points` strictly inside the radius of one query point, with the pruning and the
+// re-test of LowerRadiusResultSet.
+class CrossRadiusResultSet {
+ public:
+  CrossRadiusResultSet(const Eigen::MatrixXd& points, const double* query, double radius,
+                       std::vector<int>* rows)
+      : points_(points), query_(query), radius_(radius),
+        pruning_bound_(radius * radius * (1.0 + 1e-12)), rows_(rows) {}
+
+  bool addPoint(double /*nanoflann_distance*/, int index) {
+    double s2 = 0.0;
+    for (Eigen::Index k = 0; k < points_.cols(); ++k) {
+      const double diff = points_(index, k) - query_[k];
+      s2 += diff * diff;
+    }
+    if (std::sqrt(s2) / radius_ < 1.0) rows_->push_back(index);
+    return true;
+  }
+  double worstDist() const { return pruning_bound_; }
+  size_t size() const { return rows_->size(); }
+  bool full() const { return true; }
+
+ private:
+  const Eigen::MatrixXd& points_;
+  const double* query_;
+  const double radius_;
+  const double pruning_bound_;
+  std::vector<int>* rows_;
+};
+
+}  // namespace
+
+SparseMatrix CrossNeighborPattern(const Eigen::MatrixXd& points, const Eigen::MatrixXd& queries,
+                                  double radius, int threads) {
+  const int n = static_cast<int>(points.rows());
+  const int q = static_cast<int>(queries.rows());
+  const int dim = static_cast<int>(points.cols());
+  SparseMatrix pattern(n, q);
+  if (n == 0 || q == 0 || dim == 0 || !(radius > 0.0)) {
+    pattern.makeCompressed();
+    return pattern;
+  }
+  const PointCloudAdaptor adaptor(points);
+  const KdTree tree(dim, adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(/*leaf_max_size=*/16));
+  const int num_threads = threads > 0 ? threads : omp_get_max_threads();
+  std::vector<std::vector<int>> rows_of(q);
+#pragma omp parallel for schedule(dynamic, 64) num_threads(num_threads)
+  for (int c = 0; c < q; ++c) {
+    std::vector<double> query(dim);
+    for (int k = 0; k < dim; ++k) query[k] = queries(c, k);
+    const nanoflann::SearchParams params(32, 0.0f, false);
+    CrossRadiusResultSet result(points, query.data(), radius, &rows_of[c]);
+    tree.findNeighbors(result, query.data(), params);
+    std::sort(rows_of[c].begin(), rows_of[c].end());
+  }
+  long long nnz = 0;
+  for (const std::vector<int>& rows : rows_of) nnz += static_cast<long long>(rows.size());
+  if (nnz > std::numeric_limits<int>::max())
+    throw std::length_error("CrossNeighborPattern: more non-zeros than an int index can hold");
+  pattern.resizeNonZeros(static_cast<Eigen::Index>(nnz));
+  int* outer = pattern.outerIndexPtr();
+  int* inner = pattern.innerIndexPtr();
+  outer[0] = 0;
+  for (int c = 0; c < q; ++c) {
+    outer[c + 1] = outer[c] + static_cast<int>(rows_of[c].size());
+    std::copy(rows_of[c].begin(), rows_of[c].end(), inner + outer[c]);
+  }
+  std::fill(pattern.valuePtr(), pattern.valuePtr() + nnz, 0.0);
+  return pattern;
+}
+
+}  // namespace levgp

@@ -13,9 +13,33 @@
 #include "kernels/parallel.h"
 #include "kernels/sampled_pairs.h"
 #include "levgp/linalg/dense_cholesky.h"
+#include "levgp/linalg/low_rank_update.h"
 
 namespace levgp {
 namespace {
+
+// q = cos(pi/2 g) and p = sin(pi/2 g) of the smooth modulation, exactly 0 and 1 at binary g.
+void ModulationHalves(const Eigen::VectorXd& leverage, Eigen::VectorXd* q, Eigen::VectorXd* p,
+                      bool* binary) {
+  const Eigen::Index n = leverage.size();
+  q->resize(n);
+  p->resize(n);
+  *binary = true;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double g = leverage[i];
+    if (g == 1.0) {
+      (*q)[i] = 0.0;
+      (*p)[i] = 1.0;
+    } else if (g == 0.0) {
+      (*q)[i] = 1.0;
+      (*p)[i] = 0.0;
+    } else {
+      (*q)[i] = std::cos(0.5 * M_PI * g);
+      (*p)[i] = std::sin(0.5 * M_PI * g);
+      *binary = false;
+    }
+  }
+}
 
 constexpr double kLog2Pi = 1.8378770664093454836;
 // Fixed work partitions of the gradient loops (see ForEachEntry): results do not depend on the
@@ -86,6 +110,9 @@ bool LikelihoodOptions::IsValid(std::string* error) const {
   if (probes < 2) return fail("probes must be at least 2 (the standard error needs two)");
   if (threads < 0) return fail("threads must be non-negative (0 = OpenMP default)");
   if (!(max_memory_bytes >= 0.0)) return fail("max_memory_bytes must be >= 0 (0 = default share)");
+  if (full_scale_above < 0) return fail("full_scale_above must be non-negative");
+  std::string full_scale_error;
+  if (!full_scale.IsValid(&full_scale_error)) return fail(full_scale_error);
   return true;
 }
 
@@ -118,6 +145,14 @@ double EstimateMemoryBytes(const Eigen::MatrixXd& inputs, int num_outputs, const
   // Per-sample arrays: inputs (two copies, one row-major), outputs and alpha, leverages, gradients.
   const double per_sample = 8.0 * n * (2.0 * d + 3.0 * m + 8.0);
   if (chosen == KernelMatrix::Storage::kDense) return per_sample + 4.0 * 8.0 * n * n;
+  if (chosen == KernelMatrix::Storage::kFullScale) {
+    // U, then W, Z = A^-1 W and V (n x 2m each) while the low rank is set, and the taper's pattern
+    // (taper_neighbours per sample) with its factor, as on the sparse path.
+    const double rank = std::min<double>(options.full_scale.inducing_points, std::floor(n / 2.0));
+    const double nnz = n * (1.0 + 0.5 * options.full_scale.taper_neighbours);
+    const double fill = 3.0 + std::log2(std::max(2.0, n));
+    return per_sample + 8.0 * n * rank * 7.0 + 4.0 * 12.0 * nnz + 12.0 * fill * nnz;
+  }
   // Share of off-diagonal pairs inside the support from up to 200 x 200 sampled pairs; one hit is
   // added so that a sample without hits does not promise a diagonal K.
   const int cols = static_cast<int>(inputs.cols());
@@ -166,6 +201,10 @@ bool CheckMemory(const Eigen::MatrixXd& inputs, int num_outputs, const Kernel& k
 
 KernelMatrix::Storage ChooseStorage(const Eigen::MatrixXd& inputs, const Kernel& kernel,
                                     const LikelihoodOptions& options) {
+  if (options.solver == SolverType::kFullScale) return KernelMatrix::Storage::kFullScale;
+  if (!kernel.IsCompact() && options.solver == SolverType::kAuto &&
+      inputs.rows() > options.full_scale_above)
+    return KernelMatrix::Storage::kFullScale;
   if (options.solver == SolverType::kDense || !kernel.IsCompact())
     return KernelMatrix::Storage::kDense;
   if (options.solver == SolverType::kCholmod) return KernelMatrix::Storage::kSparse;
@@ -190,9 +229,21 @@ MarginalLikelihood::MarginalLikelihood(const Eigen::MatrixXd& inputs,
     : outputs_(outputs),
       modulation_(modulation),
       options_(options),
-      matrix_(inputs, ChooseStorage(inputs, kernel, options), options.threads) {
-  factorization_ = Factorization::Create(is_sparse() ? SolverType::kCholmod : SolverType::kDense);
+      matrix_(inputs, ChooseStorage(inputs, kernel, options), options.threads,
+              options.full_scale) {
+  factorization_ = Factorization::Create(is_full_scale() ? SolverType::kFullScale
+                                         : is_sparse()   ? SolverType::kCholmod
+                                                         : SolverType::kDense);
   SetKernel(kernel, &setup_error_);
+  if (is_full_scale() && modulation != Modulation::kSmooth && setup_error_.empty()) {
+    // The linear modulation 1 - |g_i - g_j| does not factor into per-sample terms, so M o Q
+    // would not stay low rank.
+    setup_error_ = "the full-scale approximation needs the smooth modulation";
+  }
+}
+
+const char* MarginalLikelihood::solver_name() const {
+  return is_full_scale() ? "full-scale" : (is_sparse() ? "cholmod" : "dense");
 }
 
 MarginalLikelihood::~MarginalLikelihood() = default;
@@ -207,6 +258,9 @@ bool MarginalLikelihood::SetKernel(const Kernel& kernel, std::string* error) {
     return fail("invalid kernel: " + invalid);
   if (is_sparse() && !kernel.IsCompact())
     return fail("the sparse path needs a compact (Wendland) kernel");
+  if (is_full_scale() && kernel.IsCompact())
+    return fail("the full-scale approximation needs a non-compact kernel (se); a Wendland kernel "
+                "is sparse already (solver cholmod)");
   factorized_leverage_.resize(0);
   try {
     bool pattern_changed = false;
@@ -223,7 +277,7 @@ bool MarginalLikelihood::SetKernel(const Kernel& kernel, std::string* error) {
 
 bool MarginalLikelihood::FactorizeAt(const Eigen::VectorXd& leverage, double* jitter,
                                      std::string* error) {
-  if (!is_sparse()) {
+  if (is_dense()) {
     Eigen::MatrixXd K;
     matrix_.AssembleDense(modulation_, leverage, &K);
     return FactorizeDenseWithJitter(static_cast<DenseCholesky*>(factorization_.get()), &K, jitter,
@@ -234,7 +288,15 @@ bool MarginalLikelihood::FactorizeAt(const Eigen::VectorXd& leverage, double* ji
     if (!factorization_->AnalyzePattern(sparse_K_, error)) return false;
     analyzed_ = true;
   }
-  return FactorizeWithJitter(factorization_.get(), sparse_K_, jitter, error);
+  if (!FactorizeWithJitter(factorization_.get(), sparse_K_, jitter, error)) return false;
+  if (!is_full_scale()) return true;
+  // M o Q = [qU, pU][qU, pU]^T. At binary leverages every sample is in one half only, and the
+  // sparse part couples no two samples of different halves (M = 0 there).
+  std::vector<Eigen::VectorXd> weights(2);
+  bool binary = true;
+  ModulationHalves(leverage, &weights[0], &weights[1], &binary);
+  return static_cast<LowRankUpdatedCholesky*>(factorization_.get())
+      ->SetLowRank(matrix_.low_rank(), weights, binary, error);
 }
 
 bool MarginalLikelihood::Evaluate(const Eigen::VectorXd& leverage, bool want_leverage_gradient,
@@ -296,6 +358,19 @@ bool MarginalLikelihood::EvaluateUnguarded(const Eigen::VectorXd& leverage,
     return false;
   }
   if (!want_leverage_gradient && !want_hyper_gradient) return true;
+  if (is_full_scale()) {
+    if (want_hyper_gradient) {
+      if (error) {
+        *error = "hyperparameter gradients of the full-scale model are not available: its "
+                 "hyperparameters are fitted by the exact GP on a subsample "
+                 "(hyperparameter_subsample)";
+      }
+      return false;
+    }
+    ExactGradients(leverage, true, false, result);
+    FullScaleLowRankGradient(leverage, &result->leverage_gradient);
+    return true;
+  }
   if (options_.gradient == GradientMethod::kStochastic) {
     StochasticGradients(leverage, want_leverage_gradient, want_hyper_gradient, result);
   } else {
@@ -324,7 +399,7 @@ void ForEachEntry(const KernelMatrix& matrix, Modulation modulation, const Eigen
   const Kernel& kernel = matrix.kernel();
   const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> points =
       matrix.inputs();
-  const bool sparse = matrix.storage() == KernelMatrix::Storage::kSparse;
+  const bool sparse = matrix.storage() != KernelMatrix::Storage::kDense;
   const int* outer = sparse ? matrix.sparse_base().outerIndexPtr() : nullptr;
   const int* inner = sparse ? matrix.sparse_base().innerIndexPtr() : nullptr;
   const double* base = sparse ? matrix.sparse_base().valuePtr() : nullptr;
@@ -375,12 +450,12 @@ void MarginalLikelihood::ExactGradients(const Eigen::VectorXd& leverage, bool wa
       options_.threads, (want_hyper ? 50.0 : 10.0) * matrix_.NonZeros() * num_outputs());
   Eigen::MatrixXd inverse_dense;
   SparseMatrix inverse_subset;
-  if (is_sparse()) {
+  if (!is_dense()) {
     inverse_subset = factorization_->SparseInverseSubset();
   } else {
     inverse_dense = static_cast<const DenseCholesky&>(*factorization_).Inverse();
   }
-  const double* inverse_values = is_sparse() ? inverse_subset.valuePtr() : nullptr;
+  const double* inverse_values = is_dense() ? nullptr : inverse_subset.valuePtr();
   const int parts = kExactGradientParts;
   Eigen::MatrixXd leverage_parts = Eigen::MatrixXd::Zero(want_leverage ? n : 0, parts);
   Eigen::MatrixXd hyper_parts = Eigen::MatrixXd::Zero(num_hyper, parts);
@@ -476,6 +551,82 @@ void MarginalLikelihood::StochasticGradients(const Eigen::VectorXd& leverage, bo
   if (want_hyper)
     finish(hyper_data, hyper_trace_parts, &result->log_hyper_gradient,
            &result->log_hyper_gradient_stderr);
+}
+
+void MarginalLikelihood::FullScaleLowRankGradient(const Eigen::VectorXd& leverage,
+                                                  Eigen::VectorXd* leverage_gradient) const {
+  // The low-rank part of Eq. (8): with Wt = 1/2 alpha alpha^T - m/2 K^-1 and
+  // dM_kj/dg_k = (pi/2)(q_k p_j - p_k q_j),
+  //   2 sum_j Wt_kj dM_kj Q_kj = pi [q_k U_k . (Wt pU)_k - p_k U_k . (Wt qU)_k],
+  // Wt pU = 1/2 alpha (alpha^T pU) - m/2 K^-1 pU, from K^-1 [qU, pU] of the factorisation.
+  const RowMajorMatrix& U = matrix_.low_rank();
+  const double m = num_outputs();
+  Eigen::VectorXd q, p;
+  bool binary = true;
+  ModulationHalves(leverage, &q, &p, &binary);
+  const std::vector<Eigen::MatrixXd> solved =
+      static_cast<const LowRankUpdatedCholesky&>(*factorization_).InverseTimesBlocks();
+  auto weighted = [&](const Eigen::VectorXd& w, const Eigen::MatrixXd& inverse_times) {
+    Eigen::MatrixXd e = 0.5 * alpha_ * (alpha_.transpose() * (w.asDiagonal() * U));
+    if (inverse_times.size() != 0) e -= 0.5 * m * inverse_times;
+    return Eigen::VectorXd((U.array() * e.array()).rowwise().sum());
+  };
+  const Eigen::VectorXd with_p = weighted(p, solved[1]);
+  const Eigen::VectorXd with_q = weighted(q, solved[0]);
+  *leverage_gradient += M_PI * (q.cwiseProduct(with_p) - p.cwiseProduct(with_q));
+}
+
+bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::MatrixXd* mean,
+                                          Eigen::VectorXd* variance, std::string* error) const {
+  // Test points have g = 1, so M(1, g_j) = p_j and k_t = pU u_t + rho_t with rho_t the tapered
+  // residual cross times p. Mean k_t^T alpha. Variance
+  //   B_tt - k_t^T K^-1 k_t = B_tt - u^T H u - 2 rho^T Y u - rho^T A^-1 rho + |V^T rho|^2,
+  // H = (pU)^T Y, Y = K^-1 pU, K^-1 = A^-1 - V V^T.
+  if (!is_full_scale() || factorized_leverage_.size() != num_samples()) {
+    if (error) *error = "FullScalePredict needs a factorised full-scale model";
+    return false;
+  }
+  const auto& factorization = static_cast<const LowRankUpdatedCholesky&>(*factorization_);
+  const RowMajorMatrix& U = matrix_.low_rank();
+  const int n = num_samples();
+  const int d = static_cast<int>(test.cols());
+  Eigen::VectorXd q, p;
+  bool binary = true;
+  ModulationHalves(factorized_leverage_, &q, &p, &binary);
+  const Eigen::MatrixXd pU = p.asDiagonal() * U;
+  const Eigen::MatrixXd projected_alpha = pU.transpose() * alpha_;  // m x outputs
+  const Eigen::MatrixXd Y = variance ? factorization.InverseTimesBlocks()[1] : Eigen::MatrixXd();
+  const Eigen::MatrixXd H =
+      variance && Y.size() != 0 ? Eigen::MatrixXd(pU.transpose() * Y) : Eigen::MatrixXd();
+  const int q_test = static_cast<int>(test.rows());
+  mean->resize(q_test, num_outputs());
+  if (variance) variance->resize(q_test);
+  constexpr int kBatch = 512;
+  const RowMajorMatrix points = test;
+  for (int begin = 0; begin < q_test; begin += kBatch) {
+    const int count = std::min(kBatch, q_test - begin);
+    Eigen::MatrixXd u;
+    SparseMatrix rho;
+    matrix_.FullScaleCross(test.middleRows(begin, count), &u, &rho);
+    rho = p.asDiagonal() * rho;
+    mean->middleRows(begin, count) = u.transpose() * projected_alpha;
+    mean->middleRows(begin, count) += rho.transpose() * alpha_;
+    if (!variance) continue;
+    const Eigen::MatrixXd rho_dense = rho;
+    const Eigen::MatrixXd sparse_solved = factorization.SolveSparsePart(rho_dense);
+    const Eigen::MatrixXd Vt_rho = factorization.correction().transpose() * rho_dense;
+    for (int c = 0; c < count; ++c) {
+      const double* x = points.row(begin + c).data();
+      double explained = rho_dense.col(c).dot(sparse_solved.col(c)) - Vt_rho.col(c).squaredNorm();
+      if (H.size() != 0) {
+        explained += u.col(c).dot(H * u.col(c));
+        explained += 2.0 * (rho.col(c).transpose() * Y).dot(u.col(c).transpose());
+      }
+      (*variance)[begin + c] = std::max(0.0, kernel().Evaluate(x, x, d) - explained);
+    }
+  }
+  (void)n;
+  return true;
 }
 
 }  // namespace levgp

@@ -5,6 +5,7 @@
 
 #include "levgp/linalg/cholmod_cholesky.h"
 #include "levgp/linalg/dense_cholesky.h"
+#include "levgp/linalg/low_rank_update.h"
 
 namespace levgp {
 
@@ -14,6 +15,8 @@ const char* ToString(SolverType type) {
       return "dense";
     case SolverType::kCholmod:
       return "cholmod";
+    case SolverType::kFullScale:
+      return "full-scale";
     default:
       return "auto";
   }
@@ -24,6 +27,8 @@ bool FromString(const std::string& text, SolverType* type) {
     *type = SolverType::kDense;
   } else if (text == "cholmod") {
     *type = SolverType::kCholmod;
+  } else if (text == "full-scale") {
+    *type = SolverType::kFullScale;
   } else if (text == "auto") {
     *type = SolverType::kAuto;
   } else {
@@ -34,6 +39,7 @@ bool FromString(const std::string& text, SolverType* type) {
 
 std::unique_ptr<Factorization> Factorization::Create(SolverType type) {
   if (type == SolverType::kCholmod) return std::make_unique<CholmodCholesky>();
+  if (type == SolverType::kFullScale) return std::make_unique<LowRankUpdatedCholesky>();
   return std::make_unique<DenseCholesky>();
 }
 

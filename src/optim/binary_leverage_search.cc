@@ -30,7 +30,6 @@ double OutputVariance(const Eigen::MatrixXd& y) {
   return v > 0.0 && std::isfinite(v) ? v : 1.0;
 }
 
-using RowMajorMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 // The predictive quantities of one round at binary g (K block diagonal, S = {g = 1}, O = {g = 0}).
 struct RoundState {

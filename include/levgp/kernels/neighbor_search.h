@@ -16,6 +16,12 @@ namespace levgp {
 LEVGP_EXPORT SparseMatrix NeighborPattern(const Eigen::MatrixXd& points, double radius,
                                           int threads = 0);
 
+/// Cross pattern (values zero): column q holds, in increasing order, the rows of `points` closer than
+/// `radius` to row q of `queries` (both in the same coordinates). points.rows() x queries.rows().
+LEVGP_EXPORT SparseMatrix CrossNeighborPattern(const Eigen::MatrixXd& points,
+                                               const Eigen::MatrixXd& queries, double radius,
+                                               int threads = 0);
+
 }  // namespace levgp
 
 #endif  // LEVGP_KERNELS_NEIGHBOR_SEARCH_H_

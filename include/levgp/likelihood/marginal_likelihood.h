@@ -34,10 +34,16 @@ LEVGP_EXPORT bool FromString(const std::string& text, GradientMethod* method);
 
 /// Solver, gradient method and threads of a MarginalLikelihood.
 struct LEVGP_EXPORT LikelihoodOptions {
-  /// kAuto: dense for the squared exponential, for n < dense_below, or when the pattern of K holds more
-  /// than a share max_sparse_density of all entries; CHOLMOD otherwise.
+  /// kAuto: a compact kernel is dense for n < dense_below or when the pattern of K holds more than
+  /// a share max_sparse_density of all entries, CHOLMOD otherwise; a non-compact one (the squared
+  /// exponential) is dense up to full_scale_above samples and the full-scale approximation beyond.
   SolverType solver = SolverType::kAuto;
   int dense_below = 1500;
+  /// A dense SE fit of 5,000 samples takes about 20 s and 0.8 GB; one of 20,000 would take 16x the
+  /// memory and 64x the time, where the full-scale model stays within a few percent of it.
+  int full_scale_above = 5000;
+  /// Inducing points and taper of kFullScale.
+  FullScaleOptions full_scale;
   double max_sparse_density = 0.25;
   GradientMethod gradient = GradientMethod::kExact;
   /// Probe vectors per evaluation for kStochastic; the standard error falls as 1/sqrt(probes).
@@ -99,7 +105,22 @@ class LEVGP_EXPORT MarginalLikelihood {
   int num_outputs() const { return static_cast<int>(outputs_.cols()); }
   const Kernel& kernel() const { return matrix_.kernel(); }
   Modulation modulation() const { return modulation_; }
+  /// CHOLMOD on a compact kernel's pattern.
   bool is_sparse() const { return matrix_.storage() == KernelMatrix::Storage::kSparse; }
+  bool is_dense() const { return matrix_.storage() == KernelMatrix::Storage::kDense; }
+  /// The full-scale approximation (low rank + tapered residual). Its leverage gradient is exact;
+  /// hyperparameter gradients are not available (its hyperparameters are fitted by the exact GP on
+  /// a subsample), and GradientMethod::kStochastic is treated as kExact.
+  bool is_full_scale() const { return matrix_.storage() == KernelMatrix::Storage::kFullScale; }
+  /// "dense", "cholmod" or "full-scale".
+  const char* solver_name() const;
+
+  /// Full-scale storage: the predictive mean (q x m, outputs as given, no offset) and, when
+  /// variance is not null, the latent variance at `test` points (g = 1) under the leverages of
+  /// the last successful Evaluate. The variance costs one sparse solve per test point, in
+  /// batches. Returns false (with *error) when nothing is factorised.
+  bool FullScalePredict(const Eigen::MatrixXd& test, Eigen::MatrixXd* mean,
+                        Eigen::VectorXd* variance, std::string* error) const;
   const KernelMatrix& kernel_matrix() const { return matrix_; }
   const FactorizationStats& factorization_stats() const { return factorization_->stats(); }
   int evaluations() const { return evaluations_; }
@@ -111,6 +132,8 @@ class LEVGP_EXPORT MarginalLikelihood {
   bool FactorizeAt(const Eigen::VectorXd& leverage, double* jitter, std::string* error);
   void ExactGradients(const Eigen::VectorXd& leverage, bool want_leverage, bool want_hyper,
                       LikelihoodEvaluation* result) const;
+  void FullScaleLowRankGradient(const Eigen::VectorXd& leverage,
+                                Eigen::VectorXd* leverage_gradient) const;
   void StochasticGradients(const Eigen::VectorXd& leverage, bool want_leverage, bool want_hyper,
                            LikelihoodEvaluation* result) const;
 

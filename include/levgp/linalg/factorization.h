@@ -21,9 +21,12 @@ enum class SolverType {
   kDense,    ///< LAPACK Cholesky on a dense matrix: the reference, and fastest for small n.
   kCholmod,  ///< CHOLMOD supernodal Cholesky on the sparse pattern of a compact kernel.
   kAuto,     ///< Dense for small n or a nearly dense factor, CHOLMOD otherwise.
+  /// Full-scale approximation of a non-compact kernel (low rank plus a tapered residual, CHOLMOD
+  /// and the Woodbury identity; kernel_matrix.h).
+  kFullScale,
 };
 LEVGP_EXPORT const char* ToString(SolverType type);
-/// Accepts "dense", "cholmod", "auto".
+/// Accepts "dense", "cholmod", "auto", "full-scale".
 LEVGP_EXPORT bool FromString(const std::string& text, SolverType* type);
 
 /// What a factorisation did, for Summaries and benchmarks.

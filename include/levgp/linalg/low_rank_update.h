@@ -1,0 +1,71 @@
+// K = A + W W^T: a sparse A factorised by CHOLMOD and a dense low-rank W, by the Woodbury identity
+// and the determinant lemma. This is the linear algebra of the full-scale approximation
+// (kernel_matrix.h), where W = [diag(w_1) U, diag(w_2) U] for the two halves of the smooth
+// leverage modulation.
+//
+// With Z = A^-1 W and G = I + W^T Z = L_G L_G^T:
+//   K^-1 = A^-1 - V V^T,  V = Z L_G^-T;      log det K = log det A + log det G.
+// Only V (n x rank) is kept, so a solve costs one CHOLMOD solve plus two thin products.
+#ifndef LEVGP_LINALG_LOW_RANK_UPDATE_H_
+#define LEVGP_LINALG_LOW_RANK_UPDATE_H_
+
+#include "levgp/export.h"
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "levgp/kernels/kernel_matrix.h"
+#include "levgp/linalg/cholmod_cholesky.h"
+#include "levgp/linalg/factorization.h"
+
+namespace levgp {
+
+/// Factorization of A + W W^T with W = [diag(weights[0]) U, diag(weights[1]) U, ...].
+class LEVGP_EXPORT LowRankUpdatedCholesky : public Factorization {
+ public:
+  LowRankUpdatedCholesky();
+  ~LowRankUpdatedCholesky() override;
+
+  /// The sparse part A: analysed once per pattern, factorised per leverage (the low-rank part is
+  /// then unset until SetLowRank).
+  bool AnalyzePattern(const SparseMatrix& lower, std::string* error) override;
+  bool Factorize(const SparseMatrix& lower, std::string* error) override;
+
+  /// Sets W from U (n x m) and one weight vector per block; blocks whose weights are all zero are
+  /// dropped. disjoint: every row has a non-zero weight in at most one block and A couples no two
+  /// rows of different blocks (the smooth modulation at binary leverages), so one solve with the
+  /// sum of the blocks gives all of Z. Returns false when G is not positive definite.
+  bool SetLowRank(const RowMajorMatrix& U, const std::vector<Eigen::VectorXd>& weights,
+                  bool disjoint, std::string* error);
+
+  /// K^-1 rhs.
+  Eigen::MatrixXd Solve(const Eigen::MatrixXd& rhs) const override;
+  /// A^-1 rhs (the sparse part alone).
+  Eigen::MatrixXd SolveSparsePart(const Eigen::MatrixXd& rhs) const;
+  double LogDeterminant() const override;
+  /// K^-1 on the pattern of A: (A^-1)_ij - V_i . V_j.
+  SparseMatrix SparseInverseSubset() const override;
+  Eigen::VectorXd InverseDiagonal() const override;
+  const FactorizationStats& stats() const override;
+
+  /// K^-1 diag(weights[b]) U for every block b given to SetLowRank (empty for a dropped block).
+  std::vector<Eigen::MatrixXd> InverseTimesBlocks() const;
+  /// V (n x rank): K^-1 = A^-1 - V V^T.
+  const Eigen::MatrixXd& correction() const { return V_; }
+
+ private:
+  CholmodCholesky sparse_;
+  Eigen::MatrixXd V_;
+  Eigen::MatrixXd G_factor_;       ///< L_G (rank x rank, lower).
+  std::vector<int> block_of_rank_; ///< Block given to SetLowRank for each kept block, in order.
+  int blocks_given_ = 0;
+  int block_size_ = 0;
+  double log_det_G_ = 0.0;
+};
+
+}  // namespace levgp
+
+#endif  // LEVGP_LINALG_LOW_RANK_UPDATE_H_
