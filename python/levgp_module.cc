@@ -63,7 +63,7 @@ StartRule ParseStart(const std::string& t) {
   return ParseEnum<StartRule>(t, "start rule", "residual, jitter or given");
 }
 SolverType ParseSolver(const std::string& t) {
-  return ParseEnum<SolverType>(t, "solver", "dense, cholmod or auto");
+  return ParseEnum<SolverType>(t, "solver", "dense, cholmod, full-scale or auto");
 }
 GradientMethod ParseGradient(const std::string& t) {
   return ParseEnum<GradientMethod>(t, "gradient method", "exact or stochastic");
@@ -472,7 +472,20 @@ void DefineModule(py::module_& m) {
       .def_property(
           "solver", [](const Options& o) { return std::string(ToString(o.likelihood.solver)); },
           [](Options& o, const std::string& t) { o.likelihood.solver = ParseSolver(t); },
-          "'auto' (default), 'dense' or 'cholmod'.")
+          "'auto' (default: se dense up to full_scale_above samples, full-scale beyond), "
+          "'dense', 'cholmod' or 'full-scale'.")
+      .def_property(
+          "inducing_points", [](const Options& o) { return o.likelihood.full_scale.inducing_points; },
+          [](Options& o, int v) { o.likelihood.full_scale.inducing_points = v; },
+          "Full-scale approximation: inducing points of the low rank (400).")
+      .def_property(
+          "taper_neighbours", [](const Options& o) { return o.likelihood.full_scale.taper_neighbours; },
+          [](Options& o, double v) { o.likelihood.full_scale.taper_neighbours = v; },
+          "Full-scale approximation: mean neighbours inside the taper (50).")
+      .def_property(
+          "full_scale_above", [](const Options& o) { return o.likelihood.full_scale_above; },
+          [](Options& o, int v) { o.likelihood.full_scale_above = v; },
+          "auto: the SE kernel is dense up to this many samples, full-scale beyond (5000).")
       .def_property(
           "threads", [](const Options& o) { return o.likelihood.threads; },
           [](Options& o, int v) { o.likelihood.threads = v; }, "OpenMP threads (0 = default).")
@@ -663,6 +676,9 @@ void DefineModule(py::module_& m) {
       .def_property_readonly("kernel",
                              [](const MarginalLikelihood& l) { return Kernel(l.kernel()); })
       .def_property_readonly("is_sparse", &MarginalLikelihood::is_sparse)
+      .def_property_readonly("solver", [](const MarginalLikelihood& l) {
+        return std::string(l.solver_name());
+      })
       .def_property_readonly("num_samples", &MarginalLikelihood::num_samples)
       .def_property_readonly("num_outputs", &MarginalLikelihood::num_outputs);
 

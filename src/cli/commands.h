@@ -32,12 +32,16 @@ struct DataArgs {
   std::string data;
   std::string inputs;
   std::string outputs;
-  /// "auto": wendland when --hyper names a radius or above kAutoWendlandAbove samples, else se.
+  /// "auto": wendland when --hyper names a radius or --solver is cholmod, else se (dense up to
+  /// LikelihoodOptions::full_scale_above samples, the full-scale approximation beyond).
   std::string kernel = "auto";
   std::string hyper;
   std::string leverage_column;
   std::string modulation = "smooth";
   std::string solver = "auto";
+  /// --inducing and --taper-neighbours of the full-scale approximation (FullScaleOptions).
+  int inducing = FullScaleOptions().inducing_points;
+  double taper_neighbours = FullScaleOptions().taper_neighbours;
   /// One length scale per input dimension (hyperparameters scale1..scaleD in --hyper).
   bool ard = false;
   /// --max-memory: "2G", "512M", "1.5GiB", "unlimited"; empty: the library default.
@@ -67,6 +71,9 @@ struct LoadedData {
 /// Reads the CSV, selects the columns and parses the enum flags. On failure prints the error and
 /// returns false; the exit code is then kExitUsage.
 bool LoadData(const DataArgs& args, LoadedData* data);
+
+/// Sets the full-scale approximation's options from --inducing and --taper-neighbours.
+void ApplyFullScaleFlags(const DataArgs& args, LikelihoodOptions* options);
 
 /// Applies a --hyper spec ("g2=1,l2=0.04,w2=0.01"; Wendland:
 /// "g2=..,radius=..,w2=..[,smoothness=k]") to *kernel, whose type decides the accepted keys. With
@@ -147,7 +154,6 @@ int RunFit(const FitArgs& args);
 /// Exit code of a fit stopped by SIGINT or SIGTERM (128 + SIGINT, as shells report it).
 inline constexpr int kExitInterrupted = 130;
 /// Above this many samples `--kernel auto` (the default) takes the compact Wendland kernel.
-inline constexpr int kAutoWendlandAbove = 2000;
 
 struct PredictArgs {
   std::string model;

@@ -124,7 +124,8 @@ bool LoadData(const DataArgs& args, LoadedData* data) {
   }
   if (!FromString(args.solver, &data->solver)) {
     Fail(kExitUsage,
-         "--solver: unknown solver '" + args.solver + "' (expected dense, cholmod or auto)");
+         "--solver: unknown solver '" + args.solver +
+             "' (expected dense, cholmod, full-scale or auto)");
     return false;
   }
   if (!ParseColumnList("--inputs", args.inputs, &data->input_names, &error) ||
@@ -140,10 +141,11 @@ bool LoadData(const DataArgs& args, LoadedData* data) {
   }
   const int n = data->table.num_rows();
   if (args.kernel == "auto") {
-    // A dense SE fit of 20,000 samples would run for hours where the compact kernel takes minutes.
+    // The SE kernel at every size: dense while that is quick, the full-scale approximation beyond
+    // (a compact kernel alone errs 3-5x the exact GP on smooth fields; docs/sparse_accuracy.md).
+    // A radius in --hyper or the CHOLMOD solver ask for the compact kernel.
     const bool radius = HyperSpecNames(args.hyper, "radius");
-    const bool length = HyperSpecNames(args.hyper, "l2");
-    data->kernel_type = radius || (!length && n > kAutoWendlandAbove)
+    data->kernel_type = radius || data->solver == SolverType::kCholmod
                             ? KernelType::kWendland
                             : KernelType::kSquaredExponential;
   }
@@ -169,6 +171,11 @@ bool LoadData(const DataArgs& args, LoadedData* data) {
     }
   }
   return true;
+}
+
+void ApplyFullScaleFlags(const DataArgs& args, LikelihoodOptions* options) {
+  options->full_scale.inducing_points = args.inducing;
+  options->full_scale.taper_neighbours = args.taper_neighbours;
 }
 
 bool ApplyHyperSpec(const std::string& spec, bool require_all, Kernel* kernel, std::string* error) {

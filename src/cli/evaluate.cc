@@ -28,6 +28,7 @@ int RunEvaluate(const EvaluateArgs& args) {
 
   LikelihoodOptions options;
   options.solver = data.solver;
+  ApplyFullScaleFlags(args.data, &options);
   options.probes = args.probes;
   options.seed = args.seed;
   if (!FromString(args.gradient, &options.gradient)) {
@@ -43,7 +44,8 @@ int RunEvaluate(const EvaluateArgs& args) {
   MarginalLikelihood likelihood(data.inputs, data.outputs, kernel, data.modulation, options);
   LikelihoodEvaluation evaluation;
   if (!likelihood.Evaluate(data.leverage, /*want_leverage_gradient=*/true,
-                           /*want_hyper_gradient=*/true, &evaluation, &error)) {
+                           /*want_hyper_gradient=*/!likelihood.is_full_scale(), &evaluation,
+                           &error)) {
     return Fail(kExitFailure, "evaluation failed: " + error);
   }
   if (evaluation.jitter > 0.0) {
@@ -79,7 +81,7 @@ int RunEvaluate(const EvaluateArgs& args) {
       .Add("gradient", gradient)
       .Add("n", likelihood.num_samples())
       .Add("outputs", likelihood.num_outputs())
-      .Add("solver", likelihood.is_sparse() ? "cholmod" : "dense")
+      .Add("solver", likelihood.solver_name())
       .Add("gradient_method", ToString(options.gradient))
       .Add("kernel", ToString(kernel.type()))
       .Add("modulation", ToString(data.modulation))

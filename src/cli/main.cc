@@ -22,8 +22,8 @@ void AddDataFlags(CLI::App* command, DataArgs* data, bool hyper_required) {
   command->add_option("--outputs", data->outputs, "Output columns, comma separated (y or y1,y2)")
       ->required();
   command->add_option("--kernel", data->kernel,
-                      "Base kernel: auto (wendland when --hyper has radius= or above 2000 samples, "
-                      "else se) | se | wendland")
+                      "Base kernel: auto (wendland when --hyper has radius= or --solver is "
+                      "cholmod, else se) | se | wendland")
       ->check(CLI::IsMember({"auto", "se", "wendland"}))
       ->capture_default_str();
   auto* hyper = command->add_option(
@@ -38,8 +38,18 @@ void AddDataFlags(CLI::App* command, DataArgs* data, bool hyper_required) {
   command->add_flag("--ard", data->ard,
                     "One scale per input dimension (ARD): --hyper keys scale1..scaleD, all 1 "
                     "by default, fitted with the other hyperparameters");
-  command->add_option("--solver", data->solver, "Factorisation: dense | cholmod | auto")
-      ->check(CLI::IsMember({"dense", "cholmod", "auto"}))
+  command->add_option("--solver", data->solver,
+                      "Factorisation: auto (se: dense up to 5000 samples, full-scale beyond; "
+                      "wendland: dense or cholmod) | dense | cholmod | full-scale")
+      ->check(CLI::IsMember({"dense", "cholmod", "full-scale", "auto"}))
+      ->capture_default_str();
+  command->add_option("--inducing", data->inducing,
+                      "Full-scale approximation: inducing points of its low-rank part")
+      ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
+  command->add_option("--taper-neighbours", data->taper_neighbours,
+                      "Full-scale approximation: mean neighbours inside its taper")
+      ->check(CLI::Range(1.0, 100000.0))
       ->capture_default_str();
   command->add_option("--max-memory", data->max_memory,
                       "Refuse problems whose estimated memory exceeds this (e.g. 2G, 512M, "

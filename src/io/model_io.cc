@@ -275,13 +275,30 @@ bool LoadFromDocument(const std::string& path, const Json& document,
   if (!reader.String(*likelihood, "solver", "likelihood", &solver_text)) return false;
   if (!FromString(solver_text, &options.likelihood.solver)) {
     return reader.Fail("field 'likelihood.solver' is '" + solver_text +
-                       "', expected 'dense', 'cholmod' or 'auto'");
+                       "', expected 'dense', 'cholmod', 'full-scale' or 'auto'");
   }
   if (!reader.Integer(*likelihood, "dense_below", "likelihood", &options.likelihood.dense_below) ||
       !reader.Number(*likelihood, "max_sparse_density", "likelihood",
                      &options.likelihood.max_sparse_density) ||
       !reader.Integer(*likelihood, "threads", "likelihood", &options.likelihood.threads)) {
     return false;
+  }
+  // The full-scale fields came with format 3's successors; older files take the defaults.
+  if (likelihood->contains("full_scale_above")) {
+    int seed = static_cast<int>(options.likelihood.full_scale.seed);
+    if (!reader.Integer(*likelihood, "full_scale_above", "likelihood",
+                        &options.likelihood.full_scale_above) ||
+        !reader.Integer(*likelihood, "inducing_points", "likelihood",
+                        &options.likelihood.full_scale.inducing_points) ||
+        !reader.Number(*likelihood, "taper_neighbours", "likelihood",
+                       &options.likelihood.full_scale.taper_neighbours) ||
+        !reader.Integer(*likelihood, "full_scale_seed", "likelihood", &seed)) {
+      return false;
+    }
+    options.likelihood.full_scale.seed = static_cast<std::uint64_t>(seed);
+    std::string full_scale_error;
+    if (!options.likelihood.full_scale.IsValid(&full_scale_error))
+      return reader.Fail("field 'likelihood': " + full_scale_error);
   }
 
   // Column names and training data.
@@ -381,7 +398,11 @@ bool SaveModel(const LeveragedGP& model, const ModelMetadata& meta, const std::s
     document["likelihood"] = {{"solver", ToString(options.likelihood.solver)},
                               {"dense_below", options.likelihood.dense_below},
                               {"max_sparse_density", options.likelihood.max_sparse_density},
-                              {"threads", options.likelihood.threads}};
+                              {"threads", options.likelihood.threads},
+                              {"full_scale_above", options.likelihood.full_scale_above},
+                              {"inducing_points", options.likelihood.full_scale.inducing_points},
+                              {"taper_neighbours", options.likelihood.full_scale.taper_neighbours},
+                              {"full_scale_seed", static_cast<int>(options.likelihood.full_scale.seed)}};
     document["input_columns"] = input_columns;
     document["output_columns"] = output_columns;
     Json leverage = Json::array();

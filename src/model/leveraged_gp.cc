@@ -208,7 +208,7 @@ bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::Matri
       return false;
     }
   }
-  summary->solver = likelihood_->is_sparse() ? "cholmod" : "dense";
+  summary->solver = likelihood_->solver_name();
   const bool fitted = RobustFit(options_).Fit(likelihood_.get(), options_.likelihood,
                                               initial_leverage, &kernel_, &leverage_, summary);
   if (!fitted || summary->cancelled) {
@@ -255,6 +255,17 @@ bool LeveragedGP::PredictUnguarded(const Eigen::MatrixXd& test_inputs, bool with
   const Modulation modulation = options_.modulation;
   prediction->mean.resize(n_test, m);
   prediction->variance.resize(with_variance ? n_test : 0);
+  if (likelihood_->is_full_scale()) {
+    // Structured: the cross-covariance is low rank plus the taper's neighbours, never n x q.
+    Eigen::MatrixXd mean;
+    if (!likelihood_->FullScalePredict(test_inputs, &mean,
+                                       with_variance ? &prediction->variance : nullptr, error))
+      return false;
+    prediction->mean = mean.rowwise() + output_offset_;
+    if (with_variance)
+      prediction->noisy_variance = prediction->variance.array() + kernel.noise_variance();
+    return true;
+  }
   const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> train = inputs_;
   const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> test = test_inputs;
   const Eigen::VectorXd modulation_to_test = leverage_.unaryExpr(

@@ -169,8 +169,13 @@ bool RobustFit::FitHyperparameters(const Eigen::VectorXd& leverage,
   Eigen::VectorXd sub_leverage(size);
   for (int k = 0; k < size; ++k) sub_leverage[k] = leverage[hyper_subsample_[k]];
   internal::CapRadiusByAllSamples(inputs, kernel_, &options);
+  // The full-scale model's hyperparameters are those of the exact GP on the subsample.
+  LikelihoodOptions sub_options = likelihood_options_;
+  if (likelihood_->is_full_scale()) {
+    sub_options.solver = SolverType::kDense;
+  }
   MarginalLikelihood subsample(sub_inputs, sub_outputs, kernel_, likelihood_->modulation(),
-                               likelihood_options_);
+                               sub_options);
   if (!HyperparameterFit(options).Fit(&subsample, sub_leverage, &kernel_, summary)) return false;
   std::string error;
   if (!likelihood_->SetKernel(kernel_, &error)) {
@@ -231,6 +236,13 @@ bool RobustFit::FitBinary(Summary* summary, const Eigen::VectorXd& start, bool r
     summary->message = "the robust start's flags";
     leverage_ = g;
     return true;
+  }
+  if (likelihood_->is_full_scale()) {
+    // The flip gains read B beyond the sparse pattern as zero; the low rank breaks that.
+    summary->message = "the binary flip search (groups, robust_search, or no robust start) is not "
+                       "available on the full-scale model yet: use the default robust start, the "
+                       "proximal method, or --solver dense / cholmod";
+    return false;
   }
   BinaryLeverageSearch::Options search_options = options_.binary;
   if (!options_.groups.empty()) search_options.groups = options_.groups;

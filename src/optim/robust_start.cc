@@ -148,6 +148,25 @@ Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
     if (leverage[i] <= 0.5) outside.push_back(i);
   if (outside.empty()) return z;
   const double noise_floor = 1e-12;
+  if (likelihood.is_full_scale()) {
+    // Outside S on the full-scale model: the prediction at x_i from the inliers is exact and
+    // costs one sparse solve per sample (M(1, 0) = 0 leaves i itself out).
+    Eigen::MatrixXd mean;
+    Eigen::VectorXd variance;
+    std::string error;
+    if (!likelihood.FullScalePredict(internal::SelectRows(matrix.inputs(), outside), &mean,
+                                     &variance, &error)) {
+      z.setConstant(std::numeric_limits<double>::quiet_NaN());
+      return z;
+    }
+    for (size_t r = 0; r < outside.size(); ++r) {
+      const int i = outside[r];
+      const double prior = matrix.BaseEntry(i, i);
+      const double total = std::max(variance[r] + noise, noise_floor * (prior + noise));
+      z.row(i) = (y.row(i) - mean.row(static_cast<Eigen::Index>(r))) / std::sqrt(total);
+    }
+    return z;
+  }
   if (likelihood.is_sparse()) {
     // Outside S on the sparse path: the exact mean B_iS alpha_S, and the variance conditioned on
     // the neighbours of i inside S only (B_ij = 0 beyond the support). It is never below the exact
@@ -217,22 +236,20 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
   const double noise_floor = 1e-12;
   Eigen::MatrixXd z(n, m);
   std::vector<std::pair<double, int>> candidates;
-  if (likelihood.is_sparse()) {
+  if (!likelihood.is_dense()) {
     // The predictive of i from its neighbours in S beyond its `neighbours` nearest (B_ij = 0 past
-    // the support).
+    // the support). On the full-scale model the candidates are the taper's neighbours, with the
+    // approximated B among them: conditioned on fewer inliers than all, never more confident.
     const SparseMatrix full = matrix.sparse_base().selfadjointView<Eigen::Lower>();
-    const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> points =
-        matrix.inputs();
-    const int d = static_cast<int>(points.cols());
     for (int i = 0; i < n; ++i) {
       candidates.clear();
       double prior = 0.0;
       for (SparseMatrix::InnerIterator it(full, i); it; ++it) {
         const int j = static_cast<int>(it.row());
         if (j == i) {
-          prior = it.value();
+          prior = matrix.BaseEntry(i, i);
         } else if (leverage[j] > 0.5) {
-          candidates.emplace_back(it.value(), j);
+          candidates.emplace_back(matrix.BaseEntry(i, j), j);
         }
       }
       // Too few inliers in the support to leave a block out and still predict from something:
@@ -253,8 +270,7 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
         values.row(p) = y.row(a);
         for (int q = 0; q <= p; ++q) {
           const int b = candidates[neighbours + q].second;
-          local(p, q) = local(q, p) = likelihood.kernel().Evaluate(points.row(a).data(),
-                                                                   points.row(b).data(), d);
+          local(p, q) = local(q, p) = matrix.BaseEntry(a, b);
         }
         local(p, p) += noise;
       }
@@ -407,11 +423,15 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
       std::max(fit_options.function_tolerance, options_.step_function_tolerance);
   if (subsampled) internal::CapRadiusByAllSamples(inputs, current, &fit_options);
 
+  // The full-scale model has no hyperparameter gradients: its hyperparameters are those of the
+  // exact GP on the (sub)sample.
+  LikelihoodOptions step_options = options;
+  if (likelihood->is_full_scale()) step_options.solver = SolverType::kDense;
   std::unique_ptr<MarginalLikelihood> owned;
   MarginalLikelihood* steps_likelihood = likelihood;
   if (subsampled) {
     owned = std::make_unique<MarginalLikelihood>(step_inputs, step_outputs, current,
-                                                 likelihood->modulation(), options);
+                                                 likelihood->modulation(), step_options);
     steps_likelihood = owned.get();
   }
   // Residuals of every sample of `target` from the inliers `in`, at `at`: leave one out, and
@@ -483,7 +503,7 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
     // the same samples wins.
     const Eigen::MatrixXd kept_outputs = internal::SelectRows(step_outputs, kept);
     MarginalLikelihood inliers(internal::SelectRows(step_inputs, kept), kept_outputs, current,
-                               likelihood->modulation(), options);
+                               likelihood->modulation(), step_options);
     HyperparameterFit::Summary fit;
     Kernel fitted = current;
     bool have = false;

@@ -314,8 +314,8 @@ TEST_F(CliTest, FitWithoutHyperStartsFromInitialKernel) {
   EXPECT_EQ(report["fit_hyper"], true);
 }
 
-// --kernel auto (the default): se for few samples, wendland above kAutoWendlandAbove or when --hyper
-// names a radius. (--hyper w2=.. holds the kernel fixed, which keeps the 2,100-sample fit quick.)
+// --kernel auto (the default): se at any size (dense, then full-scale), wendland when --hyper names a
+// radius or --solver is cholmod. (--hyper w2=.. holds the kernel fixed, which keeps the 2,100-sample fit quick.)
 TEST_F(CliTest, AutoKernelFollowsTheSampleCountAndTheHyperKeys) {
   const std::string few = WriteData("few.csv", 60);
   const std::string many = WriteData("many.csv", 2100);
@@ -327,7 +327,8 @@ TEST_F(CliTest, AutoKernelFollowsTheSampleCountAndTheHyperKeys) {
     return Json::parse(ReadText(Path("r.json")))["kernel"].get<std::string>();
   };
   EXPECT_EQ(kernel_of(few, "--hyper w2=0.01"), "se");
-  EXPECT_EQ(kernel_of(many, "--hyper w2=0.01"), "wendland");
+  EXPECT_EQ(kernel_of(many, "--hyper w2=0.01"), "se");
+  EXPECT_EQ(kernel_of(many, "--hyper w2=0.01 --solver cholmod"), "wendland");
   EXPECT_EQ(kernel_of(few, "--hyper g2=1,radius=0.5,w2=0.01"), "wendland");
 }
 
