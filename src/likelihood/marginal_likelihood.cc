@@ -588,7 +588,6 @@ bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::Ma
   }
   const auto& factorization = static_cast<const LowRankUpdatedCholesky&>(*factorization_);
   const RowMajorMatrix& U = matrix_.low_rank();
-  const int n = num_samples();
   const int d = static_cast<int>(test.cols());
   Eigen::VectorXd q, p;
   bool binary = true;
@@ -612,20 +611,25 @@ bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::Ma
     mean->middleRows(begin, count) = u.transpose() * projected_alpha;
     mean->middleRows(begin, count) += rho.transpose() * alpha_;
     if (!variance) continue;
-    const Eigen::MatrixXd rho_dense = rho;
-    const Eigen::MatrixXd sparse_solved = factorization.SolveSparsePart(rho_dense);
-    const Eigen::MatrixXd Vt_rho = factorization.correction().transpose() * rho_dense;
+    // rho has a taper's worth of non-zeros per column: every product with it stays sparse except
+    // the solve with A.
+    const SparseMatrix rho_t = rho.transpose();
+    const Eigen::MatrixXd sparse_solved = factorization.SolveSparsePart(Eigen::MatrixXd(rho));
+    const Eigen::VectorXd correction = factorization.CorrectionQuadratic(rho);
+    Eigen::MatrixXd rho_t_Y, H_u;
+    if (H.size() != 0) {
+      rho_t_Y = rho_t * Y;  // count x m
+      H_u = H * u;          // m x count
+    }
     for (int c = 0; c < count; ++c) {
       const double* x = points.row(begin + c).data();
-      double explained = rho_dense.col(c).dot(sparse_solved.col(c)) - Vt_rho.col(c).squaredNorm();
-      if (H.size() != 0) {
-        explained += u.col(c).dot(H * u.col(c));
-        explained += 2.0 * (rho.col(c).transpose() * Y).dot(u.col(c).transpose());
-      }
+      double explained = -correction[c];
+      for (SparseMatrix::InnerIterator it(rho, c); it; ++it)
+        explained += it.value() * sparse_solved(it.row(), c);
+      if (H.size() != 0) explained += u.col(c).dot(H_u.col(c)) + 2.0 * rho_t_Y.row(c).dot(u.col(c));
       (*variance)[begin + c] = std::max(0.0, kernel().Evaluate(x, x, d) - explained);
     }
   }
-  (void)n;
   return true;
 }
 

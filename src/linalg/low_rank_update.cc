@@ -5,6 +5,15 @@
 #include <Eigen/Cholesky>
 
 namespace levgp {
+namespace {
+
+Eigen::MatrixXd GatherRows(const Eigen::MatrixXd& m, const std::vector<int>& rows) {
+  Eigen::MatrixXd out(static_cast<Eigen::Index>(rows.size()), m.cols());
+  for (size_t r = 0; r < rows.size(); ++r) out.row(static_cast<Eigen::Index>(r)) = m.row(rows[r]);
+  return out;
+}
+
+}  // namespace
 
 LowRankUpdatedCholesky::LowRankUpdatedCholesky() = default;
 LowRankUpdatedCholesky::~LowRankUpdatedCholesky() = default;
@@ -14,9 +23,9 @@ bool LowRankUpdatedCholesky::AnalyzePattern(const SparseMatrix& lower, std::stri
 }
 
 bool LowRankUpdatedCholesky::Factorize(const SparseMatrix& lower, std::string* error) {
-  V_.resize(lower.rows(), 0);
-  G_factor_.resize(0, 0);
-  block_of_rank_.clear();
+  pieces_.clear();
+  piece_of_row_.assign(lower.rows(), -1);
+  local_row_.assign(lower.rows(), -1);
   blocks_given_ = 0;
   log_det_G_ = 0.0;
   return sparse_.Factorize(lower, error);
@@ -25,54 +34,74 @@ bool LowRankUpdatedCholesky::Factorize(const SparseMatrix& lower, std::string* e
 bool LowRankUpdatedCholesky::SetLowRank(const RowMajorMatrix& U,
                                         const std::vector<Eigen::VectorXd>& weights,
                                         bool disjoint, std::string* error) {
-  const Eigen::Index n = U.rows();
+  const int n = static_cast<int>(U.rows());
   const int m = static_cast<int>(U.cols());
   blocks_given_ = static_cast<int>(weights.size());
   block_size_ = m;
-  block_of_rank_.clear();
+  pieces_.clear();
+  piece_of_row_.assign(n, -1);
+  local_row_.assign(n, -1);
+  log_det_G_ = 0.0;
+  std::vector<int> kept;
   for (int b = 0; b < blocks_given_; ++b)
-    if ((weights[b].array() != 0.0).any()) block_of_rank_.push_back(b);
-  const int kept = static_cast<int>(block_of_rank_.size());
-  const int rank = kept * m;
-  // W and Z = A^-1 W, one block of m columns after the other.
-  Eigen::MatrixXd W(n, rank);
-  for (int k = 0; k < kept; ++k)
-    W.middleCols(k * m, m) = weights[block_of_rank_[k]].asDiagonal() * U;
-  Eigen::MatrixXd Z;
-  if (disjoint && kept > 1) {
-    Eigen::MatrixXd sum = W.leftCols(m);
-    for (int k = 1; k < kept; ++k) sum += W.middleCols(k * m, m);
-    const Eigen::MatrixXd solved = sparse_.Solve(sum);
-    Z = Eigen::MatrixXd::Zero(n, rank);
-    for (int k = 0; k < kept; ++k) {
-      const Eigen::VectorXd& w = weights[block_of_rank_[k]];
-      for (Eigen::Index i = 0; i < n; ++i)
-        if (w[i] != 0.0) Z.block(i, k * m, 1, m) = solved.row(i);
-    }
-  } else {
-    Z = sparse_.Solve(W);
-  }
-  Eigen::MatrixXd G = Eigen::MatrixXd::Identity(rank, rank);
-  if (disjoint) {
-    // Blocks with disjoint rows: the cross blocks of W^T Z vanish.
-    for (int k = 0; k < kept; ++k)
-      G.block(k * m, k * m, m, m).noalias() += W.middleCols(k * m, m).transpose() * Z.middleCols(k * m, m);
-  } else {
+    if ((weights[b].array() != 0.0).any()) kept.push_back(b);
+  // Each piece: Z_p = (A^-1 W)(rows_p, blocks_p), G_p = I + W_p^T Z_p, V_p = Z_p L_p^-T.
+  auto finish_piece = [&](Piece* piece, Eigen::MatrixXd Z, const Eigen::MatrixXd& W) {
+    const Eigen::Index rank = Z.cols();
+    Eigen::MatrixXd G = Eigen::MatrixXd::Identity(rank, rank);
     G.noalias() += W.transpose() * Z;
+    G = 0.5 * (G + G.transpose()).eval();
+    Eigen::LLT<Eigen::MatrixXd> llt(G);
+    if (llt.info() != Eigen::Success) {
+      if (error) *error = "the low-rank capacitance matrix I + W^T A^-1 W is not positive definite";
+      return false;
+    }
+    piece->G_factor = llt.matrixL();
+    log_det_G_ += 2.0 * piece->G_factor.diagonal().array().log().sum();
+    piece->G_factor.transpose().triangularView<Eigen::Upper>().solveInPlace<Eigen::OnTheRight>(Z);
+    piece->V = std::move(Z);
+    return true;
+  };
+  if (!kept.empty() && disjoint) {
+    // One solve with the sum of the blocks; block b's rows of it are A^-1 W_b there (A couples no
+    // two blocks), and W_b vanishes elsewhere.
+    Eigen::MatrixXd sum = Eigen::MatrixXd::Zero(n, m);
+    for (int b : kept) sum.noalias() += weights[b].asDiagonal() * U;
+    const Eigen::MatrixXd solved = sparse_.Solve(sum);
+    sum.resize(0, 0);
+    for (int b : kept) {
+      Piece piece;
+      piece.blocks = {b};
+      for (int i = 0; i < n; ++i)
+        if (weights[b][i] != 0.0) piece.rows.push_back(i);
+      Eigen::MatrixXd W(static_cast<Eigen::Index>(piece.rows.size()), m);
+      for (size_t r = 0; r < piece.rows.size(); ++r)
+        W.row(static_cast<Eigen::Index>(r)) = weights[b][piece.rows[r]] * U.row(piece.rows[r]);
+      if (!finish_piece(&piece, GatherRows(solved, piece.rows), W)) return false;
+      pieces_.push_back(std::move(piece));
+    }
+  } else if (!kept.empty()) {
+    Piece piece;
+    piece.blocks = kept;
+    piece.rows.resize(n);
+    for (int i = 0; i < n; ++i) piece.rows[i] = i;
+    Eigen::MatrixXd W(n, static_cast<Eigen::Index>(kept.size()) * m);
+    for (size_t k = 0; k < kept.size(); ++k)
+      W.middleCols(static_cast<Eigen::Index>(k) * m, m) = weights[kept[k]].asDiagonal() * U;
+    if (!finish_piece(&piece, sparse_.Solve(W), W)) return false;
+    pieces_.push_back(std::move(piece));
   }
-  W.resize(0, 0);
-  G = 0.5 * (G + G.transpose()).eval();
-  Eigen::LLT<Eigen::MatrixXd> llt(G);
-  if (llt.info() != Eigen::Success) {
-    if (error) *error = "the low-rank capacitance matrix I + W^T A^-1 W is not positive definite";
-    return false;
+  for (size_t p = 0; p < pieces_.size(); ++p) {
+    for (size_t r = 0; r < pieces_[p].rows.size(); ++r) {
+      piece_of_row_[pieces_[p].rows[r]] = static_cast<int>(p);
+      local_row_[pieces_[p].rows[r]] = static_cast<int>(r);
+    }
+    if (!pieces_[p].V.allFinite()) {
+      if (error) *error = "the low-rank correction is not finite";
+      return false;
+    }
   }
-  G_factor_ = llt.matrixL();
-  log_det_G_ = 2.0 * G_factor_.diagonal().array().log().sum();
-  // V = Z L_G^-T, i.e. V L_G^T = Z.
-  G_factor_.transpose().triangularView<Eigen::Upper>().solveInPlace<Eigen::OnTheRight>(Z);
-  V_ = std::move(Z);
-  if (!std::isfinite(log_det_G_) || !V_.allFinite()) {
+  if (!std::isfinite(log_det_G_)) {
     if (error) *error = "the low-rank correction is not finite";
     return false;
   }
@@ -81,7 +110,12 @@ bool LowRankUpdatedCholesky::SetLowRank(const RowMajorMatrix& U,
 
 Eigen::MatrixXd LowRankUpdatedCholesky::Solve(const Eigen::MatrixXd& rhs) const {
   Eigen::MatrixXd x = sparse_.Solve(rhs);
-  if (V_.cols() > 0) x.noalias() -= V_ * (V_.transpose() * rhs);
+  for (const Piece& piece : pieces_) {
+    const Eigen::MatrixXd projected = piece.V.transpose() * GatherRows(rhs, piece.rows);
+    const Eigen::MatrixXd back = piece.V * projected;
+    for (size_t r = 0; r < piece.rows.size(); ++r)
+      x.row(piece.rows[r]) -= back.row(static_cast<Eigen::Index>(r));
+  }
   return x;
 }
 
@@ -95,34 +129,68 @@ double LowRankUpdatedCholesky::LogDeterminant() const {
 
 SparseMatrix LowRankUpdatedCholesky::SparseInverseSubset() const {
   SparseMatrix inverse = sparse_.SparseInverseSubset();
-  if (V_.cols() == 0) return inverse;
-  const RowMajorMatrix V = V_;  // rows contiguous for the per-entry dot products
+  if (pieces_.empty()) return inverse;
+  // Rows contiguous for the per-entry dot products.
+  std::vector<RowMajorMatrix> V(pieces_.size());
+  for (size_t p = 0; p < pieces_.size(); ++p) V[p] = pieces_[p].V;
   const int n = static_cast<int>(inverse.cols());
   const int* outer = inverse.outerIndexPtr();
   const int* inner = inverse.innerIndexPtr();
   double* values = inverse.valuePtr();
 #pragma omp parallel for schedule(dynamic, 64)
-  for (int j = 0; j < n; ++j)
-    for (int k = outer[j]; k < outer[j + 1]; ++k) values[k] -= V.row(inner[k]).dot(V.row(j));
+  for (int j = 0; j < n; ++j) {
+    const int pj = piece_of_row_[j];
+    if (pj < 0) continue;
+    for (int k = outer[j]; k < outer[j + 1]; ++k) {
+      const int i = inner[k];
+      if (piece_of_row_[i] == pj) values[k] -= V[pj].row(local_row_[i]).dot(V[pj].row(local_row_[j]));
+    }
+  }
   return inverse;
 }
 
 Eigen::VectorXd LowRankUpdatedCholesky::InverseDiagonal() const {
   Eigen::VectorXd diagonal = sparse_.InverseDiagonal();
-  if (V_.cols() > 0) diagonal -= V_.rowwise().squaredNorm();
+  for (const Piece& piece : pieces_) {
+    const Eigen::VectorXd squares = piece.V.rowwise().squaredNorm();
+    for (size_t r = 0; r < piece.rows.size(); ++r)
+      diagonal[piece.rows[r]] -= squares[static_cast<Eigen::Index>(r)];
+  }
   return diagonal;
+}
+
+Eigen::VectorXd LowRankUpdatedCholesky::CorrectionQuadratic(const SparseMatrix& rho) const {
+  Eigen::VectorXd quadratic = Eigen::VectorXd::Zero(rho.cols());
+  for (const Piece& piece : pieces_) {
+    for (Eigen::Index c = 0; c < rho.cols(); ++c) {
+      Eigen::VectorXd projected = Eigen::VectorXd::Zero(piece.V.cols());
+      for (SparseMatrix::InnerIterator it(rho, c); it; ++it)
+        if (piece_of_row_[it.row()] == &piece - pieces_.data())
+          projected += it.value() * piece.V.row(local_row_[it.row()]).transpose();
+      quadratic[c] += projected.squaredNorm();
+    }
+  }
+  return quadratic;
 }
 
 const FactorizationStats& LowRankUpdatedCholesky::stats() const { return sparse_.stats(); }
 
 std::vector<Eigen::MatrixXd> LowRankUpdatedCholesky::InverseTimesBlocks() const {
-  // K^-1 W = Z G^-1 = V L_G^-1.
+  // K^-1 W_p = Z_p G_p^-1 = V_p L_p^-1 on the piece's rows; zero elsewhere.
   std::vector<Eigen::MatrixXd> blocks(blocks_given_);
-  if (V_.cols() == 0) return blocks;
-  Eigen::MatrixXd all = V_;
-  G_factor_.triangularView<Eigen::Lower>().solveInPlace<Eigen::OnTheRight>(all);
-  for (size_t k = 0; k < block_of_rank_.size(); ++k)
-    blocks[block_of_rank_[k]] = all.middleCols(static_cast<Eigen::Index>(k) * block_size_, block_size_);
+  const Eigen::Index n = static_cast<Eigen::Index>(piece_of_row_.size());
+  for (const Piece& piece : pieces_) {
+    Eigen::MatrixXd all = piece.V;
+    piece.G_factor.triangularView<Eigen::Lower>().solveInPlace<Eigen::OnTheRight>(all);
+    for (size_t k = 0; k < piece.blocks.size(); ++k) {
+      Eigen::MatrixXd& out = blocks[piece.blocks[k]];
+      out = Eigen::MatrixXd::Zero(n, block_size_);
+      for (size_t r = 0; r < piece.rows.size(); ++r)
+        out.row(piece.rows[r]) =
+            all.block(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(k) * block_size_, 1,
+                      block_size_);
+    }
+  }
   return blocks;
 }
 

@@ -304,6 +304,40 @@ TEST_F(CliTest, FitThenPredictRoundTrip) {
   EXPECT_FALSE(Exists(Path("p3.csv")));
 }
 
+// The full-scale solver through the CLI: the report names it, the model file keeps its options,
+// and predict rebuilds it (mean-only and with variances give the same means).
+TEST_F(CliTest, FullScaleSolverRoundTripsThroughTheModelFile) {
+  const std::string data = WriteData("d.csv", 400);
+  const RunResult fit = Run("fit --data '" + data + "' --inputs x1,x2 --outputs y --solver full-scale "
+                            "--inducing 60 --taper-neighbours 25 --model '" + Path("model.json") +
+                            "' --report '" + Path("fit.json") + "' --quiet");
+  ASSERT_EQ(fit.code, 0) << fit.err;
+  const Json report = Json::parse(ReadText(Path("fit.json")));
+  EXPECT_EQ(report["solver"], "full-scale");
+  EXPECT_EQ(report["kernel"], "se");
+  const Json model = Json::parse(ReadText(Path("model.json")));
+  EXPECT_EQ(model["likelihood"]["solver"], "full-scale");
+  EXPECT_EQ(model["likelihood"]["inducing_points"], 60);
+  const std::string test = WriteText("t.csv", "x1,x2\n0.1,0.2\n0.5,0.5\n0.9,0.3\n");
+  const RunResult full = Run("predict --model '" + Path("model.json") + "' --data '" + test +
+                             "' --out '" + Path("p.csv") + "'");
+  ASSERT_EQ(full.code, 0) << full.err;
+  const RunResult mean_only = Run("predict --mean-only --model '" + Path("model.json") +
+                                  "' --data '" + test + "' --out '" + Path("pm.csv") + "'");
+  ASSERT_EQ(mean_only.code, 0) << mean_only.err;
+  Table table, means;
+  std::string error;
+  ASSERT_TRUE(ReadCsv(Path("p.csv"), &table, &error)) << error;
+  ASSERT_TRUE(ReadCsv(Path("pm.csv"), &means, &error)) << error;
+  for (int r = 0; r < 3; ++r) {
+    EXPECT_EQ(means.values(r, 0), table.values(r, 0));
+    EXPECT_GT(table.values(r, 1), 0.0);
+  }
+  ExpectUsageError("fit --data '" + data + "' --inputs x1,x2 --outputs y --solver lowrank --model '" +
+                       Path("m2.json") + "'",
+                   "--solver");
+}
+
 TEST_F(CliTest, FitWithoutHyperStartsFromInitialKernel) {
   const std::string data = WriteData("d.csv", 30);
   const RunResult fit =

@@ -324,3 +324,58 @@ TEST(LeveragedGP, TiedDemonstrationsEndAtZeroOrOne) {
 
 }  // namespace
 }  // namespace levgp
+
+namespace levgp {
+namespace {
+
+// The full-scale model takes the dense path's kernel (both fit it by the exact GP on the same
+// subsample), flags nearly the same samples and predicts nearly as well; the flip search, which
+// reads B beyond the pattern as zero, is refused on it.
+TEST(LeveragedGP, FullScaleFitFollowsTheDenseFit) {
+  FieldOptions field;
+  field.sensors = 700;
+  field.outlier_rate = 0.1;
+  field.seed = 21;
+  const FieldProblem p = MakeFieldProblem(field);
+  LeveragedGP::Options options;
+  options.fit_hyperparameters = true;
+  options.hyperparameter_subsample = 300;
+  const Kernel start = InitialKernel(KernelType::kSquaredExponential, p.inputs, p.outputs);
+  LeveragedGP dense(start, options);
+  LeveragedGP::Summary dense_summary;
+  ASSERT_TRUE(dense.Fit(p.inputs, p.outputs, &dense_summary)) << dense_summary.message;
+  EXPECT_EQ(dense_summary.solver, "dense");
+  options.likelihood.solver = SolverType::kFullScale;
+  options.likelihood.full_scale.inducing_points = 150;
+  options.likelihood.full_scale.taper_neighbours = 40;
+  LeveragedGP full_scale(start, options);
+  LeveragedGP::Summary summary;
+  ASSERT_TRUE(full_scale.Fit(p.inputs, p.outputs, &summary)) << summary.message;
+  EXPECT_EQ(summary.solver, "full-scale");
+  EXPECT_EQ(full_scale.kernel().LogHyperparameters(), dense.kernel().LogHyperparameters());
+  int agree = 0;
+  for (int i = 0; i < 700; ++i) agree += (full_scale.leverage()[i] < 0.5) == (dense.leverage()[i] < 0.5);
+  EXPECT_GE(agree, 0.97 * 700);
+  double recall, precision;
+  DetectionScores(full_scale.leverage(), p.is_outlier, 0.5, &recall, &precision);
+  EXPECT_GT(recall, 0.5);
+  EXPECT_GT(precision, 0.8);
+  Prediction a, b;
+  std::string error;
+  ASSERT_TRUE(dense.Predict(p.grid_inputs, &a, &error)) << error;
+  ASSERT_TRUE(full_scale.Predict(p.grid_inputs, &b, &error)) << error;
+  EXPECT_LT(Rmse(b.mean.col(0), p.grid_truth), 1.3 * Rmse(a.mean.col(0), p.grid_truth));
+  // The approximation may only lose information: its variance is not far below the exact one.
+  EXPECT_GT(b.variance.mean(), 0.8 * a.variance.mean());
+  Eigen::MatrixXd mean_only;
+  ASSERT_TRUE(full_scale.PredictMean(p.grid_inputs, &mean_only, &error)) << error;
+  EXPECT_EQ(mean_only, b.mean);
+
+  options.robust_search = true;
+  LeveragedGP searching(start, options);
+  EXPECT_FALSE(searching.Fit(p.inputs, p.outputs, &summary));
+  EXPECT_NE(summary.message.find("full-scale"), std::string::npos) << summary.message;
+}
+
+}  // namespace
+}  // namespace levgp

@@ -43,6 +43,8 @@ TEST(MemoryLimit, DenseRequestOfTwoHundredThousandIsRefusedFast) {
   }
   LeveragedGP::Options options;
   options.likelihood.max_memory_bytes = 2.0 * 1024 * 1024 * 1024;  // 2 GiB
+  // Asked for the dense path explicitly: auto takes the full-scale approximation at this size.
+  options.likelihood.solver = SolverType::kDense;
   LeveragedGP model(Kernel::SquaredExponential(1.0, 0.01, 0.01), options);
   LeveragedGP::Summary summary;
   const auto started = Clock::now();
@@ -55,7 +57,9 @@ TEST(MemoryLimit, DenseRequestOfTwoHundredThousandIsRefusedFast) {
   EXPECT_NE(summary.message.find("2.00 GiB"), std::string::npos) << summary.message;
   EXPECT_NE(summary.message.find("dense"), std::string::npos) << summary.message;
   // The default limit (a share of physical memory) refuses it too: no machine here has 1 TiB.
-  LeveragedGP by_default(Kernel::SquaredExponential(1.0, 0.01, 0.01));
+  LeveragedGP::Options dense_by_default;
+  dense_by_default.likelihood.solver = SolverType::kDense;
+  LeveragedGP by_default(Kernel::SquaredExponential(1.0, 0.01, 0.01), dense_by_default);
   EXPECT_FALSE(by_default.Fit(x, y, &summary));
   EXPECT_NE(summary.message.find("physical memory"), std::string::npos) << summary.message;
   // The sparse path with a small radius fits in the limit by estimate.

@@ -5,7 +5,10 @@
 //
 // With Z = A^-1 W and G = I + W^T Z = L_G L_G^T:
 //   K^-1 = A^-1 - V V^T,  V = Z L_G^-T;      log det K = log det A + log det G.
-// Only V (n x rank) is kept, so a solve costs one CHOLMOD solve plus two thin products.
+// Only V is kept, so a solve costs one CHOLMOD solve plus two thin products. When the blocks have
+// disjoint rows and A couples none of them (binary leverages), G is block diagonal and V splits
+// into one piece per block on that block's rows: n x m in all instead of n x 2m, and a quarter of
+// the n m^2 work.
 #ifndef LEVGP_LINALG_LOW_RANK_UPDATE_H_
 #define LEVGP_LINALG_LOW_RANK_UPDATE_H_
 
@@ -53,14 +56,22 @@ class LEVGP_EXPORT LowRankUpdatedCholesky : public Factorization {
 
   /// K^-1 diag(weights[b]) U for every block b given to SetLowRank (empty for a dropped block).
   std::vector<Eigen::MatrixXd> InverseTimesBlocks() const;
-  /// V (n x rank): K^-1 = A^-1 - V V^T.
-  const Eigen::MatrixXd& correction() const { return V_; }
+  /// rho^T (V V^T) rho for every column of a sparse rho (the low-rank share of rho^T K^-1 rho).
+  Eigen::VectorXd CorrectionQuadratic(const SparseMatrix& rho) const;
 
  private:
+  /// One piece of V: K^-1 = A^-1 - sum_p E_p V_p V_p^T E_p^T, E_p selecting its rows. Every row
+  /// of K lies in exactly one piece.
+  struct Piece {
+    std::vector<int> rows;       ///< Rows of K (all of them when the blocks are not disjoint).
+    std::vector<int> blocks;     ///< Blocks of SetLowRank whose columns this piece holds.
+    Eigen::MatrixXd V;           ///< rows.size() x (m * blocks.size()).
+    Eigen::MatrixXd G_factor;    ///< L_G of the piece (lower).
+  };
+
   CholmodCholesky sparse_;
-  Eigen::MatrixXd V_;
-  Eigen::MatrixXd G_factor_;       ///< L_G (rank x rank, lower).
-  std::vector<int> block_of_rank_; ///< Block given to SetLowRank for each kept block, in order.
+  std::vector<Piece> pieces_;
+  std::vector<int> piece_of_row_, local_row_;
   int blocks_given_ = 0;
   int block_size_ = 0;
   double log_det_G_ = 0.0;
