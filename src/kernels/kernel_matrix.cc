@@ -7,6 +7,7 @@
 
 #include <Eigen/Cholesky>
 
+#include "kernels/blas.h"
 #include "kernels/parallel.h"
 #include "levgp/kernels/neighbor_search.h"
 
@@ -112,7 +113,7 @@ void KernelMatrix::FullScaleCross(const Eigen::MatrixXd& test, Eigen::MatrixXd* 
   for (int c = 0; c < q; ++c)
     for (int a = 0; a < m; ++a)
       cross(a, c) = kernel_.Evaluate(points_.row(inducing_[a]).data(), test_points.row(c).data(), d);
-  inducing_factor_.triangularView<Eigen::Lower>().solveInPlace(cross);
+  internal::SolveLowerOnTheLeft(inducing_factor_, &cross);
   *u = std::move(cross);
   *residual = CrossNeighborPattern(ScaledInputs(inputs_, kernel_), ScaledInputs(test, kernel_),
                                    taper_.support_radius(), threads_);
@@ -186,6 +187,12 @@ void KernelMatrix::SetKernel(const Kernel& kernel, bool* pattern_changed) {
 bool KernelMatrix::SetFullScaleKernel(const Kernel& kernel) {
   if (kernel.IsCompact())
     throw std::invalid_argument("the full-scale approximation needs a non-compact base kernel");
+  // The robust start sets the same kernel before every residual pass; U costs n m^2.
+  if (has_kernel_ && kernel.type() == kernel_.type() &&
+      kernel.LogHyperparameters() == kernel_.LogHyperparameters() &&
+      kernel.input_scales() == kernel_.input_scales()) {
+    return false;
+  }
   const int n = rows();
   const int d = static_cast<int>(inputs_.cols());
   bool changed = false;
@@ -230,7 +237,7 @@ bool KernelMatrix::SetFullScaleKernel(const Kernel& kernel) {
     for (int a = 0; a < m; ++a)
       cross(i, a) = kernel.Evaluate(points_.row(i).data(), points_.row(inducing_[a]).data(), d);
   // U = B_nm L^-T, i.e. U L^T = B_nm.
-  inducing_factor_.transpose().triangularView<Eigen::Upper>().solveInPlace<Eigen::OnTheRight>(cross);
+  internal::SolveLowerOnTheRight(inducing_factor_, /*transpose=*/true, &cross);
   low_rank_ = cross;
   cross.resize(0, 0);
   const int* outer = sparse_base_.outerIndexPtr();

@@ -10,6 +10,7 @@
 #include <random>
 #include <sstream>
 
+#include "kernels/blas.h"
 #include "kernels/parallel.h"
 #include "kernels/sampled_pairs.h"
 #include "levgp/linalg/dense_cholesky.h"
@@ -595,8 +596,11 @@ bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::Ma
   const Eigen::MatrixXd pU = p.asDiagonal() * U;
   const Eigen::MatrixXd projected_alpha = pU.transpose() * alpha_;  // m x outputs
   const Eigen::MatrixXd Y = variance ? factorization.InverseTimesBlocks()[1] : Eigen::MatrixXd();
-  const Eigen::MatrixXd H =
-      variance && Y.size() != 0 ? Eigen::MatrixXd(pU.transpose() * Y) : Eigen::MatrixXd();
+  Eigen::MatrixXd H;
+  if (variance && Y.size() != 0) {
+    H.resize(U.cols(), U.cols());
+    internal::Gemm(true, false, 1.0, pU, Y, 0.0, &H);
+  }
   const int q_test = static_cast<int>(test.rows());
   mean->resize(q_test, num_outputs());
   if (variance) variance->resize(q_test);

@@ -316,7 +316,16 @@ int SupernodalSelectedInverse(const cholmod_factor& L, const SupernodalLayout& l
   const InversionSchedule schedule = ScheduleInversion(layout, threads);
   bool closed = true;
   InversionWorkspace serial;
-  for (int s : schedule.top) closed = InvertSupernode(L, layout, s, z.data(), &serial) && closed;
+  {
+    // The top of the tree holds the largest supernodes (the separators: thousands of columns for
+    // a full-scale taper at n = 100,000), so its products use every thread; below, the subtrees
+    // run side by side on one thread each. Eigen splits a product by blocks of the result, so the
+    // values do not depend on the thread count.
+    const int saved = Eigen::nbThreads();
+    Eigen::setNbThreads(threads);
+    for (int s : schedule.top) closed = InvertSupernode(L, layout, s, z.data(), &serial) && closed;
+    Eigen::setNbThreads(saved);
+  }
   const int count = static_cast<int>(schedule.subtrees.size());
 #pragma omp parallel num_threads(threads) if (threads > 1 && count > 1) reduction(&& : closed)
   {

@@ -4,6 +4,8 @@
 
 #include <Eigen/Cholesky>
 
+#include "kernels/blas.h"
+
 namespace levgp {
 namespace {
 
@@ -49,7 +51,7 @@ bool LowRankUpdatedCholesky::SetLowRank(const RowMajorMatrix& U,
   auto finish_piece = [&](Piece* piece, Eigen::MatrixXd Z, const Eigen::MatrixXd& W) {
     const Eigen::Index rank = Z.cols();
     Eigen::MatrixXd G = Eigen::MatrixXd::Identity(rank, rank);
-    G.noalias() += W.transpose() * Z;
+    internal::Gemm(true, false, 1.0, W, Z, 1.0, &G);
     G = 0.5 * (G + G.transpose()).eval();
     Eigen::LLT<Eigen::MatrixXd> llt(G);
     if (llt.info() != Eigen::Success) {
@@ -58,7 +60,7 @@ bool LowRankUpdatedCholesky::SetLowRank(const RowMajorMatrix& U,
     }
     piece->G_factor = llt.matrixL();
     log_det_G_ += 2.0 * piece->G_factor.diagonal().array().log().sum();
-    piece->G_factor.transpose().triangularView<Eigen::Upper>().solveInPlace<Eigen::OnTheRight>(Z);
+    internal::SolveLowerOnTheRight(piece->G_factor, /*transpose=*/true, &Z);
     piece->V = std::move(Z);
     return true;
   };
@@ -181,7 +183,7 @@ std::vector<Eigen::MatrixXd> LowRankUpdatedCholesky::InverseTimesBlocks() const 
   const Eigen::Index n = static_cast<Eigen::Index>(piece_of_row_.size());
   for (const Piece& piece : pieces_) {
     Eigen::MatrixXd all = piece.V;
-    piece.G_factor.triangularView<Eigen::Lower>().solveInPlace<Eigen::OnTheRight>(all);
+    internal::SolveLowerOnTheRight(piece.G_factor, /*transpose=*/false, &all);
     for (size_t k = 0; k < piece.blocks.size(); ++k) {
       Eigen::MatrixXd& out = blocks[piece.blocks[k]];
       out = Eigen::MatrixXd::Zero(n, block_size_);

@@ -149,21 +149,25 @@ Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
   if (outside.empty()) return z;
   const double noise_floor = 1e-12;
   if (likelihood.is_full_scale()) {
-    // Outside S on the full-scale model: the prediction at x_i from the inliers is exact and
-    // costs one sparse solve per sample (M(1, 0) = 0 leaves i itself out).
+    // Outside S on the full-scale model: the exact mean from the inliers (M(1, 0) = 0 leaves i
+    // itself out), and the variance conditioned on i's taper neighbours in S, as on the sparse
+    // path: an exact variance would cost a solve with the factor per flagged sample.
     Eigen::MatrixXd mean;
-    Eigen::VectorXd variance;
     std::string error;
     if (!likelihood.FullScalePredict(internal::SelectRows(matrix.inputs(), outside), &mean,
-                                     &variance, &error)) {
+                                     nullptr, &error)) {
       z.setConstant(std::numeric_limits<double>::quiet_NaN());
       return z;
     }
+    const SparseMatrix pattern = matrix.sparse_base().selfadjointView<Eigen::Lower>();
+    auto entry = [&matrix](int a, int b) { return matrix.BaseEntry(a, b); };
     for (size_t r = 0; r < outside.size(); ++r) {
       const int i = outside[r];
-      const double prior = matrix.BaseEntry(i, i);
-      const double total = std::max(variance[r] + noise, noise_floor * (prior + noise));
-      z.row(i) = (y.row(i) - mean.row(static_cast<Eigen::Index>(r))) / std::sqrt(total);
+      const internal::LocalPredictive local = internal::LocalPredictiveWith(
+          pattern, entry, noise, i, [&leverage](int j) { return leverage[j] > 0.5; });
+      const double variance = std::max(local.prior + noise - local.explained,
+                                       noise_floor * (local.prior + noise));
+      z.row(i) = (y.row(i) - mean.row(static_cast<Eigen::Index>(r))) / std::sqrt(variance);
     }
     return z;
   }
