@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <exception>
 #include <iomanip>
@@ -9,6 +10,8 @@
 #include <new>
 #include <random>
 #include <sstream>
+
+#include <Eigen/Cholesky>
 
 #include "kernels/blas.h"
 #include "kernels/parallel.h"
@@ -578,7 +581,8 @@ void MarginalLikelihood::FullScaleLowRankGradient(const Eigen::VectorXd& leverag
 }
 
 bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::MatrixXd* mean,
-                                          Eigen::VectorXd* variance, std::string* error) const {
+                                          Eigen::VectorXd* variance, std::string* error,
+                                          double exact_budget) const {
   // Test points have g = 1, so M(1, g_j) = p_j and k_t = pU u_t + rho_t with rho_t the tapered
   // residual cross times p. Mean k_t^T alpha. Variance
   //   B_tt - k_t^T K^-1 k_t = B_tt - u^T H u - 2 rho^T Y u - rho^T A^-1 rho + |V^T rho|^2,
@@ -602,6 +606,10 @@ bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::Ma
     internal::Gemm(true, false, 1.0, pU, Y, 0.0, &H);
   }
   const int q_test = static_cast<int>(test.rows());
+  // About ten seconds of solves on two cores; beyond, the local term (never below the exact one).
+  const bool exact_sparse_term =
+      static_cast<double>(q_test) * static_cast<double>(factorization.stats().nnz_factor) <=
+      exact_budget;
   mean->resize(q_test, num_outputs());
   if (variance) variance->resize(q_test);
   constexpr int kBatch = 512;
@@ -618,7 +626,17 @@ bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::Ma
     // rho has a taper's worth of non-zeros per column: every product with it stays sparse except
     // the solve with A.
     const SparseMatrix rho_t = rho.transpose();
-    const Eigen::MatrixXd sparse_solved = factorization.SolveSparsePart(Eigen::MatrixXd(rho));
+    Eigen::VectorXd sparse_term(count);
+    if (exact_sparse_term) {
+      const Eigen::MatrixXd solved = factorization.SolveSparsePart(Eigen::MatrixXd(rho));
+      for (int c = 0; c < count; ++c) {
+        double sum = 0.0;
+        for (SparseMatrix::InnerIterator it(rho, c); it; ++it) sum += it.value() * solved(it.row(), c);
+        sparse_term[c] = sum;
+      }
+    } else {
+      LocalSparseTerm(rho, &sparse_term);
+    }
     const Eigen::VectorXd correction = factorization.CorrectionQuadratic(rho);
     Eigen::MatrixXd rho_t_Y, H_u;
     if (H.size() != 0) {
@@ -627,14 +645,49 @@ bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::Ma
     }
     for (int c = 0; c < count; ++c) {
       const double* x = points.row(begin + c).data();
-      double explained = -correction[c];
-      for (SparseMatrix::InnerIterator it(rho, c); it; ++it)
-        explained += it.value() * sparse_solved(it.row(), c);
+      double explained = sparse_term[c] - correction[c];
       if (H.size() != 0) explained += u.col(c).dot(H_u.col(c)) + 2.0 * rho_t_Y.row(c).dot(u.col(c));
       (*variance)[begin + c] = std::max(0.0, kernel().Evaluate(x, x, d) - explained);
     }
   }
   return true;
+}
+
+void MarginalLikelihood::LocalSparseTerm(const SparseMatrix& rho, Eigen::VectorXd* term) const {
+  // rho_N^T A_NN^-1 rho_N on each column's non-zeros N: (A^-1)_NN >= (A_NN)^-1, so this is never
+  // above the exact rho^T A^-1 rho, and the variance it leaves never below the exact one. A is the
+  // assembled sparse part (lower triangle), plus the jitter its factorisation needed.
+  const SparseMatrix& A = sparse_K_;
+  auto entry = [&A](int i, int j) {
+    if (i < j) std::swap(i, j);
+    const int* begin = A.innerIndexPtr() + A.outerIndexPtr()[j];
+    const int* end = A.innerIndexPtr() + A.outerIndexPtr()[j + 1];
+    const int* found = std::lower_bound(begin, end, i);
+    return found != end && *found == i ? A.valuePtr()[found - A.innerIndexPtr()] : 0.0;
+  };
+  const int count = static_cast<int>(rho.cols());
+  term->resize(count);
+#pragma omp parallel for schedule(dynamic, 16) num_threads(internal::ThreadCount(options_.threads, 1e9))
+  for (int c = 0; c < count; ++c) {
+    std::vector<int> rows;
+    std::vector<double> values;
+    for (SparseMatrix::InnerIterator it(rho, c); it; ++it) {
+      rows.push_back(static_cast<int>(it.row()));
+      values.push_back(it.value());
+    }
+    const int s = static_cast<int>(rows.size());
+    if (s == 0) {
+      (*term)[c] = 0.0;
+      continue;
+    }
+    Eigen::MatrixXd local(s, s);
+    for (int a = 0; a < s; ++a) {
+      for (int b = 0; b <= a; ++b) local(a, b) = local(b, a) = entry(rows[a], rows[b]);
+      local(a, a) += factorized_jitter_;
+    }
+    const Eigen::Map<const Eigen::VectorXd> r(values.data(), s);
+    (*term)[c] = r.dot(Eigen::LLT<Eigen::MatrixXd>(local).solve(r));
+  }
 }
 
 }  // namespace levgp

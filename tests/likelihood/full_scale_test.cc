@@ -190,6 +190,16 @@ TEST(FullScale, PredictionMatchesDenseReference) {
     const double expected = kernel.signal_variance() - k_t.col(c).dot(solved.col(c));
     EXPECT_NEAR(variance[c], std::max(0.0, expected), 1e-8) << c;
   }
+  // The local sparse term (for large test sets) never gives less than the exact variance, and
+  // stays close to it.
+  Eigen::MatrixXd local_mean;
+  Eigen::VectorXd local_variance;
+  ASSERT_TRUE(likelihood.FullScalePredict(test.x, &local_mean, &local_variance, &error, 0.0));
+  EXPECT_EQ(local_mean, mean);
+  for (int c = 0; c < 30; ++c) {
+    EXPECT_GE(local_variance[c], variance[c] - 1e-12) << c;
+    EXPECT_LE(local_variance[c], variance[c] + 0.2 * (variance[c] + kernel.noise_variance())) << c;
+  }
   // Mean only gives the same mean.
   Eigen::MatrixXd mean_only;
   ASSERT_TRUE(likelihood.FullScalePredict(test.x, &mean_only, nullptr, &error));

@@ -117,10 +117,14 @@ class LEVGP_EXPORT MarginalLikelihood {
 
   /// Full-scale storage: the predictive mean (q x m, outputs as given, no offset) and, when
   /// variance is not null, the latent variance at `test` points (g = 1) under the leverages of
-  /// the last successful Evaluate. The variance costs one sparse solve per test point, in
-  /// batches. Returns false (with *error) when nothing is factorised.
+  /// the last successful Evaluate. The variance is exact while test points x non-zeros of the
+  /// factor stay below exact_budget (one sparse solve per test point, in batches: about ten seconds);
+  /// beyond, its sparse term rho^T A^-1 rho comes from each test point's taper neighbours alone,
+  /// which never gives less than the exact variance. Returns false (with *error) when nothing is
+  /// factorised.
   bool FullScalePredict(const Eigen::MatrixXd& test, Eigen::MatrixXd* mean,
-                        Eigen::VectorXd* variance, std::string* error) const;
+                        Eigen::VectorXd* variance, std::string* error,
+                        double exact_budget = 4e10) const;
   const KernelMatrix& kernel_matrix() const { return matrix_; }
   const FactorizationStats& factorization_stats() const { return factorization_->stats(); }
   int evaluations() const { return evaluations_; }
@@ -132,6 +136,7 @@ class LEVGP_EXPORT MarginalLikelihood {
   bool FactorizeAt(const Eigen::VectorXd& leverage, double* jitter, std::string* error);
   void ExactGradients(const Eigen::VectorXd& leverage, bool want_leverage, bool want_hyper,
                       LikelihoodEvaluation* result) const;
+  void LocalSparseTerm(const SparseMatrix& rho, Eigen::VectorXd* term) const;
   void FullScaleLowRankGradient(const Eigen::VectorXd& leverage,
                                 Eigen::VectorXd* leverage_gradient) const;
   void StochasticGradients(const Eigen::VectorXd& leverage, bool want_leverage, bool want_hyper,
