@@ -71,12 +71,10 @@ def exact_gp(X, y, G, length, w2):
 def local_gp(X, y, G, length, w2, k=50):
     tree = cKDTree(X)
     _, idx = tree.query(G, k=k)
-    out = np.empty(len(G))
-    for t, nb in enumerate(idx):
-        K = se(X[nb], X[nb], length)
-        K[np.diag_indices_from(K)] += w2
-        out[t] = se(G[t:t + 1], X[nb], length) @ np.linalg.solve(K, y[nb])
-    return out
+    P = X[idx]                                          # (q, k, 2): one 50 x 50 system per point
+    K = np.exp(-0.5 * ((P[:, :, None] - P[:, None]) ** 2).sum(-1) / length ** 2) + w2 * np.eye(k)
+    cross = np.exp(-0.5 * ((P - G[:, None]) ** 2).sum(-1) / length ** 2)
+    return (cross * np.linalg.solve(K, y[idx][..., None])[..., 0]).sum(-1)
 
 
 def knn(X, y, G):

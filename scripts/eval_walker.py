@@ -63,11 +63,14 @@ def main():
         tree = cKDTree(X[train])
         _, idx = tree.query(X[test], k=50)
         local = np.empty(len(test))
-        for t_, nb in enumerate(idx):
-            P = X[train][nb]
-            K = g2 * np.exp(-0.5 * ((P[:, None] - P[None]) ** 2).sum(-1) / l2) + w2 * np.eye(50)
-            k = g2 * np.exp(-0.5 * ((P - X[test][t_]) ** 2).sum(-1) / l2)
-            local[t_] = mean + k @ np.linalg.solve(K, y[train][nb] - mean)
+        for begin in range(0, len(test), 4096):  # batches of 50 x 50 systems
+            nb = idx[begin:begin + 4096]
+            P = X[train][nb]                                   # (b, 50, 2)
+            K = g2 * np.exp(-0.5 * ((P[:, :, None] - P[:, None]) ** 2).sum(-1) / l2)
+            K += w2 * np.eye(50)
+            k = g2 * np.exp(-0.5 * ((P - X[test][begin:begin + 4096, None]) ** 2).sum(-1) / l2)
+            weights = np.linalg.solve(K, (y[train][nb] - mean)[..., None])[..., 0]
+            local[begin:begin + 4096] = mean + (k * weights).sum(-1)
         row["local_gp"] = rmse(local)
         print(json.dumps(row), flush=True)
 
