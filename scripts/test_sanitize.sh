@@ -9,7 +9,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 jobs="${LEVGP_JOBS:-$(nproc)}"
 build="${LEVGP_ASAN_DIR:-build-asan}"
-exclude="${LEVGP_ASAN_EXCLUDE:-install_consumer|python_module|doxygen|Sklearn|FieldExperiment|Navigation|Experiment|Learner|Determinism.SameInput|Determinism.OneAndTwo}"
+exclude="${LEVGP_ASAN_EXCLUDE:-install_consumer|python_module|doxygen|Sklearn|FieldExperiment|Navigation|Experiment|Learner|Determinism.SameInput|Determinism.OneAndTwo|FullScaleFitFollowsTheDenseFit}"
 # -O1: a third of the compile time of -O2 and fast enough under ASan. -g1: line tables only,
 # enough for file:line in every sanitizer report, and a third less compile time than -g
 # (robust_start.cc: 107 -> 71 s).

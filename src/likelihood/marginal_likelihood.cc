@@ -600,6 +600,7 @@ bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::Ma
   const Eigen::MatrixXd pU = p.asDiagonal() * U;
   const Eigen::MatrixXd projected_alpha = pU.transpose() * alpha_;  // m x outputs
   const Eigen::MatrixXd Y = variance ? factorization.InverseTimesBlocks()[1] : Eigen::MatrixXd();
+  const RowMajorMatrix Y_rows = Y;  // the sparse rho^T Y reads rows
   Eigen::MatrixXd H;
   if (variance && Y.size() != 0) {
     H.resize(U.cols(), U.cols());
@@ -640,7 +641,7 @@ bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::Ma
     const Eigen::VectorXd correction = factorization.CorrectionQuadratic(rho);
     Eigen::MatrixXd rho_t_Y, H_u;
     if (H.size() != 0) {
-      rho_t_Y = rho_t * Y;  // count x m
+      rho_t_Y = rho_t * Y_rows;  // count x m
       H_u = H * u;          // m x count
     }
     for (int c = 0; c < count; ++c) {

@@ -26,6 +26,7 @@ bool LowRankUpdatedCholesky::AnalyzePattern(const SparseMatrix& lower, std::stri
 
 bool LowRankUpdatedCholesky::Factorize(const SparseMatrix& lower, std::string* error) {
   pieces_.clear();
+  row_major_.clear();
   piece_of_row_.assign(lower.rows(), -1);
   local_row_.assign(lower.rows(), -1);
   blocks_given_ = 0;
@@ -41,6 +42,7 @@ bool LowRankUpdatedCholesky::SetLowRank(const RowMajorMatrix& U,
   blocks_given_ = static_cast<int>(weights.size());
   block_size_ = m;
   pieces_.clear();
+  row_major_.clear();
   piece_of_row_.assign(n, -1);
   local_row_.assign(n, -1);
   log_det_G_ = 0.0;
@@ -163,16 +165,28 @@ Eigen::VectorXd LowRankUpdatedCholesky::InverseDiagonal() const {
 
 Eigen::VectorXd LowRankUpdatedCholesky::CorrectionQuadratic(const SparseMatrix& rho) const {
   Eigen::VectorXd quadratic = Eigen::VectorXd::Zero(rho.cols());
-  for (const Piece& piece : pieces_) {
+  for (size_t p = 0; p < pieces_.size(); ++p) {
+    const RowMajorMatrix& V = RowMajorCorrection(p);
+    const int piece = static_cast<int>(p);
+#pragma omp parallel for schedule(static)
     for (Eigen::Index c = 0; c < rho.cols(); ++c) {
-      Eigen::VectorXd projected = Eigen::VectorXd::Zero(piece.V.cols());
+      Eigen::RowVectorXd projected = Eigen::RowVectorXd::Zero(V.cols());
       for (SparseMatrix::InnerIterator it(rho, c); it; ++it)
-        if (piece_of_row_[it.row()] == &piece - pieces_.data())
-          projected += it.value() * piece.V.row(local_row_[it.row()]).transpose();
+        if (piece_of_row_[it.row()] == piece) projected += it.value() * V.row(local_row_[it.row()]);
       quadratic[c] += projected.squaredNorm();
     }
   }
   return quadratic;
+}
+
+const RowMajorMatrix& LowRankUpdatedCholesky::RowMajorCorrection(size_t piece) const {
+  // Kept for the batches of one prediction: rows of V contiguous for the sparse projections.
+  std::lock_guard<std::mutex> lock(row_major_mutex_);
+  if (row_major_.size() != pieces_.size()) row_major_.assign(pieces_.size(), RowMajorMatrix());
+  if (row_major_[piece].rows() != pieces_[piece].V.rows() ||
+      row_major_[piece].cols() != pieces_[piece].V.cols())
+    row_major_[piece] = pieces_[piece].V;
+  return row_major_[piece];
 }
 
 const FactorizationStats& LowRankUpdatedCholesky::stats() const { return sparse_.stats(); }

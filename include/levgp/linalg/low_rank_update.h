@@ -15,6 +15,7 @@
 #include "levgp/export.h"
 
 #include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -69,8 +70,13 @@ class LEVGP_EXPORT LowRankUpdatedCholesky : public Factorization {
     Eigen::MatrixXd G_factor;    ///< L_G of the piece (lower).
   };
 
+  /// A row-major copy of piece p's V, made on first use after each SetLowRank.
+  const RowMajorMatrix& RowMajorCorrection(size_t piece) const;
+
   CholmodCholesky sparse_;
   std::vector<Piece> pieces_;
+  mutable std::vector<RowMajorMatrix> row_major_;
+  mutable std::mutex row_major_mutex_;
   std::vector<int> piece_of_row_, local_row_;
   int blocks_given_ = 0;
   int block_size_ = 0;
