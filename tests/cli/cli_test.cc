@@ -349,10 +349,9 @@ TEST_F(CliTest, FitWithoutHyperStartsFromInitialKernel) {
 }
 
 // --kernel auto (the default): se at any size (dense, then full-scale), wendland when --hyper names a
-// radius or --solver is cholmod. (--hyper w2=.. holds the kernel fixed, which keeps the 2,100-sample fit quick.)
-TEST_F(CliTest, AutoKernelFollowsTheSampleCountAndTheHyperKeys) {
+// radius or --solver is cholmod.
+TEST_F(CliTest, AutoKernelFollowsTheHyperKeysAndTheSolver) {
   const std::string few = WriteData("few.csv", 60);
-  const std::string many = WriteData("many.csv", 2100);
   auto kernel_of = [this](const std::string& data, const std::string& extra) {
     const RunResult fit = Run("fit --data '" + data + "' --inputs x1,x2 --outputs y " + extra +
                               " --model '" + Path("m.json") + "' --report '" + Path("r.json") +
@@ -361,8 +360,8 @@ TEST_F(CliTest, AutoKernelFollowsTheSampleCountAndTheHyperKeys) {
     return Json::parse(ReadText(Path("r.json")))["kernel"].get<std::string>();
   };
   EXPECT_EQ(kernel_of(few, "--hyper w2=0.01"), "se");
-  EXPECT_EQ(kernel_of(many, "--hyper w2=0.01"), "se");
-  EXPECT_EQ(kernel_of(many, "--hyper w2=0.01 --solver cholmod"), "wendland");
+  // The sample count no longer switches the kernel (the solver follows it: FullScale.AutoPicks...).
+  EXPECT_EQ(kernel_of(few, "--hyper w2=0.01 --solver cholmod"), "wendland");
   EXPECT_EQ(kernel_of(few, "--hyper g2=1,radius=0.5,w2=0.01"), "wendland");
 }
 
