@@ -163,10 +163,8 @@ void KernelMatrix::SetKernel(const Kernel& kernel, bool* pattern_changed) {
     if (!kernel.IsCompact()) throw std::invalid_argument("sparse kernel matrix needs a compact kernel");
     if (!has_kernel_ || !SameSupport(kernel, kernel_)) {
       // The pattern is searched in scaled coordinates, where the support is a ball of the radius.
-      Eigen::MatrixXd scaled = inputs_;
-      for (size_t c = 0; c < kernel.input_scales().size(); ++c)
-        scaled.col(c) /= kernel.input_scales()[c];
-      SparseMatrix pattern = NeighborPattern(scaled, kernel.support_radius(), threads_);
+      SparseMatrix pattern =
+          NeighborPattern(ScaledInputs(inputs_, kernel), kernel.support_radius(), threads_);
       changed = !has_kernel_ || !SamePattern(pattern, sparse_base_);
       sparse_base_ = std::move(pattern);
     }

@@ -37,35 +37,31 @@ using KdTree =
     nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, PointCloudAdaptor>,
                                         PointCloudAdaptor, -1, int>;
 
-// Squared distance summed in coordinate order, exactly as Kernel::ScaledDistance does, so that the
-// pattern holds a pair precisely when the compact kernel can be non-zero there.
-double SquaredDistance(const Eigen::MatrixXd& points, int a, int b) {
-  double s2 = 0.0;
-  for (Eigen::Index k = 0; k < points.cols(); ++k) {
-    const double diff = points(a, k) - points(b, k);
-    s2 += diff * diff;
-  }
-  return s2;
-}
-
-// Collects the rows i >= column of one query that lie strictly inside the radius. The tree is
-// pruned with a slightly inflated squared radius (so no rounding in nanoflann's own distance drops
-// a pair), and every candidate is re-tested with the kernel's criterion sqrt(s2) / radius < 1, so a
-// pair at distance exactly `radius` (where the Wendland kernel vanishes) is excluded.
-class LowerRadiusResultSet {
+// Collects the rows i >= first_row of `points` that lie strictly inside the radius of `query`. The
+// tree is pruned with a slightly inflated squared radius (so no rounding in nanoflann's own distance
+// drops a pair), and every candidate is re-tested with the kernel's criterion sqrt(s2) / radius < 1,
+// the squared distance summed in coordinate order exactly as Kernel::ScaledDistance does, so that a
+// pattern holds a pair precisely when the compact kernel can be non-zero there (a pair at distance
+// exactly `radius`, where the Wendland kernel vanishes, is excluded).
+class RadiusResultSet {
  public:
-  LowerRadiusResultSet(const Eigen::MatrixXd& points, int column, double radius,
-                       std::vector<int>* rows)
+  RadiusResultSet(const Eigen::MatrixXd& points, const double* query, int first_row, double radius,
+                  std::vector<int>* rows)
       : points_(points),
-        column_(column),
+        query_(query),
+        first_row_(first_row),
         radius_(radius),
         pruning_bound_(radius * radius * (1.0 + 1e-12)),
         rows_(rows) {}
 
   bool addPoint(double /*nanoflann_distance*/, int index) {
-    if (index >= column_ && std::sqrt(SquaredDistance(points_, index, column_)) / radius_ < 1.0) {
-      rows_->push_back(index);
+    if (index < first_row_) return true;
+    double s2 = 0.0;
+    for (Eigen::Index k = 0; k < points_.cols(); ++k) {
+      const double diff = points_(index, k) - query_[k];
+      s2 += diff * diff;
     }
+    if (std::sqrt(s2) / radius_ < 1.0) rows_->push_back(index);
     return true;
   }
   double worstDist() const { return pruning_bound_; }
@@ -74,7 +70,8 @@ class LowerRadiusResultSet {
 
  private:
   const Eigen::MatrixXd& points_;
-  const int column_;
+  const double* query_;
+  const int first_row_;
   const double radius_;
   const double pruning_bound_;
   std::vector<int>* rows_;
@@ -125,7 +122,7 @@ SparseMatrix NeighborPattern(const Eigen::MatrixXd& points, double radius, int t
       for (int j = begin; j < end; ++j) {
         for (int k = 0; k < dim; ++k) query[k] = points(j, k);
         const size_t first = rows.size();
-        LowerRadiusResultSet result(points, j, radius, &rows);
+        RadiusResultSet result(points, query.data(), j, radius, &rows);
         tree.findNeighbors(result, query.data(), params);
         std::sort(rows.begin() + static_cast<std::ptrdiff_t>(first), rows.end());
         column_count[j] = static_cast<int>(rows.size() - first);
@@ -156,43 +153,6 @@ SparseMatrix NeighborPattern(const Eigen::MatrixXd& points, double radius, int t
   return pattern;
 }
 
-}  // namespace levgp
-
-namespace levgp {
-namespace {
-
-// The rows of `points` strictly inside the radius of one query point, with the pruning and the
-// re-test of LowerRadiusResultSet.
-class CrossRadiusResultSet {
- public:
-  CrossRadiusResultSet(const Eigen::MatrixXd& points, const double* query, double radius,
-                       std::vector<int>* rows)
-      : points_(points), query_(query), radius_(radius),
-        pruning_bound_(radius * radius * (1.0 + 1e-12)), rows_(rows) {}
-
-  bool addPoint(double /*nanoflann_distance*/, int index) {
-    double s2 = 0.0;
-    for (Eigen::Index k = 0; k < points_.cols(); ++k) {
-      const double diff = points_(index, k) - query_[k];
-      s2 += diff * diff;
-    }
-    if (std::sqrt(s2) / radius_ < 1.0) rows_->push_back(index);
-    return true;
-  }
-  double worstDist() const { return pruning_bound_; }
-  size_t size() const { return rows_->size(); }
-  bool full() const { return true; }
-
- private:
-  const Eigen::MatrixXd& points_;
-  const double* query_;
-  const double radius_;
-  const double pruning_bound_;
-  std::vector<int>* rows_;
-};
-
-}  // namespace
-
 SparseMatrix CrossNeighborPattern(const Eigen::MatrixXd& points, const Eigen::MatrixXd& queries,
                                   double radius, int threads) {
   const int n = static_cast<int>(points.rows());
@@ -212,7 +172,7 @@ SparseMatrix CrossNeighborPattern(const Eigen::MatrixXd& points, const Eigen::Ma
     std::vector<double> query(dim);
     for (int k = 0; k < dim; ++k) query[k] = queries(c, k);
     const nanoflann::SearchParams params(32, 0.0f, false);
-    CrossRadiusResultSet result(points, query.data(), radius, &rows_of[c]);
+    RadiusResultSet result(points, query.data(), 0, radius, &rows_of[c]);
     tree.findNeighbors(result, query.data(), params);
     std::sort(rows_of[c].begin(), rows_of[c].end());
   }
