@@ -13,6 +13,7 @@ option(LEVGP_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(LEVGP_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 option(LEVGP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(LEVGP_BUILD_PYTHON "Build the levgp Python module (when pybind11 is found)" ON)
+option(LEVGP_BUILD_FUZZERS "Build the libFuzzer targets (needs clang)" OFF)
 
 include(GNUInstallDirs)
 include(GenerateExportHeader)
@@ -37,6 +38,15 @@ set(LEVGP_SANITIZER_FLAGS "")
 if(LEVGP_SANITIZE)
   set(LEVGP_SANITIZER_FLAGS -fsanitize=address,undefined -fno-omit-frame-pointer)
 endif()
+# With the fuzzers the library's objects carry libFuzzer's coverage instrumentation: the fuzzers
+# then see inside the parsers, and the sanitizer test suite links the same objects (one build).
+set(LEVGP_LIBRARY_FLAGS ${LEVGP_SANITIZER_FLAGS})
+if(LEVGP_BUILD_FUZZERS)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "LEVGP_BUILD_FUZZERS needs clang (cmake -DCMAKE_CXX_COMPILER=clang++)")
+  endif()
+  list(APPEND LEVGP_LIBRARY_FLAGS -fsanitize=fuzzer-no-link)
+endif()
 
 # The library: one set of objects (position independent, symbols hidden unless marked LEVGP_EXPORT)
 # linked twice, as the shared liblevgp.so and the static liblevgp.a. On ELF the same objects serve
@@ -54,7 +64,7 @@ set_target_properties(levgp_objects PROPERTIES
 # GenerateExportHeader keys "building the library" on levgp_EXPORTS (set by CMake for a shared
 # target named levgp, but these objects belong to an OBJECT library).
 target_compile_definitions(levgp_objects PRIVATE levgp_EXPORTS)
-target_compile_options(levgp_objects PRIVATE ${LEVGP_WARNINGS} ${LEVGP_SANITIZER_FLAGS})
+target_compile_options(levgp_objects PRIVATE ${LEVGP_WARNINGS} ${LEVGP_LIBRARY_FLAGS})
 
 add_library(levgp SHARED $<TARGET_OBJECTS:levgp_objects>)
 add_library(levgp_static STATIC $<TARGET_OBJECTS:levgp_objects>)
@@ -127,11 +137,7 @@ if(LEVGP_BUILD_BENCHMARKS)
 endif()
 
 # libFuzzer targets (tests/fuzz/, clang only; scripts/fuzz.sh builds and runs them).
-option(LEVGP_BUILD_FUZZERS "Build the libFuzzer targets (needs clang)" OFF)
 if(LEVGP_BUILD_FUZZERS)
-  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
-    message(FATAL_ERROR "LEVGP_BUILD_FUZZERS needs clang (cmake -DCMAKE_CXX_COMPILER=clang++)")
-  endif()
   add_subdirectory(tests/fuzz)
 endif()
 

@@ -47,9 +47,6 @@ Enum ParseEnum(const std::string& text, const char* what, const char* expected) 
   return value;
 }
 
-KernelType ParseKernelType(const std::string& t) {
-  return ParseEnum<KernelType>(t, "kernel", "se or wendland");
-}
 Modulation ParseModulation(const std::string& t) {
   return ParseEnum<Modulation>(t, "modulation", "smooth or linear");
 }
@@ -166,6 +163,7 @@ std::string KernelRepr(const Kernel& kernel) {
   if (kernel.type() == KernelType::kWendland) {
     s += ", smoothness=" + std::to_string(kernel.smoothness());
   }
+  if (kernel.type() == KernelType::kMatern) s += ", nu=" + FormatDouble(kernel.smoothness() + 0.5);
   return s + ")";
 }
 
@@ -368,13 +366,33 @@ void DefineModule(py::module_& m) {
           py::arg("noise_variance") = 0.01, py::arg("smoothness") = 1,
           "Compactly supported Wendland kernel (smoothness 0..3); sparse K (CHOLMOD) for large n.")
       .def_static(
+          "matern",
+          [](double signal_variance, double length_scale2, double noise_variance, double nu) {
+            if (nu != 0.5 && nu != 1.5 && nu != 2.5)
+              throw py::value_error("Matern nu must be 0.5, 1.5 or 2.5");
+            Kernel k = Kernel::Matern(signal_variance, length_scale2, noise_variance,
+                                      static_cast<int>(nu));
+            CheckKernel(k, 0);
+            return k;
+          },
+          py::arg("signal_variance") = 1.0, py::arg("length_scale2") = 1.0,
+          py::arg("noise_variance") = 0.01, py::arg("nu") = 1.5,
+          "Matern kernel with nu = 0.5 (exponential), 1.5 or 2.5, r = |x - x'| / sqrt(l2); dense "
+          "K, or the full-scale approximation for large n. Rough fields fit it better than SE.")
+      .def_static(
           "initial",
           [](const std::string& type, const Eigen::MatrixXd& inputs,
              const Eigen::MatrixXd& outputs) {
             if (inputs.rows() == 0 || inputs.rows() != outputs.rows()) {
               throw py::value_error("inputs and outputs need the same, non-zero number of rows");
             }
-            return InitialKernel(ParseKernelType(type), inputs, outputs);
+            KernelType kernel_type;
+            int smoothness = 1;
+            if (!KernelFromName(type, &kernel_type, &smoothness)) {
+              throw py::value_error("unknown kernel '" + type +
+                                    "' (expected se, matern12, matern32, matern52 or wendland)");
+            }
+            return InitialKernel(kernel_type, inputs, outputs, smoothness);
           },
           py::arg("type"), py::arg("inputs"), py::arg("outputs"),
           "A data-driven starting kernel (InitialKernel): g2 = var(y), w2 = var(y)/10, length "
@@ -383,6 +401,8 @@ void DefineModule(py::module_& m) {
       .def_property_readonly("type",
                              [](const Kernel& k) { return std::string(ToString(k.type())); })
       .def_property_readonly("smoothness", &Kernel::smoothness)
+      .def_property_readonly("name", &Kernel::Name,
+                             "se, wendland, matern12, matern32 or matern52 (as --kernel).")
       .def_property("signal_variance", &Kernel::signal_variance, &Kernel::set_signal_variance)
       .def_property("length_scale2", &Kernel::length_scale2, &Kernel::set_length_scale2)
       .def_property("support_radius", &Kernel::support_radius, &Kernel::set_support_radius)

@@ -5,8 +5,9 @@ the other 90 %; RMSE of the prediction for
   - levgp: `levgp fit` with every default (the full-scale model above 5,000 samples), then
     `levgp predict --mean-only`;
   - knn: scikit-learn's KNeighborsRegressor, k by 5-fold CV from {5, 10, 20, 50};
-  - local-gp: nearest-neighbour kriging with 50 neighbours, levgp's fitted SE hyperparameters and
-    the training mean (what a user of local kriging would fit; not robust).
+  - local-gp: nearest-neighbour kriging with 50 neighbours, levgp's fitted kernel (SE or the
+    Matern kernel --kernel auto chose) and the training mean (what a user of local kriging would
+    fit; not robust).
 Prints one JSON object per split.
 
 Usage: OMP_WAIT_POLICY=passive /usr/bin/python3 scripts/eval_walker.py VARIABLE SEED [SEED ...]
@@ -20,6 +21,18 @@ from sklearn.neighbors import KNeighborsRegressor
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 LEVGP = os.environ.get("LEVGP", os.path.join(ROOT, "build", "levgp"))
 DATA = os.path.join(ROOT, "..", "shared", "datasets", "walker_exhaustive.csv")
+
+
+def profile(name, d2, l2):
+    """The radial profile of levgp's kernel `name` at squared distances d2 (r = sqrt(d2 / l2))."""
+    if name == "se":
+        return np.exp(-0.5 * d2 / l2)
+    r = np.sqrt(d2 / l2)
+    if name == "matern12":
+        return np.exp(-r)
+    if name == "matern32":
+        return (1 + np.sqrt(3) * r) * np.exp(-np.sqrt(3) * r)
+    return (1 + np.sqrt(5) * r + 5 * r * r / 3) * np.exp(-np.sqrt(5) * r)
 
 
 def main():
@@ -52,7 +65,8 @@ def main():
         rmse = lambda p: float(np.sqrt(np.mean((p - y[test]) ** 2)))
         row = {"variable": variable, "seed": seed, "train": len(train), "test": len(test),
                "levgp": rmse(pred), "fit_seconds": fit_seconds, "predict_seconds": predict_seconds,
-               "solver": rep["solver"], "hyper": rep["hyper"],
+               "solver": rep["solver"], "kernel": rep["kernel"], "hyper": rep["hyper"],
+               "kernel_likelihoods": rep.get("kernel_likelihoods", {}),
                "flagged": int((np.array(rep["leverage"]) < 0.5).sum())}
         search = GridSearchCV(KNeighborsRegressor(), {"n_neighbors": [5, 10, 20, 50]}, cv=5,
                               scoring="neg_mean_squared_error").fit(X[train], y[train])
@@ -66,9 +80,9 @@ def main():
         for begin in range(0, len(test), 4096):  # batches of 50 x 50 systems
             nb = idx[begin:begin + 4096]
             P = X[train][nb]                                   # (b, 50, 2)
-            K = g2 * np.exp(-0.5 * ((P[:, :, None] - P[:, None]) ** 2).sum(-1) / l2)
+            K = g2 * profile(rep["kernel"], ((P[:, :, None] - P[:, None]) ** 2).sum(-1), l2)
             K += w2 * np.eye(50)
-            k = g2 * np.exp(-0.5 * ((P - X[test][begin:begin + 4096, None]) ** 2).sum(-1) / l2)
+            k = g2 * profile(rep["kernel"], ((P - X[test][begin:begin + 4096, None]) ** 2).sum(-1), l2)
             weights = np.linalg.solve(K, (y[train][nb] - mean)[..., None])[..., 0]
             local[begin:begin + 4096] = mean + (k * weights).sum(-1)
         row["local_gp"] = rmse(local)

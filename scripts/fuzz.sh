@@ -1,21 +1,19 @@
 #!/usr/bin/env bash
-# Builds the libFuzzer targets with clang (ASan + UBSan, in build-fuzz/) and runs each for SECONDS
+# Builds the libFuzzer targets with clang (ASan + UBSan, in the sanitizer build build-asan/ that
+# scripts/test_sanitize.sh shares) and runs each for SECONDS
 # (default 60) on a scratch copy of its checked-in seed corpus (tests/fuzz/corpus/<target>/), after
 # replaying the regression inputs (tests/fuzz/regressions/<target>/). Any crash, leak, sanitizer
-# report or timeout fails the script; the reproducer is left in build-fuzz/artifacts/ (copy it to
+# report or timeout fails the script; the reproducer is left in build-asan/artifacts/ (copy it to
 # tests/fuzz/regressions/<target>/ once fixed, so it becomes a regression test).
 #   scripts/fuzz.sh [SECONDS]      environment: LEVGP_JOBS (build jobs), LEVGP_FUZZ_DIR (build dir)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seconds="${1:-60}"
 jobs="${LEVGP_JOBS:-$(nproc)}"
-build="${LEVGP_FUZZ_DIR:-build-fuzz}"
+build="${LEVGP_FUZZ_DIR:-build-asan}"
 targets=(csv model hyper)
 
-cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=None -DCMAKE_CXX_FLAGS="-O1 -g" \
-  -DCMAKE_CXX_COMPILER=clang++ \
-  -DLEVGP_BUILD_FUZZERS=ON -DLEVGP_SANITIZE=ON \
-  -DLEVGP_BUILD_TESTS=OFF -DLEVGP_BUILD_BENCHMARKS=OFF -DLEVGP_BUILD_PYTHON=OFF > /dev/null
+scripts/configure_sanitize.sh "$build"
 cmake --build "$build" -j "$jobs" --target "${targets[@]/#/levgp_fuzz_}"
 
 export ASAN_OPTIONS="${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1:symbolize=1}"

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Builds the test suite with AddressSanitizer + UndefinedBehaviorSanitizer (LEVGP_SANITIZE=ON;
-# LeakSanitizer is part of ASan on Linux) in build-asan/ and runs it. The slowest tests (the
+# Builds the test suite with AddressSanitizer + UndefinedBehaviorSanitizer (clang, LEVGP_SANITIZE=ON;
+# LeakSanitizer is part of ASan on Linux) in build-asan/ (scripts/configure_sanitize.sh) and runs it. The slowest tests (the
 # experiments, the installed-package and Python tests, the sklearn oracle, the long robust-fit
 # comparisons, and the whole-fit determinism reruns: 439 of the 911 test-seconds under the
 # sanitizers last measured) are left out to keep CI short; they exercise no code that the others do not.
@@ -10,11 +10,7 @@ cd "$(dirname "$0")/.."
 jobs="${LEVGP_JOBS:-$(nproc)}"
 build="${LEVGP_ASAN_DIR:-build-asan}"
 exclude="${LEVGP_ASAN_EXCLUDE:-install_consumer|python_module|doxygen|Sklearn|FieldExperiment|Navigation|Experiment|Learner|Determinism.SameInput|Determinism.OneAndTwo|FullScaleFitFollowsTheDenseFit}"
-# -O1: a third of the compile time of -O2 and fast enough under ASan. -g1: line tables only,
-# enough for file:line in every sanitizer report, and a third less compile time than -g
-# (robust_start.cc: 107 -> 71 s).
-cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=None -DCMAKE_CXX_FLAGS="-O1 -g1" -DLEVGP_SANITIZE=ON \
-  -DLEVGP_BUILD_BENCHMARKS=OFF -DLEVGP_BUILD_PYTHON=OFF > /dev/null
+scripts/configure_sanitize.sh "$build"
 cmake --build "$build" -j "$jobs" --target levgp_tests levgp_cli
 export ASAN_OPTIONS="${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1:strict_string_checks=1}"
 export UBSAN_OPTIONS="${UBSAN_OPTIONS:-halt_on_error=1:print_stacktrace=1}"

@@ -12,6 +12,7 @@
 #include "levgp/io/dataset_io.h"
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/optim/robust_start.h"
 
 namespace levgp {
 namespace cli {
@@ -64,6 +65,11 @@ struct LoadedData {
   Eigen::VectorXd leverage;
   bool has_leverage = false;
   KernelType kernel_type = KernelType::kSquaredExponential;
+  /// Matern's nu - 1/2 (matern12: 0, matern32: 1, matern52: 2).
+  int kernel_smoothness = 1;
+  /// --kernel auto without a radius or the CHOLMOD solver: the robust start compares the SE kernel
+  /// with the Matern kernels on its inliers and keeps the likeliest.
+  bool choose_kernel = false;
   Modulation modulation = Modulation::kSmooth;
   SolverType solver = SolverType::kAuto;
 };
@@ -113,6 +119,9 @@ class JsonObject {
 
 /// The hyperparameters of a kernel as a JSON object keyed by their short names.
 JsonObject HyperObject(const Kernel& kernel);
+/// The robust start's kernel comparison (name -> log marginal likelihood on its inliers); empty
+/// when it compared none.
+JsonObject KernelLikelihoods(const RobustStart::Summary& robust);
 
 struct EvaluateArgs {
   DataArgs data;

@@ -112,9 +112,10 @@ void Warn(const std::string& message) { std::cerr << "levgp: warning: " << messa
 
 bool LoadData(const DataArgs& args, LoadedData* data) {
   std::string error;
-  if (args.kernel != "auto" && !FromString(args.kernel, &data->kernel_type)) {
-    Fail(kExitUsage,
-         "--kernel: unknown kernel '" + args.kernel + "' (expected auto, se or wendland)");
+  if (args.kernel != "auto" &&
+      !KernelFromName(args.kernel, &data->kernel_type, &data->kernel_smoothness)) {
+    Fail(kExitUsage, "--kernel: unknown kernel '" + args.kernel +
+                         "' (expected auto, se, matern12, matern32, matern52 or wendland)");
     return false;
   }
   if (!FromString(args.modulation, &data->modulation)) {
@@ -141,13 +142,15 @@ bool LoadData(const DataArgs& args, LoadedData* data) {
   }
   const int n = data->table.num_rows();
   if (args.kernel == "auto") {
-    // The SE kernel at every size: dense while that is quick, the full-scale approximation beyond
-    // (a compact kernel alone errs 3-5x the exact GP on smooth fields; docs/sparse_accuracy.md).
+    // A global kernel at every size: dense while that is quick, the full-scale approximation
+    // beyond (a compact kernel alone errs 3-5x the exact GP on smooth fields;
+    // docs/sparse_accuracy.md). SE to start, and the robust start keeps whichever of SE and the
+    // Matern kernels its inliers find likeliest (rough fields: Walker Lake, docs/experiments.md).
     // A radius in --hyper or the CHOLMOD solver ask for the compact kernel.
     const bool radius = HyperSpecNames(args.hyper, "radius");
-    data->kernel_type = radius || data->solver == SolverType::kCholmod
-                            ? KernelType::kWendland
-                            : KernelType::kSquaredExponential;
+    const bool compact = radius || data->solver == SolverType::kCholmod;
+    data->kernel_type = compact ? KernelType::kWendland : KernelType::kSquaredExponential;
+    data->choose_kernel = !compact;
   }
   data->leverage = Eigen::VectorXd::Ones(n);
   data->has_leverage = !args.leverage_column.empty();
@@ -180,6 +183,7 @@ void ApplyFullScaleFlags(const DataArgs& args, LikelihoodOptions* options) {
 
 bool ApplyHyperSpec(const std::string& spec, bool require_all, Kernel* kernel, std::string* error) {
   const bool wendland = kernel->type() == KernelType::kWendland;
+  const bool matern = kernel->type() == KernelType::kMatern;
   const std::string scale_key = wendland ? "radius" : "l2";
   const std::string expected =
       wendland ? "g2, radius, w2 and optionally smoothness" : "g2, l2 and w2";
@@ -224,7 +228,7 @@ bool ApplyHyperSpec(const std::string& spec, bool require_all, Kernel* kernel, s
     } else if (key == "w2") {
       target = &noise_variance;
     } else {
-      *error = "--hyper: unknown key '" + key + "' for the " + ToString(kernel->type()) +
+      *error = "--hyper: unknown key '" + key + "' for the " + kernel->Name() +
                " kernel (expected " + expected + ")";
       return false;
     }
@@ -237,13 +241,14 @@ bool ApplyHyperSpec(const std::string& spec, bool require_all, Kernel* kernel, s
   if (require_all) {
     for (const std::string& key : {std::string("g2"), scale_key, std::string("w2")}) {
       if (seen.count(key) == 0) {
-        *error = "--hyper: missing '" + key + "' (the " + ToString(kernel->type()) +
+        *error = "--hyper: missing '" + key + "' (the " + kernel->Name() +
                  " kernel needs " + expected + ")";
         return false;
       }
     }
   }
   *kernel = wendland ? Kernel::Wendland(signal_variance, scale, noise_variance, smoothness)
+           : matern  ? Kernel::Matern(signal_variance, scale, noise_variance, smoothness)
                      : Kernel::SquaredExponential(signal_variance, scale, noise_variance);
   kernel->set_input_scales(input_scales);
   return true;
@@ -371,6 +376,12 @@ std::string JsonObject::Dump(int indent) const {
     text += i + 1 < entries_.size() ? ",\n" : "\n";
   }
   return text + std::string(indent, ' ') + "}";
+}
+
+JsonObject KernelLikelihoods(const RobustStart::Summary& robust) {
+  JsonObject likelihoods;
+  for (const auto& [name, lml] : robust.kernel_likelihoods) likelihoods.Add(name, lml);
+  return likelihoods;
 }
 
 JsonObject HyperObject(const Kernel& kernel) {

@@ -15,8 +15,9 @@ int RunEvaluate(const EvaluateArgs& args) {
   LoadedData data;
   if (!LoadData(args.data, &data)) return kExitUsage;
 
-  Kernel kernel = data.kernel_type == KernelType::kWendland
-                      ? Kernel::Wendland(1.0, 1.0, 0.01)
+  Kernel kernel = data.kernel_type == KernelType::kWendland ? Kernel::Wendland(1.0, 1.0, 0.01)
+                  : data.kernel_type == KernelType::kMatern
+                      ? Kernel::Matern(1.0, 1.0, 0.01, data.kernel_smoothness)
                       : Kernel::SquaredExponential(1.0, 1.0, 0.01);
   if (args.data.ard) kernel.set_input_scales(std::vector<double>(data.inputs.cols(), 1.0));
   if (!ApplyHyperSpec(args.data.hyper, /*require_all=*/true, &kernel, &error)) {
@@ -83,7 +84,7 @@ int RunEvaluate(const EvaluateArgs& args) {
       .Add("outputs", likelihood.num_outputs())
       .Add("solver", likelihood.solver_name())
       .Add("gradient_method", ToString(options.gradient))
-      .Add("kernel", ToString(kernel.type()))
+      .Add("kernel", kernel.Name())
       .Add("modulation", ToString(data.modulation))
       .Add("hyper", HyperObject(kernel))
       .Add("jitter", evaluation.jitter)

@@ -149,7 +149,8 @@ int RunFit(const FitArgs& args) {
   }
 
   // Without --hyper nobody tuned the kernel: start from the data-driven guess and fit it.
-  Kernel kernel = InitialKernel(data.kernel_type, data.inputs, data.outputs);
+  Kernel kernel =
+      InitialKernel(data.kernel_type, data.inputs, data.outputs, data.kernel_smoothness);
   if (args.data.ard) kernel.set_input_scales(std::vector<double>(data.inputs.cols(), 1.0));
   if (!args.data.hyper.empty()) {
     if (!ApplyHyperSpec(args.data.hyper, /*require_all=*/false, &kernel, &error)) {
@@ -158,6 +159,12 @@ int RunFit(const FitArgs& args) {
   }
   options.fit_hyperparameters = args.fit_hyper || args.data.hyper.empty();
   options.robust_start = args.hyper_start == "robust";
+  if (data.choose_kernel && options.fit_hyperparameters) {
+    for (int smoothness = 0; smoothness < 3; ++smoothness) {
+      options.robust.kernel_candidates.push_back(
+          InitialKernel(KernelType::kMatern, data.inputs, data.outputs, smoothness));
+    }
+  }
   if (!kernel.IsValid(static_cast<int>(data.inputs.cols()), &error)) {
     return Fail(kExitUsage, "--hyper: " + error);
   }
@@ -179,10 +186,12 @@ int RunFit(const FitArgs& args) {
                                   std::to_string(checkpoint.leverage.size()) +
                                   " samples, different values); delete it or choose another file");
     }
-    if (checkpoint.kernel.type() != kernel.type() ||
+    // With --kernel auto the robust start may have moved from SE to a Matern kernel.
+    const bool chosen = data.choose_kernel && !checkpoint.kernel.IsCompact();
+    if ((checkpoint.kernel.type() != kernel.type() && !chosen) ||
         checkpoint.kernel.input_scales().size() != kernel.input_scales().size()) {
       return Fail(kExitUsage, resume_path + ": the checkpoint's kernel (" +
-                                  ToString(checkpoint.kernel.type()) +
+                                  checkpoint.kernel.Name() +
                                   ") does not match --kernel/--ard");
     }
     if (!checkpoint.kernel.IsValid(static_cast<int>(data.inputs.cols()), &error))
@@ -330,7 +339,7 @@ int RunFit(const FitArgs& args) {
         .Add("message", summary.message)
         .Add("n", static_cast<int>(data.inputs.rows()))
         .Add("solver", summary.solver)
-        .Add("kernel", ToString(model.kernel().type()))
+        .Add("kernel", model.kernel().Name())
         .Add("modulation", ToString(options.modulation))
         .Add("method", ToString(options.method))
         .Add("regularizer", ToString(options.optimizer.regularizer))
@@ -347,6 +356,7 @@ int RunFit(const FitArgs& args) {
         .Add("sparsity", summary.sparsity)
         .Add("termination", termination)
         .Add("hyper", HyperObject(model.kernel()))
+        .Add("kernel_likelihoods", KernelLikelihoods(summary.robust))
         .Add("outliers", outliers)
         .Add("jitter", summary.jitter)
         .Add("seconds", SecondsSince(start));

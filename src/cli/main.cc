@@ -23,12 +23,14 @@ void AddDataFlags(CLI::App* command, DataArgs* data, bool hyper_required) {
       ->required();
   command->add_option("--kernel", data->kernel,
                       "Base kernel: auto (wendland when --hyper has radius= or --solver is "
-                      "cholmod, else se) | se | wendland")
-      ->check(CLI::IsMember({"auto", "se", "wendland"}))
+                      "cholmod, else the likeliest of se and the materns on the robust start's "
+                      "inliers) | se | matern12 | matern32 | matern52 | wendland")
+      ->check(CLI::IsMember({"auto", "se", "matern12", "matern32", "matern52", "wendland"}))
       ->capture_default_str();
   auto* hyper = command->add_option(
       "--hyper", data->hyper,
-      "Hyperparameters: g2=..,l2=..,w2=.. (se) or g2=..,radius=..,w2=..[,smoothness=k] (wendland)");
+      "Hyperparameters: g2=..,l2=..,w2=.. (se, matern) or g2=..,radius=..,w2=..[,smoothness=k] "
+      "(wendland)");
   if (hyper_required) hyper->required();
   command->add_option("--leverage-column", data->leverage_column,
                       "Column of leverages in [-1, 1] (default: all ones)");

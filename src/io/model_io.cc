@@ -180,7 +180,8 @@ bool ReadKernel(const Json& document, Reader* reader_pointer, Kernel* kernel) {
   if (!reader.String(*kernel_json, "type", "kernel", &type_text)) return false;
   KernelType type;
   if (!FromString(type_text, &type)) {
-    return reader.Fail("field 'kernel.type' is '" + type_text + "', expected 'se' or 'wendland'");
+    return reader.Fail("field 'kernel.type' is '" + type_text +
+                       "', expected 'se', 'matern' or 'wendland'");
   }
   const Json* hyper = reader.Field(*kernel_json, "hyperparameters", "kernel");
   if (hyper == nullptr) return false;
@@ -197,6 +198,8 @@ bool ReadKernel(const Json& document, Reader* reader_pointer, Kernel* kernel) {
   if (!reader.Vector(*kernel_json, "input_scales", "kernel", &input_scales)) return false;
   *kernel = type == KernelType::kWendland
                 ? Kernel::Wendland(signal_variance, scale, noise_variance, smoothness)
+            : type == KernelType::kMatern
+                ? Kernel::Matern(signal_variance, scale, noise_variance, smoothness)
                 : Kernel::SquaredExponential(signal_variance, scale, noise_variance);
   kernel->set_input_scales(input_scales);
   return true;

@@ -8,6 +8,8 @@ namespace levgp {
 namespace {
 
 constexpr double kHalfPi = 1.57079632679489661923;
+constexpr double kSqrt3 = 1.73205080756887729353;
+constexpr double kSqrt5 = 2.23606797749978969641;
 
 // Wendland's phi_{l,k}(r) = (1 - r)^(l + k) P_k(r) on [0, 1], with P_k(0) normalised so that phi(0) = 1.
 // Coefficients of P_k in increasing powers of r (Wendland 1995; Rasmussen & Williams Eq. 4.21).
@@ -42,7 +44,14 @@ bool PositiveFinite(double v) { return std::isfinite(v) && v > 0.0; }
 }  // namespace
 
 const char* ToString(KernelType type) {
-  return type == KernelType::kWendland ? "wendland" : "se";
+  switch (type) {
+    case KernelType::kWendland:
+      return "wendland";
+    case KernelType::kMatern:
+      return "matern";
+    default:
+      return "se";
+  }
 }
 
 bool FromString(const std::string& text, KernelType* type) {
@@ -50,9 +59,24 @@ bool FromString(const std::string& text, KernelType* type) {
     *type = KernelType::kSquaredExponential;
   } else if (text == "wendland") {
     *type = KernelType::kWendland;
+  } else if (text == "matern") {
+    *type = KernelType::kMatern;
   } else {
     return false;
   }
+  return true;
+}
+
+bool KernelFromName(const std::string& name, KernelType* type, int* smoothness) {
+  for (int s = 0; s < 3; ++s) {
+    if (name == "matern" + std::to_string(2 * s + 1) + "2") {
+      *type = KernelType::kMatern;
+      *smoothness = s;
+      return true;
+    }
+  }
+  if (name == "matern" || !FromString(name, type)) return false;
+  *smoothness = 1;
   return true;
 }
 
@@ -113,6 +137,19 @@ Kernel Kernel::Wendland(double signal_variance, double support_radius, double no
   return k;
 }
 
+Kernel Kernel::Matern(double signal_variance, double length_scale2, double noise_variance,
+                      int smoothness) {
+  Kernel k = SquaredExponential(signal_variance, length_scale2, noise_variance);
+  k.type_ = KernelType::kMatern;
+  k.smoothness_ = smoothness;
+  return k;
+}
+
+std::string Kernel::Name() const {
+  if (type_ != KernelType::kMatern) return ToString(type_);
+  return "matern" + std::to_string(2 * smoothness_ + 1) + "2";
+}
+
 std::vector<std::string> Kernel::HyperparameterNames() const {
   std::vector<std::string> names = {"g2", type_ == KernelType::kWendland ? "radius" : "l2"};
   for (size_t i = 0; i < input_scales_.size(); ++i) names.push_back("scale" + std::to_string(i + 1));
@@ -149,7 +186,7 @@ bool Kernel::IsValid(int input_dim, std::string* error) const {
     return false;
   };
   if (!PositiveFinite(signal_variance_)) return fail("signal variance g2 must be positive and finite");
-  if (type_ == KernelType::kSquaredExponential && !PositiveFinite(length_scale2_))
+  if (type_ != KernelType::kWendland && !PositiveFinite(length_scale2_))
     return fail("squared length scale l2 must be positive and finite");
   if (type_ == KernelType::kWendland && !PositiveFinite(support_radius_))
     return fail("support radius must be positive and finite");
@@ -157,6 +194,9 @@ bool Kernel::IsValid(int input_dim, std::string* error) const {
     return fail("noise variance w2 must be finite and non-negative");
   if (type_ == KernelType::kWendland && (smoothness_ < 0 || smoothness_ > 3))
     return fail("Wendland smoothness must be 0, 1, 2 or 3, got " + std::to_string(smoothness_));
+  if (type_ == KernelType::kMatern && (smoothness_ < 0 || smoothness_ > 2))
+    return fail("Matern smoothness must be 0, 1 or 2 (nu = 1/2, 3/2, 5/2), got " +
+                std::to_string(smoothness_));
   for (size_t i = 0; i < input_scales_.size(); ++i) {
     if (!PositiveFinite(input_scales_[i]))
       return fail("input scale " + std::to_string(i + 1) + " must be positive and finite");
@@ -180,6 +220,11 @@ double Kernel::SupportRadius() const {
 
 double Kernel::Profile(double r, int d) const {
   if (type_ == KernelType::kSquaredExponential) return std::exp(-0.5 * r * r);
+  if (type_ == KernelType::kMatern) {
+    if (smoothness_ == 0) return std::exp(-r);
+    if (smoothness_ == 1) return (1.0 + kSqrt3 * r) * std::exp(-kSqrt3 * r);
+    return (1.0 + kSqrt5 * r + (5.0 / 3.0) * r * r) * std::exp(-kSqrt5 * r);
+  }
   if (r >= 1.0) return 0.0;
   double c[4];
   const int l = WendlandL(smoothness_, d);
@@ -191,6 +236,11 @@ double Kernel::Profile(double r, int d) const {
 
 double Kernel::ProfileDerivative(double r, int d) const {
   if (type_ == KernelType::kSquaredExponential) return -r * std::exp(-0.5 * r * r);
+  if (type_ == KernelType::kMatern) {
+    if (smoothness_ == 0) return -std::exp(-r);
+    if (smoothness_ == 1) return -3.0 * r * std::exp(-kSqrt3 * r);
+    return -(5.0 / 3.0) * r * (1.0 + kSqrt5 * r) * std::exp(-kSqrt5 * r);
+  }
   if (r >= 1.0) return 0.0;
   double c[4];
   const int l = WendlandL(smoothness_, d);
@@ -230,12 +280,13 @@ double Kernel::EvaluateWithGradient(const double* x, const double* y, int d,
 void Kernel::GradientGivenValue(const double* x, const double* y, int d, double value,
                                 double* gradient) const {
   const double r = ScaledDistance(x, y, d);
-  // d phi / d r: -r phi for the squared exponential, from the value; the Wendland polynomial.
+  // d phi / d r: -r phi for the squared exponential, from the value; Wendland's and Matern's
+  // from the profile.
   const double dphi = type_ == KernelType::kSquaredExponential
                           ? -r * value
                           : signal_variance_ * ProfileDerivative(r, d);
   gradient[0] = value;
-  // r = D / length: d r / d log(length) = -r; the SE kernel is parametrised by l2 = length^2.
+  // r = D / length: d r / d log(length) = -r; SE and Matern are parametrised by l2 = length^2.
   const double dlength = -dphi * r;
   gradient[1] = type_ == KernelType::kWendland ? dlength : 0.5 * dlength;
   if (!input_scales_.empty()) {

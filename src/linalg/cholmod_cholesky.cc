@@ -488,6 +488,51 @@ Eigen::MatrixXd CholmodCholesky::Solve(const Eigen::MatrixXd& rhs) const {
   }
   if (rhs.cols() == 0 || rhs.rows() == 0) return Eigen::MatrixXd(rhs.rows(), rhs.cols());
   ErrorSink sink(&impl.message);
+  // Many right-hand sides (the full-scale model's 400 columns: a third of a fit at n = 100,000) in
+  // fixed blocks of columns, solved concurrently with a CHOLMOD workspace each: one supernodal
+  // solve runs on one thread (its BLAS calls are too small for OpenBLAS to split), and blocks of a
+  // fixed width keep every column's result independent of the thread count.
+  constexpr Eigen::Index kSolveBlock = 50;
+  const Eigen::Index blocks = (rhs.cols() + kSolveBlock - 1) / kSolveBlock;
+  if (blocks > 1) {
+    const double work = 4.0 * static_cast<double>(impl.stats.nnz_factor) * rhs.cols();
+    const int threads = std::min<int>(static_cast<int>(blocks), internal::ThreadCount(0, work));
+    Eigen::MatrixXd result(rhs.rows(), rhs.cols());
+    int failed = 0;
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads) reduction(+ : failed) if (threads > 1)
+    for (Eigen::Index block = 0; block < blocks; ++block) {
+      const Eigen::Index first = block * kSolveBlock;
+      const Eigen::Index count = std::min(kSolveBlock, rhs.cols() - first);
+      cholmod_common local;
+      cholmod_start(&local);
+      local.print = 0;
+      local.error_handler = nullptr;
+      cholmod_dense b = DenseView(rhs);
+      b.ncol = static_cast<size_t>(count);
+      b.nzmax = b.nrow * b.ncol;
+      b.x = const_cast<double*>(rhs.data()) + first * rhs.rows();
+      cholmod_dense* x = nullptr;
+      cholmod_dense* y = nullptr;
+      cholmod_dense* e = nullptr;
+      if (cholmod_solve2(CHOLMOD_A, impl.factor, &b, nullptr, &x, nullptr, &y, &e, &local) &&
+          x != nullptr) {
+        const Eigen::OuterStride<> stride(static_cast<Eigen::Index>(x->d));
+        result.middleCols(first, count) = Eigen::Map<const Eigen::MatrixXd, 0, Eigen::OuterStride<>>(
+            static_cast<const double*>(x->x), rhs.rows(), count, stride);
+      } else {
+        ++failed;
+      }
+      cholmod_free_dense(&x, &local);
+      cholmod_free_dense(&y, &local);
+      cholmod_free_dense(&e, &local);
+      cholmod_finish(&local);
+    }
+    if (failed > 0) {
+      return Eigen::MatrixXd::Constant(rhs.rows(), rhs.cols(),
+                                       std::numeric_limits<double>::quiet_NaN());
+    }
+    return result;
+  }
   cholmod_dense b = DenseView(rhs);
   const int ok = cholmod_solve2(CHOLMOD_A, impl.factor, &b, nullptr, &impl.solution, nullptr,
                                 &impl.workspace_y, &impl.workspace_e, &impl.common);

@@ -172,12 +172,14 @@ void DefaultLogBounds(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outp
   }
 }
 
-Kernel InitialKernel(KernelType type, const Eigen::MatrixXd& inputs,
-                     const Eigen::MatrixXd& outputs) {
+Kernel InitialKernel(KernelType type, const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                     int smoothness) {
   const double variance = OutputVariance(outputs);
   const double diameter = InputDiameter(inputs);
   if (type == KernelType::kSquaredExponential)
     return Kernel::SquaredExponential(variance, std::pow(0.1 * diameter, 2), 0.1 * variance);
+  if (type == KernelType::kMatern)
+    return Kernel::Matern(variance, std::pow(0.1 * diameter, 2), 0.1 * variance, smoothness);
   Kernel kernel = Kernel::Wendland(variance, diameter, 0.1 * variance);
   const double radius = RadiusForNeighbours(inputs, kernel, 30.0);
   if (radius > 0.0 && std::isfinite(radius)) kernel.set_support_radius(radius);

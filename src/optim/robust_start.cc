@@ -374,6 +374,11 @@ std::string RobustStart::Summary::BriefReport() const {
   for (size_t k = 0; k < trimmed_per_step.size(); ++k) s << (k ? " " : "") << trimmed_per_step[k];
   s << "], " << flagged << " flagged, noise x " << noise_correction << ", " << seconds
     << " s";
+  if (!kernel_likelihoods.empty()) {
+    s << "; kernel " << kernel_chosen << " (LML";
+    for (const auto& [name, lml] : kernel_likelihoods) s << " " << name << " " << lml;
+    s << ")";
+  }
   return s.str();
 }
 
@@ -400,11 +405,15 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   // Robust output scales: the signal variance starts at the MAD variance of the outputs, the noise
   // at a tenth of it; var(y) would carry the outliers' squares. Every step starts a fit from
   // these scales of its own inliers (and from the last step's kernel, keeping the better).
+  // `family`: the kernel whose type and length scale every fresh start takes (the start's, or the
+  // chosen candidate once kernel_candidates have been compared).
+  Kernel family = *kernel;
+  bool restarted = false;
   auto fresh_start = [&](const Eigen::MatrixXd& y) {
     double scale2 = 0.0;
     for (Eigen::Index o = 0; o < y.cols(); ++o)
       scale2 += std::pow(RobustStandardDeviation(y.col(o)), 2) / y.cols();
-    Kernel start = *kernel;
+    Kernel start = family;
     if (!IsFixed(options_.hyperparameter_fit, "g2")) start.set_signal_variance(scale2);
     if (!IsFixed(options_.hyperparameter_fit, "w2")) start.set_noise_variance(0.1 * scale2);
     return start;
@@ -477,71 +486,129 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   Eigen::VectorXd in = Eigen::VectorXd::Ones(size);
   Residuals z;
   bool converged = false;
-  for (int step = 0; step < options_.max_steps; ++step) {
-    if (options_.should_stop && options_.should_stop()) {
-      summary->cancelled = true;
-      return finish(false, "");
-    }
-    if (!residuals(steps_likelihood, current, in, &z)) return finish(false, error);
-    const Eigen::VectorXd next = labels(z, in, threshold);
-    if (options_.checkpoint && !subsampled) options_.checkpoint(labels(z, in, flag), current);
-    if (options_.progress) {
-      options_.progress(step, static_cast<int>(size - next.sum()),
-                        std::chrono::duration<double>(std::chrono::steady_clock::now() - started)
-                            .count());
-    }
-    const int changed = static_cast<int>((next - in).cwiseAbs().sum());
-    if (step > 0 && changed <= std::max(1.0, options_.settled_share * size)) {
-      converged = true;
-      break;
-    }
-    in = next;
-    summary->trimmed_per_step.push_back(static_cast<int>(size - in.sum()));
-    std::vector<int> kept;
-    for (int i = 0; i < size; ++i)
-      if (in[i] > 0.5) kept.push_back(i);
-    // Maximum likelihood on the inliers alone: the trimmed samples must not even form a second GP
-    // of the same kernel, or their squares pull the signal variance up again. Two starts: the
-    // last kernel, which outliers may have shaped (a fit from it once stayed at a noise of 12
-    // where the inliers' was 0.01), and the robust scales of the inliers; the better likelihood on
-    // the same samples wins.
-    const Eigen::MatrixXd kept_outputs = internal::SelectRows(step_outputs, kept);
-    MarginalLikelihood inliers(internal::SelectRows(step_inputs, kept), kept_outputs, current,
+  // Maximum likelihood of `start` on the inliers `kept` of the (sub)sample: the candidate and its
+  // fit summary; false with *message on failure.
+  auto fit_on = [&](const std::vector<int>& kept, const std::vector<Kernel>& starts,
+                    Kernel* fitted, HyperparameterFit::Summary* fit, std::string* message) {
+    MarginalLikelihood inliers(internal::SelectRows(step_inputs, kept),
+                               internal::SelectRows(step_outputs, kept), starts.front(),
                                likelihood->modulation(), step_options);
-    HyperparameterFit::Summary fit;
-    Kernel fitted = current;
     bool have = false;
-    // (Only the last kernel from the third step on saves a third of the time at n = 808, but it
-    // moved the noise of clean 200-sample fields by up to 1.5x in either direction.)
-    std::vector<Kernel> starts = {fresh_start(kept_outputs)};
-    if (step > 0) starts.push_back(current);
     for (const Kernel& start : starts) {
       HyperparameterFit::Summary trial;
       Kernel candidate = start;
-      if (!inliers.SetKernel(start, &error)) return finish(false, error);
+      if (!inliers.SetKernel(start, message)) return false;
       if (!HyperparameterFit(fit_options).Fit(&inliers, Eigen::VectorXd::Ones(kept.size()),
                                               &candidate, &trial)) {
         if (have) continue;
-        return finish(false, trial.message);
+        *message = trial.message;
+        return false;
       }
-      if (!have || trial.final_log_marginal_likelihood > fit.final_log_marginal_likelihood) {
-        fit = trial;
-        fitted = candidate;
+      if (!have || trial.final_log_marginal_likelihood > fit->final_log_marginal_likelihood) {
+        *fit = trial;
+        *fitted = candidate;
       }
       have = true;
       if (trial.cancelled) break;
     }
-    summary->fits.push_back(fit);
-    ++summary->steps;
-    if (fit.cancelled) {
-      summary->cancelled = true;
-      return finish(false, "");
+    return true;
+  };
+  // The concentration steps from `current` and `in`; false ends Fit (failure or cancellation).
+  auto concentrate = [&]() {
+    converged = false;
+    for (int step = 0; step < options_.max_steps; ++step) {
+      if (options_.should_stop && options_.should_stop()) {
+        summary->cancelled = true;
+        return false;
+      }
+      if (!residuals(steps_likelihood, current, in, &z)) return false;
+      const Eigen::VectorXd next = labels(z, in, threshold);
+      if (options_.checkpoint && !subsampled) options_.checkpoint(labels(z, in, flag), current);
+      if (options_.progress) {
+        options_.progress(step, static_cast<int>(size - next.sum()),
+                          std::chrono::duration<double>(std::chrono::steady_clock::now() - started)
+                              .count());
+      }
+      const int changed = static_cast<int>((next - in).cwiseAbs().sum());
+      if (step > 0 && changed <= std::max(1.0, options_.settled_share * size)) {
+        converged = true;
+        break;
+      }
+      in = next;
+      summary->trimmed_per_step.push_back(static_cast<int>(size - in.sum()));
+      std::vector<int> kept;
+      for (int i = 0; i < size; ++i)
+        if (in[i] > 0.5) kept.push_back(i);
+      // Maximum likelihood on the inliers alone: the trimmed samples must not even form a second GP
+      // of the same kernel, or their squares pull the signal variance up again. Two starts: the
+      // last kernel, which outliers may have shaped (a fit from it once stayed at a noise of 12
+      // where the inliers' was 0.01), and the robust scales of the inliers; the better likelihood on
+      // the same samples wins.
+      // (Only the last kernel from the third step on saves a third of the time at n = 808, but it
+      // moved the noise of clean 200-sample fields by up to 1.5x in either direction.)
+      std::vector<Kernel> starts = {fresh_start(internal::SelectRows(step_outputs, kept))};
+      if (step > 0 || restarted) starts.push_back(current);
+      HyperparameterFit::Summary fit;
+      Kernel fitted = current;
+      if (!fit_on(kept, starts, &fitted, &fit, &error)) return false;
+      summary->fits.push_back(fit);
+      ++summary->steps;
+      if (fit.cancelled) {
+        summary->cancelled = true;
+        return false;
+      }
+      // The trimmed likelihood sees only residuals within the threshold, so its noise is too small
+      // by TrimmedNormalVariance: correct it before it decides the next trim.
+      if (!IsFixed(options_.hyperparameter_fit, "w2"))
+        fitted.set_noise_variance(fitted.noise_variance() * correction);
+      current = fitted;
     }
-    // The trimmed likelihood sees only residuals within the threshold, so its noise is too small
-    // by TrimmedNormalVariance: correct it before it decides the next trim.
-    if (!IsFixed(options_.hyperparameter_fit, "w2"))
-      fitted.set_noise_variance(fitted.noise_variance() * correction);
-    current = fitted;
+    return true;
+  };
+  if (!concentrate()) return finish(false, error);
+  if (!options_.kernel_candidates.empty() && !summary->fits.empty()) {
+    // Each candidate fitted on the inliers the last step was fitted on, from the current
+    // hyperparameters (the trimmed fits' uncorrected noise): the likelihoods compare on the same
+    // samples with as many hyperparameters each.
+    std::vector<int> kept;
+    for (int i = 0; i < size; ++i)
+      if (in[i] > 0.5) kept.push_back(i);
+    double best = summary->fits.back().final_log_marginal_likelihood;
+    summary->kernel_likelihoods.emplace_back(current.Name(), best);
+    Kernel chosen = current;
+    bool switched = false;
+    for (const Kernel& type : options_.kernel_candidates) {
+      Kernel start = type;
+      start.set_signal_variance(current.signal_variance());
+      start.set_noise_variance(current.noise_variance() / correction);
+      if (!type.IsCompact() && !current.IsCompact())
+        start.set_length_scale2(current.length_scale2());
+      start.set_input_scales(current.input_scales());
+      Kernel fitted = start;
+      HyperparameterFit::Summary fit;
+      if (!fit_on(kept, {start}, &fitted, &fit, &error)) return finish(false, error);
+      if (fit.cancelled) {
+        summary->cancelled = true;
+        return finish(false, "");
+      }
+      summary->kernel_likelihoods.emplace_back(fitted.Name(), fit.final_log_marginal_likelihood);
+      if (fit.final_log_marginal_likelihood > best) {
+        best = fit.final_log_marginal_likelihood;
+        chosen = fitted;
+        if (!IsFixed(options_.hyperparameter_fit, "w2"))
+          chosen.set_noise_variance(chosen.noise_variance() * correction);
+        switched = true;
+      }
+    }
+    summary->kernel_chosen = chosen.Name();
+    if (switched) {
+      // The inliers were trimmed by the start's kernel: let the chosen one trim its own.
+      family = chosen;
+      family.set_length_scale2(kernel->length_scale2());
+      current = chosen;
+      restarted = true;
+      if (!concentrate()) return finish(false, error);
+    }
   }
   // The final inliers at the final kernel, on all samples. Without a subsample the converged
   // loop has just computed them (otherwise one more residual pass does); with one, a pass at g = 1

@@ -309,7 +309,7 @@ TEST_F(CliTest, FitThenPredictRoundTrip) {
 TEST_F(CliTest, FullScaleSolverRoundTripsThroughTheModelFile) {
   const std::string data = WriteData("d.csv", 400);
   const RunResult fit = Run("fit --data '" + data + "' --inputs x1,x2 --outputs y --solver full-scale "
-                            "--inducing 60 --taper-neighbours 25 --model '" + Path("model.json") +
+                            "--kernel se --inducing 60 --taper-neighbours 25 --model '" + Path("model.json") +
                             "' --report '" + Path("fit.json") + "' --quiet");
   ASSERT_EQ(fit.code, 0) << fit.err;
   const Json report = Json::parse(ReadText(Path("fit.json")));
@@ -363,6 +363,48 @@ TEST_F(CliTest, AutoKernelFollowsTheHyperKeysAndTheSolver) {
   // The sample count no longer switches the kernel (the solver follows it: FullScale.AutoPicks...).
   EXPECT_EQ(kernel_of(few, "--hyper w2=0.01 --solver cholmod"), "wendland");
   EXPECT_EQ(kernel_of(few, "--hyper g2=1,radius=0.5,w2=0.01"), "wendland");
+}
+
+// --kernel auto compares SE with the Matern kernels on the robust start's inliers: an
+// Ornstein-Uhlenbeck path (the Matern 1/2 covariance) comes out rough, through the full-scale
+// solver as well, and a named Matern kernel is kept as given.
+TEST_F(CliTest, AutoKernelChoosesTheRoughKernelForARoughField) {
+  const int n = 200;
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  Eigen::MatrixXd values(n, 2);
+  double path = 0.0;
+  for (int i = 0; i < n; ++i) {
+    values(i, 0) = i / (n - 1.0);
+    const double rho = std::exp(-1.0 / (n - 1.0) / 0.2);
+    path = rho * path + std::sqrt(1.0 - rho * rho) * normal(rng);
+    values(i, 1) = path + 0.05 * normal(rng);
+  }
+  std::string error;
+  ASSERT_TRUE(WriteCsv(Path("ou.csv"), {"x", "y"}, values, &error)) << error;
+  auto fit = [this](const std::string& extra) {
+    const RunResult run = Run("fit --data '" + Path("ou.csv") + "' --inputs x --outputs y " + extra +
+                              " --model '" + Path("m.json") + "' --report '" + Path("r.json") +
+                              "' --quiet");
+    EXPECT_EQ(run.code, 0) << run.err;
+    return Json::parse(ReadText(Path("r.json")));
+  };
+  const Json automatic = fit("");
+  EXPECT_EQ(automatic["kernel"], "matern12") << automatic["kernel_likelihoods"];
+  EXPECT_EQ(automatic["kernel_likelihoods"].size(), 4u);
+  EXPECT_EQ(Json::parse(ReadText(Path("m.json")))["kernel"]["type"], "matern");
+  EXPECT_EQ(fit("--solver full-scale --inducing 40 --taper-neighbours 20")["kernel"], "matern12");
+  const RunResult predict = Run("predict --model '" + Path("m.json") + "' --data '" +
+                                WriteText("t.csv", "x\n0.25\n0.5\n") + "' --out '" +
+                                Path("p.csv") + "'");
+  EXPECT_EQ(predict.code, 0) << predict.err;
+  const Json named = fit("--kernel matern52");
+  EXPECT_EQ(named["kernel"], "matern52");
+  EXPECT_TRUE(named["kernel_likelihoods"].empty());
+  EXPECT_EQ(fit("--kernel matern32 --hyper g2=1,l2=0.04,w2=0.01")["hyper"]["l2"], 0.04);
+  ExpectUsageError("fit --data '" + Path("ou.csv") + "' --inputs x --outputs y --kernel matern " +
+                       "--model '" + Path("m2.json") + "'",
+                   "--kernel");
 }
 
 TEST_F(CliTest, FitTiesLeveragesByColumn) {

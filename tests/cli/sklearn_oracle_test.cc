@@ -1,4 +1,4 @@
-// `levgp evaluate` (all leverages 1, SE kernel) against scikit-learn's log marginal likelihood, an
+// `levgp evaluate` (all leverages 1, SE and Matern kernels) against scikit-learn's log marginal likelihood, an
 // independent implementation (tests/cli/sklearn_oracle.py is the generator of the reference
 // values).
 #include <gtest/gtest.h>
@@ -54,18 +54,23 @@ TEST_F(SklearnOracleTest, LogMarginalLikelihoodMatches) {
   ASSERT_TRUE(WriteCsv(data, {"x1", "x2", "y"}, values, &error)) << error;
 
   struct Hyper {
+    const char* kernel;
     const char* g2;
     const char* l2;
     const char* w2;
   };
   for (const Hyper& hyper :
-       {Hyper{"1", "0.25", "0.01"}, Hyper{"2.5", "0.04", "0.001"}, Hyper{"0.3", "1.7", "0.2"}}) {
-    SCOPED_TRACE(std::string("g2=") + hyper.g2 + " l2=" + hyper.l2 + " w2=" + hyper.w2);
+       {Hyper{"se", "1", "0.25", "0.01"}, Hyper{"se", "2.5", "0.04", "0.001"},
+        Hyper{"se", "0.3", "1.7", "0.2"}, Hyper{"matern12", "1", "0.25", "0.01"},
+        Hyper{"matern32", "2.5", "0.04", "0.001"}, Hyper{"matern52", "0.3", "1.7", "0.2"},
+        Hyper{"matern12", "0.7", "4", "0.05"}}) {
+    SCOPED_TRACE(std::string(hyper.kernel) + " g2=" + hyper.g2 + " l2=" + hyper.l2 +
+                 " w2=" + hyper.w2);
     const std::string report = dir_ + "/report.json";
     const std::string evaluate = std::string("'") + LEVGP_CLI_PATH + "' evaluate --data '" + data +
-                                 "' --inputs x1,x2 --outputs y --kernel se --hyper g2=" + hyper.g2 +
-                                 ",l2=" + hyper.l2 + ",w2=" + hyper.w2 + " --report '" + report +
-                                 "'";
+                                 "' --inputs x1,x2 --outputs y --kernel " + hyper.kernel +
+                                 " --hyper g2=" + hyper.g2 + ",l2=" + hyper.l2 + ",w2=" + hyper.w2 +
+                                 " --report '" + report + "'";
     ASSERT_EQ(RunCommand(evaluate), 0) << evaluate;
     const double levgp_value =
         nlohmann::json::parse(ReadText(report))["log_marginal_likelihood"].get<double>();
@@ -73,7 +78,8 @@ TEST_F(SklearnOracleTest, LogMarginalLikelihoodMatches) {
     const std::string oracle_out = dir_ + "/oracle.txt";
     const std::string oracle = std::string(LEVGP_PYTHON) + " '" + LEVGP_SOURCE_DIR +
                                "/tests/cli/sklearn_oracle.py' '" + data + "' " + hyper.g2 + " " +
-                               hyper.l2 + " " + hyper.w2 + " > '" + oracle_out + "'";
+                               hyper.l2 + " " + hyper.w2 + " " + hyper.kernel + " > '" +
+                               oracle_out + "'";
     ASSERT_EQ(RunCommand(oracle), 0) << oracle;
     const double sklearn_value = std::stod(ReadText(oracle_out));
     EXPECT_NEAR(levgp_value, sklearn_value, 1e-8 * std::abs(sklearn_value))

@@ -159,6 +159,23 @@ TEST_F(ModelIoTest, WendlandWithArdScalesRoundTrips) {
   ExpectSamePredictions(live, *loaded);
 }
 
+TEST_F(ModelIoTest, MaternRoundTripsWithItsSmoothness) {
+  for (int smoothness = 0; smoothness < 3; ++smoothness) {
+    const Kernel kernel = Kernel::Matern(1.3, 0.07, 0.01, smoothness);
+    LeveragedGP live(kernel, LeveragedGP::Options());
+    std::string error;
+    ASSERT_TRUE(live.Condition(inputs_, outputs_, leverage_, &error)) << error;
+    const std::string path = Path("matern.json");
+    ASSERT_TRUE(SaveModel(live, ModelMetadata(), path, &error)) << error;
+    std::unique_ptr<LeveragedGP> loaded;
+    ModelMetadata meta;
+    ASSERT_TRUE(LoadModel(path, &loaded, &meta, &error)) << error;
+    EXPECT_EQ(loaded->kernel().Name(), kernel.Name());
+    EXPECT_EQ(loaded->kernel().length_scale2(), 0.07);
+    ExpectSamePredictions(live, *loaded);
+  }
+}
+
 TEST_F(ModelIoTest, FittedModelRoundTripsBitForBit) {
   LeveragedGP::Options options;
   options.optimizer.max_iterations = 50;
@@ -233,7 +250,7 @@ TEST_F(ModelIoTest, RejectsMissingAndMistypedFields) {
   string_value["kernel"]["hyperparameters"]["g2"] = "one";
   ExpectLoadError(string_value, "'kernel.hyperparameters.g2' is not a number");
   Json bad_type = document;
-  bad_type["kernel"]["type"] = "matern";
+  bad_type["kernel"]["type"] = "matern32";  // the CLI's name, not the file's ("matern")
   ExpectLoadError(bad_type, "kernel.type");
   Json negative = document;
   negative["kernel"]["hyperparameters"]["l2"] = -1.0;

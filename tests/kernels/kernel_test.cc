@@ -35,6 +35,10 @@ std::vector<KernelCase> Cases() {
       {"wendland_k3_1d", Kernel::Wendland(1.0, 0.4, 0.01, 3), 1},
       {"wendland_k1_5d", Kernel::Wendland(1.0, 1.2, 0.01, 1), 5},
       {"wendland_ard_2d", WithArd(Kernel::Wendland(1.0, 0.7, 0.01, 1), {0.8, 1.3}), 2},
+      {"matern12_2d", Kernel::Matern(1.1, 0.09, 0.01, 0), 2},
+      {"matern32_1d", Kernel::Matern(0.8, 0.3, 0.01, 1), 1},
+      {"matern52_3d", Kernel::Matern(1.0, 0.2, 0.01, 2), 3},
+      {"matern32_ard_2d", WithArd(Kernel::Matern(1.0, 0.1, 0.01, 1), {0.6, 1.7}), 2},
   };
 }
 
@@ -125,6 +129,24 @@ TEST(Kernel, SquaredExponentialIsEquationThree) {
   EXPECT_NEAR(k.Evaluate(x, y, 2), 1.7 * std::exp(-0.5 * 0.18 / 0.09), 1e-15);
 }
 
+TEST(Kernel, MaternIsItsClosedForm) {
+  // r = |x - y| / l with l = 0.3: nu = 1/2, 3/2, 5/2 (Rasmussen & Williams Eq. 4.17).
+  const double x[2] = {0.1, 0.2}, y[2] = {0.4, -0.1};
+  const double r = std::sqrt(0.18) / 0.3;
+  const double expected[3] = {std::exp(-r), (1 + std::sqrt(3.0) * r) * std::exp(-std::sqrt(3.0) * r),
+                              (1 + std::sqrt(5.0) * r + 5.0 * r * r / 3) * std::exp(-std::sqrt(5.0) * r)};
+  for (int s = 0; s < 3; ++s) {
+    const Kernel k = Kernel::Matern(1.7, 0.09, 0.0, s);
+    EXPECT_NEAR(k.Evaluate(x, y, 2), 1.7 * expected[s], 1e-15) << k.Name();
+    EXPECT_FALSE(k.IsCompact());
+    EXPECT_TRUE(std::isinf(k.SupportRadius()));
+  }
+  // Every nu is rougher than SE at the same length scale and approaches it as nu grows.
+  const Kernel se = Kernel::SquaredExponential(1.7, 0.09, 0.0);
+  EXPECT_LT(std::abs(Kernel::Matern(1.7, 0.09, 0.0, 2).Profile(0.5, 2) - se.Profile(0.5, 2)),
+            std::abs(Kernel::Matern(1.7, 0.09, 0.0, 0).Profile(0.5, 2) - se.Profile(0.5, 2)));
+}
+
 TEST(Kernel, ModulationsAreTheirEquations) {
   EXPECT_NEAR(Modulate(Modulation::kSmooth, 0.2, 0.9), std::cos(M_PI / 2 * -0.7), 1e-15);
   EXPECT_NEAR(Modulate(Modulation::kLinear, 0.2, 0.9), 0.3, 1e-15);
@@ -165,6 +187,10 @@ TEST(Kernel, IsValidNamesTheBadField) {
   EXPECT_FALSE(WithArd(Kernel::Wendland(1.0, 1.0, 0.1), {1.0}).IsValid(2, &error));
   EXPECT_NE(error.find("ARD"), std::string::npos);
   EXPECT_TRUE(Kernel::Wendland(1.0, 1.0, 0.1).IsValid(7, &error));
+  EXPECT_FALSE(Kernel::Matern(1.0, 1.0, 0.1, 3).IsValid(2, &error));
+  EXPECT_NE(error.find("Matern smoothness"), std::string::npos);
+  EXPECT_FALSE(Kernel::Matern(1.0, 0.0, 0.1, 1).IsValid(2, &error));
+  EXPECT_NE(error.find("l2"), std::string::npos);
 }
 
 TEST(Kernel, StringRoundTrips) {
@@ -175,6 +201,18 @@ TEST(Kernel, StringRoundTrips) {
   EXPECT_TRUE(FromString(ToString(Modulation::kLinear), &modulation));
   EXPECT_EQ(modulation, Modulation::kLinear);
   EXPECT_FALSE(FromString("gaussian", &type));
+  int smoothness = -1;
+  for (const Kernel& k : {Kernel::SquaredExponential(1, 1, 0), Kernel::Wendland(1, 1, 0, 1),
+                          Kernel::Matern(1, 1, 0, 0), Kernel::Matern(1, 1, 0, 1),
+                          Kernel::Matern(1, 1, 0, 2)}) {
+    ASSERT_TRUE(KernelFromName(k.Name(), &type, &smoothness)) << k.Name();
+    EXPECT_EQ(type, k.type());
+    EXPECT_EQ(smoothness, k.smoothness());
+  }
+  EXPECT_EQ(Kernel::Matern(1, 1, 0, 0).Name(), "matern12");
+  EXPECT_FALSE(KernelFromName("matern", &type, &smoothness));
+  EXPECT_FALSE(KernelFromName("matern72", &type, &smoothness));
+  EXPECT_FALSE(KernelFromName("auto", &type, &smoothness));
 }
 
 }  // namespace

@@ -105,38 +105,42 @@ Eigen::VectorXd DenseLeverageGradient(const Reference& r, const Eigen::MatrixXd&
 
 TEST(FullScale, MatchesDenseReferenceAtAnyLeverage) {
   const Data data = Field(240, 2, 3);
-  const Kernel kernel = Kernel::SquaredExponential(1.3, 0.04, 0.02);
-  MarginalLikelihood likelihood(data.x, data.y, kernel, Modulation::kSmooth, FullScale(30, 15));
-  ASSERT_TRUE(likelihood.is_full_scale());
-  const Eigen::MatrixXd B = ReferenceCross(likelihood.kernel_matrix(), data.x, data.x);
-  // The matrix's own entries are the definition.
-  for (int i = 0; i < 240; i += 17)
-    for (int j = 0; j < 240; j += 13)
-      EXPECT_NEAR(likelihood.kernel_matrix().BaseEntry(i, j), B(i, j), 1e-9);
-  std::mt19937 engine(5);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  Eigen::VectorXd continuous(240), binary = Eigen::VectorXd::Ones(240);
-  for (int i = 0; i < 240; ++i) continuous[i] = u(engine);
-  for (int i = 0; i < 240; i += 7) binary[i] = 0.0;
-  for (const Eigen::VectorXd& g : {Eigen::VectorXd(Eigen::VectorXd::Ones(240)), binary, continuous}) {
-    const Reference r = Dense(B, g, kernel.noise_variance(), data.y);
-    LikelihoodEvaluation evaluation;
-    std::string error;
-    ASSERT_TRUE(likelihood.Evaluate(g, true, false, &evaluation, &error)) << error;
-    EXPECT_NEAR(evaluation.log_marginal_likelihood, r.log_likelihood,
-                1e-9 * std::abs(r.log_likelihood));
-    EXPECT_LT((likelihood.alpha() - r.alpha).norm(), 1e-8 * r.alpha.norm());
-    EXPECT_LT((likelihood.factorization().InverseDiagonal() - r.inverse.diagonal()).norm(),
-              1e-8 * r.inverse.diagonal().norm());
-    const Eigen::VectorXd reference = DenseLeverageGradient(r, B, g, 2);
-    EXPECT_LE((evaluation.leverage_gradient - reference).norm(), 1e-8 * reference.norm() + 1e-12)
-        << evaluation.leverage_gradient.head(5).transpose() << " vs "
-        << reference.head(5).transpose();
-    // K^-1 on the taper's pattern.
-    const SparseMatrix subset = likelihood.factorization().SparseInverseSubset();
-    for (int j = 0; j < subset.outerSize(); j += 11)
-      for (SparseMatrix::InnerIterator it(subset, j); it; ++it)
-        EXPECT_NEAR(it.value(), r.inverse(it.row(), j), 1e-8 * r.inverse.diagonal().maxCoeff());
+  // The approximation is the kernel's: the rough Matern 1/2 as well as SE.
+  for (const Kernel& kernel :
+       {Kernel::SquaredExponential(1.3, 0.04, 0.02), Kernel::Matern(1.3, 0.04, 0.02, 0)}) {
+    SCOPED_TRACE(kernel.Name());
+    MarginalLikelihood likelihood(data.x, data.y, kernel, Modulation::kSmooth, FullScale(30, 15));
+    ASSERT_TRUE(likelihood.is_full_scale());
+    const Eigen::MatrixXd B = ReferenceCross(likelihood.kernel_matrix(), data.x, data.x);
+    // The matrix's own entries are the definition.
+    for (int i = 0; i < 240; i += 17)
+      for (int j = 0; j < 240; j += 13)
+        EXPECT_NEAR(likelihood.kernel_matrix().BaseEntry(i, j), B(i, j), 1e-9);
+    std::mt19937 engine(5);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    Eigen::VectorXd continuous(240), binary = Eigen::VectorXd::Ones(240);
+    for (int i = 0; i < 240; ++i) continuous[i] = u(engine);
+    for (int i = 0; i < 240; i += 7) binary[i] = 0.0;
+    for (const Eigen::VectorXd& g : {Eigen::VectorXd(Eigen::VectorXd::Ones(240)), binary, continuous}) {
+      const Reference r = Dense(B, g, kernel.noise_variance(), data.y);
+      LikelihoodEvaluation evaluation;
+      std::string error;
+      ASSERT_TRUE(likelihood.Evaluate(g, true, false, &evaluation, &error)) << error;
+      EXPECT_NEAR(evaluation.log_marginal_likelihood, r.log_likelihood,
+                  1e-9 * std::abs(r.log_likelihood));
+      EXPECT_LT((likelihood.alpha() - r.alpha).norm(), 1e-8 * r.alpha.norm());
+      EXPECT_LT((likelihood.factorization().InverseDiagonal() - r.inverse.diagonal()).norm(),
+                1e-8 * r.inverse.diagonal().norm());
+      const Eigen::VectorXd reference = DenseLeverageGradient(r, B, g, 2);
+      EXPECT_LE((evaluation.leverage_gradient - reference).norm(), 1e-8 * reference.norm() + 1e-12)
+          << evaluation.leverage_gradient.head(5).transpose() << " vs "
+          << reference.head(5).transpose();
+      // K^-1 on the taper's pattern.
+      const SparseMatrix subset = likelihood.factorization().SparseInverseSubset();
+      for (int j = 0; j < subset.outerSize(); j += 11)
+        for (SparseMatrix::InnerIterator it(subset, j); it; ++it)
+          EXPECT_NEAR(it.value(), r.inverse(it.row(), j), 1e-8 * r.inverse.diagonal().maxCoeff());
+    }
   }
 }
 

@@ -98,6 +98,14 @@ void ExpectCholmodMatchesDense(const SparseMatrix& lower, CholmodCholesky* cholm
   for (int i = 0; i < rhs.size(); ++i) rhs.data()[i] = normal(rng);
   EXPECT_LT(RelativeError(cholmod->Solve(rhs), dense.Solve(rhs)), 1e-10);
   EXPECT_LT(RelativeError(cholmod->Solve(rhs.col(1)), dense.Solve(rhs.col(1))), 1e-10);
+  // Many columns are solved in concurrent blocks of 50: the same answer, and each column the same
+  // bits as when solved alone in a block of one.
+  Eigen::MatrixXd many(lower.rows(), 123);
+  for (int i = 0; i < many.size(); ++i) many.data()[i] = normal(rng);
+  const Eigen::MatrixXd solved = cholmod->Solve(many);
+  EXPECT_LT(RelativeError(solved, dense.Solve(many)), 1e-10);
+  EXPECT_EQ(solved.col(7), cholmod->Solve(many.middleCols(0, 50)).col(7));
+  EXPECT_EQ(solved.col(122), cholmod->Solve(many.middleCols(100, 23)).col(22));
   const double log_det = dense.LogDeterminant();
   EXPECT_NEAR(cholmod->LogDeterminant(), log_det, 1e-10 * std::max(1.0, std::abs(log_det)));
   EXPECT_LT(MaxRelativeError(cholmod->SparseInverseSubset(), dense.SparseInverseSubset()), 1e-10);

@@ -268,5 +268,50 @@ TEST(RobustStart, ClusteredErrorsAreFlaggedTogether) {
   EXPECT_LE(found(0, &flagged), 8);
 }
 
+// The kernel comparison: on a rough field (an Ornstein-Uhlenbeck path, whose covariance is the
+// Matern 1/2 kernel) the exponential kernel wins by far and the spikes are still flagged; on the
+// smooth field the rough kernel loses.
+TEST(RobustStart, KernelCandidatesPickTheFieldsRoughness) {
+  const int n = 300;
+  std::mt19937_64 rng(8);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  std::vector<double> x(n);
+  for (double& v : x) v = unit(rng);
+  std::sort(x.begin(), x.end());
+  Eigen::MatrixXd inputs(n, 1), outputs(n, 1);
+  double path = normal(rng);
+  for (int i = 0; i < n; ++i) {
+    if (i > 0) {
+      const double rho = std::exp(-(x[i] - x[i - 1]) / 0.2);
+      path = rho * path + std::sqrt(1.0 - rho * rho) * normal(rng);
+    }
+    inputs(i, 0) = x[i];
+    outputs(i, 0) = path + 0.05 * normal(rng);
+  }
+  const std::vector<int> spikes = {10, 100, 200};
+  for (int i : spikes) outputs(i, 0) += 4.0;
+  LeveragedGP::Options options = DefaultFit();
+  for (int s = 0; s < 3; ++s) options.robust.kernel_candidates.push_back(Kernel::Matern(1, 1, 1, s));
+  LeveragedGP gp(Kernel::SquaredExponential(1.0, 0.01, 0.1), options);
+  LeveragedGP::Summary summary;
+  ASSERT_TRUE(gp.Fit(inputs, outputs, &summary)) << summary.message;
+  ASSERT_EQ(summary.robust.kernel_likelihoods.size(), 4u);
+  EXPECT_EQ(summary.robust.kernel_likelihoods[0].first, "se");
+  EXPECT_EQ(summary.robust.kernel_chosen, "matern12") << summary.robust.BriefReport();
+  EXPECT_EQ(gp.kernel().Name(), "matern12");
+  // Far ahead of SE on the same inliers (measured: hundreds of nats on 300 samples).
+  EXPECT_GT(summary.robust.kernel_likelihoods[1].second,
+            summary.robust.kernel_likelihoods[0].second + 20.0)
+      << summary.robust.BriefReport();
+  for (int i : spikes) EXPECT_LT(gp.leverage()[i], 0.5) << "spike " << i;
+  EXPECT_LE((gp.leverage().array() < 0.5).count(), 6) << summary.robust.BriefReport();
+
+  const FieldProblem smooth = CleanField(300, 21);
+  LeveragedGP smooth_gp(Kernel::SquaredExponential(1.0, 0.01, 0.1), options);
+  ASSERT_TRUE(smooth_gp.Fit(smooth.inputs, smooth.outputs, &summary)) << summary.message;
+  EXPECT_NE(smooth_gp.kernel().Name(), "matern12") << summary.robust.BriefReport();
+}
+
 }  // namespace
 }  // namespace levgp

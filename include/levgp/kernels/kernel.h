@@ -3,7 +3,7 @@
 // The leveraged kernel of sample pair (i, j) is
 //   k(x_i, x_j) = M(g_i, g_j) * k_psd(x_i, x_j)   (+ noise_variance on the diagonal, i == j),
 // with the modulation M of Eq. (2) (smooth, cos(pi/2 (g_i - g_j))) or Eq. (1) (linear, 1 - |g_i - g_j|).
-// Both base kernels here are radial: k_psd = signal_variance * phi(r), r = scaled distance, so every
+// Every base kernel here is radial: k_psd = signal_variance * phi(r), r = scaled distance, so every
 // hyperparameter gradient follows from phi and phi'.
 #ifndef LEVGP_KERNELS_KERNEL_H_
 #define LEVGP_KERNELS_KERNEL_H_
@@ -21,10 +21,17 @@ namespace levgp {
 enum class KernelType {
   kSquaredExponential,  ///< Eq. (3): g2 exp(-0.5 ||x - x'||^2 / l2); dense K.
   kWendland,            ///< Compactly supported Wendland phi_{l,k}(||x - x'|| / radius); sparse K.
+  kMatern,              ///< Matern with nu = smoothness + 1/2 (1/2, 3/2, 5/2), r = ||x - x'|| / sqrt(l2).
 };
 LEVGP_EXPORT const char* ToString(KernelType type);
-/// Accepts "se" and "wendland" (the CLI spellings). Returns false on anything else.
+/// Accepts "se", "wendland" and "matern" (the model file's spellings). Returns false on anything
+/// else.
 LEVGP_EXPORT bool FromString(const std::string& text, KernelType* type);
+
+/// The kernel a user names ("se", "wendland", "matern12", "matern32", "matern52"; Kernel::Name()
+/// is the inverse): its type and smoothness (Matern's nu - 1/2; 1 for the others). False on
+/// anything else.
+LEVGP_EXPORT bool KernelFromName(const std::string& name, KernelType* type, int* smoothness);
 
 /// The leverage modulation M(g_i, g_j) of the kernel.
 enum class Modulation {
@@ -66,8 +73,8 @@ class LEVGP_EXPORT ModulationTable {
 };
 
 /// A radial base kernel with its hyperparameters. Hyperparameters are positive and optimised in log
-/// space; the order of LogHyperparameters() is: signal_variance, length_scale2 (SE) or support_radius
-/// (Wendland), then one log scale per input dimension when ARD is on, then noise_variance.
+/// space; the order of LogHyperparameters() is: signal_variance, length_scale2 (SE, Matern) or
+/// support_radius (Wendland), then one log scale per input dimension when ARD is on, then noise_variance.
 class LEVGP_EXPORT Kernel {
  public:
   /// Squared exponential, Eq. (3). Defaults give a unit-scale kernel.
@@ -77,9 +84,19 @@ class LEVGP_EXPORT Kernel {
   /// smoothness k in 0..3; k = 1 gives (1 - r)^4_+ (4r + 1) for d <= 3.
   static Kernel Wendland(double signal_variance, double support_radius, double noise_variance,
                          int smoothness = 1);
+  /// Matern with nu = smoothness + 1/2: smoothness 0 is the exponential kernel exp(-r) (rough
+  /// fields: ore grades, soil, rainfall), 1 is (1 + sqrt(3) r) exp(-sqrt(3) r), 2 is
+  /// (1 + sqrt(5) r + 5 r^2 / 3) exp(-sqrt(5) r); r = ||x - x'|| / sqrt(length_scale2). Positive
+  /// definite in every dimension; as nu grows it tends to the squared exponential.
+  static Kernel Matern(double signal_variance, double length_scale2, double noise_variance,
+                       int smoothness = 1);
 
   KernelType type() const { return type_; }
+  /// Wendland's k (0..3) or Matern's nu - 1/2 (0..2); unused by the squared exponential.
   int smoothness() const { return smoothness_; }
+  /// The name users and the CLI give the kernel: "se", "wendland", or "matern12", "matern32",
+  /// "matern52" by smoothness.
+  std::string Name() const;
   double signal_variance() const { return signal_variance_; }
   double length_scale2() const { return length_scale2_; }
   double support_radius() const { return support_radius_; }

@@ -84,10 +84,10 @@ LEVGP_EXPORT double RadiusForNeighbours(const Eigen::MatrixXd& inputs, const Ker
                                         double neighbours);
 
 /// A starting kernel for data nobody tuned: g2 = var(y), noise = var(y)/10, length scale a tenth of
-/// the inputs' diameter (SE: l2 = that squared), Wendland radius with about 30 neighbours inside
-/// (RadiusForNeighbours).
+/// the inputs' diameter (SE and Matern: l2 = that squared), Wendland radius with about 30
+/// neighbours inside (RadiusForNeighbours). smoothness: Matern's nu - 1/2 (the others ignore it).
 LEVGP_EXPORT Kernel InitialKernel(KernelType type, const Eigen::MatrixXd& inputs,
-                                  const Eigen::MatrixXd& outputs);
+                                  const Eigen::MatrixXd& outputs, int smoothness = 1);
 
 }  // namespace levgp
 

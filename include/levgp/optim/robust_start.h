@@ -21,6 +21,7 @@
 #include <cstdint>
 #include <functional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -88,6 +89,13 @@ class LEVGP_EXPORT RobustStart {
     double step_function_tolerance = 1e-6;
     /// The hyperparameter fits of the steps (bounds, held hyperparameters, radius cap).
     HyperparameterFit::Options hyperparameter_fit;
+    /// Other kernels (their type and smoothness count; hyperparameters are refitted, ARD scales
+    /// taken from the start) compared with the start's kernel once the steps settle: each is
+    /// fitted on the same inliers, the one of largest likelihood is kept, and when it is not the
+    /// start's the steps run again with it. Empty (the default): the start's kernel only.
+    /// `levgp fit --kernel auto` compares SE with the Matern kernels (nu = 1/2, 3/2, 5/2): the SE
+    /// kernel is too smooth for rough real fields (Walker Lake: docs/experiments.md).
+    std::vector<Kernel> kernel_candidates;
     /// Polled between steps and inside the fits; true stops (Summary::cancelled).
     std::function<bool()> should_stop;
     /// Called at the start of every step with the step, the samples it trims and the seconds so
@@ -114,6 +122,10 @@ class LEVGP_EXPORT RobustStart {
     double seconds = 0.0;
     std::vector<HyperparameterFit::Summary> fits;
     std::vector<int> trimmed_per_step;
+    /// With kernel_candidates: every compared kernel's Name() and its log marginal likelihood on
+    /// the same inliers (the start's first), and the one kept.
+    std::vector<std::pair<std::string, double>> kernel_likelihoods;
+    std::string kernel_chosen;
     std::string BriefReport() const;
   };
 
