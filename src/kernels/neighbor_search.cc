@@ -192,4 +192,37 @@ SparseMatrix CrossNeighborPattern(const Eigen::MatrixXd& points, const Eigen::Ma
   return pattern;
 }
 
+Eigen::MatrixXi NearestNeighbours(const Eigen::MatrixXd& points, int k, int threads) {
+  const int n = static_cast<int>(points.rows());
+  const int count = std::max(0, std::min(k, n - 1));
+  Eigen::MatrixXi nearest(n, count);
+  if (count == 0) return nearest;
+  const PointCloudAdaptor adaptor(points);
+  const KdTree tree(static_cast<int>(points.cols()), adaptor,
+                    nanoflann::KDTreeSingleIndexAdaptorParams(/*leaf_max_size=*/16));
+  const int num_threads = threads > 0 ? threads : omp_get_max_threads();
+#pragma omp parallel num_threads(num_threads)
+  {
+    std::vector<int> index(static_cast<size_t>(count) + 1);
+    std::vector<double> distance(static_cast<size_t>(count) + 1);
+    std::vector<std::pair<double, int>> found;
+    std::vector<double> query(static_cast<size_t>(points.cols()));
+#pragma omp for schedule(dynamic, 256)
+    for (int i = 0; i < n; ++i) {
+      for (Eigen::Index c = 0; c < points.cols(); ++c) query[static_cast<size_t>(c)] = points(i, c);
+      const size_t hits = tree.knnSearch(query.data(), static_cast<size_t>(count) + 1, index.data(),
+                                         distance.data());
+      // The point itself is among the hits unless duplicates crowd it out: drop i, keep count.
+      found.clear();
+      for (size_t h = 0; h < hits; ++h)
+        if (index[h] != i) found.emplace_back(distance[h], index[h]);
+      std::sort(found.begin(), found.end());
+      for (int p = 0; p < count; ++p)
+        nearest(i, p) = p < static_cast<int>(found.size()) ? found[static_cast<size_t>(p)].second
+                                                            : found.back().second;
+    }
+  }
+  return nearest;
+}
+
 }  // namespace levgp

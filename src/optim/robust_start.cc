@@ -8,6 +8,7 @@
 #include <random>
 #include <sstream>
 
+#include "levgp/kernels/neighbor_search.h"
 #include "levgp/linalg/dense_cholesky.h"
 #include "optim/local_predictive.h"
 #include "optim/subsample.h"
@@ -55,6 +56,26 @@ Eigen::VectorXd Scores(const Eigen::MatrixXd& z, double scale) {
 }
 
 // Inliers: score <= threshold, but at most max_trimmed of the samples out (the largest scores go).
+// The robust spread of the scores of every sample's neighbours among the inliers (median / 0.674,
+// the median of |z| for a standard normal z), where it exceeds the global spread the scores are
+// already in; 1 elsewhere, and where fewer than a quarter of the neighbours are inliers.
+Eigen::VectorXd LocalSpread(const Eigen::VectorXd& score, const Eigen::MatrixXi& nearest,
+                            const Eigen::VectorXd& inlier) {
+  Eigen::VectorXd spread = Eigen::VectorXd::Ones(score.size());
+  constexpr double kMedianAbsNormal = 0.6744897501960817;
+  std::vector<double> values;
+  for (Eigen::Index i = 0; i < score.size() && nearest.cols() > 0; ++i) {
+    values.clear();
+    for (Eigen::Index p = 0; p < nearest.cols(); ++p)
+      if (inlier[nearest(i, p)] > 0.5) values.push_back(score[nearest(i, p)]);
+    if (4 * values.size() < static_cast<size_t>(nearest.cols())) continue;
+    std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
+    const double local = values[values.size() / 2] / kMedianAbsNormal;
+    spread[i] = std::max(1.0, local);
+  }
+  return spread;
+}
+
 Eigen::VectorXd Trim(const Eigen::VectorXd& score, double threshold, double max_trimmed_share) {
   const int n = static_cast<int>(score.size());
   Eigen::VectorXd inlier = (score.array() <= threshold).cast<double>();
@@ -361,6 +382,7 @@ bool RobustStart::Options::IsValid(std::string* error) const {
     return fail("max_trimmed_share must lie in [0, 0.5)");
   if (subsample < 0) return fail("subsample must be >= 0");
   if (block_neighbours < 0) return fail("block_neighbours must be >= 0");
+  if (local_scale_neighbours < 0) return fail("local_scale_neighbours must be >= 0");
   if (!(settled_share >= 0.0 && settled_share < 1.0))
     return fail("settled_share must lie in [0, 1)");
   if (!(step_function_tolerance >= 0.0)) return fail("step_function_tolerance must be >= 0");
@@ -467,9 +489,20 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   // both residuals, each measured against its own spread over the inliers. *scores: the larger
   // of the two scores.
   const double flag = options_.flag_threshold;
+  // The neighbours of the local spread, on the steps' samples and on all samples.
+  const int local = options_.local_scale_neighbours;
+  const Eigen::MatrixXi near_steps = NearestNeighbours(step_inputs, local, options.threads);
+  const Eigen::MatrixXi near_all =
+      subsampled ? NearestNeighbours(inputs, local, options.threads) : Eigen::MatrixXi();
   auto labels = [&](const Residuals& z, const Eigen::VectorXd& in, double cutoff,
                     Eigen::VectorXd* scores = nullptr) {
     Eigen::VectorXd score = Scores(z.single, ResidualSpread(z.single, in, threshold));
+    // The flags (not the steps' trims, which only choose the samples the kernel is fitted on)
+    // against the local spread of the leave-one-out scores: a cluster of errors predicts itself
+    // under leave-one-out, so it cannot raise its own neighbourhood's spread.
+    const Eigen::VectorXd factor =
+        cutoff < flag ? Eigen::VectorXd::Ones(score.size())
+                      : LocalSpread(score, score.size() == size ? near_steps : near_all, in);
     if (z.block.size() > 0) {
       // The block residual trims only at the flag threshold: trimming at 2.5 by both would leave
       // out twice the clean samples that TrimmedNormalVariance corrects the noise for, which
@@ -479,6 +512,7 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
       for (Eigen::Index i = 0; i < score.size(); ++i)
         if (std::isfinite(block[i])) score[i] = std::max(score[i], ratio * block[i]);
     }
+    score = score.cwiseQuotient(factor);
     Eigen::VectorXd label = Trim(score, cutoff, options_.max_trimmed_share);
     if (scores) *scores = std::move(score);
     return label;
@@ -546,7 +580,10 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
       // the same samples wins.
       // (Only the last kernel from the third step on saves a third of the time at n = 808, but it
       // moved the noise of clean 200-sample fields by up to 1.5x in either direction.)
-      std::vector<Kernel> starts = {fresh_start(internal::SelectRows(step_outputs, kept))};
+      // After a kernel switch the current kernel was fitted on trimmed inliers already: it is
+      // the only start (a second one cost 30 % of a 7,800-sample Walker Lake fit).
+      std::vector<Kernel> starts;
+      if (!restarted) starts.push_back(fresh_start(internal::SelectRows(step_outputs, kept)));
       if (step > 0 || restarted) starts.push_back(current);
       HyperparameterFit::Summary fit;
       Kernel fitted = current;

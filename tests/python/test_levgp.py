@@ -83,17 +83,30 @@ def test_kernel_factories_and_hyperparameters():
     assert w.hyperparameter_names == ["g2", "radius", "w2"]
     assert w.evaluate([0.0, 0.0], [0.0, 0.31]) == 0.0
     assert "Kernel.se(" in repr(levgp.Kernel.se())
+    m = levgp.Kernel.matern(1.5, 0.09, 0.01, nu=0.5)
+    assert m.type == "matern" and m.name == "matern12" and m.smoothness == 0
+    assert m.hyperparameter_names == ["g2", "l2", "w2"]
+    assert m.evaluate([0.0, 0.0], [0.0, 0.6]) == pytest.approx(1.5 * np.exp(-2.0), rel=1e-14)
+    assert "nu=0.5" in repr(m)
+    line = np.array([[0.0], [1.0], [2.0]])
+    assert levgp.Kernel.initial("matern52", line, np.ones((3, 1))).name == "matern52"
+    with pytest.raises(ValueError, match="nu"):
+        levgp.Kernel.matern(nu=1.0)
+    with pytest.raises(ValueError, match="unknown kernel"):
+        levgp.Kernel.initial("matern", np.zeros((2, 1)), np.ones((2, 1)))
 
 
 # ---- values equal the C++ results ------------------------------------------------------------
 
 
 @needs_cli
-@pytest.mark.parametrize("kernel", ["se", "wendland"])
+@pytest.mark.parametrize("kernel", ["se", "wendland", "matern32"])
 def test_log_marginal_likelihood_equals_cli_evaluate(field, field_csv, tmp_path, kernel):
     inputs, outputs, _ = field
     if kernel == "se":
         k, spec = levgp.Kernel.se(1.0, 0.0144, 0.01), "g2=1,l2=0.0144,w2=0.01"
+    elif kernel == "matern32":
+        k, spec = levgp.Kernel.matern(1.0, 0.0144, 0.01, nu=1.5), "g2=1,l2=0.0144,w2=0.01"
     else:
         k, spec = levgp.Kernel.wendland(1.0, 0.3, 0.01), "g2=1,radius=0.3,w2=0.01"
     report = tmp_path / "r.json"

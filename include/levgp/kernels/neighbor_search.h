@@ -22,6 +22,11 @@ LEVGP_EXPORT SparseMatrix CrossNeighborPattern(const Eigen::MatrixXd& points,
                                                const Eigen::MatrixXd& queries, double radius,
                                                int threads = 0);
 
+/// The k nearest other rows of every row of `points` (n x d, Euclidean), nearest first, ties by
+/// the lower index: n x min(k, n - 1) row indices. A k-d tree, O(n k log n).
+LEVGP_EXPORT Eigen::MatrixXi NearestNeighbours(const Eigen::MatrixXd& points, int k,
+                                               int threads = 0);
+
 }  // namespace levgp
 
 #endif  // LEVGP_KERNELS_NEIGHBOR_SEARCH_H_
