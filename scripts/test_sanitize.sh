@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Builds the test suite with AddressSanitizer + UndefinedBehaviorSanitizer (clang, LEVGP_SANITIZE=ON;
-# LeakSanitizer is part of ASan on Linux) in build-asan/ (scripts/configure_sanitize.sh) and runs it. The slowest tests (the
+# LeakSanitizer is part of ASan on Linux) in build-asan/ (scripts/configure_sanitize.sh) and runs
+# it. The slowest tests (the
 # experiments, the installed-package and Python tests, the sklearn oracle, the long robust-fit
 # comparisons, and the whole-fit determinism reruns: 439 of the 911 test-seconds under the
 # sanitizers last measured) are left out to keep CI short; they exercise no code that the others do not.

@@ -183,7 +183,6 @@ void ApplyFullScaleFlags(const DataArgs& args, LikelihoodOptions* options) {
 
 bool ApplyHyperSpec(const std::string& spec, bool require_all, Kernel* kernel, std::string* error) {
   const bool wendland = kernel->type() == KernelType::kWendland;
-  const bool matern = kernel->type() == KernelType::kMatern;
   const std::string scale_key = wendland ? "radius" : "l2";
   const std::string expected =
       wendland ? "g2, radius, w2 and optionally smoothness" : "g2, l2 and w2";
@@ -247,9 +246,7 @@ bool ApplyHyperSpec(const std::string& spec, bool require_all, Kernel* kernel, s
       }
     }
   }
-  *kernel = wendland ? Kernel::Wendland(signal_variance, scale, noise_variance, smoothness)
-           : matern  ? Kernel::Matern(signal_variance, scale, noise_variance, smoothness)
-                     : Kernel::SquaredExponential(signal_variance, scale, noise_variance);
+  *kernel = Kernel::Of(kernel->type(), signal_variance, scale, noise_variance, smoothness);
   kernel->set_input_scales(input_scales);
   return true;
 }

@@ -15,10 +15,7 @@ int RunEvaluate(const EvaluateArgs& args) {
   LoadedData data;
   if (!LoadData(args.data, &data)) return kExitUsage;
 
-  Kernel kernel = data.kernel_type == KernelType::kWendland ? Kernel::Wendland(1.0, 1.0, 0.01)
-                  : data.kernel_type == KernelType::kMatern
-                      ? Kernel::Matern(1.0, 1.0, 0.01, data.kernel_smoothness)
-                      : Kernel::SquaredExponential(1.0, 1.0, 0.01);
+  Kernel kernel = Kernel::Of(data.kernel_type, 1.0, 1.0, 0.01, data.kernel_smoothness);
   if (args.data.ard) kernel.set_input_scales(std::vector<double>(data.inputs.cols(), 1.0));
   if (!ApplyHyperSpec(args.data.hyper, /*require_all=*/true, &kernel, &error)) {
     return Fail(kExitUsage, error);

@@ -160,10 +160,10 @@ int RunFit(const FitArgs& args) {
   options.fit_hyperparameters = args.fit_hyper || args.data.hyper.empty();
   options.robust_start = args.hyper_start == "robust";
   if (data.choose_kernel && options.fit_hyperparameters) {
-    for (int smoothness = 0; smoothness < 3; ++smoothness) {
-      options.robust.kernel_candidates.push_back(
-          InitialKernel(KernelType::kMatern, data.inputs, data.outputs, smoothness));
-    }
+    // Only the type and smoothness of a candidate count: the robust start fits it from its own
+    // kernel's hyperparameters.
+    for (int smoothness = 0; smoothness < 3; ++smoothness)
+      options.robust.kernel_candidates.push_back(Kernel::Matern(1.0, 1.0, 1.0, smoothness));
   }
   if (!kernel.IsValid(static_cast<int>(data.inputs.cols()), &error)) {
     return Fail(kExitUsage, "--hyper: " + error);

@@ -196,11 +196,7 @@ bool ReadKernel(const Json& document, Reader* reader_pointer, Kernel* kernel) {
   if (!reader.Integer(*kernel_json, "smoothness", "kernel", &smoothness)) return false;
   std::vector<double> input_scales;
   if (!reader.Vector(*kernel_json, "input_scales", "kernel", &input_scales)) return false;
-  *kernel = type == KernelType::kWendland
-                ? Kernel::Wendland(signal_variance, scale, noise_variance, smoothness)
-            : type == KernelType::kMatern
-                ? Kernel::Matern(signal_variance, scale, noise_variance, smoothness)
-                : Kernel::SquaredExponential(signal_variance, scale, noise_variance);
+  *kernel = Kernel::Of(type, signal_variance, scale, noise_variance, smoothness);
   kernel->set_input_scales(input_scales);
   return true;
 }

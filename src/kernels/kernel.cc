@@ -39,6 +39,9 @@ int WendlandPolynomial(int k, int l, double* c) {
 
 int WendlandL(int k, int d) { return d / 2 + k + 1; }
 
+// "matern12", "matern32", "matern52" for smoothness 0, 1, 2 (nu = smoothness + 1/2).
+std::string MaternName(int smoothness) { return "matern" + std::to_string(2 * smoothness + 1) + "2"; }
+
 bool PositiveFinite(double v) { return std::isfinite(v) && v > 0.0; }
 
 }  // namespace
@@ -69,7 +72,7 @@ bool FromString(const std::string& text, KernelType* type) {
 
 bool KernelFromName(const std::string& name, KernelType* type, int* smoothness) {
   for (int s = 0; s < 3; ++s) {
-    if (name == "matern" + std::to_string(2 * s + 1) + "2") {
+    if (name == MaternName(s)) {
       *type = KernelType::kMatern;
       *smoothness = s;
       return true;
@@ -146,8 +149,19 @@ Kernel Kernel::Matern(double signal_variance, double length_scale2, double noise
 }
 
 std::string Kernel::Name() const {
-  if (type_ != KernelType::kMatern) return ToString(type_);
-  return "matern" + std::to_string(2 * smoothness_ + 1) + "2";
+  return type_ == KernelType::kMatern ? MaternName(smoothness_) : ToString(type_);
+}
+
+Kernel Kernel::Of(KernelType type, double signal_variance, double scale, double noise_variance,
+                  int smoothness) {
+  switch (type) {
+    case KernelType::kWendland:
+      return Wendland(signal_variance, scale, noise_variance, smoothness);
+    case KernelType::kMatern:
+      return Matern(signal_variance, scale, noise_variance, smoothness);
+    default:
+      return SquaredExponential(signal_variance, scale, noise_variance);
+  }
 }
 
 std::vector<std::string> Kernel::HyperparameterNames() const {

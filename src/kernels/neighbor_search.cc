@@ -212,14 +212,13 @@ Eigen::MatrixXi NearestNeighbours(const Eigen::MatrixXd& points, int k, int thre
       for (Eigen::Index c = 0; c < points.cols(); ++c) query[static_cast<size_t>(c)] = points(i, c);
       const size_t hits = tree.knnSearch(query.data(), static_cast<size_t>(count) + 1, index.data(),
                                          distance.data());
-      // The point itself is among the hits unless duplicates crowd it out: drop i, keep count.
+      // count + 1 hits (count <= n - 1): the point itself among them unless duplicates crowd it
+      // out, so at least count others either way.
       found.clear();
       for (size_t h = 0; h < hits; ++h)
         if (index[h] != i) found.emplace_back(distance[h], index[h]);
       std::sort(found.begin(), found.end());
-      for (int p = 0; p < count; ++p)
-        nearest(i, p) = p < static_cast<int>(found.size()) ? found[static_cast<size_t>(p)].second
-                                                            : found.back().second;
+      for (int p = 0; p < count; ++p) nearest(i, p) = found[static_cast<size_t>(p)].second;
     }
   }
   return nearest;

@@ -613,13 +613,10 @@ bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::Ma
       exact_budget;
   mean->resize(q_test, num_outputs());
   if (variance) variance->resize(q_test);
-  // The exact term solves a dense n x batch block, so its batches stay small; the local term's
-  // batches are as large as the m x batch cross-covariance allows, since every batch searches
-  // the training points' tree anew (512 per batch: a sixth of 100,000 predictions).
-  const int batch = exact_sparse_term && variance ? 512 : 8192;
+  constexpr int kBatch = 512;
   const RowMajorMatrix points = test;
-  for (int begin = 0; begin < q_test; begin += batch) {
-    const int count = std::min(batch, q_test - begin);
+  for (int begin = 0; begin < q_test; begin += kBatch) {
+    const int count = std::min(kBatch, q_test - begin);
     Eigen::MatrixXd u;
     SparseMatrix rho;
     matrix_.FullScaleCross(test.middleRows(begin, count), &u, &rho);

@@ -55,16 +55,16 @@ Eigen::VectorXd Scores(const Eigen::MatrixXd& z, double scale) {
   return ((z.array() / scale).square().rowwise().mean()).sqrt();
 }
 
-// Inliers: score <= threshold, but at most max_trimmed of the samples out (the largest scores go).
 // The robust spread of the scores of every sample's neighbours among the inliers (median / 0.674,
 // the median of |z| for a standard normal z), where it exceeds the global spread the scores are
 // already in; 1 elsewhere, and where fewer than a quarter of the neighbours are inliers.
 Eigen::VectorXd LocalSpread(const Eigen::VectorXd& score, const Eigen::MatrixXi& nearest,
                             const Eigen::VectorXd& inlier) {
   Eigen::VectorXd spread = Eigen::VectorXd::Ones(score.size());
+  if (nearest.cols() == 0) return spread;
   constexpr double kMedianAbsNormal = 0.6744897501960817;
   std::vector<double> values;
-  for (Eigen::Index i = 0; i < score.size() && nearest.cols() > 0; ++i) {
+  for (Eigen::Index i = 0; i < score.size(); ++i) {
     values.clear();
     for (Eigen::Index p = 0; p < nearest.cols(); ++p)
       if (inlier[nearest(i, p)] > 0.5) values.push_back(score[nearest(i, p)]);
@@ -76,6 +76,7 @@ Eigen::VectorXd LocalSpread(const Eigen::VectorXd& score, const Eigen::MatrixXi&
   return spread;
 }
 
+// Inliers: score <= threshold, but at most max_trimmed of the samples out (the largest scores go).
 Eigen::VectorXd Trim(const Eigen::VectorXd& score, double threshold, double max_trimmed_share) {
   const int n = static_cast<int>(score.size());
   Eigen::VectorXd inlier = (score.array() <= threshold).cast<double>();

@@ -90,6 +90,10 @@ class LEVGP_EXPORT Kernel {
   /// definite in every dimension; as nu grows it tends to the squared exponential.
   static Kernel Matern(double signal_variance, double length_scale2, double noise_variance,
                        int smoothness = 1);
+  /// One of the above by type: `scale` is length_scale2 (SE, Matern) or the support radius
+  /// (Wendland); smoothness is ignored by the squared exponential.
+  static Kernel Of(KernelType type, double signal_variance, double scale, double noise_variance,
+                   int smoothness);
 
   KernelType type() const { return type_; }
   /// Wendland's k (0..3) or Matern's nu - 1/2 (0..2); unused by the squared exponential.

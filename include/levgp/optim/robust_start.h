@@ -67,13 +67,14 @@ class LEVGP_EXPORT RobustStart {
     /// counts: a cluster of errors (a sensor group miscalibrated together) predicts itself under
     /// leave-one-out. 20 covers clusters of 5-20 samples. 0: leave-one-out only.
     int block_neighbours = 20;
-    /// Every score is also measured against the spread of the scores of this many nearest
-    /// samples (their median over that of a standard normal, 0.674), whenever that spread is
-    /// larger than the global one: real fields are heteroscedastic (large values vary more: the
-    /// proportional effect), and one global spread flags their busy regions wholesale (clean
-    /// Walker Lake, 7,800 samples: 716 flagged with the global spread, 15-24 with 20-100
-    /// neighbours; 10 % spikes at n = 20,000: recall and precision 1.000 either way). 100 keeps
-    /// a cluster of 20 errors (block_neighbours) a minority of its neighbours. 0: global only.
+    /// The flags (not the steps' trims) measure every score against the larger of the global
+    /// spread and a local one: the median leave-one-out score of the sample's this many nearest
+    /// inliers over that of a standard normal (0.674). Real fields are heteroscedastic (large
+    /// values vary more: the proportional effect), and one global spread flags their busy regions
+    /// wholesale (clean Walker Lake, 7,800 samples: 716 flagged with the global spread, 200 with
+    /// this one). Leave-one-out scores, because a cluster of errors predicts itself under
+    /// leave-one-out and so cannot raise its neighbourhood's spread; 100 keeps a cluster of 20
+    /// (block_neighbours) a minority. 0: the global spread only.
     int local_scale_neighbours = 100;
     /// Concentration steps (each one hyperparameter fit); they usually settle in 2-4.
     int max_steps = 6;
