@@ -13,6 +13,9 @@ void dgemm_(const char* transa, const char* transb, const int* m, const int* n, 
 void dtrsm_(const char* side, const char* uplo, const char* transa, const char* diag, const int* m,
             const int* n, const double* alpha, const double* a, const int* lda, double* b,
             const int* ldb);
+// OpenBLAS's thread control, weak: another BLAS (reference, BLIS) simply lacks it.
+void openblas_set_num_threads(int threads) __attribute__((weak));
+int openblas_get_num_threads() __attribute__((weak));
 }
 
 namespace levgp {
@@ -49,6 +52,27 @@ inline void SolveLowerOnTheLeft(const Eigen::MatrixXd& L, Eigen::MatrixXd* B) {
   const int lda = static_cast<int>(L.rows());
   dtrsm_(&side, &uplo, &trans, &diag, &m, &n, &one, L.data(), &lda, B->data(), &m);
 }
+
+/// One BLAS thread while it lives. Threads of our own that each call BLAS (CHOLMOD's concurrent
+/// multi-column solves) would otherwise each wake OpenBLAS's whole team: four threads on two cores,
+/// and the 400-column solve at n = 100,000 took 21 s instead of 12 s. Not for concurrent use.
+class SingleThreadedBlas {
+ public:
+  SingleThreadedBlas() {
+    if (openblas_get_num_threads != nullptr && openblas_set_num_threads != nullptr) {
+      previous_ = openblas_get_num_threads();
+      if (previous_ > 1) openblas_set_num_threads(1);
+    }
+  }
+  ~SingleThreadedBlas() {
+    if (previous_ > 1) openblas_set_num_threads(previous_);
+  }
+  SingleThreadedBlas(const SingleThreadedBlas&) = delete;
+  SingleThreadedBlas& operator=(const SingleThreadedBlas&) = delete;
+
+ private:
+  int previous_ = 0;
+};
 
 }  // namespace internal
 }  // namespace levgp

@@ -99,8 +99,13 @@ double KernelMatrix::BaseEntry(int i, int j) const {
   return q + (b - q) * t;
 }
 
+RadiusSearch KernelMatrix::TaperSearch() const {
+  if (storage_ != Storage::kFullScale) throw std::invalid_argument("TaperSearch needs full-scale storage");
+  return RadiusSearch(ScaledInputs(inputs_, kernel_));
+}
+
 void KernelMatrix::FullScaleCross(const Eigen::MatrixXd& test, Eigen::MatrixXd* u,
-                                  SparseMatrix* residual) const {
+                                  SparseMatrix* residual, const RadiusSearch* search) const {
   if (storage_ != Storage::kFullScale)
     throw std::invalid_argument("FullScaleCross needs full-scale storage");
   const int d = static_cast<int>(points_.cols());
@@ -115,8 +120,10 @@ void KernelMatrix::FullScaleCross(const Eigen::MatrixXd& test, Eigen::MatrixXd* 
       cross(a, c) = kernel_.Evaluate(points_.row(inducing_[a]).data(), test_points.row(c).data(), d);
   internal::SolveLowerOnTheLeft(inducing_factor_, &cross);
   *u = std::move(cross);
-  *residual = CrossNeighborPattern(ScaledInputs(inputs_, kernel_), ScaledInputs(test, kernel_),
-                                   taper_.support_radius(), threads_);
+  *residual = search ? search->Cross(ScaledInputs(test, kernel_), taper_.support_radius(), threads_)
+                     : CrossNeighborPattern(ScaledInputs(inputs_, kernel_),
+                                            ScaledInputs(test, kernel_), taper_.support_radius(),
+                                            threads_);
   const int* outer = residual->outerIndexPtr();
   const int* inner = residual->innerIndexPtr();
   double* values = residual->valuePtr();

@@ -8,6 +8,7 @@
 #include <cstddef>
 #include <exception>
 #include <limits>
+#include <memory>
 #include <nanoflann.hpp>
 #include <stdexcept>
 #include <utility>
@@ -153,18 +154,35 @@ SparseMatrix NeighborPattern(const Eigen::MatrixXd& points, double radius, int t
   return pattern;
 }
 
-SparseMatrix CrossNeighborPattern(const Eigen::MatrixXd& points, const Eigen::MatrixXd& queries,
-                                  double radius, int threads) {
+struct RadiusSearch::Tree {
+  explicit Tree(const Eigen::MatrixXd& rows)
+      : points(rows),
+        adaptor(points),
+        index(static_cast<int>(std::max<Eigen::Index>(1, points.cols())), adaptor,
+              nanoflann::KDTreeSingleIndexAdaptorParams(/*leaf_max_size=*/16)) {}
+  const Eigen::MatrixXd points;
+  const PointCloudAdaptor adaptor;  // refers to `points`, so the tree is never copied or moved
+  const KdTree index;
+};
+
+RadiusSearch::RadiusSearch(const Eigen::MatrixXd& points) : tree_(std::make_unique<Tree>(points)) {}
+RadiusSearch::~RadiusSearch() = default;
+RadiusSearch::RadiusSearch(RadiusSearch&&) noexcept = default;
+RadiusSearch& RadiusSearch::operator=(RadiusSearch&&) noexcept = default;
+
+SparseMatrix RadiusSearch::Cross(const Eigen::MatrixXd& queries, double radius,
+                                 int threads) const {
+  const Eigen::MatrixXd& points = tree_->points;
   const int n = static_cast<int>(points.rows());
   const int q = static_cast<int>(queries.rows());
   const int dim = static_cast<int>(points.cols());
+  if (q > 0 && queries.cols() != dim)
+    throw std::invalid_argument("RadiusSearch::Cross: queries have the wrong number of columns");
   SparseMatrix pattern(n, q);
   if (n == 0 || q == 0 || dim == 0 || !(radius > 0.0)) {
     pattern.makeCompressed();
     return pattern;
   }
-  const PointCloudAdaptor adaptor(points);
-  const KdTree tree(dim, adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(/*leaf_max_size=*/16));
   const int num_threads = threads > 0 ? threads : omp_get_max_threads();
   std::vector<std::vector<int>> rows_of(q);
 #pragma omp parallel for schedule(dynamic, 64) num_threads(num_threads)
@@ -173,7 +191,7 @@ SparseMatrix CrossNeighborPattern(const Eigen::MatrixXd& points, const Eigen::Ma
     for (int k = 0; k < dim; ++k) query[k] = queries(c, k);
     const nanoflann::SearchParams params(32, 0.0f, false);
     RadiusResultSet result(points, query.data(), 0, radius, &rows_of[c]);
-    tree.findNeighbors(result, query.data(), params);
+    tree_->index.findNeighbors(result, query.data(), params);
     std::sort(rows_of[c].begin(), rows_of[c].end());
   }
   long long nnz = 0;
@@ -190,6 +208,16 @@ SparseMatrix CrossNeighborPattern(const Eigen::MatrixXd& points, const Eigen::Ma
   }
   std::fill(pattern.valuePtr(), pattern.valuePtr() + nnz, 0.0);
   return pattern;
+}
+
+SparseMatrix CrossNeighborPattern(const Eigen::MatrixXd& points, const Eigen::MatrixXd& queries,
+                                  double radius, int threads) {
+  if (points.rows() == 0 || queries.rows() == 0 || points.cols() == 0 || !(radius > 0.0)) {
+    SparseMatrix pattern(points.rows(), queries.rows());
+    pattern.makeCompressed();
+    return pattern;
+  }
+  return RadiusSearch(points).Cross(queries, radius, threads);
 }
 
 Eigen::MatrixXi NearestNeighbours(const Eigen::MatrixXd& points, int k, int threads) {
@@ -222,6 +250,42 @@ Eigen::MatrixXi NearestNeighbours(const Eigen::MatrixXd& points, int k, int thre
     }
   }
   return nearest;
+}
+
+std::vector<int> SpatialOrder(const Eigen::MatrixXd& points, int leaf) {
+  const int n = static_cast<int>(points.rows());
+  std::vector<int> order(static_cast<size_t>(n));
+  for (int i = 0; i < n; ++i) order[static_cast<size_t>(i)] = i;
+  if (points.cols() == 0) return order;
+  leaf = std::max(1, leaf);
+  std::vector<std::pair<int, int>> ranges = {{0, n}};
+  while (!ranges.empty()) {
+    const auto [begin, end] = ranges.back();
+    ranges.pop_back();
+    if (end - begin <= leaf) continue;
+    Eigen::Index widest = 0;
+    double widest_extent = -1.0;
+    for (Eigen::Index k = 0; k < points.cols(); ++k) {
+      double low = std::numeric_limits<double>::infinity(), high = -low;
+      for (int r = begin; r < end; ++r) {
+        low = std::min(low, points(order[static_cast<size_t>(r)], k));
+        high = std::max(high, points(order[static_cast<size_t>(r)], k));
+      }
+      if (high - low > widest_extent) {
+        widest_extent = high - low;
+        widest = k;
+      }
+    }
+    const int middle = begin + (end - begin) / 2;
+    std::nth_element(order.begin() + begin, order.begin() + middle, order.begin() + end,
+                     [&points, widest](int a, int b) {
+                       const double pa = points(a, widest), pb = points(b, widest);
+                       return pa < pb || (pa == pb && a < b);
+                     });
+    ranges.emplace_back(begin, middle);
+    ranges.emplace_back(middle, end);
+  }
+  return order;
 }
 
 }  // namespace levgp

@@ -586,7 +586,7 @@ bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::Ma
   // Test points have g = 1, so M(1, g_j) = p_j and k_t = pU u_t + rho_t with rho_t the tapered
   // residual cross times p. Mean k_t^T alpha. Variance
   //   B_tt - k_t^T K^-1 k_t = B_tt - u^T H u - 2 rho^T Y u - rho^T A^-1 rho + |V^T rho|^2,
-  // H = (pU)^T Y, Y = K^-1 pU, K^-1 = A^-1 - V V^T.
+  // H = (pU)^T Y (from the capacitance alone), Y = K^-1 pU, K^-1 = A^-1 - V V^T.
   if (!is_full_scale() || factorized_leverage_.size() != num_samples()) {
     if (error) *error = "FullScalePredict needs a factorised full-scale model";
     return false;
@@ -599,12 +599,14 @@ bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::Ma
   ModulationHalves(factorized_leverage_, &q, &p, &binary);
   const Eigen::MatrixXd pU = p.asDiagonal() * U;
   const Eigen::MatrixXd projected_alpha = pU.transpose() * alpha_;  // m x outputs
-  const Eigen::MatrixXd Y = variance ? factorization.InverseTimesBlocks()[1] : Eigen::MatrixXd();
-  const RowMajorMatrix Y_rows = Y;  // the sparse rho^T Y reads rows
+  RowMajorMatrix Y_rows;  // the sparse rho^T Y reads rows
   Eigen::MatrixXd H;
-  if (variance && Y.size() != 0) {
-    H.resize(U.cols(), U.cols());
-    internal::Gemm(true, false, 1.0, pU, Y, 0.0, &H);
+  if (variance) {
+    Eigen::MatrixXd Y = factorization.InverseTimesBlock(1);
+    if (Y.size() != 0) {
+      H = factorization.BlockQuadratic(1);
+      Y_rows = Y;
+    }
   }
   const int q_test = static_cast<int>(test.rows());
   // About ten seconds of solves on two cores; beyond, the local term (never below the exact one).
@@ -613,20 +615,25 @@ bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::Ma
       exact_budget;
   mean->resize(q_test, num_outputs());
   if (variance) variance->resize(q_test);
+  // Batches of nearby test points gather few rows of alpha, Y and V (n x m each), and gather them
+  // again from the cache; one k-d tree of the training inputs serves every batch.
+  const std::vector<int> order = SpatialOrder(test);
+  const RadiusSearch search = matrix_.TaperSearch();
+  const int threads = internal::ThreadCount(options_.threads, 1e9);
   constexpr int kBatch = 512;
-  const RowMajorMatrix points = test;
   for (int begin = 0; begin < q_test; begin += kBatch) {
     const int count = std::min(kBatch, q_test - begin);
+    RowMajorMatrix points(count, d);
+    for (int c = 0; c < count; ++c) points.row(c) = test.row(order[begin + c]);
     Eigen::MatrixXd u;
     SparseMatrix rho;
-    matrix_.FullScaleCross(test.middleRows(begin, count), &u, &rho);
+    matrix_.FullScaleCross(Eigen::MatrixXd(points), &u, &rho, &search);
     rho = p.asDiagonal() * rho;
-    mean->middleRows(begin, count) = u.transpose() * projected_alpha;
-    mean->middleRows(begin, count) += rho.transpose() * alpha_;
+    const Eigen::MatrixXd batch_mean = u.transpose() * projected_alpha + rho.transpose() * alpha_;
+    for (int c = 0; c < count; ++c) mean->row(order[begin + c]) = batch_mean.row(c);
     if (!variance) continue;
     // rho has a taper's worth of non-zeros per column: every product with it stays sparse except
     // the solve with A.
-    const SparseMatrix rho_t = rho.transpose();
     Eigen::VectorXd sparse_term(count);
     if (exact_sparse_term) {
       const Eigen::MatrixXd solved = factorization.SolveSparsePart(Eigen::MatrixXd(rho));
@@ -639,16 +646,23 @@ bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::Ma
       LocalSparseTerm(rho, &sparse_term);
     }
     const Eigen::VectorXd correction = factorization.CorrectionQuadratic(rho);
-    Eigen::MatrixXd rho_t_Y, H_u;
+    // u^T H u + 2 rho^T Y u, the low-rank part's share; rho^T Y one gathered row at a time.
+    Eigen::VectorXd low_rank_term = Eigen::VectorXd::Zero(count);
     if (H.size() != 0) {
-      rho_t_Y = rho_t * Y_rows;  // count x m
-      H_u = H * u;          // m x count
+      Eigen::MatrixXd H_u(H.rows(), count);
+      internal::Gemm(false, false, 1.0, H, u, 0.0, &H_u);
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
+      for (int c = 0; c < count; ++c) {
+        Eigen::RowVectorXd rho_t_Y = Eigen::RowVectorXd::Zero(Y_rows.cols());
+        for (SparseMatrix::InnerIterator it(rho, c); it; ++it)
+          rho_t_Y.noalias() += it.value() * Y_rows.row(it.row());
+        low_rank_term[c] = u.col(c).dot(H_u.col(c)) + 2.0 * rho_t_Y.dot(u.col(c));
+      }
     }
     for (int c = 0; c < count; ++c) {
-      const double* x = points.row(begin + c).data();
-      double explained = sparse_term[c] - correction[c];
-      if (H.size() != 0) explained += u.col(c).dot(H_u.col(c)) + 2.0 * rho_t_Y.row(c).dot(u.col(c));
-      (*variance)[begin + c] = std::max(0.0, kernel().Evaluate(x, x, d) - explained);
+      const double explained = sparse_term[c] - correction[c] + low_rank_term[c];
+      const double prior = kernel().Evaluate(points.row(c).data(), points.row(c).data(), d);
+      (*variance)[order[begin + c]] = std::max(0.0, prior - explained);
     }
   }
   return true;
@@ -659,13 +673,9 @@ void MarginalLikelihood::LocalSparseTerm(const SparseMatrix& rho, Eigen::VectorX
   // above the exact rho^T A^-1 rho, and the variance it leaves never below the exact one. A is the
   // assembled sparse part (lower triangle), plus the jitter its factorisation needed.
   const SparseMatrix& A = sparse_K_;
-  auto entry = [&A](int i, int j) {
-    if (i < j) std::swap(i, j);
-    const int* begin = A.innerIndexPtr() + A.outerIndexPtr()[j];
-    const int* end = A.innerIndexPtr() + A.outerIndexPtr()[j + 1];
-    const int* found = std::lower_bound(begin, end, i);
-    return found != end && *found == i ? A.valuePtr()[found - A.innerIndexPtr()] : 0.0;
-  };
+  const int* outer = A.outerIndexPtr();
+  const int* inner = A.innerIndexPtr();
+  const double* stored = A.valuePtr();
   const int count = static_cast<int>(rho.cols());
   term->resize(count);
 #pragma omp parallel for schedule(dynamic, 16) num_threads(internal::ThreadCount(options_.threads, 1e9))
@@ -681,10 +691,16 @@ void MarginalLikelihood::LocalSparseTerm(const SparseMatrix& rho, Eigen::VectorX
       (*term)[c] = 0.0;
       continue;
     }
-    Eigen::MatrixXd local(s, s);
-    for (int a = 0; a < s; ++a) {
-      for (int b = 0; b <= a; ++b) local(a, b) = local(b, a) = entry(rows[a], rows[b]);
-      local(a, a) += factorized_jitter_;
+    // Column rows[b] of the lower triangle against rows[b..]: both sorted, so one merge.
+    Eigen::MatrixXd local = Eigen::MatrixXd::Zero(s, s);
+    for (int b = 0; b < s; ++b) {
+      int k = outer[rows[b]];
+      const int end = outer[rows[b] + 1];
+      for (int a = b; a < s && k < end; ++a) {
+        while (k < end && inner[k] < rows[a]) ++k;
+        if (k < end && inner[k] == rows[a]) local(a, b) = local(b, a) = stored[k];
+      }
+      local(b, b) += factorized_jitter_;
     }
     const Eigen::Map<const Eigen::VectorXd> r(values.data(), s);
     (*term)[c] = r.dot(Eigen::LLT<Eigen::MatrixXd>(local).solve(r));

@@ -3,6 +3,7 @@
 
 #include <cholmod.h>
 
+#include "kernels/blas.h"
 #include "kernels/parallel.h"
 
 #include <Eigen/Dense>
@@ -489,9 +490,8 @@ Eigen::MatrixXd CholmodCholesky::Solve(const Eigen::MatrixXd& rhs) const {
   if (rhs.cols() == 0 || rhs.rows() == 0) return Eigen::MatrixXd(rhs.rows(), rhs.cols());
   ErrorSink sink(&impl.message);
   // Many right-hand sides (the full-scale model's 400 columns: a third of a fit at n = 100,000) in
-  // fixed blocks of columns, solved concurrently with a CHOLMOD workspace each: one supernodal
-  // solve runs on one thread (its BLAS calls are too small for OpenBLAS to split), and blocks of a
-  // fixed width keep every column's result independent of the thread count.
+  // fixed blocks of columns, solved concurrently with a CHOLMOD workspace each and one BLAS thread
+  // per block; blocks of a fixed width keep every column's result independent of the thread count.
   constexpr Eigen::Index kSolveBlock = 50;
   const Eigen::Index blocks = (rhs.cols() + kSolveBlock - 1) / kSolveBlock;
   if (blocks > 1) {
@@ -499,6 +499,7 @@ Eigen::MatrixXd CholmodCholesky::Solve(const Eigen::MatrixXd& rhs) const {
     const int threads = std::min<int>(static_cast<int>(blocks), internal::ThreadCount(0, work));
     Eigen::MatrixXd result(rhs.rows(), rhs.cols());
     int failed = 0;
+    const internal::SingleThreadedBlas one_blas_thread;  // at any `threads`, for the same results
 #pragma omp parallel for schedule(dynamic, 1) num_threads(threads) reduction(+ : failed) if (threads > 1)
     for (Eigen::Index block = 0; block < blocks; ++block) {
       const Eigen::Index first = block * kSolveBlock;

@@ -1,5 +1,6 @@
 #include "levgp/linalg/low_rank_update.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include <Eigen/Cholesky>
@@ -192,22 +193,43 @@ const RowMajorMatrix& LowRankUpdatedCholesky::RowMajorCorrection(size_t piece) c
 const FactorizationStats& LowRankUpdatedCholesky::stats() const { return sparse_.stats(); }
 
 std::vector<Eigen::MatrixXd> LowRankUpdatedCholesky::InverseTimesBlocks() const {
-  // K^-1 W_p = Z_p G_p^-1 = V_p L_p^-1 on the piece's rows; zero elsewhere.
   std::vector<Eigen::MatrixXd> blocks(blocks_given_);
+  for (int b = 0; b < blocks_given_; ++b) blocks[b] = InverseTimesBlock(b);
+  return blocks;
+}
+
+Eigen::MatrixXd LowRankUpdatedCholesky::InverseTimesBlock(int block) const {
+  // K^-1 W_p = Z_p G_p^-1 = (V_p L_p^T)(L_p^-T L_p^-1) = V_p L_p^-1 on the piece's rows, zero elsewhere.
   const Eigen::Index n = static_cast<Eigen::Index>(piece_of_row_.size());
   for (const Piece& piece : pieces_) {
+    const auto found = std::find(piece.blocks.begin(), piece.blocks.end(), block);
+    if (found == piece.blocks.end()) continue;
     Eigen::MatrixXd all = piece.V;
     internal::SolveLowerOnTheRight(piece.G_factor, /*transpose=*/false, &all);
-    for (size_t k = 0; k < piece.blocks.size(); ++k) {
-      Eigen::MatrixXd& out = blocks[piece.blocks[k]];
-      out = Eigen::MatrixXd::Zero(n, block_size_);
-      for (size_t r = 0; r < piece.rows.size(); ++r)
-        out.row(piece.rows[r]) =
-            all.block(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(k) * block_size_, 1,
-                      block_size_);
-    }
+    const Eigen::Index first = static_cast<Eigen::Index>(found - piece.blocks.begin()) * block_size_;
+    Eigen::MatrixXd out = Eigen::MatrixXd::Zero(n, block_size_);
+    for (size_t r = 0; r < piece.rows.size(); ++r)
+      out.row(piece.rows[r]) = all.block(static_cast<Eigen::Index>(r), first, 1, block_size_);
+    return out;
   }
-  return blocks;
+  return Eigen::MatrixXd();
+}
+
+Eigen::MatrixXd LowRankUpdatedCholesky::BlockQuadratic(int block) const {
+  for (const Piece& piece : pieces_) {
+    const auto found = std::find(piece.blocks.begin(), piece.blocks.end(), block);
+    if (found == piece.blocks.end()) continue;
+    const Eigen::Index rank = piece.G_factor.rows();
+    Eigen::MatrixXd inverse = Eigen::MatrixXd::Identity(rank, rank);
+    internal::SolveLowerOnTheLeft(piece.G_factor, &inverse);  // L^-1
+    const Eigen::Index first = static_cast<Eigen::Index>(found - piece.blocks.begin()) * block_size_;
+    const Eigen::MatrixXd columns = inverse.middleCols(first, block_size_);
+    // G^-1 = L^-T L^-1, so its block is columns^T columns.
+    Eigen::MatrixXd quadratic = -columns.transpose() * columns;
+    quadratic.diagonal().array() += 1.0;
+    return quadratic;
+  }
+  return Eigen::MatrixXd::Zero(block_size_, block_size_);
 }
 
 }  // namespace levgp

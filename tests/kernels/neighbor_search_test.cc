@@ -123,5 +123,53 @@ TEST(NeighborPatternTest, EmptyAndDegenerateInputs) {
   EXPECT_EQ(NeighborPattern(same, 1e-12).nonZeros(), 55);
 }
 
+TEST(RadiusSearchTest, CrossEqualsBruteForceOverManyBatches) {
+  const Eigen::MatrixXd points = RandomPoints(400, 2, 11u);
+  const double radius = 0.08;
+  const RadiusSearch search(points);
+  for (int batch = 0; batch < 3; ++batch) {
+    const Eigen::MatrixXd queries = RandomPoints(60, 2, 20u + batch);
+    const SparseMatrix cross = search.Cross(queries, radius, 2);
+    ASSERT_EQ(cross.rows(), 400);
+    ASSERT_EQ(cross.cols(), 60);
+    std::set<Pair> expected, found;
+    for (int c = 0; c < queries.rows(); ++c)
+      for (int i = 0; i < points.rows(); ++i)
+        if ((points.row(i) - queries.row(c)).norm() < radius) expected.insert({i, c});
+    for (int c = 0; c < cross.outerSize(); ++c) {
+      int previous = -1;
+      for (SparseMatrix::InnerIterator it(cross, c); it; ++it) {
+        EXPECT_GT(it.row(), previous);
+        previous = static_cast<int>(it.row());
+        found.insert({static_cast<int>(it.row()), c});
+      }
+    }
+    EXPECT_FALSE(expected.empty());
+    EXPECT_EQ(found, expected) << "batch " << batch;
+    const SparseMatrix once = CrossNeighborPattern(points, queries, radius, 1);
+    EXPECT_TRUE(once.isApprox(cross) && once.nonZeros() == cross.nonZeros());
+  }
+}
+
+TEST(SpatialOrderTest, APermutationThatKeepsNeighboursTogether) {
+  // In one dimension and leaves of one row, the order is the sorted order.
+  Eigen::MatrixXd line(7, 1);
+  line << 0.5, 0.1, 0.9, 0.3, 0.7, 0.2, 0.6;
+  const std::vector<int> sorted = SpatialOrder(line, 1);
+  for (size_t r = 1; r < sorted.size(); ++r) EXPECT_LT(line(sorted[r - 1], 0), line(sorted[r], 0));
+  // In the plane: every row once, and consecutive rows far closer than in the input's order.
+  const Eigen::MatrixXd points = RandomPoints(4000, 2, 3u);
+  const std::vector<int> order = SpatialOrder(points, 16);
+  ASSERT_EQ(order.size(), 4000u);
+  EXPECT_EQ(std::set<int>(order.begin(), order.end()).size(), 4000u);
+  double ordered = 0.0, given = 0.0;
+  for (int r = 1; r < 4000; ++r) {
+    ordered += (points.row(order[r]) - points.row(order[r - 1])).norm();
+    given += (points.row(r) - points.row(r - 1)).norm();
+  }
+  EXPECT_LT(ordered, 0.1 * given);
+  EXPECT_EQ(SpatialOrder(Eigen::MatrixXd(0, 2)).size(), 0u);
+}
+
 }  // namespace
 }  // namespace levgp

@@ -168,17 +168,23 @@ TEST(FullScale, LeverageGradientMatchesFiniteDifferences) {
   }
 }
 
-TEST(FullScale, PredictionMatchesDenseReference) {
+// Continuous leverages (both halves of the low rank in one piece) and binary ones (disjoint
+// pieces); more test points than one batch, in an order the batches change.
+class FullScalePrediction : public ::testing::TestWithParam<bool> {};
+
+TEST_P(FullScalePrediction, MatchesDenseReference) {
+  const bool continuous = GetParam();
   const Data data = Field(200, 1, 4);
   const Kernel kernel = Kernel::SquaredExponential(1.0, 0.03, 0.01);
   MarginalLikelihood likelihood(data.x, data.y, kernel, Modulation::kSmooth, FullScale(25, 14));
   Eigen::VectorXd g = Eigen::VectorXd::Ones(200);
   for (int i = 0; i < 200; i += 5) g[i] = 0.0;
-  g[3] = 0.4;  // one continuous leverage: both halves of the low rank, not disjoint
+  if (continuous) g[3] = 0.4;
   LikelihoodEvaluation evaluation;
   std::string error;
   ASSERT_TRUE(likelihood.Evaluate(g, false, false, &evaluation, &error)) << error;
-  const Data test = Field(30, 1, 77);
+  const int q = 1100;
+  const Data test = Field(q, 1, 77);
   Eigen::MatrixXd mean;
   Eigen::VectorXd variance;
   ASSERT_TRUE(likelihood.FullScalePredict(test.x, &mean, &variance, &error)) << error;
@@ -190,7 +196,7 @@ TEST(FullScale, PredictionMatchesDenseReference) {
   const Eigen::MatrixXd expected_mean = k_t.transpose() * r.alpha;
   EXPECT_LT((mean - expected_mean).norm(), 1e-8 * expected_mean.norm());
   const Eigen::MatrixXd solved = r.K.llt().solve(k_t);
-  for (int c = 0; c < 30; ++c) {
+  for (int c = 0; c < q; ++c) {
     const double expected = kernel.signal_variance() - k_t.col(c).dot(solved.col(c));
     EXPECT_NEAR(variance[c], std::max(0.0, expected), 1e-8) << c;
   }
@@ -200,7 +206,7 @@ TEST(FullScale, PredictionMatchesDenseReference) {
   Eigen::VectorXd local_variance;
   ASSERT_TRUE(likelihood.FullScalePredict(test.x, &local_mean, &local_variance, &error, 0.0));
   EXPECT_EQ(local_mean, mean);
-  for (int c = 0; c < 30; ++c) {
+  for (int c = 0; c < q; ++c) {
     EXPECT_GE(local_variance[c], variance[c] - 1e-12) << c;
     EXPECT_LE(local_variance[c], variance[c] + 0.2 * (variance[c] + kernel.noise_variance())) << c;
   }
@@ -209,6 +215,11 @@ TEST(FullScale, PredictionMatchesDenseReference) {
   ASSERT_TRUE(likelihood.FullScalePredict(test.x, &mean_only, nullptr, &error));
   EXPECT_EQ(mean_only, mean);
 }
+
+INSTANTIATE_TEST_SUITE_P(Leverages, FullScalePrediction, ::testing::Values(true, false),
+                         [](const ::testing::TestParamInfo<bool>& info) {
+                           return info.param ? "Continuous" : "Binary";
+                         });
 
 TEST(FullScale, RefusesWhatItCannotDo) {
   const Data data = Field(60, 1, 1);

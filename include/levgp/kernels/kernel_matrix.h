@@ -24,6 +24,7 @@
 #include <Eigen/Core>
 
 #include "levgp/kernels/kernel.h"
+#include "levgp/kernels/neighbor_search.h"
 #include "levgp/kernels/sparse_matrix.h"
 
 namespace levgp {
@@ -95,8 +96,12 @@ class LEVGP_EXPORT KernelMatrix {
   const FullScaleOptions& full_scale_options() const { return full_scale_; }
   /// kFullScale: the approximated B between the training points and `test` points (q x d):
   /// B_t = U u_t + (tapered residual), returned as u (m x q, so that U u is the low-rank part) and
-  /// the tapered residual on the cross pattern (n x q).
-  void FullScaleCross(const Eigen::MatrixXd& test, Eigen::MatrixXd* u, SparseMatrix* residual) const;
+  /// the tapered residual on the cross pattern (n x q). `search`, from TaperSearch() of this
+  /// kernel, saves building a k-d tree per call; without it one is built.
+  void FullScaleCross(const Eigen::MatrixXd& test, Eigen::MatrixXd* u, SparseMatrix* residual,
+                      const RadiusSearch* search = nullptr) const;
+  /// kFullScale: the training inputs in the taper's coordinates, indexed for FullScaleCross.
+  RadiusSearch TaperSearch() const;
   /// Stored entries of the lower triangle (diagonal included): n(n+1)/2 when dense.
   long long NonZeros() const;
   int threads() const { return threads_; }

@@ -4,6 +4,9 @@
 
 #include "levgp/export.h"
 
+#include <memory>
+#include <vector>
+
 #include <Eigen/Core>
 
 #include "levgp/kernels/sparse_matrix.h"
@@ -22,10 +25,32 @@ LEVGP_EXPORT SparseMatrix CrossNeighborPattern(const Eigen::MatrixXd& points,
                                                const Eigen::MatrixXd& queries, double radius,
                                                int threads = 0);
 
+/// A k-d tree over the rows of `points` (copied), built once for many cross searches: the
+/// prediction batches of a large test set each searched the same training inputs anew.
+class LEVGP_EXPORT RadiusSearch {
+ public:
+  explicit RadiusSearch(const Eigen::MatrixXd& points);
+  ~RadiusSearch();
+  RadiusSearch(RadiusSearch&&) noexcept;
+  RadiusSearch& operator=(RadiusSearch&&) noexcept;
+
+  /// CrossNeighborPattern(points, queries, radius, threads).
+  SparseMatrix Cross(const Eigen::MatrixXd& queries, double radius, int threads = 0) const;
+
+ private:
+  struct Tree;
+  std::unique_ptr<Tree> tree_;
+};
+
 /// The k nearest other rows of every row of `points` (n x d, Euclidean), nearest first, ties by
 /// the lower index: n x min(k, n - 1) row indices. A k-d tree, O(n k log n).
 LEVGP_EXPORT Eigen::MatrixXi NearestNeighbours(const Eigen::MatrixXd& points, int k,
                                                int threads = 0);
+
+/// A permutation of the rows of `points` (n x d) that keeps nearby rows together (recursive median
+/// splits along the widest coordinate down to `leaf` rows), so that consecutive batches of queries
+/// touch few training rows: the prediction batches' gathers then hit the cache.
+LEVGP_EXPORT std::vector<int> SpatialOrder(const Eigen::MatrixXd& points, int leaf = 64);
 
 }  // namespace levgp
 

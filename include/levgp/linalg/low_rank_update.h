@@ -57,6 +57,11 @@ class LEVGP_EXPORT LowRankUpdatedCholesky : public Factorization {
 
   /// K^-1 diag(weights[b]) U for every block b given to SetLowRank (empty for a dropped block).
   std::vector<Eigen::MatrixXd> InverseTimesBlocks() const;
+  /// K^-1 W_b (n x m) of block b alone (empty for a dropped block).
+  Eigen::MatrixXd InverseTimesBlock(int block) const;
+  /// W_b^T K^-1 W_b (m x m), from the capacitance alone: I - G^-1 on the block's columns, since
+  /// W^T K^-1 W = (G - I) - (G - I) G^-1 (G - I). Zero for a dropped block.
+  Eigen::MatrixXd BlockQuadratic(int block) const;
   /// rho^T (V V^T) rho for every column of a sparse rho (the low-rank share of rho^T K^-1 rho).
   Eigen::VectorXd CorrectionQuadratic(const SparseMatrix& rho) const;
 
