@@ -4,6 +4,8 @@
 #ifndef LEVGP_SRC_KERNELS_BLAS_H_
 #define LEVGP_SRC_KERNELS_BLAS_H_
 
+#include <algorithm>
+
 #include <Eigen/Core>
 
 extern "C" {
@@ -13,6 +15,9 @@ void dgemm_(const char* transa, const char* transb, const int* m, const int* n, 
 void dtrsm_(const char* side, const char* uplo, const char* transa, const char* diag, const int* m,
             const int* n, const double* alpha, const double* a, const int* lda, double* b,
             const int* ldb);
+void dsymm_(const char* side, const char* uplo, const int* m, const int* n, const double* alpha,
+            const double* a, const int* lda, const double* b, const int* ldb, const double* beta,
+            double* c, const int* ldc);
 // OpenBLAS's thread control, weak: another BLAS (reference, BLIS) simply lacks it.
 void openblas_set_num_threads(int threads) __attribute__((weak));
 int openblas_get_num_threads() __attribute__((weak));
@@ -51,6 +56,44 @@ inline void SolveLowerOnTheLeft(const Eigen::MatrixXd& L, Eigen::MatrixXd* B) {
   const double one = 1.0;
   const int lda = static_cast<int>(L.rows());
   dtrsm_(&side, &uplo, &trans, &diag, &m, &n, &one, L.data(), &lda, B->data(), &m);
+}
+
+/// Column-major blocks addressed by pointer and leading dimension (blocks inside a supernode).
+struct BlockRef {
+  double* data;
+  int rows, cols, ld;
+};
+struct ConstBlockRef {
+  const double* data;
+  int rows, cols, ld;
+};
+
+/// C = beta C + alpha op(A) op(B) on blocks.
+inline void GemmBlock(bool transpose_a, bool transpose_b, double alpha, ConstBlockRef A,
+                      ConstBlockRef B, double beta, BlockRef C) {
+  const int k = transpose_a ? A.rows : A.cols;
+  if (C.rows == 0 || C.cols == 0) return;
+  const char ta = transpose_a ? 'T' : 'N', tb = transpose_b ? 'T' : 'N';
+  const int lda = std::max(1, A.ld), ldb = std::max(1, B.ld), ldc = std::max(1, C.ld);
+  dgemm_(&ta, &tb, &C.rows, &C.cols, &k, &alpha, A.data, &lda, B.data, &ldb, &beta, C.data, &ldc);
+}
+
+/// C = beta C + alpha A B, A symmetric with its lower triangle stored.
+inline void SymmLowerLeft(double alpha, ConstBlockRef A, ConstBlockRef B, double beta,
+                          BlockRef C) {
+  if (C.rows == 0 || C.cols == 0) return;
+  const char side = 'L', uplo = 'L';
+  const int lda = std::max(1, A.ld), ldb = std::max(1, B.ld), ldc = std::max(1, C.ld);
+  dsymm_(&side, &uplo, &C.rows, &C.cols, &alpha, A.data, &lda, B.data, &ldb, &beta, C.data, &ldc);
+}
+
+/// B <- B L^-1 (from the right) or L^-1 B (from the left), L lower triangular, non-unit.
+inline void TrsmLowerBlock(bool on_the_right, ConstBlockRef L, BlockRef B) {
+  if (B.rows == 0 || B.cols == 0) return;
+  const char side = on_the_right ? 'R' : 'L', uplo = 'L', trans = 'N', diag = 'N';
+  const double one = 1.0;
+  const int lda = std::max(1, L.ld), ldb = std::max(1, B.ld);
+  dtrsm_(&side, &uplo, &trans, &diag, &B.rows, &B.cols, &one, L.data, &lda, B.data, &ldb);
 }
 
 /// One BLAS thread while it lives. Threads of our own that each call BLAS (CHOLMOD's concurrent

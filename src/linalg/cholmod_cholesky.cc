@@ -12,6 +12,7 @@
 #include <cstring>
 #include <limits>
 #include <mutex>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -170,38 +171,38 @@ struct SupernodalLayout {
 // closed under the elimination tree). Dense blocks, so the work runs at matrix-product speed.
 // Dense scratch of InvertSupernode, one per thread, reused from supernode to supernode.
 struct InversionWorkspace {
-  Eigen::MatrixXd y, z_rr, z_rc, l_cc_inverse;
+  Eigen::MatrixXd y, z_rr, l_cc_inverse;
 };
 
 // Writes supernode s's block of Z (in L's value layout) from the blocks of its ancestors; returns
 // false if the pattern is not closed (a broken factor).
 bool InvertSupernode(const cholmod_factor& L, const SupernodalLayout& layout, int s, double* z,
                      InversionWorkspace* work) {
-  using ConstBlock = Eigen::Map<const Eigen::MatrixXd>;
-  using Block = Eigen::Map<Eigen::MatrixXd>;
+  using internal::BlockRef;
+  using internal::ConstBlockRef;
   const double* l_values = static_cast<const double*>(L.x);
   const int k1 = layout.super[s];
   const int columns = layout.super[s + 1] - k1;
   const int rows = layout.pi[s + 1] - layout.pi[s];
   const int below = rows - columns;
   const int* below_rows = layout.ls + layout.pi[s] + columns;
-  const ConstBlock l_block(l_values + layout.px[s], rows, columns);
-  const auto l_cc_block = l_block.topRows(columns);
-  const auto l_cc = l_cc_block.triangularView<Eigen::Lower>();
-  Block z_block(z + layout.px[s], rows, columns);
+  const double* l_block = l_values + layout.px[s];
+  double* z_block = z + layout.px[s];
+  const ConstBlockRef l_cc{l_block, columns, columns, rows};
   Eigen::MatrixXd& y = work->y;
   Eigen::MatrixXd& z_rr = work->z_rr;
-  Eigen::MatrixXd& z_rc = work->z_rc;
   Eigen::MatrixXd& l_cc_inverse = work->l_cc_inverse;
-
+  // The products through BLAS: Eigen's own, built for any x86-64, ran the separators' blocks at a
+  // fraction of OpenBLAS's speed (the selected inverse at n = 100,000: 30 s a pass).
   l_cc_inverse.setIdentity(columns, columns);
-  l_cc.solveInPlace(l_cc_inverse);
-  if (below == 0) {
-    z_block.topRows(columns).noalias() = l_cc_inverse.transpose() * l_cc_inverse;
-    return true;
-  }
-  y = l_block.bottomRows(below);
-  l_cc.solveInPlace<Eigen::OnTheRight>(y);
+  internal::TrsmLowerBlock(false, l_cc, {l_cc_inverse.data(), columns, columns, columns});
+  const ConstBlockRef inverse{l_cc_inverse.data(), columns, columns, columns};
+  const BlockRef z_cc{z_block, columns, columns, rows};
+  internal::GemmBlock(true, false, 1.0, inverse, inverse, 0.0, z_cc);
+  if (below == 0) return true;
+  y = Eigen::Map<const Eigen::MatrixXd, 0, Eigen::OuterStride<>>(l_block + columns, below, columns,
+                                                                 Eigen::OuterStride<>(rows));
+  internal::TrsmLowerBlock(true, l_cc, {y.data(), below, columns, below});
 
   // Gather the lower triangle of Z_RR, a run of rows of R that share a supernode t at a time: their
   // columns of Z sit side by side in t's block, and R from the run on is a subset of t's rows,
@@ -226,10 +227,12 @@ bool InvertSupernode(const cholmod_factor& L, const SupernodalLayout& layout, in
     }
     a = run_end;
   }
-  z_rc.noalias() = -(z_rr.selfadjointView<Eigen::Lower>() * y);
-  z_block.bottomRows(below) = z_rc;
-  z_block.topRows(columns).noalias() = l_cc_inverse.transpose() * l_cc_inverse;
-  z_block.topRows(columns).noalias() -= y.transpose() * z_rc;
+  // Z_RC = -Z_RR Y straight into the block's lower rows, then Z_CC -= Y^T Z_RC.
+  const BlockRef z_rc{z_block + columns, below, columns, rows};
+  internal::SymmLowerLeft(-1.0, {z_rr.data(), below, below, below}, {y.data(), below, columns, below},
+                          0.0, z_rc);
+  internal::GemmBlock(true, false, -1.0, {y.data(), below, columns, below},
+                      {z_rc.data, below, columns, rows}, 1.0, z_cc);
   return true;
 }
 
@@ -317,18 +320,15 @@ int SupernodalSelectedInverse(const cholmod_factor& L, const SupernodalLayout& l
   const InversionSchedule schedule = ScheduleInversion(layout, threads);
   bool closed = true;
   InversionWorkspace serial;
-  {
-    // The top of the tree holds the largest supernodes (the separators: thousands of columns for
-    // a full-scale taper at n = 100,000), so its products use every thread; below, the subtrees
-    // run side by side on one thread each. Eigen splits a product by blocks of the result, so the
-    // values do not depend on the thread count.
-    const int saved = Eigen::nbThreads();
-    Eigen::setNbThreads(threads);
-    for (int s : schedule.top) closed = InvertSupernode(L, layout, s, z.data(), &serial) && closed;
-    Eigen::setNbThreads(saved);
-  }
+  // The top of the tree holds the largest supernodes (the separators: thousands of columns for a
+  // full-scale taper at n = 100,000), so its products use BLAS's threads; below, the subtrees run
+  // side by side with one BLAS thread each.
+  for (int s : schedule.top) closed = InvertSupernode(L, layout, s, z.data(), &serial) && closed;
   const int count = static_cast<int>(schedule.subtrees.size());
-#pragma omp parallel num_threads(threads) if (threads > 1 && count > 1) reduction(&& : closed)
+  const bool concurrent = threads > 1 && count > 1;
+  std::optional<internal::SingleThreadedBlas> one_blas_thread;
+  if (concurrent) one_blas_thread.emplace();
+#pragma omp parallel num_threads(threads) if (concurrent) reduction(&& : closed)
   {
     InversionWorkspace work;
 #pragma omp for schedule(dynamic, 1)
@@ -339,7 +339,7 @@ int SupernodalSelectedInverse(const cholmod_factor& L, const SupernodalLayout& l
     }
   }
   if (!closed) throw std::logic_error("supernodal pattern is not closed under the elimination tree");
-  return threads > 1 && count > 1 ? count : 0;
+  return concurrent ? count : 0;
 }
 }  // namespace
 
@@ -584,13 +584,6 @@ SparseMatrix CholmodCholesky::SparseInverseSubset() const {
   }
   const cholmod_factor& L = *impl.factor;
   const SupernodalLayout layout(L);
-  // The dense blocks are small: Eigen's own OpenMP split of each product costs more than the product
-  // (4x slower at n = 10,000 in bench/), so the products run on one thread.
-  struct SingleThreadedEigen {
-    const int saved = Eigen::nbThreads();
-    SingleThreadedEigen() { Eigen::setNbThreads(1); }
-    ~SingleThreadedEigen() { Eigen::setNbThreads(saved); }
-  } single_threaded;
   std::vector<double>& z = impl.inverse_buffer;
   const int threads = internal::ThreadCount(0, static_cast<double>(L.xsize) * 20.0);
   impl.stats.inversion_subtrees = SupernodalSelectedInverse(L, layout, threads, &z);

@@ -8,6 +8,7 @@
 #include <random>
 #include <sstream>
 
+#include "kernels/parallel.h"
 #include "levgp/kernels/neighbor_search.h"
 #include "levgp/linalg/dense_cholesky.h"
 #include "optim/local_predictive.h"
@@ -183,7 +184,10 @@ Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
     }
     const SparseMatrix pattern = matrix.sparse_base().selfadjointView<Eigen::Lower>();
     auto entry = [&matrix](int a, int b) { return matrix.BaseEntry(a, b); };
-    for (size_t r = 0; r < outside.size(); ++r) {
+    const int count = static_cast<int>(outside.size());
+    const int threads = internal::ThreadCount(matrix.threads(), 1e5 * count);
+#pragma omp parallel for schedule(dynamic, 32) num_threads(threads) if (threads > 1)
+    for (int r = 0; r < count; ++r) {
       const int i = outside[r];
       const internal::LocalPredictive local = internal::LocalPredictiveWith(
           pattern, entry, noise, i, [&leverage](int j) { return leverage[j] > 0.5; });
@@ -266,7 +270,11 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
     // The predictive of i from its neighbours in S beyond its `neighbours` nearest (B_ij = 0 past
     // the support). On the full-scale model the candidates are the taper's neighbours, with the
     // approximated B among them: conditioned on fewer inliers than all, never more confident.
+    // Every sample is its own small problem: in parallel (30 s a pass at n = 100,000 serially).
     const SparseMatrix full = matrix.sparse_base().selfadjointView<Eigen::Lower>();
+    const int threads = internal::ThreadCount(matrix.threads(), 1e5 * n);
+#pragma omp parallel for schedule(dynamic, 64) num_threads(threads) if (threads > 1) \
+    firstprivate(candidates)
     for (int i = 0; i < n; ++i) {
       candidates.clear();
       double prior = 0.0;
