@@ -175,6 +175,8 @@ int RunExperiment(const ExperimentArgs& args) {
     std::printf("wrote %s\n", args.export_example.c_str());
     return kExitSuccess;
   }
+  if (args.isotropic && args.kind != "navigation")
+    return Fail(kExitUsage, "--isotropic applies to the navigation experiment only");
   if (args.kind == "robustness") return RunRobustness(args);
   if (args.kind != "field" && args.kind != "navigation")
     return Fail(kExitUsage, "experiment must be 'field', 'navigation' or 'robustness', got '" +
@@ -221,6 +223,7 @@ int RunExperiment(const ExperimentArgs& args) {
   options.seed = args.seed;
   options.out_dir = args.out;
   options.progress = !args.quiet;
+  options.ard = !args.isotropic;
   if (!args.real.empty()) return Fail(kExitUsage, "--real applies to the field experiment only");
   if (!options.IsValid(&error)) return Fail(kExitUsage, error);
   NavigationExperimentResult result;

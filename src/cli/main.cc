@@ -185,6 +185,9 @@ int Run(int argc, char** argv) {
   experiment_command->add_flag("--fixed-hyper", experiment.fixed_hyper,
                                "Field: hold every method's kernel at the data-driven start "
                                "(InitialKernel) instead of fitting it per run (for large --n)");
+  experiment_command->add_flag("--isotropic", experiment.isotropic,
+                               "Navigation: one length scale for all policy features instead of "
+                               "ARD (the set-up of the first navigation tables)");
   experiment_command->add_option("--datasets-dir", experiment.datasets_dir,
                                  "Directory of the real data sets")
       ->capture_default_str();

@@ -437,6 +437,7 @@ bool RunNavigationExperiment(const NavigationExperimentOptions& options,
   internal::Progress progress("navigation", tasks, options.progress);
   LearnerOptions learner_options;
   learner_options.threads = 1;
+  learner_options.ard = options.ard;
   const auto task = [&](int t) {
     const int rate_index = t / options.runs, run = t % options.runs;
     const std::uint64_t seed = RunSeed(options.seed, rate_index, run);

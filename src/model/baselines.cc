@@ -698,7 +698,7 @@ bool PlainGp::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
   likelihood_options.seed = options.seed;
   Kernel kernel = options.hyperparameters;
   if (options.fit_hyperparameters)
-    kernel = warm_start ? *warm_start : InitialKernel(options.kernel, inputs, centred);
+    kernel = warm_start ? *warm_start : LearnerStartKernel(options, inputs, centred);
   if (!kernel.IsValid(static_cast<int>(inputs.cols()), error)) return false;
   likelihood_ = std::make_unique<MarginalLikelihood>(inputs, centred, kernel, Modulation::kSmooth,
                                                      likelihood_options);
@@ -775,6 +775,13 @@ std::unique_ptr<Learner> MakeTrimmingLearner(const LearnerOptions& options) {
 }
 std::unique_ptr<Learner> MakeRelevancePursuitLearner(const LearnerOptions& options) {
   return std::make_unique<RelevancePursuitLearner>(options);
+}
+
+Kernel LearnerStartKernel(const LearnerOptions& options, const Eigen::MatrixXd& inputs,
+                          const Eigen::MatrixXd& outputs) {
+  Kernel kernel = InitialKernel(options.kernel, inputs, outputs);
+  if (options.ard) kernel.set_input_scales(std::vector<double>(inputs.cols(), 1.0));
+  return kernel;
 }
 
 }  // namespace internal

@@ -22,6 +22,11 @@ Eigen::RowVectorXd MedianOffset(const Eigen::MatrixXd& outputs);
 bool CheckTrainingData(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                        std::string* error);
 
+/// Every learner's starting kernel when it fits hyperparameters: InitialKernel of options.kernel,
+/// with one ARD scale of 1 per input column when options.ard.
+Kernel LearnerStartKernel(const LearnerOptions& options, const Eigen::MatrixXd& inputs,
+                          const Eigen::MatrixXd& outputs);
+
 /// A zero-mean GP (all leverages 1) on median-centred outputs, hyperparameters fitted by
 /// HyperparameterFit at g = 1 when options.fit_hyperparameters (from `warm_start` if given, else
 /// InitialKernel), otherwise options.hyperparameters as given.

@@ -41,7 +41,7 @@ class LeveragedLearner : public Learner {
       gp_options.groups = groups;
     }
     const Kernel kernel = options_.fit_hyperparameters
-                              ? InitialKernel(options_.kernel, inputs, outputs)
+                              ? internal::LearnerStartKernel(options_, inputs, outputs)
                               : options_.hyperparameters;
     auto gp = std::make_unique<LeveragedGP>(kernel, gp_options);
     LeveragedGP::Summary summary;

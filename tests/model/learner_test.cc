@@ -369,5 +369,46 @@ TEST(LearnerTest, DenseOnlyBaselinesRefuseLargeProblemsWithAMessage) {
   }
 }
 
+// ARD: with an irrelevant second input, the fitted scale of that input grows far beyond the
+// relevant one's, and the learners predict better than with one shared length scale.
+TEST(LearnerArd, FitsOneScalePerInputAndIgnoresAnIrrelevantOne) {
+  std::mt19937_64 engine(5);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  std::normal_distribution<double> normal(0.0, 0.05);
+  auto make = [&](int n, Eigen::MatrixXd* x, Eigen::MatrixXd* y) {
+    x->resize(n, 2);
+    y->resize(n, 1);
+    for (int i = 0; i < n; ++i) {
+      (*x)(i, 0) = uniform(engine);
+      (*x)(i, 1) = uniform(engine);
+      (*y)(i, 0) = std::sin(6.0 * (*x)(i, 0));
+    }
+  };
+  Eigen::MatrixXd x, y, test_x, truth;
+  make(120, &x, &y);
+  for (int i = 0; i < y.rows(); ++i) y(i, 0) += normal(engine);
+  make(200, &test_x, &truth);
+  LearnerOptions options;
+  options.ard = true;
+  std::string error;
+  internal::PlainGp gp;
+  ASSERT_TRUE(gp.Fit(x, y, options, nullptr, &error)) << error;
+  ASSERT_EQ(gp.kernel().input_scales().size(), 2u);
+  EXPECT_GT(gp.kernel().input_scales()[1], 5.0 * gp.kernel().input_scales()[0]);
+  for (const char* name : {"LfD-GP", "RLfD-bin"}) {
+    double rmse[2];
+    for (int ard = 0; ard < 2; ++ard) {
+      LearnerOptions o;
+      o.ard = ard == 1;
+      std::unique_ptr<Learner> learner = MakeLearner(name, o, &error);
+      ASSERT_TRUE(learner && learner->Fit(x, y, {}, &error)) << name << ": " << error;
+      Eigen::MatrixXd mean;
+      ASSERT_TRUE(learner->Predict(test_x, &mean, &error)) << error;
+      rmse[ard] = std::sqrt((mean - truth).squaredNorm() / truth.rows());
+    }
+    EXPECT_LT(rmse[1], 0.8 * rmse[0]) << name << ": isotropic " << rmse[0] << ", ARD " << rmse[1];
+  }
+}
+
 }  // namespace
 }  // namespace levgp

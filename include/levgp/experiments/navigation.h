@@ -134,6 +134,10 @@ struct LEVGP_EXPORT NavigationExperimentOptions {
   /// Rollouts per method written to navigation_trajectories.csv.
   int display_rollouts = 10;
   NavigationOptions problem;  ///< outlier_rate and seed are set per run.
+  /// ARD length scales over the policy features (LearnerOptions::ard) for every GP method. At 50
+  /// trajectories and 0 % outliers the oracle's return rose from 43 % to 64 % of the expert's
+  /// (20 runs, docs/experiments.md); false gives the isotropic set-up of the first tables.
+  bool ard = true;
   bool progress = true;
 
   bool IsValid(std::string* error) const;

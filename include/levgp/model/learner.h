@@ -41,6 +41,10 @@ struct LEVGP_EXPORT LearnerOptions {
   /// `hyperparameters` is used as given.
   bool fit_hyperparameters = true;
   Kernel hyperparameters = Kernel::SquaredExponential(1.0, 0.01, 0.01);
+  /// With fit_hyperparameters: one length scale per input column (ARD), fitted from 1 each.
+  /// Off by default; the navigation experiment turns it on (heading and position differ in
+  /// relevance: docs/experiments.md).
+  bool ard = false;
   /// lambda of the leverage methods; 0 means each method's library default.
   double lambda = 0.0;
   /// Largest k tried by LfD-kNN's cross-validation.
