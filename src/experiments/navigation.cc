@@ -20,8 +20,10 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kSparseBelow = 1.0 - 1e-3;
 constexpr double kFlagBelow = 0.5;
-const char* const kMetricNames[] = {"expected_reward", "sparsity", "recall", "precision", "seconds"};
-constexpr int kMetrics = 5;
+const char* const kMetricNames[] = {"expected_reward",   "sparsity", "recall", "precision",
+                                    "seconds",           "trajectory_recall",
+                                    "trajectory_precision"};
+constexpr int kMetrics = 7;
 
 double WrapAngle(double a) { return std::atan2(std::sin(a), std::cos(a)); }
 
@@ -326,6 +328,19 @@ void FitOne(const std::string& method, const NavigationProblem& problem,
   record->expected_reward = mean_return;
   record->sparsity = Sparsity(leverage);
   DetectionScores(leverage, problem.is_outlier, kFlagBelow, &record->recall, &record->precision);
+  const int trajectories =
+      1 + *std::max_element(problem.trajectory.begin(), problem.trajectory.end());
+  Eigen::VectorXd mean_leverage = Eigen::VectorXd::Zero(trajectories);
+  Eigen::VectorXd samples = Eigen::VectorXd::Zero(trajectories);
+  std::vector<bool> bad_trajectory(trajectories, false);
+  for (int i = 0; i < n; ++i) {
+    mean_leverage[problem.trajectory[i]] += leverage[i];
+    samples[problem.trajectory[i]] += 1.0;
+    if (problem.is_outlier[i]) bad_trajectory[problem.trajectory[i]] = true;
+  }
+  mean_leverage = mean_leverage.cwiseQuotient(samples.cwiseMax(1.0));
+  DetectionScores(mean_leverage, bad_trajectory, kFlagBelow, &record->trajectory_recall,
+                  &record->trajectory_precision);
 }
 
 void WriteTrajectories(const std::string& label, const std::vector<std::vector<UnicycleState>>& paths,
@@ -350,7 +365,7 @@ bool WriteOutputs(const NavigationExperimentOptions& options, const NavigationEx
   const std::string& dir = options.out_dir;
   std::string runs =
       "rate_index,outlier_rate,run,method,success,expected_reward,expert_reward,sparsity,recall,"
-      "precision,seconds\n";
+      "precision,seconds,trajectory_recall,trajectory_precision\n";
   for (const NavigationRunRecord& r : result.records) {
     runs += internal::CsvLine()
                 .Add(r.rate_index)
@@ -364,6 +379,8 @@ bool WriteOutputs(const NavigationExperimentOptions& options, const NavigationEx
                 .Add(r.recall)
                 .Add(r.precision)
                 .Add(r.seconds)
+                .Add(r.trajectory_recall)
+                .Add(r.trajectory_precision)
                 .Text();
   }
   if (!WriteFileAtomically(dir + "/runs.csv", runs, error)) return false;
@@ -499,8 +516,10 @@ bool RunNavigationExperiment(const NavigationExperimentOptions& options,
           continue;
         }
         ++row.runs;
-        const double metric[kMetrics] = {rec.expected_reward, rec.sparsity, rec.recall,
-                                         rec.precision, rec.seconds};
+        const double metric[kMetrics] = {rec.expected_reward, rec.sparsity,
+                                         rec.recall,          rec.precision,
+                                         rec.seconds,         rec.trajectory_recall,
+                                         rec.trajectory_precision};
         for (int k = 0; k < kMetrics; ++k) values[k].push_back(metric[k]);
       }
       row.mean.assign(kMetrics, nan);

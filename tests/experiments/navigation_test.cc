@@ -128,5 +128,28 @@ TEST(Navigation, ExperimentDoesNotDependOnTheThreadCount) {
   EXPECT_EQ(one.summary[3].method, "Expert");
 }
 
+// Detection per demonstration: the oracle drops exactly the outlier trajectories, the plain GP
+// none (recall 0, precision 1 by the no-flag convention); without outliers recall is 1.
+TEST(Navigation, DetectionIsAlsoScoredPerTrajectory) {
+  NavigationExperimentOptions options;
+  options.runs = 1;
+  options.outlier_rates = {0.0, 0.3};
+  options.methods = {"LfD-GP", "LfD-Ref"};
+  options.problem.trajectories = 10;
+  options.problem.evaluation_starts = 5;
+  options.problem.horizon = 3;
+  options.progress = false;
+  NavigationExperimentResult result;
+  std::string error;
+  ASSERT_TRUE(RunNavigationExperiment(options, &result, &error)) << error;
+  for (const NavigationRunRecord& r : result.records) {
+    ASSERT_TRUE(r.success) << r.method << ": " << r.error;
+    const bool oracle = r.method == "LfD-Ref";
+    EXPECT_EQ(r.trajectory_recall, r.outlier_rate == 0.0 || oracle ? 1.0 : 0.0) << r.method;
+    EXPECT_EQ(r.trajectory_precision, 1.0) << r.method;
+  }
+  ASSERT_EQ(result.summary.front().mean.size(), 7u);
+}
+
 }  // namespace
 }  // namespace levgp

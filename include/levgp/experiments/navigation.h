@@ -155,6 +155,10 @@ struct LEVGP_EXPORT NavigationRunRecord {
   double sparsity = 0.0;
   double recall = 0.0;
   double precision = 0.0;
+  /// Detection per demonstration: a trajectory counts as flagged when the mean leverage of its
+  /// samples is below 0.5 (a user drops or keeps whole demonstrations).
+  double trajectory_recall = 0.0;
+  double trajectory_precision = 0.0;
   double seconds = 0.0;
 };
 
@@ -162,8 +166,8 @@ struct LEVGP_EXPORT NavigationExperimentResult {
   std::vector<std::string> methods;
   std::vector<std::string> notes;
   std::vector<NavigationRunRecord> records;
-  /// Metrics expected_reward, sparsity, recall, precision, seconds; plus a row "Expert" per rate
-  /// (expected_reward only, the rest NaN).
+  /// Metrics expected_reward, sparsity, recall, precision, seconds, trajectory_recall,
+  /// trajectory_precision; plus a row "Expert" per rate (expected_reward only, the rest NaN).
   std::vector<SummaryRow> summary;
   double seconds = 0.0;
 };
