@@ -175,8 +175,8 @@ int RunExperiment(const ExperimentArgs& args) {
     std::printf("wrote %s\n", args.export_example.c_str());
     return kExitSuccess;
   }
-  if (args.isotropic && args.kind != "navigation")
-    return Fail(kExitUsage, "--isotropic applies to the navigation experiment only");
+  if ((args.isotropic || !args.outlier_kinds.empty()) && args.kind != "navigation")
+    return Fail(kExitUsage, "--isotropic and --outlier-kinds apply to the navigation experiment only");
   if (args.kind == "robustness") return RunRobustness(args);
   if (args.kind != "field" && args.kind != "navigation")
     return Fail(kExitUsage, "experiment must be 'field', 'navigation' or 'robustness', got '" +
@@ -224,6 +224,18 @@ int RunExperiment(const ExperimentArgs& args) {
   options.out_dir = args.out;
   options.progress = !args.quiet;
   options.ard = !args.isotropic;
+  if (!args.outlier_kinds.empty()) {
+    options.problem.outlier_kinds.clear();
+    for (const std::string& item : SplitList(args.outlier_kinds)) {
+      DemonstrationFault fault;
+      if (!DemonstrationFaultFromString(item, &fault))
+        return Fail(kExitUsage, "--outlier-kinds: unknown kind '" + item +
+                                    "' (other-map, novice, adversary)");
+      options.problem.outlier_kinds.push_back(fault);
+    }
+    if (options.problem.outlier_kinds.empty())
+      return Fail(kExitUsage, "--outlier-kinds: no kind given");
+  }
   if (!args.real.empty()) return Fail(kExitUsage, "--real applies to the field experiment only");
   if (!options.IsValid(&error)) return Fail(kExitUsage, error);
   NavigationExperimentResult result;

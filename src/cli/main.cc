@@ -185,6 +185,9 @@ int Run(int argc, char** argv) {
   experiment_command->add_flag("--fixed-hyper", experiment.fixed_hyper,
                                "Field: hold every method's kernel at the data-driven start "
                                "(InitialKernel) instead of fitting it per run (for large --n)");
+  experiment_command->add_option("--outlier-kinds", experiment.outlier_kinds,
+                                 "Navigation: kinds of bad demonstrations, comma-separated, taken in "
+                                 "turn: other-map (default), novice, adversary");
   experiment_command->add_flag("--isotropic", experiment.isotropic,
                                "Navigation: one length scale for all policy features instead of "
                                "ARD (the set-up of the first navigation tables)");

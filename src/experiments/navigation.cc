@@ -161,6 +161,29 @@ Policy ExpertPolicy(const RewardMap& reward, const UnicycleOptions& options) {
   };
 }
 
+const char* ToString(DemonstrationFault fault) {
+  switch (fault) {
+    case DemonstrationFault::kOtherMap:
+      return "other-map";
+    case DemonstrationFault::kNovice:
+      return "novice";
+    case DemonstrationFault::kAdversary:
+      return "adversary";
+  }
+  return "unknown";
+}
+
+bool DemonstrationFaultFromString(const std::string& text, DemonstrationFault* fault) {
+  for (DemonstrationFault f : {DemonstrationFault::kOtherMap, DemonstrationFault::kNovice,
+                               DemonstrationFault::kAdversary}) {
+    if (text == ToString(f)) {
+      *fault = f;
+      return true;
+    }
+  }
+  return false;
+}
+
 NavigationProblem MakeNavigationProblem(const NavigationOptions& options) {
   // Separate streams, so that the outlier rate changes which trajectories are outliers and nothing
   // else.
@@ -169,6 +192,7 @@ NavigationProblem MakeNavigationProblem(const NavigationOptions& options) {
   std::vector<std::uint64_t> other_seeds(std::max(1, options.other_maps));
   for (auto& s : other_seeds) s = seeds();
   std::mt19937_64 starts(seeds()), choice(seeds()), evaluation(seeds());
+  std::mt19937_64 novice_noise(seeds());  // drawn last: the other streams stay as they were
 
   NavigationProblem p;
   p.reward = RewardMap(RandomField(2, 1.0, options.length_scale, options.features, map_seed),
@@ -181,6 +205,16 @@ NavigationProblem MakeNavigationProblem(const NavigationOptions& options) {
   std::vector<int> outlier_slot(T, -1);
   for (int k = 0; k < outliers && k < T; ++k) outlier_slot[order[k]] = k;
   std::vector<std::unique_ptr<RewardMap>> others(other_seeds.size());
+  const RewardMap negated(-p.reward.values());
+  UnicycleOptions novice = options.unicycle;
+  novice.lookahead = 1;
+  const auto& turns = options.unicycle.angular_velocities;
+  const double min_turn = *std::min_element(turns.begin(), turns.end());
+  const double max_turn = *std::max_element(turns.begin(), turns.end());
+  std::normal_distribution<double> turn_noise(0.0, M_PI / 4.0);
+  const std::vector<DemonstrationFault> kinds =
+      options.outlier_kinds.empty() ? std::vector<DemonstrationFault>{DemonstrationFault::kOtherMap}
+                                    : options.outlier_kinds;
 
   p.states.resize(T * S, 3);
   p.actions.resize(T * S, 2);
@@ -189,8 +223,12 @@ NavigationProblem MakeNavigationProblem(const NavigationOptions& options) {
   for (int t = 0; t < T; ++t) {
     UnicycleState state = RandomStart(&starts);
     const RewardMap* map = &p.reward;
-    if (outlier_slot[t] >= 0) {
-      const size_t which = outlier_slot[t] % others.size();
+    const DemonstrationFault kind =
+        outlier_slot[t] >= 0 ? kinds[outlier_slot[t] % kinds.size()] : DemonstrationFault::kOtherMap;
+    if (outlier_slot[t] >= 0 && kind == DemonstrationFault::kAdversary) map = &negated;
+    if (outlier_slot[t] >= 0 && kind == DemonstrationFault::kOtherMap) {
+      // Outlier k of this kind uses map k / |kinds| mod other_maps, as before with one kind.
+      const size_t which = (outlier_slot[t] / kinds.size()) % others.size();
       if (!others[which])
         others[which] = std::make_unique<RewardMap>(
             RandomField(2, 1.0, options.length_scale, options.features, other_seeds[which]),
@@ -199,7 +237,9 @@ NavigationProblem MakeNavigationProblem(const NavigationOptions& options) {
     }
     for (int s = 0; s < S; ++s) {
       const int row = t * S + s;
-      const PlannedAction a = PlanExhaustive(*map, state, options.unicycle);
+      const bool is_novice = outlier_slot[t] >= 0 && kind == DemonstrationFault::kNovice;
+      PlannedAction a = PlanExhaustive(*map, state, is_novice ? novice : options.unicycle);
+      if (is_novice) a.w = std::clamp(a.w + turn_noise(novice_noise), min_turn, max_turn);
       p.states.row(row) << state.x, state.y, state.heading;
       p.actions.row(row) << a.v, a.w;
       p.trajectory[row] = t;

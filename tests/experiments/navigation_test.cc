@@ -151,5 +151,54 @@ TEST(Navigation, DetectionIsAlsoScoredPerTrajectory) {
   ASSERT_EQ(result.summary.front().mean.size(), 7u);
 }
 
+// The kinds of bad demonstrations: inliers are the same whatever the kinds; an adversary plans on
+// the negated map; a novice plans one step ahead on the right map with a perturbed turn rate.
+TEST(Navigation, OutlierKindsMakeTheirDemonstrations) {
+  NavigationOptions options;
+  options.trajectories = 12;
+  options.outlier_rate = 0.5;
+  options.seed = 9;
+  const NavigationProblem other = MakeNavigationProblem(options);
+  options.outlier_kinds = {DemonstrationFault::kAdversary, DemonstrationFault::kNovice};
+  const NavigationProblem mixed = MakeNavigationProblem(options);
+  ASSERT_EQ(mixed.is_outlier, other.is_outlier);
+  const RewardMap negated(-mixed.reward.values());
+  UnicycleOptions one_step = options.unicycle;
+  one_step.lookahead = 1;
+  int adversaries = 0, novices = 0, perturbed = 0;
+  std::vector<int> kind_of(options.trajectories, -1);  // 0 adversary, 1 novice, by first action
+  for (Eigen::Index i = 0; i < mixed.states.rows(); ++i) {
+    const UnicycleState state{mixed.states(i, 0), mixed.states(i, 1), mixed.states(i, 2)};
+    if (!mixed.is_outlier[i]) {
+      EXPECT_EQ(mixed.states.row(i), other.states.row(i));
+      EXPECT_EQ(mixed.actions.row(i), other.actions.row(i));
+      continue;
+    }
+    const int t = mixed.trajectory[i];
+    const PlannedAction adversary = PlanExhaustive(negated, state, options.unicycle);
+    const PlannedAction novice = PlanExhaustive(mixed.reward, state, one_step);
+    if (kind_of[t] < 0)
+      kind_of[t] = mixed.actions(i, 0) == adversary.v && mixed.actions(i, 1) == adversary.w ? 0 : 1;
+    if (kind_of[t] == 0) {
+      ++adversaries;
+      EXPECT_EQ(mixed.actions(i, 0), adversary.v);
+      EXPECT_EQ(mixed.actions(i, 1), adversary.w);
+    } else {
+      ++novices;
+      EXPECT_EQ(mixed.actions(i, 0), novice.v);
+      EXPECT_GE(mixed.actions(i, 1), -M_PI / 4.0);
+      EXPECT_LE(mixed.actions(i, 1), M_PI / 4.0);
+      perturbed += mixed.actions(i, 1) != novice.w;
+    }
+  }
+  EXPECT_EQ(adversaries, 3 * options.steps);
+  EXPECT_EQ(novices, 3 * options.steps);
+  EXPECT_GT(perturbed, novices / 2);
+  DemonstrationFault parsed;
+  EXPECT_TRUE(DemonstrationFaultFromString("novice", &parsed));
+  EXPECT_EQ(parsed, DemonstrationFault::kNovice);
+  EXPECT_FALSE(DemonstrationFaultFromString("bad", &parsed));
+}
+
 }  // namespace
 }  // namespace levgp

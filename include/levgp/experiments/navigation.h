@@ -93,12 +93,25 @@ LEVGP_EXPORT bool Rollout(const RewardMap& reward, const Policy& policy, const E
 /// The expert as a Policy (one exhaustive search per state).
 LEVGP_EXPORT Policy ExpertPolicy(const RewardMap& reward, const UnicycleOptions& options);
 
+/// What makes a bad demonstration (issue 12): optimal for another reward map (the paper's); a
+/// novice (the planner with a one-step look-ahead on the right map, its turn rate perturbed by
+/// Gaussian noise of sd pi/4 and clipped to the control range); an adversary (the planner
+/// minimising the reward: it plans on the negated map).
+enum class DemonstrationFault { kOtherMap, kNovice, kAdversary };
+
+/// "other-map", "novice", "adversary".
+LEVGP_EXPORT const char* ToString(DemonstrationFault fault);
+/// Parses ToString's spellings; false for anything else.
+LEVGP_EXPORT bool DemonstrationFaultFromString(const std::string& text, DemonstrationFault* fault);
+
 struct LEVGP_EXPORT NavigationOptions {
   UnicycleOptions unicycle;
   int trajectories = 50;
   int steps = 5;              ///< State-action pairs per trajectory.
   double outlier_rate = 0.2;  ///< Share of trajectories made for other maps.
   int other_maps = 5;
+  /// Kinds of the outlier trajectories, assigned in turn (outlier k gets kinds[k % size]).
+  std::vector<DemonstrationFault> outlier_kinds = {DemonstrationFault::kOtherMap};
   double length_scale = 0.15;
   int features = 300;
   int map_resolution = 101;
