@@ -191,9 +191,9 @@ struct ExperimentArgs {
   std::string real;
   std::string kernel = "auto";
   bool fixed_hyper = false;
-  bool isotropic = false;
+  bool isotropic = false;  ///< navigation: no ARD (NavigationExperimentOptions::ard = false).
   /// navigation: comma-separated DemonstrationFault names; empty: other-map.
-  std::string outlier_kinds;  ///< navigation: no ARD (NavigationExperimentOptions::ard = false).
+  std::string outlier_kinds;
   std::string datasets_dir = "datasets";
   std::string export_example;
   bool quiet = false;

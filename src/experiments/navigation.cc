@@ -211,7 +211,7 @@ NavigationProblem MakeNavigationProblem(const NavigationOptions& options) {
   const auto& turns = options.unicycle.angular_velocities;
   const double min_turn = *std::min_element(turns.begin(), turns.end());
   const double max_turn = *std::max_element(turns.begin(), turns.end());
-  std::normal_distribution<double> turn_noise(0.0, M_PI / 4.0);
+  std::normal_distribution<double> turn_noise(0.0, kPi / 4.0);
   const std::vector<DemonstrationFault> kinds =
       options.outlier_kinds.empty() ? std::vector<DemonstrationFault>{DemonstrationFault::kOtherMap}
                                     : options.outlier_kinds;
@@ -223,10 +223,12 @@ NavigationProblem MakeNavigationProblem(const NavigationOptions& options) {
   for (int t = 0; t < T; ++t) {
     UnicycleState state = RandomStart(&starts);
     const RewardMap* map = &p.reward;
+    const bool outlier = outlier_slot[t] >= 0;
     const DemonstrationFault kind =
-        outlier_slot[t] >= 0 ? kinds[outlier_slot[t] % kinds.size()] : DemonstrationFault::kOtherMap;
-    if (outlier_slot[t] >= 0 && kind == DemonstrationFault::kAdversary) map = &negated;
-    if (outlier_slot[t] >= 0 && kind == DemonstrationFault::kOtherMap) {
+        outlier ? kinds[outlier_slot[t] % kinds.size()] : DemonstrationFault::kOtherMap;
+    const bool is_novice = outlier && kind == DemonstrationFault::kNovice;
+    if (outlier && kind == DemonstrationFault::kAdversary) map = &negated;
+    if (outlier && kind == DemonstrationFault::kOtherMap) {
       // Outlier k of this kind uses map k / |kinds| mod other_maps, as before with one kind.
       const size_t which = (outlier_slot[t] / kinds.size()) % others.size();
       if (!others[which])
@@ -237,13 +239,12 @@ NavigationProblem MakeNavigationProblem(const NavigationOptions& options) {
     }
     for (int s = 0; s < S; ++s) {
       const int row = t * S + s;
-      const bool is_novice = outlier_slot[t] >= 0 && kind == DemonstrationFault::kNovice;
       PlannedAction a = PlanExhaustive(*map, state, is_novice ? novice : options.unicycle);
       if (is_novice) a.w = std::clamp(a.w + turn_noise(novice_noise), min_turn, max_turn);
       p.states.row(row) << state.x, state.y, state.heading;
       p.actions.row(row) << a.v, a.w;
       p.trajectory[row] = t;
-      p.is_outlier[row] = outlier_slot[t] >= 0;
+      p.is_outlier[row] = outlier;
       state = StepUnicycle(state, a.v, a.w, options.unicycle.dt);
     }
   }

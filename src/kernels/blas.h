@@ -26,39 +26,8 @@ int openblas_get_num_threads() __attribute__((weak));
 namespace levgp {
 namespace internal {
 
-/// C = beta C + alpha op(A) op(B), op = transpose when the flag is set. C must have the shape.
-inline void Gemm(bool transpose_a, bool transpose_b, double alpha, const Eigen::MatrixXd& A,
-                 const Eigen::MatrixXd& B, double beta, Eigen::MatrixXd* C) {
-  const int m = static_cast<int>(C->rows()), n = static_cast<int>(C->cols());
-  const int k = static_cast<int>(transpose_a ? A.rows() : A.cols());
-  if (m == 0 || n == 0) return;
-  const char ta = transpose_a ? 'T' : 'N', tb = transpose_b ? 'T' : 'N';
-  const int lda = std::max<int>(1, static_cast<int>(A.rows()));
-  const int ldb = std::max<int>(1, static_cast<int>(B.rows()));
-  dgemm_(&ta, &tb, &m, &n, &k, &alpha, A.data(), &lda, B.data(), &ldb, &beta, C->data(), &m);
-}
-
-/// B <- B op(L)^-1 (solve X op(L) = B from the right), L lower triangular, non-unit.
-inline void SolveLowerOnTheRight(const Eigen::MatrixXd& L, bool transpose, Eigen::MatrixXd* B) {
-  const int m = static_cast<int>(B->rows()), n = static_cast<int>(B->cols());
-  if (m == 0 || n == 0) return;
-  const char side = 'R', uplo = 'L', trans = transpose ? 'T' : 'N', diag = 'N';
-  const double one = 1.0;
-  const int lda = static_cast<int>(L.rows());
-  dtrsm_(&side, &uplo, &trans, &diag, &m, &n, &one, L.data(), &lda, B->data(), &m);
-}
-
-/// B <- L^-1 B (from the left), L lower triangular, non-unit.
-inline void SolveLowerOnTheLeft(const Eigen::MatrixXd& L, Eigen::MatrixXd* B) {
-  const int m = static_cast<int>(B->rows()), n = static_cast<int>(B->cols());
-  if (m == 0 || n == 0) return;
-  const char side = 'L', uplo = 'L', trans = 'N', diag = 'N';
-  const double one = 1.0;
-  const int lda = static_cast<int>(L.rows());
-  dtrsm_(&side, &uplo, &trans, &diag, &m, &n, &one, L.data(), &lda, B->data(), &m);
-}
-
-/// Column-major blocks addressed by pointer and leading dimension (blocks inside a supernode).
+/// Column-major blocks addressed by pointer and leading dimension (blocks inside a supernode, or
+/// whole Eigen matrices through Ref / ConstRef).
 struct BlockRef {
   double* data;
   int rows, cols, ld;
@@ -68,7 +37,16 @@ struct ConstBlockRef {
   int rows, cols, ld;
 };
 
-/// C = beta C + alpha op(A) op(B) on blocks.
+inline BlockRef Ref(Eigen::MatrixXd* m) {
+  return {m->data(), static_cast<int>(m->rows()), static_cast<int>(m->cols()),
+          static_cast<int>(m->rows())};
+}
+inline ConstBlockRef ConstRef(const Eigen::MatrixXd& m) {
+  return {m.data(), static_cast<int>(m.rows()), static_cast<int>(m.cols()),
+          static_cast<int>(m.rows())};
+}
+
+/// C = beta C + alpha op(A) op(B) on blocks, op = transpose when the flag is set.
 inline void GemmBlock(bool transpose_a, bool transpose_b, double alpha, ConstBlockRef A,
                       ConstBlockRef B, double beta, BlockRef C) {
   const int k = transpose_a ? A.rows : A.cols;
@@ -87,13 +65,30 @@ inline void SymmLowerLeft(double alpha, ConstBlockRef A, ConstBlockRef B, double
   dsymm_(&side, &uplo, &C.rows, &C.cols, &alpha, A.data, &lda, B.data, &ldb, &beta, C.data, &ldc);
 }
 
-/// B <- B L^-1 (from the right) or L^-1 B (from the left), L lower triangular, non-unit.
-inline void TrsmLowerBlock(bool on_the_right, ConstBlockRef L, BlockRef B) {
+/// B <- B op(L)^-1 (from the right) or op(L)^-1 B (from the left), L lower triangular, non-unit.
+inline void TrsmLowerBlock(bool on_the_right, bool transpose, ConstBlockRef L, BlockRef B) {
   if (B.rows == 0 || B.cols == 0) return;
-  const char side = on_the_right ? 'R' : 'L', uplo = 'L', trans = 'N', diag = 'N';
+  const char side = on_the_right ? 'R' : 'L', uplo = 'L', trans = transpose ? 'T' : 'N',
+             diag = 'N';
   const double one = 1.0;
   const int lda = std::max(1, L.ld), ldb = std::max(1, B.ld);
   dtrsm_(&side, &uplo, &trans, &diag, &B.rows, &B.cols, &one, L.data, &lda, B.data, &ldb);
+}
+
+/// C = beta C + alpha op(A) op(B), op = transpose when the flag is set. C must have the shape.
+inline void Gemm(bool transpose_a, bool transpose_b, double alpha, const Eigen::MatrixXd& A,
+                 const Eigen::MatrixXd& B, double beta, Eigen::MatrixXd* C) {
+  GemmBlock(transpose_a, transpose_b, alpha, ConstRef(A), ConstRef(B), beta, Ref(C));
+}
+
+/// B <- B op(L)^-1 (solve X op(L) = B from the right), L lower triangular, non-unit.
+inline void SolveLowerOnTheRight(const Eigen::MatrixXd& L, bool transpose, Eigen::MatrixXd* B) {
+  TrsmLowerBlock(/*on_the_right=*/true, transpose, ConstRef(L), Ref(B));
+}
+
+/// B <- L^-1 B (from the left), L lower triangular, non-unit.
+inline void SolveLowerOnTheLeft(const Eigen::MatrixXd& L, Eigen::MatrixXd* B) {
+  TrsmLowerBlock(/*on_the_right=*/false, /*transpose=*/false, ConstRef(L), Ref(B));
 }
 
 /// One BLAS thread while it lives. Threads of our own that each call BLAS (CHOLMOD's concurrent

@@ -597,16 +597,14 @@ bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::Ma
   Eigen::VectorXd q, p;
   bool binary = true;
   ModulationHalves(factorized_leverage_, &q, &p, &binary);
-  const Eigen::MatrixXd pU = p.asDiagonal() * U;
-  const Eigen::MatrixXd projected_alpha = pU.transpose() * alpha_;  // m x outputs
+  // (pU)^T alpha without forming pU (n x m).
+  const Eigen::MatrixXd projected_alpha =
+      U.transpose() * (p.asDiagonal() * alpha_).eval();  // m x outputs
   RowMajorMatrix Y_rows;  // the sparse rho^T Y reads rows
   Eigen::MatrixXd H;
   if (variance) {
-    Eigen::MatrixXd Y = factorization.InverseTimesBlock(1);
-    if (Y.size() != 0) {
-      H = factorization.BlockQuadratic(1);
-      Y_rows = Y;
-    }
+    Y_rows = factorization.InverseTimesBlock(1);
+    if (Y_rows.size() != 0) H = factorization.BlockQuadratic(1);
   }
   const int q_test = static_cast<int>(test.rows());
   // About ten seconds of solves on two cores; beyond, the local term (never below the exact one).

@@ -195,14 +195,15 @@ bool InvertSupernode(const cholmod_factor& L, const SupernodalLayout& layout, in
   // The products through BLAS: Eigen's own, built for any x86-64, ran the separators' blocks at a
   // fraction of OpenBLAS's speed (the selected inverse at n = 100,000: 30 s a pass).
   l_cc_inverse.setIdentity(columns, columns);
-  internal::TrsmLowerBlock(false, l_cc, {l_cc_inverse.data(), columns, columns, columns});
-  const ConstBlockRef inverse{l_cc_inverse.data(), columns, columns, columns};
+  internal::TrsmLowerBlock(/*on_the_right=*/false, /*transpose=*/false, l_cc,
+                           internal::Ref(&l_cc_inverse));
+  const ConstBlockRef inverse = internal::ConstRef(l_cc_inverse);
   const BlockRef z_cc{z_block, columns, columns, rows};
   internal::GemmBlock(true, false, 1.0, inverse, inverse, 0.0, z_cc);
   if (below == 0) return true;
   y = Eigen::Map<const Eigen::MatrixXd, 0, Eigen::OuterStride<>>(l_block + columns, below, columns,
                                                                  Eigen::OuterStride<>(rows));
-  internal::TrsmLowerBlock(true, l_cc, {y.data(), below, columns, below});
+  internal::TrsmLowerBlock(/*on_the_right=*/true, /*transpose=*/false, l_cc, internal::Ref(&y));
 
   // Gather the lower triangle of Z_RR, a run of rows of R that share a supernode t at a time: their
   // columns of Z sit side by side in t's block, and R from the run on is a subset of t's rows,
@@ -229,9 +230,8 @@ bool InvertSupernode(const cholmod_factor& L, const SupernodalLayout& layout, in
   }
   // Z_RC = -Z_RR Y straight into the block's lower rows, then Z_CC -= Y^T Z_RC.
   const BlockRef z_rc{z_block + columns, below, columns, rows};
-  internal::SymmLowerLeft(-1.0, {z_rr.data(), below, below, below}, {y.data(), below, columns, below},
-                          0.0, z_rc);
-  internal::GemmBlock(true, false, -1.0, {y.data(), below, columns, below},
+  internal::SymmLowerLeft(-1.0, internal::ConstRef(z_rr), internal::ConstRef(y), 0.0, z_rc);
+  internal::GemmBlock(true, false, -1.0, internal::ConstRef(y),
                       {z_rc.data, below, columns, rows}, 1.0, z_cc);
   return true;
 }

@@ -192,25 +192,41 @@ const RowMajorMatrix& LowRankUpdatedCholesky::RowMajorCorrection(size_t piece) c
 
 const FactorizationStats& LowRankUpdatedCholesky::stats() const { return sparse_.stats(); }
 
+// K^-1 W_p = Z_p G_p^-1 = (V_p L_p^T)(L_p^-T L_p^-1) = V_p L_p^-1 on the piece's rows, zero
+// elsewhere: every block of the piece at once.
+Eigen::MatrixXd LowRankUpdatedCholesky::PieceInverseTimes(const Piece& piece) const {
+  Eigen::MatrixXd all = piece.V;
+  internal::SolveLowerOnTheRight(piece.G_factor, /*transpose=*/false, &all);
+  return all;
+}
+
+// Block `k` of a piece (block_size_ columns of its K^-1 W) scattered to the rows of K.
+Eigen::MatrixXd LowRankUpdatedCholesky::ScatterBlock(const Piece& piece, const Eigen::MatrixXd& all,
+                                                     size_t k) const {
+  Eigen::MatrixXd out = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(piece_of_row_.size()),
+                                              block_size_);
+  const Eigen::Index first = static_cast<Eigen::Index>(k) * block_size_;
+  for (size_t r = 0; r < piece.rows.size(); ++r)
+    out.row(piece.rows[r]) = all.block(static_cast<Eigen::Index>(r), first, 1, block_size_);
+  return out;
+}
+
 std::vector<Eigen::MatrixXd> LowRankUpdatedCholesky::InverseTimesBlocks() const {
   std::vector<Eigen::MatrixXd> blocks(blocks_given_);
-  for (int b = 0; b < blocks_given_; ++b) blocks[b] = InverseTimesBlock(b);
+  for (const Piece& piece : pieces_) {
+    const Eigen::MatrixXd all = PieceInverseTimes(piece);
+    for (size_t k = 0; k < piece.blocks.size(); ++k)
+      blocks[piece.blocks[k]] = ScatterBlock(piece, all, k);
+  }
   return blocks;
 }
 
 Eigen::MatrixXd LowRankUpdatedCholesky::InverseTimesBlock(int block) const {
-  // K^-1 W_p = Z_p G_p^-1 = (V_p L_p^T)(L_p^-T L_p^-1) = V_p L_p^-1 on the piece's rows, zero elsewhere.
-  const Eigen::Index n = static_cast<Eigen::Index>(piece_of_row_.size());
   for (const Piece& piece : pieces_) {
     const auto found = std::find(piece.blocks.begin(), piece.blocks.end(), block);
-    if (found == piece.blocks.end()) continue;
-    Eigen::MatrixXd all = piece.V;
-    internal::SolveLowerOnTheRight(piece.G_factor, /*transpose=*/false, &all);
-    const Eigen::Index first = static_cast<Eigen::Index>(found - piece.blocks.begin()) * block_size_;
-    Eigen::MatrixXd out = Eigen::MatrixXd::Zero(n, block_size_);
-    for (size_t r = 0; r < piece.rows.size(); ++r)
-      out.row(piece.rows[r]) = all.block(static_cast<Eigen::Index>(r), first, 1, block_size_);
-    return out;
+    if (found != piece.blocks.end())
+      return ScatterBlock(piece, PieceInverseTimes(piece),
+                          static_cast<size_t>(found - piece.blocks.begin()));
   }
   return Eigen::MatrixXd();
 }

@@ -75,6 +75,8 @@ class LEVGP_EXPORT LowRankUpdatedCholesky : public Factorization {
     Eigen::MatrixXd G_factor;    ///< L_G of the piece (lower).
   };
 
+  Eigen::MatrixXd PieceInverseTimes(const Piece& piece) const;
+  Eigen::MatrixXd ScatterBlock(const Piece& piece, const Eigen::MatrixXd& all, size_t k) const;
   /// A row-major copy of piece p's V, made on first use after each SetLowRank.
   const RowMajorMatrix& RowMajorCorrection(size_t piece) const;
 
