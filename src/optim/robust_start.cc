@@ -205,7 +205,11 @@ Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
     const SparseMatrix full = matrix.sparse_base().selfadjointView<Eigen::Lower>();
     const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> points =
         matrix.inputs();
-    for (int i : outside) {
+    const int count = static_cast<int>(outside.size());
+    const int threads = internal::ThreadCount(matrix.threads(), 1e5 * count);
+#pragma omp parallel for schedule(dynamic, 32) num_threads(threads) if (threads > 1)
+    for (int r = 0; r < count; ++r) {
+      const int i = outside[r];
       const internal::LocalPredictive local = internal::LocalPredictiveOf(
           full, points, likelihood.kernel(), noise, i,
           [&leverage](int j) { return leverage[j] > 0.5; });
