@@ -328,6 +328,189 @@ LikelihoodEvaluation Evaluate(MarginalLikelihood* likelihood,
 // ---- the module
 // --------------------------------------------------------------------------------------
 
+// ---- the navigation experiment
+// ----------------------------------------------------------------------
+
+std::vector<std::string> FaultNames(const std::vector<DemonstrationFault>& faults) {
+  std::vector<std::string> names;
+  for (DemonstrationFault f : faults) names.push_back(ToString(f));
+  return names;
+}
+
+std::vector<DemonstrationFault> FaultsFromNames(const std::vector<std::string>& names) {
+  std::vector<DemonstrationFault> faults;
+  for (const std::string& name : names) {
+    DemonstrationFault f;
+    if (!DemonstrationFaultFromString(name, &f)) {
+      throw py::value_error("unknown outlier kind '" + name +
+                            "' (known: other-map, novice, adversary)");
+    }
+    faults.push_back(f);
+  }
+  if (faults.empty()) throw py::value_error("outlier_kinds must name at least one kind");
+  return faults;
+}
+
+py::array_t<bool> BoolArray(const std::vector<bool>& flags) {
+  py::array_t<bool> a(static_cast<py::ssize_t>(flags.size()));
+  auto r = a.mutable_unchecked<1>();
+  for (size_t i = 0; i < flags.size(); ++i) r(static_cast<py::ssize_t>(i)) = flags[i];
+  return a;
+}
+
+// A Python callable states (n, 3) -> actions (n, 2) as a Policy; Rollout runs with the GIL held.
+Policy PythonPolicy(const py::function& function) {
+  return [function](const Eigen::MatrixXd& states, Eigen::MatrixXd* actions, std::string* error) {
+    try {
+      *actions = py::cast<Eigen::MatrixXd>(function(states));
+    } catch (const py::error_already_set& e) {
+      *error = std::string("the policy raised: ") + e.what();
+      return false;
+    } catch (const py::cast_error&) {
+      *error = "the policy must return an (n, 2) array of floats";
+      return false;
+    }
+    if (actions->rows() != states.rows() || actions->cols() != 2) {
+      *error = "the policy returned a " + std::to_string(actions->rows()) + " x " +
+               std::to_string(actions->cols()) + " array for " + std::to_string(states.rows()) +
+               " states (need n x 2: v, w)";
+      return false;
+    }
+    return true;
+  };
+}
+
+void DefineNavigation(py::module_& m) {
+  py::class_<NavigationOptions>(m, "NavigationOptions",
+                                "The planar-navigation problem (the paper's Fig. 6-7 set-up).")
+      .def(py::init([](const py::kwargs& kwargs) {
+        NavigationOptions options;
+        ApplyKeywords(&options, kwargs, "NavigationOptions");
+        return options;
+      }))
+      .def_readwrite("trajectories", &NavigationOptions::trajectories)
+      .def_readwrite("steps", &NavigationOptions::steps, "State-action pairs per trajectory.")
+      .def_readwrite("outlier_rate", &NavigationOptions::outlier_rate)
+      .def_readwrite("other_maps", &NavigationOptions::other_maps)
+      .def_property(
+          "outlier_kinds", [](const NavigationOptions& o) { return FaultNames(o.outlier_kinds); },
+          [](NavigationOptions& o, const std::vector<std::string>& names) {
+            o.outlier_kinds = FaultsFromNames(names);
+          },
+          "Kinds of bad demonstrations, taken in turn: other-map, novice, adversary.")
+      .def_readwrite("length_scale", &NavigationOptions::length_scale)
+      .def_readwrite("evaluation_starts", &NavigationOptions::evaluation_starts)
+      .def_readwrite("horizon", &NavigationOptions::horizon)
+      .def_property(
+          "lookahead", [](const NavigationOptions& o) { return o.unicycle.lookahead; },
+          [](NavigationOptions& o, int v) { o.unicycle.lookahead = v; },
+          "Depth of the expert's exhaustive search.")
+      .def_readwrite("seed", &NavigationOptions::seed);
+  py::class_<NavigationProblem>(m, "NavigationProblem")
+      .def_property_readonly(
+          "reward", [](const NavigationProblem& p) { return p.reward.values(); },
+          "Reward on the map's nodes: reward[a, b] at x = a / (rows - 1), y = b / (cols - 1).")
+      .def_readonly("states", &NavigationProblem::states, "(n, 3) x, y, heading.")
+      .def_readonly("actions", &NavigationProblem::actions, "(n, 2) v, w.")
+      .def_readonly("trajectory", &NavigationProblem::trajectory, "Trajectory id per sample.")
+      .def_property_readonly(
+          "is_outlier", [](const NavigationProblem& p) { return BoolArray(p.is_outlier); })
+      .def_readonly("starts", &NavigationProblem::starts, "(100, 3) evaluation starts.");
+  m.def(
+      "make_navigation_problem",
+      [](const std::optional<NavigationOptions>& options, const py::kwargs& kwargs) {
+        NavigationOptions o = options ? *options : NavigationOptions();
+        ApplyKeywords(&o, kwargs, "NavigationOptions");
+        if (o.trajectories < 1 || o.steps < 1 || o.evaluation_starts < 1 || o.horizon < 1 ||
+            o.other_maps < 1 || o.unicycle.lookahead < 1)
+          throw py::value_error("navigation counts must be >= 1");
+        if (!(o.outlier_rate >= 0.0 && o.outlier_rate < 1.0))
+          throw py::value_error("outlier_rate must lie in [0, 1)");
+        py::gil_scoped_release release;
+        return MakeNavigationProblem(o);
+      },
+      py::arg("options") = py::none(),
+      "A deterministic navigation problem; keyword arguments as NavigationOptions.");
+  m.def("policy_features", &PolicyFeatures, py::arg("states"),
+        "Policy inputs (x, y, cos heading, sin heading) of states (n, 3).");
+  m.def(
+      "navigation_return",
+      [](const NavigationProblem& problem, const std::optional<py::function>& policy, int horizon,
+         bool return_paths, const std::optional<NavigationOptions>& options) -> py::object {
+        if (horizon < 1) throw py::value_error("horizon must be >= 1");
+        const UnicycleOptions unicycle = options ? options->unicycle : UnicycleOptions();
+        double mean_return = 0.0;
+        std::vector<std::vector<UnicycleState>> paths;
+        std::string error;
+        const Policy p = policy ? PythonPolicy(*policy) : ExpertPolicy(problem.reward, unicycle);
+        if (!Rollout(problem.reward, p, problem.starts, horizon, unicycle, &mean_return,
+                     return_paths ? &paths : nullptr, &error))
+          throw py::value_error(error);
+        if (!return_paths) return py::float_(mean_return);
+        py::list out;
+        for (const auto& path : paths) {
+          Eigen::MatrixXd states(static_cast<Eigen::Index>(path.size()), 3);
+          for (size_t s = 0; s < path.size(); ++s)
+            states.row(static_cast<Eigen::Index>(s)) << path[s].x, path[s].y, path[s].heading;
+          out.append(states);
+        }
+        return py::make_tuple(mean_return, out);
+      },
+      py::arg("problem"), py::arg("policy") = py::none(), py::arg("horizon") = 10,
+      py::arg("return_paths") = false, py::arg("options") = py::none(),
+      "Mean discounted return from problem.starts of policy (states (n, 3) -> actions (n, 2), "
+      "clipped to the control ranges), or of the expert when policy is None (with the look-ahead "
+      "of options, the problem's NavigationOptions); with return_paths also the (horizon + 1, 3) "
+      "states of each start.");
+  m.def(
+      "run_navigation_experiment",
+      [](int runs, const std::vector<double>& outlier_rates, int trajectories,
+         const std::vector<std::string>& methods, const std::vector<std::string>& outlier_kinds,
+         bool ard, std::uint64_t seed, int threads, const std::string& out_dir) {
+        NavigationExperimentOptions options;
+        options.runs = runs;
+        options.outlier_rates = outlier_rates;
+        options.problem.trajectories = trajectories;
+        options.problem.outlier_kinds = FaultsFromNames(outlier_kinds);
+        options.methods = methods;
+        options.ard = ard;
+        options.seed = seed;
+        options.threads = threads;
+        options.out_dir = out_dir;
+        options.progress = false;
+        NavigationExperimentResult result;
+        std::string error;
+        bool ok;
+        {
+          py::gil_scoped_release release;
+          ok = RunNavigationExperiment(options, &result, &error);
+        }
+        if (!ok) throw py::value_error(error);
+        const char* metrics[] = {"expected_reward", "sparsity", "recall", "precision",
+                                 "seconds", "trajectory_recall", "trajectory_precision"};
+        py::list rows;
+        for (const SummaryRow& row : result.summary) {
+          py::dict entry;
+          entry["method"] = row.method;
+          entry["outlier_rate"] = row.outlier_rate;
+          entry["runs"] = row.runs;
+          entry["failures"] = row.failures;
+          for (size_t k = 0; k < row.mean.size() && k < 7; ++k) {
+            entry[metrics[k]] = row.mean[k];
+            entry[(std::string(metrics[k]) + "_se").c_str()] = row.standard_error[k];
+          }
+          rows.append(entry);
+        }
+        return rows;
+      },
+      py::arg("runs") = 5, py::arg("outlier_rates") = std::vector<double>{0.0, 0.1, 0.2},
+      py::arg("trajectories") = 50, py::arg("methods") = std::vector<std::string>(),
+      py::arg("outlier_kinds") = std::vector<std::string>{"other-map"}, py::arg("ard") = true,
+      py::arg("seed") = 1, py::arg("threads") = 0, py::arg("out_dir") = std::string(),
+      "The navigation experiment (docs/experiments.md), as `levgp experiment navigation`; "
+      "returns the summary rows (the row 'Expert' has expected_reward only).");
+}
+
 void DefineModule(py::module_& m) {
   m.doc() =
       "Leveraged Gaussian processes (Choi, Lee and Oh, ICRA 2016): robust regression in which "
@@ -831,18 +1014,27 @@ void DefineModule(py::module_& m) {
       .def_property_readonly("leverage", &Learner::leverage);
   m.def(
       "make_learner",
-      [](const std::string& name, bool fit_hyperparameters, double lambda_, std::uint64_t seed) {
+      [](const std::string& name, bool fit_hyperparameters, double lambda_, std::uint64_t seed,
+         bool ard, int threads, const std::string& kernel) {
         LearnerOptions options;
+        if (!FromString(kernel, &options.kernel))
+          throw py::value_error("unknown kernel type '" + kernel + "' (se, wendland, matern)");
         options.fit_hyperparameters = fit_hyperparameters;
         options.lambda = lambda_;
         options.seed = seed;
+        options.ard = ard;
+        if (threads < 1) throw py::value_error("threads must be >= 1");
+        options.threads = threads;
         std::string error;
         std::unique_ptr<Learner> learner = MakeLearner(name, options, &error);
         if (!learner) throw py::value_error(error);
         return learner;
       },
       py::arg("name"), py::arg("fit_hyperparameters") = true, py::arg("lambda_") = 0.0,
-      py::arg("seed") = 1, "A method of the experiments by name (SE kernel).");
+      py::arg("seed") = 1, py::arg("ard") = false, py::arg("threads") = 1,
+      py::arg("kernel") = "se",
+      "A method of the experiments by name; kernel: 'se', 'wendland' or 'matern' (start from "
+      "InitialKernel); ard: one length scale per input.");
   m.def(
       "run_field_experiment",
       [](int runs, const std::vector<double>& outlier_rates, int sensors,
@@ -886,6 +1078,7 @@ void DefineModule(py::module_& m) {
       py::arg("sensors") = 200, py::arg("methods") = std::vector<std::string>(),
       py::arg("seed") = 1, py::arg("threads") = 0, py::arg("out_dir") = std::string(),
       "The sensory-field experiment (docs/experiments.md); returns the summary rows.");
+  DefineNavigation(m);
 }
 
 }  // namespace python

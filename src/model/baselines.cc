@@ -15,6 +15,8 @@
 #include "levgp/kernels/kernel_matrix.h"
 #include "levgp/linalg/dense_cholesky.h"
 #include "levgp/optim/hyperparameter_fit.h"
+#include "levgp/optim/robust_fit.h"
+#include "optim/subsample.h"
 
 namespace levgp {
 namespace internal {
@@ -704,7 +706,19 @@ bool PlainGp::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                                                      likelihood_options);
   if (options.fit_hyperparameters) {
     HyperparameterFit::Summary summary;
-    if (!HyperparameterFit().Fit(likelihood_.get(), Eigen::VectorXd::Ones(n), &kernel, &summary)) {
+    // Above RobustFit's subsample size the hyperparameters come from the exact GP on a seeded
+    // subsample, as the leverage methods' do, so that LfD-GP and RLfD-* compare like with like
+    // (and the full-scale model, which has no hyperparameter gradient, gets any at all).
+    const int subsample = RobustFit::Options().hyperparameter_subsample;
+    const bool ok =
+        n > subsample
+            ? FitHyperparametersOnRows(likelihood_.get(), likelihood_options,
+                                       HyperparameterSubsample(n, subsample, options.seed),
+                                       Eigen::VectorXd::Ones(n), HyperparameterFit::Options(),
+                                       &kernel, &summary)
+            : HyperparameterFit().Fit(likelihood_.get(), Eigen::VectorXd::Ones(n), &kernel,
+                                      &summary);
+    if (!ok) {
       likelihood_.reset();
       return Fail(error, "hyperparameter fit: " + summary.message);
     }

@@ -226,6 +226,13 @@ bool HyperparameterFit::Fit(MarginalLikelihood* likelihood, const Eigen::VectorX
     summary->message = "invalid options: " + error;
     return false;
   }
+  if (likelihood->is_full_scale()) {
+    // Ceres would fail at the first gradient and the start kernel come back as if fitted.
+    summary->message =
+        "the full-scale model has no hyperparameter gradient: fit the exact GP on a subsample "
+        "(RobustFit::Options::hyperparameter_subsample)";
+    return false;
+  }
   const std::vector<std::string> names = initial.HyperparameterNames();
   for (const std::string& name : options_.fixed) {
     if (std::find(names.begin(), names.end(), name) == names.end()) {

@@ -158,33 +158,13 @@ bool RobustFit::FitHyperparameters(const Eigen::VectorXd& leverage,
   if (size <= 0 || n <= size) {
     return HyperparameterFit(options).Fit(likelihood_, leverage, &kernel_, summary);
   }
-  const Eigen::MatrixXd& inputs = likelihood_->kernel_matrix().inputs();
-  const Eigen::MatrixXd& outputs = likelihood_->outputs();
   if (static_cast<int>(hyper_subsample_.size()) != size) {
     // One subsample for the whole fit, so that alternations compare like with like.
-    hyper_subsample_ = internal::SeededSubsample(n, size, options_.seed ^ 0x5bd1e995u);
+    hyper_subsample_ = internal::HyperparameterSubsample(n, size, options_.seed);
   }
-  const Eigen::MatrixXd sub_inputs = internal::SelectRows(inputs, hyper_subsample_);
-  const Eigen::MatrixXd sub_outputs = internal::SelectRows(outputs, hyper_subsample_);
-  Eigen::VectorXd sub_leverage(size);
-  for (int k = 0; k < size; ++k) sub_leverage[k] = leverage[hyper_subsample_[k]];
-  internal::CapRadiusByAllSamples(inputs, kernel_, &options);
   // The full-scale model's hyperparameters are those of the exact GP on the subsample.
-  LikelihoodOptions sub_options = likelihood_options_;
-  if (likelihood_->is_full_scale()) {
-    sub_options.solver = SolverType::kDense;
-  }
-  MarginalLikelihood subsample(sub_inputs, sub_outputs, kernel_, likelihood_->modulation(),
-                               sub_options);
-  if (!HyperparameterFit(options).Fit(&subsample, sub_leverage, &kernel_, summary)) return false;
-  std::string error;
-  if (!likelihood_->SetKernel(kernel_, &error)) {
-    summary->message = "the kernel fitted on the subsample does not fit all samples: " + error;
-    return false;
-  }
-  summary->message += " (on a subsample of " + std::to_string(size) + " of " +
-                      std::to_string(n) + " samples)";
-  return true;
+  return internal::FitHyperparametersOnRows(likelihood_, likelihood_options_, hyper_subsample_,
+                                            leverage, options, &kernel_, summary);
 }
 
 bool RobustFit::FitRobustStart(Summary* summary, Eigen::VectorXd* inliers) {

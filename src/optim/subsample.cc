@@ -17,6 +17,10 @@ std::vector<int> SeededSubsample(int n, int size, std::uint64_t seed) {
   return order;
 }
 
+std::vector<int> HyperparameterSubsample(int n, int size, std::uint64_t seed) {
+  return SeededSubsample(n, size, seed ^ 0x5bd1e995u);
+}
+
 Eigen::MatrixXd SelectRows(const Eigen::MatrixXd& m, const std::vector<int>& rows) {
   Eigen::MatrixXd out(static_cast<Eigen::Index>(rows.size()), m.cols());
   for (size_t r = 0; r < rows.size(); ++r) out.row(static_cast<Eigen::Index>(r)) = m.row(rows[r]);
@@ -31,6 +35,31 @@ void CapRadiusByAllSamples(const Eigen::MatrixXd& inputs, const Kernel& kernel,
         std::max(RadiusForNeighbours(inputs, kernel, options->max_mean_neighbours),
                  kernel.support_radius());
   }
+}
+
+bool FitHyperparametersOnRows(MarginalLikelihood* likelihood,
+                              const LikelihoodOptions& likelihood_options,
+                              const std::vector<int>& rows, const Eigen::VectorXd& leverage,
+                              HyperparameterFit::Options options, Kernel* kernel,
+                              HyperparameterFit::Summary* summary) {
+  const Eigen::MatrixXd& inputs = likelihood->kernel_matrix().inputs();
+  const int size = static_cast<int>(rows.size());
+  Eigen::VectorXd sub_leverage(size);
+  for (int k = 0; k < size; ++k) sub_leverage[k] = leverage[rows[k]];
+  CapRadiusByAllSamples(inputs, *kernel, &options);
+  LikelihoodOptions sub_options = likelihood_options;
+  if (likelihood->is_full_scale()) sub_options.solver = SolverType::kDense;
+  MarginalLikelihood subsample(SelectRows(inputs, rows), SelectRows(likelihood->outputs(), rows),
+                               *kernel, likelihood->modulation(), sub_options);
+  if (!HyperparameterFit(options).Fit(&subsample, sub_leverage, kernel, summary)) return false;
+  std::string error;
+  if (!likelihood->SetKernel(*kernel, &error)) {
+    summary->message = "the kernel fitted on the subsample does not fit all samples: " + error;
+    return false;
+  }
+  summary->message += " (on a subsample of " + std::to_string(size) + " of " +
+                      std::to_string(likelihood->num_samples()) + " samples)";
+  return true;
 }
 
 }  // namespace internal

@@ -10,6 +10,7 @@
 #include <Eigen/Core>
 
 #include "levgp/kernels/kernel.h"
+#include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/optim/hyperparameter_fit.h"
 
 namespace levgp {
@@ -17,6 +18,10 @@ namespace internal {
 
 /// `size` distinct rows of 0..n-1, drawn by a shuffle seeded with `seed`, sorted.
 std::vector<int> SeededSubsample(int n, int size, std::uint64_t seed);
+
+/// The rows on which a fit of `seed` refits hyperparameters: SeededSubsample on a stream of its
+/// own, so that the leverage methods and the plain GP of one seed see the same subsample.
+std::vector<int> HyperparameterSubsample(int n, int size, std::uint64_t seed);
 
 /// Rows `rows` of m.
 Eigen::MatrixXd SelectRows(const Eigen::MatrixXd& m, const std::vector<int>& rows);
@@ -26,6 +31,16 @@ Eigen::MatrixXd SelectRows(const Eigen::MatrixXd& m, const std::vector<int>& row
 /// by the neighbours it has among all of `inputs` (never below the kernel's current radius).
 void CapRadiusByAllSamples(const Eigen::MatrixXd& inputs, const Kernel& kernel,
                            HyperparameterFit::Options* options);
+
+/// Fits a kernel (from *kernel) at `leverage` by the exact GP on the samples `rows` of
+/// `likelihood` (dense when `likelihood` is full-scale, whose hyperparameter gradient does not
+/// exist), then sets it in `likelihood`. `options` gets its radius cap from all samples; likelihood_options are those
+/// `likelihood` was made with. summary->message names the subsample.
+bool FitHyperparametersOnRows(MarginalLikelihood* likelihood,
+                              const LikelihoodOptions& likelihood_options,
+                              const std::vector<int>& rows, const Eigen::VectorXd& leverage,
+                              HyperparameterFit::Options options, Kernel* kernel,
+                              HyperparameterFit::Summary* summary);
 
 }  // namespace internal
 }  // namespace levgp

@@ -9,6 +9,7 @@
 #include <Eigen/Cholesky>
 #include <gtest/gtest.h>
 
+#include "levgp/likelihood/marginal_likelihood.h"
 #include "model/baselines.h"
 
 namespace levgp {
@@ -408,6 +409,32 @@ TEST(LearnerArd, FitsOneScalePerInputAndIgnoresAnIrrelevantOne) {
     }
     EXPECT_LT(rmse[1], 0.8 * rmse[0]) << name << ": isotropic " << rmse[0] << ", ARD " << rmse[1];
   }
+}
+
+// Above the full-scale threshold the plain GP fits its hyperparameters on the leverage methods'
+// subsample: the noise is the generating one, not the data-driven start's (before, the fit failed
+// silently there and the start kernel was used).
+TEST(LearnerTest, PlainGpFitsItsHyperparametersOnTheFullScalePath) {
+  const int n = LikelihoodOptions().full_scale_above + 200;
+  std::mt19937_64 engine(8);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  std::normal_distribution<double> normal(0.0, 0.1);
+  Eigen::MatrixXd x(n, 1), y(n, 1);
+  for (int i = 0; i < n; ++i) {
+    x(i, 0) = uniform(engine);
+    y(i, 0) = std::sin(6.0 * x(i, 0)) + normal(engine);
+  }
+  LearnerOptions options;
+  const Kernel start = internal::LearnerStartKernel(options, x, y);
+  internal::PlainGp gp;
+  std::string error;
+  ASSERT_TRUE(gp.Fit(x, y, options, nullptr, &error)) << error;
+  EXPECT_NEAR(std::sqrt(gp.kernel().noise_variance()), 0.1, 0.01);
+  EXPECT_GT(std::abs(std::log(gp.kernel().noise_variance() / start.noise_variance())), 0.1);
+  Eigen::MatrixXd mean;
+  ASSERT_TRUE(gp.Predict(x.topRows(200), &mean, nullptr, &error)) << error;
+  const Eigen::MatrixXd truth = (6.0 * x.topRows(200).array()).sin().matrix();
+  EXPECT_LT(std::sqrt((mean - truth).squaredNorm() / 200), 0.03);
 }
 
 }  // namespace

@@ -154,5 +154,20 @@ TEST(HyperparameterFit, IsEquivariantInTheUnitsOfInputsAndOutputs) {
   EXPECT_NEAR(metres.length_scale2() / 2.5e5, unit.length_scale2(), 1e-3 * unit.length_scale2());
 }
 
+// The full-scale model has no hyperparameter gradient. Ceres used to fail at its first gradient
+// and the start kernel came back as if fitted (the plain GP of the navigation experiment above
+// 5,000 samples ran unfitted); now the fit says so.
+TEST(HyperparameterFit, RefusesTheFullScaleModelInsteadOfReturningTheStart) {
+  const FieldProblem p = CleanField(200, 6);
+  Kernel kernel = InitialKernel(KernelType::kSquaredExponential, p.inputs, p.outputs);
+  LikelihoodOptions options;
+  options.solver = SolverType::kFullScale;
+  MarginalLikelihood likelihood(p.inputs, p.outputs, kernel, Modulation::kSmooth, options);
+  ASSERT_TRUE(likelihood.is_full_scale());
+  HyperparameterFit::Summary summary;
+  EXPECT_FALSE(HyperparameterFit().Fit(&likelihood, Eigen::VectorXd::Ones(200), &kernel, &summary));
+  EXPECT_NE(summary.message.find("full-scale"), std::string::npos) << summary.message;
+}
+
 }  // namespace
 }  // namespace levgp

@@ -444,3 +444,59 @@ def test_learners_by_name():
     assert learner.leverage.shape == (80,)
     with pytest.raises(ValueError, match="unknown"):
         levgp.make_learner("LfD-Magic")
+
+
+# ---- the navigation experiment ---------------------------------------------------------------
+
+
+def test_navigation_problem_is_deterministic_and_has_its_kinds():
+    a = levgp.make_navigation_problem(trajectories=20, outlier_rate=0.3, seed=7,
+                                      outlier_kinds=["novice", "adversary"])
+    b = levgp.make_navigation_problem(levgp.NavigationOptions(
+        trajectories=20, outlier_rate=0.3, seed=7, outlier_kinds=["novice", "adversary"]))
+    assert a.states.shape == (100, 3) and a.actions.shape == (100, 2)
+    assert a.starts.shape == (100, 3) and a.reward.shape == (101, 101)
+    assert a.is_outlier.dtype == bool and a.is_outlier.sum() == 30  # 6 whole trajectories
+    assert sorted(set(a.trajectory)) == list(range(20))
+    np.testing.assert_array_equal(a.actions, b.actions)
+    assert levgp.NavigationOptions(outlier_kinds=["adversary"]).outlier_kinds == ["adversary"]
+    features = levgp.policy_features(a.states)
+    np.testing.assert_allclose(features[:, 2] ** 2 + features[:, 3] ** 2, 1.0)
+    with pytest.raises(ValueError, match="unknown outlier kind 'expert'"):
+        levgp.make_navigation_problem(outlier_kinds=["expert"])
+    with pytest.raises(TypeError):
+        levgp.make_navigation_problem(trajectory=3)
+
+
+def test_navigation_return_of_the_expert_and_of_python_policies():
+    p = levgp.make_navigation_problem(trajectories=10, outlier_rate=0.0, seed=3)
+    expert, paths = levgp.navigation_return(p, return_paths=True)
+    assert len(paths) == 100 and paths[0].shape == (11, 3)
+    np.testing.assert_array_equal(paths[0][0], p.starts[0])
+    # Standing still (v clipped up to its smallest value, no turn) earns less than planning.
+    still = levgp.navigation_return(p, lambda s: np.zeros((len(s), 2)))
+    assert still < expert
+    with pytest.raises(ValueError, match="n x 2"):
+        levgp.navigation_return(p, lambda s: np.zeros((len(s), 3)))
+    with pytest.raises(ValueError, match="the policy raised"):
+        levgp.navigation_return(p, lambda s: 1 / 0)
+
+
+def test_navigation_experiment_equals_the_cli(tmp_path):
+    rows = levgp.run_navigation_experiment(runs=2, outlier_rates=[0.0, 0.2], trajectories=20,
+                                           methods=["LfD-GP", "LfD-kNN"],
+                                           outlier_kinds=["adversary"], seed=3, threads=1)
+    code, stderr = run_cli("experiment", "navigation", "--runs", "2", "--outlier-rates", "0,0.2",
+                           "--n", "20", "--methods", "LfD-GP,LfD-kNN", "--seed", "3",
+                           "--outlier-kinds", "adversary", "--threads", "1", "--out",
+                           str(tmp_path), "--quiet")
+    assert code == 0, stderr
+    lines = (tmp_path / "summary.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    cli_rows = [dict(zip(header, line.split(","))) for line in lines[1:]]
+    assert len(rows) == len(cli_rows) == 6  # two methods and the expert, two rates
+    for row, cli_row in zip(rows, cli_rows):
+        assert row["method"] == cli_row["method"]
+        assert row["expected_reward"] == float(cli_row["expected_reward_mean"])
+        if row["method"] != "Expert":
+            assert row["trajectory_recall"] == float(cli_row["trajectory_recall_mean"])

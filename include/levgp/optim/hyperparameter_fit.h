@@ -62,7 +62,9 @@ class LEVGP_EXPORT HyperparameterFit {
   explicit HyperparameterFit(const Options& options) : options_(options) {}
 
   /// Maximises L over the free log hyperparameters of likelihood->kernel() at fixed leverage; leaves the
-  /// best kernel in the likelihood and returns it in *kernel. Returns false on numerical failure.
+  /// best kernel in the likelihood and returns it in *kernel. Returns false on numerical failure,
+  /// and for a full-scale likelihood (it has no hyperparameter gradient: RobustFit fits those
+  /// hyperparameters by the exact GP on a subsample).
   bool Fit(MarginalLikelihood* likelihood, const Eigen::VectorXd& leverage, Kernel* kernel,
            Summary* summary) const;
 
