@@ -706,12 +706,12 @@ bool PlainGp::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                                                      likelihood_options);
   if (options.fit_hyperparameters) {
     HyperparameterFit::Summary summary;
-    // Above RobustFit's subsample size the hyperparameters come from the exact GP on a seeded
-    // subsample, as the leverage methods' do, so that LfD-GP and RLfD-* compare like with like
-    // (and the full-scale model, which has no hyperparameter gradient, gets any at all).
+    // The full-scale model has no hyperparameter gradient: its hyperparameters come from the exact
+    // GP on the leverage methods' seeded subsample (RobustFit). Dense and sparse plain GPs keep
+    // their fit on all samples (the published LfD-GP figures up to 5,000 samples).
     const int subsample = RobustFit::Options().hyperparameter_subsample;
     const bool ok =
-        n > subsample
+        likelihood_->is_full_scale() && n > subsample
             ? FitHyperparametersOnRows(likelihood_.get(), likelihood_options,
                                        HyperparameterSubsample(n, subsample, options.seed),
                                        Eigen::VectorXd::Ones(n), HyperparameterFit::Options(),
