@@ -96,6 +96,26 @@ Eigen::VectorXd RobustFit::StartingLeverage(const Eigen::VectorXd& initial_lever
   return start;
 }
 
+namespace {
+
+// The flip gains read B beyond the sparse pattern as zero; the low rank breaks that.
+constexpr const char* kNoFullScaleFlipSearch =
+    "the binary flip search (groups, robust_search, or no robust start) is not available on the "
+    "full-scale model yet: use the default robust start, the proximal method, or --solver dense / "
+    "cholmod";
+
+// Whether a binary fit ends with the robust start's flags as they are (FitBinary's shortcut), so
+// that it needs no flip search. given: the start rule is kGiven and a start was passed.
+bool EndsWithRobustFlags(const RobustFit::Options& o, bool given) {
+  const bool resumed_robust =
+      given && o.fit_hyperparameters && !o.initial_hyperparameter_fit && o.robust_start;
+  const bool robust_start_runs =
+      !given && o.fit_hyperparameters && o.initial_hyperparameter_fit && o.robust_start;
+  return (resumed_robust || robust_start_runs) && !o.robust_search && o.groups.empty();
+}
+
+}  // namespace
+
 bool RobustFit::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& likelihood_options,
                     const Eigen::VectorXd& initial_leverage, Kernel* kernel,
                     Eigen::VectorXd* leverage, Summary* summary) {
@@ -112,6 +132,13 @@ bool RobustFit::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& lik
   }
   if (!options_.groups.empty() && options_.groups.size() != static_cast<size_t>(n)) {
     summary->message = "groups need one id per sample";
+    return false;
+  }
+  if (likelihood->is_full_scale() && options_.method == FitMethod::kBinary &&
+      !EndsWithRobustFlags(options_, options_.start == StartRule::kGiven &&
+                                         initial_leverage.size() == n)) {
+    // Refused before the robust start, which takes minutes at the sizes that are full-scale.
+    summary->message = kNoFullScaleFlipSearch;
     return false;
   }
   Eigen::VectorXd robust_inliers;
@@ -218,10 +245,7 @@ bool RobustFit::FitBinary(Summary* summary, const Eigen::VectorXd& start, bool r
     return true;
   }
   if (likelihood_->is_full_scale()) {
-    // The flip gains read B beyond the sparse pattern as zero; the low rank breaks that.
-    summary->message = "the binary flip search (groups, robust_search, or no robust start) is not "
-                       "available on the full-scale model yet: use the default robust start, the "
-                       "proximal method, or --solver dense / cholmod";
+    summary->message = kNoFullScaleFlipSearch;
     return false;
   }
   BinaryLeverageSearch::Options search_options = options_.binary;

@@ -371,10 +371,20 @@ TEST(LeveragedGP, FullScaleFitFollowsTheDenseFit) {
   ASSERT_TRUE(full_scale.PredictMean(p.grid_inputs, &mean_only, &error)) << error;
   EXPECT_EQ(mean_only, b.mean);
 
-  options.robust_search = true;
-  LeveragedGP searching(start, options);
-  EXPECT_FALSE(searching.Fit(p.inputs, p.outputs, &summary));
-  EXPECT_NE(summary.message.find("full-scale"), std::string::npos) << summary.message;
+  // A fit that would need the flip search is refused before the robust start, which takes minutes
+  // at the sizes that are full-scale (it used to run first and then fail).
+  LeveragedGP::Options searching_options = options;
+  searching_options.robust_search = true;
+  LeveragedGP::Options grouped_options = options;
+  grouped_options.groups.resize(p.inputs.rows());
+  for (size_t i = 0; i < grouped_options.groups.size(); ++i) grouped_options.groups[i] = i / 4;
+  for (const LeveragedGP::Options& refused : {searching_options, grouped_options}) {
+    LeveragedGP searching(start, refused);
+    EXPECT_FALSE(searching.Fit(p.inputs, p.outputs, &summary));
+    EXPECT_NE(summary.message.find("full-scale"), std::string::npos) << summary.message;
+    EXPECT_EQ(summary.robust.steps, 0);
+    EXPECT_TRUE(summary.hyperparameters.empty());
+  }
 }
 
 }  // namespace
