@@ -167,7 +167,9 @@ int Run(int argc, char** argv) {
       ->check(CLI::IsMember({"field", "navigation", "robustness"}));
   experiment_command->add_option("--runs", experiment.runs, "Runs per outlier rate")
       ->check(CLI::PositiveNumber);
-  experiment_command->add_option("--n", experiment.n, "Sensors (field) or trajectories (navigation)")
+  experiment_command
+      ->add_option("--n,--trajectories", experiment.n,
+                   "Sensors (field) or trajectories (navigation; --trajectories is the same)")
       ->check(CLI::PositiveNumber);
   experiment_command->add_option("--outlier-rates", experiment.outlier_rates,
                                  "Comma-separated rates in [0, 1), e.g. 0,0.1,0.2");

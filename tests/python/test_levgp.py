@@ -487,7 +487,7 @@ def test_navigation_experiment_equals_the_cli(tmp_path):
                                            methods=["LfD-GP", "LfD-kNN"],
                                            outlier_kinds=["adversary"], seed=3, threads=1)
     code, stderr = run_cli("experiment", "navigation", "--runs", "2", "--outlier-rates", "0,0.2",
-                           "--n", "20", "--methods", "LfD-GP,LfD-kNN", "--seed", "3",
+                           "--trajectories", "20", "--methods", "LfD-GP,LfD-kNN", "--seed", "3",
                            "--outlier-kinds", "adversary", "--threads", "1", "--out",
                            str(tmp_path), "--quiet")
     assert code == 0, stderr
