@@ -135,6 +135,9 @@ def navigation_map(directory, title):
     path_map = os.path.join(directory, "navigation_map.csv")
     path_traj = os.path.join(directory, "navigation_trajectories.csv")
     if not (os.path.exists(path_map) and os.path.exists(path_traj)):
+        print("no map in", directory, "(a summary copied alone): curves only")
+        return
+    if not (os.path.exists(path_map) and os.path.exists(path_traj)):
         return
     m = np.genfromtxt(path_map, delimiter=",", names=True)
     image, extent = grid_image(m["x1"], m["x2"], m["reward"])
@@ -212,9 +215,15 @@ def main():
             if name.startswith("fields_rate") and name.endswith(".csv"):
                 field_panels(args.directory, int(name[len("fields_rate"):-4]), args.title)
     else:
-        curves(summary, ["expected_reward", "sparsity", "recall", "precision"],
-               ["expected discounted reward", "sparsity", "recall (leverage < 0.5)",
-                "precision (leverage < 0.5)"],
+        metrics = ["expected_reward", "sparsity", "recall", "precision"]
+        labels = ["expected discounted reward", "sparsity", "recall (leverage < 0.5)",
+                  "precision (leverage < 0.5)"]
+        if "trajectory_recall_mean" in read_rows(summary)[0]:
+            # Detection per demonstration (mean leverage of its samples below 0.5).
+            metrics[2:] = ["recall", "trajectory_recall", "trajectory_precision"]
+            labels[2:] = ["recall per sample", "recall per trajectory",
+                          "precision per trajectory"]
+        curves(summary, metrics, labels,
                os.path.join(args.directory, "navigation_curves.png"), args.title)
         navigation_map(args.directory, args.title)
 
