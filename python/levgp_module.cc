@@ -328,6 +328,26 @@ LikelihoodEvaluation Evaluate(MarginalLikelihood* likelihood,
 // ---- the module
 // --------------------------------------------------------------------------------------
 
+// One dict per (method, rate) of an experiment's summary: the mean and the standard error
+// ("<metric>_se") of each metric, named in the summary's order.
+py::list SummaryDicts(const std::vector<SummaryRow>& summary,
+                      const std::vector<std::string>& metrics) {
+  py::list rows;
+  for (const SummaryRow& row : summary) {
+    py::dict entry;
+    entry["method"] = row.method;
+    entry["outlier_rate"] = row.outlier_rate;
+    entry["runs"] = row.runs;
+    entry["failures"] = row.failures;
+    for (size_t k = 0; k < row.mean.size() && k < metrics.size(); ++k) {
+      entry[metrics[k].c_str()] = row.mean[k];
+      entry[(metrics[k] + "_se").c_str()] = row.standard_error[k];
+    }
+    rows.append(entry);
+  }
+  return rows;
+}
+
 // ---- the navigation experiment
 // ----------------------------------------------------------------------
 
@@ -486,22 +506,9 @@ void DefineNavigation(py::module_& m) {
           ok = RunNavigationExperiment(options, &result, &error);
         }
         if (!ok) throw py::value_error(error);
-        const char* metrics[] = {"expected_reward", "sparsity", "recall", "precision",
-                                 "seconds", "trajectory_recall", "trajectory_precision"};
-        py::list rows;
-        for (const SummaryRow& row : result.summary) {
-          py::dict entry;
-          entry["method"] = row.method;
-          entry["outlier_rate"] = row.outlier_rate;
-          entry["runs"] = row.runs;
-          entry["failures"] = row.failures;
-          for (size_t k = 0; k < row.mean.size() && k < 7; ++k) {
-            entry[metrics[k]] = row.mean[k];
-            entry[(std::string(metrics[k]) + "_se").c_str()] = row.standard_error[k];
-          }
-          rows.append(entry);
-        }
-        return rows;
+        return SummaryDicts(result.summary,
+                            {"expected_reward", "sparsity", "recall", "precision", "seconds",
+                             "trajectory_recall", "trajectory_precision"});
       },
       py::arg("runs") = 5, py::arg("outlier_rates") = std::vector<double>{0.0, 0.1, 0.2},
       py::arg("trajectories") = 50, py::arg("methods") = std::vector<std::string>(),
@@ -1057,22 +1064,7 @@ void DefineModule(py::module_& m) {
           ok = RunFieldExperiment(options, &result, &error);
         }
         if (!ok) throw py::value_error(error);
-        // One dict per (method, rate): mean and standard error of each metric.
-        const char* metrics[] = {"rmse", "sparsity", "recall", "precision", "seconds"};
-        py::list rows;
-        for (const SummaryRow& row : result.summary) {
-          py::dict entry;
-          entry["method"] = row.method;
-          entry["outlier_rate"] = row.outlier_rate;
-          entry["runs"] = row.runs;
-          entry["failures"] = row.failures;
-          for (size_t k = 0; k < row.mean.size() && k < 5; ++k) {
-            entry[metrics[k]] = row.mean[k];
-            entry[(std::string(metrics[k]) + "_se").c_str()] = row.standard_error[k];
-          }
-          rows.append(entry);
-        }
-        return rows;
+        return SummaryDicts(result.summary, {"rmse", "sparsity", "recall", "precision", "seconds"});
       },
       py::arg("runs") = 5, py::arg("outlier_rates") = std::vector<double>{0.0, 0.1, 0.2},
       py::arg("sensors") = 200, py::arg("methods") = std::vector<std::string>(),
