@@ -92,11 +92,45 @@ KernelMatrix::KernelMatrix(const Eigen::MatrixXd& inputs, Storage storage, int t
 double KernelMatrix::BaseEntry(int i, int j) const {
   const int d = static_cast<int>(points_.cols());
   if (storage_ == Storage::kDense) return dense_base_(i, j);
-  const double b = kernel_.Evaluate(points_.row(i).data(), points_.row(j).data(), d);
-  if (storage_ == Storage::kSparse) return b;
+  if (storage_ == Storage::kSparse)
+    return kernel_.Evaluate(points_.row(i).data(), points_.row(j).data(), d);
   const double q = low_rank_.row(i).dot(low_rank_.row(j));
   const double t = i == j ? 1.0 : taper_.Evaluate(points_.row(i).data(), points_.row(j).data(), d);
-  return q + (b - q) * t;
+  if (t == 0.0) return q;
+  return q + (kernel_.Evaluate(points_.row(i).data(), points_.row(j).data(), d) - q) * t;
+}
+
+void KernelMatrix::BaseBlock(const std::vector<int>& rows, Eigen::MatrixXd* block) const {
+  const int s = static_cast<int>(rows.size());
+  const int d = static_cast<int>(points_.cols());
+  block->resize(s, s);
+  if (storage_ == Storage::kDense) {
+    for (int q = 0; q < s; ++q)
+      for (int p = 0; p < s; ++p) (*block)(p, q) = dense_base_(rows[p], rows[q]);
+    return;
+  }
+  if (storage_ == Storage::kSparse) {
+    for (int q = 0; q < s; ++q) {
+      for (int p = q; p < s; ++p) {
+        (*block)(p, q) = (*block)(q, p) =
+            kernel_.Evaluate(points_.row(rows[p]).data(), points_.row(rows[q]).data(), d);
+      }
+    }
+    return;
+  }
+  RowMajorMatrix u(s, low_rank_.cols());
+  for (int p = 0; p < s; ++p) u.row(p) = low_rank_.row(rows[p]);
+  block->noalias() = u * u.transpose();
+  for (int q = 0; q < s; ++q) {
+    const double* x = points_.row(rows[q]).data();
+    for (int p = q; p < s; ++p) {
+      const double* z = points_.row(rows[p]).data();
+      const double t = p == q ? 1.0 : taper_.Evaluate(x, z, d);
+      double value = (*block)(p, q);
+      if (t != 0.0) value += (kernel_.Evaluate(x, z, d) - value) * t;
+      (*block)(p, q) = (*block)(q, p) = value;
+    }
+  }
 }
 
 RadiusSearch KernelMatrix::TaperSearch() const {

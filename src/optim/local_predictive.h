@@ -11,6 +11,7 @@
 #include <Eigen/Core>
 
 #include "levgp/kernels/kernel.h"
+#include "levgp/kernels/kernel_matrix.h"
 #include "levgp/linalg/factorization.h"
 
 namespace levgp {
@@ -55,28 +56,25 @@ LocalPredictive LocalPredictiveOf(
   return result;
 }
 
-/// The same with B given by entry(a, b) for any pair (the full-scale model's approximated B,
-/// whose sparse part stores only the tapered residual); `pattern` gives the neighbours.
-template <typename Entry, typename InBlock>
-LocalPredictive LocalPredictiveWith(const SparseMatrix& pattern, const Entry& entry, double noise,
-                                    int k, const InBlock& in_block) {
+/// The same with B from the kernel matrix itself (the full-scale model's approximated B, whose
+/// sparse part stores only the tapered residual); `pattern` gives the neighbours.
+template <typename InBlock>
+LocalPredictive LocalPredictiveWith(const SparseMatrix& pattern, const KernelMatrix& matrix,
+                                    double noise, int k, const InBlock& in_block) {
   LocalPredictive result;
-  result.prior = entry(k, k);
+  result.prior = matrix.BaseEntry(k, k);
   for (SparseMatrix::InnerIterator it(pattern, k); it; ++it) {
     const int j = static_cast<int>(it.row());
     if (j != k && in_block(j)) {
       result.neighbours.push_back(j);
-      result.cross.push_back(entry(k, j));
+      result.cross.push_back(matrix.BaseEntry(k, j));
     }
   }
   const int s = static_cast<int>(result.neighbours.size());
   if (s == 0) return result;
-  Eigen::MatrixXd local(s, s);
-  for (int p = 0; p < s; ++p) {
-    for (int q = 0; q <= p; ++q)
-      local(p, q) = local(q, p) = entry(result.neighbours[p], result.neighbours[q]);
-    local(p, p) += noise;
-  }
+  Eigen::MatrixXd local;
+  matrix.BaseBlock(result.neighbours, &local);
+  local.diagonal().array() += noise;
   const Eigen::Map<const Eigen::VectorXd> c(result.cross.data(), s);
   result.explained = c.dot(Eigen::LLT<Eigen::MatrixXd>(local).solve(c));
   return result;

@@ -183,14 +183,13 @@ Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
       return z;
     }
     const SparseMatrix pattern = matrix.sparse_base().selfadjointView<Eigen::Lower>();
-    auto entry = [&matrix](int a, int b) { return matrix.BaseEntry(a, b); };
     const int count = static_cast<int>(outside.size());
     const int threads = internal::ThreadCount(matrix.threads(), 1e5 * count);
 #pragma omp parallel for schedule(dynamic, 32) num_threads(threads) if (threads > 1)
     for (int r = 0; r < count; ++r) {
       const int i = outside[r];
       const internal::LocalPredictive local = internal::LocalPredictiveWith(
-          pattern, entry, noise, i, [&leverage](int j) { return leverage[j] > 0.5; });
+          pattern, matrix, noise, i, [&leverage](int j) { return leverage[j] > 0.5; });
       const double variance = std::max(local.prior + noise - local.explained,
                                        noise_floor * (local.prior + noise));
       z.row(i) = (y.row(i) - mean.row(static_cast<Eigen::Index>(r))) / std::sqrt(variance);
@@ -261,7 +260,8 @@ std::vector<int> Nearest(std::vector<std::pair<double, int>>* candidates, int co
 }  // namespace
 
 Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
-                                          const Eigen::VectorXd& leverage, int neighbours) {
+                                          const Eigen::VectorXd& leverage, int neighbours,
+                                          int max_given) {
   const KernelMatrix& matrix = likelihood.kernel_matrix();
   const Eigen::MatrixXd& y = likelihood.outputs();
   const int n = matrix.rows();
@@ -277,8 +277,10 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
     // Every sample is its own small problem: in parallel (30 s a pass at n = 100,000 serially).
     const SparseMatrix full = matrix.sparse_base().selfadjointView<Eigen::Lower>();
     const int threads = internal::ThreadCount(matrix.threads(), 1e5 * n);
+    std::vector<int> given;
+    Eigen::MatrixXd local;
 #pragma omp parallel for schedule(dynamic, 64) num_threads(threads) if (threads > 1) \
-    firstprivate(candidates)
+    firstprivate(candidates, given, local)
     for (int i = 0; i < n; ++i) {
       candidates.clear();
       double prior = 0.0;
@@ -297,21 +299,22 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
         z.row(i).setConstant(std::numeric_limits<double>::quiet_NaN());
         continue;
       }
-      Nearest(&candidates, neighbours);
-      const int s = static_cast<int>(candidates.size()) - neighbours;
-      Eigen::MatrixXd local(s, s);
+      // The nearest max_given beyond the block carry nearly all the information; the rest of a
+      // crowded support (up to 640 neighbours in the 4-D navigation data, whose median is 53)
+      // would cost its cube.
+      const int limit = neighbours + std::max(max_given, 1);
+      Nearest(&candidates, limit);
+      const int s = std::min(static_cast<int>(candidates.size()), limit) - neighbours;
+      given.resize(s);
       Eigen::VectorXd cross(s);
       Eigen::MatrixXd values(s, m);
       for (int p = 0; p < s; ++p) {
-        const int a = candidates[neighbours + p].second;
+        given[p] = candidates[neighbours + p].second;
         cross[p] = candidates[neighbours + p].first;
-        values.row(p) = y.row(a);
-        for (int q = 0; q <= p; ++q) {
-          const int b = candidates[neighbours + q].second;
-          local(p, q) = local(q, p) = matrix.BaseEntry(a, b);
-        }
-        local(p, p) += noise;
+        values.row(p) = y.row(given[p]);
       }
+      matrix.BaseBlock(given, &local);
+      local.diagonal().array() += noise;
       const Eigen::VectorXd weights = Eigen::LLT<Eigen::MatrixXd>(local).solve(cross);
       const Eigen::RowVectorXd mean = weights.transpose() * values;
       const double explained = cross.dot(weights);

@@ -2,6 +2,7 @@
 // B = Q + (B_se - Q) o T with Q from the inducing rows, K = M o B + w2 I, factorised densely.
 #include <cmath>
 #include <random>
+#include <vector>
 
 #include <Eigen/Cholesky>
 #include <gtest/gtest.h>
@@ -116,6 +117,14 @@ TEST(FullScale, MatchesDenseReferenceAtAnyLeverage) {
     for (int i = 0; i < 240; i += 17)
       for (int j = 0; j < 240; j += 13)
         EXPECT_NEAR(likelihood.kernel_matrix().BaseEntry(i, j), B(i, j), 1e-9);
+    // A block of any rows (repeats included) from one product equals the entries.
+    const std::vector<int> rows = {3, 17, 18, 200, 17, 64, 239, 0, 121};
+    Eigen::MatrixXd block;
+    likelihood.kernel_matrix().BaseBlock(rows, &block);
+    ASSERT_EQ(block.rows(), static_cast<Eigen::Index>(rows.size()));
+    for (size_t p = 0; p < rows.size(); ++p)
+      for (size_t q = 0; q < rows.size(); ++q)
+        EXPECT_NEAR(block(p, q), B(rows[p], rows[q]), 1e-9) << p << " " << q;
     std::mt19937 engine(5);
     std::uniform_real_distribution<double> u(0.0, 1.0);
     Eigen::VectorXd continuous(240), binary = Eigen::VectorXd::Ones(240);

@@ -61,7 +61,11 @@ TEST(RobustStart, ResidualsFromInliersMatchDirectGps) {
   for (int i = 0; i < n; i += 7) g[i] = 0.0;
   // Kernel::Evaluate reads a point's coordinates contiguously.
   const Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor> points = x;
-  for (SolverType solver : {SolverType::kDense, SolverType::kCholmod}) {
+  // max_given 8 on the sparse path: each sample conditioned on its next 8 nearest inliers only
+  // (the support holds about 35 here), 0 = no cap beyond the support's.
+  for (const auto& [solver, max_given] : std::vector<std::pair<SolverType, int>>{
+           {SolverType::kDense, 0}, {SolverType::kCholmod, 0}, {SolverType::kCholmod, 8}}) {
+    SCOPED_TRACE(max_given);
     const Kernel kernel = solver == SolverType::kDense
                               ? Kernel::SquaredExponential(1.0, 0.04, 0.01)
                               : Kernel::Wendland(1.0, 0.5, 0.01);
@@ -123,7 +127,11 @@ TEST(RobustStart, BlockResidualsFromInliersMatchDirectGps) {
   Eigen::VectorXd g = Eigen::VectorXd::Ones(n);
   for (int i = 0; i < n; i += 9) g[i] = 0.0;
   const Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor> points = x;
-  for (SolverType solver : {SolverType::kDense, SolverType::kCholmod}) {
+  // max_given 8 on the sparse path: each sample conditioned on its next 8 nearest inliers only
+  // (the support holds about 35 here), 0 = no cap beyond the support's.
+  for (const auto& [solver, max_given] : std::vector<std::pair<SolverType, int>>{
+           {SolverType::kDense, 0}, {SolverType::kCholmod, 0}, {SolverType::kCholmod, 8}}) {
+    SCOPED_TRACE(max_given);
     const Kernel kernel = solver == SolverType::kDense
                               ? Kernel::SquaredExponential(1.0, 0.04, 0.01)
                               : Kernel::Wendland(1.0, 0.4, 0.01);
@@ -132,9 +140,11 @@ TEST(RobustStart, BlockResidualsFromInliersMatchDirectGps) {
     MarginalLikelihood likelihood(x, y, kernel, Modulation::kSmooth, options);
     LikelihoodEvaluation evaluation;
     ASSERT_TRUE(likelihood.Evaluate(g, false, false, &evaluation, nullptr));
-    const Eigen::MatrixXd z = BlockResidualsFromInliers(likelihood, g, neighbours);
+    const Eigen::MatrixXd z =
+        max_given > 0 ? BlockResidualsFromInliers(likelihood, g, neighbours, max_given)
+                      : BlockResidualsFromInliers(likelihood, g, neighbours, n);
     ASSERT_EQ(z.rows(), n);
-    int predicted_from_nothing = 0;
+    int predicted_from_nothing = 0, capped = 0;
     for (int i = 0; i < n; ++i) {
       auto k = [&](int a, int b) { return kernel.Evaluate(points.row(a).data(), points.row(b).data(), 2); };
       std::vector<std::pair<double, int>> others;
@@ -151,7 +161,10 @@ TEST(RobustStart, BlockResidualsFromInliersMatchDirectGps) {
         continue;
       }
       std::vector<int> given;
-      for (size_t p = neighbours; p < others.size(); ++p) given.push_back(others[p].second);
+      for (size_t p = neighbours; p < others.size(); ++p)
+        if (max_given == 0 || static_cast<int>(given.size()) < max_given)
+          given.push_back(others[p].second);
+      if (max_given > 0 && static_cast<int>(others.size()) - neighbours > max_given) ++capped;
       const int s = static_cast<int>(given.size());
       Eigen::MatrixXd K(s, s);
       Eigen::VectorXd c(s);
@@ -177,6 +190,9 @@ TEST(RobustStart, BlockResidualsFromInliersMatchDirectGps) {
     if (solver == SolverType::kCholmod) {
       EXPECT_LT(predicted_from_nothing, n / 2);
       EXPECT_GT(predicted_from_nothing, 0);
+    }
+    if (max_given > 0) {
+      EXPECT_GT(capped, n / 2) << "the cap must bind for most samples";
     }
   }
 }

@@ -86,6 +86,11 @@ class LEVGP_EXPORT KernelMatrix {
   const SparseMatrix& sparse_base() const { return sparse_base_; }
   /// B_ij of any pair, whatever the storage (the approximated B with kFullScale): O(1), or O(m).
   double BaseEntry(int i, int j) const;
+  /// B among `rows` (|rows| x |rows|, symmetric), equal to BaseEntry pair by pair. With kFullScale
+  /// the low-rank part comes from one product of the gathered rows of U, and the kernel is
+  /// evaluated only inside the taper's support: a local block of 200 samples costs a
+  /// matrix product instead of 20,000 dot products of length m.
+  void BaseBlock(const std::vector<int>& rows, Eigen::MatrixXd* block) const;
 
   /// kFullScale: U (n x m), with Q = U U^T.
   const RowMajorMatrix& low_rank() const { return low_rank_; }

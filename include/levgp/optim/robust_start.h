@@ -168,11 +168,13 @@ LEVGP_EXPORT Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& like
 /// `neighbours` nearest samples of S left out too (nearest by the kernel: largest B_ij, ties to the
 /// lower index), at which *likelihood has just been evaluated. n x m. Dense path: exact (the
 /// conditional of the block given the rest of S, from K^-1). Sparse path: the predictive from the
-/// sample's other neighbours in S within the support; NaN for a sample with fewer than
-/// 2 x neighbours inliers in its support (no evidence beyond leave-one-out).
+/// sample's next `max_given` nearest neighbours in S within the support (the full-scale model's
+/// taper support, with its approximated B); NaN for a sample with fewer than 2 x neighbours
+/// inliers in its support (no evidence beyond leave-one-out). Conditioning on fewer inliers than
+/// all never makes the predictive more confident.
 LEVGP_EXPORT Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
                                                        const Eigen::VectorXd& leverage,
-                                                       int neighbours);
+                                                       int neighbours, int max_given = 150);
 
 }  // namespace levgp
 
