@@ -100,18 +100,25 @@ namespace {
 
 // The flip gains read B beyond the sparse pattern as zero; the low rank breaks that.
 constexpr const char* kNoFullScaleFlipSearch =
-    "the binary flip search (groups, robust_search, or no robust start) is not available on the "
+    "the binary flip search (robust_search, or no robust start) is not available on the "
     "full-scale model yet: use the default robust start, the proximal method, or --solver dense / "
     "cholmod";
 
+// Whether the robust start's flags end a binary fit as they are: always without groups (unless
+// robust_search), and with groups on the full-scale model, which has no flip search (the robust
+// start trims whole groups there).
+bool TakesRobustFlags(const RobustFit::Options& o, bool full_scale) {
+  return !o.robust_search && (o.groups.empty() || full_scale);
+}
+
 // Whether a binary fit ends with the robust start's flags as they are (FitBinary's shortcut), so
 // that it needs no flip search. given: the start rule is kGiven and a start was passed.
-bool EndsWithRobustFlags(const RobustFit::Options& o, bool given) {
+bool EndsWithRobustFlags(const RobustFit::Options& o, bool given, bool full_scale) {
   const bool resumed_robust =
       given && o.fit_hyperparameters && !o.initial_hyperparameter_fit && o.robust_start;
   const bool robust_start_runs =
       !given && o.fit_hyperparameters && o.initial_hyperparameter_fit && o.robust_start;
-  return (resumed_robust || robust_start_runs) && !o.robust_search && o.groups.empty();
+  return (resumed_robust || robust_start_runs) && TakesRobustFlags(o, full_scale);
 }
 
 }  // namespace
@@ -135,8 +142,9 @@ bool RobustFit::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& lik
     return false;
   }
   if (likelihood->is_full_scale() && options_.method == FitMethod::kBinary &&
-      !EndsWithRobustFlags(options_, options_.start == StartRule::kGiven &&
-                                         initial_leverage.size() == n)) {
+      !EndsWithRobustFlags(options_,
+                           options_.start == StartRule::kGiven && initial_leverage.size() == n,
+                           /*full_scale=*/true)) {
     // Refused before the robust start, which takes minutes at the sizes that are full-scale.
     summary->message = kNoFullScaleFlipSearch;
     return false;
@@ -199,6 +207,7 @@ bool RobustFit::FitRobustStart(Summary* summary, Eigen::VectorXd* inliers) {
   robust.hyperparameter_fit = options_.hyperparameter_fit;
   robust.subsample = options_.hyperparameter_subsample;
   robust.seed = options_.seed;
+  robust.groups = options_.groups;
   if (options_.should_stop) robust.should_stop = options_.should_stop;
   if (options_.checkpoint) robust.checkpoint = options_.checkpoint;
   const bool ok =
@@ -229,8 +238,8 @@ bool RobustFit::Refit(const Eigen::VectorXd& leverage, Summary* summary) {
 
 bool RobustFit::FitBinary(Summary* summary, const Eigen::VectorXd& start, bool robust) {
   Eigen::VectorXd g = start;
-  // Tied leverages need the search: the robust start flags single samples.
-  if (robust && !options_.robust_search && options_.groups.empty()) {
+  // Tied leverages are refined by the tied flip search where there is one.
+  if (robust && TakesRobustFlags(options_, likelihood_->is_full_scale())) {
     g = g.unaryExpr([](double v) { return v > 0.5 ? 1.0 : 0.0; });
     LikelihoodEvaluation evaluation;
     std::string error;

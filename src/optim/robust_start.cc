@@ -93,6 +93,43 @@ Eigen::VectorXd Trim(const Eigen::VectorXd& score, double threshold, double max_
   return inlier;
 }
 
+// Normal scores of groups' distances d2 with dof degrees of freedom (GroupResidualsFromInliers):
+// d2 rescaled so that its median over the inlier groups is chi-square's, (1 - 2 / (9 k))^3 k by
+// Wilson and Hilferty, then z = ((d2 / k)^(1/3) - (1 - 2 / (9 k))) / sqrt(2 / (9 k)). The rescaling
+// plays ResidualSpread's part: a kernel that outliers inflated cannot hide them. A group without
+// a finite distance scores 0 (no evidence).
+Eigen::VectorXd GroupScores(const Eigen::VectorXd& d2, const Eigen::VectorXd& dof,
+                            const std::vector<bool>& inlier) {
+  auto shrink = [](double k) { return 1.0 - 2.0 / (9.0 * k); };
+  std::vector<double> ratios;
+  for (Eigen::Index g = 0; g < d2.size(); ++g)
+    if (inlier[g] && std::isfinite(d2[g])) ratios.push_back(d2[g] / (dof[g] * std::pow(shrink(dof[g]), 3)));
+  double scale = ratios.empty() ? 1.0 : Median(ratios);
+  if (!(scale > 0.0) || !std::isfinite(scale)) scale = 1.0;
+  Eigen::VectorXd z(d2.size());
+  for (Eigen::Index g = 0; g < d2.size(); ++g) {
+    const double k = dof[g];
+    z[g] = std::isfinite(d2[g])
+               ? (std::cbrt(d2[g] / (scale * k)) - shrink(k)) / std::sqrt(2.0 / (9.0 * k))
+               : 0.0;
+  }
+  return z;
+}
+
+// The robust spread of the group scores z at or below `below` where it exceeds 1 (else 1): real
+// groups' distances have heavier tails than chi-square (2,000 clean navigation trajectories: a
+// spread of 1.76, and 5 % beyond z = 3.96), so that the flags would take the clean tail wholesale.
+// Over all groups below the flag threshold, not over the steps' inliers: those were trimmed at
+// trim_threshold, which cuts the very tail being measured.
+double GroupSpread(const Eigen::VectorXd& z, double below) {
+  std::vector<double> kept;
+  for (Eigen::Index g = 0; g < z.size(); ++g)
+    if (z[g] <= below) kept.push_back(z[g]);
+  if (kept.size() < 2) return 1.0;
+  const Eigen::Map<const Eigen::VectorXd> values(kept.data(), static_cast<Eigen::Index>(kept.size()));
+  return std::max(1.0, RobustStandardDeviation(values));
+}
+
 // The spread of the standardised residuals of the current inliers, robustly: their MAD-based
 // standard deviation, corrected for the trim at `threshold` that made them inliers (none at the
 // first step). Under the right kernel it is 1; a kernel that outliers inflated gives less than 1,
@@ -382,6 +419,110 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
   return z;
 }
 
+Eigen::VectorXd GroupResidualsFromInliers(const MarginalLikelihood& likelihood,
+                                          const Eigen::VectorXd& leverage,
+                                          const std::vector<std::vector<int>>& groups,
+                                          int max_given, Eigen::VectorXd* dof) {
+  const KernelMatrix& matrix = likelihood.kernel_matrix();
+  const Kernel& kernel = likelihood.kernel();
+  const Eigen::MatrixXd& y = likelihood.outputs();
+  const int n = matrix.rows();
+  const int count = static_cast<int>(groups.size());
+  const double noise = kernel.noise_variance();
+  max_given = std::max(max_given, 0);
+  // Which group every sample is in (-1: none), to leave a group's own samples out.
+  std::vector<int> owner(n, -1);
+  int largest = 0;
+  for (int g = 0; g < count; ++g) {
+    for (int i : groups[g]) owner[i] = g;
+    largest = std::max(largest, static_cast<int>(groups[g].size()));
+  }
+  // The candidates of a member: every sample (dense), its neighbours in the compact support
+  // (sparse), or its nearest in the kernel's scaled inputs (full-scale: the taper's support is
+  // crowded in places and empty in others, and the entries below are the kernel's own).
+  const bool dense = likelihood.is_dense();
+  const bool full_scale = likelihood.is_full_scale();
+  const SparseMatrix pattern =
+      likelihood.is_sparse() ? SparseMatrix(matrix.sparse_base().selfadjointView<Eigen::Lower>())
+                             : SparseMatrix();
+  Eigen::MatrixXi nearest;
+  if (full_scale) {
+    Eigen::MatrixXd scaled = matrix.inputs();
+    for (size_t c = 0; c < kernel.input_scales().size(); ++c)
+      scaled.col(static_cast<Eigen::Index>(c)) /= kernel.input_scales()[c];
+    nearest = NearestNeighbours(scaled, max_given + largest, matrix.threads());
+  }
+  const RowMajorMatrix points = matrix.inputs();
+  const int d = static_cast<int>(points.cols());
+  // The kernel's own B on every path: on the full-scale model its approximation would only lose
+  // what the group's nearest inliers say (at 2,000 navigation trajectories it halved the outlier
+  // groups found at precision 0.9).
+  auto entry = [&](int i, int j) {
+    return kernel.Evaluate(points.row(i).data(), points.row(j).data(), d);
+  };
+  Eigen::VectorXd distance2(count);
+  if (dof) *dof = Eigen::VectorXd(count);
+  std::vector<std::pair<double, int>> candidates;
+  std::vector<double> best;  // The largest B of each candidate to any member (-1: not seen).
+  std::vector<int> rows;
+  const int threads = internal::ThreadCount(matrix.threads(), 2e5 * count);
+#pragma omp parallel for schedule(dynamic, 16) num_threads(threads) if (threads > 1) \
+    firstprivate(candidates, best, rows)
+  for (int g = 0; g < count; ++g) {
+    const std::vector<int>& members = groups[g];
+    const int b = static_cast<int>(members.size());
+    if (dof) (*dof)[g] = static_cast<double>(b) * static_cast<double>(y.cols());
+    if (best.empty()) best.assign(n, -1.0);
+    candidates.clear();
+    auto consider = [&](int i, int j) {
+      if (owner[j] == g || leverage[j] <= 0.5) return;
+      if (best[j] < 0.0) candidates.emplace_back(0.0, j);
+      best[j] = std::max(best[j], entry(i, j));
+    };
+    for (int i : members) {
+      if (dense) {
+        for (int j = 0; j < n; ++j) consider(i, j);
+      } else if (full_scale) {
+        for (Eigen::Index p = 0; p < nearest.cols(); ++p) consider(i, nearest(i, p));
+      } else {
+        for (SparseMatrix::InnerIterator it(pattern, i); it; ++it)
+          consider(i, static_cast<int>(it.row()));
+      }
+    }
+    for (auto& candidate : candidates) {
+      candidate.first = best[candidate.second];
+      best[candidate.second] = -1.0;
+    }
+    const std::vector<int> given = Nearest(&candidates, max_given);
+    const int s = static_cast<int>(given.size());
+    // One block over the given inliers and the group: [K_CC, B_CG; B_GC, B_GG].
+    rows = given;
+    rows.insert(rows.end(), members.begin(), members.end());
+    const int t = s + b;
+    Eigen::MatrixXd block(t, t);
+    for (int q = 0; q < t; ++q)
+      for (int p = q; p < t; ++p) block(p, q) = block(q, p) = entry(rows[p], rows[q]);
+    block.diagonal().array() += noise;
+    Eigen::MatrixXd residual(b, y.cols());
+    for (int p = 0; p < b; ++p) residual.row(p) = y.row(members[p]);
+    Eigen::MatrixXd covariance = block.bottomRightCorner(b, b);
+    if (s > 0) {
+      const Eigen::LLT<Eigen::MatrixXd> llt(block.topLeftCorner(s, s));
+      Eigen::MatrixXd values(s, y.cols());
+      for (int p = 0; p < s; ++p) values.row(p) = y.row(given[p]);
+      const Eigen::MatrixXd cross = block.topRightCorner(s, b);
+      const Eigen::MatrixXd weights = llt.solve(cross);  // K_CC^-1 B_CG
+      residual.noalias() -= weights.transpose() * values;
+      covariance.noalias() -= cross.transpose() * weights;
+    }
+    const Eigen::LLT<Eigen::MatrixXd> joint(0.5 * (covariance + covariance.transpose()));
+    distance2[g] = joint.info() == Eigen::Success
+                       ? joint.matrixL().solve(residual).squaredNorm()
+                       : std::numeric_limits<double>::quiet_NaN();
+  }
+  return distance2;
+}
+
 RobustStart::RobustStart() : options_(Options()) {}
 
 bool RobustStart::Options::IsValid(std::string* error) const {
@@ -399,6 +540,9 @@ bool RobustStart::Options::IsValid(std::string* error) const {
   if (subsample < 0) return fail("subsample must be >= 0");
   if (block_neighbours < 0) return fail("block_neighbours must be >= 0");
   if (local_scale_neighbours < 0) return fail("local_scale_neighbours must be >= 0");
+  if (group_given < 1) return fail("group_given must be >= 1");
+  for (int id : groups)
+    if (id < 0) return fail("group ids must be non-negative");
   if (!(settled_share >= 0.0 && settled_share < 1.0))
     return fail("settled_share must lie in [0, 1)");
   if (!(step_function_tolerance >= 0.0)) return fail("step_function_tolerance must be >= 0");
@@ -437,7 +581,11 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   const Eigen::MatrixXd& outputs = likelihood->outputs();
   const int n = likelihood->num_samples();
   const double threshold = options_.trim_threshold;
-  const double correction = options_.correct_noise ? 1.0 / TrimmedNormalVariance(threshold) : 1.0;
+  const bool grouped = !options_.groups.empty();
+  if (grouped && static_cast<int>(options_.groups.size()) != n)
+    return finish(false, "groups need one id per sample");
+  const double correction =
+      options_.correct_noise && !grouped ? 1.0 / TrimmedNormalVariance(threshold) : 1.0;
   summary->noise_correction = correction;
 
   // Robust output scales: the signal variance starts at the MAD variance of the outputs, the noise
@@ -460,11 +608,22 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
 
   // The concentration steps run on a seeded subsample above options_.subsample samples.
   const bool subsampled = options_.subsample > 0 && n > options_.subsample;
+  const std::uint64_t subsample_seed = options_.seed ^ 0x9e3779b97f4a7c15ULL;
   const std::vector<int> rows =
-      subsampled ? internal::SeededSubsample(n, options_.subsample,
-                                             options_.seed ^ 0x9e3779b97f4a7c15ULL)
-                 : std::vector<int>();
+      !subsampled ? std::vector<int>()
+      : grouped   ? internal::SeededGroupSubsample(options_.groups, options_.subsample,
+                                                   subsample_seed)
+                  : internal::SeededSubsample(n, options_.subsample, subsample_seed);
   const int size = subsampled ? static_cast<int>(rows.size()) : n;
+  // The groups of the steps' samples and of all samples.
+  std::vector<int> step_groups = options_.groups;
+  if (grouped && subsampled)
+    for (size_t r = 0; r < rows.size(); ++r) step_groups[r] = options_.groups[rows[r]];
+  if (grouped && subsampled) step_groups.resize(rows.size());
+  const std::vector<std::vector<int>> members_steps =
+      grouped ? internal::GroupMembers(step_groups) : std::vector<std::vector<int>>();
+  const std::vector<std::vector<int>> members_all =
+      grouped && subsampled ? internal::GroupMembers(options_.groups) : members_steps;
   summary->samples = size;
   const Eigen::MatrixXd step_inputs = subsampled ? internal::SelectRows(inputs, rows) : inputs;
   const Eigen::MatrixXd step_outputs = subsampled ? internal::SelectRows(outputs, rows) : outputs;
@@ -487,12 +646,22 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   }
   // Residuals of every sample of `target` from the inliers `in`, at `at`: leave one out, and
   // leave the sample's block of nearest inliers out (a cluster of errors hides from the first).
+  // With groups: each group's distance and degrees of freedom instead.
   struct Residuals {
     Eigen::MatrixXd single, block;
+    Eigen::VectorXd group, dof;
+  };
+  auto members_of = [&](Eigen::Index samples) -> const std::vector<std::vector<int>>& {
+    return samples == size ? members_steps : members_all;
   };
   auto residuals = [&](MarginalLikelihood* target, const Kernel& at, const Eigen::VectorXd& in,
                        Residuals* z) {
     if (!target->SetKernel(at, &error)) return false;
+    if (grouped) {
+      z->group = GroupResidualsFromInliers(*target, in, members_of(in.size()),
+                                           options_.group_given, &z->dof);
+      return true;
+    }
     LikelihoodEvaluation evaluation;
     if (!target->Evaluate(in, false, false, &evaluation, &error)) return false;
     z->single = ResidualsFromInliers(*target, in);
@@ -507,11 +676,33 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   const double flag = options_.flag_threshold;
   // The neighbours of the local spread, on the steps' samples and on all samples.
   const int local = options_.local_scale_neighbours;
-  const Eigen::MatrixXi near_steps = NearestNeighbours(step_inputs, local, options.threads);
-  const Eigen::MatrixXi near_all =
-      subsampled ? NearestNeighbours(inputs, local, options.threads) : Eigen::MatrixXi();
+  const Eigen::MatrixXi near_steps =
+      grouped ? Eigen::MatrixXi() : NearestNeighbours(step_inputs, local, options.threads);
+  const Eigen::MatrixXi near_all = subsampled && !grouped
+                                       ? NearestNeighbours(inputs, local, options.threads)
+                                       : Eigen::MatrixXi();
+  // final: the returned flags, whose scores are measured against GroupSpread.
+  auto group_labels = [&](const Residuals& z, const Eigen::VectorXd& in, double cutoff,
+                          Eigen::VectorXd* scores, bool final) {
+    const std::vector<std::vector<int>>& members = members_of(in.size());
+    std::vector<bool> group_in(members.size());
+    for (size_t g = 0; g < members.size(); ++g) group_in[g] = in[members[g].front()] > 0.5;
+    Eigen::VectorXd score = GroupScores(z.group, z.dof, group_in);
+    if (final) score /= GroupSpread(score, flag);
+    const Eigen::VectorXd kept = Trim(score, cutoff, options_.max_trimmed_share);
+    Eigen::VectorXd label(in.size());
+    if (scores) scores->resize(in.size());
+    for (size_t g = 0; g < members.size(); ++g) {
+      for (int i : members[g]) {
+        label[i] = kept[static_cast<Eigen::Index>(g)];
+        if (scores) (*scores)[i] = score[static_cast<Eigen::Index>(g)];
+      }
+    }
+    return label;
+  };
   auto labels = [&](const Residuals& z, const Eigen::VectorXd& in, double cutoff,
                     Eigen::VectorXd* scores = nullptr) {
+    if (grouped) return group_labels(z, in, cutoff, scores, scores != nullptr);
     Eigen::VectorXd score = Scores(z.single, ResidualSpread(z.single, in, threshold));
     // The flags (not the steps' trims, which only choose the samples the kernel is fitted on)
     // against the local spread of the leave-one-out scores: a cluster of errors predicts itself
@@ -662,6 +853,28 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
       restarted = true;
       if (!concentrate()) return finish(false, error);
     }
+  }
+  if (grouped && options_.group_reweight && !summary->fits.empty()) {
+    // The reweighting step: the kernel refitted on every group within the flag threshold. The
+    // steps' fits saw only groups within trim_threshold, and where clean groups have heavier
+    // tails than chi-square that trims clean ones too and shrinks the noise (2,000 navigation
+    // trajectories: w2 0.039 against the oracle's 0.093), which flags more clean groups again.
+    if (!residuals(steps_likelihood, current, in, &z)) return finish(false, error);
+    const Eigen::VectorXd wide = labels(z, in, flag);
+    std::vector<int> kept;
+    for (int i = 0; i < size; ++i)
+      if (wide[i] > 0.5) kept.push_back(i);
+    HyperparameterFit::Summary fit;
+    Kernel fitted = current;
+    if (!fit_on(kept, {current}, &fitted, &fit, &error)) return finish(false, error);
+    summary->fits.push_back(fit);
+    if (fit.cancelled) {
+      summary->cancelled = true;
+      return finish(false, "");
+    }
+    current = fitted;
+    in = wide;
+    converged = false;
   }
   // The final inliers at the final kernel, on all samples. Without a subsample the converged
   // loop has just computed them (otherwise one more residual pass does); with one, a pass at g = 1

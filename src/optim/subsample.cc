@@ -17,6 +17,35 @@ std::vector<int> SeededSubsample(int n, int size, std::uint64_t seed) {
   return order;
 }
 
+std::vector<std::vector<int>> GroupMembers(const std::vector<int>& groups) {
+  std::vector<int> ids = groups;
+  std::sort(ids.begin(), ids.end());
+  ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
+  std::vector<std::vector<int>> members(ids.size());
+  for (size_t i = 0; i < groups.size(); ++i) {
+    const size_t g = static_cast<size_t>(
+        std::lower_bound(ids.begin(), ids.end(), groups[i]) - ids.begin());
+    members[g].push_back(static_cast<int>(i));
+  }
+  return members;
+}
+
+std::vector<int> SeededGroupSubsample(const std::vector<int>& groups, int size,
+                                      std::uint64_t seed) {
+  const std::vector<std::vector<int>> members = GroupMembers(groups);
+  std::vector<int> order(members.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::mt19937_64 rng(seed);
+  std::shuffle(order.begin(), order.end(), rng);
+  std::vector<int> rows;
+  for (int g : order) {
+    if (static_cast<int>(rows.size()) >= size) break;
+    rows.insert(rows.end(), members[g].begin(), members[g].end());
+  }
+  std::sort(rows.begin(), rows.end());
+  return rows;
+}
+
 std::vector<int> HyperparameterSubsample(int n, int size, std::uint64_t seed) {
   return SeededSubsample(n, size, seed ^ 0x5bd1e995u);
 }

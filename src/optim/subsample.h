@@ -23,6 +23,14 @@ std::vector<int> SeededSubsample(int n, int size, std::uint64_t seed);
 /// own, so that the leverage methods and the plain GP of one seed see the same subsample.
 std::vector<int> HyperparameterSubsample(int n, int size, std::uint64_t seed);
 
+/// Whole groups (one id per sample in `groups`) drawn by a shuffle seeded with `seed` until they
+/// hold at least `size` samples: their rows, sorted. A subsample of single samples would cut every
+/// trajectory apart, and a group can only be judged whole.
+std::vector<int> SeededGroupSubsample(const std::vector<int>& groups, int size, std::uint64_t seed);
+
+/// The samples of each group (ids compacted in increasing order), each list increasing.
+std::vector<std::vector<int>> GroupMembers(const std::vector<int>& groups);
+
 /// Rows `rows` of m.
 Eigen::MatrixXd SelectRows(const Eigen::MatrixXd& m, const std::vector<int>& rows);
 

@@ -375,16 +375,24 @@ TEST(LeveragedGP, FullScaleFitFollowsTheDenseFit) {
   // at the sizes that are full-scale (it used to run first and then fail).
   LeveragedGP::Options searching_options = options;
   searching_options.robust_search = true;
+  LeveragedGP searching(start, searching_options);
+  EXPECT_FALSE(searching.Fit(p.inputs, p.outputs, &summary));
+  EXPECT_NE(summary.message.find("full-scale"), std::string::npos) << summary.message;
+  EXPECT_EQ(summary.robust.steps, 0);
+  EXPECT_TRUE(summary.hyperparameters.empty());
+  // Tied leverages need no flip search there: the robust start trims whole groups.
   LeveragedGP::Options grouped_options = options;
   grouped_options.groups.resize(p.inputs.rows());
   for (size_t i = 0; i < grouped_options.groups.size(); ++i) grouped_options.groups[i] = i / 4;
-  for (const LeveragedGP::Options& refused : {searching_options, grouped_options}) {
-    LeveragedGP searching(start, refused);
-    EXPECT_FALSE(searching.Fit(p.inputs, p.outputs, &summary));
-    EXPECT_NE(summary.message.find("full-scale"), std::string::npos) << summary.message;
-    EXPECT_EQ(summary.robust.steps, 0);
-    EXPECT_TRUE(summary.hyperparameters.empty());
+  LeveragedGP grouped(start, grouped_options);
+  ASSERT_TRUE(grouped.Fit(p.inputs, p.outputs, &summary)) << summary.message;
+  EXPECT_GT(summary.robust.steps, 0);
+  int flagged = 0;
+  for (Eigen::Index i = 0; i < p.inputs.rows(); ++i) {
+    EXPECT_EQ(grouped.leverage()[i], grouped.leverage()[i - i % 4]) << "sample " << i;
+    flagged += grouped.leverage()[i] < 0.5;
   }
+  EXPECT_GT(flagged, 0);
 }
 
 }  // namespace

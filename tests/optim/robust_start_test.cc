@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <random>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -195,6 +196,193 @@ TEST(RobustStart, BlockResidualsFromInliersMatchDirectGps) {
       EXPECT_GT(capped, n / 2) << "the cap must bind for most samples";
     }
   }
+}
+
+// The group distance equals its definition: the joint predictive of the group's outputs under the
+// kernel itself from its max_given nearest inliers outside it (largest B to any member, ties to
+// the lower index), among all samples (dense), the members' neighbours in the support (sparse),
+// or each member's max_given + 3 nearest in the scaled inputs (full-scale).
+TEST(RobustStart, GroupResidualsFromInliersMatchDirectGps) {
+  std::mt19937 engine(9);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const int n = 120, size = 3;
+  Eigen::MatrixXd x(n, 2), y(n, 2);
+  for (int i = 0; i < n; ++i) {
+    x(i, 0) = u(engine);
+    x(i, 1) = u(engine);
+    y(i, 0) = std::sin(4.0 * x(i, 0)) + 0.1 * u(engine);
+    y(i, 1) = std::cos(3.0 * x(i, 1)) + (i % 11 == 0 ? 3.0 : 0.0);
+  }
+  Eigen::VectorXd g = Eigen::VectorXd::Ones(n);
+  for (int i = 0; i < n; i += 7) g[i] = 0.0;
+  std::vector<std::vector<int>> groups;
+  for (int i = 0; i < n; i += size) groups.push_back({i, i + 1, i + 2});
+  LikelihoodOptions full_scale;
+  full_scale.solver = SolverType::kFullScale;
+  full_scale.full_scale.inducing_points = 20;
+  full_scale.full_scale.taper_neighbours = 25;
+  LikelihoodOptions dense, sparse;
+  dense.solver = SolverType::kDense;
+  sparse.solver = SolverType::kCholmod;
+  struct Case {
+    Kernel kernel;
+    LikelihoodOptions options;
+    int max_given;
+  };
+  const std::vector<Case> cases = {
+      {Kernel::SquaredExponential(1.0, 0.04, 0.01), dense, 1000},
+      {Kernel::SquaredExponential(1.0, 0.04, 0.01), dense, 10},
+      {Kernel::Wendland(1.0, 0.35, 0.01), sparse, 1000},
+      {Kernel::Wendland(1.0, 0.35, 0.01), sparse, 10},
+      {Kernel::SquaredExponential(1.0, 0.04, 0.01), full_scale, 12}};
+  for (const Case& c : cases) {
+    MarginalLikelihood likelihood(x, y, c.kernel, Modulation::kSmooth, c.options);
+    SCOPED_TRACE(std::string(likelihood.solver_name()) + " max_given " +
+                 std::to_string(c.max_given));
+    const Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor> points = x;
+    auto entry = [&](int a, int b) {
+      return c.kernel.Evaluate(points.row(a).data(), points.row(b).data(), 2);
+    };
+    auto near = [&](int a, int b) {
+      if (likelihood.is_dense()) return true;
+      if (likelihood.is_sparse()) return entry(a, b) > 0.0;
+      std::vector<std::pair<double, int>> by_distance;
+      for (int j = 0; j < n; ++j)
+        if (j != a) by_distance.emplace_back((x.row(a) - x.row(j)).squaredNorm(), j);
+      std::sort(by_distance.begin(), by_distance.end());
+      for (int r = 0; r < c.max_given + size; ++r)
+        if (by_distance[r].second == b) return true;
+      return false;
+    };
+    Eigen::VectorXd dof;
+    const Eigen::VectorXd d2 = GroupResidualsFromInliers(likelihood, g, groups, c.max_given, &dof);
+    ASSERT_EQ(d2.size(), static_cast<Eigen::Index>(groups.size()));
+    int capped = 0;
+    for (size_t k = 0; k < groups.size(); ++k) {
+      const std::vector<int>& members = groups[k];
+      std::vector<std::pair<double, int>> others;
+      for (int j = 0; j < n; ++j) {
+        if (g[j] < 0.5 || std::find(members.begin(), members.end(), j) != members.end()) continue;
+        double best = -1.0;
+        for (int i : members)
+          if (near(i, j)) best = std::max(best, entry(i, j));
+        if (best >= 0.0) others.emplace_back(best, j);
+      }
+      std::sort(others.begin(), others.end(), [](const auto& a, const auto& b) {
+        return a.first > b.first || (a.first == b.first && a.second < b.second);
+      });
+      if (static_cast<int>(others.size()) > c.max_given) {
+        others.resize(c.max_given);
+        ++capped;
+      }
+      const int s = static_cast<int>(others.size());
+      Eigen::MatrixXd K(s, s), cross(s, size), prior(size, size);
+      for (int a = 0; a < s; ++a) {
+        for (int b = 0; b < s; ++b) K(a, b) = entry(others[a].second, others[b].second);
+        K(a, a) += c.kernel.noise_variance();
+        for (int q = 0; q < size; ++q) cross(a, q) = entry(others[a].second, members[q]);
+      }
+      for (int p = 0; p < size; ++p)
+        for (int q = 0; q < size; ++q) prior(p, q) = entry(members[p], members[q]);
+      prior.diagonal().array() += c.kernel.noise_variance();
+      Eigen::MatrixXd values(s, 2), own(size, 2);
+      for (int a = 0; a < s; ++a) values.row(a) = likelihood.outputs().row(others[a].second);
+      for (int p = 0; p < size; ++p) own.row(p) = likelihood.outputs().row(members[p]);
+      const Eigen::MatrixXd solved = K.ldlt().solve(cross);
+      const Eigen::MatrixXd residual = own - solved.transpose() * values;
+      const Eigen::MatrixXd covariance = prior - cross.transpose() * solved;
+      const double expected = (residual.transpose() * covariance.ldlt().solve(residual)).trace();
+      EXPECT_NEAR(d2[k], expected, 1e-7 * (1.0 + expected)) << "group " << k;
+      EXPECT_EQ(dof[k], 2.0 * size);
+    }
+    if (c.max_given < 100) {
+      EXPECT_GT(capped, 0) << "the cap must bind";
+    }
+  }
+}
+
+// At the generating kernel, conditioned on all other samples, a group's distance is chi-square
+// with its size times the outputs degrees of freedom: 150 groups of 4, mean 4 (its standard error
+// 0.23).
+TEST(RobustStart, GroupDistancesAreChiSquareAtTheTrueKernel) {
+  const int n = 600, size = 4;
+  const Kernel kernel = Kernel::SquaredExponential(1.0, 0.02, 0.01);
+  std::mt19937_64 rng(4);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  Eigen::MatrixXd x(n, 2), z(n, 1);
+  for (int i = 0; i < n; ++i) {
+    x(i, 0) = unit(rng);
+    x(i, 1) = unit(rng);
+    z(i, 0) = normal(rng);
+  }
+  LikelihoodOptions options;
+  options.solver = SolverType::kDense;
+  MarginalLikelihood prior(x, z, kernel, Modulation::kSmooth, options);
+  Eigen::MatrixXd K = prior.kernel_matrix().dense_base();
+  K.diagonal().array() += kernel.noise_variance();
+  const Eigen::MatrixXd y = Eigen::LLT<Eigen::MatrixXd>(K).matrixL() * z;
+  MarginalLikelihood likelihood(x, y, kernel, Modulation::kSmooth, options);
+  std::vector<std::vector<int>> groups;
+  for (int i = 0; i < n; i += size) groups.push_back({i, i + 1, i + 2, i + 3});
+  const Eigen::VectorXd d2 =
+      GroupResidualsFromInliers(likelihood, Eigen::VectorXd::Ones(n), groups, n);
+  EXPECT_NEAR(d2.mean(), 4.0, 0.8);
+}
+
+// Trajectory-like groups (5 samples along a short segment) of which 15 of 150 read 3 noise
+// standard deviations high throughout: no single sample stands out, the group does. With the
+// groups the robust start flags most bad groups and few good ones; per sample it flags few.
+TEST(RobustStart, GroupsAddUpTheirEvidence) {
+  const int count = 150, size = 5;
+  std::mt19937_64 rng(12);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  Eigen::MatrixXd x(count * size, 2), y(count * size, 2);
+  std::vector<int> ids(count * size);
+  std::vector<bool> bad(count, false);
+  for (int g = 0; g < count; ++g) {
+    bad[g] = g % 10 == 3;
+    const double x0 = unit(rng), y0 = unit(rng), heading = 6.283 * unit(rng);
+    for (int k = 0; k < size; ++k) {
+      const int i = g * size + k;
+      ids[i] = g;
+      x(i, 0) = x0 + 0.02 * k * std::cos(heading);
+      x(i, 1) = y0 + 0.02 * k * std::sin(heading);
+      for (int o = 0; o < 2; ++o) {
+        y(i, o) = std::sin(3.0 * x(i, 0) + o) * std::cos(2.0 * x(i, 1)) + 0.1 * normal(rng) +
+                  (bad[g] ? 0.3 : 0.0);
+      }
+    }
+  }
+  auto flags = [&](bool grouped, int* bad_flagged, int* good_flagged) {
+    RobustStart::Options options;
+    if (grouped) options.groups = ids;
+    Kernel kernel = Kernel::SquaredExponential(1.0, 0.05, 0.1);
+    LikelihoodOptions likelihood_options;
+    likelihood_options.threads = 1;
+    MarginalLikelihood likelihood(x, y, kernel, Modulation::kSmooth, likelihood_options);
+    Eigen::VectorXd inlier;
+    RobustStart::Summary summary;
+    ASSERT_TRUE(RobustStart(options).Fit(&likelihood, likelihood_options, &kernel, &inlier,
+                                         &summary))
+        << summary.message;
+    *bad_flagged = *good_flagged = 0;
+    for (int g = 0; g < count; ++g) {
+      int out = 0;
+      for (int k = 0; k < size; ++k) out += inlier[g * size + k] < 0.5;
+      if (grouped) {
+        EXPECT_TRUE(out == 0 || out == size) << "group " << g << " split";
+      }
+      if (out > 0) ++(bad[g] ? *bad_flagged : *good_flagged);
+    }
+  };
+  int bad_flagged = 0, good_flagged = 0;
+  flags(true, &bad_flagged, &good_flagged);
+  EXPECT_GE(bad_flagged, 12);
+  EXPECT_LE(good_flagged, 3);
+  flags(false, &bad_flagged, &good_flagged);
+  EXPECT_LE(bad_flagged, 6);
 }
 
 // A smooth field sampled at n sensors with noise sd 0.1 (variance 0.01).

@@ -88,7 +88,9 @@ class LEVGP_EXPORT RobustFit {
     /// swamps clean data).
     bool robust_start = true;
     /// With robust_start and kBinary: take the robust start's flags as the leverages (false), or
-    /// refine them by the binary flip search (true). Tied leverages (groups) always search. The
+    /// refine them by the binary flip search (true). With groups the robust start trims whole
+    /// groups, and the tied flip search refines its flags, except on the full-scale model (no
+    /// flip search), where they are the result. The
     /// search optimises the paper's objective, which models the flagged samples as a second GP of
     /// the same kernel; with independent gross errors (spikes, a sensor reading low) that model
     /// pulls errors back into the inliers: on the synthetic battery at 20 % spikes the search

@@ -105,6 +105,20 @@ class LEVGP_EXPORT RobustStart {
     /// `levgp fit --kernel auto` compares SE with the Matern kernels (nu = 1/2, 3/2, 5/2): the SE
     /// kernel is too smooth for rough real fields (Walker Lake: docs/experiments.md).
     std::vector<Kernel> kernel_candidates;
+    /// Samples that are good or bad together (the samples of one demonstrated trajectory): one
+    /// non-negative id per sample, or empty. With groups the steps trim, and the labels flag,
+    /// whole groups by GroupResidualsFromInliers: the distance of a group from its predictive
+    /// given the inliers outside it, rescaled by its median over the inlier groups and turned
+    /// into a normal score (Wilson-Hilferty), one-sided, against the same thresholds. The
+    /// subsample is of whole groups; block residuals and the local spread are not used (the
+    /// group is its own block), and the noise is not corrected (trimming at 2.5 removes 0.6 %
+    /// of clean groups, not the tails of every group's residuals).
+    std::vector<int> groups;
+    /// With groups: once the steps settle, refit the kernel on every group within flag_threshold
+    /// (the reweighting step of trimmed estimators), and flag from those groups at that kernel.
+    bool group_reweight = true;
+    /// Inliers the groups' predictive conditions on (GroupResidualsFromInliers' max_given).
+    int group_given = 150;
     /// Polled between steps and inside the fits; true stops (Summary::cancelled).
     std::function<bool()> should_stop;
     /// Called at the start of every step with the step, the samples it trims and the seconds so
@@ -126,7 +140,8 @@ class LEVGP_EXPORT RobustStart {
     int flagged = 0;         ///< Samples flagged in *inlier (on all samples).
     double noise_correction = 1.0;  ///< The factor the noise variance was multiplied by.
     /// Per sample (n): its residual from the final inliers in robust standard deviations (root mean
-    /// square over outputs), the score compared with flag_threshold; larger is more suspect.
+    /// square over outputs), the score compared with flag_threshold; larger is more suspect. With
+    /// groups, its group's normal score.
     Eigen::VectorXd scores;
     double seconds = 0.0;
     std::vector<HyperparameterFit::Summary> fits;
@@ -175,6 +190,20 @@ LEVGP_EXPORT Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& like
 LEVGP_EXPORT Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
                                                        const Eigen::VectorXd& leverage,
                                                        int neighbours, int max_given = 150);
+
+/// For every group of samples (lists of rows, e.g. the samples of one trajectory): the squared
+/// Mahalanobis distance of the group's outputs from their joint GP predictive given the inliers
+/// S = {leverage > 0.5} outside the group, summed over the outputs; *dof (optional) gets its
+/// degrees of freedom, the group's size times the outputs (a chi-square's under the right
+/// kernel). The predictive conditions on the group's `max_given` nearest inliers (largest B to
+/// any member; on the sparse and full-scale paths among the members' neighbours in the support),
+/// which never makes it more confident than conditioning on all of S. Groups are judged whole, so
+/// a trajectory whose every sample is a little off (a novice) adds up its evidence. Needs the
+/// kernel set in *likelihood, not an evaluation.
+LEVGP_EXPORT Eigen::VectorXd GroupResidualsFromInliers(
+    const MarginalLikelihood& likelihood, const Eigen::VectorXd& leverage,
+    const std::vector<std::vector<int>>& groups, int max_given = 150,
+    Eigen::VectorXd* dof = nullptr);
 
 }  // namespace levgp
 
