@@ -126,12 +126,12 @@ std::vector<std::string> LearnerNames() {
 std::unique_ptr<Learner> MakeLearner(const std::string& name, const LearnerOptions& options,
                                      std::string* error) {
   if (name == "RLfD-bin") {
-    // The library default. Groups are not passed (the flip search ties them since issue 10, but the
-    // navigation experiment's published figures were measured without).
+    // The library default, with leverages tied per group (trajectory): the robust start trims and
+    // flags whole trajectories, and the tied flip search refines them where there is one.
     LeveragedGP::Options gp_options = BaseOptions(options);
     gp_options.method = FitMethod::kBinary;
     if (options.lambda > 0.0) gp_options.binary.lambda = options.lambda;
-    return std::make_unique<LeveragedLearner>(name, options, gp_options, /*ties_groups=*/false);
+    return std::make_unique<LeveragedLearner>(name, options, gp_options, /*ties_groups=*/true);
   }
   if (name == "RLfD-l1") return MakeProximal(name, Regularizer::kL1, options);
   if (name == "RLfD-l2") return MakeProximal(name, Regularizer::kL2, options);
