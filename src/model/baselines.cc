@@ -646,6 +646,7 @@ class RelevancePursuitLearner : public Learner {
     LikelihoodOptions likelihood;
     likelihood.threads = options_.threads;
     likelihood.seed = options_.seed;
+    likelihood.full_scale = options_.full_scale;
     return likelihood;
   }
 
@@ -698,6 +699,7 @@ bool PlainGp::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
   LikelihoodOptions likelihood_options;
   likelihood_options.threads = options.threads;
   likelihood_options.seed = options.seed;
+  likelihood_options.full_scale = options.full_scale;
   Kernel kernel = options.hyperparameters;
   if (options.fit_hyperparameters)
     kernel = warm_start ? *warm_start : LearnerStartKernel(options, inputs, centred);

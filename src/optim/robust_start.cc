@@ -122,12 +122,22 @@ Eigen::VectorXd GroupScores(const Eigen::VectorXd& d2, const Eigen::VectorXd& do
 // Over all groups below the flag threshold, not over the steps' inliers: those were trimmed at
 // trim_threshold, which cuts the very tail being measured.
 double GroupSpread(const Eigen::VectorXd& z, double below) {
+  // A fixed point: the spread of the groups within `below` spreads, so that a heavier tail
+  // widens the window it is measured in (a few iterations settle it).
+  double spread = 1.0;
   std::vector<double> kept;
-  for (Eigen::Index g = 0; g < z.size(); ++g)
-    if (z[g] <= below) kept.push_back(z[g]);
-  if (kept.size() < 2) return 1.0;
-  const Eigen::Map<const Eigen::VectorXd> values(kept.data(), static_cast<Eigen::Index>(kept.size()));
-  return std::max(1.0, RobustStandardDeviation(values));
+  for (int iteration = 0; iteration < 10; ++iteration) {
+    kept.clear();
+    for (Eigen::Index g = 0; g < z.size(); ++g)
+      if (z[g] <= below * spread) kept.push_back(z[g]);
+    if (kept.size() < 2) return spread;
+    const Eigen::Map<const Eigen::VectorXd> values(kept.data(),
+                                                   static_cast<Eigen::Index>(kept.size()));
+    const double next = std::max(1.0, RobustStandardDeviation(values));
+    if (std::abs(next - spread) < 1e-3 * spread) return next;
+    spread = next;
+  }
+  return spread;
 }
 
 // The spread of the standardised residuals of the current inliers, robustly: their MAD-based
@@ -878,17 +888,31 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   }
   // The final inliers at the final kernel, on all samples. Without a subsample the converged
   // loop has just computed them (otherwise one more residual pass does); with one, a pass at g = 1
-  // and one from its inliers, so that a cluster of outliers that hid each other at g = 1 shows in the second.
+  // and one from its inliers, so that a cluster of outliers that hid each other at g = 1 shows in
+  // the second.
   Eigen::VectorXd final_in;
   if (!subsampled) {
     if (!converged && !residuals(likelihood, current, in, &z)) return finish(false, error);
     final_in = labels(z, in, flag, &summary->scores);
   } else {
-    const Eigen::VectorXd all = Eigen::VectorXd::Ones(n);
-    if (!residuals(likelihood, current, all, &z)) return finish(false, error);
-    const Eigen::VectorXd first = labels(z, all, threshold);
-    if (!residuals(likelihood, current, first, &z)) return finish(false, error);
-    final_in = labels(z, first, flag, &summary->scores);
+    // With groups, concentration passes at the final kernel until the inliers settle: group
+    // passes are cheap (2 s on 10,000 samples), and at 30 % outlier trajectories from one other
+    // map those kept by the first pass predict each other (recall 0.35 after one pass).
+    Eigen::VectorXd kept = Eigen::VectorXd::Ones(n);
+    if (!residuals(likelihood, current, kept, &z)) return finish(false, error);
+    const int passes = grouped ? options_.max_steps : 1;
+    for (int pass = 0; pass < passes; ++pass) {
+      if (options_.should_stop && options_.should_stop()) {
+        summary->cancelled = true;
+        return finish(false, "");
+      }
+      const Eigen::VectorXd next = labels(z, kept, threshold);
+      const int changed = static_cast<int>((next - kept).cwiseAbs().sum());
+      kept = next;
+      if (!residuals(likelihood, current, kept, &z)) return finish(false, error);
+      if (pass > 0 && changed <= std::max(1.0, options_.settled_share * n)) break;
+    }
+    final_in = labels(z, kept, flag, &summary->scores);
   }
   if (!likelihood->SetKernel(current, &error)) return finish(false, error);
   *kernel = current;

@@ -13,6 +13,7 @@
 #include <Eigen/Core>
 
 #include "levgp/kernels/kernel.h"
+#include "levgp/kernels/kernel_matrix.h"
 
 namespace levgp {
 
@@ -51,6 +52,10 @@ struct LEVGP_EXPORT LearnerOptions {
   int knn_max_k = 20;
   /// Student-t degrees of freedom of LfD-RGP.
   double student_t_dof = 4.0;
+  /// The full-scale model above 5,000 samples (every GP-based method). The library's default
+  /// suits 2-D fields; the navigation experiment widens the taper for its 4-D policy features
+  /// (docs/experiments.md).
+  FullScaleOptions full_scale;
   /// OpenMP threads inside one learner (experiments parallelise over runs instead).
   int threads = 1;
   std::uint64_t seed = 1;
