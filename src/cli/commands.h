@@ -192,6 +192,7 @@ struct ExperimentArgs {
   std::string kernel = "auto";
   bool fixed_hyper = false;
   bool isotropic = false;  ///< navigation: no ARD (NavigationExperimentOptions::ard = false).
+  double taper_neighbours = 0.0;  ///< navigation: full-scale taper (0: the library's default).
   /// navigation: comma-separated DemonstrationFault names; empty: other-map.
   std::string outlier_kinds;
   std::string datasets_dir = "datasets";

@@ -175,8 +175,12 @@ int RunExperiment(const ExperimentArgs& args) {
     std::printf("wrote %s\n", args.export_example.c_str());
     return kExitSuccess;
   }
-  if ((args.isotropic || !args.outlier_kinds.empty()) && args.kind != "navigation")
-    return Fail(kExitUsage, "--isotropic and --outlier-kinds apply to the navigation experiment only");
+  if ((args.isotropic || !args.outlier_kinds.empty() || args.taper_neighbours > 0.0) &&
+      args.kind != "navigation") {
+    return Fail(kExitUsage,
+                "--isotropic, --outlier-kinds and --taper-neighbours apply to the navigation "
+                "experiment only");
+  }
   if (args.kind == "robustness") return RunRobustness(args);
   if (args.kind != "field" && args.kind != "navigation")
     return Fail(kExitUsage, "experiment must be 'field', 'navigation' or 'robustness', got '" +
@@ -188,8 +192,8 @@ int RunExperiment(const ExperimentArgs& args) {
   if (!args.outlier_rates.empty() && !ParseRates(args.outlier_rates, &rates, &error))
     return Fail(kExitUsage, error);
   if (!ParseMethods(args.methods, &methods, &error)) return Fail(kExitUsage, error);
-  if (!PrepareOutDir(args.out, &error)) return Fail(kExitUsage, error);
 
+  // The --out directory is made only once the options hold: a refused command leaves nothing.
   if (args.kind == "field") {
     FieldExperimentOptions options;
     if (args.runs > 0) options.runs = args.runs;
@@ -206,6 +210,7 @@ int RunExperiment(const ExperimentArgs& args) {
     if (!args.real.empty() && !FromString(args.real, &options.real))
       return Fail(kExitUsage, "--real must be walker, jura or meuse, got '" + args.real + "'");
     if (!options.IsValid(&error)) return Fail(kExitUsage, error);
+    if (!PrepareOutDir(args.out, &error)) return Fail(kExitUsage, error);
     FieldExperimentResult result;
     if (!RunFieldExperiment(options, &result, &error)) return Fail(kExitFailure, error);
     for (const std::string& note : result.notes) Warn(note);
@@ -224,6 +229,7 @@ int RunExperiment(const ExperimentArgs& args) {
   options.out_dir = args.out;
   options.progress = !args.quiet;
   options.ard = !args.isotropic;
+  if (args.taper_neighbours > 0.0) options.full_scale.taper_neighbours = args.taper_neighbours;
   if (!args.outlier_kinds.empty()) {
     options.problem.outlier_kinds.clear();
     for (const std::string& item : SplitList(args.outlier_kinds)) {
@@ -238,6 +244,7 @@ int RunExperiment(const ExperimentArgs& args) {
   }
   if (!args.real.empty()) return Fail(kExitUsage, "--real applies to the field experiment only");
   if (!options.IsValid(&error)) return Fail(kExitUsage, error);
+  if (!PrepareOutDir(args.out, &error)) return Fail(kExitUsage, error);
   NavigationExperimentResult result;
   if (!RunNavigationExperiment(options, &result, &error)) return Fail(kExitFailure, error);
   for (const std::string& note : result.notes) Warn(note);

@@ -193,6 +193,10 @@ int Run(int argc, char** argv) {
   experiment_command->add_flag("--isotropic", experiment.isotropic,
                                "Navigation: one length scale for all policy features instead of "
                                "ARD (the set-up of the first navigation tables)");
+  experiment_command->add_option("--taper-neighbours", experiment.taper_neighbours,
+                                 "Navigation: mean neighbours in the full-scale model's taper above "
+                                 "5,000 samples (default 400; the library's 50 suits 2-D fields)")
+      ->check(CLI::NonNegativeNumber);
   experiment_command->add_option("--datasets-dir", experiment.datasets_dir,
                                  "Directory of the real data sets")
       ->capture_default_str();

@@ -277,6 +277,7 @@ bool NavigationExperimentOptions::IsValid(std::string* error) const {
     *error = "navigation problem options out of range";
     return false;
   }
+  if (!full_scale.IsValid(error)) return false;
   const std::vector<std::string> known = LearnerNames();
   for (const std::string& method : methods) {
     if (std::find(known.begin(), known.end(), method) == known.end()) {
@@ -496,6 +497,7 @@ bool RunNavigationExperiment(const NavigationExperimentOptions& options,
   LearnerOptions learner_options;
   learner_options.threads = 1;
   learner_options.ard = options.ard;
+  learner_options.full_scale = options.full_scale;
   const auto task = [&](int t) {
     const int rate_index = t / options.runs, run = t % options.runs;
     const std::uint64_t seed = RunSeed(options.seed, rate_index, run);

@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <random>
 #include <sstream>
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -94,6 +95,17 @@ TEST_F(CliTest, UnknownFlagAndMissingCommand) {
       "evaluate --data d.csv --inputs x1 --outputs y --kernel matern "
       "--hyper g2=1,l2=1,w2=1 --report r.json",
       "--kernel");
+}
+
+// The navigation experiment's taper: refused elsewhere, and below one neighbour, before any run.
+TEST_F(CliTest, ExperimentTaperIsCheckedBeforeAnyRun) {
+  ExpectUsageError("experiment field --runs 1 --taper-neighbours 100", "--taper-neighbours");
+  const std::string out = Path("taper_out");
+  const RunResult result = Run("experiment navigation --runs 1 --n 50 --outlier-rates 0 "
+                               "--methods LfD-kNN --quiet --taper-neighbours 0.5 --out '" + out + "'");
+  EXPECT_NE(result.code, 0);
+  EXPECT_NE(result.err.find("taper_neighbours"), std::string::npos) << result.err;
+  EXPECT_FALSE(std::filesystem::exists(out));
 }
 
 TEST_F(CliTest, HelpExitsZero) {

@@ -29,6 +29,7 @@
 
 #include "levgp/experiments/field.h"
 #include "levgp/experiments/field_experiment.h"
+#include "levgp/kernels/kernel_matrix.h"
 
 namespace levgp {
 
@@ -135,6 +136,13 @@ LEVGP_EXPORT NavigationProblem MakeNavigationProblem(const NavigationOptions& op
 /// Policy inputs from states: (x, y, cos heading, sin heading).
 LEVGP_EXPORT Eigen::MatrixXd PolicyFeatures(const Eigen::MatrixXd& states);
 
+/// The navigation experiment's full-scale model: the library's, with a taper of 400 neighbours.
+inline FullScaleOptions NavigationFullScale() {
+  FullScaleOptions options;
+  options.taper_neighbours = 400.0;
+  return options;
+}
+
 struct LEVGP_EXPORT NavigationExperimentOptions {
   int runs = 30;
   std::vector<double> outlier_rates = {0.0, 0.05, 0.10, 0.20, 0.30, 0.40};
@@ -151,6 +159,12 @@ struct LEVGP_EXPORT NavigationExperimentOptions {
   /// trajectories and 0 % outliers the oracle's return rose from 43 % to 64 % of the expert's
   /// (20 runs, docs/experiments.md); false gives the isotropic set-up of the first tables.
   bool ard = true;
+  /// The full-scale model of every GP method above 5,000 samples (LearnerOptions::full_scale).
+  /// Its taper holds 400 neighbours, not the library's 50 (chosen on 2-D fields): in the 4-D
+  /// policy features 50 neighbours cover less than one length scale, and the oracle at 2,000
+  /// trajectories rose from 76 % to 88 % of the expert's return (4 runs, paired +0.69 +- 0.09;
+  /// docs/experiments.md). `levgp experiment --taper-neighbours` changes it.
+  FullScaleOptions full_scale = NavigationFullScale();
   bool progress = true;
 
   bool IsValid(std::string* error) const;
