@@ -103,7 +103,8 @@ Eigen::VectorXd GroupScores(const Eigen::VectorXd& d2, const Eigen::VectorXd& do
   auto shrink = [](double k) { return 1.0 - 2.0 / (9.0 * k); };
   std::vector<double> ratios;
   for (Eigen::Index g = 0; g < d2.size(); ++g)
-    if (inlier[g] && std::isfinite(d2[g])) ratios.push_back(d2[g] / (dof[g] * std::pow(shrink(dof[g]), 3)));
+    if (inlier[g] && std::isfinite(d2[g]))
+      ratios.push_back(d2[g] / (dof[g] * std::pow(shrink(dof[g]), 3)));
   double scale = ratios.empty() ? 1.0 : Median(ratios);
   if (!(scale > 0.0) || !std::isfinite(scale)) scale = 1.0;
   Eigen::VectorXd z(d2.size());
@@ -116,14 +117,12 @@ Eigen::VectorXd GroupScores(const Eigen::VectorXd& d2, const Eigen::VectorXd& do
   return z;
 }
 
-// The robust spread of the group scores z at or below `below` where it exceeds 1 (else 1): real
-// groups' distances have heavier tails than chi-square (2,000 clean navigation trajectories: a
-// spread of 1.76, and 5 % beyond z = 3.96), so that the flags would take the clean tail wholesale.
-// Over all groups below the flag threshold, not over the steps' inliers: those were trimmed at
-// trim_threshold, which cuts the very tail being measured.
+// The robust spread (at least 1) of the group scores z within `below` spreads: a fixed point, so
+// that a heavier tail widens the window it is measured in. Real groups' distances have heavier
+// tails than chi-square (2,000 clean navigation trajectories: a spread of 1.76, and 5 % beyond
+// z = 3.96), and the flags would otherwise take the clean tail wholesale. Over all groups, not
+// the steps' inliers: those were trimmed at trim_threshold, which cuts the very tail measured.
 double GroupSpread(const Eigen::VectorXd& z, double below) {
-  // A fixed point: the spread of the groups within `below` spreads, so that a heavier tail
-  // widens the window it is measured in (a few iterations settle it).
   double spread = 1.0;
   std::vector<double> kept;
   for (int iteration = 0; iteration < 10; ++iteration) {
@@ -626,10 +625,12 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
                   : internal::SeededSubsample(n, options_.subsample, subsample_seed);
   const int size = subsampled ? static_cast<int>(rows.size()) : n;
   // The groups of the steps' samples and of all samples.
-  std::vector<int> step_groups = options_.groups;
-  if (grouped && subsampled)
-    for (size_t r = 0; r < rows.size(); ++r) step_groups[r] = options_.groups[rows[r]];
-  if (grouped && subsampled) step_groups.resize(rows.size());
+  std::vector<int> step_groups;
+  if (grouped && subsampled) {
+    for (int row : rows) step_groups.push_back(options_.groups[row]);
+  } else if (grouped) {
+    step_groups = options_.groups;
+  }
   const std::vector<std::vector<int>> members_steps =
       grouped ? internal::GroupMembers(step_groups) : std::vector<std::vector<int>>();
   const std::vector<std::vector<int>> members_all =

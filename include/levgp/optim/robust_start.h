@@ -109,10 +109,14 @@ class LEVGP_EXPORT RobustStart {
     /// non-negative id per sample, or empty. With groups the steps trim, and the labels flag,
     /// whole groups by GroupResidualsFromInliers: the distance of a group from its predictive
     /// given the inliers outside it, rescaled by its median over the inlier groups and turned
-    /// into a normal score (Wilson-Hilferty), one-sided, against the same thresholds. The
-    /// subsample is of whole groups; block residuals and the local spread are not used (the
-    /// group is its own block), and the noise is not corrected (trimming at 2.5 removes 0.6 %
-    /// of clean groups, not the tails of every group's residuals).
+    /// into a normal score (Wilson-Hilferty), one-sided, against the same thresholds; the flags
+    /// measure it against the scores' own robust spread (clean trajectories have heavier tails
+    /// than chi-square). The subsample is of whole groups; after the steps the kernel is refitted
+    /// on every group within flag_threshold (group_reweight), and concentration passes on all
+    /// samples at that kernel settle the inliers. Block residuals and the local spread are not
+    /// used (the group is its own block), and the noise is not corrected (trimming whole groups
+    /// does not cut the tails of every group's residuals). docs/experiments.md, "Trajectories as
+    /// units".
     std::vector<int> groups;
     /// With groups: once the steps settle, refit the kernel on every group within flag_threshold
     /// (the reweighting step of trimmed estimators), and flag from those groups at that kernel.
