@@ -553,7 +553,8 @@ class RelevancePursuitLearner : public Learner {
       if (static_cast<int>(inliers.size()) == n) break;
       Kernel refit = kernel_;
       MarginalLikelihood likelihood(SelectRows(inputs, inliers), SelectRows(centred_, inliers),
-                                    kernel_, Modulation::kSmooth, LikelihoodOptionsFor());
+                                    kernel_, Modulation::kSmooth,
+                                    LearnerLikelihoodOptions(options_));
       HyperparameterFit::Summary summary;
       if (!HyperparameterFit().Fit(&likelihood, Eigen::VectorXd::Ones(inliers.size()), &refit,
                                    &summary))
@@ -642,14 +643,6 @@ class RelevancePursuitLearner : public Learner {
     return true;
   }
 
-  LikelihoodOptions LikelihoodOptionsFor() const {
-    LikelihoodOptions likelihood;
-    likelihood.threads = options_.threads;
-    likelihood.seed = options_.seed;
-    likelihood.full_scale = options_.full_scale;
-    return likelihood;
-  }
-
   LearnerOptions options_;
   Kernel kernel_;
   bool fitted_ = false;
@@ -696,10 +689,7 @@ bool PlainGp::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
   offset_ = MedianOffset(outputs);
   const Eigen::MatrixXd centred = outputs.rowwise() - offset_;
   const int n = static_cast<int>(inputs.rows());
-  LikelihoodOptions likelihood_options;
-  likelihood_options.threads = options.threads;
-  likelihood_options.seed = options.seed;
-  likelihood_options.full_scale = options.full_scale;
+  const LikelihoodOptions likelihood_options = LearnerLikelihoodOptions(options);
   Kernel kernel = options.hyperparameters;
   if (options.fit_hyperparameters)
     kernel = warm_start ? *warm_start : LearnerStartKernel(options, inputs, centred);
@@ -791,6 +781,14 @@ std::unique_ptr<Learner> MakeTrimmingLearner(const LearnerOptions& options) {
 }
 std::unique_ptr<Learner> MakeRelevancePursuitLearner(const LearnerOptions& options) {
   return std::make_unique<RelevancePursuitLearner>(options);
+}
+
+LikelihoodOptions LearnerLikelihoodOptions(const LearnerOptions& options) {
+  LikelihoodOptions likelihood;
+  likelihood.threads = options.threads;
+  likelihood.seed = options.seed;
+  likelihood.full_scale = options.full_scale;
+  return likelihood;
 }
 
 Kernel LearnerStartKernel(const LearnerOptions& options, const Eigen::MatrixXd& inputs,

@@ -27,6 +27,10 @@ bool CheckTrainingData(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& out
 Kernel LearnerStartKernel(const LearnerOptions& options, const Eigen::MatrixXd& inputs,
                           const Eigen::MatrixXd& outputs);
 
+/// The likelihood options every learner's GPs take from its LearnerOptions: threads, seed and the
+/// full-scale model.
+LikelihoodOptions LearnerLikelihoodOptions(const LearnerOptions& options);
+
 /// A zero-mean GP (all leverages 1) on median-centred outputs, hyperparameters fitted by
 /// HyperparameterFit at g = 1 when options.fit_hyperparameters (from `warm_start` if given, else
 /// InitialKernel), otherwise options.hyperparameters as given.

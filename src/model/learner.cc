@@ -99,9 +99,7 @@ class PlainGpLearner : public Learner {
 
 LeveragedGP::Options BaseOptions(const LearnerOptions& options) {
   LeveragedGP::Options gp_options;
-  gp_options.likelihood.threads = options.threads;
-  gp_options.likelihood.seed = options.seed;
-  gp_options.likelihood.full_scale = options.full_scale;
+  gp_options.likelihood = internal::LearnerLikelihoodOptions(options);
   gp_options.seed = options.seed;
   gp_options.fit_hyperparameters = options.fit_hyperparameters;
   return gp_options;
