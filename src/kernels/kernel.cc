@@ -317,4 +317,11 @@ void Kernel::GradientGivenValue(const double* x, const double* y, int d, double 
   }
 }
 
+Eigen::MatrixXd ScaledInputs(const Eigen::MatrixXd& inputs, const Kernel& kernel) {
+  Eigen::MatrixXd scaled = inputs;
+  for (size_t c = 0; c < kernel.input_scales().size(); ++c)
+    scaled.col(static_cast<Eigen::Index>(c)) /= kernel.input_scales()[c];
+  return scaled;
+}
+
 }  // namespace levgp

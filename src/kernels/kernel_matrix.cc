@@ -28,13 +28,6 @@ bool SamePattern(const SparseMatrix& a, const SparseMatrix& b) {
   return true;
 }
 
-Eigen::MatrixXd ScaledInputs(const Eigen::MatrixXd& inputs, const Kernel& kernel) {
-  Eigen::MatrixXd scaled = inputs;
-  for (size_t c = 0; c < kernel.input_scales().size(); ++c)
-    scaled.col(static_cast<Eigen::Index>(c)) /= kernel.input_scales()[c];
-  return scaled;
-}
-
 // A seeded subset of `count` of n rows, sorted (partial Fisher-Yates on a fixed engine, so it does
 // not depend on the standard library's distributions).
 std::vector<int> SeededRows(int n, int count, std::uint64_t seed) {

@@ -455,12 +455,9 @@ Eigen::VectorXd GroupResidualsFromInliers(const MarginalLikelihood& likelihood,
       likelihood.is_sparse() ? SparseMatrix(matrix.sparse_base().selfadjointView<Eigen::Lower>())
                              : SparseMatrix();
   Eigen::MatrixXi nearest;
-  if (full_scale) {
-    Eigen::MatrixXd scaled = matrix.inputs();
-    for (size_t c = 0; c < kernel.input_scales().size(); ++c)
-      scaled.col(static_cast<Eigen::Index>(c)) /= kernel.input_scales()[c];
-    nearest = NearestNeighbours(scaled, max_given + largest, matrix.threads());
-  }
+  if (full_scale)
+    nearest = NearestNeighbours(ScaledInputs(matrix.inputs(), kernel), max_given + largest,
+                                matrix.threads());
   const RowMajorMatrix points = matrix.inputs();
   const int d = static_cast<int>(points.cols());
   // The kernel's own B on every path: on the full-scale model its approximation would only lose

@@ -162,6 +162,10 @@ class LEVGP_EXPORT Kernel {
   std::vector<double> input_scales_;
 };
 
+/// `inputs` (n x d) with every column divided by the kernel's ARD scale (unchanged without ARD):
+/// the coordinates in which the kernel, its support and a taper are isotropic.
+LEVGP_EXPORT Eigen::MatrixXd ScaledInputs(const Eigen::MatrixXd& inputs, const Kernel& kernel);
+
 }  // namespace levgp
 
 #endif  // LEVGP_KERNELS_KERNEL_H_
