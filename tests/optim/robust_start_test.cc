@@ -16,6 +16,26 @@
 namespace levgp {
 namespace {
 
+// Two outputs on n points of the unit square (seeded): a smooth field, and a second one with a
+// +3 spike on every `spike`-th sample; leverage 0 on every `outside`-th sample, 1 elsewhere.
+struct TwoOutputs {
+  Eigen::MatrixXd x, y;
+  Eigen::VectorXd leverage;
+};
+TwoOutputs TwoOutputsWithSpikes(int n, unsigned seed, int spike, int outside) {
+  std::mt19937 engine(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  TwoOutputs data{Eigen::MatrixXd(n, 2), Eigen::MatrixXd(n, 2), Eigen::VectorXd::Ones(n)};
+  for (int i = 0; i < n; ++i) {
+    data.x(i, 0) = u(engine);
+    data.x(i, 1) = u(engine);
+    data.y(i, 0) = std::sin(4.0 * data.x(i, 0)) + 0.1 * u(engine);
+    data.y(i, 1) = std::cos(3.0 * data.x(i, 1)) + (i % spike == 0 ? 3.0 : 0.0);
+  }
+  for (int i = 0; i < n; i += outside) data.leverage[i] = 0.0;
+  return data;
+}
+
 TEST(RobustStart, ScalesAndFactorsHaveTheirClosedForms) {
   std::mt19937 engine(7);
   std::normal_distribution<double> normal(0.0, 2.0);
@@ -48,18 +68,11 @@ TEST(RobustStart, ScalesAndFactorsHaveTheirClosedForms) {
 // The residual of every sample from the inliers equals the direct computation: leave-one-out
 // within S by a GP on S without the sample, the ordinary predictive from S outside it.
 TEST(RobustStart, ResidualsFromInliersMatchDirectGps) {
-  std::mt19937 engine(3);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
   const int n = 60;
-  Eigen::MatrixXd x(n, 2), y(n, 2);
-  for (int i = 0; i < n; ++i) {
-    x(i, 0) = u(engine);
-    x(i, 1) = u(engine);
-    y(i, 0) = std::sin(4.0 * x(i, 0)) + 0.1 * u(engine);
-    y(i, 1) = std::cos(3.0 * x(i, 1)) + (i % 7 == 0 ? 3.0 : 0.0);
-  }
-  Eigen::VectorXd g = Eigen::VectorXd::Ones(n);
-  for (int i = 0; i < n; i += 7) g[i] = 0.0;
+  const TwoOutputs data = TwoOutputsWithSpikes(n, 3, 7, 7);
+  const Eigen::MatrixXd& x = data.x;
+  const Eigen::MatrixXd& y = data.y;
+  const Eigen::VectorXd& g = data.leverage;
   // Kernel::Evaluate reads a point's coordinates contiguously.
   const Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor> points = x;
   // max_given 8 on the sparse path: each sample conditioned on its next 8 nearest inliers only
@@ -115,18 +128,11 @@ TEST(RobustStart, ResidualsFromInliersMatchDirectGps) {
 // `neighbours` nearest samples of S (by the kernel, ties to the lower index); on the sparse path,
 // a GP on the sample's other neighbours in S within the support.
 TEST(RobustStart, BlockResidualsFromInliersMatchDirectGps) {
-  std::mt19937 engine(5);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
   const int n = 70, neighbours = 6;
-  Eigen::MatrixXd x(n, 2), y(n, 2);
-  for (int i = 0; i < n; ++i) {
-    x(i, 0) = u(engine);
-    x(i, 1) = u(engine);
-    y(i, 0) = std::sin(4.0 * x(i, 0)) + 0.1 * u(engine);
-    y(i, 1) = std::cos(3.0 * x(i, 1)) + (i % 9 == 0 ? 3.0 : 0.0);
-  }
-  Eigen::VectorXd g = Eigen::VectorXd::Ones(n);
-  for (int i = 0; i < n; i += 9) g[i] = 0.0;
+  const TwoOutputs data = TwoOutputsWithSpikes(n, 5, 9, 9);
+  const Eigen::MatrixXd& x = data.x;
+  const Eigen::MatrixXd& y = data.y;
+  const Eigen::VectorXd& g = data.leverage;
   const Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor> points = x;
   // max_given 8 on the sparse path: each sample conditioned on its next 8 nearest inliers only
   // (the support holds about 35 here), 0 = no cap beyond the support's.
@@ -203,18 +209,11 @@ TEST(RobustStart, BlockResidualsFromInliersMatchDirectGps) {
 // the lower index), among all samples (dense), the members' neighbours in the support (sparse),
 // or each member's max_given + 3 nearest in the scaled inputs (full-scale).
 TEST(RobustStart, GroupResidualsFromInliersMatchDirectGps) {
-  std::mt19937 engine(9);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
   const int n = 120, size = 3;
-  Eigen::MatrixXd x(n, 2), y(n, 2);
-  for (int i = 0; i < n; ++i) {
-    x(i, 0) = u(engine);
-    x(i, 1) = u(engine);
-    y(i, 0) = std::sin(4.0 * x(i, 0)) + 0.1 * u(engine);
-    y(i, 1) = std::cos(3.0 * x(i, 1)) + (i % 11 == 0 ? 3.0 : 0.0);
-  }
-  Eigen::VectorXd g = Eigen::VectorXd::Ones(n);
-  for (int i = 0; i < n; i += 7) g[i] = 0.0;
+  const TwoOutputs data = TwoOutputsWithSpikes(n, 9, 11, 7);
+  const Eigen::MatrixXd& x = data.x;
+  const Eigen::MatrixXd& y = data.y;
+  const Eigen::VectorXd& g = data.leverage;
   std::vector<std::vector<int>> groups;
   for (int i = 0; i < n; i += size) groups.push_back({i, i + 1, i + 2});
   LikelihoodOptions full_scale;
