@@ -12,7 +12,6 @@
 #include <cstring>
 #include <limits>
 #include <mutex>
-#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -239,17 +238,23 @@ bool InvertSupernode(const cholmod_factor& L, const SupernodalLayout& layout, in
 // Supernode s needs only the blocks of its ancestors, so disjoint subtrees of the supernodal
 // elimination tree can be inverted at the same time once everything above them is done. The
 // schedule: split the largest subtree (its root joins the serial top part) until no subtree holds
-// more than a share 1 / (2 threads) of the work, then hand the subtrees, largest first, to the
-// threads. Each block is computed by the same arithmetic in any schedule, so Z is bit-identical for
-// any thread count. CHOLMOD postorders the tree, so a subtree is a contiguous range [first, s];
-// if it were not, the whole inversion runs serially.
+// more than a share 1 / (2 kInversionLanes) of the work, then hand the subtrees, largest first, to
+// the threads. The split does not depend on the thread count, and the top always runs with BLAS's
+// threads and every subtree with one: a threaded OpenBLAS (Debian's default, openblas-pthread)
+// sums a block differently with one thread and with two, so a schedule that followed the thread
+// count, or a subtree that took BLAS's threads when run alone, would change the last bits of Z
+// between thread counts. So Z is bit-identical for any thread count. CHOLMOD postorders the tree,
+// so a subtree is a contiguous range [first, s]; if it were not, the whole inversion runs serially.
 struct InversionSchedule {
   std::vector<int> top;       // Supernodes to invert first, serially, in this order.
   std::vector<int> subtrees;  // Roots of disjoint subtrees, largest first.
   std::vector<int> first;     // Lowest supernode of each subtree (postorder: the range [first, s]).
 };
 
-InversionSchedule ScheduleInversion(const SupernodalLayout& layout, int threads) {
+// Enough subtrees for this many threads (more threads share them dynamically).
+constexpr int kInversionLanes = 8;
+
+InversionSchedule ScheduleInversion(const SupernodalLayout& layout) {
   const int nsuper = layout.nsuper;
   InversionSchedule schedule;
   schedule.first.resize(nsuper);
@@ -282,7 +287,7 @@ InversionSchedule ScheduleInversion(const SupernodalLayout& layout, int threads)
   }
   for (int s = 0; s < nsuper && postordered; ++s)
     if (s - schedule.first[s] + 1 != count[s]) postordered = false;
-  if (!postordered || threads <= 1) {
+  if (!postordered) {
     for (int s = nsuper - 1; s >= 0; --s) schedule.top.push_back(s);
     return schedule;
   }
@@ -293,8 +298,8 @@ InversionSchedule ScheduleInversion(const SupernodalLayout& layout, int threads)
     for (int s : frontier) total += work[s];
     auto largest = std::max_element(frontier.begin(), frontier.end(), by_work);
     if (largest == frontier.end() || children[*largest].empty() ||
-        work[*largest] <= total / (2.0 * threads) ||
-        frontier.size() > static_cast<size_t>(64 * threads))
+        work[*largest] <= total / (2.0 * kInversionLanes) ||
+        frontier.size() > static_cast<size_t>(64 * kInversionLanes))
       break;
     const int s = *largest;
     frontier.erase(largest);
@@ -317,17 +322,16 @@ int SupernodalSelectedInverse(const cholmod_factor& L, const SupernodalLayout& l
   // arithmetic.
   std::vector<double>& z = *z_out;
   z.resize(L.xsize);
-  const InversionSchedule schedule = ScheduleInversion(layout, threads);
+  const InversionSchedule schedule = ScheduleInversion(layout);
   bool closed = true;
   InversionWorkspace serial;
   // The top of the tree holds the largest supernodes (the separators: thousands of columns for a
   // full-scale taper at n = 100,000), so its products use BLAS's threads; below, the subtrees run
-  // side by side with one BLAS thread each.
+  // side by side, or one after another with one thread, with one BLAS thread each.
   for (int s : schedule.top) closed = InvertSupernode(L, layout, s, z.data(), &serial) && closed;
   const int count = static_cast<int>(schedule.subtrees.size());
   const bool concurrent = threads > 1 && count > 1;
-  std::optional<internal::SingleThreadedBlas> one_blas_thread;
-  if (concurrent) one_blas_thread.emplace();
+  const internal::SingleThreadedBlas one_blas_thread;
 #pragma omp parallel num_threads(threads) if (concurrent) reduction(&& : closed)
   {
     InversionWorkspace work;
