@@ -127,6 +127,19 @@ endif()
 if(NOT LEVGP_PYTHON_INSTALL_DIR)
   set(LEVGP_PYTHON_INSTALL_DIR "lib/python3/site-packages")
 endif()
+# levgp fit --plot runs the Python package's plotting module (src/cli/plot.cc): with the
+# interpreter found here, the package next to the binary in the build tree (<build>/python) or,
+# installed, at this path relative to the binary (relative, so `cmake --install --prefix` works).
+file(RELATIVE_PATH LEVGP_CLI_PYTHON_DIR_FROM_BIN
+  ${CMAKE_INSTALL_PREFIX}/${CMAKE_INSTALL_BINDIR} ${CMAKE_INSTALL_PREFIX}/${LEVGP_PYTHON_INSTALL_DIR})
+if(Python_EXECUTABLE)
+  set(LEVGP_CLI_PYTHON ${Python_EXECUTABLE})
+else()
+  set(LEVGP_CLI_PYTHON python3)
+endif()
+target_compile_definitions(levgp_cli PRIVATE
+  LEVGP_CLI_PYTHON="${LEVGP_CLI_PYTHON}"
+  LEVGP_CLI_PYTHON_DIR_FROM_BIN="${LEVGP_CLI_PYTHON_DIR_FROM_BIN}")
 
 if(LEVGP_BUILD_TESTS)
   enable_testing()

@@ -51,7 +51,7 @@ Modulation ParseModulation(const std::string& t) {
   return ParseEnum<Modulation>(t, "modulation", "smooth or linear");
 }
 FitMethod ParseMethod(const std::string& t) {
-  return ParseEnum<FitMethod>(t, "method", "binary or proximal");
+  return ParseEnum<FitMethod>(t, "method", "binary, proximal or none");
 }
 Regularizer ParseRegularizer(const std::string& t) {
   return ParseEnum<Regularizer>(t, "regularizer", "l1, l2 or none");
@@ -621,6 +621,25 @@ void DefineModule(py::module_& m) {
             return k.Evaluate(x.data(), y.data(), static_cast<int>(x.size()));
           },
           py::arg("x"), py::arg("y"), "k_psd(x, y) (no modulation, no noise).")
+      // Pickling (scikit-learn clones and pickles fitted estimators): the type, the smoothness,
+      // the ARD scales and the log hyperparameters, which rebuild the kernel bit for bit.
+      .def(py::pickle(
+          [](const Kernel& k) {
+            return py::make_tuple(std::string(ToString(k.type())), k.smoothness(), k.input_scales(),
+                                  k.LogHyperparameters());
+          },
+          [](const py::tuple& state) {
+            KernelType type;
+            if (state.size() != 4 || !FromString(state[0].cast<std::string>(), &type))
+              throw py::value_error("invalid Kernel pickle state");
+            Kernel k = Kernel::Of(type, 1.0, 1.0, 1.0, state[1].cast<int>());
+            k.set_input_scales(state[2].cast<std::vector<double>>());
+            const Eigen::VectorXd log_hyper = state[3].cast<Eigen::VectorXd>();
+            if (log_hyper.size() != k.NumHyperparameters())
+              throw py::value_error("invalid Kernel pickle state");
+            k.SetLogHyperparameters(log_hyper);
+            return k;
+          }))
       .def("__repr__", &KernelRepr);
 
   // Options
@@ -637,7 +656,9 @@ void DefineModule(py::module_& m) {
       .def_property(
           "method", [](const Options& o) { return std::string(ToString(o.method)); },
           [](Options& o, const std::string& t) { o.method = ParseMethod(t); },
-          "'binary' (flip search, default) or 'proximal' (the paper's PLM, Eq. 11).")
+          "'binary' (flip search, default), 'proximal' (the paper's PLM, Eq. 11) or 'none' "
+          "(the plain GP: leverages fixed at 1, hyperparameters by maximum likelihood on all "
+          "samples).")
       .def_property(
           "regularizer",
           [](const Options& o) { return std::string(ToString(o.optimizer.regularizer)); },
@@ -675,6 +696,26 @@ void DefineModule(py::module_& m) {
           "block_neighbours", [](const Options& o) { return o.robust.block_neighbours; },
           [](Options& o, int v) { o.robust.block_neighbours = v; },
           "Nearest inliers left out with each sample for its block residual (20; 0: off).")
+      .def_property(
+          "kernel_candidates",
+          [](const Options& o) {
+            std::vector<std::string> names;
+            for (const Kernel& k : o.robust.kernel_candidates) names.push_back(k.Name());
+            return names;
+          },
+          [](Options& o, const std::vector<std::string>& names) {
+            o.robust.kernel_candidates.clear();
+            for (const std::string& name : names) {
+              KernelType type;
+              int smoothness = 1;
+              if (!KernelFromName(name, &type, &smoothness))
+                throw py::value_error("unknown kernel '" + name +
+                                      "' (expected se, matern12, matern32, matern52 or wendland)");
+              o.robust.kernel_candidates.push_back(Kernel::Of(type, 1.0, 1.0, 1.0, smoothness));
+            }
+          },
+          "Kernels (names) the robust start compares with its own on its inliers, keeping the "
+          "likeliest; `levgp fit --kernel auto` uses matern12, matern32, matern52.")
       .def_property(
           "fixed", [](const Options& o) { return o.hyperparameter_fit.fixed; },
           [](Options& o, const std::vector<std::string>& v) { o.hyperparameter_fit.fixed = v; },
@@ -819,6 +860,22 @@ void DefineModule(py::module_& m) {
            "No optimisation: condition on the data with the given leverages (in [-1, 1]).")
       .def("predict", &Predict, py::arg("test_inputs"),
            "(mean (n*, m), variance (n*,), noisy_variance (n*,)) at test leverage 1.")
+      .def(
+          "predict_covariance",
+          [](const LeveragedGP& model, const Eigen::MatrixXd& test_inputs) {
+            Eigen::MatrixXd covariance;
+            std::string error;
+            bool ok;
+            {
+              py::gil_scoped_release release;
+              ok = model.PredictCovariance(test_inputs, &covariance, &error);
+            }
+            if (!ok) throw py::value_error(error);
+            return covariance;
+          },
+          py::arg("test_inputs"),
+          "Joint latent predictive covariance (n*, n*) at test leverage 1 (dense and CHOLMOD "
+          "models; its diagonal is predict's variance).")
       .def("save", &Save, py::arg("path"), py::arg("input_columns") = py::none(),
            py::arg("output_columns") = py::none(), py::arg("description") = "",
            "Writes the model file (JSON, format_version 1), atomically.")
@@ -1076,4 +1133,5 @@ void DefineModule(py::module_& m) {
 }  // namespace python
 }  // namespace levgp
 
-PYBIND11_MODULE(levgp, m) { levgp::python::DefineModule(m); }
+// The extension is levgp._levgp; the package's __init__.py re-exports it as `levgp`.
+PYBIND11_MODULE(_levgp, m) { levgp::python::DefineModule(m); }

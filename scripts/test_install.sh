@@ -79,7 +79,10 @@ CC
 fi
 
 echo "== Python module from the prefix"
-pydir="$(find "$prefix" -name 'levgp*.so' -path '*-packages*' -printf '%h\n' | head -1)"
+# The package directory levgp/ (the extension levgp/_levgp*.so and the pure-Python modules); its
+# parent goes on PYTHONPATH.
+pydir="$(find "$prefix" -path '*-packages/levgp/__init__.py' -printf '%h\n' | head -1)"
+pydir="${pydir%/levgp}"
 if [ -n "$pydir" ]; then
   (cd "$work" && PYTHONPATH="$pydir" /usr/bin/python3 -c "
 import levgp, numpy as np
@@ -88,8 +91,18 @@ x = np.linspace(0, 1, 30)[:, None]; y = np.sin(6 * x[:, 0]); y[3] += 5
 gp = levgp.LeveragedGP(levgp.Kernel.se(1.0, 0.02, 0.01))
 gp.fit(x, y)
 assert gp.leverage[3] < 0.5
+from levgp.sklearn import LeveragedGPRegressor
+est = LeveragedGPRegressor(kernel='se').fit(x, y)
+assert est.outlier_mask_[3] and levgp.sklearn.__file__.startswith('$prefix')
+import levgp.plotting
+assert levgp.plotting.__file__.startswith('$prefix')
 print('python ok:', levgp.__version__, levgp.__file__)
 ")
+  # The installed CLI finds the installed plotting module (no build tree on its path).
+  mkdir -p "$work/plot"
+  "$prefix/bin/levgp" fit --data "$work/field.csv" --inputs x1,x2 --outputs y --quiet \
+      --model "$work/plot/model.json" --plot "$work/plot/field.png"
+  [ -s "$work/plot/field.png" ] || { echo "levgp fit --plot wrote no PNG"; exit 1; }
 else
   echo "(no Python module in the prefix: built without pybind11)"
 fi

@@ -27,11 +27,27 @@ if(LEVGP_HAVE_PYTHON)
   execute_process(COMMAND ${Python_EXECUTABLE} -c "import pytest, numpy"
     RESULT_VARIABLE LEVGP_NO_PYTEST OUTPUT_QUIET ERROR_QUIET)
   if(LEVGP_NO_PYTEST EQUAL 0)
+    # PYTHONPATH is the directory that holds the levgp package (python/CMakeLists.txt).
+    set(LEVGP_PYTHON_TEST_ENVIRONMENT
+      "PYTHONPATH=${PROJECT_BINARY_DIR}/python;LEVGP_CLI=$<TARGET_FILE:levgp_cli>;LEVGP_SOURCE_DIR=${PROJECT_SOURCE_DIR};LEVGP_EXPECTED_VERSION=${PROJECT_VERSION};MPLBACKEND=Agg;OMP_WAIT_POLICY=passive")
     add_test(NAME python_module
       COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider
-              ${CMAKE_CURRENT_SOURCE_DIR}/python)
-    set_tests_properties(python_module PROPERTIES TIMEOUT 600 ENVIRONMENT
-      "PYTHONPATH=$<TARGET_FILE_DIR:levgp_python>;LEVGP_CLI=$<TARGET_FILE:levgp_cli>;LEVGP_SOURCE_DIR=${PROJECT_SOURCE_DIR};LEVGP_EXPECTED_VERSION=${PROJECT_VERSION};MPLBACKEND=Agg")
+              ${CMAKE_CURRENT_SOURCE_DIR}/python/test_levgp.py)
+    set_tests_properties(python_module PROPERTIES TIMEOUT 600
+      ENVIRONMENT "${LEVGP_PYTHON_TEST_ENVIRONMENT}")
+    # levgp.sklearn (issue 13): scikit-learn's check_estimator, the estimator in Pipeline,
+    # GridSearchCV and cross_val_score, and its predictions against `levgp fit` bit for bit.
+    add_test(NAME python_sklearn
+      COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider
+              ${CMAKE_CURRENT_SOURCE_DIR}/python/test_sklearn.py)
+    set_tests_properties(python_sklearn PROPERTIES TIMEOUT 600
+      ENVIRONMENT "${LEVGP_PYTHON_TEST_ENVIRONMENT}")
+    # levgp.plot_fit: every kind of picture (1-D, 2-D, trajectories, parity) is drawn.
+    add_test(NAME python_plotting
+      COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider
+              ${CMAKE_CURRENT_SOURCE_DIR}/python/test_plotting.py)
+    set_tests_properties(python_plotting PROPERTIES TIMEOUT 600
+      ENVIRONMENT "${LEVGP_PYTHON_TEST_ENVIRONMENT}")
   else()
     message(STATUS "levgp: pytest or numpy missing for ${Python_EXECUTABLE}; no python_module test")
   endif()

@@ -151,6 +151,9 @@ struct FitArgs {
   std::string tie_leverage_by;
   std::string model;
   std::string report;
+  /// --plot FILE.png: drawn after the model is saved, by the Python script levgp_plot.py (see
+  /// RunFit), so that the CLI and levgp.plot_fit draw the same picture.
+  std::string plot;
   bool quiet = false;
   /// --checkpoint FILE: written every checkpoint_interval seconds and when interrupted; resumed
   /// from when it exists. --resume FILE: resume from FILE (and keep checkpointing to --checkpoint).
@@ -159,6 +162,17 @@ struct FitArgs {
   std::string resume;
 };
 int RunFit(const FitArgs& args);
+
+/// How --plot runs the levgp Python package's plotting module (src/cli/plot.cc).
+struct Plotter {
+  std::string python;       ///< Interpreter: $LEVGP_PYTHON, else the one the build found.
+  std::string python_path;  ///< Directory holding the levgp package (put on PYTHONPATH).
+};
+/// Finds the package next to the binary or in the install prefix and checks that it imports with
+/// numpy and matplotlib; false and *error (naming what is missing) otherwise.
+bool FindPlotter(Plotter* plotter, std::string* error);
+/// Runs `python -m levgp.plotting ARGS...`; false and *error when it fails.
+bool RunPlotter(const Plotter& plotter, const std::vector<std::string>& args, std::string* error);
 
 /// Exit code of a fit stopped by SIGINT or SIGTERM (128 + SIGINT, as shells report it).
 inline constexpr int kExitInterrupted = 130;

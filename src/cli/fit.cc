@@ -90,6 +90,11 @@ int RunFit(const FitArgs& args) {
   if (!args.checkpoint.empty() && !CheckWritable(args.checkpoint, &error)) {
     return Fail(kExitUsage, "--checkpoint: " + error);
   }
+  Plotter plotter;
+  if (!args.plot.empty()) {
+    if (!CheckWritable(args.plot, &error)) return Fail(kExitUsage, "--plot: " + error);
+    if (!FindPlotter(&plotter, &error)) return Fail(kExitUsage, error);
+  }
   LoadedData data;
   if (!LoadData(args.data, &data)) return kExitUsage;
 
@@ -115,8 +120,8 @@ int RunFit(const FitArgs& args) {
     // other regularisers.
     if (!l1) options.method = FitMethod::kProximal;
   } else if (!FromString(args.method, &options.method)) {
-    return Fail(kExitUsage,
-                "--method: unknown method '" + args.method + "' (expected binary or proximal)");
+    return Fail(kExitUsage, "--method: unknown method '" + args.method +
+                                "' (expected binary, proximal or none)");
   }
   if (options.method == FitMethod::kBinary && !l1) {
     return Fail(kExitUsage,
@@ -325,7 +330,9 @@ int RunFit(const FitArgs& args) {
     for (const LeverageOptimizer::Summary& s : summary.optimizer) iterations += s.iterations;
     for (const BinaryLeverageSearch::Summary& s : summary.binary) iterations += s.rounds;
     std::string termination = "not run";
-    if (options.method == FitMethod::kProximal && !summary.optimizer.empty()) {
+    if (options.method == FitMethod::kNone) {
+      termination = "plain GP";
+    } else if (options.method == FitMethod::kProximal && !summary.optimizer.empty()) {
       termination = ToString(summary.optimizer.back().termination);
     } else if (options.method == FitMethod::kBinary && !summary.binary.empty()) {
       termination = summary.binary.back().success ? "converged" : summary.binary.back().message;
@@ -363,6 +370,15 @@ int RunFit(const FitArgs& args) {
     if (!WriteFileAtomically(args.report, report.Dump() + "\n", &error)) {
       return Fail(kExitFailure, error);
     }
+  }
+  if (!args.plot.empty()) {
+    // The model file holds the training data and leverages; the data file only adds the groups.
+    std::vector<std::string> plot_args = {args.model, args.plot};
+    if (!args.tie_leverage_by.empty()) {
+      plot_args.insert(plot_args.end(),
+                       {"--data", args.data.data, "--groups", args.tie_leverage_by});
+    }
+    if (!RunPlotter(plotter, plot_args, &error)) return Fail(kExitFailure, error);
   }
   return kExitSuccess;
 }

@@ -86,9 +86,10 @@ int Run(int argc, char** argv) {
       ->capture_default_str();
   fit_command
       ->add_option("--method", fit.method,
-                   "Leverage optimiser: binary (flip search, l1 only) | proximal (PLM); "
-                   "default binary for l1, proximal otherwise")
-      ->check(CLI::IsMember({"binary", "proximal"}));
+                   "Leverage optimiser: binary (flip search, l1 only) | proximal (PLM) | none "
+                   "(the plain GP: leverages fixed at 1, the same hyperparameter fit, maximum "
+                   "likelihood on all samples); default binary for l1, proximal otherwise")
+      ->check(CLI::IsMember({"binary", "proximal", "none"}));
   fit_command
       ->add_option("--lambda", fit.lambda,
                    "Weight of the regulariser (default: the method's library default)")
@@ -122,6 +123,9 @@ int Run(int argc, char** argv) {
                           "Column whose equal values share one leverage (e.g. demonstration id)");
   fit_command->add_option("--model", fit.model, "Model JSON file to write")->required();
   fit_command->add_option("--report", fit.report, "Report JSON file");
+  fit_command->add_option("--plot", fit.plot,
+                          "Also draw the fit as a PNG (needs python3 with numpy and matplotlib: "
+                          "runs the installed levgp plot script)");
   fit_command->add_flag("--quiet", fit.quiet, "No progress lines on stderr");
   fit_command->add_option("--checkpoint", fit.checkpoint,
                           "Write the leverages and hyperparameters to this file periodically "

@@ -230,8 +230,7 @@ bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::Matri
   return true;
 }
 
-bool LeveragedGP::PredictUnguarded(const Eigen::MatrixXd& test_inputs, bool with_variance,
-                                   Prediction* prediction, std::string* error) const {
+bool LeveragedGP::CheckTestInputs(const Eigen::MatrixXd& test_inputs, std::string* error) const {
   if (!likelihood_) {
     if (error) *error = "the model is not fitted (call Fit or Condition first)";
     return false;
@@ -247,6 +246,56 @@ bool LeveragedGP::PredictUnguarded(const Eigen::MatrixXd& test_inputs, bool with
     if (error) *error = "test inputs contain a non-finite value";
     return false;
   }
+  return true;
+}
+
+bool LeveragedGP::PredictCovariance(const Eigen::MatrixXd& test_inputs,
+                                    Eigen::MatrixXd* covariance, std::string* error) const {
+  std::string guard_error;
+  const bool ok = Guarded(
+      [&] {
+        if (!CheckTestInputs(test_inputs, error)) return false;
+        if (likelihood_->is_full_scale()) {
+          if (error) *error = "the joint predictive covariance is not available on the full-scale model";
+          return false;
+        }
+        const int n = static_cast<int>(inputs_.rows());
+        const int d = static_cast<int>(inputs_.cols());
+        const int n_test = static_cast<int>(test_inputs.rows());
+        const Kernel& kernel = likelihood_->kernel();
+        const Modulation modulation = options_.modulation;
+        const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> train = inputs_;
+        const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> test =
+            test_inputs;
+        // The same cross-covariance as Predict (train leverage g_i against test leverage 1).
+        Eigen::MatrixXd cross(n, n_test);
+        for (int c = 0; c < n_test; ++c) {
+          for (int i = 0; i < n; ++i) {
+            cross(i, c) = Modulate(modulation, 1.0, leverage_[i]) *
+                          kernel.Evaluate(train.row(i).data(), test.row(c).data(), d);
+          }
+        }
+        Eigen::MatrixXd prior(n_test, n_test);
+        for (int a = 0; a < n_test; ++a) {
+          for (int b = 0; b <= a; ++b) {
+            prior(a, b) = prior(b, a) =
+                kernel.Evaluate(test.row(a).data(), test.row(b).data(), d);
+          }
+        }
+        const Eigen::MatrixXd solved = likelihood_->factorization().Solve(cross);
+        *covariance = prior - cross.transpose() * solved;
+        // Symmetric by construction in exact arithmetic; made so in floating point.
+        *covariance = 0.5 * (*covariance + covariance->transpose()).eval();
+        return true;
+      },
+      &guard_error);
+  if (!ok && !guard_error.empty() && error) *error = guard_error;
+  return ok;
+}
+
+bool LeveragedGP::PredictUnguarded(const Eigen::MatrixXd& test_inputs, bool with_variance,
+                                   Prediction* prediction, std::string* error) const {
+  if (!CheckTestInputs(test_inputs, error)) return false;
   const int n = static_cast<int>(inputs_.rows());
   const int d = static_cast<int>(inputs_.cols());
   const int n_test = static_cast<int>(test_inputs.rows());

@@ -10,7 +10,14 @@
 namespace levgp {
 
 const char* ToString(FitMethod method) {
-  return method == FitMethod::kProximal ? "proximal" : "binary";
+  switch (method) {
+    case FitMethod::kProximal:
+      return "proximal";
+    case FitMethod::kNone:
+      return "none";
+    default:
+      return "binary";
+  }
 }
 
 bool FromString(const std::string& text, FitMethod* method) {
@@ -18,6 +25,8 @@ bool FromString(const std::string& text, FitMethod* method) {
     *method = FitMethod::kBinary;
   } else if (text == "proximal" || text == "plm") {
     *method = FitMethod::kProximal;
+  } else if (text == "none") {
+    *method = FitMethod::kNone;
   } else {
     return false;
   }
@@ -149,6 +158,7 @@ bool RobustFit::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& lik
     summary->message = kNoFullScaleFlipSearch;
     return false;
   }
+  if (options_.method == FitMethod::kNone) return FitPlain(summary, kernel, leverage);
   Eigen::VectorXd robust_inliers;
   if (options_.fit_hyperparameters && options_.initial_hyperparameter_fit && options_.robust_start) {
     if (!FitRobustStart(summary, &robust_inliers)) return false;
@@ -181,6 +191,36 @@ bool RobustFit::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& lik
   *kernel = kernel_;
   if (!fitted || summary->cancelled) return false;
   *leverage = leverage_;
+  return true;
+}
+
+bool RobustFit::FitPlain(Summary* summary, Kernel* kernel, Eigen::VectorXd* leverage) {
+  const Eigen::VectorXd ones = Eigen::VectorXd::Ones(likelihood_->num_samples());
+  // The plain GP's kernel is fitted by the same path as the non-robust start of the other
+  // methods, so that a comparison differs only in the leverages.
+  if (options_.fit_hyperparameters && options_.initial_hyperparameter_fit) {
+    HyperparameterFit::Summary hyper_summary;
+    const bool hyper_ok = FitHyperparameters(ones, &hyper_summary);
+    if (hyper_ok) summary->hyperparameters.push_back(hyper_summary);
+    *kernel = kernel_;
+    if (!hyper_ok || hyper_summary.cancelled) {
+      summary->message = hyper_summary.message;
+      summary->cancelled = hyper_summary.cancelled;
+      return false;
+    }
+  }
+  if (options_.checkpoint) options_.checkpoint(ones, kernel_);
+  LikelihoodEvaluation evaluation;
+  std::string error;
+  if (!likelihood_->Evaluate(ones, false, false, &evaluation, &error)) {
+    summary->message = error;
+    return false;
+  }
+  // No regulariser: nothing is flagged, so the objective is the negative log likelihood.
+  summary->final_objective = -evaluation.log_marginal_likelihood;
+  summary->message = "plain GP (all leverages 1)";
+  leverage_ = ones;
+  *leverage = ones;
   return true;
 }
 

@@ -482,5 +482,67 @@ TEST_F(CliTest, InvalidOptionsAreUsageErrors) {
   ExpectUsageError(EvaluateArgs(data, "--probes 0"), "--probes");
 }
 
+// --method none is the plain GP: every leverage stays 1 where the default fit flags the outliers
+// of the same data (WriteData shifts every tenth reading by 3).
+TEST_F(CliTest, FitMethodNoneKeepsEveryLeverage) {
+  const std::string data = WriteData("d.csv", 40);
+  const std::string common =
+      "fit --data '" + data + "' --inputs x1,x2 --outputs y --hyper g2=1,l2=0.1,w2=0.01 --quiet";
+  const RunResult plain = Run(common + " --method none --model '" + Path("plain.json") +
+                              "' --report '" + Path("plain.json.report") + "'");
+  ASSERT_EQ(plain.code, 0) << plain.err;
+  const Json report = Json::parse(ReadText(Path("plain.json.report")));
+  EXPECT_EQ(report["method"], "none");
+  EXPECT_EQ(report["termination"], "plain GP");
+  EXPECT_TRUE(report["outliers"].empty());
+  for (double g : report["leverage"].get<std::vector<double>>()) EXPECT_EQ(g, 1.0);
+  const RunResult robust = Run(common + " --model '" + Path("robust.json") + "' --report '" +
+                               Path("robust.json.report") + "'");
+  ASSERT_EQ(robust.code, 0) << robust.err;
+  EXPECT_FALSE(Json::parse(ReadText(Path("robust.json.report")))["outliers"].empty());
+  const RunResult bad = Run(common + " --method plain --model '" + Path("m.json") + "'");
+  EXPECT_NE(bad.code, 0);
+  EXPECT_NE(bad.err.find("none"), std::string::npos) << bad.err;
+}
+
+// --plot draws the fit with the Python package next to the binary: a PNG (2-D field, and the
+// trajectories kind with --tie-leverage-by), written by rename (no temporary left); without an
+// interpreter it refuses before fitting, naming what is missing, and writes nothing.
+TEST_F(CliTest, FitPlotWritesAPngOrRefusesBeforeFitting) {
+  if (std::system((std::string(LEVGP_PYTHON) + " -c 'import matplotlib' >/dev/null 2>&1").c_str()) !=
+      0) {
+    GTEST_SKIP() << LEVGP_PYTHON << " cannot import matplotlib";
+  }
+  const std::string data = WriteData("d.csv", 40);
+  const std::string common =
+      "fit --data '" + data + "' --inputs x1,x2 --outputs y --hyper g2=1,l2=0.1,w2=0.01 --quiet";
+  auto is_png = [](const std::string& path) {
+    std::ifstream stream(path, std::ios::binary);
+    char magic[8] = {};
+    stream.read(magic, 8);
+    return stream.good() && std::string(magic + 1, 3) == "PNG";
+  };
+  const RunResult field = Run(common + " --model '" + Path("m.json") + "' --plot '" +
+                              Path("field.png") + "'");
+  ASSERT_EQ(field.code, 0) << field.err;
+  EXPECT_TRUE(is_png(Path("field.png")));
+  const RunResult trajectories = Run(common + " --tie-leverage-by demo --model '" +
+                                     Path("m2.json") + "' --plot '" + Path("demos.png") + "'");
+  ASSERT_EQ(trajectories.code, 0) << trajectories.err;
+  EXPECT_TRUE(is_png(Path("demos.png")));
+  for (const std::string& name : ListDir(dir_)) {
+    EXPECT_EQ(name.find(".levgp-plot-"), std::string::npos) << name;
+  }
+
+  ::setenv("LEVGP_PYTHON", "/nonexistent/python3", 1);
+  const RunResult missing = Run(common + " --model '" + Path("m3.json") + "' --plot '" +
+                                Path("m3.png") + "'");
+  ::unsetenv("LEVGP_PYTHON");
+  EXPECT_EQ(missing.code, 2) << missing.err;
+  EXPECT_NE(missing.err.find("Python interpreter"), std::string::npos) << missing.err;
+  EXPECT_FALSE(Exists(Path("m3.json")));
+  EXPECT_FALSE(Exists(Path("m3.png")));
+}
+
 }  // namespace
 }  // namespace levgp

@@ -84,6 +84,14 @@ class LEVGP_EXPORT LeveragedGP {
   bool PredictMean(const Eigen::MatrixXd& test_inputs, Eigen::MatrixXd* mean,
                    std::string* error) const;
 
+  /// The joint predictive covariance of the latent function at the test inputs (n* x n*, test
+  /// leverage 1; add the noise variance on the diagonal for noisy observations): k(X*, X*) -
+  /// K*^T K^-1 K*, Rasmussen & Williams Eq. (2.24). Its diagonal equals Predict's variance up to
+  /// rounding. Dense and CHOLMOD models only (false and *error on the full-scale model, whose
+  /// cross-covariance is never formed); costs n* solves and n*^2 memory.
+  bool PredictCovariance(const Eigen::MatrixXd& test_inputs, Eigen::MatrixXd* covariance,
+                         std::string* error) const;
+
   const Kernel& kernel() const { return kernel_; }
   const Options& options() const { return options_; }
   const Eigen::VectorXd& leverage() const { return leverage_; }
@@ -102,6 +110,7 @@ class LEVGP_EXPORT LeveragedGP {
                           const Eigen::VectorXd& leverage, std::string* error);
   bool PredictUnguarded(const Eigen::MatrixXd& test_inputs, bool with_variance,
                         Prediction* prediction, std::string* error) const;
+  bool CheckTestInputs(const Eigen::MatrixXd& test_inputs, std::string* error) const;
   Kernel kernel_;
   Options options_;
   Eigen::MatrixXd inputs_;

@@ -45,6 +45,12 @@ enum class FitMethod {
   kBinary,
   /// The paper's proximal linearized minimisation over [0, 1]^n, with any regulariser.
   kProximal,
+  /// No leverage search: every leverage stays 1, the plain GP. With fit_hyperparameters its
+  /// kernel is the maximum likelihood of the plain GP on all samples (the same HyperparameterFit,
+  /// subsample and options as the other methods; robust_start does not apply, since trimming
+  /// would make it a robust method). The baseline that compares against the same machinery
+  /// without tricks such as a huge lambda.
+  kNone,
 };
 LEVGP_EXPORT const char* ToString(FitMethod method);
 LEVGP_EXPORT bool FromString(const std::string& text, FitMethod* method);
@@ -53,6 +59,7 @@ LEVGP_EXPORT bool FromString(const std::string& text, FitMethod* method);
 class LEVGP_EXPORT RobustFit {
  public:
   struct LEVGP_EXPORT Options {
+    /// kBinary (default), kProximal, or kNone for the plain GP (leverages fixed at 1).
     FitMethod method = FitMethod::kBinary;
     /// kProximal: PLM options (regulariser, lambda, tolerances).
     LeverageOptimizer::Options optimizer;
@@ -141,6 +148,9 @@ class LEVGP_EXPORT RobustFit {
   bool FitBinary(Summary* summary, const Eigen::VectorXd& start, bool robust);
   bool FitProximal(Summary* summary, const Eigen::VectorXd& initial_leverage);
   bool FitRobustStart(Summary* summary, Eigen::VectorXd* inliers);
+  /// FitMethod::kNone: leverages 1, the kernel fitted at them when asked; sets *kernel and
+  /// *leverage.
+  bool FitPlain(Summary* summary, Kernel* kernel, Eigen::VectorXd* leverage);
   /// Fits kernel_ at `leverage` (on the subsample above hyperparameter_subsample) and sets it in
   /// likelihood_.
   bool FitHyperparameters(const Eigen::VectorXd& leverage, HyperparameterFit::Summary* summary);
