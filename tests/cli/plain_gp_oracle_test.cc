@@ -143,10 +143,11 @@ TEST_F(PlainGpOracleTest, MethodNoneFitsThePlainLikelihood) {
                          "' --inputs x1,x2 --outputs y --kernel se --hyper " + spec.str() +
                          " --report '" + evaluate + "'"),
               0);
-    const std::vector<double> gradient =
-        Json::parse(ReadText(evaluate))["gradient"]["log_hyper"].get<std::vector<double>>();
+    // {"g2": dL/dlog g2, "l2": ..., "w2": ...}
+    const Json gradient = Json::parse(ReadText(evaluate))["gradient"]["log_hyper"];
+    EXPECT_EQ(gradient.size(), 3u);
     double norm = 0.0;
-    for (double v : gradient) norm = std::max(norm, std::abs(v));
+    for (const auto& item : gradient.items()) norm = std::max(norm, std::abs(item.value().get<double>()));
     return norm;
   };
   Json plain_report, robust_report;

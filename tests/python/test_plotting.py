@@ -78,7 +78,9 @@ def test_bad_calls_and_atomic_write(tmp_path, monkeypatch):
     with pytest.raises(ValueError, match="two input"):
         levgp.plot_fit(est, path=str(tmp_path / "a.png"), kind="2d")
     with pytest.raises(ValueError, match="needs groups"):
-        levgp.plot_fit(est, path=str(tmp_path / "a.png"), kind="trajectories")
+        X2 = np.column_stack([x[:, 0], x[::-1, 0]])
+        levgp.plot_fit(LeveragedGPRegressor(kernel="se").fit(X2, x[:, 0]),
+                       path=str(tmp_path / "a.png"), kind="trajectories")
     with pytest.raises(TypeError):
         levgp.plot_fit(object(), path=str(tmp_path / "a.png"))
     with pytest.raises(ValueError, match="fitted"):

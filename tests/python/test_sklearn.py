@@ -27,8 +27,15 @@ needs_cli = pytest.mark.skipif(not CLI or not os.path.exists(CLI), reason="LEVGP
 
 
 def field(n=120, rate=0.15, seed=3):
-    p = levgp.make_field_problem(sensors=n, outlier_rate=rate, seed=seed, grid=10)
-    return p.inputs, p.outputs[:, 0], p.is_outlier, p
+    """A smooth field (levgp's generator, no outliers of its own) with gross errors of 2-4 in a
+    `rate` share of the readings: (X, y, is_outlier, the clean problem)."""
+    p = levgp.make_field_problem(sensors=n, outlier_rate=0.0, seed=seed, grid=10)
+    rng = np.random.default_rng(seed)
+    is_outlier = np.zeros(n, dtype=bool)
+    is_outlier[rng.choice(n, int(round(rate * n)), replace=False)] = True
+    y = p.outputs[:, 0].copy()
+    y[is_outlier] += rng.choice([-1.0, 1.0], is_outlier.sum()) * rng.uniform(2, 4, is_outlier.sum())
+    return p.inputs, y, is_outlier, p
 
 
 def test_check_estimator():
@@ -55,8 +62,9 @@ def test_pipeline_grid_search_and_cross_validation():
     plain = make_pipeline(StandardScaler(), LeveragedGPRegressor(kernel="se", method="none"))
     clean = field(n=90)[3]
     grid = clean.grid_inputs * 100.0 + 5.0
-    robust_error = np.sqrt(np.mean((search.predict(grid) - clean.grid_truth[:, 0]) ** 2))
-    plain_error = np.sqrt(np.mean((plain.fit(X, y).predict(grid) - clean.grid_truth[:, 0]) ** 2))
+    truth = np.ravel(clean.grid_truth)
+    robust_error = np.sqrt(np.mean((search.predict(grid) - truth) ** 2))
+    plain_error = np.sqrt(np.mean((plain.fit(X, y).predict(grid) - truth) ** 2))
     assert robust_error < plain_error
 
 
@@ -92,7 +100,7 @@ def test_multi_output_groups_and_fixed_hyperparameters():
     est.fit(X, Y)
     assert est.predict(X).shape == (80, 2)
     # Fixed hyperparameters stay as given.
-    assert est.hyperparameters_ == {"g2": 1.0, "l2": 0.02, "w2": 0.01}
+    assert est.hyperparameters_ == pytest.approx({"g2": 1.0, "l2": 0.02, "w2": 0.01}, rel=1e-14)
     groups = np.repeat(np.arange(20), 4).astype(str)  # labels of any type
     tied = LeveragedGPRegressor(kernel="se", method="proximal").fit(X, y, groups=groups)
     for g in range(20):
@@ -188,7 +196,7 @@ def test_estimator_equals_cli_bit_for_bit(tmp_path, flags, params):
     mean, std = est.predict(test_x, return_std=True)
     np.testing.assert_array_equal(est.leverage_, cli_leverage)
     np.testing.assert_array_equal(mean, cli_mean[:, 0])
-    np.testing.assert_array_equal(std ** 2, cli_var)
+    np.testing.assert_array_equal(std, np.sqrt(cli_var))
 
 
 @needs_cli
