@@ -134,7 +134,8 @@ def plot_fit(model, X=None, y=None, path=None, groups=None, kind="auto", output=
         axes.set_xlabel("x1")
         axes.set_ylabel("x2")
         axes.set_aspect("equal", adjustable="box")
-        axes.legend(loc="upper right", fontsize="small", framealpha=0.9)
+        # Below the field, where it hides no sample.
+        axes.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, fontsize="small")
     elif kind == "trajectories":
         from matplotlib.cm import ScalarMappable
         from matplotlib.colors import Normalize
@@ -156,7 +157,7 @@ def plot_fit(model, X=None, y=None, path=None, groups=None, kind="auto", output=
         axes.set_aspect("equal", adjustable="datalim")
         axes.plot([], [], "k-", label="demonstration (dot: start)")
         axes.plot([], [], "k--", label=f"flagged ({flagged_groups} of {len(np.unique(ids))})")
-        axes.legend(loc="best", fontsize="small")
+        axes.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, fontsize="small")
     else:  # parity
         predicted = gp.predict(X)[0][:, output]
         points = axes.scatter(target, predicted, c=leverage, s=18, edgecolors="black",
@@ -179,6 +180,10 @@ def _save_atomically(figure, path, dpi):
     try:
         with os.fdopen(handle, "wb") as stream:
             figure.savefig(stream, format="png", dpi=dpi)
+        # mkstemp makes the file private (0600); the picture gets the permissions of any new file.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o666 & ~umask)
         os.replace(temporary, path)
     except BaseException:
         os.unlink(temporary)

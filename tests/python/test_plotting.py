@@ -56,11 +56,29 @@ def test_two_inputs_the_bundled_field(tmp_path):
     draw(tmp_path, est.model_, "binding_fit_2d.png")
 
 
+def demonstrations(n=24, steps=15, seed=1):
+    """n demonstrations of a 2-D policy (state: position; action: velocity) spiralling in to the
+    origin; every sixth demonstrator (1, 7, 13, 19) turns the wrong way round."""
+    rng = np.random.default_rng(seed)
+    states, actions, groups = [], [], []
+    for d in range(n):
+        position = rng.uniform(-1, 1, 2)
+        sign = -1.0 if d % 6 == 1 else 1.0
+        for _ in range(steps):
+            velocity = np.array([-position[1], position[0]]) - 0.3 * position
+            states.append(position.copy())
+            actions.append(sign * velocity + 0.02 * rng.normal(size=2))
+            groups.append(d)
+            position = position + 0.15 * sign * velocity
+    return np.array(states), np.array(actions), np.array(groups)
+
+
 def test_trajectories(tmp_path):
-    p = levgp.make_navigation_problem(trajectories=24, outlier_rate=0.25, seed=3)
-    features = levgp.policy_features(p.states)
-    est = LeveragedGPRegressor(kernel="se").fit(features, p.actions, groups=p.trajectory)
-    draw(tmp_path, est, "python_fit_trajectories.png", groups=p.trajectory)
+    states, actions, groups = demonstrations()
+    est = LeveragedGPRegressor().fit(states, actions, groups=groups)
+    flagged = sorted({int(g) for g in groups[est.outlier_mask_]})
+    assert flagged == [1, 7, 13, 19]
+    draw(tmp_path, est, "python_fit_trajectories.png", groups=groups)
 
 
 def test_parity_for_more_inputs(tmp_path):
