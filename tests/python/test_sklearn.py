@@ -209,3 +209,19 @@ def test_estimator_equals_cli_with_groups_and_two_outputs(tmp_path):
     est = LeveragedGPRegressor().fit(X, Y, groups=groups)
     np.testing.assert_array_equal(est.leverage_, cli_leverage)
     np.testing.assert_array_equal(est.predict(X[::3] + 0.01), cli_mean)
+
+
+def test_docs_python_md(tmp_path, monkeypatch):
+    """docs/python.md's Python blocks, run in order in one namespace, as a reader would."""
+    source = os.environ.get("LEVGP_SOURCE_DIR",
+                            os.path.join(os.path.dirname(__file__), "..", ".."))
+    with open(os.path.join(source, "docs", "python.md")) as stream:
+        text = stream.read()
+    blocks = [block.split("```", 1)[0] for block in text.split("```python\n")[1:]]
+    assert len(blocks) >= 5
+    monkeypatch.chdir(tmp_path)
+    namespace = {}
+    for block in blocks:
+        exec(compile(block, "docs/python.md", "exec"), namespace)  # noqa: S102
+    assert namespace["gp"].outlier_mask_.sum() == 15
+    assert os.path.exists(tmp_path / "fit.png")
