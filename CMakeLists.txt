@@ -115,7 +115,7 @@ if(LEVGP_BUILD_PYTHON)
     set(LEVGP_HAVE_PYTHON ON)
     # Where `cmake --install` puts the module, relative to the prefix (Python's posix_prefix scheme).
     execute_process(COMMAND ${Python_EXECUTABLE} -c
-      "import sysconfig; print(sysconfig.get_path('platlib', 'posix_prefix', vars={'platbase': '.', 'base': '.'})[2:])"
+      "import os, sysconfig; print(os.path.normpath(sysconfig.get_path('platlib', 'posix_prefix', vars={'platbase': '.', 'base': '.'})))"
       OUTPUT_VARIABLE LEVGP_DEFAULT_PYTHON_DIR OUTPUT_STRIP_TRAILING_WHITESPACE)
     set(LEVGP_PYTHON_INSTALL_DIR "${LEVGP_DEFAULT_PYTHON_DIR}" CACHE STRING
         "Install directory of the Python module, relative to the prefix")
