@@ -726,11 +726,13 @@ void DefineModule(py::module_& m) {
           "'auto' (default: se dense up to full_scale_above samples, full-scale beyond), "
           "'dense', 'cholmod' or 'full-scale'.")
       .def_property(
-          "inducing_points", [](const Options& o) { return o.likelihood.full_scale.inducing_points; },
+          "inducing_points",
+          [](const Options& o) { return o.likelihood.full_scale.inducing_points; },
           [](Options& o, int v) { o.likelihood.full_scale.inducing_points = v; },
           "Full-scale approximation: inducing points of the low rank (400).")
       .def_property(
-          "taper_neighbours", [](const Options& o) { return o.likelihood.full_scale.taper_neighbours; },
+          "taper_neighbours",
+          [](const Options& o) { return o.likelihood.full_scale.taper_neighbours; },
           [](Options& o, double v) { o.likelihood.full_scale.taper_neighbours = v; },
           "Full-scale approximation: mean neighbours inside the taper (50).")
       .def_property(

@@ -46,8 +46,7 @@ int Run(const std::vector<std::string>& argv, const std::string& python_path) {
   if (child < 0) return 127;
   if (child == 0) {
     const char* old_path = std::getenv("PYTHONPATH");
-    const std::string path =
-        old_path && *old_path ? python_path + ":" + old_path : python_path;
+    const std::string path = old_path && *old_path ? python_path + ":" + old_path : python_path;
     ::setenv("PYTHONPATH", path.c_str(), 1);
     ::setenv("MPLBACKEND", "Agg", 1);
     std::vector<char*> args;
@@ -95,15 +94,15 @@ bool FindPlotter(Plotter* plotter, std::string* error) {
   }
   if (code != 0) {
     *error = "--plot: '" + plotter->python + " -m levgp.plotting --check' failed (exit " +
-             std::to_string(code) + "; see above: numpy and matplotlib are needed, e.g. Debian's "
+             std::to_string(code) +
+             "; see above: numpy and matplotlib are needed, e.g. Debian's "
              "python3-matplotlib)";
     return false;
   }
   return true;
 }
 
-bool RunPlotter(const Plotter& plotter, const std::vector<std::string>& args,
-                std::string* error) {
+bool RunPlotter(const Plotter& plotter, const std::vector<std::string>& args, std::string* error) {
   std::vector<std::string> argv = {plotter.python, "-m", "levgp.plotting"};
   argv.insert(argv.end(), args.begin(), args.end());
   const int code = Run(argv, plotter.python_path);

@@ -249,14 +249,15 @@ bool LeveragedGP::CheckTestInputs(const Eigen::MatrixXd& test_inputs, std::strin
   return true;
 }
 
-bool LeveragedGP::PredictCovariance(const Eigen::MatrixXd& test_inputs,
-                                    Eigen::MatrixXd* covariance, std::string* error) const {
+bool LeveragedGP::PredictCovariance(const Eigen::MatrixXd& test_inputs, Eigen::MatrixXd* covariance,
+                                    std::string* error) const {
   std::string guard_error;
   const bool ok = Guarded(
       [&] {
         if (!CheckTestInputs(test_inputs, error)) return false;
         if (likelihood_->is_full_scale()) {
-          if (error) *error = "the joint predictive covariance is not available on the full-scale model";
+          if (error)
+            *error = "the joint predictive covariance is not available on the full-scale model";
           return false;
         }
         const int n = static_cast<int>(inputs_.rows());
@@ -264,7 +265,8 @@ bool LeveragedGP::PredictCovariance(const Eigen::MatrixXd& test_inputs,
         const int n_test = static_cast<int>(test_inputs.rows());
         const Kernel& kernel = likelihood_->kernel();
         const Modulation modulation = options_.modulation;
-        const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> train = inputs_;
+        const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> train =
+            inputs_;
         const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> test =
             test_inputs;
         // The same cross-covariance as Predict (train leverage g_i against test leverage 1).
@@ -278,8 +280,7 @@ bool LeveragedGP::PredictCovariance(const Eigen::MatrixXd& test_inputs,
         Eigen::MatrixXd prior(n_test, n_test);
         for (int a = 0; a < n_test; ++a) {
           for (int b = 0; b <= a; ++b) {
-            prior(a, b) = prior(b, a) =
-                kernel.Evaluate(test.row(a).data(), test.row(b).data(), d);
+            prior(a, b) = prior(b, a) = kernel.Evaluate(test.row(a).data(), test.row(b).data(), d);
           }
         }
         const Eigen::MatrixXd solved = likelihood_->factorization().Solve(cross);

@@ -509,8 +509,8 @@ TEST_F(CliTest, FitMethodNoneKeepsEveryLeverage) {
 // trajectories kind with --tie-leverage-by), written by rename (no temporary left); without an
 // interpreter it refuses before fitting, naming what is missing, and writes nothing.
 TEST_F(CliTest, FitPlotWritesAPngOrRefusesBeforeFitting) {
-  if (std::system((std::string(LEVGP_PYTHON) + " -c 'import matplotlib' >/dev/null 2>&1").c_str()) !=
-      0) {
+  if (std::system(
+          (std::string(LEVGP_PYTHON) + " -c 'import matplotlib' >/dev/null 2>&1").c_str()) != 0) {
     GTEST_SKIP() << LEVGP_PYTHON << " cannot import matplotlib";
   }
   const std::string data = WriteData("d.csv", 40);
@@ -522,8 +522,8 @@ TEST_F(CliTest, FitPlotWritesAPngOrRefusesBeforeFitting) {
     stream.read(magic, 8);
     return stream.good() && std::string(magic + 1, 3) == "PNG";
   };
-  const RunResult field = Run(common + " --model '" + Path("m.json") + "' --plot '" +
-                              Path("field.png") + "'");
+  const RunResult field =
+      Run(common + " --model '" + Path("m.json") + "' --plot '" + Path("field.png") + "'");
   ASSERT_EQ(field.code, 0) << field.err;
   EXPECT_TRUE(is_png(Path("field.png")));
   const RunResult trajectories = Run(common + " --tie-leverage-by demo --model '" +
@@ -535,8 +535,8 @@ TEST_F(CliTest, FitPlotWritesAPngOrRefusesBeforeFitting) {
   }
 
   ::setenv("LEVGP_PYTHON", "/nonexistent/python3", 1);
-  const RunResult missing = Run(common + " --model '" + Path("m3.json") + "' --plot '" +
-                                Path("m3.png") + "'");
+  const RunResult missing =
+      Run(common + " --model '" + Path("m3.json") + "' --plot '" + Path("m3.png") + "'");
   ::unsetenv("LEVGP_PYTHON");
   EXPECT_EQ(missing.code, 2) << missing.err;
   EXPECT_NE(missing.err.find("Python interpreter"), std::string::npos) << missing.err;

@@ -1,5 +1,5 @@
-// `levgp fit --method none` (the plain GP: leverages fixed at 1) against scikit-learn's plain GP, an
-// independent implementation (tests/cli/sklearn_gp_predict.py generates the reference values),
+// `levgp fit --method none` (the plain GP: leverages fixed at 1) against scikit-learn's plain GP,
+// an independent implementation (tests/cli/sklearn_gp_predict.py generates the reference values),
 // and its hyperparameter fit against the stationarity of the plain GP's likelihood.
 #include <gtest/gtest.h>
 #include <stdlib.h>
@@ -90,10 +90,10 @@ TEST_F(PlainGpOracleTest, MethodNonePredictsAsScikitLearnsPlainGp) {
             0);
   ASSERT_EQ(RunCommand(Cli() + " fit" + common + " --model '" + Path("robust.json") + "'"), 0);
   for (const char* model : {"plain", "robust"}) {
-    ASSERT_EQ(RunCommand(Cli() + " predict --model '" + Path(std::string(model) + ".json") +
-                         "' --data '" + test + "' --out '" + Path(std::string(model) + ".csv") +
-                         "'"),
-              0);
+    ASSERT_EQ(
+        RunCommand(Cli() + " predict --model '" + Path(std::string(model) + ".json") +
+                   "' --data '" + test + "' --out '" + Path(std::string(model) + ".csv") + "'"),
+        0);
   }
   const Json report = Json::parse(ReadText(Path("plain_report.json")));
   EXPECT_EQ(report["method"], "none");
@@ -147,7 +147,8 @@ TEST_F(PlainGpOracleTest, MethodNoneFitsThePlainLikelihood) {
     const Json gradient = Json::parse(ReadText(evaluate))["gradient"]["log_hyper"];
     EXPECT_EQ(gradient.size(), 3u);
     double norm = 0.0;
-    for (const auto& item : gradient.items()) norm = std::max(norm, std::abs(item.value().get<double>()));
+    for (const auto& item : gradient.items())
+      norm = std::max(norm, std::abs(item.value().get<double>()));
     return norm;
   };
   Json plain_report, robust_report;

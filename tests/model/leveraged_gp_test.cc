@@ -1,11 +1,13 @@
 #include "levgp/model/leveraged_gp.h"
 
+#include <gtest/gtest.h>
+
+#include <Eigen/Eigenvalues>
 #include <cmath>
 #include <random>
 
-#include <gtest/gtest.h>
-
 #include "levgp/experiments/field.h"
+#include "levgp/optim/hyperparameter_fit.h"
 
 namespace levgp {
 namespace {
@@ -140,6 +142,61 @@ TEST(LeveragedGP, DefaultFitFlagsPlantedOutliersWithFittedHyperparameters) {
   ASSERT_TRUE(gp.Fit(d.x, d.y, &summary)) << summary.message;
   for (int k : {5, 25, 60}) EXPECT_LT(gp.leverage()[k], 0.5) << summary.FullReport();
   EXPECT_LE(SparsityLevel(gp.leverage()), 6.0 / 80);
+}
+
+// FitMethod::kNone is the plain GP: every leverage 1 where the default flags the planted outliers,
+// and its kernel is the plain GP's maximum likelihood on all samples (HyperparameterFit at g = 1
+// from the same start), bit for bit.
+TEST(LeveragedGP, MethodNoneIsThePlainGpWithItsOwnHyperparameterFit) {
+  Data d = Smooth1d(80, 5);
+  for (int k : {5, 25, 60}) d.y(k, 0) -= 2.0;
+  const Kernel start = InitialKernel(KernelType::kSquaredExponential, d.x, d.y);
+  LeveragedGP::Options options = Uncentred();
+  options.fit_hyperparameters = true;
+  options.method = FitMethod::kNone;
+  LeveragedGP gp(start, options);
+  LeveragedGP::Summary summary;
+  ASSERT_TRUE(gp.Fit(d.x, d.y, &summary)) << summary.message;
+  EXPECT_TRUE((gp.leverage().array() == 1.0).all());
+  EXPECT_TRUE(summary.binary.empty() && summary.optimizer.empty() && summary.robust.steps == 0);
+
+  const Eigen::VectorXd ones = Eigen::VectorXd::Ones(80);
+  MarginalLikelihood likelihood(d.x, d.y, start, options.modulation, options.likelihood);
+  Kernel plain = start;
+  HyperparameterFit::Summary hyper;
+  ASSERT_TRUE(HyperparameterFit(options.hyperparameter_fit).Fit(&likelihood, ones, &plain, &hyper));
+  EXPECT_EQ(gp.kernel().LogHyperparameters(), plain.LogHyperparameters());
+  EXPECT_DOUBLE_EQ(summary.final_log_marginal_likelihood, hyper.final_log_marginal_likelihood);
+
+  FitMethod parsed;
+  ASSERT_TRUE(FromString("none", &parsed));
+  EXPECT_EQ(parsed, FitMethod::kNone);
+  EXPECT_STREQ(ToString(FitMethod::kNone), "none");
+}
+
+// The joint predictive covariance: symmetric, positive semi-definite, its diagonal Predict's
+// variance; test inputs of the wrong width refused.
+TEST(LeveragedGP, PredictCovarianceHasPredictsVarianceOnItsDiagonal) {
+  Data d = Smooth1d(40, 3);
+  d.y(7, 0) += 3.0;
+  LeveragedGP gp(Kernel::SquaredExponential(1.0, 0.02, 0.01));
+  LeveragedGP::Summary summary;
+  ASSERT_TRUE(gp.Fit(d.x, d.y, &summary)) << summary.message;
+  ASSERT_LT(gp.leverage()[7], 0.5);  // a flagged sample makes the modulation count
+  Eigen::MatrixXd test(9, 1);
+  for (int i = 0; i < 9; ++i) test(i, 0) = -0.1 + 0.15 * i;
+  Prediction prediction;
+  Eigen::MatrixXd covariance;
+  std::string error;
+  ASSERT_TRUE(gp.Predict(test, &prediction, &error)) << error;
+  ASSERT_TRUE(gp.PredictCovariance(test, &covariance, &error)) << error;
+  ASSERT_EQ(covariance.rows(), 9);
+  EXPECT_EQ(covariance, covariance.transpose());
+  for (int i = 0; i < 9; ++i) EXPECT_NEAR(covariance(i, i), prediction.variance[i], 1e-12) << i;
+  EXPECT_GT(Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(covariance).eigenvalues().minCoeff(),
+            -1e-12);
+  EXPECT_FALSE(gp.PredictCovariance(Eigen::MatrixXd(2, 2), &covariance, &error));
+  EXPECT_NE(error.find("columns"), std::string::npos) << error;
 }
 
 // The default fit on a field with 20% outliers at least halves the plain GP's reconstruction error
