@@ -98,15 +98,20 @@ Eigen::VectorXd Trim(const Eigen::VectorXd& score, double threshold, double max_
 // Wilson and Hilferty, then z = ((d2 / k)^(1/3) - (1 - 2 / (9 k))) / sqrt(2 / (9 k)). The rescaling
 // plays ResidualSpread's part: a kernel that outliers inflated cannot hide them. A group without
 // a finite distance scores 0 (no evidence).
+// *scale: the rescaling, used as given when positive, else computed and returned.
 Eigen::VectorXd GroupScores(const Eigen::VectorXd& d2, const Eigen::VectorXd& dof,
-                            const std::vector<bool>& inlier) {
+                            const std::vector<bool>& inlier, double* scale_io) {
   auto shrink = [](double k) { return 1.0 - 2.0 / (9.0 * k); };
-  std::vector<double> ratios;
-  for (Eigen::Index g = 0; g < d2.size(); ++g)
-    if (inlier[g] && std::isfinite(d2[g]))
-      ratios.push_back(d2[g] / (dof[g] * std::pow(shrink(dof[g]), 3)));
-  double scale = ratios.empty() ? 1.0 : Median(ratios);
-  if (!(scale > 0.0) || !std::isfinite(scale)) scale = 1.0;
+  double scale = *scale_io;
+  if (!(scale > 0.0)) {
+    std::vector<double> ratios;
+    for (Eigen::Index g = 0; g < d2.size(); ++g)
+      if (inlier[g] && std::isfinite(d2[g]))
+        ratios.push_back(d2[g] / (dof[g] * std::pow(shrink(dof[g]), 3)));
+    scale = ratios.empty() ? 1.0 : Median(ratios);
+    if (!(scale > 0.0) || !std::isfinite(scale)) scale = 1.0;
+    *scale_io = scale;
+  }
   Eigen::VectorXd z(d2.size());
   for (Eigen::Index g = 0; g < d2.size(); ++g) {
     const double k = dof[g];
@@ -689,14 +694,26 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   const Eigen::MatrixXi near_all = subsampled && !grouped
                                        ? NearestNeighbours(inputs, local, options.threads)
                                        : Eigen::MatrixXi();
-  // final: the returned flags, whose scores are measured against GroupSpread.
+  // final: the returned flags, whose scores are measured against GroupSpread. Once `calibration`
+  // is frozen, the flags take its rescaling and spread instead of their own.
+  struct {
+    double scale = 0.0, spread = 0.0;
+    bool frozen = false;
+  } calibration;
   auto group_labels = [&](const Residuals& z, const Eigen::VectorXd& in, double cutoff,
                           Eigen::VectorXd* scores, bool final) {
     const std::vector<std::vector<int>>& members = members_of(in.size());
     std::vector<bool> group_in(members.size());
     for (size_t g = 0; g < members.size(); ++g) group_in[g] = in[members[g].front()] > 0.5;
-    Eigen::VectorXd score = GroupScores(z.group, z.dof, group_in);
-    if (final) score /= GroupSpread(score, flag);
+    double scale = final && calibration.frozen ? calibration.scale : 0.0;
+    Eigen::VectorXd score = GroupScores(z.group, z.dof, group_in, &scale);
+    if (final) {
+      if (!calibration.frozen) {
+        calibration.scale = scale;
+        calibration.spread = GroupSpread(score, flag);
+      }
+      score /= calibration.spread;
+    }
     const Eigen::VectorXd kept = Trim(score, cutoff, options_.max_trimmed_share);
     Eigen::VectorXd label(in.size());
     if (scores) scores->resize(in.size());
@@ -888,27 +905,42 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   // loop has just computed them (otherwise one more residual pass does); with one, a pass at g = 1
   // and one from its inliers, so that a cluster of outliers that hid each other at g = 1 shows in
   // the second.
+  // With groups, concentration passes at the final kernel until the inliers settle: group
+  // passes are cheap (2 s on 10,000 samples), and at 30 % outlier trajectories from one other
+  // map those kept by the first pass predict each other (recall 0.35 after one pass). They trim
+  // at trim_threshold first, then at the flags' own rule (flag_threshold against GroupSpread),
+  // so that the final scores condition on every group that is not flagged: conditioning on
+  // the groups within trim_threshold alone leaves the clean groups of hard regions out, and
+  // their neighbours then look like outliers (2,000 navigation trajectories, 10 % other-map:
+  // recall at precision 0.9 of the final scores 0.65, against 0.77 given the flags' inliers
+  // and 0.84 given the true ones).
   Eigen::VectorXd final_in;
-  if (!subsampled) {
+  if (!subsampled && !grouped) {
     if (!converged && !residuals(likelihood, current, in, &z)) return finish(false, error);
     final_in = labels(z, in, flag, &summary->scores);
   } else {
-    // With groups, concentration passes at the final kernel until the inliers settle: group
-    // passes are cheap (2 s on 10,000 samples), and at 30 % outlier trajectories from one other
-    // map those kept by the first pass predict each other (recall 0.35 after one pass).
-    Eigen::VectorXd kept = Eigen::VectorXd::Ones(n);
+    Eigen::VectorXd kept = subsampled ? Eigen::VectorXd::Ones(n) : in;
     if (!residuals(likelihood, current, kept, &z)) return finish(false, error);
     const int passes = grouped ? options_.max_steps : 1;
-    for (int pass = 0; pass < passes; ++pass) {
-      if (options_.should_stop && options_.should_stop()) {
-        summary->cancelled = true;
-        return finish(false, "");
+    Eigen::VectorXd scores;
+    for (double cutoff : {threshold, flag}) {
+      if (!grouped && cutoff == flag) break;
+      // One pass at the flags' rule: repeated, it lets outlier groups back in that then predict
+      // each other (30 % other-map trajectories: none flagged).
+      for (int pass = 0; pass < (cutoff == flag ? 1 : passes); ++pass) {
+        if (options_.should_stop && options_.should_stop()) {
+          summary->cancelled = true;
+          return finish(false, "");
+        }
+        // At the flag threshold the flags' own rule (scores given: against GroupSpread), whose
+        // calibration is then kept for the final flags.
+        const Eigen::VectorXd next = labels(z, kept, cutoff, cutoff == flag ? &scores : nullptr);
+        if (cutoff == flag) calibration.frozen = true;
+        const int changed = static_cast<int>((next - kept).cwiseAbs().sum());
+        kept = next;
+        if (!residuals(likelihood, current, kept, &z)) return finish(false, error);
+        if (pass > 0 && changed <= std::max(1.0, options_.settled_share * n)) break;
       }
-      const Eigen::VectorXd next = labels(z, kept, threshold);
-      const int changed = static_cast<int>((next - kept).cwiseAbs().sum());
-      kept = next;
-      if (!residuals(likelihood, current, kept, &z)) return finish(false, error);
-      if (pass > 0 && changed <= std::max(1.0, options_.settled_share * n)) break;
     }
     final_in = labels(z, kept, flag, &summary->scores);
   }

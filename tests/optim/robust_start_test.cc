@@ -384,6 +384,51 @@ TEST(RobustStart, GroupsAddUpTheirEvidence) {
   EXPECT_LE(bad_flagged, 6);
 }
 
+// 30 % of the groups read 3 noise standard deviations high, consistently, so that those kept by
+// one pass predict each other, and the final flags score every group given all groups the strict
+// passes kept. (This problem does not tell the calibrations of the final pass apart: 39 of 60 with
+// each. The navigation experiment does: with a spread of their own, the final scores flagged 28 %
+// of 600 other-map trajectories among 2,000; with the strict passes' calibration 85 %.)
+TEST(RobustStart, ConsistentBadGroupsDoNotHideEachOtherInTheFinalFlags) {
+  const int count = 200, size = 5;
+  std::mt19937_64 rng(31);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  Eigen::MatrixXd x(count * size, 2), y(count * size, 2);
+  std::vector<int> ids(count * size);
+  std::vector<bool> bad(count, false);
+  for (int g = 0; g < count; ++g) {
+    bad[g] = g % 10 < 3;
+    const double x0 = unit(rng), y0 = unit(rng), heading = 6.283 * unit(rng);
+    for (int k = 0; k < size; ++k) {
+      const int i = g * size + k;
+      ids[i] = g;
+      x(i, 0) = x0 + 0.02 * k * std::cos(heading);
+      x(i, 1) = y0 + 0.02 * k * std::sin(heading);
+      for (int o = 0; o < 2; ++o) {
+        const double field = std::sin(3.0 * x(i, 0) + o) * std::cos(2.0 * x(i, 1));
+        y(i, o) = field + (bad[g] ? 0.3 : 0.0) + 0.1 * normal(rng);
+      }
+    }
+  }
+  RobustStart::Options options;
+  options.groups = ids;
+  Kernel kernel = Kernel::SquaredExponential(1.0, 0.05, 0.1);
+  LikelihoodOptions likelihood_options;
+  likelihood_options.threads = 1;
+  MarginalLikelihood likelihood(x, y, kernel, Modulation::kSmooth, likelihood_options);
+  Eigen::VectorXd inlier;
+  RobustStart::Summary summary;
+  ASSERT_TRUE(
+      RobustStart(options).Fit(&likelihood, likelihood_options, &kernel, &inlier, &summary))
+      << summary.message;
+  int bad_flagged = 0, good_flagged = 0;
+  for (int g = 0; g < count; ++g)
+    if (inlier[g * size] < 0.5) ++(bad[g] ? bad_flagged : good_flagged);
+  EXPECT_GE(bad_flagged, 35) << "of 60";
+  EXPECT_LE(good_flagged, 7) << "of 140";
+}
+
 // A smooth field sampled at n sensors with noise sd 0.1 (variance 0.01).
 FieldProblem CleanField(int n, std::uint64_t seed) {
   FieldOptions options;
