@@ -113,7 +113,9 @@ class LEVGP_EXPORT RobustStart {
     /// measure it against the scores' own robust spread (clean trajectories have heavier tails
     /// than chi-square). The subsample is of whole groups; after the steps the kernel is refitted
     /// on every group within flag_threshold (group_reweight), and concentration passes on all
-    /// samples at that kernel settle the inliers. Block residuals and the local spread are not
+    /// samples at that kernel settle the inliers; one more pass at the flags' rule chooses the
+    /// groups the final scores condition on, measured against the strict passes' calibration
+    /// (docs/experiments.md, "The final pass"). Block residuals and the local spread are not
     /// used (the group is its own block), and the noise is not corrected (trimming whole groups
     /// does not cut the tails of every group's residuals). docs/experiments.md, "Trajectories as
     /// units".
