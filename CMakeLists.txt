@@ -14,6 +14,10 @@ option(LEVGP_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 option(LEVGP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(LEVGP_BUILD_PYTHON "Build the levgp Python module (when pybind11 is found)" ON)
 option(LEVGP_BUILD_FUZZERS "Build the libFuzzer targets (needs clang)" OFF)
+# ON: the MUMPS solver (SolverType::kMumps, `mpirun -np R levgp fit --solver mumps`) is built when
+# MPI and MUMPS are found (Debian: libmumps-dev libopenmpi-dev openmpi-bin), and its tests run under
+# mpirun; without them the build is exactly the one without this option. OFF: never.
+option(LEVGP_WITH_MPI "Build the MUMPS solver when MPI and MUMPS are found" ON)
 
 include(GNUInstallDirs)
 include(GenerateExportHeader)
@@ -31,6 +35,18 @@ find_package(nlohmann_json 3 REQUIRED)
 include(cmake/levgpCholmod.cmake)
 if(NOT levgp_CHOLMOD_FOUND)
   message(FATAL_ERROR "CHOLMOD or LAPACK not found (Debian: apt-get install libsuitesparse-dev liblapack-dev)")
+endif()
+
+set(LEVGP_HAVE_MUMPS OFF)
+if(LEVGP_WITH_MPI)
+  include(cmake/levgpMumps.cmake)
+  if(levgp_MUMPS_FOUND)
+    set(LEVGP_HAVE_MUMPS ON)
+    message(STATUS "levgp: MUMPS and MPI found; building the mumps solver")
+  else()
+    message(STATUS "levgp: MPI or MUMPS not found; the mumps solver is not built "
+                   "(Debian: apt-get install libmumps-dev libopenmpi-dev openmpi-bin)")
+  endif()
 endif()
 
 set(LEVGP_WARNINGS -Wall -Wextra -Wno-unused-parameter)
@@ -55,6 +71,10 @@ file(GLOB LEVGP_SOURCES CONFIGURE_DEPENDS
   src/version.cc
   src/kernels/*.cc src/linalg/*.cc src/likelihood/*.cc src/optim/*.cc
   src/model/*.cc src/io/*.cc src/experiments/*.cc)
+# The only file that includes MUMPS's headers; without MUMPS, mpi_session.cc is a one-process stub.
+if(NOT LEVGP_HAVE_MUMPS)
+  list(FILTER LEVGP_SOURCES EXCLUDE REGEX "/src/linalg/mumps_cholesky\\.cc$")
+endif()
 set(LEVGP_GENERATED_INCLUDE_DIR ${PROJECT_BINARY_DIR}/include)
 configure_file(cmake/version.h.in ${LEVGP_GENERATED_INCLUDE_DIR}/levgp/version.h @ONLY)
 
@@ -86,6 +106,10 @@ foreach(target levgp_objects levgp levgp_static)
     PRIVATE OpenMP::OpenMP_CXX Ceres::ceres levgp_deps::cholmod levgp_deps::lapack
             $<BUILD_INTERFACE:nanoflann::nanoflann> $<BUILD_INTERFACE:nlohmann_json::nlohmann_json>)
   target_link_options(${target} PUBLIC $<BUILD_INTERFACE:${LEVGP_SANITIZER_FLAGS}>)
+  if(LEVGP_HAVE_MUMPS)
+    target_link_libraries(${target} PRIVATE levgp_deps::mumps)
+    target_compile_definitions(${target} PRIVATE LEVGP_HAVE_MUMPS=1)
+  endif()
 endforeach()
 # Inside this build the CLI, the tests and the benchmarks link the static library: tests may reach
 # internals, and API that is new and not yet marked LEVGP_EXPORT links before it is. What users get
@@ -175,8 +199,12 @@ configure_package_config_file(cmake/levgpConfig.cmake.in
 write_basic_package_version_file(${PROJECT_BINARY_DIR}/levgpConfigVersion.cmake
   VERSION ${PROJECT_VERSION} COMPATIBILITY SameMajorVersion)
 install(FILES ${PROJECT_BINARY_DIR}/levgpConfig.cmake ${PROJECT_BINARY_DIR}/levgpConfigVersion.cmake
-              cmake/levgpCholmod.cmake
+              cmake/levgpCholmod.cmake cmake/levgpMumps.cmake
         DESTINATION ${LEVGP_CMAKE_INSTALL_DIR})
 file(RELATIVE_PATH LEVGP_PC_TO_PREFIX /prefix/${CMAKE_INSTALL_LIBDIR}/pkgconfig /prefix)
+set(LEVGP_PC_MUMPS_LIBS "")
+if(LEVGP_HAVE_MUMPS)
+  set(LEVGP_PC_MUMPS_LIBS "-ldmumps -lmumps_common -lmpi")
+endif()
 configure_file(cmake/levgp.pc.in ${PROJECT_BINARY_DIR}/levgp.pc @ONLY)
 install(FILES ${PROJECT_BINARY_DIR}/levgp.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)

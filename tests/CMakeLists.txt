@@ -2,6 +2,8 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 
 file(GLOB LEVGP_TEST_SOURCES CONFIGURE_DEPENDS */*_test.cc)
+# tests/mpi/ has its own main (rank 0 tests, the other ranks serve) and runs under mpirun, below.
+list(FILTER LEVGP_TEST_SOURCES EXCLUDE REGEX "/mpi/[^/]*$")
 add_executable(levgp_tests ${LEVGP_TEST_SOURCES})
 target_include_directories(levgp_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/src)
 # Tests may reach internals (src/) but link only the public target.
@@ -60,4 +62,27 @@ if(LEVGP_DOXYGEN)
     COMMAND ${CMAKE_COMMAND} -DDOXYGEN=${LEVGP_DOXYGEN} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
             -DOUTPUT_DIR=${PROJECT_BINARY_DIR}/doxygen -P ${PROJECT_SOURCE_DIR}/cmake/levgpDoxygenCheck.cmake)
   set_tests_properties(doxygen PROPERTIES TIMEOUT 300)
+endif()
+
+# ---- MUMPS on MPI (issue 14): two ranks on one machine ---------------------------------------------
+# As root Open MPI refuses to start without --allow-run-as-root, and a machine with fewer cores than
+# ranks needs --oversubscribe. Each rank uses one OpenMP thread, and waiting ranks yield the core.
+if(LEVGP_HAVE_MUMPS)
+  find_program(LEVGP_MPIEXEC NAMES mpirun mpiexec HINTS ${MPIEXEC_EXECUTABLE})
+  if(LEVGP_MPIEXEC)
+    set(LEVGP_MPI_ENVIRONMENT
+      "OMP_NUM_THREADS=1;OMP_WAIT_POLICY=passive;OMPI_MCA_mpi_yield_when_idle=1;OMPI_MCA_rmaps_base_oversubscribe=1;OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1")
+    add_executable(levgp_mpi_tests mpi/mumps_cholesky_test.cc)
+    target_include_directories(levgp_mpi_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/src)
+    target_link_libraries(levgp_mpi_tests PRIVATE levgp::levgp GTest::gtest)
+    target_compile_options(levgp_mpi_tests PRIVATE ${LEVGP_WARNINGS} ${LEVGP_SANITIZER_FLAGS})
+    add_test(NAME mpi_mumps_cholesky
+      COMMAND ${LEVGP_MPIEXEC} --allow-run-as-root --oversubscribe -np 2 $<TARGET_FILE:levgp_mpi_tests>)
+    add_test(NAME mpi_fit_mumps
+      COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/mpi/fit_mumps_test.sh ${LEVGP_MPIEXEC} $<TARGET_FILE:levgp_cli>)
+    set_tests_properties(mpi_mumps_cholesky mpi_fit_mumps PROPERTIES
+      TIMEOUT 300 ENVIRONMENT "${LEVGP_MPI_ENVIRONMENT}")
+  else()
+    message(STATUS "levgp: no mpirun found; the MPI tests are not registered")
+  endif()
 endif()

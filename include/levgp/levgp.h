@@ -15,6 +15,8 @@
 #include "levgp/kernels/sparse_matrix.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/linalg/cholmod_cholesky.h"
+#include "levgp/linalg/mpi_session.h"
+#include "levgp/linalg/mumps_cholesky.h"
 #include "levgp/linalg/dense_cholesky.h"
 #include "levgp/linalg/factorization.h"
 #include "levgp/linalg/sparse_inverse_subset.h"

@@ -33,7 +33,7 @@ struct DataArgs {
   std::string data;
   std::string inputs;
   std::string outputs;
-  /// "auto": wendland when --hyper names a radius or --solver is cholmod, else se (dense up to
+  /// "auto": wendland when --hyper names a radius or --solver is cholmod or mumps, else se (dense up to
   /// LikelihoodOptions::full_scale_above samples, the full-scale approximation beyond).
   std::string kernel = "auto";
   std::string hyper;

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "commands.h"
+#include "levgp/linalg/mpi_session.h"
 
 namespace {
 
@@ -42,8 +43,9 @@ void AddDataFlags(CLI::App* command, DataArgs* data, bool hyper_required) {
                     "by default, fitted with the other hyperparameters");
   command->add_option("--solver", data->solver,
                       "Factorisation: auto (se: dense up to 5000 samples, full-scale beyond; "
-                      "wendland: dense or cholmod) | dense | cholmod | full-scale")
-      ->check(CLI::IsMember({"dense", "cholmod", "full-scale", "auto"}))
+                      "wendland: dense or cholmod) | dense | cholmod | full-scale | mumps (MPI "
+                      "builds: mpirun -np R levgp fit --solver mumps ...; docs/scale_out.md)")
+      ->check(CLI::IsMember({"dense", "cholmod", "full-scale", "auto", "mumps"}))
       ->capture_default_str();
   command->add_option("--inducing", data->inducing,
                       "Full-scale approximation: inducing points of its low-rank part")
@@ -248,6 +250,10 @@ int main(int argc, char** argv) {
   // The library reports failures as bool + message; this is the last firewall for anything else
   // (std::bad_alloc), so that the tool never ends without saying why.
   try {
+    // Under mpirun only rank 0 runs the command (and so alone reads flags, prints and writes);
+    // the other ranks serve its MUMPS steps until it ends (docs/scale_out.md).
+    levgp::MpiSession mpi(&argc, &argv);
+    if (!mpi.is_root()) return mpi.ServeWorkers() ? 0 : levgp::cli::kExitFailure;
     return Run(argc, argv);
   } catch (const std::exception& e) {
     return levgp::cli::Fail(levgp::cli::kExitFailure,

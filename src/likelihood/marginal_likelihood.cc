@@ -18,6 +18,7 @@
 #include "kernels/sampled_pairs.h"
 #include "levgp/linalg/dense_cholesky.h"
 #include "levgp/linalg/low_rank_update.h"
+#include "levgp/linalg/mpi_session.h"
 
 namespace levgp {
 namespace {
@@ -115,6 +116,9 @@ bool LikelihoodOptions::IsValid(std::string* error) const {
   if (threads < 0) return fail("threads must be non-negative (0 = OpenMP default)");
   if (!(max_memory_bytes >= 0.0)) return fail("max_memory_bytes must be >= 0 (0 = default share)");
   if (full_scale_above < 0) return fail("full_scale_above must be non-negative");
+  if (solver == SolverType::kMumps && !HasMumps())
+    return fail("solver mumps needs levgp built with MPI and MUMPS (CMake LEVGP_WITH_MPI=ON; Debian: "
+                "apt-get install libmumps-dev libopenmpi-dev openmpi-bin)");
   std::string full_scale_error;
   if (!full_scale.IsValid(&full_scale_error)) return fail(full_scale_error);
   return true;
@@ -211,7 +215,8 @@ KernelMatrix::Storage ChooseStorage(const Eigen::MatrixXd& inputs, const Kernel&
     return KernelMatrix::Storage::kFullScale;
   if (options.solver == SolverType::kDense || !kernel.IsCompact())
     return KernelMatrix::Storage::kDense;
-  if (options.solver == SolverType::kCholmod) return KernelMatrix::Storage::kSparse;
+  if (options.solver == SolverType::kCholmod || options.solver == SolverType::kMumps)
+    return KernelMatrix::Storage::kSparse;
   const int n = static_cast<int>(inputs.rows());
   if (n < options.dense_below) return KernelMatrix::Storage::kDense;
   // Estimate the share of pairs inside the support from up to 200 x 200 sampled pairs.
@@ -235,10 +240,25 @@ MarginalLikelihood::MarginalLikelihood(const Eigen::MatrixXd& inputs,
       options_(options),
       matrix_(inputs, ChooseStorage(inputs, kernel, options), options.threads,
               options.full_scale) {
-  factorization_ = Factorization::Create(is_full_scale() ? SolverType::kFullScale
-                                         : is_sparse()   ? SolverType::kCholmod
-                                                         : SolverType::kDense);
+  // MUMPS only when asked for by name (kAuto never picks it), and only on the sparse path.
+  const bool mumps = options.solver == SolverType::kMumps && is_sparse();
+  if (mumps) factorization_ = Factorization::Create(SolverType::kMumps);
+  uses_mumps_ = factorization_ != nullptr;
+  if (!factorization_) {
+    factorization_ = Factorization::Create(is_full_scale() ? SolverType::kFullScale
+                                           : is_sparse()   ? SolverType::kCholmod
+                                                           : SolverType::kDense);
+  }
   SetKernel(kernel, &setup_error_);
+  if (setup_error_.empty() && options.solver == SolverType::kMumps) {
+    if (!mumps) {
+      setup_error_ = "the mumps solver needs a compact (Wendland) kernel";
+    } else if (!uses_mumps_) {
+      std::string invalid;
+      options.IsValid(&invalid);
+      setup_error_ = invalid;
+    }
+  }
   if (is_full_scale() && modulation != Modulation::kSmooth && setup_error_.empty()) {
     // The linear modulation 1 - |g_i - g_j| does not factor into per-sample terms, so M o Q
     // would not stay low rank.
@@ -247,6 +267,7 @@ MarginalLikelihood::MarginalLikelihood(const Eigen::MatrixXd& inputs,
 }
 
 const char* MarginalLikelihood::solver_name() const {
+  if (uses_mumps_) return "mumps";
   return is_full_scale() ? "full-scale" : (is_sparse() ? "cholmod" : "dense");
 }
 

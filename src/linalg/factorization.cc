@@ -6,6 +6,9 @@
 #include "levgp/linalg/cholmod_cholesky.h"
 #include "levgp/linalg/dense_cholesky.h"
 #include "levgp/linalg/low_rank_update.h"
+#ifdef LEVGP_HAVE_MUMPS
+#include "levgp/linalg/mumps_cholesky.h"
+#endif
 
 namespace levgp {
 
@@ -17,6 +20,8 @@ const char* ToString(SolverType type) {
       return "cholmod";
     case SolverType::kFullScale:
       return "full-scale";
+    case SolverType::kMumps:
+      return "mumps";
     default:
       return "auto";
   }
@@ -29,6 +34,8 @@ bool FromString(const std::string& text, SolverType* type) {
     *type = SolverType::kCholmod;
   } else if (text == "full-scale") {
     *type = SolverType::kFullScale;
+  } else if (text == "mumps") {
+    *type = SolverType::kMumps;
   } else if (text == "auto") {
     *type = SolverType::kAuto;
   } else {
@@ -40,6 +47,13 @@ bool FromString(const std::string& text, SolverType* type) {
 std::unique_ptr<Factorization> Factorization::Create(SolverType type) {
   if (type == SolverType::kCholmod) return std::make_unique<CholmodCholesky>();
   if (type == SolverType::kFullScale) return std::make_unique<LowRankUpdatedCholesky>();
+  if (type == SolverType::kMumps) {
+#ifdef LEVGP_HAVE_MUMPS
+    return std::make_unique<MumpsCholesky>();
+#else
+    return nullptr;
+#endif
+  }
   return std::make_unique<DenseCholesky>();
 }
 

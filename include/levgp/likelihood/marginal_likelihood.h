@@ -34,6 +34,7 @@ LEVGP_EXPORT bool FromString(const std::string& text, GradientMethod* method);
 
 /// Solver, gradient method and threads of a MarginalLikelihood.
 struct LEVGP_EXPORT LikelihoodOptions {
+  /// kMumps: MUMPS over the ranks of an MpiSession (mpi_session.h), sparse path only.
   /// kAuto: a compact kernel is dense for n < dense_below or when the pattern of K holds more than
   /// a share max_sparse_density of all entries, CHOLMOD otherwise; a non-compact one (the squared
   /// exponential) is dense up to full_scale_above samples and the full-scale approximation beyond.
@@ -112,7 +113,7 @@ class LEVGP_EXPORT MarginalLikelihood {
   /// hyperparameter gradients are not available (its hyperparameters are fitted by the exact GP on
   /// a subsample), and GradientMethod::kStochastic is treated as kExact.
   bool is_full_scale() const { return matrix_.storage() == KernelMatrix::Storage::kFullScale; }
-  /// "dense", "cholmod" or "full-scale".
+  /// "dense", "cholmod", "full-scale" or "mumps".
   const char* solver_name() const;
 
   /// Full-scale storage: the predictive mean (q x m, outputs as given, no offset) and, when
@@ -148,6 +149,7 @@ class LEVGP_EXPORT MarginalLikelihood {
   KernelMatrix matrix_;
   std::unique_ptr<Factorization> factorization_;
   bool analyzed_ = false;
+  bool uses_mumps_ = false;  ///< factorization_ is a MumpsCholesky (SolverType::kMumps).
   SparseMatrix sparse_K_;
   Eigen::MatrixXd alpha_;
   Eigen::VectorXd factorized_leverage_;  ///< Leverage of the current factorisation (empty: none).

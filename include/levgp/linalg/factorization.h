@@ -24,9 +24,12 @@ enum class SolverType {
   /// Full-scale approximation of a non-compact kernel (low rank plus a tapered residual, CHOLMOD
   /// and the Woodbury identity; kernel_matrix.h).
   kFullScale,
+  /// MUMPS on the sparse pattern of a compact kernel, over the ranks of an MpiSession (built with
+  /// LEVGP_WITH_MPI; mumps_cholesky.h). Only when asked for: kAuto never picks it.
+  kMumps,
 };
 LEVGP_EXPORT const char* ToString(SolverType type);
-/// Accepts "dense", "cholmod", "auto", "full-scale".
+/// Accepts "dense", "cholmod", "auto", "full-scale", "mumps".
 LEVGP_EXPORT bool FromString(const std::string& text, SolverType* type);
 
 /// What a factorisation did, for Summaries and benchmarks.
@@ -62,7 +65,8 @@ class LEVGP_EXPORT Factorization {
   virtual Eigen::VectorXd InverseDiagonal() const { return SparseInverseSubset().diagonal(); }
   virtual const FactorizationStats& stats() const = 0;
 
-  /// kAuto is resolved by the caller; asking for it here returns the dense reference.
+  /// kAuto is resolved by the caller; asking for it here returns the dense reference. kMumps in a
+  /// build without MUMPS (HasMumps() false) returns nullptr.
   static std::unique_ptr<Factorization> Create(SolverType type);
 };
 

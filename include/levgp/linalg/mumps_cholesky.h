@@ -1,0 +1,60 @@
+// Sparse Cholesky by MUMPS, the distributed multifrontal solver, behind the Factorization contract
+// of CholmodCholesky. This header shows no MPI or MUMPS type: src/linalg/mumps_cholesky.cc is the
+// only file that includes MUMPS's headers, and it is built only with LEVGP_WITH_MPI (HasMumps()).
+//
+// Every call is made on rank 0 and is collective over the MpiSession's ranks (mpi_session.h): rank
+// 0 broadcasts the step, ranks > 0 follow it in MpiSession::ServeWorkers. MUMPS runs in symmetric
+// positive definite mode (SYM = 1) with distributed assembled input (ICNTL(18) = 3): the rows of K
+// are cut into R contiguous blocks, and rank r gives MUMPS the entries of the lower triangle in its
+// block. For now rank 0 holds K and sends each rank its entries; assembling the rows on the ranks
+// themselves (with a halo of neighbours) is the next step of issue 14 (docs/scale_out.md).
+#ifndef LEVGP_LINALG_MUMPS_CHOLESKY_H_
+#define LEVGP_LINALG_MUMPS_CHOLESKY_H_
+
+#include <memory>
+
+#include "levgp/export.h"
+#include "levgp/linalg/factorization.h"
+
+namespace levgp {
+
+/// Factorization by MUMPS: analysis once per pattern (JOB = 1), numeric factorisation per value
+/// (JOB = 2) with the determinant (ICNTL(33)), dense multi-right-hand-side solves (JOB = 3), and
+/// the sparse inverse subset as MUMPS's selected entries of the inverse (ICNTL(30)).
+class LEVGP_EXPORT MumpsCholesky : public Factorization {
+ public:
+  /// Fill-reducing ordering of the analysis (ICNTL(7)); stats().ordering says which one MUMPS used.
+  enum class Ordering {
+    kMetis,  ///< METIS nested dissection (ICNTL(7) = 5), as CholmodCholesky's default.
+    kAuto,   ///< MUMPS's own choice (ICNTL(7) = 7).
+    kAmd,    ///< Approximate minimum degree (ICNTL(7) = 0).
+  };
+
+  MumpsCholesky();  ///< Uses Ordering::kMetis.
+  explicit MumpsCholesky(Ordering ordering);
+  ~MumpsCholesky() override;
+  MumpsCholesky(const MumpsCholesky&) = delete;
+  MumpsCholesky& operator=(const MumpsCholesky&) = delete;
+
+  bool AnalyzePattern(const SparseMatrix& lower, std::string* error) override;
+  /// On a matrix that is not positive definite returns false with MUMPS's INFOG(1) and INFOG(2)
+  /// named in *error (so FactorizeWithJitter retries as with CHOLMOD).
+  bool Factorize(const SparseMatrix& lower, std::string* error) override;
+  /// rhs and the solution live on rank 0 only (ICNTL(20) = 0, ICNTL(21) = 0).
+  Eigen::MatrixXd Solve(const Eigen::MatrixXd& rhs) const override;
+  /// log(RINFOG(12)) + INFOG(34) log 2 of the last factorisation (ICNTL(33) = 1).
+  double LogDeterminant() const override;
+  /// MUMPS's entries of the inverse (ICNTL(30) = 1) on the pattern of the analysed lower triangle.
+  SparseMatrix SparseInverseSubset() const override;
+  const FactorizationStats& stats() const override;
+  /// Ranks MUMPS runs on (the MpiSession's size).
+  int ranks() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace levgp
+
+#endif  // LEVGP_LINALG_MUMPS_CHOLESKY_H_

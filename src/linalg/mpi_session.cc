@@ -1,0 +1,52 @@
+#include "levgp/linalg/mpi_session.h"
+
+#include <cstdlib>
+#include <initializer_list>
+
+#ifdef LEVGP_HAVE_MUMPS
+#include "linalg/mpi_internal.h"
+#endif
+
+namespace levgp {
+
+bool HasMumps() {
+#ifdef LEVGP_HAVE_MUMPS
+  return true;
+#else
+  return false;
+#endif
+}
+
+bool LaunchedByMpi() {
+  // Open MPI, the PMIx and PMI launchers (MPICH's hydra, Slurm's srun).
+  for (const char* name : {"OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_RANK", "PMI_SIZE"}) {
+    if (std::getenv(name) != nullptr) return true;
+  }
+  return false;
+}
+
+MpiSession::MpiSession(int* argc, char*** argv) {
+#ifdef LEVGP_HAVE_MUMPS
+  // Without a launcher MPI waits for the first MumpsCholesky: a single-process run that never
+  // asks for MUMPS pays nothing for MPI.
+  if (LaunchedByMpi()) initialized_here_ = internal::MpiStart(argc, argv, &rank_, &size_);
+#else
+  (void)argc;
+  (void)argv;
+#endif
+}
+
+MpiSession::~MpiSession() {
+#ifdef LEVGP_HAVE_MUMPS
+  if (LaunchedByMpi()) internal::MpiStop(initialized_here_);
+#endif
+}
+
+bool MpiSession::ServeWorkers() {
+#ifdef LEVGP_HAVE_MUMPS
+  if (rank_ != 0) return internal::MpiServeWorkers();
+#endif
+  return true;
+}
+
+}  // namespace levgp

@@ -1,0 +1,550 @@
+// MUMPS behind the Factorization contract, and the MPI plumbing of "rank 0 drives, the other ranks
+// follow" (mpi_session.h). The only file that includes mpi.h and MUMPS's headers.
+//
+// Protocol: each collective step starts with a header {step, instance, argument} that rank 0
+// broadcasts; ranks > 0 wait for it in ServeWorkers and then run the same step body as rank 0 on
+// their copy of the instance. The bodies hold every other collective call (scatters of the entries,
+// the MUMPS calls), in the same order on every rank, so the ranks can never disagree on what comes
+// next. MUMPS's INFOG and RINFOG are global (the same on every rank), so only rank 0 reads them.
+#include "levgp/linalg/mumps_cholesky.h"
+
+#include <dmumps_c.h>
+#include <mpi.h>
+#include <time.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <map>
+#include <memory>
+#include <sstream>
+#include <stdexcept>
+#include <vector>
+
+#include "linalg/mpi_internal.h"
+
+namespace levgp {
+namespace {
+
+// MUMPS's arrays are documented 1-based (ICNTL(7) is icntl[6]).
+MUMPS_INT& Icntl(DMUMPS_STRUC_C& id, int i) { return id.icntl[i - 1]; }
+MUMPS_INT Infog(const DMUMPS_STRUC_C& id, int i) { return id.infog[i - 1]; }
+double Rinfog(const DMUMPS_STRUC_C& id, int i) { return id.rinfog[i - 1]; }
+
+constexpr MUMPS_INT kJobInit = -1;
+constexpr MUMPS_INT kJobEnd = -2;
+constexpr MUMPS_INT kJobAnalyse = 1;
+constexpr MUMPS_INT kJobFactorize = 2;
+constexpr MUMPS_INT kJobSolve = 3;
+
+enum Step : int { kCreate = 1, kDestroy, kAnalyse, kFactorize, kSolve, kInverse, kStop };
+
+// The process-wide MPI state: levgp's own communicator, so that its broadcasts never match a
+// collective call of the user's program on MPI_COMM_WORLD.
+struct Group {
+  MPI_Comm comm = MPI_COMM_NULL;
+  int rank = 0;
+  int size = 1;
+  int next_instance = 1;
+};
+
+Group& TheGroup() {
+  static Group group;
+  return group;
+}
+
+void FinalizeAtExit() {
+  int finalized = 0;
+  MPI_Finalized(&finalized);
+  if (!finalized) MPI_Finalize();
+}
+
+// Initialises MPI (a group of one when no launcher started the process) and levgp's communicator.
+// MPI is called from the main thread only (OpenMP regions never call it): MPI_THREAD_FUNNELED.
+bool EnsureMpi(int* argc, char*** argv) {
+  int initialized = 0;
+  MPI_Initialized(&initialized);
+  bool here = false;
+  if (!initialized) {
+    int provided = 0;
+    MPI_Init_thread(argc, argv, MPI_THREAD_FUNNELED, &provided);
+    here = true;
+  }
+  Group& group = TheGroup();
+  if (group.comm == MPI_COMM_NULL) {
+    MPI_Comm_dup(MPI_COMM_WORLD, &group.comm);
+    MPI_Comm_rank(group.comm, &group.rank);
+    MPI_Comm_size(group.comm, &group.size);
+  }
+  return here;
+}
+
+// Rank 0 announces a step; ranks > 0 wait for it. Ranks > 0 may wait through the whole of rank 0's
+// own work (assembly, gradients, the optimisers), so they poll with short sleeps instead of MPI's
+// busy wait, which would take a core from rank 0's threads.
+void BroadcastHeader(int header[3]) {
+  Group& group = TheGroup();
+  MPI_Request request;
+  MPI_Ibcast(header, 3, MPI_INT, 0, group.comm, &request);
+  if (group.rank == 0) {
+    MPI_Wait(&request, MPI_STATUS_IGNORE);
+    return;
+  }
+  int done = 0;
+  const timespec pause{0, 200000};  // 0.2 ms: negligible against any factorisation
+  while (true) {
+    MPI_Test(&request, &done, MPI_STATUS_IGNORE);
+    if (done) return;
+    nanosleep(&pause, nullptr);
+  }
+}
+
+std::string Meaning(int infog1) {
+  switch (infog1) {
+    case -5:
+    case -7:
+    case -13:
+      return "MUMPS could not allocate its workspace (out of memory)";
+    case -6:
+      return "the matrix is structurally singular";
+    case -8:
+    case -9:
+      return "MUMPS's workspace was too small even after enlarging it (ICNTL(14))";
+    case -10:
+      return "the matrix is numerically singular: not positive definite";
+    case -16:
+      return "the order N is out of range";
+    case -40:
+      return "the matrix is not positive definite (a negative pivot in the ScaLAPACK root)";
+    default:
+      return "see the MUMPS users' guide, error diagnostics";
+  }
+}
+
+std::string MumpsError(const char* phase, const DMUMPS_STRUC_C& id) {
+  std::ostringstream s;
+  s << "MUMPS " << phase << " failed: INFOG(1) = " << Infog(id, 1)
+    << ", INFOG(2) = " << Infog(id, 2) << " (" << Meaning(Infog(id, 1)) << ")";
+  return s.str();
+}
+
+const char* OrderingName(int infog7) {
+  switch (infog7) {
+    case 0:
+      return "amd";
+    case 2:
+      return "amf";
+    case 3:
+      return "scotch";
+    case 4:
+      return "pord";
+    case 5:
+      return "metis";
+    case 6:
+      return "qamd";
+    default:
+      return "mumps";
+  }
+}
+
+// One MUMPS instance, the same on every rank. Rank 0 passes the matrices; ranks > 0 pass nothing
+// and receive their entries in the step bodies.
+class Instance {
+ public:
+  explicit Instance(int icntl7) {
+    Group& group = TheGroup();
+    id_.comm_fortran = static_cast<MUMPS_INT>(MPI_Comm_c2f(group.comm));
+    id_.par =
+        1;  // rank 0 works too: on two ranks, a host that only drove would idle half the machine
+    id_.sym = 1;  // symmetric positive definite: Cholesky without pivoting
+    id_.job = kJobInit;
+    dmumps_c(&id_);
+    // Silence: errors come back through INFOG and are reported by the caller, as CHOLMOD's are.
+    Icntl(id_, 1) = -1;
+    Icntl(id_, 2) = -1;
+    Icntl(id_, 3) = -1;
+    Icntl(id_, 4) = 0;
+    Icntl(id_, 7) = icntl7;
+    // No scaling: a kernel matrix has a constant diagonal already, and the determinant then needs
+    // no correction.
+    Icntl(id_, 8) = 0;
+    Icntl(id_, 18) =
+        3;  // distributed assembled input: pattern at analysis, values at factorisation
+    Icntl(id_, 20) = 0;  // dense right-hand sides ...
+    Icntl(id_, 21) = 0;  // ... and solutions, on rank 0
+    Icntl(id_, 28) = 1;  // sequential analysis (METIS), on rank 0
+    Icntl(id_, 33) = 1;  // the determinant, for log det K
+    initialized_ = Infog(id_, 1) >= 0;
+  }
+  ~Instance() {
+    id_.job = kJobEnd;
+    dmumps_c(&id_);
+  }
+  Instance(const Instance&) = delete;
+  Instance& operator=(const Instance&) = delete;
+
+  bool initialized() const { return initialized_; }
+  const DMUMPS_STRUC_C& id() const { return id_; }
+
+  // Rows are cut into `size` contiguous blocks; rank r gets the lower-triangle entries of its rows.
+  void Analyse(const SparseMatrix* lower) {
+    Group& group = TheGroup();
+    std::vector<int> counts(group.size, 0), offsets(group.size, 0);
+    std::vector<MUMPS_INT> send_rows, send_cols;
+    if (group.rank == 0) {
+      const int n = static_cast<int>(lower->rows());
+      const int* outer = lower->outerIndexPtr();
+      const int* inner = lower->innerIndexPtr();
+      std::vector<int> owner(n);
+      for (int r = 0; r < group.size; ++r) {
+        const long long begin = static_cast<long long>(n) * r / group.size;
+        const long long end = static_cast<long long>(n) * (r + 1) / group.size;
+        for (long long i = begin; i < end; ++i) owner[i] = r;
+      }
+      for (int j = 0; j < n; ++j)
+        for (int k = outer[j]; k < outer[j + 1]; ++k) ++counts[owner[inner[k]]];
+      for (int r = 1; r < group.size; ++r) offsets[r] = offsets[r - 1] + counts[r - 1];
+      const int nnz = outer[n];
+      order_.assign(nnz, 0);
+      send_rows.resize(nnz);
+      send_cols.resize(nnz);
+      std::vector<int> fill = offsets;
+      for (int j = 0; j < n; ++j) {
+        for (int k = outer[j]; k < outer[j + 1]; ++k) {
+          const int slot = fill[owner[inner[k]]]++;
+          order_[slot] = k;
+          send_rows[slot] = inner[k] + 1;
+          send_cols[slot] = j + 1;
+        }
+      }
+      counts_ = counts;
+      offsets_ = offsets;
+      id_.n = n;
+    }
+    int local = 0;
+    MPI_Scatter(counts.data(), 1, MPI_INT, &local, 1, MPI_INT, 0, group.comm);
+    rows_.resize(local);
+    cols_.resize(local);
+    values_.resize(local);
+    const MPI_Datatype index_type = sizeof(MUMPS_INT) == 8 ? MPI_INT64_T : MPI_INT;
+    MPI_Scatterv(send_rows.data(), counts.data(), offsets.data(), index_type, rows_.data(), local,
+                 index_type, 0, group.comm);
+    MPI_Scatterv(send_cols.data(), counts.data(), offsets.data(), index_type, cols_.data(), local,
+                 index_type, 0, group.comm);
+    id_.nnz_loc = local;
+    id_.irn_loc = rows_.data();
+    id_.jcn_loc = cols_.data();
+    id_.a_loc = values_.data();
+    id_.job = kJobAnalyse;
+    dmumps_c(&id_);
+  }
+
+  void Factorize(const SparseMatrix* lower, int icntl14) {
+    Group& group = TheGroup();
+    std::vector<double> send;
+    if (group.rank == 0) {
+      const double* values = lower->valuePtr();
+      send.resize(order_.size());
+      for (size_t slot = 0; slot < order_.size(); ++slot) send[slot] = values[order_[slot]];
+    }
+    MPI_Scatterv(send.data(), counts_.data(), offsets_.data(), MPI_DOUBLE, values_.data(),
+                 static_cast<int>(values_.size()), MPI_DOUBLE, 0, group.comm);
+    id_.a_loc = values_.data();
+    Icntl(id_, 14) = icntl14;
+    id_.job = kJobFactorize;
+    dmumps_c(&id_);
+  }
+
+  // rhs (rank 0: n x nrhs, overwritten by the solution).
+  void Solve(Eigen::MatrixXd* rhs) {
+    if (TheGroup().rank == 0) {
+      id_.rhs = rhs->data();
+      id_.nrhs = static_cast<MUMPS_INT>(rhs->cols());
+      id_.lrhs = static_cast<MUMPS_INT>(rhs->rows());
+    }
+    id_.job = kJobSolve;
+    dmumps_c(&id_);
+    id_.rhs = nullptr;
+  }
+
+  // Entries of the inverse (ICNTL(30) = 1) at the 1-based column pointers / rows given on rank 0;
+  // MUMPS writes them into values and may reorder the arrays, which the caller reads back.
+  void Inverse(std::vector<MUMPS_INT>* pointers, std::vector<MUMPS_INT>* rows,
+               std::vector<double>* values) {
+    if (TheGroup().rank == 0) {
+      id_.nrhs = id_.n;  // the users' guide: NRHS = N when entries of the inverse are asked for
+      id_.lrhs = id_.n;
+      id_.nz_rhs = static_cast<MUMPS_INT>(rows->size());
+      id_.irhs_ptr = pointers->data();
+      id_.irhs_sparse = rows->data();
+      id_.rhs_sparse = values->data();
+    }
+    Icntl(id_, 30) = 1;
+    id_.job = kJobSolve;
+    dmumps_c(&id_);
+    Icntl(id_, 30) = 0;
+    id_.irhs_ptr = nullptr;
+    id_.irhs_sparse = nullptr;
+    id_.rhs_sparse = nullptr;
+  }
+
+ private:
+  DMUMPS_STRUC_C id_{};
+  bool initialized_ = false;
+  std::vector<MUMPS_INT> rows_, cols_;  // this rank's entries, 1-based
+  std::vector<double> values_;
+  std::vector<int> order_;             // rank 0: storage index of K for each slot sent
+  std::vector<int> counts_, offsets_;  // rank 0: slots per rank
+};
+
+int OrderingCode(MumpsCholesky::Ordering ordering) {
+  switch (ordering) {
+    case MumpsCholesky::Ordering::kAmd:
+      return 0;
+    case MumpsCholesky::Ordering::kAuto:
+      return 7;
+    default:
+      return 5;
+  }
+}
+
+// Enlarging MUMPS's workspace estimate (ICNTL(14), percent) after INFOG(1) = -8 or -9.
+constexpr int kWorkspacePercent = 30;
+constexpr int kWorkspaceRetries = 3;
+
+}  // namespace
+
+struct MumpsCholesky::Impl {
+  int instance = 0;
+  std::unique_ptr<Instance> mumps;
+  FactorizationStats stats;
+  SparseMatrix pattern;  // analysed lower triangle (its values are not used)
+  bool factorized = false;
+  double log_determinant = 0.0;
+  int workspace_percent = kWorkspacePercent;
+
+  void Announce(int step, int argument = 0) const {
+    int header[3] = {step, instance, argument};
+    BroadcastHeader(header);
+  }
+};
+
+MumpsCholesky::MumpsCholesky() : MumpsCholesky(Ordering::kMetis) {}
+
+MumpsCholesky::MumpsCholesky(Ordering ordering) : impl_(std::make_unique<Impl>()) {
+  if (EnsureMpi(nullptr, nullptr)) std::atexit(FinalizeAtExit);
+  Group& group = TheGroup();
+  if (group.rank != 0) {
+    throw std::logic_error(
+        "MumpsCholesky is driven from rank 0; ranks > 0 run MpiSession::ServeWorkers");
+  }
+  impl_->instance = group.next_instance++;
+  impl_->Announce(kCreate, OrderingCode(ordering));
+  impl_->mumps = std::make_unique<Instance>(OrderingCode(ordering));
+}
+
+MumpsCholesky::~MumpsCholesky() {
+  impl_->Announce(kDestroy);
+  impl_->mumps.reset();
+}
+
+int MumpsCholesky::ranks() const { return TheGroup().size; }
+
+bool MumpsCholesky::AnalyzePattern(const SparseMatrix& lower, std::string* error) {
+  Impl& impl = *impl_;
+  impl.factorized = false;
+  if (lower.rows() != lower.cols() || !lower.isCompressed()) {
+    if (error) *error = "MumpsCholesky: the matrix is not square and compressed";
+    return false;
+  }
+  if (!impl.mumps->initialized()) {
+    if (error) *error = MumpsError("initialisation", impl.mumps->id());
+    return false;
+  }
+  impl.Announce(kAnalyse);
+  impl.mumps->Analyse(&lower);
+  if (Infog(impl.mumps->id(), 1) < 0) {
+    impl.pattern.resize(0, 0);
+    if (error) *error = MumpsError("analysis", impl.mumps->id());
+    return false;
+  }
+  impl.pattern = lower;
+  ++impl.stats.analyses;
+  impl.stats.ordering = OrderingName(Infog(impl.mumps->id(), 7));
+  return true;
+}
+
+bool MumpsCholesky::Factorize(const SparseMatrix& lower, std::string* error) {
+  Impl& impl = *impl_;
+  impl.factorized = false;
+  if (impl.pattern.rows() == 0 && lower.rows() != 0) {
+    if (error) *error = "MumpsCholesky: Factorize called before a successful AnalyzePattern";
+    return false;
+  }
+  const SparseMatrix& p = impl.pattern;
+  if (lower.rows() != p.rows() || lower.nonZeros() != p.nonZeros() || !lower.isCompressed() ||
+      !std::equal(p.outerIndexPtr(), p.outerIndexPtr() + p.cols() + 1, lower.outerIndexPtr()) ||
+      !std::equal(p.innerIndexPtr(), p.innerIndexPtr() + p.nonZeros(), lower.innerIndexPtr())) {
+    if (error)
+      *error = "MumpsCholesky: the pattern differs from the analysed one (call AnalyzePattern)";
+    return false;
+  }
+  const DMUMPS_STRUC_C& id = impl.mumps->id();
+  for (int attempt = 0;; ++attempt) {
+    impl.Announce(kFactorize, impl.workspace_percent);
+    impl.mumps->Factorize(&lower, impl.workspace_percent);
+    const int status = Infog(id, 1);
+    if ((status == -8 || status == -9) && attempt < kWorkspaceRetries) {
+      impl.workspace_percent *= 2;
+      continue;
+    }
+    if (status < 0) {
+      if (error) *error = MumpsError("numeric factorisation", id);
+      return false;
+    }
+    break;
+  }
+  ++impl.stats.factorizations;
+  // SYM = 1 does not stop at a negative pivot: it counts them in INFOG(12) (outside the ScaLAPACK
+  // root, where one is error -40) and goes on, so an indefinite K must be caught here. det K =
+  // RINFOG(12) 2^INFOG(34).
+  const double mantissa = Rinfog(id, 12);
+  if (Infog(id, 12) > 0 || !(mantissa > 0.0)) {
+    if (error) {
+      std::ostringstream s;
+      s << "kernel matrix is not positive definite (MUMPS: INFOG(12) = " << Infog(id, 12)
+        << " negative pivots, determinant mantissa RINFOG(12) = " << mantissa
+        << ", INFOG(1) = " << Infog(id, 1) << ", INFOG(2) = " << Infog(id, 2) << ")";
+      *error = s.str();
+    }
+    return false;
+  }
+  impl.log_determinant = std::log(mantissa) + Infog(id, 34) * std::log(2.0);
+  // INFOG(29): entries of the factors over all ranks; a negative value counts millions.
+  const long long entries = Infog(id, 29);
+  impl.stats.nnz_factor = entries >= 0 ? entries : -entries * 1000000LL;
+  impl.stats.flops = Rinfog(id, 3);
+  impl.factorized = true;
+  return true;
+}
+
+Eigen::MatrixXd MumpsCholesky::Solve(const Eigen::MatrixXd& rhs) const {
+  const Impl& impl = *impl_;
+  if (!impl.factorized)
+    throw std::logic_error("MumpsCholesky::Solve before a successful Factorize");
+  if (rhs.rows() != impl.pattern.rows())
+    throw std::invalid_argument("MumpsCholesky::Solve: right-hand side has the wrong size");
+  Eigen::MatrixXd solution = rhs;
+  if (rhs.cols() == 0 || rhs.rows() == 0) return solution;
+  impl.Announce(kSolve);
+  impl.mumps->Solve(&solution);
+  if (Infog(impl.mumps->id(), 1) < 0)
+    throw std::runtime_error(MumpsError("solve", impl.mumps->id()));
+  return solution;
+}
+
+double MumpsCholesky::LogDeterminant() const { return impl_->log_determinant; }
+
+SparseMatrix MumpsCholesky::SparseInverseSubset() const {
+  const Impl& impl = *impl_;
+  if (!impl.factorized)
+    throw std::logic_error("MumpsCholesky::SparseInverseSubset before a successful Factorize");
+  const SparseMatrix& p = impl.pattern;
+  const int n = static_cast<int>(p.rows());
+  SparseMatrix inverse = p;
+  if (n == 0) return inverse;
+  std::vector<MUMPS_INT> pointers(n + 1), rows(p.nonZeros());
+  for (int j = 0; j <= n; ++j) pointers[j] = p.outerIndexPtr()[j] + 1;
+  for (Eigen::Index k = 0; k < p.nonZeros(); ++k) rows[k] = p.innerIndexPtr()[k] + 1;
+  std::vector<double> values(p.nonZeros(), 0.0);
+  impl.Announce(kInverse);
+  impl.mumps->Inverse(&pointers, &rows, &values);
+  if (Infog(impl.mumps->id(), 1) < 0)
+    throw std::runtime_error(MumpsError("entries of the inverse", impl.mumps->id()));
+  // Read back through the (possibly reordered) arrays: column j's entries, located by row.
+  double* out = inverse.valuePtr();
+  for (int j = 0; j < n; ++j) {
+    const int* begin = p.innerIndexPtr() + p.outerIndexPtr()[j];
+    const int* end = p.innerIndexPtr() + p.outerIndexPtr()[j + 1];
+    for (MUMPS_INT k = pointers[j] - 1; k < pointers[j + 1] - 1; ++k) {
+      const int row = static_cast<int>(rows[k]) - 1;
+      const int* at = std::lower_bound(begin, end, row);
+      if (at == end || *at != row)
+        throw std::runtime_error("MUMPS returned an inverse entry outside the requested pattern");
+      out[at - p.innerIndexPtr()] = values[k];
+    }
+  }
+  return inverse;
+}
+
+const FactorizationStats& MumpsCholesky::stats() const { return impl_->stats; }
+
+namespace internal {
+
+bool MpiStart(int* argc, char*** argv, int* rank, int* size) {
+  const bool here = EnsureMpi(argc, argv);
+  *rank = TheGroup().rank;
+  *size = TheGroup().size;
+  return here;
+}
+
+bool MpiServeWorkers() {
+  std::map<int, std::unique_ptr<Instance>> instances;
+  bool ok = true;
+  while (true) {
+    int header[3] = {0, 0, 0};
+    BroadcastHeader(header);
+    const int step = header[0];
+    if (step == kStop) break;
+    if (step == kCreate) {
+      instances[header[1]] = std::make_unique<Instance>(header[2]);
+      continue;
+    }
+    auto found = instances.find(header[1]);
+    if (found == instances.end()) {
+      // Cannot happen while rank 0 runs this file's code; stop rather than desynchronise.
+      std::fprintf(stderr, "levgp: error: rank %d: unknown MUMPS instance %d\n", TheGroup().rank,
+                   header[1]);
+      MPI_Abort(MPI_COMM_WORLD, 1);
+    }
+    Instance& mumps = *found->second;
+    switch (step) {
+      case kDestroy:
+        instances.erase(found);
+        break;
+      case kAnalyse:
+        mumps.Analyse(nullptr);
+        break;
+      case kFactorize:
+        mumps.Factorize(nullptr, header[2]);
+        break;
+      case kSolve:
+        mumps.Solve(nullptr);
+        break;
+      case kInverse:
+        mumps.Inverse(nullptr, nullptr, nullptr);
+        break;
+      default:
+        ok = false;
+        break;
+    }
+  }
+  return ok;
+}
+
+void MpiStop(bool finalize) {
+  Group& group = TheGroup();
+  if (group.comm != MPI_COMM_NULL) {
+    if (group.rank == 0 && group.size > 1) {
+      int header[3] = {kStop, 0, 0};
+      BroadcastHeader(header);
+    }
+    MPI_Comm_free(&group.comm);
+    group.comm = MPI_COMM_NULL;
+  }
+  if (finalize) FinalizeAtExit();
+}
+
+}  // namespace internal
+}  // namespace levgp

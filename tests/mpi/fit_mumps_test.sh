@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# `levgp fit --solver mumps` on two ranks gives the leverages of the single-process CHOLMOD fit with
+# the same seed, and rank 1 writes nothing (no output files, no progress).
+#   tests/mpi/fit_mumps_test.sh MPIRUN LEVGP_CLI
+set -euo pipefail
+mpirun="$1"
+cli="$2"
+work="$(mktemp -d "${TMPDIR:-/tmp}/levgp-mpi-fit.XXXXXX")"
+trap 'rm -rf "$work"' EXIT
+# A smooth 2-D field with every tenth reading replaced by an outlier.
+awk 'BEGIN { srand(3); print "x1,x2,y"
+  for (i = 0; i < 400; i++) { x = rand(); z = rand(); y = sin(6 * x) * cos(4 * z) + 0.05 * (rand() - 0.5)
+    if (i % 10 == 3) y = 3 + rand(); printf "%.17g,%.17g,%.17g\n", x, z, y } }' > "$work/field.csv"
+# Fixed hyperparameters: the leverage search alone. (With --fit-hyper the robust start's many small
+# factorisations take about 30 s on two ranks at n = 600, all latency; docs/scale_out.md.)
+flags=(--data "$work/field.csv" --inputs x1,x2 --outputs y --hyper g2=1,radius=0.15,w2=0.01 --seed 5)
+"$cli" fit "${flags[@]}" --solver cholmod --model "$work/cholmod.json" --report "$work/cholmod_report.json" \
+  2> "$work/cholmod.err"
+mkdir "$work/ranks"
+(cd "$work/ranks" && "$mpirun" --allow-run-as-root --oversubscribe -np 2 --output-filename "$work/ranks/out" \
+  "$cli" fit "${flags[@]}" --solver mumps --model "$work/mumps.json" --report "$work/mumps_report.json")
+# Rank 1 printed nothing and wrote nothing (its working directory stays empty but for mpirun's logs).
+for stream in stdout stderr; do
+  f="$(find "$work/ranks/out" -path '*rank.1*' -name "$stream" | head -1)"
+  if [ -n "$f" ] && [ -s "$f" ]; then echo "rank 1 wrote to $stream:"; cat "$f"; exit 1; fi
+done
+f="$(find "$work/ranks/out" -path '*rank.0*' -name stderr | head -1)"
+[ -n "$f" ] && [ -s "$f" ] || { echo "rank 0 printed no progress"; exit 1; }
+if [ -n "$(ls "$work/ranks" | grep -v '^out$')" ]; then echo "stray files:"; ls "$work/ranks"; exit 1; fi
+python3 - "$work/cholmod.json" "$work/mumps.json" "$work/mumps_report.json" <<'PY'
+import json, sys
+a, b, report = (json.load(open(p)) for p in sys.argv[1:])
+la, lb = a["training"]["leverage"], b["training"]["leverage"]
+assert len(la) == len(lb) == 400, (len(la), len(lb))
+worst = max(abs(x - y) for x, y in zip(la, lb))
+flagged = sum(1 for x in lb if x < 0.5)
+print(f"max |leverage difference| = {worst:.3g}, samples flagged by the mumps fit: {flagged}")
+assert worst <= 1e-8, worst
+assert flagged > 0
+assert '"mumps"' in json.dumps(report), "the report does not name the mumps solver"
+PY
+echo "ok"

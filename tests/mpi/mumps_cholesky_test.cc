@@ -1,0 +1,204 @@
+// MUMPS against CHOLMOD, run under `mpirun -np 2` (tests/CMakeLists.txt): rank 0 runs the tests,
+// rank 1 serves its MUMPS steps, so every factorisation here is distributed over two ranks.
+#include "levgp/linalg/mumps_cholesky.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "levgp/kernels/kernel.h"
+#include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/linalg/cholmod_cholesky.h"
+#include "levgp/linalg/mpi_session.h"
+
+namespace levgp {
+namespace {
+
+int g_ranks = 1;
+
+Eigen::MatrixXd RandomPoints(int n, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  Eigen::MatrixXd points(n, 2);
+  for (int i = 0; i < n; ++i) points.row(i) << uniform(rng), uniform(rng);
+  return points;
+}
+
+// A smooth field with every seventh reading replaced by an outlier.
+Eigen::MatrixXd Field(const Eigen::MatrixXd& x, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> noise(0.0, 0.05);
+  Eigen::MatrixXd y(x.rows(), 1);
+  for (int i = 0; i < x.rows(); ++i) {
+    y(i, 0) = std::sin(6.0 * x(i, 0)) * std::cos(4.0 * x(i, 1)) + noise(rng);
+    if (i % 7 == 3) y(i, 0) += 2.5;
+  }
+  return y;
+}
+
+// Lower triangle of K = B + w2 I on the pairs inside the support, by brute force.
+SparseMatrix KernelLower(const Eigen::MatrixXd& points, const Kernel& kernel) {
+  const int n = static_cast<int>(points.rows());
+  std::vector<Eigen::Triplet<double>> triplets;
+  for (int j = 0; j < n; ++j) {
+    for (int i = j; i < n; ++i) {
+      if (i > j && (points.row(i) - points.row(j)).norm() >= kernel.support_radius()) continue;
+      const Eigen::Vector2d a = points.row(i).transpose(), b = points.row(j).transpose();
+      double value = kernel.Evaluate(a.data(), b.data(), 2);
+      if (i == j) value += kernel.noise_variance();
+      triplets.emplace_back(i, j, value);
+    }
+  }
+  SparseMatrix lower(n, n);
+  lower.setFromTriplets(triplets.begin(), triplets.end());
+  lower.makeCompressed();
+  return lower;
+}
+
+double RelativeDifference(const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
+  return (a - b).lpNorm<Eigen::Infinity>() / b.lpNorm<Eigen::Infinity>();
+}
+
+TEST(MumpsCholeskyTest, RunsOnTwoRanks) {
+  // The whole point of this executable: a one-rank run would not exercise the distributed input.
+  EXPECT_EQ(g_ranks, 2);
+  MumpsCholesky mumps;
+  EXPECT_EQ(mumps.ranks(), g_ranks);
+}
+
+TEST(MumpsCholeskyTest, MatchesCholmodAndKeepsTheAnalysis) {
+  const Eigen::MatrixXd points = RandomPoints(400, 3);
+  Kernel kernel = Kernel::Wendland(1.0, 0.12, 0.05);
+  const SparseMatrix lower = KernelLower(points, kernel);
+  MumpsCholesky mumps;
+  CholmodCholesky cholmod;
+  std::string error;
+  ASSERT_TRUE(mumps.AnalyzePattern(lower, &error)) << error;
+  ASSERT_TRUE(cholmod.AnalyzePattern(lower, &error)) << error;
+  std::mt19937 rng(5);
+  std::normal_distribution<double> normal;
+  Eigen::MatrixXd rhs(lower.rows(), 37);  // many right-hand sides in one solve
+  for (Eigen::Index k = 0; k < rhs.size(); ++k) rhs.data()[k] = normal(rng);
+  for (double scale : {1.0, 1.7}) {  // a refactorisation with new values on the same pattern
+    SparseMatrix values = lower * scale;
+    ASSERT_TRUE(mumps.Factorize(values, &error)) << error;
+    ASSERT_TRUE(cholmod.Factorize(values, &error)) << error;
+    EXPECT_NEAR(mumps.LogDeterminant(), cholmod.LogDeterminant(),
+                1e-12 * std::abs(cholmod.LogDeterminant()));
+    const Eigen::MatrixXd x = mumps.Solve(rhs), reference = cholmod.Solve(rhs);
+    EXPECT_LT((x - reference).norm() / reference.norm(), 1e-12);
+    const SparseMatrix inverse = mumps.SparseInverseSubset();
+    const SparseMatrix reference_inverse = cholmod.SparseInverseSubset();
+    ASSERT_EQ(inverse.nonZeros(), reference_inverse.nonZeros());
+    const Eigen::Map<const Eigen::VectorXd> a(inverse.valuePtr(), inverse.nonZeros());
+    const Eigen::Map<const Eigen::VectorXd> b(reference_inverse.valuePtr(),
+                                              reference_inverse.nonZeros());
+    EXPECT_LT(RelativeDifference(a, b), 1e-12);
+  }
+  EXPECT_EQ(mumps.stats().analyses, 1);
+  EXPECT_EQ(mumps.stats().factorizations, 2);
+  EXPECT_GT(mumps.stats().nnz_factor, lower.nonZeros());
+}
+
+TEST(MumpsCholeskyTest, NotPositiveDefiniteIsAClearError) {
+  const Eigen::MatrixXd points = RandomPoints(200, 4);
+  SparseMatrix lower = KernelLower(points, Kernel::Wendland(1.0, 0.15, 0.05));
+  for (int j = 0; j < 200; j += 50) lower.coeffRef(j, j) = -1.0;
+  MumpsCholesky mumps;
+  std::string error;
+  ASSERT_TRUE(mumps.AnalyzePattern(lower, &error)) << error;
+  EXPECT_FALSE(mumps.Factorize(lower, &error));
+  EXPECT_NE(error.find("not positive definite"), std::string::npos) << error;
+  EXPECT_NE(error.find("INFOG(1)"), std::string::npos) << error;
+  // The instance stays usable: the jitter retry of FactorizeWithJitter refactorises it.
+  for (int j = 0; j < 200; j += 50) lower.coeffRef(j, j) = 1.05;
+  EXPECT_TRUE(mumps.Factorize(lower, &error)) << error;
+  // A pattern other than the analysed one is refused before MUMPS sees it.
+  SparseMatrix other = KernelLower(points, Kernel::Wendland(1.0, 0.2, 0.05));
+  EXPECT_FALSE(mumps.Factorize(other, &error));
+  EXPECT_NE(error.find("pattern differs"), std::string::npos) << error;
+}
+
+struct Evaluated {
+  LikelihoodEvaluation evaluation;
+  std::string solver;
+};
+
+Evaluated Evaluate(SolverType solver, GradientMethod gradient, Modulation modulation) {
+  const Eigen::MatrixXd x = RandomPoints(500, 7);
+  const Eigen::MatrixXd y = Field(x, 8);
+  LikelihoodOptions options;
+  options.solver = solver;
+  options.gradient = gradient;
+  options.probes = 16;
+  options.seed = 11;
+  MarginalLikelihood likelihood(x, y, Kernel::Wendland(1.0, 0.11, 0.05), modulation, options);
+  Eigen::VectorXd leverage(x.rows());
+  for (int i = 0; i < x.rows(); ++i) leverage[i] = i % 7 == 3 ? 0.2 : 0.9 + 0.1 * std::sin(i);
+  Evaluated out;
+  std::string error;
+  EXPECT_TRUE(likelihood.Evaluate(leverage, true, true, &out.evaluation, &error)) << error;
+  out.solver = likelihood.solver_name();
+  return out;
+}
+
+class MumpsLikelihoodTest
+    : public ::testing::TestWithParam<std::tuple<GradientMethod, Modulation>> {};
+
+TEST_P(MumpsLikelihoodTest, EqualsCholmod) {
+  const auto [gradient, modulation] = GetParam();
+  const Evaluated mumps = Evaluate(SolverType::kMumps, gradient, modulation);
+  const Evaluated cholmod = Evaluate(SolverType::kCholmod, gradient, modulation);
+  EXPECT_EQ(mumps.solver, "mumps");
+  EXPECT_EQ(cholmod.solver, "cholmod");
+  const LikelihoodEvaluation& a = mumps.evaluation;
+  const LikelihoodEvaluation& b = cholmod.evaluation;
+  EXPECT_NEAR(a.log_marginal_likelihood, b.log_marginal_likelihood,
+              1e-10 * std::abs(b.log_marginal_likelihood));
+  ASSERT_EQ(a.leverage_gradient.size(), b.leverage_gradient.size());
+  EXPECT_LT(RelativeDifference(a.leverage_gradient, b.leverage_gradient), 1e-10);
+  EXPECT_LT(RelativeDifference(a.log_hyper_gradient, b.log_hyper_gradient), 1e-10);
+  if (gradient == GradientMethod::kStochastic) {
+    // Same seed, same probes: the standard errors agree as well.
+    EXPECT_LT(RelativeDifference(a.leverage_gradient_stderr, b.leverage_gradient_stderr), 1e-10);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    GradientsAndModulations, MumpsLikelihoodTest,
+    ::testing::Combine(::testing::Values(GradientMethod::kExact, GradientMethod::kStochastic),
+                       ::testing::Values(Modulation::kSmooth, Modulation::kLinear)));
+
+TEST(MumpsLikelihoodTest, AutoNeverPicksMumps) {
+  const Eigen::MatrixXd x = RandomPoints(2000, 9);
+  LikelihoodOptions options;  // kAuto
+  MarginalLikelihood likelihood(x, Field(x, 10), Kernel::Wendland(1.0, 0.03, 0.05),
+                                Modulation::kSmooth, options);
+  EXPECT_STREQ(likelihood.solver_name(), "cholmod");
+}
+
+TEST(MumpsLikelihoodTest, NonCompactKernelIsRefused) {
+  const Eigen::MatrixXd x = RandomPoints(50, 12);
+  LikelihoodOptions options;
+  options.solver = SolverType::kMumps;
+  MarginalLikelihood likelihood(x, Field(x, 13), Kernel::SquaredExponential(1.0, 0.1, 0.05),
+                                Modulation::kSmooth, options);
+  LikelihoodEvaluation evaluation;
+  std::string error;
+  EXPECT_FALSE(likelihood.Evaluate(Eigen::VectorXd::Ones(50), false, false, &evaluation, &error));
+  EXPECT_NE(error.find("compact"), std::string::npos) << error;
+}
+
+}  // namespace
+}  // namespace levgp
+
+int main(int argc, char** argv) {
+  levgp::MpiSession mpi(&argc, &argv);
+  if (!mpi.is_root()) return mpi.ServeWorkers() ? 0 : 1;
+  levgp::g_ranks = mpi.size();
+  ::testing::InitGoogleTest(&argc, argv);
+  return RUN_ALL_TESTS();
+}
