@@ -1,5 +1,9 @@
 find_package(benchmark REQUIRED)
 file(GLOB LEVGP_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_benchmark.cc)
+# mumps_benchmark.cc has its own main (rank 0 measures, the other ranks serve) and needs MUMPS.
+if(NOT LEVGP_HAVE_MUMPS)
+  list(FILTER LEVGP_BENCH_SOURCES EXCLUDE REGEX "/mumps_benchmark\\.cc$")
+endif()
 foreach(source ${LEVGP_BENCH_SOURCES})
   get_filename_component(name ${source} NAME_WE)
   add_executable(${name} ${source})

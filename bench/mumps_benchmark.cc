@@ -1,0 +1,71 @@
+// Objective + gradient of the sparse path, CHOLMOD against MUMPS (issue 14), on a 2-D Wendland
+// field with about 50 neighbours per sample. Run it under mpirun to put MUMPS on several ranks:
+//   OMP_NUM_THREADS=1 mpirun -np 2 build/bench/mumps_benchmark     (docs/scale_out.md)
+// Rank 0 runs the benchmarks; the other ranks serve its MUMPS steps, so the CHOLMOD rows are one
+// process whatever the rank count.
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <random>
+#include <string>
+
+#include "levgp/kernels/kernel.h"
+#include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/linalg/mpi_session.h"
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+// args: solver (0 CHOLMOD, 1 MUMPS), n, gradient (0 exact, 1 stochastic with 16 probes).
+void BM_ObjectiveAndLeverageGradient(benchmark::State& state) {
+  const bool mumps = state.range(0) == 1;
+  const int n = static_cast<int>(state.range(1));
+  const bool stochastic = state.range(2) == 1;
+  std::mt19937 rng(1);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  Eigen::MatrixXd x(n, 2), y(n, 1);
+  for (int i = 0; i < n; ++i) {
+    x.row(i) << uniform(rng), uniform(rng);
+    y(i, 0) = std::sin(6.0 * x(i, 0)) * std::cos(4.0 * x(i, 1)) + (i % 10 == 3 ? 3.0 : 0.0);
+  }
+  levgp::LikelihoodOptions options;
+  options.solver = mumps ? levgp::SolverType::kMumps : levgp::SolverType::kCholmod;
+  options.gradient = stochastic ? levgp::GradientMethod::kStochastic : levgp::GradientMethod::kExact;
+  options.probes = 16;
+  const double radius = std::sqrt(50.0 / (kPi * n));
+  levgp::MarginalLikelihood likelihood(x, y, levgp::Kernel::Wendland(1.0, radius, 0.05),
+                                       levgp::Modulation::kSmooth, options);
+  Eigen::VectorXd leverage = Eigen::VectorXd::Constant(n, 0.9);
+  levgp::LikelihoodEvaluation evaluation;
+  std::string error;
+  int step = 0;
+  for (auto _ : state) {
+    leverage[step++ % n] = 0.5;  // a new point each time: a new factorisation, never the cache
+    if (!likelihood.Evaluate(leverage, true, false, &evaluation, &error)) {
+      state.SkipWithError(error.c_str());
+      break;
+    }
+    benchmark::DoNotOptimize(evaluation.log_marginal_likelihood);
+  }
+  state.counters["n"] = n;
+  state.counters["nnz_L"] = static_cast<double>(likelihood.factorization_stats().nnz_factor);
+  state.SetLabel(likelihood.solver_name());
+}
+BENCHMARK(BM_ObjectiveAndLeverageGradient)
+    ->ArgsProduct({{0, 1}, {10000, 100000}, {0, 1}})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MinTime(2.0);
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  levgp::MpiSession mpi(&argc, &argv);
+  if (!mpi.is_root()) return mpi.ServeWorkers() ? 0 : 1;
+  benchmark::Initialize(&argc, argv);
+  benchmark::AddCustomContext("mpi_ranks", std::to_string(mpi.size()));
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
