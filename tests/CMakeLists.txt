@@ -12,7 +12,9 @@ target_compile_options(levgp_tests PRIVATE ${LEVGP_WARNINGS} ${LEVGP_SANITIZER_F
 target_compile_definitions(levgp_tests PRIVATE
   LEVGP_CLI_PATH="$<TARGET_FILE:levgp_cli>"
   LEVGP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-  LEVGP_PYTHON="/usr/bin/python3")
+  LEVGP_PYTHON="/usr/bin/python3"
+  # Whether the build has the levgp Python package that `fit --plot` runs (not the sanitizer's).
+  LEVGP_TEST_HAVE_PYTHON_PACKAGE=$<BOOL:${LEVGP_HAVE_PYTHON}>)
 add_dependencies(levgp_tests levgp_cli)
 gtest_discover_tests(levgp_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 

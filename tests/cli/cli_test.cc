@@ -516,6 +516,16 @@ TEST_F(CliTest, FitPlotWritesAPngOrRefusesBeforeFitting) {
   const std::string data = WriteData("d.csv", 40);
   const std::string common =
       "fit --data '" + data + "' --inputs x1,x2 --outputs y --hyper g2=1,l2=0.1,w2=0.01 --quiet";
+  if (!LEVGP_TEST_HAVE_PYTHON_PACKAGE) {
+    // A build without the Python package (the sanitizer build) refuses before fitting.
+    const RunResult refused =
+        Run(common + " --model '" + Path("m0.json") + "' --plot '" + Path("m0.png") + "'");
+    EXPECT_EQ(refused.code, 2) << refused.err;
+    EXPECT_NE(refused.err.find("levgp Python package"), std::string::npos) << refused.err;
+    EXPECT_FALSE(Exists(Path("m0.json")));
+    EXPECT_FALSE(Exists(Path("m0.png")));
+    return;
+  }
   auto is_png = [](const std::string& path) {
     std::ifstream stream(path, std::ios::binary);
     char magic[8] = {};
