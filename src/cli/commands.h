@@ -174,8 +174,27 @@ bool FindPlotter(Plotter* plotter, std::string* error);
 /// Runs `python -m levgp.plotting ARGS...`; false and *error when it fails.
 bool RunPlotter(const Plotter& plotter, const std::vector<std::string>& args, std::string* error);
 
-/// Exit code of a fit stopped by SIGINT or SIGTERM (128 + SIGINT, as shells report it).
+/// Exit code of a command stopped by SIGINT or SIGTERM (128 + SIGINT, as shells report it).
 inline constexpr int kExitInterrupted = 130;
+
+/// SIGINT / SIGTERM for the lifetime of a scope (fit, predict, experiment): the handler only sets
+/// a lock-free flag (async-signal-safe), which the library polls through its should_stop options
+/// and the commands poll between their batches; a second signal gets the default action (the
+/// user insists), which still leaves no partial output since every file is written to a
+/// temporary name and renamed. Restores the previous handlers on destruction.
+class InterruptScope {
+ public:
+  InterruptScope();
+  ~InterruptScope();
+  InterruptScope(const InterruptScope&) = delete;
+  InterruptScope& operator=(const InterruptScope&) = delete;
+
+ private:
+  struct Saved;
+  Saved* saved_;
+};
+/// True once SIGINT or SIGTERM arrived inside an InterruptScope. Thread-safe, cheap.
+bool Interrupted();
 /// Above this many samples `--kernel auto` (the default) takes the compact Wendland kernel.
 
 struct PredictArgs {

@@ -1,5 +1,8 @@
 // Helpers shared by the subcommands: data loading, --hyper parsing, JSON reports.
+#include <signal.h>
 #include <unistd.h>
+
+#include <atomic>
 
 #include <cctype>
 #include <charconv>
@@ -14,6 +17,43 @@
 
 namespace levgp {
 namespace cli {
+namespace {
+
+std::atomic<bool> interrupted{false};
+static_assert(std::atomic<bool>::is_always_lock_free, "the signal handler needs a lock-free flag");
+
+extern "C" void OnInterrupt(int signal_number) {
+  if (interrupted.exchange(true)) {
+    ::signal(signal_number, SIG_DFL);
+    ::raise(signal_number);
+  }
+}
+
+}  // namespace
+
+struct InterruptScope::Saved {
+  struct sigaction old_int {};
+  struct sigaction old_term {};
+};
+
+InterruptScope::InterruptScope() : saved_(new Saved) {
+  interrupted = false;
+  struct sigaction action {};
+  action.sa_handler = &OnInterrupt;
+  sigemptyset(&action.sa_mask);
+  action.sa_flags = 0;
+  ::sigaction(SIGINT, &action, &saved_->old_int);
+  ::sigaction(SIGTERM, &action, &saved_->old_term);
+}
+
+InterruptScope::~InterruptScope() {
+  ::sigaction(SIGINT, &saved_->old_int, nullptr);
+  ::sigaction(SIGTERM, &saved_->old_term, nullptr);
+  delete saved_;
+}
+
+bool Interrupted() { return interrupted.load(std::memory_order_relaxed); }
+
 namespace {
 
 std::string Trimmed(const std::string& text) {

@@ -127,6 +127,22 @@ bool ParseBatteryRates(const std::string& text, std::vector<double>* rates, std:
   return true;
 }
 
+// A failed run: exit 130 when a signal stopped it, removing the --out directory if this command
+// made it (it is still empty: the experiments write their files only after the last run).
+int RunFailed(const ExperimentArgs& args, bool out_existed, const std::string& error) {
+  if (!Interrupted()) return Fail(kExitFailure, error);
+  if (!out_existed && !args.out.empty()) {
+    std::error_code ec;
+    std::filesystem::remove(args.out, ec);  // only if empty
+  }
+  return Fail(kExitInterrupted, "interrupted: no results written");
+}
+
+bool Exists(const std::string& path) {
+  std::error_code ec;
+  return !path.empty() && std::filesystem::exists(path, ec);
+}
+
 int RunRobustness(const ExperimentArgs& args) {
   std::string error;
   RobustnessOptions options;
@@ -147,10 +163,14 @@ int RunRobustness(const ExperimentArgs& args) {
   options.out_dir = args.out;
   options.datasets_dir = args.datasets_dir;
   options.progress = !args.quiet;
+  options.should_stop = &Interrupted;
   if (!options.IsValid(&error)) return Fail(kExitUsage, error);
+  const bool out_existed = Exists(args.out);
   if (!PrepareOutDir(args.out, &error)) return Fail(kExitUsage, error);
   RobustnessResult result;
-  if (!RunRobustnessExperiment(options, &result, &error)) return Fail(kExitFailure, error);
+  const InterruptScope interrupt_scope;
+  if (!RunRobustnessExperiment(options, &result, &error))
+    return RunFailed(args, out_existed, error);
   for (const std::string& note : result.notes) Warn(note);
   // Columns: rmse, ratio_plain, ratio_clean, recall, precision, false_alarm, seconds.
   std::printf("%-9s %-6s %5s %-9s %4s %15s %7s %7s %6s %6s %6s %7s\n", "dataset", "type", "rate",
@@ -209,10 +229,13 @@ int RunExperiment(const ExperimentArgs& args) {
     options.progress = !args.quiet;
     if (!args.real.empty() && !FromString(args.real, &options.real))
       return Fail(kExitUsage, "--real must be walker, jura or meuse, got '" + args.real + "'");
+    options.should_stop = &Interrupted;
     if (!options.IsValid(&error)) return Fail(kExitUsage, error);
+    const bool out_existed = Exists(args.out);
     if (!PrepareOutDir(args.out, &error)) return Fail(kExitUsage, error);
     FieldExperimentResult result;
-    if (!RunFieldExperiment(options, &result, &error)) return Fail(kExitFailure, error);
+    const InterruptScope interrupt_scope;
+    if (!RunFieldExperiment(options, &result, &error)) return RunFailed(args, out_existed, error);
     for (const std::string& note : result.notes) Warn(note);
     PrintSummary(result.summary, "rmse");
     std::printf("%zu fits in %.1f s%s%s\n", result.records.size(), result.seconds,
@@ -243,10 +266,14 @@ int RunExperiment(const ExperimentArgs& args) {
       return Fail(kExitUsage, "--outlier-kinds: no kind given");
   }
   if (!args.real.empty()) return Fail(kExitUsage, "--real applies to the field experiment only");
+  options.should_stop = &Interrupted;
   if (!options.IsValid(&error)) return Fail(kExitUsage, error);
+  const bool out_existed = Exists(args.out);
   if (!PrepareOutDir(args.out, &error)) return Fail(kExitUsage, error);
   NavigationExperimentResult result;
-  if (!RunNavigationExperiment(options, &result, &error)) return Fail(kExitFailure, error);
+  const InterruptScope interrupt_scope;
+  if (!RunNavigationExperiment(options, &result, &error))
+    return RunFailed(args, out_existed, error);
   for (const std::string& note : result.notes) Warn(note);
   PrintSummary(result.summary, "reward");
   std::printf("%zu fits in %.1f s%s%s\n", result.records.size(), result.seconds,

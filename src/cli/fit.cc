@@ -1,11 +1,8 @@
 // levgp fit: robust fit of the leverages (and optionally the hyperparameters), saved as a model
 // file.
-#include <signal.h>
 #include <sys/stat.h>
 
-#include <atomic>
 #include <chrono>
-#include <csignal>
 #include <cstdio>
 #include <iostream>
 #include <map>
@@ -36,42 +33,6 @@ std::vector<int> GroupsFromColumn(const Table& table, int column) {
   }
   return groups;
 }
-
-// SIGINT / SIGTERM: the handler only sets this flag (async-signal-safe); the optimisers poll it
-// through LeveragedGP::Options::should_stop and stop at their next iteration. A second signal
-// gets the default action (the user insists), which still leaves no partial output: every file
-// is written to a temporary name and renamed.
-std::atomic<bool> interrupted{false};
-static_assert(std::atomic<bool>::is_always_lock_free, "the signal handler needs a lock-free flag");
-
-extern "C" void OnInterrupt(int signal_number) {
-  if (interrupted.exchange(true)) {
-    ::signal(signal_number, SIG_DFL);
-    ::raise(signal_number);
-  }
-}
-
-// Installs the handler for the lifetime of a fit and restores the previous one after.
-class InterruptScope {
- public:
-  InterruptScope() {
-    interrupted = false;
-    struct sigaction action {};
-    action.sa_handler = &OnInterrupt;
-    sigemptyset(&action.sa_mask);
-    action.sa_flags = 0;
-    ::sigaction(SIGINT, &action, &old_int_);
-    ::sigaction(SIGTERM, &action, &old_term_);
-  }
-  ~InterruptScope() {
-    ::sigaction(SIGINT, &old_int_, nullptr);
-    ::sigaction(SIGTERM, &old_term_, nullptr);
-  }
-
- private:
-  struct sigaction old_int_ {};
-  struct sigaction old_term_ {};
-};
 
 bool FileExists(const std::string& path) {
   struct stat info {};
@@ -245,7 +206,7 @@ int RunFit(const FitArgs& args) {
       if (SecondsSince(checkpoint_state->last_write) >= interval) write_checkpoint();
     };
   }
-  options.should_stop = [] { return interrupted.load(std::memory_order_relaxed); };
+  options.should_stop = &Interrupted;
 
   if (!args.quiet) {
     // About one line per second: the callback fires every PLM iteration.
@@ -289,18 +250,17 @@ int RunFit(const FitArgs& args) {
       resumed_leverage.size() > 0
           ? resumed_leverage
           : (options.start == StartRule::kGiven ? data.leverage : Eigen::VectorXd());
-  bool fitted = false;
-  {
-    const InterruptScope interrupt_scope;
-    fitted = model.Fit(data.inputs, data.outputs, &summary, initial);
-  }
+  // The handler stays until the outputs are written: a signal during the writes is honoured after
+  // them, by removing what was written (WriteFileAtomically leaves no temporary file).
+  const InterruptScope interrupt_scope;
+  const bool fitted = model.Fit(data.inputs, data.outputs, &summary, initial);
   if (!args.quiet && (summary.robust.steps > 0 || summary.robust.success)) {
     std::cerr << "levgp: " << summary.robust.BriefReport() << std::endl;
     for (const HyperparameterFit::Summary& fit : summary.robust.fits)
       std::cerr << "levgp:   " << fit.BriefReport() << std::endl;
   }
   std::cerr << summary.BriefReport() << std::endl;
-  if (!fitted && (summary.cancelled || interrupted)) {
+  if ((!fitted && summary.cancelled) || Interrupted()) {
     std::string saved;
     if (!args.checkpoint.empty() && checkpoint_state->has_state && write_checkpoint())
       saved = "; the latest state is in " + args.checkpoint + " (rerun to resume)";
@@ -316,7 +276,18 @@ int RunFit(const FitArgs& args) {
   meta.input_columns = data.input_names;
   meta.output_columns = data.output_names;
   meta.description = "levgp fit --data " + args.data.data;
+  // A signal while the outputs are written: remove those written so far (each was written whole
+  // or not at all), so that an interrupted fit leaves no model or report.
+  std::vector<std::string> written;
+  auto interrupted_while_writing = [&written] {
+    if (!Interrupted()) return false;
+    for (const std::string& path : written) std::remove(path.c_str());
+    return true;
+  };
+  const char* kInterruptedWriting = "interrupted: no model or report written";
   if (!SaveModel(model, meta, args.model, &error)) return Fail(kExitFailure, error);
+  written.push_back(args.model);
+  if (interrupted_while_writing()) return Fail(kExitInterrupted, kInterruptedWriting);
   if (!args.checkpoint.empty()) {
     // The fit is complete: the checkpoint now records the final state.
     checkpoint_state->latest.leverage = model.leverage();
@@ -370,6 +341,8 @@ int RunFit(const FitArgs& args) {
     if (!WriteFileAtomically(args.report, report.Dump() + "\n", &error)) {
       return Fail(kExitFailure, error);
     }
+    written.push_back(args.report);
+    if (interrupted_while_writing()) return Fail(kExitInterrupted, kInterruptedWriting);
   }
   if (!args.plot.empty()) {
     // The model file holds the training data and leverages; the data file only adds the groups.
@@ -380,6 +353,7 @@ int RunFit(const FitArgs& args) {
     }
     if (!RunPlotter(plotter, plot_args, &error)) return Fail(kExitFailure, error);
   }
+  if (interrupted_while_writing()) return Fail(kExitInterrupted, kInterruptedWriting);
   return kExitSuccess;
 }
 

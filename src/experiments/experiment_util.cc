@@ -25,7 +25,8 @@ bool CheckRunsAndRates(int runs, const std::vector<double>& outlier_rates, std::
   return true;
 }
 
-bool ParallelFor(int count, int threads, const std::function<void(int)>& task, std::string* error) {
+bool ParallelFor(int count, int threads, const std::function<void(int)>& task, std::string* error,
+                 const std::function<bool()>& should_stop) {
   const int team = threads > 0 ? threads : omp_get_num_procs();
   std::mutex mutex;
   std::string first_error;
@@ -36,6 +37,7 @@ bool ParallelFor(int count, int threads, const std::function<void(int)>& task, s
   for (int i = 0; i < count; ++i) {
     // Exception firewall: nothing escapes the parallel region.
     try {
+      if (should_stop && should_stop()) continue;
       task(i);
     } catch (const std::exception& e) {
       std::lock_guard<std::mutex> lock(mutex);
@@ -44,6 +46,16 @@ bool ParallelFor(int count, int threads, const std::function<void(int)>& task, s
       std::lock_guard<std::mutex> lock(mutex);
       if (first_error.empty()) first_error = "task failed with an unknown exception";
     }
+  }
+  bool stopped = false;
+  try {
+    stopped = should_stop && should_stop();
+  } catch (...) {
+    stopped = true;
+  }
+  if (stopped) {
+    if (error) *error = "cancelled (should_stop)";
+    return false;
   }
   if (!first_error.empty()) {
     if (error) *error = first_error;

@@ -75,8 +75,11 @@ class Progress {
 };
 
 /// Calls task(i) for i in [0, count) on `threads` threads (0: the machine's cores), each task once;
-/// exceptions are caught inside and returned as messages (first one wins).
-bool ParallelFor(int count, int threads, const std::function<void(int)>& task, std::string* error);
+/// exceptions are caught inside and returned as messages (first one wins). Once should_stop (called
+/// from the worker threads) returns true the remaining tasks are skipped and ParallelFor fails
+/// with "cancelled (should_stop)", whatever the tasks that were running reported.
+bool ParallelFor(int count, int threads, const std::function<void(int)>& task, std::string* error,
+                 const std::function<bool()>& should_stop = {});
 
 /// The checks every experiment's options share: runs >= 1 and a non-empty list of outlier rates in
 /// [0, 1). Names the bad field in *error.

@@ -354,6 +354,7 @@ bool RunFieldExperiment(const FieldExperimentOptions& options, FieldExperimentRe
   }
   LearnerOptions learner_options;
   learner_options.threads = 1;
+  learner_options.should_stop = options.should_stop;
   const std::string kernel =
       options.kernel == "auto" ? (large ? "wendland" : "se") : options.kernel;
   learner_options.kernel = kernel == "se" ? KernelType::kSquaredExponential : KernelType::kWendland;
@@ -416,7 +417,7 @@ bool RunFieldExperiment(const FieldExperimentOptions& options, FieldExperimentRe
     }
     progress.Done();
   };
-  if (!internal::ParallelFor(tasks, options.threads, task, error)) return false;
+  if (!internal::ParallelFor(tasks, options.threads, task, error, options.should_stop)) return false;
 
   for (const RunOutput& out : outputs)
     for (const FieldRunRecord& record : out.records) result->records.push_back(record);

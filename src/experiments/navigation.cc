@@ -496,6 +496,7 @@ bool RunNavigationExperiment(const NavigationExperimentOptions& options,
   internal::Progress progress("navigation", tasks, options.progress);
   LearnerOptions learner_options;
   learner_options.threads = 1;
+  learner_options.should_stop = options.should_stop;
   learner_options.ard = options.ard;
   learner_options.full_scale = options.full_scale;
   const auto task = [&](int t) {
@@ -535,7 +536,7 @@ bool RunNavigationExperiment(const NavigationExperimentOptions& options,
     if (!out.display) out.problem = NavigationProblem();
     progress.Done();
   };
-  if (!internal::ParallelFor(tasks, options.threads, task, error)) return false;
+  if (!internal::ParallelFor(tasks, options.threads, task, error, options.should_stop)) return false;
 
   for (const NavigationRunOutput& out : outputs)
     for (const NavigationRunRecord& record : out.records) result->records.push_back(record);

@@ -503,6 +503,7 @@ bool RunRobustnessExperiment(const RobustnessOptions& options, RobustnessResult*
 
   LearnerOptions learner_options;
   learner_options.threads = 1;
+  learner_options.should_stop = options.should_stop;
   const std::string kernel =
       options.kernel == "auto" ? (large ? "wendland" : "se") : options.kernel;
   learner_options.kernel = kernel == "se" ? KernelType::kSquaredExponential : KernelType::kWendland;
@@ -566,7 +567,7 @@ bool RunRobustnessExperiment(const RobustnessOptions& options, RobustnessResult*
     }
     progress.Done();
   };
-  if (!internal::ParallelFor(tasks, options.threads, task, error)) return false;
+  if (!internal::ParallelFor(tasks, options.threads, task, error, options.should_stop)) return false;
 
   for (const auto& records : outputs)
     for (const RobustnessRecord& record : records) result->records.push_back(record);

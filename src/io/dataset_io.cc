@@ -4,6 +4,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <charconv>
@@ -20,7 +21,7 @@
 namespace levgp {
 namespace {
 
-std::string Place(const std::string& path, int line, int column) {
+std::string Place(const std::string& path, long long line, int column) {
   return path + ":" + std::to_string(line) + ":" + std::to_string(column) + ": ";
 }
 
@@ -98,6 +99,82 @@ std::string Unquote(std::string_view field) {
 }
 
 bool IsBlank(std::string_view line) { return Trim(line).empty(); }
+
+// The header row (line 1): column names, non-empty and unique, not all numbers.
+bool ParseHeader(std::string_view line, const std::string& path, std::vector<std::string>* columns,
+                 std::string* error) {
+  columns->clear();
+  std::vector<std::string_view> fields;
+  SplitFields(line, &fields);
+  bool all_numbers = true;
+  for (std::string_view field : fields) all_numbers = all_numbers && LooksLikeNumber(field);
+  if (all_numbers) {
+    *error = Place(path, 1, 1) +
+             "missing header: the first line holds numbers, not column names (a header row is "
+             "required)";
+    return false;
+  }
+  std::unordered_map<std::string, int> seen;
+  for (size_t c = 0; c < fields.size(); ++c) {
+    std::string name = Unquote(fields[c]);
+    const int column = static_cast<int>(c) + 1;
+    if (name.empty()) {
+      *error = Place(path, 1, column) + "empty column name";
+      return false;
+    }
+    const auto [it, inserted] = seen.emplace(name, column);
+    if (!inserted) {
+      *error = Place(path, 1, column) + "duplicate column name '" + name + "' (also column " +
+               std::to_string(it->second) + ")";
+      return false;
+    }
+    columns->push_back(std::move(name));
+  }
+  return true;
+}
+
+std::string BlankLineError(const std::string& path, long long line_number, size_t num_columns) {
+  return Place(path, line_number, 1) + "blank line inside the data (expected " +
+         std::to_string(num_columns) + " fields)";
+}
+
+// One data line (not blank) into row r of *values.
+bool ParseRow(std::string_view line, long long line_number, const std::string& path,
+              const std::vector<std::string>& columns, std::vector<std::string_view>* fields,
+              Eigen::MatrixXd* values, Eigen::Index r, std::string* error) {
+  const int num_columns = static_cast<int>(columns.size());
+  SplitFields(line, fields);
+  const int num_fields = static_cast<int>(fields->size());
+  if (num_fields != num_columns) {
+    // The first field that does not match: the first extra one, or the first missing one.
+    const int column = num_fields > num_columns ? num_columns + 1 : num_fields + 1;
+    *error = Place(path, line_number, column) + "ragged row: " + std::to_string(num_fields) +
+             (num_fields == 1 ? " field" : " fields") + ", but the header has " +
+             std::to_string(num_columns);
+    return false;
+  }
+  for (int c = 0; c < num_columns; ++c) {
+    double value = 0.0;
+    switch (ParseNumber((*fields)[c], &value)) {
+      case ParseResult::kOk:
+        (*values)(r, c) = value;
+        break;
+      case ParseResult::kNonFinite:
+        *error = Place(path, line_number, c + 1) + "non-finite value '" +
+                 std::string(Trim((*fields)[c])) + "' in column '" + columns[c] + "'";
+        return false;
+      case ParseResult::kNotANumber: {
+        const std::string_view field = Trim((*fields)[c]);
+        *error = Place(path, line_number, c + 1) +
+                 (field.empty() ? std::string("empty field, expected a number")
+                                : "not a number: '" + std::string(field) + "'") +
+                 " in column '" + columns[c] + "'";
+        return false;
+      }
+    }
+  }
+  return true;
+}
 
 std::string JoinNames(const std::vector<std::string>& names) {
   std::string out;
@@ -177,79 +254,22 @@ bool ParseCsv(const std::string& content, const std::string& path, Table* table,
   }
 
   table->path = path;
-  table->columns.clear();
-  std::vector<std::string_view> fields;
-  SplitFields(lines[0], &fields);
-  bool all_numbers = true;
-  for (std::string_view field : fields) all_numbers = all_numbers && LooksLikeNumber(field);
-  if (all_numbers) {
-    *error = Place(path, 1, 1) +
-             "missing header: the first line holds numbers, not column names (a header row is "
-             "required)";
-    return false;
-  }
-  std::unordered_map<std::string, int> seen;
-  for (size_t c = 0; c < fields.size(); ++c) {
-    std::string name = Unquote(fields[c]);
-    const int column = static_cast<int>(c) + 1;
-    if (name.empty()) {
-      *error = Place(path, 1, column) + "empty column name";
-      return false;
-    }
-    const auto [it, inserted] = seen.emplace(name, column);
-    if (!inserted) {
-      *error = Place(path, 1, column) + "duplicate column name '" + name + "' (also column " +
-               std::to_string(it->second) + ")";
-      return false;
-    }
-    table->columns.push_back(std::move(name));
-  }
-
-  const int num_columns = static_cast<int>(table->columns.size());
+  if (!ParseHeader(lines[0], path, &table->columns, error)) return false;
   const int num_rows = static_cast<int>(lines.size()) - 1;
   if (num_rows == 0) {
     *error = Place(path, 2, 1) + "no data rows (the file holds only the header)";
     return false;
   }
-  table->values.resize(num_rows, num_columns);
+  table->values.resize(num_rows, static_cast<Eigen::Index>(table->columns.size()));
+  std::vector<std::string_view> fields;
   for (int r = 0; r < num_rows; ++r) {
-    const int line_number = r + 2;
     const std::string_view line = lines[r + 1];
     if (IsBlank(line)) {
-      *error = Place(path, line_number, 1) + "blank line inside the data (expected " +
-               std::to_string(num_columns) + " fields)";
+      *error = BlankLineError(path, r + 2, table->columns.size());
       return false;
     }
-    SplitFields(line, &fields);
-    const int num_fields = static_cast<int>(fields.size());
-    if (num_fields != num_columns) {
-      // The first field that does not match: the first extra one, or the first missing one.
-      const int column = num_fields > num_columns ? num_columns + 1 : num_fields + 1;
-      *error = Place(path, line_number, column) + "ragged row: " + std::to_string(num_fields) +
-               (num_fields == 1 ? " field" : " fields") + ", but the header has " +
-               std::to_string(num_columns);
+    if (!ParseRow(line, r + 2, path, table->columns, &fields, &table->values, r, error))
       return false;
-    }
-    for (int c = 0; c < num_columns; ++c) {
-      double value = 0.0;
-      switch (ParseNumber(fields[c], &value)) {
-        case ParseResult::kOk:
-          table->values(r, c) = value;
-          break;
-        case ParseResult::kNonFinite:
-          *error = Place(path, line_number, c + 1) + "non-finite value '" +
-                   std::string(Trim(fields[c])) + "' in column '" + table->columns[c] + "'";
-          return false;
-        case ParseResult::kNotANumber: {
-          const std::string_view field = Trim(fields[c]);
-          *error = Place(path, line_number, c + 1) +
-                   (field.empty() ? std::string("empty field, expected a number")
-                                  : "not a number: '" + std::string(field) + "'") +
-                   " in column '" + table->columns[c] + "'";
-          return false;
-        }
-      }
-    }
   }
   return true;
 }
@@ -368,6 +388,232 @@ bool WriteCsv(const std::string& path, const std::vector<std::string>& columns,
     content.push_back('\n');
   }
   return WriteFileAtomically(path, content, error);
+}
+
+}  // namespace levgp
+
+namespace levgp {
+
+struct CsvChunkReader::Stream {
+  std::ifstream file;
+  std::string line;
+  // The next line without its terminator; false at the end of the file.
+  bool Read() {
+    if (!std::getline(file, line)) return false;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    return true;
+  }
+};
+
+CsvChunkReader::CsvChunkReader() = default;
+CsvChunkReader::~CsvChunkReader() = default;
+
+bool CsvChunkReader::Open(const std::string& path, std::string* error) {
+  path_ = path;
+  rows_read_ = 0;
+  line_number_ = 0;
+  first_blank_ = 0;
+  buffered_ = false;
+  stream_ = std::make_unique<Stream>();
+  stream_->file.open(path, std::ios::binary);
+  if (!stream_->file) {
+    *error = path + ": cannot open file: " + std::strerror(errno);
+    return false;
+  }
+  auto read_error = [&] {
+    if (!stream_->file.bad()) return false;
+    *error = path + ": read error";
+    return true;
+  };
+  if (!stream_->Read()) {
+    if (read_error()) return false;
+    *error = Place(path, 1, 1) + "empty file (a header row naming the columns is required)";
+    return false;
+  }
+  line_number_ = 1;
+  std::string header = stream_->line;
+  if (header.size() >= 3 && header.compare(0, 3, "\xEF\xBB\xBF") == 0) header.erase(0, 3);
+  // As ParseCsv: blank lines at the end do not count, so a blank first line is a missing header
+  // only when something follows it, and the file is empty otherwise.
+  if (IsBlank(header)) {
+    while (stream_->Read()) {
+      if (!IsBlank(stream_->line)) {
+        *error = Place(path, 1, 1) + "missing header: the first line is blank";
+        return false;
+      }
+    }
+    if (read_error()) return false;
+    *error = Place(path, 1, 1) + "empty file (a header row naming the columns is required)";
+    return false;
+  }
+  if (!ParseHeader(header, path, &columns_, error)) return false;
+  // Read ahead to the first data line, which must exist.
+  while (stream_->Read()) {
+    ++line_number_;
+    if (IsBlank(stream_->line)) {
+      if (first_blank_ == 0) first_blank_ = line_number_;
+      continue;
+    }
+    buffered_ = true;
+    buffered_line_ = stream_->line;
+    return true;
+  }
+  if (read_error()) return false;
+  *error = Place(path, 2, 1) + "no data rows (the file holds only the header)";
+  return false;
+}
+
+bool CsvChunkReader::Next(int max_rows, Table* table, std::string* error) {
+  table->path = path_;
+  table->columns = columns_;
+  const Eigen::Index num_columns = static_cast<Eigen::Index>(columns_.size());
+  table->values.resize(std::max(max_rows, 0), num_columns);
+  if (!stream_) {
+    table->values.resize(0, num_columns);
+    return true;
+  }
+  std::vector<std::string_view> fields;
+  int count = 0;
+  while (count < max_rows) {
+    std::string_view line;
+    if (buffered_) {
+      buffered_ = false;
+      line = buffered_line_;
+    } else if (stream_->Read()) {
+      ++line_number_;
+      line = stream_->line;
+    } else {
+      if (stream_->file.bad()) {
+        *error = path_ + ": read error";
+        return false;
+      }
+      break;
+    }
+    if (IsBlank(line)) {
+      if (first_blank_ == 0) first_blank_ = line_number_;
+      continue;
+    }
+    if (first_blank_ != 0) {
+      *error = BlankLineError(path_, first_blank_, columns_.size());
+      return false;
+    }
+    if (!ParseRow(line, line_number_, path_, columns_, &fields, &table->values, count, error))
+      return false;
+    ++count;
+  }
+  table->values.conservativeResize(count, num_columns);
+  rows_read_ += count;
+  return true;
+}
+
+CsvWriter::~CsvWriter() { Abort(); }
+
+bool CsvWriter::Open(const std::string& path, const std::vector<std::string>& columns,
+                     std::string* error) {
+  Abort();
+  if (columns.empty()) {
+    *error = path + ": no columns to write";
+    return false;
+  }
+  path_ = path;
+  columns_ = columns;
+  rows_ = 0;
+  temp_ = path + ".tmp." + std::to_string(static_cast<long>(::getpid())) + "." +
+          std::to_string(temp_counter.fetch_add(1));
+  fd_ = ::open(temp_.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
+  if (fd_ < 0) {
+    *error = path + ": cannot create temporary file '" + temp_ + "': " + std::strerror(errno);
+    temp_.clear();
+    return false;
+  }
+  std::string header;
+  for (size_t c = 0; c < columns.size(); ++c) {
+    if (c > 0) header.push_back(',');
+    header += QuoteIfNeeded(columns[c]);
+  }
+  header.push_back('\n');
+  return WriteAll(header, error);
+}
+
+bool CsvWriter::WriteAll(const std::string& text, std::string* error) {
+  const char* data = text.data();
+  size_t remaining = text.size();
+  while (remaining > 0) {
+    const ssize_t written = ::write(fd_, data, remaining);
+    if (written < 0) {
+      if (errno == EINTR) continue;  // a signal (SIGINT) arrived: the write is retried
+      *error = path_ + ": write failed: " + std::strerror(errno);
+      Abort();
+      return false;
+    }
+    data += written;
+    remaining -= static_cast<size_t>(written);
+  }
+  return true;
+}
+
+bool CsvWriter::Append(const Eigen::MatrixXd& values, std::string* error) {
+  if (fd_ < 0) {
+    *error = path_ + ": the writer is not open";
+    return false;
+  }
+  if (static_cast<Eigen::Index>(columns_.size()) != values.cols()) {
+    *error = path_ + ": " + std::to_string(columns_.size()) + " column names for a matrix with " +
+             std::to_string(values.cols()) + " columns";
+    Abort();
+    return false;
+  }
+  std::string content;
+  content.reserve(static_cast<size_t>(values.size()) * 24 + 64);
+  for (Eigen::Index r = 0; r < values.rows(); ++r) {
+    for (Eigen::Index c = 0; c < values.cols(); ++c) {
+      if (!std::isfinite(values(r, c))) {
+        *error = path_ + ": non-finite value in row " + std::to_string(rows_ + r + 1) +
+                 ", column '" + columns_[c] + "'";
+        Abort();
+        return false;
+      }
+      if (c > 0) content.push_back(',');
+      content += FormatDouble(values(r, c));
+    }
+    content.push_back('\n');
+  }
+  rows_ += values.rows();
+  return WriteAll(content, error);
+}
+
+bool CsvWriter::Commit(std::string* error) {
+  if (fd_ < 0) {
+    *error = path_ + ": the writer is not open";
+    return false;
+  }
+  auto fail = [&](const std::string& what) {
+    *error = path_ + ": " + what + ": " + std::strerror(errno);
+    Abort();
+    return false;
+  };
+  if (::fsync(fd_) != 0) return fail("fsync failed");
+  const int fd = fd_;
+  fd_ = -1;
+  if (::close(fd) != 0) return fail("close failed");
+  if (::rename(temp_.c_str(), path_.c_str()) != 0)
+    return fail("cannot rename the temporary file over it");
+  temp_.clear();
+  const size_t slash = path_.find_last_of('/');
+  const std::string directory = slash == std::string::npos ? "." : path_.substr(0, slash + 1);
+  const int dir_fd = ::open(directory.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dir_fd >= 0) {
+    ::fsync(dir_fd);
+    ::close(dir_fd);
+  }
+  return true;
+}
+
+void CsvWriter::Abort() {
+  if (fd_ >= 0) ::close(fd_);
+  fd_ = -1;
+  if (!temp_.empty()) ::unlink(temp_.c_str());
+  temp_.clear();
 }
 
 }  // namespace levgp

@@ -4,6 +4,9 @@
 
 #include <omp.h>
 
+#include <atomic>
+#include <utility>
+
 namespace levgp {
 namespace internal {
 
@@ -14,6 +17,27 @@ inline int ThreadCount(int requested, double work = 1e300) {
   if (work < kMinimumWork) return 1;
   return requested > 0 ? requested : omp_get_max_threads();
 }
+
+/// A stop request shared by the threads of a parallel loop, polled once per iteration. Only the
+/// thread that entered the region (OpenMP's thread 0) calls `poll`, which may be a user's callback
+/// that is not thread-safe; the others read its answer from an atomic flag. The poll changes no
+/// arithmetic, so an unstopped loop gives the same bits as one without it.
+template <typename Poll>
+class ParallelStop {
+ public:
+  explicit ParallelStop(Poll poll) : poll_(std::move(poll)) {}
+  /// True once the request was seen; call inside the loop body and skip the iteration.
+  bool operator()() {
+    if (omp_get_thread_num() == 0 && !stop_.load(std::memory_order_relaxed) && poll_())
+      stop_.store(true, std::memory_order_relaxed);
+    return stop_.load(std::memory_order_relaxed);
+  }
+  bool stopped() const { return stop_.load(); }
+
+ private:
+  Poll poll_;
+  std::atomic<bool> stop_{false};
+};
 
 }  // namespace internal
 }  // namespace levgp

@@ -238,6 +238,7 @@ MarginalLikelihood::MarginalLikelihood(const Eigen::MatrixXd& inputs,
   factorization_ = Factorization::Create(is_full_scale() ? SolverType::kFullScale
                                          : is_sparse()   ? SolverType::kCholmod
                                                          : SolverType::kDense);
+  factorization_->set_should_stop(options_.should_stop);
   SetKernel(kernel, &setup_error_);
   if (is_full_scale() && modulation != Modulation::kSmooth && setup_error_.empty()) {
     // The linear modulation 1 - |g_i - g_j| does not factor into per-sample terms, so M o Q
@@ -337,10 +338,33 @@ bool MarginalLikelihood::Evaluate(const Eigen::VectorXd& leverage, bool want_lev
   return false;
 }
 
+bool MarginalLikelihood::StopRequested() const {
+  if (!options_.should_stop) return false;
+  try {
+    return options_.should_stop();
+  } catch (...) {
+    return true;
+  }
+}
+
+void MarginalLikelihood::set_should_stop(std::function<bool()> should_stop) {
+  options_.should_stop = should_stop;
+  factorization_->set_should_stop(std::move(should_stop));
+}
+
 bool MarginalLikelihood::EvaluateUnguarded(const Eigen::VectorXd& leverage,
                                            bool want_leverage_gradient, bool want_hyper_gradient,
                                            LikelihoodEvaluation* result, std::string* error) {
   const int n = num_samples();
+  // A factorisation is the unit of work nobody can interrupt (LAPACK and CHOLMOD have no hook),
+  // so a stop request is honoured before one starts and before the gradients, which cost as much
+  // again (K^-1 or the selected inversion).
+  auto cancelled = [&] {
+    if (!StopRequested()) return false;
+    if (error) *error = kCancelledMessage;
+    return true;
+  };
+  if (cancelled()) return false;
   // A value-only evaluation followed by a gradient at the same point (as PLM's line search does)
   // reuses the factorisation.
   const bool cached = factorized_leverage_.size() == n && factorized_leverage_ == leverage;
@@ -362,6 +386,7 @@ bool MarginalLikelihood::EvaluateUnguarded(const Eigen::VectorXd& leverage,
     return false;
   }
   if (!want_leverage_gradient && !want_hyper_gradient) return true;
+  if (cancelled()) return false;
   if (is_full_scale()) {
     if (want_hyper_gradient) {
       if (error) {
@@ -372,15 +397,16 @@ bool MarginalLikelihood::EvaluateUnguarded(const Eigen::VectorXd& leverage,
       return false;
     }
     ExactGradients(leverage, true, false, result);
+    if (cancelled()) return false;  // the selected inversion may have stopped half-way
     FullScaleLowRankGradient(leverage, &result->leverage_gradient);
-    return true;
+    return !cancelled();
   }
   if (options_.gradient == GradientMethod::kStochastic) {
     StochasticGradients(leverage, want_leverage_gradient, want_hyper_gradient, result);
   } else {
     ExactGradients(leverage, want_leverage_gradient, want_hyper_gradient, result);
   }
-  return true;
+  return !cancelled();
 }
 
 namespace {
@@ -620,6 +646,10 @@ bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::Ma
   const int threads = internal::ThreadCount(options_.threads, 1e9);
   constexpr int kBatch = 512;
   for (int begin = 0; begin < q_test; begin += kBatch) {
+    if (StopRequested()) {
+      if (error) *error = kCancelledMessage;
+      return false;
+    }
     const int count = std::min(kBatch, q_test - begin);
     RowMajorMatrix points(count, d);
     for (int c = 0; c < count; ++c) points.row(c) = test.row(order[begin + c]);

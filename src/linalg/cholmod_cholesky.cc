@@ -8,6 +8,8 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <atomic>
+#include <functional>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -314,9 +316,12 @@ InversionSchedule ScheduleInversion(const SupernodalLayout& layout) {
 }
 
 // Z on the pattern of L, in L's value layout. Returns the number of subtrees run concurrently (0
-// when it ran serially).
+// when it ran serially). stop_requested is polled before every supernode of the top and every
+// subtree; once it says stop, *stopped is set and the rest is skipped (Z is then incomplete). The
+// poll changes no arithmetic, so a run that is not stopped gives the same bits as before.
 int SupernodalSelectedInverse(const cholmod_factor& L, const SupernodalLayout& layout,
-                              int threads, std::vector<double>* z_out) {
+                              int threads, const std::function<bool()>& stop_requested,
+                              std::vector<double>* z_out, bool* stopped) {
   // Every entry of z is written below (each supernode's block, top and bottom rows), so a reused
   // buffer needs no clearing: at n = 100,000 a fresh zeroed buffer cost more in page faults than the
   // arithmetic.
@@ -328,20 +333,35 @@ int SupernodalSelectedInverse(const cholmod_factor& L, const SupernodalLayout& l
   // The top of the tree holds the largest supernodes (the separators: thousands of columns for a
   // full-scale taper at n = 100,000), so its products use BLAS's threads; below, the subtrees run
   // side by side, or one after another with one thread, with one BLAS thread each.
-  for (int s : schedule.top) closed = InvertSupernode(L, layout, s, z.data(), &serial) && closed;
+  *stopped = false;
+  for (int s : schedule.top) {
+    if (stop_requested()) {
+      *stopped = true;
+      return 0;
+    }
+    closed = InvertSupernode(L, layout, s, z.data(), &serial) && closed;
+  }
   const int count = static_cast<int>(schedule.subtrees.size());
   const bool concurrent = threads > 1 && count > 1;
   const internal::SingleThreadedBlas one_blas_thread;
+  // Only the calling thread (OpenMP's thread 0) may call stop_requested, which is the user's
+  // callback; the other threads read its answer from this flag before each subtree.
+  std::atomic<bool> stop{false};
 #pragma omp parallel num_threads(threads) if (concurrent) reduction(&& : closed)
   {
     InversionWorkspace work;
 #pragma omp for schedule(dynamic, 1)
     for (int k = 0; k < count; ++k) {
+      if (omp_get_thread_num() == 0 && !stop.load(std::memory_order_relaxed) && stop_requested())
+        stop.store(true, std::memory_order_relaxed);
+      if (stop.load(std::memory_order_relaxed)) continue;
       const int root = schedule.subtrees[k];
       for (int s = root; s >= schedule.first[root]; --s)
         closed = InvertSupernode(L, layout, s, z.data(), &work) && closed;
     }
   }
+  *stopped = stop.load();
+  if (*stopped) return 0;
   if (!closed) throw std::logic_error("supernodal pattern is not closed under the elimination tree");
   return concurrent ? count : 0;
 }
@@ -590,7 +610,14 @@ SparseMatrix CholmodCholesky::SparseInverseSubset() const {
   const SupernodalLayout layout(L);
   std::vector<double>& z = impl.inverse_buffer;
   const int threads = internal::ThreadCount(0, static_cast<double>(L.xsize) * 20.0);
-  impl.stats.inversion_subtrees = SupernodalSelectedInverse(L, layout, threads, &z);
+  bool stopped = false;
+  impl.stats.inversion_subtrees = SupernodalSelectedInverse(
+      L, layout, threads, [this] { return StopRequested(); }, &z, &stopped);
+  if (stopped) {
+    std::fill(subset.valuePtr(), subset.valuePtr() + subset.nonZeros(),
+              std::numeric_limits<double>::quiet_NaN());
+    return subset;
+  }
 
   // z holds Z = (P K P^T)^-1 on the pattern of L; K^-1(r, c) = Z(pinv[r], pinv[c]). The pattern of
   // L contains the permuted pattern of K, so every lookup hits.

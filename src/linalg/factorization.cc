@@ -43,6 +43,15 @@ std::unique_ptr<Factorization> Factorization::Create(SolverType type) {
   return std::make_unique<DenseCholesky>();
 }
 
+bool Factorization::StopRequested() const {
+  if (!should_stop_) return false;
+  try {
+    return should_stop_();
+  } catch (...) {
+    return true;  // A throwing callback is a request to stop (as in the optimisers).
+  }
+}
+
 bool RetryWithJitter(double mean_diagonal,
                      const std::function<bool(double added, std::string* error)>& factorize,
                      double* jitter, std::string* error) {

@@ -192,6 +192,11 @@ const RowMajorMatrix& LowRankUpdatedCholesky::RowMajorCorrection(size_t piece) c
 
 const FactorizationStats& LowRankUpdatedCholesky::stats() const { return sparse_.stats(); }
 
+void LowRankUpdatedCholesky::set_should_stop(std::function<bool()> should_stop) {
+  sparse_.set_should_stop(should_stop);
+  Factorization::set_should_stop(std::move(should_stop));
+}
+
 // K^-1 W_p = Z_p G_p^-1 = (V_p L_p^T)(L_p^-T L_p^-1) = V_p L_p^-1 on the piece's rows, zero
 // elsewhere: every block of the piece at once.
 Eigen::MatrixXd LowRankUpdatedCholesky::PieceInverseTimes(const Piece& piece) const {

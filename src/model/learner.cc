@@ -102,6 +102,7 @@ LeveragedGP::Options BaseOptions(const LearnerOptions& options) {
   gp_options.likelihood = internal::LearnerLikelihoodOptions(options);
   gp_options.seed = options.seed;
   gp_options.fit_hyperparameters = options.fit_hyperparameters;
+  gp_options.should_stop = options.should_stop;
   return gp_options;
 }
 

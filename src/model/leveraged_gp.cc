@@ -89,7 +89,7 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
   }
   const Eigen::MatrixXd centred = outputs.rowwise() - output_offset_;
   likelihood_ = std::make_unique<MarginalLikelihood>(inputs, centred, kernel_, options_.modulation,
-                                                     options_.likelihood);
+                                                     LikelihoodOptionsWithStop());
   return true;
 }
 
@@ -209,15 +209,25 @@ bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::Matri
     }
   }
   summary->solver = likelihood_->solver_name();
-  const bool fitted = RobustFit(options_).Fit(likelihood_.get(), options_.likelihood,
+  const bool fitted = RobustFit(options_).Fit(likelihood_.get(), LikelihoodOptionsWithStop(),
                                               initial_leverage, &kernel_, &leverage_, summary);
+  // A pass that saw the stop request fails with NaN or kCancelledMessage rather than reporting
+  // a cancellation itself: the request decides.
+  auto stop_requested = [&] {
+    if (!likelihood_->StopRequested()) return false;
+    summary->cancelled = true;
+    summary->message = kCancelledMessage;
+    return true;
+  };
   if (!fitted || summary->cancelled) {
+    stop_requested();
     likelihood_.reset();
     return false;
   }
   LikelihoodEvaluation evaluation;
-  if (!likelihood_->Evaluate(leverage_, false, false, &evaluation, &error)) {
-    summary->message = error;
+  if (stop_requested() || !likelihood_->Evaluate(leverage_, false, false, &evaluation, &error)) {
+    if (!summary->cancelled) summary->message = error;
+    stop_requested();
     likelihood_.reset();
     return false;
   }
@@ -228,6 +238,17 @@ bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::Matri
   summary->seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   return true;
+}
+
+LikelihoodOptions LeveragedGP::LikelihoodOptionsWithStop() const {
+  LikelihoodOptions options = options_.likelihood;
+  if (!options.should_stop) options.should_stop = options_.should_stop;
+  return options;
+}
+
+void LeveragedGP::set_should_stop(std::function<bool()> should_stop) {
+  options_.should_stop = should_stop;
+  if (likelihood_) likelihood_->set_should_stop(std::move(should_stop));
 }
 
 bool LeveragedGP::CheckTestInputs(const Eigen::MatrixXd& test_inputs, std::string* error) const {
@@ -325,6 +346,10 @@ bool LeveragedGP::PredictUnguarded(const Eigen::MatrixXd& test_inputs, bool with
   const int threads =
       internal::ThreadCount(options_.likelihood.threads, 20.0 * n * std::min(n_test, kBlock));
   for (int begin = 0; begin < n_test; begin += kBlock) {
+    if (likelihood_->StopRequested()) {
+      if (error) *error = kCancelledMessage;
+      return false;
+    }
     const int count = std::min(kBlock, n_test - begin);
     Eigen::MatrixXd cross(n, count);
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <numeric>
 #include <set>
@@ -83,17 +84,28 @@ Eigen::VectorXd OtherVariances(const MarginalLikelihood& likelihood, const Eigen
   if (!likelihood.is_sparse()) {
     // K^-1 is block diagonal, so K^-1 times the masked column is K_other^-1 c on the other block;
     // solving with the factorisation costs what the product with a formed K^-1 did, without K^-1.
+    // In blocks of candidates: all of them at once cost 2 n^2 c flops (half a minute at 5,000
+    // samples with every sample a candidate) with no chance to stop, and n x c doubles. The
+    // triangular solves treat every column on its own, so the blocks change no result.
     const Eigen::MatrixXd& B = matrix.dense_base();
-    Eigen::MatrixXd masked = Eigen::MatrixXd::Zero(n, c);
-    for (int a = 0; a < c; ++a) {
-      const int k = candidates[a];
-      for (int j = 0; j < n; ++j)
-        if (InS(g, j) != InS(g, k)) masked(j, a) = B(j, k);
-    }
-    const Eigen::MatrixXd solved = likelihood.factorization().Solve(masked);
-    for (int a = 0; a < c; ++a) {
-      const int k = candidates[a];
-      variance[a] = B(k, k) + w2 - masked.col(a).dot(solved.col(a));
+    constexpr int kBlock = 512;
+    for (int begin = 0; begin < c; begin += kBlock) {
+      if (likelihood.StopRequested()) {
+        variance.setConstant(std::numeric_limits<double>::quiet_NaN());
+        return variance;
+      }
+      const int count = std::min(kBlock, c - begin);
+      Eigen::MatrixXd masked = Eigen::MatrixXd::Zero(n, count);
+      for (int a = 0; a < count; ++a) {
+        const int k = candidates[begin + a];
+        for (int j = 0; j < n; ++j)
+          if (InS(g, j) != InS(g, k)) masked(j, a) = B(j, k);
+      }
+      const Eigen::MatrixXd solved = likelihood.factorization().Solve(masked);
+      for (int a = 0; a < count; ++a) {
+        const int k = candidates[begin + a];
+        variance[begin + a] = B(k, k) + w2 - masked.col(a).dot(solved.col(a));
+      }
     }
     return variance;
   }
@@ -271,6 +283,12 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
   }
 
   const double lambda = options_.lambda;
+  // The search's own should_stop, or the likelihood's (LeveragedGP sets both): polled before every
+  // round and between its factorisations and passes.
+  auto stop = [&] {
+    if (options_.should_stop && options_.should_stop()) return true;
+    return likelihood->StopRequested();
+  };
   auto objective = [&](const Eigen::VectorXd& at, double* F, double* lml) {
     LikelihoodEvaluation e;
     if (!likelihood->Evaluate(at, false, false, &e, &error)) return false;
@@ -340,7 +358,7 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
   auto flip_rounds = [&](int stage) {
     const Kernel& kernel = likelihood->kernel();
     for (int round = 0; round < options_.max_rounds; ++round) {
-      if (options_.should_stop && options_.should_stop()) {
+      if (stop()) {
         summary->cancelled = true;
         return true;
       }
@@ -348,6 +366,11 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
       std::vector<int> candidates;
       Eigen::VectorXd gains;
       round_gains(&candidates, &gains);
+      // The gains of a stopped pass are NaN, which must not reach the sort.
+      if (stop()) {
+        summary->cancelled = true;
+        return true;
+      }
       if (candidates.empty()) break;
       std::vector<int> order(candidates.size());
       std::iota(order.begin(), order.end(), 0);
@@ -372,12 +395,20 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
       flip(batch, &trial);
       double F_trial, lml_trial;
       bool accepted = objective(trial, &F_trial, &lml_trial) && F_trial < F - tolerance;
+      if (!accepted && stop()) {
+        summary->cancelled = true;
+        return true;
+      }
       if (!accepted && batch.size() > 1) {
         ++summary->rejected_batches;
         batch.resize(1);
         trial = g;
         flip(batch, &trial);
         accepted = objective(trial, &F_trial, &lml_trial) && F_trial < F - tolerance;
+      }
+      if (!accepted && stop()) {
+        summary->cancelled = true;
+        return true;
       }
       if (!accepted) {
         // The best predicted flip does not lower F (possible only with the local variance of the
@@ -420,7 +451,7 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
     const std::vector<std::vector<int>> balls =
         Balls(likelihood->kernel_matrix(), original, unit_of, units);
     for (int sweep = 0; sweep < options_.max_ball_sweeps && ok && !summary->cancelled; ++sweep) {
-      if (options_.should_stop && options_.should_stop()) {
+      if (stop()) {
         summary->cancelled = true;
         break;
       }
@@ -432,6 +463,10 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
       }
       const Eigen::VectorXd gains =
           internal::SetFlipGain(*likelihood, g).ObjectiveChanges(balls, lambda);
+      if (stop()) {
+        summary->cancelled = true;
+        break;
+      }
       std::vector<int> order(balls.size());
       std::iota(order.begin(), order.end(), 0);
       std::sort(order.begin(), order.end(), [&gains](int a, int b) { return gains[a] < gains[b]; });
@@ -463,10 +498,13 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
       summary->objective_trace.push_back(F);
       ok = flip_rounds(stages);
     }
-    if (ok) ok = objective(g, &F, &lml);
+    if (ok && !summary->cancelled) ok = objective(g, &F, &lml);
   }
+  // A factorisation refused by the stop request fails the objective: that is a cancellation too.
+  if (!ok && stop()) summary->cancelled = true;
   likelihood->SetKernel(original);
-  if (ok) ok = objective(g, &F, &lml);
+  if (ok && !summary->cancelled) ok = objective(g, &F, &lml);
+  if (!ok && stop()) summary->cancelled = true;
   *leverage = g;
   summary->success = ok && !summary->cancelled;
   summary->message = summary->cancelled ? "cancelled (should_stop)"

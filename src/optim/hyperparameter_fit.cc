@@ -37,13 +37,16 @@ class NegativeLogMarginal : public ceres::FirstOrderFunction {
  public:
   NegativeLogMarginal(MarginalLikelihood* likelihood, const Eigen::VectorXd& leverage,
                       const Eigen::VectorXd& start, const std::vector<int>& free,
-                      const Eigen::VectorXd& lower, const Eigen::VectorXd& upper)
+                      const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
+                      std::function<bool()> stop_requested, bool* stopped)
       : likelihood_(likelihood),
         leverage_(leverage),
         start_(start),
         free_(free),
         lower_(lower),
-        upper_(upper) {}
+        upper_(upper),
+        stop_requested_(std::move(stop_requested)),
+        stopped_(stopped) {}
 
   int NumParameters() const override { return static_cast<int>(free_.size()); }
   int evaluations() const { return evaluations_; }
@@ -58,6 +61,14 @@ class NegativeLogMarginal : public ceres::FirstOrderFunction {
   }
 
   bool Evaluate(const double* u, double* cost, double* gradient) const override {
+    // The iteration callback comes only after a whole line search (several factorisations and
+    // gradients, half a minute on 5,000 dense samples): poll before each evaluation too. An
+    // infeasible answer makes Ceres shrink the step, so the remaining tries cost nothing and the
+    // line search ends.
+    if (*stopped_ || stop_requested_()) {
+      *stopped_ = true;
+      return false;
+    }
     ++evaluations_;
     try {
       Kernel kernel = likelihood_->kernel();
@@ -83,6 +94,8 @@ class NegativeLogMarginal : public ceres::FirstOrderFunction {
 
  private:
   MarginalLikelihood* likelihood_;
+  std::function<bool()> stop_requested_;
+  bool* stopped_;
   mutable int evaluations_ = 0;
   Eigen::VectorXd leverage_;
   Eigen::VectorXd start_;
@@ -100,7 +113,7 @@ class StopCallback : public ceres::IterationCallback {
   ceres::CallbackReturnType operator()(const ceres::IterationSummary&) override {
     bool stop = true;
     try {
-      stop = (*should_stop_)();
+      stop = *stopped_ || (*should_stop_)();
     } catch (...) {
     }
     if (stop) {
@@ -270,8 +283,26 @@ bool HyperparameterFit::Fit(MarginalLikelihood* likelihood, const Eigen::VectorX
     const double s = std::min(1.0 - 1e-6, std::max(1e-6, (start[h] - lower[h]) / span));
     u.push_back(std::log(s / (1.0 - s)));
   }
+  // Cancellation through this fit's should_stop or the likelihood's own (LeveragedGP sets both).
+  auto stop_requested = [this, likelihood] {
+    if (likelihood->StopRequested()) return true;
+    if (!options_.should_stop) return false;
+    try {
+      return options_.should_stop();
+    } catch (...) {
+      return true;
+    }
+  };
+  auto cancel = [&] {
+    *kernel = initial;
+    summary->cancelled = true;
+    summary->message = "cancelled (should_stop)";
+    return true;
+  };
   LikelihoodEvaluation evaluation;
+  if (stop_requested()) return cancel();
   if (!likelihood->Evaluate(leverage, false, false, &evaluation, &error)) {
+    if (stop_requested()) return cancel();
     summary->message = "likelihood failed at the start: " + error;
     return false;
   }
@@ -283,7 +314,9 @@ bool HyperparameterFit::Fit(MarginalLikelihood* likelihood, const Eigen::VectorX
     summary->message = "every hyperparameter is fixed";
     return true;
   }
-  auto* function = new NegativeLogMarginal(likelihood, leverage, start, free, lower, upper);
+  bool stopped = false;
+  auto* function = new NegativeLogMarginal(likelihood, leverage, start, free, lower, upper,
+                                           stop_requested, &stopped);
   ceres::GradientProblem problem(function);  // takes ownership
   ceres::GradientProblemSolver::Options solver_options;
   solver_options.line_search_direction_type = ceres::LBFGS;
@@ -296,13 +329,21 @@ bool HyperparameterFit::Fit(MarginalLikelihood* likelihood, const Eigen::VectorX
   solver_options.gradient_tolerance = options_.gradient_tolerance;
   solver_options.logging_type = ceres::SILENT;
   solver_options.minimizer_progress_to_stdout = false;
-  bool stopped = false;
   StopCallback stop_callback(&options_.should_stop, &stopped);
   if (options_.should_stop) solver_options.callbacks.push_back(&stop_callback);
   ceres::GradientProblemSolver::Summary ceres_summary;
   ceres::Solve(solver_options, problem, u.data(), &ceres_summary);
   Kernel best = initial;
   best.SetLogHyperparameters(function->LogHyper(u.data()));
+  if (stopped || stop_requested()) {
+    // No evaluation at the solution: it is a factorisation the caller would throw away. The
+    // likelihood is left at the last kernel Ceres tried.
+    summary->iterations = static_cast<int>(ceres_summary.iterations.size());
+    summary->evaluations = function->evaluations();
+    summary->seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    return cancel();
+  }
   likelihood->SetKernel(best);
   if (!likelihood->Evaluate(leverage, false, false, &evaluation, &error)) {
     likelihood->SetKernel(initial);

@@ -206,6 +206,15 @@ double LambdaForFalseAlarmRate(double rate) {
   return 0.5 * z * z;
 }
 
+namespace {
+
+// A residual pass stopped by the likelihood's stop request returns NaN: no caller acts on it.
+Eigen::MatrixXd NotANumber(const Eigen::MatrixXd& z) {
+  return Eigen::MatrixXd::Constant(z.rows(), z.cols(), std::numeric_limits<double>::quiet_NaN());
+}
+
+}  // namespace
+
 Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
                                      const Eigen::VectorXd& leverage) {
   const KernelMatrix& matrix = likelihood.kernel_matrix();
@@ -236,8 +245,10 @@ Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
     const SparseMatrix pattern = matrix.sparse_base().selfadjointView<Eigen::Lower>();
     const int count = static_cast<int>(outside.size());
     const int threads = internal::ThreadCount(matrix.threads(), 1e5 * count);
+    internal::ParallelStop stop([&likelihood] { return likelihood.StopRequested(); });
 #pragma omp parallel for schedule(dynamic, 32) num_threads(threads) if (threads > 1)
     for (int r = 0; r < count; ++r) {
+      if (stop()) continue;
       const int i = outside[r];
       const internal::LocalPredictive local = internal::LocalPredictiveWith(
           pattern, matrix, noise, i, [&leverage](int j) { return leverage[j] > 0.5; });
@@ -245,6 +256,7 @@ Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
                                        noise_floor * (local.prior + noise));
       z.row(i) = (y.row(i) - mean.row(static_cast<Eigen::Index>(r))) / std::sqrt(variance);
     }
+    if (stop.stopped()) z.setConstant(std::numeric_limits<double>::quiet_NaN());
     return z;
   }
   if (likelihood.is_sparse()) {
@@ -257,8 +269,10 @@ Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
         matrix.inputs();
     const int count = static_cast<int>(outside.size());
     const int threads = internal::ThreadCount(matrix.threads(), 1e5 * count);
+    internal::ParallelStop stop([&likelihood] { return likelihood.StopRequested(); });
 #pragma omp parallel for schedule(dynamic, 32) num_threads(threads) if (threads > 1)
     for (int r = 0; r < count; ++r) {
+      if (stop()) continue;
       const int i = outside[r];
       const internal::LocalPredictive local = internal::LocalPredictiveOf(
           full, points, likelihood.kernel(), noise, i,
@@ -270,6 +284,7 @@ Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
                                        noise_floor * (local.prior + noise));
       z.row(i) = (y.row(i) - mean) / std::sqrt(variance);
     }
+    if (stop.stopped()) z.setConstant(std::numeric_limits<double>::quiet_NaN());
     return z;
   }
   // Outside S on the dense path: mean B_iS alpha_S and variance B_ii + w2 - B_iS K_SS^-1 B_Si,
@@ -277,6 +292,7 @@ Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
   const Eigen::MatrixXd& base = matrix.dense_base();
   constexpr int kBatch = 256;
   for (size_t begin = 0; begin < outside.size(); begin += kBatch) {
+    if (likelihood.StopRequested()) return NotANumber(z);
     const int count = static_cast<int>(std::min<size_t>(kBatch, outside.size() - begin));
     const Eigen::MatrixXd cross = CrossToInliers(base, leverage, outside, begin, count);
     const Eigen::MatrixXd solved = likelihood.factorization().Solve(cross);
@@ -330,9 +346,11 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
     const int threads = internal::ThreadCount(matrix.threads(), 1e5 * n);
     std::vector<int> given;
     Eigen::MatrixXd local;
+    internal::ParallelStop stop([&likelihood] { return likelihood.StopRequested(); });
 #pragma omp parallel for schedule(dynamic, 64) num_threads(threads) if (threads > 1) \
     firstprivate(candidates, given, local)
     for (int i = 0; i < n; ++i) {
+      if (stop()) continue;
       candidates.clear();
       double prior = 0.0;
       for (SparseMatrix::InnerIterator it(full, i); it; ++it) {
@@ -372,6 +390,7 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
       const double variance = std::max(prior + noise - explained, noise_floor * (prior + noise));
       z.row(i) = (y.row(i) - mean) / std::sqrt(variance);
     }
+    if (stop.stopped()) z.setConstant(std::numeric_limits<double>::quiet_NaN());
     return z;
   }
   // Dense: P = K^-1 is block diagonal at binary leverages, so P restricted to S is K_SS^-1 and
@@ -397,6 +416,7 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
   };
   std::vector<int> outside;
   for (int i = 0; i < n; ++i) {
+    if (i % 256 == 0 && likelihood.StopRequested()) return NotANumber(z);
     if (leverage[i] <= 0.5) {
       outside.push_back(i);
       continue;
@@ -409,6 +429,7 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
   }
   constexpr int kBatch = 256;
   for (size_t begin = 0; begin < outside.size(); begin += kBatch) {
+    if (likelihood.StopRequested()) return NotANumber(z);
     const int count = static_cast<int>(std::min<size_t>(kBatch, outside.size() - begin));
     const Eigen::MatrixXd cross = CrossToInliers(base, leverage, outside, begin, count);
     const Eigen::MatrixXd v = P * cross;
@@ -477,9 +498,11 @@ Eigen::VectorXd GroupResidualsFromInliers(const MarginalLikelihood& likelihood,
   std::vector<double> best;  // The largest B of each candidate to any member (-1: not seen).
   std::vector<int> rows;
   const int threads = internal::ThreadCount(matrix.threads(), 2e5 * count);
+  internal::ParallelStop stop([&likelihood] { return likelihood.StopRequested(); });
 #pragma omp parallel for schedule(dynamic, 16) num_threads(threads) if (threads > 1) \
     firstprivate(candidates, best, rows)
   for (int g = 0; g < count; ++g) {
+    if (stop()) continue;
     const std::vector<int>& members = groups[g];
     const int b = static_cast<int>(members.size());
     if (dof) (*dof)[g] = static_cast<double>(b) * static_cast<double>(y.cols());
@@ -531,6 +554,7 @@ Eigen::VectorXd GroupResidualsFromInliers(const MarginalLikelihood& likelihood,
                        ? joint.matrixL().solve(residual).squaredNorm()
                        : std::numeric_limits<double>::quiet_NaN();
   }
+  if (stop.stopped()) distance2.setConstant(std::numeric_limits<double>::quiet_NaN());
   return distance2;
 }
 
@@ -669,17 +693,24 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   };
   auto residuals = [&](MarginalLikelihood* target, const Kernel& at, const Eigen::VectorXd& in,
                        Residuals* z) {
+    // The passes return NaN once the likelihood's stop request is seen.
+    auto stopped = [&] { return summary->cancelled = target->StopRequested(); };
     if (!target->SetKernel(at, &error)) return false;
     if (grouped) {
       z->group = GroupResidualsFromInliers(*target, in, members_of(in.size()),
                                            options_.group_given, &z->dof);
-      return true;
+      return !stopped();
     }
     LikelihoodEvaluation evaluation;
-    if (!target->Evaluate(in, false, false, &evaluation, &error)) return false;
+    if (!target->Evaluate(in, false, false, &evaluation, &error)) {
+      stopped();
+      return false;
+    }
     z->single = ResidualsFromInliers(*target, in);
+    if (stopped()) return false;
     if (options_.block_neighbours > 0)
       z->block = BlockResidualsFromInliers(*target, in, options_.block_neighbours);
+    if (stopped()) return false;
     return z->single.allFinite() && !z->block.array().isInf().any();
   };
   // Labels from the residuals z of the current inliers `in`: 1 within `cutoff` robust standard

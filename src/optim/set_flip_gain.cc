@@ -125,6 +125,10 @@ void SetFlipGain::PrepareCompact() const {
                          Eigen::MatrixXd* w) {
     w->resize(masked.rows(), masked.cols());
     for (int first = 0; first < masked.cols(); first += chunk) {
+      if (likelihood_.StopRequested()) {
+        stopped_ = true;
+        return;
+      }
       const int count = std::min<int>(chunk, static_cast<int>(masked.cols()) - first);
       Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, count);
       for (size_t r = 0; r < rows.size(); ++r) rhs.row(rows[r]) = masked.row(r).segment(first, count);
@@ -134,8 +138,8 @@ void SetFlipGain::PrepareCompact() const {
     }
   };
   solve_block(o_, base_os_, &w_s_);
-  solve_block(s_, base_so_, &w_o_);
-  inverse_subset_ = likelihood_.factorization().SparseInverseSubset();
+  if (!stopped_) solve_block(s_, base_so_, &w_o_);
+  if (!stopped_) inverse_subset_ = likelihood_.factorization().SparseInverseSubset();
   compact_ = true;
 }
 
@@ -196,6 +200,10 @@ void SetFlipGain::SparseChanges(const std::vector<std::vector<int>>& sets,
   std::vector<int> mark(n, -1);
   size_t first = 0;
   while (first < sets.size()) {
+    if (likelihood_.StopRequested()) {
+      stopped_ = true;
+      return;
+    }
     size_t last = first, columns = 0;
     while (last < sets.size() && (last == first || columns + 2 * sets[last].size() <= max_columns))
       columns += 2 * sets[last++].size();
@@ -254,8 +262,14 @@ Eigen::VectorXd SetFlipGain::LogLikelihoodChanges(const std::vector<std::vector<
       PrepareCompact();
     } else {
       SparseChanges(sets, &changes);
+      if (stopped_) changes.setConstant(-std::numeric_limits<double>::infinity());
       return changes;
     }
+  }
+  if (stopped_ || likelihood_.StopRequested()) {
+    // Stopped: no set gains anything, so no caller acts on a half-computed pass.
+    changes.setConstant(-std::numeric_limits<double>::infinity());
+    return changes;
   }
   double work = 0.0;
   for (const std::vector<int>& set : sets)
@@ -263,13 +277,22 @@ Eigen::VectorXd SetFlipGain::LogLikelihoodChanges(const std::vector<std::vector<
   const int threads =
       internal::ThreadCount(likelihood_.kernel_matrix().threads(), work);
   const int count = static_cast<int>(sets.size());
-  // Exception firewall: an allocation failure inside the region marks the set as unusable.
+  // In slices, with a stop poll between them (a set's change does not depend on the slicing). The
+  // exception firewall: an allocation failure inside the region marks the set as unusable.
+  constexpr int kSlice = 4096;
+  for (int begin = 0; begin < count; begin += kSlice) {
+    if (likelihood_.StopRequested()) {
+      changes.setConstant(-std::numeric_limits<double>::infinity());
+      return changes;
+    }
+    const int end = std::min(count, begin + kSlice);
 #pragma omp parallel for schedule(dynamic, 8) num_threads(threads) if (threads > 1)
-  for (int s = 0; s < count; ++s) {
-    try {
-      changes[s] = Change(sets[s]);
-    } catch (...) {
-      changes[s] = -std::numeric_limits<double>::infinity();
+    for (int s = begin; s < end; ++s) {
+      try {
+        changes[s] = Change(sets[s]);
+      } catch (...) {
+        changes[s] = -std::numeric_limits<double>::infinity();
+      }
     }
   }
   // Sparse path: a set with a pair outside K's pattern has no (K^-1)_TT in the inverse subset; it
@@ -285,6 +308,7 @@ Eigen::VectorXd SetFlipGain::LogLikelihoodChanges(const std::vector<std::vector<
   if (!missing.empty()) {
     Eigen::VectorXd solved(missing.size());
     SparseChanges(missing, &solved);
+    if (stopped_) solved.setConstant(-std::numeric_limits<double>::infinity());
     for (size_t a = 0; a < where.size(); ++a) changes[where[a]] = solved[a];
   }
   return changes;

@@ -62,6 +62,7 @@ class SetFlipGain {
   Eigen::MatrixXd inverse_;  // K^-1, dense path only
   // The compact products (always on the dense path; on the sparse path for calls with many sets).
   mutable bool compact_ = false;
+  mutable bool stopped_ = false;  // A pass saw the likelihood's stop request: every change is -inf.
   mutable Eigen::MatrixXd base_os_;  // B restricted to rows O, columns S (masked columns of S)
   mutable Eigen::MatrixXd base_so_;  // B restricted to rows S, columns O
   mutable Eigen::MatrixXd w_s_;      // (K^-1)_OO base_os_: K^-1 c for the samples of S, on O

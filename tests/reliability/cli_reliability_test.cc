@@ -93,6 +93,112 @@ class CliReliability : public testing_support::TempDirTest {
   }
 };
 
+// Issue 15: stop within seconds at sizes where one unpolled stretch used to take tens of them.
+// The problems are sized so that the code before it either ran on for 9 s and then wrote its
+// outputs anyway (fit), or died of the signal with exit 143 (predict, experiment); the bounds
+// leave a wide margin for a loaded two-core machine.
+class CliStop : public CliReliability {
+ protected:
+  // Waits until `needle` has appeared `count` times in the file, or the timeout passed.
+  bool WaitFor(const std::string& path, const std::string& needle, int count, double timeout) {
+    const auto start = std::chrono::steady_clock::now();
+    for (;;) {
+      const std::string text = ReadText(path);
+      int seen = 0;
+      for (size_t at = text.find(needle); at != std::string::npos; at = text.find(needle, at + 1))
+        ++seen;
+      if (seen >= count) return true;
+      if (std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() > timeout)
+        return false;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+  }
+  // Sends SIGTERM and returns the exit code; *seconds: from the signal to the exit.
+  int Terminate(pid_t pid, double* seconds) {
+    EXPECT_EQ(kill(pid, SIGTERM), 0);
+    const auto sent = std::chrono::steady_clock::now();
+    const int code = Wait(pid);
+    *seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - sent).count();
+    return code;
+  }
+};
+
+TEST_F(CliStop, SigtermInTheRobustStartsFinalPassesStopsAFit) {
+  // A dense squared-exponential fit of 4,000 samples: after its last concentration step (the third
+  // progress line) come the residual passes over all samples and the final factorisation, 9 s
+  // before this change, when the signal was not looked at again and the model was written (exit
+  // 0). Now every pass polls.
+  const std::string data = Field("data.csv", 4000);
+  const std::string err_path = dir_ + ".err";
+  const pid_t pid = Start({"fit", "--data", data, "--inputs", "x1,x2", "--outputs", "y",
+                           "--kernel", "se", "--model", Path("model.json"), "--report",
+                           Path("report.json")},
+                          err_path);
+  const bool reached = WaitFor(err_path, "levgp: robust step", 3, 60.0);
+  double seconds = 0.0;
+  const int code = Terminate(pid, &seconds);
+  const std::string err = ReadText(err_path);
+  std::remove(err_path.c_str());
+  ASSERT_TRUE(reached) << err;
+  EXPECT_EQ(code, 130) << err;
+  EXPECT_LT(seconds, 6.0) << err;
+  EXPECT_NE(err.find("interrupted: no model or report written"), std::string::npos) << err;
+  EXPECT_EQ(ListDir(), std::vector<std::string>{"data.csv"});
+}
+
+TEST_F(CliStop, SigtermDuringALargePredictLeavesNoOutput) {
+  // A dense model of 3,000 samples and 100,000 test points with variances: a solve of 3,000 x 256
+  // per batch of test points, a minute or more in all.
+  const std::string data = Field("data.csv", 3000);
+  std::string err;
+  ASSERT_EQ(Run({"fit", "--data", data, "--inputs", "x1,x2", "--outputs", "y", "--kernel", "se",
+                 "--hyper", "g2=1,l2=0.01,w2=0.0025", "--method", "none", "--model",
+                 Path("model.json"), "--quiet"},
+                &err),
+            0)
+      << err;
+  {
+    std::mt19937 engine(3);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    std::ofstream test(Path("test.csv"));
+    test << "x1,x2\n";
+    for (int i = 0; i < 100000; ++i) test << u(engine) << "," << u(engine) << "\n";
+  }
+  const std::string err_path = dir_ + ".err";
+  const pid_t pid = Start({"predict", "--model", Path("model.json"), "--data", Path("test.csv"),
+                           "--out", Path("pred.csv")},
+                          err_path);
+  std::this_thread::sleep_for(std::chrono::seconds(4));
+  double seconds = 0.0;
+  const int code = Terminate(pid, &seconds);
+  err = ReadText(err_path);
+  std::remove(err_path.c_str());
+  EXPECT_EQ(code, 130) << err;
+  EXPECT_LT(seconds, 5.0) << err;
+  EXPECT_NE(err.find("interrupted: no predictions written"), std::string::npos) << err;
+  EXPECT_EQ(ListDir(), (std::vector<std::string>{"data.csv", "model.json", "test.csv"}));
+}
+
+TEST_F(CliStop, SigtermDuringAnExperimentLeavesNoOutput) {
+  // Two runs of the flip search on 3,000-sensor fields (dense squared exponential): each run
+  // takes tens of seconds, and before this change the signal killed the process (exit 143).
+  const std::string err_path = dir_ + ".err";
+  const std::string out = Path("results");
+  const pid_t pid = Start({"experiment", "field", "--runs", "2", "--n", "3000", "--methods",
+                           "RLfD-bin", "--outlier-rates", "0.2", "--kernel", "se", "--threads",
+                           "2", "--out", out},
+                          err_path);
+  std::this_thread::sleep_for(std::chrono::seconds(5));
+  double seconds = 0.0;
+  const int code = Terminate(pid, &seconds);
+  const std::string err = ReadText(err_path);
+  std::remove(err_path.c_str());
+  EXPECT_EQ(code, 130) << err;
+  EXPECT_LT(seconds, 6.0) << err;
+  EXPECT_NE(err.find("interrupted: no results written"), std::string::npos) << err;
+  EXPECT_EQ(ListDir(), std::vector<std::string>{});  // not even the --out directory
+}
+
 TEST_F(CliReliability, SigintDuringFitLeavesNoOutputFiles) {
   const std::string data = Field("data.csv", 700);
   const std::string err_path = dir_ + ".err";

@@ -12,6 +12,7 @@
 
 #include "levgp/export.h"
 
+#include <functional>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -92,6 +93,10 @@ struct LEVGP_EXPORT FieldExperimentOptions {
   std::string datasets_dir = "datasets";
   /// Progress lines on stderr.
   bool progress = true;
+  /// Cancellation, polled by every run's fits and between runs; once it returns true the
+  /// experiment fails with "cancelled (should_stop)" and writes nothing. Called from the worker
+  /// threads: must be thread-safe (a std::atomic<bool> read). Empty: never stops.
+  std::function<bool()> should_stop;
 
   bool IsValid(std::string* error) const;
 };

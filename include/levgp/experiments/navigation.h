@@ -166,6 +166,10 @@ struct LEVGP_EXPORT NavigationExperimentOptions {
   /// docs/experiments.md). `levgp experiment --taper-neighbours` changes it.
   FullScaleOptions full_scale = NavigationFullScale();
   bool progress = true;
+  /// Cancellation, polled by every run's fits and between runs; once it returns true the
+  /// experiment fails with "cancelled (should_stop)" and writes nothing. Called from the worker
+  /// threads: must be thread-safe (a std::atomic<bool> read). Empty: never stops.
+  std::function<bool()> should_stop;
 
   bool IsValid(std::string* error) const;
 };

@@ -26,6 +26,7 @@
 #ifndef LEVGP_EXPERIMENTS_ROBUSTNESS_H_
 #define LEVGP_EXPERIMENTS_ROBUSTNESS_H_
 
+#include <functional>
 #include <Eigen/Core>
 #include <cstdint>
 #include <string>
@@ -127,6 +128,10 @@ struct LEVGP_EXPORT RobustnessOptions {
   std::string datasets_dir = "datasets";
   FieldOptions field;
   bool progress = true;
+  /// Cancellation, polled by every run's fits and between runs; once it returns true the
+  /// experiment fails with "cancelled (should_stop)" and writes nothing. Called from the worker
+  /// threads: must be thread-safe (a std::atomic<bool> read). Empty: never stops.
+  std::function<bool()> should_stop;
 
   bool IsValid(std::string* error) const;
 };

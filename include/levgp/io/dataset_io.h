@@ -13,6 +13,7 @@
 #include "levgp/export.h"
 
 #include <Eigen/Core>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -79,6 +80,63 @@ LEVGP_EXPORT bool WriteCsv(const std::string& path, const std::vector<std::strin
 
 /// The text of one number as WriteCsv writes it (17 significant digits, "%.17g").
 LEVGP_EXPORT std::string FormatDouble(double value);
+
+/// ReadCsv a chunk of rows at a time, so that memory holds one chunk and not the file (levgp
+/// predict on 10^6 test points). The rules and messages are ReadCsv's, line numbers those of the
+/// whole file; a blank line is an error only once a data line follows it.
+class LEVGP_EXPORT CsvChunkReader {
+ public:
+  CsvChunkReader();
+  ~CsvChunkReader();
+  CsvChunkReader(const CsvChunkReader&) = delete;
+  CsvChunkReader& operator=(const CsvChunkReader&) = delete;
+
+  /// Opens the file and reads its header; fails as ReadCsv does on an unreadable file, a missing
+  /// or bad header, or a file without data rows.
+  bool Open(const std::string& path, std::string* error);
+  /// The next rows, at most max_rows of them, into *table (path and columns set, values
+  /// rows x columns); zero rows at the end of the file. False with *error on a bad row.
+  bool Next(int max_rows, Table* table, std::string* error);
+  /// Rows returned so far (the next chunk's first row is line rows_read() + 2 of the file).
+  long long rows_read() const { return rows_read_; }
+
+ private:
+  struct Stream;
+  std::unique_ptr<Stream> stream_;
+  std::string path_;
+  std::vector<std::string> columns_;
+  long long rows_read_ = 0;
+  long long line_number_ = 1;  ///< Of the last line read.
+  long long first_blank_ = 0;  ///< Line of a pending blank line (0: none).
+  bool buffered_ = false;      ///< The first data line, read by Open to check it exists.
+  std::string buffered_line_;
+};
+
+/// WriteCsv in pieces: the header at Open, rows at every Append, all of it in a temporary file
+/// `path.tmp.PID.COUNTER` beside `path` until Commit fsyncs it and renames it over `path` (as
+/// WriteFileAtomically). Abort, or destruction before Commit, removes the temporary file, so an
+/// interrupted or failed writer leaves `path` as it was. Same format as WriteCsv.
+class LEVGP_EXPORT CsvWriter {
+ public:
+  CsvWriter() = default;
+  ~CsvWriter();
+  CsvWriter(const CsvWriter&) = delete;
+  CsvWriter& operator=(const CsvWriter&) = delete;
+
+  bool Open(const std::string& path, const std::vector<std::string>& columns, std::string* error);
+  /// Rows with one value per column, all finite (the error names the row of the whole file).
+  bool Append(const Eigen::MatrixXd& values, std::string* error);
+  bool Commit(std::string* error);
+  void Abort();
+
+ private:
+  bool WriteAll(const std::string& text, std::string* error);
+  std::string path_;
+  std::string temp_;
+  std::vector<std::string> columns_;
+  int fd_ = -1;
+  long long rows_ = 0;
+};
 
 }  // namespace levgp
 

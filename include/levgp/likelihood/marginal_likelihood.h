@@ -12,6 +12,7 @@
 #include "levgp/export.h"
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 
@@ -57,9 +58,20 @@ struct LEVGP_EXPORT LikelihoodOptions {
   /// Refuse (LeveragedGP::Fit/Condition, CheckMemory) a problem whose EstimateMemoryBytes exceeds
   /// this many bytes. 0 = kDefaultMemoryShare of the physical memory; infinity disables the check.
   double max_memory_bytes = 0.0;
+  /// Cancellation: polled by Evaluate before it factorises and before its gradients, by the
+  /// factorisation between the pieces of a selected inversion, and by every algorithm that runs
+  /// long passes over a likelihood (residual and flip-gain passes, prediction batches) through
+  /// MarginalLikelihood::StopRequested. Once it returns true, Evaluate fails with
+  /// kCancelledMessage and the passes return early with NaN. Called only from the thread that
+  /// called into the likelihood; must be cheap. LeveragedGP sets it from its own should_stop when
+  /// empty. Empty: never stops.
+  std::function<bool()> should_stop;
 
   bool IsValid(std::string* error) const;
 };
+
+/// The error of an evaluation refused because LikelihoodOptions::should_stop returned true.
+inline constexpr const char* kCancelledMessage = "cancelled (should_stop)";
 
 /// What one evaluation returns. Gradients are empty unless requested.
 struct LEVGP_EXPORT LikelihoodEvaluation {
@@ -128,6 +140,11 @@ class LEVGP_EXPORT MarginalLikelihood {
   const KernelMatrix& kernel_matrix() const { return matrix_; }
   const FactorizationStats& factorization_stats() const { return factorization_->stats(); }
   int evaluations() const { return evaluations_; }
+  /// LikelihoodOptions::should_stop's answer (false when none is set; a throwing callback counts
+  /// as true). Long passes over this likelihood poll it between batches.
+  bool StopRequested() const;
+  /// Replaces LikelihoodOptions::should_stop (here and in the factorisation).
+  void set_should_stop(std::function<bool()> should_stop);
 
  private:
   bool EvaluateUnguarded(const Eigen::VectorXd& leverage, bool want_leverage_gradient,

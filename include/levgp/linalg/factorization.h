@@ -62,8 +62,23 @@ class LEVGP_EXPORT Factorization {
   virtual Eigen::VectorXd InverseDiagonal() const { return SparseInverseSubset().diagonal(); }
   virtual const FactorizationStats& stats() const = 0;
 
+  /// Polled between the independent pieces of long operations (the selected inversion's subtrees
+  /// and separators), so that a cancelled fit does not wait for a whole sparse inversion (tens of
+  /// seconds at 10^5 samples). When it returns true (or throws) the operation stops early and its
+  /// result is NaN. Called only from the thread that called the operation; empty: never stops.
+  virtual void set_should_stop(std::function<bool()> should_stop) {
+    should_stop_ = std::move(should_stop);
+  }
+
   /// kAuto is resolved by the caller; asking for it here returns the dense reference.
   static std::unique_ptr<Factorization> Create(SolverType type);
+
+ protected:
+  /// should_stop's answer; false when none is set. Never throws.
+  bool StopRequested() const;
+
+ private:
+  std::function<bool()> should_stop_;
 };
 
 /// Factorises lower; when that fails for lack of positive definiteness, retries with a jitter added to

@@ -54,6 +54,8 @@ class LEVGP_EXPORT LowRankUpdatedCholesky : public Factorization {
   SparseMatrix SparseInverseSubset() const override;
   Eigen::VectorXd InverseDiagonal() const override;
   const FactorizationStats& stats() const override;
+  /// Also the sparse part's, whose selected inversion is the long operation.
+  void set_should_stop(std::function<bool()> should_stop) override;
 
   /// K^-1 diag(weights[b]) U for every block b given to SetLowRank (empty for a dropped block).
   std::vector<Eigen::MatrixXd> InverseTimesBlocks() const;

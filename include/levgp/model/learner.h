@@ -6,6 +6,7 @@
 #include "levgp/export.h"
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -59,6 +60,10 @@ struct LEVGP_EXPORT LearnerOptions {
   /// OpenMP threads inside one learner (experiments parallelise over runs instead).
   int threads = 1;
   std::uint64_t seed = 1;
+  /// Cancellation of Fit (LeveragedGP::Options::should_stop and the likelihood's, so the GP-based
+  /// baselines stop too; the failed Fit's error then says "cancelled"). The experiments call it
+  /// from their worker threads, so it must be thread-safe (a std::atomic<bool> read). Empty: never.
+  std::function<bool()> should_stop;
 };
 
 /// Every method name MakeLearner knows, in the order the experiments report them.

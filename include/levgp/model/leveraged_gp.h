@@ -101,6 +101,9 @@ class LEVGP_EXPORT LeveragedGP {
   /// Per-output offset subtracted before fitting (zeros unless center_outputs).
   const Eigen::RowVectorXd& output_offset() const { return output_offset_; }
   bool is_conditioned() const { return likelihood_ != nullptr; }
+  /// Replaces Options::should_stop, for a model that was loaded or fitted already: Predict polls
+  /// it between its batches of test points and fails with kCancelledMessage once it returns true.
+  void set_should_stop(std::function<bool()> should_stop);
 
  private:
   bool Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, std::string* error);
@@ -111,6 +114,8 @@ class LEVGP_EXPORT LeveragedGP {
   bool PredictUnguarded(const Eigen::MatrixXd& test_inputs, bool with_variance,
                         Prediction* prediction, std::string* error) const;
   bool CheckTestInputs(const Eigen::MatrixXd& test_inputs, std::string* error) const;
+  /// options_.likelihood with options_.should_stop when it has none of its own.
+  LikelihoodOptions LikelihoodOptionsWithStop() const;
   Kernel kernel_;
   Options options_;
   Eigen::MatrixXd inputs_;
