@@ -417,7 +417,8 @@ bool RunFieldExperiment(const FieldExperimentOptions& options, FieldExperimentRe
     }
     progress.Done();
   };
-  if (!internal::ParallelFor(tasks, options.threads, task, error, options.should_stop)) return false;
+  if (!internal::ParallelFor(tasks, options.threads, task, error, options.should_stop))
+    return false;
 
   for (const RunOutput& out : outputs)
     for (const FieldRunRecord& record : out.records) result->records.push_back(record);

@@ -536,7 +536,8 @@ bool RunNavigationExperiment(const NavigationExperimentOptions& options,
     if (!out.display) out.problem = NavigationProblem();
     progress.Done();
   };
-  if (!internal::ParallelFor(tasks, options.threads, task, error, options.should_stop)) return false;
+  if (!internal::ParallelFor(tasks, options.threads, task, error, options.should_stop))
+    return false;
 
   for (const NavigationRunOutput& out : outputs)
     for (const NavigationRunRecord& record : out.records) result->records.push_back(record);

@@ -567,7 +567,8 @@ bool RunRobustnessExperiment(const RobustnessOptions& options, RobustnessResult*
     }
     progress.Done();
   };
-  if (!internal::ParallelFor(tasks, options.threads, task, error, options.should_stop)) return false;
+  if (!internal::ParallelFor(tasks, options.threads, task, error, options.should_stop))
+    return false;
 
   for (const auto& records : outputs)
     for (const RobustnessRecord& record : records) result->records.push_back(record);

@@ -170,7 +170,12 @@ double EstimateMemoryBytes(const Eigen::MatrixXd& inputs, int num_outputs, const
   const double density = std::min(1.0, inside / total);
   // Lower triangle with the diagonal.
   const double nnz = n + 0.5 * density * n * (n - 1.0);
-  const double fill = 3.0 + std::log2(std::max(2.0, n));
+  // Nested dissection's fill per entry of K: about log2 n on 2-D-like patterns. In d >= 3
+  // dimensions the separators hold n^((d-1)/d) samples and the fill per entry grows as
+  // n^((d-2)/d); the constant 0.55 is fitted to the 4-D factors measured at 10^4 and 3 x 10^4
+  // samples (fill 56 and 88 per entry; docs/reliability.md).
+  const double fill = std::max(3.0 + std::log2(std::max(2.0, n)),
+                               d >= 3.0 ? 0.55 * std::pow(n, (d - 2.0) / d) : 0.0);
   return per_sample + 4.0 * 12.0 * nnz + 12.0 * fill * nnz;
 }
 

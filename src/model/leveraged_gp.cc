@@ -1,5 +1,7 @@
 #include "levgp/model/leveraged_gp.h"
 
+#include "levgp/optim/hyperparameter_fit.h"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -52,7 +54,7 @@ LeveragedGP::~LeveragedGP() = default;
 LeveragedGP::LeveragedGP(LeveragedGP&&) noexcept = default;
 LeveragedGP& LeveragedGP::operator=(LeveragedGP&&) noexcept = default;
 
-bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, bool fitting,
                           std::string* error) {
   auto fail = [error](const std::string& what) {
     if (error) *error = what;
@@ -75,7 +77,19 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
   if (inputs.rows() > std::numeric_limits<int>::max() / 2)
     return fail("too many samples (" + std::to_string(inputs.rows()) + ")");
   // Refuse up front what cannot fit in memory, before any n x n allocation.
-  if (!CheckMemory(inputs, static_cast<int>(outputs.cols()), kernel_, options_.likelihood, error))
+  // A fit of a compact kernel's hyperparameters widens the support up to the cap of
+  // max_mean_neighbours, and memory grows with it: every measured fit ended at the cap, with
+  // 3-5x the start's memory (docs/reliability.md), so the estimate is made there.
+  Kernel estimated = kernel_;
+  const HyperparameterFit::Options& hyper = options_.hyperparameter_fit;
+  if (fitting && options_.fit_hyperparameters && kernel_.IsCompact() &&
+      hyper.lower_log_bounds.size() == 0 && hyper.max_mean_neighbours > 0.0) {
+    const double cap = hyper.max_support_radius > 0.0
+                           ? hyper.max_support_radius
+                           : RadiusForNeighbours(inputs, kernel_, hyper.max_mean_neighbours);
+    estimated.set_support_radius(std::max(kernel_.support_radius(), cap));
+  }
+  if (!CheckMemory(inputs, static_cast<int>(outputs.cols()), estimated, options_.likelihood, error))
     return false;
   inputs_ = inputs;
   outputs_ = outputs;
@@ -164,7 +178,7 @@ bool LeveragedGP::PredictMean(const Eigen::MatrixXd& test_inputs, Eigen::MatrixX
 bool LeveragedGP::ConditionUnguarded(const Eigen::MatrixXd& inputs,
                                      const Eigen::MatrixXd& outputs,
                                      const Eigen::VectorXd& leverage, std::string* error) {
-  if (!Prepare(inputs, outputs, error)) return false;
+  if (!Prepare(inputs, outputs, /*fitting=*/false, error)) return false;
   if (leverage.size() != inputs.rows()) {
     likelihood_.reset();
     if (error) *error = "need one leverage per sample";
@@ -190,7 +204,7 @@ bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::Matri
   *summary = Summary();
   summary->start = options_.start;
   std::string error;
-  if (!Prepare(inputs, outputs, &error)) {
+  if (!Prepare(inputs, outputs, /*fitting=*/true, &error)) {
     summary->message = error;
     return false;
   }

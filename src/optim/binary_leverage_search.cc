@@ -114,13 +114,16 @@ Eigen::VectorXd OtherVariances(const MarginalLikelihood& likelihood, const Eigen
   const SparseMatrix full = matrix.sparse_base().selfadjointView<Eigen::Lower>();
   const RowMajorMatrix points = matrix.inputs();
   const int threads = internal::ThreadCount(matrix.threads(), 2e4 * c);
+  internal::ParallelStop stop([&likelihood] { return likelihood.StopRequested(); });
 #pragma omp parallel for schedule(dynamic, 16) num_threads(threads) if (threads > 1)
   for (int a = 0; a < c; ++a) {
+    if (stop()) continue;
     const int k = candidates[a];
     const internal::LocalPredictive local = internal::LocalPredictiveOf(
         full, points, kernel, w2, k, [&g, k](int j) { return InS(g, j) != InS(g, k); });
     variance[a] = local.prior + w2 - local.explained;
   }
+  if (stop.stopped()) variance.setConstant(std::numeric_limits<double>::quiet_NaN());
   return variance;
 }
 

@@ -249,7 +249,10 @@ bool RobustFit::FitRobustStart(Summary* summary, Eigen::VectorXd* inliers) {
   robust.seed = options_.seed;
   robust.groups = options_.groups;
   if (options_.should_stop) robust.should_stop = options_.should_stop;
-  if (options_.checkpoint) robust.checkpoint = options_.checkpoint;
+  // The robust start's own checkpoints (its concentration steps' flags) are not passed on: a fit
+  // resumed from one would take those intermediate flags as final and differ from the fit that was
+  // not interrupted. A killed robust start is rerun (seconds: beyond its subsample it writes none
+  // anyway); the first checkpoint is its result, after which a resume is exact.
   const bool ok =
       RobustStart(robust).Fit(likelihood_, likelihood_options_, &kernel_, inliers,
                               &summary->robust);

@@ -1,6 +1,7 @@
 // The command line under interruption, checkpoints, memory limits and hostile flags (issue 6).
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -45,10 +46,16 @@ class CliReliability : public testing_support::TempDirTest {
     return path;
   }
 
-  // Starts the CLI with stderr to a file; returns the pid.
-  pid_t Start(const std::vector<std::string>& args, const std::string& err_path) {
+  // Starts the CLI with stderr to a file; returns the pid. address_space_limit > 0: the child's
+  // RLIMIT_AS (ulimit -v) in bytes.
+  pid_t Start(const std::vector<std::string>& args, const std::string& err_path,
+              rlim_t address_space_limit = 0) {
     const pid_t pid = fork();
     if (pid == 0) {
+      if (address_space_limit > 0) {
+        const struct rlimit limit = {address_space_limit, address_space_limit};
+        setrlimit(RLIMIT_AS, &limit);
+      }
       const int fd = open(err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
       dup2(fd, 2);
       const int null = open("/dev/null", O_WRONLY);
@@ -124,24 +131,26 @@ class CliStop : public CliReliability {
 };
 
 TEST_F(CliStop, SigtermInTheRobustStartsFinalPassesStopsAFit) {
-  // A dense squared-exponential fit of 4,000 samples: after its last concentration step (the third
-  // progress line) come the residual passes over all samples and the final factorisation, 9 s
-  // before this change, when the signal was not looked at again and the model was written (exit
-  // 0). Now every pass polls.
+  // A dense squared-exponential fit of 4,000 samples: its last concentration step (the third
+  // progress line) is followed by two residual passes over all samples and two factorisations,
+  // and before this change nothing polled after the first pass (3 s in): a signal there was
+  // ignored and the model written (exit 0). Now every pass polls; what remains is one dense
+  // LAPACK call of n = 4,000 (an inverse: 1-3 s, more on a loaded machine).
   const std::string data = Field("data.csv", 4000);
   const std::string err_path = dir_ + ".err";
   const pid_t pid = Start({"fit", "--data", data, "--inputs", "x1,x2", "--outputs", "y",
                            "--kernel", "se", "--model", Path("model.json"), "--report",
                            Path("report.json")},
                           err_path);
-  const bool reached = WaitFor(err_path, "levgp: robust step", 3, 60.0);
+  const bool reached = WaitFor(err_path, "levgp: robust step", 3, 90.0);
+  std::this_thread::sleep_for(std::chrono::seconds(3));
   double seconds = 0.0;
   const int code = Terminate(pid, &seconds);
   const std::string err = ReadText(err_path);
   std::remove(err_path.c_str());
   ASSERT_TRUE(reached) << err;
   EXPECT_EQ(code, 130) << err;
-  EXPECT_LT(seconds, 6.0) << err;
+  EXPECT_LT(seconds, 10.0) << err;
   EXPECT_NE(err.find("interrupted: no model or report written"), std::string::npos) << err;
   EXPECT_EQ(ListDir(), std::vector<std::string>{"data.csv"});
 }
@@ -223,12 +232,18 @@ TEST_F(CliReliability, SigintDuringFitLeavesNoOutputFiles) {
 TEST_F(CliReliability, InterruptedFitLeavesACheckpointThatResumes) {
   const std::string data = Field("data.csv", 700);
   const std::string err_path = dir_ + ".err";
+  // The plain start: hyperparameters on all samples (a checkpoint), then the flip search, whose
+  // rounds are checkpointed too, so the signal finds work left to do.
   const std::vector<std::string> args = {
       "fit", "--data", data, "--inputs", "x1,x2", "--outputs", "y", "--model",
-      Path("model.json"), "--checkpoint", Path("state.json"), "--checkpoint-interval", "0"};
+      Path("model.json"), "--checkpoint", Path("state.json"), "--checkpoint-interval", "0",
+      "--hyper-start", "plain"};
   const pid_t pid = Start(args, err_path);
-  WaitForProgress(err_path, 30.0);
-  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  // The first checkpoint is the robust start's result (its own steps are not checkpointed).
+  const auto started = std::chrono::steady_clock::now();
+  while (ReadText(Path("state.json")).empty() &&
+         std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count() < 60.0)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
   ASSERT_EQ(kill(pid, SIGTERM), 0);
   const int code = Wait(pid);
   const std::string err = ReadText(err_path);
@@ -239,6 +254,34 @@ TEST_F(CliReliability, InterruptedFitLeavesACheckpointThatResumes) {
   EXPECT_EQ(state["format"], "levgp-checkpoint");
   EXPECT_EQ(state["n"], 700);
   EXPECT_EQ(state["leverage"].size(), 700u);
+}
+
+TEST_F(CliStop, FitKilledInItsRobustStartResumesToTheUninterruptedResult) {
+  // 700 samples: the robust start runs on all of them, and before this change it checkpointed
+  // every concentration step; a fit resumed from one took those intermediate flags as final.
+  const std::string data = Field("data.csv", 700);
+  std::vector<std::string> args = {"fit",     "--data",       data,       "--inputs", "x1,x2",
+                                   "--outputs", "y",          "--model", Path("model.json"),
+                                   "--report", Path("report.json")};
+  std::string err;
+  ASSERT_EQ(Run(args, &err), 0) << err;
+  const nlohmann::json uninterrupted = nlohmann::json::parse(ReadText(Path("report.json")));
+  std::remove(Path("model.json").c_str());
+  std::remove(Path("report.json").c_str());
+  args.insert(args.end(), {"--checkpoint", Path("state.json"), "--checkpoint-interval", "0"});
+  const std::string err_path = dir_ + ".err";
+  const pid_t pid = Start(args, err_path);
+  ASSERT_TRUE(WaitFor(err_path, "levgp: robust step", 2, 60.0)) << ReadText(err_path);
+  double seconds = 0.0;
+  const int code = Terminate(pid, &seconds);
+  err = ReadText(err_path);
+  std::remove(err_path.c_str());
+  ASSERT_EQ(code, 130) << err;
+  ASSERT_EQ(Run(args, &err), 0) << err;  // resumes from state.json when there is one
+  const nlohmann::json resumed = nlohmann::json::parse(ReadText(Path("report.json")));
+  EXPECT_EQ(resumed["leverage"], uninterrupted["leverage"]);
+  EXPECT_EQ(resumed["hyper"], uninterrupted["hyper"]);
+  EXPECT_EQ(resumed["log_marginal_likelihood"], uninterrupted["log_marginal_likelihood"]);
 }
 
 TEST_F(CliReliability, CheckpointOfACompletedFitResumesToTheSameModel) {
@@ -294,6 +337,25 @@ TEST_F(CliReliability, MaxMemoryRefusesWithTheEstimate) {
             0)
       << err;
   EXPECT_EQ(ListDir(), (std::vector<std::string>{"data.csv", "r.json"}));
+}
+
+TEST_F(CliReliability, AllocationFailureBelowTheEstimateFailsWithAMessage) {
+  // A dense fit of 5,000 samples needs an estimated 763 MiB (4 n^2 doubles); with --max-memory
+  // unlimited and the address space limited to 700 MiB (ulimit -v) an allocation fails inside the
+  // likelihood: exit 1 with a message, not a crash (a signal would give 128 + its number).
+  const std::string data = Field("data.csv", 5000);
+  const std::string err_path = dir_ + ".err";
+  const pid_t pid = Start({"fit", "--data", data, "--inputs", "x1,x2", "--outputs", "y",
+                           "--kernel", "se", "--hyper", "g2=1,l2=0.01,w2=0.0025", "--method",
+                           "none", "--model", Path("model.json"), "--max-memory", "unlimited",
+                           "--quiet"},
+                          err_path, rlim_t{700} << 20);
+  const int code = Wait(pid);
+  const std::string err = ReadText(err_path);
+  std::remove(err_path.c_str());
+  EXPECT_EQ(code, 1) << err;
+  EXPECT_NE(err.find("levgp: error: fit failed: out of memory"), std::string::npos) << err;
+  EXPECT_EQ(ListDir(), std::vector<std::string>{"data.csv"});
 }
 
 TEST_F(CliReliability, JitterIsReported) {

@@ -229,7 +229,9 @@ TEST(Checkpoint, RoundTripsAndResumesToTheSameFit) {
   LeveragedGP full(start, options);
   LeveragedGP::Summary summary;
   ASSERT_TRUE(full.Fit(p.inputs, p.outputs, &summary)) << summary.message;
-  ASSERT_GE(states.size(), 2u);
+  // The robust start's own steps are not checkpointed (a resume from one would end elsewhere):
+  // the first checkpoint is its result, and here, with its flags final, the only one.
+  ASSERT_GE(states.size(), 1u);
 
   // The file format round-trips bit for bit.
   const std::string path = ::testing::TempDir() + "/levgp_checkpoint_test.json";

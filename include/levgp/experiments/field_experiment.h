@@ -12,8 +12,8 @@
 
 #include "levgp/export.h"
 
-#include <functional>
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 

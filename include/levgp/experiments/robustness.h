@@ -26,9 +26,9 @@
 #ifndef LEVGP_EXPERIMENTS_ROBUSTNESS_H_
 #define LEVGP_EXPERIMENTS_ROBUSTNESS_H_
 
-#include <functional>
 #include <Eigen/Core>
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 

@@ -191,7 +191,9 @@ LEVGP_EXPORT double PhysicalMemoryBytes();
 /// Sparse: the pattern's non-zeros estimated from sampled pairs (as ChooseStorage), times
 /// 4 copies (base, K, inverse subset, CHOLMOD's input) of 12 bytes, plus the factor's fill
 /// estimated as nnz(K) times a fill factor of 3 + log2(n) (nested dissection on 2-D-like
-/// patterns), plus the dense per-sample arrays. *storage (optional) receives the storage used.
+/// patterns; from 3-D on the larger of that and 0.55 n^((d-2)/d), measured on 4-D fields), plus
+/// the dense per-sample arrays. LeveragedGP::Fit asks it at the widest support a hyperparameter
+/// fit may reach. *storage (optional) receives the storage used.
 LEVGP_EXPORT double EstimateMemoryBytes(const Eigen::MatrixXd& inputs, int num_outputs,
                                         const Kernel& kernel, const LikelihoodOptions& options,
                                         KernelMatrix::Storage* storage = nullptr);

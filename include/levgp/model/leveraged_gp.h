@@ -106,7 +106,9 @@ class LEVGP_EXPORT LeveragedGP {
   void set_should_stop(std::function<bool()> should_stop);
 
  private:
-  bool Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, std::string* error);
+  /// fitting: the memory check allows for the support the hyperparameter fit may widen to.
+  bool Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, bool fitting,
+               std::string* error);
   bool FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                     Summary* summary, const Eigen::VectorXd& initial_leverage);
   bool ConditionUnguarded(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
