@@ -174,7 +174,12 @@ double EstimateMemoryBytes(const Eigen::MatrixXd& inputs, int num_outputs, const
   const double density = std::min(1.0, inside / total);
   // Lower triangle with the diagonal.
   const double nnz = n + 0.5 * density * n * (n - 1.0);
-  const double fill = 3.0 + std::log2(std::max(2.0, n));
+  // Nested dissection's fill per entry of K: about log2 n on 2-D-like patterns. In d >= 3
+  // dimensions the separators hold n^((d-1)/d) samples and the fill per entry grows as
+  // n^((d-2)/d); the constant 0.55 is fitted to the 4-D factors measured at 10^4 and 3 x 10^4
+  // samples (fill 56 and 88 per entry; docs/reliability.md).
+  const double fill = std::max(3.0 + std::log2(std::max(2.0, n)),
+                               d >= 3.0 ? 0.55 * std::pow(n, (d - 2.0) / d) : 0.0);
   return per_sample + 4.0 * 12.0 * nnz + 12.0 * fill * nnz;
 }
 
@@ -249,6 +254,7 @@ MarginalLikelihood::MarginalLikelihood(const Eigen::MatrixXd& inputs,
                                            : is_sparse()   ? SolverType::kCholmod
                                                            : SolverType::kDense);
   }
+  factorization_->set_should_stop(options_.should_stop);
   SetKernel(kernel, &setup_error_);
   if (setup_error_.empty() && options.solver == SolverType::kMumps) {
     if (!mumps) {
@@ -358,10 +364,33 @@ bool MarginalLikelihood::Evaluate(const Eigen::VectorXd& leverage, bool want_lev
   return false;
 }
 
+bool MarginalLikelihood::StopRequested() const {
+  if (!options_.should_stop) return false;
+  try {
+    return options_.should_stop();
+  } catch (...) {
+    return true;
+  }
+}
+
+void MarginalLikelihood::set_should_stop(std::function<bool()> should_stop) {
+  options_.should_stop = should_stop;
+  factorization_->set_should_stop(std::move(should_stop));
+}
+
 bool MarginalLikelihood::EvaluateUnguarded(const Eigen::VectorXd& leverage,
                                            bool want_leverage_gradient, bool want_hyper_gradient,
                                            LikelihoodEvaluation* result, std::string* error) {
   const int n = num_samples();
+  // A factorisation is the unit of work nobody can interrupt (LAPACK and CHOLMOD have no hook),
+  // so a stop request is honoured before one starts and before the gradients, which cost as much
+  // again (K^-1 or the selected inversion).
+  auto cancelled = [&] {
+    if (!StopRequested()) return false;
+    if (error) *error = kCancelledMessage;
+    return true;
+  };
+  if (cancelled()) return false;
   // A value-only evaluation followed by a gradient at the same point (as PLM's line search does)
   // reuses the factorisation.
   const bool cached = factorized_leverage_.size() == n && factorized_leverage_ == leverage;
@@ -383,6 +412,7 @@ bool MarginalLikelihood::EvaluateUnguarded(const Eigen::VectorXd& leverage,
     return false;
   }
   if (!want_leverage_gradient && !want_hyper_gradient) return true;
+  if (cancelled()) return false;
   if (is_full_scale()) {
     if (want_hyper_gradient) {
       if (error) {
@@ -393,15 +423,16 @@ bool MarginalLikelihood::EvaluateUnguarded(const Eigen::VectorXd& leverage,
       return false;
     }
     ExactGradients(leverage, true, false, result);
+    if (cancelled()) return false;  // the selected inversion may have stopped half-way
     FullScaleLowRankGradient(leverage, &result->leverage_gradient);
-    return true;
+    return !cancelled();
   }
   if (options_.gradient == GradientMethod::kStochastic) {
     StochasticGradients(leverage, want_leverage_gradient, want_hyper_gradient, result);
   } else {
     ExactGradients(leverage, want_leverage_gradient, want_hyper_gradient, result);
   }
-  return true;
+  return !cancelled();
 }
 
 namespace {
@@ -641,6 +672,10 @@ bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::Ma
   const int threads = internal::ThreadCount(options_.threads, 1e9);
   constexpr int kBatch = 512;
   for (int begin = 0; begin < q_test; begin += kBatch) {
+    if (StopRequested()) {
+      if (error) *error = kCancelledMessage;
+      return false;
+    }
     const int count = std::min(kBatch, q_test - begin);
     RowMajorMatrix points(count, d);
     for (int c = 0; c < count; ++c) points.row(c) = test.row(order[begin + c]);

@@ -1,5 +1,7 @@
 #include "levgp/model/leveraged_gp.h"
 
+#include "levgp/optim/hyperparameter_fit.h"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -52,7 +54,7 @@ LeveragedGP::~LeveragedGP() = default;
 LeveragedGP::LeveragedGP(LeveragedGP&&) noexcept = default;
 LeveragedGP& LeveragedGP::operator=(LeveragedGP&&) noexcept = default;
 
-bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, bool fitting,
                           std::string* error) {
   auto fail = [error](const std::string& what) {
     if (error) *error = what;
@@ -75,7 +77,19 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
   if (inputs.rows() > std::numeric_limits<int>::max() / 2)
     return fail("too many samples (" + std::to_string(inputs.rows()) + ")");
   // Refuse up front what cannot fit in memory, before any n x n allocation.
-  if (!CheckMemory(inputs, static_cast<int>(outputs.cols()), kernel_, options_.likelihood, error))
+  // A fit of a compact kernel's hyperparameters widens the support up to the cap of
+  // max_mean_neighbours, and memory grows with it: every measured fit ended at the cap, with
+  // 3-5x the start's memory (docs/reliability.md), so the estimate is made there.
+  Kernel estimated = kernel_;
+  const HyperparameterFit::Options& hyper = options_.hyperparameter_fit;
+  if (fitting && options_.fit_hyperparameters && kernel_.IsCompact() &&
+      hyper.lower_log_bounds.size() == 0 && hyper.max_mean_neighbours > 0.0) {
+    const double cap = hyper.max_support_radius > 0.0
+                           ? hyper.max_support_radius
+                           : RadiusForNeighbours(inputs, kernel_, hyper.max_mean_neighbours);
+    estimated.set_support_radius(std::max(kernel_.support_radius(), cap));
+  }
+  if (!CheckMemory(inputs, static_cast<int>(outputs.cols()), estimated, options_.likelihood, error))
     return false;
   inputs_ = inputs;
   outputs_ = outputs;
@@ -89,7 +103,7 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
   }
   const Eigen::MatrixXd centred = outputs.rowwise() - output_offset_;
   likelihood_ = std::make_unique<MarginalLikelihood>(inputs, centred, kernel_, options_.modulation,
-                                                     options_.likelihood);
+                                                     LikelihoodOptionsWithStop());
   return true;
 }
 
@@ -164,7 +178,7 @@ bool LeveragedGP::PredictMean(const Eigen::MatrixXd& test_inputs, Eigen::MatrixX
 bool LeveragedGP::ConditionUnguarded(const Eigen::MatrixXd& inputs,
                                      const Eigen::MatrixXd& outputs,
                                      const Eigen::VectorXd& leverage, std::string* error) {
-  if (!Prepare(inputs, outputs, error)) return false;
+  if (!Prepare(inputs, outputs, /*fitting=*/false, error)) return false;
   if (leverage.size() != inputs.rows()) {
     likelihood_.reset();
     if (error) *error = "need one leverage per sample";
@@ -190,7 +204,7 @@ bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::Matri
   *summary = Summary();
   summary->start = options_.start;
   std::string error;
-  if (!Prepare(inputs, outputs, &error)) {
+  if (!Prepare(inputs, outputs, /*fitting=*/true, &error)) {
     summary->message = error;
     return false;
   }
@@ -209,15 +223,25 @@ bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::Matri
     }
   }
   summary->solver = likelihood_->solver_name();
-  const bool fitted = RobustFit(options_).Fit(likelihood_.get(), options_.likelihood,
+  const bool fitted = RobustFit(options_).Fit(likelihood_.get(), LikelihoodOptionsWithStop(),
                                               initial_leverage, &kernel_, &leverage_, summary);
+  // A pass that saw the stop request fails with NaN or kCancelledMessage rather than reporting
+  // a cancellation itself: the request decides.
+  auto stop_requested = [&] {
+    if (!likelihood_->StopRequested()) return false;
+    summary->cancelled = true;
+    summary->message = kCancelledMessage;
+    return true;
+  };
   if (!fitted || summary->cancelled) {
+    stop_requested();
     likelihood_.reset();
     return false;
   }
   LikelihoodEvaluation evaluation;
-  if (!likelihood_->Evaluate(leverage_, false, false, &evaluation, &error)) {
-    summary->message = error;
+  if (stop_requested() || !likelihood_->Evaluate(leverage_, false, false, &evaluation, &error)) {
+    if (!summary->cancelled) summary->message = error;
+    stop_requested();
     likelihood_.reset();
     return false;
   }
@@ -228,6 +252,17 @@ bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::Matri
   summary->seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   return true;
+}
+
+LikelihoodOptions LeveragedGP::LikelihoodOptionsWithStop() const {
+  LikelihoodOptions options = options_.likelihood;
+  if (!options.should_stop) options.should_stop = options_.should_stop;
+  return options;
+}
+
+void LeveragedGP::set_should_stop(std::function<bool()> should_stop) {
+  options_.should_stop = should_stop;
+  if (likelihood_) likelihood_->set_should_stop(std::move(should_stop));
 }
 
 bool LeveragedGP::CheckTestInputs(const Eigen::MatrixXd& test_inputs, std::string* error) const {
@@ -325,6 +360,10 @@ bool LeveragedGP::PredictUnguarded(const Eigen::MatrixXd& test_inputs, bool with
   const int threads =
       internal::ThreadCount(options_.likelihood.threads, 20.0 * n * std::min(n_test, kBlock));
   for (int begin = 0; begin < n_test; begin += kBlock) {
+    if (likelihood_->StopRequested()) {
+      if (error) *error = kCancelledMessage;
+      return false;
+    }
     const int count = std::min(kBlock, n_test - begin);
     Eigen::MatrixXd cross(n, count);
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
