@@ -81,7 +81,6 @@ bool InputsAcceptable(const LeveragedGP& model, const Eigen::MatrixXd& inputs,
   if (!model.options().IsValid(nullptr)) return false;
   const std::vector<int>& groups = model.options().groups;
   if (!groups.empty() && groups.size() != static_cast<size_t>(inputs.rows())) return false;
-  if (!groups.empty() && model.options().method == FitMethod::kBinary) return false;
   return true;
 }
 
