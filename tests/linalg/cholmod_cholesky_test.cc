@@ -14,6 +14,7 @@
 #include "levgp/kernels/kernel.h"
 #include "levgp/linalg/dense_cholesky.h"
 #include "levgp/linalg/factorization.h"
+#include "support/kernel_lower.h"
 
 namespace levgp {
 namespace {
@@ -34,31 +35,8 @@ double RadiusFor(int n, int d, double neighbours) {
   return d == 2 ? std::sqrt(neighbours / (kPi * n)) : std::cbrt(3.0 * neighbours / (4.0 * kPi * n));
 }
 
-// Lower triangle of K_ij = M_ij k(x_i, x_j) + w2 [i == j] on the pairs closer than the support
-// radius, by brute force (independent of NeighborPattern). M_ij = cos(pi/2 (g_i - g_j)) when
-// leverages are given (the smooth modulation, Eq. (2)), 1 otherwise.
-SparseMatrix KernelLower(const Eigen::MatrixXd& points, const Kernel& kernel,
-                         const Eigen::VectorXd& leverage = Eigen::VectorXd()) {
-  const int n = static_cast<int>(points.rows());
-  const int d = static_cast<int>(points.cols());
-  std::vector<Eigen::Triplet<double>> triplets;
-  std::vector<double> x(d), y(d);
-  for (int j = 0; j < n; ++j) {
-    for (int k = 0; k < d; ++k) x[k] = points(j, k);
-    for (int i = j; i < n; ++i) {
-      if (i > j && (points.row(i) - points.row(j)).norm() >= kernel.support_radius()) continue;
-      for (int k = 0; k < d; ++k) y[k] = points(i, k);
-      double value = kernel.Evaluate(x.data(), y.data(), d);
-      if (leverage.size() > 0) value *= std::cos(0.5 * kPi * (leverage[i] - leverage[j]));
-      if (i == j) value += kernel.noise_variance();
-      triplets.emplace_back(i, j, value);
-    }
-  }
-  SparseMatrix lower(n, n);
-  lower.setFromTriplets(triplets.begin(), triplets.end());
-  lower.makeCompressed();
-  return lower;
-}
+// K's lower triangle by brute force (independent of NeighborPattern).
+using testing_support::KernelLower;
 
 double RelativeError(const Eigen::MatrixXd& value, const Eigen::MatrixXd& reference) {
   return (value - reference).norm() / reference.norm();

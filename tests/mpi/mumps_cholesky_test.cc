@@ -13,6 +13,7 @@
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/linalg/cholmod_cholesky.h"
 #include "levgp/linalg/mpi_session.h"
+#include "support/kernel_lower.h"
 
 namespace levgp {
 namespace {
@@ -39,24 +40,7 @@ Eigen::MatrixXd Field(const Eigen::MatrixXd& x, unsigned seed) {
   return y;
 }
 
-// Lower triangle of K = B + w2 I on the pairs inside the support, by brute force.
-SparseMatrix KernelLower(const Eigen::MatrixXd& points, const Kernel& kernel) {
-  const int n = static_cast<int>(points.rows());
-  std::vector<Eigen::Triplet<double>> triplets;
-  for (int j = 0; j < n; ++j) {
-    for (int i = j; i < n; ++i) {
-      if (i > j && (points.row(i) - points.row(j)).norm() >= kernel.support_radius()) continue;
-      const Eigen::Vector2d a = points.row(i).transpose(), b = points.row(j).transpose();
-      double value = kernel.Evaluate(a.data(), b.data(), 2);
-      if (i == j) value += kernel.noise_variance();
-      triplets.emplace_back(i, j, value);
-    }
-  }
-  SparseMatrix lower(n, n);
-  lower.setFromTriplets(triplets.begin(), triplets.end());
-  lower.makeCompressed();
-  return lower;
-}
+using testing_support::KernelLower;
 
 double RelativeDifference(const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
   return (a - b).lpNorm<Eigen::Infinity>() / b.lpNorm<Eigen::Infinity>();
