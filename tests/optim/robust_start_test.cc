@@ -329,102 +329,86 @@ TEST(RobustStart, GroupDistancesAreChiSquareAtTheTrueKernel) {
   EXPECT_NEAR(d2.mean(), 4.0, 0.8);
 }
 
-// Trajectory-like groups (5 samples along a short segment) of which 15 of 150 read 3 noise
-// standard deviations high throughout: no single sample stands out, the group does. With the
-// groups the robust start flags most bad groups and few good ones; per sample it flags few.
-TEST(RobustStart, GroupsAddUpTheirEvidence) {
-  const int count = 150, size = 5;
-  std::mt19937_64 rng(12);
+// Trajectory-like groups of 5 samples along short segments, two outputs of a smooth field with
+// noise sd 0.1; the groups for which `bad` holds read 3 noise sd (0.3) high throughout.
+struct ShortTracks {
+  static constexpr int kSize = 5;
+  Eigen::MatrixXd x, y;
+  std::vector<int> ids;
+  std::vector<bool> bad;
+};
+
+template <typename IsBad>
+ShortTracks MakeShortTracks(int count, std::uint64_t seed, IsBad is_bad) {
+  const int size = ShortTracks::kSize;
+  std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> unit(0.0, 1.0);
   std::normal_distribution<double> normal(0.0, 1.0);
-  Eigen::MatrixXd x(count * size, 2), y(count * size, 2);
-  std::vector<int> ids(count * size);
-  std::vector<bool> bad(count, false);
+  ShortTracks t{Eigen::MatrixXd(count * size, 2), Eigen::MatrixXd(count * size, 2),
+                std::vector<int>(count * size), std::vector<bool>(count, false)};
   for (int g = 0; g < count; ++g) {
-    bad[g] = g % 10 == 3;
+    t.bad[g] = is_bad(g);
     const double x0 = unit(rng), y0 = unit(rng), heading = 6.283 * unit(rng);
     for (int k = 0; k < size; ++k) {
       const int i = g * size + k;
-      ids[i] = g;
-      x(i, 0) = x0 + 0.02 * k * std::cos(heading);
-      x(i, 1) = y0 + 0.02 * k * std::sin(heading);
+      t.ids[i] = g;
+      t.x(i, 0) = x0 + 0.02 * k * std::cos(heading);
+      t.x(i, 1) = y0 + 0.02 * k * std::sin(heading);
       for (int o = 0; o < 2; ++o) {
-        y(i, o) = std::sin(3.0 * x(i, 0) + o) * std::cos(2.0 * x(i, 1)) + 0.1 * normal(rng) +
-                  (bad[g] ? 0.3 : 0.0);
+        t.y(i, o) = std::sin(3.0 * t.x(i, 0) + o) * std::cos(2.0 * t.x(i, 1)) +
+                    0.1 * normal(rng) + (t.bad[g] ? 0.3 : 0.0);
       }
     }
   }
-  auto flags = [&](bool grouped, int* bad_flagged, int* good_flagged) {
-    RobustStart::Options options;
-    if (grouped) options.groups = ids;
-    Kernel kernel = Kernel::SquaredExponential(1.0, 0.05, 0.1);
-    LikelihoodOptions likelihood_options;
-    likelihood_options.threads = 1;
-    MarginalLikelihood likelihood(x, y, kernel, Modulation::kSmooth, likelihood_options);
-    Eigen::VectorXd inlier;
-    RobustStart::Summary summary;
-    ASSERT_TRUE(RobustStart(options).Fit(&likelihood, likelihood_options, &kernel, &inlier,
-                                         &summary))
-        << summary.message;
-    *bad_flagged = *good_flagged = 0;
-    for (int g = 0; g < count; ++g) {
-      int out = 0;
-      for (int k = 0; k < size; ++k) out += inlier[g * size + k] < 0.5;
-      if (grouped) {
-        EXPECT_TRUE(out == 0 || out == size) << "group " << g << " split";
-      }
-      if (out > 0) ++(bad[g] ? *bad_flagged : *good_flagged);
-    }
-  };
-  int bad_flagged = 0, good_flagged = 0;
-  flags(true, &bad_flagged, &good_flagged);
-  EXPECT_GE(bad_flagged, 12);
-  EXPECT_LE(good_flagged, 3);
-  flags(false, &bad_flagged, &good_flagged);
-  EXPECT_LE(bad_flagged, 6);
+  return t;
 }
 
-// 30 % of the groups read 3 noise standard deviations high, consistently, so that those kept by
-// one pass predict each other, and the final flags score every group given all groups the strict
-// passes kept. (This problem does not tell the calibrations of the final pass apart: 39 of 60 with
-// each. The navigation experiment does: with a spread of their own, the final scores flagged 28 %
-// of 600 other-map trajectories among 2,000; with the strict passes' calibration 85 %.)
-TEST(RobustStart, ConsistentBadGroupsDoNotHideEachOtherInTheFinalFlags) {
-  const int count = 200, size = 5;
-  std::mt19937_64 rng(31);
-  std::uniform_real_distribution<double> unit(0.0, 1.0);
-  std::normal_distribution<double> normal(0.0, 1.0);
-  Eigen::MatrixXd x(count * size, 2), y(count * size, 2);
-  std::vector<int> ids(count * size);
-  std::vector<bool> bad(count, false);
-  for (int g = 0; g < count; ++g) {
-    bad[g] = g % 10 < 3;
-    const double x0 = unit(rng), y0 = unit(rng), heading = 6.283 * unit(rng);
-    for (int k = 0; k < size; ++k) {
-      const int i = g * size + k;
-      ids[i] = g;
-      x(i, 0) = x0 + 0.02 * k * std::cos(heading);
-      x(i, 1) = y0 + 0.02 * k * std::sin(heading);
-      for (int o = 0; o < 2; ++o) {
-        const double field = std::sin(3.0 * x(i, 0) + o) * std::cos(2.0 * x(i, 1));
-        y(i, o) = field + (bad[g] ? 0.3 : 0.0) + 0.1 * normal(rng);
-      }
-    }
-  }
+// The robust start on the tracks (grouped or per sample): how many bad and good tracks it flags.
+void CountFlaggedTracks(const ShortTracks& t, bool grouped, int* bad_flagged, int* good_flagged) {
+  const int size = ShortTracks::kSize;
   RobustStart::Options options;
-  options.groups = ids;
+  if (grouped) options.groups = t.ids;
   Kernel kernel = Kernel::SquaredExponential(1.0, 0.05, 0.1);
   LikelihoodOptions likelihood_options;
   likelihood_options.threads = 1;
-  MarginalLikelihood likelihood(x, y, kernel, Modulation::kSmooth, likelihood_options);
+  MarginalLikelihood likelihood(t.x, t.y, kernel, Modulation::kSmooth, likelihood_options);
   Eigen::VectorXd inlier;
   RobustStart::Summary summary;
   ASSERT_TRUE(
       RobustStart(options).Fit(&likelihood, likelihood_options, &kernel, &inlier, &summary))
       << summary.message;
+  *bad_flagged = *good_flagged = 0;
+  for (size_t g = 0; g < t.bad.size(); ++g) {
+    int out = 0;
+    for (int k = 0; k < size; ++k) out += inlier[static_cast<Eigen::Index>(g) * size + k] < 0.5;
+    if (grouped) {
+      EXPECT_TRUE(out == 0 || out == size) << "group " << g << " split";
+    }
+    if (out > 0) ++(t.bad[g] ? *bad_flagged : *good_flagged);
+  }
+}
+
+// 15 of 150 tracks read high throughout: no single sample stands out, the group does. With the
+// groups the robust start flags most bad groups and few good ones; per sample it flags few.
+TEST(RobustStart, GroupsAddUpTheirEvidence) {
+  const ShortTracks tracks = MakeShortTracks(150, 12, [](int g) { return g % 10 == 3; });
   int bad_flagged = 0, good_flagged = 0;
-  for (int g = 0; g < count; ++g)
-    if (inlier[g * size] < 0.5) ++(bad[g] ? bad_flagged : good_flagged);
+  CountFlaggedTracks(tracks, true, &bad_flagged, &good_flagged);
+  EXPECT_GE(bad_flagged, 12);
+  EXPECT_LE(good_flagged, 3);
+  CountFlaggedTracks(tracks, false, &bad_flagged, &good_flagged);
+  EXPECT_LE(bad_flagged, 6);
+}
+
+// 30 % of the tracks read high, consistently, so that those kept by one pass predict each other,
+// and the final flags score every group given all groups the strict passes kept. (This problem
+// does not tell the calibrations of the final pass apart: 39 of 60 with each. The navigation
+// experiment does: with a spread of their own, the final scores flagged 28 % of 600 other-map
+// trajectories among 2,000; with the strict passes' calibration 85 %.)
+TEST(RobustStart, ConsistentBadGroupsDoNotHideEachOtherInTheFinalFlags) {
+  const ShortTracks tracks = MakeShortTracks(200, 31, [](int g) { return g % 10 < 3; });
+  int bad_flagged = 0, good_flagged = 0;
+  CountFlaggedTracks(tracks, true, &bad_flagged, &good_flagged);
   EXPECT_GE(bad_flagged, 35) << "of 60";
   EXPECT_LE(good_flagged, 7) << "of 140";
 }
