@@ -953,25 +953,30 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
     Eigen::VectorXd kept = subsampled ? Eigen::VectorXd::Ones(n) : in;
     if (!residuals(likelihood, current, kept, &z)) return finish(false, error);
     const int passes = grouped ? options_.max_steps : 1;
-    Eigen::VectorXd scores;
-    for (double cutoff : {threshold, flag}) {
-      if (!grouped && cutoff == flag) break;
-      // One pass at the flags' rule: repeated, it lets outlier groups back in that then predict
-      // each other (30 % other-map trajectories: none flagged).
-      for (int pass = 0; pass < (cutoff == flag ? 1 : passes); ++pass) {
-        if (options_.should_stop && options_.should_stop()) {
-          summary->cancelled = true;
-          return finish(false, "");
-        }
-        // At the flag threshold the flags' own rule (scores given: against GroupSpread), whose
-        // calibration is then kept for the final flags.
-        const Eigen::VectorXd next = labels(z, kept, cutoff, cutoff == flag ? &scores : nullptr);
-        if (cutoff == flag) calibration.frozen = true;
-        const int changed = static_cast<int>((next - kept).cwiseAbs().sum());
-        kept = next;
-        if (!residuals(likelihood, current, kept, &z)) return finish(false, error);
-        if (pass > 0 && changed <= std::max(1.0, options_.settled_share * n)) break;
+    for (int pass = 0; pass < passes; ++pass) {
+      if (options_.should_stop && options_.should_stop()) {
+        summary->cancelled = true;
+        return finish(false, "");
       }
+      const Eigen::VectorXd next = labels(z, kept, threshold);
+      const int changed = static_cast<int>((next - kept).cwiseAbs().sum());
+      kept = next;
+      if (!residuals(likelihood, current, kept, &z)) return finish(false, error);
+      if (pass > 0 && changed <= std::max(1.0, options_.settled_share * n)) break;
+    }
+    if (grouped) {
+      // One pass at the flags' rule (scores asked for: against GroupSpread) chooses the groups
+      // the final scores condition on, and its calibration is kept for the final flags.
+      // Repeated, it would let outlier groups back in that then predict each other (30 %
+      // other-map trajectories: none flagged).
+      if (options_.should_stop && options_.should_stop()) {
+        summary->cancelled = true;
+        return finish(false, "");
+      }
+      Eigen::VectorXd scores;
+      kept = labels(z, kept, flag, &scores);
+      calibration.frozen = true;
+      if (!residuals(likelihood, current, kept, &z)) return finish(false, error);
     }
     final_in = labels(z, kept, flag, &summary->scores);
   }
