@@ -35,8 +35,11 @@ build_example() {  # example name, build directory name, extra cmake args...
 echo "== examples/fit_predict (shared library)"
 build_example fit_predict fit_predict
 # The program must run from the prefix's library, not the build tree's.
-ldd "$work/fit_predict/fit_predict" | grep -q "$prefix/lib/liblevgp.so" ||
-  { ldd "$work/fit_predict/fit_predict"; echo "fit_predict does not use the installed liblevgp.so"; exit 1; }
+# ldd's output is captured first: `ldd | grep -q` under pipefail fails when grep stops reading early
+# and ldd dies of SIGPIPE, which the MPI build's long list of libraries made likely.
+libs="$(ldd "$work/fit_predict/fit_predict")"
+grep -q "$prefix/lib/liblevgp.so" <<< "$libs" ||
+  { echo "$libs"; echo "fit_predict does not use the installed liblevgp.so"; exit 1; }
 # A smooth 2-D field with every tenth reading replaced by an outlier (awk: no other tool needed).
 awk 'BEGIN { srand(1); print "x1,x2,y"
   for (i = 0; i < 150; i++) { x = rand(); z = rand(); y = sin(6 * x) * cos(4 * z) + 0.05 * (rand() - 0.5)
