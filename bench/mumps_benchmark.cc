@@ -5,6 +5,7 @@
 // process whatever the rank count.
 #include <benchmark/benchmark.h>
 
+#include <chrono>
 #include <cmath>
 #include <random>
 #include <string>
@@ -57,6 +58,79 @@ BENCHMARK(BM_ObjectiveAndLeverageGradient)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()
     ->MinTime(2.0);
+
+// The pieces of one robust-fit round at scale, each timed on its own (seconds, as counters):
+// analysis (METIS and symbolic, once per pattern) with the first factorisation, a
+// refactorisation at new leverages, a 64-column probe solve, diag(K^-1) by probing at 3 support
+// radii (MUMPS; CHOLMOD's exact one), and the probes' colouring (once per support radius).
+// args: solver (0 CHOLMOD, 1 MUMPS), n. One iteration: at 10^6 the setup alone takes minutes.
+void BM_RoundPieces(benchmark::State& state) {
+  const bool mumps = state.range(0) == 1;
+  const int n = static_cast<int>(state.range(1));
+  std::mt19937 rng(1);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  Eigen::MatrixXd x(n, 2), y(n, 1);
+  for (int i = 0; i < n; ++i) {
+    x.row(i) << uniform(rng), uniform(rng);
+    y(i, 0) = std::sin(6.0 * x(i, 0)) * std::cos(4.0 * x(i, 1));
+  }
+  levgp::LikelihoodOptions options;
+  options.solver = mumps ? levgp::SolverType::kMumps : levgp::SolverType::kCholmod;
+  options.probed_diagonal_above = 0;  // probing on MUMPS at every n; CHOLMOD stays exact
+  const double radius = std::sqrt(50.0 / (kPi * n));
+  levgp::MarginalLikelihood likelihood(x, y, levgp::Kernel::Wendland(1.0, radius, 0.05),
+                                       levgp::Modulation::kSmooth, options);
+  using Clock = std::chrono::steady_clock;
+  auto seconds = [](Clock::time_point a, Clock::time_point b) {
+    return std::chrono::duration<double>(b - a).count();
+  };
+  Eigen::VectorXd leverage = Eigen::VectorXd::Constant(n, 0.9);
+  levgp::LikelihoodEvaluation evaluation;
+  std::string error;
+  const auto t0 = Clock::now();
+  if (!likelihood.Evaluate(leverage, false, false, &evaluation, &error)) {
+    state.SkipWithError(error.c_str());
+    return;
+  }
+  state.counters["analysis_s"] = seconds(t0, Clock::now());
+  double factor = 0.0, solve = 0.0, colouring = 0.0, diagonal = 0.0;
+  for (auto _ : state) {
+    leverage[0] = leverage[0] == 0.5 ? 0.6 : 0.5;
+    const auto a = Clock::now();
+    if (!likelihood.Evaluate(leverage, false, false, &evaluation, &error)) {
+      state.SkipWithError(error.c_str());
+      return;
+    }
+    const auto b = Clock::now();
+    const Eigen::MatrixXd probes = Eigen::MatrixXd::Ones(n, 64);
+    benchmark::DoNotOptimize(likelihood.factorization().Solve(probes).sum());
+    const auto c = Clock::now();
+    benchmark::DoNotOptimize(likelihood.InverseDiagonal().sum());
+    const auto d = Clock::now();
+    benchmark::DoNotOptimize(likelihood.InverseDiagonal().sum());  // with the colouring kept
+    const auto e = Clock::now();
+    factor += seconds(a, b);
+    solve += seconds(b, c);
+    colouring += seconds(c, d) - seconds(d, e);
+    diagonal += seconds(d, e);
+  }
+  const double iterations = static_cast<double>(state.iterations());
+  state.counters["factor_s"] = factor / iterations;
+  state.counters["solve64_s"] = solve / iterations;
+  state.counters["diagonal_s"] = diagonal / iterations;
+  state.counters["colouring_s"] = colouring / iterations;
+  state.counters["n"] = n;
+  state.counters["nnz_L"] = static_cast<double>(likelihood.factorization_stats().nnz_factor);
+  state.counters["flops"] = likelihood.factorization_stats().flops;
+  state.counters["largest_front"] =
+      static_cast<double>(likelihood.factorization_stats().largest_front);
+  state.SetLabel(likelihood.solver_name());
+}
+BENCHMARK(BM_RoundPieces)
+    ->ArgsProduct({{0, 1}, {25000, 100000, 250000, 500000, 1000000}})
+    ->Unit(benchmark::kSecond)
+    ->UseRealTime()
+    ->Iterations(1);
 
 }  // namespace
 

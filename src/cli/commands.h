@@ -43,6 +43,8 @@ struct DataArgs {
   /// --inducing and --taper-neighbours of the full-scale approximation (FullScaleOptions).
   int inducing = FullScaleOptions().inducing_points;
   double taper_neighbours = FullScaleOptions().taper_neighbours;
+  /// --mumps-min-samples: below it --solver mumps factorises with CHOLMOD on rank 0.
+  int mumps_min_samples = LikelihoodOptions().mumps_min_samples;
   /// One length scale per input dimension (hyperparameters scale1..scaleD in --hyper).
   bool ard = false;
   /// --max-memory: "2G", "512M", "1.5GiB", "unlimited"; empty: the library default.
@@ -79,7 +81,7 @@ struct LoadedData {
 bool LoadData(const DataArgs& args, LoadedData* data);
 
 /// Sets the full-scale approximation's options from --inducing and --taper-neighbours.
-void ApplyFullScaleFlags(const DataArgs& args, LikelihoodOptions* options);
+void ApplySolverFlags(const DataArgs& args, LikelihoodOptions* options);
 
 /// Applies a --hyper spec ("g2=1,l2=0.04,w2=0.01"; Wendland:
 /// "g2=..,radius=..,w2=..[,smoothness=k]") to *kernel, whose type decides the accepted keys. With

@@ -217,9 +217,10 @@ bool LoadData(const DataArgs& args, LoadedData* data) {
   return true;
 }
 
-void ApplyFullScaleFlags(const DataArgs& args, LikelihoodOptions* options) {
+void ApplySolverFlags(const DataArgs& args, LikelihoodOptions* options) {
   options->full_scale.inducing_points = args.inducing;
   options->full_scale.taper_neighbours = args.taper_neighbours;
+  options->mumps_min_samples = args.mumps_min_samples;
 }
 
 bool ApplyHyperSpec(const std::string& spec, bool require_all, Kernel* kernel, std::string* error) {

@@ -26,7 +26,7 @@ int RunEvaluate(const EvaluateArgs& args) {
 
   LikelihoodOptions options;
   options.solver = data.solver;
-  ApplyFullScaleFlags(args.data, &options);
+  ApplySolverFlags(args.data, &options);
   options.probes = args.probes;
   options.seed = args.seed;
   if (!FromString(args.gradient, &options.gradient)) {

@@ -62,7 +62,7 @@ int RunFit(const FitArgs& args) {
   LeveragedGP::Options options;
   options.modulation = data.modulation;
   options.likelihood.solver = data.solver;
-  ApplyFullScaleFlags(args.data, &options.likelihood);
+  ApplySolverFlags(args.data, &options.likelihood);
   options.seed = args.seed;
   options.optimizer.max_iterations = args.max_iterations;
   FromString(args.gradient, &options.likelihood.gradient);  // CLI11 has checked the spelling

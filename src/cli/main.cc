@@ -4,6 +4,7 @@
 // numerical failure or an output that could not be written. Errors go to stderr as "levgp: error:
 // ...".
 #include <CLI/CLI.hpp>
+#include <csignal>
 #include <exception>
 #include <iostream>
 #include <string>
@@ -46,6 +47,11 @@ void AddDataFlags(CLI::App* command, DataArgs* data, bool hyper_required) {
                       "wendland: dense or cholmod) | dense | cholmod | full-scale | mumps (MPI "
                       "builds: mpirun -np R levgp fit --solver mumps ...; docs/scale_out.md)")
       ->check(CLI::IsMember({"dense", "cholmod", "full-scale", "auto", "mumps"}))
+      ->capture_default_str();
+  command->add_option("--mumps-min-samples", data->mumps_min_samples,
+                      "--solver mumps on fewer samples factorises with CHOLMOD on rank 0 (MUMPS's "
+                      "per-step latency outweighs small problems); 0: always MUMPS")
+      ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   command->add_option("--inducing", data->inducing,
                       "Full-scale approximation: inducing points of its low-rank part")
@@ -253,7 +259,14 @@ int main(int argc, char** argv) {
     // Under mpirun only rank 0 runs the command (and so alone reads flags, prints and writes);
     // the other ranks serve its MUMPS steps until it ends (docs/scale_out.md).
     levgp::MpiSession mpi(&argc, &argv);
-    if (!mpi.is_root()) return mpi.ServeWorkers() ? 0 : levgp::cli::kExitFailure;
+    if (!mpi.is_root()) {
+      // mpirun forwards SIGINT and SIGTERM to every rank. Rank 0 stops at its next poll, leaves
+      // nothing behind and ends the session; a worker that died of the signal at once would
+      // leave rank 0 inside a collective MUMPS step with a missing peer.
+      std::signal(SIGINT, SIG_IGN);
+      std::signal(SIGTERM, SIG_IGN);
+      return mpi.ServeWorkers() ? 0 : levgp::cli::kExitFailure;
+    }
     return Run(argc, argv);
   } catch (const std::exception& e) {
     return levgp::cli::Fail(levgp::cli::kExitFailure,

@@ -116,6 +116,10 @@ bool LikelihoodOptions::IsValid(std::string* error) const {
   if (threads < 0) return fail("threads must be non-negative (0 = OpenMP default)");
   if (!(max_memory_bytes >= 0.0)) return fail("max_memory_bytes must be >= 0 (0 = default share)");
   if (full_scale_above < 0) return fail("full_scale_above must be non-negative");
+  if (probed_diagonal_above < 0) return fail("probed_diagonal_above must be non-negative");
+  if (mumps_min_samples < 0) return fail("mumps_min_samples must be non-negative");
+  if (!(probe_distance > 0.0 && std::isfinite(probe_distance)))
+    return fail("probe_distance must be a positive number of support radii");
   if (solver == SolverType::kMumps && !HasMumps())
     return fail("solver mumps needs levgp built with MPI and MUMPS (CMake LEVGP_WITH_MPI=ON; Debian: "
                 "apt-get install libmumps-dev libopenmpi-dev openmpi-bin)");
@@ -247,7 +251,8 @@ MarginalLikelihood::MarginalLikelihood(const Eigen::MatrixXd& inputs,
               options.full_scale) {
   // MUMPS only when asked for by name (kAuto never picks it), and only on the sparse path.
   const bool mumps = options.solver == SolverType::kMumps && is_sparse();
-  if (mumps) factorization_ = Factorization::Create(SolverType::kMumps);
+  const bool small = inputs.rows() < options.mumps_min_samples;
+  if (mumps && !small) factorization_ = Factorization::Create(SolverType::kMumps);
   uses_mumps_ = factorization_ != nullptr;
   if (!factorization_) {
     factorization_ = Factorization::Create(is_full_scale() ? SolverType::kFullScale
@@ -259,7 +264,7 @@ MarginalLikelihood::MarginalLikelihood(const Eigen::MatrixXd& inputs,
   if (setup_error_.empty() && options.solver == SolverType::kMumps) {
     if (!mumps) {
       setup_error_ = "the mumps solver needs a compact (Wendland) kernel";
-    } else if (!uses_mumps_) {
+    } else if (!HasMumps() || (!uses_mumps_ && !small)) {
       std::string invalid;
       options.IsValid(&invalid);
       setup_error_ = invalid;
@@ -278,6 +283,26 @@ const char* MarginalLikelihood::solver_name() const {
 }
 
 MarginalLikelihood::~MarginalLikelihood() = default;
+
+Eigen::VectorXd MarginalLikelihood::InverseDiagonal() const {
+  const int n = num_samples();
+  if (!uses_mumps_ || n <= options_.probed_diagonal_above) return factorization_->InverseDiagonal();
+  // The colouring depends on the points and the support only: one per radius the fit visits.
+  const double distance = options_.probe_distance * kernel().support_radius();
+  if (!probe_colouring_ || probe_colouring_radius_ != distance) {
+    probe_colouring_ = std::make_unique<DistanceColouring>(
+        ColourByDistance(ScaledInputs(matrix_.inputs(), kernel()), distance, options_.threads));
+    probe_colouring_radius_ = distance;
+  }
+  ProbingOptions probing;
+  probing.seed = options_.seed;
+  Eigen::VectorXd diagonal = ProbedInverseDiagonal(*factorization_, *probe_colouring_, probing,
+                                                   [this] { return StopRequested(); });
+  if (diagonal.size() != n) return Eigen::VectorXd::Constant(n, std::numeric_limits<double>::quiet_NaN());
+  // (K^-1)_ii >= 1 / K_ii (the Schur complement of K_ii is at most K_ii): a floor for the estimate.
+  for (int i = 0; i < n; ++i) diagonal[i] = std::max(diagonal[i], 1.0 / sparse_K_.coeff(i, i));
+  return diagonal;
+}
 
 bool MarginalLikelihood::SetKernel(const Kernel& kernel, std::string* error) {
   auto fail = [error](const std::string& what) {

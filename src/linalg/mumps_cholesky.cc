@@ -425,6 +425,7 @@ bool MumpsCholesky::Factorize(const SparseMatrix& lower, std::string* error) {
   const long long entries = Infog(id, 29);
   impl.stats.nnz_factor = entries >= 0 ? entries : -entries * 1000000LL;
   impl.stats.flops = Rinfog(id, 3);
+  impl.stats.largest_front = Infog(id, 11);
   impl.factorized = true;
   return true;
 }
@@ -446,18 +447,17 @@ Eigen::MatrixXd MumpsCholesky::Solve(const Eigen::MatrixXd& rhs) const {
 
 double MumpsCholesky::LogDeterminant() const { return impl_->log_determinant; }
 
-SparseMatrix MumpsCholesky::SparseInverseSubset() const {
+// The cost of ICNTL(30) grows with the entries asked for: the diagonal alone is far cheaper than
+// the whole pattern, yet several times CHOLMOD's (docs/scale_out.md).
+SparseMatrix MumpsCholesky::InverseEntries(const SparseMatrix& wanted) const {
   const Impl& impl = *impl_;
-  if (!impl.factorized)
-    throw std::logic_error("MumpsCholesky::SparseInverseSubset before a successful Factorize");
-  const SparseMatrix& p = impl.pattern;
-  const int n = static_cast<int>(p.rows());
-  SparseMatrix inverse = p;
+  const int n = static_cast<int>(wanted.rows());
+  SparseMatrix inverse = wanted;
   if (n == 0) return inverse;
-  std::vector<MUMPS_INT> pointers(n + 1), rows(p.nonZeros());
-  for (int j = 0; j <= n; ++j) pointers[j] = p.outerIndexPtr()[j] + 1;
-  for (Eigen::Index k = 0; k < p.nonZeros(); ++k) rows[k] = p.innerIndexPtr()[k] + 1;
-  std::vector<double> values(p.nonZeros(), 0.0);
+  std::vector<MUMPS_INT> pointers(n + 1), rows(wanted.nonZeros());
+  for (int j = 0; j <= n; ++j) pointers[j] = wanted.outerIndexPtr()[j] + 1;
+  for (Eigen::Index k = 0; k < wanted.nonZeros(); ++k) rows[k] = wanted.innerIndexPtr()[k] + 1;
+  std::vector<double> values(wanted.nonZeros(), 0.0);
   impl.Announce(kInverse);
   impl.mumps->Inverse(&pointers, &rows, &values);
   if (Infog(impl.mumps->id(), 1) < 0)
@@ -465,17 +465,32 @@ SparseMatrix MumpsCholesky::SparseInverseSubset() const {
   // Read back through the (possibly reordered) arrays: column j's entries, located by row.
   double* out = inverse.valuePtr();
   for (int j = 0; j < n; ++j) {
-    const int* begin = p.innerIndexPtr() + p.outerIndexPtr()[j];
-    const int* end = p.innerIndexPtr() + p.outerIndexPtr()[j + 1];
+    const int* begin = wanted.innerIndexPtr() + wanted.outerIndexPtr()[j];
+    const int* end = wanted.innerIndexPtr() + wanted.outerIndexPtr()[j + 1];
     for (MUMPS_INT k = pointers[j] - 1; k < pointers[j + 1] - 1; ++k) {
       const int row = static_cast<int>(rows[k]) - 1;
       const int* at = std::lower_bound(begin, end, row);
       if (at == end || *at != row)
         throw std::runtime_error("MUMPS returned an inverse entry outside the requested pattern");
-      out[at - p.innerIndexPtr()] = values[k];
+      out[at - wanted.innerIndexPtr()] = values[k];
     }
   }
   return inverse;
+}
+
+SparseMatrix MumpsCholesky::SparseInverseSubset() const {
+  if (!impl_->factorized)
+    throw std::logic_error("MumpsCholesky::SparseInverseSubset before a successful Factorize");
+  return InverseEntries(impl_->pattern);
+}
+
+Eigen::VectorXd MumpsCholesky::InverseDiagonal() const {
+  if (!impl_->factorized)
+    throw std::logic_error("MumpsCholesky::InverseDiagonal before a successful Factorize");
+  const int n = static_cast<int>(impl_->pattern.rows());
+  SparseMatrix diagonal(n, n);
+  diagonal.setIdentity();
+  return InverseEntries(diagonal).diagonal();
 }
 
 const FactorizationStats& MumpsCholesky::stats() const { return impl_->stats; }

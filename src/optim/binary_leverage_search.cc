@@ -48,7 +48,7 @@ RoundState ComputeRoundState(const MarginalLikelihood& likelihood, const Eigen::
   state.other_mean = Eigen::MatrixXd::Zero(n, alpha.cols());
   // Only diag(K^-1) is needed here (the other block's variances are solves, see OtherVariances):
   // on the dense path that is one triangular inverse instead of the full K^-1 of two.
-  state.inverse_diagonal = likelihood.factorization().InverseDiagonal();
+  state.inverse_diagonal = likelihood.InverseDiagonal();
   if (!likelihood.is_sparse()) {
     const Eigen::MatrixXd& B = matrix.dense_base();
     const int threads = internal::ThreadCount(matrix.threads(), 2.0 * n * n * alpha.cols());

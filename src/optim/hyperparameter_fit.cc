@@ -40,13 +40,13 @@ class NegativeLogMarginal : public ceres::FirstOrderFunction {
                       const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
                       std::function<bool()> stop_requested, bool* stopped)
       : likelihood_(likelihood),
+        stop_requested_(std::move(stop_requested)),
+        stopped_(stopped),
         leverage_(leverage),
         start_(start),
         free_(free),
         lower_(lower),
-        upper_(upper),
-        stop_requested_(std::move(stop_requested)),
-        stopped_(stopped) {}
+        upper_(upper) {}
 
   int NumParameters() const override { return static_cast<int>(free_.size()); }
   int evaluations() const { return evaluations_; }

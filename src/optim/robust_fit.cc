@@ -77,7 +77,7 @@ bool LeaveOneOutResiduals(MarginalLikelihood* likelihood, const Eigen::VectorXd&
                           Eigen::MatrixXd* standardized, std::string* error) {
   LikelihoodEvaluation evaluation;
   if (!likelihood->Evaluate(leverage, false, false, &evaluation, error)) return false;
-  const Eigen::VectorXd diagonal = likelihood->factorization().InverseDiagonal();
+  const Eigen::VectorXd diagonal = likelihood->InverseDiagonal();
   *standardized = likelihood->alpha().array().colwise() / diagonal.array().sqrt();
   return true;
 }

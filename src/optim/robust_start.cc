@@ -222,7 +222,7 @@ Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
   const Eigen::MatrixXd& y = likelihood.outputs();
   const int n = matrix.rows();
   const double noise = likelihood.kernel().noise_variance();
-  const Eigen::VectorXd inverse_diagonal = likelihood.factorization().InverseDiagonal();
+  const Eigen::VectorXd inverse_diagonal = likelihood.InverseDiagonal();
   // K is block diagonal at binary leverages (M(0, 1) = 0), so inside each block alpha and K^-1 are
   // those of the block alone: z_i = alpha_i / sqrt((K^-1)_ii) is leave-one-out within it.
   Eigen::MatrixXd z = alpha.array().colwise() / inverse_diagonal.array().sqrt();

@@ -112,7 +112,9 @@ TEST_P(CholmodWendlandTest, MatchesDenseCholesky) {
   EXPECT_LE(stats.nnz_factor, static_cast<long long>(c.n) * (c.n + 1) / 2);
   EXPECT_GT(stats.flops, 0.0);
   // The larger clouds take the parallel selected inversion, so the comparison above covers it.
-  if (omp_get_max_threads() > 1 && c.n >= 500) EXPECT_GT(stats.inversion_subtrees, 1);
+  if (omp_get_max_threads() > 1 && c.n >= 500) {
+    EXPECT_GT(stats.inversion_subtrees, 1);
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Clouds, CholmodWendlandTest,

@@ -18,7 +18,8 @@ flags=(--data "$work/field.csv" --inputs x1,x2 --outputs y --hyper g2=1,radius=0
   2> "$work/cholmod.err"
 mkdir "$work/ranks"
 (cd "$work/ranks" && "$mpirun" --allow-run-as-root --oversubscribe -np 2 --output-filename "$work/ranks/out" \
-  "$cli" fit "${flags[@]}" --solver mumps --model "$work/mumps.json" --report "$work/mumps_report.json")
+  "$cli" fit "${flags[@]}" --solver mumps --mumps-min-samples 0 --model "$work/mumps.json" \
+    --report "$work/mumps_report.json")
 # Rank 1 printed nothing and wrote nothing (its working directory stays empty but for mpirun's logs).
 for stream in stdout stderr; do
   f="$(find "$work/ranks/out" -path '*rank.1*' -name "$stream" | head -1)"
@@ -39,4 +40,42 @@ assert worst <= 1e-8, worst
 assert flagged > 0
 assert '"mumps"' in json.dumps(report), "the report does not name the mumps solver"
 PY
+
+# Below --mumps-min-samples (default 20,000) --solver mumps factorises with CHOLMOD on rank 0: the
+# same leverages, and the report says which solver ran.
+"$mpirun" --allow-run-as-root --oversubscribe -np 2 \
+  "$cli" fit "${flags[@]}" --solver mumps --model "$work/small.json" --report "$work/small_report.json" \
+  --quiet
+python3 - "$work/cholmod.json" "$work/small.json" "$work/small_report.json" <<'PY'
+import json, sys
+a, b, report = (json.load(open(p)) for p in sys.argv[1:])
+assert a["training"]["leverage"] == b["training"]["leverage"]
+text = json.dumps(report)
+assert '"cholmod"' in text and '"mumps"' not in text, "the fallback's report does not say cholmod"
+PY
+
+# SIGTERM to mpirun during a MUMPS fit. Open MPI's mpirun forwards it to every rank, waits a grace
+# period (about 2 s) and then kills the job, whatever the ranks do; its own exit status is then 1,
+# not the ranks'. What levgp controls: rank 0 stops at its next poll inside that period, says so,
+# and leaves no model and no temporary file; the worker ignores the signal meanwhile, so rank 0
+# is never left inside a MUMPS step with a peer gone.
+awk 'BEGIN { srand(4); print "x1,x2,y"
+  for (i = 0; i < 30000; i++) { x = rand(); z = rand(); y = sin(6 * x) * cos(4 * z) + 0.05 * (rand() - 0.5)
+    if (i % 10 == 3) y = 3 + rand(); printf "%.9g,%.9g,%.9g\n", x, z, y } }' > "$work/large.csv"
+"$mpirun" --allow-run-as-root --oversubscribe -np 2 \
+  "$cli" fit --data "$work/large.csv" --inputs x1,x2 --outputs y --hyper g2=1,radius=0.017,w2=0.01 \
+  --solver mumps --model "$work/large.json" 2> "$work/large.err" &
+pid=$!
+for _ in $(seq 1 600); do grep -q "stage 0 round" "$work/large.err" 2>/dev/null && break; sleep 0.1; done
+grep -q "stage 0 round" "$work/large.err" || { echo "the large fit never reached its flip search"; cat "$work/large.err"; exit 1; }
+start=$(date +%s%N)
+kill -TERM "$pid"
+status=0
+wait "$pid" || status=$?
+echo "SIGTERM under mpirun: mpirun exit $status after $((($(date +%s%N) - start) / 1000000)) ms"
+grep -q "interrupted: no model or report written" "$work/large.err" ||
+  { echo "rank 0 did not stop cleanly within mpirun's grace period:"; cat "$work/large.err"; exit 1; }
+[ "$status" -ne 0 ] || { echo "a cancelled run must not exit 0"; exit 1; }
+[ ! -e "$work/large.json" ] || { echo "a cancelled fit left its model"; exit 1; }
+if ls "$work" | grep -q '\.tmp'; then echo "temporary files left:"; ls "$work"; exit 1; fi
 echo "ok"

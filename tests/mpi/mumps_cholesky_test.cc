@@ -81,6 +81,7 @@ TEST(MumpsCholeskyTest, MatchesCholmodAndKeepsTheAnalysis) {
     const Eigen::Map<const Eigen::VectorXd> b(reference_inverse.valuePtr(),
                                               reference_inverse.nonZeros());
     EXPECT_LT(RelativeDifference(a, b), 1e-12);
+    EXPECT_LT(RelativeDifference(mumps.InverseDiagonal(), reference_inverse.diagonal()), 1e-12);
   }
   EXPECT_EQ(mumps.stats().analyses, 1);
   EXPECT_EQ(mumps.stats().factorizations, 2);
@@ -116,6 +117,7 @@ Evaluated Evaluate(SolverType solver, GradientMethod gradient, Modulation modula
   const Eigen::MatrixXd y = Field(x, 8);
   LikelihoodOptions options;
   options.solver = solver;
+  options.mumps_min_samples = 0;
   options.gradient = gradient;
   options.probes = 16;
   options.seed = 11;
@@ -155,6 +157,88 @@ INSTANTIATE_TEST_SUITE_P(
     GradientsAndModulations, MumpsLikelihoodTest,
     ::testing::Combine(::testing::Values(GradientMethod::kExact, GradientMethod::kStochastic),
                        ::testing::Values(Modulation::kSmooth, Modulation::kLinear)));
+
+// The mean of the stochastic leverage gradient over independent probe sets is the exact gradient,
+// and the standard error it reports is the spread it shows: E z^2 = 1 for
+// z = (mean - exact) / (stderr / sqrt(evaluations)), pooled over the 500 entries.
+TEST(MumpsLikelihoodTest, StochasticGradientIsUnbiasedWithTheStandardErrorItReports) {
+  const Eigen::MatrixXd x = RandomPoints(500, 7);
+  const Eigen::MatrixXd y = Field(x, 8);
+  Eigen::VectorXd leverage(x.rows());
+  for (int i = 0; i < x.rows(); ++i) leverage[i] = i % 7 == 3 ? 0.2 : 0.9 + 0.1 * std::sin(i);
+  LikelihoodOptions options;
+  options.solver = SolverType::kMumps;
+  options.mumps_min_samples = 0;
+  options.gradient = GradientMethod::kStochastic;
+  options.probes = 8;
+  MarginalLikelihood stochastic(x, y, Kernel::Wendland(1.0, 0.11, 0.05), Modulation::kSmooth,
+                                options);
+  options.gradient = GradientMethod::kExact;
+  MarginalLikelihood exact(x, y, Kernel::Wendland(1.0, 0.11, 0.05), Modulation::kSmooth, options);
+  LikelihoodEvaluation reference, evaluation;
+  std::string error;
+  ASSERT_TRUE(exact.Evaluate(leverage, true, false, &reference, &error)) << error;
+  const int evaluations = 30;  // each draws fresh probes (seed, evaluation count)
+  Eigen::VectorXd mean = Eigen::VectorXd::Zero(x.rows()), variance = mean;
+  for (int e = 0; e < evaluations; ++e) {
+    ASSERT_TRUE(stochastic.Evaluate(leverage, true, false, &evaluation, &error)) << error;
+    mean += evaluation.leverage_gradient / evaluations;
+    variance += evaluation.leverage_gradient_stderr.array().square().matrix() / evaluations;
+  }
+  EXPECT_STREQ(stochastic.solver_name(), "mumps");
+  const Eigen::ArrayXd z = (mean - reference.leverage_gradient).array() /
+                           (variance.array() / evaluations).sqrt();
+  const double mean_square = z.square().mean();
+  EXPECT_GT(mean_square, 0.7) << "the reported standard error is too large";
+  EXPECT_LT(mean_square, 1.4) << "biased, or the reported standard error is too small";
+  // A biased estimator fails the same check: the exact gradient shifted by one standard error.
+  const Eigen::ArrayXd shifted = z + 1.0;
+  EXPECT_GT(shifted.square().mean(), 1.7);
+}
+
+// Above probed_diagonal_above, diag(K^-1) on MUMPS comes from probes three support radii apart:
+// within 1e-3 of CHOLMOD's exact one here (about 20 neighbours per sample).
+TEST(MumpsLikelihoodTest, ProbedInverseDiagonalIsCloseToTheExactOne) {
+  const Eigen::MatrixXd x = RandomPoints(1500, 17);
+  const Eigen::MatrixXd y = Field(x, 18);
+  const Eigen::VectorXd leverage = Eigen::VectorXd::Constant(x.rows(), 0.95);
+  Eigen::VectorXd diagonals[2];
+  for (int solver = 0; solver < 2; ++solver) {
+    LikelihoodOptions options;
+    options.solver = solver == 0 ? SolverType::kMumps : SolverType::kCholmod;
+    options.mumps_min_samples = 0;
+    options.probed_diagonal_above = 0;
+    MarginalLikelihood likelihood(x, y, Kernel::Wendland(1.0, 0.065, 0.02), Modulation::kSmooth,
+                                  options);
+    LikelihoodEvaluation evaluation;
+    std::string error;
+    ASSERT_TRUE(likelihood.Evaluate(leverage, false, false, &evaluation, &error)) << error;
+    diagonals[solver] = likelihood.InverseDiagonal();
+  }
+  const double worst =
+      ((diagonals[0] - diagonals[1]).array() / diagonals[1].array()).abs().maxCoeff();
+  EXPECT_LT(worst, 1e-3);
+  EXPECT_GT(worst, 0.0) << "probing on MUMPS should not be exact";
+}
+
+// Below mumps_min_samples a kMumps likelihood factorises with CHOLMOD in this process, and says so.
+TEST(MumpsLikelihoodTest, SmallProblemsFallBackToCholmod) {
+  const Eigen::MatrixXd x = RandomPoints(300, 19);
+  LikelihoodOptions options;
+  options.solver = SolverType::kMumps;
+  ASSERT_GT(options.mumps_min_samples, 300);
+  MarginalLikelihood small(x, Field(x, 20), Kernel::Wendland(1.0, 0.15, 0.05),
+                           Modulation::kSmooth, options);
+  LikelihoodEvaluation evaluation;
+  std::string error;
+  EXPECT_TRUE(small.Evaluate(Eigen::VectorXd::Ones(300), false, false, &evaluation, &error))
+      << error;
+  EXPECT_STREQ(small.solver_name(), "cholmod");
+  options.mumps_min_samples = 300;
+  MarginalLikelihood at(x, Field(x, 20), Kernel::Wendland(1.0, 0.15, 0.05), Modulation::kSmooth,
+                        options);
+  EXPECT_STREQ(at.solver_name(), "mumps");
+}
 
 TEST(MumpsLikelihoodTest, AutoNeverPicksMumps) {
   const Eigen::MatrixXd x = RandomPoints(2000, 9);

@@ -21,6 +21,7 @@
 #include "levgp/kernels/kernel.h"
 #include "levgp/kernels/kernel_matrix.h"
 #include "levgp/linalg/factorization.h"
+#include "levgp/likelihood/probed_diagonal.h"
 
 namespace levgp {
 
@@ -52,6 +53,21 @@ struct LEVGP_EXPORT LikelihoodOptions {
   int probes = 64;
   /// Seed of the probes; each evaluation draws fresh probes from (seed, evaluation count).
   std::uint64_t seed = 1;
+  /// diag(K^-1) on MUMPS (InverseDiagonal): above this many samples by probing
+  /// (probed_diagonal.h), with colour classes at least probe_distance support radii apart; at
+  /// most this many, exactly by MUMPS's entries of the inverse, whose cost grows as n^2 (0.5 s at
+  /// 10^4 samples, 4.6 s at 3 x 10^4). CHOLMOD and dense are always exact.
+  int probed_diagonal_above = 20000;
+  /// kMumps on fewer samples than this factorises with CHOLMOD in this process instead (solver_name
+  /// then says "cholmod"): below it each MUMPS step's fixed cost (the broadcasts, the scatter of K,
+  /// MPI's latency) outweighs the work. A 600-sample fit with --fit-hyper took 28 s on two ranks
+  /// against a few seconds with CHOLMOD; the robust start's subsample fits are that small. 0: MUMPS
+  /// at every size.
+  int mumps_min_samples = 20000;
+  /// In support radii. K^-1 of a Wendland K decays fast: the largest relative error of a
+  /// diagonal entry on 2,000 samples with 40 neighbours was 9e-2 at 1 radius, 4e-3 at 2, 7e-6 at
+  /// 4 (tests/likelihood/probed_diagonal_test.cc); colours grow as the square of the distance.
+  double probe_distance = 3.0;
   /// OpenMP threads for assembly and gradient loops; 0 = the OpenMP default. Results are
   /// bit-identical for a fixed thread count (static schedules, per-thread partial sums added in
   /// thread order) and agree to rounding across thread counts.
@@ -108,6 +124,10 @@ class LEVGP_EXPORT MarginalLikelihood {
   bool Evaluate(const Eigen::VectorXd& leverage, bool want_leverage_gradient,
                 bool want_hyper_gradient, LikelihoodEvaluation* result, std::string* error);
 
+  /// diag(K^-1) at the last successful Evaluate: the factorisation's exact one, or on MUMPS
+  /// above probed_diagonal_above samples the probed estimate (never below 1 / K_ii, which
+  /// (K^-1)_ii cannot be). NaN everywhere when should_stop interrupted it.
+  Eigen::VectorXd InverseDiagonal() const;
   /// The factorisation of the last successful Evaluate (solves for prediction).
   const Factorization& factorization() const { return *factorization_; }
   /// alpha = K^-1 Y of the last successful Evaluate (n x m).
@@ -168,6 +188,9 @@ class LEVGP_EXPORT MarginalLikelihood {
   bool analyzed_ = false;
   bool uses_mumps_ = false;  ///< factorization_ is a MumpsCholesky (SolverType::kMumps).
   SparseMatrix sparse_K_;
+  /// Colour classes of the probed diagonal, and the support radius they were built for.
+  mutable std::unique_ptr<DistanceColouring> probe_colouring_;
+  mutable double probe_colouring_radius_ = 0.0;
   Eigen::MatrixXd alpha_;
   Eigen::VectorXd factorized_leverage_;  ///< Leverage of the current factorisation (empty: none).
   double factorized_jitter_ = 0.0;

@@ -37,6 +37,9 @@ struct LEVGP_EXPORT FactorizationStats {
   std::string ordering = "none";  ///< Fill-reducing ordering chosen by the analysis.
   long long nnz_factor = 0;       ///< Non-zeros of the Cholesky factor L.
   double flops = 0.0;             ///< Floating-point operations of one numeric factorisation.
+  /// Order of the largest frontal matrix (MUMPS's INFOG(11): the top separator with its border);
+  /// 0 where the solver does not say.
+  long long largest_front = 0;
   int analyses = 0;               ///< Symbolic analyses done so far.
   int factorizations = 0;         ///< Numeric factorisations done so far.
   /// Independent subtrees of the elimination tree the last sparse selected inversion spread over

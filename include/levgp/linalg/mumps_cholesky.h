@@ -46,12 +46,17 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
   double LogDeterminant() const override;
   /// MUMPS's entries of the inverse (ICNTL(30) = 1) on the pattern of the analysed lower triangle.
   SparseMatrix SparseInverseSubset() const override;
+  /// The diagonal alone by ICNTL(30): far cheaper than SparseInverseSubset().diagonal().
+  Eigen::VectorXd InverseDiagonal() const override;
   const FactorizationStats& stats() const override;
   /// Ranks MUMPS runs on (the MpiSession's size).
   int ranks() const;
 
  private:
   struct Impl;
+  // MUMPS's entries of the inverse at the pattern of `wanted` (lower triangle).
+  SparseMatrix InverseEntries(const SparseMatrix& wanted) const;
+
   std::unique_ptr<Impl> impl_;
 };
 

@@ -1,0 +1,128 @@
+#include "levgp/likelihood/probed_diagonal.h"
+
+#include <cmath>
+#include <random>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "levgp/kernels/kernel.h"
+#include "levgp/likelihood/marginal_likelihood.h"
+
+namespace levgp {
+namespace {
+
+Eigen::MatrixXd RandomPoints(int n, unsigned seed) {
+  std::mt19937 engine(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  Eigen::MatrixXd x(n, 2);
+  for (int i = 0; i < n; ++i) x.row(i) << u(engine), u(engine);
+  return x;
+}
+
+TEST(ColourByDistance, NoTwoCloseRowsShareAColour) {
+  const Eigen::MatrixXd x = RandomPoints(3000, 3);
+  const double distance = 0.06;
+  const DistanceColouring colouring = ColourByDistance(x, distance, 2);
+  ASSERT_EQ(colouring.colour.size(), 3000u);
+  int largest_ball = 0;
+  for (int i = 0; i < 3000; ++i) {
+    ASSERT_GE(colouring.colour[i], 0);
+    ASSERT_LT(colouring.colour[i], colouring.colours);
+    int ball = 0;
+    for (int j = 0; j < 3000; ++j) {
+      if ((x.row(i) - x.row(j)).norm() >= distance) continue;
+      ++ball;
+      if (j != i) {
+        ASSERT_NE(colouring.colour[i], colouring.colour[j]) << i << " " << j;
+      }
+    }
+    largest_ball = std::max(largest_ball, ball);
+  }
+  // Greedy never needs more colours than the largest ball holds rows.
+  EXPECT_LE(colouring.colours, largest_ball);
+  EXPECT_GE(colouring.colours, 3000 * M_PI * distance * distance / 2);
+}
+
+// A Wendland K of 2,000 samples (about 40 neighbours), factorised by CHOLMOD, whose exact
+// diag(K^-1) is the reference.
+class ProbedDiagonalTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    x_ = RandomPoints(2000, 5);
+    Eigen::MatrixXd y(2000, 1);
+    for (int i = 0; i < 2000; ++i) y(i, 0) = std::sin(6.0 * x_(i, 0)) * std::cos(4.0 * x_(i, 1));
+    LikelihoodOptions options;
+    options.solver = SolverType::kCholmod;
+    radius_ = std::sqrt(40.0 / (M_PI * 2000));
+    likelihood_ = std::make_unique<MarginalLikelihood>(
+        x_, y, Kernel::Wendland(1.0, radius_, 0.01), Modulation::kSmooth, options);
+    LikelihoodEvaluation evaluation;
+    std::string error;
+    ASSERT_TRUE(likelihood_->Evaluate(Eigen::VectorXd::Constant(2000, 0.9), false, false,
+                                      &evaluation, &error))
+        << error;
+    exact_ = likelihood_->factorization().InverseDiagonal();
+  }
+  double RelativeError(const Eigen::VectorXd& estimate) const {
+    return ((estimate - exact_).array() / exact_.array()).abs().maxCoeff();
+  }
+
+  Eigen::MatrixXd x_;
+  double radius_ = 0.0;
+  std::unique_ptr<MarginalLikelihood> likelihood_;
+  Eigen::VectorXd exact_;
+};
+
+TEST_F(ProbedDiagonalTest, ErrorFallsWithTheDistanceAndVanishesWhenEveryRowHasItsColour) {
+  double previous = 1e300;
+  for (double hops : {1.0, 2.0, 4.0}) {
+    const DistanceColouring colouring = ColourByDistance(x_, hops * radius_);
+    const double error = RelativeError(ProbedInverseDiagonal(likelihood_->factorization(), colouring));
+    EXPECT_LT(error, previous) << hops;
+    previous = error;
+  }
+  EXPECT_LT(previous, 1e-3);
+  // A distance beyond the unit square's diagonal: one row per colour, so no cross terms.
+  const DistanceColouring each = ColourByDistance(x_, 2.0);
+  EXPECT_EQ(each.colours, 2000);
+  EXPECT_LT(RelativeError(ProbedInverseDiagonal(likelihood_->factorization(), each)), 1e-12);
+}
+
+TEST_F(ProbedDiagonalTest, UnbiasedOverTheSigns) {
+  // At one hop the cross terms are large enough to see; their mean over sign seeds goes to zero
+  // as 1/sqrt(seeds), while a biased estimator's would stay.
+  const DistanceColouring colouring = ColourByDistance(x_, radius_);
+  Eigen::VectorXd mean = Eigen::VectorXd::Zero(2000);
+  double single = 0.0;
+  const int seeds = 16;
+  for (int s = 0; s < seeds; ++s) {
+    ProbingOptions options;
+    options.seed = 100 + s;
+    const Eigen::VectorXd estimate =
+        ProbedInverseDiagonal(likelihood_->factorization(), colouring, options);
+    single += (estimate - exact_).squaredNorm() / seeds;
+    mean += estimate / seeds;
+  }
+  const double mean_error = (mean - exact_).squaredNorm();
+  EXPECT_GT(single, 0.0);
+  // E|mean - exact|^2 = E|single - exact|^2 / seeds for an unbiased estimator.
+  EXPECT_LT(mean_error, 3.0 * single / seeds);
+  EXPECT_GT(mean_error, single / (3.0 * seeds));
+}
+
+TEST_F(ProbedDiagonalTest, BlocksChangeNothingAndAStopReturnsEmpty) {
+  const DistanceColouring colouring = ColourByDistance(x_, 2.0 * radius_);
+  ProbingOptions one, many;
+  one.block = 7;
+  many.block = 1000;
+  const Eigen::VectorXd a = ProbedInverseDiagonal(likelihood_->factorization(), colouring, one);
+  const Eigen::VectorXd b = ProbedInverseDiagonal(likelihood_->factorization(), colouring, many);
+  EXPECT_LT((a - b).norm() / b.norm(), 1e-13);
+  EXPECT_EQ(ProbedInverseDiagonal(likelihood_->factorization(), colouring, one, [] { return true; })
+                .size(),
+            0);
+}
+
+}  // namespace
+}  // namespace levgp
