@@ -34,12 +34,18 @@ void BM_ObjectiveAndLeverageGradient(benchmark::State& state) {
   options.solver = mumps ? levgp::SolverType::kMumps : levgp::SolverType::kCholmod;
   options.gradient = stochastic ? levgp::GradientMethod::kStochastic : levgp::GradientMethod::kExact;
   options.probes = 16;
+  options.mumps_min_samples = 0;
   const double radius = std::sqrt(50.0 / (kPi * n));
   levgp::MarginalLikelihood likelihood(x, y, levgp::Kernel::Wendland(1.0, radius, 0.05),
                                        levgp::Modulation::kSmooth, options);
   Eigen::VectorXd leverage = Eigen::VectorXd::Constant(n, 0.9);
   levgp::LikelihoodEvaluation evaluation;
   std::string error;
+  // The analysis (once per pattern) outside the timed loop: at 10^5 one iteration is all there is.
+  if (!likelihood.Evaluate(leverage, false, false, &evaluation, &error)) {
+    state.SkipWithError(error.c_str());
+    return;
+  }
   int step = 0;
   for (auto _ : state) {
     leverage[step++ % n] = 0.5;  // a new point each time: a new factorisation, never the cache
@@ -77,6 +83,7 @@ void BM_RoundPieces(benchmark::State& state) {
   levgp::LikelihoodOptions options;
   options.solver = mumps ? levgp::SolverType::kMumps : levgp::SolverType::kCholmod;
   options.probed_diagonal_above = 0;  // probing on MUMPS at every n; CHOLMOD stays exact
+  options.mumps_min_samples = 0;
   const double radius = std::sqrt(50.0 / (kPi * n));
   levgp::MarginalLikelihood likelihood(x, y, levgp::Kernel::Wendland(1.0, radius, 0.05),
                                        levgp::Modulation::kSmooth, options);

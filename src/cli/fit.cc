@@ -167,6 +167,7 @@ int RunFit(const FitArgs& args) {
     resumed_leverage = checkpoint.leverage.cwiseMax(0.0).cwiseMin(1.0);
     options.start = StartRule::kGiven;
     options.initial_hyperparameter_fit = false;
+    options.resume_search_stage = checkpoint.search_stage;
     if (!args.quiet) {
       std::fprintf(stderr, "levgp: resuming from %s (%d of %d samples flagged)\n",
                    resume_path.c_str(), static_cast<int>((resumed_leverage.array() < 0.5).count()),
@@ -198,9 +199,11 @@ int RunFit(const FitArgs& args) {
   if (!args.checkpoint.empty()) {
     const double interval = args.checkpoint_interval;
     options.checkpoint = [checkpoint_state, write_checkpoint, interval](
-                             const Eigen::VectorXd& leverage, const Kernel& current) {
+                             const Eigen::VectorXd& leverage, const Kernel& current,
+                             int search_stage) {
       checkpoint_state->latest.leverage = leverage;
       checkpoint_state->latest.kernel = current;
+      checkpoint_state->latest.search_stage = search_stage;
       ++checkpoint_state->latest.stage;
       checkpoint_state->has_state = true;
       if (SecondsSince(checkpoint_state->last_write) >= interval) write_checkpoint();

@@ -477,6 +477,7 @@ bool SaveCheckpoint(const Checkpoint& checkpoint, const std::string& path, std::
     // A string: JSON numbers are doubles for many readers, which would round a 64-bit hash.
     document["data_fingerprint"] = std::to_string(checkpoint.data_fingerprint);
     document["stage"] = checkpoint.stage;
+    document["search_stage"] = checkpoint.search_stage;
     document["kernel"] = KernelJson(checkpoint.kernel);
     document["n"] = static_cast<long long>(checkpoint.leverage.size());
     document["leverage"] = leverage;
@@ -517,6 +518,12 @@ bool CheckpointFromDocument(const std::string& path, const Json& document, Check
   }
   int stage = 0;
   if (!reader.Integer(document, "stage", "", &stage)) return false;
+  int search_stage = -1;  // optional: older checkpoints resume at the first noise stage
+  if (document.contains("search_stage") &&
+      !reader.Integer(document, "search_stage", "", &search_stage)) {
+    return false;
+  }
+  if (search_stage < -1) return reader.Fail("field 'search_stage' is below -1");
   Kernel kernel = Kernel::SquaredExponential(1.0, 1.0, 0.0);
   if (!ReadKernel(document, &reader, &kernel)) return false;
   std::string kernel_error;
@@ -539,6 +546,7 @@ bool CheckpointFromDocument(const std::string& path, const Json& document, Check
   checkpoint->leverage = Eigen::Map<const Eigen::VectorXd>(leverage.data(), n);
   checkpoint->data_fingerprint = value;
   checkpoint->stage = stage;
+  checkpoint->search_stage = search_stage;
   return true;
 }
 

@@ -154,8 +154,13 @@ double EstimateMemoryBytes(const Eigen::MatrixXd& inputs, int num_outputs, const
   const double m = std::max(1, num_outputs);
   const KernelMatrix::Storage chosen = ChooseStorage(inputs, kernel, options);
   if (storage) *storage = chosen;
-  // Per-sample arrays: inputs (two copies, one row-major), outputs and alpha, leverages, gradients.
-  const double per_sample = 8.0 * n * (2.0 * d + 3.0 * m + 8.0);
+  // Per-sample arrays: inputs (two copies, one row-major), outputs and alpha, leverages, gradients;
+  // plus the program itself, whatever n: 13 MB resident before any data (code, the C++ and
+  // OpenMP runtimes) and OpenBLAS's per-thread buffers once a fit's first BLAS-3 call touches
+  // them. Measured: a 1,000-sample dense fit peaked 20 MiB above its matrices
+  // (docs/reliability.md); without this share the estimate was 0.61 of the peak there.
+  constexpr double kProgramBytes = 20.0 * 1024.0 * 1024.0;
+  const double per_sample = kProgramBytes + 8.0 * n * (2.0 * d + 3.0 * m + 8.0);
   if (chosen == KernelMatrix::Storage::kDense) return per_sample + 4.0 * 8.0 * n * n;
   if (chosen == KernelMatrix::Storage::kFullScale) {
     // U, then W, Z = A^-1 W and V (n x 2m each) while the low rank is set, and the taper's pattern

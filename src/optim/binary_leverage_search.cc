@@ -190,6 +190,7 @@ bool BinaryLeverageSearch::Options::IsValid(std::string* error) const {
   };
   if (!(lambda >= 0.0) || !std::isfinite(lambda)) return fail("lambda must be finite and >= 0");
   if (noise_stages < 1) return fail("noise_stages must be >= 1");
+  if (first_stage < 0) return fail("first_stage must be >= 0");
   if (!(initial_noise_share > 0.0)) return fail("initial_noise_share must be positive");
   if (!(interaction_threshold >= 0.0)) return fail("interaction_threshold must be >= 0");
   if (max_rounds < 1) return fail("max_rounds must be >= 1");
@@ -426,12 +427,13 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
       summary->objective_trace.push_back(F);
       if (options_.progress)
         options_.progress(stage, round, F, static_cast<int>((g.array() < 0.5).count()), elapsed());
-      if (options_.on_round) options_.on_round(g);
+      if (options_.on_round) options_.on_round(g, stage);
     }
     return true;
   };
   bool ok = true;
-  for (int stage = 0; stage < stages && ok && !summary->cancelled; ++stage) {
+  const int first_stage = std::min(options_.first_stage, stages - 1);
+  for (int stage = first_stage; stage < stages && ok && !summary->cancelled; ++stage) {
     Kernel kernel = original;
     if (stages > 1) {
       const double t = static_cast<double>(stage) / (stages - 1);
@@ -443,7 +445,7 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
       ok = false;
       break;
     }
-    if (stage == 0) summary->initial_objective = F;
+    if (stage == first_stage) summary->initial_objective = F;
     ok = flip_rounds(stage);
   }
   // Ball inversion: groups of nearby outliers vouch for each other, so no single flip removes any

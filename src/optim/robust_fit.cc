@@ -110,8 +110,8 @@ namespace {
 // The flip gains read B beyond the sparse pattern as zero; the low rank breaks that.
 constexpr const char* kNoFullScaleFlipSearch =
     "the binary flip search (robust_search, or no robust start) is not available on the "
-    "full-scale model yet: use the default robust start, the proximal method, or --solver dense / "
-    "cholmod";
+    "full-scale model yet: use the default robust start, the proximal method, or --solver dense, "
+    "cholmod or mumps";
 
 // Whether the robust start's flags end a binary fit as they are: always without groups (unless
 // robust_search), and with groups on the full-scale model, which has no flip search (the robust
@@ -162,7 +162,7 @@ bool RobustFit::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& lik
   Eigen::VectorXd robust_inliers;
   if (options_.fit_hyperparameters && options_.initial_hyperparameter_fit && options_.robust_start) {
     if (!FitRobustStart(summary, &robust_inliers)) return false;
-    if (options_.checkpoint) options_.checkpoint(robust_inliers, kernel_);
+    if (options_.checkpoint) options_.checkpoint(robust_inliers, kernel_, -1);
   } else if (options_.fit_hyperparameters && options_.initial_hyperparameter_fit) {
     // Hyperparameters of the plain GP first: every start rule needs a sensible kernel.
     HyperparameterFit::Summary hyper_summary;
@@ -173,7 +173,7 @@ bool RobustFit::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& lik
       summary->cancelled = hyper_summary.cancelled;
       return false;
     }
-    if (options_.checkpoint) options_.checkpoint(Eigen::VectorXd::Ones(n), kernel_);
+    if (options_.checkpoint) options_.checkpoint(Eigen::VectorXd::Ones(n), kernel_, -1);
   }
   bool fitted;
   if (options_.method == FitMethod::kBinary) {
@@ -209,7 +209,7 @@ bool RobustFit::FitPlain(Summary* summary, Kernel* kernel, Eigen::VectorXd* leve
       return false;
     }
   }
-  if (options_.checkpoint) options_.checkpoint(ones, kernel_);
+  if (options_.checkpoint) options_.checkpoint(ones, kernel_, -1);
   LikelihoodEvaluation evaluation;
   std::string error;
   if (!likelihood_->Evaluate(ones, false, false, &evaluation, &error)) {
@@ -275,7 +275,7 @@ bool RobustFit::Refit(const Eigen::VectorXd& leverage, Summary* summary) {
     summary->cancelled = true;
     return false;
   }
-  if (options_.checkpoint) options_.checkpoint(leverage, kernel_);
+  if (options_.checkpoint) options_.checkpoint(leverage, kernel_, -1);
   return true;
 }
 
@@ -307,14 +307,18 @@ bool RobustFit::FitBinary(Summary* summary, const Eigen::VectorXd& start, bool r
   if (robust) search_options.noise_stages = 1;
   if (options_.should_stop) search_options.should_stop = options_.should_stop;
   if (options_.checkpoint) {
-    search_options.on_round = [this](const Eigen::VectorXd& leverage) {
-      options_.checkpoint(leverage, likelihood_->kernel());
+    // The fit's kernel, not the likelihood's: that holds the current noise stage's noise, which
+    // a resume would have taken for the fitted one.
+    search_options.on_round = [this](const Eigen::VectorXd& leverage, int stage) {
+      options_.checkpoint(leverage, kernel_, stage);
     };
   }
+  search_options.first_stage = std::max(0, options_.resume_search_stage);
   for (int alternation = 0; alternation < options_.max_alternations; ++alternation) {
     BinaryLeverageSearch::Summary search_summary;
     const Eigen::VectorXd before = g;
     BinaryLeverageSearch(search_options).Search(likelihood_, &g, &search_summary);
+    search_options.first_stage = 0;  // a resume's stage belongs to the first alternation only
     summary->binary.push_back(search_summary);
     summary->alternations = alternation + 1;
     if (!search_summary.success) {
@@ -341,7 +345,7 @@ bool RobustFit::FitProximal(Summary* summary, const Eigen::VectorXd& initial_lev
   if (options_.should_stop) optimizer_options.should_stop = options_.should_stop;
   if (options_.checkpoint) {
     optimizer_options.on_iterate = [this, &objective](const Eigen::VectorXd& parameters) {
-      options_.checkpoint(objective.Expand(parameters), likelihood_->kernel());
+      options_.checkpoint(objective.Expand(parameters), likelihood_->kernel(), -1);
     };
   }
   const LeverageOptimizer optimizer(optimizer_options);

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <random>
+#include <set>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -79,8 +80,12 @@ TEST(MemoryLimit, EstimateGrowsAsExpectedAndUnlimitedDisables) {
   LikelihoodOptions options;
   const Kernel se = Kernel::SquaredExponential(1.0, 0.01, 0.01);
   const double dense = EstimateMemoryBytes(p.inputs, 1, se, options);
-  EXPECT_GE(dense, 4.0 * 8.0 * 500 * 500);
-  EXPECT_LT(dense, 6.0 * 8.0 * 500 * 500);
+  // Four n x n matrices on top of the program's fixed share, which doubling n leaves alone.
+  const double doubled = EstimateMemoryBytes(Field(1000).inputs, 1, se, options);
+  const double matrices = 4.0 * 8.0 * (1000.0 * 1000.0 - 500.0 * 500.0);
+  EXPECT_GE(doubled - dense, matrices);
+  EXPECT_LT(doubled - dense, 1.1 * matrices);
+  EXPECT_GE(dense, 4.0 * 8.0 * 500 * 500 + 10e6);
   options.max_memory_bytes = 1000.0;
   std::string error;
   EXPECT_FALSE(CheckMemory(p.inputs, 1, se, options, &error));
@@ -217,10 +222,12 @@ TEST(Checkpoint, RoundTripsAndResumesToTheSameFit) {
   std::vector<Checkpoint> states;
   LeveragedGP::Options options;
   options.fit_hyperparameters = true;
-  options.checkpoint = [&states, &p](const Eigen::VectorXd& leverage, const Kernel& kernel) {
+  options.checkpoint = [&states, &p](const Eigen::VectorXd& leverage, const Kernel& kernel,
+                                     int search_stage) {
     Checkpoint c;
     c.kernel = kernel;
     c.leverage = leverage;
+    c.search_stage = search_stage;
     c.data_fingerprint = DataFingerprint(p.inputs, p.outputs);
     c.stage = static_cast<int>(states.size());
     states.push_back(c);
@@ -242,6 +249,7 @@ TEST(Checkpoint, RoundTripsAndResumesToTheSameFit) {
   EXPECT_EQ(loaded.leverage, states.back().leverage);
   EXPECT_EQ(loaded.kernel.LogHyperparameters(), states.back().kernel.LogHyperparameters());
   EXPECT_EQ(loaded.data_fingerprint, DataFingerprint(p.inputs, p.outputs));
+  EXPECT_EQ(loaded.search_stage, states.back().search_stage);
   std::remove(path.c_str());
 
   // Resuming from the final state reproduces the fit.
@@ -262,6 +270,57 @@ TEST(Checkpoint, RoundTripsAndResumesToTheSameFit) {
   EXPECT_TRUE(std::isfinite(middle_summary.final_objective));
 }
 
+// Fixed hyperparameters and the residual start: the flip search runs its six noise stages from
+// the start, and every checkpoint inside it names its stage. Resumed from any of them (the CLI's
+// path: the kernel and leverages of the file, StartRule::kGiven, resume_search_stage) the fit ends
+// with the uninterrupted fit's leverages and kernel, bit for bit.
+TEST(Checkpoint, ResumeInsideTheFlipSearchEndsWhereTheUninterruptedFitEnds) {
+  const FieldProblem p = Field(150);
+  std::vector<Checkpoint> states;
+  LeveragedGP::Options options;
+  options.fit_hyperparameters = false;
+  options.start = StartRule::kResidual;
+  options.checkpoint = [&states](const Eigen::VectorXd& leverage, const Kernel& kernel,
+                                 int search_stage) {
+    Checkpoint c;
+    c.kernel = kernel;
+    c.leverage = leverage;
+    c.search_stage = search_stage;
+    states.push_back(c);
+  };
+  const Kernel kernel = Kernel::SquaredExponential(1.0, 0.05, 0.01);
+  LeveragedGP full(kernel, options);
+  LeveragedGP::Summary summary;
+  ASSERT_TRUE(full.Fit(p.inputs, p.outputs, &summary)) << summary.message;
+  std::set<int> stages;
+  for (const Checkpoint& c : states) {
+    stages.insert(c.search_stage);
+    // The fit's kernel, never a noise stage's.
+    EXPECT_EQ(c.kernel.LogHyperparameters(), kernel.LogHyperparameters());
+  }
+  ASSERT_GE(stages.size(), 3u) << "the search should checkpoint in several noise stages";
+  LeveragedGP::Options resume = options;
+  resume.checkpoint = nullptr;
+  resume.start = StartRule::kGiven;
+  resume.initial_hyperparameter_fit = false;
+  int resumed = 0;
+  for (size_t k = 0; k < states.size(); k += std::max<size_t>(1, states.size() / 5)) {
+    const Checkpoint& c = states[k];
+    if (c.search_stage < 1) continue;  // a resume at stage 0 is the plain given start
+    resume.resume_search_stage = c.search_stage;
+    LeveragedGP again(c.kernel, resume);
+    LeveragedGP::Summary again_summary;
+    ASSERT_TRUE(again.Fit(p.inputs, p.outputs, &again_summary, c.leverage)) << again_summary.message;
+    EXPECT_EQ(again.leverage(), full.leverage()) << "resumed from checkpoint " << k << ", stage "
+                                                 << c.search_stage;
+    EXPECT_EQ(again.kernel().LogHyperparameters(), full.kernel().LogHyperparameters());
+    ++resumed;
+  }
+  EXPECT_GE(resumed, 2);
+  // Without the stage the same resume restarts the noise continuation and may end elsewhere; the
+  // stage is what makes it exact (not asserted: it may also agree by chance).
+}
+
 TEST(Checkpoint, FingerprintSeesEveryValue) {
   const FieldProblem p = Field(50);
   Eigen::MatrixXd y = p.outputs;
@@ -278,7 +337,7 @@ TEST(Firewall, ThrowingCallbacksDoNotEscapeFit) {
     LeveragedGP::Options options;
     options.method = method;
     options.fit_hyperparameters = true;
-    options.checkpoint = [](const Eigen::VectorXd&, const Kernel&) {
+    options.checkpoint = [](const Eigen::VectorXd&, const Kernel&, int) {
       throw std::runtime_error("disk on fire");
     };
     LeveragedGP model(InitialKernel(KernelType::kSquaredExponential, p.inputs, p.outputs), options);

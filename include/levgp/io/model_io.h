@@ -69,14 +69,17 @@ LEVGP_EXPORT bool ParseModel(const std::string& text, const std::string& path,
 /// A fit in progress, as `levgp fit --checkpoint` writes it: the leverages and the kernel of the
 /// latest completed step, and a fingerprint of the data they belong to, so that a resume on other
 /// data is refused. Layout: { "format": "levgp-checkpoint", "format_version": 1,
-/// "data_fingerprint": "DECIMAL", "stage": k, "kernel": {as in a model file}, "n": n,
-/// "leverage": [..] }.
+/// "data_fingerprint": "DECIMAL", "stage": k, "search_stage": s, "kernel": {as in a model file},
+/// "n": n, "leverage": [..] }.
 struct LEVGP_EXPORT Checkpoint {
   Kernel kernel = Kernel::SquaredExponential(1.0, 1.0, 0.01);
   Eigen::VectorXd leverage;
   std::uint64_t data_fingerprint = 0;
   /// Leverage steps completed when it was written (informational).
   int stage = 0;
+  /// The flip search's noise stage when written inside it, else -1 ("search_stage", optional in
+  /// the file: checkpoints written before it resume at the first stage).
+  int search_stage = -1;
 };
 inline constexpr const char* kCheckpointFormat = "levgp-checkpoint";
 inline constexpr int kCheckpointFormatVersion = 1;

@@ -74,8 +74,13 @@ class LEVGP_EXPORT BinaryLeverageSearch {
     /// Polled before every round; returning true stops the search (Summary::cancelled, success
     /// false). Must be cheap and must not throw. May be empty.
     std::function<bool()> should_stop;
-    /// Called after every accepted round with the current binary leverages (for checkpoints).
-    std::function<void(const Eigen::VectorXd& leverage)> on_round;
+    /// Called after every accepted round with the current binary leverages and the noise stage
+    /// it belongs to (for checkpoints).
+    std::function<void(const Eigen::VectorXd& leverage, int stage)> on_round;
+    /// Resume: start at this noise stage (an on_round stage) from the leverages given, instead of
+    /// stage 0. The rounds that follow depend on the leverages and the stage alone, so a search
+    /// resumed from an on_round state ends where the uninterrupted one ends.
+    int first_stage = 0;
 
     bool IsValid(std::string* error) const;
   };

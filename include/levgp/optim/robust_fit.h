@@ -112,10 +112,17 @@ class LEVGP_EXPORT RobustFit {
     /// handler) and must not throw. May be empty.
     std::function<bool()> should_stop;
     /// Called after every accepted leverage iteration (PLM iteration or flip round) and after every
-    /// hyperparameter refit, with the per-sample leverages and the current kernel: the state a
-    /// resume (StartRule::kGiven, initial_hyperparameter_fit = false) continues from. The CLI's
-    /// --checkpoint writes it. Must not throw. May be empty.
-    std::function<void(const Eigen::VectorXd& leverage, const Kernel& kernel)> checkpoint;
+    /// hyperparameter refit, with the per-sample leverages, the current kernel (the fit's
+    /// hyperparameters, not a noise stage's) and the flip search's noise stage (-1 outside it):
+    /// the state a resume (StartRule::kGiven, initial_hyperparameter_fit = false,
+    /// resume_search_stage = the stage) continues from. The CLI's --checkpoint writes it. Must not
+    /// throw. May be empty.
+    std::function<void(const Eigen::VectorXd& leverage, const Kernel& kernel, int search_stage)>
+        checkpoint;
+    /// Resume: the flip search starts at this noise stage (a checkpoint's search_stage; -1 or 0:
+    /// from the first). A fit resumed from a checkpoint written inside the first alternation's
+    /// flip search then ends with the uninterrupted fit's leverages, bit for bit.
+    int resume_search_stage = -1;
 
     bool IsValid(std::string* error) const;
   };
