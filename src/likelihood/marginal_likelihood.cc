@@ -16,6 +16,7 @@
 #include "kernels/blas.h"
 #include "kernels/parallel.h"
 #include "kernels/sampled_pairs.h"
+#include "levgp/kernels/neighbor_search.h"
 #include "levgp/linalg/dense_cholesky.h"
 #include "levgp/linalg/low_rank_update.h"
 #include "levgp/linalg/mpi_session.h"
@@ -170,25 +171,31 @@ double EstimateMemoryBytes(const Eigen::MatrixXd& inputs, int num_outputs, const
     const double fill = 3.0 + std::log2(std::max(2.0, n));
     return per_sample + 8.0 * n * rank * 7.0 + 4.0 * 12.0 * nnz + 12.0 * fill * nnz;
   }
-  // Share of off-diagonal pairs inside the support from up to 200 x 200 sampled pairs; one hit is
-  // added so that a sample without hits does not promise a diagonal K.
-  const int cols = static_cast<int>(inputs.cols());
-  double inside = 1.0, total = 1.0;
-  internal::ForEachSampledPair(static_cast<int>(inputs.rows()), [&](int a, int b) {
-    if (a == b) return;
-    Eigen::VectorXd xa = inputs.row(a).transpose(), xb = inputs.row(b).transpose();
-    inside += kernel.Evaluate(xa.data(), xb.data(), cols) != 0.0;
-    total += 1.0;
-  });
-  const double density = std::min(1.0, inside / total);
+  // Neighbours inside the support, counted exactly for up to 256 evenly spaced samples against all
+  // samples (a k-d tree in the pattern's scaled coordinates). The 200 x 200 sampled pairs used
+  // before saw about 2 pairs inside at 10^6 samples and 50 neighbours, and the estimate went with
+  // that luck: 1.55x the measured peak there (docs/reliability.md).
+  const Eigen::MatrixXd scaled = ScaledInputs(inputs, kernel);
+  const int rows = static_cast<int>(inputs.rows());
+  const int stride = std::max(1, rows / 256);
+  Eigen::MatrixXd queries((rows + stride - 1) / stride, inputs.cols());
+  for (int q = 0; q < queries.rows(); ++q) queries.row(q) = scaled.row(q * stride);
+  const SparseMatrix near =
+      RadiusSearch(scaled).Cross(queries, kernel.support_radius(), options.threads);
+  const double others = static_cast<double>(near.nonZeros() - queries.rows()) / queries.rows();
+  const double density = n > 1.0 ? std::min(1.0, std::max(0.0, others) / (n - 1.0)) : 1.0;
   // Lower triangle with the diagonal.
   const double nnz = n + 0.5 * density * n * (n - 1.0);
   // Nested dissection's fill per entry of K: about log2 n on 2-D-like patterns. In d >= 3
-  // dimensions the separators hold n^((d-1)/d) samples and the fill per entry grows as
-  // n^((d-2)/d); the constant 0.55 is fitted to the 4-D factors measured at 10^4 and 3 x 10^4
-  // samples (fill 56 and 88 per entry; docs/reliability.md).
-  const double fill = std::max(3.0 + std::log2(std::max(2.0, n)),
-                               d >= 3.0 ? 0.55 * std::pow(n, (d - 2.0) / d) : 0.0);
+  // dimensions the top separators are dense fronts of about (n / nb)^((d-1)/d) support balls of nb
+  // samples each, so the fill per entry grows as (n / nb)^((d-2)/d). The constant 6 is fitted to
+  // the four factors measured (docs/reliability.md): 4-D at 10^4 and 3 x 10^4 samples with 150
+  // neighbours (fill 56 and 88 per entry), 4-D at 10^5 with 44 (230) and 3-D at 10^5 with 48
+  // (81); the rule gives 49, 85, 287 and 77.
+  const double neighbours = std::max(1.0, density * (n - 1.0));
+  const double fill =
+      std::max(3.0 + std::log2(std::max(2.0, n)),
+               d >= 3.0 ? 6.0 * std::pow(std::max(1.0, n / neighbours), (d - 2.0) / d) : 0.0);
   return per_sample + 4.0 * 12.0 * nnz + 12.0 * fill * nnz;
 }
 

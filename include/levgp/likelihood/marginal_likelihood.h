@@ -211,13 +211,13 @@ inline constexpr double kDefaultMemoryShare = 0.75;
 LEVGP_EXPORT double PhysicalMemoryBytes();
 
 /// Peak memory a MarginalLikelihood fit with these inputs, m outputs and kernel needs, in bytes,
-/// estimated without building anything (docs/reliability.md derives it). Dense: 4 n^2 doubles
+/// estimated without building K (docs/reliability.md derives it). Dense: 4 n^2 doubles
 /// (base kernel matrix, assembled K, its Cholesky factor, K^-1 for the gradient) plus O(n (d + m)).
-/// Sparse: the pattern's non-zeros estimated from sampled pairs (as ChooseStorage), times
-/// 4 copies (base, K, inverse subset, CHOLMOD's input) of 12 bytes, plus the factor's fill
-/// estimated as nnz(K) times a fill factor of 3 + log2(n) (nested dissection on 2-D-like
-/// patterns; from 3-D on the larger of that and 0.55 n^((d-2)/d), measured on 4-D fields), plus
-/// the dense per-sample arrays. LeveragedGP::Fit asks it at the widest support a hyperparameter
+/// Sparse: the pattern's non-zeros from the exact neighbour counts of up to 256 samples (a k-d
+/// tree), times 4 copies (base, K, inverse subset, CHOLMOD's input) of 12 bytes, plus the factor's
+/// fill estimated as nnz(K) times a fill factor of 3 + log2(n) (nested dissection on 2-D-like
+/// patterns; from 3-D on the larger of that and 6 (n / neighbours)^((d-2)/d), fitted to 3-D and
+/// 4-D factors), plus the dense per-sample arrays and 20 MiB for the program itself. LeveragedGP::Fit asks it at the widest support a hyperparameter
 /// fit may reach. *storage (optional) receives the storage used.
 LEVGP_EXPORT double EstimateMemoryBytes(const Eigen::MatrixXd& inputs, int num_outputs,
                                         const Kernel& kernel, const LikelihoodOptions& options,
