@@ -58,6 +58,11 @@ def main():
                         help="RANKS:KB[,KB...] peak resident memory per rank at the largest n")
     parser.add_argument("--bandwidth", type=float, default=5e9,
                         help="bytes/s per rank on the cluster's network (default 5e9)")
+    parser.add_argument("--rate-at", type=int,
+                        help="n whose one-rank run sets the flop rates (default: the largest)")
+    parser.add_argument("--probe-blocks", type=int, default=4,
+                        help="64-column probe blocks of the probed diagonal per round (default 4: "
+                             "about 230 colours at 50 neighbours, whatever n)")
     parser.add_argument("--plot", help="PNG to draw")
     args = parser.parse_args()
 
@@ -77,13 +82,14 @@ def main():
     b, beta = fit_power(ns, flops)
     _, fill_exponent = fit_power(ns, nnz)
     largest = ns[-1]
-    rate = one[largest]["flops"] / one[largest]["factor_s"]
-    solve_rate = 4.0 * one[largest]["nnz_L"] * 64 / one[largest]["solve64_s"]
+    at = args.rate_at or largest
+    rate = one[at]["flops"] / one[at]["factor_s"]
+    solve_rate = 4.0 * one[at]["nnz_L"] * 64 / one[at]["solve64_s"]
     print("## Fitted on one rank (MUMPS)")
     print(f"- fill: nnz(L) = {a:.2f} n log2 n (a power law gives n^{fill_exponent:.3f})")
     print(f"- work: flops = {b:.3g} n^{beta:.3f}")
     print(f"- factorisation rate {rate / 1e9:.2f} Gflop/s, probe-solve rate "
-          f"{solve_rate / 1e9:.2f} Gflop/s (n = {largest:,})")
+          f"{solve_rate / 1e9:.2f} Gflop/s (n = {at:,})")
 
     print("\n## Measured scaling")
     print("| n | ranks | analysis s | factorisation s | 64-probe solve s | probed diagonal s |"
@@ -125,8 +131,8 @@ def main():
 
     print("\n## Projection (assumptions in the script's docstring and docs/scale_out.md)")
     print("| n | ranks | nnz(L) | flops | factorisation s | of which communication s |"
-          " 64-probe solve s | worker memory GiB | rank 0 memory GiB |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          " 64-probe solve s | one flip round s | worker memory GiB | rank 0 memory GiB |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     projections = []
     c = None
     if "largest_front" in one[largest] and one[largest]["largest_front"] > 0:
@@ -142,9 +148,10 @@ def main():
         solve = 4.0 * z * 64 / (r * solve_rate)
         worker = overhead * 8.0 * z / r if overhead else float("nan")
         rank0 = worker + (rank0_extra * n / largest if rank0_extra is not None else float("nan"))
+        round_s = compute + comm + args.probe_blocks * solve
         projections.append((n, r, compute + comm, solve, worker, rank0))
         print(f"| {n:.0e} | {r} | {z:.3g} | {f:.3g} | {compute + comm:.3g} | {comm:.3g} | "
-              f"{solve:.3g} | {worker / 2**30:.3g} | {rank0 / 2**30:.3g} |")
+              f"{solve:.3g} | {round_s:.3g} | {worker / 2**30:.3g} | {rank0 / 2**30:.3g} |")
 
     if args.plot:
         import matplotlib
