@@ -82,8 +82,10 @@ if(LEVGP_HAVE_MUMPS)
       COMMAND ${LEVGP_MPIEXEC} --allow-run-as-root --oversubscribe -np 2 $<TARGET_FILE:levgp_mpi_tests>)
     add_test(NAME mpi_fit_mumps
       COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/mpi/fit_mumps_test.sh ${LEVGP_MPIEXEC} $<TARGET_FILE:levgp_cli>)
+    # Alone: two ranks fill both cores, and the SIGTERM check must see rank 0 stop inside
+    # mpirun's grace period of about 2 s, which a concurrent test could stretch.
     set_tests_properties(mpi_mumps_cholesky mpi_fit_mumps PROPERTIES
-      TIMEOUT 300 ENVIRONMENT "${LEVGP_MPI_ENVIRONMENT}")
+      TIMEOUT 300 RUN_SERIAL TRUE ENVIRONMENT "${LEVGP_MPI_ENVIRONMENT}")
   else()
     message(STATUS "levgp: no mpirun found; the MPI tests are not registered")
   endif()
