@@ -54,11 +54,11 @@ text = json.dumps(report)
 assert '"cholmod"' in text and '"mumps"' not in text, "the fallback's report does not say cholmod"
 PY
 
-# SIGTERM to mpirun during a MUMPS fit. Open MPI's mpirun forwards it to every rank, waits a grace
-# period (about 2 s) and then kills the job, whatever the ranks do; its own exit status is then 1,
-# not the ranks'. What levgp controls: rank 0 stops at its next poll inside that period, says so,
-# and leaves no model and no temporary file; the worker ignores the signal meanwhile, so rank 0
-# is never left inside a MUMPS step with a peer gone.
+# SIGTERM to rank 0 during a MUMPS fit's flip search: it stops at its next poll, leaves no model
+# and no temporary file, ends the session (so the worker returns too) and exits 130, which mpirun
+# passes on. (A SIGTERM to mpirun itself reaches every rank, but mpirun then kills the job after a
+# grace period of about 2 s whatever the ranks do, and exits 1: docs/scale_out.md. The workers
+# ignore the signal so that rank 0 is never left inside a MUMPS step with its peer gone.)
 awk 'BEGIN { srand(4); print "x1,x2,y"
   for (i = 0; i < 30000; i++) { x = rand(); z = rand(); y = sin(6 * x) * cos(4 * z) + 0.05 * (rand() - 0.5)
     if (i % 10 == 3) y = 3 + rand(); printf "%.9g,%.9g,%.9g\n", x, z, y } }' > "$work/large.csv"
@@ -66,16 +66,21 @@ awk 'BEGIN { srand(4); print "x1,x2,y"
   "$cli" fit --data "$work/large.csv" --inputs x1,x2 --outputs y --hyper g2=1,radius=0.017,w2=0.01 \
   --solver mumps --model "$work/large.json" 2> "$work/large.err" &
 pid=$!
-for _ in $(seq 1 600); do grep -q "stage 0 round" "$work/large.err" 2>/dev/null && break; sleep 0.1; done
+for _ in $(seq 1 1200); do grep -q "stage 0 round" "$work/large.err" 2>/dev/null && break; sleep 0.1; done
 grep -q "stage 0 round" "$work/large.err" || { echo "the large fit never reached its flip search"; cat "$work/large.err"; exit 1; }
+rank0=""
+for child in $(pgrep -P "$pid"); do
+  if tr '\0' '\n' < "/proc/$child/environ" 2>/dev/null | grep -qx "OMPI_COMM_WORLD_RANK=0"; then rank0=$child; fi
+done
+[ -n "$rank0" ] || { echo "rank 0 not found among mpirun's children: $(pgrep -P "$pid" | tr '\n' ' ')"; exit 1; }
 start=$(date +%s%N)
-kill -TERM "$pid"
+kill -TERM "$rank0"
 status=0
 wait "$pid" || status=$?
-echo "SIGTERM under mpirun: mpirun exit $status after $((($(date +%s%N) - start) / 1000000)) ms"
+echo "SIGTERM to rank 0: mpirun exit $status after $((($(date +%s%N) - start) / 1000000)) ms"
 grep -q "interrupted: no model or report written" "$work/large.err" ||
-  { echo "rank 0 did not stop cleanly within mpirun's grace period:"; cat "$work/large.err"; exit 1; }
-[ "$status" -ne 0 ] || { echo "a cancelled run must not exit 0"; exit 1; }
+  { echo "rank 0 did not report a clean stop:"; cat "$work/large.err"; exit 1; }
+[ "$status" -eq 130 ] || { echo "expected mpirun to pass on rank 0's exit 130"; cat "$work/large.err"; exit 1; }
 [ ! -e "$work/large.json" ] || { echo "a cancelled fit left its model"; exit 1; }
 if ls "$work" | grep -q '\.tmp'; then echo "temporary files left:"; ls "$work"; exit 1; fi
 echo "ok"
