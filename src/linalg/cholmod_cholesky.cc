@@ -8,7 +8,6 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
-#include <atomic>
 #include <functional>
 #include <cmath>
 #include <cstring>
@@ -344,23 +343,20 @@ int SupernodalSelectedInverse(const cholmod_factor& L, const SupernodalLayout& l
   const int count = static_cast<int>(schedule.subtrees.size());
   const bool concurrent = threads > 1 && count > 1;
   const internal::SingleThreadedBlas one_blas_thread;
-  // Only the calling thread (OpenMP's thread 0) may call stop_requested, which is the user's
-  // callback; the other threads read its answer from this flag before each subtree.
-  std::atomic<bool> stop{false};
+  // stop_requested is the user's callback: only the calling thread asks it (ParallelStop).
+  internal::ParallelStop stop(stop_requested);
 #pragma omp parallel num_threads(threads) if (concurrent) reduction(&& : closed)
   {
     InversionWorkspace work;
 #pragma omp for schedule(dynamic, 1)
     for (int k = 0; k < count; ++k) {
-      if (omp_get_thread_num() == 0 && !stop.load(std::memory_order_relaxed) && stop_requested())
-        stop.store(true, std::memory_order_relaxed);
-      if (stop.load(std::memory_order_relaxed)) continue;
+      if (stop()) continue;
       const int root = schedule.subtrees[k];
       for (int s = root; s >= schedule.first[root]; --s)
         closed = InvertSupernode(L, layout, s, z.data(), &work) && closed;
     }
   }
-  *stopped = stop.load();
+  *stopped = stop.stopped();
   if (*stopped) return 0;
   if (!closed) throw std::logic_error("supernodal pattern is not closed under the elimination tree");
   return concurrent ? count : 0;
