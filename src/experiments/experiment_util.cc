@@ -4,6 +4,9 @@
 
 #include <exception>
 
+#include "kernels/parallel.h"
+#include "levgp/likelihood/marginal_likelihood.h"
+
 namespace levgp {
 namespace internal {
 
@@ -47,14 +50,8 @@ bool ParallelFor(int count, int threads, const std::function<void(int)>& task, s
       if (first_error.empty()) first_error = "task failed with an unknown exception";
     }
   }
-  bool stopped = false;
-  try {
-    stopped = should_stop && should_stop();
-  } catch (...) {
-    stopped = true;
-  }
-  if (stopped) {
-    if (error) *error = "cancelled (should_stop)";
+  if (internal::AsksToStop(should_stop)) {
+    if (error) *error = kCancelledMessage;
     return false;
   }
   if (!first_error.empty()) {

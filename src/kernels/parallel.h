@@ -5,6 +5,7 @@
 #include <omp.h>
 
 #include <atomic>
+#include <functional>
 #include <utility>
 
 namespace levgp {
@@ -16,6 +17,17 @@ inline int ThreadCount(int requested, double work = 1e300) {
   constexpr double kMinimumWork = 2e5;
   if (work < kMinimumWork) return 1;
   return requested > 0 ? requested : omp_get_max_threads();
+}
+
+/// The answer of a stop callback (LikelihoodOptions::should_stop and its kin): false when none is
+/// set, and a callback that throws asks to stop (the rule of every optimiser and pass).
+inline bool AsksToStop(const std::function<bool()>& should_stop) {
+  if (!should_stop) return false;
+  try {
+    return should_stop();
+  } catch (...) {
+    return true;
+  }
 }
 
 /// A stop request shared by the threads of a parallel loop, polled once per iteration. Only the

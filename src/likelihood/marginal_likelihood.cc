@@ -402,12 +402,7 @@ bool MarginalLikelihood::Evaluate(const Eigen::VectorXd& leverage, bool want_lev
 }
 
 bool MarginalLikelihood::StopRequested() const {
-  if (!options_.should_stop) return false;
-  try {
-    return options_.should_stop();
-  } catch (...) {
-    return true;
-  }
+  return internal::AsksToStop(options_.should_stop);
 }
 
 void MarginalLikelihood::set_should_stop(std::function<bool()> should_stop) {

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "kernels/parallel.h"
 #include "levgp/linalg/cholmod_cholesky.h"
 #include "levgp/linalg/dense_cholesky.h"
 #include "levgp/linalg/low_rank_update.h"
@@ -57,14 +58,7 @@ std::unique_ptr<Factorization> Factorization::Create(SolverType type) {
   return std::make_unique<DenseCholesky>();
 }
 
-bool Factorization::StopRequested() const {
-  if (!should_stop_) return false;
-  try {
-    return should_stop_();
-  } catch (...) {
-    return true;  // A throwing callback is a request to stop (as in the optimisers).
-  }
-}
+bool Factorization::StopRequested() const { return internal::AsksToStop(should_stop_); }
 
 bool RetryWithJitter(double mean_diagonal,
                      const std::function<bool(double added, std::string* error)>& factorize,

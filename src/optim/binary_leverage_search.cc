@@ -512,7 +512,7 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
   if (!ok && stop()) summary->cancelled = true;
   *leverage = g;
   summary->success = ok && !summary->cancelled;
-  summary->message = summary->cancelled ? "cancelled (should_stop)"
+  summary->message = summary->cancelled ? kCancelledMessage
                      : ok               ? "no flip lowers the objective"
                                         : error;
   summary->final_objective = F;

@@ -9,6 +9,7 @@
 #include <ceres/gradient_problem_solver.h>
 #include <ceres/iteration_callback.h>
 
+#include "kernels/parallel.h"
 #include "kernels/sampled_pairs.h"
 
 namespace levgp {
@@ -111,12 +112,7 @@ class StopCallback : public ceres::IterationCallback {
   StopCallback(const std::function<bool()>* should_stop, bool* stopped)
       : should_stop_(should_stop), stopped_(stopped) {}
   ceres::CallbackReturnType operator()(const ceres::IterationSummary&) override {
-    bool stop = true;
-    try {
-      stop = *stopped_ || (*should_stop_)();
-    } catch (...) {
-    }
-    if (stop) {
+    if (*stopped_ || internal::AsksToStop(*should_stop_)) {
       *stopped_ = true;
       return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
     }
@@ -285,18 +281,12 @@ bool HyperparameterFit::Fit(MarginalLikelihood* likelihood, const Eigen::VectorX
   }
   // Cancellation through this fit's should_stop or the likelihood's own (LeveragedGP sets both).
   auto stop_requested = [this, likelihood] {
-    if (likelihood->StopRequested()) return true;
-    if (!options_.should_stop) return false;
-    try {
-      return options_.should_stop();
-    } catch (...) {
-      return true;
-    }
+    return likelihood->StopRequested() || internal::AsksToStop(options_.should_stop);
   };
   auto cancel = [&] {
     *kernel = initial;
     summary->cancelled = true;
-    summary->message = "cancelled (should_stop)";
+    summary->message = kCancelledMessage;
     return true;
   };
   LikelihoodEvaluation evaluation;
@@ -362,7 +352,7 @@ bool HyperparameterFit::Fit(MarginalLikelihood* likelihood, const Eigen::VectorX
   summary->final_log_marginal_likelihood = evaluation.log_marginal_likelihood;
   summary->cancelled = stopped;
   summary->converged = !stopped && ceres_summary.termination_type == ceres::CONVERGENCE;
-  summary->message = stopped ? "cancelled (should_stop)" : ceres_summary.message;
+  summary->message = stopped ? kCancelledMessage : ceres_summary.message;
   summary->seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   return true;

@@ -605,7 +605,7 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   *summary = Summary();
   auto finish = [&](bool ok, const std::string& message) {
     summary->success = ok && !summary->cancelled;
-    summary->message = summary->cancelled ? "cancelled (should_stop)" : message;
+    summary->message = summary->cancelled ? kCancelledMessage : message;
     summary->seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
     return summary->success;
