@@ -293,6 +293,12 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
     if (options_.should_stop && options_.should_stop()) return true;
     return likelihood->StopRequested();
   };
+  // Records a stop request in the summary; true when there was one.
+  auto cancelled = [&] {
+    if (!stop()) return false;
+    summary->cancelled = true;
+    return true;
+  };
   auto objective = [&](const Eigen::VectorXd& at, double* F, double* lml) {
     LikelihoodEvaluation e;
     if (!likelihood->Evaluate(at, false, false, &e, &error)) return false;
@@ -362,19 +368,13 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
   auto flip_rounds = [&](int stage) {
     const Kernel& kernel = likelihood->kernel();
     for (int round = 0; round < options_.max_rounds; ++round) {
-      if (stop()) {
-        summary->cancelled = true;
-        return true;
-      }
+      if (cancelled()) return true;
       ++summary->rounds;
       std::vector<int> candidates;
       Eigen::VectorXd gains;
       round_gains(&candidates, &gains);
       // The gains of a stopped pass are NaN, which must not reach the sort.
-      if (stop()) {
-        summary->cancelled = true;
-        return true;
-      }
+      if (cancelled()) return true;
       if (candidates.empty()) break;
       std::vector<int> order(candidates.size());
       std::iota(order.begin(), order.end(), 0);
@@ -399,10 +399,7 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
       flip(batch, &trial);
       double F_trial, lml_trial;
       bool accepted = objective(trial, &F_trial, &lml_trial) && F_trial < F - tolerance;
-      if (!accepted && stop()) {
-        summary->cancelled = true;
-        return true;
-      }
+      if (!accepted && cancelled()) return true;
       if (!accepted && batch.size() > 1) {
         ++summary->rejected_batches;
         batch.resize(1);
@@ -410,10 +407,7 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
         flip(batch, &trial);
         accepted = objective(trial, &F_trial, &lml_trial) && F_trial < F - tolerance;
       }
-      if (!accepted && stop()) {
-        summary->cancelled = true;
-        return true;
-      }
+      if (!accepted && cancelled()) return true;
       if (!accepted) {
         // The best predicted flip does not lower F (possible only with the local variance of the
         // sparse path, or by rounding): stop here rather than cycle. Re-evaluate so the
@@ -456,10 +450,7 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
     const std::vector<std::vector<int>> balls =
         Balls(likelihood->kernel_matrix(), original, unit_of, units);
     for (int sweep = 0; sweep < options_.max_ball_sweeps && ok && !summary->cancelled; ++sweep) {
-      if (stop()) {
-        summary->cancelled = true;
-        break;
-      }
+      if (cancelled()) break;
       if (balls.empty()) break;
       // The factorisation must be the one at g (a rejected trial leaves it elsewhere).
       if (!objective(g, &F, &lml)) {
@@ -468,10 +459,7 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
       }
       const Eigen::VectorXd gains =
           internal::SetFlipGain(*likelihood, g).ObjectiveChanges(balls, lambda);
-      if (stop()) {
-        summary->cancelled = true;
-        break;
-      }
+      if (cancelled()) break;
       std::vector<int> order(balls.size());
       std::iota(order.begin(), order.end(), 0);
       std::sort(order.begin(), order.end(), [&gains](int a, int b) { return gains[a] < gains[b]; });
@@ -506,10 +494,10 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
     if (ok && !summary->cancelled) ok = objective(g, &F, &lml);
   }
   // A factorisation refused by the stop request fails the objective: that is a cancellation too.
-  if (!ok && stop()) summary->cancelled = true;
+  if (!ok) cancelled();
   likelihood->SetKernel(original);
   if (ok && !summary->cancelled) ok = objective(g, &F, &lml);
-  if (!ok && stop()) summary->cancelled = true;
+  if (!ok) cancelled();
   *leverage = g;
   summary->success = ok && !summary->cancelled;
   summary->message = summary->cancelled ? kCancelledMessage
