@@ -402,7 +402,7 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
       if (!accepted && cancelled()) return true;
       if (!accepted && batch.size() > 1) {
         ++summary->rejected_batches;
-        batch.resize(1);
+        batch.erase(batch.begin() + 1, batch.end());  // shrink only: resize warns in GCC 12
         trial = g;
         flip(batch, &trial);
         accepted = objective(trial, &F_trial, &lml_trial) && F_trial < F - tolerance;
