@@ -200,6 +200,18 @@ std::string QuoteIfNeeded(const std::string& name) {
 
 std::atomic<unsigned long> temp_counter{0};
 
+// Makes a rename into path's directory durable. Failing to open the directory is not an error of
+// the write that came before.
+void SyncParentDirectory(const std::string& path) {
+  const size_t slash = path.find_last_of('/');
+  const std::string directory = slash == std::string::npos ? "." : path.substr(0, slash + 1);
+  const int dir_fd = ::open(directory.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dir_fd >= 0) {
+    ::fsync(dir_fd);
+    ::close(dir_fd);
+  }
+}
+
 }  // namespace
 
 int Table::ColumnIndex(const std::string& name) const {
@@ -340,14 +352,7 @@ bool WriteFileAtomically(const std::string& path, const std::string& content, st
     *error = path + ": cannot rename the temporary file over it: " + reason;
     return false;
   }
-  // Make the rename itself durable; failure to open the directory is not an error of the write.
-  const size_t slash = path.find_last_of('/');
-  const std::string directory = slash == std::string::npos ? "." : path.substr(0, slash + 1);
-  const int dir_fd = ::open(directory.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (dir_fd >= 0) {
-    ::fsync(dir_fd);
-    ::close(dir_fd);
-  }
+  SyncParentDirectory(path);
   return true;
 }
 
@@ -599,13 +604,7 @@ bool CsvWriter::Commit(std::string* error) {
   if (::rename(temp_.c_str(), path_.c_str()) != 0)
     return fail("cannot rename the temporary file over it");
   temp_.clear();
-  const size_t slash = path_.find_last_of('/');
-  const std::string directory = slash == std::string::npos ? "." : path_.substr(0, slash + 1);
-  const int dir_fd = ::open(directory.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (dir_fd >= 0) {
-    ::fsync(dir_fd);
-    ::close(dir_fd);
-  }
+  SyncParentDirectory(path_);
   return true;
 }
 
