@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include "levgp/kernels/kernel_matrix.h"
+#include "support/random_points.h"
 
 namespace levgp {
 namespace {
@@ -44,14 +45,7 @@ std::vector<KernelCase> Cases() {
 
 class KernelProperties : public ::testing::TestWithParam<KernelCase> {};
 
-Eigen::MatrixXd RandomPoints(int n, int d, unsigned seed) {
-  std::mt19937 engine(seed);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  Eigen::MatrixXd x(n, d);
-  for (int i = 0; i < n; ++i)
-    for (int j = 0; j < d; ++j) x(i, j) = u(engine);
-  return x;
-}
+using testing_support::RandomPoints;
 
 TEST_P(KernelProperties, SymmetricAndPositiveSemiDefiniteWithRandomLeverages) {
   const KernelCase& c = GetParam();

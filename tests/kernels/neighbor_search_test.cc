@@ -3,26 +3,19 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <random>
 #include <set>
 #include <utility>
 #include <vector>
 
 #include "levgp/kernels/kernel.h"
+#include "support/random_points.h"
 
 namespace levgp {
 namespace {
 
 using Pair = std::pair<int, int>;  // (row, column), row >= column
 
-Eigen::MatrixXd RandomPoints(int n, int d, unsigned seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> uniform(0.0, 1.0);
-  Eigen::MatrixXd points(n, d);
-  for (int i = 0; i < n; ++i)
-    for (int k = 0; k < d; ++k) points(i, k) = uniform(rng);
-  return points;
-}
+using testing_support::RandomPoints;
 
 // All pairs i >= j with ||x_i - x_j|| < radius, by brute force.
 std::set<Pair> BruteForcePairs(const Eigen::MatrixXd& points, double radius) {

@@ -1,27 +1,21 @@
 #include "levgp/likelihood/probed_diagonal.h"
 
 #include <cmath>
-#include <random>
 #include <string>
 
 #include <gtest/gtest.h>
 
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
+#include "support/random_points.h"
 
 namespace levgp {
 namespace {
 
-Eigen::MatrixXd RandomPoints(int n, unsigned seed) {
-  std::mt19937 engine(seed);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  Eigen::MatrixXd x(n, 2);
-  for (int i = 0; i < n; ++i) x.row(i) << u(engine), u(engine);
-  return x;
-}
+using testing_support::RandomPoints;
 
 TEST(ColourByDistance, NoTwoCloseRowsShareAColour) {
-  const Eigen::MatrixXd x = RandomPoints(3000, 3);
+  const Eigen::MatrixXd x = RandomPoints(3000, 2, 3);
   const double distance = 0.06;
   const DistanceColouring colouring = ColourByDistance(x, distance, 2);
   ASSERT_EQ(colouring.colour.size(), 3000u);
@@ -49,7 +43,7 @@ TEST(ColourByDistance, NoTwoCloseRowsShareAColour) {
 class ProbedDiagonalTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    x_ = RandomPoints(2000, 5);
+    x_ = RandomPoints(2000, 2, 5);
     Eigen::MatrixXd y(2000, 1);
     for (int i = 0; i < 2000; ++i) y(i, 0) = std::sin(6.0 * x_(i, 0)) * std::cos(4.0 * x_(i, 1));
     LikelihoodOptions options;

@@ -15,20 +15,14 @@
 #include "levgp/linalg/dense_cholesky.h"
 #include "levgp/linalg/factorization.h"
 #include "support/kernel_lower.h"
+#include "support/random_points.h"
 
 namespace levgp {
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-Eigen::MatrixXd RandomPoints(int n, int d, unsigned seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> uniform(0.0, 1.0);
-  Eigen::MatrixXd points(n, d);
-  for (int i = 0; i < n; ++i)
-    for (int k = 0; k < d; ++k) points(i, k) = uniform(rng);
-  return points;
-}
+using testing_support::RandomPoints;
 
 // Support radius giving about `neighbours` points per ball on the unit square or cube.
 double RadiusFor(int n, int d, double neighbours) {

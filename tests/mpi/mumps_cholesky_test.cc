@@ -14,19 +14,14 @@
 #include "levgp/linalg/cholmod_cholesky.h"
 #include "levgp/linalg/mpi_session.h"
 #include "support/kernel_lower.h"
+#include "support/random_points.h"
 
 namespace levgp {
 namespace {
 
 int g_ranks = 1;
 
-Eigen::MatrixXd RandomPoints(int n, unsigned seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> uniform(0.0, 1.0);
-  Eigen::MatrixXd points(n, 2);
-  for (int i = 0; i < n; ++i) points.row(i) << uniform(rng), uniform(rng);
-  return points;
-}
+using testing_support::RandomPoints;
 
 // A smooth field with every seventh reading replaced by an outlier.
 Eigen::MatrixXd Field(const Eigen::MatrixXd& x, unsigned seed) {
@@ -54,7 +49,7 @@ TEST(MumpsCholeskyTest, RunsOnTwoRanks) {
 }
 
 TEST(MumpsCholeskyTest, MatchesCholmodAndKeepsTheAnalysis) {
-  const Eigen::MatrixXd points = RandomPoints(400, 3);
+  const Eigen::MatrixXd points = RandomPoints(400, 2, 3);
   Kernel kernel = Kernel::Wendland(1.0, 0.12, 0.05);
   const SparseMatrix lower = KernelLower(points, kernel);
   MumpsCholesky mumps;
@@ -89,7 +84,7 @@ TEST(MumpsCholeskyTest, MatchesCholmodAndKeepsTheAnalysis) {
 }
 
 TEST(MumpsCholeskyTest, NotPositiveDefiniteIsAClearError) {
-  const Eigen::MatrixXd points = RandomPoints(200, 4);
+  const Eigen::MatrixXd points = RandomPoints(200, 2, 4);
   SparseMatrix lower = KernelLower(points, Kernel::Wendland(1.0, 0.15, 0.05));
   for (int j = 0; j < 200; j += 50) lower.coeffRef(j, j) = -1.0;
   MumpsCholesky mumps;
@@ -113,7 +108,7 @@ struct Evaluated {
 };
 
 Evaluated Evaluate(SolverType solver, GradientMethod gradient, Modulation modulation) {
-  const Eigen::MatrixXd x = RandomPoints(500, 7);
+  const Eigen::MatrixXd x = RandomPoints(500, 2, 7);
   const Eigen::MatrixXd y = Field(x, 8);
   LikelihoodOptions options;
   options.solver = solver;
@@ -162,7 +157,7 @@ INSTANTIATE_TEST_SUITE_P(
 // and the standard error it reports is the spread it shows: E z^2 = 1 for
 // z = (mean - exact) / (stderr / sqrt(evaluations)), pooled over the 500 entries.
 TEST(MumpsLikelihoodTest, StochasticGradientIsUnbiasedWithTheStandardErrorItReports) {
-  const Eigen::MatrixXd x = RandomPoints(500, 7);
+  const Eigen::MatrixXd x = RandomPoints(500, 2, 7);
   const Eigen::MatrixXd y = Field(x, 8);
   Eigen::VectorXd leverage(x.rows());
   for (int i = 0; i < x.rows(); ++i) leverage[i] = i % 7 == 3 ? 0.2 : 0.9 + 0.1 * std::sin(i);
@@ -199,7 +194,7 @@ TEST(MumpsLikelihoodTest, StochasticGradientIsUnbiasedWithTheStandardErrorItRepo
 // Above probed_diagonal_above, diag(K^-1) on MUMPS comes from probes three support radii apart:
 // within 1e-3 of CHOLMOD's exact one here (about 20 neighbours per sample).
 TEST(MumpsLikelihoodTest, ProbedInverseDiagonalIsCloseToTheExactOne) {
-  const Eigen::MatrixXd x = RandomPoints(1500, 17);
+  const Eigen::MatrixXd x = RandomPoints(1500, 2, 17);
   const Eigen::MatrixXd y = Field(x, 18);
   const Eigen::VectorXd leverage = Eigen::VectorXd::Constant(x.rows(), 0.95);
   Eigen::VectorXd diagonals[2];
@@ -223,7 +218,7 @@ TEST(MumpsLikelihoodTest, ProbedInverseDiagonalIsCloseToTheExactOne) {
 
 // Below mumps_min_samples a kMumps likelihood factorises with CHOLMOD in this process, and says so.
 TEST(MumpsLikelihoodTest, SmallProblemsFallBackToCholmod) {
-  const Eigen::MatrixXd x = RandomPoints(300, 19);
+  const Eigen::MatrixXd x = RandomPoints(300, 2, 19);
   LikelihoodOptions options;
   options.solver = SolverType::kMumps;
   ASSERT_GT(options.mumps_min_samples, 300);
@@ -241,7 +236,7 @@ TEST(MumpsLikelihoodTest, SmallProblemsFallBackToCholmod) {
 }
 
 TEST(MumpsLikelihoodTest, AutoNeverPicksMumps) {
-  const Eigen::MatrixXd x = RandomPoints(2000, 9);
+  const Eigen::MatrixXd x = RandomPoints(2000, 2, 9);
   LikelihoodOptions options;  // kAuto
   MarginalLikelihood likelihood(x, Field(x, 10), Kernel::Wendland(1.0, 0.03, 0.05),
                                 Modulation::kSmooth, options);
@@ -249,7 +244,7 @@ TEST(MumpsLikelihoodTest, AutoNeverPicksMumps) {
 }
 
 TEST(MumpsLikelihoodTest, NonCompactKernelIsRefused) {
-  const Eigen::MatrixXd x = RandomPoints(50, 12);
+  const Eigen::MatrixXd x = RandomPoints(50, 2, 12);
   LikelihoodOptions options;
   options.solver = SolverType::kMumps;
   MarginalLikelihood likelihood(x, Field(x, 13), Kernel::SquaredExponential(1.0, 0.1, 0.05),
