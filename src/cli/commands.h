@@ -80,7 +80,8 @@ struct LoadedData {
 /// returns false; the exit code is then kExitUsage.
 bool LoadData(const DataArgs& args, LoadedData* data);
 
-/// Sets the full-scale approximation's options from --inducing and --taper-neighbours.
+/// Sets the solvers' options from --inducing and --taper-neighbours (the full-scale approximation)
+/// and --mumps-min-samples.
 void ApplySolverFlags(const DataArgs& args, LikelihoodOptions* options);
 
 /// Applies a --hyper spec ("g2=1,l2=0.04,w2=0.01"; Wendland:

@@ -310,7 +310,8 @@ Eigen::VectorXd MarginalLikelihood::InverseDiagonal() const {
   probing.seed = options_.seed;
   Eigen::VectorXd diagonal = ProbedInverseDiagonal(*factorization_, *probe_colouring_, probing,
                                                    [this] { return StopRequested(); });
-  if (diagonal.size() != n) return Eigen::VectorXd::Constant(n, std::numeric_limits<double>::quiet_NaN());
+  if (diagonal.size() != n)  // stopped between probe blocks
+    return Eigen::VectorXd::Constant(n, std::numeric_limits<double>::quiet_NaN());
   // (K^-1)_ii >= 1 / K_ii (the Schur complement of K_ii is at most K_ii): a floor for the estimate.
   for (int i = 0; i < n; ++i) diagonal[i] = std::max(diagonal[i], 1.0 / sparse_K_.coeff(i, i));
   return diagonal;

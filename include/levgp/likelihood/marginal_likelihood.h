@@ -217,8 +217,9 @@ LEVGP_EXPORT double PhysicalMemoryBytes();
 /// tree), times 4 copies (base, K, inverse subset, CHOLMOD's input) of 12 bytes, plus the factor's
 /// fill estimated as nnz(K) times a fill factor of 3 + log2(n) (nested dissection on 2-D-like
 /// patterns; from 3-D on the larger of that and 6 (n / neighbours)^((d-2)/d), fitted to 3-D and
-/// 4-D factors), plus the dense per-sample arrays and 20 MiB for the program itself. LeveragedGP::Fit asks it at the widest support a hyperparameter
-/// fit may reach. *storage (optional) receives the storage used.
+/// 4-D factors), plus the dense per-sample arrays and 20 MiB for the program itself.
+/// LeveragedGP::Fit asks it at the widest support a hyperparameter fit may reach. *storage
+/// (optional) receives the storage used.
 LEVGP_EXPORT double EstimateMemoryBytes(const Eigen::MatrixXd& inputs, int num_outputs,
                                         const Kernel& kernel, const LikelihoodOptions& options,
                                         KernelMatrix::Storage* storage = nullptr);
