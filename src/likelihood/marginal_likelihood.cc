@@ -301,10 +301,10 @@ Eigen::VectorXd MarginalLikelihood::InverseDiagonal() const {
   if (!uses_mumps_ || n <= options_.probed_diagonal_above) return factorization_->InverseDiagonal();
   // The colouring depends on the points and the support only: one per radius the fit visits.
   const double distance = options_.probe_distance * kernel().support_radius();
-  if (!probe_colouring_ || probe_colouring_radius_ != distance) {
+  if (!probe_colouring_ || probe_colouring_distance_ != distance) {
     probe_colouring_ = std::make_unique<DistanceColouring>(
         ColourByDistance(ScaledInputs(matrix_.inputs(), kernel()), distance, options_.threads));
-    probe_colouring_radius_ = distance;
+    probe_colouring_distance_ = distance;
   }
   ProbingOptions probing;
   probing.seed = options_.seed;

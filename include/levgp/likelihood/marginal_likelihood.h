@@ -188,9 +188,10 @@ class LEVGP_EXPORT MarginalLikelihood {
   bool analyzed_ = false;
   bool uses_mumps_ = false;  ///< factorization_ is a MumpsCholesky (SolverType::kMumps).
   SparseMatrix sparse_K_;
-  /// Colour classes of the probed diagonal, and the support radius they were built for.
+  /// Colour classes of the probed diagonal, and the distance (probe_distance support radii) they
+  /// were built for.
   mutable std::unique_ptr<DistanceColouring> probe_colouring_;
-  mutable double probe_colouring_radius_ = 0.0;
+  mutable double probe_colouring_distance_ = 0.0;
   Eigen::MatrixXd alpha_;
   Eigen::VectorXd factorized_leverage_;  ///< Leverage of the current factorisation (empty: none).
   double factorized_jitter_ = 0.0;
