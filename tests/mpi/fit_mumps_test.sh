@@ -7,10 +7,14 @@ mpirun="$1"
 cli="$2"
 work="$(mktemp -d "${TMPDIR:-/tmp}/levgp-mpi-fit.XXXXXX")"
 trap 'rm -rf "$work"' EXIT
-# A smooth 2-D field with every tenth reading replaced by an outlier.
-awk 'BEGIN { srand(3); print "x1,x2,y"
-  for (i = 0; i < 400; i++) { x = rand(); z = rand(); y = sin(6 * x) * cos(4 * z) + 0.05 * (rand() - 0.5)
-    if (i % 10 == 3) y = 3 + rand(); printf "%.17g,%.17g,%.17g\n", x, z, y } }' > "$work/field.csv"
+# A smooth 2-D field with every tenth reading replaced by an outlier: field SEED N DIGITS.
+field() {
+  awk -v seed="$1" -v n="$2" -v digits="$3" 'BEGIN { srand(seed); print "x1,x2,y"
+    f = "%." digits "g,%." digits "g,%." digits "g\n"
+    for (i = 0; i < n; i++) { x = rand(); z = rand(); y = sin(6 * x) * cos(4 * z) + 0.05 * (rand() - 0.5)
+      if (i % 10 == 3) y = 3 + rand(); printf f, x, z, y } }'
+}
+field 3 400 17 > "$work/field.csv"
 # Fixed hyperparameters: the leverage search alone. (With --fit-hyper the robust start's many small
 # factorisations take about 30 s on two ranks at n = 600, all latency; docs/scale_out.md.)
 flags=(--data "$work/field.csv" --inputs x1,x2 --outputs y --hyper g2=1,radius=0.15,w2=0.01 --seed 5)
@@ -59,9 +63,7 @@ PY
 # passes on. (A SIGTERM to mpirun itself reaches every rank, but mpirun then kills the job after a
 # grace period of about 2 s whatever the ranks do, and exits 1: docs/scale_out.md. The workers
 # ignore the signal so that rank 0 is never left inside a MUMPS step with its peer gone.)
-awk 'BEGIN { srand(4); print "x1,x2,y"
-  for (i = 0; i < 30000; i++) { x = rand(); z = rand(); y = sin(6 * x) * cos(4 * z) + 0.05 * (rand() - 0.5)
-    if (i % 10 == 3) y = 3 + rand(); printf "%.9g,%.9g,%.9g\n", x, z, y } }' > "$work/large.csv"
+field 4 30000 9 > "$work/large.csv"
 "$mpirun" --allow-run-as-root --oversubscribe -np 2 \
   "$cli" fit --data "$work/large.csv" --inputs x1,x2 --outputs y --hyper g2=1,radius=0.017,w2=0.01 \
   --solver mumps --model "$work/large.json" 2> "$work/large.err" &
