@@ -139,6 +139,41 @@ BENCHMARK(BM_RoundPieces)
     ->UseRealTime()
     ->Iterations(1);
 
+// One probe solve of `width` columns on MUMPS at n samples (50 neighbours): how the solve's cost
+// grows with the block width. args: n, width.
+void BM_ProbeSolveWidth(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  const int width = static_cast<int>(state.range(1));
+  std::mt19937 rng(1);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  Eigen::MatrixXd x(n, 2), y(n, 1);
+  for (int i = 0; i < n; ++i) {
+    x.row(i) << uniform(rng), uniform(rng);
+    y(i, 0) = std::sin(6.0 * x(i, 0)) * std::cos(4.0 * x(i, 1));
+  }
+  levgp::LikelihoodOptions options;
+  options.solver = levgp::SolverType::kMumps;
+  options.mumps_min_samples = 0;
+  const double radius = std::sqrt(50.0 / (kPi * n));
+  levgp::MarginalLikelihood likelihood(x, y, levgp::Kernel::Wendland(1.0, radius, 0.05),
+                                       levgp::Modulation::kSmooth, options);
+  levgp::LikelihoodEvaluation evaluation;
+  std::string error;
+  if (!likelihood.Evaluate(Eigen::VectorXd::Constant(n, 0.9), false, false, &evaluation, &error)) {
+    state.SkipWithError(error.c_str());
+    return;
+  }
+  const Eigen::MatrixXd probes = Eigen::MatrixXd::Ones(n, width);
+  for (auto _ : state) benchmark::DoNotOptimize(likelihood.factorization().Solve(probes).sum());
+  state.counters["per_column_ms"] = benchmark::Counter(
+      width * 1e-3, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+}
+BENCHMARK(BM_ProbeSolveWidth)
+    ->ArgsProduct({{100000, 1000000}, {32, 64, 128, 192}})
+    ->Unit(benchmark::kSecond)
+    ->UseRealTime()
+    ->Iterations(2);
+
 }  // namespace
 
 int main(int argc, char** argv) {

@@ -45,6 +45,8 @@ struct DataArgs {
   double taper_neighbours = FullScaleOptions().taper_neighbours;
   /// --mumps-min-samples: below it --solver mumps factorises with CHOLMOD on rank 0.
   int mumps_min_samples = LikelihoodOptions().mumps_min_samples;
+  /// --probe-distance: support radii between samples of one probe colour (MUMPS's diag(K^-1)).
+  double probe_distance = LikelihoodOptions().probe_distance;
   /// One length scale per input dimension (hyperparameters scale1..scaleD in --hyper).
   bool ard = false;
   /// --max-memory: "2G", "512M", "1.5GiB", "unlimited"; empty: the library default.

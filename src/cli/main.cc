@@ -53,6 +53,12 @@ void AddDataFlags(CLI::App* command, DataArgs* data, bool hyper_required) {
                       "per-step latency outweighs small problems); 0: always MUMPS")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
+  command->add_option("--probe-distance", data->probe_distance,
+                      "--solver mumps above 20000 samples: diag(K^-1) by probing; samples closer "
+                      "than this many support radii never share a probe (larger: more accurate, "
+                      "more probe solves)")
+      ->check(CLI::Range(0.5, 100.0))
+      ->capture_default_str();
   command->add_option("--inducing", data->inducing,
                       "Full-scale approximation: inducing points of its low-rank part")
       ->check(CLI::Range(1, 100000))

@@ -410,9 +410,11 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
       if (!accepted && cancelled()) return true;
       if (!accepted) {
         // The best predicted flip does not lower F (possible only with the local variance of the
-        // sparse path, or by rounding): stop here rather than cycle. Re-evaluate so the
-        // factorisation matches g.
-        return objective(g, &F, &lml);
+        // sparse path, or by rounding): stop here rather than cycle. F and lml are still g's; the
+        // factorisation is the trial's, but every caller refactorises at g before using it (the
+        // next stage's kernel, a ball sweep, the final evaluation), which at 10^6 samples saves a
+        // factorisation per stage.
+        return true;
       }
       g = trial;
       F = F_trial;

@@ -85,4 +85,46 @@ grep -q "interrupted: no model or report written" "$work/large.err" ||
 [ "$status" -eq 130 ] || { echo "expected mpirun to pass on rank 0's exit 130"; cat "$work/large.err"; exit 1; }
 [ ! -e "$work/large.json" ] || { echo "a cancelled fit left its model"; exit 1; }
 if ls "$work" | grep -q '\.tmp'; then echo "temporary files left:"; ls "$work"; exit 1; fi
+
+# A checkpoint written under mpirun resumes under mpirun: rank 0 is killed (SIGKILL, so nothing can
+# tidy up and mpirun ends the job) inside the flip search after a checkpoint of a later noise stage;
+# the resumed fit ends with the leverages of the uninterrupted one, every one.
+field 5 5000 17 > "$work/resume.csv"
+rflags=(--data "$work/resume.csv" --inputs x1,x2 --outputs y --hyper g2=1,radius=0.04,w2=0.01
+  --solver mumps --mumps-min-samples 0 --quiet)
+"$mpirun" --allow-run-as-root --oversubscribe -np 2 \
+  "$cli" fit "${rflags[@]}" --model "$work/whole.json"
+"$mpirun" --allow-run-as-root --oversubscribe -np 2 \
+  "$cli" fit "${rflags[@]}" --model "$work/cut.json" --checkpoint "$work/ck.json" \
+  --checkpoint-interval 0 2> "$work/cut.err" &
+pid=$!
+for _ in $(seq 1 3000); do
+  grep -qE '"search_stage": *[2-9]' "$work/ck.json" 2>/dev/null && break
+  kill -0 "$pid" 2>/dev/null || break
+  sleep 0.02
+done
+rank0=""
+for child in $(pgrep -P "$pid"); do
+  if tr '\0' '\n' < "/proc/$child/environ" 2>/dev/null | grep -qx "OMPI_COMM_WORLD_RANK=0"; then rank0=$child; fi
+done
+[ -n "$rank0" ] || { echo "the fit ended before a checkpoint of stage 2 was seen"; cat "$work/cut.err"; exit 1; }
+kill -KILL "$rank0"
+wait "$pid" && { echo "mpirun reported success for a killed rank 0"; exit 1; }
+[ ! -e "$work/cut.json" ] || { echo "the killed fit left its model"; exit 1; }
+cp "$work/ck.json" "$work/ck_at_kill.json"
+"$mpirun" --allow-run-as-root --oversubscribe -np 2 \
+  "$cli" fit "${rflags[@]}" --model "$work/resumed.json" --resume "$work/ck.json"
+python3 - "$work/whole.json" "$work/resumed.json" "$work/ck_at_kill.json" <<'PY'
+import json, sys
+whole, resumed, checkpoint = (json.load(open(p)) for p in sys.argv[1:])
+a, b = whole["training"]["leverage"], resumed["training"]["leverage"]
+stage = checkpoint["search_stage"]
+differ = sum(1 for x, y in zip(a, b) if x != y)
+print(f"killed after a checkpoint of stage {stage}; resumed leverages differing: {differ} of {len(a)}")
+assert len(a) == len(b) == 5000
+assert stage >= 2
+assert sum(1 for x in a if x < 0.5) > 0
+assert differ == 0
+assert whole["kernel"] == resumed["kernel"], (whole["kernel"], resumed["kernel"])
+PY
 echo "ok"

@@ -64,10 +64,13 @@ struct LEVGP_EXPORT LikelihoodOptions {
   /// against a few seconds with CHOLMOD; the robust start's subsample fits are that small. 0: MUMPS
   /// at every size.
   int mumps_min_samples = 20000;
-  /// In support radii. K^-1 of a Wendland K decays fast: the largest relative error of a
-  /// diagonal entry on 2,000 samples with 40 neighbours was 9e-2 at 1 radius, 4e-3 at 2, 7e-6 at
-  /// 4 (tests/likelihood/probed_diagonal_test.cc); colours grow as the square of the distance.
-  double probe_distance = 3.0;
+  /// In support radii. K^-1 of a Wendland K decays fast; the largest relative error of a
+  /// diagonal entry (5,000 2-D samples, 30 neighbours, w2 / g2 = 0.0025; 1e-4 in brackets) was
+  /// 8.7e-3 (1.1e-2) at 2 radii with 69 probes, 2.5e-3 (4.7e-3) at 2.5 with 101, 3.0e-4 (5.2e-4)
+  /// at 3 with 133; the probes, and their solves, grow as the square of the distance. At 10^5
+  /// samples the binary fit's leverages equal CHOLMOD's exact fit's at 2.5 and 3; at 2 one of
+  /// 100,000 differs (docs/scale_out.md).
+  double probe_distance = 2.5;
   /// OpenMP threads for assembly and gradient loops; 0 = the OpenMP default. Results are
   /// bit-identical for a fixed thread count (static schedules, per-thread partial sums added in
   /// thread order) and agree to rounding across thread counts.

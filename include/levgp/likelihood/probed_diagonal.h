@@ -32,9 +32,9 @@ struct LEVGP_EXPORT DistanceColouring {
 };
 
 /// A greedy colouring of the rows of `points` (n x d, Euclidean) in which two rows closer than
-/// `distance` never share a colour. Deterministic (rows in index order); k-d tree radius searches
-/// in batches, O(n (log n + ball)): 65 s at 10^6 samples with 450 rows per ball, once per radius.
-/// About 230 colours in 2-D at a ball of 430 rows, whatever n.
+/// `distance` never share a colour. Deterministic: rows are coloured in the Z-order of their
+/// coordinates (fewer colours than in a random row order), with k-d tree radius searches in
+/// batches, O(n (log n + ball)), once per radius.
 LEVGP_EXPORT DistanceColouring ColourByDistance(const Eigen::MatrixXd& points, double distance,
                                                 int threads = 0);
 
