@@ -15,7 +15,8 @@ namespace {
 // Rows in the order of their Morton (Z-order) codes over the bounding box. Greedy colouring in a
 // spatially coherent order needs fewer colours than in the rows' own order, which for a user's
 // file is often random: on 10^5 uniform 2-D points at 3 support radii (30 neighbours), 135
-// colours instead of 154. Ties keep the rows' order, so the result is deterministic.
+// colours instead of 153 (scripts/probe_accuracy.py). Ties keep the rows' order, so the result
+// is deterministic.
 std::vector<int> ZOrder(const Eigen::MatrixXd& points) {
   const int n = static_cast<int>(points.rows());
   const int d = static_cast<int>(points.cols());

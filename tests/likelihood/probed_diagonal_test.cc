@@ -41,7 +41,7 @@ TEST(ColourByDistance, NoTwoCloseRowsShareAColour) {
 
 // The rows are coloured in the Z-order of their coordinates, not in the file's order: a shuffled
 // file gets the same colour per point, and a spatially coherent order needs fewer colours than
-// the file's random one (greedy in index order needed 154 where Z-order needs 135 on 10^5 points).
+// the file's random one (greedy in index order needed 153 where Z-order needs 135 on 10^5 points).
 TEST(ColourByDistance, ColoursFollowThePointsNotTheRowOrder) {
   const Eigen::MatrixXd x = RandomPoints(4000, 2, 8);
   const double distance = 0.08;
