@@ -191,8 +191,8 @@ TEST(MumpsLikelihoodTest, StochasticGradientIsUnbiasedWithTheStandardErrorItRepo
   EXPECT_GT(shifted.square().mean(), 1.7);
 }
 
-// Above probed_diagonal_above, diag(K^-1) on MUMPS comes from probes three support radii apart:
-// within 1e-3 of CHOLMOD's exact one here (about 20 neighbours per sample).
+// Above probed_diagonal_above, diag(K^-1) on MUMPS comes from probes probe_distance (2.5) support
+// radii apart: within 1e-3 of CHOLMOD's exact one here (about 20 neighbours per sample).
 TEST(MumpsLikelihoodTest, ProbedInverseDiagonalIsCloseToTheExactOne) {
   const Eigen::MatrixXd x = RandomPoints(1500, 2, 17);
   const Eigen::MatrixXd y = Field(x, 18);
