@@ -18,18 +18,27 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
+// n uniform points of the unit square with a smooth field; every tenth sample 3 higher when
+// `spikes` (the same draws with and without them).
+void SmoothField(int n, bool spikes, Eigen::MatrixXd* x, Eigen::MatrixXd* y) {
+  std::mt19937 rng(1);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  x->resize(n, 2);
+  y->resize(n, 1);
+  for (int i = 0; i < n; ++i) {
+    x->row(i) << uniform(rng), uniform(rng);
+    (*y)(i, 0) = std::sin(6.0 * (*x)(i, 0)) * std::cos(4.0 * (*x)(i, 1)) +
+                 (spikes && i % 10 == 3 ? 3.0 : 0.0);
+  }
+}
+
 // args: solver (0 CHOLMOD, 1 MUMPS), n, gradient (0 exact, 1 stochastic with 16 probes).
 void BM_ObjectiveAndLeverageGradient(benchmark::State& state) {
   const bool mumps = state.range(0) == 1;
   const int n = static_cast<int>(state.range(1));
   const bool stochastic = state.range(2) == 1;
-  std::mt19937 rng(1);
-  std::uniform_real_distribution<double> uniform(0.0, 1.0);
-  Eigen::MatrixXd x(n, 2), y(n, 1);
-  for (int i = 0; i < n; ++i) {
-    x.row(i) << uniform(rng), uniform(rng);
-    y(i, 0) = std::sin(6.0 * x(i, 0)) * std::cos(4.0 * x(i, 1)) + (i % 10 == 3 ? 3.0 : 0.0);
-  }
+  Eigen::MatrixXd x, y;
+  SmoothField(n, true, &x, &y);
   levgp::LikelihoodOptions options;
   options.solver = mumps ? levgp::SolverType::kMumps : levgp::SolverType::kCholmod;
   options.gradient = stochastic ? levgp::GradientMethod::kStochastic : levgp::GradientMethod::kExact;
@@ -67,19 +76,15 @@ BENCHMARK(BM_ObjectiveAndLeverageGradient)
 
 // The pieces of one robust-fit round at scale, each timed on its own (seconds, as counters):
 // analysis (METIS and symbolic, once per pattern) with the first factorisation, a
-// refactorisation at new leverages, a 64-column probe solve, diag(K^-1) by probing at 3 support
-// radii (MUMPS; CHOLMOD's exact one), and the probes' colouring (once per support radius).
+// refactorisation at new leverages, a 64-column probe solve, diag(K^-1) (MUMPS: probed at
+// LikelihoodOptions::probe_distance; CHOLMOD: exact), and the probes' colouring (once per
+// support radius).
 // args: solver (0 CHOLMOD, 1 MUMPS), n. One iteration: at 10^6 the setup alone takes minutes.
 void BM_RoundPieces(benchmark::State& state) {
   const bool mumps = state.range(0) == 1;
   const int n = static_cast<int>(state.range(1));
-  std::mt19937 rng(1);
-  std::uniform_real_distribution<double> uniform(0.0, 1.0);
-  Eigen::MatrixXd x(n, 2), y(n, 1);
-  for (int i = 0; i < n; ++i) {
-    x.row(i) << uniform(rng), uniform(rng);
-    y(i, 0) = std::sin(6.0 * x(i, 0)) * std::cos(4.0 * x(i, 1));
-  }
+  Eigen::MatrixXd x, y;
+  SmoothField(n, false, &x, &y);
   levgp::LikelihoodOptions options;
   options.solver = mumps ? levgp::SolverType::kMumps : levgp::SolverType::kCholmod;
   options.probed_diagonal_above = 0;  // probing on MUMPS at every n; CHOLMOD stays exact
@@ -144,13 +149,8 @@ BENCHMARK(BM_RoundPieces)
 void BM_ProbeSolveWidth(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
   const int width = static_cast<int>(state.range(1));
-  std::mt19937 rng(1);
-  std::uniform_real_distribution<double> uniform(0.0, 1.0);
-  Eigen::MatrixXd x(n, 2), y(n, 1);
-  for (int i = 0; i < n; ++i) {
-    x.row(i) << uniform(rng), uniform(rng);
-    y(i, 0) = std::sin(6.0 * x(i, 0)) * std::cos(4.0 * x(i, 1));
-  }
+  Eigen::MatrixXd x, y;
+  SmoothField(n, false, &x, &y);
   levgp::LikelihoodOptions options;
   options.solver = levgp::SolverType::kMumps;
   options.mumps_min_samples = 0;
@@ -165,8 +165,9 @@ void BM_ProbeSolveWidth(benchmark::State& state) {
   }
   const Eigen::MatrixXd probes = Eigen::MatrixXd::Ones(n, width);
   for (auto _ : state) benchmark::DoNotOptimize(likelihood.factorization().Solve(probes).sum());
-  state.counters["per_column_ms"] = benchmark::Counter(
-      width * 1e-3, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+  // Seconds per column (Google Benchmark prints an inverted rate with an "s").
+  state.counters["per_column_s"] = benchmark::Counter(
+      width, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
 }
 BENCHMARK(BM_ProbeSolveWidth)
     ->ArgsProduct({{100000, 1000000}, {32, 64, 128, 192}})
