@@ -14,6 +14,16 @@ field() {
     for (i = 0; i < n; i++) { x = rand(); z = rand(); y = sin(6 * x) * cos(4 * z) + 0.05 * (rand() - 0.5)
       if (i % 10 == 3) y = 3 + rand(); printf f, x, z, y } }'
 }
+# The pid of rank 0 among mpirun's children (Open MPI puts the rank in each one's environment);
+# empty when there is none (the job has ended).
+rank0_of() {
+  local child
+  for child in $(pgrep -P "$1"); do
+    if tr '\0' '\n' < "/proc/$child/environ" 2>/dev/null | grep -qx "OMPI_COMM_WORLD_RANK=0"; then
+      echo "$child"
+    fi
+  done
+}
 field 3 400 17 > "$work/field.csv"
 # Fixed hyperparameters: the leverage search alone. (With --fit-hyper the robust start's many small
 # factorisations take about 30 s on two ranks at n = 600, all latency; docs/scale_out.md.)
@@ -70,10 +80,7 @@ field 4 30000 9 > "$work/large.csv"
 pid=$!
 for _ in $(seq 1 1200); do grep -q "stage 0 round" "$work/large.err" 2>/dev/null && break; sleep 0.1; done
 grep -q "stage 0 round" "$work/large.err" || { echo "the large fit never reached its flip search"; cat "$work/large.err"; exit 1; }
-rank0=""
-for child in $(pgrep -P "$pid"); do
-  if tr '\0' '\n' < "/proc/$child/environ" 2>/dev/null | grep -qx "OMPI_COMM_WORLD_RANK=0"; then rank0=$child; fi
-done
+rank0="$(rank0_of "$pid")"
 [ -n "$rank0" ] || { echo "rank 0 not found among mpirun's children: $(pgrep -P "$pid" | tr '\n' ' ')"; exit 1; }
 start=$(date +%s%N)
 kill -TERM "$rank0"
@@ -103,10 +110,7 @@ for _ in $(seq 1 3000); do
   kill -0 "$pid" 2>/dev/null || break
   sleep 0.02
 done
-rank0=""
-for child in $(pgrep -P "$pid"); do
-  if tr '\0' '\n' < "/proc/$child/environ" 2>/dev/null | grep -qx "OMPI_COMM_WORLD_RANK=0"; then rank0=$child; fi
-done
+rank0="$(rank0_of "$pid")"
 [ -n "$rank0" ] || { echo "the fit ended before a checkpoint of stage 2 was seen"; cat "$work/cut.err"; exit 1; }
 kill -KILL "$rank0"
 wait "$pid" && { echo "mpirun reported success for a killed rank 0"; exit 1; }
