@@ -12,6 +12,7 @@
 
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/likelihood/probed_diagonal.h"
 #include "levgp/linalg/mpi_session.h"
 
 namespace {
@@ -171,6 +172,48 @@ void BM_ProbeSolveWidth(benchmark::State& state) {
 }
 BENCHMARK(BM_ProbeSolveWidth)
     ->ArgsProduct({{100000, 1000000}, {32, 64, 128, 192}})
+    ->Unit(benchmark::kSecond)
+    ->UseRealTime()
+    ->Iterations(2);
+
+// diag(K^-1) by probing on MUMPS at n samples (50 neighbours, probe_distance's default), two
+// ways with the same colours and signs: the probe blocks through rank 0 (the default of
+// Factorization::ProbeDiagonal: rank 0 builds each n x 64 block and receives its solution) and
+// distributed (MumpsCholesky's own: each rank its rows). args: n, path (0 rank 0, 1 distributed).
+void BM_ProbedDiagonalPath(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  const bool distributed = state.range(1) == 1;
+  Eigen::MatrixXd x, y;
+  SmoothField(n, false, &x, &y);
+  levgp::LikelihoodOptions options;
+  options.solver = levgp::SolverType::kMumps;
+  options.mumps_min_samples = 0;
+  const double radius = std::sqrt(50.0 / (kPi * n));
+  levgp::MarginalLikelihood likelihood(x, y, levgp::Kernel::Wendland(1.0, radius, 0.05),
+                                       levgp::Modulation::kSmooth, options);
+  levgp::LikelihoodEvaluation evaluation;
+  std::string error;
+  if (!likelihood.Evaluate(Eigen::VectorXd::Constant(n, 0.9), false, false, &evaluation, &error)) {
+    state.SkipWithError(error.c_str());
+    return;
+  }
+  const levgp::DistanceColouring colouring =
+      levgp::ColourByDistance(x, options.probe_distance * radius);
+  std::mt19937_64 rng(1);
+  Eigen::VectorXd sign(n);
+  for (int i = 0; i < n; ++i) sign[i] = (rng() >> 63) != 0 ? 1.0 : -1.0;
+  const levgp::Factorization& factorization = likelihood.factorization();
+  for (auto _ : state) {
+    const Eigen::VectorXd diagonal =
+        distributed ? factorization.ProbeDiagonal(colouring.colour, colouring.colours, sign, 64, {})
+                    : factorization.Factorization::ProbeDiagonal(colouring.colour,
+                                                                 colouring.colours, sign, 64, {});
+    benchmark::DoNotOptimize(diagonal.sum());
+  }
+  state.counters["colours"] = colouring.colours;
+}
+BENCHMARK(BM_ProbedDiagonalPath)
+    ->ArgsProduct({{100000, 1000000}, {0, 1}})
     ->Unit(benchmark::kSecond)
     ->UseRealTime()
     ->Iterations(2);

@@ -86,22 +86,8 @@ Eigen::VectorXd ProbedInverseDiagonal(const Factorization& factorization,
   std::mt19937_64 rng(options.seed);
   Eigen::VectorXd sign(n);
   for (int i = 0; i < n; ++i) sign[i] = (rng() >> 63) != 0 ? 1.0 : -1.0;
-  Eigen::VectorXd diagonal(n);
-  for (int first = 0; first < colouring.colours; first += options.block) {
-    if (should_stop && should_stop()) return Eigen::VectorXd();
-    const int width = std::min(options.block, colouring.colours - first);
-    Eigen::MatrixXd probes = Eigen::MatrixXd::Zero(n, width);
-    for (int i = 0; i < n; ++i) {
-      const int c = colouring.colour[i] - first;
-      if (c >= 0 && c < width) probes(i, c) = sign[i];
-    }
-    const Eigen::MatrixXd solved = factorization.Solve(probes);
-    for (int i = 0; i < n; ++i) {
-      const int c = colouring.colour[i] - first;
-      if (c >= 0 && c < width) diagonal[i] = sign[i] * solved(i, c);
-    }
-  }
-  return diagonal;
+  return factorization.ProbeDiagonal(colouring.colour, colouring.colours, sign, options.block,
+                                     should_stop);
 }
 
 }  // namespace levgp

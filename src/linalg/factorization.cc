@@ -1,5 +1,6 @@
 #include "levgp/linalg/factorization.h"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
@@ -59,6 +60,28 @@ std::unique_ptr<Factorization> Factorization::Create(SolverType type) {
 }
 
 bool Factorization::StopRequested() const { return internal::AsksToStop(should_stop_); }
+
+Eigen::VectorXd Factorization::ProbeDiagonal(const std::vector<int>& colour, int colours,
+                                             const Eigen::VectorXd& sign, int block,
+                                             const std::function<bool()>& should_stop) const {
+  const int n = static_cast<int>(colour.size());
+  Eigen::VectorXd diagonal(n);
+  for (int first = 0; first < colours; first += block) {
+    if (should_stop && should_stop()) return Eigen::VectorXd();
+    const int width = std::min(block, colours - first);
+    Eigen::MatrixXd probes = Eigen::MatrixXd::Zero(n, width);
+    for (int i = 0; i < n; ++i) {
+      const int c = colour[i] - first;
+      if (c >= 0 && c < width) probes(i, c) = sign[i];
+    }
+    const Eigen::MatrixXd solved = Solve(probes);
+    for (int i = 0; i < n; ++i) {
+      const int c = colour[i] - first;
+      if (c >= 0 && c < width) diagonal[i] = sign[i] * solved(i, c);
+    }
+  }
+  return diagonal;
+}
 
 bool RetryWithJitter(double mean_diagonal,
                      const std::function<bool(double added, std::string* error)>& factorize,

@@ -38,7 +38,17 @@ constexpr MUMPS_INT kJobAnalyse = 1;
 constexpr MUMPS_INT kJobFactorize = 2;
 constexpr MUMPS_INT kJobSolve = 3;
 
-enum Step : int { kCreate = 1, kDestroy, kAnalyse, kFactorize, kSolve, kInverse, kStop };
+enum Step : int {
+  kCreate = 1,
+  kDestroy,
+  kAnalyse,
+  kFactorize,
+  kSolve,
+  kInverse,
+  kProbeSetup,
+  kProbeBlock,
+  kStop
+};
 
 // The process-wide MPI state: levgp's own communicator, so that its broadcasts never match a
 // collective call of the user's program on MPI_COMM_WORLD.
@@ -148,6 +158,21 @@ const char* OrderingName(int infog7) {
   }
 }
 
+// Rank r's block of rows, [RowBegin(n, r), RowBegin(n, r + 1)): contiguous, as even as possible.
+int RowBegin(int n, int r) {
+  return static_cast<int>(static_cast<long long>(n) * r / TheGroup().size);
+}
+
+// The rank whose block holds row i.
+int RowOwner(int n, int i) {
+  const int size = TheGroup().size;
+  int r = static_cast<int>((static_cast<long long>(i) + 1) * size / std::max(n, 1));
+  r = std::min(std::max(r, 0), size - 1);
+  while (r > 0 && RowBegin(n, r) > i) --r;
+  while (r + 1 < size && RowBegin(n, r + 1) <= i) ++r;
+  return r;
+}
+
 // One MUMPS instance, the same on every rank. Rank 0 passes the matrices; ranks > 0 pass nothing
 // and receive their entries in the step bodies.
 class Instance {
@@ -197,11 +222,8 @@ class Instance {
       const int* outer = lower->outerIndexPtr();
       const int* inner = lower->innerIndexPtr();
       std::vector<int> owner(n);
-      for (int r = 0; r < group.size; ++r) {
-        const long long begin = static_cast<long long>(n) * r / group.size;
-        const long long end = static_cast<long long>(n) * (r + 1) / group.size;
-        for (long long i = begin; i < end; ++i) owner[i] = r;
-      }
+      for (int r = 0; r < group.size; ++r)
+        for (int i = RowBegin(n, r); i < RowBegin(n, r + 1); ++i) owner[i] = r;
       for (int j = 0; j < n; ++j)
         for (int k = outer[j]; k < outer[j + 1]; ++k) ++counts[owner[inner[k]]];
       for (int r = 1; r < group.size; ++r) offsets[r] = offsets[r - 1] + counts[r - 1];
@@ -268,6 +290,128 @@ class Instance {
     id_.rhs = nullptr;
   }
 
+  // Probing (Factorization::ProbeDiagonal), set up once per call: every rank learns n, the number
+  // of colours and the block width, and receives the colours and signs of its own rows, packed as
+  // 2 colour + (sign < 0).
+  void ProbeSetup(const std::vector<int>* colour, const Eigen::VectorXd* sign, int colours,
+                  int block) {
+    Group& group = TheGroup();
+    int sizes[3] = {0, colours, block};
+    std::vector<int> packed, counts(group.size), offsets(group.size);
+    if (group.rank == 0) {
+      sizes[0] = static_cast<int>(colour->size());
+      packed.resize(colour->size());
+      for (size_t i = 0; i < colour->size(); ++i)
+        packed[i] = 2 * (*colour)[i] + ((*sign)[static_cast<Eigen::Index>(i)] < 0.0 ? 1 : 0);
+    }
+    MPI_Bcast(sizes, 3, MPI_INT, 0, group.comm);
+    probe_n_ = sizes[0];
+    probe_colours_ = sizes[1];
+    probe_block_ = sizes[2];
+    for (int r = 0; r < group.size; ++r) {
+      offsets[r] = RowBegin(probe_n_, r);
+      counts[r] = RowBegin(probe_n_, r + 1) - offsets[r];
+    }
+    probe_code_.resize(counts[group.rank]);
+    MPI_Scatterv(packed.data(), counts.data(), offsets.data(), MPI_INT, probe_code_.data(),
+                 counts[group.rank], MPI_INT, 0, group.comm);
+  }
+
+  // One probe block, colours [first, first + width): each rank builds the probes of its own rows
+  // (distributed right-hand sides, ICNTL(20) = 10) and MUMPS leaves the solution distributed
+  // (ICNTL(21) = 1) over the rows each rank eliminated (ISOL_loc, known only after the solve).
+  // Each rank asks the owners of its solution rows for their colour and sign, keeps the one entry
+  // per row that probing needs, and rank 0 gathers them into (*diagonal). No rank ever holds more
+  // than its own rows of a block. False (on every rank) when MUMPS failed: INFOG is global.
+  bool ProbeBlock(int first, Eigen::VectorXd* diagonal) {
+    Group& group = TheGroup();
+    const int n = probe_n_;
+    const int width = std::min(probe_block_, probe_colours_ - first);
+    const int begin = RowBegin(n, group.rank);
+    const int local = static_cast<int>(probe_code_.size());
+    std::vector<MUMPS_INT> rhs_rows(std::max(local, 1));
+    std::vector<double> rhs(static_cast<size_t>(std::max(local, 1)) * width, 0.0);
+    for (int k = 0; k < local; ++k) {
+      rhs_rows[k] = begin + k + 1;
+      const int c = (probe_code_[k] >> 1) - first;
+      if (c >= 0 && c < width)
+        rhs[static_cast<size_t>(c) * local + k] = (probe_code_[k] & 1) != 0 ? -1.0 : 1.0;
+    }
+    const int solution_rows = id_.info[22];  // INFO(23): pivots eliminated on this rank
+    std::vector<MUMPS_INT> rows(std::max(solution_rows, 1));
+    std::vector<double> solution(static_cast<size_t>(std::max(solution_rows, 1)) * width);
+    id_.nrhs = width;
+    id_.nloc_rhs = local;
+    id_.lrhs_loc = std::max(local, 1);
+    id_.irhs_loc = rhs_rows.data();
+    id_.rhs_loc = rhs.data();
+    id_.lsol_loc = std::max(solution_rows, 1);
+    id_.isol_loc = rows.data();
+    id_.sol_loc = solution.data();
+    Icntl(id_, 20) = 10;
+    Icntl(id_, 21) = 1;
+    id_.job = kJobSolve;
+    dmumps_c(&id_);
+    Icntl(id_, 20) = 0;
+    Icntl(id_, 21) = 0;
+    id_.irhs_loc = nullptr;
+    id_.rhs_loc = nullptr;
+    id_.isol_loc = nullptr;
+    id_.sol_loc = nullptr;
+    rhs = std::vector<double>();
+    if (Infog(id_, 1) < 0) return false;
+
+    // Ask each owner for the codes of the solution rows it holds, in owner order.
+    std::vector<int> ask_counts(group.size, 0), ask_offsets(group.size, 0);
+    std::vector<int> owner(solution_rows);
+    for (int k = 0; k < solution_rows; ++k) ++ask_counts[owner[k] = RowOwner(n, rows[k] - 1)];
+    for (int r = 1; r < group.size; ++r) ask_offsets[r] = ask_offsets[r - 1] + ask_counts[r - 1];
+    std::vector<int> asked(solution_rows), slot(solution_rows);
+    std::vector<int> fill = ask_offsets;
+    for (int k = 0; k < solution_rows; ++k) {
+      slot[k] = fill[owner[k]]++;
+      asked[slot[k]] = static_cast<int>(rows[k]) - 1;
+    }
+    std::vector<int> told_counts(group.size), told_offsets(group.size, 0);
+    MPI_Alltoall(ask_counts.data(), 1, MPI_INT, told_counts.data(), 1, MPI_INT, group.comm);
+    for (int r = 1; r < group.size; ++r) told_offsets[r] = told_offsets[r - 1] + told_counts[r - 1];
+    std::vector<int> wanted(told_offsets[group.size - 1] + told_counts[group.size - 1]);
+    MPI_Alltoallv(asked.data(), ask_counts.data(), ask_offsets.data(), MPI_INT, wanted.data(),
+                  told_counts.data(), told_offsets.data(), MPI_INT, group.comm);
+    for (int& row : wanted) row = probe_code_[row - begin];
+    std::vector<int> codes(solution_rows);
+    MPI_Alltoallv(wanted.data(), told_counts.data(), told_offsets.data(), MPI_INT, codes.data(),
+                  ask_counts.data(), ask_offsets.data(), MPI_INT, group.comm);
+
+    std::vector<int> kept_rows;
+    std::vector<double> kept_values;
+    for (int k = 0; k < solution_rows; ++k) {
+      const int code = codes[slot[k]];
+      const int c = (code >> 1) - first;
+      if (c < 0 || c >= width) continue;
+      kept_rows.push_back(static_cast<int>(rows[k]) - 1);
+      const double value = solution[static_cast<size_t>(c) * solution_rows + k];
+      kept_values.push_back((code & 1) != 0 ? -value : value);
+    }
+    int kept = static_cast<int>(kept_rows.size());
+    std::vector<int> kept_counts(group.size), kept_offsets(group.size, 0);
+    MPI_Gather(&kept, 1, MPI_INT, kept_counts.data(), 1, MPI_INT, 0, group.comm);
+    std::vector<int> all_rows;
+    std::vector<double> all_values;
+    if (group.rank == 0) {
+      for (int r = 1; r < group.size; ++r) kept_offsets[r] = kept_offsets[r - 1] + kept_counts[r - 1];
+      const int total = kept_offsets[group.size - 1] + kept_counts[group.size - 1];
+      all_rows.resize(total);
+      all_values.resize(total);
+    }
+    MPI_Gatherv(kept_rows.data(), kept, MPI_INT, all_rows.data(), kept_counts.data(),
+                kept_offsets.data(), MPI_INT, 0, group.comm);
+    MPI_Gatherv(kept_values.data(), kept, MPI_DOUBLE, all_values.data(), kept_counts.data(),
+                kept_offsets.data(), MPI_DOUBLE, 0, group.comm);
+    for (size_t k = 0; k < all_rows.size(); ++k) (*diagonal)[all_rows[k]] = all_values[k];
+    return true;
+  }
+
   // Entries of the inverse (ICNTL(30) = 1) at the 1-based column pointers / rows given on rank 0;
   // MUMPS writes them into values and may reorder the arrays, which the caller reads back.
   void Inverse(std::vector<MUMPS_INT>* pointers, std::vector<MUMPS_INT>* rows,
@@ -296,6 +440,8 @@ class Instance {
   std::vector<double> values_;
   std::vector<int> order_;             // rank 0: storage index of K for each slot sent
   std::vector<int> counts_, offsets_;  // rank 0: slots per rank
+  int probe_n_ = 0, probe_colours_ = 0, probe_block_ = 1;
+  std::vector<int> probe_code_;  // this rank's rows: 2 colour + (sign < 0)
 };
 
 int OrderingCode(MumpsCholesky::Ordering ordering) {
@@ -493,6 +639,32 @@ Eigen::VectorXd MumpsCholesky::InverseDiagonal() const {
   return InverseEntries(diagonal).diagonal();
 }
 
+Eigen::VectorXd MumpsCholesky::ProbeDiagonal(const std::vector<int>& colour, int colours,
+                                             const Eigen::VectorXd& sign, int block,
+                                             const std::function<bool()>& should_stop) const {
+  const Impl& impl = *impl_;
+  if (!impl.factorized)
+    throw std::logic_error("MumpsCholesky::ProbeDiagonal before a successful Factorize");
+  const int n = static_cast<int>(impl.pattern.rows());
+  if (static_cast<int>(colour.size()) != n || sign.size() != n || block < 1)
+    throw std::invalid_argument("MumpsCholesky::ProbeDiagonal: colours or signs of the wrong size");
+  Eigen::VectorXd diagonal = Eigen::VectorXd::Constant(n, std::nan(""));
+  if (n == 0) return diagonal;
+  impl.Announce(kProbeSetup);
+  impl.mumps->ProbeSetup(&colour, &sign, colours, block);
+  for (int first = 0; first < colours; first += block) {
+    if (should_stop && should_stop()) return Eigen::VectorXd();
+    impl.Announce(kProbeBlock, first);
+    if (!impl.mumps->ProbeBlock(first, &diagonal))
+      throw std::runtime_error(MumpsError("probe solve", impl.mumps->id()));
+  }
+  for (int i = 0; i < n; ++i) {
+    if (std::isnan(diagonal[i]))
+      throw std::runtime_error("MumpsCholesky::ProbeDiagonal: a row outside every colour");
+  }
+  return diagonal;
+}
+
 const FactorizationStats& MumpsCholesky::stats() const { return impl_->stats; }
 
 namespace internal {
@@ -539,6 +711,12 @@ bool MpiServeWorkers() {
         break;
       case kInverse:
         mumps.Inverse(nullptr, nullptr, nullptr);
+        break;
+      case kProbeSetup:
+        mumps.ProbeSetup(nullptr, nullptr, 0, 0);
+        break;
+      case kProbeBlock:
+        mumps.ProbeBlock(header[2], nullptr);
         break;
       default:
         ok = false;

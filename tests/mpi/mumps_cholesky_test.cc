@@ -11,6 +11,7 @@
 
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/likelihood/probed_diagonal.h"
 #include "levgp/linalg/cholmod_cholesky.h"
 #include "levgp/linalg/mpi_session.h"
 #include "support/kernel_lower.h"
@@ -189,6 +190,48 @@ TEST(MumpsLikelihoodTest, StochasticGradientIsUnbiasedWithTheStandardErrorItRepo
   // A biased estimator fails the same check: the exact gradient shifted by one standard error.
   const Eigen::ArrayXd shifted = z + 1.0;
   EXPECT_GT(shifted.square().mean(), 1.7);
+}
+
+// MUMPS's distributed probing (each rank its own rows of the probes and of the solutions) gives
+// what the default, one n x block solve at a time, gives on CHOLMOD with the same colours and
+// signs: the same estimator, to rounding. Block widths 1, 7 (a partial last block) and one block.
+TEST(MumpsCholeskyTest, DistributedProbingEqualsProbingOnOneProcess) {
+  const Eigen::MatrixXd points = RandomPoints(900, 2, 23);
+  const Kernel kernel = Kernel::Wendland(1.0, 0.08, 0.05);
+  const SparseMatrix lower = KernelLower(points, kernel);
+  const DistanceColouring colouring = ColourByDistance(points, 1.5 * kernel.support_radius());
+  ASSERT_GT(colouring.colours, 10);
+  MumpsCholesky mumps;
+  CholmodCholesky cholmod;
+  std::string error;
+  ASSERT_TRUE(mumps.AnalyzePattern(lower, &error) && mumps.Factorize(lower, &error)) << error;
+  ASSERT_TRUE(cholmod.AnalyzePattern(lower, &error) && cholmod.Factorize(lower, &error)) << error;
+  for (int block : {1, 7, colouring.colours}) {
+    ProbingOptions options;
+    options.block = block;
+    options.seed = 3;
+    const Eigen::VectorXd distributed = ProbedInverseDiagonal(mumps, colouring, options);
+    const Eigen::VectorXd reference = ProbedInverseDiagonal(cholmod, colouring, options);
+    ASSERT_EQ(distributed.size(), reference.size());
+    EXPECT_LT(RelativeDifference(distributed, reference), 1e-12) << "block " << block;
+  }
+  // One colour per row: probing is exact, so it must equal MUMPS's own diagonal of the inverse.
+  DistanceColouring each;
+  each.colours = static_cast<int>(points.rows());
+  for (int i = 0; i < each.colours; ++i) each.colour.push_back((i * 37) % each.colours);
+  ProbingOptions wide;
+  wide.block = 128;
+  EXPECT_LT(RelativeDifference(ProbedInverseDiagonal(mumps, each, wide), mumps.InverseDiagonal()),
+            1e-12);
+  // Stopped between blocks: nothing, and the workers are still in step for the next call.
+  ProbingOptions narrow;
+  narrow.block = 2;
+  int calls = 0;
+  EXPECT_EQ(ProbedInverseDiagonal(mumps, colouring, narrow, [&calls] { return ++calls > 3; }).size(),
+            0);
+  EXPECT_LT(RelativeDifference(ProbedInverseDiagonal(mumps, colouring, narrow),
+                               ProbedInverseDiagonal(cholmod, colouring, narrow)),
+            1e-12);
 }
 
 // Above probed_diagonal_above, diag(K^-1) on MUMPS comes from probes probe_distance (2.5) support

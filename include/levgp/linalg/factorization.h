@@ -9,6 +9,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -66,6 +67,15 @@ class LEVGP_EXPORT Factorization {
   virtual SparseMatrix SparseInverseSubset() const = 0;
   /// diag(K^-1) (leave-one-out residuals need it); from the sparse inverse subset by default.
   virtual Eigen::VectorXd InverseDiagonal() const { return SparseInverseSubset().diagonal(); }
+  /// The solves of probing (likelihood/probed_diagonal.h). For each block of `block` colours
+  /// first, first + 1, ...: solves K Z = P, where P(i, colour[i] - first) = sign[i] for the rows
+  /// of those colours, and keeps d_i = sign[i] Z(i, colour[i] - first). Returns d for every row;
+  /// empty when should_stop (if set) asks to stop between blocks. The default solves each n x block
+  /// P here; MumpsCholesky keeps P and Z distributed over its ranks, since at 10^8 samples three
+  /// such blocks on one rank would take 150 GB (docs/scale_out.md).
+  virtual Eigen::VectorXd ProbeDiagonal(const std::vector<int>& colour, int colours,
+                                        const Eigen::VectorXd& sign, int block,
+                                        const std::function<bool()>& should_stop) const;
   virtual const FactorizationStats& stats() const = 0;
 
   /// Polled between the independent pieces of long operations (the selected inversion's subtrees

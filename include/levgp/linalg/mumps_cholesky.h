@@ -48,6 +48,12 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
   SparseMatrix SparseInverseSubset() const override;
   /// The diagonal alone by ICNTL(30): far cheaper than SparseInverseSubset().diagonal().
   Eigen::VectorXd InverseDiagonal() const override;
+  /// Probes and solutions stay distributed: each rank builds its own rows of each probe block
+  /// (ICNTL(20) = 10), MUMPS leaves the solution on the ranks that eliminated each row
+  /// (ICNTL(21) = 1), and rank 0 receives one entry per row.
+  Eigen::VectorXd ProbeDiagonal(const std::vector<int>& colour, int colours,
+                                const Eigen::VectorXd& sign, int block,
+                                const std::function<bool()>& should_stop) const override;
   const FactorizationStats& stats() const override;
   /// Ranks MUMPS runs on (the MpiSession's size).
   int ranks() const;
