@@ -231,6 +231,9 @@ bool CheckMemory(const Eigen::MatrixXd& inputs, int num_outputs, const Kernel& k
 KernelMatrix::Storage ChooseStorage(const Eigen::MatrixXd& inputs, const Kernel& kernel,
                                     const LikelihoodOptions& options) {
   if (options.solver == SolverType::kFullScale) return KernelMatrix::Storage::kFullScale;
+  // On MUMPS a global kernel is the full-scale model, its sparse part on the ranks.
+  if (options.solver == SolverType::kMumps && !kernel.IsCompact())
+    return KernelMatrix::Storage::kFullScale;
   if (!kernel.IsCompact() && options.solver == SolverType::kAuto &&
       inputs.rows() > options.full_scale_above)
     return KernelMatrix::Storage::kFullScale;
@@ -261,10 +264,18 @@ MarginalLikelihood::MarginalLikelihood(const Eigen::MatrixXd& inputs,
       options_(options),
       matrix_(inputs, ChooseStorage(inputs, kernel, options), options.threads,
               options.full_scale) {
-  // MUMPS only when asked for by name (kAuto never picks it), and only on the sparse path.
-  const bool mumps = options.solver == SolverType::kMumps && is_sparse();
+  // MUMPS only when asked for by name (kAuto never picks it), on the sparse path or as the sparse
+  // part of the full-scale model.
+  const bool mumps =
+      options.solver == SolverType::kMumps && (is_sparse() || is_full_scale());
   const bool small = inputs.rows() < options.mumps_min_samples;
-  if (mumps && !small) factorization_ = Factorization::Create(SolverType::kMumps);
+  if (mumps && !small) {
+    std::unique_ptr<Factorization> sparse = Factorization::Create(SolverType::kMumps);
+    if (sparse && is_full_scale())
+      factorization_ = std::make_unique<LowRankUpdatedCholesky>(std::move(sparse));
+    else
+      factorization_ = std::move(sparse);
+  }
   uses_mumps_ = factorization_ != nullptr;
   if (!factorization_) {
     factorization_ = Factorization::Create(is_full_scale() ? SolverType::kFullScale
@@ -273,14 +284,11 @@ MarginalLikelihood::MarginalLikelihood(const Eigen::MatrixXd& inputs,
   }
   factorization_->set_should_stop(options_.should_stop);
   SetKernel(kernel, &setup_error_);
-  if (setup_error_.empty() && options.solver == SolverType::kMumps) {
-    if (!mumps) {
-      setup_error_ = "the mumps solver needs a compact (Wendland) kernel";
-    } else if (!HasMumps() || (!uses_mumps_ && !small)) {
-      std::string invalid;
-      options.IsValid(&invalid);
-      setup_error_ = invalid;
-    }
+  if (setup_error_.empty() && options.solver == SolverType::kMumps &&
+      (!HasMumps() || (!uses_mumps_ && !small))) {
+    std::string invalid;
+    options.IsValid(&invalid);
+    setup_error_ = invalid;
   }
   if (is_full_scale() && modulation != Modulation::kSmooth && setup_error_.empty()) {
     // The linear modulation 1 - |g_i - g_j| does not factor into per-sample terms, so M o Q
@@ -290,7 +298,7 @@ MarginalLikelihood::MarginalLikelihood(const Eigen::MatrixXd& inputs,
 }
 
 const char* MarginalLikelihood::solver_name() const {
-  if (uses_mumps_) return "mumps";
+  if (uses_mumps_) return is_full_scale() ? "full-scale-mumps" : "mumps";
   return is_full_scale() ? "full-scale" : (is_sparse() ? "cholmod" : "dense");
 }
 
@@ -300,7 +308,10 @@ Eigen::VectorXd MarginalLikelihood::InverseDiagonal() const {
   const int n = num_samples();
   if (!uses_mumps_ || n <= options_.probed_diagonal_above) return factorization_->InverseDiagonal();
   // The colouring depends on the points and the support only: one per radius the fit visits.
-  const double distance = options_.probe_distance * kernel().support_radius();
+  // The full-scale model probes its sparse part, whose support is the taper's.
+  const double support =
+      is_full_scale() ? matrix_.taper().support_radius() : kernel().support_radius();
+  const double distance = options_.probe_distance * support;
   if (!probe_colouring_ || probe_colouring_distance_ != distance) {
     probe_colouring_ = std::make_unique<DistanceColouring>(
         ColourByDistance(ScaledInputs(matrix_.inputs(), kernel()), distance, options_.threads));
@@ -313,7 +324,13 @@ Eigen::VectorXd MarginalLikelihood::InverseDiagonal() const {
   if (diagonal.size() != n)  // stopped between probe blocks
     return Eigen::VectorXd::Constant(n, std::numeric_limits<double>::quiet_NaN());
   // (K^-1)_ii >= 1 / K_ii (the Schur complement of K_ii is at most K_ii): a floor for the estimate.
-  for (int i = 0; i < n; ++i) diagonal[i] = std::max(diagonal[i], 1.0 / sparse_K_.coeff(i, i));
+  // The full-scale K_ii adds the low rank's (M o Q)_ii = |U_i|^2 (M_ii = 1) to the sparse part's.
+  const bool low_rank = is_full_scale() && matrix_.low_rank().rows() == n;
+  for (int i = 0; i < n; ++i) {
+    const double k_ii =
+        sparse_K_.coeff(i, i) + (low_rank ? matrix_.low_rank().row(i).squaredNorm() : 0.0);
+    diagonal[i] = std::max(diagonal[i], 1.0 / k_ii);
+  }
   return diagonal;
 }
 

@@ -18,11 +18,12 @@ Eigen::MatrixXd GatherRows(const Eigen::MatrixXd& m, const std::vector<int>& row
 
 }  // namespace
 
-LowRankUpdatedCholesky::LowRankUpdatedCholesky() = default;
+LowRankUpdatedCholesky::LowRankUpdatedCholesky(std::unique_ptr<Factorization> sparse_part)
+    : sparse_(sparse_part ? std::move(sparse_part) : std::make_unique<CholmodCholesky>()) {}
 LowRankUpdatedCholesky::~LowRankUpdatedCholesky() = default;
 
 bool LowRankUpdatedCholesky::AnalyzePattern(const SparseMatrix& lower, std::string* error) {
-  return sparse_.AnalyzePattern(lower, error);
+  return sparse_->AnalyzePattern(lower, error);
 }
 
 bool LowRankUpdatedCholesky::Factorize(const SparseMatrix& lower, std::string* error) {
@@ -32,7 +33,7 @@ bool LowRankUpdatedCholesky::Factorize(const SparseMatrix& lower, std::string* e
   local_row_.assign(lower.rows(), -1);
   blocks_given_ = 0;
   log_det_G_ = 0.0;
-  return sparse_.Factorize(lower, error);
+  return sparse_->Factorize(lower, error);
 }
 
 bool LowRankUpdatedCholesky::SetLowRank(const RowMajorMatrix& U,
@@ -72,7 +73,7 @@ bool LowRankUpdatedCholesky::SetLowRank(const RowMajorMatrix& U,
     // two blocks), and W_b vanishes elsewhere.
     Eigen::MatrixXd sum = Eigen::MatrixXd::Zero(n, m);
     for (int b : kept) sum.noalias() += weights[b].asDiagonal() * U;
-    const Eigen::MatrixXd solved = sparse_.Solve(sum);
+    const Eigen::MatrixXd solved = sparse_->Solve(sum);
     sum.resize(0, 0);
     for (int b : kept) {
       Piece piece;
@@ -93,7 +94,7 @@ bool LowRankUpdatedCholesky::SetLowRank(const RowMajorMatrix& U,
     Eigen::MatrixXd W(n, static_cast<Eigen::Index>(kept.size()) * m);
     for (size_t k = 0; k < kept.size(); ++k)
       W.middleCols(static_cast<Eigen::Index>(k) * m, m) = weights[kept[k]].asDiagonal() * U;
-    if (!finish_piece(&piece, sparse_.Solve(W), W)) return false;
+    if (!finish_piece(&piece, sparse_->Solve(W), W)) return false;
     pieces_.push_back(std::move(piece));
   }
   for (size_t p = 0; p < pieces_.size(); ++p) {
@@ -114,7 +115,7 @@ bool LowRankUpdatedCholesky::SetLowRank(const RowMajorMatrix& U,
 }
 
 Eigen::MatrixXd LowRankUpdatedCholesky::Solve(const Eigen::MatrixXd& rhs) const {
-  Eigen::MatrixXd x = sparse_.Solve(rhs);
+  Eigen::MatrixXd x = sparse_->Solve(rhs);
   for (const Piece& piece : pieces_) {
     const Eigen::MatrixXd projected = piece.V.transpose() * GatherRows(rhs, piece.rows);
     const Eigen::MatrixXd back = piece.V * projected;
@@ -125,15 +126,15 @@ Eigen::MatrixXd LowRankUpdatedCholesky::Solve(const Eigen::MatrixXd& rhs) const 
 }
 
 Eigen::MatrixXd LowRankUpdatedCholesky::SolveSparsePart(const Eigen::MatrixXd& rhs) const {
-  return sparse_.Solve(rhs);
+  return sparse_->Solve(rhs);
 }
 
 double LowRankUpdatedCholesky::LogDeterminant() const {
-  return sparse_.LogDeterminant() + log_det_G_;
+  return sparse_->LogDeterminant() + log_det_G_;
 }
 
 SparseMatrix LowRankUpdatedCholesky::SparseInverseSubset() const {
-  SparseMatrix inverse = sparse_.SparseInverseSubset();
+  SparseMatrix inverse = sparse_->SparseInverseSubset();
   if (pieces_.empty()) return inverse;
   // Rows contiguous for the per-entry dot products.
   std::vector<RowMajorMatrix> V(pieces_.size());
@@ -154,13 +155,26 @@ SparseMatrix LowRankUpdatedCholesky::SparseInverseSubset() const {
   return inverse;
 }
 
-Eigen::VectorXd LowRankUpdatedCholesky::InverseDiagonal() const {
-  Eigen::VectorXd diagonal = sparse_.InverseDiagonal();
+void LowRankUpdatedCholesky::SubtractCorrectionDiagonal(Eigen::VectorXd* diagonal) const {
   for (const Piece& piece : pieces_) {
     const Eigen::VectorXd squares = piece.V.rowwise().squaredNorm();
     for (size_t r = 0; r < piece.rows.size(); ++r)
-      diagonal[piece.rows[r]] -= squares[static_cast<Eigen::Index>(r)];
+      (*diagonal)[piece.rows[r]] -= squares[static_cast<Eigen::Index>(r)];
   }
+}
+
+Eigen::VectorXd LowRankUpdatedCholesky::InverseDiagonal() const {
+  Eigen::VectorXd diagonal = sparse_->InverseDiagonal();
+  SubtractCorrectionDiagonal(&diagonal);
+  return diagonal;
+}
+
+Eigen::VectorXd LowRankUpdatedCholesky::ProbeDiagonal(
+    const std::vector<int>& colour, int colours, const Eigen::VectorXd& sign, int block,
+    const std::function<bool()>& should_stop) const {
+  Eigen::VectorXd diagonal = sparse_->ProbeDiagonal(colour, colours, sign, block, should_stop);
+  if (diagonal.size() == static_cast<Eigen::Index>(colour.size()))
+    SubtractCorrectionDiagonal(&diagonal);
   return diagonal;
 }
 
@@ -190,10 +204,10 @@ const RowMajorMatrix& LowRankUpdatedCholesky::RowMajorCorrection(size_t piece) c
   return row_major_[piece];
 }
 
-const FactorizationStats& LowRankUpdatedCholesky::stats() const { return sparse_.stats(); }
+const FactorizationStats& LowRankUpdatedCholesky::stats() const { return sparse_->stats(); }
 
 void LowRankUpdatedCholesky::set_should_stop(std::function<bool()> should_stop) {
-  sparse_.set_should_stop(should_stop);
+  sparse_->set_should_stop(should_stop);
   Factorization::set_should_stop(std::move(should_stop));
 }
 

@@ -286,16 +286,48 @@ TEST(MumpsLikelihoodTest, AutoNeverPicksMumps) {
   EXPECT_STREQ(likelihood.solver_name(), "cholmod");
 }
 
-TEST(MumpsLikelihoodTest, NonCompactKernelIsRefused) {
-  const Eigen::MatrixXd x = RandomPoints(50, 2, 12);
-  LikelihoodOptions options;
-  options.solver = SolverType::kMumps;
-  MarginalLikelihood likelihood(x, Field(x, 13), Kernel::SquaredExponential(1.0, 0.1, 0.05),
-                                Modulation::kSmooth, options);
-  LikelihoodEvaluation evaluation;
-  std::string error;
-  EXPECT_FALSE(likelihood.Evaluate(Eigen::VectorXd::Ones(50), false, false, &evaluation, &error));
-  EXPECT_NE(error.find("compact"), std::string::npos) << error;
+// A global kernel on MUMPS is the full-scale model with its sparse part on the ranks: the same
+// log marginal likelihood, exact leverage gradient and diagonal of K^-1 as the full-scale model on
+// CHOLMOD; above probed_diagonal_above the diagonal is probed on the sparse part (close, not equal).
+TEST(MumpsLikelihoodTest, FullScaleModelOnMumpsEqualsItOnCholmod) {
+  const Eigen::MatrixXd x = RandomPoints(1200, 2, 12);
+  const Eigen::MatrixXd y = Field(x, 13);
+  std::mt19937 rng(14);
+  std::uniform_real_distribution<double> uniform(0.3, 1.0);
+  Eigen::VectorXd leverage(x.rows());
+  for (Eigen::Index i = 0; i < leverage.size(); ++i) leverage[i] = uniform(rng);
+  LikelihoodEvaluation evaluations[2];
+  Eigen::VectorXd exact_diagonals[2], probed;
+  for (int solver = 0; solver < 2; ++solver) {
+    LikelihoodOptions options;
+    options.solver = solver == 0 ? SolverType::kMumps : SolverType::kFullScale;
+    options.mumps_min_samples = 0;
+    options.full_scale.inducing_points = 60;
+    options.full_scale.taper_neighbours = 25;
+    MarginalLikelihood likelihood(x, y, Kernel::SquaredExponential(1.0, 0.2, 0.02),
+                                  Modulation::kSmooth, options);
+    std::string error;
+    ASSERT_TRUE(likelihood.Evaluate(leverage, true, false, &evaluations[solver], &error)) << error;
+    EXPECT_STREQ(likelihood.solver_name(), solver == 0 ? "full-scale-mumps" : "full-scale");
+    exact_diagonals[solver] = likelihood.InverseDiagonal();
+    if (solver == 0) {
+      options.probed_diagonal_above = 0;
+      MarginalLikelihood probing(x, y, Kernel::SquaredExponential(1.0, 0.2, 0.02),
+                                 Modulation::kSmooth, options);
+      LikelihoodEvaluation unused;
+      ASSERT_TRUE(probing.Evaluate(leverage, false, false, &unused, &error)) << error;
+      probed = probing.InverseDiagonal();
+    }
+  }
+  const double lml = evaluations[1].log_marginal_likelihood;
+  EXPECT_NEAR(evaluations[0].log_marginal_likelihood, lml, 1e-10 * std::abs(lml));
+  EXPECT_LT(RelativeDifference(evaluations[0].leverage_gradient, evaluations[1].leverage_gradient),
+            1e-9);
+  EXPECT_LT(RelativeDifference(exact_diagonals[0], exact_diagonals[1]), 1e-10);
+  const double worst =
+      ((probed - exact_diagonals[1]).array() / exact_diagonals[1].array()).abs().maxCoeff();
+  EXPECT_LT(worst, 1e-2);
+  EXPECT_GT(worst, 0.0) << "probing on MUMPS should not be exact";
 }
 
 }  // namespace

@@ -36,7 +36,8 @@ LEVGP_EXPORT bool FromString(const std::string& text, GradientMethod* method);
 
 /// Solver, gradient method and threads of a MarginalLikelihood.
 struct LEVGP_EXPORT LikelihoodOptions {
-  /// kMumps: MUMPS over the ranks of an MpiSession (mpi_session.h), sparse path only.
+  /// kMumps: MUMPS over the ranks of an MpiSession (mpi_session.h): on K of a compact kernel, or
+  /// on the sparse part of the full-scale model of a non-compact one.
   /// kAuto: a compact kernel is dense for n < dense_below or when the pattern of K holds more than
   /// a share max_sparse_density of all entries, CHOLMOD otherwise; a non-compact one (the squared
   /// exponential) is dense up to full_scale_above samples and the full-scale approximation beyond.
@@ -148,7 +149,8 @@ class LEVGP_EXPORT MarginalLikelihood {
   /// hyperparameter gradients are not available (its hyperparameters are fitted by the exact GP on
   /// a subsample), and GradientMethod::kStochastic is treated as kExact.
   bool is_full_scale() const { return matrix_.storage() == KernelMatrix::Storage::kFullScale; }
-  /// "dense", "cholmod", "full-scale" or "mumps".
+  /// "dense", "cholmod", "full-scale", "mumps" or "full-scale-mumps" (the full-scale model with
+  /// its sparse part on MUMPS).
   const char* solver_name() const;
 
   /// Full-scale storage: the predictive mean (q x m, outputs as given, no offset) and, when
@@ -189,7 +191,8 @@ class LEVGP_EXPORT MarginalLikelihood {
   KernelMatrix matrix_;
   std::unique_ptr<Factorization> factorization_;
   bool analyzed_ = false;
-  bool uses_mumps_ = false;  ///< factorization_ is a MumpsCholesky (SolverType::kMumps).
+  /// MUMPS factorises K (a MumpsCholesky) or, full-scale, its sparse part (SolverType::kMumps).
+  bool uses_mumps_ = false;
   SparseMatrix sparse_K_;
   /// Colour classes of the probed diagonal, and the distance (probe_distance support radii) they
   /// were built for.

@@ -26,7 +26,8 @@ enum class SolverType {
   /// and the Woodbury identity; kernel_matrix.h).
   kFullScale,
   /// MUMPS on the sparse pattern of a compact kernel, over the ranks of an MpiSession (built with
-  /// LEVGP_WITH_MPI; mumps_cholesky.h). Only when asked for: kAuto never picks it.
+  /// LEVGP_WITH_MPI; mumps_cholesky.h); for a non-compact kernel, the full-scale model with its
+  /// sparse part on MUMPS (MarginalLikelihood). Only when asked for: kAuto never picks it.
   kMumps,
 };
 LEVGP_EXPORT const char* ToString(SolverType type);

@@ -1,4 +1,4 @@
-// K = A + W W^T: a sparse A factorised by CHOLMOD and a dense low-rank W, by the Woodbury identity
+// K = A + W W^T: a sparse A factorised by CHOLMOD (or MUMPS) and a dense low-rank W, by the Woodbury identity
 // and the determinant lemma. This is the linear algebra of the full-scale approximation
 // (kernel_matrix.h), where W = [diag(w_1) U, diag(w_2) U] for the two halves of the smooth
 // leverage modulation.
@@ -30,7 +30,9 @@ namespace levgp {
 /// Factorization of A + W W^T with W = [diag(weights[0]) U, diag(weights[1]) U, ...].
 class LEVGP_EXPORT LowRankUpdatedCholesky : public Factorization {
  public:
-  LowRankUpdatedCholesky();
+  /// sparse_part factorises A: CHOLMOD when empty; a MumpsCholesky puts A's factorisation and
+  /// solves on the MPI ranks, while W, V and their thin products stay in this process.
+  explicit LowRankUpdatedCholesky(std::unique_ptr<Factorization> sparse_part = nullptr);
   ~LowRankUpdatedCholesky() override;
 
   /// The sparse part A: analysed once per pattern, factorised per leverage (the low-rank part is
@@ -53,6 +55,11 @@ class LEVGP_EXPORT LowRankUpdatedCholesky : public Factorization {
   /// K^-1 on the pattern of A: (A^-1)_ij - V_i . V_j.
   SparseMatrix SparseInverseSubset() const override;
   Eigen::VectorXd InverseDiagonal() const override;
+  /// Probes A alone, whose inverse decays with distance as a compact kernel's does (K^-1 does
+  /// not: V V^T couples every pair), and subtracts the low-rank part's diagonal exactly.
+  Eigen::VectorXd ProbeDiagonal(const std::vector<int>& colour, int colours,
+                                const Eigen::VectorXd& sign, int block,
+                                const std::function<bool()>& should_stop) const override;
   const FactorizationStats& stats() const override;
   /// Also the sparse part's, whose selected inversion is the long operation.
   void set_should_stop(std::function<bool()> should_stop) override;
@@ -82,7 +89,10 @@ class LEVGP_EXPORT LowRankUpdatedCholesky : public Factorization {
   /// A row-major copy of piece p's V, made on first use after each SetLowRank.
   const RowMajorMatrix& RowMajorCorrection(size_t piece) const;
 
-  CholmodCholesky sparse_;
+  /// Subtracts V V^T's diagonal from a diagonal of A^-1.
+  void SubtractCorrectionDiagonal(Eigen::VectorXd* diagonal) const;
+
+  std::unique_ptr<Factorization> sparse_;
   std::vector<Piece> pieces_;
   mutable std::vector<RowMajorMatrix> row_major_;
   mutable std::mutex row_major_mutex_;

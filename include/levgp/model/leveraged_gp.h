@@ -45,7 +45,8 @@ class LEVGP_EXPORT LeveragedGP {
   /// model's result.
   struct LEVGP_EXPORT Summary : RobustFit::Summary {
     bool success = false;
-    std::string solver;  ///< MarginalLikelihood::solver_name(): dense, cholmod, full-scale or mumps.
+    /// MarginalLikelihood::solver_name(): dense, cholmod, full-scale, mumps or full-scale-mumps.
+    std::string solver;
     StartRule start = StartRule::kResidual;
     double seconds = 0.0;
     double final_log_marginal_likelihood = 0.0;
