@@ -186,10 +186,10 @@ bool LoadData(const DataArgs& args, LoadedData* data) {
     // beyond (a compact kernel alone errs 3-5x the exact GP on smooth fields;
     // docs/sparse_accuracy.md). SE to start, and the robust start keeps whichever of SE and the
     // Matern kernels its inliers find likeliest (rough fields: Walker Lake, docs/experiments.md).
-    // A radius in --hyper or a sparse solver (cholmod, mumps) ask for the compact kernel.
+    // A radius in --hyper or --solver cholmod ask for the compact kernel. --solver mumps does
+    // not: under MPI the default model is the full-scale one, its sparse part on MUMPS.
     const bool radius = HyperSpecNames(args.hyper, "radius");
-    const bool compact =
-        radius || data->solver == SolverType::kCholmod || data->solver == SolverType::kMumps;
+    const bool compact = radius || data->solver == SolverType::kCholmod;
     data->kernel_type = compact ? KernelType::kWendland : KernelType::kSquaredExponential;
     data->choose_kernel = !compact;
   }

@@ -45,7 +45,8 @@ void AddDataFlags(CLI::App* command, DataArgs* data, bool hyper_required) {
   command->add_option("--solver", data->solver,
                       "Factorisation: auto (se: dense up to 5000 samples, full-scale beyond; "
                       "wendland: dense or cholmod) | dense | cholmod | full-scale | mumps (MPI "
-                      "builds: mpirun -np R levgp fit --solver mumps ...; docs/scale_out.md)")
+                      "builds: mpirun -np R levgp fit --solver mumps ...; wendland on MUMPS, or "
+                      "the full-scale model with its sparse part on MUMPS; docs/scale_out.md)")
       ->check(CLI::IsMember({"dense", "cholmod", "full-scale", "auto", "mumps"}))
       ->capture_default_str();
   command->add_option("--mumps-min-samples", data->mumps_min_samples,

@@ -324,11 +324,15 @@ Eigen::VectorXd MarginalLikelihood::InverseDiagonal() const {
   if (diagonal.size() != n)  // stopped between probe blocks
     return Eigen::VectorXd::Constant(n, std::numeric_limits<double>::quiet_NaN());
   // (K^-1)_ii >= 1 / K_ii (the Schur complement of K_ii is at most K_ii): a floor for the estimate.
-  // The full-scale K_ii adds the low rank's (M o Q)_ii = |U_i|^2 (M_ii = 1) to the sparse part's.
+  // K_ii = M_ii B_ii + w2 (on MUMPS K was assembled on the ranks, not here); the full-scale K_ii
+  // adds the low rank's (M o Q)_ii = |U_i|^2 (M_ii = 1) to the sparse part's.
   const bool low_rank = is_full_scale() && matrix_.low_rank().rows() == n;
+  if (factorized_leverage_.size() != n) return diagonal;
+  const ModulationTable table(modulation_, factorized_leverage_);
   for (int i = 0; i < n; ++i) {
-    const double k_ii =
-        sparse_K_.coeff(i, i) + (low_rank ? matrix_.low_rank().row(i).squaredNorm() : 0.0);
+    const double k_ii = table.Value(i, i) * matrix_.sparse_base().coeff(i, i) +
+                        kernel().noise_variance() +
+                        (low_rank ? matrix_.low_rank().row(i).squaredNorm() : 0.0);
     diagonal[i] = std::max(diagonal[i], 1.0 / k_ii);
   }
   return diagonal;
@@ -368,6 +372,29 @@ bool MarginalLikelihood::FactorizeAt(const Eigen::VectorXd& leverage, double* ji
     matrix_.AssembleDense(modulation_, leverage, &K);
     return FactorizeDenseWithJitter(static_cast<DenseCholesky*>(factorization_.get()), &K, jitter,
                                     error);
+  }
+  if (uses_mumps_ && is_sparse()) {
+    // K is assembled on the MPI ranks from the points: this process sends leverages, not K.
+    if (!analyzed_) {
+      if (!factorization_->AnalyzeKernel(matrix_.sparse_base(), matrix_.inputs(), error))
+        return false;
+      analyzed_ = true;
+    }
+    // FactorizeWithJitter's scale: the mean of K's diagonal, summed as it sums it.
+    const ModulationTable table(modulation_, leverage);
+    const int n = num_samples();
+    double mean_diagonal = 0.0;
+    for (int j = 0; j < n; ++j)
+      mean_diagonal += table.Value(j, j) * matrix_.sparse_base().coeff(j, j) +
+                       kernel().noise_variance();
+    mean_diagonal = n > 0 ? std::abs(mean_diagonal) / n : 1.0;
+    return RetryWithJitter(
+        mean_diagonal,
+        [&](double added, std::string* attempt_error) {
+          return factorization_->FactorizeKernel(kernel(), modulation_, leverage, added,
+                                                 attempt_error);
+        },
+        jitter, error);
   }
   matrix_.AssembleSparse(modulation_, leverage, &sparse_K_);
   if (!analyzed_) {

@@ -61,6 +61,17 @@ std::unique_ptr<Factorization> Factorization::Create(SolverType type) {
 
 bool Factorization::StopRequested() const { return internal::AsksToStop(should_stop_); }
 
+bool Factorization::AnalyzeKernel(const SparseMatrix&, const Eigen::MatrixXd&,
+                                  std::string* error) {
+  if (error) *error = "this factorisation is given K: it does not assemble it from points";
+  return false;
+}
+
+bool Factorization::FactorizeKernel(const Kernel&, Modulation, const Eigen::VectorXd&, double,
+                                    std::string* error) {
+  return AnalyzeKernel(SparseMatrix(), Eigen::MatrixXd(), error);
+}
+
 Eigen::VectorXd Factorization::ProbeDiagonal(const std::vector<int>& colour, int colours,
                                              const Eigen::VectorXd& sign, int block,
                                              const std::function<bool()>& should_stop) const {

@@ -16,12 +16,15 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <functional>
 #include <map>
 #include <memory>
 #include <sstream>
 #include <stdexcept>
 #include <vector>
 
+#include "levgp/kernels/kernel.h"
+#include "levgp/kernels/neighbor_search.h"
 #include "linalg/mpi_internal.h"
 
 namespace levgp {
@@ -47,6 +50,8 @@ enum Step : int {
   kInverse,
   kProbeSetup,
   kProbeBlock,
+  kAnalyseKernel,
+  kFactorizeKernel,
   kStop
 };
 
@@ -290,6 +295,172 @@ class Instance {
     id_.rhs = nullptr;
   }
 
+  // Assembly on the ranks (Factorization::AnalyzeKernel). Rank 0 cuts the samples into R
+  // spatially coherent blocks (consecutive runs of SpatialOrder's k-d tree order), gives each entry
+  // (i, j) of the lower triangle to the owner of its row i, and sends each rank its entries and the
+  // points they touch: its own rows and their halo, the neighbours owned by other ranks. Rank 0
+  // keeps only which points each rank holds, to send their leverages per factorisation.
+  void AnalyseKernel(const SparseMatrix* pattern, const Eigen::MatrixXd* points) {
+    Group& group = TheGroup();
+    int sizes[2] = {0, 0};
+    std::vector<int> entry_counts(group.size, 0), entry_offsets(group.size, 0);
+    std::vector<int> point_counts(group.size, 0), point_offsets(group.size, 0);
+    std::vector<MUMPS_INT> send_rows, send_cols;
+    std::vector<int> send_local_rows, send_local_cols;
+    std::vector<double> send_points;
+    if (group.rank == 0) {
+      const int n = static_cast<int>(pattern->rows());
+      const int d = static_cast<int>(points->cols());
+      sizes[0] = n;
+      sizes[1] = d;
+      const int* outer = pattern->outerIndexPtr();
+      const int* inner = pattern->innerIndexPtr();
+      const std::vector<int> order = SpatialOrder(*points);
+      std::vector<int> owner(n);
+      for (int k = 0; k < n; ++k)
+        owner[order[k]] = static_cast<int>(static_cast<long long>(k) * group.size / n);
+      for (int j = 0; j < n; ++j)
+        for (int k = outer[j]; k < outer[j + 1]; ++k) ++entry_counts[owner[inner[k]]];
+      for (int r = 1; r < group.size; ++r)
+        entry_offsets[r] = entry_offsets[r - 1] + entry_counts[r - 1];
+      const int nnz = outer[n];
+      send_rows.resize(nnz);
+      send_cols.resize(nnz);
+      std::vector<int> fill = entry_offsets;
+      for (int j = 0; j < n; ++j) {
+        for (int k = outer[j]; k < outer[j + 1]; ++k) {
+          const int slot = fill[owner[inner[k]]]++;
+          send_rows[slot] = inner[k] + 1;
+          send_cols[slot] = j + 1;
+        }
+      }
+      // Each rank's points, in the order its entries first touch them.
+      send_local_rows.resize(nnz);
+      send_local_cols.resize(nnz);
+      std::vector<int> stamp(n, -1), local(n, 0);
+      point_ids_.clear();
+      for (int r = 0; r < group.size; ++r) {
+        point_offsets[r] = static_cast<int>(point_ids_.size());
+        auto local_of = [&](int id) {
+          if (stamp[id] != r) {
+            stamp[id] = r;
+            local[id] = static_cast<int>(point_ids_.size()) - point_offsets[r];
+            point_ids_.push_back(id);
+          }
+          return local[id];
+        };
+        for (int slot = entry_offsets[r]; slot < entry_offsets[r] + entry_counts[r]; ++slot) {
+          send_local_rows[slot] = local_of(static_cast<int>(send_rows[slot]) - 1);
+          send_local_cols[slot] = local_of(static_cast<int>(send_cols[slot]) - 1);
+        }
+        point_counts[r] = static_cast<int>(point_ids_.size()) - point_offsets[r];
+      }
+      send_points.resize(point_ids_.size() * static_cast<size_t>(d));
+      for (size_t p = 0; p < point_ids_.size(); ++p)
+        for (int c = 0; c < d; ++c) send_points[p * d + c] = (*points)(point_ids_[p], c);
+      point_counts_ = point_counts;
+      point_offsets_ = point_offsets;
+      halo_points_ = static_cast<long long>(point_ids_.size()) - n;
+      id_.n = n;
+    }
+    MPI_Bcast(sizes, 2, MPI_INT, 0, group.comm);
+    dims_ = sizes[1];
+    int local_entries = 0, local_points = 0;
+    MPI_Scatter(entry_counts.data(), 1, MPI_INT, &local_entries, 1, MPI_INT, 0, group.comm);
+    MPI_Scatter(point_counts.data(), 1, MPI_INT, &local_points, 1, MPI_INT, 0, group.comm);
+    rows_.resize(local_entries);
+    cols_.resize(local_entries);
+    local_rows_.resize(local_entries);
+    local_cols_.resize(local_entries);
+    values_.resize(local_entries);
+    base_.assign(local_entries, 0.0);
+    local_points_.resize(static_cast<size_t>(local_points) * dims_);
+    local_leverage_.resize(local_points);
+    const MPI_Datatype index_type = sizeof(MUMPS_INT) == 8 ? MPI_INT64_T : MPI_INT;
+    MPI_Scatterv(send_rows.data(), entry_counts.data(), entry_offsets.data(), index_type,
+                 rows_.data(), local_entries, index_type, 0, group.comm);
+    MPI_Scatterv(send_cols.data(), entry_counts.data(), entry_offsets.data(), index_type,
+                 cols_.data(), local_entries, index_type, 0, group.comm);
+    MPI_Scatterv(send_local_rows.data(), entry_counts.data(), entry_offsets.data(), MPI_INT,
+                 local_rows_.data(), local_entries, MPI_INT, 0, group.comm);
+    MPI_Scatterv(send_local_cols.data(), entry_counts.data(), entry_offsets.data(), MPI_INT,
+                 local_cols_.data(), local_entries, MPI_INT, 0, group.comm);
+    std::vector<int> coordinate_counts(group.size), coordinate_offsets(group.size);
+    for (int r = 0; r < group.size; ++r) {
+      coordinate_counts[r] = point_counts[r] * dims_;
+      coordinate_offsets[r] = point_offsets[r] * dims_;
+    }
+    MPI_Scatterv(send_points.data(), coordinate_counts.data(), coordinate_offsets.data(),
+                 MPI_DOUBLE, local_points_.data(), local_points * dims_, MPI_DOUBLE, 0, group.comm);
+    order_.clear();  // the values of Factorize's path would go to other ranks now
+    counts_.clear();
+    offsets_.clear();
+    id_.nnz_loc = local_entries;
+    id_.irn_loc = rows_.data();
+    id_.jcn_loc = cols_.data();
+    id_.a_loc = values_.data();
+    id_.job = kJobAnalyse;
+    dmumps_c(&id_);
+  }
+
+  // One factorisation of K assembled on the ranks. Rank 0 broadcasts the kernel (each rank then
+  // recomputes k(x_i, x_j) of its entries, only when it changed) and the noise, and sends each
+  // rank the leverages of its points: n plus the halo values per factorisation instead of K's
+  // non-zeros. The order of operations is KernelMatrix::AssembleSparse's, then the jitter.
+  void FactorizeKernel(const Kernel* kernel, Modulation modulation, const Eigen::VectorXd* leverage,
+                       double added, bool kernel_changed, int icntl14) {
+    Group& group = TheGroup();
+    int flags[5] = {0, 0, 0, 0, 0};  // type, smoothness, modulation, kernel changed, input scales
+    std::vector<double> numbers;     // g2, scale, w2, added, input scales
+    if (group.rank == 0) {
+      flags[0] = static_cast<int>(kernel->type());
+      flags[1] = kernel->smoothness();
+      flags[2] = static_cast<int>(modulation);
+      flags[3] = kernel_changed ? 1 : 0;
+      flags[4] = static_cast<int>(kernel->input_scales().size());
+      const double scale = kernel->type() == KernelType::kWendland ? kernel->support_radius()
+                                                                   : kernel->length_scale2();
+      numbers = {kernel->signal_variance(), scale, kernel->noise_variance(), added};
+      numbers.insert(numbers.end(), kernel->input_scales().begin(), kernel->input_scales().end());
+    }
+    MPI_Bcast(flags, 5, MPI_INT, 0, group.comm);
+    numbers.resize(4 + flags[4]);
+    MPI_Bcast(numbers.data(), static_cast<int>(numbers.size()), MPI_DOUBLE, 0, group.comm);
+    const double noise = numbers[2];
+    const double jitter = numbers[3];
+    if (flags[3] != 0) {
+      Kernel local = Kernel::Of(static_cast<KernelType>(flags[0]), numbers[0], numbers[1], noise,
+                                flags[1]);
+      local.set_input_scales(std::vector<double>(numbers.begin() + 4, numbers.end()));
+      const double* x = local_points_.data();
+      for (size_t k = 0; k < base_.size(); ++k)
+        base_[k] = local.Evaluate(x + static_cast<size_t>(local_rows_[k]) * dims_,
+                                  x + static_cast<size_t>(local_cols_[k]) * dims_, dims_);
+    }
+    std::vector<double> send;
+    if (group.rank == 0) {
+      send.resize(point_ids_.size());
+      for (size_t p = 0; p < point_ids_.size(); ++p) send[p] = (*leverage)[point_ids_[p]];
+    }
+    MPI_Scatterv(send.data(), point_counts_.data(), point_offsets_.data(), MPI_DOUBLE,
+                 local_leverage_.data(), static_cast<int>(local_leverage_.size()), MPI_DOUBLE, 0,
+                 group.comm);
+    const ModulationTable table(static_cast<Modulation>(flags[2]), local_leverage_);
+    for (size_t k = 0; k < values_.size(); ++k) {
+      values_[k] = table.Value(local_rows_[k], local_cols_[k]) * base_[k];
+      if (rows_[k] == cols_[k]) {
+        values_[k] += noise;
+        if (jitter != 0.0) values_[k] += jitter;
+      }
+    }
+    id_.a_loc = values_.data();
+    Icntl(id_, 14) = icntl14;
+    id_.job = kJobFactorize;
+    dmumps_c(&id_);
+  }
+
+  long long halo_points() const { return halo_points_; }
+
   // Probing (Factorization::ProbeDiagonal), set up once per call: every rank learns n, the number
   // of colours and the block width, and receives the colours and signs of its own rows, packed as
   // 2 colour + (sign < 0).
@@ -440,6 +611,14 @@ class Instance {
   std::vector<double> values_;
   std::vector<int> order_;             // rank 0: storage index of K for each slot sent
   std::vector<int> counts_, offsets_;  // rank 0: slots per rank
+  // Assembly on the ranks: per entry the local indices of its row and column point, the points
+  // (row-major), their leverages, and k(x_i, x_j) of the last kernel.
+  std::vector<int> local_rows_, local_cols_;
+  std::vector<double> local_points_, base_;
+  Eigen::VectorXd local_leverage_;
+  int dims_ = 0;
+  std::vector<int> point_ids_, point_counts_, point_offsets_;  // rank 0: each rank's points
+  long long halo_points_ = 0;                                  // rank 0
   int probe_n_ = 0, probe_colours_ = 0, probe_block_ = 1;
   std::vector<int> probe_code_;  // this rank's rows: 2 colour + (sign < 0)
 };
@@ -469,6 +648,12 @@ struct MumpsCholesky::Impl {
   bool factorized = false;
   double log_determinant = 0.0;
   int workspace_percent = kWorkspacePercent;
+  bool kernel_rows = false;       // analysed by AnalyzeKernel: K is assembled on the ranks
+  std::vector<double> sent_kernel;  // what the ranks' k(x_i, x_j) were computed with
+
+  // One numeric factorisation: step(ICNTL(14)) announces and runs it; retried with a larger
+  // workspace after INFOG(1) = -8 or -9; then INFOG(12) and the determinant.
+  bool FactorizeWith(const std::function<void(int percent)>& step, std::string* error);
 
   void Announce(int step, int argument = 0) const {
     int header[3] = {step, instance, argument};
@@ -508,6 +693,7 @@ bool MumpsCholesky::AnalyzePattern(const SparseMatrix& lower, std::string* error
     if (error) *error = MumpsError("initialisation", impl.mumps->id());
     return false;
   }
+  impl.kernel_rows = false;
   impl.Announce(kAnalyse);
   impl.mumps->Analyse(&lower);
   if (Infog(impl.mumps->id(), 1) < 0) {
@@ -536,13 +722,27 @@ bool MumpsCholesky::Factorize(const SparseMatrix& lower, std::string* error) {
       *error = "MumpsCholesky: the pattern differs from the analysed one (call AnalyzePattern)";
     return false;
   }
-  const DMUMPS_STRUC_C& id = impl.mumps->id();
+  if (impl.kernel_rows) {
+    if (error) *error = "MumpsCholesky: analysed by AnalyzeKernel; factorise with FactorizeKernel";
+    return false;
+  }
+  return impl.FactorizeWith(
+      [&](int percent) {
+        impl.Announce(kFactorize, percent);
+        impl.mumps->Factorize(&lower, percent);
+      },
+      error);
+}
+
+bool MumpsCholesky::Impl::FactorizeWith(const std::function<void(int percent)>& step,
+                                        std::string* error) {
+  factorized = false;
+  const DMUMPS_STRUC_C& id = mumps->id();
   for (int attempt = 0;; ++attempt) {
-    impl.Announce(kFactorize, impl.workspace_percent);
-    impl.mumps->Factorize(&lower, impl.workspace_percent);
+    step(workspace_percent);
     const int status = Infog(id, 1);
     if ((status == -8 || status == -9) && attempt < kWorkspaceRetries) {
-      impl.workspace_percent *= 2;
+      workspace_percent *= 2;
       continue;
     }
     if (status < 0) {
@@ -551,7 +751,7 @@ bool MumpsCholesky::Factorize(const SparseMatrix& lower, std::string* error) {
     }
     break;
   }
-  ++impl.stats.factorizations;
+  ++stats.factorizations;
   // SYM = 1 does not stop at a negative pivot: it counts them in INFOG(12) (outside the ScaLAPACK
   // root, where one is error -40) and goes on, so an indefinite K must be caught here. det K =
   // RINFOG(12) 2^INFOG(34).
@@ -566,15 +766,79 @@ bool MumpsCholesky::Factorize(const SparseMatrix& lower, std::string* error) {
     }
     return false;
   }
-  impl.log_determinant = std::log(mantissa) + Infog(id, 34) * std::log(2.0);
+  log_determinant = std::log(mantissa) + Infog(id, 34) * std::log(2.0);
   // INFOG(29): entries of the factors over all ranks; a negative value counts millions.
   const long long entries = Infog(id, 29);
-  impl.stats.nnz_factor = entries >= 0 ? entries : -entries * 1000000LL;
-  impl.stats.flops = Rinfog(id, 3);
-  impl.stats.largest_front = Infog(id, 11);
-  impl.factorized = true;
+  stats.nnz_factor = entries >= 0 ? entries : -entries * 1000000LL;
+  stats.flops = Rinfog(id, 3);
+  stats.largest_front = Infog(id, 11);
+  factorized = true;
   return true;
 }
+
+bool MumpsCholesky::AnalyzeKernel(const SparseMatrix& pattern, const Eigen::MatrixXd& points,
+                                  std::string* error) {
+  Impl& impl = *impl_;
+  impl.factorized = false;
+  impl.kernel_rows = false;
+  impl.sent_kernel.clear();
+  if (pattern.rows() != pattern.cols() || !pattern.isCompressed() ||
+      points.rows() != pattern.rows() || pattern.rows() == 0) {
+    if (error) *error = "MumpsCholesky: the pattern is not square and compressed, or not one row per point";
+    return false;
+  }
+  if (!impl.mumps->initialized()) {
+    if (error) *error = MumpsError("initialisation", impl.mumps->id());
+    return false;
+  }
+  impl.Announce(kAnalyseKernel);
+  impl.mumps->AnalyseKernel(&pattern, &points);
+  if (Infog(impl.mumps->id(), 1) < 0) {
+    impl.pattern.resize(0, 0);
+    if (error) *error = MumpsError("analysis", impl.mumps->id());
+    return false;
+  }
+  impl.pattern = pattern;
+  impl.kernel_rows = true;
+  ++impl.stats.analyses;
+  impl.stats.ordering = OrderingName(Infog(impl.mumps->id(), 7));
+  return true;
+}
+
+bool MumpsCholesky::FactorizeKernel(const Kernel& kernel, Modulation modulation,
+                                    const Eigen::VectorXd& leverage, double added,
+                                    std::string* error) {
+  Impl& impl = *impl_;
+  impl.factorized = false;
+  if (!impl.kernel_rows) {
+    if (error) *error = "MumpsCholesky: FactorizeKernel called before a successful AnalyzeKernel";
+    return false;
+  }
+  if (leverage.size() != impl.pattern.rows()) {
+    if (error) *error = "MumpsCholesky: one leverage per sample is needed";
+    return false;
+  }
+  // The ranks recompute k(x_i, x_j) only for a new kernel; the noise and jitter go every time.
+  std::vector<double> description = {static_cast<double>(kernel.type()),
+                                     static_cast<double>(kernel.smoothness()),
+                                     kernel.signal_variance(), kernel.length_scale2(),
+                                     kernel.support_radius()};
+  description.insert(description.end(), kernel.input_scales().begin(),
+                     kernel.input_scales().end());
+  bool changed = description != impl.sent_kernel;
+  impl.sent_kernel.clear();  // unknown on the ranks until this factorisation's step has run
+  const bool ok = impl.FactorizeWith(
+      [&](int percent) {
+        impl.Announce(kFactorizeKernel, percent);
+        impl.mumps->FactorizeKernel(&kernel, modulation, &leverage, added, changed, percent);
+        changed = false;
+      },
+      error);
+  impl.sent_kernel = description;
+  return ok;
+}
+
+long long MumpsCholesky::halo_points() const { return impl_->mumps->halo_points(); }
 
 Eigen::MatrixXd MumpsCholesky::Solve(const Eigen::MatrixXd& rhs) const {
   const Impl& impl = *impl_;
@@ -711,6 +975,12 @@ bool MpiServeWorkers() {
         break;
       case kInverse:
         mumps.Inverse(nullptr, nullptr, nullptr);
+        break;
+      case kAnalyseKernel:
+        mumps.AnalyseKernel(nullptr, nullptr);
+        break;
+      case kFactorizeKernel:
+        mumps.FactorizeKernel(nullptr, Modulation::kSmooth, nullptr, 0.0, false, header[2]);
         break;
       case kProbeSetup:
         mumps.ProbeSetup(nullptr, nullptr, 0, 0);

@@ -68,18 +68,20 @@ text = json.dumps(report)
 assert '"cholmod"' in text and '"mumps"' not in text, "the fallback's report does not say cholmod"
 PY
 
-# A global kernel with --solver mumps is the full-scale model with its sparse part on the ranks:
-# the leverages of the single-process full-scale fit (CHOLMOD), and the report says which ran. With
-# the default robust start (hyperparameters fitted): the flip search is not on the full-scale model.
-fs_flags=(--data "$work/field.csv" --inputs x1,x2 --outputs y --kernel se
+# Without a radius (--kernel auto: the likeliest of SE and the Materns), --solver mumps is the
+# full-scale model with its sparse part on the ranks: the leverages and kernel of the
+# single-process full-scale fit (CHOLMOD), and the report says which ran. With the default robust
+# start (hyperparameters fitted): the flip search is not on the full-scale model.
+fs_flags=(--data "$work/field.csv" --inputs x1,x2 --outputs y
   --inducing 40 --taper-neighbours 25 --seed 5 --quiet)
-"$cli" fit "${fs_flags[@]}" --solver full-scale --model "$work/fs.json"
+"$cli" fit "${fs_flags[@]}" --solver full-scale --model "$work/fs.json" --report "$work/fs_report.json"
 "$mpirun" --allow-run-as-root --oversubscribe -np 2 \
   "$cli" fit "${fs_flags[@]}" --solver mumps --mumps-min-samples 0 --model "$work/fs_mumps.json" \
   --report "$work/fs_mumps_report.json"
-python3 - "$work/fs.json" "$work/fs_mumps.json" "$work/fs_mumps_report.json" <<'PY'
+python3 - "$work/fs.json" "$work/fs_mumps.json" "$work/fs_mumps_report.json" "$work/fs_report.json" <<'PY'
 import json, sys
-a, b, report = (json.load(open(p)) for p in sys.argv[1:])
+a, b, report, reference = (json.load(open(p)) for p in sys.argv[1:])
+assert report["kernel"] == reference["kernel"], (report["kernel"], reference["kernel"])
 la, lb = a["training"]["leverage"], b["training"]["leverage"]
 worst = max(abs(x - y) for x, y in zip(la, lb))
 flagged = sum(1 for x in lb if x < 0.5)

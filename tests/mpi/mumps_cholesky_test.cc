@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "levgp/kernels/kernel.h"
+#include "levgp/kernels/kernel_matrix.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/likelihood/probed_diagonal.h"
 #include "levgp/linalg/cholmod_cholesky.h"
@@ -190,6 +191,51 @@ TEST(MumpsLikelihoodTest, StochasticGradientIsUnbiasedWithTheStandardErrorItRepo
   // A biased estimator fails the same check: the exact gradient shifted by one standard error.
   const Eigen::ArrayXd shifted = z + 1.0;
   EXPECT_GT(shifted.square().mean(), 1.7);
+}
+
+// K assembled on the ranks from the points gives what K assembled on rank 0 and sent gives: the
+// same log determinant and solves for both modulations, with and without a jitter, through a new
+// kernel on the same pattern, with ARD input scales. The rows come in random spatial order, and the
+// two ranks' blocks are spatially coherent anyway: the halo is a thin strip.
+TEST(MumpsCholeskyTest, AssemblyOnTheRanksEqualsSendingK) {
+  const Eigen::MatrixXd points = RandomPoints(3000, 2, 29);
+  const int n = static_cast<int>(points.rows());
+  Kernel kernel = Kernel::Wendland(1.0, 0.06, 0.03, 2);
+  kernel.set_input_scales({1.0, 1.3});
+  KernelMatrix matrix(points, KernelMatrix::Storage::kSparse);
+  matrix.SetKernel(kernel);
+  std::mt19937 rng(30);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  Eigen::VectorXd leverage(n);
+  for (int i = 0; i < n; ++i) leverage[i] = uniform(rng);
+  Eigen::MatrixXd rhs(n, 3);
+  for (Eigen::Index k = 0; k < rhs.size(); ++k) rhs.data()[k] = uniform(rng) - 0.5;
+  MumpsCholesky on_ranks, sent;
+  std::string error;
+  ASSERT_TRUE(on_ranks.AnalyzeKernel(matrix.sparse_base(), points, &error)) << error;
+  ASSERT_TRUE(sent.AnalyzePattern(matrix.sparse_base(), &error)) << error;
+  EXPECT_GT(on_ranks.halo_points(), 0);
+  EXPECT_LT(on_ranks.halo_points(), n / 10);
+  EXPECT_FALSE(on_ranks.Factorize(matrix.sparse_base(), &error));
+  for (double signal_variance : {1.0, 1.6}) {
+    kernel = Kernel::Wendland(signal_variance, 0.06, 0.03, 2);
+    kernel.set_input_scales({1.0, 1.3});
+    matrix.SetKernel(kernel);
+    for (Modulation modulation : {Modulation::kSmooth, Modulation::kLinear}) {
+      for (double added : {0.0, 1e-3}) {
+        SparseMatrix K;
+        matrix.AssembleSparse(modulation, leverage, &K);
+        for (int j = 0; j < n; ++j) K.coeffRef(j, j) += added;
+        ASSERT_TRUE(on_ranks.FactorizeKernel(kernel, modulation, leverage, added, &error)) << error;
+        ASSERT_TRUE(sent.Factorize(K, &error)) << error;
+        EXPECT_NEAR(on_ranks.LogDeterminant(), sent.LogDeterminant(),
+                    1e-12 * std::abs(sent.LogDeterminant()));
+        const Eigen::MatrixXd x = on_ranks.Solve(rhs), reference = sent.Solve(rhs);
+        EXPECT_LT((x - reference).norm() / reference.norm(), 1e-12);
+      }
+    }
+  }
+  EXPECT_EQ(on_ranks.stats().analyses, 1);
 }
 
 // MUMPS's distributed probing (each rank its own rows of the probes and of the solutions) gives

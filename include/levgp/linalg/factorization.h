@@ -13,6 +13,7 @@
 
 #include <Eigen/Core>
 
+#include "levgp/kernels/kernel.h"
 #include "levgp/kernels/sparse_matrix.h"
 
 namespace levgp {
@@ -78,6 +79,17 @@ class LEVGP_EXPORT Factorization {
                                         const Eigen::VectorXd& sign, int block,
                                         const std::function<bool()>& should_stop) const;
   virtual const FactorizationStats& stats() const = 0;
+
+  /// Assembly of K where it is factorised (MumpsCholesky: on each MPI rank, from points, so that K's
+  /// values never travel). AnalyzeKernel analyses `pattern` (lower triangle of a compact kernel's
+  /// K) for the training `points` (n x d, as given to the kernel); FactorizeKernel then factorises
+  /// K_ij = M(g_i, g_j) k(x_i, x_j) + (w2 + added) [i == j] on that pattern, bit for bit what
+  /// KernelMatrix::AssembleSparse plus a diagonal `added` (the jitter) gives. The default refuses
+  /// (returns false with a message): a factorisation in this process is given K itself.
+  virtual bool AnalyzeKernel(const SparseMatrix& pattern, const Eigen::MatrixXd& points,
+                             std::string* error);
+  virtual bool FactorizeKernel(const Kernel& kernel, Modulation modulation,
+                               const Eigen::VectorXd& leverage, double added, std::string* error);
 
   /// Polled between the independent pieces of long operations (the selected inversion's subtrees
   /// and separators), so that a cancelled fit does not wait for a whole sparse inversion (tens of

@@ -6,8 +6,9 @@
 // 0 broadcasts the step, ranks > 0 follow it in MpiSession::ServeWorkers. MUMPS runs in symmetric
 // positive definite mode (SYM = 1) with distributed assembled input (ICNTL(18) = 3): the rows of K
 // are cut into R contiguous blocks, and rank r gives MUMPS the entries of the lower triangle in its
-// block. For now rank 0 holds K and sends each rank its entries; assembling the rows on the ranks
-// themselves (with a halo of neighbours) is the next step of issue 14 (docs/scale_out.md).
+// block (AnalyzePattern, Factorize: rank 0 holds K and sends each rank its entries), or the ranks
+// assemble their own entries from the points with a halo of neighbours (AnalyzeKernel,
+// FactorizeKernel: the samples cut into spatially coherent blocks; docs/scale_out.md).
 #ifndef LEVGP_LINALG_MUMPS_CHOLESKY_H_
 #define LEVGP_LINALG_MUMPS_CHOLESKY_H_
 
@@ -54,6 +55,16 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
   Eigen::VectorXd ProbeDiagonal(const std::vector<int>& colour, int colours,
                                 const Eigen::VectorXd& sign, int block,
                                 const std::function<bool()>& should_stop) const override;
+  /// K assembled on the ranks: the samples are cut into spatially coherent blocks (consecutive
+  /// runs of SpatialOrder, neighbor_search.h), each rank holds its rows' points and their halo
+  /// (the neighbours another rank owns) and computes its entries; per factorisation rank 0 sends
+  /// the kernel (when it changed) and each rank's leverages, never K's values.
+  bool AnalyzeKernel(const SparseMatrix& pattern, const Eigen::MatrixXd& points,
+                     std::string* error) override;
+  bool FactorizeKernel(const Kernel& kernel, Modulation modulation, const Eigen::VectorXd& leverage,
+                       double added, std::string* error) override;
+  /// Points the ranks hold beyond their own rows (the halos, summed) after AnalyzeKernel.
+  long long halo_points() const;
   const FactorizationStats& stats() const override;
   /// Ranks MUMPS runs on (the MpiSession's size).
   int ranks() const;
