@@ -6,14 +6,17 @@
 #include <benchmark/benchmark.h>
 
 #include <chrono>
+#include <memory>
 #include <cmath>
 #include <random>
 #include <string>
 
 #include "levgp/kernels/kernel.h"
+#include "levgp/kernels/kernel_matrix.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/likelihood/probed_diagonal.h"
 #include "levgp/linalg/mpi_session.h"
+#include "levgp/linalg/mumps_cholesky.h"
 
 namespace {
 
@@ -145,27 +148,37 @@ BENCHMARK(BM_RoundPieces)
     ->UseRealTime()
     ->Iterations(1);
 
+// The smooth field's likelihood on MUMPS at n samples (50 neighbours), factorised at g = 0.9
+// (analysis included); x receives the inputs. Null after SkipWithError.
+std::unique_ptr<levgp::MarginalLikelihood> FactorisedOnMumps(int n, Eigen::MatrixXd* x,
+                                                             benchmark::State* state) {
+  Eigen::MatrixXd y;
+  SmoothField(n, false, x, &y);
+  levgp::LikelihoodOptions options;
+  options.solver = levgp::SolverType::kMumps;
+  options.mumps_min_samples = 0;
+  auto likelihood = std::make_unique<levgp::MarginalLikelihood>(
+      *x, y, levgp::Kernel::Wendland(1.0, std::sqrt(50.0 / (kPi * n)), 0.05),
+      levgp::Modulation::kSmooth, options);
+  levgp::LikelihoodEvaluation evaluation;
+  std::string error;
+  if (!likelihood->Evaluate(Eigen::VectorXd::Constant(n, 0.9), false, false, &evaluation, &error)) {
+    state->SkipWithError(error.c_str());
+    return nullptr;
+  }
+  return likelihood;
+}
+
 // One probe solve of `width` columns on MUMPS at n samples (50 neighbours): how the solve's cost
 // grows with the block width. args: n, width.
 void BM_ProbeSolveWidth(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
   const int width = static_cast<int>(state.range(1));
-  Eigen::MatrixXd x, y;
-  SmoothField(n, false, &x, &y);
-  levgp::LikelihoodOptions options;
-  options.solver = levgp::SolverType::kMumps;
-  options.mumps_min_samples = 0;
-  const double radius = std::sqrt(50.0 / (kPi * n));
-  levgp::MarginalLikelihood likelihood(x, y, levgp::Kernel::Wendland(1.0, radius, 0.05),
-                                       levgp::Modulation::kSmooth, options);
-  levgp::LikelihoodEvaluation evaluation;
-  std::string error;
-  if (!likelihood.Evaluate(Eigen::VectorXd::Constant(n, 0.9), false, false, &evaluation, &error)) {
-    state.SkipWithError(error.c_str());
-    return;
-  }
+  Eigen::MatrixXd x;
+  const auto likelihood = FactorisedOnMumps(n, &x, &state);
+  if (!likelihood) return;
   const Eigen::MatrixXd probes = Eigen::MatrixXd::Ones(n, width);
-  for (auto _ : state) benchmark::DoNotOptimize(likelihood.factorization().Solve(probes).sum());
+  for (auto _ : state) benchmark::DoNotOptimize(likelihood->factorization().Solve(probes).sum());
   // Seconds per column (Google Benchmark prints an inverted rate with an "s").
   state.counters["per_column_s"] = benchmark::Counter(
       width, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
@@ -183,26 +196,16 @@ BENCHMARK(BM_ProbeSolveWidth)
 void BM_ProbedDiagonalPath(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
   const bool distributed = state.range(1) == 1;
-  Eigen::MatrixXd x, y;
-  SmoothField(n, false, &x, &y);
-  levgp::LikelihoodOptions options;
-  options.solver = levgp::SolverType::kMumps;
-  options.mumps_min_samples = 0;
-  const double radius = std::sqrt(50.0 / (kPi * n));
-  levgp::MarginalLikelihood likelihood(x, y, levgp::Kernel::Wendland(1.0, radius, 0.05),
-                                       levgp::Modulation::kSmooth, options);
-  levgp::LikelihoodEvaluation evaluation;
-  std::string error;
-  if (!likelihood.Evaluate(Eigen::VectorXd::Constant(n, 0.9), false, false, &evaluation, &error)) {
-    state.SkipWithError(error.c_str());
-    return;
-  }
+  Eigen::MatrixXd x;
+  const auto likelihood = FactorisedOnMumps(n, &x, &state);
+  if (!likelihood) return;
+  const double radius = likelihood->kernel().support_radius();
   const levgp::DistanceColouring colouring =
-      levgp::ColourByDistance(x, options.probe_distance * radius);
+      levgp::ColourByDistance(x, levgp::LikelihoodOptions().probe_distance * radius);
   std::mt19937_64 rng(1);
   Eigen::VectorXd sign(n);
   for (int i = 0; i < n; ++i) sign[i] = (rng() >> 63) != 0 ? 1.0 : -1.0;
-  const levgp::Factorization& factorization = likelihood.factorization();
+  const levgp::Factorization& factorization = likelihood->factorization();
   for (auto _ : state) {
     const Eigen::VectorXd diagonal =
         distributed ? factorization.ProbeDiagonal(colouring.colour, colouring.colours, sign, 64, {})
@@ -217,6 +220,51 @@ BENCHMARK(BM_ProbedDiagonalPath)
     ->Unit(benchmark::kSecond)
     ->UseRealTime()
     ->Iterations(2);
+
+// One refactorisation of K at new leverages on MUMPS (n samples, 50 neighbours), two ways: K
+// assembled on rank 0 and its values sent to the ranks (KernelMatrix::AssembleSparse, then
+// MumpsCholesky::Factorize), or assembled by each rank from its points and halo with only the
+// leverages sent (MumpsCholesky::FactorizeKernel). args: n, path (0 sent, 1 on the ranks).
+void BM_RefactorizationInput(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  const bool on_ranks = state.range(1) == 1;
+  Eigen::MatrixXd x, y;
+  SmoothField(n, false, &x, &y);
+  const levgp::Kernel kernel = levgp::Kernel::Wendland(1.0, std::sqrt(50.0 / (kPi * n)), 0.05);
+  levgp::KernelMatrix matrix(x, levgp::KernelMatrix::Storage::kSparse);
+  matrix.SetKernel(kernel);
+  levgp::MumpsCholesky mumps;
+  std::string error;
+  const bool analysed = on_ranks ? mumps.AnalyzeKernel(matrix.sparse_base(), x, &error)
+                                 : mumps.AnalyzePattern(matrix.sparse_base(), &error);
+  if (!analysed) {
+    state.SkipWithError(error.c_str());
+    return;
+  }
+  Eigen::VectorXd leverage = Eigen::VectorXd::Constant(n, 0.9);
+  levgp::SparseMatrix K;
+  int step = 0;
+  for (auto _ : state) {
+    leverage[step++ % n] = 0.5;  // new values every time
+    const bool ok = on_ranks ? mumps.FactorizeKernel(kernel, levgp::Modulation::kSmooth, leverage,
+                                                     0.0, &error)
+                             : (matrix.AssembleSparse(levgp::Modulation::kSmooth, leverage, &K),
+                                mumps.Factorize(K, &error));
+    if (!ok) {
+      state.SkipWithError(error.c_str());
+      return;
+    }
+  }
+  state.counters["halo_points"] = static_cast<double>(on_ranks ? mumps.halo_points() : 0);
+  state.counters["nnz_L"] = static_cast<double>(mumps.stats().nnz_factor);
+  state.counters["flops"] = mumps.stats().flops;
+  state.counters["nnz_K"] = static_cast<double>(matrix.sparse_base().nonZeros());
+}
+BENCHMARK(BM_RefactorizationInput)
+    ->ArgsProduct({{100000, 1000000}, {0, 1}})
+    ->Unit(benchmark::kSecond)
+    ->UseRealTime()
+    ->Iterations(3);
 
 }  // namespace
 

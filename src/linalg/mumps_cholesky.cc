@@ -178,6 +178,36 @@ int RowOwner(int n, int i) {
   return r;
 }
 
+// The entries of a lower triangle grouped by the rank that owns their row (owner[i]): per rank
+// the count and first slot, and per slot MUMPS's 1-based row and column and (when asked) the
+// entry's storage index in `pattern`.
+void SplitEntries(const SparseMatrix& pattern, const std::vector<int>& owner, int ranks,
+                  std::vector<int>* counts, std::vector<int>* offsets,
+                  std::vector<MUMPS_INT>* rows, std::vector<MUMPS_INT>* cols,
+                  std::vector<int>* storage) {
+  const int n = static_cast<int>(pattern.rows());
+  const int* outer = pattern.outerIndexPtr();
+  const int* inner = pattern.innerIndexPtr();
+  counts->assign(ranks, 0);
+  offsets->assign(ranks, 0);
+  for (int j = 0; j < n; ++j)
+    for (int k = outer[j]; k < outer[j + 1]; ++k) ++(*counts)[owner[inner[k]]];
+  for (int r = 1; r < ranks; ++r) (*offsets)[r] = (*offsets)[r - 1] + (*counts)[r - 1];
+  const int nnz = outer[n];
+  rows->resize(nnz);
+  cols->resize(nnz);
+  if (storage) storage->assign(nnz, 0);
+  std::vector<int> fill = *offsets;
+  for (int j = 0; j < n; ++j) {
+    for (int k = outer[j]; k < outer[j + 1]; ++k) {
+      const int slot = fill[owner[inner[k]]]++;
+      if (storage) (*storage)[slot] = k;
+      (*rows)[slot] = inner[k] + 1;
+      (*cols)[slot] = j + 1;
+    }
+  }
+}
+
 // One MUMPS instance, the same on every rank. Rank 0 passes the matrices; ranks > 0 pass nothing
 // and receive their entries in the step bodies.
 class Instance {
@@ -224,27 +254,10 @@ class Instance {
     std::vector<MUMPS_INT> send_rows, send_cols;
     if (group.rank == 0) {
       const int n = static_cast<int>(lower->rows());
-      const int* outer = lower->outerIndexPtr();
-      const int* inner = lower->innerIndexPtr();
       std::vector<int> owner(n);
       for (int r = 0; r < group.size; ++r)
         for (int i = RowBegin(n, r); i < RowBegin(n, r + 1); ++i) owner[i] = r;
-      for (int j = 0; j < n; ++j)
-        for (int k = outer[j]; k < outer[j + 1]; ++k) ++counts[owner[inner[k]]];
-      for (int r = 1; r < group.size; ++r) offsets[r] = offsets[r - 1] + counts[r - 1];
-      const int nnz = outer[n];
-      order_.assign(nnz, 0);
-      send_rows.resize(nnz);
-      send_cols.resize(nnz);
-      std::vector<int> fill = offsets;
-      for (int j = 0; j < n; ++j) {
-        for (int k = outer[j]; k < outer[j + 1]; ++k) {
-          const int slot = fill[owner[inner[k]]]++;
-          order_[slot] = k;
-          send_rows[slot] = inner[k] + 1;
-          send_cols[slot] = j + 1;
-        }
-      }
+      SplitEntries(*lower, owner, group.size, &counts, &offsets, &send_rows, &send_cols, &order_);
       counts_ = counts;
       offsets_ = offsets;
       id_.n = n;
@@ -313,27 +326,13 @@ class Instance {
       const int d = static_cast<int>(points->cols());
       sizes[0] = n;
       sizes[1] = d;
-      const int* outer = pattern->outerIndexPtr();
-      const int* inner = pattern->innerIndexPtr();
       const std::vector<int> order = SpatialOrder(*points);
       std::vector<int> owner(n);
       for (int k = 0; k < n; ++k)
         owner[order[k]] = static_cast<int>(static_cast<long long>(k) * group.size / n);
-      for (int j = 0; j < n; ++j)
-        for (int k = outer[j]; k < outer[j + 1]; ++k) ++entry_counts[owner[inner[k]]];
-      for (int r = 1; r < group.size; ++r)
-        entry_offsets[r] = entry_offsets[r - 1] + entry_counts[r - 1];
-      const int nnz = outer[n];
-      send_rows.resize(nnz);
-      send_cols.resize(nnz);
-      std::vector<int> fill = entry_offsets;
-      for (int j = 0; j < n; ++j) {
-        for (int k = outer[j]; k < outer[j + 1]; ++k) {
-          const int slot = fill[owner[inner[k]]]++;
-          send_rows[slot] = inner[k] + 1;
-          send_cols[slot] = j + 1;
-        }
-      }
+      SplitEntries(*pattern, owner, group.size, &entry_counts, &entry_offsets, &send_rows,
+                   &send_cols, nullptr);
+      const int nnz = static_cast<int>(pattern->nonZeros());
       // Each rank's points, in the order its entries first touch them.
       send_local_rows.resize(nnz);
       send_local_cols.resize(nnz);

@@ -4,11 +4,12 @@
 //
 // Every call is made on rank 0 and is collective over the MpiSession's ranks (mpi_session.h): rank
 // 0 broadcasts the step, ranks > 0 follow it in MpiSession::ServeWorkers. MUMPS runs in symmetric
-// positive definite mode (SYM = 1) with distributed assembled input (ICNTL(18) = 3): the rows of K
-// are cut into R contiguous blocks, and rank r gives MUMPS the entries of the lower triangle in its
-// block (AnalyzePattern, Factorize: rank 0 holds K and sends each rank its entries), or the ranks
-// assemble their own entries from the points with a halo of neighbours (AnalyzeKernel,
-// FactorizeKernel: the samples cut into spatially coherent blocks; docs/scale_out.md).
+// positive definite mode (SYM = 1) with distributed assembled input (ICNTL(18) = 3): each rank
+// gives MUMPS the lower-triangle entries of its block of rows. Either rank 0 holds K and sends
+// each rank its entries, the rows cut into R contiguous blocks (AnalyzePattern, Factorize), or the
+// ranks assemble their own entries from their points and a halo of neighbours, the samples cut into
+// spatially coherent blocks (AnalyzeKernel, FactorizeKernel: what MarginalLikelihood uses;
+// docs/scale_out.md).
 #ifndef LEVGP_LINALG_MUMPS_CHOLESKY_H_
 #define LEVGP_LINALG_MUMPS_CHOLESKY_H_
 
