@@ -272,12 +272,7 @@ class Instance {
                  index_type, 0, group.comm);
     MPI_Scatterv(send_cols.data(), counts.data(), offsets.data(), index_type, cols_.data(), local,
                  index_type, 0, group.comm);
-    id_.nnz_loc = local;
-    id_.irn_loc = rows_.data();
-    id_.jcn_loc = cols_.data();
-    id_.a_loc = values_.data();
-    id_.job = kJobAnalyse;
-    dmumps_c(&id_);
+    AnalyseEntries();
   }
 
   void Factorize(const SparseMatrix* lower, int icntl14) {
@@ -394,7 +389,12 @@ class Instance {
     order_.clear();  // the values of Factorize's path would go to other ranks now
     counts_.clear();
     offsets_.clear();
-    id_.nnz_loc = local_entries;
+    AnalyseEntries();
+  }
+
+  // MUMPS's analysis (JOB = 1) of this rank's entries rows_, cols_.
+  void AnalyseEntries() {
+    id_.nnz_loc = static_cast<MUMPS_INT8>(rows_.size());
     id_.irn_loc = rows_.data();
     id_.jcn_loc = cols_.data();
     id_.a_loc = values_.data();
