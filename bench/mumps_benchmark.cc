@@ -22,6 +22,10 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
+// The Wendland support radius that gives about 50 neighbours per sample at n uniform points of
+// the unit square.
+double FiftyNeighbourRadius(int n) { return std::sqrt(50.0 / (kPi * n)); }
+
 // n uniform points of the unit square with a smooth field; every tenth sample 3 higher when
 // `spikes` (the same draws with and without them).
 void SmoothField(int n, bool spikes, Eigen::MatrixXd* x, Eigen::MatrixXd* y) {
@@ -48,7 +52,7 @@ void BM_ObjectiveAndLeverageGradient(benchmark::State& state) {
   options.gradient = stochastic ? levgp::GradientMethod::kStochastic : levgp::GradientMethod::kExact;
   options.probes = 16;
   options.mumps_min_samples = 0;
-  const double radius = std::sqrt(50.0 / (kPi * n));
+  const double radius = FiftyNeighbourRadius(n);
   levgp::MarginalLikelihood likelihood(x, y, levgp::Kernel::Wendland(1.0, radius, 0.05),
                                        levgp::Modulation::kSmooth, options);
   Eigen::VectorXd leverage = Eigen::VectorXd::Constant(n, 0.9);
@@ -93,7 +97,7 @@ void BM_RoundPieces(benchmark::State& state) {
   options.solver = mumps ? levgp::SolverType::kMumps : levgp::SolverType::kCholmod;
   options.probed_diagonal_above = 0;  // probing on MUMPS at every n; CHOLMOD stays exact
   options.mumps_min_samples = 0;
-  const double radius = std::sqrt(50.0 / (kPi * n));
+  const double radius = FiftyNeighbourRadius(n);
   levgp::MarginalLikelihood likelihood(x, y, levgp::Kernel::Wendland(1.0, radius, 0.05),
                                        levgp::Modulation::kSmooth, options);
   using Clock = std::chrono::steady_clock;
@@ -158,7 +162,7 @@ std::unique_ptr<levgp::MarginalLikelihood> FactorisedOnMumps(int n, Eigen::Matri
   options.solver = levgp::SolverType::kMumps;
   options.mumps_min_samples = 0;
   auto likelihood = std::make_unique<levgp::MarginalLikelihood>(
-      *x, y, levgp::Kernel::Wendland(1.0, std::sqrt(50.0 / (kPi * n)), 0.05),
+      *x, y, levgp::Kernel::Wendland(1.0, FiftyNeighbourRadius(n), 0.05),
       levgp::Modulation::kSmooth, options);
   levgp::LikelihoodEvaluation evaluation;
   std::string error;
@@ -230,7 +234,7 @@ void BM_RefactorizationInput(benchmark::State& state) {
   const bool on_ranks = state.range(1) == 1;
   Eigen::MatrixXd x, y;
   SmoothField(n, false, &x, &y);
-  const levgp::Kernel kernel = levgp::Kernel::Wendland(1.0, std::sqrt(50.0 / (kPi * n)), 0.05);
+  const levgp::Kernel kernel = levgp::Kernel::Wendland(1.0, FiftyNeighbourRadius(n), 0.05);
   levgp::KernelMatrix matrix(x, levgp::KernelMatrix::Storage::kSparse);
   matrix.SetKernel(kernel);
   levgp::MumpsCholesky mumps;

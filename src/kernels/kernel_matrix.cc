@@ -323,4 +323,13 @@ void KernelMatrix::AssembleSparse(Modulation modulation, const Eigen::VectorXd& 
   }
 }
 
+Eigen::VectorXd KernelMatrix::SparseDiagonal(Modulation modulation,
+                                             const Eigen::VectorXd& leverage) const {
+  const ModulationTable table(modulation, leverage);
+  Eigen::VectorXd diagonal(rows());
+  for (int i = 0; i < rows(); ++i)
+    diagonal[i] = table.Value(i, i) * sparse_base_.coeff(i, i) + kernel_.noise_variance();
+  return diagonal;
+}
+
 }  // namespace levgp

@@ -326,13 +326,12 @@ Eigen::VectorXd MarginalLikelihood::InverseDiagonal() const {
   // (K^-1)_ii >= 1 / K_ii (the Schur complement of K_ii is at most K_ii): a floor for the estimate.
   // K_ii = M_ii B_ii + w2 (on MUMPS K was assembled on the ranks, not here); the full-scale K_ii
   // adds the low rank's (M o Q)_ii = |U_i|^2 (M_ii = 1) to the sparse part's.
-  const bool low_rank = is_full_scale() && matrix_.low_rank().rows() == n;
   if (factorized_leverage_.size() != n) return diagonal;
-  const ModulationTable table(modulation_, factorized_leverage_);
+  const bool low_rank = is_full_scale() && matrix_.low_rank().rows() == n;
+  const Eigen::VectorXd sparse_diagonal = matrix_.SparseDiagonal(modulation_, factorized_leverage_);
   for (int i = 0; i < n; ++i) {
-    const double k_ii = table.Value(i, i) * matrix_.sparse_base().coeff(i, i) +
-                        kernel().noise_variance() +
-                        (low_rank ? matrix_.low_rank().row(i).squaredNorm() : 0.0);
+    const double k_ii =
+        sparse_diagonal[i] + (low_rank ? matrix_.low_rank().row(i).squaredNorm() : 0.0);
     diagonal[i] = std::max(diagonal[i], 1.0 / k_ii);
   }
   return diagonal;
@@ -380,13 +379,11 @@ bool MarginalLikelihood::FactorizeAt(const Eigen::VectorXd& leverage, double* ji
         return false;
       analyzed_ = true;
     }
-    // FactorizeWithJitter's scale: the mean of K's diagonal, summed as it sums it.
-    const ModulationTable table(modulation_, leverage);
+    // FactorizeWithJitter's scale: the mean of K's diagonal, summed in its order.
+    const Eigen::VectorXd diagonal = matrix_.SparseDiagonal(modulation_, leverage);
     const int n = num_samples();
     double mean_diagonal = 0.0;
-    for (int j = 0; j < n; ++j)
-      mean_diagonal += table.Value(j, j) * matrix_.sparse_base().coeff(j, j) +
-                       kernel().noise_variance();
+    for (int j = 0; j < n; ++j) mean_diagonal += diagonal[j];
     mean_diagonal = n > 0 ? std::abs(mean_diagonal) / n : 1.0;
     return RetryWithJitter(
         mean_diagonal,

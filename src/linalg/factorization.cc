@@ -61,15 +61,20 @@ std::unique_ptr<Factorization> Factorization::Create(SolverType type) {
 
 bool Factorization::StopRequested() const { return internal::AsksToStop(should_stop_); }
 
+namespace {
+constexpr char kGivenK[] = "this factorisation is given K: it does not assemble it from points";
+}  // namespace
+
 bool Factorization::AnalyzeKernel(const SparseMatrix&, const Eigen::MatrixXd&,
                                   std::string* error) {
-  if (error) *error = "this factorisation is given K: it does not assemble it from points";
+  if (error) *error = kGivenK;
   return false;
 }
 
 bool Factorization::FactorizeKernel(const Kernel&, Modulation, const Eigen::VectorXd&, double,
                                     std::string* error) {
-  return AnalyzeKernel(SparseMatrix(), Eigen::MatrixXd(), error);
+  if (error) *error = kGivenK;
+  return false;
 }
 
 Eigen::VectorXd Factorization::ProbeDiagonal(const std::vector<int>& colour, int colours,

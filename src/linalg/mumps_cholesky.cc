@@ -178,6 +178,13 @@ int RowOwner(int n, int i) {
   return r;
 }
 
+// The first slot of each rank's run in a buffer holding counts[r] items per rank, in rank order.
+std::vector<int> Displacements(const std::vector<int>& counts) {
+  std::vector<int> offsets(counts.size(), 0);
+  for (size_t r = 1; r < counts.size(); ++r) offsets[r] = offsets[r - 1] + counts[r - 1];
+  return offsets;
+}
+
 // The entries of a lower triangle grouped by the rank that owns their row (owner[i]): per rank
 // the count and first slot, and per slot MUMPS's 1-based row and column and (when asked) the
 // entry's storage index in `pattern`.
@@ -189,10 +196,9 @@ void SplitEntries(const SparseMatrix& pattern, const std::vector<int>& owner, in
   const int* outer = pattern.outerIndexPtr();
   const int* inner = pattern.innerIndexPtr();
   counts->assign(ranks, 0);
-  offsets->assign(ranks, 0);
   for (int j = 0; j < n; ++j)
     for (int k = outer[j]; k < outer[j + 1]; ++k) ++(*counts)[owner[inner[k]]];
-  for (int r = 1; r < ranks; ++r) (*offsets)[r] = (*offsets)[r - 1] + (*counts)[r - 1];
+  *offsets = Displacements(*counts);
   const int nnz = outer[n];
   rows->resize(nnz);
   cols->resize(nnz);
@@ -532,19 +538,19 @@ class Instance {
     if (Infog(id_, 1) < 0) return false;
 
     // Ask each owner for the codes of the solution rows it holds, in owner order.
-    std::vector<int> ask_counts(group.size, 0), ask_offsets(group.size, 0);
+    std::vector<int> ask_counts(group.size, 0);
     std::vector<int> owner(solution_rows);
     for (int k = 0; k < solution_rows; ++k) ++ask_counts[owner[k] = RowOwner(n, rows[k] - 1)];
-    for (int r = 1; r < group.size; ++r) ask_offsets[r] = ask_offsets[r - 1] + ask_counts[r - 1];
+    const std::vector<int> ask_offsets = Displacements(ask_counts);
     std::vector<int> asked(solution_rows), slot(solution_rows);
     std::vector<int> fill = ask_offsets;
     for (int k = 0; k < solution_rows; ++k) {
       slot[k] = fill[owner[k]]++;
       asked[slot[k]] = static_cast<int>(rows[k]) - 1;
     }
-    std::vector<int> told_counts(group.size), told_offsets(group.size, 0);
+    std::vector<int> told_counts(group.size);
     MPI_Alltoall(ask_counts.data(), 1, MPI_INT, told_counts.data(), 1, MPI_INT, group.comm);
-    for (int r = 1; r < group.size; ++r) told_offsets[r] = told_offsets[r - 1] + told_counts[r - 1];
+    const std::vector<int> told_offsets = Displacements(told_counts);
     std::vector<int> wanted(told_offsets[group.size - 1] + told_counts[group.size - 1]);
     MPI_Alltoallv(asked.data(), ask_counts.data(), ask_offsets.data(), MPI_INT, wanted.data(),
                   told_counts.data(), told_offsets.data(), MPI_INT, group.comm);
@@ -564,12 +570,12 @@ class Instance {
       kept_values.push_back((code & 1) != 0 ? -value : value);
     }
     int kept = static_cast<int>(kept_rows.size());
-    std::vector<int> kept_counts(group.size), kept_offsets(group.size, 0);
+    std::vector<int> kept_counts(group.size);
     MPI_Gather(&kept, 1, MPI_INT, kept_counts.data(), 1, MPI_INT, 0, group.comm);
+    const std::vector<int> kept_offsets = Displacements(kept_counts);
     std::vector<int> all_rows;
     std::vector<double> all_values;
     if (group.rank == 0) {
-      for (int r = 1; r < group.size; ++r) kept_offsets[r] = kept_offsets[r - 1] + kept_counts[r - 1];
       const int total = kept_offsets[group.size - 1] + kept_counts[group.size - 1];
       all_rows.resize(total);
       all_values.resize(total);
@@ -825,7 +831,6 @@ bool MumpsCholesky::FactorizeKernel(const Kernel& kernel, Modulation modulation,
   description.insert(description.end(), kernel.input_scales().begin(),
                      kernel.input_scales().end());
   bool changed = description != impl.sent_kernel;
-  impl.sent_kernel.clear();  // unknown on the ranks until this factorisation's step has run
   const bool ok = impl.FactorizeWith(
       [&](int percent) {
         impl.Announce(kFactorizeKernel, percent);

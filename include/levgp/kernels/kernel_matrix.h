@@ -74,6 +74,8 @@ class LEVGP_EXPORT KernelMatrix {
   /// M o ((B - Q) o T) + w2 I alone (the low rank is added by the factorisation).
   void AssembleSparse(Modulation modulation, const Eigen::VectorXd& leverage,
                       SparseMatrix* K) const;
+  /// The diagonal of AssembleSparse's K, M(g_i, g_i) B_ii + w2, without assembling it.
+  Eigen::VectorXd SparseDiagonal(Modulation modulation, const Eigen::VectorXd& leverage) const;
 
   Storage storage() const { return storage_; }
   int rows() const { return static_cast<int>(inputs_.rows()); }
