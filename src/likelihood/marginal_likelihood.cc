@@ -14,6 +14,7 @@
 #include <Eigen/Cholesky>
 
 #include "kernels/blas.h"
+#include "kernels/neighbour_conditional.h"
 #include "kernels/parallel.h"
 #include "kernels/sampled_pairs.h"
 #include "levgp/kernels/neighbor_search.h"
@@ -335,6 +336,61 @@ Eigen::VectorXd MarginalLikelihood::InverseDiagonal() const {
     diagonal[i] = std::max(diagonal[i], 1.0 / k_ii);
   }
   return diagonal;
+}
+
+bool MarginalLikelihood::ConditionOnNeighbours(const std::vector<signed char>& block,
+                                               const std::vector<signed char>& target,
+                                               const Eigen::MatrixXd& weights,
+                                               bool want_explained,
+                                               NeighbourConditionals* result) const {
+  const int n = num_samples();
+  if (!is_sparse() || static_cast<int>(block.size()) != n ||
+      static_cast<int>(target.size()) != n || weights.rows() != n)
+    return false;
+  // The ranks' rows are those of the last analysis; a new pattern is analysed at the next Evaluate.
+  if (uses_mumps_ && analyzed_ &&
+      factorization_->ConditionOnNeighbours(kernel(), block, target, weights, want_explained,
+                                            result, nullptr))
+    return true;
+  const int m = static_cast<int>(weights.cols());
+  result->mean = Eigen::MatrixXd::Zero(n, m);
+  result->prior = Eigen::VectorXd::Zero(n);
+  result->explained = Eigen::VectorXd::Zero(want_explained ? n : 0);
+  const SparseMatrix full = matrix_.sparse_base().selfadjointView<Eigen::Lower>();
+  const RowMajorMatrix points = matrix_.inputs();
+  const int d = static_cast<int>(points.cols());
+  const double noise = kernel().noise_variance();
+  int asked = 0;
+  for (int k = 0; k < n; ++k) asked += target[k] >= 0 ? 1 : 0;
+  const int threads = internal::ThreadCount(options_.threads, 2e4 * asked);
+  internal::ParallelStop stop([this] { return StopRequested(); });
+#pragma omp parallel num_threads(threads) if (threads > 1)
+  {
+    internal::NeighbourScratch scratch;
+    std::vector<double> mean(m);
+#pragma omp for schedule(dynamic, 16)
+    for (int k = 0; k < n; ++k) {
+      if (target[k] < 0 || stop()) continue;
+      const int begin = full.outerIndexPtr()[k], count = full.outerIndexPtr()[k + 1] - begin;
+      double prior = 0.0, explained = 0.0;
+      internal::ConditionRow(
+          kernel(), d, noise, k, full.innerIndexPtr() + begin, full.valuePtr() + begin, count,
+          [&](int j) { return block[j] == target[k]; },
+          [&](int j, int o) { return weights(j, o); }, m,
+          [&points](int j) { return points.row(j).data(); }, mean.data(), &prior,
+          want_explained ? &explained : nullptr, &scratch);
+      for (int o = 0; o < m; ++o) result->mean(k, o) = mean[o];
+      result->prior[k] = prior;
+      if (want_explained) result->explained[k] = explained;
+    }
+  }
+  if (stop.stopped()) {
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    result->mean.setConstant(nan);
+    result->prior.setConstant(nan);
+    result->explained.setConstant(nan);
+  }
+  return true;
 }
 
 bool MarginalLikelihood::SetKernel(const Kernel& kernel, std::string* error) {

@@ -77,6 +77,13 @@ bool Factorization::FactorizeKernel(const Kernel&, Modulation, const Eigen::Vect
   return false;
 }
 
+bool Factorization::ConditionOnNeighbours(const Kernel&, const std::vector<signed char>&,
+                                          const std::vector<signed char>&, const Eigen::MatrixXd&,
+                                          bool, NeighbourConditionals*, std::string* error) const {
+  if (error) *error = kGivenK;
+  return false;
+}
+
 Eigen::VectorXd Factorization::ProbeDiagonal(const std::vector<int>& colour, int colours,
                                              const Eigen::VectorXd& sign, int block,
                                              const std::function<bool()>& should_stop) const {

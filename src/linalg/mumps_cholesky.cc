@@ -25,6 +25,8 @@
 
 #include "levgp/kernels/kernel.h"
 #include "levgp/kernels/neighbor_search.h"
+#include "kernels/neighbour_conditional.h"
+#include "kernels/parallel.h"
 #include "linalg/mpi_internal.h"
 
 namespace levgp {
@@ -52,6 +54,7 @@ enum Step : int {
   kProbeBlock,
   kAnalyseKernel,
   kFactorizeKernel,
+  kConditionals,
   kStop
 };
 
@@ -310,88 +313,105 @@ class Instance {
   }
 
   // Assembly on the ranks (Factorization::AnalyzeKernel). Rank 0 cuts the samples into R
-  // spatially coherent blocks (consecutive runs of SpatialOrder's k-d tree order), gives each entry
-  // (i, j) of the lower triangle to the owner of its row i, and sends each rank its entries and the
-  // points they touch: its own rows and their halo, the neighbours owned by other ranks. Rank 0
-  // keeps only which points each rank holds, to send their leverages per factorisation.
+  // spatially coherent blocks (consecutive runs of SpatialOrder's k-d tree order) and sends each
+  // rank its rows: their whole neighbour lists (both triangles, in increasing sample order, so
+  // that the ranks' local predictives add in the order of the one-process loop) and the points
+  // they touch, its own rows first, then their halo (the neighbours other ranks own). MUMPS gets
+  // each rank's entries (i, j) with j <= i. Rank 0 keeps only which points each rank holds, to
+  // send per-point values (leverages, weights) and to place what the ranks return.
   void AnalyseKernel(const SparseMatrix* pattern, const Eigen::MatrixXd* points) {
     Group& group = TheGroup();
-    int sizes[2] = {0, 0};
-    std::vector<int> entry_counts(group.size, 0), entry_offsets(group.size, 0);
-    std::vector<int> point_counts(group.size, 0), point_offsets(group.size, 0);
-    std::vector<MUMPS_INT> send_rows, send_cols;
-    std::vector<int> send_local_rows, send_local_cols;
-    std::vector<double> send_points;
-    if (group.rank == 0) {
-      const int n = static_cast<int>(pattern->rows());
-      const int d = static_cast<int>(points->cols());
-      sizes[0] = n;
-      sizes[1] = d;
-      const std::vector<int> order = SpatialOrder(*points);
-      std::vector<int> owner(n);
-      for (int k = 0; k < n; ++k)
-        owner[order[k]] = static_cast<int>(static_cast<long long>(k) * group.size / n);
-      SplitEntries(*pattern, owner, group.size, &entry_counts, &entry_offsets, &send_rows,
-                   &send_cols, nullptr);
-      const int nnz = static_cast<int>(pattern->nonZeros());
-      // Each rank's points, in the order its entries first touch them.
-      send_local_rows.resize(nnz);
-      send_local_cols.resize(nnz);
-      std::vector<int> stamp(n, -1), local(n, 0);
-      point_ids_.clear();
-      for (int r = 0; r < group.size; ++r) {
-        point_offsets[r] = static_cast<int>(point_ids_.size());
-        auto local_of = [&](int id) {
-          if (stamp[id] != r) {
-            stamp[id] = r;
-            local[id] = static_cast<int>(point_ids_.size()) - point_offsets[r];
-            point_ids_.push_back(id);
-          }
-          return local[id];
-        };
-        for (int slot = entry_offsets[r]; slot < entry_offsets[r] + entry_counts[r]; ++slot) {
-          send_local_rows[slot] = local_of(static_cast<int>(send_rows[slot]) - 1);
-          send_local_cols[slot] = local_of(static_cast<int>(send_cols[slot]) - 1);
+    {
+      int sizes[2] = {0, 0};
+      std::vector<int> point_counts(group.size, 0), point_offsets(group.size, 0);
+      std::vector<int> entry_counts(group.size, 0), entry_offsets(group.size, 0);
+      std::vector<int> pointer_counts(group.size, 0), pointer_offsets(group.size, 0);
+      std::vector<int> send_pointers, send_columns;
+      std::vector<double> send_points;
+      if (group.rank == 0) {
+        const int n = static_cast<int>(pattern->rows());
+        const int d = static_cast<int>(points->cols());
+        sizes[0] = n;
+        sizes[1] = d;
+        const std::vector<int> order = SpatialOrder(*points);
+        std::vector<std::vector<int>> own(group.size);
+        {
+          std::vector<int> owner(n);
+          for (int k = 0; k < n; ++k)
+            owner[order[k]] = static_cast<int>(static_cast<long long>(k) * group.size / n);
+          for (int i = 0; i < n; ++i) own[owner[i]].push_back(i);
         }
-        point_counts[r] = static_cast<int>(point_ids_.size()) - point_offsets[r];
+        const SparseMatrix full = pattern->selfadjointView<Eigen::Lower>();
+        std::vector<int> stamp(n, -1), local(n, 0);
+        point_ids_.clear();
+        own_counts_.assign(group.size, 0);
+        for (int r = 0; r < group.size; ++r) {
+          point_offsets[r] = static_cast<int>(point_ids_.size());
+          auto local_of = [&](int id) {
+            if (stamp[id] != r) {
+              stamp[id] = r;
+              local[id] = static_cast<int>(point_ids_.size()) - point_offsets[r];
+              point_ids_.push_back(id);
+            }
+            return local[id];
+          };
+          for (int i : own[r]) local_of(i);
+          own_counts_[r] = static_cast<int>(own[r].size());
+          pointer_offsets[r] = static_cast<int>(send_pointers.size());
+          entry_offsets[r] = static_cast<int>(send_columns.size());
+          send_pointers.push_back(0);
+          for (int i : own[r]) {
+            for (SparseMatrix::InnerIterator it(full, i); it; ++it)
+              send_columns.push_back(local_of(static_cast<int>(it.row())));
+            send_pointers.push_back(static_cast<int>(send_columns.size()) - entry_offsets[r]);
+          }
+          pointer_counts[r] = own_counts_[r] + 1;
+          entry_counts[r] = static_cast<int>(send_columns.size()) - entry_offsets[r];
+          point_counts[r] = static_cast<int>(point_ids_.size()) - point_offsets[r];
+        }
+        send_points.resize(point_ids_.size() * static_cast<size_t>(d));
+        for (size_t p = 0; p < point_ids_.size(); ++p)
+          for (int c = 0; c < d; ++c) send_points[p * d + c] = (*points)(point_ids_[p], c);
+        point_counts_ = point_counts;
+        point_offsets_ = point_offsets;
+        halo_points_ = static_cast<long long>(point_ids_.size()) - n;
+        id_.n = n;
       }
-      send_points.resize(point_ids_.size() * static_cast<size_t>(d));
-      for (size_t p = 0; p < point_ids_.size(); ++p)
-        for (int c = 0; c < d; ++c) send_points[p * d + c] = (*points)(point_ids_[p], c);
-      point_counts_ = point_counts;
-      point_offsets_ = point_offsets;
-      halo_points_ = static_cast<long long>(point_ids_.size()) - n;
-      id_.n = n;
+      MPI_Bcast(sizes, 2, MPI_INT, 0, group.comm);
+      dims_ = sizes[1];
+      int local_points = 0, local_entries = 0, local_rows = 0;
+      MPI_Scatter(point_counts.data(), 1, MPI_INT, &local_points, 1, MPI_INT, 0, group.comm);
+      MPI_Scatter(entry_counts.data(), 1, MPI_INT, &local_entries, 1, MPI_INT, 0, group.comm);
+      MPI_Scatter(pointer_counts.data(), 1, MPI_INT, &local_rows, 1, MPI_INT, 0, group.comm);
+      own_ = local_rows - 1;
+      ids_.resize(local_points);
+      MPI_Scatterv(point_ids_.data(), point_counts.data(), point_offsets.data(), MPI_INT,
+                   ids_.data(), local_points, MPI_INT, 0, group.comm);
+      std::vector<int> coordinate_counts(group.size), coordinate_offsets(group.size);
+      for (int r = 0; r < group.size; ++r) {
+        coordinate_counts[r] = point_counts[r] * dims_;
+        coordinate_offsets[r] = point_offsets[r] * dims_;
+      }
+      local_points_.resize(static_cast<size_t>(local_points) * dims_);
+      MPI_Scatterv(send_points.data(), coordinate_counts.data(), coordinate_offsets.data(),
+                   MPI_DOUBLE, local_points_.data(), local_points * dims_, MPI_DOUBLE, 0,
+                   group.comm);
+      pointers_.resize(local_rows);
+      MPI_Scatterv(send_pointers.data(), pointer_counts.data(), pointer_offsets.data(), MPI_INT,
+                   pointers_.data(), local_rows, MPI_INT, 0, group.comm);
+      columns_.resize(local_entries);
+      MPI_Scatterv(send_columns.data(), entry_counts.data(), entry_offsets.data(), MPI_INT,
+                   columns_.data(), local_entries, MPI_INT, 0, group.comm);
     }
-    MPI_Bcast(sizes, 2, MPI_INT, 0, group.comm);
-    dims_ = sizes[1];
-    int local_entries = 0, local_points = 0;
-    MPI_Scatter(entry_counts.data(), 1, MPI_INT, &local_entries, 1, MPI_INT, 0, group.comm);
-    MPI_Scatter(point_counts.data(), 1, MPI_INT, &local_points, 1, MPI_INT, 0, group.comm);
-    rows_.resize(local_entries);
-    cols_.resize(local_entries);
-    local_rows_.resize(local_entries);
-    local_cols_.resize(local_entries);
-    values_.resize(local_entries);
-    base_.assign(local_entries, 0.0);
-    local_points_.resize(static_cast<size_t>(local_points) * dims_);
-    local_leverage_.resize(local_points);
-    const MPI_Datatype index_type = sizeof(MUMPS_INT) == 8 ? MPI_INT64_T : MPI_INT;
-    MPI_Scatterv(send_rows.data(), entry_counts.data(), entry_offsets.data(), index_type,
-                 rows_.data(), local_entries, index_type, 0, group.comm);
-    MPI_Scatterv(send_cols.data(), entry_counts.data(), entry_offsets.data(), index_type,
-                 cols_.data(), local_entries, index_type, 0, group.comm);
-    MPI_Scatterv(send_local_rows.data(), entry_counts.data(), entry_offsets.data(), MPI_INT,
-                 local_rows_.data(), local_entries, MPI_INT, 0, group.comm);
-    MPI_Scatterv(send_local_cols.data(), entry_counts.data(), entry_offsets.data(), MPI_INT,
-                 local_cols_.data(), local_entries, MPI_INT, 0, group.comm);
-    std::vector<int> coordinate_counts(group.size), coordinate_offsets(group.size);
-    for (int r = 0; r < group.size; ++r) {
-      coordinate_counts[r] = point_counts[r] * dims_;
-      coordinate_offsets[r] = point_offsets[r] * dims_;
-    }
-    MPI_Scatterv(send_points.data(), coordinate_counts.data(), coordinate_offsets.data(),
-                 MPI_DOUBLE, local_points_.data(), local_points * dims_, MPI_DOUBLE, 0, group.comm);
+    base_.assign(columns_.size(), 0.0);
+    local_leverage_.resize(static_cast<Eigen::Index>(ids_.size()));
+    rows_.clear();
+    cols_.clear();
+    ForEachLowerEntry([this](int a, int e) {
+      rows_.push_back(ids_[a] + 1);
+      cols_.push_back(ids_[columns_[e]] + 1);
+    });
+    values_.assign(rows_.size(), 0.0);
     order_.clear();  // the values of Factorize's path would go to other ranks now
     counts_.clear();
     offsets_.clear();
@@ -408,60 +428,162 @@ class Instance {
     dmumps_c(&id_);
   }
 
-  // One factorisation of K assembled on the ranks. Rank 0 broadcasts the kernel (each rank then
-  // recomputes k(x_i, x_j) of its entries, only when it changed) and the noise, and sends each
-  // rank the leverages of its points: n plus the halo values per factorisation instead of K's
-  // non-zeros. The order of operations is KernelMatrix::AssembleSparse's, then the jitter.
-  void FactorizeKernel(const Kernel* kernel, Modulation modulation, const Eigen::VectorXd* leverage,
-                       double added, bool kernel_changed, int icntl14) {
+  // visit(a, e) for every entry e of own row a that MUMPS holds (column <= row), in MUMPS's order.
+  template <typename Visit>
+  void ForEachLowerEntry(const Visit& visit) const {
+    for (int a = 0; a < own_; ++a)
+      for (int e = pointers_[a]; e < pointers_[a + 1]; ++e)
+        if (ids_[columns_[e]] <= ids_[a]) visit(a, e);
+  }
+
+  // Rank 0 broadcasts the kernel; when it changed every rank recomputes k(x_i, x_j) of its rows'
+  // entries. Returns the noise w2 (sent every time: the flip search's noise stages change it alone).
+  double ShareKernel(const Kernel* kernel, bool changed) {
     Group& group = TheGroup();
-    int flags[5] = {0, 0, 0, 0, 0};  // type, smoothness, modulation, kernel changed, input scales
-    std::vector<double> numbers;     // g2, scale, w2, added, input scales
+    int flags[4] = {0, 0, 0, 0};  // type, smoothness, kernel changed, input scales
+    std::vector<double> numbers;  // g2, scale, w2, input scales
     if (group.rank == 0) {
       flags[0] = static_cast<int>(kernel->type());
       flags[1] = kernel->smoothness();
-      flags[2] = static_cast<int>(modulation);
-      flags[3] = kernel_changed ? 1 : 0;
-      flags[4] = static_cast<int>(kernel->input_scales().size());
+      flags[2] = changed ? 1 : 0;
+      flags[3] = static_cast<int>(kernel->input_scales().size());
       const double scale = kernel->type() == KernelType::kWendland ? kernel->support_radius()
                                                                    : kernel->length_scale2();
-      numbers = {kernel->signal_variance(), scale, kernel->noise_variance(), added};
+      numbers = {kernel->signal_variance(), scale, kernel->noise_variance()};
       numbers.insert(numbers.end(), kernel->input_scales().begin(), kernel->input_scales().end());
     }
-    MPI_Bcast(flags, 5, MPI_INT, 0, group.comm);
-    numbers.resize(4 + flags[4]);
+    MPI_Bcast(flags, 4, MPI_INT, 0, group.comm);
+    numbers.resize(3 + flags[3]);
     MPI_Bcast(numbers.data(), static_cast<int>(numbers.size()), MPI_DOUBLE, 0, group.comm);
-    const double noise = numbers[2];
-    const double jitter = numbers[3];
-    if (flags[3] != 0) {
-      Kernel local = Kernel::Of(static_cast<KernelType>(flags[0]), numbers[0], numbers[1], noise,
-                                flags[1]);
-      local.set_input_scales(std::vector<double>(numbers.begin() + 4, numbers.end()));
-      const double* x = local_points_.data();
-      for (size_t k = 0; k < base_.size(); ++k)
-        base_[k] = local.Evaluate(x + static_cast<size_t>(local_rows_[k]) * dims_,
-                                  x + static_cast<size_t>(local_cols_[k]) * dims_, dims_);
+    if (flags[2] != 0) {
+      kernel_ = Kernel::Of(static_cast<KernelType>(flags[0]), numbers[0], numbers[1], numbers[2],
+                           flags[1]);
+      kernel_.set_input_scales(std::vector<double>(numbers.begin() + 3, numbers.end()));
+      for (int a = 0; a < own_; ++a)
+        for (int e = pointers_[a]; e < pointers_[a + 1]; ++e)
+          base_[e] = kernel_.Evaluate(Point(a), Point(columns_[e]), dims_);
     }
+    kernel_.set_noise_variance(numbers[2]);
+    return numbers[2];
+  }
+
+  const double* Point(int local) const {
+    return local_points_.data() + static_cast<size_t>(local) * dims_;
+  }
+
+  // Rank 0 sends each rank the values[] of its points (own rows, then halo), `width` per point.
+  std::vector<double> ScatterPointValues(const std::function<void(int id, double* out)>& values,
+                                         int width) {
+    Group& group = TheGroup();
     std::vector<double> send;
+    std::vector<int> counts(group.size), offsets(group.size);
     if (group.rank == 0) {
-      send.resize(point_ids_.size());
-      for (size_t p = 0; p < point_ids_.size(); ++p) send[p] = (*leverage)[point_ids_[p]];
-    }
-    MPI_Scatterv(send.data(), point_counts_.data(), point_offsets_.data(), MPI_DOUBLE,
-                 local_leverage_.data(), static_cast<int>(local_leverage_.size()), MPI_DOUBLE, 0,
-                 group.comm);
-    const ModulationTable table(static_cast<Modulation>(flags[2]), local_leverage_);
-    for (size_t k = 0; k < values_.size(); ++k) {
-      values_[k] = table.Value(local_rows_[k], local_cols_[k]) * base_[k];
-      if (rows_[k] == cols_[k]) {
-        values_[k] += noise;
-        if (jitter != 0.0) values_[k] += jitter;
+      send.resize(point_ids_.size() * static_cast<size_t>(width));
+      for (size_t p = 0; p < point_ids_.size(); ++p) values(point_ids_[p], &send[p * width]);
+      for (int r = 0; r < group.size; ++r) {
+        counts[r] = point_counts_[r] * width;
+        offsets[r] = point_offsets_[r] * width;
       }
     }
+    std::vector<double> local(ids_.size() * static_cast<size_t>(width));
+    MPI_Scatterv(send.data(), counts.data(), offsets.data(), MPI_DOUBLE, local.data(),
+                 static_cast<int>(local.size()), MPI_DOUBLE, 0, group.comm);
+    return local;
+  }
+
+  // One factorisation of K assembled on the ranks: the kernel (see ShareKernel), the modulation
+  // and the jitter, and each rank's leverages (n plus the halo values instead of K's non-zeros).
+  // The order of operations is KernelMatrix::AssembleSparse's, then the jitter.
+  void FactorizeKernel(const Kernel* kernel, Modulation modulation, const Eigen::VectorXd* leverage,
+                       double added, bool kernel_changed, int icntl14) {
+    Group& group = TheGroup();
+    const double noise = ShareKernel(kernel, kernel_changed);
+    int kind = static_cast<int>(modulation);
+    double jitter = added;
+    MPI_Bcast(&kind, 1, MPI_INT, 0, group.comm);
+    MPI_Bcast(&jitter, 1, MPI_DOUBLE, 0, group.comm);
+    const std::vector<double> received =
+        ScatterPointValues([leverage](int id, double* out) { *out = (*leverage)[id]; }, 1);
+    for (size_t p = 0; p < received.size(); ++p)
+      local_leverage_[static_cast<Eigen::Index>(p)] = received[p];
+    const ModulationTable table(static_cast<Modulation>(kind), local_leverage_);
+    size_t slot = 0;
+    ForEachLowerEntry([&](int a, int e) {
+      double& value = values_[slot++];
+      value = table.Value(a, columns_[e]) * base_[e];
+      if (columns_[e] == a) {
+        value += noise;
+        if (jitter != 0.0) value += jitter;
+      }
+    });
     id_.a_loc = values_.data();
     Icntl(id_, 14) = icntl14;
     id_.job = kJobFactorize;
     dmumps_c(&id_);
+  }
+
+  // Factorization::ConditionOnNeighbours: every rank conditions its own rows on their neighbours
+  // (internal::ConditionRow, as the one-process loop does), from the blocks, targets and weights
+  // rank 0 sends for its points; rank 0 gathers mean, explained and prior per row.
+  void Conditionals(const std::vector<signed char>* block, const std::vector<signed char>* target,
+                    const Eigen::MatrixXd* weights, bool want_explained, const Kernel* kernel,
+                    bool kernel_changed, NeighbourConditionals* result) {
+    Group& group = TheGroup();
+    int header[2] = {0, want_explained ? 1 : 0};
+    if (group.rank == 0) header[0] = static_cast<int>(weights->cols());
+    MPI_Bcast(header, 2, MPI_INT, 0, group.comm);
+    const int m = header[0];
+    const double noise = ShareKernel(kernel, kernel_changed);
+    const int width = m + 2;  // in: block, target, weights; out: mean, explained, prior
+    const std::vector<double> in = ScatterPointValues(
+        [&](int id, double* out) {
+          out[0] = (*block)[id];
+          out[1] = (*target)[id];
+          for (int o = 0; o < m; ++o) out[2 + o] = (*weights)(id, o);
+        },
+        width);
+    std::vector<double> out(static_cast<size_t>(own_) * width, 0.0);
+    const int threads = internal::ThreadCount(0, 2e4 * own_);
+#pragma omp parallel num_threads(threads) if (threads > 1)
+    {
+      internal::NeighbourScratch scratch;
+#pragma omp for schedule(dynamic, 64)
+      for (int a = 0; a < own_; ++a) {
+        const double goal = in[static_cast<size_t>(a) * width + 1];
+        if (goal < 0.0) continue;
+        double* row = &out[static_cast<size_t>(a) * width];
+        internal::ConditionRow(
+            kernel_, dims_, noise, a, &columns_[pointers_[a]], &base_[pointers_[a]],
+            pointers_[a + 1] - pointers_[a],
+            [&](int j) { return in[static_cast<size_t>(j) * width] == goal; },
+            [&](int j, int o) { return in[static_cast<size_t>(j) * width + 2 + o]; }, m,
+            [this](int j) { return Point(j); }, row, row + m + 1,
+            header[1] != 0 ? row + m : nullptr, &scratch);
+      }
+    }
+    std::vector<int> counts(group.size), offsets(group.size);
+    std::vector<double> all;
+    if (group.rank == 0) {
+      for (int r = 0; r < group.size; ++r) counts[r] = own_counts_[r] * width;
+      offsets = Displacements(counts);
+      all.resize(static_cast<size_t>(id_.n) * width);
+    }
+    MPI_Gatherv(out.data(), static_cast<int>(out.size()), MPI_DOUBLE, all.data(), counts.data(),
+                offsets.data(), MPI_DOUBLE, 0, group.comm);
+    if (group.rank != 0) return;
+    const int n = id_.n;
+    result->mean = Eigen::MatrixXd::Zero(n, m);
+    result->prior = Eigen::VectorXd::Zero(n);
+    result->explained = Eigen::VectorXd::Zero(want_explained ? n : 0);
+    size_t slot = 0;
+    for (int r = 0; r < group.size; ++r) {
+      for (int a = 0; a < own_counts_[r]; ++a, slot += width) {
+        const int id = point_ids_[point_offsets_[r] + a];
+        for (int o = 0; o < m; ++o) result->mean(id, o) = all[slot + o];
+        if (want_explained) result->explained[id] = all[slot + m];
+        result->prior[id] = all[slot + m + 1];
+      }
+    }
   }
 
   long long halo_points() const { return halo_points_; }
@@ -616,13 +738,17 @@ class Instance {
   std::vector<double> values_;
   std::vector<int> order_;             // rank 0: storage index of K for each slot sent
   std::vector<int> counts_, offsets_;  // rank 0: slots per rank
-  // Assembly on the ranks: per entry the local indices of its row and column point, the points
-  // (row-major), their leverages, and k(x_i, x_j) of the last kernel.
-  std::vector<int> local_rows_, local_cols_;
+  // Assembly on the ranks: this rank's points (own_ rows first, then the halo) with their sample
+  // ids, coordinates (row-major) and leverages; its rows' neighbour lists (CSR over local
+  // indices, both triangles) and k(x_i, x_j) of each entry under the last kernel.
+  int own_ = 0;
+  std::vector<int> ids_, pointers_, columns_;
   std::vector<double> local_points_, base_;
   Eigen::VectorXd local_leverage_;
+  Kernel kernel_ = Kernel::Wendland(1.0, 1.0, 0.0);  // replaced by the first ShareKernel
   int dims_ = 0;
-  std::vector<int> point_ids_, point_counts_, point_offsets_;  // rank 0: each rank's points
+  // rank 0: each rank's points (own rows first) and how many of them are its rows
+  std::vector<int> point_ids_, point_counts_, point_offsets_, own_counts_;
   long long halo_points_ = 0;                                  // rank 0
   int probe_n_ = 0, probe_colours_ = 0, probe_block_ = 1;
   std::vector<int> probe_code_;  // this rank's rows: 2 colour + (sign < 0)
@@ -637,6 +763,17 @@ int OrderingCode(MumpsCholesky::Ordering ordering) {
     default:
       return 5;
   }
+}
+
+// What k(x_i, x_j) depends on (not the noise): the ranks recompute their entries when it changes.
+std::vector<double> BaseKernelDescription(const Kernel& kernel) {
+  std::vector<double> description = {static_cast<double>(kernel.type()),
+                                     static_cast<double>(kernel.smoothness()),
+                                     kernel.signal_variance(), kernel.length_scale2(),
+                                     kernel.support_radius()};
+  description.insert(description.end(), kernel.input_scales().begin(),
+                     kernel.input_scales().end());
+  return description;
 }
 
 // Enlarging MUMPS's workspace estimate (ICNTL(14), percent) after INFOG(1) = -8 or -9.
@@ -654,7 +791,7 @@ struct MumpsCholesky::Impl {
   double log_determinant = 0.0;
   int workspace_percent = kWorkspacePercent;
   bool kernel_rows = false;       // analysed by AnalyzeKernel: K is assembled on the ranks
-  std::vector<double> sent_kernel;  // what the ranks' k(x_i, x_j) were computed with
+  mutable std::vector<double> sent_kernel;  // what the ranks' k(x_i, x_j) were computed with
 
   // One numeric factorisation: step(ICNTL(14)) announces and runs it; retried with a larger
   // workspace after INFOG(1) = -8 or -9; then INFOG(12) and the determinant.
@@ -824,12 +961,7 @@ bool MumpsCholesky::FactorizeKernel(const Kernel& kernel, Modulation modulation,
     return false;
   }
   // The ranks recompute k(x_i, x_j) only for a new kernel; the noise and jitter go every time.
-  std::vector<double> description = {static_cast<double>(kernel.type()),
-                                     static_cast<double>(kernel.smoothness()),
-                                     kernel.signal_variance(), kernel.length_scale2(),
-                                     kernel.support_radius()};
-  description.insert(description.end(), kernel.input_scales().begin(),
-                     kernel.input_scales().end());
+  const std::vector<double> description = BaseKernelDescription(kernel);
   bool changed = description != impl.sent_kernel;
   const bool ok = impl.FactorizeWith(
       [&](int percent) {
@@ -840,6 +972,31 @@ bool MumpsCholesky::FactorizeKernel(const Kernel& kernel, Modulation modulation,
       error);
   impl.sent_kernel = description;
   return ok;
+}
+
+bool MumpsCholesky::ConditionOnNeighbours(const Kernel& kernel,
+                                          const std::vector<signed char>& block,
+                                          const std::vector<signed char>& target,
+                                          const Eigen::MatrixXd& weights, bool want_explained,
+                                          NeighbourConditionals* result,
+                                          std::string* error) const {
+  Impl& impl = *impl_;
+  const Eigen::Index n = impl.pattern.rows();
+  if (!impl.kernel_rows) {
+    if (error) *error = "MumpsCholesky: ConditionOnNeighbours needs a successful AnalyzeKernel";
+    return false;
+  }
+  if (static_cast<Eigen::Index>(block.size()) != n ||
+      static_cast<Eigen::Index>(target.size()) != n || weights.rows() != n) {
+    if (error) *error = "MumpsCholesky: ConditionOnNeighbours needs one block, target, weight per sample";
+    return false;
+  }
+  const std::vector<double> description = BaseKernelDescription(kernel);
+  impl.Announce(kConditionals);
+  impl.mumps->Conditionals(&block, &target, &weights, want_explained, &kernel,
+                           description != impl.sent_kernel, result);
+  impl.sent_kernel = description;
+  return true;
 }
 
 long long MumpsCholesky::halo_points() const { return impl_->mumps->halo_points(); }
@@ -985,6 +1142,9 @@ bool MpiServeWorkers() {
         break;
       case kFactorizeKernel:
         mumps.FactorizeKernel(nullptr, Modulation::kSmooth, nullptr, 0.0, false, header[2]);
+        break;
+      case kConditionals:
+        mumps.Conditionals(nullptr, nullptr, nullptr, false, nullptr, false, nullptr);
         break;
       case kProbeSetup:
         mumps.ProbeSetup(nullptr, nullptr, 0, 0);

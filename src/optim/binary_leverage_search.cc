@@ -12,7 +12,6 @@
 #include <Eigen/Cholesky>
 
 #include "kernels/parallel.h"
-#include "optim/local_predictive.h"
 #include "optim/set_flip_gain.h"
 
 namespace levgp {
@@ -40,6 +39,22 @@ struct RoundState {
 
 bool InS(const Eigen::VectorXd& g, int i) { return g[i] > 0.5; }
 
+// The blocks S and O of g, and as target the block each sample is not in: for every sample, or
+// for the candidates alone (the others get -1, not asked for).
+void OtherBlocks(const Eigen::VectorXd& g, const std::vector<int>* candidates,
+                 std::vector<signed char>* block, std::vector<signed char>* target) {
+  const int n = static_cast<int>(g.size());
+  block->resize(n);
+  for (int i = 0; i < n; ++i) (*block)[i] = InS(g, i) ? 1 : 0;
+  if (!candidates) {
+    target->resize(n);
+    for (int i = 0; i < n; ++i) (*target)[i] = static_cast<signed char>(1 - (*block)[i]);
+    return;
+  }
+  target->assign(n, -1);
+  for (int k : *candidates) (*target)[k] = static_cast<signed char>(1 - (*block)[k]);
+}
+
 RoundState ComputeRoundState(const MarginalLikelihood& likelihood, const Eigen::VectorXd& g) {
   const KernelMatrix& matrix = likelihood.kernel_matrix();
   const Eigen::MatrixXd& alpha = likelihood.alpha();
@@ -60,15 +75,13 @@ RoundState ComputeRoundState(const MarginalLikelihood& likelihood, const Eigen::
     }
     return state;
   }
-  const SparseMatrix& B = matrix.sparse_base();
-  for (int j = 0; j < B.outerSize(); ++j) {
-    for (SparseMatrix::InnerIterator it(B, j); it; ++it) {
-      const int i = it.row();
-      if (i == j || InS(g, i) == InS(g, j)) continue;
-      state.other_mean.row(i) += it.value() * alpha.row(j);
-      state.other_mean.row(j) += it.value() * alpha.row(i);
-    }
-  }
+  // Sparse path: sum_{j in the other block} B_kj alpha_j, where the rows of B live (on MUMPS,
+  // each rank its own).
+  std::vector<signed char> block, target;
+  OtherBlocks(g, nullptr, &block, &target);
+  NeighbourConditionals conditionals;
+  likelihood.ConditionOnNeighbours(block, target, alpha, false, &conditionals);
+  state.other_mean = std::move(conditionals.mean);
   return state;
 }
 
@@ -111,19 +124,14 @@ Eigen::VectorXd OtherVariances(const MarginalLikelihood& likelihood, const Eigen
   }
   // Sparse path: condition on the neighbours of k inside the other block (Vecchia-like local
   // predictive; never below the exact variance).
-  const SparseMatrix full = matrix.sparse_base().selfadjointView<Eigen::Lower>();
-  const RowMajorMatrix points = matrix.inputs();
-  const int threads = internal::ThreadCount(matrix.threads(), 2e4 * c);
-  internal::ParallelStop stop([&likelihood] { return likelihood.StopRequested(); });
-#pragma omp parallel for schedule(dynamic, 16) num_threads(threads) if (threads > 1)
+  std::vector<signed char> block, target;
+  OtherBlocks(g, &candidates, &block, &target);
+  NeighbourConditionals conditionals;
+  likelihood.ConditionOnNeighbours(block, target, Eigen::MatrixXd(n, 0), true, &conditionals);
   for (int a = 0; a < c; ++a) {
-    if (stop()) continue;
     const int k = candidates[a];
-    const internal::LocalPredictive local = internal::LocalPredictiveOf(
-        full, points, kernel, w2, k, [&g, k](int j) { return InS(g, j) != InS(g, k); });
-    variance[a] = local.prior + w2 - local.explained;
+    variance[a] = conditionals.prior[k] + w2 - conditionals.explained[k];
   }
-  if (stop.stopped()) variance.setConstant(std::numeric_limits<double>::quiet_NaN());
   return variance;
 }
 

@@ -1,7 +1,7 @@
-// The sparse path's local predictive of one sample from its neighbours in one block: used by the
-// flip search (the other block's variance) and RobustStart (the predictive from the inliers).
-// Conditioning on the neighbours alone (B_kj = 0 beyond the support) never gives less than the
-// exact predictive variance, and costs one small dense solve instead of solves with the factor.
+// The full-scale model's local predictive of one sample from its taper neighbours in one block
+// (RobustStart's predictive from the inliers). Conditioning on the neighbours alone never gives
+// less than the exact predictive variance, and costs one small dense solve instead of solves with
+// the factor.
 #ifndef LEVGP_SRC_OPTIM_LOCAL_PREDICTIVE_H_
 #define LEVGP_SRC_OPTIM_LOCAL_PREDICTIVE_H_
 
@@ -24,40 +24,9 @@ struct LocalPredictive {
   double explained = 0.0;        ///< c^T (B_NN + w2 I)^-1 c.
 };
 
-/// `full`: the symmetric base matrix B (both triangles); `points`: the inputs, row-major (one
-/// point contiguous, as Kernel::Evaluate reads it).
-template <typename InBlock>
-LocalPredictive LocalPredictiveOf(
-    const SparseMatrix& full,
-    const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>& points,
-    const Kernel& kernel, double noise, int k, const InBlock& in_block) {
-  LocalPredictive result;
-  for (SparseMatrix::InnerIterator it(full, k); it; ++it) {
-    if (it.row() == k) {
-      result.prior = it.value();
-    } else if (in_block(static_cast<int>(it.row()))) {
-      result.neighbours.push_back(static_cast<int>(it.row()));
-      result.cross.push_back(it.value());
-    }
-  }
-  const int s = static_cast<int>(result.neighbours.size());
-  if (s == 0) return result;
-  const int d = static_cast<int>(points.cols());
-  Eigen::MatrixXd local(s, s);
-  for (int p = 0; p < s; ++p) {
-    for (int q = 0; q <= p; ++q) {
-      local(p, q) = local(q, p) = kernel.Evaluate(points.row(result.neighbours[p]).data(),
-                                                  points.row(result.neighbours[q]).data(), d);
-    }
-    local(p, p) += noise;
-  }
-  const Eigen::Map<const Eigen::VectorXd> c(result.cross.data(), s);
-  result.explained = c.dot(Eigen::LLT<Eigen::MatrixXd>(local).solve(c));
-  return result;
-}
-
-/// The same with B from the kernel matrix itself (the full-scale model's approximated B, whose
-/// sparse part stores only the tapered residual); `pattern` gives the neighbours.
+/// From the kernel matrix itself (the full-scale model's approximated B, whose sparse part stores
+/// only the tapered residual); `pattern` gives the neighbours. The sparse path's own B is
+/// MarginalLikelihood::ConditionOnNeighbours.
 template <typename InBlock>
 LocalPredictive LocalPredictiveWith(const SparseMatrix& pattern, const KernelMatrix& matrix,
                                     double noise, int k, const InBlock& in_block) {

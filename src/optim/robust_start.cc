@@ -264,27 +264,17 @@ Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
     // the neighbours of i inside S only (B_ij = 0 beyond the support). It is never below the exact
     // variance, and costs a small dense solve per sample instead of a solve with the whole
     // factor (which at 10^5 samples and thousands of flagged ones would take minutes).
-    const SparseMatrix full = matrix.sparse_base().selfadjointView<Eigen::Lower>();
-    const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> points =
-        matrix.inputs();
-    const int count = static_cast<int>(outside.size());
-    const int threads = internal::ThreadCount(matrix.threads(), 1e5 * count);
-    internal::ParallelStop stop([&likelihood] { return likelihood.StopRequested(); });
-#pragma omp parallel for schedule(dynamic, 32) num_threads(threads) if (threads > 1)
-    for (int r = 0; r < count; ++r) {
-      if (stop()) continue;
-      const int i = outside[r];
-      const internal::LocalPredictive local = internal::LocalPredictiveOf(
-          full, points, likelihood.kernel(), noise, i,
-          [&leverage](int j) { return leverage[j] > 0.5; });
-      Eigen::RowVectorXd mean = Eigen::RowVectorXd::Zero(y.cols());
-      for (size_t p = 0; p < local.neighbours.size(); ++p)
-        mean += local.cross[p] * alpha.row(local.neighbours[p]);
-      const double variance = std::max(local.prior + noise - local.explained,
-                                       noise_floor * (local.prior + noise));
-      z.row(i) = (y.row(i) - mean) / std::sqrt(variance);
+    // Computed where the rows of B live (on MUMPS, each rank its own).
+    std::vector<signed char> block(n), target(n, -1);
+    for (int i = 0; i < n; ++i) block[i] = leverage[i] > 0.5 ? 1 : 0;
+    for (int i : outside) target[i] = 1;
+    NeighbourConditionals local;
+    likelihood.ConditionOnNeighbours(block, target, alpha, true, &local);
+    for (int i : outside) {
+      const double variance = std::max(local.prior[i] + noise - local.explained[i],
+                                       noise_floor * (local.prior[i] + noise));
+      z.row(i) = (y.row(i) - local.mean.row(i)) / std::sqrt(variance);
     }
-    if (stop.stopped()) z.setConstant(std::numeric_limits<double>::quiet_NaN());
     return z;
   }
   // Outside S on the dense path: mean B_iS alpha_S and variance B_ii + w2 - B_iS K_SS^-1 B_Si,

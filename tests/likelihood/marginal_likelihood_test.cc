@@ -258,3 +258,80 @@ TEST(MarginalLikelihood, DuplicateInputsWorkBecauseNoiseSitsOnTheDiagonal) {
 
 }  // namespace
 }  // namespace levgp
+
+namespace levgp {
+namespace {
+
+// The sparse path's local predictive against a direct computation from the kernel over all pairs:
+// for a sample k, the neighbours within the support that lie in the asked block, their weighted
+// sum and c^T (B_NN + w2 I)^-1 c by a dense solve.
+TEST(MarginalLikelihood, ConditionOnNeighboursIsTheLocalPredictive) {
+  std::mt19937 rng(61);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  const int n = 1600;
+  Eigen::MatrixXd x(n, 2), y(n, 1), weights(n, 2);
+  for (int i = 0; i < n; ++i) {
+    x(i, 0) = uniform(rng);
+    x(i, 1) = uniform(rng);
+    y(i, 0) = std::sin(5.0 * x(i, 0));
+    weights(i, 0) = uniform(rng) - 0.5;
+    weights(i, 1) = uniform(rng);
+  }
+  const Kernel kernel = Kernel::Wendland(1.3, 0.08, 0.02, 1);
+  LikelihoodOptions options;
+  options.solver = SolverType::kCholmod;
+  MarginalLikelihood likelihood(x, y, kernel, Modulation::kSmooth, options);
+  ASSERT_TRUE(likelihood.is_sparse());
+  const RowMajorMatrix points = x;  // one point contiguous, as Kernel::Evaluate reads it
+  std::vector<signed char> block(n), target(n);
+  for (int i = 0; i < n; ++i) {
+    block[i] = uniform(rng) < 0.3 ? 0 : 1;
+    target[i] = i % 5 == 0 ? -1 : static_cast<signed char>(i % 2);
+  }
+  NeighbourConditionals result;
+  ASSERT_TRUE(likelihood.ConditionOnNeighbours(block, target, weights, true, &result));
+  int checked = 0, empty = 0;
+  for (int k = 0; k < n; k += 7) {
+    if (target[k] < 0) {
+      EXPECT_EQ(result.prior[k], 0.0);
+      EXPECT_EQ(result.mean.row(k).norm(), 0.0);
+      continue;
+    }
+    std::vector<int> members;
+    for (int j = 0; j < n; ++j) {
+      if (j != k && block[j] == target[k] && (x.row(j) - x.row(k)).norm() < 0.08)
+        members.push_back(j);
+    }
+    const int s = static_cast<int>(members.size());
+    Eigen::MatrixXd local(s, s);
+    Eigen::VectorXd c(s);
+    Eigen::RowVectorXd mean = Eigen::RowVectorXd::Zero(2);
+    for (int p = 0; p < s; ++p) {
+      c[p] = kernel.Evaluate(points.row(k).data(), points.row(members[p]).data(), 2);
+      mean += c[p] * weights.row(members[p]);
+      for (int q = 0; q < s; ++q) {
+        local(p, q) =
+            kernel.Evaluate(points.row(members[p]).data(), points.row(members[q]).data(), 2);
+      }
+      local(p, p) += kernel.noise_variance();
+    }
+    const double explained = s == 0 ? 0.0 : c.dot(local.ldlt().solve(c));
+    if (s == 0) ++empty;
+    EXPECT_NEAR(result.prior[k], 1.3, 1e-12);
+    EXPECT_NEAR(result.explained[k], explained, 1e-10 * (1.0 + explained)) << k;
+    EXPECT_LT((result.mean.row(k) - mean).norm(), 1e-12 * (1.0 + mean.norm())) << k;
+    EXPECT_GT(result.explained[k], -1e-15);
+    EXPECT_LT(result.explained[k], 1.3);
+    ++checked;
+  }
+  EXPECT_GT(checked, 150);
+  EXPECT_LT(empty, checked / 4);
+  // Off the sparse path there is no pattern to condition on.
+  options.solver = SolverType::kDense;
+  MarginalLikelihood dense(x.topRows(200), y.topRows(200), kernel, Modulation::kSmooth, options);
+  std::vector<signed char> small(200, 1);
+  EXPECT_FALSE(dense.ConditionOnNeighbours(small, small, weights.topRows(200), true, &result));
+}
+
+}  // namespace
+}  // namespace levgp

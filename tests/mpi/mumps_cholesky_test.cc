@@ -215,7 +215,7 @@ TEST(MumpsCholeskyTest, AssemblyOnTheRanksEqualsSendingK) {
   ASSERT_TRUE(on_ranks.AnalyzeKernel(matrix.sparse_base(), points, &error)) << error;
   ASSERT_TRUE(sent.AnalyzePattern(matrix.sparse_base(), &error)) << error;
   EXPECT_GT(on_ranks.halo_points(), 0);
-  EXPECT_LT(on_ranks.halo_points(), n / 10);
+  EXPECT_LT(on_ranks.halo_points(), n / 5);  // both sides of the cut: whole neighbour lists
   EXPECT_FALSE(on_ranks.Factorize(matrix.sparse_base(), &error));
   for (double signal_variance : {1.0, 1.6}) {
     kernel = Kernel::Wendland(signal_variance, 0.06, 0.03, 2);
@@ -236,6 +236,77 @@ TEST(MumpsCholeskyTest, AssemblyOnTheRanksEqualsSendingK) {
     }
   }
   EXPECT_EQ(on_ranks.stats().analyses, 1);
+}
+
+// The local predictive computed by each rank on its own rows equals the one computed in one process
+// from B (the flip search's and the robust start's sparse passes), also after a kernel change that
+// keeps the pattern (the ranks must recompute their entries) and for rows not asked for.
+TEST(MumpsLikelihoodTest, ConditionalsOnTheRanksEqualThoseOfOneProcess) {
+  const Eigen::MatrixXd x = RandomPoints(2500, 2, 41);
+  const int n = static_cast<int>(x.rows());
+  Eigen::MatrixXd y(n, 2);
+  y.col(0) = Field(x, 42).col(0);
+  y.col(1) = Field(x, 43).col(0);
+  std::mt19937 rng(44);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  Eigen::VectorXd leverage(n);
+  std::vector<signed char> block(n), target(n);
+  for (int i = 0; i < n; ++i) {
+    leverage[i] = uniform(rng) < 0.2 ? 0.0 : 1.0;
+    block[i] = leverage[i] > 0.5 ? 1 : 0;
+    const double u = uniform(rng);
+    target[i] = u < 0.3 ? -1 : (u < 0.6 ? block[i] : 1 - block[i]);
+  }
+  Kernel kernel = Kernel::Wendland(1.0, 0.07, 0.01, 1);
+  kernel.set_input_scales({1.0, 1.2});
+  LikelihoodOptions options;
+  options.mumps_min_samples = 0;
+  options.solver = SolverType::kMumps;
+  MarginalLikelihood on_ranks(x, y, kernel, Modulation::kSmooth, options);
+  options.solver = SolverType::kCholmod;
+  MarginalLikelihood here(x, y, kernel, Modulation::kSmooth, options);
+  LikelihoodEvaluation unused;
+  std::string error;
+  ASSERT_TRUE(on_ranks.Evaluate(leverage, false, false, &unused, &error)) << error;
+  ASSERT_TRUE(here.Evaluate(leverage, false, false, &unused, &error)) << error;
+  ASSERT_STREQ(on_ranks.solver_name(), "mumps");
+  const Eigen::MatrixXd weights = here.alpha();
+  for (double signal_variance : {1.0, 1.7}) {
+    Kernel changed = Kernel::Wendland(signal_variance, 0.07, 0.01 * signal_variance, 1);
+    changed.set_input_scales({1.0, 1.2});
+    ASSERT_TRUE(on_ranks.SetKernel(changed, &error)) << error;
+    ASSERT_TRUE(here.SetKernel(changed, &error)) << error;
+    NeighbourConditionals a, b, direct;
+    // On the ranks for certain: the factorisation itself answers, not a fallback in this process.
+    ASSERT_TRUE(on_ranks.factorization().ConditionOnNeighbours(changed, block, target, weights,
+                                                               true, &direct, &error))
+        << error;
+    ASSERT_TRUE(on_ranks.ConditionOnNeighbours(block, target, weights, true, &a));
+    ASSERT_TRUE(here.ConditionOnNeighbours(block, target, weights, true, &b));
+    ASSERT_EQ(a.mean.rows(), n);
+    ASSERT_EQ(a.mean.cols(), 2);
+    EXPECT_EQ((a.mean - b.mean).lpNorm<Eigen::Infinity>(), 0.0);
+    EXPECT_EQ((a.explained - b.explained).lpNorm<Eigen::Infinity>(), 0.0);
+    EXPECT_EQ((a.prior - b.prior).lpNorm<Eigen::Infinity>(), 0.0);
+    EXPECT_EQ((direct.explained - b.explained).lpNorm<Eigen::Infinity>(), 0.0);
+    EXPECT_GT(b.explained.maxCoeff(), 0.0);
+    int asked = 0;
+    for (int i = 0; i < n; ++i) {
+      if (target[i] < 0) {
+        EXPECT_EQ(a.prior[i], 0.0);
+        continue;
+      }
+      ++asked;
+      EXPECT_NEAR(a.prior[i], signal_variance, 1e-12);
+    }
+    EXPECT_GT(asked, n / 2);
+    // Without weights and explained variance: the priors alone.
+    NeighbourConditionals bare;
+    ASSERT_TRUE(on_ranks.ConditionOnNeighbours(block, target, Eigen::MatrixXd(n, 0), false, &bare));
+    EXPECT_EQ(bare.mean.cols(), 0);
+    EXPECT_EQ(bare.explained.size(), 0);
+    EXPECT_EQ((bare.prior - b.prior).lpNorm<Eigen::Infinity>(), 0.0);
+  }
 }
 
 // MUMPS's distributed probing (each rank its own rows of the probes and of the solutions) gives

@@ -50,6 +50,17 @@ struct LEVGP_EXPORT FactorizationStats {
   int inversion_subtrees = 0;
 };
 
+/// What its neighbours in one block say of each sample (Factorization::ConditionOnNeighbours).
+struct LEVGP_EXPORT NeighbourConditionals {
+  /// n x m: sum_{j in N_k} B_kj weights(j, :), where N_k = {j != k : B_kj != 0 (the pattern),
+  /// block[j] == target[k]}; 0 in the rows that were not asked for.
+  Eigen::MatrixXd mean;
+  Eigen::VectorXd prior;      ///< B_kk (0 in the rows not asked for).
+  /// c^T (B_NN + w2 I)^-1 c with c = B_{N_k k}: the variance N_k explains (only when asked for;
+  /// 0 when N_k is empty or the row was not asked for).
+  Eigen::VectorXd explained;
+};
+
 /// A Cholesky factorisation of a symmetric positive definite K given by its lower triangle.
 class LEVGP_EXPORT Factorization {
  public:
@@ -90,6 +101,15 @@ class LEVGP_EXPORT Factorization {
                              std::string* error);
   virtual bool FactorizeKernel(const Kernel& kernel, Modulation modulation,
                                const Eigen::VectorXd& leverage, double added, std::string* error);
+  /// The local predictive of the sparse path where the rows of B live (MumpsCholesky: each rank
+  /// its own rows, after AnalyzeKernel; only n x (m + 2) numbers return to rank 0): for every
+  /// sample k with target[k] >= 0, its neighbours in the block target[k] (block[j] is 0 or 1)
+  /// under `kernel` (k(x_i, x_j), noise w2), with weights n x m (m may be 0). Returns false with
+  /// the default's refusal: a factorisation in this process leaves it to the caller, which holds B.
+  virtual bool ConditionOnNeighbours(const Kernel& kernel, const std::vector<signed char>& block,
+                                     const std::vector<signed char>& target,
+                                     const Eigen::MatrixXd& weights, bool want_explained,
+                                     NeighbourConditionals* result, std::string* error) const;
 
   /// Polled between the independent pieces of long operations (the selected inversion's subtrees
   /// and separators), so that a cancelled fit does not wait for a whole sparse inversion (tens of

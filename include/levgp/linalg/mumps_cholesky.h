@@ -57,13 +57,20 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
                                 const Eigen::VectorXd& sign, int block,
                                 const std::function<bool()>& should_stop) const override;
   /// K assembled on the ranks: the samples are cut into spatially coherent blocks (consecutive
-  /// runs of SpatialOrder, neighbor_search.h), each rank holds its rows' points and their halo
-  /// (the neighbours another rank owns) and computes its entries; per factorisation rank 0 sends
-  /// the kernel (when it changed) and each rank's leverages, never K's values.
+  /// runs of SpatialOrder, neighbor_search.h), each rank holds its rows' neighbour lists, their
+  /// points and their halo (the neighbours another rank owns) and computes its entries; per
+  /// factorisation rank 0 sends the kernel (when it changed) and each rank's leverages, never K's
+  /// values.
   bool AnalyzeKernel(const SparseMatrix& pattern, const Eigen::MatrixXd& points,
                      std::string* error) override;
   bool FactorizeKernel(const Kernel& kernel, Modulation modulation, const Eigen::VectorXd& leverage,
                        double added, std::string* error) override;
+  /// Each rank conditions its own rows on their neighbours (after AnalyzeKernel); rank 0 sends
+  /// the blocks, targets and weights of each rank's points and receives m + 2 numbers per row.
+  bool ConditionOnNeighbours(const Kernel& kernel, const std::vector<signed char>& block,
+                             const std::vector<signed char>& target,
+                             const Eigen::MatrixXd& weights, bool want_explained,
+                             NeighbourConditionals* result, std::string* error) const override;
   /// Points the ranks hold beyond their own rows (the halos, summed) after AnalyzeKernel.
   long long halo_points() const;
   const FactorizationStats& stats() const override;
