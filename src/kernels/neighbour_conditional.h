@@ -1,9 +1,12 @@
-// Private: what the neighbours of one sample in one block say of it, the sparse path's local
-// predictive (Factorization::ConditionOnNeighbours). One function for the process that holds B and
-// for every MPI rank that holds its own rows of it, so that both give the same numbers bit for bit.
+// Private: the answer of a NeighbourQuery (factorization.h) for one row of B. One function for the
+// process that holds B and for every MPI rank that holds its own rows of it, so that both give the
+// same numbers bit for bit.
 #ifndef LEVGP_SRC_KERNELS_NEIGHBOUR_CONDITIONAL_H_
 #define LEVGP_SRC_KERNELS_NEIGHBOUR_CONDITIONAL_H_
 
+#include <algorithm>
+#include <limits>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Cholesky>
@@ -16,49 +19,91 @@ namespace internal {
 
 /// Reused between rows: one per thread.
 struct NeighbourScratch {
+  std::vector<std::pair<double, int>> candidates;  // (B_kj, j)
   std::vector<int> members;
   std::vector<double> cross;
   Eigen::MatrixXd local;
 };
 
-/// Row k of B: its `count` neighbours (ids ascending, k itself among them) with their entries
-/// B_kj. N = {j != k : in_block(j)}. Writes sum_{j in N} B_kj weight(j, o) into mean[o] (o < m),
-/// B_kk into *prior and, when explained is not null, c^T (B_NN + noise I)^-1 c with c = B_Nk into
-/// *explained (0 when N is empty). point(j): j's coordinates, d of them, as Kernel::Evaluate reads.
-template <typename InBlock, typename Weight, typename Point>
-void ConditionRow(const Kernel& kernel, int d, double noise, int k, const int* neighbours,
-                  const double* values, int count, const InBlock& in_block, const Weight& weight,
-                  int m, const Point& point, double* mean, double* prior, double* explained,
-                  NeighbourScratch* scratch) {
-  scratch->members.clear();
-  scratch->cross.clear();
+/// Row k of B: its `count` neighbours (in increasing sample order, k itself among them) with
+/// their entries B_kj. in_block(j): j may condition k; id(j): j's sample number (ties of
+/// leave_out); weight(j, o), o < m: what the mean is of; point(j): j's d coordinates, as
+/// Kernel::Evaluate reads them. Writes the mean into mean[0..m), B_kk into *prior and, when
+/// explained is not null, the explained variance (NeighbourQuery).
+template <typename InBlock, typename Id, typename Weight, typename Point>
+void ConditionRow(const Kernel& kernel, int d, double noise, int leave_out, int max_given, int k,
+                  const int* neighbours, const double* values, int count, const InBlock& in_block,
+                  const Id& id, const Weight& weight, int m, const Point& point, double* mean,
+                  double* prior, double* explained, NeighbourScratch* scratch) {
+  std::vector<int>& members = scratch->members;
+  std::vector<double>& cross = scratch->cross;
+  members.clear();
+  cross.clear();
   for (int o = 0; o < m; ++o) mean[o] = 0.0;
   *prior = 0.0;
-  for (int e = 0; e < count; ++e) {
-    const int j = neighbours[e];
-    if (j == k) {
-      *prior = values[e];
-    } else if (in_block(j)) {
-      scratch->members.push_back(j);
-      scratch->cross.push_back(values[e]);
-      for (int o = 0; o < m; ++o) mean[o] += values[e] * weight(j, o);
+  if (leave_out <= 0) {
+    for (int e = 0; e < count; ++e) {
+      const int j = neighbours[e];
+      if (j == k) {
+        *prior = values[e];
+      } else if (in_block(j)) {
+        members.push_back(j);
+        cross.push_back(values[e]);
+        for (int o = 0; o < m; ++o) mean[o] += values[e] * weight(j, o);
+      }
+    }
+  } else {
+    std::vector<std::pair<double, int>>& candidates = scratch->candidates;
+    candidates.clear();
+    for (int e = 0; e < count; ++e) {
+      const int j = neighbours[e];
+      if (j == k) {
+        *prior = values[e];
+      } else if (in_block(j)) {
+        candidates.emplace_back(values[e], j);
+      }
+    }
+    const int available = static_cast<int>(candidates.size());
+    if (available < 2 * leave_out) {
+      const double nan = std::numeric_limits<double>::quiet_NaN();
+      for (int o = 0; o < m; ++o) mean[o] = nan;
+      if (explained) *explained = nan;
+      return;
+    }
+    // The nearest leave_out + max_given: the ones beyond carry little, and a crowded support
+    // (hundreds of neighbours in 4-D) would cost their cube.
+    const int limit = std::min(available, leave_out + std::max(max_given, 1));
+    std::partial_sort(candidates.begin(), candidates.begin() + limit, candidates.end(),
+                      [&id](const std::pair<double, int>& a, const std::pair<double, int>& b) {
+                        return a.first > b.first || (a.first == b.first && id(a.second) < id(b.second));
+                      });
+    for (int p = leave_out; p < limit; ++p) {
+      members.push_back(candidates[p].second);
+      cross.push_back(candidates[p].first);
     }
   }
-  if (!explained) return;
-  const int s = static_cast<int>(scratch->members.size());
-  *explained = 0.0;
+  const int s = static_cast<int>(members.size());
+  if (leave_out <= 0 && !explained) return;
+  if (explained) *explained = 0.0;
   if (s == 0) return;
   Eigen::MatrixXd& local = scratch->local;
   local.resize(s, s);
-  for (int p = 0; p < s; ++p) {
-    for (int q = 0; q <= p; ++q) {
-      local(p, q) = local(q, p) =
-          kernel.Evaluate(point(scratch->members[p]), point(scratch->members[q]), d);
-    }
-    local(p, p) += noise;
+  for (int q = 0; q < s; ++q) {
+    for (int p = q; p < s; ++p)
+      local(p, q) = local(q, p) = kernel.Evaluate(point(members[p]), point(members[q]), d);
+    local(q, q) += noise;
   }
-  const Eigen::Map<const Eigen::VectorXd> c(scratch->cross.data(), s);
-  *explained = c.dot(Eigen::LLT<Eigen::MatrixXd>(local).solve(c));
+  const Eigen::Map<const Eigen::VectorXd> c(cross.data(), s);
+  const Eigen::LLT<Eigen::MatrixXd> factor(local);
+  const Eigen::VectorXd solved = factor.solve(c);
+  if (explained) *explained = c.dot(solved);
+  if (leave_out <= 0) return;
+  // The kriging mean: solved^T weights_N.
+  for (int o = 0; o < m; ++o) {
+    double sum = 0.0;
+    for (int p = 0; p < s; ++p) sum += solved[p] * weight(members[p], o);
+    mean[o] = sum;
+  }
 }
 
 }  // namespace internal

@@ -338,21 +338,18 @@ Eigen::VectorXd MarginalLikelihood::InverseDiagonal() const {
   return diagonal;
 }
 
-bool MarginalLikelihood::ConditionOnNeighbours(const std::vector<signed char>& block,
-                                               const std::vector<signed char>& target,
-                                               const Eigen::MatrixXd& weights,
-                                               bool want_explained,
+bool MarginalLikelihood::ConditionOnNeighbours(const NeighbourQuery& query,
                                                NeighbourConditionals* result) const {
   const int n = num_samples();
-  if (!is_sparse() || static_cast<int>(block.size()) != n ||
-      static_cast<int>(target.size()) != n || weights.rows() != n)
+  if (!is_sparse() || static_cast<int>(query.block.size()) != n ||
+      static_cast<int>(query.target.size()) != n || query.weights.rows() != n)
     return false;
   // The ranks' rows are those of the last analysis; a new pattern is analysed at the next Evaluate.
   if (uses_mumps_ && analyzed_ &&
-      factorization_->ConditionOnNeighbours(kernel(), block, target, weights, want_explained,
-                                            result, nullptr))
+      factorization_->ConditionOnNeighbours(kernel(), query, result, nullptr))
     return true;
-  const int m = static_cast<int>(weights.cols());
+  const int m = static_cast<int>(query.weights.cols());
+  const bool want_explained = query.want_explained || query.leave_out > 0;
   result->mean = Eigen::MatrixXd::Zero(n, m);
   result->prior = Eigen::VectorXd::Zero(n);
   result->explained = Eigen::VectorXd::Zero(want_explained ? n : 0);
@@ -361,7 +358,7 @@ bool MarginalLikelihood::ConditionOnNeighbours(const std::vector<signed char>& b
   const int d = static_cast<int>(points.cols());
   const double noise = kernel().noise_variance();
   int asked = 0;
-  for (int k = 0; k < n; ++k) asked += target[k] >= 0 ? 1 : 0;
+  for (int k = 0; k < n; ++k) asked += query.target[k] >= 0 ? 1 : 0;
   const int threads = internal::ThreadCount(options_.threads, 2e4 * asked);
   internal::ParallelStop stop([this] { return StopRequested(); });
 #pragma omp parallel num_threads(threads) if (threads > 1)
@@ -370,13 +367,14 @@ bool MarginalLikelihood::ConditionOnNeighbours(const std::vector<signed char>& b
     std::vector<double> mean(m);
 #pragma omp for schedule(dynamic, 16)
     for (int k = 0; k < n; ++k) {
-      if (target[k] < 0 || stop()) continue;
+      if (query.target[k] < 0 || stop()) continue;
       const int begin = full.outerIndexPtr()[k], count = full.outerIndexPtr()[k + 1] - begin;
       double prior = 0.0, explained = 0.0;
       internal::ConditionRow(
-          kernel(), d, noise, k, full.innerIndexPtr() + begin, full.valuePtr() + begin, count,
-          [&](int j) { return block[j] == target[k]; },
-          [&](int j, int o) { return weights(j, o); }, m,
+          kernel(), d, noise, query.leave_out, query.max_given, k, full.innerIndexPtr() + begin,
+          full.valuePtr() + begin, count,
+          [&](int j) { return query.block[j] == query.target[k]; }, [](int j) { return j; },
+          [&](int j, int o) { return query.weights(j, o); }, m,
           [&points](int j) { return points.row(j).data(); }, mean.data(), &prior,
           want_explained ? &explained : nullptr, &scratch);
       for (int o = 0; o < m; ++o) result->mean(k, o) = mean[o];

@@ -77,9 +77,8 @@ bool Factorization::FactorizeKernel(const Kernel&, Modulation, const Eigen::Vect
   return false;
 }
 
-bool Factorization::ConditionOnNeighbours(const Kernel&, const std::vector<signed char>&,
-                                          const std::vector<signed char>&, const Eigen::MatrixXd&,
-                                          bool, NeighbourConditionals*, std::string* error) const {
+bool Factorization::ConditionOnNeighbours(const Kernel&, const NeighbourQuery&,
+                                          NeighbourConditionals*, std::string* error) const {
   if (error) *error = kGivenK;
   return false;
 }

@@ -525,21 +525,26 @@ class Instance {
   // Factorization::ConditionOnNeighbours: every rank conditions its own rows on their neighbours
   // (internal::ConditionRow, as the one-process loop does), from the blocks, targets and weights
   // rank 0 sends for its points; rank 0 gathers mean, explained and prior per row.
-  void Conditionals(const std::vector<signed char>* block, const std::vector<signed char>* target,
-                    const Eigen::MatrixXd* weights, bool want_explained, const Kernel* kernel,
-                    bool kernel_changed, NeighbourConditionals* result) {
+  void Conditionals(const NeighbourQuery* query, const Kernel* kernel, bool kernel_changed,
+                    NeighbourConditionals* result) {
     Group& group = TheGroup();
-    int header[2] = {0, want_explained ? 1 : 0};
-    if (group.rank == 0) header[0] = static_cast<int>(weights->cols());
-    MPI_Bcast(header, 2, MPI_INT, 0, group.comm);
+    int header[4] = {0, 0, 0, 0};  // m, explained, leave_out, max_given
+    if (group.rank == 0) {
+      header[0] = static_cast<int>(query->weights.cols());
+      header[1] = query->want_explained || query->leave_out > 0 ? 1 : 0;
+      header[2] = query->leave_out;
+      header[3] = query->max_given;
+    }
+    MPI_Bcast(header, 4, MPI_INT, 0, group.comm);
     const int m = header[0];
+    const bool want_explained = header[1] != 0;
     const double noise = ShareKernel(kernel, kernel_changed);
     const int width = m + 2;  // in: block, target, weights; out: mean, explained, prior
     const std::vector<double> in = ScatterPointValues(
         [&](int id, double* out) {
-          out[0] = (*block)[id];
-          out[1] = (*target)[id];
-          for (int o = 0; o < m; ++o) out[2 + o] = (*weights)(id, o);
+          out[0] = query->block[id];
+          out[1] = query->target[id];
+          for (int o = 0; o < m; ++o) out[2 + o] = query->weights(id, o);
         },
         width);
     std::vector<double> out(static_cast<size_t>(own_) * width, 0.0);
@@ -553,12 +558,13 @@ class Instance {
         if (goal < 0.0) continue;
         double* row = &out[static_cast<size_t>(a) * width];
         internal::ConditionRow(
-            kernel_, dims_, noise, a, &columns_[pointers_[a]], &base_[pointers_[a]],
-            pointers_[a + 1] - pointers_[a],
+            kernel_, dims_, noise, header[2], header[3], a, &columns_[pointers_[a]],
+            &base_[pointers_[a]], pointers_[a + 1] - pointers_[a],
             [&](int j) { return in[static_cast<size_t>(j) * width] == goal; },
+            [this](int j) { return ids_[j]; },
             [&](int j, int o) { return in[static_cast<size_t>(j) * width + 2 + o]; }, m,
             [this](int j) { return Point(j); }, row, row + m + 1,
-            header[1] != 0 ? row + m : nullptr, &scratch);
+            want_explained ? row + m : nullptr, &scratch);
       }
     }
     std::vector<int> counts(group.size), offsets(group.size);
@@ -974,10 +980,7 @@ bool MumpsCholesky::FactorizeKernel(const Kernel& kernel, Modulation modulation,
   return ok;
 }
 
-bool MumpsCholesky::ConditionOnNeighbours(const Kernel& kernel,
-                                          const std::vector<signed char>& block,
-                                          const std::vector<signed char>& target,
-                                          const Eigen::MatrixXd& weights, bool want_explained,
+bool MumpsCholesky::ConditionOnNeighbours(const Kernel& kernel, const NeighbourQuery& query,
                                           NeighbourConditionals* result,
                                           std::string* error) const {
   Impl& impl = *impl_;
@@ -986,15 +989,14 @@ bool MumpsCholesky::ConditionOnNeighbours(const Kernel& kernel,
     if (error) *error = "MumpsCholesky: ConditionOnNeighbours needs a successful AnalyzeKernel";
     return false;
   }
-  if (static_cast<Eigen::Index>(block.size()) != n ||
-      static_cast<Eigen::Index>(target.size()) != n || weights.rows() != n) {
-    if (error) *error = "MumpsCholesky: ConditionOnNeighbours needs one block, target, weight per sample";
+  if (static_cast<Eigen::Index>(query.block.size()) != n ||
+      static_cast<Eigen::Index>(query.target.size()) != n || query.weights.rows() != n) {
+    if (error) *error = "MumpsCholesky: a NeighbourQuery needs one block, target and weight per sample";
     return false;
   }
   const std::vector<double> description = BaseKernelDescription(kernel);
   impl.Announce(kConditionals);
-  impl.mumps->Conditionals(&block, &target, &weights, want_explained, &kernel,
-                           description != impl.sent_kernel, result);
+  impl.mumps->Conditionals(&query, &kernel, description != impl.sent_kernel, result);
   impl.sent_kernel = description;
   return true;
 }
@@ -1144,7 +1146,7 @@ bool MpiServeWorkers() {
         mumps.FactorizeKernel(nullptr, Modulation::kSmooth, nullptr, 0.0, false, header[2]);
         break;
       case kConditionals:
-        mumps.Conditionals(nullptr, nullptr, nullptr, false, nullptr, false, nullptr);
+        mumps.Conditionals(nullptr, nullptr, false, nullptr);
         break;
       case kProbeSetup:
         mumps.ProbeSetup(nullptr, nullptr, 0, 0);

@@ -40,19 +40,20 @@ struct RoundState {
 bool InS(const Eigen::VectorXd& g, int i) { return g[i] > 0.5; }
 
 // The blocks S and O of g, and as target the block each sample is not in: for every sample, or
-// for the candidates alone (the others get -1, not asked for).
-void OtherBlocks(const Eigen::VectorXd& g, const std::vector<int>* candidates,
-                 std::vector<signed char>* block, std::vector<signed char>* target) {
+// for the candidates alone (the others are not asked for).
+NeighbourQuery OtherBlocks(const Eigen::VectorXd& g, const std::vector<int>* candidates) {
   const int n = static_cast<int>(g.size());
-  block->resize(n);
-  for (int i = 0; i < n; ++i) (*block)[i] = InS(g, i) ? 1 : 0;
+  NeighbourQuery query;
+  query.block.resize(n);
+  for (int i = 0; i < n; ++i) query.block[i] = InS(g, i) ? 1 : 0;
+  query.target.assign(n, -1);
+  auto other = [&query](int i) { query.target[i] = static_cast<signed char>(1 - query.block[i]); };
   if (!candidates) {
-    target->resize(n);
-    for (int i = 0; i < n; ++i) (*target)[i] = static_cast<signed char>(1 - (*block)[i]);
-    return;
+    for (int i = 0; i < n; ++i) other(i);
+  } else {
+    for (int k : *candidates) other(k);
   }
-  target->assign(n, -1);
-  for (int k : *candidates) (*target)[k] = static_cast<signed char>(1 - (*block)[k]);
+  return query;
 }
 
 RoundState ComputeRoundState(const MarginalLikelihood& likelihood, const Eigen::VectorXd& g) {
@@ -77,10 +78,10 @@ RoundState ComputeRoundState(const MarginalLikelihood& likelihood, const Eigen::
   }
   // Sparse path: sum_{j in the other block} B_kj alpha_j, where the rows of B live (on MUMPS,
   // each rank its own).
-  std::vector<signed char> block, target;
-  OtherBlocks(g, nullptr, &block, &target);
+  NeighbourQuery query = OtherBlocks(g, nullptr);
+  query.weights = alpha;
   NeighbourConditionals conditionals;
-  likelihood.ConditionOnNeighbours(block, target, alpha, false, &conditionals);
+  likelihood.ConditionOnNeighbours(query, &conditionals);
   state.other_mean = std::move(conditionals.mean);
   return state;
 }
@@ -124,10 +125,11 @@ Eigen::VectorXd OtherVariances(const MarginalLikelihood& likelihood, const Eigen
   }
   // Sparse path: condition on the neighbours of k inside the other block (Vecchia-like local
   // predictive; never below the exact variance).
-  std::vector<signed char> block, target;
-  OtherBlocks(g, &candidates, &block, &target);
+  NeighbourQuery query = OtherBlocks(g, &candidates);
+  query.weights.resize(n, 0);
+  query.want_explained = true;
   NeighbourConditionals conditionals;
-  likelihood.ConditionOnNeighbours(block, target, Eigen::MatrixXd(n, 0), true, &conditionals);
+  likelihood.ConditionOnNeighbours(query, &conditionals);
   for (int a = 0; a < c; ++a) {
     const int k = candidates[a];
     variance[a] = conditionals.prior[k] + w2 - conditionals.explained[k];

@@ -208,6 +208,20 @@ double LambdaForFalseAlarmRate(double rate) {
 
 namespace {
 
+// The samples `asked` conditioned on their neighbours among the inliers (leverage > 0.5).
+NeighbourQuery InlierQuery(const Eigen::VectorXd& leverage, const std::vector<int>& asked,
+                           const Eigen::MatrixXd& weights) {
+  const int n = static_cast<int>(leverage.size());
+  NeighbourQuery query;
+  query.block.resize(n);
+  for (int i = 0; i < n; ++i) query.block[i] = leverage[i] > 0.5 ? 1 : 0;
+  query.target.assign(n, -1);
+  for (int i : asked) query.target[i] = 1;
+  query.weights = weights;
+  query.want_explained = true;
+  return query;
+}
+
 // A residual pass stopped by the likelihood's stop request returns NaN: no caller acts on it.
 Eigen::MatrixXd NotANumber(const Eigen::MatrixXd& z) {
   return Eigen::MatrixXd::Constant(z.rows(), z.cols(), std::numeric_limits<double>::quiet_NaN());
@@ -265,11 +279,8 @@ Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
     // variance, and costs a small dense solve per sample instead of a solve with the whole
     // factor (which at 10^5 samples and thousands of flagged ones would take minutes).
     // Computed where the rows of B live (on MUMPS, each rank its own).
-    std::vector<signed char> block(n), target(n, -1);
-    for (int i = 0; i < n; ++i) block[i] = leverage[i] > 0.5 ? 1 : 0;
-    for (int i : outside) target[i] = 1;
     NeighbourConditionals local;
-    likelihood.ConditionOnNeighbours(block, target, alpha, true, &local);
+    likelihood.ConditionOnNeighbours(InlierQuery(leverage, outside, alpha), &local);
     for (int i : outside) {
       const double variance = std::max(local.prior[i] + noise - local.explained[i],
                                        noise_floor * (local.prior[i] + noise));
@@ -327,9 +338,28 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
   const double noise_floor = 1e-12;
   Eigen::MatrixXd z(n, m);
   std::vector<std::pair<double, int>> candidates;
-  if (!likelihood.is_dense()) {
+  if (likelihood.is_sparse()) {
     // The predictive of i from its neighbours in S beyond its `neighbours` nearest (B_ij = 0 past
-    // the support). On the full-scale model the candidates are the taper's neighbours, with the
+    // the support), computed where the rows of B live (on MUMPS, each rank its own). Too few
+    // inliers in the support to leave a block out and still predict from something gives NaN: no
+    // evidence beyond leave-one-out (a subsample under a radius capped for all samples keeps
+    // about 15 neighbours per point).
+    std::vector<int> every(n);
+    std::iota(every.begin(), every.end(), 0);
+    NeighbourQuery query = InlierQuery(leverage, every, y);
+    query.leave_out = neighbours;
+    query.max_given = max_given;
+    NeighbourConditionals local;
+    likelihood.ConditionOnNeighbours(query, &local);
+    for (int i = 0; i < n; ++i) {
+      const double variance = std::max(local.prior[i] + noise - local.explained[i],
+                                       noise_floor * (local.prior[i] + noise));
+      z.row(i) = (y.row(i) - local.mean.row(i)) / std::sqrt(variance);
+    }
+    return z;
+  }
+  if (!likelihood.is_dense()) {
+    // The full-scale model: the same, with the taper's neighbours as candidates and the
     // approximated B among them: conditioned on fewer inliers than all, never more confident.
     // Every sample is its own small problem: in parallel (30 s a pass at n = 100,000 serially).
     const SparseMatrix full = matrix.sparse_base().selfadjointView<Eigen::Lower>();

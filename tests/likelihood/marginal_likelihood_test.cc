@@ -1,5 +1,6 @@
 #include "levgp/likelihood/marginal_likelihood.h"
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 
@@ -283,13 +284,19 @@ TEST(MarginalLikelihood, ConditionOnNeighboursIsTheLocalPredictive) {
   MarginalLikelihood likelihood(x, y, kernel, Modulation::kSmooth, options);
   ASSERT_TRUE(likelihood.is_sparse());
   const RowMajorMatrix points = x;  // one point contiguous, as Kernel::Evaluate reads it
-  std::vector<signed char> block(n), target(n);
+  NeighbourQuery query;
+  query.block.resize(n);
+  query.target.resize(n);
   for (int i = 0; i < n; ++i) {
-    block[i] = uniform(rng) < 0.3 ? 0 : 1;
-    target[i] = i % 5 == 0 ? -1 : static_cast<signed char>(i % 2);
+    query.block[i] = uniform(rng) < 0.3 ? 0 : 1;
+    query.target[i] = i % 5 == 0 ? -1 : static_cast<signed char>(i % 2);
   }
+  query.weights = weights;
+  query.want_explained = true;
+  const std::vector<signed char>& block = query.block;
+  const std::vector<signed char>& target = query.target;
   NeighbourConditionals result;
-  ASSERT_TRUE(likelihood.ConditionOnNeighbours(block, target, weights, true, &result));
+  ASSERT_TRUE(likelihood.ConditionOnNeighbours(query, &result));
   int checked = 0, empty = 0;
   for (int k = 0; k < n; k += 7) {
     if (target[k] < 0) {
@@ -326,11 +333,54 @@ TEST(MarginalLikelihood, ConditionOnNeighboursIsTheLocalPredictive) {
   }
   EXPECT_GT(checked, 150);
   EXPECT_LT(empty, checked / 4);
+  // Leave the 3 nearest out and krige from the next 5 (ties cannot occur with random points).
+  query.leave_out = 3;
+  query.max_given = 5;
+  ASSERT_TRUE(likelihood.ConditionOnNeighbours(query, &result));
+  int kriged = 0, too_few = 0;
+  for (int k = 1; k < n; k += 7) {
+    if (target[k] < 0) continue;
+    std::vector<std::pair<double, int>> candidates;
+    for (int j = 0; j < n; ++j) {
+      if (j != k && block[j] == target[k] && (x.row(j) - x.row(k)).norm() < 0.08)
+        candidates.emplace_back(kernel.Evaluate(points.row(k).data(), points.row(j).data(), 2), j);
+    }
+    if (candidates.size() < 6) {
+      EXPECT_TRUE(std::isnan(result.mean(k, 0))) << k;
+      ++too_few;
+      continue;
+    }
+    std::sort(candidates.begin(), candidates.end(),
+              [](const auto& a, const auto& b) { return a.first > b.first; });
+    const int s = std::min<int>(5, static_cast<int>(candidates.size()) - 3);
+    Eigen::MatrixXd local(s, s), values(s, 2);
+    Eigen::VectorXd c(s);
+    for (int p = 0; p < s; ++p) {
+      const int j = candidates[3 + p].second;
+      c[p] = candidates[3 + p].first;
+      values.row(p) = weights.row(j);
+      for (int q = 0; q < s; ++q) {
+        local(p, q) = kernel.Evaluate(points.row(j).data(),
+                                      points.row(candidates[3 + q].second).data(), 2);
+      }
+      local(p, p) += kernel.noise_variance();
+    }
+    const Eigen::VectorXd solved = local.ldlt().solve(c);
+    const Eigen::RowVectorXd mean = solved.transpose() * values;
+    EXPECT_NEAR(result.explained[k], c.dot(solved), 1e-10) << k;
+    EXPECT_LT((result.mean.row(k) - mean).norm(), 1e-10 * (1.0 + mean.norm())) << k;
+    ++kriged;
+  }
+  EXPECT_GT(kriged, 100);
+  EXPECT_LT(too_few, kriged / 4);
   // Off the sparse path there is no pattern to condition on.
   options.solver = SolverType::kDense;
   MarginalLikelihood dense(x.topRows(200), y.topRows(200), kernel, Modulation::kSmooth, options);
-  std::vector<signed char> small(200, 1);
-  EXPECT_FALSE(dense.ConditionOnNeighbours(small, small, weights.topRows(200), true, &result));
+  NeighbourQuery small;
+  small.block.assign(200, 1);
+  small.target.assign(200, 1);
+  small.weights = weights.topRows(200);
+  EXPECT_FALSE(dense.ConditionOnNeighbours(small, &result));
 }
 
 }  // namespace

@@ -239,8 +239,9 @@ TEST(MumpsCholeskyTest, AssemblyOnTheRanksEqualsSendingK) {
 }
 
 // The local predictive computed by each rank on its own rows equals the one computed in one process
-// from B (the flip search's and the robust start's sparse passes), also after a kernel change that
-// keeps the pattern (the ranks must recompute their entries) and for rows not asked for.
+// from B (the flip search's and the robust start's sparse passes), in both modes, also after a
+// kernel change that keeps the pattern (the ranks must recompute their entries) and for rows not
+// asked for.
 TEST(MumpsLikelihoodTest, ConditionalsOnTheRanksEqualThoseOfOneProcess) {
   const Eigen::MatrixXd x = RandomPoints(2500, 2, 41);
   const int n = static_cast<int>(x.rows());
@@ -250,12 +251,14 @@ TEST(MumpsLikelihoodTest, ConditionalsOnTheRanksEqualThoseOfOneProcess) {
   std::mt19937 rng(44);
   std::uniform_real_distribution<double> uniform(0.0, 1.0);
   Eigen::VectorXd leverage(n);
-  std::vector<signed char> block(n), target(n);
+  NeighbourQuery query;
+  query.block.resize(n);
+  query.target.resize(n);
   for (int i = 0; i < n; ++i) {
     leverage[i] = uniform(rng) < 0.2 ? 0.0 : 1.0;
-    block[i] = leverage[i] > 0.5 ? 1 : 0;
+    query.block[i] = leverage[i] > 0.5 ? 1 : 0;
     const double u = uniform(rng);
-    target[i] = u < 0.3 ? -1 : (u < 0.6 ? block[i] : 1 - block[i]);
+    query.target[i] = u < 0.3 ? -1 : (u < 0.6 ? query.block[i] : 1 - query.block[i]);
   }
   Kernel kernel = Kernel::Wendland(1.0, 0.07, 0.01, 1);
   kernel.set_input_scales({1.0, 1.2});
@@ -270,42 +273,57 @@ TEST(MumpsLikelihoodTest, ConditionalsOnTheRanksEqualThoseOfOneProcess) {
   ASSERT_TRUE(on_ranks.Evaluate(leverage, false, false, &unused, &error)) << error;
   ASSERT_TRUE(here.Evaluate(leverage, false, false, &unused, &error)) << error;
   ASSERT_STREQ(on_ranks.solver_name(), "mumps");
-  const Eigen::MatrixXd weights = here.alpha();
+  query.weights = here.alpha();
   for (double signal_variance : {1.0, 1.7}) {
     Kernel changed = Kernel::Wendland(signal_variance, 0.07, 0.01 * signal_variance, 1);
     changed.set_input_scales({1.0, 1.2});
     ASSERT_TRUE(on_ranks.SetKernel(changed, &error)) << error;
     ASSERT_TRUE(here.SetKernel(changed, &error)) << error;
-    NeighbourConditionals a, b, direct;
-    // On the ranks for certain: the factorisation itself answers, not a fallback in this process.
-    ASSERT_TRUE(on_ranks.factorization().ConditionOnNeighbours(changed, block, target, weights,
-                                                               true, &direct, &error))
-        << error;
-    ASSERT_TRUE(on_ranks.ConditionOnNeighbours(block, target, weights, true, &a));
-    ASSERT_TRUE(here.ConditionOnNeighbours(block, target, weights, true, &b));
-    ASSERT_EQ(a.mean.rows(), n);
-    ASSERT_EQ(a.mean.cols(), 2);
-    EXPECT_EQ((a.mean - b.mean).lpNorm<Eigen::Infinity>(), 0.0);
-    EXPECT_EQ((a.explained - b.explained).lpNorm<Eigen::Infinity>(), 0.0);
-    EXPECT_EQ((a.prior - b.prior).lpNorm<Eigen::Infinity>(), 0.0);
-    EXPECT_EQ((direct.explained - b.explained).lpNorm<Eigen::Infinity>(), 0.0);
-    EXPECT_GT(b.explained.maxCoeff(), 0.0);
-    int asked = 0;
-    for (int i = 0; i < n; ++i) {
-      if (target[i] < 0) {
-        EXPECT_EQ(a.prior[i], 0.0);
-        continue;
+    for (int leave_out : {0, 3}) {
+      SCOPED_TRACE(leave_out);
+      query.leave_out = leave_out;
+      query.max_given = 8;
+      query.want_explained = true;
+      NeighbourConditionals a, b, direct;
+      // On the ranks for certain: the factorisation itself answers, not a fallback here.
+      ASSERT_TRUE(on_ranks.factorization().ConditionOnNeighbours(changed, query, &direct, &error))
+          << error;
+      ASSERT_TRUE(on_ranks.ConditionOnNeighbours(query, &a));
+      ASSERT_TRUE(here.ConditionOnNeighbours(query, &b));
+      ASSERT_EQ(a.mean.rows(), n);
+      ASSERT_EQ(a.mean.cols(), 2);
+      // NaN rows (too few candidates to leave 3 out) must agree too: compare with NaN as a value.
+      const auto same = [](const Eigen::MatrixXd& p, const Eigen::MatrixXd& q) {
+        return ((p.array() == q.array()) || (p.array().isNaN() && q.array().isNaN())).all();
+      };
+      EXPECT_TRUE(same(a.mean, b.mean));
+      EXPECT_TRUE(same(a.explained, b.explained));
+      EXPECT_TRUE(same(direct.explained, b.explained));
+      EXPECT_TRUE(same(a.prior, b.prior));
+      int asked = 0, finite = 0;
+      for (int i = 0; i < n; ++i) {
+        if (query.target[i] < 0) {
+          EXPECT_EQ(a.prior[i], 0.0);
+          continue;
+        }
+        ++asked;
+        EXPECT_NEAR(a.prior[i], signal_variance, 1e-12);
+        if (std::isfinite(b.explained[i]) && b.explained[i] > 0.0) ++finite;
       }
-      ++asked;
-      EXPECT_NEAR(a.prior[i], signal_variance, 1e-12);
+      EXPECT_GT(asked, n / 2);
+      EXPECT_GT(finite, asked / 2);
     }
-    EXPECT_GT(asked, n / 2);
-    // Without weights and explained variance: the priors alone.
-    NeighbourConditionals bare;
-    ASSERT_TRUE(on_ranks.ConditionOnNeighbours(block, target, Eigen::MatrixXd(n, 0), false, &bare));
-    EXPECT_EQ(bare.mean.cols(), 0);
-    EXPECT_EQ(bare.explained.size(), 0);
-    EXPECT_EQ((bare.prior - b.prior).lpNorm<Eigen::Infinity>(), 0.0);
+    // Without weights or explained variance: the priors alone.
+    NeighbourQuery bare = query;
+    bare.leave_out = 0;
+    bare.want_explained = false;
+    bare.weights.resize(n, 0);
+    NeighbourConditionals priors, reference;
+    ASSERT_TRUE(on_ranks.ConditionOnNeighbours(bare, &priors));
+    ASSERT_TRUE(here.ConditionOnNeighbours(bare, &reference));
+    EXPECT_EQ(priors.mean.cols(), 0);
+    EXPECT_EQ(priors.explained.size(), 0);
+    EXPECT_EQ((priors.prior - reference.prior).lpNorm<Eigen::Infinity>(), 0.0);
   }
 }
 

@@ -133,18 +133,11 @@ class LEVGP_EXPORT MarginalLikelihood {
   /// above probed_diagonal_above samples the probed estimate (never below 1 / K_ii, which
   /// (K^-1)_ii cannot be). NaN everywhere when should_stop interrupted it.
   Eigen::VectorXd InverseDiagonal() const;
-  /// The sparse path's local predictive (Factorization::ConditionOnNeighbours) under the current
-  /// kernel: for every sample k with target[k] >= 0, what its neighbours j != k in the pattern of
-  /// B with block[j] == target[k] (0 or 1) say of it, with weights n x m for the mean (m may be 0).
-  /// On MUMPS, once K was factorised, each rank computes its own rows (only the answers travel);
-  /// here otherwise, in parallel. Conditioning on the neighbours alone (B_kj = 0 beyond the
-  /// support) never gives less than the exact predictive variance and costs a small dense solve
-  /// per row instead of solves with the factor. False off the sparse path; NaN everywhere when
-  /// should_stop interrupted it.
-  bool ConditionOnNeighbours(const std::vector<signed char>& block,
-                             const std::vector<signed char>& target,
-                             const Eigen::MatrixXd& weights, bool want_explained,
-                             NeighbourConditionals* result) const;
+  /// The sparse path's local predictive (NeighbourQuery, factorization.h) under the current
+  /// kernel. On MUMPS, once K was factorised, each rank computes its own rows and only the
+  /// answers travel; here otherwise, in parallel. False off the sparse path or for a query of the
+  /// wrong size; NaN everywhere when should_stop interrupted it.
+  bool ConditionOnNeighbours(const NeighbourQuery& query, NeighbourConditionals* result) const;
   /// The factorisation of the last successful Evaluate (solves for prediction).
   const Factorization& factorization() const { return *factorization_; }
   /// alpha = K^-1 Y of the last successful Evaluate (n x m).

@@ -50,14 +50,32 @@ struct LEVGP_EXPORT FactorizationStats {
   int inversion_subtrees = 0;
 };
 
-/// What its neighbours in one block say of each sample (Factorization::ConditionOnNeighbours).
+/// What to ask of each sample's neighbours in the pattern of B (Factorization::
+/// ConditionOnNeighbours): the sparse path's local predictive of the flip search and the robust
+/// start. Conditioning on neighbours alone (B_kj = 0 beyond the support) never gives less than the
+/// exact predictive variance and costs a small dense solve per row instead of solves with the
+/// factor.
+struct LEVGP_EXPORT NeighbourQuery {
+  std::vector<signed char> block;   ///< Per sample: its block, 0 or 1.
+  /// Per sample k: the block its conditioning set N_k is drawn from, or -1 (not asked).
+  std::vector<signed char> target;
+  Eigen::MatrixXd weights;          ///< n x m (m may be 0): what the mean is of.
+  bool want_explained = false;      ///< The explained variance (always with leave_out > 0).
+  /// 0: N_k = {j != k : B_kj != 0, block[j] == target[k]}, and the mean is sum_{N_k} B_kj
+  /// weights_j (with weights = K^-1 Y at binary leverages: the exact mean from the other block).
+  /// > 0: of those candidates, the leave_out nearest (largest B_kj, ties to the lower sample) are
+  /// left out and N_k is the next max_given (at least one); the mean is the kriging mean
+  /// c^T (B_NN + w2 I)^-1 weights_N. A row with fewer than 2 leave_out candidates is NaN.
+  int leave_out = 0;
+  int max_given = 0;
+};
+
+/// The answers, one row per sample (0 in the rows not asked for).
 struct LEVGP_EXPORT NeighbourConditionals {
-  /// n x m: sum_{j in N_k} B_kj weights(j, :), where N_k = {j != k : B_kj != 0 (the pattern),
-  /// block[j] == target[k]}; 0 in the rows that were not asked for.
-  Eigen::MatrixXd mean;
-  Eigen::VectorXd prior;      ///< B_kk (0 in the rows not asked for).
-  /// c^T (B_NN + w2 I)^-1 c with c = B_{N_k k}: the variance N_k explains (only when asked for;
-  /// 0 when N_k is empty or the row was not asked for).
+  Eigen::MatrixXd mean;       ///< n x m.
+  Eigen::VectorXd prior;      ///< B_kk.
+  /// c^T (B_NN + w2 I)^-1 c with c = B_{N k}: the variance N_k explains (0 when N_k is empty;
+  /// empty unless asked for).
   Eigen::VectorXd explained;
 };
 
@@ -101,14 +119,11 @@ class LEVGP_EXPORT Factorization {
                              std::string* error);
   virtual bool FactorizeKernel(const Kernel& kernel, Modulation modulation,
                                const Eigen::VectorXd& leverage, double added, std::string* error);
-  /// The local predictive of the sparse path where the rows of B live (MumpsCholesky: each rank
-  /// its own rows, after AnalyzeKernel; only n x (m + 2) numbers return to rank 0): for every
-  /// sample k with target[k] >= 0, its neighbours in the block target[k] (block[j] is 0 or 1)
-  /// under `kernel` (k(x_i, x_j), noise w2), with weights n x m (m may be 0). Returns false with
-  /// the default's refusal: a factorisation in this process leaves it to the caller, which holds B.
-  virtual bool ConditionOnNeighbours(const Kernel& kernel, const std::vector<signed char>& block,
-                                     const std::vector<signed char>& target,
-                                     const Eigen::MatrixXd& weights, bool want_explained,
+  /// NeighbourQuery answered where the rows of B live (MumpsCholesky: each rank its own rows,
+  /// after AnalyzeKernel; only n x (m + 2) numbers return to rank 0), under `kernel` (k(x_i, x_j),
+  /// noise w2). The default refuses (returns false with a message): a factorisation in this
+  /// process leaves it to the caller, which holds B.
+  virtual bool ConditionOnNeighbours(const Kernel& kernel, const NeighbourQuery& query,
                                      NeighbourConditionals* result, std::string* error) const;
 
   /// Polled between the independent pieces of long operations (the selected inversion's subtrees

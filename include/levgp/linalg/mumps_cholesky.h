@@ -67,9 +67,7 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
                        double added, std::string* error) override;
   /// Each rank conditions its own rows on their neighbours (after AnalyzeKernel); rank 0 sends
   /// the blocks, targets and weights of each rank's points and receives m + 2 numbers per row.
-  bool ConditionOnNeighbours(const Kernel& kernel, const std::vector<signed char>& block,
-                             const std::vector<signed char>& target,
-                             const Eigen::MatrixXd& weights, bool want_explained,
+  bool ConditionOnNeighbours(const Kernel& kernel, const NeighbourQuery& query,
                              NeighbourConditionals* result, std::string* error) const override;
   /// Points the ranks hold beyond their own rows (the halos, summed) after AnalyzeKernel.
   long long halo_points() const;
