@@ -270,6 +270,52 @@ BENCHMARK(BM_RefactorizationInput)
     ->UseRealTime()
     ->Iterations(3);
 
+// The analysis on MUMPS (n samples, 50 neighbours, K assembled on the ranks), two orderings:
+// METIS on rank 0 (ICNTL(28) = 1: MUMPS gathers the whole graph there) and PT-Scotch on every
+// rank (ICNTL(28) = 2), with the cost of one factorisation under each ordering (factor_s), its
+// fill and flops. args: n, ordering (0 METIS on rank 0, 1 PT-Scotch in parallel).
+void BM_AnalysisOrdering(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  const bool parallel = state.range(1) == 1;
+  Eigen::MatrixXd x, y;
+  SmoothField(n, false, &x, &y);
+  const levgp::Kernel kernel = levgp::Kernel::Wendland(1.0, FiftyNeighbourRadius(n), 0.05);
+  levgp::KernelMatrix matrix(x, levgp::KernelMatrix::Storage::kSparse);
+  matrix.SetKernel(kernel);
+  const Eigen::VectorXd leverage = Eigen::VectorXd::Constant(n, 0.9);
+  std::string error, used;
+  double factor_seconds = 0.0, nnz_factor = 0.0, flops = 0.0;
+  for (auto _ : state) {
+    levgp::MumpsCholesky mumps(parallel ? levgp::MumpsCholesky::Ordering::kPtScotch
+                                        : levgp::MumpsCholesky::Ordering::kMetis);
+    if (!mumps.AnalyzeKernel(matrix.sparse_base(), x, &error)) {
+      state.SkipWithError(error.c_str());
+      return;
+    }
+    state.PauseTiming();
+    const auto started = std::chrono::steady_clock::now();
+    if (!mumps.FactorizeKernel(kernel, levgp::Modulation::kSmooth, leverage, 0.0, &error)) {
+      state.SkipWithError(error.c_str());
+      return;
+    }
+    factor_seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    nnz_factor = static_cast<double>(mumps.stats().nnz_factor);
+    flops = mumps.stats().flops;
+    used = mumps.stats().ordering;
+    state.ResumeTiming();
+  }
+  state.counters["factor_s"] = factor_seconds;
+  state.counters["nnz_L"] = nnz_factor;
+  state.counters["flops"] = flops;
+  state.SetLabel(used);
+}
+BENCHMARK(BM_AnalysisOrdering)
+    ->ArgsProduct({{100000, 1000000}, {0, 1}})
+    ->Unit(benchmark::kSecond)
+    ->UseRealTime()
+    ->Iterations(1);
+
 }  // namespace
 
 int main(int argc, char** argv) {

@@ -14,9 +14,21 @@ endif()
 # Never the MPI stub of the sequential MUMPS build (/usr/include/mumps_seq/mpi.h): only the
 # directory that holds dmumps_c.h is added, and the real mpi.h comes from MPI::MPI_CXX (whose C API
 # is all levgp uses; the CXX component because levgp's projects enable no C).
+# The PT-Scotch build of the same MUMPS (Debian: libmumps-ptscotch-dev, next to libmumps-dev) is
+# preferred: its analysis can order the graph in parallel (ICNTL(28) = 2), so that no rank gathers
+# the whole pattern of K; the plain build orders with METIS on rank 0.
 find_path(DMUMPS_INCLUDE_DIR dmumps_c.h)
-find_library(DMUMPS_LIBRARY dmumps)
-find_library(MUMPS_COMMON_LIBRARY mumps_common)
+find_library(DMUMPS_PTSCOTCH_LIBRARY dmumps_ptscotch)
+find_library(MUMPS_COMMON_PTSCOTCH_LIBRARY mumps_common_ptscotch)
+if(DMUMPS_PTSCOTCH_LIBRARY AND MUMPS_COMMON_PTSCOTCH_LIBRARY)
+  set(DMUMPS_LIBRARY "${DMUMPS_PTSCOTCH_LIBRARY}")
+  set(MUMPS_COMMON_LIBRARY "${MUMPS_COMMON_PTSCOTCH_LIBRARY}")
+  set(levgp_MUMPS_PTSCOTCH TRUE)
+else()
+  find_library(DMUMPS_LIBRARY dmumps)
+  find_library(MUMPS_COMMON_LIBRARY mumps_common)
+  set(levgp_MUMPS_PTSCOTCH FALSE)
+endif()
 if(DMUMPS_INCLUDE_DIR AND DMUMPS_LIBRARY AND MUMPS_COMMON_LIBRARY)
   add_library(levgp_deps::mumps UNKNOWN IMPORTED)
   set_target_properties(levgp_deps::mumps PROPERTIES

@@ -12,7 +12,7 @@ packages=(
   python3-numpy python3-sklearn python3-matplotlib
   python3-dev pybind11-dev python3-pybind11 python3-pytest doxygen
   clang libclang-rt-14-dev libomp-dev
-  libmumps-dev libopenmpi-dev openmpi-bin
+  libmumps-dev libmumps-ptscotch-dev libopenmpi-dev openmpi-bin
 )
 missing=()
 for p in "${packages[@]}"; do

@@ -78,6 +78,9 @@ if(LEVGP_HAVE_MUMPS)
     target_include_directories(levgp_mpi_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/src)
     target_link_libraries(levgp_mpi_tests PRIVATE levgp::levgp GTest::gtest)
     target_compile_options(levgp_mpi_tests PRIVATE ${LEVGP_WARNINGS} ${LEVGP_SANITIZER_FLAGS})
+    if(levgp_MUMPS_PTSCOTCH)
+      target_compile_definitions(levgp_mpi_tests PRIVATE LEVGP_MUMPS_PTSCOTCH=1)
+    endif()
     add_test(NAME mpi_mumps_cholesky
       COMMAND ${LEVGP_MPIEXEC} --allow-run-as-root --oversubscribe -np 2 $<TARGET_FILE:levgp_mpi_tests>)
     add_test(NAME mpi_fit_mumps

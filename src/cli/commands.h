@@ -47,6 +47,7 @@ struct DataArgs {
   int mumps_min_samples = LikelihoodOptions().mumps_min_samples;
   /// --probe-distance: support radii between samples of one probe colour (MUMPS's diag(K^-1)).
   double probe_distance = LikelihoodOptions().probe_distance;
+  bool parallel_analysis = false;
   /// One length scale per input dimension (hyperparameters scale1..scaleD in --hyper).
   bool ard = false;
   /// --max-memory: "2G", "512M", "1.5GiB", "unlimited"; empty: the library default.

@@ -222,6 +222,7 @@ void ApplySolverFlags(const DataArgs& args, LikelihoodOptions* options) {
   options->full_scale.taper_neighbours = args.taper_neighbours;
   options->mumps_min_samples = args.mumps_min_samples;
   options->probe_distance = args.probe_distance;
+  options->parallel_analysis = args.parallel_analysis;
 }
 
 bool ApplyHyperSpec(const std::string& spec, bool require_all, Kernel* kernel, std::string* error) {

@@ -60,6 +60,10 @@ void AddDataFlags(CLI::App* command, DataArgs* data, bool hyper_required) {
                       "more probe solves)")
       ->check(CLI::Range(0.5, 100.0))
       ->capture_default_str();
+  command->add_flag("--parallel-analysis", data->parallel_analysis,
+                    "--solver mumps: order K's graph with PT-Scotch on every rank instead of on "
+                    "rank 0 alone (for graphs too large for one rank; its ordering costs more "
+                    "flops per factorisation)");
   command->add_option("--inducing", data->inducing,
                       "Full-scale approximation: inducing points of its low-rank part")
       ->check(CLI::Range(1, 100000))

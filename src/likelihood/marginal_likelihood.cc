@@ -21,6 +21,7 @@
 #include "levgp/linalg/dense_cholesky.h"
 #include "levgp/linalg/low_rank_update.h"
 #include "levgp/linalg/mpi_session.h"
+#include "levgp/linalg/mumps_cholesky.h"
 
 namespace levgp {
 namespace {
@@ -271,7 +272,12 @@ MarginalLikelihood::MarginalLikelihood(const Eigen::MatrixXd& inputs,
       options.solver == SolverType::kMumps && (is_sparse() || is_full_scale());
   const bool small = inputs.rows() < options.mumps_min_samples;
   if (mumps && !small) {
-    std::unique_ptr<Factorization> sparse = Factorization::Create(SolverType::kMumps);
+    std::unique_ptr<Factorization> sparse;
+#ifdef LEVGP_HAVE_MUMPS
+    sparse = std::make_unique<MumpsCholesky>(options.parallel_analysis
+                                                 ? MumpsCholesky::Ordering::kPtScotch
+                                                 : MumpsCholesky::Ordering::kMetis);
+#endif
     if (sparse && is_full_scale())
       factorization_ = std::make_unique<LowRankUpdatedCholesky>(std::move(sparse));
     else

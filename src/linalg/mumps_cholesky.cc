@@ -147,6 +147,9 @@ std::string MumpsError(const char* phase, const DMUMPS_STRUC_C& id) {
   return s.str();
 }
 
+// The ordering code of an Instance: ICNTL(7), or kParallelCode for the parallel analysis.
+constexpr int kParallelCode = -1;
+
 const char* OrderingName(int infog7) {
   switch (infog7) {
     case 0:
@@ -234,7 +237,9 @@ class Instance {
     Icntl(id_, 2) = -1;
     Icntl(id_, 3) = -1;
     Icntl(id_, 4) = 0;
-    Icntl(id_, 7) = icntl7;
+    // The sequential ordering is METIS when the parallel analysis is asked for: MUMPS falls back
+    // to it in a build without PT-Scotch.
+    Icntl(id_, 7) = icntl7 == kParallelCode ? 5 : icntl7;
     // No scaling: a kernel matrix has a constant diagonal already, and the determinant then needs
     // no correction.
     Icntl(id_, 8) = 0;
@@ -242,7 +247,10 @@ class Instance {
         3;  // distributed assembled input: pattern at analysis, values at factorisation
     Icntl(id_, 20) = 0;  // dense right-hand sides ...
     Icntl(id_, 21) = 0;  // ... and solutions, on rank 0
-    Icntl(id_, 28) = 1;  // sequential analysis (METIS), on rank 0
+    // Sequential analysis: MUMPS gathers the graph on rank 0 and orders it there. Parallel: every
+    // rank orders its part of the graph with PT-Scotch (ICNTL(29) = 1), so no rank holds it all.
+    Icntl(id_, 28) = icntl7 == kParallelCode ? 2 : 1;
+    Icntl(id_, 29) = 1;
     Icntl(id_, 33) = 1;  // the determinant, for log det K
     initialized_ = Infog(id_, 1) >= 0;
   }
@@ -766,9 +774,18 @@ int OrderingCode(MumpsCholesky::Ordering ordering) {
       return 0;
     case MumpsCholesky::Ordering::kAuto:
       return 7;
+    case MumpsCholesky::Ordering::kPtScotch:
+      return kParallelCode;
     default:
       return 5;
   }
+}
+
+// What the last analysis used: INFOG(32) = 2 after a parallel one, whose tool INFOG(7) names
+// (1 PT-Scotch, 2 ParMETIS); otherwise the sequential ordering of INFOG(7).
+std::string UsedOrdering(const DMUMPS_STRUC_C& id) {
+  if (Infog(id, 32) == 2) return Infog(id, 7) == 2 ? "parmetis" : "pt-scotch";
+  return OrderingName(Infog(id, 7));
 }
 
 // What k(x_i, x_j) depends on (not the noise): the ranks recompute their entries when it changes.
@@ -851,7 +868,7 @@ bool MumpsCholesky::AnalyzePattern(const SparseMatrix& lower, std::string* error
   }
   impl.pattern = lower;
   ++impl.stats.analyses;
-  impl.stats.ordering = OrderingName(Infog(impl.mumps->id(), 7));
+  impl.stats.ordering = UsedOrdering(impl.mumps->id());
   return true;
 }
 
@@ -949,7 +966,7 @@ bool MumpsCholesky::AnalyzeKernel(const SparseMatrix& pattern, const Eigen::Matr
   impl.pattern = pattern;
   impl.kernel_rows = true;
   ++impl.stats.analyses;
-  impl.stats.ordering = OrderingName(Infog(impl.mumps->id(), 7));
+  impl.stats.ordering = UsedOrdering(impl.mumps->id());
   return true;
 }
 

@@ -215,7 +215,8 @@ TEST(MumpsCholeskyTest, AssemblyOnTheRanksEqualsSendingK) {
   ASSERT_TRUE(on_ranks.AnalyzeKernel(matrix.sparse_base(), points, &error)) << error;
   ASSERT_TRUE(sent.AnalyzePattern(matrix.sparse_base(), &error)) << error;
   EXPECT_GT(on_ranks.halo_points(), 0);
-  EXPECT_LT(on_ranks.halo_points(), n / 5);  // both sides of the cut: whole neighbour lists
+  // Both sides of every cut (whole neighbour lists); more cuts with more ranks.
+  EXPECT_LT(on_ranks.halo_points(), g_ranks * n / 10);
   EXPECT_FALSE(on_ranks.Factorize(matrix.sparse_base(), &error));
   for (double signal_variance : {1.0, 1.6}) {
     kernel = Kernel::Wendland(signal_variance, 0.06, 0.03, 2);
@@ -325,6 +326,38 @@ TEST(MumpsLikelihoodTest, ConditionalsOnTheRanksEqualThoseOfOneProcess) {
     EXPECT_EQ(priors.explained.size(), 0);
     EXPECT_EQ((priors.prior - reference.prior).lpNorm<Eigen::Infinity>(), 0.0);
   }
+}
+
+// The parallel analysis (PT-Scotch on every rank) orders differently but factorises the same K:
+// the same log det and solves as CHOLMOD, with K assembled on the ranks. In the PT-Scotch build
+// of MUMPS (found by CMake) it must really have run in parallel.
+TEST(MumpsCholeskyTest, ParallelAnalysisFactorisesTheSameMatrix) {
+  const Eigen::MatrixXd points = RandomPoints(4000, 2, 51);
+  const int n = static_cast<int>(points.rows());
+  const Kernel kernel = Kernel::Wendland(1.0, 0.05, 0.02, 1);
+  KernelMatrix matrix(points, KernelMatrix::Storage::kSparse);
+  matrix.SetKernel(kernel);
+  const Eigen::VectorXd leverage = Eigen::VectorXd::Constant(n, 0.8);
+  SparseMatrix K;
+  matrix.AssembleSparse(Modulation::kSmooth, leverage, &K);
+  CholmodCholesky reference;
+  std::string error;
+  ASSERT_TRUE(reference.AnalyzePattern(K, &error)) << error;
+  ASSERT_TRUE(reference.Factorize(K, &error)) << error;
+  MumpsCholesky parallel(MumpsCholesky::Ordering::kPtScotch);
+  ASSERT_TRUE(parallel.AnalyzeKernel(matrix.sparse_base(), points, &error)) << error;
+  ASSERT_TRUE(parallel.FactorizeKernel(kernel, Modulation::kSmooth, leverage, 0.0, &error))
+      << error;
+#ifdef LEVGP_MUMPS_PTSCOTCH
+  if (g_ranks > 1) {
+    EXPECT_EQ(parallel.stats().ordering, "pt-scotch");
+  }
+#endif
+  EXPECT_NEAR(parallel.LogDeterminant(), reference.LogDeterminant(),
+              1e-10 * std::abs(reference.LogDeterminant()));
+  const Eigen::MatrixXd rhs = Eigen::MatrixXd::Random(n, 2);
+  const Eigen::MatrixXd x = parallel.Solve(rhs), expected = reference.Solve(rhs);
+  EXPECT_LT((x - expected).norm() / expected.norm(), 1e-10);
 }
 
 // MUMPS's distributed probing (each rank its own rows of the probes and of the solutions) gives

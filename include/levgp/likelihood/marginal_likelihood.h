@@ -73,6 +73,13 @@ struct LEVGP_EXPORT LikelihoodOptions {
   /// samples the binary fit's leverages equal CHOLMOD's exact fit's at 2.5 and 3; at 2 one of
   /// 100,000 differs (docs/scale_out.md).
   double probe_distance = 2.5;
+  /// kMumps: order K's graph in parallel, PT-Scotch on every rank (MumpsCholesky::Ordering::
+  /// kPtScotch), instead of sequentially on rank 0, which gathers the whole graph. Needed where
+  /// the graph does not fit one rank (10^8 samples with 50 neighbours: 2.5 x 10^9 entries). On 2
+  /// ranks at 10^6 samples it halved the analysis (85.5 to 41.6 s) but its ordering cost 37 %
+  /// more flops per factorisation (517 to 711 Gflop, 26.8 to 35.5 s), which a fit of tens of
+  /// factorisations pays many times over (docs/scale_out.md).
+  bool parallel_analysis = false;
   /// OpenMP threads for assembly and gradient loops; 0 = the OpenMP default. Results are
   /// bit-identical for a fixed thread count (static schedules, per-thread partial sums added in
   /// thread order) and agree to rounding across thread counts.

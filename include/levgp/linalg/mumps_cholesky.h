@@ -30,6 +30,11 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
     kMetis,  ///< METIS nested dissection (ICNTL(7) = 5), as CholmodCholesky's default.
     kAuto,   ///< MUMPS's own choice (ICNTL(7) = 7).
     kAmd,    ///< Approximate minimum degree (ICNTL(7) = 0).
+    /// Parallel analysis (ICNTL(28) = 2): PT-Scotch's nested dissection on every rank's part of
+    /// the graph (ICNTL(29) = 1), so that no rank gathers all of K's pattern. Needs the PT-Scotch
+    /// build of MUMPS (Debian: libmumps-ptscotch-dev, found by levgp's CMake); without it MUMPS
+    /// falls back to METIS on rank 0, and stats().ordering says so.
+    kPtScotch,
   };
 
   MumpsCholesky();  ///< Uses Ordering::kMetis.
