@@ -239,7 +239,7 @@ void BM_RefactorizationInput(benchmark::State& state) {
   matrix.SetKernel(kernel);
   levgp::MumpsCholesky mumps;
   std::string error;
-  const bool analysed = on_ranks ? mumps.AnalyzeKernel(matrix.sparse_base(), x, &error)
+  const bool analysed = on_ranks ? mumps.AnalyzeKernel(kernel, x, &error)
                                  : mumps.AnalyzePattern(matrix.sparse_base(), &error);
   if (!analysed) {
     state.SkipWithError(error.c_str());
@@ -288,7 +288,7 @@ void BM_AnalysisOrdering(benchmark::State& state) {
   for (auto _ : state) {
     levgp::MumpsCholesky mumps(parallel ? levgp::MumpsCholesky::Ordering::kPtScotch
                                         : levgp::MumpsCholesky::Ordering::kMetis);
-    if (!mumps.AnalyzeKernel(matrix.sparse_base(), x, &error)) {
+    if (!mumps.AnalyzeKernel(kernel, x, &error)) {
       state.SkipWithError(error.c_str());
       return;
     }

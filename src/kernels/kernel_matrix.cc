@@ -167,9 +167,43 @@ void KernelMatrix::FullScaleCross(const Eigen::MatrixXd& test, Eigen::MatrixXd* 
 }
 
 long long KernelMatrix::NonZeros() const {
-  if (storage_ != Storage::kDense) return sparse_base_.nonZeros();
+  if (storage_ != Storage::kDense) return sparse_base().nonZeros();
   const long long n = inputs_.rows();
   return n * (n + 1) / 2;
+}
+
+void KernelMatrix::DeferSparseBase() {
+  if (storage_ != Storage::kSparse) return;
+  if (!has_kernel_) base_pending_ = true;
+}
+
+void KernelMatrix::BuildDeferredBase() const {
+  base_pending_ = false;
+  SetSparseKernel(kernel_, true);
+}
+
+bool KernelMatrix::SetSparseKernel(const Kernel& kernel, bool rebuild) const {
+  if (!kernel.IsCompact()) throw std::invalid_argument("sparse kernel matrix needs a compact kernel");
+  const int n = rows();
+  const int d = static_cast<int>(inputs_.cols());
+  bool changed = false;
+  if (rebuild || !has_kernel_ || !SameSupport(kernel, kernel_)) {
+    // The pattern is searched in scaled coordinates, where the support is a ball of the radius.
+    SparseMatrix pattern =
+        NeighborPattern(ScaledInputs(inputs_, kernel), kernel.support_radius(), threads_);
+    changed = rebuild || !has_kernel_ || !SamePattern(pattern, sparse_base_);
+    sparse_base_ = std::move(pattern);
+  }
+  const int threads = internal::ThreadCount(threads_, 20.0 * sparse_base_.nonZeros());
+  const int* outer = sparse_base_.outerIndexPtr();
+  const int* inner = sparse_base_.innerIndexPtr();
+  double* values = sparse_base_.valuePtr();
+#pragma omp parallel for schedule(dynamic, 64) num_threads(threads) if (threads > 1)
+  for (int j = 0; j < n; ++j) {
+    for (int k = outer[j]; k < outer[j + 1]; ++k)
+      values[k] = kernel.Evaluate(points_.row(inner[k]).data(), points_.row(j).data(), d);
+  }
+  return changed;
 }
 
 void KernelMatrix::SetKernel(const Kernel& kernel, bool* pattern_changed) {
@@ -177,8 +211,7 @@ void KernelMatrix::SetKernel(const Kernel& kernel, bool* pattern_changed) {
   const int d = static_cast<int>(inputs_.cols());
   // Row-major copy so that each point's coordinates are contiguous for Kernel::Evaluate.
   const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> points = inputs_;
-  const int threads = internal::ThreadCount(
-      threads_, 20.0 * (storage_ == Storage::kDense ? 0.5 * n * n : NonZeros()));
+  const int threads = internal::ThreadCount(threads_, 20.0 * 0.5 * n * n);
   bool changed = false;
   if (storage_ == Storage::kDense) {
     dense_base_.resize(n, n);
@@ -193,23 +226,11 @@ void KernelMatrix::SetKernel(const Kernel& kernel, bool* pattern_changed) {
     changed = !has_kernel_;
   } else if (storage_ == Storage::kFullScale) {
     changed = SetFullScaleKernel(kernel);
-  } else {
+  } else if (base_pending_) {
     if (!kernel.IsCompact()) throw std::invalid_argument("sparse kernel matrix needs a compact kernel");
-    if (!has_kernel_ || !SameSupport(kernel, kernel_)) {
-      // The pattern is searched in scaled coordinates, where the support is a ball of the radius.
-      SparseMatrix pattern =
-          NeighborPattern(ScaledInputs(inputs_, kernel), kernel.support_radius(), threads_);
-      changed = !has_kernel_ || !SamePattern(pattern, sparse_base_);
-      sparse_base_ = std::move(pattern);
-    }
-    const int* outer = sparse_base_.outerIndexPtr();
-    const int* inner = sparse_base_.innerIndexPtr();
-    double* values = sparse_base_.valuePtr();
-#pragma omp parallel for schedule(dynamic, 64) num_threads(threads) if (threads > 1)
-    for (int j = 0; j < n; ++j) {
-      for (int k = outer[j]; k < outer[j + 1]; ++k)
-        values[k] = kernel.Evaluate(points.row(inner[k]).data(), points.row(j).data(), d);
-    }
+    changed = !has_kernel_ || !SameSupport(kernel, kernel_);
+  } else {
+    changed = SetSparseKernel(kernel, false);
   }
   kernel_ = kernel;
   has_kernel_ = true;
@@ -306,10 +327,10 @@ void KernelMatrix::AssembleDense(Modulation modulation, const Eigen::VectorXd& l
 void KernelMatrix::AssembleSparse(Modulation modulation, const Eigen::VectorXd& leverage,
                                   SparseMatrix* K) const {
   const int n = rows();
-  if (K->rows() != n || K->nonZeros() != sparse_base_.nonZeros()) *K = sparse_base_;
-  const int* outer = sparse_base_.outerIndexPtr();
-  const int* inner = sparse_base_.innerIndexPtr();
-  const double* base = sparse_base_.valuePtr();
+  if (K->rows() != n || K->nonZeros() != sparse_base().nonZeros()) *K = sparse_base();
+  const int* outer = sparse_base().outerIndexPtr();
+  const int* inner = sparse_base().innerIndexPtr();
+  const double* base = sparse_base().valuePtr();
   double* values = K->valuePtr();
   const int threads = internal::ThreadCount(threads_, 10.0 * NonZeros());
   const ModulationTable table(modulation, leverage);
@@ -323,12 +344,22 @@ void KernelMatrix::AssembleSparse(Modulation modulation, const Eigen::VectorXd& 
   }
 }
 
+// B_ii of the sparse part: k(x_i, x_i) itself on kSparse (what B holds, without needing B), the
+// stored tapered residual on kFullScale.
+double KernelMatrix::DiagonalBase(int i) const {
+  if (storage_ == Storage::kSparse) {
+    const int d = static_cast<int>(points_.cols());
+    return kernel_.Evaluate(points_.row(i).data(), points_.row(i).data(), d);
+  }
+  return sparse_base_.coeff(i, i);
+}
+
 Eigen::VectorXd KernelMatrix::SparseDiagonal(Modulation modulation,
                                              const Eigen::VectorXd& leverage) const {
   const ModulationTable table(modulation, leverage);
   Eigen::VectorXd diagonal(rows());
   for (int i = 0; i < rows(); ++i)
-    diagonal[i] = table.Value(i, i) * sparse_base_.coeff(i, i) + kernel_.noise_variance();
+    diagonal[i] = table.Value(i, i) * DiagonalBase(i) + kernel_.noise_variance();
   return diagonal;
 }
 

@@ -290,6 +290,9 @@ MarginalLikelihood::MarginalLikelihood(const Eigen::MatrixXd& inputs,
                                                            : SolverType::kDense);
   }
   factorization_->set_should_stop(options_.should_stop);
+  // MUMPS's ranks find K's pattern and compute B for their own rows: B is built here only if a
+  // pass that still runs in this process asks for it (the gradients, the set flip gains).
+  if (uses_mumps_ && is_sparse()) matrix_.DeferSparseBase();
   SetKernel(kernel, &setup_error_);
   if (setup_error_.empty() && options.solver == SolverType::kMumps &&
       (!HasMumps() || (!uses_mumps_ && !small))) {
@@ -435,7 +438,7 @@ bool MarginalLikelihood::FactorizeAt(const Eigen::VectorXd& leverage, double* ji
   if (uses_mumps_ && is_sparse()) {
     // K is assembled on the MPI ranks from the points: this process sends leverages, not K.
     if (!analyzed_) {
-      if (!factorization_->AnalyzeKernel(matrix_.sparse_base(), matrix_.inputs(), error))
+      if (!factorization_->AnalyzeKernel(kernel(), matrix_.inputs(), error))
         return false;
       analyzed_ = true;
     }

@@ -65,8 +65,7 @@ namespace {
 constexpr char kGivenK[] = "this factorisation is given K: it does not assemble it from points";
 }  // namespace
 
-bool Factorization::AnalyzeKernel(const SparseMatrix&, const Eigen::MatrixXd&,
-                                  std::string* error) {
+bool Factorization::AnalyzeKernel(const Kernel&, const Eigen::MatrixXd&, std::string* error) {
   if (error) *error = kGivenK;
   return false;
 }

@@ -25,6 +25,7 @@
 
 #include "levgp/kernels/kernel.h"
 #include "levgp/kernels/neighbor_search.h"
+#include "levgp/kernels/sparse_matrix.h"
 #include "kernels/neighbour_conditional.h"
 #include "kernels/parallel.h"
 #include "linalg/mpi_internal.h"
@@ -55,6 +56,7 @@ enum Step : int {
   kAnalyseKernel,
   kFactorizeKernel,
   kConditionals,
+  kGatherPattern,
   kStop
 };
 
@@ -321,62 +323,63 @@ class Instance {
   }
 
   // Assembly on the ranks (Factorization::AnalyzeKernel). Rank 0 cuts the samples into R
-  // spatially coherent blocks (consecutive runs of SpatialOrder's k-d tree order) and sends each
-  // rank its rows: their whole neighbour lists (both triangles, in increasing sample order, so
-  // that the ranks' local predictives add in the order of the one-process loop) and the points
-  // they touch, its own rows first, then their halo (the neighbours other ranks own). MUMPS gets
-  // each rank's entries (i, j) with j <= i. Rank 0 keeps only which points each rank holds, to
-  // send per-point values (leverages, weights) and to place what the ranks return.
-  void AnalyseKernel(const SparseMatrix* pattern, const Eigen::MatrixXd* points) {
+  // spatially coherent blocks (consecutive runs of SpatialOrder's k-d tree order) and finds each
+  // block's halo, the points of other blocks within the support of one of its points, by radius
+  // searches that keep no pattern. It sends each rank its points, its own rows first, then the
+  // halo, both in increasing sample order, and the kernel. Each rank finds its rows' neighbours
+  // among them by the criterion of NeighborPattern (so the pattern is K's, entry for entry) and
+  // keeps them in increasing sample order, so that its local predictives add in the order of the
+  // one-process loop. MUMPS gets each rank's entries (i, j) with j <= i. Rank 0 keeps only which
+  // points each rank holds, to send per-point values (leverages, weights) and place what returns.
+  void AnalyseKernel(const Kernel* kernel, const Eigen::MatrixXd* points) {
     Group& group = TheGroup();
     {
       int sizes[2] = {0, 0};
       std::vector<int> point_counts(group.size, 0), point_offsets(group.size, 0);
-      std::vector<int> entry_counts(group.size, 0), entry_offsets(group.size, 0);
-      std::vector<int> pointer_counts(group.size, 0), pointer_offsets(group.size, 0);
-      std::vector<int> send_pointers, send_columns;
+      std::vector<int> own_counts(group.size, 0);
       std::vector<double> send_points;
       if (group.rank == 0) {
-        const int n = static_cast<int>(pattern->rows());
+        const int n = static_cast<int>(points->rows());
         const int d = static_cast<int>(points->cols());
         sizes[0] = n;
         sizes[1] = d;
-        const std::vector<int> order = SpatialOrder(*points);
-        std::vector<std::vector<int>> own(group.size);
+        std::vector<int> owner(n);
         {
-          std::vector<int> owner(n);
+          const std::vector<int> order = SpatialOrder(*points);
           for (int k = 0; k < n; ++k)
             owner[order[k]] = static_cast<int>(static_cast<long long>(k) * group.size / n);
-          for (int i = 0; i < n; ++i) own[owner[i]].push_back(i);
         }
-        const SparseMatrix full = pattern->selfadjointView<Eigen::Lower>();
-        std::vector<int> stamp(n, -1), local(n, 0);
+        std::vector<std::vector<int>> own(group.size), halo(group.size);
+        for (int i = 0; i < n; ++i) own[owner[i]].push_back(i);
+        if (group.size > 1) {
+          // j is in the halo of every other block holding one of j's neighbours; j grows through
+          // the loop, so the last entry of each halo tells whether j is there already.
+          const Eigen::MatrixXd scaled = ScaledInputs(*points, *kernel);
+          const RadiusSearch search(scaled);
+          constexpr int kChunk = 1 << 16;
+          for (int begin = 0; begin < n; begin += kChunk) {
+            const int count = std::min(kChunk, n - begin);
+            const SparseMatrix near =
+                search.Cross(scaled.middleRows(begin, count), kernel->support_radius());
+            for (int q = 0; q < count; ++q) {
+              const int j = begin + q;
+              for (SparseMatrix::InnerIterator it(near, q); it; ++it) {
+                const int r = owner[it.row()];
+                if (r != owner[j] && (halo[r].empty() || halo[r].back() != j)) halo[r].push_back(j);
+              }
+            }
+          }
+        }
         point_ids_.clear();
         own_counts_.assign(group.size, 0);
         for (int r = 0; r < group.size; ++r) {
           point_offsets[r] = static_cast<int>(point_ids_.size());
-          auto local_of = [&](int id) {
-            if (stamp[id] != r) {
-              stamp[id] = r;
-              local[id] = static_cast<int>(point_ids_.size()) - point_offsets[r];
-              point_ids_.push_back(id);
-            }
-            return local[id];
-          };
-          for (int i : own[r]) local_of(i);
+          point_ids_.insert(point_ids_.end(), own[r].begin(), own[r].end());
+          point_ids_.insert(point_ids_.end(), halo[r].begin(), halo[r].end());
           own_counts_[r] = static_cast<int>(own[r].size());
-          pointer_offsets[r] = static_cast<int>(send_pointers.size());
-          entry_offsets[r] = static_cast<int>(send_columns.size());
-          send_pointers.push_back(0);
-          for (int i : own[r]) {
-            for (SparseMatrix::InnerIterator it(full, i); it; ++it)
-              send_columns.push_back(local_of(static_cast<int>(it.row())));
-            send_pointers.push_back(static_cast<int>(send_columns.size()) - entry_offsets[r]);
-          }
-          pointer_counts[r] = own_counts_[r] + 1;
-          entry_counts[r] = static_cast<int>(send_columns.size()) - entry_offsets[r];
           point_counts[r] = static_cast<int>(point_ids_.size()) - point_offsets[r];
         }
+        own_counts = own_counts_;
         send_points.resize(point_ids_.size() * static_cast<size_t>(d));
         for (size_t p = 0; p < point_ids_.size(); ++p)
           for (int c = 0; c < d; ++c) send_points[p * d + c] = (*points)(point_ids_[p], c);
@@ -387,11 +390,9 @@ class Instance {
       }
       MPI_Bcast(sizes, 2, MPI_INT, 0, group.comm);
       dims_ = sizes[1];
-      int local_points = 0, local_entries = 0, local_rows = 0;
+      int local_points = 0;
       MPI_Scatter(point_counts.data(), 1, MPI_INT, &local_points, 1, MPI_INT, 0, group.comm);
-      MPI_Scatter(entry_counts.data(), 1, MPI_INT, &local_entries, 1, MPI_INT, 0, group.comm);
-      MPI_Scatter(pointer_counts.data(), 1, MPI_INT, &local_rows, 1, MPI_INT, 0, group.comm);
-      own_ = local_rows - 1;
+      MPI_Scatter(own_counts.data(), 1, MPI_INT, &own_, 1, MPI_INT, 0, group.comm);
       ids_.resize(local_points);
       MPI_Scatterv(point_ids_.data(), point_counts.data(), point_offsets.data(), MPI_INT,
                    ids_.data(), local_points, MPI_INT, 0, group.comm);
@@ -404,14 +405,11 @@ class Instance {
       MPI_Scatterv(send_points.data(), coordinate_counts.data(), coordinate_offsets.data(),
                    MPI_DOUBLE, local_points_.data(), local_points * dims_, MPI_DOUBLE, 0,
                    group.comm);
-      pointers_.resize(local_rows);
-      MPI_Scatterv(send_pointers.data(), pointer_counts.data(), pointer_offsets.data(), MPI_INT,
-                   pointers_.data(), local_rows, MPI_INT, 0, group.comm);
-      columns_.resize(local_entries);
-      MPI_Scatterv(send_columns.data(), entry_counts.data(), entry_offsets.data(), MPI_INT,
-                   columns_.data(), local_entries, MPI_INT, 0, group.comm);
     }
+    ReceiveKernel(kernel, true);
+    FindNeighbours();
     base_.assign(columns_.size(), 0.0);
+    ComputeBase();
     local_leverage_.resize(static_cast<Eigen::Index>(ids_.size()));
     rows_.clear();
     cols_.clear();
@@ -424,6 +422,56 @@ class Instance {
     counts_.clear();
     offsets_.clear();
     AnalyseEntries();
+  }
+
+  // This rank's rows' neighbour lists (pointers_, columns_): the local points strictly inside the
+  // support in the kernel's scaled coordinates, the test of NeighborPattern, in sample order.
+  void FindNeighbours() {
+    const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>
+        local(local_points_.data(), static_cast<Eigen::Index>(ids_.size()), dims_);
+    const Eigen::MatrixXd scaled = ScaledInputs(Eigen::MatrixXd(local), kernel_);
+    const SparseMatrix near =
+        CrossNeighborPattern(scaled, scaled.topRows(own_), kernel_.support_radius());
+    pointers_.assign(own_ + 1, 0);
+    columns_.resize(static_cast<size_t>(near.nonZeros()));
+    for (int a = 0; a < own_; ++a) {
+      pointers_[a + 1] = near.outerIndexPtr()[a + 1];
+      int* begin = &columns_[0] + near.outerIndexPtr()[a];
+      int* end = &columns_[0] + near.outerIndexPtr()[a + 1];
+      std::copy(near.innerIndexPtr() + near.outerIndexPtr()[a],
+                near.innerIndexPtr() + near.outerIndexPtr()[a + 1], begin);
+      std::sort(begin, end, [this](int p, int q) { return ids_[p] < ids_[q]; });
+    }
+  }
+
+  // The pattern of K's lower triangle, gathered from the ranks' entries onto rank 0 (for MUMPS's
+  // entries of the inverse, which are asked for there).
+  SparseMatrix GatherLowerPattern() {
+    Group& group = TheGroup();
+    const MPI_Datatype index_type = sizeof(MUMPS_INT) == 8 ? MPI_INT64_T : MPI_INT;
+    int local = static_cast<int>(rows_.size());
+    std::vector<int> counts(group.size);
+    MPI_Gather(&local, 1, MPI_INT, counts.data(), 1, MPI_INT, 0, group.comm);
+    const std::vector<int> offsets = Displacements(counts);
+    std::vector<MUMPS_INT> rows, cols;
+    if (group.rank == 0) {
+      rows.resize(offsets[group.size - 1] + counts[group.size - 1]);
+      cols.resize(rows.size());
+    }
+    MPI_Gatherv(rows_.data(), local, index_type, rows.data(), counts.data(), offsets.data(),
+                index_type, 0, group.comm);
+    MPI_Gatherv(cols_.data(), local, index_type, cols.data(), counts.data(), offsets.data(),
+                index_type, 0, group.comm);
+    SparseMatrix pattern;
+    if (group.rank != 0) return pattern;
+    std::vector<Eigen::Triplet<double>> entries;
+    entries.reserve(rows.size());
+    for (size_t k = 0; k < rows.size(); ++k)
+      entries.emplace_back(static_cast<int>(rows[k]) - 1, static_cast<int>(cols[k]) - 1, 0.0);
+    pattern.resize(id_.n, id_.n);
+    pattern.setFromTriplets(entries.begin(), entries.end());
+    pattern.makeCompressed();
+    return pattern;
   }
 
   // MUMPS's analysis (JOB = 1) of this rank's entries rows_, cols_.
@@ -447,6 +495,12 @@ class Instance {
   // Rank 0 broadcasts the kernel; when it changed every rank recomputes k(x_i, x_j) of its rows'
   // entries. Returns the noise w2 (sent every time: the flip search's noise stages change it alone).
   double ShareKernel(const Kernel* kernel, bool changed) {
+    if (ReceiveKernel(kernel, changed)) ComputeBase();
+    return kernel_.noise_variance();
+  }
+
+  // The broadcast of ShareKernel: kernel_ becomes rank 0's kernel. Returns whether it changed.
+  bool ReceiveKernel(const Kernel* kernel, bool changed) {
     Group& group = TheGroup();
     int flags[4] = {0, 0, 0, 0};  // type, smoothness, kernel changed, input scales
     std::vector<double> numbers;  // g2, scale, w2, input scales
@@ -467,12 +521,16 @@ class Instance {
       kernel_ = Kernel::Of(static_cast<KernelType>(flags[0]), numbers[0], numbers[1], numbers[2],
                            flags[1]);
       kernel_.set_input_scales(std::vector<double>(numbers.begin() + 3, numbers.end()));
-      for (int a = 0; a < own_; ++a)
-        for (int e = pointers_[a]; e < pointers_[a + 1]; ++e)
-          base_[e] = kernel_.Evaluate(Point(a), Point(columns_[e]), dims_);
     }
     kernel_.set_noise_variance(numbers[2]);
-    return numbers[2];
+    return flags[2] != 0;
+  }
+
+  // k(x_i, x_j) of every entry of this rank's rows under kernel_.
+  void ComputeBase() {
+    for (int a = 0; a < own_; ++a)
+      for (int e = pointers_[a]; e < pointers_[a + 1]; ++e)
+        base_[e] = kernel_.Evaluate(Point(a), Point(columns_[e]), dims_);
   }
 
   const double* Point(int local) const {
@@ -809,7 +867,8 @@ struct MumpsCholesky::Impl {
   int instance = 0;
   std::unique_ptr<Instance> mumps;
   FactorizationStats stats;
-  SparseMatrix pattern;  // analysed lower triangle (its values are not used)
+  int n = 0;             // samples of the analysis
+  SparseMatrix pattern;  // AnalyzePattern's lower triangle (its values are not used)
   bool factorized = false;
   double log_determinant = 0.0;
   int workspace_percent = kWorkspacePercent;
@@ -867,6 +926,7 @@ bool MumpsCholesky::AnalyzePattern(const SparseMatrix& lower, std::string* error
     return false;
   }
   impl.pattern = lower;
+  impl.n = static_cast<int>(lower.rows());
   ++impl.stats.analyses;
   impl.stats.ordering = UsedOrdering(impl.mumps->id());
   return true;
@@ -875,6 +935,10 @@ bool MumpsCholesky::AnalyzePattern(const SparseMatrix& lower, std::string* error
 bool MumpsCholesky::Factorize(const SparseMatrix& lower, std::string* error) {
   Impl& impl = *impl_;
   impl.factorized = false;
+  if (impl.kernel_rows) {
+    if (error) *error = "MumpsCholesky: analysed by AnalyzeKernel; factorise with FactorizeKernel";
+    return false;
+  }
   if (impl.pattern.rows() == 0 && lower.rows() != 0) {
     if (error) *error = "MumpsCholesky: Factorize called before a successful AnalyzePattern";
     return false;
@@ -885,10 +949,6 @@ bool MumpsCholesky::Factorize(const SparseMatrix& lower, std::string* error) {
       !std::equal(p.innerIndexPtr(), p.innerIndexPtr() + p.nonZeros(), lower.innerIndexPtr())) {
     if (error)
       *error = "MumpsCholesky: the pattern differs from the analysed one (call AnalyzePattern)";
-    return false;
-  }
-  if (impl.kernel_rows) {
-    if (error) *error = "MumpsCholesky: analysed by AnalyzeKernel; factorise with FactorizeKernel";
     return false;
   }
   return impl.FactorizeWith(
@@ -941,15 +1001,21 @@ bool MumpsCholesky::Impl::FactorizeWith(const std::function<void(int percent)>& 
   return true;
 }
 
-bool MumpsCholesky::AnalyzeKernel(const SparseMatrix& pattern, const Eigen::MatrixXd& points,
+bool MumpsCholesky::AnalyzeKernel(const Kernel& kernel, const Eigen::MatrixXd& points,
                                   std::string* error) {
   Impl& impl = *impl_;
   impl.factorized = false;
   impl.kernel_rows = false;
   impl.sent_kernel.clear();
-  if (pattern.rows() != pattern.cols() || !pattern.isCompressed() ||
-      points.rows() != pattern.rows() || pattern.rows() == 0) {
-    if (error) *error = "MumpsCholesky: the pattern is not square and compressed, or not one row per point";
+  impl.pattern.resize(0, 0);
+  impl.n = 0;
+  std::string invalid;
+  if (points.rows() == 0 || !kernel.IsCompact() ||
+      !kernel.IsValid(static_cast<int>(points.cols()), &invalid)) {
+    if (error) {
+      *error = "MumpsCholesky: AnalyzeKernel needs points and a valid compact kernel" +
+               (invalid.empty() ? std::string() : ": " + invalid);
+    }
     return false;
   }
   if (!impl.mumps->initialized()) {
@@ -957,13 +1023,13 @@ bool MumpsCholesky::AnalyzeKernel(const SparseMatrix& pattern, const Eigen::Matr
     return false;
   }
   impl.Announce(kAnalyseKernel);
-  impl.mumps->AnalyseKernel(&pattern, &points);
+  impl.mumps->AnalyseKernel(&kernel, &points);
+  impl.sent_kernel = BaseKernelDescription(kernel);
   if (Infog(impl.mumps->id(), 1) < 0) {
-    impl.pattern.resize(0, 0);
     if (error) *error = MumpsError("analysis", impl.mumps->id());
     return false;
   }
-  impl.pattern = pattern;
+  impl.n = static_cast<int>(points.rows());
   impl.kernel_rows = true;
   ++impl.stats.analyses;
   impl.stats.ordering = UsedOrdering(impl.mumps->id());
@@ -979,7 +1045,7 @@ bool MumpsCholesky::FactorizeKernel(const Kernel& kernel, Modulation modulation,
     if (error) *error = "MumpsCholesky: FactorizeKernel called before a successful AnalyzeKernel";
     return false;
   }
-  if (leverage.size() != impl.pattern.rows()) {
+  if (leverage.size() != impl.n) {
     if (error) *error = "MumpsCholesky: one leverage per sample is needed";
     return false;
   }
@@ -1001,7 +1067,7 @@ bool MumpsCholesky::ConditionOnNeighbours(const Kernel& kernel, const NeighbourQ
                                           NeighbourConditionals* result,
                                           std::string* error) const {
   Impl& impl = *impl_;
-  const Eigen::Index n = impl.pattern.rows();
+  const Eigen::Index n = impl.n;
   if (!impl.kernel_rows) {
     if (error) *error = "MumpsCholesky: ConditionOnNeighbours needs a successful AnalyzeKernel";
     return false;
@@ -1024,7 +1090,7 @@ Eigen::MatrixXd MumpsCholesky::Solve(const Eigen::MatrixXd& rhs) const {
   const Impl& impl = *impl_;
   if (!impl.factorized)
     throw std::logic_error("MumpsCholesky::Solve before a successful Factorize");
-  if (rhs.rows() != impl.pattern.rows())
+  if (rhs.rows() != impl.n)
     throw std::invalid_argument("MumpsCholesky::Solve: right-hand side has the wrong size");
   Eigen::MatrixXd solution = rhs;
   if (rhs.cols() == 0 || rhs.rows() == 0) return solution;
@@ -1071,13 +1137,16 @@ SparseMatrix MumpsCholesky::InverseEntries(const SparseMatrix& wanted) const {
 SparseMatrix MumpsCholesky::SparseInverseSubset() const {
   if (!impl_->factorized)
     throw std::logic_error("MumpsCholesky::SparseInverseSubset before a successful Factorize");
-  return InverseEntries(impl_->pattern);
+  if (!impl_->kernel_rows) return InverseEntries(impl_->pattern);
+  // The pattern lives on the ranks: gathered here for this call only.
+  impl_->Announce(kGatherPattern);
+  return InverseEntries(impl_->mumps->GatherLowerPattern());
 }
 
 Eigen::VectorXd MumpsCholesky::InverseDiagonal() const {
   if (!impl_->factorized)
     throw std::logic_error("MumpsCholesky::InverseDiagonal before a successful Factorize");
-  const int n = static_cast<int>(impl_->pattern.rows());
+  const int n = impl_->n;
   SparseMatrix diagonal(n, n);
   diagonal.setIdentity();
   return InverseEntries(diagonal).diagonal();
@@ -1089,7 +1158,7 @@ Eigen::VectorXd MumpsCholesky::ProbeDiagonal(const std::vector<int>& colour, int
   const Impl& impl = *impl_;
   if (!impl.factorized)
     throw std::logic_error("MumpsCholesky::ProbeDiagonal before a successful Factorize");
-  const int n = static_cast<int>(impl.pattern.rows());
+  const int n = impl.n;
   if (static_cast<int>(colour.size()) != n || sign.size() != n || block < 1)
     throw std::invalid_argument("MumpsCholesky::ProbeDiagonal: colours or signs of the wrong size");
   Eigen::VectorXd diagonal = Eigen::VectorXd::Constant(n, std::nan(""));
@@ -1158,6 +1227,9 @@ bool MpiServeWorkers() {
         break;
       case kAnalyseKernel:
         mumps.AnalyseKernel(nullptr, nullptr);
+        break;
+      case kGatherPattern:
+        mumps.GatherLowerPattern();
         break;
       case kFactorizeKernel:
         mumps.FactorizeKernel(nullptr, Modulation::kSmooth, nullptr, 0.0, false, header[2]);

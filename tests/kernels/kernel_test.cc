@@ -211,3 +211,42 @@ TEST(Kernel, StringRoundTrips) {
 
 }  // namespace
 }  // namespace levgp
+
+namespace levgp {
+namespace {
+
+// A deferred B (DeferSparseBase: MUMPS's ranks hold it) is not built by SetKernel or by the
+// diagonal, and once asked for it equals the eagerly built one, and stays current.
+TEST(KernelMatrix, DeferredSparseBaseIsBuiltOnFirstUseAndThenKeptCurrent) {
+  const Eigen::MatrixXd x = testing_support::RandomPoints(600, 2, 71);
+  KernelMatrix eager(x, KernelMatrix::Storage::kSparse, 1);
+  KernelMatrix deferred(x, KernelMatrix::Storage::kSparse, 1);
+  deferred.DeferSparseBase();
+  const Eigen::VectorXd leverage = Eigen::VectorXd::LinSpaced(600, 0.1, 1.0);
+  bool changed = false;
+  eager.SetKernel(Kernel::Wendland(1.0, 0.1, 0.02), &changed);
+  deferred.SetKernel(Kernel::Wendland(1.0, 0.1, 0.02), &changed);
+  EXPECT_TRUE(changed);
+  deferred.SetKernel(Kernel::Wendland(2.0, 0.1, 0.03), &changed);
+  EXPECT_FALSE(changed);  // the same support
+  deferred.SetKernel(Kernel::Wendland(2.0, 0.12, 0.03), &changed);
+  EXPECT_TRUE(changed);
+  eager.SetKernel(Kernel::Wendland(2.0, 0.12, 0.03), &changed);
+  EXPECT_EQ((deferred.SparseDiagonal(Modulation::kSmooth, leverage) -
+             eager.SparseDiagonal(Modulation::kSmooth, leverage))
+                .lpNorm<Eigen::Infinity>(),
+            0.0);
+  EXPECT_FALSE(deferred.sparse_base_built());
+  const SparseMatrix& built = deferred.sparse_base();
+  EXPECT_TRUE(deferred.sparse_base_built());
+  ASSERT_EQ(built.nonZeros(), eager.sparse_base().nonZeros());
+  EXPECT_EQ(SparseMatrix(built - eager.sparse_base()).norm(), 0.0);
+  // From now on SetKernel keeps it current, with the exact pattern comparison.
+  deferred.SetKernel(Kernel::Wendland(1.5, 0.08, 0.03), &changed);
+  eager.SetKernel(Kernel::Wendland(1.5, 0.08, 0.03));
+  EXPECT_TRUE(changed);
+  EXPECT_EQ(SparseMatrix(deferred.sparse_base() - eager.sparse_base()).norm(), 0.0);
+}
+
+}  // namespace
+}  // namespace levgp

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <string>
@@ -212,7 +213,7 @@ TEST(MumpsCholeskyTest, AssemblyOnTheRanksEqualsSendingK) {
   for (Eigen::Index k = 0; k < rhs.size(); ++k) rhs.data()[k] = uniform(rng) - 0.5;
   MumpsCholesky on_ranks, sent;
   std::string error;
-  ASSERT_TRUE(on_ranks.AnalyzeKernel(matrix.sparse_base(), points, &error)) << error;
+  ASSERT_TRUE(on_ranks.AnalyzeKernel(kernel, points, &error)) << error;
   ASSERT_TRUE(sent.AnalyzePattern(matrix.sparse_base(), &error)) << error;
   EXPECT_GT(on_ranks.halo_points(), 0);
   // Both sides of every cut (whole neighbour lists); more cuts with more ranks.
@@ -237,6 +238,17 @@ TEST(MumpsCholeskyTest, AssemblyOnTheRanksEqualsSendingK) {
     }
   }
   EXPECT_EQ(on_ranks.stats().analyses, 1);
+  // The ranks found the pattern themselves: gathered, it is KernelMatrix's, entry for entry, and
+  // MUMPS's entries of the inverse on it are those of the matrix sent from here.
+  const SparseMatrix gathered = on_ranks.SparseInverseSubset();
+  const SparseMatrix& pattern = matrix.sparse_base();
+  ASSERT_EQ(gathered.nonZeros(), pattern.nonZeros());
+  EXPECT_TRUE(std::equal(pattern.outerIndexPtr(), pattern.outerIndexPtr() + n + 1,
+                         gathered.outerIndexPtr()));
+  EXPECT_TRUE(std::equal(pattern.innerIndexPtr(), pattern.innerIndexPtr() + pattern.nonZeros(),
+                         gathered.innerIndexPtr()));
+  const SparseMatrix inverse = sent.SparseInverseSubset();
+  EXPECT_LT(SparseMatrix(gathered - inverse).norm(), 1e-10 * inverse.norm());
 }
 
 // The local predictive computed by each rank on its own rows equals the one computed in one process
@@ -326,6 +338,9 @@ TEST(MumpsLikelihoodTest, ConditionalsOnTheRanksEqualThoseOfOneProcess) {
     EXPECT_EQ(priors.explained.size(), 0);
     EXPECT_EQ((priors.prior - reference.prior).lpNorm<Eigen::Infinity>(), 0.0);
   }
+  // All of it without B in this process: the ranks hold their rows of it.
+  EXPECT_FALSE(on_ranks.kernel_matrix().sparse_base_built());
+  EXPECT_TRUE(here.kernel_matrix().sparse_base_built());
 }
 
 // The parallel analysis (PT-Scotch on every rank) orders differently but factorises the same K:
@@ -345,7 +360,7 @@ TEST(MumpsCholeskyTest, ParallelAnalysisFactorisesTheSameMatrix) {
   ASSERT_TRUE(reference.AnalyzePattern(K, &error)) << error;
   ASSERT_TRUE(reference.Factorize(K, &error)) << error;
   MumpsCholesky parallel(MumpsCholesky::Ordering::kPtScotch);
-  ASSERT_TRUE(parallel.AnalyzeKernel(matrix.sparse_base(), points, &error)) << error;
+  ASSERT_TRUE(parallel.AnalyzeKernel(kernel, points, &error)) << error;
   ASSERT_TRUE(parallel.FactorizeKernel(kernel, Modulation::kSmooth, leverage, 0.0, &error))
       << error;
 #ifdef LEVGP_MUMPS_PTSCOTCH

@@ -84,8 +84,19 @@ class LEVGP_EXPORT KernelMatrix {
   /// Full symmetric B (dense storage).
   const Eigen::MatrixXd& dense_base() const { return dense_base_; }
   /// Lower-triangular B, diagonal included (sparse storage); with kFullScale the tapered residual
-  /// (B - Q) o T on the taper's pattern.
-  const SparseMatrix& sparse_base() const { return sparse_base_; }
+  /// (B - Q) o T on the taper's pattern. After DeferSparseBase, built here on first use.
+  const SparseMatrix& sparse_base() const {
+    if (base_pending_) BuildDeferredBase();
+    return sparse_base_;
+  }
+  /// kSparse: SetKernel no longer builds B; sparse_base() builds it on first use and SetKernel
+  /// keeps it current from then on. For a factorisation that finds the pattern and computes B
+  /// where K is assembled (MUMPS's ranks), so that this process never holds B unless one of its
+  /// own passes asks for it. Until then SetKernel's *pattern_changed says whether the support
+  /// changed (a changed support may leave the pattern as it was; a new analysis is then spent).
+  void DeferSparseBase();
+  /// Whether B is built (false while DeferSparseBase's B waits for its first use).
+  bool sparse_base_built() const { return !base_pending_; }
   /// B_ij of any pair, whatever the storage (the approximated B with kFullScale): O(1), or O(m).
   double BaseEntry(int i, int j) const;
   /// B among `rows` (|rows| x |rows|, symmetric), equal to BaseEntry pair by pair. With kFullScale
@@ -109,13 +120,19 @@ class LEVGP_EXPORT KernelMatrix {
                       const RadiusSearch* search = nullptr) const;
   /// kFullScale: the training inputs in the taper's coordinates, indexed for FullScaleCross.
   RadiusSearch TaperSearch() const;
-  /// Stored entries of the lower triangle (diagonal included): n(n+1)/2 when dense.
+  /// Stored entries of the lower triangle (diagonal included): n(n+1)/2 when dense. Builds a
+  /// deferred B.
   long long NonZeros() const;
   int threads() const { return threads_; }
 
  private:
   /// kFullScale part of SetKernel; returns whether the taper's pattern changed.
   bool SetFullScaleKernel(const Kernel& kernel);
+  /// kSparse part of SetKernel: B's pattern (when the support changed or `rebuild`) and values
+  /// for `kernel`; returns whether the pattern changed.
+  bool SetSparseKernel(const Kernel& kernel, bool rebuild) const;
+  void BuildDeferredBase() const;
+  double DiagonalBase(int i) const;
 
   Eigen::MatrixXd inputs_;
   RowMajorMatrix points_;  ///< inputs_, one point per contiguous row (for Kernel::Evaluate).
@@ -124,7 +141,9 @@ class LEVGP_EXPORT KernelMatrix {
   Kernel kernel_ = Kernel::SquaredExponential(1.0, 1.0, 0.0);
   bool has_kernel_ = false;
   Eigen::MatrixXd dense_base_;
-  SparseMatrix sparse_base_;
+  // Mutable for DeferSparseBase's build on first use, from const accessors.
+  mutable SparseMatrix sparse_base_;
+  mutable bool base_pending_ = false;
   FullScaleOptions full_scale_;
   std::vector<int> inducing_;
   Eigen::MatrixXd inducing_factor_;  ///< L of B_mm + jitter = L L^T (kFullScale).

@@ -109,13 +109,15 @@ class LEVGP_EXPORT Factorization {
                                         const std::function<bool()>& should_stop) const;
   virtual const FactorizationStats& stats() const = 0;
 
-  /// Assembly of K where it is factorised (MumpsCholesky: on each MPI rank, from points, so that K's
-  /// values never travel). AnalyzeKernel analyses `pattern` (lower triangle of a compact kernel's
-  /// K) for the training `points` (n x d, as given to the kernel); FactorizeKernel then factorises
-  /// K_ij = M(g_i, g_j) k(x_i, x_j) + (w2 + added) [i == j] on that pattern, bit for bit what
-  /// KernelMatrix::AssembleSparse plus a diagonal `added` (the jitter) gives. The default refuses
-  /// (returns false with a message): a factorisation in this process is given K itself.
-  virtual bool AnalyzeKernel(const SparseMatrix& pattern, const Eigen::MatrixXd& points,
+  /// Assembly of K where it is factorised (MumpsCholesky: on each MPI rank, from points, so that
+  /// neither K's pattern nor its values ever gather in one process). AnalyzeKernel analyses the
+  /// pattern of the compact `kernel`'s K on the training `points` (n x d, as given to the kernel;
+  /// the pairs NeighborPattern finds in the kernel's scaled inputs); FactorizeKernel then
+  /// factorises K_ij = M(g_i, g_j) k(x_i, x_j) + (w2 + added) [i == j] for a kernel of the same
+  /// support, bit for bit what KernelMatrix::AssembleSparse plus a diagonal `added` (the jitter)
+  /// gives. The default refuses (returns false with a message): a factorisation in this process is
+  /// given K itself.
+  virtual bool AnalyzeKernel(const Kernel& kernel, const Eigen::MatrixXd& points,
                              std::string* error);
   virtual bool FactorizeKernel(const Kernel& kernel, Modulation modulation,
                                const Eigen::VectorXd& leverage, double added, std::string* error);

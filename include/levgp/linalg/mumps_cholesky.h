@@ -27,7 +27,11 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
  public:
   /// Fill-reducing ordering of the analysis (ICNTL(7)); stats().ordering says which one MUMPS used.
   enum class Ordering {
-    kMetis,  ///< METIS nested dissection (ICNTL(7) = 5), as CholmodCholesky's default.
+    /// METIS nested dissection (ICNTL(7) = 5), as CholmodCholesky's default, on rank 0. The
+    /// PT-Scotch build of MUMPS (which levgp's CMake prefers) has no METIS and uses Scotch's
+    /// nested dissection instead (stats().ordering: "scotch"); at 10^6 samples it took 85.5 s
+    /// against METIS's 104 s, for 517 against 503 Gflop per factorisation (docs/scale_out.md).
+    kMetis,
     kAuto,   ///< MUMPS's own choice (ICNTL(7) = 7).
     kAmd,    ///< Approximate minimum degree (ICNTL(7) = 0).
     /// Parallel analysis (ICNTL(28) = 2): PT-Scotch's nested dissection on every rank's part of
@@ -62,11 +66,12 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
                                 const Eigen::VectorXd& sign, int block,
                                 const std::function<bool()>& should_stop) const override;
   /// K assembled on the ranks: the samples are cut into spatially coherent blocks (consecutive
-  /// runs of SpatialOrder, neighbor_search.h), each rank holds its rows' neighbour lists, their
-  /// points and their halo (the neighbours another rank owns) and computes its entries; per
-  /// factorisation rank 0 sends the kernel (when it changed) and each rank's leverages, never K's
-  /// values.
-  bool AnalyzeKernel(const SparseMatrix& pattern, const Eigen::MatrixXd& points,
+  /// runs of SpatialOrder, neighbor_search.h); each rank receives its rows' points and their halo
+  /// (the points of other blocks within the support), finds its rows' neighbours itself and
+  /// computes its entries. No process holds K's pattern or values: rank 0 keeps which points each
+  /// rank holds, and per factorisation sends the kernel (when it changed) and the leverages.
+  /// SparseInverseSubset gathers the pattern onto rank 0 for its own call.
+  bool AnalyzeKernel(const Kernel& kernel, const Eigen::MatrixXd& points,
                      std::string* error) override;
   bool FactorizeKernel(const Kernel& kernel, Modulation modulation, const Eigen::VectorXd& leverage,
                        double added, std::string* error) override;
