@@ -215,7 +215,9 @@ TEST(MumpsCholeskyTest, AssemblyOnTheRanksEqualsSendingK) {
   std::string error;
   ASSERT_TRUE(on_ranks.AnalyzeKernel(kernel, points, &error)) << error;
   ASSERT_TRUE(sent.AnalyzePattern(matrix.sparse_base(), &error)) << error;
-  EXPECT_GT(on_ranks.halo_points(), 0);
+  if (g_ranks > 1) {
+    EXPECT_GT(on_ranks.halo_points(), 0);
+  }
   // Both sides of every cut (whole neighbour lists); more cuts with more ranks.
   EXPECT_LT(on_ranks.halo_points(), g_ranks * n / 10);
   EXPECT_FALSE(on_ranks.Factorize(matrix.sparse_base(), &error));
