@@ -220,36 +220,51 @@ SparseMatrix CrossNeighborPattern(const Eigen::MatrixXd& points, const Eigen::Ma
   return RadiusSearch(points).Cross(queries, radius, threads);
 }
 
-Eigen::MatrixXi NearestNeighbours(const Eigen::MatrixXd& points, int k, int threads) {
+Eigen::MatrixXi RadiusSearch::Nearest(int begin, int count, int k, int threads) const {
+  const Eigen::MatrixXd& points = tree_->points;
   const int n = static_cast<int>(points.rows());
-  const int count = std::max(0, std::min(k, n - 1));
-  Eigen::MatrixXi nearest(n, count);
-  if (count == 0) return nearest;
-  const PointCloudAdaptor adaptor(points);
-  const KdTree tree(static_cast<int>(points.cols()), adaptor,
-                    nanoflann::KDTreeSingleIndexAdaptorParams(/*leaf_max_size=*/16));
+  if (begin < 0 || count < 0 || begin + count > n)
+    throw std::invalid_argument("RadiusSearch::Nearest: rows outside the tree's points");
+  const int wanted = std::max(0, std::min(k, n - 1));
+  Eigen::MatrixXi nearest(count, wanted);
+  if (wanted == 0 || count == 0) return nearest;
+  if (points.cols() == 0) {
+    // Every distance is 0: the lowest other indices, as the ties below are broken.
+    for (int r = 0; r < count; ++r)
+      for (int p = 0, j = 0; p < wanted; ++j)
+        if (j != begin + r) nearest(r, p++) = j;
+    return nearest;
+  }
   const int num_threads = threads > 0 ? threads : omp_get_max_threads();
 #pragma omp parallel num_threads(num_threads)
   {
-    std::vector<int> index(static_cast<size_t>(count) + 1);
-    std::vector<double> distance(static_cast<size_t>(count) + 1);
+    std::vector<int> index(static_cast<size_t>(wanted) + 1);
+    std::vector<double> distance(static_cast<size_t>(wanted) + 1);
     std::vector<std::pair<double, int>> found;
     std::vector<double> query(static_cast<size_t>(points.cols()));
 #pragma omp for schedule(dynamic, 256)
-    for (int i = 0; i < n; ++i) {
+    for (int r = 0; r < count; ++r) {
+      const int i = begin + r;
       for (Eigen::Index c = 0; c < points.cols(); ++c) query[static_cast<size_t>(c)] = points(i, c);
-      const size_t hits = tree.knnSearch(query.data(), static_cast<size_t>(count) + 1, index.data(),
-                                         distance.data());
-      // count + 1 hits (count <= n - 1): the point itself among them unless duplicates crowd it
-      // out, so at least count others either way.
+      const size_t hits = tree_->index.knnSearch(query.data(), static_cast<size_t>(wanted) + 1,
+                                                 index.data(), distance.data());
+      // wanted + 1 hits (wanted <= n - 1): the point itself among them unless duplicates crowd it
+      // out, so at least wanted others either way.
       found.clear();
       for (size_t h = 0; h < hits; ++h)
         if (index[h] != i) found.emplace_back(distance[h], index[h]);
       std::sort(found.begin(), found.end());
-      for (int p = 0; p < count; ++p) nearest(i, p) = found[static_cast<size_t>(p)].second;
+      for (int p = 0; p < wanted; ++p) nearest(r, p) = found[static_cast<size_t>(p)].second;
     }
   }
   return nearest;
+}
+
+int RadiusSearch::rows() const { return static_cast<int>(tree_->points.rows()); }
+
+Eigen::MatrixXi NearestNeighbours(const Eigen::MatrixXd& points, int k, int threads) {
+  const int n = static_cast<int>(points.rows());
+  return RadiusSearch(points).Nearest(0, n, k, threads);
 }
 
 std::vector<int> SpatialOrder(const Eigen::MatrixXd& points, int leaf) {

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <numeric>
 #include <random>
 #include <sstream>
@@ -59,20 +60,28 @@ Eigen::VectorXd Scores(const Eigen::MatrixXd& z, double scale) {
 // The robust spread of the scores of every sample's neighbours among the inliers (median / 0.674,
 // the median of |z| for a standard normal z), where it exceeds the global spread the scores are
 // already in; 1 elsewhere, and where fewer than a quarter of the neighbours are inliers.
-Eigen::VectorXd LocalSpread(const Eigen::VectorXd& score, const Eigen::MatrixXi& nearest,
-                            const Eigen::VectorXd& inlier) {
-  Eigen::VectorXd spread = Eigen::VectorXd::Ones(score.size());
-  if (nearest.cols() == 0) return spread;
+Eigen::VectorXd LocalSpread(const Eigen::VectorXd& score, const RadiusSearch& search, int k,
+                            int threads, const Eigen::VectorXd& inlier) {
+  const int n = static_cast<int>(score.size());
+  Eigen::VectorXd spread = Eigen::VectorXd::Ones(n);
+  if (k <= 0) return spread;
   constexpr double kMedianAbsNormal = 0.6744897501960817;
+  // The neighbours a block of rows at a time: the n x k table would be 100 ints per sample.
+  constexpr int kBlock = 1 << 16;
   std::vector<double> values;
-  for (Eigen::Index i = 0; i < score.size(); ++i) {
-    values.clear();
-    for (Eigen::Index p = 0; p < nearest.cols(); ++p)
-      if (inlier[nearest(i, p)] > 0.5) values.push_back(score[nearest(i, p)]);
-    if (4 * values.size() < static_cast<size_t>(nearest.cols())) continue;
-    std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
-    const double local = values[values.size() / 2] / kMedianAbsNormal;
-    spread[i] = std::max(1.0, local);
+  for (int begin = 0; begin < n; begin += kBlock) {
+    const int count = std::min(kBlock, n - begin);
+    const Eigen::MatrixXi nearest = search.Nearest(begin, count, k, threads);
+    if (nearest.cols() == 0) return spread;
+    for (int r = 0; r < count; ++r) {
+      values.clear();
+      for (Eigen::Index p = 0; p < nearest.cols(); ++p)
+        if (inlier[nearest(r, p)] > 0.5) values.push_back(score[nearest(r, p)]);
+      if (4 * values.size() < static_cast<size_t>(nearest.cols())) continue;
+      std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
+      const double local = values[values.size() / 2] / kMedianAbsNormal;
+      spread[begin + r] = std::max(1.0, local);
+    }
   }
   return spread;
 }
@@ -740,11 +749,10 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   const double flag = options_.flag_threshold;
   // The neighbours of the local spread, on the steps' samples and on all samples.
   const int local = options_.local_scale_neighbours;
-  const Eigen::MatrixXi near_steps =
-      grouped ? Eigen::MatrixXi() : NearestNeighbours(step_inputs, local, options.threads);
-  const Eigen::MatrixXi near_all = subsampled && !grouped
-                                       ? NearestNeighbours(inputs, local, options.threads)
-                                       : Eigen::MatrixXi();
+  const std::unique_ptr<RadiusSearch> near_steps =
+      grouped ? nullptr : std::make_unique<RadiusSearch>(step_inputs);
+  const std::unique_ptr<RadiusSearch> near_all =
+      subsampled && !grouped ? std::make_unique<RadiusSearch>(inputs) : nullptr;
   // final: the returned flags, whose scores are measured against GroupSpread. Once `calibration`
   // is frozen, the flags take its rescaling and spread instead of their own.
   struct {
@@ -785,7 +793,8 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
     // under leave-one-out, so it cannot raise its own neighbourhood's spread.
     const Eigen::VectorXd factor =
         cutoff < flag ? Eigen::VectorXd::Ones(score.size())
-                      : LocalSpread(score, score.size() == size ? near_steps : near_all, in);
+                      : LocalSpread(score, score.size() == size ? *near_steps : *near_all,
+                                    local, options.threads, in);
     if (z.block.size() > 0) {
       // The block residual trims only at the flag threshold: trimming at 2.5 by both would leave
       // out twice the clean samples that TrimmedNormalVariance corrects the noise for, which

@@ -2,7 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <stdexcept>
 #include <set>
 #include <utility>
 #include <vector>
@@ -162,6 +164,37 @@ TEST(SpatialOrderTest, APermutationThatKeepsNeighboursTogether) {
   }
   EXPECT_LT(ordered, 0.1 * given);
   EXPECT_EQ(SpatialOrder(Eigen::MatrixXd(0, 2)).size(), 0u);
+}
+
+}  // namespace
+}  // namespace levgp
+
+namespace levgp {
+namespace {
+
+// The k nearest a block of rows at a time are the rows of the whole table, which is brute force:
+// the nearest other points by distance, ties to the lower index (duplicated points make ties).
+TEST(RadiusSearchTest, NearestInBlocksEqualsTheWholeTableAndBruteForce) {
+  Eigen::MatrixXd points = testing_support::RandomPoints(700, 2, 81u);
+  points.row(5) = points.row(6);  // a tie
+  const int k = 9;
+  const Eigen::MatrixXi table = NearestNeighbours(points, k, 2);
+  const RadiusSearch search(points);
+  ASSERT_EQ(search.rows(), 700);
+  for (int begin : {0, 3, 650}) {
+    const int count = std::min(50, 700 - begin);
+    const Eigen::MatrixXi block = search.Nearest(begin, count, k, 2);
+    ASSERT_EQ(block.rows(), count);
+    EXPECT_EQ(block, table.middleRows(begin, count));
+  }
+  for (int i : {0, 5, 6, 333}) {
+    std::vector<std::pair<double, int>> all;
+    for (int j = 0; j < 700; ++j)
+      if (j != i) all.emplace_back((points.row(j) - points.row(i)).squaredNorm(), j);
+    std::sort(all.begin(), all.end());
+    for (int p = 0; p < k; ++p) EXPECT_EQ(table(i, p), all[p].second) << i << " " << p;
+  }
+  EXPECT_THROW(search.Nearest(690, 20, k), std::invalid_argument);
 }
 
 }  // namespace

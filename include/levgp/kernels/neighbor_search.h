@@ -25,8 +25,8 @@ LEVGP_EXPORT SparseMatrix CrossNeighborPattern(const Eigen::MatrixXd& points,
                                                const Eigen::MatrixXd& queries, double radius,
                                                int threads = 0);
 
-/// A k-d tree over the rows of `points` (copied), built once for many cross searches: the
-/// prediction batches of a large test set each searched the same training inputs anew.
+/// A k-d tree over the rows of `points` (copied), built once for many searches: the prediction
+/// batches of a large test set each searched the same training inputs anew.
 class LEVGP_EXPORT RadiusSearch {
  public:
   explicit RadiusSearch(const Eigen::MatrixXd& points);
@@ -36,6 +36,11 @@ class LEVGP_EXPORT RadiusSearch {
 
   /// CrossNeighborPattern(points, queries, radius, threads).
   SparseMatrix Cross(const Eigen::MatrixXd& queries, double radius, int threads = 0) const;
+  /// Rows [begin, begin + count) of NearestNeighbours(points, k, threads): a block at a time, so
+  /// that a caller going through the rows never holds the n x k table (100 ints per sample: 40 GB
+  /// at 10^8 samples).
+  Eigen::MatrixXi Nearest(int begin, int count, int k, int threads = 0) const;
+  int rows() const;
 
  private:
   struct Tree;

@@ -7,9 +7,10 @@
 // positive definite mode (SYM = 1) with distributed assembled input (ICNTL(18) = 3): each rank
 // gives MUMPS the lower-triangle entries of its block of rows. Either rank 0 holds K and sends
 // each rank its entries, the rows cut into R contiguous blocks (AnalyzePattern, Factorize), or the
-// ranks assemble their own entries from their points and a halo of neighbours, the samples cut into
-// spatially coherent blocks (AnalyzeKernel, FactorizeKernel: what MarginalLikelihood uses;
-// docs/scale_out.md).
+// ranks find their rows' neighbours and assemble their own entries from their points and a halo,
+// the samples cut into spatially coherent blocks (AnalyzeKernel, FactorizeKernel: what
+// MarginalLikelihood uses; docs/scale_out.md); the same rows then answer the neighbour passes
+// (ConditionOnNeighbours).
 #ifndef LEVGP_LINALG_MUMPS_CHOLESKY_H_
 #define LEVGP_LINALG_MUMPS_CHOLESKY_H_
 
