@@ -280,8 +280,6 @@ void BM_AnalysisOrdering(benchmark::State& state) {
   Eigen::MatrixXd x, y;
   SmoothField(n, false, &x, &y);
   const levgp::Kernel kernel = levgp::Kernel::Wendland(1.0, FiftyNeighbourRadius(n), 0.05);
-  levgp::KernelMatrix matrix(x, levgp::KernelMatrix::Storage::kSparse);
-  matrix.SetKernel(kernel);
   const Eigen::VectorXd leverage = Eigen::VectorXd::Constant(n, 0.9);
   std::string error, used;
   double factor_seconds = 0.0, nnz_factor = 0.0, flops = 0.0;

@@ -209,16 +209,14 @@ bool KernelMatrix::SetSparseKernel(const Kernel& kernel, bool rebuild) const {
 void KernelMatrix::SetKernel(const Kernel& kernel, bool* pattern_changed) {
   const int n = rows();
   const int d = static_cast<int>(inputs_.cols());
-  // Row-major copy so that each point's coordinates are contiguous for Kernel::Evaluate.
-  const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> points = inputs_;
-  const int threads = internal::ThreadCount(threads_, 20.0 * 0.5 * n * n);
   bool changed = false;
   if (storage_ == Storage::kDense) {
     dense_base_.resize(n, n);
+    const int threads = internal::ThreadCount(threads_, 20.0 * 0.5 * n * n);
 #pragma omp parallel for schedule(dynamic, 16) num_threads(threads) if (threads > 1)
     for (int j = 0; j < n; ++j) {
       for (int i = j; i < n; ++i) {
-        const double value = kernel.Evaluate(points.row(i).data(), points.row(j).data(), d);
+        const double value = kernel.Evaluate(points_.row(i).data(), points_.row(j).data(), d);
         dense_base_(i, j) = value;
         dense_base_(j, i) = value;
       }

@@ -363,7 +363,7 @@ bool MarginalLikelihood::ConditionOnNeighbours(const NeighbourQuery& query,
   result->prior = Eigen::VectorXd::Zero(n);
   result->explained = Eigen::VectorXd::Zero(want_explained ? n : 0);
   const SparseMatrix full = matrix_.sparse_base().selfadjointView<Eigen::Lower>();
-  const RowMajorMatrix points = matrix_.inputs();
+  const RowMajorMatrix& points = matrix_.points();
   const int d = static_cast<int>(points.cols());
   const double noise = kernel().noise_variance();
   int asked = 0;

@@ -333,84 +333,69 @@ class Instance {
   // points each rank holds, to send per-point values (leverages, weights) and place what returns.
   void AnalyseKernel(const Kernel* kernel, const Eigen::MatrixXd* points) {
     Group& group = TheGroup();
-    {
-      int sizes[2] = {0, 0};
-      std::vector<int> point_counts(group.size, 0), point_offsets(group.size, 0);
-      std::vector<int> own_counts(group.size, 0);
-      std::vector<double> send_points;
-      if (group.rank == 0) {
-        const int n = static_cast<int>(points->rows());
-        const int d = static_cast<int>(points->cols());
-        sizes[0] = n;
-        sizes[1] = d;
-        std::vector<int> owner(n);
-        {
-          const std::vector<int> order = SpatialOrder(*points);
-          for (int k = 0; k < n; ++k)
-            owner[order[k]] = static_cast<int>(static_cast<long long>(k) * group.size / n);
-        }
-        std::vector<std::vector<int>> own(group.size), halo(group.size);
-        for (int i = 0; i < n; ++i) own[owner[i]].push_back(i);
-        if (group.size > 1) {
-          // j is in the halo of every other block holding one of j's neighbours; j grows through
-          // the loop, so the last entry of each halo tells whether j is there already.
-          const Eigen::MatrixXd scaled = ScaledInputs(*points, *kernel);
-          const RadiusSearch search(scaled);
-          constexpr int kChunk = 1 << 16;
-          for (int begin = 0; begin < n; begin += kChunk) {
-            const int count = std::min(kChunk, n - begin);
-            const SparseMatrix near =
-                search.Cross(scaled.middleRows(begin, count), kernel->support_radius());
-            for (int q = 0; q < count; ++q) {
-              const int j = begin + q;
-              for (SparseMatrix::InnerIterator it(near, q); it; ++it) {
-                const int r = owner[it.row()];
-                if (r != owner[j] && (halo[r].empty() || halo[r].back() != j)) halo[r].push_back(j);
-              }
+    int sizes[2] = {0, 0};
+    if (group.rank == 0) {
+      const int n = static_cast<int>(points->rows());
+      sizes[0] = n;
+      sizes[1] = static_cast<int>(points->cols());
+      std::vector<int> owner(n);
+      {
+        const std::vector<int> order = SpatialOrder(*points);
+        for (int k = 0; k < n; ++k)
+          owner[order[k]] = static_cast<int>(static_cast<long long>(k) * group.size / n);
+      }
+      std::vector<std::vector<int>> own(group.size), halo(group.size);
+      for (int i = 0; i < n; ++i) own[owner[i]].push_back(i);
+      if (group.size > 1) {
+        // j is in the halo of every other block holding one of j's neighbours; j grows through
+        // the loop, so the last entry of each halo tells whether j is there already.
+        const Eigen::MatrixXd scaled = ScaledInputs(*points, *kernel);
+        const RadiusSearch search(scaled);
+        constexpr int kChunk = 1 << 16;
+        for (int begin = 0; begin < n; begin += kChunk) {
+          const int count = std::min(kChunk, n - begin);
+          const SparseMatrix near =
+              search.Cross(scaled.middleRows(begin, count), kernel->support_radius());
+          for (int q = 0; q < count; ++q) {
+            const int j = begin + q;
+            for (SparseMatrix::InnerIterator it(near, q); it; ++it) {
+              const int r = owner[it.row()];
+              if (r != owner[j] && (halo[r].empty() || halo[r].back() != j)) halo[r].push_back(j);
             }
           }
         }
-        point_ids_.clear();
-        own_counts_.assign(group.size, 0);
-        for (int r = 0; r < group.size; ++r) {
-          point_offsets[r] = static_cast<int>(point_ids_.size());
-          point_ids_.insert(point_ids_.end(), own[r].begin(), own[r].end());
-          point_ids_.insert(point_ids_.end(), halo[r].begin(), halo[r].end());
-          own_counts_[r] = static_cast<int>(own[r].size());
-          point_counts[r] = static_cast<int>(point_ids_.size()) - point_offsets[r];
-        }
-        own_counts = own_counts_;
-        send_points.resize(point_ids_.size() * static_cast<size_t>(d));
-        for (size_t p = 0; p < point_ids_.size(); ++p)
-          for (int c = 0; c < d; ++c) send_points[p * d + c] = (*points)(point_ids_[p], c);
-        point_counts_ = point_counts;
-        point_offsets_ = point_offsets;
-        halo_points_ = static_cast<long long>(point_ids_.size()) - n;
-        id_.n = n;
       }
-      MPI_Bcast(sizes, 2, MPI_INT, 0, group.comm);
-      dims_ = sizes[1];
-      int local_points = 0;
-      MPI_Scatter(point_counts.data(), 1, MPI_INT, &local_points, 1, MPI_INT, 0, group.comm);
-      MPI_Scatter(own_counts.data(), 1, MPI_INT, &own_, 1, MPI_INT, 0, group.comm);
-      ids_.resize(local_points);
-      MPI_Scatterv(point_ids_.data(), point_counts.data(), point_offsets.data(), MPI_INT,
-                   ids_.data(), local_points, MPI_INT, 0, group.comm);
-      std::vector<int> coordinate_counts(group.size), coordinate_offsets(group.size);
+      point_ids_.clear();
+      point_counts_.assign(group.size, 0);
+      point_offsets_.assign(group.size, 0);
+      own_counts_.assign(group.size, 0);
       for (int r = 0; r < group.size; ++r) {
-        coordinate_counts[r] = point_counts[r] * dims_;
-        coordinate_offsets[r] = point_offsets[r] * dims_;
+        point_offsets_[r] = static_cast<int>(point_ids_.size());
+        point_ids_.insert(point_ids_.end(), own[r].begin(), own[r].end());
+        point_ids_.insert(point_ids_.end(), halo[r].begin(), halo[r].end());
+        own_counts_[r] = static_cast<int>(own[r].size());
+        point_counts_[r] = static_cast<int>(point_ids_.size()) - point_offsets_[r];
       }
-      local_points_.resize(static_cast<size_t>(local_points) * dims_);
-      MPI_Scatterv(send_points.data(), coordinate_counts.data(), coordinate_offsets.data(),
-                   MPI_DOUBLE, local_points_.data(), local_points * dims_, MPI_DOUBLE, 0,
-                   group.comm);
+      halo_points_ = static_cast<long long>(point_ids_.size()) - n;
+      id_.n = n;
     }
+    MPI_Bcast(sizes, 2, MPI_INT, 0, group.comm);
+    dims_ = sizes[1];
+    int local_points = 0;
+    MPI_Scatter(point_counts_.data(), 1, MPI_INT, &local_points, 1, MPI_INT, 0, group.comm);
+    MPI_Scatter(own_counts_.data(), 1, MPI_INT, &own_, 1, MPI_INT, 0, group.comm);
+    ids_.resize(local_points);
+    MPI_Scatterv(point_ids_.data(), point_counts_.data(), point_offsets_.data(), MPI_INT,
+                 ids_.data(), local_points, MPI_INT, 0, group.comm);
+    local_points_ = ScatterPointValues(
+        [points](int id, double* out) {
+          for (Eigen::Index c = 0; c < points->cols(); ++c) out[c] = (*points)(id, c);
+        },
+        dims_);
     ReceiveKernel(kernel, true);
     FindNeighbours();
     base_.assign(columns_.size(), 0.0);
     ComputeBase();
-    local_leverage_.resize(static_cast<Eigen::Index>(ids_.size()));
     rows_.clear();
     cols_.clear();
     ForEachLowerEntry([this](int a, int e) {
@@ -570,8 +555,8 @@ class Instance {
     MPI_Bcast(&jitter, 1, MPI_DOUBLE, 0, group.comm);
     const std::vector<double> received =
         ScatterPointValues([leverage](int id, double* out) { *out = (*leverage)[id]; }, 1);
-    for (size_t p = 0; p < received.size(); ++p)
-      local_leverage_[static_cast<Eigen::Index>(p)] = received[p];
+    local_leverage_ = Eigen::Map<const Eigen::VectorXd>(received.data(),
+                                                        static_cast<Eigen::Index>(received.size()));
     const ModulationTable table(static_cast<Modulation>(kind), local_leverage_);
     size_t slot = 0;
     ForEachLowerEntry([&](int a, int e) {
@@ -873,7 +858,7 @@ struct MumpsCholesky::Impl {
   double log_determinant = 0.0;
   int workspace_percent = kWorkspacePercent;
   bool kernel_rows = false;       // analysed by AnalyzeKernel: K is assembled on the ranks
-  mutable std::vector<double> sent_kernel;  // what the ranks' k(x_i, x_j) were computed with
+  std::vector<double> sent_kernel;  // what the ranks' k(x_i, x_j) were computed with
 
   // One numeric factorisation: step(ICNTL(14)) announces and runs it; retried with a larger
   // workspace after INFOG(1) = -8 or -9; then INFOG(12) and the determinant.

@@ -209,11 +209,6 @@ TEST(Kernel, StringRoundTrips) {
   EXPECT_FALSE(KernelFromName("auto", &type, &smoothness));
 }
 
-}  // namespace
-}  // namespace levgp
-
-namespace levgp {
-namespace {
 
 // A deferred B (DeferSparseBase: MUMPS's ranks hold it) is not built by SetKernel or by the
 // diagonal, and once asked for it equals the eagerly built one, and stays current.

@@ -166,11 +166,6 @@ TEST(SpatialOrderTest, APermutationThatKeepsNeighboursTogether) {
   EXPECT_EQ(SpatialOrder(Eigen::MatrixXd(0, 2)).size(), 0u);
 }
 
-}  // namespace
-}  // namespace levgp
-
-namespace levgp {
-namespace {
 
 // The k nearest a block of rows at a time are the rows of the whole table, which is brute force:
 // the nearest other points by distance, ties to the lower index (duplicated points make ties).

@@ -7,6 +7,8 @@
 #include <Eigen/Cholesky>
 #include <gtest/gtest.h>
 
+#include "support/random_points.h"
+
 namespace levgp {
 namespace {
 
@@ -257,27 +259,18 @@ TEST(MarginalLikelihood, DuplicateInputsWorkBecauseNoiseSitsOnTheDiagonal) {
   EXPECT_TRUE(std::isfinite(e.log_marginal_likelihood));
 }
 
-}  // namespace
-}  // namespace levgp
-
-namespace levgp {
-namespace {
 
 // The sparse path's local predictive against a direct computation from the kernel over all pairs:
 // for a sample k, the neighbours within the support that lie in the asked block, their weighted
 // sum and c^T (B_NN + w2 I)^-1 c by a dense solve.
 TEST(MarginalLikelihood, ConditionOnNeighboursIsTheLocalPredictive) {
-  std::mt19937 rng(61);
-  std::uniform_real_distribution<double> uniform(0.0, 1.0);
   const int n = 1600;
-  Eigen::MatrixXd x(n, 2), y(n, 1), weights(n, 2);
-  for (int i = 0; i < n; ++i) {
-    x(i, 0) = uniform(rng);
-    x(i, 1) = uniform(rng);
-    y(i, 0) = std::sin(5.0 * x(i, 0));
-    weights(i, 0) = uniform(rng) - 0.5;
-    weights(i, 1) = uniform(rng);
-  }
+  const Eigen::MatrixXd x = testing_support::RandomPoints(n, 2, 61);
+  const Eigen::MatrixXd y = (5.0 * x.col(0)).array().sin().matrix();
+  Eigen::MatrixXd weights = testing_support::RandomPoints(n, 2, 62);
+  weights.col(0).array() -= 0.5;
+  std::mt19937 rng(63);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
   const Kernel kernel = Kernel::Wendland(1.3, 0.08, 0.02, 1);
   LikelihoodOptions options;
   options.solver = SolverType::kCholmod;

@@ -80,6 +80,8 @@ class LEVGP_EXPORT KernelMatrix {
   Storage storage() const { return storage_; }
   int rows() const { return static_cast<int>(inputs_.rows()); }
   const Eigen::MatrixXd& inputs() const { return inputs_; }
+  /// The inputs, one point per contiguous row, as Kernel::Evaluate reads them.
+  const RowMajorMatrix& points() const { return points_; }
   const Kernel& kernel() const { return kernel_; }
   /// Full symmetric B (dense storage).
   const Eigen::MatrixXd& dense_base() const { return dense_base_; }
