@@ -5,6 +5,7 @@
 #define LEVGP_SRC_KERNELS_NEIGHBOUR_CONDITIONAL_H_
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 #include <utility>
 #include <vector>
@@ -104,6 +105,69 @@ void ConditionRow(const Kernel& kernel, int d, double noise, int leave_out, int 
     for (int p = 0; p < s; ++p) sum += solved[p] * weight(members[p], o);
     mean[o] = sum;
   }
+}
+
+constexpr double kLogTwoPi = 1.8378770664093454836;
+
+/// log N(residual; 0, variance).
+inline double LogNormal(double residual, double variance) {
+  return -0.5 * (kLogTwoPi + std::log(variance) + residual * residual / variance);
+}
+
+/// The flip search's change of objective F = -L + lambda |{g = 0}| when sample k alone moves to
+/// the other block at binary leverages (K block diagonal): its own block's leave-one-out
+/// predictive, N(alpha_k v_own; v_own) with v_own = 1 / (K^-1)_kk, gives way to the other block's,
+/// N(y_k - mean_k; v_other). `penalty` is +lambda for a sample that leaves S, -lambda for one that
+/// returns. One formula for the process that holds every row and for each MPI rank.
+inline double MoveGain(const double* y, const double* other_mean, double other_variance,
+                       const double* alpha, double own_variance, int m, double penalty) {
+  double delta_l = 0.0;
+  for (int o = 0; o < m; ++o) {
+    delta_l += LogNormal(y[o] - other_mean[o], other_variance) -
+               LogNormal(alpha[o] * own_variance, own_variance);
+  }
+  return -delta_l + penalty;
+}
+
+/// The cheap screen before MoveGain: with the exact other-block mean, the best any variance in
+/// [w2, g2 + w2] can do bounds the gain from below. Only a negative bound needs the exact variance.
+inline double MoveGainBound(const double* y, const double* other_mean, const double* alpha,
+                            double own_variance, int m, double noise, double signal,
+                            double penalty) {
+  double own = 0.0, mean_square = 0.0;
+  for (int o = 0; o < m; ++o) {
+    own += LogNormal(alpha[o] * own_variance, own_variance);
+    const double r = y[o] - other_mean[o];
+    mean_square += r * r / m;
+  }
+  const double v = std::min(std::max(mean_square, noise), signal + noise);
+  double best_other = 0.0;
+  for (int o = 0; o < m; ++o) best_other += LogNormal(y[o] - other_mean[o], v);
+  return -(best_other - own) + penalty;
+}
+
+/// Row k's MoveGain from its neighbours (ConditionRow's arguments, with in_other(j): j lies in
+/// the block k is not in, and weight(j, o) = alpha_jo, alpha = K^-1 Y), after the screen
+/// MoveGainBound: false when the screen rules the move out. `mean` holds m doubles of scratch.
+template <typename InOther, typename Id, typename Alpha, typename Point>
+bool ScoreMoveRow(const Kernel& kernel, int d, int k, const int* neighbours, const double* values,
+                  int count, const InOther& in_other, const Id& id, const Alpha& alpha, int m,
+                  const Point& point, const double* y, const double* alpha_k,
+                  double inverse_diagonal, double penalty, double* mean, NeighbourScratch* scratch,
+                  double* gain) {
+  const double noise = kernel.noise_variance();
+  double prior = 0.0;
+  ConditionRow(kernel, d, noise, 0, 0, k, neighbours, values, count, in_other, id, alpha, m, point,
+               mean, &prior, nullptr, scratch);
+  const double own_variance = 1.0 / inverse_diagonal;
+  if (!(MoveGainBound(y, mean, alpha_k, own_variance, m, noise, kernel.signal_variance(),
+                      penalty) < 0.0))
+    return false;
+  double explained = 0.0;
+  ConditionRow(kernel, d, noise, 0, 0, k, neighbours, values, count, in_other, id, alpha, m, point,
+               mean, &prior, &explained, scratch);
+  *gain = MoveGain(y, mean, prior + noise - explained, alpha_k, own_variance, m, penalty);
+  return true;
 }
 
 }  // namespace internal

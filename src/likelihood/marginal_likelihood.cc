@@ -314,9 +314,7 @@ const char* MarginalLikelihood::solver_name() const {
 
 MarginalLikelihood::~MarginalLikelihood() = default;
 
-Eigen::VectorXd MarginalLikelihood::InverseDiagonal() const {
-  const int n = num_samples();
-  if (!uses_mumps_ || n <= options_.probed_diagonal_above) return factorization_->InverseDiagonal();
+const DistanceColouring& MarginalLikelihood::ProbeColouring() const {
   // The colouring depends on the points and the support only: one per radius the fit visits.
   // The full-scale model probes its sparse part, whose support is the taper's.
   const double support =
@@ -327,9 +325,15 @@ Eigen::VectorXd MarginalLikelihood::InverseDiagonal() const {
         ColourByDistance(ScaledInputs(matrix_.inputs(), kernel()), distance, options_.threads));
     probe_colouring_distance_ = distance;
   }
+  return *probe_colouring_;
+}
+
+Eigen::VectorXd MarginalLikelihood::InverseDiagonal() const {
+  const int n = num_samples();
+  if (!uses_mumps_ || n <= options_.probed_diagonal_above) return factorization_->InverseDiagonal();
   ProbingOptions probing;
   probing.seed = options_.seed;
-  Eigen::VectorXd diagonal = ProbedInverseDiagonal(*factorization_, *probe_colouring_, probing,
+  Eigen::VectorXd diagonal = ProbedInverseDiagonal(*factorization_, ProbeColouring(), probing,
                                                    [this] { return StopRequested(); });
   if (diagonal.size() != n)  // stopped between probe blocks
     return Eigen::VectorXd::Constant(n, std::numeric_limits<double>::quiet_NaN());
@@ -400,6 +404,81 @@ bool MarginalLikelihood::ConditionOnNeighbours(const NeighbourQuery& query,
   return true;
 }
 
+const Eigen::MatrixXd& MarginalLikelihood::alpha() const {
+  if (!alpha_here_ && alpha_on_ranks_) {
+    alpha_ = factorization_->GatherSolution();
+    alpha_here_ = true;
+  }
+  return alpha_;
+}
+
+bool MarginalLikelihood::ScoreBlockMoves(const BlockMoveQuery& query, BlockMoves* result,
+                                         std::string* error) const {
+  auto fail = [error](const std::string& what) {
+    if (error) *error = what;
+    return false;
+  };
+  *result = BlockMoves();
+  const int n = num_samples();
+  if (!is_sparse()) return fail("ScoreBlockMoves needs the sparse path");
+  if (factorized_leverage_.size() != n) return fail("ScoreBlockMoves needs a successful Evaluate");
+  if (alpha_on_ranks_) {
+    // diag(K^-1) goes where alpha is: probed there, or (few samples) exact here and sent.
+    if (n > options_.probed_diagonal_above) {
+      ProbingOptions probing;
+      probing.seed = options_.seed;
+      if (!ProbedInverseDiagonalOnRows(factorization_.get(), ProbeColouring(), probing,
+                                       [this] { return StopRequested(); }, error))
+        return false;
+    } else if (!factorization_->ShareInverseDiagonal(factorization_->InverseDiagonal(), error)) {
+      return false;
+    }
+    return factorization_->ScoreBlockMoves(query, result, error);
+  }
+  const Eigen::VectorXd inverse_diagonal = InverseDiagonal();
+  const SparseMatrix full = matrix_.sparse_base().selfadjointView<Eigen::Lower>();
+  const RowMajorMatrix& points = matrix_.points();
+  const int d = static_cast<int>(points.cols());
+  const int m = num_outputs();
+  const Eigen::MatrixXd& a = alpha();
+  const Eigen::VectorXd& g = factorized_leverage_;
+  // Row-major copies: ScoreMoveRow reads a row's outputs and alpha as contiguous arrays.
+  const RowMajorMatrix y = outputs_;
+  const RowMajorMatrix alpha_rows = a;
+  auto in_s = [&g](int j) { return g[j] > 0.5; };
+  Eigen::VectorXd gain = Eigen::VectorXd::Constant(n, std::numeric_limits<double>::quiet_NaN());
+  std::vector<char> passed(n, 0);
+  const int threads = internal::ThreadCount(options_.threads, 2e4 * n);
+  internal::ParallelStop stop([this] { return StopRequested(); });
+#pragma omp parallel num_threads(threads) if (threads > 1)
+  {
+    internal::NeighbourScratch scratch;
+    std::vector<double> mean(std::max(m, 1));
+#pragma omp for schedule(dynamic, 16)
+    for (int k = 0; k < n; ++k) {
+      if (stop()) continue;
+      const int begin = full.outerIndexPtr()[k], count = full.outerIndexPtr()[k + 1] - begin;
+      const bool s = in_s(k);
+      passed[k] = internal::ScoreMoveRow(
+          kernel(), d, k, full.innerIndexPtr() + begin, full.valuePtr() + begin, count,
+          [&](int j) { return in_s(j) != s; }, [](int j) { return j; },
+          [&](int j, int o) { return a(j, o); }, m,
+          [&points](int j) { return points.row(j).data(); }, y.row(k).data(),
+          alpha_rows.row(k).data(), inverse_diagonal[k], s ? query.lambda : -query.lambda,
+          mean.data(), &scratch, &gain[k]);
+    }
+  }
+  if (stop.stopped()) return fail(kCancelledMessage);
+  for (int k = 0; k < n; ++k) {
+    result->screened += passed[k];
+    if (passed[k] && gain[k] < query.below) result->samples.push_back(k);
+  }
+  result->gains.resize(static_cast<Eigen::Index>(result->samples.size()));
+  for (size_t t = 0; t < result->samples.size(); ++t)
+    result->gains[static_cast<Eigen::Index>(t)] = gain[result->samples[t]];
+  return true;
+}
+
 bool MarginalLikelihood::SetKernel(const Kernel& kernel, std::string* error) {
   auto fail = [error](const std::string& what) {
     if (error) *error = what;
@@ -438,6 +517,7 @@ bool MarginalLikelihood::FactorizeAt(const Eigen::VectorXd& leverage, double* ji
   if (uses_mumps_ && is_sparse()) {
     // K is assembled on the MPI ranks from the points: this process sends leverages, not K.
     if (!analyzed_) {
+      outputs_on_ranks_ = false;
       if (!factorization_->AnalyzeKernel(kernel(), matrix_.inputs(), error))
         return false;
       analyzed_ = true;
@@ -535,13 +615,23 @@ bool MarginalLikelihood::EvaluateUnguarded(const Eigen::VectorXd& leverage,
     result->jitter = factorized_jitter_;
   } else {
     factorized_leverage_.resize(0);
+    alpha_here_ = alpha_on_ranks_ = false;
     if (!FactorizeAt(leverage, &result->jitter, error)) return false;
-    alpha_ = factorization_->Solve(outputs_);
+    if (uses_mumps_ && is_sparse()) {
+      // K was assembled on the ranks: Y and alpha stay there too (alpha() gathers on demand).
+      if (!outputs_on_ranks_ && !factorization_->ShareOutputs(outputs_, error)) return false;
+      outputs_on_ranks_ = true;
+      if (!factorization_->SolveSharedOutputs(&data_fit_, error)) return false;
+      alpha_on_ranks_ = true;
+    } else {
+      alpha_ = factorization_->Solve(outputs_);
+      alpha_here_ = true;
+    }
     factorized_leverage_ = leverage;
     factorized_jitter_ = result->jitter;
   }
   const double m = num_outputs();
-  const double data_fit = (outputs_.array() * alpha_.array()).sum();
+  const double data_fit = alpha_on_ranks_ ? data_fit_ : (outputs_.array() * alpha_.array()).sum();
   result->log_marginal_likelihood =
       -0.5 * data_fit - 0.5 * m * factorization_->LogDeterminant() - 0.5 * n * m * kLog2Pi;
   if (!std::isfinite(result->log_marginal_likelihood)) {
@@ -633,6 +723,7 @@ void ForEachEntry(const KernelMatrix& matrix, Modulation modulation, const Eigen
 
 void MarginalLikelihood::ExactGradients(const Eigen::VectorXd& leverage, bool want_leverage,
                                         bool want_hyper, LikelihoodEvaluation* result) const {
+  const Eigen::MatrixXd& alpha = this->alpha();
   // dL/dtheta = sum_ij W_ij dK_ij/dtheta with W = 1/2 alpha alpha^T - m/2 K^-1, needed only where B
   // is non-zero. Leverage (Eq. 8): dK_ij/dg_i = dM_i B_ij, so entry (i, j), i != j, feeds g_i and
   // g_j, twice each because W is symmetric.
@@ -657,7 +748,7 @@ void MarginalLikelihood::ExactGradients(const Eigen::VectorXd& leverage, bool wa
                [&](int t, int i, int j, int k, double b, double dmi, double dmj, double mod,
                    const double* base_gradient) {
                  const double inverse = inverse_values ? inverse_values[k] : inverse_dense(i, j);
-                 const double w = 0.5 * alpha_.row(i).dot(alpha_.row(j)) - 0.5 * m * inverse;
+                 const double w = 0.5 * alpha.row(i).dot(alpha.row(j)) - 0.5 * m * inverse;
                  if (want_leverage && i != j) {
                    leverage_parts(i, t) += 2.0 * w * dmi * b;
                    leverage_parts(j, t) += 2.0 * w * dmj * b;
@@ -675,6 +766,7 @@ void MarginalLikelihood::ExactGradients(const Eigen::VectorXd& leverage, bool wa
 
 void MarginalLikelihood::StochasticGradients(const Eigen::VectorXd& leverage, bool want_leverage,
                                              bool want_hyper, LikelihoodEvaluation* result) const {
+  const Eigen::MatrixXd& alpha = this->alpha();
   // Hutchinson: tr(K^-1 dK) = E[u^T dK z], u = K^-1 z, z Rademacher; all probes are solved in one
   // block. Probe p gives, for entry (i, j), the symmetric weight (u_i z_j + u_j z_i)/2 in place of
   // (K^-1)_ij. The data term (alpha) is exact; only the trace term varies over probes, so the
@@ -703,7 +795,7 @@ void MarginalLikelihood::StochasticGradients(const Eigen::VectorXd& leverage, bo
       matrix_, modulation_, leverage, want_hyper, threads, parts,
       [&](int t, int i, int j, int, double b, double dmi, double dmj, double mod,
           const double* base_gradient) {
-        const double w = 0.5 * alpha_.row(i).dot(alpha_.row(j));
+        const double w = 0.5 * alpha.row(i).dot(alpha.row(j));
         // q_p = (u_i z_j + u_j z_i)/2 for every probe.
         const Eigen::VectorXd q = 0.5 * (u.col(i).cwiseProduct(z.col(j)) +
                                          u.col(j).cwiseProduct(z.col(i)));
@@ -748,6 +840,7 @@ void MarginalLikelihood::StochasticGradients(const Eigen::VectorXd& leverage, bo
 
 void MarginalLikelihood::FullScaleLowRankGradient(const Eigen::VectorXd& leverage,
                                                   Eigen::VectorXd* leverage_gradient) const {
+  const Eigen::MatrixXd& alpha = this->alpha();
   // The low-rank part of Eq. (8): with Wt = 1/2 alpha alpha^T - m/2 K^-1 and
   // dM_kj/dg_k = (pi/2)(q_k p_j - p_k q_j),
   //   2 sum_j Wt_kj dM_kj Q_kj = pi [q_k U_k . (Wt pU)_k - p_k U_k . (Wt qU)_k],
@@ -760,7 +853,7 @@ void MarginalLikelihood::FullScaleLowRankGradient(const Eigen::VectorXd& leverag
   const std::vector<Eigen::MatrixXd> solved =
       static_cast<const LowRankUpdatedCholesky&>(*factorization_).InverseTimesBlocks();
   auto weighted = [&](const Eigen::VectorXd& w, const Eigen::MatrixXd& inverse_times) {
-    Eigen::MatrixXd e = 0.5 * alpha_ * (alpha_.transpose() * (w.asDiagonal() * U));
+    Eigen::MatrixXd e = 0.5 * alpha * (alpha.transpose() * (w.asDiagonal() * U));
     if (inverse_times.size() != 0) e -= 0.5 * m * inverse_times;
     return Eigen::VectorXd((U.array() * e.array()).rowwise().sum());
   };
@@ -772,6 +865,7 @@ void MarginalLikelihood::FullScaleLowRankGradient(const Eigen::VectorXd& leverag
 bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::MatrixXd* mean,
                                           Eigen::VectorXd* variance, std::string* error,
                                           double exact_budget) const {
+  const Eigen::MatrixXd& alpha = this->alpha();
   // Test points have g = 1, so M(1, g_j) = p_j and k_t = pU u_t + rho_t with rho_t the tapered
   // residual cross times p. Mean k_t^T alpha. Variance
   //   B_tt - k_t^T K^-1 k_t = B_tt - u^T H u - 2 rho^T Y u - rho^T A^-1 rho + |V^T rho|^2,
@@ -788,7 +882,7 @@ bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::Ma
   ModulationHalves(factorized_leverage_, &q, &p, &binary);
   // (pU)^T alpha without forming pU (n x m).
   const Eigen::MatrixXd projected_alpha =
-      U.transpose() * (p.asDiagonal() * alpha_).eval();  // m x outputs
+      U.transpose() * (p.asDiagonal() * alpha).eval();  // m x outputs
   RowMajorMatrix Y_rows;  // the sparse rho^T Y reads rows
   Eigen::MatrixXd H;
   if (variance) {
@@ -820,7 +914,7 @@ bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::Ma
     SparseMatrix rho;
     matrix_.FullScaleCross(Eigen::MatrixXd(points), &u, &rho, &search);
     rho = p.asDiagonal() * rho;
-    const Eigen::MatrixXd batch_mean = u.transpose() * projected_alpha + rho.transpose() * alpha_;
+    const Eigen::MatrixXd batch_mean = u.transpose() * projected_alpha + rho.transpose() * alpha;
     for (int c = 0; c < count; ++c) mean->row(order[begin + c]) = batch_mean.row(c);
     if (!variance) continue;
     // rho has a taper's worth of non-zeros per column: every product with it stays sparse except

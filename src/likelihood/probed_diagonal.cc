@@ -77,17 +77,35 @@ DistanceColouring ColourByDistance(const Eigen::MatrixXd& points, double distanc
   return result;
 }
 
+namespace {
+
+// Rademacher signs, one per row, from the seed.
+Eigen::VectorXd ProbeSigns(int n, const ProbingOptions& options) {
+  if (options.block < 1) throw std::invalid_argument("ProbedInverseDiagonal: block must be >= 1");
+  std::mt19937_64 rng(options.seed);
+  Eigen::VectorXd sign(n);
+  for (int i = 0; i < n; ++i) sign[i] = (rng() >> 63) != 0 ? 1.0 : -1.0;
+  return sign;
+}
+
+}  // namespace
+
 Eigen::VectorXd ProbedInverseDiagonal(const Factorization& factorization,
                                       const DistanceColouring& colouring,
                                       const ProbingOptions& options,
                                       const std::function<bool()>& should_stop) {
   const int n = static_cast<int>(colouring.colour.size());
-  if (options.block < 1) throw std::invalid_argument("ProbedInverseDiagonal: block must be >= 1");
-  std::mt19937_64 rng(options.seed);
-  Eigen::VectorXd sign(n);
-  for (int i = 0; i < n; ++i) sign[i] = (rng() >> 63) != 0 ? 1.0 : -1.0;
-  return factorization.ProbeDiagonal(colouring.colour, colouring.colours, sign, options.block,
-                                     should_stop);
+  return factorization.ProbeDiagonal(colouring.colour, colouring.colours, ProbeSigns(n, options),
+                                     options.block, should_stop);
+}
+
+bool ProbedInverseDiagonalOnRows(Factorization* factorization, const DistanceColouring& colouring,
+                                 const ProbingOptions& options,
+                                 const std::function<bool()>& should_stop, std::string* error) {
+  const int n = static_cast<int>(colouring.colour.size());
+  return factorization->ProbeDiagonalOnRows(colouring.colour, colouring.colours,
+                                            ProbeSigns(n, options), options.block, should_stop,
+                                            error);
 }
 
 }  // namespace levgp

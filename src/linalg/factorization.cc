@@ -82,6 +82,34 @@ bool Factorization::ConditionOnNeighbours(const Kernel&, const NeighbourQuery&,
   return false;
 }
 
+bool Factorization::ShareOutputs(const Eigen::MatrixXd&, std::string* error) {
+  if (error) *error = kGivenK;
+  return false;
+}
+
+bool Factorization::SolveSharedOutputs(double*, std::string* error) {
+  if (error) *error = kGivenK;
+  return false;
+}
+
+Eigen::MatrixXd Factorization::GatherSolution() const { return Eigen::MatrixXd(); }
+
+bool Factorization::ShareInverseDiagonal(const Eigen::VectorXd&, std::string* error) {
+  if (error) *error = kGivenK;
+  return false;
+}
+
+bool Factorization::ProbeDiagonalOnRows(const std::vector<int>&, int, const Eigen::VectorXd&, int,
+                                        const std::function<bool()>&, std::string* error) {
+  if (error) *error = kGivenK;
+  return false;
+}
+
+bool Factorization::ScoreBlockMoves(const BlockMoveQuery&, BlockMoves*, std::string* error) const {
+  if (error) *error = kGivenK;
+  return false;
+}
+
 Eigen::VectorXd Factorization::ProbeDiagonal(const std::vector<int>& colour, int colours,
                                              const Eigen::VectorXd& sign, int block,
                                              const std::function<bool()>& should_stop) const {

@@ -17,6 +17,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <functional>
+#include <limits>
 #include <map>
 #include <memory>
 #include <sstream>
@@ -57,6 +58,11 @@ enum Step : int {
   kFactorizeKernel,
   kConditionals,
   kGatherPattern,
+  kShareOutputs,
+  kSolveShared,
+  kGatherSolution,
+  kShareDiagonal,
+  kScoreMoves,
   kStop
 };
 
@@ -222,6 +228,44 @@ void SplitEntries(const SparseMatrix& pattern, const std::vector<int>& owner, in
   }
 }
 
+MPI_Datatype TypeOf(const int*) { return MPI_INT; }
+MPI_Datatype TypeOf(const double*) { return MPI_DOUBLE; }
+
+// Collective: sends item t (items[t * width], ... width values) to rank destination[t]. Returns
+// what this rank receives, grouped by source rank in increasing order, each source's items in
+// the order it sent them, and (when asked) how many items came from each rank.
+template <typename T>
+std::vector<T> SendToRanks(const std::vector<int>& destination, const std::vector<T>& items,
+                           int width, std::vector<int>* from = nullptr) {
+  Group& group = TheGroup();
+  std::vector<int> counts(group.size, 0);
+  for (int r : destination) ++counts[r];
+  const std::vector<int> first = Displacements(counts);
+  std::vector<T> packed(items.size());
+  std::vector<int> fill = first;
+  for (size_t t = 0; t < destination.size(); ++t) {
+    const size_t slot = static_cast<size_t>(fill[destination[t]]++);
+    std::copy(items.begin() + t * width, items.begin() + (t + 1) * width,
+              packed.begin() + slot * width);
+  }
+  std::vector<int> received(group.size);
+  MPI_Alltoall(counts.data(), 1, MPI_INT, received.data(), 1, MPI_INT, group.comm);
+  std::vector<int> send_counts(group.size), send_offsets(group.size), receive_counts(group.size);
+  for (int r = 0; r < group.size; ++r) {
+    send_counts[r] = counts[r] * width;
+    send_offsets[r] = first[r] * width;
+    receive_counts[r] = received[r] * width;
+  }
+  const std::vector<int> receive_offsets = Displacements(receive_counts);
+  std::vector<T> out(static_cast<size_t>(receive_offsets[group.size - 1]) +
+                     receive_counts[group.size - 1]);
+  MPI_Alltoallv(packed.data(), send_counts.data(), send_offsets.data(), TypeOf(packed.data()),
+                out.data(), receive_counts.data(), receive_offsets.data(), TypeOf(out.data()),
+                group.comm);
+  if (from) *from = received;
+  return out;
+}
+
 // One MUMPS instance, the same on every rank. Rank 0 passes the matrices; ranks > 0 pass nothing
 // and receive their entries in the step bodies.
 class Instance {
@@ -380,6 +424,7 @@ class Instance {
       id_.n = n;
     }
     MPI_Bcast(sizes, 2, MPI_INT, 0, group.comm);
+    n_ = sizes[0];
     dims_ = sizes[1];
     int local_points = 0;
     MPI_Scatter(point_counts_.data(), 1, MPI_INT, &local_points, 1, MPI_INT, 0, group.comm);
@@ -406,7 +451,311 @@ class Instance {
     order_.clear();  // the values of Factorize's path would go to other ranks now
     counts_.clear();
     offsets_.clear();
+    BuildDirectory();
+    PlanHaloExchange();
+    m_ = 0;
+    outputs_.clear();
+    alpha_.clear();
+    inverse_diagonal_.clear();
     AnalyseEntries();
+  }
+
+  // The directory of the samples in [RowBegin(n, rank), RowBegin(n, rank + 1)): which rank holds
+  // each as one of its rows, and at which local index. Values MUMPS leaves on any rank (its
+  // distributed solutions) find their row through it.
+  void BuildDirectory() {
+    Group& group = TheGroup();
+    std::vector<int> destination(own_), items(2 * static_cast<size_t>(own_));
+    for (int a = 0; a < own_; ++a) {
+      destination[a] = RowOwner(n_, ids_[a]);
+      items[2 * a] = ids_[a];
+      items[2 * a + 1] = a;
+    }
+    std::vector<int> from;
+    const std::vector<int> received = SendToRanks(destination, items, 2, &from);
+    const int begin = RowBegin(n_, group.rank);
+    directory_rank_.assign(RowBegin(n_, group.rank + 1) - begin, -1);
+    directory_row_.assign(directory_rank_.size(), -1);
+    size_t t = 0;
+    for (int r = 0; r < group.size; ++r) {
+      for (int c = 0; c < from[r]; ++c, ++t) {
+        directory_rank_[received[2 * t] - begin] = r;
+        directory_row_[received[2 * t] - begin] = received[2 * t + 1];
+      }
+    }
+  }
+
+  // The halo exchange: every halo point asks the directory for its owner, which learns which of
+  // its rows each rank needs (send_rows_, grouped by rank, in the order of the asking rank's
+  // slots) and tells each rank where they land (receive_slots_, grouped by source rank).
+  void PlanHaloExchange() {
+    Group& group = TheGroup();
+    std::vector<int> destination, items;
+    for (int a = own_; a < static_cast<int>(ids_.size()); ++a) {
+      destination.push_back(RowOwner(n_, ids_[a]));
+      items.insert(items.end(), {ids_[a], a});
+    }
+    std::vector<int> from;
+    const std::vector<int> asked = SendToRanks(destination, items, 2, &from);
+    const int begin = RowBegin(n_, group.rank);
+    destination.clear();
+    items.clear();
+    size_t t = 0;
+    for (int r = 0; r < group.size; ++r) {
+      for (int c = 0; c < from[r]; ++c, ++t) {
+        const int id = asked[2 * t] - begin;
+        destination.push_back(directory_rank_[id]);
+        items.insert(items.end(), {directory_row_[id], r, asked[2 * t + 1]});
+      }
+    }
+    const std::vector<int> wanted = SendToRanks(destination, items, 3);
+    const size_t count = wanted.size() / 3;
+    std::vector<size_t> order(count);
+    for (size_t q = 0; q < count; ++q) order[q] = q;
+    std::sort(order.begin(), order.end(), [&wanted](size_t p, size_t q) {
+      return std::make_pair(wanted[3 * p + 1], wanted[3 * p + 2]) <
+             std::make_pair(wanted[3 * q + 1], wanted[3 * q + 2]);
+    });
+    send_rows_.resize(count);
+    send_counts_.assign(group.size, 0);
+    destination.resize(count);
+    items.resize(count);
+    for (size_t q = 0; q < count; ++q) {
+      const size_t w = order[q];
+      send_rows_[q] = wanted[3 * w];
+      ++send_counts_[wanted[3 * w + 1]];
+      destination[q] = wanted[3 * w + 1];
+      items[q] = wanted[3 * w + 2];
+    }
+    send_offsets_ = Displacements(send_counts_);
+    receive_slots_ = SendToRanks(destination, items, 1, &receive_counts_);
+    receive_offsets_ = Displacements(receive_counts_);
+  }
+
+  // Collective: the halo rows of `values` ((own + halo) x width, row-major) from their owners.
+  void ShareHalo(std::vector<double>* values, int width) {
+    Group& group = TheGroup();
+    std::vector<double> send(send_rows_.size() * width);
+    for (size_t q = 0; q < send_rows_.size(); ++q)
+      std::copy_n(values->begin() + static_cast<size_t>(send_rows_[q]) * width, width,
+                  send.begin() + q * width);
+    std::vector<int> send_counts(group.size), send_offsets(group.size), receive_counts(group.size),
+        receive_offsets(group.size);
+    for (int r = 0; r < group.size; ++r) {
+      send_counts[r] = send_counts_[r] * width;
+      send_offsets[r] = send_offsets_[r] * width;
+      receive_counts[r] = receive_counts_[r] * width;
+      receive_offsets[r] = receive_offsets_[r] * width;
+    }
+    std::vector<double> received(receive_slots_.size() * width);
+    MPI_Alltoallv(send.data(), send_counts.data(), send_offsets.data(), MPI_DOUBLE,
+                  received.data(), receive_counts.data(), receive_offsets.data(), MPI_DOUBLE,
+                  group.comm);
+    for (size_t q = 0; q < receive_slots_.size(); ++q)
+      std::copy_n(received.begin() + q * width, width,
+                  values->begin() + static_cast<size_t>(receive_slots_[q]) * width);
+  }
+
+  // Collective: `width` values per sample of `samples`, from wherever they are, into this rank's
+  // rows of own_values (own_ x width): through the directory (one hop) to the owner (another).
+  void RouteToOwners(const std::vector<int>& samples, const std::vector<double>& values, int width,
+                     std::vector<double>* own_values) {
+    const int begin = RowBegin(n_, TheGroup().rank);
+    std::vector<int> destination(samples.size());
+    std::vector<double> items(samples.size() * (width + 1));
+    for (size_t t = 0; t < samples.size(); ++t) {
+      destination[t] = RowOwner(n_, samples[t]);
+      items[t * (width + 1)] = samples[t];
+      std::copy_n(values.begin() + t * width, width, items.begin() + t * (width + 1) + 1);
+    }
+    std::vector<double> at_directory = SendToRanks(destination, items, width + 1);
+    const size_t count = at_directory.size() / (width + 1);
+    destination.resize(count);
+    for (size_t t = 0; t < count; ++t) {
+      const int id = static_cast<int>(at_directory[t * (width + 1)]) - begin;
+      destination[t] = directory_rank_[id];
+      at_directory[t * (width + 1)] = directory_row_[id];
+    }
+    const std::vector<double> at_owner = SendToRanks(destination, at_directory, width + 1);
+    for (size_t t = 0; t < at_owner.size() / (width + 1); ++t) {
+      const size_t row = static_cast<size_t>(at_owner[t * (width + 1)]);
+      std::copy_n(at_owner.begin() + t * (width + 1) + 1, width, own_values->begin() + row * width);
+    }
+  }
+
+  // Factorization::ShareOutputs: rank 0 sends each rank its rows of Y.
+  void ShareOutputs(const Eigen::MatrixXd* outputs) {
+    Group& group = TheGroup();
+    int m = group.rank == 0 ? static_cast<int>(outputs->cols()) : 0;
+    MPI_Bcast(&m, 1, MPI_INT, 0, group.comm);
+    m_ = m;
+    const std::vector<double> received = ScatterPointValues(
+        [outputs, m](int id, double* out) {
+          for (int o = 0; o < m; ++o) out[o] = (*outputs)(id, o);
+        },
+        m);
+    outputs_.assign(received.begin(), received.begin() + static_cast<size_t>(own_) * m);
+    alpha_.clear();
+  }
+
+  // Factorization::SolveSharedOutputs: K alpha = Y with Y's rows as right-hand sides where they
+  // live (ICNTL(20) = 10) and the solution left distributed (ICNTL(21) = 1), then sent to the
+  // rows' owners and halos. Rank 0 receives sum Y o alpha. False (on every rank) when MUMPS failed.
+  bool SolveShared(double* data_fit) {
+    Group& group = TheGroup();
+    const int m = m_;
+    const int leading = std::max(own_, 1);
+    std::vector<MUMPS_INT> rhs_rows(leading);
+    std::vector<double> rhs(static_cast<size_t>(leading) * std::max(m, 1), 0.0);
+    for (int a = 0; a < own_; ++a) {
+      rhs_rows[a] = ids_[a] + 1;
+      for (int o = 0; o < m; ++o)
+        rhs[static_cast<size_t>(o) * leading + a] = outputs_[static_cast<size_t>(a) * m + o];
+    }
+    const int solution_rows = id_.info[22];  // INFO(23): pivots eliminated on this rank
+    const int solution_leading = std::max(solution_rows, 1);
+    std::vector<MUMPS_INT> rows(solution_leading);
+    std::vector<double> solution(static_cast<size_t>(solution_leading) * std::max(m, 1));
+    id_.nrhs = m;
+    id_.nloc_rhs = own_;
+    id_.lrhs_loc = leading;
+    id_.irhs_loc = rhs_rows.data();
+    id_.rhs_loc = rhs.data();
+    id_.lsol_loc = solution_leading;
+    id_.isol_loc = rows.data();
+    id_.sol_loc = solution.data();
+    Icntl(id_, 20) = 10;
+    Icntl(id_, 21) = 1;
+    id_.job = kJobSolve;
+    dmumps_c(&id_);
+    Icntl(id_, 20) = 0;
+    Icntl(id_, 21) = 0;
+    id_.irhs_loc = nullptr;
+    id_.rhs_loc = nullptr;
+    id_.isol_loc = nullptr;
+    id_.sol_loc = nullptr;
+    if (Infog(id_, 1) < 0) return false;
+    std::vector<int> samples(solution_rows);
+    std::vector<double> values(static_cast<size_t>(solution_rows) * m);
+    for (int k = 0; k < solution_rows; ++k) {
+      samples[k] = static_cast<int>(rows[k]) - 1;
+      for (int o = 0; o < m; ++o)
+        values[static_cast<size_t>(k) * m + o] = solution[static_cast<size_t>(o) * solution_leading + k];
+    }
+    alpha_.assign(ids_.size() * m, 0.0);
+    RouteToOwners(samples, values, m, &alpha_);  // the own rows come first in alpha_
+    ShareHalo(&alpha_, m);
+    double local = 0.0, total = 0.0;
+    for (size_t t = 0; t < static_cast<size_t>(own_) * m; ++t) local += outputs_[t] * alpha_[t];
+    MPI_Reduce(&local, &total, 1, MPI_DOUBLE, MPI_SUM, 0, group.comm);
+    if (data_fit) *data_fit = total;
+    return true;
+  }
+
+  // Factorization::GatherSolution: every rank's rows of alpha, placed on rank 0.
+  Eigen::MatrixXd GatherSolution() {
+    Group& group = TheGroup();
+    const int m = m_;
+    std::vector<int> counts(group.size), offsets(group.size);
+    std::vector<double> all;
+    if (group.rank == 0) {
+      for (int r = 0; r < group.size; ++r) counts[r] = own_counts_[r] * m;
+      offsets = Displacements(counts);
+      all.resize(static_cast<size_t>(n_) * m);
+    }
+    MPI_Gatherv(alpha_.data(), own_ * m, MPI_DOUBLE, all.data(), counts.data(), offsets.data(),
+                MPI_DOUBLE, 0, group.comm);
+    Eigen::MatrixXd alpha;
+    if (group.rank != 0) return alpha;
+    alpha.resize(n_, m);
+    size_t slot = 0;
+    for (int r = 0; r < group.size; ++r) {
+      for (int a = 0; a < own_counts_[r]; ++a) {
+        const int id = point_ids_[point_offsets_[r] + a];
+        for (int o = 0; o < m; ++o) alpha(id, o) = all[slot++];
+      }
+    }
+    return alpha;
+  }
+
+  // Factorization::ShareInverseDiagonal: rank 0 sends each rank its rows of diag(K^-1).
+  void ShareInverseDiagonal(const Eigen::VectorXd* diagonal) {
+    const std::vector<double> received =
+        ScatterPointValues([diagonal](int id, double* out) { *out = (*diagonal)[id]; }, 1);
+    inverse_diagonal_.assign(received.begin(), received.begin() + own_);
+  }
+
+  // Factorization::ScoreBlockMoves: every rank scores its own rows (internal::ScoreMoveRow, as
+  // the one-process loop does); rank 0 gathers the samples whose gain is below the query's bound.
+  void ScoreMoves(const BlockMoveQuery* query, BlockMoves* result) {
+    Group& group = TheGroup();
+    double numbers[2] = {0.0, 0.0};
+    if (group.rank == 0) {
+      numbers[0] = query->lambda;
+      numbers[1] = query->below;
+    }
+    MPI_Bcast(numbers, 2, MPI_DOUBLE, 0, group.comm);
+    const double lambda = numbers[0], below = numbers[1];
+    const int m = m_;
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    std::vector<double> gain(own_, nan);
+    std::vector<char> passed(own_, 0);
+    auto in_s = [this](int j) { return local_leverage_[j] > 0.5; };
+    const int threads = internal::ThreadCount(0, 2e4 * own_);
+#pragma omp parallel num_threads(threads) if (threads > 1)
+    {
+      internal::NeighbourScratch scratch;
+      std::vector<double> mean(std::max(m, 1));
+#pragma omp for schedule(dynamic, 64)
+      for (int a = 0; a < own_; ++a) {
+        const bool s = in_s(a);
+        passed[a] = internal::ScoreMoveRow(
+            kernel_, dims_, a, &columns_[pointers_[a]], &base_[pointers_[a]],
+            pointers_[a + 1] - pointers_[a], [&](int j) { return in_s(j) != s; },
+            [this](int j) { return ids_[j]; },
+            [&](int j, int o) { return alpha_[static_cast<size_t>(j) * m + o]; }, m,
+            [this](int j) { return Point(j); }, &outputs_[static_cast<size_t>(a) * m],
+            &alpha_[static_cast<size_t>(a) * m], inverse_diagonal_[a], s ? lambda : -lambda,
+            mean.data(), &scratch, &gain[a]);
+      }
+    }
+    long long screened = 0, all_screened = 0;
+    std::vector<int> samples;
+    std::vector<double> gains;
+    for (int a = 0; a < own_; ++a) {
+      screened += passed[a];
+      if (passed[a] && gain[a] < below) {
+        samples.push_back(ids_[a]);
+        gains.push_back(gain[a]);
+      }
+    }
+    MPI_Reduce(&screened, &all_screened, 1, MPI_LONG_LONG, MPI_SUM, 0, group.comm);
+    int local = static_cast<int>(samples.size());
+    std::vector<int> counts(group.size);
+    MPI_Gather(&local, 1, MPI_INT, counts.data(), 1, MPI_INT, 0, group.comm);
+    const std::vector<int> offsets = Displacements(counts);
+    std::vector<int> all_samples;
+    std::vector<double> all_gains;
+    if (group.rank == 0) {
+      all_samples.resize(offsets[group.size - 1] + counts[group.size - 1]);
+      all_gains.resize(all_samples.size());
+    }
+    MPI_Gatherv(samples.data(), local, MPI_INT, all_samples.data(), counts.data(), offsets.data(),
+                MPI_INT, 0, group.comm);
+    MPI_Gatherv(gains.data(), local, MPI_DOUBLE, all_gains.data(), counts.data(), offsets.data(),
+                MPI_DOUBLE, 0, group.comm);
+    if (group.rank != 0) return;
+    std::vector<size_t> order(all_samples.size());
+    for (size_t t = 0; t < order.size(); ++t) order[t] = t;
+    std::sort(order.begin(), order.end(),
+              [&all_samples](size_t p, size_t q) { return all_samples[p] < all_samples[q]; });
+    result->samples.resize(order.size());
+    result->gains.resize(static_cast<Eigen::Index>(order.size()));
+    for (size_t t = 0; t < order.size(); ++t) {
+      result->samples[t] = all_samples[order[t]];
+      result->gains[static_cast<Eigen::Index>(t)] = all_gains[order[t]];
+    }
+    result->screened = all_screened;
   }
 
   // This rank's rows' neighbour lists (pointers_, columns_): the local points strictly inside the
@@ -558,12 +907,14 @@ class Instance {
     local_leverage_ = Eigen::Map<const Eigen::VectorXd>(received.data(),
                                                         static_cast<Eigen::Index>(received.size()));
     const ModulationTable table(static_cast<Modulation>(kind), local_leverage_);
+    diagonal_.assign(own_, 0.0);
     size_t slot = 0;
     ForEachLowerEntry([&](int a, int e) {
       double& value = values_[slot++];
       value = table.Value(a, columns_[e]) * base_[e];
       if (columns_[e] == a) {
         value += noise;
+        diagonal_[a] = value;
         if (jitter != 0.0) value += jitter;
       }
     });
@@ -649,9 +1000,9 @@ class Instance {
   // of colours and the block width, and receives the colours and signs of its own rows, packed as
   // 2 colour + (sign < 0).
   void ProbeSetup(const std::vector<int>* colour, const Eigen::VectorXd* sign, int colours,
-                  int block) {
+                  int block, bool on_rows) {
     Group& group = TheGroup();
-    int sizes[3] = {0, colours, block};
+    int sizes[4] = {0, colours, block, on_rows ? 1 : 0};
     std::vector<int> packed, counts(group.size), offsets(group.size);
     if (group.rank == 0) {
       sizes[0] = static_cast<int>(colour->size());
@@ -659,10 +1010,12 @@ class Instance {
       for (size_t i = 0; i < colour->size(); ++i)
         packed[i] = 2 * (*colour)[i] + ((*sign)[static_cast<Eigen::Index>(i)] < 0.0 ? 1 : 0);
     }
-    MPI_Bcast(sizes, 3, MPI_INT, 0, group.comm);
+    MPI_Bcast(sizes, 4, MPI_INT, 0, group.comm);
     probe_n_ = sizes[0];
     probe_colours_ = sizes[1];
     probe_block_ = sizes[2];
+    probe_on_rows_ = sizes[3] != 0;
+    if (probe_on_rows_) inverse_diagonal_.assign(own_, std::numeric_limits<double>::quiet_NaN());
     for (int r = 0; r < group.size; ++r) {
       offsets[r] = RowBegin(probe_n_, r);
       counts[r] = RowBegin(probe_n_, r + 1) - offsets[r];
@@ -748,6 +1101,19 @@ class Instance {
       const double value = solution[static_cast<size_t>(c) * solution_rows + k];
       kept_values.push_back((code & 1) != 0 ? -value : value);
     }
+    if (probe_on_rows_) {
+      RouteToOwners(kept_rows, kept_values, 1, &inverse_diagonal_);
+      if (first + width < probe_colours_) return true;
+      // The last block: every row has its estimate, floored at 1 / K_ii ((K^-1)_ii >= 1 / K_ii,
+      // the Schur complement of K_ii being at most K_ii), as MarginalLikelihood floors its own.
+      int missing = 0, all_missing = 0;
+      for (int a = 0; a < own_; ++a) {
+        if (std::isnan(inverse_diagonal_[a])) ++missing;
+        inverse_diagonal_[a] = std::max(inverse_diagonal_[a], 1.0 / diagonal_[a]);
+      }
+      MPI_Allreduce(&missing, &all_missing, 1, MPI_INT, MPI_SUM, group.comm);
+      return all_missing == 0;
+    }
     int kept = static_cast<int>(kept_rows.size());
     std::vector<int> kept_counts(group.size);
     MPI_Gather(&kept, 1, MPI_INT, kept_counts.data(), 1, MPI_INT, 0, group.comm);
@@ -809,6 +1175,17 @@ class Instance {
   long long halo_points_ = 0;                                  // rank 0
   int probe_n_ = 0, probe_colours_ = 0, probe_block_ = 1;
   std::vector<int> probe_code_;  // this rank's rows: 2 colour + (sign < 0)
+  bool probe_on_rows_ = false;   // the estimates go to their rows' owners, not to rank 0
+  // Per-sample state of the flip rounds (Factorization::ShareOutputs and the rest): n on every
+  // rank; the directory (BuildDirectory) and the halo exchange (PlanHaloExchange); the outputs
+  // and diag(K^-1) of the own rows, alpha of every local point (m_ per row, row-major), and K_ii
+  // (without jitter) of the own rows at the last FactorizeKernel.
+  int n_ = 0;
+  std::vector<int> directory_rank_, directory_row_;
+  std::vector<int> send_rows_, send_counts_, send_offsets_;
+  std::vector<int> receive_slots_, receive_counts_, receive_offsets_;
+  int m_ = 0;
+  std::vector<double> outputs_, alpha_, inverse_diagonal_, diagonal_;
 };
 
 int OrderingCode(MumpsCholesky::Ordering ordering) {
@@ -858,6 +1235,9 @@ struct MumpsCholesky::Impl {
   double log_determinant = 0.0;
   int workspace_percent = kWorkspacePercent;
   bool kernel_rows = false;       // analysed by AnalyzeKernel: K is assembled on the ranks
+  // What the ranks' rows hold (Factorization::ShareOutputs and the rest): Y since the analysis,
+  // alpha and diag(K^-1) of the current factorisation.
+  bool outputs_shared = false, solved_shared = false, diagonal_shared = false;
   std::vector<double> sent_kernel;  // what the ranks' k(x_i, x_j) were computed with
 
   // One numeric factorisation: step(ICNTL(14)) announces and runs it; retried with a larger
@@ -991,6 +1371,7 @@ bool MumpsCholesky::AnalyzeKernel(const Kernel& kernel, const Eigen::MatrixXd& p
   Impl& impl = *impl_;
   impl.factorized = false;
   impl.kernel_rows = false;
+  impl.outputs_shared = impl.solved_shared = impl.diagonal_shared = false;
   impl.sent_kernel.clear();
   impl.pattern.resize(0, 0);
   impl.n = 0;
@@ -1026,6 +1407,7 @@ bool MumpsCholesky::FactorizeKernel(const Kernel& kernel, Modulation modulation,
                                     std::string* error) {
   Impl& impl = *impl_;
   impl.factorized = false;
+  impl.solved_shared = impl.diagonal_shared = false;
   if (!impl.kernel_rows) {
     if (error) *error = "MumpsCholesky: FactorizeKernel called before a successful AnalyzeKernel";
     return false;
@@ -1066,6 +1448,92 @@ bool MumpsCholesky::ConditionOnNeighbours(const Kernel& kernel, const NeighbourQ
   impl.Announce(kConditionals);
   impl.mumps->Conditionals(&query, &kernel, description != impl.sent_kernel, result);
   impl.sent_kernel = description;
+  return true;
+}
+
+namespace {
+bool Refuse(const char* what, std::string* error) {
+  if (error) *error = std::string("MumpsCholesky: ") + what;
+  return false;
+}
+}  // namespace
+
+bool MumpsCholesky::ShareOutputs(const Eigen::MatrixXd& outputs, std::string* error) {
+  Impl& impl = *impl_;
+  if (!impl.kernel_rows) return Refuse("ShareOutputs needs a successful AnalyzeKernel", error);
+  if (outputs.rows() != impl.n) return Refuse("ShareOutputs needs one row per sample", error);
+  impl.Announce(kShareOutputs);
+  impl.mumps->ShareOutputs(&outputs);
+  impl.outputs_shared = true;
+  impl.solved_shared = false;
+  return true;
+}
+
+bool MumpsCholesky::SolveSharedOutputs(double* data_fit, std::string* error) {
+  Impl& impl = *impl_;
+  if (!impl.factorized || !impl.kernel_rows || !impl.outputs_shared)
+    return Refuse("SolveSharedOutputs needs ShareOutputs and a successful FactorizeKernel", error);
+  impl.Announce(kSolveShared);
+  impl.solved_shared = impl.mumps->SolveShared(data_fit);
+  if (!impl.solved_shared && error) *error = MumpsError("solve", impl.mumps->id());
+  return impl.solved_shared;
+}
+
+Eigen::MatrixXd MumpsCholesky::GatherSolution() const {
+  const Impl& impl = *impl_;
+  if (!impl.solved_shared) return Eigen::MatrixXd();
+  impl.Announce(kGatherSolution);
+  return impl.mumps->GatherSolution();
+}
+
+bool MumpsCholesky::ShareInverseDiagonal(const Eigen::VectorXd& diagonal, std::string* error) {
+  Impl& impl = *impl_;
+  if (!impl.factorized || !impl.kernel_rows)
+    return Refuse("ShareInverseDiagonal needs a successful FactorizeKernel", error);
+  if (diagonal.size() != impl.n) return Refuse("ShareInverseDiagonal needs one value per sample", error);
+  impl.Announce(kShareDiagonal);
+  impl.mumps->ShareInverseDiagonal(&diagonal);
+  impl.diagonal_shared = true;
+  return true;
+}
+
+bool MumpsCholesky::ProbeDiagonalOnRows(const std::vector<int>& colour, int colours,
+                                        const Eigen::VectorXd& sign, int block,
+                                        const std::function<bool()>& should_stop,
+                                        std::string* error) {
+  Impl& impl = *impl_;
+  impl.diagonal_shared = false;
+  if (!impl.factorized || !impl.kernel_rows)
+    return Refuse("ProbeDiagonalOnRows needs a successful FactorizeKernel", error);
+  if (static_cast<int>(colour.size()) != impl.n || sign.size() != impl.n || block < 1 ||
+      colours < 1)
+    return Refuse("ProbeDiagonalOnRows: colours or signs of the wrong size", error);
+  impl.Announce(kProbeSetup);
+  impl.mumps->ProbeSetup(&colour, &sign, colours, block, true);
+  for (int first = 0; first < colours; first += block) {
+    if (should_stop && should_stop()) return Refuse("cancelled between probe blocks", error);
+    impl.Announce(kProbeBlock, first);
+    if (!impl.mumps->ProbeBlock(first, nullptr)) {
+      if (Infog(impl.mumps->id(), 1) < 0) {
+        if (error) *error = MumpsError("probe solve", impl.mumps->id());
+        return false;
+      }
+      return Refuse("ProbeDiagonalOnRows: a row outside every colour", error);
+    }
+  }
+  impl.diagonal_shared = true;
+  return true;
+}
+
+bool MumpsCholesky::ScoreBlockMoves(const BlockMoveQuery& query, BlockMoves* result,
+                                    std::string* error) const {
+  const Impl& impl = *impl_;
+  if (!impl.solved_shared || !impl.diagonal_shared) {
+    return Refuse("ScoreBlockMoves needs SolveSharedOutputs and the inverse diagonal on the ranks",
+                  error);
+  }
+  impl.Announce(kScoreMoves);
+  impl.mumps->ScoreMoves(&query, result);
   return true;
 }
 
@@ -1149,7 +1617,7 @@ Eigen::VectorXd MumpsCholesky::ProbeDiagonal(const std::vector<int>& colour, int
   Eigen::VectorXd diagonal = Eigen::VectorXd::Constant(n, std::nan(""));
   if (n == 0) return diagonal;
   impl.Announce(kProbeSetup);
-  impl.mumps->ProbeSetup(&colour, &sign, colours, block);
+  impl.mumps->ProbeSetup(&colour, &sign, colours, block, false);
   for (int first = 0; first < colours; first += block) {
     if (should_stop && should_stop()) return Eigen::VectorXd();
     impl.Announce(kProbeBlock, first);
@@ -1223,10 +1691,25 @@ bool MpiServeWorkers() {
         mumps.Conditionals(nullptr, nullptr, false, nullptr);
         break;
       case kProbeSetup:
-        mumps.ProbeSetup(nullptr, nullptr, 0, 0);
+        mumps.ProbeSetup(nullptr, nullptr, 0, 0, false);
         break;
       case kProbeBlock:
         mumps.ProbeBlock(header[2], nullptr);
+        break;
+      case kShareOutputs:
+        mumps.ShareOutputs(nullptr);
+        break;
+      case kSolveShared:
+        mumps.SolveShared(nullptr);
+        break;
+      case kGatherSolution:
+        mumps.GatherSolution();
+        break;
+      case kShareDiagonal:
+        mumps.ShareInverseDiagonal(nullptr);
+        break;
+      case kScoreMoves:
+        mumps.ScoreMoves(nullptr, nullptr);
         break;
       default:
         ok = false;

@@ -11,17 +11,12 @@
 
 #include <Eigen/Cholesky>
 
+#include "kernels/neighbour_conditional.h"
 #include "kernels/parallel.h"
 #include "optim/set_flip_gain.h"
 
 namespace levgp {
 namespace {
-
-constexpr double kLog2Pi = 1.8378770664093454836;
-
-double LogNormal(double residual, double variance) {
-  return -0.5 * (kLog2Pi + std::log(variance) + residual * residual / variance);
-}
 
 double OutputVariance(const Eigen::MatrixXd& y) {
   if (y.rows() < 2) return 1.0;
@@ -143,18 +138,16 @@ Eigen::VectorXd GainsFromState(const MarginalLikelihood& likelihood, const Eigen
                                const RoundState& state, double lambda,
                                const std::vector<int>& candidates) {
   const Eigen::VectorXd other_variance = OtherVariances(likelihood, g, candidates);
-  const Eigen::MatrixXd& y = likelihood.outputs();
-  const Eigen::MatrixXd& alpha = likelihood.alpha();
+  const RowMajorMatrix y = likelihood.outputs();
+  const RowMajorMatrix alpha = likelihood.alpha();
+  const RowMajorMatrix other_mean = state.other_mean;
+  const int m = static_cast<int>(y.cols());
   Eigen::VectorXd gains(candidates.size());
   for (size_t a = 0; a < candidates.size(); ++a) {
     const int k = candidates[a];
-    const double own_variance = 1.0 / state.inverse_diagonal[k];
-    double delta_l = 0.0;
-    for (int o = 0; o < y.cols(); ++o) {
-      delta_l += LogNormal(y(k, o) - state.other_mean(k, o), other_variance[a]) -
-                 LogNormal(alpha(k, o) * own_variance, own_variance);
-    }
-    gains[a] = -delta_l + (InS(g, k) ? lambda : -lambda);
+    gains[a] = internal::MoveGain(y.row(k).data(), other_mean.row(k).data(), other_variance[a],
+                                  alpha.row(k).data(), 1.0 / state.inverse_diagonal[k], m,
+                                  InS(g, k) ? lambda : -lambda);
   }
   return gains;
 }
@@ -330,37 +323,41 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
   double F = 0.0, lml = 0.0;
   // Units `candidates` (flip units) and their gains dF at g for this round. Single samples: a
   // cheap screen, then the single-sample gains of the survivors. Groups: the exact set gain of
-  // every group.
+  // every group. False (with `error`) when the sparse round failed or was stopped.
   auto round_gains = [&](std::vector<int>* candidates, Eigen::VectorXd* gains) {
     candidates->clear();
     if (grouped) {
       candidates->resize(units.size());
       std::iota(candidates->begin(), candidates->end(), 0);
       *gains = internal::SetFlipGain(*likelihood, g).ObjectiveChanges(units, lambda);
-      return;
+      return true;
     }
-    // Cheap screen: with the exact other-block mean, the best any variance >= w2 can do bounds the
-    // gain from below; only samples whose bound is negative get the exact (costlier) variance.
     const Kernel& kernel = likelihood->kernel();
+    if (likelihood->is_sparse()) {
+      // Where the rows live (on MUMPS: each rank its own; only the samples worth moving return).
+      BlockMoveQuery query;
+      query.lambda = lambda;
+      query.below = -1e-9 * (1.0 + std::abs(F));  // the rounds' tolerance: no other gain is used
+      BlockMoves moves;
+      if (!likelihood->ScoreBlockMoves(query, &moves, &error)) return false;
+      *candidates = std::move(moves.samples);
+      *gains = std::move(moves.gains);
+      return true;
+    }
+    // Cheap screen (MoveGainBound); only samples whose bound is negative get the exact variance.
     const RoundState state = ComputeRoundState(*likelihood, g);
-    const Eigen::MatrixXd& y = likelihood->outputs();
-    const Eigen::MatrixXd& alpha = likelihood->alpha();
+    const RowMajorMatrix y = likelihood->outputs();
+    const RowMajorMatrix alpha = likelihood->alpha();
+    const RowMajorMatrix other_mean = state.other_mean;
     for (int k = 0; k < n; ++k) {
-      const double own_variance = 1.0 / state.inverse_diagonal[k];
-      double own = 0.0, mean_square = 0.0;
-      for (int o = 0; o < m; ++o) {
-        own += LogNormal(alpha(k, o) * own_variance, own_variance);
-        const double r = y(k, o) - state.other_mean(k, o);
-        mean_square += r * r / m;
-      }
-      const double v = std::min(std::max(mean_square, kernel.noise_variance()),
-                                kernel.signal_variance() + kernel.noise_variance());
-      double best_other = 0.0;
-      for (int o = 0; o < m; ++o) best_other += LogNormal(y(k, o) - state.other_mean(k, o), v);
-      const double bound = -(best_other - own) + (InS(g, k) ? lambda : -lambda);
+      const double bound = internal::MoveGainBound(
+          y.row(k).data(), other_mean.row(k).data(), alpha.row(k).data(),
+          1.0 / state.inverse_diagonal[k], m, kernel.noise_variance(), kernel.signal_variance(),
+          InS(g, k) ? lambda : -lambda);
       if (bound < 0.0) candidates->push_back(k);
     }
     if (!candidates->empty()) *gains = GainsFromState(*likelihood, g, state, lambda, *candidates);
+    return true;
   };
   // Units interact when any two of their members covary through the base kernel beyond the
   // threshold (their flip gains then do not add).
@@ -382,9 +379,10 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
       ++summary->rounds;
       std::vector<int> candidates;
       Eigen::VectorXd gains;
-      round_gains(&candidates, &gains);
+      const bool scored = round_gains(&candidates, &gains);
       // The gains of a stopped pass are NaN, which must not reach the sort.
       if (cancelled()) return true;
+      if (!scored) return false;
       if (candidates.empty()) break;
       std::vector<int> order(candidates.size());
       std::iota(order.begin(), order.end(), 0);

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <string>
 #include <vector>
@@ -16,6 +17,7 @@
 #include "levgp/likelihood/probed_diagonal.h"
 #include "levgp/linalg/cholmod_cholesky.h"
 #include "levgp/linalg/mpi_session.h"
+#include "levgp/optim/binary_leverage_search.h"
 #include "support/kernel_lower.h"
 #include "support/random_points.h"
 
@@ -343,6 +345,73 @@ TEST(MumpsLikelihoodTest, ConditionalsOnTheRanksEqualThoseOfOneProcess) {
   // All of it without B in this process: the ranks hold their rows of it.
   EXPECT_FALSE(on_ranks.kernel_matrix().sparse_base_built());
   EXPECT_TRUE(here.kernel_matrix().sparse_base_built());
+}
+
+// A flip round scored on the ranks, from the outputs, alpha and diag(K^-1) each rank keeps of its
+// own rows, equals the one scored in one process: the same samples and gains, with diag(K^-1)
+// exact (sent from rank 0) or probed on the ranks; alpha stays on the ranks until asked for, and
+// rank 0 never builds B. With probing, the reference is rank 0's own probe of the same
+// factorisation (BinaryLeverageSearch::FlipGains, which reads InverseDiagonal here).
+TEST(MumpsLikelihoodTest, FlipRoundOnTheRanksEqualsOneProcess) {
+  const Eigen::MatrixXd x = RandomPoints(2500, 2, 51);
+  const int n = static_cast<int>(x.rows());
+  Eigen::MatrixXd y(n, 2);
+  y.col(0) = Field(x, 52).col(0);
+  y.col(1) = Field(x, 53).col(0);
+  Eigen::VectorXd leverage = Eigen::VectorXd::Ones(n);
+  for (int i = 0; i < n; i += 11) leverage[i] = 0.0;  // some outliers flagged, some inliers too
+  Kernel kernel = Kernel::Wendland(1.0, 0.07, 0.01, 1);
+  kernel.set_input_scales({1.0, 1.2});
+  const double lambda = 1.5;
+  for (int probe_above : {1000000, 0}) {
+    SCOPED_TRACE(probe_above);
+    LikelihoodOptions options;
+    options.mumps_min_samples = 0;
+    options.probed_diagonal_above = probe_above;
+    options.solver = SolverType::kMumps;
+    MarginalLikelihood on_ranks(x, y, kernel, Modulation::kSmooth, options);
+    options.solver = SolverType::kCholmod;
+    MarginalLikelihood here(x, y, kernel, Modulation::kSmooth, options);
+    LikelihoodEvaluation a, b;
+    std::string error;
+    ASSERT_TRUE(on_ranks.Evaluate(leverage, false, false, &a, &error)) << error;
+    ASSERT_TRUE(here.Evaluate(leverage, false, false, &b, &error)) << error;
+    ASSERT_STREQ(on_ranks.solver_name(), "mumps");
+    EXPECT_NEAR(a.log_marginal_likelihood, b.log_marginal_likelihood,
+                1e-10 * std::abs(b.log_marginal_likelihood));
+    BlockMoveQuery everything;
+    everything.lambda = lambda;
+    everything.below = std::numeric_limits<double>::infinity();
+    BlockMoves moved, reference;
+    ASSERT_TRUE(on_ranks.ScoreBlockMoves(everything, &moved, &error)) << error;
+    ASSERT_TRUE(here.ScoreBlockMoves(everything, &reference, &error)) << error;
+    EXPECT_GT(moved.screened, 20);
+    EXPECT_LT(moved.screened, n);
+    EXPECT_EQ(moved.screened, static_cast<long long>(moved.samples.size()));
+    if (probe_above > 0) {
+      // Exact diag(K^-1) on both: MUMPS's and CHOLMOD's differ only by rounding.
+      ASSERT_EQ(moved.samples, reference.samples);
+      EXPECT_LT(RelativeDifference(moved.gains, reference.gains), 1e-9);
+    } else {
+      const Eigen::VectorXd flip = BinaryLeverageSearch::FlipGains(on_ranks, leverage, lambda,
+                                                                   moved.samples);
+      EXPECT_LT(RelativeDifference(moved.gains, flip), 1e-12);
+    }
+    // Only the samples below the bound come back.
+    BlockMoveQuery worth = everything;
+    worth.below = -1e-3;
+    BlockMoves few;
+    ASSERT_TRUE(on_ranks.ScoreBlockMoves(worth, &few, &error)) << error;
+    EXPECT_EQ(few.screened, moved.screened);
+    int below = 0;
+    for (Eigen::Index t = 0; t < moved.gains.size(); ++t) below += moved.gains[t] < -1e-3 ? 1 : 0;
+    EXPECT_EQ(static_cast<int>(few.samples.size()), below);
+    EXPECT_GT(below, 0);
+    // alpha, gathered on demand.
+    EXPECT_LT((on_ranks.alpha() - here.alpha()).lpNorm<Eigen::Infinity>(),
+              1e-10 * here.alpha().lpNorm<Eigen::Infinity>());
+    EXPECT_FALSE(on_ranks.kernel_matrix().sparse_base_built());
+  }
 }
 
 // The parallel analysis (PT-Scotch on every rank) orders differently but factorises the same K:

@@ -86,6 +86,48 @@ TEST(BinaryLeverageSearch, SparseFlipGainsAreCloseToTheExactOnes) {
   EXPECT_LT((exact - local).cwiseAbs().mean(), 0.05);
 }
 
+// The sparse round (MarginalLikelihood::ScoreBlockMoves) screens before it scores: every sample
+// whose gain is negative must come back, with the gain FlipGains computes, and nothing else; the
+// screen must also have ruled out most samples (or it saves nothing).
+TEST(BinaryLeverageSearch, SparseRoundKeepsEveryNegativeGain) {
+  const int n = 600;
+  Data data = Field(n, 2, 2, 15);
+  for (int k = 0; k < n; k += 13) data.y.row(k).array() += 2.0;
+  const Kernel kernel = Kernel::Wendland(1.0, 0.12, 0.02);
+  LikelihoodOptions options;
+  options.solver = SolverType::kCholmod;
+  MarginalLikelihood sparse(data.x, data.y, kernel, Modulation::kSmooth, options);
+  const Eigen::VectorXd g = RandomBinary(n, 0.1, 16);
+  LikelihoodEvaluation e;
+  std::string error;
+  ASSERT_TRUE(sparse.Evaluate(g, false, false, &e, &error)) << error;
+  std::vector<int> all(n);
+  for (int k = 0; k < n; ++k) all[k] = k;
+  const double lambda = 1.0;
+  const Eigen::VectorXd gains = BinaryLeverageSearch::FlipGains(sparse, g, lambda, all);
+  BlockMoveQuery query;
+  query.lambda = lambda;
+  query.below = 0.0;
+  BlockMoves moves;
+  ASSERT_TRUE(sparse.ScoreBlockMoves(query, &moves, &error)) << error;
+  std::vector<int> negative;
+  for (int k = 0; k < n; ++k)
+    if (gains[k] < 0.0) negative.push_back(k);
+  EXPECT_EQ(moves.samples, negative);
+  ASSERT_EQ(moves.gains.size(), static_cast<Eigen::Index>(moves.samples.size()));
+  for (size_t t = 0; t < moves.samples.size(); ++t)
+    EXPECT_EQ(moves.gains[static_cast<Eigen::Index>(t)], gains[moves.samples[t]]);
+  EXPECT_GT(negative.size(), 20u);
+  EXPECT_LT(moves.screened, n / 3);
+  // Not before an Evaluate, and not off the sparse path.
+  MarginalLikelihood fresh(data.x, data.y, kernel, Modulation::kSmooth, options);
+  EXPECT_FALSE(fresh.ScoreBlockMoves(query, &moves, &error));
+  options.solver = SolverType::kDense;
+  MarginalLikelihood dense(data.x, data.y, kernel, Modulation::kSmooth, options);
+  ASSERT_TRUE(dense.Evaluate(g, false, false, &e, &error)) << error;
+  EXPECT_FALSE(dense.ScoreBlockMoves(query, &moves, &error));
+}
+
 TEST(BinaryLeverageSearch, FindsPlantedOutliersAndLowersTheObjective) {
   Data data = Field(120, 1, 1, 8);
   const std::vector<int> planted = {10, 50, 90};

@@ -147,8 +147,16 @@ class LEVGP_EXPORT MarginalLikelihood {
   bool ConditionOnNeighbours(const NeighbourQuery& query, NeighbourConditionals* result) const;
   /// The factorisation of the last successful Evaluate (solves for prediction).
   const Factorization& factorization() const { return *factorization_; }
-  /// alpha = K^-1 Y of the last successful Evaluate (n x m).
-  const Eigen::MatrixXd& alpha() const { return alpha_; }
+  /// alpha = K^-1 Y of the last successful Evaluate (n x m). On MUMPS's sparse path it stays on
+  /// the ranks (each its own rows) until asked for here; then it is gathered, once per
+  /// factorisation.
+  const Eigen::MatrixXd& alpha() const;
+  /// One round of the flip search (BlockMoveQuery, factorization.h) at the binary leverages of
+  /// the last successful Evaluate, on the sparse path: on MUMPS each rank scores its own rows from
+  /// the alpha and diag(K^-1) it holds, and only the samples below query.below travel; here
+  /// otherwise, in parallel. diag(K^-1) as InverseDiagonal gives it. False with *error off the
+  /// sparse path, before an Evaluate, or when should_stop stopped it.
+  bool ScoreBlockMoves(const BlockMoveQuery& query, BlockMoves* result, std::string* error) const;
 
   const Eigen::MatrixXd& outputs() const { return outputs_; }
   int num_samples() const { return static_cast<int>(outputs_.rows()); }
@@ -190,6 +198,7 @@ class LEVGP_EXPORT MarginalLikelihood {
                          bool want_hyper_gradient, LikelihoodEvaluation* result,
                          std::string* error);
   bool FactorizeAt(const Eigen::VectorXd& leverage, double* jitter, std::string* error);
+  const DistanceColouring& ProbeColouring() const;
   void ExactGradients(const Eigen::VectorXd& leverage, bool want_leverage, bool want_hyper,
                       LikelihoodEvaluation* result) const;
   void LocalSparseTerm(const SparseMatrix& rho, Eigen::VectorXd* term) const;
@@ -211,7 +220,14 @@ class LEVGP_EXPORT MarginalLikelihood {
   /// were built for.
   mutable std::unique_ptr<DistanceColouring> probe_colouring_;
   mutable double probe_colouring_distance_ = 0.0;
-  Eigen::MatrixXd alpha_;
+  /// alpha_ is current only when alpha_here_; with alpha_on_ranks_ the last Evaluate left it on
+  /// MUMPS's ranks (with Y, shared once per analysis: outputs_on_ranks_), and data_fit_ is sum Y o
+  /// alpha from there.
+  mutable Eigen::MatrixXd alpha_;
+  mutable bool alpha_here_ = false;
+  bool alpha_on_ranks_ = false;
+  bool outputs_on_ranks_ = false;
+  double data_fit_ = 0.0;
   Eigen::VectorXd factorized_leverage_;  ///< Leverage of the current factorisation (empty: none).
   double factorized_jitter_ = 0.0;
   int evaluations_ = 0;

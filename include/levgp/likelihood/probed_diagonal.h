@@ -53,6 +53,15 @@ LEVGP_EXPORT Eigen::VectorXd ProbedInverseDiagonal(const Factorization& factoriz
                                                    const ProbingOptions& options = ProbingOptions(),
                                                    const std::function<bool()>& should_stop = {});
 
+/// The same estimate left where the factorisation's rows live
+/// (Factorization::ProbeDiagonalOnRows, floored at 1 / K_ii), for the flip round that reads it
+/// there. False with *error when the factorisation cannot, or should_stop stopped it.
+LEVGP_EXPORT bool ProbedInverseDiagonalOnRows(Factorization* factorization,
+                                              const DistanceColouring& colouring,
+                                              const ProbingOptions& options,
+                                              const std::function<bool()>& should_stop,
+                                              std::string* error);
+
 }  // namespace levgp
 
 #endif  // LEVGP_LIKELIHOOD_PROBED_DIAGONAL_H_

@@ -79,6 +79,23 @@ struct LEVGP_EXPORT NeighbourConditionals {
   Eigen::VectorXd explained;
 };
 
+/// One round of the flip search asked where the rows of K live (Factorization::ScoreBlockMoves,
+/// MarginalLikelihood::ScoreBlockMoves): at the binary leverages of the last factorisation (K
+/// block diagonal), the change of F = -L + lambda |{g = 0}| when one sample alone moves to the
+/// other block, with its other-block predictive conditioned on its neighbours there, for the
+/// samples a cheap bound does not rule out (src/kernels/neighbour_conditional.h: MoveGain).
+struct LEVGP_EXPORT BlockMoveQuery {
+  double lambda = 0.0;  ///< The l1 weight: a sample leaving S pays it, one returning saves it.
+  double below = 0.0;   ///< Only gains below this come back.
+};
+
+/// The answer: few samples, whatever n is.
+struct LEVGP_EXPORT BlockMoves {
+  std::vector<int> samples;  ///< In increasing order.
+  Eigen::VectorXd gains;     ///< One per sample: the change of F.
+  long long screened = 0;    ///< Samples the bound let through (their gain was computed).
+};
+
 /// A Cholesky factorisation of a symmetric positive definite K given by its lower triangle.
 class LEVGP_EXPORT Factorization {
  public:
@@ -127,6 +144,24 @@ class LEVGP_EXPORT Factorization {
   /// process leaves it to the caller, which holds B.
   virtual bool ConditionOnNeighbours(const Kernel& kernel, const NeighbourQuery& query,
                                      NeighbourConditionals* result, std::string* error) const;
+
+  /// Per-sample state kept where the rows of K live (MumpsCholesky after AnalyzeKernel, each rank
+  /// its own rows), so that a flip round moves no n-vector through one process: the outputs Y
+  /// (ShareOutputs, once per analysis); alpha = K^-1 Y (SolveSharedOutputs, after each
+  /// FactorizeKernel; *data_fit = sum Y o alpha); diag(K^-1) (ShareInverseDiagonal from here, or
+  /// ProbeDiagonalOnRows, which keeps ProbeDiagonal's estimates there, floored at 1 / K_ii).
+  /// ScoreBlockMoves reads them under the kernel and leverages of the last FactorizeKernel.
+  /// GatherSolution brings alpha here when a caller needs it. The defaults refuse (false with a
+  /// message; GatherSolution: empty): a factorisation in this process leaves this to its caller.
+  virtual bool ShareOutputs(const Eigen::MatrixXd& outputs, std::string* error);
+  virtual bool SolveSharedOutputs(double* data_fit, std::string* error);
+  virtual Eigen::MatrixXd GatherSolution() const;
+  virtual bool ShareInverseDiagonal(const Eigen::VectorXd& diagonal, std::string* error);
+  virtual bool ProbeDiagonalOnRows(const std::vector<int>& colour, int colours,
+                                   const Eigen::VectorXd& sign, int block,
+                                   const std::function<bool()>& should_stop, std::string* error);
+  virtual bool ScoreBlockMoves(const BlockMoveQuery& query, BlockMoves* result,
+                               std::string* error) const;
 
   /// Polled between the independent pieces of long operations (the selected inversion's subtrees
   /// and separators), so that a cancelled fit does not wait for a whole sparse inversion (tens of

@@ -80,6 +80,20 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
   /// the blocks, targets and weights of each rank's points and receives m + 2 numbers per row.
   bool ConditionOnNeighbours(const Kernel& kernel, const NeighbourQuery& query,
                              NeighbourConditionals* result, std::string* error) const override;
+  /// The flip round's per-sample state on the ranks (after AnalyzeKernel; Factorization): each
+  /// rank keeps its rows' outputs, alpha (with its halo's, from their owners) and diag(K^-1).
+  /// SolveSharedOutputs gives MUMPS each rank's rows of Y as right-hand sides (ICNTL(20) = 10)
+  /// and sends the distributed solution (ICNTL(21) = 1) to the rows' owners, through a directory
+  /// of which rank holds which sample; ScoreBlockMoves returns the few samples worth moving.
+  bool ShareOutputs(const Eigen::MatrixXd& outputs, std::string* error) override;
+  bool SolveSharedOutputs(double* data_fit, std::string* error) override;
+  Eigen::MatrixXd GatherSolution() const override;
+  bool ShareInverseDiagonal(const Eigen::VectorXd& diagonal, std::string* error) override;
+  bool ProbeDiagonalOnRows(const std::vector<int>& colour, int colours, const Eigen::VectorXd& sign,
+                           int block, const std::function<bool()>& should_stop,
+                           std::string* error) override;
+  bool ScoreBlockMoves(const BlockMoveQuery& query, BlockMoves* result,
+                       std::string* error) const override;
   /// Points the ranks hold beyond their own rows (the halos, summed) after AnalyzeKernel.
   long long halo_points() const;
   const FactorizationStats& stats() const override;
