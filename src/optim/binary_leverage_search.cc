@@ -160,7 +160,7 @@ std::vector<std::vector<int>> Balls(const KernelMatrix& matrix, const Kernel& ke
                                     const std::vector<std::vector<int>>& units) {
   const int n = matrix.rows();
   const int d = static_cast<int>(matrix.inputs().cols());
-  const RowMajorMatrix points = matrix.inputs();
+  const RowMajorMatrix& points = matrix.points();
   std::vector<std::vector<int>> balls;
   std::set<std::vector<int>> seen;
   std::vector<double> diagonal(n);
@@ -255,7 +255,7 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
     return;
   }
   const Kernel original = likelihood->kernel();
-  const RowMajorMatrix points = likelihood->kernel_matrix().inputs();
+  const RowMajorMatrix& points = likelihood->kernel_matrix().points();
   const int d = static_cast<int>(points.cols());
   Eigen::VectorXd g = leverage->unaryExpr([](double v) { return v > 0.5 ? 1.0 : 0.0; });
 

@@ -235,7 +235,13 @@ bool RobustFit::FitHyperparameters(const Eigen::VectorXd& leverage,
   }
   if (static_cast<int>(hyper_subsample_.size()) != size) {
     // One subsample for the whole fit, so that alternations compare like with like.
-    hyper_subsample_ = internal::HyperparameterSubsample(n, size, options_.seed);
+    // A compact kernel's rows keep their neighbours (SubsampleFor); a global kernel's are the
+    // plain GP baseline's (HyperparameterSubsample), which only the full-scale model subsamples.
+    hyper_subsample_ =
+        kernel_.IsCompact()
+            ? internal::SubsampleFor(likelihood_->kernel_matrix().inputs(), kernel_, size,
+                                     options.max_mean_neighbours, options_.seed ^ 0x5bd1e995u)
+            : internal::HyperparameterSubsample(n, size, options_.seed);
   }
   // The full-scale model's hyperparameters are those of the exact GP on the subsample.
   return internal::FitHyperparametersOnRows(likelihood_, likelihood_options_, hyper_subsample_,

@@ -513,7 +513,7 @@ Eigen::VectorXd GroupResidualsFromInliers(const MarginalLikelihood& likelihood,
   if (full_scale)
     nearest = NearestNeighbours(ScaledInputs(matrix.inputs(), kernel), max_given + largest,
                                 matrix.threads());
-  const RowMajorMatrix points = matrix.inputs();
+  const RowMajorMatrix& points = matrix.points();
   const int d = static_cast<int>(points.cols());
   // The kernel's own B on every path: on the full-scale model its approximation would only lose
   // what the group's nearest inliers say (at 2,000 navigation trajectories it halved the outlier
@@ -677,7 +677,9 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
       !subsampled ? std::vector<int>()
       : grouped   ? internal::SeededGroupSubsample(options_.groups, options_.subsample,
                                                    subsample_seed)
-                  : internal::SeededSubsample(n, options_.subsample, subsample_seed);
+                  : internal::SubsampleFor(inputs, current, options_.subsample,
+                                           options_.hyperparameter_fit.max_mean_neighbours,
+                                           subsample_seed);
   const int size = subsampled ? static_cast<int>(rows.size()) : n;
   // The groups of the steps' samples and of all samples.
   std::vector<int> step_groups;

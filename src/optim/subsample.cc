@@ -4,6 +4,8 @@
 #include <numeric>
 #include <random>
 
+#include "levgp/kernels/neighbor_search.h"
+
 namespace levgp {
 namespace internal {
 
@@ -15,6 +17,51 @@ std::vector<int> SeededSubsample(int n, int size, std::uint64_t seed) {
   order.resize(std::min(n, size));
   std::sort(order.begin(), order.end());
   return order;
+}
+
+std::vector<int> DensityPreservingSubsample(const Eigen::MatrixXd& inputs, const Kernel& kernel,
+                                            int size, int windows, std::uint64_t seed) {
+  const int n = static_cast<int>(inputs.rows());
+  if (size >= n) return SeededSubsample(n, n, seed);
+  windows = std::max(1, std::min(windows, size));
+  const RadiusSearch search(ScaledInputs(inputs, kernel));
+  // Centres in a seeded order; a window that overlaps earlier ones adds fewer rows, and the next
+  // centre tops the subsample up.
+  std::vector<int> order(n);
+  std::iota(order.begin(), order.end(), 0);
+  std::mt19937_64 rng(seed);
+  std::shuffle(order.begin(), order.end(), rng);
+  const int per_window = (size + windows - 1) / windows;
+  std::vector<char> taken(n, 0);
+  std::vector<int> rows;
+  for (int c = 0; c < n && static_cast<int>(rows.size()) < size; ++c) {
+    const int centre = order[c];
+    if (taken[centre]) continue;
+    const int want = std::min(per_window, size - static_cast<int>(rows.size()));
+    const Eigen::MatrixXi nearest = search.Nearest(centre, 1, std::min(n - 1, 4 * want), 1);
+    int added = 0;
+    auto take = [&](int row) {
+      if (taken[row] || added >= want) return;
+      taken[row] = 1;
+      rows.push_back(row);
+      ++added;
+    };
+    take(centre);
+    for (Eigen::Index p = 0; p < nearest.cols() && added < want; ++p) take(nearest(0, p));
+  }
+  std::sort(rows.begin(), rows.end());
+  return rows;
+}
+
+std::vector<int> SubsampleFor(const Eigen::MatrixXd& inputs, const Kernel& kernel, int size,
+                              double max_mean_neighbours, std::uint64_t seed) {
+  const int n = static_cast<int>(inputs.rows());
+  const double kept = max_mean_neighbours * static_cast<double>(size) / std::max(n, 1);
+  if (!kernel.IsCompact() || max_mean_neighbours <= 0.0 || kept >= kMinSubsampleNeighbours)
+    return SeededSubsample(n, size, seed);
+  // Four windows: one region alone would speak for a field that need not be stationary.
+  constexpr int kWindows = 4;
+  return DensityPreservingSubsample(inputs, kernel, size, kWindows, seed);
 }
 
 std::vector<std::vector<int>> GroupMembers(const std::vector<int>& groups) {

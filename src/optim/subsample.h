@@ -23,6 +23,26 @@ std::vector<int> SeededSubsample(int n, int size, std::uint64_t seed);
 /// own, so that the leverage methods and the plain GP of one seed see the same subsample.
 std::vector<int> HyperparameterSubsample(int n, int size, std::uint64_t seed);
 
+/// Fewest neighbours per point, within the largest radius the fit may reach, that a random
+/// subsample must keep for a compact kernel's fit to tell the signal from the noise. Measured:
+/// at 7.5 (300 of 6,000 sensors, a cap of 150) the noise variance collapsed to 2.4e-8 for a true
+/// 0.01, and at 3 (2,000 of 10^5) to 7e-9 for 0.0025, with 2,400 inliers of 10^5 flagged; at
+/// 13 (200 of 600, a cap of 40) the random subsample found more outliers than windows did.
+inline constexpr double kMinSubsampleNeighbours = 10.0;
+
+/// The rows a fit of a `kernel` on `size` of the samples `inputs` uses: SeededSubsample while a
+/// random subsample keeps kMinSubsampleNeighbours (or the kernel is global); otherwise
+/// DensityPreservingSubsample, whose points have the neighbours they have among all samples.
+/// `max_mean_neighbours` is the fit's neighbour cap (HyperparameterFit::Options).
+std::vector<int> SubsampleFor(const Eigen::MatrixXd& inputs, const Kernel& kernel, int size,
+                              double max_mean_neighbours, std::uint64_t seed);
+
+/// `size` rows (about; fewer only when n is) in a few spatial windows: the nearest samples, in the
+/// kernel's scaled inputs, of `windows` seeded random centres, sorted. Inside a window the density
+/// is that of all samples, so a compact kernel sees the neighbours it will have on all of them.
+std::vector<int> DensityPreservingSubsample(const Eigen::MatrixXd& inputs, const Kernel& kernel,
+                                            int size, int windows, std::uint64_t seed);
+
 /// Whole groups (one id per sample in `groups`) drawn by a shuffle seeded with `seed` until they
 /// hold at least `size` samples: their rows, sorted. A subsample of single samples would cut every
 /// trajectory apart, and a group can only be judged whole.

@@ -467,6 +467,29 @@ TEST(RobustStart, CleanDataKeepsItsNoiseAndFewFlags) {
   EXPECT_LE(flagged, samples / 100);
 }
 
+// A compact kernel fitted on a subsample sees only the subsample's neighbours. A random 300 of
+// 6,000 sensors under a cap of 150 neighbours keeps 7.5 per point, too few to tell the signal from
+// the noise: the noise variance then collapsed (measured: w2 = 2.4e-8 here, and at 10^5 samples
+// 2,400 clean sensors flagged). Windows of the nearest sensors (SubsampleFor) keep the density.
+TEST(RobustStart, CompactKernelsSubsampleWithoutThinningTheNeighbours) {
+  FieldOptions field;
+  field.sensors = 6000;
+  field.outlier_rate = 0.0;
+  field.seed = 31;
+  field.grid = 10;
+  const FieldProblem problem = MakeFieldProblem(field);
+  LeveragedGP::Options options = DefaultFit();
+  options.likelihood.solver = SolverType::kCholmod;
+  options.hyperparameter_subsample = 300;
+  LeveragedGP gp(Kernel::Wendland(1.0, 0.1, 0.1), options);
+  LeveragedGP::Summary summary;
+  ASSERT_TRUE(gp.Fit(problem.inputs, problem.outputs, &summary)) << summary.message;
+  EXPECT_EQ(summary.robust.samples, 300);
+  // True noise variance 0.01.
+  EXPECT_NEAR(gp.kernel().noise_variance() / 0.01, 1.0, 0.5) << summary.FullReport();
+  EXPECT_LE((gp.leverage().array() < 0.5).count(), 60) << summary.FullReport();
+}
+
 // Clustered errors: the 20 sensors nearest one point read 6 natural standard deviations high.
 // Under leave-one-out they predict each other; with their nearest inliers left out they do not.
 // The default flags most of the cluster and little else; leave-one-out alone
