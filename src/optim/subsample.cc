@@ -59,9 +59,12 @@ std::vector<int> SubsampleFor(const Eigen::MatrixXd& inputs, const Kernel& kerne
   const double kept = max_mean_neighbours * static_cast<double>(size) / std::max(n, 1);
   if (!kernel.IsCompact() || max_mean_neighbours <= 0.0 || kept >= kMinSubsampleNeighbours)
     return SeededSubsample(n, size, seed);
-  // Four windows: one region alone would speak for a field that need not be stationary.
-  constexpr int kWindows = 4;
-  return DensityPreservingSubsample(inputs, kernel, size, kWindows, seed);
+  // Up to four windows (one region alone would speak for a field that need not be stationary),
+  // each of at least four supports' worth of samples, so that most of its points keep most of
+  // their neighbours (a window of 50 with 40 per support was nearly all edge, and found half the
+  // outliers a random subsample found).
+  const int windows = std::max(1, std::min(4, static_cast<int>(size / (4.0 * max_mean_neighbours))));
+  return DensityPreservingSubsample(inputs, kernel, size, windows, seed);
 }
 
 std::vector<std::vector<int>> GroupMembers(const std::vector<int>& groups) {

@@ -24,11 +24,12 @@ std::vector<int> SeededSubsample(int n, int size, std::uint64_t seed);
 std::vector<int> HyperparameterSubsample(int n, int size, std::uint64_t seed);
 
 /// Fewest neighbours per point, within the largest radius the fit may reach, that a random
-/// subsample must keep for a compact kernel's fit to tell the signal from the noise. Measured:
-/// at 7.5 (300 of 6,000 sensors, a cap of 150) the noise variance collapsed to 2.4e-8 for a true
-/// 0.01, and at 3 (2,000 of 10^5) to 7e-9 for 0.0025, with 2,400 inliers of 10^5 flagged; at
-/// 13 (200 of 600, a cap of 40) the random subsample found more outliers than windows did.
-inline constexpr double kMinSubsampleNeighbours = 10.0;
+/// subsample must keep for a compact kernel's fit to tell the signal from the noise. Measured, a
+/// random subsample collapsed the noise variance: at 3 neighbours (2,000 of 10^5 samples, a cap
+/// of 150) to 7e-9 for a true 0.0025, flagging 2,400 clean samples of 10^5; at 7.5 (300 of 6,000)
+/// to 2.4e-8 for 0.01; at 15 (2,000 of 20,000; docs/robust_fit.md) to 2.9e-4 for 0.01, flagging
+/// 16.7 % of the clean samples.
+inline constexpr double kMinSubsampleNeighbours = 30.0;
 
 /// The rows a fit of a `kernel` on `size` of the samples `inputs` uses: SeededSubsample while a
 /// random subsample keeps kMinSubsampleNeighbours (or the kernel is global); otherwise

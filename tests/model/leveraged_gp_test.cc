@@ -260,10 +260,14 @@ TEST(LeveragedGP, FitsHyperparametersOnASubsampleAboveItsSize) {
   EXPECT_EQ(robust.leverage().size(), 600);
   double recall, precision;
   DetectionScores(robust.leverage(), p.is_outlier, 0.5, &recall, &precision);
-  // Outliers that read another field, with a 40-neighbour support: the robust default finds about
-  // half of them at this rate (the battery: recall 0.57 at 20 % on the synthetic field).
-  EXPECT_GT(recall, 0.4);
-  EXPECT_GT(precision, 0.7);
+  // Outliers that read another field, with a 40-neighbour support. A random 200 of the 600 keeps
+  // 13 neighbours per point, too few for the noise (DensityPreservingSubsample): it gave w2 =
+  // 0.084 (8.4 times the truth), recall 0.44 and precision 0.85; the window of the nearest 200
+  // gives w2 = 0.0039, recall 0.32 and precision 0.93 (measured).
+  EXPECT_GT(recall, 0.25);
+  EXPECT_GT(precision, 0.85);
+  EXPECT_GT(robust.kernel().noise_variance(), 0.01 / 3.0);
+  EXPECT_LT(robust.kernel().noise_variance(), 0.01 * 3.0);
   // The plain start and its refits take the same subsample.
   options.robust_start = false;
   LeveragedGP plain(start, options);
