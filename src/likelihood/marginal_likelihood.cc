@@ -314,6 +314,10 @@ const char* MarginalLikelihood::solver_name() const {
 
 MarginalLikelihood::~MarginalLikelihood() = default;
 
+bool MarginalLikelihood::ProbesInverseDiagonal() const {
+  return uses_mumps_ && num_samples() > options_.probed_diagonal_above;
+}
+
 const DistanceColouring& MarginalLikelihood::ProbeColouring() const {
   // The colouring depends on the points and the support only: one per radius the fit visits.
   // The full-scale model probes its sparse part, whose support is the taper's.
@@ -330,7 +334,7 @@ const DistanceColouring& MarginalLikelihood::ProbeColouring() const {
 
 Eigen::VectorXd MarginalLikelihood::InverseDiagonal() const {
   const int n = num_samples();
-  if (!uses_mumps_ || n <= options_.probed_diagonal_above) return factorization_->InverseDiagonal();
+  if (!ProbesInverseDiagonal()) return factorization_->InverseDiagonal();
   ProbingOptions probing;
   probing.seed = options_.seed;
   Eigen::VectorXd diagonal = ProbedInverseDiagonal(*factorization_, ProbeColouring(), probing,
@@ -424,7 +428,7 @@ bool MarginalLikelihood::ScoreBlockMoves(const BlockMoveQuery& query, BlockMoves
   if (factorized_leverage_.size() != n) return fail("ScoreBlockMoves needs a successful Evaluate");
   if (alpha_on_ranks_) {
     // diag(K^-1) goes where alpha is: probed there, or (few samples) exact here and sent.
-    if (n > options_.probed_diagonal_above) {
+    if (ProbesInverseDiagonal()) {
       ProbingOptions probing;
       probing.seed = options_.seed;
       if (!ProbedInverseDiagonalOnRows(factorization_.get(), ProbeColouring(), probing,

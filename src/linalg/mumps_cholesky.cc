@@ -612,29 +612,11 @@ class Instance {
       for (int o = 0; o < m; ++o)
         rhs[static_cast<size_t>(o) * leading + a] = outputs_[static_cast<size_t>(a) * m + o];
     }
-    const int solution_rows = id_.info[22];  // INFO(23): pivots eliminated on this rank
+    std::vector<MUMPS_INT> rows;
+    std::vector<double> solution;
+    if (!SolveDistributed(&rhs_rows, &rhs, own_, m, &rows, &solution)) return false;
+    const int solution_rows = id_.info[22];
     const int solution_leading = std::max(solution_rows, 1);
-    std::vector<MUMPS_INT> rows(solution_leading);
-    std::vector<double> solution(static_cast<size_t>(solution_leading) * std::max(m, 1));
-    id_.nrhs = m;
-    id_.nloc_rhs = own_;
-    id_.lrhs_loc = leading;
-    id_.irhs_loc = rhs_rows.data();
-    id_.rhs_loc = rhs.data();
-    id_.lsol_loc = solution_leading;
-    id_.isol_loc = rows.data();
-    id_.sol_loc = solution.data();
-    Icntl(id_, 20) = 10;
-    Icntl(id_, 21) = 1;
-    id_.job = kJobSolve;
-    dmumps_c(&id_);
-    Icntl(id_, 20) = 0;
-    Icntl(id_, 21) = 0;
-    id_.irhs_loc = nullptr;
-    id_.rhs_loc = nullptr;
-    id_.isol_loc = nullptr;
-    id_.sol_loc = nullptr;
-    if (Infog(id_, 1) < 0) return false;
     std::vector<int> samples(solution_rows);
     std::vector<double> values(static_cast<size_t>(solution_rows) * m);
     for (int k = 0; k < solution_rows; ++k) {
@@ -654,28 +636,35 @@ class Instance {
 
   // Factorization::GatherSolution: every rank's rows of alpha, placed on rank 0.
   Eigen::MatrixXd GatherSolution() {
-    Group& group = TheGroup();
     const int m = m_;
+    Eigen::MatrixXd alpha;
+    if (TheGroup().rank == 0) alpha.resize(n_, m);
+    GatherOwnRows(alpha_.data(), m, [&](int id, const double* row) {
+      for (int o = 0; o < m; ++o) alpha(id, o) = row[o];
+    });
+    return alpha;
+  }
+
+  // Collective: every rank's own rows of `own` (`width` values each, row-major) gathered on rank
+  // 0, which calls visit(sample id, its row's width values) for each sample.
+  template <typename Visit>
+  void GatherOwnRows(const double* own, int width, const Visit& visit) const {
+    Group& group = TheGroup();
     std::vector<int> counts(group.size), offsets(group.size);
     std::vector<double> all;
     if (group.rank == 0) {
-      for (int r = 0; r < group.size; ++r) counts[r] = own_counts_[r] * m;
+      for (int r = 0; r < group.size; ++r) counts[r] = own_counts_[r] * width;
       offsets = Displacements(counts);
-      all.resize(static_cast<size_t>(n_) * m);
+      all.resize(static_cast<size_t>(offsets[group.size - 1]) + counts[group.size - 1]);
     }
-    MPI_Gatherv(alpha_.data(), own_ * m, MPI_DOUBLE, all.data(), counts.data(), offsets.data(),
+    MPI_Gatherv(own, own_ * width, MPI_DOUBLE, all.data(), counts.data(), offsets.data(),
                 MPI_DOUBLE, 0, group.comm);
-    Eigen::MatrixXd alpha;
-    if (group.rank != 0) return alpha;
-    alpha.resize(n_, m);
+    if (group.rank != 0) return;
     size_t slot = 0;
     for (int r = 0; r < group.size; ++r) {
-      for (int a = 0; a < own_counts_[r]; ++a) {
-        const int id = point_ids_[point_offsets_[r] + a];
-        for (int o = 0; o < m; ++o) alpha(id, o) = all[slot++];
-      }
+      for (int a = 0; a < own_counts_[r]; ++a, slot += width)
+        visit(point_ids_[point_offsets_[r] + a], &all[slot]);
     }
-    return alpha;
   }
 
   // Factorization::ShareInverseDiagonal: rank 0 sends each rank its rows of diag(K^-1).
@@ -969,32 +958,51 @@ class Instance {
             want_explained ? row + m : nullptr, &scratch);
       }
     }
-    std::vector<int> counts(group.size), offsets(group.size);
-    std::vector<double> all;
     if (group.rank == 0) {
-      for (int r = 0; r < group.size; ++r) counts[r] = own_counts_[r] * width;
-      offsets = Displacements(counts);
-      all.resize(static_cast<size_t>(id_.n) * width);
+      const int n = id_.n;
+      result->mean = Eigen::MatrixXd::Zero(n, m);
+      result->prior = Eigen::VectorXd::Zero(n);
+      result->explained = Eigen::VectorXd::Zero(want_explained ? n : 0);
     }
-    MPI_Gatherv(out.data(), static_cast<int>(out.size()), MPI_DOUBLE, all.data(), counts.data(),
-                offsets.data(), MPI_DOUBLE, 0, group.comm);
-    if (group.rank != 0) return;
-    const int n = id_.n;
-    result->mean = Eigen::MatrixXd::Zero(n, m);
-    result->prior = Eigen::VectorXd::Zero(n);
-    result->explained = Eigen::VectorXd::Zero(want_explained ? n : 0);
-    size_t slot = 0;
-    for (int r = 0; r < group.size; ++r) {
-      for (int a = 0; a < own_counts_[r]; ++a, slot += width) {
-        const int id = point_ids_[point_offsets_[r] + a];
-        for (int o = 0; o < m; ++o) result->mean(id, o) = all[slot + o];
-        if (want_explained) result->explained[id] = all[slot + m];
-        result->prior[id] = all[slot + m + 1];
-      }
-    }
+    GatherOwnRows(out.data(), width, [&](int id, const double* row) {
+      for (int o = 0; o < m; ++o) result->mean(id, o) = row[o];
+      if (want_explained) result->explained[id] = row[m];
+      result->prior[id] = row[m + 1];
+    });
   }
 
   long long halo_points() const { return halo_points_; }
+
+  // One solve with distributed right-hand sides (ICNTL(20) = 10): this rank's `local` rows
+  // (rhs_rows, 1-based) of `nrhs` columns in rhs, column-major with leading dimension
+  // max(local, 1). MUMPS leaves the solution distributed (ICNTL(21) = 1) over the INFO(23) rows
+  // this rank eliminated: *rows (1-based) and *solution (column-major, leading dimension
+  // max(INFO(23), 1)). False (on every rank: INFOG is global) when MUMPS failed.
+  bool SolveDistributed(std::vector<MUMPS_INT>* rhs_rows, std::vector<double>* rhs, int local,
+                        int nrhs, std::vector<MUMPS_INT>* rows, std::vector<double>* solution) {
+    const int solution_leading = std::max(id_.info[22], 1);  // INFO(23)
+    rows->assign(solution_leading, 0);
+    solution->assign(static_cast<size_t>(solution_leading) * std::max(nrhs, 1), 0.0);
+    id_.nrhs = nrhs;
+    id_.nloc_rhs = local;
+    id_.lrhs_loc = std::max(local, 1);
+    id_.irhs_loc = rhs_rows->data();
+    id_.rhs_loc = rhs->data();
+    id_.lsol_loc = solution_leading;
+    id_.isol_loc = rows->data();
+    id_.sol_loc = solution->data();
+    Icntl(id_, 20) = 10;
+    Icntl(id_, 21) = 1;
+    id_.job = kJobSolve;
+    dmumps_c(&id_);
+    Icntl(id_, 20) = 0;
+    Icntl(id_, 21) = 0;
+    id_.irhs_loc = nullptr;
+    id_.rhs_loc = nullptr;
+    id_.isol_loc = nullptr;
+    id_.sol_loc = nullptr;
+    return Infog(id_, 1) >= 0;
+  }
 
   // Probing (Factorization::ProbeDiagonal), set up once per call: every rank learns n, the number
   // of colours and the block width, and receives the colours and signs of its own rows, packed as
@@ -1045,29 +1053,12 @@ class Instance {
       if (c >= 0 && c < width)
         rhs[static_cast<size_t>(c) * local + k] = (probe_code_[k] & 1) != 0 ? -1.0 : 1.0;
     }
-    const int solution_rows = id_.info[22];  // INFO(23): pivots eliminated on this rank
-    std::vector<MUMPS_INT> rows(std::max(solution_rows, 1));
-    std::vector<double> solution(static_cast<size_t>(std::max(solution_rows, 1)) * width);
-    id_.nrhs = width;
-    id_.nloc_rhs = local;
-    id_.lrhs_loc = std::max(local, 1);
-    id_.irhs_loc = rhs_rows.data();
-    id_.rhs_loc = rhs.data();
-    id_.lsol_loc = std::max(solution_rows, 1);
-    id_.isol_loc = rows.data();
-    id_.sol_loc = solution.data();
-    Icntl(id_, 20) = 10;
-    Icntl(id_, 21) = 1;
-    id_.job = kJobSolve;
-    dmumps_c(&id_);
-    Icntl(id_, 20) = 0;
-    Icntl(id_, 21) = 0;
-    id_.irhs_loc = nullptr;
-    id_.rhs_loc = nullptr;
-    id_.isol_loc = nullptr;
-    id_.sol_loc = nullptr;
+    std::vector<MUMPS_INT> rows;
+    std::vector<double> solution;
+    const bool solved = SolveDistributed(&rhs_rows, &rhs, local, width, &rows, &solution);
     rhs = std::vector<double>();
-    if (Infog(id_, 1) < 0) return false;
+    if (!solved) return false;
+    const int solution_rows = id_.info[22];
 
     // Ask each owner for the codes of the solution rows it holds, in owner order.
     std::vector<int> ask_counts(group.size, 0);

@@ -198,6 +198,8 @@ class LEVGP_EXPORT MarginalLikelihood {
                          bool want_hyper_gradient, LikelihoodEvaluation* result,
                          std::string* error);
   bool FactorizeAt(const Eigen::VectorXd& leverage, double* jitter, std::string* error);
+  /// diag(K^-1) comes from probes (MUMPS above probed_diagonal_above), not the factorisation.
+  bool ProbesInverseDiagonal() const;
   const DistanceColouring& ProbeColouring() const;
   void ExactGradients(const Eigen::VectorXd& leverage, bool want_leverage, bool want_hyper,
                       LikelihoodEvaluation* result) const;
