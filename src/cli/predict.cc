@@ -19,11 +19,12 @@ constexpr int kChunkRows = 1 << 16;
 int RunPredict(const PredictArgs& args) {
   std::string error;
   if (!CheckWritable(args.out, &error)) return Fail(kExitUsage, "--out: " + error);
+  // From before the model loads (it refactorises K: seconds for a dense model of thousands of
+  // samples), so that a signal then is honoured as one later is, not by the default action.
+  const InterruptScope interrupt_scope;
   std::unique_ptr<LeveragedGP> model;
   ModelMetadata meta;
   if (!LoadModel(args.model, &model, &meta, &error)) return Fail(kExitUsage, error);
-
-  const InterruptScope interrupt_scope;
   model->set_should_stop(&Interrupted);
   auto interrupted = [] { return Fail(kExitInterrupted, "interrupted: no predictions written"); };
   CsvChunkReader reader;
