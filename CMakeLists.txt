@@ -72,9 +72,10 @@ file(GLOB LEVGP_SOURCES CONFIGURE_DEPENDS
   src/version.cc
   src/kernels/*.cc src/linalg/*.cc src/likelihood/*.cc src/optim/*.cc
   src/model/*.cc src/io/*.cc src/experiments/*.cc)
-# The only file that includes MUMPS's headers; without MUMPS, mpi_session.cc is a one-process stub.
+# The files that include MUMPS's or MPI's headers; without MUMPS, mpi_session.cc is a one-process
+# stub.
 if(NOT LEVGP_HAVE_MUMPS)
-  list(FILTER LEVGP_SOURCES EXCLUDE REGEX "/src/linalg/mumps_cholesky\\.cc$")
+  list(FILTER LEVGP_SOURCES EXCLUDE REGEX "/src/linalg/(mumps_cholesky|spatial_cut)\\.cc$")
 endif()
 set(LEVGP_GENERATED_INCLUDE_DIR ${PROJECT_BINARY_DIR}/include)
 configure_file(cmake/version.h.in ${LEVGP_GENERATED_INCLUDE_DIR}/levgp/version.h @ONLY)

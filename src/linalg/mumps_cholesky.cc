@@ -1,5 +1,6 @@
 // MUMPS behind the Factorization contract, and the MPI plumbing of "rank 0 drives, the other ranks
-// follow" (mpi_session.h). The only file that includes mpi.h and MUMPS's headers.
+// follow" (mpi_session.h). The only file that includes MUMPS's headers; mpi.h comes in with the
+// exchange helpers (mpi_exchange.h) it shares with the partition (spatial_cut.h).
 //
 // Protocol: each collective step starts with a header {step, instance, argument} that rank 0
 // broadcasts; ranks > 0 wait for it in ServeWorkers and then run the same step body as rank 0 on
@@ -20,19 +21,25 @@
 #include <limits>
 #include <map>
 #include <memory>
+#include <numeric>
 #include <sstream>
 #include <stdexcept>
 #include <vector>
 
+#include "kernels/neighbour_conditional.h"
+#include "kernels/parallel.h"
 #include "levgp/kernels/kernel.h"
 #include "levgp/kernels/neighbor_search.h"
 #include "levgp/kernels/sparse_matrix.h"
-#include "kernels/neighbour_conditional.h"
-#include "kernels/parallel.h"
+#include "linalg/mpi_exchange.h"
 #include "linalg/mpi_internal.h"
+#include "linalg/spatial_cut.h"
 
 namespace levgp {
 namespace {
+
+using internal::Displacements;
+using internal::ExchangeItems;
 
 // MUMPS's arrays are documented 1-based (ICNTL(7) is icntl[6]).
 MUMPS_INT& Icntl(DMUMPS_STRUC_C& id, int i) { return id.icntl[i - 1]; }
@@ -192,20 +199,12 @@ int RowOwner(int n, int i) {
   return r;
 }
 
-// The first slot of each rank's run in a buffer holding counts[r] items per rank, in rank order.
-std::vector<int> Displacements(const std::vector<int>& counts) {
-  std::vector<int> offsets(counts.size(), 0);
-  for (size_t r = 1; r < counts.size(); ++r) offsets[r] = offsets[r - 1] + counts[r - 1];
-  return offsets;
-}
-
 // The entries of a lower triangle grouped by the rank that owns their row (owner[i]): per rank
 // the count and first slot, and per slot MUMPS's 1-based row and column and (when asked) the
 // entry's storage index in `pattern`.
 void SplitEntries(const SparseMatrix& pattern, const std::vector<int>& owner, int ranks,
-                  std::vector<int>* counts, std::vector<int>* offsets,
-                  std::vector<MUMPS_INT>* rows, std::vector<MUMPS_INT>* cols,
-                  std::vector<int>* storage) {
+                  std::vector<int>* counts, std::vector<int>* offsets, std::vector<MUMPS_INT>* rows,
+                  std::vector<MUMPS_INT>* cols, std::vector<int>* storage) {
   const int n = static_cast<int>(pattern.rows());
   const int* outer = pattern.outerIndexPtr();
   const int* inner = pattern.innerIndexPtr();
@@ -228,42 +227,11 @@ void SplitEntries(const SparseMatrix& pattern, const std::vector<int>& owner, in
   }
 }
 
-MPI_Datatype TypeOf(const int*) { return MPI_INT; }
-MPI_Datatype TypeOf(const double*) { return MPI_DOUBLE; }
-
-// Collective: sends item t (items[t * width], ... width values) to rank destination[t]. Returns
-// what this rank receives, grouped by source rank in increasing order, each source's items in
-// the order it sent them, and (when asked) how many items came from each rank.
+// internal::ExchangeItems over levgp's communicator.
 template <typename T>
 std::vector<T> SendToRanks(const std::vector<int>& destination, const std::vector<T>& items,
                            int width, std::vector<int>* from = nullptr) {
-  Group& group = TheGroup();
-  std::vector<int> counts(group.size, 0);
-  for (int r : destination) ++counts[r];
-  const std::vector<int> first = Displacements(counts);
-  std::vector<T> packed(items.size());
-  std::vector<int> fill = first;
-  for (size_t t = 0; t < destination.size(); ++t) {
-    const size_t slot = static_cast<size_t>(fill[destination[t]]++);
-    std::copy(items.begin() + t * width, items.begin() + (t + 1) * width,
-              packed.begin() + slot * width);
-  }
-  std::vector<int> received(group.size);
-  MPI_Alltoall(counts.data(), 1, MPI_INT, received.data(), 1, MPI_INT, group.comm);
-  std::vector<int> send_counts(group.size), send_offsets(group.size), receive_counts(group.size);
-  for (int r = 0; r < group.size; ++r) {
-    send_counts[r] = counts[r] * width;
-    send_offsets[r] = first[r] * width;
-    receive_counts[r] = received[r] * width;
-  }
-  const std::vector<int> receive_offsets = Displacements(receive_counts);
-  std::vector<T> out(static_cast<size_t>(receive_offsets[group.size - 1]) +
-                     receive_counts[group.size - 1]);
-  MPI_Alltoallv(packed.data(), send_counts.data(), send_offsets.data(), TypeOf(packed.data()),
-                out.data(), receive_counts.data(), receive_offsets.data(), TypeOf(out.data()),
-                group.comm);
-  if (from) *from = received;
-  return out;
+  return ExchangeItems(TheGroup().comm, destination, items, width, from);
 }
 
 // One MUMPS instance, the same on every rank. Rank 0 passes the matrices; ranks > 0 pass nothing
@@ -366,78 +334,37 @@ class Instance {
     id_.rhs = nullptr;
   }
 
-  // Assembly on the ranks (Factorization::AnalyzeKernel). Rank 0 cuts the samples into R
-  // spatially coherent blocks (consecutive runs of SpatialOrder's k-d tree order) and finds each
-  // block's halo, the points of other blocks within the support of one of its points, by radius
-  // searches that keep no pattern. It sends each rank its points, its own rows first, then the
-  // halo, both in increasing sample order, and the kernel. Each rank finds its rows' neighbours
-  // among them by the criterion of NeighborPattern (so the pattern is K's, entry for entry) and
-  // keeps them in increasing sample order, so that its local predictives add in the order of the
-  // one-process loop. MUMPS gets each rank's entries (i, j) with j <= i. Rank 0 keeps only which
-  // points each rank holds, to send per-point values (leverages, weights) and place what returns.
+  // Assembly on the ranks (Factorization::AnalyzeKernel). Rank 0 sends each rank a block of
+  // consecutive rows (the directory's, RowBegin) with the kernel; the ranks then cut space into
+  // one spatially coherent block each and find their halos, the points of other blocks within the
+  // support of one of theirs (spatial_cut.h), so that no rank orders or searches all the points.
+  // Each rank holds its own rows first, then the halo, both in increasing sample order, finds its
+  // rows' neighbours among them by the criterion of NeighborPattern (so the pattern is K's, entry
+  // for entry) and keeps them in increasing sample order, so that its local predictives add in the
+  // order of the one-process loop. MUMPS gets each rank's entries (i, j) with j <= i. Rank 0 keeps
+  // only which points each rank holds, to send per-point values (leverages, weights) and place
+  // what returns.
   void AnalyseKernel(const Kernel* kernel, const Eigen::MatrixXd* points) {
     Group& group = TheGroup();
     int sizes[2] = {0, 0};
     if (group.rank == 0) {
-      const int n = static_cast<int>(points->rows());
-      sizes[0] = n;
+      sizes[0] = static_cast<int>(points->rows());
       sizes[1] = static_cast<int>(points->cols());
-      std::vector<int> owner(n);
-      {
-        const std::vector<int> order = SpatialOrder(*points);
-        for (int k = 0; k < n; ++k)
-          owner[order[k]] = static_cast<int>(static_cast<long long>(k) * group.size / n);
-      }
-      std::vector<std::vector<int>> own(group.size), halo(group.size);
-      for (int i = 0; i < n; ++i) own[owner[i]].push_back(i);
-      if (group.size > 1) {
-        // j is in the halo of every other block holding one of j's neighbours; j grows through
-        // the loop, so the last entry of each halo tells whether j is there already.
-        const Eigen::MatrixXd scaled = ScaledInputs(*points, *kernel);
-        const RadiusSearch search(scaled);
-        constexpr int kChunk = 1 << 16;
-        for (int begin = 0; begin < n; begin += kChunk) {
-          const int count = std::min(kChunk, n - begin);
-          const SparseMatrix near =
-              search.Cross(scaled.middleRows(begin, count), kernel->support_radius());
-          for (int q = 0; q < count; ++q) {
-            const int j = begin + q;
-            for (SparseMatrix::InnerIterator it(near, q); it; ++it) {
-              const int r = owner[it.row()];
-              if (r != owner[j] && (halo[r].empty() || halo[r].back() != j)) halo[r].push_back(j);
-            }
-          }
-        }
-      }
-      point_ids_.clear();
-      point_counts_.assign(group.size, 0);
-      point_offsets_.assign(group.size, 0);
-      own_counts_.assign(group.size, 0);
-      for (int r = 0; r < group.size; ++r) {
-        point_offsets_[r] = static_cast<int>(point_ids_.size());
-        point_ids_.insert(point_ids_.end(), own[r].begin(), own[r].end());
-        point_ids_.insert(point_ids_.end(), halo[r].begin(), halo[r].end());
-        own_counts_[r] = static_cast<int>(own[r].size());
-        point_counts_[r] = static_cast<int>(point_ids_.size()) - point_offsets_[r];
-      }
-      halo_points_ = static_cast<long long>(point_ids_.size()) - n;
-      id_.n = n;
+      id_.n = sizes[0];
     }
     MPI_Bcast(sizes, 2, MPI_INT, 0, group.comm);
     n_ = sizes[0];
     dims_ = sizes[1];
-    int local_points = 0;
-    MPI_Scatter(point_counts_.data(), 1, MPI_INT, &local_points, 1, MPI_INT, 0, group.comm);
-    MPI_Scatter(own_counts_.data(), 1, MPI_INT, &own_, 1, MPI_INT, 0, group.comm);
-    ids_.resize(local_points);
-    MPI_Scatterv(point_ids_.data(), point_counts_.data(), point_offsets_.data(), MPI_INT,
-                 ids_.data(), local_points, MPI_INT, 0, group.comm);
-    local_points_ = ScatterPointValues(
-        [points](int id, double* out) {
-          for (Eigen::Index c = 0; c < points->cols(); ++c) out[c] = (*points)(id, c);
-        },
-        dims_);
     ReceiveKernel(kernel, true);
+    internal::RankPoints own = ScatterRowBlocks(points);
+    internal::CutSpace(group.comm, kernel_, dims_, &own);
+    const internal::RankPoints halo = internal::FindHalo(group.comm, kernel_, dims_, own);
+    own_ = own.size();
+    ids_ = std::move(own.ids);
+    ids_.insert(ids_.end(), halo.ids.begin(), halo.ids.end());
+    local_points_ = std::move(own.coordinates);
+    local_points_.insert(local_points_.end(), halo.coordinates.begin(), halo.coordinates.end());
+    GatherPointIds();
     FindNeighbours();
     base_.assign(columns_.size(), 0.0);
     ComputeBase();
@@ -458,6 +385,54 @@ class Instance {
     alpha_.clear();
     inverse_diagonal_.clear();
     AnalyseEntries();
+  }
+
+  // Rank 0 sends rank r the rows [RowBegin(n, r), RowBegin(n, r + 1)) of the points.
+  internal::RankPoints ScatterRowBlocks(const Eigen::MatrixXd* points) {
+    Group& group = TheGroup();
+    std::vector<int> counts(group.size), offsets(group.size);
+    std::vector<double> send;
+    if (group.rank == 0) {
+      send.resize(static_cast<size_t>(n_) * dims_);
+      for (int i = 0; i < n_; ++i)
+        for (int c = 0; c < dims_; ++c) send[static_cast<size_t>(i) * dims_ + c] = (*points)(i, c);
+      for (int r = 0; r < group.size; ++r) {
+        offsets[r] = RowBegin(n_, r) * dims_;
+        counts[r] = (RowBegin(n_, r + 1) - RowBegin(n_, r)) * dims_;
+      }
+    }
+    internal::RankPoints block;
+    const int begin = RowBegin(n_, group.rank);
+    block.ids.resize(RowBegin(n_, group.rank + 1) - begin);
+    std::iota(block.ids.begin(), block.ids.end(), begin);
+    block.coordinates.resize(block.ids.size() * static_cast<size_t>(dims_));
+    MPI_Scatterv(send.data(), counts.data(), offsets.data(), MPI_DOUBLE, block.coordinates.data(),
+                 static_cast<int>(block.coordinates.size()), MPI_DOUBLE, 0, group.comm);
+    return block;
+  }
+
+  // Rank 0 learns which points each rank holds (point_ids_ and its runs) from the ranks.
+  void GatherPointIds() {
+    Group& group = TheGroup();
+    const int counts[2] = {static_cast<int>(ids_.size()), own_};
+    std::vector<int> all(2 * static_cast<size_t>(group.size));
+    MPI_Gather(counts, 2, MPI_INT, all.data(), 2, MPI_INT, 0, group.comm);
+    point_counts_.assign(group.size, 0);
+    own_counts_.assign(group.size, 0);
+    if (group.rank == 0) {
+      for (int r = 0; r < group.size; ++r) {
+        point_counts_[r] = all[2 * r];
+        own_counts_[r] = all[2 * r + 1];
+      }
+    }
+    point_offsets_ = Displacements(point_counts_);
+    point_ids_.assign(group.rank == 0 ? static_cast<size_t>(point_offsets_[group.size - 1]) +
+                                            point_counts_[group.size - 1]
+                                      : 0,
+                      0);
+    MPI_Gatherv(ids_.data(), static_cast<int>(ids_.size()), MPI_INT, point_ids_.data(),
+                point_counts_.data(), point_offsets_.data(), MPI_INT, 0, group.comm);
+    if (group.rank == 0) halo_points_ = static_cast<long long>(point_ids_.size()) - n_;
   }
 
   // The directory of the samples in [RowBegin(n, rank), RowBegin(n, rank + 1)): which rank holds
@@ -548,9 +523,8 @@ class Instance {
       receive_offsets[r] = receive_offsets_[r] * width;
     }
     std::vector<double> received(receive_slots_.size() * width);
-    MPI_Alltoallv(send.data(), send_counts.data(), send_offsets.data(), MPI_DOUBLE,
-                  received.data(), receive_counts.data(), receive_offsets.data(), MPI_DOUBLE,
-                  group.comm);
+    MPI_Alltoallv(send.data(), send_counts.data(), send_offsets.data(), MPI_DOUBLE, received.data(),
+                  receive_counts.data(), receive_offsets.data(), MPI_DOUBLE, group.comm);
     for (size_t q = 0; q < receive_slots_.size(); ++q)
       std::copy_n(received.begin() + q * width, width,
                   values->begin() + static_cast<size_t>(receive_slots_[q]) * width);
@@ -622,7 +596,8 @@ class Instance {
     for (int k = 0; k < solution_rows; ++k) {
       samples[k] = static_cast<int>(rows[k]) - 1;
       for (int o = 0; o < m; ++o)
-        values[static_cast<size_t>(k) * m + o] = solution[static_cast<size_t>(o) * solution_leading + k];
+        values[static_cast<size_t>(k) * m + o] =
+            solution[static_cast<size_t>(o) * solution_leading + k];
     }
     alpha_.assign(ids_.size() * m, 0.0);
     RouteToOwners(samples, values, m, &alpha_);  // the own rows come first in alpha_
@@ -816,7 +791,8 @@ class Instance {
   }
 
   // Rank 0 broadcasts the kernel; when it changed every rank recomputes k(x_i, x_j) of its rows'
-  // entries. Returns the noise w2 (sent every time: the flip search's noise stages change it alone).
+  // entries. Returns the noise w2 (sent every time: the flip search's noise stages change it
+  // alone).
   double ShareKernel(const Kernel* kernel, bool changed) {
     if (ReceiveKernel(kernel, changed)) ComputeBase();
     return kernel_.noise_variance();
@@ -972,6 +948,13 @@ class Instance {
   }
 
   long long halo_points() const { return halo_points_; }
+  std::vector<int> row_ranks() const {
+    std::vector<int> owner(point_ids_.empty() ? 0 : n_, -1);
+    for (size_t r = 0; r < own_counts_.size(); ++r)
+      for (int a = 0; a < own_counts_[r]; ++a)
+        owner[point_ids_[point_offsets_[r] + a]] = static_cast<int>(r);
+    return owner;
+  }
 
   // One solve with distributed right-hand sides (ICNTL(20) = 10): this rank's `local` rows
   // (rhs_rows, 1-based) of `nrhs` columns in rhs, column-major with leading dimension
@@ -1163,7 +1146,7 @@ class Instance {
   int dims_ = 0;
   // rank 0: each rank's points (own rows first) and how many of them are its rows
   std::vector<int> point_ids_, point_counts_, point_offsets_, own_counts_;
-  long long halo_points_ = 0;                                  // rank 0
+  long long halo_points_ = 0;  // rank 0
   int probe_n_ = 0, probe_colours_ = 0, probe_block_ = 1;
   std::vector<int> probe_code_;  // this rank's rows: 2 colour + (sign < 0)
   bool probe_on_rows_ = false;   // the estimates go to their rows' owners, not to rank 0
@@ -1201,12 +1184,10 @@ std::string UsedOrdering(const DMUMPS_STRUC_C& id) {
 
 // What k(x_i, x_j) depends on (not the noise): the ranks recompute their entries when it changes.
 std::vector<double> BaseKernelDescription(const Kernel& kernel) {
-  std::vector<double> description = {static_cast<double>(kernel.type()),
-                                     static_cast<double>(kernel.smoothness()),
-                                     kernel.signal_variance(), kernel.length_scale2(),
-                                     kernel.support_radius()};
-  description.insert(description.end(), kernel.input_scales().begin(),
-                     kernel.input_scales().end());
+  std::vector<double> description = {
+      static_cast<double>(kernel.type()), static_cast<double>(kernel.smoothness()),
+      kernel.signal_variance(), kernel.length_scale2(), kernel.support_radius()};
+  description.insert(description.end(), kernel.input_scales().begin(), kernel.input_scales().end());
   return description;
 }
 
@@ -1225,7 +1206,7 @@ struct MumpsCholesky::Impl {
   bool factorized = false;
   double log_determinant = 0.0;
   int workspace_percent = kWorkspacePercent;
-  bool kernel_rows = false;       // analysed by AnalyzeKernel: K is assembled on the ranks
+  bool kernel_rows = false;  // analysed by AnalyzeKernel: K is assembled on the ranks
   // What the ranks' rows hold (Factorization::ShareOutputs and the rest): Y since the analysis,
   // alpha and diag(K^-1) of the current factorisation.
   bool outputs_shared = false, solved_shared = false, diagonal_shared = false;
@@ -1422,8 +1403,7 @@ bool MumpsCholesky::FactorizeKernel(const Kernel& kernel, Modulation modulation,
 }
 
 bool MumpsCholesky::ConditionOnNeighbours(const Kernel& kernel, const NeighbourQuery& query,
-                                          NeighbourConditionals* result,
-                                          std::string* error) const {
+                                          NeighbourConditionals* result, std::string* error) const {
   Impl& impl = *impl_;
   const Eigen::Index n = impl.n;
   if (!impl.kernel_rows) {
@@ -1432,7 +1412,8 @@ bool MumpsCholesky::ConditionOnNeighbours(const Kernel& kernel, const NeighbourQ
   }
   if (static_cast<Eigen::Index>(query.block.size()) != n ||
       static_cast<Eigen::Index>(query.target.size()) != n || query.weights.rows() != n) {
-    if (error) *error = "MumpsCholesky: a NeighbourQuery needs one block, target and weight per sample";
+    if (error)
+      *error = "MumpsCholesky: a NeighbourQuery needs one block, target and weight per sample";
     return false;
   }
   const std::vector<double> description = BaseKernelDescription(kernel);
@@ -1481,7 +1462,8 @@ bool MumpsCholesky::ShareInverseDiagonal(const Eigen::VectorXd& diagonal, std::s
   Impl& impl = *impl_;
   if (!impl.factorized || !impl.kernel_rows)
     return Refuse("ShareInverseDiagonal needs a successful FactorizeKernel", error);
-  if (diagonal.size() != impl.n) return Refuse("ShareInverseDiagonal needs one value per sample", error);
+  if (diagonal.size() != impl.n)
+    return Refuse("ShareInverseDiagonal needs one value per sample", error);
   impl.Announce(kShareDiagonal);
   impl.mumps->ShareInverseDiagonal(&diagonal);
   impl.diagonal_shared = true;
@@ -1529,6 +1511,10 @@ bool MumpsCholesky::ScoreBlockMoves(const BlockMoveQuery& query, BlockMoves* res
 }
 
 long long MumpsCholesky::halo_points() const { return impl_->mumps->halo_points(); }
+
+std::vector<int> MumpsCholesky::row_ranks() const {
+  return impl_->kernel_rows ? impl_->mumps->row_ranks() : std::vector<int>();
+}
 
 Eigen::MatrixXd MumpsCholesky::Solve(const Eigen::MatrixXd& rhs) const {
   const Impl& impl = *impl_;

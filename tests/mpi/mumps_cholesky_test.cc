@@ -8,7 +8,9 @@
 #include <cmath>
 #include <limits>
 #include <random>
+#include <set>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "levgp/kernels/kernel.h"
@@ -186,8 +188,8 @@ TEST(MumpsLikelihoodTest, StochasticGradientIsUnbiasedWithTheStandardErrorItRepo
     variance += evaluation.leverage_gradient_stderr.array().square().matrix() / evaluations;
   }
   EXPECT_STREQ(stochastic.solver_name(), "mumps");
-  const Eigen::ArrayXd z = (mean - reference.leverage_gradient).array() /
-                           (variance.array() / evaluations).sqrt();
+  const Eigen::ArrayXd z =
+      (mean - reference.leverage_gradient).array() / (variance.array() / evaluations).sqrt();
   const double mean_square = z.square().mean();
   EXPECT_GT(mean_square, 0.7) << "the reported standard error is too large";
   EXPECT_LT(mean_square, 1.4) << "biased, or the reported standard error is too small";
@@ -253,6 +255,77 @@ TEST(MumpsCholeskyTest, AssemblyOnTheRanksEqualsSendingK) {
                          gathered.innerIndexPtr()));
   const SparseMatrix inverse = sent.SparseInverseSubset();
   EXPECT_LT(SparseMatrix(gathered - inverse).norm(), 1e-10 * inverse.norm());
+}
+
+// The partition the ranks compute between them: each rank holds about n / ranks rows, on random
+// points with ARD scales, on a grid whose lines share coordinates (ties go by sample id) and in
+// 3-D; every halo is exactly the points of other blocks that K couples to the block (from
+// KernelMatrix's pattern); and fewer samples than ranks (ranks with no rows) still factorise as
+// CHOLMOD does.
+TEST(MumpsCholeskyTest, RanksCutSpaceIntoBalancedBlocksWithExactHalos) {
+  Eigen::MatrixXd grid(60 * 50, 2);
+  for (int a = 0; a < 60; ++a)
+    for (int b = 0; b < 50; ++b) grid.row(50 * a + b) << a / 60.0, b / 50.0;
+  struct Case {
+    Eigen::MatrixXd points;
+    double radius;
+    std::vector<double> scales;
+  };
+  const std::vector<Case> cases = {{RandomPoints(4000, 2, 41), 0.06, {1.0, 1.3}},
+                                   {grid, 0.07, {}},
+                                   {RandomPoints(3000, 3, 43), 0.12, {}}};
+  std::string error;
+  for (const Case& c : cases) {
+    const int n = static_cast<int>(c.points.rows());
+    Kernel kernel = Kernel::Wendland(1.0, c.radius, 0.01, 2);
+    if (!c.scales.empty()) kernel.set_input_scales(c.scales);
+    MumpsCholesky mumps;
+    ASSERT_TRUE(mumps.AnalyzeKernel(kernel, c.points, &error)) << error;
+    const std::vector<int> owner = mumps.row_ranks();
+    ASSERT_EQ(static_cast<int>(owner.size()), n);
+    std::vector<int> rows(g_ranks, 0);
+    for (int r : owner) {
+      ASSERT_GE(r, 0);
+      ASSERT_LT(r, g_ranks);
+      ++rows[r];
+    }
+    for (int r = 0; r < g_ranks; ++r) {
+      EXPECT_NEAR(rows[r], static_cast<double>(n) / g_ranks, 0.02 * n / g_ranks + 1.0)
+          << "rank " << r << " of " << g_ranks;
+    }
+    KernelMatrix matrix(c.points, KernelMatrix::Storage::kSparse);
+    matrix.SetKernel(kernel);
+    const SparseMatrix& pattern = matrix.sparse_base();
+    std::set<std::pair<int, int>> halo;  // (rank, sample)
+    for (int j = 0; j < n; ++j) {
+      for (SparseMatrix::InnerIterator it(pattern, j); it; ++it) {
+        const int i = static_cast<int>(it.row());
+        if (owner[i] == owner[j]) continue;
+        halo.emplace(owner[i], j);
+        halo.emplace(owner[j], i);
+      }
+    }
+    EXPECT_EQ(mumps.halo_points(), static_cast<long long>(halo.size()));
+    if (g_ranks > 1) {
+      EXPECT_GT(mumps.halo_points(), 0);
+    }
+    // Coherent blocks: the halos are the blocks' rims, not a share of the whole.
+    EXPECT_LT(mumps.halo_points(), g_ranks * n / 5);
+  }
+  for (int n : {1, 2}) {
+    const Eigen::MatrixXd points = RandomPoints(n, 2, 47);
+    const Kernel kernel = Kernel::Wendland(1.0, 0.5, 0.1, 2);
+    MumpsCholesky mumps;
+    CholmodCholesky cholmod;
+    ASSERT_TRUE(mumps.AnalyzeKernel(kernel, points, &error)) << error;
+    const Eigen::VectorXd leverage = Eigen::VectorXd::Ones(n);
+    ASSERT_TRUE(mumps.FactorizeKernel(kernel, Modulation::kSmooth, leverage, 0.0, &error)) << error;
+    const SparseMatrix lower = KernelLower(points, kernel);
+    ASSERT_TRUE(cholmod.AnalyzePattern(lower, &error)) << error;
+    ASSERT_TRUE(cholmod.Factorize(lower, &error)) << error;
+    EXPECT_NEAR(mumps.LogDeterminant(), cholmod.LogDeterminant(),
+                1e-12 * (1.0 + std::abs(cholmod.LogDeterminant())));
+  }
 }
 
 // The local predictive computed by each rank on its own rows equals the one computed in one process
@@ -393,8 +466,8 @@ TEST(MumpsLikelihoodTest, FlipRoundOnTheRanksEqualsOneProcess) {
       ASSERT_EQ(moved.samples, reference.samples);
       EXPECT_LT(RelativeDifference(moved.gains, reference.gains), 1e-9);
     } else {
-      const Eigen::VectorXd flip = BinaryLeverageSearch::FlipGains(on_ranks, leverage, lambda,
-                                                                   moved.samples);
+      const Eigen::VectorXd flip =
+          BinaryLeverageSearch::FlipGains(on_ranks, leverage, lambda, moved.samples);
       EXPECT_LT(RelativeDifference(moved.gains, flip), 1e-12);
     }
     // Only the samples below the bound come back.
@@ -481,8 +554,8 @@ TEST(MumpsCholeskyTest, DistributedProbingEqualsProbingOnOneProcess) {
   ProbingOptions narrow;
   narrow.block = 2;
   int calls = 0;
-  EXPECT_EQ(ProbedInverseDiagonal(mumps, colouring, narrow, [&calls] { return ++calls > 3; }).size(),
-            0);
+  EXPECT_EQ(
+      ProbedInverseDiagonal(mumps, colouring, narrow, [&calls] { return ++calls > 3; }).size(), 0);
   EXPECT_LT(RelativeDifference(ProbedInverseDiagonal(mumps, colouring, narrow),
                                ProbedInverseDiagonal(cholmod, colouring, narrow)),
             1e-12);
@@ -519,8 +592,8 @@ TEST(MumpsLikelihoodTest, SmallProblemsFallBackToCholmod) {
   LikelihoodOptions options;
   options.solver = SolverType::kMumps;
   ASSERT_GT(options.mumps_min_samples, 300);
-  MarginalLikelihood small(x, Field(x, 20), Kernel::Wendland(1.0, 0.15, 0.05),
-                           Modulation::kSmooth, options);
+  MarginalLikelihood small(x, Field(x, 20), Kernel::Wendland(1.0, 0.15, 0.05), Modulation::kSmooth,
+                           options);
   LikelihoodEvaluation evaluation;
   std::string error;
   EXPECT_TRUE(small.Evaluate(Eigen::VectorXd::Ones(300), false, false, &evaluation, &error))
@@ -542,7 +615,8 @@ TEST(MumpsLikelihoodTest, AutoNeverPicksMumps) {
 
 // A global kernel on MUMPS is the full-scale model with its sparse part on the ranks: the same
 // log marginal likelihood, exact leverage gradient and diagonal of K^-1 as the full-scale model on
-// CHOLMOD; above probed_diagonal_above the diagonal is probed on the sparse part (close, not equal).
+// CHOLMOD; above probed_diagonal_above the diagonal is probed on the sparse part (close, not
+// equal).
 TEST(MumpsLikelihoodTest, FullScaleModelOnMumpsEqualsItOnCholmod) {
   const Eigen::MatrixXd x = RandomPoints(1200, 2, 12);
   const Eigen::MatrixXd y = Field(x, 13);

@@ -1,6 +1,6 @@
 // The MPI process group that the MUMPS solver (mumps_cholesky.h) runs on. This header shows no MPI
-// type: src/linalg/mpi_session.cc is the only file besides mumps_cholesky.cc that includes mpi.h,
-// and in a build without MUMPS it is a one-process stub.
+// type: src/linalg/mpi_session.cc, mumps_cholesky.cc and spatial_cut.cc are the only files that
+// include mpi.h, and in a build without MUMPS it is a one-process stub.
 //
 // The model is "rank 0 drives, the other ranks follow": rank 0 runs the program (reads the data,
 // builds K, runs the optimisers, writes every output); ranks > 0 run ServeWorkers(), which takes

@@ -15,6 +15,7 @@
 #define LEVGP_LINALG_MUMPS_CHOLESKY_H_
 
 #include <memory>
+#include <vector>
 
 #include "levgp/export.h"
 #include "levgp/linalg/factorization.h"
@@ -33,8 +34,8 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
     /// nested dissection instead (stats().ordering: "scotch"); at 10^6 samples it took 85.5 s
     /// against METIS's 104 s, for 517 against 503 Gflop per factorisation (docs/scale_out.md).
     kMetis,
-    kAuto,   ///< MUMPS's own choice (ICNTL(7) = 7).
-    kAmd,    ///< Approximate minimum degree (ICNTL(7) = 0).
+    kAuto,  ///< MUMPS's own choice (ICNTL(7) = 7).
+    kAmd,   ///< Approximate minimum degree (ICNTL(7) = 0).
     /// Parallel analysis (ICNTL(28) = 2): PT-Scotch's nested dissection on every rank's part of
     /// the graph (ICNTL(29) = 1), so that no rank gathers all of K's pattern. Needs the PT-Scotch
     /// build of MUMPS (Debian: libmumps-ptscotch-dev, found by levgp's CMake); without it MUMPS
@@ -66,12 +67,13 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
   Eigen::VectorXd ProbeDiagonal(const std::vector<int>& colour, int colours,
                                 const Eigen::VectorXd& sign, int block,
                                 const std::function<bool()>& should_stop) const override;
-  /// K assembled on the ranks: the samples are cut into spatially coherent blocks (consecutive
-  /// runs of SpatialOrder, neighbor_search.h); each rank receives its rows' points and their halo
-  /// (the points of other blocks within the support), finds its rows' neighbours itself and
-  /// computes its entries. No process holds K's pattern or values: rank 0 keeps which points each
-  /// rank holds, and per factorisation sends the kernel (when it changed) and the leverages.
-  /// SparseInverseSubset gathers the pattern onto rank 0 for its own call.
+  /// K assembled on the ranks: rank 0 sends each rank a block of consecutive samples; the ranks
+  /// cut space into spatially coherent blocks between them (recursive coordinate bisection) and
+  /// find each block's halo (the points of other blocks within the support) from the blocks'
+  /// bounding boxes; each rank finds its rows' neighbours itself and computes its entries. No
+  /// process holds K's pattern or values: rank 0 keeps which points each rank holds, and per
+  /// factorisation sends the kernel (when it changed) and the leverages. SparseInverseSubset
+  /// gathers the pattern onto rank 0 for its own call.
   bool AnalyzeKernel(const Kernel& kernel, const Eigen::MatrixXd& points,
                      std::string* error) override;
   bool FactorizeKernel(const Kernel& kernel, Modulation modulation, const Eigen::VectorXd& leverage,
@@ -96,6 +98,9 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
                        std::string* error) const override;
   /// Points the ranks hold beyond their own rows (the halos, summed) after AnalyzeKernel.
   long long halo_points() const;
+  /// After AnalyzeKernel, on rank 0: the rank that holds each sample as one of its rows (for
+  /// tests and benchmarks of the partition; n ints).
+  std::vector<int> row_ranks() const;
   const FactorizationStats& stats() const override;
   /// Ranks MUMPS runs on (the MpiSession's size).
   int ranks() const;

@@ -1,0 +1,39 @@
+// The MUMPS path's partition of the samples, computed on the ranks: no rank needs all the points
+// to find its block or its halo (issue 14). Collective calls over an MPI communicator; only
+// mumps_cholesky.cc uses them.
+#ifndef LEVGP_SRC_LINALG_SPATIAL_CUT_H_
+#define LEVGP_SRC_LINALG_SPATIAL_CUT_H_
+
+#include <mpi.h>
+
+#include <vector>
+
+#include "levgp/kernels/kernel.h"
+
+namespace levgp {
+namespace internal {
+
+/// Points held by one rank: their sample ids and their coordinates (row-major, dims per point).
+struct RankPoints {
+  std::vector<int> ids;
+  std::vector<double> coordinates;
+  int size() const { return static_cast<int>(ids.size()); }
+};
+
+/// Collective: moves the points between the ranks of `comm` until each holds one spatially
+/// coherent block, by recursive coordinate bisection in the kernel's scaled coordinates (the
+/// group's widest axis, split at the weighted quantile of 256 sampled keys per rank, ties broken
+/// by sample id) so that every rank ends with about n / ranks points whatever it started with.
+/// Each rank's points come back in increasing id order.
+void CutSpace(MPI_Comm comm, const Kernel& kernel, int dims, RankPoints* points);
+
+/// Collective: the halo of this rank's block `own`: every point of another rank closer than the
+/// kernel's support radius to one of `own` in scaled coordinates (NeighborPattern's test, so the
+/// rows' neighbour lists are K's), in increasing id order. Candidates are the points inside the
+/// other ranks' bounding boxes widened by the radius; the receiver keeps those within reach.
+RankPoints FindHalo(MPI_Comm comm, const Kernel& kernel, int dims, const RankPoints& own);
+
+}  // namespace internal
+}  // namespace levgp
+
+#endif  // LEVGP_SRC_LINALG_SPATIAL_CUT_H_
