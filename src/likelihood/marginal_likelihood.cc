@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <exception>
@@ -10,8 +11,6 @@
 #include <new>
 #include <random>
 #include <sstream>
-
-#include <Eigen/Cholesky>
 
 #include "kernels/blas.h"
 #include "kernels/neighbour_conditional.h"
@@ -22,6 +21,7 @@
 #include "levgp/linalg/low_rank_update.h"
 #include "levgp/linalg/mpi_session.h"
 #include "levgp/linalg/mumps_cholesky.h"
+#include "linalg/probe_signs.h"
 
 namespace levgp {
 namespace {
@@ -72,19 +72,12 @@ bool FactorizeDenseWithJitter(DenseCholesky* cholesky, Eigen::MatrixXd* K, doubl
 
 // Draws the n x p Rademacher probes of one evaluation; serial, so results do not depend on threads.
 Eigen::MatrixXd RademacherProbes(int n, int probes, std::uint64_t seed, int evaluation) {
-  std::mt19937_64 engine(seed * 0x9E3779B97F4A7C15ULL + static_cast<std::uint64_t>(evaluation));
   Eigen::MatrixXd z(n, probes);
-  std::uint64_t bits = 0;
-  int left = 0;
   for (int p = 0; p < probes; ++p) {
-    for (int i = 0; i < n; ++i) {
-      if (left == 0) {
-        bits = engine();
-        left = 64;
-      }
-      z(i, p) = (bits & 1ULL) ? 1.0 : -1.0;
-      bits >>= 1;
-      --left;
+    for (int w = 0; 64 * w < n; ++w) {
+      const std::uint64_t bits = internal::ProbeSignWord(seed, evaluation, p, w);
+      for (int i = 64 * w; i < std::min(n, 64 * w + 64); ++i)
+        z(i, p) = (bits >> (i & 63)) & 1ULL ? 1.0 : -1.0;
     }
   }
   return z;
@@ -124,8 +117,9 @@ bool LikelihoodOptions::IsValid(std::string* error) const {
   if (!(probe_distance > 0.0 && std::isfinite(probe_distance)))
     return fail("probe_distance must be a positive number of support radii");
   if (solver == SolverType::kMumps && !HasMumps())
-    return fail("solver mumps needs levgp built with MPI and MUMPS (CMake LEVGP_WITH_MPI=ON; Debian: "
-                "apt-get install libmumps-dev libopenmpi-dev openmpi-bin)");
+    return fail(
+        "solver mumps needs levgp built with MPI and MUMPS (CMake LEVGP_WITH_MPI=ON; Debian: "
+        "apt-get install libmumps-dev libopenmpi-dev openmpi-bin)");
   std::string full_scale_error;
   if (!full_scale.IsValid(&full_scale_error)) return fail(full_scale_error);
   return true;
@@ -255,7 +249,7 @@ KernelMatrix::Storage ChooseStorage(const Eigen::MatrixXd& inputs, const Kernel&
   });
   const double density = static_cast<double>(inside) / std::max<long long>(total, 1);
   return density > options.max_sparse_density ? KernelMatrix::Storage::kDense
-                                               : KernelMatrix::Storage::kSparse;
+                                              : KernelMatrix::Storage::kSparse;
 }
 
 MarginalLikelihood::MarginalLikelihood(const Eigen::MatrixXd& inputs,
@@ -264,12 +258,10 @@ MarginalLikelihood::MarginalLikelihood(const Eigen::MatrixXd& inputs,
     : outputs_(outputs),
       modulation_(modulation),
       options_(options),
-      matrix_(inputs, ChooseStorage(inputs, kernel, options), options.threads,
-              options.full_scale) {
+      matrix_(inputs, ChooseStorage(inputs, kernel, options), options.threads, options.full_scale) {
   // MUMPS only when asked for by name (kAuto never picks it), on the sparse path or as the sparse
   // part of the full-scale model.
-  const bool mumps =
-      options.solver == SolverType::kMumps && (is_sparse() || is_full_scale());
+  const bool mumps = options.solver == SolverType::kMumps && (is_sparse() || is_full_scale());
   const bool small = inputs.rows() < options.mumps_min_samples;
   if (mumps && !small) {
     std::unique_ptr<Factorization> sparse;
@@ -389,9 +381,8 @@ bool MarginalLikelihood::ConditionOnNeighbours(const NeighbourQuery& query,
       double prior = 0.0, explained = 0.0;
       internal::ConditionRow(
           kernel(), d, noise, query.leave_out, query.max_given, k, full.innerIndexPtr() + begin,
-          full.valuePtr() + begin, count,
-          [&](int j) { return query.block[j] == query.target[k]; }, [](int j) { return j; },
-          [&](int j, int o) { return query.weights(j, o); }, m,
+          full.valuePtr() + begin, count, [&](int j) { return query.block[j] == query.target[k]; },
+          [](int j) { return j; }, [&](int j, int o) { return query.weights(j, o); }, m,
           [&points](int j) { return points.row(j).data(); }, mean.data(), &prior,
           want_explained ? &explained : nullptr, &scratch);
       for (int o = 0; o < m; ++o) result->mean(k, o) = mean[o];
@@ -431,8 +422,9 @@ bool MarginalLikelihood::ScoreBlockMoves(const BlockMoveQuery& query, BlockMoves
     if (ProbesInverseDiagonal()) {
       ProbingOptions probing;
       probing.seed = options_.seed;
-      if (!ProbedInverseDiagonalOnRows(factorization_.get(), ProbeColouring(), probing,
-                                       [this] { return StopRequested(); }, error))
+      if (!ProbedInverseDiagonalOnRows(
+              factorization_.get(), ProbeColouring(), probing, [this] { return StopRequested(); },
+              error))
         return false;
     } else if (!factorization_->ShareInverseDiagonal(factorization_->InverseDiagonal(), error)) {
       return false;
@@ -494,8 +486,9 @@ bool MarginalLikelihood::SetKernel(const Kernel& kernel, std::string* error) {
   if (is_sparse() && !kernel.IsCompact())
     return fail("the sparse path needs a compact (Wendland) kernel");
   if (is_full_scale() && kernel.IsCompact())
-    return fail("the full-scale approximation needs a non-compact kernel (se); a Wendland kernel "
-                "is sparse already (solver cholmod)");
+    return fail(
+        "the full-scale approximation needs a non-compact kernel (se); a Wendland kernel "
+        "is sparse already (solver cholmod)");
   factorized_leverage_.resize(0);
   try {
     bool pattern_changed = false;
@@ -522,8 +515,7 @@ bool MarginalLikelihood::FactorizeAt(const Eigen::VectorXd& leverage, double* ji
     // K is assembled on the MPI ranks from the points: this process sends leverages, not K.
     if (!analyzed_) {
       outputs_on_ranks_ = false;
-      if (!factorization_->AnalyzeKernel(kernel(), matrix_.inputs(), error))
-        return false;
+      if (!factorization_->AnalyzeKernel(kernel(), matrix_.inputs(), error)) return false;
       analyzed_ = true;
     }
     // FactorizeWithJitter's scale: the mean of K's diagonal, summed in its order.
@@ -647,9 +639,10 @@ bool MarginalLikelihood::EvaluateUnguarded(const Eigen::VectorXd& leverage,
   if (is_full_scale()) {
     if (want_hyper_gradient) {
       if (error) {
-        *error = "hyperparameter gradients of the full-scale model are not available: its "
-                 "hyperparameters are fitted by the exact GP on a subsample "
-                 "(hyperparameter_subsample)";
+        *error =
+            "hyperparameter gradients of the full-scale model are not available: its "
+            "hyperparameters are fitted by the exact GP on a subsample "
+            "(hyperparameter_subsample)";
       }
       return false;
     }
@@ -659,7 +652,8 @@ bool MarginalLikelihood::EvaluateUnguarded(const Eigen::VectorXd& leverage,
     return !cancelled();
   }
   if (options_.gradient == GradientMethod::kStochastic) {
-    StochasticGradients(leverage, want_leverage_gradient, want_hyper_gradient, result);
+    if (!StochasticGradients(leverage, want_leverage_gradient, want_hyper_gradient, result, error))
+      return false;
   } else {
     ExactGradients(leverage, want_leverage_gradient, want_hyper_gradient, result);
   }
@@ -669,18 +663,19 @@ bool MarginalLikelihood::EvaluateUnguarded(const Eigen::VectorXd& leverage,
 namespace {
 
 // Calls visit(part, i, j, k, b, dM_i, dM_j, mod, base_gradient) for every stored entry (i >= j) of
-// the lower triangle of K: k is the storage index on the sparse path, b = B_ij, dM_i = dM(g_i, g_j)/dg_i,
-// mod = M(g_i, g_j), base_gradient = dB_ij/dlog(theta) (hyperparameters without the noise; only
-// filled when asked, since it costs a kernel evaluation per entry and storing it would cost one
-// more copy of K per hyperparameter).
+// the lower triangle of K: k is the storage index on the sparse path, b = B_ij, dM_i = dM(g_i,
+// g_j)/dg_i, mod = M(g_i, g_j), base_gradient = dB_ij/dlog(theta) (hyperparameters without the
+// noise; only filled when asked, since it costs a kernel evaluation per entry and storing it would
+// cost one more copy of K per hyperparameter).
 //
 // Determinism: the columns are cut into `parts` contiguous ranges of about equal work, and each
 // range is visited in order by one thread; visitors accumulate into per-part storage, which the
 // caller adds up in part order. The cut depends on n and the pattern only, never on the number of
 // threads, so results are bit-identical for any thread count (threads beyond `parts` idle).
 template <typename Visitor>
-void ForEachEntry(const KernelMatrix& matrix, Modulation modulation, const Eigen::VectorXd& leverage,
-                  bool want_base_gradient, int threads, int parts, const Visitor& visit) {
+void ForEachEntry(const KernelMatrix& matrix, Modulation modulation,
+                  const Eigen::VectorXd& leverage, bool want_base_gradient, int threads, int parts,
+                  const Visitor& visit) {
   const int n = matrix.rows();
   const int d = static_cast<int>(matrix.inputs().cols());
   const Kernel& kernel = matrix.kernel();
@@ -768,8 +763,25 @@ void MarginalLikelihood::ExactGradients(const Eigen::VectorXd& leverage, bool wa
   if (want_hyper) result->log_hyper_gradient = hyper_parts.rowwise().sum();
 }
 
-void MarginalLikelihood::StochasticGradients(const Eigen::VectorXd& leverage, bool want_leverage,
-                                             bool want_hyper, LikelihoodEvaluation* result) const {
+bool MarginalLikelihood::StochasticGradients(const Eigen::VectorXd& leverage, bool want_leverage,
+                                             bool want_hyper, LikelihoodEvaluation* result,
+                                             std::string* error) const {
+  if (alpha_on_ranks_) {
+    // K and alpha live on the MUMPS ranks: so do the probes and the passes over K's entries.
+    StochasticGradientQuery query;
+    query.probes = options_.probes;
+    query.seed = options_.seed;
+    query.evaluation = evaluations_;
+    query.leverage = want_leverage;
+    query.hyper = want_hyper;
+    StochasticGradient gradient;
+    if (!factorization_->StochasticGradientOnRows(query, &gradient, error)) return false;
+    result->leverage_gradient = std::move(gradient.leverage);
+    result->leverage_gradient_stderr = std::move(gradient.leverage_stderr);
+    result->log_hyper_gradient = std::move(gradient.log_hyper);
+    result->log_hyper_gradient_stderr = std::move(gradient.log_hyper_stderr);
+    return true;
+  }
   const Eigen::MatrixXd& alpha = this->alpha();
   // Hutchinson: tr(K^-1 dK) = E[u^T dK z], u = K^-1 z, z Rademacher; all probes are solved in one
   // block. Probe p gives, for entry (i, j), the symmetric weight (u_i z_j + u_j z_i)/2 in place of
@@ -786,7 +798,7 @@ void MarginalLikelihood::StochasticGradients(const Eigen::VectorXd& leverage, bo
   const Eigen::MatrixXd u = factorization_->Solve(z_columns).transpose();  // probes x n
   const Eigen::MatrixXd z = z_columns.transpose();
   const int parts = kStochasticGradientParts;
-  std::vector<Eigen::MatrixXd> trace_parts(parts);  // per part: probes x n (leverage)
+  std::vector<Eigen::MatrixXd> trace_parts(parts);        // per part: probes x n (leverage)
   std::vector<Eigen::MatrixXd> hyper_trace_parts(parts);  // per part: probes x num_hyper
   for (int t = 0; t < parts; ++t) {
     trace_parts[t] = Eigen::MatrixXd::Zero(probes, want_leverage ? n : 0);
@@ -795,33 +807,32 @@ void MarginalLikelihood::StochasticGradients(const Eigen::VectorXd& leverage, bo
   Eigen::MatrixXd leverage_data = Eigen::MatrixXd::Zero(want_leverage ? n : 0, parts);
   Eigen::MatrixXd hyper_data = Eigen::MatrixXd::Zero(num_hyper, parts);
   const double noise = kernel().noise_variance();
-  ForEachEntry(
-      matrix_, modulation_, leverage, want_hyper, threads, parts,
-      [&](int t, int i, int j, int, double b, double dmi, double dmj, double mod,
-          const double* base_gradient) {
-        const double w = 0.5 * alpha.row(i).dot(alpha.row(j));
-        // q_p = (u_i z_j + u_j z_i)/2 for every probe.
-        const Eigen::VectorXd q = 0.5 * (u.col(i).cwiseProduct(z.col(j)) +
-                                         u.col(j).cwiseProduct(z.col(i)));
-        if (want_leverage && i != j) {
-          leverage_data(i, t) += 2.0 * w * dmi * b;
-          leverage_data(j, t) += 2.0 * w * dmj * b;
-          trace_parts[t].col(i) += (2.0 * dmi * b) * q;
-          trace_parts[t].col(j) += (2.0 * dmj * b) * q;
-        }
-        if (want_hyper) {
-          const double multiplicity = i == j ? 1.0 : 2.0;
-          for (int h = 0; h + 1 < num_hyper; ++h) {
-            const double dk = multiplicity * mod * base_gradient[h];
-            hyper_data(h, t) += w * dk;
-            hyper_trace_parts[t].col(h) += dk * q;
-          }
-          if (i == j) {
-            hyper_data(num_hyper - 1, t) += w * noise;
-            hyper_trace_parts[t].col(num_hyper - 1) += noise * q;
-          }
-        }
-      });
+  ForEachEntry(matrix_, modulation_, leverage, want_hyper, threads, parts,
+               [&](int t, int i, int j, int, double b, double dmi, double dmj, double mod,
+                   const double* base_gradient) {
+                 const double w = 0.5 * alpha.row(i).dot(alpha.row(j));
+                 // q_p = (u_i z_j + u_j z_i)/2 for every probe.
+                 const Eigen::VectorXd q =
+                     0.5 * (u.col(i).cwiseProduct(z.col(j)) + u.col(j).cwiseProduct(z.col(i)));
+                 if (want_leverage && i != j) {
+                   leverage_data(i, t) += 2.0 * w * dmi * b;
+                   leverage_data(j, t) += 2.0 * w * dmj * b;
+                   trace_parts[t].col(i) += (2.0 * dmi * b) * q;
+                   trace_parts[t].col(j) += (2.0 * dmj * b) * q;
+                 }
+                 if (want_hyper) {
+                   const double multiplicity = i == j ? 1.0 : 2.0;
+                   for (int h = 0; h + 1 < num_hyper; ++h) {
+                     const double dk = multiplicity * mod * base_gradient[h];
+                     hyper_data(h, t) += w * dk;
+                     hyper_trace_parts[t].col(h) += dk * q;
+                   }
+                   if (i == j) {
+                     hyper_data(num_hyper - 1, t) += w * noise;
+                     hyper_trace_parts[t].col(num_hyper - 1) += noise * q;
+                   }
+                 }
+               });
   // gradient = data - m/2 trace; per-probe samples of the trace give the standard error.
   auto finish = [&](const Eigen::MatrixXd& data, const std::vector<Eigen::MatrixXd>& parts,
                     Eigen::VectorXd* mean, Eigen::VectorXd* stderr_out) {
@@ -840,6 +851,7 @@ void MarginalLikelihood::StochasticGradients(const Eigen::VectorXd& leverage, bo
   if (want_hyper)
     finish(hyper_data, hyper_trace_parts, &result->log_hyper_gradient,
            &result->log_hyper_gradient_stderr);
+  return true;
 }
 
 void MarginalLikelihood::FullScaleLowRankGradient(const Eigen::VectorXd& leverage,
@@ -887,7 +899,7 @@ bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::Ma
   // (pU)^T alpha without forming pU (n x m).
   const Eigen::MatrixXd projected_alpha =
       U.transpose() * (p.asDiagonal() * alpha).eval();  // m x outputs
-  RowMajorMatrix Y_rows;  // the sparse rho^T Y reads rows
+  RowMajorMatrix Y_rows;                                // the sparse rho^T Y reads rows
   Eigen::MatrixXd H;
   if (variance) {
     Y_rows = factorization.InverseTimesBlock(1);
@@ -928,7 +940,8 @@ bool MarginalLikelihood::FullScalePredict(const Eigen::MatrixXd& test, Eigen::Ma
       const Eigen::MatrixXd solved = factorization.SolveSparsePart(Eigen::MatrixXd(rho));
       for (int c = 0; c < count; ++c) {
         double sum = 0.0;
-        for (SparseMatrix::InnerIterator it(rho, c); it; ++it) sum += it.value() * solved(it.row(), c);
+        for (SparseMatrix::InnerIterator it(rho, c); it; ++it)
+          sum += it.value() * solved(it.row(), c);
         sparse_term[c] = sum;
       }
     } else {
@@ -967,7 +980,8 @@ void MarginalLikelihood::LocalSparseTerm(const SparseMatrix& rho, Eigen::VectorX
   const double* stored = A.valuePtr();
   const int count = static_cast<int>(rho.cols());
   term->resize(count);
-#pragma omp parallel for schedule(dynamic, 16) num_threads(internal::ThreadCount(options_.threads, 1e9))
+#pragma omp parallel for schedule(dynamic, 16) \
+    num_threads(internal::ThreadCount(options_.threads, 1e9))
   for (int c = 0; c < count; ++c) {
     std::vector<int> rows;
     std::vector<double> values;

@@ -110,6 +110,12 @@ bool Factorization::ScoreBlockMoves(const BlockMoveQuery&, BlockMoves*, std::str
   return false;
 }
 
+bool Factorization::StochasticGradientOnRows(const StochasticGradientQuery&, StochasticGradient*,
+                                             std::string* error) const {
+  if (error) *error = kGivenK;
+  return false;
+}
+
 Eigen::VectorXd Factorization::ProbeDiagonal(const std::vector<int>& colour, int colours,
                                              const Eigen::VectorXd& sign, int block,
                                              const std::function<bool()>& should_stop) const {

@@ -33,6 +33,7 @@
 #include "levgp/kernels/sparse_matrix.h"
 #include "linalg/mpi_exchange.h"
 #include "linalg/mpi_internal.h"
+#include "linalg/probe_signs.h"
 #include "linalg/spatial_cut.h"
 
 namespace levgp {
@@ -70,6 +71,7 @@ enum Step : int {
   kGatherSolution,
   kShareDiagonal,
   kScoreMoves,
+  kStochasticGradient,
   kStop
 };
 
@@ -572,40 +574,175 @@ class Instance {
     alpha_.clear();
   }
 
-  // Factorization::SolveSharedOutputs: K alpha = Y with Y's rows as right-hand sides where they
-  // live (ICNTL(20) = 10) and the solution left distributed (ICNTL(21) = 1), then sent to the
-  // rows' owners and halos. Rank 0 receives sum Y o alpha. False (on every rank) when MUMPS failed.
-  bool SolveShared(double* data_fit) {
-    Group& group = TheGroup();
-    const int m = m_;
+  // K X = R with R's rows as right-hand sides where they live (ICNTL(20) = 10; own_rhs: this
+  // rank's own rows, row-major, `width` each) and the solution left distributed (ICNTL(21) = 1),
+  // then sent to the rows' owners and halos: *solution holds X's rows of this rank's points (own
+  // rows first, row-major). False (on every rank) when MUMPS failed.
+  bool SolveOnRows(const std::vector<double>& own_rhs, int width, std::vector<double>* solution) {
     const int leading = std::max(own_, 1);
     std::vector<MUMPS_INT> rhs_rows(leading);
-    std::vector<double> rhs(static_cast<size_t>(leading) * std::max(m, 1), 0.0);
+    std::vector<double> rhs(static_cast<size_t>(leading) * std::max(width, 1), 0.0);
     for (int a = 0; a < own_; ++a) {
       rhs_rows[a] = ids_[a] + 1;
-      for (int o = 0; o < m; ++o)
-        rhs[static_cast<size_t>(o) * leading + a] = outputs_[static_cast<size_t>(a) * m + o];
+      for (int o = 0; o < width; ++o)
+        rhs[static_cast<size_t>(o) * leading + a] = own_rhs[static_cast<size_t>(a) * width + o];
     }
     std::vector<MUMPS_INT> rows;
-    std::vector<double> solution;
-    if (!SolveDistributed(&rhs_rows, &rhs, own_, m, &rows, &solution)) return false;
+    std::vector<double> distributed;
+    if (!SolveDistributed(&rhs_rows, &rhs, own_, width, &rows, &distributed)) return false;
     const int solution_rows = id_.info[22];
     const int solution_leading = std::max(solution_rows, 1);
     std::vector<int> samples(solution_rows);
-    std::vector<double> values(static_cast<size_t>(solution_rows) * m);
+    std::vector<double> values(static_cast<size_t>(solution_rows) * width);
     for (int k = 0; k < solution_rows; ++k) {
       samples[k] = static_cast<int>(rows[k]) - 1;
-      for (int o = 0; o < m; ++o)
-        values[static_cast<size_t>(k) * m + o] =
-            solution[static_cast<size_t>(o) * solution_leading + k];
+      for (int o = 0; o < width; ++o)
+        values[static_cast<size_t>(k) * width + o] =
+            distributed[static_cast<size_t>(o) * solution_leading + k];
     }
-    alpha_.assign(ids_.size() * m, 0.0);
-    RouteToOwners(samples, values, m, &alpha_);  // the own rows come first in alpha_
-    ShareHalo(&alpha_, m);
+    solution->assign(ids_.size() * width, 0.0);
+    RouteToOwners(samples, values, width, solution);  // the own rows come first
+    ShareHalo(solution, width);
+    return true;
+  }
+
+  // Factorization::SolveSharedOutputs: alpha = K^-1 Y on the ranks (SolveOnRows). Rank 0
+  // receives sum Y o alpha. False (on every rank) when MUMPS failed.
+  bool SolveShared(double* data_fit) {
+    Group& group = TheGroup();
+    if (!SolveOnRows(outputs_, m_, &alpha_)) return false;
     double local = 0.0, total = 0.0;
-    for (size_t t = 0; t < static_cast<size_t>(own_) * m; ++t) local += outputs_[t] * alpha_[t];
+    for (size_t t = 0; t < static_cast<size_t>(own_) * m_; ++t) local += outputs_[t] * alpha_[t];
     MPI_Reduce(&local, &total, 1, MPI_DOUBLE, MPI_SUM, 0, group.comm);
     if (data_fit) *data_fit = total;
+    return true;
+  }
+
+  // Factorization::StochasticGradientOnRows: each rank builds its points' rows of the probes Z
+  // (probe_signs.h, so no probe travels), solves K U = Z on the ranks, and runs the one-process
+  // loop of MarginalLikelihood::StochasticGradients over its own rows' entries: the leverage
+  // terms of row i from the whole row (dK_ij/dg_i = dM_i B_ij feeds g_i alone), the
+  // hyperparameter terms from its lower entries (j <= i). Rank 0 gathers the rows' gradients and
+  // standard errors and reduces the hyperparameter terms. Sums run over a fixed cut of the rows
+  // into parts, added in part order, so that the result does not depend on the thread count.
+  bool StochasticGradientRows(const StochasticGradientQuery* query, StochasticGradient* result) {
+    Group& group = TheGroup();
+    unsigned long long numbers[5] = {0, 0, 0, 0, 0};  // probes, seed, evaluation, leverage, hyper
+    if (group.rank == 0) {
+      numbers[0] = static_cast<unsigned long long>(query->probes);
+      numbers[1] = query->seed;
+      numbers[2] = static_cast<unsigned long long>(query->evaluation);
+      numbers[3] = query->leverage ? 1 : 0;
+      numbers[4] = query->hyper ? 1 : 0;
+    }
+    MPI_Bcast(numbers, 5, MPI_UNSIGNED_LONG_LONG, 0, group.comm);
+    const int probes = static_cast<int>(numbers[0]);
+    const bool want_leverage = numbers[3] != 0, want_hyper = numbers[4] != 0;
+    const size_t local = ids_.size();
+    std::vector<double> z(local * probes);
+    for (size_t a = 0; a < local; ++a)
+      for (int p = 0; p < probes; ++p)
+        z[a * probes + p] =
+            internal::ProbeSign(numbers[1], static_cast<int>(numbers[2]), p, ids_[a]);
+    std::vector<double> u;
+    if (!SolveOnRows(z, probes, &u)) return false;
+    const ModulationTable table(modulation_, local_leverage_);
+    const int m = m_;
+    const int num_hyper = kernel_.NumHyperparameters();
+    const double noise = kernel_.noise_variance();
+    constexpr int kParts = 64;
+    std::vector<double> rows(2 * static_cast<size_t>(own_), 0.0);  // gradient, stderr per row
+    // Per part: the data terms (num_hyper), then the trace terms (probes x num_hyper).
+    const size_t stride = static_cast<size_t>(num_hyper) * (1 + probes);
+    std::vector<double> hyper_parts(want_hyper ? kParts * stride : 0, 0.0);
+    const int threads = internal::ThreadCount(
+        0, (want_hyper ? 50.0 : 10.0) * static_cast<double>(columns_.size()) * probes);
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads) if (threads > 1)
+    for (int part = 0; part < kParts; ++part) {
+      std::vector<double> trace(probes), q(probes), base_gradient(std::max(num_hyper - 1, 1));
+      double* hyper = want_hyper ? &hyper_parts[part * stride] : nullptr;
+      const int begin = static_cast<int>(static_cast<long long>(own_) * part / kParts);
+      const int end = static_cast<int>(static_cast<long long>(own_) * (part + 1) / kParts);
+      for (int a = begin; a < end; ++a) {
+        double data = 0.0;
+        std::fill(trace.begin(), trace.end(), 0.0);
+        const double* ua = &u[static_cast<size_t>(a) * probes];
+        const double* za = &z[static_cast<size_t>(a) * probes];
+        for (int e = pointers_[a]; e < pointers_[a + 1]; ++e) {
+          const int j = columns_[e];
+          const double b = base_[e];
+          double w = 0.0;
+          for (int o = 0; o < m; ++o)
+            w += alpha_[static_cast<size_t>(a) * m + o] * alpha_[static_cast<size_t>(j) * m + o];
+          w *= 0.5;
+          const double* uj = &u[static_cast<size_t>(j) * probes];
+          const double* zj = &z[static_cast<size_t>(j) * probes];
+          for (int p = 0; p < probes; ++p) q[p] = 0.5 * (ua[p] * zj[p] + uj[p] * za[p]);
+          if (want_leverage && j != a) {
+            const double slope = 2.0 * table.Derivative(a, j) * b;
+            data += w * slope;
+            for (int p = 0; p < probes; ++p) trace[p] += slope * q[p];
+          }
+          if (want_hyper && ids_[j] <= ids_[a]) {
+            const double multiplicity = j == a ? 1.0 : 2.0;
+            kernel_.GradientGivenValue(Point(a), Point(j), dims_, b, base_gradient.data());
+            const double mod = table.Value(a, j);
+            for (int h = 0; h + 1 < num_hyper; ++h) {
+              const double dk = multiplicity * mod * base_gradient[h];
+              hyper[h] += w * dk;
+              for (int p = 0; p < probes; ++p) hyper[num_hyper * (1 + p) + h] += dk * q[p];
+            }
+            if (j == a) {
+              hyper[num_hyper - 1] += w * noise;
+              for (int p = 0; p < probes; ++p)
+                hyper[num_hyper * (1 + p) + num_hyper - 1] += noise * q[p];
+            }
+          }
+        }
+        if (!want_leverage) continue;
+        double mean = 0.0;
+        for (int p = 0; p < probes; ++p) mean += trace[p];
+        mean /= probes;
+        double spread = 0.0;
+        for (int p = 0; p < probes; ++p) spread += (trace[p] - mean) * (trace[p] - mean);
+        rows[2 * static_cast<size_t>(a)] = data - 0.5 * m * mean;
+        rows[2 * static_cast<size_t>(a) + 1] =
+            0.5 * m * std::sqrt(spread / ((probes - 1.0) * probes));
+      }
+    }
+    if (want_leverage) {
+      if (group.rank == 0) {
+        result->leverage.resize(n_);
+        result->leverage_stderr.resize(n_);
+      }
+      GatherOwnRows(rows.data(), 2, [&](int id, const double* row) {
+        result->leverage[id] = row[0];
+        result->leverage_stderr[id] = row[1];
+      });
+    }
+    if (want_hyper) {
+      std::vector<double> sum(stride, 0.0), total(stride, 0.0);
+      for (int part = 0; part < kParts; ++part)
+        for (size_t t = 0; t < stride; ++t) sum[t] += hyper_parts[part * stride + t];
+      MPI_Reduce(sum.data(), total.data(), static_cast<int>(stride), MPI_DOUBLE, MPI_SUM, 0,
+                 group.comm);
+      if (group.rank == 0) {
+        result->log_hyper.resize(num_hyper);
+        result->log_hyper_stderr.resize(num_hyper);
+        for (int h = 0; h < num_hyper; ++h) {
+          double mean = 0.0;
+          for (int p = 0; p < probes; ++p) mean += total[num_hyper * (1 + p) + h];
+          mean /= probes;
+          double spread = 0.0;
+          for (int p = 0; p < probes; ++p) {
+            const double t = total[num_hyper * (1 + p) + h] - mean;
+            spread += t * t;
+          }
+          result->log_hyper[h] = total[h] - 0.5 * m * mean;
+          result->log_hyper_stderr[h] = 0.5 * m * std::sqrt(spread / ((probes - 1.0) * probes));
+        }
+      }
+    }
     return true;
   }
 
@@ -871,7 +1008,8 @@ class Instance {
         ScatterPointValues([leverage](int id, double* out) { *out = (*leverage)[id]; }, 1);
     local_leverage_ = Eigen::Map<const Eigen::VectorXd>(received.data(),
                                                         static_cast<Eigen::Index>(received.size()));
-    const ModulationTable table(static_cast<Modulation>(kind), local_leverage_);
+    modulation_ = static_cast<Modulation>(kind);
+    const ModulationTable table(modulation_, local_leverage_);
     diagonal_.assign(own_, 0.0);
     size_t slot = 0;
     ForEachLowerEntry([&](int a, int e) {
@@ -1141,6 +1279,7 @@ class Instance {
   int own_ = 0;
   std::vector<int> ids_, pointers_, columns_;
   std::vector<double> local_points_, base_;
+  Modulation modulation_ = Modulation::kSmooth;  // of the last FactorizeKernel
   Eigen::VectorXd local_leverage_;
   Kernel kernel_ = Kernel::Wendland(1.0, 1.0, 0.0);  // replaced by the first ShareKernel
   int dims_ = 0;
@@ -1510,6 +1649,21 @@ bool MumpsCholesky::ScoreBlockMoves(const BlockMoveQuery& query, BlockMoves* res
   return true;
 }
 
+bool MumpsCholesky::StochasticGradientOnRows(const StochasticGradientQuery& query,
+                                             StochasticGradient* result, std::string* error) const {
+  const Impl& impl = *impl_;
+  if (!impl.solved_shared)
+    return Refuse("StochasticGradientOnRows needs SolveSharedOutputs on the ranks", error);
+  if (query.probes < 2) return Refuse("StochasticGradientOnRows needs at least 2 probes", error);
+  *result = StochasticGradient();
+  impl.Announce(kStochasticGradient);
+  if (!impl.mumps->StochasticGradientRows(&query, result)) {
+    if (error) *error = MumpsError("probe solve", impl.mumps->id());
+    return false;
+  }
+  return true;
+}
+
 long long MumpsCholesky::halo_points() const { return impl_->mumps->halo_points(); }
 
 std::vector<int> MumpsCholesky::row_ranks() const {
@@ -1687,6 +1841,9 @@ bool MpiServeWorkers() {
         break;
       case kScoreMoves:
         mumps.ScoreMoves(nullptr, nullptr);
+        break;
+      case kStochasticGradient:
+        mumps.StochasticGradientRows(nullptr, nullptr);
         break;
       default:
         ok = false;

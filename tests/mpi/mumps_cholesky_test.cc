@@ -160,6 +160,59 @@ INSTANTIATE_TEST_SUITE_P(
     ::testing::Combine(::testing::Values(GradientMethod::kExact, GradientMethod::kStochastic),
                        ::testing::Values(Modulation::kSmooth, Modulation::kLinear)));
 
+// The stochastic gradient computed where K lives (each rank its own rows' entries, its own rows of
+// the probes) equals the one-process estimate from the same probes: values and standard errors,
+// leverage and hyperparameters (ARD scales, two outputs), both modulations, over evaluations that
+// draw fresh probes; and rank 0 never builds B.
+TEST(MumpsLikelihoodTest, StochasticGradientOnTheRanksEqualsOneProcess) {
+  const Eigen::MatrixXd x = RandomPoints(800, 2, 53);
+  Eigen::MatrixXd y(x.rows(), 2);
+  y.col(0) = Field(x, 54).col(0);
+  y.col(1) = Field(x, 55).col(0) * 0.5;
+  Kernel kernel = Kernel::Wendland(1.0, 0.1, 0.05, 1);
+  kernel.set_input_scales({1.0, 1.4});
+  for (Modulation modulation : {Modulation::kSmooth, Modulation::kLinear}) {
+    LikelihoodOptions options;
+    options.mumps_min_samples = 0;
+    options.gradient = GradientMethod::kStochastic;
+    options.probes = 12;
+    options.seed = 57;
+    options.solver = SolverType::kMumps;
+    MarginalLikelihood on_ranks(x, y, kernel, modulation, options);
+    options.solver = SolverType::kCholmod;
+    MarginalLikelihood here(x, y, kernel, modulation, options);
+    for (int evaluation = 0; evaluation < 2; ++evaluation) {
+      Eigen::VectorXd leverage(x.rows());
+      for (int i = 0; i < x.rows(); ++i)
+        leverage[i] = i % 9 == evaluation ? 0.1 : 0.8 + 0.2 * std::cos(i + evaluation);
+      LikelihoodEvaluation a, b;
+      std::string error;
+      ASSERT_TRUE(on_ranks.Evaluate(leverage, true, true, &a, &error)) << error;
+      ASSERT_TRUE(here.Evaluate(leverage, true, true, &b, &error)) << error;
+      EXPECT_STREQ(on_ranks.solver_name(), "mumps");
+      EXPECT_NEAR(a.log_marginal_likelihood, b.log_marginal_likelihood,
+                  1e-10 * std::abs(b.log_marginal_likelihood));
+      EXPECT_LT(RelativeDifference(a.leverage_gradient, b.leverage_gradient), 1e-10);
+      EXPECT_LT(RelativeDifference(a.leverage_gradient_stderr, b.leverage_gradient_stderr), 1e-10);
+      ASSERT_EQ(a.log_hyper_gradient.size(), kernel.NumHyperparameters());
+      EXPECT_LT(RelativeDifference(a.log_hyper_gradient, b.log_hyper_gradient), 1e-10);
+      EXPECT_LT(RelativeDifference(a.log_hyper_gradient_stderr, b.log_hyper_gradient_stderr),
+                1e-10);
+      EXPECT_GT(a.leverage_gradient_stderr.minCoeff(), 0.0);
+      // The leverage gradient alone, as PLM asks for it (each evaluation draws its probes, so
+      // both sides count it).
+      LikelihoodEvaluation c, d;
+      ASSERT_TRUE(on_ranks.Evaluate(leverage, true, false, &c, &error)) << error;
+      ASSERT_TRUE(here.Evaluate(leverage, true, false, &d, &error)) << error;
+      EXPECT_EQ(c.log_hyper_gradient.size(), 0);
+      EXPECT_LT(RelativeDifference(c.leverage_gradient, d.leverage_gradient), 1e-10);
+      // Fresh probes: a new estimate of the same gradient.
+      EXPECT_GT(RelativeDifference(c.leverage_gradient, a.leverage_gradient), 1e-6);
+    }
+    EXPECT_FALSE(on_ranks.kernel_matrix().sparse_base_built());
+  }
+}
+
 // The mean of the stochastic leverage gradient over independent probe sets is the exact gradient,
 // and the standard error it reports is the spread it shows: E z^2 = 1 for
 // z = (mean - exact) / (stderr / sqrt(evaluations)), pooled over the 500 entries.

@@ -9,20 +9,18 @@
 #ifndef LEVGP_LIKELIHOOD_MARGINAL_LIKELIHOOD_H_
 #define LEVGP_LIKELIHOOD_MARGINAL_LIKELIHOOD_H_
 
-#include "levgp/export.h"
-
+#include <Eigen/Core>
 #include <cstdint>
 #include <functional>
 #include <memory>
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
-
+#include "levgp/export.h"
 #include "levgp/kernels/kernel.h"
 #include "levgp/kernels/kernel_matrix.h"
-#include "levgp/linalg/factorization.h"
 #include "levgp/likelihood/probed_diagonal.h"
+#include "levgp/linalg/factorization.h"
 
 namespace levgp {
 
@@ -107,7 +105,7 @@ struct LEVGP_EXPORT LikelihoodEvaluation {
   double log_marginal_likelihood = 0.0;
   Eigen::VectorXd leverage_gradient;         ///< dL/dg_i, one per sample.
   Eigen::VectorXd leverage_gradient_stderr;  ///< Standard error per entry (stochastic only).
-  Eigen::VectorXd log_hyper_gradient;        ///< dL/dlog(theta), order of Kernel::HyperparameterNames.
+  Eigen::VectorXd log_hyper_gradient;  ///< dL/dlog(theta), order of Kernel::HyperparameterNames.
   Eigen::VectorXd log_hyper_gradient_stderr;
   double jitter = 0.0;  ///< Diagonal jitter the factorisation needed (0 if none).
 };
@@ -131,8 +129,8 @@ class LEVGP_EXPORT MarginalLikelihood {
   /// fails (out of memory, more non-zeros than an int index holds). Never throws.
   bool SetKernel(const Kernel& kernel, std::string* error = nullptr);
 
-  /// Evaluates L at `leverage` (n values), with the requested gradients. Returns false with a message
-  /// when K cannot be factorised even with jitter, or the result is not finite.
+  /// Evaluates L at `leverage` (n values), with the requested gradients. Returns false with a
+  /// message when K cannot be factorised even with jitter, or the result is not finite.
   bool Evaluate(const Eigen::VectorXd& leverage, bool want_leverage_gradient,
                 bool want_hyper_gradient, LikelihoodEvaluation* result, std::string* error);
 
@@ -177,10 +175,10 @@ class LEVGP_EXPORT MarginalLikelihood {
   /// Full-scale storage: the predictive mean (q x m, outputs as given, no offset) and, when
   /// variance is not null, the latent variance at `test` points (g = 1) under the leverages of
   /// the last successful Evaluate. The variance is exact while test points x non-zeros of the
-  /// factor stay below exact_budget (one sparse solve per test point, in batches: about ten seconds);
-  /// beyond, its sparse term rho^T A^-1 rho comes from each test point's taper neighbours alone,
-  /// which never gives less than the exact variance. Returns false (with *error) when nothing is
-  /// factorised.
+  /// factor stay below exact_budget (one sparse solve per test point, in batches: about ten
+  /// seconds); beyond, its sparse term rho^T A^-1 rho comes from each test point's taper neighbours
+  /// alone, which never gives less than the exact variance. Returns false (with *error) when
+  /// nothing is factorised.
   bool FullScalePredict(const Eigen::MatrixXd& test, Eigen::MatrixXd* mean,
                         Eigen::VectorXd* variance, std::string* error,
                         double exact_budget = 4e10) const;
@@ -206,8 +204,8 @@ class LEVGP_EXPORT MarginalLikelihood {
   void LocalSparseTerm(const SparseMatrix& rho, Eigen::VectorXd* term) const;
   void FullScaleLowRankGradient(const Eigen::VectorXd& leverage,
                                 Eigen::VectorXd* leverage_gradient) const;
-  void StochasticGradients(const Eigen::VectorXd& leverage, bool want_leverage, bool want_hyper,
-                           LikelihoodEvaluation* result) const;
+  bool StochasticGradients(const Eigen::VectorXd& leverage, bool want_leverage, bool want_hyper,
+                           LikelihoodEvaluation* result, std::string* error) const;
 
   Eigen::MatrixXd outputs_;
   Modulation modulation_;

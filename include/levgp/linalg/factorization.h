@@ -4,15 +4,14 @@
 #ifndef LEVGP_LINALG_FACTORIZATION_H_
 #define LEVGP_LINALG_FACTORIZATION_H_
 
-#include "levgp/export.h"
-
+#include <Eigen/Core>
+#include <cstdint>
 #include <functional>
 #include <memory>
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
-
+#include "levgp/export.h"
 #include "levgp/kernels/kernel.h"
 #include "levgp/kernels/sparse_matrix.h"
 
@@ -43,8 +42,8 @@ struct LEVGP_EXPORT FactorizationStats {
   /// Order of the largest frontal matrix (MUMPS's INFOG(11): the top separator with its border);
   /// 0 where the solver does not say.
   long long largest_front = 0;
-  int analyses = 0;               ///< Symbolic analyses done so far.
-  int factorizations = 0;         ///< Numeric factorisations done so far.
+  int analyses = 0;        ///< Symbolic analyses done so far.
+  int factorizations = 0;  ///< Numeric factorisations done so far.
   /// Independent subtrees of the elimination tree the last sparse selected inversion spread over
   /// the threads (0: it ran serially).
   int inversion_subtrees = 0;
@@ -56,11 +55,11 @@ struct LEVGP_EXPORT FactorizationStats {
 /// exact predictive variance and costs a small dense solve per row instead of solves with the
 /// factor.
 struct LEVGP_EXPORT NeighbourQuery {
-  std::vector<signed char> block;   ///< Per sample: its block, 0 or 1.
+  std::vector<signed char> block;  ///< Per sample: its block, 0 or 1.
   /// Per sample k: the block its conditioning set N_k is drawn from, or -1 (not asked).
   std::vector<signed char> target;
-  Eigen::MatrixXd weights;          ///< n x m (m may be 0): what the mean is of.
-  bool want_explained = false;      ///< The explained variance (always with leave_out > 0).
+  Eigen::MatrixXd weights;      ///< n x m (m may be 0): what the mean is of.
+  bool want_explained = false;  ///< The explained variance (always with leave_out > 0).
   /// 0: N_k = {j != k : B_kj != 0, block[j] == target[k]}, and the mean is sum_{N_k} B_kj
   /// weights_j (with weights = K^-1 Y at binary leverages: the exact mean from the other block).
   /// > 0: of those candidates, the leave_out nearest (largest B_kj, ties to the lower sample) are
@@ -72,8 +71,8 @@ struct LEVGP_EXPORT NeighbourQuery {
 
 /// The answers, one row per sample (0 in the rows not asked for).
 struct LEVGP_EXPORT NeighbourConditionals {
-  Eigen::MatrixXd mean;       ///< n x m.
-  Eigen::VectorXd prior;      ///< B_kk.
+  Eigen::MatrixXd mean;   ///< n x m.
+  Eigen::VectorXd prior;  ///< B_kk.
   /// c^T (B_NN + w2 I)^-1 c with c = B_{N k}: the variance N_k explains (0 when N_k is empty;
   /// empty unless asked for).
   Eigen::VectorXd explained;
@@ -96,6 +95,24 @@ struct LEVGP_EXPORT BlockMoves {
   long long screened = 0;    ///< Samples the bound let through (their gain was computed).
 };
 
+/// The stochastic gradient asked where the rows of K live (Factorization::StochasticGradientOnRows,
+/// MarginalLikelihood's kStochastic gradients on MUMPS): Hutchinson's estimate of the trace terms
+/// from `probes` Rademacher probes (src/linalg/probe_signs.h: the signs of (seed, evaluation,
+/// probe, sample), the same in every process), the data terms exact from alpha.
+struct LEVGP_EXPORT StochasticGradientQuery {
+  int probes = 64;  ///< At least 2 (the standard error needs two).
+  std::uint64_t seed = 1;
+  int evaluation = 0;
+  bool leverage = true;  ///< dL/dg, one per sample.
+  bool hyper = false;    ///< dL/dlog(theta), one per hyperparameter (the noise last).
+};
+
+/// The answer, with the standard error of each entry over the probes.
+struct LEVGP_EXPORT StochasticGradient {
+  Eigen::VectorXd leverage, leverage_stderr;    ///< n each, when asked.
+  Eigen::VectorXd log_hyper, log_hyper_stderr;  ///< NumHyperparameters() each, when asked.
+};
+
 /// A Cholesky factorisation of a symmetric positive definite K given by its lower triangle.
 class LEVGP_EXPORT Factorization {
  public:
@@ -110,8 +127,8 @@ class LEVGP_EXPORT Factorization {
   virtual Eigen::MatrixXd Solve(const Eigen::MatrixXd& rhs) const = 0;
   /// log det K from the factor.
   virtual double LogDeterminant() const = 0;
-  /// K^-1 restricted to the pattern of the analysed lower triangle: same outer/inner index arrays as
-  /// the matrix given to Factorize, values replaced by those of K^-1.
+  /// K^-1 restricted to the pattern of the analysed lower triangle: same outer/inner index arrays
+  /// as the matrix given to Factorize, values replaced by those of K^-1.
   virtual SparseMatrix SparseInverseSubset() const = 0;
   /// diag(K^-1) (leave-one-out residuals need it); from the sparse inverse subset by default.
   virtual Eigen::VectorXd InverseDiagonal() const { return SparseInverseSubset().diagonal(); }
@@ -162,6 +179,11 @@ class LEVGP_EXPORT Factorization {
                                    const std::function<bool()>& should_stop, std::string* error);
   virtual bool ScoreBlockMoves(const BlockMoveQuery& query, BlockMoves* result,
                                std::string* error) const;
+  /// The stochastic gradient of L at the last FactorizeKernel and SolveSharedOutputs, from the
+  /// rows where they live (MumpsCholesky: each rank its own rows' entries, so that B never comes
+  /// to one process; only the n leverage entries and their errors return). The default refuses.
+  virtual bool StochasticGradientOnRows(const StochasticGradientQuery& query,
+                                        StochasticGradient* result, std::string* error) const;
 
   /// Polled between the independent pieces of long operations (the selected inversion's subtrees
   /// and separators), so that a cancelled fit does not wait for a whole sparse inversion (tens of
@@ -183,9 +205,9 @@ class LEVGP_EXPORT Factorization {
   std::function<bool()> should_stop_;
 };
 
-/// Factorises lower; when that fails for lack of positive definiteness, retries with a jitter added to
-/// the diagonal, starting at 1e-10 times the mean diagonal and growing tenfold up to 1e-4 times it
-/// (seven tries). *jitter receives the jitter that succeeded (0 if none was needed). The jitter
+/// Factorises lower; when that fails for lack of positive definiteness, retries with a jitter added
+/// to the diagonal, starting at 1e-10 times the mean diagonal and growing tenfold up to 1e-4 times
+/// it (seven tries). *jitter receives the jitter that succeeded (0 if none was needed). The jitter
 /// keeps the pattern, so the analysis stays valid.
 LEVGP_EXPORT bool FactorizeWithJitter(Factorization* factorization, const SparseMatrix& lower,
                                       double* jitter, std::string* error);
@@ -193,9 +215,9 @@ LEVGP_EXPORT bool FactorizeWithJitter(Factorization* factorization, const Sparse
 /// The jitter policy of FactorizeWithJitter for any storage: factorize(added, error) factorises the
 /// matrix with `added` on its diagonal; it is called with 0, then with 1e-10 ... 1e-4 times
 /// mean_diagonal until it succeeds.
-LEVGP_EXPORT bool RetryWithJitter(double mean_diagonal,
-                                  const std::function<bool(double added, std::string* error)>& factorize,
-                                  double* jitter, std::string* error);
+LEVGP_EXPORT bool RetryWithJitter(
+    double mean_diagonal, const std::function<bool(double added, std::string* error)>& factorize,
+    double* jitter, std::string* error);
 
 }  // namespace levgp
 

@@ -96,6 +96,10 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
                            std::string* error) override;
   bool ScoreBlockMoves(const BlockMoveQuery& query, BlockMoves* result,
                        std::string* error) const override;
+  /// Each rank builds its points' rows of the probes, U = K^-1 Z stays on the ranks, and each
+  /// rank sums its own rows' entries; rank 0 receives n gradient entries and their errors.
+  bool StochasticGradientOnRows(const StochasticGradientQuery& query, StochasticGradient* result,
+                                std::string* error) const override;
   /// Points the ranks hold beyond their own rows (the halos, summed) after AnalyzeKernel.
   long long halo_points() const;
   /// After AnalyzeKernel, on rank 0: the rank that holds each sample as one of its rows (for
