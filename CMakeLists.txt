@@ -75,7 +75,7 @@ file(GLOB LEVGP_SOURCES CONFIGURE_DEPENDS
 # The files that include MUMPS's or MPI's headers; without MUMPS, mpi_session.cc is a one-process
 # stub.
 if(NOT LEVGP_HAVE_MUMPS)
-  list(FILTER LEVGP_SOURCES EXCLUDE REGEX "/src/linalg/(mumps_cholesky|spatial_cut)\\.cc$")
+  list(FILTER LEVGP_SOURCES EXCLUDE REGEX "/src/linalg/(mumps_cholesky|spatial_cut|rank_colouring)\\.cc$")
 endif()
 set(LEVGP_GENERATED_INCLUDE_DIR ${PROJECT_BINARY_DIR}/include)
 configure_file(cmake/version.h.in ${LEVGP_GENERATED_INCLUDE_DIR}/levgp/version.h @ONLY)

@@ -11,6 +11,7 @@
 #include <new>
 #include <random>
 #include <sstream>
+#include <stdexcept>
 
 #include "kernels/blas.h"
 #include "kernels/neighbour_conditional.h"
@@ -324,13 +325,40 @@ const DistanceColouring& MarginalLikelihood::ProbeColouring() const {
   return *probe_colouring_;
 }
 
+bool MarginalLikelihood::ProbesOnRanks() const { return uses_mumps_ && is_sparse() && analyzed_; }
+
+bool MarginalLikelihood::ColourRowsOnRanks(std::string* error) const {
+  const double distance = options_.probe_distance * kernel().support_radius();
+  const long long analyses = factorization_->stats().analyses;
+  if (rank_colours_ > 0 && rank_colouring_distance_ == distance &&
+      rank_colouring_analyses_ == analyses && rank_colouring_scales_ == kernel().input_scales())
+    return true;
+  rank_colours_ = 0;
+  int colours = 0;
+  if (!factorization_->ColourRows(distance, options_.seed, &colours, error)) return false;
+  rank_colours_ = colours;
+  rank_colouring_distance_ = distance;
+  rank_colouring_analyses_ = analyses;
+  rank_colouring_scales_ = kernel().input_scales();
+  return true;
+}
+
 Eigen::VectorXd MarginalLikelihood::InverseDiagonal() const {
   const int n = num_samples();
   if (!ProbesInverseDiagonal()) return factorization_->InverseDiagonal();
   ProbingOptions probing;
   probing.seed = options_.seed;
-  Eigen::VectorXd diagonal = ProbedInverseDiagonal(*factorization_, ProbeColouring(), probing,
-                                                   [this] { return StopRequested(); });
+  Eigen::VectorXd diagonal;
+  if (ProbesOnRanks()) {
+    // The colouring and the signs are made on the ranks: no process colours all the points.
+    std::string error;
+    if (!ColourRowsOnRanks(&error)) throw std::runtime_error(error);
+    diagonal = factorization_->ProbeDiagonal({}, 0, Eigen::VectorXd(), probing.block,
+                                             [this] { return StopRequested(); });
+  } else {
+    diagonal = ProbedInverseDiagonal(*factorization_, ProbeColouring(), probing,
+                                     [this] { return StopRequested(); });
+  }
   if (diagonal.size() != n)  // stopped between probe blocks
     return Eigen::VectorXd::Constant(n, std::numeric_limits<double>::quiet_NaN());
   // (K^-1)_ii >= 1 / K_ii (the Schur complement of K_ii is at most K_ii): a floor for the estimate.
@@ -420,10 +448,10 @@ bool MarginalLikelihood::ScoreBlockMoves(const BlockMoveQuery& query, BlockMoves
   if (alpha_on_ranks_) {
     // diag(K^-1) goes where alpha is: probed there, or (few samples) exact here and sent.
     if (ProbesInverseDiagonal()) {
-      ProbingOptions probing;
-      probing.seed = options_.seed;
-      if (!ProbedInverseDiagonalOnRows(
-              factorization_.get(), ProbeColouring(), probing, [this] { return StopRequested(); },
+      // The colouring and the signs are made on the ranks too (alpha_on_ranks_ implies them).
+      if (!ColourRowsOnRanks(error)) return false;
+      if (!factorization_->ProbeDiagonalOnRows(
+              {}, 0, Eigen::VectorXd(), ProbingOptions().block, [this] { return StopRequested(); },
               error))
         return false;
     } else if (!factorization_->ShareInverseDiagonal(factorization_->InverseDiagonal(), error)) {

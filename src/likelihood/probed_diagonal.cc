@@ -6,36 +6,20 @@
 #include <random>
 #include <stdexcept>
 
+#include "kernels/morton_order.h"
 #include "levgp/kernels/neighbor_search.h"
+#include "linalg/probe_signs.h"
 
 namespace levgp {
 
 namespace {
 
-// Rows in the order of their Morton (Z-order) codes over the bounding box. Greedy colouring in a
-// spatially coherent order needs fewer colours than in the rows' own order, which for a user's
-// file is often random: on 10^5 uniform 2-D points at 3 support radii (30 neighbours), 135
-// colours instead of 153 (scripts/probe_accuracy.py). Ties keep the rows' order, so the result
-// is deterministic.
+// Greedy colouring in a spatially coherent order needs fewer colours than in the rows' own order,
+// which for a user's file is often random: on 10^5 uniform 2-D points at 3 support radii (30
+// neighbours), 135 colours instead of 153 (scripts/probe_accuracy.py).
 std::vector<int> ZOrder(const Eigen::MatrixXd& points) {
-  const int n = static_cast<int>(points.rows());
-  const int d = static_cast<int>(points.cols());
-  const int bits = std::max(1, std::min(21, 63 / std::max(d, 1)));
   const Eigen::RowVectorXd low = points.colwise().minCoeff();
-  const Eigen::RowVectorXd span = points.colwise().maxCoeff() - low;
-  const double cells = static_cast<double>((std::uint64_t{1} << bits) - 1);
-  std::vector<std::uint64_t> code(n, 0);
-  for (int i = 0; i < n; ++i) {
-    for (int k = 0; k < d; ++k) {
-      const double t = span[k] > 0.0 ? (points(i, k) - low[k]) / span[k] : 0.0;
-      const auto q = static_cast<std::uint64_t>(std::min(std::max(t, 0.0), 1.0) * cells);
-      for (int b = 0; b < bits; ++b) code[i] |= ((q >> b) & 1u) << (b * d + k);
-    }
-  }
-  std::vector<int> order(n);
-  std::iota(order.begin(), order.end(), 0);
-  std::stable_sort(order.begin(), order.end(), [&code](int a, int b) { return code[a] < code[b]; });
-  return order;
+  return internal::MortonOrder(points, low, points.colwise().maxCoeff() - low);
 }
 
 }  // namespace
@@ -79,12 +63,11 @@ DistanceColouring ColourByDistance(const Eigen::MatrixXd& points, double distanc
 
 namespace {
 
-// Rademacher signs, one per row, from the seed.
+// Rademacher signs, one per row, from the seed (the ranks draw the same: probe_signs.h).
 Eigen::VectorXd ProbeSigns(int n, const ProbingOptions& options) {
   if (options.block < 1) throw std::invalid_argument("ProbedInverseDiagonal: block must be >= 1");
-  std::mt19937_64 rng(options.seed);
   Eigen::VectorXd sign(n);
-  for (int i = 0; i < n; ++i) sign[i] = (rng() >> 63) != 0 ? 1.0 : -1.0;
+  for (int i = 0; i < n; ++i) sign[i] = internal::RowSign(options.seed, i);
   return sign;
 }
 

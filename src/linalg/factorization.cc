@@ -110,6 +110,11 @@ bool Factorization::ScoreBlockMoves(const BlockMoveQuery&, BlockMoves*, std::str
   return false;
 }
 
+bool Factorization::ColourRows(double, std::uint64_t, int*, std::string* error) {
+  if (error) *error = kGivenK;
+  return false;
+}
+
 bool Factorization::StochasticGradientOnRows(const StochasticGradientQuery&, StochasticGradient*,
                                              std::string* error) const {
   if (error) *error = kGivenK;

@@ -34,6 +34,7 @@
 #include "linalg/mpi_exchange.h"
 #include "linalg/mpi_internal.h"
 #include "linalg/probe_signs.h"
+#include "linalg/rank_colouring.h"
 #include "linalg/spatial_cut.h"
 
 namespace levgp {
@@ -72,6 +73,8 @@ enum Step : int {
   kShareDiagonal,
   kScoreMoves,
   kStochasticGradient,
+  kColourRows,
+  kGatherColours,
   kStop
 };
 
@@ -360,7 +363,8 @@ class Instance {
     ReceiveKernel(kernel, true);
     internal::RankPoints own = ScatterRowBlocks(points);
     internal::CutSpace(group.comm, kernel_, dims_, &own);
-    const internal::RankPoints halo = internal::FindHalo(group.comm, kernel_, dims_, own);
+    const internal::RankPoints halo =
+        internal::FindHalo(group.comm, kernel_, dims_, own, kernel_.support_radius());
     own_ = own.size();
     ids_ = std::move(own.ids);
     ids_.insert(ids_.end(), halo.ids.begin(), halo.ids.end());
@@ -1127,24 +1131,30 @@ class Instance {
 
   // Probing (Factorization::ProbeDiagonal), set up once per call: every rank learns n, the number
   // of colours and the block width, and receives the colours and signs of its own rows, packed as
-  // 2 colour + (sign < 0).
+  // 2 colour + (sign < 0); or, with `from_ranks`, takes those ColourRows left.
   void ProbeSetup(const std::vector<int>* colour, const Eigen::VectorXd* sign, int colours,
-                  int block, bool on_rows) {
+                  int block, bool on_rows, bool from_ranks) {
     Group& group = TheGroup();
-    int sizes[4] = {0, colours, block, on_rows ? 1 : 0};
+    int sizes[5] = {0, colours, block, on_rows ? 1 : 0, from_ranks ? 1 : 0};
     std::vector<int> packed, counts(group.size), offsets(group.size);
-    if (group.rank == 0) {
+    if (group.rank == 0 && !from_ranks) {
       sizes[0] = static_cast<int>(colour->size());
       packed.resize(colour->size());
       for (size_t i = 0; i < colour->size(); ++i)
         packed[i] = 2 * (*colour)[i] + ((*sign)[static_cast<Eigen::Index>(i)] < 0.0 ? 1 : 0);
     }
-    MPI_Bcast(sizes, 4, MPI_INT, 0, group.comm);
-    probe_n_ = sizes[0];
-    probe_colours_ = sizes[1];
+    MPI_Bcast(sizes, 5, MPI_INT, 0, group.comm);
     probe_block_ = sizes[2];
     probe_on_rows_ = sizes[3] != 0;
     if (probe_on_rows_) inverse_diagonal_.assign(own_, std::numeric_limits<double>::quiet_NaN());
+    if (sizes[4] != 0) {
+      probe_n_ = n_;
+      probe_colours_ = rank_colours_;
+      probe_code_ = rank_code_;
+      return;
+    }
+    probe_n_ = sizes[0];
+    probe_colours_ = sizes[1];
     for (int r = 0; r < group.size; ++r) {
       offsets[r] = RowBegin(probe_n_, r);
       counts[r] = RowBegin(probe_n_, r + 1) - offsets[r];
@@ -1152,6 +1162,51 @@ class Instance {
     probe_code_.resize(counts[group.rank]);
     MPI_Scatterv(packed.data(), counts.data(), offsets.data(), MPI_INT, probe_code_.data(),
                  counts[group.rank], MPI_INT, 0, group.comm);
+  }
+
+  // MumpsCholesky::row_colours: the codes ColourRows left, gathered in sample order on rank 0.
+  std::vector<int> GatherRowColours() {
+    Group& group = TheGroup();
+    std::vector<int> counts(group.size), offsets(group.size), all;
+    for (int r = 0; r < group.size; ++r) {
+      offsets[r] = RowBegin(n_, r);
+      counts[r] = RowBegin(n_, r + 1) - offsets[r];
+    }
+    if (group.rank == 0) all.resize(n_);
+    MPI_Gatherv(rank_code_.data(), static_cast<int>(rank_code_.size()), MPI_INT, all.data(),
+                counts.data(), offsets.data(), MPI_INT, 0, group.comm);
+    for (int& code : all) code >>= 1;
+    return all;
+  }
+
+  // Factorization::ColourRows: the ranks colour their own rows between them
+  // (rank_colouring.h) under the kernel of the last factorisation, draw each row's sign
+  // (probe_signs.h) and leave the codes, 2 colour + (sign < 0), with the rows' directory ranks,
+  // where ProbeBlock reads them. Rank 0 learns the number of colours.
+  int ColourRows(double distance, std::uint64_t seed) {
+    Group& group = TheGroup();
+    double numbers[2] = {distance, static_cast<double>(seed)};
+    unsigned long long seed_bits = seed;
+    MPI_Bcast(numbers, 2, MPI_DOUBLE, 0, group.comm);
+    MPI_Bcast(&seed_bits, 1, MPI_UNSIGNED_LONG_LONG, 0, group.comm);
+    internal::RankPoints own;
+    own.ids.assign(ids_.begin(), ids_.begin() + own_);
+    own.coordinates.assign(local_points_.begin(),
+                           local_points_.begin() + static_cast<size_t>(own_) * dims_);
+    const std::vector<int> colour =
+        internal::ColourAcrossRanks(group.comm, kernel_, dims_, own, numbers[0], &rank_colours_);
+    std::vector<int> destination(own_), items(2 * static_cast<size_t>(own_));
+    for (int a = 0; a < own_; ++a) {
+      destination[a] = RowOwner(n_, ids_[a]);
+      items[2 * a] = ids_[a];
+      items[2 * a + 1] = 2 * colour[a] + (internal::RowSign(seed_bits, ids_[a]) < 0.0 ? 1 : 0);
+    }
+    const std::vector<int> received = SendToRanks(destination, items, 2);
+    const int begin = RowBegin(n_, group.rank);
+    rank_code_.assign(RowBegin(n_, group.rank + 1) - begin, 0);
+    for (size_t t = 0; t < received.size(); t += 2)
+      rank_code_[received[t] - begin] = received[t + 1];
+    return rank_colours_;
   }
 
   // One probe block, colours [first, first + width): each rank builds the probes of its own rows
@@ -1288,7 +1343,9 @@ class Instance {
   long long halo_points_ = 0;  // rank 0
   int probe_n_ = 0, probe_colours_ = 0, probe_block_ = 1;
   std::vector<int> probe_code_;  // this rank's rows: 2 colour + (sign < 0)
-  bool probe_on_rows_ = false;   // the estimates go to their rows' owners, not to rank 0
+  std::vector<int> rank_code_;   // the same, from ColourRows
+  int rank_colours_ = 0;
+  bool probe_on_rows_ = false;  // the estimates go to their rows' owners, not to rank 0
   // Per-sample state of the flip rounds (Factorization::ShareOutputs and the rest): n on every
   // rank; the directory (BuildDirectory) and the halo exchange (PlanHaloExchange); the outputs
   // and diag(K^-1) of the own rows, alpha of every local point (m_ per row, row-major), and K_ii
@@ -1349,6 +1406,8 @@ struct MumpsCholesky::Impl {
   // What the ranks' rows hold (Factorization::ShareOutputs and the rest): Y since the analysis,
   // alpha and diag(K^-1) of the current factorisation.
   bool outputs_shared = false, solved_shared = false, diagonal_shared = false;
+  bool rows_coloured = false;  // ColourRows since the last analysis
+  int row_colours = 0;
   std::vector<double> sent_kernel;  // what the ranks' k(x_i, x_j) were computed with
 
   // One numeric factorisation: step(ICNTL(14)) announces and runs it; retried with a larger
@@ -1394,6 +1453,7 @@ bool MumpsCholesky::AnalyzePattern(const SparseMatrix& lower, std::string* error
     return false;
   }
   impl.kernel_rows = false;
+  impl.rows_coloured = false;
   impl.Announce(kAnalyse);
   impl.mumps->Analyse(&lower);
   if (Infog(impl.mumps->id(), 1) < 0) {
@@ -1482,6 +1542,7 @@ bool MumpsCholesky::AnalyzeKernel(const Kernel& kernel, const Eigen::MatrixXd& p
   Impl& impl = *impl_;
   impl.factorized = false;
   impl.kernel_rows = false;
+  impl.rows_coloured = false;
   impl.outputs_shared = impl.solved_shared = impl.diagonal_shared = false;
   impl.sent_kernel.clear();
   impl.pattern.resize(0, 0);
@@ -1617,11 +1678,15 @@ bool MumpsCholesky::ProbeDiagonalOnRows(const std::vector<int>& colour, int colo
   impl.diagonal_shared = false;
   if (!impl.factorized || !impl.kernel_rows)
     return Refuse("ProbeDiagonalOnRows needs a successful FactorizeKernel", error);
-  if (static_cast<int>(colour.size()) != impl.n || sign.size() != impl.n || block < 1 ||
-      colours < 1)
+  const bool from_ranks = colour.empty() && sign.size() == 0;
+  if (from_ranks && !impl.rows_coloured)
+    return Refuse("ProbeDiagonalOnRows: no colours given and none from ColourRows", error);
+  if (from_ranks) colours = impl.row_colours;
+  if ((!from_ranks && (static_cast<int>(colour.size()) != impl.n || sign.size() != impl.n)) ||
+      block < 1 || colours < 1)
     return Refuse("ProbeDiagonalOnRows: colours or signs of the wrong size", error);
   impl.Announce(kProbeSetup);
-  impl.mumps->ProbeSetup(&colour, &sign, colours, block, true);
+  impl.mumps->ProbeSetup(&colour, &sign, colours, block, true, from_ranks);
   for (int first = 0; first < colours; first += block) {
     if (should_stop && should_stop()) return Refuse("cancelled between probe blocks", error);
     impl.Announce(kProbeBlock, first);
@@ -1662,6 +1727,27 @@ bool MumpsCholesky::StochasticGradientOnRows(const StochasticGradientQuery& quer
     return false;
   }
   return true;
+}
+
+bool MumpsCholesky::ColourRows(double distance, std::uint64_t seed, int* colours,
+                               std::string* error) {
+  Impl& impl = *impl_;
+  if (!impl.factorized || !impl.kernel_rows)
+    return Refuse("ColourRows needs a successful FactorizeKernel", error);
+  if (!(distance > 0.0) || !std::isfinite(distance))
+    return Refuse("ColourRows: the distance must be positive and finite", error);
+  impl.Announce(kColourRows);
+  impl.row_colours = impl.mumps->ColourRows(distance, seed);
+  impl.rows_coloured = true;
+  if (colours) *colours = impl.row_colours;
+  return true;
+}
+
+std::vector<int> MumpsCholesky::row_colours() const {
+  const Impl& impl = *impl_;
+  if (!impl.rows_coloured) return {};
+  impl.Announce(kGatherColours);
+  return impl.mumps->GatherRowColours();
 }
 
 long long MumpsCholesky::halo_points() const { return impl_->mumps->halo_points(); }
@@ -1743,12 +1829,14 @@ Eigen::VectorXd MumpsCholesky::ProbeDiagonal(const std::vector<int>& colour, int
   if (!impl.factorized)
     throw std::logic_error("MumpsCholesky::ProbeDiagonal before a successful Factorize");
   const int n = impl.n;
-  if (static_cast<int>(colour.size()) != n || sign.size() != n || block < 1)
+  const bool from_ranks = colour.empty() && sign.size() == 0 && impl.rows_coloured;
+  if (from_ranks) colours = impl.row_colours;
+  if ((!from_ranks && (static_cast<int>(colour.size()) != n || sign.size() != n)) || block < 1)
     throw std::invalid_argument("MumpsCholesky::ProbeDiagonal: colours or signs of the wrong size");
   Eigen::VectorXd diagonal = Eigen::VectorXd::Constant(n, std::nan(""));
   if (n == 0) return diagonal;
   impl.Announce(kProbeSetup);
-  impl.mumps->ProbeSetup(&colour, &sign, colours, block, false);
+  impl.mumps->ProbeSetup(&colour, &sign, colours, block, false, from_ranks);
   for (int first = 0; first < colours; first += block) {
     if (should_stop && should_stop()) return Eigen::VectorXd();
     impl.Announce(kProbeBlock, first);
@@ -1822,7 +1910,7 @@ bool MpiServeWorkers() {
         mumps.Conditionals(nullptr, nullptr, false, nullptr);
         break;
       case kProbeSetup:
-        mumps.ProbeSetup(nullptr, nullptr, 0, 0, false);
+        mumps.ProbeSetup(nullptr, nullptr, 0, 0, false, false);
         break;
       case kProbeBlock:
         mumps.ProbeBlock(header[2], nullptr);
@@ -1844,6 +1932,12 @@ bool MpiServeWorkers() {
         break;
       case kStochasticGradient:
         mumps.StochasticGradientRows(nullptr, nullptr);
+        break;
+      case kColourRows:
+        mumps.ColourRows(0.0, 0);
+        break;
+      case kGatherColours:
+        mumps.GatherRowColours();
         break;
       default:
         ok = false;

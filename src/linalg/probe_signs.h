@@ -31,6 +31,14 @@ inline double ProbeSign(std::uint64_t seed, int evaluation, int probe, int sampl
   return (ProbeSignWord(seed, evaluation, probe, sample >> 6) >> (sample & 63)) & 1ULL ? 1.0 : -1.0;
 }
 
+/// +1 or -1: sample `sample`'s sign in the probes of diag(K^-1) (likelihood/probed_diagonal.h),
+/// a stream of its own, drawn on one process or on the ranks alike.
+inline double RowSign(std::uint64_t seed, int sample) {
+  const std::uint64_t word =
+      MixBits(MixBits(seed ^ 0xD1B54A32D192ED03ULL) ^ static_cast<std::uint32_t>(sample >> 6));
+  return (word >> (sample & 63)) & 1ULL ? 1.0 : -1.0;
+}
+
 }  // namespace internal
 }  // namespace levgp
 

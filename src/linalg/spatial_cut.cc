@@ -18,16 +18,6 @@ namespace {
 // group's points.
 constexpr int kSampledKeys = 256;
 
-// The points in the kernel's scaled coordinates, one row each, computed as FindNeighbours does
-// (ScaledInputs), so that every distance test on the ranks sees the same numbers.
-Eigen::MatrixXd Scaled(const RankPoints& points, int dims, const Kernel& kernel) {
-  Eigen::MatrixXd raw(points.size(), dims);
-  for (int i = 0; i < points.size(); ++i)
-    for (int c = 0; c < dims; ++c)
-      raw(i, c) = points.coordinates[static_cast<size_t>(i) * dims + c];
-  return ScaledInputs(raw, kernel);
-}
-
 void SortById(int dims, RankPoints* points) {
   std::vector<int> order(points->size());
   std::iota(order.begin(), order.end(), 0);
@@ -104,7 +94,7 @@ void CutSpace(MPI_Comm comm, const Kernel& kernel, int dims, RankPoints* points)
     MPI_Comm_size(group, &size);
     MPI_Comm_rank(group, &rank);
     if (size == 1) break;
-    const Eigen::MatrixXd scaled = Scaled(*points, dims, kernel);
+    const Eigen::MatrixXd scaled = ScaledPoints(*points, dims, kernel);
     const int local = points->size();
     // The group's bounding box (minima negated, so that one MAX reduction gives both ends).
     std::vector<double> box(2 * static_cast<size_t>(dims),
@@ -153,14 +143,22 @@ void CutSpace(MPI_Comm comm, const Kernel& kernel, int dims, RankPoints* points)
   SortById(dims, points);
 }
 
-RankPoints FindHalo(MPI_Comm comm, const Kernel& kernel, int dims, const RankPoints& own) {
+Eigen::MatrixXd ScaledPoints(const RankPoints& points, int dims, const Kernel& kernel) {
+  Eigen::MatrixXd raw(points.size(), dims);
+  for (int i = 0; i < points.size(); ++i)
+    for (int c = 0; c < dims; ++c)
+      raw(i, c) = points.coordinates[static_cast<size_t>(i) * dims + c];
+  return ScaledInputs(raw, kernel);
+}
+
+std::vector<std::vector<int>> OfferedRanks(MPI_Comm comm, const Kernel& kernel, int dims,
+                                           const RankPoints& own, double radius) {
   int size = 1, rank = 0;
   MPI_Comm_size(comm, &size);
   MPI_Comm_rank(comm, &rank);
-  const double radius = kernel.support_radius();
-  const Eigen::MatrixXd scaled = Scaled(own, dims, kernel);
-  // Every rank's box widened by a little more than the radius: a point closer than the radius to
-  // one of the rank's points lies inside it, whatever the rounding of the box's ends.
+  const Eigen::MatrixXd scaled = ScaledPoints(own, dims, kernel);
+  // A point closer than the radius to one of a rank's points lies inside that rank's box widened
+  // by the radius, whatever the rounding of the box's ends.
   const double margin = radius * (1.0 + 1e-9);
   std::vector<double> box(2 * static_cast<size_t>(dims));
   for (int c = 0; c < dims; ++c) {
@@ -175,8 +173,7 @@ RankPoints FindHalo(MPI_Comm comm, const Kernel& kernel, int dims, const RankPoi
   }
   std::vector<double> boxes(box.size() * static_cast<size_t>(size));
   MPI_Allgather(box.data(), 2 * dims, MPI_DOUBLE, boxes.data(), 2 * dims, MPI_DOUBLE, comm);
-  std::vector<int> destination;
-  RankPoints offered;
+  std::vector<std::vector<int>> offered(own.size());
   for (int i = 0; i < own.size(); ++i) {
     for (int r = 0; r < size; ++r) {
       if (r == rank) continue;
@@ -184,7 +181,19 @@ RankPoints FindHalo(MPI_Comm comm, const Kernel& kernel, int dims, const RankPoi
       bool inside = true;
       for (int c = 0; c < dims && inside; ++c)
         inside = scaled(i, c) >= other[c] && scaled(i, c) <= other[dims + c];
-      if (!inside) continue;
+      if (inside) offered[i].push_back(r);
+    }
+  }
+  return offered;
+}
+
+RankPoints FindHalo(MPI_Comm comm, const Kernel& kernel, int dims, const RankPoints& own,
+                    double radius) {
+  const std::vector<std::vector<int>> offered_to = OfferedRanks(comm, kernel, dims, own, radius);
+  std::vector<int> destination;
+  RankPoints offered;
+  for (int i = 0; i < own.size(); ++i) {
+    for (int r : offered_to[i]) {
       destination.push_back(r);
       offered.ids.push_back(own.ids[i]);
       offered.coordinates.insert(offered.coordinates.end(),
@@ -195,7 +204,8 @@ RankPoints FindHalo(MPI_Comm comm, const Kernel& kernel, int dims, const RankPoi
   MovePoints(comm, dims, destination, &offered);
   RankPoints halo;
   if (offered.size() == 0 || own.size() == 0) return halo;
-  const SparseMatrix near = RadiusSearch(scaled).Cross(Scaled(offered, dims, kernel), radius);
+  const SparseMatrix near = RadiusSearch(ScaledPoints(own, dims, kernel))
+                                .Cross(ScaledPoints(offered, dims, kernel), radius);
   for (int q = 0; q < offered.size(); ++q) {
     if (near.outerIndexPtr()[q + 1] == near.outerIndexPtr()[q]) continue;
     halo.ids.push_back(offered.ids[q]);

@@ -15,6 +15,7 @@
 
 #include "levgp/kernels/kernel.h"
 #include "levgp/kernels/kernel_matrix.h"
+#include "levgp/kernels/neighbor_search.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/likelihood/probed_diagonal.h"
 #include "levgp/linalg/cholmod_cholesky.h"
@@ -381,6 +382,53 @@ TEST(MumpsCholeskyTest, RanksCutSpaceIntoBalancedBlocksWithExactHalos) {
   }
 }
 
+// The probes' colouring made on the ranks: on one rank it is ColourByDistance's, colour for
+// colour; on any number of ranks no two samples closer than the distance share a colour, it needs
+// few more colours than one process, and the probes built from it on the ranks (their colours and
+// signs never sent) give the estimate the same colouring and signs sent from here give.
+TEST(MumpsCholeskyTest, RanksColourTheirRowsAsOneProcessWould) {
+  const Eigen::MatrixXd points = RandomPoints(5000, 2, 61);
+  Kernel kernel = Kernel::Wendland(1.0, 0.04, 0.02, 2);
+  kernel.set_input_scales({1.0, 1.25});
+  const int n = static_cast<int>(points.rows());
+  const double distance = 2.5 * kernel.support_radius();
+  MumpsCholesky mumps;
+  std::string error;
+  ASSERT_TRUE(mumps.AnalyzeKernel(kernel, points, &error)) << error;
+  EXPECT_FALSE(mumps.ColourRows(distance, 3, nullptr, &error));  // not factorised yet
+  const Eigen::VectorXd leverage = Eigen::VectorXd::Ones(n);
+  ASSERT_TRUE(mumps.FactorizeKernel(kernel, Modulation::kSmooth, leverage, 0.0, &error)) << error;
+  int colours = 0;
+  ASSERT_TRUE(mumps.ColourRows(distance, 3, &colours, &error)) << error;
+  const std::vector<int> colour = mumps.row_colours();
+  ASSERT_EQ(static_cast<int>(colour.size()), n);
+  const Eigen::MatrixXd scaled = ScaledInputs(points, kernel);
+  const DistanceColouring reference = ColourByDistance(scaled, distance);
+  if (g_ranks == 1) {
+    EXPECT_EQ(colours, reference.colours);
+    EXPECT_TRUE(colour == reference.colour);
+  }
+  EXPECT_LE(colours, reference.colours * 6 / 5) << reference.colours << " on one process";
+  const SparseMatrix near = NeighborPattern(scaled, distance);
+  long long clashes = 0;
+  for (int j = 0; j < n; ++j) {
+    EXPECT_GE(colour[j], 0);
+    EXPECT_LT(colour[j], colours);
+    for (SparseMatrix::InnerIterator it(near, j); it; ++it)
+      if (it.row() != j && colour[it.row()] == colour[j]) ++clashes;
+  }
+  EXPECT_EQ(clashes, 0);
+  ProbingOptions probing;
+  probing.seed = 3;
+  DistanceColouring gathered;
+  gathered.colour = colour;
+  gathered.colours = colours;
+  const Eigen::VectorXd on_ranks = mumps.ProbeDiagonal({}, 0, Eigen::VectorXd(), 64, {});
+  const Eigen::VectorXd sent = ProbedInverseDiagonal(mumps, gathered, probing);
+  ASSERT_EQ(on_ranks.size(), n);
+  EXPECT_LT(RelativeDifference(on_ranks, sent), 1e-12);
+}
+
 // The local predictive computed by each rank on its own rows equals the one computed in one process
 // from B (the flip search's and the robust start's sparse passes), in both modes, also after a
 // kernel change that keeps the pattern (the ranks must recompute their entries) and for rows not
@@ -615,7 +663,9 @@ TEST(MumpsCholeskyTest, DistributedProbingEqualsProbingOnOneProcess) {
 }
 
 // Above probed_diagonal_above, diag(K^-1) on MUMPS comes from probes probe_distance (2.5) support
-// radii apart: within 1e-3 of CHOLMOD's exact one here (about 20 neighbours per sample).
+// radii apart: within 1.5e-3 of CHOLMOD's exact one here (about 20 neighbours per sample). The
+// worst of the 1,500 entries depends on which samples share a colour: over the seeds 1-10 it was
+// 0.60-1.00e-3 on one rank, 1.01-1.02e-3 on two and 0.81-0.86e-3 on three (each its own colouring).
 TEST(MumpsLikelihoodTest, ProbedInverseDiagonalIsCloseToTheExactOne) {
   const Eigen::MatrixXd x = RandomPoints(1500, 2, 17);
   const Eigen::MatrixXd y = Field(x, 18);
@@ -635,7 +685,7 @@ TEST(MumpsLikelihoodTest, ProbedInverseDiagonalIsCloseToTheExactOne) {
   }
   const double worst =
       ((diagonals[0] - diagonals[1]).array() / diagonals[1].array()).abs().maxCoeff();
-  EXPECT_LT(worst, 1e-3);
+  EXPECT_LT(worst, 1.5e-3);
   EXPECT_GT(worst, 0.0) << "probing on MUMPS should not be exact";
 }
 

@@ -199,6 +199,11 @@ class LEVGP_EXPORT MarginalLikelihood {
   /// diag(K^-1) comes from probes (MUMPS above probed_diagonal_above), not the factorisation.
   bool ProbesInverseDiagonal() const;
   const DistanceColouring& ProbeColouring() const;
+  /// Whether K's rows live on the MUMPS ranks (assembled there), so that the probes' colouring and
+  /// signs are made there too (Factorization::ColourRows).
+  bool ProbesOnRanks() const;
+  /// Makes that colouring once per analysis, probe distance and input scales.
+  bool ColourRowsOnRanks(std::string* error) const;
   void ExactGradients(const Eigen::VectorXd& leverage, bool want_leverage, bool want_hyper,
                       LikelihoodEvaluation* result) const;
   void LocalSparseTerm(const SparseMatrix& rho, Eigen::VectorXd* term) const;
@@ -220,6 +225,10 @@ class LEVGP_EXPORT MarginalLikelihood {
   /// were built for.
   mutable std::unique_ptr<DistanceColouring> probe_colouring_;
   mutable double probe_colouring_distance_ = 0.0;
+  mutable int rank_colours_ = 0;  // 0: the ranks hold no colouring
+  mutable double rank_colouring_distance_ = 0.0;
+  mutable long long rank_colouring_analyses_ = -1;
+  mutable std::vector<double> rank_colouring_scales_;
   /// alpha_ is current only when alpha_here_; with alpha_on_ranks_ the last Evaluate left it on
   /// MUMPS's ranks (with Y, shared once per analysis: outputs_on_ranks_), and data_fit_ is sum Y o
   /// alpha from there.

@@ -177,6 +177,12 @@ class LEVGP_EXPORT Factorization {
   virtual bool ProbeDiagonalOnRows(const std::vector<int>& colour, int colours,
                                    const Eigen::VectorXd& sign, int block,
                                    const std::function<bool()>& should_stop, std::string* error);
+  /// The probes' colouring made where the rows live (likelihood/probed_diagonal.h): rows closer
+  /// than `distance` in the kernel's scaled coordinates never share a colour, each row's sign is
+  /// RowSign(seed, row) (src/linalg/probe_signs.h). ProbeDiagonal and ProbeDiagonalOnRows given
+  /// no colours and no signs then use it (and its number of colours), until the next analysis.
+  /// *colours: the number of colours. The default refuses.
+  virtual bool ColourRows(double distance, std::uint64_t seed, int* colours, std::string* error);
   virtual bool ScoreBlockMoves(const BlockMoveQuery& query, BlockMoves* result,
                                std::string* error) const;
   /// The stochastic gradient of L at the last FactorizeKernel and SolveSharedOutputs, from the

@@ -100,6 +100,13 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
   /// rank sums its own rows' entries; rank 0 receives n gradient entries and their errors.
   bool StochasticGradientOnRows(const StochasticGradientQuery& query, StochasticGradient* result,
                                 std::string* error) const override;
+  /// The ranks colour their own rows between them (boundary rows by Jones-Plassmann rounds, the
+  /// rest greedily in Morton order; on one rank ColourByDistance's colouring) under the kernel of
+  /// the last FactorizeKernel.
+  bool ColourRows(double distance, std::uint64_t seed, int* colours, std::string* error) override;
+  /// After ColourRows, on rank 0: every sample's colour (n ints, gathered; for tests and
+  /// benchmarks).
+  std::vector<int> row_colours() const;
   /// Points the ranks hold beyond their own rows (the halos, summed) after AnalyzeKernel.
   long long halo_points() const;
   /// After AnalyzeKernel, on rank 0: the rank that holds each sample as one of its rows (for
