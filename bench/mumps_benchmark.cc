@@ -5,11 +5,13 @@
 // process whatever the rank count.
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <chrono>
-#include <memory>
 #include <cmath>
+#include <memory>
 #include <random>
 #include <string>
+#include <vector>
 
 #include "levgp/kernels/kernel.h"
 #include "levgp/kernels/kernel_matrix.h"
@@ -49,7 +51,8 @@ void BM_ObjectiveAndLeverageGradient(benchmark::State& state) {
   SmoothField(n, true, &x, &y);
   levgp::LikelihoodOptions options;
   options.solver = mumps ? levgp::SolverType::kMumps : levgp::SolverType::kCholmod;
-  options.gradient = stochastic ? levgp::GradientMethod::kStochastic : levgp::GradientMethod::kExact;
+  options.gradient =
+      stochastic ? levgp::GradientMethod::kStochastic : levgp::GradientMethod::kExact;
   options.probes = 16;
   options.mumps_min_samples = 0;
   const double radius = FiftyNeighbourRadius(n);
@@ -139,6 +142,17 @@ void BM_RoundPieces(benchmark::State& state) {
   state.counters["solve64_s"] = solve / iterations;
   state.counters["diagonal_s"] = diagonal / iterations;
   state.counters["colouring_s"] = colouring / iterations;
+  if (mumps) {
+    // The colouring made on the ranks against the one-process colouring of the same points.
+    const auto* on_ranks = dynamic_cast<const levgp::MumpsCholesky*>(&likelihood.factorization());
+    const std::vector<int> colour = on_ranks ? on_ranks->row_colours() : std::vector<int>();
+    state.counters["colours"] =
+        colour.empty() ? 0.0 : 1.0 + *std::max_element(colour.begin(), colour.end());
+    state.counters["colours_one_process"] =
+        levgp::ColourByDistance(levgp::ScaledInputs(x, likelihood.kernel()),
+                                options.probe_distance * radius)
+            .colours;
+  }
   state.counters["n"] = n;
   state.counters["nnz_L"] = static_cast<double>(likelihood.factorization_stats().nnz_factor);
   state.counters["flops"] = likelihood.factorization_stats().flops;
@@ -250,10 +264,10 @@ void BM_RefactorizationInput(benchmark::State& state) {
   int step = 0;
   for (auto _ : state) {
     leverage[step++ % n] = 0.5;  // new values every time
-    const bool ok = on_ranks ? mumps.FactorizeKernel(kernel, levgp::Modulation::kSmooth, leverage,
-                                                     0.0, &error)
-                             : (matrix.AssembleSparse(levgp::Modulation::kSmooth, leverage, &K),
-                                mumps.Factorize(K, &error));
+    const bool ok =
+        on_ranks ? mumps.FactorizeKernel(kernel, levgp::Modulation::kSmooth, leverage, 0.0, &error)
+                 : (matrix.AssembleSparse(levgp::Modulation::kSmooth, leverage, &K),
+                    mumps.Factorize(K, &error));
     if (!ok) {
       state.SkipWithError(error.c_str());
       return;

@@ -56,8 +56,15 @@ int RunFit(const FitArgs& args) {
     if (!CheckWritable(args.plot, &error)) return Fail(kExitUsage, "--plot: " + error);
     if (!FindPlotter(&plotter, &error)) return Fail(kExitUsage, error);
   }
+  // From before the data loads (seconds for 10^6 rows), so that a signal then is honoured as one
+  // later is, not by the default action. It stays until the outputs are written: a signal during
+  // the writes is honoured after them, by removing what was written (WriteFileAtomically leaves no
+  // temporary file).
+  const InterruptScope interrupt_scope;
+  const std::string kInterrupted = "interrupted: no model or report written";
   LoadedData data;
   if (!LoadData(args.data, &data)) return kExitUsage;
+  if (Interrupted()) return Fail(kExitInterrupted, kInterrupted);
 
   LeveragedGP::Options options;
   options.modulation = data.modulation;
@@ -140,9 +147,9 @@ int RunFit(const FitArgs& args) {
   const std::uint64_t fingerprint = DataFingerprint(data.inputs, data.outputs);
   Eigen::VectorXd resumed_leverage;
   const std::string resume_path =
-      !args.resume.empty() ? args.resume
-                           : (!args.checkpoint.empty() && FileExists(args.checkpoint) ? args.checkpoint
-                                                                                      : "");
+      !args.resume.empty()
+          ? args.resume
+          : (!args.checkpoint.empty() && FileExists(args.checkpoint) ? args.checkpoint : "");
   if (!resume_path.empty()) {
     Checkpoint checkpoint;
     if (!LoadCheckpoint(resume_path, &checkpoint, &error)) return Fail(kExitUsage, error);
@@ -157,8 +164,7 @@ int RunFit(const FitArgs& args) {
     if ((checkpoint.kernel.type() != kernel.type() && !chosen) ||
         checkpoint.kernel.input_scales().size() != kernel.input_scales().size()) {
       return Fail(kExitUsage, resume_path + ": the checkpoint's kernel (" +
-                                  checkpoint.kernel.Name() +
-                                  ") does not match --kernel/--ard");
+                                  checkpoint.kernel.Name() + ") does not match --kernel/--ard");
     }
     if (!checkpoint.kernel.IsValid(static_cast<int>(data.inputs.cols()), &error))
       return Fail(kExitUsage, resume_path + ": " + error);
@@ -253,9 +259,6 @@ int RunFit(const FitArgs& args) {
       resumed_leverage.size() > 0
           ? resumed_leverage
           : (options.start == StartRule::kGiven ? data.leverage : Eigen::VectorXd());
-  // The handler stays until the outputs are written: a signal during the writes is honoured after
-  // them, by removing what was written (WriteFileAtomically leaves no temporary file).
-  const InterruptScope interrupt_scope;
   const bool fitted = model.Fit(data.inputs, data.outputs, &summary, initial);
   if (!args.quiet && (summary.robust.steps > 0 || summary.robust.success)) {
     std::cerr << "levgp: " << summary.robust.BriefReport() << std::endl;
@@ -267,12 +270,14 @@ int RunFit(const FitArgs& args) {
     std::string saved;
     if (!args.checkpoint.empty() && checkpoint_state->has_state && write_checkpoint())
       saved = "; the latest state is in " + args.checkpoint + " (rerun to resume)";
-    return Fail(kExitInterrupted, "interrupted: no model or report written" + saved);
+    return Fail(kExitInterrupted, kInterrupted + saved);
   }
   if (!fitted) return Fail(kExitFailure, "fit failed: " + summary.message);
   if (summary.jitter > 0.0) {
-    Warn("K was not numerically positive definite: the final factorisation added a diagonal "
-         "jitter of " + FormatDouble(summary.jitter) + " (reported as \"jitter\")");
+    Warn(
+        "K was not numerically positive definite: the final factorisation added a diagonal "
+        "jitter of " +
+        FormatDouble(summary.jitter) + " (reported as \"jitter\")");
   }
 
   ModelMetadata meta;
@@ -287,10 +292,9 @@ int RunFit(const FitArgs& args) {
     for (const std::string& path : written) std::remove(path.c_str());
     return true;
   };
-  const char* kInterruptedWriting = "interrupted: no model or report written";
   if (!SaveModel(model, meta, args.model, &error)) return Fail(kExitFailure, error);
   written.push_back(args.model);
-  if (interrupted_while_writing()) return Fail(kExitInterrupted, kInterruptedWriting);
+  if (interrupted_while_writing()) return Fail(kExitInterrupted, kInterrupted);
   if (!args.checkpoint.empty()) {
     // The fit is complete: the checkpoint now records the final state.
     checkpoint_state->latest.leverage = model.leverage();
@@ -345,7 +349,7 @@ int RunFit(const FitArgs& args) {
       return Fail(kExitFailure, error);
     }
     written.push_back(args.report);
-    if (interrupted_while_writing()) return Fail(kExitInterrupted, kInterruptedWriting);
+    if (interrupted_while_writing()) return Fail(kExitInterrupted, kInterrupted);
   }
   if (!args.plot.empty()) {
     // The model file holds the training data and leverages; the data file only adds the groups.
@@ -356,7 +360,7 @@ int RunFit(const FitArgs& args) {
     }
     if (!RunPlotter(plotter, plot_args, &error)) return Fail(kExitFailure, error);
   }
-  if (interrupted_while_writing()) return Fail(kExitInterrupted, kInterruptedWriting);
+  if (interrupted_while_writing()) return Fail(kExitInterrupted, kInterrupted);
   return kExitSuccess;
 }
 

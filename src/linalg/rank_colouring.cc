@@ -36,23 +36,32 @@ std::vector<int> ColourAcrossRanks(MPI_Comm comm, const Kernel& kernel, int dims
   const RankPoints halo = FindHalo(comm, kernel, dims, own, distance);
   const std::vector<std::vector<int>> offered = OfferedRanks(comm, kernel, dims, own, distance);
   const Eigen::MatrixXd scaled = ScaledPoints(own, dims, kernel);
-  // Every own point's neighbours within the distance, own points (index < n_own) and halo points
-  // (n_own + their index), itself left out.
-  Eigen::MatrixXd everything(n_own + halo.size(), dims);
-  everything.topRows(n_own) = scaled;
-  if (halo.size() > 0) everything.bottomRows(halo.size()) = ScaledPoints(halo, dims, kernel);
-  std::vector<std::vector<int>> near(n_own);
-  if (n_own > 0) {
-    const SparseMatrix pattern = RadiusSearch(everything).Cross(scaled, distance);
-    for (int a = 0; a < n_own; ++a) {
-      for (SparseMatrix::InnerIterator it(pattern, a); it; ++it)
-        if (it.row() != a) near[a].push_back(static_cast<int>(it.row()));
+  const Eigen::MatrixXd halo_scaled = ScaledPoints(halo, dims, kernel);
+  std::vector<int> colour(n_own + halo.size(), -1);  // own points, then the halo's
+  // The points near another rank: within the distance of a halo point.
+  std::vector<int> boundary;
+  std::vector<char> is_boundary(n_own, 0);
+  if (n_own > 0 && halo.size() > 0) {
+    const SparseMatrix near_halo = RadiusSearch(scaled).Cross(halo_scaled, distance);
+    for (Eigen::Index k = 0; k < near_halo.nonZeros(); ++k)
+      is_boundary[near_halo.innerIndexPtr()[k]] = 1;
+    for (int a = 0; a < n_own; ++a)
+      if (is_boundary[a]) boundary.push_back(a);
+  }
+  // Their neighbours among the own and halo points (halo point h is n_own + h), itself left out:
+  // a thin strip's lists, not every point's.
+  std::vector<std::vector<int>> near(boundary.size());
+  if (!boundary.empty()) {
+    Eigen::MatrixXd everything(n_own + halo.size(), dims), queries(boundary.size(), dims);
+    everything.topRows(n_own) = scaled;
+    everything.bottomRows(halo.size()) = halo_scaled;
+    for (size_t b = 0; b < boundary.size(); ++b) queries.row(b) = scaled.row(boundary[b]);
+    const SparseMatrix pattern = RadiusSearch(everything).Cross(queries, distance);
+    for (size_t b = 0; b < boundary.size(); ++b) {
+      for (SparseMatrix::InnerIterator it(pattern, static_cast<Eigen::Index>(b)); it; ++it)
+        if (it.row() != boundary[b]) near[b].push_back(static_cast<int>(it.row()));
     }
   }
-  std::vector<int> colour(n_own + halo.size(), -1);
-  std::vector<char> boundary(n_own, 0);
-  for (int a = 0; a < n_own; ++a)
-    for (int j : near[a]) boundary[a] |= j >= n_own ? 1 : 0;
   std::unordered_map<int, int> halo_slot;
   for (int h = 0; h < halo.size(); ++h) halo_slot.emplace(halo.ids[h], n_own + h);
   auto priority = [&](int slot) {
@@ -63,17 +72,17 @@ std::vector<int> ColourAcrossRanks(MPI_Comm comm, const Kernel& kernel, int dims
   int stamp = 0;
   // Jones-Plassmann rounds over the points near another rank. Two points that colour in the same
   // round are never neighbours (one outranks the other), and a point sees the halo's colours of
-  // the rounds before, so the colours agree across the ranks.
+  // the rounds before, so the colours agree across the ranks. The other points take no part (the
+  // halo's are near their own ranks' boundaries): they are coloured afterwards, around these.
   while (true) {
     int uncoloured = 0;
     std::vector<int> destination, news;
-    for (int a = 0; a < n_own; ++a) {
-      if (!boundary[a] || colour[a] >= 0) continue;
-      // Only the points near another rank take part (the halo's are near this one); the others
-      // are coloured afterwards, around these.
+    for (size_t b = 0; b < boundary.size(); ++b) {
+      const int a = boundary[b];
+      if (colour[a] >= 0) continue;
       bool highest = true;
-      for (int j : near[a]) {
-        const bool taking_part = j >= n_own || boundary[j];
+      for (int j : near[b]) {
+        const bool taking_part = j >= n_own || is_boundary[j];
         if (taking_part && colour[j] < 0 && priority(j) > priority(a)) {
           highest = false;
           break;
@@ -84,7 +93,7 @@ std::vector<int> ColourAcrossRanks(MPI_Comm comm, const Kernel& kernel, int dims
         continue;
       }
       neighbour_colours.clear();
-      for (int j : near[a]) neighbour_colours.push_back(colour[j]);
+      for (int j : near[b]) neighbour_colours.push_back(colour[j]);
       colour[a] = SmallestFreeColour(neighbour_colours, ++stamp, &seen);
       for (int r : offered[a]) {
         destination.push_back(r);
@@ -100,7 +109,8 @@ std::vector<int> ColourAcrossRanks(MPI_Comm comm, const Kernel& kernel, int dims
     MPI_Allreduce(&uncoloured, &left, 1, MPI_INT, MPI_SUM, comm);
     if (left == 0) break;
   }
-  // The rest greedily in Morton order over the bounding box of all the ranks' points.
+  // The rest greedily in Morton order over the bounding box of all the ranks' points, in batches
+  // of searches as ColourByDistance does (their neighbours are this rank's points alone).
   std::vector<double> box(2 * static_cast<size_t>(dims), -std::numeric_limits<double>::infinity());
   for (int a = 0; a < n_own; ++a) {
     for (int c = 0; c < dims; ++c) {
@@ -114,11 +124,25 @@ std::vector<int> ColourAcrossRanks(MPI_Comm comm, const Kernel& kernel, int dims
     low[c] = -box[c];
     span[c] = box[dims + c] - low[c];
   }
-  for (int a : MortonOrder(scaled, low, span)) {
-    if (colour[a] >= 0) continue;
-    neighbour_colours.clear();
-    for (int j : near[a]) neighbour_colours.push_back(colour[j]);
-    colour[a] = SmallestFreeColour(neighbour_colours, ++stamp, &seen);
+  std::vector<int> order;
+  for (int a : MortonOrder(scaled, low, span))
+    if (!is_boundary[a]) order.push_back(a);
+  if (!order.empty()) {
+    const RadiusSearch search(scaled);
+    constexpr int kBatch = 16384;
+    Eigen::MatrixXd queries;
+    for (size_t begin = 0; begin < order.size(); begin += kBatch) {
+      const int count = static_cast<int>(std::min<size_t>(kBatch, order.size() - begin));
+      queries.resize(count, dims);
+      for (int q = 0; q < count; ++q) queries.row(q) = scaled.row(order[begin + q]);
+      const SparseMatrix pattern = search.Cross(queries, distance);
+      for (int q = 0; q < count; ++q) {
+        neighbour_colours.clear();
+        for (SparseMatrix::InnerIterator it(pattern, q); it; ++it)
+          neighbour_colours.push_back(colour[it.row()]);
+        colour[order[begin + q]] = SmallestFreeColour(neighbour_colours, ++stamp, &seen);
+      }
+    }
   }
   int largest = -1;
   for (int a = 0; a < n_own; ++a) largest = std::max(largest, colour[a]);

@@ -1,5 +1,6 @@
 // The command line under interruption, checkpoints, memory limits and hostile flags (issue 6).
 #include <fcntl.h>
+#include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
@@ -8,16 +9,15 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <random>
 #include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
-
-#include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
 
 #include "support/temp_dir.h"
 
@@ -138,9 +138,8 @@ TEST_F(CliStop, SigtermInTheRobustStartsFinalPassesStopsAFit) {
   // LAPACK call of n = 4,000 (an inverse: 1-3 s, more on a loaded machine).
   const std::string data = Field("data.csv", 4000);
   const std::string err_path = dir_ + ".err";
-  const pid_t pid = Start({"fit", "--data", data, "--inputs", "x1,x2", "--outputs", "y",
-                           "--kernel", "se", "--model", Path("model.json"), "--report",
-                           Path("report.json")},
+  const pid_t pid = Start({"fit", "--data", data, "--inputs", "x1,x2", "--outputs", "y", "--kernel",
+                           "se", "--model", Path("model.json"), "--report", Path("report.json")},
                           err_path);
   const bool reached = WaitFor(err_path, "levgp: robust step", 3, 90.0);
   std::this_thread::sleep_for(std::chrono::seconds(3));
@@ -188,15 +187,45 @@ TEST_F(CliStop, SigtermDuringALargePredictLeavesNoOutput) {
   EXPECT_EQ(ListDir(), (std::vector<std::string>{"data.csv", "model.json", "test.csv"}));
 }
 
+TEST_F(CliStop, SigtermWhileAFitReadsItsDataLeavesNoOutput) {
+  // 3 x 10^6 rows (about 80 MB): parsing them takes seconds, and until this change the handler
+  // came only after them, so a signal then killed the fit (exit 143).
+  const std::string data = Path("big.csv");
+  {
+    std::mt19937 engine(5);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    std::FILE* file = std::fopen(data.c_str(), "w");
+    ASSERT_NE(file, nullptr);
+    std::fputs("x1,x2,y\n", file);
+    for (int i = 0; i < 3000000; ++i)
+      std::fprintf(file, "%.6f,%.6f,%.6f\n", u(engine), u(engine), u(engine));
+    std::fclose(file);
+  }
+  const std::string err_path = dir_ + ".err";
+  const pid_t pid =
+      Start({"fit", "--data", data, "--inputs", "x1,x2", "--outputs", "y", "--kernel", "wendland",
+             "--model", Path("model.json"), "--report", Path("report.json")},
+            err_path);
+  std::this_thread::sleep_for(std::chrono::milliseconds(700));
+  double seconds = 0.0;
+  const int code = Terminate(pid, &seconds);
+  const std::string err = ReadText(err_path);
+  std::remove(err_path.c_str());
+  EXPECT_EQ(code, 130) << err;
+  EXPECT_LT(seconds, 10.0) << err;
+  EXPECT_NE(err.find("interrupted: no model or report written"), std::string::npos) << err;
+  EXPECT_EQ(ListDir(), std::vector<std::string>{"big.csv"});
+}
+
 TEST_F(CliStop, SigtermDuringAnExperimentLeavesNoOutput) {
   // Two runs of the flip search on 3,000-sensor fields (dense squared exponential): each run
   // takes tens of seconds, and before this change the signal killed the process (exit 143).
   const std::string err_path = dir_ + ".err";
   const std::string out = Path("results");
-  const pid_t pid = Start({"experiment", "field", "--runs", "2", "--n", "3000", "--methods",
-                           "RLfD-bin", "--outlier-rates", "0.2", "--kernel", "se", "--threads",
-                           "2", "--out", out},
-                          err_path);
+  const pid_t pid =
+      Start({"experiment", "field", "--runs", "2", "--n", "3000", "--methods", "RLfD-bin",
+             "--outlier-rates", "0.2", "--kernel", "se", "--threads", "2", "--out", out},
+            err_path);
   std::this_thread::sleep_for(std::chrono::seconds(5));
   double seconds = 0.0;
   const int code = Terminate(pid, &seconds);
@@ -211,8 +240,8 @@ TEST_F(CliStop, SigtermDuringAnExperimentLeavesNoOutput) {
 TEST_F(CliReliability, SigintDuringFitLeavesNoOutputFiles) {
   const std::string data = Field("data.csv", 700);
   const std::string err_path = dir_ + ".err";
-  const pid_t pid = Start({"fit", "--data", data, "--inputs", "x1,x2", "--outputs", "y",
-                           "--model", Path("model.json"), "--report", Path("report.json")},
+  const pid_t pid = Start({"fit", "--data", data, "--inputs", "x1,x2", "--outputs", "y", "--model",
+                           Path("model.json"), "--report", Path("report.json")},
                           err_path);
   WaitForProgress(err_path, 30.0);
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
@@ -234,10 +263,21 @@ TEST_F(CliReliability, InterruptedFitLeavesACheckpointThatResumes) {
   const std::string err_path = dir_ + ".err";
   // The plain start: hyperparameters on all samples (a checkpoint), then the flip search, whose
   // rounds are checkpointed too, so the signal finds work left to do.
-  const std::vector<std::string> args = {
-      "fit", "--data", data, "--inputs", "x1,x2", "--outputs", "y", "--model",
-      Path("model.json"), "--checkpoint", Path("state.json"), "--checkpoint-interval", "0",
-      "--hyper-start", "plain"};
+  const std::vector<std::string> args = {"fit",
+                                         "--data",
+                                         data,
+                                         "--inputs",
+                                         "x1,x2",
+                                         "--outputs",
+                                         "y",
+                                         "--model",
+                                         Path("model.json"),
+                                         "--checkpoint",
+                                         Path("state.json"),
+                                         "--checkpoint-interval",
+                                         "0",
+                                         "--hyper-start",
+                                         "plain"};
   const pid_t pid = Start(args, err_path);
   // The first checkpoint is the robust start's result (its own steps are not checkpointed).
   const auto started = std::chrono::steady_clock::now();
@@ -260,9 +300,9 @@ TEST_F(CliStop, FitKilledInItsRobustStartResumesToTheUninterruptedResult) {
   // 700 samples: the robust start runs on all of them, and before this change it checkpointed
   // every concentration step; a fit resumed from one took those intermediate flags as final.
   const std::string data = Field("data.csv", 700);
-  std::vector<std::string> args = {"fit",     "--data",       data,       "--inputs", "x1,x2",
-                                   "--outputs", "y",          "--model", Path("model.json"),
-                                   "--report", Path("report.json")};
+  std::vector<std::string> args = {
+      "fit",     "--data",           data,       "--inputs",         "x1,x2", "--outputs", "y",
+      "--model", Path("model.json"), "--report", Path("report.json")};
   std::string err;
   ASSERT_EQ(Run(args, &err), 0) << err;
   const nlohmann::json uninterrupted = nlohmann::json::parse(ReadText(Path("report.json")));
@@ -286,9 +326,20 @@ TEST_F(CliStop, FitKilledInItsRobustStartResumesToTheUninterruptedResult) {
 
 TEST_F(CliReliability, CheckpointOfACompletedFitResumesToTheSameModel) {
   const std::string data = Field("data.csv", 120);
-  std::vector<std::string> args = {"fit", "--data", data, "--inputs", "x1,x2", "--outputs", "y",
-                                   "--model", Path("model.json"), "--report", Path("report.json"),
-                                   "--checkpoint", Path("state.json"), "--quiet"};
+  std::vector<std::string> args = {"fit",
+                                   "--data",
+                                   data,
+                                   "--inputs",
+                                   "x1,x2",
+                                   "--outputs",
+                                   "y",
+                                   "--model",
+                                   Path("model.json"),
+                                   "--report",
+                                   Path("report.json"),
+                                   "--checkpoint",
+                                   Path("state.json"),
+                                   "--quiet"};
   std::string err;
   ASSERT_EQ(Run(args, &err), 0) << err;
   const nlohmann::json first = nlohmann::json::parse(ReadText(Path("report.json")));
@@ -345,10 +396,9 @@ TEST_F(CliReliability, AllocationFailureBelowTheEstimateFailsWithAMessage) {
   // likelihood: exit 1 with a message, not a crash (a signal would give 128 + its number).
   const std::string data = Field("data.csv", 5000);
   const std::string err_path = dir_ + ".err";
-  const pid_t pid = Start({"fit", "--data", data, "--inputs", "x1,x2", "--outputs", "y",
-                           "--kernel", "se", "--hyper", "g2=1,l2=0.01,w2=0.0025", "--method",
-                           "none", "--model", Path("model.json"), "--max-memory", "unlimited",
-                           "--quiet"},
+  const pid_t pid = Start({"fit", "--data", data, "--inputs", "x1,x2", "--outputs", "y", "--kernel",
+                           "se", "--hyper", "g2=1,l2=0.01,w2=0.0025", "--method", "none", "--model",
+                           Path("model.json"), "--max-memory", "unlimited", "--quiet"},
                           err_path, rlim_t{700} << 20);
   const int code = Wait(pid);
   const std::string err = ReadText(err_path);
