@@ -42,9 +42,13 @@ std::vector<int> ColourAcrossRanks(MPI_Comm comm, const Kernel& kernel, int dims
   std::vector<int> boundary;
   std::vector<char> is_boundary(n_own, 0);
   if (n_own > 0 && halo.size() > 0) {
-    const SparseMatrix near_halo = RadiusSearch(scaled).Cross(halo_scaled, distance);
-    for (Eigen::Index k = 0; k < near_halo.nonZeros(); ++k)
-      is_boundary[near_halo.innerIndexPtr()[k]] = 1;
+    const RadiusSearch search(scaled);
+    for (int begin = 0; begin < halo.size(); begin += kSearchChunk) {
+      const int count = std::min(kSearchChunk, halo.size() - begin);
+      const SparseMatrix near_halo = search.Cross(halo_scaled.middleRows(begin, count), distance);
+      for (Eigen::Index k = 0; k < near_halo.nonZeros(); ++k)
+        is_boundary[near_halo.innerIndexPtr()[k]] = 1;
+    }
     for (int a = 0; a < n_own; ++a)
       if (is_boundary[a]) boundary.push_back(a);
   }
@@ -52,14 +56,21 @@ std::vector<int> ColourAcrossRanks(MPI_Comm comm, const Kernel& kernel, int dims
   // a thin strip's lists, not every point's.
   std::vector<std::vector<int>> near(boundary.size());
   if (!boundary.empty()) {
-    Eigen::MatrixXd everything(n_own + halo.size(), dims), queries(boundary.size(), dims);
+    Eigen::MatrixXd everything(n_own + halo.size(), dims), queries;
     everything.topRows(n_own) = scaled;
     everything.bottomRows(halo.size()) = halo_scaled;
-    for (size_t b = 0; b < boundary.size(); ++b) queries.row(b) = scaled.row(boundary[b]);
-    const SparseMatrix pattern = RadiusSearch(everything).Cross(queries, distance);
-    for (size_t b = 0; b < boundary.size(); ++b) {
-      for (SparseMatrix::InnerIterator it(pattern, static_cast<Eigen::Index>(b)); it; ++it)
-        if (it.row() != boundary[b]) near[b].push_back(static_cast<int>(it.row()));
+    const RadiusSearch search(everything);
+    const int total = static_cast<int>(boundary.size());
+    for (int begin = 0; begin < total; begin += kSearchChunk) {
+      const int count = std::min(kSearchChunk, total - begin);
+      queries.resize(count, dims);
+      for (int q = 0; q < count; ++q) queries.row(q) = scaled.row(boundary[begin + q]);
+      const SparseMatrix pattern = search.Cross(queries, distance);
+      for (int q = 0; q < count; ++q) {
+        std::vector<int>& list = near[begin + q];
+        for (SparseMatrix::InnerIterator it(pattern, q); it; ++it)
+          if (it.row() != boundary[begin + q]) list.push_back(static_cast<int>(it.row()));
+      }
     }
   }
   std::unordered_map<int, int> halo_slot;
@@ -129,10 +140,9 @@ std::vector<int> ColourAcrossRanks(MPI_Comm comm, const Kernel& kernel, int dims
     if (!is_boundary[a]) order.push_back(a);
   if (!order.empty()) {
     const RadiusSearch search(scaled);
-    constexpr int kBatch = 16384;
     Eigen::MatrixXd queries;
-    for (size_t begin = 0; begin < order.size(); begin += kBatch) {
-      const int count = static_cast<int>(std::min<size_t>(kBatch, order.size() - begin));
+    for (size_t begin = 0; begin < order.size(); begin += kSearchChunk) {
+      const int count = static_cast<int>(std::min<size_t>(kSearchChunk, order.size() - begin));
       queries.resize(count, dims);
       for (int q = 0; q < count; ++q) queries.row(q) = scaled.row(order[begin + q]);
       const SparseMatrix pattern = search.Cross(queries, distance);

@@ -204,14 +204,21 @@ RankPoints FindHalo(MPI_Comm comm, const Kernel& kernel, int dims, const RankPoi
   MovePoints(comm, dims, destination, &offered);
   RankPoints halo;
   if (offered.size() == 0 || own.size() == 0) return halo;
-  const SparseMatrix near = RadiusSearch(ScaledPoints(own, dims, kernel))
-                                .Cross(ScaledPoints(offered, dims, kernel), radius);
-  for (int q = 0; q < offered.size(); ++q) {
-    if (near.outerIndexPtr()[q + 1] == near.outerIndexPtr()[q]) continue;
-    halo.ids.push_back(offered.ids[q]);
-    halo.coordinates.insert(halo.coordinates.end(),
-                            offered.coordinates.begin() + static_cast<size_t>(q) * dims,
-                            offered.coordinates.begin() + static_cast<size_t>(q + 1) * dims);
+  // The searches go in chunks of candidates: at a wide radius each finds thousands of pairs, of
+  // which only their existence counts.
+  const RadiusSearch search(ScaledPoints(own, dims, kernel));
+  const Eigen::MatrixXd candidates = ScaledPoints(offered, dims, kernel);
+  for (int begin = 0; begin < offered.size(); begin += kSearchChunk) {
+    const int count = std::min(kSearchChunk, offered.size() - begin);
+    const SparseMatrix near = search.Cross(candidates.middleRows(begin, count), radius);
+    for (int c = 0; c < count; ++c) {
+      if (near.outerIndexPtr()[c + 1] == near.outerIndexPtr()[c]) continue;
+      const int q = begin + c;
+      halo.ids.push_back(offered.ids[q]);
+      halo.coordinates.insert(halo.coordinates.end(),
+                              offered.coordinates.begin() + static_cast<size_t>(q) * dims,
+                              offered.coordinates.begin() + static_cast<size_t>(q + 1) * dims);
+    }
   }
   SortById(dims, &halo);
   return halo;

@@ -14,6 +14,10 @@
 namespace levgp {
 namespace internal {
 
+/// Queries per radius search on the ranks: the pairs of one chunk, not of all points, are held at
+/// once.
+constexpr int kSearchChunk = 16384;
+
 /// Points held by one rank: their sample ids and their coordinates (row-major, dims per point).
 struct RankPoints {
   std::vector<int> ids;
