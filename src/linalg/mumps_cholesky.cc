@@ -204,6 +204,33 @@ int RowOwner(int n, int i) {
   return r;
 }
 
+// The counts and first slots of the ranks' row blocks (RowBegin) in a buffer of `width` values
+// per row, as the scatters and gathers by row block take them.
+void RowBlocks(int n, int width, std::vector<int>* counts, std::vector<int>* offsets) {
+  const int size = TheGroup().size;
+  counts->resize(size);
+  offsets->resize(size);
+  for (int r = 0; r < size; ++r) {
+    (*offsets)[r] = RowBegin(n, r) * width;
+    (*counts)[r] = (RowBegin(n, r + 1) - RowBegin(n, r)) * width;
+  }
+}
+
+// Hutchinson's estimate from the per-probe samples of one trace (samples[p * stride], p <
+// probes): data - m/2 mean, and its standard error m/2 sd / sqrt(probes), as
+// MarginalLikelihood::StochasticGradients finishes its own.
+void FinishTrace(double data, const double* samples, int probes, int stride, double m,
+                 double* value, double* standard_error) {
+  double mean = 0.0;
+  for (int p = 0; p < probes; ++p) mean += samples[p * stride];
+  mean /= probes;
+  double spread = 0.0;
+  for (int p = 0; p < probes; ++p)
+    spread += (samples[p * stride] - mean) * (samples[p * stride] - mean);
+  *value = data - 0.5 * m * mean;
+  *standard_error = 0.5 * m * std::sqrt(spread / ((probes - 1.0) * probes));
+}
+
 // The entries of a lower triangle grouped by the rank that owns their row (owner[i]): per rank
 // the count and first slot, and per slot MUMPS's 1-based row and column and (when asked) the
 // entry's storage index in `pattern`.
@@ -396,16 +423,13 @@ class Instance {
   // Rank 0 sends rank r the rows [RowBegin(n, r), RowBegin(n, r + 1)) of the points.
   internal::RankPoints ScatterRowBlocks(const Eigen::MatrixXd* points) {
     Group& group = TheGroup();
-    std::vector<int> counts(group.size), offsets(group.size);
+    std::vector<int> counts, offsets;
     std::vector<double> send;
+    RowBlocks(n_, dims_, &counts, &offsets);
     if (group.rank == 0) {
       send.resize(static_cast<size_t>(n_) * dims_);
       for (int i = 0; i < n_; ++i)
         for (int c = 0; c < dims_; ++c) send[static_cast<size_t>(i) * dims_ + c] = (*points)(i, c);
-      for (int r = 0; r < group.size; ++r) {
-        offsets[r] = RowBegin(n_, r) * dims_;
-        counts[r] = (RowBegin(n_, r + 1) - RowBegin(n_, r)) * dims_;
-      }
     }
     internal::RankPoints block;
     const int begin = RowBegin(n_, group.rank);
@@ -703,15 +727,10 @@ class Instance {
             }
           }
         }
-        if (!want_leverage) continue;
-        double mean = 0.0;
-        for (int p = 0; p < probes; ++p) mean += trace[p];
-        mean /= probes;
-        double spread = 0.0;
-        for (int p = 0; p < probes; ++p) spread += (trace[p] - mean) * (trace[p] - mean);
-        rows[2 * static_cast<size_t>(a)] = data - 0.5 * m * mean;
-        rows[2 * static_cast<size_t>(a) + 1] =
-            0.5 * m * std::sqrt(spread / ((probes - 1.0) * probes));
+        if (want_leverage) {
+          FinishTrace(data, trace.data(), probes, 1, m, &rows[2 * static_cast<size_t>(a)],
+                      &rows[2 * static_cast<size_t>(a) + 1]);
+        }
       }
     }
     if (want_leverage) {
@@ -734,16 +753,8 @@ class Instance {
         result->log_hyper.resize(num_hyper);
         result->log_hyper_stderr.resize(num_hyper);
         for (int h = 0; h < num_hyper; ++h) {
-          double mean = 0.0;
-          for (int p = 0; p < probes; ++p) mean += total[num_hyper * (1 + p) + h];
-          mean /= probes;
-          double spread = 0.0;
-          for (int p = 0; p < probes; ++p) {
-            const double t = total[num_hyper * (1 + p) + h] - mean;
-            spread += t * t;
-          }
-          result->log_hyper[h] = total[h] - 0.5 * m * mean;
-          result->log_hyper_stderr[h] = 0.5 * m * std::sqrt(spread / ((probes - 1.0) * probes));
+          FinishTrace(total[h], &total[num_hyper + h], probes, num_hyper, m, &result->log_hyper[h],
+                      &result->log_hyper_stderr[h]);
         }
       }
     }
@@ -1090,6 +1101,7 @@ class Instance {
   }
 
   long long halo_points() const { return halo_points_; }
+  int rank_colours() const { return rank_colours_; }  // of the last ColourRows
   std::vector<int> row_ranks() const {
     std::vector<int> owner(point_ids_.empty() ? 0 : n_, -1);
     for (size_t r = 0; r < own_counts_.size(); ++r)
@@ -1136,7 +1148,7 @@ class Instance {
                   int block, bool on_rows, bool from_ranks) {
     Group& group = TheGroup();
     int sizes[5] = {0, colours, block, on_rows ? 1 : 0, from_ranks ? 1 : 0};
-    std::vector<int> packed, counts(group.size), offsets(group.size);
+    std::vector<int> packed, counts, offsets;
     if (group.rank == 0 && !from_ranks) {
       sizes[0] = static_cast<int>(colour->size());
       packed.resize(colour->size());
@@ -1155,10 +1167,7 @@ class Instance {
     }
     probe_n_ = sizes[0];
     probe_colours_ = sizes[1];
-    for (int r = 0; r < group.size; ++r) {
-      offsets[r] = RowBegin(probe_n_, r);
-      counts[r] = RowBegin(probe_n_, r + 1) - offsets[r];
-    }
+    RowBlocks(probe_n_, 1, &counts, &offsets);
     probe_code_.resize(counts[group.rank]);
     MPI_Scatterv(packed.data(), counts.data(), offsets.data(), MPI_INT, probe_code_.data(),
                  counts[group.rank], MPI_INT, 0, group.comm);
@@ -1167,11 +1176,8 @@ class Instance {
   // MumpsCholesky::row_colours: the codes ColourRows left, gathered in sample order on rank 0.
   std::vector<int> GatherRowColours() {
     Group& group = TheGroup();
-    std::vector<int> counts(group.size), offsets(group.size), all;
-    for (int r = 0; r < group.size; ++r) {
-      offsets[r] = RowBegin(n_, r);
-      counts[r] = RowBegin(n_, r + 1) - offsets[r];
-    }
+    std::vector<int> counts, offsets, all;
+    RowBlocks(n_, 1, &counts, &offsets);
     if (group.rank == 0) all.resize(n_);
     MPI_Gatherv(rank_code_.data(), static_cast<int>(rank_code_.size()), MPI_INT, all.data(),
                 counts.data(), offsets.data(), MPI_INT, 0, group.comm);
@@ -1185,16 +1191,15 @@ class Instance {
   // where ProbeBlock reads them. Rank 0 learns the number of colours.
   int ColourRows(double distance, std::uint64_t seed) {
     Group& group = TheGroup();
-    double numbers[2] = {distance, static_cast<double>(seed)};
     unsigned long long seed_bits = seed;
-    MPI_Bcast(numbers, 2, MPI_DOUBLE, 0, group.comm);
+    MPI_Bcast(&distance, 1, MPI_DOUBLE, 0, group.comm);
     MPI_Bcast(&seed_bits, 1, MPI_UNSIGNED_LONG_LONG, 0, group.comm);
     internal::RankPoints own;
     own.ids.assign(ids_.begin(), ids_.begin() + own_);
     own.coordinates.assign(local_points_.begin(),
                            local_points_.begin() + static_cast<size_t>(own_) * dims_);
     const std::vector<int> colour =
-        internal::ColourAcrossRanks(group.comm, kernel_, dims_, own, numbers[0], &rank_colours_);
+        internal::ColourAcrossRanks(group.comm, kernel_, dims_, own, distance, &rank_colours_);
     std::vector<int> destination(own_), items(2 * static_cast<size_t>(own_));
     for (int a = 0; a < own_; ++a) {
       destination[a] = RowOwner(n_, ids_[a]);
@@ -1406,8 +1411,7 @@ struct MumpsCholesky::Impl {
   // What the ranks' rows hold (Factorization::ShareOutputs and the rest): Y since the analysis,
   // alpha and diag(K^-1) of the current factorisation.
   bool outputs_shared = false, solved_shared = false, diagonal_shared = false;
-  bool rows_coloured = false;  // ColourRows since the last analysis
-  int row_colours = 0;
+  bool rows_coloured = false;       // ColourRows since the last analysis
   std::vector<double> sent_kernel;  // what the ranks' k(x_i, x_j) were computed with
 
   // One numeric factorisation: step(ICNTL(14)) announces and runs it; retried with a larger
@@ -1681,7 +1685,7 @@ bool MumpsCholesky::ProbeDiagonalOnRows(const std::vector<int>& colour, int colo
   const bool from_ranks = colour.empty() && sign.size() == 0;
   if (from_ranks && !impl.rows_coloured)
     return Refuse("ProbeDiagonalOnRows: no colours given and none from ColourRows", error);
-  if (from_ranks) colours = impl.row_colours;
+  if (from_ranks) colours = impl.mumps->rank_colours();
   if ((!from_ranks && (static_cast<int>(colour.size()) != impl.n || sign.size() != impl.n)) ||
       block < 1 || colours < 1)
     return Refuse("ProbeDiagonalOnRows: colours or signs of the wrong size", error);
@@ -1737,9 +1741,9 @@ bool MumpsCholesky::ColourRows(double distance, std::uint64_t seed, int* colours
   if (!(distance > 0.0) || !std::isfinite(distance))
     return Refuse("ColourRows: the distance must be positive and finite", error);
   impl.Announce(kColourRows);
-  impl.row_colours = impl.mumps->ColourRows(distance, seed);
+  const int made = impl.mumps->ColourRows(distance, seed);
   impl.rows_coloured = true;
-  if (colours) *colours = impl.row_colours;
+  if (colours) *colours = made;
   return true;
 }
 
@@ -1830,7 +1834,7 @@ Eigen::VectorXd MumpsCholesky::ProbeDiagonal(const std::vector<int>& colour, int
     throw std::logic_error("MumpsCholesky::ProbeDiagonal before a successful Factorize");
   const int n = impl.n;
   const bool from_ranks = colour.empty() && sign.size() == 0 && impl.rows_coloured;
-  if (from_ranks) colours = impl.row_colours;
+  if (from_ranks) colours = impl.mumps->rank_colours();
   if ((!from_ranks && (static_cast<int>(colour.size()) != n || sign.size() != n)) || block < 1)
     throw std::invalid_argument("MumpsCholesky::ProbeDiagonal: colours or signs of the wrong size");
   Eigen::VectorXd diagonal = Eigen::VectorXd::Constant(n, std::nan(""));

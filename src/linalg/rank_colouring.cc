@@ -33,8 +33,8 @@ int SmallestFreeColour(const std::vector<int>& neighbour_colours, int stamp,
 std::vector<int> ColourAcrossRanks(MPI_Comm comm, const Kernel& kernel, int dims,
                                    const RankPoints& own, double distance, int* colours) {
   const int n_own = own.size();
-  const RankPoints halo = FindHalo(comm, kernel, dims, own, distance);
-  const std::vector<std::vector<int>> offered = OfferedRanks(comm, kernel, dims, own, distance);
+  std::vector<std::vector<int>> offered;  // where each point's colour must go
+  const RankPoints halo = FindHalo(comm, kernel, dims, own, distance, &offered);
   const Eigen::MatrixXd scaled = ScaledPoints(own, dims, kernel);
   const Eigen::MatrixXd halo_scaled = ScaledPoints(halo, dims, kernel);
   std::vector<int> colour(n_own + halo.size(), -1);  // own points, then the halo's

@@ -151,12 +151,17 @@ Eigen::MatrixXd ScaledPoints(const RankPoints& points, int dims, const Kernel& k
   return ScaledInputs(raw, kernel);
 }
 
-std::vector<std::vector<int>> OfferedRanks(MPI_Comm comm, const Kernel& kernel, int dims,
-                                           const RankPoints& own, double radius) {
+namespace {
+
+// Collective: for each point (rows of `scaled`), the other ranks whose block's bounding box,
+// widened by a little more than `radius`, holds it.
+std::vector<std::vector<int>> OfferedRanks(MPI_Comm comm, const Eigen::MatrixXd& scaled,
+                                           double radius) {
   int size = 1, rank = 0;
   MPI_Comm_size(comm, &size);
   MPI_Comm_rank(comm, &rank);
-  const Eigen::MatrixXd scaled = ScaledPoints(own, dims, kernel);
+  const int dims = static_cast<int>(scaled.cols());
+  const int points = static_cast<int>(scaled.rows());
   // A point closer than the radius to one of a rank's points lies inside that rank's box widened
   // by the radius, whatever the rounding of the box's ends.
   const double margin = radius * (1.0 + 1e-9);
@@ -164,7 +169,7 @@ std::vector<std::vector<int>> OfferedRanks(MPI_Comm comm, const Kernel& kernel, 
   for (int c = 0; c < dims; ++c) {
     box[c] = std::numeric_limits<double>::infinity();
     box[dims + c] = -std::numeric_limits<double>::infinity();
-    for (int i = 0; i < own.size(); ++i) {
+    for (int i = 0; i < points; ++i) {
       box[c] = std::min(box[c], scaled(i, c));
       box[dims + c] = std::max(box[dims + c], scaled(i, c));
     }
@@ -173,8 +178,8 @@ std::vector<std::vector<int>> OfferedRanks(MPI_Comm comm, const Kernel& kernel, 
   }
   std::vector<double> boxes(box.size() * static_cast<size_t>(size));
   MPI_Allgather(box.data(), 2 * dims, MPI_DOUBLE, boxes.data(), 2 * dims, MPI_DOUBLE, comm);
-  std::vector<std::vector<int>> offered(own.size());
-  for (int i = 0; i < own.size(); ++i) {
+  std::vector<std::vector<int>> offered(points);
+  for (int i = 0; i < points; ++i) {
     for (int r = 0; r < size; ++r) {
       if (r == rank) continue;
       const double* other = &boxes[2 * static_cast<size_t>(dims) * r];
@@ -187,9 +192,12 @@ std::vector<std::vector<int>> OfferedRanks(MPI_Comm comm, const Kernel& kernel, 
   return offered;
 }
 
+}  // namespace
+
 RankPoints FindHalo(MPI_Comm comm, const Kernel& kernel, int dims, const RankPoints& own,
-                    double radius) {
-  const std::vector<std::vector<int>> offered_to = OfferedRanks(comm, kernel, dims, own, radius);
+                    double radius, std::vector<std::vector<int>>* offered_ranks) {
+  const Eigen::MatrixXd scaled = ScaledPoints(own, dims, kernel);
+  std::vector<std::vector<int>> offered_to = OfferedRanks(comm, scaled, radius);
   std::vector<int> destination;
   RankPoints offered;
   for (int i = 0; i < own.size(); ++i) {
@@ -202,11 +210,12 @@ RankPoints FindHalo(MPI_Comm comm, const Kernel& kernel, int dims, const RankPoi
     }
   }
   MovePoints(comm, dims, destination, &offered);
+  if (offered_ranks) *offered_ranks = std::move(offered_to);
   RankPoints halo;
   if (offered.size() == 0 || own.size() == 0) return halo;
   // The searches go in chunks of candidates: at a wide radius each finds thousands of pairs, of
   // which only their existence counts.
-  const RadiusSearch search(ScaledPoints(own, dims, kernel));
+  const RadiusSearch search(scaled);
   const Eigen::MatrixXd candidates = ScaledPoints(offered, dims, kernel);
   for (int begin = 0; begin < offered.size(); begin += kSearchChunk) {
     const int count = std::min(kSearchChunk, offered.size() - begin);

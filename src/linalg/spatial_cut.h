@@ -35,15 +35,11 @@ void CutSpace(MPI_Comm comm, const Kernel& kernel, int dims, RankPoints* points)
 /// Collective: the halo of this rank's block `own`: every point of another rank closer than
 /// `radius` to one of `own` in the kernel's scaled coordinates (NeighborPattern's test; at the
 /// support radius the rows' neighbour lists are K's), in increasing id order. Candidates are the
-/// points inside the other ranks' bounding boxes widened by the radius (OfferedRanks); the
-/// receiver keeps those within reach.
+/// points inside the other ranks' bounding boxes widened by a little more than the radius; the
+/// receiver keeps those within reach. *offered (when asked): for each of `own`'s points, the
+/// ranks it was offered to, a superset of the ranks whose halo holds it.
 RankPoints FindHalo(MPI_Comm comm, const Kernel& kernel, int dims, const RankPoints& own,
-                    double radius);
-
-/// Collective: for each of `own`'s points, the other ranks whose block's bounding box, widened by
-/// a little more than `radius`, holds it: a superset of the ranks whose halo at `radius` holds it.
-std::vector<std::vector<int>> OfferedRanks(MPI_Comm comm, const Kernel& kernel, int dims,
-                                           const RankPoints& own, double radius);
+                    double radius, std::vector<std::vector<int>>* offered = nullptr);
 
 /// The points in the kernel's scaled coordinates, one row each, computed as FindNeighbours does
 /// (ScaledInputs), so that every distance test on the ranks sees the same numbers.

@@ -128,6 +128,21 @@ class CliStop : public CliReliability {
     *seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - sent).count();
     return code;
   }
+  // What a started command did with a SIGTERM `after` the start: its exit code, the seconds from
+  // the signal to the exit, and its stderr (whose file is removed).
+  struct Stopped {
+    int code = 0;
+    double seconds = 0.0;
+    std::string err;
+  };
+  Stopped TerminateAfter(pid_t pid, const std::string& err_path, std::chrono::milliseconds after) {
+    std::this_thread::sleep_for(after);
+    Stopped stopped;
+    stopped.code = Terminate(pid, &stopped.seconds);
+    stopped.err = ReadText(err_path);
+    std::remove(err_path.c_str());
+    return stopped;
+  }
 };
 
 TEST_F(CliStop, SigtermInTheRobustStartsFinalPassesStopsAFit) {
@@ -176,14 +191,11 @@ TEST_F(CliStop, SigtermDuringALargePredictLeavesNoOutput) {
   const pid_t pid = Start({"predict", "--model", Path("model.json"), "--data", Path("test.csv"),
                            "--out", Path("pred.csv")},
                           err_path);
-  std::this_thread::sleep_for(std::chrono::seconds(4));
-  double seconds = 0.0;
-  const int code = Terminate(pid, &seconds);
-  err = ReadText(err_path);
-  std::remove(err_path.c_str());
-  EXPECT_EQ(code, 130) << err;
-  EXPECT_LT(seconds, 5.0) << err;
-  EXPECT_NE(err.find("interrupted: no predictions written"), std::string::npos) << err;
+  const Stopped stopped = TerminateAfter(pid, err_path, std::chrono::seconds(4));
+  EXPECT_EQ(stopped.code, 130) << stopped.err;
+  EXPECT_LT(stopped.seconds, 5.0) << stopped.err;
+  EXPECT_NE(stopped.err.find("interrupted: no predictions written"), std::string::npos)
+      << stopped.err;
   EXPECT_EQ(ListDir(), (std::vector<std::string>{"data.csv", "model.json", "test.csv"}));
 }
 
@@ -206,14 +218,11 @@ TEST_F(CliStop, SigtermWhileAFitReadsItsDataLeavesNoOutput) {
       Start({"fit", "--data", data, "--inputs", "x1,x2", "--outputs", "y", "--kernel", "wendland",
              "--model", Path("model.json"), "--report", Path("report.json")},
             err_path);
-  std::this_thread::sleep_for(std::chrono::milliseconds(700));
-  double seconds = 0.0;
-  const int code = Terminate(pid, &seconds);
-  const std::string err = ReadText(err_path);
-  std::remove(err_path.c_str());
-  EXPECT_EQ(code, 130) << err;
-  EXPECT_LT(seconds, 10.0) << err;
-  EXPECT_NE(err.find("interrupted: no model or report written"), std::string::npos) << err;
+  const Stopped stopped = TerminateAfter(pid, err_path, std::chrono::milliseconds(700));
+  EXPECT_EQ(stopped.code, 130) << stopped.err;
+  EXPECT_LT(stopped.seconds, 10.0) << stopped.err;
+  EXPECT_NE(stopped.err.find("interrupted: no model or report written"), std::string::npos)
+      << stopped.err;
   EXPECT_EQ(ListDir(), std::vector<std::string>{"big.csv"});
 }
 
@@ -226,14 +235,10 @@ TEST_F(CliStop, SigtermDuringAnExperimentLeavesNoOutput) {
       Start({"experiment", "field", "--runs", "2", "--n", "3000", "--methods", "RLfD-bin",
              "--outlier-rates", "0.2", "--kernel", "se", "--threads", "2", "--out", out},
             err_path);
-  std::this_thread::sleep_for(std::chrono::seconds(5));
-  double seconds = 0.0;
-  const int code = Terminate(pid, &seconds);
-  const std::string err = ReadText(err_path);
-  std::remove(err_path.c_str());
-  EXPECT_EQ(code, 130) << err;
-  EXPECT_LT(seconds, 6.0) << err;
-  EXPECT_NE(err.find("interrupted: no results written"), std::string::npos) << err;
+  const Stopped stopped = TerminateAfter(pid, err_path, std::chrono::seconds(5));
+  EXPECT_EQ(stopped.code, 130) << stopped.err;
+  EXPECT_LT(stopped.seconds, 6.0) << stopped.err;
+  EXPECT_NE(stopped.err.find("interrupted: no results written"), std::string::npos) << stopped.err;
   EXPECT_EQ(ListDir(), std::vector<std::string>{});  // not even the --out directory
 }
 
