@@ -74,7 +74,7 @@ if(LEVGP_HAVE_MUMPS)
   if(LEVGP_MPIEXEC)
     set(LEVGP_MPI_ENVIRONMENT
       "OMP_NUM_THREADS=1;OMP_WAIT_POLICY=passive;OMPI_MCA_mpi_yield_when_idle=1;OMPI_MCA_rmaps_base_oversubscribe=1;OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1")
-    add_executable(levgp_mpi_tests mpi/mumps_cholesky_test.cc)
+    add_executable(levgp_mpi_tests mpi/mumps_cholesky_test.cc mpi/rank_data_test.cc)
     target_include_directories(levgp_mpi_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/src)
     target_link_libraries(levgp_mpi_tests PRIVATE levgp::levgp GTest::gtest)
     target_compile_options(levgp_mpi_tests PRIVATE ${LEVGP_WARNINGS} ${LEVGP_SANITIZER_FLAGS})

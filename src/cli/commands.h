@@ -82,6 +82,9 @@ struct LoadedData {
 /// Reads the CSV, selects the columns and parses the enum flags. On failure prints the error and
 /// returns false; the exit code is then kExitUsage.
 bool LoadData(const DataArgs& args, LoadedData* data);
+/// LoadData's flags without the data: the kernel, modulation and solver, the column names and
+/// has_leverage; table, inputs, outputs and leverage stay empty.
+bool ParseDataFlags(const DataArgs& args, LoadedData* data);
 
 /// Sets the solvers' options from --inducing and --taper-neighbours (the full-scale approximation)
 /// and --mumps-min-samples.

@@ -150,7 +150,7 @@ int Fail(int code, const std::string& message) {
 
 void Warn(const std::string& message) { std::cerr << "levgp: warning: " << message << std::endl; }
 
-bool LoadData(const DataArgs& args, LoadedData* data) {
+bool ParseDataFlags(const DataArgs& args, LoadedData* data) {
   std::string error;
   if (args.kernel != "auto" &&
       !KernelFromName(args.kernel, &data->kernel_type, &data->kernel_smoothness)) {
@@ -166,7 +166,7 @@ bool LoadData(const DataArgs& args, LoadedData* data) {
   if (!FromString(args.solver, &data->solver)) {
     Fail(kExitUsage,
          "--solver: unknown solver '" + args.solver +
-             "' (expected dense, cholmod, full-scale or auto)");
+             "' (expected dense, cholmod, full-scale, mumps or auto)");
     return false;
   }
   if (!ParseColumnList("--inputs", args.inputs, &data->input_names, &error) ||
@@ -174,13 +174,6 @@ bool LoadData(const DataArgs& args, LoadedData* data) {
     Fail(kExitUsage, error);
     return false;
   }
-  if (!ReadCsv(args.data, &data->table, &error) ||
-      !SelectColumns(data->table, data->input_names, &data->inputs, &error) ||
-      !SelectColumns(data->table, data->output_names, &data->outputs, &error)) {
-    Fail(kExitUsage, error);
-    return false;
-  }
-  const int n = data->table.num_rows();
   if (args.kernel == "auto") {
     // A global kernel at every size: dense while that is quick, the full-scale approximation
     // beyond (a compact kernel alone errs 3-5x the exact GP on smooth fields;
@@ -193,8 +186,21 @@ bool LoadData(const DataArgs& args, LoadedData* data) {
     data->kernel_type = compact ? KernelType::kWendland : KernelType::kSquaredExponential;
     data->choose_kernel = !compact;
   }
-  data->leverage = Eigen::VectorXd::Ones(n);
   data->has_leverage = !args.leverage_column.empty();
+  return true;
+}
+
+bool LoadData(const DataArgs& args, LoadedData* data) {
+  if (!ParseDataFlags(args, data)) return false;
+  std::string error;
+  if (!ReadCsv(args.data, &data->table, &error) ||
+      !SelectColumns(data->table, data->input_names, &data->inputs, &error) ||
+      !SelectColumns(data->table, data->output_names, &data->outputs, &error)) {
+    Fail(kExitUsage, error);
+    return false;
+  }
+  const int n = data->table.num_rows();
+  data->leverage = Eigen::VectorXd::Ones(n);
   if (data->has_leverage) {
     const int column = data->table.ColumnIndex(args.leverage_column);
     if (column < 0) {

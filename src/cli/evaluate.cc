@@ -1,9 +1,12 @@
 // levgp evaluate: the log marginal likelihood and both gradients at given leverages and
 // hyperparameters.
 #include <chrono>
+#include <memory>
 
 #include "commands.h"
+#include "levgp/io/rank_data.h"
 #include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/linalg/mpi_session.h"
 
 namespace levgp {
 namespace cli {
@@ -13,33 +16,62 @@ int RunEvaluate(const EvaluateArgs& args) {
   std::string error;
   if (!CheckWritable(args.report, &error)) return Fail(kExitUsage, "--report: " + error);
   LoadedData data;
-  if (!LoadData(args.data, &data)) return kExitUsage;
+  if (!ParseDataFlags(args.data, &data)) return kExitUsage;
+  GradientMethod method = GradientMethod::kExact;
+  if (!FromString(args.gradient, &method)) {
+    return Fail(kExitUsage, "--gradient: unknown method '" + args.gradient +
+                                "' (expected exact or stochastic)");
+  }
+  // MUMPS with the stochastic gradient: each rank reads its part of the file, and no process
+  // holds the data (the exact gradient's inverse entries come to rank 0 with B, so it reads here).
+  const bool on_ranks = data.solver == SolverType::kMumps && HasMumps() &&
+                        method == GradientMethod::kStochastic &&
+                        data.kernel_type == KernelType::kWendland;
+  RankSamples samples;
+  int dims = 0;
+  if (on_ranks) {
+    std::string read_error;
+    if (!ReadCsvOnRanks({args.data.data, data.input_names, data.output_names,
+                         args.data.leverage_column},
+                        &samples, &read_error)) {
+      const bool missing_leverage = !args.data.leverage_column.empty() &&
+                                    read_error.find("no column '" + args.data.leverage_column +
+                                                    "'") != std::string::npos;
+      return Fail(kExitUsage, (missing_leverage ? "--leverage-column: " : "") + read_error);
+    }
+    data.leverage = GatherLeverage(samples);
+    dims = samples.dims;
+  } else {
+    if (!LoadData(args.data, &data)) return kExitUsage;
+    dims = static_cast<int>(data.inputs.cols());
+  }
 
   Kernel kernel = Kernel::Of(data.kernel_type, 1.0, 1.0, 0.01, data.kernel_smoothness);
-  if (args.data.ard) kernel.set_input_scales(std::vector<double>(data.inputs.cols(), 1.0));
+  if (args.data.ard) kernel.set_input_scales(std::vector<double>(dims, 1.0));
   if (!ApplyHyperSpec(args.data.hyper, /*require_all=*/true, &kernel, &error)) {
     return Fail(kExitUsage, error);
   }
-  if (!kernel.IsValid(static_cast<int>(data.inputs.cols()), &error)) {
-    return Fail(kExitUsage, "--hyper: " + error);
-  }
+  if (!kernel.IsValid(dims, &error)) return Fail(kExitUsage, "--hyper: " + error);
 
   LikelihoodOptions options;
   options.solver = data.solver;
   ApplySolverFlags(args.data, &options);
   options.probes = args.probes;
   options.seed = args.seed;
-  if (!FromString(args.gradient, &options.gradient)) {
-    return Fail(kExitUsage, "--gradient: unknown method '" + args.gradient +
-                                "' (expected exact or stochastic)");
-  }
+  options.gradient = method;
   if (!ParseMemoryLimit(args.data.max_memory, &options.max_memory_bytes, &error))
     return Fail(kExitUsage, error);
   if (!options.IsValid(&error)) return Fail(kExitUsage, "invalid options: " + error);
-  if (!CheckMemory(data.inputs, static_cast<int>(data.outputs.cols()), kernel, options, &error))
+  // The estimate reads the inputs; on the ranks each holds only its part of them.
+  if (!on_ranks &&
+      !CheckMemory(data.inputs, static_cast<int>(data.outputs.cols()), kernel, options, &error))
     return Fail(kExitFailure, error);
 
-  MarginalLikelihood likelihood(data.inputs, data.outputs, kernel, data.modulation, options);
+  std::unique_ptr<MarginalLikelihood> made =
+      on_ranks ? std::make_unique<MarginalLikelihood>(samples, kernel, data.modulation, options)
+               : std::make_unique<MarginalLikelihood>(data.inputs, data.outputs, kernel,
+                                                      data.modulation, options);
+  MarginalLikelihood& likelihood = *made;
   LikelihoodEvaluation evaluation;
   if (!likelihood.Evaluate(data.leverage, /*want_leverage_gradient=*/true,
                            /*want_hyper_gradient=*/!likelihood.is_full_scale(), &evaluation,

@@ -18,8 +18,11 @@
 #include <system_error>
 #include <unordered_map>
 
+#include "csv_text.h"
+
 namespace levgp {
-namespace {
+namespace internal {
+namespace csv {
 
 std::string Place(const std::string& path, long long line, int column) {
   return path + ":" + std::to_string(line) + ":" + std::to_string(column) + ": ";
@@ -176,6 +179,13 @@ bool ParseRow(std::string_view line, long long line_number, const std::string& p
   return true;
 }
 
+}  // namespace csv
+}  // namespace internal
+
+namespace {
+
+using namespace internal::csv;  // NOLINT(build/namespaces): this file's own helpers
+
 std::string JoinNames(const std::vector<std::string>& names) {
   std::string out;
   for (size_t i = 0; i < names.size(); ++i) {
@@ -213,6 +223,8 @@ void SyncParentDirectory(const std::string& path) {
 }
 
 }  // namespace
+
+using namespace internal::csv;  // NOLINT(build/namespaces)
 
 int Table::ColumnIndex(const std::string& name) const {
   for (size_t i = 0; i < columns.size(); ++i) {

@@ -56,6 +56,8 @@ constexpr double kLog2Pi = 1.8378770664093454836;
 // probes x n buffer per part, hence fewer parts.
 constexpr int kExactGradientParts = 16;
 constexpr int kStochasticGradientParts = 4;
+// Samples on the ranks, at most: sample ids are ints on the ranks, with room for halos.
+constexpr long long kMaxSamplesOnRanks = std::numeric_limits<int>::max() / 2;
 
 // The jitter policy of FactorizeWithJitter, on the dense matrix (shifted in place).
 bool FactorizeDenseWithJitter(DenseCholesky* cholesky, Eigen::MatrixXd* K, double* jitter,
@@ -257,6 +259,8 @@ MarginalLikelihood::MarginalLikelihood(const Eigen::MatrixXd& inputs,
                                        const Eigen::MatrixXd& outputs, const Kernel& kernel,
                                        Modulation modulation, const LikelihoodOptions& options)
     : outputs_(outputs),
+      num_samples_(static_cast<int>(outputs.rows())),
+      num_outputs_(static_cast<int>(outputs.cols())),
       modulation_(modulation),
       options_(options),
       matrix_(inputs, ChooseStorage(inputs, kernel, options), options.threads, options.full_scale) {
@@ -300,6 +304,48 @@ MarginalLikelihood::MarginalLikelihood(const Eigen::MatrixXd& inputs,
   }
 }
 
+MarginalLikelihood::MarginalLikelihood(const RankSamples& samples, const Kernel& kernel,
+                                       Modulation modulation, const LikelihoodOptions& options,
+                                       const Eigen::RowVectorXd& output_offset)
+    : outputs_(0, std::max(samples.outputs, 0)),
+      num_samples_(static_cast<int>(std::min<long long>(samples.n, kMaxSamplesOnRanks))),
+      num_outputs_(samples.outputs),
+      modulation_(modulation),
+      options_(options),
+      matrix_(Eigen::MatrixXd(0, std::max(samples.dims, 0)), KernelMatrix::Storage::kSparse,
+              options.threads, options.full_scale),
+      rank_samples_(samples),
+      output_offset_(output_offset.size() == 0 ? Eigen::RowVectorXd::Zero(num_outputs_)
+                                               : output_offset) {
+#ifdef LEVGP_HAVE_MUMPS
+  if (options.solver == SolverType::kMumps) {
+    factorization_ = std::make_unique<MumpsCholesky>(options.parallel_analysis
+                                                         ? MumpsCholesky::Ordering::kPtScotch
+                                                         : MumpsCholesky::Ordering::kMetis);
+  }
+#endif
+  uses_mumps_ = factorization_ != nullptr;
+  if (!factorization_) factorization_ = Factorization::Create(SolverType::kCholmod);
+  factorization_->set_should_stop(options_.should_stop);
+  matrix_.DeferSparseBase();
+  std::string invalid;
+  if (samples.handle == 0 || samples.n < 1 || samples.dims < 1 || samples.outputs < 1) {
+    setup_error_ = "no samples on the ranks (read them with ReadCsvOnRanks)";
+  } else if (samples.n > kMaxSamplesOnRanks) {
+    setup_error_ = "too many samples (" + std::to_string(samples.n) + ")";
+  } else if (!options.IsValid(&invalid)) {
+    setup_error_ = invalid;
+  } else if (!uses_mumps_) {
+    setup_error_ = "samples on the ranks need the mumps solver (LikelihoodOptions::solver)";
+  } else if (!kernel.IsCompact()) {
+    setup_error_ = "samples on the ranks need a compact (Wendland) kernel";
+  } else if (output_offset_.size() != num_outputs_) {
+    setup_error_ = "output_offset needs one value per output";
+  } else {
+    SetKernel(kernel, &setup_error_);
+  }
+}
+
 const char* MarginalLikelihood::solver_name() const {
   if (uses_mumps_) return is_full_scale() ? "full-scale-mumps" : "mumps";
   return is_full_scale() ? "full-scale" : (is_sparse() ? "cholmod" : "dense");
@@ -323,6 +369,20 @@ const DistanceColouring& MarginalLikelihood::ProbeColouring() const {
     probe_colouring_distance_ = distance;
   }
   return *probe_colouring_;
+}
+
+Eigen::VectorXd MarginalLikelihood::SparseDiagonal(const Eigen::VectorXd& leverage) const {
+  if (!samples_on_ranks()) return matrix_.SparseDiagonal(modulation_, leverage);
+  // B_ii = k(x, x) is the same for every x (a stationary kernel at distance 0), computed as
+  // KernelMatrix computes it, so that both paths see the same numbers.
+  const int d = rank_samples_.dims;
+  const std::vector<double> origin(static_cast<size_t>(d), 0.0);
+  const double base = kernel().Evaluate(origin.data(), origin.data(), d);
+  const ModulationTable table(modulation_, leverage);
+  Eigen::VectorXd diagonal(num_samples());
+  for (int i = 0; i < num_samples(); ++i)
+    diagonal[i] = table.Value(i, i) * base + kernel().noise_variance();
+  return diagonal;
 }
 
 bool MarginalLikelihood::ProbesOnRanks() const { return uses_mumps_ && is_sparse() && analyzed_; }
@@ -366,7 +426,7 @@ Eigen::VectorXd MarginalLikelihood::InverseDiagonal() const {
   // adds the low rank's (M o Q)_ii = |U_i|^2 (M_ii = 1) to the sparse part's.
   if (factorized_leverage_.size() != n) return diagonal;
   const bool low_rank = is_full_scale() && matrix_.low_rank().rows() == n;
-  const Eigen::VectorXd sparse_diagonal = matrix_.SparseDiagonal(modulation_, factorized_leverage_);
+  const Eigen::VectorXd sparse_diagonal = SparseDiagonal(factorized_leverage_);
   for (int i = 0; i < n; ++i) {
     const double k_ii =
         sparse_diagonal[i] + (low_rank ? matrix_.low_rank().row(i).squaredNorm() : 0.0);
@@ -543,11 +603,15 @@ bool MarginalLikelihood::FactorizeAt(const Eigen::VectorXd& leverage, double* ji
     // K is assembled on the MPI ranks from the points: this process sends leverages, not K.
     if (!analyzed_) {
       outputs_on_ranks_ = false;
-      if (!factorization_->AnalyzeKernel(kernel(), matrix_.inputs(), error)) return false;
+      const bool analysed =
+          samples_on_ranks()
+              ? factorization_->AnalyzeKernelOnRanks(kernel(), rank_samples_, error)
+              : factorization_->AnalyzeKernel(kernel(), matrix_.inputs(), error);
+      if (!analysed) return false;
       analyzed_ = true;
     }
     // FactorizeWithJitter's scale: the mean of K's diagonal, summed in its order.
-    const Eigen::VectorXd diagonal = matrix_.SparseDiagonal(modulation_, leverage);
+    const Eigen::VectorXd diagonal = SparseDiagonal(leverage);
     const int n = num_samples();
     double mean_diagonal = 0.0;
     for (int j = 0; j < n; ++j) mean_diagonal += diagonal[j];
@@ -643,7 +707,10 @@ bool MarginalLikelihood::EvaluateUnguarded(const Eigen::VectorXd& leverage,
     if (!FactorizeAt(leverage, &result->jitter, error)) return false;
     if (uses_mumps_ && is_sparse()) {
       // K was assembled on the ranks: Y and alpha stay there too (alpha() gathers on demand).
-      if (!outputs_on_ranks_ && !factorization_->ShareOutputs(outputs_, error)) return false;
+      if (!outputs_on_ranks_ && !(samples_on_ranks()
+                                      ? factorization_->ShareOutputsOnRanks(output_offset_, error)
+                                      : factorization_->ShareOutputs(outputs_, error)))
+        return false;
       outputs_on_ranks_ = true;
       if (!factorization_->SolveSharedOutputs(&data_fit_, error)) return false;
       alpha_on_ranks_ = true;
@@ -678,6 +745,15 @@ bool MarginalLikelihood::EvaluateUnguarded(const Eigen::VectorXd& leverage,
     if (cancelled()) return false;  // the selected inversion may have stopped half-way
     FullScaleLowRankGradient(leverage, &result->leverage_gradient);
     return !cancelled();
+  }
+  if (samples_on_ranks() && options_.gradient != GradientMethod::kStochastic) {
+    // ICNTL(30) returns the inverse's entries on rank 0 only, and B would have to come here.
+    if (error) {
+      *error =
+          "exact gradients need the samples in this process; with the samples on the ranks use "
+          "the stochastic gradient (GradientMethod::kStochastic, --gradient stochastic)";
+    }
+    return false;
   }
   if (options_.gradient == GradientMethod::kStochastic) {
     if (!StochasticGradients(leverage, want_leverage_gradient, want_hyper_gradient, result, error))

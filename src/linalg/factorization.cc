@@ -76,6 +76,16 @@ bool Factorization::FactorizeKernel(const Kernel&, Modulation, const Eigen::Vect
   return false;
 }
 
+bool Factorization::AnalyzeKernelOnRanks(const Kernel&, const RankSamples&, std::string* error) {
+  if (error) *error = "this factorisation does not run on MPI ranks: it needs the samples here";
+  return false;
+}
+
+bool Factorization::ShareOutputsOnRanks(const Eigen::RowVectorXd&, std::string* error) {
+  if (error) *error = "this factorisation does not run on MPI ranks: it needs the samples here";
+  return false;
+}
+
 bool Factorization::ConditionOnNeighbours(const Kernel&, const NeighbourQuery&,
                                           NeighbourConditionals*, std::string* error) const {
   if (error) *error = kGivenK;

@@ -18,6 +18,7 @@ inline std::vector<int> Displacements(const std::vector<int>& counts) {
   return offsets;
 }
 
+inline MPI_Datatype TypeOf(const char*) { return MPI_CHAR; }
 inline MPI_Datatype TypeOf(const int*) { return MPI_INT; }
 inline MPI_Datatype TypeOf(const double*) { return MPI_DOUBLE; }
 

@@ -31,7 +31,9 @@
 #include "levgp/kernels/kernel.h"
 #include "levgp/kernels/neighbor_search.h"
 #include "levgp/kernels/sparse_matrix.h"
+#include "levgp/linalg/rank_samples.h"
 #include "linalg/mpi_exchange.h"
+#include "linalg/mpi_group.h"
 #include "linalg/mpi_internal.h"
 #include "linalg/probe_signs.h"
 #include "linalg/rank_colouring.h"
@@ -75,6 +77,7 @@ enum Step : int {
   kStochasticGradient,
   kColourRows,
   kGatherColours,
+  kRankTask,
   kStop
 };
 
@@ -376,20 +379,45 @@ class Instance {
   // order of the one-process loop. MUMPS gets each rank's entries (i, j) with j <= i. Rank 0 keeps
   // only which points each rank holds, to send per-point values (leverages, weights) and place
   // what returns.
-  void AnalyseKernel(const Kernel* kernel, const Eigen::MatrixXd* points) {
+  //
+  // With `samples` (a RankSamples handle) the points are the ranks' own blocks of the data set
+  // (rank_samples.h) instead of rank 0's, and the outputs travel with them through the cut, to be
+  // shared by ShareBlockOutputs: no process ever holds all of X or Y.
+  void AnalyseKernel(const Kernel* kernel, const Eigen::MatrixXd* points, int samples = 0) {
     Group& group = TheGroup();
+    const RankBlock* block = samples != 0 ? FindRankBlock(samples) : nullptr;
+    if (samples != 0 && block == nullptr) {
+      // Cannot happen while every rank runs the same program; stop rather than desynchronise.
+      std::fprintf(stderr, "levgp: error: rank %d holds no samples %d\n", group.rank, samples);
+      MPI_Abort(MPI_COMM_WORLD, 1);
+    }
     int sizes[2] = {0, 0};
-    if (group.rank == 0) {
+    if (block != nullptr) {
+      sizes[0] = block->rows();
+      sizes[1] = block->dims;
+      MPI_Allreduce(MPI_IN_PLACE, &sizes[0], 1, MPI_INT, MPI_SUM, group.comm);
+    } else if (group.rank == 0) {
       sizes[0] = static_cast<int>(points->rows());
       sizes[1] = static_cast<int>(points->cols());
-      id_.n = sizes[0];
     }
-    MPI_Bcast(sizes, 2, MPI_INT, 0, group.comm);
+    if (block == nullptr) MPI_Bcast(sizes, 2, MPI_INT, 0, group.comm);
+    if (group.rank == 0) id_.n = sizes[0];
     n_ = sizes[0];
     dims_ = sizes[1];
     ReceiveKernel(kernel, true);
-    internal::RankPoints own = ScatterRowBlocks(points);
+    internal::RankPoints own;
+    if (block != nullptr) {
+      own.ids.resize(block->rows());
+      std::iota(own.ids.begin(), own.ids.end(), static_cast<int>(block->first_row));
+      own.coordinates = block->inputs;
+      own.values = block->values;
+      own.width = block->outputs;
+    } else {
+      own = ScatterRowBlocks(points);
+    }
     internal::CutSpace(group.comm, kernel_, dims_, &own);
+    block_outputs_ = std::move(own.values);
+    block_width_ = own.width;
     const internal::RankPoints halo =
         internal::FindHalo(group.comm, kernel_, dims_, own, kernel_.support_radius());
     own_ = own.size();
@@ -585,6 +613,26 @@ class Instance {
       const size_t row = static_cast<size_t>(at_owner[t * (width + 1)]);
       std::copy_n(at_owner.begin() + t * (width + 1) + 1, width, own_values->begin() + row * width);
     }
+  }
+
+  // Factorization::ShareOutputsOnRanks: Y of the own rows is what came with them through the cut,
+  // minus rank 0's offset (one value per output).
+  int block_width() const { return block_width_; }
+  void ShareBlockOutputs(const Eigen::RowVectorXd* offset) {
+    Group& group = TheGroup();
+    int m = block_width_;
+    std::vector<double> shift(static_cast<size_t>(m), 0.0);
+    if (group.rank == 0)
+      for (int o = 0; o < m; ++o) shift[o] = (*offset)[o];
+    MPI_Bcast(shift.data(), m, MPI_DOUBLE, 0, group.comm);
+    m_ = m;
+    outputs_.resize(static_cast<size_t>(own_) * m);
+    for (int a = 0; a < own_; ++a)
+      for (int o = 0; o < m; ++o) {
+        const size_t at = static_cast<size_t>(a) * m + o;
+        outputs_[at] = block_outputs_[at] - shift[o];
+      }
+    alpha_.clear();
   }
 
   // Factorization::ShareOutputs: rank 0 sends each rank its rows of Y.
@@ -1339,6 +1387,10 @@ class Instance {
   int own_ = 0;
   std::vector<int> ids_, pointers_, columns_;
   std::vector<double> local_points_, base_;
+  // Y of the own rows of samples read on the ranks (AnalyseKernel with a RankSamples handle),
+  // block_width_ per row; empty otherwise.
+  std::vector<double> block_outputs_;
+  int block_width_ = 0;
   Modulation modulation_ = Modulation::kSmooth;  // of the last FactorizeKernel
   Eigen::VectorXd local_leverage_;
   Kernel kernel_ = Kernel::Wendland(1.0, 1.0, 0.0);  // replaced by the first ShareKernel
@@ -1408,6 +1460,7 @@ struct MumpsCholesky::Impl {
   double log_determinant = 0.0;
   int workspace_percent = kWorkspacePercent;
   bool kernel_rows = false;  // analysed by AnalyzeKernel: K is assembled on the ranks
+  bool on_ranks = false;     // from the ranks' blocks (AnalyzeKernelOnRanks)
   // What the ranks' rows hold (Factorization::ShareOutputs and the rest): Y since the analysis,
   // alpha and diag(K^-1) of the current factorisation.
   bool outputs_shared = false, solved_shared = false, diagonal_shared = false;
@@ -1543,6 +1596,23 @@ bool MumpsCholesky::Impl::FactorizeWith(const std::function<void(int percent)>& 
 
 bool MumpsCholesky::AnalyzeKernel(const Kernel& kernel, const Eigen::MatrixXd& points,
                                   std::string* error) {
+  return AnalyzeKernelFrom(kernel, static_cast<int>(points.rows()), static_cast<int>(points.cols()),
+                           &points, 0, error);
+}
+
+bool MumpsCholesky::AnalyzeKernelOnRanks(const Kernel& kernel, const RankSamples& samples,
+                                         std::string* error) {
+  if (samples.handle == 0 || samples.n > std::numeric_limits<int>::max() / 2) {
+    if (error) *error = "MumpsCholesky: AnalyzeKernelOnRanks needs samples read on the ranks";
+    return false;
+  }
+  return AnalyzeKernelFrom(kernel, static_cast<int>(samples.n), samples.dims, nullptr,
+                           samples.handle, error);
+}
+
+bool MumpsCholesky::AnalyzeKernelFrom(const Kernel& kernel, int n, int dims,
+                                      const Eigen::MatrixXd* points, int samples,
+                                      std::string* error) {
   Impl& impl = *impl_;
   impl.factorized = false;
   impl.kernel_rows = false;
@@ -1552,8 +1622,7 @@ bool MumpsCholesky::AnalyzeKernel(const Kernel& kernel, const Eigen::MatrixXd& p
   impl.pattern.resize(0, 0);
   impl.n = 0;
   std::string invalid;
-  if (points.rows() == 0 || !kernel.IsCompact() ||
-      !kernel.IsValid(static_cast<int>(points.cols()), &invalid)) {
+  if (n == 0 || !kernel.IsCompact() || !kernel.IsValid(dims, &invalid)) {
     if (error) {
       *error = "MumpsCholesky: AnalyzeKernel needs points and a valid compact kernel" +
                (invalid.empty() ? std::string() : ": " + invalid);
@@ -1564,14 +1633,15 @@ bool MumpsCholesky::AnalyzeKernel(const Kernel& kernel, const Eigen::MatrixXd& p
     if (error) *error = MumpsError("initialisation", impl.mumps->id());
     return false;
   }
-  impl.Announce(kAnalyseKernel);
-  impl.mumps->AnalyseKernel(&kernel, &points);
+  impl.Announce(kAnalyseKernel, samples);
+  impl.mumps->AnalyseKernel(&kernel, points, samples);
   impl.sent_kernel = BaseKernelDescription(kernel);
   if (Infog(impl.mumps->id(), 1) < 0) {
     if (error) *error = MumpsError("analysis", impl.mumps->id());
     return false;
   }
-  impl.n = static_cast<int>(points.rows());
+  impl.n = n;
+  impl.on_ranks = samples != 0;
   impl.kernel_rows = true;
   ++impl.stats.analyses;
   impl.stats.ordering = UsedOrdering(impl.mumps->id());
@@ -1640,6 +1710,20 @@ bool MumpsCholesky::ShareOutputs(const Eigen::MatrixXd& outputs, std::string* er
   if (outputs.rows() != impl.n) return Refuse("ShareOutputs needs one row per sample", error);
   impl.Announce(kShareOutputs);
   impl.mumps->ShareOutputs(&outputs);
+  impl.outputs_shared = true;
+  impl.solved_shared = false;
+  return true;
+}
+
+bool MumpsCholesky::ShareOutputsOnRanks(const Eigen::RowVectorXd& offset, std::string* error) {
+  Impl& impl = *impl_;
+  if (!impl.kernel_rows || !impl.on_ranks)
+    return Refuse("ShareOutputsOnRanks needs a successful AnalyzeKernelOnRanks", error);
+  if (offset.size() != impl.mumps->block_width())
+    return Refuse("ShareOutputsOnRanks needs one offset per output", error);
+  impl.Announce(kShareOutputs, 1);
+  const Eigen::RowVectorXd shift = offset;
+  impl.mumps->ShareBlockOutputs(&shift);
   impl.outputs_shared = true;
   impl.solved_shared = false;
   return true;
@@ -1858,6 +1942,18 @@ const FactorizationStats& MumpsCholesky::stats() const { return impl_->stats; }
 
 namespace internal {
 
+MPI_Comm GroupComm() {
+  EnsureMpi(nullptr, nullptr);
+  return TheGroup().comm;
+}
+
+void AnnounceRankTask(int code) {
+  EnsureMpi(nullptr, nullptr);
+  if (TheGroup().rank != 0 || TheGroup().size == 1) return;
+  int header[3] = {kRankTask, code, 0};
+  BroadcastHeader(header);
+}
+
 bool MpiStart(int* argc, char*** argv, int* rank, int* size) {
   const bool here = EnsureMpi(argc, argv);
   *rank = TheGroup().rank;
@@ -1875,6 +1971,15 @@ bool MpiServeWorkers() {
     if (step == kStop) break;
     if (step == kCreate) {
       instances[header[1]] = std::make_unique<Instance>(header[2]);
+      continue;
+    }
+    if (step == kRankTask) {
+      if (!RunRankTask(header[1])) {
+        // Cannot happen while every rank runs the same program; stop rather than desynchronise.
+        std::fprintf(stderr, "levgp: error: rank %d: unknown rank task %d\n", TheGroup().rank,
+                     header[1]);
+        MPI_Abort(MPI_COMM_WORLD, 1);
+      }
       continue;
     }
     auto found = instances.find(header[1]);
@@ -1902,7 +2007,7 @@ bool MpiServeWorkers() {
         mumps.Inverse(nullptr, nullptr, nullptr);
         break;
       case kAnalyseKernel:
-        mumps.AnalyseKernel(nullptr, nullptr);
+        mumps.AnalyseKernel(nullptr, nullptr, header[2]);
         break;
       case kGatherPattern:
         mumps.GatherLowerPattern();
@@ -1920,7 +2025,10 @@ bool MpiServeWorkers() {
         mumps.ProbeBlock(header[2], nullptr);
         break;
       case kShareOutputs:
-        mumps.ShareOutputs(nullptr);
+        if (header[2] == 1)
+          mumps.ShareBlockOutputs(nullptr);
+        else
+          mumps.ShareOutputs(nullptr);
         break;
       case kSolveShared:
         mumps.SolveShared(nullptr);

@@ -24,13 +24,18 @@ void SortById(int dims, RankPoints* points) {
   std::sort(order.begin(), order.end(),
             [points](int a, int b) { return points->ids[a] < points->ids[b]; });
   RankPoints sorted;
+  sorted.width = points->width;
+  const size_t width = static_cast<size_t>(points->width);
   sorted.ids.reserve(order.size());
   sorted.coordinates.reserve(points->coordinates.size());
+  sorted.values.reserve(points->values.size());
   for (int a : order) {
     sorted.ids.push_back(points->ids[a]);
     sorted.coordinates.insert(sorted.coordinates.end(),
                               points->coordinates.begin() + static_cast<size_t>(a) * dims,
                               points->coordinates.begin() + static_cast<size_t>(a + 1) * dims);
+    sorted.values.insert(sorted.values.end(), points->values.begin() + a * width,
+                         points->values.begin() + (a + 1) * width);
   }
   *points = std::move(sorted);
 }
@@ -39,6 +44,8 @@ void SortById(int dims, RankPoints* points) {
 void MovePoints(MPI_Comm comm, int dims, const std::vector<int>& destination, RankPoints* points) {
   std::vector<int> ids = ExchangeItems(comm, destination, points->ids, 1);
   std::vector<double> coordinates = ExchangeItems(comm, destination, points->coordinates, dims);
+  if (points->width > 0)
+    points->values = ExchangeItems(comm, destination, points->values, points->width);
   points->ids = std::move(ids);
   points->coordinates = std::move(coordinates);
 }

@@ -18,10 +18,14 @@ namespace internal {
 /// once.
 constexpr int kSearchChunk = 16384;
 
-/// Points held by one rank: their sample ids and their coordinates (row-major, dims per point).
+/// Points held by one rank: their sample ids and their coordinates (row-major, dims per point),
+/// and optionally values that travel with them through CutSpace (row-major, width per point: the
+/// outputs of samples read on the ranks).
 struct RankPoints {
   std::vector<int> ids;
   std::vector<double> coordinates;
+  std::vector<double> values;
+  int width = 0;
   int size() const { return static_cast<int>(ids.size()); }
 };
 

@@ -153,4 +153,32 @@ assert sum(1 for x in a if x < 0.5) > 0
 assert differ == 0
 assert whole["kernel"] == resumed["kernel"], (whole["kernel"], resumed["kernel"])
 PY
+# `levgp evaluate --solver mumps --gradient stochastic`: each rank reads its part of the file (no
+# process holds the data) and the evaluation equals the single-process CHOLMOD one with the same
+# probes; a bad field in the last rank's part is reported at its line, as a single process does.
+eflags=(evaluate --data "$work/resume.csv" --inputs x1,x2 --outputs y --kernel wendland
+  --hyper g2=1,radius=0.04,w2=0.01 --gradient stochastic --probes 8 --leverage-column x2)
+"$cli" "${eflags[@]}" --solver cholmod --report "$work/eval_cholmod.json"
+"$mpirun" --allow-run-as-root --oversubscribe -np 2 "$cli" "${eflags[@]}" --solver mumps \
+  --report "$work/eval_mumps.json"
+python3 - "$work/eval_cholmod.json" "$work/eval_mumps.json" <<'PY'
+import json, sys
+a, b = (json.load(open(p)) for p in sys.argv[1:])
+assert b["solver"] == "mumps", b["solver"]
+rel = abs(a["log_marginal_likelihood"] - b["log_marginal_likelihood"]) / abs(a["log_marginal_likelihood"])
+ga, gb = a["gradient"]["leverage"], b["gradient"]["leverage"]
+scale = max(abs(x) for x in ga)
+worst = max(abs(x - y) for x, y in zip(ga, gb)) / scale
+hyper = max(abs(a["gradient"]["log_hyper"][k] - b["gradient"]["log_hyper"][k]) /
+            abs(a["gradient"]["log_hyper"][k]) for k in a["gradient"]["log_hyper"])
+print(f"evaluate on the ranks: LML {rel:.2g}, leverage gradient {worst:.2g}, hyper {hyper:.2g} relative")
+assert len(gb) == 5000 and rel < 1e-10 and worst < 1e-10 and hyper < 1e-10
+PY
+{ head -4000 "$work/resume.csv"; echo "0.5,zz,1"; tail -1000 "$work/resume.csv"; } > "$work/bad.csv"
+status=0
+"$mpirun" --allow-run-as-root --oversubscribe -np 2 "$cli" "${eflags[@]/$work\/resume.csv/$work/bad.csv}" \
+  --solver mumps --report "$work/eval_bad.json" 2> "$work/eval_bad.err" || status=$?
+grep -q "bad.csv:4001:2: not a number: 'zz' in column 'x2'" "$work/eval_bad.err" ||
+  { echo "expected the bad field's place:"; cat "$work/eval_bad.err"; exit 1; }
+[ "$status" -ne 0 ] && [ ! -e "$work/eval_bad.json" ] || { echo "a refused file gave a report"; exit 1; }
 echo "ok"

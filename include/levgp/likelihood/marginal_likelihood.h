@@ -21,6 +21,7 @@
 #include "levgp/kernels/kernel_matrix.h"
 #include "levgp/likelihood/probed_diagonal.h"
 #include "levgp/linalg/factorization.h"
+#include "levgp/linalg/rank_samples.h"
 
 namespace levgp {
 
@@ -121,6 +122,16 @@ class LEVGP_EXPORT MarginalLikelihood {
   MarginalLikelihood(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                      const Kernel& kernel, Modulation modulation,
                      const LikelihoodOptions& options = LikelihoodOptions());
+  /// Over samples that live on the MPI ranks (io/rank_data.h's ReadCsvOnRanks): no process, this
+  /// one included, holds the inputs or outputs; K is assembled and factorised by MUMPS on the
+  /// ranks from their blocks, and the outputs minus `output_offset` (one per output; empty: 0)
+  /// stay there. Needs solver kMumps and a compact kernel, and runs MUMPS at every size
+  /// (mumps_min_samples does not apply: CHOLMOD would need the samples here). What needs the
+  /// samples in this process fails with a message saying so: exact gradients (use
+  /// GradientMethod::kStochastic), the local passes that read B here, kernel_matrix()'s points.
+  MarginalLikelihood(const RankSamples& samples, const Kernel& kernel, Modulation modulation,
+                     const LikelihoodOptions& options,
+                     const Eigen::RowVectorXd& output_offset = Eigen::RowVectorXd());
   ~MarginalLikelihood();
 
   /// Replaces the hyperparameters. Keeps the symbolic analysis unless the pattern of K changed.
@@ -156,9 +167,12 @@ class LEVGP_EXPORT MarginalLikelihood {
   /// sparse path, before an Evaluate, or when should_stop stopped it.
   bool ScoreBlockMoves(const BlockMoveQuery& query, BlockMoves* result, std::string* error) const;
 
+  /// n x m; 0 x m when the samples live on the ranks.
   const Eigen::MatrixXd& outputs() const { return outputs_; }
-  int num_samples() const { return static_cast<int>(outputs_.rows()); }
-  int num_outputs() const { return static_cast<int>(outputs_.cols()); }
+  int num_samples() const { return num_samples_; }
+  int num_outputs() const { return num_outputs_; }
+  /// Whether the samples live on the MPI ranks (the RankSamples constructor), not here.
+  bool samples_on_ranks() const { return rank_samples_.handle != 0; }
   const Kernel& kernel() const { return matrix_.kernel(); }
   Modulation modulation() const { return modulation_; }
   /// CHOLMOD on a compact kernel's pattern.
@@ -196,6 +210,8 @@ class LEVGP_EXPORT MarginalLikelihood {
                          bool want_hyper_gradient, LikelihoodEvaluation* result,
                          std::string* error);
   bool FactorizeAt(const Eigen::VectorXd& leverage, double* jitter, std::string* error);
+  /// K's diagonal at `leverage` without jitter (sparse path): M_ii B_ii + w2.
+  Eigen::VectorXd SparseDiagonal(const Eigen::VectorXd& leverage) const;
   /// diag(K^-1) comes from probes (MUMPS above probed_diagonal_above), not the factorisation.
   bool ProbesInverseDiagonal() const;
   const DistanceColouring& ProbeColouring() const;
@@ -213,6 +229,8 @@ class LEVGP_EXPORT MarginalLikelihood {
                            LikelihoodEvaluation* result, std::string* error) const;
 
   Eigen::MatrixXd outputs_;
+  int num_samples_ = 0;
+  int num_outputs_ = 0;
   Modulation modulation_;
   LikelihoodOptions options_;
   KernelMatrix matrix_;
@@ -242,6 +260,9 @@ class LEVGP_EXPORT MarginalLikelihood {
   int evaluations_ = 0;
   /// Why the kernel given to the constructor was refused (Evaluate then fails with it).
   std::string setup_error_;
+  /// The samples on the ranks, and what their outputs are shifted by (samples_on_ranks()).
+  RankSamples rank_samples_;
+  Eigen::RowVectorXd output_offset_;
 };
 
 /// Chooses the storage for kAuto (see LikelihoodOptions) without building K: compact kernels are

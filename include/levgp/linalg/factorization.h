@@ -14,6 +14,7 @@
 #include "levgp/export.h"
 #include "levgp/kernels/kernel.h"
 #include "levgp/kernels/sparse_matrix.h"
+#include "levgp/linalg/rank_samples.h"
 
 namespace levgp {
 
@@ -155,6 +156,12 @@ class LEVGP_EXPORT Factorization {
                              std::string* error);
   virtual bool FactorizeKernel(const Kernel& kernel, Modulation modulation,
                                const Eigen::VectorXd& leverage, double added, std::string* error);
+  /// AnalyzeKernel on samples that live on the ranks (rank_samples.h): the points are the ranks'
+  /// blocks, so no process is given or gathers them, and their outputs go with them for
+  /// ShareOutputsOnRanks. FactorizeKernel and the rest then work as after AnalyzeKernel. The
+  /// default refuses.
+  virtual bool AnalyzeKernelOnRanks(const Kernel& kernel, const RankSamples& samples,
+                                    std::string* error);
   /// NeighbourQuery answered where the rows of B live (MumpsCholesky: each rank its own rows,
   /// after AnalyzeKernel; only n x (m + 2) numbers return to rank 0), under `kernel` (k(x_i, x_j),
   /// noise w2). The default refuses (returns false with a message): a factorisation in this
@@ -171,6 +178,9 @@ class LEVGP_EXPORT Factorization {
   /// GatherSolution brings alpha here when a caller needs it. The defaults refuse (false with a
   /// message; GatherSolution: empty): a factorisation in this process leaves this to its caller.
   virtual bool ShareOutputs(const Eigen::MatrixXd& outputs, std::string* error);
+  /// ShareOutputs after AnalyzeKernelOnRanks: the outputs the rows brought with them, minus
+  /// `offset` (one value per output). The default refuses.
+  virtual bool ShareOutputsOnRanks(const Eigen::RowVectorXd& offset, std::string* error);
   virtual bool SolveSharedOutputs(double* data_fit, std::string* error);
   virtual Eigen::MatrixXd GatherSolution() const;
   virtual bool ShareInverseDiagonal(const Eigen::VectorXd& diagonal, std::string* error);

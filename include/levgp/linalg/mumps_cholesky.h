@@ -78,6 +78,10 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
                      std::string* error) override;
   bool FactorizeKernel(const Kernel& kernel, Modulation modulation, const Eigen::VectorXd& leverage,
                        double added, std::string* error) override;
+  /// The ranks start from their blocks of the data set (rank_samples.h) instead of rank 0's
+  /// consecutive blocks, and each row's outputs travel with it through the cut.
+  bool AnalyzeKernelOnRanks(const Kernel& kernel, const RankSamples& samples,
+                            std::string* error) override;
   /// Each rank conditions its own rows on their neighbours (after AnalyzeKernel); rank 0 sends
   /// the blocks, targets and weights of each rank's points and receives m + 2 numbers per row.
   bool ConditionOnNeighbours(const Kernel& kernel, const NeighbourQuery& query,
@@ -88,6 +92,7 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
   /// and sends the distributed solution (ICNTL(21) = 1) to the rows' owners, through a directory
   /// of which rank holds which sample; ScoreBlockMoves returns the few samples worth moving.
   bool ShareOutputs(const Eigen::MatrixXd& outputs, std::string* error) override;
+  bool ShareOutputsOnRanks(const Eigen::RowVectorXd& offset, std::string* error) override;
   bool SolveSharedOutputs(double* data_fit, std::string* error) override;
   Eigen::MatrixXd GatherSolution() const override;
   bool ShareInverseDiagonal(const Eigen::VectorXd& diagonal, std::string* error) override;
@@ -118,6 +123,9 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
 
  private:
   struct Impl;
+  // AnalyzeKernel and AnalyzeKernelOnRanks: from rank 0's points, or (samples != 0) the ranks'.
+  bool AnalyzeKernelFrom(const Kernel& kernel, int n, int dims, const Eigen::MatrixXd* points,
+                         int samples, std::string* error);
   // MUMPS's entries of the inverse at the pattern of `wanted` (lower triangle).
   SparseMatrix InverseEntries(const SparseMatrix& wanted) const;
 

@@ -1,0 +1,45 @@
+// Samples that live on the ranks: each rank of the MpiSession holds one block of consecutive rows
+// of a data set (its part of the file, io/rank_data.h), and no rank holds them all. MUMPS's
+// analysis takes its points from the blocks (Factorization::AnalyzeKernelOnRanks) and its outputs
+// travel with them, so that rank 0 drives a likelihood over data it never sees
+// (MarginalLikelihood's RankSamples constructor).
+#ifndef LEVGP_LINALG_RANK_SAMPLES_H_
+#define LEVGP_LINALG_RANK_SAMPLES_H_
+
+#include <vector>
+
+#include "levgp/export.h"
+
+namespace levgp {
+
+/// One rank's block: rows [first_row, first_row + rows()) of the data set, in file order.
+struct LEVGP_EXPORT RankBlock {
+  long long first_row = 0;
+  int dims = 0;
+  int outputs = 0;
+  std::vector<double> inputs;    ///< rows x dims, row-major
+  std::vector<double> values;    ///< rows x outputs, row-major
+  std::vector<double> leverage;  ///< one per row, or empty
+  int rows() const { return dims > 0 ? static_cast<int>(inputs.size() / dims) : 0; }
+};
+
+/// What rank 0 knows of a data set on the ranks: its handle and sizes, not its rows.
+struct LEVGP_EXPORT RankSamples {
+  int handle = 0;  ///< 0: none
+  long long n = 0;
+  int dims = 0;
+  int outputs = 0;
+  bool has_leverage = false;
+};
+
+/// Every rank, collectively (inside a rank task): keeps this rank's block under a new handle, the
+/// same on every rank, and returns it.
+LEVGP_EXPORT int StoreRankBlock(RankBlock block);
+/// This rank's block of `handle`, or nullptr.
+LEVGP_EXPORT const RankBlock* FindRankBlock(int handle);
+/// Rank 0: frees the blocks of `handle` on every rank.
+LEVGP_EXPORT void DropRankSamples(int handle);
+
+}  // namespace levgp
+
+#endif  // LEVGP_LINALG_RANK_SAMPLES_H_

@@ -1,0 +1,43 @@
+// Work that a layer above linalg runs on every rank of the MpiSession (mpi_session.h), such as each
+// rank reading its part of a data file (io/rank_data.h). The model stays "rank 0 drives": rank 0
+// calls StartRankTask(code) and then runs the task itself; every other rank, inside ServeWorkers,
+// runs the task registered under the same code. Inside a task the ranks talk through the
+// collectives below, which every rank must call in the same order. This header shows no MPI type;
+// in a build without MUMPS there is one rank and the collectives return at once.
+#ifndef LEVGP_LINALG_RANK_TASKS_H_
+#define LEVGP_LINALG_RANK_TASKS_H_
+
+#include <string>
+#include <vector>
+
+#include "levgp/export.h"
+
+namespace levgp {
+
+/// Registers `task` under `code` (1 or more, unique) on every process; called from a static
+/// initialiser of the file that defines the task, so that every rank of one program has it.
+LEVGP_EXPORT void RegisterRankTask(int code, void (*task)());
+/// Rank 0: has the workers run the task registered under `code` (rank 0 then runs its own part).
+/// Nothing happens on a single process.
+LEVGP_EXPORT void StartRankTask(int code);
+
+/// This process's rank in levgp's group, and the group's size (0 and 1 without MPI).
+LEVGP_EXPORT int RankIndex();
+LEVGP_EXPORT int RankCount();
+/// Collectives over levgp's group (all ranks call them, in the same order).
+/// Rank 0's *text on every rank.
+LEVGP_EXPORT void BroadcastText(std::string* text);
+/// Rank 0's *value on every rank.
+LEVGP_EXPORT void BroadcastValue(long long* value);
+/// The sum of `value` over the ranks before this one (0 on rank 0).
+LEVGP_EXPORT long long SumOverRanksBefore(long long value);
+/// The sum over all ranks, on every rank.
+LEVGP_EXPORT long long SumOverRanks(long long value);
+/// Every rank's text, in rank order, on rank 0 (empty elsewhere).
+LEVGP_EXPORT std::vector<std::string> GatherTexts(const std::string& text);
+/// Every rank's values concatenated in rank order, on rank 0 (empty elsewhere).
+LEVGP_EXPORT std::vector<double> GatherValues(const std::vector<double>& values);
+
+}  // namespace levgp
+
+#endif  // LEVGP_LINALG_RANK_TASKS_H_

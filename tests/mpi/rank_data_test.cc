@@ -1,0 +1,231 @@
+// Data read on the ranks (io/rank_data.h) under mpirun: each rank reads its part of the file, the
+// blocks are what ReadCsv reads, errors name the line ReadCsv names, and a likelihood over the
+// ranks' samples equals the one over the same samples given to rank 0.
+#include "levgp/io/rank_data.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "levgp/io/dataset_io.h"
+#include "levgp/kernels/kernel.h"
+#include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/linalg/rank_samples.h"
+#include "levgp/linalg/rank_tasks.h"
+#include "support/random_points.h"
+#include "support/temp_dir.h"
+
+namespace levgp {
+namespace {
+
+// A test's own rank task: every rank's block of the handle rank 0 broadcasts, gathered on rank 0
+// as rows of [x, y, leverage] in rank order (which is file order).
+Eigen::MatrixXd g_gathered;
+
+void GatherBlocksOf(long long handle) {
+  const RankBlock* block = FindRankBlock(static_cast<int>(handle));
+  std::vector<double> rows;
+  const int width = block->dims + block->outputs + 1;
+  for (int r = 0; r < block->rows(); ++r) {
+    for (int c = 0; c < block->dims; ++c) rows.push_back(block->inputs[r * block->dims + c]);
+    for (int o = 0; o < block->outputs; ++o) rows.push_back(block->values[r * block->outputs + o]);
+    rows.push_back(block->leverage.empty() ? 1.0 : block->leverage[r]);
+  }
+  const std::vector<double> all = GatherValues(rows);
+  const std::vector<double> firsts = GatherValues({static_cast<double>(block->first_row)});
+  const std::vector<double> counts = GatherValues({static_cast<double>(block->rows())});
+  if (RankIndex() != 0) return;
+  // The blocks are consecutive and in rank order.
+  double expected = 0.0;
+  for (int r = 0; r < RankCount(); ++r) {
+    EXPECT_EQ(firsts[r], expected) << "rank " << r;
+    expected += counts[r];
+  }
+  g_gathered = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
+                                              Eigen::RowMajor>>(
+      all.data(), static_cast<Eigen::Index>(all.size() / width), width);
+}
+
+void GatherBlocks() {
+  long long handle = 0;
+  BroadcastValue(&handle);
+  GatherBlocksOf(handle);
+}
+
+constexpr int kGatherTask = 90;
+[[maybe_unused]] const bool kGatherRegistered = (RegisterRankTask(kGatherTask, &GatherBlocks), true);
+
+Eigen::MatrixXd Gathered(int handle) {
+  StartRankTask(kGatherTask);
+  long long value = handle;
+  BroadcastValue(&value);
+  GatherBlocksOf(value);
+  return g_gathered;
+}
+
+class RankDataTest : public testing_support::TempDirTest {
+ protected:
+  RankDataTest() : TempDirTest("levgp_rank_data") {}
+
+  // n rows of x1, x2 (the unit square), y1, y2 (a field and a scaled copy) and g in [0.3, 1].
+  std::string WriteField(int n, Eigen::MatrixXd* table) {
+    const Eigen::MatrixXd x = testing_support::RandomPoints(n, 2, 11);
+    table->resize(n, 5);
+    for (int i = 0; i < n; ++i) {
+      const double field = std::sin(6.0 * x(i, 0)) * std::cos(4.0 * x(i, 1)) + (i % 9 == 4 ? 2.0 : 0.0);
+      (*table)(i, 0) = x(i, 0);
+      (*table)(i, 1) = x(i, 1);
+      (*table)(i, 2) = 3.0 + field;
+      (*table)(i, 3) = -0.5 * field;
+      (*table)(i, 4) = 0.3 + 0.7 * std::abs(std::cos(1.7 * i));
+    }
+    const std::string path = Path("field.csv");
+    std::string error;
+    EXPECT_TRUE(WriteCsv(path, {"x1", "x2", "y1", "y2", "g"}, *table, &error)) << error;
+    return path;
+  }
+
+  // ReadCsvOnRanks's message for `content`, with ReadCsv's for comparison.
+  void ExpectSameError(const std::string& content, const std::string& leverage = "") {
+    const std::string path = WriteText("bad.csv", content);
+    RankDataRequest request{path, {"x"}, {"y"}, leverage};
+    RankSamples samples;
+    std::string error;
+    EXPECT_FALSE(ReadCsvOnRanks(request, &samples, &error)) << content;
+    EXPECT_EQ(samples.handle, 0);
+    Table table;
+    std::string expected;
+    Eigen::MatrixXd unused;
+    if (ReadCsv(path, &table, &expected)) {
+      EXPECT_FALSE(SelectColumns(table, {"x"}, &unused, &expected) &&
+                   SelectColumns(table, {"y"}, &unused, &expected))
+          << "the leverage's range is checked below";
+    }
+    EXPECT_EQ(error, expected);
+  }
+};
+
+TEST_F(RankDataTest, EachRankReadsItsPartAndTheBlocksAreTheFile) {
+  Eigen::MatrixXd table;
+  const std::string path = WriteField(3001, &table);
+  RankDataRequest request{path, {"x2", "x1"}, {"y1"}, "g"};
+  RankSamples samples;
+  std::string error;
+  ASSERT_TRUE(ReadCsvOnRanks(request, &samples, &error)) << error;
+  EXPECT_NE(samples.handle, 0);
+  EXPECT_EQ(samples.n, 3001);
+  EXPECT_EQ(samples.dims, 2);
+  EXPECT_EQ(samples.outputs, 1);
+  EXPECT_TRUE(samples.has_leverage);
+  const Eigen::MatrixXd gathered = Gathered(samples.handle);
+  ASSERT_EQ(gathered.rows(), 3001);
+  EXPECT_EQ(gathered.col(0), table.col(1));  // the order asked for, bit for bit
+  EXPECT_EQ(gathered.col(1), table.col(0));
+  EXPECT_EQ(gathered.col(2), table.col(2));
+  EXPECT_EQ(gathered.col(3), table.col(4));
+  DropRankSamples(samples.handle);
+  EXPECT_EQ(FindRankBlock(samples.handle), nullptr);
+}
+
+TEST_F(RankDataTest, ErrorsNameTheLineReadCsvNames) {
+  // Lines long enough that the defects near the end lie in the last rank's part.
+  std::string rows;
+  for (int i = 0; i < 400; ++i)
+    rows += std::to_string(i * 0.001) + "," + std::to_string(std::sin(i)) + "\n";
+  ExpectSameError("x,y\n" + rows + "0.5,oops\n" + rows);
+  ExpectSameError("x,y\n" + rows + rows + "1,2,3\n");
+  ExpectSameError("x,y\n" + rows + "\n" + rows);
+  ExpectSameError("x,y\n");
+  ExpectSameError("a,b\n" + rows);  // no column 'x'
+  ExpectSameError(std::string());
+  // A leverage outside [-1, 1] in a later part: LoadData's message.
+  const std::string path = WriteText("g.csv", "x,y,g\n" + std::string("0.1,0.2,1\n") + "0.3,0.4,0.5\n" +
+                                                  std::string(2000, ' ') + "0.5,0.6,1.5\n");
+  RankSamples samples;
+  std::string error;
+  EXPECT_FALSE(ReadCsvOnRanks({path, {"x"}, {"y"}, "g"}, &samples, &error));
+  EXPECT_EQ(error, path + ":4:3: leverage 1.5 in column 'g' is outside [-1, 1]");
+  EXPECT_FALSE(ReadCsvOnRanks({path, {"x"}, {"y"}, "h"}, &samples, &error));
+  EXPECT_NE(error.find("no column 'h'"), std::string::npos) << error;
+}
+
+double RelativeDifference(const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
+  return (a - b).lpNorm<Eigen::Infinity>() / b.lpNorm<Eigen::Infinity>();
+}
+
+TEST_F(RankDataTest, LikelihoodOverTheRanksSamplesEqualsTheOneOverSamplesGivenHere) {
+  Eigen::MatrixXd table;
+  const std::string path = WriteField(2500, &table);
+  RankSamples samples;
+  std::string error;
+  ASSERT_TRUE(ReadCsvOnRanks({path, {"x1", "x2"}, {"y1", "y2"}, ""}, &samples, &error)) << error;
+  const Eigen::MatrixXd x = table.leftCols(2);
+  const Eigen::RowVectorXd offset = (Eigen::RowVectorXd(2) << 3.0, 0.25).finished();
+  const Eigen::MatrixXd y = table.middleCols(2, 2).rowwise() - offset;
+  Kernel kernel = Kernel::Wendland(1.0, 0.08, 0.05, 1);
+  kernel.set_input_scales({1.0, 1.3});
+  LikelihoodOptions options;
+  options.solver = SolverType::kMumps;
+  options.mumps_min_samples = 0;
+  options.gradient = GradientMethod::kStochastic;
+  options.probes = 10;
+  options.seed = 3;
+  for (Modulation modulation : {Modulation::kSmooth, Modulation::kLinear}) {
+    MarginalLikelihood on_ranks(samples, kernel, modulation, options, offset);
+    MarginalLikelihood here(x, y, kernel, modulation, options);
+    EXPECT_TRUE(on_ranks.samples_on_ranks());
+    EXPECT_EQ(on_ranks.num_samples(), 2500);
+    EXPECT_EQ(on_ranks.num_outputs(), 2);
+    EXPECT_STREQ(on_ranks.solver_name(), "mumps");
+    for (int evaluation = 0; evaluation < 3; ++evaluation) {
+      if (evaluation == 2) {
+        // A wider support: a new pattern, analysed again from the ranks' blocks.
+        Kernel wider = kernel;
+        wider.set_support_radius(0.1);
+        ASSERT_TRUE(on_ranks.SetKernel(wider, &error)) << error;
+        ASSERT_TRUE(here.SetKernel(wider, &error)) << error;
+      }
+      Eigen::VectorXd leverage(x.rows());
+      for (int i = 0; i < x.rows(); ++i)
+        leverage[i] = i % 9 == evaluation ? 0.0 : 0.7 + 0.3 * std::cos(i + evaluation);
+      LikelihoodEvaluation a, b;
+      ASSERT_TRUE(on_ranks.Evaluate(leverage, true, true, &a, &error)) << error;
+      ASSERT_TRUE(here.Evaluate(leverage, true, true, &b, &error)) << error;
+      EXPECT_NEAR(a.log_marginal_likelihood, b.log_marginal_likelihood,
+                  1e-10 * std::abs(b.log_marginal_likelihood));
+      EXPECT_LT(RelativeDifference(a.leverage_gradient, b.leverage_gradient), 1e-10);
+      EXPECT_LT(RelativeDifference(a.leverage_gradient_stderr, b.leverage_gradient_stderr), 1e-10);
+      EXPECT_LT(RelativeDifference(a.log_hyper_gradient, b.log_hyper_gradient), 1e-10);
+      EXPECT_LT(RelativeDifference(on_ranks.alpha().col(1), here.alpha().col(1)), 1e-10);
+    }
+    // Nothing of the data is here.
+    EXPECT_EQ(on_ranks.kernel_matrix().inputs().rows(), 0);
+    EXPECT_EQ(on_ranks.outputs().rows(), 0);
+    EXPECT_FALSE(on_ranks.kernel_matrix().sparse_base_built());
+  }
+  // The exact gradient would need the samples here: refused, saying what to use.
+  options.gradient = GradientMethod::kExact;
+  MarginalLikelihood exact(samples, kernel, Modulation::kSmooth, options, offset);
+  LikelihoodEvaluation evaluation;
+  EXPECT_TRUE(exact.Evaluate(Eigen::VectorXd::Ones(2500), false, false, &evaluation, &error))
+      << error;
+  EXPECT_FALSE(exact.Evaluate(Eigen::VectorXd::Ones(2500), true, false, &evaluation, &error));
+  EXPECT_NE(error.find("stochastic"), std::string::npos) << error;
+  // A global kernel, another solver, a missing handle: clear errors, not a crash.
+  options.gradient = GradientMethod::kStochastic;
+  MarginalLikelihood se(samples, Kernel::SquaredExponential(1.0, 0.01, 0.05), Modulation::kSmooth,
+                        options);
+  EXPECT_FALSE(se.Evaluate(Eigen::VectorXd::Ones(2500), false, false, &evaluation, &error));
+  EXPECT_NE(error.find("compact"), std::string::npos) << error;
+  options.solver = SolverType::kCholmod;
+  MarginalLikelihood cholmod(samples, kernel, Modulation::kSmooth, options);
+  EXPECT_FALSE(cholmod.Evaluate(Eigen::VectorXd::Ones(2500), false, false, &evaluation, &error));
+  EXPECT_NE(error.find("mumps"), std::string::npos) << error;
+  DropRankSamples(samples.handle);
+}
+
+}  // namespace
+}  // namespace levgp
