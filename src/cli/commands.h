@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "levgp/io/dataset_io.h"
+#include "levgp/io/rank_data.h"
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/optim/robust_start.h"
@@ -82,6 +83,18 @@ struct LoadedData {
 /// Reads the CSV, selects the columns and parses the enum flags. On failure prints the error and
 /// returns false; the exit code is then kExitUsage.
 bool LoadData(const DataArgs& args, LoadedData* data);
+/// LoadData's reading done by the MPI ranks, each its part of the file (io/rank_data.h): the
+/// samples' handle and, here, the leverage column (all ones without --leverage-column). On
+/// failure prints LoadData's error and returns false (exit code kExitUsage).
+bool ReadOnRanks(const DataArgs& args, const LoadedData& data, RankSamples* samples,
+                 Eigen::VectorXd* leverage);
+/// ReadOnRanks when *on_ranks, else LoadData; a data set of fewer than --mumps-min-samples (or
+/// min_samples) rows read on the ranks is dropped there and read here instead (MUMPS would give
+/// it to CHOLMOD on rank 0), and *on_ranks becomes false.
+bool LoadDataOnRanksOrHere(const DataArgs& args, long long min_samples, bool* on_ranks,
+                           LoadedData* data, RankSamples* samples);
+/// Whether the --hyper spec names `key` (ApplyHyperSpec checks the spec itself).
+bool HyperSpecNames(const std::string& spec, const std::string& key);
 /// LoadData's flags without the data: the kernel, modulation and solver, the column names and
 /// has_leverage; table, inputs, outputs and leverage stay empty.
 bool ParseDataFlags(const DataArgs& args, LoadedData* data);

@@ -2,6 +2,7 @@
 #include <signal.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 
 #include <cctype>
@@ -134,14 +135,42 @@ std::string Number(double value) {
   return FormatDouble(value);
 }
 
-// Whether the --hyper spec names `key` (ApplyHyperSpec checks the spec itself).
+}  // namespace
+
 bool HyperSpecNames(const std::string& spec, const std::string& key) {
   for (const std::string& item : SplitList(spec))
     if (Trimmed(item.substr(0, item.find('='))) == key) return true;
   return false;
 }
 
-}  // namespace
+bool ReadOnRanks(const DataArgs& args, const LoadedData& data, RankSamples* samples,
+                 Eigen::VectorXd* leverage) {
+  std::string error;
+  if (!ReadCsvOnRanks({args.data, data.input_names, data.output_names, args.leverage_column},
+                      samples, &error)) {
+    // LoadData's prefix for the one column a flag names alone.
+    const bool missing_leverage =
+        !args.leverage_column.empty() &&
+        error.find("no column '" + args.leverage_column + "'") != std::string::npos;
+    Fail(kExitUsage, (missing_leverage ? "--leverage-column: " : "") + error);
+    return false;
+  }
+  *leverage = GatherLeverage(*samples);
+  return true;
+}
+
+bool LoadDataOnRanksOrHere(const DataArgs& args, long long min_samples, bool* on_ranks,
+                           LoadedData* data, RankSamples* samples) {
+  if (*on_ranks) {
+    if (!ReadOnRanks(args, *data, samples, &data->leverage)) return false;
+    if (samples->n >= std::max<long long>(min_samples, args.mumps_min_samples)) return true;
+    // Small: MUMPS would hand it to CHOLMOD on rank 0 anyway (mumps_min_samples), which reads it.
+    DropRankSamples(samples->handle);
+    *samples = RankSamples();
+    *on_ranks = false;
+  }
+  return LoadData(args, data);
+}
 
 int Fail(int code, const std::string& message) {
   std::cerr << "levgp: error: " << message << std::endl;

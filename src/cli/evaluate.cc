@@ -24,27 +24,12 @@ int RunEvaluate(const EvaluateArgs& args) {
   }
   // MUMPS with the stochastic gradient: each rank reads its part of the file, and no process
   // holds the data (the exact gradient's inverse entries come to rank 0 with B, so it reads here).
-  const bool on_ranks = data.solver == SolverType::kMumps && HasMumps() &&
-                        method == GradientMethod::kStochastic &&
-                        data.kernel_type == KernelType::kWendland;
+  bool on_ranks = data.solver == SolverType::kMumps && HasMumps() &&
+                  method == GradientMethod::kStochastic &&
+                  data.kernel_type == KernelType::kWendland;
   RankSamples samples;
-  int dims = 0;
-  if (on_ranks) {
-    std::string read_error;
-    if (!ReadCsvOnRanks({args.data.data, data.input_names, data.output_names,
-                         args.data.leverage_column},
-                        &samples, &read_error)) {
-      const bool missing_leverage = !args.data.leverage_column.empty() &&
-                                    read_error.find("no column '" + args.data.leverage_column +
-                                                    "'") != std::string::npos;
-      return Fail(kExitUsage, (missing_leverage ? "--leverage-column: " : "") + read_error);
-    }
-    data.leverage = GatherLeverage(samples);
-    dims = samples.dims;
-  } else {
-    if (!LoadData(args.data, &data)) return kExitUsage;
-    dims = static_cast<int>(data.inputs.cols());
-  }
+  if (!LoadDataOnRanksOrHere(args.data, 0, &on_ranks, &data, &samples)) return kExitUsage;
+  const int dims = on_ranks ? samples.dims : static_cast<int>(data.inputs.cols());
 
   Kernel kernel = Kernel::Of(data.kernel_type, 1.0, 1.0, 0.01, data.kernel_smoothness);
   if (args.data.ard) kernel.set_input_scales(std::vector<double>(dims, 1.0));
@@ -112,6 +97,7 @@ int RunEvaluate(const EvaluateArgs& args) {
       .Add("n", likelihood.num_samples())
       .Add("outputs", likelihood.num_outputs())
       .Add("solver", likelihood.solver_name())
+      .Add("data_on_ranks", on_ranks)
       .Add("gradient_method", ToString(options.gradient))
       .Add("kernel", kernel.Name())
       .Add("modulation", ToString(data.modulation))

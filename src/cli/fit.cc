@@ -10,6 +10,8 @@
 
 #include "commands.h"
 #include "levgp/io/model_io.h"
+#include "levgp/io/rank_data.h"
+#include "levgp/linalg/mpi_session.h"
 #include "levgp/model/leveraged_gp.h"
 #include "levgp/optim/hyperparameter_fit.h"
 
@@ -32,6 +34,18 @@ std::vector<int> GroupsFromColumn(const Table& table, int column) {
     groups[r] = it->second;
   }
   return groups;
+}
+
+// Whether the fit can run with the samples on the MPI ranks: MUMPS, the Wendland kernel with
+// every hyperparameter given and kept, the l1 flip search, no groups. Otherwise rank 0 reads.
+bool FitsOnRanks(const FitArgs& args, const LoadedData& data) {
+  const bool all_given = HyperSpecNames(args.data.hyper, "g2") &&
+                         HyperSpecNames(args.data.hyper, "radius") &&
+                         HyperSpecNames(args.data.hyper, "w2");
+  return data.solver == SolverType::kMumps && HasMumps() &&
+         data.kernel_type == KernelType::kWendland && all_given && !args.fit_hyper &&
+         args.tie_leverage_by.empty() &&
+         (args.method.empty() || args.method == "binary") && args.regularizer == "l1";
 }
 
 bool FileExists(const std::string& path) {
@@ -63,8 +77,18 @@ int RunFit(const FitArgs& args) {
   const InterruptScope interrupt_scope;
   const std::string kInterrupted = "interrupted: no model or report written";
   LoadedData data;
-  if (!LoadData(args.data, &data)) return kExitUsage;
+  if (!ParseDataFlags(args.data, &data)) return kExitUsage;
+  // With MUMPS and everything the fit needs given (the kernel's hyperparameters, the l1 flip
+  // search, no groups), each rank reads its part of the file and no process holds the data.
+  bool on_ranks = FitsOnRanks(args, data);
+  RankSamples samples;
+  // Up to max_ball_samples the flip search ends with ball sweeps, which read B in this process.
+  const long long min_samples = BinaryLeverageSearch::Options().max_ball_samples + 1LL;
+  if (!LoadDataOnRanksOrHere(args.data, min_samples, &on_ranks, &data, &samples))
+    return kExitUsage;
   if (Interrupted()) return Fail(kExitInterrupted, kInterrupted);
+  const int n = on_ranks ? static_cast<int>(samples.n) : static_cast<int>(data.inputs.rows());
+  const int dims = on_ranks ? samples.dims : static_cast<int>(data.inputs.cols());
 
   LeveragedGP::Options options;
   options.modulation = data.modulation;
@@ -121,10 +145,12 @@ int RunFit(const FitArgs& args) {
     options.groups = GroupsFromColumn(data.table, column);
   }
 
-  // Without --hyper nobody tuned the kernel: start from the data-driven guess and fit it.
-  Kernel kernel =
-      InitialKernel(data.kernel_type, data.inputs, data.outputs, data.kernel_smoothness);
-  if (args.data.ard) kernel.set_input_scales(std::vector<double>(data.inputs.cols(), 1.0));
+  // Without --hyper nobody tuned the kernel: start from the data-driven guess and fit it. (On the
+  // ranks --hyper gives every hyperparameter.)
+  Kernel kernel = on_ranks ? Kernel::Of(data.kernel_type, 1.0, 1.0, 0.01, data.kernel_smoothness)
+                           : InitialKernel(data.kernel_type, data.inputs, data.outputs,
+                                           data.kernel_smoothness);
+  if (args.data.ard) kernel.set_input_scales(std::vector<double>(dims, 1.0));
   if (!args.data.hyper.empty()) {
     if (!ApplyHyperSpec(args.data.hyper, /*require_all=*/false, &kernel, &error)) {
       return Fail(kExitUsage, error);
@@ -138,13 +164,12 @@ int RunFit(const FitArgs& args) {
     for (int smoothness = 0; smoothness < 3; ++smoothness)
       options.robust.kernel_candidates.push_back(Kernel::Matern(1.0, 1.0, 1.0, smoothness));
   }
-  if (!kernel.IsValid(static_cast<int>(data.inputs.cols()), &error)) {
-    return Fail(kExitUsage, "--hyper: " + error);
-  }
+  if (!kernel.IsValid(dims, &error)) return Fail(kExitUsage, "--hyper: " + error);
 
   // Resume: from --resume, or from an existing --checkpoint. The checkpoint must belong to this
   // data (fingerprint) and kernel type; its kernel and leverages replace the start.
-  const std::uint64_t fingerprint = DataFingerprint(data.inputs, data.outputs);
+  const std::uint64_t fingerprint =
+      on_ranks ? DataFingerprint(samples) : DataFingerprint(data.inputs, data.outputs);
   Eigen::VectorXd resumed_leverage;
   const std::string resume_path =
       !args.resume.empty()
@@ -153,7 +178,7 @@ int RunFit(const FitArgs& args) {
   if (!resume_path.empty()) {
     Checkpoint checkpoint;
     if (!LoadCheckpoint(resume_path, &checkpoint, &error)) return Fail(kExitUsage, error);
-    if (checkpoint.leverage.size() != data.inputs.rows() ||
+    if (checkpoint.leverage.size() != n ||
         checkpoint.data_fingerprint != fingerprint) {
       return Fail(kExitUsage, resume_path + ": the checkpoint belongs to other data (" +
                                   std::to_string(checkpoint.leverage.size()) +
@@ -166,7 +191,7 @@ int RunFit(const FitArgs& args) {
       return Fail(kExitUsage, resume_path + ": the checkpoint's kernel (" +
                                   checkpoint.kernel.Name() + ") does not match --kernel/--ard");
     }
-    if (!checkpoint.kernel.IsValid(static_cast<int>(data.inputs.cols()), &error))
+    if (!checkpoint.kernel.IsValid(dims, &error))
       return Fail(kExitUsage, resume_path + ": " + error);
     if (!args.data.hyper.empty()) Warn("--hyper is ignored: resuming from " + resume_path);
     kernel = checkpoint.kernel;
@@ -233,7 +258,6 @@ int RunFit(const FitArgs& args) {
                    "%.1f s\n",
                    iteration, objective, log_marginal_likelihood, sparsity, SecondsSince(start));
     };
-    const int n = static_cast<int>(data.inputs.rows());
     options.binary.progress = [start, last_print, first, n](int stage, int round, double objective,
                                                             int flagged, double seconds) {
       const auto now = Clock::now();
@@ -259,7 +283,8 @@ int RunFit(const FitArgs& args) {
       resumed_leverage.size() > 0
           ? resumed_leverage
           : (options.start == StartRule::kGiven ? data.leverage : Eigen::VectorXd());
-  const bool fitted = model.Fit(data.inputs, data.outputs, &summary, initial);
+  const bool fitted = on_ranks ? model.Fit(samples, &summary, initial)
+                               : model.Fit(data.inputs, data.outputs, &summary, initial);
   if (!args.quiet && (summary.robust.steps > 0 || summary.robust.success)) {
     std::cerr << "levgp: " << summary.robust.BriefReport() << std::endl;
     for (const HyperparameterFit::Summary& fit : summary.robust.fits)
@@ -292,7 +317,9 @@ int RunFit(const FitArgs& args) {
     for (const std::string& path : written) std::remove(path.c_str());
     return true;
   };
-  if (!SaveModel(model, meta, args.model, &error)) return Fail(kExitFailure, error);
+  if (!(on_ranks ? SaveModelFromRanks(model, meta, args.model, &error)
+                 : SaveModel(model, meta, args.model, &error)))
+    return Fail(kExitFailure, error);
   written.push_back(args.model);
   if (interrupted_while_writing()) return Fail(kExitInterrupted, kInterrupted);
   if (!args.checkpoint.empty()) {
@@ -322,8 +349,9 @@ int RunFit(const FitArgs& args) {
     JsonObject report;
     report.Add("success", summary.success)
         .Add("message", summary.message)
-        .Add("n", static_cast<int>(data.inputs.rows()))
+        .Add("n", n)
         .Add("solver", summary.solver)
+        .Add("data_on_ranks", on_ranks)
         .Add("kernel", model.kernel().Name())
         .Add("modulation", ToString(options.modulation))
         .Add("method", ToString(options.method))

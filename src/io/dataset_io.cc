@@ -523,18 +523,11 @@ bool CsvChunkReader::Next(int max_rows, Table* table, std::string* error) {
   return true;
 }
 
-CsvWriter::~CsvWriter() { Abort(); }
+AtomicFileWriter::~AtomicFileWriter() { Abort(); }
 
-bool CsvWriter::Open(const std::string& path, const std::vector<std::string>& columns,
-                     std::string* error) {
+bool AtomicFileWriter::Open(const std::string& path, std::string* error) {
   Abort();
-  if (columns.empty()) {
-    *error = path + ": no columns to write";
-    return false;
-  }
   path_ = path;
-  columns_ = columns;
-  rows_ = 0;
   temp_ = path + ".tmp." + std::to_string(static_cast<long>(::getpid())) + "." +
           std::to_string(temp_counter.fetch_add(1));
   fd_ = ::open(temp_.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
@@ -543,16 +536,14 @@ bool CsvWriter::Open(const std::string& path, const std::vector<std::string>& co
     temp_.clear();
     return false;
   }
-  std::string header;
-  for (size_t c = 0; c < columns.size(); ++c) {
-    if (c > 0) header.push_back(',');
-    header += QuoteIfNeeded(columns[c]);
-  }
-  header.push_back('\n');
-  return WriteAll(header, error);
+  return true;
 }
 
-bool CsvWriter::WriteAll(const std::string& text, std::string* error) {
+bool AtomicFileWriter::Write(const std::string& text, std::string* error) {
+  if (fd_ < 0) {
+    *error = path_ + ": the writer is not open";
+    return false;
+  }
   const char* data = text.data();
   size_t remaining = text.size();
   while (remaining > 0) {
@@ -569,37 +560,7 @@ bool CsvWriter::WriteAll(const std::string& text, std::string* error) {
   return true;
 }
 
-bool CsvWriter::Append(const Eigen::MatrixXd& values, std::string* error) {
-  if (fd_ < 0) {
-    *error = path_ + ": the writer is not open";
-    return false;
-  }
-  if (static_cast<Eigen::Index>(columns_.size()) != values.cols()) {
-    *error = path_ + ": " + std::to_string(columns_.size()) + " column names for a matrix with " +
-             std::to_string(values.cols()) + " columns";
-    Abort();
-    return false;
-  }
-  std::string content;
-  content.reserve(static_cast<size_t>(values.size()) * 24 + 64);
-  for (Eigen::Index r = 0; r < values.rows(); ++r) {
-    for (Eigen::Index c = 0; c < values.cols(); ++c) {
-      if (!std::isfinite(values(r, c))) {
-        *error = path_ + ": non-finite value in row " + std::to_string(rows_ + r + 1) +
-                 ", column '" + columns_[c] + "'";
-        Abort();
-        return false;
-      }
-      if (c > 0) content.push_back(',');
-      content += FormatDouble(values(r, c));
-    }
-    content.push_back('\n');
-  }
-  rows_ += values.rows();
-  return WriteAll(content, error);
-}
-
-bool CsvWriter::Commit(std::string* error) {
+bool AtomicFileWriter::Commit(std::string* error) {
   if (fd_ < 0) {
     *error = path_ + ": the writer is not open";
     return false;
@@ -620,11 +581,62 @@ bool CsvWriter::Commit(std::string* error) {
   return true;
 }
 
-void CsvWriter::Abort() {
+void AtomicFileWriter::Abort() {
   if (fd_ >= 0) ::close(fd_);
   fd_ = -1;
   if (!temp_.empty()) ::unlink(temp_.c_str());
   temp_.clear();
 }
+
+bool CsvWriter::Open(const std::string& path, const std::vector<std::string>& columns,
+                     std::string* error) {
+  Abort();
+  if (columns.empty()) {
+    *error = path + ": no columns to write";
+    return false;
+  }
+  columns_ = columns;
+  rows_ = 0;
+  if (!file_.Open(path, error)) return false;
+  std::string header;
+  for (size_t c = 0; c < columns.size(); ++c) {
+    if (c > 0) header.push_back(',');
+    header += QuoteIfNeeded(columns[c]);
+  }
+  header.push_back('\n');
+  return file_.Write(header, error);
+}
+
+bool CsvWriter::Append(const Eigen::MatrixXd& values, std::string* error) {
+  if (!file_.is_open()) {
+    *error = file_.path() + ": the writer is not open";
+    return false;
+  }
+  if (static_cast<Eigen::Index>(columns_.size()) != values.cols()) {
+    *error = file_.path() + ": " + std::to_string(columns_.size()) +
+             " column names for a matrix with " + std::to_string(values.cols()) + " columns";
+    Abort();
+    return false;
+  }
+  std::string content;
+  content.reserve(static_cast<size_t>(values.size()) * 24 + 64);
+  for (Eigen::Index r = 0; r < values.rows(); ++r) {
+    for (Eigen::Index c = 0; c < values.cols(); ++c) {
+      if (!std::isfinite(values(r, c))) {
+        *error = file_.path() + ": non-finite value in row " + std::to_string(rows_ + r + 1) +
+                 ", column '" + columns_[c] + "'";
+        Abort();
+        return false;
+      }
+      if (c > 0) content.push_back(',');
+      content += FormatDouble(values(r, c));
+    }
+    content.push_back('\n');
+  }
+  rows_ += values.rows();
+  return file_.Write(content, error);
+}
+
+bool CsvWriter::Commit(std::string* error) { return file_.Commit(error); }
 
 }  // namespace levgp

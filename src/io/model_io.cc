@@ -1,5 +1,8 @@
 #include "levgp/io/model_io.h"
 
+#include "levgp/linalg/rank_samples.h"
+#include "levgp/linalg/rank_tasks.h"
+
 #include <cerrno>
 #include <cmath>
 #include <cstring>
@@ -355,15 +358,17 @@ bool LoadFromDocument(const std::string& path, const Json& document,
 
 }  // namespace
 
-bool SaveModel(const LeveragedGP& model, const ModelMetadata& meta, const std::string& path,
-               std::string* error) {
+namespace {
+
+// Everything of the model file but the training data, whose inputs and outputs `training` gives
+// (the whole rows here, or placeholders that SaveModelFromRanks replaces). *error on failure.
+bool ModelDocument(const LeveragedGP& model, const ModelMetadata& meta, const std::string& path,
+                   int n, int d, int m, Json inputs, Json outputs, Json* document,
+                   std::string* error) {
   if (!model.is_conditioned()) {
     *error = path + ": cannot save a model that was neither fitted nor conditioned";
     return false;
   }
-  const int d = static_cast<int>(model.inputs().cols());
-  const int m = static_cast<int>(model.outputs().cols());
-  const int n = static_cast<int>(model.inputs().rows());
   const std::vector<std::string> input_columns =
       meta.input_columns.empty() ? DefaultNames("x", d) : meta.input_columns;
   const std::vector<std::string> output_columns =
@@ -378,40 +383,64 @@ bool SaveModel(const LeveragedGP& model, const ModelMetadata& meta, const std::s
              std::to_string(m) + " outputs";
     return false;
   }
-  if (model.leverage().size() != n || model.outputs().rows() != n) {
+  if (model.leverage().size() != n) {
     *error = path + ": the model's leverages, inputs and outputs disagree in length";
     return false;
   }
+  const Kernel& kernel = model.kernel();
+  *document = Json::object();
+  (*document)["format"] = kModelFormat;
+  (*document)["format_version"] = kModelFormatVersion;
+  (*document)["kernel"] = KernelJson(kernel);
+  (*document)["kernel"]["hyperparameter_names"] = kernel.HyperparameterNames();
+  const LeveragedGP::Options& options = model.options();
+  (*document)["modulation"] = ToString(options.modulation);
+  (*document)["center_outputs"] = options.center_outputs;
+  // A model fitted on the ranks is loaded in one process: it names the solver it needs there.
+  const SolverType solver = model.rank_samples().handle != 0 ? SolverType::kAuto
+                                                              : options.likelihood.solver;
+  (*document)["likelihood"] = {{"solver", ToString(solver)},
+                               {"dense_below", options.likelihood.dense_below},
+                               {"max_sparse_density", options.likelihood.max_sparse_density},
+                               {"threads", options.likelihood.threads},
+                               {"full_scale_above", options.likelihood.full_scale_above},
+                               {"inducing_points", options.likelihood.full_scale.inducing_points},
+                               {"taper_neighbours", options.likelihood.full_scale.taper_neighbours},
+                               {"full_scale_seed",
+                                static_cast<int>(options.likelihood.full_scale.seed)}};
+  (*document)["input_columns"] = input_columns;
+  (*document)["output_columns"] = output_columns;
+  Json leverage = Json::array();
+  for (Eigen::Index i = 0; i < model.leverage().size(); ++i) leverage.push_back(model.leverage()[i]);
+  (*document)["training"] = {{"n", n},
+                             {"inputs", std::move(inputs)},
+                             {"outputs", std::move(outputs)},
+                             {"leverage", leverage}};
+  if (!meta.description.empty()) (*document)["description"] = meta.description;
+  return true;
+}
 
+}  // namespace
+
+bool SaveModel(const LeveragedGP& model, const ModelMetadata& meta, const std::string& path,
+               std::string* error) {
+  if (model.rank_samples().handle != 0) {
+    *error = path + ": the model's training samples live on the MPI ranks (SaveModelFromRanks)";
+    return false;
+  }
+  const int d = static_cast<int>(model.inputs().cols());
+  const int m = static_cast<int>(model.outputs().cols());
+  const int n = static_cast<int>(model.inputs().rows());
+  if (model.is_conditioned() && model.outputs().rows() != n) {
+    *error = path + ": the model's leverages, inputs and outputs disagree in length";
+    return false;
+  }
   std::string content;
   try {
-    const Kernel& kernel = model.kernel();
-    Json document = Json::object();
-    document["format"] = kModelFormat;
-    document["format_version"] = kModelFormatVersion;
-    document["kernel"] = KernelJson(kernel);
-    document["kernel"]["hyperparameter_names"] = kernel.HyperparameterNames();
-    const LeveragedGP::Options& options = model.options();
-    document["modulation"] = ToString(options.modulation);
-    document["center_outputs"] = options.center_outputs;
-    document["likelihood"] = {{"solver", ToString(options.likelihood.solver)},
-                              {"dense_below", options.likelihood.dense_below},
-                              {"max_sparse_density", options.likelihood.max_sparse_density},
-                              {"threads", options.likelihood.threads},
-                              {"full_scale_above", options.likelihood.full_scale_above},
-                              {"inducing_points", options.likelihood.full_scale.inducing_points},
-                              {"taper_neighbours", options.likelihood.full_scale.taper_neighbours},
-                              {"full_scale_seed", static_cast<int>(options.likelihood.full_scale.seed)}};
-    document["input_columns"] = input_columns;
-    document["output_columns"] = output_columns;
-    Json leverage = Json::array();
-    for (Eigen::Index i = 0; i < model.leverage().size(); ++i)
-      leverage.push_back(model.leverage()[i]);
-    document["training"] = {{"n", n},
-                            {"inputs", MatrixRows(model.inputs())},
-                            {"outputs", MatrixRows(model.outputs())},
-                            {"leverage", leverage}};
-    if (!meta.description.empty()) document["description"] = meta.description;
+    Json document;
+    if (!ModelDocument(model, meta, path, n, d, m, MatrixRows(model.inputs()),
+                       MatrixRows(model.outputs()), &document, error))
+      return false;
     // nlohmann writes doubles in the shortest form that reads back to the same bits.
     content = document.dump(1) + "\n";
   } catch (const std::exception& e) {
@@ -419,6 +448,97 @@ bool SaveModel(const LeveragedGP& model, const ModelMetadata& meta, const std::s
     return false;
   }
   return WriteFileAtomically(path, content, error);
+}
+
+namespace {
+
+constexpr char kInputsHere[] = "@levgp-inputs-from-the-ranks@";
+constexpr char kOutputsHere[] = "@levgp-outputs-from-the-ranks@";
+
+// This rank's rows of the block's inputs (outputs: values) as JSON arrays joined by commas.
+std::string BlockRows(long long handle, bool outputs) {
+  const RankBlock* block = FindRankBlock(static_cast<int>(handle));
+  if (block == nullptr) return std::string();
+  const int width = outputs ? block->outputs : block->dims;
+  const std::vector<double>& values = outputs ? block->values : block->inputs;
+  std::string text;
+  for (int r = 0; r < block->rows(); ++r) {
+    Json row = Json::array();
+    for (int c = 0; c < width; ++c) row.push_back(values[static_cast<size_t>(r) * width + c]);
+    if (r > 0) text.push_back(',');
+    text += row.dump();
+  }
+  return text;
+}
+
+// Every rank's rows in rank order (file order) through *file on rank 0, one rank's text at a
+// time; false on rank 0 when a write failed (the texts are still all received).
+bool WriteRows(long long handle, bool outputs, AtomicFileWriter* file, std::string* error) {
+  bool ok = file != nullptr, first = true;
+  SendTextsToRoot(BlockRows(handle, outputs), [&](const std::string& text) {
+    if (!ok || text.empty()) return;
+    ok = file->Write(first ? text : "," + text, error);
+    first = false;
+  });
+  return ok;
+}
+
+void SaveRowsTask() {
+  long long handle = 0;
+  BroadcastValue(&handle);
+  WriteRows(handle, false, nullptr, nullptr);
+  WriteRows(handle, true, nullptr, nullptr);
+}
+
+constexpr int kSaveRowsTask = 6;
+[[maybe_unused]] const bool kSaveRegistered = (RegisterRankTask(kSaveRowsTask, &SaveRowsTask), true);
+
+}  // namespace
+
+bool SaveModelFromRanks(const LeveragedGP& model, const ModelMetadata& meta,
+                        const std::string& path, std::string* error) {
+  const RankSamples& samples = model.rank_samples();
+  if (samples.handle == 0) {
+    *error = path + ": the model was not fitted on samples on the ranks (SaveModel)";
+    return false;
+  }
+  std::string head;
+  try {
+    Json document;
+    if (!ModelDocument(model, meta, path, static_cast<int>(samples.n), samples.dims,
+                       samples.outputs, kInputsHere, kOutputsHere, &document, error))
+      return false;
+    head = document.dump(1) + "\n";
+  } catch (const std::exception& e) {
+    *error = path + ": cannot encode the model as JSON: " + e.what();
+    return false;
+  }
+  const std::string inputs_mark = std::string("\"") + kInputsHere + "\"";
+  const std::string outputs_mark = std::string("\"") + kOutputsHere + "\"";
+  const size_t at_inputs = head.find(inputs_mark), at_outputs = head.find(outputs_mark);
+  // The ranks send their rows whatever happens here, so that none waits for a rank 0 that left.
+  AtomicFileWriter file;
+  std::string open_error;
+  const bool opened = file.Open(path, &open_error);
+  StartRankTask(kSaveRowsTask);
+  long long handle = samples.handle;
+  BroadcastValue(&handle);
+  // The marks in document order: "inputs" sorts before "outputs".
+  bool ok = opened && at_inputs < at_outputs && at_outputs != std::string::npos;
+  if (ok) ok = file.Write(head.substr(0, at_inputs) + "[", error);
+  ok = WriteRows(handle, false, ok ? &file : nullptr, error) && ok;
+  if (ok) {
+    const size_t after_inputs = at_inputs + inputs_mark.size();
+    ok = file.Write("]" + head.substr(after_inputs, at_outputs - after_inputs) + "[", error);
+  }
+  ok = WriteRows(handle, true, ok ? &file : nullptr, error) && ok;
+  if (ok) ok = file.Write("]" + head.substr(at_outputs + outputs_mark.size()), error);
+  if (!opened) *error = open_error;
+  if (!ok) {
+    file.Abort();
+    return false;
+  }
+  return file.Commit(error);
 }
 
 bool LoadModel(const std::string& path, std::unique_ptr<LeveragedGP>* model, ModelMetadata* meta,
@@ -445,24 +565,71 @@ bool ParseModel(const std::string& text, const std::string& path,
   }
 }
 
+namespace {
+
+// FNV-1a: the fingerprint's hash, continued over `size` more bytes.
+std::uint64_t Mix(std::uint64_t hash, const void* data, size_t size) {
+  const unsigned char* bytes = static_cast<const unsigned char*>(data);
+  for (size_t i = 0; i < size; ++i) {
+    hash ^= bytes[i];
+    hash *= 1099511628211ULL;
+  }
+  return hash;
+}
+
+constexpr std::uint64_t kFingerprintStart = 1469598103934665603ULL;
+
+std::uint64_t ShapeHash(long long n, long long d, long long m) {
+  const long long shape[4] = {n, d, n, m};
+  return Mix(kFingerprintStart, shape, sizeof(shape));
+}
+
+// Continues the hash over the samples on the ranks, column after column as the matrices store
+// them, each column through the ranks in file order.
+std::uint64_t MixRankColumns(long long handle, std::uint64_t hash) {
+  const RankBlock* block = FindRankBlock(static_cast<int>(handle));
+  for (int outputs = 0; outputs < 2; ++outputs) {
+    const int width = outputs ? block->outputs : block->dims;
+    const std::vector<double>& values = outputs ? block->values : block->inputs;
+    for (int c = 0; c < width; ++c) {
+      hash = ChainOverRanks(hash, [&](std::uint64_t state) {
+        for (int r = 0; r < block->rows(); ++r)
+          state = Mix(state, &values[static_cast<size_t>(r) * width + c], sizeof(double));
+        return state;
+      });
+    }
+  }
+  return hash;
+}
+
+void FingerprintTask() {
+  long long handle = 0;
+  BroadcastValue(&handle);
+  MixRankColumns(handle, 0);
+}
+
+constexpr int kFingerprintTask = 7;
+[[maybe_unused]] const bool kFingerprintRegistered =
+    (RegisterRankTask(kFingerprintTask, &FingerprintTask), true);
+
+}  // namespace
+
 std::uint64_t DataFingerprint(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs) {
   // FNV-1a over the shapes and the bytes of every double: any changed value changes it.
-  std::uint64_t hash = 1469598103934665603ULL;
-  auto mix = [&hash](const void* data, size_t size) {
-    const unsigned char* bytes = static_cast<const unsigned char*>(data);
-    for (size_t i = 0; i < size; ++i) {
-      hash ^= bytes[i];
-      hash *= 1099511628211ULL;
-    }
-  };
   const long long shape[4] = {static_cast<long long>(inputs.rows()),
                               static_cast<long long>(inputs.cols()),
                               static_cast<long long>(outputs.rows()),
                               static_cast<long long>(outputs.cols())};
-  mix(shape, sizeof(shape));
-  mix(inputs.data(), sizeof(double) * static_cast<size_t>(inputs.size()));
-  mix(outputs.data(), sizeof(double) * static_cast<size_t>(outputs.size()));
-  return hash;
+  std::uint64_t hash = Mix(kFingerprintStart, shape, sizeof(shape));
+  hash = Mix(hash, inputs.data(), sizeof(double) * static_cast<size_t>(inputs.size()));
+  return Mix(hash, outputs.data(), sizeof(double) * static_cast<size_t>(outputs.size()));
+}
+
+std::uint64_t DataFingerprint(const RankSamples& samples) {
+  StartRankTask(kFingerprintTask);
+  long long handle = samples.handle;
+  BroadcastValue(&handle);
+  return MixRankColumns(handle, ShapeHash(samples.n, samples.dims, samples.outputs));
 }
 
 bool SaveCheckpoint(const Checkpoint& checkpoint, const std::string& path, std::string* error) {

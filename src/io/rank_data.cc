@@ -52,7 +52,7 @@ RankDataRequest Decode(const std::string& text) {
 
 // Rank 0's *error: the message of the lowest rank that failed. True on every rank when none did.
 bool AllSucceeded(bool ok, const std::string& message, std::string* error) {
-  const long long failed = SumOverRanks(ok ? 0 : 1);
+  const long long failed = SumOverRanks(ok ? 0LL : 1LL);
   if (failed == 0) return true;
   const std::vector<std::string> messages = GatherTexts(ok ? std::string() : message);
   for (const std::string& text : messages) {
@@ -138,7 +138,7 @@ bool ReadPart(const RankDataRequest& request, RankSamples* samples, std::string*
   block.inputs.assign(x.data(), x.data() + x.size());
   block.values.assign(y.data(), y.data() + y.size());
   if (!request.leverage.empty()) block.leverage.assign(leverage.data(), leverage.data() + rows);
-  samples->n = SumOverRanks(rows);
+  samples->n = SumOverRanks(static_cast<long long>(rows));
   samples->dims = block.dims;
   samples->outputs = block.outputs;
   samples->has_leverage = !request.leverage.empty();

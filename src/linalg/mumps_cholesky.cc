@@ -885,12 +885,14 @@ class Instance {
     }
     long long screened = 0, all_screened = 0;
     std::vector<int> samples;
-    std::vector<double> gains;
+    std::vector<double> gains, coordinates;
     for (int a = 0; a < own_; ++a) {
       screened += passed[a];
       if (passed[a] && gain[a] < below) {
         samples.push_back(ids_[a]);
         gains.push_back(gain[a]);
+        coordinates.insert(coordinates.end(), local_points_.begin() + static_cast<size_t>(a) * dims_,
+                           local_points_.begin() + static_cast<size_t>(a + 1) * dims_);
       }
     }
     MPI_Reduce(&screened, &all_screened, 1, MPI_LONG_LONG, MPI_SUM, 0, group.comm);
@@ -908,6 +910,14 @@ class Instance {
                 MPI_INT, 0, group.comm);
     MPI_Gatherv(gains.data(), local, MPI_DOUBLE, all_gains.data(), counts.data(), offsets.data(),
                 MPI_DOUBLE, 0, group.comm);
+    std::vector<int> coordinate_counts = counts, coordinate_offsets = offsets;
+    for (size_t r = 0; r < counts.size(); ++r) {
+      coordinate_counts[r] *= dims_;
+      coordinate_offsets[r] *= dims_;
+    }
+    std::vector<double> all_coordinates(all_samples.size() * static_cast<size_t>(dims_));
+    MPI_Gatherv(coordinates.data(), local * dims_, MPI_DOUBLE, all_coordinates.data(),
+                coordinate_counts.data(), coordinate_offsets.data(), MPI_DOUBLE, 0, group.comm);
     if (group.rank != 0) return;
     std::vector<size_t> order(all_samples.size());
     for (size_t t = 0; t < order.size(); ++t) order[t] = t;
@@ -915,9 +925,13 @@ class Instance {
               [&all_samples](size_t p, size_t q) { return all_samples[p] < all_samples[q]; });
     result->samples.resize(order.size());
     result->gains.resize(static_cast<Eigen::Index>(order.size()));
+    result->coordinates.resize(static_cast<Eigen::Index>(order.size()), dims_);
     for (size_t t = 0; t < order.size(); ++t) {
       result->samples[t] = all_samples[order[t]];
       result->gains[static_cast<Eigen::Index>(t)] = all_gains[order[t]];
+      for (int c = 0; c < dims_; ++c)
+        result->coordinates(static_cast<Eigen::Index>(t), c) =
+            all_coordinates[order[t] * static_cast<size_t>(dims_) + c];
     }
     result->screened = all_screened;
   }

@@ -1,11 +1,11 @@
 #include "levgp/linalg/rank_tasks.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <map>
 #include <utility>
 
-#include "levgp/linalg/rank_samples.h"
 
 #ifdef LEVGP_HAVE_MUMPS
 #include "linalg/mpi_exchange.h"
@@ -19,26 +19,6 @@ std::map<int, void (*)()>& Tasks() {
   static std::map<int, void (*)()> tasks;
   return tasks;
 }
-
-struct Store {
-  std::map<int, RankBlock> blocks;
-  int next_handle = 1;
-};
-
-Store& TheStore() {
-  static Store store;
-  return store;
-}
-
-// Drops the blocks of the handle rank 0 broadcasts.
-void DropTask() {
-  long long handle = 0;
-  BroadcastValue(&handle);
-  TheStore().blocks.erase(static_cast<int>(handle));
-}
-
-constexpr int kDropTask = 1;
-[[maybe_unused]] const bool kDropRegistered = (RegisterRankTask(kDropTask, &DropTask), true);
 
 }  // namespace
 
@@ -83,6 +63,8 @@ void BroadcastText(std::string* text) {
 
 void BroadcastValue(long long* value) { MPI_Bcast(value, 1, MPI_LONG_LONG, 0, internal::GroupComm()); }
 
+void BroadcastDouble(double* value) { MPI_Bcast(value, 1, MPI_DOUBLE, 0, internal::GroupComm()); }
+
 long long SumOverRanksBefore(long long value) {
   long long before = 0;
   MPI_Exscan(&value, &before, 1, MPI_LONG_LONG, MPI_SUM, internal::GroupComm());
@@ -92,6 +74,12 @@ long long SumOverRanksBefore(long long value) {
 long long SumOverRanks(long long value) {
   long long sum = 0;
   MPI_Allreduce(&value, &sum, 1, MPI_LONG_LONG, MPI_SUM, internal::GroupComm());
+  return sum;
+}
+
+double SumOverRanks(double value) {
+  double sum = 0.0;
+  MPI_Allreduce(&value, &sum, 1, MPI_DOUBLE, MPI_SUM, internal::GroupComm());
   return sum;
 }
 
@@ -126,35 +114,69 @@ std::vector<std::string> GatherTexts(const std::string& text) {
 std::vector<double> GatherValues(const std::vector<double>& values) {
   return GatherItems(values.data(), static_cast<int>(values.size()));
 }
+
+std::uint64_t ChainOverRanks(std::uint64_t state,
+                             const std::function<std::uint64_t(std::uint64_t)>& step) {
+  const MPI_Comm comm = internal::GroupComm();
+  constexpr int kTag = 62;
+  const int rank = RankIndex(), ranks = RankCount();
+  if (rank > 0) MPI_Recv(&state, 1, MPI_UINT64_T, rank - 1, kTag, comm, MPI_STATUS_IGNORE);
+  state = step(state);
+  if (ranks == 1) return state;
+  MPI_Send(&state, 1, MPI_UINT64_T, (rank + 1) % ranks, kTag, comm);
+  if (rank == 0) MPI_Recv(&state, 1, MPI_UINT64_T, ranks - 1, kTag, comm, MPI_STATUS_IGNORE);
+  return state;
+}
+
+void SendTextsToRoot(const std::string& text,
+                     const std::function<void(const std::string&)>& consume) {
+  const MPI_Comm comm = internal::GroupComm();
+  constexpr int kTag = 61;
+  if (RankIndex() != 0) {
+    long long size = static_cast<long long>(text.size());
+    MPI_Send(&size, 1, MPI_LONG_LONG, 0, kTag, comm);
+    // In pieces below MPI's int count.
+    constexpr long long kPiece = 1LL << 30;
+    for (long long at = 0; at < size; at += kPiece) {
+      MPI_Send(text.data() + at, static_cast<int>(std::min(kPiece, size - at)), MPI_CHAR, 0, kTag,
+               comm);
+    }
+    return;
+  }
+  consume(text);
+  std::string received;
+  for (int r = 1; r < RankCount(); ++r) {
+    long long size = 0;
+    MPI_Recv(&size, 1, MPI_LONG_LONG, r, kTag, comm, MPI_STATUS_IGNORE);
+    received.assign(static_cast<size_t>(size), '\0');
+    constexpr long long kPiece = 1LL << 30;
+    for (long long at = 0; at < size; at += kPiece) {
+      MPI_Recv(&received[static_cast<size_t>(at)], static_cast<int>(std::min(kPiece, size - at)),
+               MPI_CHAR, r, kTag, comm, MPI_STATUS_IGNORE);
+    }
+    consume(received);
+  }
+}
 #else
 void StartRankTask(int) {}
 int RankIndex() { return 0; }
 int RankCount() { return 1; }
 void BroadcastText(std::string*) {}
 void BroadcastValue(long long*) {}
+void BroadcastDouble(double*) {}
 long long SumOverRanksBefore(long long) { return 0; }
 long long SumOverRanks(long long value) { return value; }
+double SumOverRanks(double value) { return value; }
 std::vector<std::string> GatherTexts(const std::string& text) { return {text}; }
 std::vector<double> GatherValues(const std::vector<double>& values) { return values; }
+void SendTextsToRoot(const std::string& text,
+                     const std::function<void(const std::string&)>& consume) {
+  consume(text);
+}
+std::uint64_t ChainOverRanks(std::uint64_t state,
+                             const std::function<std::uint64_t(std::uint64_t)>& step) {
+  return step(state);
+}
 #endif
-
-int StoreRankBlock(RankBlock block) {
-  Store& store = TheStore();
-  const int handle = store.next_handle++;  // every rank counts alike
-  store.blocks[handle] = std::move(block);
-  return handle;
-}
-
-const RankBlock* FindRankBlock(int handle) {
-  const auto found = TheStore().blocks.find(handle);
-  return found == TheStore().blocks.end() ? nullptr : &found->second;
-}
-
-void DropRankSamples(int handle) {
-  StartRankTask(kDropTask);
-  long long value = handle;
-  BroadcastValue(&value);
-  TheStore().blocks.erase(handle);
-}
 
 }  // namespace levgp

@@ -61,6 +61,7 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
     return false;
   };
   likelihood_.reset();
+  rank_samples_ = RankSamples();
   if (inputs.rows() == 0) return fail("no training samples");
   if (inputs.cols() == 0) return fail("no input columns");
   if (outputs.cols() == 0) return fail("no output columns");
@@ -208,7 +209,63 @@ bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::Matri
     summary->message = error;
     return false;
   }
-  const int n = static_cast<int>(inputs.rows());
+  return FitPrepared(summary, initial_leverage, started);
+}
+
+bool LeveragedGP::Fit(const RankSamples& samples, Summary* summary,
+                      const Eigen::VectorXd& initial_leverage) {
+  std::string error;
+  if (Guarded(
+          [&] {
+            const auto started = std::chrono::steady_clock::now();
+            *summary = Summary();
+            summary->start = options_.start;
+            if (!PrepareOnRanks(samples, &summary->message)) return false;
+            return FitPrepared(summary, initial_leverage, started);
+          },
+          &error))
+    return true;
+  if (!error.empty()) summary->message = error;
+  likelihood_.reset();
+  return false;
+}
+
+bool LeveragedGP::PrepareOnRanks(const RankSamples& samples, std::string* error) {
+  auto fail = [error](const std::string& what) {
+    if (error) *error = what;
+    return false;
+  };
+  likelihood_.reset();
+  inputs_.resize(0, 0);
+  outputs_.resize(0, 0);
+  rank_samples_ = RankSamples();
+  if (samples.handle == 0 || samples.n < 1) return fail("no samples on the ranks");
+  if (!kernel_.IsValid(samples.dims, error)) return false;
+  if (!options_.IsValid(error)) return false;
+  if (options_.fit_hyperparameters) {
+    return fail(
+        "fitting the hyperparameters needs the samples in this process (the robust start and the "
+        "hyperparameter fit take subsamples here): give them (--hyper), or read the data here");
+  }
+  if (!options_.groups.empty()) return fail("groups need the samples in this process");
+  if (samples.n > std::numeric_limits<int>::max() / 2)
+    return fail("too many samples (" + std::to_string(samples.n) + ")");
+  output_offset_ = Eigen::RowVectorXd::Zero(samples.outputs);
+  if (options_.center_outputs) {
+    // The element nth_element puts at n / 2 in Prepare: the same median, found on the ranks.
+    const std::vector<double> median = OutputOrderStatistics(samples, samples.n / 2);
+    for (int o = 0; o < samples.outputs; ++o) output_offset_[o] = median[o];
+  }
+  rank_samples_ = samples;
+  likelihood_ = std::make_unique<MarginalLikelihood>(samples, kernel_, options_.modulation,
+                                                     LikelihoodOptionsWithStop(), output_offset_);
+  return true;
+}
+
+bool LeveragedGP::FitPrepared(Summary* summary, const Eigen::VectorXd& initial_leverage,
+                              std::chrono::steady_clock::time_point started) {
+  std::string error;
+  const int n = likelihood_->num_samples();
   if (options_.start == StartRule::kGiven && initial_leverage.size() != 0) {
     if (initial_leverage.size() != n) {
       summary->message = "initial leverage has " + std::to_string(initial_leverage.size()) +
@@ -268,6 +325,14 @@ void LeveragedGP::set_should_stop(std::function<bool()> should_stop) {
 bool LeveragedGP::CheckTestInputs(const Eigen::MatrixXd& test_inputs, std::string* error) const {
   if (!likelihood_) {
     if (error) *error = "the model is not fitted (call Fit or Condition first)";
+    return false;
+  }
+  if (rank_samples_.handle != 0) {
+    if (error) {
+      *error =
+          "the model's training samples live on the MPI ranks: save it (SaveModelFromRanks) and "
+          "load it in one process to predict";
+    }
     return false;
   }
   if (test_inputs.cols() != inputs_.cols()) {

@@ -8,6 +8,7 @@
 #include <numeric>
 #include <set>
 #include <sstream>
+#include <unordered_map>
 
 #include <Eigen/Cholesky>
 
@@ -17,14 +18,6 @@
 
 namespace levgp {
 namespace {
-
-double OutputVariance(const Eigen::MatrixXd& y) {
-  if (y.rows() < 2) return 1.0;
-  const Eigen::RowVectorXd mean = y.colwise().mean();
-  const double v = (y.rowwise() - mean).array().square().sum() / ((y.rows() - 1.0) * y.cols());
-  return v > 0.0 && std::isfinite(v) ? v : 1.0;
-}
-
 
 // The predictive quantities of one round at binary g (K block diagonal, S = {g = 1}, O = {g = 0}).
 struct RoundState {
@@ -257,11 +250,19 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
   const Kernel original = likelihood->kernel();
   const RowMajorMatrix& points = likelihood->kernel_matrix().points();
   const int d = static_cast<int>(points.cols());
+  // Samples on the MPI ranks: each round's candidates bring their inputs (BlockMoves).
+  const bool on_ranks = likelihood->samples_on_ranks();
+  std::unordered_map<int, int> candidate_row;
+  RowMajorMatrix candidate_points;
   Eigen::VectorXd g = leverage->unaryExpr([](double v) { return v > 0.5 ? 1.0 : 0.0; });
 
   // Flip units: single samples, or the groups of Options::groups (ids in increasing order). A
   // group starts at the rounded mean of its members' rounded leverages.
   const bool grouped = !options_.groups.empty();
+  if (grouped && on_ranks) {
+    summary->message = "groups need the samples in this process (their set gains read B here)";
+    return;
+  }
   std::vector<int> unit_of(n);
   std::vector<std::vector<int>> units;
   if (grouped) {
@@ -318,7 +319,7 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
   const double w_start =
       options_.start_noise > 0.0
           ? options_.start_noise
-          : std::max(options_.initial_noise_share * OutputVariance(likelihood->outputs()), w_final);
+          : std::max(options_.initial_noise_share * likelihood->OutputVariance(), w_final);
   const int stages = w_start != w_final ? options_.noise_stages : 1;
   double F = 0.0, lml = 0.0;
   // Units `candidates` (flip units) and their gains dF at g for this round. Single samples: a
@@ -340,6 +341,13 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
       query.below = -1e-9 * (1.0 + std::abs(F));  // the rounds' tolerance: no other gain is used
       BlockMoves moves;
       if (!likelihood->ScoreBlockMoves(query, &moves, &error)) return false;
+      if (on_ranks) {
+        // The inputs are on the ranks: the candidates came with theirs.
+        candidate_row.clear();
+        for (size_t t = 0; t < moves.samples.size(); ++t)
+          candidate_row[moves.samples[t]] = static_cast<int>(t);
+        candidate_points = moves.coordinates;
+      }
       *candidates = std::move(moves.samples);
       *gains = std::move(moves.gains);
       return true;
@@ -361,11 +369,14 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
   };
   // Units interact when any two of their members covary through the base kernel beyond the
   // threshold (their flip gains then do not add).
+  auto point = [&](int i) {
+    return on_ranks ? candidate_points.row(candidate_row.at(i)).data() : points.row(i).data();
+  };
   auto interact = [&](int a, int b, const Kernel& kernel) {
     const double limit = options_.interaction_threshold * kernel.signal_variance();
     for (int i : units[a]) {
       for (int j : units[b]) {
-        if (std::abs(kernel.Evaluate(points.row(i).data(), points.row(j).data(), d)) > limit)
+        if (std::abs(kernel.Evaluate(point(i), point(j), d)) > limit)
           return true;
       }
     }
@@ -456,7 +467,9 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
   // of them (each would be explained by its neighbours); inverting every label in a small ball
   // around a sample can. Every ball is scored by its exact set gain (SetFlipGain, mixed balls
   // included) from one factorisation per sweep, and only the chosen ball is evaluated.
-  if (ok && !summary->cancelled && n <= options_.max_ball_samples && options_.max_ball_sweeps > 0) {
+  // (They read B in this process: not with the samples on the ranks.)
+  if (ok && !summary->cancelled && n <= options_.max_ball_samples && options_.max_ball_sweeps > 0 &&
+      !on_ranks) {
     const std::vector<std::vector<int>> balls =
         Balls(likelihood->kernel_matrix(), original, unit_of, units);
     for (int sweep = 0; sweep < options_.max_ball_sweeps && ok && !summary->cancelled; ++sweep) {

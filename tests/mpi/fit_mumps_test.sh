@@ -53,6 +53,8 @@ print(f"max |leverage difference| = {worst:.3g}, samples flagged by the mumps fi
 assert worst <= 1e-8, worst
 assert flagged > 0
 assert '"mumps"' in json.dumps(report), "the report does not name the mumps solver"
+# 400 samples, up to the flip search's ball sweeps (max_ball_samples): rank 0 reads the data.
+assert report["data_on_ranks"] is False
 PY
 
 # Below --mumps-min-samples (default 20,000) --solver mumps factorises with CHOLMOD on rank 0: the
@@ -122,7 +124,19 @@ field 5 5000 17 > "$work/resume.csv"
 rflags=(--data "$work/resume.csv" --inputs x1,x2 --outputs y --hyper g2=1,radius=0.04,w2=0.01
   --solver mumps --mumps-min-samples 0 --quiet)
 "$mpirun" --allow-run-as-root --oversubscribe -np 2 \
-  "$cli" fit "${rflags[@]}" --model "$work/whole.json"
+  "$cli" fit "${rflags[@]}" --model "$work/whole.json" --report "$work/whole_report.json"
+grep -q '"data_on_ranks": true' "$work/whole_report.json" ||
+  { echo "the 5,000-sample fit did not read on the ranks"; cat "$work/whole_report.json" | head -c 600; exit 1; }
+# The same fit in one process (CHOLMOD): the same leverages, every one.
+"$cli" fit "${rflags[@]/#mumps/cholmod}" --model "$work/whole_here.json"
+python3 - "$work/whole.json" "$work/whole_here.json" <<'PY'
+import json, sys
+a, b = (json.load(open(p))["training"] for p in sys.argv[1:])
+assert a["inputs"] == b["inputs"] and a["outputs"] == b["outputs"], "the data written from the ranks differs"
+differ = sum(1 for x, y in zip(a["leverage"], b["leverage"]) if x != y)
+print(f"5,000 samples read on the ranks: leverages differing from the one-process fit: {differ}")
+assert differ == 0
+PY
 "$mpirun" --allow-run-as-root --oversubscribe -np 2 \
   "$cli" fit "${rflags[@]}" --model "$work/cut.json" --checkpoint "$work/ck.json" \
   --checkpoint-interval 0 2> "$work/cut.err" &
@@ -157,7 +171,8 @@ PY
 # process holds the data) and the evaluation equals the single-process CHOLMOD one with the same
 # probes; a bad field in the last rank's part is reported at its line, as a single process does.
 eflags=(evaluate --data "$work/resume.csv" --inputs x1,x2 --outputs y --kernel wendland
-  --hyper g2=1,radius=0.04,w2=0.01 --gradient stochastic --probes 8 --leverage-column x2)
+  --hyper g2=1,radius=0.04,w2=0.01 --gradient stochastic --probes 8 --leverage-column x2
+  --mumps-min-samples 0)
 "$cli" "${eflags[@]}" --solver cholmod --report "$work/eval_cholmod.json"
 "$mpirun" --allow-run-as-root --oversubscribe -np 2 "$cli" "${eflags[@]}" --solver mumps \
   --report "$work/eval_mumps.json"
@@ -173,6 +188,7 @@ hyper = max(abs(a["gradient"]["log_hyper"][k] - b["gradient"]["log_hyper"][k]) /
             abs(a["gradient"]["log_hyper"][k]) for k in a["gradient"]["log_hyper"])
 print(f"evaluate on the ranks: LML {rel:.2g}, leverage gradient {worst:.2g}, hyper {hyper:.2g} relative")
 assert len(gb) == 5000 and rel < 1e-10 and worst < 1e-10 and hyper < 1e-10
+assert b["data_on_ranks"] is True and a["data_on_ranks"] is False
 PY
 { head -4000 "$work/resume.csv"; echo "0.5,zz,1"; tail -1000 "$work/resume.csv"; } > "$work/bad.csv"
 status=0

@@ -5,14 +5,18 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <memory>
 #include <random>
 #include <string>
 #include <vector>
 
 #include "levgp/io/dataset_io.h"
+#include "levgp/io/model_io.h"
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/model/leveraged_gp.h"
 #include "levgp/linalg/rank_samples.h"
 #include "levgp/linalg/rank_tasks.h"
 #include "support/random_points.h"
@@ -224,6 +228,87 @@ TEST_F(RankDataTest, LikelihoodOverTheRanksSamplesEqualsTheOneOverSamplesGivenHe
   MarginalLikelihood cholmod(samples, kernel, Modulation::kSmooth, options);
   EXPECT_FALSE(cholmod.Evaluate(Eigen::VectorXd::Ones(2500), false, false, &evaluation, &error));
   EXPECT_NE(error.find("mumps"), std::string::npos) << error;
+  DropRankSamples(samples.handle);
+}
+
+// The robust fit over the ranks' samples (given hyperparameters, the flip search) ends with the
+// leverages of the single-process CHOLMOD fit, and what it writes loads in one process as the
+// single-process model does; the statistics the fit asks of the ranks are the one-process ones.
+TEST_F(RankDataTest, FitOverTheRanksSamplesEqualsTheFitInOneProcess) {
+  Eigen::MatrixXd table;
+  const std::string path = WriteField(3000, &table);
+  RankSamples samples;
+  std::string error;
+  ASSERT_TRUE(ReadCsvOnRanks({path, {"x1", "x2"}, {"y1", "y2"}, ""}, &samples, &error)) << error;
+  const Eigen::MatrixXd x = table.leftCols(2), y = table.middleCols(2, 2);
+
+  // The median LeveragedGP centres on, the flip search's output variance, the fingerprint.
+  for (long long k : {0LL, 1LL, 1499LL, 1500LL, 2999LL}) {
+    const std::vector<double> ranked = OutputOrderStatistics(samples, k);
+    for (int o = 0; o < 2; ++o) {
+      std::vector<double> column(y.col(o).data(), y.col(o).data() + y.rows());
+      std::nth_element(column.begin(), column.begin() + k, column.end());
+      EXPECT_EQ(ranked[o], column[k]) << "k " << k << " output " << o;
+    }
+  }
+  const Eigen::RowVectorXd offset = (Eigen::RowVectorXd(2) << 3.2, -0.1).finished();
+  LikelihoodOptions options;
+  options.solver = SolverType::kMumps;
+  const Kernel kernel = Kernel::Wendland(1.0, 0.06, 0.01, 1);
+  MarginalLikelihood local(x, y.rowwise() - offset, kernel, Modulation::kSmooth, options);
+  MarginalLikelihood ranked(samples, kernel, Modulation::kSmooth, options, offset);
+  EXPECT_NEAR(ranked.OutputVariance(), local.OutputVariance(), 1e-14 * local.OutputVariance());
+  EXPECT_EQ(DataFingerprint(samples), DataFingerprint(x, y));
+
+  LeveragedGP::Options fit;
+  fit.fit_hyperparameters = false;
+  fit.seed = 4;
+  fit.likelihood.solver = SolverType::kMumps;
+  LeveragedGP on_ranks(kernel, fit);
+  LeveragedGP::Summary summary;
+  ASSERT_TRUE(on_ranks.Fit(samples, &summary)) << summary.message;
+  EXPECT_EQ(summary.solver, "mumps");
+  EXPECT_EQ(on_ranks.inputs().rows(), 0);
+  fit.likelihood.solver = SolverType::kCholmod;
+  LeveragedGP here(kernel, fit);
+  LeveragedGP::Summary here_summary;
+  ASSERT_TRUE(here.Fit(x, y, &here_summary)) << here_summary.message;
+  EXPECT_EQ(on_ranks.output_offset(), here.output_offset());
+  const int flagged = static_cast<int>((here.leverage().array() < 0.5).count());
+  EXPECT_GT(flagged, 100);  // the spikes of WriteField
+  EXPECT_EQ(on_ranks.leverage(), here.leverage());
+  EXPECT_NEAR(summary.final_objective, here_summary.final_objective,
+              1e-10 * std::abs(here_summary.final_objective));
+
+  // Prediction needs the training data here; the saved model has it.
+  Prediction prediction;
+  EXPECT_FALSE(on_ranks.Predict(x.topRows(3), &prediction, &error));
+  EXPECT_NE(error.find("ranks"), std::string::npos) << error;
+  ModelMetadata meta;
+  meta.input_columns = {"x1", "x2"};
+  meta.output_columns = {"y1", "y2"};
+  EXPECT_FALSE(SaveModel(on_ranks, meta, Path("wrong.json"), &error));
+  ASSERT_TRUE(SaveModelFromRanks(on_ranks, meta, Path("ranks.json"), &error)) << error;
+  ASSERT_TRUE(SaveModel(here, meta, Path("here.json"), &error)) << error;
+  std::unique_ptr<LeveragedGP> a, b;
+  ASSERT_TRUE(LoadModel(Path("ranks.json"), &a, nullptr, &error)) << error;
+  ASSERT_TRUE(LoadModel(Path("here.json"), &b, nullptr, &error)) << error;
+  EXPECT_EQ(a->inputs(), x);
+  EXPECT_EQ(a->outputs(), y);
+  EXPECT_EQ(a->leverage(), b->leverage());
+  Prediction pa, pb;
+  ASSERT_TRUE(a->Predict(x.topRows(20), &pa, &error)) << error;
+  ASSERT_TRUE(b->Predict(x.topRows(20), &pb, &error)) << error;
+  EXPECT_LT((pa.mean - pb.mean).cwiseAbs().maxCoeff(), 1e-10);
+  EXPECT_EQ(ListDir().size(), 3u) << "a temporary file was left";  // the data and two models
+
+  // What needs the samples here is refused with a message.
+  LeveragedGP::Options hyper = fit;
+  hyper.likelihood.solver = SolverType::kMumps;
+  hyper.fit_hyperparameters = true;
+  LeveragedGP fitted(kernel, hyper);
+  EXPECT_FALSE(fitted.Fit(samples, &summary));
+  EXPECT_NE(summary.message.find("hyperparameters"), std::string::npos) << summary.message;
   DropRankSamples(samples.handle);
 }
 

@@ -116,25 +116,40 @@ class LEVGP_EXPORT CsvChunkReader {
 /// `path.tmp.PID.COUNTER` beside `path` until Commit fsyncs it and renames it over `path` (as
 /// WriteFileAtomically). Abort, or destruction before Commit, removes the temporary file, so an
 /// interrupted or failed writer leaves `path` as it was. Same format as WriteCsv.
+/// A file written piece by piece and published whole: Open creates a temporary file beside `path`
+/// (as WriteFileAtomically names it), Write appends, Commit flushes, fsyncs and renames it over
+/// `path`; Abort (or the destructor, or any failure) removes it and leaves `path` untouched.
+class LEVGP_EXPORT AtomicFileWriter {
+ public:
+  AtomicFileWriter() = default;
+  ~AtomicFileWriter();
+  AtomicFileWriter(const AtomicFileWriter&) = delete;
+  AtomicFileWriter& operator=(const AtomicFileWriter&) = delete;
+
+  bool Open(const std::string& path, std::string* error);
+  bool Write(const std::string& text, std::string* error);
+  bool Commit(std::string* error);
+  void Abort();
+  bool is_open() const { return fd_ >= 0; }
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+  std::string temp_;
+  int fd_ = -1;
+};
+
 class LEVGP_EXPORT CsvWriter {
  public:
-  CsvWriter() = default;
-  ~CsvWriter();
-  CsvWriter(const CsvWriter&) = delete;
-  CsvWriter& operator=(const CsvWriter&) = delete;
-
   bool Open(const std::string& path, const std::vector<std::string>& columns, std::string* error);
   /// Rows with one value per column, all finite (the error names the row of the whole file).
   bool Append(const Eigen::MatrixXd& values, std::string* error);
   bool Commit(std::string* error);
-  void Abort();
+  void Abort() { file_.Abort(); }
 
  private:
-  bool WriteAll(const std::string& text, std::string* error);
-  std::string path_;
-  std::string temp_;
+  AtomicFileWriter file_;
   std::vector<std::string> columns_;
-  int fd_ = -1;
   long long rows_ = 0;
 };
 

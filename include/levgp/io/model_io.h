@@ -51,6 +51,13 @@ inline constexpr int kModelFormatVersion = 1;
 LEVGP_EXPORT bool SaveModel(const LeveragedGP& model, const ModelMetadata& meta,
                             const std::string& path, std::string* error);
 
+/// SaveModel for a model fitted on samples that live on the MPI ranks (LeveragedGP's RankSamples
+/// Fit; rank 0 calls it, the workers follow): the same document, which one process loads as any
+/// other (its solver is "auto" there). Rank 0 writes it, atomically, receiving each rank's rows
+/// in file order one rank at a time, so that no process holds all of the data even now.
+LEVGP_EXPORT bool SaveModelFromRanks(const LeveragedGP& model, const ModelMetadata& meta,
+                                     const std::string& path, std::string* error);
+
 /// Reads a model file, rebuilds the kernel and options and re-conditions a new model on the stored
 /// training data with the stored leverages (LeveragedGP::Condition). *model receives it on success
 /// and is untouched on failure. Errors name the file: unreadable, corrupt or truncated JSON (with
@@ -87,6 +94,9 @@ inline constexpr int kCheckpointFormatVersion = 1;
 /// FNV-1a hash of the shapes and the bytes of the inputs and outputs.
 LEVGP_EXPORT std::uint64_t DataFingerprint(const Eigen::MatrixXd& inputs,
                                            const Eigen::MatrixXd& outputs);
+/// The same fingerprint of samples on the MPI ranks (rank 0 calls it, the workers follow), so
+/// that a checkpoint written by a fit in one process resumes on the ranks and back.
+LEVGP_EXPORT std::uint64_t DataFingerprint(const RankSamples& samples);
 /// Writes *checkpoint atomically (WriteFileAtomically): a reader sees the old or the new one.
 LEVGP_EXPORT bool SaveCheckpoint(const Checkpoint& checkpoint, const std::string& path,
                                  std::string* error);

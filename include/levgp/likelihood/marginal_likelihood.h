@@ -171,6 +171,10 @@ class LEVGP_EXPORT MarginalLikelihood {
   const Eigen::MatrixXd& outputs() const { return outputs_; }
   int num_samples() const { return num_samples_; }
   int num_outputs() const { return num_outputs_; }
+  /// The pooled variance of the outputs given to the likelihood: squared deviations from each
+  /// output's mean over (n - 1) m; 1 when n < 2 or it is not a positive number. Summed on the
+  /// ranks when the samples live there.
+  double OutputVariance() const;
   /// Whether the samples live on the MPI ranks (the RankSamples constructor), not here.
   bool samples_on_ranks() const { return rank_samples_.handle != 0; }
   const Kernel& kernel() const { return matrix_.kernel(); }

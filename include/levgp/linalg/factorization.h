@@ -94,6 +94,9 @@ struct LEVGP_EXPORT BlockMoves {
   std::vector<int> samples;  ///< In increasing order.
   Eigen::VectorXd gains;     ///< One per sample: the change of F.
   long long screened = 0;    ///< Samples the bound let through (their gain was computed).
+  /// One row per sample, its input as given to the kernel (MumpsCholesky, which has them where
+  /// the rows live: the flip search's interaction test then needs no inputs in this process).
+  Eigen::MatrixXd coordinates;
 };
 
 /// The stochastic gradient asked where the rows of K live (Factorization::StochasticGradientOnRows,

@@ -6,6 +6,7 @@
 #ifndef LEVGP_LINALG_RANK_SAMPLES_H_
 #define LEVGP_LINALG_RANK_SAMPLES_H_
 
+#include <Eigen/Core>
 #include <vector>
 
 #include "levgp/export.h"
@@ -39,6 +40,15 @@ LEVGP_EXPORT int StoreRankBlock(RankBlock block);
 LEVGP_EXPORT const RankBlock* FindRankBlock(int handle);
 /// Rank 0: frees the blocks of `handle` on every rank.
 LEVGP_EXPORT void DropRankSamples(int handle);
+
+/// Rank 0: per output, the k-th smallest (from 0) of its n values, exactly (k = n / 2 is the
+/// median LeveragedGP centres on); no rank sees another's values.
+LEVGP_EXPORT std::vector<double> OutputOrderStatistics(const RankSamples& samples, long long k);
+/// Rank 0: the pooled variance of the outputs minus `offset` (one per output), as the flip
+/// search's noise schedule computes it from outputs in one process: the squared deviations from
+/// each output's mean over (n - 1) m; 1 when n < 2 or it is not a positive number. The sums go
+/// over the ranks, so it equals the one-process value to rounding, not bit for bit.
+LEVGP_EXPORT double OutputVariance(const RankSamples& samples, const Eigen::RowVectorXd& offset);
 
 }  // namespace levgp
 

@@ -7,6 +7,8 @@
 #ifndef LEVGP_LINALG_RANK_TASKS_H_
 #define LEVGP_LINALG_RANK_TASKS_H_
 
+#include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -29,12 +31,23 @@ LEVGP_EXPORT int RankCount();
 LEVGP_EXPORT void BroadcastText(std::string* text);
 /// Rank 0's *value on every rank.
 LEVGP_EXPORT void BroadcastValue(long long* value);
+LEVGP_EXPORT void BroadcastDouble(double* value);
 /// The sum of `value` over the ranks before this one (0 on rank 0).
 LEVGP_EXPORT long long SumOverRanksBefore(long long value);
-/// The sum over all ranks, on every rank.
+/// The sum over all ranks, on every rank (doubles: in MPI's order, so to rounding).
 LEVGP_EXPORT long long SumOverRanks(long long value);
+LEVGP_EXPORT double SumOverRanks(double value);
 /// Every rank's text, in rank order, on rank 0 (empty elsewhere).
 LEVGP_EXPORT std::vector<std::string> GatherTexts(const std::string& text);
+/// Every rank's text handed to `consume` on rank 0, in rank order, one at a time (rank 0 never
+/// holds two ranks' texts at once); `consume` is not called elsewhere.
+LEVGP_EXPORT void SendTextsToRoot(const std::string& text,
+                                  const std::function<void(const std::string&)>& consume);
+/// A fold in rank order: rank 0 applies `step` to `state`, passes the result to rank 1, which
+/// applies its `step`, and so on; rank 0 returns the last rank's result (the others, their own).
+/// For what must be computed in file order, such as a hash of the data.
+LEVGP_EXPORT std::uint64_t ChainOverRanks(std::uint64_t state,
+                                          const std::function<std::uint64_t(std::uint64_t)>& step);
 /// Every rank's values concatenated in rank order, on rank 0 (empty elsewhere).
 LEVGP_EXPORT std::vector<double> GatherValues(const std::vector<double>& values);
 

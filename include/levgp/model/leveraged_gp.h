@@ -4,6 +4,8 @@
 
 #include "levgp/export.h"
 
+#include <chrono>
+
 #include <functional>
 #include <memory>
 #include <string>
@@ -13,6 +15,7 @@
 
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/linalg/rank_samples.h"
 #include "levgp/optim/robust_fit.h"
 
 namespace levgp {
@@ -73,6 +76,18 @@ class LEVGP_EXPORT LeveragedGP {
   bool Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, Summary* summary,
            const Eigen::VectorXd& initial_leverage = Eigen::VectorXd());
 
+  /// Robust fit on samples that live on the MPI ranks (io/rank_data.h's ReadCsvOnRanks), so that
+  /// no process, this one included, holds the data: the likelihood is MarginalLikelihood's
+  /// RankSamples one (LikelihoodOptions::solver kMumps, a compact kernel), the outputs are
+  /// centred on their exact median found on the ranks. What still needs the samples here is
+  /// refused with a message saying so: fitted hyperparameters (fit_hyperparameters: the robust
+  /// start and the hyperparameter fit take subsamples in this process), groups, and the flip
+  /// search's ball sweeps are skipped (they run only for n <= max_ball_samples). The fitted
+  /// model holds no training data: Predict and PredictCovariance refuse; save it with
+  /// SaveModelFromRanks (io/model_io.h), which a single process can load and predict from.
+  bool Fit(const RankSamples& samples, Summary* summary,
+           const Eigen::VectorXd& initial_leverage = Eigen::VectorXd());
+
   /// No optimisation: condition on the data with the given leverages (in [-1, 1]; -1 makes a negative
   /// example) and the current kernel.
   bool Condition(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
@@ -102,6 +117,8 @@ class LEVGP_EXPORT LeveragedGP {
   /// Per-output offset subtracted before fitting (zeros unless center_outputs).
   const Eigen::RowVectorXd& output_offset() const { return output_offset_; }
   bool is_conditioned() const { return likelihood_ != nullptr; }
+  /// The samples on the ranks this model was fitted on (handle 0: it holds its data here).
+  const RankSamples& rank_samples() const { return rank_samples_; }
   /// Replaces Options::should_stop, for a model that was loaded or fitted already: Predict polls
   /// it between its batches of test points and fails with kCancelledMessage once it returns true.
   void set_should_stop(std::function<bool()> should_stop);
@@ -112,6 +129,10 @@ class LEVGP_EXPORT LeveragedGP {
                std::string* error);
   bool FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                     Summary* summary, const Eigen::VectorXd& initial_leverage);
+  bool PrepareOnRanks(const RankSamples& samples, std::string* error);
+  /// Fit's work once the likelihood is set up (Prepare or PrepareOnRanks).
+  bool FitPrepared(Summary* summary, const Eigen::VectorXd& initial_leverage,
+                   std::chrono::steady_clock::time_point started);
   bool ConditionUnguarded(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                           const Eigen::VectorXd& leverage, std::string* error);
   bool PredictUnguarded(const Eigen::MatrixXd& test_inputs, bool with_variance,
@@ -126,6 +147,7 @@ class LEVGP_EXPORT LeveragedGP {
   Eigen::RowVectorXd output_offset_;
   Eigen::VectorXd leverage_;
   std::unique_ptr<MarginalLikelihood> likelihood_;
+  RankSamples rank_samples_;
 };
 
 }  // namespace levgp
