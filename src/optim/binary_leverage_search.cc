@@ -8,7 +8,6 @@
 #include <numeric>
 #include <set>
 #include <sstream>
-#include <unordered_map>
 
 #include <Eigen/Cholesky>
 
@@ -252,8 +251,7 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
   const int d = static_cast<int>(points.cols());
   // Samples on the MPI ranks: each round's candidates bring their inputs (BlockMoves).
   const bool on_ranks = likelihood->samples_on_ranks();
-  std::unordered_map<int, int> candidate_row;
-  RowMajorMatrix candidate_points;
+  RowMajorMatrix candidate_points;  // row t: candidate t's input
   Eigen::VectorXd g = leverage->unaryExpr([](double v) { return v > 0.5 ? 1.0 : 0.0; });
 
   // Flip units: single samples, or the groups of Options::groups (ids in increasing order). A
@@ -341,13 +339,8 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
       query.below = -1e-9 * (1.0 + std::abs(F));  // the rounds' tolerance: no other gain is used
       BlockMoves moves;
       if (!likelihood->ScoreBlockMoves(query, &moves, &error)) return false;
-      if (on_ranks) {
-        // The inputs are on the ranks: the candidates came with theirs.
-        candidate_row.clear();
-        for (size_t t = 0; t < moves.samples.size(); ++t)
-          candidate_row[moves.samples[t]] = static_cast<int>(t);
-        candidate_points = moves.coordinates;
-      }
+      // The inputs are on the ranks: the candidates came with theirs.
+      if (on_ranks) candidate_points = moves.coordinates;
       *candidates = std::move(moves.samples);
       *gains = std::move(moves.gains);
       return true;
@@ -369,14 +362,11 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
   };
   // Units interact when any two of their members covary through the base kernel beyond the
   // threshold (their flip gains then do not add).
-  auto point = [&](int i) {
-    return on_ranks ? candidate_points.row(candidate_row.at(i)).data() : points.row(i).data();
-  };
   auto interact = [&](int a, int b, const Kernel& kernel) {
     const double limit = options_.interaction_threshold * kernel.signal_variance();
     for (int i : units[a]) {
       for (int j : units[b]) {
-        if (std::abs(kernel.Evaluate(point(i), point(j), d)) > limit)
+        if (std::abs(kernel.Evaluate(points.row(i).data(), points.row(j).data(), d)) > limit)
           return true;
       }
     }
@@ -401,18 +391,27 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
       const double tolerance = 1e-9 * (1.0 + std::abs(F));
       if (!(gains[order[0]] < -tolerance)) break;
       // A batch of the best flips whose units do not interact through the base kernel.
-      std::vector<int> batch;
+      std::vector<int> batch, batch_at;  // the units, and where they are among the candidates
       for (int a : order) {
         if (!(gains[a] < -tolerance)) break;
         const int u = candidates[a];
         bool independent = true;
-        for (int b : batch) {
-          if (interact(u, b, kernel)) {
+        for (size_t t = 0; t < batch.size(); ++t) {
+          // On the ranks units are single samples, and candidate a's input is row a.
+          const bool interacting =
+              on_ranks ? std::abs(kernel.Evaluate(candidate_points.row(a).data(),
+                                                  candidate_points.row(batch_at[t]).data(), d)) >
+                             options_.interaction_threshold * kernel.signal_variance()
+                       : interact(u, batch[t], kernel);
+          if (interacting) {
             independent = false;
             break;
           }
         }
-        if (independent) batch.push_back(u);
+        if (independent) {
+          batch.push_back(u);
+          batch_at.push_back(a);
+        }
       }
       Eigen::VectorXd trial = g;
       flip(batch, &trial);
