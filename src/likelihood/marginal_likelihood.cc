@@ -373,11 +373,7 @@ const DistanceColouring& MarginalLikelihood::ProbeColouring() const {
 
 double MarginalLikelihood::OutputVariance() const {
   if (samples_on_ranks()) return levgp::OutputVariance(rank_samples_, output_offset_);
-  const Eigen::MatrixXd& y = outputs_;
-  if (y.rows() < 2) return 1.0;
-  const Eigen::RowVectorXd mean = y.colwise().mean();
-  const double v = (y.rowwise() - mean).array().square().sum() / ((y.rows() - 1.0) * y.cols());
-  return v > 0.0 && std::isfinite(v) ? v : 1.0;
+  return levgp::OutputVariance(outputs_);
 }
 
 Eigen::VectorXd MarginalLikelihood::SparseDiagonal(const Eigen::VectorXd& leverage) const {

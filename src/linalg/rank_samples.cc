@@ -84,6 +84,13 @@ void OrderTask() {
   OrderStatistics(handle, k);
 }
 
+// Both OutputVariances end here, so the fallback for too few samples is written once.
+double PooledVariance(double squares, double n, int outputs) {
+  if (n < 2.0) return 1.0;
+  const double variance = squares / ((n - 1.0) * outputs);
+  return variance > 0.0 && std::isfinite(variance) ? variance : 1.0;
+}
+
 // OutputVariance's formula over the ranks: the outputs minus rank 0's offset.
 double Variance(long long handle, std::vector<double> offset) {
   const RankBlock& block = BlockOf(handle);
@@ -106,9 +113,7 @@ double Variance(long long handle, std::vector<double> offset) {
     }
     squares += SumOverRanks(part);
   }
-  if (n < 2.0) return 1.0;
-  const double variance = squares / ((n - 1.0) * m);
-  return variance > 0.0 && std::isfinite(variance) ? variance : 1.0;
+  return PooledVariance(squares, n, m);
 }
 
 void VarianceTask() {
@@ -158,6 +163,13 @@ double OutputVariance(const RankSamples& samples, const Eigen::RowVectorXd& offs
   long long handle = samples.handle;
   BroadcastValue(&handle);
   return Variance(handle, std::vector<double>(offset.data(), offset.data() + offset.size()));
+}
+
+double OutputVariance(const Eigen::MatrixXd& outputs) {
+  if (outputs.rows() < 2) return 1.0;
+  const Eigen::RowVectorXd mean = outputs.colwise().mean();
+  return PooledVariance((outputs.rowwise() - mean).array().square().sum(),
+                        static_cast<double>(outputs.rows()), static_cast<int>(outputs.cols()));
 }
 
 }  // namespace levgp

@@ -10,20 +10,13 @@
 #include <ceres/iteration_callback.h>
 
 #include "kernels/parallel.h"
+#include "levgp/linalg/rank_samples.h"
 #include "kernels/sampled_pairs.h"
 
 namespace levgp {
 namespace {
 
 double Sigmoid(double u) { return 1.0 / (1.0 + std::exp(-u)); }
-
-double OutputVariance(const Eigen::MatrixXd& outputs) {
-  if (outputs.rows() < 2) return 1.0;
-  const Eigen::RowVectorXd mean = outputs.colwise().mean();
-  const double variance =
-      (outputs.rowwise() - mean).array().square().sum() / ((outputs.rows() - 1.0) * outputs.cols());
-  return variance > 0.0 && std::isfinite(variance) ? variance : 1.0;
-}
 
 double InputDiameter(const Eigen::MatrixXd& inputs) {
   if (inputs.rows() == 0) return 1.0;

@@ -45,10 +45,13 @@ LEVGP_EXPORT void DropRankSamples(int handle);
 /// median LeveragedGP centres on); no rank sees another's values.
 LEVGP_EXPORT std::vector<double> OutputOrderStatistics(const RankSamples& samples, long long k);
 /// Rank 0: the pooled variance of the outputs minus `offset` (one per output), as the flip
-/// search's noise schedule computes it from outputs in one process: the squared deviations from
-/// each output's mean over (n - 1) m; 1 when n < 2 or it is not a positive number. The sums go
-/// over the ranks, so it equals the one-process value to rounding, not bit for bit.
+/// search's noise schedule and the hyperparameter fit's initial kernel and bounds use it: the
+/// squared deviations from each output's mean over (n - 1) m; 1 when n < 2 or it is not a
+/// positive number. The sums go over the ranks, so it equals the one-process value to rounding,
+/// not bit for bit.
 LEVGP_EXPORT double OutputVariance(const RankSamples& samples, const Eigen::RowVectorXd& offset);
+/// The same pooled variance of outputs held here (rows are samples).
+LEVGP_EXPORT double OutputVariance(const Eigen::MatrixXd& outputs);
 
 }  // namespace levgp
 
