@@ -181,7 +181,6 @@ void CsvPartReader::Parse(long long first_line, Eigen::MatrixXd* values, CsvPart
     ++rows;
   }
   values->conservativeResize(rows, num_columns);
-  status->rows = rows;
   text_.clear();
   text_.shrink_to_fit();
   line_starts_.clear();
@@ -218,6 +217,34 @@ bool MergeCsvParts(const std::string& path, bool header_blank, size_t num_column
   if (error_line != 0) {
     *error = *row_error;
     return false;
+  }
+  return true;
+}
+
+bool ReadCsvInParts(const std::string& path, int parts, Eigen::MatrixXd* values,
+                    std::string* error) {
+  if (parts < 1) return CsvPartReader().Open(path, 0, parts, error);  // refuses the count
+  std::vector<CsvPartReader> readers(static_cast<size_t>(parts));
+  for (int p = 0; p < parts; ++p)
+    if (!readers[p].Open(path, p, parts, error)) return false;
+  std::vector<CsvPartStatus> statuses(parts);
+  std::vector<Eigen::MatrixXd> blocks(parts);
+  long long first_line = 2;
+  Eigen::Index rows = 0;
+  for (int p = 0; p < parts; ++p) {
+    const long long lines = readers[p].lines();
+    readers[p].Parse(first_line, &blocks[p], &statuses[p]);
+    first_line += lines;
+    rows += blocks[p].rows();
+  }
+  if (!MergeCsvParts(path, readers[0].header_blank(), readers[0].columns().size(), statuses,
+                     error))
+    return false;
+  values->resize(rows, static_cast<Eigen::Index>(readers[0].columns().size()));
+  Eigen::Index at = 0;
+  for (const Eigen::MatrixXd& block : blocks) {
+    values->middleRows(at, block.rows()) = block;
+    at += block.rows();
   }
   return true;
 }

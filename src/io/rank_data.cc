@@ -83,16 +83,15 @@ bool ReadPart(const RankDataRequest& request, RankSamples* samples, std::string*
   // Rank 0 judges the whole file from every part's status, as ReadCsv would have.
   const std::vector<double> found = GatherValues(
       {static_cast<double>(status.first_blank), static_cast<double>(status.last_data),
-       static_cast<double>(status.error_line), static_cast<double>(status.rows)});
+       static_cast<double>(status.error_line)});
   const std::vector<std::string> row_errors = GatherTexts(status.error);
   long long verdict = 1;
   if (rank == 0) {
     std::vector<CsvPartStatus> parts(ranks);
     for (int r = 0; r < ranks; ++r) {
-      parts[r].first_blank = static_cast<long long>(found[4 * r]);
-      parts[r].last_data = static_cast<long long>(found[4 * r + 1]);
-      parts[r].error_line = static_cast<long long>(found[4 * r + 2]);
-      parts[r].rows = static_cast<long long>(found[4 * r + 3]);
+      parts[r].first_blank = static_cast<long long>(found[3 * r]);
+      parts[r].last_data = static_cast<long long>(found[3 * r + 1]);
+      parts[r].error_line = static_cast<long long>(found[3 * r + 2]);
       parts[r].error = row_errors[r];
     }
     verdict = MergeCsvParts(request.path, reader.header_blank(), reader.columns().size(), parts,

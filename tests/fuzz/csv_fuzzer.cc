@@ -9,40 +9,9 @@
 #include <cstdio>
 #include <cstdlib>
 #include <string>
-#include <vector>
 
 #include "levgp/io/csv_parts.h"
 #include "levgp/io/dataset_io.h"
-
-namespace {
-
-// Reads `path` in `parts` parts as the ranks do and merges them.
-bool ReadInParts(const std::string& path, int parts, Eigen::MatrixXd* values, std::string* error) {
-  std::vector<levgp::CsvPartReader> readers(parts);
-  for (int p = 0; p < parts; ++p)
-    if (!readers[p].Open(path, p, parts, error)) return false;
-  std::vector<levgp::CsvPartStatus> statuses(parts);
-  std::vector<Eigen::MatrixXd> blocks(parts);
-  long long first_line = 2, rows = 0;
-  for (int p = 0; p < parts; ++p) {
-    const long long lines = readers[p].lines();
-    readers[p].Parse(first_line, &blocks[p], &statuses[p]);
-    first_line += lines;
-    rows += blocks[p].rows();
-  }
-  if (!levgp::MergeCsvParts(path, readers[0].header_blank(), readers[0].columns().size(),
-                            statuses, error))
-    return false;
-  values->resize(rows, static_cast<Eigen::Index>(readers[0].columns().size()));
-  Eigen::Index at = 0;
-  for (const Eigen::MatrixXd& block : blocks) {
-    values->middleRows(at, block.rows()) = block;
-    at += block.rows();
-  }
-  return true;
-}
-
-}  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string text(reinterpret_cast<const char*>(data), size);
@@ -67,7 +36,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const int parts = 1 + static_cast<int>(size % 7);
   Eigen::MatrixXd values;
   std::string part_error;
-  const bool in_parts = ReadInParts(path, parts, &values, &part_error);
+  const bool in_parts = levgp::ReadCsvInParts(path, parts, &values, &part_error);
   std::remove(path.c_str());
   if (in_parts != whole) std::abort();
   if (whole && values != table.values) std::abort();

@@ -16,37 +16,6 @@ class CsvPartsTest : public testing_support::TempDirTest {
  protected:
   CsvPartsTest() : TempDirTest("levgp_csv_parts") {}
 
-  // Reads `path` in `parts` parts as the ranks do (the line numbers by a prefix sum of the parts'
-  // line counts) and merges them: the verdict, the message and the rows in file order.
-  bool ReadInParts(const std::string& path, int parts, Eigen::MatrixXd* values,
-                   std::string* error) {
-    std::vector<CsvPartReader> readers(parts);
-    for (int p = 0; p < parts; ++p) {
-      if (!readers[p].Open(path, p, parts, error)) return false;
-    }
-    std::vector<CsvPartStatus> statuses(parts);
-    std::vector<Eigen::MatrixXd> blocks(parts);
-    long long first_line = 2;
-    long long rows = 0;
-    for (int p = 0; p < parts; ++p) {
-      EXPECT_EQ(readers[p].columns(), readers[0].columns());
-      const long long lines = readers[p].lines();
-      readers[p].Parse(first_line, &blocks[p], &statuses[p]);
-      first_line += lines;
-      rows += blocks[p].rows();
-    }
-    if (!MergeCsvParts(path, readers[0].header_blank(), readers[0].columns().size(), statuses,
-                       error))
-      return false;
-    values->resize(rows, static_cast<Eigen::Index>(readers[0].columns().size()));
-    Eigen::Index at = 0;
-    for (const Eigen::MatrixXd& block : blocks) {
-      values->middleRows(at, block.rows()) = block;
-      at += block.rows();
-    }
-    return true;
-  }
-
   // Every part count from 1 to 9 and a few larger ones agree with ReadCsv on `content`.
   void ExpectSameAsReadCsv(const std::string& content) {
     const std::string path = WriteText("data.csv", content);
@@ -56,7 +25,7 @@ class CsvPartsTest : public testing_support::TempDirTest {
     for (int parts : {1, 2, 3, 4, 5, 6, 7, 8, 9, 16, 61}) {
       Eigen::MatrixXd values;
       std::string error;
-      const bool ok = ReadInParts(path, parts, &values, &error);
+      const bool ok = ReadCsvInParts(path, parts, &values, &error);
       ASSERT_EQ(ok, whole) << parts << " parts of\n" << content << "\n" << error << whole_error;
       if (ok) {
         EXPECT_EQ(values, table.values) << parts << " parts of\n" << content;

@@ -26,7 +26,6 @@ struct LEVGP_EXPORT CsvPartStatus {
   long long last_data = 0;    ///< Its last line that is not blank (a refused row counts).
   long long error_line = 0;   ///< Its first refused row; `error` then holds ReadCsv's message.
   std::string error;
-  long long rows = 0;  ///< Data rows read (up to the refused row, if any).
 };
 
 class LEVGP_EXPORT CsvPartReader {
@@ -59,6 +58,12 @@ class LEVGP_EXPORT CsvPartReader {
 /// without data rows; a blank header).
 LEVGP_EXPORT bool MergeCsvParts(const std::string& path, bool header_blank, size_t num_columns,
                                 const std::vector<CsvPartStatus>& parts, std::string* error);
+
+/// Reads the file in `parts` parts in this process, one after the other, and merges them: what
+/// ReadCsvOnRanks does over MPI, here for tests and fuzzing (it must equal ReadCsv's values or
+/// message). *values holds every column, rows in file order.
+LEVGP_EXPORT bool ReadCsvInParts(const std::string& path, int parts, Eigen::MatrixXd* values,
+                                 std::string* error);
 
 }  // namespace levgp
 
