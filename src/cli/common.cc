@@ -238,16 +238,11 @@ bool LoadData(const DataArgs& args, LoadedData* data) {
       Fail(kExitUsage, "--leverage-column: " + error);
       return false;
     }
-    for (int r = 0; r < n; ++r) {
-      const double g = data->table.values(r, column);
-      if (g < -1.0 || g > 1.0) {
-        Fail(kExitUsage, data->table.path + ":" + std::to_string(r + 2) + ":" +
-                             std::to_string(column + 1) + ": leverage " + FormatDouble(g) +
-                             " in column '" + args.leverage_column + "' is outside [-1, 1]");
-        return false;
-      }
-      data->leverage[r] = g;
+    if (!CheckLeverageRange(data->table, args.leverage_column, 2, &error)) {
+      Fail(kExitUsage, error);
+      return false;
     }
+    data->leverage = data->table.values.col(column);
   }
   return true;
 }

@@ -316,6 +316,25 @@ bool SelectColumns(const Table& table, const std::vector<std::string>& names, Ei
   return true;
 }
 
+bool CheckLeverageRange(const Table& table, const std::string& name, long long first_line,
+                        std::string* error) {
+  const int column = table.ColumnIndex(name);
+  if (column < 0) {
+    Eigen::MatrixXd unused;
+    return SelectColumns(table, {name}, &unused, error);
+  }
+  for (Eigen::Index r = 0; r < table.values.rows(); ++r) {
+    const double g = table.values(r, column);
+    if (g < -1.0 || g > 1.0) {
+      *error = table.path + ":" + std::to_string(first_line + r) + ":" +
+               std::to_string(column + 1) + ": leverage " + FormatDouble(g) + " in column '" +
+               name + "' is outside [-1, 1]";
+      return false;
+    }
+  }
+  return true;
+}
+
 std::vector<std::string> SplitList(const std::string& text) {
   std::vector<std::string> items;
   if (Trim(text).empty()) return items;

@@ -113,19 +113,8 @@ bool ReadPart(const RankDataRequest& request, RankSamples* samples, std::string*
 
   // A leverage outside [-1, 1]: the first in the file (the lowest rank's first) is reported.
   const int rows = table.num_rows();
-  bool in_range = true;
-  if (!request.leverage.empty()) {
-    const int column = table.ColumnIndex(request.leverage);
-    for (int r = 0; r < rows && in_range; ++r) {
-      const double g = leverage(r, 0);
-      if (g < -1.0 || g > 1.0) {
-        in_range = false;
-        message = request.path + ":" + std::to_string(first_line + r) + ":" +
-                  std::to_string(column + 1) + ": leverage " + FormatDouble(g) + " in column '" +
-                  request.leverage + "' is outside [-1, 1]";
-      }
-    }
-  }
+  const bool in_range = request.leverage.empty() ||
+                        CheckLeverageRange(table, request.leverage, first_line, &message);
   if (!AllSucceeded(in_range, message, error)) return false;
 
   block.first_row = SumOverRanksBefore(rows);

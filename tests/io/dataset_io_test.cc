@@ -136,6 +136,22 @@ TEST_F(DatasetIoTest, SelectColumnsInOrderWithRepeats) {
   EXPECT_EQ(error, path + ": no column 'x3' (columns: a, b, c)");
 }
 
+TEST_F(DatasetIoTest, LeverageRangeNamesTheFirstValueOutside) {
+  const std::string path = WriteText("g.csv", "x,g\n1,-1\n2,1\n3,0.5\n4,1.5\n5,-2\n");
+  Table table;
+  std::string error;
+  ASSERT_TRUE(ReadCsv(path, &table, &error)) << error;
+  EXPECT_FALSE(CheckLeverageRange(table, "g", 2, &error));
+  EXPECT_EQ(error, path + ":5:2: leverage 1.5 in column 'g' is outside [-1, 1]");
+  // A part of the file whose rows start at line 40 names that line.
+  EXPECT_FALSE(CheckLeverageRange(table, "g", 40, &error));
+  EXPECT_EQ(error, path + ":43:2: leverage 1.5 in column 'g' is outside [-1, 1]");
+  EXPECT_FALSE(CheckLeverageRange(table, "w", 2, &error));
+  EXPECT_EQ(error, path + ": no column 'w' (columns: x, g)");
+  table.values.conservativeResize(3, 2);  // the rows in [-1, 1], the bounds included
+  EXPECT_TRUE(CheckLeverageRange(table, "g", 2, &error)) << error;
+}
+
 TEST(SplitListTest, SplitsAndTrims) {
   EXPECT_EQ(SplitList("x1,x2"), (std::vector<std::string>{"x1", "x2"}));
   EXPECT_EQ(SplitList(" x1 , x2,x3 "), (std::vector<std::string>{"x1", "x2", "x3"}));

@@ -61,6 +61,13 @@ LEVGP_EXPORT bool ParseCsv(const std::string& content, const std::string& path, 
 LEVGP_EXPORT bool SelectColumns(const Table& table, const std::vector<std::string>& names,
                                 Eigen::MatrixXd* out, std::string* error);
 
+/// True when every value of the leverage column `name` lies in [-1, 1]; else false with the first
+/// one outside, "FILE:LINE:COLUMN: leverage 1.5 in column 'g' is outside [-1, 1]", the table's
+/// rows being the file's lines from `first_line` (2 for a whole file). A missing column gives
+/// SelectColumns' message.
+LEVGP_EXPORT bool CheckLeverageRange(const Table& table, const std::string& name,
+                                     long long first_line, std::string* error);
+
 /// Splits "x1, x2,x3" at commas into {"x1", "x2", "x3"}, trimming spaces. Empty items are kept (as
 /// "") so that the caller can reject "x1,,x2" by name; an empty text gives an empty list.
 LEVGP_EXPORT std::vector<std::string> SplitList(const std::string& text);
