@@ -2,6 +2,7 @@
 // file.
 #include <sys/stat.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <iostream>
@@ -36,15 +37,18 @@ std::vector<int> GroupsFromColumn(const Table& table, int column) {
   return groups;
 }
 
-// Whether the fit can run with the samples on the MPI ranks: MUMPS, the Wendland kernel with
-// every hyperparameter given and kept, the l1 flip search, no groups. Otherwise rank 0 reads.
+// Whether the hyperparameters are fitted (no --hyper, or --fit-hyper).
+bool FitsHyperparameters(const FitArgs& args) { return args.fit_hyper || args.data.hyper.empty(); }
+
+// Whether the fit can run with the samples on the MPI ranks: MUMPS, the Wendland kernel, the l1
+// flip search, no groups, and the hyperparameters either kept or fitted by the default robust
+// start (whose flags are the result: the given leverages of --start given would start a search
+// that alternates with refits). Otherwise rank 0 reads.
 bool FitsOnRanks(const FitArgs& args, const LoadedData& data) {
-  const bool all_given = HyperSpecNames(args.data.hyper, "g2") &&
-                         HyperSpecNames(args.data.hyper, "radius") &&
-                         HyperSpecNames(args.data.hyper, "w2");
+  const bool robust_default = args.hyper_start == "robust" && args.data.leverage_column.empty();
   return data.solver == SolverType::kMumps && HasMumps() &&
-         data.kernel_type == KernelType::kWendland && all_given && !args.fit_hyper &&
-         args.tie_leverage_by.empty() &&
+         data.kernel_type == KernelType::kWendland &&
+         (!FitsHyperparameters(args) || robust_default) && args.tie_leverage_by.empty() &&
          (args.method.empty() || args.method == "binary") && args.regularizer == "l1";
 }
 
@@ -78,12 +82,15 @@ int RunFit(const FitArgs& args) {
   const std::string kInterrupted = "interrupted: no model or report written";
   LoadedData data;
   if (!ParseDataFlags(args.data, &data)) return kExitUsage;
-  // With MUMPS and everything the fit needs given (the kernel's hyperparameters, the l1 flip
-  // search, no groups), each rank reads its part of the file and no process holds the data.
+  // With MUMPS and a fit that reads only statistics and subsamples of the data (FitsOnRanks),
+  // each rank reads its part of the file and no process holds the data.
   bool on_ranks = FitsOnRanks(args, data);
   RankSamples samples;
-  // Up to max_ball_samples the flip search ends with ball sweeps, which read B in this process.
-  const long long min_samples = BinaryLeverageSearch::Options().max_ball_samples + 1LL;
+  // Up to max_ball_samples the flip search ends with ball sweeps, which read B in this process;
+  // the robust start needs more samples than its subsample.
+  const long long min_samples =
+      1LL + std::max(BinaryLeverageSearch::Options().max_ball_samples,
+                     FitsHyperparameters(args) ? RobustFit::Options().hyperparameter_subsample : 0);
   if (!LoadDataOnRanksOrHere(args.data, min_samples, &on_ranks, &data, &samples))
     return kExitUsage;
   if (Interrupted()) return Fail(kExitInterrupted, kInterrupted);
@@ -145,9 +152,8 @@ int RunFit(const FitArgs& args) {
     options.groups = GroupsFromColumn(data.table, column);
   }
 
-  // Without --hyper nobody tuned the kernel: start from the data-driven guess and fit it. (On the
-  // ranks --hyper gives every hyperparameter.)
-  Kernel kernel = on_ranks ? Kernel::Of(data.kernel_type, 1.0, 1.0, 0.01, data.kernel_smoothness)
+  // Without --hyper nobody tuned the kernel: start from the data-driven guess and fit it.
+  Kernel kernel = on_ranks ? InitialKernel(data.kernel_type, samples, data.kernel_smoothness)
                            : InitialKernel(data.kernel_type, data.inputs, data.outputs,
                                            data.kernel_smoothness);
   if (args.data.ard) kernel.set_input_scales(std::vector<double>(dims, 1.0));
@@ -156,7 +162,7 @@ int RunFit(const FitArgs& args) {
       return Fail(kExitUsage, error);
     }
   }
-  options.fit_hyperparameters = args.fit_hyper || args.data.hyper.empty();
+  options.fit_hyperparameters = FitsHyperparameters(args);
   options.robust_start = args.hyper_start == "robust";
   if (data.choose_kernel && options.fit_hyperparameters) {
     // Only the type and smoothness of a candidate count: the robust start fits it from its own

@@ -443,14 +443,17 @@ Eigen::VectorXd MarginalLikelihood::InverseDiagonal() const {
 bool MarginalLikelihood::ConditionOnNeighbours(const NeighbourQuery& query,
                                                NeighbourConditionals* result) const {
   const int n = num_samples();
+  const Eigen::MatrixXd& weights = query.weights_are_outputs ? outputs_ : query.weights;
   if (!is_sparse() || static_cast<int>(query.block.size()) != n ||
-      static_cast<int>(query.target.size()) != n || query.weights.rows() != n)
+      static_cast<int>(query.target.size()) != n ||
+      (!query.weights_are_outputs && weights.rows() != n))
     return false;
   // The ranks' rows are those of the last analysis; a new pattern is analysed at the next Evaluate.
   if (uses_mumps_ && analyzed_ &&
       factorization_->ConditionOnNeighbours(kernel(), query, result, nullptr))
     return true;
-  const int m = static_cast<int>(query.weights.cols());
+  if (samples_on_ranks()) return false;  // the samples are not here
+  const int m = static_cast<int>(weights.cols());
   const bool want_explained = query.want_explained || query.leave_out > 0;
   result->mean = Eigen::MatrixXd::Zero(n, m);
   result->prior = Eigen::VectorXd::Zero(n);
@@ -475,10 +478,11 @@ bool MarginalLikelihood::ConditionOnNeighbours(const NeighbourQuery& query,
       internal::ConditionRow(
           kernel(), d, noise, query.leave_out, query.max_given, k, full.innerIndexPtr() + begin,
           full.valuePtr() + begin, count, [&](int j) { return query.block[j] == query.target[k]; },
-          [](int j) { return j; }, [&](int j, int o) { return query.weights(j, o); }, m,
+          [](int j) { return j; }, [&](int j, int o) { return weights(j, o); }, m,
           [&points](int j) { return points.row(j).data(); }, mean.data(), &prior,
           want_explained ? &explained : nullptr, &scratch);
-      for (int o = 0; o < m; ++o) result->mean(k, o) = mean[o];
+      for (int o = 0; o < m; ++o)
+        result->mean(k, o) = query.residual ? outputs_(k, o) - mean[o] : mean[o];
       result->prior[k] = prior;
       if (want_explained) result->explained[k] = explained;
     }
@@ -490,6 +494,15 @@ bool MarginalLikelihood::ConditionOnNeighbours(const NeighbourQuery& query,
     result->explained.setConstant(nan);
   }
   return true;
+}
+
+bool MarginalLikelihood::NeighbourMedians(const NeighbourMedianQuery& query,
+                                          Eigen::VectorXd* medians, std::string* error) const {
+  if (!uses_mumps_ || !analyzed_) {
+    if (error) *error = "NeighbourMedians needs the sparse path on MUMPS after an Evaluate";
+    return false;
+  }
+  return factorization_->NeighbourMedians(query, medians, error);
 }
 
 const Eigen::MatrixXd& MarginalLikelihood::alpha() const {

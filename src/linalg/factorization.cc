@@ -92,6 +92,12 @@ bool Factorization::ConditionOnNeighbours(const Kernel&, const NeighbourQuery&,
   return false;
 }
 
+bool Factorization::NeighbourMedians(const NeighbourMedianQuery&, Eigen::VectorXd*,
+                                     std::string* error) const {
+  if (error) *error = kGivenK;
+  return false;
+}
+
 bool Factorization::ShareOutputs(const Eigen::MatrixXd&, std::string* error) {
   if (error) *error = kGivenK;
   return false;

@@ -27,6 +27,7 @@
 #include <vector>
 
 #include "kernels/neighbour_conditional.h"
+#include "kernels/neighbour_median.h"
 #include "kernels/parallel.h"
 #include "levgp/kernels/kernel.h"
 #include "levgp/kernels/neighbor_search.h"
@@ -77,6 +78,7 @@ enum Step : int {
   kStochasticGradient,
   kColourRows,
   kGatherColours,
+  kNeighbourMedians,
   kRankTask,
   kStop
 };
@@ -1110,26 +1112,39 @@ class Instance {
   void Conditionals(const NeighbourQuery* query, const Kernel* kernel, bool kernel_changed,
                     NeighbourConditionals* result) {
     Group& group = TheGroup();
-    int header[4] = {0, 0, 0, 0};  // m, explained, leave_out, max_given
+    // m, explained, leave_out, max_given, weights_are_outputs, residual
+    int header[6] = {0, 0, 0, 0, 0, 0};
     if (group.rank == 0) {
-      header[0] = static_cast<int>(query->weights.cols());
+      header[0] = query->weights_are_outputs ? m_ : static_cast<int>(query->weights.cols());
       header[1] = query->want_explained || query->leave_out > 0 ? 1 : 0;
       header[2] = query->leave_out;
       header[3] = query->max_given;
+      header[4] = query->weights_are_outputs ? 1 : 0;
+      header[5] = query->residual ? 1 : 0;
     }
-    MPI_Bcast(header, 4, MPI_INT, 0, group.comm);
+    MPI_Bcast(header, 6, MPI_INT, 0, group.comm);
     const int m = header[0];
     const bool want_explained = header[1] != 0;
+    const bool from_outputs = header[4] != 0, residual = header[5] != 0;
     const double noise = ShareKernel(kernel, kernel_changed);
-    const int width = m + 2;  // in: block, target, weights; out: mean, explained, prior
+    const int sent = from_outputs ? 0 : m;
+    const int width = sent + 2;  // in: block, target, weights (unless they are Y)
     const std::vector<double> in = ScatterPointValues(
         [&](int id, double* out) {
           out[0] = query->block[id];
           out[1] = query->target[id];
-          for (int o = 0; o < m; ++o) out[2 + o] = query->weights(id, o);
+          for (int o = 0; o < sent; ++o) out[2 + o] = query->weights(id, o);
         },
         width);
-    std::vector<double> out(static_cast<size_t>(own_) * width, 0.0);
+    // Y of the own rows is here since ShareOutputs; the halo's comes from its owners.
+    std::vector<double> outputs;
+    if (from_outputs) {
+      outputs.assign(ids_.size() * static_cast<size_t>(m), 0.0);
+      std::copy(outputs_.begin(), outputs_.end(), outputs.begin());
+      ShareHalo(&outputs, m);
+    }
+    const int out_width = m + 2;  // out: mean (or residual), explained, prior
+    std::vector<double> out(static_cast<size_t>(own_) * out_width, 0.0);
     const int threads = internal::ThreadCount(0, 2e4 * own_);
 #pragma omp parallel num_threads(threads) if (threads > 1)
     {
@@ -1138,15 +1153,20 @@ class Instance {
       for (int a = 0; a < own_; ++a) {
         const double goal = in[static_cast<size_t>(a) * width + 1];
         if (goal < 0.0) continue;
-        double* row = &out[static_cast<size_t>(a) * width];
+        double* row = &out[static_cast<size_t>(a) * out_width];
         internal::ConditionRow(
             kernel_, dims_, noise, header[2], header[3], a, &columns_[pointers_[a]],
             &base_[pointers_[a]], pointers_[a + 1] - pointers_[a],
             [&](int j) { return in[static_cast<size_t>(j) * width] == goal; },
             [this](int j) { return ids_[j]; },
-            [&](int j, int o) { return in[static_cast<size_t>(j) * width + 2 + o]; }, m,
-            [this](int j) { return Point(j); }, row, row + m + 1,
+            [&](int j, int o) {
+              return from_outputs ? outputs[static_cast<size_t>(j) * m + o]
+                                  : in[static_cast<size_t>(j) * width + 2 + o];
+            },
+            m, [this](int j) { return Point(j); }, row, row + m + 1,
             want_explained ? row + m : nullptr, &scratch);
+        if (residual)
+          for (int o = 0; o < m; ++o) row[o] = outputs_[static_cast<size_t>(a) * m + o] - row[o];
       }
     }
     if (group.rank == 0) {
@@ -1155,7 +1175,7 @@ class Instance {
       result->prior = Eigen::VectorXd::Zero(n);
       result->explained = Eigen::VectorXd::Zero(want_explained ? n : 0);
     }
-    GatherOwnRows(out.data(), width, [&](int id, const double* row) {
+    GatherOwnRows(out.data(), out_width, [&](int id, const double* row) {
       for (int o = 0; o < m; ++o) result->mean(id, o) = row[o];
       if (want_explained) result->explained[id] = row[m];
       result->prior[id] = row[m + 1];
@@ -1245,6 +1265,148 @@ class Instance {
                 counts.data(), offsets.data(), MPI_INT, 0, group.comm);
     for (int& code : all) code >>= 1;
     return all;
+  }
+
+  // Factorization::NeighbourMedians: every rank finds its own points' nearest exactly, a block of
+  // points at a time: the k-th distance among its own points (a k-d tree) bounds the search, and
+  // only the ranks whose bounding boxes lie within it are asked (they answer with their points
+  // within it, values and flags attached). Every point within the bound is kept, so that ties at
+  // the k-th distance go to the lower sample as in one process. Rank 0 gathers one number a row.
+  void NeighbourMedians(const NeighbourMedianQuery* query, Eigen::VectorXd* medians) {
+    Group& group = TheGroup();
+    int k = group.rank == 0 ? query->k : 0;
+    MPI_Bcast(&k, 1, MPI_INT, 0, group.comm);
+    const std::vector<double> in = ScatterPointValues(
+        [query](int id, double* out) {
+          out[0] = query->values[id];
+          out[1] = query->flags[id];
+        },
+        2);
+    const int d = dims_;
+    const int wanted = static_cast<int>(std::min<long long>(k, static_cast<long long>(n_) - 1));
+    Eigen::MatrixXd own(own_, d);
+    std::vector<double> box(2 * static_cast<size_t>(d));
+    for (int c = 0; c < d; ++c) {
+      box[c] = std::numeric_limits<double>::infinity();
+      box[d + c] = -std::numeric_limits<double>::infinity();
+    }
+    for (int a = 0; a < own_; ++a)
+      for (int c = 0; c < d; ++c) {
+        own(a, c) = Point(a)[c];
+        box[c] = std::min(box[c], own(a, c));
+        box[d + c] = std::max(box[d + c], own(a, c));
+      }
+    std::vector<double> boxes(box.size() * group.size);
+    MPI_Allgather(box.data(), 2 * d, MPI_DOUBLE, boxes.data(), 2 * d, MPI_DOUBLE, group.comm);
+    const std::unique_ptr<RadiusSearch> search =
+        own_ > 0 ? std::make_unique<RadiusSearch>(own) : nullptr;
+    auto squared = [d](const double* a, const double* b) {
+      double sum = 0.0;
+      for (int c = 0; c < d; ++c) sum += (a[c] - b[c]) * (a[c] - b[c]);
+      return sum;
+    };
+    struct Candidate {
+      double distance;
+      int id;
+      double value, flag;
+      bool operator<(const Candidate& other) const {
+        return distance < other.distance || (distance == other.distance && id < other.id);
+      }
+    };
+    // This rank's points within squared distance `bound` of `point` (`self`: an own point to
+    // leave out, or -1).
+    auto within = [&](const double* point, double bound, int self,
+                      std::vector<Candidate>* found) {
+      if (own_ == 0) return;
+      const Eigen::Map<const Eigen::RowVectorXd> row(point, d);
+      const double radius = std::isinf(bound) ? bound : std::sqrt(bound) * (1.0 + 1e-9) + 1e-300;
+      const SparseMatrix near = search->Cross(Eigen::MatrixXd(row), radius, 1);
+      for (SparseMatrix::InnerIterator it(near, 0); it; ++it) {
+        const int b = static_cast<int>(it.row());
+        const double distance = squared(point, Point(b));
+        if (b != self && distance <= bound)
+          found->push_back({distance, ids_[b], in[2 * static_cast<size_t>(b)],
+                            in[2 * static_cast<size_t>(b) + 1]});
+      }
+    };
+    constexpr int kBlock = 1 << 14;
+    int blocks = (own_ + kBlock - 1) / kBlock;
+    MPI_Allreduce(MPI_IN_PLACE, &blocks, 1, MPI_INT, MPI_MAX, group.comm);
+    std::vector<double> out(static_cast<size_t>(own_), std::numeric_limits<double>::quiet_NaN());
+    const int local_k = std::max(0, std::min(wanted, own_ - 1));
+    const int threads = internal::ThreadCount(0, 2e4 * own_);
+    for (int block = 0; block < blocks; ++block) {
+      const int begin = std::min(own_, block * kBlock);
+      const int count = std::min(kBlock, own_ - begin);
+      std::vector<std::vector<Candidate>> found(count);
+      std::vector<double> bound(count, std::numeric_limits<double>::infinity());
+      const Eigen::MatrixXi nearest =
+          count > 0 && local_k > 0 ? search->Nearest(begin, count, local_k, threads)
+                                   : Eigen::MatrixXi(count, 0);
+#pragma omp parallel for schedule(dynamic, 64) num_threads(threads) if (threads > 1)
+      for (int r = 0; r < count; ++r) {
+        const int a = begin + r;
+        if (local_k == wanted && wanted > 0)
+          bound[r] = squared(Point(a), Point(nearest(r, local_k - 1)));
+        within(Point(a), bound[r], a, &found[r]);
+      }
+      // The ranks whose boxes lie within a point's bound answer for it.
+      std::vector<int> destination;
+      std::vector<double> asked;
+      for (int r = 0; r < count; ++r) {
+        const double* point = Point(begin + r);
+        for (int s = 0; s < group.size; ++s) {
+          if (s == group.rank) continue;
+          const double* lower = &boxes[static_cast<size_t>(s) * 2 * d];
+          double gap = 0.0;
+          for (int c = 0; c < d; ++c) {
+            const double outside = std::max({0.0, lower[c] - point[c], point[c] - lower[d + c]});
+            gap += outside * outside;
+          }
+          if (!(gap <= bound[r])) continue;  // also an empty rank's box
+          destination.push_back(s);
+          asked.push_back(r);
+          asked.push_back(bound[r]);
+          asked.insert(asked.end(), point, point + d);
+        }
+      }
+      std::vector<int> from;
+      const std::vector<double> queries = SendToRanks(destination, asked, 2 + d, &from);
+      destination.clear();
+      std::vector<double> answers;
+      std::vector<Candidate> near;
+      size_t at = 0;
+      for (int s = 0; s < group.size; ++s) {
+        for (int q = 0; q < from[s]; ++q, at += 2 + d) {
+          near.clear();
+          within(&queries[at + 2], queries[at + 1], -1, &near);
+          const size_t keep = std::min(near.size(), static_cast<size_t>(wanted));
+          std::partial_sort(near.begin(), near.begin() + keep, near.end());
+          for (size_t c = 0; c < keep; ++c) {
+            destination.push_back(s);
+            answers.insert(answers.end(), {queries[at], near[c].distance,
+                                           static_cast<double>(near[c].id), near[c].value,
+                                           near[c].flag});
+          }
+        }
+      }
+      const std::vector<double> replies = SendToRanks(destination, answers, 5);
+      for (size_t t = 0; t + 5 <= replies.size(); t += 5)
+        found[static_cast<size_t>(replies[t])].push_back(
+            {replies[t + 1], static_cast<int>(replies[t + 2]), replies[t + 3], replies[t + 4]});
+#pragma omp parallel for schedule(dynamic, 64) num_threads(threads) if (threads > 1)
+      for (int r = 0; r < count; ++r) {
+        std::vector<Candidate>& candidates = found[r];
+        const size_t keep = std::min(candidates.size(), static_cast<size_t>(wanted));
+        std::partial_sort(candidates.begin(), candidates.begin() + keep, candidates.end());
+        std::vector<double> scratch;
+        out[begin + r] = internal::FlaggedNeighbourMedian(
+            static_cast<int>(keep), [&](int p) { return candidates[p].flag > 0.5; },
+            [&](int p) { return candidates[p].value; }, &scratch);
+      }
+    }
+    if (group.rank == 0) medians->resize(n_);
+    GatherOwnRows(out.data(), 1, [&](int id, const double* row) { (*medians)[id] = *row; });
   }
 
   // Factorization::ColourRows: the ranks colour their own rows between them
@@ -1699,15 +1861,38 @@ bool MumpsCholesky::ConditionOnNeighbours(const Kernel& kernel, const NeighbourQ
     return false;
   }
   if (static_cast<Eigen::Index>(query.block.size()) != n ||
-      static_cast<Eigen::Index>(query.target.size()) != n || query.weights.rows() != n) {
+      static_cast<Eigen::Index>(query.target.size()) != n ||
+      (!query.weights_are_outputs && query.weights.rows() != n)) {
     if (error)
       *error = "MumpsCholesky: a NeighbourQuery needs one block, target and weight per sample";
+    return false;
+  }
+  if ((query.weights_are_outputs || query.residual) && !impl.outputs_shared) {
+    if (error) *error = "MumpsCholesky: a NeighbourQuery of the outputs needs ShareOutputs first";
     return false;
   }
   const std::vector<double> description = BaseKernelDescription(kernel);
   impl.Announce(kConditionals);
   impl.mumps->Conditionals(&query, &kernel, description != impl.sent_kernel, result);
   impl.sent_kernel = description;
+  return true;
+}
+
+bool MumpsCholesky::NeighbourMedians(const NeighbourMedianQuery& query, Eigen::VectorXd* medians,
+                                     std::string* error) const {
+  Impl& impl = *impl_;
+  const Eigen::Index n = impl.n;
+  if (!impl.kernel_rows) {
+    if (error) *error = "MumpsCholesky: NeighbourMedians needs a successful AnalyzeKernel";
+    return false;
+  }
+  if (query.values.size() != n || static_cast<Eigen::Index>(query.flags.size()) != n ||
+      query.k < 0) {
+    if (error) *error = "MumpsCholesky: a NeighbourMedianQuery needs one value and flag a sample";
+    return false;
+  }
+  impl.Announce(kNeighbourMedians);
+  impl.mumps->NeighbourMedians(&query, medians);
   return true;
 }
 
@@ -2031,6 +2216,9 @@ bool MpiServeWorkers() {
         break;
       case kConditionals:
         mumps.Conditionals(nullptr, nullptr, false, nullptr);
+        break;
+      case kNeighbourMedians:
+        mumps.NeighbourMedians(nullptr, nullptr);
         break;
       case kProbeSetup:
         mumps.ProbeSetup(nullptr, nullptr, 0, 0, false, false);

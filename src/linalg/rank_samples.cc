@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <limits>
 #include <map>
 #include <utility>
 
@@ -51,15 +52,24 @@ double FromKey(std::uint64_t key) {
   return value;
 }
 
-// The k-th smallest of every output over all ranks, exactly: bisection on the keys, one sum of
-// counts per halving (64 per output), so that no rank sees another's values.
-std::vector<double> OrderStatistics(long long handle, long long k) {
+// The k-th smallest of every output (minus offset, and as |... - centre| when centre is given)
+// over all ranks, exactly: bisection on the keys, one sum of counts per halving (64 per output),
+// so that no rank sees another's values.
+std::vector<double> OrderStatistics(long long handle, long long k, std::vector<double> offset,
+                                    std::vector<double> centre) {
+  BroadcastValue(&k);
+  BroadcastDoubles(&offset);
+  BroadcastDoubles(&centre);
   const RankBlock& block = BlockOf(handle);
   std::vector<double> result;
   for (int o = 0; o < block.outputs; ++o) {
     std::vector<std::uint64_t> keys(static_cast<size_t>(block.rows()));
-    for (int r = 0; r < block.rows(); ++r)
-      keys[r] = Key(block.values[static_cast<size_t>(r) * block.outputs + o]);
+    for (int r = 0; r < block.rows(); ++r) {
+      double value = block.values[static_cast<size_t>(r) * block.outputs + o];
+      if (!offset.empty()) value -= offset[o];
+      if (!centre.empty()) value = std::abs(value - centre[o]);
+      keys[r] = Key(value);
+    }
     std::sort(keys.begin(), keys.end());
     // The smallest key with more than k values at or below it.
     std::uint64_t low = 0, high = ~0ULL;
@@ -78,10 +88,9 @@ std::vector<double> OrderStatistics(long long handle, long long k) {
 }
 
 void OrderTask() {
-  long long handle = 0, k = 0;
+  long long handle = 0;
   BroadcastValue(&handle);
-  BroadcastValue(&k);
-  OrderStatistics(handle, k);
+  OrderStatistics(handle, 0, {}, {});
 }
 
 // Both OutputVariances end here, so the fallback for too few samples is written once.
@@ -91,43 +100,135 @@ double PooledVariance(double squares, double n, int outputs) {
   return variance > 0.0 && std::isfinite(variance) ? variance : 1.0;
 }
 
-// OutputVariance's formula over the ranks: the outputs minus rank 0's offset.
-double Variance(long long handle, std::vector<double> offset) {
+// Per output, the squared deviations of the outputs minus rank 0's offset from their mean over
+// all ranks, and n: OutputVariance's sums.
+std::vector<double> SquaredDeviations(long long handle, std::vector<double> offset, double* n) {
+  BroadcastDoubles(&offset);
   const RankBlock& block = BlockOf(handle);
   const int m = block.outputs;
-  long long width = static_cast<long long>(offset.size());
-  BroadcastValue(&width);
-  offset.resize(static_cast<size_t>(width));
-  for (double& value : offset) BroadcastDouble(&value);
-  const double n = static_cast<double>(SumOverRanks(static_cast<long long>(block.rows())));
+  offset.resize(static_cast<size_t>(m), 0.0);
+  *n = static_cast<double>(SumOverRanks(static_cast<long long>(block.rows())));
   std::vector<double> sums(static_cast<size_t>(m), 0.0);
   for (int r = 0; r < block.rows(); ++r)
     for (int o = 0; o < m; ++o) sums[o] += block.values[static_cast<size_t>(r) * m + o] - offset[o];
-  double squares = 0.0;
+  std::vector<double> squares(static_cast<size_t>(m), 0.0);
   for (int o = 0; o < m; ++o) {
-    const double mean = SumOverRanks(sums[o]) / n;
+    const double mean = SumOverRanks(sums[o]) / *n;
     double part = 0.0;
     for (int r = 0; r < block.rows(); ++r) {
       const double deviation = block.values[static_cast<size_t>(r) * m + o] - offset[o] - mean;
       part += deviation * deviation;
     }
-    squares += SumOverRanks(part);
+    squares[o] = SumOverRanks(part);
   }
-  return PooledVariance(squares, n, m);
+  return squares;
 }
 
 void VarianceTask() {
   long long handle = 0;
   BroadcastValue(&handle);
-  Variance(handle, {});
+  double n = 0.0;
+  SquaredDeviations(handle, {}, &n);
+}
+
+// Rows (sorted file rows, as doubles) of the block: inputs then outputs per row, gathered in rank
+// order, which is file order.
+std::vector<double> Rows(long long handle, std::vector<double> rows) {
+  BroadcastDoubles(&rows);
+  const RankBlock& block = BlockOf(handle);
+  const long long begin = block.first_row, end = block.first_row + block.rows();
+  std::vector<double> mine;
+  const auto first = std::lower_bound(rows.begin(), rows.end(), static_cast<double>(begin));
+  for (auto it = first; it != rows.end() && *it < static_cast<double>(end); ++it) {
+    const size_t r = static_cast<size_t>(static_cast<long long>(*it) - begin);
+    mine.insert(mine.end(), block.inputs.begin() + r * block.dims,
+                block.inputs.begin() + (r + 1) * block.dims);
+    mine.insert(mine.end(), block.values.begin() + r * block.outputs,
+                block.values.begin() + (r + 1) * block.outputs);
+  }
+  return GatherValues(mine);
+}
+
+void RowsTask() {
+  long long handle = 0;
+  BroadcastValue(&handle);
+  Rows(handle, {});
+}
+
+// Per rank: whether it holds rows, then each input's smallest and largest value.
+std::vector<double> Bounds(long long handle) {
+  const RankBlock& block = BlockOf(handle);
+  std::vector<double> mine(1 + 2 * static_cast<size_t>(block.dims), 0.0);
+  mine[0] = block.rows() > 0 ? 1.0 : 0.0;
+  for (int c = 0; c < block.dims; ++c) {
+    double low = std::numeric_limits<double>::infinity(), high = -low;
+    for (int r = 0; r < block.rows(); ++r) {
+      const double value = block.inputs[static_cast<size_t>(r) * block.dims + c];
+      low = std::min(low, value);
+      high = std::max(high, value);
+    }
+    mine[1 + 2 * c] = low;
+    mine[2 + 2 * c] = high;
+  }
+  return GatherValues(mine);
+}
+
+void BoundsTask() {
+  long long handle = 0;
+  BroadcastValue(&handle);
+  Bounds(handle);
+}
+
+// Each rank's k nearest rows to the query (squared distance, file row; the query's first
+// `dims` values, then the scales, k and the excluded row), gathered as pairs.
+std::vector<double> Nearest(long long handle, std::vector<double> query) {
+  BroadcastDoubles(&query);
+  const RankBlock& block = BlockOf(handle);
+  const int d = block.dims;
+  if (d == 0) return GatherValues({});
+  const size_t k = static_cast<size_t>(query[2 * d]);
+  const long long exclude = static_cast<long long>(query[2 * d + 1]);
+  // The coordinates as ScaledInputs makes them and the squared distance summed as the k-d tree
+  // sums it, so that the order (ties by the lower row) is RadiusSearch::Nearest's.
+  std::vector<std::pair<double, long long>> candidates;
+  candidates.reserve(static_cast<size_t>(block.rows()));
+  for (int r = 0; r < block.rows(); ++r) {
+    const long long row = block.first_row + r;
+    if (row == exclude) continue;
+    double squared = 0.0;
+    for (int c = 0; c < d; ++c) {
+      const double delta = block.inputs[static_cast<size_t>(r) * d + c] / query[d + c] - query[c];
+      squared += delta * delta;
+    }
+    candidates.emplace_back(squared, row);
+  }
+  const size_t keep = std::min(k, candidates.size());
+  std::partial_sort(candidates.begin(), candidates.begin() + keep, candidates.end());
+  std::vector<double> mine;
+  for (size_t p = 0; p < keep; ++p) {
+    mine.push_back(candidates[p].first);
+    mine.push_back(static_cast<double>(candidates[p].second));
+  }
+  return GatherValues(mine);
+}
+
+void NearestTask() {
+  long long handle = 0;
+  BroadcastValue(&handle);
+  Nearest(handle, {});
 }
 
 constexpr int kDropTask = 1;
 constexpr int kOrderTask = 4;
 constexpr int kVarianceTask = 5;
-[[maybe_unused]] const bool kRegistered = (RegisterRankTask(kDropTask, &DropTask),
-                                           RegisterRankTask(kOrderTask, &OrderTask),
-                                           RegisterRankTask(kVarianceTask, &VarianceTask), true);
+constexpr int kRowsTask = 8;
+constexpr int kBoundsTask = 9;
+constexpr int kNearestTask = 10;
+[[maybe_unused]] const bool kRegistered =
+    (RegisterRankTask(kDropTask, &DropTask), RegisterRankTask(kOrderTask, &OrderTask),
+     RegisterRankTask(kVarianceTask, &VarianceTask), RegisterRankTask(kRowsTask, &RowsTask),
+     RegisterRankTask(kBoundsTask, &BoundsTask), RegisterRankTask(kNearestTask, &NearestTask),
+     true);
 
 }  // namespace
 
@@ -151,18 +252,32 @@ void DropRankSamples(int handle) {
 }
 
 std::vector<double> OutputOrderStatistics(const RankSamples& samples, long long k) {
+  return OutputOrderStatistics(samples, k, {}, {});
+}
+
+std::vector<double> OutputOrderStatistics(const RankSamples& samples, long long k,
+                                          const std::vector<double>& offset,
+                                          const std::vector<double>& centre) {
   StartRankTask(kOrderTask);
   long long handle = samples.handle;
   BroadcastValue(&handle);
-  BroadcastValue(&k);
-  return OrderStatistics(handle, k);
+  return OrderStatistics(handle, k, offset, centre);
 }
 
-double OutputVariance(const RankSamples& samples, const Eigen::RowVectorXd& offset) {
+std::vector<double> OutputSquaredDeviations(const RankSamples& samples,
+                                            const Eigen::RowVectorXd& offset) {
   StartRankTask(kVarianceTask);
   long long handle = samples.handle;
   BroadcastValue(&handle);
-  return Variance(handle, std::vector<double>(offset.data(), offset.data() + offset.size()));
+  double n = 0.0;
+  return SquaredDeviations(
+      handle, std::vector<double>(offset.data(), offset.data() + offset.size()), &n);
+}
+
+double OutputVariance(const RankSamples& samples, const Eigen::RowVectorXd& offset) {
+  double squares = 0.0;
+  for (double part : OutputSquaredDeviations(samples, offset)) squares += part;
+  return PooledVariance(squares, static_cast<double>(samples.n), samples.outputs);
 }
 
 double OutputVariance(const Eigen::MatrixXd& outputs) {
@@ -170,6 +285,68 @@ double OutputVariance(const Eigen::MatrixXd& outputs) {
   const Eigen::RowVectorXd mean = outputs.colwise().mean();
   return PooledVariance((outputs.rowwise() - mean).array().square().sum(),
                         static_cast<double>(outputs.rows()), static_cast<int>(outputs.cols()));
+}
+
+void GatherRankRows(const RankSamples& samples, const std::vector<long long>& rows,
+                    Eigen::MatrixXd* inputs, Eigen::MatrixXd* outputs) {
+  StartRankTask(kRowsTask);
+  long long handle = samples.handle;
+  BroadcastValue(&handle);
+  const std::vector<double> all = Rows(handle, std::vector<double>(rows.begin(), rows.end()));
+  const int d = samples.dims, m = samples.outputs;
+  const Eigen::Index count = static_cast<Eigen::Index>(all.size() / std::max(d + m, 1));
+  inputs->resize(count, d);
+  outputs->resize(count, m);
+  for (Eigen::Index r = 0; r < count; ++r) {
+    const double* row = &all[static_cast<size_t>(r) * (d + m)];
+    for (int c = 0; c < d; ++c) (*inputs)(r, c) = row[c];
+    for (int o = 0; o < m; ++o) (*outputs)(r, o) = row[d + o];
+  }
+}
+
+void InputBounds(const RankSamples& samples, Eigen::RowVectorXd* lower,
+                 Eigen::RowVectorXd* upper) {
+  StartRankTask(kBoundsTask);
+  long long handle = samples.handle;
+  BroadcastValue(&handle);
+  const std::vector<double> all = Bounds(handle);
+  const int d = samples.dims;
+  lower->setConstant(d, std::numeric_limits<double>::infinity());
+  upper->setConstant(d, -std::numeric_limits<double>::infinity());
+  const size_t width = 1 + 2 * static_cast<size_t>(d);
+  for (size_t at = 0; at + width <= all.size(); at += width) {
+    if (all[at] == 0.0) continue;  // a rank without rows
+    for (int c = 0; c < d; ++c) {
+      (*lower)[c] = std::min((*lower)[c], all[at + 1 + 2 * c]);
+      (*upper)[c] = std::max((*upper)[c], all[at + 2 + 2 * c]);
+    }
+  }
+}
+
+std::vector<long long> NearestSamples(const RankSamples& samples,
+                                      const Eigen::RowVectorXd& point,
+                                      const std::vector<double>& scales, int k,
+                                      long long exclude) {
+  StartRankTask(kNearestTask);
+  long long handle = samples.handle;
+  BroadcastValue(&handle);
+  const int d = samples.dims;
+  std::vector<double> query(2 * static_cast<size_t>(d) + 2);
+  for (int c = 0; c < d; ++c) {
+    query[d + c] = scales.empty() ? 1.0 : scales[c];
+    query[c] = point[c] / query[d + c];
+  }
+  query[2 * d] = k;
+  query[2 * d + 1] = static_cast<double>(exclude);
+  const std::vector<double> all = Nearest(handle, query);
+  std::vector<std::pair<double, long long>> candidates;
+  for (size_t at = 0; at + 1 < all.size(); at += 2)
+    candidates.emplace_back(all[at], static_cast<long long>(all[at + 1]));
+  const size_t keep = std::min(static_cast<size_t>(std::max(k, 0)), candidates.size());
+  std::partial_sort(candidates.begin(), candidates.begin() + keep, candidates.end());
+  std::vector<long long> nearest(keep);
+  for (size_t p = 0; p < keep; ++p) nearest[p] = candidates[p].second;
+  return nearest;
 }
 
 }  // namespace levgp

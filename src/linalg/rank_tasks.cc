@@ -65,6 +65,14 @@ void BroadcastValue(long long* value) { MPI_Bcast(value, 1, MPI_LONG_LONG, 0, in
 
 void BroadcastDouble(double* value) { MPI_Bcast(value, 1, MPI_DOUBLE, 0, internal::GroupComm()); }
 
+void BroadcastDoubles(std::vector<double>* values) {
+  long long size = static_cast<long long>(values->size());
+  BroadcastValue(&size);
+  values->resize(static_cast<size_t>(size));
+  if (size > 0)
+    MPI_Bcast(values->data(), static_cast<int>(size), MPI_DOUBLE, 0, internal::GroupComm());
+}
+
 long long SumOverRanksBefore(long long value) {
   long long before = 0;
   MPI_Exscan(&value, &before, 1, MPI_LONG_LONG, MPI_SUM, internal::GroupComm());
@@ -164,6 +172,7 @@ int RankCount() { return 1; }
 void BroadcastText(std::string*) {}
 void BroadcastValue(long long*) {}
 void BroadcastDouble(double*) {}
+void BroadcastDoubles(std::vector<double>*) {}
 long long SumOverRanksBefore(long long) { return 0; }
 long long SumOverRanks(long long value) { return value; }
 double SumOverRanks(double value) { return value; }

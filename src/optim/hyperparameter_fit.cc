@@ -18,10 +18,23 @@ namespace {
 
 double Sigmoid(double u) { return 1.0 / (1.0 + std::exp(-u)); }
 
+// The norm of the inputs' extent (largest minus smallest value per input), or 1 when it is not a
+// positive number.
+double Diameter(const Eigen::RowVectorXd& extent) {
+  const double diameter = extent.norm();
+  return diameter > 0.0 && std::isfinite(diameter) ? diameter : 1.0;
+}
+
 double InputDiameter(const Eigen::MatrixXd& inputs) {
   if (inputs.rows() == 0) return 1.0;
-  const double diameter = (inputs.colwise().maxCoeff() - inputs.colwise().minCoeff()).norm();
-  return diameter > 0.0 && std::isfinite(diameter) ? diameter : 1.0;
+  return Diameter(inputs.colwise().maxCoeff() - inputs.colwise().minCoeff());
+}
+
+double InputDiameter(const RankSamples& samples) {
+  if (samples.n == 0) return 1.0;
+  Eigen::RowVectorXd lower, upper;
+  InputBounds(samples, &lower, &upper);
+  return Diameter(upper - lower);
 }
 
 // -L over the free log hyperparameters u (sigmoid-reparametrised into their box), for Ceres.
@@ -174,37 +187,60 @@ void DefaultLogBounds(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outp
   }
 }
 
-Kernel InitialKernel(KernelType type, const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
-                     int smoothness) {
-  const double variance = OutputVariance(outputs);
-  const double diameter = InputDiameter(inputs);
+namespace {
+
+// InitialKernel from the outputs' variance, the inputs' diameter and, for Wendland, the radius
+// for 30 neighbours (computed only then).
+Kernel InitialKernelFrom(KernelType type, double variance, double diameter, int smoothness,
+                         const std::function<double(const Kernel&)>& radius_for_30) {
   if (type == KernelType::kSquaredExponential)
     return Kernel::SquaredExponential(variance, std::pow(0.1 * diameter, 2), 0.1 * variance);
   if (type == KernelType::kMatern)
     return Kernel::Matern(variance, std::pow(0.1 * diameter, 2), 0.1 * variance, smoothness);
   Kernel kernel = Kernel::Wendland(variance, diameter, 0.1 * variance);
-  const double radius = RadiusForNeighbours(inputs, kernel, 30.0);
+  const double radius = radius_for_30(kernel);
   if (radius > 0.0 && std::isfinite(radius)) kernel.set_support_radius(radius);
   return kernel;
 }
 
-double RadiusForNeighbours(const Eigen::MatrixXd& inputs, const Kernel& kernel,
-                           double neighbours) {
-  const int n = static_cast<int>(inputs.rows());
-  const int d = static_cast<int>(inputs.cols());
-  if (n < 2) return InputDiameter(inputs);
+}  // namespace
+
+Kernel InitialKernel(KernelType type, const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                     int smoothness) {
+  return InitialKernelFrom(type, OutputVariance(outputs), InputDiameter(inputs), smoothness,
+                           [&inputs](const Kernel& k) { return RadiusForNeighbours(inputs, k, 30.0); });
+}
+
+Kernel InitialKernel(KernelType type, const RankSamples& samples, int smoothness) {
+  return InitialKernelFrom(
+      type, OutputVariance(samples, Eigen::RowVectorXd::Zero(samples.outputs)),
+      InputDiameter(samples), smoothness,
+      [&samples](const Kernel& k) { return RadiusForNeighbours(samples, k, 30.0); });
+}
+
+namespace {
+
+// RadiusForNeighbours from the sampled samples alone (`sampled`: the rows ForEachSampledPair
+// draws its pairs from, in order) and n; `diameter` gives the inputs' diameter when needed.
+double RadiusFromSampledRows(const Eigen::MatrixXd& sampled, long long n, const Kernel& kernel,
+                             double neighbours, const std::function<double()>& diameter) {
+  const int d = static_cast<int>(sampled.cols());
+  if (n < 2) return diameter();
   const std::vector<double>& scales = kernel.input_scales();
   std::vector<double> distances;
-  internal::ForEachSampledPair(n, [&](int a, int b) {
-    if (a == b) return;
-    double squared = 0.0;
-    for (int k = 0; k < d; ++k) {
-      const double scale = scales.empty() ? 1.0 : scales[k];
-      const double delta = (inputs(a, k) - inputs(b, k)) / scale;
-      squared += delta * delta;
+  const Eigen::Index count = sampled.rows();
+  for (Eigen::Index a = 0; a < count; ++a) {
+    for (Eigen::Index b = 0; b < count; ++b) {
+      if (a == b) continue;
+      double squared = 0.0;
+      for (int k = 0; k < d; ++k) {
+        const double scale = scales.empty() ? 1.0 : scales[k];
+        const double delta = (sampled(a, k) - sampled(b, k)) / scale;
+        squared += delta * delta;
+      }
+      distances.push_back(std::sqrt(squared));
     }
-    distances.push_back(std::sqrt(squared));
-  });
+  }
   // The support is the open ball (k = 0 at the radius), so the quantile's next distance up.
   const double share = neighbours / (n - 1.0);
   if (share >= 1.0) return *std::max_element(distances.begin(), distances.end()) * (1.0 + 1e-9);
@@ -212,7 +248,32 @@ double RadiusForNeighbours(const Eigen::MatrixXd& inputs, const Kernel& kernel,
                                 static_cast<size_t>(share * static_cast<double>(distances.size())));
   std::nth_element(distances.begin(), distances.begin() + index, distances.end());
   const double radius = distances[index];
-  return radius > 0.0 ? radius : InputDiameter(inputs) * 1e-3;
+  return radius > 0.0 ? radius : diameter() * 1e-3;
+}
+
+std::vector<long long> SampledPairRows(long long n) {
+  std::vector<long long> rows;
+  for (long long a = 0; a < n; a += internal::SampledPairStride(n)) rows.push_back(a);
+  return rows;
+}
+
+}  // namespace
+
+double RadiusForNeighbours(const Eigen::MatrixXd& inputs, const Kernel& kernel,
+                           double neighbours) {
+  const std::vector<long long> rows = SampledPairRows(inputs.rows());
+  Eigen::MatrixXd sampled(static_cast<Eigen::Index>(rows.size()), inputs.cols());
+  for (size_t r = 0; r < rows.size(); ++r)
+    sampled.row(static_cast<Eigen::Index>(r)) = inputs.row(static_cast<Eigen::Index>(rows[r]));
+  return RadiusFromSampledRows(sampled, inputs.rows(), kernel, neighbours,
+                               [&inputs] { return InputDiameter(inputs); });
+}
+
+double RadiusForNeighbours(const RankSamples& samples, const Kernel& kernel, double neighbours) {
+  Eigen::MatrixXd sampled, outputs;
+  GatherRankRows(samples, SampledPairRows(samples.n), &sampled, &outputs);
+  return RadiusFromSampledRows(sampled, samples.n, kernel, neighbours,
+                               [&samples] { return InputDiameter(samples); });
 }
 
 HyperparameterFit::HyperparameterFit() : options_(Options()) {}

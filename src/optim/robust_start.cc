@@ -9,6 +9,7 @@
 #include <random>
 #include <sstream>
 
+#include "kernels/neighbour_median.h"
 #include "kernels/parallel.h"
 #include "levgp/kernels/neighbor_search.h"
 #include "levgp/linalg/dense_cholesky.h"
@@ -57,15 +58,21 @@ Eigen::VectorXd Scores(const Eigen::MatrixXd& z, double scale) {
   return ((z.array() / scale).square().rowwise().mean()).sqrt();
 }
 
-// The robust spread of the scores of every sample's neighbours among the inliers (median / 0.674,
-// the median of |z| for a standard normal z), where it exceeds the global spread the scores are
-// already in; 1 elsewhere, and where fewer than a quarter of the neighbours are inliers.
+// The local spread of a sample from the median score of its inlier neighbours: that median over
+// 0.674 (the median of |z| for a standard normal z) where it exceeds the global spread the
+// scores are already in; 1 elsewhere, and where there is no median (fewer than a quarter of the
+// neighbours are inliers).
+double SpreadOf(double median) {
+  constexpr double kMedianAbsNormal = 0.6744897501960817;
+  return std::isnan(median) ? 1.0 : std::max(1.0, median / kMedianAbsNormal);
+}
+
+// The robust spread of the scores of every sample's k nearest neighbours among the inliers.
 Eigen::VectorXd LocalSpread(const Eigen::VectorXd& score, const RadiusSearch& search, int k,
                             int threads, const Eigen::VectorXd& inlier) {
   const int n = static_cast<int>(score.size());
   Eigen::VectorXd spread = Eigen::VectorXd::Ones(n);
   if (k <= 0) return spread;
-  constexpr double kMedianAbsNormal = 0.6744897501960817;
   // The neighbours a block of rows at a time: the n x k table would be 100 ints per sample.
   constexpr int kBlock = 1 << 16;
   std::vector<double> values;
@@ -74,15 +81,31 @@ Eigen::VectorXd LocalSpread(const Eigen::VectorXd& score, const RadiusSearch& se
     const Eigen::MatrixXi nearest = search.Nearest(begin, count, k, threads);
     if (nearest.cols() == 0) return spread;
     for (int r = 0; r < count; ++r) {
-      values.clear();
-      for (Eigen::Index p = 0; p < nearest.cols(); ++p)
-        if (inlier[nearest(r, p)] > 0.5) values.push_back(score[nearest(r, p)]);
-      if (4 * values.size() < static_cast<size_t>(nearest.cols())) continue;
-      std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
-      const double local = values[values.size() / 2] / kMedianAbsNormal;
-      spread[begin + r] = std::max(1.0, local);
+      spread[begin + r] = SpreadOf(internal::FlaggedNeighbourMedian(
+          static_cast<int>(nearest.cols()), [&](Eigen::Index p) { return inlier[nearest(r, p)] > 0.5; },
+          [&](Eigen::Index p) { return score[nearest(r, p)]; }, &values));
     }
   }
+  return spread;
+}
+
+// The same where the samples live on MUMPS's ranks: their nearest are found there. NaN
+// everywhere (no flags follow from it) when the ranks could not answer.
+Eigen::VectorXd LocalSpreadOnRanks(const MarginalLikelihood& likelihood,
+                                   const Eigen::VectorXd& score, int k,
+                                   const Eigen::VectorXd& inlier, std::string* error) {
+  const int n = static_cast<int>(score.size());
+  Eigen::VectorXd spread = Eigen::VectorXd::Ones(n);
+  if (k <= 0) return spread;
+  NeighbourMedianQuery query;
+  query.k = k;
+  query.values = score;
+  query.flags.resize(n);
+  for (int i = 0; i < n; ++i) query.flags[i] = inlier[i] > 0.5 ? 1 : 0;
+  Eigen::VectorXd medians;
+  if (!likelihood.NeighbourMedians(query, &medians, error))
+    return Eigen::VectorXd::Constant(n, std::numeric_limits<double>::quiet_NaN());
+  for (int i = 0; i < n; ++i) spread[i] = SpreadOf(medians[i]);
   return spread;
 }
 
@@ -189,6 +212,49 @@ bool IsFixed(const HyperparameterFit::Options& options, const std::string& name)
   return std::find(options.fixed.begin(), options.fixed.end(), name) != options.fixed.end();
 }
 
+// The mean over the outputs of RobustStandardDeviation^2 of each: the robust start's scale.
+double RobustScale2(const Eigen::MatrixXd& y) {
+  double scale2 = 0.0;
+  for (Eigen::Index o = 0; o < y.cols(); ++o)
+    scale2 += std::pow(RobustStandardDeviation(y.col(o)), 2) / y.cols();
+  return scale2;
+}
+
+// Median's value for the outputs on the ranks minus `offset` (and as |... - centre| when centre
+// is given), from the order statistics there: the same two middle values Median takes.
+std::vector<double> MediansOnRanks(const RankSamples& samples, const std::vector<double>& offset,
+                                   const std::vector<double>& centre) {
+  const long long middle = samples.n / 2;
+  std::vector<double> median = OutputOrderStatistics(samples, middle, offset, centre);
+  if (samples.n % 2 == 0) {
+    const std::vector<double> below = OutputOrderStatistics(samples, middle - 1, offset, centre);
+    for (size_t o = 0; o < median.size(); ++o) median[o] = 0.5 * (median[o] + below[o]);
+  }
+  return median;
+}
+
+// RobustScale2 of the outputs on the ranks minus `offset_row` (the likelihood's centred outputs).
+double RobustScale2OnRanks(const RankSamples& samples, const Eigen::RowVectorXd& offset_row) {
+  const int m = samples.outputs;
+  if (samples.n < 2) return 1.0;
+  const std::vector<double> offset(offset_row.data(), offset_row.data() + offset_row.size());
+  const std::vector<double> median = MediansOnRanks(samples, offset, {});
+  const std::vector<double> deviation = MediansOnRanks(samples, offset, median);
+  std::vector<double> squares;
+  double scale2 = 0.0;
+  for (int o = 0; o < m; ++o) {
+    double sd = kMadToSd * deviation[o];
+    if (!(sd > 0.0 && std::isfinite(sd))) {
+      // RobustStandardDeviation's fallback, the standard deviation.
+      if (squares.empty()) squares = OutputSquaredDeviations(samples, offset_row);
+      sd = std::sqrt(squares[o] / (samples.n - 1.0));
+      if (!(sd > 0.0 && std::isfinite(sd))) sd = 1.0;
+    }
+    scale2 += std::pow(sd, 2) / m;
+  }
+  return scale2;
+}
+
 }  // namespace
 
 double RobustStandardDeviation(const Eigen::VectorXd& values) {
@@ -242,8 +308,8 @@ Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
                                      const Eigen::VectorXd& leverage) {
   const KernelMatrix& matrix = likelihood.kernel_matrix();
   const Eigen::MatrixXd& alpha = likelihood.alpha();
-  const Eigen::MatrixXd& y = likelihood.outputs();
-  const int n = matrix.rows();
+  const Eigen::MatrixXd& y = likelihood.outputs();  // empty when the samples live on the ranks
+  const int n = likelihood.num_samples();
   const double noise = likelihood.kernel().noise_variance();
   const Eigen::VectorXd inverse_diagonal = likelihood.InverseDiagonal();
   // K is block diagonal at binary leverages (M(0, 1) = 0), so inside each block alpha and K^-1 are
@@ -288,12 +354,15 @@ Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
     // variance, and costs a small dense solve per sample instead of a solve with the whole
     // factor (which at 10^5 samples and thousands of flagged ones would take minutes).
     // Computed where the rows of B live (on MUMPS, each rank its own).
+    // The residuals y_i - B_iS alpha_S come back where Y lives.
+    NeighbourQuery query = InlierQuery(leverage, outside, alpha);
+    query.residual = true;
     NeighbourConditionals local;
-    likelihood.ConditionOnNeighbours(InlierQuery(leverage, outside, alpha), &local);
+    likelihood.ConditionOnNeighbours(query, &local);
     for (int i : outside) {
       const double variance = std::max(local.prior[i] + noise - local.explained[i],
                                        noise_floor * (local.prior[i] + noise));
-      z.row(i) = (y.row(i) - local.mean.row(i)) / std::sqrt(variance);
+      z.row(i) = local.mean.row(i) / std::sqrt(variance);
     }
     return z;
   }
@@ -340,9 +409,9 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
                                           const Eigen::VectorXd& leverage, int neighbours,
                                           int max_given) {
   const KernelMatrix& matrix = likelihood.kernel_matrix();
-  const Eigen::MatrixXd& y = likelihood.outputs();
-  const int n = matrix.rows();
-  const Eigen::Index m = y.cols();
+  const Eigen::MatrixXd& y = likelihood.outputs();  // empty when the samples live on the ranks
+  const int n = likelihood.num_samples();
+  const Eigen::Index m = likelihood.num_outputs();
   const double noise = likelihood.kernel().noise_variance();
   const double noise_floor = 1e-12;
   Eigen::MatrixXd z(n, m);
@@ -353,9 +422,12 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
     // inliers in the support to leave a block out and still predict from something gives NaN: no
     // evidence beyond leave-one-out (a subsample under a radius capped for all samples keeps
     // about 15 neighbours per point).
+    // The kriging means are of Y and come back as residuals, computed where Y lives.
     std::vector<int> every(n);
     std::iota(every.begin(), every.end(), 0);
-    NeighbourQuery query = InlierQuery(leverage, every, y);
+    NeighbourQuery query = InlierQuery(leverage, every, Eigen::MatrixXd());
+    query.weights_are_outputs = true;
+    query.residual = true;
     query.leave_out = neighbours;
     query.max_given = max_given;
     NeighbourConditionals local;
@@ -363,7 +435,7 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
     for (int i = 0; i < n; ++i) {
       const double variance = std::max(local.prior[i] + noise - local.explained[i],
                                        noise_floor * (local.prior[i] + noise));
-      z.row(i) = (y.row(i) - local.mean.row(i)) / std::sqrt(variance);
+      z.row(i) = local.mean.row(i) / std::sqrt(variance);
     }
     return z;
   }
@@ -641,6 +713,7 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   };
   std::string error;
   if (!options_.IsValid(&error)) return finish(false, "invalid options: " + error);
+  // Both empty when the samples live on the ranks: what is read of them is read there.
   const Eigen::MatrixXd& inputs = likelihood->kernel_matrix().inputs();
   const Eigen::MatrixXd& outputs = likelihood->outputs();
   const int n = likelihood->num_samples();
@@ -648,6 +721,13 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   const bool grouped = !options_.groups.empty();
   if (grouped && static_cast<int>(options_.groups.size()) != n)
     return finish(false, "groups need one id per sample");
+  const bool on_ranks = likelihood->samples_on_ranks();
+  const RankSamples& samples = likelihood->rank_samples();
+  if (on_ranks && (grouped || options_.subsample <= 0 || n <= options_.subsample)) {
+    return finish(false,
+                  "the robust start on samples that live on the ranks runs its steps on a "
+                  "subsample, without groups: it needs more than `subsample` samples");
+  }
   const double correction =
       options_.correct_noise && !grouped ? 1.0 / TrimmedNormalVariance(threshold) : 1.0;
   summary->noise_correction = correction;
@@ -659,16 +739,15 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   // chosen candidate once kernel_candidates have been compared).
   Kernel family = *kernel;
   bool restarted = false;
-  auto fresh_start = [&](const Eigen::MatrixXd& y) {
-    double scale2 = 0.0;
-    for (Eigen::Index o = 0; o < y.cols(); ++o)
-      scale2 += std::pow(RobustStandardDeviation(y.col(o)), 2) / y.cols();
+  auto fresh_start = [&](double scale2) {
     Kernel start = family;
     if (!IsFixed(options_.hyperparameter_fit, "g2")) start.set_signal_variance(scale2);
     if (!IsFixed(options_.hyperparameter_fit, "w2")) start.set_noise_variance(0.1 * scale2);
     return start;
   };
-  Kernel current = fresh_start(outputs);
+  Kernel current = fresh_start(on_ranks
+                                   ? RobustScale2OnRanks(samples, likelihood->output_offset())
+                                   : RobustScale2(outputs));
 
   // The concentration steps run on a seeded subsample above options_.subsample samples.
   const bool subsampled = options_.subsample > 0 && n > options_.subsample;
@@ -677,6 +756,9 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
       !subsampled ? std::vector<int>()
       : grouped   ? internal::SeededGroupSubsample(options_.groups, options_.subsample,
                                                    subsample_seed)
+      : on_ranks  ? internal::SubsampleFor(samples, current, options_.subsample,
+                                           options_.hyperparameter_fit.max_mean_neighbours,
+                                           subsample_seed)
                   : internal::SubsampleFor(inputs, current, options_.subsample,
                                            options_.hyperparameter_fit.max_mean_neighbours,
                                            subsample_seed);
@@ -693,13 +775,22 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   const std::vector<std::vector<int>> members_all =
       grouped && subsampled ? internal::GroupMembers(options_.groups) : members_steps;
   summary->samples = size;
-  const Eigen::MatrixXd step_inputs = subsampled ? internal::SelectRows(inputs, rows) : inputs;
-  const Eigen::MatrixXd step_outputs = subsampled ? internal::SelectRows(outputs, rows) : outputs;
+  Eigen::MatrixXd step_inputs, step_outputs;
+  if (on_ranks) {
+    // The subsample's rows are gathered, their outputs centred as the likelihood's are.
+    Eigen::MatrixXd read;
+    GatherRankRows(samples, std::vector<long long>(rows.begin(), rows.end()), &step_inputs, &read);
+    step_outputs = read.rowwise() - likelihood->output_offset();
+  } else {
+    step_inputs = subsampled ? internal::SelectRows(inputs, rows) : inputs;
+    step_outputs = subsampled ? internal::SelectRows(outputs, rows) : outputs;
+  }
   HyperparameterFit::Options fit_options = options_.hyperparameter_fit;
   if (options_.should_stop) fit_options.should_stop = options_.should_stop;
   fit_options.function_tolerance =
       std::max(fit_options.function_tolerance, options_.step_function_tolerance);
-  if (subsampled) internal::CapRadiusByAllSamples(inputs, current, &fit_options);
+  if (subsampled && on_ranks) internal::CapRadiusByAllSamples(samples, current, &fit_options);
+  if (subsampled && !on_ranks) internal::CapRadiusByAllSamples(inputs, current, &fit_options);
 
   // The full-scale model has no hyperparameter gradients: its hyperparameters are those of the
   // exact GP on the (sub)sample.
@@ -754,7 +845,8 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   const std::unique_ptr<RadiusSearch> near_steps =
       grouped ? nullptr : std::make_unique<RadiusSearch>(step_inputs);
   const std::unique_ptr<RadiusSearch> near_all =
-      subsampled && !grouped ? std::make_unique<RadiusSearch>(inputs) : nullptr;
+      subsampled && !grouped && !on_ranks ? std::make_unique<RadiusSearch>(inputs) : nullptr;
+  std::string spread_error;  // set when the ranks could not give the local spread
   // final: the returned flags, whose scores are measured against GroupSpread. Once `calibration`
   // is frozen, the flags take its rescaling and spread instead of their own.
   struct {
@@ -793,10 +885,12 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
     // The flags (not the steps' trims, which only choose the samples the kernel is fitted on)
     // against the local spread of the leave-one-out scores: a cluster of errors predicts itself
     // under leave-one-out, so it cannot raise its own neighbourhood's spread.
+    const bool all = score.size() != size;
     const Eigen::VectorXd factor =
         cutoff < flag ? Eigen::VectorXd::Ones(score.size())
-                      : LocalSpread(score, score.size() == size ? *near_steps : *near_all,
-                                    local, options.threads, in);
+        : all && on_ranks
+            ? LocalSpreadOnRanks(*likelihood, score, local, in, &spread_error)
+            : LocalSpread(score, all ? *near_all : *near_steps, local, options.threads, in);
     if (z.block.size() > 0) {
       // The block residual trims only at the flag threshold: trimming at 2.5 by both would leave
       // out twice the clean samples that TrimmedNormalVariance corrects the noise for, which
@@ -877,7 +971,8 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
       // After a kernel switch the current kernel was fitted on trimmed inliers already: it is
       // the only start (a second one cost 30 % of a 7,800-sample Walker Lake fit).
       std::vector<Kernel> starts;
-      if (!restarted) starts.push_back(fresh_start(internal::SelectRows(step_outputs, kept)));
+      if (!restarted)
+        starts.push_back(fresh_start(RobustScale2(internal::SelectRows(step_outputs, kept))));
       if (step > 0 || restarted) starts.push_back(current);
       HyperparameterFit::Summary fit;
       Kernel fitted = current;
@@ -1011,6 +1106,7 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
     }
     final_in = labels(z, kept, flag, &summary->scores);
   }
+  if (!spread_error.empty()) return finish(false, spread_error);
   if (!likelihood->SetKernel(current, &error)) return finish(false, error);
   *kernel = current;
   *inlier = final_in;

@@ -1,6 +1,7 @@
 #include "optim/subsample.h"
 
 #include <algorithm>
+#include <functional>
 #include <numeric>
 #include <random>
 
@@ -19,12 +20,14 @@ std::vector<int> SeededSubsample(int n, int size, std::uint64_t seed) {
   return order;
 }
 
-std::vector<int> DensityPreservingSubsample(const Eigen::MatrixXd& inputs, const Kernel& kernel,
-                                            int size, int windows, std::uint64_t seed) {
-  const int n = static_cast<int>(inputs.rows());
+namespace {
+
+// DensityPreservingSubsample's windows, given `nearest(centre, k)`: the k nearest other samples
+// of a centre, nearest first.
+std::vector<int> WindowRows(int n, int size, int windows, std::uint64_t seed,
+                            const std::function<std::vector<int>(int, int)>& nearest_of) {
   if (size >= n) return SeededSubsample(n, n, seed);
   windows = std::max(1, std::min(windows, size));
-  const RadiusSearch search(ScaledInputs(inputs, kernel));
   // Centres in a seeded order; a window that overlaps earlier ones adds fewer rows, and the next
   // centre tops the subsample up.
   std::vector<int> order(n);
@@ -38,7 +41,7 @@ std::vector<int> DensityPreservingSubsample(const Eigen::MatrixXd& inputs, const
     const int centre = order[c];
     if (taken[centre]) continue;
     const int want = std::min(per_window, size - static_cast<int>(rows.size()));
-    const Eigen::MatrixXi nearest = search.Nearest(centre, 1, std::min(n - 1, 4 * want), 1);
+    const std::vector<int> nearest = nearest_of(centre, std::min(n - 1, 4 * want));
     int added = 0;
     auto take = [&](int row) {
       if (taken[row] || added >= want) return;
@@ -47,24 +50,63 @@ std::vector<int> DensityPreservingSubsample(const Eigen::MatrixXd& inputs, const
       ++added;
     };
     take(centre);
-    for (Eigen::Index p = 0; p < nearest.cols() && added < want; ++p) take(nearest(0, p));
+    for (size_t p = 0; p < nearest.size() && added < want; ++p) take(nearest[p]);
   }
   std::sort(rows.begin(), rows.end());
   return rows;
 }
 
-std::vector<int> SubsampleFor(const Eigen::MatrixXd& inputs, const Kernel& kernel, int size,
-                              double max_mean_neighbours, std::uint64_t seed) {
-  const int n = static_cast<int>(inputs.rows());
-  const double kept = max_mean_neighbours * static_cast<double>(size) / std::max(n, 1);
+// SubsampleFor's choice: 0 for a seeded random subsample, else the number of windows.
+int WindowsFor(long long n, const Kernel& kernel, int size, double max_mean_neighbours) {
+  const double kept = max_mean_neighbours * static_cast<double>(size) / std::max(n, 1LL);
   if (!kernel.IsCompact() || max_mean_neighbours <= 0.0 || kept >= kMinSubsampleNeighbours)
-    return SeededSubsample(n, size, seed);
+    return 0;
   // Up to four windows (one region alone would speak for a field that need not be stationary),
   // each of at least four supports' worth of samples, so that most of its points keep most of
   // their neighbours (a window of 50 with 40 per support was nearly all edge, and found half the
   // outliers a random subsample found).
-  const int windows = std::max(1, std::min(4, static_cast<int>(size / (4.0 * max_mean_neighbours))));
+  return std::max(1, std::min(4, static_cast<int>(size / (4.0 * max_mean_neighbours))));
+}
+
+}  // namespace
+
+std::vector<int> DensityPreservingSubsample(const Eigen::MatrixXd& inputs, const Kernel& kernel,
+                                            int size, int windows, std::uint64_t seed) {
+  const int n = static_cast<int>(inputs.rows());
+  if (size >= n) return SeededSubsample(n, n, seed);
+  const RadiusSearch search(ScaledInputs(inputs, kernel));
+  return WindowRows(n, size, windows, seed, [&search](int centre, int k) {
+    const Eigen::MatrixXi nearest = search.Nearest(centre, 1, k, 1);
+    return std::vector<int>(nearest.data(), nearest.data() + nearest.size());
+  });
+}
+
+std::vector<int> DensityPreservingSubsample(const RankSamples& samples, const Kernel& kernel,
+                                            int size, int windows, std::uint64_t seed) {
+  const int n = static_cast<int>(samples.n);
+  return WindowRows(n, size, windows, seed, [&](int centre, int k) {
+    Eigen::MatrixXd point, unused;
+    GatherRankRows(samples, {centre}, &point, &unused);
+    const std::vector<long long> nearest =
+        NearestSamples(samples, point.row(0), kernel.input_scales(), k, centre);
+    return std::vector<int>(nearest.begin(), nearest.end());
+  });
+}
+
+std::vector<int> SubsampleFor(const Eigen::MatrixXd& inputs, const Kernel& kernel, int size,
+                              double max_mean_neighbours, std::uint64_t seed) {
+  const int n = static_cast<int>(inputs.rows());
+  const int windows = WindowsFor(n, kernel, size, max_mean_neighbours);
+  if (windows == 0) return SeededSubsample(n, size, seed);
   return DensityPreservingSubsample(inputs, kernel, size, windows, seed);
+}
+
+std::vector<int> SubsampleFor(const RankSamples& samples, const Kernel& kernel, int size,
+                              double max_mean_neighbours, std::uint64_t seed) {
+  const int n = static_cast<int>(samples.n);
+  const int windows = WindowsFor(n, kernel, size, max_mean_neighbours);
+  if (windows == 0) return SeededSubsample(n, size, seed);
+  return DensityPreservingSubsample(samples, kernel, size, windows, seed);
 }
 
 std::vector<std::vector<int>> GroupMembers(const std::vector<int>& groups) {
@@ -106,14 +148,29 @@ Eigen::MatrixXd SelectRows(const Eigen::MatrixXd& m, const std::vector<int>& row
   return out;
 }
 
+namespace {
+
+void CapRadius(const Kernel& kernel, HyperparameterFit::Options* options,
+               const std::function<double()>& radius_for_cap) {
+  if (kernel.IsCompact() && options->max_support_radius <= 0.0 &&
+      options->max_mean_neighbours > 0.0)
+    options->max_support_radius = std::max(radius_for_cap(), kernel.support_radius());
+}
+
+}  // namespace
+
 void CapRadiusByAllSamples(const Eigen::MatrixXd& inputs, const Kernel& kernel,
                            HyperparameterFit::Options* options) {
-  if (kernel.IsCompact() && options->max_support_radius <= 0.0 &&
-      options->max_mean_neighbours > 0.0) {
-    options->max_support_radius =
-        std::max(RadiusForNeighbours(inputs, kernel, options->max_mean_neighbours),
-                 kernel.support_radius());
-  }
+  CapRadius(kernel, options, [&] {
+    return RadiusForNeighbours(inputs, kernel, options->max_mean_neighbours);
+  });
+}
+
+void CapRadiusByAllSamples(const RankSamples& samples, const Kernel& kernel,
+                           HyperparameterFit::Options* options) {
+  CapRadius(kernel, options, [&] {
+    return RadiusForNeighbours(samples, kernel, options->max_mean_neighbours);
+  });
 }
 
 bool FitHyperparametersOnRows(MarginalLikelihood* likelihood,

@@ -37,11 +37,17 @@ inline constexpr double kMinSubsampleNeighbours = 30.0;
 /// `max_mean_neighbours` is the fit's neighbour cap (HyperparameterFit::Options).
 std::vector<int> SubsampleFor(const Eigen::MatrixXd& inputs, const Kernel& kernel, int size,
                               double max_mean_neighbours, std::uint64_t seed);
+/// The same rows for samples on the MPI ranks (rank 0): the windows' centres and nearest samples
+/// are found there (GatherRankRows, NearestSamples).
+std::vector<int> SubsampleFor(const RankSamples& samples, const Kernel& kernel, int size,
+                              double max_mean_neighbours, std::uint64_t seed);
 
 /// `size` rows (about; fewer only when n is) in a few spatial windows: the nearest samples, in the
 /// kernel's scaled inputs, of `windows` seeded random centres, sorted. Inside a window the density
 /// is that of all samples, so a compact kernel sees the neighbours it will have on all of them.
 std::vector<int> DensityPreservingSubsample(const Eigen::MatrixXd& inputs, const Kernel& kernel,
+                                            int size, int windows, std::uint64_t seed);
+std::vector<int> DensityPreservingSubsample(const RankSamples& samples, const Kernel& kernel,
                                             int size, int windows, std::uint64_t seed);
 
 /// Whole groups (one id per sample in `groups`) drawn by a shuffle seeded with `seed` until they
@@ -59,6 +65,8 @@ Eigen::MatrixXd SelectRows(const Eigen::MatrixXd& m, const std::vector<int>& row
 /// default bounds (no max_support_radius yet) and a neighbour cap, caps a compact kernel's radius
 /// by the neighbours it has among all of `inputs` (never below the kernel's current radius).
 void CapRadiusByAllSamples(const Eigen::MatrixXd& inputs, const Kernel& kernel,
+                           HyperparameterFit::Options* options);
+void CapRadiusByAllSamples(const RankSamples& samples, const Kernel& kernel,
                            HyperparameterFit::Options* options);
 
 /// Fits a kernel (from *kernel) at `leverage` by the exact GP on the samples `rows` of

@@ -137,6 +137,27 @@ differ = sum(1 for x, y in zip(a["leverage"], b["leverage"]) if x != y)
 print(f"5,000 samples read on the ranks: leverages differing from the one-process fit: {differ}")
 assert differ == 0
 PY
+# The default robust fit (no --hyper: the data-driven start, the robust start's steps on a
+# subsample, its flags) reads on the ranks too: the start's statistics, the subsample and the local
+# spread come from there, and the fit is the one-process fit's, flag for flag.
+dflags=(--data "$work/resume.csv" --inputs x1,x2 --outputs y --kernel wendland --solver mumps
+  --mumps-min-samples 0 --seed 2 --quiet)
+"$mpirun" --allow-run-as-root --oversubscribe -np 2 \
+  "$cli" fit "${dflags[@]}" --model "$work/robust.json" --report "$work/robust_report.json"
+"$cli" fit "${dflags[@]/#mumps/cholmod}" --model "$work/robust_here.json" \
+  --report "$work/robust_here_report.json"
+python3 - "$work/robust.json" "$work/robust_here.json" "$work/robust_report.json" <<'PY'
+import json, sys
+a, b, report = (json.load(open(p)) for p in sys.argv[1:])
+assert report["data_on_ranks"] is True, "the default robust fit did not read on the ranks"
+la, lb = a["training"]["leverage"], b["training"]["leverage"]
+differ = sum(1 for x, y in zip(la, lb) if x != y)
+flagged = sum(1 for x in la if x < 0.5)
+ka, kb = a["kernel"]["hyperparameters"], b["kernel"]["hyperparameters"]
+worst = max(abs(ka[k] - kb[k]) / abs(kb[k]) for k in ("g2", "radius", "w2"))
+print(f"default robust fit on the ranks: {flagged} flagged, {differ} differing, kernel {worst:.2g} relative")
+assert len(la) == 5000 and differ == 0 and flagged > 300 and worst < 1e-8, (differ, flagged, worst)
+PY
 "$mpirun" --allow-run-as-root --oversubscribe -np 2 \
   "$cli" fit "${rflags[@]}" --model "$work/cut.json" --checkpoint "$work/ck.json" \
   --checkpoint-interval 0 2> "$work/cut.err" &

@@ -17,6 +17,7 @@
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/model/leveraged_gp.h"
+#include "levgp/optim/hyperparameter_fit.h"
 #include "levgp/linalg/rank_samples.h"
 #include "levgp/linalg/rank_tasks.h"
 #include "support/random_points.h"
@@ -306,8 +307,163 @@ TEST_F(RankDataTest, FitOverTheRanksSamplesEqualsTheFitInOneProcess) {
   LeveragedGP::Options hyper = fit;
   hyper.likelihood.solver = SolverType::kMumps;
   hyper.fit_hyperparameters = true;
+  hyper.robust_start = false;  // refits alternating with the search read the samples here
   LeveragedGP fitted(kernel, hyper);
   EXPECT_FALSE(fitted.Fit(samples, &summary));
+  EXPECT_NE(summary.message.find("hyperparameters"), std::string::npos) << summary.message;
+  DropRankSamples(samples.handle);
+}
+
+// The k nearest other rows of `points` to row i by (squared distance, row), in one process.
+std::vector<int> NearestByBruteForce(const Eigen::MatrixXd& points, int i, int k) {
+  std::vector<std::pair<double, int>> all;
+  for (int j = 0; j < points.rows(); ++j) {
+    if (j == i) continue;
+    double squared = 0.0;
+    for (int c = 0; c < points.cols(); ++c)
+      squared += (points(j, c) - points(i, c)) * (points(j, c) - points(i, c));
+    all.emplace_back(squared, j);
+  }
+  std::sort(all.begin(), all.end());
+  std::vector<int> nearest;
+  for (int p = 0; p < k && p < static_cast<int>(all.size()); ++p) nearest.push_back(all[p].second);
+  return nearest;
+}
+
+TEST_F(RankDataTest, RowsNearestAndNeighbourMediansOnTheRanksEqualThoseInOneProcess) {
+  Eigen::MatrixXd table;
+  const int n = 1500;
+  const std::string path = WriteField(n, &table);
+  RankSamples samples;
+  std::string error;
+  ASSERT_TRUE(ReadCsvOnRanks({path, {"x1", "x2"}, {"y1", "y2"}, ""}, &samples, &error)) << error;
+  const Eigen::MatrixXd x = table.leftCols(2), y = table.middleCols(2, 2);
+
+  Eigen::MatrixXd rows_x, rows_y;
+  GatherRankRows(samples, {0, 7, 499, 500, 1001, 1499}, &rows_x, &rows_y);
+  ASSERT_EQ(rows_x.rows(), 6);
+  const int expected[] = {0, 7, 499, 500, 1001, 1499};
+  for (int r = 0; r < 6; ++r) {
+    EXPECT_EQ(rows_x.row(r), x.row(expected[r]));
+    EXPECT_EQ(rows_y.row(r), y.row(expected[r]));
+  }
+  Eigen::RowVectorXd lower, upper;
+  InputBounds(samples, &lower, &upper);
+  EXPECT_EQ(lower, x.colwise().minCoeff());
+  EXPECT_EQ(upper, x.colwise().maxCoeff());
+  // The absolute deviations' order statistics a MAD takes.
+  const std::vector<double> centre = {3.1, -0.2};
+  for (long long k : {0LL, 749LL, 750LL, 1499LL}) {
+    const std::vector<double> ranked = OutputOrderStatistics(samples, k, {0.5, 0.25}, centre);
+    for (int o = 0; o < 2; ++o) {
+      std::vector<double> column(n);
+      for (int i = 0; i < n; ++i) column[i] = std::abs(y(i, o) - (o == 0 ? 0.5 : 0.25) - centre[o]);
+      std::nth_element(column.begin(), column.begin() + k, column.end());
+      EXPECT_EQ(ranked[o], column[k]) << "k " << k << " output " << o;
+    }
+  }
+
+  // The nearest samples of a centre, in the inputs divided by the scales.
+  const std::vector<double> scales = {0.5, 2.0};
+  Eigen::MatrixXd scaled = x;
+  scaled.col(0) /= 0.5;
+  scaled.col(1) /= 2.0;
+  for (int centre_row : {0, 777, 1499}) {
+    const std::vector<long long> nearest =
+        NearestSamples(samples, x.row(centre_row), scales, 40, centre_row);
+    const std::vector<int> reference = NearestByBruteForce(scaled, centre_row, 40);
+    ASSERT_EQ(nearest.size(), reference.size());
+    for (size_t p = 0; p < nearest.size(); ++p) EXPECT_EQ(nearest[p], reference[p]) << p;
+  }
+
+  // The robust start's local spread statistic, from each rank's own nearest and its neighbours'.
+  LikelihoodOptions options;
+  options.solver = SolverType::kMumps;
+  MarginalLikelihood ranked(samples, Kernel::Wendland(1.0, 0.08, 0.01, 1), Modulation::kSmooth,
+                            options, Eigen::RowVectorXd::Zero(2));
+  LikelihoodEvaluation evaluation;
+  ASSERT_TRUE(ranked.Evaluate(Eigen::VectorXd::Ones(n), false, false, &evaluation, &error))
+      << error;
+  NeighbourMedianQuery query;
+  query.values = Eigen::VectorXd(n);
+  query.flags.resize(n);
+  for (int i = 0; i < n; ++i) {
+    query.values[i] = std::abs(std::sin(3.3 * i));
+    query.flags[i] = i % 5 == 0 ? 0 : 1;
+  }
+  for (int k : {1, 30, 100}) {
+    query.k = k;
+    Eigen::VectorXd medians;
+    ASSERT_TRUE(ranked.NeighbourMedians(query, &medians, &error)) << error;
+    ASSERT_EQ(medians.size(), n);
+    int compared = 0;
+    for (int i = 0; i < n; ++i) {
+      std::vector<double> values;
+      const std::vector<int> nearest = NearestByBruteForce(x, i, k);
+      for (int j : nearest)
+        if (query.flags[j]) values.push_back(query.values[j]);
+      if (4 * values.size() < nearest.size() || values.empty()) {
+        EXPECT_TRUE(std::isnan(medians[i])) << i;
+        continue;
+      }
+      std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
+      EXPECT_EQ(medians[i], values[values.size() / 2]) << "k " << k << " sample " << i;
+      ++compared;
+    }
+    EXPECT_GT(compared, n / 2);
+  }
+  DropRankSamples(samples.handle);
+}
+
+TEST_F(RankDataTest, RobustFitOverTheRanksSamplesEqualsTheRobustFitInOneProcess) {
+  Eigen::MatrixXd table;
+  const std::string path = WriteField(3000, &table);
+  RankSamples samples;
+  std::string error;
+  ASSERT_TRUE(ReadCsvOnRanks({path, {"x1", "x2"}, {"y1", "y2"}, ""}, &samples, &error)) << error;
+  const Eigen::MatrixXd x = table.leftCols(2), y = table.middleCols(2, 2);
+
+  // The data-driven start: the same kernel but for the variance's rounding.
+  const Kernel start = InitialKernel(KernelType::kWendland, x, y);
+  const Kernel ranked_start = InitialKernel(KernelType::kWendland, samples);
+  EXPECT_EQ(ranked_start.support_radius(), start.support_radius());
+  EXPECT_NEAR(ranked_start.signal_variance(), start.signal_variance(),
+              1e-13 * start.signal_variance());
+  EXPECT_EQ(RadiusForNeighbours(samples, start, 150.0), RadiusForNeighbours(x, start, 150.0));
+
+  // The default robust fit, its steps on 500 samples: few enough neighbours there that the
+  // subsample is drawn in windows of nearest samples, found on the ranks.
+  LeveragedGP::Options fit;
+  fit.fit_hyperparameters = true;
+  fit.hyperparameter_subsample = 500;
+  fit.seed = 3;
+  fit.likelihood.solver = SolverType::kMumps;
+  LeveragedGP on_ranks(start, fit);
+  LeveragedGP::Summary summary;
+  ASSERT_TRUE(on_ranks.Fit(samples, &summary)) << summary.message;
+  EXPECT_EQ(on_ranks.inputs().rows(), 0);
+  fit.likelihood.solver = SolverType::kCholmod;
+  LeveragedGP here(start, fit);
+  LeveragedGP::Summary here_summary;
+  ASSERT_TRUE(here.Fit(x, y, &here_summary)) << here_summary.message;
+  EXPECT_EQ(summary.robust.samples, 500);
+  EXPECT_EQ(summary.robust.steps, here_summary.robust.steps);
+  EXPECT_EQ(summary.robust.trimmed_per_step, here_summary.robust.trimmed_per_step);
+  const Eigen::VectorXd a = on_ranks.kernel().LogHyperparameters(),
+                        b = here.kernel().LogHyperparameters();
+  ASSERT_EQ(a.size(), b.size());
+  for (Eigen::Index h = 0; h < a.size(); ++h) EXPECT_NEAR(a[h], b[h], 1e-9) << h;
+  const int flagged = static_cast<int>((here.leverage().array() < 0.5).count());
+  EXPECT_GT(flagged, 200);  // the spikes of WriteField (every ninth sample)
+  EXPECT_EQ(on_ranks.leverage(), here.leverage());
+  ASSERT_EQ(summary.robust.scores.size(), here_summary.robust.scores.size());
+  EXPECT_LT((summary.robust.scores - here_summary.robust.scores).cwiseAbs().maxCoeff(), 1e-8);
+
+  // Refits alternating with the search still need the samples here.
+  fit.likelihood.solver = SolverType::kMumps;
+  fit.robust_start = false;
+  LeveragedGP refits(start, fit);
+  EXPECT_FALSE(refits.Fit(samples, &summary));
   EXPECT_NE(summary.message.find("hyperparameters"), std::string::npos) << summary.message;
   DropRankSamples(samples.handle);
 }

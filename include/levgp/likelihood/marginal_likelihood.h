@@ -154,6 +154,11 @@ class LEVGP_EXPORT MarginalLikelihood {
   /// answers travel; here otherwise, in parallel. False off the sparse path or for a query of the
   /// wrong size; NaN everywhere when should_stop interrupted it.
   bool ConditionOnNeighbours(const NeighbourQuery& query, NeighbourConditionals* result) const;
+  /// NeighbourMedianQuery (factorization.h) answered on MUMPS's ranks, once K was factorised
+  /// there: the robust start's local spread over samples that live on the ranks. False (with
+  /// *error) elsewhere: a caller with the inputs here searches them itself.
+  bool NeighbourMedians(const NeighbourMedianQuery& query, Eigen::VectorXd* medians,
+                        std::string* error) const;
   /// The factorisation of the last successful Evaluate (solves for prediction).
   const Factorization& factorization() const { return *factorization_; }
   /// alpha = K^-1 Y of the last successful Evaluate (n x m). On MUMPS's sparse path it stays on
@@ -177,6 +182,9 @@ class LEVGP_EXPORT MarginalLikelihood {
   double OutputVariance() const;
   /// Whether the samples live on the MPI ranks (the RankSamples constructor), not here.
   bool samples_on_ranks() const { return rank_samples_.handle != 0; }
+  /// Those samples (handle 0 when they are here), and the offset their outputs are taken minus.
+  const RankSamples& rank_samples() const { return rank_samples_; }
+  const Eigen::RowVectorXd& output_offset() const { return output_offset_; }
   const Kernel& kernel() const { return matrix_.kernel(); }
   Modulation modulation() const { return modulation_; }
   /// CHOLMOD on a compact kernel's pattern.

@@ -68,6 +68,21 @@ struct LEVGP_EXPORT NeighbourQuery {
   /// c^T (B_NN + w2 I)^-1 weights_N. A row with fewer than 2 leave_out candidates is NaN.
   int leave_out = 0;
   int max_given = 0;
+  /// The weights are the outputs Y the likelihood was given (centred; `weights` left empty), so
+  /// that where the samples live on the ranks nobody has to send them.
+  bool weights_are_outputs = false;
+  /// The mean comes back as the residual y_k - mean_k of those outputs.
+  bool residual = false;
+};
+
+/// The robust start's local spread asked where the rows live (Factorization::NeighbourMedians):
+/// per sample, the upper median of `values` over those of its min(k, n - 1) nearest other
+/// samples (Euclidean in the inputs as given, ties to the lower sample) whose flag is set; NaN
+/// when fewer than a quarter of them are.
+struct LEVGP_EXPORT NeighbourMedianQuery {
+  int k = 0;
+  Eigen::VectorXd values;          ///< One per sample.
+  std::vector<signed char> flags;  ///< One per sample, 0 or 1.
 };
 
 /// The answers, one row per sample (0 in the rows not asked for).
@@ -171,6 +186,11 @@ class LEVGP_EXPORT Factorization {
   /// process leaves it to the caller, which holds B.
   virtual bool ConditionOnNeighbours(const Kernel& kernel, const NeighbourQuery& query,
                                      NeighbourConditionals* result, std::string* error) const;
+  /// NeighbourMedianQuery answered where the points live (MumpsCholesky after AnalyzeKernel:
+  /// each rank finds its own points' nearest exactly, asking only the ranks whose points could be
+  /// nearer; n numbers return to rank 0). The default refuses, as ConditionOnNeighbours does.
+  virtual bool NeighbourMedians(const NeighbourMedianQuery& query, Eigen::VectorXd* medians,
+                                std::string* error) const;
 
   /// Per-sample state kept where the rows of K live (MumpsCholesky after AnalyzeKernel, each rank
   /// its own rows), so that a flip round moves no n-vector through one process: the outputs Y

@@ -86,6 +86,10 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
   /// the blocks, targets and weights of each rank's points and receives m + 2 numbers per row.
   bool ConditionOnNeighbours(const Kernel& kernel, const NeighbourQuery& query,
                              NeighbourConditionals* result, std::string* error) const override;
+  /// Each rank answers for its own points (after AnalyzeKernel): their nearest among its own
+  /// points, then among the points of the ranks whose bounding boxes are nearer than the k-th.
+  bool NeighbourMedians(const NeighbourMedianQuery& query, Eigen::VectorXd* medians,
+                        std::string* error) const override;
   /// The flip round's per-sample state on the ranks (after AnalyzeKernel; Factorization): each
   /// rank keeps its rows' outputs, alpha (with its halo's, from their owners) and diag(K^-1).
   /// SolveSharedOutputs gives MUMPS each rank's rows of Y as right-hand sides (ICNTL(20) = 10)

@@ -32,6 +32,8 @@ LEVGP_EXPORT void BroadcastText(std::string* text);
 /// Rank 0's *value on every rank.
 LEVGP_EXPORT void BroadcastValue(long long* value);
 LEVGP_EXPORT void BroadcastDouble(double* value);
+/// Rank 0's *values (size and contents) on every rank.
+LEVGP_EXPORT void BroadcastDoubles(std::vector<double>* values);
 /// The sum of `value` over the ranks before this one (0 on rank 0).
 LEVGP_EXPORT long long SumOverRanksBefore(long long value);
 /// The sum over all ranks, on every rank (doubles: in MPI's order, so to rounding).

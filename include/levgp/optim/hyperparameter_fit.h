@@ -84,12 +84,18 @@ LEVGP_EXPORT void DefaultLogBounds(const Eigen::MatrixXd& inputs, const Eigen::M
 /// the largest sampled distance.
 LEVGP_EXPORT double RadiusForNeighbours(const Eigen::MatrixXd& inputs, const Kernel& kernel,
                                         double neighbours);
+/// The same for samples on the MPI ranks (rank 0): the sampled rows are gathered, the same radius.
+LEVGP_EXPORT double RadiusForNeighbours(const RankSamples& samples, const Kernel& kernel,
+                                        double neighbours);
 
 /// A starting kernel for data nobody tuned: g2 = var(y), noise = var(y)/10, length scale a tenth of
 /// the inputs' diameter (SE and Matern: l2 = that squared), Wendland radius with about 30
 /// neighbours inside (RadiusForNeighbours). smoothness: Matern's nu - 1/2 (the others ignore it).
 LEVGP_EXPORT Kernel InitialKernel(KernelType type, const Eigen::MatrixXd& inputs,
                                   const Eigen::MatrixXd& outputs, int smoothness = 1);
+/// The same for samples on the MPI ranks (rank 0), from the variance and extent summed there and
+/// the sampled rows gathered: equal to the one-process kernel up to the variance's rounding.
+LEVGP_EXPORT Kernel InitialKernel(KernelType type, const RankSamples& samples, int smoothness = 1);
 
 }  // namespace levgp
 
