@@ -144,12 +144,30 @@ Eigen::VectorXd GainsFromState(const MarginalLikelihood& likelihood, const Eigen
   return gains;
 }
 
+// The flip units: the groups of Options::groups (ids in increasing order), or every sample alone,
+// which needs no table (a vector per sample cost rank 0 about 40 bytes a sample at 10^6).
+struct FlipUnits {
+  std::vector<int> unit_of;               // grouped only
+  std::vector<std::vector<int>> members;  // grouped only
+  int count = 0;
+  bool grouped() const { return !members.empty(); }
+  int UnitOf(int i) const { return grouped() ? unit_of[i] : i; }
+  int Size(int u) const { return grouped() ? static_cast<int>(members[u].size()) : 1; }
+  template <typename Visit>
+  void ForEach(int u, const Visit& visit) const {
+    if (!grouped()) {
+      visit(u);
+      return;
+    }
+    for (int i : members[u]) visit(i);
+  }
+};
+
 // The distinct balls {j : B_ij >= c sqrt(B_ii B_jj)} around every sample i, for correlations c of
 // 0.88 and 0.61 (distance l/2 and l for the squared exponential), widened to whole units (tied
 // groups move together), with at least two members.
 std::vector<std::vector<int>> Balls(const KernelMatrix& matrix, const Kernel& kernel,
-                                    const std::vector<int>& unit_of,
-                                    const std::vector<std::vector<int>>& units) {
+                                    const FlipUnits& units) {
   const int n = matrix.rows();
   const int d = static_cast<int>(matrix.inputs().cols());
   const RowMajorMatrix& points = matrix.points();
@@ -163,10 +181,11 @@ std::vector<std::vector<int>> Balls(const KernelMatrix& matrix, const Kernel& ke
       std::set<int> touched;
       for (int j = 0; j < n; ++j) {
         const double bij = kernel.Evaluate(points.row(i).data(), points.row(j).data(), d);
-        if (bij >= correlation * std::sqrt(diagonal[i] * diagonal[j])) touched.insert(unit_of[j]);
+        if (bij >= correlation * std::sqrt(diagonal[i] * diagonal[j]))
+          touched.insert(units.UnitOf(j));
       }
       std::vector<int> ball;
-      for (int u : touched) ball.insert(ball.end(), units[u].begin(), units[u].end());
+      for (int u : touched) units.ForEach(u, [&ball](int member) { ball.push_back(member); });
       std::sort(ball.begin(), ball.end());
       if (ball.size() >= 2 && seen.insert(ball).second) balls.push_back(std::move(ball));
     }
@@ -261,31 +280,27 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
     summary->message = "groups need the samples in this process (their set gains read B here)";
     return;
   }
-  std::vector<int> unit_of(n);
-  std::vector<std::vector<int>> units;
+  FlipUnits units;
+  units.count = n;
   if (grouped) {
     std::map<int, int> index;
     for (int i = 0; i < n; ++i) index.emplace(options_.groups[i], 0);
     int next = 0;
     for (auto& entry : index) entry.second = next++;
-    units.resize(index.size());
+    units.unit_of.resize(n);
+    units.members.resize(index.size());
     for (int i = 0; i < n; ++i) {
-      unit_of[i] = index[options_.groups[i]];
-      units[unit_of[i]].push_back(i);
+      units.unit_of[i] = index[options_.groups[i]];
+      units.members[units.unit_of[i]].push_back(i);
     }
-    for (const std::vector<int>& unit : units) {
+    for (const std::vector<int>& unit : units.members) {
       double ones = 0.0;
       for (int i : unit) ones += g[i];
       const double tied = 2.0 * ones >= static_cast<double>(unit.size()) ? 1.0 : 0.0;
       for (int i : unit) g[i] = tied;
     }
-    summary->units = static_cast<int>(units.size());
-  } else {
-    units.resize(n);
-    for (int i = 0; i < n; ++i) {
-      unit_of[i] = i;
-      units[i] = {i};
-    }
+    units.count = static_cast<int>(units.members.size());
+    summary->units = units.count;
   }
 
   const double lambda = options_.lambda;
@@ -309,8 +324,7 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
     return true;
   };
   auto flip = [&units](const std::vector<int>& batch, Eigen::VectorXd* at) {
-    for (int u : batch)
-      for (int i : units[u]) (*at)[i] = 1.0 - (*at)[i];
+    for (int u : batch) units.ForEach(u, [at](int i) { (*at)[i] = 1.0 - (*at)[i]; });
   };
 
   const double w_final = original.noise_variance();
@@ -326,9 +340,9 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
   auto round_gains = [&](std::vector<int>* candidates, Eigen::VectorXd* gains) {
     candidates->clear();
     if (grouped) {
-      candidates->resize(units.size());
+      candidates->resize(units.count);
       std::iota(candidates->begin(), candidates->end(), 0);
-      *gains = internal::SetFlipGain(*likelihood, g).ObjectiveChanges(units, lambda);
+      *gains = internal::SetFlipGain(*likelihood, g).ObjectiveChanges(units.members, lambda);
       return true;
     }
     const Kernel& kernel = likelihood->kernel();
@@ -364,13 +378,14 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
   // threshold (their flip gains then do not add).
   auto interact = [&](int a, int b, const Kernel& kernel) {
     const double limit = options_.interaction_threshold * kernel.signal_variance();
-    for (int i : units[a]) {
-      for (int j : units[b]) {
-        if (std::abs(kernel.Evaluate(points.row(i).data(), points.row(j).data(), d)) > limit)
-          return true;
-      }
-    }
-    return false;
+    bool found = false;
+    units.ForEach(a, [&](int i) {
+      units.ForEach(b, [&](int j) {
+        found = found ||
+                std::abs(kernel.Evaluate(points.row(i).data(), points.row(j).data(), d)) > limit;
+      });
+    });
+    return found;
   };
   // Greedy rounds at the likelihood's current kernel, from g, until no flip lowers F.
   auto flip_rounds = [&](int stage) {
@@ -437,7 +452,7 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
       g = trial;
       F = F_trial;
       lml = lml_trial;
-      for (int u : batch) summary->flips += static_cast<int>(units[u].size());
+      for (int u : batch) summary->flips += units.Size(u);
       summary->objective_trace.push_back(F);
       if (options_.progress)
         options_.progress(stage, round, F, static_cast<int>((g.array() < 0.5).count()), elapsed());
@@ -470,7 +485,7 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
   if (ok && !summary->cancelled && n <= options_.max_ball_samples && options_.max_ball_sweeps > 0 &&
       !on_ranks) {
     const std::vector<std::vector<int>> balls =
-        Balls(likelihood->kernel_matrix(), original, unit_of, units);
+        Balls(likelihood->kernel_matrix(), original, units);
     for (int sweep = 0; sweep < options_.max_ball_sweeps && ok && !summary->cancelled; ++sweep) {
       if (cancelled()) break;
       if (balls.empty()) break;

@@ -158,6 +158,21 @@ worst = max(abs(ka[k] - kb[k]) / abs(kb[k]) for k in ("g2", "radius", "w2"))
 print(f"default robust fit on the ranks: {flagged} flagged, {differ} differing, kernel {worst:.2g} relative")
 assert len(la) == 5000 and differ == 0 and flagged > 300 and worst < 1e-8, (differ, flagged, worst)
 PY
+# PLM with the hyperparameters given and stochastic gradients reads on the ranks as well.
+pflags=("${rflags[@]}" --method proximal --gradient stochastic --probes 8 --max-iterations 5)
+"$mpirun" --allow-run-as-root --oversubscribe -np 2 \
+  "$cli" fit "${pflags[@]}" --model "$work/plm.json" --report "$work/plm_report.json"
+"$cli" fit "${pflags[@]/#mumps/cholmod}" --model "$work/plm_here.json"
+python3 - "$work/plm.json" "$work/plm_here.json" "$work/plm_report.json" <<'PY'
+import json, sys
+a, b, report = (json.load(open(p)) for p in sys.argv[1:])
+assert report["data_on_ranks"] is True, "PLM did not read on the ranks"
+la, lb = a["training"]["leverage"], b["training"]["leverage"]
+worst = max(abs(x - y) for x, y in zip(la, lb))
+moved = max(abs(1 - x) for x in lb)
+print(f"PLM on the ranks: max |leverage difference| {worst:.2g}, largest move {moved:.2g}")
+assert len(la) == 5000 and worst < 1e-8 and moved > 0.1, (worst, moved)
+PY
 "$mpirun" --allow-run-as-root --oversubscribe -np 2 \
   "$cli" fit "${rflags[@]}" --model "$work/cut.json" --checkpoint "$work/ck.json" \
   --checkpoint-interval 0 2> "$work/cut.err" &

@@ -468,5 +468,38 @@ TEST_F(RankDataTest, RobustFitOverTheRanksSamplesEqualsTheRobustFitInOneProcess)
   DropRankSamples(samples.handle);
 }
 
+TEST_F(RankDataTest, ProximalFitOverTheRanksSamplesEqualsTheProximalFitInOneProcess) {
+  Eigen::MatrixXd table;
+  const std::string path = WriteField(3000, &table);
+  RankSamples samples;
+  std::string error;
+  ASSERT_TRUE(ReadCsvOnRanks({path, {"x1", "x2"}, {"y1", "y2"}, ""}, &samples, &error)) << error;
+  const Eigen::MatrixXd x = table.leftCols(2), y = table.middleCols(2, 2);
+  // PLM with the residual start (leave-one-out residuals: alpha and diag(K^-1), both on the
+  // ranks) and stochastic gradients, whose probes are the same in both.
+  const Kernel kernel = Kernel::Wendland(1.0, 0.06, 0.01, 1);
+  LeveragedGP::Options fit;
+  fit.method = FitMethod::kProximal;
+  fit.fit_hyperparameters = false;
+  fit.optimizer.max_iterations = 10;
+  fit.likelihood.gradient = GradientMethod::kStochastic;
+  fit.likelihood.probes = 16;
+  fit.likelihood.seed = 7;
+  fit.likelihood.solver = SolverType::kMumps;
+  LeveragedGP on_ranks(kernel, fit);
+  LeveragedGP::Summary summary;
+  ASSERT_TRUE(on_ranks.Fit(samples, &summary)) << summary.message;
+  fit.likelihood.solver = SolverType::kCholmod;
+  LeveragedGP here(kernel, fit);
+  LeveragedGP::Summary here_summary;
+  ASSERT_TRUE(here.Fit(x, y, &here_summary)) << here_summary.message;
+  const double moved = (here.leverage().array() - 1.0).abs().maxCoeff();
+  EXPECT_GT(moved, 0.1);  // PLM moved some leverages away from 1
+  EXPECT_LT((on_ranks.leverage() - here.leverage()).cwiseAbs().maxCoeff(), 1e-8);
+  EXPECT_NEAR(summary.final_objective, here_summary.final_objective,
+              1e-10 * std::abs(here_summary.final_objective));
+  DropRankSamples(samples.handle);
+}
+
 }  // namespace
 }  // namespace levgp
