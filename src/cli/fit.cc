@@ -41,20 +41,17 @@ std::vector<int> GroupsFromColumn(const Table& table, int column) {
 bool FitsHyperparameters(const FitArgs& args) { return args.fit_hyper || args.data.hyper.empty(); }
 
 // Whether the fit can run with the samples on the MPI ranks: MUMPS, the Wendland kernel, no
-// groups, and either the l1 flip search with the hyperparameters kept or fitted by the default
-// robust start (whose flags are the result: the given leverages of --start given would start a
-// search that alternates with refits), or PLM with the hyperparameters kept and stochastic
-// gradients (the exact ones need K^-1 on rank 0). Otherwise rank 0 reads.
+// groups, and the l1 flip search or PLM with stochastic gradients (the exact ones need K^-1 on
+// rank 0). Hyperparameters are fitted on a subsample gathered from the ranks. Otherwise rank 0
+// reads.
 bool FitsOnRanks(const FitArgs& args, const LoadedData& data) {
-  const bool robust_default = args.hyper_start == "robust" && args.data.leverage_column.empty();
   const bool l1 = args.regularizer == "l1";
   const bool binary = args.method == "binary" || (args.method.empty() && l1);
   const bool proximal = args.method == "proximal" || args.method == "plm" ||
                         (args.method.empty() && !l1);
   return data.solver == SolverType::kMumps && HasMumps() &&
          data.kernel_type == KernelType::kWendland && args.tie_leverage_by.empty() &&
-         ((binary && l1 && (!FitsHyperparameters(args) || robust_default)) ||
-          (proximal && !FitsHyperparameters(args) && args.gradient == "stochastic"));
+         ((binary && l1) || (proximal && args.gradient == "stochastic"));
 }
 
 bool FileExists(const std::string& path) {

@@ -221,15 +221,6 @@ bool LeveragedGP::Fit(const RankSamples& samples, Summary* summary,
             *summary = Summary();
             summary->start = options_.start;
             if (!PrepareOnRanks(samples, &summary->message)) return false;
-            if (options_.fit_hyperparameters && options_.initial_hyperparameter_fit &&
-                options_.start == StartRule::kGiven && initial_leverage.size() > 0) {
-              // The given leverages would start a flip search that alternates with refits.
-              summary->message =
-                  "fitting the hyperparameters from given leverages needs the samples in this "
-                  "process: give the hyperparameters, or read the data here";
-              likelihood_.reset();
-              return false;
-            }
             return FitPrepared(summary, initial_leverage, started);
           },
           &error))
@@ -251,21 +242,13 @@ bool LeveragedGP::PrepareOnRanks(const RankSamples& samples, std::string* error)
   if (samples.handle == 0 || samples.n < 1) return fail("no samples on the ranks");
   if (!kernel_.IsValid(samples.dims, error)) return false;
   if (!options_.IsValid(error)) return false;
-  // The default robust fit (the robust start's flags) reads only a subsample and a few
-  // statistics of the samples; refits alternating with a search, PLM and the other starts read
-  // the samples here.
+  // Every hyperparameter fit runs on a subsample gathered from the ranks; on all samples it
+  // would need their hyperparameter gradients on the ranks for every step.
   if (options_.fit_hyperparameters &&
-      !(options_.robust_start && options_.method == FitMethod::kBinary && !options_.robust_search)) {
-    return fail(
-        "fitting the hyperparameters of samples that live on the ranks needs the default robust "
-        "fit (robust start, binary method, no robust search): give them (--hyper), or read the "
-        "data here");
-  }
-  if (options_.fit_hyperparameters && options_.initial_hyperparameter_fit &&
       (options_.hyperparameter_subsample <= 0 || samples.n <= options_.hyperparameter_subsample)) {
-    return fail("the robust start on samples that live on the ranks needs more than " +
+    return fail("fitting the hyperparameters of samples that live on the ranks needs more than " +
                 std::to_string(options_.hyperparameter_subsample) +
-                " samples (hyperparameter_subsample): read the data here");
+                " samples (hyperparameter_subsample), the fits' subsample: read the data here");
   }
   if (!options_.groups.empty()) return fail("groups need the samples in this process");
   if (samples.n > std::numeric_limits<int>::max() / 2)

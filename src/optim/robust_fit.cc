@@ -239,7 +239,7 @@ bool RobustFit::FitHyperparameters(const Eigen::VectorXd& leverage,
     // plain GP baseline's (HyperparameterSubsample), which only the full-scale model subsamples.
     hyper_subsample_ =
         kernel_.IsCompact()
-            ? internal::SubsampleFor(likelihood_->kernel_matrix().inputs(), kernel_, size,
+            ? internal::SubsampleFor(*likelihood_, kernel_, size,
                                      options.max_mean_neighbours, options_.seed ^ 0x5bd1e995u)
             : internal::HyperparameterSubsample(n, size, options_.seed);
   }

@@ -756,10 +756,7 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
       !subsampled ? std::vector<int>()
       : grouped   ? internal::SeededGroupSubsample(options_.groups, options_.subsample,
                                                    subsample_seed)
-      : on_ranks  ? internal::SubsampleFor(samples, current, options_.subsample,
-                                           options_.hyperparameter_fit.max_mean_neighbours,
-                                           subsample_seed)
-                  : internal::SubsampleFor(inputs, current, options_.subsample,
+                  : internal::SubsampleFor(*likelihood, current, options_.subsample,
                                            options_.hyperparameter_fit.max_mean_neighbours,
                                            subsample_seed);
   const int size = subsampled ? static_cast<int>(rows.size()) : n;
@@ -775,22 +772,13 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   const std::vector<std::vector<int>> members_all =
       grouped && subsampled ? internal::GroupMembers(options_.groups) : members_steps;
   summary->samples = size;
-  Eigen::MatrixXd step_inputs, step_outputs;
-  if (on_ranks) {
-    // The subsample's rows are gathered, their outputs centred as the likelihood's are.
-    Eigen::MatrixXd read;
-    GatherRankRows(samples, std::vector<long long>(rows.begin(), rows.end()), &step_inputs, &read);
-    step_outputs = read.rowwise() - likelihood->output_offset();
-  } else {
-    step_inputs = subsampled ? internal::SelectRows(inputs, rows) : inputs;
-    step_outputs = subsampled ? internal::SelectRows(outputs, rows) : outputs;
-  }
+  Eigen::MatrixXd step_inputs = inputs, step_outputs = outputs;
+  if (subsampled) internal::LikelihoodRows(*likelihood, rows, &step_inputs, &step_outputs);
   HyperparameterFit::Options fit_options = options_.hyperparameter_fit;
   if (options_.should_stop) fit_options.should_stop = options_.should_stop;
   fit_options.function_tolerance =
       std::max(fit_options.function_tolerance, options_.step_function_tolerance);
-  if (subsampled && on_ranks) internal::CapRadiusByAllSamples(samples, current, &fit_options);
-  if (subsampled && !on_ranks) internal::CapRadiusByAllSamples(inputs, current, &fit_options);
+  if (subsampled) internal::CapRadiusByAllSamples(*likelihood, current, &fit_options);
 
   // The full-scale model has no hyperparameter gradients: its hyperparameters are those of the
   // exact GP on the (sub)sample.

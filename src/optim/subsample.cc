@@ -173,20 +173,51 @@ void CapRadiusByAllSamples(const RankSamples& samples, const Kernel& kernel,
   });
 }
 
+void LikelihoodRows(const MarginalLikelihood& likelihood, const std::vector<int>& rows,
+                    Eigen::MatrixXd* inputs, Eigen::MatrixXd* outputs) {
+  if (!likelihood.samples_on_ranks()) {
+    *inputs = SelectRows(likelihood.kernel_matrix().inputs(), rows);
+    *outputs = SelectRows(likelihood.outputs(), rows);
+    return;
+  }
+  Eigen::MatrixXd read;
+  GatherRankRows(likelihood.rank_samples(), std::vector<long long>(rows.begin(), rows.end()),
+                 inputs, &read);
+  *outputs = read.rowwise() - likelihood.output_offset();  // as the likelihood's are centred
+}
+
+std::vector<int> SubsampleFor(const MarginalLikelihood& likelihood, const Kernel& kernel, int size,
+                              double max_mean_neighbours, std::uint64_t seed) {
+  return likelihood.samples_on_ranks()
+             ? SubsampleFor(likelihood.rank_samples(), kernel, size, max_mean_neighbours, seed)
+             : SubsampleFor(likelihood.kernel_matrix().inputs(), kernel, size,
+                            max_mean_neighbours, seed);
+}
+
+void CapRadiusByAllSamples(const MarginalLikelihood& likelihood, const Kernel& kernel,
+                           HyperparameterFit::Options* options) {
+  if (likelihood.samples_on_ranks()) {
+    CapRadiusByAllSamples(likelihood.rank_samples(), kernel, options);
+  } else {
+    CapRadiusByAllSamples(likelihood.kernel_matrix().inputs(), kernel, options);
+  }
+}
+
 bool FitHyperparametersOnRows(MarginalLikelihood* likelihood,
                               const LikelihoodOptions& likelihood_options,
                               const std::vector<int>& rows, const Eigen::VectorXd& leverage,
                               HyperparameterFit::Options options, Kernel* kernel,
                               HyperparameterFit::Summary* summary) {
-  const Eigen::MatrixXd& inputs = likelihood->kernel_matrix().inputs();
   const int size = static_cast<int>(rows.size());
   Eigen::VectorXd sub_leverage(size);
   for (int k = 0; k < size; ++k) sub_leverage[k] = leverage[rows[k]];
-  CapRadiusByAllSamples(inputs, *kernel, &options);
+  CapRadiusByAllSamples(*likelihood, *kernel, &options);
   LikelihoodOptions sub_options = likelihood_options;
   if (likelihood->is_full_scale()) sub_options.solver = SolverType::kDense;
-  MarginalLikelihood subsample(SelectRows(inputs, rows), SelectRows(likelihood->outputs(), rows),
-                               *kernel, likelihood->modulation(), sub_options);
+  Eigen::MatrixXd sub_inputs, sub_outputs;
+  LikelihoodRows(*likelihood, rows, &sub_inputs, &sub_outputs);
+  MarginalLikelihood subsample(sub_inputs, sub_outputs, *kernel, likelihood->modulation(),
+                               sub_options);
   if (!HyperparameterFit(options).Fit(&subsample, sub_leverage, kernel, summary)) return false;
   std::string error;
   if (!likelihood->SetKernel(*kernel, &error)) {

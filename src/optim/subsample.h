@@ -61,6 +61,18 @@ std::vector<std::vector<int>> GroupMembers(const std::vector<int>& groups);
 /// Rows `rows` of m.
 Eigen::MatrixXd SelectRows(const Eigen::MatrixXd& m, const std::vector<int>& rows);
 
+/// The inputs and outputs (centred, as the likelihood holds them) of the samples `rows`
+/// (increasing) of `likelihood`: selected here, or gathered from the ranks when the samples live
+/// there (GatherRankRows).
+void LikelihoodRows(const MarginalLikelihood& likelihood, const std::vector<int>& rows,
+                    Eigen::MatrixXd* inputs, Eigen::MatrixXd* outputs);
+
+/// SubsampleFor and CapRadiusByAllSamples over the samples of `likelihood`, wherever they live.
+std::vector<int> SubsampleFor(const MarginalLikelihood& likelihood, const Kernel& kernel, int size,
+                              double max_mean_neighbours, std::uint64_t seed);
+void CapRadiusByAllSamples(const MarginalLikelihood& likelihood, const Kernel& kernel,
+                           HyperparameterFit::Options* options);
+
 /// The radius a subsample likes holds n / size times more samples on all of the data: with the
 /// default bounds (no max_support_radius yet) and a neighbour cap, caps a compact kernel's radius
 /// by the neighbours it has among all of `inputs` (never below the kernel's current radius).

@@ -302,15 +302,6 @@ TEST_F(RankDataTest, FitOverTheRanksSamplesEqualsTheFitInOneProcess) {
   ASSERT_TRUE(b->Predict(x.topRows(20), &pb, &error)) << error;
   EXPECT_LT((pa.mean - pb.mean).cwiseAbs().maxCoeff(), 1e-10);
   EXPECT_EQ(ListDir().size(), 3u) << "a temporary file was left";  // the data and two models
-
-  // What needs the samples here is refused with a message.
-  LeveragedGP::Options hyper = fit;
-  hyper.likelihood.solver = SolverType::kMumps;
-  hyper.fit_hyperparameters = true;
-  hyper.robust_start = false;  // refits alternating with the search read the samples here
-  LeveragedGP fitted(kernel, hyper);
-  EXPECT_FALSE(fitted.Fit(samples, &summary));
-  EXPECT_NE(summary.message.find("hyperparameters"), std::string::npos) << summary.message;
   DropRankSamples(samples.handle);
 }
 
@@ -459,12 +450,33 @@ TEST_F(RankDataTest, RobustFitOverTheRanksSamplesEqualsTheRobustFitInOneProcess)
   ASSERT_EQ(summary.robust.scores.size(), here_summary.robust.scores.size());
   EXPECT_LT((summary.robust.scores - here_summary.robust.scores).cwiseAbs().maxCoeff(), 1e-8);
 
-  // Refits alternating with the search still need the samples here.
-  fit.likelihood.solver = SolverType::kMumps;
+  // Without the robust start: the plain GP's maximum likelihood, then the flip search alternating
+  // with refits, every one on the subsample gathered from the ranks.
   fit.robust_start = false;
+  fit.max_alternations = 2;
+  fit.binary.noise_stages = 2;
+  LeveragedGP refits_here(start, fit);
+  ASSERT_TRUE(refits_here.Fit(x, y, &here_summary)) << here_summary.message;
+  fit.likelihood.solver = SolverType::kMumps;
   LeveragedGP refits(start, fit);
-  EXPECT_FALSE(refits.Fit(samples, &summary));
-  EXPECT_NE(summary.message.find("hyperparameters"), std::string::npos) << summary.message;
+  ASSERT_TRUE(refits.Fit(samples, &summary)) << summary.message;
+  EXPECT_GE(here_summary.hyperparameters.size(), 2u);
+  EXPECT_EQ(summary.hyperparameters.size(), here_summary.hyperparameters.size());
+  EXPECT_EQ(refits.leverage(), refits_here.leverage());
+  const Eigen::VectorXd c = refits.kernel().LogHyperparameters(),
+                        e = refits_here.kernel().LogHyperparameters();
+  for (Eigen::Index h = 0; h < c.size(); ++h) EXPECT_NEAR(c[h], e[h], 1e-8) << h;
+
+  // Groups still need the samples here, and a fit too small for the fits' subsample.
+  fit.groups.assign(3000, 0);
+  LeveragedGP grouped(start, fit);
+  EXPECT_FALSE(grouped.Fit(samples, &summary));
+  EXPECT_NE(summary.message.find("groups"), std::string::npos) << summary.message;
+  fit.groups.clear();
+  fit.hyperparameter_subsample = 3000;
+  LeveragedGP small(start, fit);
+  EXPECT_FALSE(small.Fit(samples, &summary));
+  EXPECT_NE(summary.message.find("subsample"), std::string::npos) << summary.message;
   DropRankSamples(samples.handle);
 }
 
