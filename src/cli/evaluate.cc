@@ -47,9 +47,9 @@ int RunEvaluate(const EvaluateArgs& args) {
   if (!ParseMemoryLimit(args.data.max_memory, &options.max_memory_bytes, &error))
     return Fail(kExitUsage, error);
   if (!options.IsValid(&error)) return Fail(kExitUsage, "invalid options: " + error);
-  // The estimate reads the inputs; on the ranks each holds only its part of them.
-  if (!on_ranks &&
-      !CheckMemory(data.inputs, static_cast<int>(data.outputs.cols()), kernel, options, &error))
+  if (!(on_ranks ? CheckMemory(samples, kernel, options, &error)
+                 : CheckMemory(data.inputs, static_cast<int>(data.outputs.cols()), kernel, options,
+                               &error)))
     return Fail(kExitFailure, error);
 
   std::unique_ptr<MarginalLikelihood> made =

@@ -218,17 +218,51 @@ void NearestTask() {
   Nearest(handle, {});
 }
 
+// Per query (the first `dims` values of each of its rows: already divided by the scales, which
+// follow; then the radius), this rank's samples closer than the radius: RadiusSearch::Cross's
+// test, the same sums.
+std::vector<double> Within(long long handle, std::vector<double> query) {
+  BroadcastDoubles(&query);
+  const RankBlock& block = BlockOf(handle);
+  const int d = block.dims;
+  if (d == 0 || query.empty()) return GatherValues({});
+  const double radius = query.back();
+  const size_t count = (query.size() - 1 - d) / d;  // queries, then d scales, then the radius
+  const double* scales = &query[count * d];
+  std::vector<double> scaled(static_cast<size_t>(block.rows()) * d);
+  for (size_t at = 0; at < scaled.size(); ++at) scaled[at] = block.inputs[at] / scales[at % d];
+  std::vector<double> counts(count, 0.0);
+  for (size_t q = 0; q < count; ++q) {
+    for (int r = 0; r < block.rows(); ++r) {
+      double s2 = 0.0;
+      for (int c = 0; c < d; ++c) {
+        const double diff = scaled[static_cast<size_t>(r) * d + c] - query[q * d + c];
+        s2 += diff * diff;
+      }
+      if (std::sqrt(s2) / radius < 1.0) counts[q] += 1.0;
+    }
+  }
+  return GatherValues(counts);
+}
+
+void WithinTask() {
+  long long handle = 0;
+  BroadcastValue(&handle);
+  Within(handle, {});
+}
+
 constexpr int kDropTask = 1;
 constexpr int kOrderTask = 4;
 constexpr int kVarianceTask = 5;
 constexpr int kRowsTask = 8;
 constexpr int kBoundsTask = 9;
 constexpr int kNearestTask = 10;
+constexpr int kWithinTask = 12;
 [[maybe_unused]] const bool kRegistered =
     (RegisterRankTask(kDropTask, &DropTask), RegisterRankTask(kOrderTask, &OrderTask),
      RegisterRankTask(kVarianceTask, &VarianceTask), RegisterRankTask(kRowsTask, &RowsTask),
      RegisterRankTask(kBoundsTask, &BoundsTask), RegisterRankTask(kNearestTask, &NearestTask),
-     true);
+     RegisterRankTask(kWithinTask, &WithinTask), true);
 
 }  // namespace
 
@@ -347,6 +381,24 @@ std::vector<long long> NearestSamples(const RankSamples& samples,
   std::vector<long long> nearest(keep);
   for (size_t p = 0; p < keep; ++p) nearest[p] = candidates[p].second;
   return nearest;
+}
+
+std::vector<long long> CountWithin(const RankSamples& samples, const Eigen::MatrixXd& queries,
+                                   const std::vector<double>& scales, double radius) {
+  StartRankTask(kWithinTask);
+  long long handle = samples.handle;
+  BroadcastValue(&handle);
+  const int d = samples.dims;
+  std::vector<double> query;
+  for (Eigen::Index q = 0; q < queries.rows(); ++q)
+    for (int c = 0; c < d; ++c) query.push_back(queries(q, c) / (scales.empty() ? 1.0 : scales[c]));
+  for (int c = 0; c < d; ++c) query.push_back(scales.empty() ? 1.0 : scales[c]);
+  query.push_back(radius);
+  const std::vector<double> all = Within(handle, query);
+  std::vector<long long> counts(static_cast<size_t>(queries.rows()), 0);
+  for (size_t at = 0; at < all.size(); ++at)
+    counts[at % counts.size()] += static_cast<long long>(all[at]);
+  return counts;
 }
 
 }  // namespace levgp

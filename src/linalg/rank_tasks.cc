@@ -65,6 +65,16 @@ void BroadcastValue(long long* value) { MPI_Bcast(value, 1, MPI_LONG_LONG, 0, in
 
 void BroadcastDouble(double* value) { MPI_Bcast(value, 1, MPI_DOUBLE, 0, internal::GroupComm()); }
 
+int RanksOnThisMachine() {
+  MPI_Comm machine = MPI_COMM_NULL;
+  MPI_Comm_split_type(internal::GroupComm(), MPI_COMM_TYPE_SHARED, RankIndex(), MPI_INFO_NULL,
+                      &machine);
+  int size = 1;
+  MPI_Comm_size(machine, &size);
+  MPI_Comm_free(&machine);
+  return size;
+}
+
 void BroadcastDoubles(std::vector<double>* values) {
   long long size = static_cast<long long>(values->size());
   BroadcastValue(&size);
@@ -172,6 +182,7 @@ int RankCount() { return 1; }
 void BroadcastText(std::string*) {}
 void BroadcastValue(long long*) {}
 void BroadcastDouble(double*) {}
+int RanksOnThisMachine() { return 1; }
 void BroadcastDoubles(std::vector<double>*) {}
 long long SumOverRanksBefore(long long) { return 0; }
 long long SumOverRanks(long long value) { return value; }

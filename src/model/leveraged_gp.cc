@@ -54,6 +54,25 @@ LeveragedGP::~LeveragedGP() = default;
 LeveragedGP::LeveragedGP(LeveragedGP&&) noexcept = default;
 LeveragedGP& LeveragedGP::operator=(LeveragedGP&&) noexcept = default;
 
+Kernel LeveragedGP::KernelToEstimate(
+    const std::function<double(const Kernel&, double)>& radius_for_neighbours,
+    bool fitting) const {
+  // Refuse up front what cannot fit in memory, before any n x n allocation.
+  // A fit of a compact kernel's hyperparameters widens the support up to the cap of
+  // max_mean_neighbours, and memory grows with it: every measured fit ended at the cap, with
+  // 3-5x the start's memory (docs/reliability.md), so the estimate is made there.
+  Kernel estimated = kernel_;
+  const HyperparameterFit::Options& hyper = options_.hyperparameter_fit;
+  if (fitting && options_.fit_hyperparameters && kernel_.IsCompact() &&
+      hyper.lower_log_bounds.size() == 0 && hyper.max_mean_neighbours > 0.0) {
+    const double cap = hyper.max_support_radius > 0.0
+                           ? hyper.max_support_radius
+                           : radius_for_neighbours(kernel_, hyper.max_mean_neighbours);
+    estimated.set_support_radius(std::max(kernel_.support_radius(), cap));
+  }
+  return estimated;
+}
+
 bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, bool fitting,
                           std::string* error) {
   auto fail = [error](const std::string& what) {
@@ -77,20 +96,11 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
     return fail("groups need one id per sample");
   if (inputs.rows() > std::numeric_limits<int>::max() / 2)
     return fail("too many samples (" + std::to_string(inputs.rows()) + ")");
-  // Refuse up front what cannot fit in memory, before any n x n allocation.
-  // A fit of a compact kernel's hyperparameters widens the support up to the cap of
-  // max_mean_neighbours, and memory grows with it: every measured fit ended at the cap, with
-  // 3-5x the start's memory (docs/reliability.md), so the estimate is made there.
-  Kernel estimated = kernel_;
-  const HyperparameterFit::Options& hyper = options_.hyperparameter_fit;
-  if (fitting && options_.fit_hyperparameters && kernel_.IsCompact() &&
-      hyper.lower_log_bounds.size() == 0 && hyper.max_mean_neighbours > 0.0) {
-    const double cap = hyper.max_support_radius > 0.0
-                           ? hyper.max_support_radius
-                           : RadiusForNeighbours(inputs, kernel_, hyper.max_mean_neighbours);
-    estimated.set_support_radius(std::max(kernel_.support_radius(), cap));
-  }
-  if (!CheckMemory(inputs, static_cast<int>(outputs.cols()), estimated, options_.likelihood, error))
+  if (!CheckMemory(inputs, static_cast<int>(outputs.cols()),
+                   KernelToEstimate([&inputs](const Kernel& kernel, double neighbours) {
+                     return RadiusForNeighbours(inputs, kernel, neighbours);
+                   }, fitting),
+                   options_.likelihood, error))
     return false;
   inputs_ = inputs;
   outputs_ = outputs;
@@ -253,6 +263,12 @@ bool LeveragedGP::PrepareOnRanks(const RankSamples& samples, std::string* error)
   if (!options_.groups.empty()) return fail("groups need the samples in this process");
   if (samples.n > std::numeric_limits<int>::max() / 2)
     return fail("too many samples (" + std::to_string(samples.n) + ")");
+  if (!CheckMemory(samples,
+                   KernelToEstimate([&samples](const Kernel& kernel, double neighbours) {
+                     return RadiusForNeighbours(samples, kernel, neighbours);
+                   }, /*fitting=*/true),
+                   options_.likelihood, error))
+    return false;
   output_offset_ = Eigen::RowVectorXd::Zero(samples.outputs);
   if (options_.center_outputs) {
     // The element nth_element puts at n / 2 in Prepare: the same median, found on the ranks.

@@ -158,6 +158,13 @@ worst = max(abs(ka[k] - kb[k]) / abs(kb[k]) for k in ("g2", "radius", "w2"))
 print(f"default robust fit on the ranks: {flagged} flagged, {differ} differing, kernel {worst:.2g} relative")
 assert len(la) == 5000 and differ == 0 and flagged > 300 and worst < 1e-8, (differ, flagged, worst)
 PY
+# The memory check runs on the ranks' samples too: each rank's share against the limit.
+status=0
+"$mpirun" --allow-run-as-root --oversubscribe -np 2 "$cli" fit "${dflags[@]}" --max-memory 1M \
+  --model "$work/refused.json" 2> "$work/refused.err" || status=$?
+grep -q "refusing a problem of n = 5000 samples: the sparse path needs an estimated .* on each of 2 ranks" \
+  "$work/refused.err" || { echo "expected the memory refusal:"; cat "$work/refused.err"; exit 1; }
+[ "$status" -ne 0 ] && [ ! -e "$work/refused.json" ] || { echo "a refused fit wrote its model"; exit 1; }
 # PLM with the hyperparameters given and stochastic gradients reads on the ranks as well.
 pflags=("${rflags[@]}" --method proximal --gradient stochastic --probes 8 --max-iterations 5)
 "$mpirun" --allow-run-as-root --oversubscribe -np 2 \

@@ -15,6 +15,7 @@
 #include "levgp/io/dataset_io.h"
 #include "levgp/io/model_io.h"
 #include "levgp/kernels/kernel.h"
+#include "levgp/kernels/neighbor_search.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/model/leveraged_gp.h"
 #include "levgp/optim/hyperparameter_fit.h"
@@ -367,9 +368,26 @@ TEST_F(RankDataTest, RowsNearestAndNeighbourMediansOnTheRanksEqualThoseInOneProc
     for (size_t p = 0; p < nearest.size(); ++p) EXPECT_EQ(nearest[p], reference[p]) << p;
   }
 
-  // The robust start's local spread statistic, from each rank's own nearest and its neighbours'.
+  // The neighbour counts of the memory estimate, and the estimate itself.
+  const Eigen::MatrixXd queries = x.topRows(40);
+  const std::vector<long long> counts = CountWithin(samples, queries, scales, 0.1);
+  const SparseMatrix near = RadiusSearch(scaled).Cross(queries * Eigen::Vector2d(2.0, 0.5).asDiagonal(), 0.1);
+  for (int q = 0; q < 40; ++q)
+    EXPECT_EQ(counts[q], near.outerIndexPtr()[q + 1] - near.outerIndexPtr()[q]) << q;
   LikelihoodOptions options;
   options.solver = SolverType::kMumps;
+  const Kernel wide = Kernel::Wendland(1.0, 0.08, 0.01, 1);
+  EXPECT_EQ(EstimateMemoryBytes(samples, wide, options), EstimateMemoryBytes(x, 2, wide, options));
+  EXPECT_TRUE(CheckMemory(samples, wide, options, &error)) << error;
+  options.max_memory_bytes = 1e6;
+  EXPECT_FALSE(CheckMemory(samples, wide, options, &error));
+  EXPECT_NE(error.find(RankCount() > 1 ? "on each of " + std::to_string(RankCount()) + " ranks"
+                                        : std::string("refusing a problem of n = 1500")),
+            std::string::npos)
+      << error;
+  options.max_memory_bytes = 0.0;
+
+  // The robust start's local spread statistic, from each rank's own nearest and its neighbours'.
   MarginalLikelihood ranked(samples, Kernel::Wendland(1.0, 0.08, 0.01, 1), Modulation::kSmooth,
                             options, Eigen::RowVectorXd::Zero(2));
   LikelihoodEvaluation evaluation;

@@ -301,10 +301,21 @@ LEVGP_EXPORT double PhysicalMemoryBytes();
 LEVGP_EXPORT double EstimateMemoryBytes(const Eigen::MatrixXd& inputs, int num_outputs,
                                         const Kernel& kernel, const LikelihoodOptions& options,
                                         KernelMatrix::Storage* storage = nullptr);
+/// The same estimate (the sparse path's, for the problem as a whole) for samples on the MPI
+/// ranks (rank 0): the sampled rows are gathered and their neighbours counted on every rank.
+LEVGP_EXPORT double EstimateMemoryBytes(const RankSamples& samples, const Kernel& kernel,
+                                        const LikelihoodOptions& options);
 
 /// Refuses a problem whose EstimateMemoryBytes exceeds options.max_memory_bytes (or its default),
 /// with a message naming the estimate, the limit and how to raise it. Fast: no matrix is built.
 LEVGP_EXPORT bool CheckMemory(const Eigen::MatrixXd& inputs, int num_outputs, const Kernel& kernel,
+                              const LikelihoodOptions& options, std::string* error);
+/// CheckMemory for samples on the MPI ranks (rank 0): each rank's share of the estimate is the
+/// whole over the number of ranks (the factor and the per-sample arrays split between them;
+/// rank 0's excess, 0.2-0.3 GB at 10^6, is not counted). It is refused when it exceeds
+/// max_memory_bytes (per process), or by default kDefaultMemoryShare of a machine's physical
+/// memory over the ranks that share that machine.
+LEVGP_EXPORT bool CheckMemory(const RankSamples& samples, const Kernel& kernel,
                               const LikelihoodOptions& options, std::string* error);
 
 /// "1.5 GiB": a byte count for messages.

@@ -26,6 +26,9 @@ LEVGP_EXPORT void StartRankTask(int code);
 /// This process's rank in levgp's group, and the group's size (0 and 1 without MPI).
 LEVGP_EXPORT int RankIndex();
 LEVGP_EXPORT int RankCount();
+/// Collective: how many ranks of the group run on this rank's machine (share its memory); 1
+/// without MPI.
+LEVGP_EXPORT int RanksOnThisMachine();
 /// Collectives over levgp's group (all ranks call them, in the same order).
 /// Rank 0's *text on every rank.
 LEVGP_EXPORT void BroadcastText(std::string* text);

@@ -130,6 +130,10 @@ class LEVGP_EXPORT LeveragedGP {
   bool FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                     Summary* summary, const Eigen::VectorXd& initial_leverage);
   bool PrepareOnRanks(const RankSamples& samples, std::string* error);
+  /// The kernel the memory check estimates at: the start's, or with fitting and fitted
+  /// hyperparameters the widest support the fit may reach (radius_for_neighbours(kernel, cap)).
+  Kernel KernelToEstimate(const std::function<double(const Kernel&, double)>& radius_for_neighbours,
+                          bool fitting) const;
   /// Fit's work once the likelihood is set up (Prepare or PrepareOnRanks).
   bool FitPrepared(Summary* summary, const Eigen::VectorXd& initial_leverage,
                    std::chrono::steady_clock::time_point started);
