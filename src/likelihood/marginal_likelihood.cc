@@ -254,8 +254,8 @@ std::string RefusalMessage(long long n, KernelMatrix::Storage storage, const Ker
                            double limit) {
   std::ostringstream s;
   s << "refusing a problem of n = " << n << " samples: the "
-    << (storage == KernelMatrix::Storage::kDense ? "dense" : "sparse") << " path needs an estimated "
-    << FormatBytes(need) << what << ", above " << source << " of " << FormatBytes(limit)
+    << (storage == KernelMatrix::Storage::kDense ? "dense" : "sparse")
+    << " path needs an estimated " << FormatBytes(need) << what << ", above " << source << " of " << FormatBytes(limit)
     << " (raise it with --max-memory or LikelihoodOptions::max_memory_bytes"
     << (storage == KernelMatrix::Storage::kDense && kernel.IsCompact()
             ? ", or use the sparse path with a smaller support radius"

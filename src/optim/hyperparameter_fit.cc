@@ -207,8 +207,9 @@ Kernel InitialKernelFrom(KernelType type, double variance, double diameter, int 
 
 Kernel InitialKernel(KernelType type, const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                      int smoothness) {
-  return InitialKernelFrom(type, OutputVariance(outputs), InputDiameter(inputs), smoothness,
-                           [&inputs](const Kernel& k) { return RadiusForNeighbours(inputs, k, 30.0); });
+  return InitialKernelFrom(
+      type, OutputVariance(outputs), InputDiameter(inputs), smoothness,
+      [&inputs](const Kernel& k) { return RadiusForNeighbours(inputs, k, 30.0); });
 }
 
 Kernel InitialKernel(KernelType type, const RankSamples& samples, int smoothness) {

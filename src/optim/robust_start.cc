@@ -82,7 +82,8 @@ Eigen::VectorXd LocalSpread(const Eigen::VectorXd& score, const RadiusSearch& se
     if (nearest.cols() == 0) return spread;
     for (int r = 0; r < count; ++r) {
       spread[begin + r] = SpreadOf(internal::FlaggedNeighbourMedian(
-          static_cast<int>(nearest.cols()), [&](Eigen::Index p) { return inlier[nearest(r, p)] > 0.5; },
+          static_cast<int>(nearest.cols()),
+          [&](Eigen::Index p) { return inlier[nearest(r, p)] > 0.5; },
           [&](Eigen::Index p) { return score[nearest(r, p)]; }, &values));
     }
   }

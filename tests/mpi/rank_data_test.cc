@@ -371,7 +371,8 @@ TEST_F(RankDataTest, RowsNearestAndNeighbourMediansOnTheRanksEqualThoseInOneProc
   // The neighbour counts of the memory estimate, and the estimate itself.
   const Eigen::MatrixXd queries = x.topRows(40);
   const std::vector<long long> counts = CountWithin(samples, queries, scales, 0.1);
-  const SparseMatrix near = RadiusSearch(scaled).Cross(queries * Eigen::Vector2d(2.0, 0.5).asDiagonal(), 0.1);
+  const Eigen::MatrixXd scaled_queries = queries * Eigen::Vector2d(2.0, 0.5).asDiagonal();
+  const SparseMatrix near = RadiusSearch(scaled).Cross(scaled_queries, 0.1);
   for (int q = 0; q < 40; ++q)
     EXPECT_EQ(counts[q], near.outerIndexPtr()[q + 1] - near.outerIndexPtr()[q]) << q;
   LikelihoodOptions options;

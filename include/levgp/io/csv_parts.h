@@ -53,9 +53,9 @@ class LEVGP_EXPORT CsvPartReader {
 };
 
 /// ReadCsv's verdict on the whole file from its parts' statuses in file order (and whether the
-/// first line is blank, and the header's column count): true when the file is accepted, else false with the message ReadCsv gives
-/// (the earliest error in the file: a blank line followed by data, or a refused row; a file
-/// without data rows; a blank header).
+/// first line is blank, and the header's column count): true when the file is accepted, else
+/// false with the message ReadCsv gives (the earliest error in the file: a blank line followed by
+/// data, or a refused row; a file without data rows; a blank header).
 LEVGP_EXPORT bool MergeCsvParts(const std::string& path, bool header_blank, size_t num_columns,
                                 const std::vector<CsvPartStatus>& parts, std::string* error);
 
