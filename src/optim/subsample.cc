@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <functional>
+#include <memory>
 #include <numeric>
 #include <random>
 
@@ -22,12 +23,45 @@ std::vector<int> SeededSubsample(int n, int size, std::uint64_t seed) {
 
 namespace {
 
-// DensityPreservingSubsample's windows, given `nearest(centre, k)`: the k nearest other samples
-// of a centre, nearest first.
-std::vector<int> WindowRows(int n, int size, int windows, std::uint64_t seed,
-                            const std::function<std::vector<int>(int, int)>& nearest_of) {
+// SubsampleFor's choice: 0 for a seeded random subsample, else the number of windows.
+int WindowsFor(long long n, const Kernel& kernel, int size, double max_mean_neighbours) {
+  const double kept = max_mean_neighbours * static_cast<double>(size) / std::max(n, 1LL);
+  if (!kernel.IsCompact() || max_mean_neighbours <= 0.0 || kept >= kMinSubsampleNeighbours)
+    return 0;
+  // Up to four windows (one region alone would speak for a field that need not be stationary),
+  // each of at least four supports' worth of samples, so that most of its points keep most of
+  // their neighbours (a window of 50 with 40 per support was nearly all edge, and found half the
+  // outliers a random subsample found).
+  return std::max(1, std::min(4, static_cast<int>(size / (4.0 * max_mean_neighbours))));
+}
+
+}  // namespace
+
+std::vector<int> DensityPreservingSubsample(const MarginalLikelihood& likelihood,
+                                            const Kernel& kernel, int size, int windows,
+                                            std::uint64_t seed) {
+  const int n = likelihood.num_samples();
   if (size >= n) return SeededSubsample(n, n, seed);
   windows = std::max(1, std::min(windows, size));
+  // The k nearest other samples of a centre, nearest first (ties to the lower sample).
+  std::function<std::vector<int>(int, int)> nearest_of;
+  std::unique_ptr<RadiusSearch> search;
+  if (likelihood.samples_on_ranks()) {
+    nearest_of = [&](int centre, int k) {
+      Eigen::MatrixXd point, unused;
+      GatherRankRows(likelihood.rank_samples(), {centre}, &point, &unused);
+      const std::vector<long long> nearest = NearestSamples(
+          likelihood.rank_samples(), point.row(0), kernel.input_scales(), k, centre);
+      return std::vector<int>(nearest.begin(), nearest.end());
+    };
+  } else {
+    search = std::make_unique<RadiusSearch>(
+        ScaledInputs(likelihood.kernel_matrix().inputs(), kernel));
+    nearest_of = [&search](int centre, int k) {
+      const Eigen::MatrixXi nearest = search->Nearest(centre, 1, k, 1);
+      return std::vector<int>(nearest.data(), nearest.data() + nearest.size());
+    };
+  }
   // Centres in a seeded order; a window that overlaps earlier ones adds fewer rows, and the next
   // centre tops the subsample up.
   std::vector<int> order(n);
@@ -56,57 +90,12 @@ std::vector<int> WindowRows(int n, int size, int windows, std::uint64_t seed,
   return rows;
 }
 
-// SubsampleFor's choice: 0 for a seeded random subsample, else the number of windows.
-int WindowsFor(long long n, const Kernel& kernel, int size, double max_mean_neighbours) {
-  const double kept = max_mean_neighbours * static_cast<double>(size) / std::max(n, 1LL);
-  if (!kernel.IsCompact() || max_mean_neighbours <= 0.0 || kept >= kMinSubsampleNeighbours)
-    return 0;
-  // Up to four windows (one region alone would speak for a field that need not be stationary),
-  // each of at least four supports' worth of samples, so that most of its points keep most of
-  // their neighbours (a window of 50 with 40 per support was nearly all edge, and found half the
-  // outliers a random subsample found).
-  return std::max(1, std::min(4, static_cast<int>(size / (4.0 * max_mean_neighbours))));
-}
-
-}  // namespace
-
-std::vector<int> DensityPreservingSubsample(const Eigen::MatrixXd& inputs, const Kernel& kernel,
-                                            int size, int windows, std::uint64_t seed) {
-  const int n = static_cast<int>(inputs.rows());
-  if (size >= n) return SeededSubsample(n, n, seed);
-  const RadiusSearch search(ScaledInputs(inputs, kernel));
-  return WindowRows(n, size, windows, seed, [&search](int centre, int k) {
-    const Eigen::MatrixXi nearest = search.Nearest(centre, 1, k, 1);
-    return std::vector<int>(nearest.data(), nearest.data() + nearest.size());
-  });
-}
-
-std::vector<int> DensityPreservingSubsample(const RankSamples& samples, const Kernel& kernel,
-                                            int size, int windows, std::uint64_t seed) {
-  const int n = static_cast<int>(samples.n);
-  return WindowRows(n, size, windows, seed, [&](int centre, int k) {
-    Eigen::MatrixXd point, unused;
-    GatherRankRows(samples, {centre}, &point, &unused);
-    const std::vector<long long> nearest =
-        NearestSamples(samples, point.row(0), kernel.input_scales(), k, centre);
-    return std::vector<int>(nearest.begin(), nearest.end());
-  });
-}
-
-std::vector<int> SubsampleFor(const Eigen::MatrixXd& inputs, const Kernel& kernel, int size,
+std::vector<int> SubsampleFor(const MarginalLikelihood& likelihood, const Kernel& kernel, int size,
                               double max_mean_neighbours, std::uint64_t seed) {
-  const int n = static_cast<int>(inputs.rows());
+  const int n = likelihood.num_samples();
   const int windows = WindowsFor(n, kernel, size, max_mean_neighbours);
   if (windows == 0) return SeededSubsample(n, size, seed);
-  return DensityPreservingSubsample(inputs, kernel, size, windows, seed);
-}
-
-std::vector<int> SubsampleFor(const RankSamples& samples, const Kernel& kernel, int size,
-                              double max_mean_neighbours, std::uint64_t seed) {
-  const int n = static_cast<int>(samples.n);
-  const int windows = WindowsFor(n, kernel, size, max_mean_neighbours);
-  if (windows == 0) return SeededSubsample(n, size, seed);
-  return DensityPreservingSubsample(samples, kernel, size, windows, seed);
+  return DensityPreservingSubsample(likelihood, kernel, size, windows, seed);
 }
 
 std::vector<std::vector<int>> GroupMembers(const std::vector<int>& groups) {
@@ -148,31 +137,6 @@ Eigen::MatrixXd SelectRows(const Eigen::MatrixXd& m, const std::vector<int>& row
   return out;
 }
 
-namespace {
-
-void CapRadius(const Kernel& kernel, HyperparameterFit::Options* options,
-               const std::function<double()>& radius_for_cap) {
-  if (kernel.IsCompact() && options->max_support_radius <= 0.0 &&
-      options->max_mean_neighbours > 0.0)
-    options->max_support_radius = std::max(radius_for_cap(), kernel.support_radius());
-}
-
-}  // namespace
-
-void CapRadiusByAllSamples(const Eigen::MatrixXd& inputs, const Kernel& kernel,
-                           HyperparameterFit::Options* options) {
-  CapRadius(kernel, options, [&] {
-    return RadiusForNeighbours(inputs, kernel, options->max_mean_neighbours);
-  });
-}
-
-void CapRadiusByAllSamples(const RankSamples& samples, const Kernel& kernel,
-                           HyperparameterFit::Options* options) {
-  CapRadius(kernel, options, [&] {
-    return RadiusForNeighbours(samples, kernel, options->max_mean_neighbours);
-  });
-}
-
 void LikelihoodRows(const MarginalLikelihood& likelihood, const std::vector<int>& rows,
                     Eigen::MatrixXd* inputs, Eigen::MatrixXd* outputs) {
   if (!likelihood.samples_on_ranks()) {
@@ -186,21 +150,17 @@ void LikelihoodRows(const MarginalLikelihood& likelihood, const std::vector<int>
   *outputs = read.rowwise() - likelihood.output_offset();  // as the likelihood's are centred
 }
 
-std::vector<int> SubsampleFor(const MarginalLikelihood& likelihood, const Kernel& kernel, int size,
-                              double max_mean_neighbours, std::uint64_t seed) {
-  return likelihood.samples_on_ranks()
-             ? SubsampleFor(likelihood.rank_samples(), kernel, size, max_mean_neighbours, seed)
-             : SubsampleFor(likelihood.kernel_matrix().inputs(), kernel, size,
-                            max_mean_neighbours, seed);
-}
-
 void CapRadiusByAllSamples(const MarginalLikelihood& likelihood, const Kernel& kernel,
                            HyperparameterFit::Options* options) {
-  if (likelihood.samples_on_ranks()) {
-    CapRadiusByAllSamples(likelihood.rank_samples(), kernel, options);
-  } else {
-    CapRadiusByAllSamples(likelihood.kernel_matrix().inputs(), kernel, options);
-  }
+  if (!kernel.IsCompact() || options->max_support_radius > 0.0 ||
+      options->max_mean_neighbours <= 0.0)
+    return;
+  const double radius =
+      likelihood.samples_on_ranks()
+          ? RadiusForNeighbours(likelihood.rank_samples(), kernel, options->max_mean_neighbours)
+          : RadiusForNeighbours(likelihood.kernel_matrix().inputs(), kernel,
+                                options->max_mean_neighbours);
+  options->max_support_radius = std::max(radius, kernel.support_radius());
 }
 
 bool FitHyperparametersOnRows(MarginalLikelihood* likelihood,

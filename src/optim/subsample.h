@@ -31,24 +31,21 @@ std::vector<int> HyperparameterSubsample(int n, int size, std::uint64_t seed);
 /// 16.7 % of the clean samples.
 inline constexpr double kMinSubsampleNeighbours = 30.0;
 
-/// The rows a fit of a `kernel` on `size` of the samples `inputs` uses: SeededSubsample while a
-/// random subsample keeps kMinSubsampleNeighbours (or the kernel is global); otherwise
+/// The rows a fit of a `kernel` on `size` of the samples of `likelihood` uses: SeededSubsample
+/// while a random subsample keeps kMinSubsampleNeighbours (or the kernel is global); otherwise
 /// DensityPreservingSubsample, whose points have the neighbours they have among all samples.
 /// `max_mean_neighbours` is the fit's neighbour cap (HyperparameterFit::Options).
-std::vector<int> SubsampleFor(const Eigen::MatrixXd& inputs, const Kernel& kernel, int size,
-                              double max_mean_neighbours, std::uint64_t seed);
-/// The same rows for samples on the MPI ranks (rank 0): the windows' centres and nearest samples
-/// are found there (GatherRankRows, NearestSamples).
-std::vector<int> SubsampleFor(const RankSamples& samples, const Kernel& kernel, int size,
+std::vector<int> SubsampleFor(const MarginalLikelihood& likelihood, const Kernel& kernel, int size,
                               double max_mean_neighbours, std::uint64_t seed);
 
 /// `size` rows (about; fewer only when n is) in a few spatial windows: the nearest samples, in the
 /// kernel's scaled inputs, of `windows` seeded random centres, sorted. Inside a window the density
 /// is that of all samples, so a compact kernel sees the neighbours it will have on all of them.
-std::vector<int> DensityPreservingSubsample(const Eigen::MatrixXd& inputs, const Kernel& kernel,
-                                            int size, int windows, std::uint64_t seed);
-std::vector<int> DensityPreservingSubsample(const RankSamples& samples, const Kernel& kernel,
-                                            int size, int windows, std::uint64_t seed);
+/// Where the samples live on the MPI ranks the centres' nearest are found there
+/// (GatherRankRows, NearestSamples).
+std::vector<int> DensityPreservingSubsample(const MarginalLikelihood& likelihood,
+                                            const Kernel& kernel, int size, int windows,
+                                            std::uint64_t seed);
 
 /// Whole groups (one id per sample in `groups`) drawn by a shuffle seeded with `seed` until they
 /// hold at least `size` samples: their rows, sorted. A subsample of single samples would cut every
@@ -67,18 +64,11 @@ Eigen::MatrixXd SelectRows(const Eigen::MatrixXd& m, const std::vector<int>& row
 void LikelihoodRows(const MarginalLikelihood& likelihood, const std::vector<int>& rows,
                     Eigen::MatrixXd* inputs, Eigen::MatrixXd* outputs);
 
-/// SubsampleFor and CapRadiusByAllSamples over the samples of `likelihood`, wherever they live.
-std::vector<int> SubsampleFor(const MarginalLikelihood& likelihood, const Kernel& kernel, int size,
-                              double max_mean_neighbours, std::uint64_t seed);
-void CapRadiusByAllSamples(const MarginalLikelihood& likelihood, const Kernel& kernel,
-                           HyperparameterFit::Options* options);
-
 /// The radius a subsample likes holds n / size times more samples on all of the data: with the
 /// default bounds (no max_support_radius yet) and a neighbour cap, caps a compact kernel's radius
-/// by the neighbours it has among all of `inputs` (never below the kernel's current radius).
-void CapRadiusByAllSamples(const Eigen::MatrixXd& inputs, const Kernel& kernel,
-                           HyperparameterFit::Options* options);
-void CapRadiusByAllSamples(const RankSamples& samples, const Kernel& kernel,
+/// by the neighbours it has among all samples of `likelihood`, wherever they live (never below
+/// the kernel's current radius).
+void CapRadiusByAllSamples(const MarginalLikelihood& likelihood, const Kernel& kernel,
                            HyperparameterFit::Options* options);
 
 /// Fits a kernel (from *kernel) at `leverage` by the exact GP on the samples `rows` of
