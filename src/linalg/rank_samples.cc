@@ -101,19 +101,19 @@ double PooledVariance(double squares, double n, int outputs) {
 }
 
 // Per output, the squared deviations of the outputs minus rank 0's offset from their mean over
-// all ranks, and n: OutputVariance's sums.
-std::vector<double> SquaredDeviations(long long handle, std::vector<double> offset, double* n) {
+// all ranks: OutputVariance's sums.
+std::vector<double> SquaredDeviations(long long handle, std::vector<double> offset) {
   BroadcastDoubles(&offset);
   const RankBlock& block = BlockOf(handle);
   const int m = block.outputs;
   offset.resize(static_cast<size_t>(m), 0.0);
-  *n = static_cast<double>(SumOverRanks(static_cast<long long>(block.rows())));
+  const double n = static_cast<double>(SumOverRanks(static_cast<long long>(block.rows())));
   std::vector<double> sums(static_cast<size_t>(m), 0.0);
   for (int r = 0; r < block.rows(); ++r)
     for (int o = 0; o < m; ++o) sums[o] += block.values[static_cast<size_t>(r) * m + o] - offset[o];
   std::vector<double> squares(static_cast<size_t>(m), 0.0);
   for (int o = 0; o < m; ++o) {
-    const double mean = SumOverRanks(sums[o]) / *n;
+    const double mean = SumOverRanks(sums[o]) / n;
     double part = 0.0;
     for (int r = 0; r < block.rows(); ++r) {
       const double deviation = block.values[static_cast<size_t>(r) * m + o] - offset[o] - mean;
@@ -127,8 +127,7 @@ std::vector<double> SquaredDeviations(long long handle, std::vector<double> offs
 void VarianceTask() {
   long long handle = 0;
   BroadcastValue(&handle);
-  double n = 0.0;
-  SquaredDeviations(handle, {}, &n);
+  SquaredDeviations(handle, {});
 }
 
 // Rows (sorted file rows, as doubles) of the block: inputs then outputs per row, gathered in rank
@@ -179,6 +178,25 @@ void BoundsTask() {
   Bounds(handle);
 }
 
+// The squared distance of row r of the block, its inputs divided by `scales` as ScaledInputs
+// divides them, from `point` (already scaled), summed coordinate by coordinate as the k-d tree
+// and RadiusSearch::Cross sum it, so that orders and counts are theirs.
+double ScaledSquaredDistance(const RankBlock& block, int r, const double* point,
+                             const double* scales) {
+  const int d = block.dims;
+  double squared = 0.0;
+  for (int c = 0; c < d; ++c) {
+    const double delta = block.inputs[static_cast<size_t>(r) * d + c] / scales[c] - point[c];
+    squared += delta * delta;
+  }
+  return squared;
+}
+
+// `scales`, or ones when it is empty (no input scales).
+std::vector<double> ScalesOrOnes(const std::vector<double>& scales, int d) {
+  return scales.empty() ? std::vector<double>(static_cast<size_t>(d), 1.0) : scales;
+}
+
 // Each rank's k nearest rows to the query (squared distance, file row; the query's first
 // `dims` values, then the scales, k and the excluded row), gathered as pairs.
 std::vector<double> Nearest(long long handle, std::vector<double> query) {
@@ -188,19 +206,12 @@ std::vector<double> Nearest(long long handle, std::vector<double> query) {
   if (d == 0) return GatherValues({});
   const size_t k = static_cast<size_t>(query[2 * d]);
   const long long exclude = static_cast<long long>(query[2 * d + 1]);
-  // The coordinates as ScaledInputs makes them and the squared distance summed as the k-d tree
-  // sums it, so that the order (ties by the lower row) is RadiusSearch::Nearest's.
-  std::vector<std::pair<double, long long>> candidates;
+  std::vector<std::pair<double, long long>> candidates;  // ties go to the lower row
   candidates.reserve(static_cast<size_t>(block.rows()));
   for (int r = 0; r < block.rows(); ++r) {
     const long long row = block.first_row + r;
-    if (row == exclude) continue;
-    double squared = 0.0;
-    for (int c = 0; c < d; ++c) {
-      const double delta = block.inputs[static_cast<size_t>(r) * d + c] / query[d + c] - query[c];
-      squared += delta * delta;
-    }
-    candidates.emplace_back(squared, row);
+    if (row != exclude)
+      candidates.emplace_back(ScaledSquaredDistance(block, r, &query[0], &query[d]), row);
   }
   const size_t keep = std::min(k, candidates.size());
   std::partial_sort(candidates.begin(), candidates.begin() + keep, candidates.end());
@@ -220,7 +231,7 @@ void NearestTask() {
 
 // Per query (the first `dims` values of each of its rows: already divided by the scales, which
 // follow; then the radius), this rank's samples closer than the radius: RadiusSearch::Cross's
-// test, the same sums.
+// test.
 std::vector<double> Within(long long handle, std::vector<double> query) {
   BroadcastDoubles(&query);
   const RankBlock& block = BlockOf(handle);
@@ -229,19 +240,11 @@ std::vector<double> Within(long long handle, std::vector<double> query) {
   const double radius = query.back();
   const size_t count = (query.size() - 1 - d) / d;  // queries, then d scales, then the radius
   const double* scales = &query[count * d];
-  std::vector<double> scaled(static_cast<size_t>(block.rows()) * d);
-  for (size_t at = 0; at < scaled.size(); ++at) scaled[at] = block.inputs[at] / scales[at % d];
   std::vector<double> counts(count, 0.0);
-  for (size_t q = 0; q < count; ++q) {
-    for (int r = 0; r < block.rows(); ++r) {
-      double s2 = 0.0;
-      for (int c = 0; c < d; ++c) {
-        const double diff = scaled[static_cast<size_t>(r) * d + c] - query[q * d + c];
-        s2 += diff * diff;
-      }
-      if (std::sqrt(s2) / radius < 1.0) counts[q] += 1.0;
-    }
-  }
+  for (size_t q = 0; q < count; ++q)
+    for (int r = 0; r < block.rows(); ++r)
+      if (std::sqrt(ScaledSquaredDistance(block, r, &query[q * d], scales)) / radius < 1.0)
+        counts[q] += 1.0;
   return GatherValues(counts);
 }
 
@@ -303,9 +306,8 @@ std::vector<double> OutputSquaredDeviations(const RankSamples& samples,
   StartRankTask(kVarianceTask);
   long long handle = samples.handle;
   BroadcastValue(&handle);
-  double n = 0.0;
-  return SquaredDeviations(
-      handle, std::vector<double>(offset.data(), offset.data() + offset.size()), &n);
+  return SquaredDeviations(handle,
+                           std::vector<double>(offset.data(), offset.data() + offset.size()));
 }
 
 double OutputVariance(const RankSamples& samples, const Eigen::RowVectorXd& offset) {
@@ -365,13 +367,12 @@ std::vector<long long> NearestSamples(const RankSamples& samples,
   long long handle = samples.handle;
   BroadcastValue(&handle);
   const int d = samples.dims;
-  std::vector<double> query(2 * static_cast<size_t>(d) + 2);
-  for (int c = 0; c < d; ++c) {
-    query[d + c] = scales.empty() ? 1.0 : scales[c];
-    query[c] = point[c] / query[d + c];
-  }
-  query[2 * d] = k;
-  query[2 * d + 1] = static_cast<double>(exclude);
+  const std::vector<double> scale = ScalesOrOnes(scales, d);
+  std::vector<double> query;
+  for (int c = 0; c < d; ++c) query.push_back(point[c] / scale[c]);
+  query.insert(query.end(), scale.begin(), scale.end());
+  query.push_back(k);
+  query.push_back(static_cast<double>(exclude));
   const std::vector<double> all = Nearest(handle, query);
   std::vector<std::pair<double, long long>> candidates;
   for (size_t at = 0; at + 1 < all.size(); at += 2)
@@ -389,10 +390,11 @@ std::vector<long long> CountWithin(const RankSamples& samples, const Eigen::Matr
   long long handle = samples.handle;
   BroadcastValue(&handle);
   const int d = samples.dims;
+  const std::vector<double> scale = ScalesOrOnes(scales, d);
   std::vector<double> query;
   for (Eigen::Index q = 0; q < queries.rows(); ++q)
-    for (int c = 0; c < d; ++c) query.push_back(queries(q, c) / (scales.empty() ? 1.0 : scales[c]));
-  for (int c = 0; c < d; ++c) query.push_back(scales.empty() ? 1.0 : scales[c]);
+    for (int c = 0; c < d; ++c) query.push_back(queries(q, c) / scale[c]);
+  query.insert(query.end(), scale.begin(), scale.end());
   query.push_back(radius);
   const std::vector<double> all = Within(handle, query);
   std::vector<long long> counts(static_cast<size_t>(queries.rows()), 0);

@@ -70,16 +70,16 @@ LEVGP_EXPORT void GatherRankRows(const RankSamples& samples, const std::vector<l
 /// Rank 0: each input's smallest and largest value over all samples.
 LEVGP_EXPORT void InputBounds(const RankSamples& samples, Eigen::RowVectorXd* lower,
                               Eigen::RowVectorXd* upper);
-/// Rank 0: the k samples nearest to `point` in the inputs divided by `scales` (empty: 1; the
-/// coordinates ScaledInputs makes), sample `exclude` left out (-1: none), nearest first with ties
-/// to the lower row: RadiusSearch::Nearest's order over all samples. Each rank sends its own k
-/// nearest, so rank 0 receives k per rank.
 /// Rank 0: per row of `queries` (inputs as given; divided by `scales` like the samples), how
 /// many samples lie closer than `radius` in the scaled coordinates: RadiusSearch::Cross's count
 /// over all samples. Every rank scans its own block.
 LEVGP_EXPORT std::vector<long long> CountWithin(const RankSamples& samples,
                                                 const Eigen::MatrixXd& queries,
                                                 const std::vector<double>& scales, double radius);
+/// Rank 0: the k samples nearest to `point` in the inputs divided by `scales` (empty: 1; the
+/// coordinates ScaledInputs makes), sample `exclude` left out (-1: none), nearest first with ties
+/// to the lower row: RadiusSearch::Nearest's order over all samples. Each rank sends its own k
+/// nearest, so rank 0 receives k per rank.
 LEVGP_EXPORT std::vector<long long> NearestSamples(const RankSamples& samples,
                                                    const Eigen::RowVectorXd& point,
                                                    const std::vector<double>& scales, int k,
