@@ -216,9 +216,7 @@ double EstimateMemoryBytes(const Eigen::MatrixXd& inputs, int num_outputs, const
   return SparseEstimate(n, d, m, others);
 }
 
-double EstimateMemoryBytes(const RankSamples& samples, const Kernel& kernel,
-                           const LikelihoodOptions& options) {
-  (void)options;  // the ranks' path is sparse whatever the options
+double EstimateMemoryBytes(const RankSamples& samples, const Kernel& kernel) {
   const long long n = samples.n;
   std::vector<long long> rows;
   for (long long r = 0; r < n; r += EstimateStride(n)) rows.push_back(r);
@@ -255,8 +253,8 @@ std::string RefusalMessage(long long n, KernelMatrix::Storage storage, const Ker
   std::ostringstream s;
   s << "refusing a problem of n = " << n << " samples: the "
     << (storage == KernelMatrix::Storage::kDense ? "dense" : "sparse")
-    << " path needs an estimated " << FormatBytes(need) << what << ", above " << source << " of " << FormatBytes(limit)
-    << " (raise it with --max-memory or LikelihoodOptions::max_memory_bytes"
+    << " path needs an estimated " << FormatBytes(need) << what << ", above " << source
+    << " of " << FormatBytes(limit) << " (raise it with --max-memory or LikelihoodOptions::max_memory_bytes"
     << (storage == KernelMatrix::Storage::kDense && kernel.IsCompact()
             ? ", or use the sparse path with a smaller support radius"
             : (kernel.IsCompact() ? ", or shrink the support radius"
@@ -295,15 +293,13 @@ bool CheckMemory(const RankSamples& samples, const Kernel& kernel,
   StartRankTask(kMachineTask);
   const std::vector<double> machines = MachineShares();
   const int ranks = RankCount();
-  const double need = EstimateMemoryBytes(samples, kernel, options) / ranks;
+  const double need = EstimateMemoryBytes(samples, kernel) / ranks;
   for (int r = 0; r < ranks; ++r) {
     const double sharing = machines[2 * static_cast<size_t>(r)];
     std::string source;
     // A limit given is per process; the default one is the machine's, shared by its ranks.
-    const double limit = options.max_memory_bytes != 0.0
-                             ? MemoryLimit(options, 0.0, &source)
-                             : MemoryLimit(options, machines[2 * static_cast<size_t>(r) + 1],
-                                           &source) / sharing;
+    const double limit =
+        MemoryLimit(options, machines[2 * static_cast<size_t>(r) + 1] / sharing, &source);
     if (std::isinf(limit) || need <= limit) continue;
     if (error) {
       std::ostringstream what;

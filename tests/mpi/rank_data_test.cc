@@ -378,7 +378,7 @@ TEST_F(RankDataTest, RowsNearestAndNeighbourMediansOnTheRanksEqualThoseInOneProc
   LikelihoodOptions options;
   options.solver = SolverType::kMumps;
   const Kernel wide = Kernel::Wendland(1.0, 0.08, 0.01, 1);
-  EXPECT_EQ(EstimateMemoryBytes(samples, wide, options), EstimateMemoryBytes(x, 2, wide, options));
+  EXPECT_EQ(EstimateMemoryBytes(samples, wide), EstimateMemoryBytes(x, 2, wide, options));
   EXPECT_TRUE(CheckMemory(samples, wide, options, &error)) << error;
   options.max_memory_bytes = 1e6;
   EXPECT_FALSE(CheckMemory(samples, wide, options, &error));

@@ -303,8 +303,7 @@ LEVGP_EXPORT double EstimateMemoryBytes(const Eigen::MatrixXd& inputs, int num_o
                                         KernelMatrix::Storage* storage = nullptr);
 /// The same estimate (the sparse path's, for the problem as a whole) for samples on the MPI
 /// ranks (rank 0): the sampled rows are gathered and their neighbours counted on every rank.
-LEVGP_EXPORT double EstimateMemoryBytes(const RankSamples& samples, const Kernel& kernel,
-                                        const LikelihoodOptions& options);
+LEVGP_EXPORT double EstimateMemoryBytes(const RankSamples& samples, const Kernel& kernel);
 
 /// Refuses a problem whose EstimateMemoryBytes exceeds options.max_memory_bytes (or its default),
 /// with a message naming the estimate, the limit and how to raise it. Fast: no matrix is built.
