@@ -376,13 +376,15 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
   };
   // Units interact when any two of their members covary through the base kernel beyond the
   // threshold (their flip gains then do not add).
+  auto covary = [&](const double* x, const double* y, const Kernel& kernel) {
+    return std::abs(kernel.Evaluate(x, y, d)) >
+           options_.interaction_threshold * kernel.signal_variance();
+  };
   auto interact = [&](int a, int b, const Kernel& kernel) {
-    const double limit = options_.interaction_threshold * kernel.signal_variance();
     bool found = false;
     units.ForEach(a, [&](int i) {
       units.ForEach(b, [&](int j) {
-        found = found ||
-                std::abs(kernel.Evaluate(points.row(i).data(), points.row(j).data(), d)) > limit;
+        found = found || covary(points.row(i).data(), points.row(j).data(), kernel);
       });
     });
     return found;
@@ -414,9 +416,8 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
         for (size_t t = 0; t < batch.size(); ++t) {
           // On the ranks units are single samples, and candidate a's input is row a.
           const bool interacting =
-              on_ranks ? std::abs(kernel.Evaluate(candidate_points.row(a).data(),
-                                                  candidate_points.row(batch_at[t]).data(), d)) >
-                             options_.interaction_threshold * kernel.signal_variance()
+              on_ranks ? covary(candidate_points.row(a).data(),
+                                candidate_points.row(batch_at[t]).data(), kernel)
                        : interact(u, batch[t], kernel);
           if (interacting) {
             independent = false;

@@ -10,8 +10,8 @@
 #include <ceres/iteration_callback.h>
 
 #include "kernels/parallel.h"
-#include "levgp/linalg/rank_samples.h"
 #include "kernels/sampled_pairs.h"
+#include "levgp/linalg/rank_samples.h"
 
 namespace levgp {
 namespace {
