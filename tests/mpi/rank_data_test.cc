@@ -94,6 +94,17 @@ class RankDataTest : public testing_support::TempDirTest {
     return path;
   }
 
+  // WriteField's n rows read on the ranks (inputs x1, x2; outputs y1, y2), and the same inputs
+  // and outputs here.
+  void ReadField(int n, RankSamples* samples, Eigen::MatrixXd* x, Eigen::MatrixXd* y) {
+    Eigen::MatrixXd table;
+    const std::string path = WriteField(n, &table);
+    std::string error;
+    ASSERT_TRUE(ReadCsvOnRanks({path, {"x1", "x2"}, {"y1", "y2"}, ""}, samples, &error)) << error;
+    *x = table.leftCols(2);
+    *y = table.middleCols(2, 2);
+  }
+
   // ReadCsvOnRanks's message for `content`, with ReadCsv's for comparison.
   void ExpectSameError(const std::string& content, const std::string& leverage = "") {
     const std::string path = WriteText("bad.csv", content);
@@ -163,14 +174,12 @@ double RelativeDifference(const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
 }
 
 TEST_F(RankDataTest, LikelihoodOverTheRanksSamplesEqualsTheOneOverSamplesGivenHere) {
-  Eigen::MatrixXd table;
-  const std::string path = WriteField(2500, &table);
   RankSamples samples;
+  Eigen::MatrixXd x, read;
+  ASSERT_NO_FATAL_FAILURE(ReadField(2500, &samples, &x, &read));
   std::string error;
-  ASSERT_TRUE(ReadCsvOnRanks({path, {"x1", "x2"}, {"y1", "y2"}, ""}, &samples, &error)) << error;
-  const Eigen::MatrixXd x = table.leftCols(2);
   const Eigen::RowVectorXd offset = (Eigen::RowVectorXd(2) << 3.0, 0.25).finished();
-  const Eigen::MatrixXd y = table.middleCols(2, 2).rowwise() - offset;
+  const Eigen::MatrixXd y = read.rowwise() - offset;
   Kernel kernel = Kernel::Wendland(1.0, 0.08, 0.05, 1);
   kernel.set_input_scales({1.0, 1.3});
   LikelihoodOptions options;
@@ -237,12 +246,10 @@ TEST_F(RankDataTest, LikelihoodOverTheRanksSamplesEqualsTheOneOverSamplesGivenHe
 // leverages of the single-process CHOLMOD fit, and what it writes loads in one process as the
 // single-process model does; the statistics the fit asks of the ranks are the one-process ones.
 TEST_F(RankDataTest, FitOverTheRanksSamplesEqualsTheFitInOneProcess) {
-  Eigen::MatrixXd table;
-  const std::string path = WriteField(3000, &table);
   RankSamples samples;
+  Eigen::MatrixXd x, y;
+  ASSERT_NO_FATAL_FAILURE(ReadField(3000, &samples, &x, &y));
   std::string error;
-  ASSERT_TRUE(ReadCsvOnRanks({path, {"x1", "x2"}, {"y1", "y2"}, ""}, &samples, &error)) << error;
-  const Eigen::MatrixXd x = table.leftCols(2), y = table.middleCols(2, 2);
 
   // The median LeveragedGP centres on, the flip search's output variance, the fingerprint.
   for (long long k : {0LL, 1LL, 1499LL, 1500LL, 2999LL}) {
@@ -323,13 +330,11 @@ std::vector<int> NearestByBruteForce(const Eigen::MatrixXd& points, int i, int k
 }
 
 TEST_F(RankDataTest, RowsNearestAndNeighbourMediansOnTheRanksEqualThoseInOneProcess) {
-  Eigen::MatrixXd table;
   const int n = 1500;
-  const std::string path = WriteField(n, &table);
   RankSamples samples;
+  Eigen::MatrixXd x, y;
+  ASSERT_NO_FATAL_FAILURE(ReadField(n, &samples, &x, &y));
   std::string error;
-  ASSERT_TRUE(ReadCsvOnRanks({path, {"x1", "x2"}, {"y1", "y2"}, ""}, &samples, &error)) << error;
-  const Eigen::MatrixXd x = table.leftCols(2), y = table.middleCols(2, 2);
 
   Eigen::MatrixXd rows_x, rows_y;
   GatherRankRows(samples, {0, 7, 499, 500, 1001, 1499}, &rows_x, &rows_y);
@@ -426,12 +431,10 @@ TEST_F(RankDataTest, RowsNearestAndNeighbourMediansOnTheRanksEqualThoseInOneProc
 }
 
 TEST_F(RankDataTest, RobustFitOverTheRanksSamplesEqualsTheRobustFitInOneProcess) {
-  Eigen::MatrixXd table;
-  const std::string path = WriteField(3000, &table);
   RankSamples samples;
+  Eigen::MatrixXd x, y;
+  ASSERT_NO_FATAL_FAILURE(ReadField(3000, &samples, &x, &y));
   std::string error;
-  ASSERT_TRUE(ReadCsvOnRanks({path, {"x1", "x2"}, {"y1", "y2"}, ""}, &samples, &error)) << error;
-  const Eigen::MatrixXd x = table.leftCols(2), y = table.middleCols(2, 2);
 
   // The data-driven start: the same kernel but for the variance's rounding.
   const Kernel start = InitialKernel(KernelType::kWendland, x, y);
@@ -500,12 +503,10 @@ TEST_F(RankDataTest, RobustFitOverTheRanksSamplesEqualsTheRobustFitInOneProcess)
 }
 
 TEST_F(RankDataTest, ProximalFitOverTheRanksSamplesEqualsTheProximalFitInOneProcess) {
-  Eigen::MatrixXd table;
-  const std::string path = WriteField(3000, &table);
   RankSamples samples;
+  Eigen::MatrixXd x, y;
+  ASSERT_NO_FATAL_FAILURE(ReadField(3000, &samples, &x, &y));
   std::string error;
-  ASSERT_TRUE(ReadCsvOnRanks({path, {"x1", "x2"}, {"y1", "y2"}, ""}, &samples, &error)) << error;
-  const Eigen::MatrixXd x = table.leftCols(2), y = table.middleCols(2, 2);
   // PLM with the residual start (leave-one-out residuals: alpha and diag(K^-1), both on the
   // ranks) and stochastic gradients, whose probes are the same in both.
   const Kernel kernel = Kernel::Wendland(1.0, 0.06, 0.01, 1);
