@@ -260,6 +260,42 @@ Eigen::MatrixXi RadiusSearch::Nearest(int begin, int count, int k, int threads) 
   return nearest;
 }
 
+Eigen::MatrixXi RadiusSearch::NearestTo(const Eigen::MatrixXd& queries, int k,
+                                        int threads) const {
+  const Eigen::MatrixXd& points = tree_->points;
+  const int n = static_cast<int>(points.rows());
+  const int q = static_cast<int>(queries.rows());
+  if (q > 0 && queries.cols() != points.cols())
+    throw std::invalid_argument("RadiusSearch::NearestTo: queries have the wrong number of columns");
+  const int wanted = std::max(0, std::min(k, n));
+  Eigen::MatrixXi nearest(q, wanted);
+  if (wanted == 0 || q == 0) return nearest;
+  if (points.cols() == 0) {
+    for (int r = 0; r < q; ++r)
+      for (int p = 0; p < wanted; ++p) nearest(r, p) = p;
+    return nearest;
+  }
+  const int num_threads = threads > 0 ? threads : omp_get_max_threads();
+#pragma omp parallel num_threads(num_threads)
+  {
+    std::vector<int> index(static_cast<size_t>(wanted));
+    std::vector<double> distance(static_cast<size_t>(wanted));
+    std::vector<std::pair<double, int>> found;
+    std::vector<double> query(static_cast<size_t>(points.cols()));
+#pragma omp for schedule(dynamic, 256)
+    for (int r = 0; r < q; ++r) {
+      for (Eigen::Index c = 0; c < points.cols(); ++c) query[static_cast<size_t>(c)] = queries(r, c);
+      const size_t hits = tree_->index.knnSearch(query.data(), static_cast<size_t>(wanted),
+                                                 index.data(), distance.data());
+      found.clear();
+      for (size_t h = 0; h < hits; ++h) found.emplace_back(distance[h], index[h]);
+      std::sort(found.begin(), found.end());
+      for (int p = 0; p < wanted; ++p) nearest(r, p) = found[static_cast<size_t>(p)].second;
+    }
+  }
+  return nearest;
+}
+
 int RadiusSearch::rows() const { return static_cast<int>(tree_->points.rows()); }
 
 Eigen::MatrixXi NearestNeighbours(const Eigen::MatrixXd& points, int k, int threads) {

@@ -126,6 +126,8 @@ bool LikelihoodOptions::IsValid(std::string* error) const {
         "apt-get install libmumps-dev libopenmpi-dev openmpi-bin)");
   std::string full_scale_error;
   if (!full_scale.IsValid(&full_scale_error)) return fail(full_scale_error);
+  std::string vecchia_error;
+  if (!vecchia.IsValid(&vecchia_error)) return fail("vecchia." + vecchia_error);
   return true;
 }
 

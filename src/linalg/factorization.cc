@@ -24,6 +24,8 @@ const char* ToString(SolverType type) {
       return "full-scale";
     case SolverType::kMumps:
       return "mumps";
+    case SolverType::kVecchia:
+      return "vecchia";
     default:
       return "auto";
   }
@@ -38,6 +40,8 @@ bool FromString(const std::string& text, SolverType* type) {
     *type = SolverType::kFullScale;
   } else if (text == "mumps") {
     *type = SolverType::kMumps;
+  } else if (text == "vecchia") {
+    *type = SolverType::kVecchia;
   } else if (text == "auto") {
     *type = SolverType::kAuto;
   } else {

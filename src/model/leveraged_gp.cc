@@ -41,6 +41,7 @@ std::string LeveragedGP::Summary::FullReport() const {
   std::ostringstream s;
   s << BriefReport() << "\n";
   if (robust.steps > 0 || robust.success) s << "  " << robust.BriefReport() << "\n";
+  if (!vecchia.rounds.empty()) s << "  " << vecchia.BriefReport() << "\n";
   for (const HyperparameterFit::Summary& h : hyperparameters) s << "  " << h.BriefReport() << "\n";
   for (const BinaryLeverageSearch::Summary& b : binary) s << "  " << b.BriefReport() << "\n";
   for (const LeverageOptimizer::Summary& p : optimizer) s << "  " << p.BriefReport() << "\n";
@@ -80,6 +81,7 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
     return false;
   };
   likelihood_.reset();
+  vecchia_.reset();
   rank_samples_ = RankSamples();
   if (inputs.rows() == 0) return fail("no training samples");
   if (inputs.cols() == 0) return fail("no input columns");
@@ -96,7 +98,8 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
     return fail("groups need one id per sample");
   if (inputs.rows() > std::numeric_limits<int>::max() / 2)
     return fail("too many samples (" + std::to_string(inputs.rows()) + ")");
-  if (!CheckMemory(inputs, static_cast<int>(outputs.cols()),
+  if (!uses_vecchia() &&
+      !CheckMemory(inputs, static_cast<int>(outputs.cols()),
                    KernelToEstimate([&inputs](const Kernel& kernel, double neighbours) {
                      return RadiusForNeighbours(inputs, kernel, neighbours);
                    }, fitting),
@@ -111,6 +114,10 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
       std::nth_element(column.begin(), column.begin() + column.size() / 2, column.end());
       output_offset_[o] = column[column.size() / 2];
     }
+  }
+  if (uses_vecchia()) {
+    if (!options_.groups.empty()) return fail("groups are not supported by the vecchia solver yet");
+    return true;
   }
   const Eigen::MatrixXd centred = outputs.rowwise() - output_offset_;
   likelihood_ = std::make_unique<MarginalLikelihood>(inputs, centred, kernel_, options_.modulation,
@@ -147,6 +154,7 @@ bool LeveragedGP::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outp
     summary->success = false;
     summary->message = error;
     likelihood_.reset();
+    vecchia_.reset();
   }
   return false;
 }
@@ -201,6 +209,7 @@ bool LeveragedGP::ConditionUnguarded(const Eigen::MatrixXd& inputs,
     return false;
   }
   leverage_ = leverage;
+  if (uses_vecchia()) return ConditionVecchia(error);
   LikelihoodEvaluation evaluation;
   if (!likelihood_->Evaluate(leverage_, false, false, &evaluation, error)) {
     likelihood_.reset();
@@ -219,6 +228,7 @@ bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::Matri
     summary->message = error;
     return false;
   }
+  if (uses_vecchia()) return FitVecchia(summary, initial_leverage, started);
   return FitPrepared(summary, initial_leverage, started);
 }
 
@@ -250,6 +260,8 @@ bool LeveragedGP::PrepareOnRanks(const RankSamples& samples, std::string* error)
   outputs_.resize(0, 0);
   rank_samples_ = RankSamples();
   if (samples.handle == 0 || samples.n < 1) return fail("no samples on the ranks");
+  if (uses_vecchia())
+    return fail("the vecchia solver reads the samples in this process (no --solver mumps ranks)");
   if (!kernel_.IsValid(samples.dims, error)) return false;
   if (!options_.IsValid(error)) return false;
   // Every hyperparameter fit runs on a subsample gathered from the ranks; on all samples it
@@ -342,7 +354,7 @@ void LeveragedGP::set_should_stop(std::function<bool()> should_stop) {
 }
 
 bool LeveragedGP::CheckTestInputs(const Eigen::MatrixXd& test_inputs, std::string* error) const {
-  if (!likelihood_) {
+  if (!is_conditioned()) {
     if (error) *error = "the model is not fitted (call Fit or Condition first)";
     return false;
   }
@@ -374,6 +386,11 @@ bool LeveragedGP::PredictCovariance(const Eigen::MatrixXd& test_inputs, Eigen::M
   const bool ok = Guarded(
       [&] {
         if (!CheckTestInputs(test_inputs, error)) return false;
+        if (vecchia_) {
+          if (error)
+            *error = "the joint predictive covariance is not available on the vecchia model";
+          return false;
+        }
         if (likelihood_->is_full_scale()) {
           if (error)
             *error = "the joint predictive covariance is not available on the full-scale model";
@@ -416,6 +433,7 @@ bool LeveragedGP::PredictCovariance(const Eigen::MatrixXd& test_inputs, Eigen::M
 bool LeveragedGP::PredictUnguarded(const Eigen::MatrixXd& test_inputs, bool with_variance,
                                    Prediction* prediction, std::string* error) const {
   if (!CheckTestInputs(test_inputs, error)) return false;
+  if (vecchia_) return PredictVecchia(test_inputs, with_variance, prediction, error);
   const int n = static_cast<int>(inputs_.rows());
   const int d = static_cast<int>(inputs_.cols());
   const int n_test = static_cast<int>(test_inputs.rows());

@@ -42,7 +42,7 @@ double InputDiameter(const RankSamples& samples) {
 // infeasible point and backs off from.
 class NegativeLogMarginal : public ceres::FirstOrderFunction {
  public:
-  NegativeLogMarginal(MarginalLikelihood* likelihood, const Eigen::VectorXd& leverage,
+  NegativeLogMarginal(Likelihood* likelihood, const Eigen::VectorXd& leverage,
                       const Eigen::VectorXd& start, const std::vector<int>& free,
                       const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
                       std::function<bool()> stop_requested, bool* stopped)
@@ -100,7 +100,7 @@ class NegativeLogMarginal : public ceres::FirstOrderFunction {
   }
 
  private:
-  MarginalLikelihood* likelihood_;
+  Likelihood* likelihood_;
   std::function<bool()> stop_requested_;
   bool* stopped_;
   mutable int evaluations_ = 0;
@@ -279,7 +279,7 @@ double RadiusForNeighbours(const RankSamples& samples, const Kernel& kernel, dou
 
 HyperparameterFit::HyperparameterFit() : options_(Options()) {}
 
-bool HyperparameterFit::Fit(MarginalLikelihood* likelihood, const Eigen::VectorXd& leverage,
+bool HyperparameterFit::Fit(Likelihood* likelihood, const Eigen::VectorXd& leverage,
                             Kernel* kernel, Summary* summary) const {
   const auto started = std::chrono::steady_clock::now();
   *summary = Summary();
@@ -290,7 +290,7 @@ bool HyperparameterFit::Fit(MarginalLikelihood* likelihood, const Eigen::VectorX
     summary->message = "invalid options: " + error;
     return false;
   }
-  if (likelihood->is_full_scale()) {
+  if (!likelihood->has_hyper_gradient()) {
     // Ceres would fail at the first gradient and the start kernel come back as if fitted.
     summary->message =
         "the full-scale model has no hyperparameter gradient: fit the exact GP on a subsample "
@@ -306,18 +306,20 @@ bool HyperparameterFit::Fit(MarginalLikelihood* likelihood, const Eigen::VectorX
   }
   Eigen::VectorXd lower = options_.lower_log_bounds, upper = options_.upper_log_bounds;
   if (lower.size() == 0) {
-    DefaultLogBounds(likelihood->kernel_matrix().inputs(), likelihood->outputs(), initial,
+    DefaultLogBounds(likelihood->inputs(), likelihood->outputs(), initial,
                      &lower, &upper);
   }
   const Eigen::VectorXd start = initial.LogHyperparameters();
   const auto radius = std::find(names.begin(), names.end(), "radius");
-  const bool neighbour_cap = likelihood->is_sparse() && options_.max_mean_neighbours > 0.0;
+  const auto* marginal = dynamic_cast<const MarginalLikelihood*>(likelihood);
+  const bool neighbour_cap =
+      marginal && marginal->is_sparse() && options_.max_mean_neighbours > 0.0;
   if (options_.lower_log_bounds.size() == 0 && radius != names.end() &&
       (options_.max_support_radius > 0.0 || neighbour_cap)) {
     const int h = static_cast<int>(radius - names.begin());
     const double cap = std::log(options_.max_support_radius > 0.0
                                     ? options_.max_support_radius
-                                    : RadiusForNeighbours(likelihood->kernel_matrix().inputs(),
+                                    : RadiusForNeighbours(likelihood->inputs(),
                                                           initial, options_.max_mean_neighbours));
     // Never below the start (a wider given radius may only shrink; the start at the bound is
     // clamped just inside it below) nor the lower bound.

@@ -303,7 +303,7 @@ void LeverageOptimizer::Minimize(LeverageObjective* objective, Eigen::VectorXd* 
   summary->seconds = elapsed();
 }
 
-LikelihoodObjective::LikelihoodObjective(MarginalLikelihood* likelihood, std::vector<int> groups)
+LikelihoodObjective::LikelihoodObjective(Likelihood* likelihood, std::vector<int> groups)
     : likelihood_(likelihood), groups_(std::move(groups)) {
   for (int id : groups_) num_groups_ = std::max(num_groups_, id + 1);
 }

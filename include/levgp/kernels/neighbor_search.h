@@ -40,6 +40,9 @@ class LEVGP_EXPORT RadiusSearch {
   /// that a caller going through the rows never holds the n x k table (100 ints per sample: 40 GB
   /// at 10^8 samples).
   Eigen::MatrixXi Nearest(int begin, int count, int k, int threads = 0) const;
+  /// The min(k, rows()) rows of the tree's points nearest to each row of `queries` (same
+  /// coordinates), nearest first, ties by the lower index: queries.rows() x min(k, rows()).
+  Eigen::MatrixXi NearestTo(const Eigen::MatrixXd& queries, int k, int threads = 0) const;
   int rows() const;
 
  private:

@@ -19,7 +19,9 @@
 #include "levgp/export.h"
 #include "levgp/kernels/kernel.h"
 #include "levgp/kernels/kernel_matrix.h"
+#include "levgp/likelihood/likelihood.h"
 #include "levgp/likelihood/probed_diagonal.h"
+#include "levgp/likelihood/vecchia_likelihood.h"
 #include "levgp/linalg/factorization.h"
 #include "levgp/linalg/rank_samples.h"
 
@@ -48,6 +50,9 @@ struct LEVGP_EXPORT LikelihoodOptions {
   int full_scale_above = 5000;
   /// Inducing points and taper of kFullScale.
   FullScaleOptions full_scale;
+  /// Neighbours, ordering and prediction neighbours of kVecchia (LeveragedGP's nearest-neighbour
+  /// model; a MarginalLikelihood itself treats kVecchia as kAuto).
+  VecchiaOptions vecchia;
   double max_sparse_density = 0.25;
   GradientMethod gradient = GradientMethod::kExact;
   /// Probe vectors per evaluation for kStochastic; the standard error falls as 1/sqrt(probes).
@@ -101,20 +106,10 @@ struct LEVGP_EXPORT LikelihoodOptions {
 /// The error of an evaluation refused because LikelihoodOptions::should_stop returned true.
 inline constexpr const char* kCancelledMessage = "cancelled (should_stop)";
 
-/// What one evaluation returns. Gradients are empty unless requested.
-struct LEVGP_EXPORT LikelihoodEvaluation {
-  double log_marginal_likelihood = 0.0;
-  Eigen::VectorXd leverage_gradient;         ///< dL/dg_i, one per sample.
-  Eigen::VectorXd leverage_gradient_stderr;  ///< Standard error per entry (stochastic only).
-  Eigen::VectorXd log_hyper_gradient;  ///< dL/dlog(theta), order of Kernel::HyperparameterNames.
-  Eigen::VectorXd log_hyper_gradient_stderr;
-  double jitter = 0.0;  ///< Diagonal jitter the factorisation needed (0 if none).
-};
-
 /// The log marginal likelihood L of Eq. (4) at any leverage, with dL/dg (Eq. 8) and dL/dlog(theta).
 /// Set up once per data set: new leverages re-factorise, new hyperparameters keep the symbolic
 /// analysis unless the sparsity pattern of K changes.
-class LEVGP_EXPORT MarginalLikelihood {
+class LEVGP_EXPORT MarginalLikelihood : public Likelihood {
  public:
   /// inputs n x d, outputs n x m (copied). Builds the kernel matrix, so it may throw std::bad_alloc
   /// or std::length_error on a problem too large for memory; call CheckMemory first (LeveragedGP
@@ -132,18 +127,19 @@ class LEVGP_EXPORT MarginalLikelihood {
   MarginalLikelihood(const RankSamples& samples, const Kernel& kernel, Modulation modulation,
                      const LikelihoodOptions& options,
                      const Eigen::RowVectorXd& output_offset = Eigen::RowVectorXd());
-  ~MarginalLikelihood();
+  ~MarginalLikelihood() override;
 
   /// Replaces the hyperparameters. Keeps the symbolic analysis unless the pattern of K changed.
   /// Returns false (and keeps the previous kernel) when the kernel does not fit the storage chosen
   /// at construction (a non-compact kernel on the sparse path), is invalid, or building the pattern
   /// fails (out of memory, more non-zeros than an int index holds). Never throws.
-  bool SetKernel(const Kernel& kernel, std::string* error = nullptr);
+  bool SetKernel(const Kernel& kernel, std::string* error = nullptr) override;
 
   /// Evaluates L at `leverage` (n values), with the requested gradients. Returns false with a
   /// message when K cannot be factorised even with jitter, or the result is not finite.
   bool Evaluate(const Eigen::VectorXd& leverage, bool want_leverage_gradient,
-                bool want_hyper_gradient, LikelihoodEvaluation* result, std::string* error);
+                bool want_hyper_gradient, LikelihoodEvaluation* result,
+                std::string* error) override;
 
   /// diag(K^-1) at the last successful Evaluate: the factorisation's exact one, or on MUMPS
   /// above probed_diagonal_above samples the probed estimate (never below 1 / K_ii, which
@@ -173,8 +169,10 @@ class LEVGP_EXPORT MarginalLikelihood {
   bool ScoreBlockMoves(const BlockMoveQuery& query, BlockMoves* result, std::string* error) const;
 
   /// n x m; 0 x m when the samples live on the ranks.
-  const Eigen::MatrixXd& outputs() const { return outputs_; }
-  int num_samples() const { return num_samples_; }
+  const Eigen::MatrixXd& outputs() const override { return outputs_; }
+  /// n x d; 0 x d when the samples live on the ranks.
+  const Eigen::MatrixXd& inputs() const override { return matrix_.inputs(); }
+  int num_samples() const override { return num_samples_; }
   int num_outputs() const { return num_outputs_; }
   /// The pooled variance of the outputs given to the likelihood: squared deviations from each
   /// output's mean over (n - 1) m; 1 when n < 2 or it is not a positive number. Summed on the
@@ -185,7 +183,8 @@ class LEVGP_EXPORT MarginalLikelihood {
   /// Those samples (handle 0 when they are here), and the offset their outputs are taken minus.
   const RankSamples& rank_samples() const { return rank_samples_; }
   const Eigen::RowVectorXd& output_offset() const { return output_offset_; }
-  const Kernel& kernel() const { return matrix_.kernel(); }
+  const Kernel& kernel() const override { return matrix_.kernel(); }
+  bool has_hyper_gradient() const override { return !is_full_scale(); }
   Modulation modulation() const { return modulation_; }
   /// CHOLMOD on a compact kernel's pattern.
   bool is_sparse() const { return matrix_.storage() == KernelMatrix::Storage::kSparse; }
@@ -213,7 +212,7 @@ class LEVGP_EXPORT MarginalLikelihood {
   int evaluations() const { return evaluations_; }
   /// LikelihoodOptions::should_stop's answer (false when none is set; a throwing callback counts
   /// as true). Long passes over this likelihood poll it between batches.
-  bool StopRequested() const;
+  bool StopRequested() const override;
   /// Replaces LikelihoodOptions::should_stop (here and in the factorisation).
   void set_should_stop(std::function<bool()> should_stop);
 

@@ -30,9 +30,12 @@ enum class SolverType {
   /// LEVGP_WITH_MPI; mumps_cholesky.h); for a non-compact kernel, the full-scale model with its
   /// sparse part on MUMPS (MarginalLikelihood). Only when asked for: kAuto never picks it.
   kMumps,
+  /// The nearest-neighbour (Vecchia) likelihood and kriging (vecchia_likelihood.h): no global
+  /// factorisation, every sample conditioned on its nearest predecessors. Only when asked for.
+  kVecchia,
 };
 LEVGP_EXPORT const char* ToString(SolverType type);
-/// Accepts "dense", "cholmod", "auto", "full-scale", "mumps".
+/// Accepts "dense", "cholmod", "auto", "full-scale", "mumps", "vecchia".
 LEVGP_EXPORT bool FromString(const std::string& text, SolverType* type);
 
 /// What a factorisation did, for Summaries and benchmarks.

@@ -15,8 +15,10 @@
 
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/likelihood/vecchia_predictor.h"
 #include "levgp/linalg/rank_samples.h"
 #include "levgp/optim/robust_fit.h"
+#include "levgp/optim/vecchia_fit.h"
 
 namespace levgp {
 
@@ -58,6 +60,8 @@ class LEVGP_EXPORT LeveragedGP {
     /// positive definite, and the model is that of noise variance w2 + jitter. The schedule is
     /// 1e-10, 1e-9, ..., 1e-4 times the mean diagonal of K (docs/reliability.md).
     double jitter = 0.0;
+    /// The nearest-neighbour fit (LikelihoodOptions::solver kVecchia), when it ran.
+    VecchiaFit::Summary vecchia;
     std::string BriefReport() const;
     std::string FullReport() const;
   };
@@ -116,7 +120,7 @@ class LEVGP_EXPORT LeveragedGP {
   const Eigen::MatrixXd& outputs() const { return outputs_; }
   /// Per-output offset subtracted before fitting (zeros unless center_outputs).
   const Eigen::RowVectorXd& output_offset() const { return output_offset_; }
-  bool is_conditioned() const { return likelihood_ != nullptr; }
+  bool is_conditioned() const { return likelihood_ != nullptr || vecchia_ != nullptr; }
   /// The samples on the ranks this model was fitted on (handle 0: it holds its data here).
   const RankSamples& rank_samples() const { return rank_samples_; }
   /// Replaces Options::should_stop, for a model that was loaded or fitted already: Predict polls
@@ -144,6 +148,14 @@ class LEVGP_EXPORT LeveragedGP {
   bool CheckTestInputs(const Eigen::MatrixXd& test_inputs, std::string* error) const;
   /// options_.likelihood with options_.should_stop when it has none of its own.
   LikelihoodOptions LikelihoodOptionsWithStop() const;
+  bool uses_vecchia() const { return options_.likelihood.solver == SolverType::kVecchia; }
+  /// The nearest-neighbour model (leveraged_gp_vecchia.cc): its fit on inputs_ and outputs_
+  /// (centred by output_offset_), its conditioning on leverage_, and its predictions.
+  bool FitVecchia(Summary* summary, const Eigen::VectorXd& initial_leverage,
+                  std::chrono::steady_clock::time_point started);
+  bool ConditionVecchia(std::string* error);
+  bool PredictVecchia(const Eigen::MatrixXd& test_inputs, bool with_variance,
+                      Prediction* prediction, std::string* error) const;
   Kernel kernel_;
   Options options_;
   Eigen::MatrixXd inputs_;
@@ -151,6 +163,7 @@ class LEVGP_EXPORT LeveragedGP {
   Eigen::RowVectorXd output_offset_;
   Eigen::VectorXd leverage_;
   std::unique_ptr<MarginalLikelihood> likelihood_;
+  std::unique_ptr<VecchiaPredictor> vecchia_;
   RankSamples rank_samples_;
 };
 

@@ -65,7 +65,8 @@ class LEVGP_EXPORT HyperparameterFit {
   /// best kernel in the likelihood and returns it in *kernel. Returns false on numerical failure,
   /// and for a full-scale likelihood (it has no hyperparameter gradient: RobustFit fits those
   /// hyperparameters by the exact GP on a subsample).
-  bool Fit(MarginalLikelihood* likelihood, const Eigen::VectorXd& leverage, Kernel* kernel,
+  /// Any Likelihood with hyperparameter gradients: MarginalLikelihood or VecchiaLikelihood.
+  bool Fit(Likelihood* likelihood, const Eigen::VectorXd& leverage, Kernel* kernel,
            Summary* summary) const;
 
  private:

@@ -40,11 +40,11 @@ class LEVGP_EXPORT LeverageObjective {
                         double* log_marginal_likelihood, std::string* error) = 0;
 };
 
-/// f = -L of a MarginalLikelihood. With groups (one id in 0..G-1 per sample) the parameters are one
+/// f = -L of a Likelihood (MarginalLikelihood or VecchiaLikelihood). With groups (one id in 0..G-1 per sample) the parameters are one
 /// leverage per group, shared by its samples (a whole demonstration), and the gradient is summed.
 class LEVGP_EXPORT LikelihoodObjective : public LeverageObjective {
  public:
-  explicit LikelihoodObjective(MarginalLikelihood* likelihood, std::vector<int> groups = {});
+  explicit LikelihoodObjective(Likelihood* likelihood, std::vector<int> groups = {});
   int NumParameters() const override;
   bool Evaluate(const Eigen::VectorXd& parameters, double* value, Eigen::VectorXd* gradient,
                 double* log_marginal_likelihood, std::string* error) override;
@@ -52,7 +52,7 @@ class LEVGP_EXPORT LikelihoodObjective : public LeverageObjective {
   Eigen::VectorXd Expand(const Eigen::VectorXd& parameters) const;
 
  private:
-  MarginalLikelihood* likelihood_;
+  Likelihood* likelihood_;
   std::vector<int> groups_;
   int num_groups_ = 0;
 };

@@ -1,0 +1,56 @@
+// Prediction of the nearest-neighbour GP: each test point (leverage 1) is kriged from its m nearest
+// training samples under the leveraged kernel, mean c^T Sigma_N^-1 y_N and latent variance
+// k(x*, x*) - c^T Sigma_N^-1 c with c_j = M(1, g_j) k(x*, x_j), Sigma_N = M(g_i, g_j) k + w2 I.
+// No global factorisation: a k-d tree, then one small Cholesky per point, in parallel. Samples at
+// leverage 0 are left out of the tree (M(1, 0) = 0 under both modulations: they carry nothing).
+#ifndef LEVGP_LIKELIHOOD_VECCHIA_PREDICTOR_H_
+#define LEVGP_LIKELIHOOD_VECCHIA_PREDICTOR_H_
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "levgp/export.h"
+#include "levgp/kernels/kernel.h"
+#include "levgp/kernels/neighbor_search.h"
+
+namespace levgp {
+
+class LEVGP_EXPORT VecchiaPredictor {
+ public:
+  /// inputs n x d, outputs n x m (centred as the likelihood saw them), leverages n. Builds the
+  /// tree of the samples whose leverage is not 0, in the kernel's scaled inputs.
+  VecchiaPredictor(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                   const Eigen::VectorXd& leverage, const Kernel& kernel, Modulation modulation,
+                   int neighbours, int threads = 0);
+  ~VecchiaPredictor();
+
+  /// Mean (q x m) and latent variance (q; null: not computed) at `test` (q x d). `exclude`
+  /// (empty, or q training rows or -1): a row that may not condition that point (leave-one-out
+  /// residuals of the training samples themselves). False with *error when a local covariance is
+  /// not positive definite or should_stop asked.
+  bool Predict(const Eigen::MatrixXd& test, const std::vector<int>& exclude,
+               Eigen::MatrixXd* mean, Eigen::VectorXd* variance, std::string* error,
+               const std::function<bool()>& should_stop = {}) const;
+  int neighbours() const { return neighbours_; }
+  /// Samples that can condition a prediction (leverage not 0).
+  int num_conditioning() const { return static_cast<int>(rows_.size()); }
+
+ private:
+  Eigen::MatrixXd points_;  ///< d x n, the inputs as given (the tree holds the scaled ones).
+  Eigen::MatrixXd outputs_;
+  Eigen::VectorXd leverage_;
+  Kernel kernel_;
+  Modulation modulation_;
+  int neighbours_;
+  int threads_;
+  std::vector<int> rows_;  ///< Training rows in the tree, by tree index.
+  std::unique_ptr<RadiusSearch> tree_;
+};
+
+}  // namespace levgp
+
+#endif  // LEVGP_LIKELIHOOD_VECCHIA_PREDICTOR_H_

@@ -1,0 +1,100 @@
+// LeveragedGP's nearest-neighbour model (LikelihoodOptions::solver kVecchia): the robust fit of
+// VecchiaFit, or PLM on the Vecchia likelihood, and prediction by neighbour kriging.
+#include <chrono>
+#include <string>
+
+#include "levgp/likelihood/vecchia_likelihood.h"
+#include "levgp/model/leveraged_gp.h"
+#include "levgp/optim/leverage_optimizer.h"
+#include "levgp/optim/vecchia_fit.h"
+
+namespace levgp {
+
+bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_leverage,
+                             std::chrono::steady_clock::time_point started) {
+  const int n = static_cast<int>(inputs_.rows());
+  const Eigen::MatrixXd centred = outputs_.rowwise() - output_offset_;
+  summary->solver = ToString(SolverType::kVecchia);
+  VecchiaFit::Options fit_options;
+  fit_options.vecchia = options_.likelihood.vecchia;
+  fit_options.vecchia.threads = options_.likelihood.threads;
+  fit_options.residual_neighbours = options_.likelihood.vecchia.neighbours;
+  fit_options.fit_hyperparameters = options_.fit_hyperparameters;
+  fit_options.hyperparameter_fit = options_.hyperparameter_fit;
+  fit_options.robust = options_.method == FitMethod::kBinary;
+  fit_options.flag_threshold = options_.robust.flag_threshold;
+  fit_options.max_rounds = options_.robust.max_steps;
+  fit_options.should_stop = options_.should_stop;
+  Kernel kernel = kernel_;
+  Eigen::VectorXd leverage;
+  if (!VecchiaFit(fit_options).Fit(inputs_, centred, options_.modulation, &kernel, &leverage,
+                                   &summary->vecchia)) {
+    summary->message = summary->vecchia.message;
+    summary->cancelled = summary->vecchia.cancelled;
+    return false;
+  }
+  summary->hyperparameters = summary->vecchia.hyperparameters;
+  summary->final_log_marginal_likelihood = summary->vecchia.final_log_marginal_likelihood;
+  if (options_.method == FitMethod::kProximal) {
+    // The paper's PLM on every sample at the fitted kernel, with the exact leverage gradient.
+    VecchiaOptions vecchia = fit_options.vecchia;
+    if (!vecchia.should_stop) vecchia.should_stop = options_.should_stop;
+    VecchiaLikelihood likelihood(inputs_, centred, kernel, options_.modulation, vecchia);
+    LikelihoodObjective objective(&likelihood);
+    Eigen::VectorXd g = options_.start == StartRule::kGiven && initial_leverage.size() == n
+                            ? initial_leverage
+                            : Eigen::VectorXd::Ones(n);
+    LeverageOptimizer::Options optimizer = options_.optimizer;
+    if (!optimizer.should_stop) optimizer.should_stop = options_.should_stop;
+    LeverageOptimizer::Summary plm;
+    LeverageOptimizer(optimizer).Minimize(&objective, &g, &plm);
+    summary->optimizer.push_back(plm);
+    if (!plm.IsSolutionUsable()) {
+      summary->message = "PLM failed: " + plm.message;
+      return false;
+    }
+    leverage = g;
+    summary->final_log_marginal_likelihood = plm.final_log_marginal_likelihood;
+    summary->final_objective = plm.final_objective;
+  }
+  kernel_ = kernel;
+  leverage_ = leverage;
+  std::string error;
+  if (!ConditionVecchia(&error)) {
+    summary->message = error;
+    return false;
+  }
+  summary->success = true;
+  summary->message = summary->vecchia.message;
+  summary->sparsity = SparsityLevel(leverage_);
+  summary->seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  return true;
+}
+
+bool LeveragedGP::ConditionVecchia(std::string* error) {
+  const Eigen::MatrixXd centred = outputs_.rowwise() - output_offset_;
+  vecchia_ = std::make_unique<VecchiaPredictor>(
+      inputs_, centred, leverage_, kernel_, options_.modulation,
+      options_.likelihood.vecchia.prediction_neighbours, options_.likelihood.threads);
+  return true;
+}
+
+bool LeveragedGP::PredictVecchia(const Eigen::MatrixXd& test_inputs, bool with_variance,
+                                 Prediction* prediction, std::string* error) const {
+  Eigen::MatrixXd mean;
+  std::string why;
+  if (!vecchia_->Predict(test_inputs, {}, &mean, with_variance ? &prediction->variance : nullptr,
+                         &why, options_.should_stop)) {
+    if (error) *error = why;
+    return false;
+  }
+  prediction->mean = mean.rowwise() + output_offset_;
+  if (with_variance)
+    prediction->noisy_variance = prediction->variance.array() + kernel_.noise_variance();
+  else
+    prediction->variance.resize(0);
+  return true;
+}
+
+}  // namespace levgp
