@@ -49,6 +49,9 @@ struct DataArgs {
   /// --probe-distance: support radii between samples of one probe colour (MUMPS's diag(K^-1)).
   double probe_distance = LikelihoodOptions().probe_distance;
   bool parallel_analysis = false;
+  /// --neighbours and --prediction-neighbours of --solver vecchia (VecchiaOptions).
+  int neighbours = VecchiaOptions().neighbours;
+  int prediction_neighbours = VecchiaOptions().prediction_neighbours;
   /// One length scale per input dimension (hyperparameters scale1..scaleD in --hyper).
   bool ard = false;
   /// --max-memory: "2G", "512M", "1.5GiB", "unlimited"; empty: the library default.

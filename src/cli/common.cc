@@ -195,7 +195,7 @@ bool ParseDataFlags(const DataArgs& args, LoadedData* data) {
   if (!FromString(args.solver, &data->solver)) {
     Fail(kExitUsage,
          "--solver: unknown solver '" + args.solver +
-             "' (expected dense, cholmod, full-scale, mumps or auto)");
+             "' (expected dense, cholmod, full-scale, mumps, vecchia or auto)");
     return false;
   }
   if (!ParseColumnList("--inputs", args.inputs, &data->input_names, &error) ||
@@ -253,6 +253,8 @@ void ApplySolverFlags(const DataArgs& args, LikelihoodOptions* options) {
   options->mumps_min_samples = args.mumps_min_samples;
   options->probe_distance = args.probe_distance;
   options->parallel_analysis = args.parallel_analysis;
+  options->vecchia.neighbours = args.neighbours;
+  options->vecchia.prediction_neighbours = args.prediction_neighbours;
 }
 
 bool ApplyHyperSpec(const std::string& spec, bool require_all, Kernel* kernel, std::string* error) {

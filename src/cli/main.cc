@@ -46,8 +46,10 @@ void AddDataFlags(CLI::App* command, DataArgs* data, bool hyper_required) {
                       "Factorisation: auto (se: dense up to 5000 samples, full-scale beyond; "
                       "wendland: dense or cholmod) | dense | cholmod | full-scale | mumps (MPI "
                       "builds: mpirun -np R levgp fit --solver mumps ...; wendland on MUMPS, or "
-                      "the full-scale model with its sparse part on MUMPS; docs/scale_out.md)")
-      ->check(CLI::IsMember({"dense", "cholmod", "full-scale", "auto", "mumps"}))
+                      "the full-scale model with its sparse part on MUMPS; docs/scale_out.md) | "
+                      "vecchia (nearest-neighbour likelihood and kriging, every sample; "
+                      "docs/sparse_accuracy.md)")
+      ->check(CLI::IsMember({"dense", "cholmod", "full-scale", "auto", "mumps", "vecchia"}))
       ->capture_default_str();
   command->add_option("--mumps-min-samples", data->mumps_min_samples,
                       "--solver mumps on fewer samples factorises with CHOLMOD on rank 0 (MUMPS's "
@@ -71,6 +73,15 @@ void AddDataFlags(CLI::App* command, DataArgs* data, bool hyper_required) {
   command->add_option("--taper-neighbours", data->taper_neighbours,
                       "Full-scale approximation: mean neighbours inside its taper")
       ->check(CLI::Range(1.0, 100000.0))
+      ->capture_default_str();
+  command->add_option("--neighbours", data->neighbours,
+                      "--solver vecchia: earlier samples each sample is conditioned on in the "
+                      "likelihood")
+      ->check(CLI::Range(1, 1000))
+      ->capture_default_str();
+  command->add_option("--prediction-neighbours", data->prediction_neighbours,
+                      "--solver vecchia: training samples each prediction is kriged from")
+      ->check(CLI::Range(1, 5000))
       ->capture_default_str();
   command->add_option("--max-memory", data->max_memory,
                       "Refuse problems whose estimated memory exceeds this (e.g. 2G, 512M, "

@@ -277,7 +277,15 @@ bool LoadFromDocument(const std::string& path, const Json& document,
   if (!reader.String(*likelihood, "solver", "likelihood", &solver_text)) return false;
   if (!FromString(solver_text, &options.likelihood.solver)) {
     return reader.Fail("field 'likelihood.solver' is '" + solver_text +
-                       "', expected 'dense', 'cholmod', 'full-scale' or 'auto'");
+                       "', expected 'dense', 'cholmod', 'full-scale', 'vecchia' or 'auto'");
+  }
+  // The nearest-neighbour model's fields came later; older files take the defaults.
+  if (likelihood->contains("vecchia_neighbours") &&
+      (!reader.Integer(*likelihood, "vecchia_neighbours", "likelihood",
+                       &options.likelihood.vecchia.neighbours) ||
+       !reader.Integer(*likelihood, "prediction_neighbours", "likelihood",
+                       &options.likelihood.vecchia.prediction_neighbours))) {
+    return false;
   }
   if (!reader.Integer(*likelihood, "dense_below", "likelihood", &options.likelihood.dense_below) ||
       !reader.Number(*likelihood, "max_sparse_density", "likelihood",
@@ -407,7 +415,10 @@ bool ModelDocument(const LeveragedGP& model, const ModelMetadata& meta, const st
                                {"inducing_points", options.likelihood.full_scale.inducing_points},
                                {"taper_neighbours", options.likelihood.full_scale.taper_neighbours},
                                {"full_scale_seed",
-                                static_cast<int>(options.likelihood.full_scale.seed)}};
+                                static_cast<int>(options.likelihood.full_scale.seed)},
+                               {"vecchia_neighbours", options.likelihood.vecchia.neighbours},
+                               {"prediction_neighbours",
+                                options.likelihood.vecchia.prediction_neighbours}};
   (*document)["input_columns"] = input_columns;
   (*document)["output_columns"] = output_columns;
   Json leverage = Json::array();

@@ -25,6 +25,8 @@ bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_le
   fit_options.flag_threshold = options_.robust.flag_threshold;
   fit_options.max_rounds = options_.robust.max_steps;
   fit_options.should_stop = options_.should_stop;
+  fit_options.kernel_candidates = options_.robust.kernel_candidates;
+  fit_options.seed = options_.seed;
   Kernel kernel = kernel_;
   Eigen::VectorXd leverage;
   if (!VecchiaFit(fit_options).Fit(inputs_, centred, options_.modulation, &kernel, &leverage,

@@ -3,10 +3,13 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
+#include <random>
 #include <sstream>
 
 #include "kernels/parallel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/kernels/neighbor_search.h"
 #include "levgp/likelihood/vecchia_predictor.h"
 
 namespace levgp {
@@ -23,6 +26,38 @@ Eigen::MatrixXd Rows(const Eigen::MatrixXd& matrix, const std::vector<int>& rows
   Eigen::MatrixXd out(static_cast<Eigen::Index>(rows.size()), matrix.cols());
   for (size_t r = 0; r < rows.size(); ++r) out.row(static_cast<Eigen::Index>(r)) = matrix.row(rows[r]);
   return out;
+}
+
+// The local spread of each sample's z: the median z of its `neighbours` nearest inliers (itself
+// excluded) over 0.674, the median of |N(0, 1)|. Zeros without neighbours to ask.
+Eigen::VectorXd LocalScale(const Eigen::MatrixXd& inputs, const Kernel& kernel,
+                           const std::vector<char>& inlier, const Eigen::VectorXd& z,
+                           int neighbours, int threads) {
+  const int n = static_cast<int>(inputs.rows());
+  Eigen::VectorXd local = Eigen::VectorXd::Zero(n);
+  std::vector<int> rows;
+  for (int i = 0; i < n; ++i)
+    if (inlier[i]) rows.push_back(i);
+  if (neighbours <= 0 || static_cast<int>(rows.size()) <= neighbours) return local;
+  const Eigen::MatrixXd scaled = ScaledInputs(inputs, kernel);
+  const RadiusSearch tree(Rows(scaled, rows));
+  constexpr int kBatch = 16384;
+  for (int begin = 0; begin < n; begin += kBatch) {
+    const int count = std::min(kBatch, n - begin);
+    const Eigen::MatrixXi nearest = tree.NearestTo(scaled.middleRows(begin, count), neighbours + 1,
+                                                   threads);
+#pragma omp parallel for schedule(static) num_threads(internal::ThreadCount(threads, 50.0 * count * neighbours))
+    for (int r = 0; r < count; ++r) {
+      std::vector<double> values;
+      values.reserve(neighbours);
+      for (int e = 0; e < nearest.cols() && static_cast<int>(values.size()) < neighbours; ++e) {
+        const int row = rows[nearest(r, e)];
+        if (row != begin + r) values.push_back(z[row]);
+      }
+      local[begin + r] = Median(values) / 0.6744897501960817;
+    }
+  }
+  return local;
 }
 
 }  // namespace
@@ -73,6 +108,155 @@ bool NeighbourResiduals(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& ou
   return true;
 }
 
+std::vector<char> CrossValidationBlocks(const Eigen::MatrixXd& scaled_inputs,
+                                        const std::vector<char>& inlier, int blocks, double side,
+                                        std::uint64_t seed) {
+  const int n = static_cast<int>(scaled_inputs.rows());
+  std::vector<char> held_out(n, 0);
+  std::vector<int> candidates;
+  for (int i = 0; i < n; ++i)
+    if (inlier[i]) candidates.push_back(i);
+  if (candidates.empty() || blocks <= 0) return held_out;
+  const Eigen::RowVectorXd extent =
+      scaled_inputs.colwise().maxCoeff() - scaled_inputs.colwise().minCoeff();
+  const double half = 0.5 * side * extent.norm();
+  std::mt19937_64 engine(seed);
+  for (int b = 0; b < blocks; ++b) {
+    const int centre = candidates[engine() % candidates.size()];
+    for (int i = 0; i < n; ++i) {
+      if (!inlier[i]) continue;
+      if (((scaled_inputs.row(i) - scaled_inputs.row(centre)).array().abs() < half).all())
+        held_out[i] = 1;
+    }
+  }
+  return held_out;
+}
+
+bool BlockedScore(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                  const std::vector<char>& inlier, const std::vector<char>& held_out,
+                  const Kernel& kernel, Modulation modulation, int neighbours, int threads,
+                  double* crps, double* rmse, std::string* error) {
+  const int n = static_cast<int>(inputs.rows());
+  Eigen::VectorXd leverage(n);
+  std::vector<int> rows;
+  for (int i = 0; i < n; ++i) {
+    leverage[i] = inlier[i] && !held_out[i] ? 1.0 : 0.0;
+    if (inlier[i] && held_out[i]) rows.push_back(i);
+  }
+  *crps = *rmse = 0.0;
+  if (rows.empty()) return true;
+  const VecchiaPredictor predictor(inputs, outputs, leverage, kernel, modulation, neighbours,
+                                   threads);
+  const Eigen::MatrixXd test = Rows(inputs, rows), truth = Rows(outputs, rows);
+  Eigen::MatrixXd mean;
+  Eigen::VectorXd variance;
+  if (!predictor.Predict(test, {}, &mean, &variance, error)) return false;
+  // CRPS of N(mu, s^2) at y: s [z (2 Phi(z) - 1) + 2 phi(z) - 1 / sqrt(pi)], z = (y - mu) / s.
+  double crps_sum = 0.0, square_sum = 0.0;
+  const double inv_sqrt_pi = 0.56418958354775628695;
+  for (int r = 0; r < static_cast<int>(rows.size()); ++r) {
+    const double sd = std::sqrt(variance[r] + kernel.noise_variance());
+    for (int o = 0; o < outputs.cols(); ++o) {
+      const double residual = truth(r, o) - mean(r, o);
+      const double z = residual / sd;
+      const double cdf = 0.5 * std::erfc(-z / std::sqrt(2.0));
+      const double pdf = std::exp(-0.5 * z * z) / std::sqrt(2.0 * M_PI);
+      crps_sum += sd * (z * (2.0 * cdf - 1.0) + 2.0 * pdf - inv_sqrt_pi);
+      square_sum += residual * residual;
+    }
+  }
+  const double count = static_cast<double>(rows.size()) * outputs.cols();
+  *crps = crps_sum / count;
+  *rmse = std::sqrt(square_sum / count);
+  return true;
+}
+
+bool VecchiaFit::FitOnInliers(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                              Modulation modulation, const std::vector<char>& inlier,
+                              Kernel* kernel, double* log_marginal_likelihood,
+                              Summary* summary) const {
+  std::vector<int> rows;
+  for (int i = 0; i < static_cast<int>(inputs.rows()); ++i)
+    if (inlier[i]) rows.push_back(i);
+  VecchiaOptions vecchia = options_.vecchia;
+  if (!vecchia.should_stop) vecchia.should_stop = options_.should_stop;
+  VecchiaLikelihood likelihood(Rows(inputs, rows), Rows(outputs, rows), *kernel, modulation,
+                               vecchia);
+  const Eigen::VectorXd ones = Eigen::VectorXd::Ones(static_cast<Eigen::Index>(rows.size()));
+  if (!options_.fit_hyperparameters) {
+    LikelihoodEvaluation evaluation;
+    if (!likelihood.Evaluate(ones, false, false, &evaluation, &summary->message)) return false;
+    *log_marginal_likelihood = evaluation.log_marginal_likelihood;
+    return true;
+  }
+  HyperparameterFit::Options hyper = options_.hyperparameter_fit;
+  if (!hyper.should_stop) hyper.should_stop = options_.should_stop;
+  HyperparameterFit::Summary fit;
+  const bool ok = HyperparameterFit(hyper).Fit(&likelihood, ones, kernel, &fit);
+  summary->hyperparameters.push_back(fit);
+  if (!ok) {
+    summary->message = "hyperparameter fit failed: " + fit.message;
+    return false;
+  }
+  if (fit.cancelled) {
+    summary->cancelled = true;
+    summary->message = kCancelledMessage;
+    return false;
+  }
+  *log_marginal_likelihood = fit.final_log_marginal_likelihood;
+  return true;
+}
+
+bool VecchiaFit::Rounds(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                        Modulation modulation, Kernel* kernel, std::vector<char>* inlier,
+                        Summary* summary) const {
+  const int n = static_cast<int>(inputs.rows());
+  summary->converged = false;
+  for (int round = 0; round < options_.max_rounds; ++round) {
+    if (internal::AsksToStop(options_.should_stop)) {
+      summary->cancelled = true;
+      summary->message = kCancelledMessage;
+      return false;
+    }
+    Round record;
+    if (!FitOnInliers(inputs, outputs, modulation, *inlier, kernel,
+                      &record.log_marginal_likelihood, summary))
+      return false;
+    summary->final_log_marginal_likelihood = record.log_marginal_likelihood;
+    if (!options_.robust) {
+      summary->rounds.push_back(record);
+      summary->converged = true;
+      return true;
+    }
+    Eigen::VectorXd z;
+    if (!NeighbourResiduals(inputs, outputs, *inlier, *kernel, modulation,
+                            options_.residual_neighbours, options_.vecchia.threads, &z,
+                            &summary->message))
+      return false;
+    std::vector<double> inlier_z;
+    for (int i = 0; i < n; ++i)
+      if ((*inlier)[i]) inlier_z.push_back(z[i]);
+    // z >= 0 here (a root mean square): its median is the MAD of a centred law.
+    record.residual_scale = 1.4826 * Median(inlier_z);
+    const Eigen::VectorXd local = LocalScale(inputs, *kernel, *inlier, z,
+                                             options_.local_scale_neighbours,
+                                             options_.vecchia.threads);
+    for (int i = 0; i < n; ++i) {
+      const double scale = std::max({record.residual_scale, local[i], 1e-300});
+      const char keep = z[i] <= options_.flag_threshold * scale ? 1 : 0;
+      if (keep != (*inlier)[i]) ++record.changed;
+      (*inlier)[i] = keep;
+      if (!keep) ++record.flagged;
+    }
+    summary->rounds.push_back(record);
+    if (record.changed <= options_.settled_share * n) {
+      summary->converged = true;
+      return true;
+    }
+  }
+  return true;
+}
+
 bool VecchiaFit::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                      Modulation modulation, Kernel* kernel, Eigen::VectorXd* leverage,
                      Summary* summary) const {
@@ -88,70 +272,51 @@ bool VecchiaFit::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outpu
   std::string error;
   if (!options_.IsValid(&error)) return finish(false, "invalid options: " + error);
   const int n = static_cast<int>(inputs.rows());
-  if (n < 2 || outputs.rows() != n) return finish(false, "need at least 2 samples, one output row each");
-  const int threads = options_.vecchia.threads;
-  VecchiaOptions vecchia = options_.vecchia;
-  if (!vecchia.should_stop) vecchia.should_stop = options_.should_stop;
-  HyperparameterFit::Options hyper = options_.hyperparameter_fit;
-  if (!hyper.should_stop) hyper.should_stop = options_.should_stop;
+  if (n < 2 || outputs.rows() != n)
+    return finish(false, "need at least 2 samples, one output row each");
   std::vector<char> inlier(n, 1);
   Kernel current = *kernel;
-  for (int round = 0; round < options_.max_rounds; ++round) {
-    if (internal::AsksToStop(options_.should_stop)) {
-      summary->cancelled = true;
-      return finish(false, kCancelledMessage);
+  if (!Rounds(inputs, outputs, modulation, &current, &inlier, summary))
+    return finish(false, summary->message);
+  if (!options_.kernel_candidates.empty()) {
+    const std::vector<char> held_out =
+        CrossValidationBlocks(ScaledInputs(inputs, current), inlier, options_.cv_blocks,
+                              options_.block_side, options_.seed);
+    summary->cv_held_out = static_cast<int>(std::count(held_out.begin(), held_out.end(), 1));
+    Kernel best = current;
+    double best_crps = std::numeric_limits<double>::infinity();
+    std::vector<Kernel> compared = {current};
+    for (const Kernel& candidate : options_.kernel_candidates) {
+      Kernel k = Kernel::Of(candidate.type(), current.signal_variance(), current.length_scale2(),
+                            current.noise_variance(), candidate.smoothness());
+      k.set_input_scales(current.input_scales());
+      if (k.Name() != current.Name()) compared.push_back(k);
     }
-    std::vector<int> rows;
-    for (int i = 0; i < n; ++i)
-      if (inlier[i]) rows.push_back(i);
-    const Eigen::MatrixXd x = Rows(inputs, rows), y = Rows(outputs, rows);
-    VecchiaLikelihood likelihood(x, y, current, modulation, vecchia);
-    const Eigen::VectorXd ones = Eigen::VectorXd::Ones(static_cast<Eigen::Index>(rows.size()));
-    Round record;
-    if (options_.fit_hyperparameters) {
-      HyperparameterFit::Summary fit;
-      if (!HyperparameterFit(hyper).Fit(&likelihood, ones, &current, &fit)) {
-        summary->hyperparameters.push_back(fit);
-        return finish(false, "hyperparameter fit failed: " + fit.message);
+    for (size_t c = 0; c < compared.size(); ++c) {
+      KernelScore score;
+      Kernel k = compared[c];
+      if (c == 0) {
+        score.log_marginal_likelihood = summary->final_log_marginal_likelihood;
+      } else if (!FitOnInliers(inputs, outputs, modulation, inlier, &k,
+                               &score.log_marginal_likelihood, summary)) {
+        if (summary->cancelled) return finish(false, summary->message);
+        continue;  // a candidate that cannot be fitted is not chosen
       }
-      summary->hyperparameters.push_back(fit);
-      if (fit.cancelled) {
-        summary->cancelled = true;
-        return finish(false, kCancelledMessage);
+      score.name = k.Name();
+      if (!BlockedScore(inputs, outputs, inlier, held_out, k, modulation,
+                        options_.residual_neighbours, options_.vecchia.threads, &score.crps,
+                        &score.rmse, &error))
+        continue;
+      summary->kernel_scores.push_back(score);
+      if (score.crps < best_crps) {
+        best_crps = score.crps;
+        best = k;
       }
-      record.log_marginal_likelihood = fit.final_log_marginal_likelihood;
-    } else {
-      LikelihoodEvaluation evaluation;
-      if (!likelihood.Evaluate(ones, false, false, &evaluation, &error))
-        return finish(false, error);
-      record.log_marginal_likelihood = evaluation.log_marginal_likelihood;
     }
-    summary->final_log_marginal_likelihood = record.log_marginal_likelihood;
-    if (!options_.robust) {
-      summary->rounds.push_back(record);
-      summary->converged = true;
-      break;
-    }
-    Eigen::VectorXd z;
-    if (!NeighbourResiduals(inputs, outputs, inlier, current, modulation,
-                            options_.residual_neighbours, threads, &z, &error))
-      return finish(false, error);
-    std::vector<double> inlier_z;
-    for (int i = 0; i < n; ++i)
-      if (inlier[i]) inlier_z.push_back(z[i]);
-    // z >= 0 here (a root mean square): its median is the MAD of a centred law.
-    record.residual_scale = 1.4826 * Median(inlier_z);
-    const double bound = options_.flag_threshold * std::max(record.residual_scale, 1e-300);
-    for (int i = 0; i < n; ++i) {
-      const char keep = z[i] <= bound ? 1 : 0;
-      if (keep != inlier[i]) ++record.changed;
-      inlier[i] = keep;
-      if (!keep) ++record.flagged;
-    }
-    summary->rounds.push_back(record);
-    if (record.changed == 0) {
-      summary->converged = true;
-      break;
+    if (best.Name() != current.Name()) {
+      current = best;
+      if (!Rounds(inputs, outputs, modulation, &current, &inlier, summary))
+        return finish(false, summary->message);
     }
   }
   *kernel = current;

@@ -32,8 +32,10 @@ struct LEVGP_EXPORT VecchiaOptions {
   /// cost grows as m^3.
   int neighbours = 30;
   /// Training neighbours each prediction is kriged from (VecchiaPredictor): more than the
-  /// likelihood's, since a gap's point has no close neighbour and draws on the wider ring.
-  int prediction_neighbours = 60;
+  /// likelihood's, since a point inside a gap has no close neighbour and draws on the ring around
+  /// it. Walker Lake's cloud gaps (docs/sparse_accuracy.md): RMSE 119.4 at 60, 117.4 at 100,
+  /// 115.8 at 200, 115.5 at 300, for 1.5, 5.6 and 14 s per 23,000 points on 2 cores.
+  int prediction_neighbours = 200;
   VecchiaOrdering ordering = VecchiaOrdering::kMaxMin;
   /// Seed of VecchiaOrdering::kRandom.
   std::uint64_t seed = 1;

@@ -10,6 +10,7 @@
 #ifndef LEVGP_OPTIM_VECCHIA_FIT_H_
 #define LEVGP_OPTIM_VECCHIA_FIT_H_
 
+#include <cstdint>
 #include <functional>
 #include <string>
 #include <vector>
@@ -37,8 +38,28 @@ class LEVGP_EXPORT VecchiaFit {
     /// In robust standard deviations of the inliers' standardised residuals: 3.89 is the
     /// two-sided 1e-4 quantile of a normal law (10 false flags in 10^5 clean Gaussian samples).
     double flag_threshold = 3.89;
+    /// Each flag measures z against the larger of the inliers' global spread and a local one: the
+    /// median z of the sample's this many nearest inliers over that of |N(0, 1)| (0.674). Real
+    /// fields are heteroscedastic (large values vary more), and a global spread flags their busy
+    /// regions wholesale (RobustStart's local_scale_neighbours, the same rule). 0: global only.
+    int local_scale_neighbours = 100;
+    /// The steps stop once a step changes the flags of at most this share of the samples: samples
+    /// at the threshold otherwise flip in and out without moving the kernel.
+    double settled_share = 0.002;
     /// Concentration steps at most; each refits the hyperparameters.
     int max_rounds = 6;
+    /// Other kernels (type and smoothness count; hyperparameters refitted on the inliers from the
+    /// chosen kernel's) compared with the start's once its flags settle, by blocked
+    /// cross-validation: the likelihood is dominated by each sample's nearest neighbours, and on a
+    /// real satellite image the likeliest kernel predicted the cloud gaps worst. The best kernel's
+    /// flags are then settled again. Empty: the start's kernel only.
+    std::vector<Kernel> kernel_candidates;
+    /// Blocked cross-validation: this many cubes, each of side block_side times the diameter of
+    /// the (scaled) inputs, centred on seeded inliers; the inliers inside are predicted from the
+    /// inliers outside, and the kernel of least mean CRPS wins.
+    int cv_blocks = 24;
+    double block_side = 0.08;
+    std::uint64_t seed = 1;
     /// Polled between steps and inside every likelihood evaluation.
     std::function<bool()> should_stop;
 
@@ -52,6 +73,14 @@ class LEVGP_EXPORT VecchiaFit {
     double residual_scale = 0.0;           ///< 1.4826 MAD of the inliers' z.
   };
 
+  /// One kernel of the blocked cross-validation.
+  struct LEVGP_EXPORT KernelScore {
+    std::string name;
+    double log_marginal_likelihood = 0.0;  ///< Vecchia L of the inliers.
+    double crps = 0.0;                     ///< Mean CRPS of the held-out blocks (output units).
+    double rmse = 0.0;
+  };
+
   struct LEVGP_EXPORT Summary {
     bool success = false;
     std::string message = "Fit was not called.";
@@ -62,6 +91,9 @@ class LEVGP_EXPORT VecchiaFit {
     /// Whether the last round changed no flag (false: max_rounds ended the steps).
     bool converged = false;
     double final_log_marginal_likelihood = 0.0;  ///< Vecchia L of the inliers, final kernel.
+    /// With kernel_candidates: every compared kernel, the start's first; and the blocks' size.
+    std::vector<KernelScore> kernel_scores;
+    int cv_held_out = 0;
     double seconds = 0.0;
     std::string BriefReport() const;
   };
@@ -75,8 +107,28 @@ class LEVGP_EXPORT VecchiaFit {
            Kernel* kernel, Eigen::VectorXd* leverage, Summary* summary) const;
 
  private:
+  /// Concentration steps from *kernel and *inlier (both updated).
+  bool Rounds(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, Modulation modulation,
+              Kernel* kernel, std::vector<char>* inlier, Summary* summary) const;
+  bool FitOnInliers(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                    Modulation modulation, const std::vector<char>& inlier, Kernel* kernel,
+                    double* log_marginal_likelihood, Summary* summary) const;
   Options options_;
 };
+
+/// The held-out samples of blocked cross-validation: inliers inside `blocks` cubes of side
+/// `side` x the diameter of the scaled inputs, centred on seeded inliers. One flag per sample.
+LEVGP_EXPORT std::vector<char> CrossValidationBlocks(const Eigen::MatrixXd& scaled_inputs,
+                                                     const std::vector<char>& inlier, int blocks,
+                                                     double side, std::uint64_t seed);
+
+/// Mean CRPS (and RMSE) of the held-out inliers predicted from the other inliers under `kernel`
+/// (VecchiaPredictor with `neighbours`), Gaussian predictive N(mean, var + w2).
+LEVGP_EXPORT bool BlockedScore(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                               const std::vector<char>& inlier,
+                               const std::vector<char>& held_out, const Kernel& kernel,
+                               Modulation modulation, int neighbours, int threads, double* crps,
+                               double* rmse, std::string* error);
 
 /// Standardised leave-one-out residuals of every sample under `kernel`, each kriged from its
 /// `neighbours` nearest samples with inlier[j] true (itself excluded): n values,
