@@ -249,12 +249,21 @@ bool VecchiaFit::Rounds(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& ou
       if (!keep) ++record.flagged;
     }
     summary->rounds.push_back(record);
-    if (record.changed <= options_.settled_share * n) {
+    if (record.changed == 0) {
       summary->converged = true;
       return true;
     }
+    if (record.changed <= options_.settled_share * n) {
+      // Settled: the kernel is refitted once on the final inliers, so that it is their own
+      // maximum likelihood, and the few flags at the threshold are left as they are.
+      summary->converged = true;
+      return FitOnInliers(inputs, outputs, modulation, *inlier, kernel,
+                          &summary->final_log_marginal_likelihood, summary);
+    }
   }
-  return true;
+  // max_rounds ended the steps: the same final refit on the last inliers.
+  return FitOnInliers(inputs, outputs, modulation, *inlier, kernel,
+                      &summary->final_log_marginal_likelihood, summary);
 }
 
 bool VecchiaFit::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,

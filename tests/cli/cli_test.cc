@@ -556,3 +556,61 @@ TEST_F(CliTest, FitPlotWritesAPngOrRefusesBeforeFitting) {
 
 }  // namespace
 }  // namespace levgp
+
+namespace levgp {
+namespace {
+
+// --solver vecchia end to end: the fit flags the planted outliers, the model file names the
+// solver and its neighbours, predict reloads it without a factorisation, and bad counts are
+// refused before any work.
+TEST_F(CliTest, VecchiaFitPredictRoundTrip) {
+  const std::string data = WriteData("vecchia.csv", 1500);
+  const std::string model = Path("vecchia_model.json");
+  const RunResult fit = Run("fit --data '" + data +
+                            "' --inputs x1,x2 --outputs y --solver vecchia --kernel matern32 "
+                            "--neighbours 12 --prediction-neighbours 40 --model '" + model +
+                            "' --report '" + Path("vecchia_report.json") + "'");
+  ASSERT_EQ(fit.code, 0) << fit.err;
+  std::ifstream file(model);
+  const Json document = Json::parse(file);
+  EXPECT_EQ(document["likelihood"]["solver"], "vecchia");
+  EXPECT_EQ(document["likelihood"]["vecchia_neighbours"], 12);
+  EXPECT_EQ(document["likelihood"]["prediction_neighbours"], 40);
+  const std::vector<double> leverage = document["training"]["leverage"];
+  int outliers_flagged = 0, clean_flagged = 0;
+  for (int i = 0; i < 1500; ++i) {
+    if (i % 10 == 3) outliers_flagged += leverage[i] == 0.0;
+    else clean_flagged += leverage[i] == 0.0;
+  }
+  EXPECT_GE(outliers_flagged, 145);
+  EXPECT_LE(clean_flagged, 14);
+  const std::string out = Path("vecchia_pred.csv");
+  const RunResult predict = Run("predict --model '" + model + "' --data '" + data + "' --out '" +
+                                out + "'");
+  ASSERT_EQ(predict.code, 0) << predict.err;
+  Table table;
+  std::string error;
+  ASSERT_TRUE(ReadCsv(out, &table, &error)) << error;
+  ASSERT_EQ(table.num_rows(), 1500);
+  const int mean = table.ColumnIndex("y_mean");
+  ASSERT_GE(mean, 0);
+  double square = 0.0;
+  int clean = 0;
+  Table input;
+  ASSERT_TRUE(ReadCsv(data, &input, &error)) << error;
+  for (int i = 0; i < 1500; ++i) {
+    if (i % 10 == 3) continue;
+    const double r = table.values(i, mean) - input.values(i, input.ColumnIndex("y"));
+    square += r * r;
+    ++clean;
+  }
+  // The noise sd is 0.05: the clean samples are predicted within a few noise sds.
+  EXPECT_LT(std::sqrt(square / clean), 0.1);
+  ExpectUsageError("fit --data '" + data + "' --inputs x1,x2 --outputs y --solver vecchia "
+                   "--neighbours 0 --model '" + Path("m0.json") + "'",
+                   "--neighbours");
+  EXPECT_FALSE(Exists(Path("m0.json")));
+}
+
+}  // namespace
+}  // namespace levgp

@@ -3,7 +3,8 @@
 //   2. every sample's leave-one-out residual, kriged from its nearest inliers under that kernel,
 //      standardised by its predictive sd: z_i = (y_i - mu_i) / sqrt(var_i + w2);
 //   3. S = the samples with |z_i| within flag_threshold robust sds (1.4826 MAD of the inliers' z);
-// repeated until S stops changing (concentration steps, as least trimmed squares'). At binary
+// repeated until S stops changing (concentration steps, as least trimmed squares'), and the kernel
+// is refitted on the final S when the last step moved a flag. At binary
 // leverages the flagged samples (g = 0) are a GP of their own, independent of the inliers', so the
 // inliers' model is exactly the GP on S: flagged samples shape neither the kernel nor the
 // predictions (the lesson of the real handwriting and satellite data).
