@@ -291,9 +291,31 @@ double Kernel::EvaluateWithGradient(const double* x, const double* y, int d,
   return value;
 }
 
+double Kernel::Length() const {
+  return type_ == KernelType::kWendland ? support_radius_ : std::sqrt(length_scale2_);
+}
+
 void Kernel::GradientGivenValue(const double* x, const double* y, int d, double value,
                                 double* gradient) const {
   const double r = ScaledDistance(x, y, d);
+  if (input_scales_.empty()) {
+    GradientAtScaledDifference(nullptr, r, d, value, gradient);
+    return;
+  }
+  const double length = Length();
+  double a[16];
+  std::vector<double> wide;
+  double* scaled = a;
+  if (d > 16) {
+    wide.resize(d);
+    scaled = wide.data();
+  }
+  for (int i = 0; i < d; ++i) scaled[i] = (x[i] - y[i]) / (input_scales_[i] * length);
+  GradientAtScaledDifference(scaled, r, d, value, gradient);
+}
+
+void Kernel::GradientAtScaledDifference(const double* a, double r, int d, double value,
+                                        double* gradient) const {
   // d phi / d r: -r phi for the squared exponential, from the value; Wendland's and Matern's
   // from the profile.
   const double dphi = type_ == KernelType::kSquaredExponential
@@ -304,15 +326,9 @@ void Kernel::GradientGivenValue(const double* x, const double* y, int d, double 
   const double dlength = -dphi * r;
   gradient[1] = type_ == KernelType::kWendland ? dlength : 0.5 * dlength;
   if (!input_scales_.empty()) {
-    const double length =
-        type_ == KernelType::kWendland ? support_radius_ : std::sqrt(length_scale2_);
     for (int i = 0; i < d; ++i) {
-      if (r == 0.0) {
-        gradient[2 + i] = 0.0;
-        continue;
-      }
-      const double a = (x[i] - y[i]) / (input_scales_[i] * length);
-      gradient[2 + i] = -dphi * a * a / r;  // d r / d log(scale_i) = -a^2 / r
+      // d r / d log(scale_i) = -a_i^2 / r.
+      gradient[2 + i] = r == 0.0 ? 0.0 : -dphi * a[i] * a[i] / r;
     }
   }
 }

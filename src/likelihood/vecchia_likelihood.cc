@@ -22,7 +22,9 @@ constexpr int kBlock = 512;
 
 // One thread's reusable matrices and its partial sums.
 struct Scratch {
-  Eigen::MatrixXd sigma, base, y, z, a, w, kernel_gradient;
+  // sigma: the local covariance, then its Cholesky factor in place; base and distance: k_psd and
+  // r of each pair (lower triangle).
+  Eigen::MatrixXd sigma, base, distance, z, a;
   Eigen::VectorXd u;
   std::vector<int> set;
   double log_likelihood = 0.0;
@@ -104,7 +106,12 @@ bool VecchiaLikelihood::Evaluate(const Eigen::VectorXd& leverage, bool want_leve
   ++evaluations_;
   const bool want_gradient = want_leverage_gradient || want_hyper_gradient;
   const ModulationTable table(modulation_, leverage);
+  // Every leverage 1 (a hyperparameter fit of the inliers): M = 1 and dM = 0 everywhere.
+  const bool unit_leverage = (leverage.array() == 1.0).all();
   const double noise = kernel_.noise_variance();
+  const double signal = kernel_.signal_variance();
+  // The points in the kernel's units, d x n: r is a plain Euclidean distance there.
+  const Eigen::MatrixXd scaled = (ScaledInputs(inputs_, kernel_) / kernel_.Length()).transpose();
   const double max_set = static_cast<double>(options_.neighbours) + 1.0;
   const int team = internal::ThreadCount(options_.threads, n * max_set * max_set * max_set);
   std::vector<Scratch> scratch(team);
@@ -116,6 +123,9 @@ bool VecchiaLikelihood::Evaluate(const Eigen::VectorXd& leverage, bool want_leve
     if (want_leverage_gradient) s.leverage_gradient = Eigen::VectorXd::Zero(n);
     if (want_hyper_gradient) s.hyper_gradient = Eigen::VectorXd::Zero(num_hyper);
     std::vector<double> pair_gradient(std::max(1, num_hyper - 1));
+    std::vector<double> difference(d);
+    Eigen::VectorXd weighted_a;
+    Eigen::RowVectorXd r;
 #pragma omp for schedule(static, 1)
     for (int block = 0; block < blocks; ++block) {
       if (stop() || s.failed_sample >= 0) continue;
@@ -128,26 +138,35 @@ bool VecchiaLikelihood::Evaluate(const Eigen::VectorXd& leverage, bool want_leve
         s.set.push_back(sets_.order[p]);
         s.sigma.resize(t, t);
         s.base.resize(t, t);
+        s.distance.resize(t, t);
         for (int b = 0; b < t; ++b) {
-          const double* xb = points_.col(s.set[b]).data();
-          for (int a = b; a < t; ++a) {
-            const double value = kernel_.Evaluate(points_.col(s.set[a]).data(), xb, d);
-            s.base(a, b) = s.base(b, a) = value;
-            const double entry = a == b ? value + noise : table.Value(s.set[a], s.set[b]) * value;
-            s.sigma(a, b) = s.sigma(b, a) = entry;
+          const double* xb = scaled.col(s.set[b]).data();
+          s.base(b, b) = signal * kernel_.Profile(0.0, d);
+          s.distance(b, b) = 0.0;
+          s.sigma(b, b) = s.base(b, b) + noise;
+          for (int a = b + 1; a < t; ++a) {
+            const double* xa = scaled.col(s.set[a]).data();
+            double s2 = 0.0;
+            for (int k = 0; k < d; ++k) s2 += (xa[k] - xb[k]) * (xa[k] - xb[k]);
+            const double distance = std::sqrt(s2);
+            const double value = signal * kernel_.Profile(distance, d);
+            s.distance(a, b) = distance;
+            s.base(a, b) = value;
+            s.sigma(a, b) = unit_leverage ? value : table.Value(s.set[a], s.set[b]) * value;
           }
         }
-        const Eigen::LLT<Eigen::MatrixXd> factor(s.sigma);
+        // In place: the lower triangle of sigma becomes L.
+        Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>> factor(s.sigma);
         if (factor.info() != Eigen::Success) {
           s.failed_sample = s.set.back();
           break;
         }
-        const Eigen::MatrixXd& L = factor.matrixLLT();
-        s.y.resize(t, m);
-        for (int a = 0; a < t; ++a) s.y.row(a) = outputs_.row(s.set[a]);
+        const auto L = s.sigma.triangularView<Eigen::Lower>();
+        s.z.resize(t, m);
+        for (int a = 0; a < t; ++a) s.z.row(a) = outputs_.row(s.set[a]);
         // z = L^-1 y_S; the last row is r / sqrt(v).
-        s.z = factor.matrixL().solve(s.y);
-        const double root_v = L(count, count);
+        L.solveInPlace(s.z);
+        const double root_v = s.sigma(count, count);
         if (!(root_v > 0.0) || !std::isfinite(root_v)) {
           s.failed_sample = s.set.back();
           break;
@@ -160,37 +179,51 @@ bool VecchiaLikelihood::Evaluate(const Eigen::VectorXd& leverage, bool want_leve
         s.u.resize(t);
         s.a.setZero(t, m);
         if (count > 0) {
-          const auto L_N = L.topLeftCorner(count, count).triangularView<Eigen::Lower>();
-          s.u.head(count) = -L_N.transpose().solve(L.row(count).head(count).transpose());
-          s.a.topRows(count) = L_N.transpose().solve(s.z.topRows(count));
+          const auto L_N =
+              s.sigma.topLeftCorner(count, count).triangularView<Eigen::Lower>().transpose();
+          s.u.head(count) = -s.sigma.row(count).head(count).transpose();
+          L_N.solveInPlace(s.u.head(count));
+          s.a.topRows(count) = s.z.topRows(count);
+          L_N.solveInPlace(s.a.topRows(count));
         }
         s.u[count] = 1.0;
-        Eigen::RowVectorXd r = s.z.row(count) * root_v;
-        // W = sum_o (r_o / v)(a_o u^T + u a_o^T) + (sum_o r_o^2 / v^2 - m / v) u u^T.
-        const Eigen::VectorXd weighted_a = s.a * (r.transpose() / v);
-        s.w = weighted_a * s.u.transpose();
-        s.w += s.w.transpose().eval();
-        s.w.noalias() += (r.squaredNorm() / (v * v) - m / v) * (s.u * s.u.transpose());
+        r = s.z.row(count) * root_v;
+        // W = w u^T + u w^T + c u u^T with w = sum_o (r_o / v) a_o, c = sum_o r_o^2 / v^2 - m / v;
+        // its entries are formed where they are used.
+        weighted_a.noalias() = s.a * (r.transpose() / v);
+        const double c = r.squaredNorm() / (v * v) - m / v;
+        auto W = [&](int a, int b) {
+          return weighted_a[a] * s.u[b] + s.u[a] * weighted_a[b] + c * s.u[a] * s.u[b];
+        };
         if (want_hyper_gradient) {
+          double trace = 0.0;
           for (int b = 0; b < t; ++b) {
-            const double* xb = points_.col(s.set[b]).data();
-            for (int a = b; a < t; ++a) {
-              kernel_.GradientGivenValue(points_.col(s.set[a]).data(), xb, d, s.base(a, b),
-                                         pair_gradient.data());
+            const double* xb = scaled.col(s.set[b]).data();
+            const double w_bb = W(b, b);
+            trace += w_bb;
+            // The diagonal: r = 0, only g2's derivative (the value itself).
+            s.hyper_gradient[0] += 0.5 * w_bb * s.base(b, b);
+            for (int a = b + 1; a < t; ++a) {
+              const double* xa = scaled.col(s.set[a]).data();
+              for (int k = 0; k < d; ++k) difference[k] = xa[k] - xb[k];
+              kernel_.GradientAtScaledDifference(difference.data(), s.distance(a, b), d,
+                                                 s.base(a, b), pair_gradient.data());
               // Off the diagonal the pair counts twice (W and Sigma symmetric), times the 1/2.
               const double weight =
-                  a == b ? 0.5 * s.w(a, a) : s.w(a, b) * table.Value(s.set[a], s.set[b]);
-              for (int h = 0; h + 1 < num_hyper; ++h) s.hyper_gradient[h] += weight * pair_gradient[h];
+                  unit_leverage ? W(a, b) : W(a, b) * table.Value(s.set[a], s.set[b]);
+              for (int h = 0; h + 1 < num_hyper; ++h)
+                s.hyper_gradient[h] += weight * pair_gradient[h];
             }
           }
-          s.hyper_gradient[num_hyper - 1] += 0.5 * noise * s.w.trace();
+          s.hyper_gradient[num_hyper - 1] += 0.5 * noise * trace;
         }
         if (want_leverage_gradient) {
           for (int a = 0; a < t; ++a) {
             double sum = 0.0;
             for (int b = 0; b < t; ++b) {
               if (b == a) continue;
-              sum += s.w(a, b) * table.Derivative(s.set[a], s.set[b]) * s.base(a, b);
+              const double base = a > b ? s.base(a, b) : s.base(b, a);
+              sum += W(a, b) * table.Derivative(s.set[a], s.set[b]) * base;
             }
             s.leverage_gradient[s.set[a]] += sum;
           }

@@ -144,6 +144,15 @@ class LEVGP_EXPORT Kernel {
   void GradientGivenValue(const double* x, const double* y, int d, double value,
                           double* gradient) const;
 
+  /// The length that divides the ARD-scaled distance: sqrt(length_scale2) (SE, Matern) or the
+  /// support radius (Wendland). r = ||(x - y) / scales|| / Length().
+  double Length() const;
+  /// The gradient of GradientGivenValue from the scaled difference a = (x - y) / (scales Length())
+  /// (d values; r = ||a||) and value = k_psd there: for callers that keep points in those units
+  /// (the nearest-neighbour likelihood), with no distance computed twice.
+  void GradientAtScaledDifference(const double* a, double r, int d, double value,
+                                  double* gradient) const;
+
   /// Profile phi(r) and dphi/dr of the radial part (signal variance excluded); r is the scaled
   /// distance. Public so that tests can check them against finite differences.
   double Profile(double r, int d) const;

@@ -28,9 +28,10 @@ namespace levgp {
 /// The conditioning of a VecchiaLikelihood.
 struct LEVGP_EXPORT VecchiaOptions {
   /// Neighbours each sample is conditioned on (m). The likelihood's error falls fast with m under
-  /// the max-min ordering; 30 is the usual choice of the nearest-neighbour GP literature, and its
-  /// cost grows as m^3.
-  int neighbours = 30;
+  /// the max-min ordering, and its cost grows as m^2 (pairs) to m^3 (factorisations). On Walker
+  /// Lake's cloud gaps (55,050 samples, docs/sparse_accuracy.md) m = 10, 15, 30 fitted kernels that
+  /// predicted at RMSE 115.6, 115.0, 115.4, in 10.6, 18.9 and 60.0 s of robust fit.
+  int neighbours = 15;
   /// Training neighbours each prediction is kriged from (VecchiaPredictor): more than the
   /// likelihood's, since a point inside a gap has no close neighbour and draws on the ring around
   /// it. Walker Lake's cloud gaps (docs/sparse_accuracy.md): RMSE 119.4 at 60, 117.4 at 100,
