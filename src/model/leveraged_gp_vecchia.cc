@@ -23,6 +23,7 @@ bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_le
   fit_options.hyperparameter_fit = options_.hyperparameter_fit;
   fit_options.robust = options_.method == FitMethod::kBinary;
   fit_options.flag_threshold = options_.robust.flag_threshold;
+  fit_options.local_scale_neighbours = options_.robust.local_scale_neighbours;
   fit_options.max_rounds = options_.robust.max_steps;
   fit_options.should_stop = options_.should_stop;
   fit_options.kernel_candidates = options_.robust.kernel_candidates;

@@ -11,6 +11,7 @@
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/kernels/neighbor_search.h"
 #include "levgp/likelihood/vecchia_predictor.h"
+#include "levgp/optim/robust_start.h"
 
 namespace levgp {
 namespace {
@@ -207,9 +208,39 @@ bool VecchiaFit::FitOnInliers(const Eigen::MatrixXd& inputs, const Eigen::Matrix
   return true;
 }
 
+bool VecchiaFit::Flag(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                      Modulation modulation, const Kernel& kernel,
+                      const std::vector<char>& conditioning, std::vector<char>* trimmed,
+                      std::vector<char>* inlier, Round* record, Summary* summary) const {
+  const int n = static_cast<int>(inputs.rows());
+  Eigen::VectorXd z;
+  if (!NeighbourResiduals(inputs, outputs, conditioning, kernel, modulation,
+                          options_.residual_neighbours, options_.vecchia.threads, &z,
+                          &summary->message))
+    return false;
+  std::vector<double> kept_z;
+  for (int i = 0; i < n; ++i)
+    if (conditioning[i]) kept_z.push_back(z[i]);
+  // z >= 0 here (a root mean square): its median is the MAD of a centred law.
+  record->residual_scale = 1.4826 * Median(kept_z);
+  const Eigen::VectorXd local = LocalScale(inputs, kernel, conditioning, z,
+                                           options_.local_scale_neighbours,
+                                           options_.vecchia.threads);
+  record->changed = record->flagged = 0;
+  for (int i = 0; i < n; ++i) {
+    const double scale = std::max({record->residual_scale, local[i], 1e-300});
+    const char keep = z[i] <= options_.trim_threshold * scale ? 1 : 0;
+    if (keep != (*trimmed)[i]) ++record->changed;
+    (*trimmed)[i] = keep;
+    (*inlier)[i] = z[i] <= options_.flag_threshold * scale ? 1 : 0;
+    if (!(*inlier)[i]) ++record->flagged;
+  }
+  return true;
+}
+
 bool VecchiaFit::Rounds(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
-                        Modulation modulation, Kernel* kernel, std::vector<char>* inlier,
-                        Summary* summary) const {
+                        Modulation modulation, Kernel* kernel, std::vector<char>* trimmed,
+                        std::vector<char>* inlier, Summary* summary) const {
   const int n = static_cast<int>(inputs.rows());
   summary->converged = false;
   for (int round = 0; round < options_.max_rounds; ++round) {
@@ -219,7 +250,7 @@ bool VecchiaFit::Rounds(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& ou
       return false;
     }
     Round record;
-    if (!FitOnInliers(inputs, outputs, modulation, *inlier, kernel,
+    if (!FitOnInliers(inputs, outputs, modulation, *trimmed, kernel,
                       &record.log_marginal_likelihood, summary))
       return false;
     summary->final_log_marginal_likelihood = record.log_marginal_likelihood;
@@ -228,42 +259,21 @@ bool VecchiaFit::Rounds(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& ou
       summary->converged = true;
       return true;
     }
-    Eigen::VectorXd z;
-    if (!NeighbourResiduals(inputs, outputs, *inlier, *kernel, modulation,
-                            options_.residual_neighbours, options_.vecchia.threads, &z,
-                            &summary->message))
+    const bool trims = std::count(trimmed->begin(), trimmed->end(), 0) > 0;
+    if (options_.correct_noise && trims && options_.fit_hyperparameters)
+      kernel->set_noise_variance(kernel->noise_variance() /
+                                 TrimmedNormalVariance(options_.trim_threshold));
+    const std::vector<char> conditioning = *trimmed;
+    if (!Flag(inputs, outputs, modulation, *kernel, conditioning, trimmed, inlier, &record,
+              summary))
       return false;
-    std::vector<double> inlier_z;
-    for (int i = 0; i < n; ++i)
-      if ((*inlier)[i]) inlier_z.push_back(z[i]);
-    // z >= 0 here (a root mean square): its median is the MAD of a centred law.
-    record.residual_scale = 1.4826 * Median(inlier_z);
-    const Eigen::VectorXd local = LocalScale(inputs, *kernel, *inlier, z,
-                                             options_.local_scale_neighbours,
-                                             options_.vecchia.threads);
-    for (int i = 0; i < n; ++i) {
-      const double scale = std::max({record.residual_scale, local[i], 1e-300});
-      const char keep = z[i] <= options_.flag_threshold * scale ? 1 : 0;
-      if (keep != (*inlier)[i]) ++record.changed;
-      (*inlier)[i] = keep;
-      if (!keep) ++record.flagged;
-    }
     summary->rounds.push_back(record);
-    if (record.changed == 0) {
+    if (record.changed <= options_.settled_share * n) {
       summary->converged = true;
       return true;
     }
-    if (record.changed <= options_.settled_share * n) {
-      // Settled: the kernel is refitted once on the final inliers, so that it is their own
-      // maximum likelihood, and the few flags at the threshold are left as they are.
-      summary->converged = true;
-      return FitOnInliers(inputs, outputs, modulation, *inlier, kernel,
-                          &summary->final_log_marginal_likelihood, summary);
-    }
   }
-  // max_rounds ended the steps: the same final refit on the last inliers.
-  return FitOnInliers(inputs, outputs, modulation, *inlier, kernel,
-                      &summary->final_log_marginal_likelihood, summary);
+  return true;
 }
 
 bool VecchiaFit::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
@@ -283,13 +293,13 @@ bool VecchiaFit::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outpu
   const int n = static_cast<int>(inputs.rows());
   if (n < 2 || outputs.rows() != n)
     return finish(false, "need at least 2 samples, one output row each");
-  std::vector<char> inlier(n, 1);
+  std::vector<char> trimmed(n, 1), inlier(n, 1);
   Kernel current = *kernel;
-  if (!Rounds(inputs, outputs, modulation, &current, &inlier, summary))
+  if (!Rounds(inputs, outputs, modulation, &current, &trimmed, &inlier, summary))
     return finish(false, summary->message);
   if (!options_.kernel_candidates.empty()) {
     const std::vector<char> held_out =
-        CrossValidationBlocks(ScaledInputs(inputs, current), inlier, options_.cv_blocks,
+        CrossValidationBlocks(ScaledInputs(inputs, current), trimmed, options_.cv_blocks,
                               options_.block_side, options_.seed);
     summary->cv_held_out = static_cast<int>(std::count(held_out.begin(), held_out.end(), 1));
     Kernel best = current;
@@ -306,13 +316,13 @@ bool VecchiaFit::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outpu
       Kernel k = compared[c];
       if (c == 0) {
         score.log_marginal_likelihood = summary->final_log_marginal_likelihood;
-      } else if (!FitOnInliers(inputs, outputs, modulation, inlier, &k,
+      } else if (!FitOnInliers(inputs, outputs, modulation, trimmed, &k,
                                &score.log_marginal_likelihood, summary)) {
         if (summary->cancelled) return finish(false, summary->message);
         continue;  // a candidate that cannot be fitted is not chosen
       }
       score.name = k.Name();
-      if (!BlockedScore(inputs, outputs, inlier, held_out, k, modulation,
+      if (!BlockedScore(inputs, outputs, trimmed, held_out, k, modulation,
                         options_.residual_neighbours, options_.vecchia.threads, &score.crps,
                         &score.rmse, &error))
         continue;
@@ -324,8 +334,32 @@ bool VecchiaFit::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outpu
     }
     if (best.Name() != current.Name()) {
       current = best;
-      if (!Rounds(inputs, outputs, modulation, &current, &inlier, summary))
+      if (!Rounds(inputs, outputs, modulation, &current, &trimmed, &inlier, summary))
         return finish(false, summary->message);
+    }
+  }
+  if (options_.robust && options_.final_refit) {
+    // The inliers' own model: every unflagged sample, and only those, shapes the final kernel.
+    // Its flags are recomputed under it; a flag that changes triggers another refit, at most
+    // kFinalRefits in all, and the last refit always follows the last flags.
+    constexpr int kFinalRefits = 3;
+    for (int refit = 0; refit < kFinalRefits; ++refit) {
+      Round record;
+      if (!FitOnInliers(inputs, outputs, modulation, inlier, &current,
+                        &record.log_marginal_likelihood, summary))
+        return finish(false, summary->message);
+      summary->final_log_marginal_likelihood = record.log_marginal_likelihood;
+      if (refit + 1 == kFinalRefits) break;
+      const std::vector<char> conditioning = inlier;
+      std::vector<char> unused = trimmed;
+      if (!Flag(inputs, outputs, modulation, current, conditioning, &unused, &inlier, &record,
+                summary))
+        return finish(false, summary->message);
+      record.changed = 0;
+      for (int i = 0; i < n; ++i) record.changed += inlier[i] != conditioning[i];
+      summary->rounds.push_back(record);
+      summary->final_refits = refit + 1;
+      if (record.changed == 0) break;
     }
   }
   *kernel = current;

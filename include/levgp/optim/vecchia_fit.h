@@ -1,10 +1,13 @@
 // The robust fit of the nearest-neighbour (Vecchia) leveraged GP, every step on every sample:
-//   1. the hyperparameters by maximum Vecchia likelihood (Ceres) on the current inliers S alone;
-//   2. every sample's leave-one-out residual, kriged from its nearest inliers under that kernel,
-//      standardised by its predictive sd: z_i = (y_i - mu_i) / sqrt(var_i + w2);
-//   3. S = the samples with |z_i| within flag_threshold robust sds (1.4826 MAD of the inliers' z);
-// repeated until S stops changing (concentration steps, as least trimmed squares'), and the kernel
-// is refitted on the final S when the last step moved a flag. At binary
+//   1. the hyperparameters by maximum Vecchia likelihood (Ceres) on the current trimmed set T
+//      alone, the noise corrected for the trimming (TrimmedNormalVariance);
+//   2. every sample's leave-one-out residual, kriged from its nearest samples of T under that
+//      kernel, standardised by its predictive sd: z_i = (y_i - mu_i) / sqrt(var_i + w2);
+//   3. T = the samples with z_i within trim_threshold robust sds (the larger of 1.4826 MAD of T's z
+//      and a local spread), the inliers S those within flag_threshold;
+// repeated until T stops changing (concentration steps, as least trimmed squares'). Then the
+// kernel is refitted on S, the inliers' own maximum likelihood, and the flags recomputed under it
+// (final_refit). At binary
 // leverages the flagged samples (g = 0) are a GP of their own, independent of the inliers', so the
 // inliers' model is exactly the GP on S: flagged samples shape neither the kernel nor the
 // predictions (the lesson of the real handwriting and satellite data).
@@ -36,6 +39,21 @@ class LEVGP_EXPORT VecchiaFit {
     HyperparameterFit::Options hyperparameter_fit;
     /// False: no flags (every leverage 1), the plain nearest-neighbour GP.
     bool robust = true;
+    /// Samples beyond this many robust sds are left out of the steps' hyperparameter fits (and do
+    /// not condition the residuals), but not flagged, so that an error of a few noise sds masked
+    /// in a fit that keeps it can be seen. Real fields pay for it in false flags: on Walker Lake's
+    /// 55,050 clean cells 2.5 (RobustStart's rule) flagged 1.5 %, 3.0 flagged 1.2 % and 3.89 (no
+    /// band: the steps fit the inliers) 0.8 %; with 10 % of the cells lowered by 0.3-1.5 sd the
+    /// recall was 0.44, 0.38 and 0.28, the gap RMSE 117.0, 116.8 and 116.7 against 115.0 clean
+    /// (docs/sparse_accuracy.md).
+    double trim_threshold = 3.89;
+    /// Divide the steps' fitted noise by TrimmedNormalVariance(trim_threshold): a trimmed fit
+    /// underestimates it, and a smaller noise flags more.
+    bool correct_noise = true;
+    /// After the steps: the kernel refitted on the final inliers S alone (every unflagged sample)
+    /// and the flags recomputed under it, again while they change (at most twice), then a last
+    /// refit on the last flags. False: the steps' trimmed, corrected kernel stays.
+    bool final_refit = true;
     /// In robust standard deviations of the inliers' standardised residuals: 3.89 is the
     /// two-sided 1e-4 quantile of a normal law (10 false flags in 10^5 clean Gaussian samples).
     double flag_threshold = 3.89;
@@ -89,8 +107,11 @@ class LEVGP_EXPORT VecchiaFit {
     std::vector<Round> rounds;
     std::vector<HyperparameterFit::Summary> hyperparameters;
     int flagged = 0;
-    /// Whether the last round changed no flag (false: max_rounds ended the steps).
+    /// Whether the steps settled (false: max_rounds ended them).
     bool converged = false;
+    /// Refits on the final inliers whose flags were recomputed (final_refit; at most 2, then one
+    /// last refit on the last flags, so that the kernel is always the inliers' own).
+    int final_refits = 0;
     double final_log_marginal_likelihood = 0.0;  ///< Vecchia L of the inliers, final kernel.
     /// With kernel_candidates: every compared kernel, the start's first; and the blocks' size.
     std::vector<KernelScore> kernel_scores;
@@ -108,9 +129,17 @@ class LEVGP_EXPORT VecchiaFit {
            Kernel* kernel, Eigen::VectorXd* leverage, Summary* summary) const;
 
  private:
-  /// Concentration steps from *kernel and *inlier (both updated).
+  /// Concentration steps from *kernel and *trimmed, the set its fits see (both updated), and the
+  /// flags of the last step (*inlier).
   bool Rounds(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, Modulation modulation,
-              Kernel* kernel, std::vector<char>* inlier, Summary* summary) const;
+              Kernel* kernel, std::vector<char>* trimmed, std::vector<char>* inlier,
+              Summary* summary) const;
+  /// The flags (and trimmed set) of every sample under `kernel`, its residuals conditioned on
+  /// `conditioning`; returns the record of the step.
+  bool Flag(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, Modulation modulation,
+            const Kernel& kernel, const std::vector<char>& conditioning,
+            std::vector<char>* trimmed, std::vector<char>* inlier, Round* record,
+            Summary* summary) const;
   bool FitOnInliers(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                     Modulation modulation, const std::vector<char>& inlier, Kernel* kernel,
                     double* log_marginal_likelihood, Summary* summary) const;
