@@ -6,6 +6,7 @@
 #include "commands.h"
 #include "levgp/io/rank_data.h"
 #include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/likelihood/vecchia_likelihood.h"
 #include "levgp/linalg/mpi_session.h"
 
 namespace levgp {
@@ -52,14 +53,25 @@ int RunEvaluate(const EvaluateArgs& args) {
                                &error)))
     return Fail(kExitFailure, error);
 
-  std::unique_ptr<MarginalLikelihood> made =
-      on_ranks ? std::make_unique<MarginalLikelihood>(samples, kernel, data.modulation, options)
-               : std::make_unique<MarginalLikelihood>(data.inputs, data.outputs, kernel,
-                                                      data.modulation, options);
-  MarginalLikelihood& likelihood = *made;
+  // The nearest-neighbour likelihood is its own room; every other solver is MarginalLikelihood's.
+  const bool vecchia = data.solver == SolverType::kVecchia && !on_ranks;
+  std::unique_ptr<Likelihood> made;
+  std::string solver_name = ToString(SolverType::kVecchia);
+  if (vecchia) {
+    made = std::make_unique<VecchiaLikelihood>(data.inputs, data.outputs, kernel, data.modulation,
+                                               options.vecchia);
+  } else {
+    auto marginal =
+        on_ranks ? std::make_unique<MarginalLikelihood>(samples, kernel, data.modulation, options)
+                 : std::make_unique<MarginalLikelihood>(data.inputs, data.outputs, kernel,
+                                                        data.modulation, options);
+    solver_name = marginal->solver_name();
+    made = std::move(marginal);
+  }
+  Likelihood& likelihood = *made;
   LikelihoodEvaluation evaluation;
   if (!likelihood.Evaluate(data.leverage, /*want_leverage_gradient=*/true,
-                           /*want_hyper_gradient=*/!likelihood.is_full_scale(), &evaluation,
+                           /*want_hyper_gradient=*/likelihood.has_hyper_gradient(), &evaluation,
                            &error)) {
     return Fail(kExitFailure, "evaluation failed: " + error);
   }
@@ -95,8 +107,8 @@ int RunEvaluate(const EvaluateArgs& args) {
   report.Add("log_marginal_likelihood", evaluation.log_marginal_likelihood)
       .Add("gradient", gradient)
       .Add("n", likelihood.num_samples())
-      .Add("outputs", likelihood.num_outputs())
-      .Add("solver", likelihood.solver_name())
+      .Add("outputs", static_cast<int>(on_ranks ? samples.outputs : data.outputs.cols()))
+      .Add("solver", solver_name)
       .Add("data_on_ranks", on_ranks)
       .Add("gradient_method", ToString(options.gradient))
       .Add("kernel", kernel.Name())

@@ -614,3 +614,35 @@ TEST_F(CliTest, VecchiaFitPredictRoundTrip) {
 
 }  // namespace
 }  // namespace levgp
+
+namespace levgp {
+namespace {
+
+// evaluate --solver vecchia conditioned on every earlier sample reports the dense likelihood and
+// gradients; with few neighbours it reports its own approximation.
+TEST_F(CliTest, EvaluateVecchiaWithEveryNeighbourIsTheDenseLikelihood) {
+  const std::string data = WriteData("evaluate_vecchia.csv", 150);
+  auto report = [&](const std::string& solver) {
+    const RunResult result = Run(EvaluateArgs(data, "--solver " + solver));
+    EXPECT_EQ(result.code, 0) << result.err;
+    std::ifstream file(Path("report.json"));
+    return Json::parse(file);
+  };
+  const Json dense = report("dense");
+  const Json vecchia = report("vecchia --neighbours 200");
+  const Json few = report("vecchia --neighbours 3");
+  EXPECT_EQ(vecchia["solver"], "vecchia");
+  const double l = dense["log_marginal_likelihood"];
+  EXPECT_NEAR(vecchia["log_marginal_likelihood"].get<double>(), l, 1e-9 * std::abs(l));
+  EXPECT_GT(std::abs(few["log_marginal_likelihood"].get<double>() - l), 1e-6);
+  const std::vector<double> a = dense["gradient"]["leverage"], b = vecchia["gradient"]["leverage"];
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t i = 0; i < a.size(); ++i) EXPECT_NEAR(a[i], b[i], 1e-7 * (1.0 + std::abs(a[i])));
+  for (const char* name : {"g2", "l2", "w2"}) {
+    const double g = dense["gradient"]["log_hyper"][name];
+    EXPECT_NEAR(vecchia["gradient"]["log_hyper"][name].get<double>(), g, 1e-7 * (1.0 + std::abs(g)));
+  }
+}
+
+}  // namespace
+}  // namespace levgp
