@@ -60,7 +60,7 @@ StartRule ParseStart(const std::string& t) {
   return ParseEnum<StartRule>(t, "start rule", "residual, jitter or given");
 }
 SolverType ParseSolver(const std::string& t) {
-  return ParseEnum<SolverType>(t, "solver", "dense, cholmod, full-scale or auto");
+  return ParseEnum<SolverType>(t, "solver", "dense, cholmod, full-scale, vecchia or auto");
 }
 GradientMethod ParseGradient(const std::string& t) {
   return ParseEnum<GradientMethod>(t, "gradient method", "exact or stochastic");
@@ -723,7 +723,7 @@ void DefineModule(py::module_& m) {
           "solver", [](const Options& o) { return std::string(ToString(o.likelihood.solver)); },
           [](Options& o, const std::string& t) { o.likelihood.solver = ParseSolver(t); },
           "'auto' (default: se dense up to full_scale_above samples, full-scale beyond), "
-          "'dense', 'cholmod' or 'full-scale'.")
+          "'dense', 'cholmod', 'full-scale' or 'vecchia' (nearest neighbours).")
       .def_property(
           "inducing_points",
           [](const Options& o) { return o.likelihood.full_scale.inducing_points; },
@@ -734,6 +734,15 @@ void DefineModule(py::module_& m) {
           [](const Options& o) { return o.likelihood.full_scale.taper_neighbours; },
           [](Options& o, double v) { o.likelihood.full_scale.taper_neighbours = v; },
           "Full-scale approximation: mean neighbours inside the taper (50).")
+      .def_property(
+          "neighbours", [](const Options& o) { return o.likelihood.vecchia.neighbours; },
+          [](Options& o, int v) { o.likelihood.vecchia.neighbours = v; },
+          "solver 'vecchia': earlier samples each sample is conditioned on (15).")
+      .def_property(
+          "prediction_neighbours",
+          [](const Options& o) { return o.likelihood.vecchia.prediction_neighbours; },
+          [](Options& o, int v) { o.likelihood.vecchia.prediction_neighbours = v; },
+          "solver 'vecchia': training samples each prediction is kriged from (200).")
       .def_property(
           "full_scale_above", [](const Options& o) { return o.likelihood.full_scale_above; },
           [](Options& o, int v) { o.likelihood.full_scale_above = v; },

@@ -76,7 +76,7 @@ class _LeveragedGPBase(BaseEstimator):
     def __init__(self, kernel="auto", hyperparameters=None, fit_hyperparameters=False,
                  lambda_=None, method=None, regularizer="l1", hyper_start="robust",
                  modulation="smooth", solver="auto", ard=False, flag_threshold=None,
-                 random_state=None, n_jobs=None):
+                 random_state=None, n_jobs=None, neighbours=None):
         self.kernel = kernel
         self.hyperparameters = hyperparameters
         self.fit_hyperparameters = fit_hyperparameters
@@ -90,6 +90,7 @@ class _LeveragedGPBase(BaseEstimator):
         self.flag_threshold = flag_threshold
         self.random_state = random_state
         self.n_jobs = n_jobs
+        self.neighbours = neighbours
 
     # `lambda_` ends in an underscore like a fitted attribute (it is the binding's and the command
     # line's name for the regulariser weight), so "fitted" is said explicitly.
@@ -161,6 +162,8 @@ class _LeveragedGPBase(BaseEstimator):
             options["kernel_candidates"] = ["matern12", "matern32", "matern52"]
         if self.flag_threshold is not None:
             options["flag_threshold"] = float(self.flag_threshold)
+        if self.neighbours is not None:
+            options["neighbours"] = int(self.neighbours)
         if groups is not None:
             options["groups"] = groups
         return _levgp.Options(**options)
@@ -255,7 +258,8 @@ class LeveragedGPRegressor(RegressorMixin, _LeveragedGPBase):
         Fitted hyperparameters from the robust start (trimmed maximum likelihood, outliers
         cannot move them) or by maximum likelihood on all samples (`--hyper-start`).
     modulation : {"smooth", "linear"}, default "smooth"
-    solver : {"auto", "dense", "cholmod", "full-scale"}, default "auto"
+    solver : {"auto", "dense", "cholmod", "full-scale", "vecchia"}, default "auto"
+        "vecchia": the nearest-neighbour likelihood and kriging (`--solver vecchia`).
     ard : bool, default False
         One length scale per input column, fitted.
     flag_threshold : float or None, default None
@@ -263,6 +267,9 @@ class LeveragedGPRegressor(RegressorMixin, _LeveragedGPBase):
         library's 3.89).
     random_state : int, RandomState or None, default None
         Seed of the fit's random choices (`--seed`; None is the command line's default, 1).
+    neighbours : int or None, default None
+        solver "vecchia": earlier samples each sample is conditioned on (`--neighbours`; None:
+        the library's 15).
     n_jobs : int or None, default None
         OpenMP threads (None or -1: all cores).
 

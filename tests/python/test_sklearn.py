@@ -187,7 +187,8 @@ def cli_predictions(tmp_path, X, Y, fit_flags, groups=None):
       "method": "proximal", "regularizer": "l2", "lambda_": 2.0, "random_state": 7}),
     (["--kernel", "se", "--hyper-start", "plain", "--ard", "--lambda", "4"],
      {"kernel": "se", "hyper_start": "plain", "ard": True, "lambda_": 4.0}),
-], ids=["defaults", "method-none", "proximal-l2-fixed-hyper", "plain-start-ard"])
+    (["--solver", "vecchia", "--neighbours", "8"], {"solver": "vecchia", "neighbours": 8}),
+], ids=["defaults", "method-none", "proximal-l2-fixed-hyper", "plain-start-ard", "vecchia"])
 def test_estimator_equals_cli_bit_for_bit(tmp_path, flags, params):
     X, y, _, _ = field(n=90)
     Y = y[:, None]
