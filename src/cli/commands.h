@@ -14,6 +14,7 @@
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/optim/robust_start.h"
+#include "levgp/optim/vecchia_fit.h"
 
 namespace levgp {
 namespace cli {
@@ -147,6 +148,9 @@ JsonObject HyperObject(const Kernel& kernel);
 /// The robust start's kernel comparison (name -> log marginal likelihood on its inliers); empty
 /// when it compared none.
 JsonObject KernelLikelihoods(const RobustStart::Summary& robust);
+/// What the nearest-neighbour fit did (--solver vecchia): per step the flags and the changes, the
+/// final refits, and the blocked cross-validation's score of every kernel compared.
+JsonObject VecchiaReport(const VecchiaFit::Summary& vecchia);
 
 struct EvaluateArgs {
   DataArgs data;

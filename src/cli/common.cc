@@ -457,6 +457,42 @@ JsonObject KernelLikelihoods(const RobustStart::Summary& robust) {
   return likelihoods;
 }
 
+JsonObject VecchiaReport(const VecchiaFit::Summary& vecchia) {
+  std::vector<int> flagged, changed;
+  Eigen::VectorXd likelihood(static_cast<Eigen::Index>(vecchia.rounds.size()));
+  Eigen::VectorXd scale(likelihood.size());
+  for (size_t r = 0; r < vecchia.rounds.size(); ++r) {
+    flagged.push_back(vecchia.rounds[r].flagged);
+    changed.push_back(vecchia.rounds[r].changed);
+    likelihood[static_cast<Eigen::Index>(r)] = vecchia.rounds[r].log_marginal_likelihood;
+    scale[static_cast<Eigen::Index>(r)] = vecchia.rounds[r].residual_scale;
+  }
+  JsonObject kernels;
+  for (const VecchiaFit::KernelScore& score : vecchia.kernel_scores) {
+    JsonObject entry;
+    entry.Add("log_marginal_likelihood", score.log_marginal_likelihood)
+        .Add("cv_crps", score.crps)
+        .Add("cv_rmse", score.rmse);
+    kernels.Add(score.name, entry);
+  }
+  int evaluations = 0;
+  for (const HyperparameterFit::Summary& fit : vecchia.hyperparameters) evaluations += fit.evaluations;
+  JsonObject report;
+  report.Add("steps_flagged", flagged)
+      .Add("steps_changed", changed)
+      .Add("steps_log_marginal_likelihood", likelihood)
+      .Add("steps_residual_scale", scale)
+      .Add("converged", vecchia.converged)
+      .Add("final_refits", vecchia.final_refits)
+      .Add("flagged", vecchia.flagged)
+      .Add("hyperparameter_fits", static_cast<int>(vecchia.hyperparameters.size()))
+      .Add("likelihood_evaluations", evaluations)
+      .Add("cv_held_out", vecchia.cv_held_out)
+      .Add("cv_kernels", kernels)
+      .Add("seconds", vecchia.seconds);
+  return report;
+}
+
 JsonObject HyperObject(const Kernel& kernel) {
   JsonObject hyper;
   hyper.Add("g2", kernel.signal_variance());

@@ -98,6 +98,14 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
     return fail("groups need one id per sample");
   if (inputs.rows() > std::numeric_limits<int>::max() / 2)
     return fail("too many samples (" + std::to_string(inputs.rows()) + ")");
+  // kAuto beyond the dense range: the nearest-neighbour model for a global kernel. On Walker
+  // Lake's cloud gaps it erred 115 against the full-scale model's 139, on synthetic rough and
+  // two-scale fields 1.01-1.02x the exact GP against 1.21-1.38x (docs/sparse_accuracy.md); the
+  // full-scale model stays for tied demonstrations (groups), which the flips need.
+  nearest_neighbour_ =
+      options_.likelihood.solver == SolverType::kVecchia ||
+      (options_.likelihood.solver == SolverType::kAuto && !kernel_.IsCompact() &&
+       inputs.rows() > options_.likelihood.full_scale_above && options_.groups.empty());
   if (!uses_vecchia() &&
       !CheckMemory(inputs, static_cast<int>(outputs.cols()),
                    KernelToEstimate([&inputs](const Kernel& kernel, double neighbours) {
@@ -260,7 +268,8 @@ bool LeveragedGP::PrepareOnRanks(const RankSamples& samples, std::string* error)
   outputs_.resize(0, 0);
   rank_samples_ = RankSamples();
   if (samples.handle == 0 || samples.n < 1) return fail("no samples on the ranks");
-  if (uses_vecchia())
+  nearest_neighbour_ = false;
+  if (options_.likelihood.solver == SolverType::kVecchia)
     return fail("the vecchia solver reads the samples in this process (no --solver mumps ranks)");
   if (!kernel_.IsValid(samples.dims, error)) return false;
   if (!options_.IsValid(error)) return false;

@@ -41,8 +41,9 @@ struct LEVGP_EXPORT LikelihoodOptions {
   /// kMumps: MUMPS over the ranks of an MpiSession (mpi_session.h): on K of a compact kernel, or
   /// on the sparse part of the full-scale model of a non-compact one.
   /// kAuto: a compact kernel is dense for n < dense_below or when the pattern of K holds more than
-  /// a share max_sparse_density of all entries, CHOLMOD otherwise; a non-compact one (the squared
-  /// exponential) is dense up to full_scale_above samples and the full-scale approximation beyond.
+  /// a share max_sparse_density of all entries, CHOLMOD otherwise; a non-compact one (SE, Matern)
+  /// is dense up to full_scale_above samples and beyond it the full-scale approximation in a
+  /// MarginalLikelihood, the nearest-neighbour model (kVecchia) in a LeveragedGP without groups.
   SolverType solver = SolverType::kAuto;
   int dense_below = 1500;
   /// A dense SE fit of 5,000 samples takes about 20 s and 0.8 GB; one of 20,000 would take 16x the

@@ -148,7 +148,9 @@ class LEVGP_EXPORT LeveragedGP {
   bool CheckTestInputs(const Eigen::MatrixXd& test_inputs, std::string* error) const;
   /// options_.likelihood with options_.should_stop when it has none of its own.
   LikelihoodOptions LikelihoodOptionsWithStop() const;
-  bool uses_vecchia() const { return options_.likelihood.solver == SolverType::kVecchia; }
+  /// Whether the model is the nearest-neighbour one (Prepare decides: kVecchia, or kAuto with a
+  /// global kernel on more than full_scale_above samples and no groups).
+  bool uses_vecchia() const { return nearest_neighbour_; }
   /// The nearest-neighbour model (leveraged_gp_vecchia.cc): its fit on inputs_ and outputs_
   /// (centred by output_offset_), its conditioning on leverage_, and its predictions.
   bool FitVecchia(Summary* summary, const Eigen::VectorXd& initial_leverage,
@@ -164,6 +166,7 @@ class LEVGP_EXPORT LeveragedGP {
   Eigen::VectorXd leverage_;
   std::unique_ptr<MarginalLikelihood> likelihood_;
   std::unique_ptr<VecchiaPredictor> vecchia_;
+  bool nearest_neighbour_ = false;
   RankSamples rank_samples_;
 };
 
