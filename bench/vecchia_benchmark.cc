@@ -45,6 +45,19 @@ const Data& Cached(int n) {
   return it->second;
 }
 
+// Times likelihood->Evaluate at unit leverages, with every gradient it has.
+void TimeObjective(benchmark::State& state, levgp::Likelihood* likelihood) {
+  const Eigen::VectorXd g = Eigen::VectorXd::Ones(likelihood->num_samples());
+  levgp::LikelihoodEvaluation e;
+  std::string error;
+  for (auto _ : state) {
+    if (!likelihood->Evaluate(g, true, likelihood->has_hyper_gradient(), &e, &error))
+      state.SkipWithError(error.c_str());
+    benchmark::DoNotOptimize(e.log_marginal_likelihood);
+  }
+  state.counters["n"] = likelihood->num_samples();
+}
+
 void BM_VecchiaObjectiveGradient(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
   const Data& d = Cached(n);
@@ -52,14 +65,7 @@ void BM_VecchiaObjectiveGradient(benchmark::State& state) {
   options.neighbours = 30;
   levgp::VecchiaLikelihood likelihood(d.x, d.y, levgp::Kernel::Matern(1.0, 0.01, 0.01, 1),
                                       levgp::Modulation::kSmooth, options);
-  const Eigen::VectorXd g = Eigen::VectorXd::Ones(n);
-  levgp::LikelihoodEvaluation e;
-  std::string error;
-  for (auto _ : state) {
-    if (!likelihood.Evaluate(g, true, true, &e, &error)) state.SkipWithError(error.c_str());
-    benchmark::DoNotOptimize(e.log_marginal_likelihood);
-  }
-  state.counters["n"] = n;
+  TimeObjective(state, &likelihood);
   state.counters["neighbours"] = 30;
 }
 
@@ -82,14 +88,7 @@ void BM_CholmodObjectiveGradient(benchmark::State& state) {
   levgp::LikelihoodOptions options;
   options.solver = levgp::SolverType::kCholmod;
   levgp::MarginalLikelihood likelihood(d.x, d.y, kernel, levgp::Modulation::kSmooth, options);
-  const Eigen::VectorXd g = Eigen::VectorXd::Ones(n);
-  levgp::LikelihoodEvaluation e;
-  std::string error;
-  for (auto _ : state) {
-    if (!likelihood.Evaluate(g, true, true, &e, &error)) state.SkipWithError(error.c_str());
-    benchmark::DoNotOptimize(e.log_marginal_likelihood);
-  }
-  state.counters["n"] = n;
+  TimeObjective(state, &likelihood);
   state.counters["nnz_L"] = static_cast<double>(likelihood.factorization_stats().nnz_factor);
 }
 
@@ -100,14 +99,7 @@ void BM_FullScaleObjectiveGradient(benchmark::State& state) {
   options.solver = levgp::SolverType::kFullScale;
   levgp::MarginalLikelihood likelihood(d.x, d.y, levgp::Kernel::Matern(1.0, 0.01, 0.01, 1),
                                        levgp::Modulation::kSmooth, options);
-  const Eigen::VectorXd g = Eigen::VectorXd::Ones(n);
-  levgp::LikelihoodEvaluation e;
-  std::string error;
-  for (auto _ : state) {
-    if (!likelihood.Evaluate(g, true, false, &e, &error)) state.SkipWithError(error.c_str());
-    benchmark::DoNotOptimize(e.log_marginal_likelihood);
-  }
-  state.counters["n"] = n;
+  TimeObjective(state, &likelihood);
 }
 
 BENCHMARK(BM_VecchiaSetup)->Arg(10000)->Arg(100000)->Arg(1000000)->Unit(benchmark::kMillisecond)

@@ -10,16 +10,13 @@
 
 #include <gtest/gtest.h>
 
+#include "support/random_points.h"
+
 namespace levgp {
 namespace {
 
 Eigen::MatrixXd Uniform(int n, int d, unsigned seed) {
-  std::mt19937 engine(seed);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  Eigen::MatrixXd x(n, d);
-  for (int i = 0; i < n; ++i)
-    for (int k = 0; k < d; ++k) x(i, k) = u(engine);
-  return x;
+  return testing_support::RandomPoints(n, d, seed);
 }
 
 // A regular grid: distances tie everywhere, which the exact tie rules must survive.

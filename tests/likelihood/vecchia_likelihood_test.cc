@@ -8,34 +8,14 @@
 #include <gtest/gtest.h>
 
 #include "levgp/likelihood/marginal_likelihood.h"
+#include "support/likelihood_problem.h"
 
 namespace levgp {
 namespace {
 
-struct Problem {
-  Eigen::MatrixXd x;
-  Eigen::MatrixXd y;
-};
-
-Problem RandomProblem(int n, int d, int m, unsigned seed) {
-  std::mt19937 engine(seed);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  std::normal_distribution<double> normal(0.0, 1.0);
-  Problem p{Eigen::MatrixXd(n, d), Eigen::MatrixXd(n, m)};
-  for (int i = 0; i < n; ++i) {
-    for (int j = 0; j < d; ++j) p.x(i, j) = u(engine);
-    for (int o = 0; o < m; ++o) p.y(i, o) = std::sin(4.0 * p.x(i, 0) + o) + 0.3 * normal(engine);
-  }
-  return p;
-}
-
-Eigen::VectorXd RandomLeverage(int n, unsigned seed) {
-  std::mt19937 engine(seed);
-  std::uniform_real_distribution<double> u(0.05, 0.95);
-  Eigen::VectorXd g(n);
-  for (int i = 0; i < n; ++i) g[i] = u(engine);
-  return g;
-}
+using testing_support::Problem;
+using testing_support::RandomLeverage;
+using testing_support::RandomProblem;
 
 Kernel Ard(Kernel k, std::vector<double> s) {
   k.set_input_scales(s);

@@ -22,18 +22,30 @@ FieldProblem Field(int n, double rate, std::uint64_t seed) {
   return MakeFieldProblem(options);
 }
 
+// The robust fit of a field from `kernel`, with 15 likelihood neighbours.
+struct FitResult {
+  Kernel kernel;
+  Eigen::VectorXd leverage;
+  VecchiaFit::Summary summary;
+};
+
+FitResult FitField(const FieldProblem& p, Kernel kernel, VecchiaFit::Options options = {}) {
+  options.vecchia.neighbours = 15;
+  FitResult result{kernel, {}, {}};
+  EXPECT_TRUE(VecchiaFit(options).Fit(p.inputs, p.outputs, Modulation::kSmooth, &result.kernel,
+                                      &result.leverage, &result.summary))
+      << result.summary.message;
+  return result;
+}
+
 // Gross errors (sensors that read another field) are flagged, clean samples are not, and the
 // kernel is the inliers' own: refitting on the final inliers alone does not move it.
 TEST(VecchiaFitTest, FlagsTheOutliersAndKeepsTheInliersOwnKernel) {
   const FieldProblem p = Field(3000, 0.1, 7);
-  VecchiaFit::Options options;
-  options.vecchia.neighbours = 15;
-  Kernel kernel = Kernel::Matern(1.0, 0.01, 0.1, 2);
-  Eigen::VectorXd leverage;
-  VecchiaFit::Summary summary;
-  ASSERT_TRUE(VecchiaFit(options).Fit(p.inputs, p.outputs, Modulation::kSmooth, &kernel, &leverage,
-                                      &summary))
-      << summary.message;
+  const FitResult fit = FitField(p, Kernel::Matern(1.0, 0.01, 0.1, 2));
+  const Kernel& kernel = fit.kernel;
+  const Eigen::VectorXd& leverage = fit.leverage;
+  const VecchiaFit::Summary& summary = fit.summary;
   double recall = 0.0, precision = 0.0;
   DetectionScores(leverage, p.is_outlier, 0.5, &recall, &precision);
   // Some sensors of the other field read values close to this one's: those cannot be told apart.
@@ -52,45 +64,33 @@ TEST(VecchiaFitTest, FlagsTheOutliersAndKeepsTheInliersOwnKernel) {
     x.row(r) = p.inputs.row(rows[r]);
     y.row(r) = p.outputs.row(rows[r]);
   }
-  VecchiaLikelihood inliers(x, y, kernel, Modulation::kSmooth, options.vecchia);
+  VecchiaOptions vecchia;
+  vecchia.neighbours = 15;
+  VecchiaLikelihood inliers(x, y, kernel, Modulation::kSmooth, vecchia);
   Kernel refitted = kernel;
-  HyperparameterFit::Summary fit;
-  ASSERT_TRUE(HyperparameterFit().Fit(&inliers, Eigen::VectorXd::Ones(rows.size()), &refitted, &fit));
+  HyperparameterFit::Summary refit;
+  ASSERT_TRUE(
+      HyperparameterFit().Fit(&inliers, Eigen::VectorXd::Ones(rows.size()), &refitted, &refit));
   EXPECT_LT((refitted.LogHyperparameters() - kernel.LogHyperparameters()).lpNorm<Eigen::Infinity>(),
             1e-3);
 }
 
 TEST(VecchiaFitTest, CleanFieldIsHardlyFlagged) {
-  const FieldProblem p = Field(3000, 0.0, 8);
-  VecchiaFit::Options options;
-  options.vecchia.neighbours = 15;
-  Kernel kernel = Kernel::Matern(1.0, 0.01, 0.1, 2);
-  Eigen::VectorXd leverage;
-  VecchiaFit::Summary summary;
-  ASSERT_TRUE(VecchiaFit(options).Fit(p.inputs, p.outputs, Modulation::kSmooth, &kernel, &leverage,
-                                      &summary))
-      << summary.message;
-  EXPECT_LE(summary.flagged, 30) << summary.BriefReport();  // at most 1 %
+  const FitResult fit = FitField(Field(3000, 0.0, 8), Kernel::Matern(1.0, 0.01, 0.1, 2));
+  EXPECT_LE(fit.summary.flagged, 30) << fit.summary.BriefReport();  // at most 1 %
 }
 
 // Blocked cross-validation prefers the kernel family the field was drawn from over a rougher one
 // on smooth data.
 TEST(VecchiaFitTest, CrossValidationChoosesASmoothKernelForASmoothField) {
-  const FieldProblem p = Field(2500, 0.0, 9);
   VecchiaFit::Options options;
-  options.vecchia.neighbours = 15;
   options.kernel_candidates = {Kernel::Matern(1.0, 1.0, 1.0, 0),
                                Kernel::SquaredExponential(1.0, 1.0, 1.0)};
-  Kernel kernel = Kernel::Matern(1.0, 0.01, 0.1, 0);
-  Eigen::VectorXd leverage;
-  VecchiaFit::Summary summary;
-  ASSERT_TRUE(VecchiaFit(options).Fit(p.inputs, p.outputs, Modulation::kSmooth, &kernel, &leverage,
-                                      &summary))
-      << summary.message;
-  ASSERT_EQ(summary.kernel_scores.size(), 2u);
-  EXPECT_GT(summary.cv_held_out, 50);
-  EXPECT_EQ(kernel.Name(), "se");
-  EXPECT_LT(summary.kernel_scores[1].crps, summary.kernel_scores[0].crps);
+  const FitResult fit = FitField(Field(2500, 0.0, 9), Kernel::Matern(1.0, 0.01, 0.1, 0), options);
+  ASSERT_EQ(fit.summary.kernel_scores.size(), 2u);
+  EXPECT_GT(fit.summary.cv_held_out, 50);
+  EXPECT_EQ(fit.kernel.Name(), "se");
+  EXPECT_LT(fit.summary.kernel_scores[1].crps, fit.summary.kernel_scores[0].crps);
 }
 
 TEST(VecchiaFitTest, RefusesBadOptions) {
