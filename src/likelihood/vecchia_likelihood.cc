@@ -31,6 +31,131 @@ struct Scratch {
   Eigen::VectorXd leverage_gradient;
   Eigen::VectorXd hyper_gradient;
   int failed_sample = -1;
+  std::vector<double> pair_gradient, difference;
+  Eigen::VectorXd weighted_a;
+  Eigen::RowVectorXd r;
+};
+
+// log p(y_i | y_N) of one sample and its neighbours (the top of vecchia_likelihood.h), added to
+// the thread's sums in *s, with the requested gradients. A local covariance that is not positive
+// definite sets s->failed_sample.
+struct LocalConditional {
+  const Kernel& kernel;
+  const Eigen::MatrixXd& scaled;  // d x n, in the kernel's units
+  const Eigen::MatrixXd& outputs;
+  const ModulationTable& table;
+  bool unit_leverage;
+  bool want_leverage_gradient;
+  bool want_hyper_gradient;
+
+  void Add(const int* neighbours, int count, int sample, Scratch* scratch) const {
+    Scratch& s = *scratch;
+    const int d = static_cast<int>(scaled.rows());
+    const int m = static_cast<int>(outputs.cols());
+    const int num_hyper = kernel.NumHyperparameters();
+    const double noise = kernel.noise_variance();
+    const double signal = kernel.signal_variance();
+    // S: the neighbours, then the sample itself.
+    const int t = count + 1;
+    std::vector<double>& pair_gradient = s.pair_gradient;
+    std::vector<double>& difference = s.difference;
+    Eigen::VectorXd& weighted_a = s.weighted_a;
+    Eigen::RowVectorXd& r = s.r;
+    s.set.assign(neighbours, neighbours + count);
+    s.set.push_back(sample);
+    s.sigma.resize(t, t);
+    s.base.resize(t, t);
+    s.distance.resize(t, t);
+    for (int b = 0; b < t; ++b) {
+      const double* xb = scaled.col(s.set[b]).data();
+      s.base(b, b) = signal * kernel.Profile(0.0, d);
+      s.distance(b, b) = 0.0;
+      s.sigma(b, b) = s.base(b, b) + noise;
+      for (int a = b + 1; a < t; ++a) {
+        const double* xa = scaled.col(s.set[a]).data();
+        double s2 = 0.0;
+        for (int k = 0; k < d; ++k) s2 += (xa[k] - xb[k]) * (xa[k] - xb[k]);
+        const double distance = std::sqrt(s2);
+        const double value = signal * kernel.Profile(distance, d);
+        s.distance(a, b) = distance;
+        s.base(a, b) = value;
+        s.sigma(a, b) = unit_leverage ? value : table.Value(s.set[a], s.set[b]) * value;
+      }
+    }
+    // In place: the lower triangle of sigma becomes L.
+    Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>> factor(s.sigma);
+    if (factor.info() != Eigen::Success) {
+      s.failed_sample = sample;
+      return;
+    }
+    const auto L = s.sigma.triangularView<Eigen::Lower>();
+    s.z.resize(t, m);
+    for (int a = 0; a < t; ++a) s.z.row(a) = outputs.row(s.set[a]);
+    // z = L^-1 y_S; the last row is r / sqrt(v).
+    L.solveInPlace(s.z);
+    const double root_v = s.sigma(count, count);
+    if (!(root_v > 0.0) || !std::isfinite(root_v)) {
+      s.failed_sample = sample;
+      return;
+    }
+    s.log_likelihood += -0.5 * m * kLogTwoPi - m * std::log(root_v) -
+                        0.5 * s.z.row(count).squaredNorm();
+    if (!want_leverage_gradient && !want_hyper_gradient) return;
+    const double v = root_v * root_v;
+    // u = [-b; 1], b = L_N^-T l; a_o = L_N^-T z_N,o (padded with 0).
+    s.u.resize(t);
+    s.a.setZero(t, m);
+    if (count > 0) {
+      const auto L_N =
+          s.sigma.topLeftCorner(count, count).triangularView<Eigen::Lower>().transpose();
+      s.u.head(count) = -s.sigma.row(count).head(count).transpose();
+      L_N.solveInPlace(s.u.head(count));
+      s.a.topRows(count) = s.z.topRows(count);
+      L_N.solveInPlace(s.a.topRows(count));
+    }
+    s.u[count] = 1.0;
+    r = s.z.row(count) * root_v;
+    // W = w u^T + u w^T + c u u^T with w = sum_o (r_o / v) a_o, c = sum_o r_o^2 / v^2 - m / v;
+    // its entries are formed where they are used.
+    weighted_a.noalias() = s.a * (r.transpose() / v);
+    const double c = r.squaredNorm() / (v * v) - m / v;
+    auto W = [&](int a, int b) {
+      return weighted_a[a] * s.u[b] + s.u[a] * weighted_a[b] + c * s.u[a] * s.u[b];
+    };
+    if (want_hyper_gradient) {
+      double trace = 0.0;
+      for (int b = 0; b < t; ++b) {
+        const double* xb = scaled.col(s.set[b]).data();
+        const double w_bb = W(b, b);
+        trace += w_bb;
+        // The diagonal: r = 0, only g2's derivative (the value itself).
+        s.hyper_gradient[0] += 0.5 * w_bb * s.base(b, b);
+        for (int a = b + 1; a < t; ++a) {
+          const double* xa = scaled.col(s.set[a]).data();
+          for (int k = 0; k < d; ++k) difference[k] = xa[k] - xb[k];
+          kernel.GradientAtScaledDifference(difference.data(), s.distance(a, b), d,
+                                             s.base(a, b), pair_gradient.data());
+          // Off the diagonal the pair counts twice (W and Sigma symmetric), times the 1/2.
+          const double weight =
+              unit_leverage ? W(a, b) : W(a, b) * table.Value(s.set[a], s.set[b]);
+          for (int h = 0; h + 1 < num_hyper; ++h)
+            s.hyper_gradient[h] += weight * pair_gradient[h];
+        }
+      }
+      s.hyper_gradient[num_hyper - 1] += 0.5 * noise * trace;
+    }
+    if (want_leverage_gradient) {
+      for (int a = 0; a < t; ++a) {
+        double sum = 0.0;
+        for (int b = 0; b < t; ++b) {
+          if (b == a) continue;
+          const double base = a > b ? s.base(a, b) : s.base(b, a);
+          sum += W(a, b) * table.Derivative(s.set[a], s.set[b]) * base;
+        }
+        s.leverage_gradient[s.set[a]] += sum;
+      }
+    }
+  }
 };
 
 }  // namespace
@@ -87,7 +212,6 @@ bool VecchiaLikelihood::Evaluate(const Eigen::VectorXd& leverage, bool want_leve
   *result = LikelihoodEvaluation();
   const int n = num_samples();
   const int d = static_cast<int>(inputs_.cols());
-  const int m = static_cast<int>(outputs_.cols());
   const int num_hyper = kernel_.NumHyperparameters();
   std::string why;
   if (leverage.size() != n) {
@@ -104,14 +228,17 @@ bool VecchiaLikelihood::Evaluate(const Eigen::VectorXd& leverage, bool want_leve
     return false;
   }
   ++evaluations_;
-  const bool want_gradient = want_leverage_gradient || want_hyper_gradient;
   const ModulationTable table(modulation_, leverage);
-  // Every leverage 1 (a hyperparameter fit of the inliers): M = 1 and dM = 0 everywhere.
-  const bool unit_leverage = (leverage.array() == 1.0).all();
-  const double noise = kernel_.noise_variance();
-  const double signal = kernel_.signal_variance();
   // The points in the kernel's units, d x n: r is a plain Euclidean distance there.
   const Eigen::MatrixXd scaled = (ScaledInputs(inputs_, kernel_) / kernel_.Length()).transpose();
+  // Every leverage 1 (a hyperparameter fit of the inliers): M = 1 and dM = 0 everywhere.
+  const LocalConditional conditional{kernel_,
+                                     scaled,
+                                     outputs_,
+                                     table,
+                                     (leverage.array() == 1.0).all(),
+                                     want_leverage_gradient,
+                                     want_hyper_gradient};
   const double max_set = static_cast<double>(options_.neighbours) + 1.0;
   const int team = internal::ThreadCount(options_.threads, n * max_set * max_set * max_set);
   std::vector<Scratch> scratch(team);
@@ -122,112 +249,14 @@ bool VecchiaLikelihood::Evaluate(const Eigen::VectorXd& leverage, bool want_leve
     Scratch& s = scratch[omp_get_thread_num()];
     if (want_leverage_gradient) s.leverage_gradient = Eigen::VectorXd::Zero(n);
     if (want_hyper_gradient) s.hyper_gradient = Eigen::VectorXd::Zero(num_hyper);
-    std::vector<double> pair_gradient(std::max(1, num_hyper - 1));
-    std::vector<double> difference(d);
-    Eigen::VectorXd weighted_a;
-    Eigen::RowVectorXd r;
+    s.pair_gradient.resize(std::max(1, num_hyper - 1));
+    s.difference.resize(d);
 #pragma omp for schedule(static, 1)
     for (int block = 0; block < blocks; ++block) {
       if (stop() || s.failed_sample >= 0) continue;
       const int end = std::min(n, (block + 1) * kBlock);
       for (int p = block * kBlock; p < end && s.failed_sample < 0; ++p) {
-        // S: the neighbours, then the sample itself.
-        const int count = sets_.size(p);
-        const int t = count + 1;
-        s.set.assign(sets_.begin(p), sets_.begin(p) + count);
-        s.set.push_back(sets_.order[p]);
-        s.sigma.resize(t, t);
-        s.base.resize(t, t);
-        s.distance.resize(t, t);
-        for (int b = 0; b < t; ++b) {
-          const double* xb = scaled.col(s.set[b]).data();
-          s.base(b, b) = signal * kernel_.Profile(0.0, d);
-          s.distance(b, b) = 0.0;
-          s.sigma(b, b) = s.base(b, b) + noise;
-          for (int a = b + 1; a < t; ++a) {
-            const double* xa = scaled.col(s.set[a]).data();
-            double s2 = 0.0;
-            for (int k = 0; k < d; ++k) s2 += (xa[k] - xb[k]) * (xa[k] - xb[k]);
-            const double distance = std::sqrt(s2);
-            const double value = signal * kernel_.Profile(distance, d);
-            s.distance(a, b) = distance;
-            s.base(a, b) = value;
-            s.sigma(a, b) = unit_leverage ? value : table.Value(s.set[a], s.set[b]) * value;
-          }
-        }
-        // In place: the lower triangle of sigma becomes L.
-        Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>> factor(s.sigma);
-        if (factor.info() != Eigen::Success) {
-          s.failed_sample = s.set.back();
-          break;
-        }
-        const auto L = s.sigma.triangularView<Eigen::Lower>();
-        s.z.resize(t, m);
-        for (int a = 0; a < t; ++a) s.z.row(a) = outputs_.row(s.set[a]);
-        // z = L^-1 y_S; the last row is r / sqrt(v).
-        L.solveInPlace(s.z);
-        const double root_v = s.sigma(count, count);
-        if (!(root_v > 0.0) || !std::isfinite(root_v)) {
-          s.failed_sample = s.set.back();
-          break;
-        }
-        s.log_likelihood += -0.5 * m * kLogTwoPi - m * std::log(root_v) -
-                            0.5 * s.z.row(count).squaredNorm();
-        if (!want_gradient) continue;
-        const double v = root_v * root_v;
-        // u = [-b; 1], b = L_N^-T l; a_o = L_N^-T z_N,o (padded with 0).
-        s.u.resize(t);
-        s.a.setZero(t, m);
-        if (count > 0) {
-          const auto L_N =
-              s.sigma.topLeftCorner(count, count).triangularView<Eigen::Lower>().transpose();
-          s.u.head(count) = -s.sigma.row(count).head(count).transpose();
-          L_N.solveInPlace(s.u.head(count));
-          s.a.topRows(count) = s.z.topRows(count);
-          L_N.solveInPlace(s.a.topRows(count));
-        }
-        s.u[count] = 1.0;
-        r = s.z.row(count) * root_v;
-        // W = w u^T + u w^T + c u u^T with w = sum_o (r_o / v) a_o, c = sum_o r_o^2 / v^2 - m / v;
-        // its entries are formed where they are used.
-        weighted_a.noalias() = s.a * (r.transpose() / v);
-        const double c = r.squaredNorm() / (v * v) - m / v;
-        auto W = [&](int a, int b) {
-          return weighted_a[a] * s.u[b] + s.u[a] * weighted_a[b] + c * s.u[a] * s.u[b];
-        };
-        if (want_hyper_gradient) {
-          double trace = 0.0;
-          for (int b = 0; b < t; ++b) {
-            const double* xb = scaled.col(s.set[b]).data();
-            const double w_bb = W(b, b);
-            trace += w_bb;
-            // The diagonal: r = 0, only g2's derivative (the value itself).
-            s.hyper_gradient[0] += 0.5 * w_bb * s.base(b, b);
-            for (int a = b + 1; a < t; ++a) {
-              const double* xa = scaled.col(s.set[a]).data();
-              for (int k = 0; k < d; ++k) difference[k] = xa[k] - xb[k];
-              kernel_.GradientAtScaledDifference(difference.data(), s.distance(a, b), d,
-                                                 s.base(a, b), pair_gradient.data());
-              // Off the diagonal the pair counts twice (W and Sigma symmetric), times the 1/2.
-              const double weight =
-                  unit_leverage ? W(a, b) : W(a, b) * table.Value(s.set[a], s.set[b]);
-              for (int h = 0; h + 1 < num_hyper; ++h)
-                s.hyper_gradient[h] += weight * pair_gradient[h];
-            }
-          }
-          s.hyper_gradient[num_hyper - 1] += 0.5 * noise * trace;
-        }
-        if (want_leverage_gradient) {
-          for (int a = 0; a < t; ++a) {
-            double sum = 0.0;
-            for (int b = 0; b < t; ++b) {
-              if (b == a) continue;
-              const double base = a > b ? s.base(a, b) : s.base(b, a);
-              sum += W(a, b) * table.Derivative(s.set[a], s.set[b]) * base;
-            }
-            s.leverage_gradient[s.set[a]] += sum;
-          }
-        }
+        conditional.Add(sets_.begin(p), sets_.size(p), sets_.order[p], &s);
       }
     }
   }
@@ -240,7 +269,7 @@ bool VecchiaLikelihood::Evaluate(const Eigen::VectorXd& leverage, bool want_leve
     if (s.failed_sample >= 0) {
       *error = "the local covariance of sample " + std::to_string(s.failed_sample) +
                " and its neighbours is not positive definite (noise variance " +
-               std::to_string(noise) + ")";
+               std::to_string(kernel_.noise_variance()) + ")";
       return false;
     }
     total += s.log_likelihood;
