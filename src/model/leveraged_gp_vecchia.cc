@@ -2,6 +2,7 @@
 // VecchiaFit, or PLM on the Vecchia likelihood, and prediction by neighbour kriging.
 #include <chrono>
 #include <string>
+#include <vector>
 
 #include "levgp/likelihood/vecchia_likelihood.h"
 #include "levgp/model/leveraged_gp.h"
@@ -44,9 +45,17 @@ bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_le
     if (!vecchia.should_stop) vecchia.should_stop = options_.should_stop;
     VecchiaLikelihood likelihood(inputs_, centred, kernel, options_.modulation, vecchia);
     LikelihoodObjective objective(&likelihood);
-    Eigen::VectorXd g = options_.start == StartRule::kGiven && initial_leverage.size() == n
-                            ? initial_leverage
-                            : Eigen::VectorXd::Ones(n);
+    // g = 1 is stationary: start from the plain fit's leave-one-out residuals (StartRule).
+    Eigen::VectorXd scores;
+    std::string why;
+    if (options_.start == StartRule::kResidual &&
+        !NeighbourResiduals(inputs_, centred, std::vector<char>(n, 1), kernel,
+                            options_.modulation, fit_options.residual_neighbours,
+                            options_.likelihood.threads, &scores, &why)) {
+      summary->message = why;
+      return false;
+    }
+    Eigen::VectorXd g = StartingLeverage(options_, scores, initial_leverage, n);
     LeverageOptimizer::Options optimizer = options_.optimizer;
     if (!optimizer.should_stop) optimizer.should_stop = options_.should_stop;
     LeverageOptimizer::Summary plm;

@@ -82,27 +82,36 @@ bool LeaveOneOutResiduals(MarginalLikelihood* likelihood, const Eigen::VectorXd&
   return true;
 }
 
-Eigen::VectorXd RobustFit::StartingLeverage(const Eigen::VectorXd& initial_leverage) {
-  const int n = likelihood_->num_samples();
-  std::mt19937_64 engine(options_.seed);
+Eigen::VectorXd StartingLeverage(const RobustFit::Options& options,
+                                 const Eigen::VectorXd& residual_scores,
+                                 const Eigen::VectorXd& initial_leverage, int n) {
+  std::mt19937_64 engine(options.seed);
   std::uniform_real_distribution<double> uniform(0.0, 1.0);
   Eigen::VectorXd start = Eigen::VectorXd::Ones(n);
-  if (options_.start == StartRule::kGiven && initial_leverage.size() == n) {
+  if (options.start == StartRule::kGiven && initial_leverage.size() == n) {
     start = initial_leverage.cwiseMax(0.0).cwiseMin(1.0);
-  } else if (options_.start == StartRule::kResidual) {
-    Eigen::MatrixXd z;
-    std::string error;
-    if (LeaveOneOutResiduals(likelihood_, Eigen::VectorXd::Ones(n), &z, &error)) {
-      // One score per sample over all outputs: the root mean square of its standardised residuals.
-      const Eigen::VectorXd score = (z.array().square().rowwise().mean()).sqrt();
-      for (int i = 0; i < n; ++i) {
-        if (score[i] > options_.start_threshold) start[i] = options_.start_threshold / score[i];
-      }
+  } else if (options.start == StartRule::kResidual && residual_scores.size() == n) {
+    for (int i = 0; i < n; ++i) {
+      if (residual_scores[i] > options.start_threshold)
+        start[i] = options.start_threshold / residual_scores[i];
     }
   }
   // Break the symmetry of g = 1 (a stationary point of the smooth modulation), reproducibly.
-  for (int i = 0; i < n; ++i) start[i] = std::max(0.0, start[i] - options_.start_jitter * uniform(engine));
+  for (int i = 0; i < n; ++i) start[i] = std::max(0.0, start[i] - options.start_jitter * uniform(engine));
   return start;
+}
+
+Eigen::VectorXd RobustFit::StartingLeverage(const Eigen::VectorXd& initial_leverage) {
+  const int n = likelihood_->num_samples();
+  Eigen::VectorXd score;
+  if (options_.start == StartRule::kResidual) {
+    Eigen::MatrixXd z;
+    std::string error;
+    // One score per sample over all outputs: the root mean square of its standardised residuals.
+    if (LeaveOneOutResiduals(likelihood_, Eigen::VectorXd::Ones(n), &z, &error))
+      score = (z.array().square().rowwise().mean()).sqrt();
+  }
+  return levgp::StartingLeverage(options_, score, initial_leverage, n);
 }
 
 namespace {

@@ -72,3 +72,43 @@ TEST_F(LeveragedGpVecchiaTest, RefusesGroups) {
 
 }  // namespace
 }  // namespace levgp
+
+namespace levgp {
+namespace {
+
+// The paper's PLM on the nearest-neighbour likelihood (exact leverage gradient): at the clean
+// field's kernel, the spiked samples' leverages fall and the clean ones' stay near 1.
+TEST(LeveragedGpVecchiaPlmTest, ProximalLowersTheOutliersLeverages) {
+  FieldOptions field;
+  field.sensors = 1500;
+  field.outlier_rate = 0.1;
+  field.noise_sd = 0.05;
+  field.seed = 4;
+  const FieldProblem p = MakeFieldProblem(field);
+  LeveragedGP::Options options;
+  options.likelihood.solver = SolverType::kVecchia;
+  options.method = FitMethod::kProximal;
+  options.fit_hyperparameters = false;
+  LeveragedGP gp(Kernel::SquaredExponential(1.0, 0.0144, 0.0025), options);
+  LeveragedGP::Summary summary;
+  ASSERT_TRUE(gp.Fit(p.inputs, p.outputs, &summary)) << summary.message;
+  ASSERT_EQ(summary.optimizer.size(), 1u);
+  EXPECT_GT(summary.optimizer[0].iterations, 0);
+  double outlier_mean = 0.0, clean_mean = 0.0;
+  int outliers = 0;
+  for (int i = 0; i < 1500; ++i) {
+    if (p.is_outlier[i]) {
+      outlier_mean += gp.leverage()[i];
+      ++outliers;
+    } else {
+      clean_mean += gp.leverage()[i];
+    }
+  }
+  outlier_mean /= outliers;
+  clean_mean /= 1500 - outliers;
+  EXPECT_LT(outlier_mean, 0.5);
+  EXPECT_GT(clean_mean, 0.9);
+}
+
+}  // namespace
+}  // namespace levgp

@@ -9,6 +9,8 @@
 
 #include "levgp/experiments/field.h"
 #include "levgp/likelihood/vecchia_likelihood.h"
+#include "levgp/likelihood/vecchia_predictor.h"
+#include "levgp/model/leveraged_gp.h"
 
 namespace levgp {
 namespace {
@@ -99,6 +101,69 @@ TEST(VecchiaFitTest, RefusesBadOptions) {
   std::string error;
   EXPECT_FALSE(options.IsValid(&error));
   EXPECT_NE(error.find("residual_neighbours"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace levgp
+
+namespace levgp {
+namespace {
+
+// An intrinsic field (Brownian motion: the exponential kernel's limit of infinite range, where only
+// the variogram's slope g2 / l is identified) must not run the fit into a numerical trap: the range
+// stops at its bound, and kriging from the nearest neighbours there agrees with the dense GP of the
+// same kernel.
+TEST(VecchiaFitTest, IntrinsicFieldStaysNumericallySound) {
+  const int n = 1500;
+  std::mt19937_64 engine(5);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  Eigen::MatrixXd x(n, 1), y(n, 1);
+  double walk = 0.0;
+  for (int i = 0; i < n; ++i) {
+    x(i, 0) = static_cast<double>(i) / n;
+    walk += std::sqrt(1.0 / n) * normal(engine);
+    y(i, 0) = walk + 0.01 * normal(engine);
+  }
+  Eigen::MatrixXd train_x(n / 2, 1), train_y(n / 2, 1), test_x(n / 2, 1), test_y(n / 2, 1);
+  for (int i = 0; i < n / 2; ++i) {
+    train_x(i, 0) = x(2 * i, 0);
+    train_y(i, 0) = y(2 * i, 0);
+    test_x(i, 0) = x(2 * i + 1, 0);
+    test_y(i, 0) = y(2 * i + 1, 0);
+  }
+  VecchiaFit::Options options;
+  options.robust = false;
+  Kernel kernel = Kernel::Matern(1.0, 0.01, 0.01, 0);
+  Eigen::VectorXd leverage;
+  VecchiaFit::Summary summary;
+  ASSERT_TRUE(VecchiaFit(options).Fit(train_x, train_y, Modulation::kSmooth, &kernel, &leverage,
+                                      &summary))
+      << summary.message;
+  EXPECT_TRUE(kernel.LogHyperparameters().allFinite());
+  // The bounds (DefaultLogBounds) hold the range within 10 diameters and g2 within 100 var(y).
+  const double variance_y = (train_y.array() - train_y.mean()).square().mean();
+  EXPECT_LE(std::sqrt(kernel.length_scale2()), 10.0 * (1.0 + 1e-6));
+  EXPECT_LE(kernel.signal_variance(), 100.0 * variance_y * (1.0 + 1e-6));
+  // The far corner of those bounds, where the prototype's kriging lost its digits: the longest
+  // range, the largest signal and the smallest noise the fit may reach.
+  Kernel corner = Kernel::Matern(100.0 * variance_y, 100.0, 1e-8 * variance_y, 0);
+  for (const Kernel& k : {kernel, corner}) {
+    const VecchiaPredictor predictor(train_x, train_y, leverage, k, Modulation::kSmooth, 200);
+    Eigen::MatrixXd mean;
+    Eigen::VectorXd variance;
+    std::string error;
+    ASSERT_TRUE(predictor.Predict(test_x, {}, &mean, &variance, &error)) << error;
+    LeveragedGP::Options dense_options;
+    dense_options.likelihood.solver = SolverType::kDense;
+    dense_options.center_outputs = false;
+    LeveragedGP dense(k, dense_options);
+    ASSERT_TRUE(dense.Condition(train_x, train_y, leverage, &error)) << error;
+    Prediction exact;
+    ASSERT_TRUE(dense.Predict(test_x, &exact, &error)) << error;
+    EXPECT_LT((mean - exact.mean).lpNorm<Eigen::Infinity>(), 1e-6);
+    // A midpoint of a walk with steps of sd 0.026 and noise 0.01: errors of about 0.02.
+    EXPECT_LT(std::sqrt((mean - test_y).squaredNorm() / (n / 2)), 0.03);
+  }
 }
 
 }  // namespace

@@ -173,6 +173,13 @@ class LEVGP_EXPORT RobustFit {
   std::vector<int> hyper_subsample_;  ///< Samples of the subsampled hyperparameter fits (sorted).
 };
 
+/// PLM's starting leverages by options.start (StartRule): for kResidual from `residual_scores`
+/// (one standardised leave-one-out score per sample; empty: ones), for kGiven from
+/// `initial_leverage`, then the seeded jitter. n values in [0, 1].
+LEVGP_EXPORT Eigen::VectorXd StartingLeverage(const RobustFit::Options& options,
+                                              const Eigen::VectorXd& residual_scores,
+                                              const Eigen::VectorXd& initial_leverage, int n);
+
 /// Leave-one-out standardised residuals of a GP with the given leverages: z_i = alpha_i / sqrt(Kinv_ii)
 /// per output (n x m), from one factorisation (Rasmussen & Williams Eq. 5.12).
 LEVGP_EXPORT bool LeaveOneOutResiduals(MarginalLikelihood* likelihood,
