@@ -722,7 +722,8 @@ void DefineModule(py::module_& m) {
       .def_property(
           "solver", [](const Options& o) { return std::string(ToString(o.likelihood.solver)); },
           [](Options& o, const std::string& t) { o.likelihood.solver = ParseSolver(t); },
-          "'auto' (default: se dense up to full_scale_above samples, full-scale beyond), "
+          "'auto' (default: se, matern dense up to full_scale_above samples, beyond it vecchia, or "
+          "full-scale with groups), "
           "'dense', 'cholmod', 'full-scale' or 'vecchia' (nearest neighbours).")
       .def_property(
           "inducing_points",
@@ -746,7 +747,7 @@ void DefineModule(py::module_& m) {
       .def_property(
           "full_scale_above", [](const Options& o) { return o.likelihood.full_scale_above; },
           [](Options& o, int v) { o.likelihood.full_scale_above = v; },
-          "auto: the SE kernel is dense up to this many samples, full-scale beyond (5000).")
+          "auto: SE and Matern kernels are dense up to this many samples (5000).")
       .def_property(
           "threads", [](const Options& o) { return o.likelihood.threads; },
           [](Options& o, int v) { o.likelihood.threads = v; }, "OpenMP threads (0 = default).")

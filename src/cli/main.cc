@@ -43,8 +43,9 @@ void AddDataFlags(CLI::App* command, DataArgs* data, bool hyper_required) {
                     "One scale per input dimension (ARD): --hyper keys scale1..scaleD, all 1 "
                     "by default, fitted with the other hyperparameters");
   command->add_option("--solver", data->solver,
-                      "Factorisation: auto (se: dense up to 5000 samples, full-scale beyond; "
-                      "wendland: dense or cholmod) | dense | cholmod | full-scale | mumps (MPI "
+                      "Factorisation: auto (se, matern: dense up to 5000 samples, beyond it vecchia, "
+                      "or full-scale with --tie-leverage-by; wendland: dense or cholmod) | dense | "
+                      "cholmod | full-scale | mumps (MPI "
                       "builds: mpirun -np R levgp fit --solver mumps ...; wendland on MUMPS, or "
                       "the full-scale model with its sparse part on MUMPS; docs/scale_out.md) | "
                       "vecchia (nearest-neighbour likelihood and kriging, every sample; "
