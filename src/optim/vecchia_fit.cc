@@ -173,7 +173,7 @@ bool BlockedScore(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
 }
 
 bool VecchiaFit::FitOnInliers(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
-                              Modulation modulation, const std::vector<char>& inlier,
+                              Modulation modulation, const std::vector<char>& inlier, bool step,
                               Kernel* kernel, double* log_marginal_likelihood,
                               Summary* summary) const {
   std::vector<int> rows;
@@ -192,6 +192,8 @@ bool VecchiaFit::FitOnInliers(const Eigen::MatrixXd& inputs, const Eigen::Matrix
   }
   HyperparameterFit::Options hyper = options_.hyperparameter_fit;
   if (!hyper.should_stop) hyper.should_stop = options_.should_stop;
+  if (step)
+    hyper.function_tolerance = std::max(hyper.function_tolerance, options_.step_function_tolerance);
   HyperparameterFit::Summary fit;
   const bool ok = HyperparameterFit(hyper).Fit(&likelihood, ones, kernel, &fit);
   summary->hyperparameters.push_back(fit);
@@ -250,7 +252,7 @@ bool VecchiaFit::Rounds(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& ou
       return false;
     }
     Round record;
-    if (!FitOnInliers(inputs, outputs, modulation, *trimmed, kernel,
+    if (!FitOnInliers(inputs, outputs, modulation, *trimmed, /*step=*/options_.robust, kernel,
                       &record.log_marginal_likelihood, summary))
       return false;
     summary->final_log_marginal_likelihood = record.log_marginal_likelihood;
@@ -316,7 +318,7 @@ bool VecchiaFit::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outpu
       Kernel k = compared[c];
       if (c == 0) {
         score.log_marginal_likelihood = summary->final_log_marginal_likelihood;
-      } else if (!FitOnInliers(inputs, outputs, modulation, trimmed, &k,
+      } else if (!FitOnInliers(inputs, outputs, modulation, trimmed, /*step=*/true, &k,
                                &score.log_marginal_likelihood, summary)) {
         if (summary->cancelled) return finish(false, summary->message);
         continue;  // a candidate that cannot be fitted is not chosen
@@ -345,7 +347,7 @@ bool VecchiaFit::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outpu
     constexpr int kFinalRefits = 3;
     for (int refit = 0; refit < kFinalRefits; ++refit) {
       Round record;
-      if (!FitOnInliers(inputs, outputs, modulation, inlier, &current,
+      if (!FitOnInliers(inputs, outputs, modulation, inlier, /*step=*/false, &current,
                         &record.log_marginal_likelihood, summary))
         return finish(false, summary->message);
       summary->final_log_marginal_likelihood = record.log_marginal_likelihood;

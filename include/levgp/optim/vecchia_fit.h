@@ -67,6 +67,10 @@ class LEVGP_EXPORT VecchiaFit {
     double settled_share = 0.002;
     /// Concentration steps at most; each refits the hyperparameters.
     int max_rounds = 6;
+    /// Relative change of -L at which the steps' and the candidates' fits stop (the larger of this
+    /// and hyperparameter_fit's); the final refit on the inliers uses hyperparameter_fit's own.
+    /// The steps only decide the flags, and -L is in the 10^4-10^6 there (RobustStart's rule).
+    double step_function_tolerance = 1e-6;
     /// Other kernels (type and smoothness count; hyperparameters refitted on the inliers from the
     /// chosen kernel's) compared with the start's once its flags settle, by blocked
     /// cross-validation: the likelihood is dominated by each sample's nearest neighbours, and on a
@@ -140,9 +144,10 @@ class LEVGP_EXPORT VecchiaFit {
             const Kernel& kernel, const std::vector<char>& conditioning,
             std::vector<char>* trimmed, std::vector<char>* inlier, Round* record,
             Summary* summary) const;
+  /// `step`: a step's or a candidate's fit (step_function_tolerance), not the final one.
   bool FitOnInliers(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
-                    Modulation modulation, const std::vector<char>& inlier, Kernel* kernel,
-                    double* log_marginal_likelihood, Summary* summary) const;
+                    Modulation modulation, const std::vector<char>& inlier, bool step,
+                    Kernel* kernel, double* log_marginal_likelihood, Summary* summary) const;
   Options options_;
 };
 
