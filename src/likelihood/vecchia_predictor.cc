@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <utility>
 
 #include <Eigen/Cholesky>
 
@@ -33,6 +34,16 @@ VecchiaPredictor::VecchiaPredictor(const Eigen::MatrixXd& inputs, const Eigen::M
 
 VecchiaPredictor::~VecchiaPredictor() = default;
 
+void VecchiaPredictor::set_groups(std::vector<int> groups) {
+  groups_ = std::move(groups);
+  std::vector<int> size;
+  for (const int row : rows_) {
+    const int g = groups_[row];
+    if (g >= static_cast<int>(size.size())) size.resize(g + 1, 0);
+    max_group_size_ = std::max(max_group_size_, ++size[g]);
+  }
+}
+
 bool VecchiaPredictor::Predict(const Eigen::MatrixXd& test, const std::vector<int>& exclude,
                                Eigen::MatrixXd* mean, Eigen::VectorXd* variance,
                                std::string* error, const std::function<bool()>& should_stop) const {
@@ -55,7 +66,7 @@ bool VecchiaPredictor::Predict(const Eigen::MatrixXd& test, const std::vector<in
   const Eigen::MatrixXd test_points = test.transpose();
   // Batches bound the neighbour table's memory; should_stop is polled between them.
   constexpr int kBatch = 16384;
-  const int wanted = neighbours_ + (exclude.empty() ? 0 : 1);
+  const int wanted = neighbours_ + (exclude.empty() ? 0 : max_group_size_);
   std::atomic<int> failed{-1};
   for (int begin = 0; begin < q; begin += kBatch) {
     if (internal::AsksToStop(should_stop)) {
@@ -79,7 +90,7 @@ bool VecchiaPredictor::Predict(const Eigen::MatrixXd& test, const std::vector<in
         members.clear();
         for (int e = 0; e < nearest.cols() && static_cast<int>(members.size()) < neighbours_; ++e) {
           const int row = rows_[nearest(r, e)];
-          if (!exclude.empty() && row == exclude[c]) continue;
+          if (!exclude.empty() && (groups_.empty() ? row : groups_[row]) == exclude[c]) continue;
           members.push_back(row);
         }
         const int s = static_cast<int>(members.size());

@@ -123,10 +123,7 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
       output_offset_[o] = column[column.size() / 2];
     }
   }
-  if (uses_vecchia()) {
-    if (!options_.groups.empty()) return fail("groups are not supported by the vecchia solver yet");
-    return true;
-  }
+  if (uses_vecchia()) return true;
   const Eigen::MatrixXd centred = outputs.rowwise() - output_offset_;
   likelihood_ = std::make_unique<MarginalLikelihood>(inputs, centred, kernel_, options_.modulation,
                                                      LikelihoodOptionsWithStop());

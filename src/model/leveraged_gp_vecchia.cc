@@ -32,7 +32,7 @@ bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_le
   Kernel kernel = kernel_;
   Eigen::VectorXd leverage;
   if (!VecchiaFit(fit_options).Fit(inputs_, centred, options_.modulation, &kernel, &leverage,
-                                   &summary->vecchia)) {
+                                   &summary->vecchia, options_.groups)) {
     summary->message = summary->vecchia.message;
     summary->cancelled = summary->vecchia.cancelled;
     return false;
@@ -44,7 +44,7 @@ bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_le
     VecchiaOptions vecchia = fit_options.vecchia;
     if (!vecchia.should_stop) vecchia.should_stop = options_.should_stop;
     VecchiaLikelihood likelihood(inputs_, centred, kernel, options_.modulation, vecchia);
-    LikelihoodObjective objective(&likelihood);
+    LikelihoodObjective objective(&likelihood, options_.groups);
     // g = 1 is stationary: start from the plain fit's leave-one-out residuals (StartRule).
     Eigen::VectorXd scores;
     std::string why;
@@ -56,6 +56,16 @@ bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_le
       return false;
     }
     Eigen::VectorXd g = StartingLeverage(options_, scores, initial_leverage, n);
+    if (!options_.groups.empty()) {
+      // One parameter per group (LikelihoodObjective ties them): its members' mean start.
+      Eigen::VectorXd sum = Eigen::VectorXd::Zero(objective.NumParameters());
+      Eigen::VectorXd count = Eigen::VectorXd::Zero(objective.NumParameters());
+      for (int i = 0; i < n; ++i) {
+        sum[options_.groups[i]] += g[i];
+        count[options_.groups[i]] += 1.0;
+      }
+      g = sum.cwiseQuotient(count.cwiseMax(1.0));
+    }
     LeverageOptimizer::Options optimizer = options_.optimizer;
     if (!optimizer.should_stop) optimizer.should_stop = options_.should_stop;
     LeverageOptimizer::Summary plm;
@@ -65,7 +75,7 @@ bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_le
       summary->message = "PLM failed: " + plm.message;
       return false;
     }
-    leverage = g;
+    leverage = objective.Expand(g);
     summary->final_log_marginal_likelihood = plm.final_log_marginal_likelihood;
     summary->final_objective = plm.final_objective;
   }

@@ -7,6 +7,8 @@
 #include <random>
 #include <sstream>
 
+#include <Eigen/Cholesky>
+
 #include "kernels/parallel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/kernels/neighbor_search.h"
@@ -61,6 +63,118 @@ Eigen::VectorXd LocalScale(const Eigen::MatrixXd& inputs, const Kernel& kernel,
   return local;
 }
 
+// Each group's Mahalanobis distance from its joint leave-group-out predictive: the group G (k
+// samples) kriged jointly from the union C of its members' nearest conditioning samples outside
+// G, r^T (S_GG - S_GC S_CC^-1 S_CG)^-1 r summed over the outputs; under the model a chi-square
+// with k m degrees of freedom. Per-sample scores would not do: the errors of one group's members
+// share their missing neighbours, so their squares are not independent.
+bool GroupDistances(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                    const std::vector<char>& conditioning, const std::vector<int>& groups,
+                    const Kernel& kernel, int neighbours, int threads,
+                    std::vector<double>* distance, std::vector<int>* size, std::string* error) {
+  const int n = static_cast<int>(inputs.rows());
+  const int d = static_cast<int>(inputs.cols());
+  const int num_groups = *std::max_element(groups.begin(), groups.end()) + 1;
+  std::vector<std::vector<int>> members(num_groups);
+  for (int i = 0; i < n; ++i) members[groups[i]].push_back(i);
+  std::vector<int> rows;
+  for (int i = 0; i < n; ++i)
+    if (conditioning[i]) rows.push_back(i);
+  distance->assign(num_groups, 0.0);
+  size->assign(num_groups, 0);
+  if (rows.empty()) return true;
+  const Eigen::MatrixXd scaled = ScaledInputs(inputs, kernel);
+  const RadiusSearch tree(Rows(scaled, rows));
+  const Eigen::MatrixXd points = inputs.transpose();
+  const double noise = kernel.noise_variance();
+  int failed = -1;
+#pragma omp parallel for schedule(dynamic, 8) num_threads(internal::ThreadCount(threads, 1e9))
+  for (int g = 0; g < num_groups; ++g) {
+    const std::vector<int>& group = members[g];
+    const int k = static_cast<int>(group.size());
+    (*size)[g] = k;
+    if (k == 0) continue;
+    // Each member's nearest conditioning samples outside the group, about 2 m + 5 k in all.
+    const int each = std::max(5, (2 * neighbours + k - 1) / k);
+    const Eigen::MatrixXi nearest = tree.NearestTo(Rows(scaled, group), each + k, 1);
+    std::vector<int> given;
+    for (int r = 0; r < k; ++r) {
+      int taken = 0;
+      for (int e = 0; e < nearest.cols() && taken < each; ++e) {
+        const int row = rows[nearest(r, e)];
+        if (groups[row] == g) continue;
+        given.push_back(row);
+        ++taken;
+      }
+    }
+    std::sort(given.begin(), given.end());
+    given.erase(std::unique(given.begin(), given.end()), given.end());
+    const int c = static_cast<int>(given.size());
+    auto covariance = [&](const std::vector<int>& a, const std::vector<int>& b, bool diagonal) {
+      Eigen::MatrixXd out(a.size(), b.size());
+      for (size_t i = 0; i < a.size(); ++i)
+        for (size_t j = 0; j < b.size(); ++j)
+          out(i, j) = kernel.Evaluate(points.col(a[i]).data(), points.col(b[j]).data(), d) +
+                      (diagonal && i == j ? noise : 0.0);
+      return out;
+    };
+    Eigen::MatrixXd predictive = covariance(group, group, true);
+    Eigen::MatrixXd residual = Rows(outputs, group);
+    if (c > 0) {
+      const Eigen::LLT<Eigen::MatrixXd> given_factor(covariance(given, given, true));
+      if (given_factor.info() != Eigen::Success) {
+#pragma omp critical
+        failed = g;
+        continue;
+      }
+      const Eigen::MatrixXd cross = covariance(given, group, false);
+      const Eigen::MatrixXd solved = given_factor.solve(cross);
+      predictive -= cross.transpose() * solved;
+      residual -= solved.transpose() * Rows(outputs, given);
+    }
+    const Eigen::LLT<Eigen::MatrixXd> factor(predictive);
+    if (factor.info() != Eigen::Success) {
+#pragma omp critical
+      failed = g;
+      continue;
+    }
+    (*distance)[g] = (factor.matrixL().solve(residual)).squaredNorm();
+  }
+  if (failed >= 0) {
+    *error = "the joint predictive covariance of group " + std::to_string(failed) +
+             " is not positive definite";
+    return false;
+  }
+  return true;
+}
+
+// Whole groups kept or flagged: each group's distance (GroupDistances), in units of the samples'
+// robust scale squared, against the chi-square quantiles (k m degrees of freedom) of the trimming
+// and the flag thresholds' tails.
+void FlagGroupsBy(double trim_threshold, double flag_threshold, const std::vector<int>& groups,
+                  const std::vector<double>& distance, const std::vector<int>& size, int outputs,
+                  std::vector<char>* trimmed, std::vector<char>* inlier,
+                  VecchiaFit::Round* record) {
+  const int n = static_cast<int>(groups.size());
+  const int num_groups = static_cast<int>(distance.size());
+  const double scale2 = std::max(record->residual_scale * record->residual_scale, 1e-300);
+  std::vector<char> keep_trim(num_groups, 1), keep_flag(num_groups, 1);
+  for (int g = 0; g < num_groups; ++g) {
+    if (size[g] == 0) continue;
+    const double dof = static_cast<double>(size[g]) * outputs;
+    keep_trim[g] = distance[g] / scale2 <= ChiSquareTailQuantile(dof, trim_threshold);
+    keep_flag[g] = distance[g] / scale2 <= ChiSquareTailQuantile(dof, flag_threshold);
+  }
+  record->changed = record->flagged = 0;
+  for (int i = 0; i < n; ++i) {
+    const char keep = keep_trim[groups[i]];
+    if (keep != (*trimmed)[i]) ++record->changed;
+    (*trimmed)[i] = keep;
+    (*inlier)[i] = keep_flag[groups[i]];
+    if (!(*inlier)[i]) ++record->flagged;
+  }
+}
+
 }  // namespace
 
 bool VecchiaFit::Options::IsValid(std::string* error) const {
@@ -89,17 +203,31 @@ std::string VecchiaFit::Summary::BriefReport() const {
   return s.str();
 }
 
+double ChiSquareTailQuantile(double dof, double threshold) {
+  // The one-sided normal quantile of the two-sided tail erfc(threshold / sqrt 2), by bisection.
+  const double tail = std::erfc(threshold / std::sqrt(2.0));
+  double low = 0.0, high = 40.0;
+  for (int i = 0; i < 200; ++i) {
+    const double middle = 0.5 * (low + high);
+    (0.5 * std::erfc(middle / std::sqrt(2.0)) > tail ? low : high) = middle;
+  }
+  const double z = 0.5 * (low + high);
+  const double a = 2.0 / (9.0 * dof);
+  const double root = 1.0 - a + z * std::sqrt(a);
+  return dof * root * root * root;
+}
+
 bool NeighbourResiduals(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                         const std::vector<char>& inlier, const Kernel& kernel,
                         Modulation modulation, int neighbours, int threads, Eigen::VectorXd* z,
-                        std::string* error) {
+                        std::string* error, const std::vector<int>& groups) {
   const int n = static_cast<int>(inputs.rows());
   Eigen::VectorXd leverage(n);
   for (int i = 0; i < n; ++i) leverage[i] = inlier[i] ? 1.0 : 0.0;
-  const VecchiaPredictor predictor(inputs, outputs, leverage, kernel, modulation, neighbours,
-                                   threads);
+  VecchiaPredictor predictor(inputs, outputs, leverage, kernel, modulation, neighbours, threads);
   std::vector<int> self(n);
-  for (int i = 0; i < n; ++i) self[i] = i;
+  for (int i = 0; i < n; ++i) self[i] = groups.empty() ? i : groups[i];
+  if (!groups.empty()) predictor.set_groups(groups);
   Eigen::MatrixXd mean;
   Eigen::VectorXd variance;
   if (!predictor.Predict(inputs, self, &mean, &variance, error)) return false;
@@ -211,20 +339,32 @@ bool VecchiaFit::FitOnInliers(const Eigen::MatrixXd& inputs, const Eigen::Matrix
 }
 
 bool VecchiaFit::Flag(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
-                      Modulation modulation, const Kernel& kernel,
-                      const std::vector<char>& conditioning, std::vector<char>* trimmed,
-                      std::vector<char>* inlier, Round* record, Summary* summary) const {
+                      Modulation modulation, const std::vector<int>& groups,
+                      const Kernel& kernel, const std::vector<char>& conditioning,
+                      std::vector<char>* trimmed, std::vector<char>* inlier, Round* record,
+                      Summary* summary) const {
   const int n = static_cast<int>(inputs.rows());
   Eigen::VectorXd z;
   if (!NeighbourResiduals(inputs, outputs, conditioning, kernel, modulation,
                           options_.residual_neighbours, options_.vecchia.threads, &z,
-                          &summary->message))
+                          &summary->message, groups))
     return false;
   std::vector<double> kept_z;
   for (int i = 0; i < n; ++i)
     if (conditioning[i]) kept_z.push_back(z[i]);
   // z >= 0 here (a root mean square): its median is the MAD of a centred law.
   record->residual_scale = 1.4826 * Median(kept_z);
+  if (!groups.empty()) {
+    std::vector<double> distance;
+    std::vector<int> size;
+    if (!GroupDistances(inputs, outputs, conditioning, groups, kernel,
+                        options_.residual_neighbours, options_.vecchia.threads, &distance, &size,
+                        &summary->message))
+      return false;
+    FlagGroupsBy(options_.trim_threshold, options_.flag_threshold, groups, distance, size,
+                 static_cast<int>(outputs.cols()), trimmed, inlier, record);
+    return true;
+  }
   const Eigen::VectorXd local = LocalScale(inputs, kernel, conditioning, z,
                                            options_.local_scale_neighbours,
                                            options_.vecchia.threads);
@@ -241,8 +381,9 @@ bool VecchiaFit::Flag(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outp
 }
 
 bool VecchiaFit::Rounds(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
-                        Modulation modulation, Kernel* kernel, std::vector<char>* trimmed,
-                        std::vector<char>* inlier, Summary* summary) const {
+                        Modulation modulation, const std::vector<int>& groups, Kernel* kernel,
+                        std::vector<char>* trimmed, std::vector<char>* inlier,
+                        Summary* summary) const {
   const int n = static_cast<int>(inputs.rows());
   summary->converged = false;
   for (int round = 0; round < options_.max_rounds; ++round) {
@@ -266,8 +407,8 @@ bool VecchiaFit::Rounds(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& ou
       kernel->set_noise_variance(kernel->noise_variance() /
                                  TrimmedNormalVariance(options_.trim_threshold));
     const std::vector<char> conditioning = *trimmed;
-    if (!Flag(inputs, outputs, modulation, *kernel, conditioning, trimmed, inlier, &record,
-              summary))
+    if (!Flag(inputs, outputs, modulation, groups, *kernel, conditioning, trimmed, inlier,
+              &record, summary))
       return false;
     summary->rounds.push_back(record);
     if (record.changed <= options_.settled_share * n) {
@@ -280,7 +421,7 @@ bool VecchiaFit::Rounds(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& ou
 
 bool VecchiaFit::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                      Modulation modulation, Kernel* kernel, Eigen::VectorXd* leverage,
-                     Summary* summary) const {
+                     Summary* summary, const std::vector<int>& groups) const {
   const auto started = std::chrono::steady_clock::now();
   *summary = Summary();
   auto finish = [&](bool success, const std::string& message) {
@@ -295,9 +436,13 @@ bool VecchiaFit::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outpu
   const int n = static_cast<int>(inputs.rows());
   if (n < 2 || outputs.rows() != n)
     return finish(false, "need at least 2 samples, one output row each");
+  if (!groups.empty() &&
+      (static_cast<int>(groups.size()) != n ||
+       *std::min_element(groups.begin(), groups.end()) < 0))
+    return finish(false, "groups need one non-negative id per sample");
   std::vector<char> trimmed(n, 1), inlier(n, 1);
   Kernel current = *kernel;
-  if (!Rounds(inputs, outputs, modulation, &current, &trimmed, &inlier, summary))
+  if (!Rounds(inputs, outputs, modulation, groups, &current, &trimmed, &inlier, summary))
     return finish(false, summary->message);
   if (!options_.kernel_candidates.empty()) {
     const std::vector<char> held_out =
@@ -336,7 +481,7 @@ bool VecchiaFit::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outpu
     }
     if (best.Name() != current.Name()) {
       current = best;
-      if (!Rounds(inputs, outputs, modulation, &current, &trimmed, &inlier, summary))
+      if (!Rounds(inputs, outputs, modulation, groups, &current, &trimmed, &inlier, summary))
         return finish(false, summary->message);
     }
   }
@@ -354,8 +499,8 @@ bool VecchiaFit::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outpu
       if (refit + 1 == kFinalRefits) break;
       const std::vector<char> conditioning = inlier;
       std::vector<char> unused = trimmed;
-      if (!Flag(inputs, outputs, modulation, current, conditioning, &unused, &inlier, &record,
-                summary))
+      if (!Flag(inputs, outputs, modulation, groups, current, conditioning, &unused, &inlier,
+                &record, summary))
         return finish(false, summary->message);
       record.changed = 0;
       for (int i = 0; i < n; ++i) record.changed += inlier[i] != conditioning[i];

@@ -1,12 +1,16 @@
 // The facade on the nearest-neighbour model (LikelihoodOptions::solver kVecchia).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <memory>
+#include <utility>
+#include <vector>
 #include <string>
 
 #include "levgp/experiments/field.h"
 #include "levgp/io/model_io.h"
 #include "levgp/model/leveraged_gp.h"
+#include "levgp/optim/vecchia_fit.h"
 #include "support/temp_dir.h"
 
 namespace levgp {
@@ -57,17 +61,66 @@ TEST_F(LeveragedGpVecchiaTest, FitSaveLoadPredictsTheSame) {
   EXPECT_EQ((again.variance - fitted.variance).lpNorm<Eigen::Infinity>(), 0.0);
 }
 
-TEST_F(LeveragedGpVecchiaTest, RefusesGroups) {
+// Tied samples (groups: a demonstration, a sensor cluster) are flagged or kept whole, and a bad
+// group is scored with itself left out: a cluster offset together predicts itself under
+// leave-one-out, never under leave-group-out.
+TEST_F(LeveragedGpVecchiaTest, FlagsWholeGroupsLeftOutTogether) {
   FieldOptions field;
-  field.sensors = 100;
-  const FieldProblem p = MakeFieldProblem(field);
+  field.sensors = 3000;
+  field.outlier_rate = 0.0;
+  field.noise_sd = 0.05;
+  field.seed = 6;
+  FieldProblem p = MakeFieldProblem(field);
+  // 15 x 15 cells of the unit square, about 13 sensors each; every 10th cell reads 1.0 high.
+  std::vector<int> groups(3000);
+  std::vector<bool> bad(3000);
+  for (int i = 0; i < 3000; ++i) {
+    const int cx = std::min(14, static_cast<int>(p.inputs(i, 0) * 15));
+    const int cy = std::min(14, static_cast<int>(p.inputs(i, 1) * 15));
+    groups[i] = 15 * cx + cy;
+    bad[i] = groups[i] % 10 == 3;
+    if (bad[i]) p.outputs(i, 0) += 1.0;
+  }
   LeveragedGP::Options options;
   options.likelihood.solver = SolverType::kVecchia;
-  options.groups.assign(100, 0);
-  LeveragedGP gp(Kernel::Matern(1.0, 0.01, 0.1, 1), options);
+  options.fit_hyperparameters = true;
+  options.groups = groups;
+  LeveragedGP gp(Kernel::Matern(1.0, 0.01, 0.1, 2), options);
   LeveragedGP::Summary summary;
-  EXPECT_FALSE(gp.Fit(p.inputs, p.outputs, &summary));
-  EXPECT_NE(summary.message.find("groups"), std::string::npos) << summary.message;
+  ASSERT_TRUE(gp.Fit(p.inputs, p.outputs, &summary)) << summary.message;
+  std::vector<double> group_leverage(225, -1.0);
+  int wrong = 0;
+  for (int i = 0; i < 3000; ++i) {
+    const double g = gp.leverage()[i];
+    if (group_leverage[groups[i]] < 0.0) group_leverage[groups[i]] = g;
+    EXPECT_EQ(g, group_leverage[groups[i]]) << "group " << groups[i] << " split";
+    wrong += (g == 0.0) != bad[i];
+  }
+  int bad_samples = 0;
+  for (int i = 0; i < 3000; ++i) bad_samples += bad[i];
+  EXPECT_EQ(wrong, 0) << summary.vecchia.BriefReport() << ", " << bad_samples << " bad";
+  // Without the groups the offset clusters predict themselves and most of them stay.
+  options.groups.clear();
+  LeveragedGP ungrouped(Kernel::Matern(1.0, 0.01, 0.1, 2), options);
+  ASSERT_TRUE(ungrouped.Fit(p.inputs, p.outputs, &summary)) << summary.message;
+  int found = 0, bad_count = 0;
+  for (int i = 0; i < 3000; ++i) {
+    bad_count += bad[i];
+    found += bad[i] && ungrouped.leverage()[i] == 0.0;
+  }
+  EXPECT_LT(found, bad_count / 2);
+}
+
+// The group flags' chi-square quantiles (Wilson-Hilferty), against scipy.stats.chi2.isf at the
+// two-sided normal tail of 3.89 (p = 1.0e-4): conservative by at most 7 %, exact in the limit.
+TEST(ChiSquareTailQuantileTest, FollowsScipy) {
+  const std::vector<std::pair<double, double>> expected = {
+      {1, 15.1321}, {2, 18.4158}, {5, 25.7394}, {10, 35.5578}, {50, 95.9593}, {200, 283.0448}};
+  for (const auto& [dof, quantile] : expected) {
+    const double q = ChiSquareTailQuantile(dof, 3.89);
+    EXPECT_GE(q, quantile * 0.999) << dof;
+    EXPECT_LE(q, quantile * 1.08) << dof;
+  }
 }
 
 }  // namespace

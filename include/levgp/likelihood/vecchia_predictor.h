@@ -29,12 +29,16 @@ class LEVGP_EXPORT VecchiaPredictor {
   ~VecchiaPredictor();
 
   /// Mean (q x m) and latent variance (q; null: not computed) at `test` (q x d). `exclude`
-  /// (empty, or q training rows or -1): a row that may not condition that point (leave-one-out
-  /// residuals of the training samples themselves). False with *error when a local covariance is
+  /// (empty, or q ids or -1): the training rows of that id may not condition that point
+  /// (leave-one-out residuals of the training samples themselves). A row's id is its index, or its
+  /// group with set_groups (leave-group-out). False with *error when a local covariance is
   /// not positive definite or should_stop asked.
   bool Predict(const Eigen::MatrixXd& test, const std::vector<int>& exclude,
                Eigen::MatrixXd* mean, Eigen::VectorXd* variance, std::string* error,
                const std::function<bool()>& should_stop = {}) const;
+  /// One non-negative group id per training row: `exclude` then names groups, not rows, and each
+  /// prediction asks the tree for max_group_size more candidates.
+  void set_groups(std::vector<int> groups);
   int neighbours() const { return neighbours_; }
   /// Samples that can condition a prediction (leverage not 0).
   int num_conditioning() const { return static_cast<int>(rows_.size()); }
@@ -48,6 +52,8 @@ class LEVGP_EXPORT VecchiaPredictor {
   int neighbours_;
   int threads_;
   std::vector<int> rows_;  ///< Training rows in the tree, by tree index.
+  std::vector<int> groups_;  ///< Empty: a row's id is its index.
+  int max_group_size_ = 1;
   std::unique_ptr<RadiusSearch> tree_;
 };
 

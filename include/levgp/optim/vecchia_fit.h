@@ -128,22 +128,28 @@ class LEVGP_EXPORT VecchiaFit {
   explicit VecchiaFit(const Options& options) : options_(options) {}
 
   /// inputs n x d, outputs n x m (centred). *kernel: the start in, the inliers' kernel out;
-  /// *leverage: n values in {0, 1}. False (summary->message) on invalid input or numerical failure.
+  /// *leverage: n values in {0, 1}. `groups` (empty, or one non-negative id per sample): samples
+  /// that are good or bad together (a demonstration): each residual is then kriged with its whole
+  /// group left out (a trajectory would otherwise predict itself), and a group is flagged or kept
+  /// whole, by the sum of its squared standardised residuals against the chi-square quantile of
+  /// the samples' tail (flag_threshold's two-sided normal tail; Wilson-Hilferty). False
+  /// (summary->message) on invalid input or numerical failure.
   bool Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, Modulation modulation,
-           Kernel* kernel, Eigen::VectorXd* leverage, Summary* summary) const;
+           Kernel* kernel, Eigen::VectorXd* leverage, Summary* summary,
+           const std::vector<int>& groups = {}) const;
 
  private:
   /// Concentration steps from *kernel and *trimmed, the set its fits see (both updated), and the
   /// flags of the last step (*inlier).
   bool Rounds(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, Modulation modulation,
-              Kernel* kernel, std::vector<char>* trimmed, std::vector<char>* inlier,
-              Summary* summary) const;
+              const std::vector<int>& groups, Kernel* kernel, std::vector<char>* trimmed,
+              std::vector<char>* inlier, Summary* summary) const;
   /// The flags (and trimmed set) of every sample under `kernel`, its residuals conditioned on
   /// `conditioning`; returns the record of the step.
   bool Flag(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, Modulation modulation,
-            const Kernel& kernel, const std::vector<char>& conditioning,
-            std::vector<char>* trimmed, std::vector<char>* inlier, Round* record,
-            Summary* summary) const;
+            const std::vector<int>& groups, const Kernel& kernel,
+            const std::vector<char>& conditioning, std::vector<char>* trimmed,
+            std::vector<char>* inlier, Round* record, Summary* summary) const;
   /// `step`: a step's or a candidate's fit (step_function_tolerance), not the final one.
   bool FitOnInliers(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                     Modulation modulation, const std::vector<char>& inlier, bool step,
@@ -167,11 +173,17 @@ LEVGP_EXPORT bool BlockedScore(const Eigen::MatrixXd& inputs, const Eigen::Matri
 
 /// Standardised leave-one-out residuals of every sample under `kernel`, each kriged from its
 /// `neighbours` nearest samples with inlier[j] true (itself excluded): n values,
-/// sqrt(mean_o z_io^2) for m outputs. False (with *error) on a numerical failure.
+/// sqrt(mean_o z_io^2) for m outputs; with `groups` (one id per sample) its whole group left out.
+/// False (with *error) on a numerical failure.
 LEVGP_EXPORT bool NeighbourResiduals(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                                      const std::vector<char>& inlier, const Kernel& kernel,
                                      Modulation modulation, int neighbours, int threads,
-                                     Eigen::VectorXd* z, std::string* error);
+                                     Eigen::VectorXd* z, std::string* error,
+                                     const std::vector<int>& groups = {});
+
+/// The upper quantile of a chi-square law with `dof` degrees of freedom whose tail is that of a
+/// standard normal beyond +-`threshold` (two-sided), by the Wilson-Hilferty approximation.
+LEVGP_EXPORT double ChiSquareTailQuantile(double dof, double threshold);
 
 }  // namespace levgp
 
