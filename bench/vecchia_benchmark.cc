@@ -9,12 +9,12 @@
 // the radius whose ball holds 30 samples; full-scale Matern 3/2 with its defaults (400 inducing
 // points, taper of 50 neighbours). Gradients: Vecchia and CHOLMOD every leverage and every log
 // hyperparameter (exact); full-scale every leverage (it has no hyperparameter gradient).
+#include <benchmark/benchmark.h>
+
 #include <cmath>
 #include <map>
 #include <random>
 #include <string>
-
-#include <benchmark/benchmark.h>
 
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/likelihood/vecchia_likelihood.h"
@@ -102,16 +102,35 @@ void BM_FullScaleObjectiveGradient(benchmark::State& state) {
   TimeObjective(state, &likelihood);
 }
 
-BENCHMARK(BM_VecchiaSetup)->Arg(10000)->Arg(100000)->Arg(1000000)->Unit(benchmark::kMillisecond)
-    ->UseRealTime()->Iterations(1);
-BENCHMARK(BM_VecchiaObjectiveGradient)->Arg(10000)->Arg(100000)->Unit(benchmark::kMillisecond)
+BENCHMARK(BM_VecchiaSetup)
+    ->Arg(10000)
+    ->Arg(100000)
+    ->Arg(1000000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(1);
+BENCHMARK(BM_VecchiaObjectiveGradient)
+    ->Arg(10000)
+    ->Arg(100000)
+    ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
-BENCHMARK(BM_VecchiaObjectiveGradient)->Arg(1000000)->Unit(benchmark::kMillisecond)
-    ->UseRealTime()->Iterations(1);
-BENCHMARK(BM_CholmodObjectiveGradient)->Arg(10000)->Arg(100000)->Unit(benchmark::kMillisecond)
-    ->UseRealTime()->Iterations(2);
-BENCHMARK(BM_FullScaleObjectiveGradient)->Arg(10000)->Arg(100000)->Unit(benchmark::kMillisecond)
-    ->UseRealTime()->Iterations(2);
+BENCHMARK(BM_VecchiaObjectiveGradient)
+    ->Arg(1000000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(1);
+BENCHMARK(BM_CholmodObjectiveGradient)
+    ->Arg(10000)
+    ->Arg(100000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(2);
+BENCHMARK(BM_FullScaleObjectiveGradient)
+    ->Arg(10000)
+    ->Arg(100000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(2);
 
 }  // namespace
 

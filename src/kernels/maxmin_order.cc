@@ -76,9 +76,7 @@ class DistanceHeap {
 
  private:
   // Larger key first; ties to the lower row, so that the ordering does not depend on the heap.
-  bool Before(int a, int b) const {
-    return key_[a] > key_[b] || (key_[a] == key_[b] && a < b);
-  }
+  bool Before(int a, int b) const { return key_[a] > key_[b] || (key_[a] == key_[b] && a < b); }
   void Move(int from, int to) {
     heap_[to] = heap_[from];
     slot_[heap_[to]] = to;
@@ -242,7 +240,7 @@ NeighbourSets NearestPreviousNeighbours(const Eigen::MatrixXd& points, std::vect
   std::vector<std::unique_ptr<PrefixTree>> trees;
   std::vector<int> tree_size;
   const int brute_below = std::max(4 * m, 64);
-  for (long long size = brute_below; ; size *= 2) {
+  for (long long size = brute_below;; size *= 2) {
     const int count = static_cast<int>(std::min<long long>(size, n));
     adaptors.push_back(
         std::make_unique<PrefixAdaptor>(ordered, static_cast<size_t>(count), /*transposed=*/true));
@@ -283,8 +281,8 @@ NeighbourSets NearestPreviousNeighbours(const Eigen::MatrixXd& points, std::vect
         while (true) {
           indices.resize(k);
           distances.resize(k);
-          const size_t got = trees[t]->knnSearch(query, static_cast<size_t>(k), indices.data(),
-                                                  distances.data());
+          const size_t got =
+              trees[t]->knnSearch(query, static_cast<size_t>(k), indices.data(), distances.data());
           found.clear();
           for (size_t e = 0; e < got; ++e)
             if (indices[e] < p) consider(indices[e]);

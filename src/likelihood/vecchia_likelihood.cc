@@ -2,13 +2,12 @@
 
 #include <omp.h>
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <exception>
 #include <limits>
 #include <vector>
-
-#include <Eigen/Cholesky>
 
 #include "kernels/parallel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
@@ -98,8 +97,8 @@ struct LocalConditional {
       s.failed_sample = sample;
       return;
     }
-    s.log_likelihood += -0.5 * m * kLogTwoPi - m * std::log(root_v) -
-                        0.5 * s.z.row(count).squaredNorm();
+    s.log_likelihood +=
+        -0.5 * m * kLogTwoPi - m * std::log(root_v) - 0.5 * s.z.row(count).squaredNorm();
     if (!want_leverage_gradient && !want_hyper_gradient) return;
     const double v = root_v * root_v;
     // u = [-b; 1], b = L_N^-T l; a_o = L_N^-T z_N,o (padded with 0).
@@ -133,13 +132,11 @@ struct LocalConditional {
         for (int a = b + 1; a < t; ++a) {
           const double* xa = scaled.col(s.set[a]).data();
           for (int k = 0; k < d; ++k) difference[k] = xa[k] - xb[k];
-          kernel.GradientAtScaledDifference(difference.data(), s.distance(a, b), d,
-                                             s.base(a, b), pair_gradient.data());
+          kernel.GradientAtScaledDifference(difference.data(), s.distance(a, b), d, s.base(a, b),
+                                            pair_gradient.data());
           // Off the diagonal the pair counts twice (W and Sigma symmetric), times the 1/2.
-          const double weight =
-              unit_leverage ? W(a, b) : W(a, b) * table.Value(s.set[a], s.set[b]);
-          for (int h = 0; h + 1 < num_hyper; ++h)
-            s.hyper_gradient[h] += weight * pair_gradient[h];
+          const double weight = unit_leverage ? W(a, b) : W(a, b) * table.Value(s.set[a], s.set[b]);
+          for (int h = 0; h + 1 < num_hyper; ++h) s.hyper_gradient[h] += weight * pair_gradient[h];
         }
       }
       s.hyper_gradient[num_hyper - 1] += 0.5 * noise * trace;

@@ -2,12 +2,11 @@
 
 #include <omp.h>
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <utility>
-
-#include <Eigen/Cholesky>
 
 #include "kernels/parallel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
@@ -28,7 +27,8 @@ VecchiaPredictor::VecchiaPredictor(const Eigen::MatrixXd& inputs, const Eigen::M
   for (int i = 0; i < static_cast<int>(inputs.rows()); ++i)
     if (leverage[i] != 0.0) rows_.push_back(i);
   Eigen::MatrixXd kept(static_cast<Eigen::Index>(rows_.size()), inputs.cols());
-  for (size_t r = 0; r < rows_.size(); ++r) kept.row(static_cast<Eigen::Index>(r)) = scaled.row(rows_[r]);
+  for (size_t r = 0; r < rows_.size(); ++r)
+    kept.row(static_cast<Eigen::Index>(r)) = scaled.row(rows_[r]);
   tree_ = std::make_unique<RadiusSearch>(kept);
 }
 
@@ -45,8 +45,8 @@ void VecchiaPredictor::set_groups(std::vector<int> groups) {
 }
 
 bool VecchiaPredictor::Predict(const Eigen::MatrixXd& test, const std::vector<int>& exclude,
-                               Eigen::MatrixXd* mean, Eigen::VectorXd* variance,
-                               std::string* error, const std::function<bool()>& should_stop) const {
+                               Eigen::MatrixXd* mean, Eigen::VectorXd* variance, std::string* error,
+                               const std::function<bool()>& should_stop) const {
   const int q = static_cast<int>(test.rows());
   const int d = static_cast<int>(points_.rows());
   const int m = static_cast<int>(outputs_.cols());
@@ -76,7 +76,8 @@ bool VecchiaPredictor::Predict(const Eigen::MatrixXd& test, const std::vector<in
     const int count = std::min(kBatch, q - begin);
     const Eigen::MatrixXi nearest =
         tree_->NearestTo(scaled_test.middleRows(begin, count), wanted, threads_);
-    const int team = internal::ThreadCount(threads_, static_cast<double>(count) * wanted * wanted * wanted);
+    const int team =
+        internal::ThreadCount(threads_, static_cast<double>(count) * wanted * wanted * wanted);
 #pragma omp parallel num_threads(team)
     {
       std::vector<int> members;
@@ -103,8 +104,9 @@ bool VecchiaPredictor::Predict(const Eigen::MatrixXd& test, const std::vector<in
           for (int a = b; a < s; ++a) {
             const double value = kernel_.Evaluate(points_.col(members[a]).data(), xb, d);
             sigma(a, b) = sigma(b, a) =
-                a == b ? value + noise
-                       : Modulate(modulation_, leverage_[members[a]], leverage_[members[b]]) * value;
+                a == b
+                    ? value + noise
+                    : Modulate(modulation_, leverage_[members[a]], leverage_[members[b]]) * value;
           }
           cross[b] = Modulate(modulation_, 1.0, leverage_[members[b]]) * kernel_.Evaluate(x, xb, d);
           y.row(b) = outputs_.row(members[b]);

@@ -31,8 +31,9 @@ bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_le
   fit_options.seed = options_.seed;
   Kernel kernel = kernel_;
   Eigen::VectorXd leverage;
-  if (!VecchiaFit(fit_options).Fit(inputs_, centred, options_.modulation, &kernel, &leverage,
-                                   &summary->vecchia, options_.groups)) {
+  if (!VecchiaFit(fit_options)
+           .Fit(inputs_, centred, options_.modulation, &kernel, &leverage, &summary->vecchia,
+                options_.groups)) {
     summary->message = summary->vecchia.message;
     summary->cancelled = summary->vecchia.cancelled;
     return false;
@@ -49,9 +50,9 @@ bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_le
     Eigen::VectorXd scores;
     std::string why;
     if (options_.start == StartRule::kResidual &&
-        !NeighbourResiduals(inputs_, centred, std::vector<char>(n, 1), kernel,
-                            options_.modulation, fit_options.residual_neighbours,
-                            options_.likelihood.threads, &scores, &why)) {
+        !NeighbourResiduals(inputs_, centred, std::vector<char>(n, 1), kernel, options_.modulation,
+                            fit_options.residual_neighbours, options_.likelihood.threads, &scores,
+                            &why)) {
       summary->message = why;
       return false;
     }

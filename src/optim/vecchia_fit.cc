@@ -1,5 +1,6 @@
 #include "levgp/optim/vecchia_fit.h"
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -7,11 +8,9 @@
 #include <random>
 #include <sstream>
 
-#include <Eigen/Cholesky>
-
 #include "kernels/parallel.h"
-#include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/kernels/neighbor_search.h"
+#include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/likelihood/vecchia_predictor.h"
 #include "levgp/optim/robust_start.h"
 
@@ -27,7 +26,8 @@ double Median(std::vector<double> values) {
 
 Eigen::MatrixXd Rows(const Eigen::MatrixXd& matrix, const std::vector<int>& rows) {
   Eigen::MatrixXd out(static_cast<Eigen::Index>(rows.size()), matrix.cols());
-  for (size_t r = 0; r < rows.size(); ++r) out.row(static_cast<Eigen::Index>(r)) = matrix.row(rows[r]);
+  for (size_t r = 0; r < rows.size(); ++r)
+    out.row(static_cast<Eigen::Index>(r)) = matrix.row(rows[r]);
   return out;
 }
 
@@ -47,9 +47,10 @@ Eigen::VectorXd LocalScale(const Eigen::MatrixXd& inputs, const Kernel& kernel,
   constexpr int kBatch = 16384;
   for (int begin = 0; begin < n; begin += kBatch) {
     const int count = std::min(kBatch, n - begin);
-    const Eigen::MatrixXi nearest = tree.NearestTo(scaled.middleRows(begin, count), neighbours + 1,
-                                                   threads);
-#pragma omp parallel for schedule(static) num_threads(internal::ThreadCount(threads, 50.0 * count * neighbours))
+    const Eigen::MatrixXi nearest =
+        tree.NearestTo(scaled.middleRows(begin, count), neighbours + 1, threads);
+#pragma omp parallel for schedule(static) \
+    num_threads(internal::ThreadCount(threads, 50.0 * count * neighbours))
     for (int r = 0; r < count; ++r) {
       std::vector<double> values;
       values.reserve(neighbours);
@@ -196,8 +197,8 @@ bool VecchiaFit::Options::IsValid(std::string* error) const {
 
 std::string VecchiaFit::Summary::BriefReport() const {
   std::ostringstream s;
-  s << "Nearest-neighbour fit " << (success ? "succeeded" : "failed") << " (" << message << "): "
-    << rounds.size() << " round(s), " << flagged << " flagged, "
+  s << "Nearest-neighbour fit " << (success ? "succeeded" : "failed") << " (" << message
+    << "): " << rounds.size() << " round(s), " << flagged << " flagged, "
     << (converged ? "flags stable" : "flags still changing") << ", LML "
     << final_log_marginal_likelihood << ", " << seconds << " s";
   return s.str();
@@ -339,10 +340,9 @@ bool VecchiaFit::FitOnInliers(const Eigen::MatrixXd& inputs, const Eigen::Matrix
 }
 
 bool VecchiaFit::Flag(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
-                      Modulation modulation, const std::vector<int>& groups,
-                      const Kernel& kernel, const std::vector<char>& conditioning,
-                      std::vector<char>* trimmed, std::vector<char>* inlier, Round* record,
-                      Summary* summary) const {
+                      Modulation modulation, const std::vector<int>& groups, const Kernel& kernel,
+                      const std::vector<char>& conditioning, std::vector<char>* trimmed,
+                      std::vector<char>* inlier, Round* record, Summary* summary) const {
   const int n = static_cast<int>(inputs.rows());
   Eigen::VectorXd z;
   if (!NeighbourResiduals(inputs, outputs, conditioning, kernel, modulation,
@@ -357,17 +357,15 @@ bool VecchiaFit::Flag(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outp
   if (!groups.empty()) {
     std::vector<double> distance;
     std::vector<int> size;
-    if (!GroupDistances(inputs, outputs, conditioning, groups, kernel,
-                        options_.residual_neighbours, options_.vecchia.threads, &distance, &size,
-                        &summary->message))
+    if (!GroupDistances(inputs, outputs, conditioning, groups, kernel, options_.residual_neighbours,
+                        options_.vecchia.threads, &distance, &size, &summary->message))
       return false;
     FlagGroupsBy(options_.trim_threshold, options_.flag_threshold, groups, distance, size,
                  static_cast<int>(outputs.cols()), trimmed, inlier, record);
     return true;
   }
-  const Eigen::VectorXd local = LocalScale(inputs, kernel, conditioning, z,
-                                           options_.local_scale_neighbours,
-                                           options_.vecchia.threads);
+  const Eigen::VectorXd local = LocalScale(
+      inputs, kernel, conditioning, z, options_.local_scale_neighbours, options_.vecchia.threads);
   record->changed = record->flagged = 0;
   for (int i = 0; i < n; ++i) {
     const double scale = std::max({record->residual_scale, local[i], 1e-300});
@@ -407,8 +405,8 @@ bool VecchiaFit::Rounds(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& ou
       kernel->set_noise_variance(kernel->noise_variance() /
                                  TrimmedNormalVariance(options_.trim_threshold));
     const std::vector<char> conditioning = *trimmed;
-    if (!Flag(inputs, outputs, modulation, groups, *kernel, conditioning, trimmed, inlier,
-              &record, summary))
+    if (!Flag(inputs, outputs, modulation, groups, *kernel, conditioning, trimmed, inlier, &record,
+              summary))
       return false;
     summary->rounds.push_back(record);
     if (record.changed <= options_.settled_share * n) {
@@ -437,8 +435,7 @@ bool VecchiaFit::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outpu
   if (n < 2 || outputs.rows() != n)
     return finish(false, "need at least 2 samples, one output row each");
   if (!groups.empty() &&
-      (static_cast<int>(groups.size()) != n ||
-       *std::min_element(groups.begin(), groups.end()) < 0))
+      (static_cast<int>(groups.size()) != n || *std::min_element(groups.begin(), groups.end()) < 0))
     return finish(false, "groups need one non-negative id per sample");
   std::vector<char> trimmed(n, 1), inlier(n, 1);
   Kernel current = *kernel;

@@ -1,5 +1,7 @@
 #include "levgp/kernels/maxmin_order.h"
 
+#include <gtest/gtest.h>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -7,8 +9,6 @@
 #include <set>
 #include <utility>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "support/random_points.h"
 
@@ -27,7 +27,9 @@ Eigen::MatrixXd Grid(int side) {
   return x;
 }
 
-double Distance2(const Eigen::MatrixXd& x, int a, int b) { return (x.row(a) - x.row(b)).squaredNorm(); }
+double Distance2(const Eigen::MatrixXd& x, int a, int b) {
+  return (x.row(a) - x.row(b)).squaredNorm();
+}
 
 TEST(MaxMinOrderTest, EachNextRowIsTheFarthestFromThoseBefore) {
   for (const Eigen::MatrixXd& x : {Uniform(400, 2, 3), Uniform(300, 3, 4), Grid(15)}) {

@@ -1,11 +1,11 @@
 #include "levgp/likelihood/vecchia_likelihood.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <random>
 #include <string>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "support/likelihood_problem.h"
@@ -34,8 +34,8 @@ std::vector<Case> Cases() {
   return {
       {"se", Kernel::SquaredExponential(1.3, 0.08, 0.05), Modulation::kSmooth, 2, 1},
       {"matern12", Kernel::Matern(0.9, 0.2, 0.02, 0), Modulation::kSmooth, 2, 2},
-      {"matern32_ard", Ard(Kernel::Matern(1.1, 0.1, 0.03, 1), {1.0, 2.5}), Modulation::kSmooth,
-       2, 1},
+      {"matern32_ard", Ard(Kernel::Matern(1.1, 0.1, 0.03, 1), {1.0, 2.5}), Modulation::kSmooth, 2,
+       1},
       {"matern52_3d", Kernel::Matern(0.7, 0.15, 0.04, 2), Modulation::kLinear, 3, 1},
       {"wendland", Kernel::Wendland(1.0, 0.6, 0.05, 1), Modulation::kSmooth, 2, 1},
   };

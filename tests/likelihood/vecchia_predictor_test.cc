@@ -1,10 +1,10 @@
 #include "levgp/likelihood/vecchia_predictor.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <random>
 #include <string>
-
-#include <gtest/gtest.h>
 
 #include "levgp/model/leveraged_gp.h"
 
@@ -39,9 +39,9 @@ TEST(VecchiaPredictorTest, WithEverySampleEqualsTheDenseGP) {
   for (int i = 0; i < 120; ++i) g[i] = u(engine);
   Kernel ard = Kernel::Matern(0.8, 0.05, 0.02, 1);
   ard.set_input_scales({1.0, 0.5});
-  for (const Kernel& kernel : {Kernel::SquaredExponential(1.0, 0.04, 0.01),
-                               Kernel::Matern(1.2, 0.09, 0.03, 0), ard,
-                               Kernel::Wendland(1.0, 0.5, 0.02, 1)}) {
+  for (const Kernel& kernel :
+       {Kernel::SquaredExponential(1.0, 0.04, 0.01), Kernel::Matern(1.2, 0.09, 0.03, 0), ard,
+        Kernel::Wendland(1.0, 0.5, 0.02, 1)}) {
     for (Modulation modulation : {Modulation::kSmooth, Modulation::kLinear}) {
       LeveragedGP::Options options;
       options.likelihood.solver = SolverType::kDense;

@@ -3,9 +3,9 @@
 
 #include <algorithm>
 #include <memory>
+#include <string>
 #include <utility>
 #include <vector>
-#include <string>
 
 #include "levgp/experiments/field.h"
 #include "levgp/io/model_io.h"

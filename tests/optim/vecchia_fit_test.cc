@@ -1,11 +1,11 @@
 #include "levgp/optim/vecchia_fit.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <random>
 #include <string>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "levgp/experiments/field.h"
 #include "levgp/likelihood/vecchia_likelihood.h"
@@ -136,8 +136,8 @@ TEST(VecchiaFitTest, IntrinsicFieldStaysNumericallySound) {
   Kernel kernel = Kernel::Matern(1.0, 0.01, 0.01, 0);
   Eigen::VectorXd leverage;
   VecchiaFit::Summary summary;
-  ASSERT_TRUE(VecchiaFit(options).Fit(train_x, train_y, Modulation::kSmooth, &kernel, &leverage,
-                                      &summary))
+  ASSERT_TRUE(
+      VecchiaFit(options).Fit(train_x, train_y, Modulation::kSmooth, &kernel, &leverage, &summary))
       << summary.message;
   EXPECT_TRUE(kernel.LogHyperparameters().allFinite());
   // The bounds (DefaultLogBounds) hold the range within 10 diameters and g2 within 100 var(y).

@@ -3,10 +3,9 @@
 #ifndef LEVGP_TESTS_SUPPORT_LIKELIHOOD_PROBLEM_H_
 #define LEVGP_TESTS_SUPPORT_LIKELIHOOD_PROBLEM_H_
 
+#include <Eigen/Core>
 #include <cmath>
 #include <random>
-
-#include <Eigen/Core>
 
 namespace levgp {
 namespace testing_support {

@@ -5,11 +5,10 @@
 #ifndef LEVGP_KERNELS_MAXMIN_ORDER_H_
 #define LEVGP_KERNELS_MAXMIN_ORDER_H_
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "levgp/export.h"
 
@@ -38,12 +37,12 @@ LEVGP_EXPORT std::vector<int> MaxMinOrder(const Eigen::MatrixXd& points);
 LEVGP_EXPORT std::vector<int> OrderSamples(const Eigen::MatrixXd& points, VecchiaOrdering ordering,
                                            std::uint64_t seed);
 
-/// The conditioning sets: for position p of the ordering, the rows of its neighbours (all earlier in
-/// the ordering), as compressed rows: members[offsets[p] .. offsets[p + 1]).
+/// The conditioning sets: for position p of the ordering, the rows of its neighbours (all earlier
+/// in the ordering), as compressed rows: members[offsets[p] .. offsets[p + 1]).
 struct LEVGP_EXPORT NeighbourSets {
-  std::vector<int> order;              ///< Row of each position.
-  std::vector<std::int64_t> offsets;   ///< n + 1.
-  std::vector<int> members;            ///< Rows, in increasing position.
+  std::vector<int> order;             ///< Row of each position.
+  std::vector<std::int64_t> offsets;  ///< n + 1.
+  std::vector<int> members;           ///< Rows, in increasing position.
   int size(int p) const { return static_cast<int>(offsets[p + 1] - offsets[p]); }
   const int* begin(int p) const { return members.data() + offsets[p]; }
   int num_samples() const { return static_cast<int>(order.size()); }
@@ -51,8 +50,9 @@ struct LEVGP_EXPORT NeighbourSets {
 
 /// For every position p of `order`, the min(p, neighbours) rows nearest to row order[p] among
 /// order[0 .. p) (Euclidean in `points`; ties to the earlier position). Exact: a k-d tree over each
-/// doubling prefix of the ordering is asked for more candidates until enough earlier ones are found.
-/// OpenMP over positions (threads 0: the OpenMP default); the result does not depend on them.
+/// doubling prefix of the ordering is asked for more candidates until enough earlier ones are
+/// found. OpenMP over positions (threads 0: the OpenMP default); the result does not depend on
+/// them.
 LEVGP_EXPORT NeighbourSets NearestPreviousNeighbours(const Eigen::MatrixXd& points,
                                                      std::vector<int> order, int neighbours,
                                                      int threads = 0);

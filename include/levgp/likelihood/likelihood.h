@@ -5,9 +5,8 @@
 #ifndef LEVGP_LIKELIHOOD_LIKELIHOOD_H_
 #define LEVGP_LIKELIHOOD_LIKELIHOOD_H_
 
-#include <string>
-
 #include <Eigen/Core>
+#include <string>
 
 #include "levgp/export.h"
 #include "levgp/kernels/kernel.h"

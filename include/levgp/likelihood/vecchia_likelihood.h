@@ -12,11 +12,10 @@
 #ifndef LEVGP_LIKELIHOOD_VECCHIA_LIKELIHOOD_H_
 #define LEVGP_LIKELIHOOD_VECCHIA_LIKELIHOOD_H_
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <functional>
 #include <string>
-
-#include <Eigen/Core>
 
 #include "levgp/export.h"
 #include "levgp/kernels/kernel.h"

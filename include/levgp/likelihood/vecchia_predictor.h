@@ -6,12 +6,11 @@
 #ifndef LEVGP_LIKELIHOOD_VECCHIA_PREDICTOR_H_
 #define LEVGP_LIKELIHOOD_VECCHIA_PREDICTOR_H_
 
+#include <Eigen/Core>
 #include <functional>
 #include <memory>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "levgp/export.h"
 #include "levgp/kernels/kernel.h"
@@ -33,8 +32,8 @@ class LEVGP_EXPORT VecchiaPredictor {
   /// (leave-one-out residuals of the training samples themselves). A row's id is its index, or its
   /// group with set_groups (leave-group-out). False with *error when a local covariance is
   /// not positive definite or should_stop asked.
-  bool Predict(const Eigen::MatrixXd& test, const std::vector<int>& exclude,
-               Eigen::MatrixXd* mean, Eigen::VectorXd* variance, std::string* error,
+  bool Predict(const Eigen::MatrixXd& test, const std::vector<int>& exclude, Eigen::MatrixXd* mean,
+               Eigen::VectorXd* variance, std::string* error,
                const std::function<bool()>& should_stop = {}) const;
   /// One non-negative group id per training row: `exclude` then names groups, not rows, and each
   /// prediction asks the tree for max_group_size more candidates.
@@ -51,7 +50,7 @@ class LEVGP_EXPORT VecchiaPredictor {
   Modulation modulation_;
   int neighbours_;
   int threads_;
-  std::vector<int> rows_;  ///< Training rows in the tree, by tree index.
+  std::vector<int> rows_;    ///< Training rows in the tree, by tree index.
   std::vector<int> groups_;  ///< Empty: a row's id is its index.
   int max_group_size_ = 1;
   std::unique_ptr<RadiusSearch> tree_;

@@ -14,12 +14,11 @@
 #ifndef LEVGP_OPTIM_VECCHIA_FIT_H_
 #define LEVGP_OPTIM_VECCHIA_FIT_H_
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <functional>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "levgp/export.h"
 #include "levgp/kernels/kernel.h"
@@ -90,8 +89,8 @@ class LEVGP_EXPORT VecchiaFit {
   };
 
   struct LEVGP_EXPORT Round {
-    int flagged = 0;  ///< Samples outside S after the round.
-    int changed = 0;  ///< Samples whose flag the round changed.
+    int flagged = 0;                       ///< Samples outside S after the round.
+    int changed = 0;                       ///< Samples whose flag the round changed.
     double log_marginal_likelihood = 0.0;  ///< Vecchia L of S under the round's kernel.
     double residual_scale = 0.0;           ///< 1.4826 MAD of the inliers' z.
   };
@@ -166,10 +165,9 @@ LEVGP_EXPORT std::vector<char> CrossValidationBlocks(const Eigen::MatrixXd& scal
 /// Mean CRPS (and RMSE) of the held-out inliers predicted from the other inliers under `kernel`
 /// (VecchiaPredictor with `neighbours`), Gaussian predictive N(mean, var + w2).
 LEVGP_EXPORT bool BlockedScore(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
-                               const std::vector<char>& inlier,
-                               const std::vector<char>& held_out, const Kernel& kernel,
-                               Modulation modulation, int neighbours, int threads, double* crps,
-                               double* rmse, std::string* error);
+                               const std::vector<char>& inlier, const std::vector<char>& held_out,
+                               const Kernel& kernel, Modulation modulation, int neighbours,
+                               int threads, double* crps, double* rmse, std::string* error);
 
 /// Standardised leave-one-out residuals of every sample under `kernel`, each kriged from its
 /// `neighbours` nearest samples with inlier[j] true (itself excluded): n values,
