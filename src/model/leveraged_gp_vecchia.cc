@@ -19,7 +19,6 @@ bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_le
   VecchiaFit::Options fit_options;
   fit_options.vecchia = options_.likelihood.vecchia;
   fit_options.vecchia.threads = options_.likelihood.threads;
-  fit_options.residual_neighbours = options_.likelihood.vecchia.neighbours;
   fit_options.fit_hyperparameters = options_.fit_hyperparameters;
   fit_options.hyperparameter_fit = options_.hyperparameter_fit;
   fit_options.robust = options_.method == FitMethod::kBinary;

@@ -32,8 +32,11 @@ class LEVGP_EXPORT VecchiaFit {
   struct LEVGP_EXPORT Options {
     /// The likelihood's neighbours, ordering and threads.
     VecchiaOptions vecchia;
-    /// Inliers each leave-one-out residual is kriged from.
-    int residual_neighbours = 30;
+    /// Inliers each leave-one-out residual (and each blocked cross-validation prediction) is
+    /// kriged from. On the bundled 200-sensor example 15 flagged 13 of its 30 outliers (the steps
+    /// never settled) and 60 flagged 19 at precision 0.95; on Walker Lake 60 flagged 0.81 % of the
+    /// clean cells against 0.87 % at 15, for RMSE 114.7 against 115.1, in 25 s against 18 s.
+    int residual_neighbours = 60;
     bool fit_hyperparameters = true;
     HyperparameterFit::Options hyperparameter_fit;
     /// False: no flags (every leverage 1), the plain nearest-neighbour GP.
