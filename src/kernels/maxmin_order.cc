@@ -8,7 +8,6 @@
 #include <memory>
 #include <nanoflann.hpp>
 #include <random>
-#include <stdexcept>
 #include <utility>
 
 #include "kernels/parallel.h"
@@ -70,7 +69,6 @@ class DistanceHeap {
     if (!heap_.empty()) Down(0);
     return top;
   }
-  bool contains(int row) const { return slot_[row] >= 0; }
   /// After key[row] fell.
   void Decreased(int row) { Down(slot_[row]); }
 

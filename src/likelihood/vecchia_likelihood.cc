@@ -5,8 +5,6 @@
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
-#include <exception>
-#include <limits>
 #include <vector>
 
 #include "kernels/parallel.h"

@@ -24,8 +24,11 @@ VecchiaPredictor::VecchiaPredictor(const Eigen::MatrixXd& inputs, const Eigen::M
       neighbours_(std::max(1, neighbours)),
       threads_(threads) {
   const Eigen::MatrixXd scaled = ScaledInputs(inputs, kernel);
-  for (int i = 0; i < static_cast<int>(inputs.rows()); ++i)
-    if (leverage[i] != 0.0) rows_.push_back(i);
+  for (int i = 0; i < static_cast<int>(inputs.rows()); ++i) {
+    if (leverage[i] == 0.0) continue;
+    rows_.push_back(i);
+    unit_leverage_ = unit_leverage_ && leverage[i] == 1.0;
+  }
   Eigen::MatrixXd kept(static_cast<Eigen::Index>(rows_.size()), inputs.cols());
   for (size_t r = 0; r < rows_.size(); ++r)
     kept.row(static_cast<Eigen::Index>(r)) = scaled.row(rows_[r]);
@@ -104,11 +107,9 @@ bool VecchiaPredictor::Predict(const Eigen::MatrixXd& test, const std::vector<in
           for (int a = b; a < s; ++a) {
             const double value = kernel_.Evaluate(points_.col(members[a]).data(), xb, d);
             sigma(a, b) = sigma(b, a) =
-                a == b
-                    ? value + noise
-                    : Modulate(modulation_, leverage_[members[a]], leverage_[members[b]]) * value;
+                a == b ? value + noise : PairModulation(members[a], members[b]) * value;
           }
-          cross[b] = Modulate(modulation_, 1.0, leverage_[members[b]]) * kernel_.Evaluate(x, xb, d);
+          cross[b] = ToTest(members[b]) * kernel_.Evaluate(x, xb, d);
           y.row(b) = outputs_.row(members[b]);
         }
         const Eigen::LLT<Eigen::MatrixXd> factor(sigma);

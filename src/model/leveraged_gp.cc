@@ -101,7 +101,8 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
   // kAuto beyond the dense range: the nearest-neighbour model for a global kernel. On Walker
   // Lake's cloud gaps it erred 115 against the full-scale model's 139, on synthetic rough and
   // two-scale fields 1.01-1.02x the exact GP against 1.21-1.38x (docs/sparse_accuracy.md); the
-  // full-scale model stays for tied demonstrations (groups), which the flips need.
+  // full-scale model stays for tied demonstrations (groups) until the nearest-neighbour model's
+  // group flags are measured on demonstrations.
   nearest_neighbour_ =
       options_.likelihood.solver == SolverType::kVecchia ||
       (options_.likelihood.solver == SolverType::kAuto && !kernel_.IsCompact() &&

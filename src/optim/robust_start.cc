@@ -35,16 +35,6 @@ double Median(std::vector<double> values) {
 
 double NormalCdf(double z) { return 0.5 * std::erfc(-z / std::sqrt(2.0)); }
 
-// z with P(|Z| > z) = tail, by bisection on erfc (monotone; 200 halvings reach double precision).
-double TwoSidedNormalQuantile(double tail) {
-  double lo = 0.0, hi = 40.0;
-  for (int i = 0; i < 200; ++i) {
-    const double mid = 0.5 * (lo + hi);
-    (std::erfc(mid / std::sqrt(2.0)) > tail ? lo : hi) = mid;
-  }
-  return 0.5 * (lo + hi);
-}
-
 // The median of |z| for a standard normal trimmed at |z| <= c, over that of the untrimmed one: the
 // MAD of residuals that survived a trim at c underestimates the standard deviation by this factor.
 double TrimmedMadFactor(double c) {
@@ -269,6 +259,15 @@ double RobustStandardDeviation(const Eigen::VectorXd& values) {
   const double mean = values.mean();
   const double sd = std::sqrt((values.array() - mean).square().sum() / (n - 1.0));
   return sd > 0.0 && std::isfinite(sd) ? sd : 1.0;
+}
+
+double TwoSidedNormalQuantile(double tail) {
+  double lo = 0.0, hi = 40.0;
+  for (int i = 0; i < 200; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (std::erfc(mid / std::sqrt(2.0)) > tail ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
 }
 
 double TrimmedNormalVariance(double threshold) {

@@ -13,6 +13,7 @@
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/likelihood/vecchia_predictor.h"
 #include "levgp/optim/robust_start.h"
+#include "optim/subsample.h"
 
 namespace levgp {
 namespace {
@@ -24,12 +25,7 @@ double Median(std::vector<double> values) {
   return values[half];
 }
 
-Eigen::MatrixXd Rows(const Eigen::MatrixXd& matrix, const std::vector<int>& rows) {
-  Eigen::MatrixXd out(static_cast<Eigen::Index>(rows.size()), matrix.cols());
-  for (size_t r = 0; r < rows.size(); ++r)
-    out.row(static_cast<Eigen::Index>(r)) = matrix.row(rows[r]);
-  return out;
-}
+using internal::SelectRows;
 
 // The local spread of each sample's z: the median z of its `neighbours` nearest inliers (itself
 // excluded) over 0.674, the median of |N(0, 1)|. Zeros without neighbours to ask.
@@ -43,7 +39,7 @@ Eigen::VectorXd LocalScale(const Eigen::MatrixXd& inputs, const Kernel& kernel,
     if (inlier[i]) rows.push_back(i);
   if (neighbours <= 0 || static_cast<int>(rows.size()) <= neighbours) return local;
   const Eigen::MatrixXd scaled = ScaledInputs(inputs, kernel);
-  const RadiusSearch tree(Rows(scaled, rows));
+  const RadiusSearch tree(SelectRows(scaled, rows));
   constexpr int kBatch = 16384;
   for (int begin = 0; begin < n; begin += kBatch) {
     const int count = std::min(kBatch, n - begin);
@@ -85,7 +81,7 @@ bool GroupDistances(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& output
   size->assign(num_groups, 0);
   if (rows.empty()) return true;
   const Eigen::MatrixXd scaled = ScaledInputs(inputs, kernel);
-  const RadiusSearch tree(Rows(scaled, rows));
+  const RadiusSearch tree(SelectRows(scaled, rows));
   const Eigen::MatrixXd points = inputs.transpose();
   const double noise = kernel.noise_variance();
   int failed = -1;
@@ -97,7 +93,7 @@ bool GroupDistances(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& output
     if (k == 0) continue;
     // Each member's nearest conditioning samples outside the group, about 2 m + 5 k in all.
     const int each = std::max(5, (2 * neighbours + k - 1) / k);
-    const Eigen::MatrixXi nearest = tree.NearestTo(Rows(scaled, group), each + k, 1);
+    const Eigen::MatrixXi nearest = tree.NearestTo(SelectRows(scaled, group), each + k, 1);
     std::vector<int> given;
     for (int r = 0; r < k; ++r) {
       int taken = 0;
@@ -120,7 +116,7 @@ bool GroupDistances(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& output
       return out;
     };
     Eigen::MatrixXd predictive = covariance(group, group, true);
-    Eigen::MatrixXd residual = Rows(outputs, group);
+    Eigen::MatrixXd residual = SelectRows(outputs, group);
     if (c > 0) {
       const Eigen::LLT<Eigen::MatrixXd> given_factor(covariance(given, given, true));
       if (given_factor.info() != Eigen::Success) {
@@ -131,7 +127,7 @@ bool GroupDistances(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& output
       const Eigen::MatrixXd cross = covariance(given, group, false);
       const Eigen::MatrixXd solved = given_factor.solve(cross);
       predictive -= cross.transpose() * solved;
-      residual -= solved.transpose() * Rows(outputs, given);
+      residual -= solved.transpose() * SelectRows(outputs, given);
     }
     const Eigen::LLT<Eigen::MatrixXd> factor(predictive);
     if (factor.info() != Eigen::Success) {
@@ -205,14 +201,8 @@ std::string VecchiaFit::Summary::BriefReport() const {
 }
 
 double ChiSquareTailQuantile(double dof, double threshold) {
-  // The one-sided normal quantile of the two-sided tail erfc(threshold / sqrt 2), by bisection.
-  const double tail = std::erfc(threshold / std::sqrt(2.0));
-  double low = 0.0, high = 40.0;
-  for (int i = 0; i < 200; ++i) {
-    const double middle = 0.5 * (low + high);
-    (0.5 * std::erfc(middle / std::sqrt(2.0)) > tail ? low : high) = middle;
-  }
-  const double z = 0.5 * (low + high);
+  // The one-sided normal quantile of the two-sided tail erfc(threshold / sqrt 2) at `threshold`.
+  const double z = TwoSidedNormalQuantile(2.0 * std::erfc(threshold / std::sqrt(2.0)));
   const double a = 2.0 / (9.0 * dof);
   const double root = 1.0 - a + z * std::sqrt(a);
   return dof * root * root * root;
@@ -277,7 +267,7 @@ bool BlockedScore(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
   if (rows.empty()) return true;
   const VecchiaPredictor predictor(inputs, outputs, leverage, kernel, modulation, neighbours,
                                    threads);
-  const Eigen::MatrixXd test = Rows(inputs, rows), truth = Rows(outputs, rows);
+  const Eigen::MatrixXd test = SelectRows(inputs, rows), truth = SelectRows(outputs, rows);
   Eigen::MatrixXd mean;
   Eigen::VectorXd variance;
   if (!predictor.Predict(test, {}, &mean, &variance, error)) return false;
@@ -310,8 +300,8 @@ bool VecchiaFit::FitOnInliers(const Eigen::MatrixXd& inputs, const Eigen::Matrix
     if (inlier[i]) rows.push_back(i);
   VecchiaOptions vecchia = options_.vecchia;
   if (!vecchia.should_stop) vecchia.should_stop = options_.should_stop;
-  VecchiaLikelihood likelihood(Rows(inputs, rows), Rows(outputs, rows), *kernel, modulation,
-                               vecchia);
+  VecchiaLikelihood likelihood(SelectRows(inputs, rows), SelectRows(outputs, rows), *kernel,
+                               modulation, vecchia);
   const Eigen::VectorXd ones = Eigen::VectorXd::Ones(static_cast<Eigen::Index>(rows.size()));
   if (!options_.fit_hyperparameters) {
     LikelihoodEvaluation evaluation;

@@ -43,6 +43,15 @@ class LEVGP_EXPORT VecchiaPredictor {
   int num_conditioning() const { return static_cast<int>(rows_.size()); }
 
  private:
+  /// M(g_i, g_j) and M(1, g_j): 1 at unit leverages without a cosine per pair (the robust fit's
+  /// residual passes krige every sample from 60 neighbours).
+  double PairModulation(int i, int j) const {
+    return unit_leverage_ ? 1.0 : Modulate(modulation_, leverage_[i], leverage_[j]);
+  }
+  double ToTest(int j) const {
+    return unit_leverage_ ? 1.0 : Modulate(modulation_, 1.0, leverage_[j]);
+  }
+
   Eigen::MatrixXd points_;  ///< d x n, the inputs as given (the tree holds the scaled ones).
   Eigen::MatrixXd outputs_;
   Eigen::VectorXd leverage_;
@@ -52,6 +61,8 @@ class LEVGP_EXPORT VecchiaPredictor {
   int threads_;
   std::vector<int> rows_;    ///< Training rows in the tree, by tree index.
   std::vector<int> groups_;  ///< Empty: a row's id is its index.
+  /// Every conditioning sample at leverage 1 (M = 1 for every pair, under both modulations).
+  bool unit_leverage_ = true;
   int max_group_size_ = 1;
   std::unique_ptr<RadiusSearch> tree_;
 };
