@@ -381,7 +381,8 @@ int RunFit(const FitArgs& args) {
         .Add("outliers", outliers)
         .Add("jitter", summary.jitter)
         .Add("seconds", SecondsSince(start));
-    if (options.likelihood.solver == SolverType::kVecchia)
+    // What ran, not what was asked: auto is the nearest-neighbour model above 5,000 samples too.
+    if (summary.solver == ToString(SolverType::kVecchia))
       report.Add("vecchia", VecchiaReport(summary.vecchia));
     if (!WriteFileAtomically(args.report, report.Dump() + "\n", &error)) {
       return Fail(kExitFailure, error);

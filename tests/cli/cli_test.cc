@@ -620,6 +620,20 @@ namespace {
 
 // evaluate --solver vecchia conditioned on every earlier sample reports the dense likelihood and
 // gradients; with few neighbours it reports its own approximation.
+// Above 5,000 samples auto is the nearest-neighbour model for a global kernel, and the report
+// says what that fit did.
+TEST_F(CliTest, AutoAboveTheDenseRangeIsTheVecchiaModelAndReportsIt) {
+  const std::string data = WriteData("auto_vecchia.csv", 5200);
+  const RunResult fit = Run("fit --data '" + data + "' --inputs x1,x2 --outputs y --kernel matern32 " +
+                            "--model '" + Path("auto_model.json") + "' --report '" +
+                            Path("auto_report.json") + "' --quiet");
+  ASSERT_EQ(fit.code, 0) << fit.err;
+  const Json report = Json::parse(ReadText(Path("auto_report.json")));
+  EXPECT_EQ(report["solver"], "vecchia");
+  ASSERT_TRUE(report.contains("vecchia"));
+  EXPECT_GE(report["vecchia"]["steps_flagged"].size(), 1u);
+}
+
 TEST_F(CliTest, EvaluateVecchiaWithEveryNeighbourIsTheDenseLikelihood) {
   const std::string data = WriteData("evaluate_vecchia.csv", 150);
   auto report = [&](const std::string& solver) {
