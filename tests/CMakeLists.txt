@@ -74,7 +74,8 @@ if(LEVGP_HAVE_MUMPS)
   if(LEVGP_MPIEXEC)
     set(LEVGP_MPI_ENVIRONMENT
       "OMP_NUM_THREADS=1;OMP_WAIT_POLICY=passive;OMPI_MCA_mpi_yield_when_idle=1;OMPI_MCA_rmaps_base_oversubscribe=1;OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1")
-    add_executable(levgp_mpi_tests mpi/mumps_cholesky_test.cc mpi/rank_data_test.cc)
+    add_executable(levgp_mpi_tests mpi/mumps_cholesky_test.cc mpi/rank_data_test.cc
+      mpi/vecchia_ranks_test.cc)
     target_include_directories(levgp_mpi_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/src)
     target_link_libraries(levgp_mpi_tests PRIVATE levgp::levgp GTest::gtest)
     target_compile_options(levgp_mpi_tests PRIVATE ${LEVGP_WARNINGS} ${LEVGP_SANITIZER_FLAGS})
@@ -85,9 +86,11 @@ if(LEVGP_HAVE_MUMPS)
       COMMAND ${LEVGP_MPIEXEC} --allow-run-as-root --oversubscribe -np 2 $<TARGET_FILE:levgp_mpi_tests>)
     add_test(NAME mpi_fit_mumps
       COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/mpi/fit_mumps_test.sh ${LEVGP_MPIEXEC} $<TARGET_FILE:levgp_cli>)
+    add_test(NAME mpi_fit_vecchia
+      COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/mpi/fit_vecchia_test.sh ${LEVGP_MPIEXEC} $<TARGET_FILE:levgp_cli>)
     # Alone: two ranks fill both cores, and the SIGTERM check must see rank 0 stop inside
     # mpirun's grace period of about 2 s, which a concurrent test could stretch.
-    set_tests_properties(mpi_mumps_cholesky mpi_fit_mumps PROPERTIES
+    set_tests_properties(mpi_mumps_cholesky mpi_fit_mumps mpi_fit_vecchia PROPERTIES
       TIMEOUT 300 RUN_SERIAL TRUE ENVIRONMENT "${LEVGP_MPI_ENVIRONMENT}")
   else()
     message(STATUS "levgp: no mpirun found; the MPI tests are not registered")

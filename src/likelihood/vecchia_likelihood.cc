@@ -4,11 +4,15 @@
 
 #include <Eigen/Cholesky>
 #include <algorithm>
+#include <atomic>
+#include <utility>
 #include <cmath>
 #include <vector>
 
 #include "kernels/parallel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/linalg/rank_tasks.h"
+#include "likelihood/rank_share.h"
 
 namespace levgp {
 namespace {
@@ -17,7 +21,7 @@ constexpr double kLogTwoPi = 1.8378770664093454836;
 // Samples between polls of should_stop, and the block of the static schedule.
 constexpr int kBlock = 512;
 
-// One thread's reusable matrices and its partial sums.
+// One thread's reusable matrices and the sums of the block it is on.
 struct Scratch {
   // sigma: the local covariance, then its Cholesky factor in place; base and distance: k_psd and
   // r of each pair (lower triangle).
@@ -25,17 +29,17 @@ struct Scratch {
   Eigen::VectorXd u;
   std::vector<int> set;
   double log_likelihood = 0.0;
-  Eigen::VectorXd leverage_gradient;
   Eigen::VectorXd hyper_gradient;
-  int failed_sample = -1;
+  bool failed = false;
   std::vector<double> pair_gradient, difference;
   Eigen::VectorXd weighted_a;
   Eigen::RowVectorXd r;
 };
 
 // log p(y_i | y_N) of one sample and its neighbours (the top of vecchia_likelihood.h), added to
-// the thread's sums in *s, with the requested gradients. A local covariance that is not positive
-// definite sets s->failed_sample.
+// the block's sums in *s, with the requested gradients; the leverage gradient's terms of the set
+// (the neighbours', then the sample's) go to terms[0 .. count]. A local covariance that is not
+// positive definite sets s->failed.
 struct LocalConditional {
   const Kernel& kernel;
   const Eigen::MatrixXd& scaled;  // d x n, in the kernel's units
@@ -45,7 +49,7 @@ struct LocalConditional {
   bool want_leverage_gradient;
   bool want_hyper_gradient;
 
-  void Add(const int* neighbours, int count, int sample, Scratch* scratch) const {
+  void Add(const int* neighbours, int count, int sample, Scratch* scratch, double* terms) const {
     Scratch& s = *scratch;
     const int d = static_cast<int>(scaled.rows());
     const int m = static_cast<int>(outputs.cols());
@@ -82,7 +86,7 @@ struct LocalConditional {
     // In place: the lower triangle of sigma becomes L.
     Eigen::LLT<Eigen::Ref<Eigen::MatrixXd>> factor(s.sigma);
     if (factor.info() != Eigen::Success) {
-      s.failed_sample = sample;
+      s.failed = true;
       return;
     }
     const auto L = s.sigma.triangularView<Eigen::Lower>();
@@ -92,7 +96,7 @@ struct LocalConditional {
     L.solveInPlace(s.z);
     const double root_v = s.sigma(count, count);
     if (!(root_v > 0.0) || !std::isfinite(root_v)) {
-      s.failed_sample = sample;
+      s.failed = true;
       return;
     }
     s.log_likelihood +=
@@ -147,11 +151,169 @@ struct LocalConditional {
           const double base = a > b ? s.base(a, b) : s.base(b, a);
           sum += W(a, b) * table.Derivative(s.set[a], s.set[b]) * base;
         }
-        s.leverage_gradient[s.set[a]] += sum;
+        terms[a] = sum;
       }
     }
   }
 };
+
+// What one evaluation asks of the conditionals, the same on every rank.
+struct Request {
+  Kernel kernel;
+  Modulation modulation;
+  Eigen::VectorXd leverage;
+  bool want_leverage_gradient;
+  bool want_hyper_gradient;
+  int threads;
+};
+
+// A share of the conditionals' results: per block, the log likelihood and the hyperparameter
+// gradient (1 + h values, each summed in position order within the block); per position, the
+// leverage gradient's terms of its set (size(p) + 1 values, at offsets[p] + p). Blocks of fixed
+// size summed in block order make the result the same to the bit for any thread or rank count.
+struct Share {
+  std::vector<double> block_sums;
+  std::vector<double> terms;
+  int failed_position = -1;
+  bool stopped = false;
+};
+
+// The conditionals of positions in blocks [first_block, last_block).
+template <typename Stop>
+void EvaluateBlocks(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                    const NeighbourSets& sets, const Request& request, int first_block,
+                    int last_block, Stop&& should_stop, Share* share) {
+  const Kernel& kernel = request.kernel;
+  const int n = static_cast<int>(inputs.rows());
+  const int d = static_cast<int>(inputs.cols());
+  const int num_hyper = kernel.NumHyperparameters();
+  const int width = 1 + (request.want_hyper_gradient ? num_hyper : 0);
+  const ModulationTable table(request.modulation, request.leverage);
+  // The points in the kernel's units, d x n: r is a plain Euclidean distance there.
+  const Eigen::MatrixXd scaled = (ScaledInputs(inputs, kernel) / kernel.Length()).transpose();
+  // Every leverage 1 (a hyperparameter fit of the inliers): M = 1 and dM = 0 everywhere.
+  const LocalConditional conditional{kernel,
+                                     scaled,
+                                     outputs,
+                                     table,
+                                     (request.leverage.array() == 1.0).all(),
+                                     request.want_leverage_gradient,
+                                     request.want_hyper_gradient};
+  const int count = std::max(0, last_block - first_block);
+  const int first = std::min(n, first_block * kBlock);
+  const int last = std::min(n, last_block * kBlock);
+  share->block_sums.assign(static_cast<size_t>(count) * width, 0.0);
+  const std::int64_t base = sets.offsets[first] + first;
+  share->terms.assign(request.want_leverage_gradient
+                          ? static_cast<size_t>(sets.offsets[last] + last - base)
+                          : 0,
+                      0.0);
+  const double max_set = (n > 1 ? sets.size(n - 1) : 0) + 1.0;
+  const int team =
+      internal::ThreadCount(request.threads, (last - first) * max_set * max_set * max_set);
+  std::vector<Scratch> scratch(team);
+  std::vector<int> failed(count, -1);
+  internal::ParallelStop stop(should_stop);
+#pragma omp parallel num_threads(team)
+  {
+    Scratch& s = scratch[omp_get_thread_num()];
+    s.hyper_gradient = Eigen::VectorXd::Zero(num_hyper);
+    s.pair_gradient.resize(std::max(1, num_hyper - 1));
+    s.difference.resize(d);
+#pragma omp for schedule(static, 1)
+    for (int b = 0; b < count; ++b) {
+      if (stop()) continue;
+      const int block = first_block + b;
+      s.log_likelihood = 0.0;
+      s.hyper_gradient.setZero();
+      s.failed = false;
+      const int end = std::min(n, (block + 1) * kBlock);
+      for (int p = block * kBlock; p < end; ++p) {
+        double* terms = share->terms.empty() ? nullptr
+                                             : share->terms.data() + (sets.offsets[p] + p - base);
+        conditional.Add(sets.begin(p), sets.size(p), sets.order[p], &s, terms);
+        if (s.failed) {
+          failed[b] = p;
+          break;
+        }
+      }
+      double* sums = share->block_sums.data() + static_cast<size_t>(b) * width;
+      sums[0] = s.log_likelihood;
+      for (int h = 0; h + 1 < width; ++h) sums[1 + h] = s.hyper_gradient[h];
+    }
+  }
+  share->stopped = stop.stopped();
+  for (int b = 0; b < count && share->failed_position < 0; ++b) share->failed_position = failed[b];
+}
+
+// Collective: rank 0's problem on every rank (the workers keep the last one, by id).
+void BroadcastProblem(Eigen::MatrixXd* inputs, Eigen::MatrixXd* outputs, NeighbourSets* sets) {
+  internal::BroadcastMatrix(inputs);
+  internal::BroadcastMatrix(outputs);
+  BroadcastInts(&sets->order);
+  BroadcastInts(&sets->members);
+  std::vector<int> sizes;
+  if (RankIndex() == 0)
+    for (int p = 0; p < sets->num_samples(); ++p) sizes.push_back(sets->size(p));
+  BroadcastInts(&sizes);
+  if (RankIndex() == 0) return;
+  sets->offsets.assign(sizes.size() + 1, 0);
+  for (size_t p = 0; p < sizes.size(); ++p) sets->offsets[p + 1] = sets->offsets[p] + sizes[p];
+}
+
+// Collective: rank 0's request on every rank.
+void BroadcastRequest(Request* request) {
+  internal::BroadcastKernel(&request->kernel);
+  std::vector<int> flags = {static_cast<int>(request->modulation),
+                            request->want_leverage_gradient ? 1 : 0,
+                            request->want_hyper_gradient ? 1 : 0, request->threads};
+  BroadcastInts(&flags);
+  request->modulation = static_cast<Modulation>(flags[0]);
+  request->want_leverage_gradient = flags[1] != 0;
+  request->want_hyper_gradient = flags[2] != 0;
+  request->threads = flags[3];
+  internal::BroadcastVector(&request->leverage);
+}
+
+// Collective: every rank's share on rank 0, in rank order (= block order); empty elsewhere.
+Share GatherShares(const Share& mine) {
+  Share all;
+  all.block_sums = GatherValues(mine.block_sums);
+  all.terms = GatherValues(mine.terms);
+  const std::vector<double> failed = GatherValues({static_cast<double>(mine.failed_position)});
+  for (const double f : failed)
+    if (f >= 0 && all.failed_position < 0) all.failed_position = static_cast<int>(f);
+  all.stopped = mine.stopped;  // only rank 0 can be asked to stop
+  return all;
+}
+
+int& LastProblemSent() {
+  static int id = -1;
+  return id;
+}
+
+std::atomic<int> g_next_problem_id{0};
+
+// A worker's part of VecchiaLikelihood::Evaluate (the steps of its rank-0 side, in order).
+void EvaluateTask() {
+  static Eigen::MatrixXd inputs, outputs;
+  static NeighbourSets sets;
+  long long send = 0;
+  BroadcastValue(&send);
+  if (send) BroadcastProblem(&inputs, &outputs, &sets);
+  Request request{Kernel::SquaredExponential(1.0, 1.0, 0.0), Modulation::kSmooth, {}, false, false,
+                  0};
+  BroadcastRequest(&request);
+  const int blocks = (static_cast<int>(inputs.rows()) + kBlock - 1) / kBlock;
+  const std::pair<int, int> range = internal::RankShare(blocks);
+  Share share;
+  EvaluateBlocks(inputs, outputs, sets, request, range.first, range.second, [] { return false; },
+                 &share);
+  GatherShares(share);
+}
+
+constexpr int kEvaluateTask = 13;
+[[maybe_unused]] const bool kRegistered = (RegisterRankTask(kEvaluateTask, &EvaluateTask), true);
 
 }  // namespace
 
@@ -184,6 +346,7 @@ VecchiaLikelihood::VecchiaLikelihood(const Eigen::MatrixXd& inputs, const Eigen:
 }
 
 void VecchiaLikelihood::Reorder() {
+  problem_id_ = g_next_problem_id++;
   const Eigen::MatrixXd scaled = ScaledInputs(inputs_, kernel_);
   sets_ = NearestPreviousNeighbours(scaled, OrderSamples(scaled, options_.ordering, options_.seed),
                                     options_.neighbours, options_.threads);
@@ -223,66 +386,57 @@ bool VecchiaLikelihood::Evaluate(const Eigen::VectorXd& leverage, bool want_leve
     return false;
   }
   ++evaluations_;
-  const ModulationTable table(modulation_, leverage);
-  // The points in the kernel's units, d x n: r is a plain Euclidean distance there.
-  const Eigen::MatrixXd scaled = (ScaledInputs(inputs_, kernel_) / kernel_.Length()).transpose();
-  // Every leverage 1 (a hyperparameter fit of the inliers): M = 1 and dM = 0 everywhere.
-  const LocalConditional conditional{kernel_,
-                                     scaled,
-                                     outputs_,
-                                     table,
-                                     (leverage.array() == 1.0).all(),
-                                     want_leverage_gradient,
-                                     want_hyper_gradient};
-  const double max_set = static_cast<double>(options_.neighbours) + 1.0;
-  const int team = internal::ThreadCount(options_.threads, n * max_set * max_set * max_set);
-  std::vector<Scratch> scratch(team);
-  internal::ParallelStop stop([this] { return StopRequested(); });
+  Request request{kernel_,        modulation_,         leverage, want_leverage_gradient,
+                  want_hyper_gradient, options_.threads};
   const int blocks = (n + kBlock - 1) / kBlock;
-#pragma omp parallel num_threads(team)
-  {
-    Scratch& s = scratch[omp_get_thread_num()];
-    if (want_leverage_gradient) s.leverage_gradient = Eigen::VectorXd::Zero(n);
-    if (want_hyper_gradient) s.hyper_gradient = Eigen::VectorXd::Zero(num_hyper);
-    s.pair_gradient.resize(std::max(1, num_hyper - 1));
-    s.difference.resize(d);
-#pragma omp for schedule(static, 1)
-    for (int block = 0; block < blocks; ++block) {
-      if (stop() || s.failed_sample >= 0) continue;
-      const int end = std::min(n, (block + 1) * kBlock);
-      for (int p = block * kBlock; p < end && s.failed_sample < 0; ++p) {
-        conditional.Add(sets_.begin(p), sets_.size(p), sets_.order[p], &s);
-      }
-    }
+  auto poll = [this] { return StopRequested(); };
+  Share share;
+  if (options_.spread_over_ranks && RankTasksReachOtherRanks()) {
+    StartRankTask(kEvaluateTask);
+    long long send = LastProblemSent() != problem_id_ ? 1 : 0;
+    BroadcastValue(&send);
+    if (send) BroadcastProblem(&inputs_, &outputs_, &sets_);
+    LastProblemSent() = problem_id_;
+    BroadcastRequest(&request);
+    const std::pair<int, int> range = internal::RankShare(blocks);
+    EvaluateBlocks(inputs_, outputs_, sets_, request, range.first, range.second, poll, &share);
+    share = GatherShares(share);
+  } else {
+    EvaluateBlocks(inputs_, outputs_, sets_, request, 0, blocks, poll, &share);
   }
-  if (stop.stopped()) {
+  if (share.stopped) {
     *error = kCancelledMessage;
     return false;
   }
+  if (share.failed_position >= 0) {
+    *error = "the local covariance of sample " +
+             std::to_string(sets_.order[share.failed_position]) +
+             " and its neighbours is not positive definite (noise variance " +
+             std::to_string(kernel_.noise_variance()) + ")";
+    return false;
+  }
+  const int width = 1 + (want_hyper_gradient ? num_hyper : 0);
   double total = 0.0;
-  for (const Scratch& s : scratch) {
-    if (s.failed_sample >= 0) {
-      *error = "the local covariance of sample " + std::to_string(s.failed_sample) +
-               " and its neighbours is not positive definite (noise variance " +
-               std::to_string(kernel_.noise_variance()) + ")";
-      return false;
-    }
-    total += s.log_likelihood;
+  Eigen::VectorXd hyper = Eigen::VectorXd::Zero(width - 1);
+  for (size_t at = 0; at < share.block_sums.size(); at += width) {
+    total += share.block_sums[at];
+    for (int h = 0; h + 1 < width; ++h) hyper[h] += share.block_sums[at + 1 + h];
   }
   if (!std::isfinite(total)) {
     *error = "the nearest-neighbour likelihood is not finite";
     return false;
   }
   result->log_marginal_likelihood = total;
+  if (want_hyper_gradient) result->log_hyper_gradient = hyper;
   if (want_leverage_gradient) {
+    // In position order: each entry's terms are added in one order whatever the team.
     result->leverage_gradient = Eigen::VectorXd::Zero(n);
-    for (const Scratch& s : scratch)
-      if (s.leverage_gradient.size() == n) result->leverage_gradient += s.leverage_gradient;
-  }
-  if (want_hyper_gradient) {
-    result->log_hyper_gradient = Eigen::VectorXd::Zero(num_hyper);
-    for (const Scratch& s : scratch)
-      if (s.hyper_gradient.size() == num_hyper) result->log_hyper_gradient += s.hyper_gradient;
+    const double* terms = share.terms.data();
+    for (int p = 0; p < n; ++p) {
+      const int count = sets_.size(p);
+      for (int a = 0; a < count; ++a) result->leverage_gradient[sets_.begin(p)[a]] += *terms++;
+      result->leverage_gradient[sets_.order[p]] += *terms++;
+    }
   }
   return true;
 }

@@ -10,8 +10,87 @@
 
 #include "kernels/parallel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/linalg/rank_tasks.h"
+#include "likelihood/rank_share.h"
 
 namespace levgp {
+namespace {
+
+// What every rank needs to predict its share of the test points.
+struct Job {
+  Eigen::MatrixXd inputs, outputs, test;
+  Eigen::VectorXd leverage;
+  Kernel kernel = Kernel::SquaredExponential(1.0, 1.0, 0.0);
+  std::vector<int> settings;  // modulation, neighbours, threads, wants the variance
+  std::vector<int> groups, exclude;
+};
+
+// Collective: rank 0's job on every rank.
+void BroadcastJob(Job* job) {
+  internal::BroadcastMatrix(&job->inputs);
+  internal::BroadcastMatrix(&job->outputs);
+  internal::BroadcastMatrix(&job->test);
+  internal::BroadcastVector(&job->leverage);
+  internal::BroadcastKernel(&job->kernel);
+  BroadcastInts(&job->settings);
+  BroadcastInts(&job->groups);
+  BroadcastInts(&job->exclude);
+}
+
+// This rank's share of `test`: its rows, and their ids to exclude.
+struct Part {
+  int first, count;
+  Eigen::MatrixXd test;
+  std::vector<int> exclude;
+};
+
+Part PartOf(const Eigen::MatrixXd& test, const std::vector<int>& exclude) {
+  const std::pair<int, int> range = internal::RankShare(static_cast<int>(test.rows()));
+  Part part{range.first, range.second - range.first, test.middleRows(range.first, range.second - range.first), {}};
+  if (!exclude.empty())
+    part.exclude.assign(exclude.begin() + part.first, exclude.begin() + part.first + part.count);
+  return part;
+}
+
+// Collective: every rank's predictions on rank 0 (mean row by row, then the variances, then the
+// first failed point or -1), in rank order.
+std::vector<double> GatherPart(const Eigen::MatrixXd& mean, const Eigen::VectorXd& variance,
+                               int failed, std::vector<double>* variances,
+                               std::vector<double>* failures) {
+  std::vector<double> rows(static_cast<size_t>(mean.size()));
+  Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+      rows.data(), mean.rows(), mean.cols()) = mean;
+  std::vector<double> all = GatherValues(rows);
+  *variances = GatherValues(std::vector<double>(variance.data(), variance.data() + variance.size()));
+  *failures = GatherValues({static_cast<double>(failed)});
+  return all;
+}
+
+// A worker's part of VecchiaPredictor::Predict (the steps of its rank-0 side, in order).
+void PredictTask() {
+  Job job;
+  BroadcastJob(&job);
+  VecchiaPredictor predictor(job.inputs, job.outputs, job.leverage, job.kernel,
+                             static_cast<Modulation>(job.settings[0]), job.settings[1],
+                             job.settings[2]);
+  predictor.set_spread_over_ranks(false);
+  if (!job.groups.empty()) predictor.set_groups(job.groups);
+  const Part part = PartOf(job.test, job.exclude);
+  Eigen::MatrixXd mean;
+  Eigen::VectorXd variance;
+  std::string error;
+  int failed = -1;
+  if (!predictor.Predict(part.test, part.exclude, &mean, job.settings[3] ? &variance : nullptr,
+                         &error, {}, &failed))
+    failed = part.first + std::max(0, failed);
+  std::vector<double> variances, failures;
+  GatherPart(mean, variance, failed, &variances, &failures);
+}
+
+constexpr int kPredictTask = 14;
+[[maybe_unused]] const bool kRegistered = (RegisterRankTask(kPredictTask, &PredictTask), true);
+
+}  // namespace
 
 VecchiaPredictor::VecchiaPredictor(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                                    const Eigen::VectorXd& leverage, const Kernel& kernel,
@@ -49,7 +128,56 @@ void VecchiaPredictor::set_groups(std::vector<int> groups) {
 
 bool VecchiaPredictor::Predict(const Eigen::MatrixXd& test, const std::vector<int>& exclude,
                                Eigen::MatrixXd* mean, Eigen::VectorXd* variance, std::string* error,
-                               const std::function<bool()>& should_stop) const {
+                               const std::function<bool()>& should_stop, int* failed_point) const {
+  if (!spread_over_ranks_ || !RankTasksReachOtherRanks())
+    return PredictHere(test, exclude, mean, variance, error, should_stop, failed_point);
+  if (!exclude.empty() && exclude.size() != static_cast<size_t>(test.rows())) {
+    *error = "exclude needs one row per test point";
+    return false;
+  }
+  StartRankTask(kPredictTask);
+  Job job{points_.transpose(),
+          outputs_,
+          test,
+          leverage_,
+          kernel_,
+          {static_cast<int>(modulation_), neighbours_, threads_, variance ? 1 : 0},
+          groups_,
+          exclude};
+  BroadcastJob(&job);
+  const Part part = PartOf(test, exclude);
+  Eigen::MatrixXd part_mean;
+  Eigen::VectorXd part_variance;
+  std::string why;
+  int failed = -1;
+  bool ok = PredictHere(part.test, part.exclude, &part_mean, variance ? &part_variance : nullptr,
+                        &why, should_stop, &failed);
+  const bool stopped = !ok && why == kCancelledMessage;
+  if (!ok && !stopped) failed = part.first + std::max(0, failed);
+  std::vector<double> variances, failures;
+  const std::vector<double> rows =
+      GatherPart(part_mean, part_variance, stopped ? -1 : failed, &variances, &failures);
+  if (stopped) {
+    *error = kCancelledMessage;
+    return false;
+  }
+  for (const double f : failures) {
+    if (f < 0) continue;
+    if (failed_point) *failed_point = static_cast<int>(f);
+    *error = "the local covariance of test point " + std::to_string(static_cast<int>(f)) +
+             " and its neighbours is not positive definite";
+    return false;
+  }
+  *mean = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+      rows.data(), test.rows(), outputs_.cols());
+  if (variance) *variance = Eigen::Map<const Eigen::VectorXd>(variances.data(), test.rows());
+  return true;
+}
+
+bool VecchiaPredictor::PredictHere(const Eigen::MatrixXd& test, const std::vector<int>& exclude,
+                                   Eigen::MatrixXd* mean, Eigen::VectorXd* variance,
+                                   std::string* error, const std::function<bool()>& should_stop,
+                                   int* failed_point) const {
   const int q = static_cast<int>(test.rows());
   const int d = static_cast<int>(points_.rows());
   const int m = static_cast<int>(outputs_.cols());
@@ -123,6 +251,7 @@ bool VecchiaPredictor::Predict(const Eigen::MatrixXd& test, const std::vector<in
       }
     }
     if (failed.load() >= 0) {
+      if (failed_point) *failed_point = failed.load();
       *error = "the local covariance of test point " + std::to_string(failed.load()) +
                " and its neighbours is not positive definite";
       return false;

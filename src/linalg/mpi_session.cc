@@ -1,5 +1,7 @@
 #include "levgp/linalg/mpi_session.h"
 
+#include "levgp/linalg/rank_tasks.h"
+
 #include <cstdlib>
 #include <initializer_list>
 
@@ -8,6 +10,12 @@
 #endif
 
 namespace levgp {
+namespace {
+// Rank 0 of a live session of more than one rank: its workers serve rank tasks.
+bool g_root_of_group = false;
+}  // namespace
+
+bool RankTasksReachOtherRanks() { return g_root_of_group; }
 
 bool HasMumps() {
 #ifdef LEVGP_HAVE_MUMPS
@@ -30,6 +38,7 @@ MpiSession::MpiSession(int* argc, char*** argv) {
   // Without a launcher MPI waits for the first MumpsCholesky: a single-process run that never
   // asks for MUMPS pays nothing for MPI.
   if (LaunchedByMpi()) initialized_here_ = internal::MpiStart(argc, argv, &rank_, &size_);
+  g_root_of_group = rank_ == 0 && size_ > 1;
 #else
   (void)argc;
   (void)argv;
@@ -37,6 +46,7 @@ MpiSession::MpiSession(int* argc, char*** argv) {
 }
 
 MpiSession::~MpiSession() {
+  g_root_of_group = false;
 #ifdef LEVGP_HAVE_MUMPS
   if (LaunchedByMpi()) internal::MpiStop(initialized_here_);
 #endif

@@ -83,6 +83,13 @@ void BroadcastDoubles(std::vector<double>* values) {
     MPI_Bcast(values->data(), static_cast<int>(size), MPI_DOUBLE, 0, internal::GroupComm());
 }
 
+void BroadcastInts(std::vector<int>* values) {
+  long long size = static_cast<long long>(values->size());
+  BroadcastValue(&size);
+  values->resize(static_cast<size_t>(size));
+  if (size > 0) MPI_Bcast(values->data(), static_cast<int>(size), MPI_INT, 0, internal::GroupComm());
+}
+
 long long SumOverRanksBefore(long long value) {
   long long before = 0;
   MPI_Exscan(&value, &before, 1, MPI_LONG_LONG, MPI_SUM, internal::GroupComm());
@@ -184,6 +191,7 @@ void BroadcastValue(long long*) {}
 void BroadcastDouble(double*) {}
 int RanksOnThisMachine() { return 1; }
 void BroadcastDoubles(std::vector<double>*) {}
+void BroadcastInts(std::vector<int>*) {}
 long long SumOverRanksBefore(long long) { return 0; }
 long long SumOverRanks(long long value) { return value; }
 double SumOverRanks(double value) { return value; }

@@ -133,7 +133,8 @@ INSTANTIATE_TEST_SUITE_P(Kernels, VecchiaCase, ::testing::ValuesIn(Cases()),
                            return std::string(info.param.name);
                          });
 
-TEST(VecchiaLikelihoodTest, ThreadCountsAgreeAndBinaryLeveragesSplitTheSamples) {
+// Blocks of fixed size summed in block order: one thread and two give the same bits.
+TEST(VecchiaLikelihoodTest, ThreadCountsGiveTheSameBits) {
   const int n = 3000;
   const Problem p = RandomProblem(n, 2, 1, 31);
   Eigen::VectorXd g = Eigen::VectorXd::Ones(n);
@@ -148,10 +149,9 @@ TEST(VecchiaLikelihoodTest, ThreadCountsAgreeAndBinaryLeveragesSplitTheSamples) 
   std::string error;
   ASSERT_TRUE(a.Evaluate(g, true, true, &ea, &error)) << error;
   ASSERT_TRUE(b.Evaluate(g, true, true, &eb, &error)) << error;
-  EXPECT_NEAR(ea.log_marginal_likelihood, eb.log_marginal_likelihood,
-              1e-12 * std::abs(ea.log_marginal_likelihood));
-  EXPECT_LT((ea.leverage_gradient - eb.leverage_gradient).lpNorm<Eigen::Infinity>(), 1e-9);
-  EXPECT_LT((ea.log_hyper_gradient - eb.log_hyper_gradient).lpNorm<Eigen::Infinity>(), 1e-7);
+  EXPECT_EQ(ea.log_marginal_likelihood, eb.log_marginal_likelihood);
+  EXPECT_TRUE(ea.leverage_gradient == eb.leverage_gradient);
+  EXPECT_TRUE(ea.log_hyper_gradient == eb.log_hyper_gradient);
 }
 
 TEST(VecchiaLikelihoodTest, RefusesAWrongLeverageAndStopsWhenAsked) {

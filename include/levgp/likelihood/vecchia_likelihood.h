@@ -39,9 +39,13 @@ struct LEVGP_EXPORT VecchiaOptions {
   VecchiaOrdering ordering = VecchiaOrdering::kMaxMin;
   /// Seed of VecchiaOrdering::kRandom.
   std::uint64_t seed = 1;
-  /// OpenMP threads over samples; 0 = the OpenMP default. Results are bit-identical for a fixed
-  /// count (static schedule, per-thread sums added in thread order).
+  /// OpenMP threads over samples; 0 = the OpenMP default. Results are the same to the bit for
+  /// every count (blocks of fixed size, their sums added in block order).
   int threads = 0;
+  /// Under an MpiSession of more than one rank (mpi_session.h), each rank evaluates a contiguous
+  /// share of the conditionals (and VecchiaPredictor a share of the points); the result is the
+  /// same to the bit as one process. False: rank 0 computes alone.
+  bool spread_over_ranks = true;
   /// Polled between blocks of samples; once true, Evaluate fails with kCancelledMessage.
   std::function<bool()> should_stop;
 
@@ -84,6 +88,8 @@ class LEVGP_EXPORT VecchiaLikelihood : public Likelihood {
   VecchiaOptions options_;
   NeighbourSets sets_;
   int evaluations_ = 0;
+  /// Names the data and neighbour sets for the ranks, which keep the last ones they were sent.
+  int problem_id_ = -1;
 };
 
 }  // namespace levgp

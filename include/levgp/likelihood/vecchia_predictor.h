@@ -31,10 +31,13 @@ class LEVGP_EXPORT VecchiaPredictor {
   /// (empty, or q ids or -1): the training rows of that id may not condition that point
   /// (leave-one-out residuals of the training samples themselves). A row's id is its index, or its
   /// group with set_groups (leave-group-out). False with *error when a local covariance is
-  /// not positive definite or should_stop asked.
+  /// not positive definite (its row in *failed_point, when given) or should_stop asked. Under an
+  /// MpiSession of more than one rank each rank predicts a contiguous share of the points (the
+  /// same bits as one process), unless set_spread_over_ranks(false).
   bool Predict(const Eigen::MatrixXd& test, const std::vector<int>& exclude, Eigen::MatrixXd* mean,
                Eigen::VectorXd* variance, std::string* error,
-               const std::function<bool()>& should_stop = {}) const;
+               const std::function<bool()>& should_stop = {}, int* failed_point = nullptr) const;
+  void set_spread_over_ranks(bool spread) { spread_over_ranks_ = spread; }
   /// One non-negative group id per training row: `exclude` then names groups, not rows, and each
   /// prediction asks the tree for max_group_size more candidates.
   void set_groups(std::vector<int> groups);
@@ -52,6 +55,10 @@ class LEVGP_EXPORT VecchiaPredictor {
     return unit_leverage_ ? 1.0 : Modulate(modulation_, 1.0, leverage_[j]);
   }
 
+  bool PredictHere(const Eigen::MatrixXd& test, const std::vector<int>& exclude,
+                   Eigen::MatrixXd* mean, Eigen::VectorXd* variance, std::string* error,
+                   const std::function<bool()>& should_stop, int* failed_point) const;
+
   Eigen::MatrixXd points_;  ///< d x n, the inputs as given (the tree holds the scaled ones).
   Eigen::MatrixXd outputs_;
   Eigen::VectorXd leverage_;
@@ -65,6 +72,7 @@ class LEVGP_EXPORT VecchiaPredictor {
   bool unit_leverage_ = true;
   int max_group_size_ = 1;
   std::unique_ptr<RadiusSearch> tree_;
+  bool spread_over_ranks_ = true;
 };
 
 }  // namespace levgp

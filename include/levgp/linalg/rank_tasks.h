@@ -23,6 +23,12 @@ LEVGP_EXPORT void RegisterRankTask(int code, void (*task)());
 /// Nothing happens on a single process.
 LEVGP_EXPORT void StartRankTask(int code);
 
+/// Whether rank tasks reach other processes: true on rank 0 of an MpiSession (mpi_session.h) of more
+/// than one rank, whose workers serve in ServeWorkers. Never initialises MPI: a process that was not
+/// launched by an MPI launcher, or a program without an MpiSession, answers false and computes
+/// alone.
+LEVGP_EXPORT bool RankTasksReachOtherRanks();
+
 /// This process's rank in levgp's group, and the group's size (0 and 1 without MPI).
 LEVGP_EXPORT int RankIndex();
 LEVGP_EXPORT int RankCount();
@@ -37,6 +43,7 @@ LEVGP_EXPORT void BroadcastValue(long long* value);
 LEVGP_EXPORT void BroadcastDouble(double* value);
 /// Rank 0's *values (size and contents) on every rank.
 LEVGP_EXPORT void BroadcastDoubles(std::vector<double>* values);
+LEVGP_EXPORT void BroadcastInts(std::vector<int>* values);
 /// The sum of `value` over the ranks before this one (0 on rank 0).
 LEVGP_EXPORT long long SumOverRanksBefore(long long value);
 /// The sum over all ranks, on every rank (doubles: in MPI's order, so to rounding).
