@@ -678,6 +678,13 @@ void DefineModule(py::module_& m) {
       .def_readwrite("start_jitter", &Options::start_jitter)
       .def_readwrite("seed", &Options::seed)
       .def_readwrite("center_outputs", &Options::center_outputs)
+      .def_property(
+          "mean", [](const Options& o) { return std::string(ToString(o.mean)); },
+          [](Options& o, const std::string& t) {
+            o.mean = ParseEnum<MeanFunction>(t, "mean", "constant or linear");
+          },
+          "'constant' (each output's median, default) or 'linear' (a plane in the inputs by "
+          "least absolute deviations; the GP models what it leaves).")
       .def_readwrite("fit_hyperparameters", &Options::fit_hyperparameters)
       .def_readwrite("max_alternations", &Options::max_alternations)
       .def_readwrite("alternation_tolerance", &Options::alternation_tolerance)
@@ -823,6 +830,7 @@ void DefineModule(py::module_& m) {
       .def_readonly("samples", &RobustStart::Summary::samples)
       .def_readonly("flagged", &RobustStart::Summary::flagged)
       .def_readonly("noise_correction", &RobustStart::Summary::noise_correction)
+      .def_readonly("on_every_sample", &RobustStart::Summary::on_every_sample)
       .def_readonly("scores", &RobustStart::Summary::scores,
                     "per sample: residual from the final inliers in robust standard deviations")
       .def_readonly("trimmed_per_step", &RobustStart::Summary::trimmed_per_step)

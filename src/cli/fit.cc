@@ -101,6 +101,7 @@ int RunFit(const FitArgs& args) {
 
   LeveragedGP::Options options;
   options.modulation = data.modulation;
+  FromString(args.mean, &options.mean);  // CLI11 has checked the spelling
   options.likelihood.solver = data.solver;
   ApplySolverFlags(args.data, &options.likelihood);
   options.seed = args.seed;
@@ -362,6 +363,7 @@ int RunFit(const FitArgs& args) {
         .Add("data_on_ranks", on_ranks)
         .Add("kernel", model.kernel().Name())
         .Add("modulation", ToString(options.modulation))
+        .Add("mean", ToString(options.mean))
         .Add("method", ToString(options.method))
         .Add("regularizer", ToString(options.optimizer.regularizer))
         .Add("lambda", options.method == FitMethod::kBinary ? options.binary.lambda
@@ -382,8 +384,11 @@ int RunFit(const FitArgs& args) {
         .Add("jitter", summary.jitter)
         .Add("seconds", SecondsSince(start));
     // What ran, not what was asked: auto is the nearest-neighbour model above 5,000 samples too.
+    // The robust start's steps on every sample (CHOLMOD, MUMPS) report the same record.
     if (summary.solver == ToString(SolverType::kVecchia))
       report.Add("vecchia", VecchiaReport(summary.vecchia));
+    else if (summary.robust.on_every_sample)
+      report.Add("vecchia", VecchiaReport(summary.robust.vecchia));
     if (!WriteFileAtomically(args.report, report.Dump() + "\n", &error)) {
       return Fail(kExitFailure, error);
     }

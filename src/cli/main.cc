@@ -152,6 +152,11 @@ int Run(int argc, char** argv) {
       ->capture_default_str();
   fit_command->add_option("--tie-leverage-by", fit.tie_leverage_by,
                           "Column whose equal values share one leverage (e.g. demonstration id)");
+  fit_command->add_option("--mean", fit.mean,
+                          "Prior mean: constant (each output's median) | linear (a plane in the "
+                          "inputs by least absolute deviations; the GP models what it leaves)")
+      ->check(CLI::IsMember({"constant", "linear"}))
+      ->capture_default_str();
   fit_command->add_option("--model", fit.model, "Model JSON file to write")->required();
   fit_command->add_option("--report", fit.report, "Report JSON file");
   fit_command->add_option("--plot", fit.plot,

@@ -271,6 +271,12 @@ bool LoadFromDocument(const std::string& path, const Json& document,
   if (center == nullptr) return false;
   if (!center->is_boolean()) return reader.Fail("field 'center_outputs' is not a boolean");
   options.center_outputs = center->get<bool>();
+  if (document.contains("mean")) {  // absent from models before the linear mean: constant
+    std::string mean_text;
+    if (!reader.String(document, "mean", "", &mean_text)) return false;
+    if (!FromString(mean_text, &options.mean))
+      return reader.Fail("field 'mean' is '" + mean_text + "', expected 'constant' or 'linear'");
+  }
   const Json* likelihood = reader.Field(document, "likelihood", "");
   if (likelihood == nullptr) return false;
   std::string solver_text;
@@ -404,6 +410,8 @@ bool ModelDocument(const LeveragedGP& model, const ModelMetadata& meta, const st
   const LeveragedGP::Options& options = model.options();
   (*document)["modulation"] = ToString(options.modulation);
   (*document)["center_outputs"] = options.center_outputs;
+  // Only when not the default, so that the files of constant-mean models stay as they were.
+  if (options.mean != MeanFunction::kConstant) (*document)["mean"] = ToString(options.mean);
   // A model fitted on the ranks is loaded in one process: it names the solver it needs there.
   const SolverType solver = model.rank_samples().handle != 0 ? SolverType::kAuto
                                                               : options.likelihood.solver;

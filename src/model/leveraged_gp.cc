@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "kernels/parallel.h"
+#include "model/linear_trend.h"
 
 namespace levgp {
 namespace {
@@ -19,6 +20,21 @@ namespace {
 bool AllFinite(const Eigen::MatrixXd& m) { return m.allFinite(); }
 
 }  // namespace
+
+const char* ToString(MeanFunction mean) {
+  return mean == MeanFunction::kLinear ? "linear" : "constant";
+}
+
+bool FromString(const std::string& text, MeanFunction* mean) {
+  if (text == "constant") {
+    *mean = MeanFunction::kConstant;
+  } else if (text == "linear") {
+    *mean = MeanFunction::kLinear;
+  } else {
+    return false;
+  }
+  return true;
+}
 
 bool LeveragedGP::Options::IsValid(std::string* error) const {
   if (!likelihood.IsValid(error)) return false;
@@ -117,7 +133,12 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
   inputs_ = inputs;
   outputs_ = outputs;
   output_offset_ = Eigen::RowVectorXd::Zero(outputs.cols());
-  if (options_.center_outputs) {
+  mean_slopes_.resize(0, 0);
+  if (options_.mean == MeanFunction::kLinear) {
+    const Eigen::MatrixXd plane = internal::LeastAbsolutePlane(inputs, outputs);
+    output_offset_ = plane.row(0);
+    mean_slopes_ = plane.bottomRows(inputs.cols());
+  } else if (options_.center_outputs) {
     for (Eigen::Index o = 0; o < outputs.cols(); ++o) {
       std::vector<double> column(outputs.col(o).data(), outputs.col(o).data() + outputs.rows());
       std::nth_element(column.begin(), column.begin() + column.size() / 2, column.end());
@@ -125,7 +146,7 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
     }
   }
   if (uses_vecchia()) return true;
-  const Eigen::MatrixXd centred = outputs.rowwise() - output_offset_;
+  const Eigen::MatrixXd centred = outputs - PriorMean(inputs);
   likelihood_ = std::make_unique<MarginalLikelihood>(inputs, centred, kernel_, options_.modulation,
                                                      LikelihoodOptionsWithStop());
   return true;
@@ -288,7 +309,10 @@ bool LeveragedGP::PrepareOnRanks(const RankSamples& samples, std::string* error)
                    }, /*fitting=*/true),
                    options_.likelihood, error))
     return false;
+  if (options_.mean != MeanFunction::kConstant)
+    return fail("a linear mean needs the samples in this process");
   output_offset_ = Eigen::RowVectorXd::Zero(samples.outputs);
+  mean_slopes_.resize(0, 0);
   if (options_.center_outputs) {
     // The element nth_element puts at n / 2 in Prepare: the same median, found on the ranks.
     const std::vector<double> median = OutputOrderStatistics(samples, samples.n / 2);
@@ -437,6 +461,12 @@ bool LeveragedGP::PredictCovariance(const Eigen::MatrixXd& test_inputs, Eigen::M
   return ok;
 }
 
+Eigen::MatrixXd LeveragedGP::PriorMean(const Eigen::MatrixXd& inputs) const {
+  Eigen::MatrixXd mean = output_offset_.replicate(inputs.rows(), 1);
+  if (mean_slopes_.size() > 0) mean.noalias() += inputs * mean_slopes_;
+  return mean;
+}
+
 bool LeveragedGP::PredictUnguarded(const Eigen::MatrixXd& test_inputs, bool with_variance,
                                    Prediction* prediction, std::string* error) const {
   if (!CheckTestInputs(test_inputs, error)) return false;
@@ -455,7 +485,7 @@ bool LeveragedGP::PredictUnguarded(const Eigen::MatrixXd& test_inputs, bool with
     if (!likelihood_->FullScalePredict(test_inputs, &mean,
                                        with_variance ? &prediction->variance : nullptr, error))
       return false;
-    prediction->mean = mean.rowwise() + output_offset_;
+    prediction->mean = mean + PriorMean(test_inputs);
     if (with_variance)
       prediction->noisy_variance = prediction->variance.array() + kernel.noise_variance();
     return true;
@@ -483,7 +513,7 @@ bool LeveragedGP::PredictUnguarded(const Eigen::MatrixXd& test_inputs, bool with
       }
     }
     prediction->mean.middleRows(begin, count) =
-        (cross.transpose() * likelihood_->alpha()).rowwise() + output_offset_;
+        cross.transpose() * likelihood_->alpha() + PriorMean(test_inputs.middleRows(begin, count));
     if (!with_variance) continue;
     const Eigen::MatrixXd solved = likelihood_->factorization().Solve(cross);
     for (int c = 0; c < count; ++c) {

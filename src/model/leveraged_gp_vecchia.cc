@@ -14,7 +14,7 @@ namespace levgp {
 bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_leverage,
                              std::chrono::steady_clock::time_point started) {
   const int n = static_cast<int>(inputs_.rows());
-  const Eigen::MatrixXd centred = outputs_.rowwise() - output_offset_;
+  const Eigen::MatrixXd centred = outputs_ - PriorMean(inputs_);
   summary->solver = ToString(SolverType::kVecchia);
   VecchiaFit::Options fit_options;
   fit_options.vecchia = options_.likelihood.vecchia;
@@ -26,6 +26,7 @@ bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_le
   fit_options.local_scale_neighbours = options_.robust.local_scale_neighbours;
   fit_options.max_rounds = options_.robust.max_steps;
   fit_options.should_stop = options_.should_stop;
+  fit_options.progress = options_.robust.progress;
   fit_options.kernel_candidates = options_.robust.kernel_candidates;
   fit_options.seed = options_.seed;
   Kernel kernel = kernel_;
@@ -95,7 +96,7 @@ bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_le
 }
 
 bool LeveragedGP::ConditionVecchia(std::string* error) {
-  const Eigen::MatrixXd centred = outputs_.rowwise() - output_offset_;
+  const Eigen::MatrixXd centred = outputs_ - PriorMean(inputs_);
   vecchia_ = std::make_unique<VecchiaPredictor>(
       inputs_, centred, leverage_, kernel_, options_.modulation,
       options_.likelihood.vecchia.prediction_neighbours, options_.likelihood.threads);
@@ -111,7 +112,7 @@ bool LeveragedGP::PredictVecchia(const Eigen::MatrixXd& test_inputs, bool with_v
     if (error) *error = why;
     return false;
   }
-  prediction->mean = mean.rowwise() + output_offset_;
+  prediction->mean = mean + PriorMean(test_inputs);
   if (with_variance)
     prediction->noisy_variance = prediction->variance.array() + kernel_.noise_variance();
   else

@@ -700,6 +700,65 @@ std::string RobustStart::Summary::BriefReport() const {
   return s.str();
 }
 
+bool RobustStart::FitOnEverySample(MarginalLikelihood* likelihood, const LikelihoodOptions& options,
+                                   Kernel start, Kernel* kernel, Eigen::VectorXd* inlier,
+                                   Summary* summary) const {
+  const int n = likelihood->num_samples();
+  Eigen::MatrixXd gathered_inputs, gathered_outputs;
+  if (likelihood->samples_on_ranks()) {
+    // n (d + m) values on rank 0, a small part of what the factorisations hold on every rank.
+    std::vector<long long> rows(static_cast<size_t>(n));
+    std::iota(rows.begin(), rows.end(), 0LL);
+    GatherRankRows(likelihood->rank_samples(), rows, &gathered_inputs, &gathered_outputs);
+    if (likelihood->output_offset().size() == gathered_outputs.cols())
+      gathered_outputs.rowwise() -= likelihood->output_offset();
+  }
+  const bool gathered = likelihood->samples_on_ranks();
+  const Eigen::MatrixXd& inputs = gathered ? gathered_inputs : likelihood->kernel_matrix().inputs();
+  const Eigen::MatrixXd& outputs = gathered ? gathered_outputs : likelihood->outputs();
+  VecchiaFit::Options fit;
+  fit.vecchia = options.vecchia;
+  fit.vecchia.threads = options.threads;
+  fit.hyperparameter_fit = options_.hyperparameter_fit;
+  // The sparse path's own cap, so that the kernel handed back factorises as the subsampled one did.
+  internal::CapRadiusByAllSamples(*likelihood, start, &fit.hyperparameter_fit);
+  fit.flag_threshold = options_.flag_threshold;
+  fit.local_scale_neighbours = options_.local_scale_neighbours;
+  fit.max_rounds = options_.max_steps;
+  fit.correct_noise = options_.correct_noise;
+  fit.kernel_candidates = options_.kernel_candidates;
+  fit.seed = options_.seed;
+  fit.should_stop = options_.should_stop;
+  fit.progress = options_.progress;
+  summary->on_every_sample = true;
+  summary->samples = n;
+  Eigen::VectorXd leverage;
+  if (!VecchiaFit(fit).Fit(inputs, outputs, likelihood->modulation(), &start, &leverage,
+                           &summary->vecchia)) {
+    summary->cancelled = summary->vecchia.cancelled;
+    summary->message = summary->vecchia.message;
+    return false;
+  }
+  const VecchiaFit::Summary& v = summary->vecchia;
+  summary->steps = static_cast<int>(v.rounds.size());
+  summary->flagged = v.flagged;
+  summary->scores = v.scores;
+  summary->fits = v.hyperparameters;
+  for (const VecchiaFit::Round& round : v.rounds) summary->trimmed_per_step.push_back(round.flagged);
+  for (const VecchiaFit::KernelScore& score : v.kernel_scores)
+    summary->kernel_likelihoods.emplace_back(score.name, score.log_marginal_likelihood);
+  summary->kernel_chosen = start.Name();
+  std::string error;
+  if (!likelihood->SetKernel(start, &error)) {
+    summary->message = "the kernel of the every-sample steps does not fit the solver: " + error;
+    return false;
+  }
+  *kernel = start;
+  *inlier = leverage;
+  summary->message = "steps on every sample (nearest-neighbour likelihood): " + v.message;
+  return true;
+}
+
 bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& options,
                       Kernel* kernel, Eigen::VectorXd* inlier, Summary* summary) const {
   const auto started = std::chrono::steady_clock::now();
@@ -748,6 +807,11 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   Kernel current = fresh_start(on_ranks
                                    ? RobustScale2OnRanks(samples, likelihood->output_offset())
                                    : RobustScale2(outputs));
+  if (options_.on_every_sample && options_.subsample > 0 && n > options_.subsample && !grouped &&
+      likelihood->is_sparse()) {
+    const bool ok = FitOnEverySample(likelihood, options, current, kernel, inlier, summary);
+    return finish(ok, summary->message);
+  }
 
   // The concentration steps run on a seeded subsample above options_.subsample samples.
   const bool subsampled = options_.subsample > 0 && n > options_.subsample;
@@ -997,6 +1061,7 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
       start.set_noise_variance(current.noise_variance() / correction);
       if (!type.IsCompact() && !current.IsCompact())
         start.set_length_scale2(current.length_scale2());
+      if (type.IsCompact() && current.IsCompact()) start.set_support_radius(current.support_radius());
       start.set_input_scales(current.input_scales());
       Kernel fitted = start;
       HyperparameterFit::Summary fit;

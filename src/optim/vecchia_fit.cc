@@ -18,6 +18,16 @@
 namespace levgp {
 namespace {
 
+// Candidates differ by type and smoothness; Wendland's Name() does not show its smoothness.
+bool SameFamily(const Kernel& a, const Kernel& b) {
+  return a.type() == b.type() &&
+         (a.type() == KernelType::kSquaredExponential || a.smoothness() == b.smoothness());
+}
+
+std::string FamilyName(const Kernel& k) {
+  return k.IsCompact() ? k.Name() + std::to_string(k.smoothness()) : k.Name();
+}
+
 double Median(std::vector<double> values) {
   if (values.empty()) return 0.0;
   const size_t half = values.size() / 2;
@@ -298,6 +308,12 @@ bool VecchiaFit::FitOnInliers(const Eigen::MatrixXd& inputs, const Eigen::Matrix
   std::vector<int> rows;
   for (int i = 0; i < static_cast<int>(inputs.rows()); ++i)
     if (inlier[i]) rows.push_back(i);
+  if (options_.progress) {
+    options_.progress(static_cast<int>(summary->hyperparameters.size()), static_cast<int>(inputs.rows() - rows.size()),
+                      std::chrono::duration<double>(std::chrono::steady_clock::now() -
+                                                    summary->started)
+                          .count());
+  }
   VecchiaOptions vecchia = options_.vecchia;
   if (!vecchia.should_stop) vecchia.should_stop = options_.should_stop;
   VecchiaLikelihood likelihood(SelectRows(inputs, rows), SelectRows(outputs, rows), *kernel,
@@ -357,8 +373,10 @@ bool VecchiaFit::Flag(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outp
   const Eigen::VectorXd local = LocalScale(
       inputs, kernel, conditioning, z, options_.local_scale_neighbours, options_.vecchia.threads);
   record->changed = record->flagged = 0;
+  summary->scores.resize(n);
   for (int i = 0; i < n; ++i) {
     const double scale = std::max({record->residual_scale, local[i], 1e-300});
+    summary->scores[i] = z[i] / scale;
     const char keep = z[i] <= options_.trim_threshold * scale ? 1 : 0;
     if (keep != (*trimmed)[i]) ++record->changed;
     (*trimmed)[i] = keep;
@@ -412,6 +430,7 @@ bool VecchiaFit::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outpu
                      Summary* summary, const std::vector<int>& groups) const {
   const auto started = std::chrono::steady_clock::now();
   *summary = Summary();
+  summary->started = started;
   auto finish = [&](bool success, const std::string& message) {
     summary->success = success;
     summary->message = message;
@@ -440,10 +459,17 @@ bool VecchiaFit::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outpu
     double best_crps = std::numeric_limits<double>::infinity();
     std::vector<Kernel> compared = {current};
     for (const Kernel& candidate : options_.kernel_candidates) {
-      Kernel k = Kernel::Of(candidate.type(), current.signal_variance(), current.length_scale2(),
+      // The start's scale; across supports a radius of three length scales (the correlation
+      // a compact kernel keeps at a third of its radius is about an SE's at one length scale).
+      const double length = current.Length() / (current.IsCompact() ? 3.0 : 1.0);
+      const double scale =
+          candidate.IsCompact() == current.IsCompact()
+              ? (current.IsCompact() ? current.support_radius() : current.length_scale2())
+              : (candidate.IsCompact() ? 3.0 * length : length * length);
+      Kernel k = Kernel::Of(candidate.type(), current.signal_variance(), scale,
                             current.noise_variance(), candidate.smoothness());
       k.set_input_scales(current.input_scales());
-      if (k.Name() != current.Name()) compared.push_back(k);
+      if (!SameFamily(k, current)) compared.push_back(k);
     }
     for (size_t c = 0; c < compared.size(); ++c) {
       KernelScore score;
@@ -455,7 +481,7 @@ bool VecchiaFit::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outpu
         if (summary->cancelled) return finish(false, summary->message);
         continue;  // a candidate that cannot be fitted is not chosen
       }
-      score.name = k.Name();
+      score.name = FamilyName(k);
       if (!BlockedScore(inputs, outputs, trimmed, held_out, k, modulation,
                         options_.residual_neighbours, options_.vecchia.threads, &score.crps,
                         &score.rmse, &error))
@@ -466,7 +492,7 @@ bool VecchiaFit::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outpu
         best = k;
       }
     }
-    if (best.Name() != current.Name()) {
+    if (!SameFamily(best, current)) {
       current = best;
       if (!Rounds(inputs, outputs, modulation, groups, &current, &trimmed, &inlier, summary))
         return finish(false, summary->message);

@@ -236,6 +236,41 @@ TEST(LeveragedGP, DefaultFitHalvesThePlainGpErrorOnAFieldWithOutliers) {
 
 // Above hyperparameter_subsample the hyperparameters are fitted on a subsample, with the radius
 // capped by the neighbours it has among all samples; the leverages still see every sample.
+// Above the subsample on the sparse path the robust start's steps run on every sample by the
+// nearest-neighbour likelihood (RobustStart::Options::on_every_sample): the data of the test below,
+// whose subsampled steps found recall 0.32 at precision 0.93 with w2 = 0.0039 (truth 0.01).
+TEST(LeveragedGP, TheSparseRobustStartRunsOnEverySampleAboveTheSubsample) {
+  FieldOptions field;
+  field.sensors = 600;
+  field.outlier_rate = 0.2;
+  field.seed = 12;
+  const FieldProblem p = MakeFieldProblem(field);
+  LeveragedGP::Options options;
+  options.fit_hyperparameters = true;
+  options.hyperparameter_subsample = 200;
+  options.hyperparameter_fit.max_mean_neighbours = 40.0;
+  options.likelihood.solver = SolverType::kCholmod;
+  const Kernel start = InitialKernel(KernelType::kWendland, p.inputs, p.outputs);
+  LeveragedGP robust(start, options);
+  LeveragedGP::Summary summary;
+  ASSERT_TRUE(robust.Fit(p.inputs, p.outputs, &summary)) << summary.message;
+  EXPECT_TRUE(summary.robust.on_every_sample);
+  EXPECT_EQ(summary.robust.samples, 600);
+  EXPECT_EQ(summary.robust.flagged, summary.robust.vecchia.flagged);
+  EXPECT_EQ(summary.robust.scores.size(), 600);
+  // The sparse path's radius cap holds for the kernel the steps hand back.
+  EXPECT_LE(robust.kernel().support_radius(),
+            RadiusForNeighbours(p.inputs, start, 40.0) * (1 + 1e-9));
+  double recall, precision;
+  DetectionScores(robust.leverage(), p.is_outlier, 0.5, &recall, &precision);
+  // Measured: recall 0.41, precision 0.875, w2 = 0.0116 (outliers that read another field are
+  // partly indistinguishable from it). The subsample's w2 = 0.0039 would fail here.
+  EXPECT_GT(recall, 0.36);
+  EXPECT_GT(precision, 0.8);
+  EXPECT_GT(robust.kernel().noise_variance(), 0.01 / 1.5);
+  EXPECT_LT(robust.kernel().noise_variance(), 0.01 * 1.5);
+}
+
 TEST(LeveragedGP, FitsHyperparametersOnASubsampleAboveItsSize) {
   FieldOptions field;
   field.sensors = 600;
@@ -245,6 +280,7 @@ TEST(LeveragedGP, FitsHyperparametersOnASubsampleAboveItsSize) {
   LeveragedGP::Options options;
   options.fit_hyperparameters = true;
   options.hyperparameter_subsample = 200;
+  options.robust.on_every_sample = false;  // the subsampled steps (the default runs on every sample)
   options.binary.max_ball_samples = 0;  // ball inversion on the sparse path is slow; not under test
   options.hyperparameter_fit.max_mean_neighbours = 40.0;  // a cheap support for a unit test
   options.likelihood.solver = SolverType::kCholmod;

@@ -449,6 +449,7 @@ TEST_F(RankDataTest, RobustFitOverTheRanksSamplesEqualsTheRobustFitInOneProcess)
   LeveragedGP::Options fit;
   fit.fit_hyperparameters = true;
   fit.hyperparameter_subsample = 500;
+  fit.robust.on_every_sample = false;  // the subsampled steps first; every sample below
   fit.seed = 3;
   fit.likelihood.solver = SolverType::kMumps;
   LeveragedGP on_ranks(start, fit);
@@ -471,6 +472,22 @@ TEST_F(RankDataTest, RobustFitOverTheRanksSamplesEqualsTheRobustFitInOneProcess)
   EXPECT_EQ(on_ranks.leverage(), here.leverage());
   ASSERT_EQ(summary.robust.scores.size(), here_summary.robust.scores.size());
   EXPECT_LT((summary.robust.scores - here_summary.robust.scores).cwiseAbs().maxCoeff(), 1e-8);
+
+  // The steps on every sample (the default): the samples gathered from the ranks, the
+  // nearest-neighbour conditionals spread over them again, the one-process fit to the bit.
+  fit.robust.on_every_sample = true;
+  fit.likelihood.solver = SolverType::kMumps;
+  LeveragedGP every_on_ranks(start, fit);
+  ASSERT_TRUE(every_on_ranks.Fit(samples, &summary)) << summary.message;
+  fit.likelihood.solver = SolverType::kCholmod;
+  LeveragedGP every_here(start, fit);
+  ASSERT_TRUE(every_here.Fit(x, y, &here_summary)) << here_summary.message;
+  EXPECT_TRUE(summary.robust.on_every_sample);
+  EXPECT_EQ(summary.robust.samples, 3000);
+  EXPECT_EQ(every_on_ranks.kernel().LogHyperparameters(), every_here.kernel().LogHyperparameters());
+  EXPECT_EQ(every_on_ranks.leverage(), every_here.leverage());
+  EXPECT_GT((every_here.leverage().array() < 0.5).count(), 200);
+  fit.robust.on_every_sample = false;
 
   // Without the robust start: the plain GP's maximum likelihood, then the flip search alternating
   // with refits, every one on the subsample gathered from the ranks.

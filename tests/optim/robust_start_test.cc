@@ -481,6 +481,7 @@ TEST(RobustStart, CompactKernelsSubsampleWithoutThinningTheNeighbours) {
   LeveragedGP::Options options = DefaultFit();
   options.likelihood.solver = SolverType::kCholmod;
   options.hyperparameter_subsample = 300;
+  options.robust.on_every_sample = false;  // the subsampled steps (the default runs on every sample)
   LeveragedGP gp(Kernel::Wendland(1.0, 0.1, 0.1), options);
   LeveragedGP::Summary summary;
   ASSERT_TRUE(gp.Fit(problem.inputs, problem.outputs, &summary)) << summary.message;

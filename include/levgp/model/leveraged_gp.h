@@ -29,6 +29,15 @@ struct LEVGP_EXPORT Prediction {
   Eigen::VectorXd noisy_variance;  ///< variance + noise variance.
 };
 
+/// The GP's prior mean (LeveragedGP::Options::mean).
+enum class MeanFunction {
+  kConstant,  ///< Each output's median (with center_outputs; else 0).
+  kLinear,    ///< A plane in the inputs per output, a + b^T x (universal kriging's linear trend).
+};
+LEVGP_EXPORT const char* ToString(MeanFunction mean);
+/// Accepts "constant" and "linear".
+LEVGP_EXPORT bool FromString(const std::string& text, MeanFunction* mean);
+
 /// The facade of the library: robust fit of the leverages (the l1 objective of Eqs. 9-10, by the flip
 /// search or by PLM, Eq. 11), optionally alternating with the kernel hyperparameters, then
 /// prediction with the GP conditioned on the data at those leverages (test leverage 1).
@@ -42,6 +51,12 @@ class LEVGP_EXPORT LeveragedGP {
     /// Subtract each output's median before fitting and add it back in Predict: the GP prior has
     /// zero mean, and the median is not moved by outliers. Off gives the plain zero-mean model.
     bool center_outputs = true;
+    /// kLinear: the prior mean is a plane in the inputs, fitted to each output by least absolute
+    /// deviations before the GP (robust to the gross errors the fit is for), and the GP models
+    /// what the plane leaves; predictions add it back, so that far from the data they follow the
+    /// plane rather than the median. For fields with a trend across the domain. Estimated once,
+    /// robustly, not by generalised least squares under the GP. Not on the MPI ranks' samples.
+    MeanFunction mean = MeanFunction::kConstant;
 
     bool IsValid(std::string* error) const;
   };
@@ -120,6 +135,8 @@ class LEVGP_EXPORT LeveragedGP {
   const Eigen::MatrixXd& outputs() const { return outputs_; }
   /// Per-output offset subtracted before fitting (zeros unless center_outputs).
   const Eigen::RowVectorXd& output_offset() const { return output_offset_; }
+  /// The prior mean at `inputs` (q x d): q x m, output_offset() plus the plane's slopes (kLinear).
+  Eigen::MatrixXd PriorMean(const Eigen::MatrixXd& inputs) const;
   bool is_conditioned() const { return likelihood_ != nullptr || vecchia_ != nullptr; }
   /// The samples on the ranks this model was fitted on (handle 0: it holds its data here).
   const RankSamples& rank_samples() const { return rank_samples_; }
@@ -163,6 +180,8 @@ class LEVGP_EXPORT LeveragedGP {
   Eigen::MatrixXd inputs_;
   Eigen::MatrixXd outputs_;
   Eigen::RowVectorXd output_offset_;
+  /// kLinear: d x m slopes of the prior mean (empty for kConstant).
+  Eigen::MatrixXd mean_slopes_;
   Eigen::VectorXd leverage_;
   std::unique_ptr<MarginalLikelihood> likelihood_;
   std::unique_ptr<VecchiaPredictor> vecchia_;

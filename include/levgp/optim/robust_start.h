@@ -29,6 +29,7 @@
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/optim/hyperparameter_fit.h"
+#include "levgp/optim/vecchia_fit.h"
 
 namespace levgp {
 
@@ -94,6 +95,13 @@ class LEVGP_EXPORT RobustStart {
     /// Above this many samples the concentration steps run on a seeded random subsample of this
     /// size; the labels are then computed on all samples at the fitted kernel. 0: all samples.
     int subsample = 2000;
+    /// Above `subsample` samples on the sparse path (compact kernel, CHOLMOD or MUMPS) without
+    /// groups: the steps run on every sample instead, by the nearest-neighbour likelihood
+    /// (VecchiaFit with LikelihoodOptions::vecchia, the radius capped as the sparse fits cap it),
+    /// and its flags and kernel are the start's. A subsample's spacing hides the short range: on
+    /// the 10^6 spike field (docs/scale_out.md) the subsampled steps fitted w2 = 0.00106 for a
+    /// true 0.0025 and flagged at precision 0.901; on every sample ...
+    bool on_every_sample = true;
     std::uint64_t seed = 1;
     /// Relative change of -L at which a step's fit stops (Ceres' function_tolerance; the larger of
     /// this and hyperparameter_fit's is used). Each step only decides which samples to trim, and
@@ -160,6 +168,10 @@ class LEVGP_EXPORT RobustStart {
     /// the same inliers (the start's first), and the one kept.
     std::vector<std::pair<std::string, double>> kernel_likelihoods;
     std::string kernel_chosen;
+    /// Whether the steps ran on every sample by the nearest-neighbour likelihood
+    /// (Options::on_every_sample), and then that fit's record.
+    bool on_every_sample = false;
+    VecchiaFit::Summary vecchia;
     std::string BriefReport() const;
   };
 
@@ -178,6 +190,11 @@ class LEVGP_EXPORT RobustStart {
            Eigen::VectorXd* inlier, Summary* summary) const;
 
  private:
+  /// The steps on every sample (Options::on_every_sample) from `start`.
+  bool FitOnEverySample(MarginalLikelihood* likelihood, const LikelihoodOptions& options,
+                        Kernel start, Kernel* kernel, Eigen::VectorXd* inlier,
+                        Summary* summary) const;
+
   Options options_;
 };
 

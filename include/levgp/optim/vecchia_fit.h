@@ -15,6 +15,7 @@
 #define LEVGP_OPTIM_VECCHIA_FIT_H_
 
 #include <Eigen/Core>
+#include <chrono>
 #include <cstdint>
 #include <functional>
 #include <string>
@@ -87,6 +88,10 @@ class LEVGP_EXPORT VecchiaFit {
     std::uint64_t seed = 1;
     /// Polled between steps and inside every likelihood evaluation.
     std::function<bool()> should_stop;
+    /// Called before every hyperparameter fit (the steps', the candidates', the final refits') with
+    /// its number from 0, the samples its fit leaves out, and the seconds since Fit began
+    /// (RobustStart::Options::progress's shape). May be empty.
+    std::function<void(int step, int trimmed, double seconds)> progress;
 
     bool IsValid(std::string* error) const;
   };
@@ -113,6 +118,10 @@ class LEVGP_EXPORT VecchiaFit {
     std::vector<Round> rounds;
     std::vector<HyperparameterFit::Summary> hyperparameters;
     int flagged = 0;
+    /// Without groups, per sample: its leave-one-out z over the robust spread it was flagged
+    /// against (the larger of the global and the local), at the last flags; a flag is a score
+    /// beyond flag_threshold. Empty with groups.
+    Eigen::VectorXd scores;
     /// Whether the steps settled (false: max_rounds ended them).
     bool converged = false;
     /// Refits on the final inliers whose flags were recomputed (final_refit; at most 2, then one
@@ -124,6 +133,10 @@ class LEVGP_EXPORT VecchiaFit {
     int cv_held_out = 0;
     double seconds = 0.0;
     std::string BriefReport() const;
+
+   private:
+    friend class VecchiaFit;
+    std::chrono::steady_clock::time_point started;  ///< Options::progress's clock.
   };
 
   VecchiaFit() = default;
