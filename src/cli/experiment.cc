@@ -253,6 +253,7 @@ int RunExperiment(const ExperimentArgs& args) {
   options.progress = !args.quiet;
   options.ard = !args.isotropic;
   if (args.taper_neighbours > 0.0) options.full_scale.taper_neighbours = args.taper_neighbours;
+  FromString(args.solver, &options.solver);  // CLI11 has checked the spelling
   if (!args.outlier_kinds.empty()) {
     options.problem.outlier_kinds.clear();
     for (const std::string& item : SplitList(args.outlier_kinds)) {

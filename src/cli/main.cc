@@ -237,6 +237,11 @@ int Run(int argc, char** argv) {
                                  "Navigation: mean neighbours in the full-scale model's taper above "
                                  "5,000 samples (default 400; the library's 50 suits 2-D fields)")
       ->check(CLI::NonNegativeNumber);
+  experiment_command->add_option("--solver", experiment.solver,
+                                 "Navigation: every GP method's solver: auto (full-scale above "
+                                 "5,000 samples for the tied methods) | dense | full-scale | vecchia")
+      ->check(CLI::IsMember({"auto", "dense", "full-scale", "vecchia"}))
+      ->capture_default_str();
   experiment_command->add_option("--datasets-dir", experiment.datasets_dir,
                                  "Directory of the real data sets")
       ->capture_default_str();

@@ -499,6 +499,7 @@ bool RunNavigationExperiment(const NavigationExperimentOptions& options,
   learner_options.should_stop = options.should_stop;
   learner_options.ard = options.ard;
   learner_options.full_scale = options.full_scale;
+  learner_options.solver = options.solver;
   const auto task = [&](int t) {
     const int rate_index = t / options.runs, run = t % options.runs;
     const std::uint64_t seed = RunSeed(options.seed, rate_index, run);

@@ -30,6 +30,7 @@
 #include "levgp/experiments/field.h"
 #include "levgp/experiments/field_experiment.h"
 #include "levgp/kernels/kernel_matrix.h"
+#include "levgp/linalg/factorization.h"
 
 namespace levgp {
 
@@ -165,6 +166,8 @@ struct LEVGP_EXPORT NavigationExperimentOptions {
   /// trajectories rose from 76 % to 88 % of the expert's return (4 runs, paired +0.69 +- 0.09;
   /// docs/experiments.md). `levgp experiment --taper-neighbours` changes it.
   FullScaleOptions full_scale = NavigationFullScale();
+  /// Every GP method's solver (LearnerOptions::solver).
+  SolverType solver = SolverType::kAuto;
   bool progress = true;
   /// Cancellation, polled by every run's fits and between runs; once it returns true the
   /// experiment fails with "cancelled (should_stop)" and writes nothing. Called from the worker

@@ -15,6 +15,7 @@
 
 #include "levgp/kernels/kernel.h"
 #include "levgp/kernels/kernel_matrix.h"
+#include "levgp/linalg/factorization.h"
 
 namespace levgp {
 
@@ -57,6 +58,9 @@ struct LEVGP_EXPORT LearnerOptions {
   /// suits 2-D fields; the navigation experiment widens the taper for its 4-D policy features
   /// (docs/experiments.md).
   FullScaleOptions full_scale;
+  /// The GP-based methods' solver (LikelihoodOptions::solver): auto by default, or e.g. kVecchia
+  /// to compare the nearest-neighbour model on the same runs.
+  SolverType solver = SolverType::kAuto;
   /// OpenMP threads inside one learner (experiments parallelise over runs instead).
   int threads = 1;
   std::uint64_t seed = 1;
