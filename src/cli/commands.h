@@ -258,7 +258,7 @@ struct ExperimentArgs {
   bool fixed_hyper = false;
   bool isotropic = false;  ///< navigation: no ARD (NavigationExperimentOptions::ard = false).
   double taper_neighbours = 0.0;  ///< navigation: full-scale taper (0: the library's default).
-  std::string solver = "auto";    ///< navigation: every GP method's solver.
+  std::string solver = "auto";    ///< navigation: the leverage methods' solver.
   /// navigation: comma-separated DemonstrationFault names; empty: other-map.
   std::string outlier_kinds;
   std::string datasets_dir = "datasets";

@@ -238,7 +238,7 @@ int Run(int argc, char** argv) {
                                  "5,000 samples (default 400; the library's 50 suits 2-D fields)")
       ->check(CLI::NonNegativeNumber);
   experiment_command->add_option("--solver", experiment.solver,
-                                 "Navigation: every GP method's solver: auto (full-scale above "
+                                 "Navigation: the leverage methods' solver: auto (full-scale above "
                                  "5,000 samples for the tied methods) | dense | full-scale | vecchia")
       ->check(CLI::IsMember({"auto", "dense", "full-scale", "vecchia"}))
       ->capture_default_str();

@@ -788,7 +788,6 @@ LikelihoodOptions LearnerLikelihoodOptions(const LearnerOptions& options) {
   likelihood.threads = options.threads;
   likelihood.seed = options.seed;
   likelihood.full_scale = options.full_scale;
-  likelihood.solver = options.solver;
   likelihood.should_stop = options.should_stop;
   return likelihood;
 }

@@ -100,6 +100,7 @@ class PlainGpLearner : public Learner {
 LeveragedGP::Options BaseOptions(const LearnerOptions& options) {
   LeveragedGP::Options gp_options;
   gp_options.likelihood = internal::LearnerLikelihoodOptions(options);
+  gp_options.likelihood.solver = options.solver;
   gp_options.seed = options.seed;
   gp_options.fit_hyperparameters = options.fit_hyperparameters;
   gp_options.should_stop = options.should_stop;

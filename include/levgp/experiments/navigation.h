@@ -166,7 +166,7 @@ struct LEVGP_EXPORT NavigationExperimentOptions {
   /// trajectories rose from 76 % to 88 % of the expert's return (4 runs, paired +0.69 +- 0.09;
   /// docs/experiments.md). `levgp experiment --taper-neighbours` changes it.
   FullScaleOptions full_scale = NavigationFullScale();
-  /// Every GP method's solver (LearnerOptions::solver).
+  /// The leverage methods' solver (LearnerOptions::solver).
   SolverType solver = SolverType::kAuto;
   bool progress = true;
   /// Cancellation, polled by every run's fits and between runs; once it returns true the

@@ -58,8 +58,9 @@ struct LEVGP_EXPORT LearnerOptions {
   /// suits 2-D fields; the navigation experiment widens the taper for its 4-D policy features
   /// (docs/experiments.md).
   FullScaleOptions full_scale;
-  /// The GP-based methods' solver (LikelihoodOptions::solver): auto by default, or e.g. kVecchia
-  /// to compare the nearest-neighbour model on the same runs.
+  /// The leverage methods' solver (RLfD-*, LeveragedGP's LikelihoodOptions::solver): auto by
+  /// default, or e.g. kVecchia to compare the nearest-neighbour model on the same runs. The plain
+  /// GP baselines (LfD-GP, LfD-Ref) keep their own (auto).
   SolverType solver = SolverType::kAuto;
   /// OpenMP threads inside one learner (experiments parallelise over runs instead).
   int threads = 1;
