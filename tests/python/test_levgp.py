@@ -222,6 +222,24 @@ def test_options_reach_the_fit():
     assert s.robust.steps == 0 and len(s.hyperparameters) >= 1
 
 
+def test_linear_mean_follows_the_plane_far_from_the_data():
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0, 100, (200, 2))
+    y = 5.0 + 0.2 * x[:, 0] - 0.1 * x[:, 1] + 0.1 * rng.normal(size=200)
+    far = np.array([[400.0, 50.0]])  # the plane: 80
+    means = {}
+    for mean in ("constant", "linear"):
+        gp = levgp.LeveragedGP(levgp.Kernel.se(1.0, 100.0, 0.01), mean=mean,
+                               fit_hyperparameters=False)
+        assert gp.options.mean == mean
+        assert gp.fit(x, y).success
+        means[mean] = gp.predict(far)[0][0, 0]
+    assert abs(means["linear"] - 80.0) < 1.0
+    assert abs(means["constant"] - 80.0) > 50.0
+    with pytest.raises(ValueError, match="unknown mean"):
+        levgp.LeveragedGP(levgp.Kernel.se(1.0, 100.0, 0.01), mean="quadratic")
+
+
 def test_grouped_leverages():
     p = small_problem(sensors=60)
     groups = list(np.arange(60) // 6)
