@@ -5,6 +5,7 @@
 #define LEVGP_SRC_LIKELIHOOD_RANK_SHARE_H_
 
 #include <Eigen/Core>
+#include <mutex>
 #include <utility>
 #include <vector>
 
@@ -13,6 +14,12 @@
 
 namespace levgp {
 namespace internal {
+
+/// Held by rank 0 around each likelihood evaluation or prediction it spreads over the ranks.
+inline std::mutex& RankShareMutex() {
+  static std::mutex mutex;
+  return mutex;
+}
 
 /// Rank 0's matrix on every rank.
 inline void BroadcastMatrix(Eigen::MatrixXd* matrix) {

@@ -5,6 +5,7 @@
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <atomic>
+#include <mutex>
 #include <utility>
 #include <cmath>
 #include <vector>
@@ -392,6 +393,8 @@ bool VecchiaLikelihood::Evaluate(const Eigen::VectorXd& leverage, bool want_leve
   auto poll = [this] { return StopRequested(); };
   Share share;
   if (options_.spread_over_ranks && RankTasksReachOtherRanks()) {
+    // One collective sequence at a time: two threads of rank 0 would interleave their broadcasts.
+    const std::lock_guard<std::mutex> lock(internal::RankShareMutex());
     StartRankTask(kEvaluateTask);
     long long send = LastProblemSent() != problem_id_ ? 1 : 0;
     BroadcastValue(&send);

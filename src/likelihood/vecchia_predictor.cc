@@ -5,6 +5,7 @@
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <atomic>
+#include <mutex>
 #include <cmath>
 #include <utility>
 
@@ -135,6 +136,8 @@ bool VecchiaPredictor::Predict(const Eigen::MatrixXd& test, const std::vector<in
     *error = "exclude needs one row per test point";
     return false;
   }
+  // One collective sequence at a time: two threads of rank 0 would interleave their broadcasts.
+  const std::lock_guard<std::mutex> lock(internal::RankShareMutex());
   StartRankTask(kPredictTask);
   Job job{points_.transpose(),
           outputs_,
