@@ -732,6 +732,8 @@ bool RobustStart::FitOnEverySample(MarginalLikelihood* likelihood, const Likelih
   fit.progress = options_.progress;
   summary->on_every_sample = true;
   summary->samples = n;
+  // The kernel handed back is the final inliers' own fit (VecchiaFit's final refit), uncorrected.
+  summary->noise_correction = 1.0;
   Eigen::VectorXd leverage;
   if (!VecchiaFit(fit).Fit(inputs, outputs, likelihood->modulation(), &start, &leverage,
                            &summary->vecchia)) {

@@ -100,7 +100,9 @@ class LEVGP_EXPORT RobustStart {
     /// (VecchiaFit with LikelihoodOptions::vecchia, the radius capped as the sparse fits cap it),
     /// and its flags and kernel are the start's. A subsample's spacing hides the short range: on
     /// the 10^6 spike field (docs/scale_out.md) the subsampled steps fitted w2 = 0.00106 for a
-    /// true 0.0025 and flagged at precision 0.901; on every sample ...
+    /// true 0.0025 and flagged at precision 0.901; on every sample w2 = 0.00152 (the capped
+    /// Wendland kernel's own) and precision 0.9927, recall 1.000 both. False: the subsampled
+    /// steps, then the labels on all samples.
     bool on_every_sample = true;
     std::uint64_t seed = 1;
     /// Relative change of -L at which a step's fit stops (Ceres' function_tolerance; the larger of
