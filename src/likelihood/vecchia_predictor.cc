@@ -5,8 +5,9 @@
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <atomic>
-#include <mutex>
 #include <cmath>
+#include <mutex>
+#include <string>
 #include <utility>
 
 #include "kernels/parallel.h"
@@ -16,6 +17,11 @@
 
 namespace levgp {
 namespace {
+
+std::string LocalCovarianceFailure(int point) {
+  return "the local covariance of test point " + std::to_string(point) +
+         " and its neighbours is not positive definite";
+}
 
 // What every rank needs to predict its share of the test points.
 struct Job {
@@ -47,7 +53,8 @@ struct Part {
 
 Part PartOf(const Eigen::MatrixXd& test, const std::vector<int>& exclude) {
   const std::pair<int, int> range = internal::RankShare(static_cast<int>(test.rows()));
-  Part part{range.first, range.second - range.first, test.middleRows(range.first, range.second - range.first), {}};
+  const int count = range.second - range.first;
+  Part part{range.first, count, test.middleRows(range.first, count), {}};
   if (!exclude.empty())
     part.exclude.assign(exclude.begin() + part.first, exclude.begin() + part.first + part.count);
   return part;
@@ -130,12 +137,12 @@ void VecchiaPredictor::set_groups(std::vector<int> groups) {
 bool VecchiaPredictor::Predict(const Eigen::MatrixXd& test, const std::vector<int>& exclude,
                                Eigen::MatrixXd* mean, Eigen::VectorXd* variance, std::string* error,
                                const std::function<bool()>& should_stop, int* failed_point) const {
-  if (!spread_over_ranks_ || !RankTasksReachOtherRanks())
-    return PredictHere(test, exclude, mean, variance, error, should_stop, failed_point);
   if (!exclude.empty() && exclude.size() != static_cast<size_t>(test.rows())) {
     *error = "exclude needs one row per test point";
     return false;
   }
+  if (!spread_over_ranks_ || !RankTasksReachOtherRanks())
+    return PredictHere(test, exclude, mean, variance, error, should_stop, failed_point);
   // One collective sequence at a time: two threads of rank 0 would interleave their broadcasts.
   const std::lock_guard<std::mutex> lock(internal::RankShareMutex());
   StartRankTask(kPredictTask);
@@ -167,8 +174,7 @@ bool VecchiaPredictor::Predict(const Eigen::MatrixXd& test, const std::vector<in
   for (const double f : failures) {
     if (f < 0) continue;
     if (failed_point) *failed_point = static_cast<int>(f);
-    *error = "the local covariance of test point " + std::to_string(static_cast<int>(f)) +
-             " and its neighbours is not positive definite";
+    *error = LocalCovarianceFailure(static_cast<int>(f));
     return false;
   }
   *mean = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
@@ -186,10 +192,6 @@ bool VecchiaPredictor::PredictHere(const Eigen::MatrixXd& test, const std::vecto
   const int m = static_cast<int>(outputs_.cols());
   mean->setZero(q, m);
   if (variance) variance->resize(q);
-  if (!exclude.empty() && static_cast<int>(exclude.size()) != q) {
-    *error = "exclude needs one row per test point";
-    return false;
-  }
   const double prior = kernel_.signal_variance() * kernel_.Profile(0.0, d);
   if (rows_.empty()) {
     if (variance) variance->setConstant(prior);
@@ -255,8 +257,7 @@ bool VecchiaPredictor::PredictHere(const Eigen::MatrixXd& test, const std::vecto
     }
     if (failed.load() >= 0) {
       if (failed_point) *failed_point = failed.load();
-      *error = "the local covariance of test point " + std::to_string(failed.load()) +
-               " and its neighbours is not positive definite";
+      *error = LocalCovarianceFailure(failed.load());
       return false;
     }
   }

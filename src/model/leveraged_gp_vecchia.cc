@@ -16,19 +16,11 @@ bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_le
   const int n = static_cast<int>(inputs_.rows());
   const Eigen::MatrixXd centred = outputs_ - PriorMean(inputs_);
   summary->solver = ToString(SolverType::kVecchia);
-  VecchiaFit::Options fit_options;
-  fit_options.vecchia = options_.likelihood.vecchia;
-  fit_options.vecchia.threads = options_.likelihood.threads;
+  VecchiaFit::Options fit_options =
+      VecchiaStepOptions(options_.robust, options_.hyperparameter_fit, options_.seed,
+                         options_.should_stop, options_.likelihood);
   fit_options.fit_hyperparameters = options_.fit_hyperparameters;
-  fit_options.hyperparameter_fit = options_.hyperparameter_fit;
   fit_options.robust = options_.method == FitMethod::kBinary;
-  fit_options.flag_threshold = options_.robust.flag_threshold;
-  fit_options.local_scale_neighbours = options_.robust.local_scale_neighbours;
-  fit_options.max_rounds = options_.robust.max_steps;
-  fit_options.should_stop = options_.should_stop;
-  fit_options.progress = options_.robust.progress;
-  fit_options.kernel_candidates = options_.robust.kernel_candidates;
-  fit_options.seed = options_.seed;
   Kernel kernel = kernel_;
   Eigen::VectorXd leverage;
   if (!VecchiaFit(fit_options)

@@ -700,6 +700,24 @@ std::string RobustStart::Summary::BriefReport() const {
   return s.str();
 }
 
+VecchiaFit::Options VecchiaStepOptions(const RobustStart::Options& robust,
+                                       const HyperparameterFit::Options& hyper, std::uint64_t seed,
+                                       const std::function<bool()>& should_stop,
+                                       const LikelihoodOptions& likelihood) {
+  VecchiaFit::Options fit;
+  fit.vecchia = likelihood.vecchia;
+  fit.vecchia.threads = likelihood.threads;
+  fit.hyperparameter_fit = hyper;
+  fit.flag_threshold = robust.flag_threshold;
+  fit.local_scale_neighbours = robust.local_scale_neighbours;
+  fit.max_rounds = robust.max_steps;
+  fit.kernel_candidates = robust.kernel_candidates;
+  fit.seed = seed;
+  fit.should_stop = should_stop;
+  fit.progress = robust.progress;
+  return fit;
+}
+
 bool RobustStart::FitOnEverySample(MarginalLikelihood* likelihood, const LikelihoodOptions& options,
                                    Kernel start, Kernel* kernel, Eigen::VectorXd* inlier,
                                    Summary* summary) const {
@@ -716,20 +734,11 @@ bool RobustStart::FitOnEverySample(MarginalLikelihood* likelihood, const Likelih
   const bool gathered = likelihood->samples_on_ranks();
   const Eigen::MatrixXd& inputs = gathered ? gathered_inputs : likelihood->kernel_matrix().inputs();
   const Eigen::MatrixXd& outputs = gathered ? gathered_outputs : likelihood->outputs();
-  VecchiaFit::Options fit;
-  fit.vecchia = options.vecchia;
-  fit.vecchia.threads = options.threads;
-  fit.hyperparameter_fit = options_.hyperparameter_fit;
+  VecchiaFit::Options fit = VecchiaStepOptions(options_, options_.hyperparameter_fit,
+                                               options_.seed, options_.should_stop, options);
   // The sparse path's own cap, so that the kernel handed back factorises as the subsampled one did.
   internal::CapRadiusByAllSamples(*likelihood, start, &fit.hyperparameter_fit);
-  fit.flag_threshold = options_.flag_threshold;
-  fit.local_scale_neighbours = options_.local_scale_neighbours;
-  fit.max_rounds = options_.max_steps;
   fit.correct_noise = options_.correct_noise;
-  fit.kernel_candidates = options_.kernel_candidates;
-  fit.seed = options_.seed;
-  fit.should_stop = options_.should_stop;
-  fit.progress = options_.progress;
   summary->on_every_sample = true;
   summary->samples = n;
   // The kernel handed back is the final inliers' own fit (VecchiaFit's final refit), uncorrected.

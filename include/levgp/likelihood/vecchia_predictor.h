@@ -55,6 +55,7 @@ class LEVGP_EXPORT VecchiaPredictor {
     return unit_leverage_ ? 1.0 : Modulate(modulation_, 1.0, leverage_[j]);
   }
 
+  /// Predict on this process alone; `exclude` already checked by Predict.
   bool PredictHere(const Eigen::MatrixXd& test, const std::vector<int>& exclude,
                    Eigen::MatrixXd* mean, Eigen::VectorXd* variance, std::string* error,
                    const std::function<bool()>& should_stop, int* failed_point) const;

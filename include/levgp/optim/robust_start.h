@@ -200,6 +200,16 @@ class LEVGP_EXPORT RobustStart {
   Options options_;
 };
 
+/// VecchiaFit's options for the steps RobustStart's options describe (flag rule, local spread,
+/// steps, kernel candidates, progress), with the fit's hyperparameter options, seed and
+/// cancellation and the likelihood's neighbours and threads: the nearest-neighbour model's fit and
+/// the compact path's every-sample start read them alike.
+LEVGP_EXPORT VecchiaFit::Options VecchiaStepOptions(const RobustStart::Options& robust,
+                                                    const HyperparameterFit::Options& hyper,
+                                                    std::uint64_t seed,
+                                                    const std::function<bool()>& should_stop,
+                                                    const LikelihoodOptions& likelihood);
+
 /// Standardised residual of every sample from the inliers S = {leverage > 0.5} of a binary
 /// leverage vector, at which *likelihood has just been evaluated: leave-one-out within S for
 /// i in S, the noisy GP predictive from S for i outside (R&W Eqs. 5.12 and 2.24). n x m. On the
