@@ -685,6 +685,15 @@ void DefineModule(py::module_& m) {
           },
           "'constant' (each output's median, default) or 'linear' (a plane in the inputs by "
           "least absolute deviations; the GP models what it leaves).")
+      .def_property(
+          "output_scale",
+          [](const Options& o) { return std::string(ToString(o.output_scale)); },
+          [](Options& o, const std::string& t) {
+            o.output_scale =
+                ParseEnum<OutputScale>(t, "output_scale", "robust, standard or shared");
+          },
+          "With several outputs: 'robust' (default; each output its own scale, 1.4826 MAD), "
+          "'standard' (mean and standard deviation, scikit-learn's normalize_y) or 'shared'.")
       .def_readwrite("fit_hyperparameters", &Options::fit_hyperparameters)
       .def_readwrite("max_alternations", &Options::max_alternations)
       .def_readwrite("alternation_tolerance", &Options::alternation_tolerance)
@@ -831,6 +840,9 @@ void DefineModule(py::module_& m) {
       .def_readonly("flagged", &RobustStart::Summary::flagged)
       .def_readonly("noise_correction", &RobustStart::Summary::noise_correction)
       .def_readonly("on_every_sample", &RobustStart::Summary::on_every_sample)
+      .def_readonly("final_refits", &RobustStart::Summary::final_refits,
+                    "refits on the final inliers (Options.robust.final_refit)")
+      .def_readonly("final_changed", &RobustStart::Summary::final_changed)
       .def_readonly("scores", &RobustStart::Summary::scores,
                     "per sample: residual from the final inliers in robust standard deviations")
       .def_readonly("trimmed_per_step", &RobustStart::Summary::trimmed_per_step)
@@ -878,7 +890,8 @@ void DefineModule(py::module_& m) {
       .def("condition", &Condition, py::arg("inputs"), py::arg("outputs"), py::arg("leverage"),
            "No optimisation: condition on the data with the given leverages (in [-1, 1]).")
       .def("predict", &Predict, py::arg("test_inputs"),
-           "(mean (n*, m), variance (n*,), noisy_variance (n*,)) at test leverage 1.")
+           "(mean (n*, m), variance (n*, m), noisy_variance (n*, m)) at test leverage 1, each "
+           "column in its output's units.")
       .def(
           "predict_covariance",
           [](const LeveragedGP& model, const Eigen::MatrixXd& test_inputs) {
@@ -893,8 +906,9 @@ void DefineModule(py::module_& m) {
             return covariance;
           },
           py::arg("test_inputs"),
-          "Joint latent predictive covariance (n*, n*) at test leverage 1 (dense and CHOLMOD "
-          "models; its diagonal is predict's variance).")
+          "Joint latent predictive covariance (n*, n*) at test leverage 1 in the first "
+          "output's units (output j's is it times output_scale[j]**2; dense and CHOLMOD "
+          "models; its diagonal is predict's first variance column).")
       .def("save", &Save, py::arg("path"), py::arg("input_columns") = py::none(),
            py::arg("output_columns") = py::none(), py::arg("description") = "",
            "Writes the model file (JSON, format_version 1), atomically.")
@@ -913,6 +927,10 @@ void DefineModule(py::module_& m) {
       .def_property_readonly(
           "output_offset",
           [](const LeveragedGP& g) { return Eigen::RowVectorXd(g.output_offset()); })
+      .def_property_readonly(
+          "output_scale",
+          [](const LeveragedGP& g) { return Eigen::RowVectorXd(g.output_scale()); },
+          "Per-output scale over the first output's (Options.output_scale).")
       .def_property_readonly("is_conditioned", &LeveragedGP::is_conditioned);
 
   m.def("save_model", &Save, py::arg("model"), py::arg("path"),

@@ -57,7 +57,7 @@ int main(int argc, char** argv) {
   std::printf("row mean variance\n");
   for (Eigen::Index r = 0; r < std::min<Eigen::Index>(5, test.rows()); ++r) {
     std::printf("%ld %.6f %.6f\n", static_cast<long>(r), prediction.mean(r, 0),
-                prediction.variance[r]);
+                prediction.variance(r, 0));
   }
   return 0;
 }

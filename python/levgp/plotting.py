@@ -103,7 +103,7 @@ def plot_fit(model, X=None, y=None, path=None, groups=None, kind="auto", output=
         pad = 0.05 * (hi - lo if hi > lo else 1.0)
         line = np.linspace(lo - pad, hi + pad, grid)[:, None]
         mean, variance, _ = gp.predict(line)
-        std = np.sqrt(variance)
+        std = np.sqrt(variance[:, output])
         axes.fill_between(line[:, 0], mean[:, output] - 2 * std, mean[:, output] + 2 * std,
                           color="tab:blue", alpha=0.2, label="mean ± 2 sd (latent)")
         axes.plot(line[:, 0], mean[:, output], color="tab:blue", lw=2, label="predictive mean")

@@ -299,7 +299,8 @@ class LeveragedGPRegressor(RegressorMixin, _LeveragedGPBase):
 
         The uncertainty is that of the latent function (as GaussianProcessRegressor without a
         WhiteKernel); include_noise=True adds the noise variance, the uncertainty of a new
-        observation. Multi-output models share one covariance for all outputs."""
+        observation. Several outputs have one correlation and each its own scale: the standard
+        deviation is (n*, m) and the covariance (n*, n*, m), as GaussianProcessRegressor's."""
         if return_std and return_cov:
             raise ValueError("at most one of return_std and return_cov can be requested")
         X = self._check_X(X)
@@ -307,12 +308,16 @@ class LeveragedGPRegressor(RegressorMixin, _LeveragedGPBase):
         if self._y_1d:
             mean = mean[:, 0]
         if return_std:
-            return mean, np.sqrt(noisy_variance if include_noise else variance)
+            std = np.sqrt(noisy_variance if include_noise else variance)
+            return mean, std[:, 0] if self._y_1d else std
         if return_cov:
             covariance = self.model_.predict_covariance(X)
             if include_noise:
                 covariance = covariance + self.kernel_.noise_variance * np.eye(X.shape[0])
-            return mean, covariance
+            if self._y_1d:
+                return mean, covariance
+            scale2 = np.asarray(self.model_.output_scale) ** 2
+            return mean, covariance[:, :, None] * scale2[None, None, :]
         return mean
 
 
@@ -350,7 +355,7 @@ class LeveragedGPOutlierDetector(OutlierMixin, _LeveragedGPBase):
             raise ValueError(f"y has shape {y.shape}, expected ({X.shape[0]}, {self.n_outputs_})"
                              " or (n,) for one output")
         mean, _, noisy_variance = self.model_.predict(X)
-        z2 = ((Y - mean) ** 2 / noisy_variance[:, None]).mean(axis=1)
+        z2 = ((Y - mean) ** 2 / noisy_variance).mean(axis=1)
         return -np.sqrt(z2)
 
     def decision_function(self, X, y):

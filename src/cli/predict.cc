@@ -56,7 +56,7 @@ int RunPredict(const PredictArgs& args) {
                                    : model->Predict(inputs, &prediction, &error);
     if (Interrupted()) return interrupted();
     if (!ok) return Fail(kExitFailure, "prediction failed: " + error);
-    const Eigen::Index variances = args.mean_only ? 0 : n;
+    const Eigen::Index variances = args.mean_only ? 0 : n * m;
     if (prediction.mean.rows() != n || prediction.mean.cols() != m ||
         prediction.variance.size() != variances || prediction.noisy_variance.size() != variances) {
       return Fail(kExitFailure, "prediction has unexpected dimensions");
@@ -65,8 +65,8 @@ int RunPredict(const PredictArgs& args) {
     for (Eigen::Index o = 0; o < m; ++o) {
       values.col(per_output * o) = prediction.mean.col(o);
       if (args.mean_only) continue;
-      values.col(3 * o + 1) = prediction.variance;
-      values.col(3 * o + 2) = prediction.noisy_variance;
+      values.col(3 * o + 1) = prediction.variance.col(o);
+      values.col(3 * o + 2) = prediction.noisy_variance.col(o);
     }
     if (!writer.Append(values, &error)) return Fail(kExitFailure, error);
   }

@@ -277,6 +277,17 @@ bool LoadFromDocument(const std::string& path, const Json& document,
     if (!FromString(mean_text, &options.mean))
       return reader.Fail("field 'mean' is '" + mean_text + "', expected 'constant' or 'linear'");
   }
+  // Absent from models before per-output scales (and from one-output models, where it does
+  // not matter): those shared one scale.
+  options.output_scale = OutputScale::kShared;
+  if (document.contains("output_scale")) {
+    std::string scale_text;
+    if (!reader.String(document, "output_scale", "", &scale_text)) return false;
+    if (!FromString(scale_text, &options.output_scale)) {
+      return reader.Fail("field 'output_scale' is '" + scale_text +
+                         "', expected 'robust', 'standard' or 'shared'");
+    }
+  }
   const Json* likelihood = reader.Field(document, "likelihood", "");
   if (likelihood == nullptr) return false;
   std::string solver_text;
@@ -412,6 +423,15 @@ bool ModelDocument(const LeveragedGP& model, const ModelMetadata& meta, const st
   (*document)["center_outputs"] = options.center_outputs;
   // Only when not the default, so that the files of constant-mean models stay as they were.
   if (options.mean != MeanFunction::kConstant) (*document)["mean"] = ToString(options.mean);
+  if (model.output_scale().size() > 1) {
+    // The rule the loaded model recomputes the scales by (a model fitted on the ranks shared one),
+    // and the scales themselves for readers of the file.
+    (*document)["output_scale"] = ToString(model.rank_samples().handle != 0
+                                               ? OutputScale::kShared
+                                               : options.output_scale);
+    (*document)["output_scales"] = std::vector<double>(
+        model.output_scale().data(), model.output_scale().data() + model.output_scale().size());
+  }
   // A model fitted on the ranks is loaded in one process: it names the solver it needs there.
   const SolverType solver = model.rank_samples().handle != 0 ? SolverType::kAuto
                                                               : options.likelihood.solver;

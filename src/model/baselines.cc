@@ -414,13 +414,13 @@ class TrimmingLearner : public Learner {
       for (size_t r = 0; r < inside.size(); ++r)
         score[inside[r]] = std::sqrt(loo.row(static_cast<Eigen::Index>(r)).squaredNorm() / loo.cols());
       if (!outside.empty()) {
-        Eigen::MatrixXd mean;
-        Eigen::VectorXd variance;
+        Eigen::MatrixXd mean, variance;
         if (!gp_.Predict(SelectRows(inputs, outside), &mean, &variance, error)) return false;
         for (size_t r = 0; r < outside.size(); ++r) {
           const auto row = static_cast<Eigen::Index>(r);
-          score[outside[r]] = std::sqrt((outputs.row(outside[r]) - mean.row(row)).squaredNorm() /
-                                        (variance[row] * outputs.cols()));
+          score[outside[r]] = std::sqrt(
+              ((outputs.row(outside[r]) - mean.row(row)).array().square() /
+               variance.row(row).array()).sum() / static_cast<double>(outputs.cols()));
         }
       }
       std::vector<bool> next(n);
@@ -687,7 +687,10 @@ bool PlainGp::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
   likelihood_.reset();
   if (!CheckTrainingData(inputs, outputs, error)) return false;
   offset_ = MedianOffset(outputs);
-  const Eigen::MatrixXd centred = outputs.rowwise() - offset_;
+  Eigen::MatrixXd centred = outputs.rowwise() - offset_;
+  // Each output its own scale, as LeveragedGP's default; the model below is given them scaled.
+  scale_ = OutputScales(centred, OutputScale::kRobust);
+  centred.array().rowwise() /= scale_.array();
   const int n = static_cast<int>(inputs.rows());
   const LikelihoodOptions likelihood_options = LearnerLikelihoodOptions(options);
   Kernel kernel = options.hyperparameters;
@@ -716,7 +719,9 @@ bool PlainGp::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
     }
   }
   LeveragedGP::Options gp_options;
-  gp_options.center_outputs = false;  // centred here, so that the likelihood above sees the same Y
+  // Centred and scaled here, so that the likelihood above sees the same Y.
+  gp_options.center_outputs = false;
+  gp_options.output_scale = OutputScale::kShared;
   gp_options.likelihood = likelihood_options;
   gp_options.seed = options.seed;
   auto gp = std::make_unique<LeveragedGP>(kernel, gp_options);
@@ -729,14 +734,15 @@ bool PlainGp::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
 }
 
 bool PlainGp::Predict(const Eigen::MatrixXd& test_inputs, Eigen::MatrixXd* mean,
-                      Eigen::VectorXd* noisy_variance, std::string* error) const {
+                      Eigen::MatrixXd* noisy_variance, std::string* error) const {
   if (!gp_) return Fail(error, "the model is not fitted (call Fit first)");
   Prediction prediction;
   if (noisy_variance ? !gp_->Predict(test_inputs, &prediction, error)
                      : !gp_->PredictMean(test_inputs, &prediction.mean, error))
     return false;
-  *mean = prediction.mean.rowwise() + offset_;
-  if (noisy_variance) *noisy_variance = prediction.noisy_variance;
+  *mean = (prediction.mean.array().rowwise() * scale_.array()).matrix().rowwise() + offset_;
+  if (noisy_variance)
+    *noisy_variance = (prediction.noisy_variance.array().rowwise() * scale_.array().square()).matrix();
   return true;
 }
 

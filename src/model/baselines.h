@@ -38,9 +38,9 @@ class PlainGp {
  public:
   bool Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
            const LearnerOptions& options, const Kernel* warm_start, std::string* error);
-  /// Mean with the offset added back, and the noisy predictive variance.
+  /// Mean with the offset added back, and the noisy predictive variance (n* x m).
   bool Predict(const Eigen::MatrixXd& test_inputs, Eigen::MatrixXd* mean,
-               Eigen::VectorXd* noisy_variance, std::string* error) const;
+               Eigen::MatrixXd* noisy_variance, std::string* error) const;
   /// Leave-one-out standardised residuals (n x m) of the training samples (R&W Eq. 5.12).
   bool LeaveOneOut(Eigen::MatrixXd* standardized, std::string* error);
   const Kernel& kernel() const { return gp_->kernel(); }
@@ -51,6 +51,8 @@ class PlainGp {
   std::unique_ptr<MarginalLikelihood> likelihood_;
   std::unique_ptr<LeveragedGP> gp_;
   Eigen::RowVectorXd offset_;
+  /// Per-output scales (OutputScales, robust): the likelihood holds the centred outputs over them.
+  Eigen::RowVectorXd scale_;
 };
 
 /// Relevance pursuit, one sample: the extra noise variance rho_i >= 0 that maximises the marginal

@@ -36,6 +36,51 @@ bool FromString(const std::string& text, MeanFunction* mean) {
   return true;
 }
 
+const char* ToString(OutputScale scale) {
+  switch (scale) {
+    case OutputScale::kStandard:
+      return "standard";
+    case OutputScale::kShared:
+      return "shared";
+    default:
+      return "robust";
+  }
+}
+
+bool FromString(const std::string& text, OutputScale* scale) {
+  if (text == "robust") {
+    *scale = OutputScale::kRobust;
+  } else if (text == "standard") {
+    *scale = OutputScale::kStandard;
+  } else if (text == "shared") {
+    *scale = OutputScale::kShared;
+  } else {
+    return false;
+  }
+  return true;
+}
+
+namespace {
+
+// Population standard deviation (scikit-learn's normalize_y divides by it); 1 when it is zero.
+double StandardDeviation(const Eigen::VectorXd& values) {
+  const double sd = std::sqrt((values.array() - values.mean()).square().mean());
+  return sd > 0.0 && std::isfinite(sd) ? sd : 1.0;
+}
+
+}  // namespace
+
+Eigen::RowVectorXd OutputScales(const Eigen::MatrixXd& centred, OutputScale rule) {
+  if (centred.cols() <= 1 || rule == OutputScale::kShared)
+    return Eigen::RowVectorXd::Ones(centred.cols());
+  Eigen::RowVectorXd spread(centred.cols());
+  for (Eigen::Index o = 0; o < centred.cols(); ++o) {
+    spread[o] = rule == OutputScale::kStandard ? StandardDeviation(centred.col(o))
+                                               : RobustStandardDeviation(centred.col(o));
+  }
+  return spread / spread[0];
+}
+
 bool LeveragedGP::Options::IsValid(std::string* error) const {
   if (!likelihood.IsValid(error)) return false;
   return RobustFit::Options::IsValid(error);
@@ -138,6 +183,8 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
     const Eigen::MatrixXd plane = internal::LeastAbsolutePlane(inputs, outputs);
     output_offset_ = plane.row(0);
     mean_slopes_ = plane.bottomRows(inputs.cols());
+  } else if (options_.center_outputs && options_.output_scale == OutputScale::kStandard) {
+    output_offset_ = outputs.colwise().mean();
   } else if (options_.center_outputs) {
     for (Eigen::Index o = 0; o < outputs.cols(); ++o) {
       std::vector<double> column(outputs.col(o).data(), outputs.col(o).data() + outputs.rows());
@@ -145,9 +192,10 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
       output_offset_[o] = column[column.size() / 2];
     }
   }
+  output_scale_ = OutputScales(outputs - PriorMean(inputs), options_.output_scale);
   if (uses_vecchia()) return true;
-  const Eigen::MatrixXd centred = outputs - PriorMean(inputs);
-  likelihood_ = std::make_unique<MarginalLikelihood>(inputs, centred, kernel_, options_.modulation,
+  likelihood_ = std::make_unique<MarginalLikelihood>(inputs, ScaledResiduals(), kernel_,
+                                                     options_.modulation,
                                                      LikelihoodOptionsWithStop());
   return true;
 }
@@ -312,6 +360,7 @@ bool LeveragedGP::PrepareOnRanks(const RankSamples& samples, std::string* error)
   if (options_.mean != MeanFunction::kConstant)
     return fail("a linear mean needs the samples in this process");
   output_offset_ = Eigen::RowVectorXd::Zero(samples.outputs);
+  output_scale_ = Eigen::RowVectorXd::Ones(samples.outputs);  // no spreads from the ranks yet
   mean_slopes_.resize(0, 0);
   if (options_.center_outputs) {
     // The element nth_element puts at n / 2 in Prepare: the same median, found on the ranks.
@@ -461,6 +510,30 @@ bool LeveragedGP::PredictCovariance(const Eigen::MatrixXd& test_inputs, Eigen::M
   return ok;
 }
 
+Eigen::MatrixXd LeveragedGP::ScaledResiduals() const {
+  Eigen::MatrixXd scaled = outputs_ - PriorMean(inputs_);
+  if (output_scale_.size() == scaled.cols())
+    scaled.array().rowwise() /= output_scale_.array();
+  return scaled;
+}
+
+void LeveragedGP::ToOutputUnits(const Eigen::MatrixXd& test_inputs, const Eigen::MatrixXd& mean,
+                                const Eigen::VectorXd* variance, Prediction* prediction) const {
+  const Eigen::RowVectorXd scale = output_scale_.size() == mean.cols()
+                                       ? output_scale_
+                                       : Eigen::RowVectorXd::Ones(mean.cols());
+  prediction->mean = (mean.array().rowwise() * scale.array()).matrix() + PriorMean(test_inputs);
+  if (!variance) {
+    prediction->variance.resize(0, 0);
+    prediction->noisy_variance.resize(0, 0);
+    return;
+  }
+  const Eigen::RowVectorXd scale2 = scale.array().square();
+  prediction->variance = *variance * scale2;
+  prediction->noisy_variance =
+      (variance->array() + kernel_.noise_variance()).matrix() * scale2;
+}
+
 Eigen::MatrixXd LeveragedGP::PriorMean(const Eigen::MatrixXd& inputs) const {
   Eigen::MatrixXd mean = output_offset_.replicate(inputs.rows(), 1);
   if (mean_slopes_.size() > 0) mean.noalias() += inputs * mean_slopes_;
@@ -477,17 +550,14 @@ bool LeveragedGP::PredictUnguarded(const Eigen::MatrixXd& test_inputs, bool with
   const int m = static_cast<int>(outputs_.cols());
   const Kernel& kernel = likelihood_->kernel();
   const Modulation modulation = options_.modulation;
-  prediction->mean.resize(n_test, m);
-  prediction->variance.resize(with_variance ? n_test : 0);
+  Eigen::MatrixXd mean(n_test, m);
+  Eigen::VectorXd variance(with_variance ? n_test : 0);
   if (likelihood_->is_full_scale()) {
     // Structured: the cross-covariance is low rank plus the taper's neighbours, never n x q.
-    Eigen::MatrixXd mean;
-    if (!likelihood_->FullScalePredict(test_inputs, &mean,
-                                       with_variance ? &prediction->variance : nullptr, error))
+    if (!likelihood_->FullScalePredict(test_inputs, &mean, with_variance ? &variance : nullptr,
+                                       error))
       return false;
-    prediction->mean = mean + PriorMean(test_inputs);
-    if (with_variance)
-      prediction->noisy_variance = prediction->variance.array() + kernel.noise_variance();
+    ToOutputUnits(test_inputs, mean, with_variance ? &variance : nullptr, prediction);
     return true;
   }
   const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> train = inputs_;
@@ -512,17 +582,15 @@ bool LeveragedGP::PredictUnguarded(const Eigen::MatrixXd& test_inputs, bool with
             modulation_to_test[i] * kernel.Evaluate(train.row(i).data(), test.row(begin + c).data(), d);
       }
     }
-    prediction->mean.middleRows(begin, count) =
-        cross.transpose() * likelihood_->alpha() + PriorMean(test_inputs.middleRows(begin, count));
+    mean.middleRows(begin, count) = cross.transpose() * likelihood_->alpha();
     if (!with_variance) continue;
     const Eigen::MatrixXd solved = likelihood_->factorization().Solve(cross);
     for (int c = 0; c < count; ++c) {
       const double prior = kernel.Evaluate(test.row(begin + c).data(), test.row(begin + c).data(), d);
-      prediction->variance[begin + c] = std::max(0.0, prior - cross.col(c).dot(solved.col(c)));
+      variance[begin + c] = std::max(0.0, prior - cross.col(c).dot(solved.col(c)));
     }
   }
-  if (with_variance)
-    prediction->noisy_variance = prediction->variance.array() + kernel.noise_variance();
+  ToOutputUnits(test_inputs, mean, with_variance ? &variance : nullptr, prediction);
   return true;
 }
 

@@ -14,7 +14,7 @@ namespace levgp {
 bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_leverage,
                              std::chrono::steady_clock::time_point started) {
   const int n = static_cast<int>(inputs_.rows());
-  const Eigen::MatrixXd centred = outputs_ - PriorMean(inputs_);
+  const Eigen::MatrixXd centred = ScaledResiduals();
   summary->solver = ToString(SolverType::kVecchia);
   VecchiaFit::Options fit_options =
       VecchiaStepOptions(options_.robust, options_.hyperparameter_fit, options_.seed,
@@ -88,7 +88,7 @@ bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_le
 }
 
 bool LeveragedGP::ConditionVecchia(std::string* error) {
-  const Eigen::MatrixXd centred = outputs_ - PriorMean(inputs_);
+  const Eigen::MatrixXd centred = ScaledResiduals();
   vecchia_ = std::make_unique<VecchiaPredictor>(
       inputs_, centred, leverage_, kernel_, options_.modulation,
       options_.likelihood.vecchia.prediction_neighbours, options_.likelihood.threads);
@@ -98,17 +98,14 @@ bool LeveragedGP::ConditionVecchia(std::string* error) {
 bool LeveragedGP::PredictVecchia(const Eigen::MatrixXd& test_inputs, bool with_variance,
                                  Prediction* prediction, std::string* error) const {
   Eigen::MatrixXd mean;
+  Eigen::VectorXd variance;
   std::string why;
-  if (!vecchia_->Predict(test_inputs, {}, &mean, with_variance ? &prediction->variance : nullptr,
-                         &why, options_.should_stop)) {
+  if (!vecchia_->Predict(test_inputs, {}, &mean, with_variance ? &variance : nullptr, &why,
+                         options_.should_stop)) {
     if (error) *error = why;
     return false;
   }
-  prediction->mean = mean + PriorMean(test_inputs);
-  if (with_variance)
-    prediction->noisy_variance = prediction->variance.array() + kernel_.noise_variance();
-  else
-    prediction->variance.resize(0);
+  ToOutputUnits(test_inputs, mean, with_variance ? &variance : nullptr, prediction);
   return true;
 }
 

@@ -692,6 +692,11 @@ std::string RobustStart::Summary::BriefReport() const {
   for (size_t k = 0; k < trimmed_per_step.size(); ++k) s << (k ? " " : "") << trimmed_per_step[k];
   s << "], " << flagged << " flagged, noise x " << noise_correction << ", " << seconds
     << " s";
+  if (final_refits > 0) {
+    s << "; " << final_refits << " refit(s) on the final inliers (flags changed [";
+    for (size_t k = 0; k < final_changed.size(); ++k) s << (k ? " " : "") << final_changed[k];
+    s << "])";
+  }
   if (!kernel_likelihoods.empty()) {
     s << "; kernel " << kernel_chosen << " (LML";
     for (const auto& [name, lml] : kernel_likelihoods) s << " " << name << " " << lml;
@@ -712,6 +717,7 @@ VecchiaFit::Options VecchiaStepOptions(const RobustStart::Options& robust,
   fit.local_scale_neighbours = robust.local_scale_neighbours;
   fit.max_rounds = robust.max_steps;
   fit.kernel_candidates = robust.kernel_candidates;
+  fit.final_refit = robust.final_refit;
   fit.seed = seed;
   fit.should_stop = should_stop;
   fit.progress = robust.progress;
@@ -759,6 +765,7 @@ bool RobustStart::FitOnEverySample(MarginalLikelihood* likelihood, const Likelih
   for (const VecchiaFit::KernelScore& score : v.kernel_scores)
     summary->kernel_likelihoods.emplace_back(score.name, score.log_marginal_likelihood);
   summary->kernel_chosen = start.Name();
+  summary->final_refits = v.final_refits;
   std::string error;
   if (!likelihood->SetKernel(start, &error)) {
     summary->message = "the kernel of the every-sample steps does not fit the solver: " + error;
@@ -1136,9 +1143,11 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   // recall at precision 0.9 of the final scores 0.65, against 0.77 given the flags' inliers
   // and 0.84 given the true ones).
   Eigen::VectorXd final_in;
+  Eigen::VectorXd given;  // the inliers the final scores condition on
   if (!subsampled && !grouped) {
     if (!converged && !residuals(likelihood, current, in, &z)) return finish(false, error);
     final_in = labels(z, in, flag, &summary->scores);
+    given = in;
   } else {
     Eigen::VectorXd kept = subsampled ? Eigen::VectorXd::Ones(n) : in;
     if (!residuals(likelihood, current, kept, &z)) return finish(false, error);
@@ -1169,8 +1178,49 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
       if (!residuals(likelihood, current, kept, &z)) return finish(false, error);
     }
     final_in = labels(z, kept, flag, &summary->scores);
+    given = kept;
   }
   if (!spread_error.empty()) return finish(false, spread_error);
+  if (options_.final_refit && !summary->fits.empty()) {
+    // The inliers' own model: the kernel refitted on the unflagged samples alone (every one of
+    // them: FitOnInliers), at the fit's own tolerance and without a noise correction (trimming at the flags
+    // cuts almost nothing of a normal law), then the flags recomputed under it; a flag that
+    // changes triggers another refit, at most kFinalRefits in all, the last one always on the
+    // last flags. The steps' kernel was fitted on the samples within trim_threshold and
+    // corrected as if their residuals were normal, which real fields' are not.
+    constexpr int kFinalRefits = 3;
+    fit_options.function_tolerance = options_.hyperparameter_fit.function_tolerance;
+    for (int refit = 0; refit < kFinalRefits; ++refit) {
+      HyperparameterFit::Summary fit;
+      Kernel fitted = current;
+      const bool fitted_ok = internal::FitOnInliers(likelihood, step_options, final_in,
+                                                    options_.subsample, fit_options, &fitted, &fit);
+      summary->fits.push_back(fit);
+      if (!fitted_ok) return finish(false, fit.message);
+      if (fit.cancelled) {
+        summary->cancelled = true;
+        return finish(false, "");
+      }
+      current = fitted;
+      summary->final_refits = refit + 1;
+      summary->noise_correction = 1.0;
+      if (refit + 1 == kFinalRefits) break;
+      // The same rule under the new kernel: the scores condition on the same inliers as before
+      // (those within trim_threshold, without groups), so that samples just inside the flags
+      // (the unflagged part of a cluster of errors) do not predict each other.
+      if (!residuals(likelihood, current, given, &z)) return finish(false, error);
+      calibration.frozen = false;  // the group distances take the new kernel's scale
+      Eigen::VectorXd scores;
+      const Eigen::VectorXd next = labels(z, given, flag, &scores);
+      calibration.frozen = true;
+      if (!spread_error.empty()) return finish(false, spread_error);
+      const int changed = static_cast<int>((next - final_in).cwiseAbs().sum());
+      summary->final_changed.push_back(changed);
+      final_in = next;
+      summary->scores = std::move(scores);
+      if (changed == 0) break;
+    }
+  }
   if (!likelihood->SetKernel(current, &error)) return finish(false, error);
   *kernel = current;
   *inlier = final_in;

@@ -7,6 +7,7 @@
 #include <random>
 
 #include "levgp/kernels/neighbor_search.h"
+#include "levgp/likelihood/vecchia_likelihood.h"
 
 namespace levgp {
 namespace internal {
@@ -186,6 +187,42 @@ bool FitHyperparametersOnRows(MarginalLikelihood* likelihood,
   }
   summary->message += " (on a subsample of " + std::to_string(size) + " of " +
                       std::to_string(likelihood->num_samples()) + " samples)";
+  return true;
+}
+
+bool FitOnInliers(MarginalLikelihood* likelihood, const LikelihoodOptions& likelihood_options,
+                  const Eigen::VectorXd& leverage, int exact_up_to,
+                  HyperparameterFit::Options options, Kernel* kernel,
+                  HyperparameterFit::Summary* summary) {
+  std::vector<int> rows;
+  for (Eigen::Index i = 0; i < leverage.size(); ++i)
+    if (leverage[i] > 0.5) rows.push_back(static_cast<int>(i));
+  const int size = static_cast<int>(rows.size());
+  CapRadiusByAllSamples(*likelihood, *kernel, &options);
+  Eigen::MatrixXd inputs, outputs;
+  LikelihoodRows(*likelihood, rows, &inputs, &outputs);
+  const Eigen::VectorXd ones = Eigen::VectorXd::Ones(size);
+  bool ok;
+  if (exact_up_to <= 0 || size <= exact_up_to) {
+    LikelihoodOptions exact = likelihood_options;
+    if (likelihood->is_full_scale()) exact.solver = SolverType::kDense;
+    MarginalLikelihood inliers(inputs, outputs, *kernel, likelihood->modulation(), exact);
+    ok = HyperparameterFit(options).Fit(&inliers, ones, kernel, summary);
+  } else {
+    VecchiaOptions vecchia = likelihood_options.vecchia;
+    vecchia.threads = likelihood_options.threads;
+    if (!vecchia.should_stop) vecchia.should_stop = options.should_stop;
+    VecchiaLikelihood inliers(inputs, outputs, *kernel, likelihood->modulation(), vecchia);
+    ok = HyperparameterFit(options).Fit(&inliers, ones, kernel, summary);
+    summary->message += " (nearest-neighbour likelihood on all " + std::to_string(size) +
+                        " inliers)";
+  }
+  if (!ok) return false;
+  std::string error;
+  if (!likelihood->SetKernel(*kernel, &error)) {
+    summary->message = "the kernel fitted on the inliers does not fit all samples: " + error;
+    return false;
+  }
   return true;
 }
 

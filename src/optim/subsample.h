@@ -81,6 +81,17 @@ bool FitHyperparametersOnRows(MarginalLikelihood* likelihood,
                               HyperparameterFit::Options options, Kernel* kernel,
                               HyperparameterFit::Summary* summary);
 
+/// Fits a kernel (from *kernel) by maximum likelihood on the samples of `likelihood` with
+/// leverage > 0.5 alone, the others playing no part: the exact GP on them (dense when `likelihood`
+/// is full-scale) while they are at most `exact_up_to` (0: always), else the nearest-neighbour
+/// likelihood on every one of them (likelihood_options.vecchia), which a subsample would not
+/// be: a subsample of trajectories keeps a few of them, of a field its long range only. The radius
+/// is capped from all samples; the kernel is then set in `likelihood`.
+bool FitOnInliers(MarginalLikelihood* likelihood, const LikelihoodOptions& likelihood_options,
+                  const Eigen::VectorXd& leverage, int exact_up_to,
+                  HyperparameterFit::Options options, Kernel* kernel,
+                  HyperparameterFit::Summary* summary);
+
 }  // namespace internal
 }  // namespace levgp
 

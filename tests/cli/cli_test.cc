@@ -285,10 +285,13 @@ TEST_F(CliTest, FitThenPredictRoundTrip) {
   EXPECT_EQ(table.columns, (std::vector<std::string>{"y_mean", "y_var", "y_noisy_var", "y2_mean",
                                                      "y2_var", "y2_noisy_var"}));
   ASSERT_EQ(table.num_rows(), 3);
+  // One correlation, each output its own scale: the variances of y2 are those of y times one
+  // factor, s^2.
   for (int r = 0; r < 3; ++r) {
     EXPECT_GE(table.values(r, 1), 0.0);
     EXPECT_GT(table.values(r, 2), table.values(r, 1));
-    EXPECT_EQ(table.values(r, 1), table.values(r, 4));
+    EXPECT_NEAR(table.values(r, 4) / table.values(r, 1), table.values(0, 4) / table.values(0, 1),
+                1e-9);
   }
   // --mean-only: the mean columns alone, the same values.
   const RunResult mean_only = Run("predict --mean-only --model '" + Path("model.json") +

@@ -64,8 +64,8 @@ class ModelIoTest : public testing_support::TempDirTest {
     ASSERT_EQ(a.mean.cols(), b.mean.cols());
     for (Eigen::Index i = 0; i < a.mean.size(); ++i) EXPECT_EQ(a.mean.data()[i], b.mean.data()[i]);
     for (Eigen::Index i = 0; i < a.variance.size(); ++i) {
-      EXPECT_EQ(a.variance[i], b.variance[i]);
-      EXPECT_EQ(a.noisy_variance[i], b.noisy_variance[i]);
+      EXPECT_EQ(a.variance(i), b.variance(i));
+      EXPECT_EQ(a.noisy_variance(i), b.noisy_variance(i));
     }
   }
 

@@ -58,7 +58,8 @@ TEST(VecchiaPredictorTest, WithEverySampleEqualsTheDenseGP) {
       Eigen::VectorXd variance;
       ASSERT_TRUE(predictor.Predict(d.test, {}, &mean, &variance, &error)) << error;
       EXPECT_LT((mean - reference.mean).lpNorm<Eigen::Infinity>(), 1e-8) << kernel.Name();
-      EXPECT_LT((variance - reference.variance).lpNorm<Eigen::Infinity>(), 1e-8) << kernel.Name();
+      EXPECT_LT((variance - reference.variance.col(0)).lpNorm<Eigen::Infinity>(), 1e-8)
+          << kernel.Name();
     }
   }
 }

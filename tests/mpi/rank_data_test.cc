@@ -270,6 +270,7 @@ TEST_F(RankDataTest, FitOverTheRanksSamplesEqualsTheFitInOneProcess) {
   EXPECT_EQ(DataFingerprint(samples), DataFingerprint(x, y));
 
   LeveragedGP::Options fit;
+  fit.output_scale = OutputScale::kShared;  // the ranks' samples share one scale
   fit.fit_hyperparameters = false;
   fit.seed = 4;
   fit.likelihood.solver = SolverType::kMumps;
@@ -447,6 +448,7 @@ TEST_F(RankDataTest, RobustFitOverTheRanksSamplesEqualsTheRobustFitInOneProcess)
   // The default robust fit, its steps on 500 samples: few enough neighbours there that the
   // subsample is drawn in windows of nearest samples, found on the ranks.
   LeveragedGP::Options fit;
+  fit.output_scale = OutputScale::kShared;  // the ranks' samples share one scale
   fit.fit_hyperparameters = true;
   fit.hyperparameter_subsample = 500;
   fit.robust.on_every_sample = false;  // the subsampled steps first; every sample below
@@ -528,6 +530,7 @@ TEST_F(RankDataTest, ProximalFitOverTheRanksSamplesEqualsTheProximalFitInOneProc
   // ranks) and stochastic gradients, whose probes are the same in both.
   const Kernel kernel = Kernel::Wendland(1.0, 0.06, 0.01, 1);
   LeveragedGP::Options fit;
+  fit.output_scale = OutputScale::kShared;  // the ranks' samples share one scale
   fit.method = FitMethod::kProximal;
   fit.fit_hyperparameters = false;
   fit.optimizer.max_iterations = 10;

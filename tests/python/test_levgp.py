@@ -168,8 +168,8 @@ def test_fit_and_predict_equal_cli(field, field_csv, tmp_path):
     assert columns == ["y_mean", "y_var", "y_noisy_var"]
     mean, var, noisy = cli_model.predict(inputs)
     np.testing.assert_array_equal(values[:, 0], mean[:, 0])
-    np.testing.assert_array_equal(values[:, 1], var)
-    np.testing.assert_array_equal(values[:, 2], noisy)
+    np.testing.assert_array_equal(values[:, 1], var[:, 0])
+    np.testing.assert_array_equal(values[:, 2], noisy[:, 0])
     live_mean, live_var, _ = gp.predict(inputs)
     np.testing.assert_allclose(live_mean, mean, rtol=1e-7, atol=1e-9)
     np.testing.assert_allclose(live_var, var, rtol=1e-6, atol=1e-9)
@@ -188,7 +188,7 @@ def test_fit_flags_outliers_and_reconstructs():
     recall, precision = levgp.detection_scores(gp.leverage, p.is_outlier, 0.5)
     assert recall > 0.5 and precision > 0.8
     mean, var, noisy = gp.predict(p.grid_inputs)
-    assert mean.shape == (144, 1) and var.shape == (144,) and noisy.shape == (144,)
+    assert mean.shape == (144, 1) and var.shape == (144, 1) and noisy.shape == (144, 1)
     np.testing.assert_allclose(noisy - var, gp.kernel.noise_variance, rtol=1e-12)
     plain = levgp.LeveragedGP(levgp.Kernel.se(1.0, 0.0144, 0.01))
     plain.condition(p.inputs, p.outputs, np.ones(len(p.inputs)))
@@ -238,6 +238,64 @@ def test_linear_mean_follows_the_plane_far_from_the_data():
     assert abs(means["constant"] - 80.0) > 50.0
     with pytest.raises(ValueError, match="unknown mean"):
         levgp.LeveragedGP(levgp.Kernel.se(1.0, 100.0, 0.01), mean="quadratic")
+
+
+def two_outputs_of_different_scales(n=80, seed=5, noise2=3.0):
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(0.0, 1.0, (n, 2))
+    y = np.column_stack([np.sin(4.0 * x[:, 0]) + 0.1 * rng.normal(size=n),
+                         30.0 * np.cos(3.0 * x[:, 1]) + 40.0 + noise2 * rng.normal(size=n)])
+    return x, y
+
+
+def test_two_outputs_predict_as_scikit_learns_normalize_y():
+    """Oracle: with output_scale='standard' and all leverages 1, each output centred on its mean
+    and scaled by its standard deviation, as GaussianProcessRegressor(normalize_y=True) with the
+    same kernel (levgp's signal and noise variances in the first output's units, sklearn's in
+    standardised ones)."""
+    sk_gp = pytest.importorskip("sklearn.gaussian_process")
+    kernels = pytest.importorskip("sklearn.gaussian_process.kernels")
+    x, y = two_outputs_of_different_scales()
+    test = np.random.default_rng(6).uniform(0.0, 1.0, (25, 2))
+    g2, l2, w2 = 1.3, 0.09, 0.05  # standardised units
+    sd = y.std(axis=0)
+    kernel = (kernels.ConstantKernel(g2, constant_value_bounds="fixed")
+              * kernels.RBF(np.sqrt(l2), length_scale_bounds="fixed")
+              + kernels.WhiteKernel(w2, noise_level_bounds="fixed"))
+    sk = sk_gp.GaussianProcessRegressor(kernel=kernel, alpha=0.0, optimizer=None,
+                                        normalize_y=True).fit(x, y)
+    sk_mean, sk_std = sk.predict(test, return_std=True)  # sk_std includes the WhiteKernel
+    gp = levgp.LeveragedGP(levgp.Kernel.se(g2 * sd[0] ** 2, l2, w2 * sd[0] ** 2),
+                           method="none", fit_hyperparameters=False, output_scale="standard")
+    assert gp.fit(x, y).success
+    np.testing.assert_allclose(gp.output_scale, sd / sd[0], rtol=1e-12)
+    mean, _, noisy = gp.predict(test)
+    np.testing.assert_allclose(mean, sk_mean, rtol=0, atol=1e-6 * np.abs(sk_mean).max())
+    np.testing.assert_allclose(np.sqrt(noisy), sk_std, rtol=1e-6)
+    # The same through the estimator's face: (n*, m) standard deviations.
+    from levgp.sklearn import LeveragedGPRegressor
+    est = LeveragedGPRegressor(kernel="se", method="none",
+                               hyperparameters={"g2": 1.0, "l2": l2, "w2": 0.05})
+    std = est.fit(x, y).predict(test, return_std=True)[1]
+    assert std.shape == (25, 2)
+    np.testing.assert_allclose(std[:, 1] / std[:, 0], est.model_.output_scale[1], rtol=1e-9)
+
+
+def test_per_output_scales_give_each_output_its_own_noise():
+    """The default (robust per-output scales) against one shared scale: on outputs of standard
+    deviations about 0.7 and 24 whose noise is 2 % and 40 % of their variance, the shared model
+    takes its noise from the larger output and smooths the first far too much (measured: RMSE
+    0.035 against 0.102)."""
+    x, y = two_outputs_of_different_scales(n=150, noise2=12.0)
+    test = np.random.default_rng(7).uniform(0.0, 1.0, (400, 2))
+    truth = np.sin(4.0 * test[:, 0])
+    errors = {}
+    for scale in ("robust", "shared"):
+        gp = levgp.LeveragedGP(levgp.Kernel.se(1.0, 0.1, 0.1), method="none",
+                               fit_hyperparameters=True, output_scale=scale)
+        assert gp.fit(x, y).success
+        errors[scale] = np.sqrt(np.mean((gp.predict(test)[0][:, 0] - truth) ** 2))
+    assert errors["robust"] < 0.7 * errors["shared"], errors
 
 
 def test_grouped_leverages():

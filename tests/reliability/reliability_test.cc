@@ -101,7 +101,7 @@ TEST(MemoryLimit, EstimateGrowsAsExpectedAndUnlimitedDisables) {
 struct FitResult {
   Eigen::VectorXd leverage;
   Eigen::MatrixXd mean;
-  Eigen::VectorXd variance;
+  Eigen::MatrixXd variance;
 };
 
 FitResult FitOnce(const FieldProblem& p, FitMethod method, int threads, KernelType type) {

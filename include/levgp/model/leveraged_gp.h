@@ -23,10 +23,11 @@
 namespace levgp {
 
 /// The predictive distribution at test inputs (shared leverage 1), Rasmussen & Williams Eq. (2.25).
+/// Every column is in its output's units (LeveragedGP::output_scale()).
 struct LEVGP_EXPORT Prediction {
-  Eigen::MatrixXd mean;          ///< n* x m.
-  Eigen::VectorXd variance;      ///< Latent function variance, shared by all outputs (n*).
-  Eigen::VectorXd noisy_variance;  ///< variance + noise variance.
+  Eigen::MatrixXd mean;            ///< n* x m.
+  Eigen::MatrixXd variance;        ///< Latent function variance, n* x m.
+  Eigen::MatrixXd noisy_variance;  ///< variance + the output's noise variance, n* x m.
 };
 
 /// The GP's prior mean (LeveragedGP::Options::mean).
@@ -37,6 +38,30 @@ enum class MeanFunction {
 LEVGP_EXPORT const char* ToString(MeanFunction mean);
 /// Accepts "constant" and "linear".
 LEVGP_EXPORT bool FromString(const std::string& text, MeanFunction* mean);
+
+/// How several outputs share the kernel (LeveragedGP::Options::output_scale). One kernel, one
+/// factorisation and one leverage per sample serve all outputs; what differs is each output's
+/// scale. The kernel's signal and noise variances are in the first output's units, and output j's
+/// are those times s_j^2, s_j its scale over the first output's (s_1 = 1: one output is never
+/// rescaled).
+enum class OutputScale {
+  /// s_j from the robust standard deviations (1.4826 MAD) of the centred outputs: gross errors
+  /// do not set it. The default.
+  kRobust,
+  /// s_j from the standard deviations, and each output centred on its mean instead of its median:
+  /// scikit-learn's GaussianProcessRegressor(normalize_y=True), for comparisons with it.
+  kStandard,
+  /// No s_j: every output in its own units under one signal and noise variance (the model before
+  /// per-output scales), where the output of the largest spread sets the kernel.
+  kShared,
+};
+LEVGP_EXPORT const char* ToString(OutputScale scale);
+/// Accepts "robust", "standard" and "shared".
+LEVGP_EXPORT bool FromString(const std::string& text, OutputScale* scale);
+
+/// The scales s_j of the columns of `centred` (outputs less their prior mean) over the first
+/// column's, by `rule`: ones for one column or kShared.
+LEVGP_EXPORT Eigen::RowVectorXd OutputScales(const Eigen::MatrixXd& centred, OutputScale rule);
 
 /// The facade of the library: robust fit of the leverages (the l1 objective of Eqs. 9-10, by the flip
 /// search or by PLM, Eq. 11), optionally alternating with the kernel hyperparameters, then
@@ -57,6 +82,10 @@ class LEVGP_EXPORT LeveragedGP {
     /// plane rather than the median. For fields with a trend across the domain. Estimated once,
     /// robustly, not by generalised least squares under the GP. Not on the MPI ranks' samples.
     MeanFunction mean = MeanFunction::kConstant;
+    /// With several outputs, each its own scale (OutputScale): two outputs of standard deviations
+    /// 6.9 and 30.5 otherwise share one signal and noise variance, set by the larger. On the
+    /// samples of the MPI ranks the outputs share one scale (kShared).
+    OutputScale output_scale = OutputScale::kRobust;
 
     bool IsValid(std::string* error) const;
   };
@@ -135,6 +164,10 @@ class LEVGP_EXPORT LeveragedGP {
   const Eigen::MatrixXd& outputs() const { return outputs_; }
   /// Per-output offset subtracted before fitting (zeros unless center_outputs).
   const Eigen::RowVectorXd& output_offset() const { return output_offset_; }
+  /// Per-output scale s_j over the first output's (OutputScale; ones for one output or kShared):
+  /// the likelihood holds (outputs - PriorMean) / s_j, and output j's variances are the kernel's
+  /// times s_j^2.
+  const Eigen::RowVectorXd& output_scale() const { return output_scale_; }
   /// The prior mean at `inputs` (q x d): q x m, output_offset() plus the plane's slopes (kLinear).
   Eigen::MatrixXd PriorMean(const Eigen::MatrixXd& inputs) const;
   bool is_conditioned() const { return likelihood_ != nullptr || vecchia_ != nullptr; }
@@ -180,6 +213,13 @@ class LEVGP_EXPORT LeveragedGP {
   Eigen::MatrixXd inputs_;
   Eigen::MatrixXd outputs_;
   Eigen::RowVectorXd output_offset_;
+  Eigen::RowVectorXd output_scale_;
+  /// The outputs as the likelihood holds them: (outputs_ - PriorMean(inputs_)) / output_scale_.
+  Eigen::MatrixXd ScaledResiduals() const;
+  /// A prediction in the likelihood's units (mean m columns; shared latent variance) to the
+  /// outputs' units.
+  void ToOutputUnits(const Eigen::MatrixXd& test_inputs, const Eigen::MatrixXd& mean,
+                     const Eigen::VectorXd* variance, Prediction* prediction) const;
   /// kLinear: d x m slopes of the prior mean (empty for kConstant).
   Eigen::MatrixXd mean_slopes_;
   Eigen::VectorXd leverage_;

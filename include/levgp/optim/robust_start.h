@@ -104,6 +104,14 @@ class LEVGP_EXPORT RobustStart {
     /// Wendland kernel's own) and precision 0.9927, recall 1.000 both. False: the subsampled
     /// steps, then the labels on all samples.
     bool on_every_sample = true;
+    /// After the flags: the kernel refitted by maximum likelihood on the unflagged samples alone
+    /// (exact up to `subsample` of them, above by the nearest-neighbour likelihood on every one;
+    /// no noise correction), the flags recomputed under it, and again
+    /// while a flag changes (at most 3 refits, the last on the last flags), so that the final
+    /// kernel is the inliers' own: the steps' kernel saw only the samples within trim_threshold,
+    /// its noise corrected as if the residuals were normal. On the nearest-neighbour every-sample
+    /// steps it is VecchiaFit's final_refit. False: the steps' kernel stays.
+    bool final_refit = true;
     std::uint64_t seed = 1;
     /// Relative change of -L at which a step's fit stops (Ceres' function_tolerance; the larger of
     /// this and hyperparameter_fit's is used). Each step only decides which samples to trim, and
@@ -159,6 +167,10 @@ class LEVGP_EXPORT RobustStart {
     int samples = 0;         ///< Samples the steps ran on (the subsample, or all).
     int flagged = 0;         ///< Samples flagged in *inlier (on all samples).
     double noise_correction = 1.0;  ///< The factor the noise variance was multiplied by.
+    /// Options::final_refit: the refits on the final inliers, and the flags each recomputation
+    /// after one changed (one entry per recomputation; the last is 0 when they settled).
+    int final_refits = 0;
+    std::vector<int> final_changed;
     /// Per sample (n): its residual from the final inliers in robust standard deviations (root mean
     /// square over outputs), the score compared with flag_threshold; larger is more suspect. With
     /// groups, its group's normal score.
