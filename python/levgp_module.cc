@@ -708,6 +708,10 @@ void DefineModule(py::module_& m) {
           [](Options& o, double v) { o.robust.flag_threshold = v; },
           "Robust standard deviations beyond which the robust start flags a sample (3.89).")
       .def_property(
+          "final_refit", [](const Options& o) { return o.robust.final_refit; },
+          [](Options& o, bool v) { o.robust.final_refit = v; },
+          "Refit the kernel on the final inliers alone and recompute the flags (default True).")
+      .def_property(
           "block_neighbours", [](const Options& o) { return o.robust.block_neighbours; },
           [](Options& o, int v) { o.robust.block_neighbours = v; },
           "Nearest inliers left out with each sample for its block residual (20; 0: off).")

@@ -181,6 +181,7 @@ struct FitArgs {
   std::string tie_leverage_by;
   /// --mean: the prior mean, constant (each output's median) or linear (a plane in the inputs).
   std::string mean = "constant";
+  std::string output_scale = "robust";
   std::string model;
   std::string report;
   /// --plot FILE.png: drawn after the model is saved, by the Python script levgp_plot.py (see

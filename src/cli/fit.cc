@@ -102,6 +102,7 @@ int RunFit(const FitArgs& args) {
   LeveragedGP::Options options;
   options.modulation = data.modulation;
   FromString(args.mean, &options.mean);  // CLI11 has checked the spelling
+  FromString(args.output_scale, &options.output_scale);
   options.likelihood.solver = data.solver;
   ApplySolverFlags(args.data, &options.likelihood);
   options.seed = args.seed;
@@ -364,6 +365,9 @@ int RunFit(const FitArgs& args) {
         .Add("kernel", model.kernel().Name())
         .Add("modulation", ToString(options.modulation))
         .Add("mean", ToString(options.mean))
+        .Add("output_scale", ToString(options.output_scale))
+        .Add("output_scales", Eigen::VectorXd(model.output_scale().transpose()))
+        .Add("final_refits", summary.robust.final_refits + summary.final_refits)
         .Add("method", ToString(options.method))
         .Add("regularizer", ToString(options.optimizer.regularizer))
         .Add("lambda", options.method == FitMethod::kBinary ? options.binary.lambda

@@ -157,6 +157,11 @@ int Run(int argc, char** argv) {
                           "inputs by least absolute deviations; the GP models what it leaves)")
       ->check(CLI::IsMember({"constant", "linear"}))
       ->capture_default_str();
+  fit_command->add_option("--output-scale", fit.output_scale,
+                          "Several outputs: robust (each its own scale, 1.4826 MAD) | standard "
+                          "(mean and standard deviation, scikit-learn's normalize_y) | shared")
+      ->check(CLI::IsMember({"robust", "standard", "shared"}))
+      ->capture_default_str();
   fit_command->add_option("--model", fit.model, "Model JSON file to write")->required();
   fit_command->add_option("--report", fit.report, "Report JSON file");
   fit_command->add_option("--plot", fit.plot,

@@ -366,11 +366,17 @@ bool RobustFit::FitBinary(Summary* summary, const Eigen::VectorXd& start, bool r
     }
     summary->final_objective = search_summary.final_objective;
     summary->message = search_summary.message;
+    // Whether the search flagged samples the kernel was fitted on, and unflagged none.
+    const bool only_flagged_more =
+        g != fitted_on && ((g.array() > 0.5) <= (fitted_on.array() > 0.5)).all();
     if (robust && options_.fit_hyperparameters && options_.robust.final_refit &&
-        summary->final_refits < kFinalRefits && g != fitted_on) {
-      // The tied search moved flags the robust start's kernel was not fitted on: the kernel is
-      // refitted on the new inliers alone and the search runs again under it (the paper's
-      // objective decides the flags; the flagged groups never shape the kernel).
+        summary->final_refits < kFinalRefits && only_flagged_more) {
+      // The tied search flagged samples the kernel was fitted on: the kernel is refitted on the
+      // inliers alone and the search runs again under it (the paper's objective decides the
+      // flags; flagged samples never shape the kernel). Where the search unflags samples the
+      // kernel stays that of fewer inliers: a bad group the search lets back in would otherwise
+      // widen the noise and unflag the others (8 demonstrations, 2 rough: w2 0.009 -> 0.18 and
+      // both rough ones kept, measured).
       if (!RefitOnInliers(g, summary)) return false;
       fitted_on = g;
       ++summary->final_refits;

@@ -491,6 +491,61 @@ TEST(RobustStart, CompactKernelsSubsampleWithoutThinningTheNeighbours) {
   EXPECT_LE((gp.leverage().array() < 0.5).count(), 60) << summary.FullReport();
 }
 
+// The final kernel is the inliers' own: maximum likelihood on the samples it leaves unflagged.
+// The steps' kernel is not (fitted within trim_threshold, its noise corrected as if the residuals
+// were normal): on this field's Laplace noise final_refit = false leaves w2 well off.
+TEST(RobustStart, TheFinalKernelIsTheInliersOwnMaximumLikelihood) {
+  const int n = 200;
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  std::exponential_distribution<double> exponential(1.0 / 0.07);
+  Eigen::MatrixXd x(n, 1), y(n, 1);
+  std::vector<bool> spike(n, false);
+  for (int i = 0; i < n; ++i) {
+    x(i, 0) = 10.0 * uniform(rng);
+    const double laplace = (uniform(rng) < 0.5 ? -1.0 : 1.0) * exponential(rng);
+    y(i, 0) = std::sin(x(i, 0)) + 0.5 * std::sin(2.3 * x(i, 0)) + laplace;
+    if (i % 10 == 3) {
+      spike[i] = true;
+      y(i, 0) += (uniform(rng) < 0.5 ? -1.0 : 1.0) * (3.0 + 5.0 * uniform(rng));
+    }
+  }
+  auto fitted = [&](bool final_refit, Eigen::VectorXd* leverage) {
+    LeveragedGP::Options options = DefaultFit();
+    options.robust.final_refit = final_refit;
+    LeveragedGP gp(Kernel::SquaredExponential(1.0, 1.0, 0.1), options);
+    LeveragedGP::Summary s;
+    EXPECT_TRUE(gp.Fit(x, y, &s)) << s.message;
+    for (int i = 0; i < n; ++i)
+      if (spike[i]) EXPECT_LT(gp.leverage()[i], 0.5) << "spike " << i;
+    EXPECT_LE((gp.leverage().array() < 0.5).count(), 20 + 6) << s.FullReport();
+    EXPECT_EQ(s.robust.final_refits > 0, final_refit);
+    if (leverage) *leverage = gp.leverage();
+    return gp.kernel();
+  };
+  Eigen::VectorXd leverage;
+  const Kernel refitted = fitted(true, &leverage);
+  const Kernel steps = fitted(false, nullptr);
+  std::vector<int> kept;
+  for (int i = 0; i < n; ++i)
+    if (leverage[i] > 0.5) kept.push_back(i);
+  Eigen::MatrixXd xk(kept.size(), 1), yk(kept.size(), 1);
+  for (size_t k = 0; k < kept.size(); ++k) {
+    xk(k, 0) = x(kept[k], 0);
+    yk(k, 0) = y(kept[k], 0);
+  }
+  LeveragedGP::Options plain = DefaultFit();
+  plain.method = FitMethod::kNone;
+  LeveragedGP reference(Kernel::SquaredExponential(1.0, 1.0, 0.1), plain);
+  LeveragedGP::Summary summary;
+  ASSERT_TRUE(reference.Fit(xk, yk, &summary)) << summary.message;
+  const double w2 = reference.kernel().noise_variance();
+  EXPECT_NEAR(std::log(refitted.noise_variance() / w2), 0.0, 0.02);
+  EXPECT_NEAR(std::log(refitted.length_scale2() / reference.kernel().length_scale2()), 0.0, 0.05);
+  EXPECT_GT(std::abs(std::log(steps.noise_variance() / w2)), 0.05)  // the test can tell
+      << steps.noise_variance() << " " << w2;
+}
+
 // Clustered errors: the 20 sensors nearest one point read 6 natural standard deviations high.
 // Under leave-one-out they predict each other; with their nearest inliers left out they do not.
 // The default flags most of the cluster and little else; leave-one-out alone
