@@ -706,7 +706,8 @@ void DefineModule(py::module_& m) {
       .def_property(
           "flag_threshold", [](const Options& o) { return o.robust.flag_threshold; },
           [](Options& o, double v) { o.robust.flag_threshold = v; },
-          "Robust standard deviations beyond which the robust start flags a sample (3.89).")
+          "Robust standard deviations beyond which the robust start flags a sample (4.81: a "
+          "Student-t clean law of 8 degrees of freedom at a false-alarm rate of 1e-3).")
       .def_property(
           "final_refit", [](const Options& o) { return o.robust.final_refit; },
           [](Options& o, bool v) { o.robust.final_refit = v; },

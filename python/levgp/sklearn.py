@@ -264,7 +264,7 @@ class LeveragedGPRegressor(RegressorMixin, _LeveragedGPBase):
         One length scale per input column, fitted.
     flag_threshold : float or None, default None
         Robust standard deviations beyond which the robust start flags a sample (None: the
-        library's 3.89).
+        library's 4.81, a Student-t clean law at a false-alarm rate of 1e-3).
     random_state : int, RandomState or None, default None
         Seed of the fit's random choices (`--seed`; None is the command line's default, 1).
     neighbours : int or None, default None
@@ -329,7 +329,7 @@ class LeveragedGPOutlierDetector(OutlierMixin, _LeveragedGPBase):
     score_samples rank samples, new ones too, by their standardised residual from the fitted
     model's prediction, z = sqrt(mean over outputs of (y - mean)^2 / (variance + noise)):
     score_samples = -z, decision_function = score_samples - offset_ (negative for outliers) with
-    offset_ = -flag_threshold (3.89 by default, the robust start's own threshold), and
+    offset_ = -flag_threshold (4.81 by default, the robust start's own threshold), and
     predict(X, y) is its sign. Parameters and attributes as LeveragedGPRegressor.
     """
 

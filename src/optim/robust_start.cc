@@ -270,6 +270,89 @@ double TwoSidedNormalQuantile(double tail) {
   return 0.5 * (lo + hi);
 }
 
+namespace {
+
+// The flag threshold the block residuals were tuned at (the normal law's 1e-4 quantile): below it
+// a block score counts in proportion, so that the steps trim at trim_threshold by the
+// leave-one-out score alone and by the block score only where it is gross. Fixed, not the flag
+// threshold: a higher flag threshold for heavy-tailed clean tails must not let a blob of errors
+// into the steps' fits (20 % blobs on the synthetic field: RMSE over the plain GP's 0.098 ->
+// 0.177 when it followed the flag threshold to 4.8).
+constexpr double kBlockReference = 3.89;
+
+// What Summary::flag_rule says of a flag threshold.
+std::string FlagRule(double threshold, bool grouped) {
+  std::ostringstream s;
+  s << threshold << " robust sd";
+  if (grouped) {
+    s << " of the groups' normal scores against their own spread"
+      << (threshold == kGroupFlagThreshold ? " (the normal law's 1e-4 quantile)" : " (given)");
+  } else if (threshold == kFlagThreshold) {
+    s << ": a Student-t clean law of 8 degrees of freedom at a false-alarm rate of 1e-3";
+  } else {
+    s << " (given)";
+  }
+  return s.str();
+}
+
+// The regularised incomplete beta function I_x(a, b) by its continued fraction (modified Lentz),
+// on the side of x where it converges fast.
+double IncompleteBeta(double x, double a, double b) {
+  if (x <= 0.0) return 0.0;
+  if (x >= 1.0) return 1.0;
+  if (x > (a + 1.0) / (a + b + 2.0)) return 1.0 - IncompleteBeta(1.0 - x, b, a);
+  const double front = std::exp(std::lgamma(a + b) - std::lgamma(a) - std::lgamma(b) +
+                                a * std::log(x) + b * std::log1p(-x)) / a;
+  constexpr double kTiny = 1e-300;
+  double f = 1.0, c = 1.0, d = 0.0;
+  for (int i = 0; i <= 400; ++i) {
+    const int m = i / 2;
+    double numerator;
+    if (i == 0) {
+      numerator = 1.0;
+    } else if (i % 2 == 0) {
+      numerator = m * (b - m) * x / ((a + 2.0 * m - 1.0) * (a + 2.0 * m));
+    } else {
+      numerator = -(a + m) * (a + b + m) * x / ((a + 2.0 * m) * (a + 2.0 * m + 1.0));
+    }
+    d = 1.0 + numerator * d;
+    d = std::abs(d) < kTiny ? kTiny : d;
+    d = 1.0 / d;
+    c = 1.0 + numerator / c;
+    c = std::abs(c) < kTiny ? kTiny : c;
+    const double step = c * d;
+    f *= step;
+    if (std::abs(1.0 - step) < 1e-15) break;
+  }
+  return front * (f - 1.0);
+}
+
+}  // namespace
+
+double StudentTTwoSidedTail(double t, double dof) {
+  if (!(dof > 0.0)) return std::numeric_limits<double>::quiet_NaN();
+  t = std::abs(t);
+  if (std::isinf(dof)) return std::erfc(t / std::sqrt(2.0));
+  return IncompleteBeta(dof / (dof + t * t), 0.5 * dof, 0.5);
+}
+
+double StudentTTwoSidedQuantile(double tail, double dof) {
+  double lo = 0.0, hi = 1.0;
+  while (StudentTTwoSidedTail(hi, dof) > tail && hi < 1e12) hi *= 2.0;
+  for (int i = 0; i < 200; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (StudentTTwoSidedTail(mid, dof) > tail ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+double CleanTailFlagThreshold(double rate, double dof) {
+  // In the units of the scores, whose spread is measured by the median: a t law scaled so that
+  // its median absolute value is the normal's.
+  return StudentTTwoSidedQuantile(rate, dof) * TwoSidedNormalQuantile(0.5) /
+         StudentTTwoSidedQuantile(0.5, dof);
+}
+
 double TrimmedNormalVariance(double threshold) {
   const double c = threshold;
   const double density = std::exp(-0.5 * c * c) / std::sqrt(2.0 * M_PI);
@@ -670,6 +753,8 @@ bool RobustStart::Options::IsValid(std::string* error) const {
     return fail("trim_threshold must be finite and > 0.5");
   if (!(flag_threshold > 0.5) || !std::isfinite(flag_threshold))
     return fail("flag_threshold must be finite and > 0.5");
+  if (!(group_flag_threshold > 0.5) || !std::isfinite(group_flag_threshold))
+    return fail("group_flag_threshold must be finite and > 0.5");
   if (max_steps < 1) return fail("max_steps must be >= 1");
   if (!(max_trimmed_share >= 0.0 && max_trimmed_share < 0.5))
     return fail("max_trimmed_share must lie in [0, 0.5)");
@@ -692,6 +777,7 @@ std::string RobustStart::Summary::BriefReport() const {
   for (size_t k = 0; k < trimmed_per_step.size(); ++k) s << (k ? " " : "") << trimmed_per_step[k];
   s << "], " << flagged << " flagged, noise x " << noise_correction << ", " << seconds
     << " s";
+  if (!flag_rule.empty()) s << "; flags beyond " << flag_rule;
   if (final_refits > 0) {
     s << "; " << final_refits << " refit(s) on the final inliers (flags changed [";
     for (size_t k = 0; k < final_changed.size(); ++k) s << (k ? " " : "") << final_changed[k];
@@ -714,6 +800,7 @@ VecchiaFit::Options VecchiaStepOptions(const RobustStart::Options& robust,
   fit.vecchia.threads = likelihood.threads;
   fit.hyperparameter_fit = hyper;
   fit.flag_threshold = robust.flag_threshold;
+  fit.group_flag_threshold = robust.group_flag_threshold;
   fit.local_scale_neighbours = robust.local_scale_neighbours;
   fit.max_rounds = robust.max_steps;
   fit.kernel_candidates = robust.kernel_candidates;
@@ -746,6 +833,7 @@ bool RobustStart::FitOnEverySample(MarginalLikelihood* likelihood, const Likelih
   internal::CapRadiusByAllSamples(*likelihood, start, &fit.hyperparameter_fit);
   fit.correct_noise = options_.correct_noise;
   summary->on_every_sample = true;
+  summary->flag_rule = FlagRule(options_.flag_threshold, false);
   summary->samples = n;
   // The kernel handed back is the final inliers' own fit (VecchiaFit's final refit), uncorrected.
   summary->noise_correction = 1.0;
@@ -909,7 +997,8 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   // deviations (trim_threshold for the next step's inliers, flag_threshold for the flags) by
   // both residuals, each measured against its own spread over the inliers. *scores: the larger
   // of the two scores.
-  const double flag = options_.flag_threshold;
+  const double flag = grouped ? options_.group_flag_threshold : options_.flag_threshold;
+  summary->flag_rule = FlagRule(flag, grouped);
   // The neighbours of the local spread, on the steps' samples and on all samples.
   const int local = options_.local_scale_neighbours;
   const std::unique_ptr<RadiusSearch> near_steps =
@@ -965,7 +1054,7 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
       // The block residual trims only at the flag threshold: trimming at 2.5 by both would leave
       // out twice the clean samples that TrimmedNormalVariance corrects the noise for, which
       // flagged more clean ones (10 % outliers from another field: RMSE 0.237 -> 0.27).
-      const double ratio = cutoff / std::max(cutoff, flag);
+      const double ratio = cutoff / std::max(cutoff, kBlockReference);
       const Eigen::VectorXd block = Scores(z.block, ResidualSpread(z.block, in, threshold));
       for (Eigen::Index i = 0; i < score.size(); ++i)
         if (std::isfinite(block[i])) score[i] = std::max(score[i], ratio * block[i]);

@@ -190,8 +190,8 @@ bool VecchiaFit::Options::IsValid(std::string* error) const {
     *error = "residual_neighbours must be >= 1";
     return false;
   }
-  if (!(flag_threshold > 0.0)) {
-    *error = "flag_threshold must be positive";
+  if (!(flag_threshold > 0.0) || !(group_flag_threshold > 0.0)) {
+    *error = "flag_threshold and group_flag_threshold must be positive";
     return false;
   }
   if (max_rounds < 1) {
@@ -366,7 +366,7 @@ bool VecchiaFit::Flag(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outp
     if (!GroupDistances(inputs, outputs, conditioning, groups, kernel, options_.residual_neighbours,
                         options_.vecchia.threads, &distance, &size, &summary->message))
       return false;
-    FlagGroupsBy(options_.trim_threshold, options_.flag_threshold, groups, distance, size,
+    FlagGroupsBy(options_.trim_threshold, options_.group_flag_threshold, groups, distance, size,
                  static_cast<int>(outputs.cols()), trimmed, inlier, record);
     return true;
   }

@@ -263,9 +263,10 @@ TEST(LeveragedGP, TheSparseRobustStartRunsOnEverySampleAboveTheSubsample) {
             RadiusForNeighbours(p.inputs, start, 40.0) * (1 + 1e-9));
   double recall, precision;
   DetectionScores(robust.leverage(), p.is_outlier, 0.5, &recall, &precision);
-  // Measured: recall 0.41, precision 0.875, w2 = 0.0116 (outliers that read another field are
-  // partly indistinguishable from it). The subsample's w2 = 0.0039 would fail here.
-  EXPECT_GT(recall, 0.36);
+  // Measured: recall 0.41, precision 0.875, w2 = 0.0116 at the normal flag threshold 3.89; 0.358
+  // at the clean-tail threshold 4.81 (outliers that read another field are partly
+  // indistinguishable from it). The subsample's w2 = 0.0039 would fail here.
+  EXPECT_GT(recall, 0.32);
   EXPECT_GT(precision, 0.8);
   EXPECT_GT(robust.kernel().noise_variance(), 0.01 / 1.5);
   EXPECT_LT(robust.kernel().noise_variance(), 0.01 * 1.5);
@@ -301,11 +302,12 @@ TEST(LeveragedGP, FitsHyperparametersOnASubsampleAboveItsSize) {
   // 0.084 (8.4 times the truth), recall 0.44 and precision 0.85; the window of the nearest 200
   // gives w2 = 0.0039, recall 0.32 and precision 0.93 (measured). The final kernel is then
   // refitted on the unflagged samples, of which 14 % still read another field: w2 = 0.052, the
-  // noise those samples make (measured); the collapse of the thinned subsample would be far below.
+  // noise those samples make (measured; 0.106 at the clean-tail flag threshold 4.81, which leaves
+  // more of them unflagged); the collapse of the thinned subsample would be far below.
   EXPECT_GT(recall, 0.25);
   EXPECT_GT(precision, 0.85);
   EXPECT_GT(robust.kernel().noise_variance(), 0.01 / 3.0);
-  EXPECT_LT(robust.kernel().noise_variance(), 0.01 * 10.0);
+  EXPECT_LT(robust.kernel().noise_variance(), 0.01 * 20.0);
   // The plain start and its refits take the same subsample.
   options.robust_start = false;
   LeveragedGP plain(start, options);
@@ -427,8 +429,8 @@ TEST(LeveragedGP, TiedDemonstrationsEndAtZeroOrOne) {
 namespace levgp {
 namespace {
 
-// The full-scale model takes nearly the dense path's kernel (both fit it by the exact GP on the same
-// subsample, then on the inliers each flags), flags nearly the same samples and predicts nearly as well; the flip search, which
+// The full-scale model takes the dense path's kernel (both fit it by the exact GP on the same
+// subsample), flags nearly the same samples and predicts nearly as well; the flip search, which
 // reads B beyond the pattern as zero, is refused on it.
 TEST(LeveragedGP, FullScaleFitFollowsTheDenseFit) {
   FieldOptions field;
@@ -439,6 +441,8 @@ TEST(LeveragedGP, FullScaleFitFollowsTheDenseFit) {
   LeveragedGP::Options options;
   options.fit_hyperparameters = true;
   options.hyperparameter_subsample = 300;
+  // The steps' kernel, which both fit alike; the final refit would follow each model's own flags.
+  options.robust.final_refit = false;
   const Kernel start = InitialKernel(KernelType::kSquaredExponential, p.inputs, p.outputs);
   LeveragedGP dense(start, options);
   LeveragedGP::Summary dense_summary;
@@ -451,10 +455,7 @@ TEST(LeveragedGP, FullScaleFitFollowsTheDenseFit) {
   LeveragedGP::Summary summary;
   ASSERT_TRUE(full_scale.Fit(p.inputs, p.outputs, &summary)) << summary.message;
   EXPECT_EQ(summary.solver, "full-scale");
-  // The same steps on the same subsample; the final refits follow each model's own flags.
-  const Eigen::VectorXd log_full = full_scale.kernel().LogHyperparameters();
-  const Eigen::VectorXd log_dense = dense.kernel().LogHyperparameters();
-  for (Eigen::Index k = 0; k < log_dense.size(); ++k) EXPECT_NEAR(log_full[k], log_dense[k], 0.05);
+  EXPECT_EQ(full_scale.kernel().LogHyperparameters(), dense.kernel().LogHyperparameters());
   int agree = 0;
   for (int i = 0; i < 700; ++i) agree += (full_scale.leverage()[i] < 0.5) == (dense.leverage()[i] < 0.5);
   EXPECT_GE(agree, 0.97 * 700);

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <string>
 #include <utility>
@@ -62,6 +63,17 @@ TEST(RobustStart, ScalesAndFactorsHaveTheirClosedForms) {
     EXPECT_NEAR(TrimmedNormalVariance(c), second / mass, 1e-6) << c;
   }
   EXPECT_NEAR(LambdaForFalseAlarmRate(0.0455003), 2.0, 1e-4);  // z = 2
+  // Student-t tails against closed forms: t_1 is Cauchy, t_2 has P(|T| > t) = 1 - t / sqrt(2 + t^2).
+  for (double t : {0.1, 1.0, 3.0, 17.0}) {
+    EXPECT_NEAR(StudentTTwoSidedTail(t, 1.0), 1.0 - 2.0 / M_PI * std::atan(t), 1e-12) << t;
+    EXPECT_NEAR(StudentTTwoSidedTail(t, 2.0), 1.0 - t / std::sqrt(2.0 + t * t), 1e-12) << t;
+    EXPECT_NEAR(StudentTTwoSidedTail(t, 1e7), std::erfc(t / std::sqrt(2.0)), 1e-6) << t;
+  }
+  EXPECT_NEAR(StudentTTwoSidedQuantile(0.01, 5.0), 4.032143, 1e-5);  // scipy t.isf(0.005, 5)
+  EXPECT_NEAR(StudentTTwoSidedQuantile(1e-3, 8.0), 5.041305, 1e-5);  // scipy t.isf(5e-4, 8)
+  EXPECT_NEAR(CleanTailFlagThreshold(1e-4, std::numeric_limits<double>::infinity()),
+              TwoSidedNormalQuantile(1e-4), 1e-9);
+  EXPECT_NEAR(CleanTailFlagThreshold(1e-3, 8.0), 4.813665, 1e-5);  // scipy, as above
   EXPECT_NEAR(LambdaForFalseAlarmRate(0.01), 0.5 * 2.5758293 * 2.5758293, 1e-5);
 }
 
@@ -491,6 +503,53 @@ TEST(RobustStart, CompactKernelsSubsampleWithoutThinningTheNeighbours) {
   EXPECT_LE((gp.leverage().array() < 0.5).count(), 60) << summary.FullReport();
 }
 
+// Heavy-tailed clean residuals (Student-t noise of 3 degrees of freedom, heavier than the real
+// fields' measured tails): the clean-tail threshold (4.81) flags at most 1 % of the clean
+// samples (measured: 12 of 1,568), where the normal law's 1e-4 quantile (3.89) flags 29; gross spikes
+// are found at both.
+TEST(RobustStart, TheCleanTailThresholdHoldsTheFalseAlarmsOfHeavyTails) {
+  const int n = 400, runs = 4;
+  int clean_flagged[2] = {0, 0}, spikes_missed[2] = {0, 0}, clean = 0;
+  for (int run = 0; run < runs; ++run) {
+    FieldOptions field;
+    field.sensors = n;
+    field.outlier_rate = 0.0;
+    field.seed = 40 + run;
+    field.grid = 10;
+    field.noise_sd = 0.005;  // the noise is the t law's below
+    FieldProblem problem = MakeFieldProblem(field);
+    std::mt19937_64 rng(7 + run);
+    std::student_t_distribution<double> tail(3.0);
+    std::uniform_real_distribution<double> uniform(0.0, 1.0);
+    std::vector<bool> spike(n, false);
+    for (int i = 0; i < n; ++i) {
+      problem.outputs(i, 0) += 0.1 * tail(rng);
+      if (i % 50 == 7) {  // 2 % spikes of 10-40 noise scales
+        spike[i] = true;
+        problem.outputs(i, 0) += (uniform(rng) < 0.5 ? -1.0 : 1.0) * (1.0 + 3.0 * uniform(rng));
+      }
+    }
+    for (int i = 0; i < n; ++i) clean += spike[i] ? 0 : 1;
+    for (int k = 0; k < 2; ++k) {
+      LeveragedGP::Options options = DefaultFit();
+      if (k == 1) options.robust.flag_threshold = 3.89;
+      LeveragedGP gp(Kernel::SquaredExponential(1.0, 0.01, 0.1), options);
+      LeveragedGP::Summary summary;
+      ASSERT_TRUE(gp.Fit(problem.inputs, problem.outputs, &summary)) << summary.message;
+      if (k == 0) EXPECT_NE(summary.robust.flag_rule.find("Student-t"), std::string::npos);
+      for (int i = 0; i < n; ++i) {
+        const bool flagged = gp.leverage()[i] < 0.5;
+        clean_flagged[k] += !spike[i] && flagged;
+        spikes_missed[k] += spike[i] && !flagged;
+      }
+    }
+  }
+  EXPECT_LE(clean_flagged[0], 0.01 * clean);
+  EXPECT_GT(clean_flagged[1], 3 * clean_flagged[0] / 2 + 3) << clean_flagged[0];
+  EXPECT_EQ(spikes_missed[0], 0);
+  EXPECT_EQ(spikes_missed[1], 0);
+}
+
 // The final kernel is the inliers' own: maximum likelihood on the samples it leaves unflagged.
 // The steps' kernel is not (fitted within trim_threshold, its noise corrected as if the residuals
 // were normal): on this field's Laplace noise final_refit = false leaves w2 well off.
@@ -564,6 +623,9 @@ TEST(RobustStart, ClusteredErrorsAreFlaggedTogether) {
   auto found = [&](int block_neighbours, int* flagged) {
     LeveragedGP::Options options = DefaultFit();
     options.robust.block_neighbours = block_neighbours;
+    // The block residuals' own test, at the normal law's threshold: at the clean-tail default
+    // (4.81) 8 of the 20 are flagged (measured), the price of fewer false alarms on real fields.
+    options.robust.flag_threshold = 3.89;
     LeveragedGP gp(Kernel::SquaredExponential(1.0, 0.01, 0.1), options);
     LeveragedGP::Summary summary;
     EXPECT_TRUE(gp.Fit(problem.inputs, problem.outputs, &summary)) << summary.message;

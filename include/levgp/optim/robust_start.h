@@ -46,6 +46,20 @@ LEVGP_EXPORT double TrimmedNormalVariance(double threshold);
 /// double precision).
 LEVGP_EXPORT double TwoSidedNormalQuantile(double tail);
 
+/// P(|T| > t) for a Student-t variable T with `dof` degrees of freedom (infinite: the normal), by
+/// the regularised incomplete beta function I_{dof / (dof + t^2)}(dof / 2, 1 / 2).
+LEVGP_EXPORT double StudentTTwoSidedTail(double t, double dof);
+
+/// t with P(|T| > t) = tail for T ~ Student-t(dof), by bisection.
+LEVGP_EXPORT double StudentTTwoSidedQuantile(double tail, double dof);
+
+/// The flag threshold, in robust standard deviations (a spread measured by the median absolute
+/// value, as every score here is), beyond which a clean sample lies with probability `rate` when
+/// clean residuals follow a Student-t law of `dof` degrees of freedom: its two-sided `rate`
+/// quantile times 0.6745 over its median absolute value. Normal residuals (dof infinite) at 1e-4
+/// give 3.89; t with 8 degrees of freedom at 1e-3 gives 4.81.
+LEVGP_EXPORT double CleanTailFlagThreshold(double rate, double dof);
+
 /// The lambda of BinaryLeverageSearch at which a clean sample is flagged with probability at most
 /// `rate` when the hyperparameters are right: half the (1 - rate) quantile of chi-square with one
 /// degree of freedom. (A flip pays lambda when z^2 exceeds 2 lambda plus the log ratio of the two
@@ -62,11 +76,16 @@ class LEVGP_EXPORT RobustStart {
     /// removes anything gross; the noise is then corrected by TrimmedNormalVariance(2.5) = 0.911.
     double trim_threshold = 2.5;
     /// The returned labels (*inlier) flag samples beyond this many robust standard deviations of
-    /// the final kernel's residuals: 3.89 is a false-alarm rate of 1e-4 on normal residuals (real
-    /// fields have heavier tails: 1.6-2.6 % of clean Jura, Meuse and Walker samples are flagged at
-    /// 3.89, 2.3-4.2 % at 3.29; docs/robust_fit.md). Between trim_threshold and this a sample is
-    /// left out of the hyperparameter fit but kept.
-    double flag_threshold = 3.89;
+    /// the final kernel's residuals: kFlagThreshold, the clean-tail law's 1e-3 quantile (a
+    /// Student-t of 8 degrees of freedom; CleanTailFlagThreshold). The normal law's 1e-4 quantile
+    /// (3.89, the default before 24 December 2026) flagged 1.0-3.4 % of clean Jura, Meuse and
+    /// Walker samples (docs/robust_fit.md). Between trim_threshold and this a sample is left out
+    /// of the hyperparameter fit but kept. Single samples only; groups: group_flag_threshold.
+    double flag_threshold = kFlagThreshold;
+    /// With groups: the flags' threshold on the groups' normal scores, measured against the
+    /// scores' own robust spread (GroupSpread), which calibrates them for heavier tails than
+    /// chi-square already.
+    double group_flag_threshold = kGroupFlagThreshold;
     /// Besides its leave-one-out residual, every sample is scored by its residual with its this
     /// many nearest inliers left out as well (BlockResidualsFromInliers), and the larger score
     /// counts: a cluster of errors (a sensor group miscalibrated together) predicts itself under
@@ -173,6 +192,8 @@ class LEVGP_EXPORT RobustStart {
     /// after one changed (one entry per recomputation; the last is 0 when they settled).
     int final_refits = 0;
     std::vector<int> final_changed;
+    /// The flags' threshold and the clean law it assumes.
+    std::string flag_rule;
     /// Per sample (n): its residual from the final inliers in robust standard deviations (root mean
     /// square over outputs), the score compared with flag_threshold; larger is more suspect. With
     /// groups, its group's normal score.

@@ -28,6 +28,18 @@
 
 namespace levgp {
 
+/// The default flag threshold of single samples, in robust standard deviations: the two-sided
+/// 1e-3 quantile of a Student-t law of 8 degrees of freedom scaled to the normal's median
+/// absolute value (CleanTailFlagThreshold(1e-3, 8) = 4.814, rounded). Real fields' clean
+/// residuals are heavier-tailed than normal beyond their 99th percentile while their bulk is
+/// normal (Walker, Jura and Meuse: docs/robust_fit.md, "Flags for heavy-tailed clean
+/// residuals"), so the tail cannot be estimated from one fit's inliers; the normal law's 1e-4
+/// quantile (3.89) flagged 1.0-3.4 % of their clean samples.
+inline constexpr double kFlagThreshold = 4.81;
+/// The default flag threshold of groups (trajectories): the normal law's two-sided 1e-4 quantile
+/// of their Wilson-Hilferty scores, whose spread is measured on the groups themselves.
+inline constexpr double kGroupFlagThreshold = 3.89;
+
 class LEVGP_EXPORT VecchiaFit {
  public:
   struct LEVGP_EXPORT Options {
@@ -57,9 +69,12 @@ class LEVGP_EXPORT VecchiaFit {
     /// and the flags recomputed under it, again while they change (at most twice), then a last
     /// refit on the last flags. False: the steps' trimmed, corrected kernel stays.
     bool final_refit = true;
-    /// In robust standard deviations of the inliers' standardised residuals: 3.89 is the
-    /// two-sided 1e-4 quantile of a normal law (10 false flags in 10^5 clean Gaussian samples).
-    double flag_threshold = 3.89;
+    /// In robust standard deviations of the inliers' standardised residuals: the clean-tail law's
+    /// (kFlagThreshold, RobustStart's rule).
+    double flag_threshold = kFlagThreshold;
+    /// With groups: a group is flagged beyond this normal score (the normal law's two-sided 1e-4
+    /// quantile, of its chi-square distance; RobustStart's group_flag_threshold).
+    double group_flag_threshold = kGroupFlagThreshold;
     /// Each flag measures z against the larger of the inliers' global spread and a local one: the
     /// median z of the sample's this many nearest inliers over that of |N(0, 1)| (0.674). Real
     /// fields are heteroscedastic (large values vary more), and a global spread flags their busy
