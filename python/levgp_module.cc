@@ -848,6 +848,8 @@ void DefineModule(py::module_& m) {
       .def_readonly("final_refits", &RobustStart::Summary::final_refits,
                     "refits on the final inliers (Options.robust.final_refit)")
       .def_readonly("final_changed", &RobustStart::Summary::final_changed)
+      .def_readonly("flag_rule", &RobustStart::Summary::flag_rule,
+                    "the flags' threshold and the clean law it assumes")
       .def_readonly("scores", &RobustStart::Summary::scores,
                     "per sample: residual from the final inliers in robust standard deviations")
       .def_readonly("trimmed_per_step", &RobustStart::Summary::trimmed_per_step)

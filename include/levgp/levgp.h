@@ -27,6 +27,7 @@
 #include "levgp/model/learner.h"
 #include "levgp/model/leveraged_gp.h"
 #include "levgp/optim/binary_leverage_search.h"
+#include "levgp/optim/clean_tail.h"
 #include "levgp/optim/hyperparameter_fit.h"
 #include "levgp/optim/leverage_optimizer.h"
 #include "levgp/version.h"

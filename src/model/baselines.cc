@@ -742,7 +742,8 @@ bool PlainGp::Predict(const Eigen::MatrixXd& test_inputs, Eigen::MatrixXd* mean,
     return false;
   *mean = (prediction.mean.array().rowwise() * scale_.array()).matrix().rowwise() + offset_;
   if (noisy_variance)
-    *noisy_variance = (prediction.noisy_variance.array().rowwise() * scale_.array().square()).matrix();
+    *noisy_variance =
+        (prediction.noisy_variance.array().rowwise() * scale_.array().square()).matrix();
   return true;
 }
 

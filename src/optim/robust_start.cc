@@ -295,63 +295,7 @@ std::string FlagRule(double threshold, bool grouped) {
   return s.str();
 }
 
-// The regularised incomplete beta function I_x(a, b) by its continued fraction (modified Lentz),
-// on the side of x where it converges fast.
-double IncompleteBeta(double x, double a, double b) {
-  if (x <= 0.0) return 0.0;
-  if (x >= 1.0) return 1.0;
-  if (x > (a + 1.0) / (a + b + 2.0)) return 1.0 - IncompleteBeta(1.0 - x, b, a);
-  const double front = std::exp(std::lgamma(a + b) - std::lgamma(a) - std::lgamma(b) +
-                                a * std::log(x) + b * std::log1p(-x)) / a;
-  constexpr double kTiny = 1e-300;
-  double f = 1.0, c = 1.0, d = 0.0;
-  for (int i = 0; i <= 400; ++i) {
-    const int m = i / 2;
-    double numerator;
-    if (i == 0) {
-      numerator = 1.0;
-    } else if (i % 2 == 0) {
-      numerator = m * (b - m) * x / ((a + 2.0 * m - 1.0) * (a + 2.0 * m));
-    } else {
-      numerator = -(a + m) * (a + b + m) * x / ((a + 2.0 * m) * (a + 2.0 * m + 1.0));
-    }
-    d = 1.0 + numerator * d;
-    d = std::abs(d) < kTiny ? kTiny : d;
-    d = 1.0 / d;
-    c = 1.0 + numerator / c;
-    c = std::abs(c) < kTiny ? kTiny : c;
-    const double step = c * d;
-    f *= step;
-    if (std::abs(1.0 - step) < 1e-15) break;
-  }
-  return front * (f - 1.0);
-}
-
 }  // namespace
-
-double StudentTTwoSidedTail(double t, double dof) {
-  if (!(dof > 0.0)) return std::numeric_limits<double>::quiet_NaN();
-  t = std::abs(t);
-  if (std::isinf(dof)) return std::erfc(t / std::sqrt(2.0));
-  return IncompleteBeta(dof / (dof + t * t), 0.5 * dof, 0.5);
-}
-
-double StudentTTwoSidedQuantile(double tail, double dof) {
-  double lo = 0.0, hi = 1.0;
-  while (StudentTTwoSidedTail(hi, dof) > tail && hi < 1e12) hi *= 2.0;
-  for (int i = 0; i < 200; ++i) {
-    const double mid = 0.5 * (lo + hi);
-    (StudentTTwoSidedTail(mid, dof) > tail ? lo : hi) = mid;
-  }
-  return 0.5 * (lo + hi);
-}
-
-double CleanTailFlagThreshold(double rate, double dof) {
-  // In the units of the scores, whose spread is measured by the median: a t law scaled so that
-  // its median absolute value is the normal's.
-  return StudentTTwoSidedQuantile(rate, dof) * TwoSidedNormalQuantile(0.5) /
-         StudentTTwoSidedQuantile(0.5, dof);
-}
 
 double TrimmedNormalVariance(double threshold) {
   const double c = threshold;
@@ -1276,10 +1220,10 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   // measured); the tied flip search's changes are refitted by RobustFit.
   if (options_.final_refit && !grouped && !summary->fits.empty()) {
     // The inliers' own model: the kernel refitted on the unflagged samples alone (every one of
-    // them: FitOnInliers), at the fit's own tolerance and without a noise correction (trimming at the flags
-    // cuts almost nothing of a normal law), then the flags recomputed under it; a flag that
-    // changes triggers another refit, at most kFinalRefits in all, the last one always on the
-    // last flags. The steps' kernel was fitted on the samples within trim_threshold and
+    // them: FitOnInliers), at the fit's own tolerance and without a noise correction (trimming
+    // at the flags cuts almost nothing of a normal law), then the flags recomputed under it; a
+    // flag that changes triggers another refit, at most kFinalRefits in all, the last one always
+    // on the last flags. The steps' kernel was fitted on the samples within trim_threshold and
     // corrected as if their residuals were normal, which real fields' are not.
     constexpr int kFinalRefits = 3;
     fit_options.function_tolerance = options_.hyperparameter_fit.function_tolerance;

@@ -63,17 +63,6 @@ TEST(RobustStart, ScalesAndFactorsHaveTheirClosedForms) {
     EXPECT_NEAR(TrimmedNormalVariance(c), second / mass, 1e-6) << c;
   }
   EXPECT_NEAR(LambdaForFalseAlarmRate(0.0455003), 2.0, 1e-4);  // z = 2
-  // Student-t tails against closed forms: t_1 is Cauchy, t_2 has P(|T| > t) = 1 - t / sqrt(2 + t^2).
-  for (double t : {0.1, 1.0, 3.0, 17.0}) {
-    EXPECT_NEAR(StudentTTwoSidedTail(t, 1.0), 1.0 - 2.0 / M_PI * std::atan(t), 1e-12) << t;
-    EXPECT_NEAR(StudentTTwoSidedTail(t, 2.0), 1.0 - t / std::sqrt(2.0 + t * t), 1e-12) << t;
-    EXPECT_NEAR(StudentTTwoSidedTail(t, 1e7), std::erfc(t / std::sqrt(2.0)), 1e-6) << t;
-  }
-  EXPECT_NEAR(StudentTTwoSidedQuantile(0.01, 5.0), 4.032143, 1e-5);  // scipy t.isf(0.005, 5)
-  EXPECT_NEAR(StudentTTwoSidedQuantile(1e-3, 8.0), 5.041305, 1e-5);  // scipy t.isf(5e-4, 8)
-  EXPECT_NEAR(CleanTailFlagThreshold(1e-4, std::numeric_limits<double>::infinity()),
-              TwoSidedNormalQuantile(1e-4), 1e-9);
-  EXPECT_NEAR(CleanTailFlagThreshold(1e-3, 8.0), 4.813665, 1e-5);  // scipy, as above
   EXPECT_NEAR(LambdaForFalseAlarmRate(0.01), 0.5 * 2.5758293 * 2.5758293, 1e-5);
 }
 
@@ -505,8 +494,8 @@ TEST(RobustStart, CompactKernelsSubsampleWithoutThinningTheNeighbours) {
 
 // Heavy-tailed clean residuals (Student-t noise of 3 degrees of freedom, heavier than the real
 // fields' measured tails): the clean-tail threshold (4.81) flags at most 1 % of the clean
-// samples (measured: 12 of 1,568), where the normal law's 1e-4 quantile (3.89) flags 29; gross spikes
-// are found at both.
+// samples (measured: 12 of 1,568), where the normal law's 1e-4 quantile (3.89) flags 29; gross
+// spikes are found at both.
 TEST(RobustStart, TheCleanTailThresholdHoldsTheFalseAlarmsOfHeavyTails) {
   const int n = 400, runs = 4;
   int clean_flagged[2] = {0, 0}, spikes_missed[2] = {0, 0}, clean = 0;

@@ -28,6 +28,7 @@
 
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/optim/clean_tail.h"
 #include "levgp/optim/hyperparameter_fit.h"
 #include "levgp/optim/vecchia_fit.h"
 
@@ -45,20 +46,6 @@ LEVGP_EXPORT double TrimmedNormalVariance(double threshold);
 /// z with P(|Z| > z) = tail for a standard normal Z, by bisection on erfc (200 halvings reach
 /// double precision).
 LEVGP_EXPORT double TwoSidedNormalQuantile(double tail);
-
-/// P(|T| > t) for a Student-t variable T with `dof` degrees of freedom (infinite: the normal), by
-/// the regularised incomplete beta function I_{dof / (dof + t^2)}(dof / 2, 1 / 2).
-LEVGP_EXPORT double StudentTTwoSidedTail(double t, double dof);
-
-/// t with P(|T| > t) = tail for T ~ Student-t(dof), by bisection.
-LEVGP_EXPORT double StudentTTwoSidedQuantile(double tail, double dof);
-
-/// The flag threshold, in robust standard deviations (a spread measured by the median absolute
-/// value, as every score here is), beyond which a clean sample lies with probability `rate` when
-/// clean residuals follow a Student-t law of `dof` degrees of freedom: its two-sided `rate`
-/// quantile times 0.6745 over its median absolute value. Normal residuals (dof infinite) at 1e-4
-/// give 3.89; t with 8 degrees of freedom at 1e-3 gives 4.81.
-LEVGP_EXPORT double CleanTailFlagThreshold(double rate, double dof);
 
 /// The lambda of BinaryLeverageSearch at which a clean sample is flagged with probability at most
 /// `rate` when the hyperparameters are right: half the (1 - rate) quantile of chi-square with one

@@ -24,21 +24,10 @@
 #include "levgp/export.h"
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/vecchia_likelihood.h"
+#include "levgp/optim/clean_tail.h"
 #include "levgp/optim/hyperparameter_fit.h"
 
 namespace levgp {
-
-/// The default flag threshold of single samples, in robust standard deviations: the two-sided
-/// 1e-3 quantile of a Student-t law of 8 degrees of freedom scaled to the normal's median
-/// absolute value (CleanTailFlagThreshold(1e-3, 8) = 4.814, rounded). Real fields' clean
-/// residuals are heavier-tailed than normal beyond their 99th percentile while their bulk is
-/// normal (Walker, Jura and Meuse: docs/robust_fit.md, "Flags for heavy-tailed clean
-/// residuals"), so the tail cannot be estimated from one fit's inliers; the normal law's 1e-4
-/// quantile (3.89) flagged 1.0-3.4 % of their clean samples.
-inline constexpr double kFlagThreshold = 4.81;
-/// The default flag threshold of groups (trajectories): the normal law's two-sided 1e-4 quantile
-/// of their Wilson-Hilferty scores, whose spread is measured on the groups themselves.
-inline constexpr double kGroupFlagThreshold = 3.89;
 
 class LEVGP_EXPORT VecchiaFit {
  public:
