@@ -367,7 +367,7 @@ int RunFit(const FitArgs& args) {
         .Add("mean", ToString(options.mean))
         .Add("output_scale", ToString(options.output_scale))
         .Add("output_scales", Eigen::VectorXd(model.output_scale().transpose()))
-        .Add("final_refits", summary.robust.final_refits + summary.final_refits)
+        .Add("final_refits", summary.robust.final_refits + summary.vecchia.final_refits)
         .Add("method", ToString(options.method))
         .Add("regularizer", ToString(options.optimizer.regularizer))
         .Add("lambda", options.method == FitMethod::kBinary ? options.binary.lambda

@@ -116,10 +116,6 @@ Eigen::VectorXd RobustFit::StartingLeverage(const Eigen::VectorXd& initial_lever
 
 namespace {
 
-// Refits on the final inliers after the tied flip search (RobustStart's final_refit): at most
-// this many, each followed by one more search.
-constexpr int kFinalRefits = 3;
-
 // The flip gains read B beyond the sparse pattern as zero; the low rank breaks that.
 constexpr const char* kNoFullScaleFlipSearch =
     "the binary flip search (robust_search, or no robust start) is not available on the "
@@ -298,23 +294,6 @@ bool RobustFit::Refit(const Eigen::VectorXd& leverage, Summary* summary) {
   return true;
 }
 
-bool RobustFit::RefitOnInliers(const Eigen::VectorXd& leverage, Summary* summary) {
-  HyperparameterFit::Options options = options_.hyperparameter_fit;
-  if (options_.should_stop) options.should_stop = options_.should_stop;
-  HyperparameterFit::Summary hyper_summary;
-  const bool ok =
-      internal::FitOnInliers(likelihood_, likelihood_options_, leverage,
-                             options_.hyperparameter_subsample, options, &kernel_, &hyper_summary);
-  summary->hyperparameters.push_back(hyper_summary);
-  if (!ok || hyper_summary.cancelled) {
-    summary->message = hyper_summary.message;
-    summary->cancelled = hyper_summary.cancelled;
-    return false;
-  }
-  if (options_.checkpoint) options_.checkpoint(leverage, kernel_, -1);
-  return true;
-}
-
 bool RobustFit::FitBinary(Summary* summary, const Eigen::VectorXd& start, bool robust) {
   Eigen::VectorXd g = start;
   // Tied leverages are refined by the tied flip search where there is one.
@@ -350,8 +329,6 @@ bool RobustFit::FitBinary(Summary* summary, const Eigen::VectorXd& start, bool r
     };
   }
   search_options.first_stage = std::max(0, options_.resume_search_stage);
-  // The leverages the current kernel was fitted on (the robust start's final inliers).
-  Eigen::VectorXd fitted_on = g;
   for (int alternation = 0; alternation < options_.max_alternations; ++alternation) {
     BinaryLeverageSearch::Summary search_summary;
     const Eigen::VectorXd before = g;
@@ -366,22 +343,6 @@ bool RobustFit::FitBinary(Summary* summary, const Eigen::VectorXd& start, bool r
     }
     summary->final_objective = search_summary.final_objective;
     summary->message = search_summary.message;
-    // Whether the search flagged samples the kernel was fitted on, and unflagged none.
-    const bool only_flagged_more =
-        g != fitted_on && ((g.array() > 0.5) <= (fitted_on.array() > 0.5)).all();
-    if (robust && options_.fit_hyperparameters && options_.robust.final_refit &&
-        summary->final_refits < kFinalRefits && only_flagged_more) {
-      // The tied search flagged samples the kernel was fitted on: the kernel is refitted on the
-      // inliers alone and the search runs again under it (the paper's objective decides the
-      // flags; flagged samples never shape the kernel). Where the search unflags samples the
-      // kernel stays that of fewer inliers: a bad group the search lets back in would otherwise
-      // widen the noise and unflag the others (8 demonstrations, 2 rough: w2 0.009 -> 0.18 and
-      // both rough ones kept, measured).
-      if (!RefitOnInliers(g, summary)) return false;
-      fitted_on = g;
-      ++summary->final_refits;
-      continue;
-    }
     if (!options_.fit_hyperparameters || robust || (alternation > 0 && g == before)) break;
     // Refit the kernel at the new leverages; the next search continues from the old noise.
     const double old_noise = kernel_.noise_variance();

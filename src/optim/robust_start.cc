@@ -1217,7 +1217,7 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   // With groups the reweighting step above is the refit on the groups within the flags: a refit
   // on every unflagged group and a recomputation of the flags let a bad group the flags missed
   // unflag the others (8 demonstrations, 2 rough ones: w2 0.009 -> 0.18 and both bad ones kept,
-  // measured); the tied flip search's changes are refitted by RobustFit.
+  // measured).
   if (options_.final_refit && !grouped && !summary->fits.empty()) {
     // The inliers' own model: the kernel refitted on the unflagged samples alone (every one of
     // them: FitOnInliers), at the fit's own tolerance and without a noise correction (trimming

@@ -101,10 +101,10 @@ class LEVGP_EXPORT RobustFit {
     /// search optimises the paper's objective, which models the flagged samples as a second GP of
     /// the same kernel; with independent gross errors (spikes, a sensor reading low) that model
     /// pulls errors back into the inliers: on the synthetic battery at 20 % spikes the search
-    /// erred 7.4 against 0.13 without it (docs/robust_fit.md). The kernel stays the inliers' own
-    /// (robust.final_refit): where the search moves flags, the kernel is refitted on its inliers
-    /// alone and the search runs again; only PLM and the alternation without a robust start let
-    /// flagged samples shape the kernel (as the paper's second GP).
+    /// erred 7.4 against 0.13 without it (docs/robust_fit.md). The search keeps the robust
+    /// start's kernel (the inliers' own: robust.final_refit, group_reweight); only PLM and the
+    /// alternation without a robust start let flagged samples shape the kernel (as the paper's
+    /// second GP).
     bool robust_search = false;
     /// RobustStart's options (its hyperparameter_fit, subsample, seed and should_stop are taken
     /// from this struct's own fields).
@@ -141,10 +141,6 @@ class LEVGP_EXPORT RobustFit {
     std::vector<HyperparameterFit::Summary> hyperparameters;
     /// The robust start, when it ran (robust.steps > 0 or robust.success).
     RobustStart::Summary robust;
-    /// With groups and robust.final_refit: refits of the kernel on the inliers alone after the
-    /// tied flip search moved flags (each followed by one more search; at most 3). The robust
-    /// start's own refits are robust.final_refits.
-    int final_refits = 0;
   };
 
   explicit RobustFit(const Options& options) : options_(options) {}
@@ -171,10 +167,6 @@ class LEVGP_EXPORT RobustFit {
   /// One refit of an alternation at `leverage`: recorded in *summary, checkpointed; false on
   /// failure or cancellation.
   bool Refit(const Eigen::VectorXd& leverage, Summary* summary);
-  /// Fits kernel_ by maximum likelihood on the samples with leverage > 0.5 alone (exact up to
-  /// hyperparameter_subsample of them, above by the nearest-neighbour likelihood on every one)
-  /// and sets it in likelihood_: the flagged samples play no part, not even as a second GP.
-  bool RefitOnInliers(const Eigen::VectorXd& leverage, Summary* summary);
 
   Options options_;
   MarginalLikelihood* likelihood_ = nullptr;

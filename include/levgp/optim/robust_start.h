@@ -117,8 +117,8 @@ class LEVGP_EXPORT RobustStart {
     /// kernel is the inliers' own: the steps' kernel saw only the samples within trim_threshold,
     /// its noise corrected as if the residuals were normal. On the nearest-neighbour every-sample
     /// steps it is VecchiaFit's final_refit. With groups, group_reweight is the refit on the
-    /// groups within the flags, and RobustFit refits after the tied flip search. False: the
-    /// steps' kernel stays.
+    /// groups within the flags (and the tied flip search keeps that kernel). False: the steps'
+    /// kernel stays.
     bool final_refit = true;
     std::uint64_t seed = 1;
     /// Relative change of -L at which a step's fit stops (Ceres' function_tolerance; the larger of
