@@ -277,8 +277,8 @@ bool LoadFromDocument(const std::string& path, const Json& document,
     if (!FromString(mean_text, &options.mean))
       return reader.Fail("field 'mean' is '" + mean_text + "', expected 'constant' or 'linear'");
   }
-  // Absent from models before per-output scales (and from one-output models, where it does
-  // not matter): those shared one scale.
+  // Absent from models before per-output scales (and from one-output models of the median
+  // centre, where it does not matter): those shared one scale.
   options.output_scale = OutputScale::kShared;
   if (document.contains("output_scale")) {
     std::string scale_text;
@@ -423,12 +423,13 @@ bool ModelDocument(const LeveragedGP& model, const ModelMetadata& meta, const st
   (*document)["center_outputs"] = options.center_outputs;
   // Only when not the default, so that the files of constant-mean models stay as they were.
   if (options.mean != MeanFunction::kConstant) (*document)["mean"] = ToString(options.mean);
-  if (model.output_scale().size() > 1) {
-    // The rule the loaded model recomputes the scales by (a model fitted on the ranks shared one),
-    // and the scales themselves for readers of the file.
-    (*document)["output_scale"] = ToString(model.rank_samples().handle != 0
-                                               ? OutputScale::kShared
-                                               : options.output_scale);
+  // The rule the loaded model recomputes its centres and scales by (a model fitted on the ranks
+  // shared one scale and took the median), wherever it changes them: with several outputs, and
+  // with kStandard's mean for one; and the scales themselves for readers of the file.
+  const OutputScale scale_rule =
+      model.rank_samples().handle != 0 ? OutputScale::kShared : options.output_scale;
+  if (model.output_scale().size() > 1 || scale_rule == OutputScale::kStandard) {
+    (*document)["output_scale"] = ToString(scale_rule);
     (*document)["output_scales"] = std::vector<double>(
         model.output_scale().data(), model.output_scale().data() + model.output_scale().size());
   }

@@ -193,6 +193,30 @@ TEST_F(ModelIoTest, FittedModelRoundTripsBitForBit) {
   ExpectSamePredictions(live, *loaded);
 }
 
+// The output-scale rule travels with the model wherever it changes it: with several outputs (the
+// scales) and with one output under kStandard (the centre is the mean, not the median).
+TEST_F(ModelIoTest, OutputScaleRoundTripsForOneOutputAndForTwo) {
+  for (const OutputScale scale : {OutputScale::kStandard, OutputScale::kRobust}) {
+    for (const int outputs : {1, 2}) {
+      LeveragedGP::Options options;
+      options.output_scale = scale;
+      LeveragedGP live(Kernel::SquaredExponential(0.7, 0.09, 0.02), options);
+      std::string error;
+      const Eigen::MatrixXd y = outputs_.leftCols(outputs);
+      ASSERT_TRUE(live.Condition(inputs_, y, leverage_, &error)) << error;
+      const std::string path = Path("scale.json");
+      ModelMetadata meta = Meta();
+      meta.output_columns.resize(outputs);
+      ASSERT_TRUE(SaveModel(live, meta, path, &error)) << error;
+      std::unique_ptr<LeveragedGP> loaded;
+      ASSERT_TRUE(LoadModel(path, &loaded, nullptr, &error)) << error;
+      EXPECT_EQ(loaded->output_offset(), live.output_offset()) << ToString(scale) << outputs;
+      EXPECT_EQ(loaded->output_scale(), live.output_scale()) << ToString(scale) << outputs;
+      ExpectSamePredictions(live, *loaded);
+    }
+  }
+}
+
 TEST_F(ModelIoTest, SaveRejectsUnconditionedModelAndWrongNames) {
   LeveragedGP model(Kernel::SquaredExponential(1.0, 0.1, 0.01), LeveragedGP::Options());
   std::string error;
