@@ -6,8 +6,6 @@
 namespace levgp {
 namespace {
 
-constexpr double kNormal = std::numeric_limits<double>::infinity();
-
 // The regularised incomplete beta function I_x(a, b) by its continued fraction (modified Lentz),
 // on the side of x where it converges fast.
 double IncompleteBeta(double x, double a, double b) {
@@ -42,6 +40,15 @@ double IncompleteBeta(double x, double a, double b) {
 
 }  // namespace
 
+double TwoSidedNormalQuantile(double tail) {
+  double lo = 0.0, hi = 40.0;
+  for (int i = 0; i < 200; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (std::erfc(mid / std::sqrt(2.0)) > tail ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
 double StudentTTwoSidedTail(double t, double dof) {
   if (!(dof > 0.0)) return std::numeric_limits<double>::quiet_NaN();
   t = std::abs(t);
@@ -50,6 +57,7 @@ double StudentTTwoSidedTail(double t, double dof) {
 }
 
 double StudentTTwoSidedQuantile(double tail, double dof) {
+  if (std::isinf(dof)) return TwoSidedNormalQuantile(tail);
   double lo = 0.0, hi = 1.0;
   while (StudentTTwoSidedTail(hi, dof) > tail && hi < 1e12) hi *= 2.0;
   for (int i = 0; i < 200; ++i) {
@@ -62,7 +70,7 @@ double StudentTTwoSidedQuantile(double tail, double dof) {
 double CleanTailFlagThreshold(double rate, double dof) {
   // In the units of the scores, whose spread is measured by the median: a t law scaled so that
   // its median absolute value is the normal's.
-  return StudentTTwoSidedQuantile(rate, dof) * StudentTTwoSidedQuantile(0.5, kNormal) /
+  return StudentTTwoSidedQuantile(rate, dof) * TwoSidedNormalQuantile(0.5) /
          StudentTTwoSidedQuantile(0.5, dof);
 }
 

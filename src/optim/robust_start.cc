@@ -261,15 +261,6 @@ double RobustStandardDeviation(const Eigen::VectorXd& values) {
   return sd > 0.0 && std::isfinite(sd) ? sd : 1.0;
 }
 
-double TwoSidedNormalQuantile(double tail) {
-  double lo = 0.0, hi = 40.0;
-  for (int i = 0; i < 200; ++i) {
-    const double mid = 0.5 * (lo + hi);
-    (std::erfc(mid / std::sqrt(2.0)) > tail ? lo : hi) = mid;
-  }
-  return 0.5 * (lo + hi);
-}
-
 namespace {
 
 // The flag threshold the block residuals were tuned at (the normal law's 1e-4 quantile): below it
@@ -278,7 +269,7 @@ namespace {
 // threshold: a higher flag threshold for heavy-tailed clean tails must not let a blob of errors
 // into the steps' fits (20 % blobs on the synthetic field: RMSE over the plain GP's 0.098 ->
 // 0.177 when it followed the flag threshold to 4.8).
-constexpr double kBlockReference = 3.89;
+constexpr double kBlockReference = kNormalFlagThreshold;
 
 // What Summary::flag_rule says of a flag threshold.
 std::string FlagRule(double threshold, bool grouped) {
@@ -1246,10 +1237,8 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
       // (those within trim_threshold, without groups), so that samples just inside the flags
       // (the unflagged part of a cluster of errors) do not predict each other.
       if (!residuals(likelihood, current, given, &z)) return finish(false, error);
-      calibration.frozen = false;  // the group distances take the new kernel's scale
       Eigen::VectorXd scores;
       const Eigen::VectorXd next = labels(z, given, flag, &scores);
-      calibration.frozen = true;
       if (!spread_error.empty()) return finish(false, spread_error);
       const int changed = static_cast<int>((next - final_in).cwiseAbs().sum());
       summary->final_changed.push_back(changed);

@@ -5,6 +5,7 @@
 #include <memory>
 #include <numeric>
 #include <random>
+#include <string>
 
 #include "levgp/kernels/neighbor_search.h"
 #include "levgp/likelihood/vecchia_likelihood.h"
@@ -164,6 +165,49 @@ void CapRadiusByAllSamples(const MarginalLikelihood& likelihood, const Kernel& k
   options->max_support_radius = std::max(radius, kernel.support_radius());
 }
 
+namespace {
+
+// Fits *kernel on the samples `rows` of `likelihood` (gathered where they live) at `leverage` (one
+// per row) under the radius cap of all samples, by the likelihood `make` builds of their inputs
+// and outputs, then sets it in `likelihood`; `rows_name` names the rows in a failure, and
+// `fit_note` is added to the fit's message.
+bool FitOnRows(MarginalLikelihood* likelihood, const std::vector<int>& rows,
+               const Eigen::VectorXd& leverage, HyperparameterFit::Options options,
+               const char* rows_name, const std::string& fit_note,
+               const std::function<std::unique_ptr<Likelihood>(const Eigen::MatrixXd&,
+                                                               const Eigen::MatrixXd&)>& make,
+               Kernel* kernel, HyperparameterFit::Summary* summary) {
+  CapRadiusByAllSamples(*likelihood, *kernel, &options);
+  Eigen::MatrixXd inputs, outputs;
+  LikelihoodRows(*likelihood, rows, &inputs, &outputs);
+  const std::unique_ptr<Likelihood> on_rows = make(inputs, outputs);
+  const bool ok = HyperparameterFit(options).Fit(on_rows.get(), leverage, kernel, summary);
+  summary->message += fit_note;
+  if (!ok) return false;
+  std::string error;
+  if (!likelihood->SetKernel(*kernel, &error)) {
+    summary->message = std::string("the kernel fitted on the ") + rows_name +
+                       " does not fit all samples: " + error;
+    return false;
+  }
+  return true;
+}
+
+// The exact GP on rows of `likelihood` (dense for the full-scale model, whose hyperparameter
+// gradient does not exist).
+std::function<std::unique_ptr<Likelihood>(const Eigen::MatrixXd&, const Eigen::MatrixXd&)>
+ExactLikelihood(const MarginalLikelihood& likelihood, LikelihoodOptions options,
+                const Kernel& kernel) {
+  if (likelihood.is_full_scale()) options.solver = SolverType::kDense;
+  return [&likelihood, options, kernel](const Eigen::MatrixXd& inputs,
+                                        const Eigen::MatrixXd& outputs) {
+    return std::make_unique<MarginalLikelihood>(inputs, outputs, kernel, likelihood.modulation(),
+                                                options);
+  };
+}
+
+}  // namespace
+
 bool FitHyperparametersOnRows(MarginalLikelihood* likelihood,
                               const LikelihoodOptions& likelihood_options,
                               const std::vector<int>& rows, const Eigen::VectorXd& leverage,
@@ -172,19 +216,9 @@ bool FitHyperparametersOnRows(MarginalLikelihood* likelihood,
   const int size = static_cast<int>(rows.size());
   Eigen::VectorXd sub_leverage(size);
   for (int k = 0; k < size; ++k) sub_leverage[k] = leverage[rows[k]];
-  CapRadiusByAllSamples(*likelihood, *kernel, &options);
-  LikelihoodOptions sub_options = likelihood_options;
-  if (likelihood->is_full_scale()) sub_options.solver = SolverType::kDense;
-  Eigen::MatrixXd sub_inputs, sub_outputs;
-  LikelihoodRows(*likelihood, rows, &sub_inputs, &sub_outputs);
-  MarginalLikelihood subsample(sub_inputs, sub_outputs, *kernel, likelihood->modulation(),
-                               sub_options);
-  if (!HyperparameterFit(options).Fit(&subsample, sub_leverage, kernel, summary)) return false;
-  std::string error;
-  if (!likelihood->SetKernel(*kernel, &error)) {
-    summary->message = "the kernel fitted on the subsample does not fit all samples: " + error;
+  if (!FitOnRows(likelihood, rows, sub_leverage, options, "subsample", "",
+                 ExactLikelihood(*likelihood, likelihood_options, *kernel), kernel, summary))
     return false;
-  }
   summary->message += " (on a subsample of " + std::to_string(size) + " of " +
                       std::to_string(likelihood->num_samples()) + " samples)";
   return true;
@@ -198,32 +232,23 @@ bool FitOnInliers(MarginalLikelihood* likelihood, const LikelihoodOptions& likel
   for (Eigen::Index i = 0; i < leverage.size(); ++i)
     if (leverage[i] > 0.5) rows.push_back(static_cast<int>(i));
   const int size = static_cast<int>(rows.size());
-  CapRadiusByAllSamples(*likelihood, *kernel, &options);
-  Eigen::MatrixXd inputs, outputs;
-  LikelihoodRows(*likelihood, rows, &inputs, &outputs);
   const Eigen::VectorXd ones = Eigen::VectorXd::Ones(size);
-  bool ok;
   if (exact_up_to <= 0 || size <= exact_up_to) {
-    LikelihoodOptions exact = likelihood_options;
-    if (likelihood->is_full_scale()) exact.solver = SolverType::kDense;
-    MarginalLikelihood inliers(inputs, outputs, *kernel, likelihood->modulation(), exact);
-    ok = HyperparameterFit(options).Fit(&inliers, ones, kernel, summary);
-  } else {
-    VecchiaOptions vecchia = likelihood_options.vecchia;
-    vecchia.threads = likelihood_options.threads;
-    if (!vecchia.should_stop) vecchia.should_stop = options.should_stop;
-    VecchiaLikelihood inliers(inputs, outputs, *kernel, likelihood->modulation(), vecchia);
-    ok = HyperparameterFit(options).Fit(&inliers, ones, kernel, summary);
-    summary->message += " (nearest-neighbour likelihood on all " + std::to_string(size) +
-                        " inliers)";
+    return FitOnRows(likelihood, rows, ones, options, "inliers", "",
+                     ExactLikelihood(*likelihood, likelihood_options, *kernel), kernel, summary);
   }
-  if (!ok) return false;
-  std::string error;
-  if (!likelihood->SetKernel(*kernel, &error)) {
-    summary->message = "the kernel fitted on the inliers does not fit all samples: " + error;
-    return false;
-  }
-  return true;
+  VecchiaOptions vecchia = likelihood_options.vecchia;
+  vecchia.threads = likelihood_options.threads;
+  if (!vecchia.should_stop) vecchia.should_stop = options.should_stop;
+  const Kernel start = *kernel;
+  const Modulation modulation = likelihood->modulation();
+  auto nearest_neighbour = [&](const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs) {
+    return std::unique_ptr<Likelihood>(
+        std::make_unique<VecchiaLikelihood>(inputs, outputs, start, modulation, vecchia));
+  };
+  return FitOnRows(likelihood, rows, ones, options, "inliers",
+                   " (nearest-neighbour likelihood on all " + std::to_string(size) + " inliers)",
+                   nearest_neighbour, kernel, summary);
 }
 
 }  // namespace internal

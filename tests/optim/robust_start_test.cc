@@ -525,7 +525,9 @@ TEST(RobustStart, TheCleanTailThresholdHoldsTheFalseAlarmsOfHeavyTails) {
       LeveragedGP gp(Kernel::SquaredExponential(1.0, 0.01, 0.1), options);
       LeveragedGP::Summary summary;
       ASSERT_TRUE(gp.Fit(problem.inputs, problem.outputs, &summary)) << summary.message;
-      if (k == 0) EXPECT_NE(summary.robust.flag_rule.find("Student-t"), std::string::npos);
+      if (k == 0) {
+        EXPECT_NE(summary.robust.flag_rule.find("Student-t"), std::string::npos);
+      }
       for (int i = 0; i < n; ++i) {
         const bool flagged = gp.leverage()[i] < 0.5;
         clean_flagged[k] += !spike[i] && flagged;
@@ -564,8 +566,11 @@ TEST(RobustStart, TheFinalKernelIsTheInliersOwnMaximumLikelihood) {
     LeveragedGP gp(Kernel::SquaredExponential(1.0, 1.0, 0.1), options);
     LeveragedGP::Summary s;
     EXPECT_TRUE(gp.Fit(x, y, &s)) << s.message;
-    for (int i = 0; i < n; ++i)
-      if (spike[i]) EXPECT_LT(gp.leverage()[i], 0.5) << "spike " << i;
+    for (int i = 0; i < n; ++i) {
+      if (spike[i]) {
+        EXPECT_LT(gp.leverage()[i], 0.5) << "spike " << i;
+      }
+    }
     EXPECT_LE((gp.leverage().array() < 0.5).count(), 20 + 6) << s.FullReport();
     EXPECT_EQ(s.robust.final_refits > 0, final_refit);
     if (leverage) *leverage = gp.leverage();

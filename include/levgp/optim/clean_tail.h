@@ -1,4 +1,5 @@
-// The clean law the flags assume: a Student-t tail, and the flag threshold it implies.
+// The clean law the flags assume: the normal law and the Student-t tail, and the flag thresholds
+// they imply.
 //
 // Real fields' clean residuals are normal in their bulk and heavier-tailed beyond their 99th
 // percentile (docs/robust_fit.md, "Flags for heavy-tailed clean residuals"), so one fit's inliers
@@ -9,6 +10,10 @@
 #include "levgp/export.h"
 
 namespace levgp {
+
+/// z with P(|Z| > z) = tail for a standard normal Z, by bisection on erfc (200 halvings reach
+/// double precision).
+LEVGP_EXPORT double TwoSidedNormalQuantile(double tail);
 
 /// P(|T| > t) for a Student-t variable T with `dof` degrees of freedom (infinite: the normal), by
 /// the regularised incomplete beta function I_{dof / (dof + t^2)}(dof / 2, 1 / 2).
@@ -28,9 +33,12 @@ LEVGP_EXPORT double CleanTailFlagThreshold(double rate, double dof);
 /// rounded. The normal law's 1e-4 quantile (3.89) flagged 1.0-3.4 % of the clean samples of
 /// Walker, Jura and Meuse.
 inline constexpr double kFlagThreshold = 4.81;
-/// The default flag threshold of groups (trajectories): the normal law's two-sided 1e-4 quantile
-/// of their Wilson-Hilferty scores, whose spread is measured on the groups themselves.
-inline constexpr double kGroupFlagThreshold = 3.89;
+/// The normal law's two-sided 1e-4 quantile, rounded: the flag threshold before the clean-tail
+/// law (CleanTailFlagThreshold(1e-4, infinity) = 3.8906).
+inline constexpr double kNormalFlagThreshold = 3.89;
+/// The default flag threshold of groups (trajectories): kNormalFlagThreshold on their
+/// Wilson-Hilferty scores, whose spread is measured on the groups themselves.
+inline constexpr double kGroupFlagThreshold = kNormalFlagThreshold;
 
 }  // namespace levgp
 

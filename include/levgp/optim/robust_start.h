@@ -43,10 +43,6 @@ LEVGP_EXPORT double RobustStandardDeviation(const Eigen::VectorXd& values);
 /// 1 - 2 c phi(c) / (2 Phi(c) - 1). The consistency factor of a trimmed variance estimate.
 LEVGP_EXPORT double TrimmedNormalVariance(double threshold);
 
-/// z with P(|Z| > z) = tail for a standard normal Z, by bisection on erfc (200 halvings reach
-/// double precision).
-LEVGP_EXPORT double TwoSidedNormalQuantile(double tail);
-
 /// The lambda of BinaryLeverageSearch at which a clean sample is flagged with probability at most
 /// `rate` when the hyperparameters are right: half the (1 - rate) quantile of chi-square with one
 /// degree of freedom. (A flip pays lambda when z^2 exceeds 2 lambda plus the log ratio of the two
