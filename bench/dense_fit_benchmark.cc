@@ -3,11 +3,11 @@
 // evaluation with the squared-exponential kernel, and the whole default `levgp fit` (RobustStart
 // with fitted hyperparameters) at the sizes issue 10 names: 808 stations with 16 releases, and
 // 5,000 clean samples with --kernel se. Ratios are taken between rows of one run.
-#include <cmath>
-#include <random>
+#include <benchmark/benchmark.h>
 
 #include <Eigen/Cholesky>
-#include <benchmark/benchmark.h>
+#include <cmath>
+#include <random>
 
 #include "levgp/experiments/field.h"
 #include "levgp/likelihood/marginal_likelihood.h"
@@ -62,10 +62,20 @@ void BM_InverseLapack(benchmark::State& state) {
   }
 }
 
-BENCHMARK(BM_InverseEigenLlt)->Arg(800)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond)
-    ->UseRealTime()->MinTime(1.0);
-BENCHMARK(BM_InverseLapack)->Arg(800)->Arg(2000)->Arg(5000)->Unit(benchmark::kMillisecond)
-    ->UseRealTime()->MinTime(1.0);
+BENCHMARK(BM_InverseEigenLlt)
+    ->Arg(800)
+    ->Arg(2000)
+    ->Arg(5000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MinTime(1.0);
+BENCHMARK(BM_InverseLapack)
+    ->Arg(800)
+    ->Arg(2000)
+    ->Arg(5000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MinTime(1.0);
 
 // One evaluation of L with its gradients in every log hyperparameter (what each LBFGS line-search
 // step of a hyperparameter fit costs).
@@ -88,8 +98,13 @@ void BM_HyperGradientDenseSe(benchmark::State& state) {
     benchmark::DoNotOptimize(evaluation.log_marginal_likelihood);
   }
 }
-BENCHMARK(BM_HyperGradientDenseSe)->Arg(800)->Arg(2000)->Arg(5000)
-    ->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
+BENCHMARK(BM_HyperGradientDenseSe)
+    ->Arg(800)
+    ->Arg(2000)
+    ->Arg(5000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MinTime(1.0);
 
 // The default fit with fitted hyperparameters and the SE kernel: at 808 samples with 2 % gross
 // errors, and at 5,000 clean samples.
@@ -107,8 +122,7 @@ void BM_DefaultFitSe(benchmark::State& state) {
   levgp::LeveragedGP::Summary summary;
   for (auto _ : state) {
     levgp::LeveragedGP gp(
-        levgp::InitialKernel(levgp::KernelType::kSquaredExponential, p.inputs, p.outputs),
-        options);
+        levgp::InitialKernel(levgp::KernelType::kSquaredExponential, p.inputs, p.outputs), options);
     if (!gp.Fit(p.inputs, p.outputs, &summary)) {
       state.SkipWithError(summary.message.c_str());
       break;
@@ -118,8 +132,13 @@ void BM_DefaultFitSe(benchmark::State& state) {
   state.counters["flagged"] = summary.sparsity * n;
   state.counters["robust_steps"] = summary.robust.steps;
 }
-BENCHMARK(BM_DefaultFitSe)->ArgNames({"n", "outlier_percent"})->Args({808, 2})->Args({5000, 0})
-    ->Unit(benchmark::kSecond)->UseRealTime()->Iterations(1);
+BENCHMARK(BM_DefaultFitSe)
+    ->ArgNames({"n", "outlier_percent"})
+    ->Args({808, 2})
+    ->Args({5000, 0})
+    ->Unit(benchmark::kSecond)
+    ->UseRealTime()
+    ->Iterations(1);
 
 }  // namespace
 

@@ -7,11 +7,11 @@
 // predicted mean against the field on a 30 x 30 grid; rmse_clean_fit of the same default fit on
 // the clean samples alone (untimed); rmse_exact_true of the dense exact GP with the true
 // hyperparameters on the clean samples (untimed, n <= 20,000); recall and precision of the flags.
+#include <benchmark/benchmark.h>
+
 #include <chrono>
 #include <cmath>
 #include <random>
-
-#include <benchmark/benchmark.h>
 
 #include "levgp/linalg/dense_cholesky.h"
 #include "levgp/model/leveraged_gp.h"
@@ -60,7 +60,8 @@ Problem MakeProblem(int n, double outliers, unsigned seed) {
   }
   p.grid.resize(900, 2);
   for (int a = 0; a < 30; ++a)
-    for (int b = 0; b < 30; ++b) p.grid.row(30 * a + b) << 0.02 + a * 0.96 / 29, 0.02 + b * 0.96 / 29;
+    for (int b = 0; b < 30; ++b)
+      p.grid.row(30 * a + b) << 0.02 + a * 0.96 / 29, 0.02 + b * 0.96 / 29;
   p.truth = field(p.grid);
   return p;
 }
@@ -81,8 +82,8 @@ bool DefaultFit(const Eigen::MatrixXd& x, const Eigen::MatrixXd& y, levgp::Lever
                 levgp::LeveragedGP::Summary* summary) {
   levgp::LeveragedGP::Options options;
   options.fit_hyperparameters = true;
-  *gp = levgp::LeveragedGP(
-      levgp::InitialKernel(levgp::KernelType::kSquaredExponential, x, y), options);
+  *gp = levgp::LeveragedGP(levgp::InitialKernel(levgp::KernelType::kSquaredExponential, x, y),
+                           options);
   return gp->Fit(x, y, summary);
 }
 
@@ -95,7 +96,8 @@ Eigen::VectorXd ExactTrue(const Eigen::MatrixXd& x, const Eigen::MatrixXd& y,
   Eigen::MatrixXd K(n, n);
 #pragma omp parallel for schedule(dynamic, 64)
   for (int j = 0; j < n; ++j)
-    for (int i = 0; i < n; ++i) K(i, j) = kernel.Evaluate(points.row(i).data(), points.row(j).data(), 2);
+    for (int i = 0; i < n; ++i)
+      K(i, j) = kernel.Evaluate(points.row(i).data(), points.row(j).data(), 2);
   K.diagonal().array() += kernel.noise_variance();
   levgp::DenseCholesky cholesky;
   if (!cholesky.FactorizeDense(K, nullptr)) return Eigen::VectorXd();
@@ -104,7 +106,8 @@ Eigen::VectorXd ExactTrue(const Eigen::MatrixXd& x, const Eigen::MatrixXd& y,
   Eigen::VectorXd mean(grid.rows());
   for (Eigen::Index t = 0; t < grid.rows(); ++t) {
     double s = 0.0;
-    for (int i = 0; i < n; ++i) s += kernel.Evaluate(test.row(t).data(), points.row(i).data(), 2) * alpha[i];
+    for (int i = 0; i < n; ++i)
+      s += kernel.Evaluate(test.row(t).data(), points.row(i).data(), 2) * alpha[i];
     mean[t] = s;
   }
   return mean;
@@ -158,10 +161,19 @@ void BM_FullScaleDefaultFit(benchmark::State& state) {
     if (exact.size() > 0) state.counters["rmse_exact_true"] = Rmse(exact, p.truth);
   }
 }
-BENCHMARK(BM_FullScaleDefaultFit)->ArgNames({"n", "outlier_percent"})
-    ->Args({5000, 0})->Args({20000, 0})->Args({5000, 10})->Args({5000, 20})
-    ->Args({20000, 10})->Args({20000, 20})->Args({100000, 10})->Args({100000, 20})
-    ->Unit(benchmark::kSecond)->UseRealTime()->Iterations(1);
+BENCHMARK(BM_FullScaleDefaultFit)
+    ->ArgNames({"n", "outlier_percent"})
+    ->Args({5000, 0})
+    ->Args({20000, 0})
+    ->Args({5000, 10})
+    ->Args({5000, 20})
+    ->Args({20000, 10})
+    ->Args({20000, 20})
+    ->Args({100000, 10})
+    ->Args({100000, 20})
+    ->Unit(benchmark::kSecond)
+    ->UseRealTime()
+    ->Iterations(1);
 
 // One objective + exact leverage gradient at 10 % flagged (binary) leverages, fixed true kernel;
 // and the inverse diagonal the robust start's residuals need. Taper neighbours as given.
@@ -188,14 +200,21 @@ void BM_FullScaleObjectiveGradient(benchmark::State& state) {
     }
     const auto started = std::chrono::steady_clock::now();
     benchmark::DoNotOptimize(likelihood.factorization().InverseDiagonal().data());
-    inverse_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    inverse_seconds +=
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   }
   state.counters["nnz_factor"] = static_cast<double>(likelihood.factorization_stats().nnz_factor);
   state.counters["inverse_diagonal_seconds"] = inverse_seconds / state.iterations();
 }
-BENCHMARK(BM_FullScaleObjectiveGradient)->ArgNames({"n", "taper_neighbours"})
-    ->Args({20000, 25})->Args({20000, 50})->Args({100000, 25})->Args({100000, 50})
-    ->Unit(benchmark::kSecond)->UseRealTime()->Iterations(2);
+BENCHMARK(BM_FullScaleObjectiveGradient)
+    ->ArgNames({"n", "taper_neighbours"})
+    ->Args({20000, 25})
+    ->Args({20000, 50})
+    ->Args({100000, 25})
+    ->Args({100000, 50})
+    ->Unit(benchmark::kSecond)
+    ->UseRealTime()
+    ->Iterations(2);
 
 // Predicting 100,000 test points with variances from a model conditioned on n samples.
 void BM_FullScalePredictWithVariance(benchmark::State& state) {
@@ -221,8 +240,13 @@ void BM_FullScalePredictWithVariance(benchmark::State& state) {
     }
   }
 }
-BENCHMARK(BM_FullScalePredictWithVariance)->ArgNames({"n", "test"})->Args({20000, 100000})
-    ->Args({100000, 100000})->Unit(benchmark::kSecond)->UseRealTime()->Iterations(1);
+BENCHMARK(BM_FullScalePredictWithVariance)
+    ->ArgNames({"n", "test"})
+    ->Args({20000, 100000})
+    ->Args({100000, 100000})
+    ->Unit(benchmark::kSecond)
+    ->UseRealTime()
+    ->Iterations(1);
 
 }  // namespace
 

@@ -1,12 +1,11 @@
 // Objective + full gradient per iteration, and whole robust fits, on 2-D point clouds with about 30
 // neighbours per point (Wendland radius sqrt(30 / (pi n)) on the unit square). The dense and the
 // sparse path see the same matrix, so their ratio is the price of density alone.
+#include <benchmark/benchmark.h>
 #include <sys/resource.h>
 
 #include <cmath>
 #include <random>
-
-#include <benchmark/benchmark.h>
 
 #include "levgp/experiments/field.h"
 #include "levgp/likelihood/marginal_likelihood.h"
@@ -35,9 +34,7 @@ FieldProblem Problem(int n) {
   return levgp::MakeFieldProblem(options);
 }
 
-Kernel ThirtyNeighbours(int n) {
-  return Kernel::Wendland(1.0, std::sqrt(30.0 / (M_PI * n)), 0.01);
-}
+Kernel ThirtyNeighbours(int n) { return Kernel::Wendland(1.0, std::sqrt(30.0 / (M_PI * n)), 0.01); }
 
 Eigen::VectorXd Leverage(int n, unsigned seed) {
   std::mt19937 engine(seed);
@@ -92,18 +89,35 @@ void BM_ObjectiveGradientCholmodStochastic(benchmark::State& state) {
 }
 
 BENCHMARK(BM_ObjectiveGradientDense)
-    ->Arg(1000)->Arg(2000)->Arg(5000)
-    ->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+    ->Arg(1000)
+    ->Arg(2000)
+    ->Arg(5000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MinTime(2.0);
 BENCHMARK(BM_ObjectiveGradientCholmodExact)
-    ->Arg(1000)->Arg(2000)->Arg(5000)->Arg(10000)->Arg(20000)->Arg(50000)->Arg(100000)
-    ->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+    ->Arg(1000)
+    ->Arg(2000)
+    ->Arg(5000)
+    ->Arg(10000)
+    ->Arg(20000)
+    ->Arg(50000)
+    ->Arg(100000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MinTime(2.0);
 BENCHMARK(BM_ObjectiveGradientCholmodStochastic)
-    ->Arg(1000)->Arg(5000)->Arg(10000)->Arg(100000)
-    ->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+    ->Arg(1000)
+    ->Arg(5000)
+    ->Arg(10000)
+    ->Arg(100000)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MinTime(2.0);
 
-// A whole robust fit at fixed hyperparameters: the paper's PLM with l1 (method 0), or levgp's default
-// binary search (method 1), or PLM with stochastic gradients of `probes` probes (method 2), or PLM
-// with FISTA instead of the inertial momentum (method 3).
+// A whole robust fit at fixed hyperparameters: the paper's PLM with l1 (method 0), or levgp's
+// default binary search (method 1), or PLM with stochastic gradients of `probes` probes (method 2),
+// or PLM with FISTA instead of the inertial momentum (method 3).
 void BM_RobustFit(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
   const int method = static_cast<int>(state.range(1));
@@ -135,8 +149,8 @@ void BM_RobustFit(benchmark::State& state) {
   }
   state.counters["n"] = n;
   state.counters["objective"] = summary.final_objective;
-  state.counters["iterations"] =
-      summary.optimizer.empty() ? summary.binary.back().rounds : summary.optimizer.back().iterations;
+  state.counters["iterations"] = summary.optimizer.empty() ? summary.binary.back().rounds
+                                                           : summary.optimizer.back().iterations;
   state.counters["sparsity"] = summary.sparsity;
   if (!summary.optimizer.empty()) {
     int evaluations = 0, gradients = 0, backtracks = 0;
@@ -157,11 +171,18 @@ void BM_RobustFit(benchmark::State& state) {
 
 BENCHMARK(BM_RobustFit)
     ->ArgNames({"n", "method", "probes"})
-    ->Args({10000, 0, 0})->Args({100000, 0, 0})
-    ->Args({10000, 3, 0})->Args({100000, 3, 0})
-    ->Args({10000, 1, 0})->Args({100000, 1, 0})
-    ->Args({10000, 2, 16})->Args({10000, 2, 64})->Args({10000, 2, 256})
-    ->Unit(benchmark::kSecond)->UseRealTime()->Iterations(1);
+    ->Args({10000, 0, 0})
+    ->Args({100000, 0, 0})
+    ->Args({10000, 3, 0})
+    ->Args({100000, 3, 0})
+    ->Args({10000, 1, 0})
+    ->Args({100000, 1, 0})
+    ->Args({10000, 2, 16})
+    ->Args({10000, 2, 64})
+    ->Args({10000, 2, 256})
+    ->Unit(benchmark::kSecond)
+    ->UseRealTime()
+    ->Iterations(1);
 
 }  // namespace
 

@@ -116,8 +116,7 @@ void ApplyKeywords(T* target, const py::kwargs& kwargs, const char* type_name) {
 // than l1 needs PLM (the flip search optimises the l1 objective; it ties groups itself).
 void ApplyOptionKeywords(Options* options, const py::kwargs& kwargs) {
   ApplyKeywords(options, kwargs, "Options");
-  if (!kwargs.contains("method") &&
-      options->optimizer.regularizer != Regularizer::kL1) {
+  if (!kwargs.contains("method") && options->optimizer.regularizer != Regularizer::kL1) {
     options->method = FitMethod::kProximal;
   }
   if (options->method == FitMethod::kBinary && options->optimizer.regularizer != Regularizer::kL1) {
@@ -432,8 +431,8 @@ void DefineNavigation(py::module_& m) {
       .def_readonly("states", &NavigationProblem::states, "(n, 3) x, y, heading.")
       .def_readonly("actions", &NavigationProblem::actions, "(n, 2) v, w.")
       .def_readonly("trajectory", &NavigationProblem::trajectory, "Trajectory id per sample.")
-      .def_property_readonly(
-          "is_outlier", [](const NavigationProblem& p) { return BoolArray(p.is_outlier); })
+      .def_property_readonly("is_outlier",
+                             [](const NavigationProblem& p) { return BoolArray(p.is_outlier); })
       .def_readonly("starts", &NavigationProblem::starts, "(100, 3) evaluation starts.");
   m.def(
       "make_navigation_problem",
@@ -686,8 +685,7 @@ void DefineModule(py::module_& m) {
           "'constant' (each output's median, default) or 'linear' (a plane in the inputs by "
           "least absolute deviations; the GP models what it leaves).")
       .def_property(
-          "output_scale",
-          [](const Options& o) { return std::string(ToString(o.output_scale)); },
+          "output_scale", [](const Options& o) { return std::string(ToString(o.output_scale)); },
           [](Options& o, const std::string& t) {
             o.output_scale =
                 ParseEnum<OutputScale>(t, "output_scale", "robust, standard or shared");
@@ -935,8 +933,7 @@ void DefineModule(py::module_& m) {
           "output_offset",
           [](const LeveragedGP& g) { return Eigen::RowVectorXd(g.output_offset()); })
       .def_property_readonly(
-          "output_scale",
-          [](const LeveragedGP& g) { return Eigen::RowVectorXd(g.output_scale()); },
+          "output_scale", [](const LeveragedGP& g) { return Eigen::RowVectorXd(g.output_scale()); },
           "Per-output scale over the first output's (Options.output_scale).")
       .def_property_readonly("is_conditioned", &LeveragedGP::is_conditioned);
 
@@ -987,9 +984,8 @@ void DefineModule(py::module_& m) {
       .def_property_readonly("kernel",
                              [](const MarginalLikelihood& l) { return Kernel(l.kernel()); })
       .def_property_readonly("is_sparse", &MarginalLikelihood::is_sparse)
-      .def_property_readonly("solver", [](const MarginalLikelihood& l) {
-        return std::string(l.solver_name());
-      })
+      .def_property_readonly(
+          "solver", [](const MarginalLikelihood& l) { return std::string(l.solver_name()); })
       .def_property_readonly("num_samples", &MarginalLikelihood::num_samples)
       .def_property_readonly("num_outputs", &MarginalLikelihood::num_outputs);
 
@@ -1139,8 +1135,7 @@ void DefineModule(py::module_& m) {
         return learner;
       },
       py::arg("name"), py::arg("fit_hyperparameters") = true, py::arg("lambda_") = 0.0,
-      py::arg("seed") = 1, py::arg("ard") = false, py::arg("threads") = 1,
-      py::arg("kernel") = "se",
+      py::arg("seed") = 1, py::arg("ard") = false, py::arg("threads") = 1, py::arg("kernel") = "se",
       "A method of the experiments by name; kernel: 'se', 'wendland' or 'matern' (start from "
       "InitialKernel); ard: one length scale per input.");
   m.def(

@@ -35,9 +35,9 @@ struct DataArgs {
   std::string data;
   std::string inputs;
   std::string outputs;
-  /// "auto": wendland when --hyper names a radius or --solver is cholmod or mumps, else se (dense up to
-  /// LikelihoodOptions::full_scale_above samples, beyond it the nearest-neighbour model, or the
-  /// full-scale approximation for tied demonstrations).
+  /// "auto": wendland when --hyper names a radius or --solver is cholmod or mumps, else se (dense
+  /// up to LikelihoodOptions::full_scale_above samples, beyond it the nearest-neighbour model, or
+  /// the full-scale approximation for tied demonstrations).
   std::string kernel = "auto";
   std::string hyper;
   std::string leverage_column;

@@ -4,13 +4,12 @@
 
 #include <algorithm>
 #include <atomic>
-
 #include <cctype>
 #include <charconv>
 #include <cmath>
-#include <limits>
 #include <cstdio>
 #include <iostream>
+#include <limits>
 #include <set>
 #include <system_error>
 
@@ -193,9 +192,8 @@ bool ParseDataFlags(const DataArgs& args, LoadedData* data) {
     return false;
   }
   if (!FromString(args.solver, &data->solver)) {
-    Fail(kExitUsage,
-         "--solver: unknown solver '" + args.solver +
-             "' (expected dense, cholmod, full-scale, mumps, vecchia or auto)");
+    Fail(kExitUsage, "--solver: unknown solver '" + args.solver +
+                         "' (expected dense, cholmod, full-scale, mumps, vecchia or auto)");
     return false;
   }
   if (!ParseColumnList("--inputs", args.inputs, &data->input_names, &error) ||
@@ -316,8 +314,8 @@ bool ApplyHyperSpec(const std::string& spec, bool require_all, Kernel* kernel, s
   if (require_all) {
     for (const std::string& key : {std::string("g2"), scale_key, std::string("w2")}) {
       if (seen.count(key) == 0) {
-        *error = "--hyper: missing '" + key + "' (the " + kernel->Name() +
-                 " kernel needs " + expected + ")";
+        *error = "--hyper: missing '" + key + "' (the " + kernel->Name() + " kernel needs " +
+                 expected + ")";
         return false;
       }
     }
@@ -476,7 +474,8 @@ JsonObject VecchiaReport(const VecchiaFit::Summary& vecchia) {
     kernels.Add(score.name, entry);
   }
   int evaluations = 0;
-  for (const HyperparameterFit::Summary& fit : vecchia.hyperparameters) evaluations += fit.evaluations;
+  for (const HyperparameterFit::Summary& fit : vecchia.hyperparameters)
+    evaluations += fit.evaluations;
   JsonObject report;
   report.Add("steps_flagged", flagged)
       .Add("steps_changed", changed)

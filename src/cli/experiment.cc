@@ -259,8 +259,8 @@ int RunExperiment(const ExperimentArgs& args) {
     for (const std::string& item : SplitList(args.outlier_kinds)) {
       DemonstrationFault fault;
       if (!DemonstrationFaultFromString(item, &fault))
-        return Fail(kExitUsage, "--outlier-kinds: unknown kind '" + item +
-                                    "' (other-map, novice, adversary)");
+        return Fail(kExitUsage,
+                    "--outlier-kinds: unknown kind '" + item + "' (other-map, novice, adversary)");
       options.problem.outlier_kinds.push_back(fault);
     }
     if (options.problem.outlier_kinds.empty())

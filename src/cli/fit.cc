@@ -47,8 +47,8 @@ bool FitsHyperparameters(const FitArgs& args) { return args.fit_hyper || args.da
 bool FitsOnRanks(const FitArgs& args, const LoadedData& data) {
   const bool l1 = args.regularizer == "l1";
   const bool binary = args.method == "binary" || (args.method.empty() && l1);
-  const bool proximal = args.method == "proximal" || args.method == "plm" ||
-                        (args.method.empty() && !l1);
+  const bool proximal =
+      args.method == "proximal" || args.method == "plm" || (args.method.empty() && !l1);
   return data.solver == SolverType::kMumps && HasMumps() &&
          data.kernel_type == KernelType::kWendland && args.tie_leverage_by.empty() &&
          ((binary && l1) || (proximal && args.gradient == "stochastic"));
@@ -93,8 +93,7 @@ int RunFit(const FitArgs& args) {
   const long long min_samples =
       1LL + std::max(BinaryLeverageSearch::Options().max_ball_samples,
                      FitsHyperparameters(args) ? RobustFit::Options().hyperparameter_subsample : 0);
-  if (!LoadDataOnRanksOrHere(args.data, min_samples, &on_ranks, &data, &samples))
-    return kExitUsage;
+  if (!LoadDataOnRanksOrHere(args.data, min_samples, &on_ranks, &data, &samples)) return kExitUsage;
   if (Interrupted()) return Fail(kExitInterrupted, kInterrupted);
   const int n = on_ranks ? static_cast<int>(samples.n) : static_cast<int>(data.inputs.rows());
   const int dims = on_ranks ? samples.dims : static_cast<int>(data.inputs.cols());
@@ -157,9 +156,9 @@ int RunFit(const FitArgs& args) {
   }
 
   // Without --hyper nobody tuned the kernel: start from the data-driven guess and fit it.
-  Kernel kernel = on_ranks ? InitialKernel(data.kernel_type, samples, data.kernel_smoothness)
-                           : InitialKernel(data.kernel_type, data.inputs, data.outputs,
-                                           data.kernel_smoothness);
+  Kernel kernel =
+      on_ranks ? InitialKernel(data.kernel_type, samples, data.kernel_smoothness)
+               : InitialKernel(data.kernel_type, data.inputs, data.outputs, data.kernel_smoothness);
   if (args.data.ard) kernel.set_input_scales(std::vector<double>(dims, 1.0));
   if (!args.data.hyper.empty()) {
     if (!ApplyHyperSpec(args.data.hyper, /*require_all=*/false, &kernel, &error)) {
@@ -188,8 +187,7 @@ int RunFit(const FitArgs& args) {
   if (!resume_path.empty()) {
     Checkpoint checkpoint;
     if (!LoadCheckpoint(resume_path, &checkpoint, &error)) return Fail(kExitUsage, error);
-    if (checkpoint.leverage.size() != n ||
-        checkpoint.data_fingerprint != fingerprint) {
+    if (checkpoint.leverage.size() != n || checkpoint.data_fingerprint != fingerprint) {
       return Fail(kExitUsage, resume_path + ": the checkpoint belongs to other data (" +
                                   std::to_string(checkpoint.leverage.size()) +
                                   " samples, different values); delete it or choose another file");

@@ -23,10 +23,11 @@ void AddDataFlags(CLI::App* command, DataArgs* data, bool hyper_required) {
       ->required();
   command->add_option("--outputs", data->outputs, "Output columns, comma separated (y or y1,y2)")
       ->required();
-  command->add_option("--kernel", data->kernel,
-                      "Base kernel: auto (wendland when --hyper has radius= or --solver is "
-                      "cholmod, else the likeliest of se and the materns on the robust start's "
-                      "inliers) | se | matern12 | matern32 | matern52 | wendland")
+  command
+      ->add_option("--kernel", data->kernel,
+                   "Base kernel: auto (wendland when --hyper has radius= or --solver is "
+                   "cholmod, else the likeliest of se and the materns on the robust start's "
+                   "inliers) | se | matern12 | matern32 | matern52 | wendland")
       ->check(CLI::IsMember({"auto", "se", "matern12", "matern32", "matern52", "wendland"}))
       ->capture_default_str();
   auto* hyper = command->add_option(
@@ -42,46 +43,53 @@ void AddDataFlags(CLI::App* command, DataArgs* data, bool hyper_required) {
   command->add_flag("--ard", data->ard,
                     "One scale per input dimension (ARD): --hyper keys scale1..scaleD, all 1 "
                     "by default, fitted with the other hyperparameters");
-  command->add_option("--solver", data->solver,
-                      "Factorisation: auto (se, matern: dense up to 5000 samples, beyond it vecchia, "
-                      "or full-scale with --tie-leverage-by; wendland: dense or cholmod) | dense | "
-                      "cholmod | full-scale | mumps (MPI "
-                      "builds: mpirun -np R levgp fit --solver mumps ...; wendland on MUMPS, or "
-                      "the full-scale model with its sparse part on MUMPS; docs/scale_out.md) | "
-                      "vecchia (nearest-neighbour likelihood and kriging, every sample; "
-                      "docs/sparse_accuracy.md)")
+  command
+      ->add_option("--solver", data->solver,
+                   "Factorisation: auto (se, matern: dense up to 5000 samples, beyond it vecchia, "
+                   "or full-scale with --tie-leverage-by; wendland: dense or cholmod) | dense | "
+                   "cholmod | full-scale | mumps (MPI "
+                   "builds: mpirun -np R levgp fit --solver mumps ...; wendland on MUMPS, or "
+                   "the full-scale model with its sparse part on MUMPS; docs/scale_out.md) | "
+                   "vecchia (nearest-neighbour likelihood and kriging, every sample; "
+                   "docs/sparse_accuracy.md)")
       ->check(CLI::IsMember({"dense", "cholmod", "full-scale", "auto", "mumps", "vecchia"}))
       ->capture_default_str();
-  command->add_option("--mumps-min-samples", data->mumps_min_samples,
-                      "--solver mumps on fewer samples factorises with CHOLMOD on rank 0 (MUMPS's "
-                      "per-step latency outweighs small problems); 0: always MUMPS")
+  command
+      ->add_option("--mumps-min-samples", data->mumps_min_samples,
+                   "--solver mumps on fewer samples factorises with CHOLMOD on rank 0 (MUMPS's "
+                   "per-step latency outweighs small problems); 0: always MUMPS")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
-  command->add_option("--probe-distance", data->probe_distance,
-                      "--solver mumps above 20000 samples: diag(K^-1) by probing; samples closer "
-                      "than this many support radii never share a probe (larger: more accurate, "
-                      "more probe solves)")
+  command
+      ->add_option("--probe-distance", data->probe_distance,
+                   "--solver mumps above 20000 samples: diag(K^-1) by probing; samples closer "
+                   "than this many support radii never share a probe (larger: more accurate, "
+                   "more probe solves)")
       ->check(CLI::Range(0.5, 100.0))
       ->capture_default_str();
   command->add_flag("--parallel-analysis", data->parallel_analysis,
                     "--solver mumps: order K's graph with PT-Scotch on every rank instead of on "
                     "rank 0 alone (for graphs too large for one rank; its ordering costs more "
                     "flops per factorisation)");
-  command->add_option("--inducing", data->inducing,
-                      "Full-scale approximation: inducing points of its low-rank part")
+  command
+      ->add_option("--inducing", data->inducing,
+                   "Full-scale approximation: inducing points of its low-rank part")
       ->check(CLI::Range(1, 100000))
       ->capture_default_str();
-  command->add_option("--taper-neighbours", data->taper_neighbours,
-                      "Full-scale approximation: mean neighbours inside its taper")
+  command
+      ->add_option("--taper-neighbours", data->taper_neighbours,
+                   "Full-scale approximation: mean neighbours inside its taper")
       ->check(CLI::Range(1.0, 100000.0))
       ->capture_default_str();
-  command->add_option("--neighbours", data->neighbours,
-                      "--solver vecchia: earlier samples each sample is conditioned on in the "
-                      "likelihood")
+  command
+      ->add_option("--neighbours", data->neighbours,
+                   "--solver vecchia: earlier samples each sample is conditioned on in the "
+                   "likelihood")
       ->check(CLI::Range(1, 1000))
       ->capture_default_str();
-  command->add_option("--prediction-neighbours", data->prediction_neighbours,
-                      "--solver vecchia: training samples each prediction is kriged from")
+  command
+      ->add_option("--prediction-neighbours", data->prediction_neighbours,
+                   "--solver vecchia: training samples each prediction is kriged from")
       ->check(CLI::Range(1, 5000))
       ->capture_default_str();
   command->add_option("--max-memory", data->max_memory,
@@ -152,14 +160,16 @@ int Run(int argc, char** argv) {
       ->capture_default_str();
   fit_command->add_option("--tie-leverage-by", fit.tie_leverage_by,
                           "Column whose equal values share one leverage (e.g. demonstration id)");
-  fit_command->add_option("--mean", fit.mean,
-                          "Prior mean: constant (each output's median) | linear (a plane in the "
-                          "inputs by least absolute deviations; the GP models what it leaves)")
+  fit_command
+      ->add_option("--mean", fit.mean,
+                   "Prior mean: constant (each output's median) | linear (a plane in the "
+                   "inputs by least absolute deviations; the GP models what it leaves)")
       ->check(CLI::IsMember({"constant", "linear"}))
       ->capture_default_str();
-  fit_command->add_option("--output-scale", fit.output_scale,
-                          "Several outputs: robust (each its own scale, 1.4826 MAD) | standard "
-                          "(mean and standard deviation, scikit-learn's normalize_y) | shared")
+  fit_command
+      ->add_option("--output-scale", fit.output_scale,
+                   "Several outputs: robust (each its own scale, 1.4826 MAD) | standard "
+                   "(mean and standard deviation, scikit-learn's normalize_y) | shared")
       ->check(CLI::IsMember({"robust", "standard", "shared"}))
       ->capture_default_str();
   fit_command->add_option("--model", fit.model, "Model JSON file to write")->required();
@@ -221,34 +231,40 @@ int Run(int argc, char** argv) {
   experiment_command->add_option("--methods", experiment.methods,
                                  "Comma-separated method names (default: all)");
   experiment_command->add_option("--out", experiment.out, "Directory for the CSV results");
-  experiment_command->add_option("--threads", experiment.threads, "Threads over runs (0: all cores)")
+  experiment_command
+      ->add_option("--threads", experiment.threads, "Threads over runs (0: all cores)")
       ->check(CLI::NonNegativeNumber);
-  experiment_command->add_option("--seed", experiment.seed, "Experiment seed")->capture_default_str();
+  experiment_command->add_option("--seed", experiment.seed, "Experiment seed")
+      ->capture_default_str();
   experiment_command->add_option("--real", experiment.real, "Real field: walker | jura | meuse")
       ->check(CLI::IsMember({"walker", "jura", "meuse"}));
-  experiment_command->add_option("--kernel", experiment.kernel, "Field kernel: auto | se | wendland")
+  experiment_command
+      ->add_option("--kernel", experiment.kernel, "Field kernel: auto | se | wendland")
       ->check(CLI::IsMember({"auto", "se", "wendland"}))
       ->capture_default_str();
   experiment_command->add_flag("--fixed-hyper", experiment.fixed_hyper,
                                "Field: hold every method's kernel at the data-driven start "
                                "(InitialKernel) instead of fitting it per run (for large --n)");
-  experiment_command->add_option("--outlier-kinds", experiment.outlier_kinds,
-                                 "Navigation: kinds of bad demonstrations, comma-separated, taken in "
-                                 "turn: other-map (default), novice, adversary");
+  experiment_command->add_option(
+      "--outlier-kinds", experiment.outlier_kinds,
+      "Navigation: kinds of bad demonstrations, comma-separated, taken in "
+      "turn: other-map (default), novice, adversary");
   experiment_command->add_flag("--isotropic", experiment.isotropic,
                                "Navigation: one length scale for all policy features instead of "
                                "ARD (the set-up of the first navigation tables)");
-  experiment_command->add_option("--taper-neighbours", experiment.taper_neighbours,
-                                 "Navigation: mean neighbours in the full-scale model's taper above "
-                                 "5,000 samples (default 400; the library's 50 suits 2-D fields)")
+  experiment_command
+      ->add_option("--taper-neighbours", experiment.taper_neighbours,
+                   "Navigation: mean neighbours in the full-scale model's taper above "
+                   "5,000 samples (default 400; the library's 50 suits 2-D fields)")
       ->check(CLI::NonNegativeNumber);
-  experiment_command->add_option("--solver", experiment.solver,
-                                 "Navigation: the leverage methods' solver: auto (full-scale above "
-                                 "5,000 samples for the tied methods) | dense | full-scale | vecchia")
+  experiment_command
+      ->add_option("--solver", experiment.solver,
+                   "Navigation: the leverage methods' solver: auto (full-scale above "
+                   "5,000 samples for the tied methods) | dense | full-scale | vecchia")
       ->check(CLI::IsMember({"auto", "dense", "full-scale", "vecchia"}))
       ->capture_default_str();
-  experiment_command->add_option("--datasets-dir", experiment.datasets_dir,
-                                 "Directory of the real data sets")
+  experiment_command
+      ->add_option("--datasets-dir", experiment.datasets_dir, "Directory of the real data sets")
       ->capture_default_str();
   experiment_command->add_option("--export-example", experiment.export_example,
                                  "Write the bundled example field CSV to this file and exit");

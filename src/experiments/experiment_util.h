@@ -47,7 +47,9 @@ inline int RatePercent(double rate) { return static_cast<int>(rate * 100.0 + 0.5
 class Progress {
  public:
   Progress(std::string label, int total, bool enabled)
-      : label_(std::move(label)), total_(total), enabled_(enabled),
+      : label_(std::move(label)),
+        total_(total),
+        enabled_(enabled),
         start_(std::chrono::steady_clock::now()) {}
   void Done() {
     const int done = ++done_;

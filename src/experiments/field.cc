@@ -1,7 +1,7 @@
 #include "levgp/experiments/field.h"
 
-#include <cmath>
 #include <algorithm>
+#include <cmath>
 #include <random>
 
 namespace levgp {

@@ -71,10 +71,14 @@ std::vector<std::string> ScalableLearnerNames() {
 
 const char* ToString(RealField field) {
   switch (field) {
-    case RealField::kNone: return "none";
-    case RealField::kWalker: return "walker";
-    case RealField::kJura: return "jura";
-    case RealField::kMeuse: return "meuse";
+    case RealField::kNone:
+      return "none";
+    case RealField::kWalker:
+      return "walker";
+    case RealField::kJura:
+      return "jura";
+    case RealField::kMeuse:
+      return "meuse";
   }
   return "none";
 }
@@ -260,7 +264,8 @@ void FitOne(const std::string& method, const FieldProblem& problem, const Learne
 bool WriteRunOutputs(const FieldExperimentOptions& options, const FieldExperimentResult& result,
                      const std::vector<RunOutput>& outputs, std::string* error) {
   const std::string& dir = options.out_dir;
-  std::string runs = "rate_index,outlier_rate,run,method,success,rmse,sparsity,recall,precision,seconds\n";
+  std::string runs =
+      "rate_index,outlier_rate,run,method,success,rmse,sparsity,recall,precision,seconds\n";
   for (const FieldRunRecord& r : result.records) {
     runs += internal::CsvLine()
                 .Add(r.rate_index)
@@ -302,14 +307,17 @@ bool WriteRunOutputs(const FieldExperimentOptions& options, const FieldExperimen
         line.Add(p.size() > i ? p[i] : std::numeric_limits<double>::quiet_NaN());
       fields += line.Text();
     }
-    if (!WriteFileAtomically(dir + "/fields_rate" + std::to_string(percent) + ".csv", fields, error))
+    if (!WriteFileAtomically(dir + "/fields_rate" + std::to_string(percent) + ".csv", fields,
+                             error))
       return false;
     std::string sensors = "x1,x2,y,is_outlier";
     for (const std::string& m : result.methods) sensors += ",leverage_" + m;
     sensors += "\n";
     for (Eigen::Index i = 0; i < out.problem.inputs.rows(); ++i) {
       internal::CsvLine line;
-      line.Add(out.problem.inputs(i, 0)).Add(out.problem.inputs(i, 1)).Add(out.problem.outputs(i, 0));
+      line.Add(out.problem.inputs(i, 0))
+          .Add(out.problem.inputs(i, 1))
+          .Add(out.problem.outputs(i, 0));
       line.Add(out.problem.is_outlier[i] ? 1 : 0);
       for (const Eigen::VectorXd& g : out.leverages)
         line.Add(g.size() > i ? g[i] : std::numeric_limits<double>::quiet_NaN());
@@ -358,18 +366,17 @@ bool RunFieldExperiment(const FieldExperimentOptions& options, FieldExperimentRe
   const std::string kernel =
       options.kernel == "auto" ? (large ? "wendland" : "se") : options.kernel;
   learner_options.kernel = kernel == "se" ? KernelType::kSquaredExponential : KernelType::kWendland;
-  if (kernel == "wendland")
-    learner_options.hyperparameters = Kernel::Wendland(1.0, 0.1, 0.01);
+  if (kernel == "wendland") learner_options.hyperparameters = Kernel::Wendland(1.0, 0.1, 0.01);
 
   const int rates = static_cast<int>(options.outlier_rates.size());
   const int tasks = rates * options.runs;
   const int methods = static_cast<int>(result->methods.size());
   std::vector<RunOutput> outputs(tasks);
-  internal::Progress progress(std::string("field") + (options.real == RealField::kNone
-                                                           ? ""
-                                                           : std::string(" (") +
-                                                                 ToString(options.real) + ")"),
-                              tasks, options.progress);
+  internal::Progress progress(
+      std::string("field") + (options.real == RealField::kNone
+                                  ? ""
+                                  : std::string(" (") + ToString(options.real) + ")"),
+      tasks, options.progress);
   const auto task = [&](int t) {
     const int rate_index = t / options.runs, run = t % options.runs;
     const double rate = options.outlier_rates[rate_index];
@@ -450,8 +457,9 @@ bool RunFieldExperiment(const FieldExperimentOptions& options, FieldExperimentRe
   std::set<std::string> reported;
   for (const FieldRunRecord& record : result->records) {
     if (!record.success && reported.insert(record.method).second)
-      result->notes.push_back(record.method + ": failed at rate " + FormatDouble(record.outlier_rate) +
-                              " run " + std::to_string(record.run) + ": " + record.error);
+      result->notes.push_back(record.method + ": failed at rate " +
+                              FormatDouble(record.outlier_rate) + " run " +
+                              std::to_string(record.run) + ": " + record.error);
   }
   result->seconds = internal::SecondsSince(start);
   if (!options.out_dir.empty() && !WriteRunOutputs(options, *result, outputs, error)) return false;

@@ -20,8 +20,8 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kSparseBelow = 1.0 - 1e-3;
 constexpr double kFlagBelow = 0.5;
-const char* const kMetricNames[] = {"expected_reward",   "sparsity", "recall", "precision",
-                                    "seconds",           "trajectory_recall",
+const char* const kMetricNames[] = {"expected_reward",     "sparsity", "recall",
+                                    "precision",           "seconds",  "trajectory_recall",
                                     "trajectory_precision"};
 constexpr int kMetrics = 7;
 
@@ -105,8 +105,8 @@ double DiscountedReturn(const std::vector<double>& rewards, double discount) {
 PlannedAction PlanExhaustive(const RewardMap& reward, const UnicycleState& state,
                              const UnicycleOptions& options) {
   PlannedAction action;
-  action.value = BestValue(reward, state, options, std::max(1, options.lookahead), &action.v,
-                           &action.w);
+  action.value =
+      BestValue(reward, state, options, std::max(1, options.lookahead), &action.v, &action.w);
   return action;
 }
 
@@ -149,8 +149,7 @@ bool Rollout(const RewardMap& reward, const Policy& policy, const Eigen::MatrixX
 }
 
 Policy ExpertPolicy(const RewardMap& reward, const UnicycleOptions& options) {
-  return [&reward, options](const Eigen::MatrixXd& states, Eigen::MatrixXd* actions,
-                            std::string*) {
+  return [&reward, options](const Eigen::MatrixXd& states, Eigen::MatrixXd* actions, std::string*) {
     actions->resize(states.rows(), 2);
     for (Eigen::Index i = 0; i < states.rows(); ++i) {
       const PlannedAction a =
@@ -385,8 +384,9 @@ void FitOne(const std::string& method, const NavigationProblem& problem,
                   &record->trajectory_precision);
 }
 
-void WriteTrajectories(const std::string& label, const std::vector<std::vector<UnicycleState>>& paths,
-                       int limit, std::string* text) {
+void WriteTrajectories(const std::string& label,
+                       const std::vector<std::vector<UnicycleState>>& paths, int limit,
+                       std::string* text) {
   for (int p = 0; p < static_cast<int>(paths.size()) && p < limit; ++p) {
     for (size_t s = 0; s < paths[p].size(); ++s) {
       *text += internal::CsvLine()
@@ -402,7 +402,8 @@ void WriteTrajectories(const std::string& label, const std::vector<std::vector<U
   }
 }
 
-bool WriteOutputs(const NavigationExperimentOptions& options, const NavigationExperimentResult& result,
+bool WriteOutputs(const NavigationExperimentOptions& options,
+                  const NavigationExperimentResult& result,
                   const std::vector<NavigationRunOutput>& outputs, std::string* error) {
   const std::string& dir = options.out_dir;
   std::string runs =
@@ -562,16 +563,17 @@ bool RunNavigationExperiment(const NavigationExperimentOptions& options,
           continue;
         }
         ++row.runs;
-        const double metric[kMetrics] = {rec.expected_reward, rec.sparsity,
-                                         rec.recall,          rec.precision,
-                                         rec.seconds,         rec.trajectory_recall,
-                                         rec.trajectory_precision};
+        const double metric[kMetrics] = {
+            rec.expected_reward,     rec.sparsity, rec.recall,
+            rec.precision,           rec.seconds,  rec.trajectory_recall,
+            rec.trajectory_precision};
         for (int k = 0; k < kMetrics; ++k) values[k].push_back(metric[k]);
       }
       row.mean.assign(kMetrics, nan);
       row.standard_error.assign(kMetrics, nan);
       for (int k = 0; k < kMetrics; ++k)
-        if (!values[k].empty()) MeanAndStandardError(values[k], &row.mean[k], &row.standard_error[k]);
+        if (!values[k].empty())
+          MeanAndStandardError(values[k], &row.mean[k], &row.standard_error[k]);
       result->summary.push_back(row);
     }
   }

@@ -34,8 +34,8 @@ bool ReadAt(int fd, unsigned long long offset, size_t length, std::string* out) 
   out->resize(old + length);
   size_t done = 0;
   while (done < length) {
-    const ssize_t got = ::pread(fd, &(*out)[old + done], length - done,
-                                static_cast<off_t>(offset + done));
+    const ssize_t got =
+        ::pread(fd, &(*out)[old + done], length - done, static_cast<off_t>(offset + done));
     if (got < 0 && errno == EINTR) continue;
     if (got <= 0) return false;
     done += static_cast<size_t>(got);
@@ -210,7 +210,8 @@ bool MergeCsvParts(const std::string& path, bool header_blank, size_t num_column
     return false;
   }
   // As ReadCsv meets them, line by line: a blank line with data after it, or a refused row.
-  if (first_blank != 0 && first_blank < last_data && (error_line == 0 || first_blank < error_line)) {
+  if (first_blank != 0 && first_blank < last_data &&
+      (error_line == 0 || first_blank < error_line)) {
     *error = BlankLineError(path, first_blank, num_columns);
     return false;
   }
@@ -237,8 +238,7 @@ bool ReadCsvInParts(const std::string& path, int parts, Eigen::MatrixXd* values,
     first_line += lines;
     rows += blocks[p].rows();
   }
-  if (!MergeCsvParts(path, readers[0].header_blank(), readers[0].columns().size(), statuses,
-                     error))
+  if (!MergeCsvParts(path, readers[0].header_blank(), readers[0].columns().size(), statuses, error))
     return false;
   values->resize(rows, static_cast<Eigen::Index>(readers[0].columns().size()));
   Eigen::Index at = 0;

@@ -1,8 +1,5 @@
 #include "levgp/io/model_io.h"
 
-#include "levgp/linalg/rank_samples.h"
-#include "levgp/linalg/rank_tasks.h"
-
 #include <cerrno>
 #include <cmath>
 #include <cstring>
@@ -12,6 +9,8 @@
 #include <utility>
 
 #include "levgp/io/dataset_io.h"
+#include "levgp/linalg/rank_samples.h"
+#include "levgp/linalg/rank_tasks.h"
 
 namespace levgp {
 namespace {
@@ -203,7 +202,6 @@ bool ReadKernel(const Json& document, Reader* reader_pointer, Kernel* kernel) {
   kernel->set_input_scales(input_scales);
   return true;
 }
-
 
 bool ParseText(const std::string& text, const std::string& path, Json* document,
                std::string* error) {
@@ -434,24 +432,24 @@ bool ModelDocument(const LeveragedGP& model, const ModelMetadata& meta, const st
         model.output_scale().data(), model.output_scale().data() + model.output_scale().size());
   }
   // A model fitted on the ranks is loaded in one process: it names the solver it needs there.
-  const SolverType solver = model.rank_samples().handle != 0 ? SolverType::kAuto
-                                                              : options.likelihood.solver;
-  (*document)["likelihood"] = {{"solver", ToString(solver)},
-                               {"dense_below", options.likelihood.dense_below},
-                               {"max_sparse_density", options.likelihood.max_sparse_density},
-                               {"threads", options.likelihood.threads},
-                               {"full_scale_above", options.likelihood.full_scale_above},
-                               {"inducing_points", options.likelihood.full_scale.inducing_points},
-                               {"taper_neighbours", options.likelihood.full_scale.taper_neighbours},
-                               {"full_scale_seed",
-                                static_cast<int>(options.likelihood.full_scale.seed)},
-                               {"vecchia_neighbours", options.likelihood.vecchia.neighbours},
-                               {"prediction_neighbours",
-                                options.likelihood.vecchia.prediction_neighbours}};
+  const SolverType solver =
+      model.rank_samples().handle != 0 ? SolverType::kAuto : options.likelihood.solver;
+  (*document)["likelihood"] = {
+      {"solver", ToString(solver)},
+      {"dense_below", options.likelihood.dense_below},
+      {"max_sparse_density", options.likelihood.max_sparse_density},
+      {"threads", options.likelihood.threads},
+      {"full_scale_above", options.likelihood.full_scale_above},
+      {"inducing_points", options.likelihood.full_scale.inducing_points},
+      {"taper_neighbours", options.likelihood.full_scale.taper_neighbours},
+      {"full_scale_seed", static_cast<int>(options.likelihood.full_scale.seed)},
+      {"vecchia_neighbours", options.likelihood.vecchia.neighbours},
+      {"prediction_neighbours", options.likelihood.vecchia.prediction_neighbours}};
   (*document)["input_columns"] = input_columns;
   (*document)["output_columns"] = output_columns;
   Json leverage = Json::array();
-  for (Eigen::Index i = 0; i < model.leverage().size(); ++i) leverage.push_back(model.leverage()[i]);
+  for (Eigen::Index i = 0; i < model.leverage().size(); ++i)
+    leverage.push_back(model.leverage()[i]);
   (*document)["training"] = {{"n", n},
                              {"inputs", std::move(inputs)},
                              {"outputs", std::move(outputs)},
@@ -531,7 +529,8 @@ void SaveRowsTask() {
 }
 
 constexpr int kSaveRowsTask = 6;
-[[maybe_unused]] const bool kSaveRegistered = (RegisterRankTask(kSaveRowsTask, &SaveRowsTask), true);
+[[maybe_unused]] const bool kSaveRegistered =
+    (RegisterRankTask(kSaveRowsTask, &SaveRowsTask), true);
 
 }  // namespace
 
@@ -656,10 +655,9 @@ constexpr int kFingerprintTask = 7;
 
 std::uint64_t DataFingerprint(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs) {
   // FNV-1a over the shapes and the bytes of every double: any changed value changes it.
-  const long long shape[4] = {static_cast<long long>(inputs.rows()),
-                              static_cast<long long>(inputs.cols()),
-                              static_cast<long long>(outputs.rows()),
-                              static_cast<long long>(outputs.cols())};
+  const long long shape[4] = {
+      static_cast<long long>(inputs.rows()), static_cast<long long>(inputs.cols()),
+      static_cast<long long>(outputs.rows()), static_cast<long long>(outputs.cols())};
   std::uint64_t hash = Mix(kFingerprintStart, shape, sizeof(shape));
   hash = Mix(hash, inputs.data(), sizeof(double) * static_cast<size_t>(inputs.size()));
   return Mix(hash, outputs.data(), sizeof(double) * static_cast<size_t>(outputs.size()));

@@ -81,9 +81,9 @@ bool ReadPart(const RankDataRequest& request, RankSamples* samples, std::string*
   CsvPartStatus status;
   reader.Parse(first_line, &table.values, &status);
   // Rank 0 judges the whole file from every part's status, as ReadCsv would have.
-  const std::vector<double> found = GatherValues(
-      {static_cast<double>(status.first_blank), static_cast<double>(status.last_data),
-       static_cast<double>(status.error_line)});
+  const std::vector<double> found =
+      GatherValues({static_cast<double>(status.first_blank), static_cast<double>(status.last_data),
+                    static_cast<double>(status.error_line)});
   const std::vector<std::string> row_errors = GatherTexts(status.error);
   long long verdict = 1;
   if (rank == 0) {
@@ -94,10 +94,10 @@ bool ReadPart(const RankDataRequest& request, RankSamples* samples, std::string*
       parts[r].error_line = static_cast<long long>(found[3 * r + 2]);
       parts[r].error = row_errors[r];
     }
-    verdict = MergeCsvParts(request.path, reader.header_blank(), reader.columns().size(), parts,
-                            error)
-                  ? 1
-                  : 0;
+    verdict =
+        MergeCsvParts(request.path, reader.header_blank(), reader.columns().size(), parts, error)
+            ? 1
+            : 0;
   }
   BroadcastValue(&verdict);
   if (verdict == 0) return false;
@@ -113,8 +113,8 @@ bool ReadPart(const RankDataRequest& request, RankSamples* samples, std::string*
 
   // A leverage outside [-1, 1]: the first in the file (the lowest rank's first) is reported.
   const int rows = table.num_rows();
-  const bool in_range = request.leverage.empty() ||
-                        CheckLeverageRange(table, request.leverage, first_line, &message);
+  const bool in_range =
+      request.leverage.empty() || CheckLeverageRange(table, request.leverage, first_line, &message);
   if (!AllSucceeded(in_range, message, error)) return false;
 
   block.first_row = SumOverRanksBefore(rows);

@@ -1,12 +1,11 @@
-// Thin wrappers over the reference BLAS interface (OpenBLAS on Debian) for the n x m products of the
-// full-scale approximation: Eigen's own GEMM and TRSM ran them at about a tenth of OpenBLAS's speed
-// on this machine (n = 20,000, m = 400). Column-major Eigen matrices only.
+// Thin wrappers over the reference BLAS interface (OpenBLAS on Debian) for the n x m products of
+// the full-scale approximation: Eigen's own GEMM and TRSM ran them at about a tenth of OpenBLAS's
+// speed on this machine (n = 20,000, m = 400). Column-major Eigen matrices only.
 #ifndef LEVGP_SRC_KERNELS_BLAS_H_
 #define LEVGP_SRC_KERNELS_BLAS_H_
 
-#include <algorithm>
-
 #include <Eigen/Core>
+#include <algorithm>
 
 extern "C" {
 void dgemm_(const char* transa, const char* transb, const int* m, const int* n, const int* k,
@@ -57,8 +56,7 @@ inline void GemmBlock(bool transpose_a, bool transpose_b, double alpha, ConstBlo
 }
 
 /// C = beta C + alpha A B, A symmetric with its lower triangle stored.
-inline void SymmLowerLeft(double alpha, ConstBlockRef A, ConstBlockRef B, double beta,
-                          BlockRef C) {
+inline void SymmLowerLeft(double alpha, ConstBlockRef A, ConstBlockRef B, double beta, BlockRef C) {
   if (C.rows == 0 || C.cols == 0) return;
   const char side = 'L', uplo = 'L';
   const int lda = std::max(1, A.ld), ldb = std::max(1, B.ld), ldc = std::max(1, C.ld);
@@ -68,8 +66,7 @@ inline void SymmLowerLeft(double alpha, ConstBlockRef A, ConstBlockRef B, double
 /// B <- B op(L)^-1 (from the right) or op(L)^-1 B (from the left), L lower triangular, non-unit.
 inline void TrsmLowerBlock(bool on_the_right, bool transpose, ConstBlockRef L, BlockRef B) {
   if (B.rows == 0 || B.cols == 0) return;
-  const char side = on_the_right ? 'R' : 'L', uplo = 'L', trans = transpose ? 'T' : 'N',
-             diag = 'N';
+  const char side = on_the_right ? 'R' : 'L', uplo = 'L', trans = transpose ? 'T' : 'N', diag = 'N';
   const double one = 1.0;
   const int lda = std::max(1, L.ld), ldb = std::max(1, B.ld);
   dtrsm_(&side, &uplo, &trans, &diag, &B.rows, &B.cols, &one, L.data, &lda, B.data, &ldb);

@@ -11,8 +11,9 @@ constexpr double kHalfPi = 1.57079632679489661923;
 constexpr double kSqrt3 = 1.73205080756887729353;
 constexpr double kSqrt5 = 2.23606797749978969641;
 
-// Wendland's phi_{l,k}(r) = (1 - r)^(l + k) P_k(r) on [0, 1], with P_k(0) normalised so that phi(0) = 1.
-// Coefficients of P_k in increasing powers of r (Wendland 1995; Rasmussen & Williams Eq. 4.21).
+// Wendland's phi_{l,k}(r) = (1 - r)^(l + k) P_k(r) on [0, 1], with P_k(0) normalised so that phi(0)
+// = 1. Coefficients of P_k in increasing powers of r (Wendland 1995; Rasmussen & Williams
+// Eq. 4.21).
 int WendlandPolynomial(int k, int l, double* c) {
   const double L = l;
   switch (k) {
@@ -40,7 +41,9 @@ int WendlandPolynomial(int k, int l, double* c) {
 int WendlandL(int k, int d) { return d / 2 + k + 1; }
 
 // "matern12", "matern32", "matern52" for smoothness 0, 1, 2 (nu = smoothness + 1/2).
-std::string MaternName(int smoothness) { return "matern" + std::to_string(2 * smoothness + 1) + "2"; }
+std::string MaternName(int smoothness) {
+  return "matern" + std::to_string(2 * smoothness + 1) + "2";
+}
 
 bool PositiveFinite(double v) { return std::isfinite(v) && v > 0.0; }
 
@@ -166,7 +169,8 @@ Kernel Kernel::Of(KernelType type, double signal_variance, double scale, double 
 
 std::vector<std::string> Kernel::HyperparameterNames() const {
   std::vector<std::string> names = {"g2", type_ == KernelType::kWendland ? "radius" : "l2"};
-  for (size_t i = 0; i < input_scales_.size(); ++i) names.push_back("scale" + std::to_string(i + 1));
+  for (size_t i = 0; i < input_scales_.size(); ++i)
+    names.push_back("scale" + std::to_string(i + 1));
   names.push_back("w2");
   return names;
 }
@@ -199,7 +203,8 @@ bool Kernel::IsValid(int input_dim, std::string* error) const {
     if (error) *error = what;
     return false;
   };
-  if (!PositiveFinite(signal_variance_)) return fail("signal variance g2 must be positive and finite");
+  if (!PositiveFinite(signal_variance_))
+    return fail("signal variance g2 must be positive and finite");
   if (type_ != KernelType::kWendland && !PositiveFinite(length_scale2_))
     return fail("squared length scale l2 must be positive and finite");
   if (type_ == KernelType::kWendland && !PositiveFinite(support_radius_))

@@ -1,11 +1,10 @@
 #include "levgp/kernels/kernel_matrix.h"
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <random>
 #include <stdexcept>
-
-#include <Eigen/Cholesky>
 
 #include "kernels/blas.h"
 #include "kernels/parallel.h"
@@ -79,7 +78,10 @@ bool FullScaleOptions::IsValid(std::string* error) const {
 
 KernelMatrix::KernelMatrix(const Eigen::MatrixXd& inputs, Storage storage, int threads,
                            const FullScaleOptions& full_scale)
-    : inputs_(inputs), points_(inputs), storage_(storage), threads_(threads),
+    : inputs_(inputs),
+      points_(inputs),
+      storage_(storage),
+      threads_(threads),
       full_scale_(full_scale) {}
 
 double KernelMatrix::BaseEntry(int i, int j) const {
@@ -127,7 +129,8 @@ void KernelMatrix::BaseBlock(const std::vector<int>& rows, Eigen::MatrixXd* bloc
 }
 
 RadiusSearch KernelMatrix::TaperSearch() const {
-  if (storage_ != Storage::kFullScale) throw std::invalid_argument("TaperSearch needs full-scale storage");
+  if (storage_ != Storage::kFullScale)
+    throw std::invalid_argument("TaperSearch needs full-scale storage");
   return RadiusSearch(ScaledInputs(inputs_, kernel_));
 }
 
@@ -144,13 +147,14 @@ void KernelMatrix::FullScaleCross(const Eigen::MatrixXd& test, Eigen::MatrixXd* 
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (int c = 0; c < q; ++c)
     for (int a = 0; a < m; ++a)
-      cross(a, c) = kernel_.Evaluate(points_.row(inducing_[a]).data(), test_points.row(c).data(), d);
+      cross(a, c) =
+          kernel_.Evaluate(points_.row(inducing_[a]).data(), test_points.row(c).data(), d);
   internal::SolveLowerOnTheLeft(inducing_factor_, &cross);
   *u = std::move(cross);
-  *residual = search ? search->Cross(ScaledInputs(test, kernel_), taper_.support_radius(), threads_)
-                     : CrossNeighborPattern(ScaledInputs(inputs_, kernel_),
-                                            ScaledInputs(test, kernel_), taper_.support_radius(),
-                                            threads_);
+  *residual =
+      search ? search->Cross(ScaledInputs(test, kernel_), taper_.support_radius(), threads_)
+             : CrossNeighborPattern(ScaledInputs(inputs_, kernel_), ScaledInputs(test, kernel_),
+                                    taper_.support_radius(), threads_);
   const int* outer = residual->outerIndexPtr();
   const int* inner = residual->innerIndexPtr();
   double* values = residual->valuePtr();
@@ -183,7 +187,8 @@ void KernelMatrix::BuildDeferredBase() const {
 }
 
 bool KernelMatrix::SetSparseKernel(const Kernel& kernel, bool rebuild) const {
-  if (!kernel.IsCompact()) throw std::invalid_argument("sparse kernel matrix needs a compact kernel");
+  if (!kernel.IsCompact())
+    throw std::invalid_argument("sparse kernel matrix needs a compact kernel");
   const int n = rows();
   const int d = static_cast<int>(inputs_.cols());
   bool changed = false;
@@ -225,7 +230,8 @@ void KernelMatrix::SetKernel(const Kernel& kernel, bool* pattern_changed) {
   } else if (storage_ == Storage::kFullScale) {
     changed = SetFullScaleKernel(kernel);
   } else if (base_pending_) {
-    if (!kernel.IsCompact()) throw std::invalid_argument("sparse kernel matrix needs a compact kernel");
+    if (!kernel.IsCompact())
+      throw std::invalid_argument("sparse kernel matrix needs a compact kernel");
     changed = !has_kernel_ || !SameSupport(kernel, kernel_);
   } else {
     changed = SetSparseKernel(kernel, false);
@@ -252,8 +258,8 @@ bool KernelMatrix::SetFullScaleKernel(const Kernel& kernel) {
     inducing_ = SeededRows(n, std::min(m, n), full_scale_.seed);
   }
   const int m = static_cast<int>(inducing_.size());
-  // The taper's support follows the data and the ARD scales only, so a new signal variance or length
-  // scale keeps the pattern (and CHOLMOD's analysis).
+  // The taper's support follows the data and the ARD scales only, so a new signal variance or
+  // length scale keeps the pattern (and CHOLMOD's analysis).
   if (!has_taper_ || taper_.input_scales() != kernel.input_scales()) {
     const Eigen::MatrixXd scaled = ScaledInputs(inputs_, kernel);
     const double radius = RadiusForMeanNeighbours(scaled, full_scale_.taper_neighbours);

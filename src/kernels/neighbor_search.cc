@@ -39,11 +39,11 @@ using KdTree =
                                         PointCloudAdaptor, -1, int>;
 
 // Collects the rows i >= first_row of `points` that lie strictly inside the radius of `query`. The
-// tree is pruned with a slightly inflated squared radius (so no rounding in nanoflann's own distance
-// drops a pair), and every candidate is re-tested with the kernel's criterion sqrt(s2) / radius < 1,
-// the squared distance summed in coordinate order exactly as Kernel::ScaledDistance does, so that a
-// pattern holds a pair precisely when the compact kernel can be non-zero there (a pair at distance
-// exactly `radius`, where the Wendland kernel vanishes, is excluded).
+// tree is pruned with a slightly inflated squared radius (so no rounding in nanoflann's own
+// distance drops a pair), and every candidate is re-tested with the kernel's criterion sqrt(s2) /
+// radius < 1, the squared distance summed in coordinate order exactly as Kernel::ScaledDistance
+// does, so that a pattern holds a pair precisely when the compact kernel can be non-zero there (a
+// pair at distance exactly `radius`, where the Wendland kernel vanishes, is excluded).
 class RadiusResultSet {
  public:
   RadiusResultSet(const Eigen::MatrixXd& points, const double* query, int first_row, double radius,
@@ -170,8 +170,7 @@ RadiusSearch::~RadiusSearch() = default;
 RadiusSearch::RadiusSearch(RadiusSearch&&) noexcept = default;
 RadiusSearch& RadiusSearch::operator=(RadiusSearch&&) noexcept = default;
 
-SparseMatrix RadiusSearch::Cross(const Eigen::MatrixXd& queries, double radius,
-                                 int threads) const {
+SparseMatrix RadiusSearch::Cross(const Eigen::MatrixXd& queries, double radius, int threads) const {
   const Eigen::MatrixXd& points = tree_->points;
   const int n = static_cast<int>(points.rows());
   const int q = static_cast<int>(queries.rows());
@@ -260,13 +259,13 @@ Eigen::MatrixXi RadiusSearch::Nearest(int begin, int count, int k, int threads) 
   return nearest;
 }
 
-Eigen::MatrixXi RadiusSearch::NearestTo(const Eigen::MatrixXd& queries, int k,
-                                        int threads) const {
+Eigen::MatrixXi RadiusSearch::NearestTo(const Eigen::MatrixXd& queries, int k, int threads) const {
   const Eigen::MatrixXd& points = tree_->points;
   const int n = static_cast<int>(points.rows());
   const int q = static_cast<int>(queries.rows());
   if (q > 0 && queries.cols() != points.cols())
-    throw std::invalid_argument("RadiusSearch::NearestTo: queries have the wrong number of columns");
+    throw std::invalid_argument(
+        "RadiusSearch::NearestTo: queries have the wrong number of columns");
   const int wanted = std::max(0, std::min(k, n));
   Eigen::MatrixXi nearest(q, wanted);
   if (wanted == 0 || q == 0) return nearest;
@@ -284,7 +283,8 @@ Eigen::MatrixXi RadiusSearch::NearestTo(const Eigen::MatrixXd& queries, int k,
     std::vector<double> query(static_cast<size_t>(points.cols()));
 #pragma omp for schedule(dynamic, 256)
     for (int r = 0; r < q; ++r) {
-      for (Eigen::Index c = 0; c < points.cols(); ++c) query[static_cast<size_t>(c)] = queries(r, c);
+      for (Eigen::Index c = 0; c < points.cols(); ++c)
+        query[static_cast<size_t>(c)] = queries(r, c);
       const size_t hits = tree_->index.knnSearch(query.data(), static_cast<size_t>(wanted),
                                                  index.data(), distance.data());
       found.clear();

@@ -4,14 +4,13 @@
 #ifndef LEVGP_SRC_KERNELS_NEIGHBOUR_CONDITIONAL_H_
 #define LEVGP_SRC_KERNELS_NEIGHBOUR_CONDITIONAL_H_
 
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <utility>
 #include <vector>
-
-#include <Eigen/Cholesky>
-#include <Eigen/Core>
 
 #include "levgp/kernels/kernel.h"
 
@@ -76,7 +75,8 @@ void ConditionRow(const Kernel& kernel, int d, double noise, int leave_out, int 
     const int limit = std::min(available, leave_out + std::max(max_given, 1));
     std::partial_sort(candidates.begin(), candidates.begin() + limit, candidates.end(),
                       [&id](const std::pair<double, int>& a, const std::pair<double, int>& b) {
-                        return a.first > b.first || (a.first == b.first && id(a.second) < id(b.second));
+                        return a.first > b.first ||
+                               (a.first == b.first && id(a.second) < id(b.second));
                       });
     for (int p = leave_out; p < limit; ++p) {
       members.push_back(candidates[p].second);
@@ -160,8 +160,8 @@ bool ScoreMoveRow(const Kernel& kernel, int d, int k, const int* neighbours, con
   ConditionRow(kernel, d, noise, 0, 0, k, neighbours, values, count, in_other, id, alpha, m, point,
                mean, &prior, nullptr, scratch);
   const double own_variance = 1.0 / inverse_diagonal;
-  if (!(MoveGainBound(y, mean, alpha_k, own_variance, m, noise, kernel.signal_variance(),
-                      penalty) < 0.0))
+  if (!(MoveGainBound(y, mean, alpha_k, own_variance, m, noise, kernel.signal_variance(), penalty) <
+        0.0))
     return false;
   double explained = 0.0;
   ConditionRow(kernel, d, noise, 0, 0, k, neighbours, values, count, in_other, id, alpha, m, point,

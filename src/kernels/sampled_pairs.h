@@ -1,5 +1,6 @@
 // Private: the sampled pairs behind every cheap estimate of a kernel matrix's pattern (storage
-// choice, memory estimate, radius for a neighbour count), so that all of them look at the same pairs.
+// choice, memory estimate, radius for a neighbour count), so that all of them look at the same
+// pairs.
 #ifndef LEVGP_SRC_KERNELS_SAMPLED_PAIRS_H_
 #define LEVGP_SRC_KERNELS_SAMPLED_PAIRS_H_
 

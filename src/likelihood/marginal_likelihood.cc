@@ -231,8 +231,7 @@ double EstimateMemoryBytes(const RankSamples& samples, const Kernel& kernel) {
   const double others = queries.rows() > 0 ? static_cast<double>(inside - queries.rows()) /
                                                  static_cast<double>(queries.rows())
                                            : 0.0;
-  return SparseEstimate(static_cast<double>(n), samples.dims, std::max(1, samples.outputs),
-                        others);
+  return SparseEstimate(static_cast<double>(n), samples.dims, std::max(1, samples.outputs), others);
 }
 
 namespace {
@@ -255,8 +254,8 @@ std::string RefusalMessage(long long n, KernelMatrix::Storage storage, const Ker
   std::ostringstream s;
   s << "refusing a problem of n = " << n << " samples: the "
     << (storage == KernelMatrix::Storage::kDense ? "dense" : "sparse")
-    << " path needs an estimated " << FormatBytes(need) << what << ", above " << source
-    << " of " << FormatBytes(limit) << " (raise it with --max-memory or LikelihoodOptions::max_memory_bytes"
+    << " path needs an estimated " << FormatBytes(need) << what << ", above " << source << " of "
+    << FormatBytes(limit) << " (raise it with --max-memory or LikelihoodOptions::max_memory_bytes"
     << (storage == KernelMatrix::Storage::kDense && kernel.IsCompact()
             ? ", or use the sparse path with a smaller support radius"
             : (kernel.IsCompact() ? ", or shrink the support radius"
@@ -290,8 +289,8 @@ bool CheckMemory(const Eigen::MatrixXd& inputs, int num_outputs, const Kernel& k
   return false;
 }
 
-bool CheckMemory(const RankSamples& samples, const Kernel& kernel,
-                 const LikelihoodOptions& options, std::string* error) {
+bool CheckMemory(const RankSamples& samples, const Kernel& kernel, const LikelihoodOptions& options,
+                 std::string* error) {
   StartRankTask(kMachineTask);
   const std::vector<double> machines = MachineShares();
   const int ranks = RankCount();
@@ -713,9 +712,8 @@ bool MarginalLikelihood::FactorizeAt(const Eigen::VectorXd& leverage, double* ji
     if (!analyzed_) {
       outputs_on_ranks_ = false;
       const bool analysed =
-          samples_on_ranks()
-              ? factorization_->AnalyzeKernelOnRanks(kernel(), rank_samples_, error)
-              : factorization_->AnalyzeKernel(kernel(), matrix_.inputs(), error);
+          samples_on_ranks() ? factorization_->AnalyzeKernelOnRanks(kernel(), rank_samples_, error)
+                             : factorization_->AnalyzeKernel(kernel(), matrix_.inputs(), error);
       if (!analysed) return false;
       analyzed_ = true;
     }
@@ -816,9 +814,9 @@ bool MarginalLikelihood::EvaluateUnguarded(const Eigen::VectorXd& leverage,
     if (!FactorizeAt(leverage, &result->jitter, error)) return false;
     if (uses_mumps_ && is_sparse()) {
       // K was assembled on the ranks: Y and alpha stay there too (alpha() gathers on demand).
-      if (!outputs_on_ranks_ && !(samples_on_ranks()
-                                      ? factorization_->ShareOutputsOnRanks(output_offset_, error)
-                                      : factorization_->ShareOutputs(outputs_, error)))
+      if (!outputs_on_ranks_ &&
+          !(samples_on_ranks() ? factorization_->ShareOutputsOnRanks(output_offset_, error)
+                               : factorization_->ShareOutputs(outputs_, error)))
         return false;
       outputs_on_ranks_ = true;
       if (!factorization_->SolveSharedOutputs(&data_fit_, error)) return false;

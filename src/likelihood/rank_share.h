@@ -33,8 +33,8 @@ inline void BroadcastMatrix(Eigen::MatrixXd* matrix) {
   if (root) return;
   const auto rows = static_cast<Eigen::Index>(values.back());
   values.pop_back();
-  *matrix = Eigen::Map<const Eigen::MatrixXd>(values.data(), rows,
-                                              rows == 0 ? 0 : values.size() / rows);
+  *matrix =
+      Eigen::Map<const Eigen::MatrixXd>(values.data(), rows, rows == 0 ? 0 : values.size() / rows);
 }
 
 inline void BroadcastVector(Eigen::VectorXd* vector) {
@@ -47,10 +47,10 @@ inline void BroadcastVector(Eigen::VectorXd* vector) {
 inline void BroadcastKernel(Kernel* kernel) {
   std::vector<int> kind = {static_cast<int>(kernel->type()), kernel->smoothness()};
   BroadcastInts(&kind);
-  std::vector<double> values = {kernel->signal_variance(),
-                                kernel->IsCompact() ? kernel->support_radius()
-                                                    : kernel->length_scale2(),
-                                kernel->noise_variance()};
+  std::vector<double> values = {
+      kernel->signal_variance(),
+      kernel->IsCompact() ? kernel->support_radius() : kernel->length_scale2(),
+      kernel->noise_variance()};
   values.insert(values.end(), kernel->input_scales().begin(), kernel->input_scales().end());
   BroadcastDoubles(&values);
   *kernel = Kernel::Of(static_cast<KernelType>(kind[0]), values[0], values[1], values[2], kind[1]);

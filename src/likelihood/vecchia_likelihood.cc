@@ -5,9 +5,9 @@
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <mutex>
 #include <utility>
-#include <cmath>
 #include <vector>
 
 #include "kernels/parallel.h"
@@ -205,10 +205,9 @@ void EvaluateBlocks(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& output
   const int last = std::min(n, last_block * kBlock);
   share->block_sums.assign(static_cast<size_t>(count) * width, 0.0);
   const std::int64_t base = sets.offsets[first] + first;
-  share->terms.assign(request.want_leverage_gradient
-                          ? static_cast<size_t>(sets.offsets[last] + last - base)
-                          : 0,
-                      0.0);
+  share->terms.assign(
+      request.want_leverage_gradient ? static_cast<size_t>(sets.offsets[last] + last - base) : 0,
+      0.0);
   const double max_set = (n > 1 ? sets.size(n - 1) : 0) + 1.0;
   const int team =
       internal::ThreadCount(request.threads, (last - first) * max_set * max_set * max_set);
@@ -230,8 +229,8 @@ void EvaluateBlocks(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& output
       s.failed = false;
       const int end = std::min(n, (block + 1) * kBlock);
       for (int p = block * kBlock; p < end; ++p) {
-        double* terms = share->terms.empty() ? nullptr
-                                             : share->terms.data() + (sets.offsets[p] + p - base);
+        double* terms =
+            share->terms.empty() ? nullptr : share->terms.data() + (sets.offsets[p] + p - base);
         conditional.Add(sets.begin(p), sets.size(p), sets.order[p], &s, terms);
         if (s.failed) {
           failed[b] = p;
@@ -302,14 +301,14 @@ void EvaluateTask() {
   long long send = 0;
   BroadcastValue(&send);
   if (send) BroadcastProblem(&inputs, &outputs, &sets);
-  Request request{Kernel::SquaredExponential(1.0, 1.0, 0.0), Modulation::kSmooth, {}, false, false,
-                  0};
+  Request request{
+      Kernel::SquaredExponential(1.0, 1.0, 0.0), Modulation::kSmooth, {}, false, false, 0};
   BroadcastRequest(&request);
   const int blocks = (static_cast<int>(inputs.rows()) + kBlock - 1) / kBlock;
   const std::pair<int, int> range = internal::RankShare(blocks);
   Share share;
-  EvaluateBlocks(inputs, outputs, sets, request, range.first, range.second, [] { return false; },
-                 &share);
+  EvaluateBlocks(
+      inputs, outputs, sets, request, range.first, range.second, [] { return false; }, &share);
   GatherShares(share);
 }
 
@@ -387,8 +386,9 @@ bool VecchiaLikelihood::Evaluate(const Eigen::VectorXd& leverage, bool want_leve
     return false;
   }
   ++evaluations_;
-  Request request{kernel_,        modulation_,         leverage, want_leverage_gradient,
-                  want_hyper_gradient, options_.threads};
+  Request request{
+      kernel_,         modulation_, leverage, want_leverage_gradient, want_hyper_gradient,
+      options_.threads};
   const int blocks = (n + kBlock - 1) / kBlock;
   auto poll = [this] { return StopRequested(); };
   Share share;

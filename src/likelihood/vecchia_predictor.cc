@@ -69,7 +69,8 @@ std::vector<double> GatherPart(const Eigen::MatrixXd& mean, const Eigen::VectorX
   Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
       rows.data(), mean.rows(), mean.cols()) = mean;
   std::vector<double> all = GatherValues(rows);
-  *variances = GatherValues(std::vector<double>(variance.data(), variance.data() + variance.size()));
+  *variances =
+      GatherValues(std::vector<double>(variance.data(), variance.data() + variance.size()));
   *failures = GatherValues({static_cast<double>(failed)});
   return all;
 }

@@ -3,19 +3,19 @@
 
 #include <cholmod.h>
 
-#include "kernels/blas.h"
-#include "kernels/parallel.h"
-
 #include <Eigen/Dense>
 #include <algorithm>
-#include <functional>
 #include <cmath>
 #include <cstring>
+#include <functional>
 #include <limits>
 #include <mutex>
 #include <stdexcept>
 #include <string>
 #include <vector>
+
+#include "kernels/blas.h"
+#include "kernels/parallel.h"
 
 namespace levgp {
 namespace {
@@ -231,8 +231,8 @@ bool InvertSupernode(const cholmod_factor& L, const SupernodalLayout& layout, in
   // Z_RC = -Z_RR Y straight into the block's lower rows, then Z_CC -= Y^T Z_RC.
   const BlockRef z_rc{z_block + columns, below, columns, rows};
   internal::SymmLowerLeft(-1.0, internal::ConstRef(z_rr), internal::ConstRef(y), 0.0, z_rc);
-  internal::GemmBlock(true, false, -1.0, internal::ConstRef(y),
-                      {z_rc.data, below, columns, rows}, 1.0, z_cc);
+  internal::GemmBlock(true, false, -1.0, internal::ConstRef(y), {z_rc.data, below, columns, rows},
+                      1.0, z_cc);
   return true;
 }
 
@@ -318,12 +318,12 @@ InversionSchedule ScheduleInversion(const SupernodalLayout& layout) {
 // when it ran serially). stop_requested is polled before every supernode of the top and every
 // subtree; once it says stop, *stopped is set and the rest is skipped (Z is then incomplete). The
 // poll changes no arithmetic, so a run that is not stopped gives the same bits as before.
-int SupernodalSelectedInverse(const cholmod_factor& L, const SupernodalLayout& layout,
-                              int threads, const std::function<bool()>& stop_requested,
+int SupernodalSelectedInverse(const cholmod_factor& L, const SupernodalLayout& layout, int threads,
+                              const std::function<bool()>& stop_requested,
                               std::vector<double>* z_out, bool* stopped) {
   // Every entry of z is written below (each supernode's block, top and bottom rows), so a reused
-  // buffer needs no clearing: at n = 100,000 a fresh zeroed buffer cost more in page faults than the
-  // arithmetic.
+  // buffer needs no clearing: at n = 100,000 a fresh zeroed buffer cost more in page faults than
+  // the arithmetic.
   std::vector<double>& z = *z_out;
   z.resize(L.xsize);
   const InversionSchedule schedule = ScheduleInversion(layout);
@@ -358,7 +358,8 @@ int SupernodalSelectedInverse(const cholmod_factor& L, const SupernodalLayout& l
   }
   *stopped = stop.stopped();
   if (*stopped) return 0;
-  if (!closed) throw std::logic_error("supernodal pattern is not closed under the elimination tree");
+  if (!closed)
+    throw std::logic_error("supernodal pattern is not closed under the elimination tree");
   return concurrent ? count : 0;
 }
 }  // namespace
@@ -392,10 +393,10 @@ struct CholmodCholesky::Impl {
   mutable std::vector<double> inverse_buffer;
   mutable cholmod_dense* workspace_y = nullptr;
   mutable cholmod_dense* workspace_e = nullptr;
-  SparseMatrix pattern;     // The analysed lower triangle (its index arrays matter).
-  bool factorized = false;  // The last Factorize succeeded.
+  SparseMatrix pattern;              // The analysed lower triangle (its index arrays matter).
+  bool factorized = false;           // The last Factorize succeeded.
   mutable FactorizationStats stats;  // Mutable: SparseInverseSubset records its schedule.
-  mutable std::string message;  // Filled by RecordCholmodError.
+  mutable std::string message;       // Filled by RecordCholmodError.
 };
 
 const char* CholmodCholesky::ToString(Ordering ordering) {
@@ -538,8 +539,9 @@ Eigen::MatrixXd CholmodCholesky::Solve(const Eigen::MatrixXd& rhs) const {
       if (cholmod_solve2(CHOLMOD_A, impl.factor, &b, nullptr, &x, nullptr, &y, &e, &local) &&
           x != nullptr) {
         const Eigen::OuterStride<> stride(static_cast<Eigen::Index>(x->d));
-        result.middleCols(first, count) = Eigen::Map<const Eigen::MatrixXd, 0, Eigen::OuterStride<>>(
-            static_cast<const double*>(x->x), rhs.rows(), count, stride);
+        result.middleCols(first, count) =
+            Eigen::Map<const Eigen::MatrixXd, 0, Eigen::OuterStride<>>(
+                static_cast<const double*>(x->x), rhs.rows(), count, stride);
       } else {
         ++failed;
       }

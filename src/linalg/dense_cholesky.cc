@@ -39,7 +39,8 @@ bool DenseCholesky::FactorizeDense(const Eigen::MatrixXd& K, std::string* error)
     }
   }
   if (info != 0 || column < n) {
-    if (error) *error = "kernel matrix is not positive definite (column " + std::to_string(column) + ")";
+    if (error)
+      *error = "kernel matrix is not positive definite (column " + std::to_string(column) + ")";
     factor_.resize(0, 0);
     return false;
   }
@@ -82,8 +83,8 @@ bool DenseCholesky::AnalyzePattern(const SparseMatrix& lower, std::string* error
 
 bool DenseCholesky::Factorize(const SparseMatrix& lower, std::string* error) {
   if (pattern_.rows() != lower.rows() || pattern_.nonZeros() != lower.nonZeros()) pattern_ = lower;
-  const Eigen::MatrixXd full = lower.selfadjointView<Eigen::Lower>() *
-                               Eigen::MatrixXd::Identity(lower.rows(), lower.cols());
+  const Eigen::MatrixXd full =
+      lower.selfadjointView<Eigen::Lower>() * Eigen::MatrixXd::Identity(lower.rows(), lower.cols());
   return FactorizeDense(full, error);
 }
 

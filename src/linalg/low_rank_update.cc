@@ -1,9 +1,8 @@
 #include "levgp/linalg/low_rank_update.h"
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
-
-#include <Eigen/Cholesky>
 
 #include "kernels/blas.h"
 
@@ -37,8 +36,8 @@ bool LowRankUpdatedCholesky::Factorize(const SparseMatrix& lower, std::string* e
 }
 
 bool LowRankUpdatedCholesky::SetLowRank(const RowMajorMatrix& U,
-                                        const std::vector<Eigen::VectorXd>& weights,
-                                        bool disjoint, std::string* error) {
+                                        const std::vector<Eigen::VectorXd>& weights, bool disjoint,
+                                        std::string* error) {
   const int n = static_cast<int>(U.rows());
   const int m = static_cast<int>(U.cols());
   blocks_given_ = static_cast<int>(weights.size());
@@ -149,7 +148,8 @@ SparseMatrix LowRankUpdatedCholesky::SparseInverseSubset() const {
     if (pj < 0) continue;
     for (int k = outer[j]; k < outer[j + 1]; ++k) {
       const int i = inner[k];
-      if (piece_of_row_[i] == pj) values[k] -= V[pj].row(local_row_[i]).dot(V[pj].row(local_row_[j]));
+      if (piece_of_row_[i] == pj)
+        values[k] -= V[pj].row(local_row_[i]).dot(V[pj].row(local_row_[j]));
     }
   }
   return inverse;
@@ -222,8 +222,8 @@ Eigen::MatrixXd LowRankUpdatedCholesky::PieceInverseTimes(const Piece& piece) co
 // Block `k` of a piece (block_size_ columns of its K^-1 W) scattered to the rows of K.
 Eigen::MatrixXd LowRankUpdatedCholesky::ScatterBlock(const Piece& piece, const Eigen::MatrixXd& all,
                                                      size_t k) const {
-  Eigen::MatrixXd out = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(piece_of_row_.size()),
-                                              block_size_);
+  Eigen::MatrixXd out =
+      Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(piece_of_row_.size()), block_size_);
   const Eigen::Index first = static_cast<Eigen::Index>(k) * block_size_;
   for (size_t r = 0; r < piece.rows.size(); ++r)
     out.row(piece.rows[r]) = all.block(static_cast<Eigen::Index>(r), first, 1, block_size_);
@@ -257,7 +257,8 @@ Eigen::MatrixXd LowRankUpdatedCholesky::BlockQuadratic(int block) const {
     const Eigen::Index rank = piece.G_factor.rows();
     Eigen::MatrixXd inverse = Eigen::MatrixXd::Identity(rank, rank);
     internal::SolveLowerOnTheLeft(piece.G_factor, &inverse);  // L^-1
-    const Eigen::Index first = static_cast<Eigen::Index>(found - piece.blocks.begin()) * block_size_;
+    const Eigen::Index first =
+        static_cast<Eigen::Index>(found - piece.blocks.begin()) * block_size_;
     const Eigen::MatrixXd columns = inverse.middleCols(first, block_size_);
     // G^-1 = L^-T L^-1, so its block is columns^T columns.
     Eigen::MatrixXd quadratic = -columns.transpose() * columns;

@@ -1,9 +1,9 @@
 #include "levgp/linalg/mpi_session.h"
 
-#include "levgp/linalg/rank_tasks.h"
-
 #include <cstdlib>
 #include <initializer_list>
+
+#include "levgp/linalg/rank_tasks.h"
 
 #ifdef LEVGP_HAVE_MUMPS
 #include "linalg/mpi_internal.h"

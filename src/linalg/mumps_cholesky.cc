@@ -893,7 +893,8 @@ class Instance {
       if (passed[a] && gain[a] < below) {
         samples.push_back(ids_[a]);
         gains.push_back(gain[a]);
-        coordinates.insert(coordinates.end(), local_points_.begin() + static_cast<size_t>(a) * dims_,
+        coordinates.insert(coordinates.end(),
+                           local_points_.begin() + static_cast<size_t>(a) * dims_,
                            local_points_.begin() + static_cast<size_t>(a + 1) * dims_);
       }
     }
@@ -1315,8 +1316,7 @@ class Instance {
     };
     // This rank's points within squared distance `bound` of `point` (`self`: an own point to
     // leave out, or -1).
-    auto within = [&](const double* point, double bound, int self,
-                      std::vector<Candidate>* found) {
+    auto within = [&](const double* point, double bound, int self, std::vector<Candidate>* found) {
       if (own_ == 0) return;
       const Eigen::Map<const Eigen::RowVectorXd> row(point, d);
       const double radius = std::isinf(bound) ? bound : std::sqrt(bound) * (1.0 + 1e-9) + 1e-300;
@@ -1340,9 +1340,9 @@ class Instance {
       const int count = std::min(kBlock, own_ - begin);
       std::vector<std::vector<Candidate>> found(count);
       std::vector<double> bound(count, std::numeric_limits<double>::infinity());
-      const Eigen::MatrixXi nearest =
-          count > 0 && local_k > 0 ? search->Nearest(begin, count, local_k, threads)
-                                   : Eigen::MatrixXi(count, 0);
+      const Eigen::MatrixXi nearest = count > 0 && local_k > 0
+                                          ? search->Nearest(begin, count, local_k, threads)
+                                          : Eigen::MatrixXi(count, 0);
 #pragma omp parallel for schedule(dynamic, 64) num_threads(threads) if (threads > 1)
       for (int r = 0; r < count; ++r) {
         const int a = begin + r;
@@ -1384,9 +1384,9 @@ class Instance {
           std::partial_sort(near.begin(), near.begin() + keep, near.end());
           for (size_t c = 0; c < keep; ++c) {
             destination.push_back(s);
-            answers.insert(answers.end(), {queries[at], near[c].distance,
-                                           static_cast<double>(near[c].id), near[c].value,
-                                           near[c].flag});
+            answers.insert(answers.end(),
+                           {queries[at], near[c].distance, static_cast<double>(near[c].id),
+                            near[c].value, near[c].flag});
           }
         }
       }

@@ -340,8 +340,7 @@ void GatherRankRows(const RankSamples& samples, const std::vector<long long>& ro
   }
 }
 
-void InputBounds(const RankSamples& samples, Eigen::RowVectorXd* lower,
-                 Eigen::RowVectorXd* upper) {
+void InputBounds(const RankSamples& samples, Eigen::RowVectorXd* lower, Eigen::RowVectorXd* upper) {
   StartRankTask(kBoundsTask);
   long long handle = samples.handle;
   BroadcastValue(&handle);
@@ -359,10 +358,8 @@ void InputBounds(const RankSamples& samples, Eigen::RowVectorXd* lower,
   }
 }
 
-std::vector<long long> NearestSamples(const RankSamples& samples,
-                                      const Eigen::RowVectorXd& point,
-                                      const std::vector<double>& scales, int k,
-                                      long long exclude) {
+std::vector<long long> NearestSamples(const RankSamples& samples, const Eigen::RowVectorXd& point,
+                                      const std::vector<double>& scales, int k, long long exclude) {
   StartRankTask(kNearestTask);
   long long handle = samples.handle;
   BroadcastValue(&handle);

@@ -6,7 +6,6 @@
 #include <map>
 #include <utility>
 
-
 #ifdef LEVGP_HAVE_MUMPS
 #include "linalg/mpi_exchange.h"
 #include "linalg/mpi_group.h"
@@ -61,7 +60,9 @@ void BroadcastText(std::string* text) {
   if (size > 0) MPI_Bcast(&(*text)[0], static_cast<int>(size), MPI_CHAR, 0, comm);
 }
 
-void BroadcastValue(long long* value) { MPI_Bcast(value, 1, MPI_LONG_LONG, 0, internal::GroupComm()); }
+void BroadcastValue(long long* value) {
+  MPI_Bcast(value, 1, MPI_LONG_LONG, 0, internal::GroupComm());
+}
 
 void BroadcastDouble(double* value) { MPI_Bcast(value, 1, MPI_DOUBLE, 0, internal::GroupComm()); }
 
@@ -87,7 +88,8 @@ void BroadcastInts(std::vector<int>* values) {
   long long size = static_cast<long long>(values->size());
   BroadcastValue(&size);
   values->resize(static_cast<size_t>(size));
-  if (size > 0) MPI_Bcast(values->data(), static_cast<int>(size), MPI_INT, 0, internal::GroupComm());
+  if (size > 0)
+    MPI_Bcast(values->data(), static_cast<int>(size), MPI_INT, 0, internal::GroupComm());
 }
 
 long long SumOverRanksBefore(long long value) {

@@ -2,15 +2,14 @@
 // with the Laplace approximation, iterative trimming and relevance pursuit (docs/baselines.md).
 #include "model/baselines.h"
 
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <nanoflann.hpp>
 #include <numeric>
 #include <vector>
-
-#include <Eigen/Cholesky>
-#include <Eigen/LU>
 
 #include "levgp/kernels/kernel_matrix.h"
 #include "levgp/linalg/dense_cholesky.h"
@@ -192,8 +191,8 @@ struct LaplaceMode {
   double log_marginal_likelihood = -std::numeric_limits<double>::infinity();
 };
 
-double Psi(const Eigen::VectorXd& y, const Eigen::VectorXd& f, const Eigen::VectorXd& a,
-           double dof, double scale2) {
+double Psi(const Eigen::VectorXd& y, const Eigen::VectorXd& f, const Eigen::VectorXd& a, double dof,
+           double scale2) {
   // sum_i log t(y_i - f_i) with the normaliser taken out of the loop (lgamma is slow).
   const double normaliser = StudentTLogDensity(0.0, dof, scale2);
   const double log_kernel =
@@ -412,15 +411,18 @@ class TrimmingLearner : public Learner {
       Eigen::MatrixXd loo;
       if (!gp_.LeaveOneOut(&loo, error)) return false;
       for (size_t r = 0; r < inside.size(); ++r)
-        score[inside[r]] = std::sqrt(loo.row(static_cast<Eigen::Index>(r)).squaredNorm() / loo.cols());
+        score[inside[r]] =
+            std::sqrt(loo.row(static_cast<Eigen::Index>(r)).squaredNorm() / loo.cols());
       if (!outside.empty()) {
         Eigen::MatrixXd mean, variance;
         if (!gp_.Predict(SelectRows(inputs, outside), &mean, &variance, error)) return false;
         for (size_t r = 0; r < outside.size(); ++r) {
           const auto row = static_cast<Eigen::Index>(r);
-          score[outside[r]] = std::sqrt(
-              ((outputs.row(outside[r]) - mean.row(row)).array().square() /
-               variance.row(row).array()).sum() / static_cast<double>(outputs.cols()));
+          score[outside[r]] =
+              std::sqrt(((outputs.row(outside[r]) - mean.row(row)).array().square() /
+                         variance.row(row).array())
+                            .sum() /
+                        static_cast<double>(outputs.cols()));
         }
       }
       std::vector<bool> next(n);
@@ -449,7 +451,8 @@ class TrimmingLearner : public Learner {
 
   Eigen::VectorXd leverage() const override {
     Eigen::VectorXd g(static_cast<Eigen::Index>(kept_.size()));
-    for (size_t i = 0; i < kept_.size(); ++i) g[static_cast<Eigen::Index>(i)] = kept_[i] ? 1.0 : 0.0;
+    for (size_t i = 0; i < kept_.size(); ++i)
+      g[static_cast<Eigen::Index>(i)] = kept_[i] ? 1.0 : 0.0;
     return g;
   }
 
@@ -585,8 +588,8 @@ class RelevancePursuitLearner : public Learner {
   }
 
   Eigen::VectorXd leverage() const override {
-    return (rho_.array() > 0.0).select(Eigen::VectorXd::Zero(rho_.size()),
-                                       Eigen::VectorXd::Ones(rho_.size()));
+    return (rho_.array() > 0.0)
+        .select(Eigen::VectorXd::Zero(rho_.size()), Eigen::VectorXd::Ones(rho_.size()));
   }
 
  private:

@@ -3,10 +3,9 @@
 #ifndef LEVGP_SRC_MODEL_BASELINES_H_
 #define LEVGP_SRC_MODEL_BASELINES_H_
 
+#include <Eigen/Core>
 #include <memory>
 #include <string>
-
-#include <Eigen/Core>
 
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/model/learner.h"
@@ -57,9 +56,10 @@ class PlainGp {
 
 /// Relevance pursuit, one sample: the extra noise variance rho_i >= 0 that maximises the marginal
 /// likelihood with every other rho held, and the log-likelihood gain over the current rho_i.
-/// log p(Y) = log p(Y_-i) + sum_o log N(y_io; mu_io, v_i + rho_i), where the leave-one-out mean mu_i
-/// and variance v_i (noise w2 included, rho_i excluded) do not depend on rho_i. So
-///   rho_i* = max(0, mean_o r_io^2 - v_i),   r_io = alpha_io / [K^-1]_ii,  v_i = 1/[K^-1]_ii - rho_i.
+/// log p(Y) = log p(Y_-i) + sum_o log N(y_io; mu_io, v_i + rho_i), where the leave-one-out mean
+/// mu_i and variance v_i (noise w2 included, rho_i excluded) do not depend on rho_i. So
+///   rho_i* = max(0, mean_o r_io^2 - v_i),   r_io = alpha_io / [K^-1]_ii,  v_i = 1/[K^-1]_ii -
+///   rho_i.
 struct ExtraNoiseOptimum {
   double rho = 0.0;
   double gain = 0.0;

@@ -56,9 +56,7 @@ class LeveragedLearner : public Learner {
     return gp_->PredictMean(test_inputs, mean, error);
   }
 
-  Eigen::VectorXd leverage() const override {
-    return gp_ ? gp_->leverage() : Eigen::VectorXd();
-  }
+  Eigen::VectorXd leverage() const override { return gp_ ? gp_->leverage() : Eigen::VectorXd(); }
 
  private:
   std::string name_;
@@ -120,8 +118,8 @@ std::unique_ptr<Learner> MakeProximal(const std::string& name, Regularizer regul
 }  // namespace
 
 std::vector<std::string> LearnerNames() {
-  return {"RLfD-bin", "RLfD-l1", "RLfD-l2", "RLfD-No", "LfD-GP",
-          "LfD-kNN",  "LfD-RGP", "LfD-Trim", "RRP",    "LfD-Ref"};
+  return {"RLfD-bin", "RLfD-l1", "RLfD-l2",  "RLfD-No", "LfD-GP",
+          "LfD-kNN",  "LfD-RGP", "LfD-Trim", "RRP",     "LfD-Ref"};
 }
 
 std::unique_ptr<Learner> MakeLearner(const std::string& name, const LearnerOptions& options,

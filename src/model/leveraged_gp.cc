@@ -1,7 +1,5 @@
 #include "levgp/model/leveraged_gp.h"
 
-#include "levgp/optim/hyperparameter_fit.h"
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -12,6 +10,7 @@
 #include <sstream>
 
 #include "kernels/parallel.h"
+#include "levgp/optim/hyperparameter_fit.h"
 #include "model/linear_trend.h"
 
 namespace levgp {
@@ -117,8 +116,7 @@ LeveragedGP::LeveragedGP(LeveragedGP&&) noexcept = default;
 LeveragedGP& LeveragedGP::operator=(LeveragedGP&&) noexcept = default;
 
 Kernel LeveragedGP::KernelToEstimate(
-    const std::function<double(const Kernel&, double)>& radius_for_neighbours,
-    bool fitting) const {
+    const std::function<double(const Kernel&, double)>& radius_for_neighbours, bool fitting) const {
   // Refuse up front what cannot fit in memory, before any n x n allocation.
   // A fit of a compact kernel's hyperparameters widens the support up to the cap of
   // max_mean_neighbours, and memory grows with it: every measured fit ended at the cap, with
@@ -135,8 +133,8 @@ Kernel LeveragedGP::KernelToEstimate(
   return estimated;
 }
 
-bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, bool fitting,
-                          std::string* error) {
+bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
+                          bool fitting, std::string* error) {
   auto fail = [error](const std::string& what) {
     if (error) *error = what;
     return false;
@@ -168,12 +166,13 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
       options_.likelihood.solver == SolverType::kVecchia ||
       (options_.likelihood.solver == SolverType::kAuto && !kernel_.IsCompact() &&
        inputs.rows() > options_.likelihood.full_scale_above && options_.groups.empty());
-  if (!uses_vecchia() &&
-      !CheckMemory(inputs, static_cast<int>(outputs.cols()),
-                   KernelToEstimate([&inputs](const Kernel& kernel, double neighbours) {
-                     return RadiusForNeighbours(inputs, kernel, neighbours);
-                   }, fitting),
-                   options_.likelihood, error))
+  if (!uses_vecchia() && !CheckMemory(inputs, static_cast<int>(outputs.cols()),
+                                      KernelToEstimate(
+                                          [&inputs](const Kernel& kernel, double neighbours) {
+                                            return RadiusForNeighbours(inputs, kernel, neighbours);
+                                          },
+                                          fitting),
+                                      options_.likelihood, error))
     return false;
   inputs_ = inputs;
   outputs_ = outputs;
@@ -194,9 +193,8 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
   }
   output_scale_ = OutputScales(outputs - PriorMean(inputs), options_.output_scale);
   if (uses_vecchia()) return true;
-  likelihood_ = std::make_unique<MarginalLikelihood>(inputs, ScaledResiduals(), kernel_,
-                                                     options_.modulation,
-                                                     LikelihoodOptionsWithStop());
+  likelihood_ = std::make_unique<MarginalLikelihood>(
+      inputs, ScaledResiduals(), kernel_, options_.modulation, LikelihoodOptionsWithStop());
   return true;
 }
 
@@ -249,8 +247,7 @@ bool LeveragedGP::Condition(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd
 bool LeveragedGP::Predict(const Eigen::MatrixXd& test_inputs, Prediction* prediction,
                           std::string* error) const {
   std::string guard_error;
-  if (Guarded([&] { return PredictUnguarded(test_inputs, true, prediction, error); },
-              &guard_error))
+  if (Guarded([&] { return PredictUnguarded(test_inputs, true, prediction, error); }, &guard_error))
     return true;
   if (!guard_error.empty() && error) *error = guard_error;
   return false;
@@ -269,8 +266,7 @@ bool LeveragedGP::PredictMean(const Eigen::MatrixXd& test_inputs, Eigen::MatrixX
   return false;
 }
 
-bool LeveragedGP::ConditionUnguarded(const Eigen::MatrixXd& inputs,
-                                     const Eigen::MatrixXd& outputs,
+bool LeveragedGP::ConditionUnguarded(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                                      const Eigen::VectorXd& leverage, std::string* error) {
   if (!Prepare(inputs, outputs, /*fitting=*/false, error)) return false;
   if (leverage.size() != inputs.rows()) {
@@ -352,9 +348,11 @@ bool LeveragedGP::PrepareOnRanks(const RankSamples& samples, std::string* error)
   if (samples.n > std::numeric_limits<int>::max() / 2)
     return fail("too many samples (" + std::to_string(samples.n) + ")");
   if (!CheckMemory(samples,
-                   KernelToEstimate([&samples](const Kernel& kernel, double neighbours) {
-                     return RadiusForNeighbours(samples, kernel, neighbours);
-                   }, /*fitting=*/true),
+                   KernelToEstimate(
+                       [&samples](const Kernel& kernel, double neighbours) {
+                         return RadiusForNeighbours(samples, kernel, neighbours);
+                       },
+                       /*fitting=*/true),
                    options_.likelihood, error))
     return false;
   if (options_.mean != MeanFunction::kConstant)
@@ -512,16 +510,14 @@ bool LeveragedGP::PredictCovariance(const Eigen::MatrixXd& test_inputs, Eigen::M
 
 Eigen::MatrixXd LeveragedGP::ScaledResiduals() const {
   Eigen::MatrixXd scaled = outputs_ - PriorMean(inputs_);
-  if (output_scale_.size() == scaled.cols())
-    scaled.array().rowwise() /= output_scale_.array();
+  if (output_scale_.size() == scaled.cols()) scaled.array().rowwise() /= output_scale_.array();
   return scaled;
 }
 
 void LeveragedGP::ToOutputUnits(const Eigen::MatrixXd& test_inputs, const Eigen::MatrixXd& mean,
                                 const Eigen::VectorXd* variance, Prediction* prediction) const {
-  const Eigen::RowVectorXd scale = output_scale_.size() == mean.cols()
-                                       ? output_scale_
-                                       : Eigen::RowVectorXd::Ones(mean.cols());
+  const Eigen::RowVectorXd scale =
+      output_scale_.size() == mean.cols() ? output_scale_ : Eigen::RowVectorXd::Ones(mean.cols());
   prediction->mean = (mean.array().rowwise() * scale.array()).matrix() + PriorMean(test_inputs);
   if (!variance) {
     prediction->variance.resize(0, 0);
@@ -530,8 +526,7 @@ void LeveragedGP::ToOutputUnits(const Eigen::MatrixXd& test_inputs, const Eigen:
   }
   const Eigen::RowVectorXd scale2 = scale.array().square();
   prediction->variance = *variance * scale2;
-  prediction->noisy_variance =
-      (variance->array() + kernel_.noise_variance()).matrix() * scale2;
+  prediction->noisy_variance = (variance->array() + kernel_.noise_variance()).matrix() * scale2;
 }
 
 Eigen::MatrixXd LeveragedGP::PriorMean(const Eigen::MatrixXd& inputs) const {
@@ -562,8 +557,8 @@ bool LeveragedGP::PredictUnguarded(const Eigen::MatrixXd& test_inputs, bool with
   }
   const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> train = inputs_;
   const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> test = test_inputs;
-  const Eigen::VectorXd modulation_to_test = leverage_.unaryExpr(
-      [modulation](double g) { return Modulate(modulation, 1.0, g); });
+  const Eigen::VectorXd modulation_to_test =
+      leverage_.unaryExpr([modulation](double g) { return Modulate(modulation, 1.0, g); });
   // Test points in blocks, so that the cross-covariance never exceeds n x kBlock.
   constexpr int kBlock = 256;
   const int threads =
@@ -578,15 +573,16 @@ bool LeveragedGP::PredictUnguarded(const Eigen::MatrixXd& test_inputs, bool with
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
     for (int c = 0; c < count; ++c) {
       for (int i = 0; i < n; ++i) {
-        cross(i, c) =
-            modulation_to_test[i] * kernel.Evaluate(train.row(i).data(), test.row(begin + c).data(), d);
+        cross(i, c) = modulation_to_test[i] *
+                      kernel.Evaluate(train.row(i).data(), test.row(begin + c).data(), d);
       }
     }
     mean.middleRows(begin, count) = cross.transpose() * likelihood_->alpha();
     if (!with_variance) continue;
     const Eigen::MatrixXd solved = likelihood_->factorization().Solve(cross);
     for (int c = 0; c < count; ++c) {
-      const double prior = kernel.Evaluate(test.row(begin + c).data(), test.row(begin + c).data(), d);
+      const double prior =
+          kernel.Evaluate(test.row(begin + c).data(), test.row(begin + c).data(), d);
       variance[begin + c] = std::max(0.0, prior - cross.col(c).dot(solved.col(c)));
     }
   }

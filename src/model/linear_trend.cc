@@ -30,8 +30,7 @@ Eigen::MatrixXd LeastAbsolutePlane(const Eigen::MatrixXd& inputs, const Eigen::M
       const Eigen::MatrixXd normal =
           design.transpose() * weight.asDiagonal() * design +
           1e-12 * Eigen::MatrixXd::Identity(d + 1, d + 1) * static_cast<double>(n);
-      const Eigen::VectorXd next =
-          normal.ldlt().solve(design.transpose() * weight.cwiseProduct(y));
+      const Eigen::VectorXd next = normal.ldlt().solve(design.transpose() * weight.cwiseProduct(y));
       const double step = (next - beta).cwiseAbs().maxCoeff();
       beta = next;
       // |r|^-1, floored so that samples on the plane do not take all the weight.

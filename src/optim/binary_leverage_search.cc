@@ -1,5 +1,6 @@
 #include "levgp/optim/binary_leverage_search.h"
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -8,8 +9,6 @@
 #include <numeric>
 #include <set>
 #include <sstream>
-
-#include <Eigen/Cholesky>
 
 #include "kernels/neighbour_conditional.h"
 #include "kernels/parallel.h"
@@ -219,8 +218,8 @@ bool BinaryLeverageSearch::Options::IsValid(std::string* error) const {
 
 std::string BinaryLeverageSearch::Summary::BriefReport() const {
   std::ostringstream s;
-  s << "Binary search: " << (success ? "converged" : "failed") << " (" << message << "), "
-    << rounds << " rounds, " << flips << " flips";
+  s << "Binary search: " << (success ? "converged" : "failed") << " (" << message << "), " << rounds
+    << " rounds, " << flips << " flips";
   if (units > 0) s << " (" << units << " groups)";
   s << ", objective " << initial_objective << " -> " << final_objective << ", " << flagged
     << " flagged, " << seconds << " s";
@@ -365,10 +364,10 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
     const RowMajorMatrix alpha = likelihood->alpha();
     const RowMajorMatrix other_mean = state.other_mean;
     for (int k = 0; k < n; ++k) {
-      const double bound = internal::MoveGainBound(
-          y.row(k).data(), other_mean.row(k).data(), alpha.row(k).data(),
-          1.0 / state.inverse_diagonal[k], m, kernel.noise_variance(), kernel.signal_variance(),
-          InS(g, k) ? lambda : -lambda);
+      const double bound =
+          internal::MoveGainBound(y.row(k).data(), other_mean.row(k).data(), alpha.row(k).data(),
+                                  1.0 / state.inverse_diagonal[k], m, kernel.noise_variance(),
+                                  kernel.signal_variance(), InS(g, k) ? lambda : -lambda);
       if (bound < 0.0) candidates->push_back(k);
     }
     if (!candidates->empty()) *gains = GainsFromState(*likelihood, g, state, lambda, *candidates);
@@ -415,10 +414,10 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
         bool independent = true;
         for (size_t t = 0; t < batch.size(); ++t) {
           // On the ranks units are single samples, and candidate a's input is row a.
-          const bool interacting =
-              on_ranks ? covary(candidate_points.row(a).data(),
-                                candidate_points.row(batch_at[t]).data(), kernel)
-                       : interact(u, batch[t], kernel);
+          const bool interacting = on_ranks
+                                       ? covary(candidate_points.row(a).data(),
+                                                candidate_points.row(batch_at[t]).data(), kernel)
+                                       : interact(u, batch[t], kernel);
           if (interacting) {
             independent = false;
             break;
@@ -485,8 +484,7 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
   // (They read B in this process: not with the samples on the ranks.)
   if (ok && !summary->cancelled && n <= options_.max_ball_samples && options_.max_ball_sweeps > 0 &&
       !on_ranks) {
-    const std::vector<std::vector<int>> balls =
-        Balls(likelihood->kernel_matrix(), original, units);
+    const std::vector<std::vector<int>> balls = Balls(likelihood->kernel_matrix(), original, units);
     for (int sweep = 0; sweep < options_.max_ball_sweeps && ok && !summary->cancelled; ++sweep) {
       if (cancelled()) break;
       if (balls.empty()) break;

@@ -1,13 +1,13 @@
 #include "levgp/optim/hyperparameter_fit.h"
 
+#include <ceres/gradient_problem.h>
+#include <ceres/gradient_problem_solver.h>
+#include <ceres/iteration_callback.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <sstream>
-
-#include <ceres/gradient_problem.h>
-#include <ceres/gradient_problem_solver.h>
-#include <ceres/iteration_callback.h>
 
 #include "kernels/parallel.h"
 #include "kernels/sampled_pairs.h"
@@ -152,8 +152,8 @@ bool HyperparameterFit::Options::IsValid(int num_hyperparameters, std::string* e
 std::string HyperparameterFit::Summary::BriefReport() const {
   std::ostringstream s;
   s << "Hyperparameters: " << (converged ? "converged" : "not converged") << ", " << iterations
-    << " iterations, " << evaluations << " evaluations, LML " << initial_log_marginal_likelihood << " -> "
-    << final_log_marginal_likelihood << ", " << seconds << " s (" << message << ")";
+    << " iterations, " << evaluations << " evaluations, LML " << initial_log_marginal_likelihood
+    << " -> " << final_log_marginal_likelihood << ", " << seconds << " s (" << message << ")";
   return s.str();
 }
 
@@ -213,10 +213,10 @@ Kernel InitialKernel(KernelType type, const Eigen::MatrixXd& inputs, const Eigen
 }
 
 Kernel InitialKernel(KernelType type, const RankSamples& samples, int smoothness) {
-  return InitialKernelFrom(
-      type, OutputVariance(samples, Eigen::RowVectorXd::Zero(samples.outputs)),
-      InputDiameter(samples), smoothness,
-      [&samples](const Kernel& k) { return RadiusForNeighbours(samples, k, 30.0); });
+  return InitialKernelFrom(type, OutputVariance(samples, Eigen::RowVectorXd::Zero(samples.outputs)),
+                           InputDiameter(samples), smoothness, [&samples](const Kernel& k) {
+                             return RadiusForNeighbours(samples, k, 30.0);
+                           });
 }
 
 namespace {
@@ -260,8 +260,7 @@ std::vector<long long> SampledPairRows(long long n) {
 
 }  // namespace
 
-double RadiusForNeighbours(const Eigen::MatrixXd& inputs, const Kernel& kernel,
-                           double neighbours) {
+double RadiusForNeighbours(const Eigen::MatrixXd& inputs, const Kernel& kernel, double neighbours) {
   const std::vector<long long> rows = SampledPairRows(inputs.rows());
   Eigen::MatrixXd sampled(static_cast<Eigen::Index>(rows.size()), inputs.cols());
   for (size_t r = 0; r < rows.size(); ++r)
@@ -279,8 +278,8 @@ double RadiusForNeighbours(const RankSamples& samples, const Kernel& kernel, dou
 
 HyperparameterFit::HyperparameterFit() : options_(Options()) {}
 
-bool HyperparameterFit::Fit(Likelihood* likelihood, const Eigen::VectorXd& leverage,
-                            Kernel* kernel, Summary* summary) const {
+bool HyperparameterFit::Fit(Likelihood* likelihood, const Eigen::VectorXd& leverage, Kernel* kernel,
+                            Summary* summary) const {
   const auto started = std::chrono::steady_clock::now();
   *summary = Summary();
   const Kernel initial = likelihood->kernel();
@@ -306,8 +305,7 @@ bool HyperparameterFit::Fit(Likelihood* likelihood, const Eigen::VectorXd& lever
   }
   Eigen::VectorXd lower = options_.lower_log_bounds, upper = options_.upper_log_bounds;
   if (lower.size() == 0) {
-    DefaultLogBounds(likelihood->inputs(), likelihood->outputs(), initial,
-                     &lower, &upper);
+    DefaultLogBounds(likelihood->inputs(), likelihood->outputs(), initial, &lower, &upper);
   }
   const Eigen::VectorXd start = initial.LogHyperparameters();
   const auto radius = std::find(names.begin(), names.end(), "radius");
@@ -317,10 +315,10 @@ bool HyperparameterFit::Fit(Likelihood* likelihood, const Eigen::VectorXd& lever
   if (options_.lower_log_bounds.size() == 0 && radius != names.end() &&
       (options_.max_support_radius > 0.0 || neighbour_cap)) {
     const int h = static_cast<int>(radius - names.begin());
-    const double cap = std::log(options_.max_support_radius > 0.0
-                                    ? options_.max_support_radius
-                                    : RadiusForNeighbours(likelihood->inputs(),
-                                                          initial, options_.max_mean_neighbours));
+    const double cap = std::log(
+        options_.max_support_radius > 0.0
+            ? options_.max_support_radius
+            : RadiusForNeighbours(likelihood->inputs(), initial, options_.max_mean_neighbours));
     // Never below the start (a wider given radius may only shrink; the start at the bound is
     // clamped just inside it below) nor the lower bound.
     upper[h] = std::max({std::min(upper[h], cap), start[h], lower[h] + 1e-3});

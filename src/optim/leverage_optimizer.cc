@@ -121,8 +121,8 @@ std::string LeverageOptimizer::Summary::FullReport() const {
   s << BriefReport() << "\n" << message << "\n";
   s << "iter        objective              LML        step    |proj grad|  sparsity   seconds\n";
   for (const IterationRecord& r : trace) {
-    s << std::setw(4) << r.iteration << " " << std::setw(16) << std::setprecision(10)
-      << r.objective << " " << std::setw(16) << r.log_marginal_likelihood << " " << std::setw(11)
+    s << std::setw(4) << r.iteration << " " << std::setw(16) << std::setprecision(10) << r.objective
+      << " " << std::setw(16) << r.log_marginal_likelihood << " " << std::setw(11)
       << std::setprecision(3) << r.step << " " << std::setw(12) << r.projected_gradient_norm << " "
       << std::setw(9) << r.sparsity << " " << std::setw(9) << r.seconds << "\n";
   }
@@ -216,12 +216,13 @@ void LeverageOptimizer::Minimize(LeverageObjective* objective, Eigen::VectorXd* 
     Eigen::VectorXd trial;
     double f_trial = 0.0, lml_trial = 0.0;
     bool accepted = false;
-    double curvature = 0.0;  // 2 (f(trial) - linear model) / |move|^2: f's curvature along the move.
+    double curvature =
+        0.0;  // 2 (f(trial) - linear model) / |move|^2: f's curvature along the move.
     // Inertial (heavy-ball) term of iPiano: the gradient stays at g, so that the accepted trial's
     // factorisation serves the next gradient.
-    const Eigen::VectorXd inertia =
-        options_.acceleration == Acceleration::kInertial ? (options_.inertia * (g - previous)).eval()
-                                                         : Eigen::VectorXd::Zero(g.size()).eval();
+    const Eigen::VectorXd inertia = options_.acceleration == Acceleration::kInertial
+                                        ? (options_.inertia * (g - previous)).eval()
+                                        : Eigen::VectorXd::Zero(g.size()).eval();
     for (int b = 0; b < options_.max_backtracks; ++b) {
       trial = base - step * gradient_base + inertia;
       ProximalStep(reg, lambda, step, &trial);
@@ -248,7 +249,8 @@ void LeverageOptimizer::Minimize(LeverageObjective* objective, Eigen::VectorXd* 
     const double projected_gradient_norm = (trial - base).lpNorm<Eigen::Infinity>() / step;
     const double F_trial = f_trial + RegularizerValue(reg, lambda, trial);
     if (F_trial > F && (extrapolation > 0.0 || inertia.any())) {
-      // Adaptive restart (O'Donoghue & Candes): momentum made things worse; drop it and step from g.
+      // Adaptive restart (O'Donoghue & Candes): momentum made things worse; drop it and step from
+      // g.
       momentum = 1.0;
       previous = g;
       continue;

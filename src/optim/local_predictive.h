@@ -5,10 +5,9 @@
 #ifndef LEVGP_SRC_OPTIM_LOCAL_PREDICTIVE_H_
 #define LEVGP_SRC_OPTIM_LOCAL_PREDICTIVE_H_
 
-#include <vector>
-
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <vector>
 
 #include "levgp/kernels/kernel.h"
 #include "levgp/kernels/kernel_matrix.h"
@@ -18,10 +17,10 @@ namespace levgp {
 namespace internal {
 
 struct LocalPredictive {
-  double prior = 0.0;            ///< B_kk.
-  std::vector<int> neighbours;   ///< j != k in the pattern of B with in_block(j), in column order.
-  std::vector<double> cross;     ///< B_kj of those.
-  double explained = 0.0;        ///< c^T (B_NN + w2 I)^-1 c.
+  double prior = 0.0;           ///< B_kk.
+  std::vector<int> neighbours;  ///< j != k in the pattern of B with in_block(j), in column order.
+  std::vector<double> cross;    ///< B_kj of those.
+  double explained = 0.0;       ///< c^T (B_NN + w2 I)^-1 c.
 };
 
 /// From the kernel matrix itself (the full-scale model's approximated B, whose sparse part stores

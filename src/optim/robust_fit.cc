@@ -97,7 +97,8 @@ Eigen::VectorXd StartingLeverage(const RobustFit::Options& options,
     }
   }
   // Break the symmetry of g = 1 (a stationary point of the smooth modulation), reproducibly.
-  for (int i = 0; i < n; ++i) start[i] = std::max(0.0, start[i] - options.start_jitter * uniform(engine));
+  for (int i = 0; i < n; ++i)
+    start[i] = std::max(0.0, start[i] - options.start_jitter * uniform(engine));
   return start;
 }
 
@@ -169,7 +170,8 @@ bool RobustFit::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& lik
   }
   if (options_.method == FitMethod::kNone) return FitPlain(summary, kernel, leverage);
   Eigen::VectorXd robust_inliers;
-  if (options_.fit_hyperparameters && options_.initial_hyperparameter_fit && options_.robust_start) {
+  if (options_.fit_hyperparameters && options_.initial_hyperparameter_fit &&
+      options_.robust_start) {
     if (!FitRobustStart(summary, &robust_inliers)) return false;
     if (options_.checkpoint) options_.checkpoint(robust_inliers, kernel_, -1);
   } else if (options_.fit_hyperparameters && options_.initial_hyperparameter_fit) {
@@ -192,7 +194,9 @@ bool RobustFit::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& lik
                                 !options_.initial_hyperparameter_fit && options_.robust_start;
     const bool robust = resumed_robust || (!given && robust_inliers.size() == n);
     fitted = FitBinary(summary,
-                       given ? initial_leverage : robust ? robust_inliers : Eigen::VectorXd::Ones(n),
+                       given    ? initial_leverage
+                       : robust ? robust_inliers
+                                : Eigen::VectorXd::Ones(n),
                        robust);
   } else {
     fitted = FitProximal(summary, initial_leverage);
@@ -234,7 +238,7 @@ bool RobustFit::FitPlain(Summary* summary, Kernel* kernel, Eigen::VectorXd* leve
 }
 
 bool RobustFit::FitHyperparameters(const Eigen::VectorXd& leverage,
-                                     HyperparameterFit::Summary* summary) {
+                                   HyperparameterFit::Summary* summary) {
   HyperparameterFit::Options options = options_.hyperparameter_fit;
   if (options_.should_stop) options.should_stop = options_.should_stop;
   const int n = likelihood_->num_samples();
@@ -248,8 +252,8 @@ bool RobustFit::FitHyperparameters(const Eigen::VectorXd& leverage,
     // plain GP baseline's (HyperparameterSubsample), which only the full-scale model subsamples.
     hyper_subsample_ =
         kernel_.IsCompact()
-            ? internal::SubsampleFor(*likelihood_, kernel_, size,
-                                     options.max_mean_neighbours, options_.seed ^ 0x5bd1e995u)
+            ? internal::SubsampleFor(*likelihood_, kernel_, size, options.max_mean_neighbours,
+                                     options_.seed ^ 0x5bd1e995u)
             : internal::HyperparameterSubsample(n, size, options_.seed);
   }
   // The full-scale model's hyperparameters are those of the exact GP on the subsample.
@@ -268,9 +272,8 @@ bool RobustFit::FitRobustStart(Summary* summary, Eigen::VectorXd* inliers) {
   // resumed from one would take those intermediate flags as final and differ from the fit that was
   // not interrupted. A killed robust start is rerun (seconds: beyond its subsample it writes none
   // anyway); the first checkpoint is its result, after which a resume is exact.
-  const bool ok =
-      RobustStart(robust).Fit(likelihood_, likelihood_options_, &kernel_, inliers,
-                              &summary->robust);
+  const bool ok = RobustStart(robust).Fit(likelihood_, likelihood_options_, &kernel_, inliers,
+                                          &summary->robust);
   if (!ok) {
     summary->message = summary->robust.message;
     summary->cancelled = summary->robust.cancelled;
@@ -305,8 +308,9 @@ bool RobustFit::FitBinary(Summary* summary, const Eigen::VectorXd& start, bool r
       summary->message = error;
       return false;
     }
-    summary->final_objective = -evaluation.log_marginal_likelihood +
-                               options_.binary.lambda * static_cast<double>((g.array() < 0.5).count());
+    summary->final_objective =
+        -evaluation.log_marginal_likelihood +
+        options_.binary.lambda * static_cast<double>((g.array() < 0.5).count());
     summary->message = "the robust start's flags";
     leverage_ = g;
     return true;

@@ -1,5 +1,6 @@
 #include "levgp/optim/robust_start.h"
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -15,8 +16,6 @@
 #include "levgp/linalg/dense_cholesky.h"
 #include "optim/local_predictive.h"
 #include "optim/subsample.h"
-
-#include <Eigen/Cholesky>
 
 namespace levgp {
 namespace {
@@ -181,7 +180,8 @@ double ResidualSpread(const Eigen::MatrixXd& z, const Eigen::VectorXd& inlier, d
   if (values.size() < 2) return 1.0;
   Eigen::Map<const Eigen::VectorXd> map(values.data(), static_cast<Eigen::Index>(values.size()));
   const bool trimmed = inlier.sum() < inlier.size();
-  const double spread = RobustStandardDeviation(map) / (trimmed ? TrimmedMadFactor(threshold) : 1.0);
+  const double spread =
+      RobustStandardDeviation(map) / (trimmed ? TrimmedMadFactor(threshold) : 1.0);
   return spread > 0.0 && std::isfinite(spread) ? spread : 1.0;
 }
 
@@ -344,8 +344,8 @@ Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
     // path: an exact variance would cost a solve with the factor per flagged sample.
     Eigen::MatrixXd mean;
     std::string error;
-    if (!likelihood.FullScalePredict(internal::SelectRows(matrix.inputs(), outside), &mean,
-                                     nullptr, &error)) {
+    if (!likelihood.FullScalePredict(internal::SelectRows(matrix.inputs(), outside), &mean, nullptr,
+                                     &error)) {
       z.setConstant(std::numeric_limits<double>::quiet_NaN());
       return z;
     }
@@ -359,8 +359,8 @@ Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
       const int i = outside[r];
       const internal::LocalPredictive local = internal::LocalPredictiveWith(
           pattern, matrix, noise, i, [&leverage](int j) { return leverage[j] > 0.5; });
-      const double variance = std::max(local.prior + noise - local.explained,
-                                       noise_floor * (local.prior + noise));
+      const double variance =
+          std::max(local.prior + noise - local.explained, noise_floor * (local.prior + noise));
       z.row(i) = (y.row(i) - mean.row(static_cast<Eigen::Index>(r))) / std::sqrt(variance);
     }
     if (stop.stopped()) z.setConstant(std::numeric_limits<double>::quiet_NaN());
@@ -398,8 +398,8 @@ Eigen::MatrixXd ResidualsFromInliers(const MarginalLikelihood& likelihood,
     for (int c = 0; c < count; ++c) {
       const int i = outside[begin + c];
       const double prior = base(i, i);
-      const double variance = std::max(prior + noise - cross.col(c).dot(solved.col(c)),
-                                       noise_floor * (prior + noise));
+      const double variance =
+          std::max(prior + noise - cross.col(c).dot(solved.col(c)), noise_floor * (prior + noise));
       z.row(i) = (y.row(i) - mean.row(c)) / std::sqrt(variance);
     }
   }
@@ -514,9 +514,9 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
   }
   // Dense: P = K^-1 is block diagonal at binary leverages, so P restricted to S is K_SS^-1 and
   // alpha_S = K_SS^-1 Y_S. For i in S and its block Bk = {i and its nearest in S}, the residuals
-  // of Y_Bk given the rest of S are C alpha_Bk with covariance C = (P_BkBk)^-1. For i outside S, with
-  // Bk its nearest in S and v = P k_Si: the mean given S minus Bk is k_iS alpha - v_Bk^T C alpha_Bk,
-  // the variance B_ii + w2 - k_iS v + v_Bk^T C v_Bk.
+  // of Y_Bk given the rest of S are C alpha_Bk with covariance C = (P_BkBk)^-1. For i outside S,
+  // with Bk its nearest in S and v = P k_Si: the mean given S minus Bk is k_iS alpha - v_Bk^T C
+  // alpha_Bk, the variance B_ii + w2 - k_iS v + v_Bk^T C v_Bk.
   const Eigen::MatrixXd P = static_cast<const DenseCholesky&>(likelihood.factorization()).Inverse();
   const Eigen::MatrixXd& alpha = likelihood.alpha();
   const Eigen::MatrixXd& base = matrix.dense_base();
@@ -531,7 +531,8 @@ Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood& likelihood,
     Eigen::MatrixXd block(b, b);
     for (Eigen::Index p = 0; p < b; ++p)
       for (Eigen::Index q = 0; q < b; ++q) block(p, q) = P(rows[p], rows[q]);
-    return Eigen::MatrixXd(Eigen::LLT<Eigen::MatrixXd>(block).solve(Eigen::MatrixXd::Identity(b, b)));
+    return Eigen::MatrixXd(
+        Eigen::LLT<Eigen::MatrixXd>(block).solve(Eigen::MatrixXd::Identity(b, b)));
   };
   std::vector<int> outside;
   for (int i = 0; i < n; ++i) {
@@ -669,9 +670,8 @@ Eigen::VectorXd GroupResidualsFromInliers(const MarginalLikelihood& likelihood,
       covariance.noalias() -= cross.transpose() * weights;
     }
     const Eigen::LLT<Eigen::MatrixXd> joint(0.5 * (covariance + covariance.transpose()));
-    distance2[g] = joint.info() == Eigen::Success
-                       ? joint.matrixL().solve(residual).squaredNorm()
-                       : std::numeric_limits<double>::quiet_NaN();
+    distance2[g] = joint.info() == Eigen::Success ? joint.matrixL().solve(residual).squaredNorm()
+                                                  : std::numeric_limits<double>::quiet_NaN();
   }
   if (stop.stopped()) distance2.setConstant(std::numeric_limits<double>::quiet_NaN());
   return distance2;
@@ -710,8 +710,7 @@ std::string RobustStart::Summary::BriefReport() const {
   s << "Robust start: " << (success ? "done" : "failed") << " (" << message << "), " << steps
     << " concentration step(s) on " << samples << " samples, trimmed per step [";
   for (size_t k = 0; k < trimmed_per_step.size(); ++k) s << (k ? " " : "") << trimmed_per_step[k];
-  s << "], " << flagged << " flagged, noise x " << noise_correction << ", " << seconds
-    << " s";
+  s << "], " << flagged << " flagged, noise x " << noise_correction << ", " << seconds << " s";
   if (!flag_rule.empty()) s << "; flags beyond " << flag_rule;
   if (final_refits > 0) {
     s << "; " << final_refits << " refit(s) on the final inliers (flags changed [";
@@ -762,8 +761,8 @@ bool RobustStart::FitOnEverySample(MarginalLikelihood* likelihood, const Likelih
   const bool gathered = likelihood->samples_on_ranks();
   const Eigen::MatrixXd& inputs = gathered ? gathered_inputs : likelihood->kernel_matrix().inputs();
   const Eigen::MatrixXd& outputs = gathered ? gathered_outputs : likelihood->outputs();
-  VecchiaFit::Options fit = VecchiaStepOptions(options_, options_.hyperparameter_fit,
-                                               options_.seed, options_.should_stop, options);
+  VecchiaFit::Options fit = VecchiaStepOptions(options_, options_.hyperparameter_fit, options_.seed,
+                                               options_.should_stop, options);
   // The sparse path's own cap, so that the kernel handed back factorises as the subsampled one did.
   internal::CapRadiusByAllSamples(*likelihood, start, &fit.hyperparameter_fit);
   fit.correct_noise = options_.correct_noise;
@@ -784,7 +783,8 @@ bool RobustStart::FitOnEverySample(MarginalLikelihood* likelihood, const Likelih
   summary->flagged = v.flagged;
   summary->scores = v.scores;
   summary->fits = v.hyperparameters;
-  for (const VecchiaFit::Round& round : v.rounds) summary->trimmed_per_step.push_back(round.flagged);
+  for (const VecchiaFit::Round& round : v.rounds)
+    summary->trimmed_per_step.push_back(round.flagged);
   for (const VecchiaFit::KernelScore& score : v.kernel_scores)
     summary->kernel_likelihoods.emplace_back(score.name, score.log_marginal_likelihood);
   summary->kernel_chosen = start.Name();
@@ -845,9 +845,8 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
     if (!IsFixed(options_.hyperparameter_fit, "w2")) start.set_noise_variance(0.1 * scale2);
     return start;
   };
-  Kernel current = fresh_start(on_ranks
-                                   ? RobustScale2OnRanks(samples, likelihood->output_offset())
-                                   : RobustScale2(outputs));
+  Kernel current = fresh_start(on_ranks ? RobustScale2OnRanks(samples, likelihood->output_offset())
+                                        : RobustScale2(outputs));
   if (options_.on_every_sample && options_.subsample > 0 && n > options_.subsample && !grouped &&
       likelihood->is_sparse()) {
     const bool ok = FitOnEverySample(likelihood, options, current, kernel, inlier, summary);
@@ -859,11 +858,10 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   const std::uint64_t subsample_seed = options_.seed ^ 0x9e3779b97f4a7c15ULL;
   const std::vector<int> rows =
       !subsampled ? std::vector<int>()
-      : grouped   ? internal::SeededGroupSubsample(options_.groups, options_.subsample,
-                                                   subsample_seed)
-                  : internal::SubsampleFor(*likelihood, current, options_.subsample,
-                                           options_.hyperparameter_fit.max_mean_neighbours,
-                                           subsample_seed);
+      : grouped
+          ? internal::SeededGroupSubsample(options_.groups, options_.subsample, subsample_seed)
+          : internal::SubsampleFor(*likelihood, current, options_.subsample,
+                                   options_.hyperparameter_fit.max_mean_neighbours, subsample_seed);
   const int size = subsampled ? static_cast<int>(rows.size()) : n;
   // The groups of the steps' samples and of all samples.
   std::vector<int> step_groups;
@@ -912,8 +910,8 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
     auto stopped = [&] { return summary->cancelled = target->StopRequested(); };
     if (!target->SetKernel(at, &error)) return false;
     if (grouped) {
-      z->group = GroupResidualsFromInliers(*target, in, members_of(in.size()),
-                                           options_.group_given, &z->dof);
+      z->group = GroupResidualsFromInliers(*target, in, members_of(in.size()), options_.group_given,
+                                           &z->dof);
       return !stopped();
     }
     LikelihoodEvaluation evaluation;
@@ -1004,8 +1002,8 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   bool converged = false;
   // Maximum likelihood of `start` on the inliers `kept` of the (sub)sample: the candidate and its
   // fit summary; false with *message on failure.
-  auto fit_on = [&](const std::vector<int>& kept, const std::vector<Kernel>& starts,
-                    Kernel* fitted, HyperparameterFit::Summary* fit, std::string* message) {
+  auto fit_on = [&](const std::vector<int>& kept, const std::vector<Kernel>& starts, Kernel* fitted,
+                    HyperparameterFit::Summary* fit, std::string* message) {
     MarginalLikelihood inliers(internal::SelectRows(step_inputs, kept),
                                internal::SelectRows(step_outputs, kept), starts.front(),
                                likelihood->modulation(), step_options);
@@ -1014,8 +1012,8 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
       HyperparameterFit::Summary trial;
       Kernel candidate = start;
       if (!inliers.SetKernel(start, message)) return false;
-      if (!HyperparameterFit(fit_options).Fit(&inliers, Eigen::VectorXd::Ones(kept.size()),
-                                              &candidate, &trial)) {
+      if (!HyperparameterFit(fit_options)
+               .Fit(&inliers, Eigen::VectorXd::Ones(kept.size()), &candidate, &trial)) {
         if (have) continue;
         *message = trial.message;
         return false;
@@ -1041,9 +1039,9 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
       const Eigen::VectorXd next = labels(z, in, threshold);
       if (options_.checkpoint && !subsampled) options_.checkpoint(labels(z, in, flag), current);
       if (options_.progress) {
-        options_.progress(step, static_cast<int>(size - next.sum()),
-                          std::chrono::duration<double>(std::chrono::steady_clock::now() - started)
-                              .count());
+        options_.progress(
+            step, static_cast<int>(size - next.sum()),
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());
       }
       const int changed = static_cast<int>((next - in).cwiseAbs().sum());
       if (step > 0 && changed <= std::max(1.0, options_.settled_share * size)) {
@@ -1058,12 +1056,11 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
       // Maximum likelihood on the inliers alone: the trimmed samples must not even form a second GP
       // of the same kernel, or their squares pull the signal variance up again. Two starts: the
       // last kernel, which outliers may have shaped (a fit from it once stayed at a noise of 12
-      // where the inliers' was 0.01), and the robust scales of the inliers; the better likelihood on
-      // the same samples wins.
-      // (Only the last kernel from the third step on saves a third of the time at n = 808, but it
-      // moved the noise of clean 200-sample fields by up to 1.5x in either direction.)
-      // After a kernel switch the current kernel was fitted on trimmed inliers already: it is
-      // the only start (a second one cost 30 % of a 7,800-sample Walker Lake fit).
+      // where the inliers' was 0.01), and the robust scales of the inliers; the better likelihood
+      // on the same samples wins. (Only the last kernel from the third step on saves a third of the
+      // time at n = 808, but it moved the noise of clean 200-sample fields by up to 1.5x in either
+      // direction.) After a kernel switch the current kernel was fitted on trimmed inliers already:
+      // it is the only start (a second one cost 30 % of a 7,800-sample Walker Lake fit).
       std::vector<Kernel> starts;
       if (!restarted)
         starts.push_back(fresh_start(RobustScale2(internal::SelectRows(step_outputs, kept))));
@@ -1103,7 +1100,8 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
       start.set_noise_variance(current.noise_variance() / correction);
       if (!type.IsCompact() && !current.IsCompact())
         start.set_length_scale2(current.length_scale2());
-      if (type.IsCompact() && current.IsCompact()) start.set_support_radius(current.support_radius());
+      if (type.IsCompact() && current.IsCompact())
+        start.set_support_radius(current.support_radius());
       start.set_input_scales(current.input_scales());
       Kernel fitted = start;
       HyperparameterFit::Summary fit;

@@ -1,10 +1,9 @@
 #include "optim/set_flip_gain.h"
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <limits>
-
-#include <Eigen/Cholesky>
 
 #include "kernels/parallel.h"
 #include "levgp/linalg/dense_cholesky.h"
@@ -30,11 +29,9 @@ double ChangeFromPieces(const Eigen::MatrixXd& inverse_tt, const Eigen::MatrixXd
   if (inverse_factor.info() != Eigen::Success) return minus_infinity;
   // Old conditional (leave-T-out): covariance C = A_TT^-1, residual C alpha_T, and the quadratic
   // form r^T C^-1 r = alpha_T^T C alpha_T.
-  const Eigen::MatrixXd leave_out_cov =
-      inverse_factor.solve(Eigen::MatrixXd::Identity(b, b));
+  const Eigen::MatrixXd leave_out_cov = inverse_factor.solve(Eigen::MatrixXd::Identity(b, b));
   const Eigen::MatrixXd residual = leave_out_cov * alpha_t;
-  const double log_det_leave_out =
-      -2.0 * inverse_factor.matrixLLT().diagonal().array().log().sum();
+  const double log_det_leave_out = -2.0 * inverse_factor.matrixLLT().diagonal().array().log().sum();
   double old_log_p = 0.0;
   for (int o = 0; o < m; ++o)
     old_log_p += -0.5 * (b * kLog2Pi + log_det_leave_out + alpha_t.col(o).dot(residual.col(o)));
@@ -131,7 +128,8 @@ void SetFlipGain::PrepareCompact() const {
       }
       const int count = std::min<int>(chunk, static_cast<int>(masked.cols()) - first);
       Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, count);
-      for (size_t r = 0; r < rows.size(); ++r) rhs.row(rows[r]) = masked.row(r).segment(first, count);
+      for (size_t r = 0; r < rows.size(); ++r)
+        rhs.row(rows[r]) = masked.row(r).segment(first, count);
       const Eigen::MatrixXd solved = likelihood_.factorization().Solve(rhs);
       for (size_t r = 0; r < rows.size(); ++r)
         w->row(r).segment(first, count) = solved.row(rows[r]);
@@ -172,10 +170,11 @@ double SetFlipGain::Change(const std::vector<int>& set) const {
       masked(p, q) = same ? 0.0 : base;
       k_tt(p, q) = same ? base : 0.0;
       // W = K^-1 M: column l lives on the block l is not in.
-      w_tt(p, q) = same ? 0.0 : (in_s_[l] ? w_s_(position_[j], position_[l])
-                                            : w_o_(position_[j], position_[l]));
+      w_tt(p, q) =
+          same ? 0.0
+               : (in_s_[l] ? w_s_(position_[j], position_[l]) : w_o_(position_[j], position_[l]));
       // G = M^T K^-1 M: zero across blocks (disjoint supports of M_j and W_l).
-      g_tt(p, q) = !same ? 0.0
+      g_tt(p, q) = !same      ? 0.0
                    : in_s_[l] ? base_os_.col(position_[j]).dot(w_s_.col(position_[l]))
                               : base_so_.col(position_[j]).dot(w_o_.col(position_[l]));
     }
@@ -216,7 +215,8 @@ void SetFlipGain::SparseChanges(const std::vector<std::vector<int>>& sets,
         const int k = set[p];
         for (SparseMatrix::InnerIterator it(base_full_, k); it; ++it) {
           const int j = it.row();
-          if (in_s_[j] != in_s_[k] && mark[j] != static_cast<int>(s)) rhs(j, column + p) = it.value();
+          if (in_s_[j] != in_s_[k] && mark[j] != static_cast<int>(s))
+            rhs(j, column + p) = it.value();
         }
         rhs(k, column + set.size() + p) = 1.0;
       }
@@ -241,9 +241,9 @@ void SetFlipGain::SparseChanges(const std::vector<std::vector<int>>& sets,
       inverse_tt = 0.5 * (inverse_tt + inverse_tt.transpose()).eval();
       const Eigen::MatrixXd q = c_hat.transpose() * u;
       const Eigen::MatrixXd mc = c_hat.transpose() * likelihood_.alpha();
-      (*changes)[s] = ChangeFromPieces(inverse_tt, v, 0.5 * (q + q.transpose()), mc, k_tt,
-                                       Rows(likelihood_.outputs(), set),
-                                       Rows(likelihood_.alpha(), set));
+      (*changes)[s] =
+          ChangeFromPieces(inverse_tt, v, 0.5 * (q + q.transpose()), mc, k_tt,
+                           Rows(likelihood_.outputs(), set), Rows(likelihood_.alpha(), set));
       column += 2 * b;
     }
     first = last;
@@ -274,8 +274,7 @@ Eigen::VectorXd SetFlipGain::LogLikelihoodChanges(const std::vector<std::vector<
   double work = 0.0;
   for (const std::vector<int>& set : sets)
     work += static_cast<double>(set.size()) * set.size() * (likelihood_.num_samples() + set.size());
-  const int threads =
-      internal::ThreadCount(likelihood_.kernel_matrix().threads(), work);
+  const int threads = internal::ThreadCount(likelihood_.kernel_matrix().threads(), work);
   const int count = static_cast<int>(sets.size());
   // In slices, with a stop poll between them (a set's change does not depend on the slicing). The
   // exception firewall: an allocation failure inside the region marks the set as unusable.

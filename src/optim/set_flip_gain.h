@@ -18,9 +18,8 @@
 #ifndef LEVGP_OPTIM_SET_FLIP_GAIN_H_
 #define LEVGP_OPTIM_SET_FLIP_GAIN_H_
 
-#include <vector>
-
 #include <Eigen/Core>
+#include <vector>
 
 #include "levgp/likelihood/marginal_likelihood.h"
 
@@ -59,7 +58,7 @@ class SetFlipGain {
   std::vector<int> position_;   // index of a sample within its own block's list
   std::vector<int> s_, o_;      // the members of S and O
   Eigen::MatrixXd other_mean_;  // n x m: (c^T alpha) for each sample's full masked column
-  Eigen::MatrixXd inverse_;  // K^-1, dense path only
+  Eigen::MatrixXd inverse_;     // K^-1, dense path only
   // The compact products (always on the dense path; on the sparse path for calls with many sets).
   mutable bool compact_ = false;
   mutable bool stopped_ = false;  // A pass saw the likelihood's stop request: every change is -inf.

@@ -52,13 +52,13 @@ std::vector<int> DensityPreservingSubsample(const MarginalLikelihood& likelihood
     nearest_of = [&](int centre, int k) {
       Eigen::MatrixXd point, unused;
       GatherRankRows(likelihood.rank_samples(), {centre}, &point, &unused);
-      const std::vector<long long> nearest = NearestSamples(
-          likelihood.rank_samples(), point.row(0), kernel.input_scales(), k, centre);
+      const std::vector<long long> nearest =
+          NearestSamples(likelihood.rank_samples(), point.row(0), kernel.input_scales(), k, centre);
       return std::vector<int>(nearest.begin(), nearest.end());
     };
   } else {
-    search = std::make_unique<RadiusSearch>(
-        ScaledInputs(likelihood.kernel_matrix().inputs(), kernel));
+    search =
+        std::make_unique<RadiusSearch>(ScaledInputs(likelihood.kernel_matrix().inputs(), kernel));
     nearest_of = [&search](int centre, int k) {
       const Eigen::MatrixXi nearest = search->Nearest(centre, 1, k, 1);
       return std::vector<int>(nearest.data(), nearest.data() + nearest.size());
@@ -106,8 +106,8 @@ std::vector<std::vector<int>> GroupMembers(const std::vector<int>& groups) {
   ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
   std::vector<std::vector<int>> members(ids.size());
   for (size_t i = 0; i < groups.size(); ++i) {
-    const size_t g = static_cast<size_t>(
-        std::lower_bound(ids.begin(), ids.end(), groups[i]) - ids.begin());
+    const size_t g =
+        static_cast<size_t>(std::lower_bound(ids.begin(), ids.end(), groups[i]) - ids.begin());
     members[g].push_back(static_cast<int>(i));
   }
   return members;

@@ -4,10 +4,9 @@
 #ifndef LEVGP_SRC_OPTIM_SUBSAMPLE_H_
 #define LEVGP_SRC_OPTIM_SUBSAMPLE_H_
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
@@ -73,8 +72,8 @@ void CapRadiusByAllSamples(const MarginalLikelihood& likelihood, const Kernel& k
 
 /// Fits a kernel (from *kernel) at `leverage` by the exact GP on the samples `rows` of
 /// `likelihood` (dense when `likelihood` is full-scale, whose hyperparameter gradient does not
-/// exist), then sets it in `likelihood`. `options` gets its radius cap from all samples; likelihood_options are those
-/// `likelihood` was made with. summary->message names the subsample.
+/// exist), then sets it in `likelihood`. `options` gets its radius cap from all samples;
+/// likelihood_options are those `likelihood` was made with. summary->message names the subsample.
 bool FitHyperparametersOnRows(MarginalLikelihood* likelihood,
                               const LikelihoodOptions& likelihood_options,
                               const std::vector<int>& rows, const Eigen::VectorXd& leverage,

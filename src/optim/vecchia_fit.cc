@@ -309,10 +309,10 @@ bool VecchiaFit::FitOnInliers(const Eigen::MatrixXd& inputs, const Eigen::Matrix
   for (int i = 0; i < static_cast<int>(inputs.rows()); ++i)
     if (inlier[i]) rows.push_back(i);
   if (options_.progress) {
-    options_.progress(static_cast<int>(summary->hyperparameters.size()), static_cast<int>(inputs.rows() - rows.size()),
-                      std::chrono::duration<double>(std::chrono::steady_clock::now() -
-                                                    summary->started)
-                          .count());
+    options_.progress(
+        static_cast<int>(summary->hyperparameters.size()),
+        static_cast<int>(inputs.rows() - rows.size()),
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - summary->started).count());
   }
   VecchiaOptions vecchia = options_.vecchia;
   if (!vecchia.should_stop) vecchia.should_stop = options_.should_stop;

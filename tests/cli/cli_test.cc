@@ -5,11 +5,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <random>
 #include <sstream>
-#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -101,8 +101,10 @@ TEST_F(CliTest, UnknownFlagAndMissingCommand) {
 TEST_F(CliTest, ExperimentTaperIsCheckedBeforeAnyRun) {
   ExpectUsageError("experiment field --runs 1 --taper-neighbours 100", "--taper-neighbours");
   const std::string out = Path("taper_out");
-  const RunResult result = Run("experiment navigation --runs 1 --n 50 --outlier-rates 0 "
-                               "--methods LfD-kNN --quiet --taper-neighbours 0.5 --out '" + out + "'");
+  const RunResult result =
+      Run("experiment navigation --runs 1 --n 50 --outlier-rates 0 "
+          "--methods LfD-kNN --quiet --taper-neighbours 0.5 --out '" +
+          out + "'");
   EXPECT_NE(result.code, 0);
   EXPECT_NE(result.err.find("taper_neighbours"), std::string::npos) << result.err;
   EXPECT_FALSE(std::filesystem::exists(out));
@@ -323,9 +325,10 @@ TEST_F(CliTest, FitThenPredictRoundTrip) {
 // and predict rebuilds it (mean-only and with variances give the same means).
 TEST_F(CliTest, FullScaleSolverRoundTripsThroughTheModelFile) {
   const std::string data = WriteData("d.csv", 400);
-  const RunResult fit = Run("fit --data '" + data + "' --inputs x1,x2 --outputs y --solver full-scale "
-                            "--kernel se --inducing 60 --taper-neighbours 25 --model '" + Path("model.json") +
-                            "' --report '" + Path("fit.json") + "' --quiet");
+  const RunResult fit = Run("fit --data '" + data +
+                            "' --inputs x1,x2 --outputs y --solver full-scale "
+                            "--kernel se --inducing 60 --taper-neighbours 25 --model '" +
+                            Path("model.json") + "' --report '" + Path("fit.json") + "' --quiet");
   ASSERT_EQ(fit.code, 0) << fit.err;
   const Json report = Json::parse(ReadText(Path("fit.json")));
   EXPECT_EQ(report["solver"], "full-scale");
@@ -348,8 +351,9 @@ TEST_F(CliTest, FullScaleSolverRoundTripsThroughTheModelFile) {
     EXPECT_EQ(means.values(r, 0), table.values(r, 0));
     EXPECT_GT(table.values(r, 1), 0.0);
   }
-  ExpectUsageError("fit --data '" + data + "' --inputs x1,x2 --outputs y --solver lowrank --model '" +
-                       Path("m2.json") + "'",
+  ExpectUsageError("fit --data '" + data +
+                       "' --inputs x1,x2 --outputs y --solver lowrank --model '" + Path("m2.json") +
+                       "'",
                    "--solver");
 }
 
@@ -363,14 +367,14 @@ TEST_F(CliTest, FitWithoutHyperStartsFromInitialKernel) {
   EXPECT_EQ(report["fit_hyper"], true);
 }
 
-// --kernel auto (the default): se at any size (dense, then full-scale), wendland when --hyper names a
-// radius or --solver is cholmod.
+// --kernel auto (the default): se at any size (dense, then full-scale), wendland when --hyper names
+// a radius or --solver is cholmod.
 TEST_F(CliTest, AutoKernelFollowsTheHyperKeysAndTheSolver) {
   const std::string few = WriteData("few.csv", 60);
   auto kernel_of = [this](const std::string& data, const std::string& extra) {
-    const RunResult fit = Run("fit --data '" + data + "' --inputs x1,x2 --outputs y " + extra +
-                              " --model '" + Path("m.json") + "' --report '" + Path("r.json") +
-                              "' --quiet");
+    const RunResult fit =
+        Run("fit --data '" + data + "' --inputs x1,x2 --outputs y " + extra + " --model '" +
+            Path("m.json") + "' --report '" + Path("r.json") + "' --quiet");
     EXPECT_EQ(fit.code, 0) << fit.err;
     return Json::parse(ReadText(Path("r.json")))["kernel"].get<std::string>();
   };
@@ -398,9 +402,9 @@ TEST_F(CliTest, AutoKernelChoosesTheRoughKernelForARoughField) {
   std::string error;
   ASSERT_TRUE(WriteCsv(Path("ou.csv"), {"x", "y"}, values, &error)) << error;
   auto fit = [this](const std::string& extra) {
-    const RunResult run = Run("fit --data '" + Path("ou.csv") + "' --inputs x --outputs y " + extra +
-                              " --model '" + Path("m.json") + "' --report '" + Path("r.json") +
-                              "' --quiet");
+    const RunResult run =
+        Run("fit --data '" + Path("ou.csv") + "' --inputs x --outputs y " + extra + " --model '" +
+            Path("m.json") + "' --report '" + Path("r.json") + "' --quiet");
     EXPECT_EQ(run.code, 0) << run.err;
     return Json::parse(ReadText(Path("r.json")));
   };
@@ -409,9 +413,9 @@ TEST_F(CliTest, AutoKernelChoosesTheRoughKernelForARoughField) {
   EXPECT_EQ(automatic["kernel_likelihoods"].size(), 4u);
   EXPECT_EQ(Json::parse(ReadText(Path("m.json")))["kernel"]["type"], "matern");
   EXPECT_EQ(fit("--solver full-scale --inducing 40 --taper-neighbours 20")["kernel"], "matern12");
-  const RunResult predict = Run("predict --model '" + Path("m.json") + "' --data '" +
-                                WriteText("t.csv", "x\n0.25\n0.5\n") + "' --out '" +
-                                Path("p.csv") + "'");
+  const RunResult predict =
+      Run("predict --model '" + Path("m.json") + "' --data '" +
+          WriteText("t.csv", "x\n0.25\n0.5\n") + "' --out '" + Path("p.csv") + "'");
   EXPECT_EQ(predict.code, 0) << predict.err;
   const Json named = fit("--kernel matern52");
   EXPECT_EQ(named["kernel"], "matern52");
@@ -571,8 +575,8 @@ TEST_F(CliTest, VecchiaFitPredictRoundTrip) {
   const std::string model = Path("vecchia_model.json");
   const RunResult fit = Run("fit --data '" + data +
                             "' --inputs x1,x2 --outputs y --solver vecchia --kernel matern32 "
-                            "--neighbours 12 --prediction-neighbours 40 --model '" + model +
-                            "' --report '" + Path("vecchia_report.json") + "'");
+                            "--neighbours 12 --prediction-neighbours 40 --model '" +
+                            model + "' --report '" + Path("vecchia_report.json") + "'");
   ASSERT_EQ(fit.code, 0) << fit.err;
   std::ifstream file(model);
   const Json document = Json::parse(file);
@@ -582,14 +586,16 @@ TEST_F(CliTest, VecchiaFitPredictRoundTrip) {
   const std::vector<double> leverage = document["training"]["leverage"];
   int outliers_flagged = 0, clean_flagged = 0;
   for (int i = 0; i < 1500; ++i) {
-    if (i % 10 == 3) outliers_flagged += leverage[i] == 0.0;
-    else clean_flagged += leverage[i] == 0.0;
+    if (i % 10 == 3)
+      outliers_flagged += leverage[i] == 0.0;
+    else
+      clean_flagged += leverage[i] == 0.0;
   }
   EXPECT_GE(outliers_flagged, 145);
   EXPECT_LE(clean_flagged, 14);
   const std::string out = Path("vecchia_pred.csv");
-  const RunResult predict = Run("predict --model '" + model + "' --data '" + data + "' --out '" +
-                                out + "'");
+  const RunResult predict =
+      Run("predict --model '" + model + "' --data '" + data + "' --out '" + out + "'");
   ASSERT_EQ(predict.code, 0) << predict.err;
   Table table;
   std::string error;
@@ -609,8 +615,10 @@ TEST_F(CliTest, VecchiaFitPredictRoundTrip) {
   }
   // The noise sd is 0.05: the clean samples are predicted within a few noise sds.
   EXPECT_LT(std::sqrt(square / clean), 0.1);
-  ExpectUsageError("fit --data '" + data + "' --inputs x1,x2 --outputs y --solver vecchia "
-                   "--neighbours 0 --model '" + Path("m0.json") + "'",
+  ExpectUsageError("fit --data '" + data +
+                       "' --inputs x1,x2 --outputs y --solver vecchia "
+                       "--neighbours 0 --model '" +
+                       Path("m0.json") + "'",
                    "--neighbours");
   EXPECT_FALSE(Exists(Path("m0.json")));
 }
@@ -627,9 +635,9 @@ namespace {
 // says what that fit did.
 TEST_F(CliTest, AutoAboveTheDenseRangeIsTheVecchiaModelAndReportsIt) {
   const std::string data = WriteData("auto_vecchia.csv", 5200);
-  const RunResult fit = Run("fit --data '" + data + "' --inputs x1,x2 --outputs y --kernel matern32 " +
-                            "--model '" + Path("auto_model.json") + "' --report '" +
-                            Path("auto_report.json") + "' --quiet");
+  const RunResult fit =
+      Run("fit --data '" + data + "' --inputs x1,x2 --outputs y --kernel matern32 " + "--model '" +
+          Path("auto_model.json") + "' --report '" + Path("auto_report.json") + "' --quiet");
   ASSERT_EQ(fit.code, 0) << fit.err;
   const Json report = Json::parse(ReadText(Path("auto_report.json")));
   EXPECT_EQ(report["solver"], "vecchia");
@@ -657,7 +665,8 @@ TEST_F(CliTest, EvaluateVecchiaWithEveryNeighbourIsTheDenseLikelihood) {
   for (size_t i = 0; i < a.size(); ++i) EXPECT_NEAR(a[i], b[i], 1e-7 * (1.0 + std::abs(a[i])));
   for (const char* name : {"g2", "l2", "w2"}) {
     const double g = dense["gradient"]["log_hyper"][name];
-    EXPECT_NEAR(vecchia["gradient"]["log_hyper"][name].get<double>(), g, 1e-7 * (1.0 + std::abs(g)));
+    EXPECT_NEAR(vecchia["gradient"]["log_hyper"][name].get<double>(), g,
+                1e-7 * (1.0 + std::abs(g)));
   }
 }
 

@@ -1,6 +1,6 @@
-// `levgp evaluate` (all leverages 1, SE and Matern kernels) against scikit-learn's log marginal likelihood, an
-// independent implementation (tests/cli/sklearn_oracle.py is the generator of the reference
-// values).
+// `levgp evaluate` (all leverages 1, SE and Matern kernels) against scikit-learn's log marginal
+// likelihood, an independent implementation (tests/cli/sklearn_oracle.py is the generator of the
+// reference values).
 #include <gtest/gtest.h>
 #include <stdlib.h>
 #include <sys/wait.h>
@@ -23,7 +23,6 @@ int RunCommand(const std::string& command) {
   const int status = std::system(command.c_str());
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
-
 
 class SklearnOracleTest : public testing_support::TempDirTest {
  protected:

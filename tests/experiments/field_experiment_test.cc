@@ -1,9 +1,9 @@
 #include "levgp/experiments/field_experiment.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <set>
-
-#include <gtest/gtest.h>
 
 #include "levgp/experiments/field.h"
 

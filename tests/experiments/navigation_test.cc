@@ -1,8 +1,8 @@
 #include "levgp/experiments/navigation.h"
 
-#include <cmath>
-
 #include <gtest/gtest.h>
+
+#include <cmath>
 
 namespace levgp {
 namespace {
@@ -94,8 +94,8 @@ TEST(Navigation, ProblemGeneratorIsDeterministic) {
   // Inlier actions are the expert's on the true map.
   for (Eigen::Index i = 0; i < a.states.rows(); ++i) {
     if (a.is_outlier[i]) continue;
-    const PlannedAction p =
-        PlanExhaustive(a.reward, {a.states(i, 0), a.states(i, 1), a.states(i, 2)}, options.unicycle);
+    const PlannedAction p = PlanExhaustive(
+        a.reward, {a.states(i, 0), a.states(i, 1), a.states(i, 2)}, options.unicycle);
     EXPECT_EQ(p.v, a.actions(i, 0));
     EXPECT_EQ(p.w, a.actions(i, 1));
   }

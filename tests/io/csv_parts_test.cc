@@ -38,10 +38,10 @@ class CsvPartsTest : public testing_support::TempDirTest {
 
 TEST_F(CsvPartsTest, AcceptsWhatReadCsvAcceptsWithTheSameRows) {
   ExpectSameAsReadCsv("x,y\n1,2\n3,4\n5,6\n");
-  ExpectSameAsReadCsv("x,y\n1,2\n3,4\n5,6");              // no final terminator
-  ExpectSameAsReadCsv("x,y\r\n1,2\r\n3,4\r\n");           // CRLF
-  ExpectSameAsReadCsv("\xEF\xBB\xBF\"a\",b\n1,2\n");      // byte-order mark, quoted name
-  ExpectSameAsReadCsv("x,y\n1,2\n3,4\n\n  \n\n");         // blank lines at the end
+  ExpectSameAsReadCsv("x,y\n1,2\n3,4\n5,6");          // no final terminator
+  ExpectSameAsReadCsv("x,y\r\n1,2\r\n3,4\r\n");       // CRLF
+  ExpectSameAsReadCsv("\xEF\xBB\xBF\"a\",b\n1,2\n");  // byte-order mark, quoted name
+  ExpectSameAsReadCsv("x,y\n1,2\n3,4\n\n  \n\n");     // blank lines at the end
   ExpectSameAsReadCsv("x\n1\n");
   ExpectSameAsReadCsv("x,y\n 1 , +2e-3\n-4.5,6\n");
 }

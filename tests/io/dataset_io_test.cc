@@ -1,7 +1,5 @@
 #include "levgp/io/dataset_io.h"
 
-#include "support/temp_dir.h"
-
 #include <gtest/gtest.h>
 #include <stdlib.h>
 #include <sys/stat.h>
@@ -16,6 +14,8 @@
 #include <sstream>
 #include <string>
 #include <vector>
+
+#include "support/temp_dir.h"
 
 namespace levgp {
 namespace {
@@ -57,7 +57,8 @@ TEST_F(DatasetIoTest, ReadsHeaderAndNumbers) {
 }
 
 TEST_F(DatasetIoTest, AcceptsQuotedHeaderCrLfBomAndTrailingBlankLines) {
-  const std::string path = WriteText("r.csv", "\xEF\xBB\xBF\"a\",\"b, c\"\r\n1,2\r\n3,4\r\n\r\n\n  \n");
+  const std::string path =
+      WriteText("r.csv", "\xEF\xBB\xBF\"a\",\"b, c\"\r\n1,2\r\n3,4\r\n\r\n\n  \n");
   Table table;
   std::string error;
   ASSERT_TRUE(ReadCsv(path, &table, &error)) << error;

@@ -2,11 +2,11 @@
 // plain and the leveraged matrix, and analytic gradients against finite differences.
 #include "levgp/kernels/kernel.h"
 
-#include <cmath>
-#include <random>
+#include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
-#include <gtest/gtest.h>
+#include <cmath>
+#include <random>
 
 #include "levgp/kernels/kernel_matrix.h"
 #include "support/random_points.h"
@@ -96,7 +96,8 @@ TEST_P(KernelProperties, GradientMatchesFiniteDifferences) {
 TEST_P(KernelProperties, ProfileDerivativeMatchesFiniteDifferences) {
   const KernelCase& c = GetParam();
   for (double r : {0.05, 0.3, 0.55, 0.9, 1.4}) {
-    const double fd = (c.kernel.Profile(r + 1e-6, c.dim) - c.kernel.Profile(r - 1e-6, c.dim)) / 2e-6;
+    const double fd =
+        (c.kernel.Profile(r + 1e-6, c.dim) - c.kernel.Profile(r - 1e-6, c.dim)) / 2e-6;
     EXPECT_NEAR(c.kernel.ProfileDerivative(r, c.dim), fd, 1e-6) << c.name << " r " << r;
   }
   EXPECT_DOUBLE_EQ(c.kernel.Profile(0.0, c.dim), 1.0);
@@ -127,8 +128,9 @@ TEST(Kernel, MaternIsItsClosedForm) {
   // r = |x - y| / l with l = 0.3: nu = 1/2, 3/2, 5/2 (Rasmussen & Williams Eq. 4.17).
   const double x[2] = {0.1, 0.2}, y[2] = {0.4, -0.1};
   const double r = std::sqrt(0.18) / 0.3;
-  const double expected[3] = {std::exp(-r), (1 + std::sqrt(3.0) * r) * std::exp(-std::sqrt(3.0) * r),
-                              (1 + std::sqrt(5.0) * r + 5.0 * r * r / 3) * std::exp(-std::sqrt(5.0) * r)};
+  const double expected[3] = {
+      std::exp(-r), (1 + std::sqrt(3.0) * r) * std::exp(-std::sqrt(3.0) * r),
+      (1 + std::sqrt(5.0) * r + 5.0 * r * r / 3) * std::exp(-std::sqrt(5.0) * r)};
   for (int s = 0; s < 3; ++s) {
     const Kernel k = Kernel::Matern(1.7, 0.09, 0.0, s);
     EXPECT_NEAR(k.Evaluate(x, y, 2), 1.7 * expected[s], 1e-15) << k.Name();
@@ -196,9 +198,9 @@ TEST(Kernel, StringRoundTrips) {
   EXPECT_EQ(modulation, Modulation::kLinear);
   EXPECT_FALSE(FromString("gaussian", &type));
   int smoothness = -1;
-  for (const Kernel& k : {Kernel::SquaredExponential(1, 1, 0), Kernel::Wendland(1, 1, 0, 1),
-                          Kernel::Matern(1, 1, 0, 0), Kernel::Matern(1, 1, 0, 1),
-                          Kernel::Matern(1, 1, 0, 2)}) {
+  for (const Kernel& k :
+       {Kernel::SquaredExponential(1, 1, 0), Kernel::Wendland(1, 1, 0, 1),
+        Kernel::Matern(1, 1, 0, 0), Kernel::Matern(1, 1, 0, 1), Kernel::Matern(1, 1, 0, 2)}) {
     ASSERT_TRUE(KernelFromName(k.Name(), &type, &smoothness)) << k.Name();
     EXPECT_EQ(type, k.type());
     EXPECT_EQ(smoothness, k.smoothness());
@@ -208,7 +210,6 @@ TEST(Kernel, StringRoundTrips) {
   EXPECT_FALSE(KernelFromName("matern72", &type, &smoothness));
   EXPECT_FALSE(KernelFromName("auto", &type, &smoothness));
 }
-
 
 // A deferred B (DeferSparseBase: MUMPS's ranks hold it) is not built by SetKernel or by the
 // diagonal, and once asked for it equals the eagerly built one, and stays current.

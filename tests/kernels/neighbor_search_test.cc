@@ -4,8 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
-#include <stdexcept>
 #include <set>
+#include <stdexcept>
 #include <utility>
 #include <vector>
 
@@ -165,7 +165,6 @@ TEST(SpatialOrderTest, APermutationThatKeepsNeighboursTogether) {
   EXPECT_LT(ordered, 0.1 * given);
   EXPECT_EQ(SpatialOrder(Eigen::MatrixXd(0, 2)).size(), 0u);
 }
-
 
 // The k nearest a block of rows at a time are the rows of the whole table, which is brute force:
 // the nearest other points by distance, ties to the lower index (duplicated points make ties).

@@ -1,11 +1,11 @@
 // The full-scale approximation against a dense reference built from its own definition:
 // B = Q + (B_se - Q) o T with Q from the inducing rows, K = M o B + w2 I, factorised densely.
+#include <gtest/gtest.h>
+
+#include <Eigen/Cholesky>
 #include <cmath>
 #include <random>
 #include <vector>
-
-#include <Eigen/Cholesky>
-#include <gtest/gtest.h>
 
 #include "levgp/likelihood/marginal_likelihood.h"
 
@@ -25,8 +25,8 @@ Data Field(int n, int outputs, unsigned seed) {
     data.x(i, 0) = u(engine);
     data.x(i, 1) = u(engine);
     for (int o = 0; o < outputs; ++o)
-      data.y(i, o) = std::sin(5.0 * data.x(i, 0) + o) * std::cos(3.0 * data.x(i, 1)) +
-                     0.1 * normal(engine);
+      data.y(i, o) =
+          std::sin(5.0 * data.x(i, 0) + o) * std::cos(3.0 * data.x(i, 1)) + 0.1 * normal(engine);
   }
   return data;
 }
@@ -87,8 +87,8 @@ Reference Dense(const Eigen::MatrixXd& B, const Eigen::VectorXd& g, double noise
   r.inverse = llt.solve(Eigen::MatrixXd::Identity(n, n));
   r.alpha = llt.solve(y);
   const double log_det = 2.0 * Eigen::MatrixXd(llt.matrixL()).diagonal().array().log().sum();
-  r.log_likelihood = -0.5 * (y.array() * r.alpha.array()).sum() -
-                     0.5 * y.cols() * log_det - 0.5 * n * y.cols() * std::log(2.0 * M_PI);
+  r.log_likelihood = -0.5 * (y.array() * r.alpha.array()).sum() - 0.5 * y.cols() * log_det -
+                     0.5 * n * y.cols() * std::log(2.0 * M_PI);
   return r;
 }
 
@@ -130,7 +130,8 @@ TEST(FullScale, MatchesDenseReferenceAtAnyLeverage) {
     Eigen::VectorXd continuous(240), binary = Eigen::VectorXd::Ones(240);
     for (int i = 0; i < 240; ++i) continuous[i] = u(engine);
     for (int i = 0; i < 240; i += 7) binary[i] = 0.0;
-    for (const Eigen::VectorXd& g : {Eigen::VectorXd(Eigen::VectorXd::Ones(240)), binary, continuous}) {
+    for (const Eigen::VectorXd& g :
+         {Eigen::VectorXd(Eigen::VectorXd::Ones(240)), binary, continuous}) {
       const Reference r = Dense(B, g, kernel.noise_variance(), data.y);
       LikelihoodEvaluation evaluation;
       std::string error;
@@ -245,8 +246,8 @@ TEST(FullScale, RefusesWhatItCannotDo) {
   EXPECT_FALSE(linear.Evaluate(Eigen::VectorXd::Ones(60), false, false, &evaluation, &error));
   EXPECT_NE(error.find("smooth modulation"), std::string::npos) << error;
   // A compact kernel is sparse already.
-  MarginalLikelihood wendland(data.x, data.y, Kernel::Wendland(1.0, 0.2, 0.01),
-                              Modulation::kSmooth, FullScale(10, 8));
+  MarginalLikelihood wendland(data.x, data.y, Kernel::Wendland(1.0, 0.2, 0.01), Modulation::kSmooth,
+                              FullScale(10, 8));
   EXPECT_FALSE(wendland.Evaluate(Eigen::VectorXd::Ones(60), false, false, &evaluation, &error));
   EXPECT_NE(error.find("non-compact"), std::string::npos) << error;
 }

@@ -1,11 +1,11 @@
 #include "levgp/likelihood/marginal_likelihood.h"
 
+#include <gtest/gtest.h>
+
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <random>
-
-#include <Eigen/Cholesky>
-#include <gtest/gtest.h>
 
 #include "support/likelihood_problem.h"
 #include "support/random_points.h"
@@ -92,17 +92,19 @@ INSTANTIATE_TEST_SUITE_P(
                      SolverType::kDense, 2, 1},
         GradientCase{"matern52_ard", Ard(Kernel::Matern(0.9, 0.1, 0.05, 2), {0.8, 1.3}),
                      Modulation::kSmooth, SolverType::kDense, 2, 1},
-        GradientCase{"wendland_smooth_dense", Kernel::Wendland(1.0, 0.5, 0.05),
-                     Modulation::kSmooth, SolverType::kDense, 2, 1},
-        GradientCase{"wendland_linear_dense", Kernel::Wendland(1.5, 0.6, 0.05),
-                     Modulation::kLinear, SolverType::kDense, 3, 1},
+        GradientCase{"wendland_smooth_dense", Kernel::Wendland(1.0, 0.5, 0.05), Modulation::kSmooth,
+                     SolverType::kDense, 2, 1},
+        GradientCase{"wendland_linear_dense", Kernel::Wendland(1.5, 0.6, 0.05), Modulation::kLinear,
+                     SolverType::kDense, 3, 1},
         GradientCase{"wendland_smooth_cholmod", Kernel::Wendland(1.0, 0.45, 0.05),
                      Modulation::kSmooth, SolverType::kCholmod, 2, 2},
         GradientCase{"wendland_linear_cholmod", Kernel::Wendland(1.0, 0.5, 0.05, 2),
                      Modulation::kLinear, SolverType::kCholmod, 2, 1},
         GradientCase{"wendland_ard_cholmod", Ard(Kernel::Wendland(1.0, 0.5, 0.05), {0.9, 1.2}),
                      Modulation::kSmooth, SolverType::kCholmod, 2, 1}),
-    [](const ::testing::TestParamInfo<GradientCase>& info) { return std::string(info.param.name); });
+    [](const ::testing::TestParamInfo<GradientCase>& info) {
+      return std::string(info.param.name);
+    });
 
 TEST(MarginalLikelihood, AllLeveragesOneIsThePlainGaussianProcess) {
   const Problem p = RandomProblem(30, 2, 1, 1);
@@ -151,8 +153,7 @@ TEST(MarginalLikelihood, SparseAgreesWithDenseToHighAccuracy) {
   ASSERT_TRUE(sparse.Evaluate(g, true, true, &b, &error)) << error;
   EXPECT_NEAR(a.log_marginal_likelihood, b.log_marginal_likelihood,
               1e-10 * std::abs(a.log_marginal_likelihood));
-  EXPECT_LT((a.leverage_gradient - b.leverage_gradient).norm(),
-            1e-8 * a.leverage_gradient.norm());
+  EXPECT_LT((a.leverage_gradient - b.leverage_gradient).norm(), 1e-8 * a.leverage_gradient.norm());
   EXPECT_LT((a.log_hyper_gradient - b.log_hyper_gradient).norm(),
             1e-8 * a.log_hyper_gradient.norm());
 }
@@ -238,7 +239,6 @@ TEST(MarginalLikelihood, DuplicateInputsWorkBecauseNoiseSitsOnTheDiagonal) {
   EXPECT_EQ(e.jitter, 0.0);
   EXPECT_TRUE(std::isfinite(e.log_marginal_likelihood));
 }
-
 
 // The sparse path's local predictive against a direct computation from the kernel over all pairs:
 // for a sample k, the neighbours within the support that lie in the asked block, their weighted
@@ -333,8 +333,8 @@ TEST(MarginalLikelihood, ConditionOnNeighboursIsTheLocalPredictive) {
       c[p] = candidates[3 + p].first;
       values.row(p) = weights.row(j);
       for (int q = 0; q < s; ++q) {
-        local(p, q) = kernel.Evaluate(points.row(j).data(),
-                                      points.row(candidates[3 + q].second).data(), 2);
+        local(p, q) =
+            kernel.Evaluate(points.row(j).data(), points.row(candidates[3 + q].second).data(), 2);
       }
       local(p, p) += kernel.noise_variance();
     }

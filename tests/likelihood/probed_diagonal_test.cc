@@ -1,10 +1,10 @@
 #include "levgp/likelihood/probed_diagonal.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <string>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
@@ -79,8 +79,8 @@ class ProbedDiagonalTest : public ::testing::Test {
     LikelihoodOptions options;
     options.solver = SolverType::kCholmod;
     radius_ = std::sqrt(40.0 / (M_PI * 2000));
-    likelihood_ = std::make_unique<MarginalLikelihood>(
-        x_, y, Kernel::Wendland(1.0, radius_, 0.01), Modulation::kSmooth, options);
+    likelihood_ = std::make_unique<MarginalLikelihood>(x_, y, Kernel::Wendland(1.0, radius_, 0.01),
+                                                       Modulation::kSmooth, options);
     LikelihoodEvaluation evaluation;
     std::string error;
     ASSERT_TRUE(likelihood_->Evaluate(Eigen::VectorXd::Constant(2000, 0.9), false, false,
@@ -102,7 +102,8 @@ TEST_F(ProbedDiagonalTest, ErrorFallsWithTheDistanceAndVanishesWhenEveryRowHasIt
   double previous = 1e300;
   for (double hops : {1.0, 2.0, 4.0}) {
     const DistanceColouring colouring = ColourByDistance(x_, hops * radius_);
-    const double error = RelativeError(ProbedInverseDiagonal(likelihood_->factorization(), colouring));
+    const double error =
+        RelativeError(ProbedInverseDiagonal(likelihood_->factorization(), colouring));
     EXPECT_LT(error, previous) << hops;
     previous = error;
   }

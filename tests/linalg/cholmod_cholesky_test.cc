@@ -136,8 +136,8 @@ TEST(CholmodCholeskyTest, ParallelSelectedInversionIsBitIdenticalToSerial) {
     const SparseMatrix parallel = cholmod.SparseInverseSubset();
     EXPECT_GT(cholmod.stats().inversion_subtrees, 1) << threads << " threads";
     ASSERT_EQ(parallel.nonZeros(), serial.nonZeros());
-    EXPECT_TRUE(std::equal(serial.valuePtr(), serial.valuePtr() + serial.nonZeros(),
-                           parallel.valuePtr()))
+    EXPECT_TRUE(
+        std::equal(serial.valuePtr(), serial.valuePtr() + serial.nonZeros(), parallel.valuePtr()))
         << threads << " threads";
   }
   omp_set_num_threads(saved);

@@ -1,10 +1,9 @@
 #include "levgp/linalg/dense_cholesky.h"
 
-#include <random>
+#include <gtest/gtest.h>
 
 #include <Eigen/LU>
-
-#include <gtest/gtest.h>
+#include <random>
 
 namespace levgp {
 namespace {

@@ -1,13 +1,13 @@
 // Tests of the experiments' methods (src/model/learner.cc, src/model/baselines.cc).
 #include "levgp/model/learner.h"
 
+#include <gtest/gtest.h>
+
+#include <Eigen/Cholesky>
 #include <cmath>
 #include <random>
 #include <string>
 #include <vector>
-
-#include <Eigen/Cholesky>
-#include <gtest/gtest.h>
 
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "model/baselines.h"

@@ -281,7 +281,8 @@ TEST(LeveragedGP, FitsHyperparametersOnASubsampleAboveItsSize) {
   LeveragedGP::Options options;
   options.fit_hyperparameters = true;
   options.hyperparameter_subsample = 200;
-  options.robust.on_every_sample = false;  // the subsampled steps (the default runs on every sample)
+  options.robust.on_every_sample =
+      false;                            // the subsampled steps (the default runs on every sample)
   options.binary.max_ball_samples = 0;  // ball inversion on the sparse path is slow; not under test
   options.hyperparameter_fit.max_mean_neighbours = 40.0;  // a cheap support for a unit test
   options.likelihood.solver = SolverType::kCholmod;
@@ -399,7 +400,7 @@ TEST(LeveragedGP, TiedDemonstrationsEndAtZeroOrOne) {
   ASSERT_TRUE(gp.Fit(x, y, &summary)) << summary.message;
   for (int i = 0; i < x.rows(); ++i) {
     EXPECT_EQ(gp.leverage()[i], i < 6 * per_demo ? 1.0 : 0.0) << "sample " << i << "\n"
-                                                               << summary.FullReport();
+                                                              << summary.FullReport();
   }
   // The reference: maximum likelihood on the good demonstrations only.
   const Eigen::MatrixXd good_x = x.topRows(6 * per_demo), good_y = y.topRows(6 * per_demo);
@@ -457,7 +458,8 @@ TEST(LeveragedGP, FullScaleFitFollowsTheDenseFit) {
   EXPECT_EQ(summary.solver, "full-scale");
   EXPECT_EQ(full_scale.kernel().LogHyperparameters(), dense.kernel().LogHyperparameters());
   int agree = 0;
-  for (int i = 0; i < 700; ++i) agree += (full_scale.leverage()[i] < 0.5) == (dense.leverage()[i] < 0.5);
+  for (int i = 0; i < 700; ++i)
+    agree += (full_scale.leverage()[i] < 0.5) == (dense.leverage()[i] < 0.5);
   EXPECT_GE(agree, 0.97 * 700);
   double recall, precision;
   DetectionScores(full_scale.leverage(), p.is_outlier, 0.5, &recall, &precision);

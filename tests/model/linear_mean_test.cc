@@ -3,7 +3,6 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/QR>
-
 #include <cmath>
 #include <memory>
 #include <random>
@@ -62,8 +61,7 @@ TEST(LinearTrendTest, AnExactPlaneIsRecoveredInLargeCoordinates) {
     y(i, 1) = -1.0;
   }
   const Eigen::MatrixXd plane = internal::LeastAbsolutePlane(x, y);
-  const Eigen::MatrixXd fitted =
-      (x * plane.bottomRows(2)).rowwise() + plane.row(0);
+  const Eigen::MatrixXd fitted = (x * plane.bottomRows(2)).rowwise() + plane.row(0);
   EXPECT_LT((fitted - y).cwiseAbs().maxCoeff(), 1e-6);
 }
 

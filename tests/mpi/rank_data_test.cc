@@ -17,10 +17,10 @@
 #include "levgp/kernels/kernel.h"
 #include "levgp/kernels/neighbor_search.h"
 #include "levgp/likelihood/marginal_likelihood.h"
-#include "levgp/model/leveraged_gp.h"
-#include "levgp/optim/hyperparameter_fit.h"
 #include "levgp/linalg/rank_samples.h"
 #include "levgp/linalg/rank_tasks.h"
+#include "levgp/model/leveraged_gp.h"
+#include "levgp/optim/hyperparameter_fit.h"
 #include "support/random_points.h"
 #include "support/temp_dir.h"
 
@@ -50,9 +50,9 @@ void GatherBlocksOf(long long handle) {
     EXPECT_EQ(firsts[r], expected) << "rank " << r;
     expected += counts[r];
   }
-  g_gathered = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
-                                              Eigen::RowMajor>>(
-      all.data(), static_cast<Eigen::Index>(all.size() / width), width);
+  g_gathered =
+      Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+          all.data(), static_cast<Eigen::Index>(all.size() / width), width);
 }
 
 void GatherBlocks() {
@@ -62,7 +62,8 @@ void GatherBlocks() {
 }
 
 constexpr int kGatherTask = 90;
-[[maybe_unused]] const bool kGatherRegistered = (RegisterRankTask(kGatherTask, &GatherBlocks), true);
+[[maybe_unused]] const bool kGatherRegistered =
+    (RegisterRankTask(kGatherTask, &GatherBlocks), true);
 
 Eigen::MatrixXd Gathered(int handle) {
   StartRankTask(kGatherTask);
@@ -81,7 +82,8 @@ class RankDataTest : public testing_support::TempDirTest {
     const Eigen::MatrixXd x = testing_support::RandomPoints(n, 2, 11);
     table->resize(n, 5);
     for (int i = 0; i < n; ++i) {
-      const double field = std::sin(6.0 * x(i, 0)) * std::cos(4.0 * x(i, 1)) + (i % 9 == 4 ? 2.0 : 0.0);
+      const double field =
+          std::sin(6.0 * x(i, 0)) * std::cos(4.0 * x(i, 1)) + (i % 9 == 4 ? 2.0 : 0.0);
       (*table)(i, 0) = x(i, 0);
       (*table)(i, 1) = x(i, 1);
       (*table)(i, 2) = 3.0 + field;
@@ -159,8 +161,9 @@ TEST_F(RankDataTest, ErrorsNameTheLineReadCsvNames) {
   ExpectSameError("a,b\n" + rows);  // no column 'x'
   ExpectSameError(std::string());
   // A leverage outside [-1, 1] in a later part: LoadData's message.
-  const std::string path = WriteText("g.csv", "x,y,g\n" + std::string("0.1,0.2,1\n") + "0.3,0.4,0.5\n" +
-                                                  std::string(2000, ' ') + "0.5,0.6,1.5\n");
+  const std::string path =
+      WriteText("g.csv", "x,y,g\n" + std::string("0.1,0.2,1\n") + "0.3,0.4,0.5\n" +
+                             std::string(2000, ' ') + "0.5,0.6,1.5\n");
   RankSamples samples;
   std::string error;
   EXPECT_FALSE(ReadCsvOnRanks({path, {"x"}, {"y"}, "g"}, &samples, &error));
@@ -389,7 +392,7 @@ TEST_F(RankDataTest, RowsNearestAndNeighbourMediansOnTheRanksEqualThoseInOneProc
   options.max_memory_bytes = 1e6;
   EXPECT_FALSE(CheckMemory(samples, wide, options, &error));
   EXPECT_NE(error.find(RankCount() > 1 ? "on each of " + std::to_string(RankCount()) + " ranks"
-                                        : std::string("refusing a problem of n = 1500")),
+                                       : std::string("refusing a problem of n = 1500")),
             std::string::npos)
       << error;
   options.max_memory_bytes = 0.0;

@@ -1,9 +1,9 @@
 #include "levgp/optim/binary_leverage_search.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <random>
-
-#include <gtest/gtest.h>
 
 namespace levgp {
 namespace {
@@ -167,7 +167,8 @@ GroupedProblem Grouped(unsigned seed) {
   for (size_t group = 0; group < sizes.size(); ++group) {
     for (int k = 0; k < sizes[group]; ++k, ++i) {
       p.x(i, 0) = u(engine);
-      p.y(i, 0) = std::sin(6.0 * p.x(i, 0)) + normal(engine) + (group == 1 || group == 4 ? 1.2 : 0.0);
+      p.y(i, 0) =
+          std::sin(6.0 * p.x(i, 0)) + normal(engine) + (group == 1 || group == 4 ? 1.2 : 0.0);
       p.groups.push_back(static_cast<int>(group) * 7 + 3);  // ids need not be contiguous
       p.members[group].push_back(i);
     }

@@ -1,9 +1,9 @@
 #include "levgp/optim/clean_tail.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <limits>
-
-#include <gtest/gtest.h>
 
 namespace levgp {
 namespace {

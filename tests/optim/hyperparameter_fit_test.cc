@@ -1,9 +1,9 @@
 #include "levgp/optim/hyperparameter_fit.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <random>
-
-#include <gtest/gtest.h>
 
 #include "levgp/experiments/field.h"
 
@@ -46,7 +46,8 @@ TEST(HyperparameterFit, TheOptimumHasAVanishingGradient) {
   LikelihoodEvaluation e;
   std::string error;
   ASSERT_TRUE(likelihood.Evaluate(Eigen::VectorXd::Ones(150), false, true, &e, &error));
-  EXPECT_LT(e.log_hyper_gradient.lpNorm<Eigen::Infinity>(), 1e-3 * std::abs(e.log_marginal_likelihood))
+  EXPECT_LT(e.log_hyper_gradient.lpNorm<Eigen::Infinity>(),
+            1e-3 * std::abs(e.log_marginal_likelihood))
       << e.log_hyper_gradient.transpose();
 }
 
@@ -93,8 +94,8 @@ TEST(HyperparameterFit, CapsTheRadiusOnTheSparsePath) {
     HyperparameterFit::Options options;
     options.max_mean_neighbours = cap;
     HyperparameterFit::Summary summary;
-    ASSERT_TRUE(HyperparameterFit(options).Fit(&likelihood, Eigen::VectorXd::Ones(600), &kernel,
-                                               &summary))
+    ASSERT_TRUE(
+        HyperparameterFit(options).Fit(&likelihood, Eigen::VectorXd::Ones(600), &kernel, &summary))
         << summary.message;
     const double capped = RadiusForNeighbours(p.inputs, kernel, 40.0);
     if (cap > 0.0) {
@@ -112,13 +113,13 @@ TEST(HyperparameterFit, HoldsFixedHyperparametersAndRefusesUnknownNames) {
   HyperparameterFit::Options options;
   options.fixed = {"w2"};
   HyperparameterFit::Summary summary;
-  ASSERT_TRUE(HyperparameterFit(options).Fit(&likelihood, Eigen::VectorXd::Ones(100), &kernel,
-                                             &summary));
+  ASSERT_TRUE(
+      HyperparameterFit(options).Fit(&likelihood, Eigen::VectorXd::Ones(100), &kernel, &summary));
   EXPECT_EQ(kernel.noise_variance(), 0.3);
   EXPECT_NE(kernel.length_scale2(), 0.05);
   options.fixed = {"radius"};
-  EXPECT_FALSE(HyperparameterFit(options).Fit(&likelihood, Eigen::VectorXd::Ones(100), &kernel,
-                                              &summary));
+  EXPECT_FALSE(
+      HyperparameterFit(options).Fit(&likelihood, Eigen::VectorXd::Ones(100), &kernel, &summary));
   EXPECT_NE(summary.message.find("radius"), std::string::npos);
 }
 
@@ -130,8 +131,8 @@ TEST(HyperparameterFit, StaysInsideItsBounds) {
   options.lower_log_bounds = Eigen::Vector3d(std::log(0.5), std::log(0.04), std::log(0.04));
   options.upper_log_bounds = Eigen::Vector3d(std::log(2.0), std::log(0.06), std::log(0.06));
   HyperparameterFit::Summary summary;
-  ASSERT_TRUE(HyperparameterFit(options).Fit(&likelihood, Eigen::VectorXd::Ones(100), &kernel,
-                                             &summary));
+  ASSERT_TRUE(
+      HyperparameterFit(options).Fit(&likelihood, Eigen::VectorXd::Ones(100), &kernel, &summary));
   EXPECT_GE(kernel.noise_variance(), 0.04 * (1 - 1e-9));
   EXPECT_LE(kernel.noise_variance(), 0.06 * (1 + 1e-9));
   EXPECT_LE(kernel.length_scale2(), 0.06 * (1 + 1e-9));
@@ -144,8 +145,8 @@ TEST(HyperparameterFit, IsEquivariantInTheUnitsOfInputsAndOutputs) {
     Kernel kernel = InitialKernel(KernelType::kSquaredExponential, x, y);
     MarginalLikelihood likelihood(x, y, kernel, Modulation::kSmooth);
     HyperparameterFit::Summary summary;
-    EXPECT_TRUE(HyperparameterFit().Fit(&likelihood, Eigen::VectorXd::Ones(x.rows()), &kernel,
-                                        &summary));
+    EXPECT_TRUE(
+        HyperparameterFit().Fit(&likelihood, Eigen::VectorXd::Ones(x.rows()), &kernel, &summary));
     return kernel;
   };
   const Kernel unit = fit(p.inputs, p.outputs);

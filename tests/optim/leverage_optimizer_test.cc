@@ -1,9 +1,9 @@
 #include "levgp/optim/leverage_optimizer.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <random>
-
-#include <gtest/gtest.h>
 
 namespace levgp {
 namespace {

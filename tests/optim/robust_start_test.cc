@@ -1,5 +1,8 @@
 #include "levgp/optim/robust_start.h"
 
+#include <gtest/gtest.h>
+
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -7,9 +10,6 @@
 #include <string>
 #include <utility>
 #include <vector>
-
-#include <Eigen/Cholesky>
-#include <gtest/gtest.h>
 
 #include "levgp/experiments/field.h"
 #include "levgp/model/leveraged_gp.h"
@@ -81,9 +81,8 @@ TEST(RobustStart, ResidualsFromInliersMatchDirectGps) {
   for (const auto& [solver, max_given] : std::vector<std::pair<SolverType, int>>{
            {SolverType::kDense, 0}, {SolverType::kCholmod, 0}, {SolverType::kCholmod, 8}}) {
     SCOPED_TRACE(max_given);
-    const Kernel kernel = solver == SolverType::kDense
-                              ? Kernel::SquaredExponential(1.0, 0.04, 0.01)
-                              : Kernel::Wendland(1.0, 0.5, 0.01);
+    const Kernel kernel = solver == SolverType::kDense ? Kernel::SquaredExponential(1.0, 0.04, 0.01)
+                                                       : Kernel::Wendland(1.0, 0.5, 0.01);
     LikelihoodOptions options;
     options.solver = solver;
     MarginalLikelihood likelihood(x, y, kernel, Modulation::kSmooth, options);
@@ -140,21 +139,22 @@ TEST(RobustStart, BlockResidualsFromInliersMatchDirectGps) {
   for (const auto& [solver, max_given] : std::vector<std::pair<SolverType, int>>{
            {SolverType::kDense, 0}, {SolverType::kCholmod, 0}, {SolverType::kCholmod, 8}}) {
     SCOPED_TRACE(max_given);
-    const Kernel kernel = solver == SolverType::kDense
-                              ? Kernel::SquaredExponential(1.0, 0.04, 0.01)
-                              : Kernel::Wendland(1.0, 0.4, 0.01);
+    const Kernel kernel = solver == SolverType::kDense ? Kernel::SquaredExponential(1.0, 0.04, 0.01)
+                                                       : Kernel::Wendland(1.0, 0.4, 0.01);
     LikelihoodOptions options;
     options.solver = solver;
     MarginalLikelihood likelihood(x, y, kernel, Modulation::kSmooth, options);
     LikelihoodEvaluation evaluation;
     ASSERT_TRUE(likelihood.Evaluate(g, false, false, &evaluation, nullptr));
-    const Eigen::MatrixXd z =
-        max_given > 0 ? BlockResidualsFromInliers(likelihood, g, neighbours, max_given)
-                      : BlockResidualsFromInliers(likelihood, g, neighbours, n);
+    const Eigen::MatrixXd z = max_given > 0
+                                  ? BlockResidualsFromInliers(likelihood, g, neighbours, max_given)
+                                  : BlockResidualsFromInliers(likelihood, g, neighbours, n);
     ASSERT_EQ(z.rows(), n);
     int predicted_from_nothing = 0, capped = 0;
     for (int i = 0; i < n; ++i) {
-      auto k = [&](int a, int b) { return kernel.Evaluate(points.row(a).data(), points.row(b).data(), 2); };
+      auto k = [&](int a, int b) {
+        return kernel.Evaluate(points.row(a).data(), points.row(b).data(), 2);
+      };
       std::vector<std::pair<double, int>> others;
       for (int j = 0; j < n; ++j)
         if (j != i && g[j] > 0.5 && (solver == SolverType::kDense || k(i, j) > 0.0))
@@ -229,12 +229,11 @@ TEST(RobustStart, GroupResidualsFromInliersMatchDirectGps) {
     LikelihoodOptions options;
     int max_given;
   };
-  const std::vector<Case> cases = {
-      {Kernel::SquaredExponential(1.0, 0.04, 0.01), dense, 1000},
-      {Kernel::SquaredExponential(1.0, 0.04, 0.01), dense, 10},
-      {Kernel::Wendland(1.0, 0.35, 0.01), sparse, 1000},
-      {Kernel::Wendland(1.0, 0.35, 0.01), sparse, 10},
-      {Kernel::SquaredExponential(1.0, 0.04, 0.01), full_scale, 12}};
+  const std::vector<Case> cases = {{Kernel::SquaredExponential(1.0, 0.04, 0.01), dense, 1000},
+                                   {Kernel::SquaredExponential(1.0, 0.04, 0.01), dense, 10},
+                                   {Kernel::Wendland(1.0, 0.35, 0.01), sparse, 1000},
+                                   {Kernel::Wendland(1.0, 0.35, 0.01), sparse, 10},
+                                   {Kernel::SquaredExponential(1.0, 0.04, 0.01), full_scale, 12}};
   for (const Case& c : cases) {
     MarginalLikelihood likelihood(x, y, c.kernel, Modulation::kSmooth, c.options);
     SCOPED_TRACE(std::string(likelihood.solver_name()) + " max_given " +
@@ -356,8 +355,8 @@ ShortTracks MakeShortTracks(int count, std::uint64_t seed, IsBad is_bad) {
       t.x(i, 0) = x0 + 0.02 * k * std::cos(heading);
       t.x(i, 1) = y0 + 0.02 * k * std::sin(heading);
       for (int o = 0; o < 2; ++o) {
-        t.y(i, o) = std::sin(3.0 * t.x(i, 0) + o) * std::cos(2.0 * t.x(i, 1)) +
-                    0.1 * normal(rng) + (t.bad[g] ? 0.3 : 0.0);
+        t.y(i, o) = std::sin(3.0 * t.x(i, 0) + o) * std::cos(2.0 * t.x(i, 1)) + 0.1 * normal(rng) +
+                    (t.bad[g] ? 0.3 : 0.0);
       }
     }
   }
@@ -375,8 +374,7 @@ void CountFlaggedTracks(const ShortTracks& t, bool grouped, int* bad_flagged, in
   MarginalLikelihood likelihood(t.x, t.y, kernel, Modulation::kSmooth, likelihood_options);
   Eigen::VectorXd inlier;
   RobustStart::Summary summary;
-  ASSERT_TRUE(
-      RobustStart(options).Fit(&likelihood, likelihood_options, &kernel, &inlier, &summary))
+  ASSERT_TRUE(RobustStart(options).Fit(&likelihood, likelihood_options, &kernel, &inlier, &summary))
       << summary.message;
   *bad_flagged = *good_flagged = 0;
   for (size_t g = 0; g < t.bad.size(); ++g) {
@@ -482,7 +480,8 @@ TEST(RobustStart, CompactKernelsSubsampleWithoutThinningTheNeighbours) {
   LeveragedGP::Options options = DefaultFit();
   options.likelihood.solver = SolverType::kCholmod;
   options.hyperparameter_subsample = 300;
-  options.robust.on_every_sample = false;  // the subsampled steps (the default runs on every sample)
+  options.robust.on_every_sample =
+      false;  // the subsampled steps (the default runs on every sample)
   LeveragedGP gp(Kernel::Wendland(1.0, 0.1, 0.1), options);
   LeveragedGP::Summary summary;
   ASSERT_TRUE(gp.Fit(problem.inputs, problem.outputs, &summary)) << summary.message;
@@ -659,7 +658,8 @@ TEST(RobustStart, KernelCandidatesPickTheFieldsRoughness) {
   const std::vector<int> spikes = {10, 100, 200};
   for (int i : spikes) outputs(i, 0) += 4.0;
   LeveragedGP::Options options = DefaultFit();
-  for (int s = 0; s < 3; ++s) options.robust.kernel_candidates.push_back(Kernel::Matern(1, 1, 1, s));
+  for (int s = 0; s < 3; ++s)
+    options.robust.kernel_candidates.push_back(Kernel::Matern(1, 1, 1, s));
   LeveragedGP gp(Kernel::SquaredExponential(1.0, 0.01, 0.1), options);
   LeveragedGP::Summary summary;
   ASSERT_TRUE(gp.Fit(inputs, outputs, &summary)) << summary.message;

@@ -1,11 +1,11 @@
 // The exact set gain (src/optim/set_flip_gain.cc), through its public entry
 // BinaryLeverageSearch::SetFlipGains (the helper itself is not exported from the library).
-#include "levgp/optim/binary_leverage_search.h"
+#include <gtest/gtest.h>
 
 #include <cmath>
 #include <random>
 
-#include <gtest/gtest.h>
+#include "levgp/optim/binary_leverage_search.h"
 
 namespace levgp {
 namespace {

@@ -2,14 +2,13 @@
 // readers in the ordinary (and the sanitizer) test run: each must be read or refused with a located
 // message, never crash. scripts/fuzz.sh does the fuzzing itself.
 #include <dirent.h>
+#include <gtest/gtest.h>
 
 #include <fstream>
 #include <memory>
 #include <sstream>
 #include <string>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "levgp/io/dataset_io.h"
 #include "levgp/io/model_io.h"
@@ -22,7 +21,8 @@ std::vector<std::string> Files(const std::string& directory) {
   if (DIR* dir = opendir(directory.c_str())) {
     while (dirent* entry = readdir(dir)) {
       const std::string name = entry->d_name;
-      if (name != "." && name != ".." && name != ".gitkeep") paths.push_back(directory + "/" + name);
+      if (name != "." && name != ".." && name != ".gitkeep")
+        paths.push_back(directory + "/" + name);
     }
     closedir(dir);
   }
@@ -37,8 +37,10 @@ std::string Read(const std::string& path) {
 }
 
 std::vector<std::string> Inputs(const std::string& target) {
-  std::vector<std::string> all = Files(std::string(LEVGP_SOURCE_DIR) + "/tests/fuzz/corpus/" + target);
-  for (const std::string& p : Files(std::string(LEVGP_SOURCE_DIR) + "/tests/fuzz/regressions/" + target))
+  std::vector<std::string> all =
+      Files(std::string(LEVGP_SOURCE_DIR) + "/tests/fuzz/corpus/" + target);
+  for (const std::string& p :
+       Files(std::string(LEVGP_SOURCE_DIR) + "/tests/fuzz/regressions/" + target))
     all.push_back(p);
   return all;
 }

@@ -1,11 +1,11 @@
 // Numerical trouble (issue 6): every case either works (finite results) or fails with a clear
 // message; none crashes, hangs or returns NaN.
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <limits>
 #include <random>
 #include <string>
-
-#include <gtest/gtest.h>
 
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/model/leveraged_gp.h"
@@ -133,8 +133,8 @@ TEST(Numerics, ZeroNoiseWorksNegativeNoiseIsRefusedClearly) {
     Prediction prediction;
     PredictFinite(model, d.x, &prediction);
   }
-  for (double noise : {-0.01, std::numeric_limits<double>::quiet_NaN(),
-                       std::numeric_limits<double>::infinity()}) {
+  for (double noise :
+       {-0.01, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
     LeveragedGP model(Kernel::SquaredExponential(1.0, 0.05, noise));
     LeveragedGP::Summary summary;
     EXPECT_FALSE(model.Fit(d.x, d.y, &summary));
@@ -155,8 +155,9 @@ TEST(Numerics, TinyNoiseOnSingularKUsesJitterAndSaysSo) {
   for (SolverType solver : {SolverType::kDense, SolverType::kCholmod}) {
     LeveragedGP::Options options;
     options.likelihood.solver = solver;
-    const Kernel kernel = solver == SolverType::kDense ? Kernel::SquaredExponential(1.0, 0.05, 1e-300)
-                                                       : Kernel::Wendland(1.0, 0.5, 1e-300);
+    const Kernel kernel = solver == SolverType::kDense
+                              ? Kernel::SquaredExponential(1.0, 0.05, 1e-300)
+                              : Kernel::Wendland(1.0, 0.5, 1e-300);
     LeveragedGP model(kernel, options);
     LeveragedGP::Summary summary;
     ASSERT_TRUE(model.Fit(twice.x, twice.y, &summary)) << summary.message;
@@ -188,8 +189,8 @@ TEST(Numerics, WendlandRadiusFromDiagonalToDense) {
   std::string error;
   ASSERT_TRUE(likelihood.Evaluate(Eigen::VectorXd::Ones(60), true, true, &evaluation, &error));
   const double variance = 1.01;
-  const double expected = -0.5 * d.y.squaredNorm() / variance -
-                          0.5 * 60 * std::log(2.0 * M_PI * variance);
+  const double expected =
+      -0.5 * d.y.squaredNorm() / variance - 0.5 * 60 * std::log(2.0 * M_PI * variance);
   EXPECT_NEAR(evaluation.log_marginal_likelihood, expected, 1e-9 * std::abs(expected));
   EXPECT_TRUE(evaluation.leverage_gradient.allFinite());
 }
@@ -259,9 +260,9 @@ TEST(Numerics, MismatchedInitialLeverageIsRefused) {
 
 TEST(Numerics, HugeHyperparametersStayFinite) {
   const Data d = Field(30, 1.0, 1.0);
-  for (const Kernel& kernel : {Kernel::SquaredExponential(1e150, 1e-150, 1e-150),
-                               Kernel::SquaredExponential(1e-150, 1e150, 1e150),
-                               Kernel::Wendland(1e150, 1e150, 1e-150)}) {
+  for (const Kernel& kernel :
+       {Kernel::SquaredExponential(1e150, 1e-150, 1e-150),
+        Kernel::SquaredExponential(1e-150, 1e150, 1e150), Kernel::Wendland(1e150, 1e150, 1e-150)}) {
     LeveragedGP model(kernel);
     LeveragedGP::Summary summary;
     if (model.Fit(d.x, d.y, &summary)) {

@@ -1,4 +1,6 @@
 // Memory refusal, determinism, cancellation, checkpoints and the exception firewall (issue 6).
+#include <gtest/gtest.h>
+
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -6,8 +8,6 @@
 #include <random>
 #include <set>
 #include <string>
-
-#include <gtest/gtest.h>
 
 #include "levgp/experiments/field.h"
 #include "levgp/io/model_io.h"
@@ -114,7 +114,8 @@ FitResult FitOnce(const FieldProblem& p, FitMethod method, int threads, KernelTy
   options.optimizer.max_iterations = 60;
   options.hyperparameter_fit.max_iterations = 30;
   // Force the code paths that use OpenMP even on this small problem.
-  options.likelihood.solver = type == KernelType::kWendland ? SolverType::kCholmod : SolverType::kDense;
+  options.likelihood.solver =
+      type == KernelType::kWendland ? SolverType::kCholmod : SolverType::kDense;
   LeveragedGP model(InitialKernel(type, p.inputs, p.outputs), options);
   LeveragedGP::Summary summary;
   EXPECT_TRUE(model.Fit(p.inputs, p.outputs, &summary)) << summary.message;
@@ -310,9 +311,10 @@ TEST(Checkpoint, ResumeInsideTheFlipSearchEndsWhereTheUninterruptedFitEnds) {
     resume.resume_search_stage = c.search_stage;
     LeveragedGP again(c.kernel, resume);
     LeveragedGP::Summary again_summary;
-    ASSERT_TRUE(again.Fit(p.inputs, p.outputs, &again_summary, c.leverage)) << again_summary.message;
-    EXPECT_EQ(again.leverage(), full.leverage()) << "resumed from checkpoint " << k << ", stage "
-                                                 << c.search_stage;
+    ASSERT_TRUE(again.Fit(p.inputs, p.outputs, &again_summary, c.leverage))
+        << again_summary.message;
+    EXPECT_EQ(again.leverage(), full.leverage())
+        << "resumed from checkpoint " << k << ", stage " << c.search_stage;
     EXPECT_EQ(again.kernel().LogHyperparameters(), full.kernel().LogHyperparameters());
     ++resumed;
   }

@@ -1,13 +1,12 @@
-// Test support: the lower triangle of a compact kernel's K = B + w2 I by brute force over all pairs,
-// the reference the CHOLMOD and MUMPS tests factorise.
+// Test support: the lower triangle of a compact kernel's K = B + w2 I by brute force over all
+// pairs, the reference the CHOLMOD and MUMPS tests factorise.
 #ifndef LEVGP_TESTS_SUPPORT_KERNEL_LOWER_H_
 #define LEVGP_TESTS_SUPPORT_KERNEL_LOWER_H_
 
-#include <cmath>
-#include <vector>
-
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
+#include <cmath>
+#include <vector>
 
 #include "levgp/kernels/kernel.h"
 
@@ -16,8 +15,9 @@ namespace testing_support {
 
 /// K's lower triangle on the pairs inside the support radius; with `leverage`, modulated by the
 /// smooth cos(pi/2 (g_i - g_j)).
-inline Eigen::SparseMatrix<double> KernelLower(const Eigen::MatrixXd& points, const Kernel& kernel,
-                                               const Eigen::VectorXd& leverage = Eigen::VectorXd()) {
+inline Eigen::SparseMatrix<double> KernelLower(
+    const Eigen::MatrixXd& points, const Kernel& kernel,
+    const Eigen::VectorXd& leverage = Eigen::VectorXd()) {
   constexpr double kPi = 3.14159265358979323846;
   const int n = static_cast<int>(points.rows());
   const int d = static_cast<int>(points.cols());

@@ -3,9 +3,8 @@
 #ifndef LEVGP_TESTS_SUPPORT_RANDOM_POINTS_H_
 #define LEVGP_TESTS_SUPPORT_RANDOM_POINTS_H_
 
-#include <random>
-
 #include <Eigen/Core>
+#include <random>
 
 namespace levgp {
 namespace testing_support {

@@ -4,6 +4,7 @@
 #define LEVGP_TESTS_SUPPORT_TEMP_DIR_H_
 
 #include <dirent.h>
+#include <gtest/gtest.h>
 #include <stdlib.h>
 
 #include <algorithm>
@@ -12,8 +13,6 @@
 #include <sstream>
 #include <string>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 namespace levgp {
 namespace testing_support {

@@ -1,21 +1,22 @@
 // Synthetic sensory fields with outliers (the paper's Fig. 4-5 set-up).
 //
-// The reference field is a sample of a zero-mean GP with the squared exponential kernel on [0, 1]^2,
-// drawn as random Fourier features (Rahimi & Recht 2007) so that it can be evaluated anywhere, at any
-// number of sensors, in O(features) per point. Outliers read an independent field of the same kind.
+// The reference field is a sample of a zero-mean GP with the squared exponential kernel on [0,
+// 1]^2, drawn as random Fourier features (Rahimi & Recht 2007) so that it can be evaluated
+// anywhere, at any number of sensors, in O(features) per point. Outliers read an independent field
+// of the same kind.
 #ifndef LEVGP_EXPERIMENTS_FIELD_H_
 #define LEVGP_EXPERIMENTS_FIELD_H_
 
-#include "levgp/export.h"
-
+#include <Eigen/Core>
 #include <cstdint>
 #include <vector>
 
-#include <Eigen/Core>
+#include "levgp/export.h"
 
 namespace levgp {
 
-/// A GP sample path f(x) = sqrt(2 g2 / F) sum_f cos(w_f . x + b_f), w ~ N(0, I / l^2), b ~ U[0, 2 pi).
+/// A GP sample path f(x) = sqrt(2 g2 / F) sum_f cos(w_f . x + b_f), w ~ N(0, I / l^2), b ~ U[0, 2
+/// pi).
 class LEVGP_EXPORT RandomField {
  public:
   RandomField(int dim, double signal_variance, double length_scale, int features,
@@ -43,11 +44,11 @@ struct LEVGP_EXPORT FieldOptions {
 
 /// Sensors, their readings and outlier flags, and the reference field on a lattice.
 struct LEVGP_EXPORT FieldProblem {
-  Eigen::MatrixXd inputs;         ///< n x 2 sensor locations.
-  Eigen::MatrixXd outputs;        ///< n x 1 readings.
-  std::vector<bool> is_outlier;   ///< Per sensor.
-  Eigen::MatrixXd grid_inputs;    ///< grid^2 x 2.
-  Eigen::VectorXd grid_truth;     ///< Reference field on the grid.
+  Eigen::MatrixXd inputs;        ///< n x 2 sensor locations.
+  Eigen::MatrixXd outputs;       ///< n x 1 readings.
+  std::vector<bool> is_outlier;  ///< Per sensor.
+  Eigen::MatrixXd grid_inputs;   ///< grid^2 x 2.
+  Eigen::VectorXd grid_truth;    ///< Reference field on the grid.
 };
 
 /// Deterministic in options (seed included): the same options give the same problem bit for bit.

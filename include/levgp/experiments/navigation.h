@@ -5,30 +5,31 @@
 // - Reward map: a GP sample on [0, 1]^2 (RandomField, SE kernel, length scale 0.15), tabulated on a
 //   regular grid and read by bilinear interpolation, so that planning costs no Fourier sums.
 // - Unicycle: state (x, y, heading); control (v, w) from a discrete set, default v in {0.02, 0.05,
-//   0.08}, w in {-pi/4, -pi/8, 0, pi/8, pi/4}; one step turns by w dt and then moves v dt along the new
-//   heading; the position is clamped to the unit square (walls stop the agent).
+//   0.08}, w in {-pi/4, -pi/8, 0, pi/8, pi/4}; one step turns by w dt and then moves v dt along the
+//   new heading; the position is clamped to the unit square (walls stop the agent).
 // - Expert: receding-horizon exhaustive search over all control sequences of depth `lookahead` (3:
 //   15^3 = 3375 sequences per step) maximising the discounted reward of the states reached.
-// - Demonstrations: 50 trajectories of 5 state-action pairs from random starts; outlier trajectories
+// - Demonstrations: 50 trajectories of 5 state-action pairs from random starts; outlier
+// trajectories
 //   are the expert's trajectories for other, independent reward maps (one per outlier trajectory,
 //   from a pool of five).
-// - Policy: inputs (x, y, cos heading, sin heading), outputs (v, w) standardised per column, one shared
+// - Policy: inputs (x, y, cos heading, sin heading), outputs (v, w) standardised per column, one
+// shared
 //   leverage per sample, groups = trajectory id; actions are clipped to the control ranges.
-// - Expected reward: mean discounted return of the learned policy from 100 random starts over 10 steps.
+// - Expected reward: mean discounted return of the learned policy from 100 random starts over 10
+// steps.
 #ifndef LEVGP_EXPERIMENTS_NAVIGATION_H_
 #define LEVGP_EXPERIMENTS_NAVIGATION_H_
 
-#include "levgp/export.h"
-
+#include <Eigen/Core>
 #include <cstdint>
 #include <functional>
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
-
 #include "levgp/experiments/field.h"
 #include "levgp/experiments/field_experiment.h"
+#include "levgp/export.h"
 #include "levgp/kernels/kernel_matrix.h"
 #include "levgp/linalg/factorization.h"
 
@@ -50,7 +51,8 @@ struct LEVGP_EXPORT UnicycleOptions {
   int lookahead = 3;
 };
 
-/// One step of the unicycle: turn by w dt, then move v dt along the new heading, clamped to [0, 1]^2.
+/// One step of the unicycle: turn by w dt, then move v dt along the new heading, clamped to [0,
+/// 1]^2.
 LEVGP_EXPORT UnicycleState StepUnicycle(const UnicycleState& state, double v, double w, double dt);
 
 /// A reward on [0, 1]^2 tabulated at resolution x resolution nodes (node (a, b) at (a, b) /
@@ -77,20 +79,23 @@ struct LEVGP_EXPORT PlannedAction {
   double value = 0.0;  ///< Discounted reward of the best sequence.
 };
 
-/// The first action of the best control sequence of depth options.lookahead from `state`: exhaustive
-/// search, value sum_k discount^k reward(s_{k+1}). Ties go to the first sequence in (v, w) order.
+/// The first action of the best control sequence of depth options.lookahead from `state`:
+/// exhaustive search, value sum_k discount^k reward(s_{k+1}). Ties go to the first sequence in (v,
+/// w) order.
 LEVGP_EXPORT PlannedAction PlanExhaustive(const RewardMap& reward, const UnicycleState& state,
-                             const UnicycleOptions& options);
+                                          const UnicycleOptions& options);
 
 /// A policy: states (rows of x, y, heading) to actions (rows of v, w).
 using Policy = std::function<bool(const Eigen::MatrixXd& states, Eigen::MatrixXd* actions,
                                   std::string* error)>;
 
 /// Runs `policy` from each start for `horizon` steps (actions clipped to the control ranges) and
-/// returns the mean discounted return; `paths` (optional) gets the horizon + 1 states of each start.
-LEVGP_EXPORT bool Rollout(const RewardMap& reward, const Policy& policy, const Eigen::MatrixXd& starts,
-             int horizon, const UnicycleOptions& options, double* mean_return,
-             std::vector<std::vector<UnicycleState>>* paths, std::string* error);
+/// returns the mean discounted return; `paths` (optional) gets the horizon + 1 states of each
+/// start.
+LEVGP_EXPORT bool Rollout(const RewardMap& reward, const Policy& policy,
+                          const Eigen::MatrixXd& starts, int horizon,
+                          const UnicycleOptions& options, double* mean_return,
+                          std::vector<std::vector<UnicycleState>>* paths, std::string* error);
 
 /// The expert as a Policy (one exhaustive search per state).
 LEVGP_EXPORT Policy ExpertPolicy(const RewardMap& reward, const UnicycleOptions& options);
@@ -124,9 +129,9 @@ struct LEVGP_EXPORT NavigationOptions {
 
 struct LEVGP_EXPORT NavigationProblem {
   RewardMap reward{Eigen::MatrixXd::Zero(2, 2)};
-  Eigen::MatrixXd states;   ///< Demonstrated states (x, y, heading), trajectories x steps rows.
-  Eigen::MatrixXd actions;  ///< Demonstrated actions (v, w).
-  std::vector<int> trajectory;   ///< Trajectory id per sample.
+  Eigen::MatrixXd states;       ///< Demonstrated states (x, y, heading), trajectories x steps rows.
+  Eigen::MatrixXd actions;      ///< Demonstrated actions (v, w).
+  std::vector<int> trajectory;  ///< Trajectory id per sample.
   std::vector<bool> is_outlier;  ///< Per sample (whole trajectories).
   Eigen::MatrixXd starts;        ///< Evaluation starts (x, y, heading).
 };
@@ -207,7 +212,7 @@ struct LEVGP_EXPORT NavigationExperimentResult {
 };
 
 LEVGP_EXPORT bool RunNavigationExperiment(const NavigationExperimentOptions& options,
-                             NavigationExperimentResult* result, std::string* error);
+                                          NavigationExperimentResult* result, std::string* error);
 
 }  // namespace levgp
 

@@ -48,7 +48,7 @@ class LEVGP_EXPORT CsvPartReader {
   std::string path_;
   std::vector<std::string> columns_;
   bool header_blank_ = false;
-  std::string text_;                // the part's lines, the last one whole
+  std::string text_;                 // the part's lines, the last one whole
   std::vector<size_t> line_starts_;  // offsets into text_
 };
 

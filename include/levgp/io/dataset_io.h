@@ -10,12 +10,12 @@
 #ifndef LEVGP_IO_DATASET_IO_H_
 #define LEVGP_IO_DATASET_IO_H_
 
-#include "levgp/export.h"
-
 #include <Eigen/Core>
 #include <memory>
 #include <string>
 #include <vector>
+
+#include "levgp/export.h"
 
 namespace levgp {
 
@@ -83,7 +83,7 @@ LEVGP_EXPORT bool WriteFileAtomically(const std::string& path, const std::string
 /// or surrounding spaces are written in double quotes. Requires columns.size() == values.cols() and
 /// finite values.
 LEVGP_EXPORT bool WriteCsv(const std::string& path, const std::vector<std::string>& columns,
-              const Eigen::MatrixXd& values, std::string* error);
+                           const Eigen::MatrixXd& values, std::string* error);
 
 /// The text of one number as WriteCsv writes it (17 significant digits, "%.17g").
 LEVGP_EXPORT std::string FormatDouble(double value);

@@ -19,13 +19,12 @@
 #ifndef LEVGP_IO_MODEL_IO_H_
 #define LEVGP_IO_MODEL_IO_H_
 
-#include "levgp/export.h"
-
 #include <cstdint>
 #include <memory>
 #include <string>
 #include <vector>
 
+#include "levgp/export.h"
 #include "levgp/model/leveraged_gp.h"
 
 namespace levgp {
@@ -100,7 +99,8 @@ LEVGP_EXPORT std::uint64_t DataFingerprint(const RankSamples& samples);
 /// Writes *checkpoint atomically (WriteFileAtomically): a reader sees the old or the new one.
 LEVGP_EXPORT bool SaveCheckpoint(const Checkpoint& checkpoint, const std::string& path,
                                  std::string* error);
-/// Reads a checkpoint; errors name the file and the bad field. *checkpoint is unspecified on failure.
+/// Reads a checkpoint; errors name the file and the bad field. *checkpoint is unspecified on
+/// failure.
 LEVGP_EXPORT bool LoadCheckpoint(const std::string& path, Checkpoint* checkpoint,
                                  std::string* error);
 

@@ -2,18 +2,17 @@
 //
 // The leveraged kernel of sample pair (i, j) is
 //   k(x_i, x_j) = M(g_i, g_j) * k_psd(x_i, x_j)   (+ noise_variance on the diagonal, i == j),
-// with the modulation M of Eq. (2) (smooth, cos(pi/2 (g_i - g_j))) or Eq. (1) (linear, 1 - |g_i - g_j|).
-// Every base kernel here is radial: k_psd = signal_variance * phi(r), r = scaled distance, so every
-// hyperparameter gradient follows from phi and phi'.
+// with the modulation M of Eq. (2) (smooth, cos(pi/2 (g_i - g_j))) or Eq. (1) (linear, 1 - |g_i -
+// g_j|). Every base kernel here is radial: k_psd = signal_variance * phi(r), r = scaled distance,
+// so every hyperparameter gradient follows from phi and phi'.
 #ifndef LEVGP_KERNELS_KERNEL_H_
 #define LEVGP_KERNELS_KERNEL_H_
 
-#include "levgp/export.h"
-
+#include <Eigen/Core>
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
+#include "levgp/export.h"
 
 namespace levgp {
 
@@ -21,7 +20,7 @@ namespace levgp {
 enum class KernelType {
   kSquaredExponential,  ///< Eq. (3): g2 exp(-0.5 ||x - x'||^2 / l2); dense K.
   kWendland,            ///< Compactly supported Wendland phi_{l,k}(||x - x'|| / radius); sparse K.
-  kMatern,              ///< Matern with nu = smoothness + 1/2 (1/2, 3/2, 5/2), r = ||x - x'|| / sqrt(l2).
+  kMatern,  ///< Matern with nu = smoothness + 1/2 (1/2, 3/2, 5/2), r = ||x - x'|| / sqrt(l2).
 };
 LEVGP_EXPORT const char* ToString(KernelType type);
 /// Accepts "se", "wendland" and "matern" (the model file's spellings). Returns false on anything
@@ -74,7 +73,8 @@ class LEVGP_EXPORT ModulationTable {
 
 /// A radial base kernel with its hyperparameters. Hyperparameters are positive and optimised in log
 /// space; the order of LogHyperparameters() is: signal_variance, length_scale2 (SE, Matern) or
-/// support_radius (Wendland), then one log scale per input dimension when ARD is on, then noise_variance.
+/// support_radius (Wendland), then one log scale per input dimension when ARD is on, then
+/// noise_variance.
 class LEVGP_EXPORT Kernel {
  public:
   /// Squared exponential, Eq. (3). Defaults give a unit-scale kernel.
@@ -116,7 +116,8 @@ class LEVGP_EXPORT Kernel {
   const std::vector<double>& input_scales() const { return input_scales_; }
   void set_input_scales(const std::vector<double>& scales) { input_scales_ = scales; }
 
-  /// Short names in the order of LogHyperparameters(): "g2", "l2" | "radius", ["scale1", ...], "w2".
+  /// Short names in the order of LogHyperparameters(): "g2", "l2" | "radius", ["scale1", ...],
+  /// "w2".
   std::vector<std::string> HyperparameterNames() const;
   int NumHyperparameters() const { return static_cast<int>(HyperparameterNames().size()); }
   Eigen::VectorXd LogHyperparameters() const;

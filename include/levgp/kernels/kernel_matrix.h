@@ -1,28 +1,25 @@
 // The leveraged kernel matrix K(leverage, hyperparameters) of a training set, dense or sparse.
 //
-// K_ij = M(g_i, g_j) B_ij + w2 [i == j] with B_ij = k_psd(x_i, x_j). B depends on the hyperparameters
-// only, so it is computed once per kernel and K is re-assembled cheaply for every new leverage. On the
-// sparse path B lives on the lower-triangular pattern of a compact kernel, which is fixed while the
-// support (radius and ARD scales) is.
+// K_ij = M(g_i, g_j) B_ij + w2 [i == j] with B_ij = k_psd(x_i, x_j). B depends on the
+// hyperparameters only, so it is computed once per kernel and K is re-assembled cheaply for every
+// new leverage. On the sparse path B lives on the lower-triangular pattern of a compact kernel,
+// which is fixed while the support (radius and ARD scales) is.
 //
 // The full-scale approximation (Sang and Huang 2012) keeps a non-compact kernel's long range at
 // sparse cost: B ~ Q + (B - Q) o T with Q = U U^T the low-rank part on m inducing points
 // (U = B_nm L^-T, B_mm + jitter = L L^T) and T a compact Wendland taper. The tapered residual lives
-// on the taper's sparse pattern like a compact kernel's B; U is kept beside it. Both stay structured
-// under the smooth modulation, M_ij = q_i q_j + p_i p_j with q = cos(pi/2 g), p = sin(pi/2 g), so
-// M o Q = [qU, pU][qU, pU]^T has rank 2m (docs/sparse_accuracy.md).
+// on the taper's sparse pattern like a compact kernel's B; U is kept beside it. Both stay
+// structured under the smooth modulation, M_ij = q_i q_j + p_i p_j with q = cos(pi/2 g), p =
+// sin(pi/2 g), so M o Q = [qU, pU][qU, pU]^T has rank 2m (docs/sparse_accuracy.md).
 #ifndef LEVGP_KERNELS_KERNEL_MATRIX_H_
 #define LEVGP_KERNELS_KERNEL_MATRIX_H_
 
-#include "levgp/export.h"
-
-#include <string>
-
+#include <Eigen/Core>
 #include <cstdint>
+#include <string>
 #include <vector>
 
-#include <Eigen/Core>
-
+#include "levgp/export.h"
 #include "levgp/kernels/kernel.h"
 #include "levgp/kernels/neighbor_search.h"
 #include "levgp/kernels/sparse_matrix.h"
@@ -60,11 +57,12 @@ class LEVGP_EXPORT KernelMatrix {
   KernelMatrix(const Eigen::MatrixXd& inputs, Storage storage, int threads = 0,
                const FullScaleOptions& full_scale = FullScaleOptions());
 
-  /// Recomputes B for a new kernel. On the sparse path the neighbour pattern is rebuilt only when the
-  /// support changed, and *pattern_changed (optional) says whether the new pattern differs from the
-  /// old one (a new symbolic analysis is then needed). Low level: throws std::invalid_argument for a
-  /// non-compact kernel on sparse storage, and std::bad_alloc / std::length_error (more non-zeros
-  /// than an int index holds) from the pattern; MarginalLikelihood::SetKernel checks and catches.
+  /// Recomputes B for a new kernel. On the sparse path the neighbour pattern is rebuilt only when
+  /// the support changed, and *pattern_changed (optional) says whether the new pattern differs from
+  /// the old one (a new symbolic analysis is then needed). Low level: throws std::invalid_argument
+  /// for a non-compact kernel on sparse storage, and std::bad_alloc / std::length_error (more
+  /// non-zeros than an int index holds) from the pattern; MarginalLikelihood::SetKernel checks and
+  /// catches.
   void SetKernel(const Kernel& kernel, bool* pattern_changed = nullptr);
 
   /// Dense K (full symmetric n x n). Dense storage only.

@@ -2,13 +2,11 @@
 #ifndef LEVGP_KERNELS_NEIGHBOR_SEARCH_H_
 #define LEVGP_KERNELS_NEIGHBOR_SEARCH_H_
 
-#include "levgp/export.h"
-
+#include <Eigen/Core>
 #include <memory>
 #include <vector>
 
-#include <Eigen/Core>
-
+#include "levgp/export.h"
 #include "levgp/kernels/sparse_matrix.h"
 
 namespace levgp {
@@ -19,8 +17,9 @@ namespace levgp {
 LEVGP_EXPORT SparseMatrix NeighborPattern(const Eigen::MatrixXd& points, double radius,
                                           int threads = 0);
 
-/// Cross pattern (values zero): column q holds, in increasing order, the rows of `points` closer than
-/// `radius` to row q of `queries` (both in the same coordinates). points.rows() x queries.rows().
+/// Cross pattern (values zero): column q holds, in increasing order, the rows of `points` closer
+/// than `radius` to row q of `queries` (both in the same coordinates). points.rows() x
+/// queries.rows().
 LEVGP_EXPORT SparseMatrix CrossNeighborPattern(const Eigen::MatrixXd& points,
                                                const Eigen::MatrixXd& queries, double radius,
                                                int threads = 0);

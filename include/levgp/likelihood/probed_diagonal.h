@@ -14,11 +14,10 @@
 #ifndef LEVGP_LIKELIHOOD_PROBED_DIAGONAL_H_
 #define LEVGP_LIKELIHOOD_PROBED_DIAGONAL_H_
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <functional>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "levgp/export.h"
 #include "levgp/linalg/factorization.h"

@@ -3,10 +3,9 @@
 #ifndef LEVGP_LINALG_CHOLMOD_CHOLESKY_H_
 #define LEVGP_LINALG_CHOLMOD_CHOLESKY_H_
 
-#include "levgp/export.h"
-
 #include <memory>
 
+#include "levgp/export.h"
 #include "levgp/linalg/factorization.h"
 
 namespace levgp {

@@ -1,7 +1,7 @@
-// K = A + W W^T: a sparse A factorised by CHOLMOD (or MUMPS) and a dense low-rank W, by the Woodbury identity
-// and the determinant lemma. This is the linear algebra of the full-scale approximation
-// (kernel_matrix.h), where W = [diag(w_1) U, diag(w_2) U] for the two halves of the smooth
-// leverage modulation.
+// K = A + W W^T: a sparse A factorised by CHOLMOD (or MUMPS) and a dense low-rank W, by the
+// Woodbury identity and the determinant lemma. This is the linear algebra of the full-scale
+// approximation (kernel_matrix.h), where W = [diag(w_1) U, diag(w_2) U] for the two halves of the
+// smooth leverage modulation.
 //
 // With Z = A^-1 W and G = I + W^T Z = L_G L_G^T:
 //   K^-1 = A^-1 - V V^T,  V = Z L_G^-T;      log det K = log det A + log det G.
@@ -12,15 +12,13 @@
 #ifndef LEVGP_LINALG_LOW_RANK_UPDATE_H_
 #define LEVGP_LINALG_LOW_RANK_UPDATE_H_
 
-#include "levgp/export.h"
-
+#include <Eigen/Core>
 #include <memory>
 #include <mutex>
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
-
+#include "levgp/export.h"
 #include "levgp/kernels/kernel_matrix.h"
 #include "levgp/linalg/cholmod_cholesky.h"
 #include "levgp/linalg/factorization.h"
@@ -78,10 +76,10 @@ class LEVGP_EXPORT LowRankUpdatedCholesky : public Factorization {
   /// One piece of V: K^-1 = A^-1 - sum_p E_p V_p V_p^T E_p^T, E_p selecting its rows. Every row
   /// of K lies in exactly one piece.
   struct Piece {
-    std::vector<int> rows;       ///< Rows of K (all of them when the blocks are not disjoint).
-    std::vector<int> blocks;     ///< Blocks of SetLowRank whose columns this piece holds.
-    Eigen::MatrixXd V;           ///< rows.size() x (m * blocks.size()).
-    Eigen::MatrixXd G_factor;    ///< L_G of the piece (lower).
+    std::vector<int> rows;     ///< Rows of K (all of them when the blocks are not disjoint).
+    std::vector<int> blocks;   ///< Blocks of SetLowRank whose columns this piece holds.
+    Eigen::MatrixXd V;         ///< rows.size() x (m * blocks.size()).
+    Eigen::MatrixXd G_factor;  ///< L_G of the piece (lower).
   };
 
   Eigen::MatrixXd PieceInverseTimes(const Piece& piece) const;

@@ -23,10 +23,10 @@ LEVGP_EXPORT void RegisterRankTask(int code, void (*task)());
 /// Nothing happens on a single process.
 LEVGP_EXPORT void StartRankTask(int code);
 
-/// Whether rank tasks reach other processes: true on rank 0 of an MpiSession (mpi_session.h) of more
-/// than one rank, whose workers serve in ServeWorkers. Never initialises MPI: a process that was not
-/// launched by an MPI launcher, or a program without an MpiSession, answers false and computes
-/// alone.
+/// Whether rank tasks reach other processes: true on rank 0 of an MpiSession (mpi_session.h) of
+/// more than one rank, whose workers serve in ServeWorkers. Never initialises MPI: a process that
+/// was not launched by an MPI launcher, or a program without an MpiSession, answers false and
+/// computes alone.
 LEVGP_EXPORT bool RankTasksReachOtherRanks();
 
 /// This process's rank in levgp's group, and the group's size (0 and 1 without MPI).

@@ -3,16 +3,14 @@
 #ifndef LEVGP_MODEL_LEARNER_H_
 #define LEVGP_MODEL_LEARNER_H_
 
-#include "levgp/export.h"
-
+#include <Eigen/Core>
 #include <cstdint>
 #include <functional>
 #include <memory>
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
-
+#include "levgp/export.h"
 #include "levgp/kernels/kernel.h"
 #include "levgp/kernels/kernel_matrix.h"
 #include "levgp/linalg/factorization.h"

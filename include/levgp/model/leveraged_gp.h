@@ -2,17 +2,14 @@
 #ifndef LEVGP_MODEL_LEVERAGED_GP_H_
 #define LEVGP_MODEL_LEVERAGED_GP_H_
 
-#include "levgp/export.h"
-
+#include <Eigen/Core>
 #include <chrono>
-
 #include <functional>
 #include <memory>
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
-
+#include "levgp/export.h"
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/likelihood/vecchia_predictor.h"
@@ -63,8 +60,8 @@ LEVGP_EXPORT bool FromString(const std::string& text, OutputScale* scale);
 /// column's, by `rule`: ones for one column or kShared.
 LEVGP_EXPORT Eigen::RowVectorXd OutputScales(const Eigen::MatrixXd& centred, OutputScale rule);
 
-/// The facade of the library: robust fit of the leverages (the l1 objective of Eqs. 9-10, by the flip
-/// search or by PLM, Eq. 11), optionally alternating with the kernel hyperparameters, then
+/// The facade of the library: robust fit of the leverages (the l1 objective of Eqs. 9-10, by the
+/// flip search or by PLM, Eq. 11), optionally alternating with the kernel hyperparameters, then
 /// prediction with the GP conditioned on the data at those leverages (test leverage 1).
 class LEVGP_EXPORT LeveragedGP {
  public:
@@ -116,10 +113,10 @@ class LEVGP_EXPORT LeveragedGP {
   LeveragedGP(LeveragedGP&&) noexcept;
   LeveragedGP& operator=(LeveragedGP&&) noexcept;
 
-  /// Robust fit on inputs (n x d) and outputs (n x m). `initial_leverage` is used by StartRule::kGiven
-  /// (empty otherwise). Returns false (with summary->message) on bad input (empty, mismatched or
-  /// non-finite data, invalid kernel or options), a problem above the memory limit
-  /// (LikelihoodOptions::max_memory_bytes), numerical failure, or cancellation. Never throws:
+  /// Robust fit on inputs (n x d) and outputs (n x m). `initial_leverage` is used by
+  /// StartRule::kGiven (empty otherwise). Returns false (with summary->message) on bad input
+  /// (empty, mismatched or non-finite data, invalid kernel or options), a problem above the memory
+  /// limit (LikelihoodOptions::max_memory_bytes), numerical failure, or cancellation. Never throws:
   /// Fit, Condition and Predict turn any exception (std::bad_alloc) into false and a message.
   bool Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, Summary* summary,
            const Eigen::VectorXd& initial_leverage = Eigen::VectorXd());
@@ -136,13 +133,14 @@ class LEVGP_EXPORT LeveragedGP {
   bool Fit(const RankSamples& samples, Summary* summary,
            const Eigen::VectorXd& initial_leverage = Eigen::VectorXd());
 
-  /// No optimisation: condition on the data with the given leverages (in [-1, 1]; -1 makes a negative
-  /// example) and the current kernel.
+  /// No optimisation: condition on the data with the given leverages (in [-1, 1]; -1 makes a
+  /// negative example) and the current kernel.
   bool Condition(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                  const Eigen::VectorXd& leverage, std::string* error);
 
   /// Mean and variances at test inputs (test leverage 1). Requires Fit or Condition.
-  bool Predict(const Eigen::MatrixXd& test_inputs, Prediction* prediction, std::string* error) const;
+  bool Predict(const Eigen::MatrixXd& test_inputs, Prediction* prediction,
+               std::string* error) const;
   /// The mean alone (n* x m): no solve with the factor, so a fraction of Predict's cost when the
   /// test set is large (the variances need one solve per test point).
   bool PredictMean(const Eigen::MatrixXd& test_inputs, Eigen::MatrixXd* mean,
@@ -181,8 +179,8 @@ class LEVGP_EXPORT LeveragedGP {
   /// fitting: the memory check allows for the support the hyperparameter fit may widen to.
   bool Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, bool fitting,
                std::string* error);
-  bool FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
-                    Summary* summary, const Eigen::VectorXd& initial_leverage);
+  bool FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, Summary* summary,
+                    const Eigen::VectorXd& initial_leverage);
   bool PrepareOnRanks(const RankSamples& samples, std::string* error);
   /// The kernel the memory check estimates at: the start's, or with fitting and fitted
   /// hyperparameters the widest support the fit may reach (radius_for_neighbours(kernel, cap)).

@@ -4,17 +4,18 @@
 //
 // Why: on the continuous box the objective lets every sample mix the two fields of
 // cos(pi/2 (g_i - g_j)) = c_i c_j + s_i s_j, and a converged PLM reconstructs a field with outliers
-// worse than the plain GP (docs/robust_fit.md has the figures). At binary g the kernel matrix is block
-// diagonal (M(0, 1) = 0): the inliers S (g = 1) and the flagged samples O (g = 0) are two independent
-// GPs with one kernel, and the gain of flipping sample k is exact and cheap:
+// worse than the plain GP (docs/robust_fit.md has the figures). At binary g the kernel matrix is
+// block diagonal (M(0, 1) = 0): the inliers S (g = 1) and the flagged samples O (g = 0) are two
+// independent GPs with one kernel, and the gain of flipping sample k is exact and cheap:
 //   dL_k = log p(y_k | other block) - log p(y_k | own block without k)
 // (own block: leave-one-out predictive from K^-1; other block: the ordinary predictive).
 // The search flips the best samples in batches of non-interacting ones, verifies every batch on the
 // exact objective, and runs a continuation in the noise variance (from a large value down to the
 // kernel's) so that early decisions are made on a smooth landscape.
 //
-// Tied leverages (Options::groups): all samples of a group (e.g. one demonstration) share one binary
-// leverage and flip together. The gain of moving a set T to the other block is exact as well:
+// Tied leverages (Options::groups): all samples of a group (e.g. one demonstration) share one
+// binary leverage and flip together. The gain of moving a set T to the other block is exact as
+// well:
 //   dL_T = log p(y_T | other block) - log p(y_T | own block without T)
 // with the block leave-T-out predictive from (K^-1)_TT and the joint |T| x |T| predictive from the
 // other block; SetFlipGains computes it for any set, also one with members in both blocks (then
@@ -23,14 +24,12 @@
 #ifndef LEVGP_OPTIM_BINARY_LEVERAGE_SEARCH_H_
 #define LEVGP_OPTIM_BINARY_LEVERAGE_SEARCH_H_
 
-#include "levgp/export.h"
-
+#include <Eigen/Core>
 #include <functional>
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
-
+#include "levgp/export.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 
 namespace levgp {
@@ -49,8 +48,8 @@ class LEVGP_EXPORT BinaryLeverageSearch {
     /// When positive, the continuation starts at this noise variance instead (used when alternating
     /// with hyperparameters: from the previous noise to the new one).
     double start_noise = 0.0;
-    /// Samples whose base covariance exceeds this share of the geometric mean of their variances are
-    /// never flipped in the same batch (their flip gains interact).
+    /// Samples whose base covariance exceeds this share of the geometric mean of their variances
+    /// are never flipped in the same batch (their flip gains interact).
     double interaction_threshold = 1e-3;
     /// Ball inversion after the continuation: invert all labels in a small ball around a sample
     /// (widened to whole groups) when that lowers F (catches clusters of outliers that vouch for
@@ -70,7 +69,8 @@ class LEVGP_EXPORT BinaryLeverageSearch {
     /// samples. Its size must equal the number of samples (Search fails otherwise).
     std::vector<int> groups;
     /// Called after every round with the stage, round, objective and number of flagged samples.
-    std::function<void(int stage, int round, double objective, int flagged, double seconds)> progress;
+    std::function<void(int stage, int round, double objective, int flagged, double seconds)>
+        progress;
     /// Polled before every round; returning true stops the search (Summary::cancelled, success
     /// false). Must be cheap and must not throw. May be empty.
     std::function<bool()> should_stop;
@@ -107,8 +107,9 @@ class LEVGP_EXPORT BinaryLeverageSearch {
   BinaryLeverageSearch();
   explicit BinaryLeverageSearch(const Options& options) : options_(options) {}
 
-  /// Searches from *leverage (rounded to {0, 1}) with the kernel of *likelihood, which is restored at
-  /// the end (the continuation changes only its noise temporarily). Leaves the result in *leverage.
+  /// Searches from *leverage (rounded to {0, 1}) with the kernel of *likelihood, which is restored
+  /// at the end (the continuation changes only its noise temporarily). Leaves the result in
+  /// *leverage.
   void Search(MarginalLikelihood* likelihood, Eigen::VectorXd* leverage, Summary* summary) const;
 
   /// Exact change of F for flipping each sample of `candidates` at binary `leverage`, given that

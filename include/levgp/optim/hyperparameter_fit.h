@@ -3,14 +3,12 @@
 #ifndef LEVGP_OPTIM_HYPERPARAMETER_FIT_H_
 #define LEVGP_OPTIM_HYPERPARAMETER_FIT_H_
 
-#include "levgp/export.h"
-
+#include <Eigen/Core>
 #include <functional>
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
-
+#include "levgp/export.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 
 namespace levgp {
@@ -22,8 +20,8 @@ class LEVGP_EXPORT HyperparameterFit {
     /// Short names (see Kernel::HyperparameterNames) held at their current value.
     std::vector<std::string> fixed;
     /// Box on each log hyperparameter, imposed by the smooth reparametrisation
-    /// log theta = lo + (hi - lo) sigmoid(u) because GradientProblem takes no bounds. Empty means the
-    /// data-driven defaults of DefaultLogBounds.
+    /// log theta = lo + (hi - lo) sigmoid(u) because GradientProblem takes no bounds. Empty means
+    /// the data-driven defaults of DefaultLogBounds.
     Eigen::VectorXd lower_log_bounds;
     Eigen::VectorXd upper_log_bounds;
     int max_iterations = 100;
@@ -33,9 +31,9 @@ class LEVGP_EXPORT HyperparameterFit {
     /// made K dense (30-50 s per evaluation; the fit had not finished after 5 minutes). The
     /// likelihood may prefer wider supports: raise it (0: no cap) to trade time for that.
     double max_mean_neighbours = 150.0;
-    /// When > 0 (and the bounds are the defaults): the support radius's upper bound, in place of the
-    /// max_mean_neighbours cap of this likelihood's own inputs. LeveragedGP sets it from all of the
-    /// data when it fits the hyperparameters on a subsample.
+    /// When > 0 (and the bounds are the defaults): the support radius's upper bound, in place of
+    /// the max_mean_neighbours cap of this likelihood's own inputs. LeveragedGP sets it from all of
+    /// the data when it fits the hyperparameters on a subsample.
     double max_support_radius = 0.0;
     double function_tolerance = 1e-9;
     double gradient_tolerance = 1e-8;
@@ -50,7 +48,7 @@ class LEVGP_EXPORT HyperparameterFit {
     bool converged = false;
     std::string message = "Fit was not called.";
     int iterations = 0;
-    int evaluations = 0;     ///< Likelihood evaluations of the line searches (each one factorisation).
+    int evaluations = 0;  ///< Likelihood evaluations of the line searches (each one factorisation).
     bool cancelled = false;  ///< Stopped by Options::should_stop.
     double initial_log_marginal_likelihood = 0.0;
     double final_log_marginal_likelihood = 0.0;
@@ -61,11 +59,11 @@ class LEVGP_EXPORT HyperparameterFit {
   HyperparameterFit();
   explicit HyperparameterFit(const Options& options) : options_(options) {}
 
-  /// Maximises L over the free log hyperparameters of likelihood->kernel() at fixed leverage; leaves the
-  /// best kernel in the likelihood and returns it in *kernel. Returns false on numerical failure,
-  /// and for a full-scale likelihood (it has no hyperparameter gradient: RobustFit fits those
-  /// hyperparameters by the exact GP on a subsample).
-  /// Any Likelihood with hyperparameter gradients: MarginalLikelihood or VecchiaLikelihood.
+  /// Maximises L over the free log hyperparameters of likelihood->kernel() at fixed leverage;
+  /// leaves the best kernel in the likelihood and returns it in *kernel. Returns false on numerical
+  /// failure, and for a full-scale likelihood (it has no hyperparameter gradient: RobustFit fits
+  /// those hyperparameters by the exact GP on a subsample). Any Likelihood with hyperparameter
+  /// gradients: MarginalLikelihood or VecchiaLikelihood.
   bool Fit(Likelihood* likelihood, const Eigen::VectorXd& leverage, Kernel* kernel,
            Summary* summary) const;
 
@@ -77,7 +75,8 @@ class LEVGP_EXPORT HyperparameterFit {
 /// [1e-4, 1e2] x var(y); length scale (or radius) within [1e-3, 10] x the diameter of the inputs;
 /// noise within [1e-8, 10] x var(y); ARD scales within [1e-3, 1e3].
 LEVGP_EXPORT void DefaultLogBounds(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
-                      const Kernel& kernel, Eigen::VectorXd* lower, Eigen::VectorXd* upper);
+                                   const Kernel& kernel, Eigen::VectorXd* lower,
+                                   Eigen::VectorXd* upper);
 
 /// The support radius (in the kernel's ARD-scaled units) whose ball around a sample holds
 /// `neighbours` other samples on average: a quantile of the distances of up to 200 x 200 sampled

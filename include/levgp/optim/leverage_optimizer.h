@@ -1,6 +1,6 @@
 // Proximal linearized minimisation (PLM) of the leverages, Eqs. (9)-(11) of the paper:
-//   minimise F(g) = f(g) + R(g) over the box [0, 1]^n,  f = -L (the negative log marginal likelihood),
-//   R = lambda ||g - 1||_1 (l1), lambda/2 ||g - 1||^2 (l2) or 0 (none).
+//   minimise F(g) = f(g) + R(g) over the box [0, 1]^n,  f = -L (the negative log marginal
+//   likelihood), R = lambda ||g - 1||_1 (l1), lambda/2 ||g - 1||^2 (l2) or 0 (none).
 // Each step: gradient step on f, proximal map of R, clip to the box; the step size comes from
 // backtracking on the sufficient-decrease condition of proximal gradient methods, so there is no
 // hand-tuned step constant. Momentum (iPiano's inertial term by default, or FISTA) is restarted
@@ -8,14 +8,12 @@
 #ifndef LEVGP_OPTIM_LEVERAGE_OPTIMIZER_H_
 #define LEVGP_OPTIM_LEVERAGE_OPTIMIZER_H_
 
-#include "levgp/export.h"
-
+#include <Eigen/Core>
 #include <functional>
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
-
+#include "levgp/export.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 
 namespace levgp {
@@ -35,13 +33,15 @@ class LEVGP_EXPORT LeverageObjective {
  public:
   virtual ~LeverageObjective() = default;
   virtual int NumParameters() const = 0;
-  /// f at `parameters`; the gradient too when `gradient` is not null. *log_marginal_likelihood gets L.
+  /// f at `parameters`; the gradient too when `gradient` is not null. *log_marginal_likelihood gets
+  /// L.
   virtual bool Evaluate(const Eigen::VectorXd& parameters, double* value, Eigen::VectorXd* gradient,
                         double* log_marginal_likelihood, std::string* error) = 0;
 };
 
-/// f = -L of a Likelihood (MarginalLikelihood or VecchiaLikelihood). With groups (one id in 0..G-1 per sample) the parameters are one
-/// leverage per group, shared by its samples (a whole demonstration), and the gradient is summed.
+/// f = -L of a Likelihood (MarginalLikelihood or VecchiaLikelihood). With groups (one id in 0..G-1
+/// per sample) the parameters are one leverage per group, shared by its samples (a whole
+/// demonstration), and the gradient is summed.
 class LEVGP_EXPORT LikelihoodObjective : public LeverageObjective {
  public:
   explicit LikelihoodObjective(Likelihood* likelihood, std::vector<int> groups = {});
@@ -58,7 +58,8 @@ class LEVGP_EXPORT LikelihoodObjective : public LeverageObjective {
 };
 
 /// The proximal map of t R followed by the clip to [0, 1] (Eq. 11), applied in place.
-/// l1: soft-threshold of g - 1 by t lambda, then clip; l2: (u + t lambda) / (1 + t lambda), then clip.
+/// l1: soft-threshold of g - 1 by t lambda, then clip; l2: (u + t lambda) / (1 + t lambda), then
+/// clip.
 LEVGP_EXPORT void ProximalStep(Regularizer regularizer, double lambda, double step,
                                Eigen::VectorXd* u);
 /// R(g).
@@ -78,8 +79,8 @@ class LEVGP_EXPORT LeverageOptimizer {
  public:
   struct LEVGP_EXPORT Options {
     Regularizer regularizer = Regularizer::kL1;
-    /// Weight of R. Dimensionless: L is a log density, so lambda is the log-likelihood a sample must
-    /// gain to be allowed to leave leverage 1. Raise it to flag fewer samples.
+    /// Weight of R. Dimensionless: L is a log density, so lambda is the log-likelihood a sample
+    /// must gain to be allowed to leave leverage 1. Raise it to flag fewer samples.
     double lambda = 1.0;
     /// Stop when |F_{k-w} - F_k| <= w function_tolerance (1 + |F_k|), w = stall_window: the mean
     /// gain per iteration over the last w iterations is below 1e-5 of the objective. F grows with
@@ -94,16 +95,17 @@ class LEVGP_EXPORT LeverageOptimizer {
     double gradient_tolerance = 1e-6;
     int max_iterations = 500;
     /// Momentum, restarted whenever F increases; either kind reaches a given objective in about
-    /// half the iterations of plain PLM or less. kInertial by default: on the field benchmark (bench/README.md) it needs about half the
-    /// factorisations of FISTA per iteration, and, the objective being non-convex, FISTA's
-    /// extrapolation settled in a worse point (n = 20,000: 13557 against 13514 after 150 iterations).
+    /// half the iterations of plain PLM or less. kInertial by default: on the field benchmark
+    /// (bench/README.md) it needs about half the factorisations of FISTA per iteration, and, the
+    /// objective being non-convex, FISTA's extrapolation settled in a worse point (n = 20,000:
+    /// 13557 against 13514 after 150 iterations).
     Acceleration acceleration = Acceleration::kInertial;
     /// Weight of the previous move in kInertial (iPiano's beta). iPiano's convergence proof asks
     /// beta < 1/2 with our backtracked step; 0.8 was faster in bench/ (0.4: 74 iterations at
     /// n = 10,000, 0.8: 44), and the restart on any increase of F keeps the iteration monotone.
     double inertia = 0.8;
-    /// Backtracking: the trial step shrinks by this factor until sufficient decrease holds, and each
-    /// iteration starts from the last accepted step times step_growth.
+    /// Backtracking: the trial step shrinks by this factor until sufficient decrease holds, and
+    /// each iteration starts from the last accepted step times step_growth.
     double step_shrink = 0.5;
     double step_growth = 2.0;
     /// Cap the grown step by 1 / (the curvature of f measured along the last accepted move): a

@@ -5,15 +5,13 @@
 #ifndef LEVGP_OPTIM_ROBUST_FIT_H_
 #define LEVGP_OPTIM_ROBUST_FIT_H_
 
-#include "levgp/export.h"
-
+#include <Eigen/Core>
 #include <cstdint>
 #include <functional>
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
-
+#include "levgp/export.h"
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/optim/binary_leverage_search.h"
@@ -55,7 +53,8 @@ enum class FitMethod {
 LEVGP_EXPORT const char* ToString(FitMethod method);
 LEVGP_EXPORT bool FromString(const std::string& text, FitMethod* method);
 
-/// Leverages (and optionally hyperparameters) of a leveraged GP on the data of a MarginalLikelihood.
+/// Leverages (and optionally hyperparameters) of a leveraged GP on the data of a
+/// MarginalLikelihood.
 class LEVGP_EXPORT RobustFit {
  public:
   struct LEVGP_EXPORT Options {
@@ -69,9 +68,9 @@ class LEVGP_EXPORT RobustFit {
     double start_threshold = 2.0;
     double start_jitter = 1e-3;
     std::uint64_t seed = 1;
-    /// Fit hyperparameters too. With robust_start (the default) they come from RobustStart and stay;
-    /// otherwise they alternate with the leverage search (hyperparameters at fixed leverage, then
-    /// leverages at fixed hyperparameters) until the objective stalls or max_alternations.
+    /// Fit hyperparameters too. With robust_start (the default) they come from RobustStart and
+    /// stay; otherwise they alternate with the leverage search (hyperparameters at fixed leverage,
+    /// then leverages at fixed hyperparameters) until the objective stalls or max_alternations.
     bool fit_hyperparameters = false;
     HyperparameterFit::Options hyperparameter_fit;
     /// Above this many samples every hyperparameter fit runs on a seeded random subsample of this
@@ -109,8 +108,8 @@ class LEVGP_EXPORT RobustFit {
     /// RobustStart's options (its hyperparameter_fit, subsample, seed and should_stop are taken
     /// from this struct's own fields).
     RobustStart::Options robust;
-    /// Cancellation: polled by every optimiser at every iteration (PLM, flip search, LBFGS); when it
-    /// returns true the fit stops, returns false and sets Summary::cancelled. Must be cheap,
+    /// Cancellation: polled by every optimiser at every iteration (PLM, flip search, LBFGS); when
+    /// it returns true the fit stops, returns false and sets Summary::cancelled. Must be cheap,
     /// thread-safe to call from the fitting thread (e.g. read a std::atomic<bool> set by a signal
     /// handler) and must not throw. May be empty.
     std::function<bool()> should_stop;
@@ -183,8 +182,8 @@ LEVGP_EXPORT Eigen::VectorXd StartingLeverage(const RobustFit::Options& options,
                                               const Eigen::VectorXd& residual_scores,
                                               const Eigen::VectorXd& initial_leverage, int n);
 
-/// Leave-one-out standardised residuals of a GP with the given leverages: z_i = alpha_i / sqrt(Kinv_ii)
-/// per output (n x m), from one factorisation (Rasmussen & Williams Eq. 5.12).
+/// Leave-one-out standardised residuals of a GP with the given leverages: z_i = alpha_i /
+/// sqrt(Kinv_ii) per output (n x m), from one factorisation (Rasmussen & Williams Eq. 5.12).
 LEVGP_EXPORT bool LeaveOneOutResiduals(MarginalLikelihood* likelihood,
                                        const Eigen::VectorXd& leverage,
                                        Eigen::MatrixXd* standardized, std::string* error);

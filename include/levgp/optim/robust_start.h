@@ -2,8 +2,8 @@
 //
 // Maximum likelihood on all samples lets gross errors set the hyperparameters: a few huge values
 // make the signal variance large enough to call them "signal" (masking), and a refit on the samples
-// that survive a trim shrinks the noise, which flags more (swamping). RobustStart replaces both by a
-// trimmed maximum likelihood computed by concentration steps, as least trimmed squares and the
+// that survive a trim shrinks the noise, which flags more (swamping). RobustStart replaces both by
+// a trimmed maximum likelihood computed by concentration steps, as least trimmed squares and the
 // minimum covariance determinant are:
 //   1. start from robust scales of the outputs (g2 from the MAD, never var(y));
 //   2. standardise every sample's residual from the current inliers S (leave-one-out inside S, the
@@ -16,16 +16,14 @@
 #ifndef LEVGP_OPTIM_ROBUST_START_H_
 #define LEVGP_OPTIM_ROBUST_START_H_
 
-#include "levgp/export.h"
-
+#include <Eigen/Core>
 #include <cstdint>
 #include <functional>
 #include <string>
 #include <utility>
 #include <vector>
 
-#include <Eigen/Core>
-
+#include "levgp/export.h"
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/optim/clean_tail.h"
@@ -168,8 +166,8 @@ class LEVGP_EXPORT RobustStart {
     std::string message = "RobustStart was not called.";
     bool cancelled = false;
     int steps = 0;
-    int samples = 0;         ///< Samples the steps ran on (the subsample, or all).
-    int flagged = 0;         ///< Samples flagged in *inlier (on all samples).
+    int samples = 0;                ///< Samples the steps ran on (the subsample, or all).
+    int flagged = 0;                ///< Samples flagged in *inlier (on all samples).
     double noise_correction = 1.0;  ///< The factor the noise variance was multiplied by.
     /// Options::final_refit: the refits on the final inliers, and the flags each recomputation
     /// after one changed (one entry per recomputation; the last is 0 when they settled).
@@ -257,10 +255,11 @@ LEVGP_EXPORT Eigen::MatrixXd BlockResidualsFromInliers(const MarginalLikelihood&
 /// which never makes it more confident than conditioning on all of S. Groups are judged whole, so
 /// a trajectory whose every sample is a little off (a novice) adds up its evidence. Needs the
 /// kernel set in *likelihood, not an evaluation.
-LEVGP_EXPORT Eigen::VectorXd GroupResidualsFromInliers(
-    const MarginalLikelihood& likelihood, const Eigen::VectorXd& leverage,
-    const std::vector<std::vector<int>>& groups, int max_given = 150,
-    Eigen::VectorXd* dof = nullptr);
+LEVGP_EXPORT Eigen::VectorXd GroupResidualsFromInliers(const MarginalLikelihood& likelihood,
+                                                       const Eigen::VectorXd& leverage,
+                                                       const std::vector<std::vector<int>>& groups,
+                                                       int max_given = 150,
+                                                       Eigen::VectorXd* dof = nullptr);
 
 }  // namespace levgp
 
