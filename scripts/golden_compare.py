@@ -77,7 +77,7 @@ def main():
     args = parser.parse_args()
     loose = [(prefix, float(rtol)) for prefix, rtol in (x.split("=") for x in args.loose)]
     differences = []
-    names = sorted(os.listdir(args.golden))
+    names = sorted(n for n in os.listdir(args.golden) if n.endswith((".json", ".csv")))
     for name in names:
         old, new = os.path.join(args.golden, name), os.path.join(args.new, name)
         rtol = next((r for prefix, r in loose if name.startswith(prefix)), args.rtol)

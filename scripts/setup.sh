@@ -11,7 +11,7 @@ packages=(
   libnanoflann-dev libcli11-dev nlohmann-json3-dev
   python3-numpy python3-sklearn python3-matplotlib
   python3-dev pybind11-dev python3-pybind11 python3-pytest doxygen
-  clang libclang-rt-14-dev libomp-dev
+  clang clang-format libclang-rt-14-dev libomp-dev
   libmumps-dev libmumps-ptscotch-dev libopenmpi-dev openmpi-bin
 )
 missing=()

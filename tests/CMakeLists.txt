@@ -66,6 +66,11 @@ if(LEVGP_DOXYGEN)
   set_tests_properties(doxygen PROPERTIES TIMEOUT 300)
 endif()
 
+# Every C++ source as .clang-format makes it (issue 34); setup.sh installs clang-format, so a
+# machine without it fails here rather than skipping the check.
+add_test(NAME clang_format COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_format.sh)
+set_tests_properties(clang_format PROPERTIES TIMEOUT 300)
+
 # ---- MUMPS on MPI (issue 14): two ranks on one machine ---------------------------------------------
 # As root Open MPI refuses to start without --allow-run-as-root, and a machine with fewer cores than
 # ranks needs --oversubscribe. Each rank uses one OpenMP thread, and waiting ranks yield the core.
