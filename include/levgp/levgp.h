@@ -13,7 +13,7 @@
 #include "levgp/io/rank_data.h"
 #include "levgp/kernels/kernel.h"
 #include "levgp/kernels/kernel_matrix.h"
-#include "levgp/kernels/neighbor_search.h"
+#include "levgp/kernels/neighbour_search.h"
 #include "levgp/kernels/sparse_matrix.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/linalg/cholmod_cholesky.h"

@@ -8,7 +8,7 @@
 
 #include "kernels/blas.h"
 #include "kernels/parallel.h"
-#include "levgp/kernels/neighbor_search.h"
+#include "levgp/kernels/neighbour_search.h"
 
 namespace levgp {
 namespace {
@@ -153,8 +153,8 @@ void KernelMatrix::FullScaleCross(const Eigen::MatrixXd& test, Eigen::MatrixXd* 
   *u = std::move(cross);
   *residual =
       search ? search->Cross(ScaledInputs(test, kernel_), taper_.support_radius(), threads_)
-             : CrossNeighborPattern(ScaledInputs(inputs_, kernel_), ScaledInputs(test, kernel_),
-                                    taper_.support_radius(), threads_);
+             : CrossNeighbourPattern(ScaledInputs(inputs_, kernel_), ScaledInputs(test, kernel_),
+                                     taper_.support_radius(), threads_);
   const int* outer = residual->outerIndexPtr();
   const int* inner = residual->innerIndexPtr();
   double* values = residual->valuePtr();
@@ -195,7 +195,7 @@ bool KernelMatrix::SetSparseKernel(const Kernel& kernel, bool rebuild) const {
   if (rebuild || !has_kernel_ || !SameSupport(kernel, kernel_)) {
     // The pattern is searched in scaled coordinates, where the support is a ball of the radius.
     SparseMatrix pattern =
-        NeighborPattern(ScaledInputs(inputs_, kernel), kernel.support_radius(), threads_);
+        NeighbourPattern(ScaledInputs(inputs_, kernel), kernel.support_radius(), threads_);
     changed = rebuild || !has_kernel_ || !SamePattern(pattern, sparse_base_);
     sparse_base_ = std::move(pattern);
   }
@@ -265,7 +265,7 @@ bool KernelMatrix::SetFullScaleKernel(const Kernel& kernel) {
     const double radius = RadiusForMeanNeighbours(scaled, full_scale_.taper_neighbours);
     taper_ = Kernel::Wendland(1.0, radius, 0.0, 1);
     taper_.set_input_scales(kernel.input_scales());
-    SparseMatrix pattern = NeighborPattern(scaled, radius, threads_);
+    SparseMatrix pattern = NeighbourPattern(scaled, radius, threads_);
     changed = !has_taper_ || !SamePattern(pattern, sparse_base_);
     sparse_base_ = std::move(pattern);
     has_taper_ = true;

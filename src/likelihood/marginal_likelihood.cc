@@ -17,7 +17,7 @@
 #include "kernels/neighbour_conditional.h"
 #include "kernels/parallel.h"
 #include "kernels/sampled_pairs.h"
-#include "levgp/kernels/neighbor_search.h"
+#include "levgp/kernels/neighbour_search.h"
 #include "levgp/linalg/dense_cholesky.h"
 #include "levgp/linalg/low_rank_update.h"
 #include "levgp/linalg/mpi_session.h"
@@ -480,7 +480,7 @@ Eigen::VectorXd MarginalLikelihood::SparseDiagonal(const Eigen::VectorXd& levera
   return diagonal;
 }
 
-bool MarginalLikelihood::ProbesOnRanks() const { return uses_mumps_ && is_sparse() && analyzed_; }
+bool MarginalLikelihood::ProbesOnRanks() const { return uses_mumps_ && is_sparse() && analysed_; }
 
 bool MarginalLikelihood::ColourRowsOnRanks(std::string* error) const {
   const double distance = options_.probe_distance * kernel().support_radius();
@@ -539,7 +539,7 @@ bool MarginalLikelihood::ConditionOnNeighbours(const NeighbourQuery& query,
       (!query.weights_are_outputs && weights.rows() != n))
     return false;
   // The ranks' rows are those of the last analysis; a new pattern is analysed at the next Evaluate.
-  if (uses_mumps_ && analyzed_ &&
+  if (uses_mumps_ && analysed_ &&
       factorization_->ConditionOnNeighbours(kernel(), query, result, nullptr))
     return true;
   if (samples_on_ranks()) return false;  // the samples are not here
@@ -588,7 +588,7 @@ bool MarginalLikelihood::ConditionOnNeighbours(const NeighbourQuery& query,
 
 bool MarginalLikelihood::NeighbourMedians(const NeighbourMedianQuery& query,
                                           Eigen::VectorXd* medians, std::string* error) const {
-  if (!uses_mumps_ || !analyzed_) {
+  if (!uses_mumps_ || !analysed_) {
     if (error) *error = "NeighbourMedians needs the sparse path on MUMPS after an Evaluate";
     return false;
   }
@@ -689,7 +689,7 @@ bool MarginalLikelihood::SetKernel(const Kernel& kernel, std::string* error) {
   try {
     bool pattern_changed = false;
     matrix_.SetKernel(kernel, &pattern_changed);
-    if (pattern_changed) analyzed_ = false;
+    if (pattern_changed) analysed_ = false;
     setup_error_.clear();
   } catch (const std::bad_alloc&) {
     return fail("out of memory while building the kernel matrix");
@@ -709,13 +709,13 @@ bool MarginalLikelihood::FactorizeAt(const Eigen::VectorXd& leverage, double* ji
   }
   if (uses_mumps_ && is_sparse()) {
     // K is assembled on the MPI ranks from the points: this process sends leverages, not K.
-    if (!analyzed_) {
+    if (!analysed_) {
       outputs_on_ranks_ = false;
       const bool analysed =
-          samples_on_ranks() ? factorization_->AnalyzeKernelOnRanks(kernel(), rank_samples_, error)
-                             : factorization_->AnalyzeKernel(kernel(), matrix_.inputs(), error);
+          samples_on_ranks() ? factorization_->AnalyseKernelOnRanks(kernel(), rank_samples_, error)
+                             : factorization_->AnalyseKernel(kernel(), matrix_.inputs(), error);
       if (!analysed) return false;
-      analyzed_ = true;
+      analysed_ = true;
     }
     // FactorizeWithJitter's scale: the mean of K's diagonal, summed in its order.
     const Eigen::VectorXd diagonal = SparseDiagonal(leverage);
@@ -732,9 +732,9 @@ bool MarginalLikelihood::FactorizeAt(const Eigen::VectorXd& leverage, double* ji
         jitter, error);
   }
   matrix_.AssembleSparse(modulation_, leverage, &sparse_K_);
-  if (!analyzed_) {
-    if (!factorization_->AnalyzePattern(sparse_K_, error)) return false;
-    analyzed_ = true;
+  if (!analysed_) {
+    if (!factorization_->AnalysePattern(sparse_K_, error)) return false;
+    analysed_ = true;
   }
   if (!FactorizeWithJitter(factorization_.get(), sparse_K_, jitter, error)) return false;
   if (!is_full_scale()) return true;

@@ -7,7 +7,7 @@
 #include <stdexcept>
 
 #include "kernels/morton_order.h"
-#include "levgp/kernels/neighbor_search.h"
+#include "levgp/kernels/neighbour_search.h"
 #include "linalg/probe_signs.h"
 
 namespace levgp {

@@ -386,7 +386,7 @@ struct CholmodCholesky::Impl {
   mutable std::mutex mutex;
   const Ordering requested_ordering;
   mutable cholmod_common common;
-  cholmod_factor* factor = nullptr;  // Symbolic after AnalyzePattern, numeric after Factorize.
+  cholmod_factor* factor = nullptr;  // Symbolic after AnalysePattern, numeric after Factorize.
   // cholmod_solve2's reusable solution and workspace.
   mutable cholmod_dense* solution = nullptr;
   // Z on the pattern of L, reused between SparseInverseSubset calls.
@@ -409,7 +409,7 @@ CholmodCholesky::CholmodCholesky(Ordering ordering) : impl_(std::make_unique<Imp
 
 CholmodCholesky::~CholmodCholesky() = default;
 
-bool CholmodCholesky::AnalyzePattern(const SparseMatrix& lower, std::string* error) {
+bool CholmodCholesky::AnalysePattern(const SparseMatrix& lower, std::string* error) {
   Impl& impl = *impl_;
   std::lock_guard<std::mutex> lock(impl.mutex);
   ErrorSink sink(&impl.message);
@@ -455,7 +455,7 @@ bool CholmodCholesky::Factorize(const SparseMatrix& lower, std::string* error) {
   ErrorSink sink(&impl.message);
   impl.factorized = false;
   if (impl.factor == nullptr) {
-    if (error) *error = "CholmodCholesky: Factorize called before a successful AnalyzePattern";
+    if (error) *error = "CholmodCholesky: Factorize called before a successful AnalysePattern";
     return false;
   }
   // Factorize must see the analysed pattern; an uncompressed input is compressed into a copy.
@@ -468,7 +468,7 @@ bool CholmodCholesky::Factorize(const SparseMatrix& lower, std::string* error) {
   }
   if (!SamePattern(*input, impl.pattern)) {
     if (error) {
-      *error = "CholmodCholesky: the pattern differs from the analysed one (call AnalyzePattern)";
+      *error = "CholmodCholesky: the pattern differs from the analysed one (call AnalysePattern)";
     }
     return false;
   }

@@ -75,7 +75,7 @@ Eigen::VectorXd DenseCholesky::InverseDiagonal() const {
   return diagonal;
 }
 
-bool DenseCholesky::AnalyzePattern(const SparseMatrix& lower, std::string* error) {
+bool DenseCholesky::AnalysePattern(const SparseMatrix& lower, std::string* error) {
   pattern_ = lower;
   ++stats_.analyses;
   return true;

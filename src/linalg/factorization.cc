@@ -69,7 +69,7 @@ namespace {
 constexpr char kGivenK[] = "this factorisation is given K: it does not assemble it from points";
 }  // namespace
 
-bool Factorization::AnalyzeKernel(const Kernel&, const Eigen::MatrixXd&, std::string* error) {
+bool Factorization::AnalyseKernel(const Kernel&, const Eigen::MatrixXd&, std::string* error) {
   if (error) *error = kGivenK;
   return false;
 }
@@ -80,7 +80,7 @@ bool Factorization::FactorizeKernel(const Kernel&, Modulation, const Eigen::Vect
   return false;
 }
 
-bool Factorization::AnalyzeKernelOnRanks(const Kernel&, const RankSamples&, std::string* error) {
+bool Factorization::AnalyseKernelOnRanks(const Kernel&, const RankSamples&, std::string* error) {
   if (error) *error = "this factorisation does not run on MPI ranks: it needs the samples here";
   return false;
 }

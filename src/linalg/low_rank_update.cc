@@ -21,8 +21,8 @@ LowRankUpdatedCholesky::LowRankUpdatedCholesky(std::unique_ptr<Factorization> sp
     : sparse_(sparse_part ? std::move(sparse_part) : std::make_unique<CholmodCholesky>()) {}
 LowRankUpdatedCholesky::~LowRankUpdatedCholesky() = default;
 
-bool LowRankUpdatedCholesky::AnalyzePattern(const SparseMatrix& lower, std::string* error) {
-  return sparse_->AnalyzePattern(lower, error);
+bool LowRankUpdatedCholesky::AnalysePattern(const SparseMatrix& lower, std::string* error) {
+  return sparse_->AnalysePattern(lower, error);
 }
 
 bool LowRankUpdatedCholesky::Factorize(const SparseMatrix& lower, std::string* error) {

@@ -30,7 +30,7 @@
 #include "kernels/neighbour_median.h"
 #include "kernels/parallel.h"
 #include "levgp/kernels/kernel.h"
-#include "levgp/kernels/neighbor_search.h"
+#include "levgp/kernels/neighbour_search.h"
 #include "levgp/kernels/sparse_matrix.h"
 #include "levgp/linalg/rank_samples.h"
 #include "linalg/mpi_exchange.h"
@@ -371,12 +371,12 @@ class Instance {
     id_.rhs = nullptr;
   }
 
-  // Assembly on the ranks (Factorization::AnalyzeKernel). Rank 0 sends each rank a block of
+  // Assembly on the ranks (Factorization::AnalyseKernel). Rank 0 sends each rank a block of
   // consecutive rows (the directory's, RowBegin) with the kernel; the ranks then cut space into
   // one spatially coherent block each and find their halos, the points of other blocks within the
   // support of one of theirs (spatial_cut.h), so that no rank orders or searches all the points.
   // Each rank holds its own rows first, then the halo, both in increasing sample order, finds its
-  // rows' neighbours among them by the criterion of NeighborPattern (so the pattern is K's, entry
+  // rows' neighbours among them by the criterion of NeighbourPattern (so the pattern is K's, entry
   // for entry) and keeps them in increasing sample order, so that its local predictives add in the
   // order of the one-process loop. MUMPS gets each rank's entries (i, j) with j <= i. Rank 0 keeps
   // only which points each rank holds, to send per-point values (leverages, weights) and place
@@ -940,13 +940,13 @@ class Instance {
   }
 
   // This rank's rows' neighbour lists (pointers_, columns_): the local points strictly inside the
-  // support in the kernel's scaled coordinates, the test of NeighborPattern, in sample order.
+  // support in the kernel's scaled coordinates, the test of NeighbourPattern, in sample order.
   void FindNeighbours() {
     const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>
         local(local_points_.data(), static_cast<Eigen::Index>(ids_.size()), dims_);
     const Eigen::MatrixXd scaled = ScaledInputs(Eigen::MatrixXd(local), kernel_);
     const SparseMatrix near =
-        CrossNeighborPattern(scaled, scaled.topRows(own_), kernel_.support_radius());
+        CrossNeighbourPattern(scaled, scaled.topRows(own_), kernel_.support_radius());
     pointers_.assign(own_ + 1, 0);
     columns_.resize(static_cast<size_t>(near.nonZeros()));
     for (int a = 0; a < own_; ++a) {
@@ -1631,12 +1631,12 @@ struct MumpsCholesky::Impl {
   std::unique_ptr<Instance> mumps;
   FactorizationStats stats;
   int n = 0;             // samples of the analysis
-  SparseMatrix pattern;  // AnalyzePattern's lower triangle (its values are not used)
+  SparseMatrix pattern;  // AnalysePattern's lower triangle (its values are not used)
   bool factorized = false;
   double log_determinant = 0.0;
   int workspace_percent = kWorkspacePercent;
-  bool kernel_rows = false;  // analysed by AnalyzeKernel: K is assembled on the ranks
-  bool on_ranks = false;     // from the ranks' blocks (AnalyzeKernelOnRanks)
+  bool kernel_rows = false;  // analysed by AnalyseKernel: K is assembled on the ranks
+  bool on_ranks = false;     // from the ranks' blocks (AnalyseKernelOnRanks)
   // What the ranks' rows hold (Factorization::ShareOutputs and the rest): Y since the analysis,
   // alpha and diag(K^-1) of the current factorisation.
   bool outputs_shared = false, solved_shared = false, diagonal_shared = false;
@@ -1674,7 +1674,7 @@ MumpsCholesky::~MumpsCholesky() {
 
 int MumpsCholesky::ranks() const { return TheGroup().size; }
 
-bool MumpsCholesky::AnalyzePattern(const SparseMatrix& lower, std::string* error) {
+bool MumpsCholesky::AnalysePattern(const SparseMatrix& lower, std::string* error) {
   Impl& impl = *impl_;
   impl.factorized = false;
   if (lower.rows() != lower.cols() || !lower.isCompressed()) {
@@ -1705,11 +1705,11 @@ bool MumpsCholesky::Factorize(const SparseMatrix& lower, std::string* error) {
   Impl& impl = *impl_;
   impl.factorized = false;
   if (impl.kernel_rows) {
-    if (error) *error = "MumpsCholesky: analysed by AnalyzeKernel; factorise with FactorizeKernel";
+    if (error) *error = "MumpsCholesky: analysed by AnalyseKernel; factorise with FactorizeKernel";
     return false;
   }
   if (impl.pattern.rows() == 0 && lower.rows() != 0) {
-    if (error) *error = "MumpsCholesky: Factorize called before a successful AnalyzePattern";
+    if (error) *error = "MumpsCholesky: Factorize called before a successful AnalysePattern";
     return false;
   }
   const SparseMatrix& p = impl.pattern;
@@ -1717,7 +1717,7 @@ bool MumpsCholesky::Factorize(const SparseMatrix& lower, std::string* error) {
       !std::equal(p.outerIndexPtr(), p.outerIndexPtr() + p.cols() + 1, lower.outerIndexPtr()) ||
       !std::equal(p.innerIndexPtr(), p.innerIndexPtr() + p.nonZeros(), lower.innerIndexPtr())) {
     if (error)
-      *error = "MumpsCholesky: the pattern differs from the analysed one (call AnalyzePattern)";
+      *error = "MumpsCholesky: the pattern differs from the analysed one (call AnalysePattern)";
     return false;
   }
   return impl.FactorizeWith(
@@ -1770,23 +1770,23 @@ bool MumpsCholesky::Impl::FactorizeWith(const std::function<void(int percent)>& 
   return true;
 }
 
-bool MumpsCholesky::AnalyzeKernel(const Kernel& kernel, const Eigen::MatrixXd& points,
+bool MumpsCholesky::AnalyseKernel(const Kernel& kernel, const Eigen::MatrixXd& points,
                                   std::string* error) {
-  return AnalyzeKernelFrom(kernel, static_cast<int>(points.rows()), static_cast<int>(points.cols()),
+  return AnalyseKernelFrom(kernel, static_cast<int>(points.rows()), static_cast<int>(points.cols()),
                            &points, 0, error);
 }
 
-bool MumpsCholesky::AnalyzeKernelOnRanks(const Kernel& kernel, const RankSamples& samples,
+bool MumpsCholesky::AnalyseKernelOnRanks(const Kernel& kernel, const RankSamples& samples,
                                          std::string* error) {
   if (samples.handle == 0 || samples.n > std::numeric_limits<int>::max() / 2) {
-    if (error) *error = "MumpsCholesky: AnalyzeKernelOnRanks needs samples read on the ranks";
+    if (error) *error = "MumpsCholesky: AnalyseKernelOnRanks needs samples read on the ranks";
     return false;
   }
-  return AnalyzeKernelFrom(kernel, static_cast<int>(samples.n), samples.dims, nullptr,
+  return AnalyseKernelFrom(kernel, static_cast<int>(samples.n), samples.dims, nullptr,
                            samples.handle, error);
 }
 
-bool MumpsCholesky::AnalyzeKernelFrom(const Kernel& kernel, int n, int dims,
+bool MumpsCholesky::AnalyseKernelFrom(const Kernel& kernel, int n, int dims,
                                       const Eigen::MatrixXd* points, int samples,
                                       std::string* error) {
   Impl& impl = *impl_;
@@ -1800,7 +1800,7 @@ bool MumpsCholesky::AnalyzeKernelFrom(const Kernel& kernel, int n, int dims,
   std::string invalid;
   if (n == 0 || !kernel.IsCompact() || !kernel.IsValid(dims, &invalid)) {
     if (error) {
-      *error = "MumpsCholesky: AnalyzeKernel needs points and a valid compact kernel" +
+      *error = "MumpsCholesky: AnalyseKernel needs points and a valid compact kernel" +
                (invalid.empty() ? std::string() : ": " + invalid);
     }
     return false;
@@ -1831,7 +1831,7 @@ bool MumpsCholesky::FactorizeKernel(const Kernel& kernel, Modulation modulation,
   impl.factorized = false;
   impl.solved_shared = impl.diagonal_shared = false;
   if (!impl.kernel_rows) {
-    if (error) *error = "MumpsCholesky: FactorizeKernel called before a successful AnalyzeKernel";
+    if (error) *error = "MumpsCholesky: FactorizeKernel called before a successful AnalyseKernel";
     return false;
   }
   if (leverage.size() != impl.n) {
@@ -1857,7 +1857,7 @@ bool MumpsCholesky::ConditionOnNeighbours(const Kernel& kernel, const NeighbourQ
   Impl& impl = *impl_;
   const Eigen::Index n = impl.n;
   if (!impl.kernel_rows) {
-    if (error) *error = "MumpsCholesky: ConditionOnNeighbours needs a successful AnalyzeKernel";
+    if (error) *error = "MumpsCholesky: ConditionOnNeighbours needs a successful AnalyseKernel";
     return false;
   }
   if (static_cast<Eigen::Index>(query.block.size()) != n ||
@@ -1883,7 +1883,7 @@ bool MumpsCholesky::NeighbourMedians(const NeighbourMedianQuery& query, Eigen::V
   Impl& impl = *impl_;
   const Eigen::Index n = impl.n;
   if (!impl.kernel_rows) {
-    if (error) *error = "MumpsCholesky: NeighbourMedians needs a successful AnalyzeKernel";
+    if (error) *error = "MumpsCholesky: NeighbourMedians needs a successful AnalyseKernel";
     return false;
   }
   if (query.values.size() != n || static_cast<Eigen::Index>(query.flags.size()) != n ||
@@ -1905,7 +1905,7 @@ bool Refuse(const char* what, std::string* error) {
 
 bool MumpsCholesky::ShareOutputs(const Eigen::MatrixXd& outputs, std::string* error) {
   Impl& impl = *impl_;
-  if (!impl.kernel_rows) return Refuse("ShareOutputs needs a successful AnalyzeKernel", error);
+  if (!impl.kernel_rows) return Refuse("ShareOutputs needs a successful AnalyseKernel", error);
   if (outputs.rows() != impl.n) return Refuse("ShareOutputs needs one row per sample", error);
   impl.Announce(kShareOutputs);
   impl.mumps->ShareOutputs(&outputs);
@@ -1917,7 +1917,7 @@ bool MumpsCholesky::ShareOutputs(const Eigen::MatrixXd& outputs, std::string* er
 bool MumpsCholesky::ShareOutputsOnRanks(const Eigen::RowVectorXd& offset, std::string* error) {
   Impl& impl = *impl_;
   if (!impl.kernel_rows || !impl.on_ranks)
-    return Refuse("ShareOutputsOnRanks needs a successful AnalyzeKernelOnRanks", error);
+    return Refuse("ShareOutputsOnRanks needs a successful AnalyseKernelOnRanks", error);
   if (offset.size() != impl.mumps->block_width())
     return Refuse("ShareOutputsOnRanks needs one offset per output", error);
   impl.Announce(kShareOutputs, 1);

@@ -6,7 +6,7 @@
 #include <unordered_map>
 
 #include "kernels/morton_order.h"
-#include "levgp/kernels/neighbor_search.h"
+#include "levgp/kernels/neighbour_search.h"
 #include "linalg/mpi_exchange.h"
 #include "linalg/probe_signs.h"
 

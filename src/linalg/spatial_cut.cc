@@ -7,7 +7,7 @@
 #include <numeric>
 #include <utility>
 
-#include "levgp/kernels/neighbor_search.h"
+#include "levgp/kernels/neighbour_search.h"
 #include "linalg/mpi_exchange.h"
 
 namespace levgp {

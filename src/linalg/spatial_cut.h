@@ -37,7 +37,7 @@ struct RankPoints {
 void CutSpace(MPI_Comm comm, const Kernel& kernel, int dims, RankPoints* points);
 
 /// Collective: the halo of this rank's block `own`: every point of another rank closer than
-/// `radius` to one of `own` in the kernel's scaled coordinates (NeighborPattern's test; at the
+/// `radius` to one of `own` in the kernel's scaled coordinates (NeighbourPattern's test; at the
 /// support radius the rows' neighbour lists are K's), in increasing id order. Candidates are the
 /// points inside the other ranks' bounding boxes widened by a little more than the radius; the
 /// receiver keeps those within reach. *offered (when asked): for each of `own`'s points, the

@@ -12,7 +12,7 @@
 
 #include "kernels/neighbour_median.h"
 #include "kernels/parallel.h"
-#include "levgp/kernels/neighbor_search.h"
+#include "levgp/kernels/neighbour_search.h"
 #include "levgp/linalg/dense_cholesky.h"
 #include "optim/local_predictive.h"
 #include "optim/subsample.h"

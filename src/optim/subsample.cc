@@ -7,7 +7,7 @@
 #include <random>
 #include <string>
 
-#include "levgp/kernels/neighbor_search.h"
+#include "levgp/kernels/neighbour_search.h"
 #include "levgp/likelihood/vecchia_likelihood.h"
 
 namespace levgp {

@@ -9,7 +9,7 @@
 #include <sstream>
 
 #include "kernels/parallel.h"
-#include "levgp/kernels/neighbor_search.h"
+#include "levgp/kernels/neighbour_search.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/likelihood/vecchia_predictor.h"
 #include "levgp/optim/robust_start.h"

@@ -29,7 +29,7 @@ double RadiusFor(int n, int d, double neighbours) {
   return d == 2 ? std::sqrt(neighbours / (kPi * n)) : std::cbrt(3.0 * neighbours / (4.0 * kPi * n));
 }
 
-// K's lower triangle by brute force (independent of NeighborPattern).
+// K's lower triangle by brute force (independent of NeighbourPattern).
 using testing_support::KernelLower;
 
 double RelativeError(const Eigen::MatrixXd& value, const Eigen::MatrixXd& reference) {
@@ -57,11 +57,11 @@ void ExpectCholmodMatchesDense(const SparseMatrix& lower, CholmodCholesky* cholm
                                bool analyse = true) {
   std::string error;
   if (analyse) {
-    ASSERT_TRUE(cholmod->AnalyzePattern(lower, &error)) << error;
+    ASSERT_TRUE(cholmod->AnalysePattern(lower, &error)) << error;
   }
   ASSERT_TRUE(cholmod->Factorize(lower, &error)) << error;
   DenseCholesky dense;
-  ASSERT_TRUE(dense.AnalyzePattern(lower, &error));
+  ASSERT_TRUE(dense.AnalysePattern(lower, &error));
   ASSERT_TRUE(dense.Factorize(lower, &error)) << error;
 
   std::mt19937 rng(7);
@@ -125,7 +125,7 @@ TEST(CholmodCholeskyTest, ParallelSelectedInversionIsBitIdenticalToSerial) {
   const SparseMatrix lower = KernelLower(points, kernel);
   CholmodCholesky cholmod;
   std::string error;
-  ASSERT_TRUE(cholmod.AnalyzePattern(lower, &error)) << error;
+  ASSERT_TRUE(cholmod.AnalysePattern(lower, &error)) << error;
   ASSERT_TRUE(cholmod.Factorize(lower, &error)) << error;
   const int saved = omp_get_max_threads();
   omp_set_num_threads(1);
@@ -203,8 +203,8 @@ TEST(CholmodCholeskyTest, RejectsAPatternOtherThanTheAnalysedOne) {
   CholmodCholesky cholmod;
   std::string error;
   EXPECT_FALSE(cholmod.Factorize(narrow, &error));
-  EXPECT_NE(error.find("AnalyzePattern"), std::string::npos) << error;
-  ASSERT_TRUE(cholmod.AnalyzePattern(narrow, &error)) << error;
+  EXPECT_NE(error.find("AnalysePattern"), std::string::npos) << error;
+  ASSERT_TRUE(cholmod.AnalysePattern(narrow, &error)) << error;
   EXPECT_FALSE(cholmod.Factorize(wide, &error));
   EXPECT_NE(error.find("pattern"), std::string::npos) << error;
   EXPECT_TRUE(std::isnan(cholmod.LogDeterminant()));
@@ -216,7 +216,7 @@ TEST(CholmodCholeskyTest, FailureIsSilentOnStderr) {
   lower.coeffRef(42, 42) = -1.0;
   CholmodCholesky cholmod;
   std::string error;
-  ASSERT_TRUE(cholmod.AnalyzePattern(lower, &error));
+  ASSERT_TRUE(cholmod.AnalysePattern(lower, &error));
   ::testing::internal::CaptureStderr();
   const bool ok = cholmod.Factorize(lower, &error);
   const std::string printed = ::testing::internal::GetCapturedStderr();
@@ -239,7 +239,7 @@ TEST_P(BackendTest, NotPositiveDefiniteNamesTheColumnAndRecovers) {
   bad.coeffRef(137, 137) = -1.0;
   std::unique_ptr<Factorization> factorization = Factorization::Create(GetParam());
   std::string error;
-  ASSERT_TRUE(factorization->AnalyzePattern(good, &error)) << error;
+  ASSERT_TRUE(factorization->AnalysePattern(good, &error)) << error;
   EXPECT_FALSE(factorization->Factorize(bad, &error));
   EXPECT_NE(error.find("not positive definite"), std::string::npos) << error;
   EXPECT_NE(error.find("column 137"), std::string::npos) << error;
@@ -264,7 +264,7 @@ TEST_P(BackendTest, JitterRecoversDuplicatePoints) {
       KernelLower(points, Kernel::Wendland(1.0, RadiusFor(n, 2, 20), /*noise_variance=*/0.0));
   std::unique_ptr<Factorization> factorization = Factorization::Create(GetParam());
   std::string error;
-  ASSERT_TRUE(factorization->AnalyzePattern(lower, &error));
+  ASSERT_TRUE(factorization->AnalysePattern(lower, &error));
   EXPECT_FALSE(factorization->Factorize(lower, &error));
 
   double jitter = -1.0;

@@ -15,7 +15,7 @@
 
 #include "levgp/kernels/kernel.h"
 #include "levgp/kernels/kernel_matrix.h"
-#include "levgp/kernels/neighbor_search.h"
+#include "levgp/kernels/neighbour_search.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/likelihood/probed_diagonal.h"
 #include "levgp/linalg/cholmod_cholesky.h"
@@ -63,8 +63,8 @@ TEST(MumpsCholeskyTest, MatchesCholmodAndKeepsTheAnalysis) {
   MumpsCholesky mumps;
   CholmodCholesky cholmod;
   std::string error;
-  ASSERT_TRUE(mumps.AnalyzePattern(lower, &error)) << error;
-  ASSERT_TRUE(cholmod.AnalyzePattern(lower, &error)) << error;
+  ASSERT_TRUE(mumps.AnalysePattern(lower, &error)) << error;
+  ASSERT_TRUE(cholmod.AnalysePattern(lower, &error)) << error;
   std::mt19937 rng(5);
   std::normal_distribution<double> normal;
   Eigen::MatrixXd rhs(lower.rows(), 37);  // many right-hand sides in one solve
@@ -97,7 +97,7 @@ TEST(MumpsCholeskyTest, NotPositiveDefiniteIsAClearError) {
   for (int j = 0; j < 200; j += 50) lower.coeffRef(j, j) = -1.0;
   MumpsCholesky mumps;
   std::string error;
-  ASSERT_TRUE(mumps.AnalyzePattern(lower, &error)) << error;
+  ASSERT_TRUE(mumps.AnalysePattern(lower, &error)) << error;
   EXPECT_FALSE(mumps.Factorize(lower, &error));
   EXPECT_NE(error.find("not positive definite"), std::string::npos) << error;
   EXPECT_NE(error.find("INFOG(1)"), std::string::npos) << error;
@@ -271,8 +271,8 @@ TEST(MumpsCholeskyTest, AssemblyOnTheRanksEqualsSendingK) {
   for (Eigen::Index k = 0; k < rhs.size(); ++k) rhs.data()[k] = uniform(rng) - 0.5;
   MumpsCholesky on_ranks, sent;
   std::string error;
-  ASSERT_TRUE(on_ranks.AnalyzeKernel(kernel, points, &error)) << error;
-  ASSERT_TRUE(sent.AnalyzePattern(matrix.sparse_base(), &error)) << error;
+  ASSERT_TRUE(on_ranks.AnalyseKernel(kernel, points, &error)) << error;
+  ASSERT_TRUE(sent.AnalysePattern(matrix.sparse_base(), &error)) << error;
   if (g_ranks > 1) {
     EXPECT_GT(on_ranks.halo_points(), 0);
   }
@@ -334,7 +334,7 @@ TEST(MumpsCholeskyTest, RanksCutSpaceIntoBalancedBlocksWithExactHalos) {
     Kernel kernel = Kernel::Wendland(1.0, c.radius, 0.01, 2);
     if (!c.scales.empty()) kernel.set_input_scales(c.scales);
     MumpsCholesky mumps;
-    ASSERT_TRUE(mumps.AnalyzeKernel(kernel, c.points, &error)) << error;
+    ASSERT_TRUE(mumps.AnalyseKernel(kernel, c.points, &error)) << error;
     const std::vector<int> owner = mumps.row_ranks();
     ASSERT_EQ(static_cast<int>(owner.size()), n);
     std::vector<int> rows(g_ranks, 0);
@@ -371,11 +371,11 @@ TEST(MumpsCholeskyTest, RanksCutSpaceIntoBalancedBlocksWithExactHalos) {
     const Kernel kernel = Kernel::Wendland(1.0, 0.5, 0.1, 2);
     MumpsCholesky mumps;
     CholmodCholesky cholmod;
-    ASSERT_TRUE(mumps.AnalyzeKernel(kernel, points, &error)) << error;
+    ASSERT_TRUE(mumps.AnalyseKernel(kernel, points, &error)) << error;
     const Eigen::VectorXd leverage = Eigen::VectorXd::Ones(n);
     ASSERT_TRUE(mumps.FactorizeKernel(kernel, Modulation::kSmooth, leverage, 0.0, &error)) << error;
     const SparseMatrix lower = KernelLower(points, kernel);
-    ASSERT_TRUE(cholmod.AnalyzePattern(lower, &error)) << error;
+    ASSERT_TRUE(cholmod.AnalysePattern(lower, &error)) << error;
     ASSERT_TRUE(cholmod.Factorize(lower, &error)) << error;
     EXPECT_NEAR(mumps.LogDeterminant(), cholmod.LogDeterminant(),
                 1e-12 * (1.0 + std::abs(cholmod.LogDeterminant())));
@@ -394,7 +394,7 @@ TEST(MumpsCholeskyTest, RanksColourTheirRowsAsOneProcessWould) {
   const double distance = 2.5 * kernel.support_radius();
   MumpsCholesky mumps;
   std::string error;
-  ASSERT_TRUE(mumps.AnalyzeKernel(kernel, points, &error)) << error;
+  ASSERT_TRUE(mumps.AnalyseKernel(kernel, points, &error)) << error;
   EXPECT_FALSE(mumps.ColourRows(distance, 3, nullptr, &error));  // not factorised yet
   const Eigen::VectorXd leverage = Eigen::VectorXd::Ones(n);
   ASSERT_TRUE(mumps.FactorizeKernel(kernel, Modulation::kSmooth, leverage, 0.0, &error)) << error;
@@ -409,7 +409,7 @@ TEST(MumpsCholeskyTest, RanksColourTheirRowsAsOneProcessWould) {
     EXPECT_TRUE(colour == reference.colour);
   }
   EXPECT_LE(colours, reference.colours * 6 / 5) << reference.colours << " on one process";
-  const SparseMatrix near = NeighborPattern(scaled, distance);
+  const SparseMatrix near = NeighbourPattern(scaled, distance);
   long long clashes = 0;
   for (int j = 0; j < n; ++j) {
     EXPECT_GE(colour[j], 0);
@@ -602,10 +602,10 @@ TEST(MumpsCholeskyTest, ParallelAnalysisFactorisesTheSameMatrix) {
   matrix.AssembleSparse(Modulation::kSmooth, leverage, &K);
   CholmodCholesky reference;
   std::string error;
-  ASSERT_TRUE(reference.AnalyzePattern(K, &error)) << error;
+  ASSERT_TRUE(reference.AnalysePattern(K, &error)) << error;
   ASSERT_TRUE(reference.Factorize(K, &error)) << error;
   MumpsCholesky parallel(MumpsCholesky::Ordering::kPtScotch);
-  ASSERT_TRUE(parallel.AnalyzeKernel(kernel, points, &error)) << error;
+  ASSERT_TRUE(parallel.AnalyseKernel(kernel, points, &error)) << error;
   ASSERT_TRUE(parallel.FactorizeKernel(kernel, Modulation::kSmooth, leverage, 0.0, &error))
       << error;
 #ifdef LEVGP_MUMPS_PTSCOTCH
@@ -632,8 +632,8 @@ TEST(MumpsCholeskyTest, DistributedProbingEqualsProbingOnOneProcess) {
   MumpsCholesky mumps;
   CholmodCholesky cholmod;
   std::string error;
-  ASSERT_TRUE(mumps.AnalyzePattern(lower, &error) && mumps.Factorize(lower, &error)) << error;
-  ASSERT_TRUE(cholmod.AnalyzePattern(lower, &error) && cholmod.Factorize(lower, &error)) << error;
+  ASSERT_TRUE(mumps.AnalysePattern(lower, &error) && mumps.Factorize(lower, &error)) << error;
+  ASSERT_TRUE(cholmod.AnalysePattern(lower, &error) && cholmod.Factorize(lower, &error)) << error;
   for (int block : {1, 7, colouring.colours}) {
     ProbingOptions options;
     options.block = block;

@@ -15,7 +15,7 @@
 #include "levgp/io/dataset_io.h"
 #include "levgp/io/model_io.h"
 #include "levgp/kernels/kernel.h"
-#include "levgp/kernels/neighbor_search.h"
+#include "levgp/kernels/neighbour_search.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/linalg/rank_samples.h"
 #include "levgp/linalg/rank_tasks.h"

@@ -247,7 +247,7 @@ class LEVGP_EXPORT MarginalLikelihood : public Likelihood {
   LikelihoodOptions options_;
   KernelMatrix matrix_;
   std::unique_ptr<Factorization> factorization_;
-  bool analyzed_ = false;
+  bool analysed_ = false;
   /// MUMPS factorises K (a MumpsCholesky) or, full-scale, its sparse part (SolverType::kMumps).
   bool uses_mumps_ = false;
   SparseMatrix sparse_K_;

@@ -14,7 +14,7 @@
 
 #include "levgp/export.h"
 #include "levgp/kernels/kernel.h"
-#include "levgp/kernels/neighbor_search.h"
+#include "levgp/kernels/neighbour_search.h"
 
 namespace levgp {
 

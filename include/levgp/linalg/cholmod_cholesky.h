@@ -28,7 +28,7 @@ class LEVGP_EXPORT CholmodCholesky : public Factorization {
   CholmodCholesky(const CholmodCholesky&) = delete;
   CholmodCholesky& operator=(const CholmodCholesky&) = delete;
 
-  bool AnalyzePattern(const SparseMatrix& lower, std::string* error) override;
+  bool AnalysePattern(const SparseMatrix& lower, std::string* error) override;
   bool Factorize(const SparseMatrix& lower, std::string* error) override;
   Eigen::MatrixXd Solve(const Eigen::MatrixXd& rhs) const override;
   double LogDeterminant() const override;

@@ -24,7 +24,7 @@ class LEVGP_EXPORT DenseCholesky : public Factorization {
   /// The lower-triangular factor L (its strict upper triangle is zero).
   Eigen::MatrixXd FactorL() const;
 
-  bool AnalyzePattern(const SparseMatrix& lower, std::string* error) override;
+  bool AnalysePattern(const SparseMatrix& lower, std::string* error) override;
   bool Factorize(const SparseMatrix& lower, std::string* error) override;
   Eigen::MatrixXd Solve(const Eigen::MatrixXd& rhs) const override;
   double LogDeterminant() const override;

@@ -1,5 +1,5 @@
 // The factorisation contract shared by the dense reference and CHOLMOD (the shape of Eigen's sparse
-// solvers): AnalyzePattern once per sparsity pattern, Factorize per numeric value, then Solve,
+// solvers): AnalysePattern once per sparsity pattern, Factorize per numeric value, then Solve,
 // LogDeterminant and SparseInverseSubset.
 #ifndef LEVGP_LINALG_FACTORIZATION_H_
 #define LEVGP_LINALG_FACTORIZATION_H_
@@ -141,7 +141,12 @@ class LEVGP_EXPORT Factorization {
   virtual ~Factorization() = default;
 
   /// Symbolic analysis (ordering, elimination tree, supernodes) of the pattern of `lower`.
-  virtual bool AnalyzePattern(const SparseMatrix& lower, std::string* error) = 0;
+  virtual bool AnalysePattern(const SparseMatrix& lower, std::string* error) = 0;
+  /// Deprecated spelling of AnalysePattern (callers only: an override must use the new name).
+  [[deprecated("use AnalysePattern")]] bool AnalyzePattern(const SparseMatrix& lower,
+                                                           std::string* error) {
+    return AnalysePattern(lower, error);
+  }
   /// Numeric factorisation of `lower`, whose pattern must be the analysed one. On a matrix that is
   /// not positive definite returns false and names the failing column in *error.
   virtual bool Factorize(const SparseMatrix& lower, std::string* error) = 0;
@@ -166,36 +171,36 @@ class LEVGP_EXPORT Factorization {
   virtual const FactorizationStats& stats() const = 0;
 
   /// Assembly of K where it is factorised (MumpsCholesky: on each MPI rank, from points, so that
-  /// neither K's pattern nor its values ever gather in one process). AnalyzeKernel analyses the
+  /// neither K's pattern nor its values ever gather in one process). AnalyseKernel analyses the
   /// pattern of the compact `kernel`'s K on the training `points` (n x d, as given to the kernel;
-  /// the pairs NeighborPattern finds in the kernel's scaled inputs); FactorizeKernel then
+  /// the pairs NeighbourPattern finds in the kernel's scaled inputs); FactorizeKernel then
   /// factorises K_ij = M(g_i, g_j) k(x_i, x_j) + (w2 + added) [i == j] for a kernel of the same
   /// support, bit for bit what KernelMatrix::AssembleSparse plus a diagonal `added` (the jitter)
   /// gives. The default refuses (returns false with a message): a factorisation in this process is
   /// given K itself.
-  virtual bool AnalyzeKernel(const Kernel& kernel, const Eigen::MatrixXd& points,
+  virtual bool AnalyseKernel(const Kernel& kernel, const Eigen::MatrixXd& points,
                              std::string* error);
   virtual bool FactorizeKernel(const Kernel& kernel, Modulation modulation,
                                const Eigen::VectorXd& leverage, double added, std::string* error);
-  /// AnalyzeKernel on samples that live on the ranks (rank_samples.h): the points are the ranks'
+  /// AnalyseKernel on samples that live on the ranks (rank_samples.h): the points are the ranks'
   /// blocks, so no process is given or gathers them, and their outputs go with them for
-  /// ShareOutputsOnRanks. FactorizeKernel and the rest then work as after AnalyzeKernel. The
+  /// ShareOutputsOnRanks. FactorizeKernel and the rest then work as after AnalyseKernel. The
   /// default refuses.
-  virtual bool AnalyzeKernelOnRanks(const Kernel& kernel, const RankSamples& samples,
+  virtual bool AnalyseKernelOnRanks(const Kernel& kernel, const RankSamples& samples,
                                     std::string* error);
   /// NeighbourQuery answered where the rows of B live (MumpsCholesky: each rank its own rows,
-  /// after AnalyzeKernel; only n x (m + 2) numbers return to rank 0), under `kernel` (k(x_i, x_j),
+  /// after AnalyseKernel; only n x (m + 2) numbers return to rank 0), under `kernel` (k(x_i, x_j),
   /// noise w2). The default refuses (returns false with a message): a factorisation in this
   /// process leaves it to the caller, which holds B.
   virtual bool ConditionOnNeighbours(const Kernel& kernel, const NeighbourQuery& query,
                                      NeighbourConditionals* result, std::string* error) const;
-  /// NeighbourMedianQuery answered where the points live (MumpsCholesky after AnalyzeKernel:
+  /// NeighbourMedianQuery answered where the points live (MumpsCholesky after AnalyseKernel:
   /// each rank finds its own points' nearest exactly, asking only the ranks whose points could be
   /// nearer; n numbers return to rank 0). The default refuses, as ConditionOnNeighbours does.
   virtual bool NeighbourMedians(const NeighbourMedianQuery& query, Eigen::VectorXd* medians,
                                 std::string* error) const;
 
-  /// Per-sample state kept where the rows of K live (MumpsCholesky after AnalyzeKernel, each rank
+  /// Per-sample state kept where the rows of K live (MumpsCholesky after AnalyseKernel, each rank
   /// its own rows), so that a flip round moves no n-vector through one process: the outputs Y
   /// (ShareOutputs, once per analysis); alpha = K^-1 Y (SolveSharedOutputs, after each
   /// FactorizeKernel; *data_fit = sum Y o alpha); diag(K^-1) (ShareInverseDiagonal from here, or
@@ -204,7 +209,7 @@ class LEVGP_EXPORT Factorization {
   /// GatherSolution brings alpha here when a caller needs it. The defaults refuse (false with a
   /// message; GatherSolution: empty): a factorisation in this process leaves this to its caller.
   virtual bool ShareOutputs(const Eigen::MatrixXd& outputs, std::string* error);
-  /// ShareOutputs after AnalyzeKernelOnRanks: the outputs the rows brought with them, minus
+  /// ShareOutputs after AnalyseKernelOnRanks: the outputs the rows brought with them, minus
   /// `offset` (one value per output). The default refuses.
   virtual bool ShareOutputsOnRanks(const Eigen::RowVectorXd& offset, std::string* error);
   virtual bool SolveSharedOutputs(double* data_fit, std::string* error);

@@ -35,7 +35,7 @@ class LEVGP_EXPORT LowRankUpdatedCholesky : public Factorization {
 
   /// The sparse part A: analysed once per pattern, factorised per leverage (the low-rank part is
   /// then unset until SetLowRank).
-  bool AnalyzePattern(const SparseMatrix& lower, std::string* error) override;
+  bool AnalysePattern(const SparseMatrix& lower, std::string* error) override;
   bool Factorize(const SparseMatrix& lower, std::string* error) override;
 
   /// Sets W from U (n x m) and one weight vector per block; blocks whose weights are all zero are

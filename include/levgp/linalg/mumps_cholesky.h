@@ -6,9 +6,9 @@
 // 0 broadcasts the step, ranks > 0 follow it in MpiSession::ServeWorkers. MUMPS runs in symmetric
 // positive definite mode (SYM = 1) with distributed assembled input (ICNTL(18) = 3): each rank
 // gives MUMPS the lower-triangle entries of its block of rows. Either rank 0 holds K and sends
-// each rank its entries, the rows cut into R contiguous blocks (AnalyzePattern, Factorize), or the
+// each rank its entries, the rows cut into R contiguous blocks (AnalysePattern, Factorize), or the
 // ranks find their rows' neighbours and assemble their own entries from their points and a halo,
-// the samples cut into spatially coherent blocks (AnalyzeKernel, FactorizeKernel: what
+// the samples cut into spatially coherent blocks (AnalyseKernel, FactorizeKernel: what
 // MarginalLikelihood uses; docs/scale_out.md); the same rows then answer the neighbour passes
 // (ConditionOnNeighbours).
 #ifndef LEVGP_LINALG_MUMPS_CHOLESKY_H_
@@ -49,7 +49,7 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
   MumpsCholesky(const MumpsCholesky&) = delete;
   MumpsCholesky& operator=(const MumpsCholesky&) = delete;
 
-  bool AnalyzePattern(const SparseMatrix& lower, std::string* error) override;
+  bool AnalysePattern(const SparseMatrix& lower, std::string* error) override;
   /// On a matrix that is not positive definite returns false with MUMPS's INFOG(1) and INFOG(2)
   /// named in *error (so FactorizeWithJitter retries as with CHOLMOD).
   bool Factorize(const SparseMatrix& lower, std::string* error) override;
@@ -74,23 +74,23 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
   /// process holds K's pattern or values: rank 0 keeps which points each rank holds, and per
   /// factorisation sends the kernel (when it changed) and the leverages. SparseInverseSubset
   /// gathers the pattern onto rank 0 for its own call.
-  bool AnalyzeKernel(const Kernel& kernel, const Eigen::MatrixXd& points,
+  bool AnalyseKernel(const Kernel& kernel, const Eigen::MatrixXd& points,
                      std::string* error) override;
   bool FactorizeKernel(const Kernel& kernel, Modulation modulation, const Eigen::VectorXd& leverage,
                        double added, std::string* error) override;
   /// The ranks start from their blocks of the data set (rank_samples.h) instead of rank 0's
   /// consecutive blocks, and each row's outputs travel with it through the cut.
-  bool AnalyzeKernelOnRanks(const Kernel& kernel, const RankSamples& samples,
+  bool AnalyseKernelOnRanks(const Kernel& kernel, const RankSamples& samples,
                             std::string* error) override;
-  /// Each rank conditions its own rows on their neighbours (after AnalyzeKernel); rank 0 sends
+  /// Each rank conditions its own rows on their neighbours (after AnalyseKernel); rank 0 sends
   /// the blocks, targets and weights of each rank's points and receives m + 2 numbers per row.
   bool ConditionOnNeighbours(const Kernel& kernel, const NeighbourQuery& query,
                              NeighbourConditionals* result, std::string* error) const override;
-  /// Each rank answers for its own points (after AnalyzeKernel): their nearest among its own
+  /// Each rank answers for its own points (after AnalyseKernel): their nearest among its own
   /// points, then among the points of the ranks whose bounding boxes are nearer than the k-th.
   bool NeighbourMedians(const NeighbourMedianQuery& query, Eigen::VectorXd* medians,
                         std::string* error) const override;
-  /// The flip round's per-sample state on the ranks (after AnalyzeKernel; Factorization): each
+  /// The flip round's per-sample state on the ranks (after AnalyseKernel; Factorization): each
   /// rank keeps its rows' outputs, alpha (with its halo's, from their owners) and diag(K^-1).
   /// SolveSharedOutputs gives MUMPS each rank's rows of Y as right-hand sides (ICNTL(20) = 10)
   /// and sends the distributed solution (ICNTL(21) = 1) to the rows' owners, through a directory
@@ -116,9 +116,9 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
   /// After ColourRows, on rank 0: every sample's colour (n ints, gathered; for tests and
   /// benchmarks).
   std::vector<int> row_colours() const;
-  /// Points the ranks hold beyond their own rows (the halos, summed) after AnalyzeKernel.
+  /// Points the ranks hold beyond their own rows (the halos, summed) after AnalyseKernel.
   long long halo_points() const;
-  /// After AnalyzeKernel, on rank 0: the rank that holds each sample as one of its rows (for
+  /// After AnalyseKernel, on rank 0: the rank that holds each sample as one of its rows (for
   /// tests and benchmarks of the partition; n ints).
   std::vector<int> row_ranks() const;
   const FactorizationStats& stats() const override;
@@ -127,8 +127,8 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
 
  private:
   struct Impl;
-  // AnalyzeKernel and AnalyzeKernelOnRanks: from rank 0's points, or (samples != 0) the ranks'.
-  bool AnalyzeKernelFrom(const Kernel& kernel, int n, int dims, const Eigen::MatrixXd* points,
+  // AnalyseKernel and AnalyseKernelOnRanks: from rank 0's points, or (samples != 0) the ranks'.
+  bool AnalyseKernelFrom(const Kernel& kernel, int n, int dims, const Eigen::MatrixXd* points,
                          int samples, std::string* error);
   // MUMPS's entries of the inverse at the pattern of `wanted` (lower triangle).
   SparseMatrix InverseEntries(const SparseMatrix& wanted) const;

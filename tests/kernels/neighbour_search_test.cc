@@ -1,4 +1,4 @@
-#include "levgp/kernels/neighbor_search.h"
+#include "levgp/kernels/neighbour_search.h"
 
 #include <gtest/gtest.h>
 
@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "levgp/kernels/kernel.h"
+#include "levgp/kernels/neighbor_search.h"  // the deprecated spelling still compiles
 #include "support/random_points.h"
 
 namespace levgp {
@@ -49,7 +50,7 @@ std::set<Pair> PatternPairs(const SparseMatrix& pattern) {
   return pairs;
 }
 
-struct NeighborCase {
+struct NeighbourCase {
   int n;
   int dim;
   double radius;
@@ -57,13 +58,13 @@ struct NeighborCase {
   int threads;
 };
 
-class NeighborPatternTest : public ::testing::TestWithParam<NeighborCase> {};
+class NeighbourPatternTest : public ::testing::TestWithParam<NeighbourCase> {};
 
-TEST_P(NeighborPatternTest, EqualsBruteForce) {
-  const NeighborCase& c = GetParam();
+TEST_P(NeighbourPatternTest, EqualsBruteForce) {
+  const NeighbourCase& c = GetParam();
   Eigen::MatrixXd points = RandomPoints(c.n, c.dim, 17u + c.n + c.dim);
   for (int k = 0; k < c.duplicates; ++k) points.row(c.n - 1 - 3 * k) = points.row(2 * k);
-  const SparseMatrix pattern = NeighborPattern(points, c.radius, c.threads);
+  const SparseMatrix pattern = NeighbourPattern(points, c.radius, c.threads);
   const std::set<Pair> expected = BruteForcePairs(points, c.radius);
   EXPECT_EQ(PatternPairs(pattern), expected);
   if (c.duplicates > 0) {
@@ -71,51 +72,70 @@ TEST_P(NeighborPatternTest, EqualsBruteForce) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Clouds, NeighborPatternTest,
-                         ::testing::Values(NeighborCase{300, 2, 0.08, 0, 1},  // ~6 neighbours
-                                           NeighborCase{300, 2, 0.08, 0, 2},  // same, two threads
-                                           NeighborCase{400, 2, 0.15, 10,
-                                                        0},  // duplicates, default threads
-                                           NeighborCase{250, 3, 0.2, 5, 2},   // 3-D
-                                           NeighborCase{200, 1, 0.01, 3, 2},  // 1-D
-                                           NeighborCase{150, 5, 0.6, 0, 2},   // 5-D
-                                           NeighborCase{120, 2, 1e-9, 0, 2},  // only the diagonal
-                                           NeighborCase{90, 2, 2.0, 4, 2},    // all pairs
-                                           NeighborCase{1, 2, 0.5, 0, 1}));
+INSTANTIATE_TEST_SUITE_P(Clouds, NeighbourPatternTest,
+                         ::testing::Values(NeighbourCase{300, 2, 0.08, 0, 1},  // ~6 neighbours
+                                           NeighbourCase{300, 2, 0.08, 0, 2},  // same, two threads
+                                           NeighbourCase{400, 2, 0.15, 10,
+                                                         0},  // duplicates, default threads
+                                           NeighbourCase{250, 3, 0.2, 5, 2},   // 3-D
+                                           NeighbourCase{200, 1, 0.01, 3, 2},  // 1-D
+                                           NeighbourCase{150, 5, 0.6, 0, 2},   // 5-D
+                                           NeighbourCase{120, 2, 1e-9, 0, 2},  // only the diagonal
+                                           NeighbourCase{90, 2, 2.0, 4, 2},    // all pairs
+                                           NeighbourCase{1, 2, 0.5, 0, 1}));
 
-TEST(NeighborPatternTest, TinyRadiusKeepsOnlyTheDiagonal) {
-  const SparseMatrix pattern = NeighborPattern(RandomPoints(100, 2, 3u), 1e-9, 2);
+TEST(NeighbourPatternTest, TinyRadiusKeepsOnlyTheDiagonal) {
+  const SparseMatrix pattern = NeighbourPattern(RandomPoints(100, 2, 3u), 1e-9, 2);
   EXPECT_EQ(pattern.nonZeros(), 100);
   for (int j = 0; j < 100; ++j) EXPECT_EQ(pattern.coeff(j, j), 0.0);
 }
 
-TEST(NeighborPatternTest, HugeRadiusKeepsAllPairs) {
+TEST(NeighbourPatternTest, HugeRadiusKeepsAllPairs) {
   const int n = 70;
-  const SparseMatrix pattern = NeighborPattern(RandomPoints(n, 3, 4u), 10.0, 2);
+  const SparseMatrix pattern = NeighbourPattern(RandomPoints(n, 3, 4u), 10.0, 2);
   EXPECT_EQ(pattern.nonZeros(), n * (n + 1) / 2);
 }
 
 // A 4 x 4 grid of spacing 1/4 (exact in binary): pairs at distance exactly the radius are out,
 // because the Wendland kernel is zero there.
-TEST(NeighborPatternTest, PairsAtExactlyTheRadiusAreExcluded) {
+TEST(NeighbourPatternTest, PairsAtExactlyTheRadiusAreExcluded) {
   Eigen::MatrixXd grid(16, 2);
   for (int i = 0; i < 16; ++i) grid.row(i) << 0.25 * (i % 4), 0.25 * (i / 4);
-  EXPECT_EQ(NeighborPattern(grid, 0.25, 1).nonZeros(), 16);
+  EXPECT_EQ(NeighbourPattern(grid, 0.25, 1).nonZeros(), 16);
   // Just above: the 24 horizontal and vertical neighbours join.
-  EXPECT_EQ(NeighborPattern(grid, 0.25 * (1.0 + 1e-12), 1).nonZeros(), 16 + 24);
+  EXPECT_EQ(NeighbourPattern(grid, 0.25 * (1.0 + 1e-12), 1).nonZeros(), 16 + 24);
   const Kernel wendland = Kernel::Wendland(1.0, 0.25, 0.0);
   const double origin[2] = {0.0, 0.0};
   const double right[2] = {0.25, 0.0};
   EXPECT_EQ(wendland.Evaluate(origin, right, 2), 0.0);
 }
 
-TEST(NeighborPatternTest, EmptyAndDegenerateInputs) {
-  EXPECT_EQ(NeighborPattern(Eigen::MatrixXd(0, 2), 1.0).rows(), 0);
-  EXPECT_EQ(NeighborPattern(RandomPoints(10, 2, 5u), 0.0).nonZeros(), 10);
-  EXPECT_EQ(NeighborPattern(RandomPoints(10, 2, 5u), -1.0).nonZeros(), 10);
+TEST(NeighbourPatternTest, EmptyAndDegenerateInputs) {
+  EXPECT_EQ(NeighbourPattern(Eigen::MatrixXd(0, 2), 1.0).rows(), 0);
+  EXPECT_EQ(NeighbourPattern(RandomPoints(10, 2, 5u), 0.0).nonZeros(), 10);
+  EXPECT_EQ(NeighbourPattern(RandomPoints(10, 2, 5u), -1.0).nonZeros(), 10);
   // Ten copies of one point: all pairs, whatever the (positive) radius.
   const Eigen::MatrixXd same = Eigen::MatrixXd::Constant(10, 2, 0.3);
-  EXPECT_EQ(NeighborPattern(same, 1e-12).nonZeros(), 55);
+  EXPECT_EQ(NeighbourPattern(same, 1e-12).nonZeros(), 55);
+}
+
+// The old spelling (one release of grace, docs/api.md) gives the same patterns.
+TEST(NeighbourPatternTest, TheDeprecatedSpellingGivesTheSamePatterns) {
+  const Eigen::MatrixXd points = RandomPoints(300, 2, 7);
+  const Eigen::MatrixXd queries = RandomPoints(40, 2, 8);
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wdeprecated-declarations"
+  const SparseMatrix old = NeighborPattern(points, 0.1);
+  const SparseMatrix old_cross = CrossNeighborPattern(points, queries, 0.1);
+#pragma GCC diagnostic pop
+  const SparseMatrix now = NeighbourPattern(points, 0.1);
+  const SparseMatrix cross = CrossNeighbourPattern(points, queries, 0.1);
+  ASSERT_GT(now.nonZeros(), 300);
+  ASSERT_GT(cross.nonZeros(), 0);
+  EXPECT_TRUE(old.isApprox(now));
+  EXPECT_EQ(old.nonZeros(), now.nonZeros());
+  EXPECT_EQ(old_cross.nonZeros(), cross.nonZeros());
+  EXPECT_TRUE(old_cross.isApprox(cross));
 }
 
 TEST(RadiusSearchTest, CrossEqualsBruteForceOverManyBatches) {
@@ -141,7 +161,7 @@ TEST(RadiusSearchTest, CrossEqualsBruteForceOverManyBatches) {
     }
     EXPECT_FALSE(expected.empty());
     EXPECT_EQ(found, expected) << "batch " << batch;
-    const SparseMatrix once = CrossNeighborPattern(points, queries, radius, 1);
+    const SparseMatrix once = CrossNeighbourPattern(points, queries, radius, 1);
     EXPECT_TRUE(once.isApprox(cross) && once.nonZeros() == cross.nonZeros());
   }
 }

@@ -1,4 +1,4 @@
-#include "levgp/kernels/neighbor_search.h"
+#include "levgp/kernels/neighbour_search.h"
 
 #include <omp.h>
 
@@ -91,7 +91,7 @@ SparseMatrix DiagonalPattern(int n) {
 
 }  // namespace
 
-SparseMatrix NeighborPattern(const Eigen::MatrixXd& points, double radius, int threads) {
+SparseMatrix NeighbourPattern(const Eigen::MatrixXd& points, double radius, int threads) {
   const int n = static_cast<int>(points.rows());
   const int dim = static_cast<int>(points.cols());
   // Only the diagonal when no pair can be strictly closer than the radius (or there is no space).
@@ -129,7 +129,7 @@ SparseMatrix NeighborPattern(const Eigen::MatrixXd& points, double radius, int t
         column_count[j] = static_cast<int>(rows.size() - first);
       }
     } catch (...) {
-#pragma omp critical(levgp_neighbor_search_failure)
+#pragma omp critical(levgp_neighbour_search_failure)
       {
         if (!failed.exchange(true)) failure = std::current_exception();
       }
@@ -141,7 +141,7 @@ SparseMatrix NeighborPattern(const Eigen::MatrixXd& points, double radius, int t
   long long nnz = 0;
   for (int j = 0; j < n; ++j) nnz += column_count[j];
   if (nnz > std::numeric_limits<int>::max()) {
-    throw std::length_error("NeighborPattern: more non-zeros than an int index can hold");
+    throw std::length_error("NeighbourPattern: more non-zeros than an int index can hold");
   }
   pattern.resizeNonZeros(static_cast<Eigen::Index>(nnz));
   int* outer = pattern.outerIndexPtr();
@@ -196,7 +196,7 @@ SparseMatrix RadiusSearch::Cross(const Eigen::MatrixXd& queries, double radius, 
   long long nnz = 0;
   for (const std::vector<int>& rows : rows_of) nnz += static_cast<long long>(rows.size());
   if (nnz > std::numeric_limits<int>::max())
-    throw std::length_error("CrossNeighborPattern: more non-zeros than an int index can hold");
+    throw std::length_error("CrossNeighbourPattern: more non-zeros than an int index can hold");
   pattern.resizeNonZeros(static_cast<Eigen::Index>(nnz));
   int* outer = pattern.outerIndexPtr();
   int* inner = pattern.innerIndexPtr();
@@ -209,8 +209,8 @@ SparseMatrix RadiusSearch::Cross(const Eigen::MatrixXd& queries, double radius, 
   return pattern;
 }
 
-SparseMatrix CrossNeighborPattern(const Eigen::MatrixXd& points, const Eigen::MatrixXd& queries,
-                                  double radius, int threads) {
+SparseMatrix CrossNeighbourPattern(const Eigen::MatrixXd& points, const Eigen::MatrixXd& queries,
+                                   double radius, int threads) {
   if (points.rows() == 0 || queries.rows() == 0 || points.cols() == 0 || !(radius > 0.0)) {
     SparseMatrix pattern(points.rows(), queries.rows());
     pattern.makeCompressed();
