@@ -253,8 +253,8 @@ void BM_RefactorizationInput(benchmark::State& state) {
   matrix.SetKernel(kernel);
   levgp::MumpsCholesky mumps;
   std::string error;
-  const bool analysed = on_ranks ? mumps.AnalyzeKernel(kernel, x, &error)
-                                 : mumps.AnalyzePattern(matrix.sparse_base(), &error);
+  const bool analysed = on_ranks ? mumps.AnalyseKernel(kernel, x, &error)
+                                 : mumps.AnalysePattern(matrix.sparse_base(), &error);
   if (!analysed) {
     state.SkipWithError(error.c_str());
     return;
@@ -300,7 +300,7 @@ void BM_AnalysisOrdering(benchmark::State& state) {
   for (auto _ : state) {
     levgp::MumpsCholesky mumps(parallel ? levgp::MumpsCholesky::Ordering::kPtScotch
                                         : levgp::MumpsCholesky::Ordering::kMetis);
-    if (!mumps.AnalyzeKernel(kernel, x, &error)) {
+    if (!mumps.AnalyseKernel(kernel, x, &error)) {
       state.SkipWithError(error.c_str());
       return;
     }
