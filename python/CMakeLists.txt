@@ -5,10 +5,22 @@
 # <prefix>/${LEVGP_PYTHON_INSTALL_DIR}. Both trees have the same layout, so that a test of one
 # is a test of the other.
 set(LEVGP_PYTHON_PACKAGE_DIR ${CMAKE_CURRENT_BINARY_DIR}/levgp)
-pybind11_add_module(levgp_python MODULE levgp_module.cc)
+pybind11_add_module(levgp_python MODULE
+  levgp_module.cc
+  bindings/csv.cc
+  bindings/experiments.cc
+  bindings/field.cc
+  bindings/helpers.cc
+  bindings/kernel.cc
+  bindings/likelihood.cc
+  bindings/model.cc
+  bindings/navigation.cc
+  bindings/options.cc
+  bindings/summaries.cc)
 set_target_properties(levgp_python PROPERTIES
   OUTPUT_NAME _levgp
   LIBRARY_OUTPUT_DIRECTORY ${LEVGP_PYTHON_PACKAGE_DIR})
+target_include_directories(levgp_python PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(levgp_python PRIVATE levgp)
 target_compile_options(levgp_python PRIVATE ${LEVGP_WARNINGS})
 target_compile_definitions(levgp_python PRIVATE LEVGP_MODULE_VERSION="${PROJECT_VERSION}")
