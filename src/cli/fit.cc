@@ -59,10 +59,8 @@ bool FileExists(const std::string& path) {
   return ::stat(path.c_str(), &info) == 0;
 }
 
-}  // namespace
-
-int RunFit(const FitArgs& args) {
-  const auto start = Clock::now();
+// The outputs' paths writable (and the plotter found): kExitSuccess, else the failure's code.
+int CheckOutputs(const FitArgs& args, Plotter* plotter) {
   std::string error;
   if (!CheckWritable(args.model, &error)) return Fail(kExitUsage, "--model: " + error);
   if (!args.report.empty() && !CheckWritable(args.report, &error)) {
@@ -71,34 +69,18 @@ int RunFit(const FitArgs& args) {
   if (!args.checkpoint.empty() && !CheckWritable(args.checkpoint, &error)) {
     return Fail(kExitUsage, "--checkpoint: " + error);
   }
-  Plotter plotter;
   if (!args.plot.empty()) {
     if (!CheckWritable(args.plot, &error)) return Fail(kExitUsage, "--plot: " + error);
-    if (!FindPlotter(&plotter, &error)) return Fail(kExitUsage, error);
+    if (!FindPlotter(plotter, &error)) return Fail(kExitUsage, error);
   }
-  // From before the data loads (seconds for 10^6 rows), so that a signal then is honoured as one
-  // later is, not by the default action. It stays until the outputs are written: a signal during
-  // the writes is honoured after them, by removing what was written (WriteFileAtomically leaves no
-  // temporary file).
-  const InterruptScope interrupt_scope;
-  const std::string kInterrupted = "interrupted: no model or report written";
-  LoadedData data;
-  if (!ParseDataFlags(args.data, &data)) return kExitUsage;
-  // With MUMPS and a fit that reads only statistics and subsamples of the data (FitsOnRanks),
-  // each rank reads its part of the file and no process holds the data.
-  bool on_ranks = FitsOnRanks(args, data);
-  RankSamples samples;
-  // Up to max_ball_samples the flip search ends with ball sweeps, which read B in this process;
-  // the robust start needs more samples than its subsample.
-  const long long min_samples =
-      1LL + std::max(BinaryLeverageSearch::Options().max_ball_samples,
-                     FitsHyperparameters(args) ? RobustFit::Options().hyperparameter_subsample : 0);
-  if (!LoadDataOnRanksOrHere(args.data, min_samples, &on_ranks, &data, &samples)) return kExitUsage;
-  if (Interrupted()) return Fail(kExitInterrupted, kInterrupted);
-  const int n = on_ranks ? static_cast<int>(samples.n) : static_cast<int>(data.inputs.rows());
-  const int dims = on_ranks ? samples.dims : static_cast<int>(data.inputs.cols());
+  return kExitSuccess;
+}
 
-  LeveragedGP::Options options;
+// The model, solver, optimiser and start flags into *options: kExitSuccess, else the failure's
+// code.
+int OptionsFromFlags(const FitArgs& args, const LoadedData& data, LeveragedGP::Options* out) {
+  LeveragedGP::Options& options = *out;
+  std::string error;
   options.modulation = data.modulation;
   FromString(args.mean, &options.mean);  // CLI11 has checked the spelling
   FromString(args.output_scale, &options.output_scale);
@@ -154,6 +136,208 @@ int RunFit(const FitArgs& args) {
     }
     options.groups = GroupsFromColumn(data.table, column);
   }
+  return kExitSuccess;
+}
+
+// Resume: from --resume, or from an existing --checkpoint. The checkpoint must belong to this
+// data (fingerprint) and kernel type; its kernel and leverages replace the start (*kernel,
+// *leverage, the options' start). kExitSuccess, else the failure's code.
+int ResumeFromCheckpoint(const FitArgs& args, const LoadedData& data, int n, int dims,
+                         std::uint64_t fingerprint, Kernel* kernel, Eigen::VectorXd* leverage,
+                         LeveragedGP::Options* options) {
+  const std::string resume_path =
+      !args.resume.empty()
+          ? args.resume
+          : (!args.checkpoint.empty() && FileExists(args.checkpoint) ? args.checkpoint : "");
+  if (resume_path.empty()) return kExitSuccess;
+  std::string error;
+  Checkpoint checkpoint;
+  if (!LoadCheckpoint(resume_path, &checkpoint, &error)) return Fail(kExitUsage, error);
+  if (checkpoint.leverage.size() != n || checkpoint.data_fingerprint != fingerprint) {
+    return Fail(kExitUsage, resume_path + ": the checkpoint belongs to other data (" +
+                                std::to_string(checkpoint.leverage.size()) +
+                                " samples, different values); delete it or choose another file");
+  }
+  // With --kernel auto the robust start may have moved from SE to a Matern kernel.
+  const bool chosen = data.choose_kernel && !checkpoint.kernel.IsCompact();
+  if ((checkpoint.kernel.type() != kernel->type() && !chosen) ||
+      checkpoint.kernel.input_scales().size() != kernel->input_scales().size()) {
+    return Fail(kExitUsage, resume_path + ": the checkpoint's kernel (" + checkpoint.kernel.Name() +
+                                ") does not match --kernel/--ard");
+  }
+  if (!checkpoint.kernel.IsValid(dims, &error)) return Fail(kExitUsage, resume_path + ": " + error);
+  if (!args.data.hyper.empty()) Warn("--hyper is ignored: resuming from " + resume_path);
+  *kernel = checkpoint.kernel;
+  *leverage = checkpoint.leverage.cwiseMax(0.0).cwiseMin(1.0);
+  options->start = StartRule::kGiven;
+  options->initial_hyperparameter_fit = false;
+  options->resume_search_stage = checkpoint.search_stage;
+  if (!args.quiet) {
+    std::fprintf(stderr, "levgp: resuming from %s (%d of %d samples flagged)\n",
+                 resume_path.c_str(), static_cast<int>((leverage->array() < 0.5).count()),
+                 static_cast<int>(leverage->size()));
+  }
+  return kExitSuccess;
+}
+
+// Checkpoints: the latest state is kept on every iteration, written every checkpoint_interval
+// seconds, and once more if the fit is interrupted. Shared with the options' callback.
+struct CheckpointState {
+  Checkpoint latest;
+  bool has_state = false;
+  bool write_failed = false;
+  Clock::time_point last_write = Clock::now();
+  std::string path;
+
+  bool Write() {
+    std::string write_error;
+    if (!SaveCheckpoint(latest, path, &write_error)) {
+      if (!write_failed) Warn("checkpoint not written: " + write_error);
+      write_failed = true;
+      return false;
+    }
+    last_write = Clock::now();
+    return true;
+  }
+};
+
+// The options' checkpoint callback, writing to state->path every `interval` seconds.
+void InstallCheckpoint(const std::shared_ptr<CheckpointState>& state, double interval,
+                       LeveragedGP::Options* options) {
+  options->checkpoint = [state, interval](const Eigen::VectorXd& leverage, const Kernel& current,
+                                          int search_stage) {
+    state->latest.leverage = leverage;
+    state->latest.kernel = current;
+    state->latest.search_stage = search_stage;
+    ++state->latest.stage;
+    state->has_state = true;
+    if (SecondsSince(state->last_write) >= interval) state->Write();
+  };
+}
+
+// Progress lines on stderr, about one a second: the callbacks fire every PLM iteration.
+void InstallProgress(Clock::time_point start, int n, LeveragedGP::Options* options) {
+  auto last_print = std::make_shared<Clock::time_point>(Clock::now());
+  auto first = std::make_shared<bool>(true);
+  options->optimizer.progress = [start, last_print, first](int iteration, double objective,
+                                                           double log_marginal_likelihood,
+                                                           double sparsity, double seconds) {
+    const auto now = Clock::now();
+    if (!*first && now - *last_print < std::chrono::seconds(1)) return;
+    *first = false;
+    *last_print = now;
+    std::fprintf(stderr,
+                 "levgp: iteration %5d  objective %.10g  log-likelihood %.10g  sparsity %.3f  "
+                 "%.1f s\n",
+                 iteration, objective, log_marginal_likelihood, sparsity, SecondsSince(start));
+  };
+  options->binary.progress = [start, last_print, first, n](int stage, int round, double objective,
+                                                           int flagged, double seconds) {
+    const auto now = Clock::now();
+    if (!*first && now - *last_print < std::chrono::seconds(1)) return;
+    *first = false;
+    *last_print = now;
+    std::fprintf(
+        stderr, "levgp: stage %d round %4d  objective %.10g  flagged %d  sparsity %.3f  %.1f s\n",
+        stage, round, objective, flagged, static_cast<double>(flagged) / n, SecondsSince(start));
+  };
+  options->robust.progress = [start](int step, int trimmed, double seconds) {
+    std::fprintf(stderr, "levgp: robust step %d  trims %d  %.1f s\n", step, trimmed,
+                 SecondsSince(start));
+  };
+}
+
+// The --report document of a finished fit.
+JsonObject FitReport(const LeveragedGP& model, const LeveragedGP::Options& options,
+                     const LeveragedGP::Summary& summary, int n, bool on_ranks,
+                     Clock::time_point start) {
+  // Iterations of the leverage optimiser over all alternations: PLM iterations, or flip rounds.
+  int iterations = 0;
+  for (const LeverageOptimizer::Summary& s : summary.optimizer) iterations += s.iterations;
+  for (const BinaryLeverageSearch::Summary& s : summary.binary) iterations += s.rounds;
+  std::string termination = "not run";
+  if (options.method == FitMethod::kNone) {
+    termination = "plain GP";
+  } else if (options.method == FitMethod::kProximal && !summary.optimizer.empty()) {
+    termination = ToString(summary.optimizer.back().termination);
+  } else if (options.method == FitMethod::kBinary && !summary.binary.empty()) {
+    termination = summary.binary.back().success ? "converged" : summary.binary.back().message;
+  }
+  std::vector<int> outliers;
+  for (Eigen::Index i = 0; i < model.leverage().size(); ++i) {
+    if (model.leverage()[i] < 0.5) outliers.push_back(static_cast<int>(i));
+  }
+  JsonObject report;
+  report.Add("success", summary.success)
+      .Add("message", summary.message)
+      .Add("n", n)
+      .Add("solver", summary.solver)
+      .Add("data_on_ranks", on_ranks)
+      .Add("kernel", model.kernel().Name())
+      .Add("modulation", ToString(options.modulation))
+      .Add("mean", ToString(options.mean))
+      .Add("output_scale", ToString(options.output_scale))
+      .Add("output_scales", Eigen::VectorXd(model.output_scale().transpose()))
+      .Add("final_refits", summary.robust.final_refits + summary.vecchia.final_refits)
+      .Add("method", ToString(options.method))
+      .Add("regularizer", ToString(options.optimizer.regularizer))
+      .Add("lambda",
+           options.method == FitMethod::kBinary ? options.binary.lambda : options.optimizer.lambda)
+      .Add("start", ToString(summary.start))
+      .Add("fit_hyper", options.fit_hyperparameters)
+      .Add("leverage", model.leverage())
+      .Add("robust_scores", summary.robust.scores)
+      .Add("iterations", iterations)
+      .Add("alternations", summary.alternations)
+      .Add("objective", summary.final_objective)
+      .Add("log_marginal_likelihood", summary.final_log_marginal_likelihood)
+      .Add("sparsity", summary.sparsity)
+      .Add("termination", termination)
+      .Add("hyper", HyperObject(model.kernel()))
+      .Add("kernel_likelihoods", KernelLikelihoods(summary.robust))
+      .Add("outliers", outliers)
+      .Add("jitter", summary.jitter)
+      .Add("seconds", SecondsSince(start));
+  // What ran, not what was asked: auto is the nearest-neighbour model above 5,000 samples too.
+  // The robust start's steps on every sample (CHOLMOD, MUMPS) report the same record.
+  if (summary.solver == ToString(SolverType::kVecchia))
+    report.Add("vecchia", VecchiaReport(summary.vecchia));
+  else if (summary.robust.on_every_sample)
+    report.Add("vecchia", VecchiaReport(summary.robust.vecchia));
+  return report;
+}
+
+}  // namespace
+
+int RunFit(const FitArgs& args) {
+  const auto start = Clock::now();
+  std::string error;
+  Plotter plotter;
+  if (const int code = CheckOutputs(args, &plotter); code != kExitSuccess) return code;
+  // From before the data loads (seconds for 10^6 rows), so that a signal then is honoured as one
+  // later is, not by the default action. It stays until the outputs are written: a signal during
+  // the writes is honoured after them, by removing what was written (WriteFileAtomically leaves no
+  // temporary file).
+  const InterruptScope interrupt_scope;
+  const std::string kInterrupted = "interrupted: no model or report written";
+  LoadedData data;
+  if (!ParseDataFlags(args.data, &data)) return kExitUsage;
+  // With MUMPS and a fit that reads only statistics and subsamples of the data (FitsOnRanks),
+  // each rank reads its part of the file and no process holds the data.
+  bool on_ranks = FitsOnRanks(args, data);
+  RankSamples samples;
+  // Up to max_ball_samples the flip search ends with ball sweeps, which read B in this process;
+  // the robust start needs more samples than its subsample.
+  const long long min_samples =
+      1LL + std::max(BinaryLeverageSearch::Options().max_ball_samples,
+                     FitsHyperparameters(args) ? RobustFit::Options().hyperparameter_subsample : 0);
+  if (!LoadDataOnRanksOrHere(args.data, min_samples, &on_ranks, &data, &samples)) return kExitUsage;
+  if (Interrupted()) return Fail(kExitInterrupted, kInterrupted);
+  const int n = on_ranks ? static_cast<int>(samples.n) : static_cast<int>(data.inputs.rows());
+  const int dims = on_ranks ? samples.dims : static_cast<int>(data.inputs.cols());
+
+  LeveragedGP::Options options;
+  if (const int code = OptionsFromFlags(args, data, &options); code != kExitSuccess) return code;
 
   // Without --hyper nobody tuned the kernel: start from the data-driven guess and fit it.
   Kernel kernel =
@@ -175,114 +359,22 @@ int RunFit(const FitArgs& args) {
   }
   if (!kernel.IsValid(dims, &error)) return Fail(kExitUsage, "--hyper: " + error);
 
-  // Resume: from --resume, or from an existing --checkpoint. The checkpoint must belong to this
-  // data (fingerprint) and kernel type; its kernel and leverages replace the start.
   const std::uint64_t fingerprint =
       on_ranks ? DataFingerprint(samples) : DataFingerprint(data.inputs, data.outputs);
   Eigen::VectorXd resumed_leverage;
-  const std::string resume_path =
-      !args.resume.empty()
-          ? args.resume
-          : (!args.checkpoint.empty() && FileExists(args.checkpoint) ? args.checkpoint : "");
-  if (!resume_path.empty()) {
-    Checkpoint checkpoint;
-    if (!LoadCheckpoint(resume_path, &checkpoint, &error)) return Fail(kExitUsage, error);
-    if (checkpoint.leverage.size() != n || checkpoint.data_fingerprint != fingerprint) {
-      return Fail(kExitUsage, resume_path + ": the checkpoint belongs to other data (" +
-                                  std::to_string(checkpoint.leverage.size()) +
-                                  " samples, different values); delete it or choose another file");
-    }
-    // With --kernel auto the robust start may have moved from SE to a Matern kernel.
-    const bool chosen = data.choose_kernel && !checkpoint.kernel.IsCompact();
-    if ((checkpoint.kernel.type() != kernel.type() && !chosen) ||
-        checkpoint.kernel.input_scales().size() != kernel.input_scales().size()) {
-      return Fail(kExitUsage, resume_path + ": the checkpoint's kernel (" +
-                                  checkpoint.kernel.Name() + ") does not match --kernel/--ard");
-    }
-    if (!checkpoint.kernel.IsValid(dims, &error))
-      return Fail(kExitUsage, resume_path + ": " + error);
-    if (!args.data.hyper.empty()) Warn("--hyper is ignored: resuming from " + resume_path);
-    kernel = checkpoint.kernel;
-    resumed_leverage = checkpoint.leverage.cwiseMax(0.0).cwiseMin(1.0);
-    options.start = StartRule::kGiven;
-    options.initial_hyperparameter_fit = false;
-    options.resume_search_stage = checkpoint.search_stage;
-    if (!args.quiet) {
-      std::fprintf(stderr, "levgp: resuming from %s (%d of %d samples flagged)\n",
-                   resume_path.c_str(), static_cast<int>((resumed_leverage.array() < 0.5).count()),
-                   static_cast<int>(resumed_leverage.size()));
-    }
-  }
+  if (const int code = ResumeFromCheckpoint(args, data, n, dims, fingerprint, &kernel,
+                                            &resumed_leverage, &options);
+      code != kExitSuccess)
+    return code;
 
-  // Checkpoints: the latest state is kept on every iteration, written every checkpoint_interval
-  // seconds, and once more if the fit is interrupted.
-  struct CheckpointState {
-    Checkpoint latest;
-    bool has_state = false;
-    bool write_failed = false;
-    Clock::time_point last_write = Clock::now();
-  };
   auto checkpoint_state = std::make_shared<CheckpointState>();
   checkpoint_state->latest.data_fingerprint = fingerprint;
   checkpoint_state->latest.kernel = kernel;
-  auto write_checkpoint = [checkpoint_state, path = args.checkpoint]() {
-    std::string write_error;
-    if (!SaveCheckpoint(checkpoint_state->latest, path, &write_error)) {
-      if (!checkpoint_state->write_failed) Warn("checkpoint not written: " + write_error);
-      checkpoint_state->write_failed = true;
-      return false;
-    }
-    checkpoint_state->last_write = Clock::now();
-    return true;
-  };
-  if (!args.checkpoint.empty()) {
-    const double interval = args.checkpoint_interval;
-    options.checkpoint = [checkpoint_state, write_checkpoint, interval](
-                             const Eigen::VectorXd& leverage, const Kernel& current,
-                             int search_stage) {
-      checkpoint_state->latest.leverage = leverage;
-      checkpoint_state->latest.kernel = current;
-      checkpoint_state->latest.search_stage = search_stage;
-      ++checkpoint_state->latest.stage;
-      checkpoint_state->has_state = true;
-      if (SecondsSince(checkpoint_state->last_write) >= interval) write_checkpoint();
-    };
-  }
+  checkpoint_state->path = args.checkpoint;
+  if (!args.checkpoint.empty())
+    InstallCheckpoint(checkpoint_state, args.checkpoint_interval, &options);
   options.should_stop = &Interrupted;
-
-  if (!args.quiet) {
-    // About one line per second: the callback fires every PLM iteration.
-    auto last_print = std::make_shared<Clock::time_point>(Clock::now());
-    auto first = std::make_shared<bool>(true);
-    options.optimizer.progress = [start, last_print, first](int iteration, double objective,
-                                                            double log_marginal_likelihood,
-                                                            double sparsity, double seconds) {
-      const auto now = Clock::now();
-      if (!*first && now - *last_print < std::chrono::seconds(1)) return;
-      *first = false;
-      *last_print = now;
-      std::fprintf(stderr,
-                   "levgp: iteration %5d  objective %.10g  log-likelihood %.10g  sparsity %.3f  "
-                   "%.1f s\n",
-                   iteration, objective, log_marginal_likelihood, sparsity, SecondsSince(start));
-    };
-    options.binary.progress = [start, last_print, first, n](int stage, int round, double objective,
-                                                            int flagged, double seconds) {
-      const auto now = Clock::now();
-      if (!*first && now - *last_print < std::chrono::seconds(1)) return;
-      *first = false;
-      *last_print = now;
-      std::fprintf(
-          stderr, "levgp: stage %d round %4d  objective %.10g  flagged %d  sparsity %.3f  %.1f s\n",
-          stage, round, objective, flagged, static_cast<double>(flagged) / n, SecondsSince(start));
-    };
-  }
-  if (!args.quiet) {
-    options.robust.progress = [start](int step, int trimmed, double seconds) {
-      std::fprintf(stderr, "levgp: robust step %d  trims %d  %.1f s\n", step, trimmed,
-                   SecondsSince(start));
-    };
-  }
+  if (!args.quiet) InstallProgress(start, n, &options);
   if (!options.IsValid(&error)) return Fail(kExitUsage, "invalid options: " + error);
 
   LeveragedGP model(kernel, options);
@@ -301,7 +393,7 @@ int RunFit(const FitArgs& args) {
   std::cerr << summary.BriefReport() << std::endl;
   if ((!fitted && summary.cancelled) || Interrupted()) {
     std::string saved;
-    if (!args.checkpoint.empty() && checkpoint_state->has_state && write_checkpoint())
+    if (!args.checkpoint.empty() && checkpoint_state->has_state && checkpoint_state->Write())
       saved = "; the latest state is in " + args.checkpoint + " (rerun to resume)";
     return Fail(kExitInterrupted, kInterrupted + saved);
   }
@@ -334,63 +426,11 @@ int RunFit(const FitArgs& args) {
     // The fit is complete: the checkpoint now records the final state.
     checkpoint_state->latest.leverage = model.leverage();
     checkpoint_state->latest.kernel = model.kernel();
-    write_checkpoint();
+    checkpoint_state->Write();
   }
 
   if (!args.report.empty()) {
-    // Iterations of the leverage optimiser over all alternations: PLM iterations, or flip rounds.
-    int iterations = 0;
-    for (const LeverageOptimizer::Summary& s : summary.optimizer) iterations += s.iterations;
-    for (const BinaryLeverageSearch::Summary& s : summary.binary) iterations += s.rounds;
-    std::string termination = "not run";
-    if (options.method == FitMethod::kNone) {
-      termination = "plain GP";
-    } else if (options.method == FitMethod::kProximal && !summary.optimizer.empty()) {
-      termination = ToString(summary.optimizer.back().termination);
-    } else if (options.method == FitMethod::kBinary && !summary.binary.empty()) {
-      termination = summary.binary.back().success ? "converged" : summary.binary.back().message;
-    }
-    std::vector<int> outliers;
-    for (Eigen::Index i = 0; i < model.leverage().size(); ++i) {
-      if (model.leverage()[i] < 0.5) outliers.push_back(static_cast<int>(i));
-    }
-    JsonObject report;
-    report.Add("success", summary.success)
-        .Add("message", summary.message)
-        .Add("n", n)
-        .Add("solver", summary.solver)
-        .Add("data_on_ranks", on_ranks)
-        .Add("kernel", model.kernel().Name())
-        .Add("modulation", ToString(options.modulation))
-        .Add("mean", ToString(options.mean))
-        .Add("output_scale", ToString(options.output_scale))
-        .Add("output_scales", Eigen::VectorXd(model.output_scale().transpose()))
-        .Add("final_refits", summary.robust.final_refits + summary.vecchia.final_refits)
-        .Add("method", ToString(options.method))
-        .Add("regularizer", ToString(options.optimizer.regularizer))
-        .Add("lambda", options.method == FitMethod::kBinary ? options.binary.lambda
-                                                            : options.optimizer.lambda)
-        .Add("start", ToString(summary.start))
-        .Add("fit_hyper", options.fit_hyperparameters)
-        .Add("leverage", model.leverage())
-        .Add("robust_scores", summary.robust.scores)
-        .Add("iterations", iterations)
-        .Add("alternations", summary.alternations)
-        .Add("objective", summary.final_objective)
-        .Add("log_marginal_likelihood", summary.final_log_marginal_likelihood)
-        .Add("sparsity", summary.sparsity)
-        .Add("termination", termination)
-        .Add("hyper", HyperObject(model.kernel()))
-        .Add("kernel_likelihoods", KernelLikelihoods(summary.robust))
-        .Add("outliers", outliers)
-        .Add("jitter", summary.jitter)
-        .Add("seconds", SecondsSince(start));
-    // What ran, not what was asked: auto is the nearest-neighbour model above 5,000 samples too.
-    // The robust start's steps on every sample (CHOLMOD, MUMPS) report the same record.
-    if (summary.solver == ToString(SolverType::kVecchia))
-      report.Add("vecchia", VecchiaReport(summary.vecchia));
-    else if (summary.robust.on_every_sample)
-      report.Add("vecchia", VecchiaReport(summary.robust.vecchia));
+    const JsonObject report = FitReport(model, options, summary, n, on_ranks, start);
     if (!WriteFileAtomically(args.report, report.Dump() + "\n", &error)) {
       return Fail(kExitFailure, error);
     }

@@ -97,194 +97,208 @@ void AddDataFlags(CLI::App* command, DataArgs* data, bool hyper_required) {
                       "unlimited; default 75% of physical memory)");
 }
 
-int Run(int argc, char** argv) {
-  CLI::App app{"levgp: leveraged Gaussian processes, robust learning from demonstration"};
-  app.require_subcommand(1);
-
-  levgp::cli::EvaluateArgs evaluate;
-  CLI::App* evaluate_command = app.add_subcommand(
+// levgp evaluate and its flags.
+CLI::App* AddEvaluateCommand(CLI::App* app, levgp::cli::EvaluateArgs* evaluate) {
+  CLI::App* evaluate_command = app->add_subcommand(
       "evaluate",
       "Log marginal likelihood and its gradients at given leverages and hyperparameters");
-  AddDataFlags(evaluate_command, &evaluate.data, /*hyper_required=*/true);
-  evaluate_command->add_option("--gradient", evaluate.gradient, "Trace terms: exact | stochastic")
+  AddDataFlags(evaluate_command, &evaluate->data, /*hyper_required=*/true);
+  evaluate_command->add_option("--gradient", evaluate->gradient, "Trace terms: exact | stochastic")
       ->check(CLI::IsMember({"exact", "stochastic"}))
       ->capture_default_str();
-  evaluate_command->add_option("--probes", evaluate.probes, "Probe vectors (stochastic)")
+  evaluate_command->add_option("--probes", evaluate->probes, "Probe vectors (stochastic)")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  evaluate_command->add_option("--seed", evaluate.seed, "Seed of the probes")
+  evaluate_command->add_option("--seed", evaluate->seed, "Seed of the probes")
       ->capture_default_str();
-  evaluate_command->add_option("--report", evaluate.report, "Report JSON file")->required();
+  evaluate_command->add_option("--report", evaluate->report, "Report JSON file")->required();
+  return evaluate_command;
+}
 
-  levgp::cli::FitArgs fit;
-  CLI::App* fit_command =
-      app.add_subcommand("fit", "Robust fit of the leverages (and hyperparameters); saves a model");
-  AddDataFlags(fit_command, &fit.data, /*hyper_required=*/false);
-  fit_command->add_option("--regularizer", fit.regularizer, "l1 | l2 | none")
+// levgp fit and its flags.
+CLI::App* AddFitCommand(CLI::App* app, levgp::cli::FitArgs* fit) {
+  CLI::App* fit_command = app->add_subcommand(
+      "fit", "Robust fit of the leverages (and hyperparameters); saves a model");
+  AddDataFlags(fit_command, &fit->data, /*hyper_required=*/false);
+  fit_command->add_option("--regularizer", fit->regularizer, "l1 | l2 | none")
       ->check(CLI::IsMember({"l1", "l2", "none"}))
       ->capture_default_str();
   fit_command
-      ->add_option("--method", fit.method,
+      ->add_option("--method", fit->method,
                    "Leverage optimiser: binary (flip search, l1 only) | proximal (PLM) | none "
                    "(the plain GP: leverages fixed at 1, the same hyperparameter fit, maximum "
                    "likelihood on all samples); default binary for l1, proximal otherwise")
       ->check(CLI::IsMember({"binary", "proximal", "none"}));
   fit_command
-      ->add_option("--lambda", fit.lambda,
+      ->add_option("--lambda", fit->lambda,
                    "Weight of the regulariser (default: the method's library default)")
       ->check(CLI::NonNegativeNumber);
-  fit_command->add_flag("--fit-hyper", fit.fit_hyper,
+  fit_command->add_flag("--fit-hyper", fit->fit_hyper,
                         "Fit the hyperparameters too (always on without --hyper)");
   fit_command
-      ->add_option("--hyper-start", fit.hyper_start,
+      ->add_option("--hyper-start", fit->hyper_start,
                    "Fitted hyperparameters: robust (trimmed maximum likelihood, outliers cannot "
                    "move them) | plain (maximum likelihood on all samples, then refits)")
       ->check(CLI::IsMember({"robust", "plain"}))
       ->capture_default_str();
   fit_command
-      ->add_option("--start", fit.start,
+      ->add_option("--start", fit->start,
                    "Start rule: residual | jitter | given (default: given with "
                    "--leverage-column, else residual)")
       ->check(CLI::IsMember({"residual", "jitter", "given"}));
-  fit_command->add_option("--seed", fit.seed, "Seed of the start jitter")->capture_default_str();
-  fit_command->add_option("--max-iterations", fit.max_iterations, "PLM iterations per alternation")
+  fit_command->add_option("--seed", fit->seed, "Seed of the start jitter")->capture_default_str();
+  fit_command->add_option("--max-iterations", fit->max_iterations, "PLM iterations per alternation")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   fit_command
-      ->add_option("--gradient", fit.gradient,
+      ->add_option("--gradient", fit->gradient,
                    "Trace terms of the PLM gradient: exact | stochastic (Rademacher probes)")
       ->check(CLI::IsMember({"exact", "stochastic"}))
       ->capture_default_str();
-  fit_command->add_option("--probes", fit.probes, "Probe vectors per gradient (stochastic)")
+  fit_command->add_option("--probes", fit->probes, "Probe vectors per gradient (stochastic)")
       ->check(CLI::Range(2, 1 << 20))
       ->capture_default_str();
-  fit_command->add_option("--tie-leverage-by", fit.tie_leverage_by,
+  fit_command->add_option("--tie-leverage-by", fit->tie_leverage_by,
                           "Column whose equal values share one leverage (e.g. demonstration id)");
   fit_command
-      ->add_option("--mean", fit.mean,
+      ->add_option("--mean", fit->mean,
                    "Prior mean: constant (each output's median) | linear (a plane in the "
                    "inputs by least absolute deviations; the GP models what it leaves)")
       ->check(CLI::IsMember({"constant", "linear"}))
       ->capture_default_str();
   fit_command
-      ->add_option("--output-scale", fit.output_scale,
+      ->add_option("--output-scale", fit->output_scale,
                    "Several outputs: robust (each its own scale, 1.4826 MAD) | standard "
                    "(mean and standard deviation, scikit-learn's normalize_y) | shared")
       ->check(CLI::IsMember({"robust", "standard", "shared"}))
       ->capture_default_str();
-  fit_command->add_option("--model", fit.model, "Model JSON file to write")->required();
-  fit_command->add_option("--report", fit.report, "Report JSON file");
-  fit_command->add_option("--plot", fit.plot,
+  fit_command->add_option("--model", fit->model, "Model JSON file to write")->required();
+  fit_command->add_option("--report", fit->report, "Report JSON file");
+  fit_command->add_option("--plot", fit->plot,
                           "Also draw the fit as a PNG (needs python3 with numpy and matplotlib: "
                           "runs the installed levgp plot script)");
-  fit_command->add_flag("--quiet", fit.quiet, "No progress lines on stderr");
-  fit_command->add_option("--checkpoint", fit.checkpoint,
+  fit_command->add_flag("--quiet", fit->quiet, "No progress lines on stderr");
+  fit_command->add_option("--checkpoint", fit->checkpoint,
                           "Write the leverages and hyperparameters to this file periodically "
                           "(atomically); an existing checkpoint is resumed from");
   fit_command
-      ->add_option("--checkpoint-interval", fit.checkpoint_interval,
+      ->add_option("--checkpoint-interval", fit->checkpoint_interval,
                    "Seconds between checkpoint writes")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
-  fit_command->add_option("--resume", fit.resume,
+  fit_command->add_option("--resume", fit->resume,
                           "Resume from this checkpoint (same data; leverages and kernel)");
+  return fit_command;
+}
 
-  levgp::cli::PredictArgs predict;
+// levgp predict and its flags.
+CLI::App* AddPredictCommand(CLI::App* app, levgp::cli::PredictArgs* predict) {
   CLI::App* predict_command =
-      app.add_subcommand("predict", "Predictive mean and variances of a saved model");
-  predict_command->add_option("--model", predict.model, "Model JSON file (from levgp fit)")
+      app->add_subcommand("predict", "Predictive mean and variances of a saved model");
+  predict_command->add_option("--model", predict->model, "Model JSON file (from levgp fit)")
       ->required();
-  predict_command->add_option("--data", predict.data, "CSV with the model's input columns")
+  predict_command->add_option("--data", predict->data, "CSV with the model's input columns")
       ->required();
   predict_command
-      ->add_option("--out", predict.out,
+      ->add_option("--out", predict->out,
                    "CSV to write: NAME_mean, NAME_var, NAME_noisy_var per output")
       ->required();
-  predict_command->add_flag("--mean-only", predict.mean_only,
+  predict_command->add_flag("--mean-only", predict->mean_only,
                             "Write NAME_mean only (skips the variances' solve per test point)");
+  return predict_command;
+}
 
-  levgp::cli::DemoArgs demo;
-  CLI::App* demo_command = app.add_subcommand(
+// levgp demo and its flags.
+CLI::App* AddDemoCommand(CLI::App* app, levgp::cli::DemoArgs* demo) {
+  CLI::App* demo_command = app->add_subcommand(
       "demo", "Self-contained demonstration (negative example; robust 2-D field)");
-  demo_command->add_option("--seed", demo.seed, "Seed of the synthetic field")
+  demo_command->add_option("--seed", demo->seed, "Seed of the synthetic field")
       ->capture_default_str();
-  demo_command->add_option("--sensors", demo.sensors, "Sensors in the 2-D field")
+  demo_command->add_option("--sensors", demo->sensors, "Sensors in the 2-D field")
       ->check(CLI::Range(20, 5000))
       ->capture_default_str();
-  demo_command->add_option("--outlier-share", demo.outlier_share, "Share of outlying sensors")
+  demo_command->add_option("--outlier-share", demo->outlier_share, "Share of outlying sensors")
       ->check(CLI::Range(0.0, 0.5))
       ->capture_default_str();
+  return demo_command;
+}
 
-  levgp::cli::ExperimentArgs experiment;
-  CLI::App* experiment_command = app.add_subcommand(
+// levgp experiment and its flags.
+CLI::App* AddExperimentCommand(CLI::App* app, levgp::cli::ExperimentArgs* experiment) {
+  CLI::App* experiment_command = app->add_subcommand(
       "experiment", "The paper's experiments: sensory fields (Fig. 4-5) or navigation (Fig. 6-7)");
-  experiment_command->add_option("kind", experiment.kind, "field | navigation | robustness")
+  experiment_command->add_option("kind", experiment->kind, "field | navigation | robustness")
       ->check(CLI::IsMember({"field", "navigation", "robustness"}));
-  experiment_command->add_option("--runs", experiment.runs, "Runs per outlier rate")
+  experiment_command->add_option("--runs", experiment->runs, "Runs per outlier rate")
       ->check(CLI::PositiveNumber);
   experiment_command
-      ->add_option("--n,--trajectories", experiment.n,
+      ->add_option("--n,--trajectories", experiment->n,
                    "Sensors (field) or trajectories (navigation; --trajectories is the same)")
       ->check(CLI::PositiveNumber);
-  experiment_command->add_option("--outlier-rates", experiment.outlier_rates,
+  experiment_command->add_option("--outlier-rates", experiment->outlier_rates,
                                  "Comma-separated rates in [0, 1), e.g. 0,0.1,0.2");
-  experiment_command->add_option("--methods", experiment.methods,
+  experiment_command->add_option("--methods", experiment->methods,
                                  "Comma-separated method names (default: all)");
-  experiment_command->add_option("--out", experiment.out, "Directory for the CSV results");
+  experiment_command->add_option("--out", experiment->out, "Directory for the CSV results");
   experiment_command
-      ->add_option("--threads", experiment.threads, "Threads over runs (0: all cores)")
+      ->add_option("--threads", experiment->threads, "Threads over runs (0: all cores)")
       ->check(CLI::NonNegativeNumber);
-  experiment_command->add_option("--seed", experiment.seed, "Experiment seed")
+  experiment_command->add_option("--seed", experiment->seed, "Experiment seed")
       ->capture_default_str();
-  experiment_command->add_option("--real", experiment.real, "Real field: walker | jura | meuse")
+  experiment_command->add_option("--real", experiment->real, "Real field: walker | jura | meuse")
       ->check(CLI::IsMember({"walker", "jura", "meuse"}));
   experiment_command
-      ->add_option("--kernel", experiment.kernel, "Field kernel: auto | se | wendland")
+      ->add_option("--kernel", experiment->kernel, "Field kernel: auto | se | wendland")
       ->check(CLI::IsMember({"auto", "se", "wendland"}))
       ->capture_default_str();
-  experiment_command->add_flag("--fixed-hyper", experiment.fixed_hyper,
+  experiment_command->add_flag("--fixed-hyper", experiment->fixed_hyper,
                                "Field: hold every method's kernel at the data-driven start "
                                "(InitialKernel) instead of fitting it per run (for large --n)");
   experiment_command->add_option(
-      "--outlier-kinds", experiment.outlier_kinds,
+      "--outlier-kinds", experiment->outlier_kinds,
       "Navigation: kinds of bad demonstrations, comma-separated, taken in "
       "turn: other-map (default), novice, adversary");
-  experiment_command->add_flag("--isotropic", experiment.isotropic,
+  experiment_command->add_flag("--isotropic", experiment->isotropic,
                                "Navigation: one length scale for all policy features instead of "
                                "ARD (the set-up of the first navigation tables)");
   experiment_command
-      ->add_option("--taper-neighbours", experiment.taper_neighbours,
+      ->add_option("--taper-neighbours", experiment->taper_neighbours,
                    "Navigation: mean neighbours in the full-scale model's taper above "
                    "5,000 samples (default 400; the library's 50 suits 2-D fields)")
       ->check(CLI::NonNegativeNumber);
   experiment_command
-      ->add_option("--solver", experiment.solver,
+      ->add_option("--solver", experiment->solver,
                    "Navigation: the leverage methods' solver: auto (full-scale above "
                    "5,000 samples for the tied methods) | dense | full-scale | vecchia")
       ->check(CLI::IsMember({"auto", "dense", "full-scale", "vecchia"}))
       ->capture_default_str();
   experiment_command
-      ->add_option("--datasets-dir", experiment.datasets_dir, "Directory of the real data sets")
+      ->add_option("--datasets-dir", experiment->datasets_dir, "Directory of the real data sets")
       ->capture_default_str();
-  experiment_command->add_option("--export-example", experiment.export_example,
+  experiment_command->add_option("--export-example", experiment->export_example,
                                  "Write the bundled example field CSV to this file and exit");
-  experiment_command->add_flag("--quiet", experiment.quiet, "No progress lines on stderr");
-  experiment_command->add_option("--datasets", experiment.datasets,
+  experiment_command->add_flag("--quiet", experiment->quiet, "No progress lines on stderr");
+  experiment_command->add_option("--datasets", experiment->datasets,
                                  "Robustness: synthetic,meuse,jura,walker,pm10 (default: all)");
-  experiment_command->add_option("--types", experiment.types,
+  experiment_command->add_option("--types", experiment->types,
                                  "Robustness: none,field,spikes,shift,blobs (default: all)");
-  experiment_command->add_option("--rates", experiment.rates,
+  experiment_command->add_option("--rates", experiment->rates,
                                  "Robustness: comma-separated rates in [0, 0.5) "
                                  "(default: 0,0.01,0.05,0.1,0.2,0.3)");
+  return experiment_command;
+}
 
+// Parses the command line into the subcommands' arguments: -1 to go on, else the exit code
+// (--help, or a usage error reported on stderr).
+int Parse(CLI::App* app, int argc, char** argv) {
   try {
-    app.parse(argc, argv);
+    app->parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    if (e.get_exit_code() == static_cast<int>(CLI::ExitCodes::Success)) return app.exit(e);
+    if (e.get_exit_code() == static_cast<int>(CLI::ExitCodes::Success)) return app->exit(e);
     // CLI11 checks required flags before unknown ones; a misspelt flag is the likelier mistake, so
     // name it first.
     std::string message = e.what();
-    const std::vector<std::string> extras = app.remaining(/*recurse=*/true);
+    const std::vector<std::string> extras = app->remaining(/*recurse=*/true);
     if (!extras.empty() && dynamic_cast<const CLI::ExtrasError*>(&e) == nullptr) {
       message = "unknown argument";
       message += extras.size() > 1 ? "s:" : ":";
@@ -295,6 +309,23 @@ int Run(int argc, char** argv) {
               << "Run 'levgp --help' or 'levgp <command> --help' for usage." << std::endl;
     return levgp::cli::kExitUsage;
   }
+  return -1;
+}
+
+int Run(int argc, char** argv) {
+  CLI::App app{"levgp: leveraged Gaussian processes, robust learning from demonstration"};
+  app.require_subcommand(1);
+  levgp::cli::EvaluateArgs evaluate;
+  levgp::cli::FitArgs fit;
+  levgp::cli::PredictArgs predict;
+  levgp::cli::DemoArgs demo;
+  levgp::cli::ExperimentArgs experiment;
+  CLI::App* evaluate_command = AddEvaluateCommand(&app, &evaluate);
+  CLI::App* fit_command = AddFitCommand(&app, &fit);
+  CLI::App* predict_command = AddPredictCommand(&app, &predict);
+  CLI::App* demo_command = AddDemoCommand(&app, &demo);
+  CLI::App* experiment_command = AddExperimentCommand(&app, &experiment);
+  if (const int code = Parse(&app, argc, argv); code >= 0) return code;
 
   if (evaluate_command->parsed()) return levgp::cli::RunEvaluate(evaluate);
   if (fit_command->parsed()) return levgp::cli::RunFit(fit);
