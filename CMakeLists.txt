@@ -71,7 +71,7 @@ endif()
 file(GLOB LEVGP_SOURCES CONFIGURE_DEPENDS
   src/version.cc
   src/kernels/*.cc src/linalg/*.cc src/likelihood/*.cc src/optim/*.cc
-  src/model/*.cc src/io/*.cc src/experiments/*.cc)
+  src/model/*.cc src/model/baselines/*.cc src/io/*.cc src/experiments/*.cc)
 # The files that include MUMPS's or MPI's headers; without MUMPS, mpi_session.cc is a one-process
 # stub.
 if(NOT LEVGP_HAVE_MUMPS)

@@ -1,5 +1,6 @@
 // Private pieces of the experiments' baselines (docs/baselines.md): a plain GP helper shared by the
 // learners, the factories of the non-leverage baselines, and the closed forms that tests check.
+// Defined in src/model/baselines/, one learner per file.
 #ifndef LEVGP_SRC_MODEL_BASELINES_H_
 #define LEVGP_SRC_MODEL_BASELINES_H_
 

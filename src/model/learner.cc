@@ -1,9 +1,9 @@
 // The experiments' methods behind one interface (docs/baselines.md).
 //
 // The leverage methods (RLfD-*) and the plain GP (LfD-GP) live here; the other baselines in
-// baselines.cc. "LfD-Ref" is not a method of its own: it is LfD-GP, fitted by the experiment on the
-// clean subset of the data only (the reference an oracle would reach); MakeLearner("LfD-Ref")
-// returns an LfD-GP under that name so that experiments can report it.
+// src/model/baselines/. "LfD-Ref" is not a method of its own: it is LfD-GP, fitted by the
+// experiment on the clean subset of the data only (the reference an oracle would reach);
+// MakeLearner("LfD-Ref") returns an LfD-GP under that name so that experiments can report it.
 #include "levgp/model/learner.h"
 
 #include "levgp/model/leveraged_gp.h"

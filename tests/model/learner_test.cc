@@ -1,4 +1,4 @@
-// Tests of the experiments' methods (src/model/learner.cc, src/model/baselines.cc).
+// Tests of the experiments' methods (src/model/learner.cc, src/model/baselines/).
 #include "levgp/model/learner.h"
 
 #include <gtest/gtest.h>
@@ -10,7 +10,9 @@
 #include <vector>
 
 #include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/linalg/dense_cholesky.h"
 #include "model/baselines.h"
+#include "model/baselines/common.h"
 
 namespace levgp {
 namespace {
@@ -368,6 +370,37 @@ TEST(LearnerTest, DenseOnlyBaselinesRefuseLargeProblemsWithAMessage) {
     EXPECT_FALSE(learner->Fit(x, y, {}, &error)) << name;
     EXPECT_NE(error.find("at most 5000"), std::string::npos) << name << ": " << error;
   }
+}
+
+// The dense baselines' jitter (LfD-RGP, RRP) is the first of 1e-10, 1e-9, ... 1e-4 times the mean
+// of K's diagonal that factorises, added to a fresh copy of K: here 1e-6, as K's smallest
+// eigenvalue is -3e-7 and the mean about 2/3.
+TEST(LearnerTest, BaselineJitterIsTheFirstShareOfTheMeanDiagonalThatFactorises) {
+  Eigen::MatrixXd K = Eigen::MatrixXd::Identity(3, 3);
+  K(2, 2) = -3e-7;
+  DenseCholesky cholesky;
+  std::string error;
+  ASSERT_TRUE(internal::FactorizeDenseWithJitter(K, &cholesky, &error));
+  Eigen::MatrixXd jittered = K;
+  jittered.diagonal().array() += 1e-10 * 10.0 * 10.0 * 10.0 * 10.0 * K.diagonal().mean();
+  DenseCholesky reference;
+  ASSERT_TRUE(reference.FactorizeDense(jittered, nullptr));
+  EXPECT_EQ(cholesky.LogDeterminant(), reference.LogDeterminant());
+  jittered = K;
+  jittered.diagonal().array() += 1e-10 * 10.0 * 10.0 * 10.0 * K.diagonal().mean();
+  EXPECT_FALSE(reference.FactorizeDense(jittered, nullptr));
+}
+
+// The jitter is a share of the mean diagonal even when that mean is 0, so a zero K stays
+// unfactorisable (RetryWithJitter on its own would fall back to a scale of 1); the error is the
+// factorisation's own. An empty K factorises at the first try.
+TEST(LearnerTest, BaselineJitterOfAZeroMatrixIsZeroAndAnEmptyOneNeedsNone) {
+  DenseCholesky cholesky;
+  std::string error;
+  EXPECT_FALSE(internal::FactorizeDenseWithJitter(Eigen::MatrixXd::Zero(2, 2), &cholesky, &error));
+  EXPECT_NE(error.find("not positive definite"), std::string::npos) << error;
+  EXPECT_EQ(error.find("jitter"), std::string::npos) << error;
+  EXPECT_TRUE(internal::FactorizeDenseWithJitter(Eigen::MatrixXd(0, 0), &cholesky, &error));
 }
 
 // ARD: with an irrelevant second input, the fitted scale of that input grows far beyond the
