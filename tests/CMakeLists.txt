@@ -70,6 +70,8 @@ endif()
 # machine without it fails here rather than skipping the check.
 add_test(NAME clang_format COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_format.sh)
 set_tests_properties(clang_format PROPERTIES TIMEOUT 300)
+# levgp/levgp.h includes every public header (docs/api.md says so).
+add_test(NAME umbrella_header COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_umbrella.sh)
 
 # ---- MUMPS on MPI (issue 14): two ranks on one machine ---------------------------------------------
 # As root Open MPI refuses to start without --allow-run-as-root, and a machine with fewer cores than

@@ -228,7 +228,6 @@ class InterruptScope {
 };
 /// True once SIGINT or SIGTERM arrived inside an InterruptScope. Thread-safe, cheap.
 bool Interrupted();
-/// Above this many samples `--kernel auto` (the default) takes the compact Wendland kernel.
 
 struct PredictArgs {
   std::string model;

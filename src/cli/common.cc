@@ -202,8 +202,9 @@ bool ParseDataFlags(const DataArgs& args, LoadedData* data) {
     return false;
   }
   if (args.kernel == "auto") {
-    // A global kernel at every size: dense while that is quick, the full-scale approximation
-    // beyond (a compact kernel alone errs 3-5x the exact GP on smooth fields;
+    // A global kernel at every size: dense while that is quick, beyond it the nearest-neighbour
+    // model (the full-scale one with --tie-leverage-by; a compact kernel alone errs 3-5x the
+    // exact GP on smooth fields;
     // docs/sparse_accuracy.md). SE to start, and the robust start keeps whichever of SE and the
     // Matern kernels its inliers find likeliest (rough fields: Walker Lake, docs/experiments.md).
     // A radius in --hyper or --solver cholmod ask for the compact kernel. --solver mumps does

@@ -47,8 +47,7 @@ bool FitsHyperparameters(const FitArgs& args) { return args.fit_hyper || args.da
 bool FitsOnRanks(const FitArgs& args, const LoadedData& data) {
   const bool l1 = args.regularizer == "l1";
   const bool binary = args.method == "binary" || (args.method.empty() && l1);
-  const bool proximal =
-      args.method == "proximal" || args.method == "plm" || (args.method.empty() && !l1);
+  const bool proximal = args.method == "proximal" || (args.method.empty() && !l1);
   return data.solver == SolverType::kMumps && HasMumps() &&
          data.kernel_type == KernelType::kWendland && args.tie_leverage_by.empty() &&
          ((binary && l1) || (proximal && args.gradient == "stochastic"));

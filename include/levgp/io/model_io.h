@@ -9,8 +9,8 @@
 //
 // Layout (format_version 1):
 //   { "format": "levgp-model", "format_version": 1,
-//     "kernel": { "type": "se" | "wendland", "hyperparameters": { "g2": .., "l2" | "radius": ..,
-//     "w2": .. },
+//     "kernel": { "type": "se" | "matern" | "wendland", "hyperparameters": { "g2": .., "l2" |
+//     "radius": .., "w2": .. },
 //                 "smoothness": k, "input_scales": [..] },
 //     "modulation": "smooth" | "linear", "center_outputs": true | false,
 //     "likelihood": { "solver": "auto", "dense_below": .., "max_sparse_density": .., "threads": ..
