@@ -192,6 +192,346 @@ std::vector<std::vector<int>> Balls(const KernelMatrix& matrix, const Kernel& ke
   return balls;
 }
 
+// One call of BinaryLeverageSearch::Search past its checks: the state its steps share, and a
+// method per step (NoiseStages, then BallSweeps, then Finish). A step that returns false ends the
+// search, and Finish reports why (the error, or summary->cancelled).
+class FlipSearch {
+ public:
+  using Clock = std::chrono::steady_clock;
+
+  // Flip units: single samples, or the groups of Options::groups (ids in increasing order). A
+  // group starts at the rounded mean of its members' rounded leverages.
+  FlipSearch(const BinaryLeverageSearch::Options& options, MarginalLikelihood* likelihood,
+             BinaryLeverageSearch::Summary* summary, Clock::time_point started,
+             const Eigen::VectorXd& leverage)
+      : options_(options),
+        likelihood_(likelihood),
+        summary_(summary),
+        started_(started),
+        n_(likelihood->num_samples()),
+        m_(likelihood->num_outputs()),
+        original_(likelihood->kernel()),
+        points_(likelihood->kernel_matrix().points()),
+        d_(static_cast<int>(points_.cols())),
+        on_ranks_(likelihood->samples_on_ranks()),
+        g_(leverage.unaryExpr([](double v) { return v > 0.5 ? 1.0 : 0.0; })),
+        grouped_(!options.groups.empty()),
+        lambda_(options.lambda) {
+    units_.count = n_;
+    if (grouped_) TieGroups();
+  }
+
+  // The noise stages: from the start noise down to the kernel's, greedy flip rounds at each.
+  bool NoiseStages();
+  // Ball inversion after the stages, and the objective at g again once it has moved.
+  bool BallSweeps();
+  // The kernel back to the original, the final objective and the summary; *leverage = g.
+  void Finish(bool ok, Eigen::VectorXd* leverage);
+
+ private:
+  double Elapsed() const { return std::chrono::duration<double>(Clock::now() - started_).count(); }
+  // The groups as flip units, each member of a group at the group's rounded mean.
+  void TieGroups();
+  // The search's own should_stop, or the likelihood's (LeveragedGP sets both): polled before every
+  // round and between its factorisations and passes.
+  bool Stop() const {
+    if (options_.should_stop && options_.should_stop()) return true;
+    return likelihood_->StopRequested();
+  }
+  // Records a stop request in the summary; true when there was one.
+  bool Cancelled() {
+    if (!Stop()) return false;
+    summary_->cancelled = true;
+    return true;
+  }
+  bool Objective(const Eigen::VectorXd& at, double* F, double* lml);
+  void Flip(const std::vector<int>& batch, Eigen::VectorXd* at) const {
+    for (int u : batch) units_.ForEach(u, [at](int i) { (*at)[i] = 1.0 - (*at)[i]; });
+  }
+  bool RoundGains(std::vector<int>* candidates, Eigen::VectorXd* gains);
+  // Units interact when any two of their members covary through the base kernel beyond the
+  // threshold (their flip gains then do not add).
+  bool Covary(const double* x, const double* y, const Kernel& kernel) const {
+    return std::abs(kernel.Evaluate(x, y, d_)) >
+           options_.interaction_threshold * kernel.signal_variance();
+  }
+  bool Interact(int a, int b, const Kernel& kernel) const {
+    bool found = false;
+    units_.ForEach(a, [&](int i) {
+      units_.ForEach(b, [&](int j) {
+        found = found || Covary(points_.row(i).data(), points_.row(j).data(), kernel);
+      });
+    });
+    return found;
+  }
+  bool FlipRounds(int stage);
+
+  const BinaryLeverageSearch::Options& options_;
+  MarginalLikelihood* const likelihood_;
+  BinaryLeverageSearch::Summary* const summary_;
+  const Clock::time_point started_;
+  std::string error_;
+  const int n_;
+  const int m_;
+  const Kernel original_;
+  const RowMajorMatrix& points_;
+  const int d_;
+  // Samples on the MPI ranks: each round's candidates bring their inputs (BlockMoves).
+  const bool on_ranks_;
+  RowMajorMatrix candidate_points_;  // row t: candidate t's input
+  Eigen::VectorXd g_;
+  const bool grouped_;
+  FlipUnits units_;
+  const double lambda_;
+  int stages_ = 1;
+  double F_ = 0.0, lml_ = 0.0;
+};
+
+void FlipSearch::TieGroups() {
+  std::map<int, int> index;
+  for (int i = 0; i < n_; ++i) index.emplace(options_.groups[i], 0);
+  int next = 0;
+  for (auto& entry : index) entry.second = next++;
+  units_.unit_of.resize(n_);
+  units_.members.resize(index.size());
+  for (int i = 0; i < n_; ++i) {
+    units_.unit_of[i] = index[options_.groups[i]];
+    units_.members[units_.unit_of[i]].push_back(i);
+  }
+  for (const std::vector<int>& unit : units_.members) {
+    double ones = 0.0;
+    for (int i : unit) ones += g_[i];
+    const double tied = 2.0 * ones >= static_cast<double>(unit.size()) ? 1.0 : 0.0;
+    for (int i : unit) g_[i] = tied;
+  }
+  units_.count = static_cast<int>(units_.members.size());
+  summary_->units = units_.count;
+}
+
+bool FlipSearch::Objective(const Eigen::VectorXd& at, double* F, double* lml) {
+  LikelihoodEvaluation e;
+  if (!likelihood_->Evaluate(at, false, false, &e, &error_)) return false;
+  *lml = e.log_marginal_likelihood;
+  *F = -e.log_marginal_likelihood + lambda_ * static_cast<double>((at.array() < 0.5).count());
+  return true;
+}
+
+// Units `candidates` (flip units) and their gains dF at g for this round. Single samples: a cheap
+// screen, then the single-sample gains of the survivors. Groups: the exact set gain of every
+// group. False (with `error_`) when the sparse round failed or was stopped.
+bool FlipSearch::RoundGains(std::vector<int>* candidates, Eigen::VectorXd* gains) {
+  candidates->clear();
+  if (grouped_) {
+    candidates->resize(units_.count);
+    std::iota(candidates->begin(), candidates->end(), 0);
+    *gains = internal::SetFlipGain(*likelihood_, g_).ObjectiveChanges(units_.members, lambda_);
+    return true;
+  }
+  const Kernel& kernel = likelihood_->kernel();
+  if (likelihood_->is_sparse()) {
+    // Where the rows live (on MUMPS: each rank its own; only the samples worth moving return).
+    BlockMoveQuery query;
+    query.lambda = lambda_;
+    query.below = -1e-9 * (1.0 + std::abs(F_));  // the rounds' tolerance: no other gain is used
+    BlockMoves moves;
+    if (!likelihood_->ScoreBlockMoves(query, &moves, &error_)) return false;
+    // The inputs are on the ranks: the candidates came with theirs.
+    if (on_ranks_) candidate_points_ = moves.coordinates;
+    *candidates = std::move(moves.samples);
+    *gains = std::move(moves.gains);
+    return true;
+  }
+  // Cheap screen (MoveGainBound); only samples whose bound is negative get the exact variance.
+  const RoundState state = ComputeRoundState(*likelihood_, g_);
+  const RowMajorMatrix y = likelihood_->outputs();
+  const RowMajorMatrix alpha = likelihood_->alpha();
+  const RowMajorMatrix other_mean = state.other_mean;
+  for (int k = 0; k < n_; ++k) {
+    const double bound =
+        internal::MoveGainBound(y.row(k).data(), other_mean.row(k).data(), alpha.row(k).data(),
+                                1.0 / state.inverse_diagonal[k], m_, kernel.noise_variance(),
+                                kernel.signal_variance(), InS(g_, k) ? lambda_ : -lambda_);
+    if (bound < 0.0) candidates->push_back(k);
+  }
+  if (!candidates->empty()) *gains = GainsFromState(*likelihood_, g_, state, lambda_, *candidates);
+  return true;
+}
+
+// Greedy rounds at the likelihood's current kernel, from g, until no flip lowers F.
+bool FlipSearch::FlipRounds(int stage) {
+  const Kernel& kernel = likelihood_->kernel();
+  for (int round = 0; round < options_.max_rounds; ++round) {
+    if (Cancelled()) return true;
+    ++summary_->rounds;
+    std::vector<int> candidates;
+    Eigen::VectorXd gains;
+    const bool scored = RoundGains(&candidates, &gains);
+    // The gains of a stopped pass are NaN, which must not reach the sort.
+    if (Cancelled()) return true;
+    if (!scored) return false;
+    if (candidates.empty()) break;
+    std::vector<int> order(candidates.size());
+    std::iota(order.begin(), order.end(), 0);
+    std::sort(order.begin(), order.end(), [&gains](int a, int b) { return gains[a] < gains[b]; });
+    const double tolerance = 1e-9 * (1.0 + std::abs(F_));
+    if (!(gains[order[0]] < -tolerance)) break;
+    // A batch of the best flips whose units do not interact through the base kernel.
+    std::vector<int> batch, batch_at;  // the units, and where they are among the candidates
+    for (int a : order) {
+      if (!(gains[a] < -tolerance)) break;
+      const int u = candidates[a];
+      bool independent = true;
+      for (size_t t = 0; t < batch.size(); ++t) {
+        // On the ranks units are single samples, and candidate a's input is row a.
+        const bool interacting = on_ranks_
+                                     ? Covary(candidate_points_.row(a).data(),
+                                              candidate_points_.row(batch_at[t]).data(), kernel)
+                                     : Interact(u, batch[t], kernel);
+        if (interacting) {
+          independent = false;
+          break;
+        }
+      }
+      if (independent) {
+        batch.push_back(u);
+        batch_at.push_back(a);
+      }
+    }
+    Eigen::VectorXd trial = g_;
+    Flip(batch, &trial);
+    double F_trial, lml_trial;
+    bool accepted = Objective(trial, &F_trial, &lml_trial) && F_trial < F_ - tolerance;
+    if (!accepted && Cancelled()) return true;
+    if (!accepted && batch.size() > 1) {
+      ++summary_->rejected_batches;
+      batch.erase(batch.begin() + 1, batch.end());  // shrink only: resize warns in GCC 12
+      trial = g_;
+      Flip(batch, &trial);
+      accepted = Objective(trial, &F_trial, &lml_trial) && F_trial < F_ - tolerance;
+    }
+    if (!accepted && Cancelled()) return true;
+    if (!accepted) {
+      // The best predicted flip does not lower F (possible only with the local variance of the
+      // sparse path, or by rounding): stop here rather than cycle. F and lml are still g's; the
+      // factorisation is the trial's, but every caller refactorises at g before using it (the
+      // next stage's kernel, a ball sweep, the final evaluation), which at 10^6 samples saves a
+      // factorisation per stage.
+      return true;
+    }
+    g_ = trial;
+    F_ = F_trial;
+    lml_ = lml_trial;
+    for (int u : batch) summary_->flips += units_.Size(u);
+    summary_->objective_trace.push_back(F_);
+    if (options_.progress)
+      options_.progress(stage, round, F_, static_cast<int>((g_.array() < 0.5).count()), Elapsed());
+    if (options_.on_round) options_.on_round(g_, stage);
+  }
+  return true;
+}
+
+bool FlipSearch::NoiseStages() {
+  const double w_final = original_.noise_variance();
+  const double w_start =
+      options_.start_noise > 0.0
+          ? options_.start_noise
+          : std::max(options_.initial_noise_share * likelihood_->OutputVariance(), w_final);
+  stages_ = w_start != w_final ? options_.noise_stages : 1;
+  bool ok = true;
+  const int first_stage = std::min(options_.first_stage, stages_ - 1);
+  for (int stage = first_stage; stage < stages_ && ok && !summary_->cancelled; ++stage) {
+    Kernel kernel = original_;
+    if (stages_ > 1) {
+      const double t = static_cast<double>(stage) / (stages_ - 1);
+      kernel.set_noise_variance(std::exp((1.0 - t) * std::log(w_start) + t * std::log(w_final)));
+    }
+    if (stage == stages_ - 1) kernel = original_;  // exactly the kernel's noise at the end
+    likelihood_->SetKernel(kernel);
+    if (!Objective(g_, &F_, &lml_)) {
+      ok = false;
+      break;
+    }
+    if (stage == first_stage) summary_->initial_objective = F_;
+    ok = FlipRounds(stage);
+  }
+  return ok;
+}
+
+// Ball inversion: groups of nearby outliers vouch for each other, so no single flip removes any of
+// them (each would be explained by its neighbours); inverting every label in a small ball around a
+// sample can. Every ball is scored by its exact set gain (SetFlipGain, mixed balls included) from
+// one factorisation per sweep, and only the chosen ball is evaluated. (They read B in this
+// process: not with the samples on the ranks.)
+bool FlipSearch::BallSweeps() {
+  const bool run = !summary_->cancelled && n_ <= options_.max_ball_samples &&
+                   options_.max_ball_sweeps > 0 && !on_ranks_;
+  if (!run) return true;
+  bool ok = true;
+  const std::vector<std::vector<int>> balls =
+      Balls(likelihood_->kernel_matrix(), original_, units_);
+  for (int sweep = 0; sweep < options_.max_ball_sweeps && ok && !summary_->cancelled; ++sweep) {
+    if (Cancelled()) break;
+    if (balls.empty()) break;
+    // The factorisation must be the one at g (a rejected trial leaves it elsewhere).
+    if (!Objective(g_, &F_, &lml_)) {
+      ok = false;
+      break;
+    }
+    const Eigen::VectorXd gains =
+        internal::SetFlipGain(*likelihood_, g_).ObjectiveChanges(balls, lambda_);
+    if (Cancelled()) break;
+    std::vector<int> order(balls.size());
+    std::iota(order.begin(), order.end(), 0);
+    std::sort(order.begin(), order.end(), [&gains](int a, int b) { return gains[a] < gains[b]; });
+    const double tolerance = 1e-9 * (1.0 + std::abs(F_));
+    // The gains are exact, so the best ball nearly always verifies; a few more tries cover
+    // rounding (or jitter) near ties.
+    constexpr int kTries = 3;
+    bool moved = false;
+    for (int t = 0; t < kTries && t < static_cast<int>(order.size()); ++t) {
+      const int b = order[t];
+      if (!(gains[b] < -tolerance)) break;
+      Eigen::VectorXd trial = g_;
+      for (int j : balls[b]) trial[j] = 1.0 - trial[j];
+      double F_trial, lml_trial;
+      if (!Objective(trial, &F_trial, &lml_trial)) {
+        ok = false;
+        break;
+      }
+      if (F_trial < F_ - tolerance) {
+        g_ = trial;
+        F_ = F_trial;
+        lml_ = lml_trial;
+        moved = true;
+        break;
+      }
+    }
+    if (!moved || !ok) break;
+    ++summary_->ball_moves;
+    summary_->objective_trace.push_back(F_);
+    ok = FlipRounds(stages_);
+  }
+  if (ok && !summary_->cancelled) ok = Objective(g_, &F_, &lml_);
+  return ok;
+}
+
+void FlipSearch::Finish(bool ok, Eigen::VectorXd* leverage) {
+  // A factorisation refused by the stop request fails the objective: that is a cancellation too.
+  if (!ok) Cancelled();
+  likelihood_->SetKernel(original_);
+  if (ok && !summary_->cancelled) ok = Objective(g_, &F_, &lml_);
+  if (!ok) Cancelled();
+  *leverage = g_;
+  summary_->success = ok && !summary_->cancelled;
+  summary_->message = summary_->cancelled ? kCancelledMessage
+                      : ok                ? "no flip lowers the objective"
+                                          : error_;
+  summary_->final_objective = F_;
+  summary_->final_log_marginal_likelihood = lml_;
+  summary_->flagged = static_cast<int>((g_.array() < 0.5).count());
+  summary_->seconds = Elapsed();
+}
+
 }  // namespace
 
 BinaryLeverageSearch::BinaryLeverageSearch() : options_(Options()) {}
@@ -241,11 +581,7 @@ Eigen::VectorXd BinaryLeverageSearch::SetFlipGains(const MarginalLikelihood& lik
 
 void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorXd* leverage,
                                   Summary* summary) const {
-  using Clock = std::chrono::steady_clock;
-  const auto started = Clock::now();
-  auto elapsed = [&started]() {
-    return std::chrono::duration<double>(Clock::now() - started).count();
-  };
+  const auto started = std::chrono::steady_clock::now();
   *summary = Summary();
   std::string error;
   if (!options_.IsValid(&error)) {
@@ -253,7 +589,6 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
     return;
   }
   const int n = likelihood->num_samples();
-  const int m = likelihood->num_outputs();
   if (!options_.groups.empty() && static_cast<int>(options_.groups.size()) != n) {
     summary->message = "invalid options: groups has " + std::to_string(options_.groups.size()) +
                        " ids for " + std::to_string(n) + " samples";
@@ -264,285 +599,14 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
                        std::to_string(n) + " samples";
     return;
   }
-  const Kernel original = likelihood->kernel();
-  const RowMajorMatrix& points = likelihood->kernel_matrix().points();
-  const int d = static_cast<int>(points.cols());
-  // Samples on the MPI ranks: each round's candidates bring their inputs (BlockMoves).
-  const bool on_ranks = likelihood->samples_on_ranks();
-  RowMajorMatrix candidate_points;  // row t: candidate t's input
-  Eigen::VectorXd g = leverage->unaryExpr([](double v) { return v > 0.5 ? 1.0 : 0.0; });
-
-  // Flip units: single samples, or the groups of Options::groups (ids in increasing order). A
-  // group starts at the rounded mean of its members' rounded leverages.
-  const bool grouped = !options_.groups.empty();
-  if (grouped && on_ranks) {
+  if (!options_.groups.empty() && likelihood->samples_on_ranks()) {
     summary->message = "groups need the samples in this process (their set gains read B here)";
     return;
   }
-  FlipUnits units;
-  units.count = n;
-  if (grouped) {
-    std::map<int, int> index;
-    for (int i = 0; i < n; ++i) index.emplace(options_.groups[i], 0);
-    int next = 0;
-    for (auto& entry : index) entry.second = next++;
-    units.unit_of.resize(n);
-    units.members.resize(index.size());
-    for (int i = 0; i < n; ++i) {
-      units.unit_of[i] = index[options_.groups[i]];
-      units.members[units.unit_of[i]].push_back(i);
-    }
-    for (const std::vector<int>& unit : units.members) {
-      double ones = 0.0;
-      for (int i : unit) ones += g[i];
-      const double tied = 2.0 * ones >= static_cast<double>(unit.size()) ? 1.0 : 0.0;
-      for (int i : unit) g[i] = tied;
-    }
-    units.count = static_cast<int>(units.members.size());
-    summary->units = units.count;
-  }
-
-  const double lambda = options_.lambda;
-  // The search's own should_stop, or the likelihood's (LeveragedGP sets both): polled before every
-  // round and between its factorisations and passes.
-  auto stop = [&] {
-    if (options_.should_stop && options_.should_stop()) return true;
-    return likelihood->StopRequested();
-  };
-  // Records a stop request in the summary; true when there was one.
-  auto cancelled = [&] {
-    if (!stop()) return false;
-    summary->cancelled = true;
-    return true;
-  };
-  auto objective = [&](const Eigen::VectorXd& at, double* F, double* lml) {
-    LikelihoodEvaluation e;
-    if (!likelihood->Evaluate(at, false, false, &e, &error)) return false;
-    *lml = e.log_marginal_likelihood;
-    *F = -e.log_marginal_likelihood + lambda * static_cast<double>((at.array() < 0.5).count());
-    return true;
-  };
-  auto flip = [&units](const std::vector<int>& batch, Eigen::VectorXd* at) {
-    for (int u : batch) units.ForEach(u, [at](int i) { (*at)[i] = 1.0 - (*at)[i]; });
-  };
-
-  const double w_final = original.noise_variance();
-  const double w_start =
-      options_.start_noise > 0.0
-          ? options_.start_noise
-          : std::max(options_.initial_noise_share * likelihood->OutputVariance(), w_final);
-  const int stages = w_start != w_final ? options_.noise_stages : 1;
-  double F = 0.0, lml = 0.0;
-  // Units `candidates` (flip units) and their gains dF at g for this round. Single samples: a
-  // cheap screen, then the single-sample gains of the survivors. Groups: the exact set gain of
-  // every group. False (with `error`) when the sparse round failed or was stopped.
-  auto round_gains = [&](std::vector<int>* candidates, Eigen::VectorXd* gains) {
-    candidates->clear();
-    if (grouped) {
-      candidates->resize(units.count);
-      std::iota(candidates->begin(), candidates->end(), 0);
-      *gains = internal::SetFlipGain(*likelihood, g).ObjectiveChanges(units.members, lambda);
-      return true;
-    }
-    const Kernel& kernel = likelihood->kernel();
-    if (likelihood->is_sparse()) {
-      // Where the rows live (on MUMPS: each rank its own; only the samples worth moving return).
-      BlockMoveQuery query;
-      query.lambda = lambda;
-      query.below = -1e-9 * (1.0 + std::abs(F));  // the rounds' tolerance: no other gain is used
-      BlockMoves moves;
-      if (!likelihood->ScoreBlockMoves(query, &moves, &error)) return false;
-      // The inputs are on the ranks: the candidates came with theirs.
-      if (on_ranks) candidate_points = moves.coordinates;
-      *candidates = std::move(moves.samples);
-      *gains = std::move(moves.gains);
-      return true;
-    }
-    // Cheap screen (MoveGainBound); only samples whose bound is negative get the exact variance.
-    const RoundState state = ComputeRoundState(*likelihood, g);
-    const RowMajorMatrix y = likelihood->outputs();
-    const RowMajorMatrix alpha = likelihood->alpha();
-    const RowMajorMatrix other_mean = state.other_mean;
-    for (int k = 0; k < n; ++k) {
-      const double bound =
-          internal::MoveGainBound(y.row(k).data(), other_mean.row(k).data(), alpha.row(k).data(),
-                                  1.0 / state.inverse_diagonal[k], m, kernel.noise_variance(),
-                                  kernel.signal_variance(), InS(g, k) ? lambda : -lambda);
-      if (bound < 0.0) candidates->push_back(k);
-    }
-    if (!candidates->empty()) *gains = GainsFromState(*likelihood, g, state, lambda, *candidates);
-    return true;
-  };
-  // Units interact when any two of their members covary through the base kernel beyond the
-  // threshold (their flip gains then do not add).
-  auto covary = [&](const double* x, const double* y, const Kernel& kernel) {
-    return std::abs(kernel.Evaluate(x, y, d)) >
-           options_.interaction_threshold * kernel.signal_variance();
-  };
-  auto interact = [&](int a, int b, const Kernel& kernel) {
-    bool found = false;
-    units.ForEach(a, [&](int i) {
-      units.ForEach(b, [&](int j) {
-        found = found || covary(points.row(i).data(), points.row(j).data(), kernel);
-      });
-    });
-    return found;
-  };
-  // Greedy rounds at the likelihood's current kernel, from g, until no flip lowers F.
-  auto flip_rounds = [&](int stage) {
-    const Kernel& kernel = likelihood->kernel();
-    for (int round = 0; round < options_.max_rounds; ++round) {
-      if (cancelled()) return true;
-      ++summary->rounds;
-      std::vector<int> candidates;
-      Eigen::VectorXd gains;
-      const bool scored = round_gains(&candidates, &gains);
-      // The gains of a stopped pass are NaN, which must not reach the sort.
-      if (cancelled()) return true;
-      if (!scored) return false;
-      if (candidates.empty()) break;
-      std::vector<int> order(candidates.size());
-      std::iota(order.begin(), order.end(), 0);
-      std::sort(order.begin(), order.end(), [&gains](int a, int b) { return gains[a] < gains[b]; });
-      const double tolerance = 1e-9 * (1.0 + std::abs(F));
-      if (!(gains[order[0]] < -tolerance)) break;
-      // A batch of the best flips whose units do not interact through the base kernel.
-      std::vector<int> batch, batch_at;  // the units, and where they are among the candidates
-      for (int a : order) {
-        if (!(gains[a] < -tolerance)) break;
-        const int u = candidates[a];
-        bool independent = true;
-        for (size_t t = 0; t < batch.size(); ++t) {
-          // On the ranks units are single samples, and candidate a's input is row a.
-          const bool interacting = on_ranks
-                                       ? covary(candidate_points.row(a).data(),
-                                                candidate_points.row(batch_at[t]).data(), kernel)
-                                       : interact(u, batch[t], kernel);
-          if (interacting) {
-            independent = false;
-            break;
-          }
-        }
-        if (independent) {
-          batch.push_back(u);
-          batch_at.push_back(a);
-        }
-      }
-      Eigen::VectorXd trial = g;
-      flip(batch, &trial);
-      double F_trial, lml_trial;
-      bool accepted = objective(trial, &F_trial, &lml_trial) && F_trial < F - tolerance;
-      if (!accepted && cancelled()) return true;
-      if (!accepted && batch.size() > 1) {
-        ++summary->rejected_batches;
-        batch.erase(batch.begin() + 1, batch.end());  // shrink only: resize warns in GCC 12
-        trial = g;
-        flip(batch, &trial);
-        accepted = objective(trial, &F_trial, &lml_trial) && F_trial < F - tolerance;
-      }
-      if (!accepted && cancelled()) return true;
-      if (!accepted) {
-        // The best predicted flip does not lower F (possible only with the local variance of the
-        // sparse path, or by rounding): stop here rather than cycle. F and lml are still g's; the
-        // factorisation is the trial's, but every caller refactorises at g before using it (the
-        // next stage's kernel, a ball sweep, the final evaluation), which at 10^6 samples saves a
-        // factorisation per stage.
-        return true;
-      }
-      g = trial;
-      F = F_trial;
-      lml = lml_trial;
-      for (int u : batch) summary->flips += units.Size(u);
-      summary->objective_trace.push_back(F);
-      if (options_.progress)
-        options_.progress(stage, round, F, static_cast<int>((g.array() < 0.5).count()), elapsed());
-      if (options_.on_round) options_.on_round(g, stage);
-    }
-    return true;
-  };
-  bool ok = true;
-  const int first_stage = std::min(options_.first_stage, stages - 1);
-  for (int stage = first_stage; stage < stages && ok && !summary->cancelled; ++stage) {
-    Kernel kernel = original;
-    if (stages > 1) {
-      const double t = static_cast<double>(stage) / (stages - 1);
-      kernel.set_noise_variance(std::exp((1.0 - t) * std::log(w_start) + t * std::log(w_final)));
-    }
-    if (stage == stages - 1) kernel = original;  // exactly the kernel's noise at the end
-    likelihood->SetKernel(kernel);
-    if (!objective(g, &F, &lml)) {
-      ok = false;
-      break;
-    }
-    if (stage == first_stage) summary->initial_objective = F;
-    ok = flip_rounds(stage);
-  }
-  // Ball inversion: groups of nearby outliers vouch for each other, so no single flip removes any
-  // of them (each would be explained by its neighbours); inverting every label in a small ball
-  // around a sample can. Every ball is scored by its exact set gain (SetFlipGain, mixed balls
-  // included) from one factorisation per sweep, and only the chosen ball is evaluated.
-  // (They read B in this process: not with the samples on the ranks.)
-  if (ok && !summary->cancelled && n <= options_.max_ball_samples && options_.max_ball_sweeps > 0 &&
-      !on_ranks) {
-    const std::vector<std::vector<int>> balls = Balls(likelihood->kernel_matrix(), original, units);
-    for (int sweep = 0; sweep < options_.max_ball_sweeps && ok && !summary->cancelled; ++sweep) {
-      if (cancelled()) break;
-      if (balls.empty()) break;
-      // The factorisation must be the one at g (a rejected trial leaves it elsewhere).
-      if (!objective(g, &F, &lml)) {
-        ok = false;
-        break;
-      }
-      const Eigen::VectorXd gains =
-          internal::SetFlipGain(*likelihood, g).ObjectiveChanges(balls, lambda);
-      if (cancelled()) break;
-      std::vector<int> order(balls.size());
-      std::iota(order.begin(), order.end(), 0);
-      std::sort(order.begin(), order.end(), [&gains](int a, int b) { return gains[a] < gains[b]; });
-      const double tolerance = 1e-9 * (1.0 + std::abs(F));
-      // The gains are exact, so the best ball nearly always verifies; a few more tries cover
-      // rounding (or jitter) near ties.
-      constexpr int kTries = 3;
-      bool moved = false;
-      for (int t = 0; t < kTries && t < static_cast<int>(order.size()); ++t) {
-        const int b = order[t];
-        if (!(gains[b] < -tolerance)) break;
-        Eigen::VectorXd trial = g;
-        for (int j : balls[b]) trial[j] = 1.0 - trial[j];
-        double F_trial, lml_trial;
-        if (!objective(trial, &F_trial, &lml_trial)) {
-          ok = false;
-          break;
-        }
-        if (F_trial < F - tolerance) {
-          g = trial;
-          F = F_trial;
-          lml = lml_trial;
-          moved = true;
-          break;
-        }
-      }
-      if (!moved || !ok) break;
-      ++summary->ball_moves;
-      summary->objective_trace.push_back(F);
-      ok = flip_rounds(stages);
-    }
-    if (ok && !summary->cancelled) ok = objective(g, &F, &lml);
-  }
-  // A factorisation refused by the stop request fails the objective: that is a cancellation too.
-  if (!ok) cancelled();
-  likelihood->SetKernel(original);
-  if (ok && !summary->cancelled) ok = objective(g, &F, &lml);
-  if (!ok) cancelled();
-  *leverage = g;
-  summary->success = ok && !summary->cancelled;
-  summary->message = summary->cancelled ? kCancelledMessage
-                     : ok               ? "no flip lowers the objective"
-                                        : error;
-  summary->final_objective = F;
-  summary->final_log_marginal_likelihood = lml;
-  summary->flagged = static_cast<int>((g.array() < 0.5).count());
-  summary->seconds = elapsed();
+  FlipSearch search(options_, likelihood, summary, started, *leverage);
+  bool ok = search.NoiseStages();
+  if (ok) ok = search.BallSweeps();
+  search.Finish(ok, leverage);
 }
 
 }  // namespace levgp

@@ -129,15 +129,239 @@ std::string LeverageOptimizer::Summary::FullReport() const {
   return s.str();
 }
 
+namespace {
+
+// One call of LeverageOptimizer::Minimize past its checks: the state its steps share, and a method
+// per step (Start, then Iterate for every iteration, then Finish). Start or Iterate returning
+// false ends the run, with summary->termination and summary->message saying why.
+class ProximalDescent {
+ public:
+  using Clock = std::chrono::steady_clock;
+  using Options = LeverageOptimizer::Options;
+  using Summary = LeverageOptimizer::Summary;
+  using Termination = LeverageOptimizer::Termination;
+
+  ProximalDescent(const Options& options, LeverageObjective* objective, Summary* summary,
+                  Clock::time_point started, const Eigen::VectorXd& parameters)
+      : options_(options),
+        objective_(objective),
+        summary_(summary),
+        started_(started),
+        reg_(options.regularizer),
+        lambda_(options.lambda),
+        g_(parameters.cwiseMax(0.0).cwiseMin(1.0)) {}
+
+  // The objective and its gradient at the start, and the first trial step.
+  bool Start();
+  // One iteration: the point it steps from, the backtracking, then the accepted step.
+  bool Iterate(int iteration);
+  // The last iterate into *parameters, and the summary's final values.
+  void Finish(Eigen::VectorXd* parameters);
+
+ private:
+  double Elapsed() const { return std::chrono::duration<double>(Clock::now() - started_).count(); }
+  // The trial step from `base`; false when no step satisfied sufficient decrease.
+  bool Backtrack(const Eigen::VectorXd& base, double f_base, const Eigen::VectorXd& gradient_base,
+                 const Eigen::VectorXd& inertia, Eigen::VectorXd* trial, double* f_trial,
+                 double* lml_trial, double* curvature);
+  // The accepted trial becomes the iterate; false when a tolerance ends the run.
+  bool Accept(int iteration, const Eigen::VectorXd& trial, double f_trial, double lml_trial,
+              double F_trial, double projected_gradient_norm, double curvature);
+
+  const Options& options_;
+  LeverageObjective* const objective_;
+  Summary* const summary_;
+  const Clock::time_point started_;
+  std::string error_;
+  const Regularizer reg_;
+  const double lambda_;
+  Eigen::VectorXd g_;
+  double f_ = 0.0, lml_ = 0.0;
+  // The gradient at g is computed only when an iteration steps from g itself (plain or inertial
+  // steps, and FISTA without extrapolation): FISTA otherwise steps from the extrapolated point,
+  // where a gradient at g would cost one more selected inversion per iteration for nothing.
+  Eigen::VectorXd gradient_;
+  bool have_gradient_ = true;
+  double F_ = 0.0;
+  double step_ = 1.0;
+  // Momentum state: the previous iterate (FISTA and inertial) and FISTA's t.
+  Eigen::VectorXd previous_;
+  double momentum_ = 1.0;
+};
+
+bool ProximalDescent::Start() {
+  ++summary_->evaluations;
+  ++summary_->gradient_evaluations;
+  if (!objective_->Evaluate(g_, &f_, &gradient_, &lml_, &error_)) {
+    summary_->termination = Termination::kNumericalFailure;
+    summary_->message = "objective failed at the start: " + error_;
+    return false;
+  }
+  F_ = f_ + RegularizerValue(reg_, lambda_, g_);
+  summary_->initial_objective = F_;
+  // First trial step: a unit move of the largest gradient entry, a scale-free guess.
+  const double gmax = gradient_.lpNorm<Eigen::Infinity>();
+  step_ = gmax > 0.0 ? 1.0 / gmax : 1.0;
+  previous_ = g_;
+  momentum_ = 1.0;
+  summary_->termination = Termination::kMaxIterations;
+  summary_->message = "reached max_iterations";
+  return true;
+}
+
+bool ProximalDescent::Iterate(int iteration) {
+  if (options_.should_stop && options_.should_stop()) {
+    summary_->termination = Termination::kCancelled;
+    summary_->message = "cancelled (should_stop) before iteration " + std::to_string(iteration);
+    return false;
+  }
+  Eigen::VectorXd base;
+  double f_base = f_;
+  Eigen::VectorXd gradient_base;
+  const double next_momentum = 0.5 * (1.0 + std::sqrt(1.0 + 4.0 * momentum_ * momentum_));
+  const bool fista = options_.acceleration == Acceleration::kFista;
+  const double extrapolation = fista ? (momentum_ - 1.0) / next_momentum : 0.0;
+  if (fista) momentum_ = next_momentum;
+  if (extrapolation > 0.0) {
+    base = (g_ + extrapolation * (g_ - previous_)).cwiseMax(0.0).cwiseMin(1.0);
+    ++summary_->evaluations;
+    ++summary_->gradient_evaluations;
+    double lml_base;
+    if (!objective_->Evaluate(base, &f_base, &gradient_base, &lml_base, &error_)) {
+      base.resize(0);  // Fall back to a plain step from g.
+      momentum_ = 1.0;
+    }
+  }
+  if (base.size() == 0) {
+    if (!have_gradient_) {
+      // Usually g was the last point factorised (the accepted trial), so this costs only the
+      // gradient's trace terms.
+      ++summary_->evaluations;
+      ++summary_->gradient_evaluations;
+      double lml_g;
+      if (!objective_->Evaluate(g_, &f_, &gradient_, &lml_g, &error_)) {
+        summary_->termination = Termination::kNumericalFailure;
+        summary_->message = "gradient failed: " + error_;
+        return false;
+      }
+      have_gradient_ = true;
+    }
+    base = g_;
+    f_base = f_;
+    gradient_base = gradient_;
+  }
+  // Backtracking on the sufficient-decrease condition of the proximal gradient step.
+  Eigen::VectorXd trial;
+  double f_trial = 0.0, lml_trial = 0.0;
+  double curvature = 0.0;  // 2 (f(trial) - linear model) / |move|^2: f's curvature along the move.
+  // Inertial (heavy-ball) term of iPiano: the gradient stays at g, so that the accepted trial's
+  // factorisation serves the next gradient.
+  const Eigen::VectorXd inertia = options_.acceleration == Acceleration::kInertial
+                                      ? (options_.inertia * (g_ - previous_)).eval()
+                                      : Eigen::VectorXd::Zero(g_.size()).eval();
+  if (!Backtrack(base, f_base, gradient_base, inertia, &trial, &f_trial, &lml_trial, &curvature)) {
+    summary_->termination = Termination::kNumericalFailure;
+    summary_->message = "no step satisfied sufficient decrease" +
+                        (error_.empty() ? std::string() : " (last error: " + error_ + ")");
+    return false;
+  }
+  const double projected_gradient_norm = (trial - base).lpNorm<Eigen::Infinity>() / step_;
+  const double F_trial = f_trial + RegularizerValue(reg_, lambda_, trial);
+  if (F_trial > F_ && (extrapolation > 0.0 || inertia.any())) {
+    // Adaptive restart (O'Donoghue & Candes): momentum made things worse; drop it and step from g.
+    momentum_ = 1.0;
+    previous_ = g_;
+    return true;
+  }
+  return Accept(iteration, trial, f_trial, lml_trial, F_trial, projected_gradient_norm, curvature);
+}
+
+bool ProximalDescent::Backtrack(const Eigen::VectorXd& base, double f_base,
+                                const Eigen::VectorXd& gradient_base,
+                                const Eigen::VectorXd& inertia, Eigen::VectorXd* trial,
+                                double* f_trial, double* lml_trial, double* curvature) {
+  for (int b = 0; b < options_.max_backtracks; ++b) {
+    *trial = base - step_ * gradient_base + inertia;
+    ProximalStep(reg_, lambda_, step_, trial);
+    const Eigen::VectorXd move = *trial - base;
+    const double move_squared = move.squaredNorm();
+    ++summary_->evaluations;
+    if (objective_->Evaluate(*trial, f_trial, nullptr, lml_trial, &error_)) {
+      const double excess = *f_trial - f_base - gradient_base.dot(move);
+      if (excess <= move_squared / (2.0 * step_) + 1e-12 * std::abs(f_base)) {
+        *curvature = move_squared > 0.0 ? 2.0 * excess / move_squared : 0.0;
+        return true;
+      }
+    }
+    ++summary_->backtracks;
+    step_ *= options_.step_shrink;
+  }
+  return false;
+}
+
+bool ProximalDescent::Accept(int iteration, const Eigen::VectorXd& trial, double f_trial,
+                             double lml_trial, double F_trial, double projected_gradient_norm,
+                             double curvature) {
+  previous_ = g_;
+  g_ = trial;
+  f_ = f_trial;
+  lml_ = lml_trial;
+  have_gradient_ = false;
+  F_ = F_trial;
+  summary_->iterations = iteration;
+  LeverageOptimizer::IterationRecord record;
+  record.iteration = iteration;
+  record.objective = F_;
+  record.log_marginal_likelihood = lml_;
+  record.step = step_;
+  record.projected_gradient_norm = projected_gradient_norm;
+  record.sparsity = SparsityLevel(g_);
+  record.seconds = Elapsed();
+  summary_->trace.push_back(record);
+  if (options_.progress) options_.progress(iteration, F_, lml_, record.sparsity, record.seconds);
+  if (options_.on_iterate) options_.on_iterate(g_);
+  if (projected_gradient_norm <= options_.gradient_tolerance) {
+    summary_->termination = Termination::kGradientTolerance;
+    summary_->message = "projected gradient norm below gradient_tolerance";
+    return false;
+  }
+  // The gain over the last stall_window iterations, not the last one alone: with momentum a
+  // single iteration can gain almost nothing in the middle of a descent.
+  const int window = options_.stall_window;
+  const int accepted_steps = static_cast<int>(summary_->trace.size());
+  if (accepted_steps >= window) {
+    const double F_before = accepted_steps == window
+                                ? summary_->initial_objective
+                                : summary_->trace[accepted_steps - 1 - window].objective;
+    if (std::abs(F_before - F_) <= window * options_.function_tolerance * (1.0 + std::abs(F_))) {
+      summary_->termination = Termination::kFunctionTolerance;
+      summary_->message = "relative objective change below function_tolerance";
+      return false;
+    }
+  }
+  // Next trial step: step_growth times larger, but not past what the curvature just measured
+  // allows (1/curvature would have passed the test here), so that a growth that is bound to fail
+  // does not cost a factorisation.
+  step_ *= options_.step_growth;
+  if (options_.curvature_step && curvature > 0.0) step_ = std::min(step_, 1.0 / curvature);
+  return true;
+}
+
+void ProximalDescent::Finish(Eigen::VectorXd* parameters) {
+  *parameters = g_;
+  summary_->final_objective = F_;
+  summary_->final_log_marginal_likelihood = lml_;
+  summary_->sparsity = SparsityLevel(g_);
+  summary_->seconds = Elapsed();
+}
+
+}  // namespace
+
 LeverageOptimizer::LeverageOptimizer() : options_(Options()) {}
 
 void LeverageOptimizer::Minimize(LeverageObjective* objective, Eigen::VectorXd* parameters,
                                  Summary* summary) const {
-  using Clock = std::chrono::steady_clock;
-  const auto started = Clock::now();
-  auto elapsed = [&started]() {
-    return std::chrono::duration<double>(Clock::now() - started).count();
-  };
+  const auto started = std::chrono::steady_clock::now();
   *summary = Summary();
   std::string error;
   if (!options_.IsValid(&error)) {
@@ -145,164 +369,11 @@ void LeverageOptimizer::Minimize(LeverageObjective* objective, Eigen::VectorXd* 
     summary->message = "invalid options: " + error;
     return;
   }
-  const Regularizer reg = options_.regularizer;
-  const double lambda = options_.lambda;
-  Eigen::VectorXd g = parameters->cwiseMax(0.0).cwiseMin(1.0);
-  double f = 0.0, lml = 0.0;
-  // The gradient at g is computed only when an iteration steps from g itself (plain or inertial
-  // steps, and FISTA without extrapolation): FISTA otherwise steps from the extrapolated point,
-  // where a gradient at g would cost one more selected inversion per iteration for nothing.
-  Eigen::VectorXd gradient;
-  bool have_gradient = true;
-  ++summary->evaluations;
-  ++summary->gradient_evaluations;
-  if (!objective->Evaluate(g, &f, &gradient, &lml, &error)) {
-    summary->termination = Termination::kNumericalFailure;
-    summary->message = "objective failed at the start: " + error;
-    return;
-  }
-  double F = f + RegularizerValue(reg, lambda, g);
-  summary->initial_objective = F;
-  // First trial step: a unit move of the largest gradient entry, a scale-free guess.
-  const double gmax = gradient.lpNorm<Eigen::Infinity>();
-  double step = gmax > 0.0 ? 1.0 / gmax : 1.0;
-  // Momentum state: the previous iterate (FISTA and inertial) and FISTA's t.
-  Eigen::VectorXd previous = g;
-  double momentum = 1.0;
-  summary->termination = Termination::kMaxIterations;
-  summary->message = "reached max_iterations";
-  for (int iteration = 1; iteration <= options_.max_iterations; ++iteration) {
-    if (options_.should_stop && options_.should_stop()) {
-      summary->termination = Termination::kCancelled;
-      summary->message = "cancelled (should_stop) before iteration " + std::to_string(iteration);
-      break;
-    }
-    Eigen::VectorXd base;
-    double f_base = f;
-    Eigen::VectorXd gradient_base;
-    const double next_momentum = 0.5 * (1.0 + std::sqrt(1.0 + 4.0 * momentum * momentum));
-    const bool fista = options_.acceleration == Acceleration::kFista;
-    const double extrapolation = fista ? (momentum - 1.0) / next_momentum : 0.0;
-    if (fista) momentum = next_momentum;
-    if (extrapolation > 0.0) {
-      base = (g + extrapolation * (g - previous)).cwiseMax(0.0).cwiseMin(1.0);
-      ++summary->evaluations;
-      ++summary->gradient_evaluations;
-      double lml_base;
-      if (!objective->Evaluate(base, &f_base, &gradient_base, &lml_base, &error)) {
-        base.resize(0);  // Fall back to a plain step from g.
-        momentum = 1.0;
-      }
-    }
-    if (base.size() == 0) {
-      if (!have_gradient) {
-        // Usually g was the last point factorised (the accepted trial), so this costs only the
-        // gradient's trace terms.
-        ++summary->evaluations;
-        ++summary->gradient_evaluations;
-        double lml_g;
-        if (!objective->Evaluate(g, &f, &gradient, &lml_g, &error)) {
-          summary->termination = Termination::kNumericalFailure;
-          summary->message = "gradient failed: " + error;
-          break;
-        }
-        have_gradient = true;
-      }
-      base = g;
-      f_base = f;
-      gradient_base = gradient;
-    }
-    // Backtracking on the sufficient-decrease condition of the proximal gradient step.
-    Eigen::VectorXd trial;
-    double f_trial = 0.0, lml_trial = 0.0;
-    bool accepted = false;
-    double curvature =
-        0.0;  // 2 (f(trial) - linear model) / |move|^2: f's curvature along the move.
-    // Inertial (heavy-ball) term of iPiano: the gradient stays at g, so that the accepted trial's
-    // factorisation serves the next gradient.
-    const Eigen::VectorXd inertia = options_.acceleration == Acceleration::kInertial
-                                        ? (options_.inertia * (g - previous)).eval()
-                                        : Eigen::VectorXd::Zero(g.size()).eval();
-    for (int b = 0; b < options_.max_backtracks; ++b) {
-      trial = base - step * gradient_base + inertia;
-      ProximalStep(reg, lambda, step, &trial);
-      const Eigen::VectorXd move = trial - base;
-      const double move_squared = move.squaredNorm();
-      ++summary->evaluations;
-      if (objective->Evaluate(trial, &f_trial, nullptr, &lml_trial, &error)) {
-        const double excess = f_trial - f_base - gradient_base.dot(move);
-        if (excess <= move_squared / (2.0 * step) + 1e-12 * std::abs(f_base)) {
-          curvature = move_squared > 0.0 ? 2.0 * excess / move_squared : 0.0;
-          accepted = true;
-          break;
-        }
-      }
-      ++summary->backtracks;
-      step *= options_.step_shrink;
-    }
-    if (!accepted) {
-      summary->termination = Termination::kNumericalFailure;
-      summary->message = "no step satisfied sufficient decrease" +
-                         (error.empty() ? std::string() : " (last error: " + error + ")");
-      break;
-    }
-    const double projected_gradient_norm = (trial - base).lpNorm<Eigen::Infinity>() / step;
-    const double F_trial = f_trial + RegularizerValue(reg, lambda, trial);
-    if (F_trial > F && (extrapolation > 0.0 || inertia.any())) {
-      // Adaptive restart (O'Donoghue & Candes): momentum made things worse; drop it and step from
-      // g.
-      momentum = 1.0;
-      previous = g;
-      continue;
-    }
-    previous = g;
-    g = trial;
-    f = f_trial;
-    lml = lml_trial;
-    have_gradient = false;
-    F = F_trial;
-    summary->iterations = iteration;
-    IterationRecord record;
-    record.iteration = iteration;
-    record.objective = F;
-    record.log_marginal_likelihood = lml;
-    record.step = step;
-    record.projected_gradient_norm = projected_gradient_norm;
-    record.sparsity = SparsityLevel(g);
-    record.seconds = elapsed();
-    summary->trace.push_back(record);
-    if (options_.progress) options_.progress(iteration, F, lml, record.sparsity, record.seconds);
-    if (options_.on_iterate) options_.on_iterate(g);
-    if (projected_gradient_norm <= options_.gradient_tolerance) {
-      summary->termination = Termination::kGradientTolerance;
-      summary->message = "projected gradient norm below gradient_tolerance";
-      break;
-    }
-    // The gain over the last stall_window iterations, not the last one alone: with momentum a
-    // single iteration can gain almost nothing in the middle of a descent.
-    const int window = options_.stall_window;
-    const int accepted_steps = static_cast<int>(summary->trace.size());
-    if (accepted_steps >= window) {
-      const double F_before = accepted_steps == window
-                                  ? summary->initial_objective
-                                  : summary->trace[accepted_steps - 1 - window].objective;
-      if (std::abs(F_before - F) <= window * options_.function_tolerance * (1.0 + std::abs(F))) {
-        summary->termination = Termination::kFunctionTolerance;
-        summary->message = "relative objective change below function_tolerance";
-        break;
-      }
-    }
-    // Next trial step: step_growth times larger, but not past what the curvature just measured
-    // allows (1/curvature would have passed the test here), so that a growth that is bound to fail
-    // does not cost a factorisation.
-    step *= options_.step_growth;
-    if (options_.curvature_step && curvature > 0.0) step = std::min(step, 1.0 / curvature);
-  }
-  *parameters = g;
-  summary->final_objective = F;
-  summary->final_log_marginal_likelihood = lml;
-  summary->sparsity = SparsityLevel(g);
-  summary->seconds = elapsed();
+  ProximalDescent descent(options_, objective, summary, started, *parameters);
+  if (!descent.Start()) return;
+  for (int iteration = 1; iteration <= options_.max_iterations; ++iteration)
+    if (!descent.Iterate(iteration)) break;
+  descent.Finish(parameters);
 }
 
 LikelihoodObjective::LikelihoodObjective(Likelihood* likelihood, std::vector<int> groups)
