@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
 """Lists the functions of src/ (and python/) longer than a limit, longest first.
 
-A function runs from a definition that opens at column 0 or inside a namespace (a line without
-indentation ending in "{" after a parenthesis) to the closing brace at the same column, so its
-lambdas count towards it. Google style (.clang-format) puts every top-level definition so.
+A function runs from its signature at column 0 (over as many lines as it takes) to the closing
+brace at column 0, so its lambdas count towards it; methods defined inside a class body are not
+measured. Google style (.clang-format) puts every out-of-class definition so.
 
     function_lengths.py [--limit 150] [DIR ...]     exit 1 when one is longer
 """
@@ -12,33 +12,34 @@ import os
 import re
 import sys
 
-START = re.compile(r"^[A-Za-z_].*\)\s*(const\s*)?(override\s*)?(noexcept\s*)?(->\s*[\w:<>]+\s*)?\{\s*$")
+SKIP = ("namespace", "struct", "class", "enum", "union", "extern", "using", "typedef",
+        "template", "#", "static_assert")
 
 
 def functions(path):
+    """(name, first line, length) of every top-level function definition of a .cc file."""
     with open(path, encoding="utf-8") as f:
         lines = f.read().split("\n")
     i = 0
     while i < len(lines):
         line = lines[i]
-        head = i
-        # A signature may span lines: walk back to the line that starts it.
-        if START.match(line) or (re.match(r"^\s+.*\)\s*(const\s*)?(override\s*)?\{\s*$", line)
-                                 and i > 0 and re.match(r"^[A-Za-z_]", lines[i - 1])
-                                 and "(" in lines[i - 1] and not lines[i - 1].rstrip().endswith(";")):
-            if not START.match(line):
-                head = i - 1
-            name = re.sub(r"\(.*", "", lines[head]).split()[-1] if "(" in lines[head] else lines[head]
-            if lines[head].startswith(("namespace", "struct", "class", "enum", "union", "extern", "#")):
-                i += 1
-                continue
-            j = i + 1
-            while j < len(lines) and not lines[j].startswith("}"):
-                j += 1
-            yield name, head + 1, j - head + 1
-            i = j + 1
-        else:
+        if not re.match(r"^[A-Za-z_~]", line) or line.startswith(SKIP) or "(" not in line:
             i += 1
+            continue
+        # The signature runs on until a line ends in "{" (a definition) or ";" (a declaration).
+        j = i
+        while j < len(lines) and not lines[j].rstrip().endswith(("{", ";", "}")):
+            j += 1
+        # A declaration, a one-line definition ("{}" or "{ return x; }") or a variable.
+        if j >= len(lines) or not lines[j].rstrip().endswith("{") or "=" in line.split("(")[0]:
+            i = j + 1
+            continue
+        name = line.split("(")[0].split()[-1] if line.split("(")[0].split() else line
+        k = j + 1
+        while k < len(lines) and not lines[k].startswith("}"):
+            k += 1
+        yield name, i + 1, k - i + 1
+        i = k + 1
 
 
 def main():

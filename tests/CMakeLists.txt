@@ -72,6 +72,13 @@ add_test(NAME clang_format COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_format.sh
 set_tests_properties(clang_format PROPERTIES TIMEOUT 300)
 # levgp/levgp.h includes every public header (docs/api.md says so).
 add_test(NAME umbrella_header COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_umbrella.sh)
+# No function of the library or the bindings above 150 lines (issue 34).
+find_program(LEVGP_SYSTEM_PYTHON NAMES python3)
+if(LEVGP_SYSTEM_PYTHON)
+  add_test(NAME function_lengths
+    COMMAND ${LEVGP_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/scripts/function_lengths.py
+            ${PROJECT_SOURCE_DIR}/src ${PROJECT_SOURCE_DIR}/python)
+endif()
 
 # ---- MUMPS on MPI (issue 14): two ranks on one machine ---------------------------------------------
 # As root Open MPI refuses to start without --allow-run-as-root, and a machine with fewer cores than
