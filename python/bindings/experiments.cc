@@ -25,26 +25,16 @@ void DefineExperiments(py::module_& m) {
           "fit",
           [](Learner& learner, const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
              const std::vector<int>& groups) {
-            std::string error;
-            bool ok;
-            {
-              py::gil_scoped_release release;
-              ok = learner.Fit(inputs, outputs, groups, &error);
-            }
-            if (!ok) throw py::value_error(error);
+            CallWithoutGil(
+                [&](std::string* error) { return learner.Fit(inputs, outputs, groups, error); });
           },
           py::arg("inputs"), py::arg("outputs"), py::arg("groups") = std::vector<int>())
       .def(
           "predict",
           [](const Learner& learner, const Eigen::MatrixXd& test_inputs) {
             Eigen::MatrixXd mean;
-            std::string error;
-            bool ok;
-            {
-              py::gil_scoped_release release;
-              ok = learner.Predict(test_inputs, &mean, &error);
-            }
-            if (!ok) throw py::value_error(error);
+            CallWithoutGil(
+                [&](std::string* error) { return learner.Predict(test_inputs, &mean, error); });
             return mean;
           },
           py::arg("test_inputs"))
@@ -86,13 +76,8 @@ void DefineExperiments(py::module_& m) {
         options.out_dir = out_dir;
         options.progress = false;
         FieldExperimentResult result;
-        std::string error;
-        bool ok;
-        {
-          py::gil_scoped_release release;
-          ok = RunFieldExperiment(options, &result, &error);
-        }
-        if (!ok) throw py::value_error(error);
+        CallWithoutGil(
+            [&](std::string* error) { return RunFieldExperiment(options, &result, error); });
         return SummaryDicts(result.summary, {"rmse", "sparsity", "recall", "precision", "seconds"});
       },
       py::arg("runs") = 5, py::arg("outlier_rates") = std::vector<double>{0.0, 0.1, 0.2},

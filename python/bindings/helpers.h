@@ -55,6 +55,19 @@ void ApplyKeywords(T* target, const pybind11::kwargs& kwargs, const char* type_n
 // than l1 needs PLM (the flip search optimises the l1 objective; it ties groups itself).
 void ApplyOptionKeywords(LeveragedGP::Options* options, const pybind11::kwargs& kwargs);
 
+// Runs `call` (bool(std::string* error)) with the GIL released, so that other Python threads run
+// while the library works; a false return is a ValueError carrying the call's message.
+template <typename Call>
+void CallWithoutGil(const Call& call) {
+  std::string error;
+  bool ok;
+  {
+    pybind11::gil_scoped_release release;
+    ok = call(&error);
+  }
+  if (!ok) throw pybind11::value_error(error);
+}
+
 pybind11::array_t<bool> BoolArray(const std::vector<bool>& flags);
 
 // One dict per (method, rate) of an experiment's summary: the mean and the standard error

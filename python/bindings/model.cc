@@ -95,14 +95,9 @@ void Condition(LeveragedGP* model, const Eigen::MatrixXd& inputs, const Eigen::M
 
 py::tuple Predict(const LeveragedGP& model, const Eigen::MatrixXd& test_inputs) {
   Prediction prediction;
-  std::string error;
-  bool ok;
-  {
-    py::gil_scoped_release release;
-    ok = model.Predict(test_inputs, &prediction, &error);
-  }
   // Predict has no numerical failure mode: it solves with the factor of the last fit.
-  if (!ok) throw py::value_error(error);
+  CallWithoutGil(
+      [&](std::string* error) { return model.Predict(test_inputs, &prediction, error); });
   return PredictTuple(std::move(prediction));
 }
 
@@ -121,25 +116,13 @@ void Save(const LeveragedGP& model, const std::string& path,
           const std::optional<std::vector<std::string>>& output_columns,
           const std::string& description) {
   const ModelMetadata meta = Metadata(input_columns, output_columns, description);
-  std::string error;
-  bool ok;
-  {
-    py::gil_scoped_release release;
-    ok = SaveModel(model, meta, path, &error);
-  }
-  if (!ok) throw py::value_error(error);
+  CallWithoutGil([&](std::string* error) { return SaveModel(model, meta, path, error); });
 }
 
 std::pair<std::unique_ptr<LeveragedGP>, ModelMetadata> Load(const std::string& path) {
   std::unique_ptr<LeveragedGP> model;
   ModelMetadata meta;
-  std::string error;
-  bool ok;
-  {
-    py::gil_scoped_release release;
-    ok = LoadModel(path, &model, &meta, &error);
-  }
-  if (!ok) throw py::value_error(error);
+  CallWithoutGil([&](std::string* error) { return LoadModel(path, &model, &meta, error); });
   return {std::move(model), std::move(meta)};
 }
 
@@ -170,13 +153,9 @@ void DefineModel(py::module_& m) {
           "predict_covariance",
           [](const LeveragedGP& model, const Eigen::MatrixXd& test_inputs) {
             Eigen::MatrixXd covariance;
-            std::string error;
-            bool ok;
-            {
-              py::gil_scoped_release release;
-              ok = model.PredictCovariance(test_inputs, &covariance, &error);
-            }
-            if (!ok) throw py::value_error(error);
+            CallWithoutGil([&](std::string* error) {
+              return model.PredictCovariance(test_inputs, &covariance, error);
+            });
             return covariance;
           },
           py::arg("test_inputs"),

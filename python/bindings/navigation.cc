@@ -161,13 +161,8 @@ void DefineNavigation(py::module_& m) {
         options.out_dir = out_dir;
         options.progress = false;
         NavigationExperimentResult result;
-        std::string error;
-        bool ok;
-        {
-          py::gil_scoped_release release;
-          ok = RunNavigationExperiment(options, &result, &error);
-        }
-        if (!ok) throw py::value_error(error);
+        CallWithoutGil(
+            [&](std::string* error) { return RunNavigationExperiment(options, &result, error); });
         return SummaryDicts(result.summary,
                             {"expected_reward", "sparsity", "recall", "precision", "seconds",
                              "trajectory_recall", "trajectory_precision"});
