@@ -38,6 +38,15 @@ Eigen::MatrixXd CrossCovariance(const Kernel& kernel, const Eigen::MatrixXd& tes
   return cross;
 }
 
+bool KernelMean(bool fitted, const Kernel& kernel, const Eigen::MatrixXd& train,
+                const Eigen::MatrixXd& weights, const Eigen::RowVectorXd& offset,
+                const Eigen::MatrixXd& test, Eigen::MatrixXd* mean, std::string* error) {
+  if (!fitted) return Fail(error, "the model is not fitted (call Fit first)");
+  if (!CheckTestInputs(test, static_cast<int>(train.cols()), error)) return false;
+  *mean = (CrossCovariance(kernel, test, train) * weights).rowwise() + offset;
+  return true;
+}
+
 Eigen::MatrixXd BaseMatrix(const Kernel& kernel, const Eigen::MatrixXd& inputs, int threads) {
   KernelMatrix matrix(inputs, KernelMatrix::Storage::kDense, threads);
   matrix.SetKernel(kernel);

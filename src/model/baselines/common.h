@@ -23,6 +23,13 @@ bool CheckTestInputs(const Eigen::MatrixXd& test_inputs, int dim, std::string* e
 Eigen::MatrixXd CrossCovariance(const Kernel& kernel, const Eigen::MatrixXd& test,
                                 const Eigen::MatrixXd& train);
 
+/// The predictive mean of a kernel learner fitted to `train`: k_psd(test, train) weights + offset
+/// (weights n x m, one column per output), after the checks every learner's Predict makes (fitted,
+/// test inputs of the training dimension and finite).
+bool KernelMean(bool fitted, const Kernel& kernel, const Eigen::MatrixXd& train,
+                const Eigen::MatrixXd& weights, const Eigen::RowVectorXd& offset,
+                const Eigen::MatrixXd& test, Eigen::MatrixXd* mean, std::string* error);
+
 /// k_psd on the training inputs (n x n, noise excluded).
 Eigen::MatrixXd BaseMatrix(const Kernel& kernel, const Eigen::MatrixXd& inputs, int threads);
 

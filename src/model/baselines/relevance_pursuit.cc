@@ -131,10 +131,7 @@ class RelevancePursuitLearner : public Learner {
 
   bool Predict(const Eigen::MatrixXd& test_inputs, Eigen::MatrixXd* mean,
                std::string* error) const override {
-    if (!fitted_) return Fail(error, "the model is not fitted (call Fit first)");
-    if (!CheckTestInputs(test_inputs, static_cast<int>(inputs_.cols()), error)) return false;
-    *mean = (CrossCovariance(kernel_, test_inputs, inputs_) * alpha_).rowwise() + offset_;
-    return true;
+    return KernelMean(fitted_, kernel_, inputs_, alpha_, offset_, test_inputs, mean, error);
   }
 
   Eigen::VectorXd leverage() const override {

@@ -166,11 +166,8 @@ class StudentTLearner : public Learner {
 
   bool Predict(const Eigen::MatrixXd& test_inputs, Eigen::MatrixXd* mean,
                std::string* error) const override {
-    if (!fitted_) return Fail(error, "the model is not fitted (call Fit first)");
-    if (!CheckTestInputs(test_inputs, static_cast<int>(inputs_.cols()), error)) return false;
     // Laplace predictive mean k*^T grad log p(y | f_hat) = k*^T K^-1 f_hat (R&W Eq. 3.21).
-    *mean = (CrossCovariance(kernel_, test_inputs, inputs_) * a_).rowwise() + offset_;
-    return true;
+    return KernelMean(fitted_, kernel_, inputs_, a_, offset_, test_inputs, mean, error);
   }
 
   Eigen::VectorXd leverage() const override { return weight_; }
