@@ -118,7 +118,7 @@ void BM_DefaultFitSe(benchmark::State& state) {
     if (std::uniform_real_distribution<double>(0.0, 1.0)(engine) < outliers)
       p.outputs(i, 0) += size(engine);
   levgp::LeveragedGP::Options options;
-  options.fit_hyperparameters = true;
+  options.hyperparameters.fit = true;
   levgp::LeveragedGP::Summary summary;
   for (auto _ : state) {
     levgp::LeveragedGP gp(

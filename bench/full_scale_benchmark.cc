@@ -81,7 +81,7 @@ double Rmse(const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
 bool DefaultFit(const Eigen::MatrixXd& x, const Eigen::MatrixXd& y, levgp::LeveragedGP* gp,
                 levgp::LeveragedGP::Summary* summary) {
   levgp::LeveragedGP::Options options;
-  options.fit_hyperparameters = true;
+  options.hyperparameters.fit = true;
   *gp = levgp::LeveragedGP(levgp::InitialKernel(levgp::KernelType::kSquaredExponential, x, y),
                            options);
   return gp->Fit(x, y, summary);

@@ -124,9 +124,9 @@ void BM_RobustFit(benchmark::State& state) {
   const int probes = static_cast<int>(state.range(2));
   const FieldProblem p = Problem(n);
   levgp::LeveragedGP::Options options;
-  options.method = method == 1 ? levgp::FitMethod::kBinary : levgp::FitMethod::kProximal;
+  options.search.method = method == 1 ? levgp::FitMethod::kBinary : levgp::FitMethod::kProximal;
   // Method 3: the paper's PLM with FISTA's extrapolation instead of the default inertial term.
-  if (method == 3) options.optimizer.acceleration = levgp::Acceleration::kFista;
+  if (method == 3) options.search.proximal.acceleration = levgp::Acceleration::kFista;
   if (method == 2) {
     options.likelihood.gradient = GradientMethod::kStochastic;
     options.likelihood.probes = probes;

@@ -44,9 +44,11 @@ fit dense
 fit cholmod --solver cholmod
 fit full_scale --solver full-scale --inducing 60 --taper-neighbours 20
 fit vecchia --solver vecchia
-fit plm_l1 --method proximal
-fit plm_l2 --regularizer l2
-fit plain --method none
+# lambda 1: PLM's default when these were recorded (one default for every method since; the
+# plain GP has no penalty, but its report names the lambda).
+fit plm_l1 --method proximal --lambda 1
+fit plm_l2 --regularizer l2 --lambda 1
+fit plain --method none --lambda 1  # no penalty: only the report names lambda
 fit given --kernel se --hyper g2=1,l2=0.05,w2=0.01 --leverage-column is_outlier --start given
 data=$out/tied.csv fit tied --tie-leverage-by demo
 if grep -q "LEVGP_WITH_MPI:BOOL=ON" "$build/CMakeCache.txt" 2>/dev/null; then
@@ -72,5 +74,6 @@ if [[ "$mode" == record ]]; then
   rm -f "$golden/field.csv" "$golden/tied.csv" "$golden/grid.csv"
   echo "recorded $(ls "$golden" | wc -l) files in $golden"
 else
-  /usr/bin/python3 "$root/scripts/golden_compare.py" "$golden" "$out" --loose mumps=1e-9
+  /usr/bin/python3 "$root/scripts/golden_compare.py" "$golden" "$out" --loose mumps=1e-9 \
+    --renamed center_outputs=centre_outputs
 fi

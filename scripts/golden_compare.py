@@ -4,10 +4,12 @@
 Numbers must agree to --rtol (0: bit for bit); keys that measure time or name the build are
 skipped. Exit 0 when everything agrees, 1 with a line per difference otherwise.
 
-    golden_compare.py GOLDEN NEW [--rtol 1e-12] [--loose PREFIX=RTOL ...]
+    golden_compare.py GOLDEN NEW [--rtol 1e-12] [--loose PREFIX=RTOL ...] [--renamed OLD=NEW ...]
 
 --loose gives the files whose names start with PREFIX their own tolerance: MUMPS's runs on
 several ranks differ from run to run in the last digits (its reductions' order varies).
+--renamed compares the golden files' JSON key OLD with NEW's key NEW: a key whose spelling
+changed (center_outputs -> centre_outputs, 24 December 2026) must keep its value.
 """
 import argparse
 import json
@@ -53,6 +55,14 @@ def compare(a, b, where, rtol, out):
         out.append(f"{where}: {a!r} -> {b!r}")
 
 
+def renamed(value, renames):
+    if isinstance(value, dict):
+        return {renames.get(k, k): renamed(v, renames) for k, v in value.items()}
+    if isinstance(value, list):
+        return [renamed(v, renames) for v in value]
+    return value
+
+
 def csv_cells(path):
     with open(path) as f:
         rows = [line.rstrip("\n").split(",") for line in f]
@@ -74,7 +84,9 @@ def main():
     parser.add_argument("new")
     parser.add_argument("--rtol", type=float, default=0.0)
     parser.add_argument("--loose", action="append", default=[], metavar="PREFIX=RTOL")
+    parser.add_argument("--renamed", action="append", default=[], metavar="OLD=NEW")
     args = parser.parse_args()
+    renames = dict(x.split("=") for x in args.renamed)
     loose = [(prefix, float(rtol)) for prefix, rtol in (x.split("=") for x in args.loose)]
     differences = []
     names = sorted(n for n in os.listdir(args.golden) if n.endswith((".json", ".csv")))
@@ -86,7 +98,7 @@ def main():
             continue
         if name.endswith(".json"):
             with open(old) as f, open(new) as g:
-                compare(json.load(f), json.load(g), name, rtol, differences)
+                compare(renamed(json.load(f), renames), json.load(g), name, rtol, differences)
         else:
             compare(csv_cells(old), csv_cells(new), name, rtol, differences)
     for line in differences[:200]:
@@ -96,6 +108,7 @@ def main():
         return 1
     tolerances = f" to {args.rtol}" if args.rtol else " bit for bit"
     tolerances += "".join(f", {prefix}* to {r}" for prefix, r in loose)
+    tolerances += "".join(f", {old} read as {new}" for old, new in renames.items())
     print(f"{len(names)} files agree{tolerances}")
     return 0
 

@@ -28,6 +28,10 @@ set_tests_properties(install_consumer PROPERTIES TIMEOUT 900 ENVIRONMENT "LEVGP_
 
 # The Python module, by Debian's pytest (python3-pytest), against the CLI's results.
 if(LEVGP_HAVE_PYTHON)
+  # Every fit setting, `levgp fit` flag and levgp.Options property in docs/options.md (issue 34).
+  add_test(NAME option_lists
+    COMMAND ${Python_EXECUTABLE} ${PROJECT_SOURCE_DIR}/scripts/check_options.py
+            ${PROJECT_SOURCE_DIR} $<TARGET_FILE:levgp_cli> ${PROJECT_BINARY_DIR}/python)
   execute_process(COMMAND ${Python_EXECUTABLE} -c "import pytest, numpy"
     RESULT_VARIABLE LEVGP_NO_PYTEST OUTPUT_QUIET ERROR_QUIET)
   if(LEVGP_NO_PYTEST EQUAL 0)

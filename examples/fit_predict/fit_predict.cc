@@ -27,7 +27,7 @@ int main(int argc, char** argv) {
   levgp::Kernel kernel =
       levgp::InitialKernel(levgp::KernelType::kSquaredExponential, inputs, outputs);
   levgp::LeveragedGP::Options options;
-  options.fit_hyperparameters = true;
+  options.hyperparameters.fit = true;
   levgp::LeveragedGP model(kernel, options);
   levgp::LeveragedGP::Summary summary;
   if (!model.Fit(inputs, outputs, &summary)) {

@@ -46,7 +46,7 @@ int main() {
   // by the default binary flip search, alternating with the kernel hyperparameters (started from
   // the data-driven guess).
   levgp::LeveragedGP::Options options;
-  options.fit_hyperparameters = true;
+  options.hyperparameters.fit = true;
   levgp::LeveragedGP policy(
       levgp::InitialKernel(levgp::KernelType::kSquaredExponential, states, actions), options);
   levgp::LeveragedGP::Summary summary;

@@ -36,13 +36,18 @@ void CheckKernel(const Kernel& kernel, int input_dim) {
 }
 
 void ApplyOptionKeywords(LeveragedGP::Options* options, const py::kwargs& kwargs) {
+  // An option until 24 December 2026; the groups describe the data, so fit takes them.
+  if (kwargs.contains("groups"))
+    throw py::type_error(
+        "groups is not an option: pass it to fit (LeveragedGP.fit(X, y, groups=...))");
   ApplyKeywords(options, kwargs, "Options");
-  if (!kwargs.contains("method") && options->optimizer.regularizer != Regularizer::kL1) {
-    options->method = FitMethod::kProximal;
+  if (!kwargs.contains("method") && options->search.penalty.regularizer != Regularizer::kL1) {
+    options->search.method = FitMethod::kProximal;
   }
-  if (options->method == FitMethod::kBinary && options->optimizer.regularizer != Regularizer::kL1) {
+  if (options->search.method == FitMethod::kBinary &&
+      options->search.penalty.regularizer != Regularizer::kL1) {
     throw py::value_error(std::string("method binary needs regularizer l1 (got ") +
-                          ToString(options->optimizer.regularizer) + ")");
+                          ToString(options->search.penalty.regularizer) + ")");
   }
 }
 

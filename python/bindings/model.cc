@@ -26,13 +26,12 @@ using Summary = LeveragedGP::Summary;
 // True when Fit/Condition would refuse these arguments before any numerical work (LeveragedGP's
 // Prepare and Condition checks); a failure after that is numerical.
 bool InputsAcceptable(const LeveragedGP& model, const Eigen::MatrixXd& inputs,
-                      const Eigen::MatrixXd& outputs) {
+                      const Eigen::MatrixXd& outputs, const std::vector<int>& groups = {}) {
   if (inputs.rows() == 0 || inputs.cols() == 0 || outputs.cols() == 0) return false;
   if (inputs.rows() != outputs.rows()) return false;
   if (!AllFinite(inputs) || !AllFinite(outputs)) return false;
   if (!model.kernel().IsValid(static_cast<int>(inputs.cols()), nullptr)) return false;
   if (!model.options().IsValid(nullptr)) return false;
-  const std::vector<int>& groups = model.options().groups;
   if (!groups.empty() && groups.size() != static_cast<size_t>(inputs.rows())) return false;
   return true;
 }
@@ -57,22 +56,24 @@ py::tuple PredictTuple(Prediction&& p) {
 }
 
 Summary Fit(LeveragedGP* model, const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
-            const std::optional<Eigen::VectorXd>& initial_leverage, const py::kwargs& kwargs) {
+            const std::optional<Eigen::VectorXd>& initial_leverage,
+            const std::optional<std::vector<int>>& groups, const py::kwargs& kwargs) {
   if (kwargs.size() > 0) {
     Options options = model->options();
     ApplyOptionKeywords(&options, kwargs);
     *model = LeveragedGP(model->kernel(), options);
   }
-  if (model->options().start == StartRule::kGiven && !initial_leverage) {
+  if (model->options().search.start == StartRule::kGiven && !initial_leverage) {
     throw py::value_error("start 'given' needs initial_leverage (the starting leverages)");
   }
-  const bool acceptable = InputsAcceptable(*model, inputs, outputs);
+  const std::vector<int> ids = groups ? *groups : std::vector<int>();
+  const bool acceptable = InputsAcceptable(*model, inputs, outputs, ids);
   Summary summary;
   bool ok;
   {
     py::gil_scoped_release release;
     ok = model->Fit(inputs, outputs, &summary,
-                    initial_leverage ? *initial_leverage : Eigen::VectorXd());
+                    initial_leverage ? *initial_leverage : Eigen::VectorXd(), ids);
   }
   if (!ok) Throw(!acceptable, summary.message);
   return summary;
@@ -141,9 +142,11 @@ void DefineModel(py::module_& m) {
            }),
            py::arg("kernel"), py::arg("options") = py::none())
       .def("fit", &Fit, py::arg("inputs"), py::arg("outputs"),
-           py::arg("initial_leverage") = py::none(),
-           "Robust fit on inputs (n, d) and outputs (n, m) or (n,). Keyword arguments update the "
-           "options first. Returns a Summary; raises ValueError (bad input) or RuntimeError.")
+           py::arg("initial_leverage") = py::none(), py::arg("groups") = py::none(),
+           "Robust fit on inputs (n, d) and outputs (n, m) or (n,); groups: one id (>= 0) per "
+           "sample, the samples of a group sharing one leverage (tied demonstrations). Keyword "
+           "arguments update the options first. Returns a Summary; raises ValueError (bad input) "
+           "or RuntimeError.")
       .def("condition", &Condition, py::arg("inputs"), py::arg("outputs"), py::arg("leverage"),
            "No optimisation: condition on the data with the given leverages (in [-1, 1]).")
       .def("predict", &Predict, py::arg("test_inputs"),

@@ -144,7 +144,7 @@ class _LeveragedGPBase(BaseEstimator):
         kernel.validate(X.shape[1])
         return kernel, choose
 
-    def _options(self, choose_kernel, groups):
+    def _options(self, choose_kernel):
         options = {"modulation": self.modulation, "solver": self.solver,
                    "regularizer": self.regularizer, "seed": _seed(self.random_state),
                    "threads": _threads(self.n_jobs)}
@@ -164,8 +164,6 @@ class _LeveragedGPBase(BaseEstimator):
             options["flag_threshold"] = float(self.flag_threshold)
         if self.neighbours is not None:
             options["neighbours"] = int(self.neighbours)
-        if groups is not None:
-            options["groups"] = groups
         return _levgp.Options(**options)
 
     def _fit(self, X, y, groups):
@@ -182,8 +180,8 @@ class _LeveragedGPBase(BaseEstimator):
             order = np.argsort(np.argsort(first))
             groups = [int(order[i]) for i in inverse]
         kernel, choose = self._start_kernel(X, Y)
-        model = _levgp.LeveragedGP(kernel, self._options(choose, groups))
-        summary = model.fit(X, Y)
+        model = _levgp.LeveragedGP(kernel, self._options(choose))
+        summary = model.fit(X, Y, groups=groups)
         self.model_ = model
         self.kernel_ = model.kernel
         self.hyperparameters_ = dict(model.kernel.hyperparameters)

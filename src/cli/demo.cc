@@ -56,8 +56,9 @@ bool PlainGp(const Eigen::MatrixXd& inputs, const Eigen::VectorXd& outputs,
   Kernel kernel = InitialKernel(KernelType::kSquaredExponential, inputs, outputs);
   LeveragedGP::Options options;
   const Eigen::VectorXd ones = Eigen::VectorXd::Ones(inputs.rows());
-  MarginalLikelihood likelihood(inputs, outputs, kernel, options.modulation, options.likelihood);
-  HyperparameterFit fit(options.hyperparameter_fit);
+  MarginalLikelihood likelihood(inputs, outputs, kernel, options.model.modulation,
+                                options.likelihood);
+  HyperparameterFit fit(options.hyperparameters.fit_options);
   HyperparameterFit::Summary summary;
   if (!fit.Fit(&likelihood, ones, &kernel, &summary)) {
     *error = "hyperparameter fit failed: " + summary.message;
@@ -188,7 +189,7 @@ int OutlierFieldDemo(const DemoArgs& args) {
     return Fail(kExitFailure, "clean-data GP: " + error);
   }
   LeveragedGP::Options options;
-  options.fit_hyperparameters = true;
+  options.hyperparameters.fit = true;
   options.seed = args.seed;
   LeveragedGP robust(InitialKernel(KernelType::kSquaredExponential, inputs, outputs), options);
   LeveragedGP::Summary summary;

@@ -75,55 +75,55 @@ int CheckOutputs(const FitArgs& args, Plotter* plotter) {
   return kExitSuccess;
 }
 
-// The model, solver, optimiser and start flags into *options: kExitSuccess, else the failure's
+// The model, solver, optimiser and start flags into *options, --tie-leverage-by into *groups:
 // code.
-int OptionsFromFlags(const FitArgs& args, const LoadedData& data, LeveragedGP::Options* out) {
+int OptionsFromFlags(const FitArgs& args, const LoadedData& data, LeveragedGP::Options* out,
+                     std::vector<int>* groups) {
   LeveragedGP::Options& options = *out;
   std::string error;
-  options.modulation = data.modulation;
-  FromString(args.mean, &options.mean);  // CLI11 has checked the spelling
-  FromString(args.output_scale, &options.output_scale);
+  options.model.modulation = data.modulation;
+  FromString(args.mean, &options.model.mean);  // CLI11 has checked the spelling
+  FromString(args.output_scale, &options.model.output_scale);
   options.likelihood.solver = data.solver;
   ApplySolverFlags(args.data, &options.likelihood);
   options.seed = args.seed;
-  options.optimizer.max_iterations = args.max_iterations;
+  options.search.proximal.max_iterations = args.max_iterations;
   FromString(args.gradient, &options.likelihood.gradient);  // CLI11 has checked the spelling
   options.likelihood.probes = args.probes;
   options.likelihood.seed = args.seed;
   if (!ParseMemoryLimit(args.data.max_memory, &options.likelihood.max_memory_bytes, &error))
     return Fail(kExitUsage, error);
-  if (!FromString(args.regularizer, &options.optimizer.regularizer)) {
+  if (!FromString(args.regularizer, &options.search.penalty.regularizer)) {
     return Fail(kExitUsage, "--regularizer: unknown regularizer '" + args.regularizer +
                                 "' (expected l1, l2 or none)");
   }
   // The binary flip search optimises the l1 objective only; other regularisers need PLM.
-  const bool l1 = options.optimizer.regularizer == Regularizer::kL1;
+  const bool l1 = options.search.penalty.regularizer == Regularizer::kL1;
   if (args.method.empty()) {
     // The flip search ties leverages by flipping whole groups (exact group gains); PLM keeps the
     // other regularisers.
-    if (!l1) options.method = FitMethod::kProximal;
-  } else if (!FromString(args.method, &options.method)) {
+    if (!l1) options.search.method = FitMethod::kProximal;
+  } else if (!FromString(args.method, &options.search.method)) {
     return Fail(kExitUsage, "--method: unknown method '" + args.method +
                                 "' (expected binary, proximal or none)");
   }
-  if (options.method == FitMethod::kBinary && !l1) {
+  if (options.search.method == FitMethod::kBinary && !l1) {
     return Fail(kExitUsage,
                 "--method binary needs --regularizer l1 (got " + args.regularizer + ")");
   }
   if (args.lambda >= 0.0) {
-    options.optimizer.lambda = args.lambda;
-    options.binary.lambda = args.lambda;
+    options.search.penalty.lambda = args.lambda;
   }
   const std::string start_text =
       args.start.empty() ? (data.has_leverage ? "given" : "residual") : args.start;
-  if (!FromString(start_text, &options.start)) {
+  if (!FromString(start_text, &options.search.start)) {
     return Fail(kExitUsage,
                 "--start: unknown rule '" + start_text + "' (expected residual, jitter or given)");
   }
-  if (options.start == StartRule::kGiven && !data.has_leverage) {
+  if (options.search.start == StartRule::kGiven && !data.has_leverage) {
     return Fail(kExitUsage, "--start given needs --leverage-column (the starting leverages)");
   }
-  if (options.start != StartRule::kGiven && data.has_leverage) {
+  if (options.search.start != StartRule::kGiven && data.has_leverage) {
     Warn("--leverage-column is ignored with --start " + start_text);
   }
   if (!args.tie_leverage_by.empty()) {
@@ -133,7 +133,7 @@ int OptionsFromFlags(const FitArgs& args, const LoadedData& data, LeveragedGP::O
       SelectColumns(data.table, {args.tie_leverage_by}, &unused, &error);
       return Fail(kExitUsage, "--tie-leverage-by: " + error);
     }
-    options.groups = GroupsFromColumn(data.table, column);
+    *groups = GroupsFromColumn(data.table, column);
   }
   return kExitSuccess;
 }
@@ -168,9 +168,9 @@ int ResumeFromCheckpoint(const FitArgs& args, const LoadedData& data, int n, int
   if (!args.data.hyper.empty()) Warn("--hyper is ignored: resuming from " + resume_path);
   *kernel = checkpoint.kernel;
   *leverage = checkpoint.leverage.cwiseMax(0.0).cwiseMin(1.0);
-  options->start = StartRule::kGiven;
-  options->initial_hyperparameter_fit = false;
-  options->resume_search_stage = checkpoint.search_stage;
+  options->search.start = StartRule::kGiven;
+  options->resume.initial_hyperparameter_fit = false;
+  options->resume.search_stage = checkpoint.search_stage;
   if (!args.quiet) {
     std::fprintf(stderr, "levgp: resuming from %s (%d of %d samples flagged)\n",
                  resume_path.c_str(), static_cast<int>((leverage->array() < 0.5).count()),
@@ -218,9 +218,9 @@ void InstallCheckpoint(const std::shared_ptr<CheckpointState>& state, double int
 void InstallProgress(Clock::time_point start, int n, LeveragedGP::Options* options) {
   auto last_print = std::make_shared<Clock::time_point>(Clock::now());
   auto first = std::make_shared<bool>(true);
-  options->optimizer.progress = [start, last_print, first](int iteration, double objective,
-                                                           double log_marginal_likelihood,
-                                                           double sparsity, double seconds) {
+  options->search.proximal.progress = [start, last_print, first](int iteration, double objective,
+                                                                 double log_marginal_likelihood,
+                                                                 double sparsity, double seconds) {
     const auto now = Clock::now();
     if (!*first && now - *last_print < std::chrono::seconds(1)) return;
     *first = false;
@@ -230,8 +230,9 @@ void InstallProgress(Clock::time_point start, int n, LeveragedGP::Options* optio
                  "%.1f s\n",
                  iteration, objective, log_marginal_likelihood, sparsity, SecondsSince(start));
   };
-  options->binary.progress = [start, last_print, first, n](int stage, int round, double objective,
-                                                           int flagged, double seconds) {
+  options->search.flip.progress = [start, last_print, first, n](int stage, int round,
+                                                                double objective, int flagged,
+                                                                double seconds) {
     const auto now = Clock::now();
     if (!*first && now - *last_print < std::chrono::seconds(1)) return;
     *first = false;
@@ -240,7 +241,7 @@ void InstallProgress(Clock::time_point start, int n, LeveragedGP::Options* optio
         stderr, "levgp: stage %d round %4d  objective %.10g  flagged %d  sparsity %.3f  %.1f s\n",
         stage, round, objective, flagged, static_cast<double>(flagged) / n, SecondsSince(start));
   };
-  options->robust.progress = [start](int step, int trimmed, double seconds) {
+  options->robust_start.progress = [start](int step, int trimmed, double seconds) {
     std::fprintf(stderr, "levgp: robust step %d  trims %d  %.1f s\n", step, trimmed,
                  SecondsSince(start));
   };
@@ -255,11 +256,11 @@ JsonObject FitReport(const LeveragedGP& model, const LeveragedGP::Options& optio
   for (const LeverageOptimizer::Summary& s : summary.optimizer) iterations += s.iterations;
   for (const BinaryLeverageSearch::Summary& s : summary.binary) iterations += s.rounds;
   std::string termination = "not run";
-  if (options.method == FitMethod::kNone) {
+  if (options.search.method == FitMethod::kNone) {
     termination = "plain GP";
-  } else if (options.method == FitMethod::kProximal && !summary.optimizer.empty()) {
+  } else if (options.search.method == FitMethod::kProximal && !summary.optimizer.empty()) {
     termination = ToString(summary.optimizer.back().termination);
-  } else if (options.method == FitMethod::kBinary && !summary.binary.empty()) {
+  } else if (options.search.method == FitMethod::kBinary && !summary.binary.empty()) {
     termination = summary.binary.back().success ? "converged" : summary.binary.back().message;
   }
   std::vector<int> outliers;
@@ -273,17 +274,17 @@ JsonObject FitReport(const LeveragedGP& model, const LeveragedGP::Options& optio
       .Add("solver", summary.solver)
       .Add("data_on_ranks", on_ranks)
       .Add("kernel", model.kernel().Name())
-      .Add("modulation", ToString(options.modulation))
-      .Add("mean", ToString(options.mean))
-      .Add("output_scale", ToString(options.output_scale))
+      .Add("modulation", ToString(options.model.modulation))
+      .Add("mean", ToString(options.model.mean))
+      .Add("output_scale", ToString(options.model.output_scale))
       .Add("output_scales", Eigen::VectorXd(model.output_scale().transpose()))
       .Add("final_refits", summary.robust.final_refits + summary.vecchia.final_refits)
-      .Add("method", ToString(options.method))
-      .Add("regularizer", ToString(options.optimizer.regularizer))
-      .Add("lambda",
-           options.method == FitMethod::kBinary ? options.binary.lambda : options.optimizer.lambda)
+      .Add("method", ToString(options.search.method))
+      .Add("regularizer", ToString(options.search.penalty.regularizer))
+      .Add("lambda", options.search.method == FitMethod::kBinary ? options.search.penalty.lambda
+                                                                 : options.search.penalty.lambda)
       .Add("start", ToString(summary.start))
-      .Add("fit_hyper", options.fit_hyperparameters)
+      .Add("fit_hyper", options.hyperparameters.fit)
       .Add("leverage", model.leverage())
       .Add("robust_scores", summary.robust.scores)
       .Add("iterations", iterations)
@@ -329,14 +330,16 @@ int RunFit(const FitArgs& args) {
   // the robust start needs more samples than its subsample.
   const long long min_samples =
       1LL + std::max(BinaryLeverageSearch::Options().max_ball_samples,
-                     FitsHyperparameters(args) ? RobustFit::Options().hyperparameter_subsample : 0);
+                     FitsHyperparameters(args) ? HyperparameterOptions().subsample : 0);
   if (!LoadDataOnRanksOrHere(args.data, min_samples, &on_ranks, &data, &samples)) return kExitUsage;
   if (Interrupted()) return Fail(kExitInterrupted, kInterrupted);
   const int n = on_ranks ? static_cast<int>(samples.n) : static_cast<int>(data.inputs.rows());
   const int dims = on_ranks ? samples.dims : static_cast<int>(data.inputs.cols());
 
   LeveragedGP::Options options;
-  if (const int code = OptionsFromFlags(args, data, &options); code != kExitSuccess) return code;
+  std::vector<int> groups;
+  if (const int code = OptionsFromFlags(args, data, &options, &groups); code != kExitSuccess)
+    return code;
 
   // Without --hyper nobody tuned the kernel: start from the data-driven guess and fit it.
   Kernel kernel =
@@ -348,13 +351,13 @@ int RunFit(const FitArgs& args) {
       return Fail(kExitUsage, error);
     }
   }
-  options.fit_hyperparameters = FitsHyperparameters(args);
-  options.robust_start = args.hyper_start == "robust";
-  if (data.choose_kernel && options.fit_hyperparameters) {
+  options.hyperparameters.fit = FitsHyperparameters(args);
+  options.hyperparameters.robust_start = args.hyper_start == "robust";
+  if (data.choose_kernel && options.hyperparameters.fit) {
     // Only the type and smoothness of a candidate count: the robust start fits it from its own
     // kernel's hyperparameters.
     for (int smoothness = 0; smoothness < 3; ++smoothness)
-      options.robust.kernel_candidates.push_back(Kernel::Matern(1.0, 1.0, 1.0, smoothness));
+      options.robust_start.kernel_candidates.push_back(Kernel::Matern(1.0, 1.0, 1.0, smoothness));
   }
   if (!kernel.IsValid(dims, &error)) return Fail(kExitUsage, "--hyper: " + error);
 
@@ -381,9 +384,15 @@ int RunFit(const FitArgs& args) {
   const Eigen::VectorXd initial =
       resumed_leverage.size() > 0
           ? resumed_leverage
-          : (options.start == StartRule::kGiven ? data.leverage : Eigen::VectorXd());
-  const bool fitted = on_ranks ? model.Fit(samples, &summary, initial)
-                               : model.Fit(data.inputs, data.outputs, &summary, initial);
+          : (options.search.start == StartRule::kGiven ? data.leverage : Eigen::VectorXd());
+  bool fitted;
+  if (on_ranks && !groups.empty()) {
+    summary.message = "groups need the samples in this process";
+    fitted = false;
+  } else {
+    fitted = on_ranks ? model.Fit(samples, &summary, initial)
+                      : model.Fit(data.inputs, data.outputs, &summary, initial, groups);
+  }
   if (!args.quiet && (summary.robust.steps > 0 || summary.robust.success)) {
     std::cerr << "levgp: " << summary.robust.BriefReport() << std::endl;
     for (const HyperparameterFit::Summary& fit : summary.robust.fits)

@@ -8,6 +8,7 @@
 #include <exception>
 #include <iostream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "commands.h"
@@ -115,6 +116,28 @@ CLI::App* AddEvaluateCommand(CLI::App* app, levgp::cli::EvaluateArgs* evaluate) 
   return evaluate_command;
 }
 
+// --help lists the flags by concern, in the groups of LeveragedGP::Options (docs/options.md).
+void GroupFlags(CLI::App* command) {
+  const std::vector<std::pair<const char*, std::vector<const char*>>> groups = {
+      {"Data", {"--data", "--inputs", "--outputs", "--leverage-column", "--tie-leverage-by"}},
+      {"Model", {"--kernel", "--hyper", "--ard", "--modulation", "--mean", "--output-scale"}},
+      {"Likelihood (solver)",
+       {"--solver", "--gradient", "--probes", "--max-memory", "--inducing", "--taper-neighbours",
+        "--neighbours", "--prediction-neighbours", "--mumps-min-samples", "--probe-distance",
+        "--parallel-analysis"}},
+      {"Leverage search", {"--method", "--regularizer", "--lambda", "--start", "--max-iterations"}},
+      {"Hyperparameters", {"--fit-hyper", "--hyper-start"}},
+      {"Shared", {"--seed"}},
+      {"Output", {"--model", "--report", "--plot", "--quiet"}},
+      {"Checkpoints", {"--checkpoint", "--checkpoint-interval", "--resume"}},
+  };
+  for (const auto& [group, flags] : groups) {
+    for (const char* flag : flags) {
+      if (CLI::Option* option = command->get_option_no_throw(flag)) option->group(group);
+    }
+  }
+}
+
 // levgp fit and its flags.
 CLI::App* AddFitCommand(CLI::App* app, levgp::cli::FitArgs* fit) {
   CLI::App* fit_command = app->add_subcommand(
@@ -131,7 +154,7 @@ CLI::App* AddFitCommand(CLI::App* app, levgp::cli::FitArgs* fit) {
       ->check(CLI::IsMember({"binary", "proximal", "none"}));
   fit_command
       ->add_option("--lambda", fit->lambda,
-                   "Weight of the regulariser (default: the method's library default)")
+                   "Weight of the regulariser, one for every method (default 2: kDefaultLambda)")
       ->check(CLI::NonNegativeNumber);
   fit_command->add_flag("--fit-hyper", fit->fit_hyper,
                         "Fit the hyperparameters too (always on without --hyper)");
@@ -188,6 +211,7 @@ CLI::App* AddFitCommand(CLI::App* app, levgp::cli::FitArgs* fit) {
       ->capture_default_str();
   fit_command->add_option("--resume", fit->resume,
                           "Resume from this checkpoint (same data; leverages and kernel)");
+  GroupFlags(fit_command);
   return fit_command;
 }
 

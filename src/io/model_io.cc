@@ -233,6 +233,44 @@ bool ParseDocument(const std::string& path, Json* document, std::string* error) 
   return ParseText(buffer.str(), path, document, error);
 }
 
+// The model group of the options (modulation, centring, prior mean, output scales).
+bool ReadModelOptions(const Json& document, Reader* reader, ModelOptions* model) {
+  std::string modulation_text;
+  if (!reader->String(document, "modulation", "", &modulation_text)) return false;
+  if (!FromString(modulation_text, &model->modulation)) {
+    return reader->Fail("field 'modulation' is '" + modulation_text +
+                        "', expected 'smooth' or 'linear'");
+  }
+  // "center_outputs" is the key of the files written before 24 December 2026.
+  const char* centre_key =
+      document.contains("centre_outputs") || !document.contains("center_outputs")
+          ? "centre_outputs"
+          : "center_outputs";
+  const Json* centre = reader->Field(document, centre_key, "");
+  if (centre == nullptr) return false;
+  if (!centre->is_boolean())
+    return reader->Fail("field '" + std::string(centre_key) + "' is not a boolean");
+  model->centre_outputs = centre->get<bool>();
+  if (document.contains("mean")) {  // absent from models before the linear mean: constant
+    std::string mean_text;
+    if (!reader->String(document, "mean", "", &mean_text)) return false;
+    if (!FromString(mean_text, &model->mean))
+      return reader->Fail("field 'mean' is '" + mean_text + "', expected 'constant' or 'linear'");
+  }
+  // Absent from models before per-output scales (and from one-output models of the median
+  // centre, where it does not matter): those shared one scale.
+  model->output_scale = OutputScale::kShared;
+  if (document.contains("output_scale")) {
+    std::string scale_text;
+    if (!reader->String(document, "output_scale", "", &scale_text)) return false;
+    if (!FromString(scale_text, &model->output_scale)) {
+      return reader->Fail("field 'output_scale' is '" + scale_text +
+                          "', expected 'robust', 'standard' or 'shared'");
+    }
+  }
+  return true;
+}
+
 bool LoadFromDocument(const std::string& path, const Json& document,
                       std::unique_ptr<LeveragedGP>* model, ModelMetadata* meta,
                       std::string* error) {
@@ -259,33 +297,7 @@ bool LoadFromDocument(const std::string& path, const Json& document,
 
   // Options that matter for prediction.
   LeveragedGP::Options options;
-  std::string modulation_text;
-  if (!reader.String(document, "modulation", "", &modulation_text)) return false;
-  if (!FromString(modulation_text, &options.modulation)) {
-    return reader.Fail("field 'modulation' is '" + modulation_text +
-                       "', expected 'smooth' or 'linear'");
-  }
-  const Json* center = reader.Field(document, "center_outputs", "");
-  if (center == nullptr) return false;
-  if (!center->is_boolean()) return reader.Fail("field 'center_outputs' is not a boolean");
-  options.center_outputs = center->get<bool>();
-  if (document.contains("mean")) {  // absent from models before the linear mean: constant
-    std::string mean_text;
-    if (!reader.String(document, "mean", "", &mean_text)) return false;
-    if (!FromString(mean_text, &options.mean))
-      return reader.Fail("field 'mean' is '" + mean_text + "', expected 'constant' or 'linear'");
-  }
-  // Absent from models before per-output scales (and from one-output models of the median
-  // centre, where it does not matter): those shared one scale.
-  options.output_scale = OutputScale::kShared;
-  if (document.contains("output_scale")) {
-    std::string scale_text;
-    if (!reader.String(document, "output_scale", "", &scale_text)) return false;
-    if (!FromString(scale_text, &options.output_scale)) {
-      return reader.Fail("field 'output_scale' is '" + scale_text +
-                         "', expected 'robust', 'standard' or 'shared'");
-    }
-  }
+  if (!ReadModelOptions(document, &reader, &options.model)) return false;
   const Json* likelihood = reader.Field(document, "likelihood", "");
   if (likelihood == nullptr) return false;
   std::string solver_text;
@@ -417,15 +429,16 @@ bool ModelDocument(const LeveragedGP& model, const ModelMetadata& meta, const st
   (*document)["kernel"] = KernelJson(kernel);
   (*document)["kernel"]["hyperparameter_names"] = kernel.HyperparameterNames();
   const LeveragedGP::Options& options = model.options();
-  (*document)["modulation"] = ToString(options.modulation);
-  (*document)["center_outputs"] = options.center_outputs;
+  (*document)["modulation"] = ToString(options.model.modulation);
+  (*document)["centre_outputs"] = options.model.centre_outputs;
   // Only when not the default, so that the files of constant-mean models stay as they were.
-  if (options.mean != MeanFunction::kConstant) (*document)["mean"] = ToString(options.mean);
+  if (options.model.mean != MeanFunction::kConstant)
+    (*document)["mean"] = ToString(options.model.mean);
   // The rule the loaded model recomputes its centres and scales by (a model fitted on the ranks
   // shared one scale and took the median), wherever it changes them: with several outputs, and
   // with kStandard's mean for one; and the scales themselves for readers of the file.
   const OutputScale scale_rule =
-      model.rank_samples().handle != 0 ? OutputScale::kShared : options.output_scale;
+      model.rank_samples().handle != 0 ? OutputScale::kShared : options.model.output_scale;
   if (model.output_scale().size() > 1 || scale_rule == OutputScale::kStandard) {
     (*document)["output_scale"] = ToString(scale_rule);
     (*document)["output_scales"] = std::vector<double>(

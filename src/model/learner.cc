@@ -34,18 +34,16 @@ class LeveragedLearner : public Learner {
            const std::vector<int>& groups, std::string* error) override {
     gp_.reset();
     if (!internal::CheckTrainingData(inputs, outputs, error)) return false;
-    LeveragedGP::Options gp_options = gp_options_;
-    if (ties_groups_) {
-      if (!groups.empty() && groups.size() != static_cast<size_t>(inputs.rows()))
-        return Fail(error, "groups need one id per sample");
-      gp_options.groups = groups;
-    }
+    if (ties_groups_ && !groups.empty() && groups.size() != static_cast<size_t>(inputs.rows()))
+      return Fail(error, "groups need one id per sample");
     const Kernel kernel = options_.fit_hyperparameters
                               ? internal::LearnerStartKernel(options_, inputs, outputs)
                               : options_.hyperparameters;
-    auto gp = std::make_unique<LeveragedGP>(kernel, gp_options);
+    auto gp = std::make_unique<LeveragedGP>(kernel, gp_options_);
     LeveragedGP::Summary summary;
-    if (!gp->Fit(inputs, outputs, &summary)) return Fail(error, name_ + ": " + summary.message);
+    if (!gp->Fit(inputs, outputs, &summary, Eigen::VectorXd(),
+                 ties_groups_ ? groups : std::vector<int>()))
+      return Fail(error, name_ + ": " + summary.message);
     gp_ = std::move(gp);
     return true;
   }
@@ -100,7 +98,7 @@ LeveragedGP::Options BaseOptions(const LearnerOptions& options) {
   gp_options.likelihood = internal::LearnerLikelihoodOptions(options);
   gp_options.likelihood.solver = options.solver;
   gp_options.seed = options.seed;
-  gp_options.fit_hyperparameters = options.fit_hyperparameters;
+  gp_options.hyperparameters.fit = options.fit_hyperparameters;
   gp_options.should_stop = options.should_stop;
   return gp_options;
 }
@@ -108,10 +106,12 @@ LeveragedGP::Options BaseOptions(const LearnerOptions& options) {
 std::unique_ptr<Learner> MakeProximal(const std::string& name, Regularizer regularizer,
                                       const LearnerOptions& options) {
   LeveragedGP::Options gp_options = BaseOptions(options);
-  gp_options.method = FitMethod::kProximal;
-  gp_options.start = StartRule::kResidual;
-  gp_options.optimizer.regularizer = regularizer;
-  if (options.lambda > 0.0) gp_options.optimizer.lambda = options.lambda;
+  gp_options.search.method = FitMethod::kProximal;
+  gp_options.search.start = StartRule::kResidual;
+  gp_options.search.penalty.regularizer = regularizer;
+  // The paper's comparisons ran PLM at lambda 1 (its default until 24 December 2026), and the
+  // experiments' documented figures are of that weight.
+  gp_options.search.penalty.lambda = options.lambda > 0.0 ? options.lambda : 1.0;
   return std::make_unique<LeveragedLearner>(name, options, gp_options, /*ties_groups=*/true);
 }
 
@@ -128,8 +128,8 @@ std::unique_ptr<Learner> MakeLearner(const std::string& name, const LearnerOptio
     // The library default, with leverages tied per group (trajectory): the robust start trims and
     // flags whole trajectories, and the tied flip search refines them where there is one.
     LeveragedGP::Options gp_options = BaseOptions(options);
-    gp_options.method = FitMethod::kBinary;
-    if (options.lambda > 0.0) gp_options.binary.lambda = options.lambda;
+    gp_options.search.method = FitMethod::kBinary;
+    if (options.lambda > 0.0) gp_options.search.penalty.lambda = options.lambda;
     return std::make_unique<LeveragedLearner>(name, options, gp_options, /*ties_groups=*/true);
   }
   if (name == "RLfD-l1") return MakeProximal(name, Regularizer::kL1, options);

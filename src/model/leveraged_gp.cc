@@ -20,45 +20,6 @@ bool AllFinite(const Eigen::MatrixXd& m) { return m.allFinite(); }
 
 }  // namespace
 
-const char* ToString(MeanFunction mean) {
-  return mean == MeanFunction::kLinear ? "linear" : "constant";
-}
-
-bool FromString(const std::string& text, MeanFunction* mean) {
-  if (text == "constant") {
-    *mean = MeanFunction::kConstant;
-  } else if (text == "linear") {
-    *mean = MeanFunction::kLinear;
-  } else {
-    return false;
-  }
-  return true;
-}
-
-const char* ToString(OutputScale scale) {
-  switch (scale) {
-    case OutputScale::kStandard:
-      return "standard";
-    case OutputScale::kShared:
-      return "shared";
-    default:
-      return "robust";
-  }
-}
-
-bool FromString(const std::string& text, OutputScale* scale) {
-  if (text == "robust") {
-    *scale = OutputScale::kRobust;
-  } else if (text == "standard") {
-    *scale = OutputScale::kStandard;
-  } else if (text == "shared") {
-    *scale = OutputScale::kShared;
-  } else {
-    return false;
-  }
-  return true;
-}
-
 namespace {
 
 // Population standard deviation (scikit-learn's normalize_y divides by it); 1 when it is zero.
@@ -78,11 +39,6 @@ Eigen::RowVectorXd OutputScales(const Eigen::MatrixXd& centred, OutputScale rule
                                                : RobustStandardDeviation(centred.col(o));
   }
   return spread / spread[0];
-}
-
-bool LeveragedGP::Options::IsValid(std::string* error) const {
-  if (!likelihood.IsValid(error)) return false;
-  return RobustFit::Options::IsValid(error);
 }
 
 std::string LeveragedGP::Summary::BriefReport() const {
@@ -122,8 +78,8 @@ Kernel LeveragedGP::KernelToEstimate(
   // max_mean_neighbours, and memory grows with it: every measured fit ended at the cap, with
   // 3-5x the start's memory (docs/reliability.md), so the estimate is made there.
   Kernel estimated = kernel_;
-  const HyperparameterFit::Options& hyper = options_.hyperparameter_fit;
-  if (fitting && options_.fit_hyperparameters && kernel_.IsCompact() &&
+  const HyperparameterFit::Options& hyper = options_.hyperparameters.fit_options;
+  if (fitting && options_.hyperparameters.fit && kernel_.IsCompact() &&
       hyper.lower_log_bounds.size() == 0 && hyper.max_mean_neighbours > 0.0) {
     const double cap = hyper.max_support_radius > 0.0
                            ? hyper.max_support_radius
@@ -153,7 +109,7 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
   if (!AllFinite(outputs)) return fail("outputs contain a non-finite value");
   if (!kernel_.IsValid(static_cast<int>(inputs.cols()), error)) return false;
   if (!options_.IsValid(error)) return false;
-  if (!options_.groups.empty() && options_.groups.size() != static_cast<size_t>(inputs.rows()))
+  if (!groups_.empty() && groups_.size() != static_cast<size_t>(inputs.rows()))
     return fail("groups need one id per sample");
   if (inputs.rows() > std::numeric_limits<int>::max() / 2)
     return fail("too many samples (" + std::to_string(inputs.rows()) + ")");
@@ -162,10 +118,9 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
   // two-scale fields 1.01-1.02x the exact GP against 1.21-1.38x (docs/sparse_accuracy.md); the
   // full-scale model stays for tied demonstrations (groups) until the nearest-neighbour model's
   // group flags are measured on demonstrations.
-  nearest_neighbour_ =
-      options_.likelihood.solver == SolverType::kVecchia ||
-      (options_.likelihood.solver == SolverType::kAuto && !kernel_.IsCompact() &&
-       inputs.rows() > options_.likelihood.full_scale_above && options_.groups.empty());
+  nearest_neighbour_ = options_.likelihood.solver == SolverType::kVecchia ||
+                       (options_.likelihood.solver == SolverType::kAuto && !kernel_.IsCompact() &&
+                        inputs.rows() > options_.likelihood.full_scale_above && groups_.empty());
   if (!uses_vecchia() && !CheckMemory(inputs, static_cast<int>(outputs.cols()),
                                       KernelToEstimate(
                                           [&inputs](const Kernel& kernel, double neighbours) {
@@ -178,23 +133,24 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
   outputs_ = outputs;
   output_offset_ = Eigen::RowVectorXd::Zero(outputs.cols());
   mean_slopes_.resize(0, 0);
-  if (options_.mean == MeanFunction::kLinear) {
+  if (options_.model.mean == MeanFunction::kLinear) {
     const Eigen::MatrixXd plane = internal::LeastAbsolutePlane(inputs, outputs);
     output_offset_ = plane.row(0);
     mean_slopes_ = plane.bottomRows(inputs.cols());
-  } else if (options_.center_outputs && options_.output_scale == OutputScale::kStandard) {
+  } else if (options_.model.centre_outputs &&
+             options_.model.output_scale == OutputScale::kStandard) {
     output_offset_ = outputs.colwise().mean();
-  } else if (options_.center_outputs) {
+  } else if (options_.model.centre_outputs) {
     for (Eigen::Index o = 0; o < outputs.cols(); ++o) {
       std::vector<double> column(outputs.col(o).data(), outputs.col(o).data() + outputs.rows());
       std::nth_element(column.begin(), column.begin() + column.size() / 2, column.end());
       output_offset_[o] = column[column.size() / 2];
     }
   }
-  output_scale_ = OutputScales(outputs - PriorMean(inputs), options_.output_scale);
+  output_scale_ = OutputScales(outputs - PriorMean(inputs), options_.model.output_scale);
   if (uses_vecchia()) return true;
   likelihood_ = std::make_unique<MarginalLikelihood>(
-      inputs, ScaledResiduals(), kernel_, options_.modulation, LikelihoodOptionsWithStop());
+      inputs, ScaledResiduals(), kernel_, options_.model.modulation, LikelihoodOptionsWithStop());
   return true;
 }
 
@@ -219,9 +175,15 @@ bool Guarded(const Body& body, std::string* error) {
 }  // namespace
 
 bool LeveragedGP::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
-                      Summary* summary, const Eigen::VectorXd& initial_leverage) {
+                      Summary* summary, const Eigen::VectorXd& initial_leverage,
+                      const std::vector<int>& groups) {
   std::string error;
-  if (Guarded([&] { return FitUnguarded(inputs, outputs, summary, initial_leverage); }, &error))
+  if (Guarded(
+          [&] {
+            groups_ = groups;
+            return FitUnguarded(inputs, outputs, summary, initial_leverage);
+          },
+          &error))
     return true;
   if (!error.empty()) {
     summary->success = false;
@@ -268,6 +230,7 @@ bool LeveragedGP::PredictMean(const Eigen::MatrixXd& test_inputs, Eigen::MatrixX
 
 bool LeveragedGP::ConditionUnguarded(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
                                      const Eigen::VectorXd& leverage, std::string* error) {
+  groups_.clear();
   if (!Prepare(inputs, outputs, /*fitting=*/false, error)) return false;
   if (leverage.size() != inputs.rows()) {
     likelihood_.reset();
@@ -293,7 +256,7 @@ bool LeveragedGP::FitUnguarded(const Eigen::MatrixXd& inputs, const Eigen::Matri
                                Summary* summary, const Eigen::VectorXd& initial_leverage) {
   const auto started = std::chrono::steady_clock::now();
   *summary = Summary();
-  summary->start = options_.start;
+  summary->start = options_.search.start;
   std::string error;
   if (!Prepare(inputs, outputs, /*fitting=*/true, &error)) {
     summary->message = error;
@@ -310,7 +273,8 @@ bool LeveragedGP::Fit(const RankSamples& samples, Summary* summary,
           [&] {
             const auto started = std::chrono::steady_clock::now();
             *summary = Summary();
-            summary->start = options_.start;
+            summary->start = options_.search.start;
+            groups_.clear();
             if (!PrepareOnRanks(samples, &summary->message)) return false;
             return FitPrepared(summary, initial_leverage, started);
           },
@@ -338,13 +302,13 @@ bool LeveragedGP::PrepareOnRanks(const RankSamples& samples, std::string* error)
   if (!options_.IsValid(error)) return false;
   // Every hyperparameter fit runs on a subsample gathered from the ranks; on all samples it
   // would need their hyperparameter gradients on the ranks for every step.
-  if (options_.fit_hyperparameters &&
-      (options_.hyperparameter_subsample <= 0 || samples.n <= options_.hyperparameter_subsample)) {
+  if (options_.hyperparameters.fit && (options_.hyperparameters.subsample <= 0 ||
+                                       samples.n <= options_.hyperparameters.subsample)) {
     return fail("fitting the hyperparameters of samples that live on the ranks needs more than " +
-                std::to_string(options_.hyperparameter_subsample) +
+                std::to_string(options_.hyperparameters.subsample) +
                 " samples (hyperparameter_subsample), the fits' subsample: read the data here");
   }
-  if (!options_.groups.empty()) return fail("groups need the samples in this process");
+  if (!groups_.empty()) return fail("groups need the samples in this process");
   if (samples.n > std::numeric_limits<int>::max() / 2)
     return fail("too many samples (" + std::to_string(samples.n) + ")");
   if (!CheckMemory(samples,
@@ -355,18 +319,18 @@ bool LeveragedGP::PrepareOnRanks(const RankSamples& samples, std::string* error)
                        /*fitting=*/true),
                    options_.likelihood, error))
     return false;
-  if (options_.mean != MeanFunction::kConstant)
+  if (options_.model.mean != MeanFunction::kConstant)
     return fail("a linear mean needs the samples in this process");
   output_offset_ = Eigen::RowVectorXd::Zero(samples.outputs);
   output_scale_ = Eigen::RowVectorXd::Ones(samples.outputs);  // no spreads from the ranks yet
   mean_slopes_.resize(0, 0);
-  if (options_.center_outputs) {
+  if (options_.model.centre_outputs) {
     // The element nth_element puts at n / 2 in Prepare: the same median, found on the ranks.
     const std::vector<double> median = OutputOrderStatistics(samples, samples.n / 2);
     for (int o = 0; o < samples.outputs; ++o) output_offset_[o] = median[o];
   }
   rank_samples_ = samples;
-  likelihood_ = std::make_unique<MarginalLikelihood>(samples, kernel_, options_.modulation,
+  likelihood_ = std::make_unique<MarginalLikelihood>(samples, kernel_, options_.model.modulation,
                                                      LikelihoodOptionsWithStop(), output_offset_);
   return true;
 }
@@ -375,7 +339,7 @@ bool LeveragedGP::FitPrepared(Summary* summary, const Eigen::VectorXd& initial_l
                               std::chrono::steady_clock::time_point started) {
   std::string error;
   const int n = likelihood_->num_samples();
-  if (options_.start == StartRule::kGiven && initial_leverage.size() != 0) {
+  if (options_.search.start == StartRule::kGiven && initial_leverage.size() != 0) {
     if (initial_leverage.size() != n) {
       summary->message = "initial leverage has " + std::to_string(initial_leverage.size()) +
                          " entries for " + std::to_string(n) + " samples";
@@ -389,8 +353,9 @@ bool LeveragedGP::FitPrepared(Summary* summary, const Eigen::VectorXd& initial_l
     }
   }
   summary->solver = likelihood_->solver_name();
-  const bool fitted = RobustFit(options_).Fit(likelihood_.get(), LikelihoodOptionsWithStop(),
-                                              initial_leverage, &kernel_, &leverage_, summary);
+  const bool fitted = RobustFit(options_.StrategyOptions(), options_.Control())
+                          .Fit(likelihood_.get(), LikelihoodOptionsWithStop(), groups_,
+                               initial_leverage, &kernel_, &leverage_, summary);
   // A pass that saw the stop request fails with NaN or kCancelledMessage rather than reporting
   // a cancellation itself: the request decides.
   auto stop_requested = [&] {
@@ -478,7 +443,7 @@ bool LeveragedGP::PredictCovariance(const Eigen::MatrixXd& test_inputs, Eigen::M
         const int d = static_cast<int>(inputs_.cols());
         const int n_test = static_cast<int>(test_inputs.rows());
         const Kernel& kernel = likelihood_->kernel();
-        const Modulation modulation = options_.modulation;
+        const Modulation modulation = options_.model.modulation;
         const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> train =
             inputs_;
         const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> test =
@@ -544,7 +509,7 @@ bool LeveragedGP::PredictUnguarded(const Eigen::MatrixXd& test_inputs, bool with
   const int n_test = static_cast<int>(test_inputs.rows());
   const int m = static_cast<int>(outputs_.cols());
   const Kernel& kernel = likelihood_->kernel();
-  const Modulation modulation = options_.modulation;
+  const Modulation modulation = options_.model.modulation;
   Eigen::MatrixXd mean(n_test, m);
   Eigen::VectorXd variance(with_variance ? n_test : 0);
   if (likelihood_->is_full_scale()) {

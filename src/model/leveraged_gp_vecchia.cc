@@ -17,52 +17,53 @@ bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_le
   const Eigen::MatrixXd centred = ScaledResiduals();
   summary->solver = ToString(SolverType::kVecchia);
   VecchiaFit::Options fit_options =
-      VecchiaStepOptions(options_.robust, options_.hyperparameter_fit, options_.seed,
+      VecchiaStepOptions(options_.robust_start, options_.hyperparameters.fit_options, options_.seed,
                          options_.should_stop, options_.likelihood);
-  fit_options.fit_hyperparameters = options_.fit_hyperparameters;
-  fit_options.robust = options_.method == FitMethod::kBinary;
+  fit_options.fit_hyperparameters = options_.hyperparameters.fit;
+  fit_options.robust = options_.search.method == FitMethod::kBinary;
   Kernel kernel = kernel_;
   Eigen::VectorXd leverage;
   if (!VecchiaFit(fit_options)
-           .Fit(inputs_, centred, options_.modulation, &kernel, &leverage, &summary->vecchia,
-                options_.groups)) {
+           .Fit(inputs_, centred, options_.model.modulation, &kernel, &leverage, &summary->vecchia,
+                groups_)) {
     summary->message = summary->vecchia.message;
     summary->cancelled = summary->vecchia.cancelled;
     return false;
   }
   summary->hyperparameters = summary->vecchia.hyperparameters;
   summary->final_log_marginal_likelihood = summary->vecchia.final_log_marginal_likelihood;
-  if (options_.method == FitMethod::kProximal) {
+  if (options_.search.method == FitMethod::kProximal) {
     // The paper's PLM on every sample at the fitted kernel, with the exact leverage gradient.
     VecchiaOptions vecchia = fit_options.vecchia;
     if (!vecchia.should_stop) vecchia.should_stop = options_.should_stop;
-    VecchiaLikelihood likelihood(inputs_, centred, kernel, options_.modulation, vecchia);
-    LikelihoodObjective objective(&likelihood, options_.groups);
+    VecchiaLikelihood likelihood(inputs_, centred, kernel, options_.model.modulation, vecchia);
+    LikelihoodObjective objective(&likelihood, groups_);
     // g = 1 is stationary: start from the plain fit's leave-one-out residuals (StartRule).
     Eigen::VectorXd scores;
     std::string why;
-    if (options_.start == StartRule::kResidual &&
-        !NeighbourResiduals(inputs_, centred, std::vector<char>(n, 1), kernel, options_.modulation,
-                            fit_options.residual_neighbours, options_.likelihood.threads, &scores,
-                            &why)) {
+    if (options_.search.start == StartRule::kResidual &&
+        !NeighbourResiduals(inputs_, centred, std::vector<char>(n, 1), kernel,
+                            options_.model.modulation, fit_options.residual_neighbours,
+                            options_.likelihood.threads, &scores, &why)) {
       summary->message = why;
       return false;
     }
-    Eigen::VectorXd g = StartingLeverage(options_, scores, initial_leverage, n);
-    if (!options_.groups.empty()) {
+    Eigen::VectorXd g =
+        StartingLeverage(options_.search, options_.seed, scores, initial_leverage, n);
+    if (!groups_.empty()) {
       // One parameter per group (LikelihoodObjective ties them): its members' mean start.
       Eigen::VectorXd sum = Eigen::VectorXd::Zero(objective.NumParameters());
       Eigen::VectorXd count = Eigen::VectorXd::Zero(objective.NumParameters());
       for (int i = 0; i < n; ++i) {
-        sum[options_.groups[i]] += g[i];
-        count[options_.groups[i]] += 1.0;
+        sum[groups_[i]] += g[i];
+        count[groups_[i]] += 1.0;
       }
       g = sum.cwiseQuotient(count.cwiseMax(1.0));
     }
-    LeverageOptimizer::Options optimizer = options_.optimizer;
+    LeverageOptimizer::Options optimizer = options_.search.proximal;
     if (!optimizer.should_stop) optimizer.should_stop = options_.should_stop;
     LeverageOptimizer::Summary plm;
-    LeverageOptimizer(optimizer).Minimize(&objective, &g, &plm);
+    LeverageOptimizer(options_.search.penalty, optimizer).Minimize(&objective, &g, &plm);
     summary->optimizer.push_back(plm);
     if (!plm.IsSolutionUsable()) {
       summary->message = "PLM failed: " + plm.message;
@@ -90,7 +91,7 @@ bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_le
 bool LeveragedGP::ConditionVecchia(std::string* error) {
   const Eigen::MatrixXd centred = ScaledResiduals();
   vecchia_ = std::make_unique<VecchiaPredictor>(
-      inputs_, centred, leverage_, kernel_, options_.modulation,
+      inputs_, centred, leverage_, kernel_, options_.model.modulation,
       options_.likelihood.vecchia.prediction_neighbours, options_.likelihood.threads);
   return true;
 }

@@ -143,7 +143,7 @@ Eigen::VectorXd GainsFromState(const MarginalLikelihood& likelihood, const Eigen
   return gains;
 }
 
-// The flip units: the groups of Options::groups (ids in increasing order), or every sample alone,
+// The flip units: the groups given to Search (ids in increasing order), or every sample alone,
 // which needs no table (a vector per sample cost rank 0 about 40 bytes a sample at 10^6).
 struct FlipUnits {
   std::vector<int> unit_of;               // grouped only
@@ -199,12 +199,14 @@ class FlipSearch {
  public:
   using Clock = std::chrono::steady_clock;
 
-  // Flip units: single samples, or the groups of Options::groups (ids in increasing order). A
+  // Flip units: single samples, or the groups given to Search (ids in increasing order). A
   // group starts at the rounded mean of its members' rounded leverages.
-  FlipSearch(const BinaryLeverageSearch::Options& options, MarginalLikelihood* likelihood,
+  FlipSearch(double lambda, const BinaryLeverageSearch::Options& options,
+             const std::vector<int>& groups, MarginalLikelihood* likelihood,
              BinaryLeverageSearch::Summary* summary, Clock::time_point started,
              const Eigen::VectorXd& leverage)
       : options_(options),
+        groups_(groups),
         likelihood_(likelihood),
         summary_(summary),
         started_(started),
@@ -215,8 +217,8 @@ class FlipSearch {
         d_(static_cast<int>(points_.cols())),
         on_ranks_(likelihood->samples_on_ranks()),
         g_(leverage.unaryExpr([](double v) { return v > 0.5 ? 1.0 : 0.0; })),
-        grouped_(!options.groups.empty()),
-        lambda_(options.lambda) {
+        grouped_(!groups.empty()),
+        lambda_(lambda) {
     units_.count = n_;
     if (grouped_) TieGroups();
   }
@@ -267,6 +269,7 @@ class FlipSearch {
   bool FlipRounds(int stage);
 
   const BinaryLeverageSearch::Options& options_;
+  const std::vector<int>& groups_;
   MarginalLikelihood* const likelihood_;
   BinaryLeverageSearch::Summary* const summary_;
   const Clock::time_point started_;
@@ -289,13 +292,13 @@ class FlipSearch {
 
 void FlipSearch::TieGroups() {
   std::map<int, int> index;
-  for (int i = 0; i < n_; ++i) index.emplace(options_.groups[i], 0);
+  for (int i = 0; i < n_; ++i) index.emplace(groups_[i], 0);
   int next = 0;
   for (auto& entry : index) entry.second = next++;
   units_.unit_of.resize(n_);
   units_.members.resize(index.size());
   for (int i = 0; i < n_; ++i) {
-    units_.unit_of[i] = index[options_.groups[i]];
+    units_.unit_of[i] = index[groups_[i]];
     units_.members[units_.unit_of[i]].push_back(i);
   }
   for (const std::vector<int>& unit : units_.members) {
@@ -534,25 +537,19 @@ void FlipSearch::Finish(bool ok, Eigen::VectorXd* leverage) {
 
 }  // namespace
 
-BinaryLeverageSearch::BinaryLeverageSearch() : options_(Options()) {}
+BinaryLeverageSearch::BinaryLeverageSearch() : lambda_(kDefaultLambda), options_(Options()) {}
+BinaryLeverageSearch::BinaryLeverageSearch(double lambda) : lambda_(lambda), options_(Options()) {}
 
 bool BinaryLeverageSearch::Options::IsValid(std::string* error) const {
   auto fail = [error](const std::string& what) {
     if (error) *error = what;
     return false;
   };
-  if (!(lambda >= 0.0) || !std::isfinite(lambda)) return fail("lambda must be finite and >= 0");
   if (noise_stages < 1) return fail("noise_stages must be >= 1");
   if (first_stage < 0) return fail("first_stage must be >= 0");
   if (!(initial_noise_share > 0.0)) return fail("initial_noise_share must be positive");
   if (!(interaction_threshold >= 0.0)) return fail("interaction_threshold must be >= 0");
   if (max_rounds < 1) return fail("max_rounds must be >= 1");
-  for (size_t i = 0; i < groups.size(); ++i) {
-    if (groups[i] < 0) {
-      return fail("groups[" + std::to_string(i) + "] is " + std::to_string(groups[i]) +
-                  "; group ids must be >= 0");
-    }
-  }
   return true;
 }
 
@@ -580,30 +577,38 @@ Eigen::VectorXd BinaryLeverageSearch::SetFlipGains(const MarginalLikelihood& lik
 }
 
 void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorXd* leverage,
-                                  Summary* summary) const {
+                                  Summary* summary, const std::vector<int>& groups) const {
   const auto started = std::chrono::steady_clock::now();
   *summary = Summary();
   std::string error;
-  if (!options_.IsValid(&error)) {
+  if (!(lambda_ >= 0.0) || !std::isfinite(lambda_)) error = "lambda must be finite and >= 0";
+  if (!error.empty() || !options_.IsValid(&error)) {
     summary->message = "invalid options: " + error;
     return;
   }
   const int n = likelihood->num_samples();
-  if (!options_.groups.empty() && static_cast<int>(options_.groups.size()) != n) {
-    summary->message = "invalid options: groups has " + std::to_string(options_.groups.size()) +
-                       " ids for " + std::to_string(n) + " samples";
+  if (!groups.empty() && static_cast<int>(groups.size()) != n) {
+    summary->message = "invalid groups: " + std::to_string(groups.size()) + " ids for " +
+                       std::to_string(n) + " samples";
     return;
+  }
+  for (size_t i = 0; i < groups.size(); ++i) {
+    if (groups[i] < 0) {
+      summary->message = "invalid groups: groups[" + std::to_string(i) + "] is " +
+                         std::to_string(groups[i]) + "; group ids must be >= 0";
+      return;
+    }
   }
   if (leverage->size() != n) {
     summary->message = "leverage has " + std::to_string(leverage->size()) + " entries for " +
                        std::to_string(n) + " samples";
     return;
   }
-  if (!options_.groups.empty() && likelihood->samples_on_ranks()) {
+  if (!groups.empty() && likelihood->samples_on_ranks()) {
     summary->message = "groups need the samples in this process (their set gains read B here)";
     return;
   }
-  FlipSearch search(options_, likelihood, summary, started, *leverage);
+  FlipSearch search(lambda_, options_, groups, likelihood, summary, started, *leverage);
   bool ok = search.NoiseStages();
   if (ok) ok = search.BallSweeps();
   search.Finish(ok, leverage);

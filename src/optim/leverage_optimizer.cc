@@ -7,30 +7,6 @@
 
 namespace levgp {
 
-const char* ToString(Regularizer regularizer) {
-  switch (regularizer) {
-    case Regularizer::kL1:
-      return "l1";
-    case Regularizer::kL2:
-      return "l2";
-    default:
-      return "none";
-  }
-}
-
-bool FromString(const std::string& text, Regularizer* regularizer) {
-  if (text == "l1") {
-    *regularizer = Regularizer::kL1;
-  } else if (text == "l2") {
-    *regularizer = Regularizer::kL2;
-  } else if (text == "none") {
-    *regularizer = Regularizer::kNone;
-  } else {
-    return false;
-  }
-  return true;
-}
-
 const char* ToString(LeverageOptimizer::Termination termination) {
   switch (termination) {
     case LeverageOptimizer::Termination::kFunctionTolerance:
@@ -90,7 +66,6 @@ bool LeverageOptimizer::Options::IsValid(std::string* error) const {
     if (error) *error = what;
     return false;
   };
-  if (!(lambda >= 0.0) || !std::isfinite(lambda)) return fail("lambda must be finite and >= 0");
   if (!(function_tolerance >= 0.0)) return fail("function_tolerance must be >= 0");
   if (!(gradient_tolerance >= 0.0)) return fail("gradient_tolerance must be >= 0");
   if (max_iterations < 0) return fail("max_iterations must be >= 0");
@@ -141,14 +116,14 @@ class ProximalDescent {
   using Summary = LeverageOptimizer::Summary;
   using Termination = LeverageOptimizer::Termination;
 
-  ProximalDescent(const Options& options, LeverageObjective* objective, Summary* summary,
-                  Clock::time_point started, const Eigen::VectorXd& parameters)
+  ProximalDescent(const Penalty& penalty, const Options& options, LeverageObjective* objective,
+                  Summary* summary, Clock::time_point started, const Eigen::VectorXd& parameters)
       : options_(options),
         objective_(objective),
         summary_(summary),
         started_(started),
-        reg_(options.regularizer),
-        lambda_(options.lambda),
+        reg_(penalty.regularizer),
+        lambda_(penalty.lambda),
         g_(parameters.cwiseMax(0.0).cwiseMin(1.0)) {}
 
   // The objective and its gradient at the start, and the first trial step.
@@ -357,19 +332,21 @@ void ProximalDescent::Finish(Eigen::VectorXd* parameters) {
 
 }  // namespace
 
-LeverageOptimizer::LeverageOptimizer() : options_(Options()) {}
+LeverageOptimizer::LeverageOptimizer() : penalty_(Penalty()), options_(Options()) {}
+LeverageOptimizer::LeverageOptimizer(const Penalty& penalty)
+    : penalty_(penalty), options_(Options()) {}
 
 void LeverageOptimizer::Minimize(LeverageObjective* objective, Eigen::VectorXd* parameters,
                                  Summary* summary) const {
   const auto started = std::chrono::steady_clock::now();
   *summary = Summary();
   std::string error;
-  if (!options_.IsValid(&error)) {
+  if (!penalty_.IsValid(&error) || !options_.IsValid(&error)) {
     summary->termination = Termination::kNumericalFailure;
     summary->message = "invalid options: " + error;
     return;
   }
-  ProximalDescent descent(options_, objective, summary, started, *parameters);
+  ProximalDescent descent(penalty_, options_, objective, summary, started, *parameters);
   if (!descent.Start()) return;
   for (int iteration = 1; iteration <= options_.max_iterations; ++iteration)
     if (!descent.Iterate(iteration)) break;

@@ -57,20 +57,28 @@ bool FromString(const std::string& text, StartRule* rule) {
   return true;
 }
 
-bool RobustFit::Options::IsValid(std::string* error) const {
+bool SearchOptions::IsValid(std::string* error) const {
   auto fail = [error](const std::string& what) {
     if (error) *error = what;
     return false;
   };
-  if (!optimizer.IsValid(error)) return false;
-  if (!binary.IsValid(error)) return false;
-  if (!robust.IsValid(error)) return false;
+  if (!penalty.IsValid(error) || !proximal.IsValid(error) || !flip.IsValid(error)) return false;
+  if (method == FitMethod::kBinary && penalty.regularizer != Regularizer::kL1)
+    return fail("the binary flip search needs the l1 regularizer (got " +
+                std::string(ToString(penalty.regularizer)) + ")");
   if (!(start_threshold > 0.0)) return fail("start_threshold must be positive");
   if (!(start_jitter >= 0.0 && start_jitter < 1.0)) return fail("start_jitter must lie in [0, 1)");
-  if (max_alternations < 1) return fail("max_alternations must be >= 1");
-  for (int id : groups)
-    if (id < 0) return fail("group ids must be non-negative");
   return true;
+}
+
+bool HyperparameterOptions::IsValid(std::string* error) const {
+  if (max_alternations >= 1) return true;
+  if (error) *error = "max_alternations must be >= 1";
+  return false;
+}
+
+bool RobustFit::Options::IsValid(std::string* error) const {
+  return search.IsValid(error) && robust_start.IsValid(error) && hyperparameters.IsValid(error);
 }
 
 bool LeaveOneOutResiduals(MarginalLikelihood* likelihood, const Eigen::VectorXd& leverage,
@@ -82,10 +90,10 @@ bool LeaveOneOutResiduals(MarginalLikelihood* likelihood, const Eigen::VectorXd&
   return true;
 }
 
-Eigen::VectorXd StartingLeverage(const RobustFit::Options& options,
+Eigen::VectorXd StartingLeverage(const SearchOptions& options, std::uint64_t seed,
                                  const Eigen::VectorXd& residual_scores,
                                  const Eigen::VectorXd& initial_leverage, int n) {
-  std::mt19937_64 engine(options.seed);
+  std::mt19937_64 engine(seed);
   std::uniform_real_distribution<double> uniform(0.0, 1.0);
   Eigen::VectorXd start = Eigen::VectorXd::Ones(n);
   if (options.start == StartRule::kGiven && initial_leverage.size() == n) {
@@ -105,14 +113,14 @@ Eigen::VectorXd StartingLeverage(const RobustFit::Options& options,
 Eigen::VectorXd RobustFit::StartingLeverage(const Eigen::VectorXd& initial_leverage) {
   const int n = likelihood_->num_samples();
   Eigen::VectorXd score;
-  if (options_.start == StartRule::kResidual) {
+  if (options_.search.start == StartRule::kResidual) {
     Eigen::MatrixXd z;
     std::string error;
     // One score per sample over all outputs: the root mean square of its standardised residuals.
     if (LeaveOneOutResiduals(likelihood_, Eigen::VectorXd::Ones(n), &z, &error))
       score = (z.array().square().rowwise().mean()).sqrt();
   }
-  return levgp::StartingLeverage(options_, score, initial_leverage, n);
+  return levgp::StartingLeverage(options_.search, control_.seed, score, initial_leverage, n);
 }
 
 namespace {
@@ -126,28 +134,30 @@ constexpr const char* kNoFullScaleFlipSearch =
 // Whether the robust start's flags end a binary fit as they are: always without groups (unless
 // robust_search), and with groups on the full-scale model, which has no flip search (the robust
 // start trims whole groups there).
-bool TakesRobustFlags(const RobustFit::Options& o, bool full_scale) {
-  return !o.robust_search && (o.groups.empty() || full_scale);
+bool TakesRobustFlags(const RobustFit::Options& o, bool grouped, bool full_scale) {
+  return !o.search.refine_robust_start && (!grouped || full_scale);
 }
 
 // Whether a binary fit ends with the robust start's flags as they are (FitBinary's shortcut), so
 // that it needs no flip search. given: the start rule is kGiven and a start was passed.
-bool EndsWithRobustFlags(const RobustFit::Options& o, bool given, bool full_scale) {
+bool EndsWithRobustFlags(const RobustFit::Options& o, bool grouped, bool given, bool full_scale) {
+  const HyperparameterOptions& h = o.hyperparameters;
   const bool resumed_robust =
-      given && o.fit_hyperparameters && !o.initial_hyperparameter_fit && o.robust_start;
+      given && h.fit && !o.resume.initial_hyperparameter_fit && h.robust_start;
   const bool robust_start_runs =
-      !given && o.fit_hyperparameters && o.initial_hyperparameter_fit && o.robust_start;
-  return (resumed_robust || robust_start_runs) && TakesRobustFlags(o, full_scale);
+      !given && h.fit && o.resume.initial_hyperparameter_fit && h.robust_start;
+  return (resumed_robust || robust_start_runs) && TakesRobustFlags(o, grouped, full_scale);
 }
 
 }  // namespace
 
 bool RobustFit::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& likelihood_options,
-                    const Eigen::VectorXd& initial_leverage, Kernel* kernel,
-                    Eigen::VectorXd* leverage, Summary* summary) {
+                    const std::vector<int>& groups, const Eigen::VectorXd& initial_leverage,
+                    Kernel* kernel, Eigen::VectorXd* leverage, Summary* summary) {
   *summary = Summary();
   likelihood_ = likelihood;
   likelihood_options_ = likelihood_options;
+  groups_ = groups;
   kernel_ = *kernel;
   hyper_subsample_.clear();
   const int n = likelihood->num_samples();
@@ -156,25 +166,30 @@ bool RobustFit::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& lik
     summary->message = "invalid options: " + error;
     return false;
   }
-  if (!options_.groups.empty() && options_.groups.size() != static_cast<size_t>(n)) {
+  if (!groups_.empty() && groups_.size() != static_cast<size_t>(n)) {
     summary->message = "groups need one id per sample";
     return false;
   }
-  if (likelihood->is_full_scale() && options_.method == FitMethod::kBinary &&
-      !EndsWithRobustFlags(options_,
-                           options_.start == StartRule::kGiven && initial_leverage.size() == n,
-                           /*full_scale=*/true)) {
+  if (std::any_of(groups_.begin(), groups_.end(), [](int id) { return id < 0; })) {
+    summary->message = "invalid groups: group ids must be non-negative";
+    return false;
+  }
+  if (likelihood->is_full_scale() && options_.search.method == FitMethod::kBinary &&
+      !EndsWithRobustFlags(
+          options_, !groups_.empty(),
+          options_.search.start == StartRule::kGiven && initial_leverage.size() == n,
+          /*full_scale=*/true)) {
     // Refused before the robust start, which takes minutes at the sizes that are full-scale.
     summary->message = kNoFullScaleFlipSearch;
     return false;
   }
-  if (options_.method == FitMethod::kNone) return FitPlain(summary, kernel, leverage);
+  if (options_.search.method == FitMethod::kNone) return FitPlain(summary, kernel, leverage);
   Eigen::VectorXd robust_inliers;
-  if (options_.fit_hyperparameters && options_.initial_hyperparameter_fit &&
-      options_.robust_start) {
+  if (options_.hyperparameters.fit && options_.resume.initial_hyperparameter_fit &&
+      options_.hyperparameters.robust_start) {
     if (!FitRobustStart(summary, &robust_inliers)) return false;
-    if (options_.checkpoint) options_.checkpoint(robust_inliers, kernel_, -1);
-  } else if (options_.fit_hyperparameters && options_.initial_hyperparameter_fit) {
+    if (control_.checkpoint) control_.checkpoint(robust_inliers, kernel_, -1);
+  } else if (options_.hyperparameters.fit && options_.resume.initial_hyperparameter_fit) {
     // Hyperparameters of the plain GP first: every start rule needs a sensible kernel.
     HyperparameterFit::Summary hyper_summary;
     const bool hyper_ok = FitHyperparameters(Eigen::VectorXd::Ones(n), &hyper_summary);
@@ -184,14 +199,15 @@ bool RobustFit::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& lik
       summary->cancelled = hyper_summary.cancelled;
       return false;
     }
-    if (options_.checkpoint) options_.checkpoint(Eigen::VectorXd::Ones(n), kernel_, -1);
+    if (control_.checkpoint) control_.checkpoint(Eigen::VectorXd::Ones(n), kernel_, -1);
   }
   bool fitted;
-  if (options_.method == FitMethod::kBinary) {
-    const bool given = options_.start == StartRule::kGiven && initial_leverage.size() == n;
+  if (options_.search.method == FitMethod::kBinary) {
+    const bool given = options_.search.start == StartRule::kGiven && initial_leverage.size() == n;
     // A resumed robust fit (its kernel already robust) takes the checkpoint's flags as they are.
-    const bool resumed_robust = given && options_.fit_hyperparameters &&
-                                !options_.initial_hyperparameter_fit && options_.robust_start;
+    const bool resumed_robust = given && options_.hyperparameters.fit &&
+                                !options_.resume.initial_hyperparameter_fit &&
+                                options_.hyperparameters.robust_start;
     const bool robust = resumed_robust || (!given && robust_inliers.size() == n);
     fitted = FitBinary(summary,
                        given    ? initial_leverage
@@ -211,7 +227,7 @@ bool RobustFit::FitPlain(Summary* summary, Kernel* kernel, Eigen::VectorXd* leve
   const Eigen::VectorXd ones = Eigen::VectorXd::Ones(likelihood_->num_samples());
   // The plain GP's kernel is fitted by the same path as the non-robust start of the other
   // methods, so that a comparison differs only in the leverages.
-  if (options_.fit_hyperparameters && options_.initial_hyperparameter_fit) {
+  if (options_.hyperparameters.fit && options_.resume.initial_hyperparameter_fit) {
     HyperparameterFit::Summary hyper_summary;
     const bool hyper_ok = FitHyperparameters(ones, &hyper_summary);
     if (hyper_ok) summary->hyperparameters.push_back(hyper_summary);
@@ -222,7 +238,7 @@ bool RobustFit::FitPlain(Summary* summary, Kernel* kernel, Eigen::VectorXd* leve
       return false;
     }
   }
-  if (options_.checkpoint) options_.checkpoint(ones, kernel_, -1);
+  if (control_.checkpoint) control_.checkpoint(ones, kernel_, -1);
   LikelihoodEvaluation evaluation;
   std::string error;
   if (!likelihood_->Evaluate(ones, false, false, &evaluation, &error)) {
@@ -239,10 +255,10 @@ bool RobustFit::FitPlain(Summary* summary, Kernel* kernel, Eigen::VectorXd* leve
 
 bool RobustFit::FitHyperparameters(const Eigen::VectorXd& leverage,
                                    HyperparameterFit::Summary* summary) {
-  HyperparameterFit::Options options = options_.hyperparameter_fit;
-  if (options_.should_stop) options.should_stop = options_.should_stop;
+  HyperparameterFit::Options options = options_.hyperparameters.fit_options;
+  if (control_.should_stop) options.should_stop = control_.should_stop;
   const int n = likelihood_->num_samples();
-  const int size = options_.hyperparameter_subsample;
+  const int size = options_.hyperparameters.subsample;
   if (size <= 0 || n <= size) {
     return HyperparameterFit(options).Fit(likelihood_, leverage, &kernel_, summary);
   }
@@ -253,8 +269,8 @@ bool RobustFit::FitHyperparameters(const Eigen::VectorXd& leverage,
     hyper_subsample_ =
         kernel_.IsCompact()
             ? internal::SubsampleFor(*likelihood_, kernel_, size, options.max_mean_neighbours,
-                                     options_.seed ^ 0x5bd1e995u)
-            : internal::HyperparameterSubsample(n, size, options_.seed);
+                                     control_.seed ^ 0x5bd1e995u)
+            : internal::HyperparameterSubsample(n, size, control_.seed);
   }
   // The full-scale model's hyperparameters are those of the exact GP on the subsample.
   return internal::FitHyperparametersOnRows(likelihood_, likelihood_options_, hyper_subsample_,
@@ -262,18 +278,17 @@ bool RobustFit::FitHyperparameters(const Eigen::VectorXd& leverage,
 }
 
 bool RobustFit::FitRobustStart(Summary* summary, Eigen::VectorXd* inliers) {
-  RobustStart::Options robust = options_.robust;
-  robust.hyperparameter_fit = options_.hyperparameter_fit;
-  robust.subsample = options_.hyperparameter_subsample;
-  robust.seed = options_.seed;
-  robust.groups = options_.groups;
-  if (options_.should_stop) robust.should_stop = options_.should_stop;
+  RobustStart::Options robust = options_.robust_start;
+  robust.hyperparameter_fit = options_.hyperparameters.fit_options;
+  robust.subsample = options_.hyperparameters.subsample;
+  robust.seed = control_.seed;
+  if (control_.should_stop) robust.should_stop = control_.should_stop;
   // The robust start's own checkpoints (its concentration steps' flags) are not passed on: a fit
   // resumed from one would take those intermediate flags as final and differ from the fit that was
   // not interrupted. A killed robust start is rerun (seconds: beyond its subsample it writes none
   // anyway); the first checkpoint is its result, after which a resume is exact.
   const bool ok = RobustStart(robust).Fit(likelihood_, likelihood_options_, &kernel_, inliers,
-                                          &summary->robust);
+                                          &summary->robust, groups_);
   if (!ok) {
     summary->message = summary->robust.message;
     summary->cancelled = summary->robust.cancelled;
@@ -293,14 +308,14 @@ bool RobustFit::Refit(const Eigen::VectorXd& leverage, Summary* summary) {
     summary->cancelled = true;
     return false;
   }
-  if (options_.checkpoint) options_.checkpoint(leverage, kernel_, -1);
+  if (control_.checkpoint) control_.checkpoint(leverage, kernel_, -1);
   return true;
 }
 
 bool RobustFit::FitBinary(Summary* summary, const Eigen::VectorXd& start, bool robust) {
   Eigen::VectorXd g = start;
   // Tied leverages are refined by the tied flip search where there is one.
-  if (robust && TakesRobustFlags(options_, likelihood_->is_full_scale())) {
+  if (robust && TakesRobustFlags(options_, !groups_.empty(), likelihood_->is_full_scale())) {
     g = g.unaryExpr([](double v) { return v > 0.5 ? 1.0 : 0.0; });
     LikelihoodEvaluation evaluation;
     std::string error;
@@ -310,7 +325,7 @@ bool RobustFit::FitBinary(Summary* summary, const Eigen::VectorXd& start, bool r
     }
     summary->final_objective =
         -evaluation.log_marginal_likelihood +
-        options_.binary.lambda * static_cast<double>((g.array() < 0.5).count());
+        options_.search.penalty.lambda * static_cast<double>((g.array() < 0.5).count());
     summary->message = "the robust start's flags";
     leverage_ = g;
     return true;
@@ -319,24 +334,25 @@ bool RobustFit::FitBinary(Summary* summary, const Eigen::VectorXd& start, bool r
     summary->message = kNoFullScaleFlipSearch;
     return false;
   }
-  BinaryLeverageSearch::Options search_options = options_.binary;
-  if (!options_.groups.empty()) search_options.groups = options_.groups;
+  BinaryLeverageSearch::Options search_options = options_.search.flip;
   // From the robust start's inliers at its kernel the search needs no noise continuation: that
   // smoothed the landscape for a start at g = 1 with hyperparameters the outliers had chosen.
   if (robust) search_options.noise_stages = 1;
-  if (options_.should_stop) search_options.should_stop = options_.should_stop;
-  if (options_.checkpoint) {
+  if (control_.should_stop) search_options.should_stop = control_.should_stop;
+  if (control_.checkpoint) {
     // The fit's kernel, not the likelihood's: that holds the current noise stage's noise, which
     // a resume would have taken for the fitted one.
     search_options.on_round = [this](const Eigen::VectorXd& leverage, int stage) {
-      options_.checkpoint(leverage, kernel_, stage);
+      control_.checkpoint(leverage, kernel_, stage);
     };
   }
-  search_options.first_stage = std::max(0, options_.resume_search_stage);
-  for (int alternation = 0; alternation < options_.max_alternations; ++alternation) {
+  search_options.first_stage = std::max(0, options_.resume.search_stage);
+  for (int alternation = 0; alternation < options_.hyperparameters.max_alternations;
+       ++alternation) {
     BinaryLeverageSearch::Summary search_summary;
     const Eigen::VectorXd before = g;
-    BinaryLeverageSearch(search_options).Search(likelihood_, &g, &search_summary);
+    BinaryLeverageSearch(options_.search.penalty.lambda, search_options)
+        .Search(likelihood_, &g, &search_summary, groups_);
     search_options.first_stage = 0;  // a resume's stage belongs to the first alternation only
     summary->binary.push_back(search_summary);
     summary->alternations = alternation + 1;
@@ -347,7 +363,7 @@ bool RobustFit::FitBinary(Summary* summary, const Eigen::VectorXd& start, bool r
     }
     summary->final_objective = search_summary.final_objective;
     summary->message = search_summary.message;
-    if (!options_.fit_hyperparameters || robust || (alternation > 0 && g == before)) break;
+    if (!options_.hyperparameters.fit || robust || (alternation > 0 && g == before)) break;
     // Refit the kernel at the new leverages; the next search continues from the old noise.
     const double old_noise = kernel_.noise_variance();
     if (!Refit(g, summary)) return false;
@@ -359,31 +375,32 @@ bool RobustFit::FitBinary(Summary* summary, const Eigen::VectorXd& start, bool r
 
 bool RobustFit::FitProximal(Summary* summary, const Eigen::VectorXd& initial_leverage) {
   const int n = likelihood_->num_samples();
-  LikelihoodObjective objective(likelihood_, options_.groups);
-  LeverageOptimizer::Options optimizer_options = options_.optimizer;
-  if (options_.should_stop) optimizer_options.should_stop = options_.should_stop;
-  if (options_.checkpoint) {
+  LikelihoodObjective objective(likelihood_, groups_);
+  LeverageOptimizer::Options optimizer_options = options_.search.proximal;
+  if (control_.should_stop) optimizer_options.should_stop = control_.should_stop;
+  if (control_.checkpoint) {
     optimizer_options.on_iterate = [this, &objective](const Eigen::VectorXd& parameters) {
-      options_.checkpoint(objective.Expand(parameters), likelihood_->kernel(), -1);
+      control_.checkpoint(objective.Expand(parameters), likelihood_->kernel(), -1);
     };
   }
-  const LeverageOptimizer optimizer(optimizer_options);
+  const LeverageOptimizer optimizer(options_.search.penalty, optimizer_options);
   Eigen::VectorXd parameters;
   const Eigen::VectorXd start = StartingLeverage(initial_leverage);
-  if (options_.groups.empty()) {
+  if (groups_.empty()) {
     parameters = start;
   } else {
     // A group starts at the mean of its samples' starts.
     parameters = Eigen::VectorXd::Zero(objective.NumParameters());
     Eigen::VectorXd counts = Eigen::VectorXd::Zero(objective.NumParameters());
     for (int i = 0; i < n; ++i) {
-      parameters[options_.groups[i]] += start[i];
-      counts[options_.groups[i]] += 1.0;
+      parameters[groups_[i]] += start[i];
+      counts[groups_[i]] += 1.0;
     }
     parameters = parameters.cwiseQuotient(counts.cwiseMax(1.0));
   }
   double previous_objective = std::numeric_limits<double>::infinity();
-  for (int alternation = 0; alternation < options_.max_alternations; ++alternation) {
+  for (int alternation = 0; alternation < options_.hyperparameters.max_alternations;
+       ++alternation) {
     if (alternation > 0 && !Refit(objective.Expand(parameters), summary)) return false;
     LeverageOptimizer::Summary plm;
     optimizer.Minimize(&objective, &parameters, &plm);
@@ -400,9 +417,9 @@ bool RobustFit::FitProximal(Summary* summary, const Eigen::VectorXd& initial_lev
     }
     summary->final_objective = plm.final_objective;
     summary->message = plm.message;
-    if (!options_.fit_hyperparameters) break;
+    if (!options_.hyperparameters.fit) break;
     if (std::abs(previous_objective - plm.final_objective) <=
-        options_.alternation_tolerance * (1.0 + std::abs(plm.final_objective)))
+        options_.hyperparameters.alternation_tolerance * (1.0 + std::abs(plm.final_objective)))
       break;
     previous_objective = plm.final_objective;
   }

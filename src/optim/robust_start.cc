@@ -153,8 +153,6 @@ bool RobustStart::Options::IsValid(std::string* error) const {
   if (block_neighbours < 0) return fail("block_neighbours must be >= 0");
   if (local_scale_neighbours < 0) return fail("local_scale_neighbours must be >= 0");
   if (group_given < 1) return fail("group_given must be >= 1");
-  for (int id : groups)
-    if (id < 0) return fail("group ids must be non-negative");
   if (!(settled_share >= 0.0 && settled_share < 1.0))
     return fail("settled_share must lie in [0, 1)");
   if (!(step_function_tolerance >= 0.0)) return fail("step_function_tolerance must be >= 0");
@@ -289,17 +287,18 @@ std::vector<int> Kept(const Eigen::VectorXd& label, int size) {
 class Concentration {
  public:
   Concentration(const RobustStart::Options& options, const LikelihoodOptions& likelihood_options,
-                MarginalLikelihood* likelihood, RobustStart::Summary* summary,
-                std::chrono::steady_clock::time_point started, const Kernel& family,
-                const Kernel& current)
+                const std::vector<int>& groups, MarginalLikelihood* likelihood,
+                RobustStart::Summary* summary, std::chrono::steady_clock::time_point started,
+                const Kernel& family, const Kernel& current)
       : options_(options),
+        groups_(groups),
         likelihood_options_(likelihood_options),
         likelihood_(likelihood),
         summary_(summary),
         started_(started),
         n_(likelihood->num_samples()),
         threshold_(options.trim_threshold),
-        grouped_(!options.groups.empty()),
+        grouped_(!groups.empty()),
         on_ranks_(likelihood->samples_on_ranks()),
         correction_(options.correct_noise && !grouped_ ? 1.0 / TrimmedNormalVariance(threshold_)
                                                        : 1.0),
@@ -348,6 +347,7 @@ class Concentration {
              HyperparameterFit::Summary* fit);
 
   const RobustStart::Options& options_;
+  const std::vector<int>& groups_;
   const LikelihoodOptions& likelihood_options_;
   MarginalLikelihood* const likelihood_;
   RobustStart::Summary* const summary_;
@@ -397,19 +397,19 @@ void Concentration::Prepare() {
   const std::vector<int> rows =
       !subsampled_ ? std::vector<int>()
       : grouped_
-          ? internal::SeededGroupSubsample(options_.groups, options_.subsample, subsample_seed)
+          ? internal::SeededGroupSubsample(groups_, options_.subsample, subsample_seed)
           : internal::SubsampleFor(*likelihood_, current_, options_.subsample,
                                    options_.hyperparameter_fit.max_mean_neighbours, subsample_seed);
   size_ = subsampled_ ? static_cast<int>(rows.size()) : n_;
   // The groups of the steps' samples and of all samples.
   std::vector<int> step_groups;
   if (grouped_ && subsampled_) {
-    for (int row : rows) step_groups.push_back(options_.groups[row]);
+    for (int row : rows) step_groups.push_back(groups_[row]);
   } else if (grouped_) {
-    step_groups = options_.groups;
+    step_groups = groups_;
   }
   members_steps_ = grouped_ ? internal::GroupMembers(step_groups) : std::vector<std::vector<int>>();
-  members_all_ = grouped_ && subsampled_ ? internal::GroupMembers(options_.groups) : members_steps_;
+  members_all_ = grouped_ && subsampled_ ? internal::GroupMembers(groups_) : members_steps_;
   summary_->samples = size_;
   step_inputs_ = inputs;
   step_outputs_ = outputs;
@@ -766,7 +766,8 @@ bool Concentration::FinalRefit() {
 }  // namespace
 
 bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& options,
-                      Kernel* kernel, Eigen::VectorXd* inlier, Summary* summary) const {
+                      Kernel* kernel, Eigen::VectorXd* inlier, Summary* summary,
+                      const std::vector<int>& groups) const {
   const auto started = std::chrono::steady_clock::now();
   *summary = Summary();
   auto finish = [&](bool ok, const std::string& message) {
@@ -779,9 +780,11 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   std::string error;
   if (!options_.IsValid(&error)) return finish(false, "invalid options: " + error);
   const int n = likelihood->num_samples();
-  const bool grouped = !options_.groups.empty();
-  if (grouped && static_cast<int>(options_.groups.size()) != n)
+  const bool grouped = !groups.empty();
+  if (grouped && static_cast<int>(groups.size()) != n)
     return finish(false, "groups need one id per sample");
+  for (int id : groups)
+    if (id < 0) return finish(false, "invalid groups: group ids must be non-negative");
   const bool on_ranks = likelihood->samples_on_ranks();
   if (on_ranks && (grouped || options_.subsample <= 0 || n <= options_.subsample)) {
     return finish(false,
@@ -803,7 +806,7 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
     const bool ok = FitOnEverySample(likelihood, options, current, kernel, inlier, summary);
     return finish(ok, summary->message);
   }
-  Concentration run(options_, options, likelihood, summary, started, *kernel, current);
+  Concentration run(options_, options, groups, likelihood, summary, started, *kernel, current);
   run.Prepare();
   if (!run.Concentrate() || !run.CompareKernels(*kernel) || !run.ReweightGroups() ||
       !run.FinalFlags() || !run.FinalRefit())

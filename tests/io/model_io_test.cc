@@ -99,7 +99,7 @@ class ModelIoTest : public testing_support::TempDirTest {
 
 TEST_F(ModelIoTest, ConditionedSquaredExponentialRoundTripsBitForBit) {
   LeveragedGP::Options options;
-  options.modulation = Modulation::kLinear;
+  options.model.modulation = Modulation::kLinear;
   LeveragedGP live(Kernel::SquaredExponential(0.7, 0.09, 0.02), options);
   std::string error;
   ASSERT_TRUE(live.Condition(inputs_, outputs_, leverage_, &error)) << error;
@@ -113,7 +113,7 @@ TEST_F(ModelIoTest, ConditionedSquaredExponentialRoundTripsBitForBit) {
   EXPECT_EQ(meta.input_columns, Meta().input_columns);
   EXPECT_EQ(meta.output_columns, Meta().output_columns);
   EXPECT_EQ(meta.description, "test model");
-  EXPECT_EQ(loaded->options().modulation, Modulation::kLinear);
+  EXPECT_EQ(loaded->options().model.modulation, Modulation::kLinear);
   EXPECT_EQ(loaded->kernel().type(), KernelType::kSquaredExponential);
   EXPECT_EQ(loaded->kernel().signal_variance(), 0.7);
   EXPECT_EQ(loaded->kernel().length_scale2(), 0.09);
@@ -178,7 +178,7 @@ TEST_F(ModelIoTest, MaternRoundTripsWithItsSmoothness) {
 
 TEST_F(ModelIoTest, FittedModelRoundTripsBitForBit) {
   LeveragedGP::Options options;
-  options.optimizer.max_iterations = 50;
+  options.search.proximal.max_iterations = 50;
   LeveragedGP live(Kernel::SquaredExponential(1.0, 0.1, 0.01), options);
   LeveragedGP::Summary summary;
   ASSERT_TRUE(live.Fit(inputs_, outputs_, &summary)) << summary.message;
@@ -199,7 +199,7 @@ TEST_F(ModelIoTest, OutputScaleRoundTripsForOneOutputAndForTwo) {
   for (const OutputScale scale : {OutputScale::kStandard, OutputScale::kRobust}) {
     for (const int outputs : {1, 2}) {
       LeveragedGP::Options options;
-      options.output_scale = scale;
+      options.model.output_scale = scale;
       LeveragedGP live(Kernel::SquaredExponential(0.7, 0.09, 0.02), options);
       std::string error;
       const Eigen::MatrixXd y = outputs_.leftCols(outputs);

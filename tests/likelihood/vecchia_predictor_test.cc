@@ -45,8 +45,8 @@ TEST(VecchiaPredictorTest, WithEverySampleEqualsTheDenseGP) {
     for (Modulation modulation : {Modulation::kSmooth, Modulation::kLinear}) {
       LeveragedGP::Options options;
       options.likelihood.solver = SolverType::kDense;
-      options.center_outputs = false;
-      options.modulation = modulation;
+      options.model.centre_outputs = false;
+      options.model.modulation = modulation;
       LeveragedGP dense(kernel, options);
       std::string error;
       ASSERT_TRUE(dense.Condition(d.x, d.y, g, &error)) << error;

@@ -30,7 +30,7 @@ Data Smooth1d(int n, unsigned seed) {
 
 LeveragedGP::Options Uncentred() {
   LeveragedGP::Options options;
-  options.center_outputs = false;
+  options.model.centre_outputs = false;
   return options;
 }
 
@@ -46,7 +46,7 @@ TEST(LeveragedGP, ASampleWithLeverageZeroDoesNotChangePredictions) {
   g[30] = 0.0;
   for (Modulation modulation : {Modulation::kSmooth, Modulation::kLinear}) {
     LeveragedGP::Options options = Uncentred();
-    options.modulation = modulation;
+    options.model.modulation = modulation;
     LeveragedGP with(kernel, options), without(kernel, options);
     std::string error;
     ASSERT_TRUE(with.Condition(x_plus, y_plus, g, &error)) << error;
@@ -120,8 +120,8 @@ TEST(LeveragedGP, ProximalL1FlagsAPlantedOutlierAndKeepsTheInliers) {
   const int planted = 17;
   d.y(planted, 0) += 3.0;
   LeveragedGP::Options options;
-  options.method = FitMethod::kProximal;
-  options.optimizer.regularizer = Regularizer::kL1;
+  options.search.method = FitMethod::kProximal;
+  options.search.penalty.regularizer = Regularizer::kL1;
   LeveragedGP gp(Kernel::SquaredExponential(1.0, 0.02, 0.0025), options);
   LeveragedGP::Summary summary;
   ASSERT_TRUE(gp.Fit(d.x, d.y, &summary)) << summary.message;
@@ -136,7 +136,7 @@ TEST(LeveragedGP, DefaultFitFlagsPlantedOutliersWithFittedHyperparameters) {
   Data d = Smooth1d(80, 5);
   for (int k : {5, 25, 60}) d.y(k, 0) -= 2.0;
   LeveragedGP::Options options;
-  options.fit_hyperparameters = true;
+  options.hyperparameters.fit = true;
   LeveragedGP gp(InitialKernel(KernelType::kSquaredExponential, d.x, d.y), options);
   LeveragedGP::Summary summary;
   ASSERT_TRUE(gp.Fit(d.x, d.y, &summary)) << summary.message;
@@ -152,8 +152,8 @@ TEST(LeveragedGP, MethodNoneIsThePlainGpWithItsOwnHyperparameterFit) {
   for (int k : {5, 25, 60}) d.y(k, 0) -= 2.0;
   const Kernel start = InitialKernel(KernelType::kSquaredExponential, d.x, d.y);
   LeveragedGP::Options options = Uncentred();
-  options.fit_hyperparameters = true;
-  options.method = FitMethod::kNone;
+  options.hyperparameters.fit = true;
+  options.search.method = FitMethod::kNone;
   LeveragedGP gp(start, options);
   LeveragedGP::Summary summary;
   ASSERT_TRUE(gp.Fit(d.x, d.y, &summary)) << summary.message;
@@ -161,10 +161,11 @@ TEST(LeveragedGP, MethodNoneIsThePlainGpWithItsOwnHyperparameterFit) {
   EXPECT_TRUE(summary.binary.empty() && summary.optimizer.empty() && summary.robust.steps == 0);
 
   const Eigen::VectorXd ones = Eigen::VectorXd::Ones(80);
-  MarginalLikelihood likelihood(d.x, d.y, start, options.modulation, options.likelihood);
+  MarginalLikelihood likelihood(d.x, d.y, start, options.model.modulation, options.likelihood);
   Kernel plain = start;
   HyperparameterFit::Summary hyper;
-  ASSERT_TRUE(HyperparameterFit(options.hyperparameter_fit).Fit(&likelihood, ones, &plain, &hyper));
+  ASSERT_TRUE(HyperparameterFit(options.hyperparameters.fit_options)
+                  .Fit(&likelihood, ones, &plain, &hyper));
   EXPECT_EQ(gp.kernel().LogHyperparameters(), plain.LogHyperparameters());
   EXPECT_DOUBLE_EQ(summary.final_log_marginal_likelihood, hyper.final_log_marginal_likelihood);
 
@@ -207,7 +208,7 @@ TEST(LeveragedGP, DefaultFitHalvesThePlainGpErrorOnAFieldWithOutliers) {
   field.seed = 11;
   const FieldProblem p = MakeFieldProblem(field);
   LeveragedGP::Options options;
-  options.fit_hyperparameters = true;
+  options.hyperparameters.fit = true;
   LeveragedGP robust(InitialKernel(KernelType::kSquaredExponential, p.inputs, p.outputs), options);
   LeveragedGP::Summary summary;
   ASSERT_TRUE(robust.Fit(p.inputs, p.outputs, &summary)) << summary.message;
@@ -246,9 +247,9 @@ TEST(LeveragedGP, TheSparseRobustStartRunsOnEverySampleAboveTheSubsample) {
   field.seed = 12;
   const FieldProblem p = MakeFieldProblem(field);
   LeveragedGP::Options options;
-  options.fit_hyperparameters = true;
-  options.hyperparameter_subsample = 200;
-  options.hyperparameter_fit.max_mean_neighbours = 40.0;
+  options.hyperparameters.fit = true;
+  options.hyperparameters.subsample = 200;
+  options.hyperparameters.fit_options.max_mean_neighbours = 40.0;
   options.likelihood.solver = SolverType::kCholmod;
   const Kernel start = InitialKernel(KernelType::kWendland, p.inputs, p.outputs);
   LeveragedGP robust(start, options);
@@ -279,12 +280,14 @@ TEST(LeveragedGP, FitsHyperparametersOnASubsampleAboveItsSize) {
   field.seed = 12;
   const FieldProblem p = MakeFieldProblem(field);
   LeveragedGP::Options options;
-  options.fit_hyperparameters = true;
-  options.hyperparameter_subsample = 200;
-  options.robust.on_every_sample =
-      false;                            // the subsampled steps (the default runs on every sample)
-  options.binary.max_ball_samples = 0;  // ball inversion on the sparse path is slow; not under test
-  options.hyperparameter_fit.max_mean_neighbours = 40.0;  // a cheap support for a unit test
+  options.hyperparameters.fit = true;
+  options.hyperparameters.subsample = 200;
+  options.robust_start.on_every_sample =
+      false;  // the subsampled steps (the default runs on every sample)
+  options.search.flip.max_ball_samples =
+      0;  // ball inversion on the sparse path is slow; not under test
+  options.hyperparameters.fit_options.max_mean_neighbours =
+      40.0;  // a cheap support for a unit test
   options.likelihood.solver = SolverType::kCholmod;
   const Kernel start = InitialKernel(KernelType::kWendland, p.inputs, p.outputs);
   LeveragedGP robust(start, options);
@@ -310,7 +313,7 @@ TEST(LeveragedGP, FitsHyperparametersOnASubsampleAboveItsSize) {
   EXPECT_GT(robust.kernel().noise_variance(), 0.01 / 3.0);
   EXPECT_LT(robust.kernel().noise_variance(), 0.01 * 20.0);
   // The plain start and its refits take the same subsample.
-  options.robust_start = false;
+  options.hyperparameters.robust_start = false;
   LeveragedGP plain(start, options);
   ASSERT_TRUE(plain.Fit(p.inputs, p.outputs, &summary)) << summary.message;
   ASSERT_FALSE(summary.hyperparameters.empty());
@@ -323,7 +326,7 @@ TEST(LeveragedGP, WorksWithOneSampleAndWithDuplicateInputs) {
   x << 0.3, 0.4;
   y << 2.0;
   LeveragedGP::Options options;
-  options.fit_hyperparameters = true;
+  options.hyperparameters.fit = true;
   LeveragedGP one(InitialKernel(KernelType::kSquaredExponential, x, y), options);
   LeveragedGP::Summary summary;
   ASSERT_TRUE(one.Fit(x, y, &summary)) << summary.message;
@@ -392,12 +395,11 @@ TEST(LeveragedGP, TiedDemonstrationsEndAtZeroOrOne) {
     }
   }
   LeveragedGP::Options options;
-  options.fit_hyperparameters = true;
-  options.groups = groups;
+  options.hyperparameters.fit = true;
   options.likelihood.threads = 1;
   LeveragedGP gp(InitialKernel(KernelType::kSquaredExponential, x, y), options);
   LeveragedGP::Summary summary;
-  ASSERT_TRUE(gp.Fit(x, y, &summary)) << summary.message;
+  ASSERT_TRUE(gp.Fit(x, y, &summary, Eigen::VectorXd(), groups)) << summary.message;
   for (int i = 0; i < x.rows(); ++i) {
     EXPECT_EQ(gp.leverage()[i], i < 6 * per_demo ? 1.0 : 0.0) << "sample " << i << "\n"
                                                               << summary.FullReport();
@@ -405,9 +407,9 @@ TEST(LeveragedGP, TiedDemonstrationsEndAtZeroOrOne) {
   // The reference: maximum likelihood on the good demonstrations only.
   const Eigen::MatrixXd good_x = x.topRows(6 * per_demo), good_y = y.topRows(6 * per_demo);
   LeveragedGP::Options plain;
-  plain.fit_hyperparameters = true;
-  plain.robust_start = false;
-  plain.binary.lambda = 1e9;  // nothing flagged
+  plain.hyperparameters.fit = true;
+  plain.hyperparameters.robust_start = false;
+  plain.search.penalty.lambda = 1e9;  // nothing flagged
   plain.likelihood.threads = 1;
   LeveragedGP reference(InitialKernel(KernelType::kSquaredExponential, good_x, good_y), plain);
   LeveragedGP::Summary reference_summary;
@@ -440,10 +442,10 @@ TEST(LeveragedGP, FullScaleFitFollowsTheDenseFit) {
   field.seed = 21;
   const FieldProblem p = MakeFieldProblem(field);
   LeveragedGP::Options options;
-  options.fit_hyperparameters = true;
-  options.hyperparameter_subsample = 300;
+  options.hyperparameters.fit = true;
+  options.hyperparameters.subsample = 300;
   // The steps' kernel, which both fit alike; the final refit would follow each model's own flags.
-  options.robust.final_refit = false;
+  options.robust_start.final_refit = false;
   const Kernel start = InitialKernel(KernelType::kSquaredExponential, p.inputs, p.outputs);
   LeveragedGP dense(start, options);
   LeveragedGP::Summary dense_summary;
@@ -479,18 +481,18 @@ TEST(LeveragedGP, FullScaleFitFollowsTheDenseFit) {
   // A fit that would need the flip search is refused before the robust start, which takes minutes
   // at the sizes that are full-scale (it used to run first and then fail).
   LeveragedGP::Options searching_options = options;
-  searching_options.robust_search = true;
+  searching_options.search.refine_robust_start = true;
   LeveragedGP searching(start, searching_options);
   EXPECT_FALSE(searching.Fit(p.inputs, p.outputs, &summary));
   EXPECT_NE(summary.message.find("full-scale"), std::string::npos) << summary.message;
   EXPECT_EQ(summary.robust.steps, 0);
   EXPECT_TRUE(summary.hyperparameters.empty());
   // Tied leverages need no flip search there: the robust start trims whole groups.
-  LeveragedGP::Options grouped_options = options;
-  grouped_options.groups.resize(p.inputs.rows());
-  for (size_t i = 0; i < grouped_options.groups.size(); ++i) grouped_options.groups[i] = i / 4;
-  LeveragedGP grouped(start, grouped_options);
-  ASSERT_TRUE(grouped.Fit(p.inputs, p.outputs, &summary)) << summary.message;
+  std::vector<int> groups(p.inputs.rows());
+  for (size_t i = 0; i < groups.size(); ++i) groups[i] = static_cast<int>(i / 4);
+  LeveragedGP grouped(start, options);
+  ASSERT_TRUE(grouped.Fit(p.inputs, p.outputs, &summary, Eigen::VectorXd(), groups))
+      << summary.message;
   EXPECT_GT(summary.robust.steps, 0);
   int flagged = 0;
   for (Eigen::Index i = 0; i < p.inputs.rows(); ++i) {

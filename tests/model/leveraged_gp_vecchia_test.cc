@@ -30,7 +30,7 @@ TEST_F(LeveragedGpVecchiaTest, FitSaveLoadPredictsTheSame) {
   LeveragedGP::Options options;
   options.likelihood.solver = SolverType::kVecchia;
   options.likelihood.vecchia.neighbours = 15;
-  options.fit_hyperparameters = true;
+  options.hyperparameters.fit = true;
   LeveragedGP gp(Kernel::Matern(1.0, 0.01, 0.1, 1), options);
   LeveragedGP::Summary summary;
   ASSERT_TRUE(gp.Fit(p.inputs, p.outputs, &summary)) << summary.message;
@@ -84,11 +84,10 @@ TEST_F(LeveragedGpVecchiaTest, FlagsWholeGroupsLeftOutTogether) {
   }
   LeveragedGP::Options options;
   options.likelihood.solver = SolverType::kVecchia;
-  options.fit_hyperparameters = true;
-  options.groups = groups;
+  options.hyperparameters.fit = true;
   LeveragedGP gp(Kernel::Matern(1.0, 0.01, 0.1, 2), options);
   LeveragedGP::Summary summary;
-  ASSERT_TRUE(gp.Fit(p.inputs, p.outputs, &summary)) << summary.message;
+  ASSERT_TRUE(gp.Fit(p.inputs, p.outputs, &summary, Eigen::VectorXd(), groups)) << summary.message;
   std::vector<double> group_leverage(225, -1.0);
   int wrong = 0;
   for (int i = 0; i < 3000; ++i) {
@@ -101,7 +100,6 @@ TEST_F(LeveragedGpVecchiaTest, FlagsWholeGroupsLeftOutTogether) {
   for (int i = 0; i < 3000; ++i) bad_samples += bad[i];
   EXPECT_EQ(wrong, 0) << summary.vecchia.BriefReport() << ", " << bad_samples << " bad";
   // Without the groups the offset clusters predict themselves and most of them stay.
-  options.groups.clear();
   LeveragedGP ungrouped(Kernel::Matern(1.0, 0.01, 0.1, 2), options);
   ASSERT_TRUE(ungrouped.Fit(p.inputs, p.outputs, &summary)) << summary.message;
   int found = 0, bad_count = 0;
@@ -141,8 +139,11 @@ TEST(LeveragedGpVecchiaPlmTest, ProximalLowersTheOutliersLeverages) {
   const FieldProblem p = MakeFieldProblem(field);
   LeveragedGP::Options options;
   options.likelihood.solver = SolverType::kVecchia;
-  options.method = FitMethod::kProximal;
-  options.fit_hyperparameters = false;
+  options.search.method = FitMethod::kProximal;
+  // PLM's weight when this was written (its default until the one lambda of 24 December 2026):
+  // at lambda 2 the spikes' mean leverage is 0.56.
+  options.search.penalty.lambda = 1.0;
+  options.hyperparameters.fit = false;
   LeveragedGP gp(Kernel::SquaredExponential(1.0, 0.0144, 0.0025), options);
   LeveragedGP::Summary summary;
   ASSERT_TRUE(gp.Fit(p.inputs, p.outputs, &summary)) << summary.message;

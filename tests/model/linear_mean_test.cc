@@ -77,11 +77,11 @@ TEST_F(LinearMeanTest, PredictionsFarFromTheDataFollowThePlaneAndTheModelFileKee
   far << 300.0, 50.0, -200.0, 50.0;  // the plane: 120 and -30
   for (const std::string solver : {"dense", "vecchia"}) {
     LeveragedGP::Options options;
-    options.fit_hyperparameters = false;
+    options.hyperparameters.fit = false;
     FromString(solver, &options.likelihood.solver);
-    options.mean = MeanFunction::kLinear;
+    options.model.mean = MeanFunction::kLinear;
     LeveragedGP linear(kernel, options);
-    options.mean = MeanFunction::kConstant;
+    options.model.mean = MeanFunction::kConstant;
     LeveragedGP constant(kernel, options);
     LeveragedGP::Summary summary;
     ASSERT_TRUE(linear.Fit(f.x, f.y, &summary)) << summary.message;
@@ -106,7 +106,7 @@ TEST_F(LinearMeanTest, PredictionsFarFromTheDataFollowThePlaneAndTheModelFileKee
     std::unique_ptr<LeveragedGP> loaded;
     ModelMetadata meta;
     ASSERT_TRUE(LoadModel(path, &loaded, &meta, &error)) << error;
-    EXPECT_EQ(loaded->options().mean, MeanFunction::kLinear);
+    EXPECT_EQ(loaded->options().model.mean, MeanFunction::kLinear);
     Prediction r;
     ASSERT_TRUE(loaded->Predict(far, &r, &error)) << error;
     EXPECT_TRUE(r.mean == p.mean) << solver;

@@ -273,8 +273,8 @@ TEST_F(RankDataTest, FitOverTheRanksSamplesEqualsTheFitInOneProcess) {
   EXPECT_EQ(DataFingerprint(samples), DataFingerprint(x, y));
 
   LeveragedGP::Options fit;
-  fit.output_scale = OutputScale::kShared;  // the ranks' samples share one scale
-  fit.fit_hyperparameters = false;
+  fit.model.output_scale = OutputScale::kShared;  // the ranks' samples share one scale
+  fit.hyperparameters.fit = false;
   fit.seed = 4;
   fit.likelihood.solver = SolverType::kMumps;
   LeveragedGP on_ranks(kernel, fit);
@@ -451,10 +451,10 @@ TEST_F(RankDataTest, RobustFitOverTheRanksSamplesEqualsTheRobustFitInOneProcess)
   // The default robust fit, its steps on 500 samples: few enough neighbours there that the
   // subsample is drawn in windows of nearest samples, found on the ranks.
   LeveragedGP::Options fit;
-  fit.output_scale = OutputScale::kShared;  // the ranks' samples share one scale
-  fit.fit_hyperparameters = true;
-  fit.hyperparameter_subsample = 500;
-  fit.robust.on_every_sample = false;  // the subsampled steps first; every sample below
+  fit.model.output_scale = OutputScale::kShared;  // the ranks' samples share one scale
+  fit.hyperparameters.fit = true;
+  fit.hyperparameters.subsample = 500;
+  fit.robust_start.on_every_sample = false;  // the subsampled steps first; every sample below
   fit.seed = 3;
   fit.likelihood.solver = SolverType::kMumps;
   LeveragedGP on_ranks(start, fit);
@@ -480,7 +480,7 @@ TEST_F(RankDataTest, RobustFitOverTheRanksSamplesEqualsTheRobustFitInOneProcess)
 
   // The steps on every sample (the default): the samples gathered from the ranks, the
   // nearest-neighbour conditionals spread over them again, the one-process fit to the bit.
-  fit.robust.on_every_sample = true;
+  fit.robust_start.on_every_sample = true;
   fit.likelihood.solver = SolverType::kMumps;
   LeveragedGP every_on_ranks(start, fit);
   ASSERT_TRUE(every_on_ranks.Fit(samples, &summary)) << summary.message;
@@ -492,13 +492,13 @@ TEST_F(RankDataTest, RobustFitOverTheRanksSamplesEqualsTheRobustFitInOneProcess)
   EXPECT_EQ(every_on_ranks.kernel().LogHyperparameters(), every_here.kernel().LogHyperparameters());
   EXPECT_EQ(every_on_ranks.leverage(), every_here.leverage());
   EXPECT_GT((every_here.leverage().array() < 0.5).count(), 200);
-  fit.robust.on_every_sample = false;
+  fit.robust_start.on_every_sample = false;
 
   // Without the robust start: the plain GP's maximum likelihood, then the flip search alternating
   // with refits, every one on the subsample gathered from the ranks.
-  fit.robust_start = false;
-  fit.max_alternations = 2;
-  fit.binary.noise_stages = 2;
+  fit.hyperparameters.robust_start = false;
+  fit.hyperparameters.max_alternations = 2;
+  fit.search.flip.noise_stages = 2;
   LeveragedGP refits_here(start, fit);
   ASSERT_TRUE(refits_here.Fit(x, y, &here_summary)) << here_summary.message;
   fit.likelihood.solver = SolverType::kMumps;
@@ -511,13 +511,9 @@ TEST_F(RankDataTest, RobustFitOverTheRanksSamplesEqualsTheRobustFitInOneProcess)
                         e = refits_here.kernel().LogHyperparameters();
   for (Eigen::Index h = 0; h < c.size(); ++h) EXPECT_NEAR(c[h], e[h], 1e-8) << h;
 
-  // Groups still need the samples here, and a fit too small for the fits' subsample.
-  fit.groups.assign(3000, 0);
-  LeveragedGP grouped(start, fit);
-  EXPECT_FALSE(grouped.Fit(samples, &summary));
-  EXPECT_NE(summary.message.find("groups"), std::string::npos) << summary.message;
-  fit.groups.clear();
-  fit.hyperparameter_subsample = 3000;
+  // A fit too small for the fits' subsample (groups are refused by the CLI: Fit on the ranks
+  // takes none).
+  fit.hyperparameters.subsample = 3000;
   LeveragedGP small(start, fit);
   EXPECT_FALSE(small.Fit(samples, &summary));
   EXPECT_NE(summary.message.find("subsample"), std::string::npos) << summary.message;
@@ -533,10 +529,10 @@ TEST_F(RankDataTest, ProximalFitOverTheRanksSamplesEqualsTheProximalFitInOneProc
   // ranks) and stochastic gradients, whose probes are the same in both.
   const Kernel kernel = Kernel::Wendland(1.0, 0.06, 0.01, 1);
   LeveragedGP::Options fit;
-  fit.output_scale = OutputScale::kShared;  // the ranks' samples share one scale
-  fit.method = FitMethod::kProximal;
-  fit.fit_hyperparameters = false;
-  fit.optimizer.max_iterations = 10;
+  fit.model.output_scale = OutputScale::kShared;  // the ranks' samples share one scale
+  fit.search.method = FitMethod::kProximal;
+  fit.hyperparameters.fit = false;
+  fit.search.proximal.max_iterations = 10;
   fit.likelihood.gradient = GradientMethod::kStochastic;
   fit.likelihood.probes = 16;
   fit.likelihood.seed = 7;

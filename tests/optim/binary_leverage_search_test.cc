@@ -232,12 +232,9 @@ TEST_P(BinaryGroupsTest, SetGainsAndSearchMatchBruteForce) {
   }
   // The planted groups are the optimum here (so the search is expected to find it).
   ASSERT_EQ(best_mask, (1 << 1) | (1 << 4));
-  BinaryLeverageSearch::Options options;
-  options.lambda = lambda;
-  options.groups = p.groups;
   BinaryLeverageSearch::Summary summary;
   Eigen::VectorXd g = Eigen::VectorXd::Ones(p.x.rows());
-  BinaryLeverageSearch(options).Search(&likelihood, &g, &summary);
+  BinaryLeverageSearch(lambda).Search(&likelihood, &g, &summary, p.groups);
   ASSERT_TRUE(summary.success) << summary.message;
   EXPECT_EQ(summary.units, groups);
   for (int i = 0; i < g.size(); ++i) EXPECT_EQ(g[i], labelling(best_mask)[i]) << "sample " << i;
@@ -268,11 +265,9 @@ TEST(BinaryLeverageSearch, TiedDemonstrationsKeepTheGoodAndDropTheForeign) {
   }
   MarginalLikelihood likelihood(x, y, Kernel::SquaredExponential(1.0, 0.01, 0.0064),
                                 Modulation::kSmooth);
-  BinaryLeverageSearch::Options options;
-  options.groups = groups;
   Eigen::VectorXd g = Eigen::VectorXd::Ones(x.rows());
   BinaryLeverageSearch::Summary summary;
-  BinaryLeverageSearch(options).Search(&likelihood, &g, &summary);
+  BinaryLeverageSearch().Search(&likelihood, &g, &summary, groups);
   ASSERT_TRUE(summary.success) << summary.message;
   for (int i = 0; i < g.size(); ++i) {
     const int demo = i / points;
@@ -282,21 +277,19 @@ TEST(BinaryLeverageSearch, TiedDemonstrationsKeepTheGoodAndDropTheForeign) {
 }
 
 TEST(BinaryLeverageSearch, RejectsBadGroups) {
-  BinaryLeverageSearch::Options options;
-  options.groups = {0, 1, -2};
-  std::string error;
-  EXPECT_FALSE(options.IsValid(&error));
-  EXPECT_NE(error.find("groups[2]"), std::string::npos) << error;
   const Data data = Field(10, 1, 1, 2);
   MarginalLikelihood likelihood(data.x, data.y, Kernel::SquaredExponential(1.0, 0.05, 0.01),
                                 Modulation::kSmooth);
-  options.groups = {0, 0, 1};
   Eigen::VectorXd g = Eigen::VectorXd::Ones(10);
   BinaryLeverageSearch::Summary summary;
-  BinaryLeverageSearch(options).Search(&likelihood, &g, &summary);
+  BinaryLeverageSearch().Search(&likelihood, &g, &summary, {0, 0, 1});
   EXPECT_FALSE(summary.success);
-  EXPECT_NE(summary.message.find("groups has 3 ids for 10 samples"), std::string::npos)
-      << summary.message;
+  EXPECT_NE(summary.message.find("3 ids for 10 samples"), std::string::npos) << summary.message;
+  std::vector<int> negative(10, 0);
+  negative[2] = -2;
+  BinaryLeverageSearch().Search(&likelihood, &g, &summary, negative);
+  EXPECT_FALSE(summary.success);
+  EXPECT_NE(summary.message.find("groups[2]"), std::string::npos) << summary.message;
 }
 
 TEST(BinaryLeverageSearch, DefaultOptionsAreValid) {

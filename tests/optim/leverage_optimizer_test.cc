@@ -79,13 +79,12 @@ TEST(LeverageOptimizer, SolvesABoxConstrainedL1ProblemExactly) {
        {Acceleration::kNone, Acceleration::kFista, Acceleration::kInertial}) {
     Quadratic objective(c);
     LeverageOptimizer::Options options;
-    options.lambda = 0.1;
     options.acceleration = acceleration;
     options.function_tolerance = 0.0;  // stop on the projected gradient, which bounds the error
     options.gradient_tolerance = 1e-9;
     Eigen::VectorXd g = Eigen::VectorXd::Constant(5, 0.5);
     LeverageOptimizer::Summary summary;
-    LeverageOptimizer(options).Minimize(&objective, &g, &summary);
+    LeverageOptimizer(Penalty{Regularizer::kL1, 0.1}, options).Minimize(&objective, &g, &summary);
     ASSERT_TRUE(summary.IsSolutionUsable()) << summary.message;
     Eigen::VectorXd expected(5);
     expected << 0.0, 0.3, 0.8, 1.0, 1.0;
@@ -105,11 +104,10 @@ TEST(LeverageOptimizer, InertialAndPlainTakeOneGradientPerIteration) {
   for (Acceleration acceleration : {Acceleration::kNone, Acceleration::kInertial}) {
     Quadratic objective(c);
     LeverageOptimizer::Options options;
-    options.lambda = 0.1;
     options.acceleration = acceleration;
     Eigen::VectorXd g = Eigen::VectorXd::Constant(6, 0.5);
     LeverageOptimizer::Summary summary;
-    LeverageOptimizer(options).Minimize(&objective, &g, &summary);
+    LeverageOptimizer(Penalty{Regularizer::kL1, 0.1}, options).Minimize(&objective, &g, &summary);
     ASSERT_TRUE(summary.IsSolutionUsable()) << summary.message;
     ASSERT_GT(summary.iterations, 2);
     // One per accepted step (restarted iterations step from the same g with the same gradient).
@@ -122,12 +120,11 @@ TEST(LeverageOptimizer, ReportsWhyItStopped) {
   Quadratic objective(Eigen::VectorXd::Constant(3, 0.2));
   LeverageOptimizer::Options options;
   options.max_iterations = 1;
-  options.lambda = 0.1;
   options.gradient_tolerance = 0.0;
   options.function_tolerance = 0.0;
   Eigen::VectorXd g = Eigen::VectorXd::Ones(3);
   LeverageOptimizer::Summary summary;
-  LeverageOptimizer(options).Minimize(&objective, &g, &summary);
+  LeverageOptimizer(Penalty{Regularizer::kL1, 0.1}, options).Minimize(&objective, &g, &summary);
   EXPECT_EQ(summary.termination, LeverageOptimizer::Termination::kMaxIterations);
   EXPECT_EQ(summary.iterations, 1);
   EXPECT_EQ(summary.trace.size(), 1u);

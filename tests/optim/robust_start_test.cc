@@ -367,14 +367,14 @@ ShortTracks MakeShortTracks(int count, std::uint64_t seed, IsBad is_bad) {
 void CountFlaggedTracks(const ShortTracks& t, bool grouped, int* bad_flagged, int* good_flagged) {
   const int size = ShortTracks::kSize;
   RobustStart::Options options;
-  if (grouped) options.groups = t.ids;
   Kernel kernel = Kernel::SquaredExponential(1.0, 0.05, 0.1);
   LikelihoodOptions likelihood_options;
   likelihood_options.threads = 1;
   MarginalLikelihood likelihood(t.x, t.y, kernel, Modulation::kSmooth, likelihood_options);
   Eigen::VectorXd inlier;
   RobustStart::Summary summary;
-  ASSERT_TRUE(RobustStart(options).Fit(&likelihood, likelihood_options, &kernel, &inlier, &summary))
+  ASSERT_TRUE(RobustStart(options).Fit(&likelihood, likelihood_options, &kernel, &inlier, &summary,
+                                       grouped ? t.ids : std::vector<int>()))
       << summary.message;
   *bad_flagged = *good_flagged = 0;
   for (size_t g = 0; g < t.bad.size(); ++g) {
@@ -424,7 +424,7 @@ FieldProblem CleanField(int n, std::uint64_t seed) {
 
 LeveragedGP::Options DefaultFit() {
   LeveragedGP::Options options;
-  options.fit_hyperparameters = true;
+  options.hyperparameters.fit = true;
   options.likelihood.threads = 1;
   return options;
 }
@@ -479,8 +479,8 @@ TEST(RobustStart, CompactKernelsSubsampleWithoutThinningTheNeighbours) {
   const FieldProblem problem = MakeFieldProblem(field);
   LeveragedGP::Options options = DefaultFit();
   options.likelihood.solver = SolverType::kCholmod;
-  options.hyperparameter_subsample = 300;
-  options.robust.on_every_sample =
+  options.hyperparameters.subsample = 300;
+  options.robust_start.on_every_sample =
       false;  // the subsampled steps (the default runs on every sample)
   LeveragedGP gp(Kernel::Wendland(1.0, 0.1, 0.1), options);
   LeveragedGP::Summary summary;
@@ -520,7 +520,7 @@ TEST(RobustStart, TheCleanTailThresholdHoldsTheFalseAlarmsOfHeavyTails) {
     for (int i = 0; i < n; ++i) clean += spike[i] ? 0 : 1;
     for (int k = 0; k < 2; ++k) {
       LeveragedGP::Options options = DefaultFit();
-      if (k == 1) options.robust.flag_threshold = 3.89;
+      if (k == 1) options.robust_start.flag_threshold = 3.89;
       LeveragedGP gp(Kernel::SquaredExponential(1.0, 0.01, 0.1), options);
       LeveragedGP::Summary summary;
       ASSERT_TRUE(gp.Fit(problem.inputs, problem.outputs, &summary)) << summary.message;
@@ -561,7 +561,7 @@ TEST(RobustStart, TheFinalKernelIsTheInliersOwnMaximumLikelihood) {
   }
   auto fitted = [&](bool final_refit, Eigen::VectorXd* leverage) {
     LeveragedGP::Options options = DefaultFit();
-    options.robust.final_refit = final_refit;
+    options.robust_start.final_refit = final_refit;
     LeveragedGP gp(Kernel::SquaredExponential(1.0, 1.0, 0.1), options);
     LeveragedGP::Summary s;
     EXPECT_TRUE(gp.Fit(x, y, &s)) << s.message;
@@ -587,7 +587,7 @@ TEST(RobustStart, TheFinalKernelIsTheInliersOwnMaximumLikelihood) {
     yk(k, 0) = y(kept[k], 0);
   }
   LeveragedGP::Options plain = DefaultFit();
-  plain.method = FitMethod::kNone;
+  plain.search.method = FitMethod::kNone;
   LeveragedGP reference(Kernel::SquaredExponential(1.0, 1.0, 0.1), plain);
   LeveragedGP::Summary summary;
   ASSERT_TRUE(reference.Fit(xk, yk, &summary)) << summary.message;
@@ -615,10 +615,10 @@ TEST(RobustStart, ClusteredErrorsAreFlaggedTogether) {
   for (int i : cluster) problem.outputs(i, 0) += 6.0 * sd;
   auto found = [&](int block_neighbours, int* flagged) {
     LeveragedGP::Options options = DefaultFit();
-    options.robust.block_neighbours = block_neighbours;
+    options.robust_start.block_neighbours = block_neighbours;
     // The block residuals' own test, at the normal law's threshold: at the clean-tail default
     // (4.81) 8 of the 20 are flagged (measured), the price of fewer false alarms on real fields.
-    options.robust.flag_threshold = 3.89;
+    options.robust_start.flag_threshold = 3.89;
     LeveragedGP gp(Kernel::SquaredExponential(1.0, 0.01, 0.1), options);
     LeveragedGP::Summary summary;
     EXPECT_TRUE(gp.Fit(problem.inputs, problem.outputs, &summary)) << summary.message;
@@ -659,7 +659,7 @@ TEST(RobustStart, KernelCandidatesPickTheFieldsRoughness) {
   for (int i : spikes) outputs(i, 0) += 4.0;
   LeveragedGP::Options options = DefaultFit();
   for (int s = 0; s < 3; ++s)
-    options.robust.kernel_candidates.push_back(Kernel::Matern(1, 1, 1, s));
+    options.robust_start.kernel_candidates.push_back(Kernel::Matern(1, 1, 1, s));
   LeveragedGP gp(Kernel::SquaredExponential(1.0, 0.01, 0.1), options);
   LeveragedGP::Summary summary;
   ASSERT_TRUE(gp.Fit(inputs, outputs, &summary)) << summary.message;

@@ -155,7 +155,7 @@ TEST(VecchiaFitTest, IntrinsicFieldStaysNumericallySound) {
     ASSERT_TRUE(predictor.Predict(test_x, {}, &mean, &variance, &error)) << error;
     LeveragedGP::Options dense_options;
     dense_options.likelihood.solver = SolverType::kDense;
-    dense_options.center_outputs = false;
+    dense_options.model.centre_outputs = false;
     LeveragedGP dense(k, dense_options);
     ASSERT_TRUE(dense.Condition(train_x, train_y, leverage, &error)) << error;
     Prediction exact;

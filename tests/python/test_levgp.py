@@ -301,13 +301,16 @@ def test_per_output_scales_give_each_output_its_own_noise():
 def test_grouped_leverages():
     p = small_problem(sensors=60)
     groups = list(np.arange(60) // 6)
-    gp = levgp.LeveragedGP(levgp.Kernel.se(1.0, 0.0144, 0.01), groups=groups)
+    gp = levgp.LeveragedGP(levgp.Kernel.se(1.0, 0.0144, 0.01))
     assert gp.options.method == "binary"  # the flip search ties groups
-    gp.fit(p.inputs, p.outputs)
+    gp.fit(p.inputs, p.outputs, groups=groups)
     g = gp.leverage.reshape(10, 6)
     np.testing.assert_array_equal(g, np.repeat(g[:, :1], 6, axis=1))
     assert set(np.unique(g)) <= {0.0, 1.0}
-    gp.fit(p.inputs, p.outputs, method="proximal")
+    # Until 24 December 2026 groups were an option; the message says where they go now.
+    with pytest.raises(TypeError, match="pass it to fit"):
+        levgp.LeveragedGP(levgp.Kernel.se(1.0, 0.0144, 0.01), groups=groups)
+    gp.fit(p.inputs, p.outputs, method="proximal", groups=groups)
     g = gp.leverage.reshape(10, 6)
     np.testing.assert_array_equal(g, np.repeat(g[:, :1], 6, axis=1))
 

@@ -45,8 +45,8 @@ void PredictFinite(const LeveragedGP& model, const Eigen::MatrixXd& x, Predictio
 void ExpectFitWorks(const Data& d, KernelType type, FitMethod method = FitMethod::kBinary,
                     LeveragedGP::Summary* summary_out = nullptr) {
   LeveragedGP::Options options;
-  options.method = method;
-  options.fit_hyperparameters = true;
+  options.search.method = method;
+  options.hyperparameters.fit = true;
   LeveragedGP model(InitialKernel(type, d.x, d.y), options);
   LeveragedGP::Summary summary;
   ASSERT_TRUE(model.Fit(d.x, d.y, &summary)) << summary.message;
@@ -107,7 +107,7 @@ TEST(Numerics, HugeScalesKeepTheFitEquivariant) {
   Data big = small;
   big.y *= 1e8;
   LeveragedGP::Options options;
-  options.fit_hyperparameters = true;
+  options.hyperparameters.fit = true;
   LeveragedGP a(InitialKernel(KernelType::kSquaredExponential, small.x, small.y), options);
   LeveragedGP b(InitialKernel(KernelType::kSquaredExponential, big.x, big.y), options);
   LeveragedGP::Summary sa, sb;
@@ -227,7 +227,7 @@ TEST(Numerics, NonFiniteValuesAreRefusedClearly) {
     EXPECT_NE(error.find("leverages must lie in [-1, 1]"), std::string::npos) << error;
 
     LeveragedGP::Options options;
-    options.start = StartRule::kGiven;
+    options.search.start = StartRule::kGiven;
     LeveragedGP given(Kernel::SquaredExponential(1.0, 0.05, 0.01), options);
     EXPECT_FALSE(given.Fit(d.x, d.y, &summary, g));
     EXPECT_NE(summary.message.find("non-finite"), std::string::npos) << summary.message;
@@ -250,7 +250,7 @@ TEST(Numerics, NonFiniteValuesAreRefusedClearly) {
 TEST(Numerics, MismatchedInitialLeverageIsRefused) {
   const Data d = Field(20, 1.0, 1.0);
   LeveragedGP::Options options;
-  options.start = StartRule::kGiven;
+  options.search.start = StartRule::kGiven;
   LeveragedGP model(Kernel::SquaredExponential(1.0, 0.05, 0.01), options);
   LeveragedGP::Summary summary;
   EXPECT_FALSE(model.Fit(d.x, d.y, &summary, Eigen::VectorXd::Ones(19)));

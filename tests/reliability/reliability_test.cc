@@ -106,13 +106,13 @@ struct FitResult {
 
 FitResult FitOnce(const FieldProblem& p, FitMethod method, int threads, KernelType type) {
   LeveragedGP::Options options;
-  options.method = method;
-  options.fit_hyperparameters = true;
+  options.search.method = method;
+  options.hyperparameters.fit = true;
   options.likelihood.threads = threads;
   // Short runs: determinism does not need convergence, only the same path.
-  options.max_alternations = 2;
-  options.optimizer.max_iterations = 60;
-  options.hyperparameter_fit.max_iterations = 30;
+  options.hyperparameters.max_alternations = 2;
+  options.search.proximal.max_iterations = 60;
+  options.hyperparameters.fit_options.max_iterations = 30;
   // Force the code paths that use OpenMP even on this small problem.
   options.likelihood.solver =
       type == KernelType::kWendland ? SolverType::kCholmod : SolverType::kDense;
@@ -192,8 +192,8 @@ TEST(Cancellation, EveryOptimiserStopsWhenAsked) {
       SCOPED_TRACE(std::string(ToString(method)) + " after " + std::to_string(stop_after));
       int polls = 0;
       LeveragedGP::Options options;
-      options.method = method;
-      options.fit_hyperparameters = true;
+      options.search.method = method;
+      options.hyperparameters.fit = true;
       options.should_stop = [&polls, stop_after] { return polls++ >= stop_after; };
       LeveragedGP model(InitialKernel(KernelType::kSquaredExponential, p.inputs, p.outputs),
                         options);
@@ -211,7 +211,7 @@ TEST(Cancellation, EveryOptimiserStopsWhenAsked) {
   LikelihoodObjective objective(&likelihood);
   Eigen::VectorXd g = Eigen::VectorXd::Constant(150, 0.9);
   LeverageOptimizer::Summary summary;
-  LeverageOptimizer(plm).Minimize(&objective, &g, &summary);
+  LeverageOptimizer(Penalty(), plm).Minimize(&objective, &g, &summary);
   EXPECT_EQ(summary.termination, LeverageOptimizer::Termination::kCancelled);
   EXPECT_STREQ(ToString(summary.termination), "cancelled");
   EXPECT_FALSE(summary.IsSolutionUsable());
@@ -222,7 +222,7 @@ TEST(Checkpoint, RoundTripsAndResumesToTheSameFit) {
   // A full fit, recording every checkpoint.
   std::vector<Checkpoint> states;
   LeveragedGP::Options options;
-  options.fit_hyperparameters = true;
+  options.hyperparameters.fit = true;
   options.checkpoint = [&states, &p](const Eigen::VectorXd& leverage, const Kernel& kernel,
                                      int search_stage) {
     Checkpoint c;
@@ -256,8 +256,8 @@ TEST(Checkpoint, RoundTripsAndResumesToTheSameFit) {
   // Resuming from the final state reproduces the fit.
   LeveragedGP::Options resume = options;
   resume.checkpoint = nullptr;
-  resume.start = StartRule::kGiven;
-  resume.initial_hyperparameter_fit = false;
+  resume.search.start = StartRule::kGiven;
+  resume.resume.initial_hyperparameter_fit = false;
   LeveragedGP again(loaded.kernel, resume);
   ASSERT_TRUE(again.Fit(p.inputs, p.outputs, &summary, loaded.leverage)) << summary.message;
   EXPECT_EQ(again.leverage(), full.leverage());
@@ -279,8 +279,8 @@ TEST(Checkpoint, ResumeInsideTheFlipSearchEndsWhereTheUninterruptedFitEnds) {
   const FieldProblem p = Field(150);
   std::vector<Checkpoint> states;
   LeveragedGP::Options options;
-  options.fit_hyperparameters = false;
-  options.start = StartRule::kResidual;
+  options.hyperparameters.fit = false;
+  options.search.start = StartRule::kResidual;
   options.checkpoint = [&states](const Eigen::VectorXd& leverage, const Kernel& kernel,
                                  int search_stage) {
     Checkpoint c;
@@ -302,13 +302,13 @@ TEST(Checkpoint, ResumeInsideTheFlipSearchEndsWhereTheUninterruptedFitEnds) {
   ASSERT_GE(stages.size(), 3u) << "the search should checkpoint in several noise stages";
   LeveragedGP::Options resume = options;
   resume.checkpoint = nullptr;
-  resume.start = StartRule::kGiven;
-  resume.initial_hyperparameter_fit = false;
+  resume.search.start = StartRule::kGiven;
+  resume.resume.initial_hyperparameter_fit = false;
   int resumed = 0;
   for (size_t k = 0; k < states.size(); k += std::max<size_t>(1, states.size() / 5)) {
     const Checkpoint& c = states[k];
     if (c.search_stage < 1) continue;  // a resume at stage 0 is the plain given start
-    resume.resume_search_stage = c.search_stage;
+    resume.resume.search_stage = c.search_stage;
     LeveragedGP again(c.kernel, resume);
     LeveragedGP::Summary again_summary;
     ASSERT_TRUE(again.Fit(p.inputs, p.outputs, &again_summary, c.leverage))
@@ -337,8 +337,8 @@ TEST(Firewall, ThrowingCallbacksDoNotEscapeFit) {
   const FieldProblem p = Field(80);
   for (FitMethod method : {FitMethod::kBinary, FitMethod::kProximal}) {
     LeveragedGP::Options options;
-    options.method = method;
-    options.fit_hyperparameters = true;
+    options.search.method = method;
+    options.hyperparameters.fit = true;
     options.checkpoint = [](const Eigen::VectorXd&, const Kernel&, int) {
       throw std::runtime_error("disk on fire");
     };
@@ -351,7 +351,7 @@ TEST(Firewall, ThrowingCallbacksDoNotEscapeFit) {
   }
   // A throwing should_stop inside Ceres' iteration callback stops the hyperparameter fit.
   LeveragedGP::Options options;
-  options.fit_hyperparameters = true;
+  options.hyperparameters.fit = true;
   options.should_stop = []() -> bool { throw std::runtime_error("no"); };
   LeveragedGP model(InitialKernel(KernelType::kSquaredExponential, p.inputs, p.outputs), options);
   LeveragedGP::Summary summary;

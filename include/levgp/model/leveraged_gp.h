@@ -14,6 +14,7 @@
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/likelihood/vecchia_predictor.h"
 #include "levgp/linalg/rank_samples.h"
+#include "levgp/model/fit_options.h"
 #include "levgp/optim/robust_fit.h"
 #include "levgp/optim/vecchia_fit.h"
 
@@ -27,35 +28,6 @@ struct LEVGP_EXPORT Prediction {
   Eigen::MatrixXd noisy_variance;  ///< variance + the output's noise variance, n* x m.
 };
 
-/// The GP's prior mean (LeveragedGP::Options::mean).
-enum class MeanFunction {
-  kConstant,  ///< Each output's median (with center_outputs; else 0).
-  kLinear,    ///< A plane in the inputs per output, a + b^T x (universal kriging's linear trend).
-};
-LEVGP_EXPORT const char* ToString(MeanFunction mean);
-/// Accepts "constant" and "linear".
-LEVGP_EXPORT bool FromString(const std::string& text, MeanFunction* mean);
-
-/// How several outputs share the kernel (LeveragedGP::Options::output_scale). One kernel, one
-/// factorisation and one leverage per sample serve all outputs; what differs is each output's
-/// scale. The kernel's signal and noise variances are in the first output's units, and output j's
-/// are those times s_j^2, s_j its scale over the first output's (s_1 = 1: one output is never
-/// rescaled).
-enum class OutputScale {
-  /// s_j from the robust standard deviations (1.4826 MAD) of the centred outputs: gross errors
-  /// do not set it. The default.
-  kRobust,
-  /// s_j from the standard deviations, and each output centred on its mean instead of its median:
-  /// scikit-learn's GaussianProcessRegressor(normalize_y=True), for comparisons with it.
-  kStandard,
-  /// No s_j: every output in its own units under one signal and noise variance (the model before
-  /// per-output scales), where the output of the largest spread sets the kernel.
-  kShared,
-};
-LEVGP_EXPORT const char* ToString(OutputScale scale);
-/// Accepts "robust", "standard" and "shared".
-LEVGP_EXPORT bool FromString(const std::string& text, OutputScale* scale);
-
 /// The scales s_j of the columns of `centred` (outputs less their prior mean) over the first
 /// column's, by `rule`: ones for one column or kShared.
 LEVGP_EXPORT Eigen::RowVectorXd OutputScales(const Eigen::MatrixXd& centred, OutputScale rule);
@@ -65,27 +37,8 @@ LEVGP_EXPORT Eigen::RowVectorXd OutputScales(const Eigen::MatrixXd& centred, Out
 /// prediction with the GP conditioned on the data at those leverages (test leverage 1).
 class LEVGP_EXPORT LeveragedGP {
  public:
-  /// The fit's own options (method, searches, hyperparameters, start, groups, cancellation and
-  /// checkpoints) are those of RobustFit; the facade adds the model's.
-  struct LEVGP_EXPORT Options : RobustFit::Options {
-    Modulation modulation = Modulation::kSmooth;
-    LikelihoodOptions likelihood;
-    /// Subtract each output's median before fitting and add it back in Predict: the GP prior has
-    /// zero mean, and the median is not moved by outliers. Off gives the plain zero-mean model.
-    bool center_outputs = true;
-    /// kLinear: the prior mean is a plane in the inputs, fitted to each output by least absolute
-    /// deviations before the GP (robust to the gross errors the fit is for), and the GP models
-    /// what the plane leaves; predictions add it back, so that far from the data they follow the
-    /// plane rather than the median. For fields with a trend across the domain. Estimated once,
-    /// robustly, not by generalised least squares under the GP. Not on the MPI ranks' samples.
-    MeanFunction mean = MeanFunction::kConstant;
-    /// With several outputs, each its own scale (OutputScale): two outputs of standard deviations
-    /// 6.9 and 30.5 otherwise share one signal and noise variance, set by the larger. On the
-    /// samples of the MPI ranks the outputs share one scale (kShared).
-    OutputScale output_scale = OutputScale::kRobust;
-
-    bool IsValid(std::string* error) const;
-  };
+  /// Grouped by concern, the shared settings at the top (model/fit_options.h).
+  using Options = FitOptions;
 
   /// What RobustFit reports (alternations, the searches' and fits' summaries, cancelled), and the
   /// model's result.
@@ -114,18 +67,21 @@ class LEVGP_EXPORT LeveragedGP {
   LeveragedGP& operator=(LeveragedGP&&) noexcept;
 
   /// Robust fit on inputs (n x d) and outputs (n x m). `initial_leverage` is used by
-  /// StartRule::kGiven (empty otherwise). Returns false (with summary->message) on bad input
+  /// StartRule::kGiven (empty otherwise). `groups`: one id (>= 0) per sample, the samples sharing
+  /// an id sharing one leverage (the samples of one demonstration, good or bad as a whole;
+  /// RobustFit::Fit), or empty. Returns false (with summary->message) on bad input
   /// (empty, mismatched or non-finite data, invalid kernel or options), a problem above the memory
   /// limit (LikelihoodOptions::max_memory_bytes), numerical failure, or cancellation. Never throws:
   /// Fit, Condition and Predict turn any exception (std::bad_alloc) into false and a message.
   bool Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs, Summary* summary,
-           const Eigen::VectorXd& initial_leverage = Eigen::VectorXd());
+           const Eigen::VectorXd& initial_leverage = Eigen::VectorXd(),
+           const std::vector<int>& groups = std::vector<int>());
 
   /// Robust fit on samples that live on the MPI ranks (io/rank_data.h's ReadCsvOnRanks), so that
   /// no process, this one included, holds the data: the likelihood is MarginalLikelihood's
   /// RankSamples one (LikelihoodOptions::solver kMumps, a compact kernel), the outputs are
   /// centred on their exact median found on the ranks. What still needs the samples here is
-  /// refused with a message saying so: fitted hyperparameters (fit_hyperparameters: the robust
+  /// refused with a message saying so: fitted hyperparameters (hyperparameters.fit: the robust
   /// start and the hyperparameter fit take subsamples in this process), groups, and the flip
   /// search's ball sweeps are skipped (they run only for n <= max_ball_samples). The fitted
   /// model holds no training data: Predict and PredictCovariance refuse; save it with
@@ -160,7 +116,9 @@ class LEVGP_EXPORT LeveragedGP {
   const Eigen::MatrixXd& inputs() const { return inputs_; }
   /// Training outputs as given (not centred).
   const Eigen::MatrixXd& outputs() const { return outputs_; }
-  /// Per-output offset subtracted before fitting (zeros unless center_outputs).
+  /// The groups of the last Fit (empty: none, or Condition).
+  const std::vector<int>& groups() const { return groups_; }
+  /// Per-output offset subtracted before fitting (zeros unless centre_outputs).
   const Eigen::RowVectorXd& output_offset() const { return output_offset_; }
   /// Per-output scale s_j over the first output's (OutputScale; ones for one output or kShared):
   /// the likelihood holds (outputs - PriorMean) / s_j, and output j's variances are the kernel's
@@ -221,6 +179,7 @@ class LEVGP_EXPORT LeveragedGP {
   /// kLinear: d x m slopes of the prior mean (empty for kConstant).
   Eigen::MatrixXd mean_slopes_;
   Eigen::VectorXd leverage_;
+  std::vector<int> groups_;
   std::unique_ptr<MarginalLikelihood> likelihood_;
   std::unique_ptr<VecchiaPredictor> vecchia_;
   bool nearest_neighbour_ = false;

@@ -13,7 +13,7 @@
 // exact objective, and runs a continuation in the noise variance (from a large value down to the
 // kernel's) so that early decisions are made on a smooth landscape.
 //
-// Tied leverages (Options::groups): all samples of a group (e.g. one demonstration) share one
+// Tied leverages (the groups of Search): all samples of a group (e.g. one demonstration) share one
 // binary leverage and flip together. The gain of moving a set T to the other block is exact as
 // well:
 //   dL_T = log p(y_T | other block) - log p(y_T | own block without T)
@@ -31,16 +31,16 @@
 
 #include "levgp/export.h"
 #include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/optim/penalty.h"
 
 namespace levgp {
 
 /// Binary leverages g in {0, 1}^n minimising -L(g) + lambda #{g_i = 0} (Eqs. 9-10 on the vertices).
 class LEVGP_EXPORT BinaryLeverageSearch {
  public:
+  /// How the search runs; lambda (the log-likelihood a sample must gain to be flagged, g = 0) and
+  /// the groups are given with them.
   struct LEVGP_EXPORT Options {
-    /// Log-likelihood a sample must gain to be flagged (g = 0). 2 is about the log prior odds of a
-    /// 12% outlier share; larger flags fewer samples. Dimensionless (a log density ratio).
-    double lambda = 2.0;
     /// Noise continuation: noise_stages geometric stages from max(initial_noise_share var(y), w2)
     /// down to the kernel's w2. 1 disables the continuation.
     int noise_stages = 6;
@@ -60,14 +60,6 @@ class LEVGP_EXPORT BinaryLeverageSearch {
     int max_ball_samples = 1000;
     /// Flip rounds per noise stage (each round is one factorisation and one batch of flips).
     int max_rounds = 1000;
-    /// Tied leverages: empty (the default) makes every sample its own flip unit; otherwise one id
-    /// (>= 0, any values) per sample, and the samples sharing an id share one binary leverage (set
-    /// it for demonstrations that are good or bad as a whole). A group starts at the rounded mean
-    /// of its members' rounded leverages and is flipped as a whole; the penalty stays lambda per
-    /// flagged sample. Group gains are exact on both paths; a round costs one dense K^-1 (dense
-    /// path) or 2 solves per sample (sparse path), against diag(K^-1) plus a few solves for single
-    /// samples. Its size must equal the number of samples (Search fails otherwise).
-    std::vector<int> groups;
     /// Called after every round with the stage, round, objective and number of flagged samples.
     std::function<void(int stage, int round, double objective, int flagged, double seconds)>
         progress;
@@ -92,7 +84,7 @@ class LEVGP_EXPORT BinaryLeverageSearch {
     int flips = 0;
     int rejected_batches = 0;  ///< Batches that did not lower F and fell back to a single flip.
     int ball_moves = 0;        ///< Accepted ball inversions.
-    int units = 0;             ///< Groups searched (Options::groups); 0 for single samples.
+    int units = 0;             ///< Groups searched (Search's groups); 0 for single samples.
     double initial_objective = 0.0;
     double final_objective = 0.0;
     double final_log_marginal_likelihood = 0.0;
@@ -104,13 +96,24 @@ class LEVGP_EXPORT BinaryLeverageSearch {
     std::string BriefReport() const;
   };
 
+  /// lambda kDefaultLambda (penalty.h), default options.
   BinaryLeverageSearch();
-  explicit BinaryLeverageSearch(const Options& options) : options_(options) {}
+  explicit BinaryLeverageSearch(double lambda);
+  BinaryLeverageSearch(double lambda, const Options& options)
+      : lambda_(lambda), options_(options) {}
 
   /// Searches from *leverage (rounded to {0, 1}) with the kernel of *likelihood, which is restored
   /// at the end (the continuation changes only its noise temporarily). Leaves the result in
   /// *leverage.
-  void Search(MarginalLikelihood* likelihood, Eigen::VectorXd* leverage, Summary* summary) const;
+  ///
+  /// Tied leverages: `groups` empty (the default) makes every sample its own flip unit; otherwise
+  /// one id (>= 0, any values) per sample, and the samples sharing an id share one binary leverage
+  /// (demonstrations that are good or bad as a whole). A group starts at the rounded mean of its
+  /// members' rounded leverages and is flipped as a whole; the penalty stays lambda per flagged
+  /// sample. Group gains are exact on both paths; a round costs one dense K^-1 (dense path) or 2
+  /// solves per sample (sparse path), against diag(K^-1) plus a few solves for single samples.
+  void Search(MarginalLikelihood* likelihood, Eigen::VectorXd* leverage, Summary* summary,
+              const std::vector<int>& groups = {}) const;
 
   /// Exact change of F for flipping each sample of `candidates` at binary `leverage`, given that
   /// *likelihood was just evaluated there. Public for tests (checked against direct evaluation).
@@ -129,6 +132,7 @@ class LEVGP_EXPORT BinaryLeverageSearch {
                                       const std::vector<std::vector<int>>& sets);
 
  private:
+  double lambda_;
   Options options_;
 };
 

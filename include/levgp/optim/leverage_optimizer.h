@@ -15,18 +15,9 @@
 
 #include "levgp/export.h"
 #include "levgp/likelihood/marginal_likelihood.h"
+#include "levgp/optim/penalty.h"
 
 namespace levgp {
-
-/// The penalty R(g) of the leverage objective (Eq. 9: l1).
-enum class Regularizer {
-  kL1,    ///< lambda sum(1 - g_i): sparse g - 1, the paper's method.
-  kL2,    ///< lambda/2 sum (1 - g_i)^2: damped, not sparse.
-  kNone,  ///< Only the box constraint.
-};
-LEVGP_EXPORT const char* ToString(Regularizer regularizer);
-/// Accepts "l1", "l2", "none".
-LEVGP_EXPORT bool FromString(const std::string& text, Regularizer* regularizer);
 
 /// The smooth part f of the objective, in the leverages (possibly tied, see LikelihoodObjective).
 class LEVGP_EXPORT LeverageObjective {
@@ -77,11 +68,8 @@ enum class Acceleration {
 /// Proximal linearized minimisation of F = f + R over [0, 1]^n (Eq. 11), with backtracking.
 class LEVGP_EXPORT LeverageOptimizer {
  public:
+  /// How PLM iterates; what it minimises (R and lambda) is the Penalty given with them.
   struct LEVGP_EXPORT Options {
-    Regularizer regularizer = Regularizer::kL1;
-    /// Weight of R. Dimensionless: L is a log density, so lambda is the log-likelihood a sample
-    /// must gain to be allowed to leave leverage 1. Raise it to flag fewer samples.
-    double lambda = 1.0;
     /// Stop when |F_{k-w} - F_k| <= w function_tolerance (1 + |F_k|), w = stall_window: the mean
     /// gain per iteration over the last w iterations is below 1e-5 of the objective. F grows with
     /// n, so at n = 5,000 that is about 0.03 nats per iteration, far below the lambda a single
@@ -168,13 +156,17 @@ class LEVGP_EXPORT LeverageOptimizer {
     std::string FullReport() const;
   };
 
+  /// The default penalty (l1, kDefaultLambda) and options.
   LeverageOptimizer();
-  explicit LeverageOptimizer(const Options& options) : options_(options) {}
+  explicit LeverageOptimizer(const Penalty& penalty);
+  LeverageOptimizer(const Penalty& penalty, const Options& options)
+      : penalty_(penalty), options_(options) {}
 
   /// Minimises from *parameters (the start, in [0, 1]) and leaves the result there.
   void Minimize(LeverageObjective* objective, Eigen::VectorXd* parameters, Summary* summary) const;
 
  private:
+  Penalty penalty_;
   Options options_;
 };
 

@@ -17,6 +17,7 @@
 #include "levgp/optim/binary_leverage_search.h"
 #include "levgp/optim/hyperparameter_fit.h"
 #include "levgp/optim/leverage_optimizer.h"
+#include "levgp/optim/penalty.h"
 #include "levgp/optim/robust_start.h"
 
 namespace levgp {
@@ -53,85 +54,113 @@ enum class FitMethod {
 LEVGP_EXPORT const char* ToString(FitMethod method);
 LEVGP_EXPORT bool FromString(const std::string& text, FitMethod* method);
 
+/// The leverage search: which optimiser, the objective it minimises and where it starts.
+struct LEVGP_EXPORT SearchOptions {
+  /// kBinary (default), kProximal, or kNone for the plain GP (leverages fixed at 1).
+  FitMethod method = FitMethod::kBinary;
+  /// The objective's regulariser and lambda, one for every method (kBinary: l1 only).
+  Penalty penalty;
+  /// PLM's start (kProximal); kGiven also starts the flip search from the leverages given.
+  StartRule start = StartRule::kResidual;
+  double start_threshold = 2.0;
+  double start_jitter = 1e-3;
+  /// With the robust start and kBinary: take its flags as the leverages (false), or refine them by
+  /// the flip search (true). With groups the robust start trims whole groups, and the tied flip
+  /// search refines its flags, except on the full-scale model (no flip search), where they are the
+  /// result. The search optimises the paper's objective, which models the flagged samples as a
+  /// second GP of the same kernel; with independent gross errors (spikes, a sensor reading low)
+  /// that model pulls errors back into the inliers: on the synthetic battery at 20 % spikes the
+  /// search erred 7.4 against 0.13 without it (docs/robust_fit.md). The search keeps the robust
+  /// start's kernel (the inliers' own: final_refit, group_reweight); only PLM and the alternation
+  /// without a robust start let flagged samples shape the kernel (as the paper's second GP).
+  bool refine_robust_start = false;
+  /// kBinary: how the flip search runs (noise continuation, ball sweeps, rounds).
+  BinaryLeverageSearch::Options flip;
+  /// kProximal: how PLM iterates (tolerances, momentum, backtracking).
+  LeverageOptimizer::Options proximal;
+
+  bool IsValid(std::string* error) const;
+};
+
+/// The kernel's hyperparameters: whether they are fitted, from which start, on how many samples,
+/// and how the fits alternate with the leverage search.
+struct LEVGP_EXPORT HyperparameterOptions {
+  /// Fit hyperparameters too. With robust_start (the default) they come from RobustStart and stay;
+  /// otherwise they alternate with the leverage search (hyperparameters at fixed leverage, then
+  /// leverages at fixed hyperparameters) until the objective stalls or max_alternations.
+  bool fit = false;
+  /// The first fit is RobustStart (trimmed maximum likelihood from robust output scales, the noise
+  /// consistency-corrected; docs/robust_fit.md), and the binary search starts from its inliers at
+  /// its kernel, without further refits: outliers then never choose the hyperparameters. False:
+  /// maximum likelihood of the plain GP on all samples, then the alternation of refits (the
+  /// behaviour before RobustStart, which masks gross errors and swamps clean data).
+  bool robust_start = true;
+  /// Every hyperparameter fit's bounds, held hyperparameters, radius cap and tolerances (the robust
+  /// start's steps take them too).
+  HyperparameterFit::Options fit_options;
+  /// Above this many samples every hyperparameter fit (the robust start's steps too) runs on a
+  /// seeded random subsample of this size (its leverages restricted to it), the support radius
+  /// capped by max_mean_neighbours of all of the data; the leverages are always fitted on all
+  /// samples. On all 5,000 samples of a field one RLfD-bin fit took 568 s, most of it in the
+  /// alternating hyperparameter fits. 0: always all samples.
+  int subsample = 2000;
+  int max_alternations = 8;
+  double alternation_tolerance = 1e-4;
+
+  bool IsValid(std::string* error) const;
+};
+
+/// Where a resumed fit continues: a checkpoint's state (the CLI's --resume sets them, with
+/// StartRule::kGiven and the checkpoint's leverages and kernel).
+struct LEVGP_EXPORT ResumeOptions {
+  /// False: the kernel given is already fitted (a checkpoint's), and the first hyperparameter fit
+  /// is skipped.
+  bool initial_hyperparameter_fit = true;
+  /// The flip search starts at this noise stage (a checkpoint's search_stage; -1 or 0: from the
+  /// first). A fit resumed from a checkpoint written inside the first alternation's flip search
+  /// then ends with the uninterrupted fit's leverages, bit for bit.
+  int search_stage = -1;
+};
+
+/// What every stage of one fit shares, set once and passed down (LeveragedGP fills it from its
+/// options' seed, should_stop and checkpoint).
+struct LEVGP_EXPORT FitControl {
+  /// Seeds the start's jitter, the subsamples and the robust start.
+  std::uint64_t seed = 1;
+  /// Cancellation: polled by every optimiser at every iteration (PLM, flip search, LBFGS); when it
+  /// returns true the fit stops, returns false and sets Summary::cancelled. Must be cheap,
+  /// thread-safe to call from the fitting thread (e.g. read a std::atomic<bool> set by a signal
+  /// handler) and must not throw. May be empty.
+  std::function<bool()> should_stop;
+  /// Called after every accepted leverage iteration (PLM iteration or flip round) and after every
+  /// hyperparameter refit, with the per-sample leverages, the current kernel (the fit's
+  /// hyperparameters, not a noise stage's) and the flip search's noise stage (-1 outside it): the
+  /// state a resume (StartRule::kGiven, ResumeOptions) continues from. The CLI's --checkpoint
+  /// writes it. Must not throw. May be empty.
+  std::function<void(const Eigen::VectorXd& leverage, const Kernel& kernel, int search_stage)>
+      checkpoint;
+};
+
 /// Leverages (and optionally hyperparameters) of a leveraged GP on the data of a
 /// MarginalLikelihood.
 class LEVGP_EXPORT RobustFit {
  public:
+  /// The strategy's settings by concern; what the stages share is the FitControl.
   struct LEVGP_EXPORT Options {
-    /// kBinary (default), kProximal, or kNone for the plain GP (leverages fixed at 1).
-    FitMethod method = FitMethod::kBinary;
-    /// kProximal: PLM options (regulariser, lambda, tolerances).
-    LeverageOptimizer::Options optimizer;
-    /// kBinary: flip search options (lambda, noise continuation).
-    BinaryLeverageSearch::Options binary;
-    StartRule start = StartRule::kResidual;
-    double start_threshold = 2.0;
-    double start_jitter = 1e-3;
-    std::uint64_t seed = 1;
-    /// Fit hyperparameters too. With robust_start (the default) they come from RobustStart and
-    /// stay; otherwise they alternate with the leverage search (hyperparameters at fixed leverage,
-    /// then leverages at fixed hyperparameters) until the objective stalls or max_alternations.
-    bool fit_hyperparameters = false;
-    HyperparameterFit::Options hyperparameter_fit;
-    /// Above this many samples every hyperparameter fit runs on a seeded random subsample of this
-    /// size (its leverages restricted to it), the support radius capped by max_mean_neighbours of
-    /// all of the data; the leverages are always fitted on all samples. On all 5,000 samples of a
-    /// field one RLfD-bin fit took 568 s, most of it in the alternating hyperparameter fits.
-    /// 0: always all samples.
-    int hyperparameter_subsample = 2000;
-    int max_alternations = 8;
-    double alternation_tolerance = 1e-4;
-    /// Optional group id per sample: all samples of one group share one leverage.
-    std::vector<int> groups;
-    /// With fit_hyperparameters: fit the hyperparameters before the first leverage step. Turn off
-    /// when resuming from a checkpoint whose kernel is already fitted.
-    bool initial_hyperparameter_fit = true;
-    /// That first fit is RobustStart (trimmed maximum likelihood from robust output scales, the
-    /// noise consistency-corrected; docs/robust_fit.md), and the binary search starts from its
-    /// inliers at its kernel, without further refits: outliers then never choose the
-    /// hyperparameters. False: maximum likelihood of the plain GP on all samples, then the
-    /// alternation of refits (the behaviour before RobustStart, which masks gross errors and
-    /// swamps clean data).
-    bool robust_start = true;
-    /// With robust_start and kBinary: take the robust start's flags as the leverages (false), or
-    /// refine them by the binary flip search (true). With groups the robust start trims whole
-    /// groups, and the tied flip search refines its flags, except on the full-scale model (no
-    /// flip search), where they are the result. The
-    /// search optimises the paper's objective, which models the flagged samples as a second GP of
-    /// the same kernel; with independent gross errors (spikes, a sensor reading low) that model
-    /// pulls errors back into the inliers: on the synthetic battery at 20 % spikes the search
-    /// erred 7.4 against 0.13 without it (docs/robust_fit.md). The search keeps the robust
-    /// start's kernel (the inliers' own: robust.final_refit, group_reweight); only PLM and the
-    /// alternation without a robust start let flagged samples shape the kernel (as the paper's
-    /// second GP).
-    bool robust_search = false;
-    /// RobustStart's options (its hyperparameter_fit, subsample, seed and should_stop are taken
-    /// from this struct's own fields).
-    RobustStart::Options robust;
-    /// Cancellation: polled by every optimiser at every iteration (PLM, flip search, LBFGS); when
-    /// it returns true the fit stops, returns false and sets Summary::cancelled. Must be cheap,
-    /// thread-safe to call from the fitting thread (e.g. read a std::atomic<bool> set by a signal
-    /// handler) and must not throw. May be empty.
-    std::function<bool()> should_stop;
-    /// Called after every accepted leverage iteration (PLM iteration or flip round) and after every
-    /// hyperparameter refit, with the per-sample leverages, the current kernel (the fit's
-    /// hyperparameters, not a noise stage's) and the flip search's noise stage (-1 outside it):
-    /// the state a resume (StartRule::kGiven, initial_hyperparameter_fit = false,
-    /// resume_search_stage = the stage) continues from. The CLI's --checkpoint writes it. Must not
-    /// throw. May be empty.
-    std::function<void(const Eigen::VectorXd& leverage, const Kernel& kernel, int search_stage)>
-        checkpoint;
-    /// Resume: the flip search starts at this noise stage (a checkpoint's search_stage; -1 or 0:
-    /// from the first). A fit resumed from a checkpoint written inside the first alternation's
-    /// flip search then ends with the uninterrupted fit's leverages, bit for bit.
-    int resume_search_stage = -1;
+    SearchOptions search;
+    /// The robust start's trims, flags and refits (hyperparameters.robust_start). Its fits take
+    /// hyperparameters.fit_options and hyperparameters.subsample, and the FitControl's
+    /// seed and cancellation.
+    RobustStart::Options robust_start;
+    HyperparameterOptions hyperparameters;
+    ResumeOptions resume;
 
     bool IsValid(std::string* error) const;
   };
 
   struct LEVGP_EXPORT Summary {
     std::string message = "Fit was not called.";
-    /// Stopped by Options::should_stop.
+    /// Stopped by FitControl::should_stop.
     bool cancelled = false;
     int alternations = 0;
     double final_objective = 0.0;
@@ -142,15 +171,17 @@ class LEVGP_EXPORT RobustFit {
     RobustStart::Summary robust;
   };
 
-  explicit RobustFit(const Options& options) : options_(options) {}
+  explicit RobustFit(const Options& options, const FitControl& control = FitControl())
+      : options_(options), control_(control) {}
 
   /// Fits on the data of *likelihood from *kernel (its current kernel; left in both on return) and
   /// `initial_leverage` (used by StartRule::kGiven; empty otherwise). likelihood_options builds the
-  /// likelihoods of subsamples. *leverage receives n leverages. Returns false (summary->message)
-  /// on numerical failure or cancellation.
+  /// likelihoods of subsamples. `groups`: one id (>= 0) per sample, the samples of a group sharing
+  /// one leverage (RobustStart::Fit, BinaryLeverageSearch::Search), or empty. *leverage receives n
+  /// leverages. Returns false (summary->message) on numerical failure or cancellation.
   bool Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& likelihood_options,
-           const Eigen::VectorXd& initial_leverage, Kernel* kernel, Eigen::VectorXd* leverage,
-           Summary* summary);
+           const std::vector<int>& groups, const Eigen::VectorXd& initial_leverage, Kernel* kernel,
+           Eigen::VectorXd* leverage, Summary* summary);
 
  private:
   Eigen::VectorXd StartingLeverage(const Eigen::VectorXd& initial_leverage);
@@ -168,6 +199,8 @@ class LEVGP_EXPORT RobustFit {
   bool Refit(const Eigen::VectorXd& leverage, Summary* summary);
 
   Options options_;
+  FitControl control_;
+  std::vector<int> groups_;
   MarginalLikelihood* likelihood_ = nullptr;
   LikelihoodOptions likelihood_options_;
   Kernel kernel_ = Kernel::SquaredExponential(1.0, 1.0, 1.0);
@@ -175,10 +208,10 @@ class LEVGP_EXPORT RobustFit {
   std::vector<int> hyper_subsample_;  ///< Samples of the subsampled hyperparameter fits (sorted).
 };
 
-/// PLM's starting leverages by options.start (StartRule): for kResidual from `residual_scores`
+/// PLM's starting leverages by search.start (StartRule): for kResidual from `residual_scores`
 /// (one standardised leave-one-out score per sample; empty: ones), for kGiven from
-/// `initial_leverage`, then the seeded jitter. n values in [0, 1].
-LEVGP_EXPORT Eigen::VectorXd StartingLeverage(const RobustFit::Options& options,
+/// `initial_leverage`, then the jitter seeded by `seed`. n values in [0, 1].
+LEVGP_EXPORT Eigen::VectorXd StartingLeverage(const SearchOptions& search, std::uint64_t seed,
                                               const Eigen::VectorXd& residual_scores,
                                               const Eigen::VectorXd& initial_leverage, int n);
 

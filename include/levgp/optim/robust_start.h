@@ -130,21 +130,6 @@ class LEVGP_EXPORT RobustStart {
     /// `levgp fit --kernel auto` compares SE with the Matern kernels (nu = 1/2, 3/2, 5/2): the SE
     /// kernel is too smooth for rough real fields (Walker Lake: docs/experiments.md).
     std::vector<Kernel> kernel_candidates;
-    /// Samples that are good or bad together (the samples of one demonstrated trajectory): one
-    /// non-negative id per sample, or empty. With groups the steps trim, and the labels flag,
-    /// whole groups by GroupResidualsFromInliers: the distance of a group from its predictive
-    /// given the inliers outside it, rescaled by its median over the inlier groups and turned
-    /// into a normal score (Wilson-Hilferty), one-sided, against the same thresholds; the flags
-    /// measure it against the scores' own robust spread (clean trajectories have heavier tails
-    /// than chi-square). The subsample is of whole groups; after the steps the kernel is refitted
-    /// on every group within flag_threshold (group_reweight), and concentration passes on all
-    /// samples at that kernel settle the inliers; one more pass at the flags' rule chooses the
-    /// groups the final scores condition on, measured against the strict passes' calibration
-    /// (docs/experiments.md, "The final pass"). Block residuals and the local spread are not
-    /// used (the group is its own block), and the noise is not corrected (trimming whole groups
-    /// does not cut the tails of every group's residuals). docs/experiments.md, "Trajectories as
-    /// units".
-    std::vector<int> groups;
     /// With groups: once the steps settle, refit the kernel on every group within flag_threshold
     /// (the reweighting step of trimmed estimators), and flag from those groups at that kernel.
     bool group_reweight = true;
@@ -205,8 +190,22 @@ class LEVGP_EXPORT RobustStart {
   /// robust kernel, 1 for the others (n entries): binary leverages, and the natural start of a
   /// binary leverage search. Returns false (with
   /// summary->message) on numerical failure or cancellation; never throws.
+  ///
+  /// `groups`: samples that are good or bad together (the samples of one demonstrated
+  /// trajectory): one non-negative id per sample, or empty. With groups the steps trim, and the
+  /// labels flag, whole groups by GroupResidualsFromInliers: the distance of a group from its
+  /// predictive given the inliers outside it, rescaled by its median over the inlier groups and
+  /// turned into a normal score (Wilson-Hilferty), one-sided, against the same thresholds; the
+  /// flags measure it against the scores' own robust spread (clean trajectories have heavier
+  /// tails than chi-square). The subsample is of whole groups; after the steps the kernel is
+  /// refitted on every group within flag_threshold (group_reweight), and concentration passes on
+  /// all samples at that kernel settle the inliers; one more pass at the flags' rule chooses the
+  /// groups the final scores condition on, measured against the strict passes' calibration
+  /// (docs/experiments.md, "The final pass"). Block residuals and the local spread are not used
+  /// (the group is its own block), and the noise is not corrected (trimming whole groups does not
+  /// cut the tails of every group's residuals). docs/experiments.md, "Trajectories as units".
   bool Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& options, Kernel* kernel,
-           Eigen::VectorXd* inlier, Summary* summary) const;
+           Eigen::VectorXd* inlier, Summary* summary, const std::vector<int>& groups = {}) const;
 
  private:
   /// The steps on every sample (Options::on_every_sample) from `start`.

@@ -46,7 +46,7 @@ bool PlainGp::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
     // The full-scale model has no hyperparameter gradient: its hyperparameters come from the exact
     // GP on the leverage methods' seeded subsample (RobustFit). Dense and sparse plain GPs keep
     // their fit on all samples (the published LfD-GP figures up to 5,000 samples).
-    const int subsample = RobustFit::Options().hyperparameter_subsample;
+    const int subsample = HyperparameterOptions().subsample;
     const bool ok =
         likelihood_->is_full_scale() && n > subsample
             ? FitHyperparametersOnRows(likelihood_.get(), likelihood_options,
@@ -62,8 +62,8 @@ bool PlainGp::Fit(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& outputs,
   }
   LeveragedGP::Options gp_options;
   // Centred and scaled here, so that the likelihood above sees the same Y.
-  gp_options.center_outputs = false;
-  gp_options.output_scale = OutputScale::kShared;
+  gp_options.model.centre_outputs = false;
+  gp_options.model.output_scale = OutputScale::kShared;
   gp_options.likelihood = likelihood_options;
   gp_options.seed = options.seed;
   auto gp = std::make_unique<LeveragedGP>(kernel, gp_options);

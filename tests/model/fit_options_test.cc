@@ -1,0 +1,80 @@
+#include "levgp/model/fit_options.h"
+
+#include <gtest/gtest.h>
+
+#include <string>
+
+namespace levgp {
+namespace {
+
+TEST(FitOptions, DefaultsAreValidAndOneLambdaServesEveryMethod) {
+  const FitOptions options;
+  std::string error;
+  EXPECT_TRUE(options.IsValid(&error)) << error;
+  EXPECT_EQ(options.search.penalty.lambda, kDefaultLambda);
+  EXPECT_EQ(options.search.penalty.regularizer, Regularizer::kL1);
+  EXPECT_TRUE(options.model.centre_outputs);
+}
+
+TEST(FitOptions, PassesItsGroupsAndSharedSettingsDownOnce) {
+  FitOptions options;
+  options.seed = 17;
+  options.should_stop = [] { return false; };
+  options.search.method = FitMethod::kProximal;
+  options.search.penalty = {Regularizer::kL2, 0.5};
+  options.hyperparameters.subsample = 300;
+  options.resume.search_stage = 2;
+  options.robust_start.final_refit = false;
+  const RobustFit::Options strategy = options.StrategyOptions();
+  EXPECT_EQ(strategy.search.method, FitMethod::kProximal);
+  EXPECT_EQ(strategy.search.penalty.regularizer, Regularizer::kL2);
+  EXPECT_EQ(strategy.search.penalty.lambda, 0.5);
+  EXPECT_EQ(strategy.hyperparameters.subsample, 300);
+  EXPECT_EQ(strategy.resume.search_stage, 2);
+  EXPECT_FALSE(strategy.robust_start.final_refit);
+  const FitControl control = options.Control();
+  EXPECT_EQ(control.seed, 17u);
+  EXPECT_TRUE(static_cast<bool>(control.should_stop));
+  EXPECT_FALSE(static_cast<bool>(control.checkpoint));
+}
+
+// A nested component's copy of a setting the fit sets from one place would be overwritten without
+// a word: it is refused, naming where the setting belongs.
+TEST(FitOptions, RefusesNestedCopiesOfSharedSettings) {
+  auto refused = [](const FitOptions& options, const std::string& where) {
+    std::string error;
+    EXPECT_FALSE(options.IsValid(&error)) << where;
+    EXPECT_NE(error.find(where), std::string::npos) << error;
+  };
+  FitOptions seed;
+  seed.robust_start.seed = 5;
+  refused(seed, "robust_start.seed (set seed)");
+  FitOptions subsample;
+  subsample.robust_start.subsample = 100;
+  refused(subsample, "set hyperparameters.subsample");
+  FitOptions fixed;
+  fixed.robust_start.hyperparameter_fit.fixed = {"w2"};
+  refused(fixed, "set hyperparameters.fit_options");
+  FitOptions stop;
+  stop.search.flip.should_stop = [] { return true; };
+  refused(stop, "set should_stop");
+  FitOptions round;
+  round.search.proximal.on_iterate = [](const Eigen::VectorXd&) {};
+  refused(round, "set checkpoint");
+  FitOptions stage;
+  stage.search.flip.first_stage = 1;
+  refused(stage, "set resume.search_stage");
+}
+
+TEST(FitOptions, TheFlipSearchNeedsTheL1Penalty) {
+  FitOptions options;
+  options.search.penalty.regularizer = Regularizer::kL2;
+  std::string error;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("l1"), std::string::npos) << error;
+  options.search.method = FitMethod::kProximal;
+  EXPECT_TRUE(options.IsValid(&error)) << error;
+}
+
+}  // namespace
+}  // namespace levgp
