@@ -200,52 +200,57 @@ struct CheckpointState {
   }
 };
 
-// The options' checkpoint callback, writing to state->path every `interval` seconds.
-void InstallCheckpoint(const std::shared_ptr<CheckpointState>& state, double interval,
-                       LeveragedGP::Options* options) {
-  options->checkpoint = [state, interval](const Eigen::VectorXd& leverage, const Kernel& current,
-                                          int search_stage) {
-    state->latest.leverage = leverage;
-    state->latest.kernel = current;
-    state->latest.search_stage = search_stage;
-    ++state->latest.stage;
-    state->has_state = true;
-    if (SecondsSince(state->last_write) >= interval) state->Write();
-  };
-}
+// The fit's callback: progress lines on stderr, about one a second (PLM and the flip search
+// report every iteration), and the latest state for --checkpoint, written every `interval`
+// seconds.
+class FitDisplay : public FitCallback {
+ public:
+  FitDisplay(Clock::time_point start, bool quiet, CheckpointState* checkpoint, double interval)
+      : start_(start), quiet_(quiet), checkpoint_(checkpoint), interval_(interval) {}
 
-// Progress lines on stderr, about one a second: the callbacks fire every PLM iteration.
-void InstallProgress(Clock::time_point start, int n, LeveragedGP::Options* options) {
-  auto last_print = std::make_shared<Clock::time_point>(Clock::now());
-  auto first = std::make_shared<bool>(true);
-  options->search.proximal.progress = [start, last_print, first](int iteration, double objective,
-                                                                 double log_marginal_likelihood,
-                                                                 double sparsity, double seconds) {
+  void OnProgress(const FitProgress& p) override {
+    if (quiet_) return;
+    if (p.stage == FitProgress::Stage::kRobustStart) {
+      std::fprintf(stderr, "levgp: robust step %d  trims %d  %.1f s\n", p.step, p.samples_out,
+                   SecondsSince(start_));
+      return;
+    }
     const auto now = Clock::now();
-    if (!*first && now - *last_print < std::chrono::seconds(1)) return;
-    *first = false;
-    *last_print = now;
-    std::fprintf(stderr,
-                 "levgp: iteration %5d  objective %.10g  log-likelihood %.10g  sparsity %.3f  "
-                 "%.1f s\n",
-                 iteration, objective, log_marginal_likelihood, sparsity, SecondsSince(start));
-  };
-  options->search.flip.progress = [start, last_print, first, n](int stage, int round,
-                                                                double objective, int flagged,
-                                                                double seconds) {
-    const auto now = Clock::now();
-    if (!*first && now - *last_print < std::chrono::seconds(1)) return;
-    *first = false;
-    *last_print = now;
-    std::fprintf(
-        stderr, "levgp: stage %d round %4d  objective %.10g  flagged %d  sparsity %.3f  %.1f s\n",
-        stage, round, objective, flagged, static_cast<double>(flagged) / n, SecondsSince(start));
-  };
-  options->robust_start.progress = [start](int step, int trimmed, double seconds) {
-    std::fprintf(stderr, "levgp: robust step %d  trims %d  %.1f s\n", step, trimmed,
-                 SecondsSince(start));
-  };
-}
+    if (!first_ && now - last_print_ < std::chrono::seconds(1)) return;
+    first_ = false;
+    last_print_ = now;
+    if (p.stage == FitProgress::Stage::kProximal) {
+      std::fprintf(stderr,
+                   "levgp: iteration %5d  objective %.10g  log-likelihood %.10g  sparsity %.3f  "
+                   "%.1f s\n",
+                   p.step, p.objective, p.log_marginal_likelihood, p.sparsity,
+                   SecondsSince(start_));
+    } else {
+      std::fprintf(
+          stderr, "levgp: stage %d round %4d  objective %.10g  flagged %d  sparsity %.3f  %.1f s\n",
+          p.noise_stage, p.step, p.objective, p.samples_out, p.sparsity, SecondsSince(start_));
+    }
+  }
+
+  void OnCheckpoint(const Eigen::VectorXd& leverage, const Kernel& kernel,
+                    int search_stage) override {
+    if (checkpoint_ == nullptr) return;
+    checkpoint_->latest.leverage = leverage;
+    checkpoint_->latest.kernel = kernel;
+    checkpoint_->latest.search_stage = search_stage;
+    ++checkpoint_->latest.stage;
+    checkpoint_->has_state = true;
+    if (SecondsSince(checkpoint_->last_write) >= interval_) checkpoint_->Write();
+  }
+
+ private:
+  Clock::time_point start_;
+  bool quiet_;
+  CheckpointState* checkpoint_;  // null without --checkpoint
+  double interval_;
+  Clock::time_point last_print_ = Clock::now();
+  bool first_ = true;
+};
 
 // The --report document of a finished fit.
 JsonObject FitReport(const LeveragedGP& model, const LeveragedGP::Options& options,
@@ -373,10 +378,10 @@ int RunFit(const FitArgs& args) {
   checkpoint_state->latest.data_fingerprint = fingerprint;
   checkpoint_state->latest.kernel = kernel;
   checkpoint_state->path = args.checkpoint;
-  if (!args.checkpoint.empty())
-    InstallCheckpoint(checkpoint_state, args.checkpoint_interval, &options);
+  FitDisplay display(start, args.quiet, args.checkpoint.empty() ? nullptr : checkpoint_state.get(),
+                     args.checkpoint_interval);
+  options.callback = &display;
   options.should_stop = &Interrupted;
-  if (!args.quiet) InstallProgress(start, n, &options);
   if (!options.IsValid(&error)) return Fail(kExitUsage, "invalid options: " + error);
 
   LeveragedGP model(kernel, options);

@@ -64,8 +64,9 @@ const char* MisplacedSetting(const FitOptions& o) {
   if (o.robust_start.should_stop || o.search.flip.should_stop || o.search.proximal.should_stop ||
       o.hyperparameters.fit_options.should_stop)
     return "a nested should_stop (set should_stop)";
-  if (o.robust_start.checkpoint || o.search.flip.on_round || o.search.proximal.on_iterate)
-    return "a nested checkpoint callback (set checkpoint)";
+  if (o.robust_start.checkpoint || o.search.flip.on_round || o.search.proximal.on_iterate ||
+      o.robust_start.progress || o.search.flip.progress || o.search.proximal.progress)
+    return "a nested progress or checkpoint callback (set callback)";
   if (o.search.flip.first_stage != 0) return "search.flip.first_stage (set resume.search_stage)";
   if (o.search.flip.start_noise != 0.0) return "search.flip.start_noise (the alternation sets it)";
   return nullptr;
@@ -94,7 +95,7 @@ FitControl FitOptions::Control() const {
   FitControl control;
   control.seed = seed;
   control.should_stop = should_stop;
-  control.checkpoint = checkpoint;
+  control.callback = callback;
   return control;
 }
 

@@ -8,6 +8,7 @@
 #include "levgp/model/leveraged_gp.h"
 #include "levgp/optim/leverage_optimizer.h"
 #include "levgp/optim/vecchia_fit.h"
+#include "optim/progress_hooks.h"
 
 namespace levgp {
 
@@ -19,6 +20,7 @@ bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_le
   VecchiaFit::Options fit_options =
       VecchiaStepOptions(options_.robust_start, options_.hyperparameters.fit_options, options_.seed,
                          options_.should_stop, options_.likelihood);
+  fit_options.progress = internal::StepProgress(options_.callback);
   fit_options.fit_hyperparameters = options_.hyperparameters.fit;
   fit_options.robust = options_.search.method == FitMethod::kBinary;
   Kernel kernel = kernel_;
@@ -62,6 +64,7 @@ bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_le
     }
     LeverageOptimizer::Options optimizer = options_.search.proximal;
     if (!optimizer.should_stop) optimizer.should_stop = options_.should_stop;
+    optimizer.progress = internal::IterationProgress(options_.callback);
     LeverageOptimizer::Summary plm;
     LeverageOptimizer(options_.search.penalty, optimizer).Minimize(&objective, &g, &plm);
     summary->optimizer.push_back(plm);

@@ -5,6 +5,7 @@
 #include <limits>
 #include <random>
 
+#include "optim/progress_hooks.h"
 #include "optim/subsample.h"
 
 namespace levgp {
@@ -188,7 +189,7 @@ bool RobustFit::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& lik
   if (options_.hyperparameters.fit && options_.resume.initial_hyperparameter_fit &&
       options_.hyperparameters.robust_start) {
     if (!FitRobustStart(summary, &robust_inliers)) return false;
-    if (control_.checkpoint) control_.checkpoint(robust_inliers, kernel_, -1);
+    if (control_.callback) control_.callback->OnCheckpoint(robust_inliers, kernel_, -1);
   } else if (options_.hyperparameters.fit && options_.resume.initial_hyperparameter_fit) {
     // Hyperparameters of the plain GP first: every start rule needs a sensible kernel.
     HyperparameterFit::Summary hyper_summary;
@@ -199,7 +200,7 @@ bool RobustFit::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& lik
       summary->cancelled = hyper_summary.cancelled;
       return false;
     }
-    if (control_.checkpoint) control_.checkpoint(Eigen::VectorXd::Ones(n), kernel_, -1);
+    if (control_.callback) control_.callback->OnCheckpoint(Eigen::VectorXd::Ones(n), kernel_, -1);
   }
   bool fitted;
   if (options_.search.method == FitMethod::kBinary) {
@@ -238,7 +239,7 @@ bool RobustFit::FitPlain(Summary* summary, Kernel* kernel, Eigen::VectorXd* leve
       return false;
     }
   }
-  if (control_.checkpoint) control_.checkpoint(ones, kernel_, -1);
+  if (control_.callback) control_.callback->OnCheckpoint(ones, kernel_, -1);
   LikelihoodEvaluation evaluation;
   std::string error;
   if (!likelihood_->Evaluate(ones, false, false, &evaluation, &error)) {
@@ -283,6 +284,7 @@ bool RobustFit::FitRobustStart(Summary* summary, Eigen::VectorXd* inliers) {
   robust.subsample = options_.hyperparameters.subsample;
   robust.seed = control_.seed;
   if (control_.should_stop) robust.should_stop = control_.should_stop;
+  robust.progress = internal::StepProgress(control_.callback);
   // The robust start's own checkpoints (its concentration steps' flags) are not passed on: a fit
   // resumed from one would take those intermediate flags as final and differ from the fit that was
   // not interrupted. A killed robust start is rerun (seconds: beyond its subsample it writes none
@@ -308,7 +310,7 @@ bool RobustFit::Refit(const Eigen::VectorXd& leverage, Summary* summary) {
     summary->cancelled = true;
     return false;
   }
-  if (control_.checkpoint) control_.checkpoint(leverage, kernel_, -1);
+  if (control_.callback) control_.callback->OnCheckpoint(leverage, kernel_, -1);
   return true;
 }
 
@@ -339,11 +341,12 @@ bool RobustFit::FitBinary(Summary* summary, const Eigen::VectorXd& start, bool r
   // smoothed the landscape for a start at g = 1 with hyperparameters the outliers had chosen.
   if (robust) search_options.noise_stages = 1;
   if (control_.should_stop) search_options.should_stop = control_.should_stop;
-  if (control_.checkpoint) {
+  search_options.progress = internal::RoundProgress(control_.callback, likelihood_->num_samples());
+  if (control_.callback) {
     // The fit's kernel, not the likelihood's: that holds the current noise stage's noise, which
     // a resume would have taken for the fitted one.
     search_options.on_round = [this](const Eigen::VectorXd& leverage, int stage) {
-      control_.checkpoint(leverage, kernel_, stage);
+      control_.callback->OnCheckpoint(leverage, kernel_, stage);
     };
   }
   search_options.first_stage = std::max(0, options_.resume.search_stage);
@@ -378,9 +381,10 @@ bool RobustFit::FitProximal(Summary* summary, const Eigen::VectorXd& initial_lev
   LikelihoodObjective objective(likelihood_, groups_);
   LeverageOptimizer::Options optimizer_options = options_.search.proximal;
   if (control_.should_stop) optimizer_options.should_stop = control_.should_stop;
-  if (control_.checkpoint) {
+  optimizer_options.progress = internal::IterationProgress(control_.callback);
+  if (control_.callback) {
     optimizer_options.on_iterate = [this, &objective](const Eigen::VectorXd& parameters) {
-      control_.checkpoint(objective.Expand(parameters), likelihood_->kernel(), -1);
+      control_.callback->OnCheckpoint(objective.Expand(parameters), likelihood_->kernel(), -1);
     };
   }
   const LeverageOptimizer optimizer(options_.search.penalty, optimizer_options);

@@ -35,7 +35,7 @@ TEST(FitOptions, PassesItsGroupsAndSharedSettingsDownOnce) {
   const FitControl control = options.Control();
   EXPECT_EQ(control.seed, 17u);
   EXPECT_TRUE(static_cast<bool>(control.should_stop));
-  EXPECT_FALSE(static_cast<bool>(control.checkpoint));
+  EXPECT_EQ(control.callback, nullptr);
 }
 
 // A nested component's copy of a setting the fit sets from one place would be overwritten without
@@ -60,7 +60,10 @@ TEST(FitOptions, RefusesNestedCopiesOfSharedSettings) {
   refused(stop, "set should_stop");
   FitOptions round;
   round.search.proximal.on_iterate = [](const Eigen::VectorXd&) {};
-  refused(round, "set checkpoint");
+  refused(round, "set callback");
+  FitOptions progress;
+  progress.robust_start.progress = [](int, int, double) {};
+  refused(progress, "set callback");
   FitOptions stage;
   stage.search.flip.first_stage = 1;
   refused(stage, "set resume.search_stage");

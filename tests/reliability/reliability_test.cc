@@ -217,22 +217,34 @@ TEST(Cancellation, EveryOptimiserStopsWhenAsked) {
   EXPECT_FALSE(summary.IsSolutionUsable());
 }
 
-TEST(Checkpoint, RoundTripsAndResumesToTheSameFit) {
-  const FieldProblem p = Field(150);
-  // A full fit, recording every checkpoint.
-  std::vector<Checkpoint> states;
-  LeveragedGP::Options options;
-  options.hyperparameters.fit = true;
-  options.checkpoint = [&states, &p](const Eigen::VectorXd& leverage, const Kernel& kernel,
-                                     int search_stage) {
+// Records every checkpoint a fit reports (FitCallback::OnCheckpoint).
+class CheckpointRecorder : public FitCallback {
+ public:
+  explicit CheckpointRecorder(std::uint64_t fingerprint = 0) : fingerprint_(fingerprint) {}
+  void OnCheckpoint(const Eigen::VectorXd& leverage, const Kernel& kernel,
+                    int search_stage) override {
     Checkpoint c;
     c.kernel = kernel;
     c.leverage = leverage;
     c.search_stage = search_stage;
-    c.data_fingerprint = DataFingerprint(p.inputs, p.outputs);
+    c.data_fingerprint = fingerprint_;
     c.stage = static_cast<int>(states.size());
     states.push_back(c);
-  };
+  }
+  std::vector<Checkpoint> states;
+
+ private:
+  std::uint64_t fingerprint_;
+};
+
+TEST(Checkpoint, RoundTripsAndResumesToTheSameFit) {
+  const FieldProblem p = Field(150);
+  // A full fit, recording every checkpoint.
+  CheckpointRecorder recorder(DataFingerprint(p.inputs, p.outputs));
+  const std::vector<Checkpoint>& states = recorder.states;
+  LeveragedGP::Options options;
+  options.hyperparameters.fit = true;
+  options.callback = &recorder;
   const Kernel start = InitialKernel(KernelType::kSquaredExponential, p.inputs, p.outputs);
   LeveragedGP full(start, options);
   LeveragedGP::Summary summary;
@@ -255,7 +267,7 @@ TEST(Checkpoint, RoundTripsAndResumesToTheSameFit) {
 
   // Resuming from the final state reproduces the fit.
   LeveragedGP::Options resume = options;
-  resume.checkpoint = nullptr;
+  resume.callback = nullptr;
   resume.search.start = StartRule::kGiven;
   resume.resume.initial_hyperparameter_fit = false;
   LeveragedGP again(loaded.kernel, resume);
@@ -273,22 +285,16 @@ TEST(Checkpoint, RoundTripsAndResumesToTheSameFit) {
 
 // Fixed hyperparameters and the residual start: the flip search runs its six noise stages from
 // the start, and every checkpoint inside it names its stage. Resumed from any of them (the CLI's
-// path: the kernel and leverages of the file, StartRule::kGiven, resume_search_stage) the fit ends
+// path: the kernel and leverages of the file, StartRule::kGiven, resume.search_stage) the fit ends
 // with the uninterrupted fit's leverages and kernel, bit for bit.
 TEST(Checkpoint, ResumeInsideTheFlipSearchEndsWhereTheUninterruptedFitEnds) {
   const FieldProblem p = Field(150);
-  std::vector<Checkpoint> states;
+  CheckpointRecorder recorder;
+  const std::vector<Checkpoint>& states = recorder.states;
   LeveragedGP::Options options;
   options.hyperparameters.fit = false;
   options.search.start = StartRule::kResidual;
-  options.checkpoint = [&states](const Eigen::VectorXd& leverage, const Kernel& kernel,
-                                 int search_stage) {
-    Checkpoint c;
-    c.kernel = kernel;
-    c.leverage = leverage;
-    c.search_stage = search_stage;
-    states.push_back(c);
-  };
+  options.callback = &recorder;
   const Kernel kernel = Kernel::SquaredExponential(1.0, 0.05, 0.01);
   LeveragedGP full(kernel, options);
   LeveragedGP::Summary summary;
@@ -301,7 +307,7 @@ TEST(Checkpoint, ResumeInsideTheFlipSearchEndsWhereTheUninterruptedFitEnds) {
   }
   ASSERT_GE(stages.size(), 3u) << "the search should checkpoint in several noise stages";
   LeveragedGP::Options resume = options;
-  resume.checkpoint = nullptr;
+  resume.callback = nullptr;
   resume.search.start = StartRule::kGiven;
   resume.resume.initial_hyperparameter_fit = false;
   int resumed = 0;
@@ -339,9 +345,12 @@ TEST(Firewall, ThrowingCallbacksDoNotEscapeFit) {
     LeveragedGP::Options options;
     options.search.method = method;
     options.hyperparameters.fit = true;
-    options.checkpoint = [](const Eigen::VectorXd&, const Kernel&, int) {
-      throw std::runtime_error("disk on fire");
-    };
+    struct Burning : FitCallback {
+      void OnCheckpoint(const Eigen::VectorXd&, const Kernel&, int) override {
+        throw std::runtime_error("disk on fire");
+      }
+    } burning;
+    options.callback = &burning;
     LeveragedGP model(InitialKernel(KernelType::kSquaredExponential, p.inputs, p.outputs), options);
     LeveragedGP::Summary summary;
     bool fitted = true;

@@ -1,5 +1,5 @@
 // The options of one leveraged GP fit (LeveragedGP::Options), composed the way Ceres composes
-// Solver::Options: what every stage shares (seed, cancellation, checkpoints) once at the top, then
+// Solver::Options: what every stage shares (seed, cancellation, the callback) once at the top, then
 // one group per concern. The groups are the strategy's (RobustFit::Options) plus the model's and
 // the likelihood's; LeveragedGP passes each down once. docs/options.md lists every setting with
 // its CLI flag and Python property (ctest option_lists checks the three against each other).
@@ -14,6 +14,7 @@
 #include "levgp/export.h"
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/likelihood_options.h"
+#include "levgp/optim/fit_control.h"
 #include "levgp/optim/robust_fit.h"
 
 namespace levgp {
@@ -79,10 +80,9 @@ struct LEVGP_EXPORT FitOptions {
   /// from the fitting thread (e.g. read a std::atomic<bool> set by a signal handler) and must not
   /// throw. May be empty.
   std::function<bool()> should_stop;
-  /// The state a resume continues from, after every accepted leverage iteration and every
-  /// hyperparameter refit (FitControl::checkpoint). May be empty.
-  std::function<void(const Eigen::VectorXd& leverage, const Kernel& kernel, int search_stage)>
-      checkpoint;
+  /// The one interface the fit reports through: the progress of every stage, and the states a
+  /// resume continues from (optim/fit_control.h). Not owned; must outlive Fit. May be null.
+  FitCallback* callback = nullptr;
 
   // One group per concern.
   ModelOptions model;

@@ -15,6 +15,7 @@
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/optim/binary_leverage_search.h"
+#include "levgp/optim/fit_control.h"
 #include "levgp/optim/hyperparameter_fit.h"
 #include "levgp/optim/leverage_optimizer.h"
 #include "levgp/optim/penalty.h"
@@ -120,25 +121,6 @@ struct LEVGP_EXPORT ResumeOptions {
   /// first). A fit resumed from a checkpoint written inside the first alternation's flip search
   /// then ends with the uninterrupted fit's leverages, bit for bit.
   int search_stage = -1;
-};
-
-/// What every stage of one fit shares, set once and passed down (LeveragedGP fills it from its
-/// options' seed, should_stop and checkpoint).
-struct LEVGP_EXPORT FitControl {
-  /// Seeds the start's jitter, the subsamples and the robust start.
-  std::uint64_t seed = 1;
-  /// Cancellation: polled by every optimiser at every iteration (PLM, flip search, LBFGS); when it
-  /// returns true the fit stops, returns false and sets Summary::cancelled. Must be cheap,
-  /// thread-safe to call from the fitting thread (e.g. read a std::atomic<bool> set by a signal
-  /// handler) and must not throw. May be empty.
-  std::function<bool()> should_stop;
-  /// Called after every accepted leverage iteration (PLM iteration or flip round) and after every
-  /// hyperparameter refit, with the per-sample leverages, the current kernel (the fit's
-  /// hyperparameters, not a noise stage's) and the flip search's noise stage (-1 outside it): the
-  /// state a resume (StartRule::kGiven, ResumeOptions) continues from. The CLI's --checkpoint
-  /// writes it. Must not throw. May be empty.
-  std::function<void(const Eigen::VectorXd& leverage, const Kernel& kernel, int search_stage)>
-      checkpoint;
 };
 
 /// Leverages (and optionally hyperparameters) of a leveraged GP on the data of a
