@@ -18,9 +18,8 @@ bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_le
   const Eigen::MatrixXd centred = ScaledResiduals();
   summary->solver = ToString(SolverType::kVecchia);
   VecchiaFit::Options fit_options =
-      VecchiaStepOptions(options_.robust_start, options_.hyperparameters.fit_options, options_.seed,
-                         options_.should_stop, options_.likelihood);
-  fit_options.progress = internal::StepProgress(options_.callback);
+      VecchiaStepOptions(options_.robust_start, options_.hyperparameters.fit_options,
+                         options_.Control(), options_.likelihood);
   fit_options.fit_hyperparameters = options_.hyperparameters.fit;
   fit_options.robust = options_.search.method == FitMethod::kBinary;
   Kernel kernel = kernel_;

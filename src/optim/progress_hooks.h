@@ -10,7 +10,7 @@
 namespace levgp {
 namespace internal {
 
-/// A concentration step (RobustStart::Options::progress, VecchiaFit::Options::progress); empty
+/// A concentration step (RobustStart's steps, VecchiaFit::Options::progress); empty
 /// for a null callback.
 std::function<void(int step, int trimmed, double seconds)> StepProgress(FitCallback* callback);
 /// A flip round (BinaryLeverageSearch::Options::progress) of a fit on n samples.

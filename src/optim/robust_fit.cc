@@ -73,9 +73,11 @@ bool SearchOptions::IsValid(std::string* error) const {
 }
 
 bool HyperparameterOptions::IsValid(std::string* error) const {
-  if (max_alternations >= 1) return true;
-  if (error) *error = "max_alternations must be >= 1";
-  return false;
+  const char* problem = subsample < 0          ? "subsample must be >= 0"
+                        : max_alternations < 1 ? "max_alternations must be >= 1"
+                                               : nullptr;
+  if (problem && error) *error = problem;
+  return problem == nullptr;
 }
 
 bool RobustFit::Options::IsValid(std::string* error) const {
@@ -279,18 +281,14 @@ bool RobustFit::FitHyperparameters(const Eigen::VectorXd& leverage,
 }
 
 bool RobustFit::FitRobustStart(Summary* summary, Eigen::VectorXd* inliers) {
-  RobustStart::Options robust = options_.robust_start;
-  robust.hyperparameter_fit = options_.hyperparameters.fit_options;
-  robust.subsample = options_.hyperparameters.subsample;
-  robust.seed = control_.seed;
-  if (control_.should_stop) robust.should_stop = control_.should_stop;
-  robust.progress = internal::StepProgress(control_.callback);
   // The robust start's own checkpoints (its concentration steps' flags) are not passed on: a fit
   // resumed from one would take those intermediate flags as final and differ from the fit that was
   // not interrupted. A killed robust start is rerun (seconds: beyond its subsample it writes none
   // anyway); the first checkpoint is its result, after which a resume is exact.
-  const bool ok = RobustStart(robust).Fit(likelihood_, likelihood_options_, &kernel_, inliers,
-                                          &summary->robust, groups_);
+  const RobustStart start(options_.robust_start, options_.hyperparameters.fit_options,
+                          options_.hyperparameters.subsample, control_);
+  const bool ok =
+      start.Fit(likelihood_, likelihood_options_, &kernel_, inliers, &summary->robust, groups_);
   if (!ok) {
     summary->message = summary->robust.message;
     summary->cancelled = summary->robust.cancelled;

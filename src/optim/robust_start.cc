@@ -16,6 +16,7 @@
 #include "levgp/linalg/dense_cholesky.h"
 #include "optim/flag_scores.h"
 #include "optim/local_predictive.h"
+#include "optim/progress_hooks.h"
 #include "optim/subsample.h"
 
 namespace levgp {
@@ -133,7 +134,15 @@ double LambdaForFalseAlarmRate(double rate) {
   return 0.5 * z * z;
 }
 
-RobustStart::RobustStart() : options_(Options()) {}
+RobustStart::RobustStart() : RobustStart(Options()) {}
+
+RobustStart::RobustStart(const Options& options)
+    : RobustStart(options, HyperparameterFit::Options(), kDefaultHyperparameterSubsample,
+                  FitControl()) {}
+
+RobustStart::RobustStart(const Options& options, const HyperparameterFit::Options& fits,
+                         int subsample, const FitControl& control)
+    : options_(options), fits_(fits), subsample_(subsample), control_(control) {}
 
 bool RobustStart::Options::IsValid(std::string* error) const {
   auto fail = [error](const std::string& what) {
@@ -149,7 +158,6 @@ bool RobustStart::Options::IsValid(std::string* error) const {
   if (max_steps < 1) return fail("max_steps must be >= 1");
   if (!(max_trimmed_share >= 0.0 && max_trimmed_share < 0.5))
     return fail("max_trimmed_share must lie in [0, 0.5)");
-  if (subsample < 0) return fail("subsample must be >= 0");
   if (block_neighbours < 0) return fail("block_neighbours must be >= 0");
   if (local_scale_neighbours < 0) return fail("local_scale_neighbours must be >= 0");
   if (group_given < 1) return fail("group_given must be >= 1");
@@ -180,8 +188,8 @@ std::string RobustStart::Summary::BriefReport() const {
 }
 
 VecchiaFit::Options VecchiaStepOptions(const RobustStart::Options& robust,
-                                       const HyperparameterFit::Options& hyper, std::uint64_t seed,
-                                       const std::function<bool()>& should_stop,
+                                       const HyperparameterFit::Options& hyper,
+                                       const FitControl& control,
                                        const LikelihoodOptions& likelihood) {
   VecchiaFit::Options fit;
   fit.vecchia = likelihood.vecchia;
@@ -193,9 +201,9 @@ VecchiaFit::Options VecchiaStepOptions(const RobustStart::Options& robust,
   fit.max_rounds = robust.max_steps;
   fit.kernel_candidates = robust.kernel_candidates;
   fit.final_refit = robust.final_refit;
-  fit.seed = seed;
-  fit.should_stop = should_stop;
-  fit.progress = robust.progress;
+  fit.seed = control.seed;
+  fit.should_stop = control.should_stop;
+  fit.progress = internal::StepProgress(control.callback);
   return fit;
 }
 
@@ -215,8 +223,7 @@ bool RobustStart::FitOnEverySample(MarginalLikelihood* likelihood, const Likelih
   const bool gathered = likelihood->samples_on_ranks();
   const Eigen::MatrixXd& inputs = gathered ? gathered_inputs : likelihood->kernel_matrix().inputs();
   const Eigen::MatrixXd& outputs = gathered ? gathered_outputs : likelihood->outputs();
-  VecchiaFit::Options fit = VecchiaStepOptions(options_, options_.hyperparameter_fit, options_.seed,
-                                               options_.should_stop, options);
+  VecchiaFit::Options fit = VecchiaStepOptions(options_, fits_, control_, options);
   // The sparse path's own cap, so that the kernel handed back factorises as the subsampled one did.
   internal::CapRadiusByAllSamples(*likelihood, start, &fit.hyperparameter_fit);
   fit.correct_noise = options_.correct_noise;
@@ -286,11 +293,17 @@ std::vector<int> Kept(const Eigen::VectorXd& label, int size) {
 // that returns false ends the fit: error() says why, or summary->cancelled is set.
 class Concentration {
  public:
-  Concentration(const RobustStart::Options& options, const LikelihoodOptions& likelihood_options,
-                const std::vector<int>& groups, MarginalLikelihood* likelihood,
-                RobustStart::Summary* summary, std::chrono::steady_clock::time_point started,
-                const Kernel& family, const Kernel& current)
+  Concentration(const RobustStart::Options& options, const HyperparameterFit::Options& fits,
+                int subsample, const FitControl& control,
+                const LikelihoodOptions& likelihood_options, const std::vector<int>& groups,
+                MarginalLikelihood* likelihood, RobustStart::Summary* summary,
+                std::chrono::steady_clock::time_point started, const Kernel& family,
+                const Kernel& current)
       : options_(options),
+        fits_(fits),
+        subsample_(subsample),
+        control_(control),
+        progress_(internal::StepProgress(control.callback)),
         groups_(groups),
         likelihood_options_(likelihood_options),
         likelihood_(likelihood),
@@ -333,7 +346,7 @@ class Concentration {
   }
   // True (and summary->cancelled) when the caller asked to stop.
   bool StopAsked() {
-    if (!options_.should_stop || !options_.should_stop()) return false;
+    if (!control_.should_stop || !control_.should_stop()) return false;
     summary_->cancelled = true;
     return true;
   }
@@ -347,6 +360,10 @@ class Concentration {
              HyperparameterFit::Summary* fit);
 
   const RobustStart::Options& options_;
+  const HyperparameterFit::Options& fits_;
+  const int subsample_;
+  const FitControl& control_;
+  const std::function<void(int, int, double)> progress_;
   const std::vector<int>& groups_;
   const LikelihoodOptions& likelihood_options_;
   MarginalLikelihood* const likelihood_;
@@ -391,15 +408,14 @@ void Concentration::Prepare() {
   // Both empty when the samples live on the ranks: what is read of them is read there.
   const Eigen::MatrixXd& inputs = likelihood_->kernel_matrix().inputs();
   const Eigen::MatrixXd& outputs = likelihood_->outputs();
-  // The concentration steps run on a seeded subsample above options_.subsample samples.
-  subsampled_ = options_.subsample > 0 && n_ > options_.subsample;
-  const std::uint64_t subsample_seed = options_.seed ^ 0x9e3779b97f4a7c15ULL;
+  // The concentration steps run on a seeded subsample above subsample_ samples.
+  subsampled_ = subsample_ > 0 && n_ > subsample_;
+  const std::uint64_t subsample_seed = control_.seed ^ 0x9e3779b97f4a7c15ULL;
   const std::vector<int> rows =
       !subsampled_ ? std::vector<int>()
-      : grouped_
-          ? internal::SeededGroupSubsample(groups_, options_.subsample, subsample_seed)
-          : internal::SubsampleFor(*likelihood_, current_, options_.subsample,
-                                   options_.hyperparameter_fit.max_mean_neighbours, subsample_seed);
+      : grouped_   ? internal::SeededGroupSubsample(groups_, subsample_, subsample_seed)
+                   : internal::SubsampleFor(*likelihood_, current_, subsample_,
+                                            fits_.max_mean_neighbours, subsample_seed);
   size_ = subsampled_ ? static_cast<int>(rows.size()) : n_;
   // The groups of the steps' samples and of all samples.
   std::vector<int> step_groups;
@@ -414,8 +430,8 @@ void Concentration::Prepare() {
   step_inputs_ = inputs;
   step_outputs_ = outputs;
   if (subsampled_) internal::LikelihoodRows(*likelihood_, rows, &step_inputs_, &step_outputs_);
-  fit_options_ = options_.hyperparameter_fit;
-  if (options_.should_stop) fit_options_.should_stop = options_.should_stop;
+  fit_options_ = fits_;
+  if (control_.should_stop) fit_options_.should_stop = control_.should_stop;
   fit_options_.function_tolerance =
       std::max(fit_options_.function_tolerance, options_.step_function_tolerance);
   if (subsampled_) internal::CapRadiusByAllSamples(*likelihood_, current_, &fit_options_);
@@ -552,11 +568,9 @@ bool Concentration::Concentrate() {
     if (StopAsked()) return false;
     if (!ComputeResiduals(steps_likelihood_, current_, in_, &z_)) return false;
     const Eigen::VectorXd next = Labels(z_, in_, threshold_);
-    if (options_.checkpoint && !subsampled_) options_.checkpoint(Labels(z_, in_, flag_), current_);
-    if (options_.progress) {
-      options_.progress(
-          step, static_cast<int>(size_ - next.sum()),
-          std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count());
+    if (progress_) {
+      progress_(step, static_cast<int>(size_ - next.sum()),
+                std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count());
     }
     const int changed = static_cast<int>((next - in_).cwiseAbs().sum());
     if (step > 0 && changed <= std::max(1.0, options_.settled_share * size_)) {
@@ -576,8 +590,8 @@ bool Concentration::Concentrate() {
     // it is the only start (a second one cost 30 % of a 7,800-sample Walker Lake fit).
     std::vector<Kernel> starts;
     if (!restarted_) {
-      starts.push_back(FreshStart(options_.hyperparameter_fit, family_,
-                                  RobustScale2(internal::SelectRows(step_outputs_, kept))));
+      starts.push_back(
+          FreshStart(fits_, family_, RobustScale2(internal::SelectRows(step_outputs_, kept))));
     }
     if (step > 0 || restarted_) starts.push_back(current_);
     HyperparameterFit::Summary fit;
@@ -591,8 +605,7 @@ bool Concentration::Concentrate() {
     }
     // The trimmed likelihood sees only residuals within the threshold, so its noise is too small
     // by TrimmedNormalVariance: correct it before it decides the next trim.
-    if (!IsFixed(options_.hyperparameter_fit, "w2"))
-      fitted.set_noise_variance(fitted.noise_variance() * correction_);
+    if (!IsFixed(fits_, "w2")) fitted.set_noise_variance(fitted.noise_variance() * correction_);
     current_ = fitted;
   }
   return true;
@@ -628,8 +641,7 @@ bool Concentration::CompareKernels(const Kernel& start_kernel) {
     if (fit.final_log_marginal_likelihood > best) {
       best = fit.final_log_marginal_likelihood;
       chosen = fitted;
-      if (!IsFixed(options_.hyperparameter_fit, "w2"))
-        chosen.set_noise_variance(chosen.noise_variance() * correction_);
+      if (!IsFixed(fits_, "w2")) chosen.set_noise_variance(chosen.noise_variance() * correction_);
       switched = true;
     }
   }
@@ -725,12 +737,12 @@ bool Concentration::FinalRefit() {
   // on the last flags. The steps' kernel was fitted on the samples within trim_threshold and
   // corrected as if their residuals were normal, which real fields' are not.
   constexpr int kFinalRefits = 3;
-  fit_options_.function_tolerance = options_.hyperparameter_fit.function_tolerance;
+  fit_options_.function_tolerance = fits_.function_tolerance;
   for (int refit = 0; refit < kFinalRefits; ++refit) {
     HyperparameterFit::Summary fit;
     Kernel fitted = current_;
-    const bool fitted_ok = internal::FitOnInliers(likelihood_, step_options_, final_in_,
-                                                  options_.subsample, fit_options_, &fitted, &fit);
+    const bool fitted_ok = internal::FitOnInliers(likelihood_, step_options_, final_in_, subsample_,
+                                                  fit_options_, &fitted, &fit);
     summary_->fits.push_back(fit);
     if (!fitted_ok) {
       error_ = fit.message;
@@ -779,6 +791,7 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   };
   std::string error;
   if (!options_.IsValid(&error)) return finish(false, "invalid options: " + error);
+  if (subsample_ < 0) return finish(false, "invalid options: subsample must be >= 0");
   const int n = likelihood->num_samples();
   const bool grouped = !groups.empty();
   if (grouped && static_cast<int>(groups.size()) != n)
@@ -786,7 +799,7 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   for (int id : groups)
     if (id < 0) return finish(false, "invalid groups: group ids must be non-negative");
   const bool on_ranks = likelihood->samples_on_ranks();
-  if (on_ranks && (grouped || options_.subsample <= 0 || n <= options_.subsample)) {
+  if (on_ranks && (grouped || subsample_ <= 0 || n <= subsample_)) {
     return finish(false,
                   "the robust start on samples that live on the ranks runs its steps on a "
                   "subsample, without groups: it needs more than `subsample` samples");
@@ -798,15 +811,16 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   // at a tenth of it; var(y) would carry the outliers' squares. Every step starts a fit from
   // these scales of its own inliers (and from the last step's kernel, keeping the better).
   const Kernel current = FreshStart(
-      options_.hyperparameter_fit, *kernel,
+      fits_, *kernel,
       on_ranks ? RobustScale2OnRanks(likelihood->rank_samples(), likelihood->output_offset())
                : RobustScale2(likelihood->outputs()));
-  if (options_.on_every_sample && options_.subsample > 0 && n > options_.subsample && !grouped &&
+  if (options_.on_every_sample && subsample_ > 0 && n > subsample_ && !grouped &&
       likelihood->is_sparse()) {
     const bool ok = FitOnEverySample(likelihood, options, current, kernel, inlier, summary);
     return finish(ok, summary->message);
   }
-  Concentration run(options_, options, groups, likelihood, summary, started, *kernel, current);
+  Concentration run(options_, fits_, subsample_, control_, options, groups, likelihood, summary,
+                    started, *kernel, current);
   run.Prepare();
   if (!run.Concentrate() || !run.CompareKernels(*kernel) || !run.ReweightGroups() ||
       !run.FinalFlags() || !run.FinalRefit())

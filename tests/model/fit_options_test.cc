@@ -46,15 +46,6 @@ TEST(FitOptions, RefusesNestedCopiesOfSharedSettings) {
     EXPECT_FALSE(options.IsValid(&error)) << where;
     EXPECT_NE(error.find(where), std::string::npos) << error;
   };
-  FitOptions seed;
-  seed.robust_start.seed = 5;
-  refused(seed, "robust_start.seed (set seed)");
-  FitOptions subsample;
-  subsample.robust_start.subsample = 100;
-  refused(subsample, "set hyperparameters.subsample");
-  FitOptions fixed;
-  fixed.robust_start.hyperparameter_fit.fixed = {"w2"};
-  refused(fixed, "set hyperparameters.fit_options");
   FitOptions stop;
   stop.search.flip.should_stop = [] { return true; };
   refused(stop, "set should_stop");
@@ -62,7 +53,7 @@ TEST(FitOptions, RefusesNestedCopiesOfSharedSettings) {
   round.search.proximal.on_iterate = [](const Eigen::VectorXd&) {};
   refused(round, "set callback");
   FitOptions progress;
-  progress.robust_start.progress = [](int, int, double) {};
+  progress.search.flip.progress = [](int, int, double, int, double) {};
   refused(progress, "set callback");
   FitOptions stage;
   stage.search.flip.first_stage = 1;

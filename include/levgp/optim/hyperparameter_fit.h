@@ -13,6 +13,11 @@
 
 namespace levgp {
 
+/// Above this many samples a fit's hyperparameter fits (the robust start's steps too) run on a
+/// seeded subsample of this size (HyperparameterOptions::subsample, RobustStart): on all 5,000
+/// samples of a field one RLfD-bin fit took 568 s, most of it in the alternating fits.
+inline constexpr int kDefaultHyperparameterSubsample = 2000;
+
 /// Maximum marginal likelihood (Eq. 4) in the log hyperparameters at fixed leverages (Ceres LBFGS).
 class LEVGP_EXPORT HyperparameterFit {
  public:

@@ -104,7 +104,7 @@ struct LEVGP_EXPORT HyperparameterOptions {
   /// capped by max_mean_neighbours of all of the data; the leverages are always fitted on all
   /// samples. On all 5,000 samples of a field one RLfD-bin fit took 568 s, most of it in the
   /// alternating hyperparameter fits. 0: always all samples.
-  int subsample = 2000;
+  int subsample = kDefaultHyperparameterSubsample;
   int max_alternations = 8;
   double alternation_tolerance = 1e-4;
 

@@ -27,6 +27,7 @@
 #include "levgp/kernels/kernel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/optim/clean_tail.h"
+#include "levgp/optim/fit_control.h"
 #include "levgp/optim/hyperparameter_fit.h"
 #include "levgp/optim/inlier_residuals.h"
 #include "levgp/optim/vecchia_fit.h"
@@ -93,15 +94,12 @@ class LEVGP_EXPORT RobustStart {
     /// Divide the fitted noise variance by TrimmedNormalVariance(threshold): without it the trimmed
     /// noise estimate is biased low, and a lower noise flags more (swamping).
     bool correct_noise = true;
-    /// Above this many samples the concentration steps run on a seeded random subsample of this
-    /// size; the labels are then computed on all samples at the fitted kernel. 0: all samples.
-    int subsample = 2000;
-    /// Above `subsample` samples on the sparse path (compact kernel, CHOLMOD or MUMPS) without
-    /// groups: the steps run on every sample instead, by the nearest-neighbour likelihood
-    /// (VecchiaFit with LikelihoodOptions::vecchia, the radius capped as the sparse fits cap it),
-    /// and its flags and kernel are the start's. A subsample's spacing hides the short range: on
-    /// the 10^6 spike field (docs/scale_out.md) the subsampled steps fitted w2 = 0.00106 for a
-    /// true 0.0025 and flagged at precision 0.901; on every sample w2 = 0.00152 (the capped
+    /// Above the subsample's size (the constructor's) on the sparse path (compact kernel, CHOLMOD
+    /// or MUMPS) without groups: the steps run on every sample instead, by the nearest-neighbour
+    /// likelihood (VecchiaFit with LikelihoodOptions::vecchia, the radius capped as the sparse fits
+    /// cap it), and its flags and kernel are the start's. A subsample's spacing hides the short
+    /// range: on the 10^6 spike field (docs/scale_out.md) the subsampled steps fitted w2 = 0.00106
+    /// for a true 0.0025 and flagged at precision 0.901; on every sample w2 = 0.00152 (the capped
     /// Wendland kernel's own) and precision 0.9927, recall 1.000 both. False: the subsampled
     /// steps, then the labels on all samples.
     bool on_every_sample = true;
@@ -115,14 +113,11 @@ class LEVGP_EXPORT RobustStart {
     /// groups within the flags (and the tied flip search keeps that kernel). False: the steps'
     /// kernel stays.
     bool final_refit = true;
-    std::uint64_t seed = 1;
     /// Relative change of -L at which a step's fit stops (Ceres' function_tolerance; the larger of
     /// this and hyperparameter_fit's is used). Each step only decides which samples to trim, and
     /// -L is in the thousands: 1e-6 is a few thousandths of a nat, and takes a third of the
     /// LBFGS iterations of 1e-9.
     double step_function_tolerance = 1e-6;
-    /// The hyperparameter fits of the steps (bounds, held hyperparameters, radius cap).
-    HyperparameterFit::Options hyperparameter_fit;
     /// Other kernels (their type and smoothness count; hyperparameters are refitted, ARD scales
     /// taken from the start) compared with the start's kernel once the steps settle: each is
     /// fitted on the same inliers, the one of largest likelihood is kept, and when it is not the
@@ -135,14 +130,6 @@ class LEVGP_EXPORT RobustStart {
     bool group_reweight = true;
     /// Inliers the groups' predictive conditions on (GroupResidualsFromInliers' max_given).
     int group_given = 150;
-    /// Polled between steps and inside the fits; true stops (Summary::cancelled).
-    std::function<bool()> should_stop;
-    /// Called at the start of every step with the step, the samples it trims and the seconds so
-    /// far. May be empty.
-    std::function<void(int step, int trimmed, double seconds)> progress;
-    /// Called at every step (without a subsample) with the flags at the step's kernel and that
-    /// kernel: a state a resumed fit can take as its result. May be empty.
-    std::function<void(const Eigen::VectorXd& flags, const Kernel& kernel)> checkpoint;
 
     bool IsValid(std::string* error) const;
   };
@@ -180,7 +167,16 @@ class LEVGP_EXPORT RobustStart {
   };
 
   RobustStart();
-  explicit RobustStart(const Options& options) : options_(options) {}
+  explicit RobustStart(const Options& options);
+  /// `fits`: the steps' hyperparameter fits (bounds, held hyperparameters, radius cap,
+  /// tolerances). Above `subsample` samples the concentration steps run on a seeded random
+  /// subsample of that size, and the labels are then computed on all samples at the fitted kernel
+  /// (0: all samples). `control`: the seed of the subsample, the cancellation (polled between
+  /// steps and inside the fits; Summary::cancelled) and the callback, whose OnProgress hears every
+  /// step (FitProgress::Stage::kRobustStart). The steps' flags are never checkpoints: a fit
+  /// resumed from one would take them as final.
+  RobustStart(const Options& options, const HyperparameterFit::Options& fits, int subsample,
+              const FitControl& control);
 
   /// Runs on the samples and outputs (already centred) of *likelihood, building its own likelihoods
   /// of the inlier subsets with `options` (solver, threads) and the likelihood's modulation.
@@ -214,16 +210,18 @@ class LEVGP_EXPORT RobustStart {
                         Summary* summary) const;
 
   Options options_;
+  HyperparameterFit::Options fits_;
+  int subsample_;
+  FitControl control_;
 };
 
 /// VecchiaFit's options for the steps RobustStart's options describe (flag rule, local spread,
-/// steps, kernel candidates, progress), with the fit's hyperparameter options, seed and
-/// cancellation and the likelihood's neighbours and threads: the nearest-neighbour model's fit and
+/// steps, kernel candidates), with the fit's hyperparameter options, seed, cancellation and
+/// progress and the likelihood's neighbours and threads: the nearest-neighbour model's fit and
 /// the compact path's every-sample start read them alike.
 LEVGP_EXPORT VecchiaFit::Options VecchiaStepOptions(const RobustStart::Options& robust,
                                                     const HyperparameterFit::Options& hyper,
-                                                    std::uint64_t seed,
-                                                    const std::function<bool()>& should_stop,
+                                                    const FitControl& control,
                                                     const LikelihoodOptions& likelihood);
 
 }  // namespace levgp

@@ -94,7 +94,7 @@ class LEVGP_EXPORT VecchiaFit {
     std::function<bool()> should_stop;
     /// Called before every hyperparameter fit (the steps', the candidates', the final refits') with
     /// its number from 0, the samples its fit leaves out, and the seconds since Fit began
-    /// (RobustStart::Options::progress's shape). May be empty.
+    /// (FitProgress::Stage::kRobustStart through a FitCallback). May be empty.
     std::function<void(int step, int trimmed, double seconds)> progress;
 
     bool IsValid(std::string* error) const;
