@@ -306,7 +306,7 @@ bool LeveragedGP::PrepareOnRanks(const RankSamples& samples, std::string* error)
                                        samples.n <= options_.hyperparameters.subsample)) {
     return fail("fitting the hyperparameters of samples that live on the ranks needs more than " +
                 std::to_string(options_.hyperparameters.subsample) +
-                " samples (hyperparameter_subsample), the fits' subsample: read the data here");
+                " samples (hyperparameters.subsample), the fits' subsample: read the data here");
   }
   if (!groups_.empty()) return fail("groups need the samples in this process");
   if (samples.n > std::numeric_limits<int>::max() / 2)

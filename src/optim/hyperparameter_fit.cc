@@ -293,7 +293,7 @@ bool HyperparameterFit::Fit(Likelihood* likelihood, const Eigen::VectorXd& lever
     // Ceres would fail at the first gradient and the start kernel come back as if fitted.
     summary->message =
         "the full-scale model has no hyperparameter gradient: fit the exact GP on a subsample "
-        "(RobustFit::Options::hyperparameter_subsample)";
+        "(HyperparameterOptions::subsample)";
     return false;
   }
   const std::vector<std::string> names = initial.HyperparameterNames();

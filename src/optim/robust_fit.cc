@@ -130,13 +130,13 @@ namespace {
 
 // The flip gains read B beyond the sparse pattern as zero; the low rank breaks that.
 constexpr const char* kNoFullScaleFlipSearch =
-    "the binary flip search (robust_search, or no robust start) is not available on the "
-    "full-scale model yet: use the default robust start, the proximal method, or --solver dense, "
-    "cholmod or mumps";
+    "the binary flip search (refining the robust start's flags, or without a robust start) is not "
+    "available on the full-scale model yet: use the default robust start, the proximal method, or "
+    "--solver dense, cholmod or mumps";
 
 // Whether the robust start's flags end a binary fit as they are: always without groups (unless
-// robust_search), and with groups on the full-scale model, which has no flip search (the robust
-// start trims whole groups there).
+// refine_robust_start), and with groups on the full-scale model, which has no flip search (the
+// robust start trims whole groups there).
 bool TakesRobustFlags(const RobustFit::Options& o, bool grouped, bool full_scale) {
   return !o.search.refine_robust_start && (!grouped || full_scale);
 }

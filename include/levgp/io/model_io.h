@@ -12,7 +12,8 @@
 //     "kernel": { "type": "se" | "matern" | "wendland", "hyperparameters": { "g2": .., "l2" |
 //     "radius": .., "w2": .. },
 //                 "smoothness": k, "input_scales": [..] },
-//     "modulation": "smooth" | "linear", "center_outputs": true | false,
+//     "modulation": "smooth" | "linear", "centre_outputs": true | false (files before 24 December
+//     2026: "center_outputs"),
 //     "likelihood": { "solver": "auto", "dense_below": .., "max_sparse_density": .., "threads": ..
 //     }, "input_columns": [..], "output_columns": [..], "training": { "n": n, "inputs": [[..] x n],
 //     "outputs": [[..] x n], "leverage": [..] }, "description": ".." }

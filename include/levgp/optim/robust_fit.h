@@ -45,7 +45,7 @@ enum class FitMethod {
   kBinary,
   /// The paper's proximal linearized minimisation over [0, 1]^n, with any regulariser.
   kProximal,
-  /// No leverage search: every leverage stays 1, the plain GP. With fit_hyperparameters its
+  /// No leverage search: every leverage stays 1, the plain GP. With hyperparameters.fit its
   /// kernel is the maximum likelihood of the plain GP on all samples (the same HyperparameterFit,
   /// subsample and options as the other methods; robust_start does not apply, since trimming
   /// would make it a robust method). The baseline that compares against the same machinery
@@ -173,7 +173,7 @@ class LEVGP_EXPORT RobustFit {
   /// FitMethod::kNone: leverages 1, the kernel fitted at them when asked; sets *kernel and
   /// *leverage.
   bool FitPlain(Summary* summary, Kernel* kernel, Eigen::VectorXd* leverage);
-  /// Fits kernel_ at `leverage` (on the subsample above hyperparameter_subsample) and sets it in
+  /// Fits kernel_ at `leverage` (on the subsample above hyperparameters.subsample) and sets it in
   /// likelihood_.
   bool FitHyperparameters(const Eigen::VectorXd& leverage, HyperparameterFit::Summary* summary);
   /// One refit of an alternation at `leverage`: recorded in *summary, checkpointed; false on
