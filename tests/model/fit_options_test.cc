@@ -55,6 +55,9 @@ TEST(FitOptions, RefusesNestedCopiesOfSharedSettings) {
   FitOptions progress;
   progress.search.flip.progress = [](int, int, double, int, double) {};
   refused(progress, "set callback");
+  FitOptions threads;
+  threads.likelihood.vecchia.threads = 2;
+  refused(threads, "set likelihood.threads");
   FitOptions stage;
   stage.search.flip.first_stage = 1;
   refused(stage, "set resume.search_stage");
