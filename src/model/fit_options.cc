@@ -54,8 +54,6 @@ const char* MisplacedSetting(const FitOptions& o) {
     return "a nested progress or checkpoint callback (set callback)";
   if (o.likelihood.vecchia.threads != 0)
     return "likelihood.vecchia.threads (set likelihood.threads)";
-  if (o.search.flip.first_stage != 0) return "search.flip.first_stage (set resume.search_stage)";
-  if (o.search.flip.start_noise != 0.0) return "search.flip.start_noise (the alternation sets it)";
   return nullptr;
 }
 

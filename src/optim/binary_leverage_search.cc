@@ -202,11 +202,12 @@ class FlipSearch {
   // Flip units: single samples, or the groups given to Search (ids in increasing order). A
   // group starts at the rounded mean of its members' rounded leverages.
   FlipSearch(double lambda, const BinaryLeverageSearch::Options& options,
-             const std::vector<int>& groups, MarginalLikelihood* likelihood,
-             BinaryLeverageSearch::Summary* summary, Clock::time_point started,
-             const Eigen::VectorXd& leverage)
+             const std::vector<int>& groups, const FlipContinuation& from,
+             MarginalLikelihood* likelihood, BinaryLeverageSearch::Summary* summary,
+             Clock::time_point started, const Eigen::VectorXd& leverage)
       : options_(options),
         groups_(groups),
+        from_(from),
         likelihood_(likelihood),
         summary_(summary),
         started_(started),
@@ -270,6 +271,7 @@ class FlipSearch {
 
   const BinaryLeverageSearch::Options& options_;
   const std::vector<int>& groups_;
+  const FlipContinuation from_;
   MarginalLikelihood* const likelihood_;
   BinaryLeverageSearch::Summary* const summary_;
   const Clock::time_point started_;
@@ -436,12 +438,12 @@ bool FlipSearch::FlipRounds(int stage) {
 bool FlipSearch::NoiseStages() {
   const double w_final = original_.noise_variance();
   const double w_start =
-      options_.start_noise > 0.0
-          ? options_.start_noise
+      from_.start_noise > 0.0
+          ? from_.start_noise
           : std::max(options_.initial_noise_share * likelihood_->OutputVariance(), w_final);
   stages_ = w_start != w_final ? options_.noise_stages : 1;
   bool ok = true;
-  const int first_stage = std::min(options_.first_stage, stages_ - 1);
+  const int first_stage = std::min(from_.first_stage, stages_ - 1);
   for (int stage = first_stage; stage < stages_ && ok && !summary_->cancelled; ++stage) {
     Kernel kernel = original_;
     if (stages_ > 1) {
@@ -546,7 +548,6 @@ bool BinaryLeverageSearch::Options::IsValid(std::string* error) const {
     return false;
   };
   if (noise_stages < 1) return fail("noise_stages must be >= 1");
-  if (first_stage < 0) return fail("first_stage must be >= 0");
   if (!(initial_noise_share > 0.0)) return fail("initial_noise_share must be positive");
   if (!(interaction_threshold >= 0.0)) return fail("interaction_threshold must be >= 0");
   if (max_rounds < 1) return fail("max_rounds must be >= 1");
@@ -577,11 +578,13 @@ Eigen::VectorXd BinaryLeverageSearch::SetFlipGains(const MarginalLikelihood& lik
 }
 
 void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorXd* leverage,
-                                  Summary* summary, const std::vector<int>& groups) const {
+                                  Summary* summary, const std::vector<int>& groups,
+                                  const FlipContinuation& from) const {
   const auto started = std::chrono::steady_clock::now();
   *summary = Summary();
   std::string error;
   if (!(lambda_ >= 0.0) || !std::isfinite(lambda_)) error = "lambda must be finite and >= 0";
+  if (from.first_stage < 0) error = "first_stage must be >= 0";
   if (!error.empty() || !options_.IsValid(&error)) {
     summary->message = "invalid options: " + error;
     return;
@@ -608,7 +611,7 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
     summary->message = "groups need the samples in this process (their set gains read B here)";
     return;
   }
-  FlipSearch search(lambda_, options_, groups, likelihood, summary, started, *leverage);
+  FlipSearch search(lambda_, options_, groups, from, likelihood, summary, started, *leverage);
   bool ok = search.NoiseStages();
   if (ok) ok = search.BallSweeps();
   search.Finish(ok, leverage);

@@ -347,14 +347,15 @@ bool RobustFit::FitBinary(Summary* summary, const Eigen::VectorXd& start, bool r
       control_.callback->OnCheckpoint(leverage, kernel_, stage);
     };
   }
-  search_options.first_stage = std::max(0, options_.resume.search_stage);
+  FlipContinuation from;
+  from.first_stage = std::max(0, options_.resume.search_stage);
   for (int alternation = 0; alternation < options_.hyperparameters.max_alternations;
        ++alternation) {
     BinaryLeverageSearch::Summary search_summary;
     const Eigen::VectorXd before = g;
     BinaryLeverageSearch(options_.search.penalty.lambda, search_options)
-        .Search(likelihood_, &g, &search_summary, groups_);
-    search_options.first_stage = 0;  // a resume's stage belongs to the first alternation only
+        .Search(likelihood_, &g, &search_summary, groups_, from);
+    from.first_stage = 0;  // a resume's stage belongs to the first alternation only
     summary->binary.push_back(search_summary);
     summary->alternations = alternation + 1;
     if (!search_summary.success) {
@@ -368,7 +369,7 @@ bool RobustFit::FitBinary(Summary* summary, const Eigen::VectorXd& start, bool r
     // Refit the kernel at the new leverages; the next search continues from the old noise.
     const double old_noise = kernel_.noise_variance();
     if (!Refit(g, summary)) return false;
-    search_options.start_noise = old_noise;
+    from.start_noise = old_noise;
   }
   leverage_ = g;
   return true;

@@ -58,9 +58,6 @@ TEST(FitOptions, RefusesNestedCopiesOfSharedSettings) {
   FitOptions threads;
   threads.likelihood.vecchia.threads = 2;
   refused(threads, "set likelihood.threads");
-  FitOptions stage;
-  stage.search.flip.first_stage = 1;
-  refused(stage, "set resume.search_stage");
 }
 
 TEST(FitOptions, TheFlipSearchNeedsTheL1Penalty) {

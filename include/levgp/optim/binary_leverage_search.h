@@ -35,6 +35,18 @@
 
 namespace levgp {
 
+/// Where a flip search continues from (BinaryLeverageSearch::Search): a resume, or the next
+/// alternation with the hyperparameters.
+struct LEVGP_EXPORT FlipContinuation {
+  /// Start at this noise stage (an on_round stage) from the leverages given, instead of stage 0.
+  /// The rounds that follow depend on the leverages and the stage alone, so a search resumed from
+  /// an on_round state ends where the uninterrupted one ends.
+  int first_stage = 0;
+  /// When positive, the continuation starts at this noise variance instead (when alternating with
+  /// hyperparameters: from the previous noise to the new one).
+  double start_noise = 0.0;
+};
+
 /// Binary leverages g in {0, 1}^n minimising -L(g) + lambda #{g_i = 0} (Eqs. 9-10 on the vertices).
 class LEVGP_EXPORT BinaryLeverageSearch {
  public:
@@ -45,9 +57,6 @@ class LEVGP_EXPORT BinaryLeverageSearch {
     /// down to the kernel's w2. 1 disables the continuation.
     int noise_stages = 6;
     double initial_noise_share = 0.5;
-    /// When positive, the continuation starts at this noise variance instead (used when alternating
-    /// with hyperparameters: from the previous noise to the new one).
-    double start_noise = 0.0;
     /// Samples whose base covariance exceeds this share of the geometric mean of their variances
     /// are never flipped in the same batch (their flip gains interact).
     double interaction_threshold = 1e-3;
@@ -69,10 +78,6 @@ class LEVGP_EXPORT BinaryLeverageSearch {
     /// Called after every accepted round with the current binary leverages and the noise stage
     /// it belongs to (for checkpoints).
     std::function<void(const Eigen::VectorXd& leverage, int stage)> on_round;
-    /// Resume: start at this noise stage (an on_round stage) from the leverages given, instead of
-    /// stage 0. The rounds that follow depend on the leverages and the stage alone, so a search
-    /// resumed from an on_round state ends where the uninterrupted one ends.
-    int first_stage = 0;
 
     bool IsValid(std::string* error) const;
   };
@@ -113,7 +118,8 @@ class LEVGP_EXPORT BinaryLeverageSearch {
   /// sample. Group gains are exact on both paths; a round costs one dense K^-1 (dense path) or 2
   /// solves per sample (sparse path), against diag(K^-1) plus a few solves for single samples.
   void Search(MarginalLikelihood* likelihood, Eigen::VectorXd* leverage, Summary* summary,
-              const std::vector<int>& groups = {}) const;
+              const std::vector<int>& groups = {},
+              const FlipContinuation& from = FlipContinuation()) const;
 
   /// Exact change of F for flipping each sample of `candidates` at binary `leverage`, given that
   /// *likelihood was just evaluated there. Public for tests (checked against direct evaluation).
