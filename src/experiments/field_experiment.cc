@@ -10,6 +10,7 @@
 #include <set>
 
 #include "experiments/experiment_util.h"
+#include "kernels/enum_names.h"
 #include "levgp/io/dataset_io.h"
 #include "levgp/model/learner.h"
 #include "levgp/optim/hyperparameter_fit.h"
@@ -69,28 +70,19 @@ std::vector<std::string> ScalableLearnerNames() {
   return {"RLfD-bin", "RLfD-l1", "LfD-GP", "LfD-kNN"};
 }
 
-const char* ToString(RealField field) {
-  switch (field) {
-    case RealField::kNone:
-      return "none";
-    case RealField::kWalker:
-      return "walker";
-    case RealField::kJura:
-      return "jura";
-    case RealField::kMeuse:
-      return "meuse";
-  }
-  return "none";
-}
+namespace {
+constexpr internal::EnumName<RealField> kRealFieldNames[] = {
+    {RealField::kNone, "none"},
+    {RealField::kWalker, "walker"},
+    {RealField::kJura, "jura"},
+    {RealField::kMeuse, "meuse"},
+};
+}  // namespace
+
+const char* ToString(RealField field) { return internal::NameOf(kRealFieldNames, field); }
 
 bool FromString(const std::string& text, RealField* field) {
-  for (RealField f : {RealField::kNone, RealField::kWalker, RealField::kJura, RealField::kMeuse}) {
-    if (text == ToString(f)) {
-      *field = f;
-      return true;
-    }
-  }
-  return false;
+  return internal::ValueOf(kRealFieldNames, text, field);
 }
 
 bool LoadRealField(RealField field, const std::string& datasets_dir, RealFieldData* data,

@@ -10,6 +10,7 @@
 #include <set>
 
 #include "experiments/experiment_util.h"
+#include "kernels/enum_names.h"
 #include "levgp/io/dataset_io.h"
 #include "levgp/model/learner.h"
 
@@ -160,27 +161,20 @@ Policy ExpertPolicy(const RewardMap& reward, const UnicycleOptions& options) {
   };
 }
 
+namespace {
+constexpr internal::EnumName<DemonstrationFault> kDemonstrationFaultNames[] = {
+    {DemonstrationFault::kOtherMap, "other-map"},
+    {DemonstrationFault::kNovice, "novice"},
+    {DemonstrationFault::kAdversary, "adversary"},
+};
+}  // namespace
+
 const char* ToString(DemonstrationFault fault) {
-  switch (fault) {
-    case DemonstrationFault::kOtherMap:
-      return "other-map";
-    case DemonstrationFault::kNovice:
-      return "novice";
-    case DemonstrationFault::kAdversary:
-      return "adversary";
-  }
-  return "unknown";
+  return internal::NameOf(kDemonstrationFaultNames, fault);
 }
 
 bool DemonstrationFaultFromString(const std::string& text, DemonstrationFault* fault) {
-  for (DemonstrationFault f : {DemonstrationFault::kOtherMap, DemonstrationFault::kNovice,
-                               DemonstrationFault::kAdversary}) {
-    if (text == ToString(f)) {
-      *fault = f;
-      return true;
-    }
-  }
-  return false;
+  return internal::ValueOf(kDemonstrationFaultNames, text, fault);
 }
 
 NavigationProblem MakeNavigationProblem(const NavigationOptions& options) {

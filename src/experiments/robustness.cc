@@ -11,6 +11,7 @@
 #include <utility>
 
 #include "experiments/experiment_util.h"
+#include "kernels/enum_names.h"
 #include "levgp/io/dataset_io.h"
 #include "levgp/model/learner.h"
 #include "levgp/optim/hyperparameter_fit.h"
@@ -141,23 +142,14 @@ CleanProblem MakeRealClean(const RealFieldData& real, int sensors, std::uint64_t
   return clean;
 }
 
+constexpr internal::EnumName<Contamination> kContaminationNames[] = {
+    {Contamination::kNone, "none"},     {Contamination::kField, "field"},
+    {Contamination::kSpikes, "spikes"}, {Contamination::kShift, "shift"},
+    {Contamination::kBlobs, "blobs"},
+};
 }  // namespace
 
-const char* ToString(Contamination type) {
-  switch (type) {
-    case Contamination::kNone:
-      return "none";
-    case Contamination::kField:
-      return "field";
-    case Contamination::kSpikes:
-      return "spikes";
-    case Contamination::kShift:
-      return "shift";
-    case Contamination::kBlobs:
-      return "blobs";
-  }
-  return "none";
-}
+const char* ToString(Contamination type) { return internal::NameOf(kContaminationNames, type); }
 
 std::vector<Contamination> AllContaminations() {
   return {Contamination::kNone, Contamination::kField, Contamination::kSpikes,
@@ -165,29 +157,19 @@ std::vector<Contamination> AllContaminations() {
 }
 
 bool FromString(const std::string& text, Contamination* type) {
-  for (Contamination t : AllContaminations()) {
-    if (text == ToString(t)) {
-      *type = t;
-      return true;
-    }
-  }
-  return false;
+  return internal::ValueOf(kContaminationNames, text, type);
 }
 
+namespace {
+constexpr internal::EnumName<BatteryDataset> kBatteryDatasetNames[] = {
+    {BatteryDataset::kSynthetic, "synthetic"}, {BatteryDataset::kMeuse, "meuse"},
+    {BatteryDataset::kJura, "jura"},           {BatteryDataset::kWalker, "walker"},
+    {BatteryDataset::kPm10, "pm10"},
+};
+}  // namespace
+
 const char* ToString(BatteryDataset dataset) {
-  switch (dataset) {
-    case BatteryDataset::kSynthetic:
-      return "synthetic";
-    case BatteryDataset::kMeuse:
-      return "meuse";
-    case BatteryDataset::kJura:
-      return "jura";
-    case BatteryDataset::kWalker:
-      return "walker";
-    case BatteryDataset::kPm10:
-      return "pm10";
-  }
-  return "synthetic";
+  return internal::NameOf(kBatteryDatasetNames, dataset);
 }
 
 std::vector<BatteryDataset> AllBatteryDatasets() {
@@ -196,13 +178,7 @@ std::vector<BatteryDataset> AllBatteryDatasets() {
 }
 
 bool FromString(const std::string& text, BatteryDataset* dataset) {
-  for (BatteryDataset d : AllBatteryDatasets()) {
-    if (text == ToString(d)) {
-      *dataset = d;
-      return true;
-    }
-  }
-  return false;
+  return internal::ValueOf(kBatteryDatasetNames, text, dataset);
 }
 
 bool LoadBatteryData(BatteryDataset dataset, const std::string& datasets_dir, BatteryData* data,

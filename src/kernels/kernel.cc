@@ -4,6 +4,8 @@
 #include <limits>
 #include <sstream>
 
+#include "kernels/enum_names.h"
+
 namespace levgp {
 namespace {
 
@@ -47,30 +49,17 @@ std::string MaternName(int smoothness) {
 
 bool PositiveFinite(double v) { return std::isfinite(v) && v > 0.0; }
 
+constexpr internal::EnumName<KernelType> kKernelTypeNames[] = {
+    {KernelType::kSquaredExponential, "se"},
+    {KernelType::kWendland, "wendland"},
+    {KernelType::kMatern, "matern"},
+};
 }  // namespace
 
-const char* ToString(KernelType type) {
-  switch (type) {
-    case KernelType::kWendland:
-      return "wendland";
-    case KernelType::kMatern:
-      return "matern";
-    default:
-      return "se";
-  }
-}
+const char* ToString(KernelType type) { return internal::NameOf(kKernelTypeNames, type); }
 
 bool FromString(const std::string& text, KernelType* type) {
-  if (text == "se") {
-    *type = KernelType::kSquaredExponential;
-  } else if (text == "wendland") {
-    *type = KernelType::kWendland;
-  } else if (text == "matern") {
-    *type = KernelType::kMatern;
-  } else {
-    return false;
-  }
-  return true;
+  return internal::ValueOf(kKernelTypeNames, text, type);
 }
 
 bool KernelFromName(const std::string& name, KernelType* type, int* smoothness) {
@@ -86,19 +75,19 @@ bool KernelFromName(const std::string& name, KernelType* type, int* smoothness) 
   return true;
 }
 
+namespace {
+constexpr internal::EnumName<Modulation> kModulationNames[] = {
+    {Modulation::kSmooth, "smooth"},
+    {Modulation::kLinear, "linear"},
+};
+}  // namespace
+
 const char* ToString(Modulation modulation) {
-  return modulation == Modulation::kLinear ? "linear" : "smooth";
+  return internal::NameOf(kModulationNames, modulation);
 }
 
 bool FromString(const std::string& text, Modulation* modulation) {
-  if (text == "smooth") {
-    *modulation = Modulation::kSmooth;
-  } else if (text == "linear") {
-    *modulation = Modulation::kLinear;
-  } else {
-    return false;
-  }
-  return true;
+  return internal::ValueOf(kModulationNames, text, modulation);
 }
 
 double Modulate(Modulation modulation, double a, double b) {

@@ -10,6 +10,7 @@
 #include <random>
 #include <utility>
 
+#include "kernels/enum_names.h"
 #include "kernels/parallel.h"
 
 namespace levgp {
@@ -119,29 +120,19 @@ class BallCollector {
   double radius2_ = 0.0;
 };
 
+constexpr internal::EnumName<VecchiaOrdering> kVecchiaOrderingNames[] = {
+    {VecchiaOrdering::kMaxMin, "maxmin"},
+    {VecchiaOrdering::kRandom, "random"},
+    {VecchiaOrdering::kGiven, "given"},
+};
 }  // namespace
 
 const char* ToString(VecchiaOrdering ordering) {
-  switch (ordering) {
-    case VecchiaOrdering::kMaxMin:
-      return "maxmin";
-    case VecchiaOrdering::kRandom:
-      return "random";
-    case VecchiaOrdering::kGiven:
-      return "given";
-  }
-  return "unknown";
+  return internal::NameOf(kVecchiaOrderingNames, ordering);
 }
 
 bool FromString(const std::string& text, VecchiaOrdering* ordering) {
-  for (VecchiaOrdering o :
-       {VecchiaOrdering::kMaxMin, VecchiaOrdering::kRandom, VecchiaOrdering::kGiven}) {
-    if (text == ToString(o)) {
-      *ordering = o;
-      return true;
-    }
-  }
-  return false;
+  return internal::ValueOf(kVecchiaOrderingNames, text, ordering);
 }
 
 std::vector<int> MaxMinOrder(const Eigen::MatrixXd& points) {

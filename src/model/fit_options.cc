@@ -1,44 +1,34 @@
 #include "levgp/model/fit_options.h"
 
+#include "kernels/enum_names.h"
+
 namespace levgp {
 
-const char* ToString(MeanFunction mean) {
-  return mean == MeanFunction::kLinear ? "linear" : "constant";
-}
+namespace {
+constexpr internal::EnumName<MeanFunction> kMeanFunctionNames[] = {
+    {MeanFunction::kConstant, "constant"},
+    {MeanFunction::kLinear, "linear"},
+};
+}  // namespace
+
+const char* ToString(MeanFunction mean) { return internal::NameOf(kMeanFunctionNames, mean); }
 
 bool FromString(const std::string& text, MeanFunction* mean) {
-  if (text == "constant") {
-    *mean = MeanFunction::kConstant;
-  } else if (text == "linear") {
-    *mean = MeanFunction::kLinear;
-  } else {
-    return false;
-  }
-  return true;
+  return internal::ValueOf(kMeanFunctionNames, text, mean);
 }
 
-const char* ToString(OutputScale scale) {
-  switch (scale) {
-    case OutputScale::kStandard:
-      return "standard";
-    case OutputScale::kShared:
-      return "shared";
-    default:
-      return "robust";
-  }
-}
+namespace {
+constexpr internal::EnumName<OutputScale> kOutputScaleNames[] = {
+    {OutputScale::kRobust, "robust"},
+    {OutputScale::kStandard, "standard"},
+    {OutputScale::kShared, "shared"},
+};
+}  // namespace
+
+const char* ToString(OutputScale scale) { return internal::NameOf(kOutputScaleNames, scale); }
 
 bool FromString(const std::string& text, OutputScale* scale) {
-  if (text == "robust") {
-    *scale = OutputScale::kRobust;
-  } else if (text == "standard") {
-    *scale = OutputScale::kStandard;
-  } else if (text == "shared") {
-    *scale = OutputScale::kShared;
-  } else {
-    return false;
-  }
-  return true;
+  return internal::ValueOf(kOutputScaleNames, text, scale);
 }
 
 namespace {

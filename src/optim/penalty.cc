@@ -2,30 +2,24 @@
 
 #include <cmath>
 
+#include "kernels/enum_names.h"
+
 namespace levgp {
 
+namespace {
+constexpr internal::EnumName<Regularizer> kRegularizerNames[] = {
+    {Regularizer::kL1, "l1"},
+    {Regularizer::kL2, "l2"},
+    {Regularizer::kNone, "none"},
+};
+}  // namespace
+
 const char* ToString(Regularizer regularizer) {
-  switch (regularizer) {
-    case Regularizer::kL1:
-      return "l1";
-    case Regularizer::kL2:
-      return "l2";
-    default:
-      return "none";
-  }
+  return internal::NameOf(kRegularizerNames, regularizer);
 }
 
 bool FromString(const std::string& text, Regularizer* regularizer) {
-  if (text == "l1") {
-    *regularizer = Regularizer::kL1;
-  } else if (text == "l2") {
-    *regularizer = Regularizer::kL2;
-  } else if (text == "none") {
-    *regularizer = Regularizer::kNone;
-  } else {
-    return false;
-  }
-  return true;
+  return internal::ValueOf(kRegularizerNames, text, regularizer);
 }
 
 bool Penalty::IsValid(std::string* error) const {

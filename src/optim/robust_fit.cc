@@ -5,57 +5,39 @@
 #include <limits>
 #include <random>
 
+#include "kernels/enum_names.h"
 #include "optim/progress_hooks.h"
 #include "optim/subsample.h"
 
 namespace levgp {
 
-const char* ToString(FitMethod method) {
-  switch (method) {
-    case FitMethod::kProximal:
-      return "proximal";
-    case FitMethod::kNone:
-      return "none";
-    default:
-      return "binary";
-  }
-}
+namespace {
+constexpr internal::EnumName<FitMethod> kFitMethodNames[] = {
+    {FitMethod::kBinary, "binary"},
+    {FitMethod::kProximal, "proximal"},
+    {FitMethod::kNone, "none"},
+    {FitMethod::kProximal, "plm"},
+};
+}  // namespace
+
+const char* ToString(FitMethod method) { return internal::NameOf(kFitMethodNames, method); }
 
 bool FromString(const std::string& text, FitMethod* method) {
-  if (text == "binary") {
-    *method = FitMethod::kBinary;
-  } else if (text == "proximal" || text == "plm") {
-    *method = FitMethod::kProximal;
-  } else if (text == "none") {
-    *method = FitMethod::kNone;
-  } else {
-    return false;
-  }
-  return true;
+  return internal::ValueOf(kFitMethodNames, text, method);
 }
 
-const char* ToString(StartRule rule) {
-  switch (rule) {
-    case StartRule::kJitter:
-      return "jitter";
-    case StartRule::kGiven:
-      return "given";
-    default:
-      return "residual";
-  }
-}
+namespace {
+constexpr internal::EnumName<StartRule> kStartRuleNames[] = {
+    {StartRule::kResidual, "residual"},
+    {StartRule::kJitter, "jitter"},
+    {StartRule::kGiven, "given"},
+};
+}  // namespace
+
+const char* ToString(StartRule rule) { return internal::NameOf(kStartRuleNames, rule); }
 
 bool FromString(const std::string& text, StartRule* rule) {
-  if (text == "residual") {
-    *rule = StartRule::kResidual;
-  } else if (text == "jitter") {
-    *rule = StartRule::kJitter;
-  } else if (text == "given") {
-    *rule = StartRule::kGiven;
-  } else {
-    return false;
-  }
-  return true;
+  return internal::ValueOf(kStartRuleNames, text, rule);
 }
 
 bool SearchOptions::IsValid(std::string* error) const {
