@@ -70,12 +70,14 @@ endif()
 # both: LEVGP_EXPORT is a visibility attribute, harmless in the archive.
 file(GLOB LEVGP_SOURCES CONFIGURE_DEPENDS
   src/version.cc
-  src/kernels/*.cc src/linalg/*.cc src/likelihood/*.cc src/optim/*.cc
+  src/kernels/*.cc src/linalg/*.cc src/linalg/mpi/*.cc src/linalg/mumps/*.cc
+  src/likelihood/*.cc src/likelihood/rank_passes/*.cc src/optim/*.cc
   src/model/*.cc src/model/baselines/*.cc src/io/*.cc src/experiments/*.cc)
-# The files that include MUMPS's or MPI's headers; without MUMPS, mpi_session.cc is a one-process
-# stub.
+# The files that include MUMPS's or MPI's headers: src/linalg/mpi/, src/linalg/mumps/ and
+# mumps_cholesky.cc. Without MUMPS, mpi_session.cc and rank_tasks.cc are one-process stubs and the
+# passes of src/likelihood/rank_passes/ refuse (each under #ifdef LEVGP_HAVE_MUMPS).
 if(NOT LEVGP_HAVE_MUMPS)
-  list(FILTER LEVGP_SOURCES EXCLUDE REGEX "/src/linalg/(mumps_cholesky|spatial_cut|rank_colouring)\\.cc$")
+  list(FILTER LEVGP_SOURCES EXCLUDE REGEX "/src/linalg/(mpi|mumps)/|/src/linalg/mumps_cholesky\\.cc$")
 endif()
 set(LEVGP_GENERATED_INCLUDE_DIR ${PROJECT_BINARY_DIR}/include)
 configure_file(cmake/version.h.in ${LEVGP_GENERATED_INCLUDE_DIR}/levgp/version.h @ONLY)

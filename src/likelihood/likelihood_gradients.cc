@@ -8,9 +8,11 @@
 #include "kernels/parallel.h"
 #include "levgp/likelihood/marginal_likelihood.h"
 #include "levgp/linalg/dense_cholesky.h"
+#include "levgp/linalg/distributed_factorization.h"
 #include "levgp/linalg/low_rank_update.h"
 #include "levgp/linalg/mumps_cholesky.h"
 #include "likelihood/modulation_halves.h"
+#include "likelihood/rank_passes/rank_passes.h"
 #include "linalg/probe_signs.h"
 
 namespace levgp {
@@ -151,7 +153,7 @@ bool MarginalLikelihood::StochasticGradients(const Eigen::VectorXd& leverage, bo
     query.leverage = want_leverage;
     query.hyper = want_hyper;
     StochasticGradient gradient;
-    if (!factorization_->StochasticGradientOnRows(query, &gradient, error)) return false;
+    if (!internal::StochasticGradientOnRanks(Ranks(), query, &gradient, error)) return false;
     result->leverage_gradient = std::move(gradient.leverage);
     result->leverage_gradient_stderr = std::move(gradient.leverage_stderr);
     result->log_hyper_gradient = std::move(gradient.log_hyper);

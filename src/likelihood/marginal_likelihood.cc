@@ -19,11 +19,13 @@
 #include "kernels/sampled_pairs.h"
 #include "levgp/kernels/neighbour_search.h"
 #include "levgp/linalg/dense_cholesky.h"
+#include "levgp/linalg/distributed_factorization.h"
 #include "levgp/linalg/low_rank_update.h"
 #include "levgp/linalg/mpi_session.h"
 #include "levgp/linalg/mumps_cholesky.h"
 #include "levgp/linalg/rank_tasks.h"
 #include "likelihood/modulation_halves.h"
+#include "likelihood/rank_passes/rank_passes.h"
 #include "linalg/probe_signs.h"
 
 namespace levgp {
@@ -215,6 +217,12 @@ Eigen::VectorXd MarginalLikelihood::SparseDiagonal(const Eigen::VectorXd& levera
 
 bool MarginalLikelihood::ProbesOnRanks() const { return uses_mumps_ && is_sparse() && analysed_; }
 
+DistributedFactorization& MarginalLikelihood::Ranks() const {
+  DistributedFactorization* ranks = factorization_->distributed();
+  if (ranks == nullptr) throw std::logic_error("MarginalLikelihood: K's rows do not live on ranks");
+  return *ranks;
+}
+
 bool MarginalLikelihood::ColourRowsOnRanks(std::string* error) const {
   const double distance = options_.probe_distance * kernel().support_radius();
   const long long analyses = factorization_->stats().analyses;
@@ -223,7 +231,7 @@ bool MarginalLikelihood::ColourRowsOnRanks(std::string* error) const {
     return true;
   rank_colours_ = 0;
   int colours = 0;
-  if (!factorization_->ColourRows(distance, options_.seed, &colours, error)) return false;
+  if (!Ranks().ColourRows(distance, options_.seed, &colours, error)) return false;
   rank_colours_ = colours;
   rank_colouring_distance_ = distance;
   rank_colouring_analyses_ = analyses;
@@ -272,8 +280,8 @@ bool MarginalLikelihood::ConditionOnNeighbours(const NeighbourQuery& query,
       (!query.weights_are_outputs && weights.rows() != n))
     return false;
   // The ranks' rows are those of the last analysis; a new pattern is analysed at the next Evaluate.
-  if (uses_mumps_ && analysed_ &&
-      factorization_->ConditionOnNeighbours(kernel(), query, result, nullptr))
+  if (uses_mumps_ && analysed_ && factorization_->distributed() != nullptr &&
+      internal::ConditionOnRanks(*factorization_->distributed(), kernel(), query, result, nullptr))
     return true;
   if (samples_on_ranks()) return false;  // the samples are not here
   const int m = static_cast<int>(weights.cols());
@@ -325,12 +333,16 @@ bool MarginalLikelihood::NeighbourMedians(const NeighbourMedianQuery& query,
     if (error) *error = "NeighbourMedians needs the sparse path on MUMPS after an Evaluate";
     return false;
   }
-  return factorization_->NeighbourMedians(query, medians, error);
+  if (factorization_->distributed() == nullptr) {
+    if (error) *error = "this factorisation is given K: it does not assemble it from points";
+    return false;
+  }
+  return internal::NeighbourMediansOnRanks(*factorization_->distributed(), query, medians, error);
 }
 
 const Eigen::MatrixXd& MarginalLikelihood::alpha() const {
   if (!alpha_here_ && alpha_on_ranks_) {
-    alpha_ = factorization_->GatherSolution();
+    alpha_ = Ranks().GatherSolution();
     alpha_here_ = true;
   }
   return alpha_;
@@ -351,14 +363,14 @@ bool MarginalLikelihood::ScoreBlockMoves(const BlockMoveQuery& query, BlockMoves
     if (ProbesInverseDiagonal()) {
       // The colouring and the signs are made on the ranks too (alpha_on_ranks_ implies them).
       if (!ColourRowsOnRanks(error)) return false;
-      if (!factorization_->ProbeDiagonalOnRows(
+      if (!Ranks().ProbeDiagonalOnRows(
               {}, 0, Eigen::VectorXd(), ProbingOptions().block, [this] { return StopRequested(); },
               error))
         return false;
-    } else if (!factorization_->ShareInverseDiagonal(factorization_->InverseDiagonal(), error)) {
+    } else if (!Ranks().ShareInverseDiagonal(factorization_->InverseDiagonal(), error)) {
       return false;
     }
-    return factorization_->ScoreBlockMoves(query, result, error);
+    return internal::ScoreBlockMovesOnRanks(Ranks(), query, result, error);
   }
   const Eigen::VectorXd inverse_diagonal = InverseDiagonal();
   const SparseMatrix full = matrix_.sparse_base().selfadjointView<Eigen::Lower>();
@@ -444,9 +456,9 @@ bool MarginalLikelihood::FactorizeAt(const Eigen::VectorXd& leverage, double* ji
     // K is assembled on the MPI ranks from the points: this process sends leverages, not K.
     if (!analysed_) {
       outputs_on_ranks_ = false;
-      const bool analysed =
-          samples_on_ranks() ? factorization_->AnalyseKernelOnRanks(kernel(), rank_samples_, error)
-                             : factorization_->AnalyseKernel(kernel(), matrix_.inputs(), error);
+      const bool analysed = samples_on_ranks()
+                                ? Ranks().AnalyseKernelOnRanks(kernel(), rank_samples_, error)
+                                : Ranks().AnalyseKernel(kernel(), matrix_.inputs(), error);
       if (!analysed) return false;
       analysed_ = true;
     }
@@ -459,8 +471,7 @@ bool MarginalLikelihood::FactorizeAt(const Eigen::VectorXd& leverage, double* ji
     return RetryWithJitter(
         mean_diagonal,
         [&](double added, std::string* attempt_error) {
-          return factorization_->FactorizeKernel(kernel(), modulation_, leverage, added,
-                                                 attempt_error);
+          return Ranks().FactorizeKernel(kernel(), modulation_, leverage, added, attempt_error);
         },
         jitter, error);
   }
@@ -548,11 +559,11 @@ bool MarginalLikelihood::EvaluateUnguarded(const Eigen::VectorXd& leverage,
     if (uses_mumps_ && is_sparse()) {
       // K was assembled on the ranks: Y and alpha stay there too (alpha() gathers on demand).
       if (!outputs_on_ranks_ &&
-          !(samples_on_ranks() ? factorization_->ShareOutputsOnRanks(output_offset_, error)
-                               : factorization_->ShareOutputs(outputs_, error)))
+          !(samples_on_ranks() ? Ranks().ShareOutputsOnRanks(output_offset_, error)
+                               : Ranks().ShareOutputs(outputs_, error)))
         return false;
       outputs_on_ranks_ = true;
-      if (!factorization_->SolveSharedOutputs(&data_fit_, error)) return false;
+      if (!Ranks().SolveSharedOutputs(&data_fit_, error)) return false;
       alpha_on_ranks_ = true;
     } else {
       alpha_ = factorization_->Solve(outputs_);

@@ -8,6 +8,7 @@
 
 #include "kernels/morton_order.h"
 #include "levgp/kernels/neighbour_search.h"
+#include "levgp/linalg/distributed_factorization.h"
 #include "linalg/probe_signs.h"
 
 namespace levgp {
@@ -85,10 +86,14 @@ Eigen::VectorXd ProbedInverseDiagonal(const Factorization& factorization,
 bool ProbedInverseDiagonalOnRows(Factorization* factorization, const DistanceColouring& colouring,
                                  const ProbingOptions& options,
                                  const std::function<bool()>& should_stop, std::string* error) {
+  DistributedFactorization* ranks = factorization->distributed();
+  if (ranks == nullptr) {
+    if (error) *error = "this factorisation is given K: it does not assemble it from points";
+    return false;
+  }
   const int n = static_cast<int>(colouring.colour.size());
-  return factorization->ProbeDiagonalOnRows(colouring.colour, colouring.colours,
-                                            ProbeSigns(n, options), options.block, should_stop,
-                                            error);
+  return ranks->ProbeDiagonalOnRows(colouring.colour, colouring.colours, ProbeSigns(n, options),
+                                    options.block, should_stop, error);
 }
 
 }  // namespace levgp

@@ -6,7 +6,7 @@
 #include "levgp/linalg/rank_tasks.h"
 
 #ifdef LEVGP_HAVE_MUMPS
-#include "linalg/mpi_internal.h"
+#include "linalg/mpi/session_hooks.h"
 #endif
 
 namespace levgp {

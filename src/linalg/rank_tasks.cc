@@ -7,8 +7,8 @@
 #include <utility>
 
 #ifdef LEVGP_HAVE_MUMPS
-#include "linalg/mpi_exchange.h"
-#include "linalg/mpi_group.h"
+#include "linalg/mpi/exchange.h"
+#include "linalg/mpi/group.h"
 #endif
 
 namespace levgp {

@@ -21,6 +21,7 @@
 #include "levgp/linalg/cholmod_cholesky.h"
 #include "levgp/linalg/mpi_session.h"
 #include "levgp/optim/binary_leverage_search.h"
+#include "likelihood/rank_passes/rank_passes.h"
 #include "support/kernel_lower.h"
 #include "support/random_points.h"
 
@@ -477,7 +478,9 @@ TEST(MumpsLikelihoodTest, ConditionalsOnTheRanksEqualThoseOfOneProcess) {
       query.want_explained = true;
       NeighbourConditionals a, b, direct;
       // On the ranks for certain: the factorisation itself answers, not a fallback here.
-      ASSERT_TRUE(on_ranks.factorization().ConditionOnNeighbours(changed, query, &direct, &error))
+      ASSERT_NE(on_ranks.factorization().distributed(), nullptr);
+      ASSERT_TRUE(internal::ConditionOnRanks(*on_ranks.factorization().distributed(), changed,
+                                             query, &direct, &error))
           << error;
       ASSERT_TRUE(on_ranks.ConditionOnNeighbours(query, &a));
       ASSERT_TRUE(here.ConditionOnNeighbours(query, &b));

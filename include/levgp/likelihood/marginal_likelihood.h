@@ -21,6 +21,7 @@
 #include "levgp/kernels/kernel_matrix.h"
 #include "levgp/likelihood/likelihood.h"
 #include "levgp/likelihood/likelihood_options.h"
+#include "levgp/likelihood/likelihood_queries.h"
 #include "levgp/likelihood/memory_estimate.h"
 #include "levgp/likelihood/probed_diagonal.h"
 #include "levgp/likelihood/vecchia_likelihood.h"
@@ -68,12 +69,12 @@ class LEVGP_EXPORT MarginalLikelihood : public Likelihood {
   /// above probed_diagonal_above samples the probed estimate (never below 1 / K_ii, which
   /// (K^-1)_ii cannot be). NaN everywhere when should_stop interrupted it.
   Eigen::VectorXd InverseDiagonal() const;
-  /// The sparse path's local predictive (NeighbourQuery, factorization.h) under the current
+  /// The sparse path's local predictive (NeighbourQuery, likelihood_queries.h) under the current
   /// kernel. On MUMPS, once K was factorised, each rank computes its own rows and only the
   /// answers travel; here otherwise, in parallel. False off the sparse path or for a query of the
   /// wrong size; NaN everywhere when should_stop interrupted it.
   bool ConditionOnNeighbours(const NeighbourQuery& query, NeighbourConditionals* result) const;
-  /// NeighbourMedianQuery (factorization.h) answered on MUMPS's ranks, once K was factorised
+  /// NeighbourMedianQuery (likelihood_queries.h) answered on MUMPS's ranks, once K was factorised
   /// there: the robust start's local spread over samples that live on the ranks. False (with
   /// *error) elsewhere: a caller with the inputs here searches them itself.
   bool NeighbourMedians(const NeighbourMedianQuery& query, Eigen::VectorXd* medians,
@@ -84,7 +85,7 @@ class LEVGP_EXPORT MarginalLikelihood : public Likelihood {
   /// the ranks (each its own rows) until asked for here; then it is gathered, once per
   /// factorisation.
   const Eigen::MatrixXd& alpha() const;
-  /// One round of the flip search (BlockMoveQuery, factorization.h) at the binary leverages of
+  /// One round of the flip search (BlockMoveQuery, likelihood_queries.h) at the binary leverages of
   /// the last successful Evaluate, on the sparse path: on MUMPS each rank scores its own rows from
   /// the alpha and diag(K^-1) it holds, and only the samples below query.below travel; here
   /// otherwise, in parallel. diag(K^-1) as InverseDiagonal gives it. False with *error off the
@@ -150,10 +151,13 @@ class LEVGP_EXPORT MarginalLikelihood : public Likelihood {
   bool ProbesInverseDiagonal() const;
   const DistanceColouring& ProbeColouring() const;
   /// Whether K's rows live on the MUMPS ranks (assembled there), so that the probes' colouring and
-  /// signs are made there too (Factorization::ColourRows).
+  /// signs are made there too (DistributedFactorization::ColourRows).
   bool ProbesOnRanks() const;
   /// Makes that colouring once per analysis, probe distance and input scales.
   bool ColourRowsOnRanks(std::string* error) const;
+  /// The factorisation's services on the ranks: K's rows live there (uses_mumps_ on the sparse
+  /// path). Throws std::logic_error for a factorisation of this process.
+  DistributedFactorization& Ranks() const;
   void ExactGradients(const Eigen::VectorXd& leverage, bool want_leverage, bool want_hyper,
                       LikelihoodEvaluation* result) const;
   void LocalSparseTerm(const SparseMatrix& rho, Eigen::VectorXd* term) const;

@@ -53,8 +53,8 @@ LEVGP_EXPORT Eigen::VectorXd ProbedInverseDiagonal(const Factorization& factoriz
                                                    const std::function<bool()>& should_stop = {});
 
 /// The same estimate left where the factorisation's rows live
-/// (Factorization::ProbeDiagonalOnRows, floored at 1 / K_ii), for the flip round that reads it
-/// there. False with *error when the factorisation cannot, or should_stop stopped it.
+/// (DistributedFactorization::ProbeDiagonalOnRows, floored at 1 / K_ii), for the flip round that
+/// reads it there. False with *error when the factorisation cannot, or should_stop stopped it.
 LEVGP_EXPORT bool ProbedInverseDiagonalOnRows(Factorization* factorization,
                                               const DistanceColouring& colouring,
                                               const ProbingOptions& options,

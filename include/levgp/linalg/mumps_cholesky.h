@@ -1,6 +1,7 @@
 // Sparse Cholesky by MUMPS, the distributed multifrontal solver, behind the Factorization contract
-// of CholmodCholesky. This header shows no MPI or MUMPS type: src/linalg/mumps_cholesky.cc is the
-// only file that includes MUMPS's headers, and it is built only with LEVGP_WITH_MPI (HasMumps()).
+// of CholmodCholesky and the DistributedFactorization services. This header shows no MPI or MUMPS
+// type: MUMPS's headers stay in src/linalg/mumps/ (and the files that hold its instance), MPI's in
+// src/linalg/mpi/, all built only with LEVGP_WITH_MPI (HasMumps()).
 //
 // Every call is made on rank 0 and is collective over the MpiSession's ranks (mpi_session.h): rank
 // 0 broadcasts the step, ranks > 0 follow it in MpiSession::ServeWorkers. MUMPS runs in symmetric
@@ -9,8 +10,8 @@
 // each rank its entries, the rows cut into R contiguous blocks (AnalysePattern, Factorize), or the
 // ranks find their rows' neighbours and assemble their own entries from their points and a halo,
 // the samples cut into spatially coherent blocks (AnalyseKernel, FactorizeKernel: what
-// MarginalLikelihood uses; docs/scale_out.md); the same rows then answer the neighbour passes
-// (ConditionOnNeighbours).
+// MarginalLikelihood uses; docs/scale_out.md); the same rows then answer the passes over the rows
+// (RunRowPass: the local predictive, the flip round's scores, the stochastic gradient).
 #ifndef LEVGP_LINALG_MUMPS_CHOLESKY_H_
 #define LEVGP_LINALG_MUMPS_CHOLESKY_H_
 
@@ -18,14 +19,14 @@
 #include <vector>
 
 #include "levgp/export.h"
-#include "levgp/linalg/factorization.h"
+#include "levgp/linalg/distributed_factorization.h"
 
 namespace levgp {
 
 /// Factorization by MUMPS: analysis once per pattern (JOB = 1), numeric factorisation per value
 /// (JOB = 2) with the determinant (ICNTL(33)), dense multi-right-hand-side solves (JOB = 3), and
 /// the sparse inverse subset as MUMPS's selected entries of the inverse (ICNTL(30)).
-class LEVGP_EXPORT MumpsCholesky : public Factorization {
+class LEVGP_EXPORT MumpsCholesky : public DistributedFactorization {
  public:
   /// Fill-reducing ordering of the analysis (ICNTL(7)); stats().ordering says which one MUMPS used.
   enum class Ordering {
@@ -82,19 +83,11 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
   /// consecutive blocks, and each row's outputs travel with it through the cut.
   bool AnalyseKernelOnRanks(const Kernel& kernel, const RankSamples& samples,
                             std::string* error) override;
-  /// Each rank conditions its own rows on their neighbours (after AnalyseKernel); rank 0 sends
-  /// the blocks, targets and weights of each rank's points and receives m + 2 numbers per row.
-  bool ConditionOnNeighbours(const Kernel& kernel, const NeighbourQuery& query,
-                             NeighbourConditionals* result, std::string* error) const override;
-  /// Each rank answers for its own points (after AnalyseKernel): their nearest among its own
-  /// points, then among the points of the ranks whose bounding boxes are nearer than the k-th.
-  bool NeighbourMedians(const NeighbourMedianQuery& query, Eigen::VectorXd* medians,
-                        std::string* error) const override;
-  /// The flip round's per-sample state on the ranks (after AnalyseKernel; Factorization): each
-  /// rank keeps its rows' outputs, alpha (with its halo's, from their owners) and diag(K^-1).
-  /// SolveSharedOutputs gives MUMPS each rank's rows of Y as right-hand sides (ICNTL(20) = 10)
-  /// and sends the distributed solution (ICNTL(21) = 1) to the rows' owners, through a directory
-  /// of which rank holds which sample; ScoreBlockMoves returns the few samples worth moving.
+  /// The flip round's per-sample state on the ranks (after AnalyseKernel;
+  /// DistributedFactorization): each rank keeps its rows' outputs, alpha (with its halo's, from
+  /// their owners) and diag(K^-1). SolveSharedOutputs gives MUMPS each rank's rows of Y as
+  /// right-hand sides (ICNTL(20) = 10) and sends the distributed solution (ICNTL(21) = 1) to the
+  /// rows' owners, through a directory of which rank holds which sample.
   bool ShareOutputs(const Eigen::MatrixXd& outputs, std::string* error) override;
   bool ShareOutputsOnRanks(const Eigen::RowVectorXd& offset, std::string* error) override;
   bool SolveSharedOutputs(double* data_fit, std::string* error) override;
@@ -103,16 +96,16 @@ class LEVGP_EXPORT MumpsCholesky : public Factorization {
   bool ProbeDiagonalOnRows(const std::vector<int>& colour, int colours, const Eigen::VectorXd& sign,
                            int block, const std::function<bool()>& should_stop,
                            std::string* error) override;
-  bool ScoreBlockMoves(const BlockMoveQuery& query, BlockMoves* result,
-                       std::string* error) const override;
-  /// Each rank builds its points' rows of the probes, U = K^-1 Z stays on the ranks, and each
-  /// rank sums its own rows' entries; rank 0 receives n gradient entries and their errors.
-  bool StochasticGradientOnRows(const StochasticGradientQuery& query, StochasticGradient* result,
-                                std::string* error) const override;
   /// The ranks colour their own rows between them (boundary rows by Jones-Plassmann rounds, the
   /// rest greedily in Morton order; on one rank ColourByDistance's colouring) under the kernel of
   /// the last FactorizeKernel.
   bool ColourRows(double distance, std::uint64_t seed, int* colours, std::string* error) override;
+  int num_rows() const override;
+  /// Each rank runs the pass over its own rows (linalg/mpi/rank_rows.h); rank 0 sends what the
+  /// pass sends and receives what it gathers, never K.
+  bool RunRowPass(int code, const char* pass, unsigned needs, const Kernel* kernel,
+                  const std::function<bool(internal::RankRows& rows, bool kernel_changed)>& on_root,
+                  std::string* error) const override;
   /// After ColourRows, on rank 0: every sample's colour (n ints, gathered; for tests and
   /// benchmarks).
   std::vector<int> row_colours() const;

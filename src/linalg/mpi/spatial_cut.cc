@@ -1,4 +1,4 @@
-#include "linalg/spatial_cut.h"
+#include "linalg/mpi/spatial_cut.h"
 
 #include <Eigen/Core>
 #include <algorithm>
@@ -8,7 +8,7 @@
 #include <utility>
 
 #include "levgp/kernels/neighbour_search.h"
-#include "linalg/mpi_exchange.h"
+#include "linalg/mpi/exchange.h"
 
 namespace levgp {
 namespace internal {

@@ -1,8 +1,8 @@
 // The MUMPS path's partition of the samples, computed on the ranks: no rank needs all the points
 // to find its block or its halo (issue 14). Collective calls over an MPI communicator; only
 // mumps_cholesky.cc uses them.
-#ifndef LEVGP_SRC_LINALG_SPATIAL_CUT_H_
-#define LEVGP_SRC_LINALG_SPATIAL_CUT_H_
+#ifndef LEVGP_SRC_LINALG_MPI_SPATIAL_CUT_H_
+#define LEVGP_SRC_LINALG_MPI_SPATIAL_CUT_H_
 
 #include <mpi.h>
 
@@ -52,4 +52,4 @@ Eigen::MatrixXd ScaledPoints(const RankPoints& points, int dims, const Kernel& k
 }  // namespace internal
 }  // namespace levgp
 
-#endif  // LEVGP_SRC_LINALG_SPATIAL_CUT_H_
+#endif  // LEVGP_SRC_LINALG_MPI_SPATIAL_CUT_H_

@@ -1,6 +1,6 @@
-// What mpi_session.cc needs of mumps_cholesky.cc (which owns every MPI call), without MPI types.
-#ifndef LEVGP_SRC_LINALG_MPI_INTERNAL_H_
-#define LEVGP_SRC_LINALG_MPI_INTERNAL_H_
+// What mpi_session.cc (built with or without MPI) needs of the MPI room, without MPI types.
+#ifndef LEVGP_SRC_LINALG_MPI_SESSION_HOOKS_H_
+#define LEVGP_SRC_LINALG_MPI_SESSION_HOOKS_H_
 
 namespace levgp {
 namespace internal {
@@ -15,4 +15,4 @@ void MpiStop(bool finalize);
 }  // namespace internal
 }  // namespace levgp
 
-#endif  // LEVGP_SRC_LINALG_MPI_INTERNAL_H_
+#endif  // LEVGP_SRC_LINALG_MPI_SESSION_HOOKS_H_

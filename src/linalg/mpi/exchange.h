@@ -1,5 +1,5 @@
-// Point-to-point traffic of the MUMPS path as one collective call: what mumps_cholesky.cc and
-// spatial_cut.cc send between ranks. Includes mpi.h, so only those two files include it.
+// The MUMPS path's traffic between ranks as single collective calls: items sent to any ranks
+// (ExchangeItems) and items gathered on rank 0 (RootGather). Includes mpi.h (linalg/mpi/).
 #ifndef LEVGP_SRC_LINALG_MPI_EXCHANGE_H_
 #define LEVGP_SRC_LINALG_MPI_EXCHANGE_H_
 
@@ -21,6 +21,8 @@ inline std::vector<int> Displacements(const std::vector<int>& counts) {
 inline MPI_Datatype TypeOf(const char*) { return MPI_CHAR; }
 inline MPI_Datatype TypeOf(const int*) { return MPI_INT; }
 inline MPI_Datatype TypeOf(const double*) { return MPI_DOUBLE; }
+inline MPI_Datatype TypeOf(const long*) { return MPI_LONG; }
+inline MPI_Datatype TypeOf(const long long*) { return MPI_LONG_LONG; }
 
 /// Collective over `comm`: sends item t (items[t * width], ... width values) to rank
 /// destination[t]. Returns what this rank receives, grouped by source rank in increasing order,
@@ -58,6 +60,41 @@ std::vector<T> ExchangeItems(MPI_Comm comm, const std::vector<int>& destination,
   if (from) *from = received;
   return out;
 }
+
+/// Every rank's items gathered on rank 0 in rank order: each rank says how many items it has
+/// (collective, once), then Gather collects any number of arrays of `width` values per item.
+class RootGather {
+ public:
+  RootGather(MPI_Comm comm, int items) : comm_(comm), items_(items) {
+    int size = 1;
+    MPI_Comm_size(comm, &size);
+    MPI_Comm_rank(comm, &rank_);
+    counts_.resize(size);
+    MPI_Gather(&items_, 1, MPI_INT, counts_.data(), 1, MPI_INT, 0, comm);
+    offsets_ = Displacements(counts_);
+  }
+  /// Items over all ranks (on rank 0; 0 elsewhere).
+  int total() const { return rank_ == 0 ? offsets_.back() + counts_.back() : 0; }
+  /// Collective: this rank's items (`width` values each) on rank 0, empty elsewhere.
+  template <typename T>
+  std::vector<T> Gather(const T* mine, int width) const {
+    std::vector<int> counts = counts_, offsets = offsets_;
+    for (size_t r = 0; r < counts.size(); ++r) {
+      counts[r] *= width;
+      offsets[r] *= width;
+    }
+    std::vector<T> all(static_cast<size_t>(total()) * width);
+    MPI_Gatherv(mine, items_ * width, TypeOf(mine), all.data(), counts.data(), offsets.data(),
+                TypeOf(mine), 0, comm_);
+    return all;
+  }
+
+ private:
+  MPI_Comm comm_;
+  int items_;
+  int rank_ = 0;
+  std::vector<int> counts_, offsets_;
+};
 
 }  // namespace internal
 }  // namespace levgp

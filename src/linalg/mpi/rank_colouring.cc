@@ -1,4 +1,4 @@
-#include "linalg/rank_colouring.h"
+#include "linalg/mpi/rank_colouring.h"
 
 #include <Eigen/Core>
 #include <algorithm>
@@ -7,7 +7,7 @@
 
 #include "kernels/morton_order.h"
 #include "levgp/kernels/neighbour_search.h"
-#include "linalg/mpi_exchange.h"
+#include "linalg/mpi/exchange.h"
 #include "linalg/probe_signs.h"
 
 namespace levgp {

@@ -1,15 +1,15 @@
 // The probes' colouring (likelihood/probed_diagonal.h) computed on the MUMPS ranks, each rank its
 // own rows, so that no process colours (or holds) all the points. Collective over an MPI
 // communicator; only mumps_cholesky.cc uses it.
-#ifndef LEVGP_SRC_LINALG_RANK_COLOURING_H_
-#define LEVGP_SRC_LINALG_RANK_COLOURING_H_
+#ifndef LEVGP_SRC_LINALG_MPI_RANK_COLOURING_H_
+#define LEVGP_SRC_LINALG_MPI_RANK_COLOURING_H_
 
 #include <mpi.h>
 
 #include <vector>
 
 #include "levgp/kernels/kernel.h"
-#include "linalg/spatial_cut.h"
+#include "linalg/mpi/spatial_cut.h"
 
 namespace levgp {
 namespace internal {
@@ -27,4 +27,4 @@ std::vector<int> ColourAcrossRanks(MPI_Comm comm, const Kernel& kernel, int dims
 }  // namespace internal
 }  // namespace levgp
 
-#endif  // LEVGP_SRC_LINALG_RANK_COLOURING_H_
+#endif  // LEVGP_SRC_LINALG_MPI_RANK_COLOURING_H_
