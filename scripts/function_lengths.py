@@ -42,19 +42,23 @@ def functions(path):
         i = k + 1
 
 
+def source_files(dirs, suffixes):
+    """The files below dirs whose names end in one of suffixes, in walk order (sorted per folder)."""
+    for top in dirs:
+        for root, _, names in os.walk(top):
+            for name in sorted(names):
+                if name.endswith(suffixes):
+                    yield os.path.join(root, name)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("dirs", nargs="*", default=["src"])
     parser.add_argument("--limit", type=int, default=150)
     args = parser.parse_args()
     long = []
-    for top in args.dirs:
-        for root, _, names in os.walk(top):
-            for name in sorted(names):
-                if name.endswith(".cc"):
-                    path = os.path.join(root, name)
-                    long += [(n, path, line, name_) for name_, line, n in functions(path)
-                             if n > args.limit]
+    for path in source_files(args.dirs, (".cc",)):
+        long += [(n, path, line, name_) for name_, line, n in functions(path) if n > args.limit]
     for n, path, line, name in sorted(long, reverse=True):
         print(f"{n:5d}  {path}:{line}  {name}")
     return 1 if long else 0

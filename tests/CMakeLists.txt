@@ -78,6 +78,10 @@ if(LEVGP_SYSTEM_PYTHON)
   add_test(NAME function_lengths
     COMMAND ${LEVGP_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/scripts/function_lengths.py
             ${PROJECT_SOURCE_DIR}/src ${PROJECT_SOURCE_DIR}/python)
+  # No source file of src/, include/ or python/ above 900 lines (issue 34).
+  add_test(NAME file_lengths
+    COMMAND ${LEVGP_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/scripts/file_lengths.py
+            ${PROJECT_SOURCE_DIR}/src ${PROJECT_SOURCE_DIR}/include ${PROJECT_SOURCE_DIR}/python)
 endif()
 
 # ---- MUMPS on MPI (issue 14): two ranks on one machine ---------------------------------------------
