@@ -1,6 +1,4 @@
 // One round of the flip search on the ranks (rank_passes.h): each rank scores its own rows.
-#include "likelihood/rank_passes/rank_passes.h"
-
 #ifdef LEVGP_HAVE_MUMPS
 #include <algorithm>
 #include <limits>
@@ -8,12 +6,10 @@
 
 #include "kernels/neighbour_conditional.h"
 #include "likelihood/rank_passes/pass_context.h"
-#endif
+#include "likelihood/rank_passes/rank_passes.h"
 
 namespace levgp {
 namespace internal {
-
-#ifdef LEVGP_HAVE_MUMPS
 namespace {
 
 void ScoreMoves(RankRows& rows, const BlockMoveQuery* query, BlockMoves* result) {
@@ -102,14 +98,7 @@ bool ScoreBlockMovesOnRanks(const DistributedFactorization& ranks, const BlockMo
       error);
 }
 
-#else
-
-bool ScoreBlockMovesOnRanks(const DistributedFactorization&, const BlockMoveQuery&, BlockMoves*,
-                            std::string* error) {
-  return WithoutRanks(error);
-}
-
-#endif
-
 }  // namespace internal
 }  // namespace levgp
+
+#endif  // LEVGP_HAVE_MUMPS

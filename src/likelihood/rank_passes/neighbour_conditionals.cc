@@ -1,19 +1,15 @@
 // NeighbourQuery on the ranks (rank_passes.h): the local predictive of the flip search and the
 // robust start, each rank its own rows.
-#include "likelihood/rank_passes/rank_passes.h"
-
 #ifdef LEVGP_HAVE_MUMPS
 #include <algorithm>
 #include <vector>
 
 #include "kernels/neighbour_conditional.h"
 #include "likelihood/rank_passes/pass_context.h"
-#endif
+#include "likelihood/rank_passes/rank_passes.h"
 
 namespace levgp {
 namespace internal {
-
-#ifdef LEVGP_HAVE_MUMPS
 namespace {
 
 void Conditionals(RankRows& rows, const NeighbourQuery* query, const Kernel* kernel,
@@ -119,14 +115,7 @@ bool ConditionOnRanks(const DistributedFactorization& ranks, const Kernel& kerne
       error);
 }
 
-#else
-
-bool ConditionOnRanks(const DistributedFactorization&, const Kernel&, const NeighbourQuery&,
-                      NeighbourConditionals*, std::string* error) {
-  return WithoutRanks(error);
-}
-
-#endif
-
 }  // namespace internal
 }  // namespace levgp
+
+#endif  // LEVGP_HAVE_MUMPS

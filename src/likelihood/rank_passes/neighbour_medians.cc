@@ -1,7 +1,5 @@
 // NeighbourMedianQuery on the ranks (rank_passes.h): the robust start's local spread over samples
 // that live there.
-#include "likelihood/rank_passes/rank_passes.h"
-
 #ifdef LEVGP_HAVE_MUMPS
 #include <algorithm>
 #include <cmath>
@@ -12,12 +10,10 @@
 #include "kernels/neighbour_median.h"
 #include "levgp/kernels/neighbour_search.h"
 #include "likelihood/rank_passes/pass_context.h"
-#endif
+#include "likelihood/rank_passes/rank_passes.h"
 
 namespace levgp {
 namespace internal {
-
-#ifdef LEVGP_HAVE_MUMPS
 namespace {
 
 void NeighbourMedians(RankRows& rows, const NeighbourMedianQuery* query, Eigen::VectorXd* medians) {
@@ -180,14 +176,7 @@ bool NeighbourMediansOnRanks(const DistributedFactorization& ranks,
       error);
 }
 
-#else
-
-bool NeighbourMediansOnRanks(const DistributedFactorization&, const NeighbourMedianQuery&,
-                             Eigen::VectorXd*, std::string* error) {
-  return WithoutRanks(error);
-}
-
-#endif
-
 }  // namespace internal
 }  // namespace levgp
+
+#endif  // LEVGP_HAVE_MUMPS

@@ -3,8 +3,8 @@
 // other paths, so that only per-sample answers travel and B never comes to one process. One file
 // per pass: its worker part, registered under its code (linalg/mpi/row_pass.h), and the rank-0
 // function below, which checks the query and runs the pass through
-// DistributedFactorization::RunRowPass. A new pass is a code here, a declaration, its file, and
-// its caller. In a build without MPI there are no ranks, and each function refuses.
+// DistributedFactorization::RunRowPass. A new pass is a code here, a declaration, its file, its
+// refusal in without_mpi.cc (a build without MPI has no ranks), and its caller.
 #ifndef LEVGP_SRC_LIKELIHOOD_RANK_PASSES_RANK_PASSES_H_
 #define LEVGP_SRC_LIKELIHOOD_RANK_PASSES_RANK_PASSES_H_
 
@@ -48,12 +48,6 @@ bool ScoreBlockMovesOnRanks(const DistributedFactorization& ranks, const BlockMo
 bool StochasticGradientOnRanks(const DistributedFactorization& ranks,
                                const StochasticGradientQuery& query, StochasticGradient* result,
                                std::string* error);
-
-/// The refusal of a build without MPI.
-inline bool WithoutRanks(std::string* error) {
-  if (error) *error = "levgp was built without MPI: there are no ranks to ask";
-  return false;
-}
 
 }  // namespace internal
 }  // namespace levgp

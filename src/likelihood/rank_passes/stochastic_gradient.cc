@@ -1,20 +1,16 @@
 // The stochastic gradient on the ranks (rank_passes.h): MarginalLikelihood::StochasticGradients'
 // loop over each rank's own rows.
-#include "likelihood/rank_passes/rank_passes.h"
-
 #ifdef LEVGP_HAVE_MUMPS
 #include <algorithm>
 #include <cmath>
 #include <vector>
 
 #include "likelihood/rank_passes/pass_context.h"
+#include "likelihood/rank_passes/rank_passes.h"
 #include "linalg/probe_signs.h"
-#endif
 
 namespace levgp {
 namespace internal {
-
-#ifdef LEVGP_HAVE_MUMPS
 namespace {
 
 // Hutchinson's estimate from the per-probe samples of one trace (samples[p * stride], p <
@@ -163,14 +159,7 @@ bool StochasticGradientOnRanks(const DistributedFactorization& ranks,
       error);
 }
 
-#else
-
-bool StochasticGradientOnRanks(const DistributedFactorization&, const StochasticGradientQuery&,
-                               StochasticGradient*, std::string* error) {
-  return WithoutRanks(error);
-}
-
-#endif
-
 }  // namespace internal
 }  // namespace levgp
+
+#endif  // LEVGP_HAVE_MUMPS
