@@ -25,6 +25,7 @@
 #include "levgp/linalg/mumps_cholesky.h"
 #include "levgp/linalg/rank_tasks.h"
 #include "likelihood/modulation_halves.h"
+#include "likelihood/probe_colourings.h"
 #include "likelihood/rank_passes/rank_passes.h"
 #include "linalg/probe_signs.h"
 
@@ -88,7 +89,8 @@ MarginalLikelihood::MarginalLikelihood(const Eigen::MatrixXd& inputs,
       num_outputs_(static_cast<int>(outputs.cols())),
       modulation_(modulation),
       options_(options),
-      matrix_(inputs, ChooseStorage(inputs, kernel, options), options.threads, options.full_scale) {
+      matrix_(inputs, ChooseStorage(inputs, kernel, options), options.threads, options.full_scale),
+      colourings_(std::make_unique<internal::ProbeColourings>()) {
   // MUMPS only when asked for by name (kAuto never picks it), on the sparse path or as the sparse
   // part of the full-scale model.
   const bool mumps = options.solver == SolverType::kMumps && (is_sparse() || is_full_scale());
@@ -139,6 +141,7 @@ MarginalLikelihood::MarginalLikelihood(const RankSamples& samples, const Kernel&
       options_(options),
       matrix_(Eigen::MatrixXd(0, std::max(samples.dims, 0)), KernelMatrix::Storage::kSparse,
               options.threads, options.full_scale),
+      colourings_(std::make_unique<internal::ProbeColourings>()),
       rank_samples_(samples),
       output_offset_(output_offset.size() == 0 ? Eigen::RowVectorXd::Zero(num_outputs_)
                                                : output_offset) {
@@ -182,20 +185,6 @@ bool MarginalLikelihood::ProbesInverseDiagonal() const {
   return uses_mumps_ && num_samples() > options_.probed_diagonal_above;
 }
 
-const DistanceColouring& MarginalLikelihood::ProbeColouring() const {
-  // The colouring depends on the points and the support only: one per radius the fit visits.
-  // The full-scale model probes its sparse part, whose support is the taper's.
-  const double support =
-      is_full_scale() ? matrix_.taper().support_radius() : kernel().support_radius();
-  const double distance = options_.probe_distance * support;
-  if (!probe_colouring_ || probe_colouring_distance_ != distance) {
-    probe_colouring_ = std::make_unique<DistanceColouring>(
-        ColourByDistance(ScaledInputs(matrix_.inputs(), kernel()), distance, options_.threads));
-    probe_colouring_distance_ = distance;
-  }
-  return *probe_colouring_;
-}
-
 double MarginalLikelihood::OutputVariance() const {
   if (samples_on_ranks()) return levgp::OutputVariance(rank_samples_, output_offset_);
   return levgp::OutputVariance(outputs_);
@@ -224,19 +213,9 @@ DistributedFactorization& MarginalLikelihood::Ranks() const {
 }
 
 bool MarginalLikelihood::ColourRowsOnRanks(std::string* error) const {
-  const double distance = options_.probe_distance * kernel().support_radius();
-  const long long analyses = factorization_->stats().analyses;
-  if (rank_colours_ > 0 && rank_colouring_distance_ == distance &&
-      rank_colouring_analyses_ == analyses && rank_colouring_scales_ == kernel().input_scales())
-    return true;
-  rank_colours_ = 0;
-  int colours = 0;
-  if (!Ranks().ColourRows(distance, options_.seed, &colours, error)) return false;
-  rank_colours_ = colours;
-  rank_colouring_distance_ = distance;
-  rank_colouring_analyses_ = analyses;
-  rank_colouring_scales_ = kernel().input_scales();
-  return true;
+  return colourings_->OnRanks(&Ranks(), kernel(),
+                              options_.probe_distance * kernel().support_radius(), options_.seed,
+                              error);
 }
 
 Eigen::VectorXd MarginalLikelihood::InverseDiagonal() const {
@@ -252,7 +231,12 @@ Eigen::VectorXd MarginalLikelihood::InverseDiagonal() const {
     diagonal = factorization_->ProbeDiagonal({}, 0, Eigen::VectorXd(), probing.block,
                                              [this] { return StopRequested(); });
   } else {
-    diagonal = ProbedInverseDiagonal(*factorization_, ProbeColouring(), probing,
+    // The full-scale model probes its sparse part, whose support is the taper's.
+    const double support =
+        is_full_scale() ? matrix_.taper().support_radius() : kernel().support_radius();
+    const DistanceColouring& colouring = colourings_->Here(
+        matrix_.inputs(), kernel(), options_.probe_distance * support, options_.threads);
+    diagonal = ProbedInverseDiagonal(*factorization_, colouring, probing,
                                      [this] { return StopRequested(); });
   }
   if (diagonal.size() != n)  // stopped between probe blocks

@@ -30,6 +30,10 @@
 
 namespace levgp {
 
+namespace internal {
+class ProbeColourings;  // src/likelihood/probe_colourings.h
+}  // namespace internal
+
 /// The log marginal likelihood L of Eq. (4) at any leverage, with dL/dg (Eq. 8) and dL/dlog(theta).
 /// Set up once per data set: new leverages re-factorise, new hyperparameters keep the symbolic
 /// analysis unless the sparsity pattern of K changes.
@@ -149,7 +153,6 @@ class LEVGP_EXPORT MarginalLikelihood : public Likelihood {
   Eigen::VectorXd SparseDiagonal(const Eigen::VectorXd& leverage) const;
   /// diag(K^-1) comes from probes (MUMPS above probed_diagonal_above), not the factorisation.
   bool ProbesInverseDiagonal() const;
-  const DistanceColouring& ProbeColouring() const;
   /// Whether K's rows live on the MUMPS ranks (assembled there), so that the probes' colouring and
   /// signs are made there too (DistributedFactorization::ColourRows).
   bool ProbesOnRanks() const;
@@ -177,14 +180,8 @@ class LEVGP_EXPORT MarginalLikelihood : public Likelihood {
   /// MUMPS factorises K (a MumpsCholesky) or, full-scale, its sparse part (SolverType::kMumps).
   bool uses_mumps_ = false;
   SparseMatrix sparse_K_;
-  /// Colour classes of the probed diagonal, and the distance (probe_distance support radii) they
-  /// were built for.
-  mutable std::unique_ptr<DistanceColouring> probe_colouring_;
-  mutable double probe_colouring_distance_ = 0.0;
-  mutable int rank_colours_ = 0;  // 0: the ranks hold no colouring
-  mutable double rank_colouring_distance_ = 0.0;
-  mutable long long rank_colouring_analyses_ = -1;
-  mutable std::vector<double> rank_colouring_scales_;
+  /// The probed diagonal's colourings, here and on the ranks, kept between evaluations.
+  std::unique_ptr<internal::ProbeColourings> colourings_;
   /// alpha_ is current only when alpha_here_; with alpha_on_ranks_ the last Evaluate left it on
   /// MUMPS's ranks (with Y, shared once per analysis: outputs_on_ranks_), and data_fit_ is sum Y o
   /// alpha from there.
