@@ -1,6 +1,6 @@
 // Private: the robust start's local spread statistic over a sample's nearest neighbours
 // (LocalSpread in robust_start.cc), shared with MUMPS's ranks, which compute it where the rows
-// live (Factorization::NeighbourMedians).
+// live (src/likelihood/rank_passes/neighbour_medians.cc).
 #ifndef LEVGP_SRC_KERNELS_NEIGHBOUR_MEDIAN_H_
 #define LEVGP_SRC_KERNELS_NEIGHBOUR_MEDIAN_H_
 

@@ -77,8 +77,8 @@ struct MumpsCholesky::Impl {
   int workspace_percent = kWorkspacePercent;
   bool kernel_rows = false;  // analysed by AnalyseKernel: K is assembled on the ranks
   bool on_ranks = false;     // from the ranks' blocks (AnalyseKernelOnRanks)
-  // What the ranks' rows hold (Factorization::ShareOutputs and the rest): Y since the analysis,
-  // alpha and diag(K^-1) of the current factorisation.
+  // What the ranks' rows hold (DistributedFactorization::ShareOutputs and the rest): Y since the
+  // analysis, alpha and diag(K^-1) of the current factorisation.
   bool outputs_shared = false, solved_shared = false, diagonal_shared = false;
   bool rows_coloured = false;       // ColourRows since the last analysis
   std::vector<double> sent_kernel;  // what the ranks' k(x_i, x_j) were computed with

@@ -1,7 +1,7 @@
 // Samples that live on the ranks: each rank of the MpiSession holds one block of consecutive rows
 // of a data set (its part of the file, io/rank_data.h), and no rank holds them all. MUMPS's
-// analysis takes its points from the blocks (Factorization::AnalyseKernelOnRanks) and its outputs
-// travel with them, so that rank 0 drives a likelihood over data it never sees
+// analysis takes its points from the blocks (DistributedFactorization::AnalyseKernelOnRanks) and
+// its outputs travel with them, so that rank 0 drives a likelihood over data it never sees
 // (MarginalLikelihood's RankSamples constructor).
 #ifndef LEVGP_LINALG_RANK_SAMPLES_H_
 #define LEVGP_LINALG_RANK_SAMPLES_H_

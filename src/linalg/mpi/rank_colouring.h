@@ -1,6 +1,6 @@
 // The probes' colouring (likelihood/probed_diagonal.h) computed on the MUMPS ranks, each rank its
 // own rows, so that no process colours (or holds) all the points. Collective over an MPI
-// communicator; only mumps_cholesky.cc uses it.
+// communicator; only MumpsInstance::ColourRows (mumps/mumps_probing.cc) uses it.
 #ifndef LEVGP_SRC_LINALG_MPI_RANK_COLOURING_H_
 #define LEVGP_SRC_LINALG_MPI_RANK_COLOURING_H_
 

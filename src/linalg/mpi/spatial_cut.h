@@ -1,6 +1,6 @@
 // The MUMPS path's partition of the samples, computed on the ranks: no rank needs all the points
 // to find its block or its halo (issue 14). Collective calls over an MPI communicator; only
-// mumps_cholesky.cc uses them.
+// RankRows::Distribute (rank_rows.cc) uses them.
 #ifndef LEVGP_SRC_LINALG_MPI_SPATIAL_CUT_H_
 #define LEVGP_SRC_LINALG_MPI_SPATIAL_CUT_H_
 
