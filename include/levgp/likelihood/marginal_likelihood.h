@@ -21,6 +21,7 @@
 #include "levgp/kernels/kernel_matrix.h"
 #include "levgp/likelihood/likelihood.h"
 #include "levgp/likelihood/likelihood_options.h"
+#include "levgp/likelihood/likelihood_queries.h"
 #include "levgp/likelihood/memory_estimate.h"
 #include "levgp/likelihood/probed_diagonal.h"
 #include "levgp/likelihood/vecchia_likelihood.h"
@@ -28,6 +29,10 @@
 #include "levgp/linalg/rank_samples.h"
 
 namespace levgp {
+
+namespace internal {
+class ProbeColourings;  // src/likelihood/probe_colourings.h
+}  // namespace internal
 
 /// The log marginal likelihood L of Eq. (4) at any leverage, with dL/dg (Eq. 8) and dL/dlog(theta).
 /// Set up once per data set: new leverages re-factorise, new hyperparameters keep the symbolic
@@ -68,12 +73,12 @@ class LEVGP_EXPORT MarginalLikelihood : public Likelihood {
   /// above probed_diagonal_above samples the probed estimate (never below 1 / K_ii, which
   /// (K^-1)_ii cannot be). NaN everywhere when should_stop interrupted it.
   Eigen::VectorXd InverseDiagonal() const;
-  /// The sparse path's local predictive (NeighbourQuery, factorization.h) under the current
+  /// The sparse path's local predictive (NeighbourQuery, likelihood_queries.h) under the current
   /// kernel. On MUMPS, once K was factorised, each rank computes its own rows and only the
   /// answers travel; here otherwise, in parallel. False off the sparse path or for a query of the
   /// wrong size; NaN everywhere when should_stop interrupted it.
   bool ConditionOnNeighbours(const NeighbourQuery& query, NeighbourConditionals* result) const;
-  /// NeighbourMedianQuery (factorization.h) answered on MUMPS's ranks, once K was factorised
+  /// NeighbourMedianQuery (likelihood_queries.h) answered on MUMPS's ranks, once K was factorised
   /// there: the robust start's local spread over samples that live on the ranks. False (with
   /// *error) elsewhere: a caller with the inputs here searches them itself.
   bool NeighbourMedians(const NeighbourMedianQuery& query, Eigen::VectorXd* medians,
@@ -84,7 +89,7 @@ class LEVGP_EXPORT MarginalLikelihood : public Likelihood {
   /// the ranks (each its own rows) until asked for here; then it is gathered, once per
   /// factorisation.
   const Eigen::MatrixXd& alpha() const;
-  /// One round of the flip search (BlockMoveQuery, factorization.h) at the binary leverages of
+  /// One round of the flip search (BlockMoveQuery, likelihood_queries.h) at the binary leverages of
   /// the last successful Evaluate, on the sparse path: on MUMPS each rank scores its own rows from
   /// the alpha and diag(K^-1) it holds, and only the samples below query.below travel; here
   /// otherwise, in parallel. diag(K^-1) as InverseDiagonal gives it. False with *error off the
@@ -148,12 +153,14 @@ class LEVGP_EXPORT MarginalLikelihood : public Likelihood {
   Eigen::VectorXd SparseDiagonal(const Eigen::VectorXd& leverage) const;
   /// diag(K^-1) comes from probes (MUMPS above probed_diagonal_above), not the factorisation.
   bool ProbesInverseDiagonal() const;
-  const DistanceColouring& ProbeColouring() const;
   /// Whether K's rows live on the MUMPS ranks (assembled there), so that the probes' colouring and
-  /// signs are made there too (Factorization::ColourRows).
+  /// signs are made there too (DistributedFactorization::ColourRows).
   bool ProbesOnRanks() const;
   /// Makes that colouring once per analysis, probe distance and input scales.
   bool ColourRowsOnRanks(std::string* error) const;
+  /// The factorisation's services on the ranks: K's rows live there (uses_mumps_ on the sparse
+  /// path). Throws std::logic_error for a factorisation of this process.
+  DistributedFactorization& Ranks() const;
   void ExactGradients(const Eigen::VectorXd& leverage, bool want_leverage, bool want_hyper,
                       LikelihoodEvaluation* result) const;
   void LocalSparseTerm(const SparseMatrix& rho, Eigen::VectorXd* term) const;
@@ -173,14 +180,8 @@ class LEVGP_EXPORT MarginalLikelihood : public Likelihood {
   /// MUMPS factorises K (a MumpsCholesky) or, full-scale, its sparse part (SolverType::kMumps).
   bool uses_mumps_ = false;
   SparseMatrix sparse_K_;
-  /// Colour classes of the probed diagonal, and the distance (probe_distance support radii) they
-  /// were built for.
-  mutable std::unique_ptr<DistanceColouring> probe_colouring_;
-  mutable double probe_colouring_distance_ = 0.0;
-  mutable int rank_colours_ = 0;  // 0: the ranks hold no colouring
-  mutable double rank_colouring_distance_ = 0.0;
-  mutable long long rank_colouring_analyses_ = -1;
-  mutable std::vector<double> rank_colouring_scales_;
+  /// The probed diagonal's colourings, here and on the ranks, kept between evaluations.
+  std::unique_ptr<internal::ProbeColourings> colourings_;
   /// alpha_ is current only when alpha_here_; with alpha_on_ranks_ the last Evaluate left it on
   /// MUMPS's ranks (with Y, shared once per analysis: outputs_on_ranks_), and data_fit_ is sum Y o
   /// alpha from there.
