@@ -13,6 +13,10 @@ option(LEVGP_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(LEVGP_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 option(LEVGP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(LEVGP_BUILD_PYTHON "Build the levgp Python module (when pybind11 is found)" ON)
+# ON: the Python module links the static library, so that it is one self-contained file, as a wheel
+# needs (a wheel holds no symlinks and has no lib/ beside site-packages). setup.py sets it for
+# `pip install .`; the default build links the shared library, which tests its exported API.
+option(LEVGP_PYTHON_WHEEL "Link the Python module to the static library (for a wheel)" OFF)
 option(LEVGP_BUILD_FUZZERS "Build the libFuzzer targets (needs clang)" OFF)
 # ON: the MUMPS solver (SolverType::kMumps, `mpirun -np R levgp fit --solver mumps`) is built when
 # MPI and MUMPS are found (Debian: libmumps-dev libopenmpi-dev openmpi-bin), and its tests run under

@@ -21,15 +21,23 @@ set_target_properties(levgp_python PROPERTIES
   OUTPUT_NAME _levgp
   LIBRARY_OUTPUT_DIRECTORY ${LEVGP_PYTHON_PACKAGE_DIR})
 target_include_directories(levgp_python PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(levgp_python PRIVATE levgp)
 target_compile_options(levgp_python PRIVATE ${LEVGP_WARNINGS})
 target_compile_definitions(levgp_python PRIVATE LEVGP_MODULE_VERSION="${PROJECT_VERSION}")
-# Installed, the module finds liblevgp.so relative to itself.
-file(RELATIVE_PATH LEVGP_PYTHON_TO_LIB
-  ${CMAKE_INSTALL_PREFIX}/${LEVGP_PYTHON_INSTALL_DIR}/levgp
-  ${CMAKE_INSTALL_PREFIX}/${CMAKE_INSTALL_LIBDIR})
-set_target_properties(levgp_python PROPERTIES INSTALL_RPATH "$ORIGIN/${LEVGP_PYTHON_TO_LIB}")
-install(TARGETS levgp_python LIBRARY DESTINATION ${LEVGP_PYTHON_INSTALL_DIR}/levgp)
+if(LEVGP_PYTHON_WHEEL)
+  # Nothing of levgp outside the module file, so no RPATH: the installed module needs only the
+  # system's libraries (Ceres, CHOLMOD, OpenMP, ...).
+  target_link_libraries(levgp_python PRIVATE levgp_static)
+else()
+  target_link_libraries(levgp_python PRIVATE levgp)
+  # Installed, the module finds liblevgp.so relative to itself.
+  file(RELATIVE_PATH LEVGP_PYTHON_TO_LIB
+    ${CMAKE_INSTALL_PREFIX}/${LEVGP_PYTHON_INSTALL_DIR}/levgp
+    ${CMAKE_INSTALL_PREFIX}/${CMAKE_INSTALL_LIBDIR})
+  set_target_properties(levgp_python PROPERTIES INSTALL_RPATH "$ORIGIN/${LEVGP_PYTHON_TO_LIB}")
+endif()
+# The component `python` is the package alone: setup.py installs it with
+# `cmake --install --component python` into the wheel's tree.
+install(TARGETS levgp_python LIBRARY DESTINATION ${LEVGP_PYTHON_INSTALL_DIR}/levgp COMPONENT python)
 
 # The pure-Python modules are copied (not linked) into the build tree: configure_file re-runs
 # when a source changes, and the build tree then imports exactly what gets installed.
@@ -38,4 +46,4 @@ foreach(source ${LEVGP_PYTHON_SOURCES})
   get_filename_component(name ${source} NAME)
   configure_file(${source} ${LEVGP_PYTHON_PACKAGE_DIR}/${name} COPYONLY)
 endforeach()
-install(FILES ${LEVGP_PYTHON_SOURCES} DESTINATION ${LEVGP_PYTHON_INSTALL_DIR}/levgp)
+install(FILES ${LEVGP_PYTHON_SOURCES} DESTINATION ${LEVGP_PYTHON_INSTALL_DIR}/levgp COMPONENT python)
