@@ -21,7 +21,7 @@ ROOT = os.path.dirname(os.path.abspath(__file__))
 
 
 def cmake_project_version():
-    """The version in project(levgp VERSION ...), which also feeds version.h and levgp::Version()."""
+    """The version in project(levgp VERSION ...), which version.h and levgp::Version() also use."""
     with open(os.path.join(ROOT, "CMakeLists.txt")) as stream:
         match = re.search(r"project\(\s*levgp\s+VERSION\s+([0-9][0-9.]*)", stream.read())
     if not match:

@@ -11,6 +11,7 @@ packages=(
   libnanoflann-dev libcli11-dev nlohmann-json3-dev
   python3-numpy python3-sklearn python3-matplotlib
   python3-dev pybind11-dev python3-pybind11 python3-pytest doxygen
+  python3-venv python3-pip python3-setuptools python3-wheel python3-build
   clang clang-format libclang-rt-14-dev libomp-dev
   libmumps-dev libmumps-ptscotch-dev libopenmpi-dev openmpi-bin
 )

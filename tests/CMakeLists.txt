@@ -52,6 +52,25 @@ if(LEVGP_HAVE_PYTHON)
               ${CMAKE_CURRENT_SOURCE_DIR}/python/test_plotting.py)
     set_tests_properties(python_plotting PROPERTIES TIMEOUT 600
       ENVIRONMENT "${LEVGP_PYTHON_TEST_ENVIRONMENT}")
+    # The package as a Python user installs it (issue 35), from a clean copy of the tree (the
+    # fixture): `pip install --no-build-isolation .` into a fresh venv, and the wheel of
+    # `python3 -m build`. Each runs the package's own CMake build in the copy's build-pip/; the
+    # wheel test waits for the pip test (DEPENDS) and so finds the library compiled. Label
+    # python_package: `ctest -LE python_package` leaves out their few minutes of compiling.
+    set(LEVGP_PACKAGE_TREE ${PROJECT_BINARY_DIR}/python-package/tree)
+    add_test(NAME python_package_tree
+      COMMAND ${PROJECT_SOURCE_DIR}/scripts/clean_copy.sh ${PROJECT_SOURCE_DIR} ${LEVGP_PACKAGE_TREE})
+    set_tests_properties(python_package_tree PROPERTIES
+      FIXTURES_SETUP python_package_tree LABELS python_package)
+    foreach(name pip_install wheel)
+      add_test(NAME python_${name}
+        COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider
+                ${CMAKE_CURRENT_SOURCE_DIR}/python/test_packaging.py::test_${name})
+    endforeach()
+    set_tests_properties(python_pip_install python_wheel PROPERTIES
+      FIXTURES_REQUIRED python_package_tree LABELS python_package TIMEOUT 1800
+      ENVIRONMENT "LEVGP_PACKAGE_TREE=${LEVGP_PACKAGE_TREE};LEVGP_EXPECTED_VERSION=${PROJECT_VERSION};CMAKE_BUILD_PARALLEL_LEVEL=2;OMP_WAIT_POLICY=passive")
+    set_tests_properties(python_wheel PROPERTIES DEPENDS python_pip_install)
   else()
     message(STATUS "levgp: pytest or numpy missing for ${Python_EXECUTABLE}; no python_module test")
   endif()
