@@ -31,6 +31,11 @@ def cmake_project_version():
 
 class CMakeBuild(build_ext):
     def build_extension(self, ext):
+        if self.inplace or getattr(self, "editable_mode", False):
+            # An editable install would need the module beside python/levgp/*.py; the build tree
+            # already is that layout.
+            raise RuntimeError("levgp has no editable install (pip install -e): "
+                               "use PYTHONPATH=build/python after scripts/setup.sh")
         # build_temp persists between builds (build-pip/), so a second `pip install .` only
         # recompiles what changed.
         build_dir = os.path.join(os.path.abspath(self.build_temp), "cmake")
