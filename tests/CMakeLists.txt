@@ -73,7 +73,7 @@ if(LEVGP_HAVE_PYTHON)
     endforeach()
     set_tests_properties(python_pip_install python_wheel PROPERTIES
       FIXTURES_REQUIRED python_package_tree LABELS python_package TIMEOUT 1800
-      ENVIRONMENT "LEVGP_PACKAGE_TREE=${LEVGP_PACKAGE_TREE};LEVGP_EXPECTED_VERSION=${PROJECT_VERSION};CMAKE_BUILD_PARALLEL_LEVEL=2;OMP_WAIT_POLICY=passive")
+      ENVIRONMENT "LEVGP_PACKAGE_TREE=${LEVGP_PACKAGE_TREE};LEVGP_EXPECTED_VERSION=${PROJECT_VERSION};LEVGP_CLI=$<TARGET_FILE:levgp_cli>;CMAKE_BUILD_PARALLEL_LEVEL=2;OMP_WAIT_POLICY=passive")
     set_tests_properties(python_wheel PROPERTIES DEPENDS python_pip_install)
     # A fresh clone has no timings yet: the high cost starts the long build first, beside the rest
     # of the suite, rather than last and alone.

@@ -13,6 +13,7 @@
 
 #include "commands.h"
 #include "levgp/linalg/mpi_session.h"
+#include "levgp/version.h"
 
 namespace {
 
@@ -339,6 +340,8 @@ int Parse(CLI::App* app, int argc, char** argv) {
 int Run(int argc, char** argv) {
   CLI::App app{"levgp: leveraged Gaussian processes, robust learning from demonstration"};
   app.require_subcommand(1);
+  // The same version as the library's and the Python package's (project(levgp VERSION ...)).
+  app.set_version_flag("--version", std::string(levgp::Version()));
   levgp::cli::EvaluateArgs evaluate;
   levgp::cli::FitArgs fit;
   levgp::cli::PredictArgs predict;

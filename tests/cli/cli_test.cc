@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "levgp/io/dataset_io.h"
+#include "levgp/version.h"
 #include "support/temp_dir.h"
 
 namespace levgp {
@@ -115,6 +116,14 @@ TEST_F(CliTest, HelpExitsZero) {
   EXPECT_EQ(result.code, 0);
   EXPECT_NE(result.out.find("evaluate"), std::string::npos);
   EXPECT_EQ(Run("fit --help").code, 0);
+}
+
+// One version everywhere: the command line says the library's (the Python package's is checked
+// against both by ctest python_pip_install).
+TEST_F(CliTest, VersionIsTheLibrarys) {
+  const RunResult result = Run("--version");
+  EXPECT_EQ(result.code, 0);
+  EXPECT_EQ(result.out, std::string(Version()) + "\n");
 }
 
 TEST_F(CliTest, BadCsvNamesFileLineColumn) {

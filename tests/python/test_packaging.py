@@ -82,6 +82,9 @@ print(json.dumps({"file": levgp.__file__, "sklearn": levgp.sklearn.__file__,
     assert found["file"].startswith(str(site)), found["file"]
     assert found["sklearn"].startswith(str(site)), found["sklearn"]
     assert found["version"] == found["library"] == found["metadata"] == VERSION, found
+    cli = os.environ.get("LEVGP_CLI")
+    if cli:  # the command line of the same build says the same
+        assert run([cli, "--version"], cwd=elsewhere).strip() == VERSION
     # The example corrupts every tenth reading; those and only those are flagged.
     assert found["flagged"] == list(range(0, 150, 10)), found["flagged"]
 
