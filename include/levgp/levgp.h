@@ -41,6 +41,7 @@
 #include "levgp/optim/binary_leverage_search.h"
 #include "levgp/optim/clean_tail.h"
 #include "levgp/optim/fit_control.h"
+#include "levgp/optim/groups.h"
 #include "levgp/optim/hyperparameter_fit.h"
 #include "levgp/optim/inlier_residuals.h"
 #include "levgp/optim/leverage_optimizer.h"

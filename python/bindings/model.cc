@@ -32,7 +32,7 @@ bool InputsAcceptable(const LeveragedGP& model, const Eigen::MatrixXd& inputs,
   if (!AllFinite(inputs) || !AllFinite(outputs)) return false;
   if (!model.kernel().IsValid(static_cast<int>(inputs.cols()), nullptr)) return false;
   if (!model.options().IsValid(nullptr)) return false;
-  if (!groups.empty() && groups.size() != static_cast<size_t>(inputs.rows())) return false;
+  if (!CheckGroups(groups, static_cast<int>(inputs.rows()), nullptr)) return false;
   return true;
 }
 

@@ -180,7 +180,7 @@ int ResumeFromCheckpoint(const FitArgs& args, const LoadedData& data, int n, int
 }
 
 // Checkpoints: the latest state is kept on every iteration, written every checkpoint_interval
-// seconds, and once more if the fit is interrupted. Shared with the options' callback.
+// seconds, and once more if the fit is interrupted (FitDisplay keeps it up to date).
 struct CheckpointState {
   Checkpoint latest;
   bool has_state = false;
@@ -374,11 +374,11 @@ int RunFit(const FitArgs& args) {
       code != kExitSuccess)
     return code;
 
-  auto checkpoint_state = std::make_shared<CheckpointState>();
-  checkpoint_state->latest.data_fingerprint = fingerprint;
-  checkpoint_state->latest.kernel = kernel;
-  checkpoint_state->path = args.checkpoint;
-  FitDisplay display(start, args.quiet, args.checkpoint.empty() ? nullptr : checkpoint_state.get(),
+  CheckpointState checkpoint_state;
+  checkpoint_state.latest.data_fingerprint = fingerprint;
+  checkpoint_state.latest.kernel = kernel;
+  checkpoint_state.path = args.checkpoint;
+  FitDisplay display(start, args.quiet, args.checkpoint.empty() ? nullptr : &checkpoint_state,
                      args.checkpoint_interval);
   options.callback = &display;
   options.should_stop = &Interrupted;
@@ -390,14 +390,9 @@ int RunFit(const FitArgs& args) {
       resumed_leverage.size() > 0
           ? resumed_leverage
           : (options.search.start == StartRule::kGiven ? data.leverage : Eigen::VectorXd());
-  bool fitted;
-  if (on_ranks && !groups.empty()) {
-    summary.message = "groups need the samples in this process";
-    fitted = false;
-  } else {
-    fitted = on_ranks ? model.Fit(samples, &summary, initial)
-                      : model.Fit(data.inputs, data.outputs, &summary, initial, groups);
-  }
+  // FitsOnRanks keeps --tie-leverage-by in this process, so a fit on the ranks has no groups.
+  const bool fitted = on_ranks ? model.Fit(samples, &summary, initial)
+                               : model.Fit(data.inputs, data.outputs, &summary, initial, groups);
   if (!args.quiet && (summary.robust.steps > 0 || summary.robust.success)) {
     std::cerr << "levgp: " << summary.robust.BriefReport() << std::endl;
     for (const HyperparameterFit::Summary& fit : summary.robust.fits)
@@ -406,7 +401,7 @@ int RunFit(const FitArgs& args) {
   std::cerr << summary.BriefReport() << std::endl;
   if ((!fitted && summary.cancelled) || Interrupted()) {
     std::string saved;
-    if (!args.checkpoint.empty() && checkpoint_state->has_state && checkpoint_state->Write())
+    if (!args.checkpoint.empty() && checkpoint_state.has_state && checkpoint_state.Write())
       saved = "; the latest state is in " + args.checkpoint + " (rerun to resume)";
     return Fail(kExitInterrupted, kInterrupted + saved);
   }
@@ -437,9 +432,9 @@ int RunFit(const FitArgs& args) {
   if (interrupted_while_writing()) return Fail(kExitInterrupted, kInterrupted);
   if (!args.checkpoint.empty()) {
     // The fit is complete: the checkpoint now records the final state.
-    checkpoint_state->latest.leverage = model.leverage();
-    checkpoint_state->latest.kernel = model.kernel();
-    checkpoint_state->Write();
+    checkpoint_state.latest.leverage = model.leverage();
+    checkpoint_state.latest.kernel = model.kernel();
+    checkpoint_state.Write();
   }
 
   if (!args.report.empty()) {

@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "kernels/parallel.h"
+#include "levgp/optim/groups.h"
 #include "levgp/optim/hyperparameter_fit.h"
 #include "model/linear_trend.h"
 
@@ -109,10 +110,9 @@ bool LeveragedGP::Prepare(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& 
   if (!AllFinite(outputs)) return fail("outputs contain a non-finite value");
   if (!kernel_.IsValid(static_cast<int>(inputs.cols()), error)) return false;
   if (!options_.IsValid(error)) return false;
-  if (!groups_.empty() && groups_.size() != static_cast<size_t>(inputs.rows()))
-    return fail("groups need one id per sample");
   if (inputs.rows() > std::numeric_limits<int>::max() / 2)
     return fail("too many samples (" + std::to_string(inputs.rows()) + ")");
+  if (!CheckGroups(groups_, static_cast<int>(inputs.rows()), error)) return false;
   // kAuto beyond the dense range: the nearest-neighbour model for a global kernel. On Walker
   // Lake's cloud gaps it erred 115 against the full-scale model's 139, on synthetic rough and
   // two-scale fields 1.01-1.02x the exact GP against 1.21-1.38x (docs/sparse_accuracy.md); the
@@ -308,7 +308,6 @@ bool LeveragedGP::PrepareOnRanks(const RankSamples& samples, std::string* error)
                 std::to_string(options_.hyperparameters.subsample) +
                 " samples (hyperparameters.subsample), the fits' subsample: read the data here");
   }
-  if (!groups_.empty()) return fail("groups need the samples in this process");
   if (samples.n > std::numeric_limits<int>::max() / 2)
     return fail("too many samples (" + std::to_string(samples.n) + ")");
   if (!CheckMemory(samples,

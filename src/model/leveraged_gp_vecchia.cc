@@ -49,18 +49,9 @@ bool LeveragedGP::FitVecchia(Summary* summary, const Eigen::VectorXd& initial_le
       summary->message = why;
       return false;
     }
-    Eigen::VectorXd g =
-        StartingLeverage(options_.search, options_.seed, scores, initial_leverage, n);
-    if (!groups_.empty()) {
-      // One parameter per group (LikelihoodObjective ties them): its members' mean start.
-      Eigen::VectorXd sum = Eigen::VectorXd::Zero(objective.NumParameters());
-      Eigen::VectorXd count = Eigen::VectorXd::Zero(objective.NumParameters());
-      for (int i = 0; i < n; ++i) {
-        sum[groups_[i]] += g[i];
-        count[groups_[i]] += 1.0;
-      }
-      g = sum.cwiseQuotient(count.cwiseMax(1.0));
-    }
+    // One parameter per group (LikelihoodObjective ties them): its members' mean start.
+    Eigen::VectorXd g = objective.GroupMeans(
+        StartingLeverage(options_.search, options_.seed, scores, initial_leverage, n));
     LeverageOptimizer::Options optimizer = options_.search.proximal;
     if (!optimizer.should_stop) optimizer.should_stop = options_.should_stop;
     optimizer.progress = internal::IterationProgress(options_.callback);

@@ -12,6 +12,7 @@
 
 #include "kernels/neighbour_conditional.h"
 #include "kernels/parallel.h"
+#include "levgp/optim/groups.h"
 #include "optim/set_flip_gain.h"
 
 namespace levgp {
@@ -590,18 +591,7 @@ void BinaryLeverageSearch::Search(MarginalLikelihood* likelihood, Eigen::VectorX
     return;
   }
   const int n = likelihood->num_samples();
-  if (!groups.empty() && static_cast<int>(groups.size()) != n) {
-    summary->message = "invalid groups: " + std::to_string(groups.size()) + " ids for " +
-                       std::to_string(n) + " samples";
-    return;
-  }
-  for (size_t i = 0; i < groups.size(); ++i) {
-    if (groups[i] < 0) {
-      summary->message = "invalid groups: groups[" + std::to_string(i) + "] is " +
-                         std::to_string(groups[i]) + "; group ids must be >= 0";
-      return;
-    }
-  }
+  if (!CheckGroups(groups, n, &summary->message)) return;
   if (leverage->size() != n) {
     summary->message = "leverage has " + std::to_string(leverage->size()) + " entries for " +
                        std::to_string(n) + " samples";

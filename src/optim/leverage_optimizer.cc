@@ -369,6 +369,17 @@ Eigen::VectorXd LikelihoodObjective::Expand(const Eigen::VectorXd& parameters) c
   return leverage;
 }
 
+Eigen::VectorXd LikelihoodObjective::GroupMeans(const Eigen::VectorXd& leverage) const {
+  if (groups_.empty()) return leverage;
+  Eigen::VectorXd sum = Eigen::VectorXd::Zero(num_groups_);
+  Eigen::VectorXd count = Eigen::VectorXd::Zero(num_groups_);
+  for (size_t i = 0; i < groups_.size(); ++i) {
+    sum[groups_[i]] += leverage[i];
+    count[groups_[i]] += 1.0;
+  }
+  return sum.cwiseQuotient(count.cwiseMax(1.0));
+}
+
 bool LikelihoodObjective::Evaluate(const Eigen::VectorXd& parameters, double* value,
                                    Eigen::VectorXd* gradient, double* log_marginal_likelihood,
                                    std::string* error) {

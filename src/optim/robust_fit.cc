@@ -6,6 +6,7 @@
 #include <random>
 
 #include "kernels/enum_names.h"
+#include "levgp/optim/groups.h"
 #include "optim/progress_hooks.h"
 #include "optim/subsample.h"
 
@@ -151,14 +152,7 @@ bool RobustFit::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& lik
     summary->message = "invalid options: " + error;
     return false;
   }
-  if (!groups_.empty() && groups_.size() != static_cast<size_t>(n)) {
-    summary->message = "groups need one id per sample";
-    return false;
-  }
-  if (std::any_of(groups_.begin(), groups_.end(), [](int id) { return id < 0; })) {
-    summary->message = "invalid groups: group ids must be non-negative";
-    return false;
-  }
+  if (!CheckGroups(groups_, n, &summary->message)) return false;
   if (likelihood->is_full_scale() && options_.search.method == FitMethod::kBinary &&
       !EndsWithRobustFlags(
           options_, !groups_.empty(),
@@ -358,7 +352,6 @@ bool RobustFit::FitBinary(Summary* summary, const Eigen::VectorXd& start, bool r
 }
 
 bool RobustFit::FitProximal(Summary* summary, const Eigen::VectorXd& initial_leverage) {
-  const int n = likelihood_->num_samples();
   LikelihoodObjective objective(likelihood_, groups_);
   LeverageOptimizer::Options optimizer_options = options_.search.proximal;
   if (control_.should_stop) optimizer_options.should_stop = control_.should_stop;
@@ -369,20 +362,8 @@ bool RobustFit::FitProximal(Summary* summary, const Eigen::VectorXd& initial_lev
     };
   }
   const LeverageOptimizer optimizer(options_.search.penalty, optimizer_options);
-  Eigen::VectorXd parameters;
-  const Eigen::VectorXd start = StartingLeverage(initial_leverage);
-  if (groups_.empty()) {
-    parameters = start;
-  } else {
-    // A group starts at the mean of its samples' starts.
-    parameters = Eigen::VectorXd::Zero(objective.NumParameters());
-    Eigen::VectorXd counts = Eigen::VectorXd::Zero(objective.NumParameters());
-    for (int i = 0; i < n; ++i) {
-      parameters[groups_[i]] += start[i];
-      counts[groups_[i]] += 1.0;
-    }
-    parameters = parameters.cwiseQuotient(counts.cwiseMax(1.0));
-  }
+  // A group starts at the mean of its samples' starts.
+  Eigen::VectorXd parameters = objective.GroupMeans(StartingLeverage(initial_leverage));
   double previous_objective = std::numeric_limits<double>::infinity();
   for (int alternation = 0; alternation < options_.hyperparameters.max_alternations;
        ++alternation) {

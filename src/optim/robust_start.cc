@@ -14,6 +14,7 @@
 #include "kernels/parallel.h"
 #include "levgp/kernels/neighbour_search.h"
 #include "levgp/linalg/dense_cholesky.h"
+#include "levgp/optim/groups.h"
 #include "optim/flag_scores.h"
 #include "optim/local_predictive.h"
 #include "optim/progress_hooks.h"
@@ -794,10 +795,7 @@ bool RobustStart::Fit(MarginalLikelihood* likelihood, const LikelihoodOptions& o
   if (subsample_ < 0) return finish(false, "invalid options: subsample must be >= 0");
   const int n = likelihood->num_samples();
   const bool grouped = !groups.empty();
-  if (grouped && static_cast<int>(groups.size()) != n)
-    return finish(false, "groups need one id per sample");
-  for (int id : groups)
-    if (id < 0) return finish(false, "invalid groups: group ids must be non-negative");
+  if (!CheckGroups(groups, n, &error)) return finish(false, error);
   const bool on_ranks = likelihood->samples_on_ranks();
   if (on_ranks && (grouped || subsample_ <= 0 || n <= subsample_)) {
     return finish(false,

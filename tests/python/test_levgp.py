@@ -310,6 +310,8 @@ def test_grouped_leverages():
     # Until 24 December 2026 groups were an option; the message says where they go now.
     with pytest.raises(TypeError, match="pass it to fit"):
         levgp.LeveragedGP(levgp.Kernel.se(1.0, 0.0144, 0.01), groups=groups)
+    with pytest.raises(ValueError, match="groups\\[0\\] is -1"):
+        gp.fit(p.inputs, p.outputs, groups=[-1] + groups[1:])
     gp.fit(p.inputs, p.outputs, method="proximal", groups=groups)
     g = gp.leverage.reshape(10, 6)
     np.testing.assert_array_equal(g, np.repeat(g[:, :1], 6, axis=1))

@@ -82,8 +82,9 @@ class LEVGP_EXPORT LeveragedGP {
   /// RankSamples one (LikelihoodOptions::solver kMumps, a compact kernel), the outputs are
   /// centred on their exact median found on the ranks. What still needs the samples here is
   /// refused with a message saying so: fitted hyperparameters (hyperparameters.fit: the robust
-  /// start and the hyperparameter fit take subsamples in this process), groups, and the flip
-  /// search's ball sweeps are skipped (they run only for n <= max_ball_samples). The fitted
+  /// start and the hyperparameter fit take subsamples in this process). It takes no groups
+  /// (their set gains read B in this process), and the flip search's ball sweeps are skipped
+  /// (they run only for n <= max_ball_samples). The fitted
   /// model holds no training data: Predict and PredictCovariance refuse; save it with
   /// SaveModelFromRanks (io/model_io.h), which a single process can load and predict from.
   bool Fit(const RankSamples& samples, Summary* summary,

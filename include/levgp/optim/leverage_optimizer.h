@@ -41,6 +41,9 @@ class LEVGP_EXPORT LikelihoodObjective : public LeverageObjective {
                 double* log_marginal_likelihood, std::string* error) override;
   /// Per-sample leverages of per-group parameters (identity without groups).
   Eigen::VectorXd Expand(const Eigen::VectorXd& parameters) const;
+  /// Per-group parameters of per-sample leverages: each group's mean (identity without groups;
+  /// 0 for an id no sample has). A start for the tied parameters.
+  Eigen::VectorXd GroupMeans(const Eigen::VectorXd& leverage) const;
 
  private:
   Likelihood* likelihood_;
